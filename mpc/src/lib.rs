@@ -1,0 +1,24 @@
+//! `mpc`: robust constrained Model Predictive Control by constraint tightening,
+//! after A. G. Richards, *Robust Constrained Model Predictive Control*, MIT 2005.
+//!
+//! All control mathematics of dmpc lives here; the crate does no I/O.
+//!
+//! Map from the thesis to modules:
+//! - eq. (2.1), (2.3), (2.44), (2.45), (3.23): [`system`]
+//! - sets, Pontryagin difference (2.10): [`sets`]
+//! - candidate policies K(j), L(j) (2.9), Remark 2.9, eq. (2.31): [`policy`]
+//! - tightened output sets Y(j) (2.8), δ_max (2.30), Remark 2.7: [`tightening`]
+//! - terminal sets (2.13), (2.32), (2.46): [`terminal`]
+//! - the robust problem P(x, Y, W) (2.6)–(2.7): [`problem`], [`controller`]
+//! - candidate solution (2.15) and anytime fallback (Remark 2.4): [`candidate`]
+//! - robust convergence α, β, X_C (2.34)–(2.36): [`convergence`]
+//! - closed-loop simulation and Monte Carlo: [`simulate`]
+
+pub mod error;
+pub mod linalg;
+pub mod policy;
+pub mod sets;
+pub mod solver;
+pub mod system;
+
+pub use error::{MpcError, Result};

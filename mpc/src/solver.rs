@@ -1,0 +1,395 @@
+//! A small conic-solver interface (LP, QP, SOCP) and its clarabel implementation.
+//!
+//! Controllers depend on [`ConicSolver`] only. Problems use clarabel's standard form
+//! `min ½ xᵀPx + qᵀx  s.t.  A x + s = b,  s ∈ K` with `K` a product of zero,
+//! non-negative and second-order cones.
+
+use crate::error::{MpcError, Result};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::DMatrix;
+
+/// One block of the cone product `K`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cone {
+    /// `s = 0` (equalities), of the given size.
+    Zero(usize),
+    /// `s ≥ 0` (inequalities).
+    Nonneg(usize),
+    /// `s_0 ≥ ‖s_{1..}‖₂`, of the given total size.
+    SecondOrder(usize),
+}
+
+impl Cone {
+    pub fn size(&self) -> usize {
+        match *self {
+            Cone::Zero(n) | Cone::Nonneg(n) | Cone::SecondOrder(n) => n,
+        }
+    }
+}
+
+/// Sparse matrix in triplet form (row, column, value).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Triplets {
+    pub nrows: usize,
+    pub ncols: usize,
+    pub entries: Vec<(usize, usize, f64)>,
+}
+
+impl Triplets {
+    pub fn new(nrows: usize, ncols: usize) -> Self {
+        Self {
+            nrows,
+            ncols,
+            entries: Vec::new(),
+        }
+    }
+    /// Appends a dense block at (r0, c0), dropping exact zeros (the structure of the
+    /// constraint matrices never changes after setup, so dropped zeros stay zero).
+    pub fn add_dense(&mut self, r0: usize, c0: usize, m: &DMatrix<f64>) {
+        for j in 0..m.ncols() {
+            for i in 0..m.nrows() {
+                let v = m[(i, j)];
+                if v != 0.0 {
+                    self.entries.push((r0 + i, c0 + j, v));
+                }
+            }
+        }
+    }
+    pub fn push(&mut self, r: usize, c: usize, v: f64) {
+        if v != 0.0 {
+            self.entries.push((r, c, v));
+        }
+    }
+    fn to_csc(&self, upper_only: bool) -> CscMatrix<f64> {
+        let mut e: Vec<(usize, usize, f64)> = self
+            .entries
+            .iter()
+            .copied()
+            .filter(|&(r, c, _)| !upper_only || r <= c)
+            .collect();
+        e.sort_by_key(|&(r, c, _)| (c, r));
+        // merge duplicates
+        let mut merged: Vec<(usize, usize, f64)> = Vec::with_capacity(e.len());
+        for (r, c, v) in e {
+            match merged.last_mut() {
+                Some(last) if last.0 == r && last.1 == c => last.2 += v,
+                _ => merged.push((r, c, v)),
+            }
+        }
+        let mut colptr = vec![0usize; self.ncols + 1];
+        for &(_, c, _) in &merged {
+            colptr[c + 1] += 1;
+        }
+        for j in 0..self.ncols {
+            colptr[j + 1] += colptr[j];
+        }
+        let rowval = merged.iter().map(|t| t.0).collect();
+        let nzval = merged.iter().map(|t| t.2).collect();
+        CscMatrix::new(self.nrows, self.ncols, colptr, rowval, nzval)
+    }
+}
+
+/// A conic program in the standard form above. `p` holds the full symmetric Hessian
+/// (only its upper triangle is passed on).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConicProblem {
+    pub p: Triplets,
+    pub q: Vec<f64>,
+    pub a: Triplets,
+    pub b: Vec<f64>,
+    pub cones: Vec<Cone>,
+}
+
+impl ConicProblem {
+    pub fn num_vars(&self) -> usize {
+        self.q.len()
+    }
+    pub fn num_rows(&self) -> usize {
+        self.b.len()
+    }
+}
+
+/// Outcome class of a solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStatus {
+    Solved,
+    /// Solved to the solver's reduced accuracy.
+    AlmostSolved,
+    Infeasible,
+    Unbounded,
+    MaxIterations,
+    MaxTime,
+    NumericalError,
+}
+
+impl SolveStatus {
+    /// True when the returned point can be used as a (near-)optimal solution.
+    pub fn is_solved(self) -> bool {
+        matches!(self, SolveStatus::Solved | SolveStatus::AlmostSolved)
+    }
+}
+
+/// Primal solution and statistics of one solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConicSolution {
+    pub x: Vec<f64>,
+    pub status: SolveStatus,
+    pub objective: f64,
+    pub iterations: u32,
+    /// Solver-reported solve time, seconds.
+    pub solve_time: f64,
+}
+
+/// Accuracy and limits of an interior-point solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverSettings {
+    /// Feasibility and relative-gap tolerance (clarabel `tol_feas`, `tol_gap_rel`).
+    pub tolerance: f64,
+    pub max_iter: u32,
+    /// Wall-clock limit per solve in seconds (`f64::INFINITY` for none).
+    pub time_limit: f64,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-8,
+            max_iter: 100,
+            time_limit: f64::INFINITY,
+        }
+    }
+}
+
+/// A solver that is set up once and then re-solved with new `b` and `q` data.
+pub trait ConicSolver {
+    /// Replaces the whole right-hand side `b`.
+    fn update_b(&mut self, b: &[f64]) -> Result<()>;
+    /// Replaces the whole linear cost `q`.
+    fn update_q(&mut self, q: &[f64]) -> Result<()>;
+    /// Solves with the current data.
+    fn solve(&mut self) -> ConicSolution;
+}
+
+/// [`ConicSolver`] backed by clarabel's interior-point method. Presolve is disabled so
+/// that data updates keep the factorisation structure.
+pub struct ClarabelSolver {
+    inner: DefaultSolver<f64>,
+    /// Reused buffers: clarabel's update API takes `&Vec`, and the hot path should not allocate.
+    b_buf: Vec<f64>,
+    q_buf: Vec<f64>,
+}
+
+fn clarabel_settings(s: &SolverSettings) -> DefaultSettings<f64> {
+    let tol = s.tolerance;
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .tol_feas(tol)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_infeas_abs(tol)
+        .tol_infeas_rel(tol)
+        .max_iter(s.max_iter)
+        .time_limit(s.time_limit)
+        .build()
+        .expect("valid clarabel settings")
+}
+
+impl ClarabelSolver {
+    pub fn new(problem: &ConicProblem, settings: &SolverSettings) -> Result<Self> {
+        let n = problem.num_vars();
+        let m = problem.num_rows();
+        if problem.a.ncols != n
+            || problem.a.nrows != m
+            || problem.p.ncols != n
+            || problem.p.nrows != n
+        {
+            return Err(MpcError::Solver {
+                context: "conic problem setup".into(),
+                status: format!("inconsistent sizes: {n} variables, {m} rows"),
+            });
+        }
+        let cone_rows: usize = problem.cones.iter().map(Cone::size).sum();
+        if cone_rows != m {
+            return Err(MpcError::Solver {
+                context: "conic problem setup".into(),
+                status: format!("cones cover {cone_rows} rows, problem has {m}"),
+            });
+        }
+        let p = problem.p.to_csc(true);
+        let a = problem.a.to_csc(false);
+        let cones: Vec<SupportedConeT<f64>> = problem
+            .cones
+            .iter()
+            .filter(|c| c.size() > 0)
+            .map(|c| match *c {
+                Cone::Zero(k) => SupportedConeT::ZeroConeT(k),
+                Cone::Nonneg(k) => SupportedConeT::NonnegativeConeT(k),
+                Cone::SecondOrder(k) => SupportedConeT::SecondOrderConeT(k),
+            })
+            .collect();
+        let inner = DefaultSolver::new(
+            &p,
+            &problem.q,
+            &a,
+            &problem.b,
+            &cones,
+            clarabel_settings(settings),
+        )
+        .map_err(|e| MpcError::Solver {
+            context: "clarabel setup".into(),
+            status: e.to_string(),
+        })?;
+        Ok(Self {
+            inner,
+            b_buf: problem.b.clone(),
+            q_buf: problem.q.clone(),
+        })
+    }
+}
+
+impl ConicSolver for ClarabelSolver {
+    fn update_b(&mut self, b: &[f64]) -> Result<()> {
+        if b.len() != self.b_buf.len() {
+            return Err(MpcError::Solver {
+                context: "clarabel update_b".into(),
+                status: format!("length {} != {}", b.len(), self.b_buf.len()),
+            });
+        }
+        self.b_buf.copy_from_slice(b);
+        self.inner
+            .update_b(&self.b_buf)
+            .map_err(|e| MpcError::Solver {
+                context: "clarabel update_b".into(),
+                status: format!("{e:?}"),
+            })
+    }
+    fn update_q(&mut self, q: &[f64]) -> Result<()> {
+        if q.len() != self.q_buf.len() {
+            return Err(MpcError::Solver {
+                context: "clarabel update_q".into(),
+                status: format!("length {} != {}", q.len(), self.q_buf.len()),
+            });
+        }
+        self.q_buf.copy_from_slice(q);
+        self.inner
+            .update_q(&self.q_buf)
+            .map_err(|e| MpcError::Solver {
+                context: "clarabel update_q".into(),
+                status: format!("{e:?}"),
+            })
+    }
+    fn solve(&mut self) -> ConicSolution {
+        self.inner.solve();
+        let s = &self.inner.solution;
+        let status = match s.status {
+            SolverStatus::Solved => SolveStatus::Solved,
+            SolverStatus::AlmostSolved => SolveStatus::AlmostSolved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                SolveStatus::Infeasible
+            }
+            SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+                SolveStatus::Unbounded
+            }
+            SolverStatus::MaxIterations => SolveStatus::MaxIterations,
+            SolverStatus::MaxTime => SolveStatus::MaxTime,
+            _ => SolveStatus::NumericalError,
+        };
+        ConicSolution {
+            x: s.x.clone(),
+            status,
+            objective: s.obj_val,
+            iterations: s.iterations,
+            solve_time: s.solve_time,
+        }
+    }
+}
+
+/// Result of an offline linear/conic program.
+#[derive(Debug, Clone, PartialEq)]
+pub enum OfflineResult {
+    Optimal { x: Vec<f64>, objective: f64 },
+    Infeasible,
+    Unbounded,
+}
+
+/// Solves a one-off conic program (used by set operations and design computations)
+/// with tight default tolerances. Solver breakdowns become errors naming `context`.
+pub fn solve_offline(problem: &ConicProblem, context: &str) -> Result<OfflineResult> {
+    let settings = SolverSettings {
+        tolerance: 1e-9,
+        max_iter: 200,
+        time_limit: f64::INFINITY,
+    };
+    let mut s = ClarabelSolver::new(problem, &settings)?;
+    let sol = s.solve();
+    match sol.status {
+        SolveStatus::Solved | SolveStatus::AlmostSolved => Ok(OfflineResult::Optimal {
+            x: sol.x,
+            objective: sol.objective,
+        }),
+        SolveStatus::Infeasible => Ok(OfflineResult::Infeasible),
+        SolveStatus::Unbounded => Ok(OfflineResult::Unbounded),
+        other => Err(MpcError::Solver {
+            context: context.into(),
+            status: format!("{other:?}"),
+        }),
+    }
+}
+
+/// Linear program `min cᵀx s.t. G x ≤ h, E x = f` (offline use).
+pub fn solve_lp(
+    c: &[f64],
+    g: &DMatrix<f64>,
+    h: &[f64],
+    e: &DMatrix<f64>,
+    f: &[f64],
+    context: &str,
+) -> Result<OfflineResult> {
+    let n = c.len();
+    let mut a = Triplets::new(e.nrows() + g.nrows(), n);
+    a.add_dense(0, 0, e);
+    a.add_dense(e.nrows(), 0, g);
+    let mut b = f.to_vec();
+    b.extend_from_slice(h);
+    let problem = ConicProblem {
+        p: Triplets::new(n, n),
+        q: c.to_vec(),
+        a,
+        b,
+        cones: vec![Cone::Zero(e.nrows()), Cone::Nonneg(g.nrows())],
+    };
+    solve_offline(&problem, context)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lp_box_maximum() {
+        // max x + 2y s.t. |x| <= 1, |y| <= 2  → 5
+        let g = DMatrix::from_row_slice(4, 2, &[1.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, -1.0]);
+        let h = [1.0, 1.0, 2.0, 2.0];
+        let r = solve_lp(&[-1.0, -2.0], &g, &h, &DMatrix::zeros(0, 2), &[], "test").unwrap();
+        match r {
+            OfflineResult::Optimal { objective, .. } => assert!((objective + 5.0).abs() < 1e-7),
+            _ => panic!("expected optimum"),
+        }
+    }
+
+    #[test]
+    fn lp_infeasible_and_unbounded() {
+        let g = DMatrix::from_row_slice(2, 1, &[1.0, -1.0]);
+        let r = solve_lp(&[0.0], &g, &[-1.0, -1.0], &DMatrix::zeros(0, 1), &[], "t").unwrap();
+        assert_eq!(r, OfflineResult::Infeasible);
+        let g = DMatrix::from_row_slice(1, 1, &[1.0]);
+        let r = solve_lp(&[1.0], &g, &[1.0], &DMatrix::zeros(0, 1), &[], "t").unwrap();
+        assert_eq!(r, OfflineResult::Unbounded);
+    }
+}

@@ -1,0 +1,300 @@
+//! Linear systems (eq. 2.1, 2.3): discretisation, standard models and structural checks.
+
+use crate::error::{dim_err, MpcError, Result};
+use crate::linalg::{mat_pow, rank};
+use nalgebra::{DMatrix, DVector};
+
+/// Discrete-time linear system `x(k+1) = A x(k) + B u(k) + w(k)`, `y = C x + D u`
+/// (eqs. 2.1, 2.3). The disturbance `w` enters the state directly; a disturbance
+/// input matrix `E` is expressed through the disturbance set (`W = E·G`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearSystem {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+}
+
+impl LinearSystem {
+    /// Builds the system after checking that all dimensions agree.
+    pub fn new(a: DMatrix<f64>, b: DMatrix<f64>, c: DMatrix<f64>, d: DMatrix<f64>) -> Result<Self> {
+        let nx = a.nrows();
+        if a.ncols() != nx {
+            return Err(dim_err(
+                "A (must be square)",
+                format!("{nx}x{nx}"),
+                format!("{}x{}", a.nrows(), a.ncols()),
+            ));
+        }
+        if nx == 0 {
+            return Err(dim_err("A", "at least one state", "0x0"));
+        }
+        if b.nrows() != nx {
+            return Err(dim_err("B rows (= rows of A)", nx, b.nrows()));
+        }
+        if c.ncols() != nx {
+            return Err(dim_err("C columns (= rows of A)", nx, c.ncols()));
+        }
+        if d.nrows() != c.nrows() {
+            return Err(dim_err("D rows (= rows of C)", c.nrows(), d.nrows()));
+        }
+        if d.ncols() != b.ncols() {
+            return Err(dim_err("D columns (= columns of B)", b.ncols(), d.ncols()));
+        }
+        for (name, m) in [("A", &a), ("B", &b), ("C", &c), ("D", &d)] {
+            if m.iter().any(|v| !v.is_finite()) {
+                return Err(MpcError::Design(format!(
+                    "{name} contains a non-finite entry"
+                )));
+            }
+        }
+        Ok(Self { a, b, c, d })
+    }
+
+    pub fn nx(&self) -> usize {
+        self.a.nrows()
+    }
+    pub fn nu(&self) -> usize {
+        self.b.ncols()
+    }
+    pub fn ny(&self) -> usize {
+        self.c.nrows()
+    }
+
+    /// Nominal successor `A x + B u` (eq. 2.7a).
+    pub fn step(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        &self.a * x + &self.b * u
+    }
+
+    /// Output `C x + D u` (eq. 2.3).
+    pub fn output(&self, x: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        &self.c * x + &self.d * u
+    }
+
+    /// True when (A, B) is controllable (rank of the controllability matrix is `nx`).
+    pub fn is_controllable(&self) -> bool {
+        rank(&controllability_matrix(&self.a, &self.b)) == self.nx()
+    }
+
+    /// True when (A, C) is observable.
+    pub fn is_observable(&self) -> bool {
+        rank(&controllability_matrix(
+            &self.a.transpose(),
+            &self.c.transpose(),
+        )) == self.nx()
+    }
+
+    /// Error unless (A, B) is controllable; `purpose` says why it is needed.
+    pub fn require_controllable(&self, purpose: &str) -> Result<()> {
+        let r = rank(&controllability_matrix(&self.a, &self.b));
+        if r != self.nx() {
+            return Err(MpcError::Structure(format!(
+                "(A, B) is not controllable (controllability matrix rank {r} < {} states), \
+                 which {purpose} requires",
+                self.nx()
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// `[B, AB, ..., A^{n-1}B]`.
+pub fn controllability_matrix(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    let m = b.ncols();
+    let mut out = DMatrix::zeros(n, n * m);
+    let mut blk = b.clone();
+    for k in 0..n {
+        out.view_mut((0, k * m), (n, m)).copy_from(&blk);
+        blk = a * &blk;
+    }
+    out
+}
+
+/// `e^{Ac τ}` and `Γ(τ) = ∫_0^τ e^{Ac s} ds · Bc`, both from one matrix exponential of
+/// the augmented matrix `[[Ac, Bc], [0, 0]] τ`. These are the zero-order-hold terms of
+/// eq. (3.23) (τ = T) and the delay-prediction terms of eq. (3.26) (τ = D).
+pub fn zoh_terms(
+    ac: &DMatrix<f64>,
+    bc: &DMatrix<f64>,
+    tau: f64,
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let n = ac.nrows();
+    if ac.ncols() != n {
+        return Err(dim_err(
+            "continuous A (must be square)",
+            format!("{n}x{n}"),
+            format!("{}x{}", ac.nrows(), ac.ncols()),
+        ));
+    }
+    if bc.nrows() != n {
+        return Err(dim_err("continuous B rows", n, bc.nrows()));
+    }
+    if !tau.is_finite() || tau < 0.0 {
+        return Err(MpcError::Design(format!(
+            "time interval must be finite and >= 0, got {tau}"
+        )));
+    }
+    let m = bc.ncols();
+    let mut aug = DMatrix::zeros(n + m, n + m);
+    aug.view_mut((0, 0), (n, n)).copy_from(&(ac * tau));
+    aug.view_mut((0, n), (n, m)).copy_from(&(bc * tau));
+    let e = aug.exp();
+    Ok((
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    ))
+}
+
+/// Zero-order-hold discretisation (eq. 3.23): `A = e^{Ac T}`, `B = ∫_0^T e^{Ac s} ds Bc`.
+pub fn discretize_zoh(
+    ac: &DMatrix<f64>,
+    bc: &DMatrix<f64>,
+    dt: f64,
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    if dt <= 0.0 {
+        return Err(MpcError::Design(format!("time step must be > 0, got {dt}")));
+    }
+    zoh_terms(ac, bc, dt)
+}
+
+/// Impulsive-input discretisation (eq. 2.45): the input is a velocity change applied at
+/// the start of the step, `A = e^{Ac Δt}`, `B = e^{Ac Δt} [0; I]`. `ac` must have the
+/// second-order form (positions then velocities, `nx` even); `u` has `nx/2` entries.
+pub fn discretize_impulsive(ac: &DMatrix<f64>, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let n = ac.nrows();
+    if ac.ncols() != n || n % 2 != 0 || n == 0 {
+        return Err(dim_err(
+            "continuous A for impulsive input (square, even order: positions then velocities)",
+            "2m x 2m",
+            format!("{}x{}", ac.nrows(), ac.ncols()),
+        ));
+    }
+    if dt <= 0.0 {
+        return Err(MpcError::Design(format!("time step must be > 0, got {dt}")));
+    }
+    let a = (ac * dt).exp();
+    let mut sel = DMatrix::zeros(n, n / 2);
+    for i in 0..n / 2 {
+        sel[(n / 2 + i, i)] = 1.0;
+    }
+    let b = &a * sel;
+    Ok((a, b))
+}
+
+/// Discrete double integrator with force input held over the step:
+/// `A = [[1, dt], [0, 1]]`, `B = [[dt²/2], [dt]]` (Section 2.5.1 uses dt = 1).
+pub fn double_integrator(dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    (
+        DMatrix::from_row_slice(2, 2, &[1.0, dt, 0.0, 1.0]),
+        DMatrix::from_row_slice(2, 1, &[0.5 * dt * dt, dt]),
+    )
+}
+
+/// Hill's (Clohessy–Wiltshire) equations, eq. (2.44): state (radial, in-track,
+/// out-of-plane displacement, then the three velocities) for a circular reference
+/// orbit of angular rate `omega`.
+pub fn hill_equations(omega: f64) -> DMatrix<f64> {
+    let w2 = omega * omega;
+    let mut ac = DMatrix::zeros(6, 6);
+    ac[(0, 3)] = 1.0;
+    ac[(1, 4)] = 1.0;
+    ac[(2, 5)] = 1.0;
+    ac[(3, 0)] = 3.0 * w2;
+    ac[(3, 4)] = 2.0 * omega;
+    ac[(4, 3)] = -2.0 * omega;
+    ac[(5, 2)] = -w2;
+    ac
+}
+
+/// Hill's equations discretised with impulsive ΔV inputs (eqs. 2.44–2.45) for an orbit of
+/// the given period and time step (same time unit for both).
+pub fn hill_impulsive(orbit_period: f64, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    if !(orbit_period > 0.0) {
+        return Err(MpcError::Design(format!(
+            "orbit period must be > 0, got {orbit_period}"
+        )));
+    }
+    discretize_impulsive(
+        &hill_equations(2.0 * std::f64::consts::PI / orbit_period),
+        dt,
+    )
+}
+
+/// Observability helper for later chapters: `[C; CA; ...; CA^{n-1}]`.
+pub fn observability_matrix(a: &DMatrix<f64>, c: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    let p = c.nrows();
+    let mut out = DMatrix::zeros(n * p, n);
+    for k in 0..n {
+        out.view_mut((k * p, 0), (p, n))
+            .copy_from(&(c * mat_pow(a, k)));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zoh_of_double_integrator_matches_closed_form() {
+        let ac = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+        let bc = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        let (a, b) = discretize_zoh(&ac, &bc, 1.0).unwrap();
+        let (a2, b2) = double_integrator(1.0);
+        assert!((a - a2).abs().max() < 1e-12);
+        assert!((b - b2).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn hill_in_plane_motion_is_periodic_without_drift() {
+        // A passive aperture: x1 = a cos, x2 = -2a sin, x4 = -a w sin, x5 = -2 a w cos.
+        let period = 90.0;
+        let (a, _) = hill_impulsive(period, 1.0).unwrap();
+        let w = 2.0 * std::f64::consts::PI / period;
+        let x = DVector::from_vec(vec![1.0, 0.0, 0.5, 0.0, -2.0 * w, 0.0]);
+        let x90 = mat_pow(&a, 90) * &x;
+        assert!((x90 - &x).abs().max() < 1e-9);
+        // A radial offset without the matching velocity drifts in-track.
+        let y = DVector::from_vec(vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!((mat_pow(&a, 90) * &y - &y).abs().max() > 1.0);
+    }
+
+    #[test]
+    fn impulsive_b_is_propagated_velocity_kick() {
+        let (a, b) = hill_impulsive(90.0, 1.0).unwrap();
+        assert_eq!(b.shape(), (6, 3));
+        assert!((b.column(0) - a.column(3)).abs().max() < 1e-15);
+    }
+
+    #[test]
+    fn controllability_and_observability() {
+        let (a, b) = double_integrator(1.0);
+        let c = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+        let s = LinearSystem::new(a.clone(), b, c, DMatrix::zeros(1, 1)).unwrap();
+        assert!(s.is_controllable());
+        assert!(s.is_observable());
+        let s2 = LinearSystem::new(
+            a,
+            DMatrix::from_row_slice(2, 1, &[1.0, 0.0]),
+            DMatrix::from_row_slice(1, 2, &[0.0, 1.0]),
+            DMatrix::zeros(1, 1),
+        )
+        .unwrap();
+        assert!(!s2.is_controllable());
+        assert!(!s2.is_observable());
+        assert!(s2.require_controllable("a nilpotent policy").is_err());
+    }
+
+    #[test]
+    fn dimension_mismatch_is_an_error() {
+        let e = LinearSystem::new(
+            DMatrix::identity(2, 2),
+            DMatrix::zeros(3, 1),
+            DMatrix::identity(2, 2),
+            DMatrix::zeros(2, 1),
+        );
+        assert!(matches!(e, Err(MpcError::Dimension { .. })));
+    }
+}
