@@ -14,11 +14,19 @@
 //! - robust convergence α, β, X_C (2.34)–(2.36): [`convergence`]
 //! - closed-loop simulation and Monte Carlo: [`simulate`]
 
+pub mod candidate;
+pub mod controller;
+pub mod cost;
+pub mod design;
 pub mod error;
 pub mod linalg;
 pub mod policy;
+pub mod problem;
 pub mod sets;
+pub mod simulate;
 pub mod solver;
 pub mod system;
+pub mod terminal;
+pub mod tightening;
 
 pub use error::{MpcError, Result};

@@ -1,0 +1,213 @@
+//! Robustly feasible MPC, Algorithm 2.1, with the anytime fallback of Remark 2.4.
+
+use crate::candidate::{candidate_solution, plan_violation, FEASIBILITY_TOL};
+use crate::cost::StageCost;
+use crate::design::RobustDesign;
+use crate::error::Result;
+use crate::problem::{MpcProblem, Plan};
+use crate::solver::{ClarabelSolver, ConicSolver, SolveStatus, SolverSettings};
+use nalgebra::DVector;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Solver accuracy and the per-step time budget.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerOptions {
+    pub solver: SolverSettings,
+    /// If a solve takes longer (or the solver stops on its time limit), the candidate
+    /// solution is applied instead (Remark 2.4).
+    pub time_budget: Option<Duration>,
+}
+
+impl Default for ControllerOptions {
+    fn default() -> Self {
+        Self {
+            solver: SolverSettings::default(),
+            time_budget: None,
+        }
+    }
+}
+
+/// Why a step used the candidate solution instead of a fresh optimum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FallbackReason {
+    /// The solver ended with this status.
+    Solver(SolveStatus),
+    /// The solve exceeded the time budget.
+    OverBudget,
+}
+
+/// Outcome of one controller step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepResult {
+    /// The control to apply, `None` when the problem is infeasible.
+    pub control: Option<DVector<f64>>,
+    /// The plan in force after this step (optimal or candidate).
+    pub plan: Option<Plan>,
+    /// Status of the solver run (or `Infeasible` when a state-only constraint fails).
+    pub status: SolveStatus,
+    pub fallback: Option<FallbackReason>,
+    pub solve_time: Duration,
+    pub iterations: u32,
+}
+
+impl StepResult {
+    pub fn is_feasible(&self) -> bool {
+        self.control.is_some()
+    }
+}
+
+/// The robust MPC controller: problem built once, re-solved each step.
+pub struct RobustMpc<S: ConicSolver = ClarabelSolver> {
+    design: Arc<RobustDesign>,
+    cost: StageCost,
+    problem: MpcProblem,
+    solver: S,
+    b: Vec<f64>,
+    q: Vec<f64>,
+    previous: Option<Plan>,
+    options: ControllerOptions,
+}
+
+impl RobustMpc<ClarabelSolver> {
+    /// Builds the problem P(x, Y, W) once and sets up clarabel.
+    pub fn new(
+        design: Arc<RobustDesign>,
+        cost: StageCost,
+        options: ControllerOptions,
+    ) -> Result<Self> {
+        let problem = MpcProblem::build(&design, &cost)?;
+        let mut settings = options.solver;
+        if let Some(t) = options.time_budget {
+            settings.time_limit = t.as_secs_f64();
+        }
+        let solver = ClarabelSolver::new(&problem.conic, &settings)?;
+        Ok(Self::with_solver(design, cost, problem, solver, options))
+    }
+}
+
+impl<S: ConicSolver> RobustMpc<S> {
+    /// Uses any [`ConicSolver`] set up on `problem.conic`.
+    pub fn with_solver(
+        design: Arc<RobustDesign>,
+        cost: StageCost,
+        problem: MpcProblem,
+        solver: S,
+        options: ControllerOptions,
+    ) -> Self {
+        let b = vec![0.0; problem.num_rows()];
+        let q = vec![0.0; problem.num_vars()];
+        Self {
+            design,
+            cost,
+            problem,
+            solver,
+            b,
+            q,
+            previous: None,
+            options,
+        }
+    }
+
+    pub fn design(&self) -> &Arc<RobustDesign> {
+        &self.design
+    }
+    pub fn problem(&self) -> &MpcProblem {
+        &self.problem
+    }
+    pub fn previous_plan(&self) -> Option<&Plan> {
+        self.previous.as_ref()
+    }
+    /// Forgets the previous plan (no candidate until the next successful solve).
+    pub fn reset(&mut self) {
+        self.previous = None;
+    }
+
+    /// Solves P(x, Y, W) (2.6–2.7) once, without fallback or memory.
+    pub fn solve(
+        &mut self,
+        x: &DVector<f64>,
+    ) -> Result<(SolveStatus, Option<Plan>, Duration, u32)> {
+        let start = Instant::now();
+        if self.problem.state_violation(x) > FEASIBILITY_TOL {
+            return Ok((SolveStatus::Infeasible, None, start.elapsed(), 0));
+        }
+        self.problem.rhs_into(x, &mut self.b);
+        self.solver.update_b(&self.b)?;
+        if self.problem.cost_depends_on_state() {
+            self.problem.linear_cost_into(x, &mut self.q);
+            self.solver.update_q(&self.q)?;
+        }
+        let sol = self.solver.solve();
+        let elapsed = start.elapsed();
+        let plan = sol
+            .status
+            .is_solved()
+            .then(|| Plan::from_inputs(&self.design, &self.cost, x, self.problem.inputs(&sol.x)));
+        Ok((sol.status, plan, elapsed, sol.iterations))
+    }
+
+    /// One step of Algorithm 2.1 at measured state `x`: solve, or fall back on the
+    /// candidate solution (2.15) built from the previous plan when the solver fails or
+    /// exceeds its time budget.
+    pub fn step(&mut self, x: &DVector<f64>) -> Result<StepResult> {
+        let (status, plan, solve_time, iterations) = self.solve(x)?;
+        let over_budget = self.options.time_budget.is_some_and(|b| solve_time > b);
+        if let (Some(plan), false) = (&plan, over_budget) {
+            let control = plan.u[0].clone();
+            self.previous = Some(plan.clone());
+            return Ok(StepResult {
+                control: Some(control),
+                plan: Some(plan.clone()),
+                status,
+                fallback: None,
+                solve_time,
+                iterations,
+            });
+        }
+        let reason = if over_budget && plan.is_some() {
+            FallbackReason::OverBudget
+        } else if status == SolveStatus::MaxTime {
+            FallbackReason::OverBudget
+        } else {
+            FallbackReason::Solver(status)
+        };
+        if let Some(prev) = self.previous.take() {
+            let cand = candidate_solution(&self.design, &self.cost, &prev, x)?;
+            if plan_violation(&self.design, &cand, x) <= FEASIBILITY_TOL {
+                let control = cand.u[0].clone();
+                self.previous = Some(cand.clone());
+                return Ok(StepResult {
+                    control: Some(control),
+                    plan: Some(cand),
+                    status,
+                    fallback: Some(reason),
+                    solve_time,
+                    iterations,
+                });
+            }
+        }
+        if let Some(plan) = plan {
+            // Over budget and no usable candidate: the late optimum is still the best we have.
+            let control = plan.u[0].clone();
+            self.previous = Some(plan.clone());
+            return Ok(StepResult {
+                control: Some(control),
+                plan: Some(plan),
+                status,
+                fallback: None,
+                solve_time,
+                iterations,
+            });
+        }
+        Ok(StepResult {
+            control: None,
+            plan: None,
+            status,
+            fallback: None,
+            solve_time,
+            iterations,
+        })
+    }
+}

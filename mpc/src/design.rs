@@ -1,0 +1,126 @@
+//! The offline part of robust MPC: everything that Algorithm 2.1 needs before the first
+//! step (candidate policy, `L(j)`, tightened sets `Y(j)`, terminal set, δ_max).
+
+use crate::error::{dim_err, MpcError, Result};
+use crate::policy::{CandidatePolicy, PolicySpec};
+use crate::sets::ConvexSet;
+use crate::system::LinearSystem;
+use crate::terminal::{terminal_set, TerminalSet, TerminalSpec};
+use crate::tightening::{
+    delta_max, tightened_output_sets, untightened_output_sets, OutputConstraints, TightenedOutputs,
+    TighteningMethod,
+};
+use nalgebra::DMatrix;
+
+/// What the designer chooses (Section 2.3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DesignSpec {
+    pub system: LinearSystem,
+    /// Disturbance set `W ⊂ R^{nx}` (eq. 2.2).
+    pub disturbance: ConvexSet,
+    /// Output constraint set `Y` (eq. 2.4).
+    pub constraints: OutputConstraints,
+    /// Horizon `N`: the plan has inputs `u(k..k+N)` and terminal state `x(k+N+1)`.
+    pub horizon: usize,
+    pub policy: PolicySpec,
+    pub terminal: TerminalSpec,
+    pub tightening: TighteningMethod,
+    /// `false` gives nominal MPC: `Y(j) = Y` and `X_F = R` (no margins).
+    pub robust: bool,
+}
+
+/// A complete, validated robust MPC design.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustDesign {
+    pub system: LinearSystem,
+    pub disturbance: ConvexSet,
+    pub constraints: OutputConstraints,
+    pub horizon: usize,
+    pub policy: CandidatePolicy,
+    /// `L(0..N)` (eq. 2.9).
+    pub transitions: Vec<DMatrix<f64>>,
+    /// `Y(0..N)` (eq. 2.8).
+    pub outputs: TightenedOutputs,
+    pub terminal: TerminalSet,
+    /// Largest disturbance scaling with non-empty `Y(N)` (Remark 2.6).
+    pub delta_max: f64,
+    pub robust: bool,
+}
+
+impl RobustDesign {
+    pub fn new(spec: &DesignSpec) -> Result<Self> {
+        let sys = &spec.system;
+        let (nx, ny) = (sys.nx(), sys.ny());
+        if spec.horizon == 0 {
+            return Err(MpcError::Design("horizon N must be >= 1".into()));
+        }
+        spec.disturbance.validate()?;
+        if spec.disturbance.dim() != nx {
+            return Err(dim_err(
+                "disturbance set W dimension (= states)",
+                nx,
+                spec.disturbance.dim(),
+            ));
+        }
+        spec.constraints.validate(ny)?;
+        if matches!(
+            spec.policy,
+            PolicySpec::Nilpotent | PolicySpec::NilpotentSteps { .. }
+        ) {
+            sys.require_controllable("a nilpotent candidate policy")?;
+        }
+        let policy = CandidatePolicy::design(&sys.a, &sys.b, &spec.policy, spec.horizon)?;
+        let transitions = policy.transition_matrices(&sys.a, &sys.b);
+        let delta_max = delta_max(
+            &sys.c,
+            &sys.d,
+            &policy,
+            &transitions,
+            &spec.disturbance,
+            &spec.constraints,
+            spec.tightening,
+        )?;
+        let outputs = if spec.robust {
+            if delta_max < 1.0 {
+                return Err(MpcError::DisturbanceTooLarge {
+                    horizon: spec.horizon,
+                    delta_max,
+                });
+            }
+            tightened_output_sets(
+                &sys.c,
+                &sys.d,
+                &policy,
+                &transitions,
+                &spec.disturbance,
+                &spec.constraints,
+                spec.tightening,
+            )?
+        } else {
+            untightened_output_sets(&spec.constraints, spec.horizon)
+        };
+        let terminal = terminal_set(
+            &spec.terminal,
+            &sys.a,
+            &sys.b,
+            &sys.c,
+            &sys.d,
+            transitions.last().expect("L(N)"),
+            &spec.disturbance,
+            &outputs,
+            spec.robust,
+        )?;
+        Ok(Self {
+            system: sys.clone(),
+            disturbance: spec.disturbance.clone(),
+            constraints: spec.constraints.clone(),
+            horizon: spec.horizon,
+            policy,
+            transitions,
+            outputs,
+            terminal,
+            delta_max,
+            robust: spec.robust,
+        })
+    }
+}

@@ -1,0 +1,149 @@
+//! Closed-loop simulation of Algorithm 2.1 on the true plant (eq. 2.1 with disturbances
+//! drawn from W) and parallel, seeded Monte Carlo.
+
+use crate::controller::{ControllerOptions, RobustMpc};
+use crate::cost::StageCost;
+use crate::design::RobustDesign;
+use crate::error::{dim_err, Result};
+use crate::sets::{SampleMode, SetSampler};
+use crate::solver::SolveStatus;
+use nalgebra::DVector;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// A true output beyond its bound by more than this counts as a violation.
+pub const VIOLATION_TOL: f64 = 1e-6;
+
+/// One closed-loop step.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StepRecord {
+    pub k: usize,
+    pub x: Vec<f64>,
+    pub u: Vec<f64>,
+    /// Cost of the plan in force.
+    pub plan_cost: f64,
+    pub status: SolveStatus,
+    pub used_candidate: bool,
+    pub solve_time_us: f64,
+    /// `min_i (q − P y)_i` (and cone margins) for the true output `y = C x + D u`
+    /// against the original `Y`: negative means a true-constraint violation.
+    pub margin: f64,
+}
+
+/// One closed-loop run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunRecord {
+    pub steps: Vec<StepRecord>,
+    /// First step at which no feasible plan existed (the run stops there).
+    pub infeasible_at: Option<usize>,
+    pub true_violations: usize,
+    pub fallbacks: usize,
+    /// Σ ℓ(u(k), x(k)) over the applied steps.
+    pub total_cost: f64,
+    /// Σ ‖u(k)‖₁.
+    pub fuel: f64,
+    /// State at the end of the run (after the last applied control).
+    pub final_state: Vec<f64>,
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    pub x0: DVector<f64>,
+    pub steps: usize,
+    pub mode: SampleMode,
+    pub options: ControllerOptions,
+}
+
+/// Runs Algorithm 2.1 for `config.steps` steps on the true plant
+/// `x(k+1) = A x(k) + B u(k) + w(k)`, `w(k)` drawn by `sampler`.
+pub fn simulate_run(
+    design: &Arc<RobustDesign>,
+    cost: &StageCost,
+    config: &SimConfig,
+    sampler: &SetSampler,
+    rng: &mut ChaCha8Rng,
+) -> Result<RunRecord> {
+    let sys = &design.system;
+    if config.x0.len() != sys.nx() {
+        return Err(dim_err("initial state x0", sys.nx(), config.x0.len()));
+    }
+    let mut ctl = RobustMpc::new(design.clone(), cost.clone(), config.options)?;
+    let mut x = config.x0.clone();
+    let mut rec = RunRecord {
+        steps: Vec::with_capacity(config.steps),
+        infeasible_at: None,
+        true_violations: 0,
+        fallbacks: 0,
+        total_cost: 0.0,
+        fuel: 0.0,
+        final_state: Vec::new(),
+    };
+    for k in 0..config.steps {
+        let r = ctl.step(&x)?;
+        let Some(u) = r.control.clone() else {
+            rec.infeasible_at = Some(k);
+            break;
+        };
+        let y = sys.output(&x, &u);
+        let margin = -design.outputs_violation_true(&y);
+        if margin < -VIOLATION_TOL {
+            rec.true_violations += 1;
+        }
+        if r.fallback.is_some() {
+            rec.fallbacks += 1;
+        }
+        rec.total_cost += cost.stage(&x, &u);
+        rec.fuel += u.lp_norm(1);
+        rec.steps.push(StepRecord {
+            k,
+            x: x.iter().copied().collect(),
+            u: u.iter().copied().collect(),
+            plan_cost: r.plan.as_ref().map_or(f64::NAN, |p| p.cost),
+            status: r.status,
+            used_candidate: r.fallback.is_some(),
+            solve_time_us: r.solve_time.as_secs_f64() * 1e6,
+            margin,
+        });
+        x = sys.step(&x, &u) + sampler.sample(rng);
+    }
+    rec.final_state = x.iter().copied().collect();
+    Ok(rec)
+}
+
+/// `runs` independent closed-loop runs in parallel. Run `i` draws from the ChaCha8
+/// stream `i` of `seed`, so results are reproducible and independent of thread count.
+/// `progress` is called once per finished run.
+pub fn monte_carlo(
+    design: &Arc<RobustDesign>,
+    cost: &StageCost,
+    config: &SimConfig,
+    runs: usize,
+    seed: u64,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<RunRecord>> {
+    let sampler = SetSampler::new(&design.disturbance, config.mode)?;
+    (0..runs)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream(i as u64);
+            let r = simulate_run(design, cost, config, &sampler, &mut rng);
+            progress();
+            r
+        })
+        .collect()
+}
+
+impl RobustDesign {
+    /// Violation of the *original* constraint set `Y` by a true output (≤ 0 inside).
+    pub fn outputs_violation_true(&self, y: &DVector<f64>) -> f64 {
+        let mut v = self.constraints.polytope.violation(y);
+        for s in &self.constraints.socs {
+            v = v.max((&s.selector * y).norm() - s.radius);
+        }
+        v
+    }
+}

@@ -1,0 +1,266 @@
+//! Terminal constraint sets `X_F` (eq. 2.13), including the origin and the
+//! repeating-trajectory ("passive aperture") set of Proposition 2.1 / eq. (2.46).
+
+use crate::error::{dim_err, MpcError, Result};
+use crate::linalg::{mat_pow, max_abs, row, row_space_basis};
+use crate::policy::NILPOTENT_TOL;
+use crate::sets::{ConvexSet, HPolytope, SET_TOL};
+use crate::tightening::TightenedOutputs;
+use nalgebra::{DMatrix, DVector};
+
+/// Relative singular-value cut-off when reducing `(A^{N_R} − I) x = 0` to independent
+/// rows (the drift-free condition of Hill's equations has rank 1; the other five
+/// singular values are round-off).
+pub const PERIODICITY_RANK_TOL: f64 = 1e-8;
+
+/// What the user asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TerminalSpec {
+    /// `X_F = {0}`: nominally invariant under κ = 0; needs a nilpotent policy.
+    Origin,
+    /// `X_F = R ∼ L(N)W` for a robust control invariant admissible `R` (2.13–2.14). If
+    /// `gain` is given, κ(x) = K_f x and (2.14) is verified; otherwise κ is found by a
+    /// small LP whenever the candidate solution needs it.
+    Polytope {
+        set: HPolytope,
+        gain: Option<DMatrix<f64>>,
+    },
+    /// Repeating trajectories with period `N_R` (eq. 2.32 / 2.46); needs `L(N) = 0`.
+    PassiveAperture { period: usize },
+}
+
+/// The terminal law κ used by the candidate solution (2.15b).
+#[derive(Debug, Clone, PartialEq)]
+pub enum TerminalLaw {
+    Zero,
+    Linear(DMatrix<f64>),
+    /// κ exists by (2.14) but is not known in closed form: solve for it.
+    Implicit,
+}
+
+/// `X_F = {x : F x ≤ f, E x = e, ‖T_k x‖₂ ≤ r_k}` with its terminal law.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TerminalSet {
+    pub polytope: HPolytope,
+    pub cones: Vec<(DMatrix<f64>, f64)>,
+    pub law: TerminalLaw,
+}
+
+impl TerminalSet {
+    /// Largest constraint violation at `x` (≤ 0 inside).
+    pub fn violation(&self, x: &DVector<f64>) -> f64 {
+        let mut v = self.polytope.violation(x);
+        for (t, r) in &self.cones {
+            v = v.max((t * x).norm() - r);
+        }
+        v
+    }
+}
+
+/// Builds `X_F` from the specification. `l_n` is `L(N)`; `robust = false` (nominal MPC)
+/// skips the `L(N) W` margin. `y_n` indexes the last tightened set `Y(N)`.
+#[allow(clippy::too_many_arguments)]
+pub fn terminal_set(
+    spec: &TerminalSpec,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+    l_n: &DMatrix<f64>,
+    w: &ConvexSet,
+    outputs: &TightenedOutputs,
+    robust: bool,
+) -> Result<TerminalSet> {
+    let nx = a.nrows();
+    let last = outputs.len() - 1;
+    let nilpotent = max_abs(l_n) <= NILPOTENT_TOL;
+    let need_nilpotent = |what: &str| -> Result<()> {
+        if robust && !nilpotent {
+            return Err(MpcError::Design(format!(
+                "the {what} terminal set is only nominally invariant, so it needs a nilpotent candidate policy \
+                 with L(N) = 0 (Remark 2.8); this policy has max |L(N)| = {:.3e}. Use a nilpotent policy \
+                 (nilpotent, nilpotent-steps, finite-horizon-lqr with M <= N) or a robust invariant polytope",
+                max_abs(l_n)
+            )));
+        }
+        Ok(())
+    };
+    match spec {
+        TerminalSpec::Origin => {
+            need_nilpotent("origin")?;
+            // κ = 0 keeps x = 0 and gives output 0, which must lie in Y(N) (2.14b).
+            let v = outputs.violation(last, &DVector::zeros(outputs.rows.ncols()));
+            if v > SET_TOL {
+                return Err(MpcError::Design(format!(
+                    "origin terminal set is not admissible: output 0 violates Y(N) by {v:.3e}"
+                )));
+            }
+            let polytope = HPolytope::with_equalities(
+                DMatrix::zeros(0, nx),
+                DVector::zeros(0),
+                DMatrix::identity(nx, nx),
+                DVector::zeros(nx),
+            )?;
+            Ok(TerminalSet {
+                polytope,
+                cones: Vec::new(),
+                law: TerminalLaw::Zero,
+            })
+        }
+        TerminalSpec::PassiveAperture { period } => {
+            need_nilpotent("passive-aperture")?;
+            if *period == 0 {
+                return Err(MpcError::Design(
+                    "passive-aperture period N_R must be >= 1".into(),
+                ));
+            }
+            passive_aperture(a, c, outputs, *period)
+        }
+        TerminalSpec::Polytope { set, gain } => {
+            if set.dim() != nx {
+                return Err(dim_err(
+                    "terminal polytope R dimension (= states)",
+                    nx,
+                    set.dim(),
+                ));
+            }
+            let lw = ConvexSet::image(l_n.clone(), w.clone())?;
+            let xf = if robust {
+                set.pontryagin_difference(&lw)?
+            } else {
+                set.clone()
+            };
+            if xf.is_empty()? {
+                return Err(MpcError::Design(
+                    "terminal set X_F = R ∼ L(N)W is empty: R is too small for the disturbance"
+                        .into(),
+                ));
+            }
+            let law = match gain {
+                None => TerminalLaw::Implicit,
+                Some(k) => {
+                    if k.shape() != (b.ncols(), nx) {
+                        return Err(dim_err(
+                            "terminal gain K_f",
+                            format!("{}x{nx}", b.ncols()),
+                            format!("{}x{}", k.nrows(), k.ncols()),
+                        ));
+                    }
+                    verify_invariance(set, k, a, b, c, d, &lw, outputs, robust)?;
+                    TerminalLaw::Linear(k.clone())
+                }
+            };
+            Ok(TerminalSet {
+                polytope: xf,
+                cones: Vec::new(),
+                law,
+            })
+        }
+    }
+}
+
+/// Repeating-trajectory terminal set (Prop. 2.1, eq. 2.32):
+/// `{x : A^{N_R} x = x, C A^j x ∈ Y(N), j = 0..N_R−1}` under κ = 0 (so `D κ = 0`).
+/// The periodicity equality is reduced to independent rows and the inequality rows are
+/// pruned by LP redundancy removal, so the MPC problem stays small and well posed.
+pub fn passive_aperture(
+    a: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    outputs: &TightenedOutputs,
+    period: usize,
+) -> Result<TerminalSet> {
+    let nx = a.nrows();
+    let last = outputs.len() - 1;
+    let e = row_space_basis(
+        &(mat_pow(a, period) - DMatrix::identity(nx, nx)),
+        PERIODICITY_RANK_TOL,
+    );
+    let p = &outputs.rows;
+    let q = &outputs.offsets[last];
+    let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
+    let mut cones = Vec::new();
+    let mut aj = DMatrix::<f64>::identity(nx, nx);
+    for _ in 0..period {
+        let ca = c * &aj;
+        let pc = p * &ca;
+        for i in 0..pc.nrows() {
+            let r = row(&pc, i);
+            let nrm = r.norm();
+            if nrm <= SET_TOL {
+                if q[i] < -SET_TOL {
+                    return Err(MpcError::Design(format!(
+                        "passive-aperture set is empty: Y(N) row {i} excludes a zero output"
+                    )));
+                }
+                continue;
+            }
+            if !rows
+                .iter()
+                .any(|(s, f)| (s - &r).amax() <= 1e-12 * nrm && (f - q[i]).abs() <= 1e-12)
+            {
+                rows.push((r, q[i]));
+            }
+        }
+        for (s, &rad) in outputs.soc_selectors.iter().zip(&outputs.soc_radii[last]) {
+            cones.push((s * &ca, rad));
+        }
+        aj = a * aj;
+    }
+    let pm = DMatrix::from_fn(rows.len(), nx, |i, j| rows[i].0[j]);
+    let qv = DVector::from_iterator(rows.len(), rows.iter().map(|r| r.1));
+    let poly = HPolytope::with_equalities(pm, qv, e.clone(), DVector::zeros(e.nrows()))?;
+    if poly.is_empty()? {
+        return Err(MpcError::Design(
+            "passive-aperture terminal set is empty".into(),
+        ));
+    }
+    let poly = poly.remove_redundant()?;
+    Ok(TerminalSet {
+        polytope: poly,
+        cones,
+        law: TerminalLaw::Zero,
+    })
+}
+
+/// Checks (2.14) for κ(x) = K_f x on `R`: `(A + B K_f) R ⊕ L(N) W ⊆ R` and
+/// `(C + D K_f) R ⊆ Y(N)`, row by row with support functions.
+#[allow(clippy::too_many_arguments)]
+fn verify_invariance(
+    r: &HPolytope,
+    k: &DMatrix<f64>,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+    lw: &ConvexSet,
+    outputs: &TightenedOutputs,
+    robust: bool,
+) -> Result<()> {
+    let rs = ConvexSet::Polytope(r.clone());
+    let acl = a + b * k;
+    for i in 0..r.p.nrows() {
+        let pi = row(&r.p, i);
+        let mut h = rs.support(&(acl.transpose() * &pi))?;
+        if robust {
+            h += lw.support(&pi)?;
+        }
+        if h > r.q[i] + 1e-7 * (1.0 + r.q[i].abs()) {
+            return Err(MpcError::Design(format!(
+                "terminal polytope R is not robustly invariant under K_f: row {i} reaches {h:.6} > {:.6} (2.14a)",
+                r.q[i]
+            )));
+        }
+    }
+    let last = outputs.len() - 1;
+    let ccl = c + d * k;
+    for i in 0..outputs.rows.nrows() {
+        let h = rs.support(&(ccl.transpose() * row(&outputs.rows, i)))?;
+        if h > outputs.offsets[last][i] + 1e-7 {
+            return Err(MpcError::Design(format!(
+                "terminal polytope R is not admissible under K_f: output row {i} reaches {h:.6} > {:.6} in Y(N) (2.14b)",
+                outputs.offsets[last][i]
+            )));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,86 @@
+//! Thesis example designs shared by the integration tests.
+#![allow(dead_code)]
+
+use mpc::cost::StageCost;
+use mpc::design::{DesignSpec, RobustDesign};
+use mpc::policy::PolicySpec;
+use mpc::sets::{ConvexSet, HPolytope};
+use mpc::system::{double_integrator, hill_impulsive, LinearSystem};
+use mpc::terminal::TerminalSpec;
+use mpc::tightening::{OutputConstraints, TighteningMethod};
+use nalgebra::{DMatrix, DVector};
+
+/// Section 2.5.1: double integrator, W = {Bz : |z| ≤ 0.3}, Y = {‖y‖∞ ≤ 1}, N = 10.
+pub fn section_2_5_1_spec(robust: bool) -> DesignSpec {
+    let (a, b) = double_integrator(1.0);
+    let c = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+    let d = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+    let w = ConvexSet::image(
+        b.clone(),
+        ConvexSet::symmetric_box(DVector::from_vec(vec![0.3])),
+    )
+    .unwrap();
+    DesignSpec {
+        system: LinearSystem::new(a, b, c, d).unwrap(),
+        disturbance: w,
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_element(3, 1.0)).unwrap(),
+        ),
+        horizon: 10,
+        policy: PolicySpec::Nilpotent,
+        terminal: TerminalSpec::Origin,
+        tightening: TighteningMethod::Exact,
+        robust,
+    }
+}
+
+/// ℓ = xᵀx/1000 + 100u² (Section 2.5.1).
+pub fn section_2_5_1_cost() -> StageCost {
+    StageCost::Quadratic {
+        q: DMatrix::identity(2, 2) * 1e-3,
+        r: DMatrix::identity(1, 1) * 100.0,
+    }
+}
+
+pub fn section_2_5_1(robust: bool) -> RobustDesign {
+    RobustDesign::new(&section_2_5_1_spec(robust)).unwrap()
+}
+
+/// Section 2.5.2: Hill's equations, 90-minute orbit, Δt = 1 min, N = 15, ±10 box,
+/// |u| ≤ 1, W = {Bz : ‖z‖∞ ≤ 0.015}, bang-off-bang nilpotent candidate at steps 0, 2.
+pub fn spacecraft_spec(terminal: TerminalSpec) -> DesignSpec {
+    let (a, b) = hill_impulsive(90.0, 1.0).unwrap();
+    let mut c = DMatrix::zeros(6, 6);
+    let mut d = DMatrix::zeros(6, 3);
+    for i in 0..3 {
+        c[(i, i)] = 1.0 / 10.0;
+        d[(3 + i, i)] = 1.0;
+    }
+    let w = ConvexSet::image(
+        b.clone(),
+        ConvexSet::symmetric_box(DVector::from_element(3, 0.015)),
+    )
+    .unwrap();
+    DesignSpec {
+        system: LinearSystem::new(a, b, c, d).unwrap(),
+        disturbance: w,
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_element(6, 1.0)).unwrap(),
+        ),
+        horizon: 15,
+        policy: PolicySpec::NilpotentSteps {
+            steps: 3,
+            act_at: vec![0, 2],
+        },
+        terminal,
+        tightening: TighteningMethod::Exact,
+        robust: true,
+    }
+}
+
+pub fn fuel_cost() -> StageCost {
+    StageCost::OneNorm {
+        q: DMatrix::zeros(0, 6),
+        r: DMatrix::identity(3, 3),
+    }
+}

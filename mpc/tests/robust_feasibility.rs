@@ -1,0 +1,53 @@
+//! Section 2.5.1: nominal MPC becomes infeasible in most random runs (thesis: 98 of
+//! 100), robust MPC in none, and no true constraint is ever violated.
+
+mod common;
+
+use mpc::controller::ControllerOptions;
+use mpc::sets::SampleMode;
+use mpc::simulate::{monte_carlo, SimConfig};
+use nalgebra::DVector;
+use std::sync::Arc;
+
+fn run(robust: bool, runs: usize, seed: u64) -> Vec<mpc::simulate::RunRecord> {
+    let design = Arc::new(common::section_2_5_1(robust));
+    let cfg = SimConfig {
+        x0: DVector::zeros(2),
+        steps: 100,
+        mode: SampleMode::Uniform,
+        options: ControllerOptions::default(),
+    };
+    monte_carlo(
+        &design,
+        &common::section_2_5_1_cost(),
+        &cfg,
+        runs,
+        seed,
+        &|| {},
+    )
+    .unwrap()
+}
+
+#[test]
+fn nominal_mpc_fails_robust_mpc_never_does() {
+    let nominal = run(false, 100, 1);
+    let robust = run(true, 100, 1);
+    let nominal_infeasible = nominal.iter().filter(|r| r.infeasible_at.is_some()).count();
+    let robust_infeasible = robust.iter().filter(|r| r.infeasible_at.is_some()).count();
+    eprintln!("nominal infeasible runs: {nominal_infeasible}/100");
+    assert!(
+        nominal_infeasible >= 80,
+        "nominal MPC became infeasible in only {nominal_infeasible} of 100 runs"
+    );
+    assert_eq!(robust_infeasible, 0);
+    assert!(robust
+        .iter()
+        .all(|r| r.true_violations == 0 && r.steps.len() == 100));
+    // the robust controller uses the constraint space: positions reach close to ±1
+    let max_pos = robust
+        .iter()
+        .flat_map(|r| r.steps.iter().map(|s| s.x[0].abs()))
+        .fold(0.0, f64::max);
+    eprintln!("max |position| robust: {max_pos}");
+    assert!(max_pos > 0.8 && max_pos <= 1.0 + 1e-6, "{max_pos}");
+}
