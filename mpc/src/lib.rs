@@ -16,6 +16,7 @@
 
 pub mod candidate;
 pub mod controller;
+pub mod convergence;
 pub mod cost;
 pub mod design;
 pub mod error;

@@ -84,3 +84,33 @@ pub fn fuel_cost() -> StageCost {
         r: DMatrix::identity(3, 3),
     }
 }
+
+/// Section 2.5.4: A2 (double integrator), W = {‖w‖∞ ≤ 0.1}, |x1| ≤ 10, |x2| ≤ 1.2,
+/// |u| ≤ 1, X_F = {0}, ℓ = |x|₁ + |u|/100. The thesis does not state the candidate
+/// policy or the horizon; the origin terminal set needs a nilpotent policy, so the
+/// constant nilpotent gain is used, with N = 15 (long enough to cross the box at
+/// |x2| ≤ 1.2).
+pub fn convergence_spec() -> DesignSpec {
+    let (a, b) = double_integrator(1.0);
+    let c = DMatrix::from_row_slice(3, 2, &[0.1, 0.0, 0.0, 1.0 / 1.2, 0.0, 0.0]);
+    let d = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+    DesignSpec {
+        system: LinearSystem::new(a, b, c, d).unwrap(),
+        disturbance: ConvexSet::symmetric_box(DVector::from_element(2, 0.1)),
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_element(3, 1.0)).unwrap(),
+        ),
+        horizon: 15,
+        policy: PolicySpec::Nilpotent,
+        terminal: TerminalSpec::Origin,
+        tightening: TighteningMethod::Exact,
+        robust: true,
+    }
+}
+
+pub fn convergence_cost() -> StageCost {
+    StageCost::OneNorm {
+        q: DMatrix::identity(2, 2),
+        r: DMatrix::identity(1, 1) * 0.01,
+    }
+}
