@@ -1,0 +1,122 @@
+//! SVG plots: state histories with infeasibility markers (as Fig. 2-2) and phase-plane
+//! or trajectory plots (as Fig. 2-4 and Fig. 2-11).
+
+use crate::scenario::Scenario;
+use mpc::simulate::RunRecord;
+use plotters::prelude::*;
+use std::path::Path;
+
+pub fn write(path: &Path, sc: &Scenario, runs: &[RunRecord]) -> Result<(), String> {
+    let root = SVGBackend::new(path, (1200, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (left, right) = root.split_horizontally(640);
+    let hs = sc.plot.history_state;
+    let [px, py] = sc.plot.phase;
+    let label = |i: usize| {
+        sc.plot
+            .labels
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| format!("x{}", i + 1))
+    };
+
+    // history
+    let steps = runs.iter().map(|r| r.steps.len()).max().unwrap_or(1).max(1);
+    let ext = |f: &dyn Fn(&mpc::simulate::StepRecord) -> f64| {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for r in runs {
+            for s in &r.steps {
+                lo = lo.min(f(s));
+                hi = hi.max(f(s));
+            }
+        }
+        if !lo.is_finite() {
+            return (-1.0, 1.0);
+        }
+        let pad = 0.1 * (hi - lo).max(1e-9);
+        (lo - pad, hi + pad)
+    };
+    let (ylo, yhi) = ext(&|s| s.x[hs]);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(
+            format!("{}: {} over time, {} runs", sc.name, label(hs), runs.len()),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f64..steps as f64, ylo..yhi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time step")
+        .y_desc(label(hs))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, r) in runs.iter().enumerate() {
+        let color = Palette99::pick(i).mix(0.6);
+        chart
+            .draw_series(LineSeries::new(
+                r.steps.iter().map(|s| (s.k as f64, s.x[hs])),
+                color.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?;
+        if let Some(k) = r.infeasible_at {
+            let x = r.final_state[hs];
+            chart
+                .draw_series(std::iter::once(Circle::new(
+                    (k as f64, x),
+                    4,
+                    RED.stroke_width(2),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+
+    // phase plane
+    let (xlo, xhi) = ext(&|s| s.x[px]);
+    let (plo, phi) = ext(&|s| s.x[py]);
+    let (xlo, xhi, plo, phi) = match sc.plot.phase_box {
+        Some([a, b, c, d]) => (
+            xlo.min(a * 1.1),
+            xhi.max(b * 1.1),
+            plo.min(c * 1.1),
+            phi.max(d * 1.1),
+        ),
+        None => (xlo, xhi, plo, phi),
+    };
+    let mut chart = ChartBuilder::on(&right)
+        .caption(
+            format!("{} vs {}", label(py), label(px)),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(xlo..xhi, plo..phi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(label(px))
+        .y_desc(label(py))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    if let Some([a, b, c, d]) = sc.plot.phase_box {
+        let pts = vec![(a, c), (b, c), (b, d), (a, d), (a, c)];
+        chart
+            .draw_series(DashedLineSeries::new(pts, 6, 4, BLACK.stroke_width(1)))
+            .map_err(|e| e.to_string())?;
+    }
+    for (i, r) in runs.iter().take(sc.plot.phase_runs.max(1)).enumerate() {
+        let color = Palette99::pick(i);
+        chart
+            .draw_series(LineSeries::new(
+                r.steps.iter().map(|s| (s.x[px], s.x[py])),
+                color.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| e.to_string())?;
+    Ok(())
+}

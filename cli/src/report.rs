@@ -1,0 +1,328 @@
+//! The `design` and `sim` commands: run the library and present its results.
+
+use crate::plot;
+use crate::scenario::{self, ScenarioError};
+use indicatif::{ProgressBar, ProgressStyle};
+use mpc::controller::ControllerOptions;
+use mpc::convergence::convergence_bounds;
+use mpc::design::RobustDesign;
+use mpc::linalg::max_abs;
+use mpc::sets::SampleMode;
+use mpc::simulate::{monte_carlo, RunRecord, SimConfig};
+use nalgebra::DMatrix;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+fn matrix_json(m: &DMatrix<f64>) -> serde_json::Value {
+    json!((0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect::<Vec<f64>>())
+        .collect::<Vec<_>>())
+}
+
+fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
+    ScenarioError::Design {
+        file: file.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
+    let loaded = scenario::load(path)?;
+    let design = RobustDesign::new(&loaded.spec).map_err(|e| design_error(path, e))?;
+    let conv = convergence_bounds(&design, &loaded.cost);
+    let (alpha, beta, beta_exact, conv_note) = match &conv {
+        Ok(b) => (Some(b.alpha), Some(b.beta), Some(b.beta_exact), None),
+        Err(e) => (None, None, None, Some(e.to_string())),
+    };
+    let tf = &design.terminal;
+    let lnorm = max_abs(design.transitions.last().expect("L(N)"));
+    if as_json {
+        let v = json!({
+            "scenario": loaded.scenario.name,
+            "horizon": design.horizon,
+            "K": design.policy.gains.iter().map(matrix_json).collect::<Vec<_>>(),
+            "L": design.transitions.iter().map(matrix_json).collect::<Vec<_>>(),
+            "rows": matrix_json(&design.outputs.rows),
+            "offsets": design.outputs.offsets.iter().map(|q| q.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>(),
+            "cone_radii": design.outputs.soc_radii,
+            "terminal": {
+                "inequalities": tf.polytope.num_inequalities(),
+                "equalities": tf.polytope.e.nrows(),
+                "cones": tf.cones.len(),
+                "P": matrix_json(&tf.polytope.p),
+                "q": tf.polytope.q.iter().copied().collect::<Vec<f64>>(),
+                "E": matrix_json(&tf.polytope.e),
+                "f": tf.polytope.f.iter().copied().collect::<Vec<f64>>(),
+            },
+            "L_N_max_abs": lnorm,
+            "delta_max": design.delta_max,
+            "alpha": alpha,
+            "beta": beta,
+            "beta_exact": beta_exact,
+            "convergence_note": conv_note,
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        return Ok(());
+    }
+    println!(
+        "scenario   {}  ({})",
+        loaded.scenario.name,
+        loaded.file.display()
+    );
+    if !loaded.scenario.description.is_empty() {
+        println!("           {}", loaded.scenario.description);
+    }
+    let sys = &design.system;
+    println!(
+        "system     nx = {}, nu = {}, ny = {}, horizon N = {}",
+        sys.nx(),
+        sys.nu(),
+        sys.ny(),
+        design.horizon
+    );
+    println!("\ncandidate policy K(j)  (eq. 2.9; distinct gains shown)");
+    let mut last: Option<&DMatrix<f64>> = None;
+    for (j, k) in design.policy.gains.iter().enumerate() {
+        if last != Some(k) {
+            println!("  K({j:>2}) = {}", fmt_matrix(k));
+        }
+        last = Some(k);
+    }
+    println!(
+        "  max |L(N)| = {lnorm:.3e}{}",
+        if lnorm <= mpc::policy::NILPOTENT_TOL {
+            "  (nilpotent: L(N) = 0)"
+        } else {
+            ""
+        }
+    );
+    println!("\ntightened output sets Y(j) = {{y : P y <= q(j)}}  (eq. 2.8)");
+    println!("  P = {}", fmt_matrix(&design.outputs.rows));
+    for (j, q) in design.outputs.offsets.iter().enumerate() {
+        if j > 0 && *q == design.outputs.offsets[j - 1] {
+            continue;
+        }
+        let radii = &design.outputs.soc_radii[j];
+        let cones = if radii.is_empty() {
+            String::new()
+        } else {
+            format!("   cone radii {}", fmt_vec(radii))
+        };
+        println!("  q({j:>2}) = {}{cones}", fmt_vec(q.as_slice()));
+    }
+    println!("  (rows not shown repeat the previous set)");
+    println!("\nterminal set X_F  (eq. 2.13)");
+    println!(
+        "  {} inequalities, {} equalities, {} cones; terminal law {:?}",
+        tf.polytope.num_inequalities(),
+        tf.polytope.e.nrows(),
+        tf.cones.len(),
+        law_name(&tf.law)
+    );
+    println!(
+        "\ndelta_max = {:.6}  (largest scaling of W with non-empty Y(N), Remark 2.6)",
+        design.delta_max
+    );
+    match conv {
+        Ok(b) => println!(
+            "alpha = {:.6}, beta = {:.6}{}  →  X_C = {{x : ||x||_Q <= {:.6}}}  (Theorem 2.2)",
+            b.alpha,
+            b.beta,
+            if b.beta_exact { "" } else { " (upper bound)" },
+            b.alpha + b.beta
+        ),
+        Err(e) => println!("alpha, beta: n/a ({e})"),
+    }
+    Ok(())
+}
+
+fn law_name(l: &mpc::terminal::TerminalLaw) -> &'static str {
+    match l {
+        mpc::terminal::TerminalLaw::Zero => "kappa = 0",
+        mpc::terminal::TerminalLaw::Linear(_) => "kappa = K_f x",
+        mpc::terminal::TerminalLaw::Implicit => "kappa by LP",
+    }
+}
+
+fn fmt_vec(v: &[f64]) -> String {
+    format!(
+        "[{}]",
+        v.iter()
+            .map(|x| format!("{x:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
+fn fmt_matrix(m: &DMatrix<f64>) -> String {
+    if m.nrows() > 8 {
+        return format!("({}x{} matrix)", m.nrows(), m.ncols());
+    }
+    format!(
+        "[{}]",
+        (0..m.nrows())
+            .map(|i| fmt_vec(&m.row(i).iter().copied().collect::<Vec<_>>()))
+            .collect::<Vec<_>>()
+            .join("; ")
+    )
+}
+
+pub struct SimArgs {
+    pub scenario: PathBuf,
+    pub runs: Option<usize>,
+    pub steps: Option<usize>,
+    pub seed: Option<u64>,
+    pub nominal: bool,
+    pub vertices: bool,
+    pub json: bool,
+    pub plot: Option<PathBuf>,
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let idx = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[idx]
+}
+
+pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
+    let mut loaded = scenario::load(&a.scenario)?;
+    loaded.spec.robust = !a.nominal;
+    let sim = &loaded.scenario.sim;
+    let runs = a.runs.unwrap_or(sim.runs);
+    let steps = a.steps.unwrap_or(sim.steps);
+    let seed = a.seed.unwrap_or(sim.seed);
+    let field = |f: &str, r: &str| ScenarioError::Field {
+        file: a.scenario.clone(),
+        field: f.into(),
+        reason: r.into(),
+    };
+    if runs == 0 {
+        return Err(field("--runs", "must be >= 1"));
+    }
+    if steps == 0 {
+        return Err(field("--steps", "must be >= 1"));
+    }
+    let mode = if a.vertices {
+        SampleMode::Vertices
+    } else {
+        sim.disturbance
+    };
+    let design =
+        Arc::new(RobustDesign::new(&loaded.spec).map_err(|e| design_error(&a.scenario, e))?);
+    let options = ControllerOptions {
+        time_budget: sim
+            .time_budget_us
+            .map(|us| Duration::from_secs_f64(us * 1e-6)),
+        ..Default::default()
+    };
+    let cfg = SimConfig {
+        x0: loaded.x0.clone(),
+        steps,
+        mode,
+        options,
+    };
+    let bar = ProgressBar::new(runs as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs")
+            .expect("template"),
+    );
+    let results = monte_carlo(&design, &loaded.cost, &cfg, runs, seed, &|| bar.inc(1))
+        .map_err(|e| design_error(&a.scenario, e))?;
+    bar.finish_and_clear();
+    let summary = summarize(&results, steps);
+    if a.json {
+        let mut v = summary.clone();
+        v["scenario"] = json!(loaded.scenario.name);
+        v["mode"] = json!(if a.nominal { "nominal" } else { "robust" });
+        v["seed"] = json!(seed);
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        print_summary(&loaded.scenario.name, a.nominal, &summary);
+    }
+    if let Some(path) = &a.plot {
+        plot::write(path, &loaded.scenario, &results).map_err(|e| ScenarioError::Io {
+            file: path.clone(),
+            reason: e,
+        })?;
+        if !a.json {
+            println!("plot       {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+fn summarize(results: &[RunRecord], steps: usize) -> serde_json::Value {
+    let infeasible: Vec<serde_json::Value> = results
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| r.infeasible_at.map(|k| json!({"run": i, "step": k})))
+        .collect();
+    let mut times: Vec<f64> = results
+        .iter()
+        .flat_map(|r| r.steps.iter().map(|s| s.solve_time_us))
+        .collect();
+    times.sort_by(|x, y| x.partial_cmp(y).expect("finite times"));
+    let n = results.len() as f64;
+    let min_margin = results
+        .iter()
+        .flat_map(|r| r.steps.iter().map(|s| s.margin))
+        .fold(f64::INFINITY, f64::min);
+    json!({
+        "runs": results.len(),
+        "steps": steps,
+        "infeasible_runs": infeasible.len(),
+        "infeasible_steps": infeasible,
+        "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
+        "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
+        "mean_cost": results.iter().map(|r| r.total_cost).sum::<f64>() / n,
+        "mean_fuel": results.iter().map(|r| r.fuel).sum::<f64>() / n,
+        "min_true_margin": min_margin,
+        "solve_time_us": {"median": percentile(&times, 0.5), "p99": percentile(&times, 0.99), "max": times.last().copied().unwrap_or(f64::NAN)},
+    })
+}
+
+fn print_summary(name: &str, nominal: bool, s: &serde_json::Value) {
+    println!(
+        "scenario   {name}  ({} MPC)",
+        if nominal { "nominal" } else { "robust" }
+    );
+    println!("runs       {} x {} steps", s["runs"], s["steps"]);
+    let inf = s["infeasible_steps"].as_array().expect("array");
+    print!("infeasible {} runs", s["infeasible_runs"]);
+    if !inf.is_empty() {
+        let steps: Vec<String> = inf
+            .iter()
+            .take(12)
+            .map(|v| format!("{}@{}", v["run"], v["step"]))
+            .collect();
+        print!(
+            "  (run@step: {}{})",
+            steps.join(", "),
+            if inf.len() > 12 { ", ..." } else { "" }
+        );
+    }
+    println!();
+    println!(
+        "violations {} true-constraint violations (min true margin {:.3e})",
+        s["true_violations"],
+        s["min_true_margin"].as_f64().unwrap_or(f64::NAN)
+    );
+    println!(
+        "fallbacks  {} steps used the candidate solution",
+        s["fallbacks"]
+    );
+    println!(
+        "cost       mean {:.4}   fuel (sum |u|_1) mean {:.4}",
+        s["mean_cost"].as_f64().unwrap_or(f64::NAN),
+        s["mean_fuel"].as_f64().unwrap_or(f64::NAN)
+    );
+    println!(
+        "solve time median {:.1} us, p99 {:.1} us",
+        s["solve_time_us"]["median"].as_f64().unwrap_or(f64::NAN),
+        s["solve_time_us"]["p99"].as_f64().unwrap_or(f64::NAN)
+    );
+}

@@ -1,0 +1,721 @@
+//! Scenario files (TOML): parsing, validation and conversion into an `mpc` design.
+//! Every error names the file, the field and the reason.
+
+use mpc::cost::StageCost;
+use mpc::design::DesignSpec;
+use mpc::policy::PolicySpec;
+use mpc::sets::{ConvexSet, HPolytope, SampleMode};
+use mpc::system::{
+    discretize_impulsive, discretize_zoh, double_integrator, hill_impulsive, LinearSystem,
+};
+use mpc::terminal::TerminalSpec;
+use mpc::tightening::{OutputConstraints, SocConstraint, TighteningMethod};
+use nalgebra::{DMatrix, DVector};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// An error in a scenario file.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{file}: cannot read: {reason}")]
+    Io { file: PathBuf, reason: String },
+    #[error("{file}: {reason}")]
+    Parse { file: PathBuf, reason: String },
+    #[error("{file}: field `{field}`: {reason}")]
+    Field {
+        file: PathBuf,
+        field: String,
+        reason: String,
+    },
+    #[error("{file}: the design is not admissible: {reason}")]
+    Design { file: PathBuf, reason: String },
+}
+
+/// A matrix given as a scalar (× identity), a list (diagonal) or a list of rows.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum MatrixSpec {
+    Scalar(f64),
+    Diagonal(Vec<f64>),
+    Full(Vec<Vec<f64>>),
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub horizon: usize,
+    pub system: SystemSpec,
+    pub constraints: ConstraintSpec,
+    pub disturbance: DisturbanceSpec,
+    pub policy: PolicyFile,
+    pub terminal: TerminalFile,
+    pub cost: CostFile,
+    #[serde(default)]
+    pub tightening: TighteningMethod,
+    #[serde(default)]
+    pub sim: SimFile,
+    #[serde(default)]
+    pub plot: PlotFile,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SystemSpec {
+    /// "discrete" (give A, B), "double-integrator" (dt), "hill" (orbit_period, dt;
+    /// impulsive ΔV inputs, eq. 2.45), "continuous" (Ac, Bc, dt, input).
+    #[serde(default = "default_model")]
+    pub model: String,
+    #[serde(rename = "A")]
+    pub a: Option<MatrixSpec>,
+    #[serde(rename = "B")]
+    pub b: Option<MatrixSpec>,
+    #[serde(rename = "Ac")]
+    pub ac: Option<MatrixSpec>,
+    #[serde(rename = "Bc")]
+    pub bc: Option<MatrixSpec>,
+    pub dt: Option<f64>,
+    pub orbit_period: Option<f64>,
+    /// For "continuous": "zoh" (default) or "impulsive".
+    pub input: Option<String>,
+    #[serde(rename = "C")]
+    pub c: MatrixSpec,
+    #[serde(rename = "D")]
+    pub d: MatrixSpec,
+}
+
+fn default_model() -> String {
+    "discrete".into()
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstraintSpec {
+    /// Symmetric box `|y_i| ≤ bound_i`.
+    pub bound: Option<Vec<f64>>,
+    pub lower: Option<Vec<f64>>,
+    pub upper: Option<Vec<f64>>,
+    /// General polytope `P y ≤ q`.
+    #[serde(rename = "P")]
+    pub p: Option<Vec<Vec<f64>>>,
+    pub q: Option<Vec<f64>>,
+    /// Second-order cones `‖(y_i)_{i ∈ rows}‖₂ ≤ radius`.
+    #[serde(default)]
+    pub cone: Vec<ConeFile>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConeFile {
+    pub rows: Vec<usize>,
+    pub radius: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceSpec {
+    /// "box-image" (W = {E z : |z_i| ≤ bound_i}, E defaults to B), "box", "ball",
+    /// "polytope".
+    pub kind: String,
+    #[serde(rename = "E")]
+    pub e: Option<MatrixSpec>,
+    pub bound: Option<Vec<f64>>,
+    pub radius: Option<f64>,
+    #[serde(rename = "P")]
+    pub p: Option<Vec<Vec<f64>>>,
+    pub q: Option<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyFile {
+    /// "nilpotent", "lqr", "finite-horizon-lqr", "nilpotent-steps", "gains".
+    pub kind: String,
+    #[serde(rename = "Q")]
+    pub q: Option<MatrixSpec>,
+    #[serde(rename = "R")]
+    pub r: Option<MatrixSpec>,
+    pub steps: Option<usize>,
+    pub act_at: Option<Vec<usize>>,
+    #[serde(rename = "K")]
+    pub k: Option<Vec<Vec<Vec<f64>>>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerminalFile {
+    /// "origin", "passive-aperture", "polytope".
+    pub kind: String,
+    pub period: Option<usize>,
+    #[serde(rename = "P")]
+    pub p: Option<Vec<Vec<f64>>>,
+    pub q: Option<Vec<f64>>,
+    #[serde(rename = "K")]
+    pub k: Option<Vec<Vec<f64>>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CostFile {
+    /// "quadratic" or "one-norm".
+    pub kind: String,
+    #[serde(rename = "Q")]
+    pub q: MatrixSpec,
+    #[serde(rename = "R")]
+    pub r: MatrixSpec,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimFile {
+    pub runs: usize,
+    pub steps: usize,
+    pub seed: u64,
+    pub x0: Option<Vec<f64>>,
+    pub disturbance: SampleMode,
+    pub time_budget_us: Option<f64>,
+}
+
+impl Default for SimFile {
+    fn default() -> Self {
+        Self {
+            runs: 100,
+            steps: 100,
+            seed: 1,
+            x0: None,
+            disturbance: SampleMode::Uniform,
+            time_budget_us: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlotFile {
+    /// State plotted against time (Fig. 2-2).
+    pub history_state: usize,
+    /// Two states for the phase-plane / trajectory plot (Fig. 2-4, 2-11).
+    pub phase: [usize; 2],
+    pub labels: Vec<String>,
+    /// Dashed box drawn on the phase plot: [x_lo, x_hi, y_lo, y_hi].
+    pub phase_box: Option<[f64; 4]>,
+    /// Runs drawn in the phase plot.
+    pub phase_runs: usize,
+}
+
+impl Default for PlotFile {
+    fn default() -> Self {
+        Self {
+            history_state: 0,
+            phase: [0, 1],
+            labels: Vec::new(),
+            phase_box: None,
+            phase_runs: 4,
+        }
+    }
+}
+
+/// A loaded scenario with its mpc objects.
+pub struct Loaded {
+    pub file: PathBuf,
+    pub scenario: Scenario,
+    pub spec: DesignSpec,
+    pub cost: StageCost,
+    pub x0: DVector<f64>,
+}
+
+struct Ctx<'a> {
+    file: &'a Path,
+}
+
+impl Ctx<'_> {
+    fn err(&self, field: &str, reason: impl Into<String>) -> ScenarioError {
+        ScenarioError::Field {
+            file: self.file.to_path_buf(),
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    fn full(&self, field: &str, m: &MatrixSpec) -> Result<DMatrix<f64>, ScenarioError> {
+        match m {
+            MatrixSpec::Full(rows) => self.rows(field, rows),
+            _ => Err(self.err(
+                field,
+                "expected a matrix as a list of rows, e.g. [[1.0, 0.0], [0.0, 1.0]]",
+            )),
+        }
+    }
+
+    fn rows(&self, field: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, ScenarioError> {
+        if let Some((i, r)) = rows
+            .iter()
+            .enumerate()
+            .find(|(_, r)| r.len() != rows[0].len())
+        {
+            return Err(self.err(
+                field,
+                format!(
+                    "row {i} has {} entries, row 0 has {}",
+                    r.len(),
+                    rows[0].len()
+                ),
+            ));
+        }
+        if rows.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(self.err(field, "entries must be finite numbers"));
+        }
+        mpc::linalg::from_rows(rows).ok_or_else(|| self.err(field, "ragged matrix"))
+    }
+
+    /// Scalar → s·I(n), list → diag, rows → as given (must be `rows_expected × n`).
+    fn weight(
+        &self,
+        field: &str,
+        m: &MatrixSpec,
+        n: usize,
+        square: bool,
+    ) -> Result<DMatrix<f64>, ScenarioError> {
+        let out = match m {
+            MatrixSpec::Scalar(s) => DMatrix::identity(n, n) * *s,
+            MatrixSpec::Diagonal(d) => {
+                if d.len() != n {
+                    return Err(self.err(
+                        field,
+                        format!("diagonal has {} entries, expected {n}", d.len()),
+                    ));
+                }
+                DMatrix::from_diagonal(&DVector::from_vec(d.clone()))
+            }
+            MatrixSpec::Full(rows) => self.rows(field, rows)?,
+        };
+        if out.ncols() != n || (square && out.nrows() != n) {
+            return Err(self.err(
+                field,
+                format!(
+                    "has shape {}x{}, expected {}x{n}",
+                    out.nrows(),
+                    out.ncols(),
+                    if square { n.to_string() } else { "k".into() }
+                ),
+            ));
+        }
+        Ok(out)
+    }
+
+    fn need<'b, T>(
+        &self,
+        field: &str,
+        v: &'b Option<T>,
+        why: &str,
+    ) -> Result<&'b T, ScenarioError> {
+        v.as_ref()
+            .ok_or_else(|| self.err(field, format!("missing: {why}")))
+    }
+}
+
+/// Reads and validates a scenario file.
+pub fn load(path: &Path) -> Result<Loaded, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+        file: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    parse(&text, path)
+}
+
+/// Parses scenario text (the path is used in messages).
+pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
+    let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        file: path.to_path_buf(),
+        reason: e.to_string().trim_end().to_string(),
+    })?;
+    let cx = Ctx { file: path };
+    let system = build_system(&cx, &scenario.system)?;
+    let (nx, nu, ny) = (system.nx(), system.nu(), system.ny());
+    let constraints = build_constraints(&cx, &scenario.constraints, ny)?;
+    let disturbance = build_disturbance(&cx, &scenario.disturbance, &system)?;
+    let policy = build_policy(&cx, &scenario.policy, nx, nu)?;
+    let terminal = build_terminal(&cx, &scenario.terminal, nx, nu)?;
+    let cost = match scenario.cost.kind.as_str() {
+        "quadratic" => StageCost::Quadratic {
+            q: cx.weight("cost.Q", &scenario.cost.q, nx, true)?,
+            r: cx.weight("cost.R", &scenario.cost.r, nu, true)?,
+        },
+        "one-norm" => StageCost::OneNorm {
+            q: cx.weight("cost.Q", &scenario.cost.q, nx, false)?,
+            r: cx.weight("cost.R", &scenario.cost.r, nu, false)?,
+        },
+        other => {
+            return Err(cx.err(
+                "cost.kind",
+                format!("unknown cost `{other}`; expected \"quadratic\" or \"one-norm\""),
+            ))
+        }
+    };
+    cost.validate(nx, nu)
+        .map_err(|e| cx.err("cost", e.to_string()))?;
+    if scenario.horizon == 0 {
+        return Err(cx.err("horizon", "must be >= 1"));
+    }
+    let x0 = match &scenario.sim.x0 {
+        Some(v) if v.len() != nx => {
+            return Err(cx.err(
+                "sim.x0",
+                format!("has {} entries, the system has {nx} states", v.len()),
+            ))
+        }
+        Some(v) => DVector::from_vec(v.clone()),
+        None => DVector::zeros(nx),
+    };
+    for (k, i) in [
+        ("plot.history_state", scenario.plot.history_state),
+        (
+            "plot.phase",
+            scenario.plot.phase[0].max(scenario.plot.phase[1]),
+        ),
+    ] {
+        if i >= nx {
+            return Err(cx.err(
+                k,
+                format!("state index {i} out of range (the system has {nx} states)"),
+            ));
+        }
+    }
+    if scenario.sim.steps == 0 {
+        return Err(cx.err("sim.steps", "must be >= 1"));
+    }
+    if let Some(t) = scenario.sim.time_budget_us {
+        if !(t > 0.0) {
+            return Err(cx.err("sim.time_budget_us", "must be > 0"));
+        }
+    }
+    let spec = DesignSpec {
+        system,
+        disturbance,
+        constraints,
+        horizon: scenario.horizon,
+        policy,
+        terminal,
+        tightening: scenario.tightening,
+        robust: true,
+    };
+    Ok(Loaded {
+        file: path.to_path_buf(),
+        scenario,
+        spec,
+        cost,
+        x0,
+    })
+}
+
+fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError> {
+    let (a, b) = match s.model.as_str() {
+        "discrete" => (
+            cx.full("system.A", cx.need("system.A", &s.a, "model \"discrete\" needs A and B")?)?,
+            cx.full("system.B", cx.need("system.B", &s.b, "model \"discrete\" needs A and B")?)?,
+        ),
+        "double-integrator" => double_integrator(*cx.need("system.dt", &s.dt, "model \"double-integrator\" needs dt")?),
+        "hill" => {
+            let period = *cx.need("system.orbit_period", &s.orbit_period, "model \"hill\" needs orbit_period and dt")?;
+            let dt = *cx.need("system.dt", &s.dt, "model \"hill\" needs orbit_period and dt")?;
+            hill_impulsive(period, dt).map_err(|e| cx.err("system", e.to_string()))?
+        }
+        "continuous" => {
+            let ac = cx.full("system.Ac", cx.need("system.Ac", &s.ac, "model \"continuous\" needs Ac, Bc and dt")?)?;
+            let dt = *cx.need("system.dt", &s.dt, "model \"continuous\" needs dt")?;
+            match s.input.as_deref().unwrap_or("zoh") {
+                "zoh" => {
+                    let bc = cx.full("system.Bc", cx.need("system.Bc", &s.bc, "model \"continuous\" with zoh input needs Bc")?)?;
+                    discretize_zoh(&ac, &bc, dt).map_err(|e| cx.err("system", e.to_string()))?
+                }
+                "impulsive" => discretize_impulsive(&ac, dt).map_err(|e| cx.err("system", e.to_string()))?,
+                other => return Err(cx.err("system.input", format!("unknown input `{other}`; expected \"zoh\" or \"impulsive\""))),
+            }
+        }
+        other => return Err(cx.err("system.model", format!("unknown model `{other}`; expected \"discrete\", \"double-integrator\", \"hill\" or \"continuous\""))),
+    };
+    let c = cx.full("system.C", &s.c)?;
+    let d = cx.full("system.D", &s.d)?;
+    LinearSystem::new(a, b, c, d).map_err(|e| cx.err("system", e.to_string()))
+}
+
+fn build_constraints(
+    cx: &Ctx,
+    c: &ConstraintSpec,
+    ny: usize,
+) -> Result<OutputConstraints, ScenarioError> {
+    let given = [
+        c.bound.is_some(),
+        c.lower.is_some() || c.upper.is_some(),
+        c.p.is_some() || c.q.is_some(),
+    ];
+    if given.iter().filter(|&&g| g).count() != 1 {
+        return Err(cx.err(
+            "constraints",
+            "give exactly one of: bound (symmetric box), lower+upper (box), P+q (polytope)",
+        ));
+    }
+    let len = |f: &str, v: &[f64]| {
+        if v.len() != ny {
+            Err(cx.err(
+                f,
+                format!("has {} entries, C has {ny} rows (outputs)", v.len()),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let poly = if let Some(b) = &c.bound {
+        len("constraints.bound", b)?;
+        if let Some(i) = b.iter().position(|v| !(*v > 0.0) || !v.is_finite()) {
+            return Err(cx.err(
+                "constraints.bound",
+                format!("entry {i} must be finite and > 0"),
+            ));
+        }
+        HPolytope::symmetric_box(&DVector::from_vec(b.clone()))
+    } else if c.lower.is_some() || c.upper.is_some() {
+        let lo = cx.need(
+            "constraints.lower",
+            &c.lower,
+            "a box needs both lower and upper",
+        )?;
+        let hi = cx.need(
+            "constraints.upper",
+            &c.upper,
+            "a box needs both lower and upper",
+        )?;
+        len("constraints.lower", lo)?;
+        len("constraints.upper", hi)?;
+        if let Some(i) = (0..ny).find(|&i| !(lo[i] < hi[i])) {
+            return Err(cx.err(
+                "constraints",
+                format!("output {i}: lower {} must be below upper {}", lo[i], hi[i]),
+            ));
+        }
+        HPolytope::from_box(
+            &DVector::from_vec(lo.clone()),
+            &DVector::from_vec(hi.clone()),
+        )
+    } else {
+        let p = cx.rows(
+            "constraints.P",
+            cx.need("constraints.P", &c.p, "a polytope needs P and q")?,
+        )?;
+        let q = cx.need("constraints.q", &c.q, "a polytope needs P and q")?;
+        if p.ncols() != ny {
+            return Err(cx.err(
+                "constraints.P",
+                format!("has {} columns, C has {ny} rows (outputs)", p.ncols()),
+            ));
+        }
+        if q.len() != p.nrows() {
+            return Err(cx.err(
+                "constraints.q",
+                format!("has {} entries, P has {} rows", q.len(), p.nrows()),
+            ));
+        }
+        HPolytope::new(p, DVector::from_vec(q.clone()))
+    }
+    .map_err(|e| cx.err("constraints", e.to_string()))?;
+    let mut socs = Vec::new();
+    for (k, cone) in c.cone.iter().enumerate() {
+        let field = format!("constraints.cone[{k}]");
+        if cone.rows.is_empty() || cone.rows.iter().any(|&r| r >= ny) {
+            return Err(cx.err(
+                &field,
+                format!(
+                    "rows {:?} must be non-empty output indices below {ny}",
+                    cone.rows
+                ),
+            ));
+        }
+        let mut sel = DMatrix::zeros(cone.rows.len(), ny);
+        for (i, &r) in cone.rows.iter().enumerate() {
+            sel[(i, r)] = 1.0;
+        }
+        socs.push(SocConstraint {
+            selector: sel,
+            radius: cone.radius,
+        });
+    }
+    let oc = OutputConstraints {
+        polytope: poly,
+        socs,
+    };
+    oc.validate(ny)
+        .map_err(|e| cx.err("constraints", e.to_string()))?;
+    Ok(oc)
+}
+
+fn build_disturbance(
+    cx: &Ctx,
+    d: &DisturbanceSpec,
+    sys: &LinearSystem,
+) -> Result<ConvexSet, ScenarioError> {
+    let nx = sys.nx();
+    let positive = |f: &str, v: &[f64]| match v.iter().position(|x| !(*x >= 0.0) || !x.is_finite())
+    {
+        Some(i) => Err(cx.err(f, format!("entry {i} must be finite and >= 0"))),
+        None => Ok(()),
+    };
+    let set = match d.kind.as_str() {
+        "box-image" => {
+            let e = match &d.e {
+                Some(m) => cx.full("disturbance.E", m)?,
+                None => sys.b.clone(),
+            };
+            if e.nrows() != nx {
+                return Err(cx.err(
+                    "disturbance.E",
+                    format!("has {} rows, the system has {nx} states", e.nrows()),
+                ));
+            }
+            let b = cx.need(
+                "disturbance.bound",
+                &d.bound,
+                "W = {E z : |z_i| <= bound_i} needs bound",
+            )?;
+            if b.len() != e.ncols() {
+                return Err(cx.err(
+                    "disturbance.bound",
+                    format!("has {} entries, E has {} columns", b.len(), e.ncols()),
+                ));
+            }
+            positive("disturbance.bound", b)?;
+            ConvexSet::image(e, ConvexSet::symmetric_box(DVector::from_vec(b.clone())))
+                .map_err(|x| cx.err("disturbance", x.to_string()))?
+        }
+        "box" => {
+            let b = cx.need(
+                "disturbance.bound",
+                &d.bound,
+                "a box needs bound (half-widths per state)",
+            )?;
+            if b.len() != nx {
+                return Err(cx.err(
+                    "disturbance.bound",
+                    format!("has {} entries, the system has {nx} states", b.len()),
+                ));
+            }
+            positive("disturbance.bound", b)?;
+            ConvexSet::symmetric_box(DVector::from_vec(b.clone()))
+        }
+        "ball" => {
+            let r = *cx.need("disturbance.radius", &d.radius, "a ball needs radius")?;
+            if !(r >= 0.0) || !r.is_finite() {
+                return Err(cx.err("disturbance.radius", "must be finite and >= 0"));
+            }
+            ConvexSet::Ball {
+                center: DVector::zeros(nx),
+                radius: r,
+            }
+        }
+        "polytope" => {
+            let p = cx.rows(
+                "disturbance.P",
+                cx.need("disturbance.P", &d.p, "a polytope needs P and q")?,
+            )?;
+            let q = cx.need("disturbance.q", &d.q, "a polytope needs P and q")?;
+            if p.ncols() != nx {
+                return Err(cx.err(
+                    "disturbance.P",
+                    format!("has {} columns, the system has {nx} states", p.ncols()),
+                ));
+            }
+            if q.len() != p.nrows() {
+                return Err(cx.err(
+                    "disturbance.q",
+                    format!("has {} entries, P has {} rows", q.len(), p.nrows()),
+                ));
+            }
+            let poly = HPolytope::new(p, DVector::from_vec(q.clone()))
+                .map_err(|e| cx.err("disturbance", e.to_string()))?;
+            // must be bounded and non-empty
+            let set = ConvexSet::Polytope(poly);
+            set.bounding_box()
+                .map_err(|e| cx.err("disturbance", format!("W must be a bounded polytope: {e}")))?;
+            set
+        }
+        other => return Err(cx.err(
+            "disturbance.kind",
+            format!(
+                "unknown set `{other}`; expected \"box-image\", \"box\", \"ball\" or \"polytope\""
+            ),
+        )),
+    };
+    Ok(set)
+}
+
+fn build_policy(
+    cx: &Ctx,
+    p: &PolicyFile,
+    nx: usize,
+    nu: usize,
+) -> Result<PolicySpec, ScenarioError> {
+    Ok(match p.kind.as_str() {
+        "nilpotent" => PolicySpec::Nilpotent,
+        "lqr" => PolicySpec::Lqr {
+            q: cx.weight("policy.Q", cx.need("policy.Q", &p.q, "lqr needs Q and R")?, nx, true)?,
+            r: cx.weight("policy.R", cx.need("policy.R", &p.r, "lqr needs Q and R")?, nu, true)?,
+        },
+        "finite-horizon-lqr" => PolicySpec::FiniteHorizonLqr {
+            steps: *cx.need("policy.steps", &p.steps, "finite-horizon-lqr needs steps (M)")?,
+            q: cx.weight("policy.Q", cx.need("policy.Q", &p.q, "finite-horizon-lqr needs Q and R")?, nx, true)?,
+            r: cx.weight("policy.R", cx.need("policy.R", &p.r, "finite-horizon-lqr needs Q and R")?, nu, true)?,
+        },
+        "nilpotent-steps" => PolicySpec::NilpotentSteps {
+            steps: *cx.need("policy.steps", &p.steps, "nilpotent-steps needs steps (M)")?,
+            act_at: cx.need("policy.act_at", &p.act_at, "nilpotent-steps needs act_at (the control steps J)")?.clone(),
+        },
+        "gains" => {
+            let ks = cx.need("policy.K", &p.k, "gains needs K (a list of gain matrices)")?;
+            let mut out = Vec::new();
+            for (j, k) in ks.iter().enumerate() {
+                let m = cx.rows(&format!("policy.K[{j}]"), k)?;
+                if m.shape() != (nu, nx) {
+                    return Err(cx.err(&format!("policy.K[{j}]"), format!("has shape {}x{}, expected {nu}x{nx}", m.nrows(), m.ncols())));
+                }
+                out.push(m);
+            }
+            PolicySpec::Gains(out)
+        }
+        other => return Err(cx.err("policy.kind", format!("unknown policy `{other}`; expected \"nilpotent\", \"lqr\", \"finite-horizon-lqr\", \"nilpotent-steps\" or \"gains\""))),
+    })
+}
+
+fn build_terminal(
+    cx: &Ctx,
+    t: &TerminalFile,
+    nx: usize,
+    nu: usize,
+) -> Result<TerminalSpec, ScenarioError> {
+    Ok(match t.kind.as_str() {
+        "origin" => TerminalSpec::Origin,
+        "passive-aperture" => TerminalSpec::PassiveAperture { period: *cx.need("terminal.period", &t.period, "passive-aperture needs period (N_R steps)")? },
+        "polytope" => {
+            let p = cx.rows("terminal.P", cx.need("terminal.P", &t.p, "a terminal polytope needs P and q")?)?;
+            let q = cx.need("terminal.q", &t.q, "a terminal polytope needs P and q")?;
+            if p.ncols() != nx {
+                return Err(cx.err("terminal.P", format!("has {} columns, the system has {nx} states", p.ncols())));
+            }
+            if q.len() != p.nrows() {
+                return Err(cx.err("terminal.q", format!("has {} entries, P has {} rows", q.len(), p.nrows())));
+            }
+            let gain = match &t.k {
+                Some(k) => {
+                    let m = cx.rows("terminal.K", k)?;
+                    if m.shape() != (nu, nx) {
+                        return Err(cx.err("terminal.K", format!("has shape {}x{}, expected {nu}x{nx}", m.nrows(), m.ncols())));
+                    }
+                    Some(m)
+                }
+                None => None,
+            };
+            TerminalSpec::Polytope { set: HPolytope::new(p, DVector::from_vec(q.clone())).map_err(|e| cx.err("terminal", e.to_string()))?, gain }
+        }
+        other => return Err(cx.err("terminal.kind", format!("unknown terminal set `{other}`; expected \"origin\", \"passive-aperture\" or \"polytope\""))),
+    })
+}
