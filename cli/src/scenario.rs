@@ -639,12 +639,14 @@ fn build_disturbance(
                 .map_err(|e| cx.err("disturbance", format!("W must be a bounded polytope: {e}")))?;
             set
         }
-        other => return Err(cx.err(
-            "disturbance.kind",
-            format!(
+        other => {
+            return Err(cx.err(
+                "disturbance.kind",
+                format!(
                 "unknown set `{other}`; expected \"box-image\", \"box\", \"ball\" or \"polytope\""
             ),
-        )),
+            ))
+        }
     };
     Ok(set)
 }

@@ -1,0 +1,235 @@
+//! End-to-end tests of the `dmpc` command on the shipped scenarios and on bad input.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn dmpc(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dmpc"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run dmpc");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let (ok, out, err) = dmpc(args);
+    assert!(ok, "dmpc {args:?} failed: {err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("bad JSON ({e}): {out}"))
+}
+
+#[test]
+fn design_reproduces_section_2_5_1() {
+    let v = json(&[
+        "design",
+        "deploy/scenarios/robust-feasibility.toml",
+        "--json",
+    ]);
+    let k = &v["K"][0][0];
+    assert!(
+        (k[0].as_f64().unwrap() + 1.0).abs() < 1e-9 && (k[1].as_f64().unwrap() + 1.5).abs() < 1e-9
+    );
+    let q = |j: usize, i: usize| v["offsets"][j][i].as_f64().unwrap();
+    for (j, e) in [
+        (0, [1.0, 1.0, 1.0]),
+        (1, [0.85, 0.7, 0.4]),
+        (2, [0.7, 0.4, 0.1]),
+        (10, [0.7, 0.4, 0.1]),
+    ] {
+        for i in 0..3 {
+            assert!((q(j, i) - e[i]).abs() < 1e-9, "q({j})[{i}] = {}", q(j, i));
+        }
+    }
+    assert_eq!(v["rows"].as_array().unwrap().len(), 6);
+    assert!((v["delta_max"].as_f64().unwrap() - 1.0 / 0.9).abs() < 1e-6);
+    assert!(v["alpha"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["beta"].as_f64().unwrap(), 0.0);
+}
+
+#[test]
+fn sim_robust_vs_nominal() {
+    let r = json(&["sim", "deploy/scenarios/robust-feasibility.toml", "--json"]);
+    assert_eq!(r["runs"], 100);
+    assert_eq!(r["infeasible_runs"], 0);
+    assert_eq!(r["true_violations"], 0);
+    assert!(r["solve_time_us"]["median"].as_f64().unwrap() > 0.0);
+    let n = json(&[
+        "sim",
+        "deploy/scenarios/robust-feasibility.toml",
+        "--nominal",
+        "--json",
+    ]);
+    let bad = n["infeasible_runs"].as_u64().unwrap();
+    assert!(bad >= 80, "nominal MPC infeasible in only {bad} runs");
+    assert_eq!(n["infeasible_steps"].as_array().unwrap().len() as u64, bad);
+}
+
+#[test]
+fn sim_writes_a_plot_and_vertex_mode_stays_feasible() {
+    let plot = std::env::temp_dir().join(format!("dmpc-test-{}.svg", std::process::id()));
+    let p = plot.to_str().unwrap();
+    let r = json(&[
+        "sim",
+        "deploy/scenarios/robust-feasibility.toml",
+        "--runs",
+        "8",
+        "--steps",
+        "60",
+        "--vertices",
+        "--json",
+        "--plot",
+        p,
+    ]);
+    assert_eq!(r["infeasible_runs"], 0);
+    assert_eq!(r["true_violations"], 0);
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("Position"));
+    std::fs::remove_file(&plot).ok();
+}
+
+#[test]
+fn every_shipped_scenario_designs() {
+    for entry in std::fs::read_dir(root().join("deploy/scenarios")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let (ok, _, err) = dmpc(&["design", path.to_str().unwrap()]);
+            assert!(ok, "{}: {err}", path.display());
+        }
+    }
+}
+
+/// Writes a variant of the 2.5.1 scenario with one textual replacement.
+fn variant(name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text =
+        std::fs::read_to_string(root().join("deploy/scenarios/robust-feasibility.toml")).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "pattern {from:?} not in base scenario");
+        text = text.replacen(from, to, 1);
+    }
+    let path = std::env::temp_dir().join(format!("dmpc-{name}-{}.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Runs `design` on a broken variant: must fail cleanly with a message naming the file
+/// and containing every `needle`.
+fn rejects(name: &str, from: &str, to: &str, needles: &[&str]) {
+    rejects_edits(name, &[(from, to)], needles)
+}
+
+fn rejects_edits(name: &str, edits: &[(&str, &str)], needles: &[&str]) {
+    let path = variant(name, edits);
+    let (ok, _, err) = dmpc(&["design", path.to_str().unwrap()]);
+    std::fs::remove_file(&path).ok();
+    assert!(!ok, "{name}: accepted");
+    assert!(!err.contains("panicked"), "{name}: panicked: {err}");
+    assert!(
+        err.contains(path.file_name().unwrap().to_str().unwrap()),
+        "{name}: file not named: {err}"
+    );
+    for n in needles {
+        assert!(err.contains(n), "{name}: {n:?} missing from: {err}");
+    }
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    rejects(
+        "unknown-field",
+        "horizon = 10",
+        "horizon = 10\nhorizn = 3",
+        &["unknown field", "horizn"],
+    );
+    rejects(
+        "dimension",
+        "B = [[0.5], [1.0]]",
+        "B = [[0.5], [1.0], [2.0]]",
+        &["system", "B rows"],
+    );
+    rejects(
+        "ragged",
+        "A = [[1.0, 1.0], [0.0, 1.0]]",
+        "A = [[1.0, 1.0], [0.0]]",
+        &["system.A", "row 1"],
+    );
+    rejects(
+        "uncontrollable",
+        "B = [[0.5], [1.0]]",
+        "B = [[1.0], [0.0]]",
+        &["not controllable", "nilpotent"],
+    );
+    rejects(
+        "too-large",
+        "bound = [0.3]",
+        "bound = [0.35]",
+        &["disturbance too large", "delta_max = 0.952381"],
+    );
+    rejects(
+        "set-kind",
+        "kind = \"box-image\"",
+        "kind = \"ellipsoid\"",
+        &["disturbance.kind", "ellipsoid"],
+    );
+    rejects("bad-toml", "horizon = 10", "horizon = = 10", &["TOML"]);
+    rejects(
+        "bound-length",
+        "bound = [1.0, 1.0, 1.0]",
+        "bound = [1.0, 1.0]",
+        &["constraints.bound", "3 rows"],
+    );
+    rejects(
+        "negative-bound",
+        "bound = [0.3]",
+        "bound = [-0.3]",
+        &["disturbance.bound", ">= 0"],
+    );
+    rejects("x0-length", "x0 = [0.0, 0.0]", "x0 = [0.0]", &["sim.x0"]);
+    rejects(
+        "cost-kind",
+        "kind = \"quadratic\"",
+        "kind = \"cubic\"",
+        &["cost.kind"],
+    );
+    rejects(
+        "policy-kind",
+        "kind = \"nilpotent\"",
+        "kind = \"lqr\"",
+        &["policy.Q", "missing"],
+    );
+    // a non-nilpotent candidate cannot use the origin terminal set (Remark 2.8)
+    let lqr = ("kind = \"nilpotent\"", "kind = \"lqr\"\nQ = 1.0\nR = 5.0");
+    rejects_edits(
+        "not-nilpotent",
+        &[lqr, ("bound = [0.3]", "bound = [0.1]")],
+        &["origin", "nilpotent", "Remark 2.8"],
+    );
+    rejects_edits(
+        "aperture-lqr",
+        &[
+            lqr,
+            ("bound = [0.3]", "bound = [0.1]"),
+            (
+                "kind = \"origin\"",
+                "kind = \"passive-aperture\"\nperiod = 4",
+            ),
+        ],
+        &["passive-aperture", "Remark 2.8"],
+    );
+}
+
+#[test]
+fn missing_file_is_a_clear_error() {
+    let (ok, _, err) = dmpc(&["design", "no/such/file.toml"]);
+    assert!(
+        !ok && err.contains("no/such/file.toml") && err.contains("cannot read"),
+        "{err}"
+    );
+}
