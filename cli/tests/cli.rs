@@ -44,8 +44,8 @@ fn design_reproduces_section_2_5_1() {
         (2, [0.7, 0.4, 0.1]),
         (10, [0.7, 0.4, 0.1]),
     ] {
-        for i in 0..3 {
-            assert!((q(j, i) - e[i]).abs() < 1e-9, "q({j})[{i}] = {}", q(j, i));
+        for (i, ei) in e.iter().enumerate() {
+            assert!((q(j, i) - ei).abs() < 1e-9, "q({j})[{i}] = {}", q(j, i));
         }
     }
     assert_eq!(v["rows"].as_array().unwrap().len(), 6);

@@ -11,21 +11,12 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Solver accuracy and the per-step time budget.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ControllerOptions {
     pub solver: SolverSettings,
     /// If a solve takes longer (or the solver stops on its time limit), the candidate
     /// solution is applied instead (Remark 2.4).
     pub time_budget: Option<Duration>,
-}
-
-impl Default for ControllerOptions {
-    fn default() -> Self {
-        Self {
-            solver: SolverSettings::default(),
-            time_budget: None,
-        }
-    }
 }
 
 /// Why a step used the candidate solution instead of a fresh optimum.
@@ -78,11 +69,7 @@ impl RobustMpc<ClarabelSolver> {
         options: ControllerOptions,
     ) -> Result<Self> {
         let problem = MpcProblem::build(&design, &cost)?;
-        let mut settings = options.solver;
-        if let Some(t) = options.time_budget {
-            settings.time_limit = t.as_secs_f64();
-        }
-        let solver = ClarabelSolver::new(&problem.conic, &settings)?;
+        let solver = ClarabelSolver::new(&problem.conic, &options.solver)?;
         Ok(Self::with_solver(design, cost, problem, solver, options))
     }
 }
@@ -153,7 +140,8 @@ impl<S: ConicSolver> RobustMpc<S> {
     /// exceeds its time budget.
     pub fn step(&mut self, x: &DVector<f64>) -> Result<StepResult> {
         let (status, plan, solve_time, iterations) = self.solve(x)?;
-        let over_budget = self.options.time_budget.is_some_and(|b| solve_time > b);
+        let over_budget =
+            self.previous.is_some() && self.options.time_budget.is_some_and(|b| solve_time > b);
         if let (Some(plan), false) = (&plan, over_budget) {
             let control = plan.u[0].clone();
             self.previous = Some(plan.clone());
@@ -166,9 +154,7 @@ impl<S: ConicSolver> RobustMpc<S> {
                 iterations,
             });
         }
-        let reason = if over_budget && plan.is_some() {
-            FallbackReason::OverBudget
-        } else if status == SolveStatus::MaxTime {
+        let reason = if (over_budget && plan.is_some()) || status == SolveStatus::MaxTime {
             FallbackReason::OverBudget
         } else {
             FallbackReason::Solver(status)

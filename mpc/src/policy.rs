@@ -146,9 +146,9 @@ pub fn nilpotent_gain(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>
     // Q = [b_i, A b_i, ..., A^{mu_i - 1} b_i] grouped by input.
     let mut qm = DMatrix::zeros(n, n);
     let mut col = 0;
-    for i in 0..m {
-        for k in 0..mu[i] {
-            qm.set_column(col, &powers[k].column(i));
+    for (i, &mi) in mu.iter().enumerate() {
+        for power in powers.iter().take(mi) {
+            qm.set_column(col, &power.column(i));
             col += 1;
         }
     }
@@ -309,7 +309,7 @@ pub fn nilpotent_at_steps(
     let h = -pinv(&g) * mat_pow(a, steps);
     let mut gains = vec![DMatrix::zeros(m, n); steps];
     let mut phi = DMatrix::<f64>::identity(n, n); // x(j) = Φ(j) x(0)
-    for j in 0..steps {
+    for (j, gain) in gains.iter_mut().enumerate() {
         let mut hj = DMatrix::zeros(m, n);
         if let Some(c) = js.iter().position(|&s| s == j) {
             hj = h.view((c * m, 0), (m, n)).into_owned();
@@ -319,7 +319,7 @@ pub fn nilpotent_at_steps(
                     "the nilpotent inputs cannot be written as state feedback at step {j}: x({j}) does not determine x(0)"
                 )));
             }
-            gains[j] = k;
+            *gain = k;
         }
         phi = a * &phi + b * &hj;
     }

@@ -170,6 +170,8 @@ pub trait ConicSolver {
     fn update_b(&mut self, b: &[f64]) -> Result<()>;
     /// Replaces the whole linear cost `q`.
     fn update_q(&mut self, q: &[f64]) -> Result<()>;
+    /// Changes the wall-clock limit of later solves (seconds, `f64::INFINITY` for none).
+    fn set_time_limit(&mut self, seconds: f64) -> Result<()>;
     /// Solves with the current data.
     fn solve(&mut self) -> ConicSolution;
 }
@@ -281,6 +283,19 @@ impl ConicSolver for ClarabelSolver {
             .update_q(&self.q_buf)
             .map_err(|e| MpcError::Solver {
                 context: "clarabel update_q".into(),
+                status: format!("{e:?}"),
+            })
+    }
+    fn set_time_limit(&mut self, seconds: f64) -> Result<()> {
+        if self.inner.settings().time_limit == seconds {
+            return Ok(());
+        }
+        let mut settings = self.inner.settings().clone();
+        settings.time_limit = seconds;
+        self.inner
+            .update_settings(settings)
+            .map_err(|e| MpcError::Solver {
+                context: "clarabel time limit".into(),
                 status: format!("{e:?}"),
             })
     }

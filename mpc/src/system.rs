@@ -163,7 +163,7 @@ pub fn discretize_zoh(
 /// second-order form (positions then velocities, `nx` even); `u` has `nx/2` entries.
 pub fn discretize_impulsive(ac: &DMatrix<f64>, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     let n = ac.nrows();
-    if ac.ncols() != n || n % 2 != 0 || n == 0 {
+    if ac.ncols() != n || !n.is_multiple_of(2) || n == 0 {
         return Err(dim_err(
             "continuous A for impulsive input (square, even order: positions then velocities)",
             "2m x 2m",
@@ -210,7 +210,7 @@ pub fn hill_equations(omega: f64) -> DMatrix<f64> {
 /// Hill's equations discretised with impulsive ΔV inputs (eqs. 2.44–2.45) for an orbit of
 /// the given period and time step (same time unit for both).
 pub fn hill_impulsive(orbit_period: f64, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
-    if !(orbit_period > 0.0) {
+    if !(orbit_period.is_finite() && orbit_period > 0.0) {
         return Err(MpcError::Design(format!(
             "orbit period must be > 0, got {orbit_period}"
         )));

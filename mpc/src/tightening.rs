@@ -54,7 +54,7 @@ impl OutputConstraints {
                     s.selector.ncols(),
                 ));
             }
-            if !(s.radius > 0.0) || !s.radius.is_finite() {
+            if !(s.radius.is_finite() && s.radius > 0.0) {
                 return Err(MpcError::Design(format!(
                     "second-order-cone constraint {k}: radius must be finite and > 0, got {}",
                     s.radius
@@ -129,6 +129,9 @@ impl TightenedOutputs {
     }
 }
 
+/// Per-step polytope-row and cone reductions (see [`step_reductions`]).
+type StepReductions = (Vec<DVector<f64>>, Vec<Vec<f64>>);
+
 /// Per-step tightening amounts: `shrink[j]` holds, for every row `i`, the support
 /// `h_{M_j W}(P_i)` with `M_j = (C + D K(j)) L(j)` (or its norm bound), and
 /// `cone_shrink[j][k] = max_{w∈W} ‖S_k M_j w‖₂`.
@@ -140,7 +143,7 @@ fn step_reductions(
     w: &ConvexSet,
     y: &OutputConstraints,
     method: TighteningMethod,
-) -> Result<(Vec<DVector<f64>>, Vec<Vec<f64>>)> {
+) -> Result<StepReductions> {
     let p = &y.polytope.p;
     let wbar = match method {
         TighteningMethod::NormBound => {
@@ -255,7 +258,7 @@ pub fn delta_max(
         a.push(r0, ny, rk);
         b.push(soc.radius);
         a.add_dense(r0 + 1, 0, &(-&soc.selector));
-        b.extend(std::iter::repeat(0.0).take(soc.selector.nrows()));
+        b.extend(std::iter::repeat_n(0.0, soc.selector.nrows()));
         cones.push(Cone::SecondOrder(soc.selector.nrows() + 1));
         r0 += soc.selector.nrows() + 1;
     }

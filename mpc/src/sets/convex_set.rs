@@ -79,7 +79,7 @@ impl ConvexSet {
                     return Err(dim_err("box bounds", lower.len(), upper.len()));
                 }
                 if let Some(i) = (0..lower.len()).find(|&i| {
-                    !(lower[i] <= upper[i]) || !lower[i].is_finite() || !upper[i].is_finite()
+                    !(lower[i].is_finite() && upper[i].is_finite() && lower[i] <= upper[i])
                 }) {
                     return Err(MpcError::Set(format!(
                         "box coordinate {i}: need finite lower <= upper, got [{}, {}]",
@@ -89,7 +89,7 @@ impl ConvexSet {
                 Ok(())
             }
             ConvexSet::Ball { radius, .. } => {
-                if !(*radius >= 0.0) || !radius.is_finite() {
+                if !(radius.is_finite() && *radius >= 0.0) {
                     return Err(MpcError::Set(format!(
                         "ball radius must be finite and >= 0, got {radius}"
                     )));
