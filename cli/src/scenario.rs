@@ -387,7 +387,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         return Err(cx.err("sim.steps", "must be >= 1"));
     }
     if let Some(t) = scenario.sim.time_budget_us {
-        if !(t > 0.0) {
+        if !(t.is_finite() && t > 0.0) {
             return Err(cx.err("sim.time_budget_us", "must be > 0"));
         }
     }
@@ -469,7 +469,7 @@ fn build_constraints(
     };
     let poly = if let Some(b) = &c.bound {
         len("constraints.bound", b)?;
-        if let Some(i) = b.iter().position(|v| !(*v > 0.0) || !v.is_finite()) {
+        if let Some(i) = b.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
             return Err(cx.err(
                 "constraints.bound",
                 format!("entry {i} must be finite and > 0"),
@@ -489,7 +489,9 @@ fn build_constraints(
         )?;
         len("constraints.lower", lo)?;
         len("constraints.upper", hi)?;
-        if let Some(i) = (0..ny).find(|&i| !(lo[i] < hi[i])) {
+        if let Some(i) =
+            (0..ny).find(|&i| lo[i].partial_cmp(&hi[i]) != Some(std::cmp::Ordering::Less))
+        {
             return Err(cx.err(
                 "constraints",
                 format!("output {i}: lower {} must be below upper {}", lo[i], hi[i]),
@@ -556,8 +558,7 @@ fn build_disturbance(
     sys: &LinearSystem,
 ) -> Result<ConvexSet, ScenarioError> {
     let nx = sys.nx();
-    let positive = |f: &str, v: &[f64]| match v.iter().position(|x| !(*x >= 0.0) || !x.is_finite())
-    {
+    let positive = |f: &str, v: &[f64]| match v.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
         Some(i) => Err(cx.err(f, format!("entry {i} must be finite and >= 0"))),
         None => Ok(()),
     };
@@ -605,7 +606,7 @@ fn build_disturbance(
         }
         "ball" => {
             let r = *cx.need("disturbance.radius", &d.radius, "a ball needs radius")?;
-            if !(r >= 0.0) || !r.is_finite() {
+            if !(r.is_finite() && r >= 0.0) {
                 return Err(cx.err("disturbance.radius", "must be finite and >= 0"));
             }
             ConvexSet::Ball {

@@ -312,13 +312,13 @@ mod tests {
         };
         for j in 0..=10 {
             let e = expect(j);
-            for i in 0..3 {
+            for (i, &ei) in e.iter().enumerate() {
                 assert!(
-                    (t.offsets[j][i] - e[i]).abs() < 1e-12,
+                    (t.offsets[j][i] - ei).abs() < 1e-12,
                     "Y({j}) row {i}: {}",
                     t.offsets[j][i]
                 );
-                assert!((t.offsets[j][i + 3] - e[i]).abs() < 1e-12);
+                assert!((t.offsets[j][i + 3] - ei).abs() < 1e-12);
             }
         }
         // δ_max: Y(N) = {0.7, 0.4, 0.1} at δ = 1 shrinks by (0.3, 0.6, 0.9)/0.3 per unit δ:
