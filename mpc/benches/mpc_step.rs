@@ -1,1 +1,204 @@
-fn main() {}
+//! One robust MPC step (Algorithm 2.1) for the Section 2.5.1 and Section 2.5.2 problems:
+//! offline setup and per-step solve measured separately, and the same QP solved by
+//! warm-started OSQP 0.6 in the same run for the speed ratio.
+//!
+//! States are taken from a recorded closed-loop trajectory so that every iteration
+//! solves a realistic, different problem (as the controller does).
+
+#[path = "../tests/common.rs"]
+mod common;
+
+use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
+use mpc::controller::{ControllerOptions, RobustMpc};
+use mpc::cost::StageCost;
+use mpc::design::RobustDesign;
+use mpc::problem::MpcProblem;
+use mpc::sets::{SampleMode, SetSampler};
+use mpc::simulate::{simulate_run, SimConfig};
+use mpc::solver::{Cone, SolverSettings};
+use mpc::terminal::TerminalSpec;
+use nalgebra::DVector;
+use rand::SeedableRng;
+use std::sync::Arc;
+
+/// States visited by the robust controller in one closed-loop run.
+fn trajectory(design: &Arc<RobustDesign>, cost: &StageCost, steps: usize) -> Vec<DVector<f64>> {
+    let sampler = SetSampler::new(&design.disturbance, SampleMode::Uniform).unwrap();
+    let cfg = SimConfig {
+        x0: DVector::zeros(design.system.nx()),
+        steps,
+        mode: SampleMode::Uniform,
+        options: ControllerOptions::default(),
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let run = simulate_run(design, cost, &cfg, &sampler, &mut rng).unwrap();
+    assert!(run.infeasible_at.is_none());
+    run.steps
+        .iter()
+        .map(|s| DVector::from_vec(s.x.clone()))
+        .collect()
+}
+
+/// The condensed QP as an OSQP problem `l ≤ A x ≤ u` (equalities: l = u = b;
+/// inequalities: u = b, l = −∞). Only the right-hand side and q change per step.
+struct OsqpStep {
+    problem: osqp::Problem,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    q: Vec<f64>,
+    zero_rows: usize,
+}
+
+impl OsqpStep {
+    fn new(mpc: &MpcProblem, eps: f64) -> Self {
+        let c = &mpc.conic;
+        assert!(
+            c.cones.iter().all(|k| !matches!(k, Cone::SecondOrder(_))),
+            "OSQP has no second-order cones"
+        );
+        let zero_rows = c
+            .cones
+            .iter()
+            .map(|k| if let Cone::Zero(n) = k { *n } else { 0 })
+            .sum();
+        let (pc, pr, pv) = c.p.csc_parts(true);
+        let (ac, ar, av) = c.a.csc_parts(false);
+        let p = osqp::CscMatrix {
+            nrows: c.num_vars(),
+            ncols: c.num_vars(),
+            indptr: pc.into(),
+            indices: pr.into(),
+            data: pv.into(),
+        };
+        let a = osqp::CscMatrix {
+            nrows: c.num_rows(),
+            ncols: c.num_vars(),
+            indptr: ac.into(),
+            indices: ar.into(),
+            data: av.into(),
+        };
+        let mut lower = vec![-f64::INFINITY; c.num_rows()];
+        lower[..zero_rows].copy_from_slice(&c.b[..zero_rows]);
+        let settings = osqp::Settings::default()
+            .verbose(false)
+            .warm_start(true)
+            .polish(true)
+            .eps_abs(eps)
+            .eps_rel(eps)
+            .max_iter(20_000);
+        let problem =
+            osqp::Problem::new(&p, &c.q, &a, &lower, &c.b, &settings).expect("osqp setup");
+        Self {
+            problem,
+            lower,
+            upper: c.b.clone(),
+            q: c.q.clone(),
+            zero_rows,
+        }
+    }
+
+    fn solve(&mut self, mpc: &MpcProblem, x: &DVector<f64>) -> f64 {
+        mpc.rhs_into(x, &mut self.upper);
+        self.lower[..self.zero_rows].copy_from_slice(&self.upper[..self.zero_rows]);
+        mpc.linear_cost_into(x, &mut self.q);
+        self.problem.update_lin_cost(&self.q);
+        self.problem.update_bounds(&self.lower, &self.upper);
+        match self.problem.solve() {
+            osqp::Status::Solved(s) | osqp::Status::SolvedInaccurate(s) => s.x()[0],
+            _ => panic!("osqp failed"),
+        }
+    }
+}
+
+fn bench_2_5_1(c: &mut Criterion) {
+    let design = Arc::new(common::section_2_5_1(true));
+    let cost = common::section_2_5_1_cost();
+    let states = trajectory(&design, &cost, 200);
+
+    let mut g = c.benchmark_group("setup_2_5_1");
+    g.bench_function("design", |b| {
+        b.iter(|| RobustDesign::new(black_box(&common::section_2_5_1_spec(true))).unwrap())
+    });
+    g.bench_function("problem_and_solver", |b| {
+        b.iter(|| {
+            RobustMpc::new(design.clone(), cost.clone(), ControllerOptions::default()).unwrap()
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("step_2_5_1");
+    for tol in [1e-8, 1e-6] {
+        let options = ControllerOptions {
+            solver: SolverSettings {
+                tolerance: tol,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut ctl = RobustMpc::new(design.clone(), cost.clone(), options).unwrap();
+        let mut i = 0;
+        g.bench_with_input(
+            BenchmarkId::new("clarabel", format!("{tol:e}")),
+            &tol,
+            |b, _| {
+                b.iter(|| {
+                    i = (i + 1) % states.len();
+                    ctl.solve(black_box(&states[i])).unwrap()
+                })
+            },
+        );
+        let problem = MpcProblem::build(&design, &cost).unwrap();
+        let mut osqp = OsqpStep::new(&problem, tol);
+        let mut i = 0;
+        g.bench_with_input(
+            BenchmarkId::new("osqp_warm", format!("{tol:e}")),
+            &tol,
+            |b, _| {
+                b.iter(|| {
+                    i = (i + 1) % states.len();
+                    osqp.solve(&problem, black_box(&states[i]))
+                })
+            },
+        );
+    }
+    g.finish();
+}
+
+fn bench_spacecraft(c: &mut Criterion) {
+    let cost = common::fuel_cost();
+    let mut g = c.benchmark_group("spacecraft");
+    g.sample_size(30);
+    for (name, terminal) in [
+        ("origin", TerminalSpec::Origin),
+        ("ellipse", TerminalSpec::PassiveAperture { period: 90 }),
+    ] {
+        let spec = common::spacecraft_spec(terminal);
+        g.bench_function(BenchmarkId::new("design", name), |b| {
+            b.iter(|| RobustDesign::new(black_box(&spec)).unwrap())
+        });
+        let design = Arc::new(RobustDesign::new(&spec).unwrap());
+        let states = trajectory(&design, &cost, 200);
+        let mut ctl =
+            RobustMpc::new(design.clone(), cost.clone(), ControllerOptions::default()).unwrap();
+        let mut i = 0;
+        g.bench_function(BenchmarkId::new("step_clarabel", name), |b| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                ctl.solve(black_box(&states[i])).unwrap()
+            })
+        });
+        let problem = MpcProblem::build(&design, &cost).unwrap();
+        let mut osqp = OsqpStep::new(&problem, 1e-6);
+        let mut i = 0;
+        g.bench_function(BenchmarkId::new("step_osqp_warm_1e-6", name), |b| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                osqp.solve(&problem, black_box(&states[i]))
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_2_5_1, bench_spacecraft);
+criterion_main!(benches);

@@ -69,6 +69,17 @@ impl RobustMpc<ClarabelSolver> {
         options: ControllerOptions,
     ) -> Result<Self> {
         let problem = MpcProblem::build(&design, &cost)?;
+        Self::from_problem(design, cost, problem, options)
+    }
+
+    /// Sets up clarabel on an already built problem (building prunes redundant rows with
+    /// one LP each, so runs that share a design should build it once and clone it).
+    pub fn from_problem(
+        design: Arc<RobustDesign>,
+        cost: StageCost,
+        problem: MpcProblem,
+        options: ControllerOptions,
+    ) -> Result<Self> {
         let solver = ClarabelSolver::new(&problem.conic, &options.solver)?;
         Ok(Self::with_solver(design, cost, problem, solver, options))
     }

@@ -10,7 +10,7 @@ use crate::cost::StageCost;
 use crate::design::RobustDesign;
 use crate::error::Result;
 use crate::linalg::row;
-use crate::solver::{Cone, ConicProblem, Triplets};
+use crate::solver::{solve_lp, Cone, ConicProblem, OfflineResult, Triplets};
 use nalgebra::{DMatrix, DVector};
 
 /// A plan over the horizon: inputs `u(k+j|k)`, `j = 0..N`; states `x(k+j|k)`,
@@ -73,6 +73,7 @@ impl RowBlock {
 }
 
 /// The condensed problem with its state-dependent data maps.
+#[derive(Debug, Clone)]
 pub struct MpcProblem {
     /// Problem data for `x = 0` (b₀, q = 0).
     pub conic: ConicProblem,
@@ -206,6 +207,7 @@ impl MpcProblem {
             let size = blk.len();
             cones.push((blk, size));
         }
+        prune_redundant_rows(&mut ineq, &zero, &state_rows, nuv, nx)?;
         // one-norm slacks: ±(row · x_j) − t ≤ 0 for j = 1..N, ±(row · u_j) − t ≤ 0 for j = 0..N
         let mut t_idx = nuv;
         for j in 1..=n {
@@ -352,6 +354,61 @@ impl MpcProblem {
             .map(|j| DVector::from_column_slice(&sol[j * self.nu..(j + 1) * self.nu]))
             .collect()
     }
+}
+
+/// Drops inequality rows `g·U ≤ b₀ + b_x·x` that are implied, for every state `x`, by
+/// the other rows, the equalities and the state-only rows: one LP per row in the joint
+/// space (x, U), maximising the row with itself relaxed. Exact, and done once at build.
+fn prune_redundant_rows(
+    ineq: &mut RowBlock,
+    zero: &RowBlock,
+    state_rows: &[(DVector<f64>, f64)],
+    nuv: usize,
+    nx: usize,
+) -> Result<()> {
+    let nz = nx + nuv;
+    // joint row: [−b_x, g_U] · (x, U) ≤ b₀
+    let joint = |g: &DVector<f64>, bx: &DVector<f64>| {
+        let mut r = DVector::zeros(nz);
+        r.rows_mut(0, nx).copy_from(&(-bx));
+        r.rows_mut(nx, nuv).copy_from(&g.rows(0, nuv));
+        r
+    };
+    let e = DMatrix::from_fn(zero.len(), nz, |i, c| joint(&zero.g[i], &zero.bx[i])[c]);
+    let f: Vec<f64> = zero.b0.clone();
+    let mut keep = vec![true; ineq.len()];
+    for i in 0..ineq.len() {
+        let rows: Vec<usize> = (0..ineq.len()).filter(|&k| keep[k]).collect();
+        let m = rows.len() + state_rows.len();
+        let mut g = DMatrix::zeros(m, nz);
+        let mut h = vec![0.0; m];
+        for (r, &k) in rows.iter().enumerate() {
+            g.set_row(r, &joint(&ineq.g[k], &ineq.bx[k]).transpose());
+            h[r] = ineq.b0[k] + if k == i { 1.0 + ineq.b0[k].abs() } else { 0.0 };
+        }
+        for (r, (s, o)) in state_rows.iter().enumerate() {
+            g.view_mut((rows.len() + r, 0), (1, nx))
+                .copy_from(&s.transpose());
+            h[rows.len() + r] = *o;
+        }
+        let c: Vec<f64> = joint(&ineq.g[i], &ineq.bx[i]).iter().map(|v| -v).collect();
+        // Anything but a clean optimum (including a solver failure) keeps the row: keeping
+        // a redundant row is always safe.
+        if let Ok(OfflineResult::Optimal { objective, .. }) =
+            solve_lp(&c, &g, &h, &e, &f, "MPC row redundancy")
+        {
+            if -objective <= ineq.b0[i] + 1e-9 * (1.0 + ineq.b0[i].abs()) {
+                keep[i] = false;
+            }
+        }
+    }
+    let mut k = 0;
+    ineq.g.retain(|_| (keep[k], k += 1).0);
+    let mut k = 0;
+    ineq.b0.retain(|_| (keep[k], k += 1).0);
+    let mut k = 0;
+    ineq.bx.retain(|_| (keep[k], k += 1).0);
+    Ok(())
 }
 
 fn qx_with_offset(qx: DMatrix<f64>, q0: &[f64]) -> DMatrix<f64> {

@@ -5,6 +5,7 @@ use crate::controller::{ControllerOptions, RobustMpc};
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
 use crate::error::{dim_err, Result};
+use crate::problem::MpcProblem;
 use crate::sets::{SampleMode, SetSampler};
 use crate::solver::SolveStatus;
 use nalgebra::DVector;
@@ -66,11 +67,29 @@ pub fn simulate_run(
     sampler: &SetSampler,
     rng: &mut ChaCha8Rng,
 ) -> Result<RunRecord> {
+    let problem = MpcProblem::build(design, cost)?;
+    simulate_with_problem(design, cost, &problem, config, sampler, rng)
+}
+
+/// [`simulate_run`] on a problem built beforehand (Monte Carlo runs share one).
+pub fn simulate_with_problem(
+    design: &Arc<RobustDesign>,
+    cost: &StageCost,
+    problem: &MpcProblem,
+    config: &SimConfig,
+    sampler: &SetSampler,
+    rng: &mut ChaCha8Rng,
+) -> Result<RunRecord> {
     let sys = &design.system;
     if config.x0.len() != sys.nx() {
         return Err(dim_err("initial state x0", sys.nx(), config.x0.len()));
     }
-    let mut ctl = RobustMpc::new(design.clone(), cost.clone(), config.options)?;
+    let mut ctl = RobustMpc::from_problem(
+        design.clone(),
+        cost.clone(),
+        problem.clone(),
+        config.options,
+    )?;
     let mut x = config.x0.clone();
     let mut rec = RunRecord {
         steps: Vec::with_capacity(config.steps),
@@ -125,12 +144,13 @@ pub fn monte_carlo(
     progress: &(dyn Fn() + Sync),
 ) -> Result<Vec<RunRecord>> {
     let sampler = SetSampler::new(&design.disturbance, config.mode)?;
+    let problem = MpcProblem::build(design, cost)?;
     (0..runs)
         .into_par_iter()
         .map(|i| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(i as u64);
-            let r = simulate_run(design, cost, config, &sampler, &mut rng);
+            let r = simulate_with_problem(design, cost, &problem, config, &sampler, &mut rng);
             progress();
             r
         })

@@ -63,6 +63,13 @@ impl Triplets {
             self.entries.push((r, c, v));
         }
     }
+    /// Compressed-sparse-column arrays `(colptr, rowval, nzval)` with duplicates merged;
+    /// `upper_only` keeps the upper triangle (the form QP solvers expect for Hessians).
+    pub fn csc_parts(&self, upper_only: bool) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+        let m = self.to_csc(upper_only);
+        (m.colptr, m.rowval, m.nzval)
+    }
+
     fn to_csc(&self, upper_only: bool) -> CscMatrix<f64> {
         let mut e: Vec<(usize, usize, f64)> = self
             .entries
@@ -145,21 +152,52 @@ pub struct ConicSolution {
 }
 
 /// Accuracy and limits of an interior-point solve.
+///
+/// Robust feasibility (Theorem 2.1) needs only *feasible* plans, so the online
+/// defaults ask for tight primal feasibility and a looser optimality gap. The defaults
+/// also turn off iterative refinement and equilibration: on the small, output-normalised
+/// condensed problems here they cost more than they give (measured in `cargo bench -p
+/// mpc`, see README); the offline solves in [`solve_offline`] keep both on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverSettings {
-    /// Feasibility and relative-gap tolerance (clarabel `tol_feas`, `tol_gap_rel`).
-    pub tolerance: f64,
+    /// Primal/dual residual tolerance (clarabel `tol_feas`, `tol_infeas_*`).
+    pub feasibility_tol: f64,
+    /// Duality-gap tolerance, absolute and relative (clarabel `tol_gap_*`).
+    pub optimality_tol: f64,
     pub max_iter: u32,
     /// Wall-clock limit per solve in seconds (`f64::INFINITY` for none).
     pub time_limit: f64,
+    pub iterative_refinement: bool,
+    pub equilibrate: bool,
+    /// Fraction of the step to the cone boundary (clarabel `max_step_fraction`).
+    pub max_step_fraction: f64,
 }
 
 impl Default for SolverSettings {
     fn default() -> Self {
         Self {
-            tolerance: 1e-8,
+            feasibility_tol: 1e-8,
+            optimality_tol: 1e-6,
             max_iter: 100,
             time_limit: f64::INFINITY,
+            iterative_refinement: false,
+            equilibrate: false,
+            max_step_fraction: 0.99,
+        }
+    }
+}
+
+impl SolverSettings {
+    /// Tight, robust settings for offline set computations.
+    pub fn offline() -> Self {
+        Self {
+            feasibility_tol: 1e-9,
+            optimality_tol: 1e-9,
+            max_iter: 200,
+            time_limit: f64::INFINITY,
+            iterative_refinement: true,
+            equilibrate: true,
+            max_step_fraction: 0.99,
         }
     }
 }
@@ -186,18 +224,21 @@ pub struct ClarabelSolver {
 }
 
 fn clarabel_settings(s: &SolverSettings) -> DefaultSettings<f64> {
-    let tol = s.tolerance;
     DefaultSettingsBuilder::default()
         .verbose(false)
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
-        .tol_feas(tol)
-        .tol_gap_abs(tol)
-        .tol_gap_rel(tol)
-        .tol_infeas_abs(tol)
-        .tol_infeas_rel(tol)
+        .tol_feas(s.feasibility_tol)
+        .tol_infeas_abs(s.feasibility_tol)
+        .tol_infeas_rel(s.feasibility_tol)
+        .tol_gap_abs(s.optimality_tol)
+        .tol_gap_rel(s.optimality_tol)
         .max_iter(s.max_iter)
         .time_limit(s.time_limit)
+        .iterative_refinement_enable(s.iterative_refinement)
+        .equilibrate_enable(s.equilibrate)
+        .max_step_fraction(s.max_step_fraction)
+        .direct_solve_method("qdldl".to_string())
         .build()
         .expect("valid clarabel settings")
 }
@@ -336,12 +377,7 @@ pub enum OfflineResult {
 /// Solves a one-off conic program (used by set operations and design computations)
 /// with tight default tolerances. Solver breakdowns become errors naming `context`.
 pub fn solve_offline(problem: &ConicProblem, context: &str) -> Result<OfflineResult> {
-    let settings = SolverSettings {
-        tolerance: 1e-9,
-        max_iter: 200,
-        time_limit: f64::INFINITY,
-    };
-    let mut s = ClarabelSolver::new(problem, &settings)?;
+    let mut s = ClarabelSolver::new(problem, &SolverSettings::offline())?;
     let sol = s.solve();
     match sol.status {
         SolveStatus::Solved | SolveStatus::AlmostSolved => Ok(OfflineResult::Optimal {
