@@ -126,44 +126,58 @@ fn bench_2_5_1(c: &mut Criterion) {
     });
     g.finish();
 
-    let mut g = c.benchmark_group("step_2_5_1");
-    for tol in [1e-8, 1e-6] {
-        let options = ControllerOptions {
-            solver: SolverSettings {
-                tolerance: tol,
+    // Accuracy levels: clarabel's default (feasibility 1e-8, gap 1e-6) against OSQP at
+    // eps 1e-6, and both strict (1e-8) — with the solutions compared once, below.
+    let levels = [
+        ("default", SolverSettings::default(), 1e-6),
+        (
+            "strict",
+            SolverSettings {
+                optimality_tol: 1e-8,
                 ..Default::default()
             },
+            1e-8,
+        ),
+    ];
+    let problem = MpcProblem::build(&design, &cost).unwrap();
+    let mut g = c.benchmark_group("step_2_5_1");
+    for (name, settings, eps) in levels {
+        let options = ControllerOptions {
+            solver: settings,
             ..Default::default()
         };
-        let mut ctl = RobustMpc::new(design.clone(), cost.clone(), options).unwrap();
+        let mut ctl =
+            RobustMpc::from_problem(design.clone(), cost.clone(), problem.clone(), options)
+                .unwrap();
+        let mut osqp = OsqpStep::new(&problem, eps);
+        let du = states
+            .iter()
+            .map(|x| {
+                let (_, plan, _, _) = ctl.solve(x).unwrap();
+                (plan.unwrap().u[0][0] - osqp.solve(&problem, x)).abs()
+            })
+            .fold(0.0, f64::max);
+        eprintln!("step_2_5_1/{name}: {} rows, {} variables; max |u0(clarabel) - u0(osqp eps {eps:e})| = {du:.2e}", problem.num_rows(), problem.num_vars());
         let mut i = 0;
-        g.bench_with_input(
-            BenchmarkId::new("clarabel", format!("{tol:e}")),
-            &tol,
-            |b, _| {
-                b.iter(|| {
-                    i = (i + 1) % states.len();
-                    ctl.solve(black_box(&states[i])).unwrap()
-                })
-            },
-        );
-        let problem = MpcProblem::build(&design, &cost).unwrap();
-        let mut osqp = OsqpStep::new(&problem, tol);
+        g.bench_function(BenchmarkId::new("clarabel", name), |b| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                ctl.solve(black_box(&states[i])).unwrap()
+            })
+        });
         let mut i = 0;
-        g.bench_with_input(
-            BenchmarkId::new("osqp_warm", format!("{tol:e}")),
-            &tol,
-            |b, _| {
-                b.iter(|| {
-                    i = (i + 1) % states.len();
-                    osqp.solve(&problem, black_box(&states[i]))
-                })
-            },
-        );
+        g.bench_function(BenchmarkId::new("osqp_warm", name), |b| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                osqp.solve(&problem, black_box(&states[i]))
+            })
+        });
     }
     g.finish();
 }
 
+/// The spacecraft problems are LPs (fuel cost); warm OSQP 0.6 does not return
+/// `Solved` on them within 20 000 iterations, so only clarabel is timed here.
 fn bench_spacecraft(c: &mut Criterion) {
     let cost = common::fuel_cost();
     let mut g = c.benchmark_group("spacecraft");
@@ -178,22 +192,27 @@ fn bench_spacecraft(c: &mut Criterion) {
         });
         let design = Arc::new(RobustDesign::new(&spec).unwrap());
         let states = trajectory(&design, &cost, 200);
-        let mut ctl =
-            RobustMpc::new(design.clone(), cost.clone(), ControllerOptions::default()).unwrap();
+        g.bench_function(BenchmarkId::new("problem_build", name), |b| {
+            b.iter(|| MpcProblem::build(black_box(&design), &cost).unwrap())
+        });
+        let problem = MpcProblem::build(&design, &cost).unwrap();
+        eprintln!(
+            "spacecraft/{name}: {} rows, {} variables",
+            problem.num_rows(),
+            problem.num_vars()
+        );
+        let mut ctl = RobustMpc::from_problem(
+            design.clone(),
+            cost.clone(),
+            problem.clone(),
+            ControllerOptions::default(),
+        )
+        .unwrap();
         let mut i = 0;
         g.bench_function(BenchmarkId::new("step_clarabel", name), |b| {
             b.iter(|| {
                 i = (i + 1) % states.len();
                 ctl.solve(black_box(&states[i])).unwrap()
-            })
-        });
-        let problem = MpcProblem::build(&design, &cost).unwrap();
-        let mut osqp = OsqpStep::new(&problem, 1e-6);
-        let mut i = 0;
-        g.bench_function(BenchmarkId::new("step_osqp_warm_1e-6", name), |b| {
-            b.iter(|| {
-                i = (i + 1) % states.len();
-                osqp.solve(&problem, black_box(&states[i]))
             })
         });
     }
