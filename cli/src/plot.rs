@@ -6,7 +6,13 @@ use mpc::simulate::RunRecord;
 use plotters::prelude::*;
 use std::path::Path;
 
-pub fn write(path: &Path, sc: &Scenario, runs: &[RunRecord]) -> Result<(), String> {
+/// `xc`: vertices of the convergence set X_C to outline on the phase plot (Fig. 2-11).
+pub fn write(
+    path: &Path,
+    sc: &Scenario,
+    runs: &[RunRecord],
+    xc: Option<&[(f64, f64)]>,
+) -> Result<(), String> {
     let root = SVGBackend::new(path, (1200, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (left, right) = root.split_horizontally(640);
@@ -106,6 +112,21 @@ pub fn write(path: &Path, sc: &Scenario, runs: &[RunRecord]) -> Result<(), Strin
         let pts = vec![(a, c), (b, c), (b, d), (a, d), (a, c)];
         chart
             .draw_series(DashedLineSeries::new(pts, 6, 4, BLACK.stroke_width(1)))
+            .map_err(|e| e.to_string())?;
+    }
+    if let Some(v) = xc.filter(|v| v.len() >= 3) {
+        let mut pts = v.to_vec();
+        pts.push(v[0]);
+        chart
+            .draw_series(DashedLineSeries::new(pts, 3, 3, BLUE.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label("X_C (2.34)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
             .map_err(|e| e.to_string())?;
     }
     for (i, r) in runs.iter().take(sc.plot.phase_runs.max(1)).enumerate() {

@@ -8,7 +8,7 @@ use mpc::convergence::convergence_bounds;
 use mpc::design::RobustDesign;
 use mpc::linalg::max_abs;
 use mpc::sets::SampleMode;
-use mpc::simulate::{monte_carlo, RunRecord, SimConfig};
+use mpc::simulate::{monte_carlo_from, RunRecord, SimConfig};
 use nalgebra::DMatrix;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -115,7 +115,7 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     println!("  (rows not shown repeat the previous set)");
     println!("\nterminal set X_F  (eq. 2.13)");
     println!(
-        "  {} inequalities, {} equalities, {} cones; terminal law {:?}",
+        "  {} inequalities, {} equalities, {} cones; terminal law {}",
         tf.polytope.num_inequalities(),
         tf.polytope.e.nrows(),
         tf.cones.len(),
@@ -150,7 +150,7 @@ fn fmt_vec(v: &[f64]) -> String {
     format!(
         "[{}]",
         v.iter()
-            .map(|x| format!("{x:.4}"))
+            .map(|x| format!("{:.4}", x + 0.0))
             .collect::<Vec<_>>()
             .join(", ")
     )
@@ -220,7 +220,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         ..Default::default()
     };
     let cfg = SimConfig {
-        x0: loaded.x0.clone(),
+        x0: loaded.starts[0].clone(),
         steps,
         mode,
         options,
@@ -230,8 +230,16 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs")
             .expect("template"),
     );
-    let results = monte_carlo(&design, &loaded.cost, &cfg, runs, seed, &|| bar.inc(1))
-        .map_err(|e| design_error(&a.scenario, e))?;
+    let results = monte_carlo_from(
+        &design,
+        &loaded.cost,
+        &cfg,
+        &loaded.starts,
+        runs,
+        seed,
+        &|| bar.inc(1),
+    )
+    .map_err(|e| design_error(&a.scenario, e))?;
     bar.finish_and_clear();
     let summary = summarize(&results, steps);
     if a.json {
@@ -244,15 +252,37 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         print_summary(&loaded.scenario.name, a.nominal, &summary);
     }
     if let Some(path) = &a.plot {
-        plot::write(path, &loaded.scenario, &results).map_err(|e| ScenarioError::Io {
-            file: path.clone(),
-            reason: e,
+        let xc = convergence_region(&design, &loaded.cost);
+        plot::write(path, &loaded.scenario, &results, xc.as_deref()).map_err(|e| {
+            ScenarioError::Io {
+                file: path.clone(),
+                reason: e,
+            }
         })?;
         if !a.json {
             println!("plot       {}", path.display());
         }
     }
     Ok(())
+}
+
+/// Vertices of X_C (2.34) for a 2-state system with a one-norm cost, for the phase plot.
+fn convergence_region(
+    design: &RobustDesign,
+    cost: &mpc::cost::StageCost,
+) -> Option<Vec<(f64, f64)>> {
+    if design.system.nx() != 2 {
+        return None;
+    }
+    let b = convergence_bounds(design, cost).ok()?;
+    let poly = mpc::convergence::convergence_set_polytope(cost, &b).ok()?;
+    Some(
+        poly.vertices_2d()
+            .ok()?
+            .iter()
+            .map(|v| (v[0], v[1]))
+            .collect(),
+    )
 }
 
 fn summarize(results: &[RunRecord], steps: usize) -> serde_json::Value {

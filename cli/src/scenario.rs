@@ -174,6 +174,8 @@ pub struct SimFile {
     pub steps: usize,
     pub seed: u64,
     pub x0: Option<Vec<f64>>,
+    /// Several initial states: run `i` starts from entry `i mod len` (replaces x0).
+    pub initial_states: Option<Vec<Vec<f64>>>,
     pub disturbance: SampleMode,
     pub time_budget_us: Option<f64>,
 }
@@ -185,6 +187,7 @@ impl Default for SimFile {
             steps: 100,
             seed: 1,
             x0: None,
+            initial_states: None,
             disturbance: SampleMode::Uniform,
             time_budget_us: None,
         }
@@ -223,7 +226,8 @@ pub struct Loaded {
     pub scenario: Scenario,
     pub spec: DesignSpec,
     pub cost: StageCost,
-    pub x0: DVector<f64>,
+    /// Initial states of the runs (one, or several from `sim.initial_states`).
+    pub starts: Vec<DVector<f64>>,
 }
 
 struct Ctx<'a> {
@@ -359,15 +363,33 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
     if scenario.horizon == 0 {
         return Err(cx.err("horizon", "must be >= 1"));
     }
-    let x0 = match &scenario.sim.x0 {
-        Some(v) if v.len() != nx => {
+    let starts = match (&scenario.sim.x0, &scenario.sim.initial_states) {
+        (Some(_), Some(_)) => {
+            return Err(cx.err(
+                "sim.initial_states",
+                "give either x0 or initial_states, not both",
+            ))
+        }
+        (Some(v), None) if v.len() != nx => {
             return Err(cx.err(
                 "sim.x0",
                 format!("has {} entries, the system has {nx} states", v.len()),
             ))
         }
-        Some(v) => DVector::from_vec(v.clone()),
-        None => DVector::zeros(nx),
+        (Some(v), None) => vec![DVector::from_vec(v.clone())],
+        (None, Some(list)) => {
+            if list.is_empty() {
+                return Err(cx.err("sim.initial_states", "must not be empty"));
+            }
+            if let Some((i, v)) = list.iter().enumerate().find(|(_, v)| v.len() != nx) {
+                return Err(cx.err(
+                    &format!("sim.initial_states[{i}]"),
+                    format!("has {} entries, the system has {nx} states", v.len()),
+                ));
+            }
+            list.iter().map(|v| DVector::from_vec(v.clone())).collect()
+        }
+        (None, None) => vec![DVector::zeros(nx)],
     };
     for (k, i) in [
         ("plot.history_state", scenario.plot.history_state),
@@ -406,7 +428,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         scenario,
         spec,
         cost,
-        x0,
+        starts,
     })
 }
 

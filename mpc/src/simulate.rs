@@ -143,6 +143,33 @@ pub fn monte_carlo(
     seed: u64,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Vec<RunRecord>> {
+    monte_carlo_from(
+        design,
+        cost,
+        config,
+        std::slice::from_ref(&config.x0),
+        runs,
+        seed,
+        progress,
+    )
+}
+
+/// [`monte_carlo`] where run `i` starts from `starts[i % starts.len()]` (e.g. the four
+/// initial conditions of Fig. 2-11).
+pub fn monte_carlo_from(
+    design: &Arc<RobustDesign>,
+    cost: &StageCost,
+    config: &SimConfig,
+    starts: &[DVector<f64>],
+    runs: usize,
+    seed: u64,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<RunRecord>> {
+    if starts.is_empty() {
+        return Err(crate::MpcError::Design(
+            "Monte Carlo needs at least one initial state".into(),
+        ));
+    }
     let sampler = SetSampler::new(&design.disturbance, config.mode)?;
     let problem = MpcProblem::build(design, cost)?;
     (0..runs)
@@ -150,7 +177,11 @@ pub fn monte_carlo(
         .map(|i| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(i as u64);
-            let r = simulate_with_problem(design, cost, &problem, config, &sampler, &mut rng);
+            let cfg = SimConfig {
+                x0: starts[i % starts.len()].clone(),
+                ..config.clone()
+            };
+            let r = simulate_with_problem(design, cost, &problem, &cfg, &sampler, &mut rng);
             progress();
             r
         })

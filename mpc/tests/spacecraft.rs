@@ -28,9 +28,7 @@ fn run(terminal: TerminalSpec, steps: usize) -> mpc::simulate::RunRecord {
     };
     let sampler = SetSampler::new(&design.disturbance, SampleMode::Uniform).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    let r = simulate_run(&design, &common::fuel_cost(), &cfg, &sampler, &mut rng).unwrap();
-    eprintln!("run {:?}", t0.elapsed());
-    r
+    simulate_run(&design, &common::fuel_cost(), &cfg, &sampler, &mut rng).unwrap()
 }
 
 #[test]
@@ -51,4 +49,20 @@ fn ellipse_terminal_set_saves_fuel() {
         100.0 * saving
     );
     assert!(saving > 0.2, "saving only {saving}");
+    // Fig. 2-4: the origin constraint pins the craft near the box centre; with the
+    // ellipse it drifts on passive apertures, an envelope about twice as long in-track
+    // as radially (the in-track offset of the ellipses stretches it a little further).
+    let extent = |r: &mpc::simulate::RunRecord, i: usize| {
+        r.steps.iter().map(|s| s.x[i].abs()).fold(0.0, f64::max)
+    };
+    let (radial, in_track) = (extent(&ellipse, 0), extent(&ellipse, 1));
+    eprintln!(
+        "ellipse envelope: radial {radial:.2}, in-track {in_track:.2}; origin: {:.3} x {:.3}",
+        extent(&origin, 0),
+        extent(&origin, 1)
+    );
+    assert!(extent(&origin, 0) < 1.0 && extent(&origin, 1) < 1.0);
+    assert!(radial > 1.0 && in_track <= 10.0 + 1e-6);
+    let ratio = in_track / radial;
+    assert!((1.5..=3.5).contains(&ratio), "envelope ratio {ratio}");
 }
