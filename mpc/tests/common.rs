@@ -114,3 +114,63 @@ pub fn convergence_cost() -> StageCost {
         r: DMatrix::identity(1, 1) * 0.01,
     }
 }
+
+/// Section 6.2 tracking control (in simulation): 2 s double integrator in the plane,
+/// ‖v‖₂ ≤ 0.25 and ‖a‖₂ ≤ 0.18 as second-order cones, 50 cm error box. N = 8 and the
+/// nilpotent candidate are choices (the thesis does not state them).
+pub fn rover_spec() -> DesignSpec {
+    use mpc::tightening::SocConstraint;
+    let a = DMatrix::from_row_slice(
+        4,
+        4,
+        &[
+            1.0, 0.0, 2.0, 0.0, 0.0, 1.0, 0.0, 2.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ],
+    );
+    let b = DMatrix::from_row_slice(4, 2, &[2.0, 0.0, 0.0, 2.0, 2.0, 0.0, 0.0, 2.0]);
+    let mut c = DMatrix::zeros(6, 4);
+    let mut d = DMatrix::zeros(6, 2);
+    for i in 0..4 {
+        c[(i, i)] = 1.0;
+    }
+    d[(4, 0)] = 1.0;
+    d[(5, 1)] = 1.0;
+    let sel = |i: usize| {
+        let mut s = DMatrix::zeros(2, 6);
+        s[(0, i)] = 1.0;
+        s[(1, i + 1)] = 1.0;
+        s
+    };
+    DesignSpec {
+        system: LinearSystem::new(a, b, c, d).unwrap(),
+        disturbance: ConvexSet::symmetric_box(DVector::from_vec(vec![0.1, 0.1, 0.06, 0.06])),
+        constraints: OutputConstraints {
+            polytope: HPolytope::symmetric_box(&DVector::from_vec(vec![
+                0.25, 0.25, 10.0, 10.0, 10.0, 10.0,
+            ]))
+            .unwrap(),
+            socs: vec![
+                SocConstraint {
+                    selector: sel(2),
+                    radius: 0.25,
+                },
+                SocConstraint {
+                    selector: sel(4),
+                    radius: 0.18,
+                },
+            ],
+        },
+        horizon: 8,
+        policy: PolicySpec::Nilpotent,
+        terminal: TerminalSpec::Origin,
+        tightening: TighteningMethod::Exact,
+        robust: true,
+    }
+}
+
+pub fn rover_cost() -> StageCost {
+    StageCost::OneNorm {
+        q: DMatrix::from_diagonal(&DVector::from_vec(vec![0.1, 0.1, 0.01, 0.01])),
+        r: DMatrix::identity(2, 2) * 100.0,
+    }
+}
