@@ -70,6 +70,11 @@ impl RowBlock {
     fn len(&self) -> usize {
         self.g.len()
     }
+    fn append(&mut self, other: RowBlock) {
+        self.g.extend(other.g);
+        self.b0.extend(other.b0);
+        self.bx.extend(other.bx);
+    }
 }
 
 /// The condensed problem with its state-dependent data maps.
@@ -92,8 +97,29 @@ pub struct MpcProblem {
 /// A row whose variable part is below this (max-abs) is treated as state-only.
 const ZERO_ROW: f64 = 1e-12;
 
+/// Terminal sets with more than this many rows per state are imposed on a lifted
+/// terminal-state variable (see `MpcProblem::build`).
+const LIFT_TERMINAL_ROWS: usize = 4;
+
+/// Whether the terminal constraint is imposed on a lifted terminal-state variable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TerminalLift {
+    /// Lift when the terminal set has more than `LIFT_TERMINAL_ROWS · nx` rows.
+    #[default]
+    Auto,
+    Always,
+    Never,
+}
+
 impl MpcProblem {
+    /// Builds the condensed problem (terminal lifting chosen automatically).
     pub fn build(design: &RobustDesign, cost: &StageCost) -> Result<Self> {
+        Self::build_with(design, cost, TerminalLift::Auto)
+    }
+
+    /// Builds the condensed problem with an explicit terminal-lifting choice (both
+    /// choices give the same optimum; lifting is faster for large terminal sets).
+    pub fn build_with(design: &RobustDesign, cost: &StageCost, lift: TerminalLift) -> Result<Self> {
         let sys = &design.system;
         let (nx, nu, n) = (sys.nx(), sys.nu(), design.horizon);
         cost.validate(nx, nu)?;
@@ -129,7 +155,19 @@ impl MpcProblem {
             StageCost::Quadratic { .. } => (Vec::new(), Vec::new()),
         };
         let nslack = n * qrows.len() + (n + 1) * rrows.len();
-        let nv = nuv + nslack;
+        // A terminal set with many rows (the passive aperture has hundreds) is imposed on
+        // a lifted variable z = x(k+N+1|k): each row then touches nx variables instead of
+        // the whole input sequence, which keeps the KKT system sparse.
+        let tf = &design.terminal;
+        let lift = match lift {
+            TerminalLift::Auto => {
+                tf.polytope.p.nrows() + tf.cones.len() * nx > LIFT_TERMINAL_ROWS * nx
+            }
+            TerminalLift::Always => true,
+            TerminalLift::Never => false,
+        };
+        let nz = if lift { nx } else { 0 };
+        let nv = nuv + nz + nslack;
         let pad = |v: DVector<f64>| {
             let mut out = DVector::zeros(nv);
             out.rows_mut(0, v.len()).copy_from(&v);
@@ -173,11 +211,32 @@ impl MpcProblem {
             }
         }
         // terminal constraint x(k+N+1|k) ∈ X_F (2.7d)
-        let tf = &design.terminal;
         let (gn, pn) = (&gam[n + 1], &phi[n + 1]);
+        let mut lifted_zero = RowBlock::default();
+        let mut lifted_ineq = RowBlock::default();
+        if lift {
+            // z − Γ_{N+1} U = Φ_{N+1} x
+            for r in 0..nx {
+                let mut g = pad(-row(gn, r));
+                g[nuv + r] = 1.0;
+                lifted_zero.push(g, 0.0, row(pn, r));
+            }
+        }
+        let on_z = |coeffs: &DVector<f64>| {
+            let mut g = DVector::zeros(nv);
+            g.rows_mut(nuv, nx).copy_from(coeffs);
+            g
+        };
         let fg = &tf.polytope.p * gn;
         let fx = &tf.polytope.p * pn;
-        for i in 0..fg.nrows() {
+        for i in (0..fg.nrows()).filter(|_| lift) {
+            lifted_ineq.push(
+                on_z(&row(&tf.polytope.p, i)),
+                tf.polytope.q[i],
+                DVector::zeros(nx),
+            );
+        }
+        for i in (0..fg.nrows()).filter(|_| !lift) {
             let gi = row(&fg, i);
             if gi.amax() <= ZERO_ROW {
                 state_rows.push((row(&fx, i), tf.polytope.q[i]));
@@ -187,7 +246,14 @@ impl MpcProblem {
         }
         let eg = &tf.polytope.e * gn;
         let ex = &tf.polytope.e * pn;
-        for i in 0..eg.nrows() {
+        for i in (0..eg.nrows()).filter(|_| lift) {
+            lifted_zero.push(
+                on_z(&row(&tf.polytope.e, i)),
+                tf.polytope.f[i],
+                DVector::zeros(nx),
+            );
+        }
+        for i in (0..eg.nrows()).filter(|_| !lift) {
             let gi = row(&eg, i);
             if gi.amax() <= ZERO_ROW {
                 state_rows.push((row(&ex, i), tf.polytope.f[i]));
@@ -202,14 +268,20 @@ impl MpcProblem {
             let mut blk = RowBlock::default();
             blk.push(DVector::zeros(nv), *r, DVector::zeros(nx));
             for i in 0..tg.nrows() {
-                blk.push(pad(-row(&tg, i)), 0.0, row(&tx, i));
+                if lift {
+                    blk.push(on_z(&-row(t, i)), 0.0, DVector::zeros(nx));
+                } else {
+                    blk.push(pad(-row(&tg, i)), 0.0, row(&tx, i));
+                }
             }
             let size = blk.len();
             cones.push((blk, size));
         }
         prune_redundant_rows(&mut ineq, &zero, &state_rows, nuv, nx)?;
+        zero.append(lifted_zero);
+        ineq.append(lifted_ineq);
         // one-norm slacks: ±(row · x_j) − t ≤ 0 for j = 1..N, ±(row · u_j) − t ≤ 0 for j = 0..N
-        let mut t_idx = nuv;
+        let mut t_idx = nuv + nz;
         for j in 1..=n {
             for qi in &qrows {
                 let gx = (qi.transpose() * &gam[j]).transpose();
@@ -275,7 +347,7 @@ impl MpcProblem {
                 qx.view_mut((0, 0), (nuv, nx)).copy_from(&(f * 2.0));
             }
             StageCost::OneNorm { .. } => {
-                for v in q0.iter_mut().skip(nuv) {
+                for v in q0.iter_mut().skip(nuv + nz) {
                     *v = 1.0;
                 }
             }

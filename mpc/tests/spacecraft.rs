@@ -66,3 +66,56 @@ fn ellipse_terminal_set_saves_fuel() {
     let ratio = in_track / radial;
     assert!((1.5..=3.5).contains(&ratio), "envelope ratio {ratio}");
 }
+
+/// Lifting the terminal state into a variable changes the formulation, not the problem:
+/// same optimal cost (to solver accuracy) with and without it, for the passive aperture
+/// (lifted by default) and the origin (not lifted by default).
+#[test]
+fn terminal_lifting_gives_the_same_optimum() {
+    use mpc::problem::{MpcProblem, TerminalLift};
+    let cost = common::fuel_cost();
+    for terminal in [
+        TerminalSpec::PassiveAperture { period: 90 },
+        TerminalSpec::Origin,
+    ] {
+        let design = Arc::new(RobustDesign::new(&common::spacecraft_spec(terminal)).unwrap());
+        let sampler = SetSampler::new(&design.disturbance, SampleMode::Uniform).unwrap();
+        let cfg = SimConfig {
+            x0: DVector::zeros(6),
+            steps: 40,
+            mode: SampleMode::Uniform,
+            options: ControllerOptions::default(),
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let states: Vec<DVector<f64>> = simulate_run(&design, &cost, &cfg, &sampler, &mut rng)
+            .unwrap()
+            .steps
+            .iter()
+            .map(|s| DVector::from_vec(s.x.clone()))
+            .collect();
+        let ctl = |lift| {
+            let p = MpcProblem::build_with(&design, &cost, lift).unwrap();
+            mpc::controller::RobustMpc::from_problem(
+                design.clone(),
+                cost.clone(),
+                p,
+                ControllerOptions::default(),
+            )
+            .unwrap()
+        };
+        let (mut a, mut b) = (ctl(TerminalLift::Always), ctl(TerminalLift::Never));
+        for x in &states {
+            let pa = a.solve(x).unwrap().1.expect("lifted solve");
+            let pb = b.solve(x).unwrap().1.expect("condensed solve");
+            assert!(
+                (pa.cost - pb.cost).abs() <= 1e-5 * (1.0 + pb.cost),
+                "{} vs {}",
+                pa.cost,
+                pb.cost
+            );
+            assert!(
+                mpc::candidate::plan_violation(&design, &pa, x) <= mpc::candidate::FEASIBILITY_TOL
+            );
+        }
+    }
+}
