@@ -214,6 +214,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     let design =
         Arc::new(RobustDesign::new(&loaded.spec).map_err(|e| design_error(&a.scenario, e))?);
     let options = ControllerOptions {
+        formulation: loaded.scenario.formulation,
         time_budget: sim
             .time_budget_us
             .map(|us| Duration::from_secs_f64(us * 1e-6)),

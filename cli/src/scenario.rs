@@ -55,6 +55,9 @@ pub struct Scenario {
     pub cost: CostFile,
     #[serde(default)]
     pub tightening: TighteningMethod,
+    /// "auto", "condensed", "lifted-terminal" or "sparse" (same optimum, different speed).
+    #[serde(default)]
+    pub formulation: mpc::problem::Formulation,
     #[serde(default)]
     pub sim: SimFile,
     #[serde(default)]

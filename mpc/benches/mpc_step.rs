@@ -12,7 +12,7 @@ use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criteri
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::cost::StageCost;
 use mpc::design::RobustDesign;
-use mpc::problem::MpcProblem;
+use mpc::problem::{Formulation, MpcProblem};
 use mpc::sets::{SampleMode, SetSampler};
 use mpc::simulate::{simulate_run, SimConfig};
 use mpc::solver::{Cone, SolverSettings};
@@ -195,26 +195,29 @@ fn bench_spacecraft(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("problem_build", name), |b| {
             b.iter(|| MpcProblem::build(black_box(&design), &cost).unwrap())
         });
-        let problem = MpcProblem::build(&design, &cost).unwrap();
-        eprintln!(
-            "spacecraft/{name}: {} rows, {} variables",
-            problem.num_rows(),
-            problem.num_vars()
-        );
-        let mut ctl = RobustMpc::from_problem(
-            design.clone(),
-            cost.clone(),
-            problem.clone(),
-            ControllerOptions::default(),
-        )
-        .unwrap();
-        let mut i = 0;
-        g.bench_function(BenchmarkId::new("step_clarabel", name), |b| {
-            b.iter(|| {
-                i = (i + 1) % states.len();
-                ctl.solve(black_box(&states[i])).unwrap()
-            })
-        });
+        for formulation in [Formulation::Auto, Formulation::Sparse] {
+            let problem = MpcProblem::build_with(&design, &cost, formulation).unwrap();
+            let label = format!("{name}/{:?}", problem.formulation());
+            eprintln!(
+                "spacecraft/{label}: {} rows, {} variables",
+                problem.num_rows(),
+                problem.num_vars()
+            );
+            let mut ctl = RobustMpc::from_problem(
+                design.clone(),
+                cost.clone(),
+                problem,
+                ControllerOptions::default(),
+            )
+            .unwrap();
+            let mut i = 0;
+            g.bench_function(BenchmarkId::new("step_clarabel", label), |b| {
+                b.iter(|| {
+                    i = (i + 1) % states.len();
+                    ctl.solve(black_box(&states[i])).unwrap()
+                })
+            });
+        }
     }
     g.finish();
 }

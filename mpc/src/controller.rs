@@ -4,7 +4,7 @@ use crate::candidate::{candidate_solution, plan_violation, FEASIBILITY_TOL};
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
 use crate::error::Result;
-use crate::problem::{MpcProblem, Plan};
+use crate::problem::{Formulation, MpcProblem, Plan};
 use crate::solver::{ClarabelSolver, ConicSolver, SolveStatus, SolverSettings};
 use nalgebra::DVector;
 use std::sync::Arc;
@@ -17,6 +17,8 @@ pub struct ControllerOptions {
     /// If a solve takes longer (or the solver stops on its time limit), the candidate
     /// solution is applied instead (Remark 2.4).
     pub time_budget: Option<Duration>,
+    /// How predicted states enter the problem (same optimum, different speed).
+    pub formulation: Formulation,
 }
 
 /// Why a step used the candidate solution instead of a fresh optimum.
@@ -68,7 +70,7 @@ impl RobustMpc<ClarabelSolver> {
         cost: StageCost,
         options: ControllerOptions,
     ) -> Result<Self> {
-        let problem = MpcProblem::build(&design, &cost)?;
+        let problem = MpcProblem::build_with(&design, &cost, options.formulation)?;
         Self::from_problem(design, cost, problem, options)
     }
 

@@ -1,7 +1,8 @@
-//! The robust MPC optimisation P(x, Y, W) of eqs. (2.6)–(2.7) in condensed form.
+//! The robust MPC optimisation P(x, Y, W) of eqs. (2.6)–(2.7).
 //!
-//! Decision variables are the inputs `U = (u(k|k) … u(k+N|k))` (plus slack variables
-//! for one-norm costs); states are eliminated with `x(k+j|k) = Φ_j x + Γ_j U`. The
+//! Decision variables are the inputs `U = (u(k|k) … u(k+N|k))`, the predicted states
+//! that the [`Formulation`] keeps as variables, and slack variables for one-norm costs.
+//! By default states are eliminated (condensed: `x(k+j|k) = Φ_j x + Γ_j U`). The
 //! constraint matrix and the Hessian are built once; a new measured state only changes
 //! the right-hand side `b = b₀ + B_x x` and the linear cost `q = Q_x x`, which are
 //! updated in place (no re-factorisation of the problem structure).
@@ -92,6 +93,7 @@ pub struct MpcProblem {
     state_cones: Vec<(DMatrix<f64>, f64)>,
     nu: usize,
     horizon: usize,
+    formulation: Formulation,
 }
 
 /// A row whose variable part is below this (max-abs) is treated as state-only.
@@ -101,46 +103,73 @@ const ZERO_ROW: f64 = 1e-12;
 /// terminal-state variable (see `MpcProblem::build`).
 const LIFT_TERMINAL_ROWS: usize = 4;
 
-/// Whether the terminal constraint is imposed on a lifted terminal-state variable.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum TerminalLift {
-    /// Lift when the terminal set has more than `LIFT_TERMINAL_ROWS · nx` rows.
+/// How predicted states enter the problem. Every choice gives the same optimum; they
+/// differ in sparsity and therefore in speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Formulation {
+    /// Condensed, but with the terminal state lifted into a variable when the terminal
+    /// set has more than `LIFT_TERMINAL_ROWS · nx` rows (the passive aperture has
+    /// hundreds; each then touches nx variables instead of the whole input sequence).
     #[default]
     Auto,
-    Always,
-    Never,
+    /// All states eliminated: `x(k+j|k) = Φ_j x + Γ_j U`.
+    Condensed,
+    /// Condensed, terminal state `x(k+N+1|k)` lifted into a variable.
+    LiftedTerminal,
+    /// Every predicted state is a variable, linked by the dynamics (2.7a) as equalities.
+    Sparse,
+}
+
+/// An affine expression `S_x x + S_v v` of the measured state `x` and the variables `v`.
+struct Affine {
+    sx: DMatrix<f64>,
+    sv: DMatrix<f64>,
 }
 
 impl MpcProblem {
-    /// Builds the condensed problem (terminal lifting chosen automatically).
+    /// Builds the problem with the automatic formulation.
     pub fn build(design: &RobustDesign, cost: &StageCost) -> Result<Self> {
-        Self::build_with(design, cost, TerminalLift::Auto)
+        Self::build_with(design, cost, Formulation::Auto)
     }
 
-    /// Builds the condensed problem with an explicit terminal-lifting choice (both
-    /// choices give the same optimum; lifting is faster for large terminal sets).
-    pub fn build_with(design: &RobustDesign, cost: &StageCost, lift: TerminalLift) -> Result<Self> {
+    /// Builds the problem P(x, Y, W) once. Output and (non-lifted) terminal rows that are
+    /// redundant for every state are pruned first, in the condensed (x, U) space; the
+    /// surviving rows are then written in the chosen formulation.
+    pub fn build_with(
+        design: &RobustDesign,
+        cost: &StageCost,
+        formulation: Formulation,
+    ) -> Result<Self> {
         let sys = &design.system;
         let (nx, nu, n) = (sys.nx(), sys.nu(), design.horizon);
         cost.validate(nx, nu)?;
         let nuv = (n + 1) * nu;
-        // Φ_j, Γ_j for j = 0..N+1
-        let mut phi = vec![DMatrix::<f64>::identity(nx, nx)];
-        let mut gam = vec![DMatrix::<f64>::zeros(nx, nuv)];
-        for j in 0..=n {
-            let p = &sys.a * &phi[j];
-            let mut g = &sys.a * &gam[j];
-            let mut blk = g.view_mut((0, j * nu), (nx, nu));
-            blk += &sys.b;
-            phi.push(p);
-            gam.push(g);
-        }
-        let sel = |j: usize| {
-            let mut e = DMatrix::<f64>::zeros(nu, nuv);
-            e.view_mut((0, j * nu), (nu, nu)).fill_with_identity();
-            e
+        let tf = &design.terminal;
+        let formulation = match formulation {
+            Formulation::Auto
+                if tf.polytope.p.nrows() + tf.cones.len() * nx > LIFT_TERMINAL_ROWS * nx =>
+            {
+                Formulation::LiftedTerminal
+            }
+            Formulation::Auto => Formulation::Condensed,
+            f => f,
         };
-        // slack bookkeeping for one-norm costs
+        // which predicted states x_1..x_{N+1} are variables, and where
+        let lifted = |j: usize| match formulation {
+            Formulation::Sparse => j >= 1,
+            Formulation::LiftedTerminal => j == n + 1,
+            _ => false,
+        };
+        let mut x_slot = vec![None; n + 2];
+        let mut next = nuv;
+        for (j, slot) in x_slot.iter_mut().enumerate() {
+            if lifted(j) {
+                *slot = Some(next);
+                next += nx;
+            }
+        }
+        let nstate = next - nuv;
         let (qrows, rrows): (Vec<DVector<f64>>, Vec<DVector<f64>>) = match cost {
             StageCost::OneNorm { q, r } => (
                 (0..q.nrows())
@@ -155,139 +184,141 @@ impl MpcProblem {
             StageCost::Quadratic { .. } => (Vec::new(), Vec::new()),
         };
         let nslack = n * qrows.len() + (n + 1) * rrows.len();
-        // A terminal set with many rows (the passive aperture has hundreds) is imposed on
-        // a lifted variable z = x(k+N+1|k): each row then touches nx variables instead of
-        // the whole input sequence, which keeps the KKT system sparse.
-        let tf = &design.terminal;
-        let lift = match lift {
-            TerminalLift::Auto => {
-                tf.polytope.p.nrows() + tf.cones.len() * nx > LIFT_TERMINAL_ROWS * nx
-            }
-            TerminalLift::Always => true,
-            TerminalLift::Never => false,
+        let nv = nuv + nstate + nslack;
+
+        // condensed maps (for pruning and state-only detection) and the expressions of
+        // the states in the chosen formulation, with the dynamics links of lifted states
+        let sel_u = |j: usize, width: usize| {
+            let mut e = DMatrix::<f64>::zeros(nu, width);
+            e.view_mut((0, j * nu), (nu, nu)).fill_with_identity();
+            e
         };
-        let nz = if lift { nx } else { 0 };
-        let nv = nuv + nz + nslack;
-        let pad = |v: DVector<f64>| {
+        let mut phi = vec![DMatrix::<f64>::identity(nx, nx)];
+        let mut gam = vec![DMatrix::<f64>::zeros(nx, nuv)];
+        let mut xs = vec![Affine {
+            sx: DMatrix::identity(nx, nx),
+            sv: DMatrix::zeros(nx, nv),
+        }];
+        let mut zero = RowBlock::default();
+        for j in 0..=n {
+            phi.push(&sys.a * &phi[j]);
+            gam.push(&sys.a * &gam[j] + &sys.b * sel_u(j, nuv));
+            let cond = Affine {
+                sx: &sys.a * &xs[j].sx,
+                sv: &sys.a * &xs[j].sv + &sys.b * sel_u(j, nv),
+            };
+            match x_slot[j + 1] {
+                Some(off) => {
+                    // x_{j+1} − (A x_j + B u_j) = 0, split into variable and state parts
+                    for r in 0..nx {
+                        let mut g = -row(&cond.sv, r);
+                        g[off + r] += 1.0;
+                        zero.push(g, 0.0, row(&cond.sx, r));
+                    }
+                    let mut sv = DMatrix::zeros(nx, nv);
+                    sv.view_mut((0, off), (nx, nx)).fill_with_identity();
+                    xs.push(Affine {
+                        sx: DMatrix::zeros(nx, nx),
+                        sv,
+                    });
+                }
+                None => xs.push(cond),
+            }
+        }
+        let pad_u = |v: DVector<f64>| {
             let mut out = DVector::zeros(nv);
-            out.rows_mut(0, v.len()).copy_from(&v);
+            out.rows_mut(0, nuv).copy_from(&v);
             out
         };
 
-        let mut zero = RowBlock::default();
-        let mut ineq = RowBlock::default();
-        let mut cones: Vec<(RowBlock, usize)> = Vec::new();
+        // candidate inequality rows: condensed form (pruning) and final form, side by side
+        let mut cond_rows = RowBlock::default();
+        let mut final_rows = RowBlock::default();
+        let mut unpruned = RowBlock::default();
         let mut state_rows: Vec<(DVector<f64>, f64)> = Vec::new();
         let mut state_cones: Vec<(DMatrix<f64>, f64)> = Vec::new();
-
+        let mut cones: Vec<RowBlock> = Vec::new();
+        let mut cond_zero = RowBlock::default();
         let out = &design.outputs;
         for j in 0..=n {
-            let ymap = &sys.c * &gam[j] + &sys.d * sel(j); // y_j = CΦ_j x + ymap U
-            let yx = &sys.c * &phi[j];
-            let g = &out.rows * &ymap;
-            let h = &out.rows * &yx;
-            for i in 0..g.nrows() {
-                let gi = row(&g, i);
-                if gi.amax() <= ZERO_ROW {
-                    state_rows.push((row(&h, i), out.offsets[j][i]));
+            let yc = &sys.c * &gam[j] + &sys.d * sel_u(j, nuv);
+            let ycx = &sys.c * &phi[j];
+            let yv = &sys.c * &xs[j].sv + &sys.d * sel_u(j, nv);
+            let yx = &sys.c * &xs[j].sx;
+            let (gc, hc, gv, hx) = (
+                &out.rows * &yc,
+                &out.rows * &ycx,
+                &out.rows * &yv,
+                &out.rows * &yx,
+            );
+            for i in 0..gc.nrows() {
+                if gc.row(i).amax() <= ZERO_ROW {
+                    state_rows.push((row(&hc, i), out.offsets[j][i]));
                 } else {
-                    ineq.push(pad(gi), out.offsets[j][i], -row(&h, i));
+                    cond_rows.push(pad_u(row(&gc, i)), out.offsets[j][i], -row(&hc, i));
+                    final_rows.push(row(&gv, i), out.offsets[j][i], -row(&hx, i));
                 }
             }
             for (s, &r) in out.soc_selectors.iter().zip(&out.soc_radii[j]) {
-                let sg = s * &ymap;
-                if sg.amax() <= ZERO_ROW {
-                    state_cones.push((s * &yx, r));
-                    continue;
+                if (s * &yc).amax() <= ZERO_ROW {
+                    state_cones.push((s * &ycx, r));
+                } else {
+                    cones.push(cone_rows(r, &(s * &yv), &(s * &yx)));
                 }
-                let mut blk = RowBlock::default();
-                blk.push(DVector::zeros(nv), r, DVector::zeros(nx));
-                let sx = s * &yx;
-                for i in 0..sg.nrows() {
-                    blk.push(pad(-row(&sg, i)), 0.0, row(&sx, i));
-                }
-                let size = blk.len();
-                cones.push((blk, size));
             }
         }
         // terminal constraint x(k+N+1|k) ∈ X_F (2.7d)
-        let (gn, pn) = (&gam[n + 1], &phi[n + 1]);
-        let mut lifted_zero = RowBlock::default();
-        let mut lifted_ineq = RowBlock::default();
-        if lift {
-            // z − Γ_{N+1} U = Φ_{N+1} x
-            for r in 0..nx {
-                let mut g = pad(-row(gn, r));
-                g[nuv + r] = 1.0;
-                lifted_zero.push(g, 0.0, row(pn, r));
+        let xn = &xs[n + 1];
+        let (pf, ef) = (&tf.polytope.p, &tf.polytope.e);
+        let (fgc, fhc) = (pf * &gam[n + 1], pf * &phi[n + 1]);
+        let (fgv, fhx) = (pf * &xn.sv, pf * &xn.sx);
+        for i in 0..pf.nrows() {
+            if fgc.row(i).amax() <= ZERO_ROW {
+                state_rows.push((row(&fhc, i), tf.polytope.q[i]));
+            } else if x_slot[n + 1].is_some() {
+                // rows on a lifted terminal state are left out of pruning (they were
+                // pruned in state space when the set was built)
+                unpruned.push(row(&fgv, i), tf.polytope.q[i], -row(&fhx, i));
+            } else {
+                cond_rows.push(pad_u(row(&fgc, i)), tf.polytope.q[i], -row(&fhc, i));
+                final_rows.push(row(&fgv, i), tf.polytope.q[i], -row(&fhx, i));
             }
         }
-        let on_z = |coeffs: &DVector<f64>| {
-            let mut g = DVector::zeros(nv);
-            g.rows_mut(nuv, nx).copy_from(coeffs);
-            g
-        };
-        let fg = &tf.polytope.p * gn;
-        let fx = &tf.polytope.p * pn;
-        for i in (0..fg.nrows()).filter(|_| lift) {
-            lifted_ineq.push(
-                on_z(&row(&tf.polytope.p, i)),
-                tf.polytope.q[i],
-                DVector::zeros(nx),
-            );
-        }
-        for i in (0..fg.nrows()).filter(|_| !lift) {
-            let gi = row(&fg, i);
-            if gi.amax() <= ZERO_ROW {
-                state_rows.push((row(&fx, i), tf.polytope.q[i]));
+        let (egc, ehc) = (ef * &gam[n + 1], ef * &phi[n + 1]);
+        let (egv, ehx) = (ef * &xn.sv, ef * &xn.sx);
+        for i in 0..ef.nrows() {
+            if egc.row(i).amax() <= ZERO_ROW {
+                state_rows.push((row(&ehc, i), tf.polytope.f[i]));
+                state_rows.push((-row(&ehc, i), -tf.polytope.f[i]));
             } else {
-                ineq.push(pad(gi), tf.polytope.q[i], -row(&fx, i));
-            }
-        }
-        let eg = &tf.polytope.e * gn;
-        let ex = &tf.polytope.e * pn;
-        for i in (0..eg.nrows()).filter(|_| lift) {
-            lifted_zero.push(
-                on_z(&row(&tf.polytope.e, i)),
-                tf.polytope.f[i],
-                DVector::zeros(nx),
-            );
-        }
-        for i in (0..eg.nrows()).filter(|_| !lift) {
-            let gi = row(&eg, i);
-            if gi.amax() <= ZERO_ROW {
-                state_rows.push((row(&ex, i), tf.polytope.f[i]));
-                state_rows.push((-row(&ex, i), -tf.polytope.f[i]));
-            } else {
-                zero.push(pad(gi), tf.polytope.f[i], -row(&ex, i));
+                cond_zero.push(pad_u(row(&egc, i)), tf.polytope.f[i], -row(&ehc, i));
+                zero.push(row(&egv, i), tf.polytope.f[i], -row(&ehx, i));
             }
         }
         for (t, r) in &tf.cones {
-            let tg = t * gn;
-            let tx = t * pn;
-            let mut blk = RowBlock::default();
-            blk.push(DVector::zeros(nv), *r, DVector::zeros(nx));
-            for i in 0..tg.nrows() {
-                if lift {
-                    blk.push(on_z(&-row(t, i)), 0.0, DVector::zeros(nx));
-                } else {
-                    blk.push(pad(-row(&tg, i)), 0.0, row(&tx, i));
-                }
-            }
-            let size = blk.len();
-            cones.push((blk, size));
+            cones.push(cone_rows(*r, &(t * &xn.sv), &(t * &xn.sx)));
         }
-        prune_redundant_rows(&mut ineq, &zero, &state_rows, nuv, nx)?;
-        zero.append(lifted_zero);
-        ineq.append(lifted_ineq);
+        let keep = redundant_row_mask(&cond_rows, &cond_zero, &state_rows, nuv, nx)?;
+        let mut ineq = RowBlock::default();
+        for (k, kept) in keep.iter().enumerate() {
+            if *kept {
+                ineq.push(
+                    final_rows.g[k].clone(),
+                    final_rows.b0[k],
+                    final_rows.bx[k].clone(),
+                );
+            }
+        }
+        ineq.append(unpruned);
+
         // one-norm slacks: ±(row · x_j) − t ≤ 0 for j = 1..N, ±(row · u_j) − t ≤ 0 for j = 0..N
-        let mut t_idx = nuv + nz;
-        for j in 1..=n {
+        let mut t_idx = nuv + nstate;
+        for x in xs.iter().take(n + 1).skip(1) {
             for qi in &qrows {
-                let gx = (qi.transpose() * &gam[j]).transpose();
-                let hx = (qi.transpose() * &phi[j]).transpose();
+                let gv = (qi.transpose() * &x.sv).transpose();
+                let hx = (qi.transpose() * &x.sx).transpose();
                 for sgn in [1.0, -1.0] {
-                    let mut g = pad(&gx * sgn);
+                    let mut g = &gv * sgn;
                     g[t_idx] = -1.0;
                     ineq.push(g, 0.0, -&hx * sgn);
                 }
@@ -296,9 +327,9 @@ impl MpcProblem {
         }
         for j in 0..=n {
             for ri in &rrows {
-                let gu = (ri.transpose() * sel(j)).transpose();
+                let gu = (ri.transpose() * sel_u(j, nv)).transpose();
                 for sgn in [1.0, -1.0] {
-                    let mut g = pad(&gu * sgn);
+                    let mut g = &gu * sgn;
                     g[t_idx] = -1.0;
                     ineq.push(g, 0.0, DVector::zeros(nx));
                 }
@@ -308,53 +339,55 @@ impl MpcProblem {
         debug_assert_eq!(t_idx, nv);
 
         // assemble: zero cone, non-negative cone, second-order cones
-        let m = zero.len() + ineq.len() + cones.iter().map(|c| c.1).sum::<usize>();
+        let m = zero.len() + ineq.len() + cones.iter().map(RowBlock::len).sum::<usize>();
         let mut a = Triplets::new(m, nv);
         let mut b0 = DVector::zeros(m);
         let mut bx = DMatrix::zeros(m, nx);
         let mut r = 0;
-        let mut put = |blk: &RowBlock, r: &mut usize| {
+        let mut cone_list = vec![Cone::Zero(zero.len()), Cone::Nonneg(ineq.len())];
+        cone_list.extend(cones.iter().map(|c| Cone::SecondOrder(c.len())));
+        for blk in std::iter::once(&zero)
+            .chain(std::iter::once(&ineq))
+            .chain(cones.iter())
+        {
             for k in 0..blk.len() {
                 for (c, &v) in blk.g[k].iter().enumerate() {
-                    a.push(*r, c, v);
+                    a.push(r, c, v);
                 }
-                b0[*r] = blk.b0[k];
-                bx.set_row(*r, &blk.bx[k].transpose());
-                *r += 1;
+                b0[r] = blk.b0[k];
+                bx.set_row(r, &blk.bx[k].transpose());
+                r += 1;
             }
-        };
-        put(&zero, &mut r);
-        put(&ineq, &mut r);
-        let mut cone_list = vec![Cone::Zero(zero.len()), Cone::Nonneg(ineq.len())];
-        for (blk, size) in &cones {
-            put(blk, &mut r);
-            cone_list.push(Cone::SecondOrder(*size));
         }
 
         // cost
         let mut p = Triplets::new(nv, nv);
         let mut q0 = vec![0.0; nv];
-        let mut qx = DMatrix::zeros(nv, nx);
+        let mut qx = DMatrix::zeros(nv, nx + 1);
         match cost {
             StageCost::Quadratic { q, r } => {
-                let mut h = DMatrix::<f64>::zeros(nuv, nuv);
-                let mut f = DMatrix::<f64>::zeros(nuv, nx);
-                for j in 0..=n {
-                    h += gam[j].transpose() * q * &gam[j] + sel(j).transpose() * r * sel(j);
-                    f += gam[j].transpose() * q * &phi[j];
+                let mut h = DMatrix::<f64>::zeros(nv, nv);
+                let mut f = DMatrix::<f64>::zeros(nv, nx);
+                for (j, x) in xs.iter().take(n + 1).enumerate() {
+                    let e = sel_u(j, nv);
+                    h += x.sv.transpose() * q * &x.sv + e.transpose() * r * &e;
+                    f += x.sv.transpose() * q * &x.sx;
                 }
                 p.add_dense(0, 0, &(h * 2.0));
-                qx.view_mut((0, 0), (nuv, nx)).copy_from(&(f * 2.0));
+                qx.view_mut((0, 0), (nv, nx)).copy_from(&(f * 2.0));
             }
             StageCost::OneNorm { .. } => {
-                for v in q0.iter_mut().skip(nuv + nz) {
+                for v in q0.iter_mut().skip(nuv + nstate) {
                     *v = 1.0;
+                }
+                for (i, v) in q0.iter().enumerate() {
+                    qx[(i, nx)] = *v;
                 }
             }
         }
         let conic = ConicProblem {
             p,
-            q: q0.clone(),
+            q: q0,
             a,
             b: b0.as_slice().to_vec(),
             cones: cone_list,
@@ -365,13 +398,19 @@ impl MpcProblem {
             conic,
             b0,
             bx,
-            qx: qx_with_offset(qx, &q0),
+            qx,
             state_rows: state_m,
             state_offsets: state_o,
             state_cones,
             nu,
             horizon: n,
+            formulation,
         })
+    }
+
+    /// The formulation actually used (`Auto` resolved).
+    pub fn formulation(&self) -> Formulation {
+        self.formulation
     }
 
     pub fn num_vars(&self) -> usize {
@@ -428,16 +467,33 @@ impl MpcProblem {
     }
 }
 
-/// Drops inequality rows `g·U ≤ b₀ + b_x·x` that are implied, for every state `x`, by
-/// the other rows, the equalities and the state-only rows: one LP per row in the joint
-/// space (x, U), maximising the row with itself relaxed. Exact, and done once at build.
-fn prune_redundant_rows(
-    ineq: &mut RowBlock,
+/// Rows of a second-order cone `‖S_v v + S_x x‖₂ ≤ r` in clarabel's form
+/// `s = b − A v ∈ SOC` with `s = (r, S_v v + S_x x)`.
+fn cone_rows(radius: f64, sv: &DMatrix<f64>, sx: &DMatrix<f64>) -> RowBlock {
+    let mut blk = RowBlock::default();
+    blk.push(
+        DVector::zeros(sv.ncols()),
+        radius,
+        DVector::zeros(sx.ncols()),
+    );
+    for i in 0..sv.nrows() {
+        blk.push(-row(sv, i), 0.0, row(sx, i));
+    }
+    blk
+}
+
+/// Which inequality rows `g·U ≤ b₀ + b_x·x` to keep: a row is dropped when it is
+/// implied, for every state `x`, by the other kept rows, the equalities and the
+/// state-only rows — one LP per row in the joint space (x, U), maximising the row with
+/// itself relaxed. Exact (keeping a redundant row is always safe, so a failed LP keeps
+/// it), and done once at build.
+fn redundant_row_mask(
+    ineq: &RowBlock,
     zero: &RowBlock,
     state_rows: &[(DVector<f64>, f64)],
     nuv: usize,
     nx: usize,
-) -> Result<()> {
+) -> Result<Vec<bool>> {
     let nz = nx + nuv;
     // joint row: [−b_x, g_U] · (x, U) ≤ b₀
     let joint = |g: &DVector<f64>, bx: &DVector<f64>| {
@@ -464,8 +520,6 @@ fn prune_redundant_rows(
             h[rows.len() + r] = *o;
         }
         let c: Vec<f64> = joint(&ineq.g[i], &ineq.bx[i]).iter().map(|v| -v).collect();
-        // Anything but a clean optimum (including a solver failure) keeps the row: keeping
-        // a redundant row is always safe.
         if let Ok(OfflineResult::Optimal { objective, .. }) =
             solve_lp(&c, &g, &h, &e, &f, "MPC row redundancy")
         {
@@ -474,21 +528,5 @@ fn prune_redundant_rows(
             }
         }
     }
-    let mut k = 0;
-    ineq.g.retain(|_| (keep[k], k += 1).0);
-    let mut k = 0;
-    ineq.b0.retain(|_| (keep[k], k += 1).0);
-    let mut k = 0;
-    ineq.bx.retain(|_| (keep[k], k += 1).0);
-    Ok(())
-}
-
-fn qx_with_offset(qx: DMatrix<f64>, q0: &[f64]) -> DMatrix<f64> {
-    let (r, c) = qx.shape();
-    let mut out = DMatrix::zeros(r, c + 1);
-    out.view_mut((0, 0), (r, c)).copy_from(&qx);
-    for i in 0..r {
-        out[(i, c)] = q0[i];
-    }
-    out
+    Ok(keep)
 }

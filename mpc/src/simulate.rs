@@ -67,7 +67,7 @@ pub fn simulate_run(
     sampler: &SetSampler,
     rng: &mut ChaCha8Rng,
 ) -> Result<RunRecord> {
-    let problem = MpcProblem::build(design, cost)?;
+    let problem = MpcProblem::build_with(design, cost, config.options.formulation)?;
     simulate_with_problem(design, cost, &problem, config, sampler, rng)
 }
 
@@ -171,7 +171,7 @@ pub fn monte_carlo_from(
         ));
     }
     let sampler = SetSampler::new(&design.disturbance, config.mode)?;
-    let problem = MpcProblem::build(design, cost)?;
+    let problem = MpcProblem::build_with(design, cost, config.options.formulation)?;
     (0..runs)
         .into_par_iter()
         .map(|i| {
