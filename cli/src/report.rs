@@ -169,14 +169,30 @@ fn fmt_matrix(m: &DMatrix<f64>) -> String {
     )
 }
 
+#[derive(clap::Args)]
 pub struct SimArgs {
+    /// Scenario file (TOML), e.g. deploy/scenarios/robust-feasibility.toml.
     pub scenario: PathBuf,
+    /// Number of runs (default: the scenario's sim.runs).
+    #[arg(long)]
     pub runs: Option<usize>,
+    /// Steps per run (default: sim.steps).
+    #[arg(long)]
     pub steps: Option<usize>,
+    /// Seed of the disturbance streams (default: sim.seed); run i uses stream i.
+    #[arg(long)]
     pub seed: Option<u64>,
+    /// Turn constraint tightening off (nominal MPC).
+    #[arg(long)]
     pub nominal: bool,
+    /// Draw disturbances from the vertices of W (worst case) instead of uniformly.
+    #[arg(long)]
     pub vertices: bool,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
     pub json: bool,
+    /// Write state-history and phase-plane plots to this SVG file.
+    #[arg(long)]
     pub plot: Option<PathBuf>,
 }
 

@@ -7,7 +7,7 @@ use crate::sets::ConvexSet;
 use crate::system::LinearSystem;
 use crate::terminal::{terminal_set, TerminalSet, TerminalSpec};
 use crate::tightening::{
-    delta_max, tightened_output_sets, untightened_output_sets, OutputConstraints, TightenedOutputs,
+    tightening_steps, untightened_output_sets, OutputConstraints, TightenedOutputs,
     TighteningMethod,
 };
 use nalgebra::DMatrix;
@@ -71,7 +71,7 @@ impl RobustDesign {
         }
         let policy = CandidatePolicy::design(&sys.a, &sys.b, &spec.policy, spec.horizon)?;
         let transitions = policy.transition_matrices(&sys.a, &sys.b);
-        let delta_max = delta_max(
+        let steps = tightening_steps(
             &sys.c,
             &sys.d,
             &policy,
@@ -80,6 +80,7 @@ impl RobustDesign {
             &spec.constraints,
             spec.tightening,
         )?;
+        let delta_max = steps.delta_max(&spec.constraints)?;
         let outputs = if spec.robust {
             if delta_max < 1.0 {
                 return Err(MpcError::DisturbanceTooLarge {
@@ -87,24 +88,13 @@ impl RobustDesign {
                     delta_max,
                 });
             }
-            tightened_output_sets(
-                &sys.c,
-                &sys.d,
-                &policy,
-                &transitions,
-                &spec.disturbance,
-                &spec.constraints,
-                spec.tightening,
-            )?
+            steps.output_sets(&spec.constraints)
         } else {
             untightened_output_sets(&spec.constraints, spec.horizon)
         };
         let terminal = terminal_set(
             &spec.terminal,
-            &sys.a,
-            &sys.b,
-            &sys.c,
-            &sys.d,
+            sys,
             transitions.last().expect("L(N)"),
             &spec.disturbance,
             &outputs,

@@ -5,6 +5,7 @@ use crate::error::{dim_err, MpcError, Result};
 use crate::linalg::{mat_pow, max_abs, row, row_space_basis};
 use crate::policy::NILPOTENT_TOL;
 use crate::sets::{ConvexSet, HPolytope, SET_TOL};
+use crate::system::LinearSystem;
 use crate::tightening::TightenedOutputs;
 use nalgebra::{DMatrix, DVector};
 
@@ -58,19 +59,16 @@ impl TerminalSet {
 }
 
 /// Builds `X_F` from the specification. `l_n` is `L(N)`; `robust = false` (nominal MPC)
-/// skips the `L(N) W` margin. `y_n` indexes the last tightened set `Y(N)`.
-#[allow(clippy::too_many_arguments)]
+/// skips the `L(N) W` margin; `outputs` are the sets `Y(0..N)`, of which `Y(N)` is used.
 pub fn terminal_set(
     spec: &TerminalSpec,
-    a: &DMatrix<f64>,
-    b: &DMatrix<f64>,
-    c: &DMatrix<f64>,
-    d: &DMatrix<f64>,
+    sys: &LinearSystem,
     l_n: &DMatrix<f64>,
     w: &ConvexSet,
     outputs: &TightenedOutputs,
     robust: bool,
 ) -> Result<TerminalSet> {
+    let (a, b, c) = (&sys.a, &sys.b, &sys.c);
     let nx = a.nrows();
     let last = outputs.len() - 1;
     let nilpotent = max_abs(l_n) <= NILPOTENT_TOL;
@@ -146,7 +144,7 @@ pub fn terminal_set(
                             format!("{}x{}", k.nrows(), k.ncols()),
                         ));
                     }
-                    verify_invariance(set, k, a, b, c, d, &lw, outputs, robust)?;
+                    verify_invariance(set, k, sys, &lw, outputs, robust)?;
                     TerminalLaw::Linear(k.clone())
                 }
             };
@@ -224,20 +222,16 @@ pub fn passive_aperture(
 
 /// Checks (2.14) for κ(x) = K_f x on `R`: `(A + B K_f) R ⊕ L(N) W ⊆ R` and
 /// `(C + D K_f) R ⊆ Y(N)`, row by row with support functions.
-#[allow(clippy::too_many_arguments)]
 fn verify_invariance(
     r: &HPolytope,
     k: &DMatrix<f64>,
-    a: &DMatrix<f64>,
-    b: &DMatrix<f64>,
-    c: &DMatrix<f64>,
-    d: &DMatrix<f64>,
+    sys: &LinearSystem,
     lw: &ConvexSet,
     outputs: &TightenedOutputs,
     robust: bool,
 ) -> Result<()> {
     let rs = ConvexSet::Polytope(r.clone());
-    let acl = a + b * k;
+    let acl = &sys.a + &sys.b * k;
     for i in 0..r.p.nrows() {
         let pi = row(&r.p, i);
         let mut h = rs.support(&(acl.transpose() * &pi))?;
@@ -252,7 +246,7 @@ fn verify_invariance(
         }
     }
     let last = outputs.len() - 1;
-    let ccl = c + d * k;
+    let ccl = &sys.c + &sys.d * k;
     for i in 0..outputs.rows.nrows() {
         let h = rs.support(&(ccl.transpose() * row(&outputs.rows, i)))?;
         if h > outputs.offsets[last][i] + 1e-7 {

@@ -129,13 +129,18 @@ impl TightenedOutputs {
     }
 }
 
-/// Per-step polytope-row and cone reductions (see [`step_reductions`]).
-type StepReductions = (Vec<DVector<f64>>, Vec<Vec<f64>>);
+/// The tightening of each step, `M_j = (C + D K(j)) L(j)` applied to W, computed once
+/// and shared by the tightened sets (2.8) and δ_max (2.30).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TighteningSteps {
+    /// `rows[j][i] = h_{M_j W}(P_i)` (or its norm bound).
+    pub rows: Vec<DVector<f64>>,
+    /// `cones[j][k] = max_{w∈W} ‖S_k M_j w‖₂` (Remark 2.7).
+    pub cones: Vec<Vec<f64>>,
+}
 
-/// Per-step tightening amounts: `shrink[j]` holds, for every row `i`, the support
-/// `h_{M_j W}(P_i)` with `M_j = (C + D K(j)) L(j)` (or its norm bound), and
-/// `cone_shrink[j][k] = max_{w∈W} ‖S_k M_j w‖₂`.
-fn step_reductions(
+/// Computes the per-step tightenings for `j = 0..N−1`.
+pub fn tightening_steps(
     c: &DMatrix<f64>,
     d: &DMatrix<f64>,
     policy: &CandidatePolicy,
@@ -143,7 +148,7 @@ fn step_reductions(
     w: &ConvexSet,
     y: &OutputConstraints,
     method: TighteningMethod,
-) -> Result<StepReductions> {
+) -> Result<TighteningSteps> {
     let p = &y.polytope.p;
     let wbar = match method {
         TighteningMethod::NormBound => {
@@ -154,8 +159,8 @@ fn step_reductions(
         }
         TighteningMethod::Exact => None,
     };
-    let mut shrink = Vec::with_capacity(policy.gains.len());
-    let mut cone_shrink = Vec::with_capacity(policy.gains.len());
+    let mut rows = Vec::with_capacity(policy.gains.len());
+    let mut cones = Vec::with_capacity(policy.gains.len());
     for (j, k) in policy.gains.iter().enumerate() {
         let m = (c + d * k) * &l[j];
         let mut s = DVector::zeros(p.nrows());
@@ -166,41 +171,92 @@ fn step_reductions(
                 Some(wb) => dir.iter().zip(wb.iter()).map(|(a, b)| a.abs() * b).sum(),
             };
         }
-        shrink.push(s);
+        rows.push(s);
         let mut cs = Vec::with_capacity(y.socs.len());
         for soc in &y.socs {
             cs.push(w.max_norm_of_image(&(&soc.selector * &m))?);
         }
-        cone_shrink.push(cs);
+        cones.push(cs);
     }
-    Ok((shrink, cone_shrink))
+    Ok(TighteningSteps { rows, cones })
 }
 
-/// Tightened output sets `Y(0) = Y`, `Y(j+1) = Y(j) ∼ (C + D K(j)) L(j) W` (eq. 2.8).
-/// Offsets only shrink, so the rows of `P` are shared by every `Y(j)`.
-pub fn tightened_output_sets(
-    c: &DMatrix<f64>,
-    d: &DMatrix<f64>,
-    policy: &CandidatePolicy,
-    l: &[DMatrix<f64>],
-    w: &ConvexSet,
-    y: &OutputConstraints,
-    method: TighteningMethod,
-) -> Result<TightenedOutputs> {
-    let (shrink, cone_shrink) = step_reductions(c, d, policy, l, w, y, method)?;
-    let mut offsets = vec![y.polytope.q.clone()];
-    let mut radii = vec![y.socs.iter().map(|s| s.radius).collect::<Vec<_>>()];
-    for (s, cs) in shrink.iter().zip(&cone_shrink) {
-        offsets.push(offsets.last().expect("non-empty") - s);
-        let prev = radii.last().expect("non-empty").clone();
-        radii.push(prev.iter().zip(cs).map(|(r, c)| r - c).collect());
+impl TighteningSteps {
+    /// Tightened output sets `Y(0) = Y`, `Y(j+1) = Y(j) ∼ (C + D K(j)) L(j) W` (eq. 2.8).
+    /// Offsets only shrink, so the rows of `P` are shared by every `Y(j)`.
+    pub fn output_sets(&self, y: &OutputConstraints) -> TightenedOutputs {
+        let mut offsets = vec![y.polytope.q.clone()];
+        let mut radii = vec![y.socs.iter().map(|s| s.radius).collect::<Vec<_>>()];
+        for (s, cs) in self.rows.iter().zip(&self.cones) {
+            offsets.push(offsets.last().expect("non-empty") - s);
+            let prev = radii.last().expect("non-empty").clone();
+            radii.push(prev.iter().zip(cs).map(|(r, c)| r - c).collect());
+        }
+        TightenedOutputs {
+            rows: y.polytope.p.clone(),
+            offsets,
+            soc_selectors: y.socs.iter().map(|s| s.selector.clone()).collect(),
+            soc_radii: radii,
+        }
     }
-    Ok(TightenedOutputs {
-        rows: y.polytope.p.clone(),
-        offsets,
-        soc_selectors: y.socs.iter().map(|s| s.selector.clone()).collect(),
-        soc_radii: radii,
-    })
+
+    /// Largest scaling δ of the disturbance set for which `Y(N)` is non-empty (Remark
+    /// 2.6, eq. 2.30): `max δ s.t. ∃p: P p + δ s ≤ q, ‖S_k p‖ + δ ρ_k ≤ r_k`, where `s`,
+    /// `ρ` are the total tightenings for `W` itself. `W` is the scaled set at δ = 1, so
+    /// the design is feasible iff δ_max ≥ 1. Returns `f64::INFINITY` if `W` causes no
+    /// tightening. Support functions scale linearly with δ, so no vertex enumeration of
+    /// the Minkowski sum in (2.30) is needed.
+    pub fn delta_max(&self, y: &OutputConstraints) -> Result<f64> {
+        let ny = y.polytope.dim();
+        let m = y.polytope.p.nrows();
+        let mut s = DVector::zeros(m);
+        for v in &self.rows {
+            s += v;
+        }
+        let mut rho = vec![0.0; y.socs.len()];
+        for cs in &self.cones {
+            for (r, c) in rho.iter_mut().zip(cs) {
+                *r += c;
+            }
+        }
+        // variables (p, δ); maximise δ
+        let n = ny + 1;
+        let cone_rows: usize = y.socs.iter().map(|soc| soc.selector.nrows() + 1).sum();
+        let mut a = Triplets::new(m + 1 + cone_rows, n);
+        let mut b = Vec::with_capacity(m + 1 + cone_rows);
+        a.add_dense(0, 0, &y.polytope.p);
+        for i in 0..m {
+            a.push(i, ny, s[i]);
+            b.push(y.polytope.q[i]);
+        }
+        a.push(m, ny, -1.0); // δ >= 0
+        b.push(0.0);
+        let mut cones = vec![Cone::Nonneg(m + 1)];
+        let mut r0 = m + 1;
+        for (soc, &rk) in y.socs.iter().zip(&rho) {
+            // s = (r − ρδ, S p) ∈ SOC:  rows  [0, ρ] x + s0 = r ;  [−S, 0] x + s = 0
+            a.push(r0, ny, rk);
+            b.push(soc.radius);
+            a.add_dense(r0 + 1, 0, &(-&soc.selector));
+            b.extend(std::iter::repeat_n(0.0, soc.selector.nrows()));
+            cones.push(Cone::SecondOrder(soc.selector.nrows() + 1));
+            r0 += soc.selector.nrows() + 1;
+        }
+        let mut q = vec![0.0; n];
+        q[ny] = -1.0;
+        let problem = ConicProblem {
+            p: Triplets::new(n, n),
+            q,
+            a,
+            b,
+            cones,
+        };
+        match solve_offline(&problem, "delta_max (eq. 2.30)")? {
+            OfflineResult::Optimal { x, .. } => Ok(x[ny]),
+            OfflineResult::Unbounded => Ok(f64::INFINITY),
+            OfflineResult::Infeasible => Ok(0.0),
+        }
+    }
 }
 
 /// The untightened sets `Y(j) = Y` for all `j` (nominal MPC).
@@ -210,71 +266,6 @@ pub fn untightened_output_sets(y: &OutputConstraints, horizon: usize) -> Tighten
         offsets: vec![y.polytope.q.clone(); horizon + 1],
         soc_selectors: y.socs.iter().map(|s| s.selector.clone()).collect(),
         soc_radii: vec![y.socs.iter().map(|s| s.radius).collect(); horizon + 1],
-    }
-}
-
-/// Largest scaling δ of the disturbance set for which `Y(N)` is non-empty (Remark 2.6,
-/// eq. 2.30): `max δ s.t. ∃p: P p + δ s ≤ q, ‖S_k p‖ + δ ρ_k ≤ r_k`, where `s`, `ρ` are
-/// the total tightenings for `W` itself. `W` is the scaled set at δ = 1, so the design
-/// is feasible iff δ_max ≥ 1. Returns `f64::INFINITY` if `W` causes no tightening.
-pub fn delta_max(
-    c: &DMatrix<f64>,
-    d: &DMatrix<f64>,
-    policy: &CandidatePolicy,
-    l: &[DMatrix<f64>],
-    w: &ConvexSet,
-    y: &OutputConstraints,
-    method: TighteningMethod,
-) -> Result<f64> {
-    let (shrink, cone_shrink) = step_reductions(c, d, policy, l, w, y, method)?;
-    let ny = y.polytope.dim();
-    let m = y.polytope.p.nrows();
-    let mut s = DVector::zeros(m);
-    for v in &shrink {
-        s += v;
-    }
-    let mut rho = vec![0.0; y.socs.len()];
-    for cs in &cone_shrink {
-        for (r, c) in rho.iter_mut().zip(cs) {
-            *r += c;
-        }
-    }
-    // variables (p, δ); maximise δ
-    let n = ny + 1;
-    let cone_rows: usize = y.socs.iter().map(|soc| soc.selector.nrows() + 1).sum();
-    let mut a = Triplets::new(m + 1 + cone_rows, n);
-    let mut b = Vec::with_capacity(m + 1 + cone_rows);
-    a.add_dense(0, 0, &y.polytope.p);
-    for i in 0..m {
-        a.push(i, ny, s[i]);
-        b.push(y.polytope.q[i]);
-    }
-    a.push(m, ny, -1.0); // δ >= 0
-    b.push(0.0);
-    let mut cones = vec![Cone::Nonneg(m + 1)];
-    let mut r0 = m + 1;
-    for (soc, &rk) in y.socs.iter().zip(&rho) {
-        // s = (r − ρδ, S p) ∈ SOC:  rows  [0, ρ] x + s0 = r ;  [−S, 0] x + s = 0
-        a.push(r0, ny, rk);
-        b.push(soc.radius);
-        a.add_dense(r0 + 1, 0, &(-&soc.selector));
-        b.extend(std::iter::repeat_n(0.0, soc.selector.nrows()));
-        cones.push(Cone::SecondOrder(soc.selector.nrows() + 1));
-        r0 += soc.selector.nrows() + 1;
-    }
-    let mut q = vec![0.0; n];
-    q[ny] = -1.0;
-    let problem = ConicProblem {
-        p: Triplets::new(n, n),
-        q,
-        a,
-        b,
-        cones,
-    };
-    match solve_offline(&problem, "delta_max (eq. 2.30)")? {
-        OfflineResult::Optimal { x, .. } => Ok(x[ny]),
-        OfflineResult::Unbounded => Ok(f64::INFINITY),
-        OfflineResult::Infeasible => Ok(0.0),
     }
 }
 
@@ -300,8 +291,9 @@ mod tests {
         let y = OutputConstraints::polytopic(
             HPolytope::symmetric_box(&DVector::from_element(3, 1.0)).unwrap(),
         );
-        let t =
-            tightened_output_sets(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact).unwrap();
+        let t = tightening_steps(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact)
+            .unwrap()
+            .output_sets(&y);
         assert_eq!(t.len(), 11);
         let expect = |j: usize| -> [f64; 3] {
             match j {
@@ -323,11 +315,15 @@ mod tests {
         }
         // δ_max: Y(N) = {0.7, 0.4, 0.1} at δ = 1 shrinks by (0.3, 0.6, 0.9)/0.3 per unit δ:
         // the input row empties first at δ = 1/0.9.
-        let dm = delta_max(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact).unwrap();
+        let dm = tightening_steps(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact)
+            .unwrap()
+            .delta_max(&y)
+            .unwrap();
         assert!((dm - 1.0 / 0.9).abs() < 1e-6, "{dm}");
         // the norm bound is conservative here because W = B·[-0.3, 0.3] is a segment
-        let tn = tightened_output_sets(&c, &d, &policy, &l, &w, &y, TighteningMethod::NormBound)
-            .unwrap();
+        let tn = tightening_steps(&c, &d, &policy, &l, &w, &y, TighteningMethod::NormBound)
+            .unwrap()
+            .output_sets(&y);
         for j in 0..=10 {
             for i in 0..6 {
                 assert!(tn.offsets[j][i] <= t.offsets[j][i] + 1e-12);
@@ -350,11 +346,15 @@ mod tests {
                 radius: 1.0,
             }],
         };
-        let t =
-            tightened_output_sets(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact).unwrap();
+        let t = tightening_steps(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact)
+            .unwrap()
+            .output_sets(&y);
         // step 0: max ‖w‖ = 0.1·√2
         assert!((t.soc_radii[1][0] - (1.0 - 0.1 * 2f64.sqrt())).abs() < 1e-12);
-        let dm = delta_max(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact).unwrap();
+        let dm = tightening_steps(&c, &d, &policy, &l, &w, &y, TighteningMethod::Exact)
+            .unwrap()
+            .delta_max(&y)
+            .unwrap();
         assert!(dm > 1.0 && dm.is_finite());
     }
 }
