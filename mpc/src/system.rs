@@ -248,6 +248,21 @@ mod tests {
     }
 
     #[test]
+    fn delay_terms_integrate_the_input_over_tau() {
+        // (3.26): ∫_0^D e^{Ac s} ds Bc for the double integrator is [D²/2; D]
+        let ac = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+        let bc = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        let (e, g) = zoh_terms(&ac, &bc, 0.8).unwrap();
+        assert!(
+            (e[(0, 1)] - 0.8).abs() < 1e-14
+                && (g[(0, 0)] - 0.32).abs() < 1e-14
+                && (g[(1, 0)] - 0.8).abs() < 1e-14
+        );
+        assert!(zoh_terms(&ac, &bc, -1.0).is_err());
+        assert!(zoh_terms(&ac, &DMatrix::zeros(3, 1), 1.0).is_err());
+    }
+
+    #[test]
     fn hill_in_plane_motion_is_periodic_without_drift() {
         // A passive aperture: x1 = a cos, x2 = -2a sin, x4 = -a w sin, x5 = -2 a w cos.
         let period = 90.0;
