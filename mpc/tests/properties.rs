@@ -109,13 +109,18 @@ fn candidate_solution_is_feasible() {
             Arc::new(RobustDesign::new(&common::convergence_spec()).unwrap()),
             common::convergence_cost(),
         ),
+        (
+            "6.2 cones",
+            Arc::new(RobustDesign::new(&common::rover_spec()).unwrap()),
+            common::rover_cost(),
+        ),
     ] {
         let mut ctl =
             RobustMpc::new(design.clone(), cost.clone(), ControllerOptions::default()).unwrap();
         let mut r = rng(11);
         let sampler = SetSampler::new(&design.disturbance, SampleMode::Uniform).unwrap();
         let vsampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
-        let mut x = DVector::zeros(2);
+        let mut x = DVector::zeros(design.system.nx());
         let mut checked = 0;
         for k in 0..400 {
             let res = ctl.step(&x).unwrap();
