@@ -322,6 +322,7 @@ fn summarize(results: &[RunRecord], steps: usize) -> serde_json::Value {
         "runs": results.len(),
         "steps": steps,
         "infeasible_runs": infeasible.len(),
+        "infeasible_at_start": results.iter().filter(|r| r.infeasible_at == Some(0)).count(),
         "infeasible_steps": infeasible,
         "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
         "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
@@ -362,6 +363,13 @@ fn print_summary(name: &str, nominal: bool, s: &serde_json::Value) {
         "fallbacks  {} steps used the candidate solution",
         s["fallbacks"]
     );
+    let at_start = s["infeasible_at_start"].as_u64().unwrap_or(0);
+    if at_start > 0 {
+        println!(
+            "note       {at_start} runs were infeasible at step 0: the initial state is outside the feasible set of \
+             P(x, Y, W), and Theorem 2.1 needs a feasible start (check sim.x0 / sim.initial_states)"
+        );
+    }
     println!(
         "cost       mean {:.4}   fuel (sum |u|_1) mean {:.4}",
         s["mean_cost"].as_f64().unwrap_or(f64::NAN),

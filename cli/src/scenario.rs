@@ -33,11 +33,44 @@ pub enum ScenarioError {
 
 /// A matrix given as a scalar (× identity), a list (diagonal) or a list of rows.
 #[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
+#[serde(try_from = "toml::Value")]
 pub enum MatrixSpec {
     Scalar(f64),
     Diagonal(Vec<f64>),
     Full(Vec<Vec<f64>>),
+}
+
+impl TryFrom<toml::Value> for MatrixSpec {
+    type Error = String;
+    fn try_from(v: toml::Value) -> Result<Self, String> {
+        let num = |v: &toml::Value| match v {
+            toml::Value::Float(f) => Some(*f),
+            toml::Value::Integer(i) => Some(*i as f64),
+            _ => None,
+        };
+        let expected =
+            "expected a number (× identity), a list of numbers (diagonal) or a list of rows";
+        match &v {
+            toml::Value::Array(items) if items.iter().all(|x| num(x).is_some()) => {
+                Ok(MatrixSpec::Diagonal(items.iter().filter_map(num).collect()))
+            }
+            toml::Value::Array(items) => items
+                .iter()
+                .enumerate()
+                .map(|(i, r)| match r {
+                    toml::Value::Array(row) => row
+                        .iter()
+                        .map(|x| num(x).ok_or_else(|| format!("row {i}: entries must be numbers")))
+                        .collect(),
+                    _ => Err(expected.to_string()),
+                })
+                .collect::<Result<Vec<Vec<f64>>, String>>()
+                .map(MatrixSpec::Full),
+            other => num(other)
+                .map(MatrixSpec::Scalar)
+                .ok_or_else(|| expected.to_string()),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -233,3 +233,21 @@ fn missing_file_is_a_clear_error() {
         "{err}"
     );
 }
+
+#[test]
+fn infeasible_start_is_reported_not_hidden() {
+    let path = variant("bad-start", &[("x0 = [0.0, 0.0]", "x0 = [5.0, 0.0]")]);
+    let p = path.to_str().unwrap();
+    let v = json(&["sim", p, "--runs", "3", "--steps", "5", "--json"]);
+    assert_eq!(v["infeasible_runs"], 3);
+    assert_eq!(v["infeasible_at_start"], 3);
+    let (ok, out, _) = dmpc(&["sim", p, "--runs", "3", "--steps", "5"]);
+    std::fs::remove_file(&path).ok();
+    assert!(ok && out.contains("infeasible at step 0"), "{out}");
+}
+
+#[test]
+fn matrix_fields_report_type_errors_with_location() {
+    rejects("matrix-type", "Q = 0.001", "Q = \"big\"", &["line", "expected a number"]);
+    rejects("matrix-entry", "A = [[1.0, 1.0], [0.0, 1.0]]", "A = [[1.0, \"x\"], [0.0, 1.0]]", &["line", "entries must be numbers"]);
+}
