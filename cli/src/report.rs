@@ -61,6 +61,7 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
             "alpha": alpha,
             "beta": beta,
             "beta_exact": beta_exact,
+            "convergence_guaranteed": conv.as_ref().ok().map(|b| b.guaranteed),
             "convergence_note": conv_note,
         });
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
@@ -127,11 +128,16 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     );
     match conv {
         Ok(b) => println!(
-            "alpha = {:.6}, beta = {:.6}{}  →  X_C = {{x : ||x||_Q <= {:.6}}}  (Theorem 2.2)",
+            "alpha = {:.6}, beta = {:.6}{}  →  X_C = {{x : ||x||_Q <= {:.6}}}  (Theorem 2.2){}",
             b.alpha,
             b.beta,
             if b.beta_exact { "" } else { " (upper bound)" },
-            b.alpha + b.beta
+            b.alpha + b.beta,
+            if b.guaranteed {
+                ""
+            } else {
+                "\n           (weighted 2-norms; Theorem 2.2 needs a norm stage cost, so with this quadratic cost X_C is indicative, not guaranteed)"
+            }
         ),
         Err(e) => println!("alpha, beta: n/a ({e})"),
     }

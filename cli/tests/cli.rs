@@ -248,6 +248,16 @@ fn infeasible_start_is_reported_not_hidden() {
 
 #[test]
 fn matrix_fields_report_type_errors_with_location() {
-    rejects("matrix-type", "Q = 0.001", "Q = \"big\"", &["line", "expected a number"]);
-    rejects("matrix-entry", "A = [[1.0, 1.0], [0.0, 1.0]]", "A = [[1.0, \"x\"], [0.0, 1.0]]", &["line", "entries must be numbers"]);
+    rejects(
+        "matrix-type",
+        "Q = 0.001",
+        "Q = \"big\"",
+        &["line", "expected a number"],
+    );
+    rejects(
+        "matrix-entry",
+        "A = [[1.0, 1.0], [0.0, 1.0]]",
+        "A = [[1.0, \"x\"], [0.0, 1.0]]",
+        &["line", "entries must be numbers"],
+    );
 }

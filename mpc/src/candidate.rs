@@ -7,7 +7,7 @@ use crate::error::{MpcError, Result};
 use crate::problem::Plan;
 use crate::solver::{solve_offline, Cone, ConicProblem, OfflineResult, Triplets};
 use crate::terminal::TerminalLaw;
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 
 /// Absolute tolerance for "a plan satisfies the constraints": solutions are accurate to
 /// the solver's 1e-8 and candidates inherit that error, so 1e-6 separates round-off
@@ -25,6 +25,13 @@ pub fn candidate_solution(
     x_next: &DVector<f64>,
 ) -> Result<Plan> {
     let n = design.horizon;
+    if x_next.len() != design.system.nx() {
+        return Err(crate::error::dim_err(
+            "measured state",
+            design.system.nx(),
+            x_next.len(),
+        ));
+    }
     if previous.u.len() != n + 1 || previous.x.len() != n + 2 {
         return Err(MpcError::Design(format!(
             "previous plan has {} inputs, horizon needs {}",
@@ -78,7 +85,17 @@ pub fn terminal_control(design: &RobustDesign, x: &DVector<f64>) -> Result<DVect
     for i in 0..pd.nrows() {
         ineq_rows.push((pd.row(i).transpose(), pr[i]));
     }
-    let m = zero_rows.len() + ineq_rows.len();
+    // second-order cones: Y(N)'s on C x + D u and X_F's on A x + B u, as (r, S_v u + s_x)
+    let mut cone_blocks: Vec<(f64, DMatrix<f64>, DVector<f64>)> = Vec::new();
+    for (sel, &r) in out.soc_selectors.iter().zip(&out.soc_radii[last]) {
+        cone_blocks.push((r, sel * &sys.d, sel * &cx));
+    }
+    for (t, r) in &tf.cones {
+        cone_blocks.push((*r, t * &sys.b, t * &ax));
+    }
+    let m = zero_rows.len()
+        + ineq_rows.len()
+        + cone_blocks.iter().map(|c| c.1.nrows() + 1).sum::<usize>();
     let mut a = Triplets::new(m, nu);
     let mut b = Vec::with_capacity(m);
     for (r, (g, h)) in zero_rows.iter().chain(ineq_rows.iter()).enumerate() {
@@ -87,12 +104,21 @@ pub fn terminal_control(design: &RobustDesign, x: &DVector<f64>) -> Result<DVect
         }
         b.push(*h);
     }
+    let mut cones = vec![Cone::Zero(zero_rows.len()), Cone::Nonneg(ineq_rows.len())];
+    let mut r0 = zero_rows.len() + ineq_rows.len();
+    for (rad, sv, sx) in &cone_blocks {
+        b.push(*rad);
+        a.add_dense(r0 + 1, 0, &(-sv));
+        b.extend(sx.iter());
+        cones.push(Cone::SecondOrder(sv.nrows() + 1));
+        r0 += sv.nrows() + 1;
+    }
     let problem = ConicProblem {
         p: Triplets::new(nu, nu),
         q: vec![0.0; nu],
         a,
         b,
-        cones: vec![Cone::Zero(zero_rows.len()), Cone::Nonneg(ineq_rows.len())],
+        cones,
     };
     match solve_offline(&problem, "terminal law κ(x) (2.14)")? {
         OfflineResult::Optimal { x, .. } => Ok(DVector::from_vec(x)),

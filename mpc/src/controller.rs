@@ -29,6 +29,9 @@ pub enum FallbackReason {
     Solver(SolveStatus),
     /// The solve exceeded the time budget.
     OverBudget,
+    /// The solver returned a plan that misses a constraint by more than
+    /// `FEASIBILITY_TOL` (reduced accuracy).
+    Inaccurate,
 }
 
 /// Outcome of one controller step.
@@ -129,6 +132,13 @@ impl<S: ConicSolver> RobustMpc<S> {
         &mut self,
         x: &DVector<f64>,
     ) -> Result<(SolveStatus, Option<Plan>, Duration, u32)> {
+        if x.len() != self.design.system.nx() {
+            return Err(crate::error::dim_err(
+                "measured state",
+                self.design.system.nx(),
+                x.len(),
+            ));
+        }
         let start = Instant::now();
         if self.problem.state_violation(x) > FEASIBILITY_TOL {
             return Ok((SolveStatus::Infeasible, None, start.elapsed(), 0));
@@ -155,6 +165,10 @@ impl<S: ConicSolver> RobustMpc<S> {
         let (status, plan, solve_time, iterations) = self.solve(x)?;
         let over_budget =
             self.previous.is_some() && self.options.time_budget.is_some_and(|b| solve_time > b);
+        // A returned plan is used only if it meets every constraint to FEASIBILITY_TOL
+        // (a reduced-accuracy solution may not, and the guarantee rests on feasibility).
+        let plan = plan.filter(|p| plan_violation(&self.design, p, x) <= FEASIBILITY_TOL);
+        let inaccurate = plan.is_none() && status.is_solved();
         if let (Some(plan), false) = (&plan, over_budget) {
             let control = plan.u[0].clone();
             self.previous = Some(plan.clone());
@@ -169,6 +183,8 @@ impl<S: ConicSolver> RobustMpc<S> {
         }
         let reason = if (over_budget && plan.is_some()) || status == SolveStatus::MaxTime {
             FallbackReason::OverBudget
+        } else if inaccurate {
+            FallbackReason::Inaccurate
         } else {
             FallbackReason::Solver(status)
         };

@@ -5,9 +5,16 @@
 //! norm, so the weighted two-norm `‖v‖_Q = √(vᵀQv)` is used (the result then holds for
 //! the cost `‖u‖_R + ‖x‖_Q`, the square root of each quadratic term).
 //!
-//! Index range: (2.35) prints the sum over `i = 0..N`, but the proof (2.39)–(2.41)
-//! sums the correction terms over `i = 0..N−1` only (step N of the candidate uses κ,
-//! whose cost is bounded by β). We follow the proof.
+//! With a quadratic stage cost `xᵀQx + uᵀRu` (what the controller minimises) the
+//! triangle-inequality step (2.40) does not hold, so Theorem 2.2 does not apply; the
+//! bounds are then reported with `guaranteed = false` (thesis slip: (2.33) calls the
+//! quadratic forms norms).
+//!
+//! Index range: (2.35) sums `i = 0..N`. The proof's (2.39) writes the step-N state of
+//! the candidate as `x*(N+1|k)`, but by (2.15c) it is `x*(N+1|k) + L(N)w`; the extra
+//! terms `‖L(N)w‖_Q + ‖κ(L(N)w)‖_R` are exactly the `i = N` term of (2.35) with
+//! `K(N) := K_f` for a linear terminal law (0 for κ = 0). So (2.35) as printed is right
+//! and the proof has the slip; with a nilpotent policy the term vanishes.
 
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
@@ -25,6 +32,8 @@ pub struct ConvergenceBounds {
     pub beta: f64,
     /// False when β is an upper bound (two-norm costs on a non-trivial terminal set).
     pub beta_exact: bool,
+    /// False for quadratic costs, where Theorem 2.2 does not apply (see module docs).
+    pub guaranteed: bool,
 }
 
 /// Weighted norm `‖v‖_M` in the sense above.
@@ -49,10 +58,26 @@ pub fn alpha(design: &RobustDesign, cost: &StageCost) -> Result<f64> {
         .disturbance
         .vertices()
         .map_err(|e| MpcError::Set(format!("alpha (2.35) needs the vertices of W: {e}")))?;
+    let n = design.horizon;
+    let l_n = &design.transitions[n];
+    // K(N) := the terminal law's gain (see module docs)
+    let k_n =
+        match &design.terminal.law {
+            TerminalLaw::Zero => DMatrix::zeros(design.system.nu(), design.system.nx()),
+            TerminalLaw::Linear(k) => k.clone(),
+            TerminalLaw::Implicit if crate::linalg::max_abs(l_n) == 0.0 => {
+                DMatrix::zeros(design.system.nu(), design.system.nx())
+            }
+            TerminalLaw::Implicit => return Err(MpcError::Design(
+                "alpha (2.35) needs K(N): give the terminal polytope a gain K_f (L(N) is not zero)"
+                    .into(),
+            )),
+        };
     let mut best = 0.0_f64;
     for w in &verts {
         let mut s = 0.0;
-        for (i, k) in design.policy.gains.iter().enumerate() {
+        for i in 0..=n {
+            let k = if i < n { &design.policy.gains[i] } else { &k_n };
             let lw = &design.transitions[i] * w;
             s += weighted_norm(cost, r, &(k * &lw)) + weighted_norm(cost, q, &lw);
         }
@@ -72,6 +97,7 @@ pub fn beta(design: &RobustDesign, cost: &StageCost) -> Result<(f64, bool)> {
     if tf.polytope.p.nrows() == 0
         && tf.polytope.e.nrows() == nx
         && crate::linalg::rank(&tf.polytope.e) == nx
+        && tf.polytope.f.amax() == 0.0
     {
         return Ok((0.0, true));
     }
@@ -150,10 +176,12 @@ fn sqrt_psd(m: &DMatrix<f64>) -> DMatrix<f64> {
 pub fn convergence_bounds(design: &RobustDesign, cost: &StageCost) -> Result<ConvergenceBounds> {
     let a = alpha(design, cost)?;
     let (b, exact) = beta(design, cost)?;
+    let guaranteed = matches!(cost, StageCost::OneNorm { .. });
     Ok(ConvergenceBounds {
         alpha: a,
         beta: b,
         beta_exact: exact,
+        guaranteed,
     })
 }
 

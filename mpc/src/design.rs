@@ -63,6 +63,14 @@ impl RobustDesign {
             ));
         }
         spec.constraints.validate(ny)?;
+        if spec.disturbance.is_empty()? {
+            return Err(MpcError::Design("the disturbance set W is empty".into()));
+        }
+        if spec.constraints.polytope.is_empty()? {
+            return Err(MpcError::Design(
+                "the output constraint set Y is empty".into(),
+            ));
+        }
         if matches!(
             spec.policy,
             PolicySpec::Nilpotent | PolicySpec::NilpotentSteps { .. }

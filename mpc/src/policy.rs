@@ -5,9 +5,9 @@ use crate::error::{dim_err, MpcError, Result};
 use crate::linalg::{mat_pow, max_abs, pinv, rank, RANK_TOL};
 use nalgebra::DMatrix;
 
-/// `L(N)` counts as zero (nilpotent policy, Remark 2.8) when its largest entry is at
+/// `L(N)` counts as zero (nilpotent policy, Remark 2.8) when `max_{w∈W} ‖L(N) w‖∞` is at
 /// most this. Finite-horizon LQR with "infinite" terminal weight is computed with a
-/// large finite weight and reaches about 1e-9 here.
+/// large finite weight and leaves entries of about 1e-9 in `L(N)`.
 pub const NILPOTENT_TOL: f64 = 1e-7;
 
 /// Which candidate policy to build.

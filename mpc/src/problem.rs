@@ -276,8 +276,9 @@ impl MpcProblem {
             if fgc.row(i).amax() <= ZERO_ROW {
                 state_rows.push((row(&fhc, i), tf.polytope.q[i]));
             } else if x_slot[n + 1].is_some() {
-                // rows on a lifted terminal state are left out of pruning (they were
-                // pruned in state space when the set was built)
+                // rows on a lifted terminal state are left out of pruning (each touches
+                // only nx variables, and the passive aperture is already pruned in state
+                // space; a user polytope keeps any redundant rows, which is safe)
                 unpruned.push(row(&fgv, i), tf.polytope.q[i], -row(&fhx, i));
             } else {
                 cond_rows.push(pad_u(row(&fgc, i)), tf.polytope.q[i], -row(&fhc, i));

@@ -380,7 +380,9 @@ pub fn solve_offline(problem: &ConicProblem, context: &str) -> Result<OfflineRes
     let mut s = ClarabelSolver::new(problem, &SolverSettings::offline())?;
     let sol = s.solve();
     match sol.status {
-        SolveStatus::Solved | SolveStatus::AlmostSolved => Ok(OfflineResult::Optimal {
+        // Reduced accuracy is not good enough offline: support functions and
+        // redundancy decisions set the safety margins.
+        SolveStatus::Solved => Ok(OfflineResult::Optimal {
             x: sol.x,
             objective: sol.objective,
         }),

@@ -71,13 +71,18 @@ pub fn terminal_set(
     let (a, b, c) = (&sys.a, &sys.b, &sys.c);
     let nx = a.nrows();
     let last = outputs.len() - 1;
-    let nilpotent = max_abs(l_n) <= NILPOTENT_TOL;
+    // L(N) W must vanish to NILPOTENT_TOL (relative to W's size, not just L(N)'s entries):
+    // the candidate then misses a nominally invariant X_F by at most that much.
+    let (lo, hi) = ConvexSet::image(l_n.clone(), w.clone())?.bounding_box()?;
+    let lw_extent = lo.amax().max(hi.amax());
+    let nilpotent = lw_extent <= NILPOTENT_TOL;
     let need_nilpotent = |what: &str| -> Result<()> {
         if robust && !nilpotent {
             return Err(MpcError::Design(format!(
                 "the {what} terminal set is only nominally invariant, so it needs a nilpotent candidate policy \
-                 with L(N) = 0 (Remark 2.8); this policy has max |L(N)| = {:.3e}. Use a nilpotent policy \
-                 (nilpotent, nilpotent-steps, finite-horizon-lqr with M <= N) or a robust invariant polytope",
+                 with L(N) = 0 (Remark 2.8); this policy has max |L(N)| = {:.3e} and max |L(N) w| = {lw_extent:.3e} \
+                 over W. Use a nilpotent policy (nilpotent, nilpotent-steps, finite-horizon-lqr with M <= N) or a \
+                 robust invariant polytope",
                 max_abs(l_n)
             )));
         }
@@ -169,10 +174,23 @@ pub fn passive_aperture(
 ) -> Result<TerminalSet> {
     let nx = a.nrows();
     let last = outputs.len() - 1;
-    let e = row_space_basis(
-        &(mat_pow(a, period) - DMatrix::identity(nx, nx)),
-        PERIODICITY_RANK_TOL,
-    );
+    let periodicity = mat_pow(a, period) - DMatrix::identity(nx, nx);
+    // Singular values are either round-off (≈1e-16 relative, dropped) or genuine; one in
+    // between means N_R is nearly but not exactly a period, and dropping it would loosen
+    // A^{N_R} x = x, so refuse rather than guess.
+    let sv = periodicity.clone().svd(false, false).singular_values;
+    let smax = sv.max();
+    if let Some(s) = sv
+        .iter()
+        .find(|&&s| s > 1e-12 * smax && s <= PERIODICITY_RANK_TOL * smax)
+    {
+        return Err(MpcError::Design(format!(
+            "passive aperture: A^{period} - I has a singular value {s:.3e} (relative {:.1e}) near the rank cut-off; \
+             N_R = {period} is not cleanly a period of the free motion",
+            s / smax
+        )));
+    }
+    let e = row_space_basis(&periodicity, PERIODICITY_RANK_TOL);
     let p = &outputs.rows;
     let q = &outputs.offsets[last];
     let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
@@ -245,8 +263,42 @@ fn verify_invariance(
             )));
         }
     }
+    // equalities E x = f of R must hold for every successor: E (A_cl R ⊕ L(N) W) = {f}
+    for i in 0..r.e.nrows() {
+        let ei = row(&r.e, i);
+        let dir = acl.transpose() * &ei;
+        let mut hi = rs.support(&dir)?;
+        let mut lo = -rs.support(&(-&dir))?;
+        if robust {
+            hi += lw.support(&ei)?;
+            lo -= lw.support(&(-&ei))?;
+        }
+        let tol = 1e-7 * (1.0 + r.f[i].abs());
+        if hi > r.f[i] + tol || lo < r.f[i] - tol {
+            return Err(MpcError::Design(format!(
+                "terminal polytope R is not robustly invariant under K_f: equality row {i} ranges over [{lo:.6}, {hi:.6}], not {:.6} (2.14a)",
+                r.f[i]
+            )));
+        }
+    }
     let last = outputs.len() - 1;
     let ccl = &sys.c + &sys.d * k;
+    // cones of Y(N): max over R of ‖S (C + D K_f) x‖₂, over R's vertices in 2-D and by
+    // the bounding-box norm bound otherwise (conservative: may reject a valid R)
+    for (c_idx, (s, &rad)) in outputs
+        .soc_selectors
+        .iter()
+        .zip(&outputs.soc_radii[last])
+        .enumerate()
+    {
+        let h = rs.max_norm_of_image(&(s * &ccl))?;
+        if h > rad + 1e-7 {
+            return Err(MpcError::Design(format!(
+                "terminal polytope R is not admissible under K_f: cone {c_idx} of Y(N) reaches {h:.6} > {rad:.6} (2.14b; \
+                 for R in more than 2 dimensions this is a conservative bound)"
+            )));
+        }
+    }
     for i in 0..outputs.rows.nrows() {
         let h = rs.support(&(ccl.transpose() * row(&outputs.rows, i)))?;
         if h > outputs.offsets[last][i] + 1e-7 {

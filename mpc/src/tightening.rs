@@ -150,6 +150,21 @@ pub fn tightening_steps(
     method: TighteningMethod,
 ) -> Result<TighteningSteps> {
     let p = &y.polytope.p;
+    if l.len() < policy.gains.len() {
+        return Err(dim_err(
+            "state transition matrices L(j)",
+            policy.gains.len(),
+            l.len(),
+        ));
+    }
+    let ny = p.ncols();
+    if c.nrows() != ny || d.nrows() != ny || w.dim() != c.ncols() {
+        return Err(dim_err(
+            "tightening: rows of C, D and the dimension of Y",
+            ny,
+            c.nrows(),
+        ));
+    }
     let wbar = match method {
         TighteningMethod::NormBound => {
             let (lo, hi) = w.bounding_box()?;
@@ -167,7 +182,15 @@ pub fn tightening_steps(
         for i in 0..p.nrows() {
             let dir = m.transpose() * row(p, i);
             s[i] = match &wbar {
-                None => w.support(&dir)?,
+                None => {
+                    let h = w.support(&dir)?;
+                    if !h.is_finite() {
+                        return Err(MpcError::Set(format!(
+                            "support of W is {h} (empty or unbounded W)"
+                        )));
+                    }
+                    h
+                }
                 Some(wb) => dir.iter().zip(wb.iter()).map(|(a, b)| a.abs() * b).sum(),
             };
         }

@@ -247,3 +247,70 @@ fn impossible_time_budget_runs_on_candidates() {
     assert_eq!(r.true_violations, 0);
     assert_eq!(r.fallbacks, 99);
 }
+
+/// A solver that reports `Solved` but returns a plan moved off the feasible set on
+/// chosen calls (what a reduced-accuracy result can look like).
+struct SloppySolver {
+    inner: ClarabelSolver,
+    call: usize,
+}
+
+impl ConicSolver for SloppySolver {
+    fn update_b(&mut self, b: &[f64]) -> mpc::Result<()> {
+        self.inner.update_b(b)
+    }
+    fn update_q(&mut self, q: &[f64]) -> mpc::Result<()> {
+        self.inner.update_q(q)
+    }
+    fn set_time_limit(&mut self, seconds: f64) -> mpc::Result<()> {
+        self.inner.set_time_limit(seconds)
+    }
+    fn solve(&mut self) -> ConicSolution {
+        self.call += 1;
+        let mut s = self.inner.solve();
+        if self.call.is_multiple_of(3) {
+            s.x[0] += 0.5; // |u| bound in Y(0) is 1, tightened ones 0.4 / 0.1: far off
+        }
+        s
+    }
+}
+
+/// Plans that come back "solved" but violate the constraints are not applied: the
+/// candidate is used and the fallback says why.
+#[test]
+fn inaccurate_solutions_are_caught() {
+    let design = Arc::new(common::section_2_5_1(true));
+    let cost = common::section_2_5_1_cost();
+    let problem = MpcProblem::build(&design, &cost).unwrap();
+    let solver = SloppySolver {
+        inner: ClarabelSolver::new(&problem.conic, &SolverSettings::default()).unwrap(),
+        call: 0,
+    };
+    let mut ctl = RobustMpc::with_solver(
+        design.clone(),
+        cost.clone(),
+        problem,
+        solver,
+        ControllerOptions::default(),
+    );
+    let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
+    let mut r = rng(30);
+    let mut x = DVector::zeros(2);
+    let mut caught = 0;
+    for k in 0..60 {
+        let res = ctl.step(&x).unwrap();
+        let u = res
+            .control
+            .clone()
+            .unwrap_or_else(|| panic!("step {k}: infeasible"));
+        if res.fallback == Some(FallbackReason::Inaccurate) {
+            caught += 1;
+        }
+        assert!(
+            design.outputs_violation_true(&design.system.output(&x, &u)) <= 1e-6,
+            "step {k}"
+        );
+        x = design.system.step(&x, &u) + sampler.sample(&mut r);
+    }
+    assert!(caught >= 15, "caught {caught}");
+}

@@ -66,3 +66,17 @@ fn ellipse_terminal_set_saves_fuel() {
     let ratio = in_track / radial;
     assert!((1.5..=3.5).contains(&ratio), "envelope ratio {ratio}");
 }
+
+/// A period that is almost but not exactly N_R steps leaves singular values of
+/// A^{N_R} − I near the rank cut-off: refused instead of silently loosening X_F.
+#[test]
+fn inexact_aperture_period_is_refused() {
+    let mut spec = common::spacecraft_spec(TerminalSpec::PassiveAperture { period: 90 });
+    let (a, b) = mpc::system::hill_impulsive(90.000001, 1.0).unwrap();
+    spec.system =
+        mpc::system::LinearSystem::new(a, b, spec.system.c.clone(), spec.system.d.clone()).unwrap();
+    match RobustDesign::new(&spec) {
+        Err(mpc::MpcError::Design(m)) => assert!(m.contains("not cleanly a period"), "{m}"),
+        other => panic!("expected a design error, got {other:?}"),
+    }
+}

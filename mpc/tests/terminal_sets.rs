@@ -123,3 +123,102 @@ fn implicit_terminal_law_keeps_candidates_feasible() {
     // κ(x) for a state outside R does not exist: a clear error, no panic
     assert!(terminal_control(&design, &DVector::from_vec(vec![5.0, 5.0])).is_err());
 }
+
+/// Theorem 2.2, eq. (2.43): along closed-loop runs, J*(x(k+1)) − J*(x(k)) ≤ −‖x(k)‖_Q
+/// + α + β. Here L(N) ≠ 0 (K = 0, a = 0.5), so α needs its i = N term with K_f.
+#[test]
+fn optimal_cost_decrease_bound_holds_with_nonzero_l_n() {
+    let design = Arc::new(RobustDesign::new(&spec(0.5, Some(DMatrix::zeros(2, 2)), 1.0)).unwrap());
+    let cost = StageCost::OneNorm {
+        q: DMatrix::identity(2, 2),
+        r: DMatrix::identity(2, 2),
+    };
+    let b = mpc::convergence::convergence_bounds(&design, &cost).unwrap();
+    assert!(b.guaranteed && b.beta_exact);
+    // α by hand at the vertex w = (0.1, 0.1): Σ_{i=0}^{3} ‖0.5^i w‖₁ = 0.2 (1 + .5 + .25 + .125)
+    assert!((b.alpha - 0.375).abs() < 1e-12, "{}", b.alpha);
+    // β = max over X_F = box(1 − 0.0125) of ‖x‖₁ (κ = 0)
+    assert!((b.beta - 2.0 * (1.0 - 0.0125)).abs() < 1e-6, "{}", b.beta);
+    let mut ctl =
+        RobustMpc::new(design.clone(), cost.clone(), ControllerOptions::default()).unwrap();
+    let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+    let mut x = DVector::from_vec(vec![1.9, -1.9]);
+    let mut prev: Option<(f64, f64)> = None; // (J*, ‖x‖_Q) of the previous step
+    for k in 0..60 {
+        let plan = ctl
+            .step(&x)
+            .unwrap()
+            .plan
+            .unwrap_or_else(|| panic!("infeasible at {k}"));
+        if let Some((j_prev, xq_prev)) = prev {
+            assert!(
+                plan.cost - j_prev <= -xq_prev + b.alpha + b.beta + 1e-6,
+                "step {k}: (2.43) fails"
+            );
+        }
+        prev = Some((plan.cost, x.lp_norm(1)));
+        x = design.system.step(&x, &plan.u[0]) + sampler.sample(&mut rng);
+    }
+}
+
+/// (2.14b) includes the second-order cones of Y(N): a terminal gain whose inputs leave
+/// the cone is refused, and the implicit κ respects the cones.
+#[test]
+fn terminal_checks_include_cones() {
+    use mpc::tightening::SocConstraint;
+    let with_cone = |gain: Option<DMatrix<f64>>| {
+        let mut s = spec(0.5, gain, 1.0);
+        let mut sel = DMatrix::zeros(2, 4);
+        sel[(0, 2)] = 1.0;
+        sel[(1, 3)] = 1.0;
+        s.constraints.socs.push(SocConstraint {
+            selector: sel,
+            radius: 0.9,
+        });
+        s
+    };
+    // K_f = −0.5 I: inputs up to ‖0.5 x‖₂ = 0.5·√2 ≈ 0.707 ≤ 0.9 — accepted
+    assert!(RobustDesign::new(&with_cone(Some(DMatrix::identity(2, 2) * -0.5))).is_ok());
+    // K_f = −0.9 I: ‖0.9 x‖₂ reaches 1.27 > 0.9 at the corners — refused
+    match RobustDesign::new(&with_cone(Some(DMatrix::identity(2, 2) * -0.9))) {
+        Err(MpcError::Design(msg)) => assert!(msg.contains("cone"), "{msg}"),
+        other => panic!("expected a cone error, got {other:?}"),
+    }
+    // implicit κ: candidates stay feasible including the cone
+    let design = Arc::new(RobustDesign::new(&with_cone(None)).unwrap());
+    let mut ctl = RobustMpc::new(design.clone(), cost(), ControllerOptions::default()).unwrap();
+    let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let mut x = DVector::from_vec(vec![1.5, 1.5]);
+    for k in 0..30 {
+        let plan = ctl
+            .step(&x)
+            .unwrap()
+            .plan
+            .unwrap_or_else(|| panic!("infeasible at {k}"));
+        let next = design.system.step(&x, &plan.u[0]) + sampler.sample(&mut rng);
+        let cand = candidate_solution(&design, &cost(), &plan, &next).unwrap();
+        assert!(
+            plan_violation(&design, &cand, &next) <= FEASIBILITY_TOL,
+            "step {k}"
+        );
+        x = next;
+    }
+}
+
+#[test]
+fn empty_sets_are_refused() {
+    let mut s = spec(0.5, None, 1.0);
+    s.disturbance = ConvexSet::Polytope(
+        HPolytope::new(
+            DMatrix::from_row_slice(2, 2, &[1.0, 0.0, -1.0, 0.0]),
+            DVector::from_vec(vec![-1.0, -1.0]),
+        )
+        .unwrap(),
+    );
+    assert!(matches!(RobustDesign::new(&s), Err(MpcError::Design(m)) if m.contains("W is empty")));
+    let mut s = spec(0.5, None, 1.0);
+    s.constraints.polytope.q[0] = -5.0; // y1 <= -5 and y1 >= -2
+    assert!(matches!(RobustDesign::new(&s), Err(MpcError::Design(m)) if m.contains("Y is empty")));
+}

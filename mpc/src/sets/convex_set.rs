@@ -116,6 +116,24 @@ impl ConvexSet {
         }
     }
 
+    /// True when the set has no point (only polytopes can be empty once validated).
+    pub fn is_empty(&self) -> Result<bool> {
+        Ok(match self {
+            ConvexSet::Polytope(p) => p.is_empty()?,
+            ConvexSet::Box { lower, upper } => lower.iter().zip(upper.iter()).any(|(l, u)| l > u),
+            ConvexSet::Ball { radius, .. } => *radius < 0.0,
+            ConvexSet::Point(_) => false,
+            ConvexSet::Image { set, .. } => set.is_empty()?,
+            ConvexSet::Sum(parts) | ConvexSet::Product(parts) => {
+                let mut any = false;
+                for p in parts {
+                    any |= p.is_empty()?;
+                }
+                any
+            }
+        })
+    }
+
     /// Ambient dimension.
     pub fn dim(&self) -> usize {
         match self {

@@ -262,8 +262,9 @@ impl HPolytope {
             let scale = self.p.row(i).norm();
             h[idx] += scale;
             let c: Vec<f64> = self.p.row(i).iter().map(|v| -v).collect();
-            let res = solve_lp(&c, &g, &h, &self.e, self.f.as_slice(), "redundancy removal")?;
-            match res {
+            // a failed LP keeps the row (keeping a redundant row is always safe)
+            let res = solve_lp(&c, &g, &h, &self.e, self.f.as_slice(), "redundancy removal");
+            match res.unwrap_or(OfflineResult::Unbounded) {
                 OfflineResult::Optimal { objective, .. }
                     if -objective <= self.q[i] + SET_TOL * scale.max(1.0) =>
                 {

@@ -59,7 +59,7 @@ fn build(set: &ConvexSet, mode: SampleMode) -> Result<Node> {
         (ConvexSet::Box { lower, upper }, SampleMode::Uniform) => {
             Node::Box(lower.clone(), upper.clone())
         }
-        (ConvexSet::Box { .. }, SampleMode::Vertices) => Node::Finite(set.vertices()?),
+        (ConvexSet::Box { .. }, SampleMode::Vertices) => finite(set.vertices()?)?,
         (ConvexSet::Ball { center, radius }, _) => Node::Ball(
             center.clone(),
             if mode == SampleMode::Vertices {
@@ -96,10 +96,25 @@ fn build(set: &ConvexSet, mode: SampleMode) -> Result<Node> {
             } else {
                 return Err(MpcError::Set("cannot sample from an empty polytope".into()));
             }
+            // rejection from the bounding box must accept often enough to terminate
+            let volume_ratio = acceptance_estimate(p, &lo, &hi);
+            if volume_ratio < 1e-4 {
+                return Err(MpcError::Set(format!(
+                    "polytope fills only {volume_ratio:.1e} of its bounding box: too thin for rejection sampling; \
+                     give the disturbance as a linear image of a box"
+                )));
+            }
             Node::Rejection(p.clone(), lo, hi)
         }
-        (ConvexSet::Polytope(_), SampleMode::Vertices) => Node::Finite(set.vertices()?),
+        (ConvexSet::Polytope(_), SampleMode::Vertices) => finite(set.vertices()?)?,
     })
+}
+
+fn finite(vertices: Vec<DVector<f64>>) -> Result<Node> {
+    if vertices.is_empty() {
+        return Err(MpcError::Set("cannot draw vertices of an empty set".into()));
+    }
+    Ok(Node::Finite(vertices))
 }
 
 fn draw<R: Rng + ?Sized>(node: &Node, rng: &mut R) -> DVector<f64> {
@@ -156,6 +171,26 @@ fn draw<R: Rng + ?Sized>(node: &Node, rng: &mut R) -> DVector<f64> {
         },
         Node::Finite(vs) => vs[rng.gen_range(0..vs.len())].clone(),
     }
+}
+
+/// Fraction of 20 000 deterministic draws from the box that land in the polytope.
+fn acceptance_estimate(p: &HPolytope, lo: &DVector<f64>, hi: &DVector<f64>) -> f64 {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let n = 20_000;
+    let hits = (0..n)
+        .filter(|_| {
+            let x = DVector::from_fn(lo.len(), |i, _| {
+                if hi[i] > lo[i] {
+                    rng.gen_range(lo[i]..=hi[i])
+                } else {
+                    lo[i]
+                }
+            });
+            p.contains(&x, 0.0)
+        })
+        .count();
+    hits as f64 / n as f64
 }
 
 fn gaussian<R: Rng + ?Sized>(rng: &mut R) -> f64 {
