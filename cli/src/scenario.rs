@@ -345,6 +345,32 @@ impl Ctx<'_> {
         Ok(out)
     }
 
+    /// `{x : P x ≤ q}` from the fields `{section}.P` and `{section}.q`, with `dim` columns
+    /// (`what` names that dimension in messages).
+    fn polytope(
+        &self,
+        section: &str,
+        p: &Option<Vec<Vec<f64>>>,
+        q: &Option<Vec<f64>>,
+        dim: usize,
+        what: &str,
+    ) -> Result<HPolytope, ScenarioError> {
+        let (pf, qf) = (format!("{section}.P"), format!("{section}.q"));
+        let p = self.rows(&pf, self.need(&pf, p, "a polytope needs P and q")?)?;
+        let q = self.need(&qf, q, "a polytope needs P and q")?;
+        if p.ncols() != dim {
+            return Err(self.err(&pf, format!("has {} columns, {what} {dim}", p.ncols())));
+        }
+        if q.len() != p.nrows() {
+            return Err(self.err(
+                &qf,
+                format!("has {} entries, P has {} rows", q.len(), p.nrows()),
+            ));
+        }
+        HPolytope::new(p, DVector::from_vec(q.clone()))
+            .map_err(|e| self.err(section, e.to_string()))
+    }
+
     fn need<'b, T>(
         &self,
         field: &str,
@@ -560,24 +586,13 @@ fn build_constraints(
             &DVector::from_vec(hi.clone()),
         )
     } else {
-        let p = cx.rows(
-            "constraints.P",
-            cx.need("constraints.P", &c.p, "a polytope needs P and q")?,
-        )?;
-        let q = cx.need("constraints.q", &c.q, "a polytope needs P and q")?;
-        if p.ncols() != ny {
-            return Err(cx.err(
-                "constraints.P",
-                format!("has {} columns, C has {ny} rows (outputs)", p.ncols()),
-            ));
-        }
-        if q.len() != p.nrows() {
-            return Err(cx.err(
-                "constraints.q",
-                format!("has {} entries, P has {} rows", q.len(), p.nrows()),
-            ));
-        }
-        HPolytope::new(p, DVector::from_vec(q.clone()))
+        Ok(cx.polytope(
+            "constraints",
+            &c.p,
+            &c.q,
+            ny,
+            "the number of outputs (rows of C) is",
+        )?)
     }
     .map_err(|e| cx.err("constraints", e.to_string()))?;
     let mut socs = Vec::new();
@@ -673,25 +688,7 @@ fn build_disturbance(
             }
         }
         "polytope" => {
-            let p = cx.rows(
-                "disturbance.P",
-                cx.need("disturbance.P", &d.p, "a polytope needs P and q")?,
-            )?;
-            let q = cx.need("disturbance.q", &d.q, "a polytope needs P and q")?;
-            if p.ncols() != nx {
-                return Err(cx.err(
-                    "disturbance.P",
-                    format!("has {} columns, the system has {nx} states", p.ncols()),
-                ));
-            }
-            if q.len() != p.nrows() {
-                return Err(cx.err(
-                    "disturbance.q",
-                    format!("has {} entries, P has {} rows", q.len(), p.nrows()),
-                ));
-            }
-            let poly = HPolytope::new(p, DVector::from_vec(q.clone()))
-                .map_err(|e| cx.err("disturbance", e.to_string()))?;
+            let poly = cx.polytope("disturbance", &d.p, &d.q, nx, "the number of states is")?;
             // must be bounded and non-empty
             let set = ConvexSet::Polytope(poly);
             set.bounding_box()
@@ -757,14 +754,7 @@ fn build_terminal(
         "origin" => TerminalSpec::Origin,
         "passive-aperture" => TerminalSpec::PassiveAperture { period: *cx.need("terminal.period", &t.period, "passive-aperture needs period (N_R steps)")? },
         "polytope" => {
-            let p = cx.rows("terminal.P", cx.need("terminal.P", &t.p, "a terminal polytope needs P and q")?)?;
-            let q = cx.need("terminal.q", &t.q, "a terminal polytope needs P and q")?;
-            if p.ncols() != nx {
-                return Err(cx.err("terminal.P", format!("has {} columns, the system has {nx} states", p.ncols())));
-            }
-            if q.len() != p.nrows() {
-                return Err(cx.err("terminal.q", format!("has {} entries, P has {} rows", q.len(), p.nrows())));
-            }
+            let set = cx.polytope("terminal", &t.p, &t.q, nx, "the number of states is")?;
             let gain = match &t.k {
                 Some(k) => {
                     let m = cx.rows("terminal.K", k)?;
@@ -775,7 +765,7 @@ fn build_terminal(
                 }
                 None => None,
             };
-            TerminalSpec::Polytope { set: HPolytope::new(p, DVector::from_vec(q.clone())).map_err(|e| cx.err("terminal", e.to_string()))?, gain }
+            TerminalSpec::Polytope { set, gain }
         }
         other => return Err(cx.err("terminal.kind", format!("unknown terminal set `{other}`; expected \"origin\", \"passive-aperture\" or \"polytope\""))),
     })

@@ -261,3 +261,31 @@ fn matrix_fields_report_type_errors_with_location() {
         &["line", "entries must be numbers"],
     );
 }
+
+#[test]
+fn polytope_fields_parse_and_are_checked() {
+    // Y as P y <= q (the same box), W as a polytope (the segment B·[-0.3, 0.3] widened)
+    let p_box = "P = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]\nq = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]";
+    let w_poly = "kind = \"polytope\"\nP = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]\nq = [0.05, 0.05, 0.1, 0.1]";
+    let edits = [("bound = [1.0, 1.0, 1.0]", p_box), ("kind = \"box-image\"                  # W = {B z : |z| <= 0.3} (E defaults to B)\nbound = [0.3]", w_poly)];
+    let path = variant("polytopes", &edits);
+    let (ok, out, err) = dmpc(&["design", path.to_str().unwrap(), "--json"]);
+    std::fs::remove_file(&path).ok();
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["rows"].as_array().unwrap().len(), 6);
+    // a mis-sized P and q name their fields
+    rejects_edits(
+        "poly-cols",
+        &[("bound = [1.0, 1.0, 1.0]", "P = [[1.0, 0.0]]\nq = [1.0]")],
+        &["constraints.P", "2 columns"],
+    );
+    rejects_edits(
+        "poly-rows",
+        &[(
+            "bound = [1.0, 1.0, 1.0]",
+            "P = [[1.0, 0.0, 0.0]]\nq = [1.0, 2.0]",
+        )],
+        &["constraints.q", "2 entries"],
+    );
+}
