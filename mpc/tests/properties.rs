@@ -145,14 +145,36 @@ fn candidate_solution_is_feasible() {
     }
 }
 
-/// A solver that fails on chosen calls, to force the fallback path.
-struct FlakySolver {
+/// What a [`FaultySolver`] does on a faulty call.
+#[derive(Clone, Copy)]
+enum Fault {
+    /// Report a numerical error.
+    Fail,
+    /// Report `Solved` but move the first input by 0.5 (what a reduced-accuracy result
+    /// can look like: |u| bounds are 1, 0.4 and 0.1, so the plan is far off).
+    Sloppy,
+}
+
+/// Wraps clarabel and injects a fault on the calls marked in `faulty`.
+struct FaultySolver {
     inner: ClarabelSolver,
-    fail: Vec<bool>,
+    faulty: Vec<bool>,
+    fault: Fault,
     call: usize,
 }
 
-impl ConicSolver for FlakySolver {
+impl FaultySolver {
+    fn new(problem: &MpcProblem, faulty: Vec<bool>, fault: Fault) -> Self {
+        Self {
+            inner: ClarabelSolver::new(&problem.conic, &SolverSettings::default()).unwrap(),
+            faulty,
+            fault,
+            call: 0,
+        }
+    }
+}
+
+impl ConicSolver for FaultySolver {
     fn update_b(&mut self, b: &[f64]) -> mpc::Result<()> {
         self.inner.update_b(b)
     }
@@ -163,11 +185,14 @@ impl ConicSolver for FlakySolver {
         self.inner.set_time_limit(seconds)
     }
     fn solve(&mut self) -> ConicSolution {
-        let fail = self.fail.get(self.call).copied().unwrap_or(false);
+        let faulty = self.faulty.get(self.call).copied().unwrap_or(false);
         self.call += 1;
         let mut s = self.inner.solve();
-        if fail {
-            s.status = SolveStatus::NumericalError;
+        if faulty {
+            match self.fault {
+                Fault::Fail => s.status = SolveStatus::NumericalError,
+                Fault::Sloppy => s.x[0] += 0.5,
+            }
         }
         s
     }
@@ -185,11 +210,7 @@ fn forced_failures_fall_back_and_stay_feasible() {
         let steps = 120;
         let fail: Vec<bool> = (0..steps).map(|k| k > 0 && r.gen_bool(0.3)).collect();
         let problem = MpcProblem::build(&design, &cost).unwrap();
-        let solver = FlakySolver {
-            inner: ClarabelSolver::new(&problem.conic, &SolverSettings::default()).unwrap(),
-            fail: fail.clone(),
-            call: 0,
-        };
+        let solver = FaultySolver::new(&problem, fail.clone(), Fault::Fail);
         let mut ctl = RobustMpc::with_solver(
             design.clone(),
             cost.clone(),
@@ -248,33 +269,6 @@ fn impossible_time_budget_runs_on_candidates() {
     assert_eq!(r.fallbacks, 99);
 }
 
-/// A solver that reports `Solved` but returns a plan moved off the feasible set on
-/// chosen calls (what a reduced-accuracy result can look like).
-struct SloppySolver {
-    inner: ClarabelSolver,
-    call: usize,
-}
-
-impl ConicSolver for SloppySolver {
-    fn update_b(&mut self, b: &[f64]) -> mpc::Result<()> {
-        self.inner.update_b(b)
-    }
-    fn update_q(&mut self, q: &[f64]) -> mpc::Result<()> {
-        self.inner.update_q(q)
-    }
-    fn set_time_limit(&mut self, seconds: f64) -> mpc::Result<()> {
-        self.inner.set_time_limit(seconds)
-    }
-    fn solve(&mut self) -> ConicSolution {
-        self.call += 1;
-        let mut s = self.inner.solve();
-        if self.call.is_multiple_of(3) {
-            s.x[0] += 0.5; // |u| bound in Y(0) is 1, tightened ones 0.4 / 0.1: far off
-        }
-        s
-    }
-}
-
 /// Plans that come back "solved" but violate the constraints are not applied: the
 /// candidate is used and the fallback says why.
 #[test]
@@ -282,10 +276,8 @@ fn inaccurate_solutions_are_caught() {
     let design = Arc::new(common::section_2_5_1(true));
     let cost = common::section_2_5_1_cost();
     let problem = MpcProblem::build(&design, &cost).unwrap();
-    let solver = SloppySolver {
-        inner: ClarabelSolver::new(&problem.conic, &SolverSettings::default()).unwrap(),
-        call: 0,
-    };
+    let every_third = (0..60).map(|k| (k + 1) % 3 == 0).collect();
+    let solver = FaultySolver::new(&problem, every_third, Fault::Sloppy);
     let mut ctl = RobustMpc::with_solver(
         design.clone(),
         cost.clone(),

@@ -42,6 +42,34 @@ fn spec(a: f64, gain: Option<DMatrix<f64>>, r: f64) -> DesignSpec {
     }
 }
 
+/// Runs the controller under vertex disturbances and checks at every step that the
+/// candidate (2.15) for the next state satisfies all constraints.
+fn assert_candidates_feasible(
+    design: &Arc<RobustDesign>,
+    x0: DVector<f64>,
+    steps: usize,
+    seed: u64,
+) {
+    let mut ctl = RobustMpc::new(design.clone(), cost(), ControllerOptions::default()).unwrap();
+    let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut x = x0;
+    for k in 0..steps {
+        let plan = ctl
+            .step(&x)
+            .unwrap()
+            .plan
+            .unwrap_or_else(|| panic!("infeasible at {k}"));
+        let next = design.system.step(&x, &plan.u[0]) + sampler.sample(&mut rng);
+        let cand = candidate_solution(design, &cost(), &plan, &next).unwrap();
+        assert!(
+            plan_violation(design, &cand, &next) <= FEASIBILITY_TOL,
+            "step {k}"
+        );
+        x = next;
+    }
+}
+
 fn cost() -> StageCost {
     StageCost::Quadratic {
         q: DMatrix::identity(2, 2),
@@ -102,24 +130,7 @@ fn implicit_terminal_law_keeps_candidates_feasible() {
     // u = −x·(1.2 − 0.827) brings 1.2x + u into X_F), but no gain is given: κ by LP.
     let design = Arc::new(RobustDesign::new(&spec(1.2, None, 1.0)).unwrap());
     assert_eq!(design.terminal.law, TerminalLaw::Implicit);
-    let mut ctl = RobustMpc::new(design.clone(), cost(), ControllerOptions::default()).unwrap();
-    let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
-    let mut x = DVector::from_vec(vec![1.0, -0.5]);
-    for k in 0..40 {
-        let plan = ctl
-            .step(&x)
-            .unwrap()
-            .plan
-            .unwrap_or_else(|| panic!("infeasible at {k}"));
-        let next = design.system.step(&x, &plan.u[0]) + sampler.sample(&mut rng);
-        let cand = candidate_solution(&design, &cost(), &plan, &next).unwrap();
-        assert!(
-            plan_violation(&design, &cand, &next) <= FEASIBILITY_TOL,
-            "step {k}"
-        );
-        x = next;
-    }
+    assert_candidates_feasible(&design, DVector::from_vec(vec![1.0, -0.5]), 40, 8);
     // κ(x) for a state outside R does not exist: a clear error, no panic
     assert!(terminal_control(&design, &DVector::from_vec(vec![5.0, 5.0])).is_err());
 }
@@ -187,24 +198,7 @@ fn terminal_checks_include_cones() {
     }
     // implicit κ: candidates stay feasible including the cone
     let design = Arc::new(RobustDesign::new(&with_cone(None)).unwrap());
-    let mut ctl = RobustMpc::new(design.clone(), cost(), ControllerOptions::default()).unwrap();
-    let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-    let mut x = DVector::from_vec(vec![1.5, 1.5]);
-    for k in 0..30 {
-        let plan = ctl
-            .step(&x)
-            .unwrap()
-            .plan
-            .unwrap_or_else(|| panic!("infeasible at {k}"));
-        let next = design.system.step(&x, &plan.u[0]) + sampler.sample(&mut rng);
-        let cand = candidate_solution(&design, &cost(), &plan, &next).unwrap();
-        assert!(
-            plan_violation(&design, &cand, &next) <= FEASIBILITY_TOL,
-            "step {k}"
-        );
-        x = next;
-    }
+    assert_candidates_feasible(&design, DVector::from_vec(vec![1.5, 1.5]), 30, 4);
 }
 
 #[test]
