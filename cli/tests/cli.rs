@@ -70,6 +70,8 @@ fn sim_robust_vs_nominal() {
     let bad = n["infeasible_runs"].as_u64().unwrap();
     assert!(bad >= 80, "nominal MPC infeasible in only {bad} runs");
     assert_eq!(n["infeasible_steps"].as_array().unwrap().len() as u64, bad);
+    // most nominal runs stop with the state already outside the position/velocity box
+    assert!(n["true_violations"].as_u64().unwrap() >= bad / 2, "{n}");
 }
 
 #[test]

@@ -39,6 +39,8 @@ pub struct RunRecord {
     pub steps: Vec<StepRecord>,
     /// First step at which no feasible plan existed (the run stops there).
     pub infeasible_at: Option<usize>,
+    /// Applied steps whose true output left `Y`, plus an infeasible final step whose state
+    /// alone already breaks the state-only rows of `Y`.
     pub true_violations: usize,
     pub fallbacks: usize,
     /// Σ ℓ(u(k), x(k)) over the applied steps.
@@ -104,6 +106,11 @@ pub fn simulate_with_problem(
         let r = ctl.step(&x)?;
         let Some(u) = r.control.clone() else {
             rec.infeasible_at = Some(k);
+            // No input is applied, but constraints on the state alone are already broken
+            // or not (Fig. 2-2 marks such points outside the bounds).
+            if design.state_only_violation_true(&x) > VIOLATION_TOL {
+                rec.true_violations += 1;
+            }
             break;
         };
         let y = sys.output(&x, &u);
@@ -194,6 +201,27 @@ impl RobustDesign {
         let mut v = self.constraints.polytope.violation(y);
         for s in &self.constraints.socs {
             v = v.max((&s.selector * y).norm() - s.radius);
+        }
+        v
+    }
+
+    /// Violation of the rows of the original `Y` that do not depend on the input
+    /// (`(P D)_i = 0`, cones with `S D = 0`), by the state alone (≤ 0 inside).
+    pub fn state_only_violation_true(&self, x: &DVector<f64>) -> f64 {
+        let (c, d) = (&self.system.c, &self.system.d);
+        let y = c * x;
+        let pd = &self.constraints.polytope.p * d;
+        let py = &self.constraints.polytope.p * &y;
+        let mut v = f64::NEG_INFINITY;
+        for i in 0..pd.nrows() {
+            if pd.row(i).amax() == 0.0 {
+                v = v.max(py[i] - self.constraints.polytope.q[i]);
+            }
+        }
+        for s in &self.constraints.socs {
+            if (&s.selector * d).amax() == 0.0 {
+                v = v.max((&s.selector * &y).norm() - s.radius);
+            }
         }
         v
     }
