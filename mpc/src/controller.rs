@@ -169,58 +169,35 @@ impl<S: ConicSolver> RobustMpc<S> {
         // (a reduced-accuracy solution may not, and the guarantee rests on feasibility).
         let plan = plan.filter(|p| plan_violation(&self.design, p, x) <= FEASIBILITY_TOL);
         let inaccurate = plan.is_none() && status.is_solved();
-        if let (Some(plan), false) = (&plan, over_budget) {
-            let control = plan.u[0].clone();
-            self.previous = Some(plan.clone());
-            return Ok(StepResult {
-                control: Some(control),
-                plan: Some(plan.clone()),
-                status,
-                fallback: None,
-                solve_time,
-                iterations,
-            });
-        }
-        let reason = if (over_budget && plan.is_some()) || status == SolveStatus::MaxTime {
-            FallbackReason::OverBudget
-        } else if inaccurate {
-            FallbackReason::Inaccurate
-        } else {
-            FallbackReason::Solver(status)
-        };
-        if let Some(prev) = self.previous.take() {
-            let cand = candidate_solution(&self.design, &self.cost, &prev, x)?;
-            if plan_violation(&self.design, &cand, x) <= FEASIBILITY_TOL {
-                let control = cand.u[0].clone();
-                self.previous = Some(cand.clone());
-                return Ok(StepResult {
-                    control: Some(control),
-                    plan: Some(cand),
-                    status,
-                    fallback: Some(reason),
-                    solve_time,
-                    iterations,
-                });
+        // Which plan is applied, and why a fallback happened if one did.
+        let (applied, fallback) = match plan {
+            Some(p) if !over_budget => (Some(p), None),
+            late => {
+                let reason = if (over_budget && late.is_some()) || status == SolveStatus::MaxTime {
+                    FallbackReason::OverBudget
+                } else if inaccurate {
+                    FallbackReason::Inaccurate
+                } else {
+                    FallbackReason::Solver(status)
+                };
+                let candidate = match self.previous.take() {
+                    Some(prev) => Some(candidate_solution(&self.design, &self.cost, &prev, x)?)
+                        .filter(|c| plan_violation(&self.design, c, x) <= FEASIBILITY_TOL),
+                    None => None,
+                };
+                match (candidate, late) {
+                    (Some(c), _) => (Some(c), Some(reason)),
+                    // over budget and no usable candidate: the late optimum is the best we have
+                    (None, late) => (late, None),
+                }
             }
-        }
-        if let Some(plan) = plan {
-            // Over budget and no usable candidate: the late optimum is still the best we have.
-            let control = plan.u[0].clone();
-            self.previous = Some(plan.clone());
-            return Ok(StepResult {
-                control: Some(control),
-                plan: Some(plan),
-                status,
-                fallback: None,
-                solve_time,
-                iterations,
-            });
-        }
+        };
+        self.previous = applied.clone();
         Ok(StepResult {
-            control: None,
-            plan: None,
+            control: applied.as_ref().map(|p| p.u[0].clone()),
+            plan: applied,
             status,
-            fallback: None,
+            fallback,
             solve_time,
             iterations,
         })
