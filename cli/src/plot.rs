@@ -13,9 +13,10 @@ pub fn write(
     runs: &[RunRecord],
     xc: Option<&[(f64, f64)]>,
 ) -> Result<(), String> {
-    let root = SVGBackend::new(path, (1200, 520)).into_drawing_area();
+    let root = SVGBackend::new(path, (1680, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let (left, right) = root.split_horizontally(640);
+    let (left, rest) = root.split_horizontally(620);
+    let (right, fuel_area) = rest.split_horizontally(560);
     let hs = sc.plot.history_state;
     let [px, py] = sc.plot.phase;
     let label = |i: usize| {
@@ -135,6 +136,47 @@ pub fn write(
             .draw_series(LineSeries::new(
                 r.steps.iter().map(|s| (s.x[px], s.x[py])),
                 color.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
+    // cumulative fuel Σ‖u‖₁ (Fig. 2-3)
+    let cumulative: Vec<Vec<(f64, f64)>> = runs
+        .iter()
+        .map(|r| {
+            let mut acc = 0.0;
+            r.steps
+                .iter()
+                .map(|s| {
+                    acc += s.u.iter().map(|v| v.abs()).sum::<f64>();
+                    (s.k as f64, acc)
+                })
+                .collect()
+        })
+        .collect();
+    let fmax = cumulative
+        .iter()
+        .filter_map(|c| c.last().map(|p| p.1))
+        .fold(0.0, f64::max)
+        .max(1e-9)
+        * 1.05;
+    let mut chart = ChartBuilder::on(&fuel_area)
+        .caption("cumulative fuel (sum of |u|_1)", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f64..steps as f64, 0f64..fmax)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time step")
+        .y_desc("fuel")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, c) in cumulative.into_iter().enumerate() {
+        chart
+            .draw_series(LineSeries::new(
+                c,
+                Palette99::pick(i).mix(0.6).stroke_width(1),
             ))
             .map_err(|e| e.to_string())?;
     }

@@ -200,6 +200,10 @@ pub struct SimArgs {
     /// Write state-history and phase-plane plots to this SVG file.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Write every run's step records (state, input, plan cost, status, candidate use,
+    /// solve time, true margin) to this file, one JSON object per run per line.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -274,6 +278,15 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     } else {
         print_summary(&loaded.scenario.name, a.nominal, &summary);
     }
+    if let Some(path) = &a.log {
+        write_log(path, &results).map_err(|e| ScenarioError::Io {
+            file: path.clone(),
+            reason: e.to_string(),
+        })?;
+        if !a.json {
+            println!("log        {}", path.display());
+        }
+    }
     if let Some(path) = &a.plot {
         let xc = convergence_region(&design, &loaded.cost);
         plot::write(path, &loaded.scenario, &results, xc.as_deref()).map_err(|e| {
@@ -306,6 +319,22 @@ fn convergence_region(
             .map(|v| (v[0], v[1]))
             .collect(),
     )
+}
+
+/// One line per run: `{"run": i, ...RunRecord}`.
+fn write_log(path: &Path, results: &[RunRecord]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    for (i, r) in results.iter().enumerate() {
+        let mut v = serde_json::to_value(r).map_err(std::io::Error::other)?;
+        v["run"] = json!(i);
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&v).map_err(std::io::Error::other)?
+        )?;
+    }
+    out.flush()
 }
 
 fn summarize(results: &[RunRecord], steps: usize) -> serde_json::Value {

@@ -93,8 +93,33 @@ fn sim_writes_a_plot_and_vertex_mode_stays_feasible() {
     assert_eq!(r["infeasible_runs"], 0);
     assert_eq!(r["true_violations"], 0);
     let svg = std::fs::read_to_string(&plot).unwrap();
-    assert!(svg.contains("<svg") && svg.contains("Position"));
+    assert!(svg.contains("<svg") && svg.contains("Position") && svg.contains("cumulative fuel"));
     std::fs::remove_file(&plot).ok();
+    // per-run step log: one JSON object per run, each with its steps
+    let log = std::env::temp_dir().join(format!("dmpc-test-{}.jsonl", std::process::id()));
+    let (ok, _, err) = dmpc(&[
+        "sim",
+        "deploy/scenarios/robust-feasibility.toml",
+        "--runs",
+        "3",
+        "--steps",
+        "7",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    std::fs::remove_file(&log).ok();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for (i, v) in lines.iter().enumerate() {
+        assert_eq!(v["run"], i);
+        assert_eq!(v["steps"].as_array().unwrap().len(), 7);
+        assert!(v["steps"][0]["solve_time_us"].as_f64().unwrap() > 0.0);
+    }
 }
 
 #[test]
