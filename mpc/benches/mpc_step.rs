@@ -165,6 +165,14 @@ fn bench_2_5_1(c: &mut Criterion) {
                 ctl.solve(black_box(&states[i])).unwrap()
             })
         });
+        // the full controller step: solve, check the plan against every constraint, keep it
+        let mut i = 0;
+        g.bench_function(BenchmarkId::new("controller_step", name), |b| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                ctl.step(black_box(&states[i])).unwrap()
+            })
+        });
         let mut i = 0;
         g.bench_function(BenchmarkId::new("osqp_warm", name), |b| {
             b.iter(|| {
