@@ -2,7 +2,7 @@
 //! (Remark 2.9) and the state transition matrices `L(j)` of eq. (2.9).
 
 use crate::error::{dim_err, MpcError, Result};
-use crate::linalg::{mat_pow, max_abs, pinv, rank, RANK_TOL};
+use crate::linalg::{mat_pow, max_abs, pinv, rank};
 use nalgebra::DMatrix;
 
 /// `L(N)` counts as zero (nilpotent policy, Remark 2.8) when `max_{w∈W} ‖L(N) w‖∞` is at
@@ -329,7 +329,6 @@ pub fn nilpotent_at_steps(
             max_abs(&phi)
         )));
     }
-    let _ = RANK_TOL;
     Ok(gains)
 }
 
