@@ -178,7 +178,7 @@ pub fn passive_aperture(
     // Singular values are either round-off (≈1e-16 relative, dropped) or genuine; one in
     // between means N_R is nearly but not exactly a period, and dropping it would loosen
     // A^{N_R} x = x, so refuse rather than guess.
-    let sv = periodicity.clone().svd(false, false).singular_values;
+    let sv = crate::linalg::singular_values(&periodicity);
     let smax = sv.max();
     if let Some(s) = sv
         .iter()

@@ -25,7 +25,7 @@ fn rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 32, .. ProptestConfig::default() })]
 
     /// Theorem 2.1 on the Section 2.5.1 design: from any feasible initial state, under
     /// uniform or vertex disturbances, no step is infeasible and no true constraint is
@@ -46,15 +46,25 @@ proptest! {
         prop_assert_eq!(r.true_violations, 0);
     }
 
-    /// Theorem 2.1 on random controllable 2-state systems with a nilpotent candidate, a
-    /// box W scaled to a random fraction of δ_max, and worst-case (vertex) disturbances.
+    /// Theorem 2.1 on random controllable 2-state systems with a random nilpotent
+    /// candidate (constant, finite-horizon LQR, or M-step at chosen steps), a random cost
+    /// (quadratic or one-norm) and formulation, a box W scaled to a random fraction of
+    /// δ_max, and worst-case (vertex) disturbances.
     #[test]
     fn random_systems_are_robustly_feasible(
         a in proptest::collection::vec(-1.2f64..1.2, 4),
         b in proptest::collection::vec(-1.0f64..1.0, 2),
         frac in 0.2f64..0.9,
         seed in any::<u64>(),
+        policy_kind in 0usize..3,
+        one_norm in any::<bool>(),
+        sparse in any::<bool>(),
     ) {
+        let policy = match policy_kind {
+            0 => PolicySpec::Nilpotent,
+            1 => PolicySpec::FiniteHorizonLqr { steps: 3, q: DMatrix::identity(2, 2), r: DMatrix::identity(1, 1) },
+            _ => PolicySpec::NilpotentSteps { steps: 2, act_at: vec![0, 1] },
+        };
         let am = DMatrix::from_row_slice(2, 2, &a);
         let bm = DMatrix::from_row_slice(2, 1, &b);
         let c = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
@@ -62,14 +72,14 @@ proptest! {
         let sys = LinearSystem::new(am, bm, c, d).unwrap();
         prop_assume!(mpc::linalg::rank(&mpc::system::controllability_matrix(&sys.a, &sys.b)) == 2);
         let cm = mpc::system::controllability_matrix(&sys.a, &sys.b);
-        prop_assume!(cm.clone().svd(false, false).singular_values.min() > 0.2);
+        prop_assume!(mpc::linalg::singular_values(&cm).min() > 0.2);
         let unit = ConvexSet::symmetric_box(DVector::from_element(2, 1.0));
         let mut spec = DesignSpec {
             system: sys,
             disturbance: unit.clone(),
             constraints: OutputConstraints::polytopic(HPolytope::symmetric_box(&DVector::from_vec(vec![1.0, 1.0, 2.0])).unwrap()),
             horizon: 6,
-            policy: PolicySpec::Nilpotent,
+            policy,
             terminal: TerminalSpec::Origin,
             tightening: TighteningMethod::Exact,
             robust: true,
@@ -84,10 +94,12 @@ proptest! {
         let scale = frac * dm;
         spec.disturbance = ConvexSet::symmetric_box(DVector::from_element(2, scale));
         let design = Arc::new(RobustDesign::new(&spec).unwrap());
-        let cost = common::section_2_5_1_cost();
+        let cost = if one_norm { common::convergence_cost() } else { common::section_2_5_1_cost() };
         let x0 = DVector::zeros(2);
         let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
-        let cfg = SimConfig { x0, steps: 30, mode: SampleMode::Vertices, options: ControllerOptions::default() };
+        let formulation = if sparse { mpc::problem::Formulation::Sparse } else { mpc::problem::Formulation::Condensed };
+        let options = ControllerOptions { formulation, ..Default::default() };
+        let cfg = SimConfig { x0, steps: 30, mode: SampleMode::Vertices, options };
         let r = simulate_run(&design, &cost, &cfg, &sampler, &mut rng(seed)).unwrap();
         prop_assert_eq!(r.infeasible_at, None, "δ_max {}, scale {}", dm, scale);
         prop_assert_eq!(r.true_violations, 0);

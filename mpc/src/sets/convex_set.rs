@@ -427,7 +427,7 @@ impl ConvexSet {
             let smax = if t.nrows() == 0 {
                 0.0
             } else {
-                t.clone().svd(false, false).singular_values.max()
+                crate::linalg::singular_values(t).max()
             };
             return Ok((t * center).norm() + radius * smax);
         }
