@@ -227,10 +227,10 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         reason: r.into(),
     };
     if runs == 0 {
-        return Err(field("--runs", "must be >= 1"));
+        return Err(field("sim.runs / --runs", "must be >= 1"));
     }
     if steps == 0 {
-        return Err(field("--steps", "must be >= 1"));
+        return Err(field("sim.steps / --steps", "must be >= 1"));
     }
     let mode = if a.vertices {
         SampleMode::Vertices

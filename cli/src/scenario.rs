@@ -331,6 +331,9 @@ impl Ctx<'_> {
             }
             MatrixSpec::Full(rows) => self.rows(field, rows)?,
         };
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(self.err(field, "entries must be finite numbers"));
+        }
         if out.ncols() != n || (square && out.nrows() != n) {
             return Err(self.err(
                 field,
@@ -367,8 +370,32 @@ impl Ctx<'_> {
                 format!("has {} entries, P has {} rows", q.len(), p.nrows()),
             ));
         }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(self.err(&qf, format!("entry {i} must be a finite number")));
+        }
         HPolytope::new(p, DVector::from_vec(q.clone()))
             .map_err(|e| self.err(section, e.to_string()))
+    }
+
+    /// Fields that do not apply to the chosen kind are errors, not silently ignored:
+    /// `given` lists every optional field of the section with whether it is present.
+    fn only(
+        &self,
+        section: &str,
+        kind: &str,
+        given: &[(&str, bool)],
+        allowed: &[&str],
+    ) -> Result<(), ScenarioError> {
+        match given
+            .iter()
+            .find(|(name, present)| *present && !allowed.contains(name))
+        {
+            Some((name, _)) => Err(self.err(
+                &format!("{section}.{name}"),
+                format!("does not apply to {kind}; remove it"),
+            )),
+            None => Ok(()),
+        }
     }
 
     fn need<'b, T>(
@@ -453,6 +480,25 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         }
         (None, None) => vec![DVector::zeros(nx)],
     };
+    if let Some(i) = starts.iter().position(|v| v.iter().any(|x| !x.is_finite())) {
+        return Err(cx.err(
+            if scenario.sim.x0.is_some() {
+                "sim.x0".to_string()
+            } else {
+                format!("sim.initial_states[{i}]")
+            }
+            .as_str(),
+            "entries must be finite numbers",
+        ));
+    }
+    if let Some(b) = scenario.plot.phase_box {
+        if !(b.iter().all(|v| v.is_finite()) && b[0] < b[1] && b[2] < b[3]) {
+            return Err(cx.err(
+                "plot.phase_box",
+                "must be [x_lo, x_hi, y_lo, y_hi] with finite lo < hi",
+            ));
+        }
+    }
     for (k, i) in [
         ("plot.history_state", scenario.plot.history_state),
         (
@@ -495,12 +541,37 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
 }
 
 fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError> {
+    let given = [
+        ("A", s.a.is_some()),
+        ("B", s.b.is_some()),
+        ("Ac", s.ac.is_some()),
+        ("Bc", s.bc.is_some()),
+        ("dt", s.dt.is_some()),
+        ("orbit_period", s.orbit_period.is_some()),
+        ("input", s.input.is_some()),
+    ];
+    let impulsive = s.input.as_deref() == Some("impulsive");
+    let allowed: &[&str] = match s.model.as_str() {
+        "discrete" => &["A", "B"],
+        "double-integrator" => &["dt"],
+        "hill" => &["orbit_period", "dt"],
+        "continuous" if impulsive => &["Ac", "dt", "input"],
+        "continuous" => &["Ac", "Bc", "dt", "input"],
+        _ => &["A", "B", "Ac", "Bc", "dt", "orbit_period", "input"],
+    };
+    cx.only("system", &format!("model \"{}\"", s.model), &given, allowed)?;
     let (a, b) = match s.model.as_str() {
         "discrete" => (
             cx.full("system.A", cx.need("system.A", &s.a, "model \"discrete\" needs A and B")?)?,
             cx.full("system.B", cx.need("system.B", &s.b, "model \"discrete\" needs A and B")?)?,
         ),
-        "double-integrator" => double_integrator(*cx.need("system.dt", &s.dt, "model \"double-integrator\" needs dt")?),
+        "double-integrator" => {
+            let dt = *cx.need("system.dt", &s.dt, "model \"double-integrator\" needs dt")?;
+            if !(dt.is_finite() && dt > 0.0) {
+                return Err(cx.err("system.dt", "must be finite and > 0"));
+            }
+            double_integrator(dt)
+        }
         "hill" => {
             let period = *cx.need("system.orbit_period", &s.orbit_period, "model \"hill\" needs orbit_period and dt")?;
             let dt = *cx.need("system.dt", &s.dt, "model \"hill\" needs orbit_period and dt")?;
@@ -574,11 +645,14 @@ fn build_constraints(
         len("constraints.lower", lo)?;
         len("constraints.upper", hi)?;
         if let Some(i) =
-            (0..ny).find(|&i| lo[i].partial_cmp(&hi[i]) != Some(std::cmp::Ordering::Less))
+            (0..ny).find(|&i| !(lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i]))
         {
             return Err(cx.err(
                 "constraints",
-                format!("output {i}: lower {} must be below upper {}", lo[i], hi[i]),
+                format!(
+                    "output {i}: need finite lower < upper, got [{}, {}]",
+                    lo[i], hi[i]
+                ),
             ));
         }
         HPolytope::from_box(
@@ -630,6 +704,26 @@ fn build_disturbance(
     d: &DisturbanceSpec,
     sys: &LinearSystem,
 ) -> Result<ConvexSet, ScenarioError> {
+    let given = [
+        ("E", d.e.is_some()),
+        ("bound", d.bound.is_some()),
+        ("radius", d.radius.is_some()),
+        ("P", d.p.is_some()),
+        ("q", d.q.is_some()),
+    ];
+    let allowed: &[&str] = match d.kind.as_str() {
+        "box-image" => &["E", "bound"],
+        "box" => &["bound"],
+        "ball" => &["radius"],
+        "polytope" => &["P", "q"],
+        _ => &["E", "bound", "radius", "P", "q"],
+    };
+    cx.only(
+        "disturbance",
+        &format!("kind \"{}\"", d.kind),
+        &given,
+        allowed,
+    )?;
     let nx = sys.nx();
     let positive = |f: &str, v: &[f64]| match v.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
         Some(i) => Err(cx.err(f, format!("entry {i} must be finite and >= 0"))),
@@ -713,6 +807,22 @@ fn build_policy(
     nx: usize,
     nu: usize,
 ) -> Result<PolicySpec, ScenarioError> {
+    let given = [
+        ("Q", p.q.is_some()),
+        ("R", p.r.is_some()),
+        ("steps", p.steps.is_some()),
+        ("act_at", p.act_at.is_some()),
+        ("K", p.k.is_some()),
+    ];
+    let allowed: &[&str] = match p.kind.as_str() {
+        "nilpotent" => &[],
+        "lqr" => &["Q", "R"],
+        "finite-horizon-lqr" => &["steps", "Q", "R"],
+        "nilpotent-steps" => &["steps", "act_at"],
+        "gains" => &["K"],
+        _ => &["Q", "R", "steps", "act_at", "K"],
+    };
+    cx.only("policy", &format!("kind \"{}\"", p.kind), &given, allowed)?;
     Ok(match p.kind.as_str() {
         "nilpotent" => PolicySpec::Nilpotent,
         "lqr" => PolicySpec::Lqr {
@@ -750,6 +860,19 @@ fn build_terminal(
     nx: usize,
     nu: usize,
 ) -> Result<TerminalSpec, ScenarioError> {
+    let given = [
+        ("period", t.period.is_some()),
+        ("P", t.p.is_some()),
+        ("q", t.q.is_some()),
+        ("K", t.k.is_some()),
+    ];
+    let allowed: &[&str] = match t.kind.as_str() {
+        "origin" => &[],
+        "passive-aperture" => &["period"],
+        "polytope" => &["P", "q", "K"],
+        _ => &["period", "P", "q", "K"],
+    };
+    cx.only("terminal", &format!("kind \"{}\"", t.kind), &given, allowed)?;
     Ok(match t.kind.as_str() {
         "origin" => TerminalSpec::Origin,
         "passive-aperture" => TerminalSpec::PassiveAperture { period: *cx.need("terminal.period", &t.period, "passive-aperture needs period (N_R steps)")? },

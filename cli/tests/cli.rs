@@ -316,3 +316,50 @@ fn polytope_fields_parse_and_are_checked() {
         &["constraints.q", "2 entries"],
     );
 }
+
+#[test]
+fn non_finite_and_misplaced_fields_are_refused() {
+    rejects("nan-weight", "Q = 0.001", "Q = nan", &["cost.Q", "finite"]);
+    rejects(
+        "inf-weight",
+        "R = 100.0",
+        "R = [inf]",
+        &["cost.R", "finite"],
+    );
+    rejects(
+        "nan-x0",
+        "x0 = [0.0, 0.0]",
+        "x0 = [nan, 0.0]",
+        &["sim.x0", "finite"],
+    );
+    rejects(
+        "inf-upper",
+        "bound = [1.0, 1.0, 1.0]",
+        "lower = [-1.0, -1.0, -1.0]\nupper = [inf, 1.0, 1.0]",
+        &["constraints", "finite"],
+    );
+    rejects(
+        "misplaced-E",
+        "kind = \"nilpotent\"",
+        "kind = \"nilpotent\"\nsteps = 3",
+        &["policy.steps", "does not apply"],
+    );
+    rejects(
+        "misplaced-period",
+        "kind = \"origin\"",
+        "kind = \"origin\"\nperiod = 90",
+        &["terminal.period", "does not apply"],
+    );
+    rejects(
+        "misplaced-dt",
+        "A = [[1.0, 1.0], [0.0, 1.0]]",
+        "A = [[1.0, 1.0], [0.0, 1.0]]\ndt = 1.0",
+        &["system.dt", "does not apply"],
+    );
+    rejects(
+        "bad-box",
+        "phase_box = [-1.0, 1.0, -1.0, 1.0]",
+        "phase_box = [1.0, -1.0, -1.0, 1.0]",
+        &["plot.phase_box"],
+    );
+}

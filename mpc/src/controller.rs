@@ -139,6 +139,13 @@ impl<S: ConicSolver> RobustMpc<S> {
                 x.len(),
             ));
         }
+        // The time budget applies only when a candidate exists to fall back on; the
+        // initial solve (Algorithm 2.1 needs a feasible start) runs to completion.
+        let limit = match (self.options.time_budget, &self.previous) {
+            (Some(budget), Some(_)) => budget.as_secs_f64().min(self.options.solver.time_limit),
+            _ => self.options.solver.time_limit,
+        };
+        self.solver.set_time_limit(limit)?;
         let start = Instant::now();
         if self.problem.state_violation(x) > FEASIBILITY_TOL {
             return Ok((SolveStatus::Infeasible, None, start.elapsed(), 0));
@@ -181,7 +188,10 @@ impl<S: ConicSolver> RobustMpc<S> {
                     FallbackReason::Solver(status)
                 };
                 let candidate = match self.previous.take() {
-                    Some(prev) => Some(candidate_solution(&self.design, &self.cost, &prev, x)?)
+                    // a candidate that cannot be built (e.g. no terminal input exists for an
+                    // implicit κ, as in nominal MPC) is simply not available
+                    Some(prev) => candidate_solution(&self.design, &self.cost, &prev, x)
+                        .ok()
                         .filter(|c| plan_violation(&self.design, c, x) <= FEASIBILITY_TOL),
                     None => None,
                 };

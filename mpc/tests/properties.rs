@@ -279,6 +279,15 @@ fn impossible_time_budget_runs_on_candidates() {
     assert_eq!(r.infeasible_at, None);
     assert_eq!(r.true_violations, 0);
     assert_eq!(r.fallbacks, 99);
+    // the budget stops the solver itself (clarabel's time limit), not just the clock check
+    assert_eq!(r.steps[0].status, SolveStatus::Solved);
+    assert!(
+        r.steps[1..]
+            .iter()
+            .all(|s| s.status == SolveStatus::MaxTime),
+        "statuses: {:?}",
+        r.steps.iter().map(|s| s.status).collect::<Vec<_>>()
+    );
 }
 
 /// Plans that come back "solved" but violate the constraints are not applied: the

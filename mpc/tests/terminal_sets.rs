@@ -216,3 +216,28 @@ fn empty_sets_are_refused() {
     s.constraints.polytope.q[0] = -5.0; // y1 <= -5 and y1 >= -2
     assert!(matches!(RobustDesign::new(&s), Err(MpcError::Design(m)) if m.contains("Y is empty")));
 }
+
+/// A candidate that cannot be built (nominal MPC: the shifted terminal state may leave R,
+/// so no terminal input exists) means "no fallback", not an aborted simulation.
+#[test]
+fn unavailable_candidate_does_not_abort_the_run() {
+    let mut s = spec(1.2, None, 1.0);
+    s.robust = false;
+    let design = Arc::new(RobustDesign::new(&s).unwrap());
+    let options = ControllerOptions {
+        time_budget: Some(std::time::Duration::from_nanos(1)),
+        ..Default::default()
+    };
+    let sampler = SetSampler::new(&design.disturbance, SampleMode::Vertices).unwrap();
+    for seed in 0..5 {
+        let cfg = mpc::simulate::SimConfig {
+            x0: DVector::from_vec(vec![1.8, -1.8]),
+            steps: 40,
+            mode: SampleMode::Vertices,
+            options,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let r = mpc::simulate::simulate_run(&design, &cost(), &cfg, &sampler, &mut rng);
+        assert!(r.is_ok(), "seed {seed}: {r:?}");
+    }
+}
