@@ -94,6 +94,8 @@ pub struct MpcProblem {
     nu: usize,
     horizon: usize,
     formulation: Formulation,
+    /// Length of each output offset `ỹ(j)` when built with offsets, else 0.
+    offset_width: usize,
 }
 
 /// A row whose variable part is below this (max-abs) is treated as state-only.
@@ -141,10 +143,51 @@ impl MpcProblem {
         cost: &StageCost,
         formulation: Formulation,
     ) -> Result<Self> {
+        Self::build_inner(design, cost, formulation, false)
+    }
+
+    /// Builds the problem with *output offsets*: known data `ỹ(j)`, `j = 0..N`, added to
+    /// the predicted outputs in every output constraint, `y(k+j|k) + ỹ(j) ∈ Y(j)`. This is
+    /// the form of the DMPC subproblem (4.11e), where `ỹ` carries the other subsystems'
+    /// plans (4.12). Rows are pruned only if redundant for every state *and* every `ỹ`.
+    pub fn build_with_offsets(
+        design: &RobustDesign,
+        cost: &StageCost,
+        formulation: Formulation,
+    ) -> Result<Self> {
+        Self::build_inner(design, cost, formulation, true)
+    }
+
+    fn build_inner(
+        design: &RobustDesign,
+        cost: &StageCost,
+        formulation: Formulation,
+        with_offsets: bool,
+    ) -> Result<Self> {
         let sys = &design.system;
         let (nx, nu, n) = (sys.nx(), sys.nu(), design.horizon);
         cost.validate(nx, nu)?;
         let nuv = (n + 1) * nu;
+        let ny = sys.ny();
+        // parameters θ = (x, ỹ(0), …, ỹ(N)); without offsets θ = x
+        let ntheta = nx + if with_offsets { (n + 1) * ny } else { 0 };
+        // θ-coefficients from an x-part and, for outputs of step j, a ỹ(j)-part
+        let th = |xpart: &DVector<f64>, ypart: Option<(usize, DVector<f64>)>| {
+            let mut t = DVector::zeros(ntheta);
+            t.rows_mut(0, nx).copy_from(xpart);
+            if let (true, Some((j, c))) = (with_offsets, ypart) {
+                t.rows_mut(nx + j * ny, ny).copy_from(&c);
+            }
+            t
+        };
+        let th_mat = |xpart: &DMatrix<f64>, ypart: Option<(usize, &DMatrix<f64>)>| {
+            let mut t = DMatrix::zeros(xpart.nrows(), ntheta);
+            t.view_mut((0, 0), (xpart.nrows(), nx)).copy_from(xpart);
+            if let (true, Some((j, c))) = (with_offsets, ypart) {
+                t.view_mut((0, nx + j * ny), (c.nrows(), ny)).copy_from(c);
+            }
+            t
+        };
         let tf = &design.terminal;
         let formulation = match formulation {
             Formulation::Auto
@@ -213,7 +256,7 @@ impl MpcProblem {
                     for r in 0..nx {
                         let mut g = -row(&cond.sv, r);
                         g[off + r] += 1.0;
-                        zero.push(g, 0.0, row(&cond.sx, r));
+                        zero.push(g, 0.0, th(&row(&cond.sx, r), None));
                     }
                     let mut sv = DMatrix::zeros(nx, nv);
                     sv.view_mut((0, off), (nx, nx)).fill_with_identity();
@@ -252,18 +295,28 @@ impl MpcProblem {
                 &out.rows * &yx,
             );
             for i in 0..gc.nrows() {
+                let pi = row(&out.rows, i);
                 if gc.row(i).amax() <= ZERO_ROW {
-                    state_rows.push((row(&hc, i), out.offsets[j][i]));
+                    // P_i (C x + ỹ(j)) ≤ q_i(j) on the data alone
+                    state_rows.push((th(&row(&hc, i), Some((j, pi))), out.offsets[j][i]));
                 } else {
-                    cond_rows.push(pad_u(row(&gc, i)), out.offsets[j][i], -row(&hc, i));
-                    final_rows.push(row(&gv, i), out.offsets[j][i], -row(&hx, i));
+                    cond_rows.push(
+                        pad_u(row(&gc, i)),
+                        out.offsets[j][i],
+                        th(&-row(&hc, i), Some((j, -&pi))),
+                    );
+                    final_rows.push(
+                        row(&gv, i),
+                        out.offsets[j][i],
+                        th(&-row(&hx, i), Some((j, -pi))),
+                    );
                 }
             }
             for (s, &r) in out.soc_selectors.iter().zip(&out.soc_radii[j]) {
                 if (s * &yc).amax() <= ZERO_ROW {
-                    state_cones.push((s * &ycx, r));
+                    state_cones.push((th_mat(&(s * &ycx), Some((j, s))), r));
                 } else {
-                    cones.push(cone_rows(r, &(s * &yv), &(s * &yx)));
+                    cones.push(cone_rows(r, &(s * &yv), &th_mat(&(s * &yx), Some((j, s)))));
                 }
             }
         }
@@ -274,32 +327,40 @@ impl MpcProblem {
         let (fgv, fhx) = (pf * &xn.sv, pf * &xn.sx);
         for i in 0..pf.nrows() {
             if fgc.row(i).amax() <= ZERO_ROW {
-                state_rows.push((row(&fhc, i), tf.polytope.q[i]));
+                state_rows.push((th(&row(&fhc, i), None), tf.polytope.q[i]));
             } else if x_slot[n + 1].is_some() {
                 // rows on a lifted terminal state are left out of pruning (each touches
                 // only nx variables, and the passive aperture is already pruned in state
                 // space; a user polytope keeps any redundant rows, which is safe)
-                unpruned.push(row(&fgv, i), tf.polytope.q[i], -row(&fhx, i));
+                unpruned.push(row(&fgv, i), tf.polytope.q[i], th(&-row(&fhx, i), None));
             } else {
-                cond_rows.push(pad_u(row(&fgc, i)), tf.polytope.q[i], -row(&fhc, i));
-                final_rows.push(row(&fgv, i), tf.polytope.q[i], -row(&fhx, i));
+                cond_rows.push(
+                    pad_u(row(&fgc, i)),
+                    tf.polytope.q[i],
+                    th(&-row(&fhc, i), None),
+                );
+                final_rows.push(row(&fgv, i), tf.polytope.q[i], th(&-row(&fhx, i), None));
             }
         }
         let (egc, ehc) = (ef * &gam[n + 1], ef * &phi[n + 1]);
         let (egv, ehx) = (ef * &xn.sv, ef * &xn.sx);
         for i in 0..ef.nrows() {
             if egc.row(i).amax() <= ZERO_ROW {
-                state_rows.push((row(&ehc, i), tf.polytope.f[i]));
-                state_rows.push((-row(&ehc, i), -tf.polytope.f[i]));
+                state_rows.push((th(&row(&ehc, i), None), tf.polytope.f[i]));
+                state_rows.push((th(&-row(&ehc, i), None), -tf.polytope.f[i]));
             } else {
-                cond_zero.push(pad_u(row(&egc, i)), tf.polytope.f[i], -row(&ehc, i));
-                zero.push(row(&egv, i), tf.polytope.f[i], -row(&ehx, i));
+                cond_zero.push(
+                    pad_u(row(&egc, i)),
+                    tf.polytope.f[i],
+                    th(&-row(&ehc, i), None),
+                );
+                zero.push(row(&egv, i), tf.polytope.f[i], th(&-row(&ehx, i), None));
             }
         }
         for (t, r) in &tf.cones {
-            cones.push(cone_rows(*r, &(t * &xn.sv), &(t * &xn.sx)));
+            cones.push(cone_rows(*r, &(t * &xn.sv), &th_mat(&(t * &xn.sx), None)));
         }
-        let keep = redundant_row_mask(&cond_rows, &cond_zero, &state_rows, nuv, nx)?;
+        let keep = redundant_row_mask(&cond_rows, &cond_zero, &state_rows, nuv, ntheta)?;
         let mut ineq = RowBlock::default();
         for (k, kept) in keep.iter().enumerate() {
             if *kept {
@@ -321,7 +382,7 @@ impl MpcProblem {
                 for sgn in [1.0, -1.0] {
                     let mut g = &gv * sgn;
                     g[t_idx] = -1.0;
-                    ineq.push(g, 0.0, -&hx * sgn);
+                    ineq.push(g, 0.0, th(&(-&hx * sgn), None));
                 }
                 t_idx += 1;
             }
@@ -332,7 +393,7 @@ impl MpcProblem {
                 for sgn in [1.0, -1.0] {
                     let mut g = &gu * sgn;
                     g[t_idx] = -1.0;
-                    ineq.push(g, 0.0, DVector::zeros(nx));
+                    ineq.push(g, 0.0, DVector::zeros(ntheta));
                 }
                 t_idx += 1;
             }
@@ -343,7 +404,7 @@ impl MpcProblem {
         let m = zero.len() + ineq.len() + cones.iter().map(RowBlock::len).sum::<usize>();
         let mut a = Triplets::new(m, nv);
         let mut b0 = DVector::zeros(m);
-        let mut bx = DMatrix::zeros(m, nx);
+        let mut bx = DMatrix::zeros(m, ntheta);
         let mut r = 0;
         let mut cone_list = vec![Cone::Zero(zero.len()), Cone::Nonneg(ineq.len())];
         cone_list.extend(cones.iter().map(|c| Cone::SecondOrder(c.len())));
@@ -393,7 +454,7 @@ impl MpcProblem {
             b: b0.as_slice().to_vec(),
             cones: cone_list,
         };
-        let state_m = DMatrix::from_fn(state_rows.len(), nx, |i, c| state_rows[i].0[c]);
+        let state_m = DMatrix::from_fn(state_rows.len(), ntheta, |i, c| state_rows[i].0[c]);
         let state_o = DVector::from_iterator(state_rows.len(), state_rows.iter().map(|s| s.1));
         Ok(Self {
             conic,
@@ -406,6 +467,7 @@ impl MpcProblem {
             nu,
             horizon: n,
             formulation,
+            offset_width: if with_offsets { ny } else { 0 },
         })
     }
 
@@ -423,9 +485,67 @@ impl MpcProblem {
 
     /// Writes `b = b₀ + B_x x` into `out`.
     pub fn rhs_into(&self, x: &DVector<f64>, out: &mut [f64]) {
+        let nx = x.len();
         for (i, o) in out.iter_mut().enumerate() {
-            *o = self.b0[i] + self.bx.row(i).dot(&x.transpose());
+            let mut v = self.b0[i];
+            for c in 0..nx {
+                v += self.bx[(i, c)] * x[c];
+            }
+            *o = v;
         }
+    }
+
+    /// True when built by [`MpcProblem::build_with_offsets`].
+    pub fn has_output_offsets(&self) -> bool {
+        self.offset_width > 0
+    }
+
+    /// The parameter vector θ = (x, ỹ(0), …, ỹ(N)), checking sizes.
+    fn theta(&self, x: &DVector<f64>, offsets: &[DVector<f64>]) -> Result<DVector<f64>> {
+        let ny = self.offset_width;
+        if ny == 0 {
+            return Err(crate::MpcError::Design(
+                "this problem was built without output offsets (use build_with_offsets)".into(),
+            ));
+        }
+        if offsets.len() != self.horizon + 1 || offsets.iter().any(|o| o.len() != ny) {
+            return Err(crate::error::dim_err(
+                "output offsets ỹ(0..N)",
+                format!("{} vectors of length {ny}", self.horizon + 1),
+                format!("{} vectors", offsets.len()),
+            ));
+        }
+        let mut t = DVector::zeros(self.bx.ncols());
+        t.rows_mut(0, x.len()).copy_from(x);
+        for (j, o) in offsets.iter().enumerate() {
+            t.rows_mut(x.len() + j * ny, ny).copy_from(o);
+        }
+        Ok(t)
+    }
+
+    /// Writes `b = b₀ + B_θ (x, ỹ)` into `out` for a problem built with output offsets:
+    /// the constraints become `y(k+j|k) + ỹ(j) ∈ Y(j)` (4.11e).
+    pub fn rhs_with_offsets_into(
+        &self,
+        x: &DVector<f64>,
+        offsets: &[DVector<f64>],
+        out: &mut [f64],
+    ) -> Result<()> {
+        let t = self.theta(x, offsets)?;
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.b0[i] + self.bx.row(i).dot(&t.transpose());
+        }
+        Ok(())
+    }
+
+    /// [`MpcProblem::state_violation`] with output offsets.
+    pub fn state_violation_with_offsets(
+        &self,
+        x: &DVector<f64>,
+        offsets: &[DVector<f64>],
+    ) -> Result<f64> {
+        let t = self.theta(x, offsets)?;
+        Ok(self.state_violation_theta(&t))
     }
 
     /// Writes `q = q₀ + Q_x x` into `out` (`q₀` is in the last column of the stored map).
@@ -449,13 +569,22 @@ impl MpcProblem {
     /// Largest violation of the constraints that involve only the measured state
     /// (≤ 0 when all hold).
     pub fn state_violation(&self, x: &DVector<f64>) -> f64 {
+        if self.bx.ncols() == x.len() {
+            return self.state_violation_theta(x);
+        }
+        let mut t = DVector::zeros(self.bx.ncols());
+        t.rows_mut(0, x.len()).copy_from(x);
+        self.state_violation_theta(&t)
+    }
+
+    fn state_violation_theta(&self, t: &DVector<f64>) -> f64 {
         let mut v = f64::NEG_INFINITY;
         if self.state_rows.nrows() > 0 {
-            let s = &self.state_rows * x - &self.state_offsets;
+            let s = &self.state_rows * t - &self.state_offsets;
             v = v.max(s.max());
         }
-        for (t, r) in &self.state_cones {
-            v = v.max((t * x).norm() - r);
+        for (m, r) in &self.state_cones {
+            v = v.max((m * t).norm() - r);
         }
         v
     }
