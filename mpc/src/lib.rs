@@ -13,8 +13,10 @@
 //! - candidate solution (2.15) and anytime fallback (Remark 2.4): [`candidate`]
 //! - robust convergence α, β, X_C (2.34)–(2.36): [`convergence`]
 //! - closed-loop simulation and Monte Carlo: [`simulate`]
+//! - DMPC groundwork: communication requirements (Remark 4.2): [`communication`]
 
 pub mod candidate;
+pub mod communication;
 pub mod controller;
 pub mod convergence;
 pub mod cost;
