@@ -21,6 +21,7 @@ pub mod controller;
 pub mod convergence;
 pub mod cost;
 pub mod design;
+pub mod dmpc;
 pub mod error;
 pub mod linalg;
 pub mod policy;

@@ -1,0 +1,17 @@
+//! Decentralized MPC (thesis Ch. 4): a team of subsystems coupled only through their
+//! summed outputs `Σ_p y_p ∈ Y` (4.3–4.4).
+//!
+//! - [`team`]: the team model, the per-subsystem tightening recursion (4.7), terminal
+//!   sets (4.9), the centralized problem P_C (4.6) and the subproblem designs (4.11).
+//! - [`algorithm`]: Algorithm 4.1 — one centralized solve to start, then each
+//!   subsystem solves its own subproblem once per step, in order, with the other
+//!   subsystems' plans (4.12) as data, falling back on its candidate solution.
+//!
+//! Scope of this first version: terminal sets are the origin (nilpotent candidate
+//! policies); every subsystem's stage cost has the same kind.
+
+pub mod algorithm;
+pub mod team;
+
+pub use algorithm::{Dmpc, SubsystemStep, TeamStep};
+pub use team::{SubsystemSpec, TeamDesign, TeamSpec};

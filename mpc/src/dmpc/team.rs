@@ -1,0 +1,396 @@
+//! The team model and its offline design: tightening recursion (4.7), terminal sets
+//! (4.9–4.10), centralized problem (4.6) and subproblem designs (4.11).
+
+use crate::cost::StageCost;
+use crate::design::RobustDesign;
+use crate::error::{dim_err, MpcError, Result};
+use crate::policy::{CandidatePolicy, PolicySpec};
+use crate::sets::{ConvexSet, HPolytope};
+use crate::system::LinearSystem;
+use crate::terminal::{terminal_set, TerminalLaw, TerminalSet, TerminalSpec};
+use crate::tightening::{
+    tightening_steps, OutputConstraints, TightenedOutputs, TighteningMethod, TighteningSteps,
+};
+use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
+
+/// One subsystem p: dynamics (4.1), outputs `y_p = C_p x_p + D_p u_p` on the team-wide
+/// output space (4.3), disturbance set W_p (4.2), candidate policy, terminal set, cost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SubsystemSpec {
+    pub system: LinearSystem,
+    pub disturbance: ConvexSet,
+    pub policy: PolicySpec,
+    pub terminal: TerminalSpec,
+    pub cost: StageCost,
+}
+
+/// The team: subsystems coupled through `Σ_p y_p ∈ Y` (4.4).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamSpec {
+    pub subsystems: Vec<SubsystemSpec>,
+    pub constraints: OutputConstraints,
+    pub horizon: usize,
+    pub tightening: TighteningMethod,
+}
+
+/// The offline design of a team for one planning order.
+#[derive(Debug, Clone)]
+pub struct TeamDesign {
+    pub spec: TeamSpec,
+    /// `order[k]` is the subsystem that plans `k`-th.
+    pub order: Vec<usize>,
+    /// Per subsystem (indexed by subsystem, not position): its subproblem design, whose
+    /// output sets are `Y_k(j)` of its position k (4.7) and terminal set `Q_p` (4.9).
+    pub subproblems: Vec<Arc<RobustDesign>>,
+    /// The centralized problem P_C (4.6): the stacked system with the sets `Y_{N_p}(j)`
+    /// and terminal set `Q_1 × … × Q_P`.
+    pub centralized: Arc<RobustDesign>,
+    /// The stacked stage cost of P_C.
+    pub centralized_cost: StageCost,
+    /// State offsets of each subsystem in the stacked state, and input offsets.
+    pub state_offsets: Vec<usize>,
+    pub input_offsets: Vec<usize>,
+}
+
+impl TeamDesign {
+    /// Designs the team for the planning order `order` (a permutation of `0..P`).
+    pub fn new(spec: &TeamSpec, order: &[usize]) -> Result<Self> {
+        let np = spec.subsystems.len();
+        if np == 0 {
+            return Err(MpcError::Design(
+                "a team needs at least one subsystem".into(),
+            ));
+        }
+        let mut seen = vec![false; np];
+        if order.len() != np
+            || order
+                .iter()
+                .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
+        {
+            return Err(MpcError::Design(format!(
+                "planning order {order:?} is not a permutation of 0..{np}"
+            )));
+        }
+        if spec.horizon == 0 {
+            return Err(MpcError::Design("horizon N must be >= 1".into()));
+        }
+        let ny = spec.constraints.polytope.dim();
+        spec.constraints.validate(ny)?;
+        let n = spec.horizon;
+        // per-subsystem policies, L_p(j) and tightening steps for j = 0..N (4.7b needs j = N)
+        let mut policies = Vec::with_capacity(np);
+        let mut transitions = Vec::with_capacity(np);
+        let mut steps: Vec<TighteningSteps> = Vec::with_capacity(np);
+        for (p, s) in spec.subsystems.iter().enumerate() {
+            let sys = &s.system;
+            if sys.ny() != ny {
+                return Err(dim_err(
+                    format!("subsystem {p}: rows of C_p (= team outputs)"),
+                    ny,
+                    sys.ny(),
+                ));
+            }
+            s.disturbance.validate()?;
+            if s.disturbance.dim() != sys.nx() {
+                return Err(dim_err(
+                    format!("subsystem {p}: disturbance set dimension"),
+                    sys.nx(),
+                    s.disturbance.dim(),
+                ));
+            }
+            s.cost.validate(sys.nx(), sys.nu())?;
+            if !matches!(s.terminal, TerminalSpec::Origin) {
+                return Err(MpcError::Design(format!(
+                    "subsystem {p}: DMPC supports origin terminal sets in this version"
+                )));
+            }
+            if matches!(
+                s.policy,
+                PolicySpec::Nilpotent | PolicySpec::NilpotentSteps { .. }
+            ) {
+                sys.require_controllable(&format!("subsystem {p}'s nilpotent candidate policy"))?;
+            }
+            let policy = CandidatePolicy::design(&sys.a, &sys.b, &s.policy, n)?;
+            let l = policy.transition_matrices(&sys.a, &sys.b);
+            // K_p(N) := κ_p = 0 for the origin terminal set
+            let mut extended = policy.clone();
+            extended.gains.push(DMatrix::zeros(sys.nu(), sys.nx()));
+            steps.push(tightening_steps(
+                &sys.c,
+                &sys.d,
+                &extended,
+                &l,
+                &s.disturbance,
+                &spec.constraints,
+                spec.tightening,
+            )?);
+            policies.push(policy);
+            transitions.push(l);
+        }
+        // recursion (4.7) over positions k = 0..P−1 (thesis index p = k + 1)
+        let last = np - 1;
+        let nrows = spec.constraints.polytope.p.nrows();
+        let ncones = spec.constraints.socs.len();
+        let mut q = vec![vec![DVector::zeros(nrows); n + 1]; np];
+        let mut r = vec![vec![vec![0.0; ncones]; n + 1]; np];
+        q[last][0] = spec.constraints.polytope.q.clone();
+        r[last][0] = spec.constraints.socs.iter().map(|c| c.radius).collect();
+        for j in 0..=n {
+            for k in (1..=last).rev() {
+                let sub = order[k];
+                q[k - 1][j] = &q[k][j] - &steps[sub].rows[j];
+                r[k - 1][j] = r[k][j]
+                    .iter()
+                    .zip(&steps[sub].cones[j])
+                    .map(|(a, b)| a - b)
+                    .collect();
+            }
+            if j < n {
+                let first = order[0];
+                q[last][j + 1] = &q[0][j] - &steps[first].rows[j];
+                r[last][j + 1] = r[0][j]
+                    .iter()
+                    .zip(&steps[first].cones[j])
+                    .map(|(a, b)| a - b)
+                    .collect();
+            }
+        }
+        let sets = |k: usize| TightenedOutputs {
+            rows: spec.constraints.polytope.p.clone(),
+            offsets: q[k].clone(),
+            soc_selectors: spec
+                .constraints
+                .socs
+                .iter()
+                .map(|c| c.selector.clone())
+                .collect(),
+            soc_radii: r[k].clone(),
+        };
+        for k in 0..np {
+            for j in 0..=n {
+                let poly = HPolytope::new(spec.constraints.polytope.p.clone(), q[k][j].clone())?;
+                if r[k][j].iter().any(|&x| x < 0.0) || poly.is_empty()? {
+                    return Err(MpcError::Design(format!(
+                        "the tightened set Y_{}(j = {j}) of (4.7) is empty: the disturbances are too large for this team \
+                         (planning position {k}, subsystem {})",
+                        k + 1,
+                        order[k]
+                    )));
+                }
+            }
+        }
+        let centralized_sets = sets(last);
+        // (4.10b) for origin terminal sets with κ = 0: the summed output 0 must lie in Y_{N_p}(N)
+        if centralized_sets.violation(n, &DVector::zeros(ny)) > crate::sets::SET_TOL {
+            return Err(MpcError::Design(
+                "origin terminal sets are not admissible: 0 is outside Y_Np(N) (4.10b)".into(),
+            ));
+        }
+        // subproblem designs
+        let position: Vec<usize> = (0..np)
+            .map(|p| order.iter().position(|&s| s == p).expect("permutation"))
+            .collect();
+        let mut subproblems = Vec::with_capacity(np);
+        let mut terminals: Vec<TerminalSet> = Vec::with_capacity(np);
+        for (p, s) in spec.subsystems.iter().enumerate() {
+            let outputs = sets(position[p]);
+            let terminal = terminal_set(
+                &s.terminal,
+                &s.system,
+                transitions[p].last().expect("L(N)"),
+                &s.disturbance,
+                &outputs,
+                true,
+            )?;
+            terminals.push(terminal.clone());
+            subproblems.push(Arc::new(RobustDesign {
+                system: s.system.clone(),
+                disturbance: s.disturbance.clone(),
+                constraints: spec.constraints.clone(),
+                horizon: n,
+                policy: policies[p].clone(),
+                transitions: transitions[p].clone(),
+                outputs,
+                terminal,
+                delta_max: f64::NAN,
+                robust: true,
+            }));
+        }
+        let (centralized, centralized_cost, state_offsets, input_offsets) =
+            stacked(spec, &policies, &transitions, &terminals, centralized_sets)?;
+        Ok(Self {
+            spec: spec.clone(),
+            order: order.to_vec(),
+            subproblems,
+            centralized: Arc::new(centralized),
+            centralized_cost,
+            state_offsets,
+            input_offsets,
+        })
+    }
+
+    pub fn num_subsystems(&self) -> usize {
+        self.spec.subsystems.len()
+    }
+
+    /// Subsystem p's part of a stacked vector (states or inputs).
+    pub fn split(&self, v: &DVector<f64>, offsets: &[usize], p: usize) -> DVector<f64> {
+        let end = offsets.get(p + 1).copied().unwrap_or(v.len());
+        v.rows(offsets[p], end - offsets[p]).into_owned()
+    }
+
+    /// Stacks the subsystems' states.
+    pub fn stack(parts: &[DVector<f64>]) -> DVector<f64> {
+        DVector::from_iterator(
+            parts.iter().map(|p| p.len()).sum(),
+            parts.iter().flat_map(|p| p.iter().copied()),
+        )
+    }
+}
+
+fn block_diag(blocks: &[&DMatrix<f64>]) -> DMatrix<f64> {
+    let (r, c) = blocks
+        .iter()
+        .fold((0, 0), |(r, c), b| (r + b.nrows(), c + b.ncols()));
+    let mut out = DMatrix::zeros(r, c);
+    let (mut i, mut j) = (0, 0);
+    for b in blocks {
+        out.view_mut((i, j), (b.nrows(), b.ncols())).copy_from(b);
+        i += b.nrows();
+        j += b.ncols();
+    }
+    out
+}
+
+/// The centralized problem (4.6): block-diagonal dynamics, `C = [C_1 … C_P]`,
+/// `D = [D_1 … D_P]`, `W = W_1 × … × W_P`, block-diagonal candidate gains, output sets
+/// `Y_{N_p}(j)`, terminal set `Q_1 × … × Q_P`, and the summed stage cost (4.5).
+type Stacked = (RobustDesign, StageCost, Vec<usize>, Vec<usize>);
+
+fn stacked(
+    spec: &TeamSpec,
+    policies: &[CandidatePolicy],
+    transitions: &[Vec<DMatrix<f64>>],
+    terminals: &[TerminalSet],
+    outputs: TightenedOutputs,
+) -> Result<Stacked> {
+    let subs = &spec.subsystems;
+    let a = block_diag(&subs.iter().map(|s| &s.system.a).collect::<Vec<_>>());
+    let b = block_diag(&subs.iter().map(|s| &s.system.b).collect::<Vec<_>>());
+    let c = DMatrix::from_fn(subs[0].system.ny(), a.ncols(), {
+        let cs: Vec<&DMatrix<f64>> = subs.iter().map(|s| &s.system.c).collect();
+        move |i, j| {
+            let mut off = 0;
+            for m in &cs {
+                if j < off + m.ncols() {
+                    return m[(i, j - off)];
+                }
+                off += m.ncols();
+            }
+            0.0
+        }
+    });
+    let d = DMatrix::from_fn(subs[0].system.ny(), b.ncols(), {
+        let ds: Vec<&DMatrix<f64>> = subs.iter().map(|s| &s.system.d).collect();
+        move |i, j| {
+            let mut off = 0;
+            for m in &ds {
+                if j < off + m.ncols() {
+                    return m[(i, j - off)];
+                }
+                off += m.ncols();
+            }
+            0.0
+        }
+    });
+    let system = LinearSystem::new(a, b, c, d)?;
+    let n = spec.horizon;
+    let gains = (0..n)
+        .map(|j| block_diag(&policies.iter().map(|p| &p.gains[j]).collect::<Vec<_>>()))
+        .collect();
+    let ls = (0..=n)
+        .map(|j| block_diag(&transitions.iter().map(|l| &l[j]).collect::<Vec<_>>()))
+        .collect();
+    let e = block_diag(&terminals.iter().map(|t| &t.polytope.e).collect::<Vec<_>>());
+    let f = DVector::from_iterator(
+        e.nrows(),
+        terminals.iter().flat_map(|t| t.polytope.f.iter().copied()),
+    );
+    let p = block_diag(&terminals.iter().map(|t| &t.polytope.p).collect::<Vec<_>>());
+    let qv = DVector::from_iterator(
+        p.nrows(),
+        terminals.iter().flat_map(|t| t.polytope.q.iter().copied()),
+    );
+    let terminal = TerminalSet {
+        polytope: HPolytope::with_equalities(p, qv, e, f)?,
+        cones: Vec::new(),
+        law: TerminalLaw::Zero,
+    };
+    let cost = match &subs[0].cost {
+        StageCost::Quadratic { .. } => {
+            let mut qs = Vec::new();
+            let mut rs = Vec::new();
+            for (i, s) in subs.iter().enumerate() {
+                match &s.cost {
+                    StageCost::Quadratic { q, r } => {
+                        qs.push(q);
+                        rs.push(r);
+                    }
+                    _ => {
+                        return Err(MpcError::Design(format!(
+                            "subsystem {i}: all stage costs must be of the same kind"
+                        )))
+                    }
+                }
+            }
+            StageCost::Quadratic {
+                q: block_diag(&qs),
+                r: block_diag(&rs),
+            }
+        }
+        StageCost::OneNorm { .. } => {
+            let mut qs = Vec::new();
+            let mut rs = Vec::new();
+            for (i, s) in subs.iter().enumerate() {
+                match &s.cost {
+                    StageCost::OneNorm { q, r } => {
+                        qs.push(q);
+                        rs.push(r);
+                    }
+                    _ => {
+                        return Err(MpcError::Design(format!(
+                            "subsystem {i}: all stage costs must be of the same kind"
+                        )))
+                    }
+                }
+            }
+            StageCost::OneNorm {
+                q: block_diag(&qs),
+                r: block_diag(&rs),
+            }
+        }
+    };
+    let mut state_offsets = Vec::new();
+    let mut input_offsets = Vec::new();
+    let (mut so, mut io) = (0, 0);
+    for s in subs {
+        state_offsets.push(so);
+        input_offsets.push(io);
+        so += s.system.nx();
+        io += s.system.nu();
+    }
+    let design = RobustDesign {
+        system,
+        disturbance: ConvexSet::Product(subs.iter().map(|s| s.disturbance.clone()).collect()),
+        constraints: spec.constraints.clone(),
+        horizon: n,
+        policy: CandidatePolicy { gains },
+        transitions: ls,
+        outputs,
+        terminal,
+        delta_max: f64::NAN,
+        robust: true,
+    };
+    Ok((design, cost, state_offsets, input_offsets))
+}

@@ -1,0 +1,223 @@
+//! Decentralized MPC (Algorithm 4.1) on the Section 4.5 two-mass problem and random
+//! teams: Theorem 4.1 (every subproblem feasible, coupled constraints hold) and the
+//! ordering centralized ≤ decentralized in control energy (Table 4.1).
+
+use mpc::controller::{ControllerOptions, RobustMpc};
+use mpc::cost::StageCost;
+use mpc::dmpc::{Dmpc, SubsystemSpec, TeamDesign, TeamSpec};
+use mpc::policy::PolicySpec;
+use mpc::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
+use mpc::solver::SolverSettings;
+use mpc::system::{double_integrator, LinearSystem};
+use mpc::terminal::TerminalSpec;
+use mpc::tightening::{OutputConstraints, TighteningMethod};
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+
+/// P masses (Section 2.5.1 dynamics), outputs: per mass (position, input), then one row
+/// per pair (pos_a − pos_b)/0.3; ‖y‖∞ ≤ 1. The disturbance is a velocity kick of up to
+/// `kick` per step (the literal force reading of §4.5 leaves Y(N) empty: δ_max = 0.75).
+fn masses(p: usize, kick: f64) -> TeamSpec {
+    let pairs: Vec<(usize, usize)> = (0..p)
+        .flat_map(|a| ((a + 1)..p).map(move |b| (a, b)))
+        .collect();
+    let ny = 2 * p + pairs.len();
+    let (a, b) = double_integrator(1.0);
+    let subsystems = (0..p)
+        .map(|i| {
+            let mut c = DMatrix::zeros(ny, 2);
+            let mut d = DMatrix::zeros(ny, 1);
+            c[(2 * i, 0)] = 1.0;
+            d[(2 * i + 1, 0)] = 1.0;
+            for (k, &(pa, pb)) in pairs.iter().enumerate() {
+                if pa == i {
+                    c[(2 * p + k, 0)] = 1.0 / 0.3;
+                } else if pb == i {
+                    c[(2 * p + k, 0)] = -1.0 / 0.3;
+                }
+            }
+            SubsystemSpec {
+                system: LinearSystem::new(a.clone(), b.clone(), c, d).unwrap(),
+                disturbance: ConvexSet::Box {
+                    lower: DVector::from_vec(vec![0.0, -kick]),
+                    upper: DVector::from_vec(vec![0.0, kick]),
+                },
+                policy: PolicySpec::Nilpotent,
+                terminal: TerminalSpec::Origin,
+                cost: StageCost::Quadratic {
+                    q: DMatrix::zeros(2, 2),
+                    r: DMatrix::identity(1, 1),
+                },
+            }
+        })
+        .collect();
+    TeamSpec {
+        subsystems,
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_element(ny, 1.0)).unwrap(),
+        ),
+        horizon: 10,
+        tightening: TighteningMethod::Exact,
+    }
+}
+
+struct Run {
+    energy: f64,
+    /// Largest |y_i| over the pairwise separation rows (fraction of the 0.3 bound).
+    max_coupled: f64,
+    /// Largest |y_i| over all rows.
+    max_output: f64,
+    fallbacks: usize,
+    infeasible: usize,
+}
+
+/// Closed loop with Algorithm 4.1 (or centralized MPC when `centralized`), on the true
+/// plant with disturbances from `seed`.
+fn run(
+    team: &TeamDesign,
+    x0: &[DVector<f64>],
+    steps: usize,
+    seed: u64,
+    mode: SampleMode,
+    centralized: bool,
+) -> Run {
+    let np = team.num_subsystems();
+    let samplers: Vec<SetSampler> = team
+        .spec
+        .subsystems
+        .iter()
+        .map(|s| SetSampler::new(&s.disturbance, mode).unwrap())
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut xs = x0.to_vec();
+    let mut out = Run {
+        energy: 0.0,
+        max_coupled: 0.0,
+        max_output: 0.0,
+        fallbacks: 0,
+        infeasible: 0,
+    };
+    let mut dmpc =
+        (!centralized).then(|| Dmpc::start(team.clone(), &xs, SolverSettings::default()).unwrap());
+    let mut central = centralized.then(|| {
+        RobustMpc::new(
+            team.centralized.clone(),
+            team.centralized_cost.clone(),
+            ControllerOptions::default(),
+        )
+        .unwrap()
+    });
+    for k in 0..steps {
+        let us: Vec<DVector<f64>> = if let Some(d) = dmpc.as_mut() {
+            if k > 0 {
+                let r = d.step(&xs).unwrap();
+                out.fallbacks += r.subsystems.iter().filter(|s| s.fallback).count();
+                out.infeasible += r.subsystems.iter().filter(|s| !s.feasible).count();
+            }
+            d.controls()
+        } else {
+            let c = central.as_mut().unwrap();
+            let r = c.step(&TeamDesign::stack(&xs)).unwrap();
+            let u = r.control.expect("centralized robust MPC stays feasible");
+            (0..np)
+                .map(|p| team.split(&u, &team.input_offsets, p))
+                .collect()
+        };
+        // true summed outputs (4.4)
+        let mut y = DVector::zeros(team.spec.constraints.polytope.dim());
+        for p in 0..np {
+            y += team.spec.subsystems[p].system.output(&xs[p], &us[p]);
+        }
+        out.max_output = out.max_output.max(y.amax());
+        out.max_coupled = out.max_coupled.max(y.rows(2 * np, y.len() - 2 * np).amax());
+        for p in 0..np {
+            out.energy += us[p].norm_squared();
+            xs[p] =
+                team.spec.subsystems[p].system.step(&xs[p], &us[p]) + samplers[p].sample(&mut rng);
+        }
+    }
+    if let Some(d) = &dmpc {
+        assert_eq!(
+            d.centralized_solves(),
+            1,
+            "Algorithm 4.1 solved P_C after the start"
+        );
+    }
+    out
+}
+
+#[test]
+fn two_masses_theorem_4_1_and_table_4_1_ordering() {
+    let team = TeamDesign::new(&masses(2, 0.2), &[0, 1]).unwrap();
+    let x0 = vec![
+        DVector::from_vec(vec![0.1, 0.0]),
+        DVector::from_vec(vec![-0.1, 0.0]),
+    ];
+    let (mut dec, mut cen, mut coupled) = (0.0, 0.0, 0.0_f64);
+    for seed in 0..4 {
+        for mode in [SampleMode::Uniform, SampleMode::Vertices] {
+            let d = run(&team, &x0, 80, seed, mode, false);
+            assert_eq!(d.infeasible, 0, "seed {seed}");
+            assert_eq!(d.fallbacks, 0, "seed {seed}");
+            assert!(
+                d.max_output <= 1.0 + 1e-6,
+                "seed {seed}: an output reached {}",
+                d.max_output
+            );
+            let c = run(&team, &x0, 80, seed, mode, true);
+            assert!(c.max_output <= 1.0 + 1e-6);
+            coupled = coupled.max(d.max_coupled);
+            if mode == SampleMode::Uniform {
+                dec += d.energy;
+                cen += c.energy;
+            }
+        }
+    }
+    eprintln!("control energy over 4 runs: centralized {cen:.3}, decentralized {dec:.3}; max |pos1 − pos2| / 0.3 = {coupled:.4}");
+    // the coupling constraint is actually exercised
+    assert!(coupled > 0.9, "{coupled}");
+    assert!(
+        cen <= dec * (1.0 + 1e-6),
+        "centralized {cen} > decentralized {dec}"
+    );
+}
+
+#[test]
+fn the_literal_force_reading_is_refused() {
+    // force through B: the separation row loses 2 × 0.667 of its bound (see masses())
+    let mut spec = masses(2, 0.2);
+    for s in &mut spec.subsystems {
+        s.disturbance = ConvexSet::image(
+            s.system.b.clone(),
+            ConvexSet::symmetric_box(DVector::from_vec(vec![0.2])),
+        )
+        .unwrap();
+    }
+    match TeamDesign::new(&spec, &[0, 1]) {
+        Err(mpc::MpcError::Design(m)) => assert!(m.contains("empty"), "{m}"),
+        other => panic!("expected an empty-set error, got {:?}", other.map(|_| ())),
+    }
+}
+
+#[test]
+fn random_teams_and_orders_stay_feasible() {
+    use rand::seq::SliceRandom;
+    use rand::Rng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    for trial in 0..6 {
+        let p = rng.gen_range(2..=4);
+        let mut order: Vec<usize> = (0..p).collect();
+        order.shuffle(&mut rng);
+        let team = TeamDesign::new(&masses(p, 0.05), &order).unwrap();
+        let x0: Vec<DVector<f64>> = (0..p)
+            .map(|i| DVector::from_vec(vec![0.05 * i as f64 - 0.05, 0.0]))
+            .collect();
+        let r = run(&team, &x0, 40, trial, SampleMode::Vertices, false);
+        assert_eq!(r.infeasible, 0, "trial {trial}: P = {p}, order {order:?}");
+        assert!(
+            r.max_output <= 1.0 + 1e-6,
+            "trial {trial}: {}",
+            r.max_output
+        );
+    }
+}
