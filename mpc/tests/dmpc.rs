@@ -71,16 +71,52 @@ struct Run {
     infeasible: usize,
 }
 
-/// Closed loop with Algorithm 4.1 (or centralized MPC when `centralized`), on the true
-/// plant with disturbances from `seed`.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Method {
+    Centralized,
+    Decentralized,
+    /// Each mass alone with |pos| ≤ 0.15, which implies |pos_a − pos_b| ≤ 0.3 (§4.5).
+    Decoupled,
+}
+
+/// One mass on its own: outputs (pos, u), |pos| ≤ 0.15, |u| ≤ 1.
+fn decoupled_design(
+    s: &SubsystemSpec,
+    horizon: usize,
+) -> std::sync::Arc<mpc::design::RobustDesign> {
+    let sys = LinearSystem::new(
+        s.system.a.clone(),
+        s.system.b.clone(),
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]),
+        DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+    )
+    .unwrap();
+    let spec = mpc::design::DesignSpec {
+        system: sys,
+        disturbance: s.disturbance.clone(),
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_vec(vec![0.15, 1.0])).unwrap(),
+        ),
+        horizon,
+        policy: PolicySpec::Nilpotent,
+        terminal: TerminalSpec::Origin,
+        tightening: TighteningMethod::Exact,
+        robust: true,
+    };
+    std::sync::Arc::new(mpc::design::RobustDesign::new(&spec).unwrap())
+}
+
+/// Closed loop with the given method on the true plant; disturbances from `seed`, drawn
+/// in the same order for every method, so all see the same sequence.
 fn run(
     team: &TeamDesign,
     x0: &[DVector<f64>],
     steps: usize,
     seed: u64,
     mode: SampleMode,
-    centralized: bool,
+    method: Method,
 ) -> Run {
+    let centralized = method == Method::Centralized;
     let np = team.num_subsystems();
     let samplers: Vec<SetSampler> = team
         .spec
@@ -97,8 +133,24 @@ fn run(
         fallbacks: 0,
         infeasible: 0,
     };
-    let mut dmpc =
-        (!centralized).then(|| Dmpc::start(team.clone(), &xs, SolverSettings::default()).unwrap());
+    let mut dmpc = (method == Method::Decentralized)
+        .then(|| Dmpc::start(team.clone(), &xs, SolverSettings::default()).unwrap());
+    let mut alone: Vec<RobustMpc> = if method == Method::Decoupled {
+        team.spec
+            .subsystems
+            .iter()
+            .map(|s| {
+                RobustMpc::new(
+                    decoupled_design(s, team.spec.horizon),
+                    s.cost.clone(),
+                    ControllerOptions::default(),
+                )
+                .unwrap()
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let mut central = centralized.then(|| {
         RobustMpc::new(
             team.centralized.clone(),
@@ -115,6 +167,17 @@ fn run(
                 out.infeasible += r.subsystems.iter().filter(|s| !s.feasible).count();
             }
             d.controls()
+        } else if method == Method::Decoupled {
+            alone
+                .iter_mut()
+                .zip(&xs)
+                .map(|(c, x)| {
+                    c.step(x)
+                        .unwrap()
+                        .control
+                        .expect("decoupled robust MPC stays feasible")
+                })
+                .collect()
         } else {
             let c = central.as_mut().unwrap();
             let r = c.step(&TeamDesign::stack(&xs)).unwrap();
@@ -153,10 +216,10 @@ fn two_masses_theorem_4_1_and_table_4_1_ordering() {
         DVector::from_vec(vec![0.1, 0.0]),
         DVector::from_vec(vec![-0.1, 0.0]),
     ];
-    let (mut dec, mut cen, mut coupled) = (0.0, 0.0, 0.0_f64);
+    let (mut dec, mut cen, mut unc, mut coupled) = (0.0, 0.0, 0.0, 0.0_f64);
     for seed in 0..4 {
         for mode in [SampleMode::Uniform, SampleMode::Vertices] {
-            let d = run(&team, &x0, 80, seed, mode, false);
+            let d = run(&team, &x0, 80, seed, mode, Method::Decentralized);
             assert_eq!(d.infeasible, 0, "seed {seed}");
             assert_eq!(d.fallbacks, 0, "seed {seed}");
             assert!(
@@ -164,16 +227,19 @@ fn two_masses_theorem_4_1_and_table_4_1_ordering() {
                 "seed {seed}: an output reached {}",
                 d.max_output
             );
-            let c = run(&team, &x0, 80, seed, mode, true);
+            let c = run(&team, &x0, 80, seed, mode, Method::Centralized);
+            let u = run(&team, &x0, 80, seed, mode, Method::Decoupled);
+            assert!(u.max_output <= 1.0 + 1e-6);
             assert!(c.max_output <= 1.0 + 1e-6);
             coupled = coupled.max(d.max_coupled);
             if mode == SampleMode::Uniform {
                 dec += d.energy;
                 cen += c.energy;
+                unc += u.energy;
             }
         }
     }
-    eprintln!("control energy over 4 runs: centralized {cen:.3}, decentralized {dec:.3}; max |pos1 − pos2| / 0.3 = {coupled:.4}");
+    eprintln!("control energy over 4 runs: centralized {cen:.3}, decentralized {dec:.3}, decoupled {unc:.3}; max |pos1 − pos2| / 0.3 = {coupled:.4}");
     // the coupling constraint is actually exercised
     assert!(coupled > 0.9, "{coupled}");
     assert!(
@@ -212,7 +278,14 @@ fn random_teams_and_orders_stay_feasible() {
         let x0: Vec<DVector<f64>> = (0..p)
             .map(|i| DVector::from_vec(vec![0.05 * i as f64 - 0.05, 0.0]))
             .collect();
-        let r = run(&team, &x0, 40, trial, SampleMode::Vertices, false);
+        let r = run(
+            &team,
+            &x0,
+            40,
+            trial,
+            SampleMode::Vertices,
+            Method::Decentralized,
+        );
         assert_eq!(r.infeasible, 0, "trial {trial}: P = {p}, order {order:?}");
         assert!(
             r.max_output <= 1.0 + 1e-6,
@@ -220,4 +293,134 @@ fn random_teams_and_orders_stay_feasible() {
             r.max_output
         );
     }
+}
+
+/// Remark 4.3: the planning order may change between steps; feasibility is kept after
+/// arbitrary reorderings.
+#[test]
+fn reordering_between_steps_keeps_feasibility() {
+    use rand::seq::SliceRandom;
+    let spec = masses(3, 0.1);
+    let team = TeamDesign::new(&spec, &[0, 1, 2]).unwrap();
+    let samplers: Vec<SetSampler> = spec
+        .subsystems
+        .iter()
+        .map(|s| SetSampler::new(&s.disturbance, SampleMode::Vertices).unwrap())
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+    let mut xs: Vec<DVector<f64>> = (0..3)
+        .map(|i| DVector::from_vec(vec![0.1 * i as f64 - 0.1, 0.0]))
+        .collect();
+    let mut d = Dmpc::start(team, &xs, SolverSettings::default()).unwrap();
+    let mut order = vec![0, 1, 2];
+    for k in 0..60 {
+        if k > 0 {
+            if k % 3 == 0 {
+                order.shuffle(&mut rng);
+                d.set_order(&order, SolverSettings::default()).unwrap();
+            }
+            let r = d.step(&xs).unwrap();
+            assert!(
+                r.feasible() && r.subsystems.iter().all(|s| !s.fallback),
+                "step {k}, order {order:?}"
+            );
+        }
+        let us = d.controls();
+        let mut y = DVector::zeros(spec.constraints.polytope.dim());
+        for p in 0..3 {
+            y += spec.subsystems[p].system.output(&xs[p], &us[p]);
+            xs[p] = spec.subsystems[p].system.step(&xs[p], &us[p]) + samplers[p].sample(&mut rng);
+        }
+        assert!(y.amax() <= 1.0 + 1e-6, "step {k}: {}", y.amax());
+    }
+}
+
+/// Anytime fallback across the team: with one interior-point iteration allowed every
+/// subproblem fails, every subsystem applies its candidate (shifted plan + K L w), and
+/// the coupled constraints still hold — the recursion of Theorem 4.1 alone.
+#[test]
+fn failing_subproblems_fall_back_on_candidates() {
+    let spec = masses(2, 0.2);
+    let team = TeamDesign::new(&spec, &[1, 0]).unwrap();
+    let samplers: Vec<SetSampler> = spec
+        .subsystems
+        .iter()
+        .map(|s| SetSampler::new(&s.disturbance, SampleMode::Vertices).unwrap())
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+    let mut xs = vec![
+        DVector::from_vec(vec![0.1, 0.0]),
+        DVector::from_vec(vec![-0.1, 0.0]),
+    ];
+    let mut d = Dmpc::start(team, &xs, SolverSettings::default()).unwrap();
+    // rebuild the subproblems with a solver that cannot finish
+    d.set_order(
+        &[1, 0],
+        SolverSettings {
+            max_iter: 1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    for k in 0..50 {
+        if k > 0 {
+            let r = d.step(&xs).unwrap();
+            assert!(r.feasible(), "step {k}");
+            assert!(
+                r.subsystems
+                    .iter()
+                    .all(|s| s.fallback && s.status == mpc::solver::SolveStatus::MaxIterations),
+                "step {k}"
+            );
+        }
+        let us = d.controls();
+        let mut y = DVector::zeros(spec.constraints.polytope.dim());
+        for p in 0..2 {
+            y += spec.subsystems[p].system.output(&xs[p], &us[p]);
+            xs[p] = spec.subsystems[p].system.step(&xs[p], &us[p]) + samplers[p].sample(&mut rng);
+        }
+        assert!(y.amax() <= 1.0 + 1e-6, "step {k}: {}", y.amax());
+    }
+}
+
+/// Remark 4.2 on the §4.5 matrices: only the separation row is exchanged.
+#[test]
+fn two_mass_communication() {
+    let team = TeamDesign::new(&masses(2, 0.2), &[0, 1]).unwrap();
+    let c = team.communication().unwrap();
+    assert_eq!(c.shared, vec![vec![4], vec![4]]);
+    assert_eq!(c.relevant, vec![vec![0, 1, 4], vec![2, 3, 4]]);
+}
+
+/// Remark 4.4: norm-bound set approximations are conservative (offsets no larger than
+/// exact) and keep Algorithm 4.1 feasible.
+#[test]
+fn norm_bound_sets_are_conservative_and_feasible() {
+    let exact = TeamDesign::new(&masses(2, 0.2), &[0, 1]).unwrap();
+    let mut spec = masses(2, 0.2);
+    spec.tightening = TighteningMethod::NormBound;
+    let approx = TeamDesign::new(&spec, &[0, 1]).unwrap();
+    for p in 0..2 {
+        for j in 0..=10 {
+            let (a, e) = (
+                &approx.subproblems[p].outputs.offsets[j],
+                &exact.subproblems[p].outputs.offsets[j],
+            );
+            assert!(a.iter().zip(e.iter()).all(|(x, y)| x <= &(y + 1e-12)));
+        }
+    }
+    let x0 = vec![
+        DVector::from_vec(vec![0.1, 0.0]),
+        DVector::from_vec(vec![-0.1, 0.0]),
+    ];
+    let r = run(
+        &approx,
+        &x0,
+        60,
+        3,
+        SampleMode::Vertices,
+        Method::Decentralized,
+    );
+    assert_eq!(r.infeasible, 0);
+    assert!(r.max_output <= 1.0 + 1e-6);
 }

@@ -151,6 +151,17 @@ impl Dmpc {
     pub fn centralized_solves(&self) -> usize {
         self.centralized_solves
     }
+    /// Changes the planning order between steps (Remark 4.3): the sets (4.7) are reformed
+    /// for the new order and the subproblems rebuilt; the current plans are kept. They
+    /// satisfy the centralized constraints, which do not depend on the order, so the
+    /// proof of Theorem 4.1 carries on.
+    pub fn set_order(&mut self, order: &[usize], settings: SolverSettings) -> Result<()> {
+        let team = TeamDesign::new(&self.team.spec, order)?;
+        self.subs = Self::subproblems(&team, settings)?;
+        self.team = team;
+        Ok(())
+    }
+
     /// The first inputs `u*_p(k|k)` of the current plans.
     pub fn controls(&self) -> Vec<DVector<f64>> {
         self.plans.iter().map(|p| p.u[0].clone()).collect()

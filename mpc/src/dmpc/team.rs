@@ -230,6 +230,17 @@ impl TeamDesign {
         })
     }
 
+    /// Which output rows each subsystem uses and must exchange (Remark 4.2).
+    pub fn communication(&self) -> Result<crate::communication::CommunicationPattern> {
+        let maps: Vec<(&DMatrix<f64>, &DMatrix<f64>)> = self
+            .spec
+            .subsystems
+            .iter()
+            .map(|s| (&s.system.c, &s.system.d))
+            .collect();
+        crate::communication::communication_pattern(&maps)
+    }
+
     pub fn num_subsystems(&self) -> usize {
         self.spec.subsystems.len()
     }
