@@ -424,3 +424,56 @@ fn norm_bound_sets_are_conservative_and_feasible() {
     assert_eq!(r.infeasible, 0);
     assert!(r.max_output <= 1.0 + 1e-6);
 }
+
+/// The library's team simulation: decoupled shares reproduce the thesis's |pos| ≤ 0.15,
+/// and the three methods order as in Table 4.1 over the same disturbance sequences.
+#[test]
+fn team_simulation_methods_and_decoupled_shares() {
+    use mpc::dmpc::{decoupled_design, monte_carlo_team, Method as M};
+    let spec = masses(2, 0.2);
+    let d = decoupled_design(&spec, 0).unwrap();
+    // separation row (pos1 − pos2)/0.3 ≤ 1 shared by both: each gets 0.5, i.e. |pos| ≤ 0.15
+    assert!(
+        (d.constraints.polytope.q[4] - 0.5).abs() < 1e-12
+            && (d.constraints.polytope.q[0] - 1.0).abs() < 1e-12
+    );
+    let team = TeamDesign::new(&spec, &[0, 1]).unwrap();
+    let x0 = vec![
+        DVector::from_vec(vec![0.1, 0.0]),
+        DVector::from_vec(vec![-0.1, 0.0]),
+    ];
+    let energy = |m: M| {
+        let runs = monte_carlo_team(
+            &team,
+            m,
+            &x0,
+            80,
+            4,
+            SampleMode::Uniform,
+            7,
+            SolverSettings::default(),
+        )
+        .unwrap();
+        for r in &runs {
+            assert_eq!(r.infeasible_at, None, "{m:?}");
+            assert_eq!(r.true_violations, 0, "{m:?}");
+            assert!(r.max_coupled <= 1.0 + 1e-6, "{m:?}: {}", r.max_coupled);
+        }
+        if m == M::Decentralized {
+            assert!(runs
+                .iter()
+                .all(|r| r.centralized_solves_after_start == 0 && r.fallbacks == 0));
+        }
+        runs.iter()
+            .map(|r| r.control_energy.iter().sum::<f64>())
+            .sum::<f64>()
+            / runs.len() as f64
+    };
+    let (c, d, u) = (
+        energy(M::Centralized),
+        energy(M::Decentralized),
+        energy(M::Decoupled),
+    );
+    eprintln!("mean control energy: centralized {c:.3}, decentralized {d:.3}, decoupled {u:.3}");
+    assert!(c <= d * (1.0 + 1e-6) && d < u);
+}

@@ -11,7 +11,9 @@
 //! policies); every subsystem's stage cost has the same kind.
 
 pub mod algorithm;
+pub mod simulate;
 pub mod team;
 
 pub use algorithm::{Dmpc, SubsystemStep, TeamStep};
+pub use simulate::{decoupled_design, monte_carlo_team, simulate_team, Method, TeamRun};
 pub use team::{SubsystemSpec, TeamDesign, TeamSpec};

@@ -1,0 +1,292 @@
+//! Closed-loop simulation of a team under the three methods of Section 4.5:
+//! centralized MPC (P_C every step), decentralized MPC (Algorithm 4.1) and decoupled MPC
+//! (each subsystem alone, with its share of every coupled constraint).
+
+use super::algorithm::Dmpc;
+use super::team::{SubsystemSpec, TeamDesign, TeamSpec};
+use crate::controller::{ControllerOptions, RobustMpc};
+use crate::design::{DesignSpec, RobustDesign};
+use crate::error::{MpcError, Result};
+use crate::sets::{HPolytope, SampleMode, SetSampler};
+use crate::solver::SolverSettings;
+use crate::tightening::{OutputConstraints, SocConstraint};
+use nalgebra::DVector;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// How the team is controlled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Centralized,
+    Decentralized,
+    Decoupled,
+}
+
+/// One closed-loop run of a team.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TeamRun {
+    /// `states[k][p]`, `controls[k][p]`.
+    pub states: Vec<Vec<Vec<f64>>>,
+    pub controls: Vec<Vec<Vec<f64>>>,
+    /// First step with no feasible plan (the run stops there).
+    pub infeasible_at: Option<usize>,
+    /// Σ_k ‖u_p(k)‖² per subsystem.
+    pub control_energy: Vec<f64>,
+    /// Solve time per step and subsystem, µs (centralized: the one solve, on every entry).
+    pub solve_time_us: Vec<Vec<f64>>,
+    pub fallbacks: usize,
+    /// Largest `(P y − q)_i / |q_i| + 1` over the true summed outputs: ≤ 1 means every
+    /// team constraint held (a fraction of the bound for symmetric boxes).
+    pub max_coupled: f64,
+    /// True-constraint violations of the summed outputs.
+    pub true_violations: usize,
+    /// Centralized solves after step 0 (0 for Algorithm 4.1).
+    pub centralized_solves_after_start: usize,
+}
+
+/// The decoupled method's design for subsystem `p`: every constraint row i that `m_i`
+/// subsystems act on is split into equal shares, `P_i y_p ≤ q_i / m_i` (cones: radius
+/// r / m), so that the team constraints hold whatever the others do. For the §4.5 masses
+/// this is exactly the thesis's |pos| ≤ 0.15.
+pub fn decoupled_design(spec: &TeamSpec, p: usize) -> Result<RobustDesign> {
+    let y = &spec.constraints;
+    let acts = |q: usize, row: &DVector<f64>| {
+        let s = &spec.subsystems[q].system;
+        (row.transpose() * &s.c).amax() > 0.0 || (row.transpose() * &s.d).amax() > 0.0
+    };
+    let prows = &y.polytope.p;
+    let mut q = y.polytope.q.clone();
+    for i in 0..prows.nrows() {
+        let r = crate::linalg::row(prows, i);
+        let m = (0..spec.subsystems.len())
+            .filter(|&s| acts(s, &r))
+            .count()
+            .max(1);
+        q[i] /= m as f64;
+    }
+    let socs = y
+        .socs
+        .iter()
+        .map(|c| {
+            let m = (0..spec.subsystems.len())
+                .filter(|&s| {
+                    let sys = &spec.subsystems[s].system;
+                    (&c.selector * &sys.c).amax() > 0.0 || (&c.selector * &sys.d).amax() > 0.0
+                })
+                .count()
+                .max(1);
+            SocConstraint {
+                selector: c.selector.clone(),
+                radius: c.radius / m as f64,
+            }
+        })
+        .collect();
+    let s: &SubsystemSpec = &spec.subsystems[p];
+    RobustDesign::new(&DesignSpec {
+        system: s.system.clone(),
+        disturbance: s.disturbance.clone(),
+        constraints: OutputConstraints {
+            polytope: HPolytope::new(prows.clone(), q)?,
+            socs,
+        },
+        horizon: spec.horizon,
+        policy: s.policy.clone(),
+        terminal: s.terminal.clone(),
+        tightening: spec.tightening,
+        robust: true,
+    })
+}
+
+enum Controllers {
+    Centralized(Box<RobustMpc>),
+    Decentralized(Box<Dmpc>),
+    Decoupled(Vec<RobustMpc>),
+}
+
+/// Runs `steps` steps of `method` from `x0` (one state per subsystem) on the true plant,
+/// each subsystem's disturbance drawn from its own sampler in subsystem order (so every
+/// method sees the same sequence for the same seed).
+pub fn simulate_team(
+    team: &TeamDesign,
+    method: Method,
+    x0: &[DVector<f64>],
+    steps: usize,
+    mode: SampleMode,
+    seed: u64,
+    settings: SolverSettings,
+) -> Result<TeamRun> {
+    let spec = &team.spec;
+    let np = team.num_subsystems();
+    if x0.len() != np {
+        return Err(crate::error::dim_err(
+            "initial states (one per subsystem)",
+            np,
+            x0.len(),
+        ));
+    }
+    let samplers = spec
+        .subsystems
+        .iter()
+        .map(|s| SetSampler::new(&s.disturbance, mode))
+        .collect::<Result<Vec<_>>>()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let options = ControllerOptions {
+        solver: settings,
+        ..Default::default()
+    };
+    let mut ctl = match method {
+        Method::Centralized => Controllers::Centralized(Box::new(RobustMpc::new(
+            team.centralized.clone(),
+            team.centralized_cost.clone(),
+            options,
+        )?)),
+        Method::Decentralized => {
+            Controllers::Decentralized(Box::new(Dmpc::start(team.clone(), x0, settings)?))
+        }
+        Method::Decoupled => Controllers::Decoupled(
+            (0..np)
+                .map(|p| {
+                    RobustMpc::new(
+                        Arc::new(decoupled_design(spec, p)?),
+                        spec.subsystems[p].cost.clone(),
+                        options,
+                    )
+                })
+                .collect::<Result<Vec<_>>>()?,
+        ),
+    };
+    let ny = spec.constraints.polytope.dim();
+    let mut xs = x0.to_vec();
+    let mut run = TeamRun {
+        states: Vec::with_capacity(steps),
+        controls: Vec::with_capacity(steps),
+        infeasible_at: None,
+        control_energy: vec![0.0; np],
+        solve_time_us: Vec::with_capacity(steps),
+        fallbacks: 0,
+        max_coupled: f64::NEG_INFINITY,
+        true_violations: 0,
+        centralized_solves_after_start: 0,
+    };
+    for k in 0..steps {
+        let (us, times): (Option<Vec<DVector<f64>>>, Vec<f64>) = match &mut ctl {
+            Controllers::Centralized(c) => {
+                let r = c.step(&TeamDesign::stack(&xs))?;
+                if k > 0 {
+                    run.centralized_solves_after_start += 1;
+                }
+                run.fallbacks += usize::from(r.fallback.is_some());
+                let t = r.solve_time.as_secs_f64() * 1e6;
+                (
+                    r.control.map(|u| {
+                        (0..np)
+                            .map(|p| team.split(&u, &team.input_offsets, p))
+                            .collect()
+                    }),
+                    vec![t; np],
+                )
+            }
+            Controllers::Decentralized(d) => {
+                if k == 0 {
+                    (Some(d.controls()), vec![f64::NAN; np])
+                } else {
+                    let r = d.step(&xs)?;
+                    run.fallbacks += r.subsystems.iter().filter(|s| s.fallback).count();
+                    let t = r
+                        .subsystems
+                        .iter()
+                        .map(|s| s.solve_time.as_secs_f64() * 1e6)
+                        .collect();
+                    (r.feasible().then_some(r.controls), t)
+                }
+            }
+            Controllers::Decoupled(cs) => {
+                let mut us = Vec::with_capacity(np);
+                let mut t = Vec::with_capacity(np);
+                let mut ok = true;
+                for (c, x) in cs.iter_mut().zip(&xs) {
+                    let r = c.step(x)?;
+                    run.fallbacks += usize::from(r.fallback.is_some());
+                    t.push(r.solve_time.as_secs_f64() * 1e6);
+                    match r.control {
+                        Some(u) => us.push(u),
+                        None => ok = false,
+                    }
+                }
+                (ok.then_some(us), t)
+            }
+        };
+        let Some(us) = us else {
+            run.infeasible_at = Some(k);
+            break;
+        };
+        let mut y = DVector::zeros(ny);
+        for p in 0..np {
+            y += spec.subsystems[p].system.output(&xs[p], &us[p]);
+        }
+        let viol = (&spec.constraints.polytope.p * &y - &spec.constraints.polytope.q)
+            .iter()
+            .zip(spec.constraints.polytope.q.iter())
+            .map(|(v, q)| 1.0 + v / q.abs().max(f64::MIN_POSITIVE))
+            .fold(f64::NEG_INFINITY, f64::max);
+        run.max_coupled = run.max_coupled.max(viol);
+        if spec.constraints.polytope.violation(&y) > crate::simulate::VIOLATION_TOL
+            || spec
+                .constraints
+                .socs
+                .iter()
+                .any(|c| (&c.selector * &y).norm() - c.radius > crate::simulate::VIOLATION_TOL)
+        {
+            run.true_violations += 1;
+        }
+        run.states
+            .push(xs.iter().map(|x| x.iter().copied().collect()).collect());
+        run.controls
+            .push(us.iter().map(|u| u.iter().copied().collect()).collect());
+        run.solve_time_us.push(times);
+        for p in 0..np {
+            run.control_energy[p] += us[p].norm_squared();
+            xs[p] = spec.subsystems[p].system.step(&xs[p], &us[p]) + samplers[p].sample(&mut rng);
+        }
+    }
+    if run.states.is_empty() {
+        run.max_coupled = f64::NAN;
+    }
+    Ok(run)
+}
+
+/// `runs` independent runs in parallel (run `i` uses seed stream `i` of `seed`).
+pub fn monte_carlo_team(
+    team: &TeamDesign,
+    method: Method,
+    x0: &[DVector<f64>],
+    steps: usize,
+    runs: usize,
+    mode: SampleMode,
+    seed: u64,
+    settings: SolverSettings,
+) -> Result<Vec<TeamRun>> {
+    if runs == 0 {
+        return Err(MpcError::Design(
+            "Monte Carlo needs at least one run".into(),
+        ));
+    }
+    (0..runs)
+        .into_par_iter()
+        .map(|i| {
+            simulate_team(
+                team,
+                method,
+                x0,
+                steps,
+                mode,
+                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    .wrapping_add(i as u64),
+                settings,
+            )
+        })
+        .collect()
+}
