@@ -443,17 +443,14 @@ fn team_simulation_methods_and_decoupled_shares() {
         DVector::from_vec(vec![-0.1, 0.0]),
     ];
     let energy = |m: M| {
-        let runs = monte_carlo_team(
-            &team,
-            m,
-            &x0,
-            80,
-            4,
-            SampleMode::Uniform,
-            7,
-            SolverSettings::default(),
-        )
-        .unwrap();
+        let cfg = mpc::dmpc::TeamSimConfig {
+            method: m,
+            x0: x0.clone(),
+            steps: 80,
+            mode: SampleMode::Uniform,
+            settings: SolverSettings::default(),
+        };
+        let runs = monte_carlo_team(&team, &cfg, 4, 7).unwrap();
         for r in &runs {
             assert_eq!(r.infeasible_at, None, "{m:?}");
             assert_eq!(r.true_violations, 0, "{m:?}");

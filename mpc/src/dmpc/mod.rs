@@ -15,5 +15,7 @@ pub mod simulate;
 pub mod team;
 
 pub use algorithm::{Dmpc, SubsystemStep, TeamStep};
-pub use simulate::{decoupled_design, monte_carlo_team, simulate_team, Method, TeamRun};
+pub use simulate::{
+    decoupled_design, monte_carlo_team, simulate_team, Method, TeamRun, TeamSimConfig,
+};
 pub use team::{SubsystemSpec, TeamDesign, TeamSpec};

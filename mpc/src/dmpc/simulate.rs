@@ -25,6 +25,17 @@ pub enum Method {
     Decoupled,
 }
 
+/// Settings of a team simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamSimConfig {
+    pub method: Method,
+    /// One initial state per subsystem.
+    pub x0: Vec<DVector<f64>>,
+    pub steps: usize,
+    pub mode: SampleMode,
+    pub settings: SolverSettings,
+}
+
 /// One closed-loop run of a team.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TeamRun {
@@ -109,15 +120,14 @@ enum Controllers {
 /// Runs `steps` steps of `method` from `x0` (one state per subsystem) on the true plant,
 /// each subsystem's disturbance drawn from its own sampler in subsystem order (so every
 /// method sees the same sequence for the same seed).
-pub fn simulate_team(
-    team: &TeamDesign,
-    method: Method,
-    x0: &[DVector<f64>],
-    steps: usize,
-    mode: SampleMode,
-    seed: u64,
-    settings: SolverSettings,
-) -> Result<TeamRun> {
+pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Result<TeamRun> {
+    let TeamSimConfig {
+        method,
+        ref x0,
+        steps,
+        mode,
+        settings,
+    } = *config;
     let spec = &team.spec;
     let np = team.num_subsystems();
     if x0.len() != np {
@@ -261,13 +271,9 @@ pub fn simulate_team(
 /// `runs` independent runs in parallel (run `i` uses seed stream `i` of `seed`).
 pub fn monte_carlo_team(
     team: &TeamDesign,
-    method: Method,
-    x0: &[DVector<f64>],
-    steps: usize,
+    config: &TeamSimConfig,
     runs: usize,
-    mode: SampleMode,
     seed: u64,
-    settings: SolverSettings,
 ) -> Result<Vec<TeamRun>> {
     if runs == 0 {
         return Err(MpcError::Design(
@@ -279,13 +285,9 @@ pub fn monte_carlo_team(
         .map(|i| {
             simulate_team(
                 team,
-                method,
-                x0,
-                steps,
-                mode,
+                config,
                 seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
                     .wrapping_add(i as u64),
-                settings,
             )
         })
         .collect()
