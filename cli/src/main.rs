@@ -3,6 +3,8 @@
 mod plot;
 mod report;
 mod scenario;
+mod team_report;
+mod team_scenario;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;

@@ -29,7 +29,11 @@ fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
 }
 
 pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
-    let loaded = scenario::load(path)?;
+    let text = scenario::read(path)?;
+    if crate::team_scenario::is_team(&text) {
+        return crate::team_report::design(path, &text, as_json);
+    }
+    let loaded = scenario::parse(&text, path)?;
     let design = RobustDesign::new(&loaded.spec).map_err(|e| design_error(path, e))?;
     let conv = convergence_bounds(&design, &loaded.cost);
     let (alpha, beta, beta_exact, conv_note) = match &conv {
@@ -204,6 +208,9 @@ pub struct SimArgs {
     /// solve time, true margin) to this file, one JSON object per run per line.
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// Team scenarios: centralized, decentralized (Algorithm 4.1) or decoupled.
+    #[arg(long)]
+    pub method: Option<String>,
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -215,7 +222,18 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
-    let mut loaded = scenario::load(&a.scenario)?;
+    let text = scenario::read(&a.scenario)?;
+    if crate::team_scenario::is_team(&text) {
+        return crate::team_report::sim(a, &text);
+    }
+    if a.method.is_some() {
+        return Err(ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--method".into(),
+            reason: "applies to team scenarios only".into(),
+        });
+    }
+    let mut loaded = scenario::parse(&text, &a.scenario)?;
     loaded.spec.robust = !a.nominal;
     let sim = &loaded.scenario.sim;
     let runs = a.runs.unwrap_or(sim.runs);

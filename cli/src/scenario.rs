@@ -266,15 +266,17 @@ pub struct Loaded {
     pub starts: Vec<DVector<f64>>,
 }
 
-struct Ctx<'a> {
-    file: &'a Path,
+pub(crate) struct Ctx<'a> {
+    pub(crate) file: &'a Path,
+    /// Prepended to field names (e.g. `subsystem[1].` inside a team scenario).
+    pub(crate) prefix: String,
 }
 
 impl Ctx<'_> {
-    fn err(&self, field: &str, reason: impl Into<String>) -> ScenarioError {
+    pub(crate) fn err(&self, field: &str, reason: impl Into<String>) -> ScenarioError {
         ScenarioError::Field {
             file: self.file.to_path_buf(),
-            field: field.into(),
+            field: format!("{}{field}", self.prefix),
             reason: reason.into(),
         }
     }
@@ -409,13 +411,12 @@ impl Ctx<'_> {
     }
 }
 
-/// Reads and validates a scenario file.
-pub fn load(path: &Path) -> Result<Loaded, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+/// Reads a scenario file's text.
+pub fn read(path: &Path) -> Result<String, ScenarioError> {
+    std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
         file: path.to_path_buf(),
         reason: e.to_string(),
-    })?;
-    parse(&text, path)
+    })
 }
 
 /// Parses scenario text (the path is used in messages).
@@ -424,31 +425,17 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         file: path.to_path_buf(),
         reason: e.to_string().trim_end().to_string(),
     })?;
-    let cx = Ctx { file: path };
+    let cx = Ctx {
+        file: path,
+        prefix: String::new(),
+    };
     let system = build_system(&cx, &scenario.system)?;
     let (nx, nu, ny) = (system.nx(), system.nu(), system.ny());
     let constraints = build_constraints(&cx, &scenario.constraints, ny)?;
     let disturbance = build_disturbance(&cx, &scenario.disturbance, &system)?;
     let policy = build_policy(&cx, &scenario.policy, nx, nu)?;
     let terminal = build_terminal(&cx, &scenario.terminal, nx, nu)?;
-    let cost = match scenario.cost.kind.as_str() {
-        "quadratic" => StageCost::Quadratic {
-            q: cx.weight("cost.Q", &scenario.cost.q, nx, true)?,
-            r: cx.weight("cost.R", &scenario.cost.r, nu, true)?,
-        },
-        "one-norm" => StageCost::OneNorm {
-            q: cx.weight("cost.Q", &scenario.cost.q, nx, false)?,
-            r: cx.weight("cost.R", &scenario.cost.r, nu, false)?,
-        },
-        other => {
-            return Err(cx.err(
-                "cost.kind",
-                format!("unknown cost `{other}`; expected \"quadratic\" or \"one-norm\""),
-            ))
-        }
-    };
-    cost.validate(nx, nu)
-        .map_err(|e| cx.err("cost", e.to_string()))?;
+    let cost = build_cost(&cx, &scenario.cost, nx, nu)?;
     if scenario.horizon == 0 {
         return Err(cx.err("horizon", "must be >= 1"));
     }
@@ -540,7 +527,34 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
     })
 }
 
-fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError> {
+pub(crate) fn build_cost(
+    cx: &Ctx,
+    c: &CostFile,
+    nx: usize,
+    nu: usize,
+) -> Result<StageCost, ScenarioError> {
+    let cost = match c.kind.as_str() {
+        "quadratic" => StageCost::Quadratic {
+            q: cx.weight("cost.Q", &c.q, nx, true)?,
+            r: cx.weight("cost.R", &c.r, nu, true)?,
+        },
+        "one-norm" => StageCost::OneNorm {
+            q: cx.weight("cost.Q", &c.q, nx, false)?,
+            r: cx.weight("cost.R", &c.r, nu, false)?,
+        },
+        other => {
+            return Err(cx.err(
+                "cost.kind",
+                format!("unknown cost `{other}`; expected \"quadratic\" or \"one-norm\""),
+            ))
+        }
+    };
+    cost.validate(nx, nu)
+        .map_err(|e| cx.err("cost", e.to_string()))?;
+    Ok(cost)
+}
+
+pub(crate) fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError> {
     let given = [
         ("A", s.a.is_some()),
         ("B", s.b.is_some()),
@@ -596,7 +610,7 @@ fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError>
     LinearSystem::new(a, b, c, d).map_err(|e| cx.err("system", e.to_string()))
 }
 
-fn build_constraints(
+pub(crate) fn build_constraints(
     cx: &Ctx,
     c: &ConstraintSpec,
     ny: usize,
@@ -699,7 +713,7 @@ fn build_constraints(
     Ok(oc)
 }
 
-fn build_disturbance(
+pub(crate) fn build_disturbance(
     cx: &Ctx,
     d: &DisturbanceSpec,
     sys: &LinearSystem,
@@ -801,7 +815,7 @@ fn build_disturbance(
     Ok(set)
 }
 
-fn build_policy(
+pub(crate) fn build_policy(
     cx: &Ctx,
     p: &PolicyFile,
     nx: usize,
@@ -854,7 +868,7 @@ fn build_policy(
     })
 }
 
-fn build_terminal(
+pub(crate) fn build_terminal(
     cx: &Ctx,
     t: &TerminalFile,
     nx: usize,

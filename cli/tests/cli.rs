@@ -363,3 +363,77 @@ fn non_finite_and_misplaced_fields_are_refused() {
         &["plot.phase_box"],
     );
 }
+
+#[test]
+fn team_scenarios_design_and_simulate() {
+    let d = json(&["design", "deploy/scenarios/two-mass.toml", "--json"]);
+    assert_eq!(d["sets"].as_array().unwrap().len(), 2);
+    assert_eq!(d["communication"]["shared"], serde_json::json!([[4], [4]]));
+    let energy = |m: &str| {
+        let v = json(&[
+            "sim",
+            "deploy/scenarios/two-mass.toml",
+            "--method",
+            m,
+            "--json",
+        ]);
+        assert_eq!(v["infeasible_runs"], 0, "{m}");
+        assert_eq!(v["true_violations"], 0, "{m}");
+        assert!(v["max_coupled"].as_f64().unwrap() <= 1.0 + 1e-6, "{m}");
+        assert_eq!(v["per_subsystem"].as_array().unwrap().len(), 2);
+        if m == "decentralized" {
+            assert_eq!(v["centralized_solves_after_start"], 0);
+        }
+        v["control_energy"]["mean_per_run"].as_f64().unwrap()
+    };
+    let (c, d, u) = (
+        energy("centralized"),
+        energy("decentralized"),
+        energy("decoupled"),
+    );
+    assert!(
+        c <= d * (1.0 + 1e-6) && d < u,
+        "Table 4.1 ordering: {c} {d} {u}"
+    );
+    let six = json(&[
+        "sim",
+        "deploy/scenarios/six-mass.toml",
+        "--runs",
+        "1",
+        "--steps",
+        "30",
+        "--json",
+    ]);
+    assert_eq!(six["infeasible_runs"], 0);
+    assert_eq!(six["per_subsystem"].as_array().unwrap().len(), 6);
+}
+
+#[test]
+fn team_scenario_errors_name_the_subsystem() {
+    let base = std::fs::read_to_string(root().join("deploy/scenarios/two-mass.toml")).unwrap();
+    let path = std::env::temp_dir().join(format!("dmpc-team-bad-{}.toml", std::process::id()));
+    // follower with a 4-row C
+    let bad = base.replacen(
+        "C = [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [-3.3333333333333335, 0.0]]",
+        "C = [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 0.0]]",
+        1,
+    );
+    std::fs::write(&path, bad).unwrap();
+    let (ok, _, err) = dmpc(&["design", path.to_str().unwrap()]);
+    assert!(!ok && err.contains("subsystem[1].system"), "{err}");
+    let (ok, _, err) = dmpc(&[
+        "sim",
+        "deploy/scenarios/two-mass.toml",
+        "--method",
+        "psychic",
+    ]);
+    assert!(!ok && err.contains("--method"), "{err}");
+    let (ok, _, err) = dmpc(&[
+        "sim",
+        "deploy/scenarios/robust-feasibility.toml",
+        "--method",
+        "decentralized",
+    ]);
+    assert!(!ok && err.contains("team scenarios only"), "{err}");
+    std::fs::remove_file(&path).ok();
+}

@@ -1,0 +1,238 @@
+//! `dmpc design` / `dmpc sim` for team scenarios (decentralized MPC, thesis Ch. 4).
+
+use crate::report::SimArgs;
+use crate::scenario::ScenarioError;
+use crate::team_scenario::{self, TeamLoaded};
+use indicatif::{ProgressBar, ProgressStyle};
+use mpc::dmpc::{monte_carlo_team, Method, TeamDesign, TeamRun, TeamSimConfig};
+use mpc::sets::SampleMode;
+use mpc::solver::SolverSettings;
+use serde_json::json;
+use std::path::Path;
+
+fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
+    ScenarioError::Design {
+        file: file.to_path_buf(),
+        reason: e.to_string(),
+    }
+}
+
+fn load(path: &Path, text: &str) -> Result<(TeamLoaded, TeamDesign), ScenarioError> {
+    let loaded = team_scenario::parse(text, path)?;
+    let team = TeamDesign::new(&loaded.spec, &loaded.order).map_err(|e| design_error(path, e))?;
+    Ok((loaded, team))
+}
+
+pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioError> {
+    let (loaded, team) = load(path, text)?;
+    let comm = team.communication().map_err(|e| design_error(path, e))?;
+    let sets: Vec<serde_json::Value> = team
+        .order
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| {
+            let o = &team.subproblems[p].outputs;
+            json!({"position": k, "subsystem": p, "offsets": o.offsets.iter().map(|q| q.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>()})
+        })
+        .collect();
+    if as_json {
+        let v = json!({
+            "scenario": loaded.scenario.name,
+            "subsystems": team.num_subsystems(),
+            "order": team.order,
+            "rows": team.spec.constraints.polytope.p.row_iter().map(|r| r.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>(),
+            "sets": sets,
+            "centralized_offsets": team.centralized.outputs.offsets.iter().map(|q| q.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>(),
+            "communication": {"relevant": comm.relevant, "shared": comm.shared},
+        });
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        return Ok(());
+    }
+    println!(
+        "scenario   {}  ({}), team of {}",
+        loaded.scenario.name,
+        loaded.file.display(),
+        team.num_subsystems()
+    );
+    if !loaded.scenario.description.is_empty() {
+        println!("           {}", loaded.scenario.description);
+    }
+    println!(
+        "planning order {:?}; horizon N = {}",
+        team.order, team.spec.horizon
+    );
+    let label = |p: usize| match loaded.scenario.subsystem.get(p).map(|s| s.name.as_str()) {
+        Some(n) if !n.is_empty() => format!("{p} ({n})"),
+        _ => p.to_string(),
+    };
+    let fmt = |v: &nalgebra::DVector<f64>| {
+        format!(
+            "[{}]",
+            v.iter()
+                .map(|x| format!("{:.4}", x + 0.0))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    for (k, &p) in team.order.iter().enumerate() {
+        println!(
+            "\nY_{}(j) for subsystem {} (position {k}, eq. 4.7): offsets q(j) of the shared rows P",
+            k + 1,
+            label(p)
+        );
+        let o = &team.subproblems[p].outputs;
+        for (j, q) in o.offsets.iter().enumerate() {
+            if j > 0 && *q == o.offsets[j - 1] {
+                continue;
+            }
+            println!("  q({j:>2}) = {}", fmt(q));
+        }
+    }
+    println!("\ncommunication (Remark 4.2): rows each subsystem sends and receives");
+    for (p, rows) in comm.shared.iter().enumerate() {
+        println!(
+            "  subsystem {}: uses rows {:?}, exchanges rows {rows:?}",
+            label(p),
+            comm.relevant[p]
+        );
+    }
+    Ok(())
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() as f64 - 1.0) * q).round() as usize]
+}
+
+pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
+    let (loaded, team) = load(&a.scenario, text)?;
+    if a.nominal {
+        return Err(ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--nominal".into(),
+            reason: "applies to single-system scenarios only".into(),
+        });
+    }
+    let method =
+        match a.method.as_deref() {
+            None => loaded.scenario.sim.method,
+            Some("centralized") => Method::Centralized,
+            Some("decentralized") => Method::Decentralized,
+            Some("decoupled") => Method::Decoupled,
+            Some(other) => return Err(ScenarioError::Field {
+                file: a.scenario.clone(),
+                field: "--method".into(),
+                reason: format!(
+                    "unknown method `{other}`; expected centralized, decentralized or decoupled"
+                ),
+            }),
+        };
+    let sim = &loaded.scenario.sim;
+    let runs = a.runs.unwrap_or(sim.runs).max(1);
+    let steps = a.steps.unwrap_or(sim.steps).max(1);
+    let seed = a.seed.unwrap_or(sim.seed);
+    let mode = if a.vertices {
+        SampleMode::Vertices
+    } else {
+        sim.disturbance
+    };
+    let cfg = TeamSimConfig {
+        method,
+        x0: loaded.x0.clone(),
+        steps,
+        mode,
+        settings: SolverSettings::default(),
+    };
+    let bar = ProgressBar::new(runs as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] running {len} team runs")
+            .expect("template"),
+    );
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let results =
+        monte_carlo_team(&team, &cfg, runs, seed).map_err(|e| design_error(&a.scenario, e))?;
+    bar.finish_and_clear();
+    let v = summarize(&results, &team, method, steps);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!(
+            "scenario   {}  ({} MPC, team of {})",
+            loaded.scenario.name,
+            json_str(&v["method"]),
+            team.num_subsystems()
+        );
+        println!("runs       {} x {} steps", v["runs"], v["steps"]);
+        println!("infeasible {} runs; {} true-constraint violations; max coupled output {:.4} of its bound", v["infeasible_runs"], v["true_violations"], v["max_coupled"].as_f64().unwrap_or(f64::NAN));
+        println!(
+            "fallbacks  {}; centralized solves after the start {}",
+            v["fallbacks"], v["centralized_solves_after_start"]
+        );
+        println!(
+            "energy     total Σu² mean per run {:.4}",
+            v["control_energy"]["mean_per_run"]
+                .as_f64()
+                .unwrap_or(f64::NAN)
+        );
+        for (p, s) in v["per_subsystem"]
+            .as_array()
+            .expect("array")
+            .iter()
+            .enumerate()
+        {
+            println!(
+                "  subsystem {p}: energy {:.4}, solve time median {:.1} us, p99 {:.1} us",
+                s["control_energy"].as_f64().unwrap_or(f64::NAN),
+                s["solve_time_us"]["median"].as_f64().unwrap_or(f64::NAN),
+                s["solve_time_us"]["p99"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+    }
+    Ok(())
+}
+
+fn json_str(v: &serde_json::Value) -> String {
+    v.as_str().unwrap_or_default().to_string()
+}
+
+fn summarize(
+    results: &[TeamRun],
+    team: &TeamDesign,
+    method: Method,
+    steps: usize,
+) -> serde_json::Value {
+    let np = team.num_subsystems();
+    let n = results.len() as f64;
+    let per: Vec<serde_json::Value> = (0..np)
+        .map(|p| {
+            let mut t: Vec<f64> = results
+                .iter()
+                .flat_map(|r| r.solve_time_us.iter().map(move |s| s[p]))
+                .filter(|x| x.is_finite())
+                .collect();
+            t.sort_by(|x, y| x.partial_cmp(y).expect("finite"));
+            json!({
+                "control_energy": results.iter().map(|r| r.control_energy[p]).sum::<f64>() / n,
+                "solve_time_us": {"median": percentile(&t, 0.5), "p99": percentile(&t, 0.99)},
+            })
+        })
+        .collect();
+    let total: f64 = results
+        .iter()
+        .map(|r| r.control_energy.iter().sum::<f64>())
+        .sum();
+    json!({
+        "method": method,
+        "runs": results.len(),
+        "steps": steps,
+        "infeasible_runs": results.iter().filter(|r| r.infeasible_at.is_some()).count(),
+        "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
+        "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
+        "control_energy": {"total": total, "mean_per_run": total / n},
+        "per_subsystem": per,
+        "max_coupled": results.iter().map(|r| r.max_coupled).fold(f64::NEG_INFINITY, f64::max),
+        "centralized_solves_after_start": results.iter().map(|r| r.centralized_solves_after_start).sum::<usize>(),
+    })
+}
