@@ -183,3 +183,127 @@ pub fn write(
     root.present().map_err(|e| e.to_string())?;
     Ok(())
 }
+
+/// Team plots (Figs. 4-2, 4-3): the first state of every subsystem over time (run 0),
+/// the largest pairwise difference of those states over time (all runs), and subsystem
+/// 0's against subsystem 1's first state (leader–follower, all runs).
+pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Result<(), String> {
+    let root = SVGBackend::new(path, (1680, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (left, rest) = root.split_horizontally(620);
+    let (middle, right) = rest.split_horizontally(560);
+    let steps = runs
+        .iter()
+        .map(|r| r.states.len())
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
+    let first = |r: &mpc::dmpc::TeamRun, k: usize, p: usize| r.states[k][p][0];
+    let np = runs
+        .first()
+        .and_then(|r| r.states.first())
+        .map_or(0, |s| s.len());
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for r in runs {
+        for s in &r.states {
+            for x in s {
+                lo = lo.min(x[0]);
+                hi = hi.max(x[0]);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        lo = -1.0;
+        hi = 1.0;
+    }
+    let pad = 0.1 * (hi - lo).max(1e-9);
+    let (lo, hi) = (lo - pad, hi + pad);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(
+            format!("{name}: x[0] of each subsystem (run 0)"),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f64..steps, lo..hi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time step")
+        .y_desc("x[0]")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    if let Some(r) = runs.first() {
+        for p in 0..np {
+            chart
+                .draw_series(LineSeries::new(
+                    (0..r.states.len()).map(|k| (k as f64, first(r, k, p))),
+                    Palette99::pick(p).stroke_width(1),
+                ))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    let spread: Vec<Vec<(f64, f64)>> = runs
+        .iter()
+        .map(|r| {
+            (0..r.states.len())
+                .map(|k| {
+                    let v: Vec<f64> = (0..np).map(|p| first(r, k, p)).collect();
+                    let (mn, mx) = v
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                            (a.min(x), b.max(x))
+                        });
+                    (k as f64, mx - mn)
+                })
+                .collect()
+        })
+        .collect();
+    let smax = spread.iter().flatten().map(|p| p.1).fold(1e-9, f64::max) * 1.1;
+    let mut chart = ChartBuilder::on(&middle)
+        .caption("largest pairwise |x_a[0] − x_b[0]|", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f64..steps, 0f64..smax)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time step")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, s) in spread.into_iter().enumerate() {
+        chart
+            .draw_series(LineSeries::new(
+                s,
+                Palette99::pick(i).mix(0.7).stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
+    let mut chart = ChartBuilder::on(&right)
+        .caption("subsystem 1 vs subsystem 0 (x[0])", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(lo..hi, lo..hi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("subsystem 0")
+        .y_desc("subsystem 1")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    if np >= 2 {
+        for (i, r) in runs.iter().enumerate() {
+            chart
+                .draw_series(LineSeries::new(
+                    (0..r.states.len()).map(|k| (first(r, k, 0), first(r, k, 1))),
+                    Palette99::pick(i).stroke_width(1),
+                ))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    root.present().map_err(|e| e.to_string())
+}

@@ -115,20 +115,21 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
             reason: "applies to single-system scenarios only".into(),
         });
     }
-    let method =
-        match a.method.as_deref() {
-            None => loaded.scenario.sim.method,
-            Some("centralized") => Method::Centralized,
-            Some("decentralized") => Method::Decentralized,
-            Some("decoupled") => Method::Decoupled,
-            Some(other) => return Err(ScenarioError::Field {
+    let method = match a.method.as_deref() {
+        None => loaded.scenario.sim.method,
+        Some("centralized") => Method::Centralized,
+        Some("decentralized") => Method::Decentralized,
+        Some("decoupled") => Method::Decoupled,
+        Some(other) => {
+            return Err(ScenarioError::Field {
                 file: a.scenario.clone(),
                 field: "--method".into(),
                 reason: format!(
                     "unknown method `{other}`; expected centralized, decentralized or decoupled"
                 ),
-            }),
-        };
+            })
+        }
+    };
     let sim = &loaded.scenario.sim;
     let runs = a.runs.unwrap_or(sim.runs).max(1);
     let steps = a.steps.unwrap_or(sim.steps).max(1);
@@ -155,6 +156,29 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         monte_carlo_team(&team, &cfg, runs, seed).map_err(|e| design_error(&a.scenario, e))?;
     bar.finish_and_clear();
     let v = summarize(&results, &team, method, steps);
+    if let Some(path) = &a.plot {
+        crate::plot::write_team(path, &loaded.scenario.name, &results).map_err(|e| {
+            ScenarioError::Io {
+                file: path.clone(),
+                reason: e,
+            }
+        })?;
+    }
+    if let Some(path) = &a.log {
+        let text: String = results
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let mut v = serde_json::to_value(r).expect("serialisable");
+                v["run"] = json!(i);
+                format!("{}\n", serde_json::to_string(&v).expect("json"))
+            })
+            .collect();
+        std::fs::write(path, text).map_err(|e| ScenarioError::Io {
+            file: path.clone(),
+            reason: e.to_string(),
+        })?;
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {
