@@ -101,6 +101,9 @@ pub struct MpcProblem {
 /// A row whose variable part is below this (max-abs) is treated as state-only.
 const ZERO_ROW: f64 = 1e-12;
 
+/// Redundant-row pruning runs only on problems with at most this many candidate rows.
+pub const PRUNE_MAX_ROWS: usize = 400;
+
 /// Terminal sets with more than this many rows per state are imposed on a lifted
 /// terminal-state variable (see `MpcProblem::build`).
 const LIFT_TERMINAL_ROWS: usize = 4;
@@ -296,6 +299,11 @@ impl MpcProblem {
             );
             for i in 0..gc.nrows() {
                 let pi = row(&out.rows, i);
+                if with_offsets && gc.row(i).amax() <= ZERO_ROW && hc.row(i).amax() <= ZERO_ROW {
+                    // the row involves only the other subsystems' data: not this
+                    // subproblem's concern (Remark 4.2(a))
+                    continue;
+                }
                 if gc.row(i).amax() <= ZERO_ROW {
                     // P_i (C x + ỹ(j)) ≤ q_i(j) on the data alone
                     state_rows.push((th(&row(&hc, i), Some((j, pi))), out.offsets[j][i]));
@@ -313,6 +321,9 @@ impl MpcProblem {
                 }
             }
             for (s, &r) in out.soc_selectors.iter().zip(&out.soc_radii[j]) {
+                if with_offsets && (s * &yc).amax() <= ZERO_ROW && (s * &ycx).amax() <= ZERO_ROW {
+                    continue; // Remark 4.2(a), as above
+                }
                 if (s * &yc).amax() <= ZERO_ROW {
                     state_cones.push((th_mat(&(s * &ycx), Some((j, s))), r));
                 } else {
@@ -360,7 +371,13 @@ impl MpcProblem {
         for (t, r) in &tf.cones {
             cones.push(cone_rows(*r, &(t * &xn.sv), &th_mat(&(t * &xn.sx), None)));
         }
-        let keep = redundant_row_mask(&cond_rows, &cond_zero, &state_rows, nuv, ntheta)?;
+        // one LP per row over all rows: worth it for the small problems here, too slow
+        // for large ones (e.g. big DMPC teams), which keep every row (always safe)
+        let keep = if cond_rows.len() <= PRUNE_MAX_ROWS {
+            redundant_row_mask(&cond_rows, &cond_zero, &state_rows, nuv, ntheta)?
+        } else {
+            vec![true; cond_rows.len()]
+        };
         let mut ineq = RowBlock::default();
         for (k, kept) in keep.iter().enumerate() {
             if *kept {
@@ -624,12 +641,22 @@ fn redundant_row_mask(
     nuv: usize,
     nx: usize,
 ) -> Result<Vec<bool>> {
-    let nz = nx + nuv;
-    // joint row: [−b_x, g_U] · (x, U) ≤ b₀
+    // only parameter columns that some row uses (a DMPC subproblem's ỹ has many unused)
+    let used: Vec<usize> = (0..nx)
+        .filter(|&c| {
+            ineq.bx.iter().chain(zero.bx.iter()).any(|b| b[c] != 0.0)
+                || state_rows.iter().any(|(s, _)| s[c] != 0.0)
+        })
+        .collect();
+    let np = used.len();
+    let nz = np + nuv;
+    // joint row: [−b_x, g_U] · (θ, U) ≤ b₀
     let joint = |g: &DVector<f64>, bx: &DVector<f64>| {
         let mut r = DVector::zeros(nz);
-        r.rows_mut(0, nx).copy_from(&(-bx));
-        r.rows_mut(nx, nuv).copy_from(&g.rows(0, nuv));
+        for (k, &c) in used.iter().enumerate() {
+            r[k] = -bx[c];
+        }
+        r.rows_mut(np, nuv).copy_from(&g.rows(0, nuv));
         r
     };
     let e = DMatrix::from_fn(zero.len(), nz, |i, c| joint(&zero.g[i], &zero.bx[i])[c]);
@@ -645,8 +672,9 @@ fn redundant_row_mask(
             h[r] = ineq.b0[k] + if k == i { 1.0 + ineq.b0[k].abs() } else { 0.0 };
         }
         for (r, (s, o)) in state_rows.iter().enumerate() {
-            g.view_mut((rows.len() + r, 0), (1, nx))
-                .copy_from(&s.transpose());
+            for (k, &c) in used.iter().enumerate() {
+                g[(rows.len() + r, k)] = s[c];
+            }
             h[rows.len() + r] = *o;
         }
         let c: Vec<f64> = joint(&ineq.g[i], &ineq.bx[i]).iter().map(|v| -v).collect();
