@@ -96,6 +96,9 @@ pub struct MpcProblem {
     formulation: Formulation,
     /// Length of each output offset `ỹ(j)` when built with offsets, else 0.
     offset_width: usize,
+    /// Columns of the full parameter vector θ = (x, ỹ(0..N)) kept in `bx`, `state_rows`,
+    /// `state_cones` (all of x, and the ỹ entries some row uses).
+    theta_cols: Vec<usize>,
 }
 
 /// A row whose variable part is below this (max-abs) is treated as state-only.
@@ -473,6 +476,22 @@ impl MpcProblem {
         };
         let state_m = DMatrix::from_fn(state_rows.len(), ntheta, |i, c| state_rows[i].0[c]);
         let state_o = DVector::from_iterator(state_rows.len(), state_rows.iter().map(|s| s.1));
+        // keep the state columns and only the offset columns some row uses (a DMPC
+        // subproblem's ỹ spans the whole team output, most of it irrelevant to it)
+        let theta_cols: Vec<usize> = (0..ntheta)
+            .filter(|&c| {
+                c < nx
+                    || bx.column(c).amax() > 0.0
+                    || state_m.column(c).amax() > 0.0
+                    || state_cones.iter().any(|(m, _)| m.column(c).amax() > 0.0)
+            })
+            .collect();
+        let pick = |m: &DMatrix<f64>| {
+            DMatrix::from_fn(m.nrows(), theta_cols.len(), |i, k| m[(i, theta_cols[k])])
+        };
+        let bx = pick(&bx);
+        let state_m = pick(&state_m);
+        let state_cones = state_cones.iter().map(|(m, r)| (pick(m), *r)).collect();
         Ok(Self {
             conic,
             b0,
@@ -485,6 +504,7 @@ impl MpcProblem {
             horizon: n,
             formulation,
             offset_width: if with_offsets { ny } else { 0 },
+            theta_cols,
         })
     }
 
@@ -532,12 +552,17 @@ impl MpcProblem {
                 format!("{} vectors", offsets.len()),
             ));
         }
-        let mut t = DVector::zeros(self.bx.ncols());
-        t.rows_mut(0, x.len()).copy_from(x);
-        for (j, o) in offsets.iter().enumerate() {
-            t.rows_mut(x.len() + j * ny, ny).copy_from(o);
-        }
-        Ok(t)
+        let nx = x.len();
+        Ok(DVector::from_iterator(
+            self.theta_cols.len(),
+            self.theta_cols.iter().map(|&c| {
+                if c < nx {
+                    x[c]
+                } else {
+                    offsets[(c - nx) / ny][(c - nx) % ny]
+                }
+            }),
+        ))
     }
 
     /// Writes `b = b₀ + B_θ (x, ỹ)` into `out` for a problem built with output offsets:

@@ -1,0 +1,109 @@
+//! Per-step computation time of centralized MPC (one P_C solve) against decentralized
+//! MPC (Algorithm 4.1: the P subproblems solved in sequence, so their times add) for
+//! teams of P point masses with pairwise separation limits (Section 4.5, Fig. 4-4).
+
+use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
+use mpc::controller::{ControllerOptions, RobustMpc};
+use mpc::cost::StageCost;
+use mpc::dmpc::{simulate_team, Dmpc, Method, SubsystemSpec, TeamDesign, TeamSimConfig, TeamSpec};
+use mpc::policy::PolicySpec;
+use mpc::sets::{ConvexSet, HPolytope, SampleMode};
+use mpc::solver::SolverSettings;
+use mpc::system::{double_integrator, LinearSystem};
+use mpc::terminal::TerminalSpec;
+use mpc::tightening::{OutputConstraints, TighteningMethod};
+use nalgebra::{DMatrix, DVector};
+
+fn masses(p: usize) -> TeamSpec {
+    let pairs: Vec<(usize, usize)> = (0..p)
+        .flat_map(|a| ((a + 1)..p).map(move |b| (a, b)))
+        .collect();
+    let ny = 2 * p + pairs.len();
+    let (a, b) = double_integrator(1.0);
+    let subsystems = (0..p)
+        .map(|i| {
+            let mut c = DMatrix::zeros(ny, 2);
+            let mut d = DMatrix::zeros(ny, 1);
+            c[(2 * i, 0)] = 1.0;
+            d[(2 * i + 1, 0)] = 1.0;
+            for (k, &(pa, pb)) in pairs.iter().enumerate() {
+                if pa == i {
+                    c[(2 * p + k, 0)] = 1.0 / 0.3;
+                } else if pb == i {
+                    c[(2 * p + k, 0)] = -1.0 / 0.3;
+                }
+            }
+            SubsystemSpec {
+                system: LinearSystem::new(a.clone(), b.clone(), c, d).unwrap(),
+                disturbance: ConvexSet::Box {
+                    lower: DVector::from_vec(vec![0.0, -0.2]),
+                    upper: DVector::from_vec(vec![0.0, 0.2]),
+                },
+                policy: PolicySpec::Nilpotent,
+                terminal: TerminalSpec::Origin,
+                cost: StageCost::Quadratic {
+                    q: DMatrix::zeros(2, 2),
+                    r: DMatrix::identity(1, 1),
+                },
+            }
+        })
+        .collect();
+    TeamSpec {
+        subsystems,
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_element(ny, 1.0)).unwrap(),
+        ),
+        horizon: 10,
+        tightening: TighteningMethod::Exact,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("team_step");
+    g.sample_size(10);
+    for p in [2usize, 4, 6, 8, 16] {
+        let team = TeamDesign::new(&masses(p), &(0..p).collect::<Vec<_>>()).unwrap();
+        let x0: Vec<DVector<f64>> = (0..p).map(|_| DVector::zeros(2)).collect();
+        // states visited by decentralized MPC
+        let cfg = TeamSimConfig {
+            method: Method::Decentralized,
+            x0: x0.clone(),
+            steps: 40,
+            mode: SampleMode::Uniform,
+            settings: SolverSettings::default(),
+        };
+        let run = simulate_team(&team, &cfg, 1).unwrap();
+        let states: Vec<Vec<DVector<f64>>> = run
+            .states
+            .iter()
+            .map(|s| s.iter().map(|x| DVector::from_vec(x.clone())).collect())
+            .collect();
+        let mut central = RobustMpc::new(
+            team.centralized.clone(),
+            team.centralized_cost.clone(),
+            ControllerOptions::default(),
+        )
+        .unwrap();
+        let mut i = 0;
+        g.bench_with_input(BenchmarkId::new("centralized", p), &p, |b, _| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                central
+                    .solve(black_box(&TeamDesign::stack(&states[i])))
+                    .unwrap()
+            })
+        });
+        let mut dmpc = Dmpc::start(team.clone(), &states[0], SolverSettings::default()).unwrap();
+        let mut i = 0;
+        g.bench_with_input(BenchmarkId::new("decentralized", p), &p, |b, _| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                dmpc.step(black_box(&states[i])).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
