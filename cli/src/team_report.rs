@@ -207,8 +207,9 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
             .enumerate()
         {
             println!(
-                "  subsystem {p}: energy {:.4}, solve time median {:.1} us, p99 {:.1} us",
+                "  subsystem {p}: energy {:.4}, RMS(u) {:.4}, solve time median {:.1} us, p99 {:.1} us",
                 s["control_energy"].as_f64().unwrap_or(f64::NAN),
+                s["rms_u"].as_f64().unwrap_or(f64::NAN),
                 s["solve_time_us"]["median"].as_f64().unwrap_or(f64::NAN),
                 s["solve_time_us"]["p99"].as_f64().unwrap_or(f64::NAN)
             );
@@ -237,8 +238,11 @@ fn summarize(
                 .filter(|x| x.is_finite())
                 .collect();
             t.sort_by(|x, y| x.partial_cmp(y).expect("finite"));
+            let samples: usize = results.iter().map(|r| r.controls.len()).sum();
             json!({
                 "control_energy": results.iter().map(|r| r.control_energy[p]).sum::<f64>() / n,
+                // RMS of u_p over all applied steps (Fig. 4-5)
+                "rms_u": (results.iter().map(|r| r.control_energy[p]).sum::<f64>() / samples.max(1) as f64).sqrt(),
                 "solve_time_us": {"median": percentile(&t, 0.5), "p99": percentile(&t, 0.99)},
             })
         })

@@ -474,3 +474,87 @@ fn team_simulation_methods_and_decoupled_shares() {
     eprintln!("mean control energy: centralized {c:.3}, decentralized {d:.3}, decoupled {u:.3}");
     assert!(c <= d * (1.0 + 1e-6) && d < u);
 }
+
+/// Theorem 4.1 for P = 2 … 8 (all pairs coupled), random small initial states, random
+/// planning orders, uniform and vertex disturbances, and subproblem failures at random
+/// steps (the subproblems are rebuilt with a one-iteration solver on those steps).
+fn theorem_4_1_with_random_failures(sizes: std::ops::RangeInclusive<usize>, seed: u64) {
+    use rand::seq::SliceRandom;
+    use rand::Rng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    for p in sizes {
+        let spec = masses(p, 0.05);
+        let mut order: Vec<usize> = (0..p).collect();
+        order.shuffle(&mut rng);
+        let team = TeamDesign::new(&spec, &order).unwrap();
+        let mode = if p % 2 == 0 {
+            SampleMode::Vertices
+        } else {
+            SampleMode::Uniform
+        };
+        let samplers: Vec<SetSampler> = spec
+            .subsystems
+            .iter()
+            .map(|s| SetSampler::new(&s.disturbance, mode).unwrap())
+            .collect();
+        let mut xs: Vec<DVector<f64>> = (0..p)
+            .map(|_| {
+                DVector::from_vec(vec![rng.gen_range(-0.05..0.05), rng.gen_range(-0.02..0.02)])
+            })
+            .collect();
+        let mut d = Dmpc::start(team, &xs, SolverSettings::default()).unwrap();
+        let failing = SolverSettings {
+            max_iter: 1,
+            ..Default::default()
+        };
+        let (mut failed_steps, mut fallbacks, mut failing_now) = (0, 0, false);
+        for k in 0..30 {
+            if k > 0 {
+                let fail = rng.gen_bool(0.3);
+                if fail != failing_now {
+                    d.set_order(
+                        &order,
+                        if fail {
+                            failing
+                        } else {
+                            SolverSettings::default()
+                        },
+                    )
+                    .unwrap();
+                    failing_now = fail;
+                }
+                let r = d.step(&xs).unwrap();
+                assert!(r.feasible(), "P = {p}, step {k}");
+                if fail {
+                    failed_steps += 1;
+                    assert!(
+                        r.subsystems.iter().all(|s| s.fallback),
+                        "P = {p}, step {k}: a failed subproblem did not fall back"
+                    );
+                }
+                fallbacks += r.subsystems.iter().filter(|s| s.fallback).count();
+            }
+            let us = d.controls();
+            let mut y = DVector::zeros(spec.constraints.polytope.dim());
+            for q in 0..p {
+                y += spec.subsystems[q].system.output(&xs[q], &us[q]);
+                xs[q] =
+                    spec.subsystems[q].system.step(&xs[q], &us[q]) + samplers[q].sample(&mut rng);
+            }
+            assert!(y.amax() <= 1.0 + 1e-6, "P = {p}, step {k}: {}", y.amax());
+        }
+        assert_eq!(fallbacks, failed_steps * p, "P = {p}");
+    }
+}
+
+#[test]
+fn theorem_4_1_for_teams_of_two_to_five_with_random_failures() {
+    theorem_4_1_with_random_failures(2..=5, 4242);
+}
+
+/// The same for P = 6 … 8 (about a minute): `make test-heavy`.
+#[test]
+#[ignore]
+fn theorem_4_1_for_teams_of_six_to_eight_with_random_failures() {
+    theorem_4_1_with_random_failures(6..=8, 4243);
+}
