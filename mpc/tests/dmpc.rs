@@ -558,3 +558,78 @@ fn theorem_4_1_for_teams_of_two_to_five_with_random_failures() {
 fn theorem_4_1_for_teams_of_six_to_eight_with_random_failures() {
     theorem_4_1_with_random_failures(6..=8, 4243);
 }
+
+/// Two stable scalar subsystems x+ = 0.5x + u + w (|w| ≤ 0.1) with |x_p| ≤ 1, |u_p| ≤ 1,
+/// |x1 − x2| ≤ 1, candidate K = 0 (so L(N) = 0.5^N ≠ 0), and terminal polytopes
+/// R_p = [−r, r] with terminal gain K_f: Q_p = R_p ∼ L(N)W_p (4.9), joint admissibility
+/// (4.10b), κ_p in (4.12b) and K_p(N) = K_f in (4.7b).
+fn scalar_pair(r: f64, kf: f64) -> TeamSpec {
+    let sub = |i: usize| {
+        let mut c = DMatrix::zeros(5, 1);
+        let mut d = DMatrix::zeros(5, 1);
+        c[(2 * i, 0)] = 1.0;
+        d[(2 * i + 1, 0)] = 1.0;
+        c[(4, 0)] = if i == 0 { 1.0 } else { -1.0 };
+        SubsystemSpec {
+            system: LinearSystem::new(
+                DMatrix::from_element(1, 1, 0.5),
+                DMatrix::from_element(1, 1, 1.0),
+                c,
+                d,
+            )
+            .unwrap(),
+            disturbance: ConvexSet::symmetric_box(DVector::from_element(1, 0.1)),
+            policy: PolicySpec::Gains(vec![DMatrix::zeros(1, 1)]),
+            terminal: TerminalSpec::Polytope {
+                set: HPolytope::symmetric_box(&DVector::from_element(1, r)).unwrap(),
+                gain: Some(DMatrix::from_element(1, 1, kf)),
+            },
+            cost: StageCost::Quadratic {
+                q: DMatrix::identity(1, 1),
+                r: DMatrix::identity(1, 1),
+            },
+        }
+    };
+    TeamSpec {
+        subsystems: vec![sub(0), sub(1)],
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_element(5, 1.0)).unwrap(),
+        ),
+        horizon: 4,
+        tightening: TighteningMethod::Exact,
+    }
+}
+
+#[test]
+fn terminal_polytopes_with_gains_for_teams() {
+    let team = TeamDesign::new(&scalar_pair(0.25, -0.25), &[1, 0]).unwrap();
+    // Q_p = R_p ∼ L(4) W_p = [−(0.25 − 0.5⁴·0.1), …]
+    let q = &team.subproblems[0].terminal.polytope.q;
+    assert!((q[0] - (0.25 - 0.00625)).abs() < 1e-9, "{q}");
+    for (seed, mode) in [
+        (1, SampleMode::Vertices),
+        (2, SampleMode::Uniform),
+        (3, SampleMode::Vertices),
+    ] {
+        let x0 = vec![
+            DVector::from_element(1, 0.5),
+            DVector::from_element(1, -0.4),
+        ];
+        let r = run(&team, &x0, 60, seed, mode, Method::Decentralized);
+        assert_eq!(r.infeasible, 0, "seed {seed}");
+        assert_eq!(r.fallbacks, 0, "seed {seed}");
+        assert!(r.max_output <= 1.0 + 1e-6, "seed {seed}: {}", r.max_output);
+        let c = run(&team, &x0, 60, seed, mode, Method::Centralized);
+        assert!(c.max_output <= 1.0 + 1e-6);
+    }
+    // R_p too large for the coupled row at step N: |x1 − x2| could reach 1.2 (4.10b)
+    match TeamDesign::new(&scalar_pair(0.6, 0.0), &[0, 1]) {
+        Err(mpc::MpcError::Design(m)) => assert!(m.contains("4.10b"), "{m}"),
+        other => panic!(
+            "expected a joint-admissibility error, got {:?}",
+            other.map(|_| ())
+        ),
+    }
+    // an R_p that is not invariant under its gain (4.10a)
+    assert!(TeamDesign::new(&scalar_pair(0.25, -3.0), &[0, 1]).is_err());
+}

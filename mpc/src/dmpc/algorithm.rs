@@ -260,8 +260,15 @@ impl Dmpc {
                 } else if j < n {
                     *o += &previous[q].y[j + 1];
                 } else {
+                    // C_q x + D_q κ_q(x) at x = x*_q(k+N|k−1) (4.12b)
                     let sys = &self.team.spec.subsystems[q].system;
-                    *o += &sys.c * &previous[q].x[n + 1]; // + D_q κ_q(x) with κ_q = 0
+                    let x = &previous[q].x[n + 1];
+                    *o += &sys.c * x;
+                    if let crate::terminal::TerminalLaw::Linear(k) =
+                        &self.team.subproblems[q].terminal.law
+                    {
+                        *o += &sys.d * (k * x);
+                    }
                 }
             }
         }

@@ -100,9 +100,12 @@ impl TeamDesign {
                 ));
             }
             s.cost.validate(sys.nx(), sys.nu())?;
-            if !matches!(s.terminal, TerminalSpec::Origin) {
+            if !matches!(
+                s.terminal,
+                TerminalSpec::Origin | TerminalSpec::Polytope { gain: Some(_), .. }
+            ) {
                 return Err(MpcError::Design(format!(
-                    "subsystem {p}: DMPC supports origin terminal sets in this version"
+                    "subsystem {p}: DMPC supports the origin or a terminal polytope R_p with a gain K_f in this version"
                 )));
             }
             if matches!(
@@ -113,9 +116,12 @@ impl TeamDesign {
             }
             let policy = CandidatePolicy::design(&sys.a, &sys.b, &s.policy, n)?;
             let l = policy.transition_matrices(&sys.a, &sys.b);
-            // K_p(N) := κ_p = 0 for the origin terminal set
+            // (4.7b) at j = N uses K_p(N) := the terminal law (κ_p = 0 for the origin,
+            // κ_p = K_f x for a terminal polytope), as in the candidate's last step
             let mut extended = policy.clone();
-            extended.gains.push(DMatrix::zeros(sys.nu(), sys.nx()));
+            extended
+                .gains
+                .push(terminal_gain(&s.terminal, sys.nu(), sys.nx()));
             steps.push(tightening_steps(
                 &sys.c,
                 &sys.d,
@@ -181,11 +187,26 @@ impl TeamDesign {
             }
         }
         let centralized_sets = sets(last);
-        // (4.10b) for origin terminal sets with κ = 0: the summed output 0 must lie in Y_{N_p}(N)
-        if centralized_sets.violation(n, &DVector::zeros(ny)) > crate::sets::SET_TOL {
-            return Err(MpcError::Design(
-                "origin terminal sets are not admissible: 0 is outside Y_Np(N) (4.10b)".into(),
-            ));
+        // (4.10b): Σ_p (C_p + D_p K_f,p) x_p ∈ Y_Np(N) for every x_p ∈ R_p (the candidate's
+        // terminal step acts at x̃_p(N) ∈ Q_p ⊕ L_p(N)W_p ⊆ R_p — the thesis writes Q_p,
+        // which is the same set only when L_p(N) = 0), row by row with support functions
+        for i in 0..nrows {
+            let pi = crate::linalg::row(&spec.constraints.polytope.p, i);
+            let mut h = 0.0;
+            for s in &spec.subsystems {
+                let k = terminal_gain(&s.terminal, s.system.nu(), s.system.nx());
+                let dir = (&s.system.c + &s.system.d * &k).transpose() * &pi;
+                h += match &s.terminal {
+                    TerminalSpec::Polytope { set, .. } => set.support(&dir)?,
+                    _ => 0.0, // the origin
+                };
+            }
+            if h > centralized_sets.offsets[n][i] + crate::sets::SET_TOL {
+                return Err(MpcError::Design(format!(
+                    "terminal sets are not jointly admissible (4.10b): row {i} of the summed output reaches {h:.6} > {:.6} in Y_Np(N)",
+                    centralized_sets.offsets[n][i]
+                )));
+            }
         }
         // subproblem designs
         let position: Vec<usize> = (0..np)
@@ -195,12 +216,22 @@ impl TeamDesign {
         let mut terminals: Vec<TerminalSet> = Vec::with_capacity(np);
         for (p, s) in spec.subsystems.iter().enumerate() {
             let outputs = sets(position[p]);
+            // per-subsystem checks: nilpotency for the origin, (4.10a) invariance for R_p.
+            // The output admissibility is the joint (4.10b) above, so the subsystem's own
+            // check runs against unbounded outputs.
+            let mut unbounded = outputs.clone();
+            for q in &mut unbounded.offsets {
+                q.fill(f64::INFINITY);
+            }
+            for r in &mut unbounded.soc_radii {
+                r.iter_mut().for_each(|v| *v = f64::INFINITY);
+            }
             let terminal = terminal_set(
                 &s.terminal,
                 &s.system,
                 transitions[p].last().expect("L(N)"),
                 &s.disturbance,
-                &outputs,
+                &unbounded,
                 true,
             )?;
             terminals.push(terminal.clone());
@@ -257,6 +288,14 @@ impl TeamDesign {
             parts.iter().map(|p| p.len()).sum(),
             parts.iter().flat_map(|p| p.iter().copied()),
         )
+    }
+}
+
+/// The terminal law's gain: 0 for the origin, K_f for a terminal polytope.
+fn terminal_gain(t: &TerminalSpec, nu: usize, nx: usize) -> DMatrix<f64> {
+    match t {
+        TerminalSpec::Polytope { gain: Some(k), .. } => k.clone(),
+        _ => DMatrix::zeros(nu, nx),
     }
 }
 
@@ -336,7 +375,18 @@ fn stacked(
     let terminal = TerminalSet {
         polytope: HPolytope::with_equalities(p, qv, e, f)?,
         cones: Vec::new(),
-        law: TerminalLaw::Zero,
+        law: TerminalLaw::Linear(block_diag(
+            &terminals
+                .iter()
+                .zip(subs)
+                .map(|(t, s)| match &t.law {
+                    TerminalLaw::Linear(k) => k.clone(),
+                    _ => DMatrix::zeros(s.system.nu(), s.system.nx()),
+                })
+                .collect::<Vec<_>>()
+                .iter()
+                .collect::<Vec<_>>(),
+        )),
     };
     let cost = match &subs[0].cost {
         StageCost::Quadratic { .. } => {
