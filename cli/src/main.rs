@@ -33,6 +33,9 @@ enum Command {
     },
     /// Monte Carlo closed-loop simulation of robust (or nominal) MPC.
     Sim(report::SimArgs),
+    /// Team scaling (Figs. 4-4, 4-5): per-step time and RMS(u) of centralized vs
+    /// decentralized MPC for a `[masses]` family at several team sizes.
+    Scale(team_report::ScaleArgs),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +43,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Design { scenario, json } => report::design(&scenario, json),
         Command::Sim(args) => report::sim(&args),
+        Command::Scale(args) => team_report::scale(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -307,3 +307,73 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
     }
     root.present().map_err(|e| e.to_string())
 }
+
+/// Figs. 4-4 and 4-5: per-step time and mean RMS(u) against team size for centralized
+/// and decentralized MPC.
+pub fn write_scale(path: &Path, rows: &[serde_json::Value]) -> Result<(), String> {
+    let root = SVGBackend::new(path, (1200, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (left, right) = root.split_horizontally(600);
+    let get = |r: &serde_json::Value, m: &str, k: &str| -> f64 {
+        let v = &r[m][k];
+        match v.as_array() {
+            Some(a) => a.iter().filter_map(|x| x.as_f64()).sum::<f64>() / a.len().max(1) as f64,
+            None => v.as_f64().unwrap_or(f64::NAN),
+        }
+    };
+    let pmax = rows
+        .iter()
+        .filter_map(|r| r["subsystems"].as_f64())
+        .fold(1.0, f64::max)
+        + 1.0;
+    for (area, key, title, scale) in [
+        (&left, "step_time_us_median", "per-step time (ms)", 1e-3),
+        (&right, "rms_u", "mean RMS(u)", 1.0),
+    ] {
+        let ymax = rows
+            .iter()
+            .flat_map(|r| [get(r, "centralized", key), get(r, "decentralized", key)])
+            .filter(|v| v.is_finite())
+            .fold(1e-9, f64::max)
+            * scale
+            * 1.1;
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0f64..pmax, 0f64..ymax)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("subsystems P")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (m, color) in [("centralized", RED), ("decentralized", BLUE)] {
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .map(|r| {
+                    (
+                        r["subsystems"].as_f64().unwrap_or(0.0),
+                        get(r, m, key) * scale,
+                    )
+                })
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(m)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
+                .map_err(|e| e.to_string())?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| e.to_string())
+}

@@ -264,3 +264,132 @@ fn summarize(
         "centralized_solves_after_start": results.iter().map(|r| r.centralized_solves_after_start).sum::<usize>(),
     })
 }
+
+#[derive(clap::Args)]
+pub struct ScaleArgs {
+    /// A team scenario with a `[masses]` family (its `count` is replaced by each size).
+    pub scenario: std::path::PathBuf,
+    /// Team sizes, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![2usize, 4, 6, 8, 12, 16])]
+    pub sizes: Vec<usize>,
+    #[arg(long, default_value_t = 40)]
+    pub steps: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
+    /// Write the time and RMS(u) plots to this SVG file.
+    #[arg(long)]
+    pub plot: Option<std::path::PathBuf>,
+}
+
+/// Median of finite values.
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    v.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+    percentile(&v, 0.5)
+}
+
+pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
+    let text = crate::scenario::read(&a.scenario)?;
+    let mut table: toml::Table = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
+        file: a.scenario.clone(),
+        reason: e.to_string(),
+    })?;
+    if !table.contains_key("masses") {
+        return Err(ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "masses".into(),
+            reason: "dmpc scale needs a [masses] family scenario".into(),
+        });
+    }
+    if a.sizes.is_empty() || a.steps < 2 {
+        return Err(ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--sizes/--steps".into(),
+            reason: "need at least one size and 2 steps".into(),
+        });
+    }
+    let mut rows = Vec::new();
+    for &p in &a.sizes {
+        if let Some(toml::Value::Table(m)) = table.get_mut("masses") {
+            m.insert("count".into(), toml::Value::Integer(p as i64));
+        }
+        let text = toml::to_string(&table).expect("serialisable");
+        let (loaded, team) = load(&a.scenario, &text)?;
+        let mut entry = json!({"subsystems": p});
+        for method in [Method::Centralized, Method::Decentralized] {
+            let cfg = TeamSimConfig {
+                method,
+                x0: loaded.x0.clone(),
+                steps: a.steps,
+                mode: SampleMode::Uniform,
+                settings: SolverSettings::default(),
+            };
+            let run = mpc::dmpc::simulate_team(&team, &cfg, a.seed)
+                .map_err(|e| design_error(&a.scenario, e))?;
+            // per-step time: the one centralized solve, or the sum of the subproblems (solved in sequence)
+            let per_step: Vec<f64> = run
+                .solve_time_us
+                .iter()
+                .skip(1)
+                .map(|t| {
+                    if method == Method::Centralized {
+                        t[0]
+                    } else {
+                        t.iter().sum()
+                    }
+                })
+                .collect();
+            let steps = run.controls.len().max(1) as f64;
+            let rms: Vec<f64> = run
+                .control_energy
+                .iter()
+                .map(|e| (e / steps).sqrt())
+                .collect();
+            let key = if method == Method::Centralized {
+                "centralized"
+            } else {
+                "decentralized"
+            };
+            entry[key] = json!({
+                "step_time_us_median": median(per_step),
+                "rms_u": rms,
+                "infeasible": run.infeasible_at.is_some(),
+                "true_violations": run.true_violations,
+            });
+        }
+        if !a.json {
+            println!(
+                "P = {p:>2}: step time centralized {:>9.1} us, decentralized {:>9.1} us (ratio {:.2}); mean RMS(u) {:.4} vs {:.4}",
+                entry["centralized"]["step_time_us_median"].as_f64().unwrap_or(f64::NAN),
+                entry["decentralized"]["step_time_us_median"].as_f64().unwrap_or(f64::NAN),
+                entry["decentralized"]["step_time_us_median"].as_f64().unwrap_or(f64::NAN) / entry["centralized"]["step_time_us_median"].as_f64().unwrap_or(f64::NAN),
+                mean(&entry["centralized"]["rms_u"]),
+                mean(&entry["decentralized"]["rms_u"]),
+            );
+        }
+        rows.push(entry);
+    }
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"sizes": rows})).expect("json")
+        );
+    }
+    if let Some(path) = &a.plot {
+        crate::plot::write_scale(path, &rows).map_err(|e| ScenarioError::Io {
+            file: path.clone(),
+            reason: e,
+        })?;
+    }
+    Ok(())
+}
+
+fn mean(v: &serde_json::Value) -> f64 {
+    let xs: Vec<f64> = v
+        .as_array()
+        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+        .unwrap_or_default();
+    xs.iter().sum::<f64>() / xs.len().max(1) as f64
+}

@@ -437,3 +437,29 @@ fn team_scenario_errors_name_the_subsystem() {
     assert!(!ok && err.contains("team scenarios only"), "{err}");
     std::fs::remove_file(&path).ok();
 }
+
+#[test]
+fn scale_reports_time_and_rms_per_team_size() {
+    let v = json(&[
+        "scale",
+        "deploy/scenarios/n-mass.toml",
+        "--sizes",
+        "2,3",
+        "--steps",
+        "6",
+        "--json",
+    ]);
+    let sizes = v["sizes"].as_array().unwrap();
+    assert_eq!(sizes.len(), 2);
+    for (s, p) in sizes.iter().zip([2, 3]) {
+        assert_eq!(s["subsystems"], p);
+        for m in ["centralized", "decentralized"] {
+            assert!(s[m]["step_time_us_median"].as_f64().unwrap() > 0.0);
+            assert_eq!(s[m]["rms_u"].as_array().unwrap().len(), p);
+            assert_eq!(s[m]["infeasible"], false);
+            assert_eq!(s[m]["true_violations"], 0);
+        }
+    }
+    let (ok, _, err) = dmpc(&["scale", "deploy/scenarios/two-mass.toml"]);
+    assert!(!ok && err.contains("[masses]"), "{err}");
+}
