@@ -7,8 +7,8 @@
 //!   subsystem solves its own subproblem once per step, in order, with the other
 //!   subsystems' plans (4.12) as data, falling back on its candidate solution.
 //!
-//! Scope of this first version: terminal sets are the origin (nilpotent candidate
-//! policies); every subsystem's stage cost has the same kind.
+//! Scope: terminal sets are the origin (needs nilpotent candidates) or robust invariant
+//! polytopes with a terminal gain; every subsystem's stage cost has the same kind.
 
 pub mod algorithm;
 pub mod simulate;
