@@ -7,14 +7,10 @@ use crate::scenario::{
     ConstraintSpec, CostFile, Ctx, DisturbanceSpec, PolicyFile, ScenarioError, SystemSpec,
     TerminalFile,
 };
-use mpc::cost::StageCost;
 use mpc::dmpc::{Method, SubsystemSpec, TeamSpec};
-use mpc::policy::PolicySpec;
-use mpc::sets::{ConvexSet, HPolytope, SampleMode};
-use mpc::system::{double_integrator, LinearSystem};
-use mpc::terminal::TerminalSpec;
-use mpc::tightening::{OutputConstraints, TighteningMethod};
-use nalgebra::{DMatrix, DVector};
+use mpc::sets::SampleMode;
+use mpc::tightening::TighteningMethod;
+use nalgebra::DVector;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -229,58 +225,15 @@ fn masses(
     if m.count == 0 || m.count > 64 {
         return Err(cx.err("masses.count", "must be between 1 and 64"));
     }
-    for (f, v) in [
-        ("masses.position_bound", m.position_bound),
-        ("masses.input_bound", m.input_bound),
-        ("masses.separation", m.separation),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(cx.err(f, "must be finite and > 0"));
-        }
-    }
-    if !(m.kick.is_finite() && m.kick >= 0.0) {
-        return Err(cx.err("masses.kick", "must be finite and >= 0"));
-    }
-    let p = m.count;
-    let pairs: Vec<(usize, usize)> = (0..p)
-        .flat_map(|a| ((a + 1)..p).map(move |b| (a, b)))
-        .collect();
-    let ny = 2 * p + pairs.len();
-    let (a, b) = double_integrator(1.0);
-    let subsystems = (0..p)
-        .map(|i| {
-            let mut c = DMatrix::zeros(ny, 2);
-            let mut d = DMatrix::zeros(ny, 1);
-            c[(2 * i, 0)] = 1.0 / m.position_bound;
-            d[(2 * i + 1, 0)] = 1.0 / m.input_bound;
-            for (k, &(pa, pb)) in pairs.iter().enumerate() {
-                if pa == i {
-                    c[(2 * p + k, 0)] = 1.0 / m.separation;
-                } else if pb == i {
-                    c[(2 * p + k, 0)] = -1.0 / m.separation;
-                }
-            }
-            SubsystemSpec {
-                system: LinearSystem::new(a.clone(), b.clone(), c, d).expect("consistent sizes"),
-                disturbance: ConvexSet::Box {
-                    lower: DVector::from_vec(vec![0.0, -m.kick]),
-                    upper: DVector::from_vec(vec![0.0, m.kick]),
-                },
-                policy: PolicySpec::Nilpotent,
-                terminal: TerminalSpec::Origin,
-                cost: StageCost::Quadratic {
-                    q: DMatrix::zeros(2, 2),
-                    r: DMatrix::identity(1, 1),
-                },
-            }
-        })
-        .collect();
-    Ok(TeamSpec {
-        subsystems,
-        constraints: OutputConstraints::polytopic(
-            HPolytope::symmetric_box(&DVector::from_element(ny, 1.0)).expect("box"),
-        ),
+    let params = mpc::dmpc::MassesParams {
+        count: m.count,
+        position_bound: m.position_bound,
+        input_bound: m.input_bound,
+        separation: m.separation,
+        kick: m.kick,
         horizon,
-        tightening,
-    })
+    };
+    let mut spec = mpc::dmpc::point_masses(&params).map_err(|e| cx.err("masses", e.to_string()))?;
+    spec.tightening = tightening;
+    Ok(spec)
 }

@@ -5,7 +5,9 @@
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::cost::StageCost;
-use mpc::dmpc::{simulate_team, Dmpc, Method, SubsystemSpec, TeamDesign, TeamSimConfig, TeamSpec};
+use mpc::dmpc::{
+    point_masses, simulate_team, Dmpc, MassesParams, Method, TeamDesign, TeamSimConfig, TeamSpec,
+};
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope, SampleMode};
 use mpc::solver::SolverSettings;
@@ -15,47 +17,15 @@ use mpc::tightening::{OutputConstraints, TighteningMethod};
 use nalgebra::{DMatrix, DVector};
 
 fn masses(p: usize) -> TeamSpec {
-    let pairs: Vec<(usize, usize)> = (0..p)
-        .flat_map(|a| ((a + 1)..p).map(move |b| (a, b)))
-        .collect();
-    let ny = 2 * p + pairs.len();
-    let (a, b) = double_integrator(1.0);
-    let subsystems = (0..p)
-        .map(|i| {
-            let mut c = DMatrix::zeros(ny, 2);
-            let mut d = DMatrix::zeros(ny, 1);
-            c[(2 * i, 0)] = 1.0;
-            d[(2 * i + 1, 0)] = 1.0;
-            for (k, &(pa, pb)) in pairs.iter().enumerate() {
-                if pa == i {
-                    c[(2 * p + k, 0)] = 1.0 / 0.3;
-                } else if pb == i {
-                    c[(2 * p + k, 0)] = -1.0 / 0.3;
-                }
-            }
-            SubsystemSpec {
-                system: LinearSystem::new(a.clone(), b.clone(), c, d).unwrap(),
-                disturbance: ConvexSet::Box {
-                    lower: DVector::from_vec(vec![0.0, -0.2]),
-                    upper: DVector::from_vec(vec![0.0, 0.2]),
-                },
-                policy: PolicySpec::Nilpotent,
-                terminal: TerminalSpec::Origin,
-                cost: StageCost::Quadratic {
-                    q: DMatrix::zeros(2, 2),
-                    r: DMatrix::identity(1, 1),
-                },
-            }
-        })
-        .collect();
-    TeamSpec {
-        subsystems,
-        constraints: OutputConstraints::polytopic(
-            HPolytope::symmetric_box(&DVector::from_element(ny, 1.0)).unwrap(),
-        ),
+    point_masses(&MassesParams {
+        count: p,
+        position_bound: 1.0,
+        input_bound: 1.0,
+        separation: 0.3,
+        kick: 0.2,
         horizon: 10,
-        tightening: TighteningMethod::Exact,
-    }
+    })
+    .unwrap()
 }
 
 fn bench(c: &mut Criterion) {

@@ -18,47 +18,15 @@ use rand::SeedableRng;
 /// per pair (pos_a − pos_b)/0.3; ‖y‖∞ ≤ 1. The disturbance is a velocity kick of up to
 /// `kick` per step (the literal force reading of §4.5 leaves Y(N) empty: δ_max = 0.75).
 fn masses(p: usize, kick: f64) -> TeamSpec {
-    let pairs: Vec<(usize, usize)> = (0..p)
-        .flat_map(|a| ((a + 1)..p).map(move |b| (a, b)))
-        .collect();
-    let ny = 2 * p + pairs.len();
-    let (a, b) = double_integrator(1.0);
-    let subsystems = (0..p)
-        .map(|i| {
-            let mut c = DMatrix::zeros(ny, 2);
-            let mut d = DMatrix::zeros(ny, 1);
-            c[(2 * i, 0)] = 1.0;
-            d[(2 * i + 1, 0)] = 1.0;
-            for (k, &(pa, pb)) in pairs.iter().enumerate() {
-                if pa == i {
-                    c[(2 * p + k, 0)] = 1.0 / 0.3;
-                } else if pb == i {
-                    c[(2 * p + k, 0)] = -1.0 / 0.3;
-                }
-            }
-            SubsystemSpec {
-                system: LinearSystem::new(a.clone(), b.clone(), c, d).unwrap(),
-                disturbance: ConvexSet::Box {
-                    lower: DVector::from_vec(vec![0.0, -kick]),
-                    upper: DVector::from_vec(vec![0.0, kick]),
-                },
-                policy: PolicySpec::Nilpotent,
-                terminal: TerminalSpec::Origin,
-                cost: StageCost::Quadratic {
-                    q: DMatrix::zeros(2, 2),
-                    r: DMatrix::identity(1, 1),
-                },
-            }
-        })
-        .collect();
-    TeamSpec {
-        subsystems,
-        constraints: OutputConstraints::polytopic(
-            HPolytope::symmetric_box(&DVector::from_element(ny, 1.0)).unwrap(),
-        ),
+    mpc::dmpc::point_masses(&mpc::dmpc::MassesParams {
+        count: p,
+        position_bound: 1.0,
+        input_bound: 1.0,
+        separation: 0.3,
+        kick,
         horizon: 10,
-        tightening: TighteningMethod::Exact,
-    }
+    })
+    .unwrap()
 }
 
 struct Run {

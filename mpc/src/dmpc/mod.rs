@@ -11,10 +11,12 @@
 //! polytopes with a terminal gain; every subsystem's stage cost has the same kind.
 
 pub mod algorithm;
+pub mod examples;
 pub mod simulate;
 pub mod team;
 
 pub use algorithm::{Dmpc, SubsystemStep, TeamStep};
+pub use examples::{point_masses, MassesParams};
 pub use simulate::{
     decoupled_design, monte_carlo_team, simulate_team, Method, TeamRun, TeamSimConfig,
 };

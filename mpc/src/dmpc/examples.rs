@@ -1,0 +1,92 @@
+//! The Section 4.5 family of teams: point masses with pairwise separation limits.
+
+use super::team::{SubsystemSpec, TeamSpec};
+use crate::cost::StageCost;
+use crate::error::{MpcError, Result};
+use crate::policy::PolicySpec;
+use crate::sets::{ConvexSet, HPolytope};
+use crate::system::{double_integrator, LinearSystem};
+use crate::terminal::TerminalSpec;
+use crate::tightening::{OutputConstraints, TighteningMethod};
+use nalgebra::{DMatrix, DVector};
+
+/// Parameters of [`point_masses`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MassesParams {
+    pub count: usize,
+    pub position_bound: f64,
+    pub input_bound: f64,
+    /// Every pair of positions within this distance.
+    pub separation: f64,
+    /// Velocity kick of at most this per step (W_p = {0} × [−kick, kick]).
+    pub kick: f64,
+    pub horizon: usize,
+}
+
+/// `count` masses with the Section 2.5.1 dynamics, outputs per mass (position/bound,
+/// input/bound) and one row per pair (pos_a − pos_b)/separation, all within ‖y‖∞ ≤ 1;
+/// control-energy cost, nilpotent candidates, origin terminal sets. Two masses give the
+/// 5-output C_1, D_1, C_2, D_2 of Section 4.5.
+pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
+    if m.count == 0 {
+        return Err(MpcError::Design("a team of masses needs count >= 1".into()));
+    }
+    for (name, v) in [
+        ("position bound", m.position_bound),
+        ("input bound", m.input_bound),
+        ("separation", m.separation),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(MpcError::Design(format!(
+                "masses: {name} must be finite and > 0, got {v}"
+            )));
+        }
+    }
+    if !(m.kick.is_finite() && m.kick >= 0.0) {
+        return Err(MpcError::Design(format!(
+            "masses: kick must be finite and >= 0, got {}",
+            m.kick
+        )));
+    }
+    let p = m.count;
+    let pairs: Vec<(usize, usize)> = (0..p)
+        .flat_map(|a| ((a + 1)..p).map(move |b| (a, b)))
+        .collect();
+    let ny = 2 * p + pairs.len();
+    let (a, b) = double_integrator(1.0);
+    let mut subsystems = Vec::with_capacity(p);
+    for i in 0..p {
+        let mut c = DMatrix::zeros(ny, 2);
+        let mut d = DMatrix::zeros(ny, 1);
+        c[(2 * i, 0)] = 1.0 / m.position_bound;
+        d[(2 * i + 1, 0)] = 1.0 / m.input_bound;
+        for (k, &(pa, pb)) in pairs.iter().enumerate() {
+            if pa == i {
+                c[(2 * p + k, 0)] = 1.0 / m.separation;
+            } else if pb == i {
+                c[(2 * p + k, 0)] = -1.0 / m.separation;
+            }
+        }
+        subsystems.push(SubsystemSpec {
+            system: LinearSystem::new(a.clone(), b.clone(), c, d)?,
+            disturbance: ConvexSet::Box {
+                lower: DVector::from_vec(vec![0.0, -m.kick]),
+                upper: DVector::from_vec(vec![0.0, m.kick]),
+            },
+            policy: PolicySpec::Nilpotent,
+            terminal: TerminalSpec::Origin,
+            cost: StageCost::Quadratic {
+                q: DMatrix::zeros(2, 2),
+                r: DMatrix::identity(1, 1),
+            },
+        });
+    }
+    Ok(TeamSpec {
+        subsystems,
+        constraints: OutputConstraints::polytopic(HPolytope::symmetric_box(
+            &DVector::from_element(ny, 1.0),
+        )?),
+        horizon: m.horizon,
+        tightening: TighteningMethod::Exact,
+    })
+}
