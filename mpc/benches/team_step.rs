@@ -4,17 +4,12 @@
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use mpc::controller::{ControllerOptions, RobustMpc};
-use mpc::cost::StageCost;
 use mpc::dmpc::{
     point_masses, simulate_team, Dmpc, MassesParams, Method, TeamDesign, TeamSimConfig, TeamSpec,
 };
-use mpc::policy::PolicySpec;
-use mpc::sets::{ConvexSet, HPolytope, SampleMode};
+use mpc::sets::SampleMode;
 use mpc::solver::SolverSettings;
-use mpc::system::{double_integrator, LinearSystem};
-use mpc::terminal::TerminalSpec;
-use mpc::tightening::{OutputConstraints, TighteningMethod};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 fn masses(p: usize) -> TeamSpec {
     point_masses(&MassesParams {
