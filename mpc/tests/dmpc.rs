@@ -8,7 +8,7 @@ use mpc::dmpc::{Dmpc, SubsystemSpec, TeamDesign, TeamSpec};
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use mpc::solver::SolverSettings;
-use mpc::system::{double_integrator, LinearSystem};
+use mpc::system::LinearSystem;
 use mpc::terminal::TerminalSpec;
 use mpc::tightening::{OutputConstraints, TighteningMethod};
 use nalgebra::{DMatrix, DVector};
