@@ -601,3 +601,29 @@ fn terminal_polytopes_with_gains_for_teams() {
     // an R_p that is not invariant under its gain (4.10a)
     assert!(TeamDesign::new(&scalar_pair(0.25, -3.0), &[0, 1]).is_err());
 }
+
+/// (4.10b) covers second-order cones too: the terminal inputs κ_p = K_f x_p of both
+/// subsystems reach ‖(u1, u2)‖ = √2 · 0.0625 ≈ 0.088 over R_1 × R_2.
+#[test]
+fn joint_terminal_check_includes_cones() {
+    use mpc::tightening::SocConstraint;
+    let with_cone = |radius: f64| {
+        let mut s = scalar_pair(0.25, -0.25);
+        let mut sel = DMatrix::zeros(2, 5);
+        sel[(0, 1)] = 1.0;
+        sel[(1, 3)] = 1.0;
+        s.constraints.socs.push(SocConstraint {
+            selector: sel,
+            radius,
+        });
+        s
+    };
+    assert!(TeamDesign::new(&with_cone(0.2), &[0, 1]).is_ok());
+    match TeamDesign::new(&with_cone(0.05), &[0, 1]) {
+        Err(mpc::MpcError::Design(m)) => assert!(m.contains("cone"), "{m}"),
+        other => panic!(
+            "expected a cone admissibility error, got {:?}",
+            other.map(|_| ())
+        ),
+    }
+}

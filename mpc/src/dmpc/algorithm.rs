@@ -171,6 +171,10 @@ impl Dmpc {
     /// gathers ỹ_p (4.12) and solves P_p once; if the solve fails or misses a constraint,
     /// it applies its candidate solution (the shifted plan plus K_p L_p w_p), which is
     /// feasible by the proof of Theorem 4.1.
+    ///
+    /// If a subsystem ends infeasible (impossible while the theorem's assumptions hold,
+    /// e.g. with disturbances outside W_p), the step reports it and that subsystem keeps
+    /// its previous, now stale plan: stop, or restart with [`Dmpc::start`].
     pub fn step(&mut self, states: &[DVector<f64>]) -> Result<TeamStep> {
         Self::stacked_state(&self.team, states)?;
         let n = self.team.spec.horizon;

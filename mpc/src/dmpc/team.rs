@@ -208,6 +208,32 @@ impl TeamDesign {
                 )));
             }
         }
+        // cones of Y_Np(N): Σ_p max over R_p of ‖S (C_p + D_p K_f,p) x_p‖₂ bounds the norm of
+        // the summed terminal output (triangle inequality; each max is exact over R_p's
+        // vertices in 2-D, a bounding-box bound otherwise)
+        for (k, (sel, &rad)) in centralized_sets
+            .soc_selectors
+            .iter()
+            .zip(&centralized_sets.soc_radii[n])
+            .enumerate()
+        {
+            let mut h = 0.0;
+            for s in &spec.subsystems {
+                if let TerminalSpec::Polytope {
+                    set,
+                    gain: Some(kf),
+                } = &s.terminal
+                {
+                    let map = sel * (&s.system.c + &s.system.d * kf);
+                    h += ConvexSet::Polytope(set.clone()).max_norm_of_image(&map)?;
+                }
+            }
+            if h > rad + crate::sets::SET_TOL {
+                return Err(MpcError::Design(format!(
+                    "terminal sets are not jointly admissible (4.10b): cone {k} of the summed output reaches {h:.6} > {rad:.6} in Y_Np(N)"
+                )));
+            }
+        }
         // subproblem designs
         let position: Vec<usize> = (0..np)
             .map(|p| order.iter().position(|&s| s == p).expect("permutation"))
