@@ -21,7 +21,7 @@ fn matrix_json(m: &DMatrix<f64>) -> serde_json::Value {
         .collect::<Vec<_>>())
 }
 
-fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
+pub(crate) fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
     ScenarioError::Design {
         file: file.to_path_buf(),
         reason: e.to_string(),
@@ -213,7 +213,8 @@ pub struct SimArgs {
     pub method: Option<String>,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
+/// The `p`-quantile of sorted values (nearest rank), NaN when empty.
+pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }

@@ -272,7 +272,14 @@ pub(crate) struct Ctx<'a> {
     pub(crate) prefix: String,
 }
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
+    pub(crate) fn new(file: &'a Path) -> Self {
+        Ctx {
+            file,
+            prefix: String::new(),
+        }
+    }
+
     pub(crate) fn err(&self, field: &str, reason: impl Into<String>) -> ScenarioError {
         ScenarioError::Field {
             file: self.file.to_path_buf(),
@@ -419,16 +426,21 @@ pub fn read(path: &Path) -> Result<String, ScenarioError> {
     })
 }
 
-/// Parses scenario text (the path is used in messages).
-pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
-    let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+/// Deserialises TOML text, naming the file (and TOML's line/column) in errors.
+pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    path: &Path,
+) -> Result<T, ScenarioError> {
+    toml::from_str(text).map_err(|e| ScenarioError::Parse {
         file: path.to_path_buf(),
         reason: e.to_string().trim_end().to_string(),
-    })?;
-    let cx = Ctx {
-        file: path,
-        prefix: String::new(),
-    };
+    })
+}
+
+/// Parses scenario text (the path is used in messages).
+pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
+    let scenario: Scenario = from_toml(text, path)?;
+    let cx = Ctx::new(path);
     let system = build_system(&cx, &scenario.system)?;
     let (nx, nu, ny) = (system.nx(), system.nu(), system.ny());
     let constraints = build_constraints(&cx, &scenario.constraints, ny)?;

@@ -1,6 +1,6 @@
 //! `dmpc design` / `dmpc sim` for team scenarios (decentralized MPC, thesis Ch. 4).
 
-use crate::report::SimArgs;
+use crate::report::{design_error, percentile, SimArgs};
 use crate::scenario::ScenarioError;
 use crate::team_scenario::{self, TeamLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -9,13 +9,6 @@ use mpc::sets::SampleMode;
 use mpc::solver::SolverSettings;
 use serde_json::json;
 use std::path::Path;
-
-fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
-    ScenarioError::Design {
-        file: file.to_path_buf(),
-        reason: e.to_string(),
-    }
-}
 
 fn load(path: &Path, text: &str) -> Result<(TeamLoaded, TeamDesign), ScenarioError> {
     let loaded = team_scenario::parse(text, path)?;
@@ -97,13 +90,6 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
         );
     }
     Ok(())
-}
-
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() as f64 - 1.0) * q).round() as usize]
 }
 
 pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {

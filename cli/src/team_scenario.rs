@@ -106,14 +106,8 @@ pub fn is_team(text: &str) -> bool {
 }
 
 pub fn parse(text: &str, path: &Path) -> Result<TeamLoaded, ScenarioError> {
-    let scenario: TeamScenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-        file: path.to_path_buf(),
-        reason: e.to_string().trim_end().to_string(),
-    })?;
-    let cx = Ctx {
-        file: path,
-        prefix: String::new(),
-    };
+    let scenario: TeamScenario = crate::scenario::from_toml(text, path)?;
+    let cx = Ctx::new(path);
     if scenario.horizon == 0 {
         return Err(cx.err("horizon", "must be >= 1"));
     }

@@ -414,49 +414,27 @@ fn stacked(
                 .collect::<Vec<_>>(),
         )),
     };
-    let cost = match &subs[0].cost {
-        StageCost::Quadratic { .. } => {
-            let mut qs = Vec::new();
-            let mut rs = Vec::new();
-            for (i, s) in subs.iter().enumerate() {
-                match &s.cost {
-                    StageCost::Quadratic { q, r } => {
-                        qs.push(q);
-                        rs.push(r);
-                    }
-                    _ => {
-                        return Err(MpcError::Design(format!(
-                            "subsystem {i}: all stage costs must be of the same kind"
-                        )))
-                    }
-                }
-            }
-            StageCost::Quadratic {
-                q: block_diag(&qs),
-                r: block_diag(&rs),
-            }
+    // the summed stage cost (4.5): block-diagonal weights, all subsystems of one kind
+    let one_norm = matches!(subs[0].cost, StageCost::OneNorm { .. });
+    let (mut qs, mut rs) = (Vec::new(), Vec::new());
+    for (i, s) in subs.iter().enumerate() {
+        let (q, r, kind) = match &s.cost {
+            StageCost::Quadratic { q, r } => (q, r, false),
+            StageCost::OneNorm { q, r } => (q, r, true),
+        };
+        if kind != one_norm {
+            return Err(MpcError::Design(format!(
+                "subsystem {i}: all stage costs must be of the same kind"
+            )));
         }
-        StageCost::OneNorm { .. } => {
-            let mut qs = Vec::new();
-            let mut rs = Vec::new();
-            for (i, s) in subs.iter().enumerate() {
-                match &s.cost {
-                    StageCost::OneNorm { q, r } => {
-                        qs.push(q);
-                        rs.push(r);
-                    }
-                    _ => {
-                        return Err(MpcError::Design(format!(
-                            "subsystem {i}: all stage costs must be of the same kind"
-                        )))
-                    }
-                }
-            }
-            StageCost::OneNorm {
-                q: block_diag(&qs),
-                r: block_diag(&rs),
-            }
-        }
+        qs.push(q);
+        rs.push(r);
+    }
+    let (q, r) = (block_diag(&qs), block_diag(&rs));
+    let cost = if one_norm {
+        StageCost::OneNorm { q, r }
+    } else {
+        StageCost::Quadratic { q, r }
     };
     let mut state_offsets = Vec::new();
     let mut input_offsets = Vec::new();
