@@ -537,6 +537,25 @@ impl MpcProblem {
         self.offset_width > 0
     }
 
+    /// Team output rows `i` whose offset ỹ(j)_i enters some constraint row or cone of
+    /// this subproblem, for any j (ascending; empty without offsets). `nx` is the
+    /// subsystem's state dimension. These are the rows it must receive (Remark 4.2).
+    pub fn offset_rows(&self, nx: usize) -> Vec<usize> {
+        let ny = self.offset_width;
+        if ny == 0 {
+            return Vec::new();
+        }
+        let mut rows: Vec<usize> = self
+            .theta_cols
+            .iter()
+            .filter(|&&c| c >= nx)
+            .map(|&c| (c - nx) % ny)
+            .collect();
+        rows.sort_unstable();
+        rows.dedup();
+        rows
+    }
+
     /// The parameter vector θ = (x, ỹ(0), …, ỹ(N)), checking sizes.
     fn theta(&self, x: &DVector<f64>, offsets: &[DVector<f64>]) -> Result<DVector<f64>> {
         let ny = self.offset_width;

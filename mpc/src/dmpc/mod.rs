@@ -6,16 +6,20 @@
 //! - [`algorithm`]: Algorithm 4.1 — one centralized solve to start, then each
 //!   subsystem solves its own subproblem once per step, in order, with the other
 //!   subsystems' plans (4.12) as data, falling back on its candidate solution.
+//! - [`local`]: one subsystem's planner and the shared part of its plan (Remark 4.2),
+//!   the unit the distributed runtime runs in each agent process.
 //!
 //! Scope: terminal sets are the origin (needs nilpotent candidates) or robust invariant
 //! polytopes with a terminal gain; every subsystem's stage cost has the same kind.
 
 pub mod algorithm;
 pub mod examples;
+pub mod local;
 pub mod simulate;
 pub mod team;
 
-pub use algorithm::{Dmpc, SubsystemStep, TeamStep};
+pub use algorithm::{initial_plans, local_planner, Dmpc, SubsystemStep, TeamStep};
+pub use local::{candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan};
 pub use examples::{point_masses, MassesParams};
 pub use simulate::{
     decoupled_design, monte_carlo_team, simulate_team, Method, TeamRun, TeamSimConfig,

@@ -298,6 +298,11 @@ impl TeamDesign {
         crate::communication::communication_pattern(&maps)
     }
 
+    /// The output rows each subsystem receives and publishes at run time (Remark 4.2).
+    pub fn exchange(&self) -> Result<crate::communication::Exchange> {
+        Ok(self.communication()?.exchange(&self.spec.constraints))
+    }
+
     pub fn num_subsystems(&self) -> usize {
         self.spec.subsystems.len()
     }
