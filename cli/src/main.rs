@@ -2,9 +2,9 @@
 
 mod plot;
 mod report;
-mod scenario;
+pub(crate) use dmpc_scenario::scenario;
 mod team_report;
-mod team_scenario;
+pub(crate) use dmpc_scenario::team_scenario;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;

@@ -266,21 +266,21 @@ pub struct Loaded {
     pub starts: Vec<DVector<f64>>,
 }
 
-pub(crate) struct Ctx<'a> {
-    pub(crate) file: &'a Path,
+pub struct Ctx<'a> {
+    pub file: &'a Path,
     /// Prepended to field names (e.g. `subsystem[1].` inside a team scenario).
-    pub(crate) prefix: String,
+    pub prefix: String,
 }
 
 impl<'a> Ctx<'a> {
-    pub(crate) fn new(file: &'a Path) -> Self {
+    pub fn new(file: &'a Path) -> Self {
         Ctx {
             file,
             prefix: String::new(),
         }
     }
 
-    pub(crate) fn err(&self, field: &str, reason: impl Into<String>) -> ScenarioError {
+    pub fn err(&self, field: &str, reason: impl Into<String>) -> ScenarioError {
         ScenarioError::Field {
             file: self.file.to_path_buf(),
             field: format!("{}{field}", self.prefix),
@@ -288,7 +288,7 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn full(&self, field: &str, m: &MatrixSpec) -> Result<DMatrix<f64>, ScenarioError> {
+    pub fn full(&self, field: &str, m: &MatrixSpec) -> Result<DMatrix<f64>, ScenarioError> {
         match m {
             MatrixSpec::Full(rows) => self.rows(field, rows),
             _ => Err(self.err(
@@ -427,7 +427,7 @@ pub fn read(path: &Path) -> Result<String, ScenarioError> {
 }
 
 /// Deserialises TOML text, naming the file (and TOML's line/column) in errors.
-pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
+pub fn from_toml<T: serde::de::DeserializeOwned>(
     text: &str,
     path: &Path,
 ) -> Result<T, ScenarioError> {
@@ -539,7 +539,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
     })
 }
 
-pub(crate) fn build_cost(
+pub fn build_cost(
     cx: &Ctx,
     c: &CostFile,
     nx: usize,
@@ -566,7 +566,7 @@ pub(crate) fn build_cost(
     Ok(cost)
 }
 
-pub(crate) fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError> {
+pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError> {
     let given = [
         ("A", s.a.is_some()),
         ("B", s.b.is_some()),
@@ -622,7 +622,7 @@ pub(crate) fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, Sce
     LinearSystem::new(a, b, c, d).map_err(|e| cx.err("system", e.to_string()))
 }
 
-pub(crate) fn build_constraints(
+pub fn build_constraints(
     cx: &Ctx,
     c: &ConstraintSpec,
     ny: usize,
@@ -725,7 +725,7 @@ pub(crate) fn build_constraints(
     Ok(oc)
 }
 
-pub(crate) fn build_disturbance(
+pub fn build_disturbance(
     cx: &Ctx,
     d: &DisturbanceSpec,
     sys: &LinearSystem,
@@ -827,7 +827,7 @@ pub(crate) fn build_disturbance(
     Ok(set)
 }
 
-pub(crate) fn build_policy(
+pub fn build_policy(
     cx: &Ctx,
     p: &PolicyFile,
     nx: usize,
@@ -880,7 +880,7 @@ pub(crate) fn build_policy(
     })
 }
 
-pub(crate) fn build_terminal(
+pub fn build_terminal(
     cx: &Ctx,
     t: &TerminalFile,
     nx: usize,

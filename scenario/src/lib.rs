@@ -1,0 +1,10 @@
+//! Scenario files (TOML) for every dmpc program: the `dmpc` command and the runtime's
+//! plant, coordinator and agent processes all read the same file through this crate, so
+//! they build the same models and designs.
+//!
+//! - [`scenario`]: single-system scenarios (Ch. 2–3) and the shared field builders.
+//! - [`team_scenario`]: team scenarios (Ch. 4): `[[subsystem]]` tables or a `[masses]`
+//!   family, plus the `[run]` settings of the distributed runtime.
+
+pub mod scenario;
+pub mod team_scenario;
