@@ -147,6 +147,31 @@ pub fn zoh_terms(
 }
 
 /// Zero-order-hold discretisation (eq. 3.23): `A = e^{Ac T}`, `B = ∫_0^T e^{Ac s} ds Bc`.
+/// Exact propagation of `ẋ = A_c x + B_c u` over consecutive segments `(duration, u)`,
+/// each input held constant (zero-order hold): `x ← e^{A_c τ} x + ∫₀^τ e^{A_c s} ds B_c u`.
+/// This is how a command that arrives part-way through a step acts on the true plant.
+pub fn propagate_piecewise(
+    ac: &DMatrix<f64>,
+    bc: &DMatrix<f64>,
+    x: &DVector<f64>,
+    segments: &[(f64, &DVector<f64>)],
+) -> Result<DVector<f64>> {
+    let mut x = x.clone();
+    for &(tau, u) in segments {
+        if !(tau.is_finite() && tau >= 0.0) {
+            return Err(MpcError::Design(format!(
+                "segment length must be finite and >= 0, got {tau}"
+            )));
+        }
+        if tau == 0.0 {
+            continue;
+        }
+        let (phi, gamma) = zoh_terms(ac, bc, tau)?;
+        x = &phi * &x + &gamma * u;
+    }
+    Ok(x)
+}
+
 pub fn discretize_zoh(
     ac: &DMatrix<f64>,
     bc: &DMatrix<f64>,
@@ -235,6 +260,26 @@ pub fn observability_matrix(a: &DMatrix<f64>, c: &DMatrix<f64>) -> DMatrix<f64> 
 
 #[cfg(test)]
 mod tests {
+
+    /// Splitting a step into held segments: one segment is the ZOH step; a late command
+    /// (previous input for 0.4 of the step) is exact against the double integrator's
+    /// closed form.
+    #[test]
+    fn piecewise_propagation_matches_zoh() {
+        let ac = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+        let bc = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        let (a, b) = double_integrator(1.0);
+        let x = DVector::from_vec(vec![0.3, -0.2]);
+        let (u0, u1) = (DVector::from_vec(vec![0.5]), DVector::from_vec(vec![-1.0]));
+        let one = propagate_piecewise(&ac, &bc, &x, &[(1.0, &u1)]).unwrap();
+        assert!((one - (&a * &x + &b * &u1)).amax() < 1e-12);
+        let two = propagate_piecewise(&ac, &bc, &x, &[(0.4, &u0), (0.6, &u1)]).unwrap();
+        // v(1) = v + 0.4 u0 + 0.6 u1; p(1) = p + v + 0.4²/2 u0 + 0.4·0.6 u0 + 0.6²/2 u1
+        let v = -0.2 + 0.4 * 0.5 + 0.6 * -1.0;
+        let p = 0.3 - 0.2 + 0.08 * 0.5 + 0.24 * 0.5 + 0.18 * -1.0;
+        assert!((two[0] - p).abs() < 1e-12 && (two[1] - v).abs() < 1e-12);
+        assert!(propagate_piecewise(&ac, &bc, &x, &[(-1.0, &u0)]).is_err());
+    }
     use super::*;
 
     #[test]

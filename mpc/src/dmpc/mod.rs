@@ -22,6 +22,7 @@ pub use algorithm::{initial_plans, local_planner, Dmpc, SubsystemStep, TeamStep}
 pub use local::{candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan};
 pub use examples::{point_masses, MassesParams};
 pub use simulate::{
-    decoupled_design, monte_carlo_team, simulate_team, Method, TeamRun, TeamSimConfig,
+    decoupled_design, monte_carlo_team, referee, simulate_team, Method, TeamRun, TeamSimConfig,
+    Verdict,
 };
 pub use team::{SubsystemSpec, TeamDesign, TeamSpec};

@@ -117,6 +117,40 @@ enum Controllers {
     Decoupled(Vec<RobustMpc>),
 }
 
+/// The referee's verdict on the true team outputs at one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    /// Largest `(P y − q)_i / |q_i| + 1` over the summed true outputs `y = Σ_p y_p`: ≤ 1
+    /// means every polytope row held (for symmetric boxes, the fraction of the bound).
+    pub margin: f64,
+    /// True when a team constraint (polytope row or cone) is violated by more than
+    /// [`crate::simulate::VIOLATION_TOL`].
+    pub violated: bool,
+}
+
+/// Evaluates the team constraints (4.4) on the true states and applied controls.
+pub fn referee(spec: &TeamSpec, xs: &[DVector<f64>], us: &[DVector<f64>]) -> Verdict {
+    let ny = spec.constraints.polytope.dim();
+    let mut y = DVector::zeros(ny);
+    for ((s, x), u) in spec.subsystems.iter().zip(xs).zip(us) {
+        y += s.system.output(x, u);
+    }
+    let poly = &spec.constraints.polytope;
+    let margin = (&poly.p * &y - &poly.q)
+        .iter()
+        .zip(poly.q.iter())
+        .map(|(v, q)| 1.0 + v / q.abs().max(f64::MIN_POSITIVE))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let tol = crate::simulate::VIOLATION_TOL;
+    let violated = poly.violation(&y) > tol
+        || spec
+            .constraints
+            .socs
+            .iter()
+            .any(|c| (&c.selector * &y).norm() - c.radius > tol);
+    Verdict { margin, violated }
+}
+
 /// Runs `steps` steps of `method` from `x0` (one state per subsystem) on the true plant,
 /// each subsystem's disturbance drawn from its own sampler in subsystem order (so every
 /// method sees the same sequence for the same seed).
@@ -168,7 +202,6 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
                 .collect::<Result<Vec<_>>>()?,
         ),
     };
-    let ny = spec.constraints.polytope.dim();
     let mut xs = x0.to_vec();
     let mut run = TeamRun {
         states: Vec::with_capacity(steps),
@@ -233,25 +266,9 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
             run.infeasible_at = Some(k);
             break;
         };
-        let mut y = DVector::zeros(ny);
-        for p in 0..np {
-            y += spec.subsystems[p].system.output(&xs[p], &us[p]);
-        }
-        let viol = (&spec.constraints.polytope.p * &y - &spec.constraints.polytope.q)
-            .iter()
-            .zip(spec.constraints.polytope.q.iter())
-            .map(|(v, q)| 1.0 + v / q.abs().max(f64::MIN_POSITIVE))
-            .fold(f64::NEG_INFINITY, f64::max);
-        run.max_coupled = run.max_coupled.max(viol);
-        if spec.constraints.polytope.violation(&y) > crate::simulate::VIOLATION_TOL
-            || spec
-                .constraints
-                .socs
-                .iter()
-                .any(|c| (&c.selector * &y).norm() - c.radius > crate::simulate::VIOLATION_TOL)
-        {
-            run.true_violations += 1;
-        }
+        let verdict = referee(spec, &xs, &us);
+        run.max_coupled = run.max_coupled.max(verdict.margin);
+        run.true_violations += usize::from(verdict.violated);
         run.states
             .push(xs.iter().map(|x| x.iter().copied().collect()).collect());
         run.controls
