@@ -278,17 +278,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
     let text = crate::scenario::read(&a.scenario)?;
-    let mut table: toml::Table = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
-        file: a.scenario.clone(),
-        reason: e.to_string(),
-    })?;
-    if !table.contains_key("masses") {
-        return Err(ScenarioError::Field {
-            file: a.scenario.clone(),
-            field: "masses".into(),
-            reason: "dmpc scale needs a [masses] family scenario".into(),
-        });
-    }
+    // fails early, with the file and field, on a scenario without [masses]
+    crate::team_scenario::with_vehicles(&text, &a.scenario, 1)?;
     if a.sizes.is_empty() || a.steps < 2 {
         return Err(ScenarioError::Field {
             file: a.scenario.clone(),
@@ -298,10 +289,7 @@ pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
     }
     let mut rows = Vec::new();
     for &p in &a.sizes {
-        if let Some(toml::Value::Table(m)) = table.get_mut("masses") {
-            m.insert("count".into(), toml::Value::Integer(p as i64));
-        }
-        let text = toml::to_string(&table).expect("serialisable");
+        let text = crate::team_scenario::with_vehicles(&text, &a.scenario, p)?;
         let (loaded, team) = load(&a.scenario, &text)?;
         let mut entry = json!({"subsystems": p});
         for method in [Method::Centralized, Method::Decentralized] {

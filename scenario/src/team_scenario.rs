@@ -177,6 +177,32 @@ pub struct TeamLoaded {
     pub run: RunSettings,
 }
 
+/// The scenario text with the `[masses]` family resized to `count` subsystems (for
+/// `dmpc scale` and `dmpc run --vehicles`).
+pub fn with_vehicles(text: &str, path: &Path, count: usize) -> Result<String, ScenarioError> {
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        file: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    match table.get_mut("masses") {
+        Some(toml::Value::Table(m)) => {
+            m.insert("count".into(), toml::Value::Integer(count as i64));
+        }
+        _ => {
+            return Err(ScenarioError::Field {
+                file: path.to_path_buf(),
+                field: "masses".into(),
+                reason: "changing the number of vehicles needs a [masses] family scenario".into(),
+            })
+        }
+    }
+    if let Some(toml::Value::Table(sim)) = table.get_mut("sim") {
+        // per-subsystem initial states no longer fit a resized team
+        sim.remove("x0");
+    }
+    Ok(toml::to_string(&table).expect("a parsed table serialises"))
+}
+
 /// True when the TOML text is a team scenario (has `[[subsystem]]` or `[masses]`).
 pub fn is_team(text: &str) -> bool {
     toml::from_str::<toml::Table>(text)

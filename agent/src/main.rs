@@ -1,0 +1,275 @@
+//! `dmpc-agent`: one subsystem of the team (Algorithm 4.1, step 5, for subsystem p).
+//! Waits for the token, reads its measurement and the plans the token names, solves its
+//! own subproblem P_p once through `mpc::dmpc::LocalPlanner`, publishes its plan and
+//! command, and tells the coordinator it is done.
+
+use clap::Parser;
+use dmpc_protocol::ports::{drain, names, notify, send, wait, Pub, Sub, WaitMode};
+use dmpc_protocol::*;
+use dmpc_runtime::convert::{plan_of, shared_of, write_plan, PlanMeta};
+use dmpc_runtime::{Common, Failure, Result};
+use mpc::dmpc::{local_planner, offsets_into, LocalPlanner, SharedPlan, TeamDesign, TeamSpec};
+use mpc::problem::Plan;
+use mpc::solver::SolverSettings;
+use nalgebra::DVector;
+use std::time::Duration;
+use tracing::info;
+
+#[derive(Parser, Debug)]
+#[command(name = "dmpc-agent", about = "One subsystem of a dmpc team")]
+struct Cli {
+    #[command(flatten)]
+    common: Common,
+    /// The subsystem this agent plans for.
+    #[arg(long)]
+    subsystem: usize,
+    /// Busy-poll for the token instead of blocking (lowest latency, one core busy).
+    #[arg(long)]
+    spin: bool,
+}
+
+/// A plan received from subsystem q: its step, source, shared part and (for our own
+/// subsystem) the message for rebuilding the full plan.
+struct Received {
+    step: u64,
+    source: u32,
+    shared: SharedPlan,
+    own: Option<Box<PlanMsg>>,
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let name = format!("agent-{}", cli.subsystem);
+    if let Err(e) = dmpc_runtime::init_logging(&cli.common.out, &name) {
+        eprintln!("{name}: {e}");
+        return std::process::ExitCode::FAILURE;
+    }
+    match run(&cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!(event = "failure", reason = %e);
+            eprintln!("{name}: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+struct Agent {
+    p: usize,
+    spec: TeamSpec,
+    order: Vec<usize>,
+    planner: LocalPlanner,
+    /// Our own latest plan by (step, source).
+    own: Option<(u64, u32, Plan)>,
+    store: Vec<Vec<Received>>,
+}
+
+impl Agent {
+    fn design(spec: &TeamSpec, order: &[usize], p: usize) -> Result<LocalPlanner> {
+        let team = TeamDesign::new(spec, order)?;
+        let exchange = team.exchange()?;
+        // only subsystem p's subproblem is kept; the rest of the design is dropped here
+        Ok(local_planner(&team, p, &exchange, SolverSettings::default())?)
+    }
+
+    fn remember(&mut self, m: &PlanMsg) {
+        let q = m.subsystem as usize;
+        if q >= self.store.len() {
+            return;
+        }
+        let list = &mut self.store[q];
+        list.retain(|r| !(r.step == m.step && r.source == m.source));
+        list.push(Received {
+            step: m.step,
+            source: m.source,
+            shared: shared_of(m),
+            own: (q == self.p).then(|| Box::new(*m)),
+        });
+        if list.len() > 6 {
+            list.remove(0);
+        }
+    }
+
+    fn find(&self, q: usize, step: u64, source: u32) -> Result<&Received> {
+        self.store[q]
+            .iter()
+            .find(|r| r.step == step && r.source == source)
+            .ok_or_else(|| {
+                Failure(format!(
+                    "the plan of subsystem {q} made at step {step} (source {source}) never arrived"
+                ))
+            })
+    }
+
+    /// Our previous plan as the token names it: kept locally, or rebuilt from the
+    /// message (the coordinator's stand-in, or after a restart).
+    fn previous(&self, step: u64, source: u32) -> Result<Plan> {
+        if let Some((s, src, plan)) = &self.own {
+            if *s == step && *src == source {
+                return Ok(plan.clone());
+            }
+        }
+        let r = self.find(self.p, step, source)?;
+        let msg = r.own.as_ref().expect("own plans keep their message");
+        Ok(plan_of(msg, self.planner.design(), self.planner.cost()))
+    }
+}
+
+fn run(cli: &Cli) -> Result<()> {
+    let c = &cli.common;
+    let loaded = dmpc_runtime::load_team(c)?;
+    let np = loaded.spec.subsystems.len();
+    let p = cli.subsystem;
+    if p >= np {
+        return Err(Failure(format!(
+            "--subsystem {p}: the team has {np} subsystems"
+        )));
+    }
+    let planner = Agent::design(&loaded.spec, &loaded.order, p)?;
+    let ny = loaded.spec.constraints.polytope.dim();
+    let n = loaded.spec.horizon;
+    let mut agent = Agent {
+        p,
+        spec: loaded.spec,
+        order: loaded.order,
+        planner,
+        own: None,
+        store: (0..np).map(|_| Vec::new()).collect(),
+    };
+    let cfg = dmpc_runtime::config(c)?;
+    let ports = Ports::new(&cfg, &format!("agent-{p}"), np)?;
+    let token: Sub<TokenMsg> = ports.subscriber(&names::token(p))?;
+    let meas: Sub<MeasurementMsg> = ports.subscriber(&names::meas(p))?;
+    let plans: Vec<Sub<PlanMsg>> = (0..np)
+        .map(|q| ports.subscriber(&names::plan(q)))
+        .collect::<std::result::Result<_, _>>()?;
+    let control: Sub<ControlMsg> = ports.subscriber(names::CONTROL)?;
+    let plan_pub: Pub<PlanMsg> = ports.publisher(&names::plan(p))?;
+    let cmd_pub: Pub<CommandMsg> = ports.publisher(names::CMD)?;
+    let hello: Pub<HelloMsg> = ports.publisher(names::HELLO)?;
+    let coord = ports.notifier(names::COORD)?;
+    let plant = ports.notifier(names::PLANT)?;
+    let wake = ports.listener(&names::wake(p))?;
+    send(&hello, |h| {
+        h.sent_ns = now_ns();
+        h.role = ROLE_AGENT;
+        h.subsystem = p as u32;
+        h.pid = std::process::id();
+    })?;
+    notify(&coord, EVENT_HELLO)?;
+    info!(event = "ready", subsystem = p, pid = std::process::id());
+    let mode = if cli.spin {
+        WaitMode::Spin
+    } else {
+        WaitMode::Event
+    };
+    let mut ids = Vec::new();
+    let mut last_step: Option<u64> = None;
+    let mut offsets = vec![DVector::zeros(ny); n + 1];
+    let mut x = DVector::zeros(agent.planner.design().system.nx());
+    loop {
+        wait(&wake, mode, Duration::from_millis(500), &mut ids)?;
+        let woke_ns = now_ns();
+        let mut stop = false;
+        drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
+        if stop {
+            info!(event = "shutdown", subsystem = p);
+            return Ok(());
+        }
+        if !dmpc_runtime::watched_alive(c) {
+            return Err(Failure("the launcher is gone".into()));
+        }
+        let mut tok: Option<TokenMsg> = None;
+        drain(&token, |t| {
+            if t.holder as usize == p {
+                tok = Some(*t);
+            }
+        })?;
+        let Some(tok) = tok else { continue };
+        if last_step.is_some_and(|s| tok.step <= s) {
+            continue;
+        }
+        let k = tok.step;
+        let mut have = false;
+        drain(&meas, |m| {
+            if m.step == k {
+                x.copy_from_slice(&m.x[..m.nx as usize]);
+                have = true;
+            }
+        })?;
+        if !have {
+            return Err(Failure(format!("no measurement for step {k}")));
+        }
+        for s in &plans {
+            drain(s, |m| agent.remember(m))?;
+        }
+        let order: Vec<usize> = tok.order[..np].iter().map(|&q| q as usize).collect();
+        if order != agent.order {
+            // Remark 4.3: a new planning order changes the sets (4.7) of our position
+            agent.planner = Agent::design(&agent.spec, &order, p)?;
+            agent.order = order;
+            info!(event = "reorder", subsystem = p, step = k);
+        }
+        let planned: Vec<bool> = (0..np).map(|q| tok.use_step[q] == k).collect();
+        let previous = agent.previous(tok.use_step[p], tok.use_source[p])?;
+        let refs: Vec<&SharedPlan> = (0..np)
+            .map(|q| {
+                if q == p {
+                    Ok(&EMPTY) // offsets_into skips the subsystem itself
+                } else {
+                    agent
+                        .find(q, tok.use_step[q], tok.use_source[q])
+                        .map(|r| &r.shared)
+                }
+            })
+            .collect::<Result<_>>()?;
+        offsets_into(p, &refs, &planned, &mut offsets);
+        let out = agent.planner.solve(&x, &offsets, &previous)?;
+        let status = match (&out.plan, out.step.fallback) {
+            (None, _) => STATUS_INFEASIBLE,
+            (Some(_), true) => STATUS_FALLBACK,
+            (Some(_), false) => STATUS_SOLVED,
+        };
+        let plan = out.plan.unwrap_or(previous);
+        let shared = agent.planner.share(&plan);
+        let meta = PlanMeta {
+            step: k,
+            subsystem: p as u32,
+            source: SOURCE_AGENT,
+            status,
+            token_sent_ns: tok.sent_ns,
+            woke_ns,
+            solve_ns: out.step.solve_time.as_nanos() as u64,
+        };
+        send(&plan_pub, |m| write_plan(m, meta, &plan, &shared))?;
+        send(&cmd_pub, |m| {
+            m.step = k;
+            m.subsystem = p as u32;
+            m.source = SOURCE_AGENT;
+            m.nu = plan.u[0].len() as u32;
+            m.u[..plan.u[0].len()].copy_from_slice(plan.u[0].as_slice());
+            m.sent_ns = now_ns();
+        })?;
+        notify(&plant, EVENT_COMMAND)?;
+        notify(&coord, p)?;
+        info!(
+            event = "step",
+            step = k,
+            subsystem = p,
+            solve_us = out.step.solve_time.as_secs_f64() * 1e6,
+            token_hop_us = us_between(tok.sent_ns, woke_ns),
+            status = status,
+            fallback = out.step.fallback,
+            solver = ?out.step.status,
+        );
+        agent.own = Some((k, SOURCE_AGENT, plan));
+        last_step = Some(k);
+    }
+}
+
+static EMPTY: SharedPlan = SharedPlan {
+    rows: Vec::new(),
+    values: Vec::new(),
+};
+
+use dmpc_protocol::clock::us_between;

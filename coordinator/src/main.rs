@@ -1,0 +1,442 @@
+//! `dmpc-coordinator`: sequences Algorithm 4.1 across the agent processes. Solves the
+//! initial centralized problem (step 1), then each step passes the token through the
+//! planning order, enforces each agent's deadline, stands in for an agent that misses it
+//! or died with that subsystem's candidate plan (4.39), and tells the plant which
+//! commands to apply. It is the single authority on which plan of each subsystem counts.
+
+use clap::Parser;
+use dmpc_protocol::clock::us_between;
+use dmpc_protocol::ports::{drain, names, notify, send, wait, Listen, Notif, Pub, Sub, WaitMode};
+use dmpc_protocol::*;
+use dmpc_runtime::convert::{plan_of, shared_of, write_plan, PlanMeta};
+use dmpc_runtime::{Common, Failure, Result};
+use mpc::dmpc::{candidate_plan, initial_plans, offsets_into, SharedPlan, TeamDesign};
+use mpc::problem::Plan;
+use mpc::solver::SolverSettings;
+use nalgebra::DVector;
+use std::time::{Duration, Instant};
+use tracing::{info, warn};
+
+#[derive(Parser, Debug)]
+#[command(name = "dmpc-coordinator", about = "Token-passing coordinator of a dmpc team")]
+struct Cli {
+    #[command(flatten)]
+    common: Common,
+    /// Busy-poll for the agents' replies instead of blocking.
+    #[arg(long)]
+    spin: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    if let Err(e) = dmpc_runtime::init_logging(&cli.common.out, "coordinator") {
+        eprintln!("coordinator: {e}");
+        return std::process::ExitCode::FAILURE;
+    }
+    match run(&cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!(event = "failure", reason = %e);
+            eprintln!("coordinator: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// What the coordinator knows of one subsystem.
+struct Member {
+    pid: Option<u32>,
+    dead: bool,
+    /// Accepted plan: step, source, full plan, shared part, and its message (for replay).
+    step: u64,
+    source: u32,
+    plan: Plan,
+    shared: SharedPlan,
+    msg: Box<PlanMsg>,
+}
+
+struct Coordinator {
+    team: TeamDesign,
+    members: Vec<Member>,
+    plan_subs: Vec<Sub<PlanMsg>>,
+    plan_pubs: Vec<Pub<PlanMsg>>,
+    meas_subs: Vec<Sub<MeasurementMsg>>,
+    hello: Sub<HelloMsg>,
+    cmd: Pub<CommandMsg>,
+    listener: Listen,
+    mode: WaitMode,
+    plant_pid: Option<u32>,
+}
+
+impl Coordinator {
+    /// Reads hellos: records pids; an agent that says hello again has restarted and
+    /// rejoins (we replay the accepted plans so it can resume from them).
+    fn hellos(&mut self) -> Result<Vec<usize>> {
+        let mut rejoined = Vec::new();
+        let mut seen = Vec::new();
+        drain(&self.hello, |h| seen.push(*h))?;
+        for h in seen {
+            match h.role {
+                ROLE_PLANT => self.plant_pid = Some(h.pid),
+                ROLE_AGENT => {
+                    let q = h.subsystem as usize;
+                    if let Some(m) = self.members.get_mut(q) {
+                        if m.pid.is_some_and(|old| old != h.pid) || m.dead {
+                            rejoined.push(q);
+                        }
+                        m.pid = Some(h.pid);
+                        m.dead = false;
+                    }
+                }
+                _ => {}
+            }
+        }
+        if !rejoined.is_empty() {
+            for (q, m) in self.members.iter().enumerate() {
+                let msg = *m.msg;
+                send(&self.plan_pubs[q], |d| *d = msg)?;
+            }
+        }
+        Ok(rejoined)
+    }
+
+    fn measurements(&self, k: u64) -> Result<Vec<DVector<f64>>> {
+        let mut xs = Vec::with_capacity(self.meas_subs.len());
+        for (q, s) in self.meas_subs.iter().enumerate() {
+            let mut x = None;
+            drain(s, |m| {
+                if m.step == k {
+                    x = Some(DVector::from_column_slice(&m.x[..m.nx as usize]));
+                }
+            })?;
+            xs.push(x.ok_or_else(|| Failure(format!("no measurement of subsystem {q} at step {k}")))?);
+        }
+        Ok(xs)
+    }
+
+    fn accept(&mut self, q: usize, msg: &PlanMsg, plan: Plan) {
+        let m = &mut self.members[q];
+        m.step = msg.step;
+        m.source = msg.source;
+        m.shared = shared_of(msg);
+        m.plan = plan;
+        m.msg = Box::new(*msg);
+    }
+
+    /// Publishes `plan` as the coordinator's plan for subsystem q at step k, with its
+    /// first input as q's command, and accepts it.
+    fn publish_own(&mut self, q: usize, k: u64, status: u32, plan: Plan) -> Result<()> {
+        let shared = mpc::dmpc::SharedPlan::from_plan(
+            &self.team.subproblems[q],
+            &plan,
+            &self.team.exchange()?.publish[q],
+        );
+        let meta = PlanMeta {
+            step: k,
+            subsystem: q as u32,
+            source: SOURCE_COORDINATOR,
+            status,
+            token_sent_ns: 0,
+            woke_ns: 0,
+            solve_ns: 0,
+        };
+        let mut copy: Option<PlanMsg> = None;
+        send(&self.plan_pubs[q], |m| {
+            write_plan(m, meta, &plan, &shared);
+            copy = Some(*m);
+        })?;
+        let u0 = plan.u[0].clone();
+        send(&self.cmd, |m| {
+            m.step = k;
+            m.subsystem = q as u32;
+            m.source = SOURCE_COORDINATOR;
+            m.nu = u0.len() as u32;
+            m.u[..u0.len()].copy_from_slice(u0.as_slice());
+            m.sent_ns = now_ns();
+        })?;
+        let msg = copy.expect("sent");
+        self.accept(q, &msg, plan);
+        Ok(())
+    }
+
+    /// Waits up to `timeout` for event `id`, handling hellos meanwhile.
+    fn wait_for(&mut self, id: usize, timeout: Duration) -> Result<bool> {
+        let end = Instant::now() + timeout;
+        let mut ids = Vec::new();
+        loop {
+            let now = Instant::now();
+            if now >= end {
+                return Ok(false);
+            }
+            wait(&self.listener, self.mode, (end - now).min(Duration::from_millis(200)), &mut ids)?;
+            if ids.contains(&EVENT_HELLO) {
+                self.hellos()?;
+            }
+            if ids.contains(&id) {
+                return Ok(true);
+            }
+        }
+    }
+}
+
+fn run(cli: &Cli) -> Result<()> {
+    let c = &cli.common;
+    let loaded = dmpc_runtime::load_team(c)?;
+    let settings = SolverSettings::default();
+    let spec = loaded.spec.clone();
+    let np = spec.subsystems.len();
+    let mut order = loaded.order.clone();
+    let team = TeamDesign::new(&spec, &order)?;
+    let exchange = team.exchange()?;
+    let max_rows = exchange.publish.iter().map(Vec::len).max().unwrap_or(0);
+    let (nx, nu) = spec.subsystems.iter().fold((0, 0), |(a, b), s| {
+        (a.max(s.system.nx()), b.max(s.system.nu()))
+    });
+    check_limits(np, spec.horizon, nx, nu, max_rows)?;
+    let run = &loaded.run;
+    let cfg = dmpc_runtime::config(c)?;
+    let ports = Ports::new(&cfg, "coordinator", np)?;
+    let plan_subs = (0..np)
+        .map(|q| ports.subscriber(&names::plan(q)))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let plan_pubs = (0..np)
+        .map(|q| ports.publisher(&names::plan(q)))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let meas_subs = (0..np)
+        .map(|q| ports.subscriber(&names::meas(q)))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let tokens: Vec<Pub<TokenMsg>> = (0..np)
+        .map(|q| ports.publisher(&names::token(q)))
+        .collect::<std::result::Result<_, _>>()?;
+    let wakes: Vec<Notif> = (0..np)
+        .map(|q| ports.notifier(&names::wake(q)))
+        .collect::<std::result::Result<_, _>>()?;
+    let commit: Pub<CommitMsg> = ports.publisher(names::COMMIT)?;
+    let control: Pub<ControlMsg> = ports.publisher(names::CONTROL)?;
+    let plant = ports.notifier(names::PLANT)?;
+    let mut co = Coordinator {
+        members: Vec::new(),
+        plan_subs,
+        plan_pubs,
+        meas_subs,
+        hello: ports.subscriber(names::HELLO)?,
+        cmd: ports.publisher(names::CMD)?,
+        listener: ports.listener(names::COORD)?,
+        mode: if cli.spin { WaitMode::Spin } else { WaitMode::Event },
+        plant_pid: None,
+        team,
+    };
+    let shutdown = |step: u64| -> Result<()> {
+        send(&control, |m| {
+            m.kind = CONTROL_SHUTDOWN;
+            m.step = step;
+        })?;
+        for w in &wakes {
+            notify(w, EVENT_CONTROL)?;
+        }
+        notify(&plant, EVENT_CONTROL)?;
+        Ok(())
+    };
+    let result = drive(&mut co, cli, &loaded, &mut order, settings, run, &tokens, &wakes, &commit, &plant);
+    let last = match &result {
+        Ok(k) => *k,
+        Err(_) => 0,
+    };
+    shutdown(last)?;
+    result.map(|_| ())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    co: &mut Coordinator,
+    cli: &Cli,
+    loaded: &dmpc_scenario::team_scenario::TeamLoaded,
+    order: &mut Vec<usize>,
+    settings: SolverSettings,
+    run: &dmpc_scenario::team_scenario::RunSettings,
+    tokens: &[Pub<TokenMsg>],
+    wakes: &[Notif],
+    commit: &Pub<CommitMsg>,
+    plant: &Notif,
+) -> Result<u64> {
+    let c = &cli.common;
+    let np = loaded.spec.subsystems.len();
+    // wait for every process to be up
+    let start = Instant::now();
+    let startup = Duration::from_secs_f64(run.startup_timeout_s);
+    let mut pids: Vec<Option<u32>> = vec![None; np];
+    loop {
+        let mut ids = Vec::new();
+        wait(&co.listener, WaitMode::Event, Duration::from_millis(100), &mut ids)?;
+        drain(&co.hello, |h| match h.role {
+            ROLE_AGENT if (h.subsystem as usize) < np => pids[h.subsystem as usize] = Some(h.pid),
+            ROLE_PLANT => co.plant_pid = Some(h.pid),
+            _ => {}
+        })?;
+        if co.plant_pid.is_some() && pids.iter().all(Option::is_some) {
+            break;
+        }
+        if start.elapsed() > startup || !dmpc_runtime::watched_alive(c) {
+            let missing: Vec<usize> = (0..np).filter(|&q| pids[q].is_none()).collect();
+            return Err(Failure(format!(
+                "startup: after {:.0} s, not connected: {}agents {missing:?}",
+                start.elapsed().as_secs_f64(),
+                if co.plant_pid.is_none() { "plant, " } else { "" }
+            )));
+        }
+    }
+    info!(event = "connected", agents = np, startup_ms = start.elapsed().as_secs_f64() * 1e3);
+    let deadline = Duration::from_secs_f64(run.deadline_ms / 1e3);
+    let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 10.0);
+    for k in 0..run.steps as u64 {
+        // the plant has measured x(k)
+        if !co.wait_for(EVENT_PLANT_READY, plant_timeout)? {
+            return Err(Failure(format!("the plant did not publish the measurements of step {k}")));
+        }
+        let step_start = now_ns();
+        let xs = co.measurements(k)?;
+        if k == 0 {
+            // Algorithm 4.1 step 1: the centralized problem for the initial states
+            let t0 = Instant::now();
+            let plans = initial_plans(&co.team, &xs, settings)?;
+            info!(event = "initial", solve_us = t0.elapsed().as_secs_f64() * 1e3 * 1e3);
+            for (q, plan) in plans.into_iter().enumerate() {
+                let shared = SharedPlan { rows: vec![], values: vec![] };
+                co.members.push(Member {
+                    pid: pids[q],
+                    dead: false,
+                    step: 0,
+                    source: SOURCE_COORDINATOR,
+                    plan: plan.clone(),
+                    shared,
+                    msg: Box::new(unsafe_zeroed_plan()),
+                });
+                co.publish_own(q, 0, STATUS_INITIAL, plan)?;
+            }
+        } else {
+            if let Some((_, new)) = run.reorder.iter().find(|(at, _)| *at as u64 == k) {
+                *order = new.clone();
+                co.team = TeamDesign::new(&loaded.spec, order)?;
+                info!(event = "reorder", step = k, order = ?order);
+            }
+            let mut planned = vec![false; np];
+            let mut offsets = vec![DVector::zeros(loaded.spec.constraints.polytope.dim()); loaded.spec.horizon + 1];
+            let mut infeasible = false;
+            let mut prev_done_ns = step_start;
+            for (pos, &p) in order.iter().enumerate() {
+                let sent_ns = now_ns();
+                let mut got: Option<PlanMsg> = None;
+                if !co.members[p].dead {
+                    send(&tokens[p], |t| {
+                        t.step = k;
+                        t.holder = p as u32;
+                        t.position = pos as u32;
+                        t.agents = np as u32;
+                        for (i, &q) in order.iter().enumerate() {
+                            t.order[i] = q as u32;
+                        }
+                        for (q, m) in co.members.iter().enumerate() {
+                            t.use_step[q] = m.step;
+                            t.use_source[q] = m.source;
+                        }
+                        t.sent_ns = now_ns();
+                    })?;
+                    notify(&wakes[p], EVENT_TOKEN)?;
+                    let end = Instant::now() + deadline;
+                    while got.is_none() {
+                        let left = end.saturating_duration_since(Instant::now());
+                        let replied = co.wait_for(p, left)?;
+                        drain(&co.plan_subs[p], |m| {
+                            if m.step == k && m.source == SOURCE_AGENT {
+                                got = Some(*m);
+                            }
+                        })?;
+                        if !replied && got.is_none() {
+                            break;
+                        }
+                    }
+                }
+                let received_ns = now_ns();
+                match got {
+                    Some(msg) => {
+                        let plan = plan_of(&msg, &co.team.subproblems[p], &loaded.spec.subsystems[p].cost);
+                        if msg.status == STATUS_INFEASIBLE {
+                            infeasible = true;
+                        }
+                        info!(
+                            event = "hop", step = k, subsystem = p, position = pos,
+                            hop_us = us_between(sent_ns, msg.woke_ns),
+                            handoff_us = us_between(prev_done_ns, msg.woke_ns),
+                            reply_us = us_between(msg.published_ns, received_ns),
+                            solve_us = msg.solve_ns as f64 / 1e3,
+                            status = msg.status, fallback = msg.status == STATUS_FALLBACK,
+                            stand_in = false,
+                        );
+                        prev_done_ns = msg.published_ns;
+                        co.accept(p, &msg, plan);
+                    }
+                    None => {
+                        let alive = co.members[p].pid.is_some_and(runs::process_alive);
+                        if !alive && !co.members[p].dead {
+                            co.members[p].dead = true;
+                            warn!(event = "agent_dead", step = k, subsystem = p);
+                        } else if alive {
+                            warn!(event = "deadline_missed", step = k, subsystem = p);
+                        }
+                        // the candidate (4.39) from the accepted plan and the new state
+                        let refs: Vec<&SharedPlan> = co.members.iter().map(|m| &m.shared).collect();
+                        offsets_into(p, &refs, &planned, &mut offsets);
+                        let design = co.team.subproblems[p].clone();
+                        let cost = &loaded.spec.subsystems[p].cost;
+                        let cand = candidate_plan(&design, cost, &co.members[p].plan, &xs[p], Some(&offsets));
+                        let ok = cand.is_some();
+                        let plan = cand.unwrap_or_else(|| co.members[p].plan.clone());
+                        if !ok {
+                            infeasible = true;
+                        }
+                        co.publish_own(p, k, if ok { STATUS_STAND_IN } else { STATUS_INFEASIBLE }, plan)?;
+                        info!(
+                            event = "hop", step = k, subsystem = p, position = pos,
+                            stand_in = true, dead = co.members[p].dead, status = if ok { STATUS_STAND_IN } else { STATUS_INFEASIBLE },
+                            fallback = true,
+                        );
+                        prev_done_ns = now_ns();
+                    }
+                }
+                planned[p] = true;
+            }
+            if infeasible {
+                send(commit, |m| {
+                    m.step = k;
+                    m.agents = np as u32;
+                    for (q, mm) in co.members.iter().enumerate() {
+                        m.source[q] = mm.source;
+                    }
+                })?;
+                notify(plant, EVENT_COMMIT)?;
+                info!(event = "step", step = k, wall_us = us_between(step_start, now_ns()), infeasible = true);
+                return Err(Failure(format!("infeasible subproblem at step {k}: the run stops (Theorem 4.1's assumptions do not hold)")));
+            }
+        }
+        send(commit, |m| {
+            m.step = k;
+            m.agents = np as u32;
+            for (q, mm) in co.members.iter().enumerate() {
+                m.source[q] = mm.source;
+            }
+        })?;
+        notify(plant, EVENT_COMMIT)?;
+        let dead: Vec<usize> = (0..np).filter(|&q| co.members[q].dead).collect();
+        info!(event = "step", step = k, wall_us = us_between(step_start, now_ns()), dead = ?dead);
+        if !dmpc_runtime::watched_alive(c) {
+            return Err(Failure("the launcher is gone".into()));
+        }
+    }
+    info!(event = "done", steps = run.steps);
+    Ok(run.steps as u64)
+}
+
+fn unsafe_zeroed_plan() -> PlanMsg {
+    // SAFETY: PlanMsg is Zeroable (integers and floats only).
+    unsafe { std::mem::zeroed() }
+}

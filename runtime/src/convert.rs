@@ -1,0 +1,68 @@
+//! Plans to messages and back. The message carries the plan's inputs and states in full
+//! and its outputs on the published rows, so the receiver rebuilds exactly the
+//! [`SharedPlan`] the sender computed (bit for bit: values are copied, not recomputed).
+
+use dmpc_protocol::PlanMsg;
+use mpc::cost::StageCost;
+use mpc::design::RobustDesign;
+use mpc::dmpc::SharedPlan;
+use mpc::problem::Plan;
+use nalgebra::DVector;
+
+/// Fields of a plan message besides the plan itself.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanMeta {
+    pub step: u64,
+    pub subsystem: u32,
+    pub source: u32,
+    pub status: u32,
+    pub token_sent_ns: u64,
+    pub woke_ns: u64,
+    pub solve_ns: u64,
+}
+
+/// Writes `plan` (and its shared part) into a message in place.
+pub fn write_plan(msg: &mut PlanMsg, meta: PlanMeta, plan: &Plan, shared: &SharedPlan) {
+    msg.step = meta.step;
+    msg.subsystem = meta.subsystem;
+    msg.source = meta.source;
+    msg.status = meta.status;
+    msg.token_sent_ns = meta.token_sent_ns;
+    msg.woke_ns = meta.woke_ns;
+    msg.solve_ns = meta.solve_ns;
+    let n = plan.u.len() - 1;
+    msg.horizon = n as u32;
+    msg.nu = plan.u[0].len() as u32;
+    msg.nx = plan.x[0].len() as u32;
+    msg.nrows = shared.rows.len() as u32;
+    msg.cost = plan.cost;
+    for (d, &r) in msg.rows.iter_mut().zip(&shared.rows) {
+        *d = r as u32;
+    }
+    msg.y[..shared.values.len()].copy_from_slice(&shared.values);
+    for (j, u) in plan.u.iter().enumerate() {
+        msg.u[j * u.len()..(j + 1) * u.len()].copy_from_slice(u.as_slice());
+    }
+    for (j, x) in plan.x.iter().enumerate() {
+        msg.x[j * x.len()..(j + 1) * x.len()].copy_from_slice(x.as_slice());
+    }
+    msg.published_ns = dmpc_protocol::now_ns();
+}
+
+/// The shared part of a plan message.
+pub fn shared_of(msg: &PlanMsg) -> SharedPlan {
+    SharedPlan {
+        rows: msg.rows().iter().map(|&r| r as usize).collect(),
+        values: msg.outputs().to_vec(),
+    }
+}
+
+/// The full plan of a message, for the subsystem with `design` and `cost`: inputs and
+/// initial state as sent, the rest completed by the model (the same computation that
+/// made the plan, so the same numbers).
+pub fn plan_of(msg: &PlanMsg, design: &RobustDesign, cost: &StageCost) -> Plan {
+    let (nu, nx) = (msg.nu as usize, msg.nx as usize);
+    let u = msg.inputs().chunks(nu).map(DVector::from_column_slice).collect();
+    let x0 = DVector::from_column_slice(&msg.states()[..nx]);
+    Plan::from_inputs(design, cost, &x0, u)
+}

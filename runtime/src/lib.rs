@@ -1,0 +1,162 @@
+//! Glue shared by the runtime's three processes (`dmpc-plant`, `dmpc-coordinator`,
+//! `dmpc-agent`): the arguments every process takes, loading the team the same way in
+//! each, JSON-lines logging, and the conversions between the zero-copy messages and the
+//! library's plans. The control math stays in `mpc`; the wire stays in `dmpc-protocol`.
+
+pub mod convert;
+
+use clap::Args;
+use dmpc_protocol::{ipc_config, RunDir};
+use dmpc_scenario::scenario::ScenarioError;
+use dmpc_scenario::team_scenario::{self, Clock, TeamLoaded};
+use std::path::{Path, PathBuf};
+
+/// Arguments of every runtime process (the launcher passes the same to all of them).
+#[derive(Debug, Clone, Args)]
+pub struct Common {
+    /// Team scenario file (TOML).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Run id: the iceoryx2 namespace shared by the run's processes.
+    #[arg(long)]
+    pub run_id: String,
+    /// Folder for this process's JSON-lines log.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Resize a `[masses]` team to this many vehicles.
+    #[arg(long)]
+    pub vehicles: Option<usize>,
+    /// Override `[run] clock`.
+    #[arg(long, value_parser = parse_clock)]
+    pub clock: Option<Clock>,
+    /// Override `[run] steps`.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Override `[run] seed`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override `[run] deadline_ms`.
+    #[arg(long)]
+    pub deadline_ms: Option<f64>,
+    /// Exit when this process (the launcher) is gone.
+    #[arg(long)]
+    pub watch_pid: Option<u32>,
+}
+
+pub fn parse_clock(s: &str) -> std::result::Result<Clock, String> {
+    match s {
+        "lockstep" => Ok(Clock::Lockstep),
+        "realtime" => Ok(Clock::Realtime),
+        _ => Err(format!("unknown clock `{s}`; expected lockstep or realtime")),
+    }
+}
+
+/// A runtime failure, for the process's exit message and log.
+#[derive(Debug)]
+pub struct Failure(pub String);
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for Failure {}
+
+impl From<ScenarioError> for Failure {
+    fn from(e: ScenarioError) -> Self {
+        Failure(e.to_string())
+    }
+}
+impl From<dmpc_protocol::ProtocolError> for Failure {
+    fn from(e: dmpc_protocol::ProtocolError) -> Self {
+        Failure(e.to_string())
+    }
+}
+impl From<mpc::MpcError> for Failure {
+    fn from(e: mpc::MpcError) -> Self {
+        Failure(e.to_string())
+    }
+}
+impl From<String> for Failure {
+    fn from(e: String) -> Self {
+        Failure(e)
+    }
+}
+
+pub type Result<T> = std::result::Result<T, Failure>;
+
+/// Loads the team scenario with the command-line overrides applied.
+pub fn load_team(c: &Common) -> Result<TeamLoaded> {
+    load_team_file(&c.scenario, c.vehicles, c.clock, c.steps, c.seed, c.deadline_ms)
+}
+
+/// As [`load_team`], from explicit values (the launcher uses it too).
+pub fn load_team_file(
+    path: &Path,
+    vehicles: Option<usize>,
+    clock: Option<Clock>,
+    steps: Option<usize>,
+    seed: Option<u64>,
+    deadline_ms: Option<f64>,
+) -> Result<TeamLoaded> {
+    let mut text = dmpc_scenario::scenario::read(path)?;
+    if !team_scenario::is_team(&text) {
+        return Err(Failure(format!(
+            "{}: the runtime runs team scenarios ([[subsystem]] tables or a [masses] family)",
+            path.display()
+        )));
+    }
+    if let Some(n) = vehicles {
+        text = team_scenario::with_vehicles(&text, path, n)?;
+    }
+    let mut t = team_scenario::parse(&text, path)?;
+    if let Some(c) = clock {
+        t.run.clock = c;
+    }
+    if let Some(s) = steps {
+        if s == 0 {
+            return Err(Failure("--steps must be >= 1".into()));
+        }
+        t.run.steps = s;
+    }
+    if let Some(s) = seed {
+        t.run.seed = s;
+    }
+    if let Some(d) = deadline_ms {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Failure(format!("--deadline-ms must be > 0, got {d}")));
+        }
+        t.run.deadline_ms = d;
+    }
+    Ok(t)
+}
+
+/// The run's iceoryx2 configuration.
+pub fn config(c: &Common) -> Result<iceoryx2::prelude::Config> {
+    let run = RunDir::new(&c.run_id)?;
+    Ok(ipc_config(&run)?)
+}
+
+/// Installs a JSON-lines `tracing` subscriber writing `<out>/<name>.jsonl`. Each event
+/// is written straight to the file (no buffer), so a killed process loses nothing.
+pub fn init_logging(out: &Path, name: &str) -> Result<()> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| Failure(format!("cannot create {}: {e}", out.display())))?;
+    let path = out.join(format!("{name}.jsonl"));
+    let file = std::fs::File::create(&path)
+        .map_err(|e| Failure(format!("cannot create {}: {e}", path.display())))?;
+    tracing_subscriber::fmt()
+        .json()
+        .flatten_event(true)
+        .with_current_span(false)
+        .with_span_list(false)
+        .with_target(false)
+        .with_writer(std::sync::Mutex::new(file))
+        .try_init()
+        .map_err(|e| Failure(format!("logging: {e}")))
+}
+
+/// True while the watched process (if any) lives.
+pub fn watched_alive(c: &Common) -> bool {
+    c.watch_pid.is_none_or(dmpc_protocol::runs::process_alive)
+}
