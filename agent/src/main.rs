@@ -150,13 +150,17 @@ fn run(cli: &Cli) -> Result<()> {
     let coord = ports.notifier(names::COORD)?;
     let plant = ports.notifier(names::PLANT)?;
     let wake = ports.listener(&names::wake(p))?;
-    send(&hello, |h| {
-        h.sent_ns = now_ns();
-        h.role = ROLE_AGENT;
-        h.subsystem = p as u32;
-        h.pid = std::process::id();
-    })?;
-    notify(&coord, EVENT_HELLO)?;
+    let heartbeat = || -> Result<()> {
+        send(&hello, |h| {
+            h.sent_ns = now_ns();
+            h.role = ROLE_AGENT;
+            h.subsystem = p as u32;
+            h.pid = std::process::id();
+        })?;
+        notify(&coord, EVENT_HELLO)?;
+        Ok(())
+    };
+    heartbeat()?;
     info!(event = "ready", subsystem = p, pid = std::process::id());
     let mode = if cli.spin {
         WaitMode::Spin
@@ -168,8 +172,11 @@ fn run(cli: &Cli) -> Result<()> {
     let mut offsets = vec![DVector::zeros(ny); n + 1];
     let mut x = DVector::zeros(agent.planner.design().system.nx());
     loop {
-        wait(&wake, mode, Duration::from_millis(500), &mut ids)?;
+        wait(&wake, mode, Duration::from_millis(250), &mut ids)?;
         let woke_ns = now_ns();
+        if ids.is_empty() {
+            heartbeat()?;
+        }
         let mut stop = false;
         drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
         if stop {

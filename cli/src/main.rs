@@ -1,7 +1,9 @@
 //! `dmpc`: design tools and Monte Carlo simulation for robust MPC (Richards 2005).
 
+mod launch;
 mod plot;
 mod report;
+mod run_report;
 pub(crate) use dmpc_scenario::scenario;
 mod team_report;
 pub(crate) use dmpc_scenario::team_scenario;
@@ -36,14 +38,27 @@ enum Command {
     /// Team scaling (Figs. 4-4, 4-5): per-step time and RMS(u) of centralized vs
     /// decentralized MPC for a `[masses]` family at several team sizes.
     Scale(team_report::ScaleArgs),
+    /// Run a team as separate processes over iceoryx2: one plant, one coordinator, one
+    /// agent per subsystem; writes a run folder with logs, summary.json and plots.
+    Run(launch::RunArgs),
+    /// Re-render a run folder's summary table and plots from its logs.
+    Report {
+        run_dir: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Design { scenario, json } => report::design(&scenario, json),
-        Command::Sim(args) => report::sim(&args),
-        Command::Scale(args) => team_report::scale(&args),
+        Command::Design { scenario, json } => {
+            report::design(&scenario, json).map_err(|e| e.to_string())
+        }
+        Command::Sim(args) => report::sim(&args).map_err(|e| e.to_string()),
+        Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
+        Command::Run(args) => launch::run(&args),
+        Command::Report { run_dir, json } => run_report::report(&run_dir, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -237,7 +237,7 @@ fn run(cli: &Cli) -> Result<()> {
         notify(&plant, EVENT_CONTROL)?;
         Ok(())
     };
-    let result = drive(&mut co, cli, &loaded, &mut order, settings, run, &tokens, &wakes, &commit, &plant);
+    let result = drive(&mut co, cli, &loaded, &mut order, settings, run, &tokens, &wakes, &commit, &plant, &control);
     let last = match &result {
         Ok(k) => *k,
         Err(_) => 0,
@@ -258,6 +258,7 @@ fn drive(
     wakes: &[Notif],
     commit: &Pub<CommitMsg>,
     plant: &Notif,
+    control: &Pub<ControlMsg>,
 ) -> Result<u64> {
     let c = &cli.common;
     let np = loaded.spec.subsystems.len();
@@ -286,6 +287,8 @@ fn drive(
         }
     }
     info!(event = "connected", agents = np, startup_ms = start.elapsed().as_secs_f64() * 1e3);
+    send(control, |m| m.kind = CONTROL_START)?;
+    notify(plant, EVENT_CONTROL)?;
     let deadline = Duration::from_secs_f64(run.deadline_ms / 1e3);
     let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 10.0);
     for k in 0..run.steps as u64 {

@@ -88,13 +88,36 @@ fn run(cli: &Cli) -> Result<()> {
     let hello: Pub<HelloMsg> = ports.publisher(names::HELLO)?;
     let coord = ports.notifier(names::COORD)?;
     let listener = ports.listener(names::PLANT)?;
-    send(&hello, |h| {
-        h.sent_ns = now_ns();
-        h.role = ROLE_PLANT;
-        h.pid = std::process::id();
-    })?;
-    notify(&coord, EVENT_HELLO)?;
     info!(event = "ready", pid = std::process::id(), clock = ?run.clock, seed = run.seed);
+    // heartbeats until the coordinator has everyone connected and says start
+    let mut ids = Vec::new();
+    let startup = Instant::now();
+    loop {
+        send(&hello, |h| {
+            h.sent_ns = now_ns();
+            h.role = ROLE_PLANT;
+            h.pid = std::process::id();
+        })?;
+        notify(&coord, EVENT_HELLO)?;
+        wait(&listener, WaitMode::Event, Duration::from_millis(200), &mut ids)?;
+        let (mut start, mut stop) = (false, false);
+        drain(&control, |m| {
+            start |= m.kind == CONTROL_START;
+            stop |= m.kind == CONTROL_SHUTDOWN;
+        })?;
+        if stop {
+            info!(event = "shutdown", step = 0);
+            return Ok(());
+        }
+        if start {
+            break;
+        }
+        if !dmpc_runtime::watched_alive(c)
+            || startup.elapsed().as_secs_f64() > run.startup_timeout_s + 5.0
+        {
+            return Err(Failure("startup: no start from the coordinator".into()));
+        }
+    }
     let mut xs = loaded.x0.clone();
     let mut u_held: Vec<DVector<f64>> = spec
         .subsystems
@@ -103,7 +126,6 @@ fn run(cli: &Cli) -> Result<()> {
         .collect();
     let period = Duration::from_secs_f64(run.period_ms / 1e3);
     let t0 = Instant::now();
-    let mut ids = Vec::new();
     let mut violations = 0usize;
     for k in 0..run.steps as u64 {
         if run.clock == Clock::Realtime {
@@ -148,7 +170,7 @@ fn run(cli: &Cli) -> Result<()> {
                 }
             })?;
             let mut stop = false;
-            drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN && m.step < k)?;
+            drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
             if stop {
                 info!(event = "shutdown", step = k);
                 return Ok(());

@@ -131,7 +131,8 @@ pub const ROLE_PLANT: u32 = 0;
 pub const ROLE_COORDINATOR: u32 = 1;
 pub const ROLE_AGENT: u32 = 2;
 
-/// "I am up and connected" (also sent again by a restarted agent, to rejoin).
+/// Heartbeat: "I am up and connected", sent at start and then whenever the process has
+/// been idle for a while; a new pid for a subsystem means its agent restarted (rejoin).
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[type_name("dmpc::Hello")]
 #[repr(C)]
@@ -145,6 +146,8 @@ pub struct HelloMsg {
 
 /// Stop after `step` (the run is over, or failed).
 pub const CONTROL_SHUTDOWN: u32 = 1;
+/// Every process is connected: the plant may publish the first measurements.
+pub const CONTROL_START: u32 = 2;
 
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[type_name("dmpc::Control")]

@@ -1,0 +1,248 @@
+//! `dmpc run`: spawns the plant, the coordinator and one agent process per subsystem in
+//! a fresh iceoryx2 namespace, waits for them, propagates failures, cleans up, and
+//! writes the run folder (logs, `summary.json`, plots).
+
+use crate::run_report;
+use clap::Args;
+use dmpc_protocol::{remove_stale_runs, RunDir};
+use dmpc_scenario::team_scenario::Clock;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// Team scenario file (TOML), e.g. deploy/scenarios/six-mass.toml.
+    pub scenario: PathBuf,
+    /// Resize a `[masses]` team to N vehicles.
+    #[arg(long)]
+    pub vehicles: Option<usize>,
+    /// lockstep (virtual time, deterministic) or realtime (wall-clock period).
+    #[arg(long, value_parser = dmpc_runtime::parse_clock)]
+    pub clock: Option<Clock>,
+    #[arg(long)]
+    pub steps: Option<usize>,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Per-agent deadline (ms) from token to plan.
+    #[arg(long)]
+    pub deadline_ms: Option<f64>,
+    /// Run folder (default: runs/<scenario>-<time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Agents and coordinator busy-poll instead of blocking on events.
+    #[arg(long)]
+    pub spin: bool,
+    /// Folder holding dmpc-plant, dmpc-coordinator and dmpc-agent (default: next to dmpc).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Print summary.json.
+    #[arg(long)]
+    pub json: bool,
+}
+
+struct Proc {
+    name: String,
+    child: Child,
+    done: Option<std::process::ExitStatus>,
+}
+
+fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
+    if let Some(d) = &a.bin_dir {
+        return Ok(d.clone());
+    }
+    if let Ok(d) = std::env::var("DMPC_BIN_DIR") {
+        return Ok(PathBuf::from(d));
+    }
+    let exe = std::env::current_exe().map_err(|e| format!("cannot locate dmpc: {e}"))?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+/// Runs the team; returns the summary (also written to `<out>/summary.json`).
+pub fn run(a: &RunArgs) -> Result<(), String> {
+    let stale = remove_stale_runs();
+    let loaded = dmpc_runtime::load_team_file(
+        &a.scenario,
+        a.vehicles,
+        a.clock,
+        a.steps,
+        a.seed,
+        a.deadline_ms,
+    )
+    .map_err(|e| e.to_string())?;
+    let np = loaded.spec.subsystems.len();
+    let dir = bin_dir(a)?;
+    let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent"]
+        .iter()
+        .map(|b| dir.join(b))
+        .collect();
+    if let Some(missing) = bins.iter().find(|b| !b.is_file()) {
+        return Err(format!(
+            "process binary {} not found (build them with `cargo build --release --bins`, or pass --bin-dir)",
+            missing.display()
+        ));
+    }
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis())
+        .unwrap_or(0);
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{stamp}", loaded.scenario.name))
+    });
+    std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let id = format!("{:x}{:x}", std::process::id(), stamp & 0xff_ffff);
+    let run = RunDir::new(&id)?;
+    run.claim(std::process::id())
+        .map_err(|e| format!("cannot create {}: {e}", run.root.display()))?;
+    let mut common: Vec<String> = vec![
+        "--scenario".into(),
+        a.scenario.display().to_string(),
+        "--run-id".into(),
+        id.clone(),
+        "--out".into(),
+        out.display().to_string(),
+        "--watch-pid".into(),
+        std::process::id().to_string(),
+    ];
+    let mut opt = |flag: &str, v: Option<String>| {
+        if let Some(v) = v {
+            common.push(flag.into());
+            common.push(v);
+        }
+    };
+    opt("--vehicles", a.vehicles.map(|v| v.to_string()));
+    opt(
+        "--clock",
+        a.clock.map(|c| {
+            match c {
+                Clock::Lockstep => "lockstep",
+                Clock::Realtime => "realtime",
+            }
+            .to_string()
+        }),
+    );
+    opt("--steps", a.steps.map(|v| v.to_string()));
+    opt("--seed", a.seed.map(|v| v.to_string()));
+    opt("--deadline-ms", a.deadline_ms.map(|v| v.to_string()));
+    let mut specs: Vec<(String, &PathBuf, Vec<String>)> = vec![
+        ("plant".into(), &bins[0], common.clone()),
+        ("coordinator".into(), &bins[1], common.clone()),
+    ];
+    for p in 0..np {
+        let mut args = common.clone();
+        args.extend(["--subsystem".into(), p.to_string()]);
+        specs.push((format!("agent-{p}"), &bins[2], args));
+    }
+    if a.spin {
+        for s in specs.iter_mut().skip(1) {
+            s.2.push("--spin".into());
+        }
+    }
+    // the exact commands, so that a user (or a test) can restart a process by hand
+    let commands: Vec<serde_json::Value> = specs
+        .iter()
+        .map(|(n, b, args)| serde_json::json!({"name": n, "program": b, "args": args}))
+        .collect();
+    let _ = std::fs::write(
+        out.join("commands.json"),
+        serde_json::to_string_pretty(&commands).expect("json"),
+    );
+    let mut procs: Vec<Proc> = Vec::new();
+    for (name, bin, args) in &specs {
+        let stderr = std::fs::File::create(out.join(format!("{name}.stderr")))
+            .map_err(|e| format!("cannot create log in {}: {e}", out.display()))?;
+        match Command::new(bin)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(stderr)
+            .spawn()
+        {
+            Ok(child) => procs.push(Proc {
+                name: name.clone(),
+                child,
+                done: None,
+            }),
+            Err(e) => {
+                stop_all(&mut procs);
+                run.remove();
+                return Err(format!("cannot start {}: {e}", bin.display()));
+            }
+        }
+    }
+    let pids: serde_json::Value = procs
+        .iter()
+        .map(|p| (p.name.clone(), serde_json::json!(p.child.id())))
+        .collect::<serde_json::Map<_, _>>()
+        .into();
+    let _ = std::fs::write(out.join("pids.json"), pids.to_string());
+    let failure = supervise(&mut procs, &out);
+    run.remove();
+    let mut summary = run_report::summarize(&out)?;
+    let died: Vec<String> = procs
+        .iter()
+        .filter(|p| p.name.starts_with("agent") && p.done.is_some_and(|s| !s.success()))
+        .map(|p| p.name.clone())
+        .collect();
+    summary["stale_runs_removed"] = serde_json::json!(stale.len());
+    summary["processes_failed"] = serde_json::json!(died);
+    if let Some(f) = &failure {
+        summary["status"] = serde_json::json!(f);
+    }
+    run_report::write(&out, &summary)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary).expect("json"));
+    } else {
+        run_report::print_table(&out, &summary);
+    }
+    match failure {
+        Some(f) => Err(f),
+        None => Ok(()),
+    }
+}
+
+/// Waits for the processes. The coordinator's exit ends the run; a plant or
+/// coordinator failure stops everyone; a dead agent does not (the coordinator stands in
+/// for it). Returns the failure, if any.
+fn supervise(procs: &mut [Proc], out: &Path) -> Option<String> {
+    let mut failure = None;
+    let mut ended_at: Option<Instant> = None;
+    loop {
+        for p in procs.iter_mut().filter(|p| p.done.is_none()) {
+            if let Ok(Some(status)) = p.child.try_wait() {
+                p.done = Some(status);
+                if !status.success() && (p.name == "plant" || p.name == "coordinator") {
+                    let msg = std::fs::read_to_string(out.join(format!("{}.stderr", p.name)))
+                        .unwrap_or_default();
+                    let msg = msg.lines().last().unwrap_or("").trim().to_string();
+                    failure.get_or_insert(format!(
+                        "{} failed ({}){}",
+                        p.name,
+                        status,
+                        if msg.is_empty() { String::new() } else { format!(": {msg}") }
+                    ));
+                }
+            }
+        }
+        let coordinator_done = procs.iter().any(|p| p.name == "coordinator" && p.done.is_some());
+        if (coordinator_done || failure.is_some()) && ended_at.is_none() {
+            ended_at = Some(Instant::now());
+        }
+        if procs.iter().all(|p| p.done.is_some()) {
+            return failure;
+        }
+        if ended_at.is_some_and(|t| t.elapsed() > Duration::from_secs(3)) {
+            // the coordinator told everyone to stop; whoever is left is stuck
+            stop_all(procs);
+            return failure;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn stop_all(procs: &mut [Proc]) {
+    for p in procs.iter_mut().filter(|p| p.done.is_none()) {
+        let _ = p.child.kill();
+        p.done = p.child.wait().ok();
+    }
+}

@@ -1,0 +1,282 @@
+//! The run folder's summary and plots, computed from the processes' JSON-lines logs
+//! (`dmpc run` writes them; `dmpc report RUN_DIR` recomputes them).
+
+use crate::report::percentile;
+use plotters::prelude::*;
+use serde_json::{json, Value};
+use std::path::Path;
+
+/// Status codes of `dmpc_protocol` plan messages.
+const STATUS_FALLBACK: u64 = 1;
+const STATUS_INFEASIBLE: u64 = 2;
+
+fn lines(path: &Path) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+fn stats(mut v: Vec<f64>) -> Value {
+    v.retain(|x| x.is_finite());
+    v.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+    json!({
+        "median": percentile(&v, 0.5),
+        "p99": percentile(&v, 0.99),
+        "max": v.last().copied().unwrap_or(f64::NAN),
+        "count": v.len(),
+    })
+}
+
+/// A field that the logger wrote as a JSON text (Debug of a Vec).
+fn nested(v: &Value) -> Value {
+    v.as_str()
+        .and_then(|s| serde_json::from_str(s).ok())
+        .unwrap_or(Value::Null)
+}
+
+pub fn summarize(out: &Path) -> Result<Value, String> {
+    let coord = lines(&out.join("coordinator.jsonl"));
+    let plant = lines(&out.join("plant.jsonl"));
+    if coord.is_empty() && plant.is_empty() {
+        return Err(format!("{}: no coordinator.jsonl or plant.jsonl logs", out.display()));
+    }
+    let ev = |v: &Value, e: &str| v["event"] == e;
+    let hops: Vec<&Value> = coord.iter().filter(|v| ev(v, "hop")).collect();
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let agents = std::fs::read_dir(out)
+        .map(|d| {
+            d.flatten()
+                .filter(|e| {
+                    let n = e.file_name().to_string_lossy().to_string();
+                    n.starts_with("agent-") && n.ends_with(".jsonl")
+                })
+                .count()
+        })
+        .unwrap_or(0);
+    let plant_steps: Vec<&Value> = plant.iter().filter(|v| ev(v, "step")).collect();
+    let agent_hops: Vec<&&Value> = hops.iter().filter(|h| h["stand_in"] == false).collect();
+    let infeasible = hops
+        .iter()
+        .filter(|h| h["status"].as_u64() == Some(STATUS_INFEASIBLE))
+        .count();
+    let agent_fallbacks = agent_hops
+        .iter()
+        .filter(|h| h["status"].as_u64() == Some(STATUS_FALLBACK))
+        .count();
+    let stand_ins: Vec<&&Value> = hops.iter().filter(|h| h["stand_in"] == true).collect();
+    let mut dead: Vec<u64> = coord
+        .iter()
+        .filter(|v| ev(v, "agent_dead"))
+        .filter_map(|v| v["subsystem"].as_u64())
+        .collect();
+    dead.dedup();
+    let mut per_agent = serde_json::Map::new();
+    for p in 0..agents {
+        let v: Vec<f64> = agent_hops
+            .iter()
+            .filter(|h| h["subsystem"].as_u64() == Some(p as u64))
+            .map(|h| f(h, "solve_us"))
+            .collect();
+        per_agent.insert(p.to_string(), stats(v));
+    }
+    let latencies: Vec<f64> = plant_steps
+        .iter()
+        .flat_map(|s| {
+            nested(&s["latency_us"])
+                .as_array()
+                .map(|a| a.iter().filter_map(Value::as_f64).filter(|x| *x >= 0.0).collect::<Vec<_>>())
+                .unwrap_or_default()
+        })
+        .collect();
+    let failure = coord
+        .iter()
+        .chain(plant.iter())
+        .find(|v| ev(v, "failure"))
+        .and_then(|v| v["reason"].as_str().map(String::from));
+    let done = coord.iter().any(|v| ev(v, "done"));
+    let status = match (&failure, dead.is_empty()) {
+        (Some(f), _) => f.clone(),
+        (None, _) if !done => "incomplete: the coordinator did not finish".into(),
+        (None, true) => "ok".into(),
+        (None, false) => format!(
+            "ok, degraded: agent(s) {dead:?} died; {} subsystem-steps ran on the coordinator's candidate plans",
+            stand_ins.len()
+        ),
+    };
+    let violations = plant_steps.iter().filter(|s| s["violated"] == true).count();
+    let margin = plant_steps.iter().map(|s| f(s, "margin")).fold(f64::NEG_INFINITY, f64::max);
+    Ok(json!({
+        "steps": plant_steps.len(),
+        "agents": agents,
+        "clock": plant.iter().find(|v| ev(v, "ready")).map(|v| v["clock"].clone()).unwrap_or(Value::Null),
+        "infeasible_subproblems": infeasible,
+        "true_violations": violations,
+        "max_true_margin": margin,
+        "fallbacks": agent_fallbacks + stand_ins.len(),
+        "agent_fallbacks": agent_fallbacks,
+        "stand_in_steps": stand_ins.len(),
+        "dead_agents": dead,
+        "deadline_misses": coord.iter().filter(|v| ev(v, "deadline_missed")).count(),
+        "hop_latency_us": stats(agent_hops.iter().map(|h| f(h, "hop_us")).collect()),
+        "handoff_latency_us": stats(agent_hops.iter().skip(0).map(|h| f(h, "handoff_us")).collect()),
+        "reply_latency_us": stats(agent_hops.iter().map(|h| f(h, "reply_us")).collect()),
+        "solve_time_us": stats(agent_hops.iter().map(|h| f(h, "solve_us")).collect()),
+        "solve_time_per_agent_us": per_agent,
+        "step_wall_time_us": stats(
+            coord.iter().filter(|v| ev(v, "step")).skip(1).map(|v| f(v, "wall_us")).collect()
+        ),
+        "command_latency_us": stats(latencies),
+        "status": status,
+    }))
+}
+
+pub fn write(out: &Path, summary: &Value) -> Result<(), String> {
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(summary).expect("json"),
+    )
+    .map_err(|e| format!("cannot write {}: {e}", out.join("summary.json").display()))?;
+    plots(out).map_err(|e| format!("plots: {e}"))
+}
+
+pub fn print_table(out: &Path, s: &Value) {
+    let g = |k: &str, m: &str| s[k][m].as_f64().unwrap_or(f64::NAN);
+    println!("run folder            {}", out.display());
+    println!("status                {}", s["status"].as_str().unwrap_or("?"));
+    println!("steps × agents        {} × {}", s["steps"], s["agents"]);
+    println!(
+        "infeasible / true violations / fallbacks   {} / {} / {}",
+        s["infeasible_subproblems"], s["true_violations"], s["fallbacks"]
+    );
+    for (k, label) in [
+        ("hop_latency_us", "token hop (µs)"),
+        ("handoff_latency_us", "agent→next agent (µs)"),
+        ("solve_time_us", "solve time (µs)"),
+        ("step_wall_time_us", "step wall time (µs)"),
+        ("command_latency_us", "measure→command (µs)"),
+    ] {
+        println!(
+            "{label:<22}median {:>9.1}   p99 {:>9.1}   max {:>9.1}",
+            g(k, "median"),
+            g(k, "p99"),
+            g(k, "max")
+        );
+    }
+}
+
+type Plot = Result<(), Box<dyn std::error::Error>>;
+
+/// trajectories.svg (first state of every subsystem), latency.svg (token-hop
+/// histogram), solve_time.svg (per agent per step).
+fn plots(out: &Path) -> Plot {
+    let plant = lines(&out.join("plant.jsonl"));
+    let coord = lines(&out.join("coordinator.jsonl"));
+    let states: Vec<Vec<Vec<f64>>> = plant
+        .iter()
+        .filter(|v| v["event"] == "step")
+        .filter_map(|v| serde_json::from_value(nested(&v["states"])).ok())
+        .collect();
+    if let Some(first) = states.first() {
+        let np = first.len();
+        let (lo, hi) = states
+            .iter()
+            .flatten()
+            .filter_map(|x| x.first())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let pad = 0.1 * (hi - lo).max(1e-9);
+        let path = out.join("trajectories.svg");
+        let root = SVGBackend::new(&path, (900, 480)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("true first state of each subsystem", ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0f64..states.len() as f64, (lo - pad)..(hi + pad))?;
+        chart.configure_mesh().x_desc("step").draw()?;
+        for p in 0..np {
+            let color = Palette99::pick(p).to_rgba();
+            chart.draw_series(LineSeries::new(
+                states.iter().enumerate().filter_map(|(k, s)| s.get(p).and_then(|x| x.first()).map(|&v| (k as f64, v))),
+                color.stroke_width(2),
+            ))?;
+        }
+        root.present()?;
+    }
+    let hops: Vec<&Value> = coord.iter().filter(|v| v["event"] == "hop" && v["stand_in"] == false).collect();
+    let lat: Vec<f64> = hops.iter().filter_map(|h| h["hop_us"].as_f64()).collect();
+    if !lat.is_empty() {
+        let mut sorted = lat.clone();
+        sorted.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+        let top = percentile(&sorted, 0.99).max(1.0) * 1.2;
+        let bins = 40usize;
+        let mut counts = vec![0u32; bins];
+        for v in &lat {
+            let b = ((v / top) * bins as f64).floor().clamp(0.0, (bins - 1) as f64) as usize;
+            counts[b] += 1;
+        }
+        let path = out.join("latency.svg");
+        let root = SVGBackend::new(&path, (900, 420)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("token hop latency (coordinator sent → agent awake); last bin holds the tail", ("sans-serif", 16))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0f64..top, 0u32..counts.iter().copied().max().unwrap_or(1) + 1)?;
+        chart.configure_mesh().x_desc("µs").draw()?;
+        let w = top / bins as f64;
+        chart.draw_series(counts.iter().enumerate().map(|(i, &c)| {
+            Rectangle::new([(i as f64 * w, 0), ((i + 1) as f64 * w, c)], BLUE.mix(0.6).filled())
+        }))?;
+        root.present()?;
+        let path = out.join("solve_time.svg");
+        let root = SVGBackend::new(&path, (900, 420)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let steps = hops.iter().filter_map(|h| h["step"].as_f64()).fold(1.0, f64::max) + 1.0;
+        let smax = hops.iter().filter_map(|h| h["solve_us"].as_f64()).fold(1.0, f64::max) * 1.1;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("solve time per agent per step", ("sans-serif", 16))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0f64..steps, 0f64..smax)?;
+        chart.configure_mesh().x_desc("step").y_desc("µs").draw()?;
+        let np = hops.iter().filter_map(|h| h["subsystem"].as_u64()).max().map_or(0, |m| m + 1);
+        for p in 0..np {
+            let color = Palette99::pick(p as usize).to_rgba();
+            chart.draw_series(LineSeries::new(
+                hops.iter()
+                    .filter(|h| h["subsystem"].as_u64() == Some(p))
+                    .filter_map(|h| Some((h["step"].as_f64()?, h["solve_us"].as_f64()?))),
+                color.stroke_width(1),
+            ))?;
+        }
+        root.present()?;
+    }
+    Ok(())
+}
+
+/// `dmpc report RUN_DIR`.
+pub fn report(dir: &Path, as_json: bool) -> Result<(), String> {
+    let mut s = summarize(dir)?;
+    // keep what only the launcher knew
+    if let Ok(old) = std::fs::read_to_string(dir.join("summary.json")) {
+        if let Ok(old) = serde_json::from_str::<Value>(&old) {
+            for k in ["processes_failed", "stale_runs_removed", "status"] {
+                if !old[k].is_null() {
+                    s[k] = old[k].clone();
+                }
+            }
+        }
+    }
+    write(dir, &s)?;
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&s).expect("json"));
+    } else {
+        print_table(dir, &s);
+    }
+    Ok(())
+}
