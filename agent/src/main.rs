@@ -68,6 +68,9 @@ impl Agent {
     fn design(spec: &TeamSpec, order: &[usize], p: usize) -> Result<LocalPlanner> {
         let team = TeamDesign::new(spec, order)?;
         let exchange = team.exchange()?;
+        let rows = exchange.publish[p].len();
+        let sys = &spec.subsystems[p].system;
+        check_limits(spec.subsystems.len(), spec.horizon, sys.nx(), sys.nu(), rows)?;
         // only subsystem p's subproblem is kept; the rest of the design is dropped here
         Ok(local_planner(&team, p, &exchange, SolverSettings::default())?)
     }

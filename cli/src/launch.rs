@@ -27,6 +27,9 @@ pub struct RunArgs {
     /// Per-agent deadline (ms) from token to plan.
     #[arg(long)]
     pub deadline_ms: Option<f64>,
+    /// Lockstep: least wall time per step, ms (for demos and fault injection).
+    #[arg(long)]
+    pub pace_ms: Option<f64>,
     /// Run folder (default: runs/<scenario>-<time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -71,6 +74,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     )
     .map_err(|e| e.to_string())?;
     let np = loaded.spec.subsystems.len();
+    check_capacity(&loaded.spec).map_err(|e| format!("{}: {e}", a.scenario.display()))?;
     let dir = bin_dir(a)?;
     let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent"]
         .iter()
@@ -124,6 +128,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     opt("--steps", a.steps.map(|v| v.to_string()));
     opt("--seed", a.seed.map(|v| v.to_string()));
     opt("--deadline-ms", a.deadline_ms.map(|v| v.to_string()));
+    opt("--pace-ms", a.pace_ms.map(|v| v.to_string()));
     let mut specs: Vec<(String, &PathBuf, Vec<String>)> = vec![
         ("plant".into(), &bins[0], common.clone()),
         ("coordinator".into(), &bins[1], common.clone()),
@@ -199,6 +204,20 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         Some(f) => Err(f),
         None => Ok(()),
     }
+}
+
+/// The team must fit the runtime's fixed message sizes (checked before any process
+/// starts; the exchanged rows come from the output maps alone, Remark 4.2).
+fn check_capacity(spec: &mpc::dmpc::TeamSpec) -> Result<(), String> {
+    let maps: Vec<_> = spec.subsystems.iter().map(|s| (&s.system.c, &s.system.d)).collect();
+    let exchange = mpc::communication::communication_pattern(&maps)
+        .map_err(|e| e.to_string())?
+        .exchange(&spec.constraints);
+    let rows = exchange.publish.iter().map(Vec::len).max().unwrap_or(0);
+    let (nx, nu) = spec.subsystems.iter().fold((0, 0), |(a, b), s| {
+        (a.max(s.system.nx()), b.max(s.system.nu()))
+    });
+    dmpc_protocol::check_limits(spec.subsystems.len(), spec.horizon, nx, nu, rows)
 }
 
 /// Waits for the processes. The coordinator's exit ends the run; a plant or

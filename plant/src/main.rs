@@ -127,11 +127,14 @@ fn run(cli: &Cli) -> Result<()> {
     let period = Duration::from_secs_f64(run.period_ms / 1e3);
     let t0 = Instant::now();
     let mut violations = 0usize;
+    // set when the coordinator said stop; a step it committed first is still applied
+    let mut stopping = false;
     for k in 0..run.steps as u64 {
-        if run.clock == Clock::Realtime {
-            let due = t0 + period * k as u32;
-            std::thread::sleep(due.saturating_duration_since(Instant::now()));
-        }
+        let pace = match run.clock {
+            Clock::Realtime => period,
+            Clock::Lockstep => Duration::from_secs_f64(run.pace_ms / 1e3),
+        };
+        std::thread::sleep((t0 + pace * k as u32).saturating_duration_since(Instant::now()));
         let step_ns = now_ns();
         for (q, x) in xs.iter().enumerate() {
             send(&meas[q], |m| {
@@ -169,9 +172,8 @@ fn run(cli: &Cli) -> Result<()> {
                     committed = Some(*m);
                 }
             })?;
-            let mut stop = false;
-            drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
-            if stop {
+            drain(&control, |m| stopping |= m.kind == CONTROL_SHUTDOWN)?;
+            if stopping && committed.is_none() {
                 info!(event = "shutdown", step = k);
                 return Ok(());
             }
@@ -248,6 +250,10 @@ fn run(cli: &Cli) -> Result<()> {
         // disturbances in subsystem order, as the in-process simulation draws them
         for (q, x) in next.into_iter().enumerate() {
             xs[q] = x + samplers[q].sample(&mut rng);
+        }
+        if stopping {
+            info!(event = "shutdown", step = k);
+            break;
         }
     }
     info!(event = "done", steps = run.steps, violations);

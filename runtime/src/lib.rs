@@ -38,6 +38,9 @@ pub struct Common {
     /// Override `[run] deadline_ms`.
     #[arg(long)]
     pub deadline_ms: Option<f64>,
+    /// Override `[run] pace_ms` (lockstep: least wall time per step).
+    #[arg(long)]
+    pub pace_ms: Option<f64>,
     /// Exit when this process (the launcher) is gone.
     #[arg(long)]
     pub watch_pid: Option<u32>,
@@ -87,7 +90,14 @@ pub type Result<T> = std::result::Result<T, Failure>;
 
 /// Loads the team scenario with the command-line overrides applied.
 pub fn load_team(c: &Common) -> Result<TeamLoaded> {
-    load_team_file(&c.scenario, c.vehicles, c.clock, c.steps, c.seed, c.deadline_ms)
+    let mut t = load_team_file(&c.scenario, c.vehicles, c.clock, c.steps, c.seed, c.deadline_ms)?;
+    if let Some(p) = c.pace_ms {
+        if !(p.is_finite() && p >= 0.0) {
+            return Err(Failure(format!("--pace-ms must be >= 0, got {p}")));
+        }
+        t.run.pace_ms = p;
+    }
+    Ok(t)
 }
 
 /// As [`load_team`], from explicit values (the launcher uses it too).

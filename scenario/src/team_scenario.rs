@@ -56,6 +56,9 @@ pub struct RunFile {
     pub startup_timeout_s: f64,
     /// Planning-order changes between steps (Remark 4.3).
     pub reorder: Vec<ReorderFile>,
+    /// Lockstep only: the least wall time of one step, ms (0: as fast as possible). For
+    /// demos and fault-injection; the result does not depend on it.
+    pub pace_ms: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -83,6 +86,7 @@ impl Default for RunFile {
             deadline_ms: 2000.0,
             startup_timeout_s: 120.0,
             reorder: Vec::new(),
+            pace_ms: 0.0,
         }
     }
 }
@@ -98,6 +102,7 @@ pub struct RunSettings {
     pub startup_timeout_s: f64,
     /// `(step, order)`, ascending in step.
     pub reorder: Vec<(usize, Vec<usize>)>,
+    pub pace_ms: f64,
 }
 
 /// A continuous-time model `ẋ = A_c x + B_c u` sampled with zero-order hold at `dt`,
@@ -388,6 +393,9 @@ fn run_settings(
             return Err(cx.err(field, format!("must be finite and > 0, got {v}")));
         }
     }
+    if !(r.pace_ms.is_finite() && r.pace_ms >= 0.0) {
+        return Err(cx.err("run.pace_ms", format!("must be finite and >= 0, got {}", r.pace_ms)));
+    }
     let steps = r.steps.unwrap_or(scenario.sim.steps);
     if steps == 0 {
         return Err(cx.err("run.steps", "must be >= 1"));
@@ -425,5 +433,6 @@ fn run_settings(
         deadline_ms: r.deadline_ms,
         startup_timeout_s: r.startup_timeout_s,
         reorder,
+        pace_ms: r.pace_ms,
     })
 }

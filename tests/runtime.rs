@@ -1,0 +1,266 @@
+//! The distributed runtime against the in-process library, and under faults: one process
+//! per subsystem over iceoryx2 must give the same plans and trajectories as
+//! `mpc::dmpc::simulate_team` (Algorithm 4.1 in one process), survive a killed agent on
+//! the candidate plan (4.39), keep concurrent runs apart, and fail cleanly on bad input.
+
+use dmpc_system_tests::*;
+use mpc::dmpc::{simulate_team, Method, TeamDesign, TeamSimConfig};
+use mpc::solver::SolverSettings;
+use serde_json::Value;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// The in-process decentralized run of the same scenario, seed and step count.
+fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> mpc::dmpc::TeamRun {
+    let t = dmpc_runtime::load_team_file(file, vehicles, None, Some(steps), None, None).unwrap();
+    let team = TeamDesign::new(&t.spec, &t.order).unwrap();
+    let cfg = TeamSimConfig {
+        method: Method::Decentralized,
+        x0: t.x0.clone(),
+        steps,
+        mode: t.scenario.sim.disturbance,
+        settings: SolverSettings::default(),
+    };
+    simulate_team(&team, &cfg, t.run.seed).unwrap()
+}
+
+fn run_json(args: &[&str]) -> Value {
+    let out = dmpc(args);
+    assert!(
+        out.status.success(),
+        "dmpc {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("summary JSON")
+}
+
+/// Lockstep multi-process run == in-process run, bit for bit: both execute the same
+/// `LocalPlanner` code on the same numbers (plans travel as copied f64 values), and the
+/// plant draws the disturbances from the same seeded stream in the same order.
+fn assert_reproduces(name: &str, vehicles: Option<usize>, steps: usize) {
+    let file = scenario(name);
+    let dir = temp_dir(&format!("repro-{name}-{}", vehicles.unwrap_or(0)));
+    let steps_s = steps.to_string();
+    let v = vehicles.map(|v| v.to_string());
+    let mut args = vec![
+        "run",
+        file.to_str().unwrap(),
+        "--clock",
+        "lockstep",
+        "--steps",
+        &steps_s,
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ];
+    if let Some(v) = &v {
+        args.extend(["--vehicles", v]);
+    }
+    let summary = run_json(&args);
+    assert_eq!(summary["status"], "ok", "{summary}");
+    assert_eq!(summary["infeasible_subproblems"], 0);
+    assert_eq!(summary["true_violations"], 0);
+    let reference = in_process(&file, vehicles, steps);
+    assert!(reference.infeasible_at.is_none());
+    let (states, controls) = plant_trajectory(&dir);
+    assert_eq!(states.len(), steps, "steps");
+    assert_eq!(summary["steps"], steps);
+    for k in 0..steps {
+        assert_eq!(states[k], reference.states[k], "{name}: true states at step {k}");
+        assert_eq!(controls[k], reference.controls[k], "{name}: controls at step {k}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn lockstep_two_mass_reproduces_in_process_run() {
+    assert_reproduces("two-mass.toml", None, 40);
+}
+
+#[test]
+fn lockstep_six_mass_reproduces_in_process_run() {
+    assert_reproduces("six-mass.toml", None, 30);
+}
+
+#[test]
+fn lockstep_twelve_mass_reproduces_in_process_run() {
+    assert_reproduces("n-mass.toml", Some(12), 12);
+}
+
+fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let end = Instant::now() + timeout;
+    while !f() {
+        assert!(Instant::now() < end, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn last_step(dir: &Path) -> i64 {
+    log(dir, "coordinator")
+        .iter()
+        .filter(|v| v["event"] == "step")
+        .filter_map(|v| v["step"].as_i64())
+        .max()
+        .unwrap_or(-1)
+}
+
+/// SIGKILL one agent mid-run: the coordinator marks it dead and applies its candidate
+/// plan every step (feasible whatever the others do); nobody becomes infeasible, the
+/// referee sees no violation, the summary says so. Restarting the agent by hand lets it
+/// rejoin from the standing plan.
+#[test]
+fn killed_agent_runs_on_its_candidate_and_rejoins_after_restart() {
+    let file = scenario("six-mass.toml");
+    let dir = temp_dir("kill");
+    let mut launcher = std::process::Command::new(bin_dir().join("dmpc"))
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--steps",
+            "70",
+            "--pace-ms",
+            "40",
+            "--deadline-ms",
+            "300",
+            "--out",
+            dir.to_str().unwrap(),
+            "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_until("pids.json", Duration::from_secs(30), || dir.join("pids.json").is_file());
+    let pids: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("pids.json")).unwrap()).unwrap();
+    let victim = pids["agent-2"].as_u64().unwrap() as i32;
+    wait_until("step 15", Duration::from_secs(60), || last_step(&dir) >= 15);
+    // SAFETY: sending a signal to a child process of ours.
+    assert_eq!(unsafe { libc::kill(victim, libc::SIGKILL) }, 0);
+    let killed_at = last_step(&dir);
+    wait_until("step 35", Duration::from_secs(60), || last_step(&dir) >= 35);
+    // restart agent 2 with its original command line
+    let commands: Vec<Value> =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap())
+            .unwrap();
+    let cmd = commands.iter().find(|c| c["name"] == "agent-2").unwrap();
+    let args: Vec<String> = cmd["args"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap().to_string())
+        .collect();
+    let mut restarted = std::process::Command::new(cmd["program"].as_str().unwrap())
+        .args(&args)
+        .spawn()
+        .unwrap();
+    let out = launcher.wait_with_output().unwrap();
+    let _ = restarted.wait();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    assert_eq!(s["true_violations"], 0, "{s}");
+    assert_eq!(s["dead_agents"], serde_json::json!([2]), "{s}");
+    let stand_ins = s["stand_in_steps"].as_u64().unwrap();
+    assert!(stand_ins >= 15, "{s}");
+    assert!(s["status"].as_str().unwrap().contains("died"), "{s}");
+    // it rejoined: agent 2 planned again itself after the restart
+    let hops = log(&dir, "coordinator");
+    let own_after: Vec<i64> = hops
+        .iter()
+        .filter(|v| v["event"] == "hop" && v["subsystem"] == 2 && v["stand_in"] == false)
+        .filter_map(|v| v["step"].as_i64())
+        .filter(|&k| k > killed_at + 1)
+        .collect();
+    assert!(!own_after.is_empty(), "agent 2 never rejoined");
+    assert!(own_after.iter().all(|&k| k >= 35));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Two runs at once (each in its own iceoryx2 namespace) both reproduce the in-process
+/// result.
+#[test]
+fn two_concurrent_runs_do_not_interfere() {
+    let file = scenario("two-mass.toml");
+    let dirs = [temp_dir("conc-a"), temp_dir("conc-b")];
+    let children: Vec<_> = dirs
+        .iter()
+        .map(|d| {
+            std::process::Command::new(bin_dir().join("dmpc"))
+                .args([
+                    "run",
+                    file.to_str().unwrap(),
+                    "--steps",
+                    "40",
+                    "--pace-ms",
+                    "5",
+                    "--out",
+                    d.to_str().unwrap(),
+                    "--json",
+                ])
+                .output_async()
+        })
+        .collect();
+    let reference = in_process(&file, None, 40);
+    for (child, dir) in children.into_iter().zip(&dirs) {
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let s: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(s["status"], "ok");
+        let (states, _) = plant_trajectory(dir);
+        assert_eq!(states, reference.states);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+trait SpawnPiped {
+    fn output_async(&mut self) -> std::process::Child;
+}
+impl SpawnPiped for std::process::Command {
+    fn output_async(&mut self) -> std::process::Child {
+        self.stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+}
+
+/// Bad scenario, missing binaries: a clear message, non-zero exit, nothing left behind.
+#[test]
+fn bad_input_fails_cleanly() {
+    let dir = temp_dir("bad");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "name = \"x\"\nhorizon = 0\n[masses]\ncount = 2\nseparation = 0.3\nkick = 0.1\n").unwrap();
+    let out = dmpc(&["run", bad.to_str().unwrap(), "--out", dir.join("o1").to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.toml") && err.contains("horizon"), "{err}");
+    let file = scenario("two-mass.toml");
+    let out = dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--bin-dir",
+        dir.to_str().unwrap(),
+        "--out",
+        dir.join("o2").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("dmpc-plant") && err.contains("not found"), "{err}");
+    // a team too large for the messages: refused before any process starts, naming the limit
+    let out = dmpc(&[
+        "run",
+        scenario("n-mass.toml").to_str().unwrap(),
+        "--vehicles",
+        "50",
+        "--steps",
+        "2",
+        "--out",
+        dir.join("o3").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("at most 48 output rows"), "{err}");
+    assert!(processes_matching(dir.to_str().unwrap()).is_empty(), "processes left over");
+    let _ = std::fs::remove_dir_all(&dir);
+}
