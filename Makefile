@@ -3,16 +3,25 @@
 
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SCENARIO ?= deploy/scenarios/robust-feasibility.toml
+TEAM ?= deploy/scenarios/six-mass.toml
 
-.PHONY: deps run test test-heavy bench lint
+.PHONY: deps bins run run-engine test test-heavy bench lint
 
 # cmake builds the bundled OSQP C sources (benchmark peer, dev-dependency only).
 deps:
 	@command -v cmake >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends cmake; }
 	@command -v cargo >/dev/null 2>&1 || { echo "cargo not found: install Rust with rustup (https://rustup.rs)"; exit 1; }
 
-# Default scenario: thesis Section 2.5.1, robust and nominal MPC over 100 random runs.
-run: deps
+bins: deps
+	cargo build --release -q --bins
+
+# The main job: the six-mass team of thesis Section 4.5 as separate processes (plant,
+# coordinator, one agent per mass) over iceoryx2; writes runs/<name>-<time>/.
+run: bins
+	target/release/dmpc run $(TEAM)
+
+# The single-system engine on thesis Section 2.5.1: robust and nominal MPC, 100 runs.
+run-engine: deps
 	cargo run --release -q -p dmpc-cli -- design $(SCENARIO)
 	cargo run --release -q -p dmpc-cli -- sim $(SCENARIO) --plot target/robust-feasibility.svg
 	cargo run --release -q -p dmpc-cli -- sim $(SCENARIO) --nominal --plot target/robust-feasibility-nominal.svg
@@ -22,11 +31,11 @@ lint: deps
 	cargo clippy --workspace --all-targets -q -- -D warnings
 
 # The test command CI runs (.ci/run calls exactly this).
-test: lint
+test: lint bins
 	cargo test --workspace --release -q
 
 # Long Monte Carlo checks (ignored by default).
-test-heavy: deps
+test-heavy: bins
 	cargo test --workspace --release -q -- --ignored
 
 bench: deps

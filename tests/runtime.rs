@@ -66,8 +66,14 @@ fn assert_reproduces(name: &str, vehicles: Option<usize>, steps: usize) {
     assert_eq!(states.len(), steps, "steps");
     assert_eq!(summary["steps"], steps);
     for k in 0..steps {
-        assert_eq!(states[k], reference.states[k], "{name}: true states at step {k}");
-        assert_eq!(controls[k], reference.controls[k], "{name}: controls at step {k}");
+        assert_eq!(
+            states[k], reference.states[k],
+            "{name}: true states at step {k}"
+        );
+        assert_eq!(
+            controls[k], reference.controls[k],
+            "{name}: controls at step {k}"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -112,7 +118,7 @@ fn last_step(dir: &Path) -> i64 {
 fn killed_agent_runs_on_its_candidate_and_rejoins_after_restart() {
     let file = scenario("six-mass.toml");
     let dir = temp_dir("kill");
-    let mut launcher = std::process::Command::new(bin_dir().join("dmpc"))
+    let launcher = std::process::Command::new(bin_dir().join("dmpc"))
         .args([
             "run",
             file.to_str().unwrap(),
@@ -130,7 +136,9 @@ fn killed_agent_runs_on_its_candidate_and_rejoins_after_restart() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    wait_until("pids.json", Duration::from_secs(30), || dir.join("pids.json").is_file());
+    wait_until("pids.json", Duration::from_secs(30), || {
+        dir.join("pids.json").is_file()
+    });
     let pids: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("pids.json")).unwrap()).unwrap();
     let victim = pids["agent-2"].as_u64().unwrap() as i32;
@@ -141,8 +149,7 @@ fn killed_agent_runs_on_its_candidate_and_rejoins_after_restart() {
     wait_until("step 35", Duration::from_secs(60), || last_step(&dir) >= 35);
     // restart agent 2 with its original command line
     let commands: Vec<Value> =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap()).unwrap();
     let cmd = commands.iter().find(|c| c["name"] == "agent-2").unwrap();
     let args: Vec<String> = cmd["args"]
         .as_array()
@@ -156,7 +163,11 @@ fn killed_agent_runs_on_its_candidate_and_rejoins_after_restart() {
         .unwrap();
     let out = launcher.wait_with_output().unwrap();
     let _ = restarted.wait();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(s["infeasible_subproblems"], 0, "{s}");
     assert_eq!(s["true_violations"], 0, "{s}");
@@ -204,7 +215,11 @@ fn two_concurrent_runs_do_not_interfere() {
     let reference = in_process(&file, None, 40);
     for (child, dir) in children.into_iter().zip(&dirs) {
         let out = child.wait_with_output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let s: Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(s["status"], "ok");
         let (states, _) = plant_trajectory(dir);
@@ -230,8 +245,17 @@ impl SpawnPiped for std::process::Command {
 fn bad_input_fails_cleanly() {
     let dir = temp_dir("bad");
     let bad = dir.join("bad.toml");
-    std::fs::write(&bad, "name = \"x\"\nhorizon = 0\n[masses]\ncount = 2\nseparation = 0.3\nkick = 0.1\n").unwrap();
-    let out = dmpc(&["run", bad.to_str().unwrap(), "--out", dir.join("o1").to_str().unwrap()]);
+    std::fs::write(
+        &bad,
+        "name = \"x\"\nhorizon = 0\n[masses]\ncount = 2\nseparation = 0.3\nkick = 0.1\n",
+    )
+    .unwrap();
+    let out = dmpc(&[
+        "run",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.join("o1").to_str().unwrap(),
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.toml") && err.contains("horizon"), "{err}");
@@ -246,7 +270,10 @@ fn bad_input_fails_cleanly() {
     ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("dmpc-plant") && err.contains("not found"), "{err}");
+    assert!(
+        err.contains("dmpc-plant") && err.contains("not found"),
+        "{err}"
+    );
     // a team too large for the messages: refused before any process starts, naming the limit
     let out = dmpc(&[
         "run",
@@ -261,6 +288,9 @@ fn bad_input_fails_cleanly() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("at most 48 output rows"), "{err}");
-    assert!(processes_matching(dir.to_str().unwrap()).is_empty(), "processes left over");
+    assert!(
+        processes_matching(dir.to_str().unwrap()).is_empty(),
+        "processes left over"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -9,7 +9,11 @@ use std::process::{Command, Output};
 /// (the test executable lives in `target/<profile>/deps/`).
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable");
-    let dir = exe.parent().and_then(Path::parent).expect("target dir").to_path_buf();
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .to_path_buf();
     assert!(
         dir.join("dmpc").is_file() && dir.join("dmpc-agent").is_file(),
         "build the binaries first: cargo build --release --bins (make test does)"
@@ -18,7 +22,10 @@ pub fn bin_dir() -> PathBuf {
 }
 
 pub fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("repo").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("repo")
+        .to_path_buf()
 }
 
 pub fn scenario(name: &str) -> PathBuf {
@@ -49,9 +56,15 @@ pub fn log(dir: &Path, name: &str) -> Vec<Value> {
         .collect()
 }
 
+/// `[step][subsystem][component]`.
+pub type Series = Vec<Vec<Vec<f64>>>;
+
 /// The plant's per-step true states and applied controls.
-pub fn plant_trajectory(dir: &Path) -> (Vec<Vec<Vec<f64>>>, Vec<Vec<Vec<f64>>>) {
-    let steps: Vec<Value> = log(dir, "plant").into_iter().filter(|v| v["event"] == "step").collect();
+pub fn plant_trajectory(dir: &Path) -> (Series, Series) {
+    let steps: Vec<Value> = log(dir, "plant")
+        .into_iter()
+        .filter(|v| v["event"] == "step")
+        .collect();
     let field = |v: &Value, k: &str| -> Vec<Vec<f64>> {
         serde_json::from_str(v[k].as_str().expect("logged as text")).expect("a JSON array")
     };
@@ -66,7 +79,9 @@ pub fn processes_matching(needle: &str) -> Vec<u32> {
     let mut out = Vec::new();
     if let Ok(d) = std::fs::read_dir("/proc") {
         for e in d.flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
             if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
                 if String::from_utf8_lossy(&cmd).contains(needle) {
                     out.push(pid);

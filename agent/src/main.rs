@@ -70,9 +70,20 @@ impl Agent {
         let exchange = team.exchange()?;
         let rows = exchange.publish[p].len();
         let sys = &spec.subsystems[p].system;
-        check_limits(spec.subsystems.len(), spec.horizon, sys.nx(), sys.nu(), rows)?;
+        check_limits(
+            spec.subsystems.len(),
+            spec.horizon,
+            sys.nx(),
+            sys.nu(),
+            rows,
+        )?;
         // only subsystem p's subproblem is kept; the rest of the design is dropped here
-        Ok(local_planner(&team, p, &exchange, SolverSettings::default())?)
+        Ok(local_planner(
+            &team,
+            p,
+            &exchange,
+            SolverSettings::default(),
+        )?)
     }
 
     fn remember(&mut self, m: &PlanMsg) {

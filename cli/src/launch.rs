@@ -90,9 +90,10 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_millis())
         .unwrap_or(0);
-    let out = a.out.clone().unwrap_or_else(|| {
-        PathBuf::from("runs").join(format!("{}-{stamp}", loaded.scenario.name))
-    });
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{stamp}", loaded.scenario.name)));
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let id = format!("{:x}{:x}", std::process::id(), stamp & 0xff_ffff);
     let run = RunDir::new(&id)?;
@@ -209,7 +210,11 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
 /// The team must fit the runtime's fixed message sizes (checked before any process
 /// starts; the exchanged rows come from the output maps alone, Remark 4.2).
 fn check_capacity(spec: &mpc::dmpc::TeamSpec) -> Result<(), String> {
-    let maps: Vec<_> = spec.subsystems.iter().map(|s| (&s.system.c, &s.system.d)).collect();
+    let maps: Vec<_> = spec
+        .subsystems
+        .iter()
+        .map(|s| (&s.system.c, &s.system.d))
+        .collect();
     let exchange = mpc::communication::communication_pattern(&maps)
         .map_err(|e| e.to_string())?
         .exchange(&spec.constraints);
@@ -238,12 +243,18 @@ fn supervise(procs: &mut [Proc], out: &Path) -> Option<String> {
                         "{} failed ({}){}",
                         p.name,
                         status,
-                        if msg.is_empty() { String::new() } else { format!(": {msg}") }
+                        if msg.is_empty() {
+                            String::new()
+                        } else {
+                            format!(": {msg}")
+                        }
                     ));
                 }
             }
         }
-        let coordinator_done = procs.iter().any(|p| p.name == "coordinator" && p.done.is_some());
+        let coordinator_done = procs
+            .iter()
+            .any(|p| p.name == "coordinator" && p.done.is_some());
         if (coordinator_done || failure.is_some()) && ended_at.is_none() {
             ended_at = Some(Instant::now());
         }

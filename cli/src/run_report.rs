@@ -40,7 +40,10 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
     let coord = lines(&out.join("coordinator.jsonl"));
     let plant = lines(&out.join("plant.jsonl"));
     if coord.is_empty() && plant.is_empty() {
-        return Err(format!("{}: no coordinator.jsonl or plant.jsonl logs", out.display()));
+        return Err(format!(
+            "{}: no coordinator.jsonl or plant.jsonl logs",
+            out.display()
+        ));
     }
     let ev = |v: &Value, e: &str| v["event"] == e;
     let hops: Vec<&Value> = coord.iter().filter(|v| ev(v, "hop")).collect();
@@ -86,7 +89,12 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         .flat_map(|s| {
             nested(&s["latency_us"])
                 .as_array()
-                .map(|a| a.iter().filter_map(Value::as_f64).filter(|x| *x >= 0.0).collect::<Vec<_>>())
+                .map(|a| {
+                    a.iter()
+                        .filter_map(Value::as_f64)
+                        .filter(|x| *x >= 0.0)
+                        .collect::<Vec<_>>()
+                })
                 .unwrap_or_default()
         })
         .collect();
@@ -106,7 +114,10 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         ),
     };
     let violations = plant_steps.iter().filter(|s| s["violated"] == true).count();
-    let margin = plant_steps.iter().map(|s| f(s, "margin")).fold(f64::NEG_INFINITY, f64::max);
+    let margin = plant_steps
+        .iter()
+        .map(|s| f(s, "margin"))
+        .fold(f64::NEG_INFINITY, f64::max);
     Ok(json!({
         "steps": plant_steps.len(),
         "agents": agents,
@@ -120,7 +131,7 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         "dead_agents": dead,
         "deadline_misses": coord.iter().filter(|v| ev(v, "deadline_missed")).count(),
         "hop_latency_us": stats(agent_hops.iter().map(|h| f(h, "hop_us")).collect()),
-        "handoff_latency_us": stats(agent_hops.iter().skip(0).map(|h| f(h, "handoff_us")).collect()),
+        "handoff_latency_us": stats(agent_hops.iter().map(|h| f(h, "handoff_us")).collect()),
         "reply_latency_us": stats(agent_hops.iter().map(|h| f(h, "reply_us")).collect()),
         "solve_time_us": stats(agent_hops.iter().map(|h| f(h, "solve_us")).collect()),
         "solve_time_per_agent_us": per_agent,
@@ -144,7 +155,10 @@ pub fn write(out: &Path, summary: &Value) -> Result<(), String> {
 pub fn print_table(out: &Path, s: &Value) {
     let g = |k: &str, m: &str| s[k][m].as_f64().unwrap_or(f64::NAN);
     println!("run folder            {}", out.display());
-    println!("status                {}", s["status"].as_str().unwrap_or("?"));
+    println!(
+        "status                {}",
+        s["status"].as_str().unwrap_or("?")
+    );
     println!("steps × agents        {} × {}", s["steps"], s["agents"]);
     println!(
         "infeasible / true violations / fallbacks   {} / {} / {}",
@@ -184,7 +198,9 @@ fn plots(out: &Path) -> Plot {
             .iter()
             .flatten()
             .filter_map(|x| x.first())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
         let pad = 0.1 * (hi - lo).max(1e-9);
         let path = out.join("trajectories.svg");
         let root = SVGBackend::new(&path, (900, 480)).into_drawing_area();
@@ -199,13 +215,19 @@ fn plots(out: &Path) -> Plot {
         for p in 0..np {
             let color = Palette99::pick(p).to_rgba();
             chart.draw_series(LineSeries::new(
-                states.iter().enumerate().filter_map(|(k, s)| s.get(p).and_then(|x| x.first()).map(|&v| (k as f64, v))),
+                states
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(k, s)| s.get(p).and_then(|x| x.first()).map(|&v| (k as f64, v))),
                 color.stroke_width(2),
             ))?;
         }
         root.present()?;
     }
-    let hops: Vec<&Value> = coord.iter().filter(|v| v["event"] == "hop" && v["stand_in"] == false).collect();
+    let hops: Vec<&Value> = coord
+        .iter()
+        .filter(|v| v["event"] == "hop" && v["stand_in"] == false)
+        .collect();
     let lat: Vec<f64> = hops.iter().filter_map(|h| h["hop_us"].as_f64()).collect();
     if !lat.is_empty() {
         let mut sorted = lat.clone();
@@ -214,29 +236,48 @@ fn plots(out: &Path) -> Plot {
         let bins = 40usize;
         let mut counts = vec![0u32; bins];
         for v in &lat {
-            let b = ((v / top) * bins as f64).floor().clamp(0.0, (bins - 1) as f64) as usize;
+            let b = ((v / top) * bins as f64)
+                .floor()
+                .clamp(0.0, (bins - 1) as f64) as usize;
             counts[b] += 1;
         }
         let path = out.join("latency.svg");
         let root = SVGBackend::new(&path, (900, 420)).into_drawing_area();
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
-            .caption("token hop latency (coordinator sent → agent awake); last bin holds the tail", ("sans-serif", 16))
+            .caption(
+                "token hop latency (coordinator sent → agent awake); last bin holds the tail",
+                ("sans-serif", 16),
+            )
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(56)
-            .build_cartesian_2d(0f64..top, 0u32..counts.iter().copied().max().unwrap_or(1) + 1)?;
+            .build_cartesian_2d(
+                0f64..top,
+                0u32..counts.iter().copied().max().unwrap_or(1) + 1,
+            )?;
         chart.configure_mesh().x_desc("µs").draw()?;
         let w = top / bins as f64;
         chart.draw_series(counts.iter().enumerate().map(|(i, &c)| {
-            Rectangle::new([(i as f64 * w, 0), ((i + 1) as f64 * w, c)], BLUE.mix(0.6).filled())
+            Rectangle::new(
+                [(i as f64 * w, 0), ((i + 1) as f64 * w, c)],
+                BLUE.mix(0.6).filled(),
+            )
         }))?;
         root.present()?;
         let path = out.join("solve_time.svg");
         let root = SVGBackend::new(&path, (900, 420)).into_drawing_area();
         root.fill(&WHITE)?;
-        let steps = hops.iter().filter_map(|h| h["step"].as_f64()).fold(1.0, f64::max) + 1.0;
-        let smax = hops.iter().filter_map(|h| h["solve_us"].as_f64()).fold(1.0, f64::max) * 1.1;
+        let steps = hops
+            .iter()
+            .filter_map(|h| h["step"].as_f64())
+            .fold(1.0, f64::max)
+            + 1.0;
+        let smax = hops
+            .iter()
+            .filter_map(|h| h["solve_us"].as_f64())
+            .fold(1.0, f64::max)
+            * 1.1;
         let mut chart = ChartBuilder::on(&root)
             .caption("solve time per agent per step", ("sans-serif", 16))
             .margin(12)
@@ -244,7 +285,11 @@ fn plots(out: &Path) -> Plot {
             .y_label_area_size(56)
             .build_cartesian_2d(0f64..steps, 0f64..smax)?;
         chart.configure_mesh().x_desc("step").y_desc("µs").draw()?;
-        let np = hops.iter().filter_map(|h| h["subsystem"].as_u64()).max().map_or(0, |m| m + 1);
+        let np = hops
+            .iter()
+            .filter_map(|h| h["subsystem"].as_u64())
+            .max()
+            .map_or(0, |m| m + 1);
         for p in 0..np {
             let color = Palette99::pick(p as usize).to_rgba();
             chart.draw_series(LineSeries::new(

@@ -18,7 +18,10 @@ use std::time::{Duration, Instant};
 use tracing::{info, warn};
 
 #[derive(Parser, Debug)]
-#[command(name = "dmpc-coordinator", about = "Token-passing coordinator of a dmpc team")]
+#[command(
+    name = "dmpc-coordinator",
+    about = "Token-passing coordinator of a dmpc team"
+)]
 struct Cli {
     #[command(flatten)]
     common: Common,
@@ -109,7 +112,9 @@ impl Coordinator {
                     x = Some(DVector::from_column_slice(&m.x[..m.nx as usize]));
                 }
             })?;
-            xs.push(x.ok_or_else(|| Failure(format!("no measurement of subsystem {q} at step {k}")))?);
+            xs.push(
+                x.ok_or_else(|| Failure(format!("no measurement of subsystem {q} at step {k}")))?,
+            );
         }
         Ok(xs)
     }
@@ -120,7 +125,7 @@ impl Coordinator {
         m.source = msg.source;
         m.shared = shared_of(msg);
         m.plan = plan;
-        m.msg = Box::new(*msg);
+        *m.msg = *msg;
     }
 
     /// Publishes `plan` as the coordinator's plan for subsystem q at step k, with its
@@ -168,7 +173,12 @@ impl Coordinator {
             if now >= end {
                 return Ok(false);
             }
-            wait(&self.listener, self.mode, (end - now).min(Duration::from_millis(200)), &mut ids)?;
+            wait(
+                &self.listener,
+                self.mode,
+                (end - now).min(Duration::from_millis(200)),
+                &mut ids,
+            )?;
             if ids.contains(&EVENT_HELLO) {
                 self.hellos()?;
             }
@@ -222,7 +232,11 @@ fn run(cli: &Cli) -> Result<()> {
         hello: ports.subscriber(names::HELLO)?,
         cmd: ports.publisher(names::CMD)?,
         listener: ports.listener(names::COORD)?,
-        mode: if cli.spin { WaitMode::Spin } else { WaitMode::Event },
+        mode: if cli.spin {
+            WaitMode::Spin
+        } else {
+            WaitMode::Event
+        },
         plant_pid: None,
         team,
     };
@@ -237,7 +251,10 @@ fn run(cli: &Cli) -> Result<()> {
         notify(&plant, EVENT_CONTROL)?;
         Ok(())
     };
-    let result = drive(&mut co, cli, &loaded, &mut order, settings, run, &tokens, &wakes, &commit, &plant, &control);
+    let result = drive(
+        &mut co, cli, &loaded, &mut order, settings, run, &tokens, &wakes, &commit, &plant,
+        &control,
+    );
     let last = match &result {
         Ok(k) => *k,
         Err(_) => 0,
@@ -268,7 +285,12 @@ fn drive(
     let mut pids: Vec<Option<u32>> = vec![None; np];
     loop {
         let mut ids = Vec::new();
-        wait(&co.listener, WaitMode::Event, Duration::from_millis(100), &mut ids)?;
+        wait(
+            &co.listener,
+            WaitMode::Event,
+            Duration::from_millis(100),
+            &mut ids,
+        )?;
         drain(&co.hello, |h| match h.role {
             ROLE_AGENT if (h.subsystem as usize) < np => pids[h.subsystem as usize] = Some(h.pid),
             ROLE_PLANT => co.plant_pid = Some(h.pid),
@@ -282,11 +304,19 @@ fn drive(
             return Err(Failure(format!(
                 "startup: after {:.0} s, not connected: {}agents {missing:?}",
                 start.elapsed().as_secs_f64(),
-                if co.plant_pid.is_none() { "plant, " } else { "" }
+                if co.plant_pid.is_none() {
+                    "plant, "
+                } else {
+                    ""
+                }
             )));
         }
     }
-    info!(event = "connected", agents = np, startup_ms = start.elapsed().as_secs_f64() * 1e3);
+    info!(
+        event = "connected",
+        agents = np,
+        startup_ms = start.elapsed().as_secs_f64() * 1e3
+    );
     send(control, |m| m.kind = CONTROL_START)?;
     notify(plant, EVENT_CONTROL)?;
     let deadline = Duration::from_secs_f64(run.deadline_ms / 1e3);
@@ -294,7 +324,9 @@ fn drive(
     for k in 0..run.steps as u64 {
         // the plant has measured x(k)
         if !co.wait_for(EVENT_PLANT_READY, plant_timeout)? {
-            return Err(Failure(format!("the plant did not publish the measurements of step {k}")));
+            return Err(Failure(format!(
+                "the plant did not publish the measurements of step {k}"
+            )));
         }
         let step_start = now_ns();
         let xs = co.measurements(k)?;
@@ -302,9 +334,15 @@ fn drive(
             // Algorithm 4.1 step 1: the centralized problem for the initial states
             let t0 = Instant::now();
             let plans = initial_plans(&co.team, &xs, settings)?;
-            info!(event = "initial", solve_us = t0.elapsed().as_secs_f64() * 1e3 * 1e3);
+            info!(
+                event = "initial",
+                solve_us = t0.elapsed().as_secs_f64() * 1e3 * 1e3
+            );
             for (q, plan) in plans.into_iter().enumerate() {
-                let shared = SharedPlan { rows: vec![], values: vec![] };
+                let shared = SharedPlan {
+                    rows: vec![],
+                    values: vec![],
+                };
                 co.members.push(Member {
                     pid: pids[q],
                     dead: false,
@@ -323,7 +361,10 @@ fn drive(
                 info!(event = "reorder", step = k, order = ?order);
             }
             let mut planned = vec![false; np];
-            let mut offsets = vec![DVector::zeros(loaded.spec.constraints.polytope.dim()); loaded.spec.horizon + 1];
+            let mut offsets = vec![
+                DVector::zeros(loaded.spec.constraints.polytope.dim());
+                loaded.spec.horizon + 1
+            ];
             let mut infeasible = false;
             let mut prev_done_ns = step_start;
             for (pos, &p) in order.iter().enumerate() {
@@ -362,17 +403,25 @@ fn drive(
                 let received_ns = now_ns();
                 match got {
                     Some(msg) => {
-                        let plan = plan_of(&msg, &co.team.subproblems[p], &loaded.spec.subsystems[p].cost);
+                        let plan = plan_of(
+                            &msg,
+                            &co.team.subproblems[p],
+                            &loaded.spec.subsystems[p].cost,
+                        );
                         if msg.status == STATUS_INFEASIBLE {
                             infeasible = true;
                         }
                         info!(
-                            event = "hop", step = k, subsystem = p, position = pos,
+                            event = "hop",
+                            step = k,
+                            subsystem = p,
+                            position = pos,
                             hop_us = us_between(sent_ns, msg.woke_ns),
                             handoff_us = us_between(prev_done_ns, msg.woke_ns),
                             reply_us = us_between(msg.published_ns, received_ns),
                             solve_us = msg.solve_ns as f64 / 1e3,
-                            status = msg.status, fallback = msg.status == STATUS_FALLBACK,
+                            status = msg.status,
+                            fallback = msg.status == STATUS_FALLBACK,
                             stand_in = false,
                         );
                         prev_done_ns = msg.published_ns;
@@ -391,16 +440,40 @@ fn drive(
                         offsets_into(p, &refs, &planned, &mut offsets);
                         let design = co.team.subproblems[p].clone();
                         let cost = &loaded.spec.subsystems[p].cost;
-                        let cand = candidate_plan(&design, cost, &co.members[p].plan, &xs[p], Some(&offsets));
+                        let cand = candidate_plan(
+                            &design,
+                            cost,
+                            &co.members[p].plan,
+                            &xs[p],
+                            Some(&offsets),
+                        );
                         let ok = cand.is_some();
                         let plan = cand.unwrap_or_else(|| co.members[p].plan.clone());
                         if !ok {
                             infeasible = true;
                         }
-                        co.publish_own(p, k, if ok { STATUS_STAND_IN } else { STATUS_INFEASIBLE }, plan)?;
+                        co.publish_own(
+                            p,
+                            k,
+                            if ok {
+                                STATUS_STAND_IN
+                            } else {
+                                STATUS_INFEASIBLE
+                            },
+                            plan,
+                        )?;
                         info!(
-                            event = "hop", step = k, subsystem = p, position = pos,
-                            stand_in = true, dead = co.members[p].dead, status = if ok { STATUS_STAND_IN } else { STATUS_INFEASIBLE },
+                            event = "hop",
+                            step = k,
+                            subsystem = p,
+                            position = pos,
+                            stand_in = true,
+                            dead = co.members[p].dead,
+                            status = if ok {
+                                STATUS_STAND_IN
+                            } else {
+                                STATUS_INFEASIBLE
+                            },
                             fallback = true,
                         );
                         prev_done_ns = now_ns();
@@ -417,7 +490,12 @@ fn drive(
                     }
                 })?;
                 notify(plant, EVENT_COMMIT)?;
-                info!(event = "step", step = k, wall_us = us_between(step_start, now_ns()), infeasible = true);
+                info!(
+                    event = "step",
+                    step = k,
+                    wall_us = us_between(step_start, now_ns()),
+                    infeasible = true
+                );
                 return Err(Failure(format!("infeasible subproblem at step {k}: the run stops (Theorem 4.1's assumptions do not hold)")));
             }
         }

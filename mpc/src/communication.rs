@@ -65,7 +65,11 @@ impl CommunicationPattern {
             .map(|r| (0..ny).filter(|&i| y.polytope.p[(r, i)] != 0.0).collect())
             .collect();
         for c in &y.socs {
-            groups.push((0..ny).filter(|&i| c.selector.column(i).amax() > 0.0).collect());
+            groups.push(
+                (0..ny)
+                    .filter(|&i| c.selector.column(i).amax() > 0.0)
+                    .collect(),
+            );
         }
         let receive: Vec<Vec<usize>> = (0..np)
             .map(|p| {
@@ -129,8 +133,7 @@ mod tests {
         rows[(10, 0)] = 1.0;
         rows[(10, 2)] = 1.0;
         let q = boxed.polytope.q.clone().insert_row(10, 1.0);
-        let coupled =
-            OutputConstraints::polytopic(crate::sets::HPolytope::new(rows, q).unwrap());
+        let coupled = OutputConstraints::polytopic(crate::sets::HPolytope::new(rows, q).unwrap());
         let ex = p.exchange(&coupled);
         assert_eq!(ex.publish, vec![vec![0, 4], vec![2, 4]]);
         let bad = DMatrix::zeros(4, 2);

@@ -275,8 +275,8 @@ mod tests {
         assert!((one - (&a * &x + &b * &u1)).amax() < 1e-12);
         let two = propagate_piecewise(&ac, &bc, &x, &[(0.4, &u0), (0.6, &u1)]).unwrap();
         // v(1) = v + 0.4 u0 + 0.6 u1; p(1) = p + v + 0.4²/2 u0 + 0.4·0.6 u0 + 0.6²/2 u1
-        let v = -0.2 + 0.4 * 0.5 + 0.6 * -1.0;
-        let p = 0.3 - 0.2 + 0.08 * 0.5 + 0.24 * 0.5 + 0.18 * -1.0;
+        let v = -0.2 + 0.4 * 0.5 - 0.6;
+        let p = 0.3 - 0.2 + 0.08 * 0.5 + 0.24 * 0.5 - 0.18;
         assert!((two[0] - p).abs() < 1e-12 && (two[1] - v).abs() < 1e-12);
         assert!(propagate_piecewise(&ac, &bc, &x, &[(-1.0, &u0)]).is_err());
     }

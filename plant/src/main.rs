@@ -99,7 +99,12 @@ fn run(cli: &Cli) -> Result<()> {
             h.pid = std::process::id();
         })?;
         notify(&coord, EVENT_HELLO)?;
-        wait(&listener, WaitMode::Event, Duration::from_millis(200), &mut ids)?;
+        wait(
+            &listener,
+            WaitMode::Event,
+            Duration::from_millis(200),
+            &mut ids,
+        )?;
         let (mut start, mut stop) = (false, false);
         drain(&control, |m| {
             start |= m.kind == CONTROL_START;
@@ -192,14 +197,20 @@ fn run(cli: &Cli) -> Result<()> {
         let mut next = Vec::with_capacity(np);
         for q in 0..np {
             let chosen: Vec<&Arrival> = match &committed {
-                Some(cm) => arrivals[q].iter().filter(|a| a.source == cm.source[q]).take(1).collect(),
+                Some(cm) => arrivals[q]
+                    .iter()
+                    .filter(|a| a.source == cm.source[q])
+                    .take(1)
+                    .collect(),
                 None => arrivals[q].iter().collect(),
             };
             let sys = &spec.subsystems[q].system;
             let x_next = match run.clock {
                 Clock::Lockstep => {
                     let a = chosen.first().ok_or_else(|| {
-                        Failure(format!("step {k}: no command for subsystem {q} from the committed source"))
+                        Failure(format!(
+                            "step {k}: no command for subsystem {q} from the committed source"
+                        ))
                     })?;
                     latency_us.push(us_between(step_ns, a.at_ns));
                     applied.push(a.u.clone());

@@ -88,8 +88,10 @@ impl Ports {
     fn pubsub<T: Debug + ZeroCopySend + Zeroable>(
         &self,
         service: &str,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, ProtocolError>
-    {
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        ProtocolError,
+    > {
         let l = self.limits(service);
         let name = ServiceName::new(service).map_err(|e| perr(service, e))?;
         self.node
@@ -189,9 +191,7 @@ pub fn send<T: Debug + ZeroCopySend + Zeroable>(
     publisher: &Pub<T>,
     fill: impl FnOnce(&mut T),
 ) -> Result<(), ProtocolError> {
-    let mut sample = publisher
-        .loan_uninit()
-        .map_err(|e| perr("loan", e))?;
+    let mut sample = publisher.loan_uninit().map_err(|e| perr("loan", e))?;
     // SAFETY: `T: Zeroable` — all-zero bytes are a valid `T`; the pointer is the loaned
     // sample's own payload, valid for one `T`.
     let mut sample = unsafe {

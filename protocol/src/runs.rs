@@ -57,7 +57,8 @@ impl RunDir {
 pub fn ipc_config(run: &RunDir) -> Result<Config, String> {
     let mut cfg = Config::default();
     let root = format!("{}/", run.root.display());
-    let path = Path::new(root.as_bytes()).map_err(|e| format!("iceoryx2 root path {root}: {e:?}"))?;
+    let path =
+        Path::new(root.as_bytes()).map_err(|e| format!("iceoryx2 root path {root}: {e:?}"))?;
     cfg.global.set_root_path(&path);
     let p = prefix(&run.id);
     cfg.global.prefix =

@@ -62,7 +62,11 @@ pub fn shared_of(msg: &PlanMsg) -> SharedPlan {
 /// made the plan, so the same numbers).
 pub fn plan_of(msg: &PlanMsg, design: &RobustDesign, cost: &StageCost) -> Plan {
     let (nu, nx) = (msg.nu as usize, msg.nx as usize);
-    let u = msg.inputs().chunks(nu).map(DVector::from_column_slice).collect();
+    let u = msg
+        .inputs()
+        .chunks(nu)
+        .map(DVector::from_column_slice)
+        .collect();
     let x0 = DVector::from_column_slice(&msg.states()[..nx]);
     Plan::from_inputs(design, cost, &x0, u)
 }

@@ -50,7 +50,9 @@ pub fn parse_clock(s: &str) -> std::result::Result<Clock, String> {
     match s {
         "lockstep" => Ok(Clock::Lockstep),
         "realtime" => Ok(Clock::Realtime),
-        _ => Err(format!("unknown clock `{s}`; expected lockstep or realtime")),
+        _ => Err(format!(
+            "unknown clock `{s}`; expected lockstep or realtime"
+        )),
     }
 }
 
@@ -90,7 +92,14 @@ pub type Result<T> = std::result::Result<T, Failure>;
 
 /// Loads the team scenario with the command-line overrides applied.
 pub fn load_team(c: &Common) -> Result<TeamLoaded> {
-    let mut t = load_team_file(&c.scenario, c.vehicles, c.clock, c.steps, c.seed, c.deadline_ms)?;
+    let mut t = load_team_file(
+        &c.scenario,
+        c.vehicles,
+        c.clock,
+        c.steps,
+        c.seed,
+        c.deadline_ms,
+    )?;
     if let Some(p) = c.pace_ms {
         if !(p.is_finite() && p >= 0.0) {
             return Err(Failure(format!("--pace-ms must be >= 0, got {p}")));

@@ -394,7 +394,10 @@ fn run_settings(
         }
     }
     if !(r.pace_ms.is_finite() && r.pace_ms >= 0.0) {
-        return Err(cx.err("run.pace_ms", format!("must be finite and >= 0, got {}", r.pace_ms)));
+        return Err(cx.err(
+            "run.pace_ms",
+            format!("must be finite and >= 0, got {}", r.pace_ms),
+        ));
     }
     let steps = r.steps.unwrap_or(scenario.sim.steps);
     if steps == 0 {
@@ -412,8 +415,7 @@ fn run_settings(
         }
         let mut seen = vec![false; np];
         if o.order.len() != np
-            || o
-                .order
+            || o.order
                 .iter()
                 .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
         {

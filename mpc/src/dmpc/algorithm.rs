@@ -147,7 +147,11 @@ impl Dmpc {
             .map(|p| local_planner(team, p, &exchange, settings))
             .collect::<Result<Vec<_>>>()?;
         let received: Vec<Vec<usize>> = locals.iter().map(|l| l.received_rows()).collect();
-        check_exchange(&received, &team.communication()?.relevant, &exchange.publish)?;
+        check_exchange(
+            &received,
+            &team.communication()?.relevant,
+            &exchange.publish,
+        )?;
         Ok(locals)
     }
 

@@ -57,12 +57,7 @@ impl SharedPlan {
 /// order, its new plan if it has planned this step (`planned[q]`), else its previous
 /// plan shifted one step with the κ extension. `shared[q]` is q's latest shared plan
 /// (new or previous, as `planned` says); `shared[p]` is ignored.
-pub fn offsets_into(
-    p: usize,
-    shared: &[&SharedPlan],
-    planned: &[bool],
-    out: &mut [DVector<f64>],
-) {
+pub fn offsets_into(p: usize, shared: &[&SharedPlan], planned: &[bool], out: &mut [DVector<f64>]) {
     for o in out.iter_mut() {
         o.fill(0.0);
     }

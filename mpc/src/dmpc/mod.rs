@@ -19,8 +19,8 @@ pub mod simulate;
 pub mod team;
 
 pub use algorithm::{initial_plans, local_planner, Dmpc, SubsystemStep, TeamStep};
-pub use local::{candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan};
 pub use examples::{point_masses, MassesParams};
+pub use local::{candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan};
 pub use simulate::{
     decoupled_design, monte_carlo_team, referee, simulate_team, Method, TeamRun, TeamSimConfig,
     Verdict,
