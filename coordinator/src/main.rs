@@ -482,14 +482,7 @@ fn drive(
                 planned[p] = true;
             }
             if infeasible {
-                send(commit, |m| {
-                    m.step = k;
-                    m.agents = np as u32;
-                    for (q, mm) in co.members.iter().enumerate() {
-                        m.source[q] = mm.source;
-                    }
-                })?;
-                notify(plant, EVENT_COMMIT)?;
+                send_commit(co, commit, plant, k)?;
                 info!(
                     event = "step",
                     step = k,
@@ -499,14 +492,7 @@ fn drive(
                 return Err(Failure(format!("infeasible subproblem at step {k}: the run stops (Theorem 4.1's assumptions do not hold)")));
             }
         }
-        send(commit, |m| {
-            m.step = k;
-            m.agents = np as u32;
-            for (q, mm) in co.members.iter().enumerate() {
-                m.source[q] = mm.source;
-            }
-        })?;
-        notify(plant, EVENT_COMMIT)?;
+        send_commit(co, commit, plant, k)?;
         let dead: Vec<usize> = (0..np).filter(|&q| co.members[q].dead).collect();
         info!(event = "step", step = k, wall_us = us_between(step_start, now_ns()), dead = ?dead);
         if !dmpc_runtime::watched_alive(c) {
@@ -515,6 +501,19 @@ fn drive(
     }
     info!(event = "done", steps = run.steps);
     Ok(run.steps as u64)
+}
+
+/// Tells the plant that step k is planned and whose command counts for each subsystem.
+fn send_commit(co: &Coordinator, commit: &Pub<CommitMsg>, plant: &Notif, k: u64) -> Result<()> {
+    send(commit, |m| {
+        m.step = k;
+        m.agents = co.members.len() as u32;
+        for (q, mm) in co.members.iter().enumerate() {
+            m.source[q] = mm.source;
+        }
+    })?;
+    notify(plant, EVENT_COMMIT)?;
+    Ok(())
 }
 
 fn unsafe_zeroed_plan() -> PlanMsg {
