@@ -141,6 +141,7 @@ fn run(cli: &Cli) -> Result<()> {
     }
     let planner = Agent::design(&loaded.spec, &loaded.order, p)?;
     let ny = loaded.spec.constraints.polytope.dim();
+    let realtime = loaded.run.clock == dmpc_scenario::team_scenario::Clock::Realtime;
     let n = loaded.spec.horizon;
     let mut agent = Agent {
         p,
@@ -221,9 +222,11 @@ fn run(cli: &Cli) -> Result<()> {
         if !have {
             return Err(Failure(format!("no measurement for step {k}")));
         }
+        let drain_start = now_ns();
         for s in &plans {
             drain(s, |m| agent.remember(m))?;
         }
+        let drain_us = us_between(drain_start, now_ns());
         let order: Vec<usize> = tok.order[..np].iter().map(|&q| q as usize).collect();
         if order != agent.order {
             // Remark 4.3: a new planning order changes the sets (4.7) of our position
@@ -271,14 +274,19 @@ fn run(cli: &Cli) -> Result<()> {
             m.u[..plan.u[0].len()].copy_from_slice(plan.u[0].as_slice());
             m.sent_ns = now_ns();
         })?;
-        notify(&plant, EVENT_COMMAND)?;
         notify(&coord, p)?;
+        if realtime {
+            // the realtime plant applies a command the moment it arrives
+            notify(&plant, EVENT_COMMAND)?;
+        }
         info!(
             event = "step",
             step = k,
             subsystem = p,
             solve_us = out.step.solve_time.as_secs_f64() * 1e6,
             token_hop_us = us_between(tok.sent_ns, woke_ns),
+            busy_us = us_between(woke_ns, now_ns()),
+            drain_us = drain_us,
             status = status,
             fallback = out.step.fallback,
             solver = ?out.step.status,

@@ -237,6 +237,11 @@ fn summarize(
         .iter()
         .map(|r| r.control_energy.iter().sum::<f64>())
         .sum();
+    let mut step_times: Vec<f64> = results
+        .iter()
+        .flat_map(|r| r.step_time_us.iter().skip(1).copied())
+        .collect();
+    step_times.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
     json!({
         "method": method,
         "runs": results.len(),
@@ -248,6 +253,11 @@ fn summarize(
         "per_subsystem": per,
         "max_coupled": results.iter().map(|r| r.max_coupled).fold(f64::NEG_INFINITY, f64::max),
         "centralized_solves_after_start": results.iter().map(|r| r.centralized_solves_after_start).sum::<usize>(),
+        // step 0 (no solve for decentralized MPC) left out; parallel runs share the cores
+        "step_wall_time_us": {
+            "median": percentile(&step_times, 0.5),
+            "p99": percentile(&step_times, 0.99),
+        },
     })
 }
 

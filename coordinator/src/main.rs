@@ -46,6 +46,16 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// An agent's plan received but not yet accepted, with its timings.
+struct Pending {
+    p: usize,
+    pos: usize,
+    msg: Box<PlanMsg>,
+    sent_ns: u64,
+    received_ns: u64,
+    prev_done_ns: u64,
+}
+
 /// What the coordinator knows of one subsystem.
 struct Member {
     pid: Option<u32>,
@@ -162,6 +172,31 @@ impl Coordinator {
         let msg = copy.expect("sent");
         self.accept(q, &msg, plan);
         Ok(())
+    }
+
+    /// Accepts a pending agent plan and logs its hop.
+    fn settle(
+        &mut self,
+        pending: &mut Option<Pending>,
+        loaded: &dmpc_scenario::team_scenario::TeamLoaded,
+    ) {
+        let Some(d) = pending.take() else { return };
+        let (p, msg) = (d.p, &*d.msg);
+        let plan = plan_of(msg, &self.team.subproblems[p], &loaded.spec.subsystems[p].cost);
+        info!(
+            event = "hop",
+            step = msg.step,
+            subsystem = p,
+            position = d.pos,
+            hop_us = us_between(d.sent_ns, msg.woke_ns),
+            handoff_us = us_between(d.prev_done_ns, msg.woke_ns),
+            reply_us = us_between(msg.published_ns, d.received_ns),
+            solve_us = msg.solve_ns as f64 / 1e3,
+            status = msg.status,
+            fallback = msg.status == STATUS_FALLBACK,
+            stand_in = false,
+        );
+        self.accept(p, msg, plan);
     }
 
     /// Waits up to `timeout` for event `id`, handling hellos meanwhile.
@@ -330,6 +365,9 @@ fn drive(
         }
         let step_start = now_ns();
         let xs = co.measurements(k)?;
+        // the last agent plan received, accepted only after the next token is out (the
+        // bookkeeping and logging then overlap the next agent's solve)
+        let mut pending: Option<Pending> = None;
         if k == 0 {
             // Algorithm 4.1 step 1: the centralized problem for the initial states
             let t0 = Instant::now();
@@ -370,7 +408,9 @@ fn drive(
             for (pos, &p) in order.iter().enumerate() {
                 let sent_ns = now_ns();
                 let mut got: Option<PlanMsg> = None;
-                if !co.members[p].dead {
+                if co.members[p].dead {
+                    co.settle(&mut pending, loaded);
+                } else {
                     send(&tokens[p], |t| {
                         t.step = k;
                         t.holder = p as u32;
@@ -386,6 +426,7 @@ fn drive(
                         t.sent_ns = now_ns();
                     })?;
                     notify(&wakes[p], EVENT_TOKEN)?;
+                    co.settle(&mut pending, loaded);
                     let end = Instant::now() + deadline;
                     while got.is_none() {
                         let left = end.saturating_duration_since(Instant::now());
@@ -403,29 +444,21 @@ fn drive(
                 let received_ns = now_ns();
                 match got {
                     Some(msg) => {
-                        let plan = plan_of(
-                            &msg,
-                            &co.team.subproblems[p],
-                            &loaded.spec.subsystems[p].cost,
-                        );
                         if msg.status == STATUS_INFEASIBLE {
                             infeasible = true;
                         }
-                        info!(
-                            event = "hop",
-                            step = k,
-                            subsystem = p,
-                            position = pos,
-                            hop_us = us_between(sent_ns, msg.woke_ns),
-                            handoff_us = us_between(prev_done_ns, msg.woke_ns),
-                            reply_us = us_between(msg.published_ns, received_ns),
-                            solve_us = msg.solve_ns as f64 / 1e3,
-                            status = msg.status,
-                            fallback = msg.status == STATUS_FALLBACK,
-                            stand_in = false,
-                        );
+                        // the next token names this plan
+                        co.members[p].step = k;
+                        co.members[p].source = SOURCE_AGENT;
+                        pending = Some(Pending {
+                            p,
+                            pos,
+                            msg: Box::new(msg),
+                            sent_ns,
+                            received_ns,
+                            prev_done_ns,
+                        });
                         prev_done_ns = msg.published_ns;
-                        co.accept(p, &msg, plan);
                     }
                     None => {
                         let alive = co.members[p].pid.is_some_and(runs::process_alive);
@@ -483,6 +516,7 @@ fn drive(
             }
             if infeasible {
                 send_commit(co, commit, plant, k)?;
+                co.settle(&mut pending, loaded);
                 info!(
                     event = "step",
                     step = k,
@@ -493,6 +527,7 @@ fn drive(
             }
         }
         send_commit(co, commit, plant, k)?;
+        co.settle(&mut pending, loaded);
         let dead: Vec<usize> = (0..np).filter(|&q| co.members[q].dead).collect();
         info!(event = "step", step = k, wall_us = us_between(step_start, now_ns()), dead = ?dead);
         if !dmpc_runtime::watched_alive(c) {

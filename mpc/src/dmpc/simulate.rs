@@ -48,6 +48,8 @@ pub struct TeamRun {
     pub control_energy: Vec<f64>,
     /// Solve time per step and subsystem, µs (centralized: the one solve, on every entry).
     pub solve_time_us: Vec<Vec<f64>>,
+    /// Wall time of each step's controller call (all subsystems), µs.
+    pub step_time_us: Vec<f64>,
     pub fallbacks: usize,
     /// Largest `(P y − q)_i / |q_i| + 1` over the true summed outputs: ≤ 1 means every
     /// team constraint held (a fraction of the bound for symmetric boxes).
@@ -209,12 +211,14 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
         infeasible_at: None,
         control_energy: vec![0.0; np],
         solve_time_us: Vec::with_capacity(steps),
+        step_time_us: Vec::with_capacity(steps),
         fallbacks: 0,
         max_coupled: f64::NEG_INFINITY,
         true_violations: 0,
         centralized_solves_after_start: 0,
     };
     for k in 0..steps {
+        let started = std::time::Instant::now();
         let (us, times): (Option<Vec<DVector<f64>>>, Vec<f64>) = match &mut ctl {
             Controllers::Centralized(c) => {
                 let r = c.step(&TeamDesign::stack(&xs))?;
@@ -262,6 +266,7 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
                 (ok.then_some(us), t)
             }
         };
+        let step_us = started.elapsed().as_secs_f64() * 1e6;
         let Some(us) = us else {
             run.infeasible_at = Some(k);
             break;
@@ -274,6 +279,7 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
         run.controls
             .push(us.iter().map(|u| u.iter().copied().collect()).collect());
         run.solve_time_us.push(times);
+        run.step_time_us.push(step_us);
         for p in 0..np {
             run.control_energy[p] += us[p].norm_squared();
             xs[p] = spec.subsystems[p].system.step(&xs[p], &us[p]) + samplers[p].sample(&mut rng);
