@@ -20,6 +20,7 @@ fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> mpc::dmpc::
         steps,
         mode: t.scenario.sim.disturbance,
         settings: SolverSettings::default(),
+        reorder: t.run.reorder.clone(),
     };
     simulate_team(&team, &cfg, t.run.seed).unwrap()
 }
@@ -38,7 +39,11 @@ fn run_json(args: &[&str]) -> Value {
 /// `LocalPlanner` code on the same numbers (plans travel as copied f64 values), and the
 /// plant draws the disturbances from the same seeded stream in the same order.
 fn assert_reproduces(name: &str, vehicles: Option<usize>, steps: usize) {
-    let file = scenario(name);
+    assert_file_reproduces(&scenario(name), vehicles, steps);
+}
+
+fn assert_file_reproduces(file: &Path, vehicles: Option<usize>, steps: usize) {
+    let name = file.file_name().unwrap().to_string_lossy().to_string();
     let dir = temp_dir(&format!("repro-{name}-{}", vehicles.unwrap_or(0)));
     let steps_s = steps.to_string();
     let v = vehicles.map(|v| v.to_string());
@@ -60,7 +65,7 @@ fn assert_reproduces(name: &str, vehicles: Option<usize>, steps: usize) {
     assert_eq!(summary["status"], "ok", "{summary}");
     assert_eq!(summary["infeasible_subproblems"], 0);
     assert_eq!(summary["true_violations"], 0);
-    let reference = in_process(&file, vehicles, steps);
+    let reference = in_process(file, vehicles, steps);
     assert!(reference.infeasible_at.is_none());
     let (states, controls) = plant_trajectory(&dir);
     assert_eq!(states.len(), steps, "steps");
@@ -86,6 +91,23 @@ fn lockstep_two_mass_reproduces_in_process_run() {
 #[test]
 fn lockstep_six_mass_reproduces_in_process_run() {
     assert_reproduces("six-mass.toml", None, 30);
+}
+
+/// Planning-order changes between steps (Remark 4.3): the coordinator re-designs for
+/// the new order, each agent rebuilds its subproblem when its token carries the new
+/// order, and the run still matches the in-process `Dmpc::set_order` bit for bit.
+#[test]
+fn lockstep_run_with_order_changes_reproduces_in_process_run() {
+    let dir = temp_dir("reorder-scenario");
+    let file = dir.join("six-mass-reorder.toml");
+    let mut text = std::fs::read_to_string(scenario("six-mass.toml")).unwrap();
+    text.push_str(
+        "\n[[run.reorder]]\nat = 8\norder = [5, 4, 3, 2, 1, 0]\n\
+         \n[[run.reorder]]\nat = 16\norder = [2, 0, 4, 1, 5, 3]\n",
+    );
+    std::fs::write(&file, text).unwrap();
+    assert_file_reproduces(&file, None, 24);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -292,5 +314,83 @@ fn bad_input_fails_cleanly() {
         processes_matching(dir.to_str().unwrap()).is_empty(),
         "processes left over"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An agent that is alive but misses its deadline every time: the coordinator stands in
+/// with the candidate (4.39) each step and discards the late plans, which the token
+/// never names. The recursion of Theorem 4.1 alone then keeps everyone feasible.
+#[test]
+fn agents_that_always_miss_the_deadline_are_replaced_by_candidates() {
+    let file = scenario("two-mass.toml");
+    let dir = temp_dir("late");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "25",
+        "--deadline-ms",
+        "0.001",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    assert_eq!(s["true_violations"], 0, "{s}");
+    assert_eq!(s["dead_agents"], serde_json::json!([]), "{s}");
+    let misses = s["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 40, "{s}");
+    assert_eq!(s["stand_in_steps"].as_u64().unwrap(), misses, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The realtime clock: wall-clock steps, commands applied when they arrive (the plant
+/// integrates the continuous model piecewise) and their latency logged.
+#[test]
+fn realtime_clock_applies_commands_on_arrival_and_logs_latency() {
+    let file = scenario("n-mass.toml");
+    let dir = temp_dir("realtime");
+    let start = Instant::now();
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--clock",
+        "realtime",
+        "--vehicles",
+        "2",
+        "--steps",
+        "12",
+        "--deadline-ms",
+        "40",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    // 12 steps of the default 100 ms period
+    assert!(start.elapsed() >= Duration::from_millis(1100));
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["steps"], 12, "{s}");
+    assert_eq!(s["clock"], "Realtime", "{s}");
+    let lat = &s["command_latency_us"];
+    assert!(lat["count"].as_u64().unwrap() >= 22, "{s}");
+    assert!(
+        lat["median"].as_f64().unwrap() > 0.0 && lat["max"].as_f64().unwrap() < 100_000.0,
+        "{s}"
+    );
+    // late application differs from the lockstep trajectory, but only slightly
+    let (rt, _) = plant_trajectory(&dir);
+    let reference = in_process(&file, Some(2), 12);
+    let dev = rt
+        .iter()
+        .zip(&reference.states)
+        .flat_map(|(a, b)| {
+            a.iter()
+                .flatten()
+                .zip(b.iter().flatten())
+                .map(|(x, y)| (x - y).abs())
+        })
+        .fold(0.0, f64::max);
+    assert!(dev > 0.0 && dev < 0.1, "deviation from lockstep {dev}");
     let _ = std::fs::remove_dir_all(&dir);
 }

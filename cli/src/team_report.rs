@@ -131,6 +131,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         steps,
         mode,
         settings: SolverSettings::default(),
+        reorder: loaded.run.reorder.clone(),
     };
     let bar = ProgressBar::new(runs as u64);
     bar.set_style(
@@ -309,6 +310,7 @@ pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
                 steps: a.steps,
                 mode: SampleMode::Uniform,
                 settings: SolverSettings::default(),
+                reorder: loaded.run.reorder.clone(),
             };
             let run = mpc::dmpc::simulate_team(&team, &cfg, a.seed)
                 .map_err(|e| design_error(&a.scenario, e))?;

@@ -182,7 +182,11 @@ impl Coordinator {
     ) {
         let Some(d) = pending.take() else { return };
         let (p, msg) = (d.p, &*d.msg);
-        let plan = plan_of(msg, &self.team.subproblems[p], &loaded.spec.subsystems[p].cost);
+        let plan = plan_of(
+            msg,
+            &self.team.subproblems[p],
+            &loaded.spec.subsystems[p].cost,
+        );
         info!(
             event = "hop",
             step = msg.step,
@@ -427,13 +431,21 @@ fn drive(
                     })?;
                     notify(&wakes[p], EVENT_TOKEN)?;
                     co.settle(&mut pending, loaded);
+                    // the deadline is on the shared monotonic clock: a plan published after
+                    // it is refused even if it reaches us before we decide
                     let end = Instant::now() + deadline;
-                    while got.is_none() {
+                    let deadline_ns = sent_ns + deadline.as_nanos() as u64;
+                    let mut late = false;
+                    while got.is_none() && !late {
                         let left = end.saturating_duration_since(Instant::now());
                         let replied = co.wait_for(p, left)?;
                         drain(&co.plan_subs[p], |m| {
                             if m.step == k && m.source == SOURCE_AGENT {
-                                got = Some(*m);
+                                if m.published_ns <= deadline_ns {
+                                    got = Some(*m);
+                                } else {
+                                    late = true;
+                                }
                             }
                         })?;
                         if !replied && got.is_none() {

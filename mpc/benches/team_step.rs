@@ -36,6 +36,7 @@ fn bench(c: &mut Criterion) {
             steps: 40,
             mode: SampleMode::Uniform,
             settings: SolverSettings::default(),
+            reorder: Vec::new(),
         };
         let run = simulate_team(&team, &cfg, 1).unwrap();
         let states: Vec<Vec<DVector<f64>>> = run

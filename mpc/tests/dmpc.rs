@@ -417,6 +417,7 @@ fn team_simulation_methods_and_decoupled_shares() {
             steps: 80,
             mode: SampleMode::Uniform,
             settings: SolverSettings::default(),
+            reorder: Vec::new(),
         };
         let runs = monte_carlo_team(&team, &cfg, 4, 7).unwrap();
         for r in &runs {

@@ -34,6 +34,9 @@ pub struct TeamSimConfig {
     pub steps: usize,
     pub mode: SampleMode,
     pub settings: SolverSettings,
+    /// Decentralized only: planning-order changes `(step, order)` applied before that
+    /// step (Remark 4.3).
+    pub reorder: Vec<(usize, Vec<usize>)>,
 }
 
 /// One closed-loop run of a team.
@@ -163,6 +166,7 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
         steps,
         mode,
         settings,
+        ref reorder,
     } = *config;
     let spec = &team.spec;
     let np = team.num_subsystems();
@@ -237,6 +241,9 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
                 )
             }
             Controllers::Decentralized(d) => {
+                if let Some((_, order)) = reorder.iter().find(|(at, _)| *at == k && k > 0) {
+                    d.set_order(order, settings)?;
+                }
                 if k == 0 {
                     (Some(d.controls()), vec![f64::NAN; np])
                 } else {
