@@ -14,6 +14,8 @@
 //! - robust convergence α, β, X_C (2.34)–(2.36): [`convergence`]
 //! - closed-loop simulation and Monte Carlo: [`simulate`]
 //! - DMPC groundwork: communication requirements (Remark 4.2): [`communication`]
+//! - decentralized MPC (Ch. 4): [`dmpc`]
+//! - analytical performance prediction (Ch. 5, Algorithm 5.2): [`performance`]
 
 pub mod candidate;
 pub mod communication;
@@ -24,6 +26,7 @@ pub mod design;
 pub mod dmpc;
 pub mod error;
 pub mod linalg;
+pub mod performance;
 pub mod policy;
 pub mod problem;
 pub mod sets;
