@@ -2,6 +2,7 @@
 
 mod launch;
 mod plot;
+mod predict_report;
 mod report;
 mod run_report;
 pub(crate) use dmpc_scenario::scenario;
@@ -41,6 +42,11 @@ enum Command {
     /// Run a team as separate processes over iceoryx2: one plant, one coordinator, one
     /// agent per subsystem; writes a run folder with logs, summary.json and plots.
     Run(launch::RunArgs),
+    /// Analytical performance prediction (Algorithm 5.2) at one (W_a, W_p).
+    Predict(predict_report::PredictArgs),
+    /// Trade study: the prediction over a 1-D or 2-D sweep, optionally beside
+    /// simulation (Figs. 5-2 … 5-6).
+    Study(predict_report::StudyArgs),
     /// Re-render a run folder's summary table and plots from its logs.
     Report {
         run_dir: PathBuf,
@@ -58,6 +64,8 @@ fn main() -> ExitCode {
         Command::Sim(args) => report::sim(&args).map_err(|e| e.to_string()),
         Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
         Command::Run(args) => launch::run(&args),
+        Command::Predict(args) => predict_report::predict(&args).map_err(|e| e.to_string()),
+        Command::Study(args) => predict_report::study(&args).map_err(|e| e.to_string()),
         Command::Report { run_dir, json } => run_report::report(&run_dir, json),
     };
     match result {

@@ -298,3 +298,53 @@ fn position_rms_falls_as_w_p_grows_at_high_w_a() {
         );
     }
 }
+
+/// Section 5.5: with M = 0 the estimation-error variant is the perfect-information one;
+/// with M ≠ 0 its G(K) matches Monte Carlo of the loop `u = K x̂`, `x̂ = x + M e`, and its
+/// W_max equals the engine's δ_max for the effective noise Ẽ = [E | M | −AM].
+#[test]
+fn estimation_error_variant() {
+    let plain = Predictor::new(&section_5_6(false, false)).unwrap();
+    let mut spec = section_5_6(false, false);
+    spec.estimation = Some(DMatrix::zeros(2, 2));
+    let zero = Predictor::new(&spec).unwrap();
+    assert!((zero.g_kl - plain.g_kl).abs() < 1e-12 && (zero.w_max - plain.w_max).abs() < 1e-12);
+    assert!((zero.w_c(0.2) - plain.w_c(0.2)).abs() < 1e-12);
+
+    let m = DMatrix::from_diagonal(&DVector::from_vec(vec![0.3, 0.5]));
+    spec.estimation = Some(m.clone());
+    let p = Predictor::new(&spec).unwrap();
+    assert!(
+        p.w_max < plain.w_max,
+        "estimation error must cost feasibility"
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for k in [&p.k_l, &p.k_h] {
+        let g = mpc::performance::gain(&spec, k).unwrap();
+        let mut x = DVector::zeros(2);
+        let (mut sum, steps) = (0.0, 200_000);
+        for i in 0..steps + 100 {
+            let e = DVector::from_fn(2, |_, _| rng.gen_range(-1.0..=1.0));
+            let w = DVector::from_fn(2, |_, _| rng.gen_range(-1.0..=1.0));
+            let xhat = &x + &m * &e;
+            let u = k * &xhat;
+            if i >= 100 {
+                sum += (&spec.f * &x + &spec.g * &u).norm_squared();
+            }
+            x = &spec.a * &x + &spec.b * &u + &spec.e * w;
+        }
+        let mc = (sum / steps as f64).sqrt();
+        assert!((mc - g).abs() <= 0.02 * g, "G {g} vs MC {mc}");
+    }
+    // W_max against the engine with W = Ẽ·B∞(0.01)
+    let am = -&spec.a * &m;
+    let mut et = DMatrix::zeros(2, 6);
+    et.view_mut((0, 0), (2, 2)).copy_from(&spec.e);
+    et.view_mut((0, 2), (2, 2)).copy_from(&m);
+    et.view_mut((0, 4), (2, 2)).copy_from(&am);
+    let mut plain_spec = section_5_6(false, false);
+    plain_spec.e = et;
+    let design =
+        RobustDesign::new(&mpc::performance::design_spec(&plain_spec, 0.01).unwrap()).unwrap();
+    assert!((0.01 * design.delta_max - p.w_max).abs() < 1e-6 * p.w_max);
+}

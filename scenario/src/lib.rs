@@ -3,8 +3,11 @@
 //! they build the same models and designs.
 //!
 //! - [`scenario`]: single-system scenarios (Ch. 2–3) and the shared field builders.
+//! - [`predict_scenario`]: performance-prediction scenarios (Ch. 5) with `[predict]`
+//!   and `[study]` tables.
 //! - [`team_scenario`]: team scenarios (Ch. 4): `[[subsystem]]` tables or a `[masses]`
 //!   family, plus the `[run]` settings of the distributed runtime.
 
+pub mod predict_scenario;
 pub mod scenario;
 pub mod team_scenario;

@@ -320,7 +320,7 @@ impl<'a> Ctx<'a> {
     }
 
     /// Scalar → s·I(n), list → diag, rows → as given (must be `rows_expected × n`).
-    fn weight(
+    pub fn weight(
         &self,
         field: &str,
         m: &MatrixSpec,
