@@ -125,25 +125,26 @@ fn parse_sweep(s: &str, file: &Path) -> Result<Sweep, ScenarioError> {
     let (name, range) = s
         .split_once('=')
         .ok_or_else(|| bad("expected variable=lo:hi:count".into()))?;
-    let var =
-        match name {
-            "wa" => Var::Wa,
-            "wp" => Var::Wp,
-            "horizon" => Var::Horizon,
-            _ => match name.split_once('.') {
-                Some(("bound", i)) => Var::Bound(
-                    i.parse()
-                        .map_err(|_| bad(format!("bad output row `{i}`")))?,
-                ),
-                Some(("m", i)) => Var::M(
-                    i.parse()
-                        .map_err(|_| bad(format!("bad state index `{i}`")))?,
-                ),
-                _ => return Err(bad(format!(
+    let var = match name {
+        "wa" => Var::Wa,
+        "wp" => Var::Wp,
+        "horizon" => Var::Horizon,
+        _ => match name.split_once('.') {
+            Some(("bound", i)) => Var::Bound(
+                i.parse()
+                    .map_err(|_| bad(format!("bad output row `{i}`")))?,
+            ),
+            Some(("m", i)) => Var::M(
+                i.parse()
+                    .map_err(|_| bad(format!("bad state index `{i}`")))?,
+            ),
+            _ => {
+                return Err(bad(format!(
                     "unknown variable `{name}`; expected wa, wp, horizon, bound.<row> or m.<state>"
-                ))),
-            },
-        };
+                )))
+            }
+        },
+    };
     let parts: Vec<&str> = range.split(':').collect();
     let [lo, hi, n] = parts[..] else {
         return Err(bad("expected lo:hi:count".into()));

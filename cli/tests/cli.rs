@@ -463,3 +463,91 @@ fn scale_reports_time_and_rms_per_team_size() {
     let (ok, _, err) = dmpc(&["scale", "deploy/scenarios/two-mass.toml"]);
     assert!(!ok && err.contains("[masses]"), "{err}");
 }
+
+/// `dmpc predict` (Algorithm 5.2) on the four Section 5.6.1 scenarios: the JSON keys
+/// scripts rely on, the regions of Fig. 5-1(b), and W_max ≈ the end of Fig. 5-2's axes.
+#[test]
+fn predict_reports_regions_and_limits() {
+    for (file, w_max) in [
+        ("predict-a1-control", 0.5),
+        ("predict-a1-position", 0.5),
+        ("predict-a2-control", 0.5556),
+        ("predict-a2-position", 0.5556),
+    ] {
+        let path = format!("deploy/scenarios/{file}.toml");
+        let v = json(&["predict", &path, "--wa", "0.05", "--wp", "0.3", "--json"]);
+        for key in ["region", "w_max", "w_c", "g_kl", "g_kh", "rms"] {
+            assert!(!v[key].is_null(), "{file}: {key} missing in {v}");
+        }
+        assert_eq!(v["region"], "unconstrained", "{file}");
+        assert!(
+            (v["w_max"].as_f64().unwrap() - w_max).abs() < 1e-3,
+            "{file}: {v}"
+        );
+        let rms = v["rms"].as_f64().unwrap();
+        assert!((rms - 0.05 * v["g_kl"].as_f64().unwrap()).abs() < 1e-12);
+        assert_eq!(
+            json(&["predict", &path, "--wa", "0.4", "--wp", "0.3", "--json"])["region"],
+            "not_robust"
+        );
+        assert_eq!(
+            json(&["predict", &path, "--wa", "0.1", "--wp", "0.6", "--json"])["region"],
+            "infeasible"
+        );
+        assert_eq!(
+            json(&["predict", &path, "--wa", "0.49", "--wp", "0.5", "--json"])["region"],
+            "transition"
+        );
+    }
+}
+
+/// `dmpc study`: a 2-D prediction grid with simulation beside it, and the errors of a
+/// bad sweep, a non-prediction scenario, and simulation with estimation error.
+#[test]
+fn study_sweeps_predicts_and_simulates() {
+    let v = json(&[
+        "study",
+        "deploy/scenarios/predict-a2-control.toml",
+        "--sweep",
+        "wa=0:0.5:4",
+        "--sweep",
+        "wp=0.1:0.5:3",
+        "--simulate",
+        "--steps",
+        "400",
+        "--json",
+    ]);
+    let points = v["points"].as_array().unwrap();
+    assert_eq!(points.len(), 12);
+    let simulated: Vec<&serde_json::Value> = points
+        .iter()
+        .filter(|p| p["simulated"].is_number())
+        .collect();
+    assert!(!simulated.is_empty());
+    for p in &simulated {
+        assert!(p["wa"].as_f64().unwrap() <= p["wp"].as_f64().unwrap());
+        let (pr, si) = (p["rms"].as_f64().unwrap(), p["simulated"].as_f64().unwrap());
+        if p["region"] == "unconstrained" && pr > 0.0 {
+            assert!((si - pr).abs() <= 0.2 * pr, "{p}");
+        }
+    }
+    assert!(v["speedup"].as_f64().unwrap() > 1.0);
+    // horizon and bound sweeps rebuild the predictor per point
+    let h = json(&["study", "deploy/scenarios/study-horizon.toml", "--json"]);
+    assert_eq!(h["points"].as_array().unwrap().len(), 19 * 11);
+    let (ok, _, err) = dmpc(&[
+        "study",
+        "deploy/scenarios/predict-a1-control.toml",
+        "--sweep",
+        "speed=0:1:3",
+    ]);
+    assert!(!ok && err.contains("unknown variable `speed`"), "{err}");
+    let (ok, _, err) = dmpc(&["study", "deploy/scenarios/two-mass.toml"]);
+    assert!(!ok && err.contains("[predict]"), "{err}");
+    let (ok, _, err) = dmpc(&[
+        "study",
+        "deploy/scenarios/study-estimation.toml",
+        "--simulate",
+    ]);
+    assert!(!ok && err.contains("output-feedback"), "{err}");
+}
