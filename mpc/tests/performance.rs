@@ -348,3 +348,50 @@ fn estimation_error_variant() {
         RobustDesign::new(&mpc::performance::design_spec(&plain_spec, 0.01).unwrap()).unwrap();
     assert!((0.01 * design.delta_max - p.w_max).abs() < 1e-6 * p.w_max);
 }
+
+/// The same comparison on a grid over W_a ≤ W_p ≤ W_max for both systems and metrics:
+/// every unconstrained point and every point at the feasibility limit within 15 %; the
+/// transition region's error is measured and reported (the thesis reports a visual
+/// match only).
+#[test]
+fn prediction_matches_simulation_over_a_grid() {
+    for a2 in [false, true] {
+        for position in [false, true] {
+            let spec = section_5_6(a2, position);
+            let p = Predictor::new(&spec).unwrap();
+            let mut transition = Vec::new();
+            for fp in [0.25, 0.5, 0.75, 0.999] {
+                let wp = fp * p.w_max;
+                for fa in [0.2, 0.5, 0.8, 1.0] {
+                    let wa = fa * wp;
+                    let pred = p.predict(wa, wp);
+                    let sim =
+                        simulated_rms(&spec, wa, wp, 1000, 50, 100 + (fp * 1000.0) as u64).unwrap();
+                    let err = (sim - pred.rms).abs() / pred.rms;
+                    let limit = fp > 0.99;
+                    match pred.region {
+                        Region::Unconstrained => assert!(
+                            err <= 0.15,
+                            "A{} pos={position} ({wa:.3}, {wp:.3}) unconstrained: {} vs {sim}",
+                            1 + a2 as u8,
+                            pred.rms
+                        ),
+                        Region::Transition if limit => assert!(
+                            err <= 0.15,
+                            "A{} pos={position} ({wa:.3}, {wp:.3}) at the limit: {} vs {sim}",
+                            1 + a2 as u8,
+                            pred.rms
+                        ),
+                        Region::Transition => transition.push(100.0 * err),
+                        r => panic!("unexpected region {r:?}"),
+                    }
+                }
+            }
+            if !transition.is_empty() {
+                let mean = transition.iter().sum::<f64>() / transition.len() as f64;
+                let max = transition.iter().copied().fold(0.0, f64::max);
+                eprintln!("A{} pos={position}: transition-region error mean {mean:.1} %, max {max:.1} % over {} points", 1 + a2 as u8, transition.len());
+            }
+        }
+    }
+}
