@@ -97,6 +97,34 @@ pub fn predict(a: &PredictArgs) -> Result<(), ScenarioError> {
     Ok(())
 }
 
+/// `dmpc design` of a prediction scenario: what Algorithm 5.2 computes before any
+/// disturbance level is chosen.
+pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
+    let loaded = load(path)?;
+    let p = Predictor::new(&loaded.spec).map_err(|e| design_error(path, e))?;
+    let v = json!({
+        "scenario": loaded.scenario.name,
+        "k_h": p.k_h.iter().copied().collect::<Vec<f64>>(),
+        "k_l": p.k_l.iter().copied().collect::<Vec<f64>>(),
+        "g_kl": p.g_kl,
+        "g_kh": p.g_kh,
+        "w_max": p.w_max,
+        "tightening_per_unit_wp": p.tightening,
+    });
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!("{} (performance prediction, Ch. 5)", loaded.scenario.name);
+        println!("  K_H (nilpotent)     {:?}", v["k_h"]);
+        println!("  K_L (unconstrained) {:?}", v["k_l"]);
+        println!(
+            "  G(K_L) {:.6}   G(K_H) {:.6}   W_max {:.6}",
+            p.g_kl, p.g_kh, p.w_max
+        );
+    }
+    Ok(())
+}
+
 /// A swept variable.
 #[derive(Debug, Clone, PartialEq)]
 enum Var {

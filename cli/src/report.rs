@@ -33,6 +33,9 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     if crate::team_scenario::is_team(&text) {
         return crate::team_report::design(path, &text, as_json);
     }
+    if dmpc_scenario::predict_scenario::is_predict(&text) {
+        return crate::predict_report::design(path, as_json);
+    }
     let loaded = scenario::parse(&text, path)?;
     let design = RobustDesign::new(&loaded.spec).map_err(|e| design_error(path, e))?;
     let conv = convergence_bounds(&design, &loaded.cost);

@@ -100,8 +100,19 @@ impl RobustDesign {
         } else {
             untightened_output_sets(&spec.constraints, spec.horizon)
         };
+        // terminal set II defaults to the candidate's own (last) gain
+        let resolved = match &spec.terminal {
+            TerminalSpec::Mroa {
+                gain: None,
+                max_iterations,
+            } => TerminalSpec::Mroa {
+                gain: policy.gains.last().cloned(),
+                max_iterations: *max_iterations,
+            },
+            t => t.clone(),
+        };
         let terminal = terminal_set(
-            &spec.terminal,
+            &resolved,
             sys,
             transitions.last().expect("L(N)"),
             &spec.disturbance,

@@ -25,6 +25,7 @@ pub mod cost;
 pub mod design;
 pub mod dmpc;
 pub mod error;
+pub mod invariant;
 pub mod linalg;
 pub mod performance;
 pub mod policy;

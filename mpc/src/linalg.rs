@@ -175,6 +175,19 @@ pub fn vstack(blocks: &[&DMatrix<f64>]) -> DMatrix<f64> {
     out
 }
 
+/// Stack matrices side by side (all must have the same row count).
+pub fn hstack(blocks: &[&DMatrix<f64>]) -> DMatrix<f64> {
+    let nrows = blocks.first().map_or(0, |b| b.nrows());
+    let ncols: usize = blocks.iter().map(|b| b.ncols()).sum();
+    let mut out = DMatrix::zeros(nrows, ncols);
+    let mut c = 0;
+    for b in blocks {
+        out.view_mut((0, c), (nrows, b.ncols())).copy_from(b);
+        c += b.ncols();
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

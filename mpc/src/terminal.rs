@@ -28,6 +28,18 @@ pub enum TerminalSpec {
     },
     /// Repeating trajectories with period `N_R` (eq. 2.32 / 2.46); needs `L(N) = 0`.
     PassiveAperture { period: usize },
+    /// Terminal set I of Section 2.5.3 (Remark 2.2): R = C∞, the maximal robust control
+    /// invariant set admissible in Y(N) under L(N)W ([`crate::invariant::mrci`]); then
+    /// `X_F = R ∼ L(N)W` and κ is implicit. The largest R satisfying (2.14).
+    Mrci { max_iterations: usize },
+    /// Terminal set II: R = the maximal robust output admissible set of `u = K_f x` in
+    /// Y(N) under L(N)W ([`crate::invariant::mroa`], as Chisci et al.), κ = K_f x. With
+    /// `gain: None` the candidate policy's last gain K(N−1) is used (for a constant
+    /// policy, its gain).
+    Mroa {
+        gain: Option<DMatrix<f64>>,
+        max_iterations: usize,
+    },
 }
 
 /// The terminal law κ used by the candidate solution (2.15b).
@@ -118,6 +130,49 @@ pub fn terminal_set(
                 ));
             }
             passive_aperture(a, c, outputs, *period)
+        }
+        TerminalSpec::Mrci { max_iterations } => {
+            let (yn, lw) = last_sets(outputs, l_n, w, robust)?;
+            let r = crate::invariant::mrci(a, b, c, &sys.d, &yn, &lw, *max_iterations)?;
+            terminal_set(
+                &TerminalSpec::Polytope {
+                    set: r.set,
+                    gain: None,
+                },
+                sys,
+                l_n,
+                w,
+                outputs,
+                robust,
+            )
+        }
+        TerminalSpec::Mroa {
+            gain,
+            max_iterations,
+        } => {
+            let k = gain.as_ref().ok_or_else(|| {
+                MpcError::Design("terminal set II (mroa) needs a gain K_f".into())
+            })?;
+            if k.shape() != (b.ncols(), nx) {
+                return Err(dim_err(
+                    "terminal gain K_f",
+                    format!("{}x{nx}", b.ncols()),
+                    format!("{}x{}", k.nrows(), k.ncols()),
+                ));
+            }
+            let (yn, lw) = last_sets(outputs, l_n, w, robust)?;
+            let r = crate::invariant::mroa(a, b, c, &sys.d, k, &yn, &lw, *max_iterations)?;
+            terminal_set(
+                &TerminalSpec::Polytope {
+                    set: r.set,
+                    gain: Some(k.clone()),
+                },
+                sys,
+                l_n,
+                w,
+                outputs,
+                robust,
+            )
         }
         TerminalSpec::Polytope { set, gain } => {
             if set.dim() != nx {
@@ -240,6 +295,29 @@ pub fn passive_aperture(
 
 /// Checks (2.14) for κ(x) = K_f x on `R`: `(A + B K_f) R ⊕ L(N) W ⊆ R` and
 /// `(C + D K_f) R ⊆ Y(N)`, row by row with support functions.
+/// `Y(N)` as a polytope (cones are not supported by the invariant-set recursions) and
+/// the set `L(N) W` (a point at the origin for nominal designs).
+fn last_sets(
+    outputs: &TightenedOutputs,
+    l_n: &DMatrix<f64>,
+    w: &ConvexSet,
+    robust: bool,
+) -> Result<(HPolytope, ConvexSet)> {
+    if !outputs.soc_selectors.is_empty() {
+        return Err(MpcError::Design(
+            "terminal sets mrci/mroa need polytopic output constraints (no cones)".into(),
+        ));
+    }
+    let last = outputs.len() - 1;
+    let yn = HPolytope::new(outputs.rows.clone(), outputs.offsets[last].clone())?;
+    let lw = if robust {
+        ConvexSet::image(l_n.clone(), w.clone())?
+    } else {
+        ConvexSet::Point(DVector::zeros(l_n.nrows()))
+    };
+    Ok((yn, lw))
+}
+
 fn verify_invariance(
     r: &HPolytope,
     k: &DMatrix<f64>,

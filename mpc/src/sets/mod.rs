@@ -4,10 +4,12 @@
 
 mod convex_set;
 mod polytope;
+mod projection;
 mod sampling;
 
 pub use convex_set::ConvexSet;
 pub use polytope::HPolytope;
+pub use projection::FM_MAX_ROWS;
 pub use sampling::{SampleMode, SetSampler};
 
 /// Absolute tolerance for membership tests and redundancy decisions on normalised rows.

@@ -1,0 +1,204 @@
+//! Invariant sets and the graphical proof of robustness (thesis Remark 2.2, Sections
+//! 2.5.3 and 2.5.4).
+//!
+//! - [`robust_pre`]: the robust one-step set `Pre(Ω) = {x : ∃u, (x, u) ∈ Z, A x + B u + w ∈
+//!   Ω ∀ w ∈ W}`, by a Pontryagin difference and one projection.
+//! - [`mrci`]: the maximal robust control invariant set C∞ admissible in an output set
+//!   (terminal set I of Section 2.5.3: the largest R satisfying (2.14) for any κ), by
+//!   `Ω(k+1) = Pre(Ω(k)) ∩ Ω(k)`.
+//! - [`mrpi`]/[`mroa`]: the maximal robust positively invariant set of a closed loop
+//!   `x⁺ = A_cl x + w` admissible in `C_cl x ∈ Y` — for `A + B K`, `C + D K` the maximal
+//!   robust output admissible set (terminal set II, as Chisci et al.), and X_L of Fig.
+//!   2-11.
+//! - [`feasible_sets`]: X_feas, K_feas and `X_next = [A B] K_feas ⊕ W` of a robust MPC
+//!   design, and the inclusion `X_next ⊆ X_feas` that proves robust feasibility.
+//!
+//! Every recursion stops when `Ω(k) ⊆ Ω(k+1)` (then both are equal: the set is finitely
+//! determined), errs when a set becomes empty, and errs when `max_iterations` pass first.
+//! Every set returned is minimal (redundant rows removed).
+
+use crate::design::RobustDesign;
+use crate::error::{dim_err, MpcError, Result};
+use crate::linalg::hstack;
+use crate::sets::{ConvexSet, HPolytope};
+use nalgebra::{DMatrix, DVector};
+
+/// Relative tolerance of the convergence test `Ω(k) ⊆ Ω(k+1)` on normalised rows.
+pub const INVARIANCE_TOL: f64 = 1e-8;
+
+/// An invariant set and how many recursion steps found it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InvariantSet {
+    pub set: HPolytope,
+    pub iterations: usize,
+}
+
+/// The robust one-step set of Ω for `x⁺ = A x + B u + w`, `w ∈ W`, with state–input
+/// pairs restricted to `Z ⊂ R^{nx+nu}`.
+pub fn robust_pre(
+    omega: &HPolytope,
+    z: &HPolytope,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    w: &ConvexSet,
+) -> Result<HPolytope> {
+    let (nx, nu) = (a.nrows(), b.ncols());
+    if z.dim() != nx + nu || omega.dim() != nx {
+        return Err(dim_err(
+            "Pre-set operands (Ω in x, Z in (x, u))",
+            format!("{nx}, {}", nx + nu),
+            format!("{}, {}", omega.dim(), z.dim()),
+        ));
+    }
+    let shrunk = omega.pontryagin_difference(w)?;
+    let ab = hstack(&[a, b]);
+    z.intersect(&shrunk.preimage(&ab)?)?
+        .project(&(0..nx).collect::<Vec<_>>())
+}
+
+fn check_empty(set: &HPolytope, what: &str, k: usize) -> Result<()> {
+    if set.is_empty()? {
+        return Err(MpcError::Set(format!(
+            "{what} is empty (after {k} iterations): no state can be kept admissible under this disturbance"
+        )));
+    }
+    Ok(())
+}
+
+/// C∞: the maximal robust control invariant set of `x⁺ = A x + B u + w`, `w ∈ W`,
+/// admissible in `C x + D u ∈ Y`.
+pub fn mrci(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+    y: &HPolytope,
+    w: &ConvexSet,
+    max_iterations: usize,
+) -> Result<InvariantSet> {
+    let nx = a.nrows();
+    let z = y.preimage(&hstack(&[c, d]))?;
+    let mut omega = z.project(&(0..nx).collect::<Vec<_>>())?;
+    check_empty(&omega, "the admissible set", 0)?;
+    for k in 1..=max_iterations {
+        let next = robust_pre(&omega, &z, a, b, w)?
+            .intersect(&omega)?
+            .remove_redundant()?;
+        check_empty(&next, "the maximal robust control invariant set", k)?;
+        if next.contains_polytope(&omega, INVARIANCE_TOL)? {
+            return Ok(InvariantSet {
+                set: next,
+                iterations: k,
+            });
+        }
+        omega = next;
+    }
+    Err(MpcError::Convergence(format!(
+        "the maximal robust control invariant set is not finitely determined within {max_iterations} iterations"
+    )))
+}
+
+/// The maximal robust positively invariant set of `x⁺ = A_cl x + w`, `w ∈ W`, admissible
+/// in `C_cl x ∈ Y`: `Ω(0) = {x : C_cl x ∈ Y}`, `Ω(k+1) = Ω(k) ∩ {x : A_cl x ∈ Ω(k) ∼ W}`.
+pub fn mrpi(
+    a_cl: &DMatrix<f64>,
+    c_cl: &DMatrix<f64>,
+    y: &HPolytope,
+    w: &ConvexSet,
+    max_iterations: usize,
+) -> Result<InvariantSet> {
+    let mut omega = y.preimage(c_cl)?.remove_redundant()?;
+    check_empty(&omega, "the admissible set", 0)?;
+    for k in 1..=max_iterations {
+        let step = omega.pontryagin_difference(w)?.preimage(a_cl)?;
+        let next = omega.intersect(&step)?.remove_redundant()?;
+        check_empty(&next, "the maximal robust positively invariant set", k)?;
+        if next.contains_polytope(&omega, INVARIANCE_TOL)? {
+            return Ok(InvariantSet {
+                set: next,
+                iterations: k,
+            });
+        }
+        omega = next;
+    }
+    Err(MpcError::Convergence(format!(
+        "the maximal robust positively invariant set is not finitely determined within {max_iterations} iterations (is A_cl stable and the disturbance small enough?)"
+    )))
+}
+
+/// Terminal set II: the maximal robust output admissible set for `u = K x`.
+#[allow(clippy::too_many_arguments)]
+pub fn mroa(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+    y: &HPolytope,
+    w: &ConvexSet,
+    max_iterations: usize,
+) -> Result<InvariantSet> {
+    mrpi(&(a + b * k), &(c + d * k), y, w, max_iterations)
+}
+
+/// The sets of the graphical robustness proof (Section 2.5.3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeasibleSets {
+    /// `(x, U)` pairs satisfying (2.7a)–(2.7e), `U = (u(0), …, u(N))`.
+    pub constraints: HPolytope,
+    /// Feasible initial states.
+    pub x_feas: HPolytope,
+    /// Feasible (state, first control) pairs.
+    pub k_feas: HPolytope,
+    /// `[A B] K_feas ⊕ W`: every state reachable in one step.
+    pub x_next: HPolytope,
+}
+
+impl FeasibleSets {
+    /// `X_next ⊆ X_feas`: robust feasibility, graphically (Theorem 2.1).
+    pub fn next_subset_feasible(&self) -> Result<bool> {
+        self.x_feas.contains_polytope(&self.x_next, 1e-7)
+    }
+}
+
+/// X_feas, K_feas and X_next of a polytopic robust MPC design.
+pub fn feasible_sets(design: &RobustDesign) -> Result<FeasibleSets> {
+    let sys = &design.system;
+    let (nx, nu) = (sys.nx(), sys.nu());
+    let n = design.horizon;
+    let out = &design.outputs;
+    if !out.soc_selectors.is_empty() {
+        return Err(MpcError::Set(
+            "feasible sets are computed for polytopic constraints only (this design has second-order cones)".into(),
+        ));
+    }
+    let nv = nx + nu * (n + 1);
+    // x(j) = Φ(j) x + Γ(j) U as rows over (x, U)
+    let mut xj = DMatrix::zeros(nx, nv);
+    xj.view_mut((0, 0), (nx, nx)).fill_with_identity();
+    let (mut rows, mut rhs): (Vec<DMatrix<f64>>, Vec<f64>) = (Vec::new(), Vec::new());
+    for j in 0..=n {
+        let mut uj = DMatrix::zeros(nu, nv);
+        uj.view_mut((0, nx + j * nu), (nu, nu)).fill_with_identity();
+        let yj = &sys.c * &xj + &sys.d * &uj;
+        rows.push(&out.rows * yj);
+        rhs.extend(out.offsets[j].iter());
+        xj = &sys.a * &xj + &sys.b * &uj;
+    }
+    let tf = &design.terminal.polytope;
+    rows.push(&tf.p * &xj);
+    rhs.extend(tf.q.iter());
+    let p = crate::linalg::vstack(&rows.iter().collect::<Vec<_>>());
+    let constraints =
+        HPolytope::with_equalities(p, DVector::from_vec(rhs), &tf.e * &xj, tf.f.clone())?;
+    let k_feas = constraints.project(&(0..nx + nu).collect::<Vec<_>>())?;
+    let x_feas = k_feas.project(&(0..nx).collect::<Vec<_>>())?;
+    let reach = k_feas.image(&hstack(&[&sys.a, &sys.b]))?;
+    let x_next = reach.minkowski_sum_set(&design.disturbance)?;
+    Ok(FeasibleSets {
+        constraints,
+        x_feas,
+        k_feas,
+        x_next,
+    })
+}
