@@ -5,6 +5,7 @@ mod plot;
 mod predict_report;
 mod report;
 mod run_report;
+mod sets_report;
 pub(crate) use dmpc_scenario::scenario;
 mod team_report;
 pub(crate) use dmpc_scenario::team_scenario;
@@ -42,6 +43,9 @@ enum Command {
     /// Run a team as separate processes over iceoryx2: one plant, one coordinator, one
     /// agent per subsystem; writes a run folder with logs, summary.json and plots.
     Run(launch::RunArgs),
+    /// The sets of the graphical robustness proof (Section 2.5.3): C∞, X_F, X_feas,
+    /// X_next and the inclusion X_next ⊆ X_feas.
+    Sets(sets_report::SetsArgs),
     /// Analytical performance prediction (Algorithm 5.2) at one (W_a, W_p).
     Predict(predict_report::PredictArgs),
     /// Trade study: the prediction over a 1-D or 2-D sweep, optionally beside
@@ -64,6 +68,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => report::sim(&args).map_err(|e| e.to_string()),
         Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
         Command::Run(args) => launch::run(&args),
+        Command::Sets(args) => sets_report::sets(&args).map_err(|e| e.to_string()),
         Command::Predict(args) => predict_report::predict(&args).map_err(|e| e.to_string()),
         Command::Study(args) => predict_report::study(&args).map_err(|e| e.to_string()),
         Command::Report { run_dir, json } => run_report::report(&run_dir, json),

@@ -182,9 +182,12 @@ pub struct PolicyFile {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TerminalFile {
-    /// "origin", "passive-aperture", "polytope".
+    /// "origin", "passive-aperture", "polytope", "mrci" (terminal set I of Section 2.5.3)
+    /// or "mroa" (terminal set II; `K` optional: default the candidate policy's gain).
     pub kind: String,
     pub period: Option<usize>,
+    /// Iteration cap of the mrci/mroa recursions (default 200).
+    pub max_iterations: Option<usize>,
     #[serde(rename = "P")]
     pub p: Option<Vec<Vec<f64>>>,
     pub q: Option<Vec<f64>>,
@@ -891,12 +894,34 @@ pub fn build_terminal(
         ("P", t.p.is_some()),
         ("q", t.q.is_some()),
         ("K", t.k.is_some()),
+        ("max_iterations", t.max_iterations.is_some()),
     ];
     let allowed: &[&str] = match t.kind.as_str() {
         "origin" => &[],
         "passive-aperture" => &["period"],
         "polytope" => &["P", "q", "K"],
-        _ => &["period", "P", "q", "K"],
+        "mrci" => &["max_iterations"],
+        "mroa" => &["K", "max_iterations"],
+        _ => &["period", "P", "q", "K", "max_iterations"],
+    };
+    let max_iterations = t.max_iterations.unwrap_or(200);
+    if max_iterations == 0 {
+        return Err(cx.err("terminal.max_iterations", "must be >= 1"));
+    }
+    let gain = |cx: &Ctx| -> Result<Option<DMatrix<f64>>, ScenarioError> {
+        match &t.k {
+            Some(k) => {
+                let m = cx.rows("terminal.K", k)?;
+                if m.shape() != (nu, nx) {
+                    return Err(cx.err(
+                        "terminal.K",
+                        format!("has shape {}x{}, expected {nu}x{nx}", m.nrows(), m.ncols()),
+                    ));
+                }
+                Ok(Some(m))
+            }
+            None => Ok(None),
+        }
     };
     cx.only("terminal", &format!("kind \"{}\"", t.kind), &given, allowed)?;
     Ok(match t.kind.as_str() {
@@ -904,18 +929,10 @@ pub fn build_terminal(
         "passive-aperture" => TerminalSpec::PassiveAperture { period: *cx.need("terminal.period", &t.period, "passive-aperture needs period (N_R steps)")? },
         "polytope" => {
             let set = cx.polytope("terminal", &t.p, &t.q, nx, "the number of states is")?;
-            let gain = match &t.k {
-                Some(k) => {
-                    let m = cx.rows("terminal.K", k)?;
-                    if m.shape() != (nu, nx) {
-                        return Err(cx.err("terminal.K", format!("has shape {}x{}, expected {nu}x{nx}", m.nrows(), m.ncols())));
-                    }
-                    Some(m)
-                }
-                None => None,
-            };
-            TerminalSpec::Polytope { set, gain }
+            TerminalSpec::Polytope { set, gain: gain(cx)? }
         }
-        other => return Err(cx.err("terminal.kind", format!("unknown terminal set `{other}`; expected \"origin\", \"passive-aperture\" or \"polytope\""))),
+        "mrci" => TerminalSpec::Mrci { max_iterations },
+        "mroa" => TerminalSpec::Mroa { gain: gain(cx)?, max_iterations },
+        other => return Err(cx.err("terminal.kind", format!("unknown terminal set `{other}`; expected \"origin\", \"passive-aperture\", \"polytope\", \"mrci\" or \"mroa\""))),
     })
 }
