@@ -2,6 +2,7 @@
 
 mod launch;
 mod plot;
+mod polytope_cmd;
 mod predict_report;
 mod report;
 mod run_report;
@@ -46,6 +47,9 @@ enum Command {
     /// The sets of the graphical robustness proof (Section 2.5.3): C∞, X_F, X_feas,
     /// X_next and the inclusion X_next ⊆ X_feas.
     Sets(sets_report::SetsArgs),
+    /// Polytope calculator on sets given in JSON (see README): pdiff, minkowski, map,
+    /// project, intersect, contains, minimal, volume, mrci, mroa.
+    Polytope(polytope_cmd::PolytopeArgs),
     /// Analytical performance prediction (Algorithm 5.2) at one (W_a, W_p).
     Predict(predict_report::PredictArgs),
     /// Trade study: the prediction over a 1-D or 2-D sweep, optionally beside
@@ -68,6 +72,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => report::sim(&args).map_err(|e| e.to_string()),
         Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
         Command::Run(args) => launch::run(&args),
+        Command::Polytope(args) => polytope_cmd::run(&args),
         Command::Sets(args) => sets_report::sets(&args).map_err(|e| e.to_string()),
         Command::Predict(args) => predict_report::predict(&args).map_err(|e| e.to_string()),
         Command::Study(args) => predict_report::study(&args).map_err(|e| e.to_string()),

@@ -551,3 +551,77 @@ fn study_sweeps_predicts_and_simulates() {
     ]);
     assert!(!ok && err.contains("output-feedback"), "{err}");
 }
+
+/// `dmpc sets` on the six Section 2.5.3 scenarios: the JSON keys, X_next ⊆ X_feas in
+/// every case, terminal set I's feasible set larger than II's, and filling C∞ for A1, A2.
+#[test]
+fn sets_reproduce_the_graphical_proof() {
+    for sys in ["a1", "a2", "a3"] {
+        let area = |t: &str| {
+            let v = json(&[
+                "sets",
+                &format!("deploy/scenarios/sets-{sys}-{t}.toml"),
+                "--json",
+            ]);
+            for key in ["c_inf", "x_f", "x_feas", "x_next"] {
+                assert!(v[key]["facets"].as_u64().unwrap() > 0, "{sys}-{t}: {key}");
+                assert!(v[key]["P"].is_array() && v[key]["q"].is_array());
+            }
+            assert_eq!(v["x_next_subset_x_feas"], true, "{sys}-{t}");
+            (
+                v["x_feas"]["area"].as_f64().unwrap(),
+                v["x_feas_fills_c_inf"].as_f64().unwrap(),
+            )
+        };
+        let (i, fill) = area("mrci");
+        let (ii, _) = area("mroa");
+        assert!(i > ii, "{sys}: X_feas(I) {i} vs X_feas(II) {ii}");
+        if sys != "a3" {
+            assert!(fill >= 0.99, "{sys}: fill {fill}");
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("dmpc-sets-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let svg = dir.join("f.svg");
+    let (ok, _, err) = dmpc(&[
+        "sets",
+        "deploy/scenarios/sets-a2-mrci.toml",
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    let (ok, _, err) = dmpc(&["sets", "deploy/scenarios/two-mass.toml"]);
+    assert!(!ok && err.contains("single-system"), "{err}");
+}
+
+/// The polytope calculator: each operation on a small JSON input, and bad input.
+#[test]
+fn polytope_calculator() {
+    let dir = std::env::temp_dir().join(format!("dmpc-poly-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("in.json");
+    std::fs::write(
+        &input,
+        r#"{"a": {"box": [1.0, 1.0]}, "b": {"box": {"lower": [-0.1, -0.2], "upper": [0.1, 0.2]}},
+            "keep": [1], "map": [[2.0, 0.0], [0.0, 1.0]], "point": [0.9, -0.9],
+            "A": [[1, 1], [0, 1]], "B": [[0.5], [1]], "C": [[0.1, 0], [0, 0.1], [0, 0]],
+            "D": [[0], [0], [1]], "Y": {"box": [1, 1, 1]}, "W": {"box": [0.1, 0.1]}, "K": [[-0.3, -0.8]]}"#,
+    )
+    .unwrap();
+    let run = |op: &str| json(&["polytope", op, "--json-in", input.to_str().unwrap()]);
+    assert!((run("pdiff")["area"].as_f64().unwrap() - 1.8 * 1.6).abs() < 1e-9);
+    assert!((run("minkowski")["area"].as_f64().unwrap() - 2.2 * 2.4).abs() < 1e-9);
+    assert!((run("map")["area"].as_f64().unwrap() - 8.0).abs() < 1e-9);
+    assert_eq!(run("project")["q"], serde_json::json!([1.0, 1.0]));
+    assert!((run("intersect")["area"].as_f64().unwrap() - 0.08).abs() < 1e-9);
+    assert_eq!(run("contains")["value"], true);
+    assert_eq!(run("minimal")["facets"], 4);
+    assert!((run("volume")["value"].as_f64().unwrap() - 4.0).abs() < 1e-9);
+    assert!(run("mrci")["iterations"].as_u64().unwrap() >= 1);
+    assert!(run("mroa")["facets"].as_u64().unwrap() >= 4);
+    std::fs::write(&input, r#"{"a": {"P": [[1, 0]], "q": [1, 2]}}"#).unwrap();
+    let (ok, _, err) = dmpc(&["polytope", "minimal", "--json-in", input.to_str().unwrap()]);
+    assert!(!ok && err.contains("in.json"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

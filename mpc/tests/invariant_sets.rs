@@ -275,3 +275,33 @@ fn x_feas_agrees_with_lifting_for_all_six_designs() {
         }
     }
 }
+
+/// Volumes: boxes, simplices (1/n!), and a rotated, scaled cube (|det M|), in 2-D to 4-D;
+/// containment and equality by LP.
+#[test]
+fn volumes_and_containment() {
+    let cube = |n: usize| HPolytope::symmetric_box(&DVector::from_element(n, 0.5)).unwrap();
+    for n in 1..=4 {
+        assert!((cube(n).volume().unwrap() - 1.0).abs() < 1e-7, "cube {n}");
+        // simplex {x >= 0, Σ x <= 1}
+        let mut p = -DMatrix::identity(n, n);
+        p = p.insert_row(n, 1.0);
+        let mut q = DVector::zeros(n + 1);
+        q[n] = 1.0;
+        let simplex = HPolytope::new(p, q).unwrap();
+        let fact: f64 = (1..=n).map(|k| k as f64).product();
+        assert!(
+            (simplex.volume().unwrap() - 1.0 / fact).abs() < 1e-7,
+            "simplex {n}"
+        );
+        assert!(cube(n).contains_polytope(&cube(n), 1e-9).unwrap());
+    }
+    let m = DMatrix::from_row_slice(3, 3, &[1.0, 0.5, 0.0, 0.0, 2.0, 0.3, 0.2, 0.0, 1.5]);
+    let img = cube(3).image(&m).unwrap();
+    assert!((img.volume().unwrap() - m.determinant().abs()).abs() < 1e-6);
+    let big = HPolytope::symmetric_box(&DVector::from_element(3, 0.6)).unwrap();
+    assert!(big.contains_polytope(&cube(3), 1e-9).unwrap());
+    assert!(!cube(3).contains_polytope(&big, 1e-9).unwrap());
+    let same = cube(3).intersect(&big).unwrap().remove_redundant().unwrap();
+    assert!(same.equals(&cube(3), 1e-9).unwrap());
+}

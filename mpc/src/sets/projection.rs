@@ -344,6 +344,88 @@ impl HPolytope {
     }
 }
 
+impl HPolytope {
+    /// Volume of a bounded full-dimensional polytope without equalities, exact: in 1-D
+    /// the length, in 2-D the shoelace area, above that the pyramid decomposition
+    /// `vol(P) = (1/n) Σ_i h_i vol_{n−1}(F_i)` over the facets F_i, with h_i the distance
+    /// of the Chebyshev centre to facet i, each facet measured recursively in an
+    /// orthonormal basis of its hyperplane. Redundant rows are removed first.
+    pub fn volume(&self) -> Result<f64> {
+        if self.e.nrows() > 0 {
+            return Ok(0.0);
+        }
+        let n = self.dim();
+        if self.is_empty()? {
+            return Ok(0.0);
+        }
+        if !self.is_bounded()? {
+            return Err(MpcError::Set("volume of an unbounded polytope".into()));
+        }
+        let poly = self.remove_redundant()?;
+        match n {
+            0 => Ok(0.0),
+            1 => {
+                let c = DVector::from_element(1, 1.0);
+                Ok(poly.support(&c)? + poly.support(&-c)?)
+            }
+            2 => poly.area_2d(),
+            _ => {
+                let Some((centre, radius)) = poly.chebyshev_center()? else {
+                    return Ok(0.0);
+                };
+                if radius <= SET_TOL {
+                    return Ok(0.0); // flat
+                }
+                let mut vol = 0.0;
+                for i in 0..poly.p.nrows() {
+                    let pi = poly.p.row(i).transpose();
+                    let nrm = pi.norm();
+                    let h = (poly.q[i] - pi.dot(&centre)) / nrm;
+                    let basis = hyperplane_basis(&(&pi / nrm));
+                    let x0 = &pi * (poly.q[i] / (nrm * nrm));
+                    // facet: {y : P (x0 + V y) ≤ q} without row i
+                    let rows: Vec<usize> = (0..poly.p.nrows()).filter(|&r| r != i).collect();
+                    let pv = DMatrix::from_fn(rows.len(), n - 1, |r, c| {
+                        (poly.p.row(rows[r]) * basis.column(c))[(0, 0)]
+                    });
+                    let qv = DVector::from_iterator(
+                        rows.len(),
+                        rows.iter()
+                            .map(|&r| poly.q[r] - (poly.p.row(r) * &x0)[(0, 0)]),
+                    );
+                    let facet = HPolytope::new(pv, qv)?;
+                    if facet.is_empty()? {
+                        continue;
+                    }
+                    vol += h * facet.volume()?;
+                }
+                Ok(vol / n as f64)
+            }
+        }
+    }
+}
+
+/// An orthonormal basis (n × (n−1)) of the hyperplane orthogonal to the unit vector `u`
+/// (Gram–Schmidt on the coordinate axes, dropping the one most aligned with u).
+fn hyperplane_basis(u: &DVector<f64>) -> DMatrix<f64> {
+    let n = u.len();
+    let skip = (0..n)
+        .max_by(|&a, &b| u[a].abs().partial_cmp(&u[b].abs()).expect("finite"))
+        .expect("n >= 1");
+    let mut basis: Vec<DVector<f64>> = vec![u.clone()];
+    for k in (0..n).filter(|&k| k != skip) {
+        let mut v = DVector::zeros(n);
+        v[k] = 1.0;
+        for b in &basis {
+            let d = b.dot(&v);
+            v -= b * d;
+        }
+        let nv = v.norm();
+        basis.push(v / nv);
+    }
+    DMatrix::from_columns(&basis[1..])
+}
+
 impl ConvexSet {
     /// An H-polytope equal to the set, for boxes, points, polytopes, and images, sums and
     /// products of those (balls have none).
