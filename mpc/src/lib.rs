@@ -24,6 +24,7 @@ pub mod convergence;
 pub mod cost;
 pub mod design;
 pub mod dmpc;
+pub mod dual_mode;
 pub mod error;
 pub mod invariant;
 pub mod linalg;

@@ -103,6 +103,31 @@ impl CandidatePolicy {
     }
 }
 
+/// Single-input pole placement by Ackermann's formula: `K = −e_nᵀ 𝒞⁻¹ φ(A)` with
+/// `φ(z) = Π (z − p_i)`, so that `A + B K` has the eigenvalues `poles` (real).
+pub fn place_poles(a: &DMatrix<f64>, b: &DMatrix<f64>, poles: &[f64]) -> Result<DMatrix<f64>> {
+    let n = a.nrows();
+    if b.ncols() != 1 {
+        return Err(MpcError::Design(format!(
+            "pole placement by Ackermann's formula needs one input, the system has {}",
+            b.ncols()
+        )));
+    }
+    if poles.len() != n {
+        return Err(dim_err("closed-loop poles", n, poles.len()));
+    }
+    let ctrb = crate::system::controllability_matrix(a, b);
+    let inv = ctrb.clone().try_inverse().ok_or_else(|| {
+        MpcError::Design("(A, B) is not controllable: poles cannot be placed".into())
+    })?;
+    let mut phi = DMatrix::identity(n, n);
+    for &p in poles {
+        phi = &phi * (a - DMatrix::identity(n, n) * p);
+    }
+    let last = DMatrix::from_fn(1, n, |_, c| inv[(n - 1, c)]);
+    Ok(-(last * phi))
+}
+
 /// Constant nilpotent (deadbeat) gain: all eigenvalues of `A + B K` at 0 (Remark 2.9).
 /// Uses the Luenberger controllability form, so it works for several inputs; for one
 /// input it equals Ackermann's formula with poles at 0.
