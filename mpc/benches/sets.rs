@@ -31,7 +31,9 @@ fn spec(a: &[f64]) -> DesignSpec {
             q: DMatrix::identity(2, 2),
             r: DMatrix::from_element(1, 1, 5.0),
         },
-        terminal: TerminalSpec::Mrci { max_iterations: 200 },
+        terminal: TerminalSpec::Mrci {
+            max_iterations: 200,
+        },
         tightening: TighteningMethod::Exact,
         robust: true,
     }

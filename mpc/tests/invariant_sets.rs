@@ -305,3 +305,28 @@ fn volumes_and_containment() {
     let same = cube(3).intersect(&big).unwrap().remove_redundant().unwrap();
     assert!(same.equals(&cube(3), 1e-9).unwrap());
 }
+
+/// State dimension 4 and input dimension 2: a random 6-D polytope of (x, u) projected
+/// onto x agrees with lifting on samples.
+#[test]
+fn projection_of_six_dimensional_polytopes_onto_four() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(41);
+    for case in 0..4 {
+        let poly = random_polytope(&mut rng, 6, 8);
+        let proj = poly.project(&[0, 1, 2, 3]).unwrap();
+        for _ in 0..30 {
+            let x = DVector::from_fn(4, |_, _| rng.gen_range(-2.2..2.2));
+            let pz = poly.p.columns(4, 2).into_owned();
+            let qz = &poly.q - poly.p.columns(0, 4) * &x;
+            let liftable = !HPolytope::new(pz, qz).unwrap().is_empty().unwrap();
+            let margin = proj.violation(&x);
+            if margin.abs() > 1e-6 {
+                assert_eq!(
+                    margin <= 0.0,
+                    liftable,
+                    "case {case}: x {x} margin {margin}"
+                );
+            }
+        }
+    }
+}
