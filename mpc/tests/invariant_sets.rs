@@ -81,6 +81,7 @@ fn graphical_proof_of_robustness_section_2_5_3() {
         let cinf = c_inf(which);
         let a_cinf = cinf.area_2d().unwrap();
         let mut areas = Vec::new();
+        let mut feas = Vec::new();
         for terminal_i in [true, false] {
             let design = RobustDesign::new(&spec(which, terminal_i)).unwrap();
             let sets = feasible_sets(&design).unwrap();
@@ -101,7 +102,12 @@ fn graphical_proof_of_robustness_section_2_5_3() {
                 sets.x_feas.num_inequalities()
             );
             areas.push(a);
+            feas.push(sets.x_feas);
         }
+        assert!(
+            feas[0].contains_polytope(&feas[1], 1e-7).unwrap(),
+            "A{which}: X_feas(I) ⊉ X_feas(II)"
+        );
         assert!(
             areas[0] > areas[1] * 1.001,
             "A{which}: X_feas(I) {} not larger than X_feas(II) {}",
