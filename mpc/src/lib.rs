@@ -28,6 +28,7 @@ pub mod dual_mode;
 pub mod error;
 pub mod invariant;
 pub mod linalg;
+pub mod output_feedback;
 pub mod performance;
 pub mod policy;
 pub mod problem;
