@@ -79,7 +79,7 @@ impl FiniteMemoryEstimator {
         }
         let m = memory;
         let mut r = DMatrix::zeros(m * nz, nx);
-        let mut s = DMatrix::zeros(m * nz, (m - 1).max(0) * nu);
+        let mut s = DMatrix::zeros(m * nz, (m - 1) * nu);
         let mut t = DMatrix::zeros(m * nz, (m - 1) * nx);
         for i in 0..m {
             r.view_mut((i * nz, 0), (nz, nx))
