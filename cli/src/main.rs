@@ -1,6 +1,7 @@
 //! `dmpc`: design tools and Monte Carlo simulation for robust MPC (Richards 2005).
 
 mod launch;
+mod output_feedback_report;
 mod plot;
 mod polytope_cmd;
 mod predict_report;

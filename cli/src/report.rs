@@ -45,8 +45,23 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     };
     let tf = &design.terminal;
     let lnorm = max_abs(design.transitions.last().expect("L(N)"));
+    let boxes = match &loaded.output_feedback {
+        None => None,
+        Some(of) => {
+            let b = |s: &mpc::sets::ConvexSet| {
+                mpc::output_feedback::box_half_widths(s)
+                    .map(|v| v.iter().copied().collect::<Vec<f64>>())
+                    .map_err(|e| design_error(path, e))
+            };
+            Some((
+                b(&of.error_set)?,
+                b(&of.prediction_simple)?,
+                b(&of.prediction_correlated)?,
+            ))
+        }
+    };
     if as_json {
-        let v = json!({
+        let mut v = json!({
             "scenario": loaded.scenario.name,
             "horizon": design.horizon,
             "K": design.policy.gains.iter().map(matrix_json).collect::<Vec<_>>(),
@@ -71,8 +86,19 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
             "convergence_guaranteed": conv.as_ref().ok().map(|b| b.guaranteed),
             "convergence_note": conv_note,
         });
+        if let Some((e, simple, corr)) = &boxes {
+            v["estimation_error_box"] = json!(e);
+            v["prediction_error_box_simple"] = json!(simple);
+            v["prediction_error_box_correlated"] = json!(corr);
+        }
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
         return Ok(());
+    }
+    if let Some((e, simple, corr)) = &boxes {
+        println!("output feedback (Section 3.2): half-widths of the bounding boxes");
+        println!("  estimation error E (3.19)        {e:.4?}");
+        println!("  prediction error, simple (3.7)   {simple:.4?}");
+        println!("  prediction error, correlated (3.20) {corr:.4?}");
     }
     println!(
         "scenario   {}  ({})",
@@ -259,6 +285,15 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     } else {
         sim.disturbance
     };
+    if loaded.output_feedback.is_some() {
+        if a.plot.is_some() || a.log.is_some() || a.nominal {
+            return Err(field(
+                "--plot/--log/--nominal",
+                "not available for output-feedback scenarios yet",
+            ));
+        }
+        return crate::output_feedback_report::sim(&loaded, runs, steps, seed, mode, a.json);
+    }
     let design =
         Arc::new(RobustDesign::new(&loaded.spec).map_err(|e| design_error(&a.scenario, e))?);
     let options = ControllerOptions {

@@ -625,3 +625,40 @@ fn polytope_calculator() {
     assert!(!ok && err.contains("in.json"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Output feedback (Section 3.2.4): the error-set boxes in `dmpc design --json`, and a
+/// Monte Carlo run of Algorithm 3.1 with every error inside its bound.
+#[test]
+fn output_feedback_scenario() {
+    let v = json(&["design", "deploy/scenarios/output-feedback.toml", "--json"]);
+    let b = |k: &str| -> Vec<f64> {
+        v[k].as_array()
+            .unwrap_or_else(|| panic!("{k} missing"))
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let (e, s, c) = (
+        b("estimation_error_box"),
+        b("prediction_error_box_simple"),
+        b("prediction_error_box_correlated"),
+    );
+    assert!(e[0] < 0.05 && e[1] < 0.1);
+    assert!(
+        s[0] * s[1] > 3.0 * c[0] * c[1],
+        "(3.7) {s:?} vs (3.20) {c:?}"
+    );
+    let r = json(&[
+        "sim",
+        "deploy/scenarios/output-feedback.toml",
+        "--runs",
+        "6",
+        "--steps",
+        "80",
+        "--json",
+    ]);
+    assert_eq!(r["infeasible_runs"], 0);
+    assert_eq!(r["true_violations"], 0);
+    assert_eq!(r["estimation_errors_outside_box"], 0);
+    assert_eq!(r["prediction_errors_outside_box"], 0);
+}

@@ -95,6 +95,41 @@ pub struct Scenario {
     pub sim: SimFile,
     #[serde(default)]
     pub plot: PlotFile,
+    /// Output feedback (Algorithm 3.1): measurements and a finite-memory estimator.
+    pub estimator: Option<EstimatorFile>,
+}
+
+/// `[estimator]`: `z = F x + v`, `|v_i| ≤ noise_i`, estimate from `memory` measurements
+/// (Section 3.2.2); the prediction-error set is `correlated` (3.20) or `simple` (3.7).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorFile {
+    pub kind: String,
+    #[serde(rename = "F")]
+    pub f: MatrixSpec,
+    pub noise: Vec<f64>,
+    pub memory: usize,
+    #[serde(default = "default_prediction_error")]
+    pub prediction_error: String,
+}
+
+fn default_prediction_error() -> String {
+    "correlated".into()
+}
+
+/// The output-feedback parts of a scenario, and the true (untightened) sets.
+#[derive(Debug, Clone)]
+pub struct OutputFeedback {
+    pub estimator: mpc::output_feedback::FiniteMemoryEstimator,
+    pub f: DMatrix<f64>,
+    pub noise: ConvexSet,
+    /// W and Y before the Ch. 3 changes (the plant's disturbance and the true limits).
+    pub true_disturbance: ConvexSet,
+    pub true_constraints: OutputConstraints,
+    pub error_set: ConvexSet,
+    pub prediction_simple: ConvexSet,
+    pub prediction_correlated: ConvexSet,
+    pub correlated: bool,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -267,6 +302,9 @@ pub struct Loaded {
     pub cost: StageCost,
     /// Initial states of the runs (one, or several from `sim.initial_states`).
     pub starts: Vec<DVector<f64>>,
+    /// Set when the scenario has an `[estimator]`: `spec` then already holds the
+    /// effective noise (3.7)/(3.20) and the tightened constraints (3.8).
+    pub output_feedback: Option<OutputFeedback>,
 }
 
 pub struct Ctx<'a> {
@@ -523,6 +561,28 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
             return Err(cx.err("sim.time_budget_us", "must be > 0"));
         }
     }
+    let output_feedback = match &scenario.estimator {
+        None => None,
+        Some(e) => Some(build_estimator(
+            &cx,
+            e,
+            &system,
+            &disturbance,
+            &constraints,
+        )?),
+    };
+    let (disturbance, constraints) = match &output_feedback {
+        None => (disturbance, constraints),
+        Some(of) => (
+            if of.correlated {
+                of.prediction_correlated.clone()
+            } else {
+                of.prediction_simple.clone()
+            },
+            mpc::output_feedback::tightened_for_estimation(&constraints, &system.c, &of.error_set)
+                .map_err(|e| cx.err("estimator", e.to_string()))?,
+        ),
+    };
     let spec = DesignSpec {
         system,
         disturbance,
@@ -534,11 +594,80 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         robust: true,
     };
     Ok(Loaded {
+        output_feedback,
         file: path.to_path_buf(),
         scenario,
         spec,
         cost,
         starts,
+    })
+}
+
+fn build_estimator(
+    cx: &Ctx,
+    e: &EstimatorFile,
+    system: &LinearSystem,
+    w: &ConvexSet,
+    y: &OutputConstraints,
+) -> Result<OutputFeedback, ScenarioError> {
+    if e.kind != "finite-memory" {
+        return Err(cx.err(
+            "estimator.kind",
+            format!("unknown estimator `{}`; expected \"finite-memory\"", e.kind),
+        ));
+    }
+    let f = cx.full("estimator.F", &e.f)?;
+    if f.ncols() != system.nx() {
+        return Err(cx.err(
+            "estimator.F",
+            format!(
+                "has {} columns, the system has {} states",
+                f.ncols(),
+                system.nx()
+            ),
+        ));
+    }
+    if e.noise.len() != f.nrows() || e.noise.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+        return Err(cx.err(
+            "estimator.noise",
+            format!(
+                "needs {} finite bounds >= 0 (one per measurement)",
+                f.nrows()
+            ),
+        ));
+    }
+    let correlated = match e.prediction_error.as_str() {
+        "correlated" => true,
+        "simple" => false,
+        other => {
+            return Err(cx.err(
+                "estimator.prediction_error",
+                format!("unknown `{other}`; expected \"correlated\" (3.20) or \"simple\" (3.7)"),
+            ))
+        }
+    };
+    let estimator =
+        mpc::output_feedback::FiniteMemoryEstimator::new(&system.a, &system.b, &f, e.memory)
+            .map_err(|err| cx.err("estimator", err.to_string()))?;
+    let noise = ConvexSet::symmetric_box(DVector::from_vec(e.noise.clone()));
+    let sets = (|| -> mpc::Result<_> {
+        Ok((
+            estimator.error_set(&noise, w)?,
+            estimator.prediction_error_simple(&noise, w)?,
+            estimator.prediction_error_correlated(&noise, w)?,
+        ))
+    })()
+    .map_err(|err| cx.err("estimator", err.to_string()))?;
+    Ok(OutputFeedback {
+        estimator,
+        f,
+        noise,
+        true_disturbance: w.clone(),
+        true_constraints: y.clone(),
+        error_set: sets.0,
+        prediction_simple: sets.1,
+        prediction_correlated: sets.2,
+        correlated,
     })
 }
 
