@@ -38,5 +38,6 @@ pub mod solver;
 pub mod system;
 pub mod terminal;
 pub mod tightening;
+pub mod time_delay;
 
 pub use error::{MpcError, Result};
