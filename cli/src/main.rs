@@ -51,6 +51,24 @@ enum Command {
     /// Polytope calculator on sets given in JSON (see README): pdiff, minkowski, map,
     /// project, intersect, contains, minimal, volume, mrci, mroa.
     Polytope(polytope_cmd::PolytopeArgs),
+    /// Bound estimation (thesis 3.A): G_NM(z, λ), the level the next M samples stay
+    /// below with probability λ after a maximum z over N samples.
+    Bound {
+        /// The maximum observed over the past N samples.
+        z: f64,
+        #[arg(long)]
+        n: usize,
+        #[arg(long)]
+        m: usize,
+        #[arg(long)]
+        lambda: f64,
+        #[arg(long)]
+        sigma_min: f64,
+        #[arg(long)]
+        sigma_max: f64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Analytical performance prediction (Algorithm 5.2) at one (W_a, W_p).
     Predict(predict_report::PredictArgs),
     /// Trade study: the prediction over a 1-D or 2-D sweep, optionally beside
@@ -74,6 +92,23 @@ fn main() -> ExitCode {
         Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
         Command::Run(args) => launch::run(&args),
         Command::Polytope(args) => polytope_cmd::run(&args),
+        Command::Bound {
+            z,
+            n,
+            m,
+            lambda,
+            sigma_min,
+            sigma_max,
+            json,
+        } => mpc::bounds::g_nm(z, lambda, n, m, sigma_min, sigma_max)
+            .map(|g| {
+                if json {
+                    println!("{}", serde_json::json!({"g": g, "z": z, "n": n, "m": m, "lambda": lambda, "sigma_min": sigma_min, "sigma_max": sigma_max}));
+                } else {
+                    println!("G_NM(z = {z}, λ = {lambda}) = {g:.6}   (N = {n}, M = {m}, σ ∈ [{sigma_min}, {sigma_max}])");
+                }
+            })
+            .map_err(|e| e.to_string()),
         Command::Sets(args) => sets_report::sets(&args).map_err(|e| e.to_string()),
         Command::Predict(args) => predict_report::predict(&args).map_err(|e| e.to_string()),
         Command::Study(args) => predict_report::study(&args).map_err(|e| e.to_string()),

@@ -17,6 +17,7 @@
 //! - decentralized MPC (Ch. 4): [`dmpc`]
 //! - analytical performance prediction (Ch. 5, Algorithm 5.2): [`performance`]
 
+pub mod adaptive;
 pub mod bounds;
 pub mod candidate;
 pub mod communication;
