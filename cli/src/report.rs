@@ -285,6 +285,23 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     } else {
         sim.disturbance
     };
+    if loaded.delay.is_some() {
+        if a.log.is_some() || a.nominal {
+            return Err(field(
+                "--log/--nominal",
+                "not available for delay scenarios yet",
+            ));
+        }
+        return crate::delay_report::sim(
+            &loaded,
+            runs,
+            steps,
+            seed,
+            mode,
+            a.json,
+            a.plot.as_deref(),
+        );
+    }
     if loaded.output_feedback.is_some() {
         if a.plot.is_some() || a.log.is_some() || a.nominal {
             return Err(field(

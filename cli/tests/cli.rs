@@ -662,3 +662,62 @@ fn output_feedback_scenario() {
     assert_eq!(r["estimation_errors_outside_box"], 0);
     assert_eq!(r["prediction_errors_outside_box"], 0);
 }
+
+/// Section 3.2.6: with the delay compensated (Algorithm 3.2) every run stays feasible
+/// and inside the true constraints; ignoring it loses feasibility. And `dmpc bound`.
+#[test]
+fn time_delay_scenarios_and_bound() {
+    let c = json(&[
+        "sim",
+        "deploy/scenarios/time-delay-compensate.toml",
+        "--runs",
+        "4",
+        "--steps",
+        "300",
+        "--json",
+    ]);
+    assert_eq!(c["infeasible_runs"], 0, "{c}");
+    assert_eq!(c["true_violations"], 0, "{c}");
+    let i = json(&[
+        "sim",
+        "deploy/scenarios/time-delay-ignore.toml",
+        "--runs",
+        "4",
+        "--steps",
+        "300",
+        "--json",
+    ]);
+    assert!(i["infeasible_runs"].as_u64().unwrap() >= 1, "{i}");
+    let g = json(&[
+        "bound",
+        "1.0",
+        "--n",
+        "100",
+        "--m",
+        "100",
+        "--lambda",
+        "0.95",
+        "--sigma-min",
+        "1",
+        "--sigma-max",
+        "3",
+        "--json",
+    ]);
+    let g = g["g"].as_f64().unwrap();
+    assert!((3.0..3.7).contains(&g), "{g}");
+    let (ok, _, err) = dmpc(&[
+        "bound",
+        "1.0",
+        "--n",
+        "100",
+        "--m",
+        "100",
+        "--lambda",
+        "1.5",
+        "--sigma-min",
+        "1",
+        "--sigma-max",
+        "3",
+    ]);
+    assert!(!ok && err.contains("λ"), "{err}");
+}

@@ -97,6 +97,36 @@ pub struct Scenario {
     pub plot: PlotFile,
     /// Output feedback (Algorithm 3.1): measurements and a finite-memory estimator.
     pub estimator: Option<EstimatorFile>,
+    /// A known measurement delay (Algorithm 3.2).
+    pub delay: Option<DelayFile>,
+}
+
+/// `[delay]`: the state is measured `delay` (in the units of `system.dt`, below one step)
+/// before each control instant, with error `|n_i| ≤ noise_i`; `handling` is
+/// `"compensate"` (Algorithm 3.2) or `"ignore"` (Algorithm 2.1 on the delayed state).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DelayFile {
+    pub delay: f64,
+    #[serde(default = "default_handling")]
+    pub handling: String,
+    pub noise: Option<Vec<f64>>,
+}
+
+fn default_handling() -> String {
+    "compensate".into()
+}
+
+/// The delay parts of a scenario (see [`DelayFile`]).
+#[derive(Debug, Clone)]
+pub struct DelaySetup {
+    pub model: mpc::time_delay::DelayModel,
+    pub handling: mpc::time_delay::DelayHandling,
+    /// The continuous disturbance held over a step, and the measurement error.
+    pub wc: ConvexSet,
+    pub noise: ConvexSet,
+    pub true_constraints: OutputConstraints,
+    pub prediction_correlated: ConvexSet,
 }
 
 /// `[estimator]`: `z = F x + v`, `|v_i| ≤ noise_i`, estimate from `memory` measurements
@@ -305,6 +335,9 @@ pub struct Loaded {
     /// Set when the scenario has an `[estimator]`: `spec` then already holds the
     /// effective noise (3.7)/(3.20) and the tightened constraints (3.8).
     pub output_feedback: Option<OutputFeedback>,
+    /// Set when the scenario has a `[delay]`; with `compensate`, `spec` holds the
+    /// effective noise and the constraints of Algorithm 3.2.
+    pub delay: Option<DelaySetup>,
 }
 
 pub struct Ctx<'a> {
@@ -571,6 +604,32 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
             &constraints,
         )?),
     };
+    let delay = match &scenario.delay {
+        None => None,
+        Some(d) => {
+            if output_feedback.is_some() {
+                return Err(cx.err(
+                    "delay",
+                    "combine [delay] with [estimator] is not supported yet; use one",
+                ));
+            }
+            Some(build_delay(&cx, d, &scenario, &system, &constraints)?)
+        }
+    };
+    let (disturbance, constraints) = match &delay {
+        Some(ds) if ds.handling == mpc::time_delay::DelayHandling::Compensate => {
+            let e = ds
+                .model
+                .error_set(&ds.wc, &ds.noise)
+                .map_err(|e| cx.err("delay", e.to_string()))?;
+            (
+                ds.prediction_correlated.clone(),
+                mpc::output_feedback::tightened_for_estimation(&constraints, &system.c, &e)
+                    .map_err(|e| cx.err("delay", e.to_string()))?,
+            )
+        }
+        _ => (disturbance, constraints),
+    };
     let (disturbance, constraints) = match &output_feedback {
         None => (disturbance, constraints),
         Some(of) => (
@@ -595,11 +654,64 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
     };
     Ok(Loaded {
         output_feedback,
+        delay,
         file: path.to_path_buf(),
         scenario,
         spec,
         cost,
         starts,
+    })
+}
+
+fn build_delay(
+    cx: &Ctx,
+    d: &DelayFile,
+    scenario: &Scenario,
+    system: &LinearSystem,
+    y: &OutputConstraints,
+) -> Result<DelaySetup, ScenarioError> {
+    let cm = crate::team_scenario::continuous_model(cx, &scenario.system)?.ok_or_else(|| {
+        cx.err("delay", "a delay needs a continuous-time model: system.model = \"double-integrator\" or \"continuous\" (zoh)")
+    })?;
+    let dist = &scenario.disturbance;
+    if dist.kind != "box-image" || dist.e.is_some() {
+        return Err(cx.err(
+            "delay",
+            "the delay model takes the disturbance as a force held over the step: disturbance.kind = \"box-image\" with E = B (the default)",
+        ));
+    }
+    let bound = dist.bound.clone().unwrap_or_default();
+    let wc = ConvexSet::symmetric_box(DVector::from_vec(bound));
+    let model = mpc::time_delay::DelayModel::new(&cm.ac, &cm.bc, &cm.bc, cm.dt, d.delay)
+        .map_err(|e| cx.err("delay.delay", e.to_string()))?;
+    let nx = system.nx();
+    let noise = match &d.noise {
+        None => ConvexSet::Point(DVector::zeros(nx)),
+        Some(v) if v.len() == nx && v.iter().all(|x| x.is_finite() && *x >= 0.0) => {
+            ConvexSet::symmetric_box(DVector::from_vec(v.clone()))
+        }
+        Some(_) => return Err(cx.err("delay.noise", format!("needs {nx} finite bounds >= 0"))),
+    };
+    let handling = match d.handling.as_str() {
+        "compensate" => mpc::time_delay::DelayHandling::Compensate,
+        "ignore" => mpc::time_delay::DelayHandling::Ignore,
+        other => {
+            return Err(cx.err(
+                "delay.handling",
+                format!("unknown `{other}`; expected \"compensate\" or \"ignore\""),
+            ))
+        }
+    };
+    let prediction_correlated = model
+        .prediction_error_correlated(&wc, &noise)
+        .map_err(|e| cx.err("delay", e.to_string()))?;
+    Ok(DelaySetup {
+        model,
+        handling,
+        wc,
+        noise,
+        true_constraints: y.clone(),
+        prediction_correlated,
     })
 }
 

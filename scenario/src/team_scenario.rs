@@ -357,7 +357,7 @@ fn double_integrator_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
     )
 }
 
-fn continuous_model(
+pub fn continuous_model(
     cx: &Ctx,
     s: &crate::scenario::SystemSpec,
 ) -> Result<Option<ContinuousModel>, ScenarioError> {

@@ -1,0 +1,178 @@
+//! `dmpc sim` for scenarios with a `[delay]` (Algorithm 3.2, or Algorithm 2.1 ignoring
+//! the delay): Monte Carlo runs on the true continuous plant, and a figure like
+//! Figs. 3-4 and 3-5 (position histories; prediction errors against their set).
+
+use crate::report::design_error;
+use crate::scenario::{Loaded, ScenarioError};
+use mpc::controller::{ControllerOptions, RobustMpc};
+use mpc::design::RobustDesign;
+use mpc::output_feedback::box_half_widths;
+use mpc::sets::{SampleMode, SetSampler};
+use mpc::time_delay::{simulate_delay, DelayHandling, DelayRun};
+use plotters::prelude::*;
+use rand::SeedableRng;
+use rayon::prelude::*;
+use serde_json::json;
+use std::path::Path;
+use std::sync::Arc;
+
+pub fn sim(
+    loaded: &Loaded,
+    runs: usize,
+    steps: usize,
+    seed: u64,
+    mode: SampleMode,
+    as_json: bool,
+    plot: Option<&Path>,
+) -> Result<(), ScenarioError> {
+    let ds = loaded.delay.as_ref().expect("called for delay scenarios");
+    let err = |e| design_error(&loaded.file, e);
+    let design = Arc::new(RobustDesign::new(&loaded.spec).map_err(err)?);
+    let wc = SetSampler::new(&ds.wc, mode).map_err(err)?;
+    let n = SetSampler::new(&ds.noise, mode).map_err(err)?;
+    let results: Vec<DelayRun> = (0..runs)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    .wrapping_add(i as u64),
+            );
+            let mut ctl = RobustMpc::new(
+                design.clone(),
+                loaded.cost.clone(),
+                ControllerOptions::default(),
+            )?;
+            let x0 = &loaded.starts[i % loaded.starts.len()];
+            simulate_delay(
+                &mut ctl,
+                &ds.model,
+                ds.handling,
+                &ds.true_constraints,
+                x0,
+                steps,
+                &wc,
+                &n,
+                &mut rng,
+            )
+        })
+        .collect::<mpc::Result<_>>()
+        .map_err(err)?;
+    let infeasible: Vec<usize> = results.iter().filter_map(|r| r.infeasible_at).collect();
+    let pbox = box_half_widths(&ds.prediction_correlated).map_err(err)?;
+    let nx = pbox.len();
+    let pmax: Vec<f64> = (0..nx)
+        .map(|i| {
+            results
+                .iter()
+                .flat_map(|r| r.prediction_errors.iter().map(move |e| e[i].abs()))
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let handling = match ds.handling {
+        DelayHandling::Compensate => "compensate (Algorithm 3.2)",
+        DelayHandling::Ignore => "ignore (Algorithm 2.1 on the delayed state)",
+    };
+    let v = json!({
+        "scenario": loaded.scenario.name,
+        "runs": runs,
+        "steps": steps,
+        "delay": ds.model.delay,
+        "handling": handling,
+        "infeasible_runs": infeasible.len(),
+        "infeasible_at": &infeasible,
+        "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
+        "max_abs_prediction_error": pmax,
+        "prediction_error_box_with_delay": pbox.iter().copied().collect::<Vec<f64>>(),
+    });
+    if let Some(path) = plot {
+        draw(path, &loaded.scenario.name, handling, &results, &pbox).map_err(|e| {
+            ScenarioError::Field {
+                file: loaded.file.clone(),
+                field: "--plot".into(),
+                reason: e.to_string(),
+            }
+        })?;
+    }
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        println!(
+            "{} (delay {} of a step, {handling}): {runs} runs × {steps} steps",
+            loaded.scenario.name,
+            ds.model.delay / ds.model.period
+        );
+        println!(
+            "  infeasible runs {}  at steps {infeasible:?}",
+            infeasible.len()
+        );
+        println!("  true violations {}", v["true_violations"]);
+        println!(
+            "  max |prediction error| {pmax:.4?}; the set with the delay spans {:.4?}",
+            pbox.as_slice()
+        );
+    }
+    Ok(())
+}
+
+type Plot = Result<(), Box<dyn std::error::Error>>;
+
+/// Left: position of the first run (Fig. 3-4); right: prediction errors of all runs with
+/// the bounding box of their set (Fig. 3-5).
+fn draw(
+    path: &Path,
+    title: &str,
+    handling: &str,
+    runs: &[DelayRun],
+    pbox: &nalgebra::DVector<f64>,
+) -> Plot {
+    let root = SVGBackend::new(path, (1200, 460)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(700);
+    let first = &runs[0];
+    let n = first.states.len().max(1);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(format!("{title}: position, {handling}"), ("sans-serif", 15))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d(0f64..n as f64, -1.5f64..1.5)?;
+    chart
+        .configure_mesh()
+        .x_desc("time step")
+        .y_desc("position")
+        .draw()?;
+    chart.draw_series(LineSeries::new(
+        first
+            .states
+            .iter()
+            .enumerate()
+            .map(|(k, x)| (k as f64, x[0])),
+        BLUE.stroke_width(1),
+    ))?;
+    if let Some(k) = first.infeasible_at {
+        chart.draw_series(std::iter::once(Cross::new(
+            (k as f64, 0.0),
+            8,
+            RED.stroke_width(3),
+        )))?;
+    }
+    let (bx, by) = (pbox[0].max(1e-9) * 1.3, pbox[1].max(1e-9) * 1.3);
+    let mut chart = ChartBuilder::on(&right)
+        .caption("prediction errors and their set's box", ("sans-serif", 15))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(48)
+        .build_cartesian_2d(-bx..bx, -by..by)?;
+    chart.configure_mesh().x_desc("w1").y_desc("w2").draw()?;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(-pbox[0], -pbox[1]), (pbox[0], pbox[1])],
+        RGBColor(200, 210, 235).filled(),
+    )))?;
+    chart.draw_series(
+        runs.iter()
+            .flat_map(|r| r.prediction_errors.iter())
+            .map(|e| Circle::new((e[0], e[1]), 1, BLACK.filled())),
+    )?;
+    root.present()?;
+    Ok(())
+}
