@@ -1,5 +1,6 @@
 //! `dmpc`: design tools and Monte Carlo simulation for robust MPC (Richards 2005).
 
+mod adaptive_report;
 mod delay_report;
 mod launch;
 mod output_feedback_report;

@@ -285,6 +285,15 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     } else {
         sim.disturbance
     };
+    if loaded.adaptive.is_some() {
+        if a.log.is_some() || a.nominal || a.vertices {
+            return Err(field(
+                "--log/--nominal/--vertices",
+                "not available for adaptive scenarios",
+            ));
+        }
+        return crate::adaptive_report::sim(&loaded, runs, steps, seed, a.json, a.plot.as_deref());
+    }
     if loaded.delay.is_some() {
         if a.log.is_some() || a.nominal {
             return Err(field(

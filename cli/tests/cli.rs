@@ -721,3 +721,33 @@ fn time_delay_scenarios_and_bound() {
     ]);
     assert!(!ok && err.contains("λ"), "{err}");
 }
+
+/// Section 3.3.3: adaptive MPC from the shipped scenario (shortened): updates shrink the
+/// set, no run becomes infeasible.
+#[test]
+fn adaptive_scenario() {
+    let v = json(&[
+        "sim",
+        "deploy/scenarios/adaptive.toml",
+        "--runs",
+        "2",
+        "--steps",
+        "3000",
+        "--json",
+    ]);
+    assert_eq!(v["infeasible_runs"], 0, "{v}");
+    assert_eq!(v["true_violations"], 0, "{v}");
+    let ups = v["updates_first_run"].as_array().unwrap();
+    assert!(ups.len() >= 2, "{v}");
+    let q = |i: usize| -> Vec<f64> {
+        ups[i]["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    for i in 1..ups.len() {
+        assert!(q(i).iter().zip(q(i - 1)).all(|(a, b)| *a <= b));
+    }
+}

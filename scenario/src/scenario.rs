@@ -99,6 +99,29 @@ pub struct Scenario {
     pub estimator: Option<EstimatorFile>,
     /// A known measurement delay (Algorithm 3.2).
     pub delay: Option<DelayFile>,
+    /// Adaptive disturbance bounds (Algorithm 3.3).
+    pub adaptive: Option<AdaptiveFile>,
+}
+
+/// `[adaptive]`: the initial estimate W(0) is the `[disturbance]` polytope (its rows are
+/// the bounding directions E, its offsets q(0)); updates every `update_every` steps with
+/// probability `lambda_prime` (3.31); the simulated true disturbance is white Gaussian
+/// with `covariance`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveFile {
+    pub lambda_prime: f64,
+    pub update_every: usize,
+    pub covariance: Vec<Vec<f64>>,
+}
+
+/// The validated `[adaptive]` settings.
+#[derive(Debug, Clone)]
+pub struct AdaptiveSetup {
+    pub bound: mpc::bounds::VectorBound,
+    pub update_every: usize,
+    /// Lower-triangular factor of the true disturbance covariance.
+    pub covariance_factor: DMatrix<f64>,
 }
 
 /// `[delay]`: the state is measured `delay` (in the units of `system.dt`, below one step)
@@ -338,6 +361,7 @@ pub struct Loaded {
     /// Set when the scenario has a `[delay]`; with `compensate`, `spec` holds the
     /// effective noise and the constraints of Algorithm 3.2.
     pub delay: Option<DelaySetup>,
+    pub adaptive: Option<AdaptiveSetup>,
 }
 
 pub struct Ctx<'a> {
@@ -372,7 +396,7 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn rows(&self, field: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, ScenarioError> {
+    pub fn rows(&self, field: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, ScenarioError> {
         if let Some((i, r)) = rows
             .iter()
             .enumerate()
@@ -652,14 +676,51 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         tightening: scenario.tightening,
         robust: true,
     };
+    let adaptive = match &scenario.adaptive {
+        None => None,
+        Some(a) => Some(build_adaptive(&cx, a, &spec.disturbance)?),
+    };
     Ok(Loaded {
         output_feedback,
         delay,
+        adaptive,
         file: path.to_path_buf(),
         scenario,
         spec,
         cost,
         starts,
+    })
+}
+
+fn build_adaptive(
+    cx: &Ctx,
+    a: &AdaptiveFile,
+    w: &ConvexSet,
+) -> Result<AdaptiveSetup, ScenarioError> {
+    let ConvexSet::Polytope(poly) = w else {
+        return Err(cx.err("adaptive", "the initial estimate W(0) must be a disturbance of kind \"polytope\" (its rows are the bounding directions)"));
+    };
+    if a.update_every == 0 {
+        return Err(cx.err("adaptive.update_every", "must be >= 1"));
+    }
+    let bound = mpc::bounds::VectorBound::new(poly.p.clone(), poly.q.clone(), a.lambda_prime)
+        .map_err(|e| cx.err("adaptive", e.to_string()))?;
+    let cov = cx.rows("adaptive.covariance", &a.covariance)?;
+    if cov.nrows() != poly.dim() || cov.ncols() != poly.dim() {
+        return Err(cx.err(
+            "adaptive.covariance",
+            format!("must be {0}x{0}", poly.dim()),
+        ));
+    }
+    let factor = cov
+        .clone()
+        .cholesky()
+        .ok_or_else(|| cx.err("adaptive.covariance", "must be symmetric positive definite"))?
+        .l();
+    Ok(AdaptiveSetup {
+        bound,
+        update_every: a.update_every,
+        covariance_factor: factor,
     })
 }
 
