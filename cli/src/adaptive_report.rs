@@ -7,15 +7,10 @@ use crate::scenario::{Loaded, ScenarioError};
 use mpc::adaptive::{simulate_adaptive, AdaptiveConfig, AdaptiveRun};
 use nalgebra::DVector;
 use plotters::prelude::*;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rayon::prelude::*;
 use serde_json::json;
 use std::path::Path;
-
-fn gaussian(rng: &mut impl Rng) -> f64 {
-    let (u1, u2): (f64, f64) = (rng.gen_range(f64::MIN_POSITIVE..1.0), rng.gen());
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
 
 pub fn sim(
     loaded: &Loaded,
@@ -50,7 +45,7 @@ pub fn sim(
                 ad.bound.clone(),
                 x0,
                 &config,
-                move || &l * DVector::from_fn(nw, |_, _| gaussian(&mut rng)),
+                move || &l * DVector::from_fn(nw, |_, _| mpc::bounds::standard_normal(&mut rng)),
             )
         })
         .collect::<mpc::Result<_>>()

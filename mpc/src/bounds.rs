@@ -20,6 +20,13 @@ use crate::error::{MpcError, Result};
 use crate::sets::HPolytope;
 use nalgebra::{DMatrix, DVector};
 
+/// A standard normal sample (Box–Muller), for the Gaussian signals of Section 3.3.
+pub fn standard_normal<R: rand::Rng + ?Sized>(rng: &mut R) -> f64 {
+    let u1: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
 /// `ln Φ(x)`, accurate in both tails.
 fn ln_cdf(x: f64) -> f64 {
     (0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)).ln()

@@ -78,13 +78,32 @@ pub fn mrci(
 ) -> Result<InvariantSet> {
     let nx = a.nrows();
     let z = y.preimage(&hstack(&[c, d]))?;
-    let mut omega = z.project(&(0..nx).collect::<Vec<_>>())?;
+    let omega = z.project(&(0..nx).collect::<Vec<_>>())?;
+    fixed_point(
+        omega,
+        |omega| {
+            robust_pre(omega, &z, a, b, w)?
+                .intersect(omega)?
+                .remove_redundant()
+        },
+        "the maximal robust control invariant set",
+        "",
+        max_iterations,
+    )
+}
+
+/// Iterates `Ω(k+1) = step(Ω(k))` (a shrinking map) until `Ω(k) ⊆ Ω(k+1)`.
+fn fixed_point(
+    mut omega: HPolytope,
+    step: impl Fn(&HPolytope) -> Result<HPolytope>,
+    what: &str,
+    hint: &str,
+    max_iterations: usize,
+) -> Result<InvariantSet> {
     check_empty(&omega, "the admissible set", 0)?;
     for k in 1..=max_iterations {
-        let next = robust_pre(&omega, &z, a, b, w)?
-            .intersect(&omega)?
-            .remove_redundant()?;
-        check_empty(&next, "the maximal robust control invariant set", k)?;
+        let next = step(&omega)?;
+        check_empty(&next, what, k)?;
         if next.contains_polytope(&omega, INVARIANCE_TOL)? {
             return Ok(InvariantSet {
                 set: next,
@@ -94,7 +113,7 @@ pub fn mrci(
         omega = next;
     }
     Err(MpcError::Convergence(format!(
-        "the maximal robust control invariant set is not finitely determined within {max_iterations} iterations"
+        "{what} is not finitely determined within {max_iterations} iterations{hint}"
     )))
 }
 
@@ -107,23 +126,17 @@ pub fn mrpi(
     w: &ConvexSet,
     max_iterations: usize,
 ) -> Result<InvariantSet> {
-    let mut omega = y.preimage(c_cl)?.remove_redundant()?;
-    check_empty(&omega, "the admissible set", 0)?;
-    for k in 1..=max_iterations {
-        let step = omega.pontryagin_difference(w)?.preimage(a_cl)?;
-        let next = omega.intersect(&step)?.remove_redundant()?;
-        check_empty(&next, "the maximal robust positively invariant set", k)?;
-        if next.contains_polytope(&omega, INVARIANCE_TOL)? {
-            return Ok(InvariantSet {
-                set: next,
-                iterations: k,
-            });
-        }
-        omega = next;
-    }
-    Err(MpcError::Convergence(format!(
-        "the maximal robust positively invariant set is not finitely determined within {max_iterations} iterations (is A_cl stable and the disturbance small enough?)"
-    )))
+    let omega = y.preimage(c_cl)?.remove_redundant()?;
+    fixed_point(
+        omega,
+        |omega| {
+            let step = omega.pontryagin_difference(w)?.preimage(a_cl)?;
+            omega.intersect(&step)?.remove_redundant()
+        },
+        "the maximal robust positively invariant set",
+        " (is A_cl stable and the disturbance small enough?)",
+        max_iterations,
+    )
 }
 
 /// Terminal set II: the maximal robust output admissible set for `u = K x`.

@@ -18,7 +18,7 @@ use mpc::system::LinearSystem;
 use mpc::terminal::TerminalSpec;
 use mpc::tightening::{OutputConstraints, TighteningMethod};
 use nalgebra::{DMatrix, DVector};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 fn setup() -> (DesignSpec, StageCost, VectorBound) {
     let e = DMatrix::from_row_slice(
@@ -54,11 +54,6 @@ fn setup() -> (DesignSpec, StageCost, VectorBound) {
     (spec, cost, VectorBound::new(e, q0, 0.99).unwrap())
 }
 
-fn gaussian(rng: &mut impl Rng) -> f64 {
-    let (u1, u2): (f64, f64) = (rng.gen_range(f64::MIN_POSITIVE..1.0), rng.gen());
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
 fn run(seed: u64) -> mpc::adaptive::AdaptiveRun {
     let (spec, cost, bound) = setup();
     let cov = DMatrix::from_row_slice(2, 2, &[0.0156, -0.0115, -0.0115, 0.0289]);
@@ -74,7 +69,7 @@ fn run(seed: u64) -> mpc::adaptive::AdaptiveRun {
         bound,
         &DVector::zeros(2),
         &config,
-        move || &l * DVector::from_fn(2, |_, _| gaussian(&mut rng)),
+        move || &l * DVector::from_fn(2, |_, _| mpc::bounds::standard_normal(&mut rng)),
     )
     .unwrap()
 }

@@ -6,12 +6,6 @@ use mpc::bounds::{BoundFunction, VectorBound};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 
-fn gaussian(rng: &mut impl Rng) -> f64 {
-    // Box–Muller
-    let (u1, u2): (f64, f64) = (rng.gen_range(f64::MIN_POSITIVE..1.0), rng.gen());
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
 #[test]
 fn g_nm_is_monotone_and_levels_off_at_3_sigma() {
     let f = BoundFunction::new(100, 100, 1.0, 3.0).unwrap();
@@ -53,10 +47,10 @@ fn g_nm_is_calibrated() {
         for _ in 0..trials {
             let s = rng.gen_range(1.0..3.0);
             let z = (0..100)
-                .map(|_| s * gaussian(&mut rng))
+                .map(|_| s * mpc::bounds::standard_normal(&mut rng))
                 .fold(f64::NEG_INFINITY, f64::max);
             let y = (0..100)
-                .map(|_| s * gaussian(&mut rng))
+                .map(|_| s * mpc::bounds::standard_normal(&mut rng))
                 .fold(f64::NEG_INFINITY, f64::max);
             if y > f.g(z, lambda).unwrap() {
                 exceed += 1;
@@ -95,8 +89,8 @@ fn vector_bound_only_shrinks() {
     for round in 0..5 {
         for _ in 0..1000 {
             samples.push(DVector::from_vec(vec![
-                0.15 * gaussian(&mut rng),
-                0.08 * gaussian(&mut rng),
+                0.15 * mpc::bounds::standard_normal(&mut rng),
+                0.08 * mpc::bounds::standard_normal(&mut rng),
             ]));
         }
         b.update(&samples, 6000 - samples.len()).unwrap();
