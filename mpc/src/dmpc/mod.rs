@@ -13,6 +13,7 @@
 //! polytopes with a terminal gain; every subsystem's stage cost has the same kind.
 
 pub mod algorithm;
+pub mod delays;
 pub mod examples;
 pub mod local;
 pub mod simulate;

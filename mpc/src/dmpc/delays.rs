@@ -1,0 +1,295 @@
+//! Decentralized MPC with computation and communication delays (thesis Section 4.8,
+//! Algorithm 4.2), in process.
+//!
+//! Subsystem p measures at `kT + t_p` and applies its control from `kT + t̄_p`
+//! (`t_p < t̄_p`, and `t̄_p ≤ t_{p+1}` along the planning order, `t̄_last < T`). Its
+//! state is taken at its own application instants, `x_p(k) = x_p(kT + t̄_p)`, so that
+//! it has the form (4.16) with an effective noise bounded as in Section 3.2.5 (the
+//! measurement propagated over `D_p = t̄_p − t_p` by (4.14)); the disturbance is a force
+//! held over each of the subsystem's control intervals. The coupled constraints are
+//! enforced at the common instants `kT + t̄_last` (4.19), through the modified output
+//! maps `C̃_p = C_p Φ_p(Δ_p)`, `D̃_p = C_p Γ_p(Δ_p) + D_p`, `Δ_p = t̄_last − t̄_p` (4.25),
+//! and the set `Y ∼ C_1E_1 ∼ … ∼ C_PE_P` (4.22), where `E_p` is the error of
+//! propagating the estimate to the common instant (4.21).
+
+use super::algorithm::Dmpc;
+use super::team::{SubsystemSpec, TeamDesign, TeamSpec};
+use crate::error::{MpcError, Result};
+use crate::sets::{ConvexSet, SampleMode, SetSampler};
+use crate::solver::SolverSettings;
+use crate::system::{zoh_terms, LinearSystem};
+use crate::tightening::OutputConstraints;
+use crate::time_delay::DelayModel;
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+
+/// Measurement and application instants within the period, per subsystem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamTiming {
+    pub period: f64,
+    pub measure: Vec<f64>,
+    pub apply: Vec<f64>,
+}
+
+/// One subsystem's continuous-time model and disturbance force bound.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContinuousSubsystem {
+    pub ac: DMatrix<f64>,
+    pub bc: DMatrix<f64>,
+    /// `w_c`: a force entering like the control (E_c = B_c), held per control interval.
+    pub force: ConvexSet,
+    /// Measurement error of the (delayed) state.
+    pub noise: ConvexSet,
+}
+
+/// The team of Algorithm 4.2: the modified specification and what the plant needs.
+#[derive(Debug, Clone)]
+pub struct DelayedTeam {
+    /// The team with C̃_p, D̃_p, effective noises and Y ∼ ⊕ C_p E_p.
+    pub spec: TeamSpec,
+    /// The team as if there were no delay (for the delay-ignoring baseline).
+    pub original: TeamSpec,
+    pub models: Vec<DelayModel>,
+    pub subsystems: Vec<ContinuousSubsystem>,
+    /// Φ_p(Δ_p), Γ_p(Δ_p), M_p(Δ_p) to the common instant.
+    pub to_common: Vec<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)>,
+    pub timing: TeamTiming,
+    pub order: Vec<usize>,
+}
+
+impl DelayedTeam {
+    /// Builds the modified team. `spec`'s subsystem systems provide C_p, D_p (their A,
+    /// B are replaced by the sampled continuous model) and the policies, terminal sets
+    /// and costs.
+    pub fn new(
+        spec: &TeamSpec,
+        subsystems: &[ContinuousSubsystem],
+        timing: &TeamTiming,
+        order: &[usize],
+    ) -> Result<Self> {
+        let np = spec.subsystems.len();
+        if subsystems.len() != np || timing.measure.len() != np || timing.apply.len() != np {
+            return Err(crate::error::dim_err(
+                "subsystem models and timings",
+                np,
+                subsystems
+                    .len()
+                    .min(timing.measure.len())
+                    .min(timing.apply.len()),
+            ));
+        }
+        // timing along the planning order
+        let mut prev_apply = 0.0;
+        for (i, &p) in order.iter().enumerate() {
+            let (t, tb) = (timing.measure[p], timing.apply[p]);
+            if !(t >= prev_apply && t < tb && tb < timing.period) {
+                return Err(MpcError::Design(format!(
+                    "timing of subsystem {p} (position {i}): need t̄_prev ≤ t_p < t̄_p < T, got t_p = {t}, t̄_p = {tb}, t̄_prev = {prev_apply}, T = {}",
+                    timing.period
+                )));
+            }
+            prev_apply = tb;
+        }
+        let last = timing.apply[*order.last().expect("a team")];
+        let mut models = Vec::with_capacity(np);
+        let mut to_common = Vec::with_capacity(np);
+        let mut subs = Vec::with_capacity(np);
+        let mut originals = Vec::with_capacity(np);
+        let mut error_parts = Vec::new();
+        for (p, (s, cs)) in spec.subsystems.iter().zip(subsystems).enumerate() {
+            let model = DelayModel::new(
+                &cs.ac,
+                &cs.bc,
+                &cs.bc,
+                timing.period,
+                timing.apply[p] - timing.measure[p],
+            )?;
+            let delta = last - timing.apply[p];
+            let (phi, gamma) = zoh_terms(&cs.ac, &cs.bc, delta)?;
+            // E_c = B_c: the force's integral over Δ is Γ(Δ)
+            let m = gamma.clone();
+            let (c, d) = (&s.system.c, &s.system.d);
+            let ct = c * &phi;
+            let dt = c * &gamma + d;
+            // (4.21): e_p = Φ(Δ)(x̂_p(k) − x_p(k)) − M(Δ) w_c(k)
+            let e_delay = model.error_set(&cs.force, &cs.noise)?;
+            let e_common = ConvexSet::sum(vec![
+                ConvexSet::image(phi.clone(), e_delay)?,
+                ConvexSet::image(-&m, cs.force.clone())?,
+            ])?;
+            error_parts.push(ConvexSet::image(c.clone(), e_common)?);
+            subs.push(SubsystemSpec {
+                system: LinearSystem::new(model.a.clone(), model.b.clone(), ct, dt)?,
+                disturbance: model.prediction_error_correlated(&cs.force, &cs.noise)?,
+                ..s.clone()
+            });
+            originals.push(SubsystemSpec {
+                system: LinearSystem::new(model.a.clone(), model.b.clone(), c.clone(), d.clone())?,
+                disturbance: model.disturbance(&cs.force)?,
+                ..s.clone()
+            });
+            models.push(model);
+            to_common.push((phi, gamma, m));
+        }
+        // (4.22): Y ∼ C_1E_1 ∼ … (one Pontryagin difference by the sum)
+        let polytope = spec
+            .constraints
+            .polytope
+            .pontryagin_difference(&ConvexSet::sum(error_parts)?)?;
+        if !spec.constraints.socs.is_empty() {
+            return Err(MpcError::Design(
+                "Algorithm 4.2 here supports polytopic team constraints".into(),
+            ));
+        }
+        Ok(Self {
+            spec: TeamSpec {
+                subsystems: subs,
+                constraints: OutputConstraints::polytopic(polytope),
+                horizon: spec.horizon,
+                tightening: spec.tightening,
+            },
+            original: TeamSpec {
+                subsystems: originals,
+                ..spec.clone()
+            },
+            models,
+            subsystems: subsystems.to_vec(),
+            to_common,
+            timing: timing.clone(),
+            order: order.to_vec(),
+        })
+    }
+}
+
+/// One run of the team with delays.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DelayedTeamRun {
+    pub infeasible_at: Option<usize>,
+    /// Common instants at which the true summed outputs left Y.
+    pub true_violations: usize,
+    /// Largest `(P y − q)_i / |q_i| + 1` of the true outputs at the common instants.
+    pub max_coupled: f64,
+    /// Per subsystem: `x̂_p(k+1) − A x̂_p(k) − B u_p(k)` of the states the planners used.
+    pub prediction_errors: Vec<Vec<DVector<f64>>>,
+}
+
+/// Algorithm 4.2 (`compensate`) or Algorithm 4.1 on the raw delayed measurements
+/// (`!compensate`), on the true plant, from rest at `x0`.
+pub fn simulate_delayed_team(
+    team: &DelayedTeam,
+    compensate: bool,
+    x0: &[DVector<f64>],
+    steps: usize,
+    mode: SampleMode,
+    seed: u64,
+) -> Result<DelayedTeamRun> {
+    let np = team.spec.subsystems.len();
+    let design_spec = if compensate {
+        &team.spec
+    } else {
+        &team.original
+    };
+    let design = TeamDesign::new(design_spec, &team.order)?;
+    let forces = team
+        .subsystems
+        .iter()
+        .map(|s| SetSampler::new(&s.force, mode))
+        .collect::<Result<Vec<_>>>()?;
+    let noises = team
+        .subsystems
+        .iter()
+        .map(|s| SetSampler::new(&s.noise, mode))
+        .collect::<Result<Vec<_>>>()?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut x: Vec<DVector<f64>> = x0.to_vec();
+    let mut u_prev: Vec<DVector<f64>> = team
+        .spec
+        .subsystems
+        .iter()
+        .map(|s| DVector::zeros(s.system.nu()))
+        .collect();
+    // before the start the plant rests: the measurement at −D_p is e^{−A_c D_p} x0
+    let mut measured: Vec<DVector<f64>> = (0..np)
+        .map(|p| {
+            Ok(team.models[p]
+                .phi_d
+                .clone()
+                .try_inverse()
+                .ok_or_else(|| MpcError::Design("singular e^{A_c D}".into()))?
+                * &x[p])
+        })
+        .collect::<Result<_>>()?;
+    let estimate = |p: usize, z: &DVector<f64>, u: &DVector<f64>| {
+        if compensate {
+            team.models[p].predict(z, u)
+        } else {
+            z.clone()
+        }
+    };
+    let mut run = DelayedTeamRun {
+        infeasible_at: None,
+        true_violations: 0,
+        max_coupled: f64::NEG_INFINITY,
+        prediction_errors: vec![Vec::new(); np],
+    };
+    let mut dmpc: Option<Dmpc> = None;
+    let mut last: Vec<Option<(DVector<f64>, DVector<f64>)>> = vec![None; np];
+    for k in 0..steps {
+        let xs: Vec<DVector<f64>> = (0..np)
+            .map(|p| {
+                let z = &measured[p] + noises[p].sample(&mut rng);
+                estimate(p, &z, &u_prev[p])
+            })
+            .collect();
+        for p in 0..np {
+            if let Some((xp, up)) = &last[p] {
+                run.prediction_errors[p]
+                    .push(&xs[p] - &team.models[p].a * xp - &team.models[p].b * up);
+            }
+        }
+        let us = match &mut dmpc {
+            None => {
+                let d = Dmpc::start(design.clone(), &xs, SolverSettings::default())?;
+                let us = d.controls();
+                dmpc = Some(d);
+                us
+            }
+            Some(d) => {
+                let r = d.step(&xs)?;
+                if !r.feasible() {
+                    run.infeasible_at = Some(k);
+                    break;
+                }
+                r.controls
+            }
+        };
+        // the referee at the common instant kT + t̄_last, on the true states
+        let mut y = DVector::zeros(team.original.constraints.polytope.dim());
+        let ws: Vec<DVector<f64>> = forces.iter().map(|f| f.sample(&mut rng)).collect();
+        for p in 0..np {
+            let (phi, gamma, m) = &team.to_common[p];
+            let xc = phi * &x[p] + gamma * &us[p] + m * &ws[p];
+            let s = &team.original.subsystems[p].system;
+            y += &s.c * xc + &s.d * &us[p];
+        }
+        let poly = &team.original.constraints.polytope;
+        if poly.violation(&y) > crate::simulate::VIOLATION_TOL {
+            run.true_violations += 1;
+        }
+        let margin = (&poly.p * &y - &poly.q)
+            .iter()
+            .zip(poly.q.iter())
+            .map(|(v, q)| 1.0 + v / q.abs().max(f64::MIN_POSITIVE))
+            .fold(f64::NEG_INFINITY, f64::max);
+        run.max_coupled = run.max_coupled.max(margin);
+        for p in 0..np {
+            let md = &team.models[p];
+            // the next measurement, D_p before the next application instant
+            measured[p] = &md.phi_rest * &x[p] + &md.gamma_rest * &us[p] + &md.m_rest * &ws[p];
+            x[p] = &md.a * &x[p] + &md.b * &us[p] + &md.g_t * &ws[p];
+            last[p] = Some((xs[p].clone(), us[p].clone()));
+            u_prev[p] = us[p].clone();
+        }
+    }
+    Ok(run)
+}
