@@ -669,7 +669,7 @@ fn output_feedback_scenario() {
 fn time_delay_scenarios_and_bound() {
     let c = json(&[
         "sim",
-        "deploy/scenarios/time-delay-compensate.toml",
+        "deploy/scenarios/time-delay.toml",
         "--runs",
         "4",
         "--steps",
