@@ -27,8 +27,13 @@ pub fn standard_normal<R: rand::Rng + ?Sized>(rng: &mut R) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
 
-/// `ln Φ(x)`, accurate in both tails.
+/// `ln Φ(x)`, accurate in both tails (below x = −30 by the asymptotic series
+/// `ln Φ(x) ≈ ln φ(x) − ln(−x) + ln(1 − 1/x² + 3/x⁴)`, where erfc underflows).
 fn ln_cdf(x: f64) -> f64 {
+    if x < -30.0 {
+        let x2 = x * x;
+        return ln_pdf(x) - (-x).ln() + (1.0 - 1.0 / x2 + 3.0 / (x2 * x2)).ln();
+    }
     (0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)).ln()
 }
 
@@ -112,6 +117,9 @@ impl BoundFunction {
     pub fn cdf(&self, y: f64, z: f64) -> f64 {
         let post = self.posterior(z);
         let top = post.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+        if !top.is_finite() {
+            return f64::NAN;
+        }
         let (mut num, mut den) = (0.0, 0.0);
         for &(s, lw) in &post {
             let w = (lw - top).exp();
@@ -131,6 +139,12 @@ impl BoundFunction {
         if !z.is_finite() {
             return Err(MpcError::Design(format!(
                 "past maximum must be finite, got {z}"
+            )));
+        }
+        if self.cdf(z, z).is_nan() {
+            return Err(MpcError::Design(format!(
+                "the past maximum {z} is impossible for σ in [{}, {}]",
+                self.sigma_min, self.sigma_max
             )));
         }
         let mut lo = z.min(0.0) - 10.0 * self.sigma_max;
@@ -220,6 +234,13 @@ impl VectorBound {
         }
         let lambda = self.lambda();
         let mut moved = false;
+        if let Some(w) = samples.iter().find(|w| w.len() != self.directions.ncols()) {
+            return Err(crate::error::dim_err(
+                "prediction-error sample",
+                self.directions.ncols(),
+                w.len(),
+            ));
+        }
         for i in 0..self.directions.nrows() {
             let e = self.directions.row(i).transpose();
             let z = samples
@@ -229,7 +250,8 @@ impl VectorBound {
             let s_hi = self.sigma_fraction.1 * self.q[i] / 3.0;
             let s_lo = (self.sigma_fraction.0 * self.q[i] / 3.0).min(s_hi);
             let g = BoundFunction::new(samples.len(), future.max(1), s_lo, s_hi)?.g(z, lambda)?;
-            if g < self.q[i] {
+            // a bound must stay positive (the set must keep the origin)
+            if g < self.q[i] && g > 0.0 {
                 self.q[i] = g;
                 moved = true;
             }

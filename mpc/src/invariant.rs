@@ -23,8 +23,9 @@ use crate::linalg::hstack;
 use crate::sets::{ConvexSet, HPolytope};
 use nalgebra::{DMatrix, DVector};
 
-/// Relative tolerance of the convergence test `Ω(k) ⊆ Ω(k+1)` on normalised rows.
-pub const INVARIANCE_TOL: f64 = 1e-8;
+/// Tolerance of the convergence test `Ω(k) ⊆ Ω(k+1)`, relative to each row's scale
+/// `‖p_i‖ + |q_i|` (the offline LPs are accurate to about 1e-9 relative).
+pub const INVARIANCE_TOL: f64 = 1e-7;
 
 /// An invariant set and how many recursion steps found it.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +44,7 @@ pub fn robust_pre(
     w: &ConvexSet,
 ) -> Result<HPolytope> {
     let (nx, nu) = (a.nrows(), b.ncols());
+    check_system(a, b, None)?;
     if z.dim() != nx + nu || omega.dim() != nx {
         return Err(dim_err(
             "Pre-set operands (Ω in x, Z in (x, u))",
@@ -54,6 +56,33 @@ pub fn robust_pre(
     let ab = hstack(&[a, b]);
     z.intersect(&shrunk.preimage(&ab)?)?
         .project(&(0..nx).collect::<Vec<_>>())
+}
+
+/// Shapes of `A` (square), `B` (same rows) and, if given, `C`, `D` against the output
+/// dimension.
+fn check_system(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    cd: Option<(&DMatrix<f64>, &DMatrix<f64>, usize)>,
+) -> Result<()> {
+    let nx = a.nrows();
+    if a.ncols() != nx || b.nrows() != nx {
+        return Err(dim_err(
+            "A (square) and B (same rows)",
+            format!("{nx}x{nx}, {nx}xnu"),
+            format!("{}x{}, {}x{}", a.nrows(), a.ncols(), b.nrows(), b.ncols()),
+        ));
+    }
+    if let Some((c, d, ny)) = cd {
+        if c.nrows() != ny || d.nrows() != ny || c.ncols() != nx || d.ncols() != b.ncols() {
+            return Err(dim_err(
+                "C, D against the output set",
+                format!("{ny}x{nx}, {ny}x{}", b.ncols()),
+                format!("{}x{}, {}x{}", c.nrows(), c.ncols(), d.nrows(), d.ncols()),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn check_empty(set: &HPolytope, what: &str, k: usize) -> Result<()> {
@@ -77,6 +106,7 @@ pub fn mrci(
     max_iterations: usize,
 ) -> Result<InvariantSet> {
     let nx = a.nrows();
+    check_system(a, b, Some((c, d, y.dim())))?;
     let z = y.preimage(&hstack(&[c, d]))?;
     let omega = z.project(&(0..nx).collect::<Vec<_>>())?;
     fixed_point(
@@ -126,6 +156,19 @@ pub fn mrpi(
     w: &ConvexSet,
     max_iterations: usize,
 ) -> Result<InvariantSet> {
+    if a_cl.nrows() != a_cl.ncols() || c_cl.ncols() != a_cl.nrows() || c_cl.nrows() != y.dim() {
+        return Err(dim_err(
+            "A_cl (square), C_cl",
+            format!("{0}x{0}, {1}x{0}", a_cl.nrows(), y.dim()),
+            format!(
+                "{}x{}, {}x{}",
+                a_cl.nrows(),
+                a_cl.ncols(),
+                c_cl.nrows(),
+                c_cl.ncols()
+            ),
+        ));
+    }
     let omega = y.preimage(c_cl)?.remove_redundant()?;
     fixed_point(
         omega,
@@ -151,6 +194,14 @@ pub fn mroa(
     w: &ConvexSet,
     max_iterations: usize,
 ) -> Result<InvariantSet> {
+    check_system(a, b, Some((c, d, y.dim())))?;
+    if k.nrows() != b.ncols() || k.ncols() != a.nrows() {
+        return Err(dim_err(
+            "gain K",
+            format!("{}x{}", b.ncols(), a.nrows()),
+            format!("{}x{}", k.nrows(), k.ncols()),
+        ));
+    }
     mrpi(&(a + b * k), &(c + d * k), y, w, max_iterations)
 }
 

@@ -129,23 +129,30 @@ pub fn dlyap(a: &DMatrix<f64>, w: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     Ok((&x + x.transpose()) * 0.5)
 }
 
-/// Spectral radius, by the growth of `‖A^k‖` (exact in the limit; the eigenvalues of a
-/// non-symmetric matrix are not needed). Returns ≥ 1 for unstable or marginal matrices.
+/// Spectral radius by repeated squaring with renormalisation: `A^{2^k} = c_k P_k` with
+/// `‖P_k‖ = 1`, `ρ ≈ c_k^{1/2^k}`. After 40 squarings the overestimate from the norm's
+/// constants and Jordan growth is a factor below `1 + 1e-10`, so loops with ρ just under
+/// 1 are accepted.
 fn spectral_radius_bound(a: &DMatrix<f64>) -> f64 {
     let mut p = a.clone();
-    let mut k = 1usize;
-    for _ in 0..10 {
+    let n0 = p.norm();
+    if n0 == 0.0 || !n0.is_finite() {
+        return if n0 == 0.0 { 0.0 } else { f64::INFINITY };
+    }
+    p /= n0;
+    let mut log_c = n0.ln();
+    let mut k = 0u32;
+    for _ in 0..40 {
         p = &p * &p;
-        k *= 2;
-        let norm = p.norm();
-        if norm == 0.0 {
+        let s = p.norm();
+        if s == 0.0 {
             return 0.0;
         }
-        if !norm.is_finite() || norm > 1e12 {
-            return f64::INFINITY;
-        }
+        p /= s;
+        log_c = 2.0 * log_c + s.ln();
+        k += 1;
     }
-    p.norm().powf(1.0 / k as f64)
+    (log_c / 2f64.powi(k as i32)).exp()
 }
 
 /// `G(K)` of (5.13)–(5.15): `√tr(C X Cᵀ)` with `X = (A+BK) X (A+BK)ᵀ + ⅓ E Eᵀ` and
@@ -292,7 +299,8 @@ impl Predictor {
         for j in 0..spec.horizon {
             l.push(&acl_h * &l[j]);
         }
-        if l[spec.horizon].amax() > crate::policy::NILPOTENT_TOL {
+        let scale = 1.0 + crate::linalg::mat_pow(&spec.a, spec.horizon).amax();
+        if l[spec.horizon].amax() > crate::policy::NILPOTENT_TOL * scale {
             return Err(MpcError::Design(format!(
                 "the nilpotent candidate K_H needs more than N = {} steps to reach the origin",
                 spec.horizon

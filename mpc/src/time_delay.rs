@@ -92,7 +92,7 @@ impl DelayModel {
         &self.phi_d * measured + &self.gamma_d * u_prev
     }
 
-    /// The equivalent estimation error set (3.28): `e^{A_c D} N ⊕ M_D W_c`.
+    /// The equivalent estimation error set (3.28): `e^{A_c D} N ⊕ (−M_D) W_c`.
     pub fn error_set(&self, wc: &ConvexSet, n: &ConvexSet) -> Result<ConvexSet> {
         ConvexSet::sum(vec![
             ConvexSet::image(self.phi_d.clone(), n.clone())?,
@@ -162,6 +162,13 @@ pub fn simulate_delay(
 ) -> Result<DelayRun> {
     let sys = controller.design().system.clone();
     let nu = sys.nu();
+    if x0.len() != model.a.nrows() || sys.nx() != model.a.nrows() {
+        return Err(crate::error::dim_err(
+            "initial state / design state",
+            model.a.nrows(),
+            x0.len(),
+        ));
+    }
     let mut x = x0.clone();
     let mut u_prev = DVector::zeros(nu);
     // the state at (k−1)T + (T − D), where the measurement for step k is taken; before
@@ -195,7 +202,12 @@ pub fn simulate_delay(
             break;
         };
         let y = sys.output(&x, &u);
-        if true_constraints.polytope.violation(&y) > crate::simulate::VIOLATION_TOL {
+        if true_constraints.polytope.violation(&y) > crate::simulate::VIOLATION_TOL
+            || true_constraints
+                .socs
+                .iter()
+                .any(|c| (&c.selector * &y).norm() - c.radius > crate::simulate::VIOLATION_TOL)
+        {
             run.true_violations += 1;
         }
         run.states.push(x.clone());

@@ -336,3 +336,18 @@ fn projection_of_six_dimensional_polytopes_onto_four() {
         }
     }
 }
+
+/// Review finding: an admissible set unbounded in some state (only position and input
+/// limited) must not break the convergence test — C∞ is then bounded by the dynamics.
+#[test]
+fn c_inf_with_an_unbounded_admissible_set() {
+    let a = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 0.0, 1.0]);
+    let b = DMatrix::from_row_slice(2, 1, &[0.5, 1.0]);
+    let c = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]);
+    let d = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    let y = HPolytope::symmetric_box(&DVector::from_element(2, 1.0)).unwrap();
+    let w = ConvexSet::symmetric_box(DVector::from_element(2, 0.01));
+    let r = mrci(&a, &b, &c, &d, &y, &w, 200).unwrap();
+    assert!(r.set.is_bounded().unwrap());
+    assert!(r.set.contains(&DVector::zeros(2), 0.0));
+}

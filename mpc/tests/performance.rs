@@ -395,3 +395,12 @@ fn prediction_matches_simulation_over_a_grid() {
         }
     }
 }
+
+/// Review finding: a stable loop with its spectral radius just under 1 has a covariance.
+#[test]
+fn lyapunov_accepts_slow_stable_loops() {
+    let a = DMatrix::identity(2, 2) * 0.9997;
+    let x = mpc::performance::dlyap(&a, &DMatrix::identity(2, 2)).unwrap();
+    assert!((x[(0, 0)] - 1.0 / (1.0 - 0.9997f64.powi(2))).abs() < 1e-6 * x[(0, 0)]);
+    assert!(mpc::performance::dlyap(&DMatrix::identity(2, 2), &DMatrix::identity(2, 2)).is_err());
+}

@@ -9,7 +9,7 @@
 //! held over each of the subsystem's control intervals. The coupled constraints are
 //! enforced at the common instants `kT + t̄_last` (4.19), through the modified output
 //! maps `C̃_p = C_p Φ_p(Δ_p)`, `D̃_p = C_p Γ_p(Δ_p) + D_p`, `Δ_p = t̄_last − t̄_p` (4.25),
-//! and the set `Y ∼ C_1E_1 ∼ … ∼ C_PE_P` (4.22), where `E_p` is the error of
+//! and the set `Y ∼ (−C_1)E_1 ∼ … ∼ (−C_P)E_P` (4.22; the thesis writes C_pE_p, the same set for symmetric errors), where `E_p` is the error of
 //! propagating the estimate to the common instant (4.21).
 
 use super::algorithm::Dmpc;
@@ -78,6 +78,16 @@ impl DelayedTeam {
                     .min(timing.apply.len()),
             ));
         }
+        let mut seen = vec![false; np];
+        if order.len() != np
+            || order
+                .iter()
+                .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
+        {
+            return Err(MpcError::Design(format!(
+                "planning order {order:?} is not a permutation of 0..{np}"
+            )));
+        }
         // timing along the planning order
         let mut prev_apply = 0.0;
         for (i, &p) in order.iter().enumerate() {
@@ -117,7 +127,8 @@ impl DelayedTeam {
                 ConvexSet::image(phi.clone(), e_delay)?,
                 ConvexSet::image(-&m, cs.force.clone())?,
             ])?;
-            error_parts.push(ConvexSet::image(c.clone(), e_common)?);
+            // the true output is ŷ − C_p e_p: Y ∼ (−C_p)E_p
+            error_parts.push(ConvexSet::image(-c, e_common)?);
             subs.push(SubsystemSpec {
                 system: LinearSystem::new(model.a.clone(), model.b.clone(), ct, dt)?,
                 disturbance: model.prediction_error_correlated(&cs.force, &cs.noise)?,
@@ -184,6 +195,18 @@ pub fn simulate_delayed_team(
     seed: u64,
 ) -> Result<DelayedTeamRun> {
     let np = team.spec.subsystems.len();
+    if x0.len() != np
+        || x0
+            .iter()
+            .zip(&team.spec.subsystems)
+            .any(|(x, s)| x.len() != s.system.nx())
+    {
+        return Err(crate::error::dim_err(
+            "initial states (one per subsystem)",
+            np,
+            x0.len(),
+        ));
+    }
     let design_spec = if compensate {
         &team.spec
     } else {

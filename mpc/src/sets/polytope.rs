@@ -108,6 +108,18 @@ impl HPolytope {
 
     /// Support function `h(c) = max {cᵀx : x ∈ P}` by LP; `-inf` if empty, error if unbounded.
     pub fn support(&self, c: &DVector<f64>) -> Result<f64> {
+        let h = self.support_extended(c)?;
+        if h == f64::INFINITY {
+            return Err(MpcError::Set(format!(
+                "polytope is unbounded in direction {:?}",
+                c.as_slice()
+            )));
+        }
+        Ok(h)
+    }
+
+    /// As [`HPolytope::support`], with `+inf` for a direction in which P is unbounded.
+    pub fn support_extended(&self, c: &DVector<f64>) -> Result<f64> {
         if c.len() != self.dim() {
             return Err(dim_err("support direction", self.dim(), c.len()));
         }
@@ -129,10 +141,7 @@ impl HPolytope {
         )? {
             OfflineResult::Optimal { objective, .. } => Ok(-objective),
             OfflineResult::Infeasible => Ok(f64::NEG_INFINITY),
-            OfflineResult::Unbounded => Err(MpcError::Set(format!(
-                "polytope is unbounded in direction {:?}",
-                c.as_slice()
-            ))),
+            OfflineResult::Unbounded => Ok(f64::INFINITY),
         }
     }
 

@@ -59,6 +59,33 @@ fn normalise(p: &DMatrix<f64>, q: &DVector<f64>) -> Result<(DMatrix<f64>, DVecto
     Ok((pm, qv))
 }
 
+/// Normalises equality rows to unit norm and drops all-zero ones (an empty set if such
+/// a row reads `0 = f` with f ≠ 0).
+fn normalise_equalities(
+    e: &DMatrix<f64>,
+    f: &DVector<f64>,
+) -> Result<(DMatrix<f64>, DVector<f64>)> {
+    let mut rows = Vec::new();
+    for i in 0..e.nrows() {
+        let nrm = e.row(i).norm();
+        if nrm <= SET_TOL {
+            if f[i].abs() > SET_TOL * (1.0 + f[i].abs()) {
+                return Err(MpcError::Set(format!(
+                    "the set is empty (an equality reads 0 = {:.3e})",
+                    f[i]
+                )));
+            }
+            continue;
+        }
+        rows.push(i);
+    }
+    let em = DMatrix::from_fn(rows.len(), e.ncols(), |r, c| {
+        e[(rows[r], c)] / e.row(rows[r]).norm()
+    });
+    let fv = DVector::from_iterator(rows.len(), rows.iter().map(|&r| f[r] / e.row(r).norm()));
+    Ok((em, fv))
+}
+
 /// Removes variable `k` using an equality that contains it (Gaussian substitution).
 fn substitute(poly: &HPolytope, k: usize) -> Result<Option<HPolytope>> {
     let e = &poly.e;
@@ -168,12 +195,9 @@ impl HPolytope {
             .chain((0..n).filter(|c| !keep.contains(c)))
             .collect();
         let perm = |m: &DMatrix<f64>| DMatrix::from_fn(m.nrows(), n, |i, j| m[(i, order[j])]);
-        let mut poly = HPolytope::with_equalities(
-            perm(&self.p),
-            self.q.clone(),
-            perm(&self.e),
-            self.f.clone(),
-        )?;
+        let (p0, q0) = normalise(&perm(&self.p), &self.q)?;
+        let (e0, f0) = normalise_equalities(&perm(&self.e), &self.f)?;
+        let mut poly = HPolytope::with_equalities(p0, q0, e0, f0)?;
         while poly.dim() > keep.len() {
             let nk = keep.len();
             // substitute through an equality when one holds an eliminated variable
@@ -201,8 +225,8 @@ impl HPolytope {
                 poly = fourier_motzkin(&poly, k)?;
             }
             let (p, q) = normalise(&poly.p, &poly.q)?;
-            poly = HPolytope::with_equalities(p, q, poly.e.clone(), poly.f.clone())?
-                .remove_redundant()?;
+            let (e, f) = normalise_equalities(&poly.e, &poly.f)?;
+            poly = HPolytope::with_equalities(p, q, e, f)?.remove_redundant()?;
         }
         Ok(poly)
     }
@@ -297,7 +321,9 @@ impl HPolytope {
     }
 
     /// `other ⊆ self`, by the support of `other` along every row of `self` (and both
-    /// directions of every equality), to tolerance `tol` on normalised rows.
+    /// directions of every equality), to tolerance `tol·(‖row‖ + |offset|)` (relative to
+    /// the row's scale, since LP supports carry relative round-off). An unbounded
+    /// `other` is contained only where `self` is unbounded too.
     pub fn contains_polytope(&self, other: &HPolytope, tol: f64) -> Result<bool> {
         if other.dim() != self.dim() {
             return Err(dim_err("containment operand", self.dim(), other.dim()));
@@ -307,17 +333,16 @@ impl HPolytope {
         }
         for i in 0..self.p.nrows() {
             let r = self.p.row(i).transpose();
-            let nrm = r.norm().max(f64::MIN_POSITIVE);
-            if other.support(&r)? > self.q[i] + tol * nrm {
+            let slack = tol * (r.norm() + self.q[i].abs());
+            if other.support_extended(&r)? > self.q[i] + slack {
                 return Ok(false);
             }
         }
         for i in 0..self.e.nrows() {
             let r = self.e.row(i).transpose();
-            let nrm = r.norm().max(f64::MIN_POSITIVE);
-            if other.support(&r)? > self.f[i] + tol * nrm
-                || -other.support(&-&r)? < self.f[i] - tol * nrm
-            {
+            let slack = tol * (r.norm() + self.f[i].abs());
+            let (hi, lo) = (other.support_extended(&r)?, -other.support_extended(&-&r)?);
+            if hi > self.f[i] + slack || lo < self.f[i] - slack {
                 return Ok(false);
             }
         }
