@@ -188,7 +188,9 @@ fn run(cli: &Cli) -> Result<()> {
     let mut x = DVector::zeros(agent.planner.design().system.nx());
     loop {
         wait(&wake, mode, Duration::from_millis(250), &mut ids)?;
-        let woke_ns = now_ns();
+        // the token hop ends when the token's event wakes us; a token found after a
+        // timeout is stamped when found
+        let mut woke_ns = now_ns();
         if ids.is_empty() {
             heartbeat()?;
         }
@@ -211,6 +213,9 @@ fn run(cli: &Cli) -> Result<()> {
         if last_step.is_some_and(|s| tok.step <= s) {
             continue;
         }
+        if !ids.contains(&EVENT_TOKEN) {
+            woke_ns = now_ns();
+        }
         let k = tok.step;
         let mut have = false;
         drain(&meas, |m| {
@@ -220,7 +225,14 @@ fn run(cli: &Cli) -> Result<()> {
             }
         })?;
         if !have {
-            return Err(Failure(format!("no measurement for step {k}")));
+            // e.g. just restarted mid-step: the coordinator stands in for this step
+            tracing::warn!(
+                event = "skip",
+                step = k,
+                subsystem = p,
+                reason = "no measurement for this step"
+            );
+            continue;
         }
         let drain_start = now_ns();
         for s in &plans {
@@ -235,8 +247,14 @@ fn run(cli: &Cli) -> Result<()> {
             info!(event = "reorder", subsystem = p, step = k);
         }
         let planned: Vec<bool> = (0..np).map(|q| tok.use_step[q] == k).collect();
-        let previous = agent.previous(tok.use_step[p], tok.use_source[p])?;
-        let refs: Vec<&SharedPlan> = (0..np)
+        let previous = match agent.previous(tok.use_step[p], tok.use_source[p]) {
+            Ok(pl) => pl,
+            Err(e) => {
+                tracing::warn!(event = "skip", step = k, subsystem = p, reason = %e);
+                continue;
+            }
+        };
+        let refs: Result<Vec<&SharedPlan>> = (0..np)
             .map(|q| {
                 if q == p {
                     Ok(&EMPTY) // offsets_into skips the subsystem itself
@@ -246,7 +264,16 @@ fn run(cli: &Cli) -> Result<()> {
                         .map(|r| &r.shared)
                 }
             })
-            .collect::<Result<_>>()?;
+            .collect();
+        let refs = match refs {
+            Ok(r) => r,
+            Err(e) => {
+                // a plan this token names has not reached us (e.g. just restarted):
+                // the coordinator stands in for this step
+                tracing::warn!(event = "skip", step = k, subsystem = p, reason = %e);
+                continue;
+            }
+        };
         offsets_into(p, &refs, &planned, &mut offsets);
         let out = agent.planner.solve(&x, &offsets, &previous)?;
         let status = match (&out.plan, out.step.fallback) {
@@ -265,7 +292,7 @@ fn run(cli: &Cli) -> Result<()> {
             woke_ns,
             solve_ns: out.step.solve_time.as_nanos() as u64,
         };
-        send(&plan_pub, |m| write_plan(m, meta, &plan, &shared))?;
+        // the command first: a plan the coordinator accepts always has its command sent
         send(&cmd_pub, |m| {
             m.step = k;
             m.subsystem = p as u32;
@@ -274,6 +301,7 @@ fn run(cli: &Cli) -> Result<()> {
             m.u[..plan.u[0].len()].copy_from_slice(plan.u[0].as_slice());
             m.sent_ns = now_ns();
         })?;
+        send(&plan_pub, |m| write_plan(m, meta, &plan, &shared))?;
         notify(&coord, p)?;
         if realtime {
             // the realtime plant applies a command the moment it arrives

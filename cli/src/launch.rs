@@ -48,6 +48,8 @@ struct Proc {
     name: String,
     child: Child,
     done: Option<std::process::ExitStatus>,
+    /// Stopped by the launcher after the grace period (not a failure of its own).
+    killed: bool,
 }
 
 fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
@@ -75,6 +77,15 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     .map_err(|e| e.to_string())?;
     let np = loaded.spec.subsystems.len();
     check_capacity(&loaded.spec).map_err(|e| format!("{}: {e}", a.scenario.display()))?;
+    let r = &loaded.run;
+    if r.clock == Clock::Realtime && r.deadline_ms * np as f64 >= r.period_ms {
+        return Err(format!(
+            "{}: realtime clock: {np} agents × deadline {} ms must fit in the period of {} ms (set run.deadline_ms / --deadline-ms or run.period_ms)",
+            a.scenario.display(),
+            r.deadline_ms,
+            r.period_ms
+        ));
+    }
     let dir = bin_dir(a)?;
     let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent"]
         .iter()
@@ -95,7 +106,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{stamp}", loaded.scenario.name)));
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let id = format!("{:x}{:x}", std::process::id(), stamp & 0xff_ffff);
+    let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
     let run = RunDir::new(&id)?;
     run.claim(std::process::id())
         .map_err(|e| format!("cannot create {}: {e}", run.root.display()))?;
@@ -155,8 +166,14 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     );
     let mut procs: Vec<Proc> = Vec::new();
     for (name, bin, args) in &specs {
-        let stderr = std::fs::File::create(out.join(format!("{name}.stderr")))
-            .map_err(|e| format!("cannot create log in {}: {e}", out.display()))?;
+        let stderr = match std::fs::File::create(out.join(format!("{name}.stderr"))) {
+            Ok(f) => f,
+            Err(e) => {
+                stop_all(&mut procs);
+                run.remove();
+                return Err(format!("cannot create log in {}: {e}", out.display()));
+            }
+        };
         match Command::new(bin)
             .args(args)
             .stdin(Stdio::null())
@@ -168,6 +185,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
                 name: name.clone(),
                 child,
                 done: None,
+                killed: false,
             }),
             Err(e) => {
                 stop_all(&mut procs);
@@ -187,7 +205,9 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let mut summary = run_report::summarize(&out)?;
     let died: Vec<String> = procs
         .iter()
-        .filter(|p| p.name.starts_with("agent") && p.done.is_some_and(|s| !s.success()))
+        .filter(|p| {
+            p.name.starts_with("agent") && !p.killed && p.done.is_some_and(|s| !s.success())
+        })
         .map(|p| p.name.clone())
         .collect();
     summary["stale_runs_removed"] = serde_json::json!(stale.len());
@@ -272,6 +292,7 @@ fn supervise(procs: &mut [Proc], out: &Path) -> Option<String> {
 
 fn stop_all(procs: &mut [Proc]) {
     for p in procs.iter_mut().filter(|p| p.done.is_none()) {
+        p.killed = true;
         let _ = p.child.kill();
         p.done = p.child.wait().ok();
     }

@@ -74,6 +74,7 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         .filter(|v| ev(v, "agent_dead"))
         .filter_map(|v| v["subsystem"].as_u64())
         .collect();
+    dead.sort_unstable();
     dead.dedup();
     let mut per_agent = serde_json::Map::new();
     for p in 0..agents {

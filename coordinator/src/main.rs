@@ -79,6 +79,10 @@ struct Coordinator {
     listener: Listen,
     mode: WaitMode,
     plant_pid: Option<u32>,
+    /// A plant-ready event seen while waiting for something else.
+    plant_ready: bool,
+    /// Notifier of the plant's event (stand-in commands wake it in realtime).
+    plant_notifier: Notif,
 }
 
 impl Coordinator {
@@ -94,11 +98,15 @@ impl Coordinator {
                 ROLE_AGENT => {
                     let q = h.subsystem as usize;
                     if let Some(m) = self.members.get_mut(q) {
-                        if m.pid.is_some_and(|old| old != h.pid) || m.dead {
+                        // a heartbeat of the old process (drained late) is not a rejoin
+                        let new_process = m.pid != Some(h.pid) && runs::process_alive(h.pid);
+                        if new_process {
                             rejoined.push(q);
+                            m.pid = Some(h.pid);
+                            m.dead = false;
+                        } else if m.pid.is_none() {
+                            m.pid = Some(h.pid);
                         }
-                        m.pid = Some(h.pid);
-                        m.dead = false;
                     }
                 }
                 _ => {}
@@ -169,6 +177,7 @@ impl Coordinator {
             m.u[..u0.len()].copy_from_slice(u0.as_slice());
             m.sent_ns = now_ns();
         })?;
+        notify(&self.plant_notifier, EVENT_COMMAND)?;
         let msg = copy.expect("sent");
         self.accept(q, &msg, plan);
         Ok(())
@@ -205,6 +214,9 @@ impl Coordinator {
 
     /// Waits up to `timeout` for event `id`, handling hellos meanwhile.
     fn wait_for(&mut self, id: usize, timeout: Duration) -> Result<bool> {
+        if id == EVENT_PLANT_READY && std::mem::take(&mut self.plant_ready) {
+            return Ok(true);
+        }
         let end = Instant::now() + timeout;
         let mut ids = Vec::new();
         loop {
@@ -221,7 +233,13 @@ impl Coordinator {
             if ids.contains(&EVENT_HELLO) {
                 self.hellos()?;
             }
+            if id != EVENT_PLANT_READY && ids.contains(&EVENT_PLANT_READY) {
+                self.plant_ready = true;
+            }
             if ids.contains(&id) {
+                if id == EVENT_PLANT_READY {
+                    self.plant_ready = false;
+                }
                 return Ok(true);
             }
         }
@@ -277,6 +295,8 @@ fn run(cli: &Cli) -> Result<()> {
             WaitMode::Event
         },
         plant_pid: None,
+        plant_ready: false,
+        plant_notifier: ports.notifier(names::PLANT)?,
         team,
     };
     let shutdown = |step: u64| -> Result<()> {
@@ -298,8 +318,9 @@ fn run(cli: &Cli) -> Result<()> {
         Ok(k) => *k,
         Err(_) => 0,
     };
-    shutdown(last)?;
-    result.map(|_| ())
+    let stopped = shutdown(last);
+    result.map(|_| ())?;
+    stopped
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -358,6 +379,14 @@ fn drive(
     );
     send(control, |m| m.kind = CONTROL_START)?;
     notify(plant, EVENT_CONTROL)?;
+    if run.clock == dmpc_scenario::team_scenario::Clock::Realtime
+        && run.deadline_ms * np as f64 >= run.period_ms
+    {
+        return Err(Failure(format!(
+            "realtime clock: {np} agents × deadline {} ms must fit in the period of {} ms (set run.deadline_ms or run.period_ms)",
+            run.deadline_ms, run.period_ms
+        )));
+    }
     let deadline = Duration::from_secs_f64(run.deadline_ms / 1e3);
     let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 10.0);
     for k in 0..run.steps as u64 {

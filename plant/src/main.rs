@@ -162,22 +162,29 @@ fn run(cli: &Cli) -> Result<()> {
             };
             wait(&listener, WaitMode::Event, timeout, &mut ids)?;
             let now = now_ns();
-            drain(&cmd, |m| {
-                let q = m.subsystem as usize;
-                if m.step == k && q < np {
-                    arrivals[q].push(Arrival {
-                        at_ns: now,
-                        source: m.source,
-                        u: DVector::from_column_slice(&m.u[..m.nu as usize]),
-                    });
-                }
-            })?;
+            // in the reverse of the order they are sent (command, commit, control), so
+            // that whatever we see first has everything it refers to already queued
+            drain(&control, |m| stopping |= m.kind == CONTROL_SHUTDOWN)?;
             drain(&commit, |m| {
                 if m.step == k {
                     committed = Some(*m);
                 }
             })?;
-            drain(&control, |m| stopping |= m.kind == CONTROL_SHUTDOWN)?;
+            drain(&cmd, |m| {
+                let q = m.subsystem as usize;
+                if m.step == k && q < np {
+                    arrivals[q].push(Arrival {
+                        // lockstep: the agent's send time (the plant waits for the commit)
+                        at_ns: if run.clock == Clock::Lockstep {
+                            m.sent_ns
+                        } else {
+                            now
+                        },
+                        source: m.source,
+                        u: DVector::from_column_slice(&m.u[..m.nu as usize]),
+                    });
+                }
+            })?;
             if stopping && committed.is_none() {
                 info!(event = "shutdown", step = k);
                 return Ok(());

@@ -162,8 +162,12 @@ pub fn init_logging(out: &Path, name: &str) -> Result<()> {
     std::fs::create_dir_all(out)
         .map_err(|e| Failure(format!("cannot create {}: {e}", out.display())))?;
     let path = out.join(format!("{name}.jsonl"));
-    let file = std::fs::File::create(&path)
-        .map_err(|e| Failure(format!("cannot create {}: {e}", path.display())))?;
+    // append: a process restarted by hand keeps the log of its earlier life
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(|e| Failure(format!("cannot open {}: {e}", path.display())))?;
     tracing_subscriber::fmt()
         .json()
         .flatten_event(true)
