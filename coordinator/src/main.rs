@@ -121,20 +121,42 @@ impl Coordinator {
         Ok(rejoined)
     }
 
-    fn measurements(&self, k: u64) -> Result<Vec<DVector<f64>>> {
-        let mut xs = Vec::with_capacity(self.meas_subs.len());
-        for (q, s) in self.meas_subs.iter().enumerate() {
-            let mut x = None;
+    /// The measurements of step `k`, or of the newest step all subsystems have been
+    /// measured at if the plant is already further (realtime, after an overrun).
+    fn measurements(&self, k: u64) -> Result<(u64, Vec<DVector<f64>>)> {
+        let mut got: Vec<Vec<(u64, DVector<f64>)>> = Vec::with_capacity(self.meas_subs.len());
+        for s in &self.meas_subs {
+            let mut list = Vec::new();
             drain(s, |m| {
-                if m.step == k {
-                    x = Some(DVector::from_column_slice(&m.x[..m.nx as usize]));
+                if m.step >= k {
+                    list.push((m.step, DVector::from_column_slice(&m.x[..m.nx as usize])));
                 }
             })?;
-            xs.push(
-                x.ok_or_else(|| Failure(format!("no measurement of subsystem {q} at step {k}")))?,
-            );
+            got.push(list);
         }
-        Ok(xs)
+        let newest = got
+            .iter()
+            .map(|l| l.iter().map(|(s, _)| *s).max())
+            .collect::<Option<Vec<u64>>>()
+            .and_then(|v| v.into_iter().min())
+            .ok_or_else(|| {
+                Failure(format!(
+                    "no measurement of every subsystem at step {k} or later"
+                ))
+            })?;
+        let xs = got
+            .into_iter()
+            .enumerate()
+            .map(|(q, l)| {
+                l.into_iter()
+                    .find(|(s, _)| *s == newest)
+                    .map(|(_, x)| x)
+                    .ok_or_else(|| {
+                        Failure(format!("no measurement of subsystem {q} at step {newest}"))
+                    })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok((newest, xs))
     }
 
     fn accept(&mut self, q: usize, msg: &PlanMsg, plan: Plan) {
@@ -389,19 +411,29 @@ fn drive(
     }
     let deadline = Duration::from_secs_f64(run.deadline_ms / 1e3);
     let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 10.0);
-    for k in 0..run.steps as u64 {
+    let mut next = 0u64;
+    while next < run.steps as u64 {
         // the plant has measured x(k)
         if !co.wait_for(EVENT_PLANT_READY, plant_timeout)? {
             return Err(Failure(format!(
-                "the plant did not publish the measurements of step {k}"
+                "the plant did not publish the measurements of step {next}"
             )));
         }
         let step_start = now_ns();
-        let xs = co.measurements(k)?;
+        let (k, xs) = co.measurements(next)?;
+        if k > next {
+            // realtime: the plant moved on while the team was still planning. Algorithm
+            // 4.1 needs every step planned (each plan shifts the previous one), so stop
+            warn!(event = "steps_skipped", from = next, to = k);
+            return Err(Failure(format!(
+                "realtime overrun: the plant reached step {k} while the team was planning step {next}; lengthen run.period_ms or shorten the deadline"
+            )));
+        }
+        next = k + 1;
         // the last agent plan received, accepted only after the next token is out (the
         // bookkeeping and logging then overlap the next agent's solve)
         let mut pending: Option<Pending> = None;
-        if k == 0 {
+        if co.members.is_empty() {
             // Algorithm 4.1 step 1: the centralized problem for the initial states
             let t0 = Instant::now();
             let plans = initial_plans(&co.team, &xs, settings)?;
@@ -417,13 +449,13 @@ fn drive(
                 co.members.push(Member {
                     pid: pids[q],
                     dead: false,
-                    step: 0,
+                    step: k,
                     source: SOURCE_COORDINATOR,
                     plan: plan.clone(),
                     shared,
                     msg: Box::new(unsafe_zeroed_plan()),
                 });
-                co.publish_own(q, 0, STATUS_INITIAL, plan)?;
+                co.publish_own(q, k, STATUS_INITIAL, plan)?;
             }
         } else {
             if let Some((_, new)) = run.reorder.iter().find(|(at, _)| *at as u64 == k) {

@@ -130,7 +130,9 @@ fn run(cli: &Cli) -> Result<()> {
         .map(|s| DVector::zeros(s.system.nu()))
         .collect();
     let period = Duration::from_secs_f64(run.period_ms / 1e3);
-    let t0 = Instant::now();
+    // the realtime clock starts once step 0 (the initial centralized solve of Algorithm
+    // 4.1, which may take longer than a period) is committed
+    let mut t0 = Instant::now();
     let mut violations = 0usize;
     // set when the coordinator said stop; a step it committed first is still applied
     let mut stopping = false;
@@ -139,7 +141,13 @@ fn run(cli: &Cli) -> Result<()> {
             Clock::Realtime => period,
             Clock::Lockstep => Duration::from_secs_f64(run.pace_ms / 1e3),
         };
-        std::thread::sleep((t0 + pace * k as u32).saturating_duration_since(Instant::now()));
+        if k > 0 {
+            std::thread::sleep(
+                (t0 + pace * (k - 1) as u32).saturating_duration_since(Instant::now()),
+            );
+        }
+        // step 0 is always waited for, like lockstep
+        let clock = if k == 0 { Clock::Lockstep } else { run.clock };
         let step_ns = now_ns();
         for (q, x) in xs.iter().enumerate() {
             send(&meas[q], |m| {
@@ -156,7 +164,7 @@ fn run(cli: &Cli) -> Result<()> {
         let mut committed: Option<CommitMsg> = None;
         let end = Instant::now() + period;
         loop {
-            let timeout = match run.clock {
+            let timeout = match clock {
                 Clock::Lockstep => Duration::from_millis(500),
                 Clock::Realtime => end.saturating_duration_since(Instant::now()),
             };
@@ -192,7 +200,7 @@ fn run(cli: &Cli) -> Result<()> {
             if !dmpc_runtime::watched_alive(c) {
                 return Err(Failure("the launcher is gone".into()));
             }
-            match run.clock {
+            match clock {
                 Clock::Lockstep if committed.is_some() => break,
                 Clock::Realtime if Instant::now() >= end => break,
                 _ => {}
@@ -212,7 +220,7 @@ fn run(cli: &Cli) -> Result<()> {
                 None => arrivals[q].iter().collect(),
             };
             let sys = &spec.subsystems[q].system;
-            let x_next = match run.clock {
+            let x_next = match clock {
                 Clock::Lockstep => {
                     let a = chosen.first().ok_or_else(|| {
                         Failure(format!(
@@ -272,6 +280,9 @@ fn run(cli: &Cli) -> Result<()> {
         if stopping {
             info!(event = "shutdown", step = k);
             break;
+        }
+        if k == 0 {
+            t0 = Instant::now();
         }
     }
     info!(event = "done", steps = run.steps, violations);
