@@ -7,8 +7,6 @@ use crate::scenario::{Loaded, ScenarioError};
 use mpc::adaptive::{simulate_adaptive, AdaptiveConfig, AdaptiveRun};
 use nalgebra::DVector;
 use plotters::prelude::*;
-use rand::SeedableRng;
-use rayon::prelude::*;
 use serde_json::json;
 use std::path::Path;
 
@@ -30,26 +28,19 @@ pub fn sim(
         update_every: ad.update_every,
     };
     let nw = ad.covariance_factor.nrows();
-    let results: Vec<AdaptiveRun> = (0..runs)
-        .into_par_iter()
-        .map(|i| {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                    .wrapping_add(i as u64),
-            );
-            let l = ad.covariance_factor.clone();
-            let x0 = &loaded.starts[i % loaded.starts.len()];
-            simulate_adaptive(
-                &loaded.spec,
-                &loaded.cost,
-                ad.bound.clone(),
-                x0,
-                &config,
-                move || &l * DVector::from_fn(nw, |_, _| mpc::bounds::standard_normal(&mut rng)),
-            )
-        })
-        .collect::<mpc::Result<_>>()
-        .map_err(err)?;
+    let results: Vec<AdaptiveRun> = mpc::simulate::seeded_runs(runs, seed, |i, rng| {
+        let l = ad.covariance_factor.clone();
+        let x0 = &loaded.starts[i % loaded.starts.len()];
+        simulate_adaptive(
+            &loaded.spec,
+            &loaded.cost,
+            ad.bound.clone(),
+            x0,
+            &config,
+            move || &l * DVector::from_fn(nw, |_, _| mpc::bounds::standard_normal(&mut *rng)),
+        )
+    })
+    .map_err(err)?;
     let first = &results[0];
     let v = json!({
         "scenario": loaded.scenario.name,

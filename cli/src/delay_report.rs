@@ -10,8 +10,6 @@ use mpc::output_feedback::box_half_widths;
 use mpc::sets::{SampleMode, SetSampler};
 use mpc::time_delay::{simulate_delay, DelayHandling, DelayRun};
 use plotters::prelude::*;
-use rand::SeedableRng;
-use rayon::prelude::*;
 use serde_json::json;
 use std::path::Path;
 use std::sync::Arc;
@@ -30,33 +28,26 @@ pub fn sim(
     let design = Arc::new(RobustDesign::new(&loaded.spec).map_err(err)?);
     let wc = SetSampler::new(&ds.wc, mode).map_err(err)?;
     let n = SetSampler::new(&ds.noise, mode).map_err(err)?;
-    let results: Vec<DelayRun> = (0..runs)
-        .into_par_iter()
-        .map(|i| {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                    .wrapping_add(i as u64),
-            );
-            let mut ctl = RobustMpc::new(
-                design.clone(),
-                loaded.cost.clone(),
-                ControllerOptions::default(),
-            )?;
-            let x0 = &loaded.starts[i % loaded.starts.len()];
-            simulate_delay(
-                &mut ctl,
-                &ds.model,
-                ds.handling,
-                &ds.true_constraints,
-                x0,
-                steps,
-                &wc,
-                &n,
-                &mut rng,
-            )
-        })
-        .collect::<mpc::Result<_>>()
-        .map_err(err)?;
+    let results: Vec<DelayRun> = mpc::simulate::seeded_runs(runs, seed, |i, rng| {
+        let mut ctl = RobustMpc::new(
+            design.clone(),
+            loaded.cost.clone(),
+            ControllerOptions::default(),
+        )?;
+        let x0 = &loaded.starts[i % loaded.starts.len()];
+        simulate_delay(
+            &mut ctl,
+            &ds.model,
+            ds.handling,
+            &ds.true_constraints,
+            x0,
+            steps,
+            &wc,
+            &n,
+            rng,
+        )
+    })
+    .map_err(err)?;
     let infeasible: Vec<usize> = results.iter().filter_map(|r| r.infeasible_at).collect();
     let pbox = box_half_widths(&ds.prediction_correlated).map_err(err)?;
     let nx = pbox.len();

@@ -8,8 +8,6 @@ use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::design::RobustDesign;
 use mpc::output_feedback::{box_half_widths, simulate_output_feedback};
 use mpc::sets::{SampleMode, SetSampler};
-use rand::SeedableRng;
-use rayon::prelude::*;
 use serde_json::json;
 use std::sync::Arc;
 
@@ -30,33 +28,26 @@ pub fn sim(
     let design = Arc::new(RobustDesign::new(&loaded.spec).map_err(err)?);
     let w = SetSampler::new(&of.true_disturbance, mode).map_err(err)?;
     let v = SetSampler::new(&of.noise, mode).map_err(err)?;
-    let results = (0..runs)
-        .into_par_iter()
-        .map(|i| {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                    .wrapping_add(i as u64),
-            );
-            let mut ctl = RobustMpc::new(
-                design.clone(),
-                loaded.cost.clone(),
-                ControllerOptions::default(),
-            )?;
-            let x0 = &loaded.starts[i % loaded.starts.len()];
-            simulate_output_feedback(
-                &mut ctl,
-                &of.estimator,
-                &of.f,
-                &of.true_constraints,
-                x0,
-                steps,
-                &w,
-                &v,
-                &mut rng,
-            )
-        })
-        .collect::<mpc::Result<Vec<_>>>()
-        .map_err(err)?;
+    let results = mpc::simulate::seeded_runs(runs, seed, |i, rng| {
+        let mut ctl = RobustMpc::new(
+            design.clone(),
+            loaded.cost.clone(),
+            ControllerOptions::default(),
+        )?;
+        let x0 = &loaded.starts[i % loaded.starts.len()];
+        simulate_output_feedback(
+            &mut ctl,
+            &of.estimator,
+            &of.f,
+            &of.true_constraints,
+            x0,
+            steps,
+            &w,
+            &v,
+            rng,
+        )
+    })
+    .map_err(err)?;
     let e_box = box_half_widths(&of.error_set).map_err(err)?;
     let p_set = if of.correlated {
         &of.prediction_correlated

@@ -226,3 +226,23 @@ impl RobustDesign {
         v
     }
 }
+
+/// The seed of run `i` of a study seeded with `seed` (one ChaCha8 stream per run; the
+/// same streams as [`monte_carlo`]).
+pub fn run_seed(seed: u64, i: usize) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(i as u64)
+}
+
+/// Runs `f(i, rng)` for `i in 0..runs` in parallel, each with its own seeded stream.
+pub fn seeded_runs<T: Send>(
+    runs: usize,
+    seed: u64,
+    f: impl Fn(usize, &mut ChaCha8Rng) -> Result<T> + Sync + Send,
+) -> Result<Vec<T>> {
+    use rayon::prelude::*;
+    (0..runs)
+        .into_par_iter()
+        .map(|i| f(i, &mut ChaCha8Rng::seed_from_u64(run_seed(seed, i))))
+        .collect()
+}
