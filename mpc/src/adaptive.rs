@@ -85,7 +85,10 @@ pub fn simulate_adaptive(
             break;
         };
         let y = sys.output(&x, &u);
-        if base.constraints.polytope.violation(&y) > crate::simulate::VIOLATION_TOL {
+        if base
+            .constraints
+            .violated(&y, crate::simulate::VIOLATION_TOL)
+        {
             run.true_violations += 1;
         }
         run.control_energy += u.norm_squared();

@@ -306,12 +306,7 @@ pub fn simulate_output_feedback(
             break;
         };
         let y = sys.output(&x, &u);
-        if true_constraints.polytope.violation(&y) > crate::simulate::VIOLATION_TOL
-            || true_constraints
-                .socs
-                .iter()
-                .any(|c| (&c.selector * &y).norm() - c.radius > crate::simulate::VIOLATION_TOL)
-        {
+        if true_constraints.violated(&y, crate::simulate::VIOLATION_TOL) {
             run.true_violations += 1;
         }
         run.states.push(x.clone());

@@ -26,6 +26,15 @@ pub struct OutputConstraints {
 }
 
 impl OutputConstraints {
+    /// True when `y` leaves the set (a polytope row or a cone) by more than `tol`.
+    pub fn violated(&self, y: &DVector<f64>, tol: f64) -> bool {
+        self.polytope.violation(y) > tol
+            || self
+                .socs
+                .iter()
+                .any(|c| (&c.selector * y).norm() - c.radius > tol)
+    }
+
     pub fn polytopic(polytope: HPolytope) -> Self {
         Self {
             polytope,

@@ -9,7 +9,9 @@ use mpc::dmpc::{point_masses, MassesParams};
 use mpc::sets::{ConvexSet, SampleMode};
 use nalgebra::{DMatrix, DVector};
 
-fn team(force: f64) -> DelayedTeam {
+/// The two masses as double integrators pushed by a force of up to `force`, with
+/// measurement instants `measure` and application instants `apply` in a 1 s step.
+fn team_with(force: f64, measure: [f64; 2], apply: [f64; 2]) -> mpc::Result<DelayedTeam> {
     let spec = point_masses(&MassesParams {
         count: 2,
         position_bound: 1.0,
@@ -17,8 +19,7 @@ fn team(force: f64) -> DelayedTeam {
         separation: 0.3,
         kick: 0.0,
         horizon: 10,
-    })
-    .unwrap();
+    })?;
     let sub = ContinuousSubsystem {
         ac: DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
         bc: DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
@@ -27,10 +28,14 @@ fn team(force: f64) -> DelayedTeam {
     };
     let timing = TeamTiming {
         period: 1.0,
-        measure: vec![0.0, 0.35],
-        apply: vec![0.3, 0.65],
+        measure: measure.to_vec(),
+        apply: apply.to_vec(),
     };
-    DelayedTeam::new(&spec, &[sub.clone(), sub], &timing, &[0, 1]).unwrap()
+    DelayedTeam::new(&spec, &[sub.clone(), sub], &timing, &[0, 1])
+}
+
+fn team(force: f64) -> DelayedTeam {
+    team_with(force, [0.0, 0.35], [0.3, 0.65]).unwrap()
 }
 
 #[test]
@@ -90,28 +95,8 @@ fn algorithm_4_2_keeps_feasibility_and_the_true_constraints() {
 
 #[test]
 fn bad_timing_is_refused() {
-    let spec = point_masses(&MassesParams {
-        count: 2,
-        position_bound: 1.0,
-        input_bound: 1.0,
-        separation: 0.3,
-        kick: 0.0,
-        horizon: 10,
-    })
-    .unwrap();
-    let sub = ContinuousSubsystem {
-        ac: DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
-        bc: DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
-        force: ConvexSet::symmetric_box(DVector::from_element(1, 0.05)),
-        noise: ConvexSet::Point(DVector::zeros(2)),
-    };
     // subsystem 1 measures before subsystem 0 has applied its control
-    let timing = TeamTiming {
-        period: 1.0,
-        measure: vec![0.0, 0.2],
-        apply: vec![0.3, 0.65],
-    };
-    let err = DelayedTeam::new(&spec, &[sub.clone(), sub], &timing, &[0, 1])
+    let err = team_with(0.05, [0.0, 0.2], [0.3, 0.65])
         .unwrap_err()
         .to_string();
     assert!(err.contains("timing"), "{err}");

@@ -295,15 +295,11 @@ pub fn simulate_delayed_team(
             let s = &team.original.subsystems[p].system;
             y += &s.c * xc + &s.d * &us[p];
         }
-        let poly = &team.original.constraints.polytope;
-        if poly.violation(&y) > crate::simulate::VIOLATION_TOL {
+        let y_true = &team.original.constraints;
+        if y_true.violated(&y, crate::simulate::VIOLATION_TOL) {
             run.true_violations += 1;
         }
-        let margin = (&poly.p * &y - &poly.q)
-            .iter()
-            .zip(poly.q.iter())
-            .map(|(v, q)| 1.0 + v / q.abs().max(f64::MIN_POSITIVE))
-            .fold(f64::NEG_INFINITY, f64::max);
+        let margin = super::simulate::coupled_margin(&y_true.polytope, &y);
         run.max_coupled = run.max_coupled.max(margin);
         for p in 0..np {
             let md = &team.models[p];

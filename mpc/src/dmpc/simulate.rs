@@ -133,6 +133,16 @@ pub struct Verdict {
     pub violated: bool,
 }
 
+/// Largest `(P y − q)_i / |q_i| + 1` over the rows of a polytope: ≤ 1 means every row
+/// held (for symmetric boxes, the fraction of the bound).
+pub fn coupled_margin(poly: &HPolytope, y: &DVector<f64>) -> f64 {
+    (&poly.p * y - &poly.q)
+        .iter()
+        .zip(poly.q.iter())
+        .map(|(v, q)| 1.0 + v / q.abs().max(f64::MIN_POSITIVE))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 /// Evaluates the team constraints (4.4) on the true states and applied controls.
 pub fn referee(spec: &TeamSpec, xs: &[DVector<f64>], us: &[DVector<f64>]) -> Verdict {
     let ny = spec.constraints.polytope.dim();
@@ -140,19 +150,10 @@ pub fn referee(spec: &TeamSpec, xs: &[DVector<f64>], us: &[DVector<f64>]) -> Ver
     for ((s, x), u) in spec.subsystems.iter().zip(xs).zip(us) {
         y += s.system.output(x, u);
     }
-    let poly = &spec.constraints.polytope;
-    let margin = (&poly.p * &y - &poly.q)
-        .iter()
-        .zip(poly.q.iter())
-        .map(|(v, q)| 1.0 + v / q.abs().max(f64::MIN_POSITIVE))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let tol = crate::simulate::VIOLATION_TOL;
-    let violated = poly.violation(&y) > tol
-        || spec
-            .constraints
-            .socs
-            .iter()
-            .any(|c| (&c.selector * &y).norm() - c.radius > tol);
+    let margin = coupled_margin(&spec.constraints.polytope, &y);
+    let violated = spec
+        .constraints
+        .violated(&y, crate::simulate::VIOLATION_TOL);
     Verdict { margin, violated }
 }
 
