@@ -394,3 +394,205 @@ fn realtime_clock_applies_commands_on_arrival_and_logs_latency() {
     assert!(dev > 0.0 && dev < 0.1, "deviation from lockstep {dev}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A copy of a shipped scenario with textual edits, in `dir`.
+fn scenario_variant(name: &str, dir: &Path, edits: &[(&str, &str)]) -> std::path::PathBuf {
+    let mut text = std::fs::read_to_string(scenario(name)).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{from:?} not in {name}");
+        text = text.replacen(from, to, 1);
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Algorithm 4.2 in process, for a `[run.timing]` scenario.
+fn delayed_in_process(file: &Path, steps: usize) -> mpc::dmpc::delays::DelayedTeamRun {
+    let t = dmpc_runtime::load_team_file(file, None, None, Some(steps), None, None).unwrap();
+    let timed = t.timed.as_ref().expect("a [run.timing] scenario");
+    mpc::dmpc::delays::simulate_delayed_team(
+        &timed.team,
+        timed.compensate,
+        &t.x0,
+        steps,
+        t.scenario.sim.disturbance,
+        t.run.seed,
+    )
+    .unwrap()
+}
+
+fn assert_same_trajectory(dir: &Path, reference: &mpc::dmpc::delays::DelayedTeamRun, what: &str) {
+    let (states, controls) = plant_trajectory(dir);
+    assert_eq!(states.len(), reference.states.len(), "{what}: steps");
+    for k in 0..states.len() {
+        let rs: Vec<Vec<f64>> = reference.states[k]
+            .iter()
+            .map(|x| x.as_slice().to_vec())
+            .collect();
+        let rc: Vec<Vec<f64>> = reference.controls[k]
+            .iter()
+            .map(|u| u.as_slice().to_vec())
+            .collect();
+        assert_eq!(states[k], rs, "{what}: true states at step {k}");
+        assert_eq!(controls[k], rc, "{what}: controls at step {k}");
+    }
+}
+
+/// `[run.timing]` under the lockstep clock: each agent estimates its state by (4.14)
+/// from the measurement at its own offset, the plant integrates each subsystem between
+/// its own application instants and referees at the common instant: the same numbers,
+/// bit for bit, as Algorithm 4.2 in one process.
+#[test]
+fn timed_lockstep_reproduces_algorithm_4_2_in_process() {
+    let file = scenario("two-mass-delays.toml");
+    let dir = temp_dir("timed-lockstep");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--clock",
+        "lockstep",
+        "--steps",
+        "40",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["true_violations"], 0, "{s}");
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    assert_eq!(s["overruns"], 0, "{s}");
+    let reference = delayed_in_process(&file, 40);
+    assert!(reference.infeasible_at.is_none());
+    assert_same_trajectory(&dir, &reference, "two-mass-delays lockstep");
+    // the agents' prediction errors are those of the in-process planners
+    let worst = reference.max_prediction_error();
+    let logged = s["prediction_error"]["max"].as_f64().unwrap();
+    assert!(
+        (logged - worst).abs() <= 1e-12 * worst.max(1.0),
+        "{logged} vs {worst}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The realtime clock with offsets (Section 4.8): the plant measures each subsystem at
+/// kT + t_p and applies its command at kT + t̄_p. No true violation and no infeasible
+/// subproblem; with no overrun the run is the in-process Algorithm 4.2 exactly (an
+/// on-time command acts at its application instant whatever its wall-clock arrival).
+#[test]
+fn timed_realtime_two_and_six_masses_hold_the_true_constraints() {
+    for (name, steps) in [
+        ("two-mass-delays.toml", 25usize),
+        ("six-mass-delays.toml", 15),
+    ] {
+        let file = scenario(name);
+        let dir = temp_dir(&format!("timed-rt-{name}"));
+        let steps_s = steps.to_string();
+        let start = Instant::now();
+        let s = run_json(&[
+            "run",
+            file.to_str().unwrap(),
+            "--clock",
+            "realtime",
+            "--steps",
+            &steps_s,
+            "--out",
+            dir.to_str().unwrap(),
+            "--json",
+        ]);
+        // the wall clock: steps − 1 periods of 100 ms after step 0, and the settling of the last
+        assert!(
+            start.elapsed() >= Duration::from_millis(100 * (steps as u64 - 1)),
+            "{name}"
+        );
+        assert_eq!(s["status"], "ok", "{name}: {s}");
+        assert_eq!(s["steps"], steps, "{name}: {s}");
+        assert_eq!(s["true_violations"], 0, "{name}: {s}");
+        assert_eq!(s["infeasible_subproblems"], 0, "{name}: {s}");
+        let late = s["overruns"].as_u64().unwrap() + s["commands_missed"].as_u64().unwrap();
+        if late == 0 && s["stand_in_steps"] == 0 {
+            assert_same_trajectory(&dir, &delayed_in_process(&file, steps), name);
+        } else {
+            eprintln!(
+                "{name}: {late} late commands on this loaded machine; exact comparison skipped"
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// The same realtime run planned on the raw delayed measurements with the undelayed
+/// design (`compensate = false`): the agents' prediction errors are larger.
+#[test]
+fn timed_realtime_ignoring_the_delay_shows_larger_prediction_errors() {
+    let dir = temp_dir("timed-ignore");
+    let mut worst = Vec::new();
+    for compensate in ["true", "false"] {
+        let file = scenario_variant(
+            "two-mass-delays.toml",
+            &dir,
+            &[("compensate = true", &format!("compensate = {compensate}"))],
+        );
+        let out = dir.join(format!("run-{compensate}"));
+        let s = run_json(&[
+            "run",
+            file.to_str().unwrap(),
+            "--steps",
+            "30",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert_eq!(s["status"], "ok", "{s}");
+        assert_eq!(s["true_violations"], 0, "{s}");
+        assert!(
+            s["prediction_error"]["count"].as_u64().unwrap() >= 50,
+            "{s}"
+        );
+        worst.push(s["prediction_error"]["max"].as_f64().unwrap());
+    }
+    assert!(
+        worst[1] > 1.2 * worst[0],
+        "prediction errors: compensated {}, delay ignored {}",
+        worst[0],
+        worst[1]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An allowance shorter than any solve: every command arrives after its application
+/// instant. The plant logs each as an overrun against the allowance and applies it from
+/// its arrival; the coordinator, whose deadline is the allowance, stands in.
+#[test]
+fn timed_realtime_overruns_are_logged_against_the_allowance() {
+    let dir = temp_dir("timed-overrun");
+    let file = scenario_variant(
+        "two-mass-delays.toml",
+        &dir,
+        &[("allowance_ms = [30.0, 30.0]", "allowance_ms = [0.01, 0.01]")],
+    );
+    let out = dir.join("run");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "10",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let overruns = s["overruns"].as_u64().unwrap();
+    assert!(overruns >= 15, "{s}");
+    assert!(s["stand_in_steps"].as_u64().unwrap() >= 15, "{s}");
+    for v in log(&out, "plant")
+        .iter()
+        .filter(|v| v["event"] == "overrun")
+    {
+        let (late, allowance) = (
+            v["late_ms"].as_f64().unwrap(),
+            v["allowance_ms"].as_f64().unwrap(),
+        );
+        assert!(late > 0.0 && (allowance - 0.01).abs() < 1e-9, "{v}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

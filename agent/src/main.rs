@@ -186,6 +186,11 @@ fn run(cli: &Cli) -> Result<()> {
     let mut last_step: Option<u64> = None;
     let mut offsets = vec![DVector::zeros(ny); n + 1];
     let mut x = DVector::zeros(agent.planner.design().system.nx());
+    let period = Duration::from_secs_f64(loaded.run.period_ms / 1e3);
+    // Algorithm 4.2: the estimate x̂_p(k) and the command of the last planned step, for
+    // the prediction error x̂(k) − A x̂(k−1) − B u(k−1)
+    let timed = loaded.timed;
+    let mut last_estimate: Option<(u64, DVector<f64>, DVector<f64>)> = None;
     loop {
         wait(&wake, mode, Duration::from_millis(250), &mut ids)?;
         // the token hop ends when the token's event wakes us; a token found after a
@@ -217,13 +222,31 @@ fn run(cli: &Cli) -> Result<()> {
             woke_ns = now_ns();
         }
         let k = tok.step;
-        let mut have = false;
-        drain(&meas, |m| {
-            if m.step == k {
-                x.copy_from_slice(&m.x[..m.nx as usize]);
-                have = true;
+        let take = |x: &mut DVector<f64>| -> Result<bool> {
+            let mut have = false;
+            drain(&meas, |m| {
+                if m.step == k {
+                    x.copy_from_slice(&m.x[..m.nx as usize]);
+                    have = true;
+                }
+            })?;
+            Ok(have)
+        };
+        let mut have = take(&mut x)?;
+        if timed.is_some() && realtime {
+            // with offsets the token may come before our measurement instant kT + t_p
+            let until = std::time::Instant::now() + period;
+            let mut more = Vec::new();
+            while !have && std::time::Instant::now() < until {
+                wait(
+                    &wake,
+                    mode,
+                    until.saturating_duration_since(std::time::Instant::now()),
+                    &mut more,
+                )?;
+                have = take(&mut x)?;
             }
-        })?;
+        }
         if !have {
             // e.g. just restarted mid-step: the coordinator stands in for this step
             tracing::warn!(
@@ -275,7 +298,28 @@ fn run(cli: &Cli) -> Result<()> {
             }
         };
         offsets_into(p, &refs, &planned, &mut offsets);
-        let out = agent.planner.solve(&x, &offsets, &previous)?;
+        let mut prediction_error = f64::NAN;
+        let estimate = match &timed {
+            Some(t) => {
+                // (4.14): the measurement of kT + t_p carried to kT + t̄_p with the
+                // control in force, the one of our plan for step k − 1
+                let u_prev = if tok.use_step[p] + 1 == k {
+                    previous.u[0].clone()
+                } else {
+                    DVector::zeros(previous.u[0].len())
+                };
+                let xh = t.team.estimate(p, &x, &u_prev, t.compensate);
+                if let Some((s, xp, up)) = &last_estimate {
+                    if s + 1 == k {
+                        let md = &t.team.models[p];
+                        prediction_error = (&xh - &md.a * xp - &md.b * up).amax();
+                    }
+                }
+                xh
+            }
+            None => x.clone(),
+        };
+        let out = agent.planner.solve(&estimate, &offsets, &previous)?;
         let status = match (&out.plan, out.step.fallback) {
             (None, _) => STATUS_INFEASIBLE,
             (Some(_), true) => STATUS_FALLBACK,
@@ -318,7 +362,11 @@ fn run(cli: &Cli) -> Result<()> {
             status = status,
             fallback = out.step.fallback,
             solver = ?out.step.status,
+            prediction_error = prediction_error,
         );
+        if timed.is_some() {
+            last_estimate = Some((k, estimate, plan.u[0].clone()));
+        }
         agent.own = Some((k, SOURCE_AGENT, plan));
         last_step = Some(k);
     }

@@ -78,7 +78,10 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let np = loaded.spec.subsystems.len();
     check_capacity(&loaded.spec).map_err(|e| format!("{}: {e}", a.scenario.display()))?;
     let r = &loaded.run;
-    if r.clock == Clock::Realtime && r.deadline_ms * np as f64 >= r.period_ms {
+    if r.clock == Clock::Realtime
+        && loaded.timed.is_none()
+        && r.deadline_ms * np as f64 >= r.period_ms
+    {
         return Err(format!(
             "{}: realtime clock: {np} agents × deadline {} ms must fit in the period of {} ms (set run.deadline_ms / --deadline-ms or run.period_ms)",
             a.scenario.display(),

@@ -115,6 +115,13 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         ),
     };
     let violations = plant_steps.iter().filter(|s| s["violated"] == true).count();
+    // [run.timing] teams: the planners' prediction errors (Algorithm 4.2's (4.17))
+    let prediction_errors: Vec<f64> = (0..agents)
+        .flat_map(|p| lines(&out.join(format!("agent-{p}.jsonl"))))
+        .filter(|v| ev(v, "step"))
+        .filter_map(|v| v["prediction_error"].as_f64())
+        .filter(|x| x.is_finite())
+        .collect();
     let margin = plant_steps
         .iter()
         .map(|s| f(s, "margin"))
@@ -140,6 +147,11 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
             coord.iter().filter(|v| ev(v, "step")).skip(1).map(|v| f(v, "wall_us")).collect()
         ),
         "command_latency_us": stats(latencies),
+        // [run.timing]: commands that arrived after their application instant kT + t̄_p,
+        // and those that had not arrived by the next measurement
+        "overruns": plant.iter().filter(|v| ev(v, "overrun")).count(),
+        "commands_missed": plant.iter().filter(|v| ev(v, "command_missed")).count(),
+        "prediction_error": stats(prediction_errors),
         "status": status,
     }))
 }
@@ -165,6 +177,16 @@ pub fn print_table(out: &Path, s: &Value) {
         "infeasible / true violations / fallbacks   {} / {} / {}",
         s["infeasible_subproblems"], s["true_violations"], s["fallbacks"]
     );
+    if s["overruns"].as_u64().unwrap_or(0) + s["commands_missed"].as_u64().unwrap_or(0) > 0
+        || s["prediction_error"]["count"].as_u64().unwrap_or(0) > 0
+    {
+        println!(
+            "[run.timing] overruns / commands missed   {} / {}; prediction error max {:.4}",
+            s["overruns"],
+            s["commands_missed"],
+            s["prediction_error"]["max"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
     for (k, label) in [
         ("hop_latency_us", "token hop (µs)"),
         ("handoff_latency_us", "agent→next agent (µs)"),

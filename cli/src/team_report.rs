@@ -101,6 +101,9 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
             reason: "applies to single-system scenarios only".into(),
         });
     }
+    if let Some(t) = &loaded.timed {
+        return sim_timed(a, &loaded, t);
+    }
     let method = match a.method.as_deref() {
         None => loaded.scenario.sim.method,
         Some("centralized") => Method::Centralized,
@@ -378,4 +381,98 @@ fn mean(v: &serde_json::Value) -> f64 {
         .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
         .unwrap_or_default();
     xs.iter().sum::<f64>() / xs.len().max(1) as f64
+}
+
+/// `dmpc sim` of a `[run.timing]` team: Algorithm 4.2 and, on the same seeds, the
+/// baseline that ignores the delays (thesis Section 4.8).
+fn sim_timed(
+    a: &SimArgs,
+    loaded: &TeamLoaded,
+    t: &team_scenario::Timed,
+) -> Result<(), ScenarioError> {
+    use rayon::prelude::*;
+    if a.method.as_deref().is_some_and(|m| m != "decentralized") {
+        return Err(ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--method".into(),
+            reason: "a [run.timing] team runs decentralized MPC (Algorithm 4.2)".into(),
+        });
+    }
+    let sim = &loaded.scenario.sim;
+    let runs = a.runs.unwrap_or(sim.runs).max(1);
+    let steps = a.steps.unwrap_or(sim.steps).max(1);
+    let seed = a.seed.unwrap_or(sim.seed);
+    let mode = if a.vertices {
+        SampleMode::Vertices
+    } else {
+        sim.disturbance
+    };
+    let mut out = serde_json::Map::new();
+    for (key, compensate) in [("algorithm_4_2", true), ("delay_ignored", false)] {
+        let results: Vec<mpc::dmpc::delays::DelayedTeamRun> = (0..runs)
+            .into_par_iter()
+            .map(|i| {
+                mpc::dmpc::delays::simulate_delayed_team(
+                    &t.team,
+                    compensate,
+                    &loaded.x0,
+                    steps,
+                    mode,
+                    mpc::simulate::run_seed(seed, i),
+                )
+            })
+            .collect::<mpc::Result<_>>()
+            .map_err(|e| design_error(&a.scenario, e))?;
+        out.insert(
+            key.into(),
+            json!({
+                "infeasible_runs": results.iter().filter(|r| r.infeasible_at.is_some()).count(),
+                "first_infeasible_step": results.iter().filter_map(|r| r.infeasible_at).min(),
+                "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
+                "max_coupled": results.iter().map(|r| r.max_coupled).fold(f64::NEG_INFINITY, f64::max),
+                "max_prediction_error": results.iter().map(|r| r.max_prediction_error()).fold(0.0, f64::max),
+            }),
+        );
+    }
+    let tm = &t.team.timing;
+    let v = json!({
+        "scenario": loaded.scenario.name,
+        "runs": runs,
+        "steps": steps,
+        "measure": tm.measure,
+        "apply": tm.apply,
+        "compensate": t.compensate,
+        "results": out,
+    });
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        return Ok(());
+    }
+    println!(
+        "scenario   {}  (Algorithm 4.2, team of {}), {runs} runs x {steps} steps",
+        loaded.scenario.name,
+        tm.measure.len()
+    );
+    println!(
+        "timing     measure t_p {:?}, apply t̄_p {:?} (fractions of the step)",
+        tm.measure, tm.apply
+    );
+    for (key, label) in [
+        ("algorithm_4_2", "Algorithm 4.2 "),
+        ("delay_ignored", "delay ignored "),
+    ] {
+        let r = &v["results"][key];
+        println!(
+            "{label} infeasible runs {}{}, true violations {}, max coupled {:.4}, max prediction error {:.4}",
+            r["infeasible_runs"],
+            r["first_infeasible_step"]
+                .as_u64()
+                .map(|k| format!(" (first at step {k})"))
+                .unwrap_or_default(),
+            r["true_violations"],
+            r["max_coupled"].as_f64().unwrap_or(f64::NAN),
+            r["max_prediction_error"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    Ok(())
 }

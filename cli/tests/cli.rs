@@ -751,3 +751,88 @@ fn adaptive_scenario() {
         assert!(q(i).iter().zip(q(i - 1)).all(|(a, b)| *a <= b));
     }
 }
+
+/// `dmpc sim` of a `[run.timing]` team (thesis Section 4.8): Algorithm 4.2 keeps every
+/// subproblem feasible and the true constraints, and ignoring the delays on the same
+/// seeds gives larger prediction errors.
+#[test]
+fn timed_team_sim_compares_algorithm_4_2_with_ignoring_the_delay() {
+    let v = json(&[
+        "sim",
+        "deploy/scenarios/two-mass-delays.toml",
+        "--runs",
+        "4",
+        "--steps",
+        "60",
+        "--json",
+    ]);
+    let (comp, ign) = (
+        &v["results"]["algorithm_4_2"],
+        &v["results"]["delay_ignored"],
+    );
+    assert_eq!(comp["infeasible_runs"], 0, "{v}");
+    assert_eq!(comp["true_violations"], 0, "{v}");
+    assert!(comp["max_coupled"].as_f64().unwrap() <= 1.0 + 1e-6, "{v}");
+    let (ec, ei) = (
+        comp["max_prediction_error"].as_f64().unwrap(),
+        ign["max_prediction_error"].as_f64().unwrap(),
+    );
+    assert!(ec > 0.0 && ei > 1.2 * ec, "compensated {ec}, ignored {ei}");
+    assert_eq!(v["apply"][1].as_f64().unwrap(), 0.65);
+}
+
+#[test]
+fn bad_run_timing_is_a_clear_error() {
+    let base =
+        std::fs::read_to_string(root().join("deploy/scenarios/two-mass-delays.toml")).unwrap();
+    let cases: &[(&str, &str, &[&str])] = &[
+        (
+            "measure_ms = [0.0, 35.0]",
+            "measure_ms = [0.0]",
+            &["run.timing.measure_ms", "2 subsystems"],
+        ),
+        (
+            "measure_ms = [0.0, 35.0]",
+            "measure_ms = [0.0, 20.0]",
+            &["run.timing.measure_ms[1]", "before"],
+        ),
+        (
+            "allowance_ms = [30.0, 30.0]",
+            "allowance_ms = [30.0, 70.0]",
+            &["run.timing.allowance_ms[1]", "period"],
+        ),
+        (
+            "allowance_ms = [30.0, 30.0]",
+            "allowance_ms = [0.0, 30.0]",
+            &["run.timing.allowance_ms", "> 0"],
+        ),
+        (
+            "force = 0.05",
+            "kick = 0.05",
+            &["masses.force", "held force"],
+        ),
+        (
+            "compensate = true",
+            "compensate = true\nnoise = [0.01]",
+            &["run.timing.noise"],
+        ),
+        // a force too large for Algorithm 4.2's tighter sets
+        ("force = 0.05", "force = 0.5", &["empty", "too large"]),
+    ];
+    for (k, (from, to, needles)) in cases.iter().enumerate() {
+        assert!(base.contains(from), "{from}");
+        let path =
+            std::env::temp_dir().join(format!("dmpc-timing-bad-{k}-{}.toml", std::process::id()));
+        std::fs::write(&path, base.replacen(from, to, 1)).unwrap();
+        let (ok, _, err) = dmpc(&["sim", path.to_str().unwrap(), "--runs", "1"]);
+        std::fs::remove_file(&path).ok();
+        assert!(!ok && !err.contains("panicked"), "case {k}: {err}");
+        assert!(
+            err.contains("dmpc-timing-bad"),
+            "case {k}: file not named: {err}"
+        );
+        for n in *needles {
+            assert!(err.contains(n), "case {k}: {n:?} missing from: {err}");
+        }
+    }
+}

@@ -74,6 +74,8 @@ struct Coordinator {
     plan_subs: Vec<Sub<PlanMsg>>,
     plan_pubs: Vec<Pub<PlanMsg>>,
     meas_subs: Vec<Sub<MeasurementMsg>>,
+    /// Per subsystem, the newest measurement drained so far: (step, measured_ns, x).
+    latest: Vec<Option<(u64, u64, DVector<f64>)>>,
     hello: Sub<HelloMsg>,
     cmd: Pub<CommandMsg>,
     listener: Listen,
@@ -157,6 +159,53 @@ impl Coordinator {
             })
             .collect::<Result<Vec<_>>>()?;
         Ok((newest, xs))
+    }
+
+    /// The newest step subsystem `q` has been measured at (at least `k`); the other
+    /// measurement queues are emptied.
+    /// Drains subsystem q's measurements into `latest`.
+    fn drain_measurements(&mut self, q: usize) -> Result<()> {
+        let latest = &mut self.latest[q];
+        drain(&self.meas_subs[q], |m| {
+            if latest.as_ref().is_none_or(|(s, _, _)| m.step >= *s) {
+                *latest = Some((
+                    m.step,
+                    m.measured_ns,
+                    DVector::from_column_slice(&m.x[..m.nx as usize]),
+                ));
+            }
+        })?;
+        Ok(())
+    }
+
+    /// The newest step subsystem `q` has been measured at (at least `k`), and when.
+    fn newest_step(&mut self, q: usize, k: u64) -> Result<(u64, u64)> {
+        self.drain_measurements(q)?;
+        match &self.latest[q] {
+            Some((s, ns, _)) if *s >= k => Ok((*s, *ns)),
+            _ => Err(Failure(format!(
+                "no measurement of subsystem {q} at step {k} or later"
+            ))),
+        }
+    }
+
+    /// Subsystem q's measurement of step k (realtime with offsets). It is due at
+    /// kT + t_p, before the deadline kT + t̄_p; for an allowance shorter than the plant's
+    /// send jitter it may come a little after, so this polls for up to `patience`.
+    fn measurement_of(&mut self, q: usize, k: u64, patience: Duration) -> Result<DVector<f64>> {
+        let until = Instant::now() + patience;
+        loop {
+            self.drain_measurements(q)?;
+            match &self.latest[q] {
+                Some((s, _, x)) if *s == k => return Ok(x.clone()),
+                Some((s, _, _)) if *s > k => break,
+                _ if Instant::now() >= until => break,
+                _ => std::thread::sleep(Duration::from_micros(100)),
+            }
+        }
+        Err(Failure(format!(
+            "no measurement of subsystem {q} at step {k}"
+        )))
     }
 
     fn accept(&mut self, q: usize, msg: &PlanMsg, plan: Plan) {
@@ -308,6 +357,7 @@ fn run(cli: &Cli) -> Result<()> {
         plan_subs,
         plan_pubs,
         meas_subs,
+        latest: vec![None; np],
         hello: ports.subscriber(names::HELLO)?,
         cmd: ports.publisher(names::CMD)?,
         listener: ports.listener(names::COORD)?,
@@ -402,6 +452,7 @@ fn drive(
     send(control, |m| m.kind = CONTROL_START)?;
     notify(plant, EVENT_CONTROL)?;
     if run.clock == dmpc_scenario::team_scenario::Clock::Realtime
+        && loaded.timed.is_none()
         && run.deadline_ms * np as f64 >= run.period_ms
     {
         return Err(Failure(format!(
@@ -410,6 +461,10 @@ fn drive(
         )));
     }
     let deadline = Duration::from_secs_f64(run.deadline_ms / 1e3);
+    let period = Duration::from_secs_f64(run.period_ms / 1e3);
+    // model time within a step → wall ns ([run.timing])
+    let model_period = loaded.timed.as_ref().map_or(1.0, |t| t.team.timing.period);
+    let wall_ns = |t: f64| (t / model_period * run.period_ms * 1e6) as u64;
     let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 10.0);
     let mut next = 0u64;
     while next < run.steps as u64 {
@@ -420,7 +475,19 @@ fn drive(
             )));
         }
         let step_start = now_ns();
-        let (k, xs) = co.measurements(next)?;
+        let timed_realtime =
+            loaded.timed.is_some() && run.clock == dmpc_scenario::team_scenario::Clock::Realtime;
+        // with offsets (realtime), only the first subsystem in the order is measured by
+        // now; the step's wall start follows from that measurement's instant
+        let mut step_wall_ns = 0u64;
+        let (k, xs) = if timed_realtime && next > 0 {
+            let (k, at) = co.newest_step(order[0], next)?;
+            let t = &loaded.timed.as_ref().expect("timed").team;
+            step_wall_ns = at.saturating_sub(wall_ns(t.timing.measure[order[0]]));
+            (k, Vec::new())
+        } else {
+            co.measurements(next)?
+        };
         if k > next {
             // realtime: the plant moved on while the team was still planning. Algorithm
             // 4.1 needs every step planned (each plan shifts the previous one), so stop
@@ -436,6 +503,19 @@ fn drive(
         if co.members.is_empty() {
             // Algorithm 4.1 step 1: the centralized problem for the initial states
             let t0 = Instant::now();
+            let xs: Vec<DVector<f64>> = match &loaded.timed {
+                // Algorithm 4.2: the initial problem uses the same estimates (4.14) as
+                // the agents, with no control in force before the start
+                Some(t) => xs
+                    .iter()
+                    .enumerate()
+                    .map(|(q, z)| {
+                        let nu = loaded.spec.subsystems[q].system.nu();
+                        t.team.estimate(q, z, &DVector::zeros(nu), t.compensate)
+                    })
+                    .collect(),
+                None => xs,
+            };
             let plans = initial_plans(&co.team, &xs, settings)?;
             info!(
                 event = "initial",
@@ -494,8 +574,13 @@ fn drive(
                     co.settle(&mut pending, loaded);
                     // the deadline is on the shared monotonic clock: a plan published after
                     // it is refused even if it reaches us before we decide
-                    let end = Instant::now() + deadline;
-                    let deadline_ns = sent_ns + deadline.as_nanos() as u64;
+                    // (with offsets, realtime: the end of the agent's allowance, kT + t̄_p)
+                    let deadline_ns = match &loaded.timed {
+                        Some(t) if timed_realtime => step_wall_ns + wall_ns(t.team.timing.apply[p]),
+                        _ => sent_ns + deadline.as_nanos() as u64,
+                    };
+                    let end =
+                        Instant::now() + Duration::from_nanos(deadline_ns.saturating_sub(now_ns()));
                     let mut late = false;
                     while got.is_none() && !late {
                         let left = end.saturating_duration_since(Instant::now());
@@ -546,13 +631,21 @@ fn drive(
                         offsets_into(p, &refs, &planned, &mut offsets);
                         let design = co.team.subproblems[p].clone();
                         let cost = &loaded.spec.subsystems[p].cost;
-                        let cand = candidate_plan(
-                            &design,
-                            cost,
-                            &co.members[p].plan,
-                            &xs[p],
-                            Some(&offsets),
-                        );
+                        // the state the agent would have planned from
+                        let z = if timed_realtime {
+                            co.measurement_of(p, k, period)?
+                        } else {
+                            xs[p].clone()
+                        };
+                        let x = match &loaded.timed {
+                            Some(t) => {
+                                t.team
+                                    .estimate(p, &z, &co.members[p].plan.u[0], t.compensate)
+                            }
+                            None => z,
+                        };
+                        let cand =
+                            candidate_plan(&design, cost, &co.members[p].plan, &x, Some(&offsets));
                         let ok = cand.is_some();
                         let plan = cand.unwrap_or_else(|| co.members[p].plan.clone());
                         if !ok {

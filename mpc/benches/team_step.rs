@@ -18,6 +18,7 @@ fn masses(p: usize) -> TeamSpec {
         input_bound: 1.0,
         separation: 0.3,
         kick: 0.2,
+        force: 0.0,
         horizon: 10,
     })
     .unwrap()

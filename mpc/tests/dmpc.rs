@@ -24,9 +24,32 @@ fn masses(p: usize, kick: f64) -> TeamSpec {
         input_bound: 1.0,
         separation: 0.3,
         kick,
+        force: 0.0,
         horizon: 10,
     })
     .unwrap()
+}
+
+/// The literal reading of Section 4.5's "disturbance force of up to 0.2" (a force
+/// through B, held over the step) tightens the separation row by more than its bound:
+/// the design must be refused with a clear error, not run on empty sets.
+#[test]
+fn literal_force_reading_of_section_4_5_is_refused() {
+    let spec = mpc::dmpc::point_masses(&mpc::dmpc::MassesParams {
+        count: 2,
+        position_bound: 1.0,
+        input_bound: 1.0,
+        separation: 0.3,
+        kick: 0.0,
+        force: 0.2,
+        horizon: 10,
+    })
+    .unwrap();
+    let err = match TeamDesign::new(&spec, &[0, 1]) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a design with empty tightened sets was accepted"),
+    };
+    assert!(err.contains("empty") && err.contains("too large"), "{err}");
 }
 
 struct Run {

@@ -18,6 +18,7 @@ fn team_with(force: f64, measure: [f64; 2], apply: [f64; 2]) -> mpc::Result<Dela
         input_bound: 1.0,
         separation: 0.3,
         kick: 0.0,
+        force: 0.0,
         horizon: 10,
     })?;
     let sub = ContinuousSubsystem {
@@ -100,4 +101,32 @@ fn bad_timing_is_refused() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("timing"), "{err}");
+}
+
+/// The plant's late-command integration: a command that changes nothing (u = u_prev) or
+/// arrives a hair late gives the on-time states; a late command moves them by the
+/// control difference held over the lateness.
+#[test]
+fn late_commands_integrate_piecewise() {
+    let t = team(0.05);
+    let x = DVector::from_vec(vec![0.1, -0.2]);
+    let (u0, u1) = (
+        DVector::from_element(1, 0.3),
+        DVector::from_element(1, -0.4),
+    );
+    let w = DVector::from_element(1, 0.02);
+    let on = t.advance(0, &x, &u0, &u1, 0.0, &w).unwrap();
+    let same = t.advance(0, &x, &u1, &u1, 0.2, &w).unwrap();
+    let hair = t.advance(0, &x, &u0, &u1, 1e-9, &w).unwrap();
+    for (a, b) in [(&on, &same), (&on, &hair)] {
+        assert!((&a.next - &b.next).amax() < 1e-8);
+        assert!((&a.measured - &b.measured).amax() < 1e-8);
+        assert!((&a.common - &b.common).amax() < 1e-8);
+    }
+    // late by τ: the velocity at the end of the interval differs by (u0 − u1)·τ
+    let tau = 0.25;
+    let late = t.advance(0, &x, &u0, &u1, tau, &w).unwrap();
+    assert!((late.next[1] - on.next[1] - (u0[0] - u1[0]) * tau).abs() < 1e-12);
+    // beyond the step is refused
+    assert!(t.advance(0, &x, &u0, &u1, 1.5, &w).is_err());
 }

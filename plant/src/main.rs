@@ -8,6 +8,9 @@
 //! same seed); `realtime` — wall-clock period T: a command acts from the moment it
 //! arrives (the previous one holds until then), exactly integrated on the continuous
 //! model, and its lateness is logged.
+//!
+//! A `[run.timing]` team (Algorithm 4.2) runs in [`timed`]: each subsystem measured at
+//! its own offset, its command applied after its computation allowance, overruns logged.
 
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
@@ -23,6 +26,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::time::{Duration, Instant};
 use tracing::{info, warn};
+
+mod timed;
 
 #[derive(Parser, Debug)]
 #[command(name = "dmpc-plant", about = "True plant and referee of a dmpc run")]
@@ -122,6 +127,21 @@ fn run(cli: &Cli) -> Result<()> {
         {
             return Err(Failure("startup: no start from the coordinator".into()));
         }
+    }
+    if let Some(t) = &loaded.timed {
+        let wakes = (0..np)
+            .map(|q| ports.notifier(&names::wake(q)))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        let io = timed::Io {
+            meas: &meas,
+            cmd: &cmd,
+            commit: &commit,
+            control: &control,
+            coord: &coord,
+            listener: &listener,
+            wakes: &wakes,
+        };
+        return timed::run(c, &loaded, t, &io);
     }
     let mut xs = loaded.x0.clone();
     let mut u_held: Vec<DVector<f64>> = spec

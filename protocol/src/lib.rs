@@ -47,6 +47,9 @@ pub const EVENT_COMMAND: usize = 2;
 /// Event ids on `wake/{p}`.
 pub const EVENT_TOKEN: usize = 1;
 pub const EVENT_CONTROL: usize = 2;
+/// The plant published this agent's measurement (`[run.timing]` realtime runs, where
+/// an agent may hold the token before its measurement instant).
+pub const EVENT_MEAS: usize = 3;
 /// Largest event id any service uses.
 pub const MAX_EVENT_ID: usize = MAX_AGENTS + 8;
 

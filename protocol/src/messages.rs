@@ -96,6 +96,8 @@ pub struct TokenMsg {
 #[repr(C)]
 pub struct MeasurementMsg {
     pub step: u64,
+    /// CLOCK_MONOTONIC instant the sample stands for (with `[run.timing]` under the
+    /// realtime clock: its scheduled instant `kT + t_p`).
     pub measured_ns: u64,
     pub subsystem: u32,
     pub nx: u32,

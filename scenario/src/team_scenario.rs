@@ -7,6 +7,7 @@ use crate::scenario::{
     ConstraintSpec, CostFile, Ctx, DisturbanceSpec, PolicyFile, ScenarioError, SystemSpec,
     TerminalFile,
 };
+use mpc::dmpc::delays::{ContinuousSubsystem, DelayedTeam, TeamTiming};
 use mpc::dmpc::{Method, SubsystemSpec, TeamSpec};
 use mpc::sets::SampleMode;
 use mpc::tightening::TighteningMethod;
@@ -59,6 +60,31 @@ pub struct RunFile {
     /// Lockstep only: the least wall time of one step, ms (0: as fast as possible). For
     /// demos and fault-injection; the result does not depend on it.
     pub pace_ms: f64,
+    /// Algorithm 4.2 (thesis Section 4.8): when each subsystem measures and how long it
+    /// may compute before its control applies.
+    pub timing: Option<TimingFile>,
+}
+
+/// `[run.timing]`: per subsystem, the measurement offset `t_p` and the computation
+/// allowance `t̄_p − t_p` within the period (both in ms of `run.period_ms`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimingFile {
+    /// `t_p`, ms after the step start, one per subsystem.
+    pub measure_ms: Vec<f64>,
+    /// `t̄_p − t_p`, ms: the control applies from `t_p` plus this.
+    pub allowance_ms: Vec<f64>,
+    /// Measurement error half-widths per state (default: exact measurements).
+    pub noise: Option<Vec<f64>>,
+    /// true: Algorithm 4.2 (propagate each measurement over its allowance, (4.14), and
+    /// tighten by the errors (4.22)); false: the baseline that plans on the raw delayed
+    /// measurement with the undelayed design.
+    #[serde(default = "yes")]
+    pub compensate: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -87,6 +113,7 @@ impl Default for RunFile {
             startup_timeout_s: 120.0,
             reorder: Vec::new(),
             pace_ms: 0.0,
+            timing: None,
         }
     }
 }
@@ -103,6 +130,13 @@ pub struct RunSettings {
     /// `(step, order)`, ascending in step.
     pub reorder: Vec<(usize, Vec<usize>)>,
     pub pace_ms: f64,
+}
+
+/// The team of Algorithm 4.2 that `[run.timing]` describes.
+#[derive(Debug, Clone)]
+pub struct Timed {
+    pub team: DelayedTeam,
+    pub compensate: bool,
 }
 
 /// A continuous-time model `ẋ = A_c x + B_c u` sampled with zero-order hold at `dt`,
@@ -138,7 +172,12 @@ pub struct MassesFamily {
     #[serde(default = "one")]
     pub input_bound: f64,
     pub separation: f64,
+    #[serde(default)]
     pub kick: f64,
+    /// A force of up to this held over each step (W_p = B·[−force, force]); the
+    /// disturbance `[run.timing]` needs.
+    #[serde(default)]
+    pub force: f64,
 }
 
 fn one() -> f64 {
@@ -180,6 +219,8 @@ pub struct TeamLoaded {
     /// Per subsystem, its continuous-time model when the file gives one.
     pub continuous: Vec<Option<ContinuousModel>>,
     pub run: RunSettings,
+    /// Set by `[run.timing]`; then `spec` is its design specification.
+    pub timed: Option<Timed>,
 }
 
 /// The scenario text with the `[masses]` family resized to `count` subsystems (for
@@ -316,6 +357,14 @@ pub fn parse(text: &str, path: &Path) -> Result<TeamLoaded, ScenarioError> {
         return Err(cx.err("sim", "runs and steps must be >= 1"));
     }
     let run = run_settings(&cx, &scenario, np)?;
+    let timed = match &scenario.run.timing {
+        None => None,
+        Some(t) => Some(timed(&cx, &scenario, t, &spec, &order, &continuous, &run)?),
+    };
+    let spec = match &timed {
+        Some(t) => t.team.design_spec(t.compensate).clone(),
+        None => spec,
+    };
     Ok(TeamLoaded {
         file: path.to_path_buf(),
         scenario,
@@ -324,6 +373,7 @@ pub fn parse(text: &str, path: &Path) -> Result<TeamLoaded, ScenarioError> {
         x0,
         continuous,
         run,
+        timed,
     })
 }
 
@@ -342,6 +392,7 @@ fn masses(
         input_bound: m.input_bound,
         separation: m.separation,
         kick: m.kick,
+        force: m.force,
         horizon,
     };
     let mut spec = mpc::dmpc::point_masses(&params).map_err(|e| cx.err("masses", e.to_string()))?;
@@ -375,6 +426,133 @@ pub fn continuous_model(
             _ => None,
         },
         _ => None,
+    })
+}
+
+/// Builds the team of Algorithm 4.2 from `[run.timing]`.
+fn timed(
+    cx: &Ctx,
+    scenario: &TeamScenario,
+    t: &TimingFile,
+    spec: &TeamSpec,
+    order: &[usize],
+    continuous: &[Option<ContinuousModel>],
+    run: &RunSettings,
+) -> Result<Timed, ScenarioError> {
+    let np = spec.subsystems.len();
+    let m = scenario.masses.as_ref().ok_or_else(|| {
+        cx.err(
+            "run.timing",
+            "needs a [masses] family: Algorithm 4.2 models the disturbance as a held force \
+             (masses.force), which [[subsystem]] tables cannot state yet",
+        )
+    })?;
+    if m.force <= 0.0 || m.kick != 0.0 {
+        return Err(cx.err(
+            "masses.force",
+            "run.timing models the disturbance as a held force: set masses.force > 0 and \
+             masses.kick = 0",
+        ));
+    }
+    if !run.reorder.is_empty() {
+        return Err(cx.err(
+            "run.reorder",
+            "cannot be combined with run.timing (the offsets are laid out along one \
+             planning order)",
+        ));
+    }
+    for (field, v) in [
+        ("run.timing.measure_ms", &t.measure_ms),
+        ("run.timing.allowance_ms", &t.allowance_ms),
+    ] {
+        if v.len() != np {
+            return Err(cx.err(
+                field,
+                format!("has {} entries, the team has {np} subsystems", v.len()),
+            ));
+        }
+        if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+            return Err(cx.err(field, format!("entries must be finite and >= 0, got {x}")));
+        }
+    }
+    if let Some(x) = t.allowance_ms.iter().find(|x| **x <= 0.0) {
+        return Err(cx.err(
+            "run.timing.allowance_ms",
+            format!("entries must be > 0, got {x}"),
+        ));
+    }
+    // Section 4.8's layout: each subsystem measures after the one before it in the
+    // planning order has applied its control, and all apply within the period
+    let mut prev_apply = 0.0;
+    for &q in order {
+        let (t0, t1) = (t.measure_ms[q], t.measure_ms[q] + t.allowance_ms[q]);
+        if t0 < prev_apply {
+            return Err(cx.err(
+                &format!("run.timing.measure_ms[{q}]"),
+                format!(
+                    "subsystem {q} measures at {t0} ms, before the subsystem planning before it applies its control ({prev_apply} ms)"
+                ),
+            ));
+        }
+        if t1 >= run.period_ms {
+            return Err(cx.err(
+                &format!("run.timing.allowance_ms[{q}]"),
+                format!(
+                    "subsystem {q} would apply its control at {t1} ms, not within the period of {} ms",
+                    run.period_ms
+                ),
+            ));
+        }
+        prev_apply = t1;
+    }
+    let noise = match &t.noise {
+        None => mpc::sets::ConvexSet::Point(DVector::zeros(2)),
+        Some(v) => {
+            if v.len() != 2 || v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+                return Err(cx.err(
+                    "run.timing.noise",
+                    "needs 2 finite half-widths >= 0 (position, velocity)",
+                ));
+            }
+            mpc::sets::ConvexSet::symmetric_box(DVector::from_vec(v.clone()))
+        }
+    };
+    let mut subsystems = Vec::with_capacity(np);
+    for (q, c) in continuous.iter().enumerate() {
+        let c = c.as_ref().ok_or_else(|| {
+            cx.err(
+                "run.timing",
+                format!("subsystem {q} has no continuous-time model"),
+            )
+        })?;
+        subsystems.push(ContinuousSubsystem {
+            ac: c.ac.clone(),
+            bc: c.bc.clone(),
+            force: mpc::sets::ConvexSet::symmetric_box(DVector::from_element(
+                c.bc.ncols(),
+                m.force,
+            )),
+            noise: noise.clone(),
+        });
+    }
+    // the model step is 1 (the masses' dt); offsets are fractions of the period
+    let dt = continuous[0].as_ref().map_or(1.0, |c| c.dt);
+    let scale = dt / run.period_ms;
+    let timing = TeamTiming {
+        period: dt,
+        measure: t.measure_ms.iter().map(|x| x * scale).collect(),
+        apply: t
+            .measure_ms
+            .iter()
+            .zip(&t.allowance_ms)
+            .map(|(a, b)| (a + b) * scale)
+            .collect(),
+    };
+    let team = DelayedTeam::new(spec, &subsystems, &timing, order)
+        .map_err(|e| cx.err("run.timing", e.to_string()))?;
+    Ok(Timed {
+        team,
+        compensate: t.compensate,
     })
 }
 

@@ -172,6 +172,111 @@ impl DelayedTeam {
     }
 }
 
+/// The true plant over one control interval of subsystem p (see [`DelayedTeam::advance`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Advanced {
+    /// The state at the common instant `kT + t̄_last` (the referee's, (4.19)).
+    pub common: DVector<f64>,
+    /// The state at the next measurement instant `(k+1)T + t_p` (noise-free).
+    pub measured: DVector<f64>,
+    /// The state at the next application instant `(k+1)T + t̄_p`.
+    pub next: DVector<f64>,
+}
+
+impl DelayedTeam {
+    /// The specification the planners design with: Algorithm 4.2's (`compensate`) or
+    /// the delay-ignoring baseline's.
+    pub fn design_spec(&self, compensate: bool) -> &TeamSpec {
+        if compensate {
+            &self.spec
+        } else {
+            &self.original
+        }
+    }
+
+    /// Subsystem p's computation allowance `t̄_p − t_p`.
+    pub fn allowance(&self, p: usize) -> f64 {
+        self.timing.apply[p] - self.timing.measure[p]
+    }
+
+    /// The noise-free measurement of a plant resting at `x0` before the start: the
+    /// state `D_p` before the first application instant, `e^{−A_c D_p} x0`.
+    pub fn initial_measurement(&self, p: usize, x0: &DVector<f64>) -> Result<DVector<f64>> {
+        let inv = self.models[p]
+            .phi_d
+            .clone()
+            .try_inverse()
+            .ok_or_else(|| MpcError::Design("singular e^{A_c D}".into()))?;
+        Ok(inv * x0)
+    }
+
+    /// The state the planner of subsystem p uses: (4.14)/(3.26), the measurement
+    /// propagated over `D_p` with the control in force `u_prev` (`compensate`), or the
+    /// raw measurement (the baseline that ignores the delay).
+    pub fn estimate(
+        &self,
+        p: usize,
+        z: &DVector<f64>,
+        u_prev: &DVector<f64>,
+        compensate: bool,
+    ) -> DVector<f64> {
+        if compensate {
+            self.models[p].predict(z, u_prev)
+        } else {
+            z.clone()
+        }
+    }
+
+    /// The true plant over subsystem p's control interval `[kT + t̄_p, (k+1)T + t̄_p)`
+    /// from its state `x` at `kT + t̄_p`, with the force `w` held over the interval. The
+    /// control `u` acts from `late` (model time after `kT + t̄_p`; 0 when on time) and
+    /// `u_prev` holds until then. On time, the sampled matrices are used directly.
+    pub fn advance(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        u_prev: &DVector<f64>,
+        u: &DVector<f64>,
+        late: f64,
+        w: &DVector<f64>,
+    ) -> Result<Advanced> {
+        let md = &self.models[p];
+        let (phi, gamma, m) = &self.to_common[p];
+        if late == 0.0 {
+            return Ok(Advanced {
+                common: phi * x + gamma * u + m * w,
+                measured: &md.phi_rest * x + &md.gamma_rest * u + &md.m_rest * w,
+                next: &md.a * x + &md.b * u + &md.g_t * w,
+            });
+        }
+        if !(late.is_finite() && late > 0.0 && late < self.timing.period) {
+            return Err(MpcError::Design(format!(
+                "a command late by {late} is outside the step of {}",
+                self.timing.period
+            )));
+        }
+        // E_c = B_c: the force adds to the control
+        let (before, after) = (u_prev + w, u + w);
+        let cs = &self.subsystems[p];
+        let upto = |tau: f64| -> Result<DVector<f64>> {
+            let first = late.min(tau);
+            crate::system::propagate_piecewise(
+                &cs.ac,
+                &cs.bc,
+                x,
+                &[(first, &before), (tau - first, &after)],
+            )
+        };
+        let t = &self.timing;
+        let last = t.apply[*self.order.last().expect("a team")];
+        Ok(Advanced {
+            common: upto(last - t.apply[p])?,
+            measured: upto(t.period - md.delay)?,
+            next: upto(t.period)?,
+        })
+    }
+}
+
 /// One run of the team with delays.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DelayedTeamRun {
@@ -182,6 +287,21 @@ pub struct DelayedTeamRun {
     pub max_coupled: f64,
     /// Per subsystem: `x̂_p(k+1) − A x̂_p(k) − B u_p(k)` of the states the planners used.
     pub prediction_errors: Vec<Vec<DVector<f64>>>,
+    /// `[step][subsystem]`: the true state at the subsystem's application instant
+    /// `kT + t̄_p` and the control applied from it.
+    pub states: Vec<Vec<DVector<f64>>>,
+    pub controls: Vec<Vec<DVector<f64>>>,
+}
+
+impl DelayedTeamRun {
+    /// The largest `‖·‖∞` of the planners' prediction errors.
+    pub fn max_prediction_error(&self) -> f64 {
+        self.prediction_errors
+            .iter()
+            .flatten()
+            .map(|e| e.amax())
+            .fold(0.0, f64::max)
+    }
 }
 
 /// Algorithm 4.2 (`compensate`) or Algorithm 4.1 on the raw delayed measurements
@@ -207,12 +327,7 @@ pub fn simulate_delayed_team(
             x0.len(),
         ));
     }
-    let design_spec = if compensate {
-        &team.spec
-    } else {
-        &team.original
-    };
-    let design = TeamDesign::new(design_spec, &team.order)?;
+    let design = TeamDesign::new(team.design_spec(compensate), &team.order)?;
     let forces = team
         .subsystems
         .iter()
@@ -233,27 +348,15 @@ pub fn simulate_delayed_team(
         .collect();
     // before the start the plant rests: the measurement at −D_p is e^{−A_c D_p} x0
     let mut measured: Vec<DVector<f64>> = (0..np)
-        .map(|p| {
-            Ok(team.models[p]
-                .phi_d
-                .clone()
-                .try_inverse()
-                .ok_or_else(|| MpcError::Design("singular e^{A_c D}".into()))?
-                * &x[p])
-        })
+        .map(|p| team.initial_measurement(p, &x[p]))
         .collect::<Result<_>>()?;
-    let estimate = |p: usize, z: &DVector<f64>, u: &DVector<f64>| {
-        if compensate {
-            team.models[p].predict(z, u)
-        } else {
-            z.clone()
-        }
-    };
     let mut run = DelayedTeamRun {
         infeasible_at: None,
         true_violations: 0,
         max_coupled: f64::NEG_INFINITY,
         prediction_errors: vec![Vec::new(); np],
+        states: Vec::with_capacity(steps),
+        controls: Vec::with_capacity(steps),
     };
     let mut dmpc: Option<Dmpc> = None;
     let mut last: Vec<Option<(DVector<f64>, DVector<f64>)>> = vec![None; np];
@@ -261,7 +364,7 @@ pub fn simulate_delayed_team(
         let xs: Vec<DVector<f64>> = (0..np)
             .map(|p| {
                 let z = &measured[p] + noises[p].sample(&mut rng);
-                estimate(p, &z, &u_prev[p])
+                team.estimate(p, &z, &u_prev[p], compensate)
             })
             .collect();
         for p in 0..np {
@@ -287,25 +390,22 @@ pub fn simulate_delayed_team(
             }
         };
         // the referee at the common instant kT + t̄_last, on the true states
-        let mut y = DVector::zeros(team.original.constraints.polytope.dim());
         let ws: Vec<DVector<f64>> = forces.iter().map(|f| f.sample(&mut rng)).collect();
-        for p in 0..np {
-            let (phi, gamma, m) = &team.to_common[p];
-            let xc = phi * &x[p] + gamma * &us[p] + m * &ws[p];
-            let s = &team.original.subsystems[p].system;
-            y += &s.c * xc + &s.d * &us[p];
-        }
-        let y_true = &team.original.constraints;
-        if y_true.violated(&y, crate::simulate::VIOLATION_TOL) {
+        let moved: Vec<Advanced> = (0..np)
+            .map(|p| team.advance(p, &x[p], &u_prev[p], &us[p], 0.0, &ws[p]))
+            .collect::<Result<_>>()?;
+        let common: Vec<DVector<f64>> = moved.iter().map(|a| a.common.clone()).collect();
+        let verdict = super::simulate::referee(&team.original, &common, &us);
+        if verdict.violated {
             run.true_violations += 1;
         }
-        let margin = super::simulate::coupled_margin(&y_true.polytope, &y);
-        run.max_coupled = run.max_coupled.max(margin);
-        for p in 0..np {
-            let md = &team.models[p];
+        run.max_coupled = run.max_coupled.max(verdict.margin);
+        run.states.push(x.clone());
+        run.controls.push(us.clone());
+        for (p, a) in moved.into_iter().enumerate() {
             // the next measurement, D_p before the next application instant
-            measured[p] = &md.phi_rest * &x[p] + &md.gamma_rest * &us[p] + &md.m_rest * &ws[p];
-            x[p] = &md.a * &x[p] + &md.b * &us[p] + &md.g_t * &ws[p];
+            measured[p] = a.measured;
+            x[p] = a.next;
             last[p] = Some((xs[p].clone(), us[p].clone()));
             u_prev[p] = us[p].clone();
         }

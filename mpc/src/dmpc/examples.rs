@@ -20,6 +20,10 @@ pub struct MassesParams {
     pub separation: f64,
     /// Velocity kick of at most this per step (W_p = {0} × [−kick, kick]).
     pub kick: f64,
+    /// Force of at most this, held over each step and entering like the control
+    /// (W_p = B·[−force, force]); added to the kick. A held force is what the delayed
+    /// team of Section 4.8 ([`super::delays`]) models.
+    pub force: f64,
     pub horizon: usize,
 }
 
@@ -42,11 +46,12 @@ pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
             )));
         }
     }
-    if !(m.kick.is_finite() && m.kick >= 0.0) {
-        return Err(MpcError::Design(format!(
-            "masses: kick must be finite and >= 0, got {}",
-            m.kick
-        )));
+    for (name, v) in [("kick", m.kick), ("force", m.force)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(MpcError::Design(format!(
+                "masses: {name} must be finite and >= 0, got {v}"
+            )));
+        }
     }
     let p = m.count;
     let pairs: Vec<(usize, usize)> = (0..p)
@@ -67,12 +72,26 @@ pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
                 c[(2 * p + k, 0)] = -1.0 / m.separation;
             }
         }
+        let kick = ConvexSet::Box {
+            lower: DVector::from_vec(vec![0.0, -m.kick]),
+            upper: DVector::from_vec(vec![0.0, m.kick]),
+        };
+        let disturbance = if m.force > 0.0 {
+            let force = ConvexSet::image(
+                b.clone(),
+                ConvexSet::symmetric_box(DVector::from_element(1, m.force)),
+            )?;
+            if m.kick > 0.0 {
+                ConvexSet::sum(vec![kick, force])?
+            } else {
+                force
+            }
+        } else {
+            kick
+        };
         subsystems.push(SubsystemSpec {
             system: LinearSystem::new(a.clone(), b.clone(), c, d)?,
-            disturbance: ConvexSet::Box {
-                lower: DVector::from_vec(vec![0.0, -m.kick]),
-                upper: DVector::from_vec(vec![0.0, m.kick]),
-            },
+            disturbance,
             policy: PolicySpec::Nilpotent,
             terminal: TerminalSpec::Origin,
             cost: StageCost::Quadratic {
