@@ -7,9 +7,10 @@ TEAM ?= deploy/scenarios/six-mass.toml
 
 .PHONY: deps bins run run-engine test test-heavy bench lint
 
-# cmake builds the bundled OSQP C sources (benchmark peer, dev-dependency only).
+# cmake builds HiGHS (the MILP solver, `highs` crate) and the bundled OSQP C sources
+# (benchmark peer, dev-dependency only); libclang generates HiGHS's Rust bindings.
 deps:
-	@command -v cmake >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends cmake; }
+	@{ command -v cmake >/dev/null 2>&1 && ldconfig -p | grep -q 'libclang\(-[0-9][0-9.]*\)\?\.so'; } || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends cmake libclang1-14; }
 	@command -v cargo >/dev/null 2>&1 || { echo "cargo not found: install Rust with rustup (https://rustup.rs)"; exit 1; }
 
 bins: deps

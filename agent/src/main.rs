@@ -187,10 +187,13 @@ fn run(cli: &Cli) -> Result<()> {
     let mut offsets = vec![DVector::zeros(ny); n + 1];
     let mut x = DVector::zeros(agent.planner.design().system.nx());
     let period = Duration::from_secs_f64(loaded.run.period_ms / 1e3);
-    // Algorithm 4.2: the estimate x̂_p(k) and the command of the last planned step, for
-    // the prediction error x̂(k) − A x̂(k−1) − B u(k−1)
+    // Algorithm 4.2: the estimate x̂_p(k−1), for the prediction error
+    // x̂(k) − A x̂(k−1) − B u(k−1) with the control the plant says was in force
     let timed = loaded.timed;
-    let mut last_estimate: Option<(u64, DVector<f64>, DVector<f64>)> = None;
+    let mut last_estimate: Option<(u64, DVector<f64>)> = None;
+    let nu = agent.planner.design().system.nu();
+    let mut u_in_force = DVector::zeros(nu);
+    let mut irregular = false;
     loop {
         wait(&wake, mode, Duration::from_millis(250), &mut ids)?;
         // the token hop ends when the token's event wakes us; a token found after a
@@ -222,17 +225,28 @@ fn run(cli: &Cli) -> Result<()> {
             woke_ns = now_ns();
         }
         let k = tok.step;
-        let take = |x: &mut DVector<f64>| -> Result<bool> {
-            let mut have = false;
-            drain(&meas, |m| {
-                if m.step == k {
-                    x.copy_from_slice(&m.x[..m.nx as usize]);
-                    have = true;
-                }
-            })?;
-            Ok(have)
-        };
-        let mut have = take(&mut x)?;
+        // the measurement of step k; that of step k − 1 seeds the first prediction error
+        let mut earlier: Option<(DVector<f64>, DVector<f64>)> = None;
+        let mut take =
+            |x: &mut DVector<f64>, u: &mut DVector<f64>, irr: &mut bool| -> Result<bool> {
+                let mut have = false;
+                drain(&meas, |m| {
+                    let mu =
+                        DVector::from_column_slice(&m.u_in_force[..(m.nu as usize).min(MAX_NU)]);
+                    if m.step == k {
+                        x.copy_from_slice(&m.x[..m.nx as usize]);
+                        if mu.len() == u.len() {
+                            u.copy_from(&mu);
+                        }
+                        *irr = m.irregular != 0;
+                        have = true;
+                    } else if m.step + 1 == k {
+                        earlier = Some((DVector::from_column_slice(&m.x[..m.nx as usize]), mu));
+                    }
+                })?;
+                Ok(have)
+            };
+        let mut have = take(&mut x, &mut u_in_force, &mut irregular)?;
         if timed.is_some() && realtime {
             // with offsets the token may come before our measurement instant kT + t_p
             let until = std::time::Instant::now() + period;
@@ -244,7 +258,13 @@ fn run(cli: &Cli) -> Result<()> {
                     until.saturating_duration_since(std::time::Instant::now()),
                     &mut more,
                 )?;
-                have = take(&mut x)?;
+                let mut stop = false;
+                drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
+                if stop {
+                    info!(event = "shutdown", subsystem = p);
+                    return Ok(());
+                }
+                have = take(&mut x, &mut u_in_force, &mut irregular)?;
             }
         }
         if !have {
@@ -302,18 +322,17 @@ fn run(cli: &Cli) -> Result<()> {
         let estimate = match &timed {
             Some(t) => {
                 // (4.14): the measurement of kT + t_p carried to kT + t̄_p with the
-                // control in force, the one of our plan for step k − 1
-                let u_prev = if tok.use_step[p] + 1 == k {
-                    previous.u[0].clone()
-                } else {
-                    DVector::zeros(previous.u[0].len())
+                // control in force, as the plant reports it
+                let xh = t.team.estimate(p, &x, &u_in_force, t.compensate);
+                let before = match (&last_estimate, &earlier) {
+                    (Some((s, xp)), _) if s + 1 == k => Some(xp.clone()),
+                    (_, Some((z, u))) => Some(t.team.estimate(p, z, u, t.compensate)),
+                    _ => None,
                 };
-                let xh = t.team.estimate(p, &x, &u_prev, t.compensate);
-                if let Some((s, xp, up)) = &last_estimate {
-                    if s + 1 == k {
-                        let md = &t.team.models[p];
-                        prediction_error = (&xh - &md.a * xp - &md.b * up).amax();
-                    }
+                // an interval whose control came late or not at all is outside the model
+                if let (Some(xp), false) = (before, irregular) {
+                    let md = &t.team.models[p];
+                    prediction_error = (&xh - &md.a * xp - &md.b * &u_in_force).amax();
                 }
                 xh
             }
@@ -365,7 +384,7 @@ fn run(cli: &Cli) -> Result<()> {
             prediction_error = prediction_error,
         );
         if timed.is_some() {
-            last_estimate = Some((k, estimate, plan.u[0].clone()));
+            last_estimate = Some((k, estimate));
         }
         agent.own = Some((k, SOURCE_AGENT, plan));
         last_step = Some(k);

@@ -203,7 +203,9 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .collect::<serde_json::Map<_, _>>()
         .into();
     let _ = std::fs::write(out.join("pids.json"), pids.to_string());
-    let failure = supervise(&mut procs, &out);
+    // the plant may settle the last step up to a period after the coordinator is done
+    let grace = Duration::from_secs(3).max(Duration::from_secs_f64(2.0 * r.period_ms / 1e3));
+    let failure = supervise(&mut procs, &out, grace);
     run.remove();
     let mut summary = run_report::summarize(&out)?;
     let died: Vec<String> = procs
@@ -251,7 +253,7 @@ fn check_capacity(spec: &mpc::dmpc::TeamSpec) -> Result<(), String> {
 /// Waits for the processes. The coordinator's exit ends the run; a plant or
 /// coordinator failure stops everyone; a dead agent does not (the coordinator stands in
 /// for it). Returns the failure, if any.
-fn supervise(procs: &mut [Proc], out: &Path) -> Option<String> {
+fn supervise(procs: &mut [Proc], out: &Path, grace: Duration) -> Option<String> {
     let mut failure = None;
     let mut ended_at: Option<Instant> = None;
     loop {
@@ -284,7 +286,7 @@ fn supervise(procs: &mut [Proc], out: &Path) -> Option<String> {
         if procs.iter().all(|p| p.done.is_some()) {
             return failure;
         }
-        if ended_at.is_some_and(|t| t.elapsed() > Duration::from_secs(3)) {
+        if ended_at.is_some_and(|t| t.elapsed() > grace) {
             // the coordinator told everyone to stop; whoever is left is stuck
             stop_all(procs);
             return failure;

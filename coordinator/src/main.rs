@@ -17,6 +17,9 @@ use nalgebra::DVector;
 use std::time::{Duration, Instant};
 use tracing::{info, warn};
 
+/// A measurement as drained: step, measured_ns, x, the control in force.
+type Measured = (u64, u64, DVector<f64>, DVector<f64>);
+
 #[derive(Parser, Debug)]
 #[command(
     name = "dmpc-coordinator",
@@ -74,8 +77,9 @@ struct Coordinator {
     plan_subs: Vec<Sub<PlanMsg>>,
     plan_pubs: Vec<Pub<PlanMsg>>,
     meas_subs: Vec<Sub<MeasurementMsg>>,
-    /// Per subsystem, the newest measurement drained so far: (step, measured_ns, x).
-    latest: Vec<Option<(u64, u64, DVector<f64>)>>,
+    /// Per subsystem, the newest measurement drained so far: (step, measured_ns, x,
+    /// the control in force).
+    latest: Vec<Option<Measured>>,
     hello: Sub<HelloMsg>,
     cmd: Pub<CommandMsg>,
     listener: Listen,
@@ -167,11 +171,12 @@ impl Coordinator {
     fn drain_measurements(&mut self, q: usize) -> Result<()> {
         let latest = &mut self.latest[q];
         drain(&self.meas_subs[q], |m| {
-            if latest.as_ref().is_none_or(|(s, _, _)| m.step >= *s) {
+            if latest.as_ref().is_none_or(|(s, ..)| m.step >= *s) {
                 *latest = Some((
                     m.step,
                     m.measured_ns,
                     DVector::from_column_slice(&m.x[..m.nx as usize]),
+                    DVector::from_column_slice(&m.u_in_force[..(m.nu as usize).min(MAX_NU)]),
                 ));
             }
         })?;
@@ -182,7 +187,7 @@ impl Coordinator {
     fn newest_step(&mut self, q: usize, k: u64) -> Result<(u64, u64)> {
         self.drain_measurements(q)?;
         match &self.latest[q] {
-            Some((s, ns, _)) if *s >= k => Ok((*s, *ns)),
+            Some((s, ns, ..)) if *s >= k => Ok((*s, *ns)),
             _ => Err(Failure(format!(
                 "no measurement of subsystem {q} at step {k} or later"
             ))),
@@ -192,13 +197,18 @@ impl Coordinator {
     /// Subsystem q's measurement of step k (realtime with offsets). It is due at
     /// kT + t_p, before the deadline kT + t̄_p; for an allowance shorter than the plant's
     /// send jitter it may come a little after, so this polls for up to `patience`.
-    fn measurement_of(&mut self, q: usize, k: u64, patience: Duration) -> Result<DVector<f64>> {
+    fn measurement_of(
+        &mut self,
+        q: usize,
+        k: u64,
+        patience: Duration,
+    ) -> Result<(DVector<f64>, DVector<f64>)> {
         let until = Instant::now() + patience;
         loop {
             self.drain_measurements(q)?;
             match &self.latest[q] {
-                Some((s, _, x)) if *s == k => return Ok(x.clone()),
-                Some((s, _, _)) if *s > k => break,
+                Some((s, _, x, u)) if *s == k => return Ok((x.clone(), u.clone())),
+                Some((s, ..)) if *s > k => break,
                 _ if Instant::now() >= until => break,
                 _ => std::thread::sleep(Duration::from_micros(100)),
             }
@@ -632,16 +642,15 @@ fn drive(
                         let design = co.team.subproblems[p].clone();
                         let cost = &loaded.spec.subsystems[p].cost;
                         // the state the agent would have planned from
-                        let z = if timed_realtime {
+                        // (and the control in force: the plant's word in realtime, the
+                        // committed command in lockstep)
+                        let (z, u_in_force) = if timed_realtime {
                             co.measurement_of(p, k, period)?
                         } else {
-                            xs[p].clone()
+                            (xs[p].clone(), co.members[p].plan.u[0].clone())
                         };
                         let x = match &loaded.timed {
-                            Some(t) => {
-                                t.team
-                                    .estimate(p, &z, &co.members[p].plan.u[0], t.compensate)
-                            }
+                            Some(t) => t.team.estimate(p, &z, &u_in_force, t.compensate),
                             None => z,
                         };
                         let cand =

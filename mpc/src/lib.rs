@@ -16,6 +16,7 @@
 //! - DMPC groundwork: communication requirements (Remark 4.2): [`communication`]
 //! - decentralized MPC (Ch. 4): [`dmpc`]
 //! - analytical performance prediction (Ch. 5, Algorithm 5.2): [`performance`]
+//! - MILP backend (HiGHS): [`milp`]; variable-horizon MPC, obstacles (2.6, Algorithm 2.2): [`variable_horizon`]
 
 pub mod adaptive;
 pub mod bounds;
@@ -30,6 +31,7 @@ pub mod dual_mode;
 pub mod error;
 pub mod invariant;
 pub mod linalg;
+pub mod milp;
 pub mod output_feedback;
 pub mod performance;
 pub mod policy;
@@ -41,5 +43,6 @@ pub mod system;
 pub mod terminal;
 pub mod tightening;
 pub mod time_delay;
+pub mod variable_horizon;
 
 pub use error::{MpcError, Result};

@@ -59,8 +59,7 @@ struct Inbox {
 }
 
 impl Inbox {
-    fn drain(&mut self, io: &Io, lockstep: bool) -> Result<()> {
-        let now = now_ns();
+    fn drain(&mut self, io: &Io) -> Result<()> {
         let np = self.arrivals.len();
         // in the reverse of the order they are sent (command, commit, control)
         drain(io.control, |m| self.stopping |= m.kind == CONTROL_SHUTDOWN)?;
@@ -72,8 +71,9 @@ impl Inbox {
             if q < np {
                 self.arrivals[q].push(Arrival {
                     step: m.step,
-                    // lockstep: the agent's send time (the plant waits for the commit)
-                    at_ns: if lockstep { m.sent_ns } else { now },
+                    // the sender's CLOCK_MONOTONIC stamp: the coordinator judges the
+                    // deadline by the same clock, so an accepted plan's command is on time
+                    at_ns: m.sent_ns,
                     source: m.source,
                     u: DVector::from_column_slice(&m.u[..m.nu as usize]),
                 });
@@ -90,16 +90,22 @@ impl Inbox {
             .map(|(_, v)| v)
     }
 
-    /// The command of subsystem q for step k: the committed source's, else the first
-    /// to arrive. Older arrivals are dropped.
+    /// The command of subsystem q for step k: the committed source's; before the commit
+    /// is known, the coordinator's stand-in if there is one (it exists only when the
+    /// agent's plan was refused), else the agent's. Older arrivals are dropped.
     fn take(&mut self, q: usize, k: u64) -> Option<Arrival> {
         let source = self.committed(k).map(|v| v[q]);
         let list = &mut self.arrivals[q];
-        let chosen = list
-            .iter()
-            .filter(|a| a.step == k && source.is_none_or(|s| a.source == s))
-            .min_by_key(|a| a.at_ns)
-            .cloned();
+        let of_step = |a: &&Arrival| a.step == k;
+        let chosen = match source {
+            Some(s) => list.iter().filter(of_step).find(|a| a.source == s),
+            None => list
+                .iter()
+                .filter(of_step)
+                .find(|a| a.source == SOURCE_COORDINATOR)
+                .or_else(|| list.iter().filter(of_step).min_by_key(|a| a.at_ns)),
+        }
+        .cloned();
         list.retain(|a| a.step > k);
         self.commits.retain(|(s, _)| *s + 4 > k);
         chosen
@@ -107,15 +113,15 @@ impl Inbox {
 }
 
 /// Sleeps until `until`, draining the inbox on wake-ups.
-fn sleep_until(io: &Io, inbox: &mut Inbox, until: Instant, lockstep: bool) -> Result<()> {
+fn sleep_until(io: &Io, inbox: &mut Inbox, until: Instant) -> Result<()> {
     let mut ids = Vec::new();
     loop {
         let left = until.saturating_duration_since(Instant::now());
         if left.is_zero() {
-            return inbox.drain(io, lockstep);
+            return inbox.drain(io);
         }
         wait(io.listener, WaitMode::Event, left, &mut ids)?;
-        inbox.drain(io, lockstep)?;
+        inbox.drain(io)?;
     }
 }
 
@@ -166,15 +172,18 @@ pub fn run(c: &Common, loaded: &TeamLoaded, timed: &Timed, io: &Io) -> Result<()
         let mut applied = vec![DVector::zeros(0); np];
         let mut lateness_ms = vec![0.0; np];
         let mut latency_us = vec![-1.0; np];
+        let mut common_u = vec![DVector::zeros(0); np];
+        // per subsystem: did the control of the interval just settled act all of it?
+        let mut irregular = vec![false; np];
         let states = x.clone();
         for (pos, &p) in loaded.order.iter().enumerate() {
             let z = if k == 0 {
                 team.initial_measurement(p, &x[p])?
             } else {
                 if !lockstep {
-                    sleep_until(io, &mut inbox, start + wall(tm.measure[p]), lockstep)?;
+                    sleep_until(io, &mut inbox, start + wall(tm.measure[p]))?;
                 } else {
-                    inbox.drain(io, lockstep)?;
+                    inbox.drain(io)?;
                 }
                 // settle p's command of step k − 1
                 let apply_ns = measured_ns[p] + wall(team.allowance(p)).as_nanos() as u64;
@@ -193,18 +202,21 @@ pub fn run(c: &Common, loaded: &TeamLoaded, timed: &Timed, io: &Io) -> Result<()
                         } else {
                             // only by timer jitter: it arrived as this measurement is due
                             missed += 1;
+                            irregular[p] = true;
                             warn!(event = "command_missed", step = k - 1, subsystem = p);
                             (u_prev[p].clone(), 0.0)
                         }
                     }
                     None => {
                         missed += 1;
+                        irregular[p] = true;
                         warn!(event = "command_missed", step = k - 1, subsystem = p);
                         (u_prev[p].clone(), 0.0)
                     }
                 };
                 if late > 0.0 {
                     overruns += 1;
+                    irregular[p] = true;
                     lateness_ms[p] = late / tm.period * run.period_ms;
                     warn!(
                         event = "overrun",
@@ -216,6 +228,7 @@ pub fn run(c: &Common, loaded: &TeamLoaded, timed: &Timed, io: &Io) -> Result<()
                 }
                 let adv = team.advance(p, &x[p], &u_prev[p], &u, late, &w_prev[p])?;
                 common[p] = adv.common;
+                common_u[p] = adv.common_control;
                 x[p] = adv.next;
                 applied[p] = u.clone();
                 u_prev[p] = u;
@@ -238,6 +251,10 @@ pub fn run(c: &Common, loaded: &TeamLoaded, timed: &Timed, io: &Io) -> Result<()
                 m.nx = z.len() as u32;
                 m.x[..z.len()].copy_from_slice(z.as_slice());
                 m.measured_ns = sent;
+                let u = &u_prev[p];
+                m.nu = u.len() as u32;
+                m.u_in_force[..u.len()].copy_from_slice(u.as_slice());
+                m.irregular = u32::from(irregular[p]);
             })?;
             measured_ns[p] = sent;
             if !lockstep && k > 0 {
@@ -249,7 +266,7 @@ pub fn run(c: &Common, loaded: &TeamLoaded, timed: &Timed, io: &Io) -> Result<()
             }
         }
         if k > 0 {
-            let verdict = referee(team.design_spec(false), &common, &applied);
+            let verdict = referee(team.design_spec(false), &common, &common_u);
             if verdict.violated {
                 violations += 1;
                 warn!(event = "violation", step = k - 1, margin = verdict.margin);
@@ -281,7 +298,7 @@ pub fn run(c: &Common, loaded: &TeamLoaded, timed: &Timed, io: &Io) -> Result<()
                     Duration::from_millis(500),
                     &mut ids,
                 )?;
-                inbox.drain(io, lockstep)?;
+                inbox.drain(io)?;
                 if inbox.stopping && inbox.committed(k).is_none() {
                     info!(event = "shutdown", step = k);
                     return done(steps, violations, overruns, missed);

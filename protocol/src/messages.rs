@@ -102,6 +102,13 @@ pub struct MeasurementMsg {
     pub subsystem: u32,
     pub nx: u32,
     pub x: [f64; MAX_NX],
+    /// The control in force when the sample was taken (`[run.timing]`: the one applied
+    /// over the previous interval, which the estimate (4.14) propagates with).
+    pub nu: u32,
+    /// 1 when that control did not act for the whole interval (late or missed), so the
+    /// interval's prediction error is not the model's.
+    pub irregular: u32,
+    pub u_in_force: [f64; MAX_NU],
 }
 
 /// A control command u_p(k) for the plant.

@@ -177,6 +177,9 @@ impl DelayedTeam {
 pub struct Advanced {
     /// The state at the common instant `kT + t̄_last` (the referee's, (4.19)).
     pub common: DVector<f64>,
+    /// The control in force at the common instant (the previous one if the new one
+    /// came later still).
+    pub common_control: DVector<f64>,
     /// The state at the next measurement instant `(k+1)T + t_p` (noise-free).
     pub measured: DVector<f64>,
     /// The state at the next application instant `(k+1)T + t̄_p`.
@@ -245,6 +248,7 @@ impl DelayedTeam {
         if late == 0.0 {
             return Ok(Advanced {
                 common: phi * x + gamma * u + m * w,
+                common_control: u.clone(),
                 measured: &md.phi_rest * x + &md.gamma_rest * u + &md.m_rest * w,
                 next: &md.a * x + &md.b * u + &md.g_t * w,
             });
@@ -269,8 +273,14 @@ impl DelayedTeam {
         };
         let t = &self.timing;
         let last = t.apply[*self.order.last().expect("a team")];
+        let delta = last - t.apply[p];
         Ok(Advanced {
-            common: upto(last - t.apply[p])?,
+            common: upto(delta)?,
+            common_control: if late > delta {
+                u_prev.clone()
+            } else {
+                u.clone()
+            },
             measured: upto(t.period - md.delay)?,
             next: upto(t.period)?,
         })
