@@ -33,6 +33,9 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     if crate::team_scenario::is_team(&text) {
         return crate::team_report::design(path, &text, as_json);
     }
+    if dmpc_scenario::vh_scenario::is_variable_horizon(&text) {
+        return crate::vh_report::design(path, &text, as_json);
+    }
     if dmpc_scenario::predict_scenario::is_predict(&text) {
         return crate::predict_report::design(path, as_json);
     }
@@ -255,6 +258,9 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     let text = scenario::read(&a.scenario)?;
     if crate::team_scenario::is_team(&text) {
         return crate::team_report::sim(a, &text);
+    }
+    if dmpc_scenario::vh_scenario::is_variable_horizon(&text) {
+        return crate::vh_report::sim(a, &text);
     }
     if a.method.is_some() {
         return Err(ScenarioError::Field {

@@ -836,3 +836,145 @@ fn bad_run_timing_is_a_clear_error() {
         }
     }
 }
+
+/// Thesis Section 2.7.1 (Figs. 2-12, 2-13): robust variable-horizon MPC of the
+/// rendezvous: every run enters the target box within N_max of Theorem 2.4, the
+/// line-of-sight cone is never left, and at every step the optimal cost falls by at
+/// least λ (2.58). Without the tightening (nominal), some runs lose feasibility.
+#[test]
+fn rendezvous_reaches_the_box_inside_the_cone_with_the_cost_falling_by_lambda() {
+    let v = json(&[
+        "sim",
+        "deploy/scenarios/rendezvous.toml",
+        "--runs",
+        "100",
+        "--json",
+    ]);
+    assert_eq!(v["runs"], 100, "{v}");
+    assert_eq!(v["reached"], 100, "{v}");
+    assert_eq!(v["reached_within_n_max"], 100, "{v}");
+    assert_eq!(v["infeasible_runs"], 0, "{v}");
+    assert_eq!(v["true_violations"], 0, "{v}");
+    assert_eq!(v["cost_fell_by_lambda"], true, "{v}");
+    assert!((v["lambda"].as_f64().unwrap() - 0.7012).abs() < 1e-3, "{v}");
+    let nominal = json(&[
+        "sim",
+        "deploy/scenarios/rendezvous.toml",
+        "--runs",
+        "40",
+        "--nominal",
+        "--json",
+    ]);
+    assert!(
+        nominal["infeasible_runs"].as_u64().unwrap() >= 1,
+        "{nominal}"
+    );
+}
+
+/// Thesis Section 2.7.2 (Fig. 2-14): every UAV run avoids both obstacles and ends in the
+/// target box, also with worst-case (vertex) disturbances; nominal MPC, whose plans
+/// graze the unenlarged obstacles, loses feasibility.
+#[test]
+fn uav_avoids_the_obstacles_and_reaches_the_target() {
+    for extra in [&[][..], &["--vertices"][..]] {
+        let mut args = vec![
+            "sim",
+            "deploy/scenarios/uav-obstacles.toml",
+            "--runs",
+            "60",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let v = json(&args);
+        assert_eq!(v["reached"], 60, "{extra:?}: {v}");
+        assert_eq!(v["infeasible_runs"], 0, "{extra:?}: {v}");
+        assert_eq!(v["obstacle_violations"], 0, "{extra:?}: {v}");
+        assert_eq!(v["true_violations"], 0, "{extra:?}: {v}");
+        assert_eq!(v["cost_fell_by_lambda"], true, "{extra:?}: {v}");
+    }
+    let nominal = json(&[
+        "sim",
+        "deploy/scenarios/uav-obstacles.toml",
+        "--runs",
+        "20",
+        "--nominal",
+        "--json",
+    ]);
+    assert!(
+        nominal["infeasible_runs"].as_u64().unwrap() >= 1,
+        "{nominal}"
+    );
+}
+
+#[test]
+fn variable_horizon_design_reports_lambda_and_the_completion_bound() {
+    let v = json(&["design", "deploy/scenarios/uav-obstacles.toml", "--json"]);
+    assert_eq!(v["lambda"], 1.0, "{v}");
+    let (cost, arrival) = (
+        v["first_cost"].as_f64().unwrap(),
+        v["first_arrival"].as_u64().unwrap(),
+    );
+    // minimum time: J* = N(0) + 1, and N_max = ⌊J*/λ⌋
+    assert_eq!(cost, arrival as f64 + 1.0, "{v}");
+    assert_eq!(v["n_max"].as_u64().unwrap(), cost as u64, "{v}");
+    // obstacle faces move out by the accumulated disturbance effect, monotonically
+    let o = v["obstacle_offsets"][0].as_array().unwrap();
+    let first: Vec<f64> = serde_json::from_value(o[0].clone()).unwrap();
+    let last: Vec<f64> = serde_json::from_value(o[o.len() - 1].clone()).unwrap();
+    assert!(first.iter().zip(&last).all(|(a, b)| b > a), "{v}");
+}
+
+#[test]
+fn bad_variable_horizon_scenarios_are_clear_errors() {
+    let base = std::fs::read_to_string(root().join("deploy/scenarios/uav-obstacles.toml")).unwrap();
+    let cases: &[(&str, &str, &[&str])] = &[
+        (
+            "target_upper = [5.5, 0.5]",
+            "target_upper = [4.5, 0.5]",
+            &["variable_horizon.target_lower", "lower < upper"],
+        ),
+        (
+            "target_states = [0, 1]",
+            "target_states = [0, 7]",
+            &["target_states", "state 7"],
+        ),
+        (
+            "max_force = 0.35",
+            "max_force = -1.0",
+            &["vehicle", "force limit"],
+        ),
+        ("bound = [0.035, 0.035]", "bound = [0.4, 0.4]", &["empty"]),
+        (
+            "x0 = [-3.0, 0.0, 0.0, 0.0]",
+            "x0 = [-3.0, 0.0]",
+            &["sim.x0", "4 finite"],
+        ),
+        (
+            "upper = [0.5, 1.0]",
+            "upper = [-2.0, 1.0]",
+            &["obstacles.box[0]"],
+        ),
+        // the start inside an obstacle: no feasible plan (Theorem 2.3 needs one)
+        (
+            "x0 = [-3.0, 0.0, 0.0, 0.0]",
+            "x0 = [0.0, 0.0, 0.0, 0.0]",
+            &["no feasible plan"],
+        ),
+    ];
+    for (k, (from, to, needles)) in cases.iter().enumerate() {
+        assert!(base.contains(from), "{from}");
+        let path =
+            std::env::temp_dir().join(format!("dmpc-vh-bad-{k}-{}.toml", std::process::id()));
+        std::fs::write(&path, base.replacen(from, to, 1)).unwrap();
+        let (ok, _, err) = dmpc(&["design", path.to_str().unwrap()]);
+        std::fs::remove_file(&path).ok();
+        assert!(!ok && !err.contains("panicked"), "case {k}: {err}");
+        assert!(
+            err.contains("dmpc-vh-bad"),
+            "case {k}: file not named: {err}"
+        );
+        for n in *needles {
+            assert!(err.contains(n), "case {k}: {n:?} missing from: {err}");
+        }
+    }
+}

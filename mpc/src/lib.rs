@@ -43,6 +43,7 @@ pub mod system;
 pub mod terminal;
 pub mod tightening;
 pub mod time_delay;
+pub mod uav;
 pub mod variable_horizon;
 
 pub use error::{MpcError, Result};

@@ -6,8 +6,9 @@
 //! HiGHS sizes one thread scheduler per process at its first solve and fails on a later
 //! solve asking for a different thread count, so the count is fixed per process
 //! ([`MilpSettings::threads`] must agree with the first solve's; a clear error otherwise).
-//! The MIP heuristics are off by default: on the small MILPs of MPC they cost more than
-//! they find (`../shared/notes/dependencies.md`: ≈ 5 ms instead of 30–60 ms per solve).
+//! The MIP heuristics and presolve are off by default: on the small MILPs of MPC they
+//! cost more than they find (`../shared/notes/dependencies.md`: ≈ 5 ms instead of
+//! 30–60 ms per solve; presolve: see [`MilpSettings::presolve`]).
 
 use crate::error::{MpcError, Result};
 use highs::{HighsModelStatus, RowProblem, Sense};
@@ -165,6 +166,10 @@ pub struct MilpSettings {
     pub threads: u32,
     /// Run HiGHS's MIP primal heuristics (off: faster on small MPC problems).
     pub heuristics: bool,
+    /// Run HiGHS's presolve. Off by default: on the variable-horizon MILPs of
+    /// Section 2.7 a warm-started solve took a median 8 ms (UAV, 181 binaries) and
+    /// 17 ms (rendezvous, 21 binaries) without it, 26 and 30 ms with it.
+    pub presolve: bool,
 }
 
 impl Default for MilpSettings {
@@ -175,6 +180,7 @@ impl Default for MilpSettings {
             first_feasible: false,
             threads: 1,
             heuristics: false,
+            presolve: false,
         }
     }
 }
@@ -214,6 +220,8 @@ pub struct MilpSolution {
     pub gap: f64,
     /// Wall time of the solve, seconds.
     pub solve_time: f64,
+    /// Simplex iterations HiGHS spent (all nodes).
+    pub lp_iterations: i64,
     /// What HiGHS said, for messages.
     pub detail: String,
 }
@@ -295,6 +303,14 @@ pub fn solve_milp_from(
         )?;
     }
     set(&mut model, "mip_rel_gap", OptionValue::F(settings.rel_gap))?;
+    if !settings.presolve {
+        model
+            .try_set_option("presolve", "off")
+            .map_err(|e| MpcError::Solver {
+                context: "MILP settings".into(),
+                status: format!("HiGHS option presolve: {e:?}"),
+            })?;
+    }
     if settings.first_feasible {
         set(&mut model, "mip_max_improving_sols", OptionValue::I(1))?;
     }
@@ -331,6 +347,7 @@ pub fn solve_milp_from(
         status: format!("HiGHS: {e:?}"),
     })?;
     let hs = solved.status();
+    let nodes = solved.simplex_iteration_count();
     let sol = solved.get_solution();
     let x = sol.columns().to_vec();
     // a returned point counts as a solution only if it is feasible to the solver's tolerance
@@ -357,7 +374,8 @@ pub fn solve_milp_from(
     };
     // nothing better than the start: return the start itself
     if let Some(x0) = start {
-        let better = status.has_solution() && problem.objective(&x) <= problem.objective(x0);
+        let (found, given) = (problem.objective(&x), problem.objective(x0));
+        let better = status.has_solution() && found < given - 1e-9 * (1.0 + given.abs());
         if !better && !matches!(status, MilpStatus::Error) {
             return Ok(MilpSolution {
                 status: MilpStatus::Feasible,
@@ -365,6 +383,7 @@ pub fn solve_milp_from(
                 x: x0.to_vec(),
                 gap: solved.mip_gap(),
                 solve_time: start_time(&start_clock),
+                lp_iterations: nodes,
                 detail: format!("start ({hs:?})"),
             });
         }
@@ -376,6 +395,7 @@ pub fn solve_milp_from(
         x: if has { x } else { Vec::new() },
         gap: solved.mip_gap(),
         solve_time: start_time(&start_clock),
+        lp_iterations: nodes,
         detail: format!("{hs:?}"),
     })
 }

@@ -246,6 +246,20 @@ pub fn hill_impulsive(orbit_period: f64, dt: f64) -> Result<(DMatrix<f64>, DMatr
     )
 }
 
+/// The in-plane part of [`hill_impulsive`] (radial, in-track, their velocities; ΔV in
+/// radial and in-track): the out-of-plane motion is decoupled (eq. 2.44).
+pub fn hill_in_plane_impulsive(orbit_period: f64, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    if !(orbit_period.is_finite() && orbit_period > 0.0) {
+        return Err(MpcError::Design(format!(
+            "orbit period must be > 0, got {orbit_period}"
+        )));
+    }
+    let full = hill_equations(2.0 * std::f64::consts::PI / orbit_period);
+    let keep = [0usize, 1, 3, 4];
+    let ac = DMatrix::from_fn(4, 4, |r, c| full[(keep[r], keep[c])]);
+    discretize_impulsive(&ac, dt)
+}
+
 /// Observability helper for later chapters: `[C; CA; ...; CA^{n-1}]`.
 pub fn observability_matrix(a: &DMatrix<f64>, c: &DMatrix<f64>) -> DMatrix<f64> {
     let n = a.nrows();

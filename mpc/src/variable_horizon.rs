@@ -170,8 +170,11 @@ impl VhDesign {
                 )));
             }
         }
+        // Y(j) is empty when no state and input meet it: {(x, u) : P (C x + D u) ≤ q(j)}
+        let (pc0, pd0) = (&spec.constraints.p * &sys.c, &spec.constraints.p * &sys.d);
+        let pcd = crate::linalg::hstack(&[&pc0, &pd0]);
         for j in 0..=n {
-            if outputs.set(j).polytope.is_empty()? {
+            if HPolytope::new(pcd.clone(), outputs.offsets[j].clone())?.is_empty()? {
                 return Err(MpcError::Design(format!(
                     "the tightened constraint set Y({j}) of (2.8) is empty: the disturbance is too large for these constraints"
                 )));
@@ -368,6 +371,7 @@ pub struct VhStep {
     pub fallback: bool,
     pub solve_time: f64,
     pub binaries: usize,
+    pub lp_iterations: i64,
 }
 
 /// The online part of Algorithm 2.2: builds and solves `P_VH(x(k))` each step.
@@ -375,6 +379,8 @@ pub struct VhController {
     pub design: VhDesign,
     pub settings: MilpSettings,
     previous: Option<(VhPlan, DVector<f64>)>,
+    /// A first step solved elsewhere for this start state (Monte Carlo runs share it).
+    first: Option<(DVector<f64>, VhStep)>,
 }
 
 impl VhController {
@@ -383,6 +389,21 @@ impl VhController {
             design,
             settings,
             previous: None,
+            first: None,
+        }
+    }
+
+    /// As [`VhController::new`], with the first step from `x0` already solved (runs
+    /// from the same start share the deterministic first solve).
+    pub fn with_first(
+        design: VhDesign,
+        settings: MilpSettings,
+        x0: DVector<f64>,
+        first: VhStep,
+    ) -> Self {
+        Self {
+            first: Some((x0, first)),
+            ..Self::new(design, settings)
         }
     }
 
@@ -395,6 +416,12 @@ impl VhController {
     /// `first_feasible` is set in the settings. Errors if the problem is infeasible
     /// (at the first step: no robustly feasible start; later, only by numerics).
     pub fn step(&mut self, x: &DVector<f64>) -> Result<VhStep> {
+        if let Some((x0, first)) = self.first.take() {
+            if self.previous.is_none() && &x0 == x {
+                self.previous = Some((first.plan.clone(), x.clone()));
+                return Ok(first);
+            }
+        }
         let (milp, lay) = self.build(x)?;
         let start = match &self.previous {
             Some((plan, x_prev)) => self.candidate(&lay, plan, x_prev, x),
@@ -415,6 +442,7 @@ impl VhController {
             fallback: sol.detail.starts_with("start"),
             solve_time: sol.solve_time,
             binaries: milp.num_integers(),
+            lp_iterations: sol.lp_iterations,
         })
     }
 
@@ -682,7 +710,8 @@ pub fn inside_depth(o: &HPolytope, z: &DVector<f64>) -> f64 {
 
 /// Runs Algorithm 2.2 from `x0` for at most `max_steps` steps, with disturbances drawn
 /// from `W` by `mode` and `seed`. The first solve uses `first_settings` (e.g. first
-/// feasible), the others `settings`.
+/// feasible), the others `settings`; `first` is that first step if already solved.
+#[allow(clippy::too_many_arguments)]
 pub fn simulate_vh(
     design: &VhDesign,
     x0: &DVector<f64>,
@@ -691,12 +720,16 @@ pub fn simulate_vh(
     seed: u64,
     first_settings: MilpSettings,
     settings: MilpSettings,
+    first: Option<&VhStep>,
 ) -> Result<VhRun> {
     use rand::SeedableRng;
     let sys = &design.spec.system;
     let sampler = SetSampler::new(&design.spec.disturbance, mode)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut ctl = VhController::new(design.clone(), first_settings);
+    let mut ctl = match first {
+        Some(f) => VhController::with_first(design.clone(), first_settings, x0.clone(), f.clone()),
+        None => VhController::new(design.clone(), first_settings),
+    };
     let mut x = x0.clone();
     let mut run = VhRun {
         states: vec![x.clone()],

@@ -7,7 +7,10 @@
 //!   and `[study]` tables.
 //! - [`team_scenario`]: team scenarios (Ch. 4): `[[subsystem]]` tables or a `[masses]`
 //!   family, plus the `[run]` settings of the distributed runtime.
+//! - [`vh_scenario`]: variable-horizon scenarios (Sections 2.6–2.7, MILP) with a
+//!   `[variable_horizon]` table and optional `[obstacles]`.
 
 pub mod predict_scenario;
 pub mod scenario;
 pub mod team_scenario;
+pub mod vh_scenario;

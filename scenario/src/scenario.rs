@@ -189,7 +189,8 @@ pub struct OutputFeedback {
 #[serde(deny_unknown_fields)]
 pub struct SystemSpec {
     /// "discrete" (give A, B), "double-integrator" (dt), "hill" (orbit_period, dt;
-    /// impulsive ΔV inputs, eq. 2.45), "continuous" (Ac, Bc, dt, input).
+    /// impulsive ΔV inputs, eq. 2.45), "hill-in-plane" (its radial/in-track part: states
+    /// radial, in-track and their rates), "continuous" (Ac, Bc, dt, input).
     #[serde(default = "default_model")]
     pub model: String,
     #[serde(rename = "A")]
@@ -885,7 +886,7 @@ pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioEr
     let allowed: &[&str] = match s.model.as_str() {
         "discrete" => &["A", "B"],
         "double-integrator" => &["dt"],
-        "hill" => &["orbit_period", "dt"],
+        "hill" | "hill-in-plane" => &["orbit_period", "dt"],
         "continuous" if impulsive => &["Ac", "dt", "input"],
         "continuous" => &["Ac", "Bc", "dt", "input"],
         _ => &["A", "B", "Ac", "Bc", "dt", "orbit_period", "input"],
@@ -903,10 +904,15 @@ pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioEr
             }
             double_integrator(dt)
         }
-        "hill" => {
+        "hill" | "hill-in-plane" => {
             let period = *cx.need("system.orbit_period", &s.orbit_period, "model \"hill\" needs orbit_period and dt")?;
             let dt = *cx.need("system.dt", &s.dt, "model \"hill\" needs orbit_period and dt")?;
-            hill_impulsive(period, dt).map_err(|e| cx.err("system", e.to_string()))?
+            if s.model == "hill" {
+                hill_impulsive(period, dt)
+            } else {
+                mpc::system::hill_in_plane_impulsive(period, dt)
+            }
+            .map_err(|e| cx.err("system", e.to_string()))?
         }
         "continuous" => {
             let ac = cx.full("system.Ac", cx.need("system.Ac", &s.ac, "model \"continuous\" needs Ac, Bc and dt")?)?;
@@ -920,7 +926,7 @@ pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioEr
                 other => return Err(cx.err("system.input", format!("unknown input `{other}`; expected \"zoh\" or \"impulsive\""))),
             }
         }
-        other => return Err(cx.err("system.model", format!("unknown model `{other}`; expected \"discrete\", \"double-integrator\", \"hill\" or \"continuous\""))),
+        other => return Err(cx.err("system.model", format!("unknown model `{other}`; expected \"discrete\", \"double-integrator\", \"hill\", \"hill-in-plane\" or \"continuous\""))),
     };
     let c = cx.full("system.C", &s.c)?;
     let d = cx.full("system.D", &s.d)?;

@@ -1,0 +1,326 @@
+//! Variable-horizon scenario files (thesis Sections 2.6–2.7, Algorithm 2.2): a
+//! `[variable_horizon]` table with the target set and the control weight γ, optional
+//! `[obstacles]`, and either `[system]` + `[constraints]` or a `[vehicle]` (the unit
+//! point mass of Section 4.6.1 with polygon speed and force limits).
+
+use crate::scenario::{
+    build_constraints, build_disturbance, build_policy, build_system, ConstraintSpec, Ctx,
+    DisturbanceSpec, PolicyFile, ScenarioError, SystemSpec,
+};
+use mpc::milp::MilpSettings;
+use mpc::sets::{HPolytope, SampleMode};
+use mpc::uav::PointMass;
+use mpc::variable_horizon::{Obstacles, VhSpec};
+use nalgebra::{DMatrix, DVector};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VhScenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// `N`: the longest arrival the MILP considers.
+    pub horizon: usize,
+    pub system: Option<SystemSpec>,
+    pub constraints: Option<ConstraintSpec>,
+    pub vehicle: Option<VehicleFile>,
+    pub disturbance: DisturbanceSpec,
+    pub policy: PolicyFile,
+    pub variable_horizon: VhFile,
+    pub obstacles: Option<ObstaclesFile>,
+    #[serde(default)]
+    pub sim: VhSimFile,
+}
+
+/// `[vehicle]`: the point mass of Section 4.6.1 (`model = "uav"`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleFile {
+    pub dt: f64,
+    pub max_speed: f64,
+    pub max_force: f64,
+    #[serde(default = "eight")]
+    pub sides: usize,
+}
+
+fn eight() -> usize {
+    8
+}
+
+/// `[variable_horizon]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VhFile {
+    /// `γ` of (2.47): the weight of `‖u‖₁` against one step of time.
+    pub gamma: f64,
+    /// The target set Q as a box on some states: `target_states`, `target_lower`,
+    /// `target_upper` (the other states are free in Q).
+    pub target_states: Option<Vec<usize>>,
+    pub target_lower: Option<Vec<f64>>,
+    pub target_upper: Option<Vec<f64>>,
+    /// Or a general polytope over the states: `target_P x ≤ target_q`.
+    #[serde(rename = "target_P")]
+    pub target_p: Option<Vec<Vec<f64>>>,
+    pub target_q: Option<Vec<f64>>,
+}
+
+/// `[obstacles]`: boxes (or polytopes) in the space `z = map · x`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstaclesFile {
+    /// Default with `[vehicle]`: the position, `[I 0]`.
+    pub map: Option<Vec<Vec<f64>>>,
+    #[serde(default, rename = "box")]
+    pub boxes: Vec<BoxFile>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxFile {
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+}
+
+/// `[sim]` of a variable-horizon scenario.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VhSimFile {
+    pub runs: usize,
+    /// Steps before a run counts as not having reached the target.
+    pub max_steps: usize,
+    pub seed: u64,
+    pub x0: Option<Vec<f64>>,
+    pub disturbance: SampleMode,
+    /// Initialise with the first feasible MILP point (as the thesis did with CPLEX).
+    pub first_feasible: bool,
+    /// Per-solve limit, s.
+    pub time_limit_s: Option<f64>,
+    pub rel_gap: f64,
+}
+
+impl Default for VhSimFile {
+    fn default() -> Self {
+        Self {
+            runs: 20,
+            max_steps: 100,
+            seed: 1,
+            x0: None,
+            disturbance: SampleMode::Uniform,
+            first_feasible: false,
+            time_limit_s: None,
+            rel_gap: 1e-4,
+        }
+    }
+}
+
+/// A loaded variable-horizon scenario.
+pub struct VhLoaded {
+    pub file: PathBuf,
+    pub scenario: VhScenario,
+    pub spec: VhSpec,
+    pub x0: DVector<f64>,
+    /// Settings of the first solve and of the others.
+    pub first: MilpSettings,
+    pub settings: MilpSettings,
+}
+
+/// True when the TOML text is a variable-horizon scenario.
+pub fn is_variable_horizon(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("variable_horizon"))
+}
+
+pub fn parse(text: &str, path: &Path) -> Result<VhLoaded, ScenarioError> {
+    let sc: VhScenario = crate::scenario::from_toml(text, path)?;
+    let cx = Ctx::new(path);
+    if sc.horizon == 0 {
+        return Err(cx.err("horizon", "must be >= 1"));
+    }
+    let (system, constraints, default_map) = match (&sc.vehicle, &sc.system, &sc.constraints) {
+        (Some(v), None, None) => {
+            let m = PointMass {
+                dt: v.dt,
+                max_speed: v.max_speed,
+                max_force: v.max_force,
+                sides: v.sides,
+            };
+            let sys = m.system().map_err(|e| cx.err("vehicle", e.to_string()))?;
+            let y = m
+                .constraints()
+                .map_err(|e| cx.err("vehicle", e.to_string()))?;
+            (sys, y, Some(PointMass::position_map()))
+        }
+        (None, Some(s), Some(c)) => {
+            let sys = build_system(&cx, s)?;
+            let y = build_constraints(&cx, c, sys.ny())?;
+            if !y.socs.is_empty() {
+                return Err(cx.err(
+                    "constraints.cone",
+                    "variable-horizon MPC is a MILP: give polytopic constraints",
+                ));
+            }
+            (sys, y.polytope, None)
+        }
+        _ => {
+            return Err(cx.err(
+                "vehicle",
+                "give either [vehicle] or [system] with [constraints]",
+            ))
+        }
+    };
+    let (nx, nu) = (system.nx(), system.nu());
+    let disturbance = build_disturbance(&cx, &sc.disturbance, &system)?;
+    let policy = build_policy(&cx, &sc.policy, nx, nu)?;
+    let v = &sc.variable_horizon;
+    let target = target(&cx, v, nx)?;
+    let obstacles = match &sc.obstacles {
+        None => None,
+        Some(o) => {
+            let map = match (&o.map, &default_map) {
+                (Some(m), _) => cx.rows("obstacles.map", m)?,
+                (None, Some(m)) => m.clone(),
+                (None, None) => {
+                    return Err(cx.err(
+                        "obstacles.map",
+                        "missing: the map from the state to the obstacle space",
+                    ))
+                }
+            };
+            if map.ncols() != nx {
+                return Err(cx.err(
+                    "obstacles.map",
+                    format!("has {} columns, the system has {nx} states", map.ncols()),
+                ));
+            }
+            let mut list = Vec::new();
+            for (k, b) in o.boxes.iter().enumerate() {
+                let field = format!("obstacles.box[{k}]");
+                list.push(box_polytope(&cx, &field, &b.lower, &b.upper, map.nrows())?);
+            }
+            Some(Obstacles { map, list })
+        }
+    };
+    let x0 = match &sc.sim.x0 {
+        Some(x) if x.len() == nx && x.iter().all(|v| v.is_finite()) => DVector::from_vec(x.clone()),
+        Some(_) => return Err(cx.err("sim.x0", format!("needs {nx} finite entries"))),
+        None => return Err(cx.err("sim.x0", "missing: the start state")),
+    };
+    if sc.sim.runs == 0 || sc.sim.max_steps == 0 {
+        return Err(cx.err("sim", "runs and max_steps must be >= 1"));
+    }
+    if !(sc.sim.rel_gap.is_finite() && sc.sim.rel_gap >= 0.0) {
+        return Err(cx.err("sim.rel_gap", "must be finite and >= 0"));
+    }
+    let time_limit = match sc.sim.time_limit_s {
+        None => f64::INFINITY,
+        Some(t) if t.is_finite() && t > 0.0 => t,
+        Some(t) => return Err(cx.err("sim.time_limit_s", format!("must be > 0, got {t}"))),
+    };
+    let settings = MilpSettings {
+        time_limit,
+        rel_gap: sc.sim.rel_gap,
+        ..MilpSettings::default()
+    };
+    let first = MilpSettings {
+        first_feasible: sc.sim.first_feasible,
+        ..settings
+    };
+    let spec = VhSpec {
+        system,
+        disturbance,
+        constraints,
+        target,
+        horizon: sc.horizon,
+        policy,
+        gamma: v.gamma,
+        obstacles,
+        robust: true,
+    };
+    Ok(VhLoaded {
+        file: path.to_path_buf(),
+        scenario: sc,
+        spec,
+        x0,
+        first,
+        settings,
+    })
+}
+
+fn box_polytope(
+    cx: &Ctx,
+    field: &str,
+    lower: &[f64],
+    upper: &[f64],
+    dim: usize,
+) -> Result<HPolytope, ScenarioError> {
+    if lower.len() != dim || upper.len() != dim {
+        return Err(cx.err(field, format!("lower and upper need {dim} entries each")));
+    }
+    if lower
+        .iter()
+        .zip(upper)
+        .any(|(l, u)| !(l.is_finite() && u.is_finite() && l < u))
+    {
+        return Err(cx.err(field, "needs finite lower < upper in every coordinate"));
+    }
+    let mut p = DMatrix::zeros(2 * dim, dim);
+    let mut q = DVector::zeros(2 * dim);
+    for i in 0..dim {
+        p[(2 * i, i)] = 1.0;
+        q[2 * i] = upper[i];
+        p[(2 * i + 1, i)] = -1.0;
+        q[2 * i + 1] = -lower[i];
+    }
+    HPolytope::new(p, q).map_err(|e| cx.err(field, e.to_string()))
+}
+
+fn target(cx: &Ctx, v: &VhFile, nx: usize) -> Result<HPolytope, ScenarioError> {
+    match (&v.target_states, &v.target_p) {
+        (Some(states), None) => {
+            let (lo, hi) = match (&v.target_lower, &v.target_upper) {
+                (Some(l), Some(u)) => (l, u),
+                _ => {
+                    return Err(cx.err(
+                        "variable_horizon.target_lower",
+                        "target_states needs target_lower and target_upper",
+                    ))
+                }
+            };
+            if let Some(s) = states.iter().find(|&&s| s >= nx) {
+                return Err(cx.err(
+                    "variable_horizon.target_states",
+                    format!("state {s} does not exist (the system has {nx})"),
+                ));
+            }
+            let b = box_polytope(cx, "variable_horizon.target_lower", lo, hi, states.len())?;
+            // lift the box on the chosen states to the full state
+            let mut p = DMatrix::zeros(b.p.nrows(), nx);
+            for (col, &s) in states.iter().enumerate() {
+                for r in 0..b.p.nrows() {
+                    p[(r, s)] = b.p[(r, col)];
+                }
+            }
+            HPolytope::new(p, b.q).map_err(|e| cx.err("variable_horizon", e.to_string()))
+        }
+        (None, Some(rows)) => {
+            let p = cx.rows("variable_horizon.target_P", rows)?;
+            let q = v
+                .target_q
+                .as_ref()
+                .ok_or_else(|| cx.err("variable_horizon.target_q", "target_P needs target_q"))?;
+            if p.ncols() != nx || q.len() != p.nrows() {
+                return Err(cx.err(
+                    "variable_horizon.target_P",
+                    format!("needs {nx} columns and one target_q entry per row"),
+                ));
+            }
+            HPolytope::new(p, DVector::from_vec(q.clone()))
+                .map_err(|e| cx.err("variable_horizon.target_P", e.to_string()))
+        }
+        _ => Err(cx.err(
+            "variable_horizon.target_states",
+            "give the target as target_states/target_lower/target_upper or as target_P/target_q",
+        )),
+    }
+}
