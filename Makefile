@@ -40,4 +40,4 @@ test-heavy: bins
 	cargo test --workspace --release -q -- --ignored
 
 bench: deps
-	cargo bench -p mpc
+	cargo bench -p mpc -p dmpc-scenario -p dmpc-protocol

@@ -978,3 +978,21 @@ fn bad_variable_horizon_scenarios_are_clear_errors() {
         }
     }
 }
+
+/// The thesis's 900 rendezvous runs (Fig. 2-12); `make test-heavy`, about 2 minutes on
+/// 2 cores.
+#[test]
+#[ignore]
+fn rendezvous_900_runs() {
+    let v = json(&[
+        "sim",
+        "deploy/scenarios/rendezvous.toml",
+        "--runs",
+        "900",
+        "--json",
+    ]);
+    assert_eq!(v["reached_within_n_max"], 900, "{v}");
+    assert_eq!(v["infeasible_runs"], 0, "{v}");
+    assert_eq!(v["true_violations"], 0, "{v}");
+    assert_eq!(v["cost_fell_by_lambda"], true, "{v}");
+}

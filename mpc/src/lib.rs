@@ -44,6 +44,7 @@ pub mod terminal;
 pub mod tightening;
 pub mod time_delay;
 pub mod uav;
+pub mod uav_team;
 pub mod variable_horizon;
 
 pub use error::{MpcError, Result};

@@ -90,6 +90,12 @@ impl Milp {
         self.integer.iter().filter(|b| **b).count()
     }
 
+    /// Tightens a column's upper bound (e.g. fixes a binary to 0).
+    pub fn set_upper(&mut self, col: usize, upper: f64) {
+        self.upper[col] = self.upper[col].min(upper);
+        self.lower[col] = self.lower[col].min(self.upper[col]);
+    }
+
     /// Changes a column's objective coefficient.
     pub fn set_cost(&mut self, col: usize, cost: f64) {
         self.cost[col] = cost;
@@ -98,6 +104,13 @@ impl Milp {
     /// The objective `cᵀx + offset` of a point.
     pub fn objective(&self, x: &[f64]) -> f64 {
         self.offset + self.cost.iter().zip(x).map(|(c, v)| c * v).sum::<f64>()
+    }
+
+    /// Violation of row `k` by `x` (≤ 0: satisfied).
+    pub fn row_violation(&self, k: usize, x: &[f64]) -> f64 {
+        let (terms, lo, hi) = &self.rows[k];
+        let s: f64 = terms.iter().map(|(c, a)| a * x[*c]).sum();
+        (lo - s).max(s - hi)
     }
 
     /// Largest violation of any row, bound or integrality by `x` (≤ `tol` means
@@ -160,6 +173,9 @@ pub struct MilpSettings {
     pub time_limit: f64,
     /// Stop when `(incumbent − bound)/|incumbent|` is at most this.
     pub rel_gap: f64,
+    /// Stop when `incumbent − bound` is at most this (below 1 proves optimality for an
+    /// integer-valued objective such as minimum time).
+    pub abs_gap: f64,
     /// Stop at the first feasible solution (initialisation, as the thesis did).
     pub first_feasible: bool,
     /// HiGHS threads: fixed per process at the first solve (see the module docs).
@@ -177,6 +193,7 @@ impl Default for MilpSettings {
         Self {
             time_limit: f64::INFINITY,
             rel_gap: 1e-6,
+            abs_gap: 1e-6,
             first_feasible: false,
             threads: 1,
             heuristics: false,
@@ -257,7 +274,7 @@ pub fn solve_milp_from(
             ),
         });
     }
-    if !(settings.rel_gap >= 0.0 && settings.time_limit > 0.0) {
+    if !(settings.rel_gap >= 0.0 && settings.abs_gap >= 0.0 && settings.time_limit > 0.0) {
         return Err(MpcError::Solver {
             context: "MILP settings".into(),
             status: format!(
@@ -303,6 +320,7 @@ pub fn solve_milp_from(
         )?;
     }
     set(&mut model, "mip_rel_gap", OptionValue::F(settings.rel_gap))?;
+    set(&mut model, "mip_abs_gap", OptionValue::F(settings.abs_gap))?;
     if !settings.presolve {
         model
             .try_set_option("presolve", "off")

@@ -291,7 +291,7 @@ impl VhDesign {
     }
 
     /// `max aᵀ x(j) + bᵀ u(j)` over the plans from `x0` with inputs in the input box.
-    fn reach_max(
+    pub(crate) fn reach_max(
         &self,
         x0: &DVector<f64>,
         a: &DVector<f64>,
@@ -316,7 +316,7 @@ impl VhDesign {
     }
 }
 
-fn big_m(reach: f64, bound: f64) -> f64 {
+pub(crate) fn big_m(reach: f64, bound: f64) -> f64 {
     (reach - bound).max(0.0) * (1.0 + BIG_M_MARGIN) + BIG_M_MARGIN * (1.0 + bound.abs())
 }
 
@@ -327,14 +327,15 @@ pub struct VhPlan {
     pub arrival: usize,
     pub u: Vec<DVector<f64>>,
     pub x: Vec<DVector<f64>>,
-    /// The MILP point (for the next candidate).
-    pub point: Vec<f64>,
+    /// `[obstacle][j − 1][face]`: the avoidance binaries of steps `1..N`.
+    pub faces: Vec<Vec<Vec<f64>>>,
     /// Cost (2.49) of the plan.
     pub cost: f64,
 }
 
-/// Column layout of one MILP.
-struct Layout {
+/// Column layout of one vehicle's part of a MILP.
+#[derive(Debug, Clone)]
+pub(crate) struct Layout {
     nx: usize,
     nu: usize,
     n: usize,
@@ -347,13 +348,13 @@ struct Layout {
 }
 
 impl Layout {
-    fn x(&self, j: usize, i: usize) -> usize {
+    pub(crate) fn x(&self, j: usize, i: usize) -> usize {
         self.x0 + j * self.nx + i
     }
-    fn u(&self, j: usize, i: usize) -> usize {
+    pub(crate) fn u(&self, j: usize, i: usize) -> usize {
         self.u0 + j * self.nu + i
     }
-    fn b(&self, j: usize) -> usize {
+    pub(crate) fn b(&self, j: usize) -> usize {
         self.b0 + j
     }
     fn c(&self, o: usize, j: usize, f: usize) -> usize {
@@ -422,11 +423,19 @@ impl VhController {
                 return Ok(first);
             }
         }
-        let (milp, lay) = self.build(x)?;
+        let mut milp = Milp::new();
+        let lay = add_vehicle(&mut milp, &self.design, x)?;
         let start = match &self.previous {
-            Some((plan, x_prev)) => self.candidate(&lay, plan, x_prev, x),
+            Some((plan, x_prev)) => {
+                let mut pt = vec![0.0; milp.num_vars()];
+                candidate_into(&self.design, &lay, plan, x_prev, x, &mut pt).then_some(pt)
+            }
             None => None,
         };
+        if let Some(pt) = &start {
+            let cost = milp.objective(pt);
+            bound_arrival(&mut milp, &lay, cost);
+        }
         let sol = solve_milp_from(&milp, &self.settings, start.as_deref())?;
         if !sol.status.has_solution() {
             return Err(MpcError::Solver {
@@ -434,7 +443,7 @@ impl VhController {
                 status: format!("{:?} ({})", sol.status, sol.detail),
             });
         }
-        let plan = self.plan_of(&lay, &sol.x, &milp);
+        let plan = plan_of(&self.design, &lay, &sol.x);
         self.previous = Some((plan.clone(), x.clone()));
         Ok(VhStep {
             plan,
@@ -445,33 +454,60 @@ impl VhController {
             lp_iterations: sol.lp_iterations,
         })
     }
+}
 
-    fn plan_of(&self, lay: &Layout, point: &[f64], milp: &Milp) -> VhPlan {
-        let arrival = (0..=lay.n)
-            .max_by(|&a, &b| point[lay.b(a)].total_cmp(&point[lay.b(b)]))
-            .expect("N >= 1");
-        VhPlan {
-            arrival,
-            u: (0..=lay.n)
-                .map(|j| DVector::from_fn(lay.nu, |i, _| point[lay.u(j, i)]))
-                .collect(),
-            x: (0..=lay.n + 1)
-                .map(|j| DVector::from_fn(lay.nx, |i, _| point[lay.x(j, i)]))
-                .collect(),
-            point: point.to_vec(),
-            cost: milp.objective(point),
+/// Arrivals whose time alone costs more than `cost` (a feasible plan's, e.g. the
+/// candidate's) cannot be optimal: their binaries are fixed to 0. The cost is at least
+/// `(j + 1)` for arrival `j`.
+pub(crate) fn bound_arrival(m: &mut Milp, lay: &Layout, cost: f64) {
+    for j in 0..=lay.n {
+        if (j + 1) as f64 > cost + 1e-9 {
+            m.set_upper(lay.b(j), 0.0);
         }
     }
+}
 
-    /// The MILP `P_VH(x)` of Section 2.6.3.
-    fn build(&self, x: &DVector<f64>) -> Result<(Milp, Layout)> {
-        let d = &self.design;
+/// The plan a MILP point holds for the vehicle at `lay`.
+pub(crate) fn plan_of(d: &VhDesign, lay: &Layout, point: &[f64]) -> VhPlan {
+    let arrival = (0..=lay.n)
+        .max_by(|&a, &b| point[lay.b(a)].total_cmp(&point[lay.b(b)]))
+        .expect("N >= 1");
+    let faces = lay
+        .c0
+        .iter()
+        .enumerate()
+        .map(|(o, &(_, nf))| {
+            (1..=lay.n)
+                .map(|j| (0..nf).map(|f| point[lay.c(o, j, f)]).collect())
+                .collect()
+        })
+        .collect();
+    let mut cost = (arrival + 1) as f64;
+    if let Some(s0) = lay.s0 {
+        cost += d.spec.gamma * point[s0..s0 + (lay.n + 1) * lay.nu].iter().sum::<f64>();
+    }
+    VhPlan {
+        arrival,
+        u: (0..=lay.n)
+            .map(|j| DVector::from_fn(lay.nu, |i, _| point[lay.u(j, i)]))
+            .collect(),
+        x: (0..=lay.n + 1)
+            .map(|j| DVector::from_fn(lay.nx, |i, _| point[lay.x(j, i)]))
+            .collect(),
+        faces,
+        cost,
+    }
+}
+
+/// Appends one vehicle's part of the MILP `P_VH(x)` of Section 2.6.3 (its columns,
+/// dynamics, constraints, target, obstacles and cost) to `m`.
+pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Result<Layout> {
+    {
         let sys = &d.spec.system;
         let (nx, nu, n) = (sys.nx(), sys.nu(), d.spec.horizon);
         if x.len() != nx {
             return Err(dim_err("state", nx, x.len()));
         }
-        let mut m = Milp::new();
         let inf = f64::INFINITY;
         let x0 = m.num_vars();
         for j in 0..=n + 1 {
@@ -501,8 +537,17 @@ impl VhController {
             s0
         });
         let b0 = m.num_vars();
+        let tp = &d.spec.target.p;
         for j in 0..=n {
-            m.binary((j + 1) as f64);
+            let b = m.binary((j + 1) as f64);
+            // an arrival whose target the reachable set cannot meet is impossible
+            let unreachable = (0..tp.nrows()).any(|i| {
+                let a = tp.row(i).transpose();
+                -d.reach_max(x, &(-a), None, j + 1) > d.target_offsets[j + 1][i] + 1e-9
+            });
+            if unreachable {
+                m.set_upper(b, 0.0);
+            }
         }
         let mut c0 = Vec::new();
         if let Some(obs) = &d.spec.obstacles {
@@ -609,64 +654,66 @@ impl VhController {
                 }
             }
         }
-        Ok((m, lay))
+        Ok(lay)
     }
+}
 
-    /// The candidate (2.52) from the previous plan, as a MILP point: the plan shifted by
-    /// one step, arrival one sooner, inputs corrected by `K(j) L(j) w` up to the arrival.
-    fn candidate(
-        &self,
-        lay: &Layout,
-        plan: &VhPlan,
-        x_prev: &DVector<f64>,
-        x: &DVector<f64>,
-    ) -> Option<Vec<f64>> {
-        let d = &self.design;
-        let sys = &d.spec.system;
-        if plan.arrival == 0 {
-            return None;
-        }
-        let w = x - (&sys.a * x_prev + &sys.b * &plan.u[0]);
-        let arrival = plan.arrival - 1;
-        let n = lay.n;
-        let mut pt = plan.point.clone();
-        let mut xs = x.clone();
-        for j in 0..=n {
-            let mut u = if j < n {
-                plan.u[j + 1].clone()
-            } else {
-                DVector::zeros(lay.nu)
-            };
-            if j <= arrival {
-                u += &d.policy.gains[j] * &d.transitions[j] * &w;
-            }
-            for i in 0..lay.nx {
-                pt[lay.x(j, i)] = xs[i];
-            }
-            for i in 0..lay.nu {
-                pt[lay.u(j, i)] = u[i];
-                if let Some(s0) = lay.s0 {
-                    pt[s0 + j * lay.nu + i] = u[i].abs();
-                }
-            }
-            xs = &sys.a * &xs + &sys.b * &u;
+/// Writes the candidate (2.52) from the previous plan into this vehicle's columns of a
+/// MILP point: the plan shifted by one step, arrival one sooner, inputs corrected by
+/// `K(j) L(j) w` up to the arrival, face choices shifted. False when there is none (the
+/// previous plan arrived).
+pub(crate) fn candidate_into(
+    d: &VhDesign,
+    lay: &Layout,
+    plan: &VhPlan,
+    x_prev: &DVector<f64>,
+    x: &DVector<f64>,
+    pt: &mut [f64],
+) -> bool {
+    let sys = &d.spec.system;
+    if plan.arrival == 0 {
+        return false;
+    }
+    let w = x - (&sys.a * x_prev + &sys.b * &plan.u[0]);
+    let arrival = plan.arrival - 1;
+    let n = lay.n;
+    let mut xs = x.clone();
+    for j in 0..=n {
+        let mut u = if j < n {
+            plan.u[j + 1].clone()
+        } else {
+            DVector::zeros(lay.nu)
+        };
+        if j <= arrival {
+            u += &d.policy.gains[j] * &d.transitions[j] * &w;
         }
         for i in 0..lay.nx {
-            pt[lay.x(n + 1, i)] = xs[i];
+            pt[lay.x(j, i)] = xs[i];
         }
-        for j in 0..=n {
-            pt[lay.b(j)] = if j == arrival { 1.0 } else { 0.0 };
-        }
-        for (o, &(_, faces)) in lay.c0.iter().enumerate() {
-            for j in 1..=n {
-                let from = (j + 1).min(n);
-                for f in 0..faces {
-                    pt[lay.c(o, j, f)] = plan.point[lay.c(o, from, f)];
-                }
+        for i in 0..lay.nu {
+            pt[lay.u(j, i)] = u[i];
+            if let Some(s0) = lay.s0 {
+                pt[s0 + j * lay.nu + i] = u[i].abs();
             }
         }
-        Some(pt)
+        xs = &sys.a * &xs + &sys.b * &u;
     }
+    for i in 0..lay.nx {
+        pt[lay.x(n + 1, i)] = xs[i];
+    }
+    for j in 0..=n {
+        pt[lay.b(j)] = if j == arrival { 1.0 } else { 0.0 };
+    }
+    for (o, &(_, faces)) in lay.c0.iter().enumerate() {
+        for j in 1..=n {
+            // step j of the candidate is step j + 1 of the plan (the last one repeats)
+            let from = (j + 1).min(n);
+            for f in 0..faces {
+                pt[lay.c(o, j, f)] = plan.faces[o][from - 1][f];
+            }
+        }
+    }
+    true
 }
 
 /// One closed-loop run of Algorithm 2.2 on `x+ = A x + B u + w`.

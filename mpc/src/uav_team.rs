@@ -1,0 +1,748 @@
+//! Multi-UAV robust MPC with collision avoidance (thesis Sections 4.6–4.7): each UAV is
+//! the point mass of Section 4.6.1 flying to its goal in minimum time (variable horizon,
+//! Section 2.6); every pair keeps `‖r_p − r_q‖∞ ≥ L′` (4.13c) by four binaries per pair
+//! and step (one face of the square must separate them). Centralized (CMPC, all UAVs in
+//! one MILP) and decentralized (DMPC, Algorithm 4.1: each UAV solves only its own MILP,
+//! in order, against the latest plans of earlier UAVs and the shifted plans of later ones).
+//!
+//! **Margins.** Let `a(j) = Σ_{i<j} h_W(L(i)ᵀ Eᵀ e)` be the tightening of a position row
+//! `e = ±e_x, ±e_y` at plan step `j` (the `a_p` of Section 4.6.2; with the nilpotent
+//! candidate it is constant from `j = 2`). The goal is the box `‖r − g‖∞ ≤ ε` tightened
+//! by (2.51): `‖r(N(k)+1) − g‖∞ ≤ ε − a(N(k)+1)`. The avoidance row between p and q at
+//! step `j` needs, by the recursion (4.7) applied to that row, the margin
+//! - `a_p(j) + a_q(j)` in the centralized problem and, in p's subproblem, for q planning
+//!   before p;
+//! - `a_p(j) + a_q(j+1)` in p's subproblem for q planning after p: q's data is its
+//!   previous plan, which q's own replanning will still move by up to `a_q(j+1) − a_q(j)`.
+//!
+//! (Proof sketch, as Theorem 4.1: p's candidate moves p's row by at most
+//! `a_p(j+1) − a_p(j)`; the final plans of step k−1 keep `a_p + a_q` between them, so the
+//! candidate keeps `a_p(j) + a_q(j+1)` against later q's shifted plans and
+//! `a_p(j) + a_q(j)` against earlier q's new plans.) The extracted text's `b_pq` list
+//! is this with the step index shifted by one and with `a_q(1)` where (4.7) gives
+//! `a_q(2)`; we use (4.7). The constraint at `j = 0` (the current positions) is not a
+//! decision and is left out. A UAV that enters its goal box leaves the airspace (it is
+//! no longer avoided); a plan's avoidance rows hold up to its arrival step.
+//!
+//! **Neighbours only.** A pair's row at step `j` is left out when some face is implied
+//! by the reachable sets (inputs in their box): then no plan can violate it, so no
+//! binaries are needed (this prunes distant pairs and early steps).
+
+use crate::error::{MpcError, Result};
+use crate::milp::{solve_milp_from, Milp, MilpSettings};
+use crate::policy::PolicySpec;
+use crate::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
+use crate::tightening::{tightening_steps, OutputConstraints, TighteningMethod};
+use crate::uav::PointMass;
+use crate::variable_horizon::{
+    add_vehicle, big_m, bound_arrival, candidate_into, plan_of, Layout, VhDesign, VhPlan, VhSpec,
+};
+use nalgebra::{DMatrix, DVector};
+
+/// A team of UAVs (Section 4.6.1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct UavTeamSpec {
+    pub vehicle: PointMass,
+    /// `‖f̃‖∞`: the disturbance force bound per axis.
+    pub disturbance: f64,
+    /// Start states `(r, v)`, one per UAV.
+    pub starts: Vec<DVector<f64>>,
+    pub goals: Vec<[f64; 2]>,
+    /// `ε`: a UAV has arrived when `‖r − g‖∞ ≤ ε`.
+    pub goal_tolerance: f64,
+    /// `L`: the true separation every pair must keep.
+    pub separation: f64,
+    /// `L′ ≥ L`: the separation the plans keep at the samples.
+    pub plan_separation: f64,
+    /// `N`: the longest arrival a plan considers.
+    pub horizon: usize,
+}
+
+/// The offline part: one variable-horizon design per UAV and the position margins.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UavTeamDesign {
+    pub spec: UavTeamSpec,
+    pub vehicles: Vec<VhDesign>,
+    /// `a(j)`, `j = 0..N+1`.
+    pub margin: Vec<f64>,
+    /// The largest velocity and force along an axis the polygons allow.
+    pub axis_speed: f64,
+    pub axis_force: f64,
+}
+
+/// The four faces of the separation square, in p's view: `s·(r_p − r_q)_axis ≥ …`.
+const FACES: [(usize, f64); 4] = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)];
+
+impl UavTeamDesign {
+    pub fn new(spec: &UavTeamSpec) -> Result<Self> {
+        let np = spec.starts.len();
+        if np == 0 || spec.goals.len() != np {
+            return Err(MpcError::Design(format!(
+                "a UAV team needs one start and one goal per UAV ({np} starts, {} goals)",
+                spec.goals.len()
+            )));
+        }
+        for (name, v) in [
+            ("disturbance", spec.disturbance),
+            ("goal tolerance", spec.goal_tolerance),
+            ("separation L", spec.separation),
+            ("plan separation L′", spec.plan_separation),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(MpcError::Design(format!(
+                    "UAV team {name} must be finite and >= 0, got {v}"
+                )));
+            }
+        }
+        if spec.plan_separation < spec.separation {
+            return Err(MpcError::Design(format!(
+                "the plan separation L′ = {} must be at least the true separation L = {}",
+                spec.plan_separation, spec.separation
+            )));
+        }
+        let sys = spec.vehicle.system()?;
+        let w = ConvexSet::image(
+            sys.b.clone(),
+            ConvexSet::symmetric_box(DVector::from_element(2, spec.disturbance)),
+        )?;
+        let mut vehicles = Vec::with_capacity(np);
+        for (p, (x0, g)) in spec.starts.iter().zip(&spec.goals).enumerate() {
+            if x0.len() != 4 {
+                return Err(crate::error::dim_err(
+                    format!("start of UAV {p}"),
+                    4,
+                    x0.len(),
+                ));
+            }
+            let e = spec.goal_tolerance;
+            let target = HPolytope::new(
+                DMatrix::from_row_slice(
+                    4,
+                    4,
+                    &[
+                        1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0,
+                        0.0, 0.0,
+                    ],
+                ),
+                DVector::from_vec(vec![g[0] + e, e - g[0], g[1] + e, e - g[1]]),
+            )?;
+            let d = VhDesign::new(&VhSpec {
+                system: sys.clone(),
+                disturbance: w.clone(),
+                constraints: spec.vehicle.constraints()?,
+                target,
+                horizon: spec.horizon,
+                policy: PolicySpec::Nilpotent,
+                gamma: 0.0,
+                obstacles: None,
+                robust: true,
+            })
+            .map_err(|e| MpcError::Design(format!("UAV {p}: {e}")))?;
+            vehicles.push(d);
+        }
+        // a(j) for the four position directions (equal by symmetry; the largest is used)
+        let d0 = &vehicles[0];
+        let rows = HPolytope::new(
+            DMatrix::from_row_slice(4, 2, &[1.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, -1.0]),
+            DVector::from_element(4, 1.0),
+        )?;
+        let steps = tightening_steps(
+            &PointMass::position_map(),
+            &DMatrix::zeros(2, 2),
+            &d0.policy,
+            &d0.transitions,
+            &w,
+            &OutputConstraints::polytopic(rows),
+            TighteningMethod::Exact,
+        )?;
+        let mut margin = vec![0.0];
+        for s in &steps.rows {
+            let last = *margin.last().expect("non-empty");
+            margin.push(last + s.amax());
+        }
+        let g = spec.vehicle.polygon();
+        let ex = DVector::from_vec(vec![1.0, 0.0]);
+        let axis = |limit: f64| -> Result<f64> {
+            HPolytope::new(g.clone(), DVector::from_element(g.nrows(), limit))?.support(&ex)
+        };
+        Ok(Self {
+            spec: spec.clone(),
+            vehicles,
+            margin,
+            axis_speed: axis(spec.vehicle.max_speed)?,
+            axis_force: axis(spec.vehicle.max_force)?,
+        })
+    }
+
+    /// Bounds on `s·r(j)` (position along `axis`, sign `s`) over the plans from `x` that
+    /// keep the speed and force limits up to step `j`: `r(j) = r + T v + Σ_{1≤i<j} T v(i)
+    /// + ½T² Σ_{i<j} u(i)`. Valid for the avoidance rows, which bind only up to the arrival.
+    fn axis_range(&self, x: &DVector<f64>, axis: usize, s: f64, j: usize) -> (f64, f64) {
+        let t = self.spec.vehicle.dt;
+        let mid = s * (x[axis] + t * x[axis + 2]);
+        let spread = (j.saturating_sub(1)) as f64 * self.axis_speed * t
+            + 0.5 * t * t * j as f64 * self.axis_force;
+        (mid - spread, mid + spread)
+    }
+
+    fn a(&self, j: usize) -> f64 {
+        self.margin[j.min(self.margin.len() - 1)]
+    }
+
+    /// True when UAV `p` at `x` is in its goal box (it has arrived).
+    pub fn arrived(&self, p: usize, x: &DVector<f64>) -> bool {
+        self.vehicles[p].spec.target.contains(x, 1e-9)
+    }
+}
+
+/// Another UAV's plan as data: its positions `r(0..=N)` and its arrival step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Intent {
+    pub positions: Vec<[f64; 2]>,
+    pub arrival: usize,
+}
+
+impl Intent {
+    /// The plan as made (a UAV before p in this step's order).
+    pub fn current(plan: &VhPlan) -> Self {
+        Self {
+            positions: plan.x.iter().map(|x| [x[0], x[1]]).collect(),
+            arrival: plan.arrival,
+        }
+    }
+
+    /// The previous plan shifted by one step (a UAV after p), arrival one sooner.
+    pub fn shifted(plan: &VhPlan) -> Self {
+        Self {
+            positions: plan.x.iter().skip(1).map(|x| [x[0], x[1]]).collect(),
+            arrival: plan.arrival.saturating_sub(1),
+        }
+    }
+}
+
+/// Pair rows of one MILP: vehicle `p` (columns at `lp`) against `q` (free columns at
+/// `lq`, or fixed `data`), with margins `margin(j)`.
+struct Pair<'a> {
+    team: &'a UavTeamDesign,
+    lp: &'a Layout,
+    dp: &'a VhDesign,
+    xp: &'a DVector<f64>,
+    other: Other<'a>,
+}
+
+enum Other<'a> {
+    Free {
+        lq: &'a Layout,
+        dq: &'a VhDesign,
+        xq: &'a DVector<f64>,
+    },
+    Fixed(&'a Intent),
+}
+
+fn e_axis(axis: usize, s: f64) -> DVector<f64> {
+    let mut e = DVector::zeros(4);
+    e[axis] = s;
+    e
+}
+
+/// The four (binary column, row) of one pair step.
+type FaceGroup = [(usize, usize); 4];
+
+/// Adds the avoidance rows of a pair for steps `1..=N` with `margin(j)`; returns the
+/// face groups of the steps that needed binaries.
+fn add_pair(m: &mut Milp, pair: &Pair, sep: f64, margin: &dyn Fn(usize) -> f64) -> Vec<FaceGroup> {
+    let n = pair.dp.spec.horizon;
+    let mut used = Vec::new();
+    for j in 1..=n {
+        let last_j = match &pair.other {
+            Other::Fixed(i) => i.arrival.min(i.positions.len().saturating_sub(1)),
+            Other::Free { .. } => n,
+        };
+        if j > last_j {
+            break;
+        }
+        let need = sep + margin(j);
+        // min over the reachable sets of s·(r_p − r_q) for each face
+        let lows: Vec<f64> = FACES
+            .iter()
+            .map(|&(ax, s)| {
+                let e = e_axis(ax, s);
+                let low_p = -pair.dp.reach_max(pair.xp, &(-&e), None, j);
+                let high_q = match &pair.other {
+                    Other::Free { dq, xq, .. } => dq.reach_max(xq, &e, None, j),
+                    Other::Fixed(i) => s * i.positions[j][ax],
+                };
+                low_p - high_q
+            })
+            .collect();
+        // the same with the speed limits (valid up to the arrival, where the rows bind)
+        let implied = FACES.iter().any(|&(ax, s)| {
+            let low_p = pair.team.axis_range(pair.xp, ax, s, j).0;
+            let high_q = match &pair.other {
+                Other::Free { xq, .. } => pair.team.axis_range(xq, ax, s, j).1,
+                Other::Fixed(i) => s * i.positions[j][ax],
+            };
+            low_p - high_q >= need
+        });
+        if implied || lows.iter().any(|&l| l >= need) {
+            continue; // implied: no plan can violate this step's row
+        }
+        let mut group = [(0, 0); 4];
+        let mut pick = Vec::with_capacity(4);
+        for (f, &(ax, s)) in FACES.iter().enumerate() {
+            let big = big_m(-lows[f], -need);
+            let c = m.binary(0.0);
+            pick.push((c, 1.0));
+            // s·(r_p − r_q) ≥ need − M(1 − c) − M·(arrived before j)
+            let mut t = vec![(pair.lp.x(j, ax), s), (c, -big)];
+            t.extend((0..j).map(|k| (pair.lp.b(k), big)));
+            let mut rhs = need - big;
+            match &pair.other {
+                Other::Free { lq, .. } => {
+                    t.push((lq.x(j, ax), -s));
+                    t.extend((0..j).map(|k| (lq.b(k), big)));
+                }
+                Other::Fixed(i) => rhs += s * i.positions[j][ax],
+            }
+            group[f] = (c, m.num_rows());
+            m.ge(&t, rhs);
+        }
+        m.ge(&pick, 1.0);
+        used.push(group);
+    }
+    used
+}
+
+/// Sets the face binaries of the pair rows in a candidate point: for each pair step the
+/// face the candidate positions satisfy best (the proof says the shifted plan's face
+/// holds; the best one never does worse).
+fn faces_of_candidate(m: &Milp, pt: &mut [f64], groups: &[FaceGroup]) {
+    for g in groups {
+        for &(c, _) in g {
+            pt[c] = 1.0;
+        }
+        let best = (0..4)
+            .min_by(|&a, &b| {
+                m.row_violation(g[a].1, pt)
+                    .total_cmp(&m.row_violation(g[b].1, pt))
+            })
+            .expect("four faces");
+        for (f, &(c, _)) in g.iter().enumerate() {
+            pt[c] = if f == best { 1.0 } else { 0.0 };
+        }
+    }
+}
+
+/// One solve's result for a set of UAVs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamSolve {
+    pub plans: Vec<VhPlan>,
+    pub fallback: bool,
+    pub solve_time: f64,
+    pub binaries: usize,
+}
+
+/// The centralized problem (CMPC) over the UAVs `active` (indices into the team) from
+/// states `xs` (all UAVs), warm-started from `previous` (plans and states of step k−1).
+pub fn solve_centralized(
+    d: &UavTeamDesign,
+    active: &[usize],
+    xs: &[DVector<f64>],
+    previous: Option<(&[VhPlan], &[DVector<f64>])>,
+    settings: &MilpSettings,
+) -> Result<TeamSolve> {
+    let mut m = Milp::new();
+    let mut lays = Vec::with_capacity(active.len());
+    for &p in active {
+        lays.push(add_vehicle(&mut m, &d.vehicles[p], &xs[p])?);
+    }
+    let mut groups = Vec::new();
+    for a in 0..active.len() {
+        for b in (a + 1)..active.len() {
+            let (p, q) = (active[a], active[b]);
+            let pair = Pair {
+                team: d,
+                lp: &lays[a],
+                dp: &d.vehicles[p],
+                xp: &xs[p],
+                other: Other::Free {
+                    lq: &lays[b],
+                    dq: &d.vehicles[q],
+                    xq: &xs[q],
+                },
+            };
+            groups.extend(add_pair(&mut m, &pair, d.spec.plan_separation, &|j| {
+                d.a(j) + d.a(j)
+            }));
+        }
+    }
+    let start = previous.and_then(|(plans, xprev)| {
+        let mut pt = vec![0.0; m.num_vars()];
+        for (a, &p) in active.iter().enumerate() {
+            if !candidate_into(
+                &d.vehicles[p],
+                &lays[a],
+                &plans[p],
+                &xprev[p],
+                &xs[p],
+                &mut pt,
+            ) {
+                return None;
+            }
+        }
+        faces_of_candidate(&m, &mut pt, &groups);
+        Some(pt)
+    });
+    finish(
+        d,
+        &m,
+        &lays,
+        active,
+        start,
+        settings,
+        "centralized UAV problem",
+    )
+}
+
+/// UAV `p`'s decentralized subproblem (step 5 of Algorithm 4.1): `before` are the
+/// current plans of the UAVs planning earlier this step, `after` the previous plans of
+/// those planning later (shifted here).
+#[allow(clippy::too_many_arguments)]
+pub fn solve_subproblem(
+    d: &UavTeamDesign,
+    p: usize,
+    x: &DVector<f64>,
+    before: &[&VhPlan],
+    after: &[&VhPlan],
+    previous: Option<(&VhPlan, &DVector<f64>)>,
+    settings: &MilpSettings,
+) -> Result<TeamSolve> {
+    let mut m = Milp::new();
+    let lay = add_vehicle(&mut m, &d.vehicles[p], x)?;
+    let mut groups = Vec::new();
+    let intents: Vec<(Intent, bool)> = before
+        .iter()
+        .map(|q| (Intent::current(q), true))
+        .chain(after.iter().map(|q| (Intent::shifted(q), false)))
+        .collect();
+    for (intent, earlier) in &intents {
+        let pair = Pair {
+            team: d,
+            lp: &lay,
+            dp: &d.vehicles[p],
+            xp: x,
+            other: Other::Fixed(intent),
+        };
+        let earlier = *earlier;
+        groups.extend(add_pair(&mut m, &pair, d.spec.plan_separation, &|j| {
+            d.a(j) + if earlier { d.a(j) } else { d.a(j + 1) }
+        }));
+    }
+    let start = previous.and_then(|(plan, xprev)| {
+        let mut pt = vec![0.0; m.num_vars()];
+        candidate_into(&d.vehicles[p], &lay, plan, xprev, x, &mut pt).then(|| {
+            faces_of_candidate(&m, &mut pt, &groups);
+            pt
+        })
+    });
+    if let Some(pt) = &start {
+        let cost = m.objective(pt);
+        bound_arrival(&mut m, &lay, cost);
+    }
+    finish(d, &m, &[lay], &[p], start, settings, "UAV subproblem")
+}
+
+fn finish(
+    d: &UavTeamDesign,
+    m: &Milp,
+    lays: &[Layout],
+    who: &[usize],
+    start: Option<Vec<f64>>,
+    settings: &MilpSettings,
+    what: &str,
+) -> Result<TeamSolve> {
+    // minimum time: the cost is an integer, so a gap below 1 is optimality
+    let settings = MilpSettings {
+        abs_gap: settings.abs_gap.max(0.999),
+        ..*settings
+    };
+    let sol = solve_milp_from(m, &settings, start.as_deref())?;
+    if !sol.status.has_solution() {
+        return Err(MpcError::Solver {
+            context: what.into(),
+            status: format!("{:?} ({})", sol.status, sol.detail),
+        });
+    }
+    Ok(TeamSolve {
+        plans: lays
+            .iter()
+            .zip(who)
+            .map(|(l, &p)| plan_of(&d.vehicles[p], l, &sol.x))
+            .collect(),
+        fallback: sol.detail.starts_with("start"),
+        solve_time: sol.solve_time,
+        binaries: m.num_integers(),
+    })
+}
+
+/// Centralized or decentralized.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UavMethod {
+    Centralized,
+    Decentralized,
+}
+
+/// A goal change during the flight (Section 4.7.3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalChange {
+    pub step: usize,
+    pub uav: usize,
+    pub goal: [f64; 2],
+}
+
+/// One closed-loop run of a UAV team.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UavTeamRun {
+    /// `[step][uav]` true positions (a UAV keeps its arrival position once arrived).
+    pub positions: Vec<Vec<[f64; 2]>>,
+    pub arrived_at: Vec<Option<usize>>,
+    /// `(step, uav)` of the first infeasible problem.
+    pub infeasible_at: Option<(usize, usize)>,
+    /// Smallest `‖r_p − r_q‖∞` between UAVs both in the air, at the samples and between
+    /// them (the exact ZOH paths, 20 points per step).
+    pub min_sample_separation: f64,
+    pub min_continuous_separation: f64,
+    /// Instants at which a pair was closer than `L`.
+    pub separation_violations: usize,
+    /// `[step]`: the solve times of that step (one per subproblem, or one centralized).
+    pub solve_times: Vec<Vec<f64>>,
+    pub fallbacks: usize,
+    /// The arrival planned at step 0, per UAV.
+    pub planned_arrival: Vec<usize>,
+    /// UAV-steps whose applied force or velocity left the polygon limits.
+    pub true_violations: usize,
+}
+
+/// Runs a UAV team from its starts until every UAV has arrived (or `max_steps`): step 0
+/// is the centralized problem with `first` settings (the same initial solution for both
+/// methods, as Section 4.7), then `method` each step. The disturbance force of each UAV
+/// is drawn from its box by `mode`, all UAVs from one seeded stream in index order.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_uav_team(
+    d: &UavTeamDesign,
+    method: UavMethod,
+    max_steps: usize,
+    mode: SampleMode,
+    seed: u64,
+    first: MilpSettings,
+    settings: MilpSettings,
+    goal_change: Option<&GoalChange>,
+) -> Result<UavTeamRun> {
+    use rand::SeedableRng;
+    let np = d.spec.starts.len();
+    let sys = &d.vehicles[0].spec.system;
+    let force = SetSampler::new(
+        &ConvexSet::symmetric_box(DVector::from_element(2, d.spec.disturbance)),
+        mode,
+    )?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut design = d.clone();
+    let mut xs = d.spec.starts.clone();
+    let mut run = UavTeamRun {
+        positions: vec![xs.iter().map(|x| [x[0], x[1]]).collect()],
+        arrived_at: vec![None; np],
+        infeasible_at: None,
+        min_sample_separation: f64::INFINITY,
+        min_continuous_separation: f64::INFINITY,
+        separation_violations: 0,
+        solve_times: Vec::new(),
+        fallbacks: 0,
+        planned_arrival: Vec::new(),
+        true_violations: 0,
+    };
+    let mut plans: Vec<Option<VhPlan>> = vec![None; np];
+    let mut no_candidate = vec![false; np];
+    let mut prev_x = xs.clone();
+    let y = OutputConstraints::polytopic(d.spec.vehicle.constraints()?);
+    for k in 0..max_steps {
+        if let Some(gc) = goal_change.filter(|g| g.step == k && g.uav < np) {
+            let mut s = design.spec.clone();
+            s.goals[gc.uav] = gc.goal;
+            s.starts = xs.clone();
+            let nd = UavTeamDesign::new(&s)?;
+            design.vehicles[gc.uav] = nd.vehicles[gc.uav].clone();
+            design.spec.goals[gc.uav] = gc.goal;
+            // the old plan heads elsewhere: no candidate for the changed UAV this step
+            // (the others still see its old plan as its intent)
+            no_candidate[gc.uav] = true;
+        }
+        for (p, x) in xs.iter().enumerate() {
+            if run.arrived_at[p].is_none() && design.arrived(p, x) {
+                run.arrived_at[p] = Some(k);
+            }
+        }
+        let active: Vec<usize> = (0..np).filter(|&p| run.arrived_at[p].is_none()).collect();
+        if active.is_empty() {
+            break;
+        }
+        let mut times = Vec::new();
+        let centralized = k == 0 || method == UavMethod::Centralized;
+        if centralized {
+            let prev: Option<Vec<VhPlan>> = if k == 0
+                || active
+                    .iter()
+                    .any(|&p| plans[p].is_none() || no_candidate[p])
+            {
+                None
+            } else {
+                Some(
+                    plans
+                        .iter()
+                        .map(|p| p.clone().unwrap_or_else(empty_plan))
+                        .collect(),
+                )
+            };
+            let s = solve_centralized(
+                &design,
+                &active,
+                &xs,
+                prev.as_deref().map(|p| (p, prev_x.as_slice())),
+                if k == 0 { &first } else { &settings },
+            );
+            match s {
+                Ok(s) => {
+                    times.push(s.solve_time);
+                    run.fallbacks += usize::from(s.fallback);
+                    for (&p, plan) in active.iter().zip(s.plans) {
+                        plans[p] = Some(plan);
+                    }
+                }
+                Err(_) => {
+                    run.infeasible_at = Some((k, active[0]));
+                    break;
+                }
+            }
+            if k == 0 {
+                run.planned_arrival = (0..np)
+                    .map(|p| plans[p].as_ref().map_or(0, |pl| pl.arrival + 1))
+                    .collect();
+            }
+        } else {
+            let mut new: Vec<Option<VhPlan>> = vec![None; np];
+            for (pos, &p) in active.iter().enumerate() {
+                let before: Vec<&VhPlan> = active[..pos]
+                    .iter()
+                    .filter_map(|&q| new[q].as_ref())
+                    .collect();
+                let after: Vec<&VhPlan> = active[pos + 1..]
+                    .iter()
+                    .filter_map(|&q| plans[q].as_ref())
+                    .collect();
+                let prev = plans[p]
+                    .as_ref()
+                    .filter(|_| !no_candidate[p])
+                    .map(|pl| (pl, &prev_x[p]));
+                match solve_subproblem(&design, p, &xs[p], &before, &after, prev, &settings) {
+                    Ok(s) => {
+                        times.push(s.solve_time);
+                        run.fallbacks += usize::from(s.fallback);
+                        new[p] = s.plans.into_iter().next();
+                    }
+                    Err(_) => {
+                        run.infeasible_at = Some((k, p));
+                        break;
+                    }
+                }
+            }
+            if run.infeasible_at.is_some() {
+                break;
+            }
+            for p in &active {
+                plans[*p] = new[*p].take();
+            }
+            no_candidate.fill(false);
+        }
+        run.solve_times.push(times);
+        // apply, with the disturbance force held over the step
+        prev_x = xs.clone();
+        let mut next = xs.clone();
+        let mut us = vec![DVector::zeros(2); np];
+        for p in 0..np {
+            let w = force.sample(&mut rng);
+            if let (true, Some(plan)) = (active.contains(&p), plans[p].as_ref()) {
+                let u = plan.u[0].clone();
+                if y.violated(&sys.output(&xs[p], &u), crate::simulate::VIOLATION_TOL) {
+                    run.true_violations += 1;
+                }
+                next[p] = &sys.a * &xs[p] + &sys.b * (&u + &w);
+                us[p] = u + w;
+            }
+        }
+        // separation at the sample and along the ZOH paths, for pairs in the air
+        for (ai, &p) in active.iter().enumerate() {
+            for &q in &active[ai + 1..] {
+                for t in 0..=20 {
+                    let tau = t as f64 / 20.0 * d.spec.vehicle.dt;
+                    let at = |i: usize| {
+                        let (x, a) = (&xs[i], &us[i]);
+                        [
+                            x[0] + x[2] * tau + 0.5 * a[0] * tau * tau,
+                            x[1] + x[3] * tau + 0.5 * a[1] * tau * tau,
+                        ]
+                    };
+                    let (rp, rq) = (at(p), at(q));
+                    let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
+                    if t == 0 {
+                        run.min_sample_separation = run.min_sample_separation.min(sep);
+                    }
+                    run.min_continuous_separation = run.min_continuous_separation.min(sep);
+                    if sep < d.spec.separation - 1e-9 {
+                        run.separation_violations += 1;
+                    }
+                }
+            }
+        }
+        xs = next;
+        run.positions
+            .push(xs.iter().map(|x| [x[0], x[1]]).collect());
+    }
+    let last = run.positions.len() - 1;
+    for (p, x) in xs.iter().enumerate() {
+        if run.arrived_at[p].is_none() && design.arrived(p, x) {
+            run.arrived_at[p] = Some(last);
+        }
+    }
+    Ok(run)
+}
+
+fn empty_plan() -> VhPlan {
+    VhPlan {
+        arrival: 0,
+        u: Vec::new(),
+        x: Vec::new(),
+        faces: Vec::new(),
+        cost: 0.0,
+    }
+}
+
+/// Section 4.7's instances: `count` UAVs start evenly spaced on (−5, 5)–(−5, −5)
+/// heading +x at `speed`, goals uniformly random on (5, 5)–(5, −5) (seeded).
+pub fn thesis_instance(count: usize, speed: f64, seed: u64) -> (Vec<DVector<f64>>, Vec<[f64; 2]>) {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let starts = (0..count)
+        .map(|i| {
+            let y = if count == 1 {
+                0.0
+            } else {
+                5.0 - 10.0 * i as f64 / (count - 1) as f64
+            };
+            DVector::from_vec(vec![-5.0, y, speed, 0.0])
+        })
+        .collect();
+    let goals = (0..count)
+        .map(|_| [5.0, rng.gen_range(-5.0..=5.0)])
+        .collect();
+    (starts, goals)
+}
