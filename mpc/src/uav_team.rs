@@ -165,13 +165,36 @@ impl UavTeamDesign {
         let axis = |limit: f64| -> Result<f64> {
             HPolytope::new(g.clone(), DVector::from_element(g.nrows(), limit))?.support(&ex)
         };
-        Ok(Self {
+        let d = Self {
             spec: spec.clone(),
             vehicles,
             margin,
             axis_speed: axis(spec.vehicle.max_speed)?,
             axis_force: axis(spec.vehicle.max_force)?,
-        })
+        };
+        if spec.plan_separation < spec.separation + d.interval_dip() {
+            return Err(MpcError::Design(format!(
+                "the plan separation L′ = {} must exceed L = {} by the dip between samples ⅛ a_rel T² = {:.4}",
+                spec.plan_separation,
+                spec.separation,
+                d.interval_dip()
+            )));
+        }
+        Ok(d)
+    }
+
+    /// The largest move of one UAV along an axis in one step (speed, force and
+    /// disturbance at their limits): `V_ax T + ½ (F_ax + f̃) T²`.
+    pub fn step_displacement(&self) -> f64 {
+        let t = self.spec.vehicle.dt;
+        self.axis_speed * t + 0.5 * (self.axis_force + self.spec.disturbance) * t * t
+    }
+
+    /// How far the separation of two UAVs along one axis can dip below the chord
+    /// between two samples: `⅛ a_rel T²` with `a_rel = 2 (F_ax + f̃)`.
+    pub fn interval_dip(&self) -> f64 {
+        let t = self.spec.vehicle.dt;
+        0.25 * (self.axis_force + self.spec.disturbance) * t * t
     }
 
     /// Bounds on `s·r(j)` (position along `axis`, sign `s`) over the plans from `x` that
@@ -203,7 +226,7 @@ pub struct Intent {
 }
 
 impl Intent {
-    /// The plan as made (a UAV before p in this step's order).
+    /// The plan as made (a UAV before p in this step's order); positions `0..=N+1`.
     pub fn current(plan: &VhPlan) -> Self {
         Self {
             positions: plan.x.iter().map(|x| [x[0], x[1]]).collect(),
@@ -248,19 +271,42 @@ fn e_axis(axis: usize, s: f64) -> DVector<f64> {
 /// The four (binary column, row) of one pair step.
 type FaceGroup = [(usize, usize); 4];
 
-/// Adds the avoidance rows of a pair for steps `1..=N` with `margin(j)`; returns the
-/// face groups of the steps that needed binaries.
-fn add_pair(m: &mut Milp, pair: &Pair, sep: f64, margin: &dyn Fn(usize) -> f64) -> Vec<FaceGroup> {
+/// The pair rows of one MILP: the face groups, and the continuous "shared face"
+/// columns `o_f(j) ≤ c_f(j), c_f(j+1)` (with the two binaries) for the candidate.
+#[derive(Default)]
+struct PairRows {
+    groups: Vec<FaceGroup>,
+    shared: Vec<(usize, usize, usize)>,
+}
+
+/// Adds the avoidance rows of a pair for steps `1..=N` with `margin(j)`.
+///
+/// Between samples: the plans keep one face of the separation square at consecutive
+/// steps (`Σ_f o_f(j) ≥ 1`, `o_f(j) ≤ c_f(j), c_f(j+1)`), and the face of step 1 must
+/// already hold at step 0 for the current positions (`data_error` allows for the
+/// difference between a later UAV's shifted plan and where it really is). Along one
+/// face the separation between samples dips below the chord by at most
+/// `⅛ a_rel T²` ([`UavTeamDesign::interval_dip`]), which `L′ − L` covers. A step is
+/// left out only when some face holds for every reachable plan with room
+/// `D` = the largest relative move in a step to spare: then both neighbouring
+/// intervals are safe whatever the other endpoint does (1-Lipschitz ∞-norm).
+fn add_pair(
+    m: &mut Milp,
+    pair: &Pair,
+    sep: f64,
+    margin: &dyn Fn(usize) -> f64,
+    data_error: f64,
+) -> PairRows {
     let n = pair.dp.spec.horizon;
-    let mut used = Vec::new();
-    for j in 1..=n {
-        let last_j = match &pair.other {
-            Other::Fixed(i) => i.arrival.min(i.positions.len().saturating_sub(1)),
-            Other::Free { .. } => n,
-        };
-        if j > last_j {
-            break;
-        }
+    let d = pair.team;
+    let spare = 2.0 * d.step_displacement();
+    let mut out = PairRows::default();
+    let mut prev: Option<FaceGroup> = None;
+    let last_j = match &pair.other {
+        Other::Fixed(i) => (i.arrival + 1).min(i.positions.len().saturating_sub(1)),
+        Other::Free { .. } => n + 1,
+    };
+    for j in 1..=(n + 1).min(last_j) {
         let need = sep + margin(j);
         // min over the reachable sets of s·(r_p − r_q) for each face
         let lows: Vec<f64> = FACES
@@ -276,16 +322,21 @@ fn add_pair(m: &mut Milp, pair: &Pair, sep: f64, margin: &dyn Fn(usize) -> f64) 
             })
             .collect();
         // the same with the speed limits (valid up to the arrival, where the rows bind)
-        let implied = FACES.iter().any(|&(ax, s)| {
-            let low_p = pair.team.axis_range(pair.xp, ax, s, j).0;
+        let speed_low = |ax: usize, s: f64| {
+            let low_p = d.axis_range(pair.xp, ax, s, j).0;
             let high_q = match &pair.other {
-                Other::Free { xq, .. } => pair.team.axis_range(xq, ax, s, j).1,
+                Other::Free { xq, .. } => d.axis_range(xq, ax, s, j).1,
                 Other::Fixed(i) => s * i.positions[j][ax],
             };
-            low_p - high_q >= need
-        });
-        if implied || lows.iter().any(|&l| l >= need) {
-            continue; // implied: no plan can violate this step's row
+            low_p - high_q
+        };
+        let far = FACES
+            .iter()
+            .enumerate()
+            .any(|(f, &(ax, s))| lows[f].max(speed_low(ax, s)) >= need + spare);
+        if far {
+            prev = None;
+            continue; // no reachable plan comes near: no binaries needed
         }
         let mut group = [(0, 0); 4];
         let mut pick = Vec::with_capacity(4);
@@ -294,13 +345,15 @@ fn add_pair(m: &mut Milp, pair: &Pair, sep: f64, margin: &dyn Fn(usize) -> f64) 
             let c = m.binary(0.0);
             pick.push((c, 1.0));
             // s·(r_p − r_q) ≥ need − M(1 − c) − M·(arrived before j)
+            // (the rows hold through the arrival step N + 1, so that the last
+            // interval before a UAV leaves is protected too)
             let mut t = vec![(pair.lp.x(j, ax), s), (c, -big)];
-            t.extend((0..j).map(|k| (pair.lp.b(k), big)));
+            t.extend((0..j.saturating_sub(1)).map(|k| (pair.lp.b(k), big)));
             let mut rhs = need - big;
             match &pair.other {
                 Other::Free { lq, .. } => {
                     t.push((lq.x(j, ax), -s));
-                    t.extend((0..j).map(|k| (lq.b(k), big)));
+                    t.extend((0..j.saturating_sub(1)).map(|k| (lq.b(k), big)));
                 }
                 Other::Fixed(i) => rhs += s * i.positions[j][ax],
             }
@@ -308,28 +361,53 @@ fn add_pair(m: &mut Milp, pair: &Pair, sep: f64, margin: &dyn Fn(usize) -> f64) 
             m.ge(&t, rhs);
         }
         m.ge(&pick, 1.0);
-        used.push(group);
+        if j == 1 {
+            // the face of step 1 holds already at step 0
+            let now: Vec<(usize, f64)> = FACES
+                .iter()
+                .enumerate()
+                .filter(|&(_, &(ax, s))| {
+                    let rq = match &pair.other {
+                        Other::Free { xq, .. } => xq[ax],
+                        Other::Fixed(i) => i.positions[0][ax],
+                    };
+                    s * (pair.xp[ax] - rq) >= sep + data_error - 1e-9
+                })
+                .map(|(f, _)| (group[f].0, 1.0))
+                .collect();
+            m.ge(&now, 1.0);
+        }
+        if let Some(pg) = prev {
+            let mut any = Vec::with_capacity(4);
+            for f in 0..4 {
+                let o = m.var(0.0, 0.0, 1.0);
+                m.le(&[(o, 1.0), (pg[f].0, -1.0)], 0.0);
+                m.le(&[(o, 1.0), (group[f].0, -1.0)], 0.0);
+                any.push((o, 1.0));
+                out.shared.push((o, pg[f].0, group[f].0));
+            }
+            m.ge(&any, 1.0);
+        }
+        prev = Some(group);
+        out.groups.push(group);
     }
-    used
+    out
 }
 
-/// Sets the face binaries of the pair rows in a candidate point: for each pair step the
-/// face the candidate positions satisfy best (the proof says the shifted plan's face
-/// holds; the best one never does worse).
-fn faces_of_candidate(m: &Milp, pt: &mut [f64], groups: &[FaceGroup]) {
-    for g in groups {
-        for &(c, _) in g {
+/// Sets the face binaries of the pair rows in a candidate point: every face whose row
+/// the candidate positions meet (the proof says the shifted plan's faces do, shared
+/// between consecutive steps), and the shared-face columns accordingly.
+fn faces_of_candidate(m: &Milp, pt: &mut [f64], rows: &PairRows) {
+    for g in &rows.groups {
+        for &(c, r) in g {
             pt[c] = 1.0;
+            if m.row_violation(r, pt) > 1e-9 {
+                pt[c] = 0.0;
+            }
         }
-        let best = (0..4)
-            .min_by(|&a, &b| {
-                m.row_violation(g[a].1, pt)
-                    .total_cmp(&m.row_violation(g[b].1, pt))
-            })
-            .expect("four faces");
-        for (f, &(c, _)) in g.iter().enumerate() {
-            pt[c] = if f == best { 1.0 } else { 0.0 };
-        }
+    }
+    for &(o, a, b) in &rows.shared {
+        pt[o] = pt[a].min(pt[b]);
     }
 }
 
@@ -356,7 +434,7 @@ pub fn solve_centralized(
     for &p in active {
         lays.push(add_vehicle(&mut m, &d.vehicles[p], &xs[p])?);
     }
-    let mut groups = Vec::new();
+    let mut groups = PairRows::default();
     for a in 0..active.len() {
         for b in (a + 1)..active.len() {
             let (p, q) = (active[a], active[b]);
@@ -371,9 +449,15 @@ pub fn solve_centralized(
                     xq: &xs[q],
                 },
             };
-            groups.extend(add_pair(&mut m, &pair, d.spec.plan_separation, &|j| {
-                d.a(j) + d.a(j)
-            }));
+            let r = add_pair(
+                &mut m,
+                &pair,
+                d.spec.plan_separation,
+                &|j| d.a(j) + d.a(j),
+                0.0,
+            );
+            groups.groups.extend(r.groups);
+            groups.shared.extend(r.shared);
         }
     }
     let start = previous.and_then(|(plans, xprev)| {
@@ -419,7 +503,7 @@ pub fn solve_subproblem(
 ) -> Result<TeamSolve> {
     let mut m = Milp::new();
     let lay = add_vehicle(&mut m, &d.vehicles[p], x)?;
-    let mut groups = Vec::new();
+    let mut groups = PairRows::default();
     let intents: Vec<(Intent, bool)> = before
         .iter()
         .map(|q| (Intent::current(q), true))
@@ -434,9 +518,17 @@ pub fn solve_subproblem(
             other: Other::Fixed(intent),
         };
         let earlier = *earlier;
-        groups.extend(add_pair(&mut m, &pair, d.spec.plan_separation, &|j| {
-            d.a(j) + if earlier { d.a(j) } else { d.a(j + 1) }
-        }));
+        // a later UAV's shifted plan is where it was to be, up to a(1) from where it is
+        let data_error = if earlier { 0.0 } else { d.a(1) };
+        let r = add_pair(
+            &mut m,
+            &pair,
+            d.spec.plan_separation,
+            &|j| d.a(j) + if earlier { d.a(j) } else { d.a(j + 1) },
+            data_error,
+        );
+        groups.groups.extend(r.groups);
+        groups.shared.extend(r.shared);
     }
     let start = previous.and_then(|(plan, xprev)| {
         let mut pt = vec![0.0; m.num_vars()];
@@ -485,6 +577,38 @@ fn finish(
     })
 }
 
+/// A feasible solution of the initial centralized problem (step 1 of Algorithm 4.1),
+/// found UAV by UAV: each UAV's plan avoids the plans of those before it with the
+/// centralized margins `a_p + a_q`, so together the plans meet every pair row of P_C.
+/// If a UAV finds no plan this way, the centralized MILP itself is solved.
+pub fn initial_plans(
+    d: &UavTeamDesign,
+    active: &[usize],
+    xs: &[DVector<f64>],
+    settings: &MilpSettings,
+) -> Result<TeamSolve> {
+    let mut plans: Vec<VhPlan> = Vec::with_capacity(active.len());
+    let mut time = 0.0;
+    let mut binaries = 0;
+    for &p in active {
+        let before: Vec<&VhPlan> = plans.iter().collect();
+        match solve_subproblem(d, p, &xs[p], &before, &[], None, settings) {
+            Ok(s) => {
+                time += s.solve_time;
+                binaries += s.binaries;
+                plans.extend(s.plans);
+            }
+            Err(_) => return solve_centralized(d, active, xs, None, settings),
+        }
+    }
+    Ok(TeamSolve {
+        plans,
+        fallback: false,
+        solve_time: time,
+        binaries,
+    })
+}
+
 /// Centralized or decentralized.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -525,8 +649,9 @@ pub struct UavTeamRun {
 }
 
 /// Runs a UAV team from its starts until every UAV has arrived (or `max_steps`): step 0
-/// is the centralized problem with `first` settings (the same initial solution for both
-/// methods, as Section 4.7), then `method` each step. The disturbance force of each UAV
+/// is a feasible solution of the centralized problem ([`initial_plans`], with `first`
+/// settings; the same initial solution for both methods, as Section 4.7), then `method`
+/// each step. The disturbance force of each UAV
 /// is drawn from its box by `mode`, all UAVs from one seeded stream in index order.
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_uav_team(
@@ -603,13 +728,17 @@ pub fn simulate_uav_team(
                         .collect(),
                 )
             };
-            let s = solve_centralized(
-                &design,
-                &active,
-                &xs,
-                prev.as_deref().map(|p| (p, prev_x.as_slice())),
-                if k == 0 { &first } else { &settings },
-            );
+            let s = if k == 0 {
+                initial_plans(&design, &active, &xs, &first)
+            } else {
+                solve_centralized(
+                    &design,
+                    &active,
+                    &xs,
+                    prev.as_deref().map(|p| (p, prev_x.as_slice())),
+                    &settings,
+                )
+            };
             match s {
                 Ok(s) => {
                     times.push(s.solve_time);
