@@ -12,6 +12,7 @@ mod run_report;
 mod sets_report;
 pub(crate) use dmpc_scenario::scenario;
 mod team_report;
+mod uav_report;
 mod vh_report;
 pub(crate) use dmpc_scenario::team_scenario;
 

@@ -248,8 +248,18 @@ fn apply(spec: &mut PredictionSpec, var: &Var, v: f64) -> Result<(), String> {
 
 #[derive(clap::Args)]
 pub struct StudyArgs {
-    /// Performance-prediction scenario (TOML with a [predict] table).
+    /// Performance-prediction scenario (TOML with a [predict] table), or a UAV-team
+    /// scenario ([uav_team]) for the CMPC-vs-DMPC study of Section 4.7.
     pub scenario: PathBuf,
+    /// UAV teams: team sizes, `2..7` or `2,3,5`.
+    #[arg(long)]
+    pub sizes: Option<String>,
+    /// UAV teams: random instances per size.
+    #[arg(long, default_value_t = 4)]
+    pub instances: usize,
+    /// UAV teams: the largest size also solved centrally (CMPC).
+    #[arg(long, default_value_t = 5)]
+    pub centralized_max: usize,
     /// `variable=lo:hi:count`, once or twice (default: the scenario's [study] sweep).
     /// Variables: wa, wp, horizon, bound.<output row>, m.<state>.
     #[arg(long)]
@@ -362,6 +372,48 @@ fn predict_point(
 }
 
 pub fn study(a: &StudyArgs) -> Result<(), ScenarioError> {
+    let text = crate::scenario::read(&a.scenario)?;
+    if dmpc_scenario::uav_scenario::is_uav_team(&text) {
+        let field = |reason: String| ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--sizes".into(),
+            reason,
+        };
+        let spec = a.sizes.clone().unwrap_or_else(|| "2..5".into());
+        let sizes: Vec<usize> = if let Some((lo, hi)) = spec.split_once("..") {
+            let (lo, hi): (usize, usize) = (
+                lo.trim()
+                    .parse()
+                    .map_err(|_| field(format!("bad range `{spec}`")))?,
+                hi.trim()
+                    .parse()
+                    .map_err(|_| field(format!("bad range `{spec}`")))?,
+            );
+            (lo..=hi).collect()
+        } else {
+            spec.split(',')
+                .map(|x| {
+                    x.trim()
+                        .parse()
+                        .map_err(|_| field(format!("bad size `{x}`")))
+                })
+                .collect::<Result<_, _>>()?
+        };
+        if sizes.is_empty() || sizes.contains(&0) || a.instances == 0 {
+            return Err(field("need sizes >= 1 and --instances >= 1".into()));
+        }
+        return crate::uav_report::study(
+            &a.scenario,
+            &text,
+            &crate::uav_report::StudyOptions {
+                sizes: &sizes,
+                instances: a.instances,
+                centralized_max: a.centralized_max,
+                json: a.json,
+                plot: a.plot.as_deref(),
+            },
+        );
+    }
     let loaded = load(&a.scenario)?;
     let st = &loaded.scenario.study;
     let texts = if a.sweep.is_empty() {

@@ -36,6 +36,9 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     if dmpc_scenario::vh_scenario::is_variable_horizon(&text) {
         return crate::vh_report::design(path, &text, as_json);
     }
+    if dmpc_scenario::uav_scenario::is_uav_team(&text) {
+        return crate::uav_report::design(path, &text, as_json);
+    }
     if dmpc_scenario::predict_scenario::is_predict(&text) {
         return crate::predict_report::design(path, as_json);
     }
@@ -261,6 +264,9 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     }
     if dmpc_scenario::vh_scenario::is_variable_horizon(&text) {
         return crate::vh_report::sim(a, &text);
+    }
+    if dmpc_scenario::uav_scenario::is_uav_team(&text) {
+        return crate::uav_report::sim(a, &text);
     }
     if a.method.is_some() {
         return Err(ScenarioError::Field {

@@ -996,3 +996,56 @@ fn rendezvous_900_runs() {
     assert_eq!(v["true_violations"], 0, "{v}");
     assert_eq!(v["cost_fell_by_lambda"], true, "{v}");
 }
+
+/// Section 4.7 (Table 4.2, Fig. 4-9): CMPC and DMPC on the same random instances; every
+/// UAV reaches its goal, no separation violation at or between the samples, and the
+/// JSON has the keys the study promises.
+#[test]
+fn uav_study_compares_centralized_and_decentralized() {
+    let v = json(&[
+        "study",
+        "deploy/scenarios/uav-team.toml",
+        "--sizes",
+        "2,3",
+        "--instances",
+        "2",
+        "--json",
+    ]);
+    let sizes = v["sizes"].as_array().unwrap();
+    assert_eq!(sizes.len(), 2, "{v}");
+    for (row, p) in sizes.iter().zip([2u64, 3]) {
+        assert_eq!(row["size"], p, "{row}");
+        assert_eq!(row["instances"], 2);
+        assert_eq!(row["infeasible"], 0, "{row}");
+        assert_eq!(row["separation_violations"], 0, "{row}");
+        assert_eq!(row["reached_goal"], 2 * p, "{row}");
+        for k in ["cmpc_time_s", "dmpc_time_s"] {
+            for s in ["min", "mean", "max", "std"] {
+                assert!(row[k][s].as_f64().unwrap() >= 0.0, "{k}.{s}: {row}");
+            }
+        }
+        for s in ["mean", "min", "max"] {
+            assert!(row["flight_time_diff_steps"][s].is_number(), "{row}");
+        }
+    }
+}
+
+/// Section 4.7.3: UAV 3's goal moves at step 3; DMPC stays feasible and every UAV,
+/// including UAV 3 at its new goal, arrives with the separation kept.
+#[test]
+fn uav_goal_change_keeps_dmpc_feasible() {
+    let v = json(&[
+        "sim",
+        "deploy/scenarios/uav-goal-change.toml",
+        "--runs",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(v["infeasible"], 0, "{v}");
+    assert_eq!(v["reached_goal"], 3, "{v}");
+    assert_eq!(v["separation_violations"], 0, "{v}");
+    assert!(
+        v["min_sample_separation"].as_f64().unwrap() >= 0.75 - 1e-6,
+        "{v}"
+    );
+}

@@ -662,7 +662,7 @@ pub fn simulate_uav_team(
     seed: u64,
     first: MilpSettings,
     settings: MilpSettings,
-    goal_change: Option<&GoalChange>,
+    goal_changes: &[GoalChange],
 ) -> Result<UavTeamRun> {
     use rand::SeedableRng;
     let np = d.spec.starts.len();
@@ -691,7 +691,7 @@ pub fn simulate_uav_team(
     let mut prev_x = xs.clone();
     let y = OutputConstraints::polytopic(d.spec.vehicle.constraints()?);
     for k in 0..max_steps {
-        if let Some(gc) = goal_change.filter(|g| g.step == k && g.uav < np) {
+        for gc in goal_changes.iter().filter(|g| g.step == k && g.uav < np) {
             let mut s = design.spec.clone();
             s.goals[gc.uav] = gc.goal;
             s.starts = xs.clone();

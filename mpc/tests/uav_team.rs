@@ -71,7 +71,7 @@ fn decentralized_teams_reach_their_goals_keeping_separation() {
             seed,
             first(),
             online(),
-            None,
+            &[],
         )
         .unwrap();
         assert!(
@@ -110,7 +110,7 @@ fn centralized_and_decentralized_agree_on_a_pair() {
         4,
         first(),
         online(),
-        None,
+        &[],
     )
     .unwrap();
     let dm = simulate_uav_team(
@@ -121,7 +121,7 @@ fn centralized_and_decentralized_agree_on_a_pair() {
         4,
         first(),
         online(),
-        None,
+        &[],
     )
     .unwrap();
     for r in [&c, &dm] {
@@ -156,7 +156,7 @@ fn in_flight_goal_change_stays_feasible() {
         5,
         first(),
         online(),
-        Some(&change),
+        &[change],
     )
     .unwrap();
     assert!(run.infeasible_at.is_none(), "{:?}", run.infeasible_at);

@@ -7,10 +7,12 @@
 //!   and `[study]` tables.
 //! - [`team_scenario`]: team scenarios (Ch. 4): `[[subsystem]]` tables or a `[masses]`
 //!   family, plus the `[run]` settings of the distributed runtime.
+//! - [`uav_scenario`]: UAV teams (Sections 4.6–4.7) with a `[uav_team]` table.
 //! - [`vh_scenario`]: variable-horizon scenarios (Sections 2.6–2.7, MILP) with a
 //!   `[variable_horizon]` table and optional `[obstacles]`.
 
 pub mod predict_scenario;
 pub mod scenario;
 pub mod team_scenario;
+pub mod uav_scenario;
 pub mod vh_scenario;

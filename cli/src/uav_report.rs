@@ -1,0 +1,351 @@
+//! `dmpc design` / `dmpc sim` / `dmpc study` for UAV-team scenarios (thesis Sections
+//! 4.6–4.7): the margins, closed-loop runs of CMPC or DMPC, and the CMPC-vs-DMPC study
+//! of Table 4.2 and Fig. 4-9, with trajectory plots like Fig. 4-6.
+
+use crate::report::{design_error, SimArgs};
+use crate::scenario::ScenarioError;
+use dmpc_scenario::uav_scenario::{self, UavLoaded};
+use mpc::uav_team::{simulate_uav_team, UavMethod, UavTeamDesign, UavTeamRun};
+use plotters::prelude::*;
+use serde_json::json;
+use std::path::Path;
+
+fn load(
+    path: &Path,
+    text: &str,
+    count: Option<usize>,
+    seed: Option<u64>,
+) -> Result<(UavLoaded, UavTeamDesign), ScenarioError> {
+    let loaded = uav_scenario::parse(text, path, count, seed)?;
+    let design = UavTeamDesign::new(&loaded.spec).map_err(|e| design_error(path, e))?;
+    Ok((loaded, design))
+}
+
+pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioError> {
+    let (loaded, d) = load(path, text, None, None)?;
+    let v = json!({
+        "scenario": loaded.scenario.name,
+        "uavs": loaded.spec.starts.len(),
+        "position_margin": d.margin,
+        "axis_speed": d.axis_speed,
+        "axis_force": d.axis_force,
+        "interval_dip": d.interval_dip(),
+        "step_displacement": d.step_displacement(),
+        "goals": loaded.spec.goals,
+    });
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        return Ok(());
+    }
+    println!(
+        "scenario   {}  ({}), {} UAVs",
+        loaded.scenario.name,
+        loaded.file.display(),
+        loaded.spec.starts.len()
+    );
+    println!(
+        "position margins a(j) (4.7): {:?}",
+        d.margin.iter().take(4).collect::<Vec<_>>()
+    );
+    println!(
+        "separation: L = {}, plans keep L′ = {} at the samples; between samples the dip is at most {:.4}",
+        loaded.spec.separation,
+        loaded.spec.plan_separation,
+        d.interval_dip()
+    );
+    Ok(())
+}
+
+fn method_of(a: &SimArgs, loaded: &UavLoaded) -> Result<UavMethod, ScenarioError> {
+    Ok(match a.method.as_deref() {
+        None => loaded.scenario.sim.method,
+        Some("centralized") => UavMethod::Centralized,
+        Some("decentralized") => UavMethod::Decentralized,
+        Some(other) => {
+            return Err(ScenarioError::Field {
+                file: a.scenario.clone(),
+                field: "--method".into(),
+                reason: format!("unknown method `{other}`; expected centralized or decentralized"),
+            })
+        }
+    })
+}
+
+fn run_one(
+    loaded: &UavLoaded,
+    d: &UavTeamDesign,
+    method: UavMethod,
+    steps: usize,
+    mode: mpc::sets::SampleMode,
+    seed: u64,
+) -> mpc::Result<UavTeamRun> {
+    simulate_uav_team(
+        d,
+        method,
+        steps,
+        mode,
+        seed,
+        loaded.first,
+        loaded.settings,
+        &loaded.goal_changes,
+    )
+}
+
+fn stats(v: &[f64]) -> serde_json::Value {
+    if v.is_empty() {
+        return json!({"min": null, "mean": null, "max": null, "std": null});
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    json!({
+        "min": v.iter().copied().fold(f64::INFINITY, f64::min),
+        "mean": mean,
+        "max": v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        "std": var.sqrt(),
+    })
+}
+
+/// The computation time of the second step (Section 4.7.1): the centralized solve, or
+/// the sum of the subproblems (solved in sequence).
+fn second_step_time(r: &UavTeamRun) -> Option<f64> {
+    r.solve_times.get(1).map(|t| t.iter().sum())
+}
+
+pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
+    let (loaded, d) = load(&a.scenario, text, None, None)?;
+    let method = method_of(a, &loaded)?;
+    let s = &loaded.scenario.sim;
+    let runs = a.runs.unwrap_or(s.runs).max(1);
+    let steps = a.steps.unwrap_or(s.max_steps).max(1);
+    let seed = a.seed.unwrap_or(s.seed);
+    let mode = if a.vertices {
+        mpc::sets::SampleMode::Vertices
+    } else {
+        s.disturbance
+    };
+    let results: Vec<UavTeamRun> = (0..runs)
+        .map(|i| {
+            run_one(
+                &loaded,
+                &d,
+                method,
+                steps,
+                mode,
+                mpc::simulate::run_seed(seed, i),
+            )
+        })
+        .collect::<mpc::Result<_>>()
+        .map_err(|e| design_error(&a.scenario, e))?;
+    let np = loaded.spec.starts.len();
+    let times: Vec<f64> = results.iter().filter_map(second_step_time).collect();
+    let v = json!({
+        "scenario": loaded.scenario.name,
+        "method": method,
+        "uavs": np,
+        "runs": runs,
+        "infeasible": results.iter().filter(|r| r.infeasible_at.is_some()).count(),
+        "reached_goal": results.iter().map(|r| r.arrived_at.iter().filter(|a| a.is_some()).count()).sum::<usize>(),
+        "separation_violations": results.iter().map(|r| r.separation_violations).sum::<usize>(),
+        "min_sample_separation": results.iter().map(|r| r.min_sample_separation).fold(f64::INFINITY, f64::min),
+        "min_continuous_separation": results.iter().map(|r| r.min_continuous_separation).fold(f64::INFINITY, f64::min),
+        "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
+        "second_step_time_s": stats(&times),
+        "flight_steps": results.iter().map(|r| r.arrived_at.clone()).collect::<Vec<_>>(),
+        "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
+    });
+    if let Some(path) = &a.plot {
+        write_paths(path, &loaded, &results[0]).map_err(|e| ScenarioError::Io {
+            file: path.clone(),
+            reason: e,
+        })?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        return Ok(());
+    }
+    println!(
+        "scenario   {}  ({method:?} MPC, {np} UAVs), {runs} runs",
+        loaded.scenario.name
+    );
+    println!(
+        "reached the goal {} of {}; infeasible runs {}; separation violations {} (min separation {:.3} at the samples, {:.3} between them; L = {}, L′ = {})",
+        v["reached_goal"], runs * np, v["infeasible"], v["separation_violations"],
+        v["min_sample_separation"].as_f64().unwrap_or(f64::NAN),
+        v["min_continuous_separation"].as_f64().unwrap_or(f64::NAN),
+        loaded.spec.separation, loaded.spec.plan_separation
+    );
+    println!(
+        "second-step computation time: mean {:.3} s (min {:.3}, max {:.3}); fallbacks {}",
+        v["second_step_time_s"]["mean"].as_f64().unwrap_or(f64::NAN),
+        v["second_step_time_s"]["min"].as_f64().unwrap_or(f64::NAN),
+        v["second_step_time_s"]["max"].as_f64().unwrap_or(f64::NAN),
+        v["fallbacks"]
+    );
+    Ok(())
+}
+
+/// Options of `dmpc study` for UAV teams.
+pub struct StudyOptions<'a> {
+    pub sizes: &'a [usize],
+    pub instances: usize,
+    /// Largest team solved centrally too (CMPC grows fast; the thesis stopped at 5).
+    pub centralized_max: usize,
+    pub json: bool,
+    pub plot: Option<&'a Path>,
+}
+
+/// CMPC vs DMPC on the same instances (Section 4.7): Table 4.2 and Fig. 4-9.
+pub fn study(path: &Path, text: &str, o: &StudyOptions) -> Result<(), ScenarioError> {
+    let mut rows = Vec::new();
+    let mut examples = Vec::new();
+    for &size in o.sizes {
+        let mut cm_t = Vec::new();
+        let mut dm_t = Vec::new();
+        let mut diffs = Vec::new();
+        let (mut infeasible, mut reached, mut violations) = (0usize, 0usize, 0usize);
+        for inst in 0..o.instances {
+            let (loaded, d) = load(path, text, Some(size), Some(1 + inst as u64))?;
+            let s = &loaded.scenario.sim;
+            let seed = mpc::simulate::run_seed(s.seed, inst);
+            let dm = run_one(
+                &loaded,
+                &d,
+                UavMethod::Decentralized,
+                s.max_steps,
+                s.disturbance,
+                seed,
+            )
+            .map_err(|e| design_error(path, e))?;
+            infeasible += usize::from(dm.infeasible_at.is_some());
+            reached += dm.arrived_at.iter().filter(|a| a.is_some()).count();
+            violations += dm.separation_violations;
+            dm_t.extend(second_step_time(&dm));
+            if size <= o.centralized_max {
+                let cm = run_one(
+                    &loaded,
+                    &d,
+                    UavMethod::Centralized,
+                    s.max_steps,
+                    s.disturbance,
+                    seed,
+                )
+                .map_err(|e| design_error(path, e))?;
+                infeasible += usize::from(cm.infeasible_at.is_some());
+                violations += cm.separation_violations;
+                cm_t.extend(second_step_time(&cm));
+                for (a, b) in dm.arrived_at.iter().zip(&cm.arrived_at) {
+                    if let (Some(a), Some(b)) = (a, b) {
+                        diffs.push(*a as f64 - *b as f64);
+                    }
+                }
+            }
+            if inst == 0 {
+                examples.push((size, loaded, dm));
+            }
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let row = json!({
+            "size": size,
+            "instances": o.instances,
+            "cmpc_time_s": stats(&cm_t),
+            "dmpc_time_s": stats(&dm_t),
+            "flight_time_diff_steps": if diffs.is_empty() { json!({"mean": null, "min": null, "max": null}) } else { json!({
+                "mean": mean(&diffs),
+                "min": diffs.iter().copied().fold(f64::INFINITY, f64::min),
+                "max": diffs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            })},
+            "separation_violations": violations,
+            "infeasible": infeasible,
+            "reached_goal": reached,
+        });
+        if !o.json {
+            println!(
+                "P = {size:>2}: DMPC second step mean {:.3} s (max {:.3}); CMPC mean {}; flight-time difference DMPC − CMPC mean {}; reached {reached} of {}; infeasible {infeasible}; separation violations {violations}",
+                row["dmpc_time_s"]["mean"].as_f64().unwrap_or(f64::NAN),
+                row["dmpc_time_s"]["max"].as_f64().unwrap_or(f64::NAN),
+                row["cmpc_time_s"]["mean"].as_f64().map_or("—".into(), |t| format!("{t:.3} s")),
+                row["flight_time_diff_steps"]["mean"].as_f64().map_or("—".into(), |t| format!("{t:.2} steps")),
+                size * o.instances,
+            );
+        }
+        rows.push(row);
+    }
+    if let Some(p) = o.plot {
+        write_examples(p, &examples).map_err(|e| ScenarioError::Io {
+            file: p.to_path_buf(),
+            reason: e,
+        })?;
+    }
+    if o.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"sizes": rows})).expect("json")
+        );
+    }
+    Ok(())
+}
+
+type Plot = Result<(), String>;
+
+fn draw_team(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    title: &str,
+    loaded: &UavLoaded,
+    run: &UavTeamRun,
+) -> Plot {
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(28)
+        .y_label_area_size(36)
+        .build_cartesian_2d(-6.5f64..6.5, -6.5f64..6.5)
+        .map_err(|e| e.to_string())?;
+    chart.configure_mesh().draw().map_err(|e| e.to_string())?;
+    let np = loaded.spec.starts.len();
+    for p in 0..np {
+        let end = run.arrived_at[p].unwrap_or(run.positions.len() - 1);
+        chart
+            .draw_series(LineSeries::new(
+                run.positions[..=end].iter().map(|r| (r[p][0], r[p][1])),
+                Palette99::pick(p).stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?;
+        let g = loaded.spec.goals[p];
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (g[0], g[1]),
+                5,
+                Palette99::pick(p).stroke_width(2),
+            )))
+            .map_err(|e| e.to_string())?;
+        let s = &loaded.spec.starts[p];
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("{}", p + 1),
+                (s[0] - 0.6, s[1]),
+                ("sans-serif", 14),
+            )))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn write_paths(path: &Path, loaded: &UavLoaded, run: &UavTeamRun) -> Plot {
+    let root = SVGBackend::new(path, (620, 620)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    draw_team(&root, &loaded.scenario.name, loaded, run)?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Fig. 4-6: one instance of each size.
+fn write_examples(path: &Path, ex: &[(usize, UavLoaded, UavTeamRun)]) -> Plot {
+    let cols = ex.len().clamp(1, 3);
+    let rows = ex.len().div_ceil(cols).max(1);
+    let root = SVGBackend::new(path, (420 * cols as u32, 420 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    for (area, (size, loaded, run)) in root.split_evenly((rows, cols)).iter().zip(ex) {
+        draw_team(area, &format!("{size} UAVs (DMPC)"), loaded, run)?;
+    }
+    root.present().map_err(|e| e.to_string())
+}

@@ -1,0 +1,85 @@
+//! The second step of `uav-team.toml` (Section 4.7.1 compares it, Table 4.2): DMPC (all
+//! subproblems in sequence) at 5 and 7 UAVs and CMPC at 5 UAVs, from the state after the
+//! initial plans' first move (no disturbance), warm-started from those plans.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use dmpc_scenario::uav_scenario;
+use mpc::uav_team::{initial_plans, solve_centralized, solve_subproblem, UavTeamDesign};
+use mpc::variable_horizon::VhPlan;
+use nalgebra::DVector;
+use std::path::Path;
+use std::time::Duration;
+
+struct Setup {
+    d: UavTeamDesign,
+    settings: mpc::milp::MilpSettings,
+    x0: Vec<DVector<f64>>,
+    x1: Vec<DVector<f64>>,
+    plans: Vec<VhPlan>,
+}
+
+fn setup(count: usize) -> Setup {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/uav-team.toml");
+    let text = std::fs::read_to_string(&path).expect("scenario");
+    let loaded = uav_scenario::parse(&text, &path, Some(count), None).expect("parses");
+    let d = UavTeamDesign::new(&loaded.spec).expect("designs");
+    let x0 = loaded.spec.starts.clone();
+    let all: Vec<usize> = (0..count).collect();
+    let plans = initial_plans(&d, &all, &x0, &loaded.first)
+        .expect("initial plans")
+        .plans;
+    let sys = &d.vehicles[0].spec.system;
+    let x1 = x0
+        .iter()
+        .zip(&plans)
+        .map(|(x, p)| &sys.a * x + &sys.b * &p.u[0])
+        .collect();
+    Setup {
+        d,
+        settings: loaded.settings,
+        x0,
+        x1,
+        plans,
+    }
+}
+
+fn dmpc_step(s: &Setup) -> Vec<VhPlan> {
+    let mut new: Vec<VhPlan> = Vec::new();
+    for p in 0..s.x1.len() {
+        let before: Vec<&VhPlan> = new.iter().collect();
+        let after: Vec<&VhPlan> = s.plans[p + 1..].iter().collect();
+        let r = solve_subproblem(
+            &s.d,
+            p,
+            &s.x1[p],
+            &before,
+            &after,
+            Some((&s.plans[p], &s.x0[p])),
+            &s.settings,
+        )
+        .expect("feasible");
+        new.extend(r.plans);
+    }
+    new
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("uav_team_second_step");
+    g.sample_size(10).measurement_time(Duration::from_secs(20));
+    for count in [5usize, 7] {
+        let s = setup(count);
+        g.bench_function(format!("dmpc_{count}"), |b| b.iter(|| dmpc_step(&s)));
+    }
+    let s = setup(5);
+    let all: Vec<usize> = (0..5).collect();
+    g.bench_function("cmpc_5", |b| {
+        b.iter(|| {
+            solve_centralized(&s.d, &all, &s.x1, Some((&s.plans, &s.x0)), &s.settings)
+                .expect("feasible")
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,230 @@
+//! UAV-team scenario files (thesis Sections 4.6–4.7): a `[vehicle]` (the point mass
+//! of Section 4.6.1), a `[uav_team]` table (team size, disturbance, separations, the
+//! thesis's start line and random goal line, or explicit starts and goals), optional
+//! `[[goal_change]]` entries (Section 4.7.3) and `[sim]`.
+
+use crate::scenario::{Ctx, ScenarioError};
+use crate::vh_scenario::VehicleFile;
+use mpc::milp::MilpSettings;
+use mpc::sets::SampleMode;
+use mpc::uav::PointMass;
+use mpc::uav_team::{thesis_instance, GoalChange, UavMethod, UavTeamSpec};
+use nalgebra::DVector;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UavScenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// `N`: the longest arrival a plan considers.
+    pub horizon: usize,
+    pub vehicle: VehicleFile,
+    pub uav_team: UavTeamFile,
+    #[serde(default)]
+    pub goal_change: Vec<GoalChangeFile>,
+    #[serde(default)]
+    pub sim: UavSimFile,
+}
+
+/// `[uav_team]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UavTeamFile {
+    pub count: usize,
+    /// `‖f̃‖∞` per axis.
+    pub disturbance: f64,
+    pub goal_tolerance: f64,
+    /// `L`: the true separation.
+    pub separation: f64,
+    /// `L′`: the separation of the plans at the samples.
+    pub plan_separation: f64,
+    /// Section 4.7's instances: starts on (−5, 5)–(−5, −5) heading +x at this speed,
+    /// goals random on (5, 5)–(5, −5) from `instance_seed`.
+    #[serde(default = "half")]
+    pub start_speed: f64,
+    #[serde(default = "one")]
+    pub instance_seed: u64,
+    /// Or explicit start states `(x, y, vx, vy)` and goals `(x, y)`.
+    pub starts: Option<Vec<Vec<f64>>>,
+    pub goals: Option<Vec<Vec<f64>>>,
+}
+
+fn half() -> f64 {
+    0.5
+}
+fn one() -> u64 {
+    1
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalChangeFile {
+    pub step: usize,
+    pub uav: usize,
+    pub goal: [f64; 2],
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UavSimFile {
+    pub runs: usize,
+    pub max_steps: usize,
+    pub seed: u64,
+    pub method: UavMethod,
+    pub disturbance: SampleMode,
+    pub time_limit_s: Option<f64>,
+    pub rel_gap: f64,
+}
+
+impl Default for UavSimFile {
+    fn default() -> Self {
+        Self {
+            runs: 4,
+            max_steps: 50,
+            seed: 1,
+            method: UavMethod::Decentralized,
+            disturbance: SampleMode::Uniform,
+            time_limit_s: None,
+            rel_gap: 1e-3,
+        }
+    }
+}
+
+/// A loaded UAV-team scenario.
+pub struct UavLoaded {
+    pub file: PathBuf,
+    pub scenario: UavScenario,
+    pub spec: UavTeamSpec,
+    pub goal_changes: Vec<GoalChange>,
+    /// Settings of the initial solve (first feasible) and of the others.
+    pub first: MilpSettings,
+    pub settings: MilpSettings,
+}
+
+/// True when the TOML text is a UAV-team scenario.
+pub fn is_uav_team(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("uav_team"))
+}
+
+/// Parses the scenario; `count` and `instance_seed` override the file's (for studies).
+pub fn parse(
+    text: &str,
+    path: &Path,
+    count: Option<usize>,
+    instance_seed: Option<u64>,
+) -> Result<UavLoaded, ScenarioError> {
+    let sc: UavScenario = crate::scenario::from_toml(text, path)?;
+    let cx = Ctx::new(path);
+    if sc.horizon == 0 {
+        return Err(cx.err("horizon", "must be >= 1"));
+    }
+    let t = &sc.uav_team;
+    let n = count.unwrap_or(t.count);
+    if n == 0 || n > 64 {
+        return Err(cx.err("uav_team.count", "must be between 1 and 64"));
+    }
+    let vehicle = PointMass {
+        dt: sc.vehicle.dt,
+        max_speed: sc.vehicle.max_speed,
+        max_force: sc.vehicle.max_force,
+        sides: sc.vehicle.sides,
+    };
+    let (starts, goals) = match (&t.starts, &t.goals) {
+        (None, None) => {
+            if !(t.start_speed.is_finite() && t.start_speed >= 0.0) {
+                return Err(cx.err("uav_team.start_speed", "must be finite and >= 0"));
+            }
+            thesis_instance(n, t.start_speed, instance_seed.unwrap_or(t.instance_seed))
+        }
+        (Some(s), Some(g)) => {
+            if count.is_some_and(|c| c != s.len()) {
+                return Err(cx.err(
+                    "uav_team.starts",
+                    "explicit starts fix the team size; remove them to resize the team",
+                ));
+            }
+            if s.len() != g.len() || s.len() != n {
+                return Err(cx.err(
+                    "uav_team.starts",
+                    format!(
+                        "need count = {n} starts and goals, got {} and {}",
+                        s.len(),
+                        g.len()
+                    ),
+                ));
+            }
+            let mut st = Vec::new();
+            let mut gl = Vec::new();
+            for (k, (a, b)) in s.iter().zip(g).enumerate() {
+                if a.len() != 4 || b.len() != 2 || a.iter().chain(b).any(|v| !v.is_finite()) {
+                    return Err(cx.err(
+                        &format!("uav_team.starts[{k}]"),
+                        "a start is (x, y, vx, vy) and a goal (x, y), all finite",
+                    ));
+                }
+                st.push(DVector::from_vec(a.clone()));
+                gl.push([b[0], b[1]]);
+            }
+            (st, gl)
+        }
+        _ => {
+            return Err(cx.err(
+                "uav_team.starts",
+                "give both starts and goals, or neither (the thesis's instance generator)",
+            ))
+        }
+    };
+    let spec = UavTeamSpec {
+        vehicle,
+        disturbance: t.disturbance,
+        starts,
+        goals,
+        goal_tolerance: t.goal_tolerance,
+        separation: t.separation,
+        plan_separation: t.plan_separation,
+        horizon: sc.horizon,
+    };
+    let mut goal_changes = Vec::new();
+    for (k, g) in sc.goal_change.iter().enumerate() {
+        if g.uav >= n || !(g.goal[0].is_finite() && g.goal[1].is_finite()) {
+            return Err(cx.err(
+                &format!("goal_change[{k}]"),
+                format!("needs a UAV below {n} and a finite goal"),
+            ));
+        }
+        goal_changes.push(GoalChange {
+            step: g.step,
+            uav: g.uav,
+            goal: g.goal,
+        });
+    }
+    let s = &sc.sim;
+    if s.runs == 0 || s.max_steps == 0 {
+        return Err(cx.err("sim", "runs and max_steps must be >= 1"));
+    }
+    let time_limit = match s.time_limit_s {
+        None => f64::INFINITY,
+        Some(t) if t.is_finite() && t > 0.0 => t,
+        Some(t) => return Err(cx.err("sim.time_limit_s", format!("must be > 0, got {t}"))),
+    };
+    let settings = MilpSettings {
+        time_limit,
+        rel_gap: s.rel_gap,
+        ..MilpSettings::default()
+    };
+    let first = MilpSettings {
+        first_feasible: true,
+        ..settings
+    };
+    Ok(UavLoaded {
+        file: path.to_path_buf(),
+        scenario: sc,
+        spec,
+        goal_changes,
+        first,
+        settings,
+    })
+}
