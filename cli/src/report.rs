@@ -248,6 +248,40 @@ pub struct SimArgs {
     pub method: Option<String>,
 }
 
+/// The Monte Carlo settings of one `dmpc sim`: the flags where given, else the
+/// scenario's `[sim]` values.
+pub(crate) struct SimRun {
+    pub runs: usize,
+    pub steps: usize,
+    pub seed: u64,
+    pub mode: SampleMode,
+}
+
+impl SimArgs {
+    /// Resolves `--runs`, `--steps`, `--seed`, `--vertices` against the scenario's
+    /// defaults (at least one run and one step).
+    pub(crate) fn resolve(&self, runs: usize, steps: usize, seed: u64, mode: SampleMode) -> SimRun {
+        SimRun {
+            runs: self.runs.unwrap_or(runs).max(1),
+            steps: self.steps.unwrap_or(steps).max(1),
+            seed: self.seed.unwrap_or(seed),
+            mode: if self.vertices {
+                SampleMode::Vertices
+            } else {
+                mode
+            },
+        }
+    }
+}
+
+/// Maps a plot writer's error to the scenario error naming the output file.
+pub(crate) fn plot_error(file: &Path) -> impl Fn(String) -> ScenarioError + '_ {
+    move |reason| ScenarioError::Io {
+        file: file.to_path_buf(),
+        reason,
+    }
+}
+
 /// The `p`-quantile of sorted values (nearest rank), NaN when empty.
 pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {

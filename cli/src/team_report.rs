@@ -1,6 +1,6 @@
 //! `dmpc design` / `dmpc sim` for team scenarios (decentralized MPC, thesis Ch. 4).
 
-use crate::report::{design_error, percentile, SimArgs};
+use crate::report::{design_error, percentile, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use crate::team_scenario::{self, TeamLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -120,14 +120,12 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         }
     };
     let sim = &loaded.scenario.sim;
-    let runs = a.runs.unwrap_or(sim.runs).max(1);
-    let steps = a.steps.unwrap_or(sim.steps).max(1);
-    let seed = a.seed.unwrap_or(sim.seed);
-    let mode = if a.vertices {
-        SampleMode::Vertices
-    } else {
-        sim.disturbance
-    };
+    let SimRun {
+        runs,
+        steps,
+        seed,
+        mode,
+    } = a.resolve(sim.runs, sim.steps, sim.seed, sim.disturbance);
     let cfg = TeamSimConfig {
         method,
         x0: loaded.x0.clone(),
@@ -399,14 +397,12 @@ fn sim_timed(
         });
     }
     let sim = &loaded.scenario.sim;
-    let runs = a.runs.unwrap_or(sim.runs).max(1);
-    let steps = a.steps.unwrap_or(sim.steps).max(1);
-    let seed = a.seed.unwrap_or(sim.seed);
-    let mode = if a.vertices {
-        SampleMode::Vertices
-    } else {
-        sim.disturbance
-    };
+    let SimRun {
+        runs,
+        steps,
+        seed,
+        mode,
+    } = a.resolve(sim.runs, sim.steps, sim.seed, sim.disturbance);
     let mut out = serde_json::Map::new();
     for (key, compensate) in [("algorithm_4_2", true), ("delay_ignored", false)] {
         let results: Vec<mpc::dmpc::delays::DelayedTeamRun> = (0..runs)

@@ -2,7 +2,7 @@
 //! 4.6–4.7): the margins, closed-loop runs of CMPC or DMPC, and the CMPC-vs-DMPC study
 //! of Table 4.2 and Fig. 4-9, with trajectory plots like Fig. 4-6.
 
-use crate::report::{design_error, SimArgs};
+use crate::report::{design_error, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use dmpc_scenario::uav_scenario::{self, UavLoaded};
 use mpc::uav_team::{simulate_uav_team, UavMethod, UavTeamDesign, UavTeamRun};
@@ -116,14 +116,12 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     let (loaded, d) = load(&a.scenario, text, None, None)?;
     let method = method_of(a, &loaded)?;
     let s = &loaded.scenario.sim;
-    let runs = a.runs.unwrap_or(s.runs).max(1);
-    let steps = a.steps.unwrap_or(s.max_steps).max(1);
-    let seed = a.seed.unwrap_or(s.seed);
-    let mode = if a.vertices {
-        mpc::sets::SampleMode::Vertices
-    } else {
-        s.disturbance
-    };
+    let SimRun {
+        runs,
+        steps,
+        seed,
+        mode,
+    } = a.resolve(s.runs, s.max_steps, s.seed, s.disturbance);
     let results: Vec<UavTeamRun> = (0..runs)
         .map(|i| {
             run_one(
@@ -155,10 +153,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
     });
     if let Some(path) = &a.plot {
-        write_paths(path, &loaded, &results[0]).map_err(|e| ScenarioError::Io {
-            file: path.clone(),
-            reason: e,
-        })?;
+        write_paths(path, &loaded, &results[0]).map_err(plot_error(path))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
@@ -272,10 +267,7 @@ pub fn study(path: &Path, text: &str, o: &StudyOptions) -> Result<(), ScenarioEr
         rows.push(row);
     }
     if let Some(p) = o.plot {
-        write_examples(p, &examples).map_err(|e| ScenarioError::Io {
-            file: p.to_path_buf(),
-            reason: e,
-        })?;
+        write_examples(p, &examples).map_err(plot_error(p))?;
     }
     if o.json {
         println!(

@@ -2,7 +2,7 @@
 //! Algorithm 2.2): the tightened target and obstacle sets, λ and N_max of Theorem 2.4,
 //! and Monte Carlo runs (Figs. 2-12 to 2-14).
 
-use crate::report::{design_error, percentile, SimArgs};
+use crate::report::{design_error, percentile, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use dmpc_scenario::vh_scenario::{self, VhLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -106,14 +106,12 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     loaded.spec.robust = !a.nominal;
     let design = VhDesign::new(&loaded.spec).map_err(|e| design_error(&a.scenario, e))?;
     let sim = &loaded.scenario.sim;
-    let runs = a.runs.unwrap_or(sim.runs).max(1);
-    let steps = a.steps.unwrap_or(sim.max_steps).max(1);
-    let seed = a.seed.unwrap_or(sim.seed);
-    let mode = if a.vertices {
-        SampleMode::Vertices
-    } else {
-        sim.disturbance
-    };
+    let SimRun {
+        runs,
+        steps,
+        seed,
+        mode,
+    } = a.resolve(sim.runs, sim.max_steps, sim.seed, sim.disturbance);
     let bar = ProgressBar::new(runs as u64);
     bar.set_style(
         ProgressStyle::with_template("{spinner} [{elapsed_precise}] {pos}/{len} runs")
@@ -124,10 +122,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     bar.finish_and_clear();
     let v = summarize(&design, &results);
     if let Some(path) = &a.plot {
-        write_plot(path, &loaded, &design, &results).map_err(|e| ScenarioError::Io {
-            file: path.clone(),
-            reason: e,
-        })?;
+        write_plot(path, &loaded, &design, &results).map_err(plot_error(path))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));

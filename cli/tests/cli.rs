@@ -819,18 +819,24 @@ fn bad_run_timing_is_a_clear_error() {
         // a force too large for Algorithm 4.2's tighter sets
         ("force = 0.05", "force = 0.5", &["empty", "too large"]),
     ];
+    rejects_cases(&base, "timing-bad", &["sim", "--runs", "1"], cases);
+}
+
+/// Writes each edited copy of `base` (one textual replacement per case), runs
+/// `dmpc <command[0]> FILE <command[1..]>` on it and checks that it fails cleanly,
+/// names the file and says every needle.
+fn rejects_cases(base: &str, tag: &str, command: &[&str], cases: &[(&str, &str, &[&str])]) {
     for (k, (from, to, needles)) in cases.iter().enumerate() {
         assert!(base.contains(from), "{from}");
-        let path =
-            std::env::temp_dir().join(format!("dmpc-timing-bad-{k}-{}.toml", std::process::id()));
+        let name = format!("dmpc-{tag}-{k}-{}.toml", std::process::id());
+        let path = std::env::temp_dir().join(&name);
         std::fs::write(&path, base.replacen(from, to, 1)).unwrap();
-        let (ok, _, err) = dmpc(&["sim", path.to_str().unwrap(), "--runs", "1"]);
+        let mut args = vec![command[0], path.to_str().unwrap()];
+        args.extend_from_slice(&command[1..]);
+        let (ok, _, err) = dmpc(&args);
         std::fs::remove_file(&path).ok();
         assert!(!ok && !err.contains("panicked"), "case {k}: {err}");
-        assert!(
-            err.contains("dmpc-timing-bad"),
-            "case {k}: file not named: {err}"
-        );
+        assert!(err.contains(&name), "case {k}: file not named: {err}");
         for n in *needles {
             assert!(err.contains(n), "case {k}: {n:?} missing from: {err}");
         }
@@ -961,22 +967,7 @@ fn bad_variable_horizon_scenarios_are_clear_errors() {
             &["no feasible plan"],
         ),
     ];
-    for (k, (from, to, needles)) in cases.iter().enumerate() {
-        assert!(base.contains(from), "{from}");
-        let path =
-            std::env::temp_dir().join(format!("dmpc-vh-bad-{k}-{}.toml", std::process::id()));
-        std::fs::write(&path, base.replacen(from, to, 1)).unwrap();
-        let (ok, _, err) = dmpc(&["design", path.to_str().unwrap()]);
-        std::fs::remove_file(&path).ok();
-        assert!(!ok && !err.contains("panicked"), "case {k}: {err}");
-        assert!(
-            err.contains("dmpc-vh-bad"),
-            "case {k}: file not named: {err}"
-        );
-        for n in *needles {
-            assert!(err.contains(n), "case {k}: {n:?} missing from: {err}");
-        }
-    }
+    rejects_cases(&base, "vh-bad", &["design"], cases);
 }
 
 /// The thesis's 900 rendezvous runs (Fig. 2-12); `make test-heavy`, about 2 minutes on
