@@ -134,8 +134,8 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         if a.nominal { "nominal" } else { "robust" }
     );
     println!(
-        "reached the target {} of {runs} (within N_max: {}); infeasible {}; true-constraint violations {}; obstacle violations {}",
-        v["reached"], v["reached_within_n_max"], v["infeasible_runs"], v["true_violations"], v["obstacle_violations"]
+        "reached the target {} of {runs} (within N_max: {}); infeasible {}; true-constraint violations {}; obstacle violations {} (paths between samples: {})",
+        v["reached"], v["reached_within_n_max"], v["infeasible_runs"], v["true_violations"], v["obstacle_violations"], v["path_incursions"]
     );
     println!(
         "cost decrease: worst J*(k+1) − J*(k) = {:.4} (λ = {:.4}: every step fell by at least λ: {})",
@@ -226,6 +226,8 @@ pub fn summarize(design: &VhDesign, results: &[VhRun]) -> serde_json::Value {
         "infeasible_runs": results.iter().filter(|r| r.infeasible_at.is_some()).count(),
         "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
         "obstacle_violations": results.iter().map(|r| r.obstacle_violations).sum::<usize>(),
+        // the straight path between samples entering an obstacle
+        "path_incursions": results.iter().map(|r| r.path_incursions).sum::<usize>(),
         "lambda": design.lambda,
         // largest J*(k+1) − J*(k) over all runs and steps; ≤ −λ is Theorem 2.4's (2.58)
         "worst_cost_change": worst,

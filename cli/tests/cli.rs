@@ -895,6 +895,7 @@ fn uav_avoids_the_obstacles_and_reaches_the_target() {
         assert_eq!(v["reached"], 60, "{extra:?}: {v}");
         assert_eq!(v["infeasible_runs"], 0, "{extra:?}: {v}");
         assert_eq!(v["obstacle_violations"], 0, "{extra:?}: {v}");
+        assert_eq!(v["path_incursions"], 0, "{extra:?}: {v}");
         assert_eq!(v["true_violations"], 0, "{extra:?}: {v}");
         assert_eq!(v["cost_fell_by_lambda"], true, "{extra:?}: {v}");
     }
@@ -1039,4 +1040,28 @@ fn uav_goal_change_keeps_dmpc_feasible() {
         v["min_sample_separation"].as_f64().unwrap() >= 0.75 - 1e-6,
         "{v}"
     );
+}
+
+/// Fig. 2-15: six seeded random obstacle fields, ten disturbance streams each: every
+/// run reaches the target, never inside an obstacle at or between the samples.
+#[test]
+fn random_obstacle_fields_are_avoided() {
+    let base =
+        std::fs::read_to_string(root().join("deploy/scenarios/uav-obstacle-field.toml")).unwrap();
+    assert!(base.contains("seed = 1\n"));
+    for field in 1..=6 {
+        let path =
+            std::env::temp_dir().join(format!("dmpc-field-{field}-{}.toml", std::process::id()));
+        std::fs::write(
+            &path,
+            base.replacen("seed = 1\n", &format!("seed = {field}\n"), 1),
+        )
+        .unwrap();
+        let v = json(&["sim", path.to_str().unwrap(), "--runs", "10", "--json"]);
+        std::fs::remove_file(&path).ok();
+        assert_eq!(v["reached"], 10, "field {field}: {v}");
+        assert_eq!(v["infeasible_runs"], 0, "field {field}: {v}");
+        assert_eq!(v["obstacle_violations"], 0, "field {field}: {v}");
+        assert_eq!(v["path_incursions"], 0, "field {field}: {v}");
+    }
 }

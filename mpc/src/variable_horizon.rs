@@ -18,7 +18,10 @@
 //!   That is Proposition 2.3 (`(A∖B) ∼ C = (A ∼ C) ∖ (B ⊕ (−C))`, `C = ⊕_{i<j} E L(i) W`)
 //!   with Remark 2.7's outer bound of `B ⊕ (−C)` that keeps the faces of `B`: each face
 //!   moves out by the support of `−C` (an inner approximation of the feasible set, with
-//!   the same number of constraints).
+//!   the same number of constraints). Consecutive steps share a face (and the face of
+//!   step 1 holds at the current position), so the straight path between two samples
+//!   stays out of the obstacle too; the true path leaves that chord by at most
+//!   `⅛ |a| T²` for a constant acceleration `a` over the step.
 //!
 //! **Big-M from the data.** Every plan input lies in the bounding box `U` of the input
 //! rows of `Y`, so every plan state lies in the reachable set
@@ -345,6 +348,8 @@ pub(crate) struct Layout {
     b0: usize,
     /// `[obstacle]` → first binary of steps 1..N, faces consecutive.
     c0: Vec<(usize, usize)>,
+    /// `(o_f(j), c_f(j), c_f(j+1))`: the shared-face columns of consecutive steps.
+    shared: Vec<(usize, usize, usize)>,
 }
 
 impl Layout {
@@ -561,7 +566,7 @@ pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Resul
                 c0.push((start, o.p.nrows()));
             }
         }
-        let lay = Layout {
+        let mut lay = Layout {
             nx,
             nu,
             n,
@@ -570,6 +575,7 @@ pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Resul
             s0,
             b0,
             c0,
+            shared: Vec::new(),
         };
         // dynamics (2.50a)
         for j in 0..=n {
@@ -652,6 +658,28 @@ pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Resul
                     }
                     m.ge(&pick, 1.0);
                 }
+                // between samples: a face shared by consecutive steps keeps the straight
+                // path between them out of the obstacle (a half-space is convex); the
+                // face of step 1 must hold already for the current position
+                let faces = poly.p.nrows();
+                let z0 = &obs.map * x;
+                let now: Vec<(usize, f64)> = (0..faces)
+                    .filter(|&f| (poly.p.row(f) * &z0)[0] >= d.obstacle_offsets[o][0][f] - 1e-9)
+                    .map(|f| (lay.c(o, 1, f), 1.0))
+                    .collect();
+                m.ge(&now, 1.0);
+                for j in 1..n {
+                    let mut any = Vec::with_capacity(faces);
+                    for f in 0..faces {
+                        let sh = m.var(0.0, 0.0, 1.0);
+                        let (a, b) = (lay.c(o, j, f), lay.c(o, j + 1, f));
+                        m.le(&[(sh, 1.0), (a, -1.0)], 0.0);
+                        m.le(&[(sh, 1.0), (b, -1.0)], 0.0);
+                        any.push((sh, 1.0));
+                        lay.shared.push((sh, a, b));
+                    }
+                    m.ge(&any, 1.0);
+                }
             }
         }
         Ok(lay)
@@ -713,6 +741,9 @@ pub(crate) fn candidate_into(
             }
         }
     }
+    for &(sh, a, b) in &lay.shared {
+        pt[sh] = pt[a].min(pt[b]);
+    }
     true
 }
 
@@ -732,6 +763,8 @@ pub struct VhRun {
     pub true_violations: usize,
     /// Steps at which the true position was inside an obstacle (deeper than the tolerance).
     pub obstacle_violations: usize,
+    /// Steps whose straight path to the next sample entered an obstacle.
+    pub path_incursions: usize,
     pub fallbacks: usize,
 }
 
@@ -788,6 +821,7 @@ pub fn simulate_vh(
         infeasible_at: None,
         true_violations: 0,
         obstacle_violations: 0,
+        path_incursions: 0,
         fallbacks: 0,
     };
     let y = OutputConstraints::polytopic(design.spec.constraints.clone());
@@ -822,7 +856,18 @@ pub fn simulate_vh(
         run.arrivals.push(step.plan.arrival);
         run.solve_times.push(step.solve_time);
         run.fallbacks += usize::from(step.fallback);
-        x = &sys.a * &x + &sys.b * &u + sampler.sample(&mut rng);
+        let next = &sys.a * &x + &sys.b * &u + sampler.sample(&mut rng);
+        if let Some(obs) = &design.spec.obstacles {
+            let (z0, z1) = (&obs.map * &x, &obs.map * &next);
+            let cut = (1..20).any(|t| {
+                let z = &z0 + (&z1 - &z0) * (t as f64 / 20.0);
+                obs.list
+                    .iter()
+                    .any(|o| inside_depth(o, &z) > crate::simulate::VIOLATION_TOL)
+            });
+            run.path_incursions += usize::from(cut);
+        }
+        x = next;
         run.controls.push(u);
         run.states.push(x.clone());
     }

@@ -74,6 +74,25 @@ pub struct ObstaclesFile {
     pub map: Option<Vec<Vec<f64>>>,
     #[serde(default, rename = "box")]
     pub boxes: Vec<BoxFile>,
+    /// A seeded random field of boxes (Fig. 2-15), added to `box`.
+    pub random: Option<RandomFieldFile>,
+}
+
+/// `[obstacles.random]`: `count` axis-aligned boxes with sides in
+/// `[min_size, max_size]`, placed uniformly in the region `lower`–`upper` (of the
+/// obstacle space), none containing the start or touching the target box (positions:
+/// the first two states) within `clearance`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomFieldFile {
+    pub count: usize,
+    pub seed: u64,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    pub min_size: f64,
+    pub max_size: f64,
+    #[serde(default)]
+    pub clearance: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -198,6 +217,22 @@ pub fn parse(text: &str, path: &Path) -> Result<VhLoaded, ScenarioError> {
                 let field = format!("obstacles.box[{k}]");
                 list.push(box_polytope(&cx, &field, &b.lower, &b.upper, map.nrows())?);
             }
+            if let Some(r) = &o.random {
+                let start = sc
+                    .sim
+                    .x0
+                    .as_ref()
+                    .map(|x| &map * DVector::from_vec(x.clone()));
+                for (lo, hi) in random_field(&cx, r, map.nrows(), start.as_ref(), &target)? {
+                    list.push(box_polytope(
+                        &cx,
+                        "obstacles.random",
+                        &lo,
+                        &hi,
+                        map.nrows(),
+                    )?);
+                }
+            }
             Some(Obstacles { map, list })
         }
     };
@@ -245,6 +280,70 @@ pub fn parse(text: &str, path: &Path) -> Result<VhLoaded, ScenarioError> {
         first,
         settings,
     })
+}
+
+/// A box by its lower and upper corners.
+type Corners = (Vec<f64>, Vec<f64>);
+
+/// The boxes of `[obstacles.random]` (see [`RandomFieldFile`]).
+fn random_field(
+    cx: &Ctx,
+    r: &RandomFieldFile,
+    dim: usize,
+    start: Option<&DVector<f64>>,
+    target: &HPolytope,
+) -> Result<Vec<Corners>, ScenarioError> {
+    use rand::{Rng, SeedableRng};
+    let ok = r.lower.len() == dim
+        && r.upper.len() == dim
+        && r.lower.iter().zip(&r.upper).all(|(l, u)| l < u)
+        && r.min_size > 0.0
+        && r.min_size <= r.max_size
+        && r.clearance >= 0.0;
+    if !ok {
+        return Err(cx.err(
+            "obstacles.random",
+            format!("needs {dim}-entry lower < upper, 0 < min_size <= max_size and clearance >= 0"),
+        ));
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(r.seed);
+    let mut out = Vec::new();
+    let mut tries = 0;
+    while out.len() < r.count {
+        tries += 1;
+        if tries > 10_000 {
+            return Err(cx.err(
+                "obstacles.random",
+                format!(
+                    "could not place {} boxes clear of the start and the target",
+                    r.count
+                ),
+            ));
+        }
+        let size: Vec<f64> = (0..dim)
+            .map(|_| rng.gen_range(r.min_size..=r.max_size))
+            .collect();
+        let lo: Vec<f64> = (0..dim)
+            .map(|i| rng.gen_range(r.lower[i]..=(r.upper[i] - size[i]).max(r.lower[i])))
+            .collect();
+        let hi: Vec<f64> = lo.iter().zip(&size).map(|(l, s)| l + s).collect();
+        let c = r.clearance;
+        let clear_of_start =
+            start.is_none_or(|z| (0..dim).any(|i| z[i] < lo[i] - c || z[i] > hi[i] + c));
+        // the target box on the first `dim` states: its support along ±e_i
+        let mut clear_of_target = false;
+        for i in 0..dim {
+            let mut e = DVector::zeros(target.dim());
+            e[i] = 1.0;
+            let t_hi = target.support_extended(&e).unwrap_or(f64::INFINITY);
+            let t_lo = -target.support_extended(&(-&e)).unwrap_or(f64::INFINITY);
+            clear_of_target |= hi[i] + c < t_lo || lo[i] - c > t_hi;
+        }
+        if clear_of_start && clear_of_target {
+            out.push((lo, hi));
+        }
+    }
+    Ok(out)
 }
 
 fn box_polytope(
