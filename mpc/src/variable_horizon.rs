@@ -48,6 +48,10 @@ pub const BIG_M_MARGIN: f64 = 1e-3;
 pub struct Obstacles {
     pub map: DMatrix<f64>,
     pub list: Vec<HPolytope>,
+    /// Added to every face at every plan step (and asked of the current position): the
+    /// most the true path can leave the chord between two samples, `⅛ |a|_max T²`, so
+    /// that the path itself, not only its chords, stays clear. 0 checks the chords.
+    pub path_margin: f64,
 }
 
 /// What the designer chooses (Sections 2.6.1, 2.6.3).
@@ -216,7 +220,13 @@ impl VhDesign {
                     &neg,
                     exact,
                 )?;
-                let mut h = vec![o.q.clone()];
+                if !(obs.path_margin.is_finite() && obs.path_margin >= 0.0) {
+                    return Err(MpcError::Design(format!(
+                        "the obstacle path margin must be finite and >= 0, got {}",
+                        obs.path_margin
+                    )));
+                }
+                let mut h = vec![o.q.add_scalar(obs.path_margin)];
                 for s in &steps.rows {
                     h.push(h.last().expect("non-empty") + s);
                 }

@@ -76,6 +76,11 @@ pub struct ObstaclesFile {
     pub boxes: Vec<BoxFile>,
     /// A seeded random field of boxes (Fig. 2-15), added to `box`.
     pub random: Option<RandomFieldFile>,
+    /// Added to every face of every obstacle: set it to `⅛ |a|_max T²` (the most a
+    /// path with constant acceleration over a step leaves its chord) for paths, not
+    /// only chords, that clear the obstacles. Default 0.
+    #[serde(default)]
+    pub path_margin: f64,
 }
 
 /// `[obstacles.random]`: `count` axis-aligned boxes with sides in
@@ -233,7 +238,14 @@ pub fn parse(text: &str, path: &Path) -> Result<VhLoaded, ScenarioError> {
                     )?);
                 }
             }
-            Some(Obstacles { map, list })
+            if !(o.path_margin.is_finite() && o.path_margin >= 0.0) {
+                return Err(cx.err("obstacles.path_margin", "must be finite and >= 0"));
+            }
+            Some(Obstacles {
+                map,
+                list,
+                path_margin: o.path_margin,
+            })
         }
     };
     let x0 = match &sc.sim.x0 {
