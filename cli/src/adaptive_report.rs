@@ -55,13 +55,8 @@ pub fn sim(
         "control_energy_mean": results.iter().map(|r| r.control_energy).sum::<f64>() / runs as f64,
     });
     if let Some(path) = plot {
-        draw(path, &loaded.scenario.name, first, &ad.bound.directions).map_err(|e| {
-            ScenarioError::Field {
-                file: loaded.file.clone(),
-                field: "--plot".into(),
-                reason: e.to_string(),
-            }
-        })?;
+        draw(path, &loaded.scenario.name, first, &ad.bound.directions)
+            .map_err(|e| crate::report::plot_error(path, e))?;
     }
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));

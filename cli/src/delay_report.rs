@@ -76,13 +76,8 @@ pub fn sim(
         "prediction_error_box_with_delay": pbox.iter().copied().collect::<Vec<f64>>(),
     });
     if let Some(path) = plot {
-        draw(path, &loaded.scenario.name, handling, &results, &pbox).map_err(|e| {
-            ScenarioError::Field {
-                file: loaded.file.clone(),
-                field: "--plot".into(),
-                reason: e.to_string(),
-            }
-        })?;
+        draw(path, &loaded.scenario.name, handling, &results, &pbox)
+            .map_err(|e| crate::report::plot_error(path, e))?;
     }
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));

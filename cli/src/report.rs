@@ -274,11 +274,11 @@ impl SimArgs {
     }
 }
 
-/// Maps a plot writer's error to the scenario error naming the output file.
-pub(crate) fn plot_error(file: &Path) -> impl Fn(String) -> ScenarioError + '_ {
-    move |reason| ScenarioError::Io {
+/// A plot writer's failure, as the scenario error naming the output file.
+pub(crate) fn plot_error(file: &Path, reason: impl std::fmt::Display) -> ScenarioError {
+    ScenarioError::Io {
         file: file.to_path_buf(),
-        reason,
+        reason: reason.to_string(),
     }
 }
 
@@ -418,12 +418,8 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     }
     if let Some(path) = &a.plot {
         let xc = convergence_region(&design, &loaded.cost);
-        plot::write(path, &loaded.scenario, &results, xc.as_deref()).map_err(|e| {
-            ScenarioError::Io {
-                file: path.clone(),
-                reason: e,
-            }
-        })?;
+        plot::write(path, &loaded.scenario, &results, xc.as_deref())
+            .map_err(|e| crate::report::plot_error(path, e))?;
         if !a.json {
             println!("plot       {}", path.display());
         }

@@ -117,11 +117,7 @@ pub fn sets(a: &SetsArgs) -> Result<(), ScenarioError> {
             &fs.x_feas,
             &fs.x_next,
         )
-        .map_err(|e| ScenarioError::Field {
-            file: a.scenario.clone(),
-            field: "--plot".into(),
-            reason: e.to_string(),
-        })?;
+        .map_err(|e| crate::report::plot_error(path, e))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));

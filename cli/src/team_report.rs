@@ -145,12 +145,8 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     bar.finish_and_clear();
     let v = summarize(&results, &team, method, steps);
     if let Some(path) = &a.plot {
-        crate::plot::write_team(path, &loaded.scenario.name, &results).map_err(|e| {
-            ScenarioError::Io {
-                file: path.clone(),
-                reason: e,
-            }
-        })?;
+        crate::plot::write_team(path, &loaded.scenario.name, &results)
+            .map_err(|e| crate::report::plot_error(path, e))?;
     }
     if let Some(path) = &a.log {
         let text: String = results
@@ -365,10 +361,7 @@ pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
         );
     }
     if let Some(path) = &a.plot {
-        crate::plot::write_scale(path, &rows).map_err(|e| ScenarioError::Io {
-            file: path.clone(),
-            reason: e,
-        })?;
+        crate::plot::write_scale(path, &rows).map_err(|e| crate::report::plot_error(path, e))?;
     }
     Ok(())
 }

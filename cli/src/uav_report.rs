@@ -153,7 +153,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
     });
     if let Some(path) = &a.plot {
-        write_paths(path, &loaded, &results[0]).map_err(plot_error(path))?;
+        write_paths(path, &loaded, &results[0]).map_err(|e| plot_error(path, e))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
@@ -267,7 +267,7 @@ pub fn study(path: &Path, text: &str, o: &StudyOptions) -> Result<(), ScenarioEr
         rows.push(row);
     }
     if let Some(p) = o.plot {
-        write_examples(p, &examples).map_err(plot_error(p))?;
+        write_examples(p, &examples).map_err(|e| plot_error(p, e))?;
     }
     if o.json {
         println!(

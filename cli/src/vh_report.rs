@@ -122,7 +122,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     bar.finish_and_clear();
     let v = summarize(&design, &results);
     if let Some(path) = &a.plot {
-        write_plot(path, &loaded, &design, &results).map_err(plot_error(path))?;
+        write_plot(path, &loaded, &design, &results).map_err(|e| plot_error(path, e))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
