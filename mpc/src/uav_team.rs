@@ -29,7 +29,7 @@
 //! binaries are needed (this prunes distant pairs and early steps).
 
 use crate::error::{MpcError, Result};
-use crate::milp::{solve_milp_from, Milp, MilpSettings};
+use crate::milp::{solve_milp_from, Milp, MilpSettings, POINT_TOL};
 use crate::policy::PolicySpec;
 use crate::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use crate::tightening::{tightening_steps, OutputConstraints, TighteningMethod};
@@ -101,10 +101,7 @@ impl UavTeamDesign {
             )));
         }
         let sys = spec.vehicle.system()?;
-        let w = ConvexSet::image(
-            sys.b.clone(),
-            ConvexSet::symmetric_box(DVector::from_element(2, spec.disturbance)),
-        )?;
+        let w = disturbance_set(spec, &sys)?;
         let mut vehicles = Vec::with_capacity(np);
         for (p, (x0, g)) in spec.starts.iter().zip(&spec.goals).enumerate() {
             if x0.len() != 4 {
@@ -114,31 +111,7 @@ impl UavTeamDesign {
                     x0.len(),
                 ));
             }
-            let e = spec.goal_tolerance;
-            let target = HPolytope::new(
-                DMatrix::from_row_slice(
-                    4,
-                    4,
-                    &[
-                        1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0,
-                        0.0, 0.0,
-                    ],
-                ),
-                DVector::from_vec(vec![g[0] + e, e - g[0], g[1] + e, e - g[1]]),
-            )?;
-            let d = VhDesign::new(&VhSpec {
-                system: sys.clone(),
-                disturbance: w.clone(),
-                constraints: spec.vehicle.constraints()?,
-                target,
-                horizon: spec.horizon,
-                policy: PolicySpec::Nilpotent,
-                gamma: 0.0,
-                obstacles: None,
-                robust: true,
-            })
-            .map_err(|e| MpcError::Design(format!("UAV {p}: {e}")))?;
-            vehicles.push(d);
+            vehicles.push(vehicle_design(spec, &sys, &w, p, *g)?);
         }
         // a(j) for the four position directions (equal by symmetry; the largest is used)
         let d0 = &vehicles[0];
@@ -208,6 +181,58 @@ impl UavTeamDesign {
         (mid - spread, mid + spread)
     }
 
+    /// Moves UAV `p`'s goal (Section 4.7.3): its design is rebuilt for the new goal box;
+    /// the other UAVs' designs do not depend on it.
+    pub fn change_goal(&mut self, p: usize, goal: [f64; 2]) -> Result<()> {
+        if p >= self.vehicles.len() || !(goal[0].is_finite() && goal[1].is_finite()) {
+            return Err(MpcError::Design(format!(
+                "goal change: needs a UAV below {} and a finite goal, got UAV {p} and {goal:?}",
+                self.vehicles.len()
+            )));
+        }
+        let sys = self.spec.vehicle.system()?;
+        let w = disturbance_set(&self.spec, &sys)?;
+        self.vehicles[p] = vehicle_design(&self.spec, &sys, &w, p, goal)?;
+        self.spec.goals[p] = goal;
+        Ok(())
+    }
+
+    /// Applies the goal changes due at step `k`; returns the UAVs whose goal moved
+    /// (their previous plans head elsewhere, so they have no candidate this step).
+    pub fn apply_goal_changes(&mut self, k: usize, changes: &[GoalChange]) -> Result<Vec<usize>> {
+        let mut moved = Vec::new();
+        let np = self.vehicles.len();
+        for gc in changes.iter().filter(|g| g.step == k && g.uav < np) {
+            self.change_goal(gc.uav, gc.goal)?;
+            moved.push(gc.uav);
+        }
+        Ok(moved)
+    }
+
+    /// The UAVs still flying at states `xs`: not yet in their goal boxes (in index order).
+    /// `arrived_at[p]` is set to `k` for those that arrive now; arrived UAVs stay out.
+    pub fn still_flying(
+        &self,
+        k: usize,
+        xs: &[DVector<f64>],
+        arrived_at: &mut [Option<usize>],
+    ) -> Vec<usize> {
+        for (p, x) in xs.iter().enumerate() {
+            if arrived_at[p].is_none() && self.arrived(p, x) {
+                arrived_at[p] = Some(k);
+            }
+        }
+        (0..xs.len()).filter(|&p| arrived_at[p].is_none()).collect()
+    }
+
+    /// The true disturbance force sampler (a box `‖f̃‖∞ ≤` disturbance) by `mode`.
+    pub fn disturbance_sampler(&self, mode: SampleMode) -> Result<SetSampler> {
+        SetSampler::new(
+            &ConvexSet::symmetric_box(DVector::from_element(2, self.spec.disturbance)),
+            mode,
+        )
+    }
+
     fn a(&self, j: usize) -> f64 {
         self.margin[j.min(self.margin.len() - 1)]
     }
@@ -216,6 +241,47 @@ impl UavTeamDesign {
     pub fn arrived(&self, p: usize, x: &DVector<f64>) -> bool {
         self.vehicles[p].spec.target.contains(x, 1e-9)
     }
+}
+
+/// `W = B·{‖f̃‖∞ ≤ disturbance}`: the disturbance force enters like the control.
+fn disturbance_set(spec: &UavTeamSpec, sys: &crate::system::LinearSystem) -> Result<ConvexSet> {
+    ConvexSet::image(
+        sys.b.clone(),
+        ConvexSet::symmetric_box(DVector::from_element(2, spec.disturbance)),
+    )
+}
+
+/// UAV `p`'s variable-horizon design: the goal box `‖r − g‖∞ ≤ ε` as its target.
+fn vehicle_design(
+    spec: &UavTeamSpec,
+    sys: &crate::system::LinearSystem,
+    w: &ConvexSet,
+    p: usize,
+    g: [f64; 2],
+) -> Result<VhDesign> {
+    let e = spec.goal_tolerance;
+    let target = HPolytope::new(
+        DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0,
+            ],
+        ),
+        DVector::from_vec(vec![g[0] + e, e - g[0], g[1] + e, e - g[1]]),
+    )?;
+    VhDesign::new(&VhSpec {
+        system: sys.clone(),
+        disturbance: w.clone(),
+        constraints: spec.vehicle.constraints()?,
+        target,
+        horizon: spec.horizon,
+        policy: PolicySpec::Nilpotent,
+        gamma: 0.0,
+        obstacles: None,
+        robust: true,
+    })
+    .map_err(|e| MpcError::Design(format!("UAV {p}: {e}")))
 }
 
 /// Another UAV's plan as data: its positions `r(0..=N)` and its arrival step.
@@ -488,22 +554,25 @@ pub fn solve_centralized(
     )
 }
 
-/// UAV `p`'s decentralized subproblem (step 5 of Algorithm 4.1): `before` are the
-/// current plans of the UAVs planning earlier this step, `after` the previous plans of
-/// those planning later (shifted here).
-#[allow(clippy::too_many_arguments)]
-pub fn solve_subproblem(
+/// UAV `p`'s subproblem MILP: its own columns and rows, and the pair rows against the
+/// fixed intents of the others (`before`: current plans; `after`: previous plans,
+/// shifted).
+struct Subproblem {
+    m: Milp,
+    lay: Layout,
+    rows: PairRows,
+}
+
+fn subproblem_milp(
     d: &UavTeamDesign,
     p: usize,
     x: &DVector<f64>,
     before: &[&VhPlan],
     after: &[&VhPlan],
-    previous: Option<(&VhPlan, &DVector<f64>)>,
-    settings: &MilpSettings,
-) -> Result<TeamSolve> {
+) -> Result<Subproblem> {
     let mut m = Milp::new();
     let lay = add_vehicle(&mut m, &d.vehicles[p], x)?;
-    let mut groups = PairRows::default();
+    let mut rows = PairRows::default();
     let intents: Vec<(Intent, bool)> = before
         .iter()
         .map(|q| (Intent::current(q), true))
@@ -527,21 +596,155 @@ pub fn solve_subproblem(
             &|j| d.a(j) + if earlier { d.a(j) } else { d.a(j + 1) },
             data_error,
         );
-        groups.groups.extend(r.groups);
-        groups.shared.extend(r.shared);
+        rows.groups.extend(r.groups);
+        rows.shared.extend(r.shared);
     }
-    let start = previous.and_then(|(plan, xprev)| {
-        let mut pt = vec![0.0; m.num_vars()];
-        candidate_into(&d.vehicles[p], &lay, plan, xprev, x, &mut pt).then(|| {
-            faces_of_candidate(&m, &mut pt, &groups);
+    Ok(Subproblem { m, lay, rows })
+}
+
+impl Subproblem {
+    /// The candidate (2.52) of `plan` (made from `x_prev`) as a point of this MILP.
+    fn candidate(
+        &self,
+        d: &VhDesign,
+        plan: &VhPlan,
+        x_prev: &DVector<f64>,
+        x: &DVector<f64>,
+    ) -> Option<Vec<f64>> {
+        let mut pt = vec![0.0; self.m.num_vars()];
+        candidate_into(d, &self.lay, plan, x_prev, x, &mut pt).then(|| {
+            faces_of_candidate(&self.m, &mut pt, &self.rows);
             pt
         })
-    });
-    if let Some(pt) = &start {
-        let cost = m.objective(pt);
-        bound_arrival(&mut m, &lay, cost);
     }
-    finish(d, &m, &[lay], &[p], start, settings, "UAV subproblem")
+}
+
+/// UAV `p`'s decentralized subproblem (step 5 of Algorithm 4.1): `before` are the
+/// current plans of the UAVs planning earlier this step, `after` the previous plans of
+/// those planning later (shifted here).
+#[allow(clippy::too_many_arguments)]
+pub fn solve_subproblem(
+    d: &UavTeamDesign,
+    p: usize,
+    x: &DVector<f64>,
+    before: &[&VhPlan],
+    after: &[&VhPlan],
+    previous: Option<(&VhPlan, &DVector<f64>)>,
+    settings: &MilpSettings,
+) -> Result<TeamSolve> {
+    let mut sub = subproblem_milp(d, p, x, before, after)?;
+    let start = previous.and_then(|(plan, xprev)| sub.candidate(&d.vehicles[p], plan, xprev, x));
+    if let Some(pt) = &start {
+        let cost = sub.m.objective(pt);
+        bound_arrival(&mut sub.m, &sub.lay, cost);
+    }
+    finish(
+        d,
+        &sub.m,
+        &[sub.lay],
+        &[p],
+        start,
+        settings,
+        "UAV subproblem",
+    )
+}
+
+/// The stand-in for UAV `p` when its plan does not come (the coordinator's, as (4.39)):
+/// its candidate (2.52) from `previous`, checked against every row of p's subproblem
+/// to [`POINT_TOL`]. `None` when there is no candidate (the previous plan had arrived)
+/// or it misses a row (Theorem 4.1's assumptions do not hold).
+pub fn stand_in(
+    d: &UavTeamDesign,
+    p: usize,
+    x: &DVector<f64>,
+    before: &[&VhPlan],
+    after: &[&VhPlan],
+    previous: (&VhPlan, &DVector<f64>),
+) -> Result<Option<VhPlan>> {
+    let sub = subproblem_milp(d, p, x, before, after)?;
+    let Some(pt) = sub.candidate(&d.vehicles[p], previous.0, previous.1, x) else {
+        return Ok(None);
+    };
+    Ok((sub.m.max_violation(&pt) <= POINT_TOL).then(|| plan_of(&d.vehicles[p], &sub.lay, &pt)))
+}
+
+/// One step of the true UAVs: `x⁺ = A x + B (u + f̃)` for those flying (the force held
+/// over the step); an arrived UAV stays where it is. Returns the next states and the
+/// true accelerations `u + f̃` (zero for arrived UAVs).
+pub fn advance(
+    d: &UavTeamDesign,
+    xs: &[DVector<f64>],
+    flying: &[usize],
+    controls: &[Option<DVector<f64>>],
+    forces: &[DVector<f64>],
+) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    let sys = &d.vehicles[0].spec.system;
+    let mut next = xs.to_vec();
+    let mut acc = vec![DVector::zeros(2); xs.len()];
+    for &p in flying {
+        if let Some(u) = &controls[p] {
+            next[p] = &sys.a * &xs[p] + &sys.b * (u + &forces[p]);
+            acc[p] = u + &forces[p];
+        }
+    }
+    (next, acc)
+}
+
+/// The referee's separation check of one step, for the pairs both flying.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeparationCheck {
+    /// Smallest `‖r_p − r_q‖∞` at the sample `kT`.
+    pub at_sample: f64,
+    /// Smallest along the exact paths over `[kT, (k+1)T]` (21 points).
+    pub continuous: f64,
+    /// Instants (of the 21 per pair) closer than `L`.
+    pub violations: usize,
+}
+
+/// Separation between the UAVs `flying` from states `xs` with true accelerations `acc`
+/// held over the step (the double integrator's exact path is quadratic in time).
+pub fn separation_check(
+    d: &UavTeamDesign,
+    xs: &[DVector<f64>],
+    acc: &[DVector<f64>],
+    flying: &[usize],
+) -> SeparationCheck {
+    let mut out = SeparationCheck {
+        at_sample: f64::INFINITY,
+        continuous: f64::INFINITY,
+        violations: 0,
+    };
+    for (ai, &p) in flying.iter().enumerate() {
+        for &q in &flying[ai + 1..] {
+            for t in 0..=20 {
+                let tau = t as f64 / 20.0 * d.spec.vehicle.dt;
+                let at = |i: usize| {
+                    let (x, a) = (&xs[i], &acc[i]);
+                    [
+                        x[0] + x[2] * tau + 0.5 * a[0] * tau * tau,
+                        x[1] + x[3] * tau + 0.5 * a[1] * tau * tau,
+                    ]
+                };
+                let (rp, rq) = (at(p), at(q));
+                let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
+                if t == 0 {
+                    out.at_sample = out.at_sample.min(sep);
+                }
+                out.continuous = out.continuous.min(sep);
+                if sep < d.spec.separation - 1e-9 {
+                    out.violations += 1;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// True when UAV `p`'s applied control `u` at `x` leaves the speed or force polygons.
+pub fn limits_violated(d: &UavTeamDesign, x: &DVector<f64>, u: &DVector<f64>) -> Result<bool> {
+    let y = OutputConstraints::polytopic(d.spec.vehicle.constraints()?);
+    let sys = &d.vehicles[0].spec.system;
+    Ok(y.violated(&sys.output(x, u), crate::simulate::VIOLATION_TOL))
 }
 
 fn finish(
@@ -666,11 +869,7 @@ pub fn simulate_uav_team(
 ) -> Result<UavTeamRun> {
     use rand::SeedableRng;
     let np = d.spec.starts.len();
-    let sys = &d.vehicles[0].spec.system;
-    let force = SetSampler::new(
-        &ConvexSet::symmetric_box(DVector::from_element(2, d.spec.disturbance)),
-        mode,
-    )?;
+    let force = d.disturbance_sampler(mode)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut design = d.clone();
     let mut xs = d.spec.starts.clone();
@@ -689,25 +888,13 @@ pub fn simulate_uav_team(
     let mut plans: Vec<Option<VhPlan>> = vec![None; np];
     let mut no_candidate = vec![false; np];
     let mut prev_x = xs.clone();
-    let y = OutputConstraints::polytopic(d.spec.vehicle.constraints()?);
     for k in 0..max_steps {
-        for gc in goal_changes.iter().filter(|g| g.step == k && g.uav < np) {
-            let mut s = design.spec.clone();
-            s.goals[gc.uav] = gc.goal;
-            s.starts = xs.clone();
-            let nd = UavTeamDesign::new(&s)?;
-            design.vehicles[gc.uav] = nd.vehicles[gc.uav].clone();
-            design.spec.goals[gc.uav] = gc.goal;
-            // the old plan heads elsewhere: no candidate for the changed UAV this step
-            // (the others still see its old plan as its intent)
-            no_candidate[gc.uav] = true;
+        // the old plan of a UAV whose goal moved heads elsewhere: no candidate for it
+        // this step (the others still see its old plan as its intent)
+        for p in design.apply_goal_changes(k, goal_changes)? {
+            no_candidate[p] = true;
         }
-        for (p, x) in xs.iter().enumerate() {
-            if run.arrived_at[p].is_none() && design.arrived(p, x) {
-                run.arrived_at[p] = Some(k);
-            }
-        }
-        let active: Vec<usize> = (0..np).filter(|&p| run.arrived_at[p].is_none()).collect();
+        let active = design.still_flying(k, &xs, &mut run.arrived_at);
         if active.is_empty() {
             break;
         }
@@ -793,45 +980,28 @@ pub fn simulate_uav_team(
             no_candidate.fill(false);
         }
         run.solve_times.push(times);
-        // apply, with the disturbance force held over the step
+        // apply, with the disturbance force held over the step (one draw per UAV, in
+        // index order, flying or not)
         prev_x = xs.clone();
-        let mut next = xs.clone();
-        let mut us = vec![DVector::zeros(2); np];
-        for p in 0..np {
-            let w = force.sample(&mut rng);
-            if let (true, Some(plan)) = (active.contains(&p), plans[p].as_ref()) {
-                let u = plan.u[0].clone();
-                if y.violated(&sys.output(&xs[p], &u), crate::simulate::VIOLATION_TOL) {
-                    run.true_violations += 1;
-                }
-                next[p] = &sys.a * &xs[p] + &sys.b * (&u + &w);
-                us[p] = u + w;
+        let forces: Vec<DVector<f64>> = (0..np).map(|_| force.sample(&mut rng)).collect();
+        let controls: Vec<Option<DVector<f64>>> = (0..np)
+            .map(|p| {
+                plans[p]
+                    .as_ref()
+                    .filter(|_| active.contains(&p))
+                    .map(|pl| pl.u[0].clone())
+            })
+            .collect();
+        for &p in &active {
+            if let Some(u) = &controls[p] {
+                run.true_violations += usize::from(limits_violated(&design, &xs[p], u)?);
             }
         }
-        // separation at the sample and along the ZOH paths, for pairs in the air
-        for (ai, &p) in active.iter().enumerate() {
-            for &q in &active[ai + 1..] {
-                for t in 0..=20 {
-                    let tau = t as f64 / 20.0 * d.spec.vehicle.dt;
-                    let at = |i: usize| {
-                        let (x, a) = (&xs[i], &us[i]);
-                        [
-                            x[0] + x[2] * tau + 0.5 * a[0] * tau * tau,
-                            x[1] + x[3] * tau + 0.5 * a[1] * tau * tau,
-                        ]
-                    };
-                    let (rp, rq) = (at(p), at(q));
-                    let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
-                    if t == 0 {
-                        run.min_sample_separation = run.min_sample_separation.min(sep);
-                    }
-                    run.min_continuous_separation = run.min_continuous_separation.min(sep);
-                    if sep < d.spec.separation - 1e-9 {
-                        run.separation_violations += 1;
-                    }
-                }
-            }
-        }
+        let (next, acc) = advance(&design, &xs, &active, &controls, &forces);
+        let sep = separation_check(d, &xs, &acc, &active);
+        run.min_sample_separation = run.min_sample_separation.min(sep.at_sample);
+        run.min_continuous_separation = run.min_continuous_separation.min(sep.continuous);
+        run.separation_violations += sep.violations;
         xs = next;
         run.positions
             .push(xs.iter().map(|x| [x[0], x[1]]).collect());
