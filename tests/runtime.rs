@@ -643,3 +643,145 @@ fn timed_realtime_overruns_are_logged_against_the_allowance() {
     assert!(checked >= 10);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The in-process DMPC run of a UAV-team scenario with the agents' MILP settings
+/// (their time limit is a share of the deadline; it does not bind here).
+fn uav_in_process(file: &Path, vehicles: Option<usize>) -> mpc::uav_team::UavTeamRun {
+    let t = dmpc_runtime::load_uav_file(file, vehicles, None, None, None).unwrap();
+    let d = mpc::uav_team::UavTeamDesign::new(&t.spec).unwrap();
+    let settings = mpc::milp::MilpSettings {
+        time_limit: t.settings.time_limit.min(0.8 * t.run.deadline_ms / 1e3),
+        ..t.settings
+    };
+    mpc::uav_team::simulate_uav_team(
+        &d,
+        mpc::uav_team::UavMethod::Decentralized,
+        t.run.steps,
+        t.scenario.sim.disturbance,
+        t.run.seed,
+        t.first,
+        settings,
+        &t.goal_changes,
+    )
+    .unwrap()
+}
+
+/// Positions `[step][uav]` the plant logged, the final ones included.
+fn uav_positions(dir: &Path) -> Vec<Vec<[f64; 2]>> {
+    let (states, _) = plant_trajectory(dir);
+    let last = log(dir, "plant")
+        .into_iter()
+        .find(|v| v["event"] == "final")
+        .expect("final event");
+    let last: Vec<Vec<f64>> = serde_json::from_str(last["states"].as_str().unwrap()).unwrap();
+    states
+        .iter()
+        .chain(std::iter::once(&last))
+        .map(|s| s.iter().map(|x| [x[0], x[1]]).collect())
+        .collect()
+}
+
+/// Sections 4.6–4.7 as processes: one agent per UAV solving only its own MILP, the
+/// coordinator's token in index order among the UAVs still flying, the plant as
+/// referee. With the goal change of Section 4.7.3 (UAV 3 turns to (0, 8) at step 3),
+/// the run equals `simulate_uav_team` bit for bit: the same library calls on the same
+/// numbers, the same disturbance stream.
+#[test]
+fn lockstep_uav_team_reproduces_in_process_dmpc_with_goal_change() {
+    let file = scenario("uav-goal-change.toml");
+    let dir = temp_dir("uav-repro");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    assert_eq!(s["stand_in_steps"], 0, "{s}");
+    let u = &s["uav_team"];
+    assert_eq!(u["reached_goal"], 3, "{s}");
+    assert_eq!(u["separation_violations"], 0, "{s}");
+    assert_eq!(u["limit_violations"], 0, "{s}");
+    let reference = uav_in_process(&file, None);
+    assert!(reference.infeasible_at.is_none());
+    let positions = uav_positions(&dir);
+    assert_eq!(positions.len(), reference.positions.len(), "steps");
+    for (k, (a, b)) in positions.iter().zip(&reference.positions).enumerate() {
+        assert_eq!(a, b, "positions at step {k}");
+    }
+    let arrived: Vec<i64> = reference
+        .arrived_at
+        .iter()
+        .map(|a| a.map_or(-1, |s| s as i64))
+        .collect();
+    assert_eq!(u["arrived_at"], serde_json::json!(arrived), "{s}");
+    assert_eq!(
+        u["min_continuous_separation"].as_f64().unwrap(),
+        reference.min_continuous_separation
+    );
+    // UAV 3 ends at its new goal
+    let end = positions.last().unwrap()[2];
+    assert!(
+        (end[0] - 0.0).abs() <= 0.3 && (end[1] - 8.0).abs() <= 0.3,
+        "{end:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Theorem 4.1 through the runtime: agents that never answer in time are replaced by
+/// the coordinator's stand-ins — each UAV's candidate, checked against its subproblem —
+/// and the team still arrives with no separation or limit violation.
+#[test]
+fn uav_agents_that_always_miss_the_deadline_fly_on_checked_stand_ins() {
+    let file = scenario("uav-team.toml");
+    let dir = temp_dir("uav-late");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--vehicles",
+        "4",
+        "--deadline-ms",
+        "0.001",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    let misses = s["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 40, "{s}");
+    assert_eq!(s["stand_in_steps"].as_u64().unwrap(), misses, "{s}");
+    let u = &s["uav_team"];
+    assert_eq!(u["reached_goal"], 4, "{s}");
+    assert_eq!(u["separation_violations"], 0, "{s}");
+    assert_eq!(u["limit_violations"], 0, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn uav_runs_refuse_what_they_cannot_do() {
+    let file = scenario("uav-team.toml");
+    let out = dmpc(&["run", file.to_str().unwrap(), "--clock", "realtime"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("uav-team.toml") && err.contains("lockstep"),
+        "{err}"
+    );
+    let dir = temp_dir("uav-bad");
+    let bad = scenario_variant(
+        "uav-team.toml",
+        &dir,
+        &[(
+            "[sim]",
+            "[run.timing]\nmeasure_ms = [0.0]\nallowance_ms = [1.0]\n\n[sim]",
+        )],
+    );
+    let out = dmpc(&["run", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("run.timing") && err.contains("UAV"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -15,6 +15,8 @@ use nalgebra::DVector;
 use std::time::Duration;
 use tracing::info;
 
+mod uav;
+
 #[derive(Parser, Debug)]
 #[command(name = "dmpc-agent", about = "One subsystem of a dmpc team")]
 struct Cli {
@@ -131,6 +133,9 @@ impl Agent {
 
 fn run(cli: &Cli) -> Result<()> {
     let c = &cli.common;
+    if dmpc_runtime::is_uav_file(&c.scenario) {
+        return uav::run(c, cli.subsystem, cli.spin);
+    }
     let loaded = dmpc_runtime::load_team(c)?;
     let np = loaded.spec.subsystems.len();
     let p = cli.subsystem;

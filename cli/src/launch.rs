@@ -66,29 +66,47 @@ fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
 /// Runs the team; returns the summary (also written to `<out>/summary.json`).
 pub fn run(a: &RunArgs) -> Result<(), String> {
     let stale = remove_stale_runs();
-    let loaded = dmpc_runtime::load_team_file(
-        &a.scenario,
-        a.vehicles,
-        a.clock,
-        a.steps,
-        a.seed,
-        a.deadline_ms,
-    )
-    .map_err(|e| e.to_string())?;
-    let np = loaded.spec.subsystems.len();
-    check_capacity(&loaded.spec).map_err(|e| format!("{}: {e}", a.scenario.display()))?;
-    let r = &loaded.run;
-    if r.clock == Clock::Realtime
-        && loaded.timed.is_none()
-        && r.deadline_ms * np as f64 >= r.period_ms
-    {
-        return Err(format!(
-            "{}: realtime clock: {np} agents × deadline {} ms must fit in the period of {} ms (set run.deadline_ms / --deadline-ms or run.period_ms)",
-            a.scenario.display(),
-            r.deadline_ms,
-            r.period_ms
-        ));
-    }
+    // what the launcher needs: the name, the team size and the step's wall length
+    let (name, np, period_ms) = if dmpc_runtime::is_uav_file(&a.scenario) {
+        if a.clock == Some(Clock::Realtime) {
+            return Err(format!(
+                "{}: --clock realtime: UAV teams run under the lockstep clock (each agent's MILP gets run.deadline_ms of wall time)",
+                a.scenario.display()
+            ));
+        }
+        let loaded =
+            dmpc_runtime::load_uav_file(&a.scenario, a.vehicles, a.steps, a.seed, a.deadline_ms)
+                .map_err(|e| e.to_string())?;
+        let np = loaded.spec.starts.len();
+        dmpc_protocol::check_limits(np, loaded.spec.horizon, 4, 2, 0)
+            .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
+        (loaded.scenario.name.clone(), np, loaded.run.deadline_ms)
+    } else {
+        let loaded = dmpc_runtime::load_team_file(
+            &a.scenario,
+            a.vehicles,
+            a.clock,
+            a.steps,
+            a.seed,
+            a.deadline_ms,
+        )
+        .map_err(|e| e.to_string())?;
+        let np = loaded.spec.subsystems.len();
+        check_capacity(&loaded.spec).map_err(|e| format!("{}: {e}", a.scenario.display()))?;
+        let r = &loaded.run;
+        if r.clock == Clock::Realtime
+            && loaded.timed.is_none()
+            && r.deadline_ms * np as f64 >= r.period_ms
+        {
+            return Err(format!(
+                "{}: realtime clock: {np} agents × deadline {} ms must fit in the period of {} ms (set run.deadline_ms / --deadline-ms or run.period_ms)",
+                a.scenario.display(),
+                r.deadline_ms,
+                r.period_ms
+            ));
+        }
+        (loaded.scenario.name.clone(), np, r.period_ms)
+    };
     let dir = bin_dir(a)?;
     let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent"]
         .iter()
@@ -107,7 +125,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{stamp}", loaded.scenario.name)));
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-{stamp}")));
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
     let run = RunDir::new(&id)?;
@@ -204,7 +222,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .into();
     let _ = std::fs::write(out.join("pids.json"), pids.to_string());
     // the plant may settle the last step up to a period after the coordinator is done
-    let grace = Duration::from_secs(3).max(Duration::from_secs_f64(2.0 * r.period_ms / 1e3));
+    let grace = Duration::from_secs(3).max(Duration::from_secs_f64(2.0 * period_ms / 1e3));
     let failure = supervise(&mut procs, &out, grace);
     run.remove();
     let mut summary = run_report::summarize(&out)?;

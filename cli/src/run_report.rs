@@ -126,7 +126,9 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         .iter()
         .map(|s| f(s, "margin"))
         .fold(f64::NEG_INFINITY, f64::max);
+    let uav_team = uav_summary(&plant, &coord);
     Ok(json!({
+        "uav_team": uav_team,
         "steps": plant_steps.len(),
         "agents": agents,
         "clock": plant.iter().find(|v| ev(v, "ready")).map(|v| v["clock"].clone()).unwrap_or(Value::Null),
@@ -154,6 +156,44 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         "prediction_error": stats(prediction_errors),
         "status": status,
     }))
+}
+
+/// UAV teams (the plant's `done` event carries the referee's totals): arrivals, the
+/// smallest separations at the samples and between them, the violations of `L` and of
+/// the speed/force polygons, and the initial centralized solve. `null` for other teams.
+fn uav_summary(plant: &[Value], coord: &[Value]) -> Value {
+    let is_uav = plant
+        .iter()
+        .any(|v| v["event"] == "ready" && v["kind"] == "uav-team");
+    let Some(done) = plant.iter().rev().find(|v| v["event"] == "done") else {
+        return Value::Null;
+    };
+    if !is_uav {
+        return Value::Null;
+    }
+    let arrived_at = nested(&done["arrived_at"]);
+    let initial = coord.iter().find(|v| v["event"] == "initial");
+    let flight: Vec<f64> = arrived_at
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(Value::as_f64)
+                .filter(|s| *s >= 0.0)
+                .collect()
+        })
+        .unwrap_or_default();
+    json!({
+        "uavs": arrived_at.as_array().map_or(0, Vec::len),
+        "reached_goal": done["arrived"],
+        "arrived_at": arrived_at,
+        "last_arrival": flight.iter().copied().fold(f64::NAN, f64::max),
+        "min_sample_separation": done["min_sample_separation"],
+        "min_continuous_separation": done["min_continuous_separation"],
+        "separation_violations": done["separation_violations"],
+        "limit_violations": done["limit_violations"],
+        "initial_solve_us": initial.map_or(Value::Null, |v| v["solve_us"].clone()),
+        "initial_binaries": initial.map_or(Value::Null, |v| v["binaries"].clone()),
+    })
 }
 
 pub fn write(out: &Path, summary: &Value) -> Result<(), String> {
@@ -185,6 +225,20 @@ pub fn print_table(out: &Path, s: &Value) {
             s["overruns"],
             s["commands_missed"],
             s["prediction_error"]["max"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    let u = &s["uav_team"];
+    if !u.is_null() {
+        println!(
+            "UAVs reached goal     {} of {} (last at step {})",
+            u["reached_goal"], u["uavs"], u["last_arrival"]
+        );
+        println!(
+            "min separation        {:.3} at samples, {:.3} between them; violations of L {}, of the polygons {}",
+            u["min_sample_separation"].as_f64().unwrap_or(f64::NAN),
+            u["min_continuous_separation"].as_f64().unwrap_or(f64::NAN),
+            u["separation_violations"],
+            u["limit_violations"]
         );
     }
     for (k, label) in [
@@ -247,6 +301,7 @@ fn plots(out: &Path) -> Plot {
         }
         root.present()?;
     }
+    uav_paths(out, &plant, &states)?;
     let hops: Vec<&Value> = coord
         .iter()
         .filter(|v| v["event"] == "hop" && v["stand_in"] == false)
@@ -324,6 +379,70 @@ fn plots(out: &Path) -> Plot {
         }
         root.present()?;
     }
+    Ok(())
+}
+
+/// paths.svg for UAV teams: each UAV's true path in the plane (as Fig. 4-6), its goal
+/// circled (the goal it ended with, after any goal change).
+fn uav_paths(out: &Path, plant: &[Value], states: &[Vec<Vec<f64>>]) -> Plot {
+    let Some(ready) = plant
+        .iter()
+        .find(|v| v["event"] == "ready" && v["kind"] == "uav-team")
+    else {
+        return Ok(());
+    };
+    let mut goals: Vec<[f64; 2]> =
+        serde_json::from_value(nested(&ready["goals"])).unwrap_or_default();
+    let mut path: Vec<Vec<Vec<f64>>> = states.to_vec();
+    if let Some(last) = plant.iter().rev().find(|v| v["event"] == "final") {
+        if let Ok(x) = serde_json::from_value(nested(&last["states"])) {
+            path.push(x);
+        }
+        if let Ok(g) = serde_json::from_value(nested(&last["goals"])) {
+            goals = g;
+        }
+    }
+    let Some(first) = path.first() else {
+        return Ok(());
+    };
+    let np = first.len();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in path
+        .iter()
+        .flatten()
+        .flat_map(|x| x.iter().take(2))
+        .chain(goals.iter().flatten())
+    {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    let pad = 0.05 * (hi - lo).max(1e-9) + 0.5;
+    let file = out.join("paths.svg");
+    let root = SVGBackend::new(&file, (640, 640)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("true UAV paths (goals circled)", ("sans-serif", 16))
+        .margin(12)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d((lo - pad)..(hi + pad), (lo - pad)..(hi + pad))?;
+    chart.configure_mesh().draw()?;
+    for p in 0..np {
+        let color = Palette99::pick(p).to_rgba();
+        chart.draw_series(LineSeries::new(
+            path.iter()
+                .filter_map(|s| s.get(p).filter(|x| x.len() >= 2).map(|x| (x[0], x[1]))),
+            color.stroke_width(2),
+        ))?;
+        if let Some(g) = goals.get(p) {
+            chart.draw_series(std::iter::once(Circle::new(
+                (g[0], g[1]),
+                5,
+                color.stroke_width(2),
+            )))?;
+        }
+    }
+    root.present()?;
     Ok(())
 }
 

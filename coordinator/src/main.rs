@@ -17,6 +17,8 @@ use nalgebra::DVector;
 use std::time::{Duration, Instant};
 use tracing::{info, warn};
 
+mod uav;
+
 /// A measurement as drained: step, measured_ns, x, the control in force.
 type Measured = (u64, u64, DVector<f64>, DVector<f64>);
 
@@ -329,6 +331,9 @@ impl Coordinator {
 
 fn run(cli: &Cli) -> Result<()> {
     let c = &cli.common;
+    if dmpc_runtime::is_uav_file(&c.scenario) {
+        return uav::run(c, cli.spin);
+    }
     let loaded = dmpc_runtime::load_team(c)?;
     let settings = SolverSettings::default();
     let spec = loaded.spec.clone();
@@ -421,44 +426,8 @@ fn drive(
 ) -> Result<u64> {
     let c = &cli.common;
     let np = loaded.spec.subsystems.len();
-    // wait for every process to be up
-    let start = Instant::now();
-    let startup = Duration::from_secs_f64(run.startup_timeout_s);
-    let mut pids: Vec<Option<u32>> = vec![None; np];
-    loop {
-        let mut ids = Vec::new();
-        wait(
-            &co.listener,
-            WaitMode::Event,
-            Duration::from_millis(100),
-            &mut ids,
-        )?;
-        drain(&co.hello, |h| match h.role {
-            ROLE_AGENT if (h.subsystem as usize) < np => pids[h.subsystem as usize] = Some(h.pid),
-            ROLE_PLANT => co.plant_pid = Some(h.pid),
-            _ => {}
-        })?;
-        if co.plant_pid.is_some() && pids.iter().all(Option::is_some) {
-            break;
-        }
-        if start.elapsed() > startup || !dmpc_runtime::watched_alive(c) {
-            let missing: Vec<usize> = (0..np).filter(|&q| pids[q].is_none()).collect();
-            return Err(Failure(format!(
-                "startup: after {:.0} s, not connected: {}agents {missing:?}",
-                start.elapsed().as_secs_f64(),
-                if co.plant_pid.is_none() {
-                    "plant, "
-                } else {
-                    ""
-                }
-            )));
-        }
-    }
-    info!(
-        event = "connected",
-        agents = np,
-        startup_ms = start.elapsed().as_secs_f64() * 1e3
-    );
+    let (pids, plant_pid) = wait_connected(&co.listener, &co.hello, np, run.startup_timeout_s, c)?;
+    co.plant_pid = Some(plant_pid);
     send(control, |m| m.kind = CONTROL_START)?;
     notify(plant, EVENT_CONTROL)?;
     if run.clock == dmpc_scenario::team_scenario::Clock::Realtime
@@ -711,6 +680,51 @@ fn drive(
     }
     info!(event = "done", steps = run.steps);
     Ok(run.steps as u64)
+}
+
+/// Waits until the plant and all `np` agents have said hello (or the startup timeout
+/// passes: an error naming who is missing); returns the agents' pids and the plant's.
+pub(crate) fn wait_connected(
+    listener: &Listen,
+    hello: &Sub<HelloMsg>,
+    np: usize,
+    startup_timeout_s: f64,
+    c: &Common,
+) -> Result<(Vec<Option<u32>>, u32)> {
+    let start = Instant::now();
+    let startup = Duration::from_secs_f64(startup_timeout_s);
+    let mut pids: Vec<Option<u32>> = vec![None; np];
+    let mut plant_pid = None;
+    loop {
+        let mut ids = Vec::new();
+        wait(
+            listener,
+            WaitMode::Event,
+            Duration::from_millis(100),
+            &mut ids,
+        )?;
+        drain(hello, |h| match h.role {
+            ROLE_AGENT if (h.subsystem as usize) < np => pids[h.subsystem as usize] = Some(h.pid),
+            ROLE_PLANT => plant_pid = Some(h.pid),
+            _ => {}
+        })?;
+        if let (Some(pp), true) = (plant_pid, pids.iter().all(Option::is_some)) {
+            info!(
+                event = "connected",
+                agents = np,
+                startup_ms = start.elapsed().as_secs_f64() * 1e3
+            );
+            return Ok((pids, pp));
+        }
+        if start.elapsed() > startup || !dmpc_runtime::watched_alive(c) {
+            let missing: Vec<usize> = (0..np).filter(|&q| pids[q].is_none()).collect();
+            return Err(Failure(format!(
+                "startup: after {:.0} s, not connected: {}agents {missing:?}",
+                start.elapsed().as_secs_f64(),
+                if plant_pid.is_none() { "plant, " } else { "" }
+            )));
+        }
+    }
 }
 
 /// Tells the plant that step k is planned and whose command counts for each subsystem.

@@ -241,6 +241,17 @@ pub struct MilpSolution {
     pub lp_iterations: i64,
     /// What HiGHS said, for messages.
     pub detail: String,
+    /// The given start is returned: HiGHS found nothing strictly better. With status
+    /// `Optimal` it proved the start optimal (to the gaps); with `Feasible` a limit was
+    /// reached first — the anytime fallback.
+    pub start_kept: bool,
+}
+
+impl MilpSolution {
+    /// The anytime fallback was used: a limit was reached and the start was kept.
+    pub fn fell_back(&self) -> bool {
+        self.start_kept && self.status != MilpStatus::Optimal
+    }
 }
 
 static THREADS: OnceLock<u32> = OnceLock::new();
@@ -253,7 +264,8 @@ pub fn solve_milp(problem: &Milp, settings: &MilpSettings) -> Result<MilpSolutio
 /// As [`solve_milp`], given a feasible starting point (e.g. the candidate solution of
 /// a robust MPC step): HiGHS starts from it as its incumbent, and if it finds nothing
 /// better within its limits the start is returned (status `Feasible`, detail
-/// "start"), the anytime fallback of Remark 2.4. A start that is not feasible to
+/// "start", [`MilpSolution::start_kept`]): with a limit reached first that is the
+/// anytime fallback of Remark 2.4. A start that is not feasible to
 /// [`POINT_TOL`] is ignored.
 pub fn solve_milp_from(
     problem: &Milp,
@@ -396,7 +408,12 @@ pub fn solve_milp_from(
         let better = status.has_solution() && found < given - 1e-9 * (1.0 + given.abs());
         if !better && !matches!(status, MilpStatus::Error) {
             return Ok(MilpSolution {
-                status: MilpStatus::Feasible,
+                status: if status == MilpStatus::Optimal {
+                    MilpStatus::Optimal
+                } else {
+                    MilpStatus::Feasible
+                },
+                start_kept: true,
                 objective: problem.objective(x0),
                 x: x0.to_vec(),
                 gap: solved.mip_gap(),
@@ -415,6 +432,7 @@ pub fn solve_milp_from(
         solve_time: start_time(&start_clock),
         lp_iterations: nodes,
         detail: format!("{hs:?}"),
+        start_kept: false,
     })
 }
 

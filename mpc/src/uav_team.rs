@@ -774,7 +774,7 @@ fn finish(
             .zip(who)
             .map(|(l, &p)| plan_of(&d.vehicles[p], l, &sol.x))
             .collect(),
-        fallback: sol.detail.starts_with("start"),
+        fallback: sol.fell_back(),
         solve_time: sol.solve_time,
         binaries: m.num_integers(),
     })

@@ -383,7 +383,9 @@ impl Layout {
 pub struct VhStep {
     pub plan: VhPlan,
     pub status: MilpStatus,
-    /// The candidate (2.52) was used: the solver found nothing better in its limits.
+    /// The anytime fallback: a limit was reached before anything better than the
+    /// candidate (2.52) was found, so the candidate is used. A candidate the solver
+    /// proved optimal is not a fallback.
     pub fallback: bool,
     pub solve_time: f64,
     pub binaries: usize,
@@ -463,7 +465,7 @@ impl VhController {
         Ok(VhStep {
             plan,
             status: sol.status,
-            fallback: sol.detail.starts_with("start"),
+            fallback: sol.fell_back(),
             solve_time: sol.solve_time,
             binaries: milp.num_integers(),
             lp_iterations: sol.lp_iterations,

@@ -14,7 +14,7 @@
 
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
-use dmpc_protocol::ports::{drain, names, notify, send, wait, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{self, drain, names, notify, send, wait, Pub, Sub, WaitMode};
 use dmpc_protocol::*;
 use dmpc_runtime::{Common, Failure, Result};
 use dmpc_scenario::team_scenario::Clock;
@@ -28,6 +28,7 @@ use std::time::{Duration, Instant};
 use tracing::{info, warn};
 
 mod timed;
+mod uav;
 
 #[derive(Parser, Debug)]
 #[command(name = "dmpc-plant", about = "True plant and referee of a dmpc run")]
@@ -60,8 +61,56 @@ struct Arrival {
     u: DVector<f64>,
 }
 
+/// The plant's side of startup: heartbeats until the coordinator has everyone
+/// connected. True: start; false: the coordinator said stop first.
+fn handshake(
+    c: &Common,
+    hello: &Pub<HelloMsg>,
+    coord: &ports::Notif,
+    listener: &ports::Listen,
+    control: &Sub<ControlMsg>,
+    startup_timeout_s: f64,
+) -> Result<bool> {
+    let mut ids = Vec::new();
+    let startup = Instant::now();
+    loop {
+        send(hello, |h| {
+            h.sent_ns = now_ns();
+            h.role = ROLE_PLANT;
+            h.pid = std::process::id();
+        })?;
+        notify(coord, EVENT_HELLO)?;
+        wait(
+            listener,
+            WaitMode::Event,
+            Duration::from_millis(200),
+            &mut ids,
+        )?;
+        let (mut start, mut stop) = (false, false);
+        drain(control, |m| {
+            start |= m.kind == CONTROL_START;
+            stop |= m.kind == CONTROL_SHUTDOWN;
+        })?;
+        if stop {
+            info!(event = "shutdown", step = 0);
+            return Ok(false);
+        }
+        if start {
+            return Ok(true);
+        }
+        if !dmpc_runtime::watched_alive(c)
+            || startup.elapsed().as_secs_f64() > startup_timeout_s + 5.0
+        {
+            return Err(Failure("startup: no start from the coordinator".into()));
+        }
+    }
+}
+
 fn run(cli: &Cli) -> Result<()> {
     let c = &cli.common;
+    if dmpc_runtime::is_uav_file(&c.scenario) {
+        return uav::run(c);
+    }
     let loaded = dmpc_runtime::load_team(c)?;
     let spec = &loaded.spec;
     let np = spec.subsystems.len();
@@ -94,40 +143,17 @@ fn run(cli: &Cli) -> Result<()> {
     let coord = ports.notifier(names::COORD)?;
     let listener = ports.listener(names::PLANT)?;
     info!(event = "ready", pid = std::process::id(), clock = ?run.clock, seed = run.seed);
-    // heartbeats until the coordinator has everyone connected and says start
-    let mut ids = Vec::new();
-    let startup = Instant::now();
-    loop {
-        send(&hello, |h| {
-            h.sent_ns = now_ns();
-            h.role = ROLE_PLANT;
-            h.pid = std::process::id();
-        })?;
-        notify(&coord, EVENT_HELLO)?;
-        wait(
-            &listener,
-            WaitMode::Event,
-            Duration::from_millis(200),
-            &mut ids,
-        )?;
-        let (mut start, mut stop) = (false, false);
-        drain(&control, |m| {
-            start |= m.kind == CONTROL_START;
-            stop |= m.kind == CONTROL_SHUTDOWN;
-        })?;
-        if stop {
-            info!(event = "shutdown", step = 0);
-            return Ok(());
-        }
-        if start {
-            break;
-        }
-        if !dmpc_runtime::watched_alive(c)
-            || startup.elapsed().as_secs_f64() > run.startup_timeout_s + 5.0
-        {
-            return Err(Failure("startup: no start from the coordinator".into()));
-        }
+    if !handshake(
+        c,
+        &hello,
+        &coord,
+        &listener,
+        &control,
+        run.startup_timeout_s,
+    )? {
+        return Ok(());
     }
+    let mut ids = Vec::new();
     if let Some(t) = &loaded.timed {
         let wakes = (0..np)
             .map(|q| ports.notifier(&names::wake(q)))

@@ -9,6 +9,8 @@ use iceoryx2::prelude::*;
 pub const SOURCE_AGENT: u32 = 0;
 /// The coordinator: the initial centralized plans, or a stand-in candidate (4.39).
 pub const SOURCE_COORDINATOR: u32 = 1;
+/// In a commit: no command for this subsystem (a UAV that has arrived holds still).
+pub const SOURCE_NONE: u32 = 2;
 
 /// Plan status: the subproblem P_p was solved.
 pub const STATUS_SOLVED: u32 = 0;
@@ -36,7 +38,8 @@ pub struct PlanMsg {
     pub nx: u32,
     pub nu: u32,
     pub nrows: u32,
-    pub _pad: u32,
+    /// A variable-horizon plan's arrival step N(k) (UAV teams); 0 otherwise.
+    pub arrival: u32,
     /// When the coordinator sent the token, the agent woke, the plan was sent (ns,
     /// CLOCK_MONOTONIC), and how long the solve took.
     pub token_sent_ns: u64,

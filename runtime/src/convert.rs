@@ -7,6 +7,7 @@ use mpc::cost::StageCost;
 use mpc::design::RobustDesign;
 use mpc::dmpc::SharedPlan;
 use mpc::problem::Plan;
+use mpc::variable_horizon::VhPlan;
 use nalgebra::DVector;
 
 /// Fields of a plan message besides the plan itself.
@@ -69,4 +70,50 @@ pub fn plan_of(msg: &PlanMsg, design: &RobustDesign, cost: &StageCost) -> Plan {
         .collect();
     let x0 = DVector::from_column_slice(&msg.states()[..nx]);
     Plan::from_inputs(design, cost, &x0, u)
+}
+
+/// Writes a variable-horizon plan (a UAV's: states, inputs, arrival, cost) in place.
+/// No rows are shared: the other UAVs read the positions from the states.
+pub fn write_vh_plan(msg: &mut PlanMsg, meta: PlanMeta, plan: &VhPlan) {
+    msg.step = meta.step;
+    msg.subsystem = meta.subsystem;
+    msg.source = meta.source;
+    msg.status = meta.status;
+    msg.token_sent_ns = meta.token_sent_ns;
+    msg.woke_ns = meta.woke_ns;
+    msg.solve_ns = meta.solve_ns;
+    msg.horizon = (plan.u.len() - 1) as u32;
+    msg.nu = plan.u[0].len() as u32;
+    msg.nx = plan.x[0].len() as u32;
+    msg.nrows = 0;
+    msg.arrival = plan.arrival as u32;
+    msg.cost = plan.cost;
+    for (j, u) in plan.u.iter().enumerate() {
+        msg.u[j * u.len()..(j + 1) * u.len()].copy_from_slice(u.as_slice());
+    }
+    for (j, x) in plan.x.iter().enumerate() {
+        msg.x[j * x.len()..(j + 1) * x.len()].copy_from_slice(x.as_slice());
+    }
+    msg.published_ns = dmpc_protocol::now_ns();
+}
+
+/// The variable-horizon plan of a message, exactly as sent (no face choices: UAV
+/// teams have no obstacles, and their candidates recompute the separation faces).
+pub fn vh_plan_of(msg: &PlanMsg) -> VhPlan {
+    let (nu, nx) = (msg.nu as usize, msg.nx as usize);
+    VhPlan {
+        arrival: msg.arrival as usize,
+        u: msg
+            .inputs()
+            .chunks(nu)
+            .map(DVector::from_column_slice)
+            .collect(),
+        x: msg
+            .states()
+            .chunks(nx)
+            .map(DVector::from_column_slice)
+            .collect(),
+        faces: Vec::new(),
+        cost: msg.cost,
+    }
 }

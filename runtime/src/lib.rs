@@ -9,6 +9,7 @@ use clap::Args;
 use dmpc_protocol::{ipc_config, RunDir};
 use dmpc_scenario::scenario::ScenarioError;
 use dmpc_scenario::team_scenario::{self, Clock, TeamLoaded};
+use dmpc_scenario::uav_scenario::{self, UavLoaded};
 use std::path::{Path, PathBuf};
 
 /// Arguments of every runtime process (the launcher passes the same to all of them).
@@ -132,6 +133,60 @@ pub fn load_team_file(
     if let Some(c) = clock {
         t.run.clock = c;
     }
+    if let Some(s) = steps {
+        if s == 0 {
+            return Err(Failure("--steps must be >= 1".into()));
+        }
+        t.run.steps = s;
+    }
+    if let Some(s) = seed {
+        t.run.seed = s;
+    }
+    if let Some(d) = deadline_ms {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Failure(format!("--deadline-ms must be > 0, got {d}")));
+        }
+        t.run.deadline_ms = d;
+    }
+    Ok(t)
+}
+
+/// True when the scenario file is a UAV team (`[uav_team]`), which the processes run
+/// with MILP subproblems; an unreadable file counts as not (loading it reports why).
+pub fn is_uav_file(path: &Path) -> bool {
+    dmpc_scenario::scenario::read(path).is_ok_and(|t| uav_scenario::is_uav_team(&t))
+}
+
+/// Loads a UAV-team scenario with the command-line overrides applied (`--vehicles`
+/// resizes the thesis's instance).
+pub fn load_uav(c: &Common) -> Result<UavLoaded> {
+    let mut t = load_uav_file(&c.scenario, c.vehicles, c.steps, c.seed, c.deadline_ms)?;
+    if let Some(c) = c.clock {
+        if c == Clock::Realtime {
+            return Err(Failure(
+                "--clock realtime: UAV teams run under the lockstep clock (each agent's MILP gets run.deadline_ms of wall time)".into(),
+            ));
+        }
+    }
+    if let Some(p) = c.pace_ms {
+        if !(p.is_finite() && p >= 0.0) {
+            return Err(Failure(format!("--pace-ms must be >= 0, got {p}")));
+        }
+        t.run.pace_ms = p;
+    }
+    Ok(t)
+}
+
+/// As [`load_uav`], from explicit values (the launcher uses it too).
+pub fn load_uav_file(
+    path: &Path,
+    vehicles: Option<usize>,
+    steps: Option<usize>,
+    seed: Option<u64>,
+    deadline_ms: Option<f64>,
+) -> Result<UavLoaded> {
+    let text = dmpc_scenario::scenario::read(path)?;
+    let mut t = uav_scenario::parse(&text, path, vehicles, None)?;
     if let Some(s) = steps {
         if s == 0 {
             return Err(Failure("--steps must be >= 1".into()));

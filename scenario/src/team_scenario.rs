@@ -356,7 +356,13 @@ pub fn parse(text: &str, path: &Path) -> Result<TeamLoaded, ScenarioError> {
     if scenario.sim.steps == 0 || scenario.sim.runs == 0 {
         return Err(cx.err("sim", "runs and steps must be >= 1"));
     }
-    let run = run_settings(&cx, &scenario, np)?;
+    let run = run_settings(
+        &cx,
+        &scenario.run,
+        scenario.sim.steps,
+        scenario.sim.seed,
+        np,
+    )?;
     let timed = match &scenario.run.timing {
         None => None,
         Some(t) => Some(timed(&cx, &scenario, t, &spec, &order, &continuous, &run)?),
@@ -556,12 +562,14 @@ fn timed(
     })
 }
 
-fn run_settings(
+/// Validates `[run]`; `steps` and `seed` default to the scenario's `[sim]` values.
+pub(crate) fn run_settings(
     cx: &Ctx,
-    scenario: &TeamScenario,
+    r: &RunFile,
+    default_steps: usize,
+    default_seed: u64,
     np: usize,
 ) -> Result<RunSettings, ScenarioError> {
-    let r = &scenario.run;
     for (field, v) in [
         ("run.period_ms", r.period_ms),
         ("run.deadline_ms", r.deadline_ms),
@@ -577,7 +585,7 @@ fn run_settings(
             format!("must be finite and >= 0, got {}", r.pace_ms),
         ));
     }
-    let steps = r.steps.unwrap_or(scenario.sim.steps);
+    let steps = r.steps.unwrap_or(default_steps);
     if steps == 0 {
         return Err(cx.err("run.steps", "must be >= 1"));
     }
@@ -608,7 +616,7 @@ fn run_settings(
     Ok(RunSettings {
         clock: r.clock,
         steps,
-        seed: r.seed.unwrap_or(scenario.sim.seed),
+        seed: r.seed.unwrap_or(default_seed),
         period_ms: r.period_ms,
         deadline_ms: r.deadline_ms,
         startup_timeout_s: r.startup_timeout_s,

@@ -4,6 +4,7 @@
 //! `[[goal_change]]` entries (Section 4.7.3) and `[sim]`.
 
 use crate::scenario::{Ctx, ScenarioError};
+use crate::team_scenario::{run_settings, Clock, RunFile, RunSettings};
 use crate::vh_scenario::VehicleFile;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
@@ -27,6 +28,9 @@ pub struct UavScenario {
     pub goal_change: Vec<GoalChangeFile>,
     #[serde(default)]
     pub sim: UavSimFile,
+    /// Settings of the distributed runtime (`dmpc run`: one process per UAV).
+    #[serde(default)]
+    pub run: RunFile,
 }
 
 /// `[uav_team]`.
@@ -102,6 +106,8 @@ pub struct UavLoaded {
     /// Settings of the initial solve (first feasible) and of the others.
     pub first: MilpSettings,
     pub settings: MilpSettings,
+    /// `[run]`, validated (steps default to `sim.max_steps`, the seed to `sim.seed`).
+    pub run: RunSettings,
 }
 
 /// True when the TOML text is a UAV-team scenario.
@@ -219,7 +225,27 @@ pub fn parse(
         first_feasible: true,
         ..settings
     };
+    let run = run_settings(&cx, &sc.run, s.max_steps, s.seed, n)?;
+    if sc.run.clock == Clock::Realtime {
+        return Err(cx.err(
+            "run.clock",
+            "UAV teams run under the lockstep clock (each agent's MILP gets run.deadline_ms of wall time; a realtime plant for MILP agents is not built yet)",
+        ));
+    }
+    if sc.run.timing.is_some() {
+        return Err(cx.err(
+            "run.timing",
+            "measurement and computation offsets (Algorithm 4.2) are for [masses] teams; UAV teams do not take them",
+        ));
+    }
+    if !run.reorder.is_empty() {
+        return Err(cx.err(
+            "run.reorder",
+            "UAV teams plan in index order among the UAVs still flying; reorders are for [masses] teams",
+        ));
+    }
     Ok(UavLoaded {
+        run,
         file: path.to_path_buf(),
         scenario: sc,
         spec,
