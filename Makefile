@@ -3,7 +3,7 @@
 
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SCENARIO ?= deploy/scenarios/robust-feasibility.toml
-TEAM ?= deploy/scenarios/six-mass.toml
+TEAM ?= deploy/scenarios/uav-team.toml
 
 .PHONY: deps bins run run-engine test test-heavy bench lint
 
@@ -16,8 +16,10 @@ deps:
 bins: deps
 	cargo build --release -q --bins
 
-# The main job: the six-mass team of thesis Section 4.5 as separate processes (plant,
-# coordinator, one agent per mass) over iceoryx2; writes runs/<name>-<time>/.
+# The main job: the five-UAV team of thesis Sections 4.6-4.7 as separate processes
+# (plant, coordinator, one agent per UAV, each solving its own MILP) over iceoryx2;
+# writes runs/<name>-<time>/. `make run TEAM=deploy/scenarios/six-mass.toml` for the
+# masses of Section 4.5.
 run: bins
 	target/release/dmpc run $(TEAM)
 

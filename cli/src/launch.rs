@@ -127,6 +127,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-{stamp}")));
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    clear_previous_run(&out)?;
     let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
     let run = RunDir::new(&id)?;
     run.claim(std::process::id())
@@ -248,6 +249,26 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         Some(f) => Err(f),
         None => Ok(()),
     }
+}
+
+/// A reused `--out` folder: the processes append to their logs (so that a process
+/// restarted by hand keeps its earlier life), so the files of an earlier run there are
+/// removed first, or the summary would mix the two runs.
+fn clear_previous_run(out: &Path) -> Result<(), String> {
+    let entries =
+        std::fs::read_dir(out).map_err(|e| format!("cannot read {}: {e}", out.display()))?;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let ours = name.ends_with(".jsonl")
+            || name.ends_with(".stderr")
+            || name.ends_with(".svg")
+            || ["summary.json", "commands.json", "pids.json"].contains(&name.as_str());
+        if ours && e.path().is_file() {
+            std::fs::remove_file(e.path())
+                .map_err(|err| format!("cannot remove {}: {err}", e.path().display()))?;
+        }
+    }
+    Ok(())
 }
 
 /// The team must fit the runtime's fixed message sizes (checked before any process
