@@ -96,6 +96,17 @@ impl Milp {
         self.lower[col] = self.lower[col].min(self.upper[col]);
     }
 
+    /// Fixes a column to `value` (within its bounds; e.g. a binary to 1).
+    pub fn fix(&mut self, col: usize, value: f64) {
+        self.lower[col] = value;
+        self.upper[col] = value;
+    }
+
+    /// A column's upper bound.
+    pub fn upper(&self, col: usize) -> f64 {
+        self.upper[col]
+    }
+
     /// Changes a column's objective coefficient.
     pub fn set_cost(&mut self, col: usize, cost: f64) {
         self.cost[col] = cost;

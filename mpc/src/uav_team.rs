@@ -29,7 +29,7 @@
 //! binaries are needed (this prunes distant pairs and early steps).
 
 use crate::error::{MpcError, Result};
-use crate::milp::{solve_milp_from, Milp, MilpSettings, POINT_TOL};
+use crate::milp::{solve_milp_from, Milp, MilpSettings, MilpStatus, POINT_TOL};
 use crate::policy::PolicySpec;
 use crate::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use crate::tightening::{tightening_steps, OutputConstraints, TighteningMethod};
@@ -637,6 +637,9 @@ pub fn solve_subproblem(
     if let Some(pt) = &start {
         let cost = sub.m.objective(pt);
         bound_arrival(&mut sub.m, &sub.lay, cost);
+        if d.vehicles[p].spec.gamma == 0.0 {
+            return ascend(d, p, x, &sub, pt.clone(), settings);
+        }
     }
     finish(
         d,
@@ -647,6 +650,101 @@ pub fn solve_subproblem(
         settings,
         "UAV subproblem",
     )
+}
+
+/// Minimum time by ascent (the cost is the arrival step alone, γ = 0): for arrivals
+/// `t` from the earliest the reachable set allows up to one before the candidate's,
+/// ask whether a plan arrives at `t`. First for the UAV alone, an LP once the arrival
+/// is fixed: if it cannot, neither can it with the others (the subproblem only adds
+/// rows). Then the MILP with the arrival fixed, so no arrival binary and no big-M of the
+/// arrival is left, only the separation faces; it stops at its first feasible point. The first "yes" is optimal (every earlier arrival was
+/// proven impossible); if every answer is "no", the candidate is. (Descending from the
+/// candidate would not be exact: an earlier arrival can be possible when a later one is
+/// not, as another UAV may cross the goal box after the earlier arrival.)
+fn ascend(
+    d: &UavTeamDesign,
+    p: usize,
+    x: &DVector<f64>,
+    sub: &Subproblem,
+    candidate: Vec<f64>,
+    settings: &MilpSettings,
+) -> Result<TeamSolve> {
+    let lay = &sub.lay;
+    let n = lay.n;
+    let a = (0..=n).find(|&j| candidate[lay.b(j)] > 0.5).unwrap_or(n);
+    let mut best = candidate;
+    let mut proven = true;
+    let mut time = 0.0;
+    let clock = std::time::Instant::now();
+    let mut alone = Milp::new();
+    let alone_lay = add_vehicle(&mut alone, &d.vehicles[p], x)?;
+    for t in (0..a).filter(|&t| sub.m.upper(lay.b(t)) > 0.5) {
+        let left = settings.time_limit - clock.elapsed().as_secs_f64();
+        if left <= 0.0 {
+            proven = false;
+            break;
+        }
+        // first the UAV alone (an LP): most earlier arrivals fail already there
+        let mut lp = alone.clone();
+        for j in 0..=n {
+            lp.fix(alone_lay.b(j), if j == t { 1.0 } else { 0.0 });
+        }
+        let sol = solve_milp_from(
+            &lp,
+            &MilpSettings {
+                time_limit: left,
+                ..*settings
+            },
+            None,
+        )?;
+        time += sol.solve_time;
+        match sol.status {
+            MilpStatus::Infeasible => continue,
+            MilpStatus::Optimal => {}
+            _ => {
+                proven = false;
+                break;
+            }
+        }
+        let left = settings.time_limit - clock.elapsed().as_secs_f64();
+        if left <= 0.0 {
+            proven = false;
+            break;
+        }
+        let mut m = sub.m.clone();
+        for j in 0..=n {
+            m.fix(lay.b(j), if j == t { 1.0 } else { 0.0 });
+        }
+        let sol = solve_milp_from(
+            &m,
+            &MilpSettings {
+                time_limit: left,
+                first_feasible: true,
+                ..*settings
+            },
+            None,
+        )?;
+        time += sol.solve_time;
+        match sol.status {
+            MilpStatus::Optimal | MilpStatus::Feasible => {
+                best = sol.x;
+                break;
+            }
+            MilpStatus::Infeasible => {}
+            _ => {
+                // a limit before the question was settled: keep the candidate
+                proven = false;
+                break;
+            }
+        }
+    }
+    let plan = plan_of(&d.vehicles[p], lay, &best);
+    Ok(TeamSolve {
+        plans: vec![plan],
+        fallback: !proven,
+        solve_time: time,
+        binaries: sub.m.num_integers(),
+    })
 }
 
 /// The stand-in for UAV `p` when its plan does not come (the coordinator's, as (4.39)):
@@ -1044,4 +1142,84 @@ pub fn thesis_instance(count: usize, speed: f64, seed: u64) -> (Vec<DVector<f64>
         .map(|_| [5.0, rng.gen_range(-5.0..=5.0)])
         .collect();
     (starts, goals)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn team(count: usize, seed: u64) -> UavTeamDesign {
+        let (starts, goals) = thesis_instance(count, 0.5, seed);
+        UavTeamDesign::new(&UavTeamSpec {
+            vehicle: PointMass {
+                dt: 1.0,
+                max_speed: 0.7,
+                max_force: 0.35,
+                sides: 8,
+            },
+            disturbance: 0.035,
+            starts,
+            goals,
+            goal_tolerance: 0.3,
+            separation: 0.5,
+            plan_separation: 0.75,
+            horizon: 22,
+        })
+        .unwrap()
+    }
+
+    /// The ascent over fixed arrivals is exact: on the second step of five-UAV teams
+    /// (from first-feasible initial plans, so the candidates are far from optimal) it
+    /// ends at the arrival the full MILP (arrival binaries, big-M) proves optimal.
+    #[test]
+    fn ascent_finds_the_arrival_the_full_milp_proves_optimal() {
+        let settings = MilpSettings::default();
+        let first = MilpSettings {
+            first_feasible: true,
+            ..settings
+        };
+        let mut improved = 0;
+        for seed in 1..=3 {
+            let d = team(5, seed);
+            let all: Vec<usize> = (0..5).collect();
+            let x0 = d.spec.starts.clone();
+            let plans = initial_plans(&d, &all, &x0, &first).unwrap().plans;
+            let sys = &d.vehicles[0].spec.system;
+            let x1: Vec<DVector<f64>> = x0
+                .iter()
+                .zip(&plans)
+                .map(|(x, pl)| &sys.a * x + &sys.b * &pl.u[0])
+                .collect();
+            let mut new: Vec<VhPlan> = Vec::new();
+            for p in 0..5 {
+                let before: Vec<&VhPlan> = new.iter().collect();
+                let after: Vec<&VhPlan> = plans[p + 1..].iter().collect();
+                let mut sub = subproblem_milp(&d, p, &x1[p], &before, &after).unwrap();
+                let cand = sub
+                    .candidate(&d.vehicles[p], &plans[p], &x0[p], &x1[p])
+                    .expect("a candidate");
+                let cost = sub.m.objective(&cand);
+                bound_arrival(&mut sub.m, &sub.lay, cost);
+                let full = finish(
+                    &d,
+                    &sub.m,
+                    &[sub.lay.clone()],
+                    &[p],
+                    Some(cand.clone()),
+                    &settings,
+                    "full",
+                )
+                .unwrap();
+                let mut asc = ascend(&d, p, &x1[p], &sub, cand, &settings).unwrap();
+                assert!(!full.fallback && !asc.fallback, "seed {seed} UAV {p}");
+                assert_eq!(
+                    asc.plans[0].arrival, full.plans[0].arrival,
+                    "seed {seed} UAV {p}"
+                );
+                improved += usize::from(asc.plans[0].arrival + 1 < plans[p].arrival);
+                new.push(asc.plans.remove(0));
+            }
+        }
+        assert!(improved >= 3, "the candidates were improved on only {improved} times");
+    }
 }

@@ -351,7 +351,7 @@ pub struct VhPlan {
 pub(crate) struct Layout {
     nx: usize,
     nu: usize,
-    n: usize,
+    pub(crate) n: usize,
     x0: usize,
     u0: usize,
     s0: Option<usize>,
