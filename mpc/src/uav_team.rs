@@ -637,9 +637,9 @@ pub fn solve_subproblem(
     if let Some(pt) = &start {
         let cost = sub.m.objective(pt);
         bound_arrival(&mut sub.m, &sub.lay, cost);
-        if d.vehicles[p].spec.gamma == 0.0 {
-            return ascend(d, p, x, &sub, pt.clone(), settings);
-        }
+    }
+    if d.vehicles[p].spec.gamma == 0.0 {
+        return ascend(d, p, x, &sub, start, settings);
     }
     finish(
         d,
@@ -666,12 +666,15 @@ fn ascend(
     p: usize,
     x: &DVector<f64>,
     sub: &Subproblem,
-    candidate: Vec<f64>,
+    candidate: Option<Vec<f64>>,
     settings: &MilpSettings,
 ) -> Result<TeamSolve> {
     let lay = &sub.lay;
     let n = lay.n;
-    let a = (0..=n).find(|&j| candidate[lay.b(j)] > 0.5).unwrap_or(n);
+    // without a candidate (the initial problem, a moved goal) every arrival is asked
+    let a = candidate
+        .as_ref()
+        .map_or(n + 1, |c| (0..=n).find(|&j| c[lay.b(j)] > 0.5).unwrap_or(n));
     let mut best = candidate;
     let mut proven = true;
     let mut time = 0.0;
@@ -727,7 +730,7 @@ fn ascend(
         time += sol.solve_time;
         match sol.status {
             MilpStatus::Optimal | MilpStatus::Feasible => {
-                best = sol.x;
+                best = Some(sol.x);
                 break;
             }
             MilpStatus::Infeasible => {}
@@ -738,6 +741,16 @@ fn ascend(
             }
         }
     }
+    let Some(best) = best else {
+        return Err(MpcError::Solver {
+            context: "UAV subproblem".into(),
+            status: if proven {
+                "Infeasible (no arrival at any step of the horizon)".into()
+            } else {
+                "TimeLimitNoSolution (no plan found within the time limit)".into()
+            },
+        });
+    };
     let plan = plan_of(&d.vehicles[p], lay, &best);
     Ok(TeamSolve {
         plans: vec![plan],
@@ -879,35 +892,61 @@ fn finish(
 }
 
 /// A feasible solution of the initial centralized problem (step 1 of Algorithm 4.1),
-/// found UAV by UAV: each UAV's plan avoids the plans of those before it with the
-/// centralized margins `a_p + a_q`, so together the plans meet every pair row of P_C.
-/// If a UAV finds no plan this way, the centralized MILP itself is solved.
+/// found UAV by UAV (prioritized planning): each UAV's plan avoids the plans of those
+/// before it with the centralized margins `a_p + a_q`, so together the plans meet every
+/// pair row of P_C. A UAV that finds no plan moves to the front of the order and the
+/// pass starts again (at most once per UAV); only if that fails too is the centralized
+/// MILP itself solved. The plans are returned in the order of `active`.
 pub fn initial_plans(
     d: &UavTeamDesign,
     active: &[usize],
     xs: &[DVector<f64>],
     settings: &MilpSettings,
 ) -> Result<TeamSolve> {
-    let mut plans: Vec<VhPlan> = Vec::with_capacity(active.len());
+    let mut order: Vec<usize> = active.to_vec();
     let mut time = 0.0;
-    let mut binaries = 0;
-    for &p in active {
-        let before: Vec<&VhPlan> = plans.iter().collect();
-        match solve_subproblem(d, p, &xs[p], &before, &[], None, settings) {
-            Ok(s) => {
-                time += s.solve_time;
-                binaries += s.binaries;
-                plans.extend(s.plans);
+    for _ in 0..=active.len() {
+        let mut got: Vec<(usize, VhPlan)> = Vec::with_capacity(order.len());
+        let mut binaries = 0;
+        let mut failed = None;
+        for (i, &p) in order.iter().enumerate() {
+            let before: Vec<&VhPlan> = got.iter().map(|(_, pl)| pl).collect();
+            match solve_subproblem(d, p, &xs[p], &before, &[], None, settings) {
+                Ok(s) => {
+                    time += s.solve_time;
+                    binaries += s.binaries;
+                    got.extend(s.plans.into_iter().map(|pl| (p, pl)));
+                }
+                Err(_) => {
+                    failed = Some(i);
+                    break;
+                }
             }
-            Err(_) => return solve_centralized(d, active, xs, None, settings),
+        }
+        match failed {
+            None => {
+                let plans = active
+                    .iter()
+                    .map(|&p| {
+                        let k = got.iter().position(|(q, _)| *q == p).expect("planned");
+                        got[k].1.clone()
+                    })
+                    .collect();
+                return Ok(TeamSolve {
+                    plans,
+                    fallback: false,
+                    solve_time: time,
+                    binaries,
+                });
+            }
+            Some(0) => break, // alone at the front and still no plan
+            Some(i) => {
+                let p = order.remove(i);
+                order.insert(0, p);
+            }
         }
     }
-    Ok(TeamSolve {
-        plans,
-        fallback: false,
-        solve_time: time,
-        binaries,
-    })
+    solve_centralized(d, active, xs, None, settings)
 }
 
 /// Centralized or decentralized.
@@ -1183,7 +1222,14 @@ mod tests {
             let d = team(5, seed);
             let all: Vec<usize> = (0..5).collect();
             let x0 = d.spec.starts.clone();
-            let plans = initial_plans(&d, &all, &x0, &first).unwrap().plans;
+            // first-feasible plans of the full MILP, UAV by UAV (far from minimum time)
+            let mut plans: Vec<VhPlan> = Vec::new();
+            for &p in &all {
+                let before: Vec<&VhPlan> = plans.iter().collect();
+                let sub = subproblem_milp(&d, p, &x0[p], &before, &[]).unwrap();
+                let s = finish(&d, &sub.m, &[sub.lay], &[p], None, &first, "first").unwrap();
+                plans.extend(s.plans);
+            }
             let sys = &d.vehicles[0].spec.system;
             let x1: Vec<DVector<f64>> = x0
                 .iter()
@@ -1210,7 +1256,7 @@ mod tests {
                     "full",
                 )
                 .unwrap();
-                let mut asc = ascend(&d, p, &x1[p], &sub, cand, &settings).unwrap();
+                let mut asc = ascend(&d, p, &x1[p], &sub, Some(cand), &settings).unwrap();
                 assert!(!full.fallback && !asc.fallback, "seed {seed} UAV {p}");
                 assert_eq!(
                     asc.plans[0].arrival, full.plans[0].arrival,
@@ -1220,6 +1266,9 @@ mod tests {
                 new.push(asc.plans.remove(0));
             }
         }
-        assert!(improved >= 3, "the candidates were improved on only {improved} times");
+        assert!(
+            improved >= 3,
+            "the candidates were improved on only {improved} times"
+        );
     }
 }

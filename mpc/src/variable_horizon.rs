@@ -387,6 +387,8 @@ pub struct VhStep {
     /// candidate (2.52) was found, so the candidate is used. A candidate the solver
     /// proved optimal is not a fallback.
     pub fallback: bool,
+    /// The plan is the candidate (2.52): a fallback, or proven optimal.
+    pub candidate: bool,
     pub solve_time: f64,
     pub binaries: usize,
     pub lp_iterations: i64,
@@ -466,6 +468,7 @@ impl VhController {
             plan,
             status: sol.status,
             fallback: sol.fell_back(),
+            candidate: sol.start_kept,
             solve_time: sol.solve_time,
             binaries: milp.num_integers(),
             lp_iterations: sol.lp_iterations,
@@ -778,6 +781,8 @@ pub struct VhRun {
     /// Steps whose straight path to the next sample entered an obstacle.
     pub path_incursions: usize,
     pub fallbacks: usize,
+    /// Steps whose plan was the candidate (fallbacks and candidates proven optimal).
+    pub candidate_steps: usize,
 }
 
 impl VhRun {
@@ -835,6 +840,7 @@ pub fn simulate_vh(
         obstacle_violations: 0,
         path_incursions: 0,
         fallbacks: 0,
+        candidate_steps: 0,
     };
     let y = OutputConstraints::polytopic(design.spec.constraints.clone());
     for k in 0..max_steps {
@@ -868,6 +874,7 @@ pub fn simulate_vh(
         run.arrivals.push(step.plan.arrival);
         run.solve_times.push(step.solve_time);
         run.fallbacks += usize::from(step.fallback);
+        run.candidate_steps += usize::from(step.candidate);
         let next = &sys.a * &x + &sys.b * &u + sampler.sample(&mut rng);
         if let Some(obs) = &design.spec.obstacles {
             let (z0, z1) = (&obs.map * &x, &obs.map * &next);

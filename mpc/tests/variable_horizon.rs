@@ -152,9 +152,14 @@ fn the_candidate_alone_keeps_the_loop_feasible() {
         assert!(run.reached_at.is_some(), "seed {seed}");
         assert_eq!(run.true_violations, 0);
         assert_eq!(
-            run.fallbacks,
+            run.candidate_steps,
             run.costs.len() - 1,
             "seed {seed}: every later step on the candidate"
+        );
+        // mostly because time ran out; HiGHS may prove a candidate optimal first
+        assert!(
+            run.fallbacks >= 1 && run.fallbacks <= run.candidate_steps,
+            "seed {seed}"
         );
         assert!(run.worst_cost_decrease(d.lambda) <= 1e-9, "seed {seed}");
     }
