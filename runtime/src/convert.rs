@@ -24,6 +24,23 @@ pub struct PlanMeta {
 
 /// Writes `plan` (and its shared part) into a message in place.
 pub fn write_plan(msg: &mut PlanMsg, meta: PlanMeta, plan: &Plan, shared: &SharedPlan) {
+    write_trajectory(msg, meta, &plan.u, &plan.x, plan.cost);
+    msg.nrows = shared.rows.len() as u32;
+    for (d, &r) in msg.rows.iter_mut().zip(&shared.rows) {
+        *d = r as u32;
+    }
+    msg.y[..shared.values.len()].copy_from_slice(&shared.values);
+    msg.published_ns = dmpc_protocol::now_ns();
+}
+
+/// The fields every plan message has: the meta data, inputs `u(0..=N)`, states and cost.
+fn write_trajectory(
+    msg: &mut PlanMsg,
+    meta: PlanMeta,
+    u: &[DVector<f64>],
+    x: &[DVector<f64>],
+    cost: f64,
+) {
     msg.step = meta.step;
     msg.subsystem = meta.subsystem;
     msg.source = meta.source;
@@ -31,23 +48,16 @@ pub fn write_plan(msg: &mut PlanMsg, meta: PlanMeta, plan: &Plan, shared: &Share
     msg.token_sent_ns = meta.token_sent_ns;
     msg.woke_ns = meta.woke_ns;
     msg.solve_ns = meta.solve_ns;
-    let n = plan.u.len() - 1;
-    msg.horizon = n as u32;
-    msg.nu = plan.u[0].len() as u32;
-    msg.nx = plan.x[0].len() as u32;
-    msg.nrows = shared.rows.len() as u32;
-    msg.cost = plan.cost;
-    for (d, &r) in msg.rows.iter_mut().zip(&shared.rows) {
-        *d = r as u32;
+    msg.horizon = (u.len() - 1) as u32;
+    msg.nu = u[0].len() as u32;
+    msg.nx = x[0].len() as u32;
+    msg.cost = cost;
+    for (j, v) in u.iter().enumerate() {
+        msg.u[j * v.len()..(j + 1) * v.len()].copy_from_slice(v.as_slice());
     }
-    msg.y[..shared.values.len()].copy_from_slice(&shared.values);
-    for (j, u) in plan.u.iter().enumerate() {
-        msg.u[j * u.len()..(j + 1) * u.len()].copy_from_slice(u.as_slice());
+    for (j, v) in x.iter().enumerate() {
+        msg.x[j * v.len()..(j + 1) * v.len()].copy_from_slice(v.as_slice());
     }
-    for (j, x) in plan.x.iter().enumerate() {
-        msg.x[j * x.len()..(j + 1) * x.len()].copy_from_slice(x.as_slice());
-    }
-    msg.published_ns = dmpc_protocol::now_ns();
 }
 
 /// The shared part of a plan message.
@@ -75,25 +85,9 @@ pub fn plan_of(msg: &PlanMsg, design: &RobustDesign, cost: &StageCost) -> Plan {
 /// Writes a variable-horizon plan (a UAV's: states, inputs, arrival, cost) in place.
 /// No rows are shared: the other UAVs read the positions from the states.
 pub fn write_vh_plan(msg: &mut PlanMsg, meta: PlanMeta, plan: &VhPlan) {
-    msg.step = meta.step;
-    msg.subsystem = meta.subsystem;
-    msg.source = meta.source;
-    msg.status = meta.status;
-    msg.token_sent_ns = meta.token_sent_ns;
-    msg.woke_ns = meta.woke_ns;
-    msg.solve_ns = meta.solve_ns;
-    msg.horizon = (plan.u.len() - 1) as u32;
-    msg.nu = plan.u[0].len() as u32;
-    msg.nx = plan.x[0].len() as u32;
+    write_trajectory(msg, meta, &plan.u, &plan.x, plan.cost);
     msg.nrows = 0;
     msg.arrival = plan.arrival as u32;
-    msg.cost = plan.cost;
-    for (j, u) in plan.u.iter().enumerate() {
-        msg.u[j * u.len()..(j + 1) * u.len()].copy_from_slice(u.as_slice());
-    }
-    for (j, x) in plan.x.iter().enumerate() {
-        msg.x[j * x.len()..(j + 1) * x.len()].copy_from_slice(x.as_slice());
-    }
     msg.published_ns = dmpc_protocol::now_ns();
 }
 

@@ -8,7 +8,7 @@ pub mod convert;
 use clap::Args;
 use dmpc_protocol::{ipc_config, RunDir};
 use dmpc_scenario::scenario::ScenarioError;
-use dmpc_scenario::team_scenario::{self, Clock, TeamLoaded};
+use dmpc_scenario::team_scenario::{self, Clock, RunSettings, TeamLoaded};
 use dmpc_scenario::uav_scenario::{self, UavLoaded};
 use std::path::{Path, PathBuf};
 
@@ -133,22 +133,33 @@ pub fn load_team_file(
     if let Some(c) = clock {
         t.run.clock = c;
     }
+    override_run(&mut t.run, steps, seed, deadline_ms)?;
+    Ok(t)
+}
+
+/// The command-line overrides of `[run]` every scenario kind takes.
+fn override_run(
+    run: &mut RunSettings,
+    steps: Option<usize>,
+    seed: Option<u64>,
+    deadline_ms: Option<f64>,
+) -> Result<()> {
     if let Some(s) = steps {
         if s == 0 {
             return Err(Failure("--steps must be >= 1".into()));
         }
-        t.run.steps = s;
+        run.steps = s;
     }
     if let Some(s) = seed {
-        t.run.seed = s;
+        run.seed = s;
     }
     if let Some(d) = deadline_ms {
         if !(d.is_finite() && d > 0.0) {
             return Err(Failure(format!("--deadline-ms must be > 0, got {d}")));
         }
-        t.run.deadline_ms = d;
+        run.deadline_ms = d;
     }
-    Ok(t)
+    Ok(())
 }
 
 /// True when the scenario file is a UAV team (`[uav_team]`), which the processes run
@@ -187,21 +198,7 @@ pub fn load_uav_file(
 ) -> Result<UavLoaded> {
     let text = dmpc_scenario::scenario::read(path)?;
     let mut t = uav_scenario::parse(&text, path, vehicles, None)?;
-    if let Some(s) = steps {
-        if s == 0 {
-            return Err(Failure("--steps must be >= 1".into()));
-        }
-        t.run.steps = s;
-    }
-    if let Some(s) = seed {
-        t.run.seed = s;
-    }
-    if let Some(d) = deadline_ms {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(Failure(format!("--deadline-ms must be > 0, got {d}")));
-        }
-        t.run.deadline_ms = d;
-    }
+    override_run(&mut t.run, steps, seed, deadline_ms)?;
     Ok(t)
 }
 
