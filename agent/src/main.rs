@@ -4,7 +4,7 @@
 //! command, and tells the coordinator it is done.
 
 use clap::Parser;
-use dmpc_protocol::ports::{drain, names, notify, send, wait, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{drain, names, notify, send, wait, Listen, Notif, Pub, Sub, WaitMode};
 use dmpc_protocol::*;
 use dmpc_runtime::convert::{plan_of, shared_of, write_plan, PlanMeta};
 use dmpc_runtime::{Common, Failure, Result};
@@ -54,6 +54,53 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The services of agent p (the same for every kind of team).
+struct AgentPorts {
+    token: Sub<TokenMsg>,
+    meas: Sub<MeasurementMsg>,
+    plans: Vec<Sub<PlanMsg>>,
+    control: Sub<ControlMsg>,
+    plan_pub: Pub<PlanMsg>,
+    cmd_pub: Pub<CommandMsg>,
+    hello: Pub<HelloMsg>,
+    coord: Notif,
+    plant: Notif,
+    wake: Listen,
+}
+
+impl AgentPorts {
+    fn open(c: &Common, p: usize, np: usize) -> Result<Self> {
+        let cfg = dmpc_runtime::config(c)?;
+        let ports = Ports::new(&cfg, &format!("agent-{p}"), np)?;
+        Ok(Self {
+            token: ports.subscriber(&names::token(p))?,
+            meas: ports.subscriber(&names::meas(p))?,
+            plans: (0..np)
+                .map(|q| ports.subscriber(&names::plan(q)))
+                .collect::<std::result::Result<_, _>>()?,
+            control: ports.subscriber(names::CONTROL)?,
+            plan_pub: ports.publisher(&names::plan(p))?,
+            cmd_pub: ports.publisher(names::CMD)?,
+            hello: ports.publisher(names::HELLO)?,
+            coord: ports.notifier(names::COORD)?,
+            plant: ports.notifier(names::PLANT)?,
+            wake: ports.listener(&names::wake(p))?,
+        })
+    }
+}
+
+/// "Agent p is up" (pid included: a new pid means a restart), and the coordinator woken.
+fn send_heartbeat(hello: &Pub<HelloMsg>, coord: &Notif, p: usize) -> Result<()> {
+    send(hello, |h| {
+        h.sent_ns = now_ns();
+        h.role = ROLE_AGENT;
+        h.subsystem = p as u32;
+        h.pid = std::process::id();
+    })?;
+    notify(coord, EVENT_HELLO)?;
+    Ok(())
 }
 
 struct Agent {
@@ -156,30 +203,19 @@ fn run(cli: &Cli) -> Result<()> {
         own: None,
         store: (0..np).map(|_| Vec::new()).collect(),
     };
-    let cfg = dmpc_runtime::config(c)?;
-    let ports = Ports::new(&cfg, &format!("agent-{p}"), np)?;
-    let token: Sub<TokenMsg> = ports.subscriber(&names::token(p))?;
-    let meas: Sub<MeasurementMsg> = ports.subscriber(&names::meas(p))?;
-    let plans: Vec<Sub<PlanMsg>> = (0..np)
-        .map(|q| ports.subscriber(&names::plan(q)))
-        .collect::<std::result::Result<_, _>>()?;
-    let control: Sub<ControlMsg> = ports.subscriber(names::CONTROL)?;
-    let plan_pub: Pub<PlanMsg> = ports.publisher(&names::plan(p))?;
-    let cmd_pub: Pub<CommandMsg> = ports.publisher(names::CMD)?;
-    let hello: Pub<HelloMsg> = ports.publisher(names::HELLO)?;
-    let coord = ports.notifier(names::COORD)?;
-    let plant = ports.notifier(names::PLANT)?;
-    let wake = ports.listener(&names::wake(p))?;
-    let heartbeat = || -> Result<()> {
-        send(&hello, |h| {
-            h.sent_ns = now_ns();
-            h.role = ROLE_AGENT;
-            h.subsystem = p as u32;
-            h.pid = std::process::id();
-        })?;
-        notify(&coord, EVENT_HELLO)?;
-        Ok(())
-    };
+    let AgentPorts {
+        token,
+        meas,
+        plans,
+        control,
+        plan_pub,
+        cmd_pub,
+        hello,
+        coord,
+        plant,
+        wake,
+    } = AgentPorts::open(c, p, np)?;
+    let heartbeat = || send_heartbeat(&hello, &coord, p);
     heartbeat()?;
     info!(event = "ready", subsystem = p, pid = std::process::id());
     let mode = if cli.spin {

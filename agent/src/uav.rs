@@ -8,8 +8,9 @@
 //! [`BUDGET_SHARE`] of `run.deadline_ms`, so that the plan (the candidate at worst) is
 //! out before the coordinator's deadline.
 
+use crate::{send_heartbeat, AgentPorts};
 use dmpc_protocol::clock::us_between;
-use dmpc_protocol::ports::{drain, names, notify, send, wait, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{drain, notify, send, wait, WaitMode};
 use dmpc_protocol::*;
 use dmpc_runtime::convert::{vh_plan_of, write_vh_plan, PlanMeta};
 use dmpc_runtime::{Common, Failure, Result};
@@ -46,29 +47,19 @@ pub fn run(c: &Common, p: usize, spin: bool) -> Result<()> {
             .min(BUDGET_SHARE * loaded.run.deadline_ms / 1e3),
         ..loaded.settings
     };
-    let cfg = dmpc_runtime::config(c)?;
-    let ports = Ports::new(&cfg, &format!("agent-{p}"), np)?;
-    let token: Sub<TokenMsg> = ports.subscriber(&names::token(p))?;
-    let meas: Sub<MeasurementMsg> = ports.subscriber(&names::meas(p))?;
-    let plans: Vec<Sub<PlanMsg>> = (0..np)
-        .map(|q| ports.subscriber(&names::plan(q)))
-        .collect::<std::result::Result<_, _>>()?;
-    let control: Sub<ControlMsg> = ports.subscriber(names::CONTROL)?;
-    let plan_pub: Pub<PlanMsg> = ports.publisher(&names::plan(p))?;
-    let cmd_pub: Pub<CommandMsg> = ports.publisher(names::CMD)?;
-    let hello: Pub<HelloMsg> = ports.publisher(names::HELLO)?;
-    let coord = ports.notifier(names::COORD)?;
-    let wake = ports.listener(&names::wake(p))?;
-    let heartbeat = || -> Result<()> {
-        send(&hello, |h| {
-            h.sent_ns = now_ns();
-            h.role = ROLE_AGENT;
-            h.subsystem = p as u32;
-            h.pid = std::process::id();
-        })?;
-        notify(&coord, EVENT_HELLO)?;
-        Ok(())
-    };
+    let AgentPorts {
+        token,
+        meas,
+        plans,
+        control,
+        plan_pub,
+        cmd_pub,
+        hello,
+        coord,
+        wake,
+        ..
+    } = AgentPorts::open(c, p, np)?;
+    let heartbeat = || send_heartbeat(&hello, &coord, p);
     heartbeat()?;
     info!(
         event = "ready",

@@ -61,6 +61,37 @@ struct Arrival {
     u: DVector<f64>,
 }
 
+/// The services of the plant (the same for every kind of team); `ports` opens more.
+struct PlantPorts {
+    ports: Ports,
+    meas: Vec<Pub<MeasurementMsg>>,
+    cmd: Sub<CommandMsg>,
+    commit: Sub<CommitMsg>,
+    control: Sub<ControlMsg>,
+    hello: Pub<HelloMsg>,
+    coord: ports::Notif,
+    listener: ports::Listen,
+}
+
+impl PlantPorts {
+    fn open(c: &Common, np: usize) -> Result<Self> {
+        let cfg = dmpc_runtime::config(c)?;
+        let ports = Ports::new(&cfg, "plant", np)?;
+        Ok(Self {
+            meas: (0..np)
+                .map(|q| ports.publisher(&names::meas(q)))
+                .collect::<std::result::Result<_, _>>()?,
+            cmd: ports.subscriber(names::CMD)?,
+            commit: ports.subscriber(names::COMMIT)?,
+            control: ports.subscriber(names::CONTROL)?,
+            hello: ports.publisher(names::HELLO)?,
+            coord: ports.notifier(names::COORD)?,
+            listener: ports.listener(names::PLANT)?,
+            ports,
+        })
+    }
+}
+
 /// The plant's side of startup: heartbeats until the coordinator has everyone
 /// connected. True: start; false: the coordinator said stop first.
 fn handshake(
@@ -131,17 +162,16 @@ fn run(cli: &Cli) -> Result<()> {
         .map(|s| SetSampler::new(&s.disturbance, loaded.scenario.sim.disturbance))
         .collect::<mpc::Result<Vec<_>>>()?;
     let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
-    let cfg = dmpc_runtime::config(c)?;
-    let ports = Ports::new(&cfg, "plant", np)?;
-    let meas: Vec<Pub<MeasurementMsg>> = (0..np)
-        .map(|q| ports.publisher(&names::meas(q)))
-        .collect::<std::result::Result<_, _>>()?;
-    let cmd: Sub<CommandMsg> = ports.subscriber(names::CMD)?;
-    let commit: Sub<CommitMsg> = ports.subscriber(names::COMMIT)?;
-    let control: Sub<ControlMsg> = ports.subscriber(names::CONTROL)?;
-    let hello: Pub<HelloMsg> = ports.publisher(names::HELLO)?;
-    let coord = ports.notifier(names::COORD)?;
-    let listener = ports.listener(names::PLANT)?;
+    let PlantPorts {
+        ports,
+        meas,
+        cmd,
+        commit,
+        control,
+        hello,
+        coord,
+        listener,
+    } = PlantPorts::open(c, np)?;
     info!(event = "ready", pid = std::process::id(), clock = ?run.clock, seed = run.seed);
     if !handshake(
         c,

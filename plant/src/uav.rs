@@ -7,9 +7,9 @@
 //! the dynamics are those of `mpc::uav_team::simulate_uav_team` (the same library
 //! functions), so a run equals the in-process DMPC run for the same seed.
 
-use crate::handshake;
+use crate::{handshake, PlantPorts};
 use dmpc_protocol::clock::us_between;
-use dmpc_protocol::ports::{drain, names, notify, send, wait, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{drain, notify, send, wait, WaitMode};
 use dmpc_protocol::*;
 use dmpc_runtime::{Common, Failure, Result};
 use mpc::uav_team::{advance, limits_violated, separation_check, UavTeamDesign};
@@ -26,17 +26,16 @@ pub fn run(c: &Common) -> Result<()> {
     let run = &loaded.run;
     let force = design.disturbance_sampler(loaded.scenario.sim.disturbance)?;
     let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
-    let cfg = dmpc_runtime::config(c)?;
-    let ports = Ports::new(&cfg, "plant", np)?;
-    let meas: Vec<Pub<MeasurementMsg>> = (0..np)
-        .map(|q| ports.publisher(&names::meas(q)))
-        .collect::<std::result::Result<_, _>>()?;
-    let cmd: Sub<CommandMsg> = ports.subscriber(names::CMD)?;
-    let commit: Sub<CommitMsg> = ports.subscriber(names::COMMIT)?;
-    let control: Sub<ControlMsg> = ports.subscriber(names::CONTROL)?;
-    let hello: Pub<HelloMsg> = ports.publisher(names::HELLO)?;
-    let coord = ports.notifier(names::COORD)?;
-    let listener = ports.listener(names::PLANT)?;
+    let PlantPorts {
+        meas,
+        cmd,
+        commit,
+        control,
+        hello,
+        coord,
+        listener,
+        ..
+    } = PlantPorts::open(c, np)?;
     info!(
         event = "ready",
         pid = std::process::id(),
