@@ -760,6 +760,50 @@ fn uav_agents_that_always_miss_the_deadline_fly_on_checked_stand_ins() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Runs `uav-team-large.toml` with `vehicles` UAVs as processes (60 ms deadline per
+/// agent, so a step of 15 fits T = 1 s) and checks what the thesis claims for its
+/// teams: every UAV reaches its goal, no infeasible subproblem, no separation or limit
+/// violation at any checked instant. Late agents keep their candidate or get a checked
+/// stand-in; neither may break these.
+fn large_uav_team_arrives_safely(vehicles: usize) {
+    let file = scenario("uav-team-large.toml");
+    let dir = temp_dir(&format!("uav-large-{vehicles}"));
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--vehicles",
+        &vehicles.to_string(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    let u = &s["uav_team"];
+    assert_eq!(u["uavs"], vehicles, "{s}");
+    assert_eq!(u["reached_goal"], vehicles, "{s}");
+    assert_eq!(u["separation_violations"], 0, "{s}");
+    assert_eq!(u["limit_violations"], 0, "{s}");
+    assert!(
+        u["min_continuous_separation"].as_f64().unwrap() >= 0.5,
+        "{s}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Beyond the thesis (it stops at seven): ten UAVs, one process each.
+#[test]
+fn ten_uavs_as_processes_all_arrive_without_violations() {
+    large_uav_team_arrives_safely(10);
+}
+
+/// Fifteen UAVs, one process each (about a minute: the initial solution takes ~45 s).
+#[test]
+#[ignore = "heavy: make test-heavy"]
+fn fifteen_uavs_as_processes_all_arrive_without_violations() {
+    large_uav_team_arrives_safely(15);
+}
+
 #[test]
 fn uav_runs_refuse_what_they_cannot_do() {
     let file = scenario("uav-team.toml");

@@ -31,7 +31,7 @@ pub use runs::{ipc_config, remove_stale_runs, RunDir};
 /// Largest team.
 pub const MAX_AGENTS: usize = 64;
 /// Largest horizon N (plans carry N + 2 output steps, N + 1 inputs, N + 2 states).
-pub const MAX_HORIZON: usize = 24;
+pub const MAX_HORIZON: usize = 32;
 /// Largest number of output rows one subsystem publishes (Remark 4.2).
 pub const MAX_ROWS: usize = 48;
 /// Largest subsystem state and input dimensions.

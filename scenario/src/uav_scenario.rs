@@ -79,6 +79,9 @@ pub struct UavSimFile {
     pub seed: u64,
     pub method: UavMethod,
     pub disturbance: SampleMode,
+    /// Wall-clock limit of each online MILP (a subproblem, or the centralized problem),
+    /// after which the best plan found (at worst the candidate) is used. The initial
+    /// solution (step 1 of Algorithm 4.1) is not limited: it is found before the flight.
     pub time_limit_s: Option<f64>,
     pub rel_gap: f64,
 }
@@ -223,6 +226,7 @@ pub fn parse(
     };
     let first = MilpSettings {
         first_feasible: true,
+        time_limit: f64::INFINITY,
         ..settings
     };
     let run = run_settings(&cx, &sc.run, s.max_steps, s.seed, n)?;
