@@ -258,3 +258,43 @@ pub fn parse(
         settings,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn large() -> (String, PathBuf) {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/uav-team-large.toml");
+        (std::fs::read_to_string(&path).expect("shipped"), path)
+    }
+
+    /// The online limit (`sim.time_limit_s`) bounds every subproblem; the initial
+    /// solution, found before the flight, is not limited by it.
+    #[test]
+    fn the_online_time_limit_leaves_the_initial_solution_unlimited() {
+        let (text, path) = large();
+        let l = parse(&text, &path, None, None).expect("parses");
+        assert_eq!(l.spec.starts.len(), 15);
+        assert_eq!(l.spec.horizon, 30);
+        assert_eq!(l.settings.time_limit, 0.048);
+        assert!(!l.settings.first_feasible);
+        assert!(l.first.first_feasible && l.first.time_limit == f64::INFINITY);
+        let ten = parse(&text, &path, Some(10), None).expect("parses");
+        assert_eq!(ten.spec.starts.len(), 10);
+    }
+
+    #[test]
+    fn a_bad_time_limit_names_its_field() {
+        let (text, path) = large();
+        let bad = text.replace("time_limit_s = 0.048", "time_limit_s = -1.0");
+        let err = parse(&bad, &path, None, None)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(
+            err.contains("sim.time_limit_s") && err.contains("uav-team-large.toml"),
+            "{err}"
+        );
+    }
+}
