@@ -1230,7 +1230,8 @@ pub fn thesis_instance(count: usize, speed: f64, seed: u64) -> (Vec<DVector<f64>
 mod tests {
     use super::*;
 
-    fn lone_uav(x: [f64; 4], goal: [f64; 2]) -> UavTeamDesign {
+    /// The uav-team.toml model (L′ = 0.75 here) with these starts and goals.
+    fn design(starts: Vec<DVector<f64>>, goals: Vec<[f64; 2]>) -> UavTeamDesign {
         UavTeamDesign::new(&UavTeamSpec {
             vehicle: PointMass {
                 dt: 1.0,
@@ -1239,14 +1240,18 @@ mod tests {
                 sides: 8,
             },
             disturbance: 0.035,
-            starts: vec![DVector::from_row_slice(&x)],
-            goals: vec![goal],
+            starts,
+            goals,
             goal_tolerance: 0.3,
             separation: 0.5,
-            plan_separation: 0.6,
+            plan_separation: 0.75,
             horizon: 22,
         })
         .unwrap()
+    }
+
+    fn lone_uav(x: [f64; 4], goal: [f64; 2]) -> UavTeamDesign {
+        design(vec![DVector::from_row_slice(&x)], vec![goal])
     }
 
     /// `max s·r(j)_axis` over the UAV's plans arriving at `t` (an LP), `None` if none.
@@ -1303,22 +1308,7 @@ mod tests {
 
     fn team(count: usize, seed: u64) -> UavTeamDesign {
         let (starts, goals) = thesis_instance(count, 0.5, seed);
-        UavTeamDesign::new(&UavTeamSpec {
-            vehicle: PointMass {
-                dt: 1.0,
-                max_speed: 0.7,
-                max_force: 0.35,
-                sides: 8,
-            },
-            disturbance: 0.035,
-            starts,
-            goals,
-            goal_tolerance: 0.3,
-            separation: 0.5,
-            plan_separation: 0.75,
-            horizon: 22,
-        })
-        .unwrap()
+        design(starts, goals)
     }
 
     /// The ascent over fixed arrivals is exact: on the second step of five-UAV teams
