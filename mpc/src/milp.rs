@@ -96,6 +96,13 @@ impl Milp {
         self.lower[col] = self.lower[col].min(self.upper[col]);
     }
 
+    /// Intersects a column's bounds with `[lower, upper]` (e.g. bounds that other rows
+    /// imply, stated for the solver's presolve).
+    pub fn tighten(&mut self, col: usize, lower: f64, upper: f64) {
+        self.lower[col] = self.lower[col].max(lower);
+        self.upper[col] = self.upper[col].min(upper);
+    }
+
     /// Fixes a column to `value` (within its bounds; e.g. a binary to 1).
     pub fn fix(&mut self, col: usize, value: f64) {
         self.lower[col] = value;

@@ -629,9 +629,21 @@ fn subproblem_milp(
 ) -> Result<Subproblem> {
     let mut m = Milp::new();
     let lay = add_vehicle(&mut m, &d.vehicles[p], x)?;
-    if let Some((t, _)) = arrival {
+    if let Some((t, tube)) = arrival {
         for j in 0..=lay.n {
             m.fix(lay.b(j), if j == t { 1.0 } else { 0.0 });
+        }
+        // bounds the rows imply, stated for presolve: positions in the tube, and up to
+        // the arrival the velocity in the speed polygon (|v_axis| ≤ V_ax)
+        for j in 1..=t + 1 {
+            for ax in 0..2 {
+                if let Some((lo, hi)) = tube.signed_range(j, ax, 1.0) {
+                    m.tighten(lay.x(j, ax), lo, hi);
+                }
+                if j <= t {
+                    m.tighten(lay.x(j, 2 + ax), -d.axis_speed, d.axis_speed);
+                }
+            }
         }
     }
     let mut rows = PairRows::default();
