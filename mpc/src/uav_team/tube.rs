@@ -15,7 +15,9 @@
 //!   `r(t+1) − r(t) = T v(t) + ½T² u(t) ∈ (TV + ½T²F)·P`.
 //!
 //! Hence `r(j) ∈ r(0) + T v(0) ⊕ (½T²F + (j−1)TV)·P` forward (`+ ½T²F` more at
-//! `j = t+1 ≥ 2`) and
+//! `j = t+1 ≥ 2`); by the force alone, `r(j) = r(0) + jT v(0) + T² Σ_{i<j} (j−i−½) u(i)
+//! ∈ r(0) + jT v(0) ⊕ ½T²F j²·P`, which is the tighter of the two for the first few
+//! steps (the velocity cannot turn at once); and
 //! `r(j) ∈ G ⊕ ((t−j+1)TV + ½T²F)·P` backward (`G` the goal box of `Q(t+1)`, `P`
 //! symmetric). The tightened sets `Y(j) ⊆ Y` only shrink the true set.
 
@@ -94,9 +96,15 @@ impl ArrivalTube {
                     box_support(n) + beta * unit_support(n) + TUBE_SLACK,
                 );
             }
+            // the force alone: r(j) = r(0) + jT v(0) + T² Σ_{i<j} (j − i − ½) u(i), with
+            // Σ (j − i − ½) = j²/2, so r(j) ∈ r(0) + jT v(0) ⊕ ½T²F j²·P
+            let drift = [x[0] + j as f64 * h * x[2], x[1] + j as f64 * h * x[3]];
+            let reach_f = half_f * (j * j) as f64;
             for k in 0..data.normals.nrows() {
                 let n = [data.normals[(k, 0)], data.normals[(k, 1)]];
                 poly = clip(&poly, n, box_support(n) + beta + TUBE_SLACK);
+                let at_drift = n[0] * drift[0] + n[1] * drift[1];
+                poly = clip(&poly, n, at_drift + reach_f + TUBE_SLACK);
             }
             if poly.is_empty() {
                 return None;
