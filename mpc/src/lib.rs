@@ -16,6 +16,7 @@
 //! - DMPC groundwork: communication requirements (Remark 4.2): [`communication`]
 //! - decentralized MPC (Ch. 4): [`dmpc`]
 //! - analytical performance prediction (Ch. 5, Algorithm 5.2): [`performance`]
+//! - one interface for every kind of team, for the distributed runtime: [`team_kind`]
 //! - MILP backend (HiGHS): [`milp`]; variable-horizon MPC, obstacles (2.6, Algorithm 2.2): [`variable_horizon`]
 
 pub mod adaptive;
@@ -40,6 +41,7 @@ pub mod sets;
 pub mod simulate;
 pub mod solver;
 pub mod system;
+pub mod team_kind;
 pub mod terminal;
 pub mod tightening;
 pub mod time_delay;

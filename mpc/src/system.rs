@@ -146,6 +146,15 @@ pub fn zoh_terms(
     ))
 }
 
+/// A continuous-time model `ẋ = A_c x + B_c u` sampled with zero-order hold at `dt`,
+/// which lets a realtime plant apply a late command part-way through a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContinuousModel {
+    pub ac: DMatrix<f64>,
+    pub bc: DMatrix<f64>,
+    pub dt: f64,
+}
+
 /// Zero-order-hold discretisation (eq. 3.23): `A = e^{Ac T}`, `B = ∫_0^T e^{Ac s} ds Bc`.
 /// Exact propagation of `ẋ = A_c x + B_c u` over consecutive segments `(duration, u)`,
 /// each input held constant (zero-order hold): `x ← e^{A_c τ} x + ∫₀^τ e^{A_c s} ds B_c u`.

@@ -2,6 +2,8 @@
 //! plant, coordinator and agent processes all read the same file through this crate, so
 //! they build the same models and designs.
 //!
+//! - [`kind`]: what a file describes ([`kind::kind_of`]) and the runtime's one loader
+//!   of team scenarios ([`kind::load_team_run`]).
 //! - [`scenario`]: single-system scenarios (Ch. 2–3) and the shared field builders.
 //! - [`predict_scenario`]: performance-prediction scenarios (Ch. 5) with `[predict]`
 //!   and `[study]` tables.
@@ -11,8 +13,11 @@
 //! - [`vh_scenario`]: variable-horizon scenarios (Sections 2.6–2.7, MILP) with a
 //!   `[variable_horizon]` table and optional `[obstacles]`.
 
+pub mod kind;
 pub mod predict_scenario;
 pub mod scenario;
 pub mod team_scenario;
 pub mod uav_scenario;
 pub mod vh_scenario;
+
+pub use kind::{kind_of, load_team_run, FileKind, RunOverrides, TeamRun};

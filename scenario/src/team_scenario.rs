@@ -139,14 +139,7 @@ pub struct Timed {
     pub compensate: bool,
 }
 
-/// A continuous-time model `ẋ = A_c x + B_c u` sampled with zero-order hold at `dt`,
-/// which lets the realtime plant apply a late command part-way through a step.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ContinuousModel {
-    pub ac: DMatrix<f64>,
-    pub bc: DMatrix<f64>,
-    pub dt: f64,
-}
+pub use mpc::system::ContinuousModel;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -230,12 +230,6 @@ pub fn parse(
         ..settings
     };
     let run = run_settings(&cx, &sc.run, s.max_steps, s.seed, n)?;
-    if sc.run.clock == Clock::Realtime {
-        return Err(cx.err(
-            "run.clock",
-            "UAV teams run under the lockstep clock (each agent's MILP gets run.deadline_ms of wall time; a realtime plant for MILP agents is not built yet)",
-        ));
-    }
     if sc.run.timing.is_some() {
         return Err(cx.err(
             "run.timing",

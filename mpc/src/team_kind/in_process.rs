@@ -1,0 +1,131 @@
+//! Algorithm 4.1 over the traits, in one process, lockstep: the reference that the
+//! distributed runtime's lockstep runs reproduce bit for bit, and that reproduces the
+//! per-kind simulations (`simulate_team`, `simulate_delayed_team`, `simulate_uav_team`).
+
+use super::{Held, Others, StateDigest, Subproblem, TeamKind, TrueTeam};
+use crate::error::Result;
+use nalgebra::DVector;
+use rand::SeedableRng;
+
+/// One in-process run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KindRun {
+    /// `[step][subsystem]`: the true states each step started from and the commands.
+    pub states: Vec<Vec<Vec<f64>>>,
+    pub controls: Vec<Vec<Vec<f64>>>,
+    pub margins: Vec<f64>,
+    pub violations: usize,
+    /// Subproblems that applied their candidate.
+    pub fallbacks: usize,
+    /// `(step, subsystem)` of the first subproblem with no feasible plan.
+    pub infeasible_at: Option<(usize, usize)>,
+    /// [`StateDigest`] of the refereed steps.
+    pub digest: String,
+}
+
+/// Runs `steps` steps (fewer if the mission ends) of Algorithm 4.1 for `kind` on the true
+/// team `world`, disturbances from the seeded stream `seed`.
+pub fn run_in_process<K: TeamKind, T: TrueTeam>(
+    kind: &mut K,
+    world: &mut T,
+    steps: usize,
+    seed: u64,
+) -> Result<KindRun> {
+    let np = kind.size();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut held: Vec<Option<Held<K::Plan>>> = (0..np).map(|_| None).collect();
+    let mut shared: Vec<Option<K::Shared>> = (0..np).map(|_| None).collect();
+    let mut planners: Vec<Option<K::Planner>> = (0..np).map(|_| None).collect();
+    let mut commands: Vec<Option<DVector<f64>>> = vec![None; np];
+    let mut run = KindRun {
+        states: Vec::new(),
+        controls: Vec::new(),
+        margins: Vec::new(),
+        violations: 0,
+        fallbacks: 0,
+        infeasible_at: None,
+        digest: String::new(),
+    };
+    let mut digest = StateDigest::default();
+    let measure_order = world.timing().order;
+    for k in 0..=steps {
+        if k > 0 {
+            for &p in &measure_order {
+                world.settle(k - 1, p, commands[p].as_ref(), 0.0)?;
+            }
+            let r = world.referee(k - 1)?;
+            digest.add_step(&r);
+            run.violations += usize::from(r.violated);
+            run.margins.push(r.margin);
+            run.states.push(r.states);
+            run.controls.push(r.controls);
+        }
+        if k == steps {
+            break;
+        }
+        if world.begin_step(k, &mut rng)?.is_empty() {
+            break;
+        }
+        let samples = (0..np)
+            .map(|p| world.measure(k, p))
+            .collect::<Result<Vec<_>>>()?;
+        let changes = kind.sync_to(k)?;
+        if changes.reordered {
+            planners.iter_mut().for_each(|p| *p = None);
+        }
+        let zs: Vec<DVector<f64>> = samples.iter().map(|s| s.z.clone()).collect();
+        let estimates: Vec<DVector<f64>> = samples
+            .iter()
+            .enumerate()
+            .map(|(p, s)| kind.estimate(p, &s.z, &s.u_in_force))
+            .collect();
+        let order = kind.schedule(k, Some(&zs))?;
+        if k == 0 {
+            for (p, plan) in kind.initial_plans(&order, &estimates)?.0 {
+                shared[p] = Some(kind.share(p, &plan));
+                held[p] = Some(Held {
+                    plan,
+                    from: estimates[p].clone(),
+                });
+            }
+        } else {
+            for (position, &p) in order.iter().enumerate() {
+                if planners[p].is_none() {
+                    planners[p] = Some(kind.planner(p)?);
+                }
+                let plans: Vec<Option<&K::Shared>> = (0..np)
+                    .map(|q| if q == p { None } else { shared[q].as_ref() })
+                    .collect();
+                let others = Others {
+                    order: &order,
+                    position,
+                    plans: &plans,
+                };
+                let previous = held[p].as_ref().filter(|_| !changes.moved.contains(&p));
+                let planner = planners[p].as_mut().expect("built above");
+                let solved = planner.solve(kind, &estimates[p], &others, previous)?;
+                run.fallbacks += usize::from(solved.fallback);
+                let Some(plan) = solved.plan else {
+                    run.infeasible_at = Some((k, p));
+                    break;
+                };
+                shared[p] = Some(kind.share(p, &plan));
+                held[p] = Some(Held {
+                    plan,
+                    from: estimates[p].clone(),
+                });
+            }
+            if run.infeasible_at.is_some() {
+                break;
+            }
+        }
+        for p in 0..np {
+            commands[p] = held[p]
+                .as_ref()
+                .filter(|_| order.contains(&p))
+                .map(|h| kind.first_input(&h.plan).clone());
+        }
+    }
+    run.digest = digest.hex();
+    Ok(run)
+}

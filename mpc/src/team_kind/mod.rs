@@ -1,0 +1,398 @@
+//! A team kind: everything the distributed runtime needs from the control mathematics
+//! of one kind of team, behind two pairs of traits, so that one agent loop, one
+//! coordinator loop and one plant loop serve every kind (thesis Algorithm 4.1, and
+//! Algorithm 4.2 when the subsystems have delays).
+//!
+//! - [`TeamKind`]: the planners' side. Which subsystems plan at step k and in which order,
+//!   what changes at a step (reorders, Remark 4.3; goal changes, Section 4.7.3), the
+//!   estimate a planner uses ((4.14) with delays), the initial plans of Algorithm 4.1
+//!   step 1, the stand-in for an agent whose plan does not come (the candidate (4.39),
+//!   checked against its subproblem), and the plan in flat form for the wire.
+//! - [`Subproblem`]: step 5 of Algorithm 4.1 for one subsystem, with its solver state.
+//! - [`TrueTeam`]: the plant's side. The true vehicles, the disturbances drawn in the
+//!   order the in-process simulations draw them, commands acting from their arrival, and
+//!   the referee of the true constraints.
+//!
+//! Implementations: [`masses::MassTeam`] / [`masses::TrueMasses`] (QP subproblems, the
+//! teams of Sections 4.5 and 4.8) and [`uav::UavTeam`] / [`uav::TrueUavs`] (MILP
+//! subproblems, Sections 4.6–4.7). Adding a kind means implementing these four traits;
+//! the processes do not change.
+
+pub mod in_process;
+pub mod masses;
+pub mod uav;
+
+pub use in_process::{run_in_process, KindRun};
+
+use crate::error::Result;
+use nalgebra::DVector;
+use std::time::Duration;
+
+/// A plan in flat form, as it travels between processes. `x` and `u` are step-major
+/// (`x.len() / nx` states, `u.len() / nu` inputs); `rows`/`shared` are what the others
+/// read of it when the kind shares output rows (Remark 4.2), else empty.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanRecord {
+    pub nx: usize,
+    pub nu: usize,
+    /// The state (estimate) the plan was made from.
+    pub from: Vec<f64>,
+    pub x: Vec<f64>,
+    pub u: Vec<f64>,
+    pub rows: Vec<u32>,
+    pub shared: Vec<f64>,
+    /// A variable-horizon plan's arrival step N(k); 0 otherwise.
+    pub arrival: usize,
+    pub cost: f64,
+}
+
+impl PlanRecord {
+    pub fn view(&self) -> PlanView<'_> {
+        PlanView {
+            nx: self.nx,
+            nu: self.nu,
+            from: &self.from,
+            x: &self.x,
+            u: &self.u,
+            rows: &self.rows,
+            shared: &self.shared,
+            arrival: self.arrival,
+            cost: self.cost,
+        }
+    }
+}
+
+/// A borrowed [`PlanRecord`]: decoding reads a received message where it lies.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanView<'a> {
+    pub nx: usize,
+    pub nu: usize,
+    pub from: &'a [f64],
+    pub x: &'a [f64],
+    pub u: &'a [f64],
+    pub rows: &'a [u32],
+    pub shared: &'a [f64],
+    pub arrival: usize,
+    pub cost: f64,
+}
+
+impl PlanView<'_> {
+    /// The states as vectors.
+    pub fn states(&self) -> Vec<DVector<f64>> {
+        chunks(self.x, self.nx)
+    }
+    /// The inputs as vectors.
+    pub fn inputs(&self) -> Vec<DVector<f64>> {
+        chunks(self.u, self.nu)
+    }
+}
+
+fn chunks(v: &[f64], n: usize) -> Vec<DVector<f64>> {
+    if n == 0 {
+        return Vec::new();
+    }
+    v.chunks(n).map(DVector::from_column_slice).collect()
+}
+
+/// A subsystem's accepted plan and the state it was made from (the candidate (2.52) of a
+/// variable-horizon plan needs that state).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Held<P> {
+    pub plan: P,
+    pub from: DVector<f64>,
+}
+
+/// The others' plans as subsystem `order[position]` uses them (4.12): for every
+/// subsystem q, `plans[q]` is its new plan if q planned earlier this step (it comes
+/// before `position` in `order`), else its previous plan; `None` for the subsystem
+/// itself and for those not in the order.
+#[derive(Debug, Clone, Copy)]
+pub struct Others<'a, S> {
+    pub order: &'a [usize],
+    pub position: usize,
+    pub plans: &'a [Option<&'a S>],
+}
+
+impl<'a, S> Others<'a, S> {
+    /// True when q has planned this step already.
+    pub fn planned(&self, q: usize) -> bool {
+        self.order[..self.position].contains(&q)
+    }
+    /// The new plans of those before the holder, in order.
+    pub fn before(&self) -> Vec<&'a S> {
+        self.order[..self.position]
+            .iter()
+            .filter_map(|&q| self.plans[q])
+            .collect()
+    }
+    /// The previous plans of those after the holder, in order.
+    pub fn after(&self) -> Vec<&'a S> {
+        self.order[self.position + 1..]
+            .iter()
+            .filter_map(|&q| self.plans[q])
+            .collect()
+    }
+}
+
+/// What a subproblem solve reports besides the plan.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolveDetail {
+    /// The solver's status, as it names it.
+    pub solver: String,
+    /// MILP subproblems: the number of binaries.
+    pub binaries: Option<usize>,
+    /// Variable-horizon plans: the planned arrival N(k).
+    pub arrival: Option<usize>,
+    /// Why there is no plan, when there is none.
+    pub reason: Option<String>,
+}
+
+/// One subproblem's outcome: the plan to adopt (`None`: neither the solve nor the
+/// candidate gave a feasible plan) and whether it is the candidate.
+#[derive(Debug, Clone)]
+pub struct Solved<P> {
+    pub plan: Option<P>,
+    pub fallback: bool,
+    pub solve_time: Duration,
+    pub detail: SolveDetail,
+}
+
+/// What changed at a step for every process alike (all apply the same scenario).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Changes {
+    /// The planning order changed (Remark 4.3): subproblems must be rebuilt.
+    pub reordered: bool,
+    /// Subsystems whose goal moved: their previous plans head elsewhere, so they have
+    /// no candidate this step.
+    pub moved: Vec<usize>,
+}
+
+/// When each subsystem is measured and commanded within a step, in model time
+/// (Section 4.8: `kT + t_p` and `kT + t̄_p`). Without delays every subsystem is measured
+/// at `kT` and its command acts from `kT`: `measure = apply = 0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Timing {
+    /// `T`, model time.
+    pub period: f64,
+    pub measure: Vec<f64>,
+    pub apply: Vec<f64>,
+    /// The order subsystems are measured in (the planning order with delays).
+    pub order: Vec<usize>,
+    /// True when subsystems are measured at their own instants (Algorithm 4.2).
+    pub staggered: bool,
+}
+
+impl Timing {
+    /// Every subsystem measured at `kT` and commanded from its command's arrival.
+    pub fn simultaneous(period: f64, np: usize) -> Self {
+        Self {
+            period,
+            measure: vec![0.0; np],
+            apply: vec![0.0; np],
+            order: (0..np).collect(),
+            staggered: false,
+        }
+    }
+    /// Subsystem p's computation allowance `t̄_p − t_p`.
+    pub fn allowance(&self, p: usize) -> f64 {
+        self.apply[p] - self.measure[p]
+    }
+}
+
+/// The largest message a team needs, for sizing the runtime's services.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Capacity {
+    pub subsystems: usize,
+    pub horizon: usize,
+    pub nx: usize,
+    pub nu: usize,
+    /// Output rows one subsystem shares.
+    pub rows: usize,
+}
+
+/// The planners' side of a team kind (module docs).
+pub trait TeamKind: Sized {
+    /// A subsystem's own full plan.
+    type Plan: Clone;
+    /// What the other subsystems read of a plan.
+    type Shared;
+    /// One subsystem's subproblem and its solver state.
+    type Planner: Subproblem<Self>;
+
+    /// Short name for logs (`masses`, `uav-team`).
+    fn name(&self) -> &'static str;
+    fn size(&self) -> usize;
+    fn capacity(&self) -> Capacity;
+    fn timing(&self) -> Timing;
+    /// The wall-clock share a subproblem may use of `deadline_s` (solvers with a time
+    /// limit leave room for the messages); the default keeps solvers unlimited.
+    fn set_deadline(&mut self, _deadline_s: f64) {}
+
+    /// Applies the scenario's changes due at steps up to `k` not applied yet.
+    fn sync_to(&mut self, k: usize) -> Result<Changes>;
+    /// The subsystems that plan at step k, in planning order. `states`: every
+    /// subsystem's measurement of step k when the kind needs them (see
+    /// [`TeamKind::schedule_needs_states`]).
+    fn schedule(&mut self, k: usize, states: Option<&[DVector<f64>]>) -> Result<Vec<usize>>;
+    /// True when [`TeamKind::schedule`] depends on the measurements.
+    fn schedule_needs_states(&self) -> bool {
+        false
+    }
+
+    /// The state subsystem p plans from, given its measurement `z` and the control in
+    /// force `u` when it was taken: (4.14) with delays, else `z`.
+    fn estimate(&self, _p: usize, z: &DVector<f64>, _u: &DVector<f64>) -> DVector<f64> {
+        z.clone()
+    }
+    /// The model's prediction `A x + B u` of p's next estimate, when the kind reports
+    /// prediction errors (Algorithm 4.2's (4.17)).
+    fn predict(&self, _p: usize, _x: &DVector<f64>, _u: &DVector<f64>) -> Option<DVector<f64>> {
+        None
+    }
+
+    /// Algorithm 4.1 step 1: a feasible solution of the centralized problem for the
+    /// subsystems `order` from `states` (all subsystems' estimates), as `(p, plan)`.
+    fn initial_plans(
+        &self,
+        order: &[usize],
+        states: &[DVector<f64>],
+    ) -> Result<(Vec<(usize, Self::Plan)>, SolveDetail)>;
+    /// Subsystem p's subproblem for the current order.
+    fn planner(&self, p: usize) -> Result<Self::Planner>;
+    /// The stand-in for p when its plan does not come: its candidate from `previous`
+    /// at the state `x`, checked against p's subproblem with the others' plans; `None`
+    /// when there is no candidate or it misses a constraint.
+    fn stand_in(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        others: &Others<'_, Self::Shared>,
+        previous: Option<&Held<Self::Plan>>,
+    ) -> Result<Option<Self::Plan>>;
+
+    /// What the others read of p's plan.
+    fn share(&self, p: usize, plan: &Self::Plan) -> Self::Shared;
+    /// The first input u_p(k|k) of a plan: the command.
+    fn first_input<'a>(&self, plan: &'a Self::Plan) -> &'a DVector<f64>;
+    /// The plan in flat form; `from` is the state it was made from.
+    fn encode(&self, p: usize, plan: &Self::Plan, from: &DVector<f64>) -> PlanRecord;
+    /// p's plan from its flat form (the same numbers the sender had).
+    fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<Self::Plan>;
+    /// What the others read of q's plan, from its flat form.
+    fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<Self::Shared>;
+}
+
+/// Step 5 of Algorithm 4.1 for one subsystem: solve its subproblem once, with the
+/// others' plans as data, falling back on the candidate.
+pub trait Subproblem<K: TeamKind> {
+    fn solve(
+        &mut self,
+        kind: &K,
+        x: &DVector<f64>,
+        others: &Others<'_, K::Shared>,
+        previous: Option<&Held<K::Plan>>,
+    ) -> Result<Solved<K::Plan>>;
+}
+
+/// A measurement as the plant publishes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    pub z: DVector<f64>,
+    /// The control in force when it was taken (the one applied over the interval just
+    /// settled).
+    pub u_in_force: DVector<f64>,
+    /// The interval's control did not act all of it (late or missed): the interval's
+    /// prediction error is not the model's.
+    pub irregular: bool,
+}
+
+/// The referee's word on one step.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Refereed {
+    /// The kind's margin (masses: largest `(P y − q)_i/|q_i| + 1`, ≤ 1 holds; UAVs:
+    /// `L − ` the smallest separation along the step, ≤ 0 holds).
+    pub margin: f64,
+    pub violated: bool,
+    /// The true states the step started from and the controls applied (per subsystem).
+    pub states: Vec<Vec<f64>>,
+    pub controls: Vec<Vec<f64>>,
+    /// UAV teams: those flying, the smallest separations at the sample and along the
+    /// paths.
+    pub flying: Option<Vec<usize>>,
+    pub min_sample_separation: Option<f64>,
+    pub min_continuous_separation: Option<f64>,
+}
+
+/// The plant's totals at the end of a run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrueSummary {
+    /// UAV teams: the step each UAV arrived at (`None`: not arrived).
+    pub arrived_at: Option<Vec<Option<usize>>>,
+    pub min_sample_separation: Option<f64>,
+    pub min_continuous_separation: Option<f64>,
+    pub separation_violations: Option<usize>,
+    pub limit_violations: Option<usize>,
+    /// UAV teams: the goals at the end (after goal changes).
+    pub goals: Option<Vec<[f64; 2]>>,
+    /// UAV teams: the final states.
+    pub final_states: Option<Vec<Vec<f64>>>,
+}
+
+/// The plant's side of a team kind (module docs).
+pub trait TrueTeam {
+    fn size(&self) -> usize;
+    fn timing(&self) -> Timing;
+    /// `Err(reason)` when commands cannot act part-way through a step (the realtime
+    /// clock needs a continuous-time model).
+    fn supports_late_commands(&self) -> std::result::Result<(), String>;
+    /// Begins step k (after every interval of step k − 1 is settled): applies the
+    /// scenario's changes and draws the step's random numbers from `rng`, in the order
+    /// the in-process simulation draws them. Returns the subsystems that get a command
+    /// this step; empty when the mission is over.
+    fn begin_step(&mut self, k: usize, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Vec<usize>>;
+    /// Subsystem p's measurement of step k.
+    fn measure(&mut self, k: usize, p: usize) -> Result<Sample>;
+    /// Settles p's interval of step k: the command `u` acts from `late` (model time
+    /// after its application instant; 0 on time), the previous one holding until then;
+    /// `None`: no command came (the previous one holds).
+    fn settle(&mut self, k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()>;
+    /// The referee of step k, once every interval of it is settled.
+    fn referee(&mut self, k: usize) -> Result<Refereed>;
+    /// Totals at the end (`steps` run).
+    fn summary(&mut self, steps: usize) -> TrueSummary;
+}
+
+/// FNV-1a over the bit patterns of a run's true states and commands, step by step:
+/// equal for runs equal bit for bit (`summary.json`'s `state_digest`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateDigest(u64);
+
+impl Default for StateDigest {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl StateDigest {
+    pub fn add(&mut self, values: &[f64]) {
+        for v in values {
+            for b in v.to_bits().to_le_bytes() {
+                self.0 ^= u64::from(b);
+                self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+    }
+    /// Adds one refereed step: every state, then every control.
+    pub fn add_step(&mut self, r: &Refereed) {
+        for s in &r.states {
+            self.add(s);
+        }
+        for u in &r.controls {
+            self.add(u);
+        }
+    }
+    pub fn hex(&self) -> String {
+        format!("{:016x}", self.0)
+    }
+}
+

@@ -1,0 +1,465 @@
+//! UAV teams (Sections 4.6–4.7): minimum-time flights with collision avoidance, one
+//! MILP subproblem per UAV ([`crate::uav_team`]). The planners' side is [`UavTeam`],
+//! the plant's [`TrueUavs`]. UAVs in their goal boxes leave the airspace: they are not
+//! scheduled and get no command.
+
+use super::{
+    Capacity, Changes, Held, Others, PlanRecord, PlanView, Refereed, Sample, SolveDetail,
+    Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
+};
+use crate::error::{MpcError, Result};
+use crate::milp::MilpSettings;
+use crate::sets::{SampleMode, SetSampler};
+use crate::uav_team::{
+    initial_plans, limits_violated, separation_check, solve_subproblem, stand_in, GoalChange,
+    SeparationCheck, UavTeamDesign,
+};
+use crate::variable_horizon::VhPlan;
+use nalgebra::DVector;
+use rand_chacha::ChaCha8Rng;
+
+/// Share of an agent's deadline its MILP may use; the rest covers building the MILP,
+/// the messages and scheduling jitter.
+pub const BUDGET_SHARE: f64 = 0.8;
+
+/// The planners' side of a UAV team.
+pub struct UavTeam {
+    design: UavTeamDesign,
+    goal_changes: Vec<GoalChange>,
+    /// The initial solve's settings (first feasible, no online limit) and the
+    /// subproblems'.
+    first: MilpSettings,
+    settings: MilpSettings,
+    base_limit: f64,
+    synced: Option<usize>,
+    arrived_at: Vec<Option<usize>>,
+}
+
+impl UavTeam {
+    pub fn new(
+        design: UavTeamDesign,
+        goal_changes: Vec<GoalChange>,
+        first: MilpSettings,
+        settings: MilpSettings,
+    ) -> Self {
+        let np = design.spec.starts.len();
+        Self {
+            design,
+            goal_changes,
+            first,
+            base_limit: settings.time_limit,
+            settings,
+            synced: None,
+            arrived_at: vec![None; np],
+        }
+    }
+    pub fn design(&self) -> &UavTeamDesign {
+        &self.design
+    }
+}
+
+/// A UAV's subproblem: the MILP is built per solve from the others' plans, so nothing
+/// is kept between steps.
+pub struct UavPlanner {
+    p: usize,
+}
+
+impl Subproblem<UavTeam> for UavPlanner {
+    fn solve(
+        &mut self,
+        kind: &UavTeam,
+        x: &DVector<f64>,
+        others: &Others<'_, VhPlan>,
+        previous: Option<&Held<VhPlan>>,
+    ) -> Result<Solved<VhPlan>> {
+        let (before, after) = (others.before(), others.after());
+        let prev = previous.map(|h| (&h.plan, &h.from));
+        let solved = solve_subproblem(
+            &kind.design,
+            self.p,
+            x,
+            &before,
+            &after,
+            prev,
+            &kind.settings,
+        );
+        Ok(match solved {
+            Ok(s) => {
+                let plan = s.plans.into_iter().next();
+                Solved {
+                    detail: SolveDetail {
+                        solver: if s.fallback { "limit" } else { "optimal" }.into(),
+                        binaries: Some(s.binaries),
+                        arrival: plan.as_ref().map(|p| p.arrival),
+                        reason: None,
+                    },
+                    plan,
+                    fallback: s.fallback,
+                    solve_time: std::time::Duration::from_secs_f64(s.solve_time.max(0.0)),
+                }
+            }
+            Err(e) => Solved {
+                plan: None,
+                fallback: false,
+                solve_time: std::time::Duration::ZERO,
+                detail: SolveDetail {
+                    solver: "infeasible".into(),
+                    reason: Some(e.to_string()),
+                    ..SolveDetail::default()
+                },
+            },
+        })
+    }
+}
+
+impl TeamKind for UavTeam {
+    type Plan = VhPlan;
+    type Shared = VhPlan;
+    type Planner = UavPlanner;
+
+    fn name(&self) -> &'static str {
+        "uav-team"
+    }
+    fn size(&self) -> usize {
+        self.design.spec.starts.len()
+    }
+    fn capacity(&self) -> Capacity {
+        Capacity {
+            subsystems: self.size(),
+            horizon: self.design.spec.horizon,
+            nx: 4,
+            nu: 2,
+            rows: 0,
+        }
+    }
+    fn timing(&self) -> Timing {
+        Timing::simultaneous(self.design.spec.vehicle.dt, self.size())
+    }
+    fn set_deadline(&mut self, deadline_s: f64) {
+        self.settings.time_limit = self.base_limit.min(BUDGET_SHARE * deadline_s);
+    }
+
+    fn sync_to(&mut self, k: usize) -> Result<Changes> {
+        let from = self.synced.map_or(0, |s| s + 1);
+        let mut changes = Changes::default();
+        for s in from..=k {
+            for p in self.design.apply_goal_changes(s, &self.goal_changes)? {
+                if !changes.moved.contains(&p) {
+                    changes.moved.push(p);
+                }
+            }
+        }
+        self.synced = Some(self.synced.map_or(k, |s| s.max(k)));
+        Ok(changes)
+    }
+
+    fn schedule(&mut self, k: usize, states: Option<&[DVector<f64>]>) -> Result<Vec<usize>> {
+        let xs = states.ok_or_else(|| {
+            MpcError::Design("UAV teams schedule from every UAV's measurement".into())
+        })?;
+        Ok(self.design.still_flying(k, xs, &mut self.arrived_at))
+    }
+    fn schedule_needs_states(&self) -> bool {
+        true
+    }
+
+    fn initial_plans(
+        &self,
+        order: &[usize],
+        states: &[DVector<f64>],
+    ) -> Result<(Vec<(usize, VhPlan)>, SolveDetail)> {
+        let s = initial_plans(&self.design, order, states, &self.first).map_err(|e| {
+            MpcError::Design(format!(
+                "no feasible initial solution of the centralized problem: {e}"
+            ))
+        })?;
+        let detail = SolveDetail {
+            solver: "optimal".into(),
+            binaries: Some(s.binaries),
+            ..SolveDetail::default()
+        };
+        Ok((order.iter().copied().zip(s.plans).collect(), detail))
+    }
+
+    fn planner(&self, p: usize) -> Result<UavPlanner> {
+        Ok(UavPlanner { p })
+    }
+
+    fn stand_in(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        others: &Others<'_, VhPlan>,
+        previous: Option<&Held<VhPlan>>,
+    ) -> Result<Option<VhPlan>> {
+        let Some(h) = previous else {
+            return Ok(None);
+        };
+        stand_in(
+            &self.design,
+            p,
+            x,
+            &others.before(),
+            &others.after(),
+            (&h.plan, &h.from),
+        )
+    }
+
+    fn share(&self, _p: usize, plan: &VhPlan) -> VhPlan {
+        plan.clone()
+    }
+    fn first_input<'a>(&self, plan: &'a VhPlan) -> &'a DVector<f64> {
+        &plan.u[0]
+    }
+    fn encode(&self, _p: usize, plan: &VhPlan, from: &DVector<f64>) -> PlanRecord {
+        PlanRecord {
+            nx: plan.x.first().map_or(4, |v| v.len()),
+            nu: plan.u.first().map_or(2, |v| v.len()),
+            from: from.as_slice().to_vec(),
+            x: plan.x.iter().flat_map(|v| v.iter().copied()).collect(),
+            u: plan.u.iter().flat_map(|v| v.iter().copied()).collect(),
+            rows: Vec::new(),
+            shared: Vec::new(),
+            arrival: plan.arrival,
+            cost: plan.cost,
+        }
+    }
+    fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<VhPlan> {
+        if v.nx != 4 || v.nu != 2 || v.u.is_empty() {
+            return Err(MpcError::Design(format!(
+                "plan of UAV {p}: expected nx 4, nu 2 and inputs, got nx {}, nu {}, {} values",
+                v.nx,
+                v.nu,
+                v.u.len()
+            )));
+        }
+        // no face choices travel: UAV teams have no obstacles, and candidates recompute
+        // the separation faces
+        Ok(VhPlan {
+            arrival: v.arrival,
+            u: v.inputs(),
+            x: v.states(),
+            faces: Vec::new(),
+            cost: v.cost,
+        })
+    }
+    fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<VhPlan> {
+        self.decode(q, v)
+    }
+}
+
+/// The true UAVs: point masses pushed by a seeded bounded force held over each control
+/// interval, and the referee of the speed and force polygons and of the separation `L`
+/// between every pair still flying, at the samples and along the exact paths.
+pub struct TrueUavs {
+    design: UavTeamDesign,
+    goal_changes: Vec<GoalChange>,
+    force: SetSampler,
+    xs: Vec<DVector<f64>>,
+    u_prev: Vec<DVector<f64>>,
+    arrived_at: Vec<Option<usize>>,
+    flying: Vec<usize>,
+    forces: Vec<DVector<f64>>,
+    /// The step being settled: its start states, the commands, each UAV's true
+    /// accelerations as `(duration, acceleration)` pieces.
+    start: Vec<DVector<f64>>,
+    controls: Vec<Option<DVector<f64>>>,
+    pieces: Vec<Vec<(f64, DVector<f64>)>>,
+    irregular: Vec<bool>,
+    limits_this_step: usize,
+    min_sample: f64,
+    min_continuous: f64,
+    separation_violations: usize,
+    limit_violations: usize,
+}
+
+impl TrueUavs {
+    pub fn new(design: UavTeamDesign, goal_changes: Vec<GoalChange>, mode: SampleMode) -> Result<Self> {
+        let np = design.spec.starts.len();
+        let force = design.disturbance_sampler(mode)?;
+        let xs = design.spec.starts.clone();
+        Ok(Self {
+            goal_changes,
+            force,
+            start: xs.clone(),
+            xs,
+            u_prev: vec![DVector::zeros(2); np],
+            arrived_at: vec![None; np],
+            flying: Vec::new(),
+            forces: Vec::new(),
+            controls: vec![None; np],
+            pieces: vec![Vec::new(); np],
+            irregular: vec![false; np],
+            limits_this_step: 0,
+            min_sample: f64::INFINITY,
+            min_continuous: f64::INFINITY,
+            separation_violations: 0,
+            limit_violations: 0,
+            design,
+        })
+    }
+
+    /// The separation along piecewise-constant accelerations (a command that came
+    /// late): the exact path at 21 instants of the step, as [`separation_check`].
+    fn separation_piecewise(&self) -> SeparationCheck {
+        let dt = self.design.spec.vehicle.dt;
+        let mut out = SeparationCheck {
+            at_sample: f64::INFINITY,
+            continuous: f64::INFINITY,
+            violations: 0,
+        };
+        let at = |i: usize, tau: f64| -> [f64; 2] {
+            let x = &self.start[i];
+            let (mut r, mut v) = ([x[0], x[1]], [x[2], x[3]]);
+            let mut left = tau;
+            for (d, a) in &self.pieces[i] {
+                let s = d.min(left);
+                for ax in 0..2 {
+                    r[ax] += v[ax] * s + 0.5 * a[ax] * s * s;
+                    v[ax] += a[ax] * s;
+                }
+                left -= s;
+                if left <= 0.0 {
+                    break;
+                }
+            }
+            r
+        };
+        for (ai, &p) in self.flying.iter().enumerate() {
+            for &q in &self.flying[ai + 1..] {
+                for t in 0..=20 {
+                    let tau = t as f64 / 20.0 * dt;
+                    let (rp, rq) = (at(p, tau), at(q, tau));
+                    let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
+                    if t == 0 {
+                        out.at_sample = out.at_sample.min(sep);
+                    }
+                    out.continuous = out.continuous.min(sep);
+                    if sep < self.design.spec.separation - 1e-9 {
+                        out.violations += 1;
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+impl TrueTeam for TrueUavs {
+    fn size(&self) -> usize {
+        self.xs.len()
+    }
+    fn timing(&self) -> Timing {
+        Timing::simultaneous(self.design.spec.vehicle.dt, self.size())
+    }
+    fn supports_late_commands(&self) -> std::result::Result<(), String> {
+        Ok(()) // the double integrator's path is exact for piecewise-constant forces
+    }
+
+    fn begin_step(&mut self, k: usize, rng: &mut ChaCha8Rng) -> Result<Vec<usize>> {
+        // the referee's own view of who is flying (the coordinator decides the same
+        // from the same measurements and goal changes)
+        self.design.apply_goal_changes(k, &self.goal_changes)?;
+        self.flying = self.design.still_flying(k, &self.xs, &mut self.arrived_at);
+        if self.flying.is_empty() {
+            return Ok(Vec::new());
+        }
+        // one draw per UAV, in index order, flying or not (as the in-process simulation)
+        self.forces = (0..self.size()).map(|_| self.force.sample(rng)).collect();
+        self.start = self.xs.clone();
+        self.controls.fill(None);
+        self.pieces.iter_mut().for_each(Vec::clear);
+        self.limits_this_step = 0;
+        Ok(self.flying.clone())
+    }
+
+    fn measure(&mut self, _k: usize, p: usize) -> Result<Sample> {
+        Ok(Sample {
+            z: self.xs[p].clone(),
+            u_in_force: self.u_prev[p].clone(),
+            irregular: self.irregular[p],
+        })
+    }
+
+    fn settle(&mut self, _k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()> {
+        if !self.flying.contains(&p) {
+            return Ok(()); // arrived: holds still, no command
+        }
+        self.irregular[p] = u.is_none() || late > 0.0;
+        let u = u.cloned().unwrap_or_else(|| self.u_prev[p].clone());
+        self.limits_this_step += usize::from(limits_violated(&self.design, &self.xs[p], &u)?);
+        let f = &self.forces[p];
+        let dt = self.design.spec.vehicle.dt;
+        let sys = &self.design.vehicles[0].spec.system;
+        if late == 0.0 {
+            // x⁺ = A x + B (u + f̃), as `uav_team::advance`
+            self.xs[p] = &sys.a * &self.xs[p] + &sys.b * (&u + f);
+            self.pieces[p] = vec![(dt, &u + f)];
+        } else {
+            let late = late.clamp(0.0, dt);
+            self.pieces[p] = vec![(late, &self.u_prev[p] + f), (dt - late, &u + f)];
+            let x = &self.xs[p];
+            let (mut r, mut v) = ([x[0], x[1]], [x[2], x[3]]);
+            for (d, a) in &self.pieces[p] {
+                for ax in 0..2 {
+                    r[ax] += v[ax] * d + 0.5 * a[ax] * d * d;
+                    v[ax] += a[ax] * d;
+                }
+            }
+            self.xs[p] = DVector::from_vec(vec![r[0], r[1], v[0], v[1]]);
+        }
+        self.controls[p] = Some(u.clone());
+        self.u_prev[p] = u;
+        Ok(())
+    }
+
+    fn referee(&mut self, _k: usize) -> Result<Refereed> {
+        let single = self.flying.iter().all(|&p| self.pieces[p].len() <= 1);
+        let sep = if single {
+            let acc: Vec<DVector<f64>> = self
+                .pieces
+                .iter()
+                .map(|v| v.first().map_or_else(|| DVector::zeros(2), |(_, a)| a.clone()))
+                .collect();
+            separation_check(&self.design, &self.start, &acc, &self.flying)
+        } else {
+            self.separation_piecewise()
+        };
+        self.min_sample = self.min_sample.min(sep.at_sample);
+        self.min_continuous = self.min_continuous.min(sep.continuous);
+        self.separation_violations += sep.violations;
+        self.limit_violations += self.limits_this_step;
+        Ok(Refereed {
+            // ≤ 0: every pair at least L apart along the whole step
+            margin: if sep.continuous.is_finite() {
+                self.design.spec.separation - sep.continuous
+            } else {
+                f64::NEG_INFINITY
+            },
+            violated: sep.violations > 0 || self.limits_this_step > 0,
+            states: self.start.iter().map(|x| x.as_slice().to_vec()).collect(),
+            controls: self
+                .controls
+                .iter()
+                .map(|u| u.as_ref().map_or_else(|| vec![0.0, 0.0], |u| u.as_slice().to_vec()))
+                .collect(),
+            flying: Some(self.flying.clone()),
+            min_sample_separation: Some(sep.at_sample),
+            min_continuous_separation: Some(sep.continuous),
+        })
+    }
+
+    fn summary(&mut self, steps: usize) -> TrueSummary {
+        // a UAV that arrives with the last step counts at that step
+        let _ = self.design.still_flying(steps, &self.xs, &mut self.arrived_at);
+        TrueSummary {
+            arrived_at: Some(self.arrived_at.clone()),
+            min_sample_separation: Some(self.min_sample),
+            min_continuous_separation: Some(self.min_continuous),
+            separation_violations: Some(self.separation_violations),
+            limit_violations: Some(self.limit_violations),
+            goals: Some(self.design.spec.goals.clone()),
+            final_states: Some(self.xs.iter().map(|x| x.as_slice().to_vec()).collect()),
+        }
+    }
+}

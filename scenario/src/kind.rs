@@ -1,0 +1,156 @@
+//! What a scenario file describes, decided once from its tables, and the one loader of
+//! team scenarios that the launcher and every runtime process use.
+
+use crate::scenario::{read, ScenarioError};
+use crate::team_scenario::{self, Clock, RunSettings, TeamLoaded};
+use crate::uav_scenario::{self, UavLoaded};
+use std::path::Path;
+
+/// The kind of a scenario file, by the table that marks it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    /// `[[subsystem]]` tables or a `[masses]` family (Ch. 4).
+    Team,
+    /// `[uav_team]` (Sections 4.6–4.7).
+    Uav,
+    /// `[variable_horizon]` (Sections 2.6–2.7).
+    VariableHorizon,
+    /// `[predict]` (Ch. 5).
+    Predict,
+    /// One system (Ch. 2–3).
+    Single,
+}
+
+/// The kind of the TOML text (text that is not TOML counts as [`FileKind::Single`], whose
+/// parser then reports why).
+pub fn kind_of(text: &str) -> FileKind {
+    if team_scenario::is_team(text) {
+        FileKind::Team
+    } else if uav_scenario::is_uav_team(text) {
+        FileKind::Uav
+    } else if crate::vh_scenario::is_variable_horizon(text) {
+        FileKind::VariableHorizon
+    } else if crate::predict_scenario::is_predict(text) {
+        FileKind::Predict
+    } else {
+        FileKind::Single
+    }
+}
+
+/// A team scenario the runtime runs, by kind.
+pub enum TeamRun {
+    /// Linear subsystems with QP subproblems (with `[run.timing]`: Algorithm 4.2).
+    Masses(Box<TeamLoaded>),
+    /// UAVs with MILP subproblems.
+    Uav(Box<UavLoaded>),
+}
+
+impl TeamRun {
+    pub fn run(&self) -> &RunSettings {
+        match self {
+            TeamRun::Masses(t) => &t.run,
+            TeamRun::Uav(u) => &u.run,
+        }
+    }
+    pub fn run_mut(&mut self) -> &mut RunSettings {
+        match self {
+            TeamRun::Masses(t) => &mut t.run,
+            TeamRun::Uav(u) => &mut u.run,
+        }
+    }
+    pub fn name(&self) -> &str {
+        match self {
+            TeamRun::Masses(t) => &t.scenario.name,
+            TeamRun::Uav(u) => &u.scenario.name,
+        }
+    }
+}
+
+/// Command-line overrides of a team scenario's `[run]` (and `--vehicles`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunOverrides {
+    pub vehicles: Option<usize>,
+    pub clock: Option<Clock>,
+    pub steps: Option<usize>,
+    pub seed: Option<u64>,
+    pub deadline_ms: Option<f64>,
+    pub pace_ms: Option<f64>,
+}
+
+/// Loads a team scenario for the runtime with the overrides applied; the error names the
+/// file, the field (or flag) and the reason.
+pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioError> {
+    let text = read(path)?;
+    let flag = |field: &str, reason: String| ScenarioError::Field {
+        file: path.to_path_buf(),
+        field: field.into(),
+        reason,
+    };
+    let mut loaded = match kind_of(&text) {
+        FileKind::Team => {
+            let text = match o.vehicles {
+                Some(n) => team_scenario::with_vehicles(&text, path, n)?,
+                None => text,
+            };
+            TeamRun::Masses(Box::new(team_scenario::parse(&text, path)?))
+        }
+        FileKind::Uav => TeamRun::Uav(Box::new(uav_scenario::parse(
+            &text,
+            path,
+            o.vehicles,
+            None,
+        )?)),
+        _ => {
+            return Err(ScenarioError::Parse {
+                file: path.to_path_buf(),
+                reason: "the runtime runs team scenarios ([[subsystem]] tables, a [masses] \
+                         family or a [uav_team])"
+                    .into(),
+            })
+        }
+    };
+    let run = loaded.run_mut();
+    if let Some(c) = o.clock {
+        run.clock = c;
+    }
+    if let Some(s) = o.steps {
+        if s == 0 {
+            return Err(flag("--steps", "must be >= 1".into()));
+        }
+        run.steps = s;
+    }
+    if let Some(s) = o.seed {
+        run.seed = s;
+    }
+    if let Some(d) = o.deadline_ms {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(flag("--deadline-ms", format!("must be > 0, got {d}")));
+        }
+        run.deadline_ms = d;
+    }
+    if let Some(p) = o.pace_ms {
+        if !(p.is_finite() && p >= 0.0) {
+            return Err(flag("--pace-ms", format!("must be >= 0, got {p}")));
+        }
+        run.pace_ms = p;
+    }
+    if run.clock == Clock::Realtime {
+        let np = match &loaded {
+            TeamRun::Masses(t) => t.spec.subsystems.len(),
+            TeamRun::Uav(u) => u.spec.starts.len(),
+        };
+        let staggered = matches!(&loaded, TeamRun::Masses(t) if t.timed.is_some());
+        let r = loaded.run();
+        if !staggered && r.deadline_ms * np as f64 >= r.period_ms {
+            return Err(flag(
+                "run.deadline_ms",
+                format!(
+                    "realtime clock: {np} agents × deadline {} ms must fit in the period of {} ms \
+                     (set run.deadline_ms / --deadline-ms or run.period_ms)",
+                    r.deadline_ms, r.period_ms
+                ),
+            ));
+        }
+    }
+    Ok(loaded)
+}
