@@ -1,21 +1,22 @@
-//! `dmpc-agent`: one subsystem of the team (Algorithm 4.1, step 5, for subsystem p).
-//! Waits for the token, reads its measurement and the plans the token names, solves its
-//! own subproblem P_p once through `mpc::dmpc::LocalPlanner`, publishes its plan and
-//! command, and tells the coordinator it is done.
+//! `dmpc-agent`: one subsystem of the team (Algorithm 4.1, step 5, for subsystem p),
+//! for every team kind. Waits for the token, reads its measurement and the plans the
+//! token names — the new plans of the subsystems before it this step, the previous plans
+//! of those after it — solves its own subproblem once (the kind's
+//! [`mpc::team_kind::Subproblem`]), publishes its plan and command, and tells the
+//! coordinator it is done. A restarted agent resumes from the plans the coordinator
+//! replays to it.
 
 use clap::Parser;
+use dmpc_protocol::clock::us_between;
 use dmpc_protocol::ports::{drain, names, notify, send, wait, Listen, Notif, Pub, Sub, WaitMode};
 use dmpc_protocol::*;
-use dmpc_runtime::convert::{plan_of, shared_of, write_plan, PlanMeta};
-use dmpc_runtime::{Common, Failure, Result};
-use mpc::dmpc::{local_planner, offsets_into, LocalPlanner, SharedPlan, TeamDesign, TeamSpec};
-use mpc::problem::Plan;
-use mpc::solver::SolverSettings;
+use dmpc_runtime::convert::{view, write_plan, PlanMeta};
+use dmpc_runtime::events::{emit, Event, Planned, Role};
+use dmpc_runtime::{Common, Failure, Result, WithPlanners};
+use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use mpc::team_kind::{Held, Others, Subproblem, TeamKind};
 use nalgebra::DVector;
-use std::time::Duration;
-use tracing::info;
-
-mod uav;
+use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
 #[command(name = "dmpc-agent", about = "One subsystem of a dmpc team")]
@@ -30,33 +31,16 @@ struct Cli {
     spin: bool,
 }
 
-/// A plan received from subsystem q: its step, source, shared part and (for our own
-/// subsystem) the message for rebuilding the full plan.
-struct Received {
-    step: u64,
-    source: u32,
-    shared: SharedPlan,
-    own: Option<Box<PlanMsg>>,
-}
-
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let name = format!("agent-{}", cli.subsystem);
-    if let Err(e) = dmpc_runtime::init_logging(&cli.common.out, &name) {
-        eprintln!("{name}: {e}");
-        return std::process::ExitCode::FAILURE;
-    }
-    match run(&cli) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!(event = "failure", reason = %e);
-            eprintln!("{name}: {e}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    dmpc_runtime::process_main(&cli.common.out, &name, || {
+        let team = dmpc_runtime::load(&cli.common)?;
+        dmpc_runtime::with_planners(&team, &cli)
+    })
 }
 
-/// The services of agent p (the same for every kind of team).
+/// The services of agent p.
 struct AgentPorts {
     token: Sub<TokenMsg>,
     meas: Sub<MeasurementMsg>,
@@ -89,72 +73,85 @@ impl AgentPorts {
             wake: ports.listener(&names::wake(p))?,
         })
     }
-}
 
-/// "Agent p is up" (pid included: a new pid means a restart), and the coordinator woken.
-fn send_heartbeat(hello: &Pub<HelloMsg>, coord: &Notif, p: usize) -> Result<()> {
-    send(hello, |h| {
-        h.sent_ns = now_ns();
-        h.role = ROLE_AGENT;
-        h.subsystem = p as u32;
-        h.pid = std::process::id();
-    })?;
-    notify(coord, EVENT_HELLO)?;
-    Ok(())
-}
-
-struct Agent {
-    p: usize,
-    spec: TeamSpec,
-    order: Vec<usize>,
-    planner: LocalPlanner,
-    /// Our own latest plan by (step, source).
-    own: Option<(u64, u32, Plan)>,
-    store: Vec<Vec<Received>>,
-}
-
-impl Agent {
-    fn design(spec: &TeamSpec, order: &[usize], p: usize) -> Result<LocalPlanner> {
-        let team = TeamDesign::new(spec, order)?;
-        let exchange = team.exchange()?;
-        let rows = exchange.publish[p].len();
-        let sys = &spec.subsystems[p].system;
-        check_limits(
-            spec.subsystems.len(),
-            spec.horizon,
-            sys.nx(),
-            sys.nu(),
-            rows,
-        )?;
-        // only subsystem p's subproblem is kept; the rest of the design is dropped here
-        Ok(local_planner(
-            &team,
-            p,
-            &exchange,
-            SolverSettings::default(),
-        )?)
+    /// "Agent p is up" (pid included: a new pid means a restart), the coordinator woken.
+    fn heartbeat(&self, p: usize) -> Result<()> {
+        send(&self.hello, |h| {
+            h.sent_ns = now_ns();
+            h.role = ROLE_AGENT;
+            h.subsystem = p as u32;
+            h.pid = std::process::id();
+        })?;
+        notify(&self.coord, EVENT_HELLO)?;
+        Ok(())
     }
 
-    fn remember(&mut self, m: &PlanMsg) {
+    fn shutdown_asked(&self) -> Result<bool> {
+        let mut stop = false;
+        drain(&self.control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
+        Ok(stop)
+    }
+}
+
+/// A measurement as received.
+struct Measured {
+    step: u64,
+    z: DVector<f64>,
+    u_in_force: DVector<f64>,
+    irregular: bool,
+}
+
+/// A plan received from subsystem q: what the others read of it, and for our own
+/// subsystem the full plan (to resume from a stand-in or after a restart).
+struct Received<K: TeamKind> {
+    step: u64,
+    source: u32,
+    shared: K::Shared,
+    own: Option<Held<K::Plan>>,
+}
+
+/// Plans received, per subsystem, newest last.
+struct Store<K: TeamKind> {
+    p: usize,
+    lists: Vec<Vec<Received<K>>>,
+}
+
+impl<K: TeamKind> Store<K> {
+    fn remember(&mut self, kind: &K, m: &PlanMsg) {
         let q = m.subsystem as usize;
-        if q >= self.store.len() {
+        if q >= self.lists.len() {
             return;
         }
-        let list = &mut self.store[q];
+        let v = view(m);
+        let Ok(shared) = kind.decode_shared(q, &v) else {
+            return;
+        };
+        let own = if q == self.p {
+            match kind.decode(q, &v) {
+                Ok(plan) => Some(Held {
+                    plan,
+                    from: DVector::from_column_slice(v.from),
+                }),
+                Err(_) => return,
+            }
+        } else {
+            None
+        };
+        let list = &mut self.lists[q];
         list.retain(|r| !(r.step == m.step && r.source == m.source));
         list.push(Received {
             step: m.step,
             source: m.source,
-            shared: shared_of(m),
-            own: (q == self.p).then(|| Box::new(*m)),
+            shared,
+            own,
         });
         if list.len() > 6 {
             list.remove(0);
         }
     }
 
-    fn find(&self, q: usize, step: u64, source: u32) -> Result<&Received> {
-        self.store[q]
+    fn find(&self, q: usize, step: u64, source: u32) -> Result<&Received<K>> {
+        self.lists[q]
             .iter()
             .find(|r| r.step == step && r.source == source)
             .ok_or_else(|| {
@@ -163,97 +160,91 @@ impl Agent {
                 ))
             })
     }
+}
 
-    /// Our previous plan as the token names it: kept locally, or rebuilt from the
-    /// message (the coordinator's stand-in, or after a restart).
-    fn previous(&self, step: u64, source: u32) -> Result<Plan> {
-        if let Some((s, src, plan)) = &self.own {
-            if *s == step && *src == source {
-                return Ok(plan.clone());
-            }
-        }
-        let r = self.find(self.p, step, source)?;
-        let msg = r.own.as_ref().expect("own plans keep their message");
-        Ok(plan_of(msg, self.planner.design(), self.planner.cost()))
+impl WithPlanners for &Cli {
+    type Out = ();
+    fn run<K: TeamKind>(self, kind: K, run: &RunSettings) -> Result<()> {
+        agent(self, kind, run)
     }
 }
 
-fn run(cli: &Cli) -> Result<()> {
+fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings) -> Result<()> {
     let c = &cli.common;
-    if dmpc_runtime::is_uav_file(&c.scenario) {
-        return uav::run(c, cli.subsystem, cli.spin);
-    }
-    let loaded = dmpc_runtime::load_team(c)?;
-    let np = loaded.spec.subsystems.len();
     let p = cli.subsystem;
+    let np = kind.size();
     if p >= np {
         return Err(Failure(format!(
             "--subsystem {p}: the team has {np} subsystems"
         )));
     }
-    let planner = Agent::design(&loaded.spec, &loaded.order, p)?;
-    let ny = loaded.spec.constraints.polytope.dim();
-    let realtime = loaded.run.clock == dmpc_scenario::team_scenario::Clock::Realtime;
-    let n = loaded.spec.horizon;
-    let mut agent = Agent {
-        p,
-        spec: loaded.spec,
-        order: loaded.order,
-        planner,
-        own: None,
-        store: (0..np).map(|_| Vec::new()).collect(),
-    };
-    let AgentPorts {
-        token,
-        meas,
-        plans,
-        control,
-        plan_pub,
-        cmd_pub,
-        hello,
-        coord,
-        plant,
-        wake,
-    } = AgentPorts::open(c, p, np)?;
-    let heartbeat = || send_heartbeat(&hello, &coord, p);
-    heartbeat()?;
-    info!(event = "ready", subsystem = p, pid = std::process::id());
+    dmpc_runtime::check_capacity(&kind.capacity())?;
+    kind.set_deadline(run.deadline_ms / 1e3);
+    // only subsystem p's subproblem is built
+    let mut planner = kind.planner(p)?;
+    let timing = kind.timing();
+    let staggered_realtime = timing.staggered && run.clock == Clock::Realtime;
+    let ports = AgentPorts::open(c, p, np)?;
+    ports.heartbeat(p)?;
+    emit(&Event::Ready {
+        role: Role::Agent,
+        subsystem: Some(p),
+        pid: std::process::id(),
+        kind: kind.name().into(),
+        clock: dmpc_runtime::clock_name(run.clock).into(),
+        seed: run.seed,
+        subsystems: np,
+    });
     let mode = if cli.spin {
         WaitMode::Spin
     } else {
         WaitMode::Event
     };
-    let mut ids = Vec::new();
-    let mut last_step: Option<u64> = None;
-    let mut offsets = vec![DVector::zeros(ny); n + 1];
-    let mut x = DVector::zeros(agent.planner.design().system.nx());
-    let period = Duration::from_secs_f64(loaded.run.period_ms / 1e3);
-    // Algorithm 4.2: the estimate x̂_p(k−1), for the prediction error
-    // x̂(k) − A x̂(k−1) − B u(k−1) with the control the plant says was in force
-    let timed = loaded.timed;
+    let period = Duration::from_secs_f64(run.period_ms / 1e3);
+    let mut store: Store<K> = Store {
+        p,
+        lists: (0..np).map(|_| Vec::new()).collect(),
+    };
+    let mut measured: Vec<Measured> = Vec::new();
+    let take_measurements = |measured: &mut Vec<Measured>| -> Result<()> {
+        drain(&ports.meas, |m| {
+            measured.push(Measured {
+                step: m.step,
+                z: DVector::from_column_slice(&m.x[..(m.nx as usize).min(MAX_NX)]),
+                u_in_force: DVector::from_column_slice(
+                    &m.u_in_force[..(m.nu as usize).min(MAX_NU)],
+                ),
+                irregular: m.irregular != 0,
+            })
+        })?;
+        if measured.len() > 4 {
+            measured.drain(..measured.len() - 4);
+        }
+        Ok(())
+    };
+    // our own latest plan (it need not come back through the service)
+    let mut own: Option<(u64, Held<K::Plan>)> = None;
     let mut last_estimate: Option<(u64, DVector<f64>)> = None;
-    let nu = agent.planner.design().system.nu();
-    let mut u_in_force = DVector::zeros(nu);
-    let mut irregular = false;
+    let mut last_step: Option<u64> = None;
+    let mut ids = Vec::new();
     loop {
-        wait(&wake, mode, Duration::from_millis(250), &mut ids)?;
+        wait(&ports.wake, mode, Duration::from_millis(250), &mut ids)?;
         // the token hop ends when the token's event wakes us; a token found after a
         // timeout is stamped when found
         let mut woke_ns = now_ns();
         if ids.is_empty() {
-            heartbeat()?;
+            ports.heartbeat(p)?;
         }
-        let mut stop = false;
-        drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
-        if stop {
-            info!(event = "shutdown", subsystem = p);
+        if ports.shutdown_asked()? {
+            emit(&Event::Shutdown { step: last_step });
             return Ok(());
         }
         if !dmpc_runtime::watched_alive(c) {
             return Err(Failure("the launcher is gone".into()));
         }
+        take_measurements(&mut measured)?;
         let mut tok: Option<TokenMsg> = None;
-        drain(&token, |t| {
+        drain(&ports.token, |t| {
             if t.holder as usize == p {
                 tok = Some(*t);
             }
@@ -266,127 +257,125 @@ fn run(cli: &Cli) -> Result<()> {
             woke_ns = now_ns();
         }
         let k = tok.step;
-        // the measurement of step k; that of step k − 1 seeds the first prediction error
-        let mut earlier: Option<(DVector<f64>, DVector<f64>)> = None;
-        let mut take =
-            |x: &mut DVector<f64>, u: &mut DVector<f64>, irr: &mut bool| -> Result<bool> {
-                let mut have = false;
-                drain(&meas, |m| {
-                    let mu =
-                        DVector::from_column_slice(&m.u_in_force[..(m.nu as usize).min(MAX_NU)]);
-                    if m.step == k {
-                        x.copy_from_slice(&m.x[..m.nx as usize]);
-                        if mu.len() == u.len() {
-                            u.copy_from(&mu);
-                        }
-                        *irr = m.irregular != 0;
-                        have = true;
-                    } else if m.step + 1 == k {
-                        earlier = Some((DVector::from_column_slice(&m.x[..m.nx as usize]), mu));
-                    }
-                })?;
-                Ok(have)
-            };
-        let mut have = take(&mut x, &mut u_in_force, &mut irregular)?;
-        if timed.is_some() && realtime {
+        let skip = |reason: String| {
+            emit(&Event::Skip {
+                step: k,
+                subsystem: p,
+                reason,
+            })
+        };
+        let changes = kind.sync_to(k as usize)?;
+        if changes.reordered {
+            // Remark 4.3: a new planning order changes the sets (4.7) of our position
+            planner = kind.planner(p)?;
+        }
+        if staggered_realtime {
             // with offsets the token may come before our measurement instant kT + t_p
-            let until = std::time::Instant::now() + period;
+            let until = Instant::now() + period;
             let mut more = Vec::new();
-            while !have && std::time::Instant::now() < until {
+            while !measured.iter().any(|m| m.step == k) && Instant::now() < until {
                 wait(
-                    &wake,
+                    &ports.wake,
                     mode,
-                    until.saturating_duration_since(std::time::Instant::now()),
+                    until.saturating_duration_since(Instant::now()),
                     &mut more,
                 )?;
-                let mut stop = false;
-                drain(&control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
-                if stop {
-                    info!(event = "shutdown", subsystem = p);
+                if ports.shutdown_asked()? {
+                    emit(&Event::Shutdown { step: last_step });
                     return Ok(());
                 }
-                have = take(&mut x, &mut u_in_force, &mut irregular)?;
+                take_measurements(&mut measured)?;
             }
         }
-        if !have {
+        let Some(meas) = measured.iter().find(|m| m.step == k) else {
             // e.g. just restarted mid-step: the coordinator stands in for this step
-            tracing::warn!(
-                event = "skip",
-                step = k,
-                subsystem = p,
-                reason = "no measurement for this step"
-            );
+            skip("no measurement for this step".into());
             continue;
-        }
+        };
         let drain_start = now_ns();
-        for s in &plans {
-            drain(s, |m| agent.remember(m))?;
+        for s in &ports.plans {
+            drain(s, |m| store.remember(&kind, m))?;
         }
         let drain_us = us_between(drain_start, now_ns());
-        let order: Vec<usize> = tok.order[..np].iter().map(|&q| q as usize).collect();
-        if order != agent.order {
-            // Remark 4.3: a new planning order changes the sets (4.7) of our position
-            agent.planner = Agent::design(&agent.spec, &order, p)?;
-            agent.order = order;
-            info!(event = "reorder", subsystem = p, step = k);
+        let agents = (tok.agents as usize).min(MAX_AGENTS);
+        let order: Vec<usize> = tok.order[..agents].iter().map(|&q| q as usize).collect();
+        let position = tok.position as usize;
+        if order.get(position) != Some(&p) || order.iter().any(|&q| q >= np) {
+            skip(format!("a token with order {order:?} at position {position}"));
+            continue;
         }
-        let planned: Vec<bool> = (0..np).map(|q| tok.use_step[q] == k).collect();
-        let previous = match agent.previous(tok.use_step[p], tok.use_source[p]) {
-            Ok(pl) => pl,
-            Err(e) => {
-                tracing::warn!(event = "skip", step = k, subsystem = p, reason = %e);
-                continue;
+        // our own plan the token names: kept locally, or rebuilt from the message (the
+        // coordinator's stand-in, or after a restart)
+        let named_own = match &own {
+            Some((s, h)) if *s == tok.use_step[p] && tok.use_source[p] == SOURCE_AGENT => {
+                Some(h.clone())
             }
+            _ => store
+                .find(p, tok.use_step[p], tok.use_source[p])
+                .ok()
+                .and_then(|r| r.own.clone()),
         };
-        let refs: Result<Vec<&SharedPlan>> = (0..np)
-            .map(|q| {
-                if q == p {
-                    Ok(&EMPTY) // offsets_into skips the subsystem itself
-                } else {
-                    agent
-                        .find(q, tok.use_step[q], tok.use_source[q])
-                        .map(|r| &r.shared)
+        let Some(named_own) = named_own else {
+            skip(format!(
+                "our plan of step {} (source {}) never arrived",
+                tok.use_step[p], tok.use_source[p]
+            ));
+            continue;
+        };
+        let mut plans: Vec<Option<&K::Shared>> = (0..np).map(|_| None).collect();
+        let mut missing = None;
+        for &q in order.iter().filter(|&&q| q != p) {
+            match store.find(q, tok.use_step[q], tok.use_source[q]) {
+                Ok(r) => plans[q] = Some(&r.shared),
+                Err(e) => {
+                    missing = Some(e);
+                    break;
                 }
-            })
-            .collect();
-        let refs = match refs {
-            Ok(r) => r,
-            Err(e) => {
-                // a plan this token names has not reached us (e.g. just restarted):
-                // the coordinator stands in for this step
-                tracing::warn!(event = "skip", step = k, subsystem = p, reason = %e);
-                continue;
             }
+        }
+        if let Some(e) = missing {
+            // a plan this token names has not reached us (e.g. just restarted): the
+            // coordinator stands in for this step
+            skip(e.to_string());
+            continue;
+        }
+        let others = Others {
+            order: &order,
+            position,
+            plans: &plans,
         };
-        offsets_into(p, &refs, &planned, &mut offsets);
-        let mut prediction_error = f64::NAN;
-        let estimate = match &timed {
-            Some(t) => {
-                // (4.14): the measurement of kT + t_p carried to kT + t̄_p with the
-                // control in force, as the plant reports it
-                let xh = t.team.estimate(p, &x, &u_in_force, t.compensate);
-                let before = match (&last_estimate, &earlier) {
-                    (Some((s, xp)), _) if s + 1 == k => Some(xp.clone()),
-                    (_, Some((z, u))) => Some(t.team.estimate(p, z, u, t.compensate)),
-                    _ => None,
-                };
-                // an interval whose control came late or not at all is outside the model
-                if let (Some(xp), false) = (before, irregular) {
-                    let md = &t.team.models[p];
-                    prediction_error = (&xh - &md.a * xp - &md.b * &u_in_force).amax();
-                }
-                xh
-            }
-            None => x.clone(),
+        let estimate = kind.estimate(p, &meas.z, &meas.u_in_force);
+        // Algorithm 4.2's prediction error x̂(k) − A x̂(k−1) − B u(k−1), with the control
+        // the plant says was in force; an interval whose control came late or not at all
+        // is outside the model
+        let before = match &last_estimate {
+            Some((s, xp)) if s + 1 == k => Some(xp.clone()),
+            _ => measured
+                .iter()
+                .find(|m| m.step + 1 == k)
+                .map(|m| kind.estimate(p, &m.z, &m.u_in_force)),
         };
-        let out = agent.planner.solve(&estimate, &offsets, &previous)?;
-        let status = match (&out.plan, out.step.fallback) {
+        let prediction_error = match before {
+            Some(xp) if !meas.irregular => kind
+                .predict(p, &xp, &meas.u_in_force)
+                .map_or(f64::NAN, |pred| (&estimate - pred).amax()),
+            _ => f64::NAN,
+        };
+        let previous = (!changes.moved.contains(&p)).then_some(&named_own);
+        let solved = planner.solve(&kind, &estimate, &others, previous)?;
+        let status = match (&solved.plan, solved.fallback) {
             (None, _) => STATUS_INFEASIBLE,
             (Some(_), true) => STATUS_FALLBACK,
             (Some(_), false) => STATUS_SOLVED,
         };
-        let plan = out.plan.unwrap_or(previous);
-        let shared = agent.planner.share(&plan);
+        let held = match solved.plan {
+            Some(plan) => Held {
+                plan,
+                from: estimate.clone(),
+            },
+            None => named_own,
+        };
+        let record = kind.encode(p, &held.plan, &held.from);
         let meta = PlanMeta {
             step: k,
             subsystem: p as u32,
@@ -394,47 +383,40 @@ fn run(cli: &Cli) -> Result<()> {
             status,
             token_sent_ns: tok.sent_ns,
             woke_ns,
-            solve_ns: out.step.solve_time.as_nanos() as u64,
+            solve_ns: solved.solve_time.as_nanos() as u64,
         };
+        let u0 = kind.first_input(&held.plan);
         // the command first: a plan the coordinator accepts always has its command sent
-        send(&cmd_pub, |m| {
+        send(&ports.cmd_pub, |m| {
             m.step = k;
             m.subsystem = p as u32;
             m.source = SOURCE_AGENT;
-            m.nu = plan.u[0].len() as u32;
-            m.u[..plan.u[0].len()].copy_from_slice(plan.u[0].as_slice());
+            m.nu = u0.len() as u32;
+            m.u[..u0.len()].copy_from_slice(u0.as_slice());
             m.sent_ns = now_ns();
         })?;
-        send(&plan_pub, |m| write_plan(m, meta, &plan, &shared))?;
-        notify(&coord, p)?;
-        if realtime {
+        let mut written = Ok(());
+        send(&ports.plan_pub, |m| written = write_plan(m, meta, &record))?;
+        written?;
+        notify(&ports.coord, p)?;
+        if run.clock == Clock::Realtime {
             // the realtime plant applies a command the moment it arrives
-            notify(&plant, EVENT_COMMAND)?;
+            notify(&ports.plant, EVENT_COMMAND)?;
         }
-        info!(
-            event = "step",
-            step = k,
-            subsystem = p,
-            solve_us = out.step.solve_time.as_secs_f64() * 1e6,
-            token_hop_us = us_between(tok.sent_ns, woke_ns),
-            busy_us = us_between(woke_ns, now_ns()),
-            drain_us = drain_us,
-            status = status,
-            fallback = out.step.fallback,
-            solver = ?out.step.status,
-            prediction_error = prediction_error,
-        );
-        if timed.is_some() {
-            last_estimate = Some((k, estimate));
-        }
-        agent.own = Some((k, SOURCE_AGENT, plan));
+        emit(&Event::Planned(Planned {
+            step: k,
+            subsystem: p,
+            solve_us: solved.solve_time.as_secs_f64() * 1e6,
+            token_hop_us: us_between(tok.sent_ns, woke_ns),
+            busy_us: us_between(woke_ns, now_ns()),
+            drain_us,
+            status,
+            fallback: solved.fallback,
+            detail: solved.detail,
+            prediction_error,
+        }));
+        last_estimate = Some((k, estimate));
+        own = Some((k, held));
         last_step = Some(k);
     }
 }
-
-static EMPTY: SharedPlan = SharedPlan {
-    rows: Vec::new(),
-    values: Vec::new(),
-};
-
-use dmpc_protocol::clock::us_between;

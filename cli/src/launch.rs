@@ -52,6 +52,19 @@ struct Proc {
     killed: bool,
 }
 
+impl RunArgs {
+    fn overrides(&self) -> dmpc_scenario::RunOverrides {
+        dmpc_scenario::RunOverrides {
+            vehicles: self.vehicles,
+            clock: self.clock,
+            steps: self.steps,
+            seed: self.seed,
+            deadline_ms: self.deadline_ms,
+            pace_ms: self.pace_ms,
+        }
+    }
+}
+
 fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
     if let Some(d) = &a.bin_dir {
         return Ok(d.clone());
@@ -67,46 +80,11 @@ fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
 pub fn run(a: &RunArgs) -> Result<(), String> {
     let stale = remove_stale_runs();
     // what the launcher needs: the name, the team size and the step's wall length
-    let (name, np, period_ms) = if dmpc_runtime::is_uav_file(&a.scenario) {
-        if a.clock == Some(Clock::Realtime) {
-            return Err(format!(
-                "{}: --clock realtime: UAV teams run under the lockstep clock (each agent's MILP gets run.deadline_ms of wall time)",
-                a.scenario.display()
-            ));
-        }
-        let loaded =
-            dmpc_runtime::load_uav_file(&a.scenario, a.vehicles, a.steps, a.seed, a.deadline_ms)
-                .map_err(|e| e.to_string())?;
-        let np = loaded.spec.starts.len();
-        dmpc_protocol::check_limits(np, loaded.spec.horizon, 4, 2, 0)
-            .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
-        (loaded.scenario.name.clone(), np, loaded.run.deadline_ms)
-    } else {
-        let loaded = dmpc_runtime::load_team_file(
-            &a.scenario,
-            a.vehicles,
-            a.clock,
-            a.steps,
-            a.seed,
-            a.deadline_ms,
-        )
-        .map_err(|e| e.to_string())?;
-        let np = loaded.spec.subsystems.len();
-        check_capacity(&loaded.spec).map_err(|e| format!("{}: {e}", a.scenario.display()))?;
-        let r = &loaded.run;
-        if r.clock == Clock::Realtime
-            && loaded.timed.is_none()
-            && r.deadline_ms * np as f64 >= r.period_ms
-        {
-            return Err(format!(
-                "{}: realtime clock: {np} agents × deadline {} ms must fit in the period of {} ms (set run.deadline_ms / --deadline-ms or run.period_ms)",
-                a.scenario.display(),
-                r.deadline_ms,
-                r.period_ms
-            ));
-        }
-        (loaded.scenario.name.clone(), np, r.period_ms)
-    };
+    let team = dmpc_scenario::load_team_run(&a.scenario, &a.overrides()).map_err(|e| e.to_string())?;
+    let capacity = team.capacity().map_err(|e| format!("{}: {e}", a.scenario.display()))?;
+    dmpc_runtime::check_capacity(&capacity)
+        .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
+    let (name, np, period_ms) = (team.name().to_string(), team.size(), team.run().period_ms);
     let dir = bin_dir(a)?;
     let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent"]
         .iter()
@@ -149,16 +127,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         }
     };
     opt("--vehicles", a.vehicles.map(|v| v.to_string()));
-    opt(
-        "--clock",
-        a.clock.map(|c| {
-            match c {
-                Clock::Lockstep => "lockstep",
-                Clock::Realtime => "realtime",
-            }
-            .to_string()
-        }),
-    );
+    opt("--clock", a.clock.map(|c| dmpc_runtime::clock_name(c).to_string()));
     opt("--steps", a.steps.map(|v| v.to_string()));
     opt("--seed", a.seed.map(|v| v.to_string()));
     opt("--deadline-ms", a.deadline_ms.map(|v| v.to_string()));
@@ -269,24 +238,6 @@ fn clear_previous_run(out: &Path) -> Result<(), String> {
         }
     }
     Ok(())
-}
-
-/// The team must fit the runtime's fixed message sizes (checked before any process
-/// starts; the exchanged rows come from the output maps alone, Remark 4.2).
-fn check_capacity(spec: &mpc::dmpc::TeamSpec) -> Result<(), String> {
-    let maps: Vec<_> = spec
-        .subsystems
-        .iter()
-        .map(|s| (&s.system.c, &s.system.d))
-        .collect();
-    let exchange = mpc::communication::communication_pattern(&maps)
-        .map_err(|e| e.to_string())?
-        .exchange(&spec.constraints);
-    let rows = exchange.publish.iter().map(Vec::len).max().unwrap_or(0);
-    let (nx, nu) = spec.subsystems.iter().fold((0, 0), |(a, b), s| {
-        (a.max(s.system.nx()), b.max(s.system.nu()))
-    });
-    dmpc_protocol::check_limits(spec.subsystems.len(), spec.horizon, nx, nu, rows)
 }
 
 /// Waits for the processes. The coordinator's exit ends the run; a plant or

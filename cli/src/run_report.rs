@@ -1,21 +1,57 @@
-//! The run folder's summary and plots, computed from the processes' JSON-lines logs
-//! (`dmpc run` writes them; `dmpc report RUN_DIR` recomputes them).
+//! The run folder's summary and plots, computed from the processes' typed event logs
+//! (`dmpc_runtime::events`; `dmpc run` writes them, `dmpc report RUN_DIR` recomputes
+//! them).
 
 use crate::report::percentile;
+use dmpc_protocol::{STATUS_FALLBACK, STATUS_INFEASIBLE};
+use dmpc_runtime::events::{self, Event, Hop, PlantDone, Refereed};
 use plotters::prelude::*;
 use serde_json::{json, Value};
 use std::path::Path;
 
-/// Status codes of `dmpc_protocol` plan messages.
-const STATUS_FALLBACK: u64 = 1;
-const STATUS_INFEASIBLE: u64 = 2;
+/// The logs of one run folder.
+struct RunLogs {
+    coord: Vec<Event>,
+    plant: Vec<Event>,
+    agents: Vec<Vec<Event>>,
+}
 
-fn lines(path: &Path) -> Vec<Value> {
-    std::fs::read_to_string(path)
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect()
+impl RunLogs {
+    fn read(out: &Path) -> Self {
+        let mut agents = Vec::new();
+        while out.join(format!("agent-{}.jsonl", agents.len())).is_file() {
+            agents.push(events::read(&out.join(format!("agent-{}.jsonl", agents.len()))));
+        }
+        Self {
+            coord: events::read(&out.join("coordinator.jsonl")),
+            plant: events::read(&out.join("plant.jsonl")),
+            agents,
+        }
+    }
+    fn hops(&self) -> impl Iterator<Item = &Hop> {
+        self.coord.iter().filter_map(|e| match e {
+            Event::Hop(h) => Some(h),
+            _ => None,
+        })
+    }
+    fn refereed(&self) -> impl Iterator<Item = &Refereed> {
+        self.plant.iter().filter_map(|e| match e {
+            Event::Refereed(r) => Some(r),
+            _ => None,
+        })
+    }
+    fn plant_done(&self) -> Option<&PlantDone> {
+        self.plant.iter().rev().find_map(|e| match e {
+            Event::PlantDone(d) => Some(d),
+            _ => None,
+        })
+    }
+    fn kind(&self) -> Option<&str> {
+        self.coord.iter().find_map(|e| match e {
+            Event::Ready { kind, .. } => Some(kind.as_str()),
+            _ => None,
+        })
+    }
 }
 
 fn stats(mut v: Vec<f64>) -> Value {
@@ -29,170 +65,160 @@ fn stats(mut v: Vec<f64>) -> Value {
     })
 }
 
-/// A field that the logger wrote as a JSON text (Debug of a Vec).
-fn nested(v: &Value) -> Value {
-    v.as_str()
-        .and_then(|s| serde_json::from_str(s).ok())
-        .unwrap_or(Value::Null)
-}
-
 pub fn summarize(out: &Path) -> Result<Value, String> {
-    let coord = lines(&out.join("coordinator.jsonl"));
-    let plant = lines(&out.join("plant.jsonl"));
-    if coord.is_empty() && plant.is_empty() {
+    let logs = RunLogs::read(out);
+    if logs.coord.is_empty() && logs.plant.is_empty() {
         return Err(format!(
             "{}: no coordinator.jsonl or plant.jsonl logs",
             out.display()
         ));
     }
-    let ev = |v: &Value, e: &str| v["event"] == e;
-    let hops: Vec<&Value> = coord.iter().filter(|v| ev(v, "hop")).collect();
-    let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-    let agents = std::fs::read_dir(out)
-        .map(|d| {
-            d.flatten()
-                .filter(|e| {
-                    let n = e.file_name().to_string_lossy().to_string();
-                    n.starts_with("agent-") && n.ends_with(".jsonl")
-                })
-                .count()
-        })
-        .unwrap_or(0);
-    let plant_steps: Vec<&Value> = plant.iter().filter(|v| ev(v, "step")).collect();
-    let agent_hops: Vec<&&Value> = hops.iter().filter(|h| h["stand_in"] == false).collect();
-    let infeasible = hops
-        .iter()
-        .filter(|h| h["status"].as_u64() == Some(STATUS_INFEASIBLE))
-        .count();
+    let hops: Vec<&Hop> = logs.hops().collect();
+    let agent_hops: Vec<&&Hop> = hops.iter().filter(|h| !h.stand_in).collect();
+    let stand_ins = hops.iter().filter(|h| h.stand_in).count();
+    let infeasible = hops.iter().filter(|h| h.status == STATUS_INFEASIBLE).count();
     let agent_fallbacks = agent_hops
         .iter()
-        .filter(|h| h["status"].as_u64() == Some(STATUS_FALLBACK))
+        .filter(|h| h.status == STATUS_FALLBACK)
         .count();
-    let stand_ins: Vec<&&Value> = hops.iter().filter(|h| h["stand_in"] == true).collect();
-    let mut dead: Vec<u64> = coord
+    let mut dead: Vec<usize> = logs
+        .coord
         .iter()
-        .filter(|v| ev(v, "agent_dead"))
-        .filter_map(|v| v["subsystem"].as_u64())
+        .filter_map(|e| match e {
+            Event::AgentDead { subsystem, .. } => Some(*subsystem),
+            _ => None,
+        })
         .collect();
     dead.sort_unstable();
     dead.dedup();
+    let rejoined: Vec<usize> = logs
+        .coord
+        .iter()
+        .filter_map(|e| match e {
+            Event::Rejoined { subsystem, .. } => Some(*subsystem),
+            _ => None,
+        })
+        .collect();
     let mut per_agent = serde_json::Map::new();
-    for p in 0..agents {
+    for p in 0..logs.agents.len() {
         let v: Vec<f64> = agent_hops
             .iter()
-            .filter(|h| h["subsystem"].as_u64() == Some(p as u64))
-            .map(|h| f(h, "solve_us"))
+            .filter(|h| h.subsystem == p)
+            .map(|h| h.solve_us)
             .collect();
         per_agent.insert(p.to_string(), stats(v));
     }
-    let latencies: Vec<f64> = plant_steps
+    let refereed: Vec<&Refereed> = logs.refereed().collect();
+    let latencies: Vec<f64> = refereed
         .iter()
-        .flat_map(|s| {
-            nested(&s["latency_us"])
-                .as_array()
-                .map(|a| {
-                    a.iter()
-                        .filter_map(Value::as_f64)
-                        .filter(|x| *x >= 0.0)
-                        .collect::<Vec<_>>()
-                })
-                .unwrap_or_default()
-        })
+        .flat_map(|r| r.latency_us.iter().copied().filter(|x| *x >= 0.0))
         .collect();
-    let failure = coord
+    let failure = logs
+        .coord
         .iter()
-        .chain(plant.iter())
-        .find(|v| ev(v, "failure"))
-        .and_then(|v| v["reason"].as_str().map(String::from));
-    let done = coord.iter().any(|v| ev(v, "done"));
+        .chain(logs.plant.iter())
+        .find_map(|e| match e {
+            Event::Failure { reason } => Some(reason.clone()),
+            _ => None,
+        });
+    let done = logs.coord.iter().any(|e| matches!(e, Event::Done { .. }));
     let status = match (&failure, dead.is_empty()) {
         (Some(f), _) => f.clone(),
         (None, _) if !done => "incomplete: the coordinator did not finish".into(),
         (None, true) => "ok".into(),
         (None, false) => format!(
-            "ok, degraded: agent(s) {dead:?} died; {} subsystem-steps ran on the coordinator's candidate plans",
-            stand_ins.len()
+            "ok, degraded: agent(s) {dead:?} died; {stand_ins} subsystem-steps ran on the coordinator's candidate plans"
         ),
     };
-    let violations = plant_steps.iter().filter(|s| s["violated"] == true).count();
+    let count = |f: &dyn Fn(&Event) -> bool, log: &[Event]| log.iter().filter(|e| f(e)).count();
     // [run.timing] teams: the planners' prediction errors (Algorithm 4.2's (4.17))
-    let prediction_errors: Vec<f64> = (0..agents)
-        .flat_map(|p| lines(&out.join(format!("agent-{p}.jsonl"))))
-        .filter(|v| ev(v, "step"))
-        .filter_map(|v| v["prediction_error"].as_f64())
+    let prediction_errors: Vec<f64> = logs
+        .agents
+        .iter()
+        .flatten()
+        .filter_map(|e| match e {
+            Event::Planned(p) => Some(p.prediction_error),
+            _ => None,
+        })
         .filter(|x| x.is_finite())
         .collect();
-    let margin = plant_steps
+    let margin = refereed
         .iter()
-        .map(|s| f(s, "margin"))
+        .map(|r| r.margin)
+        .filter(|m| m.is_finite())
         .fold(f64::NEG_INFINITY, f64::max);
-    let uav_team = uav_summary(&plant, &coord);
+    let plant_done = logs.plant_done();
+    let clock = logs.plant.iter().find_map(|e| match e {
+        Event::Ready { clock, .. } => Some(clock.clone()),
+        _ => None,
+    });
     Ok(json!({
-        "uav_team": uav_team,
-        "steps": plant_steps.len(),
-        "agents": agents,
-        "clock": plant.iter().find(|v| ev(v, "ready")).map(|v| v["clock"].clone()).unwrap_or(Value::Null),
+        "kind": logs.kind(),
+        "uav_team": uav_summary(&logs),
+        "steps": refereed.len(),
+        "agents": logs.agents.len(),
+        "clock": clock,
         "infeasible_subproblems": infeasible,
-        "true_violations": violations,
+        "true_violations": refereed.iter().filter(|r| r.violated).count(),
         "max_true_margin": margin,
-        "fallbacks": agent_fallbacks + stand_ins.len(),
+        "fallbacks": agent_fallbacks + stand_ins,
         "agent_fallbacks": agent_fallbacks,
-        "stand_in_steps": stand_ins.len(),
+        "stand_in_steps": stand_ins,
         "dead_agents": dead,
-        "deadline_misses": coord.iter().filter(|v| ev(v, "deadline_missed")).count(),
-        "hop_latency_us": stats(agent_hops.iter().map(|h| f(h, "hop_us")).collect()),
-        "handoff_latency_us": stats(agent_hops.iter().map(|h| f(h, "handoff_us")).collect()),
-        "reply_latency_us": stats(agent_hops.iter().map(|h| f(h, "reply_us")).collect()),
-        "solve_time_us": stats(agent_hops.iter().map(|h| f(h, "solve_us")).collect()),
+        "rejoined_agents": rejoined,
+        "deadline_misses": count(&|e| matches!(e, Event::DeadlineMissed { .. }), &logs.coord),
+        "hop_latency_us": stats(agent_hops.iter().map(|h| h.hop_us).collect()),
+        "handoff_latency_us": stats(agent_hops.iter().map(|h| h.handoff_us).collect()),
+        "reply_latency_us": stats(agent_hops.iter().map(|h| h.reply_us).collect()),
+        "solve_time_us": stats(agent_hops.iter().map(|h| h.solve_us).collect()),
         "solve_time_per_agent_us": per_agent,
         "step_wall_time_us": stats(
-            coord.iter().filter(|v| ev(v, "step")).skip(1).map(|v| f(v, "wall_us")).collect()
+            logs.coord
+                .iter()
+                .filter_map(|e| match e {
+                    Event::Step { step, wall_us, .. } if *step > 0 => Some(*wall_us),
+                    _ => None,
+                })
+                .collect()
         ),
         "command_latency_us": stats(latencies),
         // [run.timing]: commands that arrived after their application instant kT + t̄_p,
         // and those that had not arrived by the next measurement
-        "overruns": plant.iter().filter(|v| ev(v, "overrun")).count(),
-        "commands_missed": plant.iter().filter(|v| ev(v, "command_missed")).count(),
+        "overruns": count(&|e| matches!(e, Event::Overrun { .. }), &logs.plant),
+        "commands_missed": count(&|e| matches!(e, Event::CommandMissed { .. }), &logs.plant),
         "prediction_error": stats(prediction_errors),
+        // equal for runs equal bit for bit (every true state and command, in order)
+        "state_digest": plant_done.map(|d| d.state_digest.clone()),
         "status": status,
     }))
 }
 
-/// UAV teams (the plant's `done` event carries the referee's totals): arrivals, the
-/// smallest separations at the samples and between them, the violations of `L` and of
-/// the speed/force polygons, and the initial centralized solve. `null` for other teams.
-fn uav_summary(plant: &[Value], coord: &[Value]) -> Value {
-    let is_uav = plant
-        .iter()
-        .any(|v| v["event"] == "ready" && v["kind"] == "uav-team");
-    let Some(done) = plant.iter().rev().find(|v| v["event"] == "done") else {
+/// UAV teams (the plant's `plant_done` event carries the referee's totals): arrivals,
+/// the smallest separations at the samples and between them, the violations of `L` and
+/// of the speed/force polygons, and the initial centralized solve. `null` for others.
+fn uav_summary(logs: &RunLogs) -> Value {
+    let Some(done) = logs.plant_done() else {
         return Value::Null;
     };
-    if !is_uav {
+    let Some(arrived_at) = &done.summary.arrived_at else {
         return Value::Null;
-    }
-    let arrived_at = nested(&done["arrived_at"]);
-    let initial = coord.iter().find(|v| v["event"] == "initial");
-    let flight: Vec<f64> = arrived_at
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(Value::as_f64)
-                .filter(|s| *s >= 0.0)
-                .collect()
-        })
-        .unwrap_or_default();
+    };
+    let initial = logs.coord.iter().find_map(|e| match e {
+        Event::Initial { solve_us, binaries } => Some((*solve_us, *binaries)),
+        _ => None,
+    });
+    let last = arrived_at.iter().flatten().max();
     json!({
-        "uavs": arrived_at.as_array().map_or(0, Vec::len),
-        "reached_goal": done["arrived"],
+        "uavs": arrived_at.len(),
+        "reached_goal": arrived_at.iter().filter(|a| a.is_some()).count(),
         "arrived_at": arrived_at,
-        "last_arrival": flight.iter().copied().fold(f64::NAN, f64::max),
-        "min_sample_separation": done["min_sample_separation"],
-        "min_continuous_separation": done["min_continuous_separation"],
-        "separation_violations": done["separation_violations"],
-        "limit_violations": done["limit_violations"],
-        "initial_solve_us": initial.map_or(Value::Null, |v| v["solve_us"].clone()),
-        "initial_binaries": initial.map_or(Value::Null, |v| v["binaries"].clone()),
+        "last_arrival": last,
+        "min_sample_separation": done.summary.min_sample_separation,
+        "min_continuous_separation": done.summary.min_continuous_separation,
+        "separation_violations": done.summary.separation_violations,
+        "limit_violations": done.summary.limit_violations,
+        "initial_solve_us": initial.map(|i| i.0),
+        "initial_binaries": initial.and_then(|i| i.1),
     })
 }
 
@@ -262,13 +288,8 @@ type Plot = Result<(), Box<dyn std::error::Error>>;
 /// trajectories.svg (first state of every subsystem), latency.svg (token-hop
 /// histogram), solve_time.svg (per agent per step).
 fn plots(out: &Path) -> Plot {
-    let plant = lines(&out.join("plant.jsonl"));
-    let coord = lines(&out.join("coordinator.jsonl"));
-    let states: Vec<Vec<Vec<f64>>> = plant
-        .iter()
-        .filter(|v| v["event"] == "step")
-        .filter_map(|v| serde_json::from_value(nested(&v["states"])).ok())
-        .collect();
+    let logs = RunLogs::read(out);
+    let states: Vec<Vec<Vec<f64>>> = logs.refereed().map(|r| r.states.clone()).collect();
     if let Some(first) = states.first() {
         let np = first.len();
         let (lo, hi) = states
@@ -301,12 +322,13 @@ fn plots(out: &Path) -> Plot {
         }
         root.present()?;
     }
-    uav_paths(out, &plant, &states)?;
-    let hops: Vec<&Value> = coord
+    uav_paths(out, &logs, &states)?;
+    let hops: Vec<&Hop> = logs.hops().filter(|h| !h.stand_in).collect();
+    let lat: Vec<f64> = hops
         .iter()
-        .filter(|v| v["event"] == "hop" && v["stand_in"] == false)
+        .map(|h| h.hop_us)
+        .filter(|v| v.is_finite())
         .collect();
-    let lat: Vec<f64> = hops.iter().filter_map(|h| h["hop_us"].as_f64()).collect();
     if !lat.is_empty() {
         let mut sorted = lat.clone();
         sorted.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
@@ -346,14 +368,11 @@ fn plots(out: &Path) -> Plot {
         let path = out.join("solve_time.svg");
         let root = SVGBackend::new(&path, (900, 420)).into_drawing_area();
         root.fill(&WHITE)?;
-        let steps = hops
-            .iter()
-            .filter_map(|h| h["step"].as_f64())
-            .fold(1.0, f64::max)
-            + 1.0;
+        let steps = hops.iter().map(|h| h.step as f64).fold(1.0, f64::max) + 1.0;
         let smax = hops
             .iter()
-            .filter_map(|h| h["solve_us"].as_f64())
+            .map(|h| h.solve_us)
+            .filter(|v| v.is_finite())
             .fold(1.0, f64::max)
             * 1.1;
         let mut chart = ChartBuilder::on(&root)
@@ -363,17 +382,13 @@ fn plots(out: &Path) -> Plot {
             .y_label_area_size(56)
             .build_cartesian_2d(0f64..steps, 0f64..smax)?;
         chart.configure_mesh().x_desc("step").y_desc("µs").draw()?;
-        let np = hops
-            .iter()
-            .filter_map(|h| h["subsystem"].as_u64())
-            .max()
-            .map_or(0, |m| m + 1);
+        let np = hops.iter().map(|h| h.subsystem).max().map_or(0, |m| m + 1);
         for p in 0..np {
-            let color = Palette99::pick(p as usize).to_rgba();
+            let color = Palette99::pick(p).to_rgba();
             chart.draw_series(LineSeries::new(
                 hops.iter()
-                    .filter(|h| h["subsystem"].as_u64() == Some(p))
-                    .filter_map(|h| Some((h["step"].as_f64()?, h["solve_us"].as_f64()?))),
+                    .filter(|h| h.subsystem == p && h.solve_us.is_finite())
+                    .map(|h| (h.step as f64, h.solve_us)),
                 color.stroke_width(1),
             ))?;
         }
@@ -384,23 +399,16 @@ fn plots(out: &Path) -> Plot {
 
 /// paths.svg for UAV teams: each UAV's true path in the plane (as Fig. 4-6), its goal
 /// circled (the goal it ended with, after any goal change).
-fn uav_paths(out: &Path, plant: &[Value], states: &[Vec<Vec<f64>>]) -> Plot {
-    let Some(ready) = plant
-        .iter()
-        .find(|v| v["event"] == "ready" && v["kind"] == "uav-team")
-    else {
+fn uav_paths(out: &Path, logs: &RunLogs, states: &[Vec<Vec<f64>>]) -> Plot {
+    let Some(done) = logs.plant_done() else {
         return Ok(());
     };
-    let mut goals: Vec<[f64; 2]> =
-        serde_json::from_value(nested(&ready["goals"])).unwrap_or_default();
+    let Some(goals) = done.summary.goals.clone() else {
+        return Ok(());
+    };
     let mut path: Vec<Vec<Vec<f64>>> = states.to_vec();
-    if let Some(last) = plant.iter().rev().find(|v| v["event"] == "final") {
-        if let Ok(x) = serde_json::from_value(nested(&last["states"])) {
-            path.push(x);
-        }
-        if let Ok(g) = serde_json::from_value(nested(&last["goals"])) {
-            goals = g;
-        }
+    if let Some(x) = &done.summary.final_states {
+        path.push(x.clone());
     }
     let Some(first) = path.first() else {
         return Ok(());

@@ -1,34 +1,33 @@
-//! `dmpc-plant`: the true world and the referee. Integrates every subsystem's true
-//! dynamics with seeded bounded disturbances from its W_p, publishes measurements,
-//! applies commands (zero-order hold), checks the team constraints on the true states
-//! and logs every violation and every measurement → command-applied latency.
+//! `dmpc-plant`: the true world and the referee, for every team kind
+//! ([`mpc::team_kind::TrueTeam`]). Publishes measurements, applies commands, draws the
+//! seeded bounded disturbances in the order the in-process simulations draw them,
+//! checks the true constraints and logs every violation and every measurement → command
+//! latency. This file only keeps time; the dynamics and the referee are the kind's.
+//!
+//! Per step k, subsystems are measured in the kind's order; each subsystem's command of
+//! step k − 1 is settled just before its measurement of step k: on time, late (it acts
+//! from its arrival, the previous command holding until then), or missing (the previous
+//! command holds). Without delays every subsystem is measured at `kT`; with
+//! `[run.timing]` (Algorithm 4.2) subsystem p at `kT + t_p`, its command applying from
+//! `kT + t̄_p`. Step k − 1 is refereed once every interval of it is settled.
 //!
 //! Clocks: `lockstep` — virtual time, each step waits for the coordinator's commit,
-//! deterministic (the same disturbance sequence as `mpc::dmpc::simulate_team` for the
-//! same seed); `realtime` — wall-clock period T: a command acts from the moment it
-//! arrives (the previous one holds until then), exactly integrated on the continuous
-//! model, and its lateness is logged.
-//!
-//! A `[run.timing]` team (Algorithm 4.2) runs in [`timed`]: each subsystem measured at
-//! its own offset, its command applied after its computation allowance, overruns logged.
+//! every command on time: the numbers of the in-process run for the same seed;
+//! `realtime` — wall-clock period, commands act from their arrival. Step 0 (the initial
+//! solve of Algorithm 4.1) is always waited for; the realtime clock starts after it.
 
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
-use dmpc_protocol::ports::{self, drain, names, notify, send, wait, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{drain, names, notify, send, wait, Listen, Notif, Pub, Sub, WaitMode};
 use dmpc_protocol::*;
-use dmpc_runtime::{Common, Failure, Result};
-use dmpc_scenario::team_scenario::Clock;
-use mpc::dmpc::referee;
-use mpc::sets::SetSampler;
-use mpc::system::propagate_piecewise;
+use dmpc_runtime::events::{emit, Event, PlantDone, Refereed, Role};
+use dmpc_runtime::{Common, Failure, Result, WithPlant};
+use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use mpc::team_kind::{StateDigest, TrueTeam};
 use nalgebra::DVector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::time::{Duration, Instant};
-use tracing::{info, warn};
-
-mod timed;
-mod uav;
 
 #[derive(Parser, Debug)]
 #[command(name = "dmpc-plant", about = "True plant and referee of a dmpc run")]
@@ -39,38 +38,29 @@ struct Cli {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    if let Err(e) = dmpc_runtime::init_logging(&cli.common.out, "plant") {
-        eprintln!("plant: {e}");
-        return std::process::ExitCode::FAILURE;
-    }
-    match run(&cli) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!(event = "failure", reason = %e);
-            eprintln!("plant: {e}");
-            std::process::ExitCode::FAILURE
-        }
+    dmpc_runtime::process_main(&cli.common.out, "plant", || {
+        let team = dmpc_runtime::load(&cli.common)?;
+        dmpc_runtime::with_plant(&team, &cli)
+    })
+}
+
+impl WithPlant for &Cli {
+    type Out = ();
+    fn run<T: TrueTeam>(self, world: T, run: &RunSettings) -> Result<()> {
+        plant(&self.common, world, run)
     }
 }
 
-/// A command seen by the plant: when it arrived and what it says.
-#[derive(Clone)]
-struct Arrival {
-    at_ns: u64,
-    source: u32,
-    u: DVector<f64>,
-}
-
-/// The services of the plant (the same for every kind of team); `ports` opens more.
+/// The services of the plant.
 struct PlantPorts {
-    ports: Ports,
     meas: Vec<Pub<MeasurementMsg>>,
     cmd: Sub<CommandMsg>,
     commit: Sub<CommitMsg>,
     control: Sub<ControlMsg>,
     hello: Pub<HelloMsg>,
-    coord: ports::Notif,
-    listener: ports::Listen,
+    coord: Notif,
+    listener: Listen,
+    wakes: Vec<Notif>,
 }
 
 impl PlantPorts {
@@ -87,280 +77,405 @@ impl PlantPorts {
             hello: ports.publisher(names::HELLO)?,
             coord: ports.notifier(names::COORD)?,
             listener: ports.listener(names::PLANT)?,
-            ports,
+            wakes: (0..np)
+                .map(|q| ports.notifier(&names::wake(q)))
+                .collect::<std::result::Result<_, _>>()?,
         })
     }
-}
 
-/// The plant's side of startup: heartbeats until the coordinator has everyone
-/// connected. True: start; false: the coordinator said stop first.
-fn handshake(
-    c: &Common,
-    hello: &Pub<HelloMsg>,
-    coord: &ports::Notif,
-    listener: &ports::Listen,
-    control: &Sub<ControlMsg>,
-    startup_timeout_s: f64,
-) -> Result<bool> {
-    let mut ids = Vec::new();
-    let startup = Instant::now();
-    loop {
-        send(hello, |h| {
-            h.sent_ns = now_ns();
-            h.role = ROLE_PLANT;
-            h.pid = std::process::id();
-        })?;
-        notify(coord, EVENT_HELLO)?;
-        wait(
-            listener,
-            WaitMode::Event,
-            Duration::from_millis(200),
-            &mut ids,
-        )?;
-        let (mut start, mut stop) = (false, false);
-        drain(control, |m| {
-            start |= m.kind == CONTROL_START;
-            stop |= m.kind == CONTROL_SHUTDOWN;
-        })?;
-        if stop {
-            info!(event = "shutdown", step = 0);
-            return Ok(false);
-        }
-        if start {
-            return Ok(true);
-        }
-        if !dmpc_runtime::watched_alive(c)
-            || startup.elapsed().as_secs_f64() > startup_timeout_s + 5.0
-        {
-            return Err(Failure("startup: no start from the coordinator".into()));
+    /// Heartbeats until the coordinator has everyone connected. True: start; false: the
+    /// coordinator said stop first.
+    fn handshake(&self, c: &Common, startup_timeout_s: f64) -> Result<bool> {
+        let mut ids = Vec::new();
+        let startup = Instant::now();
+        loop {
+            send(&self.hello, |h| {
+                h.sent_ns = now_ns();
+                h.role = ROLE_PLANT;
+                h.pid = std::process::id();
+            })?;
+            notify(&self.coord, EVENT_HELLO)?;
+            wait(
+                &self.listener,
+                WaitMode::Event,
+                Duration::from_millis(200),
+                &mut ids,
+            )?;
+            let (mut start, mut stop) = (false, false);
+            drain(&self.control, |m| {
+                start |= m.kind == CONTROL_START;
+                stop |= m.kind == CONTROL_SHUTDOWN;
+            })?;
+            if stop {
+                emit(&Event::Shutdown { step: Some(0) });
+                return Ok(false);
+            }
+            if start {
+                return Ok(true);
+            }
+            if !dmpc_runtime::watched_alive(c)
+                || startup.elapsed().as_secs_f64() > startup_timeout_s + 5.0
+            {
+                return Err(Failure("startup: no start from the coordinator".into()));
+            }
         }
     }
 }
 
-fn run(cli: &Cli) -> Result<()> {
-    let c = &cli.common;
-    if dmpc_runtime::is_uav_file(&c.scenario) {
-        return uav::run(c);
+/// A command for (step, subsystem) as it reached the plant.
+#[derive(Clone)]
+struct Arrival {
+    step: u64,
+    /// The sender's CLOCK_MONOTONIC stamp: the coordinator judges deadlines by the same
+    /// clock, so an accepted plan's command is on time.
+    at_ns: u64,
+    source: u32,
+    u: DVector<f64>,
+}
+
+/// What the plant has heard from the team so far.
+struct Inbox {
+    arrivals: Vec<Vec<Arrival>>,
+    /// Committed source per subsystem, by step.
+    commits: Vec<(u64, Vec<u32>)>,
+    stopping: bool,
+}
+
+impl Inbox {
+    fn drain(&mut self, io: &PlantPorts) -> Result<()> {
+        let np = self.arrivals.len();
+        // in the reverse of the order they are sent (command, commit, control), so that
+        // whatever is seen first has everything it refers to already queued
+        drain(&io.control, |m| self.stopping |= m.kind == CONTROL_SHUTDOWN)?;
+        drain(&io.commit, |m| {
+            self.commits
+                .push((m.step, m.source[..np.min(MAX_AGENTS)].to_vec()));
+        })?;
+        drain(&io.cmd, |m| {
+            let q = m.subsystem as usize;
+            if q < np {
+                self.arrivals[q].push(Arrival {
+                    step: m.step,
+                    at_ns: m.sent_ns,
+                    source: m.source,
+                    u: DVector::from_column_slice(&m.u[..(m.nu as usize).min(MAX_NU)]),
+                });
+            }
+        })?;
+        Ok(())
     }
-    let loaded = dmpc_runtime::load_team(c)?;
-    let spec = &loaded.spec;
-    let np = spec.subsystems.len();
-    let run = &loaded.run;
-    if run.clock == Clock::Realtime {
-        if let Some(q) = loaded.continuous.iter().position(Option::is_none) {
-            return Err(Failure(format!(
-                "{}: the realtime clock applies late commands part-way through a step, which needs \
-                 a continuous-time model; subsystem {q} has none (use model = \"double-integrator\" \
-                 or \"continuous\", or the lockstep clock)",
-                c.scenario.display()
-            )));
+
+    fn committed(&self, k: u64) -> Option<&Vec<u32>> {
+        self.commits
+            .iter()
+            .rev()
+            .find(|(s, _)| *s == k)
+            .map(|(_, v)| v)
+    }
+
+    /// The command of subsystem q for step k: the committed source's; before the commit
+    /// is known, the coordinator's stand-in if there is one (it exists only when the
+    /// agent's plan was refused), else the agent's. Older arrivals are dropped.
+    fn take(&mut self, q: usize, k: u64) -> Option<Arrival> {
+        let source = self.committed(k).map(|v| v[q]);
+        let list = &mut self.arrivals[q];
+        let of_step = |a: &&Arrival| a.step == k;
+        let chosen = match source {
+            Some(s) => list.iter().filter(of_step).find(|a| a.source == s),
+            None => list
+                .iter()
+                .filter(of_step)
+                .find(|a| a.source == SOURCE_COORDINATOR)
+                .or_else(|| list.iter().filter(of_step).min_by_key(|a| a.at_ns)),
+        }
+        .cloned();
+        list.retain(|a| a.step > k);
+        self.commits.retain(|(s, _)| *s + 4 > k);
+        chosen
+    }
+
+    /// Sleeps until `until`, draining on wake-ups.
+    fn sleep_until(&mut self, io: &PlantPorts, until: Instant) -> Result<()> {
+        let mut ids = Vec::new();
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return self.drain(io);
+            }
+            wait(&io.listener, WaitMode::Event, left, &mut ids)?;
+            self.drain(io)?;
         }
     }
-    let samplers = spec
-        .subsystems
-        .iter()
-        .map(|s| SetSampler::new(&s.disturbance, loaded.scenario.sim.disturbance))
-        .collect::<mpc::Result<Vec<_>>>()?;
-    let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
-    let PlantPorts {
-        ports,
-        meas,
-        cmd,
-        commit,
-        control,
-        hello,
-        coord,
-        listener,
-    } = PlantPorts::open(c, np)?;
-    info!(event = "ready", pid = std::process::id(), clock = ?run.clock, seed = run.seed);
-    if !handshake(
-        c,
-        &hello,
-        &coord,
-        &listener,
-        &control,
-        run.startup_timeout_s,
-    )? {
+}
+
+/// Running totals of the referee and of the clock.
+#[derive(Default)]
+struct Totals {
+    violations: usize,
+    overruns: usize,
+    missed: usize,
+    digest: StateDigest,
+}
+
+fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings) -> Result<()> {
+    let realtime = run.clock == Clock::Realtime;
+    if realtime {
+        world
+            .supports_late_commands()
+            .map_err(|e| Failure(format!("{}: {e}", c.scenario.display())))?;
+    }
+    let np = world.size();
+    let io = PlantPorts::open(c, np)?;
+    emit(&Event::Ready {
+        role: Role::Plant,
+        subsystem: None,
+        pid: std::process::id(),
+        kind: String::new(),
+        clock: dmpc_runtime::clock_name(run.clock).into(),
+        seed: run.seed,
+        subsystems: np,
+    });
+    if !io.handshake(c, run.startup_timeout_s)? {
         return Ok(());
     }
-    let mut ids = Vec::new();
-    if let Some(t) = &loaded.timed {
-        let wakes = (0..np)
-            .map(|q| ports.notifier(&names::wake(q)))
-            .collect::<std::result::Result<Vec<_>, _>>()?;
-        let io = timed::Io {
-            meas: &meas,
-            cmd: &cmd,
-            commit: &commit,
-            control: &control,
-            coord: &coord,
-            listener: &listener,
-            wakes: &wakes,
-        };
-        return timed::run(c, &loaded, t, &io);
-    }
-    let mut xs = loaded.x0.clone();
-    let mut u_held: Vec<DVector<f64>> = spec
-        .subsystems
-        .iter()
-        .map(|s| DVector::zeros(s.system.nu()))
-        .collect();
+    let timing = world.timing();
+    let staggered_realtime = timing.staggered && realtime;
     let period = Duration::from_secs_f64(run.period_ms / 1e3);
-    // the realtime clock starts once step 0 (the initial centralized solve of Algorithm
-    // 4.1, which may take longer than a period) is committed
+    let pace = if realtime {
+        period
+    } else {
+        Duration::from_secs_f64(run.pace_ms / 1e3)
+    };
+    // model time → wall time within a step
+    let wall = |t: f64| period.mul_f64(t / timing.period);
+    // subsystems measured at one instant together; with delays, one at a time
+    let groups: Vec<Vec<usize>> = if timing.staggered {
+        timing.order.iter().map(|&p| vec![p]).collect()
+    } else {
+        vec![timing.order.clone()]
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
+    let mut inbox = Inbox {
+        arrivals: vec![Vec::new(); np],
+        commits: Vec::new(),
+        stopping: false,
+    };
+    let mut totals = Totals::default();
+    // the wall instant of step 1's start (set when step 0 is committed)
     let mut t0 = Instant::now();
-    let mut violations = 0usize;
-    // set when the coordinator said stop; a step it committed first is still applied
-    let mut stopping = false;
-    for k in 0..run.steps as u64 {
-        let pace = match run.clock {
-            Clock::Realtime => period,
-            Clock::Lockstep => Duration::from_secs_f64(run.pace_ms / 1e3),
-        };
+    let mut t0_ns = now_ns();
+    // the instant (CLOCK_MONOTONIC ns) each subsystem's last measurement stands for
+    let mut measured_ns = vec![0u64; np];
+    // the subsystems that got a command at the step being settled
+    let mut commanded: Vec<usize> = Vec::new();
+    let steps = run.steps as u64;
+    let mut over = false;
+    let mut last = 0u64;
+    for k in 0..=steps {
+        let start = t0 + pace * (k.saturating_sub(1) as u32);
+        let mut latency_us = vec![-1.0; np];
+        let mut late_ms = vec![0.0; np];
+        let mut expected: Vec<usize> = Vec::new();
+        for (gi, group) in groups.iter().enumerate() {
+            if k > 0 && (realtime || !pace.is_zero()) {
+                inbox.sleep_until(&io, start + wall(timing.measure[group[0]]))?;
+            } else {
+                inbox.drain(&io)?;
+            }
+            if k > 0 {
+                for &p in group {
+                    let (u, late) = settle_command(
+                        &mut inbox,
+                        p,
+                        k - 1,
+                        commanded.contains(&p),
+                        realtime,
+                        measured_ns[p],
+                        &timing,
+                        &wall,
+                        run,
+                        &mut totals,
+                        (&mut latency_us[p], &mut late_ms[p]),
+                    )?;
+                    world.settle((k - 1) as usize, p, u.as_ref(), late)?;
+                }
+            }
+            if k == steps {
+                continue;
+            }
+            if gi == 0 {
+                // empty: the mission is over; the measurements still go out, so that the
+                // coordinator sees it too
+                expected = world.begin_step(k as usize, &mut rng)?;
+                over = expected.is_empty();
+            }
+            for (pos, &p) in group.iter().enumerate() {
+                let s = world.measure(k as usize, p)?;
+                // the instant the sample stands for: its scheduled time with delays in
+                // realtime (the dynamics take it there; the send is a little later)
+                let at = if staggered_realtime && k > 0 {
+                    t0_ns + (pace * (k - 1) as u32 + wall(timing.measure[p])).as_nanos() as u64
+                } else {
+                    now_ns()
+                };
+                send(&io.meas[p], |m| {
+                    m.step = k;
+                    m.subsystem = p as u32;
+                    m.nx = s.z.len() as u32;
+                    m.x[..s.z.len()].copy_from_slice(s.z.as_slice());
+                    m.measured_ns = at;
+                    m.nu = s.u_in_force.len() as u32;
+                    m.u_in_force[..s.u_in_force.len()].copy_from_slice(s.u_in_force.as_slice());
+                    m.irregular = u32::from(s.irregular);
+                })?;
+                measured_ns[p] = at;
+                if staggered_realtime && k > 0 {
+                    // the agent may already hold the token and wait for this
+                    notify(&io.wakes[p], EVENT_MEAS)?;
+                    if gi == 0 && pos == 0 {
+                        notify(&io.coord, EVENT_PLANT_READY)?;
+                    }
+                }
+            }
+        }
         if k > 0 {
-            std::thread::sleep(
-                (t0 + pace * (k - 1) as u32).saturating_duration_since(Instant::now()),
-            );
-        }
-        // step 0 is always waited for, like lockstep
-        let clock = if k == 0 { Clock::Lockstep } else { run.clock };
-        let step_ns = now_ns();
-        for (q, x) in xs.iter().enumerate() {
-            send(&meas[q], |m| {
-                m.step = k;
-                m.subsystem = q as u32;
-                m.nx = x.len() as u32;
-                m.x[..x.len()].copy_from_slice(x.as_slice());
-                m.measured_ns = step_ns;
-            })?;
-        }
-        notify(&coord, EVENT_PLANT_READY)?;
-        // collect commands until the commit (lockstep) or the end of the period (realtime)
-        let mut arrivals: Vec<Vec<Arrival>> = vec![Vec::new(); np];
-        let mut committed: Option<CommitMsg> = None;
-        let end = Instant::now() + period;
-        loop {
-            let timeout = match clock {
-                Clock::Lockstep => Duration::from_millis(500),
-                Clock::Realtime => end.saturating_duration_since(Instant::now()),
-            };
-            wait(&listener, WaitMode::Event, timeout, &mut ids)?;
-            let now = now_ns();
-            // in the reverse of the order they are sent (command, commit, control), so
-            // that whatever we see first has everything it refers to already queued
-            drain(&control, |m| stopping |= m.kind == CONTROL_SHUTDOWN)?;
-            drain(&commit, |m| {
-                if m.step == k {
-                    committed = Some(*m);
-                }
-            })?;
-            drain(&cmd, |m| {
-                let q = m.subsystem as usize;
-                if m.step == k && q < np {
-                    arrivals[q].push(Arrival {
-                        // lockstep: the agent's send time (the plant waits for the commit)
-                        at_ns: if run.clock == Clock::Lockstep {
-                            m.sent_ns
-                        } else {
-                            now
-                        },
-                        source: m.source,
-                        u: DVector::from_column_slice(&m.u[..m.nu as usize]),
-                    });
-                }
-            })?;
-            if stopping && committed.is_none() {
-                info!(event = "shutdown", step = k);
-                return Ok(());
+            let r = world.referee((k - 1) as usize)?;
+            totals.digest.add_step(&r);
+            if r.violated {
+                totals.violations += 1;
+                emit(&Event::Violation {
+                    step: k - 1,
+                    margin: r.margin,
+                });
             }
-            if !dmpc_runtime::watched_alive(c) {
-                return Err(Failure("the launcher is gone".into()));
-            }
-            match clock {
-                Clock::Lockstep if committed.is_some() => break,
-                Clock::Realtime if Instant::now() >= end => break,
-                _ => {}
-            }
+            emit(&Event::Refereed(Refereed {
+                step: k - 1,
+                margin: r.margin,
+                violated: r.violated,
+                states: r.states,
+                controls: r.controls,
+                latency_us,
+                late_ms,
+                flying: r.flying,
+                min_sample_separation: r.min_sample_separation,
+                min_continuous_separation: r.min_continuous_separation,
+            }));
+            last = k;
         }
-        // the commands in force: the committed source's (lockstep), or each in arrival order
-        let mut applied = Vec::with_capacity(np);
-        let mut latency_us = Vec::with_capacity(np);
-        let mut next = Vec::with_capacity(np);
-        for q in 0..np {
-            let chosen: Vec<&Arrival> = match &committed {
-                Some(cm) => arrivals[q]
-                    .iter()
-                    .filter(|a| a.source == cm.source[q])
-                    .take(1)
-                    .collect(),
-                None => arrivals[q].iter().collect(),
-            };
-            let sys = &spec.subsystems[q].system;
-            let x_next = match clock {
-                Clock::Lockstep => {
-                    let a = chosen.first().ok_or_else(|| {
-                        Failure(format!(
-                            "step {k}: no command for subsystem {q} from the committed source"
-                        ))
-                    })?;
-                    latency_us.push(us_between(step_ns, a.at_ns));
-                    applied.push(a.u.clone());
-                    sys.step(&xs[q], &a.u)
-                }
-                Clock::Realtime => {
-                    let m = loaded.continuous[q].as_ref().expect("checked at start");
-                    let tp = period.as_nanos() as f64;
-                    let mut segs: Vec<(f64, &DVector<f64>)> = Vec::new();
-                    let mut t = 0.0;
-                    let mut u = &u_held[q];
-                    for a in &chosen {
-                        let at = (a.at_ns.saturating_sub(step_ns) as f64).min(tp);
-                        segs.push(((at - t) / tp * m.dt, u));
-                        t = at;
-                        u = &a.u;
-                    }
-                    segs.push(((tp - t) / tp * m.dt, u));
-                    match chosen.first() {
-                        Some(a) => latency_us.push(us_between(step_ns, a.at_ns)),
-                        None => {
-                            latency_us.push(-1.0);
-                            warn!(event = "command_missed", step = k, subsystem = q);
-                        }
-                    }
-                    applied.push(u.clone());
-                    let xn = propagate_piecewise(&m.ac, &m.bc, &xs[q], &segs)?;
-                    u_held[q] = u.clone();
-                    xn
-                }
-            };
-            next.push(x_next);
+        if over {
+            notify(&io.coord, EVENT_PLANT_READY)?;
         }
-        let verdict = referee(spec, &xs, &applied);
-        if verdict.violated {
-            violations += 1;
-            warn!(event = "violation", step = k, margin = verdict.margin);
-        }
-        info!(
-            event = "step",
-            step = k,
-            margin = verdict.margin,
-            violated = verdict.violated,
-            states = ?xs.iter().map(|x| x.as_slice().to_vec()).collect::<Vec<_>>(),
-            controls = ?applied.iter().map(|u| u.as_slice().to_vec()).collect::<Vec<_>>(),
-            latency_us = ?latency_us,
-        );
-        // disturbances in subsystem order, as the in-process simulation draws them
-        for (q, x) in next.into_iter().enumerate() {
-            xs[q] = x + samplers[q].sample(&mut rng);
-        }
-        if stopping {
-            info!(event = "shutdown", step = k);
+        if k == steps || over || inbox.stopping {
             break;
         }
-        if k == 0 {
-            t0 = Instant::now();
+        commanded = expected;
+        if !staggered_realtime || k == 0 {
+            notify(&io.coord, EVENT_PLANT_READY)?;
+        }
+        if !realtime || k == 0 {
+            // wait for the commit of step k
+            let mut ids = Vec::new();
+            while inbox.committed(k).is_none() {
+                wait(
+                    &io.listener,
+                    WaitMode::Event,
+                    Duration::from_millis(500),
+                    &mut ids,
+                )?;
+                inbox.drain(&io)?;
+                if inbox.stopping && inbox.committed(k).is_none() {
+                    emit(&Event::Shutdown { step: Some(k) });
+                    return done(&mut world, last, &totals, false);
+                }
+                if !dmpc_runtime::watched_alive(c) {
+                    return Err(Failure("the launcher is gone".into()));
+                }
+            }
+            if k == 0 {
+                t0 = Instant::now();
+                t0_ns = now_ns();
+                // step 0 is on time by definition: its measurements count as sent now
+                measured_ns.fill(t0_ns);
+            }
+        }
+        if !dmpc_runtime::watched_alive(c) {
+            return Err(Failure("the launcher is gone".into()));
         }
     }
-    info!(event = "done", steps = run.steps, violations);
+    if over {
+        emit(&Event::Shutdown { step: Some(last) });
+    }
+    done(&mut world, last, &totals, over)
+}
+
+/// The command that acts over subsystem p's interval of step `k` and how late (model
+/// time after its application instant); logs overruns and missed commands.
+#[allow(clippy::too_many_arguments)]
+fn settle_command(
+    inbox: &mut Inbox,
+    p: usize,
+    k: u64,
+    expected: bool,
+    realtime: bool,
+    measured_ns: u64,
+    timing: &mpc::team_kind::Timing,
+    wall: &dyn Fn(f64) -> Duration,
+    run: &RunSettings,
+    totals: &mut Totals,
+    (latency_us, late_ms): (&mut f64, &mut f64),
+) -> Result<(Option<DVector<f64>>, f64)> {
+    if !expected {
+        // not scheduled (a UAV that has arrived): no command
+        inbox.take(p, k);
+        return Ok((None, 0.0));
+    }
+    let Some(a) = inbox.take(p, k) else {
+        if !realtime {
+            return Err(Failure(format!(
+                "step {k}: no command for subsystem {p} from the committed source"
+            )));
+        }
+        totals.missed += 1;
+        emit(&Event::CommandMissed { step: k, subsystem: p });
+        return Ok((None, 0.0));
+    };
+    *latency_us = us_between(measured_ns, a.at_ns);
+    if !realtime || k == 0 {
+        return Ok((Some(a.u), 0.0));
+    }
+    let apply_ns = measured_ns + wall(timing.allowance(p)).as_nanos() as u64;
+    let period_s = run.period_ms / 1e3;
+    let late = a.at_ns.saturating_sub(apply_ns) as f64 / 1e9 / period_s * timing.period;
+    if late >= timing.period - timing.allowance(p) {
+        // only by timer jitter: it arrived as the next measurement is due
+        totals.missed += 1;
+        emit(&Event::CommandMissed { step: k, subsystem: p });
+        return Ok((None, 0.0));
+    }
+    if late > 0.0 && timing.staggered {
+        totals.overruns += 1;
+        *late_ms = late / timing.period * run.period_ms;
+        emit(&Event::Overrun {
+            step: k,
+            subsystem: p,
+            late_ms: *late_ms,
+            allowance_ms: timing.allowance(p) / timing.period * run.period_ms,
+        });
+    } else {
+        *late_ms = late / timing.period * run.period_ms;
+    }
+    Ok((Some(a.u), late))
+}
+
+fn done<T: TrueTeam>(world: &mut T, steps: u64, totals: &Totals, all_arrived: bool) -> Result<()> {
+    emit(&Event::PlantDone(PlantDone {
+        steps,
+        violations: totals.violations,
+        overruns: totals.overruns,
+        commands_missed: totals.missed,
+        state_digest: totals.digest.hex(),
+        all_arrived,
+        summary: world.summary(steps as usize),
+    }));
     Ok(())
 }

@@ -40,6 +40,11 @@ pub struct PlanMsg {
     pub nrows: u32,
     /// A variable-horizon plan's arrival step N(k) (UAV teams); 0 otherwise.
     pub arrival: u32,
+    /// How many states, inputs and shared output values the plan carries.
+    pub nstates: u32,
+    pub ninputs: u32,
+    pub nshared: u32,
+    pub _pad: u32,
     /// When the coordinator sent the token, the agent woke, the plan was sent (ns,
     /// CLOCK_MONOTONIC), and how long the solve took.
     pub token_sent_ns: u64,
@@ -47,6 +52,8 @@ pub struct PlanMsg {
     pub published_ns: u64,
     pub solve_ns: u64,
     pub cost: f64,
+    /// The state (estimate) the plan was made from.
+    pub from: [f64; MAX_NX],
     pub rows: [u32; MAX_ROWS],
     /// `(N + 2) × nrows`, step-major: y(k+j|k) on `rows` for j = 0..=N, then the κ
     /// extension.
@@ -57,20 +64,6 @@ pub struct PlanMsg {
     pub x: [f64; (MAX_HORIZON + 2) * MAX_NX],
 }
 
-impl PlanMsg {
-    pub fn rows(&self) -> &[u32] {
-        &self.rows[..self.nrows as usize]
-    }
-    pub fn outputs(&self) -> &[f64] {
-        &self.y[..(self.horizon as usize + 2) * self.nrows as usize]
-    }
-    pub fn inputs(&self) -> &[f64] {
-        &self.u[..(self.horizon as usize + 1) * self.nu as usize]
-    }
-    pub fn states(&self) -> &[f64] {
-        &self.x[..(self.horizon as usize + 2) * self.nx as usize]
-    }
-}
 
 /// The token for one agent: the step, where the holder is in the order, and which plan
 /// of every subsystem to use — the coordinator is the one authority on that, so a late

@@ -1,14 +1,10 @@
-//! Plans to messages and back. The message carries the plan's inputs and states in full
-//! and its outputs on the published rows, so the receiver rebuilds exactly the
-//! [`SharedPlan`] the sender computed (bit for bit: values are copied, not recomputed).
+//! Plans to messages and back. A message carries the flat plan of
+//! [`mpc::team_kind::PlanRecord`]: states, inputs, the state it was made from, the shared
+//! output rows; the receiver reads it in place as a [`PlanView`] and the team kind
+//! rebuilds exactly the plan the sender had (values are copied, not recomputed).
 
-use dmpc_protocol::PlanMsg;
-use mpc::cost::StageCost;
-use mpc::design::RobustDesign;
-use mpc::dmpc::SharedPlan;
-use mpc::problem::Plan;
-use mpc::variable_horizon::VhPlan;
-use nalgebra::DVector;
+use dmpc_protocol::{PlanMsg, MAX_HORIZON, MAX_NU, MAX_NX, MAX_ROWS};
+use mpc::team_kind::{PlanRecord, PlanView};
 
 /// Fields of a plan message besides the plan itself.
 #[derive(Debug, Clone, Copy)]
@@ -22,25 +18,27 @@ pub struct PlanMeta {
     pub solve_ns: u64,
 }
 
-/// Writes `plan` (and its shared part) into a message in place.
-pub fn write_plan(msg: &mut PlanMsg, meta: PlanMeta, plan: &Plan, shared: &SharedPlan) {
-    write_trajectory(msg, meta, &plan.u, &plan.x, plan.cost);
-    msg.nrows = shared.rows.len() as u32;
-    for (d, &r) in msg.rows.iter_mut().zip(&shared.rows) {
-        *d = r as u32;
+/// Writes a plan into a message in place; an error (nothing written) when the plan
+/// does not fit the message's capacities.
+pub fn write_plan(msg: &mut PlanMsg, meta: PlanMeta, r: &PlanRecord) -> Result<(), String> {
+    let fits = r.nx <= MAX_NX
+        && r.nu <= MAX_NU
+        && r.from.len() <= MAX_NX
+        && r.x.len() <= msg.x.len()
+        && r.u.len() <= msg.u.len()
+        && r.rows.len() <= MAX_ROWS
+        && r.shared.len() <= msg.y.len();
+    if !fits {
+        return Err(format!(
+            "plan of subsystem {} does not fit the message (nx {}, nu {}, {} states, {} inputs, {} shared rows; limits nx {MAX_NX}, nu {MAX_NU}, horizon {MAX_HORIZON}, rows {MAX_ROWS})",
+            meta.subsystem,
+            r.nx,
+            r.nu,
+            r.x.len() / r.nx.max(1),
+            r.u.len() / r.nu.max(1),
+            r.rows.len()
+        ));
     }
-    msg.y[..shared.values.len()].copy_from_slice(&shared.values);
-    msg.published_ns = dmpc_protocol::now_ns();
-}
-
-/// The fields every plan message has: the meta data, inputs `u(0..=N)`, states and cost.
-fn write_trajectory(
-    msg: &mut PlanMsg,
-    meta: PlanMeta,
-    u: &[DVector<f64>],
-    x: &[DVector<f64>],
-    cost: f64,
-) {
     msg.step = meta.step;
     msg.subsystem = meta.subsystem;
     msg.source = meta.source;
@@ -48,66 +46,39 @@ fn write_trajectory(
     msg.token_sent_ns = meta.token_sent_ns;
     msg.woke_ns = meta.woke_ns;
     msg.solve_ns = meta.solve_ns;
-    msg.horizon = (u.len() - 1) as u32;
-    msg.nu = u[0].len() as u32;
-    msg.nx = x[0].len() as u32;
-    msg.cost = cost;
-    for (j, v) in u.iter().enumerate() {
-        msg.u[j * v.len()..(j + 1) * v.len()].copy_from_slice(v.as_slice());
-    }
-    for (j, v) in x.iter().enumerate() {
-        msg.x[j * v.len()..(j + 1) * v.len()].copy_from_slice(v.as_slice());
-    }
-}
-
-/// The shared part of a plan message.
-pub fn shared_of(msg: &PlanMsg) -> SharedPlan {
-    SharedPlan {
-        rows: msg.rows().iter().map(|&r| r as usize).collect(),
-        values: msg.outputs().to_vec(),
-    }
-}
-
-/// The full plan of a message, for the subsystem with `design` and `cost`: inputs and
-/// initial state as sent, the rest completed by the model (the same computation that
-/// made the plan, so the same numbers).
-pub fn plan_of(msg: &PlanMsg, design: &RobustDesign, cost: &StageCost) -> Plan {
-    let (nu, nx) = (msg.nu as usize, msg.nx as usize);
-    let u = msg
-        .inputs()
-        .chunks(nu)
-        .map(DVector::from_column_slice)
-        .collect();
-    let x0 = DVector::from_column_slice(&msg.states()[..nx]);
-    Plan::from_inputs(design, cost, &x0, u)
-}
-
-/// Writes a variable-horizon plan (a UAV's: states, inputs, arrival, cost) in place.
-/// No rows are shared: the other UAVs read the positions from the states.
-pub fn write_vh_plan(msg: &mut PlanMsg, meta: PlanMeta, plan: &VhPlan) {
-    write_trajectory(msg, meta, &plan.u, &plan.x, plan.cost);
-    msg.nrows = 0;
-    msg.arrival = plan.arrival as u32;
+    msg.nx = r.nx as u32;
+    msg.nu = r.nu as u32;
+    msg.nstates = (r.x.len() / r.nx.max(1)) as u32;
+    msg.ninputs = (r.u.len() / r.nu.max(1)) as u32;
+    msg.horizon = msg.ninputs.saturating_sub(1);
+    msg.nrows = r.rows.len() as u32;
+    msg.nshared = r.shared.len() as u32;
+    msg.arrival = r.arrival as u32;
+    msg.cost = r.cost;
+    msg.from[..r.from.len()].copy_from_slice(&r.from);
+    msg.x[..r.x.len()].copy_from_slice(&r.x);
+    msg.u[..r.u.len()].copy_from_slice(&r.u);
+    msg.rows[..r.rows.len()].copy_from_slice(&r.rows);
+    msg.y[..r.shared.len()].copy_from_slice(&r.shared);
     msg.published_ns = dmpc_protocol::now_ns();
+    Ok(())
 }
 
-/// The variable-horizon plan of a message, exactly as sent (no face choices: UAV
-/// teams have no obstacles, and their candidates recompute the separation faces).
-pub fn vh_plan_of(msg: &PlanMsg) -> VhPlan {
-    let (nu, nx) = (msg.nu as usize, msg.nx as usize);
-    VhPlan {
+/// The plan of a message, read where it lies. Lengths come from the message but are
+/// clamped to its arrays, so a corrupt message cannot make a reader go out of bounds.
+pub fn view(msg: &PlanMsg) -> PlanView<'_> {
+    let nx = (msg.nx as usize).min(MAX_NX);
+    let nu = (msg.nu as usize).min(MAX_NU);
+    let take = |a: &'_ [f64], n: usize| -> usize { n.min(a.len()) };
+    PlanView {
+        nx,
+        nu,
+        from: &msg.from[..nx],
+        x: &msg.x[..take(&msg.x, msg.nstates as usize * nx)],
+        u: &msg.u[..take(&msg.u, msg.ninputs as usize * nu)],
+        rows: &msg.rows[..(msg.nrows as usize).min(MAX_ROWS)],
+        shared: &msg.y[..take(&msg.y, msg.nshared as usize)],
         arrival: msg.arrival as usize,
-        u: msg
-            .inputs()
-            .chunks(nu)
-            .map(DVector::from_column_slice)
-            .collect(),
-        x: msg
-            .states()
-            .chunks(nx)
-            .map(DVector::from_column_slice)
-            .collect(),
-        faces: Vec::new(),
         cost: msg.cost,
     }
 }

@@ -1,16 +1,24 @@
 //! Glue shared by the runtime's three processes (`dmpc-plant`, `dmpc-coordinator`,
 //! `dmpc-agent`): the arguments every process takes, loading the team the same way in
-//! each, JSON-lines logging, and the conversions between the zero-copy messages and the
-//! library's plans. The control math stays in `mpc`; the wire stays in `dmpc-protocol`.
+//! each and building its team kind ([`with_planners`], [`with_plant`]), the typed event
+//! log ([`events`]), and the conversions between the zero-copy messages and the
+//! library's flat plans ([`convert`]). The control math stays in `mpc`; the wire stays
+//! in `dmpc-protocol`.
 
 pub mod convert;
+pub mod events;
 
 use clap::Args;
 use dmpc_protocol::{ipc_config, RunDir};
 use dmpc_scenario::scenario::ScenarioError;
-use dmpc_scenario::team_scenario::{self, Clock, RunSettings, TeamLoaded};
-use dmpc_scenario::uav_scenario::{self, UavLoaded};
-use std::path::{Path, PathBuf};
+use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::{RunOverrides, TeamRun};
+use mpc::solver::SolverSettings;
+use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
+use mpc::team_kind::uav::{TrueUavs, UavTeam};
+use mpc::team_kind::{Capacity, TeamKind, TrueTeam};
+use mpc::uav_team::UavTeamDesign;
+use std::path::PathBuf;
 
 /// Arguments of every runtime process (the launcher passes the same to all of them).
 #[derive(Debug, Clone, Args)]
@@ -91,115 +99,101 @@ impl From<String> for Failure {
 
 pub type Result<T> = std::result::Result<T, Failure>;
 
-/// Loads the team scenario with the command-line overrides applied.
-pub fn load_team(c: &Common) -> Result<TeamLoaded> {
-    let mut t = load_team_file(
-        &c.scenario,
-        c.vehicles,
-        c.clock,
-        c.steps,
-        c.seed,
-        c.deadline_ms,
-    )?;
-    if let Some(p) = c.pace_ms {
-        if !(p.is_finite() && p >= 0.0) {
-            return Err(Failure(format!("--pace-ms must be >= 0, got {p}")));
-        }
-        t.run.pace_ms = p;
-    }
-    Ok(t)
-}
-
-/// As [`load_team`], from explicit values (the launcher uses it too).
-pub fn load_team_file(
-    path: &Path,
-    vehicles: Option<usize>,
-    clock: Option<Clock>,
-    steps: Option<usize>,
-    seed: Option<u64>,
-    deadline_ms: Option<f64>,
-) -> Result<TeamLoaded> {
-    let mut text = dmpc_scenario::scenario::read(path)?;
-    if !team_scenario::is_team(&text) {
-        return Err(Failure(format!(
-            "{}: the runtime runs team scenarios ([[subsystem]] tables or a [masses] family)",
-            path.display()
-        )));
-    }
-    if let Some(n) = vehicles {
-        text = team_scenario::with_vehicles(&text, path, n)?;
-    }
-    let mut t = team_scenario::parse(&text, path)?;
-    if let Some(c) = clock {
-        t.run.clock = c;
-    }
-    override_run(&mut t.run, steps, seed, deadline_ms)?;
-    Ok(t)
-}
-
-/// The command-line overrides of `[run]` every scenario kind takes.
-fn override_run(
-    run: &mut RunSettings,
-    steps: Option<usize>,
-    seed: Option<u64>,
-    deadline_ms: Option<f64>,
-) -> Result<()> {
-    if let Some(s) = steps {
-        if s == 0 {
-            return Err(Failure("--steps must be >= 1".into()));
-        }
-        run.steps = s;
-    }
-    if let Some(s) = seed {
-        run.seed = s;
-    }
-    if let Some(d) = deadline_ms {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(Failure(format!("--deadline-ms must be > 0, got {d}")));
-        }
-        run.deadline_ms = d;
-    }
-    Ok(())
-}
-
-/// True when the scenario file is a UAV team (`[uav_team]`), which the processes run
-/// with MILP subproblems; an unreadable file counts as not (loading it reports why).
-pub fn is_uav_file(path: &Path) -> bool {
-    dmpc_scenario::scenario::read(path).is_ok_and(|t| uav_scenario::is_uav_team(&t))
-}
-
-/// Loads a UAV-team scenario with the command-line overrides applied (`--vehicles`
-/// resizes the thesis's instance).
-pub fn load_uav(c: &Common) -> Result<UavLoaded> {
-    let mut t = load_uav_file(&c.scenario, c.vehicles, c.steps, c.seed, c.deadline_ms)?;
-    if let Some(c) = c.clock {
-        if c == Clock::Realtime {
-            return Err(Failure(
-                "--clock realtime: UAV teams run under the lockstep clock (each agent's MILP gets run.deadline_ms of wall time)".into(),
-            ));
+impl Common {
+    /// The command-line overrides of the scenario's `[run]`.
+    pub fn overrides(&self) -> RunOverrides {
+        RunOverrides {
+            vehicles: self.vehicles,
+            clock: self.clock,
+            steps: self.steps,
+            seed: self.seed,
+            deadline_ms: self.deadline_ms,
+            pace_ms: self.pace_ms,
         }
     }
-    if let Some(p) = c.pace_ms {
-        if !(p.is_finite() && p >= 0.0) {
-            return Err(Failure(format!("--pace-ms must be >= 0, got {p}")));
-        }
-        t.run.pace_ms = p;
-    }
-    Ok(t)
 }
 
-/// As [`load_uav`], from explicit values (the launcher uses it too).
-pub fn load_uav_file(
-    path: &Path,
-    vehicles: Option<usize>,
-    steps: Option<usize>,
-    seed: Option<u64>,
-    deadline_ms: Option<f64>,
-) -> Result<UavLoaded> {
-    let text = dmpc_scenario::scenario::read(path)?;
-    let mut t = uav_scenario::parse(&text, path, vehicles, None)?;
-    override_run(&mut t.run, steps, seed, deadline_ms)?;
-    Ok(t)
+/// Loads the team scenario with the command-line overrides applied: the one loader of
+/// the launcher and every process.
+pub fn load(c: &Common) -> Result<TeamRun> {
+    Ok(dmpc_scenario::load_team_run(&c.scenario, &c.overrides())?)
+}
+
+/// A process loop generic over the planners' side of a team kind (agent, coordinator).
+pub trait WithPlanners {
+    type Out;
+    fn run<K: TeamKind>(self, kind: K, run: &RunSettings) -> Result<Self::Out>;
+}
+
+/// A process loop generic over the plant's side of a team kind.
+pub trait WithPlant {
+    type Out;
+    fn run<T: TrueTeam>(self, world: T, run: &RunSettings) -> Result<Self::Out>;
+}
+
+/// Builds the team kind the scenario describes and hands it to `v`. Adding a team kind
+/// is a new arm here (and in [`with_plant`]), not a change to any process.
+pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
+    match team {
+        TeamRun::Masses(t) => {
+            let delays = t.timed.as_ref().map(|x| Delays {
+                team: x.team.clone(),
+                compensate: x.compensate,
+            });
+            let kind = MassTeam::new(
+                &t.spec,
+                &t.order,
+                t.run.reorder.clone(),
+                delays,
+                SolverSettings::default(),
+            )?;
+            v.run(kind, &t.run)
+        }
+        TeamRun::Uav(u) => {
+            let kind = UavTeam::new(
+                UavTeamDesign::new(&u.spec)?,
+                u.goal_changes.clone(),
+                u.first,
+                u.settings,
+            );
+            v.run(kind, &u.run)
+        }
+    }
+}
+
+/// Builds the true team the scenario describes and hands it to `v`.
+pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
+    match team {
+        TeamRun::Masses(t) => {
+            let world = TrueMasses::new(
+                &t.spec,
+                &t.x0,
+                t.continuous.clone(),
+                t.timed.as_ref().map(|x| &x.team),
+                t.scenario.sim.disturbance,
+            )?;
+            v.run(world, &t.run)
+        }
+        TeamRun::Uav(u) => {
+            let world = TrueUavs::new(
+                UavTeamDesign::new(&u.spec)?,
+                u.goal_changes.clone(),
+                u.scenario.sim.disturbance,
+            )?;
+            v.run(world, &u.run)
+        }
+    }
+}
+
+/// Checks a team against the message capacities; the error names the limit.
+pub fn check_capacity(c: &Capacity) -> Result<()> {
+    Ok(dmpc_protocol::check_limits(
+        c.subsystems,
+        c.horizon,
+        c.nx,
+        c.nu,
+        c.rows,
+    )?)
 }
 
 /// The run's iceoryx2 configuration.
@@ -208,30 +202,34 @@ pub fn config(c: &Common) -> Result<iceoryx2::prelude::Config> {
     Ok(ipc_config(&run)?)
 }
 
-/// Installs a JSON-lines `tracing` subscriber writing `<out>/<name>.jsonl`. Each event
-/// is written straight to the file (no buffer), so a killed process loses nothing.
-pub fn init_logging(out: &Path, name: &str) -> Result<()> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| Failure(format!("cannot create {}: {e}", out.display())))?;
-    let path = out.join(format!("{name}.jsonl"));
-    // append: a process restarted by hand keeps the log of its earlier life
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .map_err(|e| Failure(format!("cannot open {}: {e}", path.display())))?;
-    tracing_subscriber::fmt()
-        .json()
-        .flatten_event(true)
-        .with_current_span(false)
-        .with_span_list(false)
-        .with_target(false)
-        .with_writer(std::sync::Mutex::new(file))
-        .try_init()
-        .map_err(|e| Failure(format!("logging: {e}")))
-}
-
 /// True while the watched process (if any) lives.
 pub fn watched_alive(c: &Common) -> bool {
     c.watch_pid.is_none_or(dmpc_protocol::runs::process_alive)
+}
+
+/// The `main` of every process: opens `<out>/<name>.jsonl`, runs `body`, and on failure
+/// logs a `failure` event and prints the reason.
+pub fn process_main(out: &std::path::Path, name: &str, body: impl FnOnce() -> Result<()>) -> std::process::ExitCode {
+    if let Err(e) = events::open(out, name) {
+        eprintln!("{name}: {e}");
+        return std::process::ExitCode::FAILURE;
+    }
+    match body() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            events::emit(&events::Event::Failure {
+                reason: e.to_string(),
+            });
+            eprintln!("{name}: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// The clock's name as the scenario spells it.
+pub fn clock_name(c: Clock) -> &'static str {
+    match c {
+        Clock::Lockstep => "lockstep",
+        Clock::Realtime => "realtime",
+    }
 }

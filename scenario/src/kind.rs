@@ -58,6 +58,19 @@ impl TeamRun {
             TeamRun::Uav(u) => &mut u.run,
         }
     }
+    /// The largest message the team needs (checked before any process starts).
+    pub fn capacity(&self) -> mpc::Result<mpc::team_kind::Capacity> {
+        match self {
+            TeamRun::Masses(t) => mpc::team_kind::masses::capacity(&t.spec),
+            TeamRun::Uav(u) => Ok(mpc::team_kind::uav::capacity(&u.spec)),
+        }
+    }
+    pub fn size(&self) -> usize {
+        match self {
+            TeamRun::Masses(t) => t.spec.subsystems.len(),
+            TeamRun::Uav(u) => u.spec.starts.len(),
+        }
+    }
     pub fn name(&self) -> &str {
         match self {
             TeamRun::Masses(t) => &t.scenario.name,
@@ -135,10 +148,7 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
         run.pace_ms = p;
     }
     if run.clock == Clock::Realtime {
-        let np = match &loaded {
-            TeamRun::Masses(t) => t.spec.subsystems.len(),
-            TeamRun::Uav(u) => u.spec.starts.len(),
-        };
+        let np = loaded.size();
         let staggered = matches!(&loaded, TeamRun::Masses(t) if t.timed.is_some());
         let r = loaded.run();
         if !staggered && r.deadline_ms * np as f64 >= r.period_ms {

@@ -4,7 +4,7 @@
 //! `[[goal_change]]` entries (Section 4.7.3) and `[sim]`.
 
 use crate::scenario::{Ctx, ScenarioError};
-use crate::team_scenario::{run_settings, Clock, RunFile, RunSettings};
+use crate::team_scenario::{run_settings, RunFile, RunSettings};
 use crate::vh_scenario::VehicleFile;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;

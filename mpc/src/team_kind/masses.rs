@@ -101,6 +101,30 @@ impl MassTeam {
     }
 }
 
+/// The largest message a team needs, from its output maps alone (the exchanged rows
+/// of Remark 4.2): cheap enough for the launcher to check before any process starts.
+pub fn capacity(spec: &TeamSpec) -> Result<Capacity> {
+    let maps: Vec<_> = spec
+        .subsystems
+        .iter()
+        .map(|s| (&s.system.c, &s.system.d))
+        .collect();
+    let exchange =
+        crate::communication::communication_pattern(&maps)?.exchange(&spec.constraints);
+    Ok(capacity_with(spec, &exchange))
+}
+
+fn capacity_with(spec: &TeamSpec, exchange: &Exchange) -> Capacity {
+    let subs = &spec.subsystems;
+    Capacity {
+        subsystems: subs.len(),
+        horizon: spec.horizon,
+        nx: subs.iter().map(|s| s.system.nx()).max().unwrap_or(0),
+        nu: subs.iter().map(|s| s.system.nu()).max().unwrap_or(0),
+        rows: exchange.publish.iter().map(Vec::len).max().unwrap_or(0),
+    }
+}
+
 /// Subsystem p's QP subproblem (4.11) and its solver.
 pub struct MassPlanner {
     p: usize,
@@ -154,14 +178,7 @@ impl TeamKind for MassTeam {
         self.design.num_subsystems()
     }
     fn capacity(&self) -> Capacity {
-        let subs = &self.design.spec.subsystems;
-        Capacity {
-            subsystems: subs.len(),
-            horizon: self.design.spec.horizon,
-            nx: subs.iter().map(|s| s.system.nx()).max().unwrap_or(0),
-            nu: subs.iter().map(|s| s.system.nu()).max().unwrap_or(0),
-            rows: self.exchange.publish.iter().map(Vec::len).max().unwrap_or(0),
-        }
+        capacity_with(&self.design.spec, &self.exchange)
     }
     fn timing(&self) -> Timing {
         match &self.delays {

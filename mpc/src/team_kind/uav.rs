@@ -58,6 +58,18 @@ impl UavTeam {
     }
 }
 
+/// The largest message a UAV team needs: states (r, v), inputs, no shared rows (the
+/// others read positions from the states).
+pub fn capacity(spec: &crate::uav_team::UavTeamSpec) -> Capacity {
+    Capacity {
+        subsystems: spec.starts.len(),
+        horizon: spec.horizon,
+        nx: 4,
+        nu: 2,
+        rows: 0,
+    }
+}
+
 /// A UAV's subproblem: the MILP is built per solve from the others' plans, so nothing
 /// is kept between steps.
 pub struct UavPlanner {
@@ -124,13 +136,7 @@ impl TeamKind for UavTeam {
         self.design.spec.starts.len()
     }
     fn capacity(&self) -> Capacity {
-        Capacity {
-            subsystems: self.size(),
-            horizon: self.design.spec.horizon,
-            nx: 4,
-            nu: 2,
-            rows: 0,
-        }
+        capacity(&self.design.spec)
     }
     fn timing(&self) -> Timing {
         Timing::simultaneous(self.design.spec.vehicle.dt, self.size())

@@ -1,0 +1,262 @@
+//! The runtime's log: one typed event per JSON line, written by the processes and read
+//! back by `dmpc report` and the tests with the same type. Numbers and arrays are JSON
+//! numbers and arrays; a non-finite number is written as `null` and read back as NaN.
+//!
+//! Each process writes `<out>/<name>.jsonl` straight to the file (no buffer, one `write`
+//! per line, append mode), so a killed process loses nothing and a restarted one
+//! appends to the log of its earlier life.
+
+use mpc::team_kind::{SolveDetail, TrueSummary};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+use std::sync::Mutex;
+
+/// Which process wrote an event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    Plant,
+    Coordinator,
+    Agent,
+}
+
+/// `f64` fields that may be non-finite: `null` in JSON, NaN when read.
+pub mod maybe {
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
+/// One agent's turn as the coordinator saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hop {
+    pub step: u64,
+    pub subsystem: usize,
+    pub position: usize,
+    /// The coordinator's candidate replaced the agent's plan (late or dead agent).
+    pub stand_in: bool,
+    pub dead: bool,
+    /// `dmpc_protocol::STATUS_*` of the plan that counts.
+    pub status: u32,
+    pub fallback: bool,
+    /// Token sent → agent awake; plan of the previous agent published → agent awake;
+    /// plan published → coordinator has it; the agent's solve (µs). NaN for stand-ins.
+    #[serde(with = "maybe")]
+    pub hop_us: f64,
+    #[serde(with = "maybe")]
+    pub handoff_us: f64,
+    #[serde(with = "maybe")]
+    pub reply_us: f64,
+    #[serde(with = "maybe")]
+    pub solve_us: f64,
+    /// Variable-horizon plans: the arrival N(k).
+    pub arrival: Option<usize>,
+}
+
+/// One agent's subproblem, as the agent saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Planned {
+    pub step: u64,
+    pub subsystem: usize,
+    #[serde(with = "maybe")]
+    pub solve_us: f64,
+    #[serde(with = "maybe")]
+    pub token_hop_us: f64,
+    #[serde(with = "maybe")]
+    pub busy_us: f64,
+    #[serde(with = "maybe")]
+    pub drain_us: f64,
+    pub status: u32,
+    pub fallback: bool,
+    pub detail: SolveDetail,
+    /// `‖x̂(k) − A x̂(k−1) − B u(k−1)‖∞` of the estimates (Algorithm 4.2), NaN if none.
+    #[serde(with = "maybe")]
+    pub prediction_error: f64,
+}
+
+/// One refereed step of the true team.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Refereed {
+    pub step: u64,
+    #[serde(with = "maybe")]
+    pub margin: f64,
+    pub violated: bool,
+    /// The true states the step started from and the controls applied.
+    pub states: Vec<Vec<f64>>,
+    pub controls: Vec<Vec<f64>>,
+    /// Measurement → command arrival, µs (−1: no command).
+    pub latency_us: Vec<f64>,
+    /// How late each command acted after its application instant, ms.
+    pub late_ms: Vec<f64>,
+    pub flying: Option<Vec<usize>>,
+    pub min_sample_separation: Option<f64>,
+    pub min_continuous_separation: Option<f64>,
+}
+
+/// The plant's totals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantDone {
+    pub steps: u64,
+    pub violations: usize,
+    pub overruns: usize,
+    pub commands_missed: usize,
+    /// FNV-1a of every true state and command in step order (bit patterns).
+    pub state_digest: String,
+    pub all_arrived: bool,
+    pub summary: TrueSummary,
+}
+
+/// Every event the runtime logs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// A process is up (its kind, clock and seed).
+    Ready {
+        role: Role,
+        subsystem: Option<usize>,
+        pid: u32,
+        kind: String,
+        clock: String,
+        seed: u64,
+        subsystems: usize,
+    },
+    /// The coordinator has every process connected.
+    Connected { agents: usize, startup_ms: f64 },
+    /// Algorithm 4.1 step 1, solved by the coordinator.
+    Initial {
+        solve_us: f64,
+        binaries: Option<usize>,
+    },
+    Reorder { step: u64, order: Vec<usize> },
+    GoalChange { step: u64, subsystems: Vec<usize> },
+    /// A restarted agent said hello: it gets tokens again.
+    Rejoined { step: u64, subsystem: usize, pid: u32 },
+    AgentDead { step: u64, subsystem: usize },
+    DeadlineMissed { step: u64, subsystem: usize },
+    Hop(Hop),
+    /// A step of the team as the coordinator ran it.
+    Step {
+        step: u64,
+        wall_us: f64,
+        scheduled: usize,
+        dead: Vec<usize>,
+        infeasible: bool,
+    },
+    /// The coordinator's end: every step run, or every UAV arrived.
+    Done { steps: u64, all_arrived: bool },
+    Planned(Planned),
+    /// An agent could not take its turn (the coordinator stands in).
+    Skip {
+        step: u64,
+        subsystem: usize,
+        reason: String,
+    },
+    Shutdown { step: Option<u64> },
+    Refereed(Refereed),
+    Violation {
+        step: u64,
+        #[serde(with = "maybe")]
+        margin: f64,
+    },
+    /// A command acted after its application instant (`[run.timing]`, realtime).
+    Overrun {
+        step: u64,
+        subsystem: usize,
+        late_ms: f64,
+        allowance_ms: f64,
+    },
+    /// No command by the next measurement: the previous one held.
+    CommandMissed { step: u64, subsystem: usize },
+    PlantDone(PlantDone),
+    Failure { reason: String },
+}
+
+/// A log line: the event and when it was written (µs of CLOCK_MONOTONIC).
+#[derive(Serialize)]
+struct Line<'a> {
+    t_us: f64,
+    #[serde(flatten)]
+    event: &'a Event,
+}
+
+static LOG: Mutex<Option<std::fs::File>> = Mutex::new(None);
+
+/// Opens `<out>/<name>.jsonl` (appending) as this process's log.
+pub fn open(out: &Path, name: &str) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let path = out.join(format!("{name}.jsonl"));
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    *LOG.lock().unwrap_or_else(|e| e.into_inner()) = Some(file);
+    Ok(())
+}
+
+/// Writes one event (a no-op before [`open`]; a failed write is not fatal to a run).
+pub fn emit(event: &Event) {
+    let line = Line {
+        t_us: dmpc_protocol::now_ns() as f64 / 1e3,
+        event,
+    };
+    let Ok(mut text) = serde_json::to_string(&line) else {
+        return;
+    };
+    text.push('\n');
+    if let Some(f) = LOG.lock().unwrap_or_else(|e| e.into_inner()).as_mut() {
+        let _ = f.write_all(text.as_bytes());
+    }
+}
+
+/// The events of a log file (lines that are not events are skipped: a line cut short by
+/// a kill).
+pub fn read(path: &Path) -> Vec<Event> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn events_round_trip_with_arrays_as_arrays_and_non_finite_as_null() {
+        let e = Event::Refereed(Refereed {
+            step: 3,
+            margin: f64::NEG_INFINITY,
+            violated: false,
+            states: vec![vec![-5.0, 5.0, 0.5, 0.0]],
+            controls: vec![vec![0.1, -0.2]],
+            latency_us: vec![12.5],
+            late_ms: vec![0.0],
+            flying: Some(vec![0]),
+            min_sample_separation: None,
+            min_continuous_separation: Some(0.7),
+        });
+        let text = serde_json::to_string(&e).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v["event"], "refereed");
+        assert_eq!(v["states"][0][1], 5.0);
+        assert!(v["margin"].is_null());
+        match serde_json::from_str::<Event>(&text).unwrap() {
+            Event::Refereed(r) => {
+                assert!(r.margin.is_nan());
+                assert_eq!(r.states, vec![vec![-5.0, 5.0, 0.5, 0.0]]);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
