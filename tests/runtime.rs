@@ -1,265 +1,52 @@
-//! The distributed runtime against the in-process library, and under faults: one process
-//! per subsystem over iceoryx2 must give the same plans and trajectories as
-//! `mpc::dmpc::simulate_team` (Algorithm 4.1 in one process), survive a killed agent on
-//! the candidate plan (4.39), keep concurrent runs apart, and fail cleanly on bad input.
+//! The distributed runtime beyond the conformance suite (tests/conformance.rs): the
+//! realtime clock, Algorithm 4.2's delays against the in-process `simulate_delayed_team`,
+//! larger teams, and bad input that must fail cleanly.
 
+use dmpc_runtime::events::Event;
 use dmpc_system_tests::*;
-use mpc::dmpc::{simulate_team, Method, TeamDesign, TeamSimConfig};
-use mpc::solver::SolverSettings;
 use serde_json::Value;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-/// The in-process decentralized run of the same scenario, seed and step count.
-fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> mpc::dmpc::TeamRun {
-    let t = dmpc_runtime::load_team_file(file, vehicles, None, Some(steps), None, None).unwrap();
-    let team = TeamDesign::new(&t.spec, &t.order).unwrap();
-    let cfg = TeamSimConfig {
-        method: Method::Decentralized,
-        x0: t.x0.clone(),
-        steps,
-        mode: t.scenario.sim.disturbance,
-        settings: SolverSettings::default(),
-        reorder: t.run.reorder.clone(),
-    };
-    simulate_team(&team, &cfg, t.run.seed).unwrap()
+/// The in-process run of the same scenario (lockstep: Algorithm 4.1 over the same
+/// team kind the processes build).
+fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> mpc::team_kind::KindRun {
+    let team = dmpc_scenario::load_team_run(
+        file,
+        &dmpc_scenario::RunOverrides {
+            vehicles,
+            steps: Some(steps),
+            clock: Some(dmpc_scenario::team_scenario::Clock::Lockstep),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    dmpc_runtime::in_process(&team).unwrap()
 }
 
-fn run_json(args: &[&str]) -> Value {
-    let out = dmpc(args);
-    assert!(
-        out.status.success(),
-        "dmpc {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("summary JSON")
-}
-
-/// Lockstep multi-process run == in-process run, bit for bit: both execute the same
-/// `LocalPlanner` code on the same numbers (plans travel as copied f64 values), and the
-/// plant draws the disturbances from the same seeded stream in the same order.
-fn assert_reproduces(name: &str, vehicles: Option<usize>, steps: usize) {
-    assert_file_reproduces(&scenario(name), vehicles, steps);
-}
-
-fn assert_file_reproduces(file: &Path, vehicles: Option<usize>, steps: usize) {
-    let name = file.file_name().unwrap().to_string_lossy().to_string();
-    let dir = temp_dir(&format!("repro-{name}-{}", vehicles.unwrap_or(0)));
-    let steps_s = steps.to_string();
-    let v = vehicles.map(|v| v.to_string());
-    let mut args = vec![
+/// Twelve masses as processes equal the in-process run bit for bit (the conformance
+/// suite covers the other kinds and sizes).
+#[test]
+fn lockstep_twelve_mass_reproduces_in_process_run() {
+    let file = scenario("n-mass.toml");
+    let dir = temp_dir("repro-12");
+    let s = run_json(&[
         "run",
         file.to_str().unwrap(),
+        "--vehicles",
+        "12",
+        "--steps",
+        "12",
         "--clock",
         "lockstep",
-        "--steps",
-        &steps_s,
         "--out",
         dir.to_str().unwrap(),
         "--json",
-    ];
-    if let Some(v) = &v {
-        args.extend(["--vehicles", v]);
-    }
-    let summary = run_json(&args);
-    assert_eq!(summary["status"], "ok", "{summary}");
-    assert_eq!(summary["infeasible_subproblems"], 0);
-    assert_eq!(summary["true_violations"], 0);
-    let reference = in_process(file, vehicles, steps);
-    assert!(reference.infeasible_at.is_none());
-    let (states, controls) = plant_trajectory(&dir);
-    assert_eq!(states.len(), steps, "steps");
-    assert_eq!(summary["steps"], steps);
-    for k in 0..steps {
-        assert_eq!(
-            states[k], reference.states[k],
-            "{name}: true states at step {k}"
-        );
-        assert_eq!(
-            controls[k], reference.controls[k],
-            "{name}: controls at step {k}"
-        );
-    }
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    let reference = in_process(&file, Some(12), 12);
+    assert_eq!(s["state_digest"], reference.digest.as_str(), "{s}");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn lockstep_two_mass_reproduces_in_process_run() {
-    assert_reproduces("two-mass.toml", None, 40);
-}
-
-#[test]
-fn lockstep_six_mass_reproduces_in_process_run() {
-    assert_reproduces("six-mass.toml", None, 30);
-}
-
-/// Planning-order changes between steps (Remark 4.3): the coordinator re-designs for
-/// the new order, each agent rebuilds its subproblem when its token carries the new
-/// order, and the run still matches the in-process `Dmpc::set_order` bit for bit.
-#[test]
-fn lockstep_run_with_order_changes_reproduces_in_process_run() {
-    let dir = temp_dir("reorder-scenario");
-    let file = dir.join("six-mass-reorder.toml");
-    let mut text = std::fs::read_to_string(scenario("six-mass.toml")).unwrap();
-    text.push_str(
-        "\n[[run.reorder]]\nat = 8\norder = [5, 4, 3, 2, 1, 0]\n\
-         \n[[run.reorder]]\nat = 16\norder = [2, 0, 4, 1, 5, 3]\n",
-    );
-    std::fs::write(&file, text).unwrap();
-    assert_file_reproduces(&file, None, 24);
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn lockstep_twelve_mass_reproduces_in_process_run() {
-    assert_reproduces("n-mass.toml", Some(12), 12);
-}
-
-fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
-    let end = Instant::now() + timeout;
-    while !f() {
-        assert!(Instant::now() < end, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
-fn last_step(dir: &Path) -> i64 {
-    log(dir, "coordinator")
-        .iter()
-        .filter(|v| v["event"] == "step")
-        .filter_map(|v| v["step"].as_i64())
-        .max()
-        .unwrap_or(-1)
-}
-
-/// SIGKILL one agent mid-run: the coordinator marks it dead and applies its candidate
-/// plan every step (feasible whatever the others do); nobody becomes infeasible, the
-/// referee sees no violation, the summary says so. Restarting the agent by hand lets it
-/// rejoin from the standing plan.
-#[test]
-fn killed_agent_runs_on_its_candidate_and_rejoins_after_restart() {
-    let file = scenario("six-mass.toml");
-    let dir = temp_dir("kill");
-    let launcher = std::process::Command::new(bin_dir().join("dmpc"))
-        .args([
-            "run",
-            file.to_str().unwrap(),
-            "--steps",
-            "70",
-            "--pace-ms",
-            "40",
-            "--deadline-ms",
-            "300",
-            "--out",
-            dir.to_str().unwrap(),
-            "--json",
-        ])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_until("pids.json", Duration::from_secs(30), || {
-        dir.join("pids.json").is_file()
-    });
-    let pids: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("pids.json")).unwrap()).unwrap();
-    let victim = pids["agent-2"].as_u64().unwrap() as i32;
-    wait_until("step 15", Duration::from_secs(60), || last_step(&dir) >= 15);
-    // SAFETY: sending a signal to a child process of ours.
-    assert_eq!(unsafe { libc::kill(victim, libc::SIGKILL) }, 0);
-    let killed_at = last_step(&dir);
-    wait_until("step 35", Duration::from_secs(60), || last_step(&dir) >= 35);
-    // restart agent 2 with its original command line
-    let commands: Vec<Value> =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap()).unwrap();
-    let cmd = commands.iter().find(|c| c["name"] == "agent-2").unwrap();
-    let args: Vec<String> = cmd["args"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|a| a.as_str().unwrap().to_string())
-        .collect();
-    let mut restarted = std::process::Command::new(cmd["program"].as_str().unwrap())
-        .args(&args)
-        .spawn()
-        .unwrap();
-    let out = launcher.wait_with_output().unwrap();
-    let _ = restarted.wait();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let s: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
-    assert_eq!(s["true_violations"], 0, "{s}");
-    assert_eq!(s["dead_agents"], serde_json::json!([2]), "{s}");
-    let stand_ins = s["stand_in_steps"].as_u64().unwrap();
-    assert!(stand_ins >= 15, "{s}");
-    assert!(s["status"].as_str().unwrap().contains("died"), "{s}");
-    // it rejoined: agent 2 planned again itself after the restart
-    let hops = log(&dir, "coordinator");
-    let own_after: Vec<i64> = hops
-        .iter()
-        .filter(|v| v["event"] == "hop" && v["subsystem"] == 2 && v["stand_in"] == false)
-        .filter_map(|v| v["step"].as_i64())
-        .filter(|&k| k > killed_at + 1)
-        .collect();
-    assert!(!own_after.is_empty(), "agent 2 never rejoined");
-    assert!(own_after.iter().all(|&k| k >= 35));
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// Two runs at once (each in its own iceoryx2 namespace) both reproduce the in-process
-/// result.
-#[test]
-fn two_concurrent_runs_do_not_interfere() {
-    let file = scenario("two-mass.toml");
-    let dirs = [temp_dir("conc-a"), temp_dir("conc-b")];
-    let children: Vec<_> = dirs
-        .iter()
-        .map(|d| {
-            std::process::Command::new(bin_dir().join("dmpc"))
-                .args([
-                    "run",
-                    file.to_str().unwrap(),
-                    "--steps",
-                    "40",
-                    "--pace-ms",
-                    "5",
-                    "--out",
-                    d.to_str().unwrap(),
-                    "--json",
-                ])
-                .output_async()
-        })
-        .collect();
-    let reference = in_process(&file, None, 40);
-    for (child, dir) in children.into_iter().zip(&dirs) {
-        let out = child.wait_with_output().unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let s: Value = serde_json::from_slice(&out.stdout).unwrap();
-        assert_eq!(s["status"], "ok");
-        let (states, _) = plant_trajectory(dir);
-        assert_eq!(states, reference.states);
-        let _ = std::fs::remove_dir_all(dir);
-    }
-}
-
-trait SpawnPiped {
-    fn output_async(&mut self) -> std::process::Child;
-}
-impl SpawnPiped for std::process::Command {
-    fn output_async(&mut self) -> std::process::Child {
-        self.stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap()
-    }
 }
 
 /// Bad scenario, missing binaries: a clear message, non-zero exit, nothing left behind.
@@ -317,34 +104,6 @@ fn bad_input_fails_cleanly() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// An agent that is alive but misses its deadline every time: the coordinator stands in
-/// with the candidate (4.39) each step and discards the late plans, which the token
-/// never names. The recursion of Theorem 4.1 alone then keeps everyone feasible.
-#[test]
-fn agents_that_always_miss_the_deadline_are_replaced_by_candidates() {
-    let file = scenario("two-mass.toml");
-    let dir = temp_dir("late");
-    let s = run_json(&[
-        "run",
-        file.to_str().unwrap(),
-        "--steps",
-        "25",
-        "--deadline-ms",
-        "0.001",
-        "--out",
-        dir.to_str().unwrap(),
-        "--json",
-    ]);
-    assert_eq!(s["status"], "ok", "{s}");
-    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
-    assert_eq!(s["true_violations"], 0, "{s}");
-    assert_eq!(s["dead_agents"], serde_json::json!([]), "{s}");
-    let misses = s["deadline_misses"].as_u64().unwrap();
-    assert!(misses >= 40, "{s}");
-    assert_eq!(s["stand_in_steps"].as_u64().unwrap(), misses, "{s}");
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
 /// The realtime clock: wall-clock steps, commands applied when they arrive (the plant
 /// integrates the continuous model piecewise) and their latency logged.
 #[test]
@@ -371,7 +130,7 @@ fn realtime_clock_applies_commands_on_arrival_and_logs_latency() {
     assert!(start.elapsed() >= Duration::from_millis(1100));
     assert_eq!(s["status"], "ok", "{s}");
     assert_eq!(s["steps"], 12, "{s}");
-    assert_eq!(s["clock"], "Realtime", "{s}");
+    assert_eq!(s["clock"], "realtime", "{s}");
     let lat = &s["command_latency_us"];
     assert!(lat["count"].as_u64().unwrap() >= 22, "{s}");
     assert!(
@@ -409,7 +168,17 @@ fn scenario_variant(name: &str, dir: &Path, edits: &[(&str, &str)]) -> std::path
 
 /// Algorithm 4.2 in process, for a `[run.timing]` scenario.
 fn delayed_in_process(file: &Path, steps: usize) -> mpc::dmpc::delays::DelayedTeamRun {
-    let t = dmpc_runtime::load_team_file(file, None, None, Some(steps), None, None).unwrap();
+    let team = dmpc_scenario::load_team_run(
+        file,
+        &dmpc_scenario::RunOverrides {
+            steps: Some(steps),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let dmpc_scenario::TeamRun::Masses(t) = team else {
+        panic!("a team of masses")
+    };
     let timed = t.timed.as_ref().expect("a [run.timing] scenario");
     mpc::dmpc::delays::simulate_delayed_team(
         &timed.team,
@@ -614,149 +383,29 @@ fn timed_realtime_overruns_are_logged_against_the_allowance() {
     );
     assert!(s["overruns"].as_u64().unwrap() >= 10, "{s}");
     assert!(s["stand_in_steps"].as_u64().unwrap() >= 10, "{s}");
-    let plant = log(&out, "plant");
-    let steps: Vec<&Value> = plant.iter().filter(|v| v["event"] == "step").collect();
+    let steps = refereed(&out);
     let mut checked = 0;
-    for v in plant.iter().filter(|v| v["event"] == "overrun") {
-        let (k, q) = (
-            v["step"].as_u64().unwrap(),
-            v["subsystem"].as_u64().unwrap() as usize,
-        );
-        let (late, allowance) = (
-            v["late_ms"].as_f64().unwrap(),
-            v["allowance_ms"].as_f64().unwrap(),
-        );
-        assert!((allowance - 0.01).abs() < 1e-9, "{v}");
-        let step = steps
-            .iter()
-            .find(|s| s["step"].as_u64() == Some(k))
-            .expect("step logged");
-        let lat: Vec<f64> = serde_json::from_str(step["latency_us"].as_str().unwrap()).unwrap();
+    for e in events(&out, "plant") {
+        let Event::Overrun {
+            step: k,
+            subsystem: q,
+            late_ms: late,
+            allowance_ms: allowance,
+        } = e
+        else {
+            continue;
+        };
+        assert!((allowance - 0.01).abs() < 1e-9, "{allowance}");
+        let step = steps.iter().find(|s| s.step == k).expect("step logged");
         // measurement → command arrival = allowance + lateness
+        let lat = step.latency_us[q];
         assert!(
-            (lat[q] / 1e3 - allowance - late).abs() < 1e-3,
-            "{v} vs latency {}",
-            lat[q]
+            (lat / 1e3 - allowance - late).abs() < 1e-3,
+            "late {late} ms vs latency {lat} µs"
         );
         checked += 1;
     }
     assert!(checked >= 10);
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// The in-process DMPC run of a UAV-team scenario with the agents' MILP settings
-/// (their time limit is a share of the deadline; it does not bind here).
-fn uav_in_process(file: &Path, vehicles: Option<usize>) -> mpc::uav_team::UavTeamRun {
-    let t = dmpc_runtime::load_uav_file(file, vehicles, None, None, None).unwrap();
-    let d = mpc::uav_team::UavTeamDesign::new(&t.spec).unwrap();
-    let settings = mpc::milp::MilpSettings {
-        time_limit: t.settings.time_limit.min(0.8 * t.run.deadline_ms / 1e3),
-        ..t.settings
-    };
-    mpc::uav_team::simulate_uav_team(
-        &d,
-        mpc::uav_team::UavMethod::Decentralized,
-        t.run.steps,
-        t.scenario.sim.disturbance,
-        t.run.seed,
-        t.first,
-        settings,
-        &t.goal_changes,
-    )
-    .unwrap()
-}
-
-/// Positions `[step][uav]` the plant logged, the final ones included.
-fn uav_positions(dir: &Path) -> Vec<Vec<[f64; 2]>> {
-    let (states, _) = plant_trajectory(dir);
-    let last = log(dir, "plant")
-        .into_iter()
-        .find(|v| v["event"] == "final")
-        .expect("final event");
-    let last: Vec<Vec<f64>> = serde_json::from_str(last["states"].as_str().unwrap()).unwrap();
-    states
-        .iter()
-        .chain(std::iter::once(&last))
-        .map(|s| s.iter().map(|x| [x[0], x[1]]).collect())
-        .collect()
-}
-
-/// Sections 4.6–4.7 as processes: one agent per UAV solving only its own MILP, the
-/// coordinator's token in index order among the UAVs still flying, the plant as
-/// referee. With the goal change of Section 4.7.3 (UAV 3 turns to (0, 8) at step 3),
-/// the run equals `simulate_uav_team` bit for bit: the same library calls on the same
-/// numbers, the same disturbance stream.
-#[test]
-fn lockstep_uav_team_reproduces_in_process_dmpc_with_goal_change() {
-    let file = scenario("uav-goal-change.toml");
-    let dir = temp_dir("uav-repro");
-    let s = run_json(&[
-        "run",
-        file.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--json",
-    ]);
-    assert_eq!(s["status"], "ok", "{s}");
-    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
-    assert_eq!(s["stand_in_steps"], 0, "{s}");
-    let u = &s["uav_team"];
-    assert_eq!(u["reached_goal"], 3, "{s}");
-    assert_eq!(u["separation_violations"], 0, "{s}");
-    assert_eq!(u["limit_violations"], 0, "{s}");
-    let reference = uav_in_process(&file, None);
-    assert!(reference.infeasible_at.is_none());
-    let positions = uav_positions(&dir);
-    assert_eq!(positions.len(), reference.positions.len(), "steps");
-    for (k, (a, b)) in positions.iter().zip(&reference.positions).enumerate() {
-        assert_eq!(a, b, "positions at step {k}");
-    }
-    let arrived: Vec<i64> = reference
-        .arrived_at
-        .iter()
-        .map(|a| a.map_or(-1, |s| s as i64))
-        .collect();
-    assert_eq!(u["arrived_at"], serde_json::json!(arrived), "{s}");
-    assert_eq!(
-        u["min_continuous_separation"].as_f64().unwrap(),
-        reference.min_continuous_separation
-    );
-    // UAV 3 ends at its new goal
-    let end = positions.last().unwrap()[2];
-    assert!(
-        (end[0] - 0.0).abs() <= 0.3 && (end[1] - 8.0).abs() <= 0.3,
-        "{end:?}"
-    );
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// Theorem 4.1 through the runtime: agents that never answer in time are replaced by
-/// the coordinator's stand-ins — each UAV's candidate, checked against its subproblem —
-/// and the team still arrives with no separation or limit violation.
-#[test]
-fn uav_agents_that_always_miss_the_deadline_fly_on_checked_stand_ins() {
-    let file = scenario("uav-team.toml");
-    let dir = temp_dir("uav-late");
-    let s = run_json(&[
-        "run",
-        file.to_str().unwrap(),
-        "--vehicles",
-        "4",
-        "--deadline-ms",
-        "0.001",
-        "--out",
-        dir.to_str().unwrap(),
-        "--json",
-    ]);
-    assert_eq!(s["status"], "ok", "{s}");
-    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
-    let misses = s["deadline_misses"].as_u64().unwrap();
-    assert!(misses >= 40, "{s}");
-    assert_eq!(s["stand_in_steps"].as_u64().unwrap(), misses, "{s}");
-    let u = &s["uav_team"];
-    assert_eq!(u["reached_goal"], 4, "{s}");
-    assert_eq!(u["separation_violations"], 0, "{s}");
-    assert_eq!(u["limit_violations"], 0, "{s}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -806,14 +455,6 @@ fn fifteen_uavs_as_processes_all_arrive_without_violations() {
 
 #[test]
 fn uav_runs_refuse_what_they_cannot_do() {
-    let file = scenario("uav-team.toml");
-    let out = dmpc(&["run", file.to_str().unwrap(), "--clock", "realtime"]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("uav-team.toml") && err.contains("lockstep"),
-        "{err}"
-    );
     let dir = temp_dir("uav-bad");
     let bad = scenario_variant(
         "uav-team.toml",

@@ -1,6 +1,7 @@
 //! Helpers for the runtime tests: where the built binaries are, running `dmpc run`, and
 //! reading a run folder's logs.
 
+use dmpc_runtime::events::{Event, Refereed};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -59,19 +60,108 @@ pub fn log(dir: &Path, name: &str) -> Vec<Value> {
 /// `[step][subsystem][component]`.
 pub type Series = Vec<Vec<Vec<f64>>>;
 
+/// A process's typed events.
+pub fn events(dir: &Path, name: &str) -> Vec<Event> {
+    dmpc_runtime::events::read(&dir.join(format!("{name}.jsonl")))
+}
+
+/// The plant's refereed steps.
+pub fn refereed(dir: &Path) -> Vec<Refereed> {
+    events(dir, "plant")
+        .into_iter()
+        .filter_map(|e| match e {
+            Event::Refereed(r) => Some(r),
+            _ => None,
+        })
+        .collect()
+}
+
 /// The plant's per-step true states and applied controls.
 pub fn plant_trajectory(dir: &Path) -> (Series, Series) {
-    let steps: Vec<Value> = log(dir, "plant")
+    refereed(dir)
         .into_iter()
-        .filter(|v| v["event"] == "step")
+        .map(|r| (r.states, r.controls))
+        .unzip()
+}
+
+/// The last step the coordinator finished (−1 before the first).
+pub fn last_step(dir: &Path) -> i64 {
+    events(dir, "coordinator")
+        .iter()
+        .filter_map(|e| match e {
+            Event::Step { step, .. } => Some(*step as i64),
+            _ => None,
+        })
+        .max()
+        .unwrap_or(-1)
+}
+
+/// Runs `dmpc <args>` (with `--json`) and returns the summary; panics on failure.
+pub fn run_json(args: &[&str]) -> Value {
+    let out = dmpc(args);
+    assert!(
+        out.status.success(),
+        "dmpc {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("summary JSON")
+}
+
+/// Starts `dmpc <args>` with its output captured.
+pub fn spawn_dmpc(args: &[&str]) -> std::process::Child {
+    Command::new(bin_dir().join("dmpc"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("dmpc starts")
+}
+
+/// The summary of a spawned `dmpc run --json`.
+pub fn summary_of(child: std::process::Child) -> Value {
+    let out = child.wait_with_output().expect("dmpc ends");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("summary JSON")
+}
+
+pub fn wait_until(what: &str, timeout: std::time::Duration, mut f: impl FnMut() -> bool) {
+    let end = std::time::Instant::now() + timeout;
+    while !f() {
+        assert!(std::time::Instant::now() < end, "timed out waiting for {what}");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+/// The pid of process `name` of a run (from its `pids.json`, waiting for it).
+pub fn pid_of(dir: &Path, name: &str) -> i32 {
+    wait_until("pids.json", std::time::Duration::from_secs(60), || {
+        dir.join("pids.json").is_file()
+    });
+    let pids: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("pids.json")).unwrap()).unwrap();
+    pids[name].as_u64().expect("pid") as i32
+}
+
+/// Restarts process `name` of a run with its original command line (`commands.json`).
+pub fn restart(dir: &Path, name: &str) -> std::process::Child {
+    let commands: Vec<Value> =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap())
+            .unwrap();
+    let cmd = commands.iter().find(|c| c["name"] == name).expect(name);
+    let args: Vec<String> = cmd["args"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap().to_string())
         .collect();
-    let field = |v: &Value, k: &str| -> Vec<Vec<f64>> {
-        serde_json::from_str(v[k].as_str().expect("logged as text")).expect("a JSON array")
-    };
-    (
-        steps.iter().map(|v| field(v, "states")).collect(),
-        steps.iter().map(|v| field(v, "controls")).collect(),
-    )
+    Command::new(cmd["program"].as_str().unwrap())
+        .args(&args)
+        .spawn()
+        .expect("restart")
 }
 
 /// Processes whose command line mentions `needle` (to check that none is left over).

@@ -20,6 +20,9 @@ use nalgebra::DVector;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+/// How often the coordinator checks that the agent it waits for is alive.
+const LIVENESS_SLICE: Duration = Duration::from_millis(100);
+
 #[derive(Parser, Debug)]
 #[command(
     name = "dmpc-coordinator",
@@ -606,7 +609,8 @@ impl<K: TeamKind> Coordinator<K> {
                 let mut late = false;
                 while got.is_none() && !late {
                     let left = end.saturating_duration_since(Instant::now());
-                    let replied = self.wait_for(p, left)?;
+                    // in slices, so that a dead agent is noticed within one
+                    let replied = self.wait_for(p, left.min(LIVENESS_SLICE))?;
                     drain(&self.plan_subs[p], |m| {
                         if m.step == k && m.source == SOURCE_AGENT {
                             if m.published_ns <= deadline_ns {
@@ -616,7 +620,8 @@ impl<K: TeamKind> Coordinator<K> {
                             }
                         }
                     })?;
-                    if !replied && got.is_none() {
+                    let gone = !self.members[p].pid.is_some_and(runs::process_alive);
+                    if got.is_none() && (left <= LIVENESS_SLICE || (!replied && gone)) {
                         break;
                     }
                 }

@@ -271,8 +271,15 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings) -> Result<()>
     let steps = run.steps as u64;
     let mut over = false;
     let mut last = 0u64;
+    // lockstep: the least wall time of a step is `pace`, counted from the last start
+    let mut last_start = Instant::now();
     for k in 0..=steps {
-        let start = t0 + pace * (k.saturating_sub(1) as u32);
+        let start = if realtime {
+            t0 + pace * (k.saturating_sub(1) as u32)
+        } else {
+            last_start + pace
+        };
+        last_start = start.max(Instant::now());
         let mut latency_us = vec![-1.0; np];
         let mut late_ms = vec![0.0; np];
         let mut expected: Vec<usize> = Vec::new();

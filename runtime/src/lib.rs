@@ -16,7 +16,7 @@ use dmpc_scenario::{RunOverrides, TeamRun};
 use mpc::solver::SolverSettings;
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
 use mpc::team_kind::uav::{TrueUavs, UavTeam};
-use mpc::team_kind::{Capacity, TeamKind, TrueTeam};
+use mpc::team_kind::{run_in_process, Capacity, KindRun, TeamKind, TrueTeam};
 use mpc::uav_team::UavTeamDesign;
 use std::path::PathBuf;
 
@@ -183,6 +183,28 @@ pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
             v.run(world, &u.run)
         }
     }
+}
+
+/// Algorithm 4.1 in one process, lockstep, for the team the scenario describes, with the
+/// kind and the true team the processes build: what a lockstep run of the processes
+/// reproduces bit for bit (the agents' solver limits included).
+pub fn in_process(team: &TeamRun) -> Result<KindRun> {
+    struct Planners<'a>(&'a TeamRun);
+    impl WithPlanners for Planners<'_> {
+        type Out = KindRun;
+        fn run<K: TeamKind>(self, mut kind: K, run: &RunSettings) -> Result<KindRun> {
+            struct World<'k, K>(&'k mut K);
+            impl<K: TeamKind> WithPlant for World<'_, K> {
+                type Out = KindRun;
+                fn run<T: TrueTeam>(self, mut world: T, run: &RunSettings) -> Result<KindRun> {
+                    Ok(run_in_process(self.0, &mut world, run.steps, run.seed)?)
+                }
+            }
+            kind.set_deadline(run.deadline_ms / 1e3);
+            with_plant(self.0, World(&mut kind))
+        }
+    }
+    with_planners(team, Planners(team))
 }
 
 /// Checks a team against the message capacities; the error names the limit.

@@ -264,19 +264,26 @@ pub struct TrueUavs {
     xs: Vec<DVector<f64>>,
     u_prev: Vec<DVector<f64>>,
     arrived_at: Vec<Option<usize>>,
-    flying: Vec<usize>,
-    forces: Vec<DVector<f64>>,
-    /// The step being settled: its start states, the commands, each UAV's true
-    /// accelerations as `(duration, acceleration)` pieces.
-    start: Vec<DVector<f64>>,
-    controls: Vec<Option<DVector<f64>>>,
-    pieces: Vec<Vec<(f64, DVector<f64>)>>,
     irregular: Vec<bool>,
-    limits_this_step: usize,
+    /// The steps begun and not yet refereed (at most two: a step is refereed after the
+    /// next one began).
+    records: Vec<StepRecord>,
     min_sample: f64,
     min_continuous: f64,
     separation_violations: usize,
     limit_violations: usize,
+}
+
+/// One step of the true UAVs: who flies, the forces drawn, the states it started from,
+/// the commands, and each UAV's true accelerations as `(duration, acceleration)` pieces.
+struct StepRecord {
+    k: usize,
+    flying: Vec<usize>,
+    forces: Vec<DVector<f64>>,
+    start: Vec<DVector<f64>>,
+    controls: Vec<Option<DVector<f64>>>,
+    pieces: Vec<Vec<(f64, DVector<f64>)>>,
+    limits: usize,
 }
 
 impl TrueUavs {
@@ -287,16 +294,11 @@ impl TrueUavs {
         Ok(Self {
             goal_changes,
             force,
-            start: xs.clone(),
             xs,
             u_prev: vec![DVector::zeros(2); np],
             arrived_at: vec![None; np],
-            flying: Vec::new(),
-            forces: Vec::new(),
-            controls: vec![None; np],
-            pieces: vec![Vec::new(); np],
             irregular: vec![false; np],
-            limits_this_step: 0,
+            records: Vec::new(),
             min_sample: f64::INFINITY,
             min_continuous: f64::INFINITY,
             separation_violations: 0,
@@ -307,7 +309,7 @@ impl TrueUavs {
 
     /// The separation along piecewise-constant accelerations (a command that came
     /// late): the exact path at 21 instants of the step, as [`separation_check`].
-    fn separation_piecewise(&self) -> SeparationCheck {
+    fn separation_piecewise(&self, rec: &StepRecord) -> SeparationCheck {
         let dt = self.design.spec.vehicle.dt;
         let mut out = SeparationCheck {
             at_sample: f64::INFINITY,
@@ -315,10 +317,10 @@ impl TrueUavs {
             violations: 0,
         };
         let at = |i: usize, tau: f64| -> [f64; 2] {
-            let x = &self.start[i];
+            let x = &rec.start[i];
             let (mut r, mut v) = ([x[0], x[1]], [x[2], x[3]]);
             let mut left = tau;
-            for (d, a) in &self.pieces[i] {
+            for (d, a) in &rec.pieces[i] {
                 let s = d.min(left);
                 for ax in 0..2 {
                     r[ax] += v[ax] * s + 0.5 * a[ax] * s * s;
@@ -331,8 +333,8 @@ impl TrueUavs {
             }
             r
         };
-        for (ai, &p) in self.flying.iter().enumerate() {
-            for &q in &self.flying[ai + 1..] {
+        for (ai, &p) in rec.flying.iter().enumerate() {
+            for &q in &rec.flying[ai + 1..] {
                 for t in 0..=20 {
                     let tau = t as f64 / 20.0 * dt;
                     let (rp, rq) = (at(p, tau), at(q, tau));
@@ -351,6 +353,15 @@ impl TrueUavs {
     }
 }
 
+impl TrueUavs {
+    fn record(&self, k: usize) -> Result<usize> {
+        self.records
+            .iter()
+            .position(|r| r.k == k)
+            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))
+    }
+}
+
 impl TrueTeam for TrueUavs {
     fn size(&self) -> usize {
         self.xs.len()
@@ -366,17 +377,24 @@ impl TrueTeam for TrueUavs {
         // the referee's own view of who is flying (the coordinator decides the same
         // from the same measurements and goal changes)
         self.design.apply_goal_changes(k, &self.goal_changes)?;
-        self.flying = self.design.still_flying(k, &self.xs, &mut self.arrived_at);
-        if self.flying.is_empty() {
+        let flying = self.design.still_flying(k, &self.xs, &mut self.arrived_at);
+        if flying.is_empty() {
             return Ok(Vec::new());
         }
+        let np = self.size();
         // one draw per UAV, in index order, flying or not (as the in-process simulation)
-        self.forces = (0..self.size()).map(|_| self.force.sample(rng)).collect();
-        self.start = self.xs.clone();
-        self.controls.fill(None);
-        self.pieces.iter_mut().for_each(Vec::clear);
-        self.limits_this_step = 0;
-        Ok(self.flying.clone())
+        let forces = (0..np).map(|_| self.force.sample(rng)).collect();
+        self.records.retain(|r| r.k + 1 >= k);
+        self.records.push(StepRecord {
+            k,
+            flying: flying.clone(),
+            forces,
+            start: self.xs.clone(),
+            controls: vec![None; np],
+            pieces: vec![Vec::new(); np],
+            limits: 0,
+        });
+        Ok(flying)
     }
 
     fn measure(&mut self, _k: usize, p: usize) -> Result<Sample> {
@@ -387,72 +405,79 @@ impl TrueTeam for TrueUavs {
         })
     }
 
-    fn settle(&mut self, _k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()> {
-        if !self.flying.contains(&p) {
+    fn settle(&mut self, k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()> {
+        let i = self.record(k)?;
+        if !self.records[i].flying.contains(&p) {
             return Ok(()); // arrived: holds still, no command
         }
         self.irregular[p] = u.is_none() || late > 0.0;
         let u = u.cloned().unwrap_or_else(|| self.u_prev[p].clone());
-        self.limits_this_step += usize::from(limits_violated(&self.design, &self.xs[p], &u)?);
-        let f = &self.forces[p];
+        let limits = usize::from(limits_violated(&self.design, &self.xs[p], &u)?);
         let dt = self.design.spec.vehicle.dt;
         let sys = &self.design.vehicles[0].spec.system;
+        let r = &mut self.records[i];
+        r.limits += limits;
+        let f = &r.forces[p];
         if late == 0.0 {
             // x⁺ = A x + B (u + f̃), as `uav_team::advance`
             self.xs[p] = &sys.a * &self.xs[p] + &sys.b * (&u + f);
-            self.pieces[p] = vec![(dt, &u + f)];
+            r.pieces[p] = vec![(dt, &u + f)];
         } else {
             let late = late.clamp(0.0, dt);
-            self.pieces[p] = vec![(late, &self.u_prev[p] + f), (dt - late, &u + f)];
+            r.pieces[p] = vec![(late, &self.u_prev[p] + f), (dt - late, &u + f)];
             let x = &self.xs[p];
-            let (mut r, mut v) = ([x[0], x[1]], [x[2], x[3]]);
-            for (d, a) in &self.pieces[p] {
+            let (mut pos, mut vel) = ([x[0], x[1]], [x[2], x[3]]);
+            for (d, a) in &r.pieces[p] {
                 for ax in 0..2 {
-                    r[ax] += v[ax] * d + 0.5 * a[ax] * d * d;
-                    v[ax] += a[ax] * d;
+                    pos[ax] += vel[ax] * d + 0.5 * a[ax] * d * d;
+                    vel[ax] += a[ax] * d;
                 }
             }
-            self.xs[p] = DVector::from_vec(vec![r[0], r[1], v[0], v[1]]);
+            self.xs[p] = DVector::from_vec(vec![pos[0], pos[1], vel[0], vel[1]]);
         }
-        self.controls[p] = Some(u.clone());
+        r.controls[p] = Some(u.clone());
         self.u_prev[p] = u;
         Ok(())
     }
 
-    fn referee(&mut self, _k: usize) -> Result<Refereed> {
-        let single = self.flying.iter().all(|&p| self.pieces[p].len() <= 1);
+    fn referee(&mut self, k: usize) -> Result<Refereed> {
+        let i = self.record(k)?;
+        let r = &self.records[i];
+        let single = r.flying.iter().all(|&p| r.pieces[p].len() <= 1);
         let sep = if single {
-            let acc: Vec<DVector<f64>> = self
+            let acc: Vec<DVector<f64>> = r
                 .pieces
                 .iter()
                 .map(|v| v.first().map_or_else(|| DVector::zeros(2), |(_, a)| a.clone()))
                 .collect();
-            separation_check(&self.design, &self.start, &acc, &self.flying)
+            separation_check(&self.design, &r.start, &acc, &r.flying)
         } else {
-            self.separation_piecewise()
+            self.separation_piecewise(r)
         };
-        self.min_sample = self.min_sample.min(sep.at_sample);
-        self.min_continuous = self.min_continuous.min(sep.continuous);
-        self.separation_violations += sep.violations;
-        self.limit_violations += self.limits_this_step;
-        Ok(Refereed {
+        let limits = r.limits;
+        let out = Refereed {
             // ≤ 0: every pair at least L apart along the whole step
             margin: if sep.continuous.is_finite() {
                 self.design.spec.separation - sep.continuous
             } else {
                 f64::NEG_INFINITY
             },
-            violated: sep.violations > 0 || self.limits_this_step > 0,
-            states: self.start.iter().map(|x| x.as_slice().to_vec()).collect(),
-            controls: self
+            violated: sep.violations > 0 || limits > 0,
+            states: r.start.iter().map(|x| x.as_slice().to_vec()).collect(),
+            controls: r
                 .controls
                 .iter()
                 .map(|u| u.as_ref().map_or_else(|| vec![0.0, 0.0], |u| u.as_slice().to_vec()))
                 .collect(),
-            flying: Some(self.flying.clone()),
+            flying: Some(r.flying.clone()),
             min_sample_separation: Some(sep.at_sample),
             min_continuous_separation: Some(sep.continuous),
-        })
+        };
+        self.min_sample = self.min_sample.min(sep.at_sample);
+        self.min_continuous = self.min_continuous.min(sep.continuous);
+        self.separation_violations += sep.violations;
+        self.limit_violations += limits;
+        Ok(out)
     }
 
     fn summary(&mut self, steps: usize) -> TrueSummary {

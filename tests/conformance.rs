@@ -1,0 +1,266 @@
+//! One conformance suite for every team kind the runtime runs: the same properties,
+//! checked the same way, for QP teams of masses (Section 4.5, with planning-order
+//! changes), the same with delays (Algorithm 4.2, lockstep) and UAV teams with MILP
+//! subproblems (Sections 4.6–4.7, with a goal change). Each property is one test that
+//! runs over the kinds, so a new kind is one more entry in [`kinds`].
+//!
+//! - lockstep as processes equals Algorithm 4.1 in one process, bit for bit (the
+//!   `state_digest` of every true state and command, and the trajectories);
+//! - SIGKILL an agent: the coordinator stands in with its checked candidate, no
+//!   subproblem is infeasible, the referee sees no violation; restart it from
+//!   `commands.json`: it rejoins and plans again itself;
+//! - agents that always miss the deadline: every step runs on stand-ins, still feasible;
+//! - two runs at once in their own namespaces: equal to each other and to in process.
+
+use dmpc_runtime::events::Event;
+use dmpc_scenario::team_scenario::Clock;
+use dmpc_scenario::{load_team_run, RunOverrides};
+use dmpc_system_tests::*;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// A team kind under test and the runs that exercise it.
+struct Kind {
+    name: &'static str,
+    /// The scenario the lockstep comparison runs (with the kind's reorders or goal
+    /// changes).
+    file: PathBuf,
+    steps: usize,
+    /// The fault runs: their scenario, steps, pace, the agent killed, the steps after
+    /// which it is killed and restarted.
+    fault_file: PathBuf,
+    fault_steps: usize,
+    pace_ms: &'static str,
+    victim: usize,
+    kill_after: i64,
+    restart_after: i64,
+}
+
+/// six-mass.toml with two planning-order changes (Remark 4.3).
+fn six_mass_reorder() -> PathBuf {
+    let dir = temp_dir("conformance-reorder");
+    let file = dir.join("six-mass-reorder.toml");
+    let mut text = std::fs::read_to_string(scenario("six-mass.toml")).unwrap();
+    text.push_str(
+        "\n[[run.reorder]]\nat = 8\norder = [5, 4, 3, 2, 1, 0]\n\
+         \n[[run.reorder]]\nat = 16\norder = [2, 0, 4, 1, 5, 3]\n",
+    );
+    std::fs::write(&file, text).unwrap();
+    file
+}
+
+fn kinds() -> Vec<Kind> {
+    vec![
+        Kind {
+            name: "masses",
+            file: six_mass_reorder(),
+            steps: 24,
+            fault_file: scenario("six-mass.toml"),
+            fault_steps: 60,
+            pace_ms: "40",
+            victim: 2,
+            kill_after: 12,
+            restart_after: 30,
+        },
+        Kind {
+            name: "timed masses",
+            file: scenario("six-mass-delays.toml"),
+            steps: 30,
+            fault_file: scenario("six-mass-delays.toml"),
+            fault_steps: 60,
+            pace_ms: "40",
+            victim: 3,
+            kill_after: 12,
+            restart_after: 30,
+        },
+        Kind {
+            name: "uav",
+            file: scenario("uav-goal-change.toml"),
+            steps: 50,
+            fault_file: scenario("uav-goal-change.toml"),
+            fault_steps: 50,
+            pace_ms: "250",
+            victim: 1,
+            kill_after: 4,
+            restart_after: 8,
+        },
+    ]
+}
+
+/// The in-process run of the same scenario and flags (lockstep): its trajectories and
+/// digest.
+fn in_process(kind: &Kind, file: &Path, steps: usize, deadline_ms: Option<f64>) -> mpc::team_kind::KindRun {
+    let team = load_team_run(
+        file,
+        &RunOverrides {
+            clock: Some(Clock::Lockstep),
+            steps: Some(steps),
+            deadline_ms,
+            ..RunOverrides::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{}: {e}", kind.name));
+    dmpc_runtime::in_process(&team).unwrap_or_else(|e| panic!("{}: {e}", kind.name))
+}
+
+fn run_args<'a>(kind: &'a Kind, file: &'a str, steps: &'a str, out: &'a str) -> Vec<&'a str> {
+    let _ = kind;
+    vec!["run", file, "--steps", steps, "--out", out, "--json"]
+}
+
+#[test]
+fn lockstep_runs_equal_the_in_process_run_bit_for_bit() {
+    for kind in kinds() {
+        let dir = temp_dir(&format!("conf-repro-{}", kind.name.replace(' ', "-")));
+        let steps = kind.steps.to_string();
+        let file = kind.file.to_str().unwrap();
+        let mut args = run_args(&kind, file, &steps, dir.to_str().unwrap());
+        args.extend(["--clock", "lockstep"]);
+        let s = run_json(&args);
+        assert_eq!(s["status"], "ok", "{}: {s}", kind.name);
+        assert_eq!(s["infeasible_subproblems"], 0, "{}: {s}", kind.name);
+        assert_eq!(s["true_violations"], 0, "{}: {s}", kind.name);
+        assert_eq!(s["stand_in_steps"], 0, "{}: {s}", kind.name);
+        let reference = in_process(&kind, &kind.file, kind.steps, None);
+        assert_eq!(reference.infeasible_at, None, "{}", kind.name);
+        let (states, controls) = plant_trajectory(&dir);
+        assert_eq!(states.len(), reference.states.len(), "{}: steps", kind.name);
+        for k in 0..states.len() {
+            assert_eq!(states[k], reference.states[k], "{}: states at step {k}", kind.name);
+            assert_eq!(
+                controls[k], reference.controls[k],
+                "{}: controls at step {k}",
+                kind.name
+            );
+        }
+        assert_eq!(s["state_digest"], reference.digest.as_str(), "{}", kind.name);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// The coordinator's hops of subsystem `p` that its agent planned itself, by step.
+fn own_hops(dir: &Path, p: usize) -> Vec<i64> {
+    events(dir, "coordinator")
+        .iter()
+        .filter_map(|e| match e {
+            Event::Hop(h) if h.subsystem == p && !h.stand_in => Some(h.step as i64),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
+    for kind in kinds() {
+        let dir = temp_dir(&format!("conf-kill-{}", kind.name.replace(' ', "-")));
+        let steps = kind.fault_steps.to_string();
+        let file = kind.fault_file.to_str().unwrap();
+        let mut args = run_args(&kind, file, &steps, dir.to_str().unwrap());
+        args.extend(["--pace-ms", kind.pace_ms, "--clock", "lockstep"]);
+        let launcher = spawn_dmpc(&args);
+        let agent = format!("agent-{}", kind.victim);
+        let victim = pid_of(&dir, &agent);
+        wait_until("the kill step", Duration::from_secs(120), || {
+            last_step(&dir) >= kind.kill_after
+        });
+        // SAFETY: sending a signal to a process of this test's run.
+        assert_eq!(unsafe { libc::kill(victim, libc::SIGKILL) }, 0);
+        let killed_at = last_step(&dir);
+        wait_until("the restart step", Duration::from_secs(120), || {
+            last_step(&dir) >= kind.restart_after
+        });
+        let restarted_at = last_step(&dir);
+        let mut restarted = restart(&dir, &agent);
+        let s = summary_of(launcher);
+        let _ = restarted.wait();
+        let name = kind.name;
+        assert_eq!(s["infeasible_subproblems"], 0, "{name}: {s}");
+        assert_eq!(s["true_violations"], 0, "{name}: {s}");
+        assert_eq!(s["dead_agents"], serde_json::json!([kind.victim]), "{name}: {s}");
+        assert!(s["status"].as_str().unwrap().contains("died"), "{name}: {s}");
+        let stand_ins = s["stand_in_steps"].as_u64().unwrap() as i64;
+        assert!(
+            stand_ins >= kind.restart_after - kind.kill_after - 1,
+            "{name}: {stand_ins} stand-ins: {s}"
+        );
+        if let Some(u) = s.get("uav_team").filter(|u| !u.is_null()) {
+            assert_eq!(u["separation_violations"], 0, "{name}: {s}");
+            assert_eq!(u["reached_goal"], u["uavs"], "{name}: {s}");
+        }
+        // it rejoined: the restarted agent planned again itself
+        assert_eq!(s["rejoined_agents"], serde_json::json!([kind.victim]), "{name}: {s}");
+        let after: Vec<i64> = own_hops(&dir, kind.victim)
+            .into_iter()
+            .filter(|&k| k > killed_at + 1)
+            .collect();
+        assert!(!after.is_empty(), "{name}: agent {} never planned again", kind.victim);
+        assert!(after.iter().all(|&k| k > restarted_at), "{name}: {after:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn agents_that_always_miss_the_deadline_run_every_step_on_stand_ins() {
+    for kind in kinds() {
+        let dir = temp_dir(&format!("conf-late-{}", kind.name.replace(' ', "-")));
+        // no goal change here: a UAV whose goal moves has no candidate to stand in with
+        let file = if kind.name == "uav" {
+            scenario("uav-team.toml")
+        } else {
+            kind.fault_file.clone()
+        };
+        let steps = "25";
+        let mut args = run_args(&kind, file.to_str().unwrap(), steps, dir.to_str().unwrap());
+        args.extend(["--deadline-ms", "0.001", "--clock", "lockstep"]);
+        let s = run_json(&args);
+        let name = kind.name;
+        assert_eq!(s["status"], "ok", "{name}: {s}");
+        assert_eq!(s["infeasible_subproblems"], 0, "{name}: {s}");
+        assert_eq!(s["true_violations"], 0, "{name}: {s}");
+        assert_eq!(s["dead_agents"], serde_json::json!([]), "{name}: {s}");
+        // every hop after step 0 is a stand-in, and each was a missed deadline
+        let hops: Vec<(u64, bool)> = events(&dir, "coordinator")
+            .iter()
+            .filter_map(|e| match e {
+                Event::Hop(h) => Some((h.step, h.stand_in)),
+                _ => None,
+            })
+            .collect();
+        assert!(!hops.is_empty(), "{name}");
+        assert!(hops.iter().all(|&(_, st)| st), "{name}: an agent's late plan was used");
+        assert_eq!(
+            s["deadline_misses"].as_u64().unwrap(),
+            hops.len() as u64,
+            "{name}: {s}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn two_concurrent_runs_equal_each_other_and_the_in_process_run() {
+    for kind in kinds() {
+        let dirs = [
+            temp_dir(&format!("conf-conc-a-{}", kind.name.replace(' ', "-"))),
+            temp_dir(&format!("conf-conc-b-{}", kind.name.replace(' ', "-"))),
+        ];
+        let steps = kind.steps.min(20).to_string();
+        let file = kind.fault_file.to_str().unwrap().to_string();
+        let children: Vec<_> = dirs
+            .iter()
+            .map(|d| {
+                let mut args = run_args(&kind, &file, &steps, d.to_str().unwrap());
+                args.extend(["--pace-ms", "5", "--clock", "lockstep"]);
+                spawn_dmpc(&args)
+            })
+            .collect();
+        let summaries: Vec<Value> = children.into_iter().map(summary_of).collect();
+        let reference = in_process(&kind, &kind.fault_file, kind.steps.min(20), None);
+        for (s, d) in summaries.iter().zip(&dirs) {
+            assert_eq!(s["status"], "ok", "{}: {s}", kind.name);
+            assert_eq!(s["state_digest"], reference.digest.as_str(), "{}: {s}", kind.name);
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+}
