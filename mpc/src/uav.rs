@@ -45,14 +45,18 @@ impl PointMass {
         Ok(())
     }
 
-    /// The rows of `G`: unit vectors at angles `2πk/sides`.
+    /// The rows of `G`: unit vectors at angles `2πk/sides`. The components that are
+    /// exactly zero (at multiples of 90°) are made so: `cos(π/2)` is 6e-17 in floating
+    /// point, and such entries made HiGHS warn on every MILP it was given (it drops
+    /// matrix entries below 1e-9) and the agents' logs overflow with the warnings.
     pub fn polygon(&self) -> DMatrix<f64> {
         DMatrix::from_fn(self.sides, 2, |k, c| {
             let a = 2.0 * std::f64::consts::PI * k as f64 / self.sides as f64;
-            if c == 0 {
-                a.cos()
+            let v = if c == 0 { a.cos() } else { a.sin() };
+            if v.abs() < 1e-12 {
+                0.0
             } else {
-                a.sin()
+                v
             }
         })
     }
