@@ -83,20 +83,6 @@ fn bad_input_fails_cleanly() {
         err.contains("dmpc-plant") && err.contains("not found"),
         "{err}"
     );
-    // a team too large for the messages: refused before any process starts, naming the limit
-    let out = dmpc(&[
-        "run",
-        scenario("n-mass.toml").to_str().unwrap(),
-        "--vehicles",
-        "50",
-        "--steps",
-        "2",
-        "--out",
-        dir.join("o3").to_str().unwrap(),
-    ]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("at most 48 output rows"), "{err}");
     assert!(
         processes_matching(dir.to_str().unwrap()).is_empty(),
         "processes left over"

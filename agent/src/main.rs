@@ -8,9 +8,13 @@
 
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
-use dmpc_protocol::ports::{drain, names, notify, send, wait, Listen, Notif, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{
+    drain, drain_slice, names, notify, send, send_slice, wait, Listen, Notif, Pub, SlicePub,
+    SliceSub, Sub, WaitMode,
+};
 use dmpc_protocol::*;
-use dmpc_runtime::convert::{view, write_plan, PlanMeta};
+use dmpc_runtime::convert::{plan_len, view, write_plan, PlanMeta};
+use dmpc_runtime::wire::{send_command, Measurement, Token};
 use dmpc_runtime::events::{emit, Event, Planned, Role};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
@@ -42,12 +46,12 @@ fn main() -> std::process::ExitCode {
 
 /// The services of agent p.
 struct AgentPorts {
-    token: Sub<TokenMsg>,
-    meas: Sub<MeasurementMsg>,
-    plans: Vec<Sub<PlanMsg>>,
+    token: SliceSub<TokenHeader, u64>,
+    meas: SliceSub<MeasurementHeader, f64>,
+    plans: Vec<SliceSub<PlanHeader, f64>>,
     control: Sub<ControlMsg>,
-    plan_pub: Pub<PlanMsg>,
-    cmd_pub: Pub<CommandMsg>,
+    plan_pub: SlicePub<PlanHeader, f64>,
+    cmd_pub: SlicePub<CommandHeader, f64>,
     hello: Pub<HelloMsg>,
     coord: Notif,
     plant: Notif,
@@ -55,18 +59,18 @@ struct AgentPorts {
 }
 
 impl AgentPorts {
-    fn open(c: &Common, p: usize, np: usize) -> Result<Self> {
+    fn open(c: &Common, p: usize, sizes: Sizes) -> Result<Self> {
         let cfg = dmpc_runtime::config(c)?;
-        let ports = Ports::new(&cfg, &format!("agent-{p}"), np)?;
+        let ports = Ports::new(&cfg, &format!("agent-{p}"), sizes)?;
         Ok(Self {
-            token: ports.subscriber(&names::token(p))?,
-            meas: ports.subscriber(&names::meas(p))?,
-            plans: (0..np)
-                .map(|q| ports.subscriber(&names::plan(q)))
+            token: ports.slice_subscriber(&names::token(p))?,
+            meas: ports.slice_subscriber(&names::meas(p))?,
+            plans: (0..sizes.agents)
+                .map(|q| ports.slice_subscriber(&names::plan(q)))
                 .collect::<std::result::Result<_, _>>()?,
             control: ports.subscriber(names::CONTROL)?,
-            plan_pub: ports.publisher(&names::plan(p))?,
-            cmd_pub: ports.publisher(names::CMD)?,
+            plan_pub: ports.slice_publisher(&names::plan(p))?,
+            cmd_pub: ports.slice_publisher(names::CMD)?,
             hello: ports.publisher(names::HELLO)?,
             coord: ports.notifier(names::COORD)?,
             plant: ports.notifier(names::PLANT)?,
@@ -93,14 +97,6 @@ impl AgentPorts {
     }
 }
 
-/// A measurement as received.
-struct Measured {
-    step: u64,
-    z: DVector<f64>,
-    u_in_force: DVector<f64>,
-    irregular: bool,
-}
-
 /// A plan received from subsystem q: what the others read of it, and for our own
 /// subsystem the full plan (to resume from a stand-in or after a restart).
 struct Received<K: TeamKind> {
@@ -117,12 +113,14 @@ struct Store<K: TeamKind> {
 }
 
 impl<K: TeamKind> Store<K> {
-    fn remember(&mut self, kind: &K, m: &PlanMsg) {
+    fn remember(&mut self, kind: &K, m: &PlanHeader, payload: &[f64]) {
         let q = m.subsystem as usize;
         if q >= self.lists.len() {
             return;
         }
-        let v = view(m);
+        let Some(v) = view(m, payload) else {
+            return;
+        };
         let Ok(shared) = kind.decode_shared(q, &v) else {
             return;
         };
@@ -164,12 +162,12 @@ impl<K: TeamKind> Store<K> {
 
 impl WithPlanners for &Cli {
     type Out = ();
-    fn run<K: TeamKind>(self, kind: K, run: &RunSettings) -> Result<()> {
-        agent(self, kind, run)
+    fn run<K: TeamKind>(self, kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
+        agent(self, kind, run, sizes)
     }
 }
 
-fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings) -> Result<()> {
+fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
     let c = &cli.common;
     let p = cli.subsystem;
     let np = kind.size();
@@ -178,13 +176,12 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings) -> Result<()> {
             "--subsystem {p}: the team has {np} subsystems"
         )));
     }
-    dmpc_runtime::check_capacity(&kind.capacity())?;
     kind.set_deadline(run.deadline_ms / 1e3);
     // only subsystem p's subproblem is built
     let mut planner = kind.planner(p)?;
     let timing = kind.timing();
     let staggered_realtime = timing.staggered && run.clock == Clock::Realtime;
-    let ports = AgentPorts::open(c, p, np)?;
+    let ports = AgentPorts::open(c, p, sizes)?;
     ports.heartbeat(p)?;
     emit(&Event::Ready {
         role: Role::Agent,
@@ -205,18 +202,9 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings) -> Result<()> {
         p,
         lists: (0..np).map(|_| Vec::new()).collect(),
     };
-    let mut measured: Vec<Measured> = Vec::new();
-    let take_measurements = |measured: &mut Vec<Measured>| -> Result<()> {
-        drain(&ports.meas, |m| {
-            measured.push(Measured {
-                step: m.step,
-                z: DVector::from_column_slice(&m.x[..(m.nx as usize).min(MAX_NX)]),
-                u_in_force: DVector::from_column_slice(
-                    &m.u_in_force[..(m.nu as usize).min(MAX_NU)],
-                ),
-                irregular: m.irregular != 0,
-            })
-        })?;
+    let mut measured: Vec<Measurement> = Vec::new();
+    let take_measurements = |measured: &mut Vec<Measurement>| -> Result<()> {
+        drain_slice(&ports.meas, |h, s| measured.extend(Measurement::read(h, s)))?;
         if measured.len() > 4 {
             measured.drain(..measured.len() - 4);
         }
@@ -243,10 +231,10 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings) -> Result<()> {
             return Err(Failure("the launcher is gone".into()));
         }
         take_measurements(&mut measured)?;
-        let mut tok: Option<TokenMsg> = None;
-        drain(&ports.token, |t| {
-            if t.holder as usize == p {
-                tok = Some(*t);
+        let mut tok: Option<Token> = None;
+        drain_slice(&ports.token, |h, s| {
+            if let Some(t) = Token::read(h, s).filter(|t| t.holder == p && t.use_step.len() == np) {
+                tok = Some(t);
             }
         })?;
         let Some(tok) = tok else { continue };
@@ -294,12 +282,11 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings) -> Result<()> {
         };
         let drain_start = now_ns();
         for s in &ports.plans {
-            drain(s, |m| store.remember(&kind, m))?;
+            drain_slice(s, |h, v| store.remember(&kind, h, v))?;
         }
         let drain_us = us_between(drain_start, now_ns());
-        let agents = (tok.agents as usize).min(MAX_AGENTS);
-        let order: Vec<usize> = tok.order[..agents].iter().map(|&q| q as usize).collect();
-        let position = tok.position as usize;
+        let order = tok.order.clone();
+        let position = tok.position;
         if order.get(position) != Some(&p) || order.iter().any(|&q| q >= np) {
             skip(format!("a token with order {order:?} at position {position}"));
             continue;
@@ -387,18 +374,11 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings) -> Result<()> {
         };
         let u0 = kind.first_input(&held.plan);
         // the command first: a plan the coordinator accepts always has its command sent
-        send(&ports.cmd_pub, |m| {
-            m.step = k;
-            m.subsystem = p as u32;
-            m.source = SOURCE_AGENT;
-            m.nu = u0.len() as u32;
-            m.u[..u0.len()].copy_from_slice(u0.as_slice());
-            m.sent_ns = now_ns();
+        send_command(&ports.cmd_pub, k, p, SOURCE_AGENT, u0)?;
+        send_slice(&ports.plan_pub, plan_len(&record), |h, s| {
+            write_plan(h, s, meta, &record)
         })?;
-        let mut written = Ok(());
-        send(&ports.plan_pub, |m| written = write_plan(m, meta, &record))?;
-        written?;
-        notify(&ports.coord, p)?;
+        notify(&ports.coord, agent_event(p))?;
         if run.clock == Clock::Realtime {
             // the realtime plant applies a command the moment it arrives
             notify(&ports.plant, EVENT_COMMAND)?;

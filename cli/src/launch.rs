@@ -81,8 +81,8 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let stale = remove_stale_runs();
     // what the launcher needs: the name, the team size and the step's wall length
     let team = dmpc_scenario::load_team_run(&a.scenario, &a.overrides()).map_err(|e| e.to_string())?;
-    let capacity = team.capacity().map_err(|e| format!("{}: {e}", a.scenario.display()))?;
-    dmpc_runtime::check_capacity(&capacity)
+    // the message sizes follow from the team (no fixed limit); a design error shows here
+    team.capacity()
         .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
     let (name, np, period_ms) = (team.name().to_string(), team.size(), team.run().period_ms);
     let dir = bin_dir(a)?;

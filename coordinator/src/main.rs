@@ -9,9 +9,13 @@
 
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
-use dmpc_protocol::ports::{drain, names, notify, send, wait, Listen, Notif, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{
+    drain, drain_slice, names, notify, send, send_slice, wait, Listen, Notif, Pub, SlicePub,
+    SliceSub, Sub, WaitMode,
+};
 use dmpc_protocol::*;
-use dmpc_runtime::convert::{view, write_plan, PlanMeta};
+use dmpc_runtime::convert::{plan_len, view, write_plan, PlanCopy, PlanMeta};
+use dmpc_runtime::wire::{send_command, send_commit, Measurement, Token};
 use dmpc_runtime::events::{emit, Event, Hop, Role};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
@@ -46,17 +50,9 @@ fn main() -> std::process::ExitCode {
 
 impl WithPlanners for &Cli {
     type Out = ();
-    fn run<K: TeamKind>(self, kind: K, run: &RunSettings) -> Result<()> {
-        coordinate(self, kind, run)
+    fn run<K: TeamKind>(self, kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
+        coordinate(self, kind, run, sizes)
     }
-}
-
-/// A measurement as drained.
-struct Measured {
-    step: u64,
-    measured_ns: u64,
-    z: DVector<f64>,
-    u_in_force: DVector<f64>,
 }
 
 /// What the coordinator knows of one subsystem: its agent's process, and the plan that
@@ -68,7 +64,7 @@ struct Member<K: TeamKind> {
     source: u32,
     held: Option<Held<K::Plan>>,
     shared: Option<K::Shared>,
-    msg: Option<Box<PlanMsg>>,
+    msg: Option<PlanCopy>,
 }
 
 /// An agent's plan received but not yet taken apart, with its timings: it is decoded
@@ -76,7 +72,7 @@ struct Member<K: TeamKind> {
 struct Pending {
     p: usize,
     position: usize,
-    msg: Box<PlanMsg>,
+    msg: PlanCopy,
     sent_ns: u64,
     received_ns: u64,
     prev_done_ns: u64,
@@ -85,14 +81,14 @@ struct Pending {
 struct Coordinator<K: TeamKind> {
     kind: K,
     members: Vec<Member<K>>,
-    plan_subs: Vec<Sub<PlanMsg>>,
-    plan_pubs: Vec<Pub<PlanMsg>>,
-    meas_subs: Vec<Sub<MeasurementMsg>>,
-    measured: Vec<VecDeque<Measured>>,
-    tokens: Vec<Pub<TokenMsg>>,
+    plan_subs: Vec<SliceSub<PlanHeader, f64>>,
+    plan_pubs: Vec<SlicePub<PlanHeader, f64>>,
+    meas_subs: Vec<SliceSub<MeasurementHeader, f64>>,
+    measured: Vec<VecDeque<Measurement>>,
+    tokens: Vec<SlicePub<TokenHeader, u64>>,
     wakes: Vec<Notif>,
-    cmd: Pub<CommandMsg>,
-    commit: Pub<CommitMsg>,
+    cmd: SlicePub<CommandHeader, f64>,
+    commit: SlicePub<CommitHeader, u32>,
     control: Pub<ControlMsg>,
     hello: Sub<HelloMsg>,
     plant: Notif,
@@ -104,12 +100,11 @@ struct Coordinator<K: TeamKind> {
     step: u64,
 }
 
-fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings) -> Result<()> {
+fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
     let c = &cli.common;
     let np = kind.size();
-    dmpc_runtime::check_capacity(&kind.capacity())?;
     let cfg = dmpc_runtime::config(c)?;
-    let ports = Ports::new(&cfg, "coordinator", np)?;
+    let ports = Ports::new(&cfg, "coordinator", sizes)?;
     let each = |f: &dyn Fn(usize) -> String| -> Vec<String> { (0..np).map(f).collect() };
     let mut co = Coordinator {
         members: (0..np)
@@ -125,27 +120,27 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings) -> Result<()> 
             .collect(),
         plan_subs: each(&names::plan)
             .iter()
-            .map(|n| ports.subscriber(n))
+            .map(|n| ports.slice_subscriber(n))
             .collect::<std::result::Result<_, _>>()?,
         plan_pubs: each(&names::plan)
             .iter()
-            .map(|n| ports.publisher(n))
+            .map(|n| ports.slice_publisher(n))
             .collect::<std::result::Result<_, _>>()?,
         meas_subs: each(&names::meas)
             .iter()
-            .map(|n| ports.subscriber(n))
+            .map(|n| ports.slice_subscriber(n))
             .collect::<std::result::Result<_, _>>()?,
         measured: (0..np).map(|_| VecDeque::new()).collect(),
         tokens: each(&names::token)
             .iter()
-            .map(|n| ports.publisher(n))
+            .map(|n| ports.slice_publisher(n))
             .collect::<std::result::Result<_, _>>()?,
         wakes: each(&names::wake)
             .iter()
             .map(|n| ports.notifier(n))
             .collect::<std::result::Result<_, _>>()?,
-        cmd: ports.publisher(names::CMD)?,
-        commit: ports.publisher(names::COMMIT)?,
+        cmd: ports.slice_publisher(names::CMD)?,
+        commit: ports.slice_publisher(names::COMMIT)?,
         control: ports.publisher(names::CONTROL)?,
         hello: ports.subscriber(names::HELLO)?,
         plant: ports.notifier(names::PLANT)?,
@@ -221,9 +216,11 @@ impl<K: TeamKind> Coordinator<K> {
         }
         if rejoined {
             for (q, m) in self.members.iter().enumerate() {
-                if let Some(msg) = &m.msg {
-                    let msg = **msg;
-                    send(&self.plan_pubs[q], |d| *d = msg)?;
+                if let Some(copy) = &m.msg {
+                    send_slice(&self.plan_pubs[q], copy.payload.len(), |h, s| {
+                        *h = copy.header;
+                        s.copy_from_slice(&copy.payload);
+                    })?;
                 }
             }
         }
@@ -265,16 +262,7 @@ impl<K: TeamKind> Coordinator<K> {
 
     fn drain_measurements(&mut self, q: usize) -> Result<()> {
         let list = &mut self.measured[q];
-        drain(&self.meas_subs[q], |m| {
-            list.push_back(Measured {
-                step: m.step,
-                measured_ns: m.measured_ns,
-                z: DVector::from_column_slice(&m.x[..(m.nx as usize).min(MAX_NX)]),
-                u_in_force: DVector::from_column_slice(
-                    &m.u_in_force[..(m.nu as usize).min(MAX_NU)],
-                ),
-            })
-        })?;
+        drain_slice(&self.meas_subs[q], |h, s| list.extend(Measurement::read(h, s)))?;
         while list.len() > 4 {
             list.pop_front();
         }
@@ -355,22 +343,21 @@ impl<K: TeamKind> Coordinator<K> {
             woke_ns: 0,
             solve_ns: 0,
         };
-        let mut written = Ok(());
         let mut copy = None;
-        send(&self.plan_pubs[q], |m| {
-            written = write_plan(m, meta, &record);
-            copy = Some(Box::new(*m));
+        send_slice(&self.plan_pubs[q], plan_len(&record), |h, s| {
+            write_plan(h, s, meta, &record);
+            copy = Some(PlanCopy {
+                header: *h,
+                payload: s.to_vec(),
+            });
         })?;
-        written?;
-        let u0 = self.kind.first_input(&held.plan).clone();
-        send(&self.cmd, |m| {
-            m.step = k;
-            m.subsystem = q as u32;
-            m.source = SOURCE_COORDINATOR;
-            m.nu = u0.len() as u32;
-            m.u[..u0.len()].copy_from_slice(u0.as_slice());
-            m.sent_ns = now_ns();
-        })?;
+        send_command(
+            &self.cmd,
+            k,
+            q,
+            SOURCE_COORDINATOR,
+            self.kind.first_input(&held.plan),
+        )?;
         if self.realtime {
             notify(&self.plant, EVENT_COMMAND)?;
         }
@@ -390,14 +377,16 @@ impl<K: TeamKind> Coordinator<K> {
             return Ok(());
         };
         let p = pd.p;
-        let v = view(&pd.msg);
+        let v = view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| {
+            Failure(format!("the plan message of subsystem {p} has inconsistent lengths"))
+        })?;
         let plan = self.kind.decode(p, &v)?;
         let shared = self.kind.decode_shared(p, &v)?;
         let from = DVector::from_column_slice(v.from);
         let m = &mut self.members[p];
         m.held = Some(Held { plan, from });
         m.shared = Some(shared);
-        let msg = &pd.msg;
+        let msg = &pd.msg.header;
         emit(&Event::Hop(Hop {
             step: msg.step,
             subsystem: p,
@@ -417,20 +406,8 @@ impl<K: TeamKind> Coordinator<K> {
     }
 
     fn send_token(&self, k: u64, p: usize, position: usize, order: &[usize]) -> Result<()> {
-        send(&self.tokens[p], |t| {
-            t.step = k;
-            t.holder = p as u32;
-            t.position = position as u32;
-            t.agents = order.len() as u32;
-            for (i, &q) in order.iter().enumerate() {
-                t.order[i] = q as u32;
-            }
-            for (q, m) in self.members.iter().enumerate() {
-                t.use_step[q] = m.step;
-                t.use_source[q] = m.source;
-            }
-            t.sent_ns = now_ns();
-        })?;
+        let named: Vec<(u64, u32)> = self.members.iter().map(|m| (m.step, m.source)).collect();
+        Token::send(&self.tokens[p], k, p, position, order, &named)?;
         notify(&self.wakes[p], EVENT_TOKEN)?;
         Ok(())
     }
@@ -535,17 +512,19 @@ impl<K: TeamKind> Coordinator<K> {
                     "infeasible subproblem of subsystem {p} at step {k}: the run stops (Theorem 4.1's assumptions do not hold)"
                 )));
             }
-            send(&self.commit, |m| {
-                m.step = k;
-                m.agents = np as u32;
-                for (q, mm) in self.members.iter().enumerate() {
-                    m.source[q] = if order.contains(&q) && mm.step == k {
-                        mm.source
+            let sources: Vec<u32> = self
+                .members
+                .iter()
+                .enumerate()
+                .map(|(q, m)| {
+                    if order.contains(&q) && m.step == k {
+                        m.source
                     } else {
                         SOURCE_NONE
-                    };
-                }
-            })?;
+                    }
+                })
+                .collect();
+            send_commit(&self.commit, k, &sources)?;
             notify(&self.plant, EVENT_COMMIT)?;
             emit(&Event::Step {
                 step: k,
@@ -590,7 +569,7 @@ impl<K: TeamKind> Coordinator<K> {
         let mut infeasible = None;
         for (position, &p) in order.iter().enumerate() {
             let sent_ns = now_ns();
-            let mut got: Option<Box<PlanMsg>> = None;
+            let mut got: Option<PlanCopy> = None;
             if self.members[p].dead {
                 self.settle(&mut pending)?;
             } else {
@@ -610,11 +589,14 @@ impl<K: TeamKind> Coordinator<K> {
                 while got.is_none() && !late {
                     let left = end.saturating_duration_since(Instant::now());
                     // in slices, so that a dead agent is noticed within one
-                    let replied = self.wait_for(p, left.min(LIVENESS_SLICE))?;
-                    drain(&self.plan_subs[p], |m| {
-                        if m.step == k && m.source == SOURCE_AGENT {
-                            if m.published_ns <= deadline_ns {
-                                got = Some(Box::new(*m));
+                    let replied = self.wait_for(agent_event(p), left.min(LIVENESS_SLICE))?;
+                    drain_slice(&self.plan_subs[p], |h, s| {
+                        if h.step == k && h.source == SOURCE_AGENT {
+                            if h.published_ns <= deadline_ns {
+                                got = Some(PlanCopy {
+                                    header: *h,
+                                    payload: s.to_vec(),
+                                });
                             } else {
                                 late = true;
                             }
@@ -629,13 +611,13 @@ impl<K: TeamKind> Coordinator<K> {
             let received_ns = now_ns();
             match got {
                 Some(msg) => {
-                    if msg.status == STATUS_INFEASIBLE {
+                    if msg.header.status == STATUS_INFEASIBLE {
                         infeasible = Some(p);
                     }
                     // the next token names this plan
                     self.members[p].step = k;
                     self.members[p].source = SOURCE_AGENT;
-                    let published_ns = msg.published_ns;
+                    let published_ns = msg.header.published_ns;
                     pending = Some(Pending {
                         p,
                         position,

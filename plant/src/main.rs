@@ -18,9 +18,13 @@
 
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
-use dmpc_protocol::ports::{drain, names, notify, send, wait, Listen, Notif, Pub, Sub, WaitMode};
+use dmpc_protocol::ports::{
+    drain, drain_slice, names, notify, send, wait, Listen, Notif, Pub, SlicePub, SliceSub, Sub,
+    WaitMode,
+};
 use dmpc_protocol::*;
 use dmpc_runtime::events::{emit, Event, PlantDone, Refereed, Role};
+use dmpc_runtime::wire::Measurement;
 use dmpc_runtime::{Common, Failure, Result, WithPlant};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{StateDigest, TrueTeam};
@@ -46,16 +50,16 @@ fn main() -> std::process::ExitCode {
 
 impl WithPlant for &Cli {
     type Out = ();
-    fn run<T: TrueTeam>(self, world: T, run: &RunSettings) -> Result<()> {
-        plant(&self.common, world, run)
+    fn run<T: TrueTeam>(self, world: T, run: &RunSettings, sizes: Sizes) -> Result<()> {
+        plant(&self.common, world, run, sizes)
     }
 }
 
 /// The services of the plant.
 struct PlantPorts {
-    meas: Vec<Pub<MeasurementMsg>>,
-    cmd: Sub<CommandMsg>,
-    commit: Sub<CommitMsg>,
+    meas: Vec<SlicePub<MeasurementHeader, f64>>,
+    cmd: SliceSub<CommandHeader, f64>,
+    commit: SliceSub<CommitHeader, u32>,
     control: Sub<ControlMsg>,
     hello: Pub<HelloMsg>,
     coord: Notif,
@@ -64,15 +68,16 @@ struct PlantPorts {
 }
 
 impl PlantPorts {
-    fn open(c: &Common, np: usize) -> Result<Self> {
+    fn open(c: &Common, sizes: Sizes) -> Result<Self> {
         let cfg = dmpc_runtime::config(c)?;
-        let ports = Ports::new(&cfg, "plant", np)?;
+        let ports = Ports::new(&cfg, "plant", sizes)?;
+        let np = sizes.agents;
         Ok(Self {
             meas: (0..np)
-                .map(|q| ports.publisher(&names::meas(q)))
+                .map(|q| ports.slice_publisher(&names::meas(q)))
                 .collect::<std::result::Result<_, _>>()?,
-            cmd: ports.subscriber(names::CMD)?,
-            commit: ports.subscriber(names::COMMIT)?,
+            cmd: ports.slice_subscriber(names::CMD)?,
+            commit: ports.slice_subscriber(names::COMMIT)?,
             control: ports.subscriber(names::CONTROL)?,
             hello: ports.publisher(names::HELLO)?,
             coord: ports.notifier(names::COORD)?,
@@ -147,18 +152,19 @@ impl Inbox {
         // in the reverse of the order they are sent (command, commit, control), so that
         // whatever is seen first has everything it refers to already queued
         drain(&io.control, |m| self.stopping |= m.kind == CONTROL_SHUTDOWN)?;
-        drain(&io.commit, |m| {
-            self.commits
-                .push((m.step, m.source[..np.min(MAX_AGENTS)].to_vec()));
+        drain_slice(&io.commit, |h, s| {
+            if s.len() == np {
+                self.commits.push((h.step, s.to_vec()));
+            }
         })?;
-        drain(&io.cmd, |m| {
-            let q = m.subsystem as usize;
+        drain_slice(&io.cmd, |h, s| {
+            let q = h.subsystem as usize;
             if q < np {
                 self.arrivals[q].push(Arrival {
-                    step: m.step,
-                    at_ns: m.sent_ns,
-                    source: m.source,
-                    u: DVector::from_column_slice(&m.u[..(m.nu as usize).min(MAX_NU)]),
+                    step: h.step,
+                    at_ns: h.sent_ns,
+                    source: h.source,
+                    u: DVector::from_column_slice(s),
                 });
             }
         })?;
@@ -217,7 +223,7 @@ struct Totals {
     digest: StateDigest,
 }
 
-fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings) -> Result<()> {
+fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes) -> Result<()> {
     let realtime = run.clock == Clock::Realtime;
     if realtime {
         world
@@ -225,7 +231,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings) -> Result<()>
             .map_err(|e| Failure(format!("{}: {e}", c.scenario.display())))?;
     }
     let np = world.size();
-    let io = PlantPorts::open(c, np)?;
+    let io = PlantPorts::open(c, sizes)?;
     emit(&Event::Ready {
         role: Role::Plant,
         subsystem: None,
@@ -325,16 +331,14 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings) -> Result<()>
                 } else {
                     now_ns()
                 };
-                send(&io.meas[p], |m| {
-                    m.step = k;
-                    m.subsystem = p as u32;
-                    m.nx = s.z.len() as u32;
-                    m.x[..s.z.len()].copy_from_slice(s.z.as_slice());
-                    m.measured_ns = at;
-                    m.nu = s.u_in_force.len() as u32;
-                    m.u_in_force[..s.u_in_force.len()].copy_from_slice(s.u_in_force.as_slice());
-                    m.irregular = u32::from(s.irregular);
-                })?;
+                Measurement {
+                    step: k,
+                    measured_ns: at,
+                    z: s.z,
+                    u_in_force: s.u_in_force,
+                    irregular: s.irregular,
+                }
+                .send(&io.meas[p], p)?;
                 measured_ns[p] = at;
                 if staggered_realtime && k > 0 {
                     // the agent may already hold the token and wait for this

@@ -1,8 +1,9 @@
-//! The messages. Each is `#[repr(C)]`, `Copy`, made only of integers and `f64` (so all
-//! zero bytes are a valid value), and is written in place in a loaned shared-memory
-//! sample: no serialization on the hot path.
+//! The messages. Each is a `#[repr(C)]` header of integers and `f64`, most followed by
+//! a slice whose length is chosen per sample and whose maximum is fixed per run when
+//! the services are created ([`crate::Sizes`], from the team). The header and the slice
+//! are written in place in a loaned shared-memory sample: no serialization on the hot
+//! path, and no compile-time limit on team size, horizon or dimensions.
 
-use crate::{MAX_AGENTS, MAX_HORIZON, MAX_NU, MAX_NX, MAX_ROWS};
 use iceoryx2::prelude::*;
 
 /// Who made a plan or a command.
@@ -23,28 +24,27 @@ pub const STATUS_STAND_IN: u32 = 3;
 /// Split of the initial centralized solution (Algorithm 4.1 step 1).
 pub const STATUS_INITIAL: u32 = 4;
 
-/// A subsystem's plan made at `step`: the rows it shares of its outputs over the horizon
-/// and the κ extension (Remark 4.2, (4.12)), and its inputs and states (so that the
-/// coordinator can form the candidate (4.39) and a restarted agent can resume).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("dmpc::Plan")]
+/// A subsystem's plan made at `step` (`plan/{p}`). The `f64` slice holds, in order:
+/// the state it was made from (`nx`), the states (`nstates × nx`, step-major), the
+/// inputs (`ninputs × nu`), the indices of the output rows it shares (`nrows`, exact
+/// integers) and the shared values (`nshared`: y(k+j|k) on those rows for j = 0..=N,
+/// then the κ extension, Remark 4.2 and (4.12)).
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dmpc::PlanHeader")]
 #[repr(C)]
-pub struct PlanMsg {
+pub struct PlanHeader {
     pub step: u64,
     pub subsystem: u32,
     pub source: u32,
     pub status: u32,
-    pub horizon: u32,
     pub nx: u32,
     pub nu: u32,
-    pub nrows: u32,
-    /// A variable-horizon plan's arrival step N(k) (UAV teams); 0 otherwise.
-    pub arrival: u32,
-    /// How many states, inputs and shared output values the plan carries.
     pub nstates: u32,
     pub ninputs: u32,
+    pub nrows: u32,
     pub nshared: u32,
-    pub _pad: u32,
+    /// A variable-horizon plan's arrival step N(k) (UAV teams); 0 otherwise.
+    pub arrival: u32,
     /// When the coordinator sent the token, the agent woke, the plan was sent (ns,
     /// CLOCK_MONOTONIC), and how long the solve took.
     pub token_sent_ns: u64,
@@ -52,84 +52,76 @@ pub struct PlanMsg {
     pub published_ns: u64,
     pub solve_ns: u64,
     pub cost: f64,
-    /// The state (estimate) the plan was made from.
-    pub from: [f64; MAX_NX],
-    pub rows: [u32; MAX_ROWS],
-    /// `(N + 2) × nrows`, step-major: y(k+j|k) on `rows` for j = 0..=N, then the κ
-    /// extension.
-    pub y: [f64; (MAX_HORIZON + 2) * MAX_ROWS],
-    /// `(N + 1) × nu`, step-major.
-    pub u: [f64; (MAX_HORIZON + 1) * MAX_NU],
-    /// `(N + 2) × nx`, step-major.
-    pub x: [f64; (MAX_HORIZON + 2) * MAX_NX],
 }
 
+impl PlanHeader {
+    /// The slice length this header describes.
+    pub fn len(&self) -> usize {
+        let (nx, nu) = (self.nx as usize, self.nu as usize);
+        nx + self.nstates as usize * nx
+            + self.ninputs as usize * nu
+            + self.nrows as usize
+            + self.nshared as usize
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
 
-/// The token for one agent: the step, where the holder is in the order, and which plan
-/// of every subsystem to use — the coordinator is the one authority on that, so a late
-/// plan that it replaced by a stand-in is never used by anyone.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("dmpc::Token")]
+/// The token for one agent (`token/{p}`): the step, where the holder is in the order,
+/// and which plan of every subsystem to use — the coordinator is the one authority on
+/// that, so a late plan that it replaced by a stand-in is never used by anyone. The
+/// `u64` slice holds the order (`agents`), then per subsystem the step of the plan to
+/// use (`subsystems`), then its source (`subsystems`).
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dmpc::TokenHeader")]
 #[repr(C)]
-pub struct TokenMsg {
+pub struct TokenHeader {
     pub step: u64,
     pub sent_ns: u64,
     pub holder: u32,
     pub position: u32,
+    /// How many subsystems plan this step (the order's length).
     pub agents: u32,
-    pub _pad: u32,
-    pub order: [u32; MAX_AGENTS],
-    /// For each subsystem q: the step and source of the plan of q to use (this step's
-    /// for those that planned already, else the previous step's; for the holder, its
-    /// own previous plan).
-    pub use_step: [u64; MAX_AGENTS],
-    pub use_source: [u32; MAX_AGENTS],
+    pub subsystems: u32,
 }
 
-/// The plant's measurement of subsystem `subsystem` at `step`.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("dmpc::Measurement")]
+/// The plant's measurement of one subsystem (`meas/{p}`); the `f64` slice holds the
+/// state (`nx`) and the control in force when it was taken (`nu`).
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dmpc::MeasurementHeader")]
 #[repr(C)]
-pub struct MeasurementMsg {
+pub struct MeasurementHeader {
     pub step: u64,
     /// CLOCK_MONOTONIC instant the sample stands for (with `[run.timing]` under the
     /// realtime clock: its scheduled instant `kT + t_p`).
     pub measured_ns: u64,
     pub subsystem: u32,
     pub nx: u32,
-    pub x: [f64; MAX_NX],
-    /// The control in force when the sample was taken (`[run.timing]`: the one applied
-    /// over the previous interval, which the estimate (4.14) propagates with).
     pub nu: u32,
-    /// 1 when that control did not act for the whole interval (late or missed), so the
-    /// interval's prediction error is not the model's.
+    /// 1 when the control in force did not act for the whole interval (late or
+    /// missed), so the interval's prediction error is not the model's.
     pub irregular: u32,
-    pub u_in_force: [f64; MAX_NU],
 }
 
-/// A control command u_p(k) for the plant.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("dmpc::Command")]
+/// A control command u_p(k) for the plant (`cmd`); the `f64` slice is u.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dmpc::CommandHeader")]
 #[repr(C)]
-pub struct CommandMsg {
+pub struct CommandHeader {
     pub step: u64,
     pub sent_ns: u64,
     pub subsystem: u32,
     pub source: u32,
-    pub nu: u32,
-    pub _pad: u32,
-    pub u: [f64; MAX_NU],
 }
 
-/// The coordinator's word that step `step` is planned, and whose command to apply.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("dmpc::Commit")]
+/// The coordinator's word that step `step` is planned (`commit`); the `u32` slice is,
+/// per subsystem, whose command to apply.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dmpc::CommitHeader")]
 #[repr(C)]
-pub struct CommitMsg {
+pub struct CommitHeader {
     pub step: u64,
-    pub agents: u32,
-    pub _pad: u32,
-    pub source: [u32; MAX_AGENTS],
 }
 
 pub const ROLE_PLANT: u32 = 0;
@@ -138,7 +130,7 @@ pub const ROLE_AGENT: u32 = 2;
 
 /// Heartbeat: "I am up and connected", sent at start and then whenever the process has
 /// been idle for a while; a new pid for a subsystem means its agent restarted (rejoin).
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("dmpc::Hello")]
 #[repr(C)]
 pub struct HelloMsg {
@@ -154,7 +146,7 @@ pub const CONTROL_SHUTDOWN: u32 = 1;
 /// Every process is connected: the plant may publish the first measurements.
 pub const CONTROL_START: u32 = 2;
 
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("dmpc::Control")]
 #[repr(C)]
 pub struct ControlMsg {
@@ -163,16 +155,14 @@ pub struct ControlMsg {
     pub _pad: u32,
 }
 
-/// Messages that may be written starting from all-zero bytes.
+/// Values that may be written starting from all-zero bytes.
 ///
 /// # Safety
-/// Every field of the type must be an integer or a float (or an array of them), so that
-/// the all-zero bit pattern is a valid value.
+/// The type must be an integer or a float, or a struct of them, so that the all-zero
+/// bit pattern is a valid value.
 pub unsafe trait Zeroable: Copy {}
-unsafe impl Zeroable for PlanMsg {}
-unsafe impl Zeroable for TokenMsg {}
-unsafe impl Zeroable for MeasurementMsg {}
-unsafe impl Zeroable for CommandMsg {}
-unsafe impl Zeroable for CommitMsg {}
+unsafe impl Zeroable for f64 {}
+unsafe impl Zeroable for u64 {}
+unsafe impl Zeroable for u32 {}
 unsafe impl Zeroable for HelloMsg {}
 unsafe impl Zeroable for ControlMsg {}

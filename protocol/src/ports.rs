@@ -3,7 +3,7 @@
 //! process asks for exactly the limits computed here from the team size.
 
 use crate::messages::*;
-use crate::MAX_EVENT_ID;
+use crate::Sizes;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -14,6 +14,9 @@ use std::time::Duration;
 
 pub type Pub<T> = Publisher<ipc::Service, T, ()>;
 pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
+/// A publisher of a header `H` and a slice of `T` (lengths per sample, maximum per run).
+pub type SlicePub<H, T> = Publisher<ipc::Service, [T], H>;
+pub type SliceSub<H, T> = Subscriber<ipc::Service, [T], H>;
 pub type Notif = Notifier<ipc::Service>;
 pub type Listen = Listener<ipc::Service>;
 
@@ -40,15 +43,15 @@ struct PubSub {
     buffer: usize,
 }
 
-/// A node in the run's namespace and the team size that fixes every service's limits.
+/// A node in the run's namespace and the run's sizes that fix every service's limits.
 pub struct Ports {
     pub node: Node<ipc::Service>,
-    agents: usize,
+    sizes: Sizes,
 }
 
 impl Ports {
     /// Creates this process's node (named `name`) in the namespace `config`.
-    pub fn new(config: &Config, name: &str, agents: usize) -> Result<Self, ProtocolError> {
+    pub fn new(config: &Config, name: &str, sizes: Sizes) -> Result<Self, ProtocolError> {
         let node_name = NodeName::new(name).map_err(|e| perr(format!("node name {name}"), e))?;
         let node = NodeBuilder::new()
             .name(&node_name)
@@ -56,15 +59,30 @@ impl Ports {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| perr(format!("node {name}"), e))?;
-        Ok(Self { node, agents })
+        Ok(Self { node, sizes })
     }
 
-    pub fn agents(&self) -> usize {
-        self.agents
+    pub fn sizes(&self) -> Sizes {
+        self.sizes
+    }
+
+    /// The longest slice a service's samples carry.
+    fn max_slice(&self, service: &str) -> usize {
+        let z = &self.sizes;
+        match service.split('/').next() {
+            Some("plan") => z.plan,
+            Some("meas") => z.measurement,
+            Some("cmd") => z.command,
+            // order, then the step and source of every subsystem's plan
+            Some("token") => 3 * z.agents,
+            Some("commit") => z.agents,
+            _ => 1,
+        }
+        .max(1)
     }
 
     fn limits(&self, service: &str) -> PubSub {
-        let n = self.agents;
+        let n = self.sizes.agents;
         let (publishers, subscribers, history, buffer) = match service.split('/').next() {
             // agent p, coordinator, and a restarted agent while the dead one is cleaned up
             Some("plan") => (4, n + 4, 3, 8),
@@ -102,10 +120,61 @@ impl Ports {
             .history_size(l.history)
             .subscriber_max_buffer_size(l.buffer)
             .subscriber_max_borrowed_samples(2)
-            .max_nodes(self.agents + 8)
+            .max_nodes(self.sizes.agents + 8)
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(|e| perr(service, e))
+    }
+
+    fn slice_pubsub<H: Debug + ZeroCopySend + Default, T: Debug + ZeroCopySend + Copy + Default>(
+        &self,
+        service: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [T], H>,
+        ProtocolError,
+    > {
+        let l = self.limits(service);
+        let name = ServiceName::new(service).map_err(|e| perr(service, e))?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<[T]>()
+            .user_header::<H>()
+            .max_publishers(l.publishers)
+            .max_subscribers(l.subscribers)
+            .history_size(l.history)
+            .subscriber_max_buffer_size(l.buffer)
+            .subscriber_max_borrowed_samples(2)
+            .max_nodes(self.sizes.agents + 8)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| perr(service, e))
+    }
+
+    /// A publisher of header `H` + slice of `T`, its longest slice fixed by the run.
+    pub fn slice_publisher<H, T>(&self, service: &str) -> Result<SlicePub<H, T>, ProtocolError>
+    where
+        H: Debug + ZeroCopySend + Default,
+        T: Debug + ZeroCopySend + Copy + Default,
+    {
+        self.slice_pubsub::<H, T>(service)?
+            .publisher_builder()
+            .initial_max_slice_len(self.max_slice(service))
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| perr(format!("publisher of {service}"), e))
+    }
+
+    pub fn slice_subscriber<H, T>(&self, service: &str) -> Result<SliceSub<H, T>, ProtocolError>
+    where
+        H: Debug + ZeroCopySend + Default,
+        T: Debug + ZeroCopySend + Copy + Default,
+    {
+        let l = self.limits(service);
+        self.slice_pubsub::<H, T>(service)?
+            .subscriber_builder()
+            .buffer_size(l.buffer)
+            .create()
+            .map_err(|e| perr(format!("subscriber of {service}"), e))
     }
 
     pub fn publisher<T: Debug + ZeroCopySend + Zeroable>(
@@ -140,10 +209,10 @@ impl Ports {
         self.node
             .service_builder(&name)
             .event()
-            .max_notifiers(self.agents + 8)
+            .max_notifiers(self.sizes.agents + 8)
             .max_listeners(4)
-            .max_nodes(self.agents + 8)
-            .event_id_max_value(MAX_EVENT_ID)
+            .max_nodes(self.sizes.agents + 8)
+            .event_id_max_value(self.sizes.max_event_id())
             .open_or_create()
             .map_err(|e| perr(service, e))
     }
@@ -200,6 +269,47 @@ pub fn send<T: Debug + ZeroCopySend + Zeroable>(
     };
     fill(sample.payload_mut());
     sample.send().map_err(|e| perr("send", e))?;
+    Ok(())
+}
+
+/// Loans a sample of header `H` and `len` elements of `T`, zeroes it in place, lets
+/// `fill` write header and slice in shared memory, and sends it. An error (nothing sent)
+/// when `len` exceeds the run's maximum for the service.
+pub fn send_slice<H, T>(
+    publisher: &SlicePub<H, T>,
+    len: usize,
+    fill: impl FnOnce(&mut H, &mut [T]),
+) -> Result<(), ProtocolError>
+where
+    H: Debug + ZeroCopySend + Default + Copy,
+    T: Debug + ZeroCopySend + Copy + Default,
+{
+    let sample = publisher
+        .loan_slice_uninit(len)
+        .map_err(|e| perr(format!("loan of {len} elements"), e))?;
+    let mut sample = sample.write_from_fn(|_| T::default());
+    // the small header is written through a local (the sample lends header and slice
+    // one at a time); the slice is written in place
+    let mut h = H::default();
+    fill(&mut h, sample.payload_mut());
+    *sample.user_header_mut() = h;
+    sample.send().map_err(|e| perr("send", e))?;
+    Ok(())
+}
+
+/// Takes every waiting sample of a slice service and hands header and slice to `f`
+/// where they lie, in shared memory.
+pub fn drain_slice<H, T>(
+    sub: &SliceSub<H, T>,
+    mut f: impl FnMut(&H, &[T]),
+) -> Result<(), ProtocolError>
+where
+    H: Debug + ZeroCopySend + Default,
+    T: Debug + ZeroCopySend + Copy + Default,
+{
+    while let Some(s) = sub.receive().map_err(|e| perr("receive", e))? {
+        f(s.user_header(), s.payload());
+    }
     Ok(())
 }
 

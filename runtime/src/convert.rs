@@ -1,9 +1,10 @@
-//! Plans to messages and back. A message carries the flat plan of
-//! [`mpc::team_kind::PlanRecord`]: states, inputs, the state it was made from, the shared
-//! output rows; the receiver reads it in place as a [`PlanView`] and the team kind
-//! rebuilds exactly the plan the sender had (values are copied, not recomputed).
+//! Plans to messages and back. A plan message is a [`PlanHeader`] and a slice holding the
+//! flat plan of [`mpc::team_kind::PlanRecord`]: the state it was made from, states,
+//! inputs, the shared output rows and values. The receiver reads it in place as a
+//! [`PlanView`] and the team kind rebuilds exactly the plan the sender had (values are
+//! copied, not recomputed).
 
-use dmpc_protocol::{PlanMsg, MAX_HORIZON, MAX_NU, MAX_NX, MAX_ROWS};
+use dmpc_protocol::PlanHeader;
 use mpc::team_kind::{PlanRecord, PlanView};
 
 /// Fields of a plan message besides the plan itself.
@@ -18,67 +19,71 @@ pub struct PlanMeta {
     pub solve_ns: u64,
 }
 
-/// Writes a plan into a message in place; an error (nothing written) when the plan
-/// does not fit the message's capacities.
-pub fn write_plan(msg: &mut PlanMsg, meta: PlanMeta, r: &PlanRecord) -> Result<(), String> {
-    let fits = r.nx <= MAX_NX
-        && r.nu <= MAX_NU
-        && r.from.len() <= MAX_NX
-        && r.x.len() <= msg.x.len()
-        && r.u.len() <= msg.u.len()
-        && r.rows.len() <= MAX_ROWS
-        && r.shared.len() <= msg.y.len();
-    if !fits {
-        return Err(format!(
-            "plan of subsystem {} does not fit the message (nx {}, nu {}, {} states, {} inputs, {} shared rows; limits nx {MAX_NX}, nu {MAX_NU}, horizon {MAX_HORIZON}, rows {MAX_ROWS})",
-            meta.subsystem,
-            r.nx,
-            r.nu,
-            r.x.len() / r.nx.max(1),
-            r.u.len() / r.nu.max(1),
-            r.rows.len()
-        ));
-    }
-    msg.step = meta.step;
-    msg.subsystem = meta.subsystem;
-    msg.source = meta.source;
-    msg.status = meta.status;
-    msg.token_sent_ns = meta.token_sent_ns;
-    msg.woke_ns = meta.woke_ns;
-    msg.solve_ns = meta.solve_ns;
-    msg.nx = r.nx as u32;
-    msg.nu = r.nu as u32;
-    msg.nstates = (r.x.len() / r.nx.max(1)) as u32;
-    msg.ninputs = (r.u.len() / r.nu.max(1)) as u32;
-    msg.horizon = msg.ninputs.saturating_sub(1);
-    msg.nrows = r.rows.len() as u32;
-    msg.nshared = r.shared.len() as u32;
-    msg.arrival = r.arrival as u32;
-    msg.cost = r.cost;
-    msg.from[..r.from.len()].copy_from_slice(&r.from);
-    msg.x[..r.x.len()].copy_from_slice(&r.x);
-    msg.u[..r.u.len()].copy_from_slice(&r.u);
-    msg.rows[..r.rows.len()].copy_from_slice(&r.rows);
-    msg.y[..r.shared.len()].copy_from_slice(&r.shared);
-    msg.published_ns = dmpc_protocol::now_ns();
-    Ok(())
+/// The slice length of a plan.
+pub fn plan_len(r: &PlanRecord) -> usize {
+    r.from.len() + r.x.len() + r.u.len() + r.rows.len() + r.shared.len()
 }
 
-/// The plan of a message, read where it lies. Lengths come from the message but are
-/// clamped to its arrays, so a corrupt message cannot make a reader go out of bounds.
-pub fn view(msg: &PlanMsg) -> PlanView<'_> {
-    let nx = (msg.nx as usize).min(MAX_NX);
-    let nu = (msg.nu as usize).min(MAX_NU);
-    let take = |a: &'_ [f64], n: usize| -> usize { n.min(a.len()) };
-    PlanView {
+/// Writes a plan into a message in place (`payload` has [`plan_len`] elements).
+pub fn write_plan(h: &mut PlanHeader, payload: &mut [f64], meta: PlanMeta, r: &PlanRecord) {
+    h.step = meta.step;
+    h.subsystem = meta.subsystem;
+    h.source = meta.source;
+    h.status = meta.status;
+    h.token_sent_ns = meta.token_sent_ns;
+    h.woke_ns = meta.woke_ns;
+    h.solve_ns = meta.solve_ns;
+    h.nx = r.nx as u32;
+    h.nu = r.nu as u32;
+    h.nstates = (r.x.len() / r.nx.max(1)) as u32;
+    h.ninputs = (r.u.len() / r.nu.max(1)) as u32;
+    h.nrows = r.rows.len() as u32;
+    h.nshared = r.shared.len() as u32;
+    h.arrival = r.arrival as u32;
+    h.cost = r.cost;
+    let mut at = 0;
+    let mut put = |v: &mut dyn Iterator<Item = f64>| {
+        for x in v {
+            payload[at] = x;
+            at += 1;
+        }
+    };
+    put(&mut r.from.iter().copied());
+    put(&mut r.x.iter().copied());
+    put(&mut r.u.iter().copied());
+    put(&mut r.rows.iter().map(|&i| f64::from(i)));
+    put(&mut r.shared.iter().copied());
+    h.published_ns = dmpc_protocol::now_ns();
+}
+
+/// The plan of a message, read where it lies; `None` when the header's lengths do not
+/// match the slice (a corrupt or foreign message).
+pub fn view<'a>(h: &PlanHeader, payload: &'a [f64]) -> Option<PlanView<'a>> {
+    if h.len() != payload.len() {
+        return None;
+    }
+    let (nx, nu) = (h.nx as usize, h.nu as usize);
+    let (from, rest) = payload.split_at(nx);
+    let (x, rest) = rest.split_at(h.nstates as usize * nx);
+    let (u, rest) = rest.split_at(h.ninputs as usize * nu);
+    let (rows, shared) = rest.split_at(h.nrows as usize);
+    Some(PlanView {
         nx,
         nu,
-        from: &msg.from[..nx],
-        x: &msg.x[..take(&msg.x, msg.nstates as usize * nx)],
-        u: &msg.u[..take(&msg.u, msg.ninputs as usize * nu)],
-        rows: &msg.rows[..(msg.nrows as usize).min(MAX_ROWS)],
-        shared: &msg.y[..take(&msg.y, msg.nshared as usize)],
-        arrival: msg.arrival as usize,
-        cost: msg.cost,
-    }
+        from,
+        x,
+        u,
+        rows,
+        shared,
+        arrival: h.arrival as usize,
+        cost: h.cost,
+    })
+}
+
+/// A plan message kept whole (the coordinator replays accepted plans to a restarted
+/// agent).
+#[derive(Debug, Clone)]
+pub struct PlanCopy {
+    pub header: PlanHeader,
+    pub payload: Vec<f64>,
 }

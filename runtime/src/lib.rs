@@ -7,9 +7,10 @@
 
 pub mod convert;
 pub mod events;
+pub mod wire;
 
 use clap::Args;
-use dmpc_protocol::{ipc_config, RunDir};
+use dmpc_protocol::{ipc_config, RunDir, Sizes};
 use dmpc_scenario::scenario::ScenarioError;
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use dmpc_scenario::{RunOverrides, TeamRun};
@@ -122,18 +123,19 @@ pub fn load(c: &Common) -> Result<TeamRun> {
 /// A process loop generic over the planners' side of a team kind (agent, coordinator).
 pub trait WithPlanners {
     type Out;
-    fn run<K: TeamKind>(self, kind: K, run: &RunSettings) -> Result<Self::Out>;
+    fn run<K: TeamKind>(self, kind: K, run: &RunSettings, sizes: Sizes) -> Result<Self::Out>;
 }
 
 /// A process loop generic over the plant's side of a team kind.
 pub trait WithPlant {
     type Out;
-    fn run<T: TrueTeam>(self, world: T, run: &RunSettings) -> Result<Self::Out>;
+    fn run<T: TrueTeam>(self, world: T, run: &RunSettings, sizes: Sizes) -> Result<Self::Out>;
 }
 
 /// Builds the team kind the scenario describes and hands it to `v`. Adding a team kind
 /// is a new arm here (and in [`with_plant`]), not a change to any process.
 pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
+    let sizes = sizes(&team.capacity()?);
     match team {
         TeamRun::Masses(t) => {
             let delays = t.timed.as_ref().map(|x| Delays {
@@ -147,7 +149,7 @@ pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
                 delays,
                 SolverSettings::default(),
             )?;
-            v.run(kind, &t.run)
+            v.run(kind, &t.run, sizes)
         }
         TeamRun::Uav(u) => {
             let kind = UavTeam::new(
@@ -156,13 +158,14 @@ pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
                 u.first,
                 u.settings,
             );
-            v.run(kind, &u.run)
+            v.run(kind, &u.run, sizes)
         }
     }
 }
 
 /// Builds the true team the scenario describes and hands it to `v`.
 pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
+    let sizes = sizes(&team.capacity()?);
     match team {
         TeamRun::Masses(t) => {
             let world = TrueMasses::new(
@@ -172,7 +175,7 @@ pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
                 t.timed.as_ref().map(|x| &x.team),
                 t.scenario.sim.disturbance,
             )?;
-            v.run(world, &t.run)
+            v.run(world, &t.run, sizes)
         }
         TeamRun::Uav(u) => {
             let world = TrueUavs::new(
@@ -180,7 +183,7 @@ pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
                 u.goal_changes.clone(),
                 u.scenario.sim.disturbance,
             )?;
-            v.run(world, &u.run)
+            v.run(world, &u.run, sizes)
         }
     }
 }
@@ -192,11 +195,16 @@ pub fn in_process(team: &TeamRun) -> Result<KindRun> {
     struct Planners<'a>(&'a TeamRun);
     impl WithPlanners for Planners<'_> {
         type Out = KindRun;
-        fn run<K: TeamKind>(self, mut kind: K, run: &RunSettings) -> Result<KindRun> {
+        fn run<K: TeamKind>(self, mut kind: K, run: &RunSettings, _: Sizes) -> Result<KindRun> {
             struct World<'k, K>(&'k mut K);
             impl<K: TeamKind> WithPlant for World<'_, K> {
                 type Out = KindRun;
-                fn run<T: TrueTeam>(self, mut world: T, run: &RunSettings) -> Result<KindRun> {
+                fn run<T: TrueTeam>(
+                    self,
+                    mut world: T,
+                    run: &RunSettings,
+                    _: Sizes,
+                ) -> Result<KindRun> {
                     Ok(run_in_process(self.0, &mut world, run.steps, run.seed)?)
                 }
             }
@@ -207,15 +215,10 @@ pub fn in_process(team: &TeamRun) -> Result<KindRun> {
     with_planners(team, Planners(team))
 }
 
-/// Checks a team against the message capacities; the error names the limit.
-pub fn check_capacity(c: &Capacity) -> Result<()> {
-    Ok(dmpc_protocol::check_limits(
-        c.subsystems,
-        c.horizon,
-        c.nx,
-        c.nu,
-        c.rows,
-    )?)
+/// The run's message sizes, from the largest message the team needs: every process
+/// computes them from the same scenario, so all create and open the same services.
+pub fn sizes(c: &Capacity) -> dmpc_protocol::Sizes {
+    dmpc_protocol::Sizes::new(c.subsystems, c.horizon, c.nx, c.nu, c.rows)
 }
 
 /// The run's iceoryx2 configuration.

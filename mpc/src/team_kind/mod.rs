@@ -47,19 +47,6 @@ pub struct PlanRecord {
 }
 
 impl PlanRecord {
-    pub fn view(&self) -> PlanView<'_> {
-        PlanView {
-            nx: self.nx,
-            nu: self.nu,
-            from: &self.from,
-            x: &self.x,
-            u: &self.u,
-            rows: &self.rows,
-            shared: &self.shared,
-            arrival: self.arrival,
-            cost: self.cost,
-        }
-    }
 }
 
 /// A borrowed [`PlanRecord`]: decoding reads a received message where it lies.
@@ -70,7 +57,8 @@ pub struct PlanView<'a> {
     pub from: &'a [f64],
     pub x: &'a [f64],
     pub u: &'a [f64],
-    pub rows: &'a [u32],
+    /// The shared rows' indices (exact integers: they travel in the same `f64` slice).
+    pub rows: &'a [f64],
     pub shared: &'a [f64],
     pub arrival: usize,
     pub cost: f64,

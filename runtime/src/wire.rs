@@ -1,0 +1,141 @@
+//! The layout of each message's slice, written and read in one place: tokens,
+//! measurements, commands and commits as the processes use them, sent with
+//! [`send_slice`] (written in place in the loaned sample) and read where they lie.
+
+use dmpc_protocol::ports::{send_slice, SlicePub};
+use dmpc_protocol::{CommandHeader, CommitHeader, MeasurementHeader, ProtocolError, TokenHeader};
+use nalgebra::DVector;
+
+/// A token as the agent reads it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Token {
+    pub step: u64,
+    pub sent_ns: u64,
+    pub holder: usize,
+    pub position: usize,
+    /// The subsystems that plan this step, in order.
+    pub order: Vec<usize>,
+    /// Per subsystem: the step and source of the plan to use.
+    pub use_step: Vec<u64>,
+    pub use_source: Vec<u32>,
+}
+
+impl Token {
+    /// Sends a token; `named[q]` is the (step, source) of q's plan to use.
+    pub fn send(
+        publisher: &SlicePub<TokenHeader, u64>,
+        step: u64,
+        holder: usize,
+        position: usize,
+        order: &[usize],
+        named: &[(u64, u32)],
+    ) -> Result<(), ProtocolError> {
+        let n = named.len();
+        send_slice(publisher, order.len() + 2 * n, |h, s| {
+            h.step = step;
+            h.holder = holder as u32;
+            h.position = position as u32;
+            h.agents = order.len() as u32;
+            h.subsystems = n as u32;
+            for (d, &q) in s.iter_mut().zip(order) {
+                *d = q as u64;
+            }
+            let rest = &mut s[order.len()..];
+            for (q, &(st, src)) in named.iter().enumerate() {
+                rest[q] = st;
+                rest[n + q] = u64::from(src);
+            }
+            h.sent_ns = dmpc_protocol::now_ns();
+        })
+    }
+
+    /// The token of a message; `None` when the lengths do not match.
+    pub fn read(h: &TokenHeader, s: &[u64]) -> Option<Self> {
+        let (a, n) = (h.agents as usize, h.subsystems as usize);
+        if s.len() != a + 2 * n {
+            return None;
+        }
+        Some(Self {
+            step: h.step,
+            sent_ns: h.sent_ns,
+            holder: h.holder as usize,
+            position: h.position as usize,
+            order: s[..a].iter().map(|&q| q as usize).collect(),
+            use_step: s[a..a + n].to_vec(),
+            use_source: s[a + n..].iter().map(|&v| v as u32).collect(),
+        })
+    }
+}
+
+/// A measurement as the agents and the coordinator read it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measurement {
+    pub step: u64,
+    pub measured_ns: u64,
+    pub z: DVector<f64>,
+    pub u_in_force: DVector<f64>,
+    pub irregular: bool,
+}
+
+impl Measurement {
+    pub fn send(
+        &self,
+        publisher: &SlicePub<MeasurementHeader, f64>,
+        subsystem: usize,
+    ) -> Result<(), ProtocolError> {
+        let (nx, nu) = (self.z.len(), self.u_in_force.len());
+        send_slice(publisher, nx + nu, |h, s| {
+            h.step = self.step;
+            h.measured_ns = self.measured_ns;
+            h.subsystem = subsystem as u32;
+            h.nx = nx as u32;
+            h.nu = nu as u32;
+            h.irregular = u32::from(self.irregular);
+            s[..nx].copy_from_slice(self.z.as_slice());
+            s[nx..].copy_from_slice(self.u_in_force.as_slice());
+        })
+    }
+
+    pub fn read(h: &MeasurementHeader, s: &[f64]) -> Option<Self> {
+        let (nx, nu) = (h.nx as usize, h.nu as usize);
+        if s.len() != nx + nu {
+            return None;
+        }
+        Some(Self {
+            step: h.step,
+            measured_ns: h.measured_ns,
+            z: DVector::from_column_slice(&s[..nx]),
+            u_in_force: DVector::from_column_slice(&s[nx..]),
+            irregular: h.irregular != 0,
+        })
+    }
+}
+
+/// Sends a command u_p(k).
+pub fn send_command(
+    publisher: &SlicePub<CommandHeader, f64>,
+    step: u64,
+    subsystem: usize,
+    source: u32,
+    u: &DVector<f64>,
+) -> Result<(), ProtocolError> {
+    send_slice(publisher, u.len(), |h, s| {
+        h.step = step;
+        h.subsystem = subsystem as u32;
+        h.source = source;
+        s.copy_from_slice(u.as_slice());
+        h.sent_ns = dmpc_protocol::now_ns();
+    })
+}
+
+/// Sends the commit of step `step`: whose command counts, per subsystem.
+pub fn send_commit(
+    publisher: &SlicePub<CommitHeader, u32>,
+    step: u64,
+    sources: &[u32],
+) -> Result<(), ProtocolError> {
+    send_slice(publisher, sources.len(), |h, s| {
+        h.step = step;
+        s.copy_from_slice(sources);
+    })
+}
