@@ -10,6 +10,7 @@ use crate::tightening::{
     tightening_steps, untightened_output_sets, OutputConstraints, TightenedOutputs,
     TighteningMethod,
 };
+use std::sync::Arc;
 use nalgebra::DMatrix;
 
 /// What the designer chooses (Section 2.3).
@@ -34,7 +35,8 @@ pub struct DesignSpec {
 pub struct RobustDesign {
     pub system: LinearSystem,
     pub disturbance: ConvexSet,
-    pub constraints: OutputConstraints,
+    /// Shared: a team's subsystem designs all point at the one team constraint set.
+    pub constraints: Arc<OutputConstraints>,
     pub horizon: usize,
     pub policy: CandidatePolicy,
     /// `L(0..N)` (eq. 2.9).
@@ -122,7 +124,7 @@ impl RobustDesign {
         Ok(Self {
             system: sys.clone(),
             disturbance: spec.disturbance.clone(),
-            constraints: spec.constraints.clone(),
+            constraints: Arc::new(spec.constraints.clone()),
             horizon: spec.horizon,
             policy,
             transitions,

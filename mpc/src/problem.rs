@@ -295,10 +295,10 @@ impl MpcProblem {
             let yv = &sys.c * &xs[j].sv + &sys.d * sel_u(j, nv);
             let yx = &sys.c * &xs[j].sx;
             let (gc, hc, gv, hx) = (
-                &out.rows * &yc,
-                &out.rows * &ycx,
-                &out.rows * &yv,
-                &out.rows * &yx,
+                &*out.rows * &yc,
+                &*out.rows * &ycx,
+                &*out.rows * &yv,
+                &*out.rows * &yx,
             );
             for i in 0..gc.nrows() {
                 let pi = row(&out.rows, i);

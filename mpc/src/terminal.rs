@@ -246,7 +246,7 @@ pub fn passive_aperture(
         )));
     }
     let e = row_space_basis(&periodicity, PERIODICITY_RANK_TOL);
-    let p = &outputs.rows;
+    let p: &DMatrix<f64> = &outputs.rows;
     let q = &outputs.offsets[last];
     let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
     let mut cones = Vec::new();
@@ -309,7 +309,7 @@ fn last_sets(
         ));
     }
     let last = outputs.len() - 1;
-    let yn = HPolytope::new(outputs.rows.clone(), outputs.offsets[last].clone())?;
+    let yn = HPolytope::new((*outputs.rows).clone(), outputs.offsets[last].clone())?;
     let lw = if robust {
         ConvexSet::image(l_n.clone(), w.clone())?
     } else {

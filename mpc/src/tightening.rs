@@ -3,10 +3,10 @@
 //! approximation of Remark 2.7.
 
 use crate::error::{dim_err, MpcError, Result};
-use crate::linalg::row;
 use crate::policy::CandidatePolicy;
 use crate::sets::{ConvexSet, HPolytope};
 use crate::solver::{solve_offline, Cone, ConicProblem, OfflineResult, Triplets};
+use std::sync::Arc;
 use nalgebra::{DMatrix, DVector};
 
 /// Second-order-cone output constraint `‖S y‖₂ ≤ radius` (e.g. ‖(y3, y4)‖₂ ≤ 0.25 in
@@ -90,7 +90,9 @@ pub enum TighteningMethod {
 /// vary with `j` (eq. 2.8).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TightenedOutputs {
-    pub rows: DMatrix<f64>,
+    /// `P`, shared by every `Y(j)` and, in a team, by every subsystem's design (for P
+    /// masses it has ~P² rows: one copy, not one per subsystem).
+    pub rows: Arc<DMatrix<f64>>,
     /// `q(j)` for `j = 0..N`.
     pub offsets: Vec<DVector<f64>>,
     pub soc_selectors: Vec<DMatrix<f64>>,
@@ -110,7 +112,7 @@ impl TightenedOutputs {
     /// `Y(j)` as output constraints.
     pub fn set(&self, j: usize) -> OutputConstraints {
         let polytope =
-            HPolytope::new(self.rows.clone(), self.offsets[j].clone()).expect("consistent sizes");
+            HPolytope::new((*self.rows).clone(), self.offsets[j].clone()).expect("consistent sizes");
         let socs = self
             .soc_selectors
             .iter()
@@ -127,7 +129,7 @@ impl TightenedOutputs {
     /// margin of Section 2.5 is the negative of this for `j = 0`.
     pub fn violation(&self, j: usize, y: &DVector<f64>) -> f64 {
         let mut v = f64::NEG_INFINITY;
-        let py = &self.rows * y;
+        let py = &*self.rows * y;
         for i in 0..py.len() {
             v = v.max(py[i] - self.offsets[j][i]);
         }
@@ -185,11 +187,34 @@ pub fn tightening_steps(
     };
     let mut rows = Vec::with_capacity(policy.gains.len());
     let mut cones = Vec::with_capacity(policy.gains.len());
+    let nx = c.ncols();
     for (j, k) in policy.gains.iter().enumerate() {
         let m = (c + d * k) * &l[j];
+        // the direction of row i is mᵀ pᵢ; only the outputs this subsystem acts on (the
+        // non-zero rows of m) contribute, which keeps a team's design linear in its rows
+        // rather than quadratic (P masses have P² rows, each subsystem acts on P of them)
+        let acts: Vec<usize> = (0..m.nrows())
+            .filter(|&r| m.row(r).iter().any(|&v| v != 0.0))
+            .collect();
         let mut s = DVector::zeros(p.nrows());
+        let mut dir = DVector::zeros(nx);
         for i in 0..p.nrows() {
-            let dir = m.transpose() * row(p, i);
+            dir.fill(0.0);
+            let mut any = false;
+            for &r in &acts {
+                let a = p[(i, r)];
+                if a != 0.0 {
+                    any = true;
+                    for col in 0..nx {
+                        dir[col] += a * m[(r, col)];
+                    }
+                }
+            }
+            if !any {
+                // the row does not involve this subsystem: h_W(0) = 0
+                s[i] = 0.0;
+                continue;
+            }
             s[i] = match &wbar {
                 None => {
                     let h = w.support(&dir)?;
@@ -225,7 +250,7 @@ impl TighteningSteps {
             radii.push(prev.iter().zip(cs).map(|(r, c)| r - c).collect());
         }
         TightenedOutputs {
-            rows: y.polytope.p.clone(),
+            rows: Arc::new(y.polytope.p.clone()),
             offsets,
             soc_selectors: y.socs.iter().map(|s| s.selector.clone()).collect(),
             soc_radii: radii,
@@ -294,7 +319,7 @@ impl TighteningSteps {
 /// The untightened sets `Y(j) = Y` for all `j` (nominal MPC).
 pub fn untightened_output_sets(y: &OutputConstraints, horizon: usize) -> TightenedOutputs {
     TightenedOutputs {
-        rows: y.polytope.p.clone(),
+        rows: Arc::new(y.polytope.p.clone()),
         offsets: vec![y.polytope.q.clone(); horizon + 1],
         soc_selectors: y.socs.iter().map(|s| s.selector.clone()).collect(),
         soc_radii: vec![y.socs.iter().map(|s| s.radius).collect(); horizon + 1],

@@ -162,8 +162,10 @@ impl TeamDesign {
                     .collect();
             }
         }
+        let team_rows = Arc::new(spec.constraints.polytope.p.clone());
+        let team_constraints = Arc::new(spec.constraints.clone());
         let sets = |k: usize| TightenedOutputs {
-            rows: spec.constraints.polytope.p.clone(),
+            rows: team_rows.clone(),
             offsets: q[k].clone(),
             soc_selectors: spec
                 .constraints
@@ -173,8 +175,24 @@ impl TeamDesign {
                 .collect(),
             soc_radii: r[k].clone(),
         };
+        // The recursion only shrinks the sets when every tightening step is ≥ 0 (the
+        // usual case: 0 ∈ W_p): Y_P(0) ⊇ … ⊇ Y_1(0) ⊇ Y_P(1) ⊇ … ⊇ Y_1(N). Then only the
+        // last, Y_1(N), needs the emptiness LP; it is non-empty exactly when all are.
+        // (The check was P (N+1) LPs on polytopes of P² rows for P masses: most of a
+        // team design's time.)
+        let nested = steps.iter().all(|s| {
+            s.rows.iter().all(|v| v.iter().all(|&x| x >= 0.0))
+                && s.cones.iter().all(|v| v.iter().all(|&x| x >= 0.0))
+        });
+        let smallest_ok = nested && {
+            let poly = HPolytope::new(spec.constraints.polytope.p.clone(), q[0][n].clone())?;
+            r[0][n].iter().all(|&x| x >= 0.0) && !poly.is_empty()?
+        };
         for k in 0..np {
             for j in 0..=n {
+                if smallest_ok {
+                    break;
+                }
                 let poly = HPolytope::new(spec.constraints.polytope.p.clone(), q[k][j].clone())?;
                 if r[k][j].iter().any(|&x| x < 0.0) || poly.is_empty()? {
                     return Err(MpcError::Design(format!(
@@ -190,16 +208,27 @@ impl TeamDesign {
         // (4.10b): Σ_p (C_p + D_p K_f,p) x_p ∈ Y_Np(N) for every x_p ∈ R_p (the candidate's
         // terminal step acts at x̃_p(N) ∈ Q_p ⊕ L_p(N)W_p ⊆ R_p — the thesis writes Q_p,
         // which is the same set only when L_p(N) = 0), row by row with support functions
+        // (C_p + D_p K_f,p)ᵀ once per subsystem with a terminal polytope (the origin
+        // contributes nothing)
+        let terminal_maps: Vec<(&HPolytope, DMatrix<f64>)> = spec
+            .subsystems
+            .iter()
+            .filter_map(|s| match &s.terminal {
+                TerminalSpec::Polytope { set, .. } => {
+                    let k = terminal_gain(&s.terminal, s.system.nu(), s.system.nx());
+                    Some((set, (&s.system.c + &s.system.d * &k).transpose()))
+                }
+                _ => None,
+            })
+            .collect();
         for i in 0..nrows {
+            if terminal_maps.is_empty() {
+                break;
+            }
             let pi = crate::linalg::row(&spec.constraints.polytope.p, i);
             let mut h = 0.0;
-            for s in &spec.subsystems {
-                let k = terminal_gain(&s.terminal, s.system.nu(), s.system.nx());
-                let dir = (&s.system.c + &s.system.d * &k).transpose() * &pi;
-                h += match &s.terminal {
-                    TerminalSpec::Polytope { set, .. } => set.support(&dir)?,
-                    _ => 0.0, // the origin
-                };
+            for (set, mt) in &terminal_maps {
+                h += set.support(&(mt * &pi))?;
             }
             if h > centralized_sets.offsets[n][i] + crate::sets::SET_TOL {
                 return Err(MpcError::Design(format!(
@@ -264,7 +293,7 @@ impl TeamDesign {
             subproblems.push(Arc::new(RobustDesign {
                 system: s.system.clone(),
                 disturbance: s.disturbance.clone(),
-                constraints: spec.constraints.clone(),
+                constraints: team_constraints.clone(),
                 horizon: n,
                 policy: policies[p].clone(),
                 transitions: transitions[p].clone(),
@@ -453,7 +482,7 @@ fn stacked(
     let design = RobustDesign {
         system,
         disturbance: ConvexSet::Product(subs.iter().map(|s| s.disturbance.clone()).collect()),
-        constraints: spec.constraints.clone(),
+        constraints: Arc::new(spec.constraints.clone()),
         horizon: n,
         policy: CandidatePolicy { gains },
         transitions: ls,
