@@ -90,7 +90,12 @@ fn kinds() -> Vec<Kind> {
 
 /// The in-process run of the same scenario and flags (lockstep): its trajectories and
 /// digest.
-fn in_process(kind: &Kind, file: &Path, steps: usize, deadline_ms: Option<f64>) -> mpc::team_kind::KindRun {
+fn in_process(
+    kind: &Kind,
+    file: &Path,
+    steps: usize,
+    deadline_ms: Option<f64>,
+) -> mpc::team_kind::KindRun {
     let team = load_team_run(
         file,
         &RunOverrides {
@@ -127,14 +132,23 @@ fn lockstep_runs_equal_the_in_process_run_bit_for_bit() {
         let (states, controls) = plant_trajectory(&dir);
         assert_eq!(states.len(), reference.states.len(), "{}: steps", kind.name);
         for k in 0..states.len() {
-            assert_eq!(states[k], reference.states[k], "{}: states at step {k}", kind.name);
+            assert_eq!(
+                states[k], reference.states[k],
+                "{}: states at step {k}",
+                kind.name
+            );
             assert_eq!(
                 controls[k], reference.controls[k],
                 "{}: controls at step {k}",
                 kind.name
             );
         }
-        assert_eq!(s["state_digest"], reference.digest.as_str(), "{}", kind.name);
+        assert_eq!(
+            s["state_digest"],
+            reference.digest.as_str(),
+            "{}",
+            kind.name
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
@@ -177,8 +191,15 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
         let name = kind.name;
         assert_eq!(s["infeasible_subproblems"], 0, "{name}: {s}");
         assert_eq!(s["true_violations"], 0, "{name}: {s}");
-        assert_eq!(s["dead_agents"], serde_json::json!([kind.victim]), "{name}: {s}");
-        assert!(s["status"].as_str().unwrap().contains("died"), "{name}: {s}");
+        assert_eq!(
+            s["dead_agents"],
+            serde_json::json!([kind.victim]),
+            "{name}: {s}"
+        );
+        assert!(
+            s["status"].as_str().unwrap().contains("died"),
+            "{name}: {s}"
+        );
         let stand_ins = s["stand_in_steps"].as_u64().unwrap() as i64;
         assert!(
             stand_ins >= kind.restart_after - kind.kill_after - 1,
@@ -189,12 +210,20 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
             assert_eq!(u["reached_goal"], u["uavs"], "{name}: {s}");
         }
         // it rejoined: the restarted agent planned again itself
-        assert_eq!(s["rejoined_agents"], serde_json::json!([kind.victim]), "{name}: {s}");
+        assert_eq!(
+            s["rejoined_agents"],
+            serde_json::json!([kind.victim]),
+            "{name}: {s}"
+        );
         let after: Vec<i64> = own_hops(&dir, kind.victim)
             .into_iter()
             .filter(|&k| k > killed_at + 1)
             .collect();
-        assert!(!after.is_empty(), "{name}: agent {} never planned again", kind.victim);
+        assert!(
+            !after.is_empty(),
+            "{name}: agent {} never planned again",
+            kind.victim
+        );
         assert!(after.iter().all(|&k| k > restarted_at), "{name}: {after:?}");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -228,7 +257,10 @@ fn agents_that_always_miss_the_deadline_run_every_step_on_stand_ins() {
             })
             .collect();
         assert!(!hops.is_empty(), "{name}");
-        assert!(hops.iter().all(|&(_, st)| st), "{name}: an agent's late plan was used");
+        assert!(
+            hops.iter().all(|&(_, st)| st),
+            "{name}: an agent's late plan was used"
+        );
         assert_eq!(
             s["deadline_misses"].as_u64().unwrap(),
             hops.len() as u64,
@@ -259,7 +291,12 @@ fn two_concurrent_runs_equal_each_other_and_the_in_process_run() {
         let reference = in_process(&kind, &kind.fault_file, kind.steps.min(20), None);
         for (s, d) in summaries.iter().zip(&dirs) {
             assert_eq!(s["status"], "ok", "{}: {s}", kind.name);
-            assert_eq!(s["state_digest"], reference.digest.as_str(), "{}: {s}", kind.name);
+            assert_eq!(
+                s["state_digest"],
+                reference.digest.as_str(),
+                "{}: {s}",
+                kind.name
+            );
             let _ = std::fs::remove_dir_all(d);
         }
     }

@@ -131,7 +131,10 @@ pub fn summary_of(child: std::process::Child) -> Value {
 pub fn wait_until(what: &str, timeout: std::time::Duration, mut f: impl FnMut() -> bool) {
     let end = std::time::Instant::now() + timeout;
     while !f() {
-        assert!(std::time::Instant::now() < end, "timed out waiting for {what}");
+        assert!(
+            std::time::Instant::now() < end,
+            "timed out waiting for {what}"
+        );
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
 }
@@ -149,8 +152,7 @@ pub fn pid_of(dir: &Path, name: &str) -> i32 {
 /// Restarts process `name` of a run with its original command line (`commands.json`).
 pub fn restart(dir: &Path, name: &str) -> std::process::Child {
     let commands: Vec<Value> =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap()).unwrap();
     let cmd = commands.iter().find(|c| c["name"] == name).expect(name);
     let args: Vec<String> = cmd["args"]
         .as_array()

@@ -14,8 +14,8 @@ use dmpc_protocol::ports::{
 };
 use dmpc_protocol::*;
 use dmpc_runtime::convert::{plan_len, view, write_plan, PlanMeta};
-use dmpc_runtime::wire::{send_command, Measurement, Token};
 use dmpc_runtime::events::{emit, Event, Planned, Role};
+use dmpc_runtime::wire::{send_command, Measurement, Token};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, Subproblem, TeamKind};
@@ -288,7 +288,9 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         let order = tok.order.clone();
         let position = tok.position;
         if order.get(position) != Some(&p) || order.iter().any(|&q| q >= np) {
-            skip(format!("a token with order {order:?} at position {position}"));
+            skip(format!(
+                "a token with order {order:?} at position {position}"
+            ));
             continue;
         }
         // our own plan the token names: kept locally, or rebuilt from the message (the

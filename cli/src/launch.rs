@@ -80,7 +80,8 @@ fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
 pub fn run(a: &RunArgs) -> Result<(), String> {
     let stale = remove_stale_runs();
     // what the launcher needs: the name, the team size and the step's wall length
-    let team = dmpc_scenario::load_team_run(&a.scenario, &a.overrides()).map_err(|e| e.to_string())?;
+    let team =
+        dmpc_scenario::load_team_run(&a.scenario, &a.overrides()).map_err(|e| e.to_string())?;
     // the message sizes follow from the team (no fixed limit); a design error shows here
     team.capacity()
         .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
@@ -127,7 +128,10 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         }
     };
     opt("--vehicles", a.vehicles.map(|v| v.to_string()));
-    opt("--clock", a.clock.map(|c| dmpc_runtime::clock_name(c).to_string()));
+    opt(
+        "--clock",
+        a.clock.map(|c| dmpc_runtime::clock_name(c).to_string()),
+    );
     opt("--steps", a.steps.map(|v| v.to_string()));
     opt("--seed", a.seed.map(|v| v.to_string()));
     opt("--deadline-ms", a.deadline_ms.map(|v| v.to_string()));

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 fn load(path: &Path) -> Result<PredictLoaded, ScenarioError> {
     let text = scenario::read(path)?;
-    if !predict_scenario::is_predict(&text) {
+    if dmpc_scenario::kind_of(&text) != dmpc_scenario::FileKind::Predict {
         return Err(ScenarioError::Field {
             file: path.to_path_buf(),
             field: "predict".into(),
@@ -373,7 +373,7 @@ fn predict_point(
 
 pub fn study(a: &StudyArgs) -> Result<(), ScenarioError> {
     let text = crate::scenario::read(&a.scenario)?;
-    if dmpc_scenario::uav_scenario::is_uav_team(&text) {
+    if dmpc_scenario::kind_of(&text) == dmpc_scenario::FileKind::Uav {
         let field = |reason: String| ScenarioError::Field {
             file: a.scenario.clone(),
             field: "--sizes".into(),

@@ -2,6 +2,7 @@
 
 use crate::plot;
 use crate::scenario::{self, ScenarioError};
+use dmpc_scenario::FileKind;
 use indicatif::{ProgressBar, ProgressStyle};
 use mpc::controller::ControllerOptions;
 use mpc::convergence::convergence_bounds;
@@ -30,17 +31,12 @@ pub(crate) fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
 
 pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     let text = scenario::read(path)?;
-    if crate::team_scenario::is_team(&text) {
-        return crate::team_report::design(path, &text, as_json);
-    }
-    if dmpc_scenario::vh_scenario::is_variable_horizon(&text) {
-        return crate::vh_report::design(path, &text, as_json);
-    }
-    if dmpc_scenario::uav_scenario::is_uav_team(&text) {
-        return crate::uav_report::design(path, &text, as_json);
-    }
-    if dmpc_scenario::predict_scenario::is_predict(&text) {
-        return crate::predict_report::design(path, as_json);
+    match dmpc_scenario::kind_of(&text) {
+        FileKind::Team => return crate::team_report::design(path, &text, as_json),
+        FileKind::VariableHorizon => return crate::vh_report::design(path, &text, as_json),
+        FileKind::Uav => return crate::uav_report::design(path, &text, as_json),
+        FileKind::Predict => return crate::predict_report::design(path, as_json),
+        FileKind::Single => {}
     }
     let loaded = scenario::parse(&text, path)?;
     let design = RobustDesign::new(&loaded.spec).map_err(|e| design_error(path, e))?;
@@ -293,14 +289,11 @@ pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     let text = scenario::read(&a.scenario)?;
-    if crate::team_scenario::is_team(&text) {
-        return crate::team_report::sim(a, &text);
-    }
-    if dmpc_scenario::vh_scenario::is_variable_horizon(&text) {
-        return crate::vh_report::sim(a, &text);
-    }
-    if dmpc_scenario::uav_scenario::is_uav_team(&text) {
-        return crate::uav_report::sim(a, &text);
+    match dmpc_scenario::kind_of(&text) {
+        FileKind::Team => return crate::team_report::sim(a, &text),
+        FileKind::VariableHorizon => return crate::vh_report::sim(a, &text),
+        FileKind::Uav => return crate::uav_report::sim(a, &text),
+        FileKind::Predict | FileKind::Single => {}
     }
     if a.method.is_some() {
         return Err(ScenarioError::Field {

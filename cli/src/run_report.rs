@@ -20,7 +20,9 @@ impl RunLogs {
     fn read(out: &Path) -> Self {
         let mut agents = Vec::new();
         while out.join(format!("agent-{}.jsonl", agents.len())).is_file() {
-            agents.push(events::read(&out.join(format!("agent-{}.jsonl", agents.len()))));
+            agents.push(events::read(
+                &out.join(format!("agent-{}.jsonl", agents.len())),
+            ));
         }
         Self {
             coord: events::read(&out.join("coordinator.jsonl")),
@@ -76,7 +78,10 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
     let hops: Vec<&Hop> = logs.hops().collect();
     let agent_hops: Vec<&&Hop> = hops.iter().filter(|h| !h.stand_in).collect();
     let stand_ins = hops.iter().filter(|h| h.stand_in).count();
-    let infeasible = hops.iter().filter(|h| h.status == STATUS_INFEASIBLE).count();
+    let infeasible = hops
+        .iter()
+        .filter(|h| h.status == STATUS_INFEASIBLE)
+        .count();
     let agent_fallbacks = agent_hops
         .iter()
         .filter(|h| h.status == STATUS_FALLBACK)

@@ -55,7 +55,10 @@ pub fn set_json(s: &HPolytope) -> Value {
 
 pub fn sets(a: &SetsArgs) -> Result<(), ScenarioError> {
     let text = scenario::read(&a.scenario)?;
-    if crate::team_scenario::is_team(&text) || dmpc_scenario::predict_scenario::is_predict(&text) {
+    if matches!(
+        dmpc_scenario::kind_of(&text),
+        dmpc_scenario::FileKind::Team | dmpc_scenario::FileKind::Predict
+    ) {
         return Err(ScenarioError::Field {
             file: a.scenario.clone(),
             field: "(scenario kind)".into(),

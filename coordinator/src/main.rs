@@ -15,8 +15,8 @@ use dmpc_protocol::ports::{
 };
 use dmpc_protocol::*;
 use dmpc_runtime::convert::{plan_len, view, write_plan, PlanCopy, PlanMeta};
-use dmpc_runtime::wire::{send_command, send_commit, Measurement, Token};
 use dmpc_runtime::events::{emit, Event, Hop, Role};
+use dmpc_runtime::wire::{send_command, send_commit, Measurement, Token};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, TeamKind};
@@ -262,7 +262,9 @@ impl<K: TeamKind> Coordinator<K> {
 
     fn drain_measurements(&mut self, q: usize) -> Result<()> {
         let list = &mut self.measured[q];
-        drain_slice(&self.meas_subs[q], |h, s| list.extend(Measurement::read(h, s)))?;
+        drain_slice(&self.meas_subs[q], |h, s| {
+            list.extend(Measurement::read(h, s))
+        })?;
         while list.len() > 4 {
             list.pop_front();
         }
@@ -271,7 +273,7 @@ impl<K: TeamKind> Coordinator<K> {
 
     /// The newest step at least `k` every subsystem has been measured at (the plant may
     /// be further in realtime, after an overrun), and those measurements.
-    fn measurements(&mut self, k: u64) -> Result<(u64, Vec<(DVector<f64>, DVector<f64>)>)> {
+    fn measurements(&mut self, k: u64) -> Result<(u64, Vec<Measurement>)> {
         for q in 0..self.np() {
             self.drain_measurements(q)?;
         }
@@ -291,12 +293,9 @@ impl<K: TeamKind> Coordinator<K> {
             .iter()
             .enumerate()
             .map(|(q, l)| {
-                l.iter()
-                    .find(|m| m.step == newest)
-                    .map(|m| (m.z.clone(), m.u_in_force.clone()))
-                    .ok_or_else(|| {
-                        Failure(format!("no measurement of subsystem {q} at step {newest}"))
-                    })
+                l.iter().find(|m| m.step == newest).cloned().ok_or_else(|| {
+                    Failure(format!("no measurement of subsystem {q} at step {newest}"))
+                })
             })
             .collect::<Result<Vec<_>>>()?;
         Ok((newest, xs))
@@ -378,7 +377,9 @@ impl<K: TeamKind> Coordinator<K> {
         };
         let p = pd.p;
         let v = view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| {
-            Failure(format!("the plan message of subsystem {p} has inconsistent lengths"))
+            Failure(format!(
+                "the plan message of subsystem {p} has inconsistent lengths"
+            ))
         })?;
         let plan = self.kind.decode(p, &v)?;
         let shared = self.kind.decode_shared(p, &v)?;
@@ -452,16 +453,16 @@ impl<K: TeamKind> Coordinator<K> {
             // with offsets (realtime), only the first subsystem in the order is measured
             // by now; the step's wall start follows from that measurement's instant
             let mut step_wall_ns = 0u64;
-            let (seen, states) = if staggered_realtime && k > 0 && !self.kind.schedule_needs_states()
-            {
-                let first = self.kind.schedule(k as usize, None)?[0];
-                let (at, ..) = self.measurement_of(first, k, period)?;
-                step_wall_ns = at.saturating_sub(wall_ns(timing.measure[first]));
-                (k, None)
-            } else {
-                let (s, xs) = self.measurements(k)?;
-                (s, Some(xs))
-            };
+            let (seen, states) =
+                if staggered_realtime && k > 0 && !self.kind.schedule_needs_states() {
+                    let first = self.kind.schedule(k as usize, None)?[0];
+                    let (at, ..) = self.measurement_of(first, k, period)?;
+                    step_wall_ns = at.saturating_sub(wall_ns(timing.measure[first]));
+                    (k, None)
+                } else {
+                    let (s, xs) = self.measurements(k)?;
+                    (s, Some(xs))
+                };
             if seen > k {
                 // realtime: the plant moved on while the team was still planning.
                 // Algorithm 4.1 needs every step planned (each plan shifts the previous)
@@ -471,7 +472,7 @@ impl<K: TeamKind> Coordinator<K> {
             }
             let zs: Option<Vec<DVector<f64>>> = states
                 .as_ref()
-                .map(|v| v.iter().map(|(z, _)| z.clone()).collect());
+                .map(|v| v.iter().map(|m| m.z.clone()).collect());
             let order = self.kind.schedule(k as usize, zs.as_deref())?;
             if order.is_empty() {
                 emit(&Event::Done {
@@ -486,21 +487,30 @@ impl<K: TeamKind> Coordinator<K> {
                 let estimates: Vec<DVector<f64>> = states
                     .iter()
                     .enumerate()
-                    .map(|(q, (z, u))| self.kind.estimate(q, z, u))
+                    .map(|(q, m)| self.kind.estimate(q, &m.z, &m.u_in_force))
                     .collect();
                 let t0 = Instant::now();
-                let (plans, detail) = self.kind.initial_plans(&order, &estimates)?;
+                let initial = self.kind.initial_plans(&order, &estimates)?;
                 emit(&Event::Initial {
                     solve_us: t0.elapsed().as_secs_f64() * 1e6,
-                    binaries: detail.binaries,
+                    binaries: initial.detail.binaries,
                 });
-                for (q, plan) in plans {
+                for (q, plan) in initial.plans {
                     let from = estimates[q].clone();
                     self.publish_own(q, k, STATUS_INITIAL, Held { plan, from })?;
                 }
-            } else if let Some(p) =
-                self.plan_step(k, &order, &changes.moved, step_start, step_wall_ns, deadline, period, &wall_ns, staggered_realtime, &timing)?
-            {
+            } else if let Some(p) = self.plan_step(
+                k,
+                &order,
+                &changes.moved,
+                step_start,
+                step_wall_ns,
+                deadline,
+                period,
+                &wall_ns,
+                staggered_realtime,
+                &timing,
+            )? {
                 emit(&Event::Step {
                     step: k,
                     wall_us: us_between(step_start, now_ns()),
@@ -636,9 +646,15 @@ impl<K: TeamKind> Coordinator<K> {
                     let alive = self.members[p].pid.is_some_and(runs::process_alive);
                     if !alive && !self.members[p].dead {
                         self.members[p].dead = true;
-                        emit(&Event::AgentDead { step: k, subsystem: p });
+                        emit(&Event::AgentDead {
+                            step: k,
+                            subsystem: p,
+                        });
                     } else if alive {
-                        emit(&Event::DeadlineMissed { step: k, subsystem: p });
+                        emit(&Event::DeadlineMissed {
+                            step: k,
+                            subsystem: p,
+                        });
                     }
                     self.settle(&mut pending)?;
                     // the candidate from the accepted plan and the state the agent would

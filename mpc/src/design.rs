@@ -10,8 +10,8 @@ use crate::tightening::{
     tightening_steps, untightened_output_sets, OutputConstraints, TightenedOutputs,
     TighteningMethod,
 };
-use std::sync::Arc;
 use nalgebra::DMatrix;
+use std::sync::Arc;
 
 /// What the designer chooses (Section 2.3).
 #[derive(Debug, Clone, PartialEq)]

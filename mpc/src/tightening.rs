@@ -6,8 +6,8 @@ use crate::error::{dim_err, MpcError, Result};
 use crate::policy::CandidatePolicy;
 use crate::sets::{ConvexSet, HPolytope};
 use crate::solver::{solve_offline, Cone, ConicProblem, OfflineResult, Triplets};
-use std::sync::Arc;
 use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
 
 /// Second-order-cone output constraint `‖S y‖₂ ≤ radius` (e.g. ‖(y3, y4)‖₂ ≤ 0.25 in
 /// Section 6.2).
@@ -111,8 +111,8 @@ impl TightenedOutputs {
 
     /// `Y(j)` as output constraints.
     pub fn set(&self, j: usize) -> OutputConstraints {
-        let polytope =
-            HPolytope::new((*self.rows).clone(), self.offsets[j].clone()).expect("consistent sizes");
+        let polytope = HPolytope::new((*self.rows).clone(), self.offsets[j].clone())
+            .expect("consistent sizes");
         let socs = self
             .soc_selectors
             .iter()

@@ -59,8 +59,7 @@ fn masses_through_the_traits_reproduce_simulate_team() {
     )
     .unwrap();
     let mut kind = MassTeam::new(&spec, &order, reorder, None, SolverSettings::default()).unwrap();
-    let mut world =
-        TrueMasses::new(&spec, &x0, vec![None; 3], None, SampleMode::Uniform).unwrap();
+    let mut world = TrueMasses::new(&spec, &x0, vec![None; 3], None, SampleMode::Uniform).unwrap();
     let run = run_in_process(&mut kind, &mut world, steps, 11).unwrap();
     assert_eq!(run.infeasible_at, None);
     assert_eq!(run.states.len(), steps);

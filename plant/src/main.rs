@@ -447,7 +447,10 @@ fn settle_command(
             )));
         }
         totals.missed += 1;
-        emit(&Event::CommandMissed { step: k, subsystem: p });
+        emit(&Event::CommandMissed {
+            step: k,
+            subsystem: p,
+        });
         return Ok((None, 0.0));
     };
     *latency_us = us_between(measured_ns, a.at_ns);
@@ -460,7 +463,10 @@ fn settle_command(
     if late >= timing.period - timing.allowance(p) {
         // only by timer jitter: it arrived as the next measurement is due
         totals.missed += 1;
-        emit(&Event::CommandMissed { step: k, subsystem: p });
+        emit(&Event::CommandMissed {
+            step: k,
+            subsystem: p,
+        });
         return Ok((None, 0.0));
     }
     if late > 0.0 && timing.staggered {

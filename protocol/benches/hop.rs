@@ -18,11 +18,12 @@ fn pingpong(c: &mut Criterion) {
     for (label, mode) in [("event", WaitMode::Event), ("spin", WaitMode::Spin)] {
         let stop = Arc::new(AtomicBool::new(false));
         let (cfg2, stop2) = (cfg.clone(), stop.clone());
-        let ports = Ports::new(&cfg, "ping", 2).unwrap();
+        let ports = Ports::new(&cfg, "ping", dmpc_protocol::Sizes::new(2, 1, 1, 1, 1)).unwrap();
         let ping = ports.notifier("bench/ping").unwrap();
         let pong_l = ports.listener("bench/pong").unwrap();
         let echo = std::thread::spawn(move || {
-            let ports = Ports::new(&cfg2, "pong", 2).unwrap();
+            let ports =
+                Ports::new(&cfg2, "pong", dmpc_protocol::Sizes::new(2, 1, 1, 1, 1)).unwrap();
             let ping_l = ports.listener("bench/ping").unwrap();
             let pong = ports.notifier("bench/pong").unwrap();
             let mut ids = Vec::new();

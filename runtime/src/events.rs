@@ -130,18 +130,37 @@ pub enum Event {
         subsystems: usize,
     },
     /// The coordinator has every process connected.
-    Connected { agents: usize, startup_ms: f64 },
+    Connected {
+        agents: usize,
+        startup_ms: f64,
+    },
     /// Algorithm 4.1 step 1, solved by the coordinator.
     Initial {
         solve_us: f64,
         binaries: Option<usize>,
     },
-    Reorder { step: u64, order: Vec<usize> },
-    GoalChange { step: u64, subsystems: Vec<usize> },
+    Reorder {
+        step: u64,
+        order: Vec<usize>,
+    },
+    GoalChange {
+        step: u64,
+        subsystems: Vec<usize>,
+    },
     /// A restarted agent said hello: it gets tokens again.
-    Rejoined { step: u64, subsystem: usize, pid: u32 },
-    AgentDead { step: u64, subsystem: usize },
-    DeadlineMissed { step: u64, subsystem: usize },
+    Rejoined {
+        step: u64,
+        subsystem: usize,
+        pid: u32,
+    },
+    AgentDead {
+        step: u64,
+        subsystem: usize,
+    },
+    DeadlineMissed {
+        step: u64,
+        subsystem: usize,
+    },
     Hop(Hop),
     /// A step of the team as the coordinator ran it.
     Step {
@@ -152,7 +171,10 @@ pub enum Event {
         infeasible: bool,
     },
     /// The coordinator's end: every step run, or every UAV arrived.
-    Done { steps: u64, all_arrived: bool },
+    Done {
+        steps: u64,
+        all_arrived: bool,
+    },
     Planned(Planned),
     /// An agent could not take its turn (the coordinator stands in).
     Skip {
@@ -160,7 +182,9 @@ pub enum Event {
         subsystem: usize,
         reason: String,
     },
-    Shutdown { step: Option<u64> },
+    Shutdown {
+        step: Option<u64>,
+    },
     Refereed(Refereed),
     Violation {
         step: u64,
@@ -175,9 +199,14 @@ pub enum Event {
         allowance_ms: f64,
     },
     /// No command by the next measurement: the previous one held.
-    CommandMissed { step: u64, subsystem: usize },
+    CommandMissed {
+        step: u64,
+        subsystem: usize,
+    },
     PlantDone(PlantDone),
-    Failure { reason: String },
+    Failure {
+        reason: String,
+    },
 }
 
 /// A log line: the event and when it was written (µs of CLOCK_MONOTONIC).

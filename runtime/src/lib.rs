@@ -234,7 +234,11 @@ pub fn watched_alive(c: &Common) -> bool {
 
 /// The `main` of every process: opens `<out>/<name>.jsonl`, runs `body`, and on failure
 /// logs a `failure` event and prints the reason.
-pub fn process_main(out: &std::path::Path, name: &str, body: impl FnOnce() -> Result<()>) -> std::process::ExitCode {
+pub fn process_main(
+    out: &std::path::Path,
+    name: &str,
+    body: impl FnOnce() -> Result<()>,
+) -> std::process::ExitCode {
     if let Err(e) = events::open(out, name) {
         eprintln!("{name}: {e}");
         return std::process::ExitCode::FAILURE;

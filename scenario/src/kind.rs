@@ -108,10 +108,7 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
             TeamRun::Masses(Box::new(team_scenario::parse(&text, path)?))
         }
         FileKind::Uav => TeamRun::Uav(Box::new(uav_scenario::parse(
-            &text,
-            path,
-            o.vehicles,
-            None,
+            &text, path, o.vehicles, None,
         )?)),
         _ => {
             return Err(ScenarioError::Parse {

@@ -81,7 +81,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
             .collect();
         let order = kind.schedule(k, Some(&zs))?;
         if k == 0 {
-            for (p, plan) in kind.initial_plans(&order, &estimates)?.0 {
+            for (p, plan) in kind.initial_plans(&order, &estimates)?.plans {
                 shared[p] = Some(kind.share(p, &plan));
                 held[p] = Some(Held {
                     plan,

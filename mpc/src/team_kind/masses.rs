@@ -4,14 +4,14 @@
 //! thesis's example (point masses); any `TeamSpec` is served.
 
 use super::{
-    Capacity, Changes, Held, Others, PlanRecord, PlanView, Refereed, Sample, SolveDetail,
-    Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
+    Capacity, Changes, Held, InitialPlans, Others, PlanRecord, PlanView, Refereed, Sample,
+    SolveDetail, Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
 };
 use crate::communication::Exchange;
 use crate::dmpc::delays::DelayedTeam;
 use crate::dmpc::{
-    candidate_plan, initial_plans, local_planner, offsets_into, referee, LocalPlanner,
-    SharedPlan, TeamDesign, TeamSpec,
+    candidate_plan, initial_plans, local_planner, offsets_into, referee, LocalPlanner, SharedPlan,
+    TeamDesign, TeamSpec,
 };
 use crate::error::{MpcError, Result};
 use crate::problem::Plan;
@@ -109,8 +109,7 @@ pub fn capacity(spec: &TeamSpec) -> Result<Capacity> {
         .iter()
         .map(|s| (&s.system.c, &s.system.d))
         .collect();
-    let exchange =
-        crate::communication::communication_pattern(&maps)?.exchange(&spec.constraints);
+    let exchange = crate::communication::communication_pattern(&maps)?.exchange(&spec.constraints);
     Ok(capacity_with(spec, &exchange))
 }
 
@@ -199,8 +198,7 @@ impl TeamKind for MassTeam {
         let due = self
             .reorder
             .iter()
-            .filter(|(at, _)| *at > 0 && *at >= from && *at <= k)
-            .last()
+            .rfind(|(at, _)| *at > 0 && *at >= from && *at <= k)
             .map(|(_, o)| o.clone());
         let mut changes = Changes::default();
         if let Some(order) = due {
@@ -235,9 +233,12 @@ impl TeamKind for MassTeam {
         &self,
         _order: &[usize],
         states: &[DVector<f64>],
-    ) -> Result<(Vec<(usize, Plan)>, SolveDetail)> {
+    ) -> Result<InitialPlans<Plan>> {
         let plans = initial_plans(&self.design, states, self.settings)?;
-        Ok((plans.into_iter().enumerate().collect(), SolveDetail::default()))
+        Ok(InitialPlans {
+            plans: plans.into_iter().enumerate().collect(),
+            detail: SolveDetail::default(),
+        })
     }
 
     fn planner(&self, p: usize) -> Result<MassPlanner> {
@@ -317,6 +318,14 @@ impl TeamKind for MassTeam {
     }
 }
 
+/// One step's random numbers: the disturbances (with delays: the forces held over
+/// each control interval) and, with delays, the measurement noises.
+struct Draws {
+    k: usize,
+    w: Vec<DVector<f64>>,
+    noise: Vec<DVector<f64>>,
+}
+
 /// The true subsystems of a QP team: the plant's side.
 pub struct TrueMasses {
     /// The true team (with delays: the original specification, its C_p, D_p).
@@ -329,8 +338,8 @@ pub struct TrueMasses {
     /// True states: at kT, or (with delays) at each subsystem's application instant.
     x: Vec<DVector<f64>>,
     u_prev: Vec<DVector<f64>>,
-    /// Per step: `(k, disturbances or forces, measurement noises)`, the last two steps.
-    draws: Vec<(usize, Vec<DVector<f64>>, Vec<DVector<f64>>)>,
+    /// The random numbers of the last two steps.
+    draws: Vec<Draws>,
     /// The step being settled: the states it started from, the controls applied,
     /// the states and controls at the common instant (delays).
     start: Vec<DVector<f64>>,
@@ -410,10 +419,10 @@ impl TrueMasses {
         })
     }
 
-    fn draws(&self, k: usize) -> Result<&(usize, Vec<DVector<f64>>, Vec<DVector<f64>>)> {
+    fn draws(&self, k: usize) -> Result<&Draws> {
         self.draws
             .iter()
-            .find(|d| d.0 == k)
+            .find(|d| d.k == k)
             .ok_or_else(|| MpcError::Design(format!("plant: step {k} has not begun")))
     }
 }
@@ -459,17 +468,20 @@ impl TrueTeam for TrueMasses {
                 let w: Vec<DVector<f64>> = forces.iter().map(|s| s.sample(rng)).collect();
                 (w, n)
             }
-            None => (self.samplers.iter().map(|s| s.sample(rng)).collect(), Vec::new()),
+            None => (
+                self.samplers.iter().map(|s| s.sample(rng)).collect(),
+                Vec::new(),
+            ),
         };
-        self.draws.retain(|d| d.0 + 1 >= k);
-        self.draws.push((k, w, n));
+        self.draws.retain(|d| d.k + 1 >= k);
+        self.draws.push(Draws { k, w, noise: n });
         Ok((0..self.np).collect())
     }
 
     fn measure(&mut self, k: usize, p: usize) -> Result<Sample> {
         let z = match &self.delays {
             Some((t, ..)) => {
-                let noise = &self.draws(k)?.2[p];
+                let noise = &self.draws(k)?.noise[p];
                 let clean = if k == 0 {
                     t.initial_measurement(p, &self.x0[p])?
                 } else {
@@ -491,7 +503,7 @@ impl TrueTeam for TrueMasses {
         // the model's
         self.irregular[p] = u.is_none() || late > 0.0;
         let u = u.cloned().unwrap_or_else(|| self.u_prev[p].clone());
-        let w = self.draws(k)?.1[p].clone();
+        let w = self.draws(k)?.w[p].clone();
         self.start[p] = self.x[p].clone();
         match &self.delays {
             Some((t, ..)) => {

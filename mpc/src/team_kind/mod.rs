@@ -46,8 +46,7 @@ pub struct PlanRecord {
     pub cost: f64,
 }
 
-impl PlanRecord {
-}
+impl PlanRecord {}
 
 /// A borrowed [`PlanRecord`]: decoding reads a received message where it lies.
 #[derive(Debug, Clone, Copy)]
@@ -142,6 +141,13 @@ pub struct Solved<P> {
     pub plan: Option<P>,
     pub fallback: bool,
     pub solve_time: Duration,
+    pub detail: SolveDetail,
+}
+
+/// Algorithm 4.1 step 1's plans, as `(subsystem, plan)`, and how they were found.
+#[derive(Debug, Clone)]
+pub struct InitialPlans<P> {
+    pub plans: Vec<(usize, P)>,
     pub detail: SolveDetail,
 }
 
@@ -244,7 +250,7 @@ pub trait TeamKind: Sized {
         &self,
         order: &[usize],
         states: &[DVector<f64>],
-    ) -> Result<(Vec<(usize, Self::Plan)>, SolveDetail)>;
+    ) -> Result<InitialPlans<Self::Plan>>;
     /// Subsystem p's subproblem for the current order.
     fn planner(&self, p: usize) -> Result<Self::Planner>;
     /// The stand-in for p when its plan does not come: its candidate from `previous`
@@ -383,4 +389,3 @@ impl StateDigest {
         format!("{:016x}", self.0)
     }
 }
-

@@ -4,8 +4,8 @@
 //! scheduled and get no command.
 
 use super::{
-    Capacity, Changes, Held, Others, PlanRecord, PlanView, Refereed, Sample, SolveDetail,
-    Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
+    Capacity, Changes, Held, InitialPlans, Others, PlanRecord, PlanView, Refereed, Sample,
+    SolveDetail, Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
 };
 use crate::error::{MpcError, Result};
 use crate::milp::MilpSettings;
@@ -173,7 +173,7 @@ impl TeamKind for UavTeam {
         &self,
         order: &[usize],
         states: &[DVector<f64>],
-    ) -> Result<(Vec<(usize, VhPlan)>, SolveDetail)> {
+    ) -> Result<InitialPlans<VhPlan>> {
         let s = initial_plans(&self.design, order, states, &self.first).map_err(|e| {
             MpcError::Design(format!(
                 "no feasible initial solution of the centralized problem: {e}"
@@ -184,7 +184,10 @@ impl TeamKind for UavTeam {
             binaries: Some(s.binaries),
             ..SolveDetail::default()
         };
-        Ok((order.iter().copied().zip(s.plans).collect(), detail))
+        Ok(InitialPlans {
+            plans: order.iter().copied().zip(s.plans).collect(),
+            detail,
+        })
     }
 
     fn planner(&self, p: usize) -> Result<UavPlanner> {
@@ -287,7 +290,11 @@ struct StepRecord {
 }
 
 impl TrueUavs {
-    pub fn new(design: UavTeamDesign, goal_changes: Vec<GoalChange>, mode: SampleMode) -> Result<Self> {
+    pub fn new(
+        design: UavTeamDesign,
+        goal_changes: Vec<GoalChange>,
+        mode: SampleMode,
+    ) -> Result<Self> {
         let np = design.spec.starts.len();
         let force = design.disturbance_sampler(mode)?;
         let xs = design.spec.starts.clone();
@@ -448,7 +455,10 @@ impl TrueTeam for TrueUavs {
             let acc: Vec<DVector<f64>> = r
                 .pieces
                 .iter()
-                .map(|v| v.first().map_or_else(|| DVector::zeros(2), |(_, a)| a.clone()))
+                .map(|v| {
+                    v.first()
+                        .map_or_else(|| DVector::zeros(2), |(_, a)| a.clone())
+                })
                 .collect();
             separation_check(&self.design, &r.start, &acc, &r.flying)
         } else {
@@ -467,7 +477,10 @@ impl TrueTeam for TrueUavs {
             controls: r
                 .controls
                 .iter()
-                .map(|u| u.as_ref().map_or_else(|| vec![0.0, 0.0], |u| u.as_slice().to_vec()))
+                .map(|u| {
+                    u.as_ref()
+                        .map_or_else(|| vec![0.0, 0.0], |u| u.as_slice().to_vec())
+                })
                 .collect(),
             flying: Some(r.flying.clone()),
             min_sample_separation: Some(sep.at_sample),
@@ -482,7 +495,9 @@ impl TrueTeam for TrueUavs {
 
     fn summary(&mut self, steps: usize) -> TrueSummary {
         // a UAV that arrives with the last step counts at that step
-        let _ = self.design.still_flying(steps, &self.xs, &mut self.arrived_at);
+        let _ = self
+            .design
+            .still_flying(steps, &self.xs, &mut self.arrived_at);
         TrueSummary {
             arrived_at: Some(self.arrived_at.clone()),
             min_sample_separation: Some(self.min_sample),
