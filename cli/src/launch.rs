@@ -5,7 +5,6 @@
 use crate::run_report;
 use clap::Args;
 use dmpc_protocol::{remove_stale_runs, RunDir};
-use dmpc_scenario::team_scenario::Clock;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -14,22 +13,8 @@ use std::time::{Duration, Instant};
 pub struct RunArgs {
     /// Team scenario file (TOML), e.g. deploy/scenarios/six-mass.toml.
     pub scenario: PathBuf,
-    /// Resize a `[masses]` team to N vehicles.
-    #[arg(long)]
-    pub vehicles: Option<usize>,
-    /// lockstep (virtual time, deterministic) or realtime (wall-clock period).
-    #[arg(long, value_parser = dmpc_runtime::parse_clock)]
-    pub clock: Option<Clock>,
-    #[arg(long)]
-    pub steps: Option<usize>,
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Per-agent deadline (ms) from token to plan.
-    #[arg(long)]
-    pub deadline_ms: Option<f64>,
-    /// Lockstep: least wall time per step, ms (for demos and fault injection).
-    #[arg(long)]
-    pub pace_ms: Option<f64>,
+    #[command(flatten)]
+    pub flags: dmpc_runtime::RunFlags,
     /// Run folder (default: runs/<scenario>-<time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -52,19 +37,6 @@ struct Proc {
     killed: bool,
 }
 
-impl RunArgs {
-    fn overrides(&self) -> dmpc_scenario::RunOverrides {
-        dmpc_scenario::RunOverrides {
-            vehicles: self.vehicles,
-            clock: self.clock,
-            steps: self.steps,
-            seed: self.seed,
-            deadline_ms: self.deadline_ms,
-            pace_ms: self.pace_ms,
-        }
-    }
-}
-
 fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
     if let Some(d) = &a.bin_dir {
         return Ok(d.clone());
@@ -80,8 +52,8 @@ fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
 pub fn run(a: &RunArgs) -> Result<(), String> {
     let stale = remove_stale_runs();
     // what the launcher needs: the name, the team size and the step's wall length
-    let team =
-        dmpc_scenario::load_team_run(&a.scenario, &a.overrides()).map_err(|e| e.to_string())?;
+    let team = dmpc_scenario::load_team_run(&a.scenario, &a.flags.overrides())
+        .map_err(|e| e.to_string())?;
     // the message sizes follow from the team (no fixed limit); a design error shows here
     team.capacity()
         .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
@@ -121,21 +93,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         "--watch-pid".into(),
         std::process::id().to_string(),
     ];
-    let mut opt = |flag: &str, v: Option<String>| {
-        if let Some(v) = v {
-            common.push(flag.into());
-            common.push(v);
-        }
-    };
-    opt("--vehicles", a.vehicles.map(|v| v.to_string()));
-    opt(
-        "--clock",
-        a.clock.map(|c| dmpc_runtime::clock_name(c).to_string()),
-    );
-    opt("--steps", a.steps.map(|v| v.to_string()));
-    opt("--seed", a.seed.map(|v| v.to_string()));
-    opt("--deadline-ms", a.deadline_ms.map(|v| v.to_string()));
-    opt("--pace-ms", a.pace_ms.map(|v| v.to_string()));
+    common.extend(a.flags.to_args());
     let mut specs: Vec<(String, &PathBuf, Vec<String>)> = vec![
         ("plant".into(), &bins[0], common.clone()),
         ("coordinator".into(), &bins[1], common.clone()),

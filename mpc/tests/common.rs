@@ -174,3 +174,26 @@ pub fn rover_cost() -> StageCost {
         r: DMatrix::identity(2, 2) * 100.0,
     }
 }
+
+/// The uav-team.toml model (T = 1, V = 0.7, F = 0.35, 8-sided polygons, disturbance
+/// 0.035, L = 0.5, N = 22) for `count` UAVs of the thesis's instance `seed`, the plans
+/// keeping `plan_separation` at the samples.
+pub fn uav_team(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team::UavTeamDesign {
+    let (starts, goals) = mpc::uav_team::thesis_instance(count, 0.5, seed);
+    mpc::uav_team::UavTeamDesign::new(&mpc::uav_team::UavTeamSpec {
+        vehicle: mpc::uav::PointMass {
+            dt: 1.0,
+            max_speed: 0.7,
+            max_force: 0.35,
+            sides: 8,
+        },
+        disturbance: 0.035,
+        starts,
+        goals,
+        goal_tolerance: 0.3,
+        separation: 0.5,
+        plan_separation,
+        horizon: 22,
+    })
+    .unwrap()
+}

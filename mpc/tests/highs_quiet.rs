@@ -5,10 +5,11 @@
 
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
-use mpc::uav::PointMass;
-use mpc::uav_team::{simulate_uav_team, thesis_instance, UavMethod, UavTeamDesign, UavTeamSpec};
+use mpc::uav_team::{simulate_uav_team, UavMethod};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
+
+mod common;
 
 static WARNINGS: AtomicUsize = AtomicUsize::new(0);
 static FIRST: Mutex<String> = Mutex::new(String::new());
@@ -36,23 +37,7 @@ impl log::Log for Capture {
 fn uav_team_milps_raise_no_highs_warning() {
     log::set_logger(&CAPTURE).unwrap();
     log::set_max_level(log::LevelFilter::Trace);
-    let (starts, goals) = thesis_instance(3, 0.5, 2);
-    let d = UavTeamDesign::new(&UavTeamSpec {
-        vehicle: PointMass {
-            dt: 1.0,
-            max_speed: 0.7,
-            max_force: 0.35,
-            sides: 8,
-        },
-        disturbance: 0.035,
-        starts,
-        goals,
-        goal_tolerance: 0.3,
-        separation: 0.5,
-        plan_separation: 0.6,
-        horizon: 22,
-    })
-    .unwrap();
+    let d = common::uav_team(3, 2, 0.6);
     let first = MilpSettings {
         first_feasible: true,
         ..MilpSettings::default()

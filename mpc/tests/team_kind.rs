@@ -13,11 +13,10 @@ use mpc::solver::SolverSettings;
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
 use mpc::team_kind::uav::{TrueUavs, UavTeam};
 use mpc::team_kind::{run_in_process, StateDigest};
-use mpc::uav::PointMass;
-use mpc::uav_team::{
-    simulate_uav_team, thesis_instance, GoalChange, UavMethod, UavTeamDesign, UavTeamSpec,
-};
+use mpc::uav_team::{simulate_uav_team, GoalChange, UavMethod};
 use nalgebra::{DMatrix, DVector};
+
+mod common;
 
 fn masses(count: usize, kick: f64) -> mpc::dmpc::TeamSpec {
     point_masses(&MassesParams {
@@ -149,29 +148,9 @@ fn delayed_masses_through_the_traits_reproduce_simulate_delayed_team() {
     }
 }
 
-fn uavs(count: usize, seed: u64) -> UavTeamDesign {
-    let (starts, goals) = thesis_instance(count, 0.5, seed);
-    UavTeamDesign::new(&UavTeamSpec {
-        vehicle: PointMass {
-            dt: 1.0,
-            max_speed: 0.7,
-            max_force: 0.35,
-            sides: 8,
-        },
-        disturbance: 0.035,
-        starts,
-        goals,
-        goal_tolerance: 0.3,
-        separation: 0.5,
-        plan_separation: 0.6,
-        horizon: 22,
-    })
-    .unwrap()
-}
-
 #[test]
 fn uavs_through_the_traits_reproduce_simulate_uav_team_with_a_goal_change() {
-    let d = uavs(3, 2);
+    let d = common::uav_team(3, 2, 0.6);
     let first = MilpSettings {
         first_feasible: true,
         ..MilpSettings::default()

@@ -4,31 +4,14 @@
 //! worst-case disturbances), and between samples at least L; an in-flight goal change
 //! (Section 4.7.3) keeps every subproblem feasible.
 
+mod common;
+
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
-use mpc::uav::PointMass;
-use mpc::uav_team::{
-    simulate_uav_team, thesis_instance, GoalChange, UavMethod, UavTeamDesign, UavTeamSpec,
-};
+use mpc::uav_team::{simulate_uav_team, GoalChange, UavMethod, UavTeamDesign};
 
 fn team(count: usize, seed: u64) -> UavTeamDesign {
-    let (starts, goals) = thesis_instance(count, 0.5, seed);
-    UavTeamDesign::new(&UavTeamSpec {
-        vehicle: PointMass {
-            dt: 1.0,
-            max_speed: 0.7,
-            max_force: 0.35,
-            sides: 8,
-        },
-        disturbance: 0.035,
-        starts,
-        goals,
-        goal_tolerance: 0.3,
-        separation: 0.5,
-        plan_separation: 0.75,
-        horizon: 22,
-    })
-    .unwrap()
+    common::uav_team(count, seed, 0.75)
 }
 
 fn first() -> MilpSettings {

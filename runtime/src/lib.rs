@@ -33,27 +33,67 @@ pub struct Common {
     /// Folder for this process's JSON-lines log.
     #[arg(long)]
     pub out: PathBuf,
-    /// Resize a `[masses]` team to this many vehicles.
-    #[arg(long)]
-    pub vehicles: Option<usize>,
-    /// Override `[run] clock`.
-    #[arg(long, value_parser = parse_clock)]
-    pub clock: Option<Clock>,
-    /// Override `[run] steps`.
-    #[arg(long)]
-    pub steps: Option<usize>,
-    /// Override `[run] seed`.
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Override `[run] deadline_ms`.
-    #[arg(long)]
-    pub deadline_ms: Option<f64>,
-    /// Override `[run] pace_ms` (lockstep: least wall time per step).
-    #[arg(long)]
-    pub pace_ms: Option<f64>,
+    #[command(flatten)]
+    pub flags: RunFlags,
     /// Exit when this process (the launcher) is gone.
     #[arg(long)]
     pub watch_pid: Option<u32>,
+}
+
+/// The flags that override a team scenario's `[run]` (and `--vehicles`): `dmpc run`
+/// takes them and passes the same to every process it starts.
+#[derive(Debug, Clone, Default, Args)]
+pub struct RunFlags {
+    /// Resize the team to N vehicles (a `[masses]` family or a `[uav_team]` instance).
+    #[arg(long)]
+    pub vehicles: Option<usize>,
+    /// lockstep (virtual time, deterministic) or realtime (wall-clock period `run.period_ms`).
+    #[arg(long, value_parser = parse_clock)]
+    pub clock: Option<Clock>,
+    /// Steps to run (default: `run.steps`, else the scenario's `sim` steps).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Seed of the disturbance stream (default: `run.seed`, else `sim.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Per-agent deadline (ms) from token to plan; a later plan is replaced by the
+    /// coordinator's stand-in.
+    #[arg(long)]
+    pub deadline_ms: Option<f64>,
+    /// Lockstep: least wall time per step, ms (for demos and fault injection).
+    #[arg(long)]
+    pub pace_ms: Option<f64>,
+}
+
+impl RunFlags {
+    /// The loader's overrides.
+    pub fn overrides(&self) -> RunOverrides {
+        RunOverrides {
+            vehicles: self.vehicles,
+            clock: self.clock,
+            steps: self.steps,
+            seed: self.seed,
+            deadline_ms: self.deadline_ms,
+            pace_ms: self.pace_ms,
+        }
+    }
+    /// The same flags as command-line arguments (for the processes a launcher starts).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = Vec::new();
+        let mut opt = |flag: &str, v: Option<String>| {
+            if let Some(v) = v {
+                a.push(flag.to_string());
+                a.push(v);
+            }
+        };
+        opt("--vehicles", self.vehicles.map(|v| v.to_string()));
+        opt("--clock", self.clock.map(|c| clock_name(c).to_string()));
+        opt("--steps", self.steps.map(|v| v.to_string()));
+        opt("--seed", self.seed.map(|v| v.to_string()));
+        opt("--deadline-ms", self.deadline_ms.map(|v| v.to_string()));
+        opt("--pace-ms", self.pace_ms.map(|v| v.to_string()));
+        a
+    }
 }
 
 pub fn parse_clock(s: &str) -> std::result::Result<Clock, String> {
@@ -100,24 +140,13 @@ impl From<String> for Failure {
 
 pub type Result<T> = std::result::Result<T, Failure>;
 
-impl Common {
-    /// The command-line overrides of the scenario's `[run]`.
-    pub fn overrides(&self) -> RunOverrides {
-        RunOverrides {
-            vehicles: self.vehicles,
-            clock: self.clock,
-            steps: self.steps,
-            seed: self.seed,
-            deadline_ms: self.deadline_ms,
-            pace_ms: self.pace_ms,
-        }
-    }
-}
-
 /// Loads the team scenario with the command-line overrides applied: the one loader of
 /// the launcher and every process.
 pub fn load(c: &Common) -> Result<TeamRun> {
-    Ok(dmpc_scenario::load_team_run(&c.scenario, &c.overrides())?)
+    Ok(dmpc_scenario::load_team_run(
+        &c.scenario,
+        &c.flags.overrides(),
+    )?)
 }
 
 /// A process loop generic over the planners' side of a team kind (agent, coordinator).
