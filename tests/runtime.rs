@@ -456,3 +456,33 @@ fn uav_runs_refuse_what_they_cannot_do() {
     assert!(err.contains("run.timing") && err.contains("UAV"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Message sizes follow from the scenario: horizons beyond the old compile-time limit of
+/// 32 run, for masses and for UAVs, and the lockstep run still equals the in-process one.
+#[test]
+fn message_sizes_follow_the_scenario() {
+    let dir = temp_dir("sizes");
+    for (name, edit, vehicles) in [
+        ("n-mass.toml", ("horizon = 10", "horizon = 40"), "3"),
+        ("uav-team.toml", ("horizon = 22", "horizon = 40"), "2"),
+    ] {
+        let file = scenario_variant(name, &dir, &[edit]);
+        let out = dir.join(format!("run-{name}"));
+        let s = run_json(&[
+            "run",
+            file.to_str().unwrap(),
+            "--vehicles",
+            vehicles,
+            "--steps",
+            "12",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert_eq!(s["status"], "ok", "{name}: {s}");
+        assert_eq!(s["infeasible_subproblems"], 0, "{name}: {s}");
+        let reference = in_process(&file, Some(vehicles.parse().unwrap()), 12);
+        assert_eq!(s["state_digest"], reference.digest.as_str(), "{name}: {s}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -382,8 +382,8 @@ fn masses(
     horizon: usize,
     tightening: TighteningMethod,
 ) -> Result<TeamSpec, ScenarioError> {
-    if m.count == 0 || m.count > 64 {
-        return Err(cx.err("masses.count", "must be between 1 and 64"));
+    if m.count == 0 {
+        return Err(cx.err("masses.count", "must be >= 1"));
     }
     let params = mpc::dmpc::MassesParams {
         count: m.count,

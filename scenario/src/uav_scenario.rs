@@ -132,8 +132,8 @@ pub fn parse(
     }
     let t = &sc.uav_team;
     let n = count.unwrap_or(t.count);
-    if n == 0 || n > 64 {
-        return Err(cx.err("uav_team.count", "must be between 1 and 64"));
+    if n == 0 {
+        return Err(cx.err("uav_team.count", "must be >= 1"));
     }
     let vehicle = PointMass {
         dt: sc.vehicle.dt,
