@@ -280,6 +280,14 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             skip("no measurement for this step".into());
             continue;
         };
+        if (meas.z.len(), meas.u_in_force.len()) != kind.dims(p) {
+            skip(format!(
+                "a measurement of dimensions {:?}, expected {:?}",
+                (meas.z.len(), meas.u_in_force.len()),
+                kind.dims(p)
+            ));
+            continue;
+        }
         let drain_start = now_ns();
         for s in &ports.plans {
             drain_slice(s, |h, v| store.remember(&kind, h, v))?;
@@ -376,7 +384,11 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         };
         let u0 = kind.first_input(&held.plan);
         // the command first: a plan the coordinator accepts always has its command sent
-        send_command(&ports.cmd_pub, k, p, SOURCE_AGENT, u0)?;
+        // (none for an infeasible subproblem: the run stops, and the stale plan's first
+        // input must not act)
+        if status != STATUS_INFEASIBLE {
+            send_command(&ports.cmd_pub, k, p, SOURCE_AGENT, u0)?;
+        }
         send_slice(&ports.plan_pub, plan_len(&record), |h, s| {
             write_plan(h, s, meta, &record)
         })?;

@@ -298,6 +298,15 @@ impl<K: TeamKind> Coordinator<K> {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
+        for (q, m) in xs.iter().enumerate() {
+            if (m.z.len(), m.u_in_force.len()) != self.kind.dims(q) {
+                return Err(Failure(format!(
+                    "the measurement of subsystem {q} at step {newest} has dimensions {:?}, expected {:?}",
+                    (m.z.len(), m.u_in_force.len()),
+                    self.kind.dims(q)
+                )));
+            }
+        }
         Ok((newest, xs))
     }
 
@@ -313,6 +322,13 @@ impl<K: TeamKind> Coordinator<K> {
         loop {
             self.drain_measurements(q)?;
             if let Some(m) = self.measured[q].iter().find(|m| m.step == k) {
+                if (m.z.len(), m.u_in_force.len()) != self.kind.dims(q) {
+                    return Err(Failure(format!(
+                        "the measurement of subsystem {q} at step {k} has dimensions {:?}, expected {:?}",
+                        (m.z.len(), m.u_in_force.len()),
+                        self.kind.dims(q)
+                    )));
+                }
                 return Ok((m.measured_ns, m.z.clone(), m.u_in_force.clone()));
             }
             if let Some(m) = self.measured[q].iter().find(|m| m.step > k) {
@@ -455,7 +471,12 @@ impl<K: TeamKind> Coordinator<K> {
             let mut step_wall_ns = 0u64;
             let (seen, states) =
                 if staggered_realtime && k > 0 && !self.kind.schedule_needs_states() {
-                    let first = self.kind.schedule(k as usize, None)?[0];
+                    let first = self
+                        .kind
+                        .schedule(k as usize, None)?
+                        .first()
+                        .copied()
+                        .ok_or_else(|| Failure(format!("step {k}: no subsystem is scheduled")))?;
                     let (at, ..) = self.measurement_of(first, k, period)?;
                     step_wall_ns = at.saturating_sub(wall_ns(timing.measure[first]));
                     (k, None)

@@ -143,7 +143,8 @@ struct Inbox {
     arrivals: Vec<Vec<Arrival>>,
     /// Committed source per subsystem, by step.
     commits: Vec<(u64, Vec<u32>)>,
-    stopping: bool,
+    /// The coordinator's shutdown: it committed the steps before this one and no more.
+    stop_at: Option<u64>,
 }
 
 impl Inbox {
@@ -151,7 +152,11 @@ impl Inbox {
         let np = self.arrivals.len();
         // in the reverse of the order they are sent (command, commit, control), so that
         // whatever is seen first has everything it refers to already queued
-        drain(&io.control, |m| self.stopping |= m.kind == CONTROL_SHUTDOWN)?;
+        drain(&io.control, |m| {
+            if m.kind == CONTROL_SHUTDOWN {
+                self.stop_at = Some(self.stop_at.map_or(m.step, |s| s.min(m.step)));
+            }
+        })?;
         drain_slice(&io.commit, |h, s| {
             if s.len() == np {
                 self.commits.push((h.step, s.to_vec()));
@@ -169,6 +174,11 @@ impl Inbox {
             }
         })?;
         Ok(())
+    }
+
+    /// True when the coordinator said it stops before committing step k.
+    fn stops_before(&self, k: u64) -> bool {
+        self.stop_at.is_some_and(|s| s <= k)
     }
 
     fn committed(&self, k: u64) -> Option<&Vec<u32>> {
@@ -264,7 +274,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
     let mut inbox = Inbox {
         arrivals: vec![Vec::new(); np],
         commits: Vec::new(),
-        stopping: false,
+        stop_at: None,
     };
     let mut totals = Totals::default();
     // the wall instant of step 1's start (set when step 0 is committed)
@@ -294,6 +304,11 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                 inbox.sleep_until(&io, start + wall(timing.measure[group[0]]))?;
             } else {
                 inbox.drain(&io)?;
+            }
+            if k > 0 && inbox.stops_before(k - 1) {
+                // realtime: step k − 1 was never committed (the run failed or was cut)
+                emit(&Event::Shutdown { step: Some(last) });
+                return done(&mut world, last, &totals, false);
             }
             if k > 0 {
                 for &p in group {
@@ -349,6 +364,10 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                 }
             }
         }
+        // the coordinator may plan step k while step k − 1 is refereed
+        if k < steps && (over || !staggered_realtime || k == 0) {
+            notify(&io.coord, EVENT_PLANT_READY)?;
+        }
         if k > 0 {
             let r = world.referee((k - 1) as usize)?;
             totals.digest.add_step(&r);
@@ -373,16 +392,14 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
             }));
             last = k;
         }
-        if over {
-            notify(&io.coord, EVENT_PLANT_READY)?;
-        }
-        if k == steps || over || inbox.stopping {
+        if k == steps || over {
             break;
         }
-        commanded = expected;
-        if !staggered_realtime || k == 0 {
-            notify(&io.coord, EVENT_PLANT_READY)?;
+        if inbox.stops_before(k) {
+            emit(&Event::Shutdown { step: Some(last) });
+            return done(&mut world, last, &totals, false);
         }
+        commanded = expected;
         if !realtime || k == 0 {
             // wait for the commit of step k
             let mut ids = Vec::new();
@@ -394,7 +411,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                     &mut ids,
                 )?;
                 inbox.drain(&io)?;
-                if inbox.stopping && inbox.committed(k).is_none() {
+                if inbox.stops_before(k) && inbox.committed(k).is_none() {
                     emit(&Event::Shutdown { step: Some(k) });
                     return done(&mut world, last, &totals, false);
                 }

@@ -55,16 +55,13 @@ pub struct PlanHeader {
 }
 
 impl PlanHeader {
-    /// The slice length this header describes.
-    pub fn len(&self) -> usize {
+    /// The slice length this header describes (`None` if it overflows: a corrupt header).
+    pub fn len(&self) -> Option<usize> {
         let (nx, nu) = (self.nx as usize, self.nu as usize);
-        nx + self.nstates as usize * nx
-            + self.ninputs as usize * nu
-            + self.nrows as usize
-            + self.nshared as usize
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        nx.checked_add((self.nstates as usize).checked_mul(nx)?)?
+            .checked_add((self.ninputs as usize).checked_mul(nu)?)?
+            .checked_add(self.nrows as usize)?
+            .checked_add(self.nshared as usize)
     }
 }
 

@@ -176,6 +176,10 @@ impl TeamKind for MassTeam {
     fn size(&self) -> usize {
         self.design.num_subsystems()
     }
+    fn dims(&self, p: usize) -> (usize, usize) {
+        let s = &self.design.spec.subsystems[p].system;
+        (s.nx(), s.nu())
+    }
     fn capacity(&self) -> Capacity {
         capacity_with(&self.design.spec, &self.exchange)
     }
@@ -310,7 +314,23 @@ impl TeamKind for MassTeam {
             v.inputs(),
         ))
     }
-    fn decode_shared(&self, _q: usize, v: &PlanView<'_>) -> Result<SharedPlan> {
+    fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<SharedPlan> {
+        // rows of the team's outputs, and y on them for j = 0..=N plus the κ extension
+        let ny = self.design.spec.constraints.polytope.dim();
+        let steps = self.design.spec.horizon + 2;
+        let rows_ok = v
+            .rows
+            .iter()
+            .all(|&r| r >= 0.0 && r.fract() == 0.0 && (r as usize) < ny);
+        if !rows_ok || v.shared.len() != steps * v.rows.len() {
+            return Err(MpcError::Design(format!(
+                "shared plan of subsystem {q}: {} rows (each below {ny}) with {steps} values each \
+                 expected, got rows {:?} and {} values",
+                v.rows.len(),
+                v.rows,
+                v.shared.len()
+            )));
+        }
         Ok(SharedPlan {
             rows: v.rows.iter().map(|&r| r as usize).collect(),
             values: v.shared.to_vec(),
@@ -499,6 +519,14 @@ impl TrueTeam for TrueMasses {
     }
 
     fn settle(&mut self, k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()> {
+        let nu = self.spec.subsystems[p].system.nu();
+        if let Some(u) = u.filter(|u| u.len() != nu) {
+            return Err(crate::error::dim_err(
+                format!("command of subsystem {p}"),
+                nu,
+                u.len(),
+            ));
+        }
         // a control that did not act the whole interval: its prediction error is not
         // the model's
         self.irregular[p] = u.is_none() || late > 0.0;

@@ -216,6 +216,8 @@ pub trait TeamKind: Sized {
     /// Short name for logs (`masses`, `uav-team`).
     fn name(&self) -> &'static str;
     fn size(&self) -> usize;
+    /// Subsystem p's state and input dimensions.
+    fn dims(&self, p: usize) -> (usize, usize);
     fn capacity(&self) -> Capacity;
     fn timing(&self) -> Timing;
     /// The wall-clock share a subproblem may use of `deadline_s` (solvers with a time

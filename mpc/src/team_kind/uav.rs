@@ -135,6 +135,9 @@ impl TeamKind for UavTeam {
     fn size(&self) -> usize {
         self.design.spec.starts.len()
     }
+    fn dims(&self, _p: usize) -> (usize, usize) {
+        (4, 2)
+    }
     fn capacity(&self) -> Capacity {
         capacity(&self.design.spec)
     }
@@ -234,12 +237,25 @@ impl TeamKind for UavTeam {
         }
     }
     fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<VhPlan> {
-        if v.nx != 4 || v.nu != 2 || v.u.is_empty() {
+        // a plan has N + 1 inputs, N + 2 states and arrives within the horizon
+        let n = self.design.spec.horizon;
+        if v.nx != 4
+            || v.nu != 2
+            || v.u.len() != (n + 1) * 2
+            || v.x.len() != (n + 2) * 4
+            || v.from.len() != 4
+            || v.arrival > n
+        {
             return Err(MpcError::Design(format!(
-                "plan of UAV {p}: expected nx 4, nu 2 and inputs, got nx {}, nu {}, {} values",
+                "plan of UAV {p}: expected nx 4, nu 2, {} inputs, {} states and an arrival ≤ {n}; \
+                 got nx {}, nu {}, {} input and {} state values, arrival {}",
+                n + 1,
+                n + 2,
                 v.nx,
                 v.nu,
-                v.u.len()
+                v.u.len(),
+                v.x.len(),
+                v.arrival
             )));
         }
         // no face choices travel: UAV teams have no obstacles, and candidates recompute
@@ -416,6 +432,13 @@ impl TrueTeam for TrueUavs {
         let i = self.record(k)?;
         if !self.records[i].flying.contains(&p) {
             return Ok(()); // arrived: holds still, no command
+        }
+        if let Some(u) = u.filter(|u| u.len() != 2) {
+            return Err(crate::error::dim_err(
+                format!("command of UAV {p}"),
+                2,
+                u.len(),
+            ));
         }
         self.irregular[p] = u.is_none() || late > 0.0;
         let u = u.cloned().unwrap_or_else(|| self.u_prev[p].clone());
