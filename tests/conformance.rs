@@ -20,6 +20,11 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+/// The agents' deadline in the runs compared bit for bit (the UAV agents' MILP gets 80 %
+/// of it, in process too).
+const GENEROUS_DEADLINE_MS: &str = "5000";
+const GENEROUS_DEADLINE: f64 = 5000.0;
+
 /// A team kind under test and the runs that exercise it.
 struct Kind {
     name: &'static str,
@@ -121,13 +126,14 @@ fn lockstep_runs_equal_the_in_process_run_bit_for_bit() {
         let steps = kind.steps.to_string();
         let file = kind.file.to_str().unwrap();
         let mut args = run_args(&kind, file, &steps, dir.to_str().unwrap());
-        args.extend(["--clock", "lockstep"]);
+        // a deadline no loaded machine misses: a stand-in would change the trajectory
+        args.extend(["--clock", "lockstep", "--deadline-ms", GENEROUS_DEADLINE_MS]);
         let s = run_json(&args);
         assert_eq!(s["status"], "ok", "{}: {s}", kind.name);
         assert_eq!(s["infeasible_subproblems"], 0, "{}: {s}", kind.name);
         assert_eq!(s["true_violations"], 0, "{}: {s}", kind.name);
         assert_eq!(s["stand_in_steps"], 0, "{}: {s}", kind.name);
-        let reference = in_process(&kind, &kind.file, kind.steps, None);
+        let reference = in_process(&kind, &kind.file, kind.steps, Some(GENEROUS_DEADLINE));
         assert_eq!(reference.infeasible_at, None, "{}", kind.name);
         let (states, controls) = plant_trajectory(&dir);
         assert_eq!(states.len(), reference.states.len(), "{}: steps", kind.name);
@@ -283,12 +289,24 @@ fn two_concurrent_runs_equal_each_other_and_the_in_process_run() {
             .iter()
             .map(|d| {
                 let mut args = run_args(&kind, &file, &steps, d.to_str().unwrap());
-                args.extend(["--pace-ms", "5", "--clock", "lockstep"]);
+                args.extend([
+                    "--pace-ms",
+                    "5",
+                    "--clock",
+                    "lockstep",
+                    "--deadline-ms",
+                    GENEROUS_DEADLINE_MS,
+                ]);
                 spawn_dmpc(&args)
             })
             .collect();
         let summaries: Vec<Value> = children.into_iter().map(summary_of).collect();
-        let reference = in_process(&kind, &kind.fault_file, kind.steps.min(20), None);
+        let reference = in_process(
+            &kind,
+            &kind.fault_file,
+            kind.steps.min(20),
+            Some(GENEROUS_DEADLINE),
+        );
         for (s, d) in summaries.iter().zip(&dirs) {
             assert_eq!(s["status"], "ok", "{}: {s}", kind.name);
             assert_eq!(

@@ -56,7 +56,7 @@ pub struct PlanHeader {
 
 impl PlanHeader {
     /// The slice length this header describes (`None` if it overflows: a corrupt header).
-    pub fn len(&self) -> Option<usize> {
+    pub fn payload_len(&self) -> Option<usize> {
         let (nx, nu) = (self.nx as usize, self.nu as usize);
         nx.checked_add((self.nstates as usize).checked_mul(nx)?)?
             .checked_add((self.ninputs as usize).checked_mul(nu)?)?

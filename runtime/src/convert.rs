@@ -59,7 +59,7 @@ pub fn write_plan(h: &mut PlanHeader, payload: &mut [f64], meta: PlanMeta, r: &P
 /// The plan of a message, read where it lies; `None` when the header's lengths do not
 /// match the slice (a corrupt or foreign message).
 pub fn view<'a>(h: &PlanHeader, payload: &'a [f64]) -> Option<PlanView<'a>> {
-    if h.len() != Some(payload.len()) {
+    if h.payload_len() != Some(payload.len()) {
         return None;
     }
     let (nx, nu) = (h.nx as usize, h.nu as usize);
