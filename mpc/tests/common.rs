@@ -197,3 +197,19 @@ pub fn uav_team(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team:
     })
     .unwrap()
 }
+
+/// P masses (Section 2.5.1 dynamics), outputs: per mass (position, input), then one row
+/// per pair (pos_a − pos_b)/0.3; ‖y‖∞ ≤ 1. The disturbance is a velocity kick of up to
+/// `kick` per step (the literal force reading of §4.5 leaves Y(N) empty: δ_max = 0.75).
+pub fn masses(p: usize, kick: f64) -> mpc::dmpc::TeamSpec {
+    mpc::dmpc::point_masses(&mpc::dmpc::MassesParams {
+        count: p,
+        position_bound: 1.0,
+        input_bound: 1.0,
+        separation: 0.3,
+        kick,
+        force: 0.0,
+        horizon: 10,
+    })
+    .unwrap()
+}

@@ -2,6 +2,8 @@
 //! teams: Theorem 4.1 (every subproblem feasible, coupled constraints hold) and the
 //! ordering centralized ≤ decentralized in control energy (Table 4.1).
 
+mod common;
+
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::cost::StageCost;
 use mpc::dmpc::{Dmpc, SubsystemSpec, TeamDesign, TeamSpec};
@@ -14,20 +16,8 @@ use mpc::tightening::{OutputConstraints, TighteningMethod};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 
-/// P masses (Section 2.5.1 dynamics), outputs: per mass (position, input), then one row
-/// per pair (pos_a − pos_b)/0.3; ‖y‖∞ ≤ 1. The disturbance is a velocity kick of up to
-/// `kick` per step (the literal force reading of §4.5 leaves Y(N) empty: δ_max = 0.75).
 fn masses(p: usize, kick: f64) -> TeamSpec {
-    mpc::dmpc::point_masses(&mpc::dmpc::MassesParams {
-        count: p,
-        position_bound: 1.0,
-        input_bound: 1.0,
-        separation: 0.3,
-        kick,
-        force: 0.0,
-        horizon: 10,
-    })
-    .unwrap()
+    common::masses(p, kick)
 }
 
 /// The literal reading of Section 4.5's "disturbance force of up to 0.2" (a force

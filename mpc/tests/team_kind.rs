@@ -6,7 +6,7 @@
 //! the same runner (tests/runtime.rs), so all three agree.
 
 use mpc::dmpc::delays::{simulate_delayed_team, ContinuousSubsystem, DelayedTeam, TeamTiming};
-use mpc::dmpc::{point_masses, simulate_team, MassesParams, Method, TeamDesign, TeamSimConfig};
+use mpc::dmpc::{simulate_team, Method, TeamDesign, TeamSimConfig};
 use mpc::milp::MilpSettings;
 use mpc::sets::{ConvexSet, SampleMode};
 use mpc::solver::SolverSettings;
@@ -18,26 +18,13 @@ use nalgebra::{DMatrix, DVector};
 
 mod common;
 
-fn masses(count: usize, kick: f64) -> mpc::dmpc::TeamSpec {
-    point_masses(&MassesParams {
-        count,
-        position_bound: 1.0,
-        input_bound: 1.0,
-        separation: 0.3,
-        kick,
-        force: 0.0,
-        horizon: 10,
-    })
-    .unwrap()
-}
-
 fn as_vecs(v: &[Vec<f64>]) -> Vec<Vec<f64>> {
     v.to_vec()
 }
 
 #[test]
 fn masses_through_the_traits_reproduce_simulate_team() {
-    let spec = masses(3, 0.1);
+    let spec = common::masses(3, 0.1);
     let order = vec![2, 0, 1];
     let reorder = vec![(5, vec![0, 1, 2])];
     let x0: Vec<DVector<f64>> = (0..3)
@@ -85,7 +72,7 @@ fn masses_through_the_traits_reproduce_simulate_team() {
 }
 
 fn delayed_two_masses(force: f64) -> DelayedTeam {
-    let spec = masses(2, 0.0);
+    let spec = common::masses(2, 0.0);
     let sub = ContinuousSubsystem {
         ac: DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
         bc: DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),

@@ -35,6 +35,22 @@ fn perr(what: impl Into<String>, e: impl Debug) -> ProtocolError {
     }
 }
 
+/// The settings every pub/sub service of a run gets (its limits, safe overflow), on a
+/// builder of either payload kind (fixed or slice), then open or create.
+macro_rules! with_limits {
+    ($builder:expr, $l:expr, $nodes:expr) => {
+        $builder
+            .max_publishers($l.publishers)
+            .max_subscribers($l.subscribers)
+            .history_size($l.history)
+            .subscriber_max_buffer_size($l.buffer)
+            .subscriber_max_borrowed_samples(2)
+            .max_nodes($nodes)
+            .enable_safe_overflow(true)
+            .open_or_create()
+    };
+}
+
 /// Limits of one pub/sub service.
 struct PubSub {
     publishers: usize,
@@ -112,18 +128,8 @@ impl Ports {
     > {
         let l = self.limits(service);
         let name = ServiceName::new(service).map_err(|e| perr(service, e))?;
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .max_publishers(l.publishers)
-            .max_subscribers(l.subscribers)
-            .history_size(l.history)
-            .subscriber_max_buffer_size(l.buffer)
-            .subscriber_max_borrowed_samples(2)
-            .max_nodes(self.sizes.agents + 8)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| perr(service, e))
+        let builder = self.node.service_builder(&name).publish_subscribe::<T>();
+        with_limits!(builder, l, self.sizes.agents + 8).map_err(|e| perr(service, e))
     }
 
     fn slice_pubsub<H: Debug + ZeroCopySend + Default, T: Debug + ZeroCopySend + Copy + Default>(
@@ -135,19 +141,12 @@ impl Ports {
     > {
         let l = self.limits(service);
         let name = ServiceName::new(service).map_err(|e| perr(service, e))?;
-        self.node
+        let builder = self
+            .node
             .service_builder(&name)
             .publish_subscribe::<[T]>()
-            .user_header::<H>()
-            .max_publishers(l.publishers)
-            .max_subscribers(l.subscribers)
-            .history_size(l.history)
-            .subscriber_max_buffer_size(l.buffer)
-            .subscriber_max_borrowed_samples(2)
-            .max_nodes(self.sizes.agents + 8)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| perr(service, e))
+            .user_header::<H>();
+        with_limits!(builder, l, self.sizes.agents + 8).map_err(|e| perr(service, e))
     }
 
     /// A publisher of header `H` + slice of `T`, its longest slice fixed by the run.
