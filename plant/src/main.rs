@@ -421,9 +421,9 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
             }
             if k == 0 {
                 t0 = Instant::now();
+                // the realtime clock starts here; step 0 is on time by definition (its
+                // commands act from the first instant, `settle_command`)
                 t0_ns = now_ns();
-                // step 0 is on time by definition: its measurements count as sent now
-                measured_ns.fill(t0_ns);
             }
         }
         if !dmpc_runtime::watched_alive(c) {
