@@ -114,8 +114,11 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         per_agent.insert(p.to_string(), stats(v));
     }
     let refereed: Vec<&Refereed> = logs.refereed().collect();
+    // step 0 waits for the initial centralized solve by design (plant.jsonl has it);
+    // the statistic is of the steps the clock runs
     let latencies: Vec<f64> = refereed
         .iter()
+        .filter(|r| r.step > 0)
         .flat_map(|r| r.latency_us.iter().copied().filter(|x| *x >= 0.0))
         .collect();
     let failure = logs
