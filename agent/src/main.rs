@@ -9,7 +9,7 @@
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
 use dmpc_protocol::ports::{
-    drain, drain_slice, names, notify, send, send_slice, wait, Listen, Notif, Pub, SlicePub,
+    drain, drain_slice, each, names, notify, send, send_slice, wait, Listen, Notif, Pub, SlicePub,
     SliceSub, Sub, WaitMode,
 };
 use dmpc_protocol::*;
@@ -65,9 +65,7 @@ impl AgentPorts {
         Ok(Self {
             token: ports.slice_subscriber(&names::token(p))?,
             meas: ports.slice_subscriber(&names::meas(p))?,
-            plans: (0..sizes.agents)
-                .map(|q| ports.slice_subscriber(&names::plan(q)))
-                .collect::<std::result::Result<_, _>>()?,
+            plans: each(sizes.agents, names::plan, |n| ports.slice_subscriber(n))?,
             control: ports.subscriber(names::CONTROL)?,
             plan_pub: ports.slice_publisher(&names::plan(p))?,
             cmd_pub: ports.slice_publisher(names::CMD)?,

@@ -10,7 +10,7 @@
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
 use dmpc_protocol::ports::{
-    drain, drain_slice, names, notify, send, send_slice, wait, Listen, Notif, Pub, SlicePub,
+    drain, drain_slice, each, names, notify, send, send_slice, wait, Listen, Notif, Pub, SlicePub,
     SliceSub, Sub, WaitMode,
 };
 use dmpc_protocol::*;
@@ -105,7 +105,6 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
     let np = kind.size();
     let cfg = dmpc_runtime::config(c)?;
     let ports = Ports::new(&cfg, "coordinator", sizes)?;
-    let each = |f: &dyn Fn(usize) -> String| -> Vec<String> { (0..np).map(f).collect() };
     let mut co = Coordinator {
         members: (0..np)
             .map(|_| Member {
@@ -118,27 +117,12 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
                 msg: None,
             })
             .collect(),
-        plan_subs: each(&names::plan)
-            .iter()
-            .map(|n| ports.slice_subscriber(n))
-            .collect::<std::result::Result<_, _>>()?,
-        plan_pubs: each(&names::plan)
-            .iter()
-            .map(|n| ports.slice_publisher(n))
-            .collect::<std::result::Result<_, _>>()?,
-        meas_subs: each(&names::meas)
-            .iter()
-            .map(|n| ports.slice_subscriber(n))
-            .collect::<std::result::Result<_, _>>()?,
+        plan_subs: each(np, names::plan, |n| ports.slice_subscriber(n))?,
+        plan_pubs: each(np, names::plan, |n| ports.slice_publisher(n))?,
+        meas_subs: each(np, names::meas, |n| ports.slice_subscriber(n))?,
         measured: (0..np).map(|_| VecDeque::new()).collect(),
-        tokens: each(&names::token)
-            .iter()
-            .map(|n| ports.slice_publisher(n))
-            .collect::<std::result::Result<_, _>>()?,
-        wakes: each(&names::wake)
-            .iter()
-            .map(|n| ports.notifier(n))
-            .collect::<std::result::Result<_, _>>()?,
+        tokens: each(np, names::token, |n| ports.slice_publisher(n))?,
+        wakes: each(np, names::wake, |n| ports.notifier(n))?,
         cmd: ports.slice_publisher(names::CMD)?,
         commit: ports.slice_publisher(names::COMMIT)?,
         control: ports.publisher(names::CONTROL)?,

@@ -19,8 +19,8 @@
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
 use dmpc_protocol::ports::{
-    drain, drain_slice, names, notify, send, wait, Listen, Notif, Pub, SlicePub, SliceSub, Sub,
-    WaitMode,
+    drain, drain_slice, each, names, notify, send, wait, Listen, Notif, Pub, SlicePub, SliceSub,
+    Sub, WaitMode,
 };
 use dmpc_protocol::*;
 use dmpc_runtime::events::{emit, Event, PlantDone, Refereed, Role};
@@ -73,18 +73,14 @@ impl PlantPorts {
         let ports = Ports::new(&cfg, "plant", sizes)?;
         let np = sizes.agents;
         Ok(Self {
-            meas: (0..np)
-                .map(|q| ports.slice_publisher(&names::meas(q)))
-                .collect::<std::result::Result<_, _>>()?,
+            meas: each(np, names::meas, |n| ports.slice_publisher(n))?,
             cmd: ports.slice_subscriber(names::CMD)?,
             commit: ports.slice_subscriber(names::COMMIT)?,
             control: ports.subscriber(names::CONTROL)?,
             hello: ports.publisher(names::HELLO)?,
             coord: ports.notifier(names::COORD)?,
             listener: ports.listener(names::PLANT)?,
-            wakes: (0..np)
-                .map(|q| ports.notifier(&names::wake(q)))
-                .collect::<std::result::Result<_, _>>()?,
+            wakes: each(np, names::wake, |n| ports.notifier(n))?,
         })
     }
 
@@ -486,17 +482,15 @@ fn settle_command(
         });
         return Ok((None, 0.0));
     }
+    *late_ms = late / timing.period * run.period_ms;
     if late > 0.0 && timing.staggered {
         totals.overruns += 1;
-        *late_ms = late / timing.period * run.period_ms;
         emit(&Event::Overrun {
             step: k,
             subsystem: p,
             late_ms: *late_ms,
             allowance_ms: timing.allowance(p) / timing.period * run.period_ms,
         });
-    } else {
-        *late_ms = late / timing.period * run.period_ms;
     }
     Ok((Some(a.u), late))
 }

@@ -231,6 +231,15 @@ impl Ports {
     }
 }
 
+/// Opens one port per subsystem `0..n` on the services `name(q)`.
+pub fn each<T>(
+    n: usize,
+    name: fn(usize) -> String,
+    open: impl Fn(&str) -> Result<T, ProtocolError>,
+) -> Result<Vec<T>, ProtocolError> {
+    (0..n).map(|q| open(&name(q))).collect()
+}
+
 /// Service names of a run (the namespace itself comes from [`crate::ipc_config`]).
 pub mod names {
     pub fn plan(p: usize) -> String {

@@ -197,6 +197,17 @@ impl DelayedTeam {
         }
     }
 
+    /// Samplers of every subsystem's force and measurement noise, by `mode`.
+    pub fn samplers(&self, mode: SampleMode) -> Result<(Vec<SetSampler>, Vec<SetSampler>)> {
+        let of = |set: fn(&ContinuousSubsystem) -> &ConvexSet| {
+            self.subsystems
+                .iter()
+                .map(|s| SetSampler::new(set(s), mode))
+                .collect::<Result<Vec<_>>>()
+        };
+        Ok((of(|s| &s.force)?, of(|s| &s.noise)?))
+    }
+
     /// Subsystem p's computation allowance `t̄_p − t_p`.
     pub fn allowance(&self, p: usize) -> f64 {
         self.timing.apply[p] - self.timing.measure[p]
@@ -338,16 +349,7 @@ pub fn simulate_delayed_team(
         ));
     }
     let design = TeamDesign::new(team.design_spec(compensate), &team.order)?;
-    let forces = team
-        .subsystems
-        .iter()
-        .map(|s| SetSampler::new(&s.force, mode))
-        .collect::<Result<Vec<_>>>()?;
-    let noises = team
-        .subsystems
-        .iter()
-        .map(|s| SetSampler::new(&s.noise, mode))
-        .collect::<Result<Vec<_>>>()?;
+    let (forces, noises) = team.samplers(mode)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut x: Vec<DVector<f64>> = x0.to_vec();
     let mut u_prev: Vec<DVector<f64>> = team

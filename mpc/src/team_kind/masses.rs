@@ -397,16 +397,7 @@ impl TrueMasses {
             .collect::<Result<Vec<_>>>()?;
         let delays = match delays {
             Some(t) => {
-                let noises = t
-                    .subsystems
-                    .iter()
-                    .map(|s| SetSampler::new(&s.noise, mode))
-                    .collect::<Result<Vec<_>>>()?;
-                let forces = t
-                    .subsystems
-                    .iter()
-                    .map(|s| SetSampler::new(&s.force, mode))
-                    .collect::<Result<Vec<_>>>()?;
+                let (forces, noises) = t.samplers(mode)?;
                 Some((t.clone(), noises, forces))
             }
             None => None,
