@@ -29,9 +29,11 @@ run-engine: deps
 	cargo run --release -q -p dmpc-cli -- sim $(SCENARIO) --plot target/robust-feasibility.svg
 	cargo run --release -q -p dmpc-cli -- sim $(SCENARIO) --nominal --plot target/robust-feasibility-nominal.svg
 
+# clippy in the release profile: it then reuses the release build of HiGHS's C++ sources
+# (a debug-profile lint would compile them a second time, about 7 minutes on 2 cores).
 lint: deps
 	cargo fmt --all -- --check
-	cargo clippy --workspace --all-targets -q -- -D warnings
+	cargo clippy --release --workspace --all-targets -q -- -D warnings
 
 # The test command CI runs (.ci/run calls exactly this).
 test: lint bins
