@@ -129,6 +129,72 @@ pub enum Formulation {
     Sparse,
 }
 
+/// Which output constraints a problem with offsets is concerned with (Remark 4.2(a)):
+/// the polytope rows and cones that its own outputs act on, and the team output
+/// entries `ỹ_i` those read. Building only these keeps a subproblem of a large team
+/// (P masses: ~P² rows over ~P outputs) the size of its own share. Without offsets
+/// every row and cone is kept and `cols` is empty.
+struct OffsetSupport {
+    rows: Vec<usize>,
+    cones: Vec<usize>,
+    cols: Vec<usize>,
+}
+
+impl OffsetSupport {
+    fn new(
+        out: &crate::tightening::TightenedOutputs,
+        sys: &crate::system::LinearSystem,
+        with_offsets: bool,
+    ) -> Self {
+        let all_cones = (0..out.soc_selectors.len()).collect();
+        if !with_offsets {
+            return Self {
+                rows: (0..out.rows.nrows()).collect(),
+                cones: all_cones,
+                cols: Vec::new(),
+            };
+        }
+        let acts = |m: &DMatrix<f64>| {
+            let (pc, pd) = (m * &sys.c, m * &sys.d);
+            move |i: usize| pc.row(i).amax() > 0.0 || pd.row(i).amax() > 0.0
+        };
+        let row_acts = acts(&out.rows);
+        let rows: Vec<usize> = (0..out.rows.nrows()).filter(|&i| row_acts(i)).collect();
+        let cones: Vec<usize> = (0..out.soc_selectors.len())
+            .filter(|&c| {
+                let s = &out.soc_selectors[c];
+                let on = acts(s);
+                (0..s.nrows()).any(on)
+            })
+            .collect();
+        let mut read = vec![false; sys.ny()];
+        for &i in &rows {
+            for (k, v) in out.rows.row(i).iter().enumerate() {
+                read[k] |= *v != 0.0;
+            }
+        }
+        for &c in &cones {
+            for (k, col) in out.soc_selectors[c].column_iter().enumerate() {
+                read[k] |= col.amax() > 0.0;
+            }
+        }
+        Self {
+            rows,
+            cones,
+            cols: (0..sys.ny()).filter(|&k| read[k]).collect(),
+        }
+    }
+
+    /// The kept rows of the output polytope (all of them, uncopied, without offsets).
+    fn polytope_rows<'a>(&self, p: &'a DMatrix<f64>) -> std::borrow::Cow<'a, DMatrix<f64>> {
+        if self.rows.len() == p.nrows() {
+            std::borrow::Cow::Borrowed(p)
+        } else {
+            std::borrow::Cow::Owned(p.select_rows(self.rows.iter()))
+        }
+    }
+}
+
 /// An affine expression `S_x x + S_v v` of the measured state `x` and the variables `v`.
 struct Affine {
     sx: DMatrix<f64>,
@@ -175,14 +241,21 @@ impl MpcProblem {
         cost.validate(nx, nu)?;
         let nuv = (n + 1) * nu;
         let ny = sys.ny();
-        // parameters θ = (x, ỹ(0), …, ỹ(N)); without offsets θ = x
-        let ntheta = nx + if with_offsets { (n + 1) * ny } else { 0 };
-        // θ-coefficients from an x-part and, for outputs of step j, a ỹ(j)-part
+        let out = &design.outputs;
+        let support = OffsetSupport::new(out, sys, with_offsets);
+        let nyc = support.cols.len();
+        // parameters θ = (x, ỹ(0), …, ỹ(N)), each ỹ(j) cut to the entries this problem
+        // reads (`support.cols`); without offsets θ = x
+        let ntheta = nx + (n + 1) * nyc;
+        // θ-coefficients from an x-part and, for outputs of step j, a ỹ(j)-part (a row
+        // or selector over the full team output; only `support.cols` can be non-zero)
         let th = |xpart: &DVector<f64>, ypart: Option<(usize, DVector<f64>)>| {
             let mut t = DVector::zeros(ntheta);
             t.rows_mut(0, nx).copy_from(xpart);
             if let (true, Some((j, c))) = (with_offsets, ypart) {
-                t.rows_mut(nx + j * ny, ny).copy_from(&c);
+                for (k, &col) in support.cols.iter().enumerate() {
+                    t[nx + j * nyc + k] = c[col];
+                }
             }
             t
         };
@@ -190,7 +263,9 @@ impl MpcProblem {
             let mut t = DMatrix::zeros(xpart.nrows(), ntheta);
             t.view_mut((0, 0), (xpart.nrows(), nx)).copy_from(xpart);
             if let (true, Some((j, c))) = (with_offsets, ypart) {
-                t.view_mut((0, nx + j * ny), (c.nrows(), ny)).copy_from(c);
+                for (k, &col) in support.cols.iter().enumerate() {
+                    t.column_mut(nx + j * nyc + k).copy_from(&c.column(col));
+                }
             }
             t
         };
@@ -288,20 +363,16 @@ impl MpcProblem {
         let mut state_cones: Vec<(DMatrix<f64>, f64)> = Vec::new();
         let mut cones: Vec<RowBlock> = Vec::new();
         let mut cond_zero = RowBlock::default();
-        let out = &design.outputs;
+        let prows = support.polytope_rows(&out.rows);
         for j in 0..=n {
             let yc = &sys.c * &gam[j] + &sys.d * sel_u(j, nuv);
             let ycx = &sys.c * &phi[j];
             let yv = &sys.c * &xs[j].sv + &sys.d * sel_u(j, nv);
             let yx = &sys.c * &xs[j].sx;
-            let (gc, hc, gv, hx) = (
-                &*out.rows * &yc,
-                &*out.rows * &ycx,
-                &*out.rows * &yv,
-                &*out.rows * &yx,
-            );
-            for i in 0..gc.nrows() {
-                let pi = row(&out.rows, i);
+            let (gc, hc, gv, hx) = (&*prows * &yc, &*prows * &ycx, &*prows * &yv, &*prows * &yx);
+            for (i, &orig) in support.rows.iter().enumerate() {
+                let pi = row(&prows, i);
+                let qi = out.offsets[j][orig];
                 if with_offsets && gc.row(i).amax() <= ZERO_ROW && hc.row(i).amax() <= ZERO_ROW {
                     // the row involves only the other subsystems' data: not this
                     // subproblem's concern (Remark 4.2(a))
@@ -309,21 +380,17 @@ impl MpcProblem {
                 }
                 if gc.row(i).amax() <= ZERO_ROW {
                     // P_i (C x + ỹ(j)) ≤ q_i(j) on the data alone
-                    state_rows.push((th(&row(&hc, i), Some((j, pi))), out.offsets[j][i]));
+                    state_rows.push((th(&row(&hc, i), Some((j, pi))), qi));
                 } else {
-                    cond_rows.push(
-                        pad_u(row(&gc, i)),
-                        out.offsets[j][i],
-                        th(&-row(&hc, i), Some((j, -&pi))),
-                    );
-                    final_rows.push(
-                        row(&gv, i),
-                        out.offsets[j][i],
-                        th(&-row(&hx, i), Some((j, -pi))),
-                    );
+                    cond_rows.push(pad_u(row(&gc, i)), qi, th(&-row(&hc, i), Some((j, -&pi))));
+                    final_rows.push(row(&gv, i), qi, th(&-row(&hx, i), Some((j, -pi))));
                 }
             }
-            for (s, &r) in out.soc_selectors.iter().zip(&out.soc_radii[j]) {
+            for (s, &r) in support
+                .cones
+                .iter()
+                .map(|&c| (&out.soc_selectors[c], &out.soc_radii[j][c]))
+            {
                 if with_offsets && (s * &yc).amax() <= ZERO_ROW && (s * &ycx).amax() <= ZERO_ROW {
                     continue; // Remark 4.2(a), as above
                 }
@@ -478,7 +545,7 @@ impl MpcProblem {
         let state_o = DVector::from_iterator(state_rows.len(), state_rows.iter().map(|s| s.1));
         // keep the state columns and only the offset columns some row uses (a DMPC
         // subproblem's ỹ spans the whole team output, most of it irrelevant to it)
-        let theta_cols: Vec<usize> = (0..ntheta)
+        let used: Vec<usize> = (0..ntheta)
             .filter(|&c| {
                 c < nx
                     || bx.column(c).amax() > 0.0
@@ -486,9 +553,16 @@ impl MpcProblem {
                     || state_cones.iter().any(|(m, _)| m.column(c).amax() > 0.0)
             })
             .collect();
-        let pick = |m: &DMatrix<f64>| {
-            DMatrix::from_fn(m.nrows(), theta_cols.len(), |i, k| m[(i, theta_cols[k])])
-        };
+        let pick =
+            |m: &DMatrix<f64>| DMatrix::from_fn(m.nrows(), used.len(), |i, k| m[(i, used[k])]);
+        // indices into the full θ = (x, ỹ(0..N)) that callers pass
+        let theta_cols = used
+            .iter()
+            .map(|&c| match c.checked_sub(nx) {
+                None => c,
+                Some(t) => nx + (t / nyc) * ny + support.cols[t % nyc],
+            })
+            .collect();
         let bx = pick(&bx);
         let state_m = pick(&state_m);
         let state_cones = state_cones.iter().map(|(m, r)| (pick(m), *r)).collect();
