@@ -20,6 +20,7 @@ fn masses(p: usize) -> TeamSpec {
         kick: 0.2,
         force: 0.0,
         horizon: 10,
+        pairs: mpc::dmpc::PairCoupling::Outputs,
     })
     .unwrap()
 }

@@ -210,6 +210,7 @@ pub fn masses(p: usize, kick: f64) -> mpc::dmpc::TeamSpec {
         kick,
         force: 0.0,
         horizon: 10,
+        pairs: mpc::dmpc::PairCoupling::Outputs,
     })
     .unwrap()
 }

@@ -33,6 +33,7 @@ fn literal_force_reading_of_section_4_5_is_refused() {
         kick: 0.0,
         force: 0.2,
         horizon: 10,
+        pairs: mpc::dmpc::PairCoupling::Outputs,
     })
     .unwrap();
     let err = match TeamDesign::new(&spec, &[0, 1]) {
@@ -639,5 +640,94 @@ fn joint_terminal_check_includes_cones() {
             "expected a cone admissibility error, got {:?}",
             other.map(|_| ())
         ),
+    }
+}
+
+/// The two forms of the separation constraints ([`mpc::dmpc::PairCoupling`]) are the
+/// same problem: the same tightened bound on every pair (in the units of each form), the
+/// same closed loop under the same disturbances (to the solver tolerance), and in the row form each mass
+/// publishes one output row where Section 4.5's form publishes P − 1.
+#[test]
+fn pair_rows_and_pair_outputs_are_the_same_team() {
+    use mpc::dmpc::{monte_carlo_team, Method as M, PairCoupling};
+    let p = 4;
+    let spec_of = |pairs| {
+        mpc::dmpc::point_masses(&mpc::dmpc::MassesParams {
+            count: p,
+            position_bound: 1.0,
+            input_bound: 1.0,
+            separation: 0.3,
+            kick: 0.2,
+            force: 0.0,
+            horizon: 10,
+            pairs,
+        })
+        .unwrap()
+    };
+    let (outputs, rows) = (spec_of(PairCoupling::Outputs), spec_of(PairCoupling::Rows));
+    assert_eq!(outputs.constraints.polytope.dim(), 2 * p + p * (p - 1) / 2);
+    assert_eq!(rows.constraints.polytope.dim(), 2 * p);
+    let order: Vec<usize> = (0..p).collect();
+    let (to, tr) = (
+        TeamDesign::new(&outputs, &order).unwrap(),
+        TeamDesign::new(&rows, &order).unwrap(),
+    );
+    // pair k = (a, b): row 2p + k of the box [I; −I] (units of 0.3) against row 4p + 2k
+    // of the row form (units of position_bound = 1): q_rows = 0.3 · q_outputs, for every
+    // position in the order and every j
+    for (so, sr) in to.subproblems.iter().zip(&tr.subproblems) {
+        for j in 0..=10 {
+            for k in 0..p * (p - 1) / 2 {
+                let qo = so.outputs.offsets[j][2 * p + k];
+                let qr = sr.outputs.offsets[j][4 * p + 2 * k];
+                assert!(
+                    (0.3 * qo - qr).abs() < 1e-12,
+                    "j {j}, pair {k}: {qo} vs {qr}"
+                );
+            }
+        }
+    }
+    let ex = tr.exchange().unwrap();
+    assert!(
+        ex.publish
+            .iter()
+            .enumerate()
+            .all(|(q, r)| r == &vec![2 * q]),
+        "{:?}",
+        ex.publish
+    );
+    assert!(to
+        .exchange()
+        .unwrap()
+        .publish
+        .iter()
+        .all(|r| r.len() == p - 1));
+    let x0: Vec<DVector<f64>> = (0..p)
+        .map(|i| DVector::from_vec(vec![0.1 * (i as f64 - 1.5), 0.0]))
+        .collect();
+    let cfg = mpc::dmpc::TeamSimConfig {
+        method: M::Decentralized,
+        x0,
+        steps: 30,
+        mode: SampleMode::Uniform,
+        settings: SolverSettings::default(),
+        reorder: Vec::new(),
+    };
+    let (ro, rr) = (
+        monte_carlo_team(&to, &cfg, 2, 11).unwrap(),
+        monte_carlo_team(&tr, &cfg, 2, 11).unwrap(),
+    );
+    for (a, b) in ro.iter().zip(&rr) {
+        assert_eq!((a.infeasible_at, b.infeasible_at), (None, None));
+        assert_eq!((a.true_violations, b.true_violations), (0, 0));
+        // the first step solves the same QP up to the interior-point tolerance (measured
+        // 3e-8); later steps feed each mass's plan to the others, which carries such
+        // differences along (measured up to 4e-4), so the runs are compared by energy
+        for (ua, ub) in a.controls[0].iter().zip(&b.controls[0]) {
+            assert!((ua[0] - ub[0]).abs() < 1e-6, "{ua:?} vs {ub:?}");
+        }
+        let energy = |r: &mpc::dmpc::TeamRun| r.control_energy.iter().sum::<f64>();
+        let (ea, eb) = (energy(a), energy(b));
+        assert!((ea - eb).abs() <= 1e-3 * ea, "{ea} vs {eb}");
     }
 }

@@ -20,6 +20,7 @@ fn team_with(force: f64, measure: [f64; 2], apply: [f64; 2]) -> mpc::Result<Dela
         kick: 0.0,
         force: 0.0,
         horizon: 10,
+        pairs: mpc::dmpc::PairCoupling::Outputs,
     })?;
     let sub = ContinuousSubsystem {
         ac: DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),

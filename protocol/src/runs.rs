@@ -53,6 +53,9 @@ impl RunDir {
     }
 }
 
+/// See [`ipc_config`].
+pub const CREATION_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// The iceoryx2 configuration of run `run`: its own root folder and file prefix.
 pub fn ipc_config(run: &RunDir) -> Result<Config, String> {
     let mut cfg = Config::default();
@@ -63,6 +66,11 @@ pub fn ipc_config(run: &RunDir) -> Result<Config, String> {
     let p = prefix(&run.id);
     cfg.global.prefix =
         FileName::new(p.as_bytes()).map_err(|e| format!("iceoryx2 prefix {p}: {e:?}"))?;
+    // How long opening a service waits for another process that is creating it. The
+    // default (1 s) is too short when a large team starts at once on few cores: with
+    // 102 processes on 2 cores a creator was descheduled past it and the opener failed
+    // with `HangsInCreation`. A creator that really died is still reported, later.
+    cfg.global.creation_timeout = CREATION_TIMEOUT;
     Ok(cfg)
 }
 

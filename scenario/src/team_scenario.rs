@@ -171,6 +171,10 @@ pub struct MassesFamily {
     /// disturbance `[run.timing]` needs.
     #[serde(default)]
     pub force: f64,
+    /// `"outputs"` (Section 4.5's form: a team output per pair) or `"rows"` (the pairs
+    /// as rows of the team polytope over the masses' own outputs: for large teams).
+    #[serde(default)]
+    pub pairs: mpc::dmpc::PairCoupling,
 }
 
 fn one() -> f64 {
@@ -393,6 +397,7 @@ fn masses(
         kick: m.kick,
         force: m.force,
         horizon,
+        pairs: m.pairs,
     };
     let mut spec = mpc::dmpc::point_masses(&params).map_err(|e| cx.err("masses", e.to_string()))?;
     spec.tightening = tightening;

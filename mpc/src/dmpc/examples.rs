@@ -25,10 +25,31 @@ pub struct MassesParams {
     /// team of Section 4.8 ([`super::delays`]) models.
     pub force: f64,
     pub horizon: usize,
+    /// Where the pairwise separations live.
+    pub pairs: PairCoupling,
+}
+
+/// Two ways to write the same separation constraints `|pos_a − pos_b| ≤ separation`
+/// (the tightened sets and the plans are the same; the sizes are not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PairCoupling {
+    /// Section 4.5's form: one team output per pair, `(pos_a − pos_b)/separation`, in a
+    /// box ‖y‖∞ ≤ 1. Each mass publishes its P − 1 pair outputs; the team output has
+    /// 2P + P(P−1)/2 entries, so the box has ~P⁴ dense coefficients (P = 100: 0.4 GB).
+    #[default]
+    Outputs,
+    /// The outputs are only the masses' own (position/bound, input/bound) and the team
+    /// polytope carries a row `±(y_a − y_b) ≤ separation/position_bound` per pair.
+    /// Each mass publishes one row; the polytope has 2P + 2P(P−1)/2·… = O(P²) rows over
+    /// 2P outputs. For large teams.
+    Rows,
 }
 
 /// `count` masses with the Section 2.5.1 dynamics, outputs per mass (position/bound,
-/// input/bound) and one row per pair (pos_a − pos_b)/separation, all within ‖y‖∞ ≤ 1;
+/// input/bound) and, with [`PairCoupling::Outputs`], one row per pair
+/// (pos_a − pos_b)/separation, all within ‖y‖∞ ≤ 1 (with [`PairCoupling::Rows`] the
+/// pairs are rows of the team polytope instead);
 /// control-energy cost, nilpotent candidates, origin terminal sets. Two masses give the
 /// 5-output C_1, D_1, C_2, D_2 of Section 4.5.
 pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
@@ -57,7 +78,11 @@ pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
     let pairs: Vec<(usize, usize)> = (0..p)
         .flat_map(|a| ((a + 1)..p).map(move |b| (a, b)))
         .collect();
-    let ny = 2 * p + pairs.len();
+    let pair_outputs = match m.pairs {
+        PairCoupling::Outputs => pairs.len(),
+        PairCoupling::Rows => 0,
+    };
+    let ny = 2 * p + pair_outputs;
     let (a, b) = double_integrator(1.0);
     let mut subsystems = Vec::with_capacity(p);
     for i in 0..p {
@@ -65,7 +90,7 @@ pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
         let mut d = DMatrix::zeros(ny, 1);
         c[(2 * i, 0)] = 1.0 / m.position_bound;
         d[(2 * i + 1, 0)] = 1.0 / m.input_bound;
-        for (k, &(pa, pb)) in pairs.iter().enumerate() {
+        for (k, &(pa, pb)) in pairs.iter().enumerate().take(pair_outputs) {
             if pa == i {
                 c[(2 * p + k, 0)] = 1.0 / m.separation;
             } else if pb == i {
@@ -100,11 +125,31 @@ pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
             },
         });
     }
+    let unit_box = HPolytope::symmetric_box(&DVector::from_element(ny, 1.0))?;
+    let polytope = match m.pairs {
+        PairCoupling::Outputs => unit_box,
+        PairCoupling::Rows => {
+            // ±(pos_a − pos_b)/position_bound ≤ separation/position_bound
+            let rows = unit_box.p.nrows() + 2 * pairs.len();
+            let mut pm = DMatrix::zeros(rows, ny);
+            pm.rows_mut(0, unit_box.p.nrows()).copy_from(&unit_box.p);
+            let mut q = DVector::from_element(rows, m.separation / m.position_bound);
+            q.rows_mut(0, unit_box.q.len()).copy_from(&unit_box.q);
+            for (k, &(pa, pb)) in pairs.iter().enumerate() {
+                for (r, sign) in [
+                    (unit_box.p.nrows() + 2 * k, 1.0),
+                    (unit_box.p.nrows() + 2 * k + 1, -1.0),
+                ] {
+                    pm[(r, 2 * pa)] = sign;
+                    pm[(r, 2 * pb)] = -sign;
+                }
+            }
+            HPolytope::new(pm, q)?
+        }
+    };
     Ok(TeamSpec {
         subsystems,
-        constraints: OutputConstraints::polytopic(HPolytope::symmetric_box(
-            &DVector::from_element(ny, 1.0),
-        )?),
+        constraints: OutputConstraints::polytopic(polytope),
         horizon: m.horizon,
         tightening: TighteningMethod::Exact,
     })

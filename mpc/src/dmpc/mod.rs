@@ -20,7 +20,7 @@ pub mod simulate;
 pub mod team;
 
 pub use algorithm::{initial_plans, local_planner, Dmpc, SubsystemStep, TeamStep};
-pub use examples::{point_masses, MassesParams};
+pub use examples::{point_masses, MassesParams, PairCoupling};
 pub use local::{candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan};
 pub use simulate::{
     decoupled_design, monte_carlo_team, referee, simulate_team, Method, TeamRun, TeamSimConfig,

@@ -81,7 +81,10 @@ impl TeamDesign {
         // per-subsystem policies, L_p(j) and tightening steps for j = 0..N (4.7b needs j = N)
         let mut policies = Vec::with_capacity(np);
         let mut transitions = Vec::with_capacity(np);
-        let mut steps: Vec<TighteningSteps> = Vec::with_capacity(np);
+        // each subsystem's tightening steps, kept sparse: a subsystem acts on few of a
+        // large team's rows (P masses: ~2P of ~P²), and P dense copies were most of a
+        // big team's memory
+        let mut steps: Vec<SparseSteps> = Vec::with_capacity(np);
         for (p, s) in spec.subsystems.iter().enumerate() {
             let sys = &s.system;
             if sys.ny() != ny {
@@ -122,7 +125,7 @@ impl TeamDesign {
             extended
                 .gains
                 .push(terminal_gain(&s.terminal, sys.nu(), sys.nx()));
-            steps.push(tightening_steps(
+            steps.push(SparseSteps::from(tightening_steps(
                 &sys.c,
                 &sys.d,
                 &extended,
@@ -130,7 +133,7 @@ impl TeamDesign {
                 &s.disturbance,
                 &spec.constraints,
                 spec.tightening,
-            )?);
+            )?));
             policies.push(policy);
             transitions.push(l);
         }
@@ -145,7 +148,7 @@ impl TeamDesign {
         for j in 0..=n {
             for k in (1..=last).rev() {
                 let sub = order[k];
-                q[k - 1][j] = &q[k][j] - &steps[sub].rows[j];
+                q[k - 1][j] = steps[sub].subtract_from(&q[k][j], j);
                 r[k - 1][j] = r[k][j]
                     .iter()
                     .zip(&steps[sub].cones[j])
@@ -154,7 +157,7 @@ impl TeamDesign {
             }
             if j < n {
                 let first = order[0];
-                q[last][j + 1] = &q[0][j] - &steps[first].rows[j];
+                q[last][j + 1] = steps[first].subtract_from(&q[0][j], j);
                 r[last][j + 1] = r[0][j]
                     .iter()
                     .zip(&steps[first].cones[j])
@@ -164,9 +167,9 @@ impl TeamDesign {
         }
         let team_rows = Arc::new(spec.constraints.polytope.p.clone());
         let team_constraints = Arc::new(spec.constraints.clone());
-        let sets = |k: usize| TightenedOutputs {
+        let sets = |offsets: Vec<DVector<f64>>, k: usize| TightenedOutputs {
             rows: team_rows.clone(),
-            offsets: q[k].clone(),
+            offsets,
             soc_selectors: spec
                 .constraints
                 .socs
@@ -181,7 +184,7 @@ impl TeamDesign {
         // (The check was P (N+1) LPs on polytopes of P² rows for P masses: most of a
         // team design's time.)
         let nested = steps.iter().all(|s| {
-            s.rows.iter().all(|v| v.iter().all(|&x| x >= 0.0))
+            s.rows.iter().all(|v| v.iter().all(|&(_, x)| x >= 0.0))
                 && s.cones.iter().all(|v| v.iter().all(|&x| x >= 0.0))
         });
         let smallest_ok = nested && {
@@ -204,7 +207,7 @@ impl TeamDesign {
                 }
             }
         }
-        let centralized_sets = sets(last);
+        let centralized_sets = sets(q[last].clone(), last);
         // (4.10b): Σ_p (C_p + D_p K_f,p) x_p ∈ Y_Np(N) for every x_p ∈ R_p (the candidate's
         // terminal step acts at x̃_p(N) ∈ Q_p ⊕ L_p(N)W_p ⊆ R_p — the thesis writes Q_p,
         // which is the same set only when L_p(N) = 0), row by row with support functions
@@ -270,7 +273,8 @@ impl TeamDesign {
         let mut subproblems = Vec::with_capacity(np);
         let mut terminals: Vec<TerminalSet> = Vec::with_capacity(np);
         for (p, s) in spec.subsystems.iter().enumerate() {
-            let outputs = sets(position[p]);
+            // each position's sets belong to one subsystem: moved, not copied
+            let outputs = sets(std::mem::take(&mut q[position[p]]), position[p]);
             // per-subsystem checks: nilpotency for the origin, (4.10a) invariance for R_p.
             // The output admissibility is the joint (4.10b) above, so the subsystem's own
             // check runs against unbounded outputs.
@@ -348,6 +352,43 @@ impl TeamDesign {
             parts.iter().map(|p| p.len()).sum(),
             parts.iter().flat_map(|p| p.iter().copied()),
         )
+    }
+}
+
+/// A subsystem's tightening steps (4.7) with the rows' zeros left out.
+struct SparseSteps {
+    /// `rows[j]`: `(row, h)` for the rows with a non-zero step at `j`.
+    rows: Vec<Vec<(usize, f64)>>,
+    cones: Vec<Vec<f64>>,
+}
+
+impl From<TighteningSteps> for SparseSteps {
+    fn from(t: TighteningSteps) -> Self {
+        Self {
+            rows: t
+                .rows
+                .iter()
+                .map(|v| {
+                    v.iter()
+                        .copied()
+                        .enumerate()
+                        .filter(|&(_, h)| h != 0.0)
+                        .collect()
+                })
+                .collect(),
+            cones: t.cones,
+        }
+    }
+}
+
+impl SparseSteps {
+    /// `q − step(j)`, as the dense difference (subtracting the zeros changes nothing).
+    fn subtract_from(&self, q: &DVector<f64>, j: usize) -> DVector<f64> {
+        let mut out = q.clone();
+        for &(i, h) in &self.rows[j] {
+            out[i] -= h;
+        }
+        out
     }
 }
 
