@@ -24,7 +24,7 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
         .iter()
         .enumerate()
         .map(|(k, &p)| {
-            let o = &team.subproblems[p].outputs;
+            let o = &team.subproblem(p).outputs;
             json!({"position": k, "subsystem": p, "offsets": o.offsets.iter().map(|q| q.iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>()})
         })
         .collect();
@@ -73,7 +73,7 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
             k + 1,
             label(p)
         );
-        let o = &team.subproblems[p].outputs;
+        let o = &team.subproblem(p).outputs;
         for (j, q) in o.offsets.iter().enumerate() {
             if j > 0 && *q == o.offsets[j - 1] {
                 continue;

@@ -385,8 +385,8 @@ fn norm_bound_sets_are_conservative_and_feasible() {
     for p in 0..2 {
         for j in 0..=10 {
             let (a, e) = (
-                &approx.subproblems[p].outputs.offsets[j],
-                &exact.subproblems[p].outputs.offsets[j],
+                &approx.subproblem(p).outputs.offsets[j],
+                &exact.subproblem(p).outputs.offsets[j],
             );
             assert!(a.iter().zip(e.iter()).all(|(x, y)| x <= &(y + 1e-12)));
         }
@@ -587,7 +587,7 @@ fn scalar_pair(r: f64, kf: f64) -> TeamSpec {
 fn terminal_polytopes_with_gains_for_teams() {
     let team = TeamDesign::new(&scalar_pair(0.25, -0.25), &[1, 0]).unwrap();
     // Q_p = R_p ∼ L(4) W_p = [−(0.25 − 0.5⁴·0.1), …]
-    let q = &team.subproblems[0].terminal.polytope.q;
+    let q = &team.subproblem(0).terminal.polytope.q;
     assert!((q[0] - (0.25 - 0.00625)).abs() < 1e-9, "{q}");
     for (seed, mode) in [
         (1, SampleMode::Vertices),
@@ -675,7 +675,7 @@ fn pair_rows_and_pair_outputs_are_the_same_team() {
     // pair k = (a, b): row 2p + k of the box [I; −I] (units of 0.3) against row 4p + 2k
     // of the row form (units of position_bound = 1): q_rows = 0.3 · q_outputs, for every
     // position in the order and every j
-    for (so, sr) in to.subproblems.iter().zip(&tr.subproblems) {
+    for (so, sr) in (0..p).map(|q| (to.subproblem(q), tr.subproblem(q))) {
         for j in 0..=10 {
             for k in 0..p * (p - 1) / 2 {
                 let qo = so.outputs.offsets[j][2 * p + k];

@@ -75,7 +75,7 @@ pub fn initial_plans(
                 .map(|u| team.split(u, &team.input_offsets, p))
                 .collect();
             Plan::from_inputs(
-                &team.subproblems[p],
+                team.subproblem(p),
                 &team.spec.subsystems[p].cost,
                 &states[p],
                 u,
@@ -92,7 +92,7 @@ pub fn local_planner(
     settings: SolverSettings,
 ) -> Result<LocalPlanner> {
     LocalPlanner::new(
-        team.subproblems[p].clone(),
+        team.subproblem(p).clone(),
         team.spec.subsystems[p].cost.clone(),
         exchange.publish[p].clone(),
         settings,

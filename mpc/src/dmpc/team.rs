@@ -12,7 +12,7 @@ use crate::tightening::{
     tightening_steps, OutputConstraints, TightenedOutputs, TighteningMethod, TighteningSteps,
 };
 use nalgebra::{DMatrix, DVector};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// One subsystem p: dynamics (4.1), outputs `y_p = C_p x_p + D_p u_p` on the team-wide
 /// output space (4.3), disturbance set W_p (4.2), candidate policy, terminal set, cost.
@@ -40,9 +40,8 @@ pub struct TeamDesign {
     pub spec: TeamSpec,
     /// `order[k]` is the subsystem that plans `k`-th.
     pub order: Vec<usize>,
-    /// Per subsystem (indexed by subsystem, not position): its subproblem design, whose
-    /// output sets are `Y_k(j)` of its position k (4.7) and terminal set `Q_p` (4.9).
-    pub subproblems: Vec<Arc<RobustDesign>>,
+    /// What the subproblem designs are made of: see [`TeamDesign::subproblem`].
+    subproblems: Subproblems,
     /// The centralized problem P_C (4.6): the stacked system with the sets `Y_{N_p}(j)`
     /// and terminal set `Q_1 × … × Q_P`.
     pub centralized: Arc<RobustDesign>,
@@ -137,18 +136,17 @@ impl TeamDesign {
             policies.push(policy);
             transitions.push(l);
         }
-        // recursion (4.7) over positions k = 0..P−1 (thesis index p = k + 1)
+        // recursion (4.7) over positions k = 0..P−1 (thesis index p = k + 1): the cone
+        // radii here (few), the row offsets q_k(j) per position on demand
+        // ([`PositionOffsets`]): P positions × (N+1) × rows is most of a big team's
+        // memory, and a process planning for one subsystem needs one position's
         let last = np - 1;
-        let nrows = spec.constraints.polytope.p.nrows();
         let ncones = spec.constraints.socs.len();
-        let mut q = vec![vec![DVector::zeros(nrows); n + 1]; np];
         let mut r = vec![vec![vec![0.0; ncones]; n + 1]; np];
-        q[last][0] = spec.constraints.polytope.q.clone();
         r[last][0] = spec.constraints.socs.iter().map(|c| c.radius).collect();
         for j in 0..=n {
             for k in (1..=last).rev() {
                 let sub = order[k];
-                q[k - 1][j] = steps[sub].subtract_from(&q[k][j], j);
                 r[k - 1][j] = r[k][j]
                     .iter()
                     .zip(&steps[sub].cones[j])
@@ -157,7 +155,6 @@ impl TeamDesign {
             }
             if j < n {
                 let first = order[0];
-                q[last][j + 1] = steps[first].subtract_from(&q[0][j], j);
                 r[last][j + 1] = r[0][j]
                     .iter()
                     .zip(&steps[first].cones[j])
@@ -165,6 +162,12 @@ impl TeamDesign {
                     .collect();
             }
         }
+        let offsets = PositionOffsets {
+            top: spec.constraints.polytope.q.clone(),
+            order: order.to_vec(),
+            steps,
+            horizon: n,
+        };
         let team_rows = Arc::new(spec.constraints.polytope.p.clone());
         let team_constraints = Arc::new(spec.constraints.clone());
         let sets = |offsets: Vec<DVector<f64>>, k: usize| TightenedOutputs {
@@ -183,20 +186,21 @@ impl TeamDesign {
         // last, Y_1(N), needs the emptiness LP; it is non-empty exactly when all are.
         // (The check was P (N+1) LPs on polytopes of P² rows for P masses: most of a
         // team design's time.)
-        let nested = steps.iter().all(|s| {
+        let nested = offsets.steps.iter().all(|s| {
             s.rows.iter().all(|v| v.iter().all(|&(_, x)| x >= 0.0))
                 && s.cones.iter().all(|v| v.iter().all(|&x| x >= 0.0))
         });
         let smallest_ok = nested && {
-            let poly = HPolytope::new(spec.constraints.polytope.p.clone(), q[0][n].clone())?;
+            let q0 = offsets.at(0).pop().expect("N + 1 sets");
+            let poly = HPolytope::new(spec.constraints.polytope.p.clone(), q0)?;
             r[0][n].iter().all(|&x| x >= 0.0) && !poly.is_empty()?
         };
         for k in 0..np {
-            for j in 0..=n {
-                if smallest_ok {
-                    break;
-                }
-                let poly = HPolytope::new(spec.constraints.polytope.p.clone(), q[k][j].clone())?;
+            if smallest_ok {
+                break;
+            }
+            for (j, qkj) in offsets.at(k).into_iter().enumerate() {
+                let poly = HPolytope::new(spec.constraints.polytope.p.clone(), qkj)?;
                 if r[k][j].iter().any(|&x| x < 0.0) || poly.is_empty()? {
                     return Err(MpcError::Design(format!(
                         "the tightened set Y_{}(j = {j}) of (4.7) is empty: the disturbances are too large for this team \
@@ -207,7 +211,7 @@ impl TeamDesign {
                 }
             }
         }
-        let centralized_sets = sets(q[last].clone(), last);
+        let centralized_sets = sets(offsets.at(last), last);
         // (4.10b): Σ_p (C_p + D_p K_f,p) x_p ∈ Y_Np(N) for every x_p ∈ R_p (the candidate's
         // terminal step acts at x̃_p(N) ∈ Q_p ⊕ L_p(N)W_p ⊆ R_p — the thesis writes Q_p,
         // which is the same set only when L_p(N) = 0), row by row with support functions
@@ -224,7 +228,7 @@ impl TeamDesign {
                 _ => None,
             })
             .collect();
-        for i in 0..nrows {
+        for i in 0..spec.constraints.polytope.p.nrows() {
             if terminal_maps.is_empty() {
                 break;
             }
@@ -266,49 +270,50 @@ impl TeamDesign {
                 )));
             }
         }
-        // subproblem designs
+        // subproblem designs: terminal sets now (their checks are part of the design),
+        // the rest when first asked for
         let position: Vec<usize> = (0..np)
             .map(|p| order.iter().position(|&s| s == p).expect("permutation"))
             .collect();
-        let mut subproblems = Vec::with_capacity(np);
         let mut terminals: Vec<TerminalSet> = Vec::with_capacity(np);
         for (p, s) in spec.subsystems.iter().enumerate() {
-            // each position's sets belong to one subsystem: moved, not copied
-            let outputs = sets(std::mem::take(&mut q[position[p]]), position[p]);
             // per-subsystem checks: nilpotency for the origin, (4.10a) invariance for R_p.
             // The output admissibility is the joint (4.10b) above, so the subsystem's own
             // check runs against unbounded outputs.
-            let mut unbounded = outputs.clone();
-            for q in &mut unbounded.offsets {
-                q.fill(f64::INFINITY);
-            }
-            for r in &mut unbounded.soc_radii {
-                r.iter_mut().for_each(|v| *v = f64::INFINITY);
-            }
-            let terminal = terminal_set(
+            let unbounded = TightenedOutputs {
+                rows: team_rows.clone(),
+                offsets: vec![DVector::from_element(team_rows.nrows(), f64::INFINITY); n + 1],
+                soc_selectors: centralized_sets.soc_selectors.clone(),
+                soc_radii: vec![vec![f64::INFINITY; ncones]; n + 1],
+            };
+            terminals.push(terminal_set(
                 &s.terminal,
                 &s.system,
                 transitions[p].last().expect("L(N)"),
                 &s.disturbance,
                 &unbounded,
                 true,
-            )?;
-            terminals.push(terminal.clone());
-            subproblems.push(Arc::new(RobustDesign {
-                system: s.system.clone(),
-                disturbance: s.disturbance.clone(),
-                constraints: team_constraints.clone(),
-                horizon: n,
-                policy: policies[p].clone(),
-                transitions: transitions[p].clone(),
-                outputs,
-                terminal,
-                delta_max: f64::NAN,
-                robust: true,
-            }));
+            )?);
         }
-        let (centralized, centralized_cost, state_offsets, input_offsets) =
-            stacked(spec, &policies, &transitions, &terminals, centralized_sets)?;
+        let (centralized, centralized_cost, state_offsets, input_offsets) = stacked(
+            spec,
+            &policies,
+            &transitions,
+            &terminals,
+            centralized_sets,
+            team_constraints.clone(),
+        )?;
+        let subproblems = Subproblems {
+            built: vec![OnceLock::new(); np],
+            offsets,
+            radii: r,
+            rows: team_rows,
+            constraints: team_constraints,
+            policies,
+            transitions,
+            terminals,
+            position,
+        };
         Ok(Self {
             spec: spec.clone(),
             order: order.to_vec(),
@@ -317,6 +322,40 @@ impl TeamDesign {
             centralized_cost,
             state_offsets,
             input_offsets,
+        })
+    }
+
+    /// Subsystem p's subproblem design (indexed by subsystem, not position): its output
+    /// sets are `Y_k(j)` of its position k (4.7), its terminal set `Q_p` (4.9). Built on
+    /// first use and kept.
+    pub fn subproblem(&self, p: usize) -> &Arc<RobustDesign> {
+        let parts = &self.subproblems;
+        parts.built[p].get_or_init(|| {
+            let s = &self.spec.subsystems[p];
+            let k = parts.position[p];
+            Arc::new(RobustDesign {
+                system: s.system.clone(),
+                disturbance: s.disturbance.clone(),
+                constraints: parts.constraints.clone(),
+                horizon: self.spec.horizon,
+                policy: parts.policies[p].clone(),
+                transitions: parts.transitions[p].clone(),
+                outputs: TightenedOutputs {
+                    rows: parts.rows.clone(),
+                    offsets: parts.offsets.at(k),
+                    soc_selectors: self
+                        .spec
+                        .constraints
+                        .socs
+                        .iter()
+                        .map(|c| c.selector.clone())
+                        .collect(),
+                    soc_radii: parts.radii[k].clone(),
+                },
+                terminal: parts.terminals[p].clone(),
+                delta_max: f64::NAN,
+                robust: true,
+            })
         })
     }
 
@@ -355,7 +394,61 @@ impl TeamDesign {
     }
 }
 
+/// The parts of the subproblem designs, and the designs once built.
+#[derive(Debug, Clone)]
+struct Subproblems {
+    built: Vec<OnceLock<Arc<RobustDesign>>>,
+    offsets: PositionOffsets,
+    /// Cone radii `radii[k][j]` of position k.
+    radii: Vec<Vec<Vec<f64>>>,
+    rows: Arc<DMatrix<f64>>,
+    constraints: Arc<OutputConstraints>,
+    policies: Vec<CandidatePolicy>,
+    transitions: Vec<Vec<DMatrix<f64>>>,
+    terminals: Vec<TerminalSet>,
+    /// Planning position of each subsystem.
+    position: Vec<usize>,
+}
+
+/// The row offsets `q_k(j)` of the recursion (4.7), made per position on demand.
+#[derive(Debug, Clone)]
+struct PositionOffsets {
+    /// `q` of the team set Y: `q_P(0)`.
+    top: DVector<f64>,
+    order: Vec<usize>,
+    steps: Vec<SparseSteps>,
+    horizon: usize,
+}
+
+impl PositionOffsets {
+    /// `q_k(j)`, `j = 0..N`, for planning position `k` (0-based): the recursion run
+    /// from Y, subtracting the steps in the order (4.7) does — positions P−1 … 1 at each
+    /// j, then position 0's step into j + 1 — so each value is the same float as a
+    /// recursion over every position would give.
+    fn at(&self, k: usize) -> Vec<DVector<f64>> {
+        let last = self.order.len() - 1;
+        let mut cur = self.top.clone(); // q_last(0)
+        let mut out = Vec::with_capacity(self.horizon + 1);
+        for j in 0..=self.horizon {
+            if k == last {
+                out.push(cur.clone());
+            }
+            for pos in (1..=last).rev() {
+                self.steps[self.order[pos]].subtract_in_place(&mut cur, j);
+                if pos - 1 == k {
+                    out.push(cur.clone());
+                }
+            }
+            if j < self.horizon {
+                self.steps[self.order[0]].subtract_in_place(&mut cur, j);
+            }
+        }
+        out
+    }
+}
+
 /// A subsystem's tightening steps (4.7) with the rows' zeros left out.
+#[derive(Debug, Clone)]
 struct SparseSteps {
     /// `rows[j]`: `(row, h)` for the rows with a non-zero step at `j`.
     rows: Vec<Vec<(usize, f64)>>,
@@ -382,13 +475,11 @@ impl From<TighteningSteps> for SparseSteps {
 }
 
 impl SparseSteps {
-    /// `q − step(j)`, as the dense difference (subtracting the zeros changes nothing).
-    fn subtract_from(&self, q: &DVector<f64>, j: usize) -> DVector<f64> {
-        let mut out = q.clone();
+    /// `q ← q − step(j)` (subtracting the zeros would change nothing).
+    fn subtract_in_place(&self, q: &mut DVector<f64>, j: usize) {
         for &(i, h) in &self.rows[j] {
-            out[i] -= h;
+            q[i] -= h;
         }
-        out
     }
 }
 
@@ -425,6 +516,7 @@ fn stacked(
     transitions: &[Vec<DMatrix<f64>>],
     terminals: &[TerminalSet],
     outputs: TightenedOutputs,
+    constraints: Arc<OutputConstraints>,
 ) -> Result<Stacked> {
     let subs = &spec.subsystems;
     let a = block_diag(&subs.iter().map(|s| &s.system.a).collect::<Vec<_>>());
@@ -523,7 +615,7 @@ fn stacked(
     let design = RobustDesign {
         system,
         disturbance: ConvexSet::Product(subs.iter().map(|s| s.disturbance.clone()).collect()),
-        constraints: Arc::new(spec.constraints.clone()),
+        constraints,
         horizon: n,
         policy: CandidatePolicy { gains },
         transitions: ls,

@@ -266,7 +266,7 @@ impl TeamKind for MassTeam {
         let mut offsets = self.zero_offsets();
         self.offsets(p, others, &mut offsets)?;
         Ok(candidate_plan(
-            &self.design.subproblems[p],
+            self.design.subproblem(p),
             &self.design.spec.subsystems[p].cost,
             &previous.plan,
             x,
@@ -275,7 +275,7 @@ impl TeamKind for MassTeam {
     }
 
     fn share(&self, p: usize, plan: &Plan) -> SharedPlan {
-        SharedPlan::from_plan(&self.design.subproblems[p], plan, &self.exchange.publish[p])
+        SharedPlan::from_plan(self.design.subproblem(p), plan, &self.exchange.publish[p])
     }
     fn first_input<'a>(&self, plan: &'a Plan) -> &'a DVector<f64> {
         &plan.u[0]
@@ -295,7 +295,7 @@ impl TeamKind for MassTeam {
         }
     }
     fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<Plan> {
-        let design = &self.design.subproblems[p];
+        let design = self.design.subproblem(p);
         let (nx, nu) = (design.system.nx(), design.system.nu());
         if v.nx != nx || v.nu != nu || v.from.len() != nx || v.u.len() != (design.horizon + 1) * nu
         {
