@@ -52,6 +52,32 @@ fn lockstep_twelve_mass_reproduces_in_process_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Issue 15's scale goal: 100 masses as 102 processes (each agent builds only its own
+/// subproblem; the pairs are rows of the team polytope). Heavy: about 3 minutes and
+/// 20 GB on 2 cores (measured 188 s, 19.5 GB peak), hence ignored; README lists it.
+#[test]
+#[ignore = "heavy: 102 processes, ~3 min, ~20 GB"]
+fn hundred_masses_as_processes() {
+    let file = scenario("n-mass.toml");
+    let dir = temp_dir("hundred");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--vehicles",
+        "100",
+        "--steps",
+        "20",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["steps"], 20, "{s}");
+    assert_eq!(s["true_violations"], 0, "{s}");
+    assert_eq!(s["stand_in_steps"], 0, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Bad scenario, missing binaries: a clear message, non-zero exit, nothing left behind.
 #[test]
 fn bad_input_fails_cleanly() {
