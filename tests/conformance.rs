@@ -10,7 +10,8 @@
 //!   subproblem is infeasible, the referee sees no violation; restart it from
 //!   `commands.json`: it rejoins and plans again itself;
 //! - agents that always miss the deadline: every step runs on stand-ins, still feasible;
-//! - two runs at once in their own namespaces: equal to each other and to in process.
+//! - two runs at once in their own namespaces: equal to each other and to in process;
+//! - a process paused (SIGSTOP/SIGCONT) carries on, and the run is unchanged.
 
 use dmpc_runtime::events::Event;
 use dmpc_scenario::team_scenario::Clock;
@@ -231,6 +232,56 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
             kind.victim
         );
         assert!(after.iter().all(|&k| k > restarted_at), "{name}: {after:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// Issue 16 (1): SIGSTOP for 0.3 s then SIGCONT — the coordinator, then an agent, then
+/// the plant — and the run carries on as if nothing happened: an interrupted wait is
+/// resumed, and with a deadline the pause fits in, no stand-in is needed, so the run
+/// still equals the in-process one bit for bit.
+#[test]
+fn a_paused_process_carries_on() {
+    for kind in kinds() {
+        let name = kind.name;
+        let dir = temp_dir(&format!("conf-pause-{}", name.replace(' ', "-")));
+        let steps = kind.fault_steps.to_string();
+        let file = kind.fault_file.to_str().unwrap();
+        let mut args = run_args(&kind, file, &steps, dir.to_str().unwrap());
+        args.extend(["--pace-ms", kind.pace_ms, "--clock", "lockstep"]);
+        args.extend(["--deadline-ms", GENEROUS_DEADLINE_MS]);
+        let launcher = spawn_dmpc(&args);
+        let agent = format!("agent-{}", kind.victim);
+        for (i, who) in ["coordinator", agent.as_str(), "plant"].iter().enumerate() {
+            let pid = pid_of(&dir, who);
+            let at = kind.kill_after + 2 * i as i64;
+            wait_until(&format!("step {at}"), Duration::from_secs(120), || {
+                last_step(&dir) >= at
+            });
+            // SAFETY: signals to a process of this test's run.
+            assert_eq!(
+                unsafe { libc::kill(pid, libc::SIGSTOP) },
+                0,
+                "{name}: {who}"
+            );
+            std::thread::sleep(Duration::from_millis(300));
+            assert_eq!(
+                unsafe { libc::kill(pid, libc::SIGCONT) },
+                0,
+                "{name}: {who}"
+            );
+        }
+        let s = summary_of(launcher);
+        assert_eq!(s["status"], "ok", "{name}: {s}");
+        assert_eq!(s["true_violations"], 0, "{name}: {s}");
+        assert_eq!(s["stand_in_steps"], 0, "{name}: {s}");
+        let reference = in_process(
+            &kind,
+            &kind.fault_file,
+            kind.fault_steps,
+            Some(GENEROUS_DEADLINE),
+        );
+        assert_eq!(s["state_digest"], reference.digest.as_str(), "{name}: {s}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

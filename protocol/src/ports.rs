@@ -4,7 +4,7 @@
 
 use crate::messages::*;
 use crate::Sizes;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -338,7 +338,15 @@ pub enum WaitMode {
     Spin,
 }
 
+/// The shortest timeout handed to iceoryx2's timed wait (see [`wait`]).
+const MIN_TIMED_WAIT: Duration = Duration::from_micros(1);
+
 /// Waits up to `timeout` for events and returns their ids (empty on timeout).
+///
+/// A wait that a signal interrupts (`SIGSTOP` then `SIGCONT`, Ctrl-Z then `fg`: the
+/// kernel ends the blocking call with EINTR) is resumed for the rest of the timeout:
+/// a paused process is late, not broken. Termination signals keep their default
+/// action (the nodes do not handle them), so this never swallows a Ctrl-C.
 pub fn wait(
     listener: &Listen,
     mode: WaitMode,
@@ -348,9 +356,30 @@ pub fn wait(
     ids.clear();
     match mode {
         WaitMode::Event => {
-            listener
-                .timed_wait(|e| ids.push(e.id.as_value()), timeout)
-                .map_err(|e| perr("wait", e))?;
+            let end = std::time::Instant::now() + timeout;
+            loop {
+                let left = end.saturating_duration_since(std::time::Instant::now());
+                if left < MIN_TIMED_WAIT {
+                    // iceoryx2 waits on a socket with SO_RCVTIMEO in whole microseconds,
+                    // and a timeout that rounds to 0 means *no* timeout: a wait of less
+                    // than 1 µs blocked until the next event (a lockstep run hung after a
+                    // SIGSTOP). Shorter waits are a poll.
+                    listener
+                        .try_wait(|e| ids.push(e.id.as_value()))
+                        .map_err(|e| perr("wait", e))?;
+                    break;
+                }
+                match listener.timed_wait(|e| ids.push(e.id.as_value()), left) {
+                    Ok(_) => break,
+                    Err(ListenerWaitError::InterruptSignal)
+                        if ids.is_empty() && !left.is_zero() =>
+                    {
+                        continue
+                    }
+                    Err(ListenerWaitError::InterruptSignal) => break,
+                    Err(e) => return Err(perr("wait", e)),
+                }
+            }
         }
         WaitMode::Spin => {
             let end = std::time::Instant::now() + timeout;
