@@ -78,6 +78,42 @@ fn hundred_masses_as_processes() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Issue 16 (3): an agent killed before it connects fails the start at once, naming
+/// it, instead of after the whole startup timeout (120 s).
+#[test]
+fn an_agent_dead_at_startup_fails_the_start_at_once() {
+    let file = scenario("n-mass.toml");
+    let dir = temp_dir("dead-at-start");
+    let started = std::time::Instant::now();
+    let launcher = spawn_dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        // 24 masses: each agent designs the team for a good part of a second on 2
+        // cores, so the kill lands before it connects
+        "--vehicles",
+        "24",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    let victim = pid_of(&dir, "agent-2");
+    // SAFETY: a signal to a process of this test's run.
+    assert_eq!(unsafe { libc::kill(victim, libc::SIGKILL) }, 0);
+    let out = launcher.wait_with_output().expect("dmpc ends");
+    let elapsed = started.elapsed().as_secs_f64();
+    assert!(!out.status.success());
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).expect("summary JSON");
+    let status = s["status"].as_str().unwrap();
+    assert!(
+        status.contains("agent-2") && status.contains("exited before connecting"),
+        "{status}"
+    );
+    // detection takes about a second (the grace for a restart by hand); the rest is
+    // stopping the others. Loose bound: the startup timeout is 120 s.
+    assert!(elapsed < 30.0, "{elapsed} s: {status}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Bad scenario, missing binaries: a clear message, non-zero exit, nothing left behind.
 #[test]
 fn bad_input_fails_cleanly() {

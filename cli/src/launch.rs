@@ -152,7 +152,11 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .map(|p| (p.name.clone(), serde_json::json!(p.child.id())))
         .collect::<serde_json::Map<_, _>>()
         .into();
-    let _ = std::fs::write(out.join("pids.json"), pids.to_string());
+    // written whole at once (the coordinator reads it while it waits for everyone)
+    let tmp = out.join(format!("{}.tmp", dmpc_runtime::PIDS_FILE));
+    if std::fs::write(&tmp, pids.to_string()).is_ok() {
+        let _ = std::fs::rename(&tmp, out.join(dmpc_runtime::PIDS_FILE));
+    }
     // the plant may settle the last step up to a period after the coordinator is done
     let grace = Duration::from_secs(3).max(Duration::from_secs_f64(2.0 * period_ms / 1e3));
     let failure = supervise(&mut procs, &out, grace);
@@ -193,7 +197,7 @@ fn clear_previous_run(out: &Path) -> Result<(), String> {
         let ours = name.ends_with(".jsonl")
             || name.ends_with(".stderr")
             || name.ends_with(".svg")
-            || ["summary.json", "commands.json", "pids.json"].contains(&name.as_str());
+            || ["summary.json", "commands.json", dmpc_runtime::PIDS_FILE].contains(&name.as_str());
         if ours && e.path().is_file() {
             std::fs::remove_file(e.path())
                 .map_err(|err| format!("cannot remove {}: {err}", e.path().display()))?;

@@ -719,6 +719,47 @@ impl<K: TeamKind> Coordinator<K> {
 
 /// Waits until the plant and all `np` agents have said hello (or the startup timeout
 /// passes: an error naming who is missing); returns the agents' pids.
+/// The pids the launcher recorded (`pids.json` in the run folder), read once it exists,
+/// and when each process not yet connected was first seen dead.
+#[derive(Default)]
+struct Launched {
+    pids: Option<std::collections::HashMap<String, u32>>,
+    dead_since: std::collections::HashMap<String, Instant>,
+}
+
+/// How long a process seen dead may still connect (a restart by hand from
+/// `commands.json` gets a new pid) before the startup fails.
+const DEAD_AT_STARTUP_GRACE: Duration = Duration::from_secs(1);
+
+impl Launched {
+    /// The first of `waiting` (names as in `pids.json`) whose process has been dead for
+    /// [`DEAD_AT_STARTUP_GRACE`]. Without a `pids.json` (processes started by hand)
+    /// nothing is known and nothing is reported.
+    fn dead_before_connecting(
+        &mut self,
+        out: &std::path::Path,
+        waiting: &[String],
+    ) -> Option<(String, u32)> {
+        if self.pids.is_none() {
+            self.pids = dmpc_runtime::launched_pids(out);
+        }
+        let pids = self.pids.as_ref()?;
+        let now = Instant::now();
+        for name in waiting {
+            let Some(&pid) = pids.get(name) else { continue };
+            if dmpc_protocol::runs::process_alive(pid) {
+                self.dead_since.remove(name);
+                continue;
+            }
+            let since = *self.dead_since.entry(name.clone()).or_insert(now);
+            if now.duration_since(since) >= DEAD_AT_STARTUP_GRACE {
+                return Some((name.clone(), pid));
+            }
+        }
+        None
+    }
+}
+
 fn wait_connected(
     listener: &Listen,
     hello: &Sub<HelloMsg>,
@@ -730,6 +771,7 @@ fn wait_connected(
     let startup = Duration::from_secs_f64(startup_timeout_s);
     let mut pids: Vec<Option<u32>> = vec![None; np];
     let mut plant_pid = None;
+    let mut launched = Launched::default();
     loop {
         let mut ids = Vec::new();
         wait(
@@ -749,6 +791,21 @@ fn wait_connected(
                 startup_ms: start.elapsed().as_secs_f64() * 1e3,
             });
             return Ok(pids);
+        }
+        // a process that died before connecting is not waited for (issue 16: a SIGKILL
+        // right after start used to cost the whole startup timeout)
+        let mut waiting: Vec<String> = (0..np)
+            .filter(|&q| pids[q].is_none())
+            .map(|q| format!("agent-{q}"))
+            .collect();
+        if plant_pid.is_none() {
+            waiting.push("plant".into());
+        }
+        if let Some((name, pid)) = launched.dead_before_connecting(&c.out, &waiting) {
+            return Err(Failure(format!(
+                "startup: {name} (pid {pid}) exited before connecting, so the team cannot start; its log is {}",
+                c.out.join(format!("{name}.stderr")).display()
+            )));
         }
         if start.elapsed() > startup || !dmpc_runtime::watched_alive(c) {
             let missing: Vec<usize> = (0..np).filter(|&q| pids[q].is_none()).collect();

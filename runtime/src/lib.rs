@@ -256,6 +256,17 @@ pub fn config(c: &Common) -> Result<iceoryx2::prelude::Config> {
     Ok(ipc_config(&run)?)
 }
 
+/// The file in a run folder where the launcher records each process's pid by name
+/// (`plant`, `coordinator`, `agent-<p>`).
+pub const PIDS_FILE: &str = "pids.json";
+
+/// The pids the launcher recorded in run folder `out`; `None` until it has written them
+/// (or when the processes were started by hand).
+pub fn launched_pids(out: &std::path::Path) -> Option<std::collections::HashMap<String, u32>> {
+    let text = std::fs::read_to_string(out.join(PIDS_FILE)).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
 /// True while the watched process (if any) lives.
 pub fn watched_alive(c: &Common) -> bool {
     c.watch_pid.is_none_or(dmpc_protocol::runs::process_alive)
