@@ -114,6 +114,75 @@ fn an_agent_dead_at_startup_fails_the_start_at_once() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Issue 16 (2): every shared-memory segment, socket and folder of a live run is
+/// owner-only (iceoryx2 makes its node-id counter world-writable; the launcher seals it).
+#[test]
+fn a_live_runs_files_are_owner_only() {
+    use std::os::unix::fs::PermissionsExt;
+    let file = scenario("six-mass.toml");
+    let dir = temp_dir("owner-only");
+    let launcher = spawn_dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "150",
+        "--pace-ms",
+        "40",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    wait_until("step 10", Duration::from_secs(120), || {
+        last_step(&dir) >= 10
+    });
+    let commands: Vec<Value> =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap()).unwrap();
+    let args: Vec<&str> = commands[0]["args"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    let id = args[args.iter().position(|a| *a == "--run-id").unwrap() + 1];
+    let mode = |p: &Path| std::fs::symlink_metadata(p).unwrap().permissions().mode() & 0o777;
+    let shm: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(&format!("dmpc_{id}_"))
+        })
+        .map(|e| e.path())
+        .collect();
+    assert!(shm.len() > 10, "{} segments", shm.len());
+    for p in &shm {
+        assert_eq!(mode(p) & 0o077, 0, "{}: {:o}", p.display(), mode(p));
+    }
+    // SAFETY: getuid cannot fail.
+    let base = std::env::temp_dir().join(format!("dmpc-iox2-{}", unsafe { libc::getuid() }));
+    let root = base.join(id);
+    assert_eq!(mode(&base), 0o700);
+    assert_eq!(mode(&root), 0o700);
+    let mut stack = vec![root];
+    let mut seen = 0;
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            // inside the 0700 root; iceoryx2's own folders are 0750, nothing is for others
+            assert_eq!(mode(&p) & 0o007, 0, "{}: {:o}", p.display(), mode(&p));
+            seen += 1;
+            if e.file_type().unwrap().is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    assert!(seen > 10, "{seen} entries");
+    let s = summary_of(launcher);
+    assert_eq!(s["status"], "ok", "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Bad scenario, missing binaries: a clear message, non-zero exit, nothing left behind.
 #[test]
 fn bad_input_fails_cleanly() {

@@ -83,6 +83,10 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let run = RunDir::new(&id)?;
     run.claim(std::process::id())
         .map_err(|e| format!("cannot create {}: {e}", run.root.display()))?;
+    if let Err(e) = run.seal() {
+        run.remove();
+        return Err(e);
+    }
     let mut common: Vec<String> = vec![
         "--scenario".into(),
         a.scenario.display().to_string(),

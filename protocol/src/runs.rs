@@ -1,7 +1,7 @@
 //! One iceoryx2 namespace per run, and cleanup of the resources of runs whose launcher
 //! died (SIGKILL leaves shared memory and service files behind).
 //!
-//! A run `id` keeps its iceoryx2 files under `<tmp>/dmpc-iox2/<id>/` and its shared
+//! A run `id` keeps its iceoryx2 files under `<tmp>/dmpc-iox2-<uid>/<id>/` and its shared
 //! memory under the prefix `dmpc_<id>_`, so two runs on one machine never see each
 //! other's services. The launcher writes its pid to `owner.pid` in that folder; a run
 //! whose owner is gone is stale.
@@ -16,8 +16,11 @@ pub struct RunDir {
     pub root: PathBuf,
 }
 
+/// The folder of all runs of this user (per user: it is owner-only).
 fn base() -> PathBuf {
-    std::env::temp_dir().join("dmpc-iox2")
+    // SAFETY: getuid has no preconditions and cannot fail.
+    let uid = unsafe { libc::getuid() };
+    std::env::temp_dir().join(format!("dmpc-iox2-{uid}"))
 }
 
 fn prefix(id: &str) -> String {
@@ -40,10 +43,58 @@ impl RunDir {
         })
     }
 
-    /// Creates the folder and records `pid` as the run's owner.
+    /// Creates the folder (owner-only, as is the folder of all runs) and records `pid`
+    /// as the run's owner.
     pub fn claim(&self, pid: u32) -> std::io::Result<()> {
-        std::fs::create_dir_all(&self.root)?;
-        std::fs::write(self.root.join("owner.pid"), pid.to_string())
+        use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt, PermissionsExt};
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(&self.root)?;
+        // in case they existed with a wider mode
+        for dir in [base(), self.root.clone()] {
+            std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700))?;
+        }
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .mode(0o600)
+            .open(self.root.join("owner.pid"))?;
+        std::io::Write::write_all(&mut f, pid.to_string().as_bytes())
+    }
+
+    /// Makes the run's iceoryx2 namespace owner-only before any process of the run
+    /// starts. iceoryx2 0.10 creates the namespace's node-id counter (the shared memory
+    /// `…node…global_mgmt`) readable and writable by every user (`enable_global_access`,
+    /// hard-coded), and another user who writes into it breaks node creation
+    /// (`UnableToGenerateUniqueNodeId`). So the launcher creates it here, with a
+    /// throw-away node, and sets it to 0600 at once; the processes then open the existing
+    /// segment. What is left: the microseconds between iceoryx2's chmod and ours, in
+    /// which another user could open it (an upstream option for owner-only global
+    /// management would close that).
+    pub fn seal(&self) -> Result<(), String> {
+        use std::os::unix::fs::PermissionsExt;
+        let cfg = ipc_config(self)?;
+        let node = NodeBuilder::new()
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| format!("iceoryx2 node for run {}: {e:?}", self.id))?;
+        let mut sealed = 0;
+        for path in shm_files(&prefix(&self.id)) {
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))
+                .map_err(|e| format!("cannot make {} owner-only: {e}", path.display()))?;
+            sealed += 1;
+        }
+        drop(node);
+        if sealed == 0 {
+            return Err(format!(
+                "run {}: no iceoryx2 shared memory found under /dev/shm to make owner-only",
+                self.id
+            ));
+        }
+        Ok(())
     }
 
     /// Removes the run's folder and shared memory.
@@ -85,13 +136,21 @@ fn alive(pid: u32) -> bool {
     std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
 }
 
+/// The shared-memory files whose names start with `prefix`.
+fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .map(|e| e.path())
+        .collect()
+}
+
 fn remove_shm(prefix: &str) {
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(prefix) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
+    for path in shm_files(prefix) {
+        let _ = std::fs::remove_file(path);
     }
 }
 
