@@ -74,22 +74,60 @@ fn vector(v: &Value, what: &str) -> Result<DVector<f64>, String> {
     Ok(DVector::from_vec(xs))
 }
 
+/// Refuses keys of object `v` other than `allowed` (as the TOML scenarios do: a typo
+/// must not be ignored).
+fn known_keys(v: &Value, allowed: &[&str], what: &str) -> Result<(), String> {
+    if let Some(map) = v.as_object() {
+        if let Some(k) = map.keys().find(|k| !allowed.contains(&k.as_str())) {
+            return Err(format!(
+                "{what}: unknown field `{k}` (expected {})",
+                allowed.join(", ")
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn set(v: &Value, what: &str) -> Result<ConvexSet, String> {
+    let s = set_unchecked(v, what)?;
+    if s.dim() == 0 {
+        return Err(format!("{what}: a set needs at least one dimension"));
+    }
+    s.validate().map_err(|e| format!("{what}: {e}"))?;
+    Ok(s)
+}
+
+fn set_unchecked(v: &Value, what: &str) -> Result<ConvexSet, String> {
     if let Some(b) = v.get("box") {
+        known_keys(v, &["box"], what)?;
         return match b {
-            Value::Array(_) => Ok(ConvexSet::symmetric_box(vector(b, &format!("{what}.box"))?)),
-            _ => Ok(ConvexSet::Box {
-                lower: vector(&b["lower"], &format!("{what}.box.lower"))?,
-                upper: vector(&b["upper"], &format!("{what}.box.upper"))?,
-            }),
+            Value::Array(_) => {
+                let h = vector(b, &format!("{what}.box"))?;
+                if let Some(x) = h.iter().find(|x| !(**x >= 0.0 && x.is_finite())) {
+                    return Err(format!(
+                        "{what}.box: half-widths must be finite and >= 0, got {x}"
+                    ));
+                }
+                Ok(ConvexSet::symmetric_box(h))
+            }
+            _ => {
+                known_keys(b, &["lower", "upper"], &format!("{what}.box"))?;
+                Ok(ConvexSet::Box {
+                    lower: vector(&b["lower"], &format!("{what}.box.lower"))?,
+                    upper: vector(&b["upper"], &format!("{what}.box.upper"))?,
+                })
+            }
         };
     }
     if let Some(im) = v.get("image") {
+        known_keys(v, &["image"], what)?;
+        known_keys(im, &["map", "set"], &format!("{what}.image"))?;
         let m = matrix(&im["map"], &format!("{what}.image.map"))?;
         let s = set(&im["set"], &format!("{what}.image.set"))?;
         return ConvexSet::image(m, s).map_err(|e| format!("{what}: {e}"));
     }
     if v.get("P").is_some() {
+        known_keys(v, &["P", "q", "E", "f"], what)?;
         let p = matrix(&v["P"], &format!("{what}.P"))?;
         let q = vector(&v["q"], &format!("{what}.q"))?;
         let poly = match (v.get("E"), v.get("f")) {
@@ -135,7 +173,29 @@ pub fn run(a: &PolytopeArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// The top-level fields of the input (one file may serve several operations, so a
+/// field of another operation is not an error; a name that no operation reads is).
+const FIELDS: &[&str] = &[
+    "a",
+    "b",
+    "map",
+    "keep",
+    "point",
+    "A",
+    "B",
+    "C",
+    "D",
+    "K",
+    "Y",
+    "W",
+    "max_iterations",
+];
+
 fn eval(op: Op, v: &Value) -> Result<Value, String> {
+    if !v.is_object() {
+        return Err("expected a JSON object".into());
+    }
+    known_keys(v, FIELDS, "input")?;
     let m = |e: mpc::MpcError| e.to_string();
     Ok(match op {
         Op::Pdiff => {
@@ -181,7 +241,15 @@ fn eval(op: Op, v: &Value) -> Result<Value, String> {
         Op::Contains => {
             let a = poly(&v["a"], "a")?;
             if let Some(p) = v.get("point") {
-                json!({"value": a.contains(&vector(p, "point")?, 1e-9)})
+                let x = vector(p, "point")?;
+                if x.len() != a.dim() {
+                    return Err(format!(
+                        "point: {} coordinates for a set of dimension {}",
+                        x.len(),
+                        a.dim()
+                    ));
+                }
+                json!({"value": a.contains(&x, 1e-9)})
             } else {
                 json!({"value": a.contains_polytope(&poly(&v["b"], "b")?, 1e-9).map_err(m)?})
             }

@@ -253,20 +253,60 @@ pub(crate) struct SimRun {
     pub mode: SampleMode,
 }
 
+/// The most steps (runs × steps) one `dmpc sim` records: each recorded step keeps its
+/// state, input and plan data (about 100 bytes and more), so 10⁸ steps is some 10 GB.
+/// Past it the command refuses instead of running out of memory (or, for an absurd
+/// `--steps`, failing to allocate).
+pub(crate) const MAX_SIM_STEPS: u128 = 100_000_000;
+
+/// Checks a simulation's size: at least one run and one step, and at most
+/// [`MAX_SIM_STEPS`] recorded steps in all.
+pub(crate) fn check_sim_size(file: &Path, runs: usize, steps: usize) -> Result<(), ScenarioError> {
+    let field = |f: &str, r: String| ScenarioError::Field {
+        file: file.to_path_buf(),
+        field: f.into(),
+        reason: r,
+    };
+    if runs == 0 {
+        return Err(field("sim.runs / --runs", "must be >= 1".into()));
+    }
+    if steps == 0 {
+        return Err(field("sim.steps / --steps", "must be >= 1".into()));
+    }
+    let total = runs as u128 * steps as u128;
+    if total > MAX_SIM_STEPS {
+        return Err(field(
+            "sim.steps / --steps",
+            format!(
+                "{runs} runs × {steps} steps = {total} recorded steps, more than the {MAX_SIM_STEPS} one simulation keeps (about 10 GB)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl SimArgs {
     /// Resolves `--runs`, `--steps`, `--seed`, `--vertices` against the scenario's
-    /// defaults (at least one run and one step).
-    pub(crate) fn resolve(&self, runs: usize, steps: usize, seed: u64, mode: SampleMode) -> SimRun {
-        SimRun {
-            runs: self.runs.unwrap_or(runs).max(1),
-            steps: self.steps.unwrap_or(steps).max(1),
+    /// defaults, checked by [`check_sim_size`].
+    pub(crate) fn resolve(
+        &self,
+        runs: usize,
+        steps: usize,
+        seed: u64,
+        mode: SampleMode,
+    ) -> Result<SimRun, ScenarioError> {
+        let (runs, steps) = (self.runs.unwrap_or(runs), self.steps.unwrap_or(steps));
+        check_sim_size(&self.scenario, runs, steps)?;
+        Ok(SimRun {
+            runs,
+            steps,
             seed: self.seed.unwrap_or(seed),
             mode: if self.vertices {
                 SampleMode::Vertices
             } else {
                 mode
             },
-        }
+        })
     }
 }
 
@@ -313,12 +353,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         field: f.into(),
         reason: r.into(),
     };
-    if runs == 0 {
-        return Err(field("sim.runs / --runs", "must be >= 1"));
-    }
-    if steps == 0 {
-        return Err(field("sim.steps / --steps", "must be >= 1"));
-    }
+    check_sim_size(&a.scenario, runs, steps)?;
     let mode = if a.vertices {
         SampleMode::Vertices
     } else {

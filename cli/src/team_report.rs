@@ -125,7 +125,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         steps,
         seed,
         mode,
-    } = a.resolve(sim.runs, sim.steps, sim.seed, sim.disturbance);
+    } = a.resolve(sim.runs, sim.steps, sim.seed, sim.disturbance)?;
     let cfg = TeamSimConfig {
         method,
         x0: loaded.x0.clone(),
@@ -395,7 +395,7 @@ fn sim_timed(
         steps,
         seed,
         mode,
-    } = a.resolve(sim.runs, sim.steps, sim.seed, sim.disturbance);
+    } = a.resolve(sim.runs, sim.steps, sim.seed, sim.disturbance)?;
     let mut out = serde_json::Map::new();
     for (key, compensate) in [("algorithm_4_2", true), ("delay_ignored", false)] {
         let results: Vec<mpc::dmpc::delays::DelayedTeamRun> = (0..runs)

@@ -121,7 +121,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         steps,
         seed,
         mode,
-    } = a.resolve(s.runs, s.max_steps, s.seed, s.disturbance);
+    } = a.resolve(s.runs, s.max_steps, s.seed, s.disturbance)?;
     let results: Vec<UavTeamRun> = (0..runs)
         .map(|i| {
             run_one(

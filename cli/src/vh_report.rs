@@ -111,7 +111,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         steps,
         seed,
         mode,
-    } = a.resolve(sim.runs, sim.max_steps, sim.seed, sim.disturbance);
+    } = a.resolve(sim.runs, sim.max_steps, sim.seed, sim.disturbance)?;
     let bar = ProgressBar::new(runs as u64);
     bar.set_style(
         ProgressStyle::with_template("{spinner} [{elapsed_precise}] {pos}/{len} runs")

@@ -596,6 +596,81 @@ fn sets_reproduce_the_graphical_proof() {
 }
 
 /// The polytope calculator: each operation on a small JSON input, and bad input.
+/// Issue 20: bad polytope input is an error naming the field, never a panic or a
+/// silent answer.
+#[test]
+fn polytope_bad_input_is_refused() {
+    let dir = std::env::temp_dir().join(format!("dmpc-poly-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("in.json");
+    for (op, text, expect) in [
+        ("volume", r#"{"a":{"box":[]}}"#, "at least one dimension"),
+        (
+            "volume",
+            r#"{"a":{"P":[],"q":[]}}"#,
+            "at least one dimension",
+        ),
+        ("volume", r#"{"a":{"box":[1,-1]}}"#, "half-widths"),
+        (
+            "volume",
+            r#"{"a":{"box":[1,1]},"bogus":1}"#,
+            "unknown field `bogus`",
+        ),
+        (
+            "volume",
+            r#"{"a":{"box":[1,1],"x":2}}"#,
+            "unknown field `x`",
+        ),
+        (
+            "contains",
+            r#"{"a":{"box":[1,1]},"point":[0.5]}"#,
+            "1 coordinates for a set of dimension 2",
+        ),
+        ("volume", r#"[1, 2]"#, "expected a JSON object"),
+    ] {
+        std::fs::write(&input, text).unwrap();
+        let (ok, _, err) = dmpc(&["polytope", op, "--json-in", input.to_str().unwrap()]);
+        assert!(!ok, "{text} accepted");
+        assert!(
+            err.contains(expect) && !err.contains("panicked"),
+            "{text}: {err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Issue 20: a simulation too large to record is refused up front, naming the limit
+/// (an absurd --steps used to panic with `capacity overflow`), and zero runs or steps
+/// are errors, not silently one.
+#[test]
+fn simulations_too_large_or_empty_are_refused() {
+    let file = root().join("deploy/scenarios/robust-feasibility.toml");
+    let file = file.to_str().unwrap();
+    for (flags, expect) in [
+        (
+            vec!["--runs", "1", "--steps", "18446744073709551615"],
+            "100000000",
+        ),
+        (
+            vec!["--runs", "1000", "--steps", "1000000"],
+            "1000000000 recorded steps",
+        ),
+        (vec!["--runs", "0"], "sim.runs"),
+        (vec!["--steps", "0"], "sim.steps"),
+    ] {
+        let mut args = vec!["sim", file];
+        args.extend(flags.iter().copied());
+        let (ok, _, err) = dmpc(&args);
+        assert!(
+            !ok && err.contains(expect) && !err.contains("panicked"),
+            "{flags:?}: {err}"
+        );
+    }
+    let team = root().join("deploy/scenarios/two-mass.toml");
+    let (ok, _, err) = dmpc(&["sim", team.to_str().unwrap(), "--runs", "0"]);
+    assert!(!ok && err.contains("sim.runs"), "{err}");
+}
+
 #[test]
 fn polytope_calculator() {
     let dir = std::env::temp_dir().join(format!("dmpc-poly-{}", std::process::id()));

@@ -59,9 +59,9 @@ pub fn simulate_adaptive(
     let mut d = design(base, &bound)?;
     let mut ctl = RobustMpc::new(d.clone(), cost.clone(), ControllerOptions::default())?;
     let mut run = AdaptiveRun {
-        states: Vec::with_capacity(config.steps),
-        controls: Vec::with_capacity(config.steps),
-        prediction_errors: Vec::with_capacity(config.steps),
+        states: Vec::with_capacity(config.steps.min(crate::simulate::RESERVE_STEPS)),
+        controls: Vec::with_capacity(config.steps.min(crate::simulate::RESERVE_STEPS)),
+        prediction_errors: Vec::with_capacity(config.steps.min(crate::simulate::RESERVE_STEPS)),
         bounds: vec![(0, bound.q.clone())],
         y1: vec![(0, d.outputs.offsets[1.min(d.outputs.len() - 1)].clone())],
         infeasible_at: None,

@@ -51,6 +51,10 @@ pub struct RunRecord {
     pub final_state: Vec<f64>,
 }
 
+/// Record vectors reserve room for at most this many steps up front and grow past it:
+/// the reservation is a speed hint, and reserving a huge `steps` at once failed.
+pub(crate) const RESERVE_STEPS: usize = 1 << 16;
+
 /// Simulation settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
@@ -94,7 +98,7 @@ pub fn simulate_with_problem(
     )?;
     let mut x = config.x0.clone();
     let mut rec = RunRecord {
-        steps: Vec::with_capacity(config.steps),
+        steps: Vec::with_capacity(config.steps.min(crate::simulate::RESERVE_STEPS)),
         infeasible_at: None,
         true_violations: 0,
         fallbacks: 0,

@@ -367,8 +367,8 @@ pub fn simulate_delayed_team(
         true_violations: 0,
         max_coupled: f64::NEG_INFINITY,
         prediction_errors: vec![Vec::new(); np],
-        states: Vec::with_capacity(steps),
-        controls: Vec::with_capacity(steps),
+        states: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
+        controls: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
     };
     let mut dmpc: Option<Dmpc> = None;
     let mut last: Vec<Option<(DVector<f64>, DVector<f64>)>> = vec![None; np];

@@ -211,12 +211,12 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
     };
     let mut xs = x0.to_vec();
     let mut run = TeamRun {
-        states: Vec::with_capacity(steps),
-        controls: Vec::with_capacity(steps),
+        states: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
+        controls: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
         infeasible_at: None,
         control_energy: vec![0.0; np],
-        solve_time_us: Vec::with_capacity(steps),
-        step_time_us: Vec::with_capacity(steps),
+        solve_time_us: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
+        step_time_us: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
         fallbacks: 0,
         max_coupled: f64::NEG_INFINITY,
         true_violations: 0,
