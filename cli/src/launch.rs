@@ -15,7 +15,7 @@ pub struct RunArgs {
     pub scenario: PathBuf,
     #[command(flatten)]
     pub flags: dmpc_runtime::RunFlags,
-    /// Run folder (default: runs/<scenario>-<time>).
+    /// Run folder (default: runs/<scenario>-<UTC time, YYYYMMDDTHHMMSS.mmmZ>).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Agents and coordinator busy-poll instead of blocking on events.
@@ -73,10 +73,9 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_millis())
         .unwrap_or(0);
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-{stamp}")));
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{}", folder_safe(&name), utc_stamp(stamp)))
+    });
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     clear_previous_run(&out)?;
     let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
@@ -190,6 +189,49 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     }
 }
 
+/// A scenario name as one path component: characters other than `[A-Za-z0-9._-]` become
+/// `_`, so a name such as `../x` cannot put the run folder outside `runs/`.
+fn folder_safe(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "._-".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    match s.trim_start_matches('.') {
+        "" => "run".into(),
+        t => t.into(),
+    }
+}
+
+/// `YYYYMMDDTHHMMSS.mmmZ` (UTC) of `ms` milliseconds since the Unix epoch: run folders
+/// that sort by time and read as a time (days to the civil date by the usual
+/// era/day-of-era arithmetic of the proleptic Gregorian calendar).
+fn utc_stamp(ms: u128) -> String {
+    let secs = (ms / 1000) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}{month:02}{day:02}T{:02}{:02}{:02}.{:03}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60,
+        ms % 1000
+    )
+}
+
 /// A reused `--out` folder: the processes append to their logs (so that a process
 /// restarted by hand keeps its earlier life), so the files of an earlier run there are
 /// removed first, or the summary would mix the two runs.
@@ -260,5 +302,23 @@ fn stop_all(procs: &mut [Proc]) {
         p.killed = true;
         let _ = p.child.kill();
         p.done = p.child.wait().ok();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_folder_names() {
+        assert_eq!(utc_stamp(0), "19700101T000000.000Z");
+        // 2026-12-17 12:46:07.123 UTC, 2000-02-29 (a leap day), 2100-03-01
+        assert_eq!(utc_stamp(1_797_511_567_123), "20261217T124607.123Z");
+        assert_eq!(utc_stamp(951_782_400_000), "20000229T000000.000Z");
+        assert_eq!(utc_stamp(4_107_542_400_000), "21000301T000000.000Z");
+        assert_eq!(folder_safe("../../etc"), "_.._etc");
+        assert_eq!(folder_safe("six-mass"), "six-mass");
+        assert_eq!(folder_safe("a b/c"), "a_b_c");
+        assert_eq!(folder_safe(".."), "run");
     }
 }
