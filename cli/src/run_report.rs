@@ -150,6 +150,21 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         })
         .filter(|x| x.is_finite())
         .collect();
+    // each agent fallback: who, when, and what the solver said (Remark 2.4's anytime
+    // fallback: the subproblem did not finish or missed a constraint, the candidate flew)
+    let fallback_steps: Vec<Value> = logs
+        .agents
+        .iter()
+        .flatten()
+        .filter_map(|e| match e {
+            Event::Planned(p) if p.fallback => Some(json!({
+                "agent": p.subsystem,
+                "step": p.step,
+                "solver": p.detail.solver,
+            })),
+            _ => None,
+        })
+        .collect();
     let margin = refereed
         .iter()
         .map(|r| r.margin)
@@ -171,6 +186,7 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         "max_true_margin": margin,
         "fallbacks": agent_fallbacks + stand_ins,
         "agent_fallbacks": agent_fallbacks,
+        "fallback_steps": fallback_steps,
         "stand_in_steps": stand_ins,
         "dead_agents": dead,
         "rejoined_agents": rejoined,
@@ -223,6 +239,8 @@ fn uav_summary(logs: &RunLogs) -> Value {
         "last_arrival": last,
         "min_sample_separation": done.summary.min_sample_separation,
         "min_continuous_separation": done.summary.min_continuous_separation,
+        "separation": done.summary.separation,
+        "plan_separation": done.summary.plan_separation,
         "separation_violations": done.summary.separation_violations,
         "limit_violations": done.summary.limit_violations,
         "initial_solve_us": initial.map(|i| i.0),
@@ -251,6 +269,29 @@ pub fn print_table(out: &Path, s: &Value) {
         "infeasible / true violations / fallbacks   {} / {} / {}",
         s["infeasible_subproblems"], s["true_violations"], s["fallbacks"]
     );
+    if let Some(list) = s["fallback_steps"].as_array().filter(|l| !l.is_empty()) {
+        let each: Vec<String> = list
+            .iter()
+            .map(|f| {
+                format!(
+                    "agent {} at step {} (solver: {})",
+                    f["agent"],
+                    f["step"],
+                    f["solver"].as_str().unwrap_or("?")
+                )
+            })
+            .collect();
+        println!(
+            "agent fallbacks       {}: the subproblem did not finish in its budget or missed a constraint, so the agent flew its candidate plan (Remark 2.4)",
+            each.join(", ")
+        );
+    }
+    if s["stand_in_steps"].as_u64().unwrap_or(0) > 0 {
+        println!(
+            "stand-ins             {} subsystem-steps flew the coordinator's candidate (an agent late or dead; coordinator.jsonl has each hop)",
+            s["stand_in_steps"]
+        );
+    }
     if s["overruns"].as_u64().unwrap_or(0) + s["commands_missed"].as_u64().unwrap_or(0) > 0
         || s["prediction_error"]["count"].as_u64().unwrap_or(0) > 0
     {
@@ -267,12 +308,17 @@ pub fn print_table(out: &Path, s: &Value) {
             "UAVs reached goal     {} of {} (last at step {})",
             u["reached_goal"], u["uavs"], u["last_arrival"]
         );
+        let f = |k: &str| u[k].as_f64().unwrap_or(f64::NAN);
         println!(
-            "min separation        {:.3} at samples, {:.3} between them; violations of L {}, of the polygons {}",
-            u["min_sample_separation"].as_f64().unwrap_or(f64::NAN),
-            u["min_continuous_separation"].as_f64().unwrap_or(f64::NAN),
-            u["separation_violations"],
-            u["limit_violations"]
+            "min separation        {:.3} at samples (plans keep L′ = {:.3}), {:.3} along the paths (limit L = {:.3})",
+            f("min_sample_separation"),
+            f("plan_separation"),
+            f("min_continuous_separation"),
+            f("separation"),
+        );
+        println!(
+            "violations            of L {}, of the speed/force polygons {}",
+            u["separation_violations"], u["limit_violations"]
         );
     }
     for (k, label) in [
@@ -288,6 +334,26 @@ pub fn print_table(out: &Path, s: &Value) {
             g(k, "p99"),
             g(k, "max")
         );
+    }
+    println!("plots (SVG, in the run folder):");
+    for (file, what) in [
+        (
+            "paths.svg",
+            "UAV teams: each UAV's true path from its start, the goals",
+        ),
+        (
+            "trajectories.svg",
+            "the true first state of each subsystem over the steps",
+        ),
+        (
+            "latency.svg",
+            "histogram of the token hops (coordinator sent → agent awake)",
+        ),
+        ("solve_time.svg", "each agent's solve time per step"),
+    ] {
+        if out.join(file).is_file() {
+            println!("  {file:<18}{what}");
+        }
     }
 }
 

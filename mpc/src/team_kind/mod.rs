@@ -326,6 +326,11 @@ pub struct TrueSummary {
     pub arrived_at: Option<Vec<Option<usize>>>,
     pub min_sample_separation: Option<f64>,
     pub min_continuous_separation: Option<f64>,
+    /// UAV teams: the true separation `L` and the plans' `L′` at the samples.
+    #[serde(default)]
+    pub separation: Option<f64>,
+    #[serde(default)]
+    pub plan_separation: Option<f64>,
     pub separation_violations: Option<usize>,
     pub limit_violations: Option<usize>,
     /// UAV teams: the goals at the end (after goal changes).

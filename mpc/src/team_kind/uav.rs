@@ -525,6 +525,8 @@ impl TrueTeam for TrueUavs {
             arrived_at: Some(self.arrived_at.clone()),
             min_sample_separation: Some(self.min_sample),
             min_continuous_separation: Some(self.min_continuous),
+            separation: Some(self.design.spec.separation),
+            plan_separation: Some(self.design.spec.plan_separation),
             separation_violations: Some(self.separation_violations),
             limit_violations: Some(self.limit_violations),
             goals: Some(self.design.spec.goals.clone()),
