@@ -202,6 +202,11 @@ pub fn uav_team(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team:
 /// per pair (pos_a − pos_b)/0.3; ‖y‖∞ ≤ 1. The disturbance is a velocity kick of up to
 /// `kick` per step (the literal force reading of §4.5 leaves Y(N) empty: δ_max = 0.75).
 pub fn masses(p: usize, kick: f64) -> mpc::dmpc::TeamSpec {
+    masses_with(p, kick, mpc::dmpc::PairCoupling::Outputs)
+}
+
+/// [`masses`] with the pairs written as `pairs` says.
+pub fn masses_with(p: usize, kick: f64, pairs: mpc::dmpc::PairCoupling) -> mpc::dmpc::TeamSpec {
     mpc::dmpc::point_masses(&mpc::dmpc::MassesParams {
         count: p,
         position_bound: 1.0,
@@ -210,7 +215,7 @@ pub fn masses(p: usize, kick: f64) -> mpc::dmpc::TeamSpec {
         kick,
         force: 0.0,
         horizon: 10,
-        pairs: mpc::dmpc::PairCoupling::Outputs,
+        pairs,
     })
     .unwrap()
 }

@@ -651,19 +651,7 @@ fn joint_terminal_check_includes_cones() {
 fn pair_rows_and_pair_outputs_are_the_same_team() {
     use mpc::dmpc::{monte_carlo_team, Method as M, PairCoupling};
     let p = 4;
-    let spec_of = |pairs| {
-        mpc::dmpc::point_masses(&mpc::dmpc::MassesParams {
-            count: p,
-            position_bound: 1.0,
-            input_bound: 1.0,
-            separation: 0.3,
-            kick: 0.2,
-            force: 0.0,
-            horizon: 10,
-            pairs,
-        })
-        .unwrap()
-    };
+    let spec_of = |pairs| common::masses_with(p, 0.2, pairs);
     let (outputs, rows) = (spec_of(PairCoupling::Outputs), spec_of(PairCoupling::Rows));
     assert_eq!(outputs.constraints.polytope.dim(), 2 * p + p * (p - 1) / 2);
     assert_eq!(rows.constraints.polytope.dim(), 2 * p);
