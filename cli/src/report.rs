@@ -312,7 +312,7 @@ impl SimArgs {
 
 /// A plot writer's failure, as the scenario error naming the output file.
 pub(crate) fn plot_error(file: &Path, reason: impl std::fmt::Display) -> ScenarioError {
-    ScenarioError::Io {
+    ScenarioError::Write {
         file: file.to_path_buf(),
         reason: reason.to_string(),
     }
@@ -436,7 +436,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         print_summary(&loaded.scenario.name, a.nominal, &summary);
     }
     if let Some(path) = &a.log {
-        write_log(path, &results).map_err(|e| ScenarioError::Io {
+        write_log(path, &results).map_err(|e| ScenarioError::Write {
             file: path.clone(),
             reason: e.to_string(),
         })?;

@@ -158,7 +158,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
                 format!("{}\n", serde_json::to_string(&v).expect("json"))
             })
             .collect();
-        std::fs::write(path, text).map_err(|e| ScenarioError::Io {
+        std::fs::write(path, text).map_err(|e| ScenarioError::Write {
             file: path.clone(),
             reason: e.to_string(),
         })?;

@@ -671,6 +671,23 @@ fn simulations_too_large_or_empty_are_refused() {
     assert!(!ok && err.contains("sim.runs"), "{err}");
 }
 
+/// Issue 20: an output that cannot be written says so (it said "cannot read").
+#[test]
+fn unwritable_outputs_are_reported_as_such() {
+    let file = root().join("deploy/scenarios/robust-feasibility.toml");
+    for flag in ["--plot", "--log"] {
+        let target = format!(
+            "/nonexistent-dmpc-dir/out.{}",
+            if flag == "--plot" { "svg" } else { "jsonl" }
+        );
+        let (ok, _, err) = dmpc(&["sim", file.to_str().unwrap(), "--runs", "2", flag, &target]);
+        assert!(
+            !ok && err.contains(&target) && err.contains("cannot write"),
+            "{flag}: {err}"
+        );
+    }
+}
+
 #[test]
 fn polytope_calculator() {
     let dir = std::env::temp_dir().join(format!("dmpc-poly-{}", std::process::id()));

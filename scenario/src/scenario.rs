@@ -19,6 +19,9 @@ use std::path::{Path, PathBuf};
 pub enum ScenarioError {
     #[error("{file}: cannot read: {reason}")]
     Io { file: PathBuf, reason: String },
+    /// An output file (`--plot`, `--log`, …) that cannot be written.
+    #[error("{file}: cannot write: {reason}")]
+    Write { file: PathBuf, reason: String },
     #[error("{file}: {reason}")]
     Parse { file: PathBuf, reason: String },
     #[error("{file}: field `{field}`: {reason}")]
