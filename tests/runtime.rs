@@ -183,6 +183,54 @@ fn a_live_runs_files_are_owner_only() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Issue 20: `--pace-ms` paces the first step too: step 1 starts (the plant's
+/// measurements reach the coordinator) at least a pace after step 0's commit, however
+/// long step 0's initial centralized MILP took; later steps start a pace apart.
+#[test]
+fn pace_covers_the_first_step() {
+    let file = scenario("uav-team.toml");
+    let dir = temp_dir("pace-first");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "3",
+        "--pace-ms",
+        "400",
+        "--clock",
+        "lockstep",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    // a step event is logged at its end, `wall_us` after its start
+    let steps: Vec<(f64, f64)> = log(&dir, "coordinator")
+        .iter()
+        .filter(|e| e["event"] == "step")
+        .map(|e| {
+            let end = e["t_us"].as_f64().unwrap();
+            (end - e["wall_us"].as_f64().unwrap(), end)
+        })
+        .collect();
+    assert!(steps.len() >= 3, "{steps:?}");
+    // step 0 ends with the commit of the initial plans; step 1 comes a pace after it
+    assert!(
+        steps[1].0 - steps[0].1 >= 400e3 * 0.99,
+        "step 1 started {:.0} µs after step 0's commit",
+        steps[1].0 - steps[0].1
+    );
+    let starts: Vec<f64> = steps.iter().map(|s| s.0).collect();
+    for w in starts.windows(2) {
+        assert!(
+            w[1] - w[0] >= 400e3 * 0.99,
+            "starts {:.0} µs apart: {starts:?}",
+            w[1] - w[0]
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Bad scenario, missing binaries: a clear message, non-zero exit, nothing left behind.
 #[test]
 fn bad_input_fails_cleanly() {

@@ -417,6 +417,9 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
             }
             if k == 0 {
                 t0 = Instant::now();
+                // lockstep too: step 1 comes a pace after step 0 is committed, not after
+                // the plant started (the initial centralized solve can take longer)
+                last_start = t0;
                 // the realtime clock starts here; step 0 is on time by definition (its
                 // commands act from the first instant, `settle_command`)
                 t0_ns = now_ns();
