@@ -671,6 +671,27 @@ fn simulations_too_large_or_empty_are_refused() {
     assert!(!ok && err.contains("sim.runs"), "{err}");
 }
 
+/// Issue 20: a key missing from the top level is named as such (toml points at line 1,
+/// column 1, whatever the file starts with); one missing from a table names the table.
+#[test]
+fn missing_fields_point_where_they_belong() {
+    let text =
+        std::fs::read_to_string(root().join("deploy/scenarios/robust-feasibility.toml")).unwrap();
+    let line = text.lines().find(|l| l.starts_with("horizon")).unwrap();
+    rejects(
+        "no-horizon",
+        line,
+        "",
+        &["missing field `horizon` at the top level"],
+    );
+    rejects(
+        "no-bound",
+        "bound = [1.0, 1.0, 1.0]",
+        "",
+        &["field `constraints`", "bound"],
+    );
+}
+
 /// Issue 20: an output that cannot be written says so (it said "cannot read").
 #[test]
 fn unwritable_outputs_are_reported_as_such() {

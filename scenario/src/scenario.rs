@@ -533,9 +533,22 @@ pub fn from_toml<T: serde::de::DeserializeOwned>(
     text: &str,
     path: &Path,
 ) -> Result<T, ScenarioError> {
-    toml::from_str(text).map_err(|e| ScenarioError::Parse {
-        file: path.to_path_buf(),
-        reason: e.to_string().trim_end().to_string(),
+    toml::from_str(text).map_err(|e| {
+        // a key missing from the top level is reported by toml at line 1, column 1 (the
+        // document is the table), which points at whatever the file starts with
+        let top_level = e.span().is_some_and(|s| s.start == 0);
+        let reason = if top_level && e.message().starts_with("missing field") {
+            format!(
+                "{} at the top level of the file (a key before the first [table])",
+                e.message().trim_end()
+            )
+        } else {
+            e.to_string().trim_end().to_string()
+        };
+        ScenarioError::Parse {
+            file: path.to_path_buf(),
+            reason,
+        }
     })
 }
 
