@@ -692,6 +692,23 @@ fn missing_fields_point_where_they_belong() {
     );
 }
 
+/// Issue 20: a horizon whose problem cannot be built in memory is refused at once,
+/// with the size and the limit (`horizon = 10000` used to exhaust the memory).
+#[test]
+fn a_horizon_too_long_to_build_is_refused() {
+    let path = variant("huge-horizon", &[("horizon = 10", "horizon = 10000")]);
+    let (ok, _, err) = dmpc(&["sim", path.to_str().unwrap(), "--runs", "1", "--steps", "2"]);
+    std::fs::remove_file(&path).ok();
+    assert!(!ok && !err.contains("panicked"), "{err}");
+    for n in [
+        "horizon N = 10000",
+        "dense coefficients",
+        "shorten the horizon",
+    ] {
+        assert!(err.contains(n), "{n:?} missing from: {err}");
+    }
+}
+
 /// Issue 20: an output that cannot be written says so (it said "cannot read").
 #[test]
 fn unwritable_outputs_are_reported_as_such() {

@@ -129,6 +129,34 @@ pub enum Formulation {
     Sparse,
 }
 
+/// The most dense coefficients a problem build may hold at once (10⁹ f64, 8 GB; the
+/// initial centralized problem of 100 masses needs 2.7·10⁸).
+pub const MAX_BUILD_ENTRIES: u128 = 1_000_000_000;
+
+/// Refuses a build whose dense working matrices would pass [`MAX_BUILD_ENTRIES`]: the
+/// rows of every step written over all `nv` variables, twice (the condensed copy for
+/// pruning and the final one) plus their θ-parts, and the state maps of every step. A
+/// single-system `horizon = 10000` used to exhaust the memory instead.
+fn check_build_size(
+    n: usize,
+    nx: usize,
+    nv: usize,
+    ntheta: usize,
+    rows_per_step: usize,
+    terminal_rows: usize,
+) -> Result<()> {
+    let (n1, nv, nt) = ((n + 1) as u128, nv as u128, ntheta as u128);
+    let rows = n1 * rows_per_step as u128 + terminal_rows as u128;
+    let entries = rows * (2 * nv + nt) + 2 * (n1 + 1) * nx as u128 * nv;
+    if entries > MAX_BUILD_ENTRIES {
+        return Err(crate::MpcError::Design(format!(
+            "the MPC problem for horizon N = {n} ({nv} variables, about {rows} constraint rows) needs about {entries} dense coefficients ({:.1} GB) to build, more than the {MAX_BUILD_ENTRIES} allowed: shorten the horizon",
+            entries as f64 * 8e-9
+        )));
+    }
+    Ok(())
+}
+
 /// Which output constraints a problem with offsets is concerned with (Remark 4.2(a)):
 /// the polytope rows and cones that its own outputs act on, and the team output
 /// entries `ỹ_i` those read. Building only these keeps a subproblem of a large team
@@ -309,6 +337,19 @@ impl MpcProblem {
         };
         let nslack = n * qrows.len() + (n + 1) * rrows.len();
         let nv = nuv + nstate + nslack;
+        check_build_size(
+            n,
+            nx,
+            nv,
+            ntheta,
+            support.rows.len()
+                + out
+                    .soc_selectors
+                    .iter()
+                    .map(|m| m.nrows() + 1)
+                    .sum::<usize>(),
+            tf.polytope.p.nrows() + tf.polytope.e.nrows(),
+        )?;
 
         // condensed maps (for pruning and state-only detection) and the expressions of
         // the states in the chosen formulation, with the dynamics links of lifted states
