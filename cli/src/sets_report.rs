@@ -42,8 +42,15 @@ pub fn set_json(s: &HPolytope) -> Value {
             .collect::<Vec<_>>());
         v["f"] = json!(s.f.iter().copied().collect::<Vec<f64>>());
     }
+    // an unbounded set says so (its area is not 0 and its vertices are not its corners)
+    let bounded = s.is_bounded().ok();
+    if let Some(b) = bounded {
+        v["bounded"] = json!(b);
+    }
     if s.dim() == 2 {
-        if s.e.nrows() > 0 {
+        if bounded == Some(false) {
+            v["area"] = json!(f64::INFINITY.to_string());
+        } else if s.e.nrows() > 0 {
             v["area"] = json!(0.0);
         } else if let (Ok(a), Ok(vs)) = (s.area_2d(), s.vertices_2d()) {
             v["area"] = json!(a);

@@ -692,6 +692,29 @@ fn missing_fields_point_where_they_belong() {
     );
 }
 
+/// Issue 20: an unbounded result says so (it was reported as area 0 with one vertex).
+#[test]
+fn unbounded_sets_are_reported_as_unbounded() {
+    let dir = std::env::temp_dir().join(format!("dmpc-poly-unb-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("in.json");
+    std::fs::write(
+        &input,
+        r#"{"a":{"P":[[1,0],[0,1]],"q":[1,1]},"b":{"box":[0.1,0.1]}}"#,
+    )
+    .unwrap();
+    for op in ["minimal", "pdiff", "minkowski"] {
+        let v = json(&["polytope", op, "--json-in", input.to_str().unwrap()]);
+        assert_eq!(v["bounded"], false, "{op}: {v}");
+        assert_eq!(v["area"], "inf", "{op}: {v}");
+        assert!(v.get("vertices").is_none(), "{op}: {v}");
+    }
+    std::fs::write(&input, r#"{"a":{"box":[1,1]}}"#).unwrap();
+    let v = json(&["polytope", "minimal", "--json-in", input.to_str().unwrap()]);
+    assert_eq!(v["bounded"], true, "{v}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Issue 20: a horizon whose problem cannot be built in memory is refused at once,
 /// with the size and the limit (`horizon = 10000` used to exhaust the memory).
 #[test]
