@@ -35,6 +35,24 @@ fn region_name(r: Region) -> &'static str {
     }
 }
 
+/// A gain's entries as `[a, b, …]` (6 significant digits).
+fn gains<'a>(k: impl IntoIterator<Item = &'a f64>) -> String {
+    let v: Vec<String> = k.into_iter().map(|x| format!("{x:.6}")).collect();
+    format!("[{}]", v.join(", "))
+}
+
+/// What a region of Algorithm 5.2 means, for the text output.
+fn region_meaning(r: Region) -> &'static str {
+    match r {
+        Region::NotRobust => "W_a > W_p: the design does not cover the actual disturbance; no prediction",
+        Region::Infeasible => "W_p > W_max: the tightened sets are empty; no controller",
+        Region::Unconstrained => "W_a ≤ W_C: the constraints never bind, MPC acts as the unconstrained law K_L",
+        Region::Transition => {
+            "W_C < W_a ≤ W_p: the constraints bind part of the time; RMS = ((1 − λ) G(K_L) + λ G(K_H)) W_a with λ = ((W_a − W_C)/W_a)^power, 0 at W_C and small just past it"
+        }
+    }
+}
+
 #[derive(clap::Args)]
 pub struct PredictArgs {
     /// Performance-prediction scenario (TOML with a [predict] table).
@@ -85,13 +103,16 @@ pub fn predict(a: &PredictArgs) -> Result<(), ScenarioError> {
     } else {
         println!("{} (W_a = {wa}, W_p = {wp})", loaded.scenario.name);
         println!("  region     {}", region_name(r.region));
+        println!("             ({})", region_meaning(r.region));
         println!("  W_max      {:.6}   (limit of feasibility, 5.26)", p.w_max);
         println!(
             "  W_C(W_p)   {:.6}   (limit of unconstrained operation, 5.30)",
             v["w_c"].as_f64().unwrap_or(f64::NAN)
         );
+        println!("  K_L        {}   (unconstrained law)", gains(&p.k_l));
+        println!("  K_H        {}   (nilpotent law)", gains(&p.k_h));
         println!("  G(K_L)     {:.6}   G(K_H) {:.6}", p.g_kl, p.g_kh);
-        println!("  λ          {:.6}", r.lambda);
+        println!("  λ          {:.3e}", r.lambda);
         println!("  RMS(z)     {:.6}", r.rms);
     }
     Ok(())
@@ -115,8 +136,8 @@ pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {
         println!("{} (performance prediction, Ch. 5)", loaded.scenario.name);
-        println!("  K_H (nilpotent)     {:?}", v["k_h"]);
-        println!("  K_L (unconstrained) {:?}", v["k_l"]);
+        println!("  K_H (nilpotent)     {}", gains(&p.k_h));
+        println!("  K_L (unconstrained) {}", gains(&p.k_l));
         println!(
             "  G(K_L) {:.6}   G(K_H) {:.6}   W_max {:.6}",
             p.g_kl, p.g_kh, p.w_max

@@ -692,6 +692,24 @@ fn missing_fields_point_where_they_belong() {
     );
 }
 
+/// Issue 20: `dmpc predict`'s text has the gains (JSON had them) and says what the
+/// region means, so a λ of 2e-6 "in transition" reads as just past W_C.
+#[test]
+fn predict_text_explains_itself() {
+    let file = root().join("deploy/scenarios/predict-a1-control.toml");
+    let (ok, out, err) = dmpc(&["predict", file.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    for n in [
+        "K_L        [-0.121257, -0.541800]",
+        "K_H        [-1.000000, -1.500000]",
+        "W_C < W_a ≤ W_p",
+        "λ = ((W_a − W_C)/W_a)^power",
+    ] {
+        assert!(out.contains(n), "{n:?} missing from:\n{out}");
+    }
+    assert!(!out.contains("Array ["), "{out}");
+}
+
 /// Issue 20: an unbounded result says so (it was reported as area 0 with one vertex).
 #[test]
 fn unbounded_sets_are_reported_as_unbounded() {
