@@ -710,6 +710,42 @@ fn predict_text_explains_itself() {
     assert!(!out.contains("Array ["), "{out}");
 }
 
+/// Issue 20: volumes of boxes are exact in any dimension (a 7-D box took 38 s), and a
+/// general polytope past the recursion's limit is refused with the reason.
+#[test]
+fn volumes_of_boxes_are_fast_and_large_dimensions_are_refused() {
+    let dir = std::env::temp_dir().join(format!("dmpc-poly-vol-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("in.json");
+    std::fs::write(&input, r#"{"a":{"box":[1,1,1,1,1,1,1,1,1,0.5]}}"#).unwrap();
+    let v = json(&["polytope", "volume", "--json-in", input.to_str().unwrap()]);
+    assert!((v["value"].as_f64().unwrap() - 512.0).abs() < 1e-9, "{v}");
+    // the 7-D simplex x ≥ 0, Σx ≤ 1
+    let mut rows: Vec<String> = (0..7)
+        .map(|i| {
+            format!(
+                "[{}]",
+                (0..7)
+                    .map(|j| if i == j { "-1" } else { "0" })
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
+        })
+        .collect();
+    rows.push(format!("[{}]", vec!["1"; 7].join(",")));
+    let text = format!(
+        r#"{{"a":{{"P":[{}],"q":[0,0,0,0,0,0,0,1]}}}}"#,
+        rows.join(",")
+    );
+    std::fs::write(&input, text).unwrap();
+    let (ok, _, err) = dmpc(&["polytope", "volume", "--json-in", input.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("7 dimensions") && err.contains("up to 6"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Issue 20: an unbounded result says so (it was reported as area 0 with one vertex).
 #[test]
 fn unbounded_sets_are_reported_as_unbounded() {

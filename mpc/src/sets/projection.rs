@@ -387,6 +387,14 @@ impl HPolytope {
             return Err(MpcError::Set("volume of an unbounded polytope".into()));
         }
         let poly = self.remove_redundant()?;
+        if let Some(v) = poly.box_volume() {
+            return Ok(v);
+        }
+        if n > MAX_VOLUME_DIM {
+            return Err(MpcError::Set(format!(
+                "volume in {n} dimensions: the exact facet recursion used here grows like n!·rows^n                  (7 dimensions took 38 s), so it is computed up to {MAX_VOLUME_DIM} dimensions;                  axis-aligned boxes in any dimension"
+            )));
+        }
         match n {
             0 => Ok(0.0),
             1 => {
@@ -427,6 +435,39 @@ impl HPolytope {
                 Ok(vol / n as f64)
             }
         }
+    }
+}
+
+/// The largest dimension [`HPolytope::volume`] recurses in (boxes are exact in any).
+pub const MAX_VOLUME_DIM: usize = 6;
+
+impl HPolytope {
+    /// The volume when every row bounds a single coordinate (an axis-aligned box, after
+    /// redundant rows are removed): the product of the side lengths. `None` otherwise,
+    /// or when a coordinate is not bounded on both sides.
+    fn box_volume(&self) -> Option<f64> {
+        let n = self.dim();
+        if n == 0 {
+            return None;
+        }
+        let (mut lo, mut hi) = (vec![f64::NEG_INFINITY; n], vec![f64::INFINITY; n]);
+        for (r, row) in self.p.row_iter().enumerate() {
+            let mut nz = row.iter().enumerate().filter(|(_, v)| **v != 0.0);
+            let (i, &a) = nz.next()?;
+            if nz.next().is_some() {
+                return None;
+            }
+            let b = self.q[r] / a;
+            if a > 0.0 {
+                hi[i] = hi[i].min(b);
+            } else {
+                lo[i] = lo[i].max(b);
+            }
+        }
+        lo.iter()
+            .zip(&hi)
+            .map(|(l, h)| (l.is_finite() && h.is_finite()).then(|| (h - l).max(0.0)))
+            .product()
     }
 }
 
