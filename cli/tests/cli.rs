@@ -732,7 +732,7 @@ fn volumes_of_boxes_are_fast_and_large_dimensions_are_refused() {
             )
         })
         .collect();
-    rows.push(format!("[{}]", vec!["1"; 7].join(",")));
+    rows.push(format!("[{}]", ["1"; 7].join(",")));
     let text = format!(
         r#"{{"a":{{"P":[{}],"q":[0,0,0,0,0,0,0,1]}}}}"#,
         rows.join(",")
