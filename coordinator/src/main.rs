@@ -244,11 +244,26 @@ impl<K: TeamKind> Coordinator<K> {
         }
     }
 
+    /// Takes subsystem q's new measurements; one whose sizes are not q's is an error
+    /// (checked here, on arrival, for every use).
     fn drain_measurements(&mut self, q: usize) -> Result<()> {
         let list = &mut self.measured[q];
+        let first_new = list.len();
         drain_slice(&self.meas_subs[q], |h, s| {
             list.extend(Measurement::read(h, s))
         })?;
+        let dims = self.kind.dims(q);
+        if let Some(m) = list
+            .iter()
+            .skip(first_new)
+            .find(|m| (m.z.len(), m.u_in_force.len()) != dims)
+        {
+            return Err(Failure(format!(
+                "the measurement of subsystem {q} at step {} has dimensions {:?}, expected {dims:?}",
+                m.step,
+                (m.z.len(), m.u_in_force.len())
+            )));
+        }
         while list.len() > 4 {
             list.pop_front();
         }
@@ -282,15 +297,6 @@ impl<K: TeamKind> Coordinator<K> {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        for (q, m) in xs.iter().enumerate() {
-            if (m.z.len(), m.u_in_force.len()) != self.kind.dims(q) {
-                return Err(Failure(format!(
-                    "the measurement of subsystem {q} at step {newest} has dimensions {:?}, expected {:?}",
-                    (m.z.len(), m.u_in_force.len()),
-                    self.kind.dims(q)
-                )));
-            }
-        }
         Ok((newest, xs))
     }
 
@@ -306,13 +312,6 @@ impl<K: TeamKind> Coordinator<K> {
         loop {
             self.drain_measurements(q)?;
             if let Some(m) = self.measured[q].iter().find(|m| m.step == k) {
-                if (m.z.len(), m.u_in_force.len()) != self.kind.dims(q) {
-                    return Err(Failure(format!(
-                        "the measurement of subsystem {q} at step {k} has dimensions {:?}, expected {:?}",
-                        (m.z.len(), m.u_in_force.len()),
-                        self.kind.dims(q)
-                    )));
-                }
                 return Ok((m.measured_ns, m.z.clone(), m.u_in_force.clone()));
             }
             if let Some(m) = self.measured[q].iter().find(|m| m.step > k) {
@@ -717,8 +716,6 @@ impl<K: TeamKind> Coordinator<K> {
     }
 }
 
-/// Waits until the plant and all `np` agents have said hello (or the startup timeout
-/// passes: an error naming who is missing); returns the agents' pids.
 /// The pids the launcher recorded (`pids.json` in the run folder), read once it exists,
 /// and when each process not yet connected was first seen dead.
 #[derive(Default)]
@@ -760,6 +757,8 @@ impl Launched {
     }
 }
 
+/// Waits until the plant and all `np` agents have said hello (or the startup timeout
+/// passes, or one of them dies first: an error naming who); returns the agents' pids.
 fn wait_connected(
     listener: &Listen,
     hello: &Sub<HelloMsg>,

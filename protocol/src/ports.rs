@@ -65,17 +65,25 @@ pub struct Ports {
     sizes: Sizes,
 }
 
+/// A node named `name` in the namespace `config`. Termination signals keep their
+/// default action (the runtime ends processes through its own messages and pid checks).
+pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, ProtocolError> {
+    let node_name = NodeName::new(name).map_err(|e| perr(format!("node name {name}"), e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| perr(format!("node {name}"), e))
+}
+
 impl Ports {
     /// Creates this process's node (named `name`) in the namespace `config`.
     pub fn new(config: &Config, name: &str, sizes: Sizes) -> Result<Self, ProtocolError> {
-        let node_name = NodeName::new(name).map_err(|e| perr(format!("node name {name}"), e))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(config)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| perr(format!("node {name}"), e))?;
-        Ok(Self { node, sizes })
+        Ok(Self {
+            node: node(config, name)?,
+            sizes,
+        })
     }
 
     pub fn sizes(&self) -> Sizes {

@@ -76,11 +76,8 @@ impl RunDir {
     pub fn seal(&self) -> Result<(), String> {
         use std::os::unix::fs::PermissionsExt;
         let cfg = ipc_config(self)?;
-        let node = NodeBuilder::new()
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| format!("iceoryx2 node for run {}: {e:?}", self.id))?;
+        let node =
+            crate::ports::node(&cfg, "launcher").map_err(|e| format!("run {}: {e}", self.id))?;
         let mut sealed = 0;
         for path in shm_files(&prefix(&self.id)) {
             std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))
