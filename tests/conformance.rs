@@ -1,7 +1,8 @@
 //! One conformance suite for every team kind the runtime runs: the same properties,
 //! checked the same way, for QP teams of masses (Section 4.5, with planning-order
-//! changes), the same with delays (Algorithm 4.2, lockstep) and UAV teams with MILP
-//! subproblems (Sections 4.6–4.7, with a goal change). Each property is one test that
+//! changes), the same with delays (Algorithm 4.2, lockstep), UAV teams with MILP
+//! subproblems (Sections 4.6–4.7, with a goal change) and UAV teams with delays
+//! (Algorithm 4.2 for MILP subproblems). Each property is one test that
 //! runs over the kinds, so a new kind is one more entry in [`kinds`].
 //!
 //! - lockstep as processes equals Algorithm 4.1 in one process, bit for bit (the
@@ -88,6 +89,17 @@ fn kinds() -> Vec<Kind> {
             fault_steps: 50,
             pace_ms: "250",
             victim: 1,
+            kill_after: 4,
+            restart_after: 8,
+        },
+        Kind {
+            name: "uav delays",
+            file: scenario("uav-team-delays.toml"),
+            steps: 50,
+            fault_file: scenario("uav-team-delays.toml"),
+            fault_steps: 50,
+            pace_ms: "250",
+            victim: 2,
             kill_after: 4,
             restart_after: 8,
         },

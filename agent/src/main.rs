@@ -385,7 +385,14 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         // (none for an infeasible subproblem: the run stops, and the stale plan's first
         // input must not act)
         if status != STATUS_INFEASIBLE {
-            send_command(&ports.cmd_pub, k, p, SOURCE_AGENT, u0)?;
+            send_command(
+                &ports.cmd_pub,
+                k,
+                p,
+                SOURCE_AGENT,
+                u0,
+                kind.leaves(&held.plan),
+            )?;
         }
         send_slice(&ports.plan_pub, plan_len(&record), |h, s| {
             write_plan(h, s, meta, &record)

@@ -243,6 +243,7 @@ fn uav_summary(logs: &RunLogs) -> Value {
         "plan_separation": done.summary.plan_separation,
         "separation_violations": done.summary.separation_violations,
         "limit_violations": done.summary.limit_violations,
+        "left_outside_goal": done.summary.left_outside_goal,
         "initial_solve_us": initial.map(|i| i.0),
         "initial_binaries": initial.and_then(|i| i.1),
     })
@@ -320,6 +321,12 @@ pub fn print_table(out: &Path, s: &Value) {
             "violations            of L {}, of the speed/force polygons {}",
             u["separation_violations"], u["limit_violations"]
         );
+        if !u["left_outside_goal"].is_null() {
+            println!(
+                "left outside goal     {} (with delays a UAV leaves when its plan arrives)",
+                u["left_outside_goal"]
+            );
+        }
     }
     for (k, label) in [
         ("hop_latency_us", "token hop (µs)"),

@@ -355,7 +355,9 @@ impl<K: TeamKind> Coordinator<K> {
             q,
             SOURCE_COORDINATOR,
             self.kind.first_input(&held.plan),
+            self.kind.leaves(&held.plan),
         )?;
+        self.kind.adopted(k as usize, q, &held.plan);
         if self.realtime {
             notify(&self.plant, EVENT_COMMAND)?;
         }
@@ -383,6 +385,7 @@ impl<K: TeamKind> Coordinator<K> {
         let plan = self.kind.decode(p, &v)?;
         let shared = self.kind.decode_shared(p, &v)?;
         let from = DVector::from_column_slice(v.from);
+        self.kind.adopted(pd.msg.header.step as usize, p, &plan);
         let m = &mut self.members[p];
         m.held = Some(Held { plan, from });
         m.shared = Some(shared);

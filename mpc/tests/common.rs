@@ -179,8 +179,13 @@ pub fn rover_cost() -> StageCost {
 /// 0.035, L = 0.5, N = 22) for `count` UAVs of the thesis's instance `seed`, the plans
 /// keeping `plan_separation` at the samples.
 pub fn uav_team(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team::UavTeamDesign {
+    mpc::uav_team::UavTeamDesign::new(&uav_spec(count, seed, plan_separation)).unwrap()
+}
+
+/// The spec of [`uav_team`].
+pub fn uav_spec(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team::UavTeamSpec {
     let (starts, goals) = mpc::uav_team::thesis_instance(count, 0.5, seed);
-    mpc::uav_team::UavTeamDesign::new(&mpc::uav_team::UavTeamSpec {
+    mpc::uav_team::UavTeamSpec {
         vehicle: mpc::uav::PointMass {
             dt: 1.0,
             max_speed: 0.7,
@@ -194,8 +199,7 @@ pub fn uav_team(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team:
         separation: 0.5,
         plan_separation,
         horizon: 22,
-    })
-    .unwrap()
+    }
 }
 
 /// P masses (Section 2.5.1 dynamics), outputs: per mass (position, input), then one row

@@ -132,6 +132,8 @@ struct Arrival {
     at_ns: u64,
     source: u32,
     u: DVector<f64>,
+    /// The subsystem's last command.
+    leaves: bool,
 }
 
 /// What the plant has heard from the team so far.
@@ -166,6 +168,7 @@ impl Inbox {
                     at_ns: h.sent_ns,
                     source: h.source,
                     u: DVector::from_column_slice(s),
+                    leaves: h.leaves != 0,
                 });
             }
         })?;
@@ -308,11 +311,11 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
             }
             if k > 0 {
                 for &p in group {
-                    let (u, late) = settle_command(
+                    let (u, late, leaves) = settle_command(
                         &mut inbox,
                         p,
                         k - 1,
-                        commanded.contains(&p),
+                        commanded.contains(&p) && world.expects_command((k - 1) as usize, p),
                         realtime,
                         measured_ns[p],
                         &timing,
@@ -321,7 +324,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                         &mut totals,
                         (&mut latency_us[p], &mut late_ms[p]),
                     )?;
-                    world.settle((k - 1) as usize, p, u.as_ref(), late)?;
+                    world.settle((k - 1) as usize, p, u.as_ref(), late, leaves)?;
                 }
             }
             if k == steps {
@@ -435,8 +438,9 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
     done(&mut world, last, &totals, over)
 }
 
-/// The command that acts over subsystem p's interval of step `k` and how late (model
-/// time after its application instant); logs overruns and missed commands.
+/// The command that acts over subsystem p's interval of step `k`, how late (model time
+/// after its application instant) and whether it is p's last; logs overruns and missed
+/// commands.
 #[allow(clippy::too_many_arguments)]
 fn settle_command(
     inbox: &mut Inbox,
@@ -450,11 +454,11 @@ fn settle_command(
     run: &RunSettings,
     totals: &mut Totals,
     (latency_us, late_ms): (&mut f64, &mut f64),
-) -> Result<(Option<DVector<f64>>, f64)> {
+) -> Result<(Option<DVector<f64>>, f64, bool)> {
     if !expected {
         // not scheduled (a UAV that has arrived): no command
         inbox.take(p, k);
-        return Ok((None, 0.0));
+        return Ok((None, 0.0, false));
     }
     let Some(a) = inbox.take(p, k) else {
         if !realtime {
@@ -467,11 +471,11 @@ fn settle_command(
             step: k,
             subsystem: p,
         });
-        return Ok((None, 0.0));
+        return Ok((None, 0.0, false));
     };
     *latency_us = us_between(measured_ns, a.at_ns);
     if !realtime || k == 0 {
-        return Ok((Some(a.u), 0.0));
+        return Ok((Some(a.u), 0.0, a.leaves));
     }
     let apply_ns = measured_ns + wall(timing.allowance(p)).as_nanos() as u64;
     let period_s = run.period_ms / 1e3;
@@ -483,7 +487,7 @@ fn settle_command(
             step: k,
             subsystem: p,
         });
-        return Ok((None, 0.0));
+        return Ok((None, 0.0, false));
     }
     *late_ms = late / timing.period * run.period_ms;
     if late > 0.0 && timing.staggered {
@@ -495,7 +499,7 @@ fn settle_command(
             allowance_ms: timing.allowance(p) / timing.period * run.period_ms,
         });
     }
-    Ok((Some(a.u), late))
+    Ok((Some(a.u), late, a.leaves))
 }
 
 fn done<T: TrueTeam>(world: &mut T, steps: u64, totals: &Totals, all_arrived: bool) -> Result<()> {

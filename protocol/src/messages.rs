@@ -110,6 +110,8 @@ pub struct CommandHeader {
     pub sent_ns: u64,
     pub subsystem: u32,
     pub source: u32,
+    /// 1: the subsystem's last command (its plan arrives: it leaves the team after it).
+    pub leaves: u32,
 }
 
 /// The coordinator's word that step `step` is planned (`commit`); the `u32` slice is,

@@ -17,8 +17,8 @@ use dmpc_scenario::{RunOverrides, TeamRun};
 use mpc::solver::SolverSettings;
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
 use mpc::team_kind::uav::{TrueUavs, UavTeam};
+use mpc::team_kind::uav_delayed::TrueDelayedUavs;
 use mpc::team_kind::{run_in_process, Capacity, KindRun, TeamKind, TrueTeam};
-use mpc::uav_team::UavTeamDesign;
 use std::path::PathBuf;
 
 /// Arguments of every runtime process (the launcher passes the same to all of them).
@@ -181,12 +181,7 @@ pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
             v.run(kind, &t.run, sizes)
         }
         TeamRun::Uav(u) => {
-            let kind = UavTeam::new(
-                UavTeamDesign::new(&u.spec)?,
-                u.goal_changes.clone(),
-                u.first,
-                u.settings,
-            );
+            let kind = UavTeam::new(u.design()?, u.goal_changes.clone(), u.first, u.settings);
             v.run(kind, &u.run, sizes)
         }
     }
@@ -207,11 +202,16 @@ pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
             v.run(world, &t.run, sizes)
         }
         TeamRun::Uav(u) => {
-            let world = TrueUavs::new(
-                UavTeamDesign::new(&u.spec)?,
-                u.goal_changes.clone(),
-                u.scenario.sim.disturbance,
-            )?;
+            let design = u.design()?;
+            if design.delays.is_some() {
+                let world = TrueDelayedUavs::new(
+                    design,
+                    u.goal_changes.clone(),
+                    u.scenario.sim.disturbance,
+                )?;
+                return v.run(world, &u.run, sizes);
+            }
+            let world = TrueUavs::new(design, u.goal_changes.clone(), u.scenario.sim.disturbance)?;
             v.run(world, &u.run, sizes)
         }
     }

@@ -111,18 +111,21 @@ impl Measurement {
     }
 }
 
-/// Sends a command u_p(k).
+/// Sends a command u_p(k); `leaves`: it is the subsystem's last
+/// ([`mpc::team_kind::TeamKind::leaves`]).
 pub fn send_command(
     publisher: &SlicePub<CommandHeader, f64>,
     step: u64,
     subsystem: usize,
     source: u32,
     u: &DVector<f64>,
+    leaves: bool,
 ) -> Result<(), ProtocolError> {
     send_slice(publisher, u.len(), |h, s| {
         h.step = step;
         h.subsystem = subsystem as u32;
         h.source = source;
+        h.leaves = u32::from(leaves);
         s.copy_from_slice(u.as_slice());
         h.sent_ns = dmpc_protocol::now_ns();
     })

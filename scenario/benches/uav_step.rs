@@ -54,8 +54,8 @@ fn setup(count: usize, seed: u64) -> Setup {
 fn dmpc_step(s: &Setup) -> Vec<VhPlan> {
     let mut new: Vec<VhPlan> = Vec::new();
     for p in 0..s.x1.len() {
-        let before: Vec<&VhPlan> = new.iter().collect();
-        let after: Vec<&VhPlan> = s.plans[p + 1..].iter().collect();
+        let before: Vec<(usize, &VhPlan)> = new.iter().enumerate().collect();
+        let after: Vec<(usize, &VhPlan)> = s.plans.iter().enumerate().skip(p + 1).collect();
         let r = solve_subproblem(
             &s.d,
             p,

@@ -9,7 +9,9 @@ use crate::vh_scenario::VehicleFile;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
 use mpc::uav::PointMass;
-use mpc::uav_team::{thesis_instance, GoalChange, UavMethod, UavTeamSpec};
+use mpc::uav_team::{
+    thesis_instance, GoalChange, UavMethod, UavTeamDesign, UavTeamSpec, UavTiming,
+};
 use nalgebra::DVector;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -111,6 +113,29 @@ pub struct UavLoaded {
     pub settings: MilpSettings,
     /// `[run]`, validated (steps default to `sim.max_steps`, the seed to `sim.seed`).
     pub run: RunSettings,
+    /// `[run.timing]`: each UAV measured and commanded at its own offsets (Algorithm 4.2,
+    /// [`mpc::uav_team::delays`]), in model time.
+    pub timing: Option<UavTiming>,
+}
+
+impl UavLoaded {
+    /// The offline design: with delays when `[run.timing]` gives them.
+    pub fn design(&self) -> Result<UavTeamDesign, ScenarioError> {
+        let d = match &self.timing {
+            Some(t) => UavTeamDesign::with_timing(&self.spec, t),
+            None => UavTeamDesign::new(&self.spec),
+        };
+        d.map_err(|e| {
+            Ctx::new(&self.file).err(
+                if self.timing.is_some() {
+                    "run.timing"
+                } else {
+                    "uav_team"
+                },
+                e.to_string(),
+            )
+        })
+    }
 }
 
 /// True when the TOML text is a UAV-team scenario.
@@ -230,12 +255,10 @@ pub fn parse(
         ..settings
     };
     let run = run_settings(&cx, &sc.run, s.max_steps, s.seed, n)?;
-    if sc.run.timing.is_some() {
-        return Err(cx.err(
-            "run.timing",
-            "measurement and computation offsets (Algorithm 4.2) are for [masses] teams; UAV teams do not take them",
-        ));
-    }
+    let timing = match &sc.run.timing {
+        Some(t) => Some(uav_timing(&cx, t, n, sc.vehicle.dt, &run)?),
+        None => None,
+    };
     if !run.reorder.is_empty() {
         return Err(cx.err(
             "run.reorder",
@@ -244,12 +267,72 @@ pub fn parse(
     }
     Ok(UavLoaded {
         run,
+        timing,
         file: path.to_path_buf(),
         scenario: sc,
         spec,
         goal_changes,
         first,
         settings,
+    })
+}
+
+/// `[run.timing]` of a UAV team: offsets in ms of `run.period_ms` (one model step),
+/// UAVs in index order (the planning order), noise half-widths (position, velocity) per
+/// axis.
+fn uav_timing(
+    cx: &Ctx,
+    t: &crate::team_scenario::TimingFile,
+    n: usize,
+    dt: f64,
+    run: &RunSettings,
+) -> Result<UavTiming, ScenarioError> {
+    for (field, v) in [
+        ("run.timing.measure_ms", &t.measure_ms),
+        ("run.timing.allowance_ms", &t.allowance_ms),
+    ] {
+        if v.len() != n {
+            return Err(cx.err(
+                field,
+                format!("has {} entries, the team has {n} UAVs", v.len()),
+            ));
+        }
+        if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+            return Err(cx.err(field, format!("entries must be finite and >= 0, got {x}")));
+        }
+    }
+    if let Some(x) = t.allowance_ms.iter().find(|x| **x <= 0.0) {
+        return Err(cx.err(
+            "run.timing.allowance_ms",
+            format!("entries must be > 0, got {x}"),
+        ));
+    }
+    if !t.compensate {
+        return Err(cx.err(
+            "run.timing.compensate",
+            "UAV teams always compensate (Algorithm 4.2); the delay-ignoring baseline is for [masses] teams",
+        ));
+    }
+    let noise = match &t.noise {
+        None => [0.0, 0.0],
+        Some(v) if v.len() == 2 && v.iter().all(|x| x.is_finite() && *x >= 0.0) => [v[0], v[1]],
+        Some(_) => {
+            return Err(cx.err(
+                "run.timing.noise",
+                "needs 2 finite half-widths >= 0 (position, velocity; each axis)",
+            ))
+        }
+    };
+    let scale = dt / run.period_ms;
+    Ok(UavTiming {
+        measure: t.measure_ms.iter().map(|x| x * scale).collect(),
+        apply: t
+            .measure_ms
+            .iter()
+            .zip(&t.allowance_ms)
+            .map(|(a, b)| (a + b) * scale)
+            .collect(),
+        noise: DVector::from_vec(vec![noise[0], noise[0], noise[1], noise[1]]),
     })
 }
 

@@ -36,7 +36,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
     let mut held: Vec<Option<Held<K::Plan>>> = (0..np).map(|_| None).collect();
     let mut shared: Vec<Option<K::Shared>> = (0..np).map(|_| None).collect();
     let mut planners: Vec<Option<K::Planner>> = (0..np).map(|_| None).collect();
-    let mut commands: Vec<Option<DVector<f64>>> = vec![None; np];
+    let mut commands: Vec<Option<(DVector<f64>, bool)>> = vec![None; np];
     let mut run = KindRun {
         states: Vec::new(),
         controls: Vec::new(),
@@ -51,7 +51,10 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
     for k in 0..=steps {
         if k > 0 {
             for &p in &measure_order {
-                world.settle(k - 1, p, commands[p].as_ref(), 0.0)?;
+                let (u, leaves) = commands[p]
+                    .as_ref()
+                    .map_or((None, false), |(u, l)| (Some(u), *l));
+                world.settle(k - 1, p, u, 0.0, leaves)?;
             }
             let r = world.referee(k - 1)?;
             digest.add_step(&r);
@@ -82,6 +85,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
         let order = kind.schedule(k, Some(&zs))?;
         if k == 0 {
             for (p, plan) in kind.initial_plans(&order, &estimates)?.plans {
+                kind.adopted(k, p, &plan);
                 shared[p] = Some(kind.share(p, &plan));
                 held[p] = Some(Held {
                     plan,
@@ -109,6 +113,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
                     run.infeasible_at = Some((k, p));
                     break;
                 };
+                kind.adopted(k, p, &plan);
                 shared[p] = Some(kind.share(p, &plan));
                 held[p] = Some(Held {
                     plan,
@@ -123,7 +128,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
             commands[p] = held[p]
                 .as_ref()
                 .filter(|_| order.contains(&p))
-                .map(|h| kind.first_input(&h.plan).clone());
+                .map(|h| (kind.first_input(&h.plan).clone(), kind.leaves(&h.plan)));
         }
     }
     run.digest = digest.hex();

@@ -509,7 +509,14 @@ impl TrueTeam for TrueMasses {
         })
     }
 
-    fn settle(&mut self, k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()> {
+    fn settle(
+        &mut self,
+        k: usize,
+        p: usize,
+        u: Option<&DVector<f64>>,
+        late: f64,
+        _leaves: bool,
+    ) -> Result<()> {
         let nu = self.spec.subsystems[p].system.nu();
         if let Some(u) = u.filter(|u| u.len() != nu) {
             return Err(crate::error::dim_err(

@@ -21,6 +21,7 @@
 pub mod in_process;
 pub mod masses;
 pub mod uav;
+pub mod uav_delayed;
 
 pub use in_process::{run_in_process, KindRun};
 
@@ -117,6 +118,20 @@ impl<'a, S> Others<'a, S> {
         self.order[self.position + 1..]
             .iter()
             .filter_map(|&q| self.plans[q])
+            .collect()
+    }
+    /// [`Others::before`] with each plan's subsystem.
+    pub fn before_indexed(&self) -> Vec<(usize, &'a S)> {
+        self.order[..self.position]
+            .iter()
+            .filter_map(|&q| self.plans[q].map(|s| (q, s)))
+            .collect()
+    }
+    /// [`Others::after`] with each plan's subsystem.
+    pub fn after_indexed(&self) -> Vec<(usize, &'a S)> {
+        self.order[self.position + 1..]
+            .iter()
+            .filter_map(|&q| self.plans[q].map(|s| (q, s)))
             .collect()
     }
 }
@@ -266,6 +281,15 @@ pub trait TeamKind: Sized {
         previous: Option<&Held<Self::Plan>>,
     ) -> Result<Option<Self::Plan>>;
 
+    /// Subsystem p adopted `plan` at step k (its own, a stand-in or an initial plan):
+    /// for kinds whose schedule follows the plans ([`TeamKind::leaves`]).
+    fn adopted(&mut self, _k: usize, _p: usize, _plan: &Self::Plan) {}
+    /// True when `plan`'s first command is the subsystem's last: it leaves the team
+    /// after it (the command tells the plant so).
+    fn leaves(&self, _plan: &Self::Plan) -> bool {
+        false
+    }
+
     /// What the others read of p's plan.
     fn share(&self, p: usize, plan: &Self::Plan) -> Self::Shared;
     /// The first input u_p(k|k) of a plan: the command.
@@ -333,6 +357,10 @@ pub struct TrueSummary {
     pub plan_separation: Option<f64>,
     pub separation_violations: Option<usize>,
     pub limit_violations: Option<usize>,
+    /// UAV teams with delays: UAVs whose plan arrived but whose true state was outside
+    /// the goal box when they left.
+    #[serde(default)]
+    pub left_outside_goal: Option<usize>,
     /// UAV teams: the goals at the end (after goal changes).
     pub goals: Option<Vec<[f64; 2]>>,
     /// UAV teams: the final states.
@@ -353,10 +381,24 @@ pub trait TrueTeam {
     fn begin_step(&mut self, k: usize, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Vec<usize>>;
     /// Subsystem p's measurement of step k.
     fn measure(&mut self, k: usize, p: usize) -> Result<Sample>;
+    /// False when p, scheduled at step k by [`TrueTeam::begin_step`], turned out to have
+    /// left before it (its last command came after the step began: with delays the
+    /// step begins before every interval of the one before is settled).
+    fn expects_command(&self, _k: usize, _p: usize) -> bool {
+        true
+    }
     /// Settles p's interval of step k: the command `u` acts from `late` (model time
     /// after its application instant; 0 on time), the previous one holding until then;
-    /// `None`: no command came (the previous one holds).
-    fn settle(&mut self, k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()>;
+    /// `None`: no command came (the previous one holds). `leaves`: the command said it
+    /// is p's last ([`TeamKind::leaves`]).
+    fn settle(
+        &mut self,
+        k: usize,
+        p: usize,
+        u: Option<&DVector<f64>>,
+        late: f64,
+        leaves: bool,
+    ) -> Result<()>;
     /// The referee of step k, once every interval of it is settled.
     fn referee(&mut self, k: usize) -> Result<Refereed>;
     /// Totals at the end (`steps` run).

@@ -33,6 +33,8 @@ pub struct UavTeam {
     base_limit: f64,
     synced: Option<usize>,
     arrived_at: Vec<Option<usize>>,
+    /// With delays: the step from which a UAV whose plan arrived has left.
+    left_from: Vec<Option<usize>>,
 }
 
 impl UavTeam {
@@ -51,6 +53,7 @@ impl UavTeam {
             settings,
             synced: None,
             arrived_at: vec![None; np],
+            left_from: vec![None; np],
         }
     }
     pub fn design(&self) -> &UavTeamDesign {
@@ -84,7 +87,7 @@ impl Subproblem<UavTeam> for UavPlanner {
         others: &Others<'_, VhPlan>,
         previous: Option<&Held<VhPlan>>,
     ) -> Result<Solved<VhPlan>> {
-        let (before, after) = (others.before(), others.after());
+        let (before, after) = (others.before_indexed(), others.after_indexed());
         let prev = previous.map(|h| (&h.plan, &h.from));
         let solved = solve_subproblem(
             &kind.design,
@@ -142,7 +145,7 @@ impl TeamKind for UavTeam {
         capacity(&self.design.spec)
     }
     fn timing(&self) -> Timing {
-        Timing::simultaneous(self.design.spec.vehicle.dt, self.size())
+        timing_of(&self.design)
     }
     fn set_deadline(&mut self, deadline_s: f64) {
         self.settings.time_limit = self.base_limit.min(BUDGET_SHARE * deadline_s);
@@ -163,13 +166,28 @@ impl TeamKind for UavTeam {
     }
 
     fn schedule(&mut self, k: usize, states: Option<&[DVector<f64>]>) -> Result<Vec<usize>> {
+        if self.design.delays.is_some() {
+            // with delays a UAV leaves when its plan arrives ([`crate::uav_team::delays`])
+            return Ok((0..self.size())
+                .filter(|&p| self.left_from[p].is_none_or(|s| k < s))
+                .collect());
+        }
         let xs = states.ok_or_else(|| {
             MpcError::Design("UAV teams schedule from every UAV's measurement".into())
         })?;
         Ok(self.design.still_flying(k, xs, &mut self.arrived_at))
     }
     fn schedule_needs_states(&self) -> bool {
-        true
+        self.design.delays.is_none()
+    }
+
+    fn estimate(&self, p: usize, z: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        self.design.estimate(p, z, u)
+    }
+    fn predict(&self, p: usize, x: &DVector<f64>, u: &DVector<f64>) -> Option<DVector<f64>> {
+        self.design.delays.as_ref()?;
+        let sys = &self.design.vehicles[p].spec.system;
+        Some(&sys.a * x + &sys.b * u)
     }
 
     fn initial_plans(
@@ -211,10 +229,19 @@ impl TeamKind for UavTeam {
             &self.design,
             p,
             x,
-            &others.before(),
-            &others.after(),
+            &others.before_indexed(),
+            &others.after_indexed(),
             (&h.plan, &h.from),
         )
+    }
+
+    fn adopted(&mut self, k: usize, p: usize, plan: &VhPlan) {
+        if self.leaves(plan) {
+            self.left_from[p] = Some(k + 1);
+        }
+    }
+    fn leaves(&self, plan: &VhPlan) -> bool {
+        self.design.delays.is_some() && plan.arrival == 0
     }
 
     fn share(&self, _p: usize, plan: &VhPlan) -> VhPlan {
@@ -270,6 +297,22 @@ impl TeamKind for UavTeam {
     }
     fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<VhPlan> {
         self.decode(q, v)
+    }
+}
+
+/// The kind's timing: every UAV at `kT`, or (with delays) each at its own offsets,
+/// measured in index order.
+pub fn timing_of(design: &UavTeamDesign) -> Timing {
+    let np = design.spec.starts.len();
+    match &design.delays {
+        Some(d) => Timing {
+            period: d.period,
+            measure: d.timing.measure.clone(),
+            apply: d.timing.apply.clone(),
+            order: (0..np).collect(),
+            staggered: true,
+        },
+        None => Timing::simultaneous(design.spec.vehicle.dt, np),
     }
 }
 
@@ -428,7 +471,14 @@ impl TrueTeam for TrueUavs {
         })
     }
 
-    fn settle(&mut self, k: usize, p: usize, u: Option<&DVector<f64>>, late: f64) -> Result<()> {
+    fn settle(
+        &mut self,
+        k: usize,
+        p: usize,
+        u: Option<&DVector<f64>>,
+        late: f64,
+        _leaves: bool,
+    ) -> Result<()> {
         let i = self.record(k)?;
         if !self.records[i].flying.contains(&p) {
             return Ok(()); // arrived: holds still, no command
@@ -529,6 +579,7 @@ impl TrueTeam for TrueUavs {
             plan_separation: Some(self.design.spec.plan_separation),
             separation_violations: Some(self.separation_violations),
             limit_violations: Some(self.limit_violations),
+            left_outside_goal: None,
             goals: Some(self.design.spec.goals.clone()),
             final_states: Some(self.xs.iter().map(|x| x.as_slice().to_vec()).collect()),
         }

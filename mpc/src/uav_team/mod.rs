@@ -32,7 +32,7 @@ use crate::error::{MpcError, Result};
 use crate::milp::{solve_milp_from, Milp, MilpSettings, MilpStatus, POINT_TOL};
 use crate::policy::PolicySpec;
 use crate::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
-use crate::tightening::{tightening_steps, OutputConstraints, TighteningMethod};
+use crate::tightening::OutputConstraints;
 use crate::uav::PointMass;
 use crate::variable_horizon::{
     add_vehicle, big_m, bound_arrival, candidate_into, plan_of, Layout, VhDesign, VhPlan, VhSpec,
@@ -40,7 +40,10 @@ use crate::variable_horizon::{
 use nalgebra::{DMatrix, DVector};
 use tube::{ArrivalTube, TubeData};
 
+pub mod delays;
 mod tube;
+
+pub use delays::{UavDelays, UavTiming};
 
 /// A team of UAVs (Section 4.6.1).
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +74,9 @@ pub struct UavTeamDesign {
     /// The largest velocity and force along an axis the polygons allow.
     pub axis_speed: f64,
     pub axis_force: f64,
+    /// Algorithm 4.2's data when the UAVs are measured and commanded at their own
+    /// offsets ([`delays`]); `None`: every UAV at `kT`.
+    pub delays: Option<UavDelays>,
 }
 
 /// The four faces of the separation square, in p's view: `s·(r_p − r_q)_axis ≥ …`.
@@ -78,6 +84,16 @@ const FACES: [(usize, f64); 4] = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)];
 
 impl UavTeamDesign {
     pub fn new(spec: &UavTeamSpec) -> Result<Self> {
+        Self::build(spec, None)
+    }
+
+    /// The team with delays (Algorithm 4.2, [`delays`]): UAV p measured at `t_p` and
+    /// commanded from `t̄_p` of each step.
+    pub fn with_timing(spec: &UavTeamSpec, timing: &UavTiming) -> Result<Self> {
+        Self::build(spec, Some(timing))
+    }
+
+    fn build(spec: &UavTeamSpec, timing: Option<&UavTiming>) -> Result<Self> {
         let np = spec.starts.len();
         if np == 0 || spec.goals.len() != np {
             return Err(MpcError::Design(format!(
@@ -105,6 +121,10 @@ impl UavTeamDesign {
         }
         let sys = spec.vehicle.system()?;
         let w = disturbance_set(spec, &sys)?;
+        let mut delays = match timing {
+            Some(t) => Some(UavDelays::new(&spec.vehicle, spec.disturbance, np, t)?),
+            None => None,
+        };
         let mut vehicles = Vec::with_capacity(np);
         for (p, (x0, g)) in spec.starts.iter().zip(&spec.goals).enumerate() {
             if x0.len() != 4 {
@@ -114,27 +134,17 @@ impl UavTeamDesign {
                     x0.len(),
                 ));
             }
-            vehicles.push(vehicle_design(spec, &sys, &w, p, *g)?);
+            vehicles.push(vehicle_design(spec, &sys, &w, delays.as_ref(), p, *g)?);
         }
         // a(j) for the four position directions (equal by symmetry; the largest is used)
-        let d0 = &vehicles[0];
-        let rows = HPolytope::new(
-            DMatrix::from_row_slice(4, 2, &[1.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, -1.0]),
-            DVector::from_element(4, 1.0),
-        )?;
-        let steps = tightening_steps(
+        let margin = delays::accumulated_margin(
+            &vehicles[0],
             &PointMass::position_map(),
             &DMatrix::zeros(2, 2),
-            &d0.policy,
-            &d0.transitions,
             &w,
-            &OutputConstraints::polytopic(rows),
-            TighteningMethod::Exact,
         )?;
-        let mut margin = vec![0.0];
-        for s in &steps.rows {
-            let last = *margin.last().expect("non-empty");
-            margin.push(last + s.amax());
+        if let Some(dl) = delays.as_mut() {
+            dl.set_margins(&vehicles)?;
         }
         let g = spec.vehicle.polygon();
         let ex = DVector::from_vec(vec![1.0, 0.0]);
@@ -147,6 +157,7 @@ impl UavTeamDesign {
             margin,
             axis_speed: axis(spec.vehicle.max_speed)?,
             axis_force: axis(spec.vehicle.max_force)?,
+            delays,
         };
         if spec.plan_separation < spec.separation + d.interval_dip() {
             return Err(MpcError::Design(format!(
@@ -195,8 +206,9 @@ impl UavTeamDesign {
         }
         let sys = self.spec.vehicle.system()?;
         let w = disturbance_set(&self.spec, &sys)?;
-        self.vehicles[p] = vehicle_design(&self.spec, &sys, &w, p, goal)?;
+        self.vehicles[p] = vehicle_design(&self.spec, &sys, &w, self.delays.as_ref(), p, goal)?;
         self.spec.goals[p] = goal;
+        // the margins depend on the policy and W_p only, not on the goal
         Ok(())
     }
 
@@ -236,8 +248,41 @@ impl UavTeamDesign {
         )
     }
 
-    fn a(&self, j: usize) -> f64 {
-        self.margin[j.min(self.margin.len() - 1)]
+    /// `a_p(j)`: the tightening of UAV p's position rows at plan step j (at the common
+    /// instants with delays).
+    fn a(&self, p: usize, j: usize) -> f64 {
+        let m = match &self.delays {
+            Some(d) => &d.margins[p],
+            None => &self.margin,
+        };
+        m[j.min(m.len() - 1)]
+    }
+
+    /// `ε_p`: how far p's true position at a common instant can be from its plan's
+    /// (0 without delays: the plans start from the true states).
+    fn position_error(&self, p: usize) -> f64 {
+        self.delays.as_ref().map_or(0.0, |d| d.position_error[p])
+    }
+
+    /// `Δ_p`: from p's sample instants to the common instants (0 without delays).
+    pub fn shift(&self, p: usize) -> f64 {
+        self.delays.as_ref().map_or(0.0, |d| d.shift[p])
+    }
+
+    /// How far the position at a common instant can be from the sample's along an axis:
+    /// `Δ V_ax + ½ Δ² F_ax`.
+    fn shift_reach(&self, p: usize) -> f64 {
+        let delta = self.shift(p);
+        delta * self.axis_speed + 0.5 * delta * delta * self.axis_force
+    }
+
+    /// The state p plans from: its measurement `z` propagated to its application
+    /// instant with the control in force `u` (4.14); `z` itself without delays.
+    pub fn estimate(&self, p: usize, z: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        match &self.delays {
+            Some(d) => d.estimate(p, z, u),
+            None => z.clone(),
+        }
     }
 
     /// The tube of UAV `p`'s plans from `x` arriving at step `t + 1` ([`ArrivalTube`]).
@@ -272,11 +317,14 @@ fn disturbance_set(spec: &UavTeamSpec, sys: &crate::system::LinearSystem) -> Res
     )
 }
 
-/// UAV `p`'s variable-horizon design: the goal box `‖r − g‖∞ ≤ ε` as its target.
+/// UAV `p`'s variable-horizon design: the goal box `‖r − g‖∞ ≤ ε` as its target. With
+/// delays the disturbance is p's prediction error `W_p` and the polygons and the goal
+/// box hold for the true state: tightened by `(−C)E_p` and `(−I)E_p` ([`delays`]).
 fn vehicle_design(
     spec: &UavTeamSpec,
     sys: &crate::system::LinearSystem,
     w: &ConvexSet,
+    delays: Option<&UavDelays>,
     p: usize,
     g: [f64; 2],
 ) -> Result<VhDesign> {
@@ -291,10 +339,20 @@ fn vehicle_design(
         ),
         DVector::from_vec(vec![g[0] + e, e - g[0], g[1] + e, e - g[1]]),
     )?;
+    let mut constraints = spec.vehicle.constraints()?;
+    let (mut target, mut w) = (target, w.clone());
+    if let Some(d) = delays {
+        let err = &d.estimate_error[p];
+        let outputs = ConvexSet::image(-&sys.c, err.clone())?;
+        constraints = constraints.pontryagin_difference(&outputs)?;
+        target = target
+            .pontryagin_difference(&ConvexSet::image(-DMatrix::identity(4, 4), err.clone())?)?;
+        w = d.prediction_error[p].clone();
+    }
     VhDesign::new(&VhSpec {
         system: sys.clone(),
-        disturbance: w.clone(),
-        constraints: spec.vehicle.constraints()?,
+        disturbance: w,
+        constraints,
         target,
         horizon: spec.horizon,
         policy: PolicySpec::Nilpotent,
@@ -305,6 +363,9 @@ fn vehicle_design(
     .map_err(|e| MpcError::Design(format!("UAV {p}: {e}")))
 }
 
+/// Another UAV's plan with its index.
+pub type Indexed<'a> = (usize, &'a VhPlan);
+
 /// Another UAV's plan as data: its positions `r(0..=N)` and its arrival step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Intent {
@@ -313,27 +374,63 @@ pub struct Intent {
 }
 
 impl Intent {
-    /// The plan as made (a UAV before p in this step's order); positions `0..=N+1`.
-    pub fn current(plan: &VhPlan) -> Self {
+    /// The plan as made (a UAV before p in this step's order); positions `0..=N+1`,
+    /// at the common instants `Δ` after the plan's samples ([`delays`]).
+    pub fn current(plan: &VhPlan, delta: f64) -> Self {
         Self {
-            positions: plan.x.iter().map(|x| [x[0], x[1]]).collect(),
+            positions: common_positions(plan, 0, delta),
             arrival: plan.arrival,
         }
     }
 
     /// The previous plan shifted by one step (a UAV after p), arrival one sooner.
-    pub fn shifted(plan: &VhPlan) -> Self {
+    pub fn shifted(plan: &VhPlan, delta: f64) -> Self {
         Self {
-            positions: plan.x.iter().skip(1).map(|x| [x[0], x[1]]).collect(),
+            positions: common_positions(plan, 1, delta),
             arrival: plan.arrival.saturating_sub(1),
         }
     }
+}
+
+/// A plan's positions from step `skip` on, at `Δ` after its samples:
+/// `r(j) + Δ v(j) + ½ Δ² u(j)` (the force of step j acts over the shift; past the last
+/// input none). `Δ = 0`: the sampled positions.
+fn common_positions(plan: &VhPlan, skip: usize, delta: f64) -> Vec<[f64; 2]> {
+    let h = 0.5 * delta * delta;
+    plan.x
+        .iter()
+        .enumerate()
+        .skip(skip)
+        .map(|(j, x)| {
+            if delta == 0.0 {
+                return [x[0], x[1]];
+            }
+            let u = plan.u.get(j);
+            let at = |ax: usize| x[ax] + delta * x[2 + ax] + u.map_or(0.0, |u| h * u[ax]);
+            [at(0), at(1)]
+        })
+        .collect()
+}
+
+/// The columns and coefficients of `s·r̃_axis(j)`, the position at the common instant
+/// `Δ` after sample `j` of a vehicle at `lay`: `s (r(j) + Δ v(j) + ½ Δ² u(j))`.
+fn common_terms(lay: &Layout, j: usize, ax: usize, s: f64, delta: f64) -> Vec<(usize, f64)> {
+    let mut t = vec![(lay.x(j, ax), s)];
+    if delta != 0.0 {
+        t.push((lay.x(j, 2 + ax), s * delta));
+        if j <= lay.n {
+            t.push((lay.u(j, ax), s * 0.5 * delta * delta));
+        }
+    }
+    t
 }
 
 /// Pair rows of one MILP: vehicle `p` (columns at `lp`) against `q` (free columns at
 /// `lq`, or fixed `data`), with margins `margin(j)`.
 struct Pair<'a> {
     team: &'a UavTeamDesign,
+    /// Vehicle p: its index, columns, design and state.
+    p: usize,
     lp: &'a Layout,
     dp: &'a VhDesign,
     xp: &'a DVector<f64>,
@@ -342,10 +439,12 @@ struct Pair<'a> {
 
 enum Other<'a> {
     Free {
+        q: usize,
         lq: &'a Layout,
         dq: &'a VhDesign,
         xq: &'a DVector<f64>,
     },
+    /// The other's positions, already at the common instants.
     Fixed(&'a Intent),
 }
 
@@ -364,14 +463,26 @@ type FaceGroup = [(usize, usize); 4];
 struct PairRows {
     groups: Vec<FaceGroup>,
     shared: Vec<(usize, usize, usize)>,
+    /// With delays: `(n_f, c_f(1), row)`: the binary "face f of step 1 holds at step 0",
+    /// its face binary and its row.
+    now: Vec<(usize, usize, usize)>,
+}
+
+impl PairRows {
+    fn extend(&mut self, other: PairRows) {
+        self.groups.extend(other.groups);
+        self.shared.extend(other.shared);
+        self.now.extend(other.now);
+    }
 }
 
 /// Adds the avoidance rows of a pair for steps `1..=N` with `margin(j)`.
 ///
 /// Between samples: the plans keep one face of the separation square at consecutive
 /// steps (`Σ_f o_f(j) ≥ 1`, `o_f(j) ≤ c_f(j), c_f(j+1)`), and the face of step 1 must
-/// already hold at step 0 for the current positions (`data_error` allows for the
-/// difference between a later UAV's shifted plan and where it really is). Along one
+/// already hold at step 0 for the current positions, by `margin(0)` (for a later UAV
+/// `a_q(1)`: its shifted plan is where it was to be, up to `a_q(1)` from where its
+/// next plan puts it; with delays also `ε_p + ε_q`). Along one
 /// face the separation between samples dips below the chord by at most
 /// `⅛ a_rel T²` ([`UavTeamDesign::interval_dip`]), which `L′ − L` covers. A step is
 /// left out only when some face holds for every reachable plan with room
@@ -382,12 +493,19 @@ fn add_pair(
     pair: &Pair,
     sep: f64,
     margin: &dyn Fn(usize) -> f64,
-    data_error: f64,
     tube: Option<&ArrivalTube>,
 ) -> PairRows {
     let n = pair.dp.spec.horizon;
     let d = pair.team;
     let spare = 2.0 * d.step_displacement();
+    // with delays, the rows are on the positions at the common instants, up to
+    // `shift_reach` from the samples the reachable sets and the tube bound
+    let (shift_p, reach_p) = (d.shift(pair.p), d.shift_reach(pair.p));
+    let (shift_q, reach_q) = match &pair.other {
+        Other::Free { q, .. } => (d.shift(*q), d.shift_reach(*q)),
+        Other::Fixed(_) => (0.0, 0.0),
+    };
+    let widen = reach_p + reach_q;
     let mut out = PairRows::default();
     let mut prev: Option<FaceGroup> = None;
     let last_j = match &pair.other {
@@ -414,7 +532,7 @@ fn add_pair(
                     Other::Free { dq, xq, .. } => dq.reach_max(xq, &e, None, j),
                     Other::Fixed(i) => s * i.positions[j][ax],
                 };
-                low_p - high_q
+                low_p - high_q - widen
             })
             .collect();
         // the same with the speed limits (valid up to the arrival, where the rows bind)
@@ -424,7 +542,7 @@ fn add_pair(
                 Other::Free { xq, .. } => d.axis_range(xq, ax, s, j).1,
                 Other::Fixed(i) => s * i.positions[j][ax],
             };
-            low_p - high_q
+            low_p - high_q - widen
         };
         let far = FACES
             .iter()
@@ -436,11 +554,11 @@ fn add_pair(
             (Some(tube), Other::Fixed(i)) => FACES.iter().any(|&(ax, s)| {
                 (j - 1..=j + 1).all(|k| {
                     if k == 0 {
-                        return s * (pair.xp[ax] - i.positions[0][ax]) >= sep + data_error;
+                        return now_low(pair, ax, s) - s * i.positions[0][ax] >= sep + margin(0);
                     }
                     match tube.signed_range(k, ax, s) {
                         Some((lo, _)) if k <= last_j => {
-                            lo - s * i.positions[k][ax] >= sep + margin(k)
+                            lo - reach_p - s * i.positions[k][ax] >= sep + margin(k)
                         }
                         _ => true, // one of the two has left by step k
                     }
@@ -460,19 +578,20 @@ fn add_pair(
             pick.push((c, 1.0));
             // a face no position of the tube meets is ruled out
             if let (Some(Some((_, hi))), Other::Fixed(i)) = (in_tube(ax, s), &pair.other) {
-                if hi - s * i.positions[j][ax] < need {
+                if hi + reach_p - s * i.positions[j][ax] < need {
                     m.set_upper(c, 0.0);
                 }
             }
             // s·(r_p − r_q) ≥ need − M(1 − c) − M·(arrived before j)
             // (the rows hold through the arrival step N + 1, so that the last
             // interval before a UAV leaves is protected too)
-            let mut t = vec![(pair.lp.x(j, ax), s), (c, -big)];
+            let mut t = common_terms(pair.lp, j, ax, s, shift_p);
+            t.push((c, -big));
             t.extend((0..j.saturating_sub(1)).map(|k| (pair.lp.b(k), big)));
             let mut rhs = need - big;
             match &pair.other {
                 Other::Free { lq, .. } => {
-                    t.push((lq.x(j, ax), -s));
+                    t.extend(common_terms(lq, j, ax, -s, shift_q));
                     t.extend((0..j.saturating_sub(1)).map(|k| (lq.b(k), big)));
                 }
                 Other::Fixed(i) => rhs += s * i.positions[j][ax],
@@ -482,20 +601,8 @@ fn add_pair(
         }
         m.ge(&pick, 1.0);
         if j == 1 {
-            // the face of step 1 holds already at step 0
-            let now: Vec<(usize, f64)> = FACES
-                .iter()
-                .enumerate()
-                .filter(|&(_, &(ax, s))| {
-                    let rq = match &pair.other {
-                        Other::Free { xq, .. } => xq[ax],
-                        Other::Fixed(i) => i.positions[0][ax],
-                    };
-                    s * (pair.xp[ax] - rq) >= sep + data_error - 1e-9
-                })
-                .map(|(f, _)| (group[f].0, 1.0))
-                .collect();
-            m.ge(&now, 1.0);
+            out.now
+                .extend(face_holds_now(m, pair, &group, sep + margin(0)));
         }
         if let Some(pg) = prev {
             let mut any = Vec::with_capacity(4);
@@ -514,6 +621,77 @@ fn add_pair(
     out
 }
 
+/// The least `s·r̃_p(0)` along `ax`: p's position at the common instant of step 0,
+/// `r + Δ v + ½ Δ² u(0)`, for any force within the limits (the position itself
+/// without delays).
+fn now_low(pair: &Pair, ax: usize, s: f64) -> f64 {
+    let delta = pair.team.shift(pair.p);
+    if delta == 0.0 {
+        return s * pair.xp[ax];
+    }
+    s * (pair.xp[ax] + delta * pair.xp[2 + ax]) - 0.5 * delta * delta * pair.team.axis_force
+}
+
+/// A face picked at step 1 must hold already at step 0, by `need`. Without delays the
+/// positions at step 0 are data: one of the faces that hold must be picked. With delays
+/// the common instant of step 0 comes after p's control applies, so its position
+/// depends on `u(0)`: a binary `n_f ≤ c_f(1)` per face implies the face's row at step 0,
+/// and one must be set.
+fn face_holds_now(
+    m: &mut Milp,
+    pair: &Pair,
+    group: &FaceGroup,
+    need: f64,
+) -> Vec<(usize, usize, usize)> {
+    let d = pair.team;
+    let shift_p = d.shift(pair.p);
+    let shift_q = match &pair.other {
+        Other::Free { q, .. } => d.shift(*q),
+        Other::Fixed(_) => 0.0,
+    };
+    let other_now = |ax: usize| match &pair.other {
+        Other::Free { xq, .. } => xq[ax],
+        Other::Fixed(i) => i.positions[0][ax],
+    };
+    if shift_p == 0.0 && shift_q == 0.0 {
+        let now: Vec<(usize, f64)> = FACES
+            .iter()
+            .enumerate()
+            .filter(|&(_, &(ax, s))| s * (pair.xp[ax] - other_now(ax)) >= need - 1e-9)
+            .map(|(f, _)| (group[f].0, 1.0))
+            .collect();
+        m.ge(&now, 1.0);
+        return Vec::new();
+    }
+    let mut rows = Vec::with_capacity(4);
+    for (f, &(ax, s)) in FACES.iter().enumerate() {
+        // s·(r̃_p(0) − r̃_q(0)) ≥ need − M(1 − c_f(1)), M from the force limits
+        let mut low = now_low(pair, ax, s);
+        let mut t = common_terms(pair.lp, 0, ax, s, shift_p);
+        let mut rhs = need;
+        match &pair.other {
+            Other::Free { lq, xq, .. } => {
+                let force = 0.5 * shift_q * shift_q * d.axis_force;
+                low -= s * (xq[ax] + shift_q * xq[2 + ax]) + force;
+                t.extend(common_terms(lq, 0, ax, -s, shift_q));
+            }
+            Other::Fixed(i) => {
+                low -= s * i.positions[0][ax];
+                rhs += s * i.positions[0][ax];
+            }
+        }
+        let big = big_m(-low, -need);
+        let n = m.binary(0.0);
+        m.le(&[(n, 1.0), (group[f].0, -1.0)], 0.0);
+        t.push((n, -big));
+        rows.push((n, group[f].0, m.num_rows()));
+        m.ge(&t, rhs - big);
+    }
+    let any: Vec<(usize, f64)> = rows.iter().map(|&(n, ..)| (n, 1.0)).collect();
+    m.ge(&any, 1.0);
+    rows
+}
+
 /// Sets the face binaries of the pair rows in a candidate point: every face whose row
 /// the candidate positions meet (the proof says the shifted plan's faces do, shared
 /// between consecutive steps), and the shared-face columns accordingly.
@@ -524,6 +702,12 @@ fn faces_of_candidate(m: &Milp, pt: &mut [f64], rows: &PairRows) {
             if m.row_violation(r, pt) > 1e-9 {
                 pt[c] = 0.0;
             }
+        }
+    }
+    for &(n, c, r) in &rows.now {
+        pt[n] = pt[c];
+        if pt[n] > 0.5 && m.row_violation(r, pt) > 1e-9 {
+            pt[n] = 0.0;
         }
     }
     for &(o, a, b) in &rows.shared {
@@ -560,25 +744,26 @@ pub fn solve_centralized(
             let (p, q) = (active[a], active[b]);
             let pair = Pair {
                 team: d,
+                p,
                 lp: &lays[a],
                 dp: &d.vehicles[p],
                 xp: &xs[p],
                 other: Other::Free {
+                    q,
                     lq: &lays[b],
                     dq: &d.vehicles[q],
                     xq: &xs[q],
                 },
             };
+            let errors = d.position_error(p) + d.position_error(q);
             let r = add_pair(
                 &mut m,
                 &pair,
                 d.spec.plan_separation,
-                &|j| d.a(j) + d.a(j),
-                0.0,
+                &|j| d.a(p, j) + d.a(q, j) + errors,
                 None,
             );
-            groups.groups.extend(r.groups);
-            groups.shared.extend(r.shared);
+            groups.extend(r);
         }
     }
     let start = previous.and_then(|(plans, xprev)| {
@@ -623,8 +808,8 @@ fn subproblem_milp(
     d: &UavTeamDesign,
     p: usize,
     x: &DVector<f64>,
-    before: &[&VhPlan],
-    after: &[&VhPlan],
+    before: &[Indexed],
+    after: &[Indexed],
     arrival: Option<(usize, &ArrivalTube)>,
 ) -> Result<Subproblem> {
     let mut m = Milp::new();
@@ -647,32 +832,37 @@ fn subproblem_milp(
         }
     }
     let mut rows = PairRows::default();
-    let intents: Vec<(Intent, bool)> = before
+    let intents: Vec<(usize, Intent, bool)> = before
         .iter()
-        .map(|q| (Intent::current(q), true))
-        .chain(after.iter().map(|q| (Intent::shifted(q), false)))
+        .map(|&(q, plan)| (q, Intent::current(plan, d.shift(q)), true))
+        .chain(
+            after
+                .iter()
+                .map(|&(q, plan)| (q, Intent::shifted(plan, d.shift(q)), false)),
+        )
         .collect();
-    for (intent, earlier) in &intents {
+    for (q, intent, earlier) in &intents {
         let pair = Pair {
             team: d,
+            p,
             lp: &lay,
             dp: &d.vehicles[p],
             xp: x,
             other: Other::Fixed(intent),
         };
-        let earlier = *earlier;
-        // a later UAV's shifted plan is where it was to be, up to a(1) from where it is
-        let data_error = if earlier { 0.0 } else { d.a(1) };
+        let (q, earlier) = (*q, *earlier);
+        let errors = d.position_error(p) + d.position_error(q);
         let r = add_pair(
             &mut m,
             &pair,
             d.spec.plan_separation,
-            &|j| d.a(j) + if earlier { d.a(j) } else { d.a(j + 1) },
-            data_error,
+            &|j| {
+                let theirs = if earlier { d.a(q, j) } else { d.a(q, j + 1) };
+                d.a(p, j) + theirs + errors
+            },
             arrival.map(|(_, tube)| tube),
         );
-        rows.groups.extend(r.groups);
-        rows.shared.extend(r.shared);
+        rows.extend(r);
     }
     Ok(Subproblem { m, lay, rows })
 }
@@ -702,8 +892,8 @@ pub fn solve_subproblem(
     d: &UavTeamDesign,
     p: usize,
     x: &DVector<f64>,
-    before: &[&VhPlan],
-    after: &[&VhPlan],
+    before: &[Indexed],
+    after: &[Indexed],
     previous: Option<(&VhPlan, &DVector<f64>)>,
     settings: &MilpSettings,
 ) -> Result<TeamSolve> {
@@ -743,7 +933,7 @@ fn ascend(
     d: &UavTeamDesign,
     p: usize,
     x: &DVector<f64>,
-    (before, after): (&[&VhPlan], &[&VhPlan]),
+    (before, after): (&[Indexed], &[Indexed]),
     sub: &Subproblem,
     candidate: Option<Vec<f64>>,
     settings: &MilpSettings,
@@ -823,8 +1013,8 @@ pub fn stand_in(
     d: &UavTeamDesign,
     p: usize,
     x: &DVector<f64>,
-    before: &[&VhPlan],
-    after: &[&VhPlan],
+    before: &[Indexed],
+    after: &[Indexed],
     previous: (&VhPlan, &DVector<f64>),
 ) -> Result<Option<VhPlan>> {
     let sub = subproblem_milp(d, p, x, before, after, None)?;
@@ -965,7 +1155,7 @@ pub fn initial_plans(
         let mut binaries = 0;
         let mut failed = None;
         for (i, &p) in order.iter().enumerate() {
-            let before: Vec<&VhPlan> = got.iter().map(|(_, pl)| pl).collect();
+            let before: Vec<(usize, &VhPlan)> = got.iter().map(|(q, pl)| (*q, pl)).collect();
             match solve_subproblem(d, p, &xs[p], &before, &[], None, settings) {
                 Ok(s) => {
                     time += s.solve_time;
@@ -1139,13 +1329,13 @@ pub fn simulate_uav_team(
         } else {
             let mut new: Vec<Option<VhPlan>> = vec![None; np];
             for (pos, &p) in active.iter().enumerate() {
-                let before: Vec<&VhPlan> = active[..pos]
+                let before: Vec<(usize, &VhPlan)> = active[..pos]
                     .iter()
-                    .filter_map(|&q| new[q].as_ref())
+                    .filter_map(|&q| new[q].as_ref().map(|pl| (q, pl)))
                     .collect();
-                let after: Vec<&VhPlan> = active[pos + 1..]
+                let after: Vec<(usize, &VhPlan)> = active[pos + 1..]
                     .iter()
-                    .filter_map(|&q| plans[q].as_ref())
+                    .filter_map(|&q| plans[q].as_ref().map(|pl| (q, pl)))
                     .collect();
                 let prev = plans[p]
                     .as_ref()
@@ -1341,7 +1531,7 @@ mod tests {
             // first-feasible plans of the full MILP, UAV by UAV (far from minimum time)
             let mut plans: Vec<VhPlan> = Vec::new();
             for &p in &all {
-                let before: Vec<&VhPlan> = plans.iter().collect();
+                let before: Vec<(usize, &VhPlan)> = plans.iter().enumerate().collect();
                 let sub = subproblem_milp(&d, p, &x0[p], &before, &[], None).unwrap();
                 let s = finish(&d, &sub.m, &[sub.lay], &[p], None, &first, "first").unwrap();
                 plans.extend(s.plans);
@@ -1354,8 +1544,8 @@ mod tests {
                 .collect();
             let mut new: Vec<VhPlan> = Vec::new();
             for p in 0..5 {
-                let before: Vec<&VhPlan> = new.iter().collect();
-                let after: Vec<&VhPlan> = plans[p + 1..].iter().collect();
+                let before: Vec<(usize, &VhPlan)> = new.iter().enumerate().collect();
+                let after: Vec<(usize, &VhPlan)> = plans.iter().enumerate().skip(p + 1).collect();
                 let mut sub = subproblem_milp(&d, p, &x1[p], &before, &after, None).unwrap();
                 let cand = sub
                     .candidate(&d.vehicles[p], &plans[p], &x0[p], &x1[p])

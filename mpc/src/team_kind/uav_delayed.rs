@@ -1,0 +1,387 @@
+//! The true UAVs of a team with delays ([`crate::uav_team::delays`]): UAV p is
+//! measured at `kT + t_p` (with noise) and commanded from `kT + t̄_p`; the disturbance
+//! force is held over each of its control intervals `[kT + t̄_p, (k+1)T + t̄_p)`. The
+//! referee checks the speed and force polygons at each UAV's own application instants,
+//! the separation `L` between every pair present along the exact paths over the whole
+//! timeline, and that a UAV which leaves (its plan arrived) is in its goal box.
+
+use super::{Refereed, Sample, Timing, TrueSummary, TrueTeam};
+use crate::error::{MpcError, Result};
+use crate::sets::{SampleMode, SetSampler};
+use crate::uav_team::{limits_violated, GoalChange, UavDelays, UavTeamDesign};
+use nalgebra::DVector;
+use rand_chacha::ChaCha8Rng;
+
+/// One control interval of one UAV: the true state at its start (the application
+/// instant) and the true accelerations as `(duration, acceleration)` pieces.
+#[derive(Debug, Clone)]
+struct Interval {
+    k: isize,
+    start: DVector<f64>,
+    pieces: Vec<(f64, [f64; 2])>,
+}
+
+impl Interval {
+    /// The state `tau` after the interval's start (the pieces extended by the last).
+    fn at(&self, tau: f64) -> [f64; 4] {
+        let x = &self.start;
+        let (mut r, mut v) = ([x[0], x[1]], [x[2], x[3]]);
+        let mut left = tau;
+        let n = self.pieces.len();
+        for (i, (d, a)) in self.pieces.iter().enumerate() {
+            let s = if i + 1 == n { left } else { d.min(left) };
+            for ax in 0..2 {
+                r[ax] += v[ax] * s + 0.5 * a[ax] * s * s;
+                v[ax] += a[ax] * s;
+            }
+            left -= s;
+            if left <= 0.0 {
+                break;
+            }
+        }
+        [r[0], r[1], v[0], v[1]]
+    }
+}
+
+/// Step k's forces and measurement noises, one each per UAV.
+type Draws = (usize, Vec<DVector<f64>>, Vec<DVector<f64>>);
+
+/// What step k applied: the controls, the polygon violations and the UAVs that left
+/// outside their goal boxes.
+#[derive(Debug, Clone)]
+struct Applied {
+    k: usize,
+    controls: Vec<Option<DVector<f64>>>,
+    limits: usize,
+    outside: usize,
+}
+
+/// The true UAVs with delays: the plant's side of [`super::uav::UavTeam`] built with
+/// [`UavTeamDesign::with_timing`].
+pub struct TrueDelayedUavs {
+    design: UavTeamDesign,
+    goal_changes: Vec<GoalChange>,
+    force: SetSampler,
+    noise: SetSampler,
+    /// True states at each UAV's next application instant.
+    x: Vec<DVector<f64>>,
+    /// Noise-free states at each UAV's next measurement instant.
+    measured: Vec<DVector<f64>>,
+    u_prev: Vec<DVector<f64>>,
+    irregular: Vec<bool>,
+    /// The step from which a UAV has left (its last command said so).
+    left_from: Vec<Option<usize>>,
+    arrived_at: Vec<Option<usize>>,
+    /// `[p]`: the last three control intervals, oldest first.
+    intervals: Vec<Vec<Interval>>,
+    /// `(k, forces, noises)` of the last two steps begun.
+    draws: Vec<Draws>,
+    /// The steps being settled.
+    applied: Vec<Applied>,
+    min_sample: f64,
+    min_continuous: f64,
+    separation_violations: usize,
+    limit_violations: usize,
+    left_outside_goal: usize,
+}
+
+impl TrueDelayedUavs {
+    pub fn new(
+        design: UavTeamDesign,
+        goal_changes: Vec<GoalChange>,
+        mode: SampleMode,
+    ) -> Result<Self> {
+        let d = design.delays.as_ref().ok_or_else(|| {
+            MpcError::Design("the UAV plant with delays needs a design with timing".into())
+        })?;
+        let np = design.spec.starts.len();
+        let force = design.disturbance_sampler(mode)?;
+        let noise = SetSampler::new(&d.noise, mode)?;
+        let x0 = &design.spec.starts;
+        let t = d.period;
+        // before the start each UAV coasts at its start velocity, no force: the interval
+        // before step 0 and the measurement D_p before the first application instant
+        let intervals = x0
+            .iter()
+            .map(|x| {
+                vec![Interval {
+                    k: -1,
+                    start: coast(x, -t),
+                    pieces: vec![(t, [0.0, 0.0])],
+                }]
+            })
+            .collect();
+        let measured = x0
+            .iter()
+            .enumerate()
+            .map(|(p, x)| coast(x, -(d.timing.apply[p] - d.timing.measure[p])))
+            .collect();
+        Ok(Self {
+            goal_changes,
+            force,
+            noise,
+            x: x0.clone(),
+            measured,
+            u_prev: vec![DVector::zeros(2); np],
+            irregular: vec![false; np],
+            left_from: vec![None; np],
+            arrived_at: vec![None; np],
+            intervals,
+            draws: Vec::new(),
+            applied: Vec::new(),
+            min_sample: f64::INFINITY,
+            min_continuous: f64::INFINITY,
+            separation_violations: 0,
+            limit_violations: 0,
+            left_outside_goal: 0,
+            design,
+        })
+    }
+
+    fn delays(&self) -> &UavDelays {
+        self.design.delays.as_ref().expect("checked in new")
+    }
+
+    fn flying(&self, k: usize) -> Vec<usize> {
+        (0..self.x.len())
+            .filter(|&p| self.left_from[p].is_none_or(|s| k < s))
+            .collect()
+    }
+
+    fn applied(&mut self, k: usize) -> Result<&mut Applied> {
+        self.applied
+            .iter_mut()
+            .find(|a| a.k == k)
+            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))
+    }
+}
+
+/// The state `tau` later with no force (negative: earlier).
+fn coast(x: &DVector<f64>, tau: f64) -> DVector<f64> {
+    DVector::from_vec(vec![x[0] + tau * x[2], x[1] + tau * x[3], x[2], x[3]])
+}
+
+impl TrueTeam for TrueDelayedUavs {
+    fn size(&self) -> usize {
+        self.x.len()
+    }
+    fn timing(&self) -> Timing {
+        super::uav::timing_of(&self.design)
+    }
+    fn supports_late_commands(&self) -> std::result::Result<(), String> {
+        Ok(()) // the double integrator's path is exact for piecewise-constant forces
+    }
+
+    fn begin_step(&mut self, k: usize, rng: &mut ChaCha8Rng) -> Result<Vec<usize>> {
+        self.design.apply_goal_changes(k, &self.goal_changes)?;
+        let flying = self.flying(k);
+        if flying.is_empty() {
+            return Ok(Vec::new());
+        }
+        let np = self.size();
+        // one force and one noise per UAV, in index order, flying or not
+        let forces = (0..np).map(|_| self.force.sample(rng)).collect();
+        let noises = (0..np).map(|_| self.noise.sample(rng)).collect();
+        self.draws.retain(|d| d.0 + 1 >= k);
+        self.draws.push((k, forces, noises));
+        self.applied.retain(|a| a.k + 1 >= k);
+        self.applied.push(Applied {
+            k,
+            controls: vec![None; np],
+            limits: 0,
+            outside: 0,
+        });
+        Ok(flying)
+    }
+
+    fn expects_command(&self, k: usize, p: usize) -> bool {
+        self.left_from[p].is_none_or(|s| k < s)
+    }
+
+    fn measure(&mut self, k: usize, p: usize) -> Result<Sample> {
+        let noise = &self
+            .draws
+            .iter()
+            .find(|d| d.0 == k)
+            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))?
+            .2[p];
+        Ok(Sample {
+            z: &self.measured[p] + noise,
+            u_in_force: self.u_prev[p].clone(),
+            irregular: self.irregular[p],
+        })
+    }
+
+    fn settle(
+        &mut self,
+        k: usize,
+        p: usize,
+        u: Option<&DVector<f64>>,
+        late: f64,
+        leaves: bool,
+    ) -> Result<()> {
+        if !self.flying(k).contains(&p) {
+            return Ok(()); // left: no command
+        }
+        if let Some(u) = u.filter(|u| u.len() != 2) {
+            return Err(crate::error::dim_err(
+                format!("command of UAV {p}"),
+                2,
+                u.len(),
+            ));
+        }
+        self.irregular[p] = u.is_none() || late > 0.0;
+        let u = u.cloned().unwrap_or_else(|| self.u_prev[p].clone());
+        let limits = usize::from(limits_violated(&self.design, &self.x[p], &u)?);
+        let f = self
+            .draws
+            .iter()
+            .find(|d| d.0 == k)
+            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))?
+            .1[p]
+            .clone();
+        let (t, dp) = {
+            let d = self.delays();
+            (d.period, d.timing.apply[p] - d.timing.measure[p])
+        };
+        let acc = |u: &DVector<f64>| [u[0] + f[0], u[1] + f[1]];
+        let late = late.clamp(0.0, t);
+        let pieces = if late == 0.0 {
+            vec![(t, acc(&u))]
+        } else {
+            vec![(late, acc(&self.u_prev[p])), (t - late, acc(&u))]
+        };
+        let iv = Interval {
+            k: k as isize,
+            start: self.x[p].clone(),
+            pieces,
+        };
+        self.x[p] = DVector::from_row_slice(&iv.at(t));
+        self.measured[p] = DVector::from_row_slice(&iv.at(t - dp));
+        let list = &mut self.intervals[p];
+        list.push(iv);
+        if list.len() > 3 {
+            list.remove(0);
+        }
+        // it leaves at its next application instant: its true state there must be in
+        // the goal box
+        let outside = leaves && !self.design.arrived(p, &self.x[p]);
+        let a = self.applied(k)?;
+        a.controls[p] = Some(u.clone());
+        a.limits += limits;
+        a.outside += usize::from(outside);
+        self.u_prev[p] = u;
+        if leaves {
+            self.left_from[p] = Some(k + 1);
+            self.arrived_at[p] = Some(k + 1);
+            self.left_outside_goal += usize::from(outside);
+        }
+        Ok(())
+    }
+
+    fn referee(&mut self, k: usize) -> Result<Refereed> {
+        let (t, apply) = {
+            let d = self.delays();
+            (d.period, d.timing.apply.clone())
+        };
+        let np = self.size();
+        let first = apply.iter().copied().fold(f64::INFINITY, f64::min);
+        let last = apply.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let flying = self.flying(k);
+        // the window [kT + t̄_first, (k+1)T + t̄_first): each UAV is on its interval k − 1
+        // before its own application instant and on interval k after it; a UAV that
+        // left at step k is present until its application instant
+        let position = |p: usize, tau: f64| -> Option<[f64; 2]> {
+            let (idx, off) = if tau < apply[p] {
+                (k as isize - 1, tau - apply[p] + t)
+            } else {
+                if !flying.contains(&p) {
+                    return None;
+                }
+                (k as isize, tau - apply[p])
+            };
+            let iv = self.intervals[p].iter().find(|i| i.k == idx)?;
+            let x = iv.at(off);
+            Some([x[0], x[1]])
+        };
+        let present: Vec<usize> = (0..np)
+            .filter(|&p| flying.contains(&p) || self.left_from[p] == Some(k))
+            .collect();
+        let mut instants: Vec<f64> = (0..=40).map(|i| first + t * i as f64 / 40.0).collect();
+        instants.extend(apply.iter().copied());
+        let (mut at_common, mut continuous, mut violations) = (f64::INFINITY, f64::INFINITY, 0);
+        for &tau in &instants {
+            let pos: Vec<Option<[f64; 2]>> = present.iter().map(|&p| position(p, tau)).collect();
+            for a in 0..present.len() {
+                for b in a + 1..present.len() {
+                    let (Some(rp), Some(rq)) = (pos[a], pos[b]) else {
+                        continue;
+                    };
+                    let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
+                    if tau == last {
+                        at_common = at_common.min(sep);
+                    }
+                    continuous = continuous.min(sep);
+                    if sep < self.design.spec.separation - 1e-9 {
+                        violations += 1;
+                    }
+                }
+            }
+        }
+        let Applied {
+            controls,
+            limits,
+            outside,
+            ..
+        } = self.applied(k)?.clone();
+        let states = (0..np)
+            .map(|p| {
+                self.intervals[p]
+                    .iter()
+                    .find(|iv| iv.k == k as isize)
+                    .map_or_else(
+                        || self.x[p].as_slice().to_vec(),
+                        |iv| iv.start.as_slice().to_vec(),
+                    )
+            })
+            .collect();
+        self.min_sample = self.min_sample.min(at_common);
+        self.min_continuous = self.min_continuous.min(continuous);
+        self.separation_violations += violations;
+        self.limit_violations += limits;
+        Ok(Refereed {
+            margin: if continuous.is_finite() {
+                self.design.spec.separation - continuous
+            } else {
+                f64::NEG_INFINITY
+            },
+            violated: violations > 0 || limits > 0 || outside > 0,
+            states,
+            controls: controls
+                .iter()
+                .map(|u| {
+                    u.as_ref()
+                        .map_or_else(|| vec![0.0, 0.0], |u| u.as_slice().to_vec())
+                })
+                .collect(),
+            flying: Some(flying),
+            min_sample_separation: Some(at_common),
+            min_continuous_separation: Some(continuous),
+        })
+    }
+
+    fn summary(&mut self, _steps: usize) -> TrueSummary {
+        TrueSummary {
+            arrived_at: Some(self.arrived_at.clone()),
+            min_sample_separation: Some(self.min_sample),
+            min_continuous_separation: Some(self.min_continuous),
+            separation: Some(self.design.spec.separation),
+            plan_separation: Some(self.design.spec.plan_separation),
+            separation_violations: Some(self.separation_violations),
+            limit_violations: Some(self.limit_violations),
+            left_outside_goal: Some(self.left_outside_goal),
+            goals: Some(self.design.spec.goals.clone()),
+            final_states: Some(self.x.iter().map(|x| x.as_slice().to_vec()).collect()),
+        }
+    }
+}
