@@ -58,6 +58,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     team.capacity()
         .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
     let (name, np, period_ms) = (team.name().to_string(), team.size(), team.run().period_ms);
+    let offsets = team.offsets_ms();
     let dir = bin_dir(a)?;
     let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent"]
         .iter()
@@ -173,6 +174,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .map(|p| p.name.clone())
         .collect();
     summary["stale_runs_removed"] = serde_json::json!(stale.len());
+    summary["timing"] = serde_json::json!(offsets);
     summary["processes_failed"] = serde_json::json!(died);
     if let Some(f) = &failure {
         summary["status"] = serde_json::json!(f);

@@ -293,6 +293,28 @@ pub fn print_table(out: &Path, s: &Value) {
             s["stand_in_steps"]
         );
     }
+    if let Some(t) = s["timing"].as_object() {
+        let list = |k: &str| {
+            t[k].as_array()
+                .map(|v| {
+                    v.iter()
+                        .map(|x| format!("{:.0}", x.as_f64().unwrap_or(f64::NAN)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .unwrap_or_default()
+        };
+        println!(
+            "timing (Alg. 4.2)     measured at [{}] ms, commanded at [{}] ms of each step{}",
+            list("measure_ms"),
+            list("apply_ms"),
+            if t["derived"] == true {
+                " (realtime: one deadline-long slot per UAV; set [run.timing] to choose)"
+            } else {
+                ""
+            }
+        );
+    }
     if s["overruns"].as_u64().unwrap_or(0) + s["commands_missed"].as_u64().unwrap_or(0) > 0
         || s["prediction_error"]["count"].as_u64().unwrap_or(0) > 0
     {

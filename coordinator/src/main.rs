@@ -457,14 +457,11 @@ impl<K: TeamKind> Coordinator<K> {
             let mut step_wall_ns = 0u64;
             let (seen, states) =
                 if staggered_realtime && k > 0 && !self.kind.schedule_needs_states() {
-                    let first = self
-                        .kind
-                        .schedule(k as usize, None)?
-                        .first()
-                        .copied()
-                        .ok_or_else(|| Failure(format!("step {k}: no subsystem is scheduled")))?;
-                    let (at, ..) = self.measurement_of(first, k, period)?;
-                    step_wall_ns = at.saturating_sub(wall_ns(timing.measure[first]));
+                    // none scheduled: the mission is over (the check below says so)
+                    if let Some(&first) = self.kind.schedule(k as usize, None)?.first() {
+                        let (at, ..) = self.measurement_of(first, k, period)?;
+                        step_wall_ns = at.saturating_sub(wall_ns(timing.measure[first]));
+                    }
                     (k, None)
                 } else {
                     let (s, xs) = self.measurements(k)?;

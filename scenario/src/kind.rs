@@ -77,6 +77,40 @@ impl TeamRun {
             TeamRun::Uav(u) => &u.scenario.name,
         }
     }
+    /// Algorithm 4.2's offsets in ms of the period, `(t_p, t̄_p)` per subsystem, and
+    /// whether they were derived (a realtime UAV team without `[run.timing]`); `None`:
+    /// every subsystem at the step start.
+    pub fn offsets_ms(&self) -> Option<Offsets> {
+        let ms = |v: &[f64], dt: f64, period_ms: f64| -> Vec<f64> {
+            v.iter().map(|t| t / dt * period_ms).collect()
+        };
+        match self {
+            TeamRun::Masses(t) => t.timed.as_ref().map(|x| {
+                let tm = &x.team.timing;
+                Offsets {
+                    measure_ms: ms(&tm.measure, tm.period, t.run.period_ms),
+                    apply_ms: ms(&tm.apply, tm.period, t.run.period_ms),
+                    derived: false,
+                }
+            }),
+            TeamRun::Uav(u) => u.timing.as_ref().map(|tm| {
+                let dt = u.spec.vehicle.dt;
+                Offsets {
+                    measure_ms: ms(&tm.measure, dt, u.run.period_ms),
+                    apply_ms: ms(&tm.apply, dt, u.run.period_ms),
+                    derived: u.scenario.run.timing.is_none(),
+                }
+            }),
+        }
+    }
+}
+
+/// Measurement and application offsets within the period, ms ([`TeamRun::offsets_ms`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Offsets {
+    pub measure_ms: Vec<f64>,
+    pub apply_ms: Vec<f64>,
+    pub derived: bool,
 }
 
 /// Command-line overrides of a team scenario's `[run]` (and `--vehicles`).
@@ -146,7 +180,10 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
     }
     if run.clock == Clock::Realtime {
         let np = loaded.size();
-        let staggered = matches!(&loaded, TeamRun::Masses(t) if t.timed.is_some());
+        let staggered = match &loaded {
+            TeamRun::Masses(t) => t.timed.is_some(),
+            TeamRun::Uav(u) => u.timing.is_some(),
+        };
         let r = loaded.run();
         if !staggered && r.deadline_ms * np as f64 >= r.period_ms {
             return Err(flag(
@@ -157,6 +194,11 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
                     r.deadline_ms, r.period_ms
                 ),
             ));
+        }
+        if let TeamRun::Uav(u) = &mut loaded {
+            if u.timing.is_none() {
+                u.timing = Some(uav_scenario::slot_timing(np, u.spec.vehicle.dt, &u.run));
+            }
         }
     }
     Ok(loaded)

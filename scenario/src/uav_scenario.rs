@@ -277,6 +277,21 @@ pub fn parse(
     })
 }
 
+/// The realtime clock's layout for a UAV team without `[run.timing]`: the token passes
+/// UAV by UAV, so UAV p plans in its own slot of `run.deadline_ms`, measured at its
+/// start and commanded at its end: `t_p = p·deadline`, `t̄_p = (p+1)·deadline`, exact
+/// measurements. The team is then designed for those offsets (Algorithm 4.2): without
+/// it a later UAV's command would act up to `P·deadline` late, a delay no margin covers.
+pub fn slot_timing(n: usize, dt: f64, run: &RunSettings) -> UavTiming {
+    let scale = dt / run.period_ms;
+    let slot = run.deadline_ms * scale;
+    UavTiming {
+        measure: (0..n).map(|p| p as f64 * slot).collect(),
+        apply: (0..n).map(|p| (p + 1) as f64 * slot).collect(),
+        noise: DVector::zeros(4),
+    }
+}
+
 /// `[run.timing]` of a UAV team: offsets in ms of `run.period_ms` (one model step),
 /// UAVs in index order (the planning order), noise half-widths (position, velocity) per
 /// axis.
