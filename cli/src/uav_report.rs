@@ -17,15 +17,25 @@ fn load(
     seed: Option<u64>,
 ) -> Result<(UavLoaded, UavTeamDesign), ScenarioError> {
     let loaded = uav_scenario::parse(text, path, count, seed)?;
-    let design = UavTeamDesign::new(&loaded.spec).map_err(|e| design_error(path, e))?;
+    let design = loaded.design()?;
     Ok((loaded, design))
 }
 
 pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioError> {
     let (loaded, d) = load(path, text, None, None)?;
+    let delays = d.delays.as_ref().map(|dl| {
+        json!({
+            "measure": dl.timing.measure,
+            "apply": dl.timing.apply,
+            "shift": dl.shift,
+            "position_error": dl.position_error,
+            "position_margins": dl.margins,
+        })
+    });
     let v = json!({
         "scenario": loaded.scenario.name,
         "uavs": loaded.spec.starts.len(),
+        "delays": delays,
         "position_margin": d.margin,
         "axis_speed": d.axis_speed,
         "axis_force": d.axis_force,
@@ -47,6 +57,22 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
         "position margins a(j) (4.7): {:?}",
         d.margin.iter().take(4).collect::<Vec<_>>()
     );
+    if let Some(dl) = &d.delays {
+        println!(
+            "with delays (Algorithm 4.2): pair rows at the common instant t̄_last = {:.3}",
+            dl.timing.apply.last().copied().unwrap_or(0.0)
+        );
+        for p in 0..dl.shift.len() {
+            println!(
+                "  UAV {p}: measured at {:.3}, commanded at {:.3}; Δ_p = {:.3}, ε_p = {:.4}, a_p(1..3) = {:?}",
+                dl.timing.measure[p],
+                dl.timing.apply[p],
+                dl.shift[p],
+                dl.position_error[p],
+                dl.margins[p].iter().skip(1).take(3).map(|a| (a * 1e4).round() / 1e4).collect::<Vec<_>>()
+            );
+        }
+    }
     println!(
         "separation: L = {}, plans keep L′ = {} at the samples; between samples the dip is at most {:.4}",
         loaded.spec.separation,
@@ -57,6 +83,17 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
 }
 
 fn method_of(a: &SimArgs, loaded: &UavLoaded) -> Result<UavMethod, ScenarioError> {
+    if loaded.timing.is_some() && a.method.as_deref() == Some("centralized") {
+        return Err(ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--method".into(),
+            reason: "[run.timing] describes each UAV planning in its own slot (Algorithm 4.2): decentralized only"
+                .into(),
+        });
+    }
+    if loaded.timing.is_some() {
+        return Ok(UavMethod::Decentralized);
+    }
     Ok(match a.method.as_deref() {
         None => loaded.scenario.sim.method,
         Some("centralized") => UavMethod::Centralized,
@@ -79,6 +116,18 @@ fn run_one(
     mode: mpc::sets::SampleMode,
     seed: u64,
 ) -> mpc::Result<UavTeamRun> {
+    if d.delays.is_some() {
+        // [run.timing]: Algorithm 4.2, decentralized (`method_of` refuses centralized)
+        return mpc::team_kind::uav_delayed::simulate_delayed_uav_team(
+            d,
+            steps,
+            mode,
+            seed,
+            loaded.first,
+            loaded.settings,
+            &loaded.goal_changes,
+        );
+    }
     simulate_uav_team(
         d,
         method,

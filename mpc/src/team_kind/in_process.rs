@@ -17,6 +17,8 @@ pub struct KindRun {
     pub violations: usize,
     /// Subproblems that applied their candidate.
     pub fallbacks: usize,
+    /// `[step]`: each subproblem's solve time, s, in planning order (none at step 0).
+    pub solve_times: Vec<Vec<f64>>,
     /// `(step, subsystem)` of the first subproblem with no feasible plan.
     pub infeasible_at: Option<(usize, usize)>,
     /// [`StateDigest`] of the refereed steps.
@@ -43,6 +45,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
         margins: Vec::new(),
         violations: 0,
         fallbacks: 0,
+        solve_times: Vec::new(),
         infeasible_at: None,
         digest: String::new(),
     };
@@ -93,6 +96,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
                 });
             }
         } else {
+            let mut times = Vec::with_capacity(order.len());
             for (position, &p) in order.iter().enumerate() {
                 if planners[p].is_none() {
                     planners[p] = Some(kind.planner(p)?);
@@ -109,6 +113,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
                 let planner = planners[p].as_mut().expect("built above");
                 let solved = planner.solve(kind, &estimates[p], &others, previous)?;
                 run.fallbacks += usize::from(solved.fallback);
+                times.push(solved.solve_time.as_secs_f64());
                 let Some(plan) = solved.plan else {
                     run.infeasible_at = Some((k, p));
                     break;
@@ -120,6 +125,7 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
                     from: estimates[p].clone(),
                 });
             }
+            run.solve_times.push(times);
             if run.infeasible_at.is_some() {
                 break;
             }

@@ -385,3 +385,40 @@ impl TrueTeam for TrueDelayedUavs {
         }
     }
 }
+
+/// The team with delays in one process (Algorithm 4.2 over [`super::run_in_process`]),
+/// summarized like [`crate::uav_team::simulate_uav_team`] (no per-solve times).
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_delayed_uav_team(
+    d: &UavTeamDesign,
+    max_steps: usize,
+    mode: SampleMode,
+    seed: u64,
+    first: crate::milp::MilpSettings,
+    settings: crate::milp::MilpSettings,
+    goal_changes: &[GoalChange],
+) -> Result<crate::uav_team::UavTeamRun> {
+    let mut kind = super::uav::UavTeam::new(d.clone(), goal_changes.to_vec(), first, settings);
+    let mut world = TrueDelayedUavs::new(d.clone(), goal_changes.to_vec(), mode)?;
+    let run = super::run_in_process(&mut kind, &mut world, max_steps, seed)?;
+    let s = world.summary(run.states.len());
+    let mut positions: Vec<Vec<[f64; 2]>> = run
+        .states
+        .iter()
+        .map(|xs| xs.iter().map(|x| [x[0], x[1]]).collect())
+        .collect();
+    positions.push(world.x.iter().map(|x| [x[0], x[1]]).collect());
+    Ok(crate::uav_team::UavTeamRun {
+        positions,
+        arrived_at: s.arrived_at.unwrap_or_default(),
+        infeasible_at: run.infeasible_at,
+        min_sample_separation: s.min_sample_separation.unwrap_or(f64::INFINITY),
+        min_continuous_separation: s.min_continuous_separation.unwrap_or(f64::INFINITY),
+        separation_violations: s.separation_violations.unwrap_or(0),
+        // step 0's initial plans come first: one entry per step, as simulate_uav_team
+        solve_times: std::iter::once(Vec::new()).chain(run.solve_times).collect(),
+        fallbacks: run.fallbacks,
+        planned_arrival: Vec::new(),
+        true_violations: s.limit_violations.unwrap_or(0) + s.left_outside_goal.unwrap_or(0),
+    })
+}
