@@ -174,11 +174,17 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             "--subsystem {p}: the team has {np} subsystems"
         )));
     }
-    kind.set_deadline(run.deadline_ms / 1e3);
-    // only subsystem p's subproblem is built
-    let mut planner = kind.planner(p)?;
     let timing = kind.timing();
     let staggered_realtime = timing.staggered && run.clock == Clock::Realtime;
+    // with offsets in realtime the plan is due at p's application instant: the budget is
+    // its allowance t̄_p − t_p (from its measurement), not run.deadline_ms
+    kind.set_deadline(if staggered_realtime {
+        timing.allowance(p) / timing.period * run.period_ms / 1e3
+    } else {
+        run.deadline_ms / 1e3
+    });
+    // only subsystem p's subproblem is built
+    let mut planner = kind.planner(p)?;
     let ports = AgentPorts::open(c, p, sizes)?;
     ports.heartbeat(p)?;
     emit(&Event::Ready {

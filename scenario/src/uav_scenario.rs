@@ -338,6 +338,31 @@ fn uav_timing(
             ))
         }
     };
+    // Section 4.8's layout along the planning order (index order for UAV teams): each
+    // measured after the one before has applied its control, all within the period
+    let mut prev_apply = 0.0;
+    for q in 0..n {
+        let (t0, t1) = (t.measure_ms[q], t.measure_ms[q] + t.allowance_ms[q]);
+        if t0 < prev_apply {
+            return Err(cx.err(
+                &format!("run.timing.measure_ms[{q}]"),
+                format!(
+                    "UAV {q} measures at {t0} ms, before UAV {} (planning before it) applies its control at {prev_apply} ms",
+                    q.saturating_sub(1)
+                ),
+            ));
+        }
+        if t1 >= run.period_ms {
+            return Err(cx.err(
+                &format!("run.timing.allowance_ms[{q}]"),
+                format!(
+                    "UAV {q} would apply its control at {t1} ms, not within the period of {} ms",
+                    run.period_ms
+                ),
+            ));
+        }
+        prev_apply = t1;
+    }
     let scale = dt / run.period_ms;
     Ok(UavTiming {
         measure: t.measure_ms.iter().map(|x| x * scale).collect(),
@@ -374,6 +399,58 @@ mod tests {
         assert!(l.first.first_feasible && l.first.time_limit == f64::INFINITY);
         let ten = parse(&text, &path, Some(10), None).expect("parses");
         assert_eq!(ten.spec.starts.len(), 10);
+    }
+
+    /// `[run.timing]` of a UAV team: out-of-order offsets, an allowance past the period,
+    /// a wrong count, bad noise and the baseline are refused naming the field.
+    #[test]
+    fn bad_uav_timing_names_its_field() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/uav-team-delays.toml");
+        let text = std::fs::read_to_string(&path).expect("shipped");
+        let ok = parse(&text, &path, None, None).expect("parses");
+        let t = ok.timing.as_ref().expect("timing");
+        assert_eq!(t.measure.len(), 5);
+        assert!((t.apply[4] - 0.93).abs() < 1e-12, "{:?}", t.apply);
+        assert_eq!(t.noise.as_slice(), &[0.01, 0.01, 0.005, 0.005]);
+        for (from, to, field) in [
+            (
+                "allowance_ms = [170.0, 170.0, 170.0, 170.0, 170.0]",
+                "allowance_ms = [170.0, 200.0, 170.0, 170.0, 170.0]",
+                "run.timing.measure_ms[2]",
+            ),
+            (
+                "allowance_ms = [170.0, 170.0, 170.0, 170.0, 170.0]",
+                "allowance_ms = [170.0, 170.0, 170.0, 170.0, 270.0]",
+                "run.timing.allowance_ms[4]",
+            ),
+            (
+                "measure_ms = [0.0, 190.0, 380.0, 570.0, 760.0]",
+                "measure_ms = [0.0, 190.0]",
+                "run.timing.measure_ms",
+            ),
+            (
+                "noise = [0.01, 0.005]",
+                "noise = [0.01]",
+                "run.timing.noise",
+            ),
+            (
+                "noise = [0.01, 0.005]",
+                "noise = [0.01, 0.005]\ncompensate = false",
+                "run.timing.compensate",
+            ),
+        ] {
+            let bad = text.replace(from, to);
+            assert_ne!(bad, text);
+            let err = parse(&bad, &path, None, None)
+                .err()
+                .expect("refused")
+                .to_string();
+            assert!(
+                err.contains(field) && err.contains("uav-team-delays.toml"),
+                "{field}: {err}"
+            );
+        }
     }
 
     #[test]
