@@ -1,0 +1,86 @@
+//! The referee's side of a UAV team: the true step `x⁺ = A x + B (u + f̃)`, the
+//! separation along the exact paths and the speed and force polygons.
+
+use super::UavTeamDesign;
+use crate::error::Result;
+use crate::tightening::OutputConstraints;
+use nalgebra::DVector;
+
+/// One step of the true UAVs: `x⁺ = A x + B (u + f̃)` for those flying (the force held
+/// over the step); an arrived UAV stays where it is. Returns the next states and the
+/// true accelerations `u + f̃` (zero for arrived UAVs).
+pub fn advance(
+    d: &UavTeamDesign,
+    xs: &[DVector<f64>],
+    flying: &[usize],
+    controls: &[Option<DVector<f64>>],
+    forces: &[DVector<f64>],
+) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+    let sys = &d.vehicles[0].spec.system;
+    let mut next = xs.to_vec();
+    let mut acc = vec![DVector::zeros(2); xs.len()];
+    for &p in flying {
+        if let Some(u) = &controls[p] {
+            next[p] = &sys.a * &xs[p] + &sys.b * (u + &forces[p]);
+            acc[p] = u + &forces[p];
+        }
+    }
+    (next, acc)
+}
+
+/// The referee's separation check of one step, for the pairs both flying.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeparationCheck {
+    /// Smallest `‖r_p − r_q‖∞` at the sample `kT`.
+    pub at_sample: f64,
+    /// Smallest along the exact paths over `[kT, (k+1)T]` (21 points).
+    pub continuous: f64,
+    /// Instants (of the 21 per pair) closer than `L`.
+    pub violations: usize,
+}
+
+/// Separation between the UAVs `flying` from states `xs` with true accelerations `acc`
+/// held over the step (the double integrator's exact path is quadratic in time).
+pub fn separation_check(
+    d: &UavTeamDesign,
+    xs: &[DVector<f64>],
+    acc: &[DVector<f64>],
+    flying: &[usize],
+) -> SeparationCheck {
+    let mut out = SeparationCheck {
+        at_sample: f64::INFINITY,
+        continuous: f64::INFINITY,
+        violations: 0,
+    };
+    for (ai, &p) in flying.iter().enumerate() {
+        for &q in &flying[ai + 1..] {
+            for t in 0..=20 {
+                let tau = t as f64 / 20.0 * d.spec.vehicle.dt;
+                let at = |i: usize| {
+                    let (x, a) = (&xs[i], &acc[i]);
+                    [
+                        x[0] + x[2] * tau + 0.5 * a[0] * tau * tau,
+                        x[1] + x[3] * tau + 0.5 * a[1] * tau * tau,
+                    ]
+                };
+                let (rp, rq) = (at(p), at(q));
+                let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
+                if t == 0 {
+                    out.at_sample = out.at_sample.min(sep);
+                }
+                out.continuous = out.continuous.min(sep);
+                if sep < d.spec.separation - 1e-9 {
+                    out.violations += 1;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// True when UAV `p`'s applied control `u` at `x` leaves the speed or force polygons.
+pub fn limits_violated(d: &UavTeamDesign, x: &DVector<f64>, u: &DVector<f64>) -> Result<bool> {
+    let y = OutputConstraints::polytopic(d.spec.vehicle.constraints()?);
+    let sys = &d.vehicles[0].spec.system;
+    Ok(y.violated(&sys.output(x, u), crate::simulate::VIOLATION_TOL))
+}

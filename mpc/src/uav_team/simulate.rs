@@ -1,0 +1,208 @@
+//! A UAV team's closed loop in one process (Sections 4.6–4.7): CMPC or DMPC from the
+//! initial plans until every UAV has arrived.
+
+use super::referee::{advance, limits_violated, separation_check};
+use super::solve::{initial_plans, solve_centralized, solve_subproblem};
+use super::{GoalChange, UavMethod, UavTeamDesign};
+use crate::error::Result;
+use crate::milp::MilpSettings;
+use crate::sets::SampleMode;
+use crate::variable_horizon::VhPlan;
+use nalgebra::DVector;
+
+/// One closed-loop run of a UAV team.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UavTeamRun {
+    /// `[step][uav]` true positions (a UAV keeps its arrival position once arrived).
+    pub positions: Vec<Vec<[f64; 2]>>,
+    pub arrived_at: Vec<Option<usize>>,
+    /// `(step, uav)` of the first infeasible problem.
+    pub infeasible_at: Option<(usize, usize)>,
+    /// Smallest `‖r_p − r_q‖∞` between UAVs both in the air, at the samples and between
+    /// them (the exact ZOH paths, 20 points per step).
+    pub min_sample_separation: f64,
+    pub min_continuous_separation: f64,
+    /// Instants at which a pair was closer than `L`.
+    pub separation_violations: usize,
+    /// `[step]`: the solve times of that step (one per subproblem, or one centralized).
+    pub solve_times: Vec<Vec<f64>>,
+    pub fallbacks: usize,
+    /// The arrival planned at step 0, per UAV.
+    pub planned_arrival: Vec<usize>,
+    /// UAV-steps whose applied force or velocity left the polygon limits.
+    pub true_violations: usize,
+}
+
+/// Runs a UAV team from its starts until every UAV has arrived (or `max_steps`): step 0
+/// is a feasible solution of the centralized problem ([`initial_plans`], with `first`
+/// settings; the same initial solution for both methods, as Section 4.7), then `method`
+/// each step. The disturbance force of each UAV
+/// is drawn from its box by `mode`, all UAVs from one seeded stream in index order.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_uav_team(
+    d: &UavTeamDesign,
+    method: UavMethod,
+    max_steps: usize,
+    mode: SampleMode,
+    seed: u64,
+    first: MilpSettings,
+    settings: MilpSettings,
+    goal_changes: &[GoalChange],
+) -> Result<UavTeamRun> {
+    use rand::SeedableRng;
+    let np = d.spec.starts.len();
+    let force = d.disturbance_sampler(mode)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut design = d.clone();
+    let mut xs = d.spec.starts.clone();
+    let mut run = UavTeamRun {
+        positions: vec![xs.iter().map(|x| [x[0], x[1]]).collect()],
+        arrived_at: vec![None; np],
+        infeasible_at: None,
+        min_sample_separation: f64::INFINITY,
+        min_continuous_separation: f64::INFINITY,
+        separation_violations: 0,
+        solve_times: Vec::new(),
+        fallbacks: 0,
+        planned_arrival: Vec::new(),
+        true_violations: 0,
+    };
+    let mut plans: Vec<Option<VhPlan>> = vec![None; np];
+    let mut no_candidate = vec![false; np];
+    let mut prev_x = xs.clone();
+    for k in 0..max_steps {
+        // the old plan of a UAV whose goal moved heads elsewhere: no candidate for it
+        // this step (the others still see its old plan as its intent)
+        for p in design.apply_goal_changes(k, goal_changes)? {
+            no_candidate[p] = true;
+        }
+        let active = design.still_flying(k, &xs, &mut run.arrived_at);
+        if active.is_empty() {
+            break;
+        }
+        let mut times = Vec::new();
+        let centralized = k == 0 || method == UavMethod::Centralized;
+        if centralized {
+            let prev: Option<Vec<VhPlan>> = if k == 0
+                || active
+                    .iter()
+                    .any(|&p| plans[p].is_none() || no_candidate[p])
+            {
+                None
+            } else {
+                Some(
+                    plans
+                        .iter()
+                        .map(|p| p.clone().unwrap_or_else(empty_plan))
+                        .collect(),
+                )
+            };
+            let s = if k == 0 {
+                initial_plans(&design, &active, &xs, &first)
+            } else {
+                solve_centralized(
+                    &design,
+                    &active,
+                    &xs,
+                    prev.as_deref().map(|p| (p, prev_x.as_slice())),
+                    &settings,
+                )
+            };
+            match s {
+                Ok(s) => {
+                    times.push(s.solve_time);
+                    run.fallbacks += usize::from(s.fallback);
+                    for (&p, plan) in active.iter().zip(s.plans) {
+                        plans[p] = Some(plan);
+                    }
+                }
+                Err(_) => {
+                    run.infeasible_at = Some((k, active[0]));
+                    break;
+                }
+            }
+            if k == 0 {
+                run.planned_arrival = (0..np)
+                    .map(|p| plans[p].as_ref().map_or(0, |pl| pl.arrival + 1))
+                    .collect();
+            }
+        } else {
+            let mut new: Vec<Option<VhPlan>> = vec![None; np];
+            for (pos, &p) in active.iter().enumerate() {
+                let before: Vec<(usize, &VhPlan)> = active[..pos]
+                    .iter()
+                    .filter_map(|&q| new[q].as_ref().map(|pl| (q, pl)))
+                    .collect();
+                let after: Vec<(usize, &VhPlan)> = active[pos + 1..]
+                    .iter()
+                    .filter_map(|&q| plans[q].as_ref().map(|pl| (q, pl)))
+                    .collect();
+                let prev = plans[p]
+                    .as_ref()
+                    .filter(|_| !no_candidate[p])
+                    .map(|pl| (pl, &prev_x[p]));
+                match solve_subproblem(&design, p, &xs[p], &before, &after, prev, &settings) {
+                    Ok(s) => {
+                        times.push(s.solve_time);
+                        run.fallbacks += usize::from(s.fallback);
+                        new[p] = s.plans.into_iter().next();
+                    }
+                    Err(_) => {
+                        run.infeasible_at = Some((k, p));
+                        break;
+                    }
+                }
+            }
+            if run.infeasible_at.is_some() {
+                break;
+            }
+            for p in &active {
+                plans[*p] = new[*p].take();
+            }
+            no_candidate.fill(false);
+        }
+        run.solve_times.push(times);
+        // apply, with the disturbance force held over the step (one draw per UAV, in
+        // index order, flying or not)
+        prev_x = xs.clone();
+        let forces: Vec<DVector<f64>> = (0..np).map(|_| force.sample(&mut rng)).collect();
+        let controls: Vec<Option<DVector<f64>>> = (0..np)
+            .map(|p| {
+                plans[p]
+                    .as_ref()
+                    .filter(|_| active.contains(&p))
+                    .map(|pl| pl.u[0].clone())
+            })
+            .collect();
+        for &p in &active {
+            if let Some(u) = &controls[p] {
+                run.true_violations += usize::from(limits_violated(&design, &xs[p], u)?);
+            }
+        }
+        let (next, acc) = advance(&design, &xs, &active, &controls, &forces);
+        let sep = separation_check(d, &xs, &acc, &active);
+        run.min_sample_separation = run.min_sample_separation.min(sep.at_sample);
+        run.min_continuous_separation = run.min_continuous_separation.min(sep.continuous);
+        run.separation_violations += sep.violations;
+        xs = next;
+        run.positions
+            .push(xs.iter().map(|x| [x[0], x[1]]).collect());
+    }
+    let last = run.positions.len() - 1;
+    for (p, x) in xs.iter().enumerate() {
+        if run.arrived_at[p].is_none() && design.arrived(p, x) {
+            run.arrived_at[p] = Some(last);
+        }
+    }
+    Ok(run)
+}
+
+fn empty_plan() -> VhPlan {
+    VhPlan {
+        arrival: 0,
+        u: Vec::new(),
+        x: Vec::new(),
+        faces: Vec::new(),
+        cost: 0.0,
+    }
+}
