@@ -5,7 +5,8 @@
 use crate::report::design_error;
 use crate::scenario::{self, ScenarioError};
 use mpc::design::RobustDesign;
-use mpc::invariant::{feasible_sets, mrci};
+use mpc::feasible::feasible_sets;
+use mpc::invariant::mrci;
 use mpc::sets::HPolytope;
 use plotters::prelude::*;
 use serde_json::{json, Value};

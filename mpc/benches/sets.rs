@@ -5,7 +5,8 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use mpc::design::{DesignSpec, RobustDesign};
-use mpc::invariant::{feasible_sets, mrci};
+use mpc::feasible::feasible_sets;
+use mpc::invariant::mrci;
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope};
 use mpc::system::LinearSystem;

@@ -10,18 +10,18 @@
 //!   `x⁺ = A_cl x + w` admissible in `C_cl x ∈ Y` — for `A + B K`, `C + D K` the maximal
 //!   robust output admissible set (terminal set II, as Chisci et al.), and X_L of Fig.
 //!   2-11.
-//! - [`feasible_sets`]: X_feas, K_feas and `X_next = [A B] K_feas ⊕ W` of a robust MPC
-//!   design, and the inclusion `X_next ⊆ X_feas` that proves robust feasibility.
+//!
+//! The graphical proof of a whole design (X_feas, K_feas, X_next) is
+//! [`crate::feasible`], an analysis after the design.
 //!
 //! Every recursion stops when `Ω(k) ⊆ Ω(k+1)` (then both are equal: the set is finitely
 //! determined), errs when a set becomes empty, and errs when `max_iterations` pass first.
 //! Every set returned is minimal (redundant rows removed).
 
-use crate::design::RobustDesign;
 use crate::error::{dim_err, MpcError, Result};
 use crate::linalg::hstack;
 use crate::sets::{ConvexSet, HPolytope};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 /// Tolerance of the convergence test `Ω(k) ⊆ Ω(k+1)`, relative to each row's scale
 /// `‖p_i‖ + |q_i|` (the offline LPs are accurate to about 1e-9 relative).
@@ -203,66 +203,4 @@ pub fn mroa(
         ));
     }
     mrpi(&(a + b * k), &(c + d * k), y, w, max_iterations)
-}
-
-/// The sets of the graphical robustness proof (Section 2.5.3).
-#[derive(Debug, Clone, PartialEq)]
-pub struct FeasibleSets {
-    /// `(x, U)` pairs satisfying (2.7a)–(2.7e), `U = (u(0), …, u(N))`.
-    pub constraints: HPolytope,
-    /// Feasible initial states.
-    pub x_feas: HPolytope,
-    /// Feasible (state, first control) pairs.
-    pub k_feas: HPolytope,
-    /// `[A B] K_feas ⊕ W`: every state reachable in one step.
-    pub x_next: HPolytope,
-}
-
-impl FeasibleSets {
-    /// `X_next ⊆ X_feas`: robust feasibility, graphically (Theorem 2.1).
-    pub fn next_subset_feasible(&self) -> Result<bool> {
-        self.x_feas.contains_polytope(&self.x_next, 1e-7)
-    }
-}
-
-/// X_feas, K_feas and X_next of a polytopic robust MPC design.
-pub fn feasible_sets(design: &RobustDesign) -> Result<FeasibleSets> {
-    let sys = &design.system;
-    let (nx, nu) = (sys.nx(), sys.nu());
-    let n = design.horizon;
-    let out = &design.outputs;
-    if !out.soc_selectors.is_empty() {
-        return Err(MpcError::Set(
-            "feasible sets are computed for polytopic constraints only (this design has second-order cones)".into(),
-        ));
-    }
-    let nv = nx + nu * (n + 1);
-    // x(j) = Φ(j) x + Γ(j) U as rows over (x, U)
-    let mut xj = DMatrix::zeros(nx, nv);
-    xj.view_mut((0, 0), (nx, nx)).fill_with_identity();
-    let (mut rows, mut rhs): (Vec<DMatrix<f64>>, Vec<f64>) = (Vec::new(), Vec::new());
-    for j in 0..=n {
-        let mut uj = DMatrix::zeros(nu, nv);
-        uj.view_mut((0, nx + j * nu), (nu, nu)).fill_with_identity();
-        let yj = &sys.c * &xj + &sys.d * &uj;
-        rows.push(&*out.rows * yj);
-        rhs.extend(out.offsets[j].iter());
-        xj = &sys.a * &xj + &sys.b * &uj;
-    }
-    let tf = &design.terminal.polytope;
-    rows.push(&tf.p * &xj);
-    rhs.extend(tf.q.iter());
-    let p = crate::linalg::vstack(&rows.iter().collect::<Vec<_>>());
-    let constraints =
-        HPolytope::with_equalities(p, DVector::from_vec(rhs), &tf.e * &xj, tf.f.clone())?;
-    let k_feas = constraints.project(&(0..nx + nu).collect::<Vec<_>>())?;
-    let x_feas = k_feas.project(&(0..nx).collect::<Vec<_>>())?;
-    let reach = k_feas.image(&hstack(&[&sys.a, &sys.b]))?;
-    let x_next = reach.minkowski_sum_set(&design.disturbance)?;
-    Ok(FeasibleSets {
-        constraints,
-        x_feas,
-        k_feas,
-        x_next,
-    })
 }

@@ -30,6 +30,7 @@ pub mod design;
 pub mod dmpc;
 pub mod dual_mode;
 pub mod error;
+pub mod feasible;
 pub mod invariant;
 pub mod linalg;
 pub mod milp;

@@ -6,7 +6,8 @@
 //! and of the robust control invariance of C∞.
 
 use mpc::design::{DesignSpec, RobustDesign};
-use mpc::invariant::{feasible_sets, mrci};
+use mpc::feasible::feasible_sets;
+use mpc::invariant::mrci;
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope};
 use mpc::system::LinearSystem;
