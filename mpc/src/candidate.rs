@@ -129,9 +129,32 @@ pub fn terminal_control(design: &RobustDesign, x: &DVector<f64>) -> Result<DVect
 /// Largest violation of the constraints (2.7c)–(2.7e) by `plan` for measured state `x`:
 /// initial state, `y(k+j|k) ∈ Y(j)`, `x(k+N+1|k) ∈ X_F`. Dynamics hold by construction.
 pub fn plan_violation(design: &RobustDesign, plan: &Plan, x: &DVector<f64>) -> f64 {
+    violation_with(design, plan, x, None)
+}
+
+/// Largest violation of the DMPC subproblem (4.11): initial state,
+/// `y_p(j) + ỹ_p(j) ∈ Y_p(j)` with the others' outputs `offsets` ỹ_p(j), terminal set.
+pub fn offset_violation(
+    design: &RobustDesign,
+    plan: &Plan,
+    x: &DVector<f64>,
+    offsets: &[DVector<f64>],
+) -> f64 {
+    violation_with(design, plan, x, Some(offsets))
+}
+
+fn violation_with(
+    design: &RobustDesign,
+    plan: &Plan,
+    x: &DVector<f64>,
+    offsets: Option<&[DVector<f64>]>,
+) -> f64 {
     let mut v = (&plan.x[0] - x).amax();
     for (j, y) in plan.y.iter().enumerate() {
-        v = v.max(design.outputs.violation(j, y));
+        v = v.max(match offsets {
+            Some(o) => design.outputs.violation(j, &(y + &o[j])),
+            None => design.outputs.violation(j, y),
+        });
     }
     v.max(
         design

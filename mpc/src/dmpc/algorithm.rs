@@ -2,27 +2,16 @@
 //! each subsystem, in the planning order, solves its subproblem P_p (4.11) once per step
 //! with the other subsystems' plans (4.12) as data. No iteration.
 
-use super::local::{check_exchange, idle_step, offsets_into, LocalPlanner, SharedPlan};
+use super::local::{
+    check_exchange, idle_step, offsets_into, LocalPlanner, SharedPlan, SubsystemStep,
+};
 use super::team::TeamDesign;
 use crate::communication::Exchange;
 use crate::controller::{ControllerOptions, RobustMpc};
-use crate::design::RobustDesign;
 use crate::error::{dim_err, MpcError, Result};
 use crate::problem::Plan;
-use crate::solver::{SolveStatus, SolverSettings};
+use crate::solver::SolverSettings;
 use nalgebra::DVector;
-use std::time::Duration;
-
-/// What one subsystem did in one step.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SubsystemStep {
-    pub status: SolveStatus,
-    /// True when the candidate solution (shifted plan + K_p L_p w_p) was applied.
-    pub fallback: bool,
-    /// False when neither the subproblem nor the candidate gave a feasible plan.
-    pub feasible: bool,
-    pub solve_time: Duration,
-}
 
 /// One step of the team: controls to apply (per subsystem) and what each subsystem did.
 #[derive(Debug, Clone, PartialEq)]
@@ -211,23 +200,4 @@ impl Dmpc {
             subsystems: report,
         })
     }
-}
-
-/// Largest violation of subproblem (4.11): initial state, `y_p(j) + ỹ_p(j) ∈ Y_p(j)`,
-/// terminal set.
-pub fn offset_violation(
-    design: &RobustDesign,
-    plan: &Plan,
-    x: &DVector<f64>,
-    offsets: &[DVector<f64>],
-) -> f64 {
-    let mut v = (&plan.x[0] - x).amax();
-    for (j, y) in plan.y.iter().enumerate() {
-        v = v.max(design.outputs.violation(j, &(y + &offsets[j])));
-    }
-    v.max(
-        design
-            .terminal
-            .violation(plan.x.last().expect("terminal state")),
-    )
 }

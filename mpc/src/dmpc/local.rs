@@ -3,8 +3,7 @@
 //! others about its plan (4.12). The in-process [`super::Dmpc`] and the distributed
 //! runtime's agents both run exactly this code, so both give the same plans bit for bit.
 
-use super::algorithm::{offset_violation, SubsystemStep};
-use crate::candidate::{candidate_solution, FEASIBILITY_TOL};
+use crate::candidate::{candidate_solution, offset_violation, FEASIBILITY_TOL};
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
 use crate::error::{MpcError, Result};
@@ -14,6 +13,17 @@ use crate::terminal::TerminalLaw;
 use nalgebra::DVector;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// What one subsystem did in one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SubsystemStep {
+    pub status: SolveStatus,
+    /// True when the candidate solution (shifted plan + K_p L_p w_p) was applied.
+    pub fallback: bool,
+    /// False when neither the subproblem nor the candidate gave a feasible plan.
+    pub feasible: bool,
+    pub solve_time: Duration,
+}
 
 /// The part of subsystem q's plan that the others need (Remark 4.2(b)): its outputs
 /// `y_q(k+j|k)` on the published rows for `j = 0..=N`, then at `j = N+1` the κ extension

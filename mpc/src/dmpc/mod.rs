@@ -19,9 +19,11 @@ pub mod local;
 pub mod simulate;
 pub mod team;
 
-pub use algorithm::{initial_plans, local_planner, Dmpc, SubsystemStep, TeamStep};
+pub use algorithm::{initial_plans, local_planner, Dmpc, TeamStep};
 pub use examples::{point_masses, MassesParams, PairCoupling};
-pub use local::{candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan};
+pub use local::{
+    candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan, SubsystemStep,
+};
 pub use simulate::{
     decoupled_design, monte_carlo_team, referee, simulate_team, Method, TeamRun, TeamSimConfig,
     Verdict,
