@@ -748,7 +748,7 @@ fn build_delay(
     system: &LinearSystem,
     y: &OutputConstraints,
 ) -> Result<DelaySetup, ScenarioError> {
-    let cm = crate::team_scenario::continuous_model(cx, &scenario.system)?.ok_or_else(|| {
+    let cm = continuous_model(cx, &scenario.system)?.ok_or_else(|| {
         cx.err("delay", "a delay needs a continuous-time model: system.model = \"double-integrator\" or \"continuous\" (zoh)")
     })?;
     let dist = &scenario.disturbance;
@@ -1258,5 +1258,36 @@ pub fn build_terminal(
         "mrci" => TerminalSpec::Mrci { max_iterations },
         "mroa" => TerminalSpec::Mroa { gain: gain(cx)?, max_iterations },
         other => return Err(cx.err("terminal.kind", format!("unknown terminal set `{other}`; expected \"origin\", \"passive-aperture\", \"polytope\", \"mrci\" or \"mroa\""))),
+    })
+}
+
+/// `ẋ = [[0, 1], [0, 0]] x + [0, 1]ᵀ u`, whose ZOH sampling at dt is [`mpc::system::double_integrator`].
+pub(crate) fn double_integrator_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
+    (
+        DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
+        DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+    )
+}
+
+/// The continuous-time model a `[system]` states (`double-integrator`, or `continuous`
+/// with a ZOH input), for late commands and delays; `None` when it states none.
+pub fn continuous_model(
+    cx: &Ctx,
+    s: &SystemSpec,
+) -> Result<Option<mpc::system::ContinuousModel>, ScenarioError> {
+    Ok(match (s.model.as_str(), s.input.as_deref()) {
+        ("double-integrator", _) => {
+            let (ac, bc) = double_integrator_continuous();
+            s.dt.map(|dt| mpc::system::ContinuousModel { ac, bc, dt })
+        }
+        ("continuous", None | Some("zoh")) => match (&s.ac, &s.bc, s.dt) {
+            (Some(a), Some(b), Some(dt)) => Some(mpc::system::ContinuousModel {
+                ac: cx.full("system.Ac", a)?,
+                bc: cx.full("system.Bc", b)?,
+                dt,
+            }),
+            _ => None,
+        },
+        _ => None,
     })
 }
