@@ -2,7 +2,7 @@
 //! white Gaussian true disturbance, the successive error-set estimates, and a figure
 //! like Figs. 3-6 and 3-7.
 
-use crate::report::design_error;
+use crate::common::design_error;
 use crate::scenario::{Loaded, ScenarioError};
 use mpc::adaptive::{simulate_adaptive, AdaptiveConfig, AdaptiveRun};
 use nalgebra::DVector;
@@ -56,7 +56,7 @@ pub fn sim(
     });
     if let Some(path) = plot {
         draw(path, &loaded.scenario.name, first, &ad.bound.directions)
-            .map_err(|e| crate::report::plot_error(path, e))?;
+            .map_err(|e| crate::common::plot_error(path, e))?;
     }
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));

@@ -2,7 +2,7 @@
 //! the delay): Monte Carlo runs on the true continuous plant, and a figure like
 //! Figs. 3-4 and 3-5 (position histories; prediction errors against their set).
 
-use crate::report::design_error;
+use crate::common::design_error;
 use crate::scenario::{Loaded, ScenarioError};
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::design::RobustDesign;
@@ -77,7 +77,7 @@ pub fn sim(
     });
     if let Some(path) = plot {
         draw(path, &loaded.scenario.name, handling, &results, &pbox)
-            .map_err(|e| crate::report::plot_error(path, e))?;
+            .map_err(|e| crate::common::plot_error(path, e))?;
     }
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));

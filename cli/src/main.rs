@@ -1,6 +1,7 @@
 //! `dmpc`: design tools and Monte Carlo simulation for robust MPC (Richards 2005).
 
 mod adaptive_report;
+mod common;
 mod delay_report;
 mod launch;
 mod output_feedback_report;
@@ -42,7 +43,7 @@ enum Command {
         json: bool,
     },
     /// Monte Carlo closed-loop simulation of robust (or nominal) MPC.
-    Sim(report::SimArgs),
+    Sim(common::SimArgs),
     /// Team scaling (Figs. 4-4, 4-5): per-step time and RMS(u) of centralized vs
     /// decentralized MPC for a `[masses]` family at several team sizes.
     Scale(team_report::ScaleArgs),

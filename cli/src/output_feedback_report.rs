@@ -2,7 +2,7 @@
 //! output-feedback robust MPC on the true plant, with the estimation and prediction
 //! errors compared with their sets (3.19), (3.20)/(3.7).
 
-use crate::report::design_error;
+use crate::common::design_error;
 use crate::scenario::{Loaded, ScenarioError};
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::design::RobustDesign;

@@ -1,7 +1,7 @@
 //! `dmpc predict` (Algorithm 5.2 at one point) and `dmpc study` (1-D or 2-D sweeps of
 //! the prediction, optionally beside closed-loop simulation, as Figs. 5-2 … 5-6).
 
-use crate::report::design_error;
+use crate::common::design_error;
 use crate::scenario::{self, ScenarioError};
 use dmpc_scenario::predict_scenario::{self, PredictLoaded};
 use indicatif::{ProgressBar, ProgressStyle};

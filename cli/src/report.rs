@@ -1,5 +1,6 @@
 //! The `design` and `sim` commands: run the library and present its results.
 
+use crate::common::{check_sim_size, design_error, percentile, SimArgs};
 use crate::plot;
 use crate::scenario::{self, ScenarioError};
 use dmpc_scenario::FileKind;
@@ -12,7 +13,7 @@ use mpc::sets::SampleMode;
 use mpc::simulate::{monte_carlo_from, RunRecord, SimConfig};
 use nalgebra::DMatrix;
 use serde_json::json;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -20,13 +21,6 @@ fn matrix_json(m: &DMatrix<f64>) -> serde_json::Value {
     json!((0..m.nrows())
         .map(|i| m.row(i).iter().copied().collect::<Vec<f64>>())
         .collect::<Vec<_>>())
-}
-
-pub(crate) fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
-    ScenarioError::Design {
-        file: file.to_path_buf(),
-        reason: e.to_string(),
-    }
 }
 
 pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
@@ -210,123 +204,6 @@ fn fmt_matrix(m: &DMatrix<f64>) -> String {
     )
 }
 
-#[derive(clap::Args)]
-pub struct SimArgs {
-    /// Scenario file (TOML), e.g. deploy/scenarios/robust-feasibility.toml.
-    pub scenario: PathBuf,
-    /// Number of runs (default: the scenario's sim.runs).
-    #[arg(long)]
-    pub runs: Option<usize>,
-    /// Steps per run (default: sim.steps).
-    #[arg(long)]
-    pub steps: Option<usize>,
-    /// Seed of the disturbance streams (default: sim.seed); run i uses stream i.
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Turn constraint tightening off (nominal MPC).
-    #[arg(long)]
-    pub nominal: bool,
-    /// Draw disturbances from the vertices of W (worst case) instead of uniformly.
-    #[arg(long)]
-    pub vertices: bool,
-    /// Print one JSON object instead of text.
-    #[arg(long)]
-    pub json: bool,
-    /// Write state-history and phase-plane plots to this SVG file.
-    #[arg(long)]
-    pub plot: Option<PathBuf>,
-    /// Write every run's step records (state, input, plan cost, status, candidate use,
-    /// solve time, true margin) to this file, one JSON object per run per line.
-    #[arg(long)]
-    pub log: Option<PathBuf>,
-    /// Team scenarios: centralized, decentralized (Algorithm 4.1) or decoupled.
-    #[arg(long)]
-    pub method: Option<String>,
-}
-
-/// The Monte Carlo settings of one `dmpc sim`: the flags where given, else the
-/// scenario's `[sim]` values.
-pub(crate) struct SimRun {
-    pub runs: usize,
-    pub steps: usize,
-    pub seed: u64,
-    pub mode: SampleMode,
-}
-
-/// The most steps (runs × steps) one `dmpc sim` records: each recorded step keeps its
-/// state, input and plan data (about 100 bytes and more), so 10⁸ steps is some 10 GB.
-/// Past it the command refuses instead of running out of memory (or, for an absurd
-/// `--steps`, failing to allocate).
-pub(crate) const MAX_SIM_STEPS: u128 = 100_000_000;
-
-/// Checks a simulation's size: at least one run and one step, and at most
-/// [`MAX_SIM_STEPS`] recorded steps in all.
-pub(crate) fn check_sim_size(file: &Path, runs: usize, steps: usize) -> Result<(), ScenarioError> {
-    let field = |f: &str, r: String| ScenarioError::Field {
-        file: file.to_path_buf(),
-        field: f.into(),
-        reason: r,
-    };
-    if runs == 0 {
-        return Err(field("sim.runs / --runs", "must be >= 1".into()));
-    }
-    if steps == 0 {
-        return Err(field("sim.steps / --steps", "must be >= 1".into()));
-    }
-    let total = runs as u128 * steps as u128;
-    if total > MAX_SIM_STEPS {
-        return Err(field(
-            "sim.steps / --steps",
-            format!(
-                "{runs} runs × {steps} steps = {total} recorded steps, more than the {MAX_SIM_STEPS} one simulation keeps (about 10 GB)"
-            ),
-        ));
-    }
-    Ok(())
-}
-
-impl SimArgs {
-    /// Resolves `--runs`, `--steps`, `--seed`, `--vertices` against the scenario's
-    /// defaults, checked by [`check_sim_size`].
-    pub(crate) fn resolve(
-        &self,
-        runs: usize,
-        steps: usize,
-        seed: u64,
-        mode: SampleMode,
-    ) -> Result<SimRun, ScenarioError> {
-        let (runs, steps) = (self.runs.unwrap_or(runs), self.steps.unwrap_or(steps));
-        check_sim_size(&self.scenario, runs, steps)?;
-        Ok(SimRun {
-            runs,
-            steps,
-            seed: self.seed.unwrap_or(seed),
-            mode: if self.vertices {
-                SampleMode::Vertices
-            } else {
-                mode
-            },
-        })
-    }
-}
-
-/// A plot writer's failure, as the scenario error naming the output file.
-pub(crate) fn plot_error(file: &Path, reason: impl std::fmt::Display) -> ScenarioError {
-    ScenarioError::Write {
-        file: file.to_path_buf(),
-        reason: reason.to_string(),
-    }
-}
-
-/// The `p`-quantile of sorted values (nearest rank), NaN when empty.
-pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let idx = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[idx]
-}
-
 pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     let text = scenario::read(&a.scenario)?;
     match dmpc_scenario::kind_of(&text) {
@@ -447,7 +324,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     if let Some(path) = &a.plot {
         let xc = convergence_region(&design, &loaded.cost);
         plot::write(path, &loaded.scenario, &results, xc.as_deref())
-            .map_err(|e| crate::report::plot_error(path, e))?;
+            .map_err(|e| crate::common::plot_error(path, e))?;
         if !a.json {
             println!("plot       {}", path.display());
         }

@@ -2,7 +2,7 @@
 //! (`dmpc_runtime::events`; `dmpc run` writes them, `dmpc report RUN_DIR` recomputes
 //! them).
 
-use crate::report::percentile;
+use crate::common::percentile;
 use dmpc_protocol::{STATUS_FALLBACK, STATUS_INFEASIBLE};
 use dmpc_runtime::events::{self, Event, Hop, PlantDone, Refereed};
 use plotters::prelude::*;

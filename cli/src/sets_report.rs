@@ -2,7 +2,7 @@
 //! X_F, X_feas, X_next, their sizes, the inclusion X_next ⊆ X_feas, and a figure like
 //! Figs. 2-5 … 2-10.
 
-use crate::report::design_error;
+use crate::common::design_error;
 use crate::scenario::{self, ScenarioError};
 use mpc::design::RobustDesign;
 use mpc::feasible::feasible_sets;
@@ -128,7 +128,7 @@ pub fn sets(a: &SetsArgs) -> Result<(), ScenarioError> {
             &fs.x_feas,
             &fs.x_next,
         )
-        .map_err(|e| crate::report::plot_error(path, e))?;
+        .map_err(|e| crate::common::plot_error(path, e))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));

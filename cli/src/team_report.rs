@@ -1,6 +1,6 @@
 //! `dmpc design` / `dmpc sim` for team scenarios (decentralized MPC, thesis Ch. 4).
 
-use crate::report::{design_error, percentile, SimArgs, SimRun};
+use crate::common::{design_error, percentile, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use crate::team_scenario::{self, TeamLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -146,7 +146,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     let v = summarize(&results, &team, method, steps);
     if let Some(path) = &a.plot {
         crate::plot::write_team(path, &loaded.scenario.name, &results)
-            .map_err(|e| crate::report::plot_error(path, e))?;
+            .map_err(|e| crate::common::plot_error(path, e))?;
     }
     if let Some(path) = &a.log {
         let text: String = results
@@ -361,7 +361,7 @@ pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
         );
     }
     if let Some(path) = &a.plot {
-        crate::plot::write_scale(path, &rows).map_err(|e| crate::report::plot_error(path, e))?;
+        crate::plot::write_scale(path, &rows).map_err(|e| crate::common::plot_error(path, e))?;
     }
     Ok(())
 }

@@ -2,7 +2,7 @@
 //! 4.6–4.7): the margins, closed-loop runs of CMPC or DMPC, and the CMPC-vs-DMPC study
 //! of Table 4.2 and Fig. 4-9, with trajectory plots like Fig. 4-6.
 
-use crate::report::{design_error, plot_error, SimArgs, SimRun};
+use crate::common::{design_error, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use dmpc_scenario::uav_scenario::{self, UavLoaded};
 use mpc::uav_team::{simulate_uav_team, UavMethod, UavTeamDesign, UavTeamRun};

@@ -2,7 +2,7 @@
 //! Algorithm 2.2): the tightened target and obstacle sets, λ and N_max of Theorem 2.4,
 //! and Monte Carlo runs (Figs. 2-12 to 2-14).
 
-use crate::report::{design_error, percentile, plot_error, SimArgs, SimRun};
+use crate::common::{design_error, percentile, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use dmpc_scenario::vh_scenario::{self, VhLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
