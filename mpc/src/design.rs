@@ -1,7 +1,7 @@
 //! The offline part of robust MPC: everything that Algorithm 2.1 needs before the first
 //! step (candidate policy, `L(j)`, tightened sets `Y(j)`, terminal set, δ_max).
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{MpcError, Result};
 use crate::policy::{CandidatePolicy, PolicySpec};
 use crate::sets::ConvexSet;
 use crate::system::LinearSystem;
@@ -56,14 +56,7 @@ impl RobustDesign {
         if spec.horizon == 0 {
             return Err(MpcError::Design("horizon N must be >= 1".into()));
         }
-        spec.disturbance.validate()?;
-        if spec.disturbance.dim() != nx {
-            return Err(dim_err(
-                "disturbance set W dimension (= states)",
-                nx,
-                spec.disturbance.dim(),
-            ));
-        }
+        spec.disturbance.validate_disturbance(nx)?;
         spec.constraints.validate(ny)?;
         if spec.disturbance.is_empty()? {
             return Err(MpcError::Design("the disturbance set W is empty".into()));

@@ -182,24 +182,10 @@ pub fn uav_team(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team:
     mpc::uav_team::UavTeamDesign::new(&uav_spec(count, seed, plan_separation)).unwrap()
 }
 
-/// The spec of [`uav_team`].
+/// The spec of [`uav_team`]: the uav-team.toml model on a thesis instance.
 pub fn uav_spec(count: usize, seed: u64, plan_separation: f64) -> mpc::uav_team::UavTeamSpec {
     let (starts, goals) = mpc::uav_team::thesis_instance(count, 0.5, seed);
-    mpc::uav_team::UavTeamSpec {
-        vehicle: mpc::uav::PointMass {
-            dt: 1.0,
-            max_speed: 0.7,
-            max_force: 0.35,
-            sides: 8,
-        },
-        disturbance: 0.035,
-        starts,
-        goals,
-        goal_tolerance: 0.3,
-        separation: 0.5,
-        plan_separation,
-        horizon: 22,
-    }
+    mpc::uav_team::UavTeamSpec::thesis_model(starts, goals, plan_separation)
 }
 
 /// P masses (Section 2.5.1 dynamics), outputs: per mass (position, input), then one row

@@ -78,16 +78,7 @@ impl DelayedTeam {
                     .min(timing.apply.len()),
             ));
         }
-        let mut seen = vec![false; np];
-        if order.len() != np
-            || order
-                .iter()
-                .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
-        {
-            return Err(MpcError::Design(format!(
-                "planning order {order:?} is not a permutation of 0..{np}"
-            )));
-        }
+        super::team::check_order(order, np)?;
         // timing along the planning order
         let mut prev_apply = 0.0;
         for (i, &p) in order.iter().enumerate() {

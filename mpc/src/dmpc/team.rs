@@ -61,16 +61,7 @@ impl TeamDesign {
                 "a team needs at least one subsystem".into(),
             ));
         }
-        let mut seen = vec![false; np];
-        if order.len() != np
-            || order
-                .iter()
-                .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
-        {
-            return Err(MpcError::Design(format!(
-                "planning order {order:?} is not a permutation of 0..{np}"
-            )));
-        }
+        check_order(order, np)?;
         if spec.horizon == 0 {
             return Err(MpcError::Design("horizon N must be >= 1".into()));
         }
@@ -625,4 +616,19 @@ fn stacked(
         robust: true,
     };
     Ok((design, cost, state_offsets, input_offsets))
+}
+
+/// Checks that a planning order is a permutation of `0..np`.
+pub fn check_order(order: &[usize], np: usize) -> Result<()> {
+    let mut seen = vec![false; np];
+    if order.len() != np
+        || order
+            .iter()
+            .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
+    {
+        return Err(MpcError::Design(format!(
+            "planning order {order:?} is not a permutation of 0..{np}"
+        )));
+    }
+    Ok(())
 }

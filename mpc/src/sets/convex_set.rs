@@ -70,6 +70,20 @@ impl ConvexSet {
         Ok(ConvexSet::Sum(parts))
     }
 
+    /// Checks a disturbance set W of a system with `nx` states: [`ConvexSet::validate`]
+    /// and `dim W = nx`.
+    pub fn validate_disturbance(&self, nx: usize) -> Result<()> {
+        self.validate()?;
+        if self.dim() != nx {
+            return Err(dim_err(
+                "disturbance set W dimension (= states)",
+                nx,
+                self.dim(),
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks the internal consistency of a set built by hand (box bounds ordered,
     /// radius non-negative, dimensions of images and sums).
     pub fn validate(&self) -> Result<()> {

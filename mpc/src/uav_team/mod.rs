@@ -383,6 +383,34 @@ pub struct GoalChange {
     pub goal: [f64; 2],
 }
 
+impl UavTeamSpec {
+    /// The model of `deploy/scenarios/uav-team.toml` (unstated in the thesis, chosen to
+    /// match its figures): T = 1, V = 0.7, F = 0.35, 8-sided polygons, disturbance 0.035
+    /// per axis, goal tolerance 0.3, L = 0.5, horizon 22; with these starts, goals and
+    /// plan separation L′.
+    pub fn thesis_model(
+        starts: Vec<DVector<f64>>,
+        goals: Vec<[f64; 2]>,
+        plan_separation: f64,
+    ) -> Self {
+        Self {
+            vehicle: PointMass {
+                dt: 1.0,
+                max_speed: 0.7,
+                max_force: 0.35,
+                sides: 8,
+            },
+            disturbance: 0.035,
+            starts,
+            goals,
+            goal_tolerance: 0.3,
+            separation: 0.5,
+            plan_separation,
+            horizon: 22,
+        }
+    }
+}
+
 /// Section 4.7's instances: `count` UAVs start evenly spaced on (−5, 5)–(−5, −5)
 /// heading +x at `speed`, goals uniformly random on (5, 5)–(5, −5) (seeded).
 pub fn thesis_instance(count: usize, speed: f64, seed: u64) -> (Vec<DVector<f64>>, Vec<[f64; 2]>) {

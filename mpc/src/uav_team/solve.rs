@@ -417,26 +417,10 @@ pub fn initial_plans(
 mod tests {
     use super::super::{thesis_instance, UavTeamSpec, FACES};
     use super::*;
-    use crate::uav::PointMass;
 
     /// The uav-team.toml model (L′ = 0.75 here) with these starts and goals.
     fn design(starts: Vec<DVector<f64>>, goals: Vec<[f64; 2]>) -> UavTeamDesign {
-        UavTeamDesign::new(&UavTeamSpec {
-            vehicle: PointMass {
-                dt: 1.0,
-                max_speed: 0.7,
-                max_force: 0.35,
-                sides: 8,
-            },
-            disturbance: 0.035,
-            starts,
-            goals,
-            goal_tolerance: 0.3,
-            separation: 0.5,
-            plan_separation: 0.75,
-            horizon: 22,
-        })
-        .unwrap()
+        UavTeamDesign::new(&UavTeamSpec::thesis_model(starts, goals, 0.75)).unwrap()
     }
 
     fn lone_uav(x: [f64; 4], goal: [f64; 2]) -> UavTeamDesign {

@@ -118,14 +118,7 @@ impl VhDesign {
                 spec.gamma
             )));
         }
-        spec.disturbance.validate()?;
-        if spec.disturbance.dim() != nx {
-            return Err(dim_err(
-                "disturbance set W dimension (= states)",
-                nx,
-                spec.disturbance.dim(),
-            ));
-        }
+        spec.disturbance.validate_disturbance(nx)?;
         if spec.constraints.dim() != ny {
             return Err(dim_err(
                 "constraint set Y dimension (= outputs)",
