@@ -18,6 +18,30 @@
 //! - analytical performance prediction (Ch. 5, Algorithm 5.2): [`performance`]
 //! - one interface for every kind of team, for the distributed runtime: [`team_kind`]
 //! - MILP backend (HiGHS): [`milp`]; variable-horizon MPC, obstacles (2.6, Algorithm 2.2): [`variable_horizon`]
+//! - the graphical proof of a design (Section 2.5.3): [`feasible`]
+//!
+//! # Examples
+//!
+//! Each is also in `mpc/examples/` (`cargo run --release -p mpc --example NAME`) and
+//! runs as a doctest here, asserting the thesis's numbers.
+//!
+//! The tightened set `Y ∼ MW` by hand (`tightened_sets`):
+//!
+//! ```
+#![doc = include_str!("../examples/tightened_sets.rs")]
+//! ```
+//!
+//! The Section 2.5.1 robust controller in a closed loop (`robust_loop`):
+//!
+//! ```
+#![doc = include_str!("../examples/robust_loop.rs")]
+//! ```
+//!
+//! A two-mass decentralized MPC team, Algorithm 4.1 (`two_mass_dmpc`):
+//!
+//! ```
+#![doc = include_str!("../examples/two_mass_dmpc.rs")]
+//! ```
 
 pub mod adaptive;
 pub mod bounds;
