@@ -4,7 +4,10 @@
 //!
 //! - [`kind`]: what a file describes ([`kind::kind_of`]) and the runtime's one loader
 //!   of team scenarios ([`kind::load_team_run`]).
-//! - [`scenario`]: single-system scenarios (Ch. 2–3) and the shared field builders.
+//! - [`scenario`]: single-system scenarios (Ch. 2–3); beside it what every kind shares:
+//!   [`error`] (the error type), [`schema`] (the raw TOML tables), [`context`] (reading a
+//!   file, the field-naming readers) and [`builders`] (system, constraints, disturbance,
+//!   policy, terminal set, cost, continuous model).
 //! - [`predict_scenario`]: performance-prediction scenarios (Ch. 5) with `[predict]`
 //!   and `[study]` tables.
 //! - [`team_scenario`]: team scenarios (Ch. 4): `[[subsystem]]` tables or a `[masses]`
@@ -13,9 +16,13 @@
 //! - [`vh_scenario`]: variable-horizon scenarios (Sections 2.6–2.7, MILP) with a
 //!   `[variable_horizon]` table and optional `[obstacles]`.
 
+pub mod builders;
+pub mod context;
+pub mod error;
 pub mod kind;
 pub mod predict_scenario;
 pub mod scenario;
+pub mod schema;
 pub mod team_scenario;
 pub mod uav_scenario;
 pub mod vh_scenario;
