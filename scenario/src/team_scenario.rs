@@ -83,6 +83,67 @@ pub struct TimingFile {
     pub compensate: bool,
 }
 
+impl TimingFile {
+    /// Checks the offsets for a team of `np` members whose planning order is `order`
+    /// (`noun`: what the members are called in messages): one entry per member, finite and >= 0,
+    /// allowances > 0, and Section 4.8's layout: each measured after the one planning
+    /// before it has applied its control, all applying within the period.
+    pub fn check_offsets(
+        &self,
+        cx: &Ctx,
+        np: usize,
+        order: &[usize],
+        period_ms: f64,
+        noun: &str,
+    ) -> Result<(), ScenarioError> {
+        for (field, v) in [
+            ("run.timing.measure_ms", &self.measure_ms),
+            ("run.timing.allowance_ms", &self.allowance_ms),
+        ] {
+            if v.len() != np {
+                return Err(cx.err(
+                    field,
+                    format!("has {} entries, the team has {np} {noun}s", v.len()),
+                ));
+            }
+            if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                return Err(cx.err(field, format!("entries must be finite and >= 0, got {x}")));
+            }
+        }
+        if let Some(x) = self.allowance_ms.iter().find(|x| **x <= 0.0) {
+            return Err(cx.err(
+                "run.timing.allowance_ms",
+                format!("entries must be > 0, got {x}"),
+            ));
+        }
+        let mut prev_apply = 0.0;
+        for &q in order.iter().filter(|&&q| q < np) {
+            let (t0, t1) = (
+                self.measure_ms[q],
+                self.measure_ms[q] + self.allowance_ms[q],
+            );
+            if t0 < prev_apply {
+                return Err(cx.err(
+                    &format!("run.timing.measure_ms[{q}]"),
+                    format!(
+                        "{noun} {q} measures at {t0} ms, before the {noun} planning before it applies its control ({prev_apply} ms)"
+                    ),
+                ));
+            }
+            if t1 >= period_ms {
+                return Err(cx.err(
+                    &format!("run.timing.allowance_ms[{q}]"),
+                    format!(
+                        "{noun} {q} would apply its control at {t1} ms, not within the period of {period_ms} ms"
+                    ),
+                ));
+            }
+            prev_apply = t1;
+        }
+        Ok(())
+    }
+}
+
 fn yes() -> bool {
     true
 }
@@ -436,50 +497,7 @@ fn timed(
              planning order)",
         ));
     }
-    for (field, v) in [
-        ("run.timing.measure_ms", &t.measure_ms),
-        ("run.timing.allowance_ms", &t.allowance_ms),
-    ] {
-        if v.len() != np {
-            return Err(cx.err(
-                field,
-                format!("has {} entries, the team has {np} subsystems", v.len()),
-            ));
-        }
-        if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-            return Err(cx.err(field, format!("entries must be finite and >= 0, got {x}")));
-        }
-    }
-    if let Some(x) = t.allowance_ms.iter().find(|x| **x <= 0.0) {
-        return Err(cx.err(
-            "run.timing.allowance_ms",
-            format!("entries must be > 0, got {x}"),
-        ));
-    }
-    // Section 4.8's layout: each subsystem measures after the one before it in the
-    // planning order has applied its control, and all apply within the period
-    let mut prev_apply = 0.0;
-    for &q in order {
-        let (t0, t1) = (t.measure_ms[q], t.measure_ms[q] + t.allowance_ms[q]);
-        if t0 < prev_apply {
-            return Err(cx.err(
-                &format!("run.timing.measure_ms[{q}]"),
-                format!(
-                    "subsystem {q} measures at {t0} ms, before the subsystem planning before it applies its control ({prev_apply} ms)"
-                ),
-            ));
-        }
-        if t1 >= run.period_ms {
-            return Err(cx.err(
-                &format!("run.timing.allowance_ms[{q}]"),
-                format!(
-                    "subsystem {q} would apply its control at {t1} ms, not within the period of {} ms",
-                    run.period_ms
-                ),
-            ));
-        }
-        prev_apply = t1;
-    }
+    t.check_offsets(cx, np, order, run.period_ms, "subsystem")?;
     let noise = match &t.noise {
         None => mpc::sets::ConvexSet::Point(DVector::zeros(2)),
         Some(v) => {

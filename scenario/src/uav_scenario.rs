@@ -302,26 +302,8 @@ fn uav_timing(
     dt: f64,
     run: &RunSettings,
 ) -> Result<UavTiming, ScenarioError> {
-    for (field, v) in [
-        ("run.timing.measure_ms", &t.measure_ms),
-        ("run.timing.allowance_ms", &t.allowance_ms),
-    ] {
-        if v.len() != n {
-            return Err(cx.err(
-                field,
-                format!("has {} entries, the team has {n} UAVs", v.len()),
-            ));
-        }
-        if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-            return Err(cx.err(field, format!("entries must be finite and >= 0, got {x}")));
-        }
-    }
-    if let Some(x) = t.allowance_ms.iter().find(|x| **x <= 0.0) {
-        return Err(cx.err(
-            "run.timing.allowance_ms",
-            format!("entries must be > 0, got {x}"),
-        ));
-    }
+    let order: Vec<usize> = (0..n).collect();
+    t.check_offsets(cx, n, &order, run.period_ms, "UAV")?;
     if !t.compensate {
         return Err(cx.err(
             "run.timing.compensate",
@@ -338,31 +320,6 @@ fn uav_timing(
             ))
         }
     };
-    // Section 4.8's layout along the planning order (index order for UAV teams): each
-    // measured after the one before has applied its control, all within the period
-    let mut prev_apply = 0.0;
-    for q in 0..n {
-        let (t0, t1) = (t.measure_ms[q], t.measure_ms[q] + t.allowance_ms[q]);
-        if t0 < prev_apply {
-            return Err(cx.err(
-                &format!("run.timing.measure_ms[{q}]"),
-                format!(
-                    "UAV {q} measures at {t0} ms, before UAV {} (planning before it) applies its control at {prev_apply} ms",
-                    q.saturating_sub(1)
-                ),
-            ));
-        }
-        if t1 >= run.period_ms {
-            return Err(cx.err(
-                &format!("run.timing.allowance_ms[{q}]"),
-                format!(
-                    "UAV {q} would apply its control at {t1} ms, not within the period of {} ms",
-                    run.period_ms
-                ),
-            ));
-        }
-        prev_apply = t1;
-    }
     let scale = dt / run.period_ms;
     Ok(UavTiming {
         measure: t.measure_ms.iter().map(|x| x * scale).collect(),
