@@ -330,10 +330,7 @@ pub struct TrueUavs {
     /// The steps begun and not yet refereed (at most two: a step is refereed after the
     /// next one began).
     records: Vec<StepRecord>,
-    min_sample: f64,
-    min_continuous: f64,
-    separation_violations: usize,
-    limit_violations: usize,
+    totals: UavTotals,
 }
 
 /// One step of the true UAVs: who flies, the forces drawn, the states it started from,
@@ -365,10 +362,7 @@ impl TrueUavs {
             arrived_at: vec![None; np],
             irregular: vec![false; np],
             records: Vec::new(),
-            min_sample: f64::INFINITY,
-            min_continuous: f64::INFINITY,
-            separation_violations: 0,
-            limit_violations: 0,
+            totals: UavTotals::default(),
             design,
         })
     }
@@ -559,10 +553,8 @@ impl TrueTeam for TrueUavs {
             min_sample_separation: Some(sep.at_sample),
             min_continuous_separation: Some(sep.continuous),
         };
-        self.min_sample = self.min_sample.min(sep.at_sample);
-        self.min_continuous = self.min_continuous.min(sep.continuous);
-        self.separation_violations += sep.violations;
-        self.limit_violations += limits;
+        self.totals
+            .add(sep.at_sample, sep.continuous, sep.violations, limits);
         Ok(out)
     }
 
@@ -571,17 +563,66 @@ impl TrueTeam for TrueUavs {
         let _ = self
             .design
             .still_flying(steps, &self.xs, &mut self.arrived_at);
+        self.totals
+            .summary(&self.design, &self.arrived_at, &self.xs, None)
+    }
+}
+
+/// The referee's totals of a UAV team over a run: the smallest separations seen and the
+/// violations counted (shared by [`TrueUavs`] and the team with delays).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct UavTotals {
+    min_sample: f64,
+    min_continuous: f64,
+    separation_violations: usize,
+    limit_violations: usize,
+}
+
+impl Default for UavTotals {
+    fn default() -> Self {
+        Self {
+            min_sample: f64::INFINITY,
+            min_continuous: f64::INFINITY,
+            separation_violations: 0,
+            limit_violations: 0,
+        }
+    }
+}
+
+impl UavTotals {
+    /// Adds one refereed step.
+    pub(crate) fn add(
+        &mut self,
+        at_sample: f64,
+        continuous: f64,
+        separations: usize,
+        limits: usize,
+    ) {
+        self.min_sample = self.min_sample.min(at_sample);
+        self.min_continuous = self.min_continuous.min(continuous);
+        self.separation_violations += separations;
+        self.limit_violations += limits;
+    }
+
+    /// The plant's summary at the end of a run.
+    pub(crate) fn summary(
+        &self,
+        design: &UavTeamDesign,
+        arrived_at: &[Option<usize>],
+        states: &[DVector<f64>],
+        left_outside_goal: Option<usize>,
+    ) -> TrueSummary {
         TrueSummary {
-            arrived_at: Some(self.arrived_at.clone()),
+            arrived_at: Some(arrived_at.to_vec()),
             min_sample_separation: Some(self.min_sample),
             min_continuous_separation: Some(self.min_continuous),
-            separation: Some(self.design.spec.separation),
-            plan_separation: Some(self.design.spec.plan_separation),
+            separation: Some(design.spec.separation),
+            plan_separation: Some(design.spec.plan_separation),
             separation_violations: Some(self.separation_violations),
             limit_violations: Some(self.limit_violations),
-            left_outside_goal: None,
-            goals: Some(self.design.spec.goals.clone()),
-            final_states: Some(self.xs.iter().map(|x| x.as_slice().to_vec()).collect()),
+            left_outside_goal,
+            goals: Some(design.spec.goals.clone()),
+            final_states: Some(states.iter().map(|x| x.as_slice().to_vec()).collect()),
         }
     }
 }

@@ -78,10 +78,7 @@ pub struct TrueDelayedUavs {
     draws: Vec<Draws>,
     /// The steps being settled.
     applied: Vec<Applied>,
-    min_sample: f64,
-    min_continuous: f64,
-    separation_violations: usize,
-    limit_violations: usize,
+    totals: super::uav::UavTotals,
     left_outside_goal: usize,
 }
 
@@ -129,10 +126,7 @@ impl TrueDelayedUavs {
             intervals,
             draws: Vec::new(),
             applied: Vec::new(),
-            min_sample: f64::INFINITY,
-            min_continuous: f64::INFINITY,
-            separation_violations: 0,
-            limit_violations: 0,
+            totals: super::uav::UavTotals::default(),
             left_outside_goal: 0,
             design,
         })
@@ -345,10 +339,7 @@ impl TrueTeam for TrueDelayedUavs {
                     )
             })
             .collect();
-        self.min_sample = self.min_sample.min(at_common);
-        self.min_continuous = self.min_continuous.min(continuous);
-        self.separation_violations += violations;
-        self.limit_violations += limits;
+        self.totals.add(at_common, continuous, violations, limits);
         Ok(Refereed {
             margin: if continuous.is_finite() {
                 self.design.spec.separation - continuous
@@ -371,18 +362,12 @@ impl TrueTeam for TrueDelayedUavs {
     }
 
     fn summary(&mut self, _steps: usize) -> TrueSummary {
-        TrueSummary {
-            arrived_at: Some(self.arrived_at.clone()),
-            min_sample_separation: Some(self.min_sample),
-            min_continuous_separation: Some(self.min_continuous),
-            separation: Some(self.design.spec.separation),
-            plan_separation: Some(self.design.spec.plan_separation),
-            separation_violations: Some(self.separation_violations),
-            limit_violations: Some(self.limit_violations),
-            left_outside_goal: Some(self.left_outside_goal),
-            goals: Some(self.design.spec.goals.clone()),
-            final_states: Some(self.x.iter().map(|x| x.as_slice().to_vec()).collect()),
-        }
+        self.totals.summary(
+            &self.design,
+            &self.arrived_at,
+            &self.x,
+            Some(self.left_outside_goal),
+        )
     }
 }
 
