@@ -11,8 +11,8 @@ use crate::error::{MpcError, Result};
 use crate::milp::MilpSettings;
 use crate::sets::{SampleMode, SetSampler};
 use crate::uav_team::{
-    initial_plans, limits_violated, separation_check, solve_subproblem, stand_in, GoalChange,
-    SeparationCheck, UavTeamDesign,
+    initial_plans, limits_violated, path_at, separation_check, solve_subproblem, stand_in,
+    GoalChange, SeparationCheck, UavTeamDesign,
 };
 use crate::variable_horizon::VhPlan;
 use nalgebra::DVector;
@@ -341,7 +341,7 @@ struct StepRecord {
     forces: Vec<DVector<f64>>,
     start: Vec<DVector<f64>>,
     controls: Vec<Option<DVector<f64>>>,
-    pieces: Vec<Vec<(f64, DVector<f64>)>>,
+    pieces: Vec<Vec<(f64, [f64; 2])>>,
     limits: usize,
 }
 
@@ -377,21 +377,8 @@ impl TrueUavs {
             violations: 0,
         };
         let at = |i: usize, tau: f64| -> [f64; 2] {
-            let x = &rec.start[i];
-            let (mut r, mut v) = ([x[0], x[1]], [x[2], x[3]]);
-            let mut left = tau;
-            for (d, a) in &rec.pieces[i] {
-                let s = d.min(left);
-                for ax in 0..2 {
-                    r[ax] += v[ax] * s + 0.5 * a[ax] * s * s;
-                    v[ax] += a[ax] * s;
-                }
-                left -= s;
-                if left <= 0.0 {
-                    break;
-                }
-            }
-            r
+            let x = path_at(&rec.start[i], &rec.pieces[i], tau);
+            [x[0], x[1]]
         };
         for (ai, &p) in rec.flying.iter().enumerate() {
             for &q in &rec.flying[ai + 1..] {
@@ -492,22 +479,15 @@ impl TrueTeam for TrueUavs {
         let r = &mut self.records[i];
         r.limits += limits;
         let f = &r.forces[p];
+        let acc = |u: &DVector<f64>| [u[0] + f[0], u[1] + f[1]];
         if late == 0.0 {
             // x⁺ = A x + B (u + f̃), as `uav_team::advance`
             self.xs[p] = &sys.a * &self.xs[p] + &sys.b * (&u + f);
-            r.pieces[p] = vec![(dt, &u + f)];
+            r.pieces[p] = vec![(dt, acc(&u))];
         } else {
             let late = late.clamp(0.0, dt);
-            r.pieces[p] = vec![(late, &self.u_prev[p] + f), (dt - late, &u + f)];
-            let x = &self.xs[p];
-            let (mut pos, mut vel) = ([x[0], x[1]], [x[2], x[3]]);
-            for (d, a) in &r.pieces[p] {
-                for ax in 0..2 {
-                    pos[ax] += vel[ax] * d + 0.5 * a[ax] * d * d;
-                    vel[ax] += a[ax] * d;
-                }
-            }
-            self.xs[p] = DVector::from_vec(vec![pos[0], pos[1], vel[0], vel[1]]);
+            r.pieces[p] = vec![(late, acc(&self.u_prev[p])), (dt - late, acc(&u))];
+            self.xs[p] = DVector::from_row_slice(&path_at(&self.xs[p], &r.pieces[p], dt));
         }
         r.controls[p] = Some(u.clone());
         self.u_prev[p] = u;
@@ -524,7 +504,7 @@ impl TrueTeam for TrueUavs {
                 .iter()
                 .map(|v| {
                     v.first()
-                        .map_or_else(|| DVector::zeros(2), |(_, a)| a.clone())
+                        .map_or_else(|| DVector::zeros(2), |(_, a)| DVector::from_row_slice(a))
                 })
                 .collect();
             separation_check(&self.design, &r.start, &acc, &r.flying)

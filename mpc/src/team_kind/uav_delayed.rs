@@ -24,22 +24,7 @@ struct Interval {
 impl Interval {
     /// The state `tau` after the interval's start (the pieces extended by the last).
     fn at(&self, tau: f64) -> [f64; 4] {
-        let x = &self.start;
-        let (mut r, mut v) = ([x[0], x[1]], [x[2], x[3]]);
-        let mut left = tau;
-        let n = self.pieces.len();
-        for (i, (d, a)) in self.pieces.iter().enumerate() {
-            let s = if i + 1 == n { left } else { d.min(left) };
-            for ax in 0..2 {
-                r[ax] += v[ax] * s + 0.5 * a[ax] * s * s;
-                v[ax] += a[ax] * s;
-            }
-            left -= s;
-            if left <= 0.0 {
-                break;
-            }
-        }
-        [r[0], r[1], v[0], v[1]]
+        crate::uav_team::path_at(&self.start, &self.pieces, tau)
     }
 }
 

@@ -28,6 +28,27 @@ pub fn advance(
     (next, acc)
 }
 
+/// The exact state of a point mass `tau` after `start` under piecewise-constant
+/// accelerations `(duration, acceleration)` (the last piece extended): a command that
+/// came late, or a UAV's control interval across the referee's window.
+pub fn path_at(start: &DVector<f64>, pieces: &[(f64, [f64; 2])], tau: f64) -> [f64; 4] {
+    let (mut r, mut v) = ([start[0], start[1]], [start[2], start[3]]);
+    let mut left = tau;
+    let n = pieces.len();
+    for (i, (d, a)) in pieces.iter().enumerate() {
+        let s = if i + 1 == n { left } else { d.min(left) };
+        for ax in 0..2 {
+            r[ax] += v[ax] * s + 0.5 * a[ax] * s * s;
+            v[ax] += a[ax] * s;
+        }
+        left -= s;
+        if left <= 0.0 {
+            break;
+        }
+    }
+    [r[0], r[1], v[0], v[1]]
+}
+
 /// The referee's separation check of one step, for the pairs both flying.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeparationCheck {
