@@ -3,6 +3,7 @@
 //! points, linear images, Minkowski sums, Cartesian products).
 
 mod convex_set;
+mod lifted;
 mod polytope;
 mod projection;
 mod sampling;
