@@ -90,12 +90,31 @@ pub(crate) fn plan_of(d: &VhDesign, lay: &Layout, point: &[f64]) -> VhPlan {
 /// Appends one vehicle's part of the MILP `P_VH(x)` of Section 2.6.3 (its columns,
 /// dynamics, constraints, target, obstacles and cost) to `m`.
 pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Result<Layout> {
-    {
+    let nx = d.spec.system.nx();
+    if x.len() != nx {
+        return Err(dim_err("state", nx, x.len()));
+    }
+    let mut lay = Layout::columns(m, d, x);
+    lay.dynamics(m, d);
+    lay.slacks(m);
+    m.equal(
+        &(0..=lay.n).map(|j| (lay.b(j), 1.0)).collect::<Vec<_>>(),
+        1.0,
+    );
+    lay.outputs(m, d, x);
+    lay.target(m, d, x);
+    lay.obstacles(m, d, x);
+    Ok(lay)
+}
+
+impl Layout {
+    /// The vehicle's columns: states x(0..N+1) (x(0) fixed to `x`), inputs in the
+    /// input box, ‖u‖₁ slacks when γ > 0, the arrival binaries b(j) (cost j + 1; those
+    /// whose target the reachable set cannot meet fixed to 0) and the obstacle face
+    /// binaries c_f(j), j = 1..N.
+    fn columns(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Layout {
         let sys = &d.spec.system;
         let (nx, nu, n) = (sys.nx(), sys.nu(), d.spec.horizon);
-        if x.len() != nx {
-            return Err(dim_err("state", nx, x.len()));
-        }
         let inf = f64::INFINITY;
         let x0 = m.num_vars();
         for j in 0..=n + 1 {
@@ -149,7 +168,7 @@ pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Resul
                 c0.push((start, o.p.nrows()));
             }
         }
-        let mut lay = Layout {
+        Layout {
             nx,
             nu,
             n,
@@ -159,41 +178,54 @@ pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Resul
             b0,
             c0,
             shared: Vec::new(),
-        };
-        // dynamics (2.50a)
-        for j in 0..=n {
-            for r in 0..nx {
-                let mut t = vec![(lay.x(j + 1, r), 1.0)];
-                for c in 0..nx {
-                    t.push((lay.x(j, c), -sys.a[(r, c)]));
+        }
+    }
+
+    /// The dynamics (2.50a): x(j+1) = A x(j) + B u(j).
+    fn dynamics(&self, m: &mut Milp, d: &VhDesign) {
+        let sys = &d.spec.system;
+        for j in 0..=self.n {
+            for r in 0..self.nx {
+                let mut t = vec![(self.x(j + 1, r), 1.0)];
+                for c in 0..self.nx {
+                    t.push((self.x(j, c), -sys.a[(r, c)]));
                 }
-                for c in 0..nu {
-                    t.push((lay.u(j, c), -sys.b[(r, c)]));
+                for c in 0..self.nu {
+                    t.push((self.u(j, c), -sys.b[(r, c)]));
                 }
                 m.equal(&t, 0.0);
             }
         }
-        // ‖u‖₁ slacks
-        if let Some(s0) = lay.s0 {
-            for j in 0..=n {
-                for i in 0..nu {
-                    let s = s0 + j * nu + i;
-                    m.ge(&[(s, 1.0), (lay.u(j, i), -1.0)], 0.0);
-                    m.ge(&[(s, 1.0), (lay.u(j, i), 1.0)], 0.0);
-                }
+    }
+
+    /// The ‖u‖₁ slacks: s ≥ ±u.
+    fn slacks(&self, m: &mut Milp) {
+        let Some(s0) = self.s0 else {
+            return;
+        };
+        for j in 0..=self.n {
+            for i in 0..self.nu {
+                let s = s0 + j * self.nu + i;
+                m.ge(&[(s, 1.0), (self.u(j, i), -1.0)], 0.0);
+                m.ge(&[(s, 1.0), (self.u(j, i), 1.0)], 0.0);
             }
         }
-        m.equal(&(0..=n).map(|j| (lay.b(j), 1.0)).collect::<Vec<_>>(), 1.0);
-        // y(j) ∈ Y(j), relaxed after the arrival; the input rows also hard, untightened
+    }
+
+    /// y(j) ∈ Y(j) (2.50d), relaxed by big-M after the arrival; the input rows also
+    /// hard, untightened.
+    fn outputs(&self, m: &mut Milp, d: &VhDesign, x: &DVector<f64>) {
+        let sys = &d.spec.system;
+        let (nx, nu) = (self.nx, self.nu);
         let p = &d.spec.constraints.p;
         let pc = p * &sys.c;
         let pd = p * &sys.d;
-        for j in 0..=n {
+        for j in 0..=self.n {
             for i in 0..p.nrows() {
                 let a = pc.row(i).transpose();
                 let bu = pd.row(i).transpose();
-                let mut t: Vec<(usize, f64)> = (0..nx).map(|c| (lay.x(j, c), a[c])).collect();
-                t.extend((0..nu).map(|c| (lay.u(j, c), bu[c])));
+                let mut t: Vec<(usize, f64)> = (0..nx).map(|c| (self.x(j, c), a[c])).collect();
+                t.extend((0..nu).map(|c| (self.u(j, c), bu[c])));
                 let bound = d.outputs.offsets[j][i];
                 if d.input_rows.contains(&i) {
                     m.le(&t, d.spec.constraints.q[i]);
@@ -203,69 +235,77 @@ pub(crate) fn add_vehicle(m: &mut Milp, d: &VhDesign, x: &DVector<f64>) -> Resul
                 } else {
                     let big = big_m(d.reach_max(x, &a, Some(&bu), j), bound);
                     // + M Σ_{n<j} b(n)
-                    t.extend((0..j).map(|k| (lay.b(k), -big)));
+                    t.extend((0..j).map(|k| (self.b(k), -big)));
                     m.le(&t, bound);
                 }
             }
         }
-        // x(j+1) ∈ Q(j+1) if b(j) = 1 (2.50e)
+    }
+
+    /// x(j+1) ∈ Q(j+1) if b(j) = 1 (2.50e).
+    fn target(&self, m: &mut Milp, d: &VhDesign, x: &DVector<f64>) {
         let tp = &d.spec.target.p;
-        for j in 0..=n {
+        for j in 0..=self.n {
             for i in 0..tp.nrows() {
                 let a = tp.row(i).transpose();
                 let bound = d.target_offsets[j + 1][i];
                 let big = big_m(d.reach_max(x, &a, None, j + 1), bound);
-                let mut t: Vec<(usize, f64)> = (0..nx).map(|c| (lay.x(j + 1, c), a[c])).collect();
-                t.push((lay.b(j), big));
+                let mut t: Vec<(usize, f64)> =
+                    (0..self.nx).map(|c| (self.x(j + 1, c), a[c])).collect();
+                t.push((self.b(j), big));
                 m.le(&t, bound + big);
             }
         }
-        // obstacles at steps 1..N: some face g_fᵀ z(j) ≥ h_f(j), unless after the arrival
-        if let Some(obs) = &d.spec.obstacles {
-            for (o, poly) in obs.list.iter().enumerate() {
-                for j in 1..=n {
-                    let mut pick = Vec::new();
-                    for f in 0..poly.p.nrows() {
-                        let g = (poly.p.row(f) * &obs.map).transpose();
-                        let h = d.obstacle_offsets[o][j][f];
-                        // M ≥ h − min gᵀz(j) = h + max (−g)ᵀ z(j)
-                        let big = big_m(d.reach_max(x, &(-&g), None, j), -h);
-                        let cf = lay.c(o, j, f);
-                        // gᵀz ≥ h − M(1 − c) − M Σ_{n<j} b(n)
-                        let mut t: Vec<(usize, f64)> =
-                            (0..nx).map(|c| (lay.x(j, c), g[c])).collect();
-                        t.push((cf, -big));
-                        t.extend((0..j).map(|k| (lay.b(k), big)));
-                        m.ge(&t, h - big);
-                        pick.push((cf, 1.0));
-                    }
-                    m.ge(&pick, 1.0);
+    }
+
+    /// Obstacles at steps 1..N (Section 2.7.2): some face g_fᵀ z(j) ≥ h_f(j), unless after the
+    /// arrival; and between samples, a face shared by consecutive steps.
+    fn obstacles(&mut self, m: &mut Milp, d: &VhDesign, x: &DVector<f64>) {
+        let Some(obs) = &d.spec.obstacles else {
+            return;
+        };
+        let (nx, n) = (self.nx, self.n);
+        for (o, poly) in obs.list.iter().enumerate() {
+            for j in 1..=n {
+                let mut pick = Vec::new();
+                for f in 0..poly.p.nrows() {
+                    let g = (poly.p.row(f) * &obs.map).transpose();
+                    let h = d.obstacle_offsets[o][j][f];
+                    // M ≥ h − min gᵀz(j) = h + max (−g)ᵀ z(j)
+                    let big = big_m(d.reach_max(x, &(-&g), None, j), -h);
+                    let cf = self.c(o, j, f);
+                    // gᵀz ≥ h − M(1 − c) − M Σ_{n<j} b(n)
+                    let mut t: Vec<(usize, f64)> = (0..nx).map(|c| (self.x(j, c), g[c])).collect();
+                    t.push((cf, -big));
+                    t.extend((0..j).map(|k| (self.b(k), big)));
+                    m.ge(&t, h - big);
+                    pick.push((cf, 1.0));
                 }
-                // between samples: a face shared by consecutive steps keeps the straight
-                // path between them out of the obstacle (a half-space is convex); the
-                // face of step 1 must hold already for the current position
-                let faces = poly.p.nrows();
-                let z0 = &obs.map * x;
-                let now: Vec<(usize, f64)> = (0..faces)
-                    .filter(|&f| (poly.p.row(f) * &z0)[0] >= d.obstacle_offsets[o][0][f] - 1e-9)
-                    .map(|f| (lay.c(o, 1, f), 1.0))
-                    .collect();
-                m.ge(&now, 1.0);
-                for j in 1..n {
-                    let mut any = Vec::with_capacity(faces);
-                    for f in 0..faces {
-                        let sh = m.var(0.0, 0.0, 1.0);
-                        let (a, b) = (lay.c(o, j, f), lay.c(o, j + 1, f));
-                        m.le(&[(sh, 1.0), (a, -1.0)], 0.0);
-                        m.le(&[(sh, 1.0), (b, -1.0)], 0.0);
-                        any.push((sh, 1.0));
-                        lay.shared.push((sh, a, b));
-                    }
-                    m.ge(&any, 1.0);
+                m.ge(&pick, 1.0);
+            }
+            // between samples: a face shared by consecutive steps keeps the straight
+            // path between them out of the obstacle (a half-space is convex); the
+            // face of step 1 must hold already for the current position
+            let faces = poly.p.nrows();
+            let z0 = &obs.map * x;
+            let now: Vec<(usize, f64)> = (0..faces)
+                .filter(|&f| (poly.p.row(f) * &z0)[0] >= d.obstacle_offsets[o][0][f] - 1e-9)
+                .map(|f| (self.c(o, 1, f), 1.0))
+                .collect();
+            m.ge(&now, 1.0);
+            for j in 1..n {
+                let mut any = Vec::with_capacity(faces);
+                for f in 0..faces {
+                    let sh = m.var(0.0, 0.0, 1.0);
+                    let (a, b) = (self.c(o, j, f), self.c(o, j + 1, f));
+                    m.le(&[(sh, 1.0), (a, -1.0)], 0.0);
+                    m.le(&[(sh, 1.0), (b, -1.0)], 0.0);
+                    any.push((sh, 1.0));
+                    self.shared.push((sh, a, b));
                 }
+                m.ge(&any, 1.0);
             }
         }
-        Ok(lay)
     }
 }
 
