@@ -53,7 +53,9 @@ pub fn simulate_adaptive(
     mut disturbance: impl FnMut() -> DVector<f64>,
 ) -> Result<AdaptiveRun> {
     if config.update_every == 0 {
-        return Err(MpcError::Design("update_every must be >= 1".into()));
+        return Err(MpcError::MustBeAtLeastOne {
+            what: "update_every",
+        });
     }
     let sys = base.system.clone();
     let mut d = design(base, &bound)?;

@@ -132,14 +132,18 @@ impl BoundFunction {
     /// `G_NM(z, λ)` (3.44), by bisection (to 1e-10 relative).
     pub fn g(&self, z: f64, lambda: f64) -> Result<f64> {
         if !(lambda > 0.0 && lambda < 1.0) {
-            return Err(MpcError::Design(format!(
-                "probability λ must be in (0, 1), got {lambda}"
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "probability λ".into(),
+                requirement: "in (0, 1)",
+                value: lambda,
+            });
         }
         if !z.is_finite() {
-            return Err(MpcError::Design(format!(
-                "past maximum must be finite, got {z}"
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "past maximum".into(),
+                requirement: "finite",
+                value: z,
+            });
         }
         if self.cdf(z, z).is_nan() {
             return Err(MpcError::Design(format!(
@@ -202,9 +206,11 @@ impl VectorBound {
             ));
         }
         if !(lambda_prime > 0.0 && lambda_prime < 1.0) {
-            return Err(MpcError::Design(format!(
-                "λ′ must be in (0, 1), got {lambda_prime}"
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "λ′".into(),
+                requirement: "in (0, 1)",
+                value: lambda_prime,
+            });
         }
         if q0.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
             return Err(MpcError::Design("q(0) must be finite and > 0".into()));

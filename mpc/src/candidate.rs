@@ -3,7 +3,7 @@
 
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, TerminalCheck};
 use crate::problem::Plan;
 use crate::solver::{solve_offline, Cone, ConicProblem, OfflineResult, Triplets};
 use crate::terminal::TerminalLaw;
@@ -122,7 +122,9 @@ pub fn terminal_control(design: &RobustDesign, x: &DVector<f64>) -> Result<DVect
     };
     match solve_offline(&problem, "terminal law κ(x) (2.14)")? {
         OfflineResult::Optimal { x, .. } => Ok(DVector::from_vec(x)),
-        _ => Err(MpcError::Design("no terminal control keeps the state in X_F: the terminal polytope R is not control invariant".into())),
+        _ => Err(MpcError::TerminalInadmissible(
+            TerminalCheck::NotControlInvariant,
+        )),
     }
 }
 

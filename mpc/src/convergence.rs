@@ -18,7 +18,7 @@
 
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, SetError, SizeLimit};
 use crate::linalg::row;
 use crate::sets::HPolytope;
 use crate::solver::{solve_lp, OfflineResult};
@@ -54,10 +54,11 @@ fn weights(cost: &StageCost) -> (&DMatrix<f64>, &DMatrix<f64>) {
 /// `w ∈ W`. The sum is convex in `w`, so the maximum is at a vertex of W.
 pub fn alpha(design: &RobustDesign, cost: &StageCost) -> Result<f64> {
     let (q, r) = weights(cost);
-    let verts = design
-        .disturbance
-        .vertices()
-        .map_err(|e| MpcError::Set(format!("alpha (2.35) needs the vertices of W: {e}")))?;
+    let verts = design.disturbance.vertices().map_err(|e| {
+        MpcError::Set(SetError::Other(format!(
+            "alpha (2.35) needs the vertices of W: {e}"
+        )))
+    })?;
     let n = design.horizon;
     let l_n = &design.transitions[n];
     // K(N) := the terminal law's gain (see module docs)
@@ -123,10 +124,9 @@ pub fn beta(design: &RobustDesign, cost: &StageCost) -> Result<(f64, bool)> {
         .filter(|v| v.amax() > 0.0)
         .collect();
     if rows.len() > 16 {
-        return Err(MpcError::Design(format!(
-            "beta (2.36): {} weighted rows give too many sign patterns",
-            rows.len()
-        )));
+        return Err(MpcError::TooLarge(SizeLimit::BetaSignPatterns {
+            rows: rows.len(),
+        }));
     }
     if rows.is_empty() {
         return Ok((0.0, exact));
@@ -204,9 +204,7 @@ pub fn convergence_set_polytope(cost: &StageCost, bounds: &ConvergenceBounds) ->
         .filter(|v| v.amax() > 0.0)
         .collect();
     if rows.len() > 16 {
-        return Err(MpcError::Design(
-            "X_C polytope: too many weighted rows".into(),
-        ));
+        return Err(MpcError::TooLarge(SizeLimit::XcRows));
     }
     let n = q.ncols();
     let count = 1usize << rows.len();

@@ -1,7 +1,7 @@
 //! The offline part of robust MPC: everything that Algorithm 2.1 needs before the first
 //! step (candidate policy, `L(j)`, tightened sets `Y(j)`, terminal set, δ_max).
 
-use crate::error::{MpcError, Result};
+use crate::error::{GivenSet, MpcError, Result};
 use crate::policy::{CandidatePolicy, PolicySpec};
 use crate::sets::ConvexSet;
 use crate::system::LinearSystem;
@@ -54,17 +54,15 @@ impl RobustDesign {
         let sys = &spec.system;
         let (nx, ny) = (sys.nx(), sys.ny());
         if spec.horizon == 0 {
-            return Err(MpcError::Design("horizon N must be >= 1".into()));
+            return Err(MpcError::MustBeAtLeastOne { what: "horizon N" });
         }
         spec.disturbance.validate_disturbance(nx)?;
         spec.constraints.validate(ny)?;
         if spec.disturbance.is_empty()? {
-            return Err(MpcError::Design("the disturbance set W is empty".into()));
+            return Err(MpcError::EmptyGivenSet(GivenSet::Disturbance));
         }
         if spec.constraints.polytope.is_empty()? {
-            return Err(MpcError::Design(
-                "the output constraint set Y is empty".into(),
-            ));
+            return Err(MpcError::EmptyGivenSet(GivenSet::OutputConstraints));
         }
         if matches!(
             spec.policy,

@@ -5,7 +5,7 @@
 //! terminal sets.
 
 use crate::design::RobustDesign;
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, SetError};
 use crate::linalg::hstack;
 use crate::sets::HPolytope;
 use nalgebra::{DMatrix, DVector};
@@ -37,9 +37,9 @@ pub fn feasible_sets(design: &RobustDesign) -> Result<FeasibleSets> {
     let n = design.horizon;
     let out = &design.outputs;
     if !out.soc_selectors.is_empty() {
-        return Err(MpcError::Set(
+        return Err(MpcError::Set(SetError::Other(
             "feasible sets are computed for polytopic constraints only (this design has second-order cones)".into(),
-        ));
+        )));
     }
     let nv = nx + nu * (n + 1);
     // x(j) = Φ(j) x + Γ(j) U as rows over (x, U)

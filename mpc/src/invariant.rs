@@ -18,7 +18,7 @@
 //! determined), errs when a set becomes empty, and errs when `max_iterations` pass first.
 //! Every set returned is minimal (redundant rows removed).
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, SetError};
 use crate::linalg::hstack;
 use crate::sets::{ConvexSet, HPolytope};
 use nalgebra::DMatrix;
@@ -87,9 +87,10 @@ fn check_system(
 
 fn check_empty(set: &HPolytope, what: &str, k: usize) -> Result<()> {
     if set.is_empty()? {
-        return Err(MpcError::Set(format!(
-            "{what} is empty (after {k} iterations): no state can be kept admissible under this disturbance"
-        )));
+        return Err(MpcError::Set(SetError::InvariantEmpty {
+            what: what.to_string(),
+            iterations: k,
+        }));
     }
     Ok(())
 }

@@ -21,7 +21,7 @@
 //! This matches the thesis's P̃ and Q̃ block for block, with the w stack starting at
 //! k − N_m + 1 (the extracted text writes `w(k − N_m; k)`, one block too many).
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, StructureDefect, TightenedSet};
 use crate::linalg::{mat_pow, pinv, rank};
 use crate::sets::{ConvexSet, HPolytope};
 use crate::tightening::OutputConstraints;
@@ -92,10 +92,11 @@ impl FiniteMemoryEstimator {
             }
         }
         if rank(&r) < nx {
-            return Err(MpcError::Design(format!(
-                "(A, F) is not observable from N_m = {m} measurements (R has rank {} < {nx}): use more measurements or another F",
-                rank(&r)
-            )));
+            return Err(MpcError::Structure(StructureDefect::Unobservable {
+                measurements: m,
+                rank: rank(&r),
+                states: nx,
+            }));
         }
         let r_pinv = pinv(&r);
         let mut p = DMatrix::zeros(nx, (m - 1) * nu);
@@ -217,8 +218,8 @@ pub fn tightened_for_estimation(
         .map(|s| {
             let r = s.radius - ce.max_norm_of_image(&s.selector)?;
             if r < 0.0 {
-                return Err(MpcError::Design(
-                    "a cone constraint is smaller than the estimation error".into(),
+                return Err(MpcError::TightenedSetEmpty(
+                    TightenedSet::ConeBelowEstimationError,
                 ));
             }
             Ok(crate::tightening::SocConstraint {

@@ -17,7 +17,7 @@
 
 use crate::cost::StageCost;
 use crate::design::{DesignSpec, RobustDesign};
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, SizeLimit, StructureDefect};
 use crate::policy::{nilpotent_gain, PolicySpec};
 use crate::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use crate::simulate::{simulate_with_problem, SimConfig};
@@ -114,9 +114,7 @@ pub fn dlyap(a: &DMatrix<f64>, w: &DMatrix<f64>) -> Result<DMatrix<f64>> {
         ));
     }
     if spectral_radius_bound(a) >= 1.0 {
-        return Err(MpcError::Design(
-            "the closed loop A + BK is not stable: no steady-state covariance (5.14)".into(),
-        ));
+        return Err(MpcError::Structure(StructureDefect::ClosedLoopUnstable));
     }
     let kron = a.kronecker(a);
     let m = DMatrix::identity(n * n, n * n) - kron;
@@ -124,7 +122,7 @@ pub fn dlyap(a: &DMatrix<f64>, w: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     let x = m
         .lu()
         .solve(&vec_w)
-        .ok_or_else(|| MpcError::Design("the Lyapunov equation (5.14) is singular".into()))?;
+        .ok_or(MpcError::Structure(StructureDefect::SingularLyapunov))?;
     let x = DMatrix::from_iterator(n, n, x.iter().copied());
     Ok((&x + x.transpose()) * 0.5)
 }
@@ -228,12 +226,10 @@ pub fn unconstrained_inputs(spec: &PredictionSpec) -> Result<Vec<DMatrix<f64>>> 
     let mut rhs = DMatrix::zeros(dim, nx);
     rhs.view_mut((0, 0), (nv, nx)).copy_from(&-&fm);
     rhs.view_mut((nv, 0), (nx, nx)).copy_from(&-&phi[n + 1]);
-    let sol = kkt.lu().solve(&rhs).ok_or_else(|| {
-        MpcError::Design(
-            "the unconstrained problem with x(N+1) = 0 has no unique solution: is (A, B) controllable in N+1 steps, and Q, R positive definite?"
-                .into(),
-        )
-    })?;
+    let sol = kkt
+        .lu()
+        .solve(&rhs)
+        .ok_or(MpcError::Structure(StructureDefect::NoUniqueUnconstrained))?;
     Ok((0..=n)
         .map(|j| sol.view((j * nu, 0), (nu, nx)).into_owned())
         .collect())
@@ -277,19 +273,21 @@ impl Predictor {
             }
         }
         if spec.horizon == 0 {
-            return Err(MpcError::Design("horizon N must be >= 1".into()));
+            return Err(MpcError::MustBeAtLeastOne { what: "horizon N" });
         }
         if !(spec.power.is_finite() && spec.power > 0.0) {
-            return Err(MpcError::Design(format!(
-                "interpolation power r must be > 0, got {}",
-                spec.power
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "interpolation power r".into(),
+                requirement: "> 0",
+                value: spec.power,
+            });
         }
         if !(spec.sigma.is_finite() && spec.sigma > 0.0) {
-            return Err(MpcError::Design(format!(
-                "sigma must be > 0, got {}",
-                spec.sigma
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "sigma".into(),
+                requirement: "> 0",
+                value: spec.sigma,
+            });
         }
         let k_h = nilpotent_gain(&spec.a, &spec.b)?;
         let acl_h = &spec.a + &spec.b * &k_h;
@@ -455,9 +453,7 @@ impl Predictor {
         let n = spec.horizon;
         let bits = nw * n;
         if bits > 20 {
-            return Err(MpcError::Design(format!(
-                "2^{bits} vertex combinations are too many to enumerate"
-            )));
+            return Err(MpcError::TooLarge(SizeLimit::VertexCombinations { bits }));
         }
         let ch = &spec.c + &spec.d * &self.k_h;
         let acl = &spec.a + &spec.b * &self.k_h;

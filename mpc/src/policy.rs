@@ -1,7 +1,7 @@
 //! Candidate control policies `u(j) = K(j) x(j)` used to tighten constraints
 //! (Remark 2.9) and the state transition matrices `L(j)` of eq. (2.9).
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, StructureDefect};
 use crate::linalg::{mat_pow, max_abs, pinv, rank};
 use nalgebra::DMatrix;
 
@@ -117,9 +117,10 @@ pub fn place_poles(a: &DMatrix<f64>, b: &DMatrix<f64>, poles: &[f64]) -> Result<
         return Err(dim_err("closed-loop poles", n, poles.len()));
     }
     let ctrb = crate::system::controllability_matrix(a, b);
-    let inv = ctrb.clone().try_inverse().ok_or_else(|| {
-        MpcError::Design("(A, B) is not controllable: poles cannot be placed".into())
-    })?;
+    let inv = ctrb
+        .clone()
+        .try_inverse()
+        .ok_or(MpcError::Structure(StructureDefect::PolesNotPlaceable))?;
     let mut phi = DMatrix::identity(n, n);
     for &p in poles {
         phi = &phi * (a - DMatrix::identity(n, n) * p);
@@ -163,10 +164,10 @@ pub fn nilpotent_gain(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>
         }
     }
     if chosen.len() < n {
-        return Err(MpcError::Structure(format!(
-            "(A, B) is not controllable (rank {} < {n}), so no nilpotent gain exists",
-            chosen.len()
-        )));
+        return Err(MpcError::Structure(StructureDefect::NoNilpotentGain {
+            rank: chosen.len(),
+            states: n,
+        }));
     }
     // Q = [b_i, A b_i, ..., A^{mu_i - 1} b_i] grouped by input.
     let mut qm = DMatrix::zeros(n, n);
@@ -177,9 +178,9 @@ pub fn nilpotent_gain(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>
             col += 1;
         }
     }
-    let qinv = qm
-        .try_inverse()
-        .ok_or_else(|| MpcError::Structure("controllability basis is singular".into()))?;
+    let qinv = qm.try_inverse().ok_or(MpcError::Structure(
+        StructureDefect::SingularControllabilityBasis,
+    ))?;
     let mut t = DMatrix::zeros(n, n);
     let mut last_rows = Vec::new();
     let mut sigma = 0;
@@ -198,10 +199,9 @@ pub fn nilpotent_gain(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>
         }
         last_rows.push(r - 1);
     }
-    let tinv = t
-        .clone()
-        .try_inverse()
-        .ok_or_else(|| MpcError::Structure("controllability form transform is singular".into()))?;
+    let tinv = t.clone().try_inverse().ok_or(MpcError::Structure(
+        StructureDefect::SingularControllabilityTransform,
+    ))?;
     let at = &t * a * &tinv;
     let bt = &t * b;
     let br = DMatrix::from_fn(last_rows.len(), m, |i, j| bt[(last_rows[i], j)]);
@@ -326,10 +326,12 @@ pub fn nilpotent_at_steps(
             .copy_from(&(mat_pow(a, steps - j - 1) * b));
     }
     if rank(&g) < n {
-        return Err(MpcError::Structure(format!(
-            "no {steps}-step nilpotent policy acting at steps {js:?}: the inputs at those steps reach only rank {} of {n} states (eq. 2.31)",
-            rank(&g)
-        )));
+        return Err(MpcError::Structure(StructureDefect::NilpotentStepsRank {
+            steps,
+            act_at: js,
+            rank: rank(&g),
+            states: n,
+        }));
     }
     let h = -pinv(&g) * mat_pow(a, steps);
     let mut gains = vec![DMatrix::zeros(m, n); steps];
@@ -340,9 +342,9 @@ pub fn nilpotent_at_steps(
             hj = h.view((c * m, 0), (m, n)).into_owned();
             let k = &hj * pinv(&phi);
             if max_abs(&(&k * &phi - &hj)) > 1e-8 * (1.0 + max_abs(&hj)) {
-                return Err(MpcError::Structure(format!(
-                    "the nilpotent inputs cannot be written as state feedback at step {j}: x({j}) does not determine x(0)"
-                )));
+                return Err(MpcError::Structure(StructureDefect::NotStateFeedback {
+                    step: j,
+                }));
             }
             *gain = k;
         }
@@ -436,11 +438,13 @@ mod tests {
         let b = DMatrix::from_row_slice(2, 1, &[1.0, 0.0]);
         assert!(matches!(
             nilpotent_gain(&a, &b),
-            Err(MpcError::Structure(_))
+            Err(MpcError::Structure(StructureDefect::NoNilpotentGain { .. }))
         ));
         assert!(matches!(
             nilpotent_at_steps(&a, &b, 2, &[0, 1]),
-            Err(MpcError::Structure(_))
+            Err(MpcError::Structure(
+                StructureDefect::NilpotentStepsRank { .. }
+            ))
         ));
     }
 }

@@ -1,6 +1,6 @@
 //! Linear systems (eq. 2.1, 2.3): discretisation, standard models and structural checks.
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, StructureDefect};
 use crate::linalg::{mat_pow, rank};
 use nalgebra::{DMatrix, DVector};
 
@@ -88,11 +88,11 @@ impl LinearSystem {
     pub fn require_controllable(&self, purpose: &str) -> Result<()> {
         let r = rank(&controllability_matrix(&self.a, &self.b));
         if r != self.nx() {
-            return Err(MpcError::Structure(format!(
-                "(A, B) is not controllable (controllability matrix rank {r} < {} states), \
-                 which {purpose} requires",
-                self.nx()
-            )));
+            return Err(MpcError::Structure(StructureDefect::Uncontrollable {
+                rank: r,
+                states: self.nx(),
+                purpose: purpose.to_string(),
+            }));
         }
         Ok(())
     }
@@ -131,9 +131,11 @@ pub fn zoh_terms(
         return Err(dim_err("continuous B rows", n, bc.nrows()));
     }
     if !tau.is_finite() || tau < 0.0 {
-        return Err(MpcError::Design(format!(
-            "time interval must be finite and >= 0, got {tau}"
-        )));
+        return Err(MpcError::OutOfRange {
+            what: "time interval".into(),
+            requirement: "finite and >= 0",
+            value: tau,
+        });
     }
     let m = bc.ncols();
     let mut aug = DMatrix::zeros(n + m, n + m);
@@ -168,9 +170,11 @@ pub fn propagate_piecewise(
     let mut x = x.clone();
     for &(tau, u) in segments {
         if !(tau.is_finite() && tau >= 0.0) {
-            return Err(MpcError::Design(format!(
-                "segment length must be finite and >= 0, got {tau}"
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "segment length".into(),
+                requirement: "finite and >= 0",
+                value: tau,
+            });
         }
         if tau == 0.0 {
             continue;
@@ -187,7 +191,11 @@ pub fn discretize_zoh(
     dt: f64,
 ) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     if dt <= 0.0 {
-        return Err(MpcError::Design(format!("time step must be > 0, got {dt}")));
+        return Err(MpcError::OutOfRange {
+            what: "time step".into(),
+            requirement: "> 0",
+            value: dt,
+        });
     }
     zoh_terms(ac, bc, dt)
 }
@@ -205,7 +213,11 @@ pub fn discretize_impulsive(ac: &DMatrix<f64>, dt: f64) -> Result<(DMatrix<f64>,
         ));
     }
     if dt <= 0.0 {
-        return Err(MpcError::Design(format!("time step must be > 0, got {dt}")));
+        return Err(MpcError::OutOfRange {
+            what: "time step".into(),
+            requirement: "> 0",
+            value: dt,
+        });
     }
     let a = (ac * dt).exp();
     let mut sel = DMatrix::zeros(n, n / 2);
@@ -245,9 +257,11 @@ pub fn hill_equations(omega: f64) -> DMatrix<f64> {
 /// the given period and time step (same time unit for both).
 pub fn hill_impulsive(orbit_period: f64, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     if !(orbit_period.is_finite() && orbit_period > 0.0) {
-        return Err(MpcError::Design(format!(
-            "orbit period must be > 0, got {orbit_period}"
-        )));
+        return Err(MpcError::OutOfRange {
+            what: "orbit period".into(),
+            requirement: "> 0",
+            value: orbit_period,
+        });
     }
     discretize_impulsive(
         &hill_equations(2.0 * std::f64::consts::PI / orbit_period),
@@ -259,9 +273,11 @@ pub fn hill_impulsive(orbit_period: f64, dt: f64) -> Result<(DMatrix<f64>, DMatr
 /// radial and in-track): the out-of-plane motion is decoupled (eq. 2.44).
 pub fn hill_in_plane_impulsive(orbit_period: f64, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     if !(orbit_period.is_finite() && orbit_period > 0.0) {
-        return Err(MpcError::Design(format!(
-            "orbit period must be > 0, got {orbit_period}"
-        )));
+        return Err(MpcError::OutOfRange {
+            what: "orbit period".into(),
+            requirement: "> 0",
+            value: orbit_period,
+        });
     }
     let full = hill_equations(2.0 * std::f64::consts::PI / orbit_period);
     let keep = [0usize, 1, 3, 4];

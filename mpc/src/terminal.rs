@@ -1,7 +1,7 @@
 //! Terminal constraint sets `X_F` (eq. 2.13), including the origin and the
 //! repeating-trajectory ("passive aperture") set of Proposition 2.1 / eq. (2.46).
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, EmptyTerminal, MpcError, Result, TerminalCheck};
 use crate::linalg::{mat_pow, max_abs, row, row_space_basis};
 use crate::policy::NILPOTENT_TOL;
 use crate::sets::{ConvexSet, HPolytope, SET_TOL};
@@ -88,15 +88,13 @@ pub fn terminal_set(
     let (lo, hi) = ConvexSet::image(l_n.clone(), w.clone())?.bounding_box()?;
     let lw_extent = lo.amax().max(hi.amax());
     let nilpotent = lw_extent <= NILPOTENT_TOL;
-    let need_nilpotent = |what: &str| -> Result<()> {
+    let need_nilpotent = |what: &'static str| -> Result<()> {
         if robust && !nilpotent {
-            return Err(MpcError::Design(format!(
-                "the {what} terminal set is only nominally invariant, so it needs a nilpotent candidate policy \
-                 with L(N) = 0 (Remark 2.8); this policy has max |L(N)| = {:.3e} and max |L(N) w| = {lw_extent:.3e} \
-                 over W. Use a nilpotent policy (nilpotent, nilpotent-steps, finite-horizon-lqr with M <= N) or a \
-                 robust invariant polytope",
-                max_abs(l_n)
-            )));
+            return Err(MpcError::NotNilpotent {
+                terminal: what,
+                max_l: max_abs(l_n),
+                max_lw: lw_extent,
+            });
         }
         Ok(())
     };
@@ -106,9 +104,9 @@ pub fn terminal_set(
             // κ = 0 keeps x = 0 and gives output 0, which must lie in Y(N) (2.14b).
             let v = outputs.violation(last, &DVector::zeros(outputs.rows.ncols()));
             if v > SET_TOL {
-                return Err(MpcError::Design(format!(
-                    "origin terminal set is not admissible: output 0 violates Y(N) by {v:.3e}"
-                )));
+                return Err(MpcError::TerminalInadmissible(
+                    TerminalCheck::OriginViolates { violation: v },
+                ));
             }
             let polytope = HPolytope::with_equalities(
                 DMatrix::zeros(0, nx),
@@ -125,9 +123,9 @@ pub fn terminal_set(
         TerminalSpec::PassiveAperture { period } => {
             need_nilpotent("passive-aperture")?;
             if *period == 0 {
-                return Err(MpcError::Design(
-                    "passive-aperture period N_R must be >= 1".into(),
-                ));
+                return Err(MpcError::MustBeAtLeastOne {
+                    what: "passive-aperture period N_R",
+                });
             }
             passive_aperture(a, c, outputs, *period)
         }
@@ -189,10 +187,7 @@ pub fn terminal_set(
                 set.clone()
             };
             if xf.is_empty()? {
-                return Err(MpcError::Design(
-                    "terminal set X_F = R ∼ L(N)W is empty: R is too small for the disturbance"
-                        .into(),
-                ));
+                return Err(MpcError::TerminalSetEmpty(EmptyTerminal::TooSmall));
             }
             let law = match gain {
                 None => TerminalLaw::Implicit,
@@ -239,11 +234,13 @@ pub fn passive_aperture(
         .iter()
         .find(|&&s| s > 1e-12 * smax && s <= PERIODICITY_RANK_TOL * smax)
     {
-        return Err(MpcError::Design(format!(
-            "passive aperture: A^{period} - I has a singular value {s:.3e} (relative {:.1e}) near the rank cut-off; \
-             N_R = {period} is not cleanly a period of the free motion",
-            s / smax
-        )));
+        return Err(MpcError::TerminalInadmissible(
+            TerminalCheck::AperturePeriod {
+                period,
+                singular_value: *s,
+                relative: s / smax,
+            },
+        ));
     }
     let e = row_space_basis(&periodicity, PERIODICITY_RANK_TOL);
     let p: &DMatrix<f64> = &outputs.rows;
@@ -259,9 +256,9 @@ pub fn passive_aperture(
             let nrm = r.norm();
             if nrm <= SET_TOL {
                 if q[i] < -SET_TOL {
-                    return Err(MpcError::Design(format!(
-                        "passive-aperture set is empty: Y(N) row {i} excludes a zero output"
-                    )));
+                    return Err(MpcError::TerminalSetEmpty(EmptyTerminal::ApertureRow {
+                        row: i,
+                    }));
                 }
                 continue;
             }
@@ -281,9 +278,7 @@ pub fn passive_aperture(
     let qv = DVector::from_iterator(rows.len(), rows.iter().map(|r| r.1));
     let poly = HPolytope::with_equalities(pm, qv, e.clone(), DVector::zeros(e.nrows()))?;
     if poly.is_empty()? {
-        return Err(MpcError::Design(
-            "passive-aperture terminal set is empty".into(),
-        ));
+        return Err(MpcError::TerminalSetEmpty(EmptyTerminal::Aperture));
     }
     let poly = poly.remove_redundant()?;
     Ok(TerminalSet {
@@ -335,10 +330,13 @@ fn verify_invariance(
             h += lw.support(&pi)?;
         }
         if h > r.q[i] + 1e-7 * (1.0 + r.q[i].abs()) {
-            return Err(MpcError::Design(format!(
-                "terminal polytope R is not robustly invariant under K_f: row {i} reaches {h:.6} > {:.6} (2.14a)",
-                r.q[i]
-            )));
+            return Err(MpcError::TerminalInadmissible(
+                TerminalCheck::NotInvariant {
+                    row: i,
+                    reach: h,
+                    bound: r.q[i],
+                },
+            ));
         }
     }
     // equalities E x = f of R must hold for every successor: E (A_cl R ⊕ L(N) W) = {f}
@@ -353,10 +351,14 @@ fn verify_invariance(
         }
         let tol = 1e-7 * (1.0 + r.f[i].abs());
         if hi > r.f[i] + tol || lo < r.f[i] - tol {
-            return Err(MpcError::Design(format!(
-                "terminal polytope R is not robustly invariant under K_f: equality row {i} ranges over [{lo:.6}, {hi:.6}], not {:.6} (2.14a)",
-                r.f[i]
-            )));
+            return Err(MpcError::TerminalInadmissible(
+                TerminalCheck::NotInvariantEquality {
+                    row: i,
+                    lo,
+                    hi,
+                    value: r.f[i],
+                },
+            ));
         }
     }
     let last = outputs.len() - 1;
@@ -371,19 +373,21 @@ fn verify_invariance(
     {
         let h = rs.max_norm_of_image(&(s * &ccl))?;
         if h > rad + 1e-7 {
-            return Err(MpcError::Design(format!(
-                "terminal polytope R is not admissible under K_f: cone {c_idx} of Y(N) reaches {h:.6} > {rad:.6} (2.14b; \
-                 for R in more than 2 dimensions this is a conservative bound)"
-            )));
+            return Err(MpcError::TerminalInadmissible(TerminalCheck::Cone {
+                cone: c_idx,
+                reach: h,
+                radius: rad,
+            }));
         }
     }
     for i in 0..outputs.rows.nrows() {
         let h = rs.support(&(ccl.transpose() * row(&outputs.rows, i)))?;
         if h > outputs.offsets[last][i] + 1e-7 {
-            return Err(MpcError::Design(format!(
-                "terminal polytope R is not admissible under K_f: output row {i} reaches {h:.6} > {:.6} in Y(N) (2.14b)",
-                outputs.offsets[last][i]
-            )));
+            return Err(MpcError::TerminalInadmissible(TerminalCheck::OutputRow {
+                row: i,
+                reach: h,
+                bound: outputs.offsets[last][i],
+            }));
         }
     }
     Ok(())

@@ -2,7 +2,7 @@
 //! disturbance scaling δ_max of Remark 2.6 (eq. 2.30), and the norm-bound
 //! approximation of Remark 2.7.
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, SetError};
 use crate::policy::CandidatePolicy;
 use crate::sets::{ConvexSet, HPolytope};
 use crate::solver::{solve_offline, Cone, ConicProblem, OfflineResult, Triplets};
@@ -64,10 +64,11 @@ impl OutputConstraints {
                 ));
             }
             if !(s.radius.is_finite() && s.radius > 0.0) {
-                return Err(MpcError::Design(format!(
-                    "second-order-cone constraint {k}: radius must be finite and > 0, got {}",
-                    s.radius
-                )));
+                return Err(MpcError::OutOfRange {
+                    what: format!("second-order-cone constraint {k}: radius"),
+                    requirement: "finite and > 0",
+                    value: s.radius,
+                });
             }
         }
         Ok(())
@@ -219,9 +220,9 @@ pub fn tightening_steps(
                 None => {
                     let h = w.support(&dir)?;
                     if !h.is_finite() {
-                        return Err(MpcError::Set(format!(
+                        return Err(MpcError::Set(SetError::Other(format!(
                             "support of W is {h} (empty or unbounded W)"
-                        )));
+                        ))));
                     }
                     h
                 }

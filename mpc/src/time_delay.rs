@@ -16,7 +16,7 @@
 //! independent gives (3.7).
 
 use crate::controller::RobustMpc;
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, TimingError};
 use crate::sets::{ConvexSet, SetSampler};
 use crate::system::zoh_terms;
 use crate::tightening::OutputConstraints;
@@ -53,14 +53,14 @@ impl DelayModel {
         delay: f64,
     ) -> Result<Self> {
         if !(period.is_finite() && period > 0.0) {
-            return Err(MpcError::Design(format!(
-                "the step length T must be > 0, got {period}"
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "the step length T".into(),
+                requirement: "> 0",
+                value: period,
+            });
         }
         if !(delay.is_finite() && (0.0..period).contains(&delay)) {
-            return Err(MpcError::Design(format!(
-                "Algorithm 3.2 needs a delay 0 <= D < T (D = {delay}, T = {period})"
-            )));
+            return Err(MpcError::Timing(TimingError::Delay { delay, period }));
         }
         let (a, b) = zoh_terms(ac, bc, period)?;
         let (_, g_t) = zoh_terms(ac, ec, period)?;
@@ -177,7 +177,7 @@ pub fn simulate_delay(
         .phi_d
         .clone()
         .try_inverse()
-        .ok_or_else(|| MpcError::Design("e^{A_c D} is singular".into()))?
+        .ok_or(MpcError::Timing(TimingError::SingularDelayMap))?
         * &x;
     let mut run = DelayRun {
         states: Vec::new(),

@@ -31,9 +31,11 @@ impl PointMass {
             ("force limit F", self.max_force),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(MpcError::Design(format!(
-                    "UAV {name} must be finite and > 0, got {v}"
-                )));
+                return Err(MpcError::OutOfRange {
+                    what: format!("UAV {name}"),
+                    requirement: "finite and > 0",
+                    value: v,
+                });
             }
         }
         if self.sides < 3 {

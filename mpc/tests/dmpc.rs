@@ -7,12 +7,14 @@ mod common;
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::cost::StageCost;
 use mpc::dmpc::{Dmpc, SubsystemSpec, TeamDesign, TeamSpec};
+use mpc::error::{TerminalCheck, TightenedSet};
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use mpc::solver::SolverSettings;
 use mpc::system::LinearSystem;
 use mpc::terminal::TerminalSpec;
 use mpc::tightening::{OutputConstraints, TighteningMethod};
+use mpc::MpcError;
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 
@@ -36,11 +38,11 @@ fn literal_force_reading_of_section_4_5_is_refused() {
         pairs: mpc::dmpc::PairCoupling::Outputs,
     })
     .unwrap();
-    let err = match TeamDesign::new(&spec, &[0, 1]) {
-        Err(e) => e.to_string(),
+    match TeamDesign::new(&spec, &[0, 1]) {
+        Err(MpcError::TightenedSetEmpty(TightenedSet::Team { .. })) => {}
+        Err(e) => panic!("expected an empty tightened set Y_k(j) of (4.7), got {e:?}"),
         Ok(_) => panic!("a design with empty tightened sets was accepted"),
-    };
-    assert!(err.contains("empty") && err.contains("too large"), "{err}");
+    }
 }
 
 struct Run {
@@ -242,7 +244,7 @@ fn the_literal_force_reading_is_refused() {
         .unwrap();
     }
     match TeamDesign::new(&spec, &[0, 1]) {
-        Err(mpc::MpcError::Design(m)) => assert!(m.contains("empty"), "{m}"),
+        Err(MpcError::TightenedSetEmpty(TightenedSet::Team { .. })) => {}
         other => panic!("expected an empty-set error, got {:?}", other.map(|_| ())),
     }
 }
@@ -607,7 +609,7 @@ fn terminal_polytopes_with_gains_for_teams() {
     }
     // R_p too large for the coupled row at step N: |x1 − x2| could reach 1.2 (4.10b)
     match TeamDesign::new(&scalar_pair(0.6, 0.0), &[0, 1]) {
-        Err(mpc::MpcError::Design(m)) => assert!(m.contains("4.10b"), "{m}"),
+        Err(MpcError::TerminalInadmissible(TerminalCheck::JointRow { .. })) => {}
         other => panic!(
             "expected a joint-admissibility error, got {:?}",
             other.map(|_| ())
@@ -635,7 +637,7 @@ fn joint_terminal_check_includes_cones() {
     };
     assert!(TeamDesign::new(&with_cone(0.2), &[0, 1]).is_ok());
     match TeamDesign::new(&with_cone(0.05), &[0, 1]) {
-        Err(mpc::MpcError::Design(m)) => assert!(m.contains("cone"), "{m}"),
+        Err(MpcError::TerminalInadmissible(TerminalCheck::JointCone { .. })) => {}
         other => panic!(
             "expected a cone admissibility error, got {:?}",
             other.map(|_| ())

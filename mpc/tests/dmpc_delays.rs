@@ -6,7 +6,9 @@
 
 use mpc::dmpc::delays::{simulate_delayed_team, ContinuousSubsystem, DelayedTeam, TeamTiming};
 use mpc::dmpc::{point_masses, MassesParams};
+use mpc::error::TimingError;
 use mpc::sets::{ConvexSet, SampleMode};
+use mpc::MpcError;
 use nalgebra::{DMatrix, DVector};
 
 /// The two masses as double integrators pushed by a force of up to `force`, with
@@ -98,10 +100,14 @@ fn algorithm_4_2_keeps_feasibility_and_the_true_constraints() {
 #[test]
 fn bad_timing_is_refused() {
     // subsystem 1 measures before subsystem 0 has applied its control
-    let err = team_with(0.05, [0.0, 0.2], [0.3, 0.65])
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("timing"), "{err}");
+    let err = team_with(0.05, [0.0, 0.2], [0.3, 0.65]).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            MpcError::Timing(TimingError::SubsystemOrder { subsystem: 1, .. })
+        ),
+        "{err:?}"
+    );
 }
 
 /// The plant's late-command integration: a command that changes nothing (u = u_prev) or

@@ -20,6 +20,7 @@ use mpc::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use mpc::system::LinearSystem;
 use mpc::terminal::TerminalSpec;
 use mpc::tightening::{OutputConstraints, TighteningMethod};
+use mpc::MpcError;
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use std::sync::Arc;
@@ -140,7 +141,10 @@ fn continuous_time_reading_of_the_poles_gives_an_empty_x_l() {
         &spec.disturbance,
         500,
     )
-    .unwrap_err()
-    .to_string();
-    assert!(err.contains("empty"), "{err}");
+    .unwrap_err();
+    // the iteration or the redundancy removal inside it finds the set empty
+    assert!(
+        matches!(&err, MpcError::Set(s) if s.is_empty_set()),
+        "{err:?}"
+    );
 }

@@ -13,6 +13,7 @@
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::cost::StageCost;
 use mpc::design::{DesignSpec, RobustDesign};
+use mpc::error::StructureDefect;
 use mpc::output_feedback::{
     box_half_widths, simulate_output_feedback, tightened_for_estimation, FiniteMemoryEstimator,
 };
@@ -21,6 +22,7 @@ use mpc::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use mpc::system::LinearSystem;
 use mpc::terminal::TerminalSpec;
 use mpc::tightening::{OutputConstraints, TighteningMethod};
+use mpc::MpcError;
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use std::sync::Arc;
@@ -218,8 +220,15 @@ fn unobservable_measurements_are_refused() {
     let s = setup();
     // velocity alone does not determine position
     let f = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
-    let err = FiniteMemoryEstimator::new(&s.system.a, &s.system.b, &f, 4)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("not observable"), "{err}");
+    let err = FiniteMemoryEstimator::new(&s.system.a, &s.system.b, &f, 4).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            MpcError::Structure(StructureDefect::Unobservable {
+                measurements: 4,
+                ..
+            })
+        ),
+        "{err:?}"
+    );
 }

@@ -5,9 +5,11 @@ mod common;
 
 use mpc::controller::ControllerOptions;
 use mpc::design::RobustDesign;
+use mpc::error::TerminalCheck;
 use mpc::sets::{SampleMode, SetSampler};
 use mpc::simulate::{simulate_run, SimConfig};
 use mpc::terminal::TerminalSpec;
+use mpc::MpcError;
 use nalgebra::DVector;
 use rand::SeedableRng;
 use std::sync::Arc;
@@ -76,7 +78,9 @@ fn inexact_aperture_period_is_refused() {
     spec.system =
         mpc::system::LinearSystem::new(a, b, spec.system.c.clone(), spec.system.d.clone()).unwrap();
     match RobustDesign::new(&spec) {
-        Err(mpc::MpcError::Design(m)) => assert!(m.contains("not cleanly a period"), "{m}"),
-        other => panic!("expected a design error, got {other:?}"),
+        Err(MpcError::TerminalInadmissible(TerminalCheck::AperturePeriod {
+            period: 90, ..
+        })) => {}
+        other => panic!("expected an inexact-period error, got {other:?}"),
     }
 }

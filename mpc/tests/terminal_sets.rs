@@ -6,6 +6,7 @@ use mpc::candidate::{candidate_solution, plan_violation, terminal_control, FEASI
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::cost::StageCost;
 use mpc::design::{DesignSpec, RobustDesign};
+use mpc::error::{EmptyTerminal, GivenSet, TerminalCheck};
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope, SampleMode, SetSampler};
 use mpc::system::LinearSystem;
@@ -103,23 +104,27 @@ fn invariant_polytope_with_gain_is_accepted_and_robust() {
 fn non_invariant_polytope_is_rejected() {
     // a = 1.5 with K_f = 0 expands R: (2.14a) fails
     match RobustDesign::new(&spec(1.5, Some(DMatrix::zeros(2, 2)), 1.0)) {
-        Err(MpcError::Design(msg)) => assert!(msg.contains("not robustly invariant"), "{msg}"),
+        Err(MpcError::TerminalInadmissible(
+            TerminalCheck::NotInvariant { .. } | TerminalCheck::NotInvariantEquality { .. },
+        )) => {}
         Err(MpcError::DisturbanceTooLarge { .. }) => panic!("unexpected: disturbance too large"),
         other => panic!("expected a design error, got {other:?}"),
     }
     // a terminal gain pushing the input out of Y(N) fails (2.14b)
     let k = DMatrix::identity(2, 2) * -1.2;
     match RobustDesign::new(&spec(0.5, Some(k), 1.0)) {
-        Err(MpcError::Design(msg)) => assert!(
-            msg.contains("not admissible") || msg.contains("invariant"),
-            "{msg}"
-        ),
-        other => panic!("expected a design error, got {other:?}"),
+        Err(MpcError::TerminalInadmissible(
+            TerminalCheck::OutputRow { .. }
+            | TerminalCheck::Cone { .. }
+            | TerminalCheck::NotInvariant { .. }
+            | TerminalCheck::NotInvariantEquality { .. },
+        )) => {}
+        other => panic!("expected a (2.14) error, got {other:?}"),
     }
     // a set too small for L(N) W
     match RobustDesign::new(&spec(0.5, None, 0.01)) {
-        Err(MpcError::Design(msg)) => assert!(msg.contains("empty"), "{msg}"),
-        other => panic!("expected a design error, got {other:?}"),
+        Err(MpcError::TerminalSetEmpty(EmptyTerminal::TooSmall)) => {}
+        other => panic!("expected an empty X_F, got {other:?}"),
     }
 }
 
@@ -193,7 +198,7 @@ fn terminal_checks_include_cones() {
     assert!(RobustDesign::new(&with_cone(Some(DMatrix::identity(2, 2) * -0.5))).is_ok());
     // K_f = −0.9 I: ‖0.9 x‖₂ reaches 1.27 > 0.9 at the corners — refused
     match RobustDesign::new(&with_cone(Some(DMatrix::identity(2, 2) * -0.9))) {
-        Err(MpcError::Design(msg)) => assert!(msg.contains("cone"), "{msg}"),
+        Err(MpcError::TerminalInadmissible(TerminalCheck::Cone { .. })) => {}
         other => panic!("expected a cone error, got {other:?}"),
     }
     // implicit κ: candidates stay feasible including the cone
@@ -211,10 +216,16 @@ fn empty_sets_are_refused() {
         )
         .unwrap(),
     );
-    assert!(matches!(RobustDesign::new(&s), Err(MpcError::Design(m)) if m.contains("W is empty")));
+    assert!(matches!(
+        RobustDesign::new(&s),
+        Err(MpcError::EmptyGivenSet(GivenSet::Disturbance))
+    ));
     let mut s = spec(0.5, None, 1.0);
     s.constraints.polytope.q[0] = -5.0; // y1 <= -5 and y1 >= -2
-    assert!(matches!(RobustDesign::new(&s), Err(MpcError::Design(m)) if m.contains("Y is empty")));
+    assert!(matches!(
+        RobustDesign::new(&s),
+        Err(MpcError::EmptyGivenSet(GivenSet::OutputConstraints))
+    ));
 }
 
 /// A candidate that cannot be built (nominal MPC: the shifted terminal state may leave R,

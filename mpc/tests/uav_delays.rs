@@ -4,12 +4,14 @@
 
 mod common;
 
+use mpc::error::TimingError;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
 use mpc::team_kind::uav::UavTeam;
 use mpc::team_kind::uav_delayed::TrueDelayedUavs;
 use mpc::team_kind::{run_in_process, TrueTeam};
 use mpc::uav_team::{UavTeamDesign, UavTiming};
+use mpc::MpcError;
 use nalgebra::DVector;
 
 /// UAV p measured at `p·slot`, commanded `allowance` later.
@@ -89,10 +91,11 @@ fn position_errors_at_the_common_instants_by_hand() {
         apply: vec![0.2, 0.1, 0.9],
         ..slots(3, 0.22, 0.2, [0.0; 4])
     };
-    let err = UavTeamDesign::with_timing(&spec, &bad)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("timing of UAV 1"), "{err}");
+    let err = UavTeamDesign::with_timing(&spec, &bad).unwrap_err();
+    assert!(
+        matches!(err, MpcError::Timing(TimingError::UavOrder { uav: 1, .. })),
+        "{err:?}"
+    );
 }
 
 /// Theorem 4.1 with delays: from the initial plans on, every UAV's candidate (2.52) is a

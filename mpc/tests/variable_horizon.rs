@@ -4,11 +4,13 @@
 //! (2.52) alone keeps the loop feasible (the anytime fallback), and random starts under
 //! worst-case disturbances stay feasible and reach the target (Theorems 2.3, 2.4).
 
+use mpc::error::{InputError, TightenedSet};
 use mpc::milp::{solve_milp, Milp, MilpSettings, MilpStatus};
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope, SampleMode};
 use mpc::system::{double_integrator, LinearSystem};
 use mpc::variable_horizon::{simulate_vh, VhController, VhDesign, VhSpec};
+use mpc::MpcError;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
@@ -170,8 +172,11 @@ fn designs_that_cannot_work_are_refused() {
     // a target narrower than the disturbance's spread
     let mut s = spec(0.0, 0.05);
     s.target = HPolytope::new(s.target.p.clone(), DVector::from_vec(vec![5.001, -4.999])).unwrap();
-    let e = VhDesign::new(&s).unwrap_err().to_string();
-    assert!(e.contains("Q(") && e.contains("empty"), "{e}");
+    let e = VhDesign::new(&s).unwrap_err();
+    assert!(
+        matches!(e, MpcError::TightenedSetEmpty(TightenedSet::Target { .. })),
+        "{e:?}"
+    );
     // no input limits: no big-M
     let mut s = spec(0.0, 0.05);
     s.constraints = HPolytope::new(
@@ -179,8 +184,14 @@ fn designs_that_cannot_work_are_refused() {
         DVector::from_vec(vec![1.0, 1.0]),
     )
     .unwrap();
-    let e = VhDesign::new(&s).unwrap_err().to_string();
-    assert!(e.contains("big-M") && e.contains("input 0"), "{e}");
+    let e = VhDesign::new(&s).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            MpcError::InvalidInput(InputError::BigMUnbounded { input: 0 })
+        ),
+        "{e:?}"
+    );
     // γ so large that the cost need not fall (λ ≤ 0): no completion bound
     let d = VhDesign::new(&spec(1e3, 0.05)).unwrap();
     assert!(d.lambda <= 0.0 && d.completion_bound(10.0).is_none());

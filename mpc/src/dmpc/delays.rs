@@ -14,7 +14,7 @@
 
 use super::algorithm::Dmpc;
 use super::team::{SubsystemSpec, TeamDesign, TeamSpec};
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, TimingError};
 use crate::sets::{ConvexSet, SampleMode, SetSampler};
 use crate::solver::SolverSettings;
 use crate::system::{zoh_terms, LinearSystem};
@@ -84,10 +84,14 @@ impl DelayedTeam {
         for (i, &p) in order.iter().enumerate() {
             let (t, tb) = (timing.measure[p], timing.apply[p]);
             if !(t >= prev_apply && t < tb && tb < timing.period) {
-                return Err(MpcError::Design(format!(
-                    "timing of subsystem {p} (position {i}): need t̄_prev ≤ t_p < t̄_p < T, got t_p = {t}, t̄_p = {tb}, t̄_prev = {prev_apply}, T = {}",
-                    timing.period
-                )));
+                return Err(MpcError::Timing(TimingError::SubsystemOrder {
+                    subsystem: p,
+                    position: i,
+                    measure: t,
+                    apply: tb,
+                    prev_apply,
+                    period: timing.period,
+                }));
             }
             prev_apply = tb;
         }
@@ -211,7 +215,7 @@ impl DelayedTeam {
             .phi_d
             .clone()
             .try_inverse()
-            .ok_or_else(|| MpcError::Design("singular e^{A_c D}".into()))?;
+            .ok_or(MpcError::Timing(TimingError::SingularTeamDelayMap))?;
         Ok(inv * x0)
     }
 
@@ -256,10 +260,10 @@ impl DelayedTeam {
             });
         }
         if !(late.is_finite() && late > 0.0 && late < self.timing.period) {
-            return Err(MpcError::Design(format!(
-                "a command late by {late} is outside the step of {}",
-                self.timing.period
-            )));
+            return Err(MpcError::Timing(TimingError::CommandTooLate {
+                late,
+                period: self.timing.period,
+            }));
         }
         // E_c = B_c: the force adds to the control
         let (before, after) = (u_prev + w, u + w);

@@ -62,16 +62,20 @@ pub fn point_masses(m: &MassesParams) -> Result<TeamSpec> {
         ("separation", m.separation),
     ] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(MpcError::Design(format!(
-                "masses: {name} must be finite and > 0, got {v}"
-            )));
+            return Err(MpcError::OutOfRange {
+                what: format!("masses: {name}"),
+                requirement: "finite and > 0",
+                value: v,
+            });
         }
     }
     for (name, v) in [("kick", m.kick), ("force", m.force)] {
         if !(v.is_finite() && v >= 0.0) {
-            return Err(MpcError::Design(format!(
-                "masses: {name} must be finite and >= 0, got {v}"
-            )));
+            return Err(MpcError::OutOfRange {
+                what: format!("masses: {name}"),
+                requirement: "finite and >= 0",
+                value: v,
+            });
         }
     }
     let p = m.count;

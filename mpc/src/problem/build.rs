@@ -8,7 +8,7 @@ use super::rows::{cone_rows, redundant_row_mask, RowBlock};
 use super::{Formulation, MpcProblem, MAX_BUILD_ENTRIES, PRUNE_MAX_ROWS};
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
-use crate::error::Result;
+use crate::error::{Result, SizeLimit};
 use crate::linalg::row;
 use crate::solver::{Cone, ConicProblem, Triplets};
 use crate::system::LinearSystem;
@@ -181,10 +181,13 @@ impl Layout {
         let rows = n1 * rows_per_step as u128 + terminal_rows as u128;
         let entries = rows * (2 * nv + nt) + 2 * (n1 + 1) * self.nx as u128 * nv;
         if entries > MAX_BUILD_ENTRIES {
-            return Err(crate::MpcError::Design(format!(
-                "the MPC problem for horizon N = {n} ({nv} variables, about {rows} constraint rows) needs about {entries} dense coefficients ({:.1} GB) to build, more than the {MAX_BUILD_ENTRIES} allowed: shorten the horizon",
-                entries as f64 * 8e-9
-            )));
+            return Err(crate::MpcError::TooLarge(SizeLimit::Problem {
+                horizon: n,
+                variables: nv,
+                rows,
+                entries,
+                limit: MAX_BUILD_ENTRIES,
+            }));
         }
         Ok(())
     }

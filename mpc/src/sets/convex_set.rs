@@ -2,7 +2,7 @@
 
 use super::lifted::Lifted;
 use super::HPolytope;
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, SetError};
 use nalgebra::{DMatrix, DVector};
 
 /// Most vertices a vertex enumeration may produce (guards `2^n` blow-ups).
@@ -65,7 +65,9 @@ impl ConvexSet {
             return Err(dim_err("Minkowski sum operand", d, p.dim()));
         }
         if parts.is_empty() {
-            return Err(MpcError::Set("Minkowski sum of no sets".into()));
+            return Err(MpcError::Set(SetError::Other(
+                "Minkowski sum of no sets".into(),
+            )));
         }
         Ok(ConvexSet::Sum(parts))
     }
@@ -96,18 +98,18 @@ impl ConvexSet {
                 if let Some(i) = (0..lower.len()).find(|&i| {
                     !(lower[i].is_finite() && upper[i].is_finite() && lower[i] <= upper[i])
                 }) {
-                    return Err(MpcError::Set(format!(
+                    return Err(MpcError::Set(SetError::Other(format!(
                         "box coordinate {i}: need finite lower <= upper, got [{}, {}]",
                         lower[i], upper[i]
-                    )));
+                    ))));
                 }
                 Ok(())
             }
             ConvexSet::Ball { radius, .. } => {
                 if !(radius.is_finite() && *radius >= 0.0) {
-                    return Err(MpcError::Set(format!(
+                    return Err(MpcError::Set(SetError::Other(format!(
                         "ball radius must be finite and >= 0, got {radius}"
-                    )));
+                    ))));
                 }
                 Ok(())
             }
@@ -226,10 +228,10 @@ impl ConvexSet {
                 let n = lower.len();
                 let free: Vec<usize> = (0..n).filter(|&i| upper[i] > lower[i]).collect();
                 if free.len() > 16 {
-                    return Err(MpcError::Set(format!(
+                    return Err(MpcError::Set(SetError::Other(format!(
                         "box with {} free coordinates has too many vertices",
                         free.len()
-                    )));
+                    ))));
                 }
                 (0..(1usize << free.len()))
                     .map(|mask| {
@@ -244,7 +246,9 @@ impl ConvexSet {
                     .collect()
             }
             ConvexSet::Ball { .. } => {
-                return Err(MpcError::Set("a ball has no finite vertex set".into()));
+                return Err(MpcError::Set(SetError::Other(
+                    "a ball has no finite vertex set".into(),
+                )));
             }
             ConvexSet::Polytope(p) => p.vertices_2d()?,
             ConvexSet::Image { map, set } => set.vertices()?.iter().map(|v| map * v).collect(),
@@ -253,9 +257,9 @@ impl ConvexSet {
                 for p in parts {
                     let vs = p.vertices()?;
                     if acc.len() * vs.len() > MAX_VERTICES {
-                        return Err(MpcError::Set(
+                        return Err(MpcError::Set(SetError::Other(
                             "Minkowski sum has too many vertex combinations".into(),
-                        ));
+                        )));
                     }
                     acc = acc
                         .iter()
@@ -269,9 +273,9 @@ impl ConvexSet {
                 for p in parts {
                     let vs = p.vertices()?;
                     if acc.len() * vs.len() > MAX_VERTICES {
-                        return Err(MpcError::Set(
+                        return Err(MpcError::Set(SetError::Other(
                             "Cartesian product has too many vertex combinations".into(),
-                        ));
+                        )));
                     }
                     acc = acc
                         .iter()

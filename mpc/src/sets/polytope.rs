@@ -1,7 +1,7 @@
 //! H-polytopes `{x : P x ≤ q, E x = f}`.
 
 use super::{ConvexSet, SET_TOL};
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, SetError};
 use crate::linalg::{row, vstack};
 use crate::solver::{solve_lp, OfflineResult};
 use nalgebra::{DMatrix, DVector};
@@ -52,7 +52,9 @@ impl HPolytope {
             .chain(f.iter())
             .any(|v| v.is_nan())
         {
-            return Err(MpcError::Set("polytope data contains NaN".into()));
+            return Err(MpcError::Set(SetError::Other(
+                "polytope data contains NaN".into(),
+            )));
         }
         let e = if e.nrows() == 0 {
             DMatrix::zeros(0, p.ncols())
@@ -110,10 +112,10 @@ impl HPolytope {
     pub fn support(&self, c: &DVector<f64>) -> Result<f64> {
         let h = self.support_extended(c)?;
         if h == f64::INFINITY {
-            return Err(MpcError::Set(format!(
+            return Err(MpcError::Set(SetError::Other(format!(
                 "polytope is unbounded in direction {:?}",
                 c.as_slice()
-            )));
+            ))));
         }
         Ok(h)
     }
@@ -183,9 +185,9 @@ impl HPolytope {
                 Ok(Some((DVector::from_column_slice(&x[..n]), x[n])))
             }
             OfflineResult::Infeasible => Ok(None),
-            OfflineResult::Unbounded => Err(MpcError::Set(
+            OfflineResult::Unbounded => Err(MpcError::Set(SetError::Other(
                 "Chebyshev ball is unbounded (set is unbounded)".into(),
-            )),
+            ))),
         }
     }
 
@@ -211,10 +213,10 @@ impl HPolytope {
             let hi = s.support(&r)?;
             let lo = -s.support(&(-&r))?;
             if hi - lo > SET_TOL * (1.0 + r.norm()) {
-                return Err(MpcError::Set(format!(
-                    "Pontryagin difference is empty: the subtracted set spreads {:.3e} along equality row {i}",
-                    hi - lo
-                )));
+                return Err(MpcError::Set(SetError::PontryaginEmpty {
+                    spread: hi - lo,
+                    row: i,
+                }));
             }
             f[i] -= 0.5 * (hi + lo);
         }
@@ -251,10 +253,10 @@ impl HPolytope {
             let nrm = self.p.row(i).norm();
             if nrm <= SET_TOL {
                 if self.q[i] < -SET_TOL {
-                    return Err(MpcError::Set(format!(
-                        "set is empty: row {i} reads 0 <= {}",
-                        self.q[i]
-                    )));
+                    return Err(MpcError::Set(SetError::EmptyRow {
+                        row: i,
+                        offset: self.q[i],
+                    }));
                 }
             } else {
                 keep.push(i);
@@ -280,9 +282,7 @@ impl HPolytope {
                     active.remove(idx);
                 }
                 OfflineResult::Infeasible => {
-                    return Err(MpcError::Set(
-                        "set is empty (redundancy removal found no feasible point)".into(),
-                    ));
+                    return Err(MpcError::Set(SetError::EmptyAfterRedundancy));
                 }
                 _ => idx += 1,
             }
@@ -296,11 +296,11 @@ impl HPolytope {
     /// (for plots). Empty vector if the set is empty.
     pub fn vertices_2d(&self) -> Result<Vec<DVector<f64>>> {
         if self.dim() != 2 || self.e.nrows() > 0 {
-            return Err(MpcError::Set(format!(
+            return Err(MpcError::Set(SetError::Other(format!(
                 "2-D vertex enumeration needs a 2-D polytope without equalities (dimension {}, {} equalities)",
                 self.dim(),
                 self.e.nrows()
-            )));
+            ))));
         }
         let m = self.p.nrows();
         let scale = self.q.iter().fold(1.0_f64, |a, v| a.max(v.abs()));

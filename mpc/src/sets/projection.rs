@@ -9,7 +9,7 @@
 //! the state dimensions (≤ 4) and horizons of Section 2.5.3.
 
 use super::{ConvexSet, HPolytope, SET_TOL};
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, SetError};
 use crate::solver::{solve_lp, OfflineResult};
 use nalgebra::{DMatrix, DVector};
 
@@ -26,10 +26,7 @@ fn normalise(p: &DMatrix<f64>, q: &DVector<f64>) -> Result<(DMatrix<f64>, DVecto
         let nrm = p.row(i).norm();
         if nrm <= SET_TOL {
             if q[i] < -SET_TOL * (1.0 + q[i].abs()) {
-                return Err(MpcError::Set(format!(
-                    "the set is empty (a row reads 0 ≤ {:.3e})",
-                    q[i]
-                )));
+                return Err(MpcError::Set(SetError::ProjectionEmptyRow { offset: q[i] }));
             }
             continue;
         }
@@ -70,10 +67,9 @@ fn normalise_equalities(
         let nrm = e.row(i).norm();
         if nrm <= SET_TOL {
             if f[i].abs() > SET_TOL * (1.0 + f[i].abs()) {
-                return Err(MpcError::Set(format!(
-                    "the set is empty (an equality reads 0 = {:.3e})",
-                    f[i]
-                )));
+                return Err(MpcError::Set(SetError::ProjectionEmptyEquality {
+                    offset: f[i],
+                }));
             }
             continue;
         }
@@ -140,9 +136,9 @@ fn fourier_motzkin(poly: &HPolytope, k: usize) -> Result<HPolytope> {
     }
     let count = zero.len() + pos.len() * neg.len();
     if count > FM_MAX_ROWS {
-        return Err(MpcError::Set(format!(
+        return Err(MpcError::Set(SetError::Other(format!(
             "projection: eliminating one variable would create {count} rows (limit {FM_MAX_ROWS})"
-        )));
+        ))));
     }
     let mut rows: Vec<Vec<f64>> = Vec::with_capacity(count);
     let mut rhs: Vec<f64> = Vec::with_capacity(count);
@@ -176,16 +172,16 @@ impl HPolytope {
     pub fn project(&self, keep: &[usize]) -> Result<HPolytope> {
         let n = self.dim();
         if keep.iter().any(|&k| k >= n) || keep.is_empty() {
-            return Err(MpcError::Set(format!(
+            return Err(MpcError::Set(SetError::Other(format!(
                 "projection onto {keep:?}: coordinates must be among 0..{n}"
-            )));
+            ))));
         }
         let mut seen = vec![false; n];
         for &k in keep {
             if std::mem::replace(&mut seen[k], true) {
-                return Err(MpcError::Set(format!(
+                return Err(MpcError::Set(SetError::Other(format!(
                     "projection onto {keep:?}: repeated coordinate {k}"
-                )));
+                ))));
             }
         }
         // move the kept coordinates first, in order
@@ -384,16 +380,19 @@ impl HPolytope {
             return Ok(0.0);
         }
         if !self.is_bounded()? {
-            return Err(MpcError::Set("volume of an unbounded polytope".into()));
+            return Err(MpcError::Set(SetError::Other(
+                "volume of an unbounded polytope".into(),
+            )));
         }
         let poly = self.remove_redundant()?;
         if let Some(v) = poly.box_volume() {
             return Ok(v);
         }
         if n > MAX_VOLUME_DIM {
-            return Err(MpcError::Set(format!(
-                "volume in {n} dimensions: the exact facet recursion used here grows like n!·rows^n                  (7 dimensions took 38 s), so it is computed up to {MAX_VOLUME_DIM} dimensions;                  axis-aligned boxes in any dimension"
-            )));
+            return Err(MpcError::Set(SetError::VolumeDimension {
+                dim: n,
+                limit: MAX_VOLUME_DIM,
+            }));
         }
         match n {
             0 => Ok(0.0),
@@ -511,9 +510,7 @@ impl ConvexSet {
             ConvexSet::Image { map, set } => set.to_polytope()?.image(map),
             ConvexSet::Sum(parts) => {
                 let mut it = parts.iter();
-                let first = it
-                    .next()
-                    .ok_or_else(|| MpcError::Set("empty Minkowski sum".into()))?;
+                let first = it.next().ok_or(MpcError::Set(SetError::EmptyMinkowski))?;
                 let mut acc = first.to_polytope()?;
                 for s in it {
                     acc = acc.minkowski_sum(&s.to_polytope()?)?;
@@ -543,9 +540,9 @@ impl ConvexSet {
                 }
                 HPolytope::with_equalities(p, DVector::from_vec(q), e, DVector::from_vec(f))
             }
-            ConvexSet::Ball { .. } => Err(MpcError::Set(
+            ConvexSet::Ball { .. } => Err(MpcError::Set(SetError::Other(
                 "a ball has no H-representation; use a polytope approximation".into(),
-            )),
+            ))),
         }
     }
 }

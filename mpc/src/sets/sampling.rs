@@ -2,7 +2,7 @@
 //! (the worst-case "vertices" mode).
 
 use super::{ConvexSet, HPolytope};
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, SetError};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 
@@ -85,24 +85,24 @@ fn build(set: &ConvexSet, mode: SampleMode) -> Result<Node> {
         (ConvexSet::Polytope(p), SampleMode::Uniform) => {
             let (lo, hi) = set.bounding_box()?;
             if p.e.nrows() > 0 {
-                return Err(MpcError::Set("uniform sampling of a polytope with equalities is not supported; give the disturbance as a linear image of a box".into()));
+                return Err(MpcError::Set(SetError::Other("uniform sampling of a polytope with equalities is not supported; give the disturbance as a linear image of a box".into())));
             }
             if let Some((_, r)) = p.chebyshev_center()? {
                 if r <= 1e-9 * (&hi - &lo).amax().max(1.0) {
-                    return Err(MpcError::Set(
+                    return Err(MpcError::Set(SetError::Other(
                         "cannot sample uniformly from a polytope without interior".into(),
-                    ));
+                    )));
                 }
             } else {
-                return Err(MpcError::Set("cannot sample from an empty polytope".into()));
+                return Err(MpcError::Set(SetError::SampleEmpty));
             }
             // rejection from the bounding box must accept often enough to terminate
             let volume_ratio = acceptance_estimate(p, &lo, &hi);
             if volume_ratio < 1e-4 {
-                return Err(MpcError::Set(format!(
+                return Err(MpcError::Set(SetError::Other(format!(
                     "polytope fills only {volume_ratio:.1e} of its bounding box: too thin for rejection sampling; \
                      give the disturbance as a linear image of a box"
-                )));
+                ))));
             }
             Node::Rejection(p.clone(), lo, hi)
         }
@@ -112,7 +112,7 @@ fn build(set: &ConvexSet, mode: SampleMode) -> Result<Node> {
 
 fn finite(vertices: Vec<DVector<f64>>) -> Result<Node> {
     if vertices.is_empty() {
-        return Err(MpcError::Set("cannot draw vertices of an empty set".into()));
+        return Err(MpcError::Set(SetError::VerticesOfEmpty));
     }
     Ok(Node::Finite(vertices))
 }

@@ -29,7 +29,7 @@
 //! goal box. (Without delays the team keeps the rule of Section 4.6: a UAV leaves when
 //! its state is in its goal box.) Its last command says so, and the plant checks it.
 
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, TimingError};
 use crate::sets::{ConvexSet, HPolytope};
 use crate::system::zoh_terms;
 use crate::tightening::{tightening_steps, OutputConstraints, TighteningMethod};
@@ -133,19 +133,21 @@ impl UavDelays {
             ));
         }
         if timing.noise.len() != 4 || timing.noise.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-            return Err(MpcError::Design(format!(
-                "UAV measurement noise needs 4 finite half-widths >= 0 (r_x, r_y, v_x, v_y), got {:?}",
-                timing.noise.as_slice()
-            )));
+            return Err(MpcError::Timing(TimingError::UavNoise {
+                noise: timing.noise.as_slice().to_vec(),
+            }));
         }
         let mut prev_apply = 0.0;
         for p in 0..np {
             let (t, tb) = (timing.measure[p], timing.apply[p]);
             if !(t.is_finite() && tb.is_finite() && t >= prev_apply && t < tb && tb < period) {
-                return Err(MpcError::Design(format!(
-                    "timing of UAV {p}: need t̄_(p−1) ≤ t_p < t̄_p < T (UAVs plan in index order), \
-                     got t_p = {t}, t̄_p = {tb}, t̄_(p−1) = {prev_apply}, T = {period}"
-                )));
+                return Err(MpcError::Timing(TimingError::UavOrder {
+                    uav: p,
+                    measure: t,
+                    apply: tb,
+                    prev_apply,
+                    period,
+                }));
             }
             prev_apply = tb;
         }

@@ -112,9 +112,11 @@ impl UavTeamDesign {
             ("plan separation L′", spec.plan_separation),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(MpcError::Design(format!(
-                    "UAV team {name} must be finite and >= 0, got {v}"
-                )));
+                return Err(MpcError::OutOfRange {
+                    what: format!("UAV team {name}"),
+                    requirement: "finite and >= 0",
+                    value: v,
+                });
             }
         }
         if spec.plan_separation < spec.separation {

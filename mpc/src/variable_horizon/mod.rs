@@ -31,7 +31,7 @@
 //! current state at each solve: the smallest valid M for that bound, never a magic
 //! constant. If `Y` does not bound the inputs, the design is refused.
 
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, GivenSet, InputError, MpcError, Result, TightenedSet};
 use crate::policy::{CandidatePolicy, PolicySpec};
 use crate::sets::{ConvexSet, HPolytope};
 use crate::system::LinearSystem;
@@ -110,13 +110,14 @@ impl VhDesign {
         let (nx, nu, ny) = (sys.nx(), sys.nu(), sys.ny());
         let n = spec.horizon;
         if n == 0 {
-            return Err(MpcError::Design("horizon N must be >= 1".into()));
+            return Err(MpcError::MustBeAtLeastOne { what: "horizon N" });
         }
         if !(spec.gamma.is_finite() && spec.gamma >= 0.0) {
-            return Err(MpcError::Design(format!(
-                "the control weight γ must be finite and >= 0, got {}",
-                spec.gamma
-            )));
+            return Err(MpcError::OutOfRange {
+                what: "the control weight γ".into(),
+                requirement: "finite and >= 0",
+                value: spec.gamma,
+            });
         }
         spec.disturbance.validate_disturbance(nx)?;
         if spec.constraints.dim() != ny {
@@ -134,7 +135,7 @@ impl VhDesign {
             ));
         }
         if spec.target.is_empty()? {
-            return Err(MpcError::Design("the target set Q is empty".into()));
+            return Err(MpcError::EmptyGivenSet(GivenSet::Target));
         }
         if matches!(
             spec.policy,
@@ -172,9 +173,9 @@ impl VhDesign {
         for (j, q) in target_offsets.iter().enumerate().skip(1) {
             let qj = HPolytope::new(spec.target.p.clone(), q.clone())?;
             if qj.is_empty()? {
-                return Err(MpcError::Design(format!(
-                    "the tightened target set Q({j}) of (2.51) is empty: the disturbance is too large for this target"
-                )));
+                return Err(MpcError::TightenedSetEmpty(TightenedSet::Target {
+                    step: j,
+                }));
             }
         }
         // Y(j) is empty when no state and input meet it: {(x, u) : P (C x + D u) ≤ q(j)}
@@ -182,9 +183,9 @@ impl VhDesign {
         let pcd = crate::linalg::hstack(&[&pc0, &pd0]);
         for j in 0..=n {
             if HPolytope::new(pcd.clone(), outputs.offsets[j].clone())?.is_empty()? {
-                return Err(MpcError::Design(format!(
-                    "the tightened constraint set Y({j}) of (2.8) is empty: the disturbance is too large for these constraints"
-                )));
+                return Err(MpcError::TightenedSetEmpty(TightenedSet::Constraints {
+                    step: j,
+                }));
             }
         }
         // obstacles: each face moves out by the support of −E L(i) W, summed over i < j
@@ -221,10 +222,11 @@ impl VhDesign {
                     exact,
                 )?;
                 if !(obs.path_margin.is_finite() && obs.path_margin >= 0.0) {
-                    return Err(MpcError::Design(format!(
-                        "the obstacle path margin must be finite and >= 0, got {}",
-                        obs.path_margin
-                    )));
+                    return Err(MpcError::OutOfRange {
+                        what: "the obstacle path margin".into(),
+                        requirement: "finite and >= 0",
+                        value: obs.path_margin,
+                    });
                 }
                 let mut h = vec![o.q.add_scalar(obs.path_margin)];
                 for s in &steps.rows {
@@ -254,9 +256,9 @@ impl VhDesign {
             let up = u_set.support_extended(&e)?;
             let down = u_set.support_extended(&(-&e))?;
             if !(up.is_finite() && down.is_finite()) {
-                return Err(MpcError::Design(format!(
-                    "variable-horizon MPC sizes its big-M from the input limits, but the constraints Y do not bound input {m} (add rows on u alone)"
-                )));
+                return Err(MpcError::InvalidInput(InputError::BigMUnbounded {
+                    input: m,
+                }));
             }
             lo[m] = -down;
             hi[m] = up;

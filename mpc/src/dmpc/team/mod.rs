@@ -68,7 +68,7 @@ impl TeamDesign {
         }
         check_order(order, np)?;
         if spec.horizon == 0 {
-            return Err(MpcError::Design("horizon N must be >= 1".into()));
+            return Err(MpcError::MustBeAtLeastOne { what: "horizon N" });
         }
         let ny = spec.constraints.polytope.dim();
         spec.constraints.validate(ny)?;

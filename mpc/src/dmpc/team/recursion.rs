@@ -4,7 +4,7 @@
 
 use super::terminal::terminal_gain;
 use super::TeamSpec;
-use crate::error::{dim_err, MpcError, Result};
+use crate::error::{dim_err, MpcError, Result, TightenedSet};
 use crate::policy::{CandidatePolicy, PolicySpec};
 use crate::sets::HPolytope;
 use crate::terminal::TerminalSpec;
@@ -155,12 +155,11 @@ pub(super) fn check_nonempty(
         for (j, qkj) in offsets.at(k).into_iter().enumerate() {
             let poly = HPolytope::new(spec.constraints.polytope.p.clone(), qkj)?;
             if r[k][j].iter().any(|&x| x < 0.0) || poly.is_empty()? {
-                return Err(MpcError::Design(format!(
-                    "the tightened set Y_{}(j = {j}) of (4.7) is empty: the disturbances are too large for this team \
-                     (planning position {k}, subsystem {})",
-                    k + 1,
-                    order[k]
-                )));
+                return Err(MpcError::TightenedSetEmpty(TightenedSet::Team {
+                    step: j,
+                    position: k,
+                    subsystem: order[k],
+                }));
             }
         }
     }

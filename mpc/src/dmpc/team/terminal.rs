@@ -2,7 +2,7 @@
 //! admissibility (4.10b).
 
 use super::TeamSpec;
-use crate::error::{MpcError, Result};
+use crate::error::{MpcError, Result, TerminalCheck};
 use crate::sets::{ConvexSet, HPolytope};
 use crate::terminal::{terminal_set, TerminalSet, TerminalSpec};
 use crate::tightening::TightenedOutputs;
@@ -40,10 +40,11 @@ pub(super) fn check_joint_terminal(
             h += set.support(&(mt * &pi))?;
         }
         if h > centralized_sets.offsets[n][i] + crate::sets::SET_TOL {
-            return Err(MpcError::Design(format!(
-                "terminal sets are not jointly admissible (4.10b): row {i} of the summed output reaches {h:.6} > {:.6} in Y_Np(N)",
-                centralized_sets.offsets[n][i]
-            )));
+            return Err(MpcError::TerminalInadmissible(TerminalCheck::JointRow {
+                row: i,
+                reach: h,
+                bound: centralized_sets.offsets[n][i],
+            }));
         }
     }
     // cones of Y_Np(N): Σ_p max over R_p of ‖S (C_p + D_p K_f,p) x_p‖₂ bounds the norm of
@@ -67,9 +68,11 @@ pub(super) fn check_joint_terminal(
             }
         }
         if h > rad + crate::sets::SET_TOL {
-            return Err(MpcError::Design(format!(
-                "terminal sets are not jointly admissible (4.10b): cone {k} of the summed output reaches {h:.6} > {rad:.6} in Y_Np(N)"
-            )));
+            return Err(MpcError::TerminalInadmissible(TerminalCheck::JointCone {
+                cone: k,
+                reach: h,
+                radius: rad,
+            }));
         }
     }
     Ok(())
