@@ -151,7 +151,7 @@ impl<K: TeamKind> Store<K> {
             .iter()
             .find(|r| r.step == step && r.source == source)
             .ok_or_else(|| {
-                Failure(format!(
+                Failure::Message(format!(
                     "the plan of subsystem {q} made at step {step} (source {source}) never arrived"
                 ))
             })
@@ -170,7 +170,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
     let p = cli.subsystem;
     let np = kind.size();
     if p >= np {
-        return Err(Failure(format!(
+        return Err(Failure::Argument(format!(
             "--subsystem {p}: the team has {np} subsystems"
         )));
     }
@@ -232,7 +232,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             return Ok(());
         }
         if !dmpc_runtime::watched_alive(c) {
-            return Err(Failure("the launcher is gone".into()));
+            return Err(Failure::LauncherGone);
         }
         take_measurements(&mut measured)?;
         let mut tok: Option<Token> = None;

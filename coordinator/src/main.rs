@@ -258,7 +258,7 @@ impl<K: TeamKind> Coordinator<K> {
             .skip(first_new)
             .find(|m| (m.z.len(), m.u_in_force.len()) != dims)
         {
-            return Err(Failure(format!(
+            return Err(Failure::Message(format!(
                 "the measurement of subsystem {q} at step {} has dimensions {:?}, expected {dims:?}",
                 m.step,
                 (m.z.len(), m.u_in_force.len())
@@ -283,7 +283,7 @@ impl<K: TeamKind> Coordinator<K> {
             .collect::<Option<Vec<u64>>>()
             .and_then(|v| v.into_iter().min())
             .ok_or_else(|| {
-                Failure(format!(
+                Failure::Message(format!(
                     "no measurement of every subsystem at step {k} or later"
                 ))
             })?;
@@ -293,7 +293,7 @@ impl<K: TeamKind> Coordinator<K> {
             .enumerate()
             .map(|(q, l)| {
                 l.iter().find(|m| m.step == newest).cloned().ok_or_else(|| {
-                    Failure(format!("no measurement of subsystem {q} at step {newest}"))
+                    Failure::Message(format!("no measurement of subsystem {q} at step {newest}"))
                 })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -315,13 +315,13 @@ impl<K: TeamKind> Coordinator<K> {
                 return Ok((m.measured_ns, m.z.clone(), m.u_in_force.clone()));
             }
             if let Some(m) = self.measured[q].iter().find(|m| m.step > k) {
-                return Err(Failure(format!(
-                    "realtime overrun: the plant measured subsystem {q} at step {} while the team was planning step {k}; lengthen run.period_ms or shorten the deadline",
-                    m.step
-                )));
+                return Err(Failure::Overrun {
+                    what: format!("measured subsystem {q} at step {}", m.step),
+                    step: k,
+                });
             }
             if Instant::now() >= end {
-                return Err(Failure(format!(
+                return Err(Failure::Message(format!(
                     "no measurement of subsystem {q} at step {k}"
                 )));
             }
@@ -378,7 +378,7 @@ impl<K: TeamKind> Coordinator<K> {
         };
         let p = pd.p;
         let v = view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| {
-            Failure(format!(
+            Failure::Message(format!(
                 "the plan message of subsystem {p} has inconsistent lengths"
             ))
         })?;
@@ -434,7 +434,7 @@ impl<K: TeamKind> Coordinator<K> {
         for k in 0..run.steps as u64 {
             self.step = k;
             if !self.wait_for(EVENT_PLANT_READY, plant_timeout)? {
-                return Err(Failure(format!(
+                return Err(Failure::Message(format!(
                     "the plant did not publish the measurements of step {k}"
                 )));
             }
@@ -470,9 +470,10 @@ impl<K: TeamKind> Coordinator<K> {
             if seen > k {
                 // realtime: the plant moved on while the team was still planning.
                 // Algorithm 4.1 needs every step planned (each plan shifts the previous)
-                return Err(Failure(format!(
-                    "realtime overrun: the plant reached step {seen} while the team was planning step {k}; lengthen run.period_ms or shorten the deadline"
-                )));
+                return Err(Failure::Overrun {
+                    what: format!("reached step {seen}"),
+                    step: k,
+                });
             }
             let zs: Option<Vec<DVector<f64>>> = states
                 .as_ref()
@@ -522,9 +523,10 @@ impl<K: TeamKind> Coordinator<K> {
                     dead: self.dead(),
                     infeasible: true,
                 });
-                return Err(Failure(format!(
-                    "infeasible subproblem of subsystem {p} at step {k}: the run stops (Theorem 4.1's assumptions do not hold)"
-                )));
+                return Err(Failure::Infeasible {
+                    subsystem: p,
+                    step: k,
+                });
             }
             let sources: Vec<u32> = self
                 .members
@@ -548,7 +550,7 @@ impl<K: TeamKind> Coordinator<K> {
                 infeasible: false,
             });
             if !dmpc_runtime::watched_alive(c) {
-                return Err(Failure("the launcher is gone".into()));
+                return Err(Failure::LauncherGone);
             }
         }
         emit(&Event::Done {
@@ -801,15 +803,15 @@ fn wait_connected(
             waiting.push("plant".into());
         }
         if let Some((name, pid)) = launched.dead_before_connecting(&c.out, &waiting) {
-            return Err(Failure(format!(
-                "startup: {name} (pid {pid}) exited before connecting, so the team cannot start; its log is {}",
+            return Err(Failure::Startup(format!(
+                "{name} (pid {pid}) exited before connecting, so the team cannot start; its log is {}",
                 c.out.join(format!("{name}.stderr")).display()
             )));
         }
         if start.elapsed() > startup || !dmpc_runtime::watched_alive(c) {
             let missing: Vec<usize> = (0..np).filter(|&q| pids[q].is_none()).collect();
-            return Err(Failure(format!(
-                "startup: after {:.0} s, not connected: {}agents {missing:?}",
+            return Err(Failure::Startup(format!(
+                "after {:.0} s, not connected: {}agents {missing:?}",
                 start.elapsed().as_secs_f64(),
                 if plant_pid.is_none() { "plant, " } else { "" }
             )));

@@ -117,7 +117,7 @@ impl PlantPorts {
             if !dmpc_runtime::watched_alive(c)
                 || startup.elapsed().as_secs_f64() > startup_timeout_s + 5.0
             {
-                return Err(Failure("startup: no start from the coordinator".into()));
+                return Err(Failure::Startup("no start from the coordinator".into()));
             }
         }
     }
@@ -237,7 +237,10 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
     if realtime {
         world
             .supports_late_commands()
-            .map_err(|e| Failure(format!("{}: {e}", c.scenario.display())))?;
+            .map_err(|reason| Failure::InScenario {
+                file: c.scenario.clone(),
+                reason,
+            })?;
     }
     let np = world.size();
     let io = PlantPorts::open(c, sizes)?;
@@ -415,7 +418,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                     return done(&mut world, last, &totals, false);
                 }
                 if !dmpc_runtime::watched_alive(c) {
-                    return Err(Failure("the launcher is gone".into()));
+                    return Err(Failure::LauncherGone);
                 }
             }
             if k == 0 {
@@ -429,7 +432,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
             }
         }
         if !dmpc_runtime::watched_alive(c) {
-            return Err(Failure("the launcher is gone".into()));
+            return Err(Failure::LauncherGone);
         }
     }
     if over {
@@ -462,7 +465,7 @@ fn settle_command(
     }
     let Some(a) = inbox.take(p, k) else {
         if !realtime {
-            return Err(Failure(format!(
+            return Err(Failure::Message(format!(
                 "step {k}: no command for subsystem {p} from the committed source"
             )));
         }

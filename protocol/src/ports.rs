@@ -20,18 +20,22 @@ pub type SliceSub<H, T> = Subscriber<ipc::Service, [T], H>;
 pub type Notif = Notifier<ipc::Service>;
 pub type Listen = Listener<ipc::Service>;
 
-/// An iceoryx2 failure, with the service it concerns.
+/// An iceoryx2 failure, with the service or operation it concerns; iceoryx2's own
+/// error is the source (its name, e.g. `InterruptSignal`, ends the message).
 #[derive(Debug, thiserror::Error)]
-#[error("iceoryx2: {what}: {reason}")]
+#[error("iceoryx2: {what}: {source:?}")]
 pub struct ProtocolError {
     pub what: String,
-    pub reason: String,
+    pub source: Box<dyn std::error::Error + Send + Sync + 'static>,
 }
 
-fn perr(what: impl Into<String>, e: impl Debug) -> ProtocolError {
+fn perr(
+    what: impl Into<String>,
+    e: impl std::error::Error + Send + Sync + 'static,
+) -> ProtocolError {
     ProtocolError {
         what: what.into(),
-        reason: format!("{e:?}"),
+        source: Box::new(e),
     }
 }
 

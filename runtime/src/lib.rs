@@ -106,36 +106,51 @@ pub fn parse_clock(s: &str) -> std::result::Result<Clock, String> {
     }
 }
 
-/// A runtime failure, for the process's exit message and log.
-#[derive(Debug)]
-pub struct Failure(pub String);
-
-impl std::fmt::Display for Failure {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-impl std::error::Error for Failure {}
-
-impl From<ScenarioError> for Failure {
-    fn from(e: ScenarioError) -> Self {
-        Failure(e.to_string())
-    }
-}
-impl From<dmpc_protocol::ProtocolError> for Failure {
-    fn from(e: dmpc_protocol::ProtocolError) -> Self {
-        Failure(e.to_string())
-    }
-}
-impl From<mpc::MpcError> for Failure {
-    fn from(e: mpc::MpcError) -> Self {
-        Failure(e.to_string())
-    }
-}
-impl From<String> for Failure {
-    fn from(e: String) -> Self {
-        Failure(e)
-    }
+/// Why a runtime process stopped, for its exit message and its `failure` event. The
+/// errors of the layers below are kept as sources.
+#[derive(Debug, thiserror::Error)]
+pub enum Failure {
+    /// The scenario file or a command-line override.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The shared-memory transport (iceoryx2).
+    #[error(transparent)]
+    Protocol(#[from] dmpc_protocol::ProtocolError),
+    /// The control library: a design, a solve or a plan that does not fit.
+    #[error(transparent)]
+    Mpc(#[from] mpc::MpcError),
+    /// The team kind cannot do what the scenario file asks for (e.g. late commands).
+    #[error("{}: {reason}", file.display())]
+    InScenario {
+        file: std::path::PathBuf,
+        reason: String,
+    },
+    /// A command-line argument does not fit the team.
+    #[error("{0}")]
+    Argument(String),
+    /// The run's folder or its iceoryx2 namespace cannot be set up.
+    #[error("{0}")]
+    RunFolder(String),
+    /// The process that started this one exited, so this one stops too.
+    #[error("the launcher is gone")]
+    LauncherGone,
+    /// The team did not come together.
+    #[error("startup: {0}")]
+    Startup(String),
+    /// A message the protocol promises did not arrive, or arrived malformed.
+    #[error("{0}")]
+    Message(String),
+    /// In realtime, the plant moved on while the team was still planning.
+    #[error(
+        "realtime overrun: the plant {what} while the team was planning step {step}; lengthen run.period_ms or shorten the deadline"
+    )]
+    Overrun { what: String, step: u64 },
+    /// A subproblem had no solution: robust feasibility (Theorem 4.1) does not hold
+    /// for this run, so it stops rather than fly on.
+    #[error(
+        "infeasible subproblem of subsystem {subsystem} at step {step}: the run stops (Theorem 4.1's assumptions do not hold)"
+    )]
+    Infeasible { subsystem: usize, step: u64 },
 }
 
 pub type Result<T> = std::result::Result<T, Failure>;
@@ -252,8 +267,8 @@ pub fn sizes(c: &Capacity) -> dmpc_protocol::Sizes {
 
 /// The run's iceoryx2 configuration.
 pub fn config(c: &Common) -> Result<iceoryx2::prelude::Config> {
-    let run = RunDir::new(&c.run_id)?;
-    Ok(ipc_config(&run)?)
+    let run = RunDir::new(&c.run_id).map_err(Failure::Argument)?;
+    ipc_config(&run).map_err(Failure::RunFolder)
 }
 
 /// The file in a run folder where the launcher records each process's pid by name
