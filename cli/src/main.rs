@@ -11,6 +11,7 @@ mod predict_report;
 mod report;
 mod run_report;
 mod sets_report;
+mod study;
 pub(crate) use dmpc_scenario::scenario;
 mod team_report;
 mod uav_report;
@@ -78,7 +79,7 @@ enum Command {
     Predict(predict_report::PredictArgs),
     /// Trade study: the prediction over a 1-D or 2-D sweep, optionally beside
     /// simulation (Figs. 5-2 … 5-6).
-    Study(predict_report::StudyArgs),
+    Study(study::StudyArgs),
     /// Re-render a run folder's summary table and plots from its logs.
     Report {
         run_dir: PathBuf,
@@ -116,7 +117,7 @@ fn main() -> ExitCode {
             .map_err(|e| e.to_string()),
         Command::Sets(args) => sets_report::sets(&args).map_err(|e| e.to_string()),
         Command::Predict(args) => predict_report::predict(&args).map_err(|e| e.to_string()),
-        Command::Study(args) => predict_report::study(&args).map_err(|e| e.to_string()),
+        Command::Study(args) => study::study(&args).map_err(|e| e.to_string()),
         Command::Report { run_dir, json } => run_report::report(&run_dir, json),
     };
     match result {

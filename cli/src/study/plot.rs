@@ -1,0 +1,119 @@
+//! The figure of `dmpc study`: the predicted RMS over the sweep, beside the simulated
+//! one (Figs. 5-2 … 5-6).
+
+use super::sweep::Sweep;
+use super::Point;
+use mpc::performance::Region;
+use plotters::prelude::*;
+use std::path::Path;
+
+pub(super) type Plot = Result<(), Box<dyn std::error::Error>>;
+
+/// Colour of a value in `[0, 1]` (dark blue → yellow).
+fn colour(t: f64) -> RGBColor {
+    let t = t.clamp(0.0, 1.0);
+    let lerp = |a: f64, b: f64| (a + (b - a) * t) as u8;
+    RGBColor(lerp(40.0, 250.0), lerp(30.0, 220.0), lerp(130.0, 40.0))
+}
+
+pub(super) fn plot(
+    path: &Path,
+    title: &str,
+    sweeps: &[Sweep],
+    points: &[Point],
+    simulate: bool,
+) -> Plot {
+    let panels = if simulate { 2 } else { 1 };
+    let root = SVGBackend::new(path, (620 * panels as u32, 520)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((1, panels));
+    let rms = |p: &Point, sim: bool| -> Option<f64> {
+        if sim {
+            p.simulated
+        } else {
+            p.result
+                .as_ref()
+                .ok()
+                .map(|(r, _)| r.rms)
+                .filter(|v| v.is_finite())
+        }
+    };
+    let vmax = points
+        .iter()
+        .flat_map(|p| [rms(p, false), rms(p, true)])
+        .flatten()
+        .fold(1e-12, f64::max);
+    for (k, area) in areas.iter().enumerate() {
+        let sim = k == 1;
+        let label = if sim { "simulation" } else { "prediction" };
+        match sweeps {
+            [s] => {
+                let (lo, hi) = (s.values[0], *s.values.last().expect("values"));
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("{title}: {label}"), ("sans-serif", 18))
+                    .margin(12)
+                    .x_label_area_size(36)
+                    .y_label_area_size(56)
+                    .build_cartesian_2d(lo..hi.max(lo + 1e-9), 0.0..vmax * 1.1)?;
+                chart
+                    .configure_mesh()
+                    .x_desc(s.name.as_str())
+                    .y_desc("RMS(z)")
+                    .draw()?;
+                chart.draw_series(LineSeries::new(
+                    points
+                        .iter()
+                        .filter_map(|p| rms(p, false).map(|v| (p.coords[0], v))),
+                    BLUE.stroke_width(2),
+                ))?;
+                if sim {
+                    chart.draw_series(points.iter().filter_map(|p| {
+                        rms(p, true).map(|v| Circle::new((p.coords[0], v), 3, RED.filled()))
+                    }))?;
+                }
+            }
+            [s, t] => {
+                let step = |v: &[f64]| if v.len() > 1 { v[1] - v[0] } else { 1.0 };
+                let (dx, dy) = (step(&s.values), step(&t.values));
+                let x0 = s.values[0] - dx / 2.0;
+                let x1 = *s.values.last().expect("values") + dx / 2.0;
+                let y0 = t.values[0] - dy / 2.0;
+                let y1 = *t.values.last().expect("values") + dy / 2.0;
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("{title}: {label} of RMS(z)"), ("sans-serif", 18))
+                    .margin(12)
+                    .x_label_area_size(36)
+                    .y_label_area_size(56)
+                    .build_cartesian_2d(x0..x1, y0..y1)?;
+                chart
+                    .configure_mesh()
+                    .x_desc(s.name.as_str())
+                    .y_desc(t.name.as_str())
+                    .draw()?;
+                chart.draw_series(points.iter().map(|p| {
+                    let (x, y) = (p.coords[0], p.coords[1]);
+                    let fill = match (&p.result, rms(p, sim)) {
+                        (Ok((r, _)), Some(v)) => {
+                            let c = colour(v / vmax);
+                            // the unconstrained region is drawn pale, as the thesis's white
+                            if !sim && r.region == Region::Unconstrained {
+                                let pale = |v: u8| (0.35 * v as f64 + 0.65 * 255.0) as u8;
+                                RGBColor(pale(c.0), pale(c.1), pale(c.2)).filled()
+                            } else {
+                                c.filled()
+                            }
+                        }
+                        _ => RGBColor(225, 225, 225).filled(),
+                    };
+                    Rectangle::new(
+                        [(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)],
+                        fill,
+                    )
+                }))?;
+            }
+            _ => {}
+        }
+    }
+    root.present()?;
+    Ok(())
+}
