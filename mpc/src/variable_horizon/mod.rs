@@ -31,7 +31,7 @@
 //! current state at each solve: the smallest valid M for that bound, never a magic
 //! constant. If `Y` does not bound the inputs, the design is refused.
 
-use crate::error::{dim_err, GivenSet, InputError, MpcError, Result, TightenedSet};
+use crate::error::Result;
 use crate::policy::{CandidatePolicy, PolicySpec};
 use crate::sets::{ConvexSet, HPolytope};
 use crate::system::LinearSystem;
@@ -39,6 +39,7 @@ use crate::tightening::{tightening_steps, OutputConstraints, TightenedOutputs, T
 use nalgebra::{DMatrix, DVector};
 
 mod controller;
+mod design;
 mod encoding;
 mod simulate;
 
@@ -106,178 +107,37 @@ pub struct VhDesign {
 
 impl VhDesign {
     pub fn new(spec: &VhSpec) -> Result<Self> {
+        design::validate(spec)?;
         let sys = &spec.system;
-        let (nx, nu, ny) = (sys.nx(), sys.nu(), sys.ny());
-        let n = spec.horizon;
-        if n == 0 {
-            return Err(MpcError::MustBeAtLeastOne { what: "horizon N" });
-        }
-        if !(spec.gamma.is_finite() && spec.gamma >= 0.0) {
-            return Err(MpcError::OutOfRange {
-                what: "the control weight γ".into(),
-                requirement: "finite and >= 0",
-                value: spec.gamma,
-            });
-        }
-        spec.disturbance.validate_disturbance(nx)?;
-        if spec.constraints.dim() != ny {
-            return Err(dim_err(
-                "constraint set Y dimension (= outputs)",
-                ny,
-                spec.constraints.dim(),
-            ));
-        }
-        if spec.target.dim() != nx {
-            return Err(dim_err(
-                "target set Q dimension (= states)",
-                nx,
-                spec.target.dim(),
-            ));
-        }
-        if spec.target.is_empty()? {
-            return Err(MpcError::EmptyGivenSet(GivenSet::Target));
-        }
-        if matches!(
-            spec.policy,
-            PolicySpec::Nilpotent | PolicySpec::NilpotentSteps { .. }
-        ) {
-            sys.require_controllable("a nilpotent candidate policy")?;
-        }
+        let (nx, n) = (sys.nx(), spec.horizon);
         let policy = CandidatePolicy::design(&sys.a, &sys.b, &spec.policy, n + 1)?;
         let transitions = policy.transition_matrices(&sys.a, &sys.b);
         let y = OutputConstraints::polytopic(spec.constraints.clone());
-        let w = &spec.disturbance;
-        let exact = TighteningMethod::Exact;
         let zero_w = ConvexSet::Point(DVector::zeros(nx));
-        let w_used = if spec.robust { w } else { &zero_w };
+        let w_used = if spec.robust {
+            &spec.disturbance
+        } else {
+            &zero_w
+        };
         // Y(j), j = 0..N
         let y_policy = CandidatePolicy {
             gains: policy.gains[..n].to_vec(),
         };
-        let outputs = tightening_steps(&sys.c, &sys.d, &y_policy, &transitions, w_used, &y, exact)?
-            .output_sets(&y);
-        // Q(j), j = 0..N+1: the state itself, Q(j+1) = Q(j) ∼ L(j) W
-        let identity = DMatrix::identity(nx, nx);
-        let q_steps = tightening_steps(
-            &identity,
-            &DMatrix::zeros(nx, nu),
-            &policy,
+        let outputs = tightening_steps(
+            &sys.c,
+            &sys.d,
+            &y_policy,
             &transitions,
             w_used,
-            &OutputConstraints::polytopic(spec.target.clone()),
-            exact,
-        )?;
-        let target_offsets = q_steps
-            .output_sets(&OutputConstraints::polytopic(spec.target.clone()))
-            .offsets;
-        for (j, q) in target_offsets.iter().enumerate().skip(1) {
-            let qj = HPolytope::new(spec.target.p.clone(), q.clone())?;
-            if qj.is_empty()? {
-                return Err(MpcError::TightenedSetEmpty(TightenedSet::Target {
-                    step: j,
-                }));
-            }
-        }
-        // Y(j) is empty when no state and input meet it: {(x, u) : P (C x + D u) ≤ q(j)}
-        let (pc0, pd0) = (&spec.constraints.p * &sys.c, &spec.constraints.p * &sys.d);
-        let pcd = crate::linalg::hstack(&[&pc0, &pd0]);
-        for j in 0..=n {
-            if HPolytope::new(pcd.clone(), outputs.offsets[j].clone())?.is_empty()? {
-                return Err(MpcError::TightenedSetEmpty(TightenedSet::Constraints {
-                    step: j,
-                }));
-            }
-        }
-        // obstacles: each face moves out by the support of −E L(i) W, summed over i < j
-        let mut obstacle_offsets = Vec::new();
-        if let Some(obs) = &spec.obstacles {
-            if obs.map.ncols() != nx {
-                return Err(dim_err(
-                    "obstacle map columns (= states)",
-                    nx,
-                    obs.map.ncols(),
-                ));
-            }
-            for (k, o) in obs.list.iter().enumerate() {
-                if o.dim() != obs.map.nrows() {
-                    return Err(dim_err(
-                        format!("obstacle {k} dimension"),
-                        obs.map.nrows(),
-                        o.dim(),
-                    ));
-                }
-                if !o.e.is_empty() {
-                    return Err(MpcError::Design(format!(
-                        "obstacle {k} has equality rows: give it as a full-dimensional polytope"
-                    )));
-                }
-                let neg = OutputConstraints::polytopic(HPolytope::new(-&o.p, o.q.clone())?);
-                let steps = tightening_steps(
-                    &obs.map,
-                    &DMatrix::zeros(obs.map.nrows(), nu),
-                    &y_policy,
-                    &transitions,
-                    w_used,
-                    &neg,
-                    exact,
-                )?;
-                if !(obs.path_margin.is_finite() && obs.path_margin >= 0.0) {
-                    return Err(MpcError::OutOfRange {
-                        what: "the obstacle path margin".into(),
-                        requirement: "finite and >= 0",
-                        value: obs.path_margin,
-                    });
-                }
-                let mut h = vec![o.q.add_scalar(obs.path_margin)];
-                for s in &steps.rows {
-                    h.push(h.last().expect("non-empty") + s);
-                }
-                obstacle_offsets.push(h);
-            }
-        }
-        // input limits: the rows of Y with no state part
-        let p = &spec.constraints.p;
-        let pc = p * &sys.c;
-        let input_rows: Vec<usize> = (0..p.nrows())
-            .filter(|&i| pc.row(i).amax() == 0.0 && (p.row(i) * &sys.d).amax() > 0.0)
-            .collect();
-        let pd = p * &sys.d;
-        let u_set = HPolytope::new(
-            DMatrix::from_fn(input_rows.len(), nu, |r, c| pd[(input_rows[r], c)]),
-            DVector::from_iterator(
-                input_rows.len(),
-                input_rows.iter().map(|&i| spec.constraints.q[i]),
-            ),
-        )?;
-        let mut lo = DVector::zeros(nu);
-        let mut hi = DVector::zeros(nu);
-        for m in 0..nu {
-            let e = DVector::from_fn(nu, |i, _| if i == m { 1.0 } else { 0.0 });
-            let up = u_set.support_extended(&e)?;
-            let down = u_set.support_extended(&(-&e))?;
-            if !(up.is_finite() && down.is_finite()) {
-                return Err(MpcError::InvalidInput(InputError::BigMUnbounded {
-                    input: m,
-                }));
-            }
-            lo[m] = -down;
-            hi[m] = up;
-        }
-        // λ (2.56): the candidate's extra cost γ Σ ‖K(i) L(i) w‖₁, maximised over the
-        // vertices of W (a convex function of w)
-        let lambda = if spec.gamma == 0.0 {
-            1.0
-        } else {
-            let vertices = w.vertices()?;
-            let mut worst: f64 = 0.0;
-            for v in &vertices {
-                let s: f64 = (0..n)
-                    .map(|i| (&policy.gains[i] * &transitions[i] * v).lp_norm(1))
-                    .sum();
-                worst = worst.max(s);
-            }
-            1.0 - spec.gamma * worst
-        };
+            &y,
+            TighteningMethod::Exact,
+        )?
+        .output_sets(&y);
+        let target_offsets = design::target_offsets(spec, &policy, &transitions, w_used)?;
+        design::check_constraint_sets(spec, &outputs)?;
+        let obstacle_offsets = design::obstacle_offsets(spec, &y_policy, &transitions, w_used)?;
+        let (input_rows, input_box) = design::input_limits(spec)?;
+        let lambda = design::cost_decrease(spec, &policy, &transitions)?;
         let mut powers = vec![DMatrix::identity(nx, nx)];
         for _ in 0..=n {
             let next = &sys.a * powers.last().expect("non-empty");
@@ -292,7 +152,7 @@ impl VhDesign {
             target_offsets,
             obstacle_offsets,
             input_rows,
-            input_box: (lo, hi),
+            input_box,
             lambda,
             powers,
             input_maps,
