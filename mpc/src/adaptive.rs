@@ -17,6 +17,7 @@ use std::sync::Arc;
 /// Settings of an adaptive run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdaptiveConfig {
+    /// Number of closed-loop steps to simulate (fewer if the problem becomes infeasible).
     pub steps: usize,
     /// Steps between error-set updates.
     pub update_every: usize,
@@ -25,15 +26,21 @@ pub struct AdaptiveConfig {
 /// What an adaptive run did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdaptiveRun {
+    /// States `x(k)` at which a control was applied, k = 0, 1, ….
     pub states: Vec<DVector<f64>>,
+    /// Applied controls `u(k) = u*(k|k)`, one per entry of `states`.
     pub controls: Vec<DVector<f64>>,
+    /// Measured prediction errors `w(k) = x(k+1) − x(k+1|k)` (3.32), one per step.
     pub prediction_errors: Vec<DVector<f64>>,
     /// `(step, q)` after each update (and the initial `(0, q(0))`).
     pub bounds: Vec<(usize, DVector<f64>)>,
     /// `(step, offsets of Y(1))` for the design in force from that step.
     pub y1: Vec<(usize, DVector<f64>)>,
+    /// The step at which the MPC problem was infeasible and the run stopped, if any.
     pub infeasible_at: Option<usize>,
+    /// Steps whose true output `y(k)` violated the original constraint set Y.
     pub true_violations: usize,
+    /// Control energy `Σ_k ‖u(k)‖²` over the run.
     pub control_energy: f64,
 }
 

@@ -58,15 +58,21 @@ const GL8: [(f64, f64); 8] = [
 /// The bound function of Section 3.A for fixed N, M, σ range.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoundFunction {
+    /// N: the number of past samples whose maximum z is observed.
     pub n: usize,
+    /// M: the number of future samples whose maximum is bounded.
     pub m: usize,
+    /// Lower end σ_min of the uniform prior on the standard deviation Σ (3.39).
     pub sigma_min: f64,
+    /// Upper end σ_max of the uniform prior on the standard deviation Σ (3.39).
     pub sigma_max: f64,
     /// Quadrature panels over [σ_min, σ_max].
     pub panels: usize,
 }
 
 impl BoundFunction {
+    /// The bound function for N past and M future samples with Σ uniform on
+    /// `[σ_min, σ_max]` (64 quadrature panels); errors if N or M is 0 or the range is invalid.
     pub fn new(n: usize, m: usize, sigma_min: f64, sigma_max: f64) -> Result<Self> {
         if n == 0 || m == 0 {
             return Err(MpcError::Design(
@@ -187,7 +193,9 @@ pub fn g_nm(
 /// (3.29)–(3.31), only ever shrinking (3.33).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VectorBound {
+    /// `E = [e_1 … e_L]ᵀ` (3.29): one row per bounded direction, `Nx` columns.
     pub directions: DMatrix<f64>,
+    /// Current offsets `q(k)` of `W(k) = {w : E w ≤ q(k)}`, one per row of E.
     pub q: DVector<f64>,
     /// λ′: the probability that all of the next M samples lie in the set.
     pub lambda_prime: f64,
@@ -197,6 +205,8 @@ pub struct VectorBound {
 }
 
 impl VectorBound {
+    /// The bound from directions E, initial offsets `q(0)` (finite, > 0) and probability
+    /// λ′ ∈ (0, 1); the σ prior defaults to `(0.01, 1.0)` of each `q_i/3`.
     pub fn new(directions: DMatrix<f64>, q0: DVector<f64>, lambda_prime: f64) -> Result<Self> {
         if directions.nrows() != q0.len() {
             return Err(crate::error::dim_err(
@@ -228,6 +238,7 @@ impl VectorBound {
         1.0 - (1.0 - self.lambda_prime) / self.directions.nrows() as f64
     }
 
+    /// The current estimate `W(k) = {w : E w ≤ q(k)}` (3.29) as a polytope.
     pub fn set(&self) -> Result<HPolytope> {
         HPolytope::new(self.directions.clone(), self.q.clone())
     }

@@ -101,7 +101,9 @@ impl CommunicationPattern {
 /// Rows received and published by each subsystem, see [`CommunicationPattern::exchange`].
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Exchange {
+    /// `receive[p]`: team output rows (sorted, 0-based) that subsystem p needs from the others.
     pub receive: Vec<Vec<usize>>,
+    /// `publish[q]`: rows of `relevant[q]` that subsystem q sends to the others.
     pub publish: Vec<Vec<usize>>,
 }
 

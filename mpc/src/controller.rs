@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 /// Solver accuracy and the per-step time budget.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ControllerOptions {
+    /// Accuracy, iteration and time limits of the conic solver.
     pub solver: SolverSettings,
     /// If a solve takes longer (or the solver stops on its time limit), the candidate
     /// solution is applied instead (Remark 2.4).
@@ -43,12 +44,17 @@ pub struct StepResult {
     pub plan: Option<Plan>,
     /// Status of the solver run (or `Infeasible` when a state-only constraint fails).
     pub status: SolveStatus,
+    /// Why the candidate solution was applied instead of the fresh optimum; `None` when the
+    /// optimum (or, lacking a candidate, a late optimum) was applied or nothing was feasible.
     pub fallback: Option<FallbackReason>,
+    /// Wall-clock time of the solve, from loading the measured state to the solver's return.
     pub solve_time: Duration,
+    /// Solver iterations (0 when a state-only constraint already failed).
     pub iterations: u32,
 }
 
 impl StepResult {
+    /// Whether a control was found (optimal or candidate).
     pub fn is_feasible(&self) -> bool {
         self.control.is_some()
     }
@@ -113,12 +119,15 @@ impl<S: ConicSolver> RobustMpc<S> {
         }
     }
 
+    /// The design (tightened sets Y(j), terminal set, candidate policy) the problem was built from.
     pub fn design(&self) -> &Arc<RobustDesign> {
         &self.design
     }
+    /// The problem P(x, Y, W) (2.6)–(2.7), built once and re-solved for each measured state.
     pub fn problem(&self) -> &MpcProblem {
         &self.problem
     }
+    /// The plan applied at the last step, from which the next candidate (2.15) is built.
     pub fn previous_plan(&self) -> Option<&Plan> {
         self.previous.as_ref()
     }

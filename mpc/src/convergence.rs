@@ -28,7 +28,9 @@ use nalgebra::{DMatrix, DVector};
 /// α, β and whether β is exact or an upper bound.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ConvergenceBounds {
+    /// α (2.35): the largest cost of the correction policy over `w ∈ W`.
     pub alpha: f64,
+    /// β (2.36): the largest one-step cost `‖x‖_Q + ‖κ(x)‖_R` over `x ∈ X_F` (or an upper bound).
     pub beta: f64,
     /// False when β is an upper bound (two-norm costs on a non-trivial terminal set).
     pub beta_exact: bool,

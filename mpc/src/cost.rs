@@ -7,13 +7,25 @@ use nalgebra::{DMatrix, DVector};
 #[derive(Debug, Clone, PartialEq)]
 pub enum StageCost {
     /// `xᵀQx + uᵀRu` (a QP).
-    Quadratic { q: DMatrix<f64>, r: DMatrix<f64> },
+    Quadratic {
+        /// State weight Q, `Nx × Nx`, symmetric positive semidefinite.
+        q: DMatrix<f64>,
+        /// Input weight R, `Nu × Nu`, symmetric positive semidefinite.
+        r: DMatrix<f64>,
+    },
     /// Weighted one-norms `‖Q x‖₁ + ‖R u‖₁` (an LP with slack variables); `R = I`,
     /// `Q = 0` is the fuel cost Σ‖u‖₁ of Section 2.5.2.
-    OneNorm { q: DMatrix<f64>, r: DMatrix<f64> },
+    OneNorm {
+        /// State weight Q, `k × Nx` (any number of rows k).
+        q: DMatrix<f64>,
+        /// Input weight R, `k × Nu` (any number of rows k).
+        r: DMatrix<f64>,
+    },
 }
 
 impl StageCost {
+    /// Checks the weights against `nx` states and `nu` inputs (quadratic weights must also be
+    /// symmetric positive semidefinite).
     pub fn validate(&self, nx: usize, nu: usize) -> Result<()> {
         let (q, r, quad) = match self {
             StageCost::Quadratic { q, r } => (q, r, true),

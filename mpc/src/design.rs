@@ -16,6 +16,7 @@ use std::sync::Arc;
 /// What the designer chooses (Section 2.3).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DesignSpec {
+    /// The prediction model (A, B, C, D) of eqs. (2.1), (2.3).
     pub system: LinearSystem,
     /// Disturbance set `W ⊂ R^{nx}` (eq. 2.2).
     pub disturbance: ConvexSet,
@@ -23,8 +24,11 @@ pub struct DesignSpec {
     pub constraints: OutputConstraints,
     /// Horizon `N`: the plan has inputs `u(k..k+N)` and terminal state `x(k+N+1)`.
     pub horizon: usize,
+    /// Which candidate policy `K(0..N−1)` to build for the tightening (2.9).
     pub policy: PolicySpec,
+    /// Which terminal set `X_F` to build (2.13).
     pub terminal: TerminalSpec,
+    /// How the Pontryagin differences of the recursion (2.8) are evaluated.
     pub tightening: TighteningMethod,
     /// `false` gives nominal MPC: `Y(j) = Y` and `X_F = R` (no margins).
     pub robust: bool,
@@ -33,23 +37,31 @@ pub struct DesignSpec {
 /// A complete, validated robust MPC design.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobustDesign {
+    /// The prediction model (A, B, C, D) of eqs. (2.1), (2.3).
     pub system: LinearSystem,
+    /// Disturbance set W (eq. 2.2) the design is robust to.
     pub disturbance: ConvexSet,
     /// Shared: a team's subsystem designs all point at the one team constraint set.
     pub constraints: Arc<OutputConstraints>,
+    /// Horizon N: inputs `u(k+j|k)`, j = 0..N, terminal state `x(k+N+1|k)`.
     pub horizon: usize,
+    /// The candidate policy gains `K(0..N−1)` (eq. 2.9).
     pub policy: CandidatePolicy,
     /// `L(0..N)` (eq. 2.9).
     pub transitions: Vec<DMatrix<f64>>,
     /// `Y(0..N)` (eq. 2.8).
     pub outputs: TightenedOutputs,
+    /// The terminal set `X_F` (eq. 2.13) and its terminal law κ.
     pub terminal: TerminalSet,
     /// Largest disturbance scaling with non-empty `Y(N)` (Remark 2.6).
     pub delta_max: f64,
+    /// `false` for nominal MPC (`Y(j) = Y`, `X_F = R`); `true` for the tightened design.
     pub robust: bool,
 }
 
 impl RobustDesign {
+    /// Validates the specification and computes policy, `L(j)`, `Y(j)`, δ_max and `X_F`
+    /// (errors with [`MpcError::DisturbanceTooLarge`] if a robust design has δ_max < 1).
     pub fn new(spec: &DesignSpec) -> Result<Self> {
         let sys = &spec.system;
         let (nx, ny) = (sys.nx(), sys.ny());

@@ -11,12 +11,17 @@ use nalgebra::{DMatrix, DVector};
 /// Which law acted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
+    /// Robust MPC acted (the state was outside X_L).
     Mpc,
+    /// The linear law `u = K_L x` acted (the state was inside X_L).
     Linear,
 }
 
+/// Dual-mode control (Section 2.5.4): `u = K_L x` inside X_L, robust MPC outside.
 pub struct DualMode {
+    /// The robust MPC that steers the state into X_C ⊆ X_L from outside X_L.
     pub mpc: RobustMpc,
+    /// The linear gain `K_L` (`Nu × Nx`) used inside X_L.
     pub k_l: DMatrix<f64>,
     /// X_L (see [`crate::invariant::mroa`]).
     pub x_l: HPolytope,

@@ -14,8 +14,11 @@ pub enum MpcError {
     /// Two matrices or a matrix and a set do not fit together.
     #[error("dimension mismatch in {what}: expected {expected}, found {found}")]
     Dimension {
+        /// What was checked (e.g. "initial state x0").
         what: String,
+        /// The size or shape expected, as text.
         expected: String,
+        /// The size or shape given, as text.
         found: String,
     },
     /// A one-off design or argument error that no caller or test tells apart from the
@@ -26,14 +29,20 @@ pub enum MpcError {
     /// A count that must be at least one is zero (`what`: "horizon N", "update_every",
     /// "passive-aperture period N_R").
     #[error("invalid design: {what} must be >= 1")]
-    MustBeAtLeastOne { what: &'static str },
+    MustBeAtLeastOne {
+        /// The count that is zero.
+        what: &'static str,
+    },
     /// A scalar parameter is outside its range: `what` names it (e.g. "UAV force limit F",
     /// "probability λ", "time step"), `requirement` is the range ("finite and > 0",
     /// "finite and >= 0", "> 0", "in (0, 1)", "finite") and `value` the value given.
     #[error("invalid design: {what} must be {requirement}, got {value}")]
     OutOfRange {
+        /// The parameter.
         what: String,
+        /// The range it must lie in.
         requirement: &'static str,
+        /// The value given.
         value: f64,
     },
     /// An argument or specification the request cannot use (see [`InputError`]).
@@ -56,8 +65,11 @@ pub enum MpcError {
          robust invariant polytope"
     )]
     NotNilpotent {
+        /// The terminal set: "origin" or "passive-aperture".
         terminal: &'static str,
+        /// Largest entry magnitude of L(N).
         max_l: f64,
+        /// Largest `‖L(N) w‖∞` over `w ∈ W`.
         max_lw: f64,
     },
     /// A terminal set or terminal law fails its admissibility or invariance check
@@ -80,7 +92,12 @@ pub enum MpcError {
          the largest admissible scaling of W is delta_max = {delta_max:.6} \
          (requested scaling 1.0)"
     )]
-    DisturbanceTooLarge { horizon: usize, delta_max: f64 },
+    DisturbanceTooLarge {
+        /// Horizon N: the empty set is Y(N).
+        horizon: usize,
+        /// δ_max (2.30): the largest scaling of W with a non-empty Y(N).
+        delta_max: f64,
+    },
     /// A set is empty, unbounded or otherwise unusable for the requested operation
     /// (see [`SetError`]).
     #[error("set error: {0}")]
@@ -91,7 +108,12 @@ pub enum MpcError {
     Structure(StructureDefect),
     /// The numerical solver failed on an offline problem (LP/SOCP).
     #[error("solver failure in {context}: {status}")]
-    Solver { context: String, status: String },
+    Solver {
+        /// The computation the solve was part of.
+        context: String,
+        /// What the solver reported.
+        status: String,
+    },
     /// A numerical routine did not converge.
     #[error("no convergence: {0}")]
     Convergence(String),
@@ -122,20 +144,29 @@ pub enum TightenedSet {
         .position + 1
     )]
     Team {
+        /// Plan step j of the empty set.
         step: usize,
+        /// Planning position, 0-based.
         position: usize,
+        /// The subsystem at that position, 0-based.
         subsystem: usize,
     },
     /// The variable-horizon target set `Q(j)` of (2.51).
     #[error(
         "the tightened target set Q({step}) of (2.51) is empty: the disturbance is too large for this target"
     )]
-    Target { step: usize },
+    Target {
+        /// Plan step j of the empty `Q(j)`.
+        step: usize,
+    },
     /// The variable-horizon constraint set `Y(j)` of (2.8).
     #[error(
         "the tightened constraint set Y({step}) of (2.8) is empty: the disturbance is too large for these constraints"
     )]
-    Constraints { step: usize },
+    Constraints {
+        /// Plan step j of the empty `Y(j)`.
+        step: usize,
+    },
     /// Output feedback: a second-order cone is smaller than the estimation error.
     #[error("a cone constraint is smaller than the estimation error")]
     ConeBelowEstimationError,
@@ -146,20 +177,34 @@ pub enum TightenedSet {
 pub enum TerminalCheck {
     /// The origin terminal set: output 0 is outside Y(N).
     #[error("origin terminal set is not admissible: output 0 violates Y(N) by {violation:.3e}")]
-    OriginViolates { violation: f64 },
+    OriginViolates {
+        /// By how much output 0 violates Y(N).
+        violation: f64,
+    },
     /// (2.14a): inequality row `row` of R reaches `reach` > `bound` under K_f.
     #[error(
         "terminal polytope R is not robustly invariant under K_f: row {row} reaches {reach:.6} > {bound:.6} (2.14a)"
     )]
-    NotInvariant { row: usize, reach: f64, bound: f64 },
+    NotInvariant {
+        /// Inequality row of R, 0-based.
+        row: usize,
+        /// The row's largest value over the successors `(A + B K_f) R ⊕ L(N) W`.
+        reach: f64,
+        /// The row's offset in R.
+        bound: f64,
+    },
     /// (2.14a): equality row `row` of R ranges over `[lo, hi]` instead of `value`.
     #[error(
         "terminal polytope R is not robustly invariant under K_f: equality row {row} ranges over [{lo:.6}, {hi:.6}], not {value:.6} (2.14a)"
     )]
     NotInvariantEquality {
+        /// Equality row of R, 0-based.
         row: usize,
+        /// Smallest value of the row over the successors.
         lo: f64,
+        /// Largest value of the row over the successors.
         hi: f64,
+        /// The value the equality requires.
         value: f64,
     },
     /// (2.14b): cone `cone` of Y(N) is exceeded over R under K_f.
@@ -168,27 +213,47 @@ pub enum TerminalCheck {
          for R in more than 2 dimensions this is a conservative bound)"
     )]
     Cone {
+        /// Cone of Y(N), 0-based.
         cone: usize,
+        /// Largest `‖S (C + D K_f) x‖₂` over R (or a bound on it).
         reach: f64,
+        /// The cone's radius in Y(N).
         radius: f64,
     },
     /// (2.14b): output row `row` of Y(N) is exceeded over R under K_f.
     #[error(
         "terminal polytope R is not admissible under K_f: output row {row} reaches {reach:.6} > {bound:.6} in Y(N) (2.14b)"
     )]
-    OutputRow { row: usize, reach: f64, bound: f64 },
+    OutputRow {
+        /// Output row of Y(N), 0-based.
+        row: usize,
+        /// The row's largest value of `(C + D K_f) x` over R.
+        reach: f64,
+        /// The row's offset in Y(N).
+        bound: f64,
+    },
     /// (4.10b): row `row` of the summed terminal output of a team exceeds Y_Np(N).
     #[error(
         "terminal sets are not jointly admissible (4.10b): row {row} of the summed output reaches {reach:.6} > {bound:.6} in Y_Np(N)"
     )]
-    JointRow { row: usize, reach: f64, bound: f64 },
+    JointRow {
+        /// Row of the team polytope, 0-based.
+        row: usize,
+        /// The row's largest value of the summed terminal outputs.
+        reach: f64,
+        /// The row's offset in `Y_Np(N)`.
+        bound: f64,
+    },
     /// (4.10b): cone `cone` of the summed terminal output of a team exceeds Y_Np(N).
     #[error(
         "terminal sets are not jointly admissible (4.10b): cone {cone} of the summed output reaches {reach:.6} > {radius:.6} in Y_Np(N)"
     )]
     JointCone {
+        /// Cone of the team constraints, 0-based.
         cone: usize,
+        /// Largest norm of the summed terminal outputs in the cone (or a bound on it).
         reach: f64,
+        /// The cone's radius in `Y_Np(N)`.
         radius: f64,
     },
     /// Passive aperture: `A^period − I` has a singular value near the rank cut-off, so
@@ -198,8 +263,11 @@ pub enum TerminalCheck {
          N_R = {period} is not cleanly a period of the free motion"
     )]
     AperturePeriod {
+        /// The period N_R, steps.
         period: usize,
+        /// The singular value of `A^{N_R} − I` near the cut-off.
         singular_value: f64,
+        /// That singular value relative to the largest one.
         relative: f64,
     },
     /// No terminal control keeps the state in X_F (R is not control invariant).
@@ -217,7 +285,10 @@ pub enum EmptyTerminal {
     TooSmall,
     /// The passive-aperture set: row `row` of Y(N) excludes a zero output.
     #[error("passive-aperture set is empty: Y(N) row {row} excludes a zero output")]
-    ApertureRow { row: usize },
+    ApertureRow {
+        /// Row of Y(N), 0-based.
+        row: usize,
+    },
     /// The passive-aperture set is empty.
     #[error("passive-aperture terminal set is empty")]
     Aperture,
@@ -232,11 +303,17 @@ pub enum TimingError {
         "timing of subsystem {subsystem} (position {position}): need t̄_prev ≤ t_p < t̄_p < T, got t_p = {measure}, t̄_p = {apply}, t̄_prev = {prev_apply}, T = {period}"
     )]
     SubsystemOrder {
+        /// The subsystem, 0-based.
         subsystem: usize,
+        /// Planning position, 0-based.
         position: usize,
+        /// Its measurement instant `t_p`.
         measure: f64,
+        /// Its application instant `t̄_p`.
         apply: f64,
+        /// The application instant of the subsystem before it in the order (0 for the first).
         prev_apply: f64,
+        /// The step length T.
         period: f64,
     },
     /// UAV teams: the instants of `uav` are out of order.
@@ -245,23 +322,41 @@ pub enum TimingError {
          got t_p = {measure}, t̄_p = {apply}, t̄_(p−1) = {prev_apply}, T = {period}"
     )]
     UavOrder {
+        /// The UAV, 0-based.
         uav: usize,
+        /// Its measurement instant `t_p`.
         measure: f64,
+        /// Its application instant `t̄_p`.
         apply: f64,
+        /// The application instant of the UAV before it (0 for the first).
         prev_apply: f64,
+        /// The step length T.
         period: f64,
     },
     /// UAV teams: the measurement noise is not 4 finite half-widths >= 0.
     #[error(
         "UAV measurement noise needs 4 finite half-widths >= 0 (r_x, r_y, v_x, v_y), got {noise:?}"
     )]
-    UavNoise { noise: Vec<f64> },
+    UavNoise {
+        /// The half-widths given.
+        noise: Vec<f64>,
+    },
     /// Algorithm 3.2: the delay is not in `[0, T)`.
     #[error("Algorithm 3.2 needs a delay 0 <= D < T (D = {delay}, T = {period})")]
-    Delay { delay: f64, period: f64 },
+    Delay {
+        /// The delay D given.
+        delay: f64,
+        /// The step length T.
+        period: f64,
+    },
     /// Algorithm 4.2: a command late by `late` is outside the step.
     #[error("a command late by {late} is outside the step of {period}")]
-    CommandTooLate { late: f64, period: f64 },
+    CommandTooLate {
+        /// How late the command is, model time after its application instant.
+        late: f64,
+        /// The step length T.
+        period: f64,
+    },
     /// Algorithm 4.2: the map `e^{A_c D}` of a subsystem is singular.
     #[error("singular e^{{A_c D}}")]
     SingularTeamDelayMap,
@@ -280,21 +375,32 @@ pub enum SizeLimit {
         *.entries as f64 * 8e-9
     )]
     Problem {
+        /// Horizon N.
         horizon: usize,
+        /// Decision variables of the problem.
         variables: u128,
+        /// Constraint rows, approximately.
         rows: u128,
+        /// Dense coefficients the build would hold.
         entries: u128,
+        /// The most allowed ([`crate::problem::MAX_BUILD_ENTRIES`]).
         limit: u128,
     },
     /// β (2.36): too many weighted rows for the sign-pattern enumeration.
     #[error("beta (2.36): {rows} weighted rows give too many sign patterns")]
-    BetaSignPatterns { rows: usize },
+    BetaSignPatterns {
+        /// Non-zero rows of the weighted map (more than 16).
+        rows: usize,
+    },
     /// The X_C polytope: too many weighted rows.
     #[error("X_C polytope: too many weighted rows")]
     XcRows,
     /// W_max by enumeration: `2^bits` vertex combinations.
     #[error("2^{bits} vertex combinations are too many to enumerate")]
-    VertexCombinations { bits: usize },
+    VertexCombinations {
+        /// `N·N_w`: one bit per disturbance input and step (more than 20).
+        bits: usize,
+    },
 }
 
 /// The argument errors behind [`MpcError::InvalidInput`].
@@ -305,7 +411,10 @@ pub enum InputError {
     #[error(
         "variable-horizon MPC sizes its big-M from the input limits, but the constraints Y do not bound input {input} (add rows on u alone)"
     )]
-    BigMUnbounded { input: usize },
+    BigMUnbounded {
+        /// The unbounded input, 0-based.
+        input: usize,
+    },
 }
 
 /// The structural defects behind [`MpcError::Structure`]. The kinds that were design
@@ -318,13 +427,21 @@ pub enum StructureDefect {
          which {purpose} requires"
     )]
     Uncontrollable {
+        /// Rank of the controllability matrix.
         rank: usize,
+        /// Number of states Nx.
         states: usize,
+        /// What needs controllability.
         purpose: String,
     },
     /// (A, B) is not controllable, so no nilpotent gain exists.
     #[error("(A, B) is not controllable (rank {rank} < {states}), so no nilpotent gain exists")]
-    NoNilpotentGain { rank: usize, states: usize },
+    NoNilpotentGain {
+        /// Independent controllability columns found.
+        rank: usize,
+        /// Number of states Nx.
+        states: usize,
+    },
     /// The controllability basis of the nilpotent-gain construction is singular.
     #[error("controllability basis is singular")]
     SingularControllabilityBasis,
@@ -337,16 +454,23 @@ pub enum StructureDefect {
         "no {steps}-step nilpotent policy acting at steps {act_at:?}: the inputs at those steps reach only rank {rank} of {states} states (eq. 2.31)"
     )]
     NilpotentStepsRank {
+        /// M: steps to reach the origin.
         steps: usize,
+        /// J: the steps the policy acts at (sorted, deduplicated).
         act_at: Vec<usize>,
+        /// Rank of `[A^{M−j−1} B]_{j∈J}`.
         rank: usize,
+        /// Number of states Nx.
         states: usize,
     },
     /// The nilpotent inputs are not state feedback at `step`.
     #[error(
         "the nilpotent inputs cannot be written as state feedback at step {step}: x({step}) does not determine x(0)"
     )]
-    NotStateFeedback { step: usize },
+    NotStateFeedback {
+        /// Step j of the policy, 0-based.
+        step: usize,
+    },
     /// Pole placement: (A, B) is not controllable.
     #[error("invalid design: (A, B) is not controllable: poles cannot be placed")]
     PolesNotPlaceable,
@@ -356,8 +480,11 @@ pub enum StructureDefect {
         "invalid design: (A, F) is not observable from N_m = {measurements} measurements (R has rank {rank} < {states}): use more measurements or another F"
     )]
     Unobservable {
+        /// N_m: the measurements per estimate.
         measurements: usize,
+        /// Rank of R (3.13).
         rank: usize,
+        /// Number of states Nx.
         states: usize,
     },
     /// The closed loop A + BK is not stable (no steady-state covariance, 5.14).
@@ -384,25 +511,46 @@ pub enum SetError {
     #[error(
         "{what} is empty (after {iterations} iterations): no state can be kept admissible under this disturbance"
     )]
-    InvariantEmpty { what: String, iterations: usize },
+    InvariantEmpty {
+        /// The set being computed.
+        what: String,
+        /// Iterations done when it emptied.
+        iterations: usize,
+    },
     /// A Pontryagin difference is empty: the subtracted set spreads `spread` along
     /// equality row `row`.
     #[error(
         "Pontryagin difference is empty: the subtracted set spreads {spread:.3e} along equality row {row}"
     )]
-    PontryaginEmpty { spread: f64, row: usize },
+    PontryaginEmpty {
+        /// Width of the subtracted set along the row.
+        spread: f64,
+        /// Equality row, 0-based.
+        row: usize,
+    },
     /// Redundancy removal: zero row `row` reads `0 <= offset` with a negative offset.
     #[error("set is empty: row {row} reads 0 <= {offset}")]
-    EmptyRow { row: usize, offset: f64 },
+    EmptyRow {
+        /// The zero row, 0-based.
+        row: usize,
+        /// Its (negative) offset.
+        offset: f64,
+    },
     /// Redundancy removal found no feasible point.
     #[error("set is empty (redundancy removal found no feasible point)")]
     EmptyAfterRedundancy,
     /// Projection: a zero row reads `0 ≤ offset` with a negative offset.
     #[error("the set is empty (a row reads 0 ≤ {offset:.3e})")]
-    ProjectionEmptyRow { offset: f64 },
+    ProjectionEmptyRow {
+        /// The row's (negative) offset.
+        offset: f64,
+    },
     /// Projection: a zero equality reads `0 = offset` with a nonzero offset.
     #[error("the set is empty (an equality reads 0 = {offset:.3e})")]
-    ProjectionEmptyEquality { offset: f64 },
+    ProjectionEmptyEquality {
+        /// The equality's (nonzero) right-hand side.
+        offset: f64,
+    },
     /// A Minkowski sum of no sets, converted to a polytope.
     #[error("empty Minkowski sum")]
     EmptyMinkowski,
@@ -417,7 +565,12 @@ pub enum SetError {
     #[error(
         "volume in {dim} dimensions: the exact facet recursion used here grows like n!·rows^n                  (7 dimensions took 38 s), so it is computed up to {limit} dimensions;                  axis-aligned boxes in any dimension"
     )]
-    VolumeDimension { dim: usize, limit: usize },
+    VolumeDimension {
+        /// Dimension of the set.
+        dim: usize,
+        /// The most dimensions computed exactly.
+        limit: usize,
+    },
     /// A one-off set error that no caller or test tells apart (unbounded sets, bad box
     /// or ball data, vertex-count limits, unsupported operations).
     #[error("{0}")]

@@ -30,7 +30,9 @@ pub const INVARIANCE_TOL: f64 = 1e-7;
 /// An invariant set and how many recursion steps found it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InvariantSet {
+    /// The invariant set (minimal H-representation).
     pub set: HPolytope,
+    /// Recursion steps `k` at which `Ω(k) ⊆ Ω(k+1)` first held.
     pub iterations: usize,
 }
 

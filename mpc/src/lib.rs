@@ -42,6 +42,7 @@
 //! ```
 #![doc = include_str!("../examples/two_mass_dmpc.rs")]
 //! ```
+#![warn(missing_docs)]
 
 pub mod adaptive;
 pub mod bounds;

@@ -9,8 +9,11 @@ pub const RANK_TOL: f64 = 1e-9;
 /// A thin singular value decomposition `M = U diag(s) Vᵀ`, singular values descending.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Svd {
+    /// Left singular vectors, `m × r` with `r = min(m, n)` (a column is zero where `s` is zero).
     pub u: DMatrix<f64>,
+    /// Singular values, `r` of them, descending.
     pub s: DVector<f64>,
+    /// Right singular vectors, `n × r`, orthonormal columns.
     pub v: DMatrix<f64>,
 }
 

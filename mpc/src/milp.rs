@@ -32,6 +32,7 @@ pub struct Milp {
 }
 
 impl Milp {
+    /// An empty MILP: no columns, no rows, zero offset.
     pub fn new() -> Self {
         Self::default()
     }
@@ -80,12 +81,15 @@ impl Milp {
         self.row(terms, value, value);
     }
 
+    /// Number of columns (variables).
     pub fn num_vars(&self) -> usize {
         self.cost.len()
     }
+    /// Number of constraint rows.
     pub fn num_rows(&self) -> usize {
         self.rows.len()
     }
+    /// Number of integer columns.
     pub fn num_integers(&self) -> usize {
         self.integer.iter().filter(|b| **b).count()
     }
@@ -228,7 +232,9 @@ pub enum MilpStatus {
     Optimal,
     /// A feasible incumbent, stopped by the time limit or the first-feasible mode.
     Feasible,
+    /// HiGHS proved the problem infeasible.
     Infeasible,
+    /// HiGHS reported the problem unbounded (or unbounded-or-infeasible).
     Unbounded,
     /// The time limit ran out before any feasible point was found.
     TimeLimitNoSolution,
@@ -246,6 +252,7 @@ impl MilpStatus {
 /// The result of a MILP solve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MilpSolution {
+    /// How the solve ended.
     pub status: MilpStatus,
     /// The point (empty without a solution).
     pub x: Vec<f64>,

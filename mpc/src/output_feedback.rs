@@ -30,20 +30,29 @@ use nalgebra::{DMatrix, DVector};
 /// The finite-memory estimator of Section 3.2.2 and its error maps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FiniteMemoryEstimator {
+    /// `N_m`: the number of measurements per estimate.
     pub memory: usize,
     /// (3.13): `R` (stacked `F A^i`), `S` (inputs), `T` (process noise).
     pub r: DMatrix<f64>,
+    /// (3.13): `S`, `N_m·Nz × (N_m−1)·Nu`, maps the controls `u(k−N_m+1; k−1)` into the
+    /// stacked measurements.
     pub s: DMatrix<f64>,
+    /// (3.13): `T`, `N_m·Nz × (N_m−1)·Nx`, maps the process noise `w(k−N_m+1; k−1)` into the
+    /// stacked measurements.
     pub t: DMatrix<f64>,
     /// (3.15), (3.17): `P = [A^{N_m−2}B ⋯ B]`, `Q = [A^{N_m−2} ⋯ I]`.
     pub p: DMatrix<f64>,
+    /// (3.17): `Q = [A^{N_m−2} ⋯ I]`, maps the process noise stack into the true `x(k)`.
     pub q: DMatrix<f64>,
     /// (3.16): `x̂(k) = gain_z z(k−N_m+1; k) + gain_u u(k−N_m+1; k−1)`.
     pub gain_z: DMatrix<f64>,
+    /// (3.16): `P − A^{N_m−1} R† S`, applied to the stacked controls.
     pub gain_u: DMatrix<f64>,
     /// (3.18): `e(k) = G v(…) + H w(…)`.
     pub g: DMatrix<f64>,
+    /// (3.18): `H = A^{N_m−1} R† T − Q`, maps the process-noise stack `w(k−N_m+1; k−1)` into `e(k)`.
     pub h: DMatrix<f64>,
+    /// The state matrix A, for the effective process noise (3.5), (3.7), (3.20).
     pub a: DMatrix<f64>,
 }
 
@@ -248,10 +257,13 @@ pub struct OutputFeedbackRun {
     pub estimation_errors: Vec<DVector<f64>>,
     /// `w̃(k) = x̂(k+1) − A x̂(k) − B u(k)` (3.4)–(3.5).
     pub prediction_errors: Vec<DVector<f64>>,
+    /// The step at which the problem at the estimate was infeasible and the run stopped, if any.
     pub infeasible_at: Option<usize>,
     /// Steps whose true output `C x + D u` left the true constraints.
     pub true_violations: usize,
+    /// True states `x(k)` at which a control was applied (after the N_m − 1 start-up steps).
     pub states: Vec<DVector<f64>>,
+    /// Applied controls `u(k)`, one per entry of `states`.
     pub controls: Vec<DVector<f64>>,
 }
 

@@ -31,19 +31,25 @@ use std::sync::Arc;
 /// The problem of Section 5.2 plus the prediction settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PredictionSpec {
+    /// State matrix A, `Nx × Nx` (5.1a).
     pub a: DMatrix<f64>,
+    /// Input matrix B, `Nx × Nu` (5.1a).
     pub b: DMatrix<f64>,
+    /// Constrained-output map C, `Ny × Nx` (5.1b).
     pub c: DMatrix<f64>,
+    /// Constrained-output feedthrough D, `Ny × Nu` (5.1b).
     pub d: DMatrix<f64>,
     /// Disturbance input map (5.1a).
     pub e: DMatrix<f64>,
     /// Performance output `z = F x + G u` (5.1c).
     pub f: DMatrix<f64>,
+    /// Performance-output feedthrough G, `Nz × Nu` (5.1c).
     pub g: DMatrix<f64>,
     /// The output constraint polytope Y (5.3).
     pub constraints: HPolytope,
     /// Optimization weights of (5.6).
     pub q: DMatrix<f64>,
+    /// Input weight R of (5.6), `Nu × Nu`.
     pub r: DMatrix<f64>,
     /// Planning horizon N (inputs u(k..k+N), terminal x(k+N+1) = 0).
     pub horizon: usize,
@@ -73,9 +79,12 @@ pub enum Region {
 /// One prediction.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Prediction {
+    /// Which region of Fig. 5-1(b) `(W_a, W_p)` lies in.
     pub region: Region,
     /// Predicted RMS of z (NaN outside the robust, feasible region).
     pub rms: f64,
+    /// `W_C(W_p)` (5.30): the edge of the unconstrained region (NaN outside the robust,
+    /// feasible region).
     pub w_c: f64,
     /// Interpolation weight on `G(K_H)` (0 at the edge of the unconstrained region, 1 at
     /// the limit of feasibility).
@@ -85,14 +94,19 @@ pub struct Prediction {
 /// Everything of Algorithm 5.2 that does not depend on `(W_a, W_p)`.
 #[derive(Debug, Clone)]
 pub struct Predictor {
+    /// The problem and prediction settings the predictor was built for.
     pub spec: PredictionSpec,
     /// The nilpotent candidate K_H and the unconstrained gain K_L = K(0) (5.19).
     pub k_h: DMatrix<f64>,
+    /// The unconstrained finite-horizon LQR gain `K_L = K(0)` (5.19), `Nu × Nx`.
     pub k_l: DMatrix<f64>,
     /// `H(j)`, `j = 0..=N` (5.20): predicted outputs of the unconstrained solution.
     pub h: Vec<DMatrix<f64>>,
+    /// `G(K_L)` (5.13): RMS of z per unit `W_a` under `u = K_L x`.
     pub g_kl: f64,
+    /// `G(K_H)` (5.13): RMS of z per unit `W_a` under `u = K_H x`.
     pub g_kh: f64,
+    /// `W_max` (5.24)–(5.26): the largest `W_p` with a feasible problem (∞ if no row is tightened).
     pub w_max: f64,
     /// `s[n][j] = Σ_{i<j} ‖Ẽᵀ L_H(i)ᵀ (C + D K_H)ᵀ p_n‖₁`: the tightening of row n at
     /// step j per unit W_p, so `q_n(j; W_p) = q_n − W_p s[n][j]` (5.8), (5.9).

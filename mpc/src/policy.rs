@@ -18,15 +18,30 @@ pub enum PolicySpec {
     Nilpotent,
     /// M-step finite-horizon LQR with infinite terminal weight (Remark 2.9).
     FiniteHorizonLqr {
+        /// M: the LQR horizon; gains `K(0..M−1)`, zero from step M on (`L(M) = 0` to
+        /// [`NILPOTENT_TOL`]).
         steps: usize,
+        /// State weight Q, `Nx × Nx`.
         q: DMatrix<f64>,
+        /// Input weight R, `Nu × Nu` (positive definite).
         r: DMatrix<f64>,
     },
     /// General M-step nilpotent policy acting only at the given steps `J ⊂ {0..M-1}`,
     /// from eq. (2.31).
-    NilpotentSteps { steps: usize, act_at: Vec<usize> },
+    NilpotentSteps {
+        /// M: the number of steps to reach the origin, `L(M) = 0` (Remark 2.9 takes
+        /// `Nx ≤ M ≤ N`).
+        steps: usize,
+        /// J: the steps in `0..M` at which the policy acts (zero gain elsewhere).
+        act_at: Vec<usize>,
+    },
     /// Constant steady-state discrete LQR gain.
-    Lqr { q: DMatrix<f64>, r: DMatrix<f64> },
+    Lqr {
+        /// State weight Q, `Nx × Nx`.
+        q: DMatrix<f64>,
+        /// Input weight R, `Nu × Nu` (positive definite).
+        r: DMatrix<f64>,
+    },
     /// User-given gains: one constant gain, or one per step `j = 0..N-1` (more are ignored).
     Gains(Vec<DMatrix<f64>>),
 }
@@ -34,6 +49,7 @@ pub enum PolicySpec {
 /// The gains `K(0..N-1)` of a candidate policy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CandidatePolicy {
+    /// `K(j)`, j = 0..N−1, each `Nu × Nx` (zero at steps where the policy does not act).
     pub gains: Vec<DMatrix<f64>>,
 }
 

@@ -20,13 +20,19 @@ pub const VIOLATION_TOL: f64 = 1e-6;
 /// One closed-loop step.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct StepRecord {
+    /// Step index k.
     pub k: usize,
+    /// True (measured) state `x(k)`.
     pub x: Vec<f64>,
+    /// Applied control `u(k)`.
     pub u: Vec<f64>,
     /// Cost of the plan in force.
     pub plan_cost: f64,
+    /// Solver status of this step's solve.
     pub status: SolveStatus,
+    /// Whether the candidate solution (2.15) was applied instead of a fresh optimum (Remark 2.4).
     pub used_candidate: bool,
+    /// Wall-clock solve time, microseconds.
     pub solve_time_us: f64,
     /// `min_i (q − P y)_i` (and cone margins) for the true output `y = C x + D u`
     /// against the original `Y`: negative means a true-constraint violation.
@@ -36,12 +42,14 @@ pub struct StepRecord {
 /// One closed-loop run.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RunRecord {
+    /// One record per applied step, k = 0, 1, ….
     pub steps: Vec<StepRecord>,
     /// First step at which no feasible plan existed (the run stops there).
     pub infeasible_at: Option<usize>,
     /// Applied steps whose true output left `Y`, plus an infeasible final step whose state
     /// alone already breaks the state-only rows of `Y`.
     pub true_violations: usize,
+    /// Steps that applied the candidate solution instead of a fresh optimum (Remark 2.4).
     pub fallbacks: usize,
     /// Σ ℓ(u(k), x(k)) over the applied steps.
     pub total_cost: f64,
@@ -58,9 +66,14 @@ pub(crate) const RESERVE_STEPS: usize = 1 << 16;
 /// Simulation settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
+    /// Initial state `x(0)`.
     pub x0: DVector<f64>,
+    /// Number of steps to simulate (the run stops earlier if the problem becomes infeasible).
     pub steps: usize,
+    /// How the disturbances `w(k)` are drawn from W in [`monte_carlo`] (the single-run functions
+    /// take a sampler instead).
     pub mode: SampleMode,
+    /// Solver settings, time budget and formulation of the controller.
     pub options: ControllerOptions,
 }
 

@@ -23,6 +23,7 @@ pub enum Cone {
 }
 
 impl Cone {
+    /// Number of rows (slack entries) the block covers.
     pub fn size(&self) -> usize {
         match *self {
             Cone::Zero(n) | Cone::Nonneg(n) | Cone::SecondOrder(n) => n,
@@ -33,12 +34,16 @@ impl Cone {
 /// Sparse matrix in triplet form (row, column, value).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Triplets {
+    /// Number of rows.
     pub nrows: usize,
+    /// Number of columns.
     pub ncols: usize,
+    /// `(row, column, value)` entries, 0-based; duplicates are summed on conversion.
     pub entries: Vec<(usize, usize, f64)>,
 }
 
 impl Triplets {
+    /// An empty `nrows × ncols` matrix.
     pub fn new(nrows: usize, ncols: usize) -> Self {
         Self {
             nrows,
@@ -58,6 +63,7 @@ impl Triplets {
             }
         }
     }
+    /// Appends one entry (dropped if it is exactly zero).
     pub fn push(&mut self, r: usize, c: usize, v: f64) {
         if v != 0.0 {
             self.entries.push((r, c, v));
@@ -103,17 +109,24 @@ impl Triplets {
 /// (only its upper triangle is passed on).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConicProblem {
+    /// Hessian P of `½ xᵀPx`, `n × n`, full symmetric (empty for an LP).
     pub p: Triplets,
+    /// Linear cost q, length n.
     pub q: Vec<f64>,
+    /// Constraint matrix A of `A x + s = b`, `m × n`.
     pub a: Triplets,
+    /// Right-hand side b, length m.
     pub b: Vec<f64>,
+    /// The cone blocks of K, in row order; their sizes sum to m.
     pub cones: Vec<Cone>,
 }
 
 impl ConicProblem {
+    /// Number of decision variables n.
     pub fn num_vars(&self) -> usize {
         self.q.len()
     }
+    /// Number of constraint rows m (all cone blocks together).
     pub fn num_rows(&self) -> usize {
         self.b.len()
     }
@@ -123,13 +136,19 @@ impl ConicProblem {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolveStatus {
+    /// Solved to the requested accuracy.
     Solved,
     /// Solved to the solver's reduced accuracy.
     AlmostSolved,
+    /// Primal infeasible (also to reduced accuracy): no plan satisfies the constraints.
     Infeasible,
+    /// Dual infeasible (also to reduced accuracy): the cost is unbounded below.
     Unbounded,
+    /// Stopped at the iteration limit.
     MaxIterations,
+    /// Stopped at the wall-clock limit.
     MaxTime,
+    /// Any other solver outcome (numerical breakdown, insufficient progress).
     NumericalError,
 }
 
@@ -143,9 +162,13 @@ impl SolveStatus {
 /// Primal solution and statistics of one solve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConicSolution {
+    /// Primal solution x (the solver's last iterate when not solved).
     pub x: Vec<f64>,
+    /// How the solve ended.
     pub status: SolveStatus,
+    /// Objective `½ xᵀPx + qᵀx` at x (without the constant terms of the MPC cost).
     pub objective: f64,
+    /// Interior-point iterations.
     pub iterations: u32,
     /// Solver-reported solve time, seconds.
     pub solve_time: f64,
@@ -164,10 +187,13 @@ pub struct SolverSettings {
     pub feasibility_tol: f64,
     /// Duality-gap tolerance, absolute and relative (clarabel `tol_gap_*`).
     pub optimality_tol: f64,
+    /// Interior-point iteration limit (clarabel `max_iter`).
     pub max_iter: u32,
     /// Wall-clock limit per solve in seconds (`f64::INFINITY` for none).
     pub time_limit: f64,
+    /// Run iterative refinement of the KKT solves (clarabel `iterative_refinement_enable`).
     pub iterative_refinement: bool,
+    /// Equilibrate (scale) the problem data first (clarabel `equilibrate_enable`).
     pub equilibrate: bool,
     /// Fraction of the step to the cone boundary (clarabel `max_step_fraction`).
     pub max_step_fraction: f64,
@@ -244,6 +270,8 @@ fn clarabel_settings(s: &SolverSettings) -> DefaultSettings<f64> {
 }
 
 impl ClarabelSolver {
+    /// Sets clarabel up on `problem` (sizes and cones checked); the factorisation structure
+    /// is kept for later [`ConicSolver::update_b`] / [`ConicSolver::update_q`] calls.
     pub fn new(problem: &ConicProblem, settings: &SolverSettings) -> Result<Self> {
         let n = problem.num_vars();
         let m = problem.num_rows();
@@ -369,8 +397,16 @@ impl ConicSolver for ClarabelSolver {
 /// Result of an offline linear/conic program.
 #[derive(Debug, Clone, PartialEq)]
 pub enum OfflineResult {
-    Optimal { x: Vec<f64>, objective: f64 },
+    /// Solved to full accuracy.
+    Optimal {
+        /// The minimiser.
+        x: Vec<f64>,
+        /// The optimal objective value.
+        objective: f64,
+    },
+    /// No point satisfies the constraints.
     Infeasible,
+    /// The objective is unbounded below on the feasible set.
     Unbounded,
 }
 

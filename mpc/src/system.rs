@@ -9,9 +9,13 @@ use nalgebra::{DMatrix, DVector};
 /// input matrix `E` is expressed through the disturbance set (`W = E·G`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinearSystem {
+    /// State matrix A, `Nx × Nx`.
     pub a: DMatrix<f64>,
+    /// Input matrix B, `Nx × Nu`.
     pub b: DMatrix<f64>,
+    /// Output matrix C, `Ny × Nx`.
     pub c: DMatrix<f64>,
+    /// Feedthrough matrix D, `Ny × Nu`.
     pub d: DMatrix<f64>,
 }
 
@@ -51,12 +55,15 @@ impl LinearSystem {
         Ok(Self { a, b, c, d })
     }
 
+    /// Number of states `Nx`.
     pub fn nx(&self) -> usize {
         self.a.nrows()
     }
+    /// Number of inputs `Nu`.
     pub fn nu(&self) -> usize {
         self.b.ncols()
     }
+    /// Number of constrained outputs `Ny`.
     pub fn ny(&self) -> usize {
         self.c.nrows()
     }
@@ -152,8 +159,11 @@ pub fn zoh_terms(
 /// which lets a realtime plant apply a late command part-way through a step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContinuousModel {
+    /// Continuous state matrix `A_c`, `Nx × Nx`.
     pub ac: DMatrix<f64>,
+    /// Continuous input matrix `B_c`, `Nx × Nu`.
     pub bc: DMatrix<f64>,
+    /// Sampling period T of the discrete model (`A = e^{A_c T}`), in the model's time unit.
     pub dt: f64,
 }
 
@@ -185,6 +195,8 @@ pub fn propagate_piecewise(
     Ok(x)
 }
 
+/// Zero-order-hold discretisation (eq. 3.23) with period `dt > 0`: returns
+/// `A = e^{A_c T}`, `B = ∫_0^T e^{A_c s} ds B_c`.
 pub fn discretize_zoh(
     ac: &DMatrix<f64>,
     bc: &DMatrix<f64>,

@@ -23,21 +23,32 @@ pub enum TerminalSpec {
     /// `gain` is given, κ(x) = K_f x and (2.14) is verified; otherwise κ is found by a
     /// small LP whenever the candidate solution needs it.
     Polytope {
+        /// The invariant admissible set R (2.14), before the `L(N)W` margin; `Nx` columns.
         set: HPolytope,
+        /// Terminal gain K_f of κ(x) = K_f x, `Nu × Nx`; `None` for an implicit κ.
         gain: Option<DMatrix<f64>>,
     },
     /// Repeating trajectories with period `N_R` (eq. 2.32 / 2.46); needs `L(N) = 0`.
-    PassiveAperture { period: usize },
+    PassiveAperture {
+        /// N_R: steps per period of the free motion (90 steps, one orbit, in Section 2.5.2).
+        period: usize,
+    },
     /// Terminal set I of Section 2.5.3 (Remark 2.2): R = C∞, the maximal robust control
     /// invariant set admissible in Y(N) under L(N)W ([`crate::invariant::mrci`]); then
     /// `X_F = R ∼ L(N)W` and κ is implicit. The largest R satisfying (2.14).
-    Mrci { max_iterations: usize },
+    Mrci {
+        /// Most recursion steps of the C∞ computation before it fails as not finitely
+        /// determined.
+        max_iterations: usize,
+    },
     /// Terminal set II: R = the maximal robust output admissible set of `u = K_f x` in
     /// Y(N) under L(N)W ([`crate::invariant::mroa`], as Chisci et al.), κ = K_f x. With
     /// `gain: None` the candidate policy's last gain K(N−1) is used (for a constant
     /// policy, its gain).
     Mroa {
+        /// Terminal gain K_f, `Nu × Nx`; `None` for the candidate's last gain K(N−1).
         gain: Option<DMatrix<f64>>,
+        /// Most recursion steps of the set computation before it fails as not finitely determined.
         max_iterations: usize,
     },
 }
@@ -45,7 +56,9 @@ pub enum TerminalSpec {
 /// The terminal law κ used by the candidate solution (2.15b).
 #[derive(Debug, Clone, PartialEq)]
 pub enum TerminalLaw {
+    /// κ(x) = 0 (origin and passive aperture).
     Zero,
+    /// κ(x) = K_f x with this `Nu × Nx` gain.
     Linear(DMatrix<f64>),
     /// κ exists by (2.14) but is not known in closed form: solve for it.
     Implicit,
@@ -54,8 +67,11 @@ pub enum TerminalLaw {
 /// `X_F = {x : F x ≤ f, E x = e, ‖T_k x‖₂ ≤ r_k}` with its terminal law.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TerminalSet {
+    /// The polytopic part of X_F (`{x : P x ≤ q, E x = f}` in [`HPolytope`]'s notation).
     pub polytope: HPolytope,
+    /// Second-order cones `(T_k, r_k)`, each `‖T_k x‖₂ ≤ r_k` (cones of Y(N) carried into X_F).
     pub cones: Vec<(DMatrix<f64>, f64)>,
+    /// The terminal law κ used by the candidate solution (2.15b).
     pub law: TerminalLaw,
 }
 

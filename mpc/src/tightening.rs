@@ -13,7 +13,9 @@ use std::sync::Arc;
 /// Section 6.2).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SocConstraint {
+    /// S, `k × Ny`: selects (and weights) the outputs inside the norm.
     pub selector: DMatrix<f64>,
+    /// Cone radius (finite, > 0).
     pub radius: f64,
 }
 
@@ -21,7 +23,9 @@ pub struct SocConstraint {
 /// with second-order cones.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OutputConstraints {
+    /// The polytope `{y : P y ≤ q}` (`Ny` columns, inequalities only).
     pub polytope: HPolytope,
+    /// Second-order cones intersected with the polytope (often none).
     pub socs: Vec<SocConstraint>,
 }
 
@@ -35,6 +39,7 @@ impl OutputConstraints {
                 .any(|c| (&c.selector * y).norm() - c.radius > tol)
     }
 
+    /// Y as a polytope alone (no cones).
     pub fn polytopic(polytope: HPolytope) -> Self {
         Self {
             polytope,
@@ -42,6 +47,8 @@ impl OutputConstraints {
         }
     }
 
+    /// Checks Y against `ny` outputs: polytope dimension, no equalities, cone selectors with
+    /// `ny` columns and radii finite and > 0.
     pub fn validate(&self, ny: usize) -> Result<()> {
         if self.polytope.dim() != ny {
             return Err(dim_err(
@@ -96,6 +103,7 @@ pub struct TightenedOutputs {
     pub rows: Arc<DMatrix<f64>>,
     /// `q(j)` for `j = 0..N`.
     pub offsets: Vec<DVector<f64>>,
+    /// `S_k` of each cone, shared by every `Y(j)` (the radii shrink with j).
     pub soc_selectors: Vec<DMatrix<f64>>,
     /// `radii[j][k]`: radius of cone `k` in `Y(j)`.
     pub soc_radii: Vec<Vec<f64>>,
@@ -106,6 +114,7 @@ impl TightenedOutputs {
     pub fn len(&self) -> usize {
         self.offsets.len()
     }
+    /// True when there are no sets (never for a built design).
     pub fn is_empty(&self) -> bool {
         self.offsets.is_empty()
     }

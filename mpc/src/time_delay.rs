@@ -25,26 +25,38 @@ use nalgebra::{DMatrix, DVector};
 /// The delayed-measurement model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DelayModel {
+    /// Continuous state matrix `A_c`, `Nx × Nx` (3.21).
     pub ac: DMatrix<f64>,
+    /// Continuous input matrix `B_c`, `Nx × Nu` (3.21).
     pub bc: DMatrix<f64>,
+    /// Continuous disturbance input matrix `E_c`, `Nx × Nw` (3.21).
     pub ec: DMatrix<f64>,
+    /// Step length T (> 0).
     pub period: f64,
+    /// Measurement delay D, `0 ≤ D < T` (same time unit as T).
     pub delay: f64,
     /// Discrete `A = e^{A_c T}`, `B`, and the disturbance map `G_T`.
     pub a: DMatrix<f64>,
+    /// Discrete `B = ∫₀ᵀ e^{A_c s} ds B_c` (3.23).
     pub b: DMatrix<f64>,
+    /// `G_T = ∫₀ᵀ e^{A_c s} ds E_c`: maps the held `w_c(k)` to `w(k)`.
     pub g_t: DMatrix<f64>,
     /// Over the delay: `e^{A_c D}`, `∫₀ᴰ e^{A_c s} ds B_c`, `M_D`.
     pub phi_d: DMatrix<f64>,
+    /// `∫₀ᴰ e^{A_c s} ds B_c`: the held control's effect over the delay (3.26).
     pub gamma_d: DMatrix<f64>,
+    /// `M_D = ∫₀ᴰ e^{A_c s} ds E_c`: the held disturbance's effect over the delay (3.28).
     pub m_d: DMatrix<f64>,
     /// From the step start to the measurement instant `T − D`.
     pub phi_rest: DMatrix<f64>,
+    /// `∫₀^{T−D} e^{A_c s} ds B_c`: the control's effect up to the measurement instant.
     pub gamma_rest: DMatrix<f64>,
+    /// `∫₀^{T−D} e^{A_c s} ds E_c`: the disturbance's effect up to the measurement instant.
     pub m_rest: DMatrix<f64>,
 }
 
 impl DelayModel {
+    /// The model for step T and delay D (errors unless T > 0 and 0 ≤ D < T).
     pub fn new(
         ac: &DMatrix<f64>,
         bc: &DMatrix<f64>,
@@ -138,11 +150,15 @@ pub enum DelayHandling {
 /// One closed-loop run with a delayed measurement.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DelayRun {
+    /// True states `x(kT)` at which a control was applied.
     pub states: Vec<DVector<f64>>,
+    /// Applied controls `u(k)`, one per entry of `states`.
     pub controls: Vec<DVector<f64>>,
     /// `x̂(k+1) − A x̂(k) − B u(k)`, the prediction errors of the state the controller used.
     pub prediction_errors: Vec<DVector<f64>>,
+    /// The step at which the problem was infeasible and the run stopped, if any.
     pub infeasible_at: Option<usize>,
+    /// Steps whose true output `C x + D u` left the true constraints.
     pub true_violations: usize,
 }
 

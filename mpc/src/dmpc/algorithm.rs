@@ -16,11 +16,15 @@ use nalgebra::DVector;
 /// One step of the team: controls to apply (per subsystem) and what each subsystem did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TeamStep {
+    /// Controls `u*_p(k|k)` to apply, indexed by subsystem (a subsystem that ended infeasible
+    /// repeats the first input of its stale plan).
     pub controls: Vec<DVector<f64>>,
+    /// What each subsystem did, indexed by subsystem.
     pub subsystems: Vec<SubsystemStep>,
 }
 
 impl TeamStep {
+    /// True when every subsystem adopted a feasible plan (optimal or candidate).
     pub fn feasible(&self) -> bool {
         self.subsystems.iter().all(|s| s.feasible)
     }
@@ -144,6 +148,7 @@ impl Dmpc {
         Ok(locals)
     }
 
+    /// The team design: subsystem designs for the current order, sets (4.7) and P_C (4.6).
     pub fn team(&self) -> &TeamDesign {
         &self.team
     }

@@ -26,15 +26,22 @@ use rand::SeedableRng;
 /// Measurement and application instants within the period, per subsystem.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TeamTiming {
+    /// Step length T.
     pub period: f64,
+    /// `t_p`: measurement instant of subsystem p within the step (`0 ≤ t_p < t̄_p`), indexed by
+    /// subsystem.
     pub measure: Vec<f64>,
+    /// `t̄_p`: instant from which subsystem p applies its new control (`t̄_p ≤` the next
+    /// subsystem's `t_p` along the order, `t̄_last < T`), indexed by subsystem.
     pub apply: Vec<f64>,
 }
 
 /// One subsystem's continuous-time model and disturbance force bound.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContinuousSubsystem {
+    /// Continuous state matrix `A_c`, `Nx × Nx`.
     pub ac: DMatrix<f64>,
+    /// Continuous input matrix `B_c`, `Nx × Nu` (also the force input, `E_c = B_c`).
     pub bc: DMatrix<f64>,
     /// `w_c`: a force entering like the control (E_c = B_c), held per control interval.
     pub force: ConvexSet,
@@ -49,11 +56,15 @@ pub struct DelayedTeam {
     pub spec: TeamSpec,
     /// The team as if there were no delay (for the delay-ignoring baseline).
     pub original: TeamSpec,
+    /// Per subsystem: the delay model over `D_p = t̄_p − t_p` (4.14) and its sampled matrices.
     pub models: Vec<DelayModel>,
+    /// Per subsystem: the continuous model, force bound and measurement noise.
     pub subsystems: Vec<ContinuousSubsystem>,
     /// Φ_p(Δ_p), Γ_p(Δ_p), M_p(Δ_p) to the common instant.
     pub to_common: Vec<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)>,
+    /// The measurement and application instants the team was built for.
     pub timing: TeamTiming,
+    /// The planning order (subsystem indices) the timing follows.
     pub order: Vec<usize>,
 }
 
@@ -296,6 +307,7 @@ impl DelayedTeam {
 /// One run of the team with delays.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DelayedTeamRun {
+    /// The step at which some subsystem was infeasible and the run stopped, if any.
     pub infeasible_at: Option<usize>,
     /// Common instants at which the true summed outputs left Y.
     pub true_violations: usize,
@@ -306,6 +318,7 @@ pub struct DelayedTeamRun {
     /// `[step][subsystem]`: the true state at the subsystem's application instant
     /// `kT + t̄_p` and the control applied from it.
     pub states: Vec<Vec<DVector<f64>>>,
+    /// `[step][subsystem]`: the control each subsystem applied from `kT + t̄_p`.
     pub controls: Vec<Vec<DVector<f64>>>,
 }
 

@@ -13,8 +13,11 @@ use nalgebra::{DMatrix, DVector};
 /// Parameters of [`point_masses`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MassesParams {
+    /// Number of masses P (≥ 1).
     pub count: usize,
+    /// Position limit `|pos| ≤ position_bound` (> 0); the position outputs are scaled by it.
     pub position_bound: f64,
+    /// Input limit `|u| ≤ input_bound` (> 0); the input outputs are scaled by it.
     pub input_bound: f64,
     /// Every pair of positions within this distance.
     pub separation: f64,
@@ -24,6 +27,7 @@ pub struct MassesParams {
     /// (W_p = B·[−force, force]); added to the kick. A held force is what the delayed
     /// team of Section 4.8 ([`super::delays`]) models.
     pub force: f64,
+    /// Horizon N of every subsystem's plan.
     pub horizon: usize,
     /// Where the pairwise separations live.
     pub pairs: PairCoupling,

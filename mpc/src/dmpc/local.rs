@@ -17,11 +17,14 @@ use std::time::{Duration, Instant};
 /// What one subsystem did in one step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SubsystemStep {
+    /// Solver status of the subproblem P_p (`Infeasible` when a state-only constraint already
+    /// failed and no solve ran).
     pub status: SolveStatus,
     /// True when the candidate solution (shifted plan + K_p L_p w_p) was applied.
     pub fallback: bool,
     /// False when neither the subproblem nor the candidate gave a feasible plan.
     pub feasible: bool,
+    /// Wall-clock time of the subproblem solve, from loading the data to the solver's return.
     pub solve_time: Duration,
 }
 
@@ -95,7 +98,10 @@ pub struct LocalPlanner {
 /// The outcome of one subproblem: the plan to adopt (none if infeasible) and the report.
 #[derive(Debug, Clone)]
 pub struct LocalOutcome {
+    /// The plan to adopt: the optimum of P_p, else the candidate (4.39); `None` if neither is
+    /// feasible.
     pub plan: Option<Plan>,
+    /// The report of this subsystem's step.
     pub step: SubsystemStep,
 }
 
@@ -122,9 +128,12 @@ impl LocalPlanner {
         })
     }
 
+    /// The subsystem's design: its sets `Y_p(j)` (4.7) for its planning position, `Q_p` (4.9)
+    /// and candidate policy.
     pub fn design(&self) -> &Arc<RobustDesign> {
         &self.design
     }
+    /// The subsystem's stage cost ℓ_p (4.5).
     pub fn cost(&self) -> &StageCost {
         &self.cost
     }
@@ -132,6 +141,7 @@ impl LocalPlanner {
     pub fn received_rows(&self) -> Vec<usize> {
         self.problem.offset_rows(self.design.system.nx())
     }
+    /// Team output rows this subsystem publishes to the others (Remark 4.2(b)), ascending.
     pub fn publish_rows(&self) -> &[usize] {
         &self.publish_rows
     }

@@ -20,19 +20,28 @@ use std::sync::Arc;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
+    /// Centralized MPC: P_C (4.6) for the whole team, solved every step.
     Centralized,
+    /// Decentralized MPC, Algorithm 4.1: P_C once to start, then the subproblems P_p (4.11) in
+    /// the planning order.
     Decentralized,
+    /// Each subsystem alone, with an equal share of every coupled constraint
+    /// ([`decoupled_design`]).
     Decoupled,
 }
 
 /// Settings of a team simulation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TeamSimConfig {
+    /// How the team is controlled.
     pub method: Method,
     /// One initial state per subsystem.
     pub x0: Vec<DVector<f64>>,
+    /// Number of steps to simulate (the run stops earlier if a step is infeasible).
     pub steps: usize,
+    /// How each subsystem's disturbance `w_p(k)` is drawn from `W_p`.
     pub mode: SampleMode,
+    /// Solver settings of every solve.
     pub settings: SolverSettings,
     /// Decentralized only: planning-order changes `(step, order)` applied before that
     /// step (Remark 4.3).
@@ -44,6 +53,7 @@ pub struct TeamSimConfig {
 pub struct TeamRun {
     /// `states[k][p]`, `controls[k][p]`.
     pub states: Vec<Vec<Vec<f64>>>,
+    /// Applied controls `u_p(k)`, indexed `[k][p]`.
     pub controls: Vec<Vec<Vec<f64>>>,
     /// First step with no feasible plan (the run stops there).
     pub infeasible_at: Option<usize>,
@@ -53,6 +63,8 @@ pub struct TeamRun {
     pub solve_time_us: Vec<Vec<f64>>,
     /// Wall time of each step's controller call (all subsystems), µs.
     pub step_time_us: Vec<f64>,
+    /// Steps that applied a candidate solution instead of a fresh optimum, summed over
+    /// subsystems.
     pub fallbacks: usize,
     /// Largest `(P y − q)_i / |q_i| + 1` over the true summed outputs: ≤ 1 means every
     /// team constraint held (a fraction of the bound for symmetric boxes).

@@ -21,8 +21,11 @@ use nalgebra::{DMatrix, DVector};
 /// `j = 0..N+1`; outputs `y(k+j|k)`, `j = 0..N`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
+    /// Inputs `u(k+j|k)`, j = 0..N.
     pub u: Vec<DVector<f64>>,
+    /// Predicted states `x(k+j|k)`, j = 0..N+1 (`x[0]` is the measured state).
     pub x: Vec<DVector<f64>>,
+    /// Predicted outputs `y(k+j|k) = C x(k+j|k) + D u(k+j|k)`, j = 0..N.
     pub y: Vec<DVector<f64>>,
     /// Σ_{j=0}^{N} ℓ(u(k+j|k), x(k+j|k)).
     pub cost: f64,
@@ -139,9 +142,11 @@ impl MpcProblem {
         self.formulation
     }
 
+    /// Number of decision variables (inputs, lifted states, one-norm slacks).
     pub fn num_vars(&self) -> usize {
         self.conic.num_vars()
     }
+    /// Number of constraint rows of the conic problem.
     pub fn num_rows(&self) -> usize {
         self.conic.num_rows()
     }

@@ -16,16 +16,25 @@ pub enum ConvexSet {
     Polytope(HPolytope),
     /// `{x : lower ≤ x ≤ upper}`.
     Box {
+        /// Lower corner, one entry per coordinate (finite).
         lower: DVector<f64>,
+        /// Upper corner, one entry per coordinate (finite, ≥ `lower`).
         upper: DVector<f64>,
     },
     /// `{x : ‖x − center‖₂ ≤ radius}`.
-    Ball { center: DVector<f64>, radius: f64 },
+    Ball {
+        /// Centre of the ball.
+        center: DVector<f64>,
+        /// Euclidean radius (finite, ≥ 0).
+        radius: f64,
+    },
     /// A single point.
     Point(DVector<f64>),
     /// Linear image `M·S` (eq. 2.12).
     Image {
+        /// The linear map M, `m × dim S`.
         map: DMatrix<f64>,
+        /// The set S being mapped.
         set: Box<ConvexSet>,
     },
     /// Minkowski sum `S₁ ⊕ S₂ ⊕ …`.

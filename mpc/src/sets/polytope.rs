@@ -9,9 +9,13 @@ use nalgebra::{DMatrix, DVector};
 /// `{x : P x ≤ q, E x = f}`. `E` may have no rows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HPolytope {
+    /// Inequality rows P, `m × n`.
     pub p: DMatrix<f64>,
+    /// Inequality offsets q, one per row of P.
     pub q: DVector<f64>,
+    /// Equality rows E, `k × n` (k may be 0).
     pub e: DMatrix<f64>,
+    /// Equality right-hand side f, one per row of E.
     pub f: DVector<f64>,
 }
 
@@ -83,9 +87,11 @@ impl HPolytope {
         Self::from_box(&(-half_widths), half_widths)
     }
 
+    /// Dimension n of the space (columns of P).
     pub fn dim(&self) -> usize {
         self.p.ncols()
     }
+    /// Number of inequality rows of P.
     pub fn num_inequalities(&self) -> usize {
         self.p.nrows()
     }

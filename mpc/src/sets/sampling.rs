@@ -38,6 +38,8 @@ enum Node {
 }
 
 impl SetSampler {
+    /// Prepares a sampler for `set` in `mode` (errors for an empty polytope, one with
+    /// equalities or without interior, or one too thin for rejection from its bounding box).
     pub fn new(set: &ConvexSet, mode: SampleMode) -> Result<Self> {
         Ok(Self {
             node: build(set, mode)?,
@@ -45,10 +47,12 @@ impl SetSampler {
         })
     }
 
+    /// Dimension of the samples.
     pub fn dim(&self) -> usize {
         self.dim
     }
 
+    /// One draw from the set.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> DVector<f64> {
         draw(&self.node, rng)
     }

@@ -12,8 +12,11 @@ use rand::SeedableRng;
 pub struct KindRun {
     /// `[step][subsystem]`: the true states each step started from and the commands.
     pub states: Vec<Vec<Vec<f64>>>,
+    /// `[step][subsystem]`: the commands applied over each step (zero for a UAV without one).
     pub controls: Vec<Vec<Vec<f64>>>,
+    /// `[step]`: the referee's margin ([`super::Refereed::margin`]).
     pub margins: Vec<f64>,
+    /// Steps at which the referee found a true constraint violated.
     pub violations: usize,
     /// Subproblems that applied their candidate.
     pub fallbacks: usize,

@@ -25,7 +25,10 @@ use rand_chacha::ChaCha8Rng;
 /// ignore it (the baseline).
 #[derive(Debug, Clone)]
 pub struct Delays {
+    /// The modified team of Algorithm 4.2: timing, delay models and the plant's models.
     pub team: DelayedTeam,
+    /// True: the planners propagate their measurements over the delay (4.14); false: the
+    /// delay-ignoring baseline.
     pub compensate: bool,
 }
 
@@ -67,6 +70,7 @@ impl MassTeam {
         })
     }
 
+    /// The team design for the current planning order.
     pub fn design(&self) -> &TeamDesign {
         &self.design
     }

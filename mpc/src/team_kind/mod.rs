@@ -34,16 +34,24 @@ use std::time::Duration;
 /// read of it when the kind shares output rows (Remark 4.2), else empty.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanRecord {
+    /// State dimension of the plan's states.
     pub nx: usize,
+    /// Input dimension of the plan's inputs.
     pub nu: usize,
     /// The state (estimate) the plan was made from.
     pub from: Vec<f64>,
+    /// Planned states `x(k+j|k)`, step-major.
     pub x: Vec<f64>,
+    /// Planned inputs `u(k+j|k)`, step-major.
     pub u: Vec<f64>,
+    /// Team output rows the others read (Remark 4.2), ascending; empty if none are shared.
     pub rows: Vec<u32>,
+    /// Values of the plan on `rows`, step-major (`(N + 2) × rows.len()`, see
+    /// [`crate::dmpc::SharedPlan`]).
     pub shared: Vec<f64>,
     /// A variable-horizon plan's arrival step N(k); 0 otherwise.
     pub arrival: usize,
+    /// The plan's cost: Σ_j ℓ(u(k+j|k), x(k+j|k)), or (2.49) for a variable-horizon plan.
     pub cost: f64,
 }
 
@@ -52,15 +60,23 @@ impl PlanRecord {}
 /// A borrowed [`PlanRecord`]: decoding reads a received message where it lies.
 #[derive(Debug, Clone, Copy)]
 pub struct PlanView<'a> {
+    /// State dimension of the plan's states.
     pub nx: usize,
+    /// Input dimension of the plan's inputs.
     pub nu: usize,
+    /// The state (estimate) the plan was made from.
     pub from: &'a [f64],
+    /// Planned states `x(k+j|k)`, step-major.
     pub x: &'a [f64],
+    /// Planned inputs `u(k+j|k)`, step-major.
     pub u: &'a [f64],
     /// The shared rows' indices (exact integers: they travel in the same `f64` slice).
     pub rows: &'a [f64],
+    /// Values of the plan on `rows`, step-major.
     pub shared: &'a [f64],
+    /// A variable-horizon plan's arrival step N(k); 0 otherwise.
     pub arrival: usize,
+    /// The plan's cost: Σ_j ℓ(u(k+j|k), x(k+j|k)), or (2.49) for a variable-horizon plan.
     pub cost: f64,
 }
 
@@ -86,7 +102,9 @@ fn chunks(v: &[f64], n: usize) -> Vec<DVector<f64>> {
 /// variable-horizon plan needs that state).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Held<P> {
+    /// The accepted plan.
     pub plan: P,
+    /// The state (estimate) the plan was made from.
     pub from: DVector<f64>,
 }
 
@@ -96,8 +114,11 @@ pub struct Held<P> {
 /// itself and for those not in the order.
 #[derive(Debug, Clone, Copy)]
 pub struct Others<'a, S> {
+    /// The planning order of this step (subsystem indices).
     pub order: &'a [usize],
+    /// The holder's position in `order`.
     pub position: usize,
+    /// `plans[q]`: subsystem q's plan as the holder uses it, indexed by subsystem.
     pub plans: &'a [Option<&'a S>],
 }
 
@@ -153,16 +174,23 @@ pub struct SolveDetail {
 /// candidate gave a feasible plan) and whether it is the candidate.
 #[derive(Debug, Clone)]
 pub struct Solved<P> {
+    /// The plan to adopt: the subproblem's solution, else the candidate; `None` if neither is
+    /// feasible.
     pub plan: Option<P>,
+    /// True when `plan` is the candidate solution.
     pub fallback: bool,
+    /// Wall-clock time of the subproblem solve.
     pub solve_time: Duration,
+    /// Solver status and further facts for reports.
     pub detail: SolveDetail,
 }
 
 /// Algorithm 4.1 step 1's plans, as `(subsystem, plan)`, and how they were found.
 #[derive(Debug, Clone)]
 pub struct InitialPlans<P> {
+    /// `(subsystem, plan)` for every subsystem planning at step 0.
     pub plans: Vec<(usize, P)>,
+    /// How the centralized problem was solved.
     pub detail: SolveDetail,
 }
 
@@ -183,7 +211,9 @@ pub struct Changes {
 pub struct Timing {
     /// `T`, model time.
     pub period: f64,
+    /// `t_p` per subsystem: its measurement instant after `kT` (0 without delays).
     pub measure: Vec<f64>,
+    /// `t̄_p` per subsystem: the instant after `kT` its command acts from (0 without delays).
     pub apply: Vec<f64>,
     /// The order subsystems are measured in (the planning order with delays).
     pub order: Vec<usize>,
@@ -211,9 +241,13 @@ impl Timing {
 /// The largest message a team needs, for sizing the runtime's services.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Capacity {
+    /// Number of subsystems P.
     pub subsystems: usize,
+    /// Horizon N (a plan has N + 1 inputs and N + 2 states).
     pub horizon: usize,
+    /// Largest state dimension of a subsystem.
     pub nx: usize,
+    /// Largest input dimension of a subsystem.
     pub nu: usize,
     /// Output rows one subsystem shares.
     pub rows: usize,
@@ -230,10 +264,13 @@ pub trait TeamKind: Sized {
 
     /// Short name for logs (`masses`, `uav-team`).
     fn name(&self) -> &'static str;
+    /// Number of subsystems P.
     fn size(&self) -> usize;
     /// Subsystem p's state and input dimensions.
     fn dims(&self, p: usize) -> (usize, usize);
+    /// The largest message this team needs.
     fn capacity(&self) -> Capacity;
+    /// When each subsystem is measured and commanded within a step.
     fn timing(&self) -> Timing;
     /// The wall-clock share a subproblem may use of `deadline_s` (solvers with a time
     /// limit leave room for the messages); the default keeps solvers unlimited.
@@ -305,6 +342,8 @@ pub trait TeamKind: Sized {
 /// Step 5 of Algorithm 4.1 for one subsystem: solve its subproblem once, with the
 /// others' plans as data, falling back on the candidate.
 pub trait Subproblem<K: TeamKind> {
+    /// Solves the subproblem once at state `x` with the others' plans `others`, falling back
+    /// on the candidate from `previous` (no candidate when `None`).
     fn solve(
         &mut self,
         kind: &K,
@@ -317,6 +356,7 @@ pub trait Subproblem<K: TeamKind> {
 /// A measurement as the plant publishes it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
+    /// Subsystem p's measured state (with measurement noise where the kind has any).
     pub z: DVector<f64>,
     /// The control in force when it was taken (the one applied over the interval just
     /// settled).
@@ -332,14 +372,19 @@ pub struct Refereed {
     /// The kind's margin (masses: largest `(P y − q)_i/|q_i| + 1`, ≤ 1 holds; UAVs:
     /// `L − ` the smallest separation along the step, ≤ 0 holds).
     pub margin: f64,
+    /// True when a true constraint was violated this step (masses: a team row or cone; UAVs:
+    /// a separation or a speed or force limit, or with delays a UAV leaving outside its goal).
     pub violated: bool,
     /// The true states the step started from and the controls applied (per subsystem).
     pub states: Vec<Vec<f64>>,
+    /// Controls applied over the step, per subsystem (zero for a UAV without a command).
     pub controls: Vec<Vec<f64>>,
     /// UAV teams: those flying, the smallest separations at the sample and along the
     /// paths.
     pub flying: Option<Vec<usize>>,
+    /// UAV teams: the smallest `‖r_p − r_q‖∞` at the sample (the common instant with delays).
     pub min_sample_separation: Option<f64>,
+    /// UAV teams: the smallest `‖r_p − r_q‖∞` along the exact paths over the step.
     pub min_continuous_separation: Option<f64>,
 }
 
@@ -348,14 +393,19 @@ pub struct Refereed {
 pub struct TrueSummary {
     /// UAV teams: the step each UAV arrived at (`None`: not arrived).
     pub arrived_at: Option<Vec<Option<usize>>>,
+    /// UAV teams: the smallest separation at the samples over the run.
     pub min_sample_separation: Option<f64>,
+    /// UAV teams: the smallest separation along the exact paths over the run.
     pub min_continuous_separation: Option<f64>,
     /// UAV teams: the true separation `L` and the plans' `L′` at the samples.
     #[serde(default)]
     pub separation: Option<f64>,
+    /// UAV teams: the plans' separation L′ at the samples.
     #[serde(default)]
     pub plan_separation: Option<f64>,
+    /// UAV teams: path instants closer than L, summed over the run.
     pub separation_violations: Option<usize>,
+    /// UAV teams: applied controls outside the speed or force polygons, summed over the run.
     pub limit_violations: Option<usize>,
     /// UAV teams with delays: UAVs whose plan arrived but whose true state was outside
     /// the goal box when they left.
@@ -369,7 +419,9 @@ pub struct TrueSummary {
 
 /// The plant's side of a team kind (module docs).
 pub trait TrueTeam {
+    /// Number of subsystems P.
     fn size(&self) -> usize;
+    /// When each subsystem is measured and commanded within a step.
     fn timing(&self) -> Timing;
     /// `Err(reason)` when commands cannot act part-way through a step (the realtime
     /// clock needs a continuous-time model).
@@ -417,6 +469,7 @@ impl Default for StateDigest {
 }
 
 impl StateDigest {
+    /// Folds the bit patterns of `values` into the digest (FNV-1a, little-endian bytes).
     pub fn add(&mut self, values: &[f64]) {
         for v in values {
             for b in v.to_bits().to_le_bytes() {
@@ -434,6 +487,7 @@ impl StateDigest {
             self.add(u);
         }
     }
+    /// The digest as 16 hex digits.
     pub fn hex(&self) -> String {
         format!("{:016x}", self.0)
     }

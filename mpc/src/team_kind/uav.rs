@@ -38,6 +38,9 @@ pub struct UavTeam {
 }
 
 impl UavTeam {
+    /// The planners' side of `design` with the scenario's goal changes; `first` is used for
+    /// the initial centralized solve, `settings` for the subproblems (its time limit caps
+    /// [`TeamKind::set_deadline`]).
     pub fn new(
         design: UavTeamDesign,
         goal_changes: Vec<GoalChange>,
@@ -56,6 +59,7 @@ impl UavTeam {
             left_from: vec![None; np],
         }
     }
+    /// The team design (vehicles, tightened sets, goals as changed so far).
     pub fn design(&self) -> &UavTeamDesign {
         &self.design
     }
@@ -346,6 +350,8 @@ struct StepRecord {
 }
 
 impl TrueUavs {
+    /// The true UAVs at their start states, with forces drawn by `mode` from the design's
+    /// disturbance set.
     pub fn new(
         design: UavTeamDesign,
         goal_changes: Vec<GoalChange>,

@@ -68,6 +68,8 @@ pub struct TrueDelayedUavs {
 }
 
 impl TrueDelayedUavs {
+    /// The true UAVs at their start states, coasting at their start velocities before step 0;
+    /// forces and measurement noise drawn by `mode`. Errors unless `design` has timing.
     pub fn new(
         design: UavTeamDesign,
         goal_changes: Vec<GoalChange>,

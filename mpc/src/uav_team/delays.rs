@@ -52,12 +52,15 @@ pub struct UavTiming {
 /// The design data of a team with delays, per UAV.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UavDelays {
+    /// The measurement and application instants and the noise bounds it was built from.
     pub timing: UavTiming,
     /// `T`: the period (the vehicles' `dt`).
     pub period: f64,
+    /// Per UAV: the delay model over `D_p = t̄_p − t_p` for the propagation (4.14).
     pub models: Vec<DelayModel>,
     /// The true force `F = {‖f̃‖∞ ≤ disturbance}` and the noise box.
     pub force: ConvexSet,
+    /// The measurement noise box with half-widths `timing.noise`.
     pub noise: ConvexSet,
     /// `E_p`: the error of p's estimate at its application instant.
     pub estimate_error: Vec<ConvexSet>,

@@ -52,11 +52,13 @@ pub use solve::{initial_plans, solve_centralized, solve_subproblem, stand_in, Te
 /// A team of UAVs (Section 4.6.1).
 #[derive(Debug, Clone, PartialEq)]
 pub struct UavTeamSpec {
+    /// The UAV model (Section 4.6.1): step T, speed and force limits, polygon sides.
     pub vehicle: PointMass,
     /// `‖f̃‖∞`: the disturbance force bound per axis.
     pub disturbance: f64,
     /// Start states `(r, v)`, one per UAV.
     pub starts: Vec<DVector<f64>>,
+    /// Goal positions `g_p = (x, y)`, one per UAV.
     pub goals: Vec<[f64; 2]>,
     /// `ε`: a UAV has arrived when `‖r − g‖∞ ≤ ε`.
     pub goal_tolerance: f64,
@@ -71,12 +73,15 @@ pub struct UavTeamSpec {
 /// The offline part: one variable-horizon design per UAV and the position margins.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UavTeamDesign {
+    /// The team specification, with the goals as changed so far.
     pub spec: UavTeamSpec,
+    /// One variable-horizon design (Section 2.6) per UAV, with its goal box as target set.
     pub vehicles: Vec<VhDesign>,
     /// `a(j)`, `j = 0..N+1`.
     pub margin: Vec<f64>,
     /// The largest velocity and force along an axis the polygons allow.
     pub axis_speed: f64,
+    /// The largest force along an axis the force polygon allows.
     pub axis_force: f64,
     /// Algorithm 4.2's data when the UAVs are measured and commanded at their own
     /// offsets ([`delays`]); `None`: every UAV at `kT`.
@@ -87,6 +92,8 @@ pub struct UavTeamDesign {
 const FACES: [(usize, f64); 4] = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)];
 
 impl UavTeamDesign {
+    /// Designs the team with every UAV measured and commanded at `kT` (no delays); errors
+    /// unless `L′ ≥ L` plus the dip between samples.
     pub fn new(spec: &UavTeamSpec) -> Result<Self> {
         Self::build(spec, None)
     }
@@ -373,15 +380,20 @@ fn vehicle_design(
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum UavMethod {
+    /// CMPC: all UAVs in one MILP, solved every step.
     Centralized,
+    /// DMPC, Algorithm 4.1: each UAV solves only its own MILP, in order.
     Decentralized,
 }
 
 /// A goal change during the flight (Section 4.7.3).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GoalChange {
+    /// The step k before whose plans the goal moves.
     pub step: usize,
+    /// The UAV whose goal moves (0-based; changes for a UAV not in the team are ignored).
     pub uav: usize,
+    /// The new goal position `g = (x, y)`.
     pub goal: [f64; 2],
 }
 

@@ -15,7 +15,10 @@ pub type Indexed<'a> = (usize, &'a VhPlan);
 /// Another UAV's plan as data: its positions `r(0..=N)` and its arrival step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Intent {
+    /// Positions `r(j)` (at the common instants with delays), from step 0 of a current plan or
+    /// step 1 of a shifted one.
     pub positions: Vec<[f64; 2]>,
+    /// The plan's arrival step (one less when shifted).
     pub arrival: usize,
 }
 

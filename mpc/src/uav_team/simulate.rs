@@ -15,17 +15,20 @@ use nalgebra::DVector;
 pub struct UavTeamRun {
     /// `[step][uav]` true positions (a UAV keeps its arrival position once arrived).
     pub positions: Vec<Vec<[f64; 2]>>,
+    /// The step each UAV arrived at (`None`: not arrived).
     pub arrived_at: Vec<Option<usize>>,
     /// `(step, uav)` of the first infeasible problem.
     pub infeasible_at: Option<(usize, usize)>,
     /// Smallest `‖r_p − r_q‖∞` between UAVs both in the air, at the samples and between
     /// them (the exact ZOH paths, 20 points per step).
     pub min_sample_separation: f64,
+    /// Smallest `‖r_p − r_q‖∞` along the exact paths between the samples.
     pub min_continuous_separation: f64,
     /// Instants at which a pair was closer than `L`.
     pub separation_violations: usize,
     /// `[step]`: the solve times of that step (one per subproblem, or one centralized).
     pub solve_times: Vec<Vec<f64>>,
+    /// Solves that kept their candidate because a limit was reached first.
     pub fallbacks: usize,
     /// The arrival planned at step 0, per UAV.
     pub planned_arrival: Vec<usize>,

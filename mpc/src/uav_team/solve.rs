@@ -16,9 +16,14 @@ use nalgebra::DVector;
 /// One solve's result for a set of UAVs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TeamSolve {
+    /// One plan per UAV solved for, in the order they were given.
     pub plans: Vec<VhPlan>,
+    /// True when a limit was reached first and the candidate (the start point) was kept, the
+    /// anytime fallback of Remark 2.4.
     pub fallback: bool,
+    /// Solver time, seconds (summed over the MILPs solved).
     pub solve_time: f64,
+    /// Binaries of the MILP (summed over the UAVs for the UAV-by-UAV initial plans).
     pub binaries: usize,
 }
 

@@ -9,7 +9,9 @@ use nalgebra::DVector;
 /// Outcome of one step of Algorithm 2.2.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VhStep {
+    /// The plan adopted at this step.
     pub plan: VhPlan,
+    /// The MILP's status (`Optimal` or `Feasible`).
     pub status: MilpStatus,
     /// The anytime fallback: a limit was reached before anything better than the
     /// candidate (2.52) was found, so the candidate is used. A candidate the solver
@@ -17,14 +19,19 @@ pub struct VhStep {
     pub fallback: bool,
     /// The plan is the candidate (2.52): a fallback, or proven optimal.
     pub candidate: bool,
+    /// HiGHS wall time of the solve, seconds.
     pub solve_time: f64,
+    /// Number of binaries in the MILP.
     pub binaries: usize,
+    /// Simplex iterations HiGHS spent (all nodes).
     pub lp_iterations: i64,
 }
 
 /// The online part of Algorithm 2.2: builds and solves `P_VH(x(k))` each step.
 pub struct VhController {
+    /// The design the MILPs are built from.
     pub design: VhDesign,
+    /// Limits and modes of each MILP solve (may be changed between steps).
     pub settings: MilpSettings,
     previous: Option<(VhPlan, DVector<f64>)>,
     /// A first step solved elsewhere for this start state (Monte Carlo runs share it).
@@ -32,6 +39,7 @@ pub struct VhController {
 }
 
 impl VhController {
+    /// A controller with no previous plan (its first step has no candidate).
     pub fn new(design: VhDesign, settings: MilpSettings) -> Self {
         Self {
             design,

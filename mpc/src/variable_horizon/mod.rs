@@ -54,7 +54,9 @@ pub const BIG_M_MARGIN: f64 = 1e-3;
 /// Obstacles in the output space `z = map · x` (positions), each a polytope to stay out of.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Obstacles {
+    /// E: maps the state to the avoidance output `z = E x` (e.g. the positions), `Nz × Nx`.
     pub map: DMatrix<f64>,
+    /// The obstacles `{z : G z ≤ h}`, full-dimensional polytopes in z.
     pub list: Vec<HPolytope>,
     /// Added to every face at every plan step (and asked of the current position): the
     /// most the true path can leave the chord between two samples, `⅛ |a|_max T²`, so
@@ -65,7 +67,9 @@ pub struct Obstacles {
 /// What the designer chooses (Sections 2.6.1, 2.6.3).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VhSpec {
+    /// The prediction model (A, B, C, D) of (2.1), (2.3).
     pub system: LinearSystem,
+    /// Disturbance set W (2.2).
     pub disturbance: ConvexSet,
     /// `Y`: polytopic output constraints.
     pub constraints: HPolytope,
@@ -73,9 +77,11 @@ pub struct VhSpec {
     pub target: HPolytope,
     /// `N`: the longest arrival the MILP considers.
     pub horizon: usize,
+    /// Candidate policy K(j) for the tightening (2.8), (2.51) and the candidate (2.52).
     pub policy: PolicySpec,
     /// `γ`: weight of `‖u‖₁` in (2.47).
     pub gamma: f64,
+    /// Obstacles to avoid (Remark 2.10), if any.
     pub obstacles: Option<Obstacles>,
     /// `false`: nominal variable-horizon MPC (no tightening) for comparison.
     pub robust: bool,
@@ -84,7 +90,9 @@ pub struct VhSpec {
 /// The offline part of Algorithm 2.2.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VhDesign {
+    /// The specification the design was made from.
     pub spec: VhSpec,
+    /// The candidate policy gains `K(0..N)` (N + 1 steps, for `L(0..N+1)`).
     pub policy: CandidatePolicy,
     /// `L(0..N+1)` (2.9).
     pub transitions: Vec<DMatrix<f64>>,
@@ -106,6 +114,8 @@ pub struct VhDesign {
 }
 
 impl VhDesign {
+    /// Validates the specification and computes `L(j)`, `Y(j)`, `Q(j)`, the obstacle margins,
+    /// the input box and λ; errors if a tightened set is empty or Y does not bound the inputs.
     pub fn new(spec: &VhSpec) -> Result<Self> {
         design::validate(spec)?;
         let sys = &spec.system;
@@ -196,7 +206,9 @@ impl VhDesign {
 pub struct VhPlan {
     /// `N(k)`: the plan enters `Q(N(k)+1)` at step `N(k) + 1`.
     pub arrival: usize,
+    /// Inputs `u(k+j|k)`, j = 0..N (the whole horizon, also after the arrival).
     pub u: Vec<DVector<f64>>,
+    /// States `x(k+j|k)`, j = 0..N+1.
     pub x: Vec<DVector<f64>>,
     /// `[obstacle][j − 1][face]`: the avoidance binaries of steps `1..N`.
     pub faces: Vec<Vec<Vec<f64>>>,

@@ -10,14 +10,19 @@ use nalgebra::DVector;
 /// One closed-loop run of Algorithm 2.2 on `x+ = A x + B u + w`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VhRun {
+    /// States `x(k)`, from `x(0)`: one more than `controls`.
     pub states: Vec<DVector<f64>>,
+    /// Applied controls `u(k) = u*(k|k)`.
     pub controls: Vec<DVector<f64>>,
     /// `J*(x(k))` of each solve.
     pub costs: Vec<f64>,
+    /// Planned arrival `N(k)` of each solve.
     pub arrivals: Vec<usize>,
+    /// Solve time of each step, seconds.
     pub solve_times: Vec<f64>,
     /// The step at which `x(k) ∈ Q` (Algorithm 2.2 step 1).
     pub reached_at: Option<usize>,
+    /// The step at which the MILP gave no plan (or failed) and the run stopped, if any.
     pub infeasible_at: Option<usize>,
     /// Steps whose true output left `Y`.
     pub true_violations: usize,
@@ -25,6 +30,7 @@ pub struct VhRun {
     pub obstacle_violations: usize,
     /// Steps whose straight path to the next sample entered an obstacle.
     pub path_incursions: usize,
+    /// Steps that kept the candidate (2.52) because a limit was reached first (Remark 2.4).
     pub fallbacks: usize,
     /// Steps whose plan was the candidate (fallbacks and candidates proven optimal).
     pub candidate_steps: usize,

@@ -23,25 +23,36 @@ use terminal::{check_joint_terminal, subsystem_terminals};
 /// output space (4.3), disturbance set W_p (4.2), candidate policy, terminal set, cost.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SubsystemSpec {
+    /// Dynamics `(A_p, B_p)` (4.1) and output maps `(C_p, D_p)` onto the team output space (4.3).
     pub system: LinearSystem,
+    /// Disturbance set `W_p` (4.2), in the subsystem's state space.
     pub disturbance: ConvexSet,
+    /// Candidate policy `K_p(j)` for the tightening recursion (4.7).
     pub policy: PolicySpec,
+    /// Terminal set `R_p` for `Q_p = R_p ∼ L_p(N) W_p` (4.9): the origin or a robust invariant
+    /// polytope with a gain.
     pub terminal: TerminalSpec,
+    /// Stage cost ℓ_p (4.5); every subsystem's cost has the same kind.
     pub cost: StageCost,
 }
 
 /// The team: subsystems coupled through `Σ_p y_p ∈ Y` (4.4).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TeamSpec {
+    /// The subsystems p = 0..P−1; every output map has the team's `Ny` rows.
     pub subsystems: Vec<SubsystemSpec>,
+    /// The team constraint set Y on the summed outputs `Σ_p y_p` (4.4).
     pub constraints: OutputConstraints,
+    /// Horizon N, shared by every subsystem.
     pub horizon: usize,
+    /// How the Pontryagin differences of the recursion (4.7) are evaluated.
     pub tightening: TighteningMethod,
 }
 
 /// The offline design of a team for one planning order.
 #[derive(Debug, Clone)]
 pub struct TeamDesign {
+    /// The team specification the design was made from.
     pub spec: TeamSpec,
     /// `order[k]` is the subsystem that plans `k`-th.
     pub order: Vec<usize>,
@@ -54,6 +65,7 @@ pub struct TeamDesign {
     pub centralized_cost: StageCost,
     /// State offsets of each subsystem in the stacked state, and input offsets.
     pub state_offsets: Vec<usize>,
+    /// Start of each subsystem's inputs in the stacked input of P_C.
     pub input_offsets: Vec<usize>,
 }
 
@@ -188,6 +200,7 @@ impl TeamDesign {
         Ok(self.communication()?.exchange(&self.spec.constraints))
     }
 
+    /// Number of subsystems P.
     pub fn num_subsystems(&self) -> usize {
         self.spec.subsystems.len()
     }
