@@ -102,7 +102,7 @@ impl CandidatePolicy {
         Ok(Self { gains })
     }
 
-    /// `K(j)`; zero beyond the stored gains.
+    /// `K(j)`, or `None` beyond the stored gains.
     pub fn gain(&self, j: usize) -> Option<&DMatrix<f64>> {
         self.gains.get(j)
     }

@@ -244,8 +244,9 @@ impl RobustDesign {
     }
 }
 
-/// The seed of run `i` of a study seeded with `seed` (one ChaCha8 stream per run; the
-/// same streams as [`monte_carlo`]).
+/// The seed of run `i` of a study seeded with `seed`: a ChaCha8 generator per run,
+/// seeded from `(seed, i)` (not the streams of [`monte_carlo`], which uses stream `i`
+/// of `seed` itself).
 pub fn run_seed(seed: u64, i: usize) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
         .wrapping_add(i as u64)

@@ -167,7 +167,6 @@ pub struct ContinuousModel {
     pub dt: f64,
 }
 
-/// Zero-order-hold discretisation (eq. 3.23): `A = e^{Ac T}`, `B = ∫_0^T e^{Ac s} ds Bc`.
 /// Exact propagation of `ẋ = A_c x + B_c u` over consecutive segments `(duration, u)`,
 /// each input held constant (zero-order hold): `x ← e^{A_c τ} x + ∫₀^τ e^{A_c s} ds B_c u`.
 /// This is how a command that arrives part-way through a step acts on the true plant.

@@ -304,8 +304,6 @@ pub fn passive_aperture(
     })
 }
 
-/// Checks (2.14) for κ(x) = K_f x on `R`: `(A + B K_f) R ⊕ L(N) W ⊆ R` and
-/// `(C + D K_f) R ⊆ Y(N)`, row by row with support functions.
 /// `Y(N)` as a polytope (cones are not supported by the invariant-set recursions) and
 /// the set `L(N) W` (a point at the origin for nominal designs).
 fn last_sets(
@@ -329,6 +327,8 @@ fn last_sets(
     Ok((yn, lw))
 }
 
+/// Checks (2.14) for κ(x) = K_f x on `R`: `(A + B K_f) R ⊕ L(N) W ⊆ R` and
+/// `(C + D K_f) R ⊆ Y(N)`, row by row with support functions.
 fn verify_invariance(
     r: &HPolytope,
     k: &DMatrix<f64>,

@@ -45,8 +45,8 @@ pub enum PairCoupling {
     Outputs,
     /// The outputs are only the masses' own (position/bound, input/bound) and the team
     /// polytope carries a row `±(y_a − y_b) ≤ separation/position_bound` per pair.
-    /// Each mass publishes one row; the polytope has 2P + 2P(P−1)/2·… = O(P²) rows over
-    /// 2P outputs. For large teams.
+    /// Each mass publishes one row; the polytope has 4P box rows and P(P−1) pair rows
+    /// (O(P²)) over 2P outputs. For large teams.
     Rows,
 }
 

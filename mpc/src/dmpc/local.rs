@@ -84,7 +84,8 @@ pub fn offsets_into(p: usize, shared: &[&SharedPlan], planned: &[bool], out: &mu
     }
 }
 
-/// Subsystem p's planner: its subproblem P_p built once, its solver, and its current plan.
+/// Subsystem p's planner: its subproblem P_p built once and its solver; the caller
+/// passes the previous plan (the candidate's source) to each solve.
 pub struct LocalPlanner {
     design: Arc<RobustDesign>,
     cost: StageCost,

@@ -311,7 +311,7 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
     Ok(run)
 }
 
-/// `runs` independent runs in parallel (run `i` uses seed stream `i` of `seed`).
+/// `runs` independent runs in parallel (run `i` uses the generator seeded by [`crate::simulate::run_seed`]`(seed, i)`).
 pub fn monte_carlo_team(
     team: &TeamDesign,
     config: &TeamSimConfig,

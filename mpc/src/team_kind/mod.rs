@@ -1,5 +1,5 @@
 //! A team kind: everything the distributed runtime needs from the control mathematics
-//! of one kind of team, behind two pairs of traits, so that one agent loop, one
+//! of one kind of team, behind three traits, so that one agent loop, one
 //! coordinator loop and one plant loop serve every kind (thesis Algorithm 4.1, and
 //! Algorithm 4.2 when the subsystems have delays).
 //!
@@ -15,7 +15,7 @@
 //!
 //! Implementations: [`masses::MassTeam`] / [`masses::TrueMasses`] (QP subproblems, the
 //! teams of Sections 4.5 and 4.8) and [`uav::UavTeam`] / [`uav::TrueUavs`] (MILP
-//! subproblems, Sections 4.6–4.7). Adding a kind means implementing these four traits;
+//! subproblems, Sections 4.6–4.7). Adding a kind means implementing these three traits;
 //! the processes do not change.
 
 pub mod in_process;

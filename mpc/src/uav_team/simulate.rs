@@ -20,7 +20,7 @@ pub struct UavTeamRun {
     /// `(step, uav)` of the first infeasible problem.
     pub infeasible_at: Option<(usize, usize)>,
     /// Smallest `‖r_p − r_q‖∞` between UAVs both in the air, at the samples and between
-    /// them (the exact ZOH paths, 20 points per step).
+    /// them (the exact ZOH paths, 21 instants per step, ends included).
     pub min_sample_separation: f64,
     /// Smallest `‖r_p − r_q‖∞` along the exact paths between the samples.
     pub min_continuous_separation: f64,
