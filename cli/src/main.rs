@@ -89,6 +89,13 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Output piped into a reader that closes early (`dmpc sim … | head`) ends the
+    // process quietly, as it does other command-line tools; Rust's default (SIGPIPE
+    // ignored) made the next println! panic.
+    // SAFETY: called first, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Design { scenario, json } => {

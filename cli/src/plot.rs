@@ -6,15 +6,40 @@ use mpc::simulate::RunRecord;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// `xc`: vertices of the convergence set X_C to outline on the phase plot (Fig. 2-11).
+/// Font sizes of the single-system figure: it is 1680 px wide, so text must read when
+/// it is viewed at 1000 px.
+const CAPTION: u32 = 26;
+const LABELS: u32 = 17;
+const AXIS_DESC: u32 = 20;
+
+/// `xc`: vertices of the convergence set X_C to outline on the phase plot (Fig. 2-11);
+/// `mode`: "robust" or "nominal", named in the title.
 pub fn write(
     path: &Path,
     sc: &Scenario,
     runs: &[RunRecord],
     xc: Option<&[(f64, f64)]>,
+    mode: &str,
 ) -> Result<(), String> {
-    let root = SVGBackend::new(path, (1680, 520)).into_drawing_area();
+    let root = SVGBackend::new(path, (1680, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let infeasible = runs.iter().filter(|r| r.infeasible_at.is_some()).count();
+    // the title doubles as the legend of the markers
+    let root = root
+        .titled(
+            &format!(
+                "{} ({mode} MPC): {} runs, {infeasible} infeasible{}",
+                sc.name,
+                runs.len(),
+                if infeasible > 0 {
+                    " (red ○: the state where a run found no feasible plan and stopped)"
+                } else {
+                    ""
+                }
+            ),
+            ("sans-serif", CAPTION),
+        )
+        .map_err(|e| e.to_string())?;
     let (left, rest) = root.split_horizontally(620);
     let (right, fuel_area) = rest.split_horizontally(560);
     let hs = sc.plot.history_state;
@@ -46,19 +71,19 @@ pub fn write(
     };
     let (ylo, yhi) = ext(&|s| s.x[hs]);
     let mut chart = ChartBuilder::on(&left)
-        .caption(
-            format!("{}: {} over time, {} runs", sc.name, label(hs), runs.len()),
-            ("sans-serif", 18),
-        )
+        .caption(format!("{} over time", label(hs)), ("sans-serif", CAPTION))
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..steps as f64, ylo..yhi)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .x_desc("time step")
         .y_desc(label(hs))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, r) in runs.iter().enumerate() {
@@ -69,17 +94,14 @@ pub fn write(
                 color.stroke_width(1),
             ))
             .map_err(|e| e.to_string())?;
-        if let Some(k) = r.infeasible_at {
-            let x = r.final_state[hs];
-            chart
-                .draw_series(std::iter::once(Circle::new(
-                    (k as f64, x),
-                    4,
-                    RED.stroke_width(2),
-                )))
-                .map_err(|e| e.to_string())?;
-        }
     }
+    // the infeasible runs' last states (named in the title)
+    chart
+        .draw_series(runs.iter().filter_map(|r| {
+            r.infeasible_at
+                .map(|k| Circle::new((k as f64, r.final_state[hs]), 5, RED.stroke_width(2)))
+        }))
+        .map_err(|e| e.to_string())?;
 
     // phase plane
     let (xlo, xhi) = ext(&|s| s.x[px]);
@@ -95,18 +117,29 @@ pub fn write(
     };
     let mut chart = ChartBuilder::on(&right)
         .caption(
-            format!("{} vs {}", label(py), label(px)),
-            ("sans-serif", 18),
+            format!(
+                "{} vs {}{}",
+                label(py),
+                label(px),
+                if sc.plot.phase_box.is_some() {
+                    " (dashed: Y)"
+                } else {
+                    ""
+                }
+            ),
+            ("sans-serif", CAPTION),
         )
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(xlo..xhi, plo..phi)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .x_desc(label(px))
         .y_desc(label(py))
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     if let Some([a, b, c, d]) = sc.plot.phase_box {
@@ -125,6 +158,7 @@ pub fn write(
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
         chart
             .configure_series_labels()
+            .label_font(("sans-serif", LABELS))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()
@@ -160,16 +194,19 @@ pub fn write(
         .max(1e-9)
         * 1.05;
     let mut chart = ChartBuilder::on(&fuel_area)
-        .caption("cumulative fuel (sum of |u|_1)", ("sans-serif", 18))
+        .caption("cumulative fuel Σ ‖u‖₁", ("sans-serif", CAPTION))
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..steps as f64, 0f64..fmax)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .x_desc("time step")
         .y_desc("fuel")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, c) in cumulative.into_iter().enumerate() {

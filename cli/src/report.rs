@@ -323,8 +323,14 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     }
     if let Some(path) = &a.plot {
         let xc = convergence_region(&design, &loaded.cost);
-        plot::write(path, &loaded.scenario, &results, xc.as_deref())
-            .map_err(|e| crate::common::plot_error(path, e))?;
+        plot::write(
+            path,
+            &loaded.scenario,
+            &results,
+            xc.as_deref(),
+            if a.nominal { "nominal" } else { "robust" },
+        )
+        .map_err(|e| crate::common::plot_error(path, e))?;
         if !a.json {
             println!("plot       {}", path.display());
         }
@@ -381,7 +387,7 @@ fn summarize(results: &[RunRecord], steps: usize) -> serde_json::Value {
     let n = results.len() as f64;
     let min_margin = results
         .iter()
-        .flat_map(|r| r.steps.iter().map(|s| s.margin))
+        .map(RunRecord::min_margin)
         .fold(f64::INFINITY, f64::min);
     json!({
         "runs": results.len(),
@@ -420,9 +426,10 @@ fn print_summary(name: &str, nominal: bool, s: &serde_json::Value) {
     }
     println!();
     println!(
-        "violations {} true-constraint violations (min true margin {:.3e})",
+        "violations {} true-constraint violations (min true margin {:.3e}: bound − value, a violation below −{:.0e})",
         s["true_violations"],
-        s["min_true_margin"].as_f64().unwrap_or(f64::NAN)
+        s["min_true_margin"].as_f64().unwrap_or(f64::NAN),
+        mpc::simulate::VIOLATION_TOL
     );
     println!(
         "fallbacks  {} steps used the candidate solution",

@@ -368,7 +368,7 @@ pub fn print_table(out: &Path, s: &Value) {
     for (file, what) in [
         (
             "paths.svg",
-            "UAV teams: each UAV's true path from its start, the goals",
+            "UAV teams: each UAV's true path from its start to its arrival, the goal boxes, the closest sampled approach",
         ),
         (
             "trajectories.svg",
@@ -378,7 +378,10 @@ pub fn print_table(out: &Path, s: &Value) {
             "latency.svg",
             "histogram of the token hops (coordinator sent → agent awake)",
         ),
-        ("solve_time.svg", "each agent's solve time per step"),
+        (
+            "solve_time.svg",
+            "each agent's solve time per step (log scale)",
+        ),
     ] {
         if out.join(file).is_file() {
             println!("  {file:<18}{what}");
@@ -407,21 +410,41 @@ fn plots(out: &Path) -> Plot {
         let root = SVGBackend::new(&path, (900, 480)).into_drawing_area();
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
-            .caption("true first state of each subsystem", ("sans-serif", 18))
+            .caption("true first state of each subsystem", ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(56)
             .build_cartesian_2d(0f64..states.len() as f64, (lo - pad)..(hi + pad))?;
-        chart.configure_mesh().x_desc("step").draw()?;
+        chart
+            .configure_mesh()
+            .x_desc("step")
+            .y_desc("x[0] (true)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()?;
         for p in 0..np {
             let color = Palette99::pick(p).to_rgba();
-            chart.draw_series(LineSeries::new(
+            let series = chart.draw_series(LineSeries::new(
                 states
                     .iter()
                     .enumerate()
                     .filter_map(|(k, s)| s.get(p).and_then(|x| x.first()).map(|&v| (k as f64, v))),
                 color.stroke_width(2),
             ))?;
+            if np <= LEGEND_MAX {
+                series
+                    .label(format!("subsystem {p}"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+            }
+        }
+        if np <= LEGEND_MAX {
+            chart
+                .configure_series_labels()
+                .label_font(("sans-serif", 13))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()?;
         }
         root.present()?;
     }
@@ -459,7 +482,13 @@ fn plots(out: &Path) -> Plot {
                 0f64..top,
                 0u32..counts.iter().copied().max().unwrap_or(1) + 1,
             )?;
-        chart.configure_mesh().x_desc("µs").draw()?;
+        chart
+            .configure_mesh()
+            .x_desc("latency (µs)")
+            .y_desc("token hops")
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()?;
         let w = top / bins as f64;
         chart.draw_series(counts.iter().enumerate().map(|(i, &c)| {
             Rectangle::new(
@@ -468,36 +497,113 @@ fn plots(out: &Path) -> Plot {
             )
         }))?;
         root.present()?;
-        let path = out.join("solve_time.svg");
-        let root = SVGBackend::new(&path, (900, 420)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let steps = hops.iter().map(|h| h.step as f64).fold(1.0, f64::max) + 1.0;
-        let smax = hops
-            .iter()
-            .map(|h| h.solve_us)
-            .filter(|v| v.is_finite())
-            .fold(1.0, f64::max)
-            * 1.1;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("solve time per agent per step", ("sans-serif", 16))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0f64..steps, 0f64..smax)?;
-        chart.configure_mesh().x_desc("step").y_desc("µs").draw()?;
-        let np = hops.iter().map(|h| h.subsystem).max().map_or(0, |m| m + 1);
-        for p in 0..np {
-            let color = Palette99::pick(p).to_rgba();
-            chart.draw_series(LineSeries::new(
-                hops.iter()
-                    .filter(|h| h.subsystem == p && h.solve_us.is_finite())
-                    .map(|h| (h.step as f64, h.solve_us)),
-                color.stroke_width(1),
-            ))?;
-        }
-        root.present()?;
+        solve_times(out, &hops)?;
     }
     Ok(())
+}
+
+/// Most agents named in a plot's legend (a 100-mass team would fill the plot).
+const LEGEND_MAX: usize = 12;
+
+/// solve_time.svg: each agent's solve time per step on a log scale (solves range over
+/// three decades: a UAV's first MILP against one near its goal), in ms when any passes
+/// 10 ms. A UAV's line ends with its last plan (an arrived UAV no longer plans).
+fn solve_times(out: &Path, hops: &[&Hop]) -> Plot {
+    let solved: Vec<&&Hop> = hops
+        .iter()
+        .filter(|h| h.solve_us.is_finite() && h.solve_us > 0.0)
+        .collect();
+    let largest = solved.iter().map(|h| h.solve_us).fold(1.0, f64::max);
+    let smallest = solved
+        .iter()
+        .map(|h| h.solve_us)
+        .fold(largest, f64::min)
+        .min(largest / 10.0);
+    let (scale, unit) = if largest > 1e4 {
+        (1e-3, "solve time (ms)")
+    } else {
+        (1.0, "solve time (µs)")
+    };
+    let path = out.join("solve_time.svg");
+    let root = SVGBackend::new(&path, (900, 460)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let steps = hops.iter().map(|h| h.step as f64).fold(1.0, f64::max) + 1.0;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "solve time per agent per step (log scale)",
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(
+            0f64..steps,
+            (smallest * scale * 0.8..largest * scale * 1.25).log_scale(),
+        )?;
+    chart
+        .configure_mesh()
+        .x_desc("step")
+        .y_desc(unit)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()?;
+    let np = hops.iter().map(|h| h.subsystem).max().map_or(0, |m| m + 1);
+    for p in 0..np {
+        let color = Palette99::pick(p).to_rgba();
+        let series = chart.draw_series(LineSeries::new(
+            solved
+                .iter()
+                .filter(|h| h.subsystem == p)
+                .map(|h| (h.step as f64, h.solve_us * scale)),
+            color.stroke_width(2),
+        ))?;
+        if np <= LEGEND_MAX {
+            series
+                .label(format!("agent {p}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+        }
+    }
+    if np <= LEGEND_MAX {
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// The closest sampled approach of two UAVs still flying (one that arrived at step a
+/// has left the airspace from sample a on, as the referee has it), in the ∞-norm of
+/// the separation constraint `‖r_p − r_q‖∞ ≥ L`: (step, p, q, distance).
+fn closest_sample(
+    path: &[Vec<Vec<f64>>],
+    arrived: &[Option<usize>],
+) -> Option<(usize, usize, usize, f64)> {
+    let mut best: Option<(usize, usize, usize, f64)> = None;
+    for (k, xs) in path.iter().enumerate() {
+        let up: Vec<usize> = (0..xs.len())
+            .filter(|&p| arrived.get(p).copied().flatten().is_none_or(|a| k < a))
+            .collect();
+        for (i, &p) in up.iter().enumerate() {
+            for &q in &up[i + 1..] {
+                let (Some(a), Some(b)) = (xs.get(p), xs.get(q)) else {
+                    continue;
+                };
+                if a.len() < 2 || b.len() < 2 {
+                    continue;
+                }
+                let d = (a[0] - b[0]).abs().max((a[1] - b[1]).abs());
+                if best.is_none_or(|(_, _, _, m)| d < m) {
+                    best = Some((k, p, q, d));
+                }
+            }
+        }
+    }
+    best
 }
 
 /// paths.svg for UAV teams: each UAV's true path in the plane (as Fig. 4-6), its goal
@@ -529,30 +635,113 @@ fn uav_paths(out: &Path, logs: &RunLogs, states: &[Vec<Vec<f64>>]) -> Plot {
     }
     let pad = 0.05 * (hi - lo).max(1e-9) + 0.5;
     let file = out.join("paths.svg");
-    let root = SVGBackend::new(&file, (640, 640)).into_drawing_area();
+    let root = SVGBackend::new(&file, (760, 760)).into_drawing_area();
     root.fill(&WHITE)?;
+    let summary = &done.summary;
     let mut chart = ChartBuilder::on(&root)
-        .caption("true UAV paths (goals circled)", ("sans-serif", 16))
+        .caption(
+            "true UAV paths: ● start, ▲ arrival, □ goal box",
+            ("sans-serif", 20),
+        )
         .margin(12)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
+        .x_label_area_size(40)
+        .y_label_area_size(48)
         .build_cartesian_2d((lo - pad)..(hi + pad), (lo - pad)..(hi + pad))?;
-    chart.configure_mesh().draw()?;
+    chart
+        .configure_mesh()
+        .x_desc("x position")
+        .y_desc("y position")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()?;
+    let arrived = summary.arrived_at.clone().unwrap_or_default();
+    let at = |p: usize, k: usize| path.get(k).and_then(|s| s.get(p)).filter(|x| x.len() >= 2);
     for p in 0..np {
         let color = Palette99::pick(p).to_rgba();
-        chart.draw_series(LineSeries::new(
-            path.iter()
-                .filter_map(|s| s.get(p).filter(|x| x.len() >= 2).map(|x| (x[0], x[1]))),
+        // the true path up to the arrival (or the end of the run)
+        let end = arrived
+            .get(p)
+            .copied()
+            .flatten()
+            .unwrap_or(path.len())
+            .min(path.len() - 1);
+        let series = chart.draw_series(LineSeries::new(
+            (0..=end).filter_map(|k| at(p, k).map(|x| (x[0], x[1]))),
             color.stroke_width(2),
         ))?;
-        if let Some(g) = goals.get(p) {
+        let reached = arrived.get(p).copied().flatten();
+        if np <= LEGEND_MAX {
+            let label = match reached {
+                Some(k) => format!("UAV {p}: arrived at step {k}"),
+                None => format!("UAV {p}: not arrived"),
+            };
+            series
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+        }
+        if let Some(x) = at(p, 0) {
             chart.draw_series(std::iter::once(Circle::new(
-                (g[0], g[1]),
-                5,
-                color.stroke_width(2),
+                (x[0], x[1]),
+                4,
+                color.filled(),
+            )))?;
+        }
+        if let Some(x) = reached.and_then(|k| at(p, k)) {
+            chart.draw_series(std::iter::once(TriangleMarker::new(
+                (x[0], x[1]),
+                7,
+                color.filled(),
+            )))?;
+        }
+        if let Some(g) = goals.get(p) {
+            // the goal box ‖r − g‖∞ ≤ ε the arrival is judged by, or a circle
+            match summary.goal_tolerance {
+                Some(e) => chart.draw_series(std::iter::once(Rectangle::new(
+                    [(g[0] - e, g[1] - e), (g[0] + e, g[1] + e)],
+                    color.stroke_width(2),
+                )))?,
+                None => chart.draw_series(std::iter::once(Circle::new(
+                    (g[0], g[1]),
+                    7,
+                    color.stroke_width(2),
+                )))?,
+            };
+        }
+    }
+    // the closest sampled approach, with the square ‖r − r_p‖∞ < L the other UAV
+    // must stay out of
+    if let (Some((k, p, q, d)), Some(l)) = (closest_sample(&path, &arrived), summary.separation) {
+        if let (Some(a), Some(b)) = (at(p, k), at(q, k)) {
+            let square = vec![
+                (a[0] - l, a[1] - l),
+                (a[0] + l, a[1] - l),
+                (a[0] + l, a[1] + l),
+                (a[0] - l, a[1] + l),
+                (a[0] - l, a[1] - l),
+            ];
+            let continuous = summary
+                .min_continuous_separation
+                .map(|c| format!("; between samples {c:.3}"))
+                .unwrap_or_default();
+            chart
+                .draw_series(DashedLineSeries::new(square, 4, 3, BLACK.stroke_width(1)))?
+                .label(format!(
+                    "closest: UAVs {p}, {q} at step {k}, ‖Δr‖∞ = {d:.3} ≥ L = {l}{continuous}"
+                ))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(a[0], a[1]), (b[0], b[1])],
+                BLACK.stroke_width(1),
             )))?;
         }
     }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 13))
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
     root.present()?;
     Ok(())
 }

@@ -1272,3 +1272,25 @@ fn random_obstacle_fields_are_avoided() {
         assert_eq!(v["path_incursions"], 0, "field {field}: {v}");
     }
 }
+
+/// `dmpc … | head`: a reader that closes the pipe early ends dmpc quietly (SIGPIPE),
+/// without a panic on stderr.
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dmpc"))
+        .args([
+            "design",
+            "deploy/scenarios/robust-feasibility.toml",
+            "--json",
+        ])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run dmpc");
+    drop(child.stdout.take()); // the reader is gone before dmpc writes
+    let out = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -35,7 +35,8 @@ pub struct StepRecord {
     /// Wall-clock solve time, microseconds.
     pub solve_time_us: f64,
     /// `min_i (q − P y)_i` (and cone margins) for the true output `y = C x + D u`
-    /// against the original `Y`: negative means a true-constraint violation.
+    /// against the original `Y`: bound − value, so below `−VIOLATION_TOL` is a
+    /// true-constraint violation (and counted in `RunRecord::true_violations`).
     pub margin: f64,
 }
 
@@ -57,6 +58,22 @@ pub struct RunRecord {
     pub fuel: f64,
     /// State at the end of the run (after the last applied control).
     pub final_state: Vec<f64>,
+    /// For a run that stopped infeasible: the margin of the constraints on the state
+    /// alone at that step, in the sense of [`StepRecord::margin`] (no input is applied,
+    /// so only those rows can be judged).
+    pub stop_margin: Option<f64>,
+}
+
+impl RunRecord {
+    /// The smallest true margin of the run: over the applied steps and the state at an
+    /// infeasible stop. Below `−VIOLATION_TOL` exactly when `true_violations > 0`.
+    pub fn min_margin(&self) -> f64 {
+        self.steps
+            .iter()
+            .map(|s| s.margin)
+            .chain(self.stop_margin)
+            .fold(f64::INFINITY, f64::min)
+    }
 }
 
 /// Record vectors reserve room for at most this many steps up front and grow past it:
@@ -118,6 +135,7 @@ pub fn simulate_with_problem(
         total_cost: 0.0,
         fuel: 0.0,
         final_state: Vec::new(),
+        stop_margin: None,
     };
     for k in 0..config.steps {
         let r = ctl.step(&x)?;
@@ -125,9 +143,11 @@ pub fn simulate_with_problem(
             rec.infeasible_at = Some(k);
             // No input is applied, but constraints on the state alone are already broken
             // or not (Fig. 2-2 marks such points outside the bounds).
-            if design.state_only_violation_true(&x) > VIOLATION_TOL {
+            let margin = -design.state_only_violation_true(&x);
+            if margin < -VIOLATION_TOL {
                 rec.true_violations += 1;
             }
+            rec.stop_margin = Some(margin);
             break;
         };
         let y = sys.output(&x, &u);

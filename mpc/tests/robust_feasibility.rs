@@ -51,3 +51,27 @@ fn nominal_mpc_fails_robust_mpc_never_does() {
     eprintln!("max |position| robust: {max_pos}");
     assert!(max_pos > 0.8 && max_pos <= 1.0 + 1e-6, "{max_pos}");
 }
+
+/// The true margin and the violation count say the same thing (one definition: bound −
+/// value, a violation below −VIOLATION_TOL), also at the state where a nominal run
+/// stops infeasible (the margin of the applied steps alone missed those violations).
+#[test]
+fn min_true_margin_agrees_with_the_violation_count() {
+    use mpc::simulate::VIOLATION_TOL;
+    let mut violated = 0;
+    for r in run(false, 100, 1).iter().chain(run(true, 20, 2).iter()) {
+        let margin = r.min_margin();
+        assert_eq!(
+            r.true_violations > 0,
+            margin < -VIOLATION_TOL,
+            "{} violations, min margin {margin:e}",
+            r.true_violations
+        );
+        if r.infeasible_at.is_some() {
+            assert!(r.stop_margin.is_some());
+        }
+        violated += usize::from(r.true_violations > 0);
+    }
+    // the nominal runs do break the true constraints (Fig. 2-2's marks outside ±1)
+    assert!(violated > 0);
+}

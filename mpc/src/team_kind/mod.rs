@@ -413,6 +413,9 @@ pub struct TrueSummary {
     pub left_outside_goal: Option<usize>,
     /// UAV teams: the goals at the end (after goal changes).
     pub goals: Option<Vec<[f64; 2]>>,
+    /// UAV teams: `ε`, a UAV has arrived when `‖r − g‖∞ ≤ ε`.
+    #[serde(default)]
+    pub goal_tolerance: Option<f64>,
     /// UAV teams: the final states.
     pub final_states: Option<Vec<Vec<f64>>>,
 }

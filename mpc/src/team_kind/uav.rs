@@ -608,6 +608,7 @@ impl UavTotals {
             limit_violations: Some(self.limit_violations),
             left_outside_goal,
             goals: Some(design.spec.goals.clone()),
+            goal_tolerance: Some(design.spec.goal_tolerance),
             final_states: Some(states.iter().map(|x| x.as_slice().to_vec()).collect()),
         }
     }

@@ -21,7 +21,10 @@ pub struct TeamSolve {
     /// True when a limit was reached first and the candidate (the start point) was kept, the
     /// anytime fallback of Remark 2.4.
     pub fallback: bool,
-    /// Solver time, seconds (summed over the MILPs solved).
+    /// Solve time, seconds: for a subproblem the whole ascent (the tubes, the MILPs'
+    /// builds and solves; no MILP at all when the tube rules out every earlier
+    /// arrival), for the initial plans the sum over their subproblems, for the
+    /// centralized problem the MILP solver's time.
     pub solve_time: f64,
     /// Binaries of the MILP (summed over the UAVs for the UAV-by-UAV initial plans).
     pub binaries: usize,
@@ -249,7 +252,6 @@ fn ascend(
         .map_or(n + 1, |c| (0..=n).find(|&j| c[lay.b(j)] > 0.5).unwrap_or(n));
     let mut best = candidate;
     let mut proven = true;
-    let mut time = 0.0;
     let clock = std::time::Instant::now();
     for t in (0..a).filter(|&t| sub.m.upper(lay.b(t)) > 0.5) {
         let left = settings.time_limit - clock.elapsed().as_secs_f64();
@@ -275,7 +277,6 @@ fn ascend(
             },
             None,
         )?;
-        time += sol.solve_time;
         match sol.status {
             MilpStatus::Optimal | MilpStatus::Feasible => {
                 best = Some(sol.x);
@@ -303,7 +304,7 @@ fn ascend(
     Ok(TeamSolve {
         plans: vec![plan],
         fallback: !proven,
-        solve_time: time,
+        solve_time: clock.elapsed().as_secs_f64(),
         binaries: sub.m.num_integers(),
     })
 }
