@@ -4,6 +4,7 @@ use super::TeamSpec;
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
 use crate::error::{MpcError, Result};
+use crate::linalg::hstack;
 use crate::policy::CandidatePolicy;
 use crate::sets::{ConvexSet, HPolytope};
 use crate::system::LinearSystem;
@@ -43,32 +44,9 @@ pub(super) fn stacked(
     let subs = &spec.subsystems;
     let a = block_diag(&subs.iter().map(|s| &s.system.a).collect::<Vec<_>>());
     let b = block_diag(&subs.iter().map(|s| &s.system.b).collect::<Vec<_>>());
-    let c = DMatrix::from_fn(subs[0].system.ny(), a.ncols(), {
-        let cs: Vec<&DMatrix<f64>> = subs.iter().map(|s| &s.system.c).collect();
-        move |i, j| {
-            let mut off = 0;
-            for m in &cs {
-                if j < off + m.ncols() {
-                    return m[(i, j - off)];
-                }
-                off += m.ncols();
-            }
-            0.0
-        }
-    });
-    let d = DMatrix::from_fn(subs[0].system.ny(), b.ncols(), {
-        let ds: Vec<&DMatrix<f64>> = subs.iter().map(|s| &s.system.d).collect();
-        move |i, j| {
-            let mut off = 0;
-            for m in &ds {
-                if j < off + m.ncols() {
-                    return m[(i, j - off)];
-                }
-                off += m.ncols();
-            }
-            0.0
-        }
-    });
+    // C = [C_1 … C_P], D = [D_1 … D_P]: every subsystem acts on the team outputs
+    let c = hstack(&subs.iter().map(|s| &s.system.c).collect::<Vec<_>>());
+    let d = hstack(&subs.iter().map(|s| &s.system.d).collect::<Vec<_>>());
     let system = LinearSystem::new(a, b, c, d)?;
     let n = spec.horizon;
     let gains = (0..n)
