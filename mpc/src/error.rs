@@ -415,6 +415,19 @@ pub enum InputError {
         /// The unbounded input, 0-based.
         input: usize,
     },
+    /// A planning order that is not a permutation of the subsystems.
+    #[error("planning order {order:?} is not a permutation of 0..{subsystems}")]
+    PlanningOrder {
+        /// The order given.
+        order: Vec<usize>,
+        /// Number of subsystems.
+        subsystems: usize,
+    },
+    /// A planning-order change at step 0, which is the initial centralized solve.
+    #[error(
+        "reorder at step 0: a planning-order change applies from step 1 on (step 0 is the initial centralized solve)"
+    )]
+    ReorderAtStart,
 }
 
 /// The structural defects behind [`MpcError::Structure`]. The kinds that were design

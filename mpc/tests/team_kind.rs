@@ -180,3 +180,36 @@ fn uavs_through_the_traits_reproduce_simulate_uav_team_with_a_goal_change() {
     assert_eq!(summary.separation_violations, Some(0));
     assert_eq!(run.violations, 0);
 }
+
+/// A reorder the simulation cannot apply is refused, not skipped: step 0 (the initial
+/// centralized solve has no order) and an order that is not a permutation.
+#[test]
+fn unusable_reorders_are_refused() {
+    let spec = common::masses(3, 0.1);
+    let design = TeamDesign::new(&spec, &[0, 1, 2]).unwrap();
+    use mpc::error::InputError;
+    use mpc::MpcError;
+    for (reorder, expected) in [
+        (
+            vec![(0, vec![2, 1, 0])],
+            MpcError::InvalidInput(InputError::ReorderAtStart),
+        ),
+        (
+            vec![(4, vec![0, 0, 1])],
+            MpcError::InvalidInput(InputError::PlanningOrder {
+                order: vec![0, 0, 1],
+                subsystems: 3,
+            }),
+        ),
+    ] {
+        let cfg = TeamSimConfig {
+            method: Method::Decentralized,
+            x0: vec![DVector::zeros(2); 3],
+            steps: 6,
+            mode: SampleMode::Uniform,
+            settings: SolverSettings::default(),
+            reorder,
+        };
+        assert_eq!(simulate_team(&design, &cfg, 1).unwrap_err(), expected);
+    }
+}

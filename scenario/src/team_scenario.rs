@@ -586,12 +586,7 @@ pub(crate) fn run_settings(
                 "must be >= 1 and increase from one entry to the next",
             ));
         }
-        let mut seen = vec![false; np];
-        if o.order.len() != np
-            || o.order
-                .iter()
-                .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
-        {
+        if mpc::dmpc::check_order(&o.order, np).is_err() {
             return Err(cx.err(
                 &format!("{field}.order"),
                 format!("must be a permutation of 0..{np}"),

@@ -28,4 +28,4 @@ pub use simulate::{
     decoupled_design, monte_carlo_team, referee, simulate_team, Method, TeamRun, TeamSimConfig,
     Verdict,
 };
-pub use team::{SubsystemSpec, TeamDesign, TeamSpec};
+pub use team::{check_order, SubsystemSpec, TeamDesign, TeamSpec};

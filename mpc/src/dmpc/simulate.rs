@@ -6,7 +6,7 @@ use super::algorithm::Dmpc;
 use super::team::{SubsystemSpec, TeamDesign, TeamSpec};
 use crate::controller::{ControllerOptions, RobustMpc};
 use crate::design::{DesignSpec, RobustDesign};
-use crate::error::{MpcError, Result};
+use crate::error::{InputError, MpcError, Result};
 use crate::sets::{HPolytope, SampleMode, SetSampler};
 use crate::solver::SolverSettings;
 use crate::tightening::{OutputConstraints, SocConstraint};
@@ -234,6 +234,14 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
         true_violations: 0,
         centralized_solves_after_start: 0,
     };
+    // a reorder takes effect between steps (Remark 4.3); step 0 is the initial
+    // centralized solve, which has no order to change
+    if reorder.iter().any(|(at, _)| *at == 0) {
+        return Err(MpcError::InvalidInput(InputError::ReorderAtStart));
+    }
+    for (_, order) in reorder {
+        crate::dmpc::check_order(order, np)?;
+    }
     for k in 0..steps {
         let started = std::time::Instant::now();
         let (us, times): (Option<Vec<DVector<f64>>>, Vec<f64>) = match &mut ctl {
@@ -254,7 +262,7 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
                 )
             }
             Controllers::Decentralized(d) => {
-                if let Some((_, order)) = reorder.iter().find(|(at, _)| *at == k && k > 0) {
+                if let Some((_, order)) = reorder.iter().find(|(at, _)| *at == k) {
                     d.set_order(order, settings)?;
                 }
                 if k == 0 {

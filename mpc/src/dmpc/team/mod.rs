@@ -7,7 +7,7 @@ mod terminal;
 
 use crate::cost::StageCost;
 use crate::design::RobustDesign;
-use crate::error::{MpcError, Result};
+use crate::error::{InputError, MpcError, Result};
 use crate::policy::{CandidatePolicy, PolicySpec};
 use crate::sets::ConvexSet;
 use crate::system::LinearSystem;
@@ -244,9 +244,10 @@ pub fn check_order(order: &[usize], np: usize) -> Result<()> {
             .iter()
             .any(|&p| p >= np || std::mem::replace(&mut seen[p], true))
     {
-        return Err(MpcError::Design(format!(
-            "planning order {order:?} is not a permutation of 0..{np}"
-        )));
+        return Err(MpcError::InvalidInput(InputError::PlanningOrder {
+            order: order.to_vec(),
+            subsystems: np,
+        }));
     }
     Ok(())
 }
