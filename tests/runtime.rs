@@ -214,16 +214,21 @@ fn pace_covers_the_first_step() {
         })
         .collect();
     assert!(steps.len() >= 3, "{steps:?}");
+    // The plant paces its publications; the coordinator sees each a scheduling delay
+    // later, so one gap seen here can be short by the delay of the step before it (a
+    // loaded CI machine: 376 ms for a 400 ms pace). 10 % allows that and still tells a
+    // paced step from an unpaced one (≈ 70 ms, or ≈ 0 after a long initial MILP).
+    let least = 400e3 * 0.9;
     // step 0 ends with the commit of the initial plans; step 1 comes a pace after it
     assert!(
-        steps[1].0 - steps[0].1 >= 400e3 * 0.99,
+        steps[1].0 - steps[0].1 >= least,
         "step 1 started {:.0} µs after step 0's commit",
         steps[1].0 - steps[0].1
     );
     let starts: Vec<f64> = steps.iter().map(|s| s.0).collect();
     for w in starts.windows(2) {
         assert!(
-            w[1] - w[0] >= 400e3 * 0.99,
+            w[1] - w[0] >= least,
             "starts {:.0} µs apart: {starts:?}",
             w[1] - w[0]
         );
