@@ -281,7 +281,11 @@ fn write_plot(
     let pad = 0.08 * (x1 - x0).max(y1 - y0).max(1e-6);
     let mut chart = ChartBuilder::on(&left)
         .caption(
-            format!("{}: {} paths", loaded.scenario.name, runs.len()),
+            format!(
+                "{}: {} paths (grey: obstacles, green: target, red ×: end)",
+                loaded.scenario.name,
+                runs.len()
+            ),
             ("sans-serif", 18),
         )
         .margin(12)
@@ -350,7 +354,13 @@ fn write_plot(
         .fold(-design.lambda, f64::min)
         * 1.1;
     let mut chart = ChartBuilder::on(&right)
-        .caption("cost change per step; dashed: −λ", ("sans-serif", 18))
+        .caption(
+            format!(
+                "cost change per step (each ● one step of one run); dashed: −λ = {:.3} (2.56)",
+                -design.lambda
+            ),
+            ("sans-serif", 16),
+        )
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
@@ -362,23 +372,25 @@ fn write_plot(
         .y_desc("J*(k+1) − J*(k)")
         .draw()
         .map_err(|e| e.to_string())?;
-    for (i, c) in changes.into_iter().enumerate() {
-        chart
-            .draw_series(PointSeries::of_element(
-                c,
-                2,
-                Palette99::pick(i),
-                &|p, s, st| Circle::new(p, s, st.filled()),
-            ))
-            .map_err(|e| e.to_string())?;
-    }
+    // the bound first, so that the points (often exactly on it: −1 per step when the
+    // cost is the arrival time alone) stay visible
     chart
         .draw_series(DashedLineSeries::new(
             vec![(0.0, -design.lambda), (kmax, -design.lambda)],
             6,
             4,
-            BLACK.stroke_width(2),
+            BLACK.stroke_width(1),
         ))
         .map_err(|e| e.to_string())?;
+    for (i, c) in changes.into_iter().enumerate() {
+        chart
+            .draw_series(PointSeries::of_element(
+                c,
+                4,
+                Palette99::pick(i),
+                &|p, s, st| Circle::new(p, s, st.filled()),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
     root.present().map_err(|e| e.to_string())
 }

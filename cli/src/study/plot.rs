@@ -24,8 +24,17 @@ pub(super) fn plot(
     simulate: bool,
 ) -> Plot {
     let panels = if simulate { 2 } else { 1 };
-    let root = SVGBackend::new(path, (620 * panels as u32, 520)).into_drawing_area();
+    let map = sweeps.len() == 2;
+    // a 2-D sweep is a colour map: a strip below it says what the colours mean
+    let height = if map { 600 } else { 520 };
+    let root = SVGBackend::new(path, (620 * panels as u32, height)).into_drawing_area();
     root.fill(&WHITE)?;
+    let (root, strip) = if map {
+        let (a, b) = root.split_vertically(520);
+        (a, Some(b))
+    } else {
+        (root, None)
+    };
     let areas = root.split_evenly((1, panels));
     let rms = |p: &Point, sim: bool| -> Option<f64> {
         if sim {
@@ -114,6 +123,35 @@ pub(super) fn plot(
             _ => {}
         }
     }
+    if let Some(strip) = strip {
+        colour_key(&strip, vmax)?;
+    }
     root.present()?;
+    Ok(())
+}
+
+/// The key of the colour map: the RMS scale, and what pale and grey cells are.
+fn colour_key(area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>, vmax: f64) -> Plot {
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(68)
+        .margin_right(24)
+        .margin_top(4)
+        .x_label_area_size(40)
+        .build_cartesian_2d(0.0..vmax, 0.0..1.0)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .disable_y_axis()
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 13))
+        .x_desc(
+            "RMS(z); pale: unconstrained region (the law K_L); grey: no prediction (W_a > W_p or W_p > W_max)",
+        )
+        .draw()?;
+    let bins = 60;
+    chart.draw_series((0..bins).map(|i| {
+        let (a, b) = (i as f64 / bins as f64, (i + 1) as f64 / bins as f64);
+        Rectangle::new([(a * vmax, 0.0), (b * vmax, 1.0)], colour(a).filled())
+    }))?;
     Ok(())
 }
