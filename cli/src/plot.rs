@@ -259,26 +259,44 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
     let mut chart = ChartBuilder::on(&left)
         .caption(
             format!("{name}: x[0] of each subsystem (run 0)"),
-            ("sans-serif", 18),
+            ("sans-serif", CAPTION),
         )
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..steps, lo..hi)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .x_desc("time step")
         .y_desc("x[0]")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     if let Some(r) = runs.first() {
         for p in 0..np {
-            chart
+            let color = Palette99::pick(p).to_rgba();
+            let series = chart
                 .draw_series(LineSeries::new(
                     (0..r.states.len()).map(|k| (k as f64, first(r, k, p))),
-                    Palette99::pick(p).stroke_width(1),
+                    color.stroke_width(2),
                 ))
+                .map_err(|e| e.to_string())?;
+            if np <= 12 {
+                series
+                    .label(format!("subsystem {p}"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+            }
+        }
+        if np <= 12 {
+            chart
+                .configure_series_labels()
+                .label_font(("sans-serif", LABELS))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
                 .map_err(|e| e.to_string())?;
         }
     }
@@ -300,15 +318,21 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
         .collect();
     let smax = spread.iter().flatten().map(|p| p.1).fold(1e-9, f64::max) * 1.1;
     let mut chart = ChartBuilder::on(&middle)
-        .caption("largest pairwise |x_a[0] − x_b[0]|", ("sans-serif", 18))
+        .caption(
+            "largest pairwise |x_a[0] − x_b[0]|",
+            ("sans-serif", CAPTION),
+        )
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..steps, 0f64..smax)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
-        .x_desc("time step")
+        .x_desc("time step (one colour per run)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, s) in spread.into_iter().enumerate() {
@@ -320,16 +344,18 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
             .map_err(|e| e.to_string())?;
     }
     let mut chart = ChartBuilder::on(&right)
-        .caption("subsystem 1 vs subsystem 0 (x[0])", ("sans-serif", 18))
+        .caption("subsystem 1 vs subsystem 0 (x[0])", ("sans-serif", CAPTION))
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(lo..hi, lo..hi)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .x_desc("subsystem 0")
         .y_desc("subsystem 1")
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     if np >= 2 {
