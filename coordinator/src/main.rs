@@ -100,45 +100,69 @@ struct Coordinator<K: TeamKind> {
     step: u64,
 }
 
+/// A process killed while it created one of the run's services leaves it half made,
+/// and opening it fails (`HangsInCreation`) after iceoryx2's creation timeout. Say
+/// which process died, with iceoryx2's error beside it.
+fn blame_dead(c: &Common, e: Failure) -> Failure {
+    let Some(pids) = dmpc_runtime::launched_pids(&c.out) else {
+        return e;
+    };
+    let mut names: Vec<(&String, &u32)> = pids.iter().collect();
+    names.sort();
+    match names
+        .into_iter()
+        .find(|(_, &pid)| !dmpc_protocol::runs::process_alive(pid))
+    {
+        Some((name, pid)) => Failure::Startup(format!(
+            "{name} (pid {pid}) exited before connecting, so the team cannot start ({e}); its log is {}",
+            c.out.join(format!("{name}.stderr")).display()
+        )),
+        None => e,
+    }
+}
+
 fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
     let c = &cli.common;
     let np = kind.size();
     let cfg = dmpc_runtime::config(c)?;
     let ports = Ports::new(&cfg, "coordinator", sizes)?;
-    let mut co = Coordinator {
-        members: (0..np)
-            .map(|_| Member {
-                pid: None,
-                dead: false,
-                step: 0,
-                source: SOURCE_NONE,
-                held: None,
-                shared: None,
-                msg: None,
-            })
-            .collect(),
-        plan_subs: each(np, names::plan, |n| ports.slice_subscriber(n))?,
-        plan_pubs: each(np, names::plan, |n| ports.slice_publisher(n))?,
-        meas_subs: each(np, names::meas, |n| ports.slice_subscriber(n))?,
-        measured: (0..np).map(|_| VecDeque::new()).collect(),
-        tokens: each(np, names::token, |n| ports.slice_publisher(n))?,
-        wakes: each(np, names::wake, |n| ports.notifier(n))?,
-        cmd: ports.slice_publisher(names::CMD)?,
-        commit: ports.slice_publisher(names::COMMIT)?,
-        control: ports.publisher(names::CONTROL)?,
-        hello: ports.subscriber(names::HELLO)?,
-        plant: ports.notifier(names::PLANT)?,
-        listener: ports.listener(names::COORD)?,
-        mode: if cli.spin {
-            WaitMode::Spin
-        } else {
-            WaitMode::Event
-        },
-        realtime: run.clock == Clock::Realtime,
-        plant_ready: false,
-        step: 0,
-        kind,
+    let open = || -> Result<Coordinator<K>> {
+        Ok(Coordinator {
+            members: (0..np)
+                .map(|_| Member {
+                    pid: None,
+                    dead: false,
+                    step: 0,
+                    source: SOURCE_NONE,
+                    held: None,
+                    shared: None,
+                    msg: None,
+                })
+                .collect(),
+            plan_subs: each(np, names::plan, |n| ports.slice_subscriber(n))?,
+            plan_pubs: each(np, names::plan, |n| ports.slice_publisher(n))?,
+            meas_subs: each(np, names::meas, |n| ports.slice_subscriber(n))?,
+            measured: (0..np).map(|_| VecDeque::new()).collect(),
+            tokens: each(np, names::token, |n| ports.slice_publisher(n))?,
+            wakes: each(np, names::wake, |n| ports.notifier(n))?,
+            cmd: ports.slice_publisher(names::CMD)?,
+            commit: ports.slice_publisher(names::COMMIT)?,
+            control: ports.publisher(names::CONTROL)?,
+            hello: ports.subscriber(names::HELLO)?,
+            plant: ports.notifier(names::PLANT)?,
+            listener: ports.listener(names::COORD)?,
+            mode: if cli.spin {
+                WaitMode::Spin
+            } else {
+                WaitMode::Event
+            },
+            realtime: run.clock == Clock::Realtime,
+            plant_ready: false,
+            step: 0,
+            kind,
+        })
     };
+    let mut co = open().map_err(|e| blame_dead(c, e))?;
     emit(&Event::Ready {
         role: Role::Coordinator,
         subsystem: None,
