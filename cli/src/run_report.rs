@@ -576,34 +576,27 @@ fn solve_times(out: &Path, hops: &[&Hop]) -> Plot {
     Ok(())
 }
 
-/// The closest sampled approach of two UAVs still flying (one that arrived at step a
-/// has left the airspace from sample a on, as the referee has it), in the ∞-norm of
-/// the separation constraint `‖r_p − r_q‖∞ ≥ L`: (step, p, q, distance).
-fn closest_sample(
-    path: &[Vec<Vec<f64>>],
-    arrived: &[Option<usize>],
-) -> Option<(usize, usize, usize, f64)> {
-    let mut best: Option<(usize, usize, usize, f64)> = None;
-    for (k, xs) in path.iter().enumerate() {
-        let up: Vec<usize> = (0..xs.len())
-            .filter(|&p| arrived.get(p).copied().flatten().is_none_or(|a| k < a))
-            .collect();
-        for (i, &p) in up.iter().enumerate() {
-            for &q in &up[i + 1..] {
-                let (Some(a), Some(b)) = (xs.get(p), xs.get(q)) else {
-                    continue;
-                };
-                if a.len() < 2 || b.len() < 2 {
-                    continue;
-                }
-                let d = (a[0] - b[0]).abs().max((a[1] - b[1]).abs());
-                if best.is_none_or(|(_, _, _, m)| d < m) {
-                    best = Some((k, p, q, d));
-                }
-            }
-        }
-    }
-    best
+/// The closest sampled approach, as the plant's referee measured it: the step whose
+/// `min_sample_separation` (over the UAVs still flying) is smallest, that value, and
+/// the flying pair at that step it belongs to (for drawing): (step, p, q, distance).
+fn closest_sample(logs: &RunLogs) -> Option<(usize, usize, usize, f64)> {
+    let (k, r, d) = logs
+        .refereed()
+        .filter_map(|r| r.min_sample_separation.map(|d| (r.step as usize, r, d)))
+        .filter(|(_, _, d)| d.is_finite())
+        .min_by(|a, b| a.2.total_cmp(&b.2))?;
+    let up = r.flying.clone()?;
+    let pos = |p: usize| r.states.get(p).filter(|x| x.len() >= 2);
+    let gap = |p: usize, q: usize| match (pos(p), pos(q)) {
+        (Some(a), Some(b)) => (a[0] - b[0]).abs().max((a[1] - b[1]).abs()),
+        _ => f64::INFINITY,
+    };
+    let (p, q) = up
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &p)| up[i + 1..].iter().map(move |&q| (p, q)))
+        .min_by(|a, b| gap(a.0, a.1).total_cmp(&gap(b.0, b.1)))?;
+    Some((k, p, q, d))
 }
 
 /// paths.svg for UAV teams: each UAV's true path in the plane (as Fig. 4-6), its goal
@@ -710,7 +703,7 @@ fn uav_paths(out: &Path, logs: &RunLogs, states: &[Vec<Vec<f64>>]) -> Plot {
     }
     // the closest sampled approach, with the square ‖r − r_p‖∞ < L the other UAV
     // must stay out of
-    if let (Some((k, p, q, d)), Some(l)) = (closest_sample(&path, &arrived), summary.separation) {
+    if let (Some((k, p, q, d)), Some(l)) = (closest_sample(logs), summary.separation) {
         if let (Some(a), Some(b)) = (at(p, k), at(q, k)) {
             let square = vec![
                 (a[0] - l, a[1] - l),

@@ -113,12 +113,18 @@ fn blame_dead(c: &Common, e: Failure) -> Failure {
         .into_iter()
         .find(|(_, &pid)| !dmpc_protocol::runs::process_alive(pid))
     {
-        Some((name, pid)) => Failure::Startup(format!(
-            "{name} (pid {pid}) exited before connecting, so the team cannot start ({e}); its log is {}",
-            c.out.join(format!("{name}.stderr")).display()
-        )),
+        Some((name, pid)) => exited_before_connecting(c, name, *pid, &format!(" ({e})")),
         None => e,
     }
+}
+
+/// The startup failure for a launched process that died before it connected;
+/// `detail` is added after the reason.
+fn exited_before_connecting(c: &Common, name: &str, pid: u32, detail: &str) -> Failure {
+    Failure::Startup(format!(
+        "{name} (pid {pid}) exited before connecting, so the team cannot start{detail}; its log is {}",
+        c.out.join(format!("{name}.stderr")).display()
+    ))
 }
 
 fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
@@ -827,10 +833,7 @@ fn wait_connected(
             waiting.push("plant".into());
         }
         if let Some((name, pid)) = launched.dead_before_connecting(&c.out, &waiting) {
-            return Err(Failure::Startup(format!(
-                "{name} (pid {pid}) exited before connecting, so the team cannot start; its log is {}",
-                c.out.join(format!("{name}.stderr")).display()
-            )));
+            return Err(exited_before_connecting(c, &name, pid, ""));
         }
         if start.elapsed() > startup || !dmpc_runtime::watched_alive(c) {
             let missing: Vec<usize> = (0..np).filter(|&q| pids[q].is_none()).collect();
