@@ -5,7 +5,7 @@
 //! States are taken from a recorded closed-loop trajectory so that every iteration
 //! solves a realistic, different problem (as the controller does).
 
-#[path = "../tests/common.rs"]
+#[path = "../tests/suite/common.rs"]
 mod common;
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};

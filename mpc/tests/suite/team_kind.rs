@@ -16,7 +16,7 @@ use mpc::team_kind::{run_in_process, StateDigest};
 use mpc::uav_team::{simulate_uav_team, GoalChange, UavMethod};
 use nalgebra::{DMatrix, DVector};
 
-mod common;
+use crate::common;
 
 fn as_vecs(v: &[Vec<f64>]) -> Vec<Vec<f64>> {
     v.to_vec()

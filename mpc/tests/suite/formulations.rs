@@ -3,7 +3,7 @@
 //! quadratic cost (Section 2.5.1), one-norm costs with a large terminal set (Section
 //! 2.5.2, passive aperture and origin) and second-order cones (Section 6.2).
 
-mod common;
+use crate::common;
 
 use mpc::candidate::{plan_violation, FEASIBILITY_TOL};
 use mpc::controller::{ControllerOptions, RobustMpc};

@@ -1,7 +1,7 @@
 //! Section 2.5.1: nominal MPC becomes infeasible in most random runs (thesis: 98 of
 //! 100), robust MPC in none, and no true constraint is ever violated.
 
-mod common;
+use crate::common;
 
 use mpc::controller::ControllerOptions;
 use mpc::sets::SampleMode;

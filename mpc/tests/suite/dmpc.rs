@@ -2,7 +2,7 @@
 //! teams: Theorem 4.1 (every subproblem feasible, coupled constraints hold) and the
 //! ordering centralized ≤ decentralized in control energy (Table 4.1).
 
-mod common;
+use crate::common;
 
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::cost::StageCost;

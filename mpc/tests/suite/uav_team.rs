@@ -4,7 +4,7 @@
 //! worst-case disturbances), and between samples at least L; an in-flight goal change
 //! (Section 4.7.3) keeps every subproblem feasible.
 
-mod common;
+use crate::common;
 
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;

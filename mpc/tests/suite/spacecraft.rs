@@ -1,7 +1,7 @@
 //! Section 2.5.2: spacecraft station-keeping with origin vs passive-aperture terminal
 //! sets. Both keep the ±10 m box; the ellipse uses clearly less fuel (thesis ≈ 40 %).
 
-mod common;
+use crate::common;
 
 use mpc::controller::ControllerOptions;
 use mpc::design::RobustDesign;

@@ -2,7 +2,7 @@
 //! feasible (the last input row of Y(N) is then almost a point); just outside, the
 //! design is refused with δ_max in the error.
 
-mod common;
+use crate::common;
 
 use mpc::controller::ControllerOptions;
 use mpc::design::RobustDesign;

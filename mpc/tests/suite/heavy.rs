@@ -1,7 +1,7 @@
 //! Long Monte Carlo checks of Theorem 2.1, run with `make test-heavy`
 //! (`cargo test --release -- --ignored`). Each takes from tens of seconds to minutes.
 
-mod common;
+use crate::common;
 
 use mpc::controller::ControllerOptions;
 use mpc::design::RobustDesign;

@@ -2,7 +2,7 @@
 //! Section 6.3 step 6(c)): each UAV measured and commanded at its own offsets within the
 //! step, the others' plans taken to the common instants, the tightening of (4.22).
 
-mod common;
+use crate::common;
 
 use mpc::error::TimingError;
 use mpc::milp::MilpSettings;

@@ -9,7 +9,7 @@ use mpc::uav_team::{simulate_uav_team, UavMethod};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-mod common;
+use crate::common;
 
 static WARNINGS: AtomicUsize = AtomicUsize::new(0);
 static FIRST: Mutex<String> = Mutex::new(String::new());

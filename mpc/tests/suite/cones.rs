@@ -2,7 +2,7 @@
 //! ‖(y5, y6)‖₂ ≤ 0.18 acceleration limits) handled natively by clarabel and tightened by
 //! the norm bound of Remark 2.7.
 
-mod common;
+use crate::common;
 
 use mpc::controller::ControllerOptions;
 use mpc::design::RobustDesign;

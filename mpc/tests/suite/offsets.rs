@@ -1,7 +1,7 @@
 //! Output offsets: the subproblem form `y(k+j|k) + ỹ(j) ∈ Y(j)` of DMPC (4.11e), where
 //! `ỹ` is data (the other subsystems' planned outputs).
 
-mod common;
+use crate::common;
 
 use mpc::candidate::{plan_violation, FEASIBILITY_TOL};
 use mpc::controller::{ControllerOptions, RobustMpc};

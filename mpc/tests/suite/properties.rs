@@ -1,7 +1,7 @@
 //! Property tests of Theorem 2.1 (robust feasibility) and of the candidate solution
 //! (2.15) that backs the anytime fallback (Remark 2.4).
 
-mod common;
+use crate::common;
 
 use mpc::candidate::{candidate_solution, plan_violation, FEASIBILITY_TOL};
 use mpc::controller::{ControllerOptions, FallbackReason, RobustMpc};

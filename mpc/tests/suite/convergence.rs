@@ -1,6 +1,6 @@
 //! Section 2.5.4 / Theorem 2.2: α, β, X_C and trajectories that enter X_C.
 
-mod common;
+use crate::common;
 
 use mpc::controller::ControllerOptions;
 use mpc::convergence::{convergence_bounds, convergence_set_polytope, in_convergence_set};

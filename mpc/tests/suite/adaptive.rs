@@ -136,7 +136,7 @@ fn many_runs_stay_feasible() {
     }
 }
 
-/// The thesis's 1000 runs: `cargo test --release -p mpc --test adaptive -- --ignored`.
+/// The thesis's 1000 runs: `cargo test --release -p mpc --test suite adaptive:: -- --ignored`.
 #[test]
 #[ignore]
 fn thousand_runs_stay_feasible() {

@@ -1,0 +1,31 @@
+//! The library's integration tests, one module per thesis topic, in one test binary
+//! (`cargo test -p mpc --test suite`; one topic: `cargo test -p mpc --test suite dual_mode::`).
+//! One binary rather than one per file: each binary links HiGHS and the whole library,
+//! and two dozen links were minutes of every cold `make test` on two cores.
+
+mod common;
+
+mod adaptive;
+mod boundary;
+mod bounds;
+mod cones;
+mod convergence;
+mod dmpc;
+mod dmpc_delays;
+mod dual_mode;
+mod formulations;
+mod heavy;
+mod highs_quiet;
+mod invariant_sets;
+mod offsets;
+mod output_feedback;
+mod performance;
+mod properties;
+mod robust_feasibility;
+mod spacecraft;
+mod team_kind;
+mod terminal_sets;
+mod time_delay;
+mod uav_delays;
+mod uav_team;
+mod variable_horizon;
