@@ -46,6 +46,10 @@ pub struct SimArgs {
     /// Team scenarios: centralized, decentralized (Algorithm 4.1) or decoupled.
     #[arg(long)]
     pub method: Option<String>,
+    /// Online QP solver: auto (the dense active-set solver for small strictly convex QPs,
+    /// else clarabel), active-set or clarabel (default: the scenario's `[solver] kind`).
+    #[arg(long)]
+    pub solver: Option<mpc::solver::SolverKind>,
 }
 
 /// The Monte Carlo settings of one `dmpc sim`: the flags where given, else the

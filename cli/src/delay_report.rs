@@ -32,7 +32,10 @@ pub fn sim(
         let mut ctl = RobustMpc::new(
             design.clone(),
             loaded.cost.clone(),
-            ControllerOptions::default(),
+            ControllerOptions {
+                solver: loaded.solver_settings(),
+                ..ControllerOptions::default()
+            },
         )?;
         let x0 = &loaded.starts[i % loaded.starts.len()];
         simulate_delay(

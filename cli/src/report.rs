@@ -206,7 +206,17 @@ fn fmt_matrix(m: &DMatrix<f64>) -> String {
 
 pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     let text = scenario::read(&a.scenario)?;
-    match dmpc_scenario::kind_of(&text) {
+    let kind = dmpc_scenario::kind_of(&text);
+    if a.solver.is_some() && matches!(kind, FileKind::Uav | FileKind::VariableHorizon) {
+        return Err(ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--solver".into(),
+            reason: "this scenario solves mixed-integer programs with HiGHS; --solver chooses \
+                     the QP solver of single systems and mass teams"
+                .into(),
+        });
+    }
+    match kind {
         FileKind::Team => return crate::team_report::sim(a, &text),
         FileKind::VariableHorizon => return crate::vh_report::sim(a, &text),
         FileKind::Uav => return crate::uav_report::sim(a, &text),
@@ -221,6 +231,9 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     }
     let mut loaded = scenario::parse(&text, &a.scenario)?;
     loaded.spec.robust = !a.nominal;
+    if let Some(kind) = a.solver {
+        loaded.scenario.solver.kind = kind;
+    }
     let sim = &loaded.scenario.sim;
     let runs = a.runs.unwrap_or(sim.runs);
     let steps = a.steps.unwrap_or(sim.steps);
@@ -274,6 +287,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     let design =
         Arc::new(RobustDesign::new(&loaded.spec).map_err(|e| design_error(&a.scenario, e))?);
     let options = ControllerOptions {
+        solver: loaded.solver_settings(),
         formulation: loaded.scenario.formulation,
         time_budget: sim
             .time_budget_us

@@ -6,7 +6,6 @@ use crate::team_scenario::{self, TeamLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
 use mpc::dmpc::{monte_carlo_team, Method, TeamDesign, TeamRun, TeamSimConfig};
 use mpc::sets::SampleMode;
-use mpc::solver::SolverSettings;
 use serde_json::json;
 use std::path::Path;
 
@@ -93,7 +92,10 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
 }
 
 pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
-    let (loaded, team) = load(&a.scenario, text)?;
+    let (mut loaded, team) = load(&a.scenario, text)?;
+    if let Some(kind) = a.solver {
+        loaded.scenario.solver.kind = kind;
+    }
     if a.nominal {
         return Err(ScenarioError::Field {
             file: a.scenario.clone(),
@@ -131,7 +133,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         x0: loaded.x0.clone(),
         steps,
         mode,
-        settings: SolverSettings::default(),
+        settings: loaded.solver_settings(),
         reorder: loaded.run.reorder.clone(),
     };
     let bar = ProgressBar::new(runs as u64);
@@ -306,7 +308,7 @@ pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
                 x0: loaded.x0.clone(),
                 steps: a.steps,
                 mode: SampleMode::Uniform,
-                settings: SolverSettings::default(),
+                settings: loaded.solver_settings(),
                 reorder: loaded.run.reorder.clone(),
             };
             let run = mpc::dmpc::simulate_team(&team, &cfg, a.seed)

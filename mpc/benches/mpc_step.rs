@@ -1,6 +1,7 @@
 //! One robust MPC step (Algorithm 2.1) for the Section 2.5.1 and Section 2.5.2 problems:
-//! offline setup and per-step solve measured separately, and the same QP solved by
-//! warm-started OSQP 0.6 in the same run for the speed ratio.
+//! offline setup and per-step solve measured separately; the same QP solved by the dense
+//! active-set solver, clarabel and warm-started OSQP 0.6 in the same run; and the size at
+//! which the active-set solver stops being the faster one (`crossover_2_5_1`).
 //!
 //! States are taken from a recorded closed-loop trajectory so that every iteration
 //! solves a realistic, different problem (as the controller does).
@@ -15,7 +16,7 @@ use mpc::design::RobustDesign;
 use mpc::problem::{Formulation, MpcProblem};
 use mpc::sets::{SampleMode, SetSampler};
 use mpc::simulate::{simulate_run, SimConfig};
-use mpc::solver::{Cone, SolverSettings};
+use mpc::solver::{Cone, SolverKind, SolverSettings};
 use mpc::terminal::TerminalSpec;
 use nalgebra::DVector;
 use rand::SeedableRng;
@@ -128,19 +129,66 @@ fn bench_2_5_1(c: &mut Criterion) {
 
     // Accuracy levels: clarabel's default (feasibility 1e-8, gap 1e-6) against OSQP at
     // eps 1e-6, and both strict (1e-8) — with the solutions compared once, below.
+    let clarabel = SolverSettings {
+        kind: SolverKind::Clarabel,
+        ..Default::default()
+    };
     let levels = [
-        ("default", SolverSettings::default(), 1e-6),
+        ("default", clarabel, 1e-6),
         (
             "strict",
             SolverSettings {
                 optimality_tol: 1e-8,
-                ..Default::default()
+                ..clarabel
             },
             1e-8,
         ),
     ];
     let problem = MpcProblem::build(&design, &cost).unwrap();
     let mut g = c.benchmark_group("step_2_5_1");
+    // The dense active-set solver: exact on its working set, so one accuracy level.
+    let active = ControllerOptions {
+        solver: SolverSettings {
+            kind: SolverKind::ActiveSet,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut fast =
+        RobustMpc::from_problem(design.clone(), cost.clone(), problem.clone(), active).unwrap();
+    let mut strict = RobustMpc::from_problem(
+        design.clone(),
+        cost.clone(),
+        problem.clone(),
+        ControllerOptions {
+            solver: levels[1].1,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let du = states
+        .iter()
+        .map(|x| {
+            let a = fast.solve(x).unwrap().1.unwrap().u[0][0];
+            let b = strict.solve(x).unwrap().1.unwrap().u[0][0];
+            (a - b).abs()
+        })
+        .fold(0.0, f64::max);
+    eprintln!("step_2_5_1/active_set: max |u0(active set) - u0(clarabel strict)| = {du:.2e}");
+    let mut i = 0;
+    g.bench_function(BenchmarkId::new("active_set", "exact"), |b| {
+        b.iter(|| {
+            i = (i + 1) % states.len();
+            fast.solve(black_box(&states[i])).unwrap()
+        })
+    });
+    let mut i = 0;
+    g.bench_function(BenchmarkId::new("controller_step", "active_set"), |b| {
+        b.iter(|| {
+            i = (i + 1) % states.len();
+            fast.step(black_box(&states[i])).unwrap()
+        })
+    });
     for (name, settings, eps) in levels {
         let options = ControllerOptions {
             solver: settings,
@@ -180,6 +228,47 @@ fn bench_2_5_1(c: &mut Criterion) {
                 osqp.solve(&problem, black_box(&states[i]))
             })
         });
+    }
+    g.finish();
+}
+
+/// The §2.5.1 problem at longer horizons (N inputs, about 3N rows), solved by both
+/// solvers: where the dense method's O(N·rows) work per change stops paying
+/// ([`mpc::solver::AUTO_ACTIVE_SET_MAX_VARS`] is set from this).
+fn bench_crossover(c: &mut Criterion) {
+    let cost = common::section_2_5_1_cost();
+    let mut g = c.benchmark_group("crossover_2_5_1");
+    g.sample_size(20);
+    for horizon in [10usize, 20, 40, 80, 160] {
+        let mut spec = common::section_2_5_1_spec(true);
+        spec.horizon = horizon;
+        let design = Arc::new(RobustDesign::new(&spec).unwrap());
+        let states = trajectory(&design, &cost, 100);
+        let problem = MpcProblem::build(&design, &cost).unwrap();
+        eprintln!(
+            "crossover_2_5_1/N={horizon}: {} rows, {} variables",
+            problem.num_rows(),
+            problem.num_vars()
+        );
+        for kind in [SolverKind::ActiveSet, SolverKind::Clarabel] {
+            let options = ControllerOptions {
+                solver: SolverSettings {
+                    kind,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let mut ctl =
+                RobustMpc::from_problem(design.clone(), cost.clone(), problem.clone(), options)
+                    .unwrap();
+            let mut i = 0;
+            g.bench_with_input(BenchmarkId::new(kind.to_string(), horizon), &horizon, |b, _| {
+                b.iter(|| {
+                    i = (i + 1) % states.len();
+                    ctl.solve(black_box(&states[i])).unwrap()
+                })
+            });
+        }
     }
     g.finish();
 }
@@ -230,5 +319,5 @@ fn bench_spacecraft(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_2_5_1, bench_spacecraft);
+criterion_group!(benches, bench_2_5_1, bench_crossover, bench_spacecraft);
 criterion_main!(benches);

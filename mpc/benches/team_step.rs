@@ -1,6 +1,7 @@
 //! Per-step computation time of centralized MPC (one P_C solve) against decentralized
 //! MPC (Algorithm 4.1: the P subproblems solved in sequence, so their times add) for
-//! teams of P point masses with pairwise separation limits (Section 4.5, Fig. 4-4).
+//! teams of P point masses with pairwise separation limits (Section 4.5, Fig. 4-4),
+//! each with the dense active-set solver and with clarabel.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use mpc::controller::{ControllerOptions, RobustMpc};
@@ -8,7 +9,7 @@ use mpc::dmpc::{
     point_masses, simulate_team, Dmpc, MassesParams, Method, TeamDesign, TeamSimConfig, TeamSpec,
 };
 use mpc::sets::SampleMode;
-use mpc::solver::SolverSettings;
+use mpc::solver::{SolverKind, SolverSettings};
 use nalgebra::DVector;
 
 fn masses(p: usize) -> TeamSpec {
@@ -28,7 +29,7 @@ fn masses(p: usize) -> TeamSpec {
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("team_step");
     g.sample_size(10);
-    for p in [2usize, 4, 6, 8, 16] {
+    for p in [2usize, 6, 16, 24] {
         let team = TeamDesign::new(&masses(p), &(0..p).collect::<Vec<_>>()).unwrap();
         let x0: Vec<DVector<f64>> = (0..p).map(|_| DVector::zeros(2)).collect();
         // states visited by decentralized MPC
@@ -46,29 +47,41 @@ fn bench(c: &mut Criterion) {
             .iter()
             .map(|s| s.iter().map(|x| DVector::from_vec(x.clone())).collect())
             .collect();
-        let mut central = RobustMpc::new(
-            team.centralized.clone(),
-            team.centralized_cost.clone(),
-            ControllerOptions::default(),
-        )
-        .unwrap();
-        let mut i = 0;
-        g.bench_with_input(BenchmarkId::new("centralized", p), &p, |b, _| {
-            b.iter(|| {
-                i = (i + 1) % states.len();
-                central
-                    .solve(black_box(&TeamDesign::stack(&states[i])))
-                    .unwrap()
-            })
-        });
-        let mut dmpc = Dmpc::start(team.clone(), &states[0], SolverSettings::default()).unwrap();
-        let mut i = 0;
-        g.bench_with_input(BenchmarkId::new("decentralized", p), &p, |b, _| {
-            b.iter(|| {
-                i = (i + 1) % states.len();
-                dmpc.step(black_box(&states[i])).unwrap()
-            })
-        });
+        for kind in [SolverKind::ActiveSet, SolverKind::Clarabel] {
+            let settings = SolverSettings {
+                kind,
+                ..SolverSettings::default()
+            };
+            let options = ControllerOptions {
+                solver: settings,
+                ..ControllerOptions::default()
+            };
+            // P_C of a large team has too many variables for the dense solver's size limit
+            // under `auto`, but forcing it is allowed: the bench shows the crossover.
+            let mut central = RobustMpc::new(
+                team.centralized.clone(),
+                team.centralized_cost.clone(),
+                options,
+            )
+            .unwrap();
+            let mut i = 0;
+            g.bench_with_input(BenchmarkId::new(format!("centralized/{kind}"), p), &p, |b, _| {
+                b.iter(|| {
+                    i = (i + 1) % states.len();
+                    central
+                        .solve(black_box(&TeamDesign::stack(&states[i])))
+                        .unwrap()
+                })
+            });
+            let mut dmpc = Dmpc::start(team.clone(), &states[0], settings).unwrap();
+            let mut i = 0;
+            g.bench_with_input(BenchmarkId::new(format!("decentralized/{kind}"), p), &p, |b, _| {
+                b.iter(|| {
+                    i = (i + 1) % states.len();
+                    dmpc.step(black_box(&states[i])).unwrap()
+                })
+            });
+        }
     }
     g.finish();
 }

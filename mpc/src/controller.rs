@@ -5,7 +5,7 @@ use crate::cost::StageCost;
 use crate::design::RobustDesign;
 use crate::error::Result;
 use crate::problem::{Formulation, MpcProblem, Plan};
-use crate::solver::{ClarabelSolver, ConicSolver, SolveStatus, SolverSettings};
+use crate::solver::{AnySolver, ConicSolver, SolveStatus, SolverSettings};
 use nalgebra::DVector;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -61,7 +61,7 @@ impl StepResult {
 }
 
 /// The robust MPC controller: problem built once, re-solved each step.
-pub struct RobustMpc<S: ConicSolver = ClarabelSolver> {
+pub struct RobustMpc<S: ConicSolver = AnySolver> {
     design: Arc<RobustDesign>,
     cost: StageCost,
     problem: MpcProblem,
@@ -72,8 +72,8 @@ pub struct RobustMpc<S: ConicSolver = ClarabelSolver> {
     options: ControllerOptions,
 }
 
-impl RobustMpc<ClarabelSolver> {
-    /// Builds the problem P(x, Y, W) once and sets up clarabel.
+impl RobustMpc<AnySolver> {
+    /// Builds the problem P(x, Y, W) once and sets up the solver `options.solver.kind` selects.
     pub fn new(
         design: Arc<RobustDesign>,
         cost: StageCost,
@@ -83,7 +83,7 @@ impl RobustMpc<ClarabelSolver> {
         Self::from_problem(design, cost, problem, options)
     }
 
-    /// Sets up clarabel on an already built problem (building prunes redundant rows with
+    /// Sets up the selected solver on an already built problem (building prunes redundant rows with
     /// one LP each, so runs that share a design should build it once and clone it).
     pub fn from_problem(
         design: Arc<RobustDesign>,
@@ -91,7 +91,7 @@ impl RobustMpc<ClarabelSolver> {
         problem: MpcProblem,
         options: ControllerOptions,
     ) -> Result<Self> {
-        let solver = ClarabelSolver::new(&problem.conic, &options.solver)?;
+        let solver = AnySolver::new(&problem.conic, &options.solver)?;
         Ok(Self::with_solver(design, cost, problem, solver, options))
     }
 }

@@ -14,7 +14,6 @@ use dmpc_protocol::{ipc_config, RunDir, Sizes};
 use dmpc_scenario::scenario::ScenarioError;
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use dmpc_scenario::{RunOverrides, TeamRun};
-use mpc::solver::SolverSettings;
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
 use mpc::team_kind::uav::{TrueUavs, UavTeam};
 use mpc::team_kind::uav_delayed::TrueDelayedUavs;
@@ -63,6 +62,10 @@ pub struct RunFlags {
     /// Lockstep: least wall time per step, ms (for demos and fault injection).
     #[arg(long)]
     pub pace_ms: Option<f64>,
+    /// The subproblems' QP solver: auto, active-set or clarabel (default: the scenario's
+    /// `[solver] kind`; mass teams only).
+    #[arg(long)]
+    pub solver: Option<mpc::solver::SolverKind>,
 }
 
 impl RunFlags {
@@ -75,6 +78,7 @@ impl RunFlags {
             seed: self.seed,
             deadline_ms: self.deadline_ms,
             pace_ms: self.pace_ms,
+            solver: self.solver,
         }
     }
     /// The same flags as command-line arguments (for the processes a launcher starts).
@@ -92,6 +96,7 @@ impl RunFlags {
         opt("--seed", self.seed.map(|v| v.to_string()));
         opt("--deadline-ms", self.deadline_ms.map(|v| v.to_string()));
         opt("--pace-ms", self.pace_ms.map(|v| v.to_string()));
+        opt("--solver", self.solver.map(|v| v.to_string()));
         a
     }
 }
@@ -191,7 +196,7 @@ pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
                 &t.order,
                 t.run.reorder.clone(),
                 delays,
-                SolverSettings::default(),
+                t.solver_settings(),
             )?;
             v.run(kind, &t.run, sizes)
         }

@@ -122,6 +122,8 @@ pub struct RunOverrides {
     pub seed: Option<u64>,
     pub deadline_ms: Option<f64>,
     pub pace_ms: Option<f64>,
+    /// The subproblems' solver (QP teams only).
+    pub solver: Option<mpc::solver::SolverKind>,
 }
 
 /// Loads a team scenario for the runtime with the overrides applied; the error names the
@@ -178,6 +180,20 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
         }
         run.pace_ms = p;
     }
+    if let Some(kind) = o.solver {
+        match &mut loaded {
+            TeamRun::Masses(t) => t.scenario.solver.kind = kind,
+            TeamRun::Uav(_) => {
+                return Err(flag(
+                    "--solver",
+                    "UAV teams solve mixed-integer programs with HiGHS; --solver chooses \
+                     the QP solver of mass teams and single systems"
+                        .into(),
+                ))
+            }
+        }
+    }
+    let run = loaded.run();
     if run.clock == Clock::Realtime {
         let np = loaded.size();
         let staggered = match &loaded {

@@ -68,6 +68,16 @@ pub struct Loaded {
     pub adaptive: Option<AdaptiveSetup>,
 }
 
+impl Loaded {
+    /// The online solver settings: the defaults with `[solver] kind`.
+    pub fn solver_settings(&self) -> mpc::solver::SolverSettings {
+        mpc::solver::SolverSettings {
+            kind: self.scenario.solver.kind,
+            ..Default::default()
+        }
+    }
+}
+
 /// Parses scenario text (the path is used in messages).
 pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
     let scenario: Scenario = from_toml(text, path)?;

@@ -69,6 +69,8 @@ pub struct Scenario {
     #[serde(default)]
     pub sim: SimFile,
     #[serde(default)]
+    pub solver: SolverFile,
+    #[serde(default)]
     pub plot: PlotFile,
     /// Output feedback (Algorithm 3.1): measurements and a finite-memory estimator.
     pub estimator: Option<EstimatorFile>,
@@ -232,6 +234,15 @@ pub struct CostFile {
     pub q: MatrixSpec,
     #[serde(rename = "R")]
     pub r: MatrixSpec,
+}
+
+/// `[solver]`: which solver runs the online QPs. `kind = "auto"` (the default) takes the
+/// dense active-set solver for small strictly convex QPs and clarabel otherwise;
+/// `"active-set"` or `"clarabel"` forces one (`--solver` on the command line overrides).
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverFile {
+    pub kind: mpc::solver::SolverKind,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -33,6 +33,9 @@ pub struct TeamScenario {
     pub order: Option<Vec<usize>>,
     #[serde(default)]
     pub sim: TeamSimFile,
+    /// Which solver runs the subproblems (`[solver] kind`, as in single-system scenarios).
+    #[serde(default)]
+    pub solver: crate::schema::SolverFile,
     /// Settings of the distributed runtime (`dmpc run`).
     #[serde(default)]
     pub run: RunFile,
@@ -279,6 +282,16 @@ pub struct TeamLoaded {
     pub run: RunSettings,
     /// Set by `[run.timing]`; then `spec` is its design specification.
     pub timed: Option<Timed>,
+}
+
+impl TeamLoaded {
+    /// The subproblems' solver settings: the defaults with `[solver] kind`.
+    pub fn solver_settings(&self) -> mpc::solver::SolverSettings {
+        mpc::solver::SolverSettings {
+            kind: self.scenario.solver.kind,
+            ..Default::default()
+        }
+    }
 }
 
 /// The scenario text with the `[masses]` family resized to `count` subsystems (for

@@ -8,7 +8,7 @@ use crate::cost::StageCost;
 use crate::design::RobustDesign;
 use crate::error::{MpcError, Result};
 use crate::problem::{Formulation, MpcProblem, Plan};
-use crate::solver::{ClarabelSolver, ConicSolver, SolveStatus, SolverSettings};
+use crate::solver::{AnySolver, ConicSolver, SolveStatus, SolverSettings};
 use crate::terminal::TerminalLaw;
 use nalgebra::DVector;
 use std::sync::Arc;
@@ -90,7 +90,7 @@ pub struct LocalPlanner {
     design: Arc<RobustDesign>,
     cost: StageCost,
     problem: MpcProblem,
-    solver: ClarabelSolver,
+    solver: AnySolver,
     b: Vec<f64>,
     q: Vec<f64>,
     publish_rows: Vec<usize>,
@@ -116,7 +116,7 @@ impl LocalPlanner {
         settings: SolverSettings,
     ) -> Result<Self> {
         let problem = MpcProblem::build_with_offsets(&design, &cost, Formulation::Auto)?;
-        let solver = ClarabelSolver::new(&problem.conic, &settings)?;
+        let solver = AnySolver::new(&problem.conic, &settings)?;
         let (b, q) = (vec![0.0; problem.num_rows()], vec![0.0; problem.num_vars()]);
         Ok(Self {
             design,

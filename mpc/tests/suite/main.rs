@@ -5,6 +5,7 @@
 
 mod common;
 
+mod active_set;
 mod adaptive;
 mod boundary;
 mod bounds;

@@ -1,0 +1,498 @@
+//! A dense dual active-set solver for strictly convex QPs, of the Goldfarb–Idnani / DAQP
+//! family (Arnström, Bemporad & Axehill, "A dual active-set solver for embedded quadratic
+//! programming using recursive LDLᵀ updates", IEEE TAC 2022), written from the method.
+//!
+//! The problem `min ½xᵀPx + qᵀx  s.t.  A_E x = b_E,  A_I x ≤ b_I` (clarabel's standard form
+//! restricted to zero and non-negative cones) becomes, with `P = RᵀR`, `u = Rx`,
+//! `M = A R⁻¹` and `v = R⁻ᵀq`, the least-distance problem `min ½‖u + v‖²  s.t.  M u ≤ b`.
+//! Its dual is the bound-constrained QP
+//!
+//! ```text
+//! min_λ  ½ λᵀ M Mᵀ λ + dᵀλ,   d = b + M v,   λ_I ≥ 0 (λ_E free),
+//! ```
+//!
+//! with gradient `M Mᵀλ + d = b − M u(λ)`, the primal slack, at `u(λ) = −v − Mᵀλ`.
+//! A primal active-set method on the dual moves a working set `W` of free multipliers:
+//! it minimises over `λ_W` with the rest at zero (a solve with the LDLᵀ factors of
+//! `M_W M_Wᵀ`), steps back to the dual feasible set when a multiplier would turn negative
+//! (dropping that row), and otherwise adds the most violated primal row. A row that is a
+//! combination of the working set gives a dual direction along which the dual cost falls
+//! linearly: blocked, it swaps a row out; unblocked, it is a Farkas certificate of primal
+//! infeasibility ([`ActiveSetSolver::certificate`]).
+//!
+//! Everything that depends only on `P` and `A` is computed once at set-up: the Cholesky
+//! factor, `M` with unit-norm rows (each row of `A` and `b` scaled by `1/‖a_i R⁻¹‖`, so
+//! primal tolerances are distances in `u`), and the row norms. Each solve starts from the
+//! previous solve's final working set (warm start) and costs `O(nm)` per working-set change.
+
+use super::working_set::{Append, WorkingSet};
+use super::{Cone, ConicProblem, ConicSolution, ConicSolver, SolveStatus, SolverSettings};
+use crate::error::{MpcError, Result};
+use nalgebra::{DMatrix, DVector};
+use std::time::Instant;
+
+/// A row is satisfied when its normalised slack `(b_i − a_i x)/‖a_i R⁻¹‖ ≥ −PRIMAL_TOL`.
+/// The optimum is then exact on the working set (up to rounding) and within 1e-9 of every
+/// other row, in the metric of the cost.
+pub const PRIMAL_TOL: f64 = 1e-9;
+
+/// A multiplier counts as negative below `−DUAL_TOL · (1 + max |λ|)`. Smaller magnitudes
+/// are rounding in a tie (two rows active at a vertex) and are taken as zero, so a tie
+/// does not make the method cycle between two working sets.
+pub const DUAL_TOL: f64 = 1e-12;
+
+/// A row whose `‖a_i R⁻¹‖` is below this (relative to the largest) holds no variable:
+/// it is kept out of the working set and only its sign `b_i ≥ 0` is checked.
+const ZERO_ROW_TOL: f64 = 1e-14;
+
+/// [`ConicSolver`] for dense, strictly convex QPs with equality and inequality rows.
+pub struct ActiveSetSolver {
+    n: usize,
+    /// Lower Cholesky factor `L` of `P = L Lᵀ` (so `R = Lᵀ`).
+    chol: DMatrix<f64>,
+    /// `Mᵀ` (n × m): column i is the normalised row `m_i = a_i R⁻¹ / ‖a_i R⁻¹‖`.
+    mt: DMatrix<f64>,
+    /// `1/‖a_i R⁻¹‖` (1 for rows that hold no variable).
+    scale: Vec<f64>,
+    /// Rows that hold no variable.
+    zero_row: Vec<bool>,
+    /// Equality rows (`Cone::Zero`), in row order.
+    equalities: Vec<usize>,
+    is_equality: Vec<bool>,
+    /// Scaled right-hand side `b_i · scale_i`.
+    b: Vec<f64>,
+    q: Vec<f64>,
+    time_limit: f64,
+    max_iter: u32,
+    // Workspace, reused by every solve.
+    v: DVector<f64>,
+    u: DVector<f64>,
+    lambda: Vec<f64>,
+    in_set: Vec<bool>,
+    work: WorkingSet,
+    step: Vec<f64>,
+    gram: Vec<f64>,
+    /// The final working set of the last solve: the next solve starts from it.
+    warm: Vec<usize>,
+    certificate: Option<Vec<f64>>,
+}
+
+impl ActiveSetSolver {
+    /// Sets the solver up on `problem`: only zero and non-negative cones, `P` positive
+    /// definite (checked by its Cholesky factorisation: a QP that is not strictly convex
+    /// is an error naming the reason, not a solve that goes wrong later).
+    pub fn new(problem: &ConicProblem, settings: &SolverSettings) -> Result<Self> {
+        let n = problem.num_vars();
+        let m = problem.num_rows();
+        let setup_error = |status: String| MpcError::Solver {
+            context: "active-set QP setup".into(),
+            status,
+        };
+        if problem.a.ncols != n
+            || problem.a.nrows != m
+            || problem.p.ncols != n
+            || problem.p.nrows != n
+        {
+            return Err(setup_error(format!(
+                "inconsistent sizes: {n} variables, {m} rows"
+            )));
+        }
+        let mut is_equality = Vec::with_capacity(m);
+        for cone in &problem.cones {
+            match *cone {
+                Cone::Zero(k) => is_equality.extend(std::iter::repeat_n(true, k)),
+                Cone::Nonneg(k) => is_equality.extend(std::iter::repeat_n(false, k)),
+                Cone::SecondOrder(_) => {
+                    return Err(setup_error(
+                        "a second-order cone: the active-set solver takes linear rows only \
+                         (use clarabel)"
+                            .into(),
+                    ))
+                }
+            }
+        }
+        if is_equality.len() != m {
+            return Err(setup_error(format!(
+                "cones cover {} rows, problem has {m}",
+                is_equality.len()
+            )));
+        }
+        let p = dense(&problem.p);
+        let chol = nalgebra::Cholesky::new(p)
+            .ok_or_else(|| {
+                setup_error(
+                    "the Hessian P is not positive definite, so the QP is not strictly \
+                     convex (the active-set solver needs that; clarabel does not)"
+                        .into(),
+                )
+            })?
+            .l();
+        if (0..n).any(|i| !(chol[(i, i)] > 0.0) || !chol[(i, i)].is_finite()) {
+            return Err(setup_error(
+                "the Hessian P is not positive definite (a zero or non-finite pivot)".into(),
+            ));
+        }
+        // Mᵀ = L⁻¹ Aᵀ, then unit-norm columns.
+        let at = dense(&problem.a).transpose();
+        let mut mt = chol
+            .solve_lower_triangular(&at)
+            .ok_or_else(|| setup_error("singular Cholesky factor".into()))?;
+        let norms: Vec<f64> = (0..m).map(|i| mt.column(i).norm()).collect();
+        let largest = norms.iter().copied().fold(0.0, f64::max);
+        let zero_row: Vec<bool> = norms
+            .iter()
+            .map(|&r| !(r > ZERO_ROW_TOL * largest.max(1.0)))
+            .collect();
+        let scale: Vec<f64> = (0..m)
+            .map(|i| if zero_row[i] { 1.0 } else { 1.0 / norms[i] })
+            .collect();
+        for i in 0..m {
+            if zero_row[i] {
+                mt.column_mut(i).fill(0.0);
+            } else {
+                mt.column_mut(i).scale_mut(scale[i]);
+            }
+        }
+        let equalities = (0..m).filter(|&i| is_equality[i]).collect();
+        let mut solver = Self {
+            n,
+            chol,
+            mt,
+            scale,
+            zero_row,
+            equalities,
+            is_equality,
+            b: vec![0.0; m],
+            q: problem.q.clone(),
+            time_limit: settings.time_limit,
+            max_iter: settings.active_set_max_iter,
+            v: DVector::zeros(n),
+            u: DVector::zeros(n),
+            lambda: vec![0.0; m],
+            in_set: vec![false; m],
+            work: WorkingSet::new(n),
+            step: vec![0.0; n],
+            gram: Vec::with_capacity(n),
+            warm: Vec::new(),
+            certificate: None,
+        };
+        solver.update_b(&problem.b)?;
+        Ok(solver)
+    }
+
+    /// After an `Infeasible` solve: `y` with `Aᵀy = 0`, `y_i ≥ 0` on inequality rows and
+    /// `bᵀy < 0` (in the problem's own scaling), proving that no `x` satisfies the rows.
+    pub fn certificate(&self) -> Option<&[f64]> {
+        self.certificate.as_deref()
+    }
+
+    /// The multipliers of the last solve in the problem's own scaling:
+    /// `P x + q + Aᵀλ = 0`, `λ_i ≥ 0` on inequality rows, zero off the working set.
+    pub fn multipliers(&self) -> Vec<f64> {
+        self.lambda.iter().zip(&self.scale).map(|(l, s)| l * s).collect()
+    }
+
+    /// The working set the next solve starts from (row indices).
+    pub fn warm_start(&self) -> &[usize] {
+        &self.warm
+    }
+
+    /// Forgets the warm start (the next solve starts from the equality rows only).
+    pub fn reset_warm_start(&mut self) {
+        self.warm.clear();
+    }
+
+    fn m(&self) -> usize {
+        self.b.len()
+    }
+
+    /// Gram entries of row `j` with the working set, into `self.gram`.
+    fn gram_with_set(&mut self, j: usize) {
+        self.gram.clear();
+        let mj = self.mt.column(j);
+        for &r in &self.work.rows {
+            self.gram.push(self.mt.column(r).dot(&mj));
+        }
+    }
+
+    /// `u = −v − Σ_W λ_i m_i`.
+    fn primal(&mut self) {
+        self.u.copy_from(&self.v);
+        self.u.neg_mut();
+        for &r in &self.work.rows {
+            self.u.axpy(-self.lambda[r], &self.mt.column(r), 1.0);
+        }
+    }
+
+    /// Normalised slack `b_i − m_i·u` of row i.
+    fn slack(&self, i: usize) -> f64 {
+        self.b[i] - self.mt.column(i).dot(&self.u)
+    }
+
+    /// Tries to put row j in the working set. A dependent row first moves the multipliers
+    /// along the dual direction `(−c, 1)` and swaps out the row that blocks it; `None`
+    /// means nothing blocks: the primal rows are infeasible (certificate stored).
+    fn enter(&mut self, j: usize) -> Option<()> {
+        let mut lambda_j = 0.0;
+        loop {
+            self.gram_with_set(j);
+            let added = self.work.append(j, &self.gram, 1.0);
+            if matches!(added, Append::Added) {
+                self.lambda[j] = lambda_j;
+                self.in_set[j] = true;
+                return Some(());
+            }
+            // Δλ_W = −c, Δλ_j = +1; inequality multipliers with c_i > 0 fall.
+            let k = self.work.len();
+            let mut blocking: Option<(f64, usize)> = None;
+            for pos in 0..k {
+                let r = self.work.rows[pos];
+                let c = self.work.coefficients[pos];
+                if !self.is_equality[r] && c > 0.0 {
+                    let t = self.lambda[r].max(0.0) / c;
+                    if blocking.is_none_or(|(best, _)| t < best) {
+                        blocking = Some((t, pos));
+                    }
+                }
+            }
+            let Some((t, pos)) = blocking else {
+                let mut y = vec![0.0; self.m()];
+                for p in 0..k {
+                    let r = self.work.rows[p];
+                    y[r] = -self.work.coefficients[p] * self.scale[r];
+                }
+                y[j] = self.scale[j];
+                self.certificate = Some(y);
+                return None;
+            };
+            for p in 0..k {
+                let r = self.work.rows[p];
+                self.lambda[r] -= t * self.work.coefficients[p];
+            }
+            lambda_j += t;
+            let r = self.work.rows[pos];
+            self.lambda[r] = 0.0;
+            self.in_set[r] = false;
+            self.work.remove(pos);
+        }
+    }
+
+    fn leave(&mut self, pos: usize) {
+        let r = self.work.rows[pos];
+        self.lambda[r] = 0.0;
+        self.in_set[r] = false;
+        self.work.remove(pos);
+    }
+
+    fn finish(&mut self, status: SolveStatus, iterations: u32, start: Instant) -> ConicSolution {
+        // x = R⁻¹ u = L⁻ᵀ u; objective ½‖u + v‖² − ½‖v‖².
+        let x = self
+            .chol
+            .tr_solve_lower_triangular(&self.u)
+            .unwrap_or_else(|| DVector::zeros(self.n));
+        let objective = 0.5 * (&self.u + &self.v).norm_squared() - 0.5 * self.v.norm_squared();
+        if status.is_solved() {
+            self.warm.clear();
+            self.warm.extend_from_slice(&self.work.rows);
+        }
+        ConicSolution {
+            x: x.as_slice().to_vec(),
+            status,
+            objective,
+            iterations,
+            solve_time: start.elapsed().as_secs_f64(),
+        }
+    }
+
+    fn run(&mut self, start: Instant) -> ConicSolution {
+        let m = self.m();
+        self.certificate = None;
+        // v = R⁻ᵀ q = L⁻¹ q.
+        self.v.copy_from_slice(&self.q);
+        if !self.chol.solve_lower_triangular_mut(&mut self.v) {
+            return self.finish(SolveStatus::NumericalError, 0, start);
+        }
+        self.lambda.fill(0.0);
+        self.in_set.fill(false);
+        self.work.clear();
+        // Rows that hold no variable: only their sign matters.
+        for i in 0..m {
+            let holds = if self.is_equality[i] {
+                self.b[i].abs() <= PRIMAL_TOL
+            } else {
+                self.b[i] >= -PRIMAL_TOL
+            };
+            if self.zero_row[i] && !holds {
+                let mut y = vec![0.0; m];
+                y[i] = if self.b[i] < 0.0 { 1.0 } else { -1.0 };
+                self.certificate = Some(y);
+                self.primal();
+                return self.finish(SolveStatus::Infeasible, 0, start);
+            }
+        }
+        // Equalities always in the set; dependent ones are checked once λ_E is known.
+        let mut dependent_equalities = Vec::new();
+        for idx in 0..self.equalities.len() {
+            let e = self.equalities[idx];
+            if self.zero_row[e] {
+                continue;
+            }
+            self.gram_with_set(e);
+            match self.work.append(e, &self.gram, 1.0) {
+                Append::Added => self.in_set[e] = true,
+                Append::Dependent => dependent_equalities.push(e),
+            }
+        }
+        if !dependent_equalities.is_empty() {
+            // A dependent equality is fixed by the others: it holds, or nothing can.
+            let k = self.work.len();
+            for pos in 0..k {
+                let r = self.work.rows[pos];
+                self.step[pos] = -(self.b[r] + self.mt.column(r).dot(&self.v));
+            }
+            self.work.solve(&mut self.step[..k]);
+            for pos in 0..k {
+                self.lambda[self.work.rows[pos]] = self.step[pos];
+            }
+            self.primal();
+            for &e in &dependent_equalities {
+                let slack = self.slack(e);
+                if slack.abs() > PRIMAL_TOL {
+                    self.gram_with_set(e);
+                    let _ = self.work.append(e, &self.gram, 1.0);
+                    let sign = if slack < 0.0 { 1.0 } else { -1.0 };
+                    let mut y = vec![0.0; m];
+                    for p in 0..k {
+                        let r = self.work.rows[p];
+                        y[r] = -sign * self.work.coefficients[p] * self.scale[r];
+                    }
+                    y[e] = sign * self.scale[e];
+                    self.certificate = Some(y);
+                    return self.finish(SolveStatus::Infeasible, 0, start);
+                }
+            }
+            self.lambda.fill(0.0);
+        }
+        // Warm start: λ = 0 with the previous working set free is dual feasible.
+        for idx in 0..self.warm.len() {
+            let r = self.warm[idx];
+            if self.in_set[r] || self.is_equality[r] || self.zero_row[r] {
+                continue;
+            }
+            self.gram_with_set(r);
+            if matches!(self.work.append(r, &self.gram, 1.0), Append::Added) {
+                self.in_set[r] = true;
+            }
+        }
+        let mut iterations = 0u32;
+        loop {
+            if iterations >= self.max_iter {
+                self.primal();
+                return self.finish(SolveStatus::MaxIterations, iterations, start);
+            }
+            if self.time_limit.is_finite() && start.elapsed().as_secs_f64() > self.time_limit {
+                self.primal();
+                return self.finish(SolveStatus::MaxTime, iterations, start);
+            }
+            iterations += 1;
+            // λ* = argmin over λ_W: G_W λ* = −d_W with d_i = b_i + m_i·v.
+            let k = self.work.len();
+            for pos in 0..k {
+                let r = self.work.rows[pos];
+                self.step[pos] = -(self.b[r] + self.mt.column(r).dot(&self.v));
+            }
+            self.work.solve(&mut self.step[..k]);
+            let size = self.step[..k].iter().fold(0.0f64, |a, s| a.max(s.abs()));
+            let negative = -DUAL_TOL * (1.0 + size);
+            // Step back towards λ* until the first inequality multiplier reaches zero.
+            let mut blocking: Option<(f64, usize)> = None;
+            for pos in 0..k {
+                let r = self.work.rows[pos];
+                let target = self.step[pos];
+                if !self.is_equality[r] && target < negative {
+                    let now = self.lambda[r].max(0.0);
+                    let t = now / (now - target);
+                    if blocking.is_none_or(|(best, _)| t < best) {
+                        blocking = Some((t, pos));
+                    }
+                }
+            }
+            if let Some((t, pos)) = blocking {
+                for p in 0..k {
+                    let r = self.work.rows[p];
+                    self.lambda[r] += t * (self.step[p] - self.lambda[r]);
+                }
+                self.leave(pos);
+                continue;
+            }
+            for pos in 0..k {
+                let r = self.work.rows[pos];
+                self.lambda[r] = if self.is_equality[r] {
+                    self.step[pos]
+                } else {
+                    self.step[pos].max(0.0)
+                };
+            }
+            self.primal();
+            // The most violated inequality row.
+            let mut worst: Option<(f64, usize)> = None;
+            for i in 0..m {
+                if self.in_set[i] || self.is_equality[i] || self.zero_row[i] {
+                    continue;
+                }
+                let s = self.slack(i);
+                if s < -PRIMAL_TOL && worst.is_none_or(|(w, _)| s < w) {
+                    worst = Some((s, i));
+                }
+            }
+            let Some((_, j)) = worst else {
+                return self.finish(SolveStatus::Solved, iterations, start);
+            };
+            if self.enter(j).is_none() {
+                self.primal();
+                return self.finish(SolveStatus::Infeasible, iterations, start);
+            }
+        }
+    }
+}
+
+fn dense(t: &super::Triplets) -> DMatrix<f64> {
+    let mut d = DMatrix::zeros(t.nrows, t.ncols);
+    for &(r, c, v) in &t.entries {
+        d[(r, c)] += v;
+    }
+    d
+}
+
+impl ConicSolver for ActiveSetSolver {
+    fn update_b(&mut self, b: &[f64]) -> Result<()> {
+        if b.len() != self.b.len() {
+            return Err(MpcError::Solver {
+                context: "active-set update_b".into(),
+                status: format!("length {} != {}", b.len(), self.b.len()),
+            });
+        }
+        for ((dst, &src), &s) in self.b.iter_mut().zip(b).zip(&self.scale) {
+            *dst = src * s;
+        }
+        Ok(())
+    }
+    fn update_q(&mut self, q: &[f64]) -> Result<()> {
+        if q.len() != self.q.len() {
+            return Err(MpcError::Solver {
+                context: "active-set update_q".into(),
+                status: format!("length {} != {}", q.len(), self.q.len()),
+            });
+        }
+        self.q.copy_from_slice(q);
+        Ok(())
+    }
+    fn set_time_limit(&mut self, seconds: f64) -> Result<()> {
+        self.time_limit = seconds;
+        Ok(())
+    }
+    fn solve(&mut self) -> ConicSolution {
+        let start = Instant::now();
+        self.run(start)
+    }
+}
