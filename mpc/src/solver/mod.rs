@@ -207,7 +207,7 @@ pub struct SolverSettings {
     pub kind: SolverKind,
     /// Working-set changes allowed in one active-set solve; reaching it ends the solve
     /// with [`SolveStatus::MaxIterations`] (the controller then applies its candidate,
-    /// Remark 2.4).
+    /// Remark 2.4); 0 ends every solve at once (fault injection in tests).
     pub active_set_max_iter: u32,
 }
 

@@ -342,6 +342,7 @@ fn failing_subproblems_fall_back_on_candidates() {
         &[1, 0],
         SolverSettings {
             max_iter: 1,
+            active_set_max_iter: 0,
             ..Default::default()
         },
     )
@@ -490,6 +491,7 @@ fn theorem_4_1_with_random_failures(sizes: std::ops::RangeInclusive<usize>, seed
         let mut d = Dmpc::start(team, &xs, SolverSettings::default()).unwrap();
         let failing = SolverSettings {
             max_iter: 1,
+            active_set_max_iter: 0,
             ..Default::default()
         };
         let (mut failed_steps, mut fallbacks, mut failing_now) = (0, 0, false);
