@@ -292,7 +292,6 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         time_budget: sim
             .time_budget_us
             .map(|us| Duration::from_secs_f64(us * 1e-6)),
-        ..Default::default()
     };
     let cfg = SimConfig {
         x0: loaded.starts[0].clone(),

@@ -182,6 +182,29 @@ fn bench_2_5_1(c: &mut Criterion) {
             fast.solve(black_box(&states[i])).unwrap()
         })
     });
+    // The QP alone (what DAQP's own solve-time counter measures): right-hand sides made
+    // beforehand, then update and solve.
+    let rhs: Vec<(Vec<f64>, Vec<f64>)> = states
+        .iter()
+        .map(|x| {
+            let mut b = vec![0.0; problem.num_rows()];
+            problem.rhs_into(x, &mut b);
+            let mut q = vec![0.0; problem.num_vars()];
+            problem.linear_cost_into(x, &mut q);
+            (b, q)
+        })
+        .collect();
+    let mut qp =
+        mpc::solver::ActiveSetSolver::new(&problem.conic, &SolverSettings::default()).unwrap();
+    let mut i = 0;
+    g.bench_function(BenchmarkId::new("active_set", "qp_only"), |b| {
+        b.iter(|| {
+            i = (i + 1) % rhs.len();
+            mpc::solver::ConicSolver::update_b(&mut qp, black_box(&rhs[i].0)).unwrap();
+            mpc::solver::ConicSolver::update_q(&mut qp, black_box(&rhs[i].1)).unwrap();
+            mpc::solver::ConicSolver::solve(&mut qp)
+        })
+    });
     let mut i = 0;
     g.bench_function(BenchmarkId::new("controller_step", "active_set"), |b| {
         b.iter(|| {
@@ -244,30 +267,56 @@ fn bench_crossover(c: &mut Criterion) {
         spec.horizon = horizon;
         let design = Arc::new(RobustDesign::new(&spec).unwrap());
         let states = trajectory(&design, &cost, 100);
-        let problem = MpcProblem::build(&design, &cost).unwrap();
-        eprintln!(
-            "crossover_2_5_1/N={horizon}: {} rows, {} variables",
-            problem.num_rows(),
-            problem.num_vars()
-        );
-        for kind in [SolverKind::ActiveSet, SolverKind::Clarabel] {
-            let options = ControllerOptions {
-                solver: SolverSettings {
-                    kind,
+        // The condensed QP (dense rows) at every horizon; the sparse formulation (states as
+        // variables, banded rows: clarabel's best case) at the long ones.
+        let formulations: &[Formulation] = if horizon >= 80 {
+            &[Formulation::Auto, Formulation::Sparse]
+        } else {
+            &[Formulation::Auto]
+        };
+        for &formulation in formulations {
+            let problem = MpcProblem::build_with(&design, &cost, formulation).unwrap();
+            let label = format!("{:?}/{horizon}", problem.formulation());
+            eprintln!(
+                "crossover_2_5_1/{label}: {} rows, {} variables",
+                problem.num_rows(),
+                problem.num_vars()
+            );
+            for kind in [SolverKind::ActiveSet, SolverKind::Clarabel] {
+                let options = ControllerOptions {
+                    solver: SolverSettings {
+                        kind,
+                        ..Default::default()
+                    },
                     ..Default::default()
-                },
-                ..Default::default()
-            };
-            let mut ctl =
-                RobustMpc::from_problem(design.clone(), cost.clone(), problem.clone(), options)
-                    .unwrap();
-            let mut i = 0;
-            g.bench_with_input(BenchmarkId::new(kind.to_string(), horizon), &horizon, |b, _| {
-                b.iter(|| {
-                    i = (i + 1) % states.len();
-                    ctl.solve(black_box(&states[i])).unwrap()
-                })
-            });
+                };
+                // The sparse formulation's Hessian is only semidefinite (the states carry
+                // no weight of their own where the cost leaves them out): the active-set
+                // solver refuses it, and `auto` takes clarabel.
+                let mut ctl = match RobustMpc::from_problem(
+                    design.clone(),
+                    cost.clone(),
+                    problem.clone(),
+                    options,
+                ) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        eprintln!("crossover_2_5_1/{kind}/{label}: not run: {e}");
+                        continue;
+                    }
+                };
+                let mut i = 0;
+                g.bench_with_input(
+                    BenchmarkId::new(kind.to_string(), &label),
+                    &horizon,
+                    |b, _| {
+                        b.iter(|| {
+                            i = (i + 1) % states.len();
+                            ctl.solve(black_box(&states[i])).unwrap()
+                        })
+                    },
+                );
+            }
         }
     }
     g.finish();

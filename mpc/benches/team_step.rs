@@ -65,22 +65,30 @@ fn bench(c: &mut Criterion) {
             )
             .unwrap();
             let mut i = 0;
-            g.bench_with_input(BenchmarkId::new(format!("centralized/{kind}"), p), &p, |b, _| {
-                b.iter(|| {
-                    i = (i + 1) % states.len();
-                    central
-                        .solve(black_box(&TeamDesign::stack(&states[i])))
-                        .unwrap()
-                })
-            });
+            g.bench_with_input(
+                BenchmarkId::new(format!("centralized/{kind}"), p),
+                &p,
+                |b, _| {
+                    b.iter(|| {
+                        i = (i + 1) % states.len();
+                        central
+                            .solve(black_box(&TeamDesign::stack(&states[i])))
+                            .unwrap()
+                    })
+                },
+            );
             let mut dmpc = Dmpc::start(team.clone(), &states[0], settings).unwrap();
             let mut i = 0;
-            g.bench_with_input(BenchmarkId::new(format!("decentralized/{kind}"), p), &p, |b, _| {
-                b.iter(|| {
-                    i = (i + 1) % states.len();
-                    dmpc.step(black_box(&states[i])).unwrap()
-                })
-            });
+            g.bench_with_input(
+                BenchmarkId::new(format!("decentralized/{kind}"), p),
+                &p,
+                |b, _| {
+                    b.iter(|| {
+                        i = (i + 1) % states.len();
+                        dmpc.step(black_box(&states[i])).unwrap()
+                    })
+                },
+            );
         }
     }
     g.finish();

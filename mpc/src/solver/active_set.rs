@@ -25,10 +25,13 @@
 //! primal tolerances are distances in `u`), and the row norms. Each solve starts from the
 //! previous solve's final working set (warm start) and costs `O(nm)` per working-set change.
 
+// Triangular solves and working-set sweeps read best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 use super::working_set::{Append, WorkingSet};
 use super::{Cone, ConicProblem, ConicSolution, ConicSolver, SolveStatus, SolverSettings};
 use crate::error::{MpcError, Result};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use std::time::Instant;
 
 /// A row is satisfied when its normalised slack `(b_i − a_i x)/‖a_i R⁻¹‖ ≥ −PRIMAL_TOL`.
@@ -65,8 +68,11 @@ pub struct ActiveSetSolver {
     time_limit: f64,
     max_iter: u32,
     // Workspace, reused by every solve.
-    v: DVector<f64>,
-    u: DVector<f64>,
+    v: Vec<f64>,
+    u: Vec<f64>,
+    /// `d_i = b_i + m_i·v`, the dual linear cost, once per solve.
+    d: Vec<f64>,
+    x: Vec<f64>,
     lambda: Vec<f64>,
     in_set: Vec<bool>,
     work: WorkingSet,
@@ -127,7 +133,9 @@ impl ActiveSetSolver {
                 )
             })?
             .l();
-        if (0..n).any(|i| !(chol[(i, i)] > 0.0) || !chol[(i, i)].is_finite()) {
+        if (0..n)
+            .any(|i| chol[(i, i)].is_nan() || chol[(i, i)] <= 0.0 || chol[(i, i)].is_infinite())
+        {
             return Err(setup_error(
                 "the Hessian P is not positive definite (a zero or non-finite pivot)".into(),
             ));
@@ -141,7 +149,7 @@ impl ActiveSetSolver {
         let largest = norms.iter().copied().fold(0.0, f64::max);
         let zero_row: Vec<bool> = norms
             .iter()
-            .map(|&r| !(r > ZERO_ROW_TOL * largest.max(1.0)))
+            .map(|&r| r.is_nan() || r <= ZERO_ROW_TOL * largest.max(1.0))
             .collect();
         let scale: Vec<f64> = (0..m)
             .map(|i| if zero_row[i] { 1.0 } else { 1.0 / norms[i] })
@@ -166,8 +174,10 @@ impl ActiveSetSolver {
             q: problem.q.clone(),
             time_limit: settings.time_limit,
             max_iter: settings.active_set_max_iter,
-            v: DVector::zeros(n),
-            u: DVector::zeros(n),
+            v: vec![0.0; n],
+            u: vec![0.0; n],
+            d: vec![0.0; m],
+            x: vec![0.0; n],
             lambda: vec![0.0; m],
             in_set: vec![false; m],
             work: WorkingSet::new(n),
@@ -189,7 +199,11 @@ impl ActiveSetSolver {
     /// The multipliers of the last solve in the problem's own scaling:
     /// `P x + q + Aᵀλ = 0`, `λ_i ≥ 0` on inequality rows, zero off the working set.
     pub fn multipliers(&self) -> Vec<f64> {
-        self.lambda.iter().zip(&self.scale).map(|(l, s)| l * s).collect()
+        self.lambda
+            .iter()
+            .zip(&self.scale)
+            .map(|(l, s)| l * s)
+            .collect()
     }
 
     /// The working set the next solve starts from (row indices).
@@ -206,27 +220,40 @@ impl ActiveSetSolver {
         self.b.len()
     }
 
+    /// The normalised row `m_i` (a contiguous column of `Mᵀ`).
+    #[inline]
+    fn row(&self, i: usize) -> &[f64] {
+        &self.mt.as_slice()[i * self.n..(i + 1) * self.n]
+    }
+
     /// Gram entries of row `j` with the working set, into `self.gram`.
     fn gram_with_set(&mut self, j: usize) {
         self.gram.clear();
-        let mj = self.mt.column(j);
-        for &r in &self.work.rows {
-            self.gram.push(self.mt.column(r).dot(&mj));
+        for idx in 0..self.work.rows.len() {
+            let g = dot(self.row(self.work.rows[idx]), self.row(j));
+            self.gram.push(g);
         }
     }
 
     /// `u = −v − Σ_W λ_i m_i`.
     fn primal(&mut self) {
-        self.u.copy_from(&self.v);
-        self.u.neg_mut();
+        for (u, v) in self.u.iter_mut().zip(&self.v) {
+            *u = -v;
+        }
+        let n = self.n;
+        let mt = self.mt.as_slice();
         for &r in &self.work.rows {
-            self.u.axpy(-self.lambda[r], &self.mt.column(r), 1.0);
+            let l = self.lambda[r];
+            for (u, m) in self.u.iter_mut().zip(&mt[r * n..(r + 1) * n]) {
+                *u -= l * m;
+            }
         }
     }
 
     /// Normalised slack `b_i − m_i·u` of row i.
+    #[inline]
     fn slack(&self, i: usize) -> f64 {
-        self.b[i] - self.mt.column(i).dot(&self.u)
+        self.b[i] - dot(self.row(i), &self.u)
     }
 
     /// Tries to put row j in the working set. A dependent row first moves the multipliers
@@ -285,18 +312,25 @@ impl ActiveSetSolver {
     }
 
     fn finish(&mut self, status: SolveStatus, iterations: u32, start: Instant) -> ConicSolution {
-        // x = R⁻¹ u = L⁻ᵀ u; objective ½‖u + v‖² − ½‖v‖².
-        let x = self
-            .chol
-            .tr_solve_lower_triangular(&self.u)
-            .unwrap_or_else(|| DVector::zeros(self.n));
-        let objective = 0.5 * (&self.u + &self.v).norm_squared() - 0.5 * self.v.norm_squared();
+        // x = R⁻¹ u = L⁻ᵀ u (back substitution); objective ½‖u‖² + uᵀv = ½xᵀPx + qᵀx.
+        let n = self.n;
+        let l = self.chol.as_slice();
+        self.x.copy_from_slice(&self.u);
+        for i in (0..n).rev() {
+            let xi = self.x[i] / l[i * n + i];
+            self.x[i] = xi;
+            // column i of L below the diagonal is row i of Lᵀ right of it.
+            for r in 0..i {
+                self.x[r] -= l[r * n + i] * xi;
+            }
+        }
+        let objective = 0.5 * dot(&self.u, &self.u) + dot(&self.u, &self.v);
         if status.is_solved() {
             self.warm.clear();
             self.warm.extend_from_slice(&self.work.rows);
         }
         ConicSolution {
-            x: x.as_slice().to_vec(),
+            x: self.x.clone(),
             status,
             objective,
             iterations,
@@ -307,10 +341,20 @@ impl ActiveSetSolver {
     fn run(&mut self, start: Instant) -> ConicSolution {
         let m = self.m();
         self.certificate = None;
-        // v = R⁻ᵀ q = L⁻¹ q.
-        self.v.copy_from_slice(&self.q);
-        if !self.chol.solve_lower_triangular_mut(&mut self.v) {
-            return self.finish(SolveStatus::NumericalError, 0, start);
+        // v = R⁻ᵀ q = L⁻¹ q (forward substitution), then d = b + M v.
+        let n = self.n;
+        {
+            let l = self.chol.as_slice();
+            for i in 0..n {
+                let mut vi = self.q[i];
+                for c in 0..i {
+                    vi -= l[c * n + i] * self.v[c];
+                }
+                self.v[i] = vi / l[i * n + i];
+            }
+        }
+        for i in 0..m {
+            self.d[i] = self.b[i] + dot(self.row(i), &self.v);
         }
         self.lambda.fill(0.0);
         self.in_set.fill(false);
@@ -347,8 +391,7 @@ impl ActiveSetSolver {
             // A dependent equality is fixed by the others: it holds, or nothing can.
             let k = self.work.len();
             for pos in 0..k {
-                let r = self.work.rows[pos];
-                self.step[pos] = -(self.b[r] + self.mt.column(r).dot(&self.v));
+                self.step[pos] = -self.d[self.work.rows[pos]];
             }
             self.work.solve(&mut self.step[..k]);
             for pos in 0..k {
@@ -398,8 +441,7 @@ impl ActiveSetSolver {
             // λ* = argmin over λ_W: G_W λ* = −d_W with d_i = b_i + m_i·v.
             let k = self.work.len();
             for pos in 0..k {
-                let r = self.work.rows[pos];
-                self.step[pos] = -(self.b[r] + self.mt.column(r).dot(&self.v));
+                self.step[pos] = -self.d[self.work.rows[pos]];
             }
             self.work.solve(&mut self.step[..k]);
             let size = self.step[..k].iter().fold(0.0f64, |a, s| a.max(s.abs()));
@@ -454,6 +496,24 @@ impl ActiveSetSolver {
             }
         }
     }
+}
+
+/// `a·b` with four partial sums (vectorises; a fixed order, so results are reproducible).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 fn dense(t: &super::Triplets) -> DMatrix<f64> {

@@ -3,8 +3,7 @@
 //! choice.
 
 use super::{
-    ActiveSetSolver, ClarabelSolver, Cone, ConicProblem, ConicSolution, ConicSolver,
-    SolverSettings,
+    ActiveSetSolver, ClarabelSolver, Cone, ConicProblem, ConicSolution, ConicSolver, SolverSettings,
 };
 use crate::error::{InputError, MpcError, Result};
 use std::fmt;
@@ -26,10 +25,14 @@ pub enum SolverKind {
 }
 
 /// Largest number of variables for which `Auto` picks the dense active-set solver.
-/// Measured crossover (`cargo bench -p mpc --bench mpc_step`, see the issue note): the
-/// dense method's set-up and per-change cost grow as n·m, clarabel's sparse factorisation
-/// does not, and past this size clarabel is as fast.
-pub const AUTO_ACTIVE_SET_MAX_VARS: usize = 150;
+/// Measured (`cargo bench -p mpc --bench mpc_step -- crossover`, `--bench team_step`,
+/// 2-vCPU VM): the dense solver is faster at every size we ran, from the §2.5.1 QP
+/// (11 variables: 4.4 µs against clarabel's 75 µs) through N = 160 (161 variables, 964
+/// rows: 0.17 ms against 51 ms; clarabel's sparse formulation of it, 483 variables,
+/// 2.3 ms) to the 24-mass centralized P_C (240 variables: 36 ms against 77 ms). It
+/// keeps `Mᵀ` dense (n·m numbers) and every working-set change costs O(n·m), so past the
+/// largest size measured `Auto` stays with clarabel's sparse factorisation.
+pub const AUTO_ACTIVE_SET_MAX_VARS: usize = 250;
 
 impl SolverKind {
     /// The names accepted in scenarios and on the command line.
@@ -46,8 +49,7 @@ impl SolverKind {
                     .iter()
                     .all(|c| !matches!(c, Cone::SecondOrder(k) if *k > 0));
                 let has_hessian = !problem.p.entries.is_empty();
-                if linear_rows && has_hessian && problem.num_vars() <= AUTO_ACTIVE_SET_MAX_VARS
-                {
+                if linear_rows && has_hessian && problem.num_vars() <= AUTO_ACTIVE_SET_MAX_VARS {
                     SolverKind::ActiveSet
                 } else {
                     SolverKind::Clarabel

@@ -3,6 +3,9 @@
 //! deleting one (a stable rank-one update of the trailing block), as in Arnström, Bemporad
 //! & Axehill (IEEE TAC 2022), Sec. IV. Nothing is refactored from scratch during a solve.
 
+// Triangular factor updates read best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 /// `d_new ≤ DEPENDENT_TOL · g_jj` marks a row as linearly dependent on the working set.
 /// Rows are normalised (`g_jj = 1`), so this is the squared sine of the smallest angle
 /// between the new row and the span of the working set: 1e-11 ≈ (3e-6 rad)².
@@ -182,7 +185,9 @@ mod tests {
 
     #[test]
     fn appends_and_removals_keep_the_factors_of_the_gram_matrix() {
-        let m = DMatrix::from_fn(7, 5, |i, j| ((i * 5 + j) as f64 * 0.7).sin() + (i == j) as u8 as f64);
+        let m = DMatrix::from_fn(7, 5, |i, j| {
+            ((i * 5 + j) as f64 * 0.7).sin() + (i == j) as u8 as f64
+        });
         let mut ws = WorkingSet::new(5);
         for j in [0, 3, 1, 4, 2] {
             assert!(append(&mut ws, &m, j));
@@ -201,7 +206,9 @@ mod tests {
 
     #[test]
     fn a_dependent_row_reports_its_coefficients() {
-        let mut m = DMatrix::from_fn(3, 4, |i, j| ((i * 4 + j) as f64 * 1.3).sin() + (i == j) as u8 as f64);
+        let mut m = DMatrix::from_fn(3, 4, |i, j| {
+            ((i * 4 + j) as f64 * 1.3).sin() + (i == j) as u8 as f64
+        });
         let combo = m.row(0) * 2.0 - m.row(1) * 0.5;
         m = m.insert_row(3, 0.0);
         m.set_row(3, &combo);
@@ -211,7 +218,10 @@ mod tests {
         assert!(append(&mut ws, &m, 2));
         assert!(!append(&mut ws, &m, 3));
         let c = &ws.coefficients[..3];
-        assert!((c[0] - 2.0).abs() < 1e-9 && (c[1] + 0.5).abs() < 1e-9 && c[2].abs() < 1e-9, "{c:?}");
+        assert!(
+            (c[0] - 2.0).abs() < 1e-9 && (c[1] + 0.5).abs() < 1e-9 && c[2].abs() < 1e-9,
+            "{c:?}"
+        );
         assert_eq!(ws.len(), 3);
     }
 }

@@ -17,7 +17,14 @@ use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
 
 /// `min ½xᵀPx + qᵀx  s.t.  E x = f,  G x ≤ h` in the solvers' standard form.
-fn qp(p: &DMatrix<f64>, q: &[f64], e: &DMatrix<f64>, f: &[f64], g: &DMatrix<f64>, h: &[f64]) -> ConicProblem {
+fn qp(
+    p: &DMatrix<f64>,
+    q: &[f64],
+    e: &DMatrix<f64>,
+    f: &[f64],
+    g: &DMatrix<f64>,
+    h: &[f64],
+) -> ConicProblem {
     let n = q.len();
     let mut pt = Triplets::new(n, n);
     pt.add_dense(0, 0, p);
@@ -59,18 +66,31 @@ fn assert_kkt(problem: &ConicProblem, x: &[f64], lambda: &[f64], tol: f64) {
     let l = DVector::from_column_slice(lambda);
     let grad = &p * &x + DVector::from_column_slice(&problem.q) + a.transpose() * &l;
     let scale = 1.0 + p.amax() * x.amax() + DVector::from_column_slice(&problem.q).amax();
-    assert!(grad.amax() <= tol * scale, "stationarity residual {}", grad.amax());
+    assert!(
+        grad.amax() <= tol * scale,
+        "stationarity residual {}",
+        grad.amax()
+    );
     let ax = &a * &x;
     let me = equality_rows(problem);
     for i in 0..problem.num_rows() {
         let row = a.row(i).amax().max(1.0);
         let slack = problem.b[i] - ax[i];
         if i < me {
-            assert!(slack.abs() <= tol * row * (1.0 + x.amax()), "equality {i}: {slack}");
+            assert!(
+                slack.abs() <= tol * row * (1.0 + x.amax()),
+                "equality {i}: {slack}"
+            );
         } else {
-            assert!(slack >= -tol * row * (1.0 + x.amax()), "row {i} violated by {slack}");
+            assert!(
+                slack >= -tol * row * (1.0 + x.amax()),
+                "row {i} violated by {slack}"
+            );
             assert!(l[i] >= 0.0, "multiplier {i} = {}", l[i]);
-            assert!(l[i] * slack.max(0.0) <= tol * (1.0 + l.amax()) * row, "complementarity {i}");
+            assert!(
+                l[i] * slack.max(0.0) <= tol * (1.0 + l.amax()) * row,
+                "complementarity {i}"
+            );
         }
     }
 }
@@ -108,7 +128,13 @@ fn random_qp(seed: u64, n: usize, me: usize, mi: usize, feasible: bool) -> Conic
     let g = DMatrix::from_fn(mi, n, |_, _| rng.gen_range(-1.0..1.0));
     let mut h: Vec<f64> = (&g * &x0)
         .iter()
-        .map(|v| v + if rng.gen_bool(0.3) { 0.0 } else { rng.gen_range(0.0..0.5) })
+        .map(|v| {
+            v + if rng.gen_bool(0.3) {
+                0.0
+            } else {
+                rng.gen_range(0.0..0.5)
+            }
+        })
         .collect();
     if !feasible && mi > 0 {
         // Row 0 and its negation, pulled apart: a x ≤ c and −a x ≤ −c − 0.1.
@@ -131,10 +157,17 @@ fn active_set(problem: &ConicProblem) -> ActiveSetSolver {
 fn compare(problem: &ConicProblem) -> SolveStatus {
     let mut fast = active_set(problem);
     let mine = fast.solve();
-    let reference = ClarabelSolver::new(problem, &clarabel_tight()).unwrap().solve();
+    let reference = ClarabelSolver::new(problem, &clarabel_tight())
+        .unwrap()
+        .solve();
     match reference.status {
         SolveStatus::Solved | SolveStatus::AlmostSolved => {
-            assert_eq!(mine.status, SolveStatus::Solved, "clarabel solved, active set: {:?}", mine.status);
+            assert_eq!(
+                mine.status,
+                SolveStatus::Solved,
+                "clarabel solved, active set: {:?}",
+                mine.status
+            );
             assert_kkt(problem, &mine.x, &fast.multipliers(), 1e-9);
             // The KKT check above certifies the active-set optimum to 1e-9; clarabel's
             // interior point is accurate to its gap tolerance, so x agrees to ~1e-5
@@ -144,7 +177,10 @@ fn compare(problem: &ConicProblem) -> SolveStatus {
                 assert!((a - b).abs() <= 1e-4 * size, "x differs: {a} vs {b}");
             }
             let obj = (mine.objective - reference.objective).abs();
-            assert!(obj <= 1e-7 * (1.0 + reference.objective.abs()), "objective {obj}");
+            assert!(
+                obj <= 1e-7 * (1.0 + reference.objective.abs()),
+                "objective {obj}"
+            );
         }
         SolveStatus::Infeasible => {
             assert_eq!(mine.status, SolveStatus::Infeasible);
@@ -210,7 +246,14 @@ fn box_qp(c: &[f64], extra: &[(Vec<f64>, f64)]) -> ConicProblem {
         h.push(*rhs);
     }
     let q: Vec<f64> = c.iter().map(|v| -v).collect();
-    qp(&DMatrix::identity(n, n), &q, &DMatrix::zeros(0, n), &[], &g, &h)
+    qp(
+        &DMatrix::identity(n, n),
+        &q,
+        &DMatrix::zeros(0, n),
+        &[],
+        &g,
+        &h,
+    )
 }
 
 #[test]
@@ -226,7 +269,10 @@ fn a_vertex_optimum_with_more_active_rows_than_variables() {
     let problem = box_qp(&[3.0, 3.0], &extra);
     assert_eq!(compare(&problem), SolveStatus::Solved);
     let x = active_set(&problem).solve().x;
-    assert!((x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12, "{x:?}");
+    assert!(
+        (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12,
+        "{x:?}"
+    );
 }
 
 #[test]
@@ -241,7 +287,10 @@ fn parallel_rows_keep_the_tighter_one() {
 #[test]
 fn ties_and_an_interior_optimum() {
     // Target inside: nothing active; target on a face exactly: a zero multiplier.
-    assert_eq!(compare(&box_qp(&[0.3, -0.2, 0.1], &[])), SolveStatus::Solved);
+    assert_eq!(
+        compare(&box_qp(&[0.3, -0.2, 0.1], &[])),
+        SolveStatus::Solved
+    );
     let on_face = box_qp(&[1.0, 1.0, 0.0], &[(vec![1.0, 1.0, 0.0], 2.0)]);
     assert_eq!(compare(&on_face), SolveStatus::Solved);
     let x = active_set(&on_face).solve().x;
@@ -252,7 +301,13 @@ fn ties_and_an_interior_optimum() {
 fn equalities_with_bounds_redundant_and_contradictory() {
     let p = DMatrix::identity(3, 3);
     let q = [-3.0, 1.0, 2.0];
-    let g = DMatrix::from_row_slice(6, 3, &[1., 0., 0., -1., 0., 0., 0., 1., 0., 0., -1., 0., 0., 0., 1., 0., 0., -1.]);
+    let g = DMatrix::from_row_slice(
+        6,
+        3,
+        &[
+            1., 0., 0., -1., 0., 0., 0., 1., 0., 0., -1., 0., 0., 0., 1., 0., 0., -1.,
+        ],
+    );
     let h = [1.0; 6];
     // x + y + z = 0.5 twice (redundant) and 2x + 2y + 2z = 1 (a multiple).
     let e = DMatrix::from_row_slice(3, 3, &[1., 1., 1., 1., 1., 1., 2., 2., 2.]);
@@ -299,7 +354,9 @@ fn set_up_errors_name_the_reason() {
     let p = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]);
     let g = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
     let semidefinite = qp(&p, &[0.0, 1.0], &DMatrix::zeros(0, 2), &[], &g, &[1.0]);
-    let err = ActiveSetSolver::new(&semidefinite, &SolverSettings::default()).err().unwrap();
+    let err = ActiveSetSolver::new(&semidefinite, &SolverSettings::default())
+        .err()
+        .unwrap();
     assert!(err.to_string().contains("not positive definite"), "{err}");
     // Indefinite.
     let p = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
@@ -308,7 +365,9 @@ fn set_up_errors_name_the_reason() {
     // A second-order cone.
     let mut soc = box_qp(&[0.0, 0.0], &[]);
     soc.cones = vec![Cone::Nonneg(1), Cone::SecondOrder(3)];
-    let err = ActiveSetSolver::new(&soc, &SolverSettings::default()).err().unwrap();
+    let err = ActiveSetSolver::new(&soc, &SolverSettings::default())
+        .err()
+        .unwrap();
     assert!(err.to_string().contains("second-order"), "{err}");
     // Auto falls back to clarabel; forcing the active set reports the reason.
     let auto = AnySolver::new(&semidefinite, &SolverSettings::default()).unwrap();
@@ -318,9 +377,15 @@ fn set_up_errors_name_the_reason() {
         ..SolverSettings::default()
     };
     assert!(AnySolver::new(&semidefinite, &forced).is_err());
-    assert_eq!("active-set".parse::<SolverKind>().unwrap(), SolverKind::ActiveSet);
+    assert_eq!(
+        "active-set".parse::<SolverKind>().unwrap(),
+        SolverKind::ActiveSet
+    );
     let unknown = "daqp".parse::<SolverKind>().unwrap_err().to_string();
-    assert!(unknown.contains("daqp") && unknown.contains("active-set"), "{unknown}");
+    assert!(
+        unknown.contains("daqp") && unknown.contains("active-set"),
+        "{unknown}"
+    );
 }
 
 fn controller(robust: bool, kind: SolverKind, problem: &MpcProblem) -> RobustMpc {
@@ -334,7 +399,13 @@ fn controller(robust: bool, kind: SolverKind, problem: &MpcProblem) -> RobustMpc
         solver: SolverSettings { kind, ..base },
         ..ControllerOptions::default()
     };
-    RobustMpc::from_problem(design, common::section_2_5_1_cost(), problem.clone(), options).unwrap()
+    RobustMpc::from_problem(
+        design,
+        common::section_2_5_1_cost(),
+        problem.clone(),
+        options,
+    )
+    .unwrap()
 }
 
 /// The §2.5.1 controller with each solver along closed-loop trajectories from random
@@ -367,6 +438,9 @@ fn section_2_5_1_steps_agree_with_clarabel() {
                 x = design.system.step(&x, &(&ua + DVector::from_element(1, w)));
             }
         }
-        assert!(agreed > 100, "{agreed} agreeing steps, {infeasible} infeasible");
+        assert!(
+            agreed > 100,
+            "{agreed} agreeing steps, {infeasible} infeasible"
+        );
     }
 }
