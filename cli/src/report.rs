@@ -414,6 +414,7 @@ fn summarize(results: &[RunRecord], steps: usize) -> serde_json::Value {
         "mean_fuel": results.iter().map(|r| r.fuel).sum::<f64>() / n,
         "min_true_margin": min_margin,
         "solve_time_us": {"median": percentile(&times, 0.5), "p99": percentile(&times, 0.99), "max": times.last().copied().unwrap_or(f64::NAN)},
+        "solver": results.first().map(|r| r.solver.to_string()),
     })
 }
 
@@ -461,8 +462,9 @@ fn print_summary(name: &str, nominal: bool, s: &serde_json::Value) {
         s["mean_fuel"].as_f64().unwrap_or(f64::NAN)
     );
     println!(
-        "solve time median {:.1} us, p99 {:.1} us",
+        "solve time median {:.1} us, p99 {:.1} us ({} solver)",
         s["solve_time_us"]["median"].as_f64().unwrap_or(f64::NAN),
-        s["solve_time_us"]["p99"].as_f64().unwrap_or(f64::NAN)
+        s["solve_time_us"]["p99"].as_f64().unwrap_or(f64::NAN),
+        s["solver"].as_str().unwrap_or("?")
     );
 }

@@ -1294,3 +1294,62 @@ fn closed_stdout_is_not_a_panic() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// `--solver` and `[solver] kind` choose the online QP solver (issue 18); both solvers
+/// give the same verdicts on §2.5.1, and bad choices are clear errors.
+#[test]
+fn the_online_solver_is_chosen_and_reported() {
+    let file = "deploy/scenarios/robust-feasibility.toml";
+    let runs = ["--runs", "20"];
+    let auto = json(&["sim", file, runs[0], runs[1], "--json"]);
+    assert_eq!(auto["solver"], "active-set", "{auto}");
+    let clarabel = json(&[
+        "sim", file, runs[0], runs[1], "--json", "--solver", "clarabel",
+    ]);
+    assert_eq!(clarabel["solver"], "clarabel");
+    for key in ["infeasible_runs", "true_violations"] {
+        assert_eq!(auto[key], clarabel[key], "{key}");
+    }
+    let nominal = |solver: &str| {
+        json(&["sim", file, "--nominal", "--json", "--solver", solver])["infeasible_runs"].clone()
+    };
+    assert_eq!(nominal("active-set"), nominal("clarabel"));
+    // a one-norm cost is an LP: auto takes clarabel, forcing the active set is an error
+    let lp = "deploy/scenarios/spacecraft-origin.toml";
+    let r = json(&["sim", lp, "--runs", "1", "--steps", "5", "--json"]);
+    assert_eq!(r["solver"], "clarabel", "{r}");
+    let (ok, _, err) = dmpc(&[
+        "sim",
+        lp,
+        "--runs",
+        "1",
+        "--steps",
+        "5",
+        "--solver",
+        "active-set",
+    ]);
+    assert!(!ok && err.contains("not positive definite"), "{err}");
+    // an unknown name, on the command line and in the file
+    let (ok, _, err) = dmpc(&["sim", file, "--solver", "daqp"]);
+    assert!(
+        !ok && err.contains("daqp") && err.contains("active-set"),
+        "{err}"
+    );
+    rejects(
+        "solver-kind",
+        "[plot]",
+        "[solver]\nkind = \"daqp\"\n\n[plot]",
+        &["solver", "daqp"],
+    );
+    // MILP scenarios have no QP solver to choose
+    let (ok, _, err) = dmpc(&[
+        "sim",
+        "deploy/scenarios/uav-team.toml",
+        "--solver",
+        "clarabel",
+    ]);
+    assert!(
+        !ok && err.contains("--solver") && err.contains("HiGHS"),
+        "{err}"
+    );
+}

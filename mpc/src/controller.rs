@@ -96,6 +96,13 @@ impl RobustMpc<AnySolver> {
     }
 }
 
+impl RobustMpc<AnySolver> {
+    /// The solver running the online problem (`auto` resolved).
+    pub fn solver_kind(&self) -> crate::solver::SolverKind {
+        self.solver.kind()
+    }
+}
+
 impl<S: ConicSolver> RobustMpc<S> {
     /// Uses any [`ConicSolver`] set up on `problem.conic`.
     pub fn with_solver(

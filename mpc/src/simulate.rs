@@ -62,6 +62,8 @@ pub struct RunRecord {
     /// alone at that step, in the sense of [`StepRecord::margin`] (no input is applied,
     /// so only those rows can be judged).
     pub stop_margin: Option<f64>,
+    /// The solver that ran the online problems (`auto` resolved).
+    pub solver: crate::solver::SolverKind,
 }
 
 impl RunRecord {
@@ -136,6 +138,7 @@ pub fn simulate_with_problem(
         fuel: 0.0,
         final_state: Vec::new(),
         stop_margin: None,
+        solver: ctl.solver_kind(),
     };
     for k in 0..config.steps {
         let r = ctl.step(&x)?;

@@ -6,16 +6,32 @@ use crate::common;
 use mpc::controller::ControllerOptions;
 use mpc::sets::SampleMode;
 use mpc::simulate::{monte_carlo, SimConfig};
+use mpc::solver::{SolverKind, SolverSettings};
 use nalgebra::DVector;
 use std::sync::Arc;
 
 fn run(robust: bool, runs: usize, seed: u64) -> Vec<mpc::simulate::RunRecord> {
+    run_with(robust, runs, seed, SolverKind::Auto)
+}
+
+fn run_with(
+    robust: bool,
+    runs: usize,
+    seed: u64,
+    kind: SolverKind,
+) -> Vec<mpc::simulate::RunRecord> {
     let design = Arc::new(common::section_2_5_1(robust));
     let cfg = SimConfig {
         x0: DVector::zeros(2),
         steps: 100,
         mode: SampleMode::Uniform,
-        options: ControllerOptions::default(),
+        options: ControllerOptions {
+            solver: SolverSettings {
+                kind,
+                ..SolverSettings::default()
+            },
+            ..ControllerOptions::default()
+        },
     };
     monte_carlo(
         &design,
@@ -28,13 +44,26 @@ fn run(robust: bool, runs: usize, seed: u64) -> Vec<mpc::simulate::RunRecord> {
     .unwrap()
 }
 
+/// With each online solver (the dense active-set one, which `auto` takes here, and
+/// clarabel): the thesis's claim holds, and both solvers reach the same verdicts.
 #[test]
 fn nominal_mpc_fails_robust_mpc_never_does() {
-    let nominal = run(false, 100, 1);
-    let robust = run(true, 100, 1);
+    let mut counts = Vec::new();
+    for kind in [SolverKind::ActiveSet, SolverKind::Clarabel] {
+        counts.push(claim_holds(kind));
+    }
+    assert_eq!(
+        counts[0], counts[1],
+        "infeasible-run counts by solver: {counts:?}"
+    );
+}
+
+fn claim_holds(kind: SolverKind) -> usize {
+    let nominal = run_with(false, 100, 1, kind);
+    let robust = run_with(true, 100, 1, kind);
     let nominal_infeasible = nominal.iter().filter(|r| r.infeasible_at.is_some()).count();
     let robust_infeasible = robust.iter().filter(|r| r.infeasible_at.is_some()).count();
-    eprintln!("nominal infeasible runs: {nominal_infeasible}/100");
+    eprintln!("{kind}: nominal infeasible runs: {nominal_infeasible}/100");
     assert!(
         nominal_infeasible >= 80,
         "nominal MPC became infeasible in only {nominal_infeasible} of 100 runs"
@@ -50,6 +79,7 @@ fn nominal_mpc_fails_robust_mpc_never_does() {
         .fold(0.0, f64::max);
     eprintln!("max |position| robust: {max_pos}");
     assert!(max_pos > 0.8 && max_pos <= 1.0 + 1e-6, "{max_pos}");
+    nominal_infeasible
 }
 
 /// The true margin and the violation count say the same thing (one definition: bound −
