@@ -260,12 +260,23 @@ fn forced_failures_fall_back_and_stay_feasible() {
 
 /// A time budget no solve can meet: every step after the first applies the candidate,
 /// so the controller runs purely on the recursion of Theorem 2.1, and stays feasible.
+/// The same with each online solver (Remark 2.4 does not depend on which one runs).
 #[test]
 fn impossible_time_budget_runs_on_candidates() {
+    for kind in [mpc::solver::SolverKind::ActiveSet, mpc::solver::SolverKind::Clarabel] {
+        budget_runs_on_candidates(kind);
+    }
+}
+
+fn budget_runs_on_candidates(kind: mpc::solver::SolverKind) {
     let design = Arc::new(common::section_2_5_1(true));
     let cost = common::section_2_5_1_cost();
     let options = ControllerOptions {
         time_budget: Some(Duration::from_nanos(1)),
+        solver: SolverSettings {
+            kind,
+            ..SolverSettings::default()
+        },
         ..Default::default()
     };
     let sampler = SetSampler::new(&design.disturbance, SampleMode::Uniform).unwrap();
@@ -279,7 +290,7 @@ fn impossible_time_budget_runs_on_candidates() {
     assert_eq!(r.infeasible_at, None);
     assert_eq!(r.true_violations, 0);
     assert_eq!(r.fallbacks, 99);
-    // the budget stops the solver itself (clarabel's time limit), not just the clock check
+    // the budget stops the solver itself (its own time limit), not just the clock check
     assert_eq!(r.steps[0].status, SolveStatus::Solved);
     assert!(
         r.steps[1..]
