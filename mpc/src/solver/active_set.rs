@@ -123,7 +123,7 @@ impl ActiveSetSolver {
                 is_equality.len()
             )));
         }
-        let p = dense(&problem.p);
+        let p = problem.p.to_dense();
         let chol = nalgebra::Cholesky::new(p)
             .ok_or_else(|| {
                 setup_error(
@@ -141,7 +141,7 @@ impl ActiveSetSolver {
             ));
         }
         // Mᵀ = L⁻¹ Aᵀ, then unit-norm columns.
-        let at = dense(&problem.a).transpose();
+        let at = problem.a.to_dense().transpose();
         let mut mt = chol
             .solve_lower_triangular(&at)
             .ok_or_else(|| setup_error("singular Cholesky factor".into()))?;
@@ -516,34 +516,16 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-fn dense(t: &super::Triplets) -> DMatrix<f64> {
-    let mut d = DMatrix::zeros(t.nrows, t.ncols);
-    for &(r, c, v) in &t.entries {
-        d[(r, c)] += v;
-    }
-    d
-}
-
 impl ConicSolver for ActiveSetSolver {
     fn update_b(&mut self, b: &[f64]) -> Result<()> {
-        if b.len() != self.b.len() {
-            return Err(MpcError::Solver {
-                context: "active-set update_b".into(),
-                status: format!("length {} != {}", b.len(), self.b.len()),
-            });
-        }
+        super::check_length("active-set update_b", b.len(), self.b.len())?;
         for ((dst, &src), &s) in self.b.iter_mut().zip(b).zip(&self.scale) {
             *dst = src * s;
         }
         Ok(())
     }
     fn update_q(&mut self, q: &[f64]) -> Result<()> {
-        if q.len() != self.q.len() {
-            return Err(MpcError::Solver {
-                context: "active-set update_q".into(),
-                status: format!("length {} != {}", q.len(), self.q.len()),
-            });
-        }
+        super::check_length("active-set update_q", q.len(), self.q.len())?;
         self.q.copy_from_slice(q);
         Ok(())
     }

@@ -92,12 +92,7 @@ impl ClarabelSolver {
 
 impl ConicSolver for ClarabelSolver {
     fn update_b(&mut self, b: &[f64]) -> Result<()> {
-        if b.len() != self.b_buf.len() {
-            return Err(MpcError::Solver {
-                context: "clarabel update_b".into(),
-                status: format!("length {} != {}", b.len(), self.b_buf.len()),
-            });
-        }
+        super::check_length("clarabel update_b", b.len(), self.b_buf.len())?;
         self.b_buf.copy_from_slice(b);
         self.inner
             .update_b(&self.b_buf)
@@ -107,12 +102,7 @@ impl ConicSolver for ClarabelSolver {
             })
     }
     fn update_q(&mut self, q: &[f64]) -> Result<()> {
-        if q.len() != self.q_buf.len() {
-            return Err(MpcError::Solver {
-                context: "clarabel update_q".into(),
-                status: format!("length {} != {}", q.len(), self.q_buf.len()),
-            });
-        }
+        super::check_length("clarabel update_q", q.len(), self.q_buf.len())?;
         self.q_buf.copy_from_slice(q);
         self.inner
             .update_q(&self.q_buf)

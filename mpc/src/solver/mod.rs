@@ -82,6 +82,15 @@ impl Triplets {
         (m.colptr, m.rowval, m.nzval)
     }
 
+    /// The dense matrix (duplicates summed).
+    pub fn to_dense(&self) -> DMatrix<f64> {
+        let mut d = DMatrix::zeros(self.nrows, self.ncols);
+        for &(r, c, v) in &self.entries {
+            d[(r, c)] += v;
+        }
+        d
+    }
+
     pub(crate) fn to_csc(&self, upper_only: bool) -> CscMatrix<f64> {
         let mut e: Vec<(usize, usize, f64)> = self
             .entries
@@ -109,6 +118,17 @@ impl Triplets {
         let nzval = merged.iter().map(|t| t.2).collect();
         CscMatrix::new(self.nrows, self.ncols, colptr, rowval, nzval)
     }
+}
+
+/// The error of a data update whose length does not fit the problem set up.
+pub(crate) fn check_length(context: &str, got: usize, want: usize) -> Result<()> {
+    if got == want {
+        return Ok(());
+    }
+    Err(MpcError::Solver {
+        context: context.into(),
+        status: format!("length {got} != {want}"),
+    })
 }
 
 /// A conic program in the standard form above. `p` holds the full symmetric Hessian

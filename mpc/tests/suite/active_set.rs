@@ -42,14 +42,6 @@ fn qp(
     }
 }
 
-fn dense(t: &Triplets) -> DMatrix<f64> {
-    let mut d = DMatrix::zeros(t.nrows, t.ncols);
-    for &(r, c, v) in &t.entries {
-        d[(r, c)] += v;
-    }
-    d
-}
-
 fn equality_rows(problem: &ConicProblem) -> usize {
     match problem.cones.first() {
         Some(Cone::Zero(k)) => *k,
@@ -60,8 +52,8 @@ fn equality_rows(problem: &ConicProblem) -> usize {
 /// The KKT conditions of the active-set result, in the problem's own scaling:
 /// stationarity, primal feasibility, λ ≥ 0 on inequalities and complementarity.
 fn assert_kkt(problem: &ConicProblem, x: &[f64], lambda: &[f64], tol: f64) {
-    let p = dense(&problem.p);
-    let a = dense(&problem.a);
+    let p = problem.p.to_dense();
+    let a = problem.a.to_dense();
     let x = DVector::from_column_slice(x);
     let l = DVector::from_column_slice(lambda);
     let grad = &p * &x + DVector::from_column_slice(&problem.q) + a.transpose() * &l;
@@ -97,7 +89,7 @@ fn assert_kkt(problem: &ConicProblem, x: &[f64], lambda: &[f64], tol: f64) {
 
 /// A Farkas certificate: `Aᵀy = 0`, `y ≥ 0` on inequalities, `bᵀy < 0`.
 fn assert_certificate(problem: &ConicProblem, y: &[f64]) {
-    let a = dense(&problem.a);
+    let a = problem.a.to_dense();
     let y = DVector::from_column_slice(y);
     let aty = a.transpose() * &y;
     let by: f64 = y.dot(&DVector::from_column_slice(&problem.b));

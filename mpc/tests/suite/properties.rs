@@ -263,7 +263,10 @@ fn forced_failures_fall_back_and_stay_feasible() {
 /// The same with each online solver (Remark 2.4 does not depend on which one runs).
 #[test]
 fn impossible_time_budget_runs_on_candidates() {
-    for kind in [mpc::solver::SolverKind::ActiveSet, mpc::solver::SolverKind::Clarabel] {
+    for kind in [
+        mpc::solver::SolverKind::ActiveSet,
+        mpc::solver::SolverKind::Clarabel,
+    ] {
         budget_runs_on_candidates(kind);
     }
 }
