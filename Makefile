@@ -14,7 +14,7 @@ deps:
 	@command -v cargo >/dev/null 2>&1 || { echo "cargo not found: install Rust with rustup (https://rustup.rs)"; exit 1; }
 
 bins: deps
-	@[ -d target/release/build ] || echo "first build: compiling dmpc and its dependencies, HiGHS's C++ sources the longest (about 10 minutes on 2 cores)"
+	@[ -d target/release/build ] || echo "first build: compiling dmpc and its dependencies, HiGHS's C++ sources the longest (11 to 17 minutes on 2 cores)"
 	cargo build --release -q --bins
 
 # The main job: the five-UAV team of thesis Sections 4.6-4.7 as separate processes
@@ -33,7 +33,7 @@ run-engine: deps
 # clippy in the release profile: it then reuses the release build of HiGHS's C++ sources
 # (a debug-profile lint would compile them a second time, about 7 minutes on 2 cores).
 lint: deps
-	@[ -d target/release/build ] || echo "first build: compiling dmpc, its dependencies and its tests, HiGHS's C++ sources the longest (about 12 minutes on 2 cores)"
+	@[ -d target/release/build ] || echo "first build: compiling dmpc, its dependencies and its tests, HiGHS's C++ sources the longest (12 to 18 minutes on 2 cores)"
 	cargo fmt --all -- --check
 	cargo clippy --release --workspace --all-targets -q -- -D warnings
 
