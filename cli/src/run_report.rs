@@ -616,125 +616,32 @@ fn uav_paths(out: &Path, logs: &RunLogs, states: &[Vec<Vec<f64>>]) -> Plot {
         return Ok(());
     };
     let np = first.len();
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in path
+    let positions: Vec<Vec<[f64; 2]>> = path
         .iter()
-        .flatten()
-        .flat_map(|x| x.iter().take(2))
-        .chain(goals.iter().flatten())
-    {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
-    let pad = 0.05 * (hi - lo).max(1e-9) + 0.5;
+        .map(|s| {
+            (0..np)
+                .map(|p| match s.get(p) {
+                    Some(x) if x.len() >= 2 => [x[0], x[1]],
+                    _ => [f64::NAN, f64::NAN],
+                })
+                .collect()
+        })
+        .collect();
+    let summary = &done.summary;
+    let figure = crate::plot::UavPaths {
+        title: "true UAV paths: ● start, ▲ arrival, □ goal box".into(),
+        positions,
+        goals,
+        goal_tolerance: summary.goal_tolerance,
+        arrived_at: summary.arrived_at.clone().unwrap_or_default(),
+        separation: summary.separation,
+        closest: closest_sample(logs),
+        min_continuous: summary.min_continuous_separation,
+    };
     let file = out.join("paths.svg");
     let root = SVGBackend::new(&file, (760, 760)).into_drawing_area();
     root.fill(&WHITE)?;
-    let summary = &done.summary;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "true UAV paths: ● start, ▲ arrival, □ goal box",
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(48)
-        .build_cartesian_2d((lo - pad)..(hi + pad), (lo - pad)..(hi + pad))?;
-    chart
-        .configure_mesh()
-        .x_desc("x position")
-        .y_desc("y position")
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 16))
-        .draw()?;
-    let arrived = summary.arrived_at.clone().unwrap_or_default();
-    let at = |p: usize, k: usize| path.get(k).and_then(|s| s.get(p)).filter(|x| x.len() >= 2);
-    for p in 0..np {
-        let color = Palette99::pick(p).to_rgba();
-        // the true path up to the arrival (or the end of the run)
-        let end = arrived
-            .get(p)
-            .copied()
-            .flatten()
-            .unwrap_or(path.len())
-            .min(path.len() - 1);
-        let series = chart.draw_series(LineSeries::new(
-            (0..=end).filter_map(|k| at(p, k).map(|x| (x[0], x[1]))),
-            color.stroke_width(2),
-        ))?;
-        let reached = arrived.get(p).copied().flatten();
-        if np <= LEGEND_MAX {
-            let label = match reached {
-                Some(k) => format!("UAV {p}: arrived at step {k}"),
-                None => format!("UAV {p}: not arrived"),
-            };
-            series
-                .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
-        }
-        if let Some(x) = at(p, 0) {
-            chart.draw_series(std::iter::once(Circle::new(
-                (x[0], x[1]),
-                4,
-                color.filled(),
-            )))?;
-        }
-        if let Some(x) = reached.and_then(|k| at(p, k)) {
-            chart.draw_series(std::iter::once(TriangleMarker::new(
-                (x[0], x[1]),
-                7,
-                color.filled(),
-            )))?;
-        }
-        if let Some(g) = goals.get(p) {
-            // the goal box ‖r − g‖∞ ≤ ε the arrival is judged by, or a circle
-            match summary.goal_tolerance {
-                Some(e) => chart.draw_series(std::iter::once(Rectangle::new(
-                    [(g[0] - e, g[1] - e), (g[0] + e, g[1] + e)],
-                    color.stroke_width(2),
-                )))?,
-                None => chart.draw_series(std::iter::once(Circle::new(
-                    (g[0], g[1]),
-                    7,
-                    color.stroke_width(2),
-                )))?,
-            };
-        }
-    }
-    // the closest sampled approach, with the square ‖r − r_p‖∞ < L the other UAV
-    // must stay out of
-    if let (Some((k, p, q, d)), Some(l)) = (closest_sample(logs), summary.separation) {
-        if let (Some(a), Some(b)) = (at(p, k), at(q, k)) {
-            let square = vec![
-                (a[0] - l, a[1] - l),
-                (a[0] + l, a[1] - l),
-                (a[0] + l, a[1] + l),
-                (a[0] - l, a[1] + l),
-                (a[0] - l, a[1] - l),
-            ];
-            let continuous = summary
-                .min_continuous_separation
-                .map(|c| format!("; between samples {c:.3}"))
-                .unwrap_or_default();
-            chart
-                .draw_series(DashedLineSeries::new(square, 4, 3, BLACK.stroke_width(1)))?
-                .label(format!(
-                    "closest: UAVs {p}, {q} at step {k}, ‖Δr‖∞ = {d:.3} ≥ L = {l}{continuous}"
-                ))
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
-            chart.draw_series(std::iter::once(PathElement::new(
-                vec![(a[0], a[1]), (b[0], b[1])],
-                BLACK.stroke_width(1),
-            )))?;
-        }
-    }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 13))
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
+    crate::plot::draw_uav_paths(&root, &figure, true)?;
     root.present()?;
     Ok(())
 }

@@ -329,53 +329,37 @@ pub fn study(path: &Path, text: &str, o: &StudyOptions) -> Result<(), ScenarioEr
 
 type Plot = Result<(), String>;
 
-fn draw_team(
-    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
-    title: &str,
-    loaded: &UavLoaded,
-    run: &UavTeamRun,
-) -> Plot {
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 16))
-        .margin(8)
-        .x_label_area_size(28)
-        .y_label_area_size(36)
-        .build_cartesian_2d(-6.5f64..6.5, -6.5f64..6.5)
-        .map_err(|e| e.to_string())?;
-    chart.configure_mesh().draw().map_err(|e| e.to_string())?;
-    let np = loaded.spec.starts.len();
-    for p in 0..np {
-        let end = run.arrived_at[p].unwrap_or(run.positions.len() - 1);
-        chart
-            .draw_series(LineSeries::new(
-                run.positions[..=end].iter().map(|r| (r[p][0], r[p][1])),
-                Palette99::pick(p).stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?;
-        let g = loaded.spec.goals[p];
-        chart
-            .draw_series(std::iter::once(Circle::new(
-                (g[0], g[1]),
-                5,
-                Palette99::pick(p).stroke_width(2),
-            )))
-            .map_err(|e| e.to_string())?;
-        let s = &loaded.spec.starts[p];
-        chart
-            .draw_series(std::iter::once(Text::new(
-                format!("{}", p + 1),
-                (s[0] - 0.6, s[1]),
-                ("sans-serif", 14),
-            )))
-            .map_err(|e| e.to_string())?;
+/// The figure's data from an in-process run: the goals after the goal changes that took
+/// effect, the closest sampled approach the referee found.
+fn figure(title: String, loaded: &UavLoaded, run: &UavTeamRun) -> crate::plot::UavPaths {
+    let mut goals = loaded.spec.goals.clone();
+    for c in &loaded.goal_changes {
+        if c.step < run.positions.len() && c.uav < goals.len() {
+            goals[c.uav] = c.goal;
+        }
     }
-    Ok(())
+    crate::plot::UavPaths {
+        title,
+        positions: run.positions.clone(),
+        goals,
+        goal_tolerance: Some(loaded.spec.goal_tolerance),
+        arrived_at: run.arrived_at.clone(),
+        separation: Some(loaded.spec.separation),
+        closest: run
+            .closest
+            .map(|(k, [p, q])| (k, p, q, run.min_sample_separation)),
+        min_continuous: Some(run.min_continuous_separation),
+    }
 }
 
 fn write_paths(path: &Path, loaded: &UavLoaded, run: &UavTeamRun) -> Plot {
-    let root = SVGBackend::new(path, (620, 620)).into_drawing_area();
+    let root = SVGBackend::new(path, (760, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    draw_team(&root, &loaded.scenario.name, loaded, run)?;
+    let title = format!(
+        "{}: true paths, ● start, ▲ arrival, □ goal box",
+        loaded.scenario.name
+    );
+    crate::plot::draw_uav_paths(&root, &figure(title, loaded, run), true)?;
     root.present().map_err(|e| e.to_string())
 }
 
@@ -386,7 +370,11 @@ fn write_examples(path: &Path, ex: &[(usize, UavLoaded, UavTeamRun)]) -> Plot {
     let root = SVGBackend::new(path, (420 * cols as u32, 420 * rows as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     for (area, (size, loaded, run)) in root.split_evenly((rows, cols)).iter().zip(ex) {
-        draw_team(area, &format!("{size} UAVs (DMPC)"), loaded, run)?;
+        crate::plot::draw_uav_paths(
+            area,
+            &figure(format!("{size} UAVs (DMPC)"), loaded, run),
+            false,
+        )?;
     }
     root.present().map_err(|e| e.to_string())
 }

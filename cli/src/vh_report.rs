@@ -242,6 +242,15 @@ pub fn summarize(design: &VhDesign, results: &[VhRun]) -> serde_json::Value {
     })
 }
 
+/// What the first two states are, for the axes of the path plot.
+fn plane_names(loaded: &VhLoaded) -> [&'static str; 2] {
+    match loaded.scenario.system.as_ref().map(|s| s.model.as_str()) {
+        Some("hill" | "hill-in-plane") => ["x[0]: radial position", "x[1]: in-track position"],
+        _ if loaded.scenario.vehicle.is_some() => ["x[0]: position x", "x[1]: position y"],
+        _ => ["x[0]", "x[1]"],
+    }
+}
+
 /// Figs. 2-12/2-14 (paths, with target and obstacles) and 2-13 (cost change per step).
 fn write_plot(
     path: &Path,
@@ -279,24 +288,40 @@ fn write_plot(
         }
     }
     let pad = 0.08 * (x1 - x0).max(y1 - y0).max(1e-6);
+    use crate::plot::{tick, AXIS_DESC, CAPTION, LABELS};
+    let has_obstacles = design
+        .spec
+        .obstacles
+        .as_ref()
+        .is_some_and(|o| !o.list.is_empty());
     let mut chart = ChartBuilder::on(&left)
         .caption(
             format!(
-                "{}: {} paths (grey: obstacles, green: target, red ×: end)",
+                "{}: {} paths from ● to the green target{}, × end",
                 loaded.scenario.name,
-                runs.len()
+                runs.len(),
+                if has_obstacles {
+                    ", grey obstacles"
+                } else {
+                    ""
+                }
             ),
-            ("sans-serif", 18),
+            ("sans-serif", CAPTION - 6),
         )
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d((x0 - pad)..(x1 + pad), (y0 - pad)..(y1 + pad))
         .map_err(|e| e.to_string())?;
+    let [xd, yd] = plane_names(loaded);
     chart
         .configure_mesh()
-        .x_desc("x[0]")
-        .y_desc("x[1]")
+        .x_desc(xd)
+        .y_desc(yd)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     let target2d = design.spec.target.p.columns(0, 2).into_owned();
@@ -331,9 +356,18 @@ fn write_plot(
             .map_err(|e| e.to_string())?;
         if let Some(x) = r.states.last() {
             chart
-                .draw_series(std::iter::once(Cross::new((x[0], x[1]), 3, RED)))
+                .draw_series(std::iter::once(Cross::new((x[0], x[1]), 4, RED)))
                 .map_err(|e| e.to_string())?;
         }
+    }
+    if let Some(x) = runs.first().and_then(|r| r.states.first()) {
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (x[0], x[1]),
+                6,
+                BLACK.filled(),
+            )))
+            .map_err(|e| e.to_string())?;
     }
     // Fig. 2-13: J*(k+1) − J*(k) against the bound −λ
     let changes: Vec<Vec<(f64, f64)>> = runs
@@ -356,20 +390,24 @@ fn write_plot(
     let mut chart = ChartBuilder::on(&right)
         .caption(
             format!(
-                "cost change per step (each ● one step of one run); dashed: −λ = {:.3} (2.56)",
+                "cost change per step; dashed: −λ = {:.3} (eq. 2.56)",
                 -design.lambda
             ),
-            ("sans-serif", 16),
+            ("sans-serif", CAPTION - 6),
         )
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..kmax, lo..0.0)
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
-        .x_desc("plan step")
+        .x_desc("step k (each ● one step of one run)")
         .y_desc("J*(k+1) − J*(k)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()
         .map_err(|e| e.to_string())?;
     // the bound first, so that the points (often exactly on it: −1 per step when the

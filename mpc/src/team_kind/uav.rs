@@ -376,33 +376,11 @@ impl TrueUavs {
     /// The separation along piecewise-constant accelerations (a command that came
     /// late): the exact path at 21 instants of the step, as [`separation_check`].
     fn separation_piecewise(&self, rec: &StepRecord) -> SeparationCheck {
-        let dt = self.design.spec.vehicle.dt;
-        let mut out = SeparationCheck {
-            at_sample: f64::INFINITY,
-            continuous: f64::INFINITY,
-            violations: 0,
-        };
-        let at = |i: usize, tau: f64| -> [f64; 2] {
+        let spec = &self.design.spec;
+        SeparationCheck::over(&rec.flying, spec.separation, spec.vehicle.dt, |i, tau| {
             let x = path_at(&rec.start[i], &rec.pieces[i], tau);
             [x[0], x[1]]
-        };
-        for (ai, &p) in rec.flying.iter().enumerate() {
-            for &q in &rec.flying[ai + 1..] {
-                for t in 0..=20 {
-                    let tau = t as f64 / 20.0 * dt;
-                    let (rp, rq) = (at(p, tau), at(q, tau));
-                    let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
-                    if t == 0 {
-                        out.at_sample = out.at_sample.min(sep);
-                    }
-                    out.continuous = out.continuous.min(sep);
-                    if sep < self.design.spec.separation - 1e-9 {
-                        out.violations += 1;
-                    }
-                }
-            }
-        }
-        out
+        })
     }
 }
 

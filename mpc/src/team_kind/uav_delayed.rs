@@ -387,6 +387,8 @@ pub fn simulate_delayed_uav_team(
         min_sample_separation: s.min_sample_separation.unwrap_or(f64::INFINITY),
         min_continuous_separation: s.min_continuous_separation.unwrap_or(f64::INFINITY),
         separation_violations: s.separation_violations.unwrap_or(0),
+        // the delayed plant judges the common instants, not the samples
+        closest: None,
         // step 0's initial plans come first: one entry per step, as simulate_uav_team
         solve_times: std::iter::once(Vec::new()).chain(run.solve_times).collect(),
         fallbacks: run.fallbacks,

@@ -58,6 +58,44 @@ pub struct SeparationCheck {
     pub continuous: f64,
     /// Instants (of the 21 per pair) closer than `L`.
     pub violations: usize,
+    /// The pair at the sample's smallest separation (`None` with fewer than two flying).
+    pub closest: Option<[usize; 2]>,
+}
+
+impl SeparationCheck {
+    /// The check over the pairs of `flying`, with `at(i, τ)` UAV i's true position at
+    /// τ ∈ [0, dt] into the step, judged at 21 instants (ends included) against `separation`.
+    pub fn over(
+        flying: &[usize],
+        separation: f64,
+        dt: f64,
+        at: impl Fn(usize, f64) -> [f64; 2],
+    ) -> Self {
+        let mut out = SeparationCheck {
+            at_sample: f64::INFINITY,
+            continuous: f64::INFINITY,
+            violations: 0,
+            closest: None,
+        };
+        for (ai, &p) in flying.iter().enumerate() {
+            for &q in &flying[ai + 1..] {
+                for t in 0..=20 {
+                    let tau = t as f64 / 20.0 * dt;
+                    let (rp, rq) = (at(p, tau), at(q, tau));
+                    let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
+                    if t == 0 && sep < out.at_sample {
+                        out.at_sample = sep;
+                        out.closest = Some([p, q]);
+                    }
+                    out.continuous = out.continuous.min(sep);
+                    if sep < separation - 1e-9 {
+                        out.violations += 1;
+                    }
+                }
+            }
+        }
+        out
+    }
 }
 
 /// Separation between the UAVs `flying` from states `xs` with true accelerations `acc`
@@ -68,35 +106,13 @@ pub fn separation_check(
     acc: &[DVector<f64>],
     flying: &[usize],
 ) -> SeparationCheck {
-    let mut out = SeparationCheck {
-        at_sample: f64::INFINITY,
-        continuous: f64::INFINITY,
-        violations: 0,
-    };
-    for (ai, &p) in flying.iter().enumerate() {
-        for &q in &flying[ai + 1..] {
-            for t in 0..=20 {
-                let tau = t as f64 / 20.0 * d.spec.vehicle.dt;
-                let at = |i: usize| {
-                    let (x, a) = (&xs[i], &acc[i]);
-                    [
-                        x[0] + x[2] * tau + 0.5 * a[0] * tau * tau,
-                        x[1] + x[3] * tau + 0.5 * a[1] * tau * tau,
-                    ]
-                };
-                let (rp, rq) = (at(p), at(q));
-                let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
-                if t == 0 {
-                    out.at_sample = out.at_sample.min(sep);
-                }
-                out.continuous = out.continuous.min(sep);
-                if sep < d.spec.separation - 1e-9 {
-                    out.violations += 1;
-                }
-            }
-        }
-    }
-    out
+    SeparationCheck::over(flying, d.spec.separation, d.spec.vehicle.dt, |i, tau| {
+        let (x, a) = (&xs[i], &acc[i]);
+        [
+            x[0] + x[2] * tau + 0.5 * a[0] * tau * tau,
+            x[1] + x[3] * tau + 0.5 * a[1] * tau * tau,
+        ]
+    })
 }
 
 /// True when UAV `p`'s applied control `u` at `x` leaves the speed or force polygons.

@@ -34,6 +34,9 @@ pub struct UavTeamRun {
     pub planned_arrival: Vec<usize>,
     /// UAV-steps whose applied force or velocity left the polygon limits.
     pub true_violations: usize,
+    /// Where `min_sample_separation` occurred: `(step, [p, q])`, the step indexing
+    /// `positions` (`None` when no two UAVs flew together).
+    pub closest: Option<(usize, [usize; 2])>,
 }
 
 /// Runs a UAV team from its starts until every UAV has arrived (or `max_steps`): step 0
@@ -65,6 +68,7 @@ pub fn simulate_uav_team(
         min_sample_separation: f64::INFINITY,
         min_continuous_separation: f64::INFINITY,
         separation_violations: 0,
+        closest: None,
         solve_times: Vec::new(),
         fallbacks: 0,
         planned_arrival: Vec::new(),
@@ -184,7 +188,11 @@ pub fn simulate_uav_team(
         }
         let (next, acc) = advance(&design, &xs, &active, &controls, &forces);
         let sep = separation_check(d, &xs, &acc, &active);
-        run.min_sample_separation = run.min_sample_separation.min(sep.at_sample);
+        if sep.at_sample < run.min_sample_separation {
+            run.min_sample_separation = sep.at_sample;
+            // xs is the sample the check started from: positions' last entry
+            run.closest = sep.closest.map(|pair| (run.positions.len() - 1, pair));
+        }
         run.min_continuous_separation = run.min_continuous_separation.min(sep.continuous);
         run.separation_violations += sep.violations;
         xs = next;
