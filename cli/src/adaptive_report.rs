@@ -82,9 +82,12 @@ type Plot = Result<(), Box<dyn std::error::Error>>;
 /// with its bound, cumulative control energy) beside Fig. 3-7 (errors and the successive
 /// sets, 2-D).
 fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -> Plot {
-    let root = SVGBackend::new(path, (1300, 700)).into_drawing_area();
+    use crate::plot::{tick, AXIS_DESC, LABELS};
+    // the figure is 1500 px wide: these sizes read when it is viewed at 1000 px
+    let (cap, lab, desc) = (20, LABELS - 1, AXIS_DESC - 2);
+    let root = SVGBackend::new(path, (1500, 860)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (left, right) = root.split_horizontally(760);
+    let (left, right) = root.split_horizontally(880);
     let panels = left.split_evenly((3, 1));
     let n = r.states.len().max(1) as f64;
     let limit_at = |series: &[(usize, DVector<f64>)], k: usize, row: usize| {
@@ -98,14 +101,20 @@ fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -
     let pos_max = r.states.iter().map(|x| x[0].abs()).fold(1e-9, f64::max) * 1.2;
     let mut c = ChartBuilder::on(&panels[0])
         .caption(
-            format!("{title}: position and the Y(1) limit"),
-            ("sans-serif", 14),
+            format!("{title}: position (blue) and its limit in Y(1) (black)"),
+            ("sans-serif", cap),
         )
         .margin(8)
-        .x_label_area_size(24)
-        .y_label_area_size(44)
+        .x_label_area_size(30)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..n, -pos_max..pos_max)?;
-    c.configure_mesh().draw()?;
+    c.configure_mesh()
+        .y_desc("position")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", lab))
+        .axis_desc_style(("sans-serif", desc))
+        .draw()?;
     c.draw_series(LineSeries::new(
         r.states.iter().enumerate().map(|(k, x)| (k as f64, x[0])),
         BLUE,
@@ -127,14 +136,20 @@ fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -
         * 1.1;
     let mut c = ChartBuilder::on(&panels[1])
         .caption(
-            "prediction error (first component) and its estimated bound",
-            ("sans-serif", 14),
+            "prediction error w1 (blue) and its estimated bound (red)",
+            ("sans-serif", cap),
         )
         .margin(8)
-        .x_label_area_size(24)
-        .y_label_area_size(44)
+        .x_label_area_size(30)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..n, -w_max..w_max)?;
-    c.configure_mesh().draw()?;
+    c.configure_mesh()
+        .y_desc("w1")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", lab))
+        .axis_desc_style(("sans-serif", desc))
+        .draw()?;
     c.draw_series(
         r.prediction_errors
             .iter()
@@ -161,25 +176,39 @@ fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -
         })
         .collect();
     let mut c = ChartBuilder::on(&panels[2])
-        .caption("cumulative control energy", ("sans-serif", 14))
+        .caption("cumulative control energy Σ‖u‖²", ("sans-serif", cap))
         .margin(8)
-        .x_label_area_size(24)
-        .y_label_area_size(44)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(0f64..n, 0f64..energy.max(1e-9) * 1.05)?;
-    c.configure_mesh().x_desc("time step").draw()?;
+    c.configure_mesh()
+        .x_desc("time step")
+        .y_desc("energy")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", lab))
+        .axis_desc_style(("sans-serif", desc))
+        .draw()?;
     c.draw_series(LineSeries::new(cum, BLACK))?;
     if e.ncols() == 2 {
         let ext = r.bounds[0].1.iter().copied().fold(0.0, f64::max) * 1.1;
         let mut c = ChartBuilder::on(&right)
             .caption(
-                "prediction errors and the successive estimated sets",
-                ("sans-serif", 14),
+                "prediction errors (blue), estimated sets: W(0) light grey … latest black",
+                ("sans-serif", cap - 2),
             )
             .margin(12)
-            .x_label_area_size(30)
-            .y_label_area_size(44)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
             .build_cartesian_2d(-ext..ext, -ext..ext)?;
-        c.configure_mesh().x_desc("w1").y_desc("w2").draw()?;
+        c.configure_mesh()
+            .x_desc("prediction error w1")
+            .y_desc("prediction error w2")
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .label_style(("sans-serif", lab))
+            .axis_desc_style(("sans-serif", desc))
+            .draw()?;
         c.draw_series(
             r.prediction_errors
                 .iter()

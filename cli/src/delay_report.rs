@@ -79,8 +79,22 @@ pub fn sim(
         "prediction_error_box_with_delay": pbox.iter().copied().collect::<Vec<f64>>(),
     });
     if let Some(path) = plot {
-        draw(path, &loaded.scenario.name, handling, &results, &pbox)
-            .map_err(|e| crate::common::plot_error(path, e))?;
+        // the first output's limit, when the file gives a box (y_0 is the position here)
+        let limit = loaded
+            .scenario
+            .constraints
+            .bound
+            .as_ref()
+            .and_then(|b| b.first().copied());
+        draw(
+            path,
+            &loaded.scenario.name,
+            handling,
+            &results,
+            &pbox,
+            limit,
+        )
+        .map_err(|e| crate::common::plot_error(path, e))?;
     }
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
@@ -105,31 +119,59 @@ pub fn sim(
 
 type Plot = Result<(), Box<dyn std::error::Error>>;
 
-/// Left: position of the first run (Fig. 3-4); right: prediction errors of all runs with
-/// the bounding box of their set (Fig. 3-5).
+/// Left: position of the first run (Fig. 3-4) against its limit; right: prediction errors
+/// of all runs with the bounding box of their set (Fig. 3-5).
 fn draw(
     path: &Path,
     title: &str,
     handling: &str,
     runs: &[DelayRun],
     pbox: &nalgebra::DVector<f64>,
+    limit: Option<f64>,
 ) -> Plot {
-    let root = SVGBackend::new(path, (1200, 460)).into_drawing_area();
+    use crate::plot::{tick, AXIS_DESC, CAPTION, LABELS};
+    let root = SVGBackend::new(path, (1500, 560)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (left, right) = root.split_horizontally(700);
+    let (left, right) = root.split_horizontally(880);
     let first = &runs[0];
     let n = first.states.len().max(1);
+    let span = limit.unwrap_or(1.0) * 1.5;
     let mut chart = ChartBuilder::on(&left)
-        .caption(format!("{title}: position, {handling}"), ("sans-serif", 15))
+        .caption(
+            format!(
+                "{title}: run 0 of {}{}; {handling}",
+                runs.len(),
+                if first.infeasible_at.is_some() {
+                    ", red × infeasible"
+                } else {
+                    ""
+                }
+            ),
+            ("sans-serif", CAPTION - 8),
+        )
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(48)
-        .build_cartesian_2d(0f64..n as f64, -1.5f64..1.5)?;
+        .x_label_area_size(48)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0f64..(n + 1) as f64, -span..span)?;
     chart
         .configure_mesh()
         .x_desc("time step")
-        .y_desc("position")
+        .y_desc("position x[0] (dashed: its limit)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
         .draw()?;
+    if let Some(l) = limit {
+        for side in [-l, l] {
+            chart.draw_series(DashedLineSeries::new(
+                vec![(0.0, side), (n as f64, side)],
+                8,
+                5,
+                RED.stroke_width(1),
+            ))?;
+        }
+    }
     chart.draw_series(LineSeries::new(
         first
             .states
@@ -145,14 +187,32 @@ fn draw(
             RED.stroke_width(3),
         )))?;
     }
-    let (bx, by) = (pbox[0].max(1e-9) * 1.3, pbox[1].max(1e-9) * 1.3);
+    // the box and every error (ignoring the delay, errors leave the box)
+    let reach = |i: usize| {
+        runs.iter()
+            .flat_map(|r| r.prediction_errors.iter())
+            .map(|e| e[i].abs() * 1.05)
+            .fold(pbox[i].max(1e-9) * 1.3, f64::max)
+    };
+    let (bx, by) = (reach(0), reach(1));
     let mut chart = ChartBuilder::on(&right)
-        .caption("prediction errors and their set's box", ("sans-serif", 15))
+        .caption(
+            "prediction errors (●), all runs; blue: their set's box",
+            ("sans-serif", CAPTION - 8),
+        )
         .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(48)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
         .build_cartesian_2d(-bx..bx, -by..by)?;
-    chart.configure_mesh().x_desc("w1").y_desc("w2").draw()?;
+    chart
+        .configure_mesh()
+        .x_desc("error in x[0] (position)")
+        .y_desc("error in x[1] (velocity)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", LABELS))
+        .axis_desc_style(("sans-serif", AXIS_DESC))
+        .draw()?;
     chart.draw_series(std::iter::once(Rectangle::new(
         [(-pbox[0], -pbox[1]), (pbox[0], pbox[1])],
         RGBColor(200, 210, 235).filled(),

@@ -14,11 +14,20 @@ pub(crate) const AXIS_DESC: u32 = 20;
 
 /// A tick label without a trailing ".0" (whole steps, round positions).
 pub(crate) fn tick(v: &f64) -> String {
+    if *v == 0.0 {
+        return "0".into();
+    }
     if v.fract() == 0.0 && v.abs() < 1e15 {
         format!("{v:.0}")
     } else {
         let s = format!("{v:.3}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        // a tick a rounding step away from zero
+        if s == "-0" {
+            "0".into()
+        } else {
+            s.to_string()
+        }
     }
 }
 
