@@ -61,13 +61,17 @@ pub(super) fn plot(
                 let mut chart = ChartBuilder::on(area)
                     .caption(format!("{title}: {label}"), ("sans-serif", 18))
                     .margin(12)
-                    .x_label_area_size(36)
-                    .y_label_area_size(56)
+                    .x_label_area_size(44)
+                    .y_label_area_size(64)
                     .build_cartesian_2d(lo..hi.max(lo + 1e-9), 0.0..vmax * 1.1)?;
                 chart
                     .configure_mesh()
-                    .x_desc(s.name.as_str())
+                    .x_desc(s.axis())
                     .y_desc("RMS(z)")
+                    .x_label_formatter(&crate::plot::tick)
+                    .y_label_formatter(&crate::plot::tick)
+                    .label_style(("sans-serif", 15))
+                    .axis_desc_style(("sans-serif", 17))
                     .draw()?;
                 chart.draw_series(LineSeries::new(
                     points
@@ -91,13 +95,17 @@ pub(super) fn plot(
                 let mut chart = ChartBuilder::on(area)
                     .caption(format!("{title}: {label} of RMS(z)"), ("sans-serif", 18))
                     .margin(12)
-                    .x_label_area_size(36)
-                    .y_label_area_size(56)
+                    .x_label_area_size(44)
+                    .y_label_area_size(64)
                     .build_cartesian_2d(x0..x1, y0..y1)?;
                 chart
                     .configure_mesh()
-                    .x_desc(s.name.as_str())
-                    .y_desc(t.name.as_str())
+                    .x_desc(s.axis())
+                    .y_desc(t.axis())
+                    .x_label_formatter(&crate::plot::tick)
+                    .y_label_formatter(&crate::plot::tick)
+                    .label_style(("sans-serif", 15))
+                    .axis_desc_style(("sans-serif", 17))
                     .draw()?;
                 chart.draw_series(points.iter().map(|p| {
                     let (x, y) = (p.coords[0], p.coords[1]);

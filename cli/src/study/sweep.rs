@@ -24,6 +24,20 @@ pub(super) struct Sweep {
     pub(super) values: Vec<f64>,
 }
 
+impl Sweep {
+    /// What the swept variable is, for an axis: the name a user types and its meaning.
+    pub(super) fn axis(&self) -> String {
+        let meaning = match self.var {
+            Var::Wa => "actual disturbance level W_a".to_string(),
+            Var::Wp => "design disturbance level W_p".to_string(),
+            Var::Horizon => return "horizon N".into(),
+            Var::Bound(i) => format!("bound on output y[{i}]"),
+            Var::M(i) => format!("estimation error map M[{i}][{i}]"),
+        };
+        format!("{}: {meaning}", self.name)
+    }
+}
+
 pub(super) fn parse_sweep(s: &str, file: &Path) -> Result<Sweep, ScenarioError> {
     let bad = |reason: String| ScenarioError::Field {
         file: file.to_path_buf(),
