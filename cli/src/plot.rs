@@ -243,7 +243,13 @@ pub fn write(
 /// Team plots (Figs. 4-2, 4-3): the first state of every subsystem over time (run 0),
 /// the largest pairwise difference of those states over time (all runs), and subsystem
 /// 0's against subsystem 1's first state (leader–follower, all runs).
-pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Result<(), String> {
+/// `limit`: the pairwise separation limit, drawn on the middle panel when known.
+pub fn write_team(
+    path: &Path,
+    name: &str,
+    runs: &[mpc::dmpc::TeamRun],
+    limit: Option<f64>,
+) -> Result<(), String> {
     let root = SVGBackend::new(path, (1680, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (left, rest) = root.split_horizontally(620);
@@ -287,6 +293,7 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
+        .y_label_formatter(&tick)
         .x_desc("time step")
         .y_desc("x[0]")
         .x_label_formatter(&|v| format!("{v:.0}"))
@@ -335,11 +342,19 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
                 .collect()
         })
         .collect();
-    let smax = spread.iter().flatten().map(|p| p.1).fold(1e-9, f64::max) * 1.1;
+    let smax = spread
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .fold(limit.unwrap_or(1e-9), f64::max)
+        * 1.1;
     let mut chart = ChartBuilder::on(&middle)
         .caption(
-            "largest pairwise |x_a[0] − x_b[0]|",
-            ("sans-serif", CAPTION),
+            match limit {
+                Some(_) => "largest pairwise |x_a[0] − x_b[0]|; red: its limit",
+                None => "largest pairwise |x_a[0] − x_b[0]|",
+            },
+            ("sans-serif", CAPTION - 4),
         )
         .margin(12)
         .x_label_area_size(48)
@@ -348,6 +363,7 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
+        .y_label_formatter(&tick)
         .x_desc("time step (one colour per run)")
         .x_label_formatter(&|v| format!("{v:.0}"))
         .label_style(("sans-serif", LABELS))
@@ -362,6 +378,16 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
             ))
             .map_err(|e| e.to_string())?;
     }
+    if let Some(l) = limit {
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(0.0, l), (steps, l)],
+                8,
+                5,
+                RED.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?;
+    }
     let mut chart = ChartBuilder::on(&right)
         .caption("subsystem 1 vs subsystem 0 (x[0])", ("sans-serif", CAPTION))
         .margin(12)
@@ -371,7 +397,9 @@ pub fn write_team(path: &Path, name: &str, runs: &[mpc::dmpc::TeamRun]) -> Resul
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
+        .y_label_formatter(&tick)
         .x_desc("subsystem 0")
+        .x_label_formatter(&tick)
         .y_desc("subsystem 1")
         .label_style(("sans-serif", LABELS))
         .axis_desc_style(("sans-serif", AXIS_DESC))
@@ -420,15 +448,19 @@ pub fn write_scale(path: &Path, rows: &[serde_json::Value]) -> Result<(), String
             * scale
             * 1.1;
         let mut chart = ChartBuilder::on(area)
-            .caption(title, ("sans-serif", 18))
+            .caption(title, ("sans-serif", CAPTION - 4))
             .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
             .build_cartesian_2d(0f64..pmax, 0f64..ymax)
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
             .x_desc("subsystems P")
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .label_style(("sans-serif", LABELS))
+            .axis_desc_style(("sans-serif", AXIS_DESC))
             .draw()
             .map_err(|e| e.to_string())?;
         for (m, color) in [("centralized", RED), ("decentralized", BLUE)] {
@@ -452,6 +484,8 @@ pub fn write_scale(path: &Path, rows: &[serde_json::Value]) -> Result<(), String
         }
         chart
             .configure_series_labels()
+            .label_font(("sans-serif", LABELS))
+            .position(SeriesLabelPosition::UpperLeft)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()

@@ -147,7 +147,9 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     bar.finish_and_clear();
     let v = summarize(&results, &team, method, steps);
     if let Some(path) = &a.plot {
-        crate::plot::write_team(path, &loaded.scenario.name, &results)
+        // a [masses] family's pairwise limit |x_a − x_b| ≤ separation (Section 4.5)
+        let limit = loaded.scenario.masses.as_ref().map(|m| m.separation);
+        crate::plot::write_team(path, &loaded.scenario.name, &results, limit)
             .map_err(|e| crate::common::plot_error(path, e))?;
     }
     if let Some(path) = &a.log {
