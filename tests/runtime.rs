@@ -122,6 +122,69 @@ fn an_agent_dead_at_startup_fails_the_start_at_once() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// True while `pid` runs (a zombie, dead but not yet reaped, counts as gone).
+fn running(pid: i32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| s.rsplit(')').next().map(|r| r.trim().to_string()))
+        .is_some_and(|r| !r.starts_with('Z'))
+}
+
+/// Issue 16 (5): when `dmpc run` is killed (SIGKILL) its processes die with it at once;
+/// SIGINT (Ctrl-C) and SIGTERM stop the team too and still write `summary.json`, whose
+/// status says what happened.
+#[test]
+fn the_launchers_end_ends_the_team_at_once() {
+    let file = scenario("six-mass.toml");
+    for (sig, name) in [
+        (libc::SIGKILL, "SIGKILL"),
+        (libc::SIGTERM, "SIGTERM"),
+        (libc::SIGINT, "SIGINT"),
+    ] {
+        let dir = temp_dir(&format!("launcher-{name}"));
+        let mut launcher = spawn_dmpc(&[
+            "run",
+            file.to_str().unwrap(),
+            "--steps",
+            "1000",
+            "--pace-ms",
+            "50",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        let names = ["plant", "coordinator", "agent-0", "agent-5"];
+        let pids: Vec<i32> = names.iter().map(|n| pid_of(&dir, n)).collect();
+        // let the team start stepping
+        wait_until("the first steps", Duration::from_secs(60), || {
+            last_step(&dir) >= 3
+        });
+        // SAFETY: a signal to this test's own child.
+        assert_eq!(unsafe { libc::kill(launcher.id() as i32, sig) }, 0);
+        let at = Instant::now();
+        wait_until(
+            &format!("the team to end after {name}"),
+            Duration::from_secs(10),
+            || pids.iter().all(|&p| !running(p)),
+        );
+        let gone = at.elapsed();
+        assert!(
+            gone < Duration::from_secs(1),
+            "{name}: the team took {gone:?} to end"
+        );
+        let status = launcher.wait().expect("dmpc ends");
+        assert!(!status.success(), "{name}");
+        if sig != libc::SIGKILL {
+            let s: Value =
+                serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                    .unwrap();
+            let text = s["status"].as_str().unwrap_or_default();
+            assert!(text.contains(&format!("interrupted by {name}")), "{text}");
+            assert!(s["steps"].as_u64().unwrap() >= 3, "{s}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
 /// Issue 16 (2): every shared-memory segment, socket and folder of a live run is
 /// owner-only (iceoryx2 makes its node-id counter world-writable; the launcher seals it).
 #[test]

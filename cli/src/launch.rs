@@ -5,9 +5,59 @@
 use crate::run_report;
 use clap::Args;
 use dmpc_protocol::{remove_stale_runs, RunDir};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
+
+/// The stop signal (SIGINT or SIGTERM) the launcher received, 0 for none: it then stops
+/// the team and still writes `summary.json`.
+static STOP_SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_stop_signal(sig: libc::c_int) {
+    STOP_SIGNAL.store(sig, Ordering::SeqCst);
+}
+
+/// SIGINT (Ctrl-C) and SIGTERM end a run in order instead of killing the launcher
+/// outright: see [`supervise`].
+fn catch_stop_signals() {
+    let handler = on_stop_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
+    // SAFETY: the handler only stores into an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
+    }
+}
+
+/// Makes a process die with the launcher (Linux `PR_SET_PDEATHSIG`): if `dmpc run` is
+/// killed, even by SIGKILL, its plant, coordinator and agents get SIGKILL at once instead
+/// of running on as orphans until they notice (the next run's stale-run cleanup removes
+/// their shared memory).
+fn die_with_launcher(cmd: &mut Command) {
+    let launcher = std::process::id();
+    // SAFETY: between fork and exec the closure calls only async-signal-safe functions
+    // (prctl, getppid) and allocates nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGKILL as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            // the launcher may have died before the prctl took effect
+            if libc::getppid() as u32 != launcher {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
+    }
+}
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -122,6 +172,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         serde_json::to_string_pretty(&commands).expect("json"),
     );
     let mut procs: Vec<Proc> = Vec::new();
+    catch_stop_signals();
     for (name, bin, args) in &specs {
         let stderr = match std::fs::File::create(out.join(format!("{name}.stderr"))) {
             Ok(f) => f,
@@ -131,13 +182,13 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
                 return Err(format!("cannot create log in {}: {e}", out.display()));
             }
         };
-        match Command::new(bin)
-            .args(args)
+        let mut cmd = Command::new(bin);
+        cmd.args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(stderr)
-            .spawn()
-        {
+            .stderr(stderr);
+        die_with_launcher(&mut cmd);
+        match cmd.spawn() {
             Ok(child) => procs.push(Proc {
                 name: name.clone(),
                 child,
@@ -256,11 +307,24 @@ fn clear_previous_run(out: &Path) -> Result<(), String> {
 
 /// Waits for the processes. The coordinator's exit ends the run; a plant or
 /// coordinator failure stops everyone; a dead agent does not (the coordinator stands in
-/// for it). Returns the failure, if any.
+/// for it); SIGINT or SIGTERM to the launcher stops everyone (the summary of the steps
+/// run so far is still written). Returns the failure, if any.
 fn supervise(procs: &mut [Proc], out: &Path, grace: Duration) -> Option<String> {
     let mut failure = None;
     let mut ended_at: Option<Instant> = None;
     loop {
+        let sig = STOP_SIGNAL.load(Ordering::SeqCst);
+        if sig != 0 {
+            stop_all(procs);
+            let name = if sig == libc::SIGINT {
+                "SIGINT"
+            } else {
+                "SIGTERM"
+            };
+            return Some(format!(
+                "interrupted by {name}: the team was stopped; this summary covers the steps run until then"
+            ));
+        }
         for p in procs.iter_mut().filter(|p| p.done.is_none()) {
             if let Ok(Some(status)) = p.child.try_wait() {
                 p.done = Some(status);
