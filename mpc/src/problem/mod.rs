@@ -67,6 +67,8 @@ pub struct MpcProblem {
     pub conic: ConicProblem,
     b0: DVector<f64>,
     bx: DMatrix<f64>,
+    /// The nonzeros of `bx` by rows: a subproblem's rows each read a few entries of θ.
+    bx_rows: offsets::RowNonzeros,
     qx: DMatrix<f64>,
     /// Constraints that involve no decision variable (e.g. the position part of
     /// `y(k|k) ∈ Y(0)`): `S x ≤ s` must hold for the measured state itself.
@@ -224,8 +226,17 @@ impl MpcProblem {
         out: &mut [f64],
     ) -> Result<()> {
         let t = self.theta(x, offsets)?;
+        if out.len() != self.b0.len() {
+            return Err(crate::error::dim_err(
+                "right-hand side",
+                self.b0.len(),
+                out.len(),
+            ));
+        }
+        // over the nonzeros of B_θ only: each row reads a few of θ's entries, and the
+        // dense product was most of a 24-mass subproblem's step
         for (i, o) in out.iter_mut().enumerate() {
-            *o = self.b0[i] + self.bx.row(i).dot(&t.transpose());
+            *o = self.b0[i] + self.bx_rows.row_dot(i, t.as_slice());
         }
         Ok(())
     }
