@@ -80,8 +80,8 @@ pub fn terminal_control(design: &RobustDesign, x: &DVector<f64>) -> Result<DVect
     for i in 0..eb.nrows() {
         zero_rows.push((eb.row(i).transpose(), er[i]));
     }
-    let pd = &*out.rows * &sys.d;
-    let pr = &out.offsets[last] - &*out.rows * &cx;
+    let pd = &**out.rows * &sys.d;
+    let pr = &out.offsets[last] - &**out.rows * &cx;
     for i in 0..pd.nrows() {
         ineq_rows.push((pd.row(i).transpose(), pr[i]));
     }

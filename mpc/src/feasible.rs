@@ -50,7 +50,7 @@ pub fn feasible_sets(design: &RobustDesign) -> Result<FeasibleSets> {
         let mut uj = DMatrix::zeros(nu, nv);
         uj.view_mut((0, nx + j * nu), (nu, nu)).fill_with_identity();
         let yj = &sys.c * &xj + &sys.d * &uj;
-        rows.push(&*out.rows * yj);
+        rows.push(&**out.rows * yj);
         rhs.extend(out.offsets[j].iter());
         xj = &sys.a * &xj + &sys.b * &uj;
     }

@@ -249,3 +249,44 @@ mod tests {
         assert!((&r1 * pinv(&r1) * &r1 - &r1).amax() < 1e-13);
     }
 }
+
+/// A matrix's nonzeros by rows (compressed sparse rows), for products that most entries
+/// would waste.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct RowNonzeros {
+    start: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+}
+
+impl RowNonzeros {
+    /// The nonzeros of `m`.
+    pub(crate) fn of(m: &DMatrix<f64>) -> Self {
+        let mut r = RowNonzeros {
+            start: Vec::with_capacity(m.nrows() + 1),
+            ..Default::default()
+        };
+        r.start.push(0);
+        for i in 0..m.nrows() {
+            for c in 0..m.ncols() {
+                let v = m[(i, c)];
+                if v != 0.0 {
+                    r.cols.push(c);
+                    r.vals.push(v);
+                }
+            }
+            r.start.push(r.cols.len());
+        }
+        r
+    }
+
+    /// Row `i` times `x`, in ascending column order.
+    pub(crate) fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let (a, b) = (self.start[i], self.start[i + 1]);
+        self.cols[a..b]
+            .iter()
+            .zip(&self.vals[a..b])
+            .map(|(&c, v)| v * x[c])
+            .sum()
+    }
+}

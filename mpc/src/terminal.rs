@@ -318,7 +318,7 @@ fn last_sets(
         ));
     }
     let last = outputs.len() - 1;
-    let yn = HPolytope::new((*outputs.rows).clone(), outputs.offsets[last].clone())?;
+    let yn = HPolytope::new((**outputs.rows).clone(), outputs.offsets[last].clone())?;
     let lw = if robust {
         ConvexSet::image(l_n.clone(), w.clone())?
     } else {

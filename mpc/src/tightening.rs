@@ -100,7 +100,7 @@ pub enum TighteningMethod {
 pub struct TightenedOutputs {
     /// `P`, shared by every `Y(j)` and, in a team, by every subsystem's design (for P
     /// masses it has ~P² rows: one copy, not one per subsystem).
-    pub rows: Arc<DMatrix<f64>>,
+    pub rows: Arc<SharedRows>,
     /// `q(j)` for `j = 0..N`.
     pub offsets: Vec<DVector<f64>>,
     /// `S_k` of each cone, shared by every `Y(j)` (the radii shrink with j).
@@ -121,7 +121,7 @@ impl TightenedOutputs {
 
     /// `Y(j)` as output constraints.
     pub fn set(&self, j: usize) -> OutputConstraints {
-        let polytope = HPolytope::new((*self.rows).clone(), self.offsets[j].clone())
+        let polytope = HPolytope::new((**self.rows).clone(), self.offsets[j].clone())
             .expect("consistent sizes");
         let socs = self
             .soc_selectors
@@ -139,14 +139,37 @@ impl TightenedOutputs {
     /// margin of Section 2.5 is the negative of this for `j = 0`.
     pub fn violation(&self, j: usize, y: &DVector<f64>) -> f64 {
         let mut v = f64::NEG_INFINITY;
-        let py = &*self.rows * y;
-        for i in 0..py.len() {
-            v = v.max(py[i] - self.offsets[j][i]);
+        // over the nonzeros: a team's pair rows each touch two of its many outputs
+        for i in 0..self.rows.nrows() {
+            v = v.max(self.rows.nonzeros.row_dot(i, y.as_slice()) - self.offsets[j][i]);
         }
         for (s, &r) in self.soc_selectors.iter().zip(&self.soc_radii[j]) {
             v = v.max((s * y).norm() - r);
         }
         v
+    }
+}
+
+/// The rows `P` of an output polytope, with their nonzeros by rows for the violation
+/// checks; it dereferences to the dense matrix.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SharedRows {
+    dense: DMatrix<f64>,
+    nonzeros: crate::linalg::RowNonzeros,
+}
+
+impl SharedRows {
+    /// `P` and its nonzeros.
+    pub fn new(p: DMatrix<f64>) -> Self {
+        let nonzeros = crate::linalg::RowNonzeros::of(&p);
+        Self { dense: p, nonzeros }
+    }
+}
+
+impl std::ops::Deref for SharedRows {
+    type Target = DMatrix<f64>;
+    fn deref(&self) -> &DMatrix<f64> {
+        &self.dense
     }
 }
 
@@ -260,7 +283,7 @@ impl TighteningSteps {
             radii.push(prev.iter().zip(cs).map(|(r, c)| r - c).collect());
         }
         TightenedOutputs {
-            rows: Arc::new(y.polytope.p.clone()),
+            rows: Arc::new(SharedRows::new(y.polytope.p.clone())),
             offsets,
             soc_selectors: y.socs.iter().map(|s| s.selector.clone()).collect(),
             soc_radii: radii,
@@ -329,7 +352,7 @@ impl TighteningSteps {
 /// The untightened sets `Y(j) = Y` for all `j` (nominal MPC).
 pub fn untightened_output_sets(y: &OutputConstraints, horizon: usize) -> TightenedOutputs {
     TightenedOutputs {
-        rows: Arc::new(y.polytope.p.clone()),
+        rows: Arc::new(SharedRows::new(y.polytope.p.clone())),
         offsets: vec![y.polytope.q.clone(); horizon + 1],
         soc_selectors: y.socs.iter().map(|s| s.selector.clone()).collect(),
         soc_radii: vec![y.socs.iter().map(|s| s.radius).collect(); horizon + 1],

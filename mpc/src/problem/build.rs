@@ -68,7 +68,7 @@ pub(super) fn build(
             b: assembled.b0.as_slice().to_vec(),
             cones: assembled.cones,
         },
-        bx_rows: super::offsets::RowNonzeros::of(&pick(&assembled.bx)),
+        bx_rows: crate::linalg::RowNonzeros::of(&pick(&assembled.bx)),
         bx: pick(&assembled.bx),
         b0: assembled.b0,
         qx,

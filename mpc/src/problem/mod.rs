@@ -68,7 +68,7 @@ pub struct MpcProblem {
     b0: DVector<f64>,
     bx: DMatrix<f64>,
     /// The nonzeros of `bx` by rows: a subproblem's rows each read a few entries of θ.
-    bx_rows: offsets::RowNonzeros,
+    bx_rows: crate::linalg::RowNonzeros,
     qx: DMatrix<f64>,
     /// Constraints that involve no decision variable (e.g. the position part of
     /// `y(k|k) ∈ Y(0)`): `S x ≤ s` must hold for the measured state itself.

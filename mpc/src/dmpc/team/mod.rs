@@ -98,7 +98,9 @@ impl TeamDesign {
             steps,
             horizon: n,
         };
-        let team_rows = Arc::new(spec.constraints.polytope.p.clone());
+        let team_rows = Arc::new(crate::tightening::SharedRows::new(
+            spec.constraints.polytope.p.clone(),
+        ));
         let team_constraints = Arc::new(spec.constraints.clone());
         check_nonempty(spec, order, &offsets, &r)?;
         // P_C's output sets are those of the last planning position, Y_{N_p}(j)
@@ -227,7 +229,7 @@ struct Subproblems {
     offsets: PositionOffsets,
     /// Cone radii `radii[k][j]` of position k.
     radii: Vec<Vec<Vec<f64>>>,
-    rows: Arc<DMatrix<f64>>,
+    rows: Arc<crate::tightening::SharedRows>,
     constraints: Arc<OutputConstraints>,
     policies: Vec<CandidatePolicy>,
     transitions: Vec<Vec<DMatrix<f64>>>,

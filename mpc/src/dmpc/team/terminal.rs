@@ -83,7 +83,7 @@ pub(super) fn check_joint_terminal(
 pub(super) fn subsystem_terminals(
     spec: &TeamSpec,
     transitions: &[Vec<DMatrix<f64>>],
-    team_rows: &std::sync::Arc<DMatrix<f64>>,
+    team_rows: &std::sync::Arc<crate::tightening::SharedRows>,
     centralized_sets: &TightenedOutputs,
 ) -> Result<Vec<TerminalSet>> {
     let (np, n) = (spec.subsystems.len(), spec.horizon);
