@@ -5,7 +5,6 @@ use crate::system::LinearSystem;
 use crate::tightening::TightenedOutputs;
 use nalgebra::{DMatrix, DVector};
 
-
 /// Which output constraints a problem with offsets is concerned with (Remark 4.2(a)):
 /// the polytope rows and cones that its own outputs act on, and the team output
 /// entries `ỹ_i` those read. Building only these keeps a subproblem of a large team
