@@ -82,7 +82,7 @@ type Plot = Result<(), Box<dyn std::error::Error>>;
 /// with its bound, cumulative control energy) beside Fig. 3-7 (errors and the successive
 /// sets, 2-D).
 fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -> Plot {
-    use crate::plot::{tick, AXIS_DESC, LABELS};
+    use crate::plot::{AXIS_DESC, LABELS};
     // the figure is 1500 px wide: these sizes read when it is viewed at 1000 px
     let (cap, lab, desc) = (20, LABELS - 1, AXIS_DESC - 2);
     let root = SVGBackend::new(path, (1500, 860)).into_drawing_area();
@@ -108,13 +108,15 @@ fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -
         .x_label_area_size(30)
         .y_label_area_size(64)
         .build_cartesian_2d(0f64..n, -pos_max..pos_max)?;
-    c.configure_mesh()
-        .y_desc("position")
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(("sans-serif", lab))
-        .axis_desc_style(("sans-serif", desc))
-        .draw()?;
+    crate::plot::draw_axes(
+        &mut c,
+        "",
+        "position",
+        crate::plot::AxisText {
+            labels: lab,
+            names: desc,
+        },
+    )?;
     c.draw_series(LineSeries::new(
         r.states.iter().enumerate().map(|(k, x)| (k as f64, x[0])),
         BLUE,
@@ -143,13 +145,15 @@ fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -
         .x_label_area_size(30)
         .y_label_area_size(64)
         .build_cartesian_2d(0f64..n, -w_max..w_max)?;
-    c.configure_mesh()
-        .y_desc("w1")
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(("sans-serif", lab))
-        .axis_desc_style(("sans-serif", desc))
-        .draw()?;
+    crate::plot::draw_axes(
+        &mut c,
+        "",
+        "w1",
+        crate::plot::AxisText {
+            labels: lab,
+            names: desc,
+        },
+    )?;
     c.draw_series(
         r.prediction_errors
             .iter()
@@ -181,14 +185,15 @@ fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -
         .x_label_area_size(48)
         .y_label_area_size(64)
         .build_cartesian_2d(0f64..n, 0f64..energy.max(1e-9) * 1.05)?;
-    c.configure_mesh()
-        .x_desc("time step")
-        .y_desc("energy")
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(("sans-serif", lab))
-        .axis_desc_style(("sans-serif", desc))
-        .draw()?;
+    crate::plot::draw_axes(
+        &mut c,
+        "time step",
+        "energy",
+        crate::plot::AxisText {
+            labels: lab,
+            names: desc,
+        },
+    )?;
     c.draw_series(LineSeries::new(cum, BLACK))?;
     if e.ncols() == 2 {
         let ext = r.bounds[0].1.iter().copied().fold(0.0, f64::max) * 1.1;
@@ -201,14 +206,15 @@ fn draw(path: &Path, title: &str, r: &AdaptiveRun, e: &nalgebra::DMatrix<f64>) -
             .x_label_area_size(48)
             .y_label_area_size(64)
             .build_cartesian_2d(-ext..ext, -ext..ext)?;
-        c.configure_mesh()
-            .x_desc("prediction error w1")
-            .y_desc("prediction error w2")
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .label_style(("sans-serif", lab))
-            .axis_desc_style(("sans-serif", desc))
-            .draw()?;
+        crate::plot::draw_axes(
+            &mut c,
+            "prediction error w1",
+            "prediction error w2",
+            crate::plot::AxisText {
+                labels: lab,
+                names: desc,
+            },
+        )?;
         c.draw_series(
             r.prediction_errors
                 .iter()

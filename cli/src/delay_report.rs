@@ -129,7 +129,7 @@ fn draw(
     pbox: &nalgebra::DVector<f64>,
     limit: Option<f64>,
 ) -> Plot {
-    use crate::plot::{tick, AXIS_DESC, CAPTION, LABELS};
+    use crate::plot::CAPTION;
     let root = SVGBackend::new(path, (1500, 560)).into_drawing_area();
     root.fill(&WHITE)?;
     let (left, right) = root.split_horizontally(880);
@@ -153,15 +153,12 @@ fn draw(
         .x_label_area_size(48)
         .y_label_area_size(64)
         .build_cartesian_2d(0f64..(n + 1) as f64, -span..span)?;
-    chart
-        .configure_mesh()
-        .x_desc("time step")
-        .y_desc("position x[0] (dashed: its limit)")
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(("sans-serif", LABELS))
-        .axis_desc_style(("sans-serif", AXIS_DESC))
-        .draw()?;
+    crate::plot::draw_axes(
+        &mut chart,
+        "time step",
+        "position x[0] (dashed: its limit)",
+        crate::plot::AXIS_TEXT,
+    )?;
     if let Some(l) = limit {
         for side in [-l, l] {
             chart.draw_series(DashedLineSeries::new(
@@ -204,15 +201,12 @@ fn draw(
         .x_label_area_size(48)
         .y_label_area_size(64)
         .build_cartesian_2d(-bx..bx, -by..by)?;
-    chart
-        .configure_mesh()
-        .x_desc("error in x[0] (position)")
-        .y_desc("error in x[1] (velocity)")
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(("sans-serif", LABELS))
-        .axis_desc_style(("sans-serif", AXIS_DESC))
-        .draw()?;
+    crate::plot::draw_axes(
+        &mut chart,
+        "error in x[0] (position)",
+        "error in x[1] (velocity)",
+        crate::plot::AXIS_TEXT,
+    )?;
     chart.draw_series(std::iter::once(Rectangle::new(
         [(-pbox[0], -pbox[1]), (pbox[0], pbox[1])],
         RGBColor(200, 210, 235).filled(),

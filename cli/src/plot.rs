@@ -12,6 +12,45 @@ pub(crate) const CAPTION: u32 = 26;
 pub(crate) const LABELS: u32 = 17;
 pub(crate) const AXIS_DESC: u32 = 20;
 
+/// Text sizes of a chart's axes: tick labels and axis names.
+#[derive(Clone, Copy)]
+pub(crate) struct AxisText {
+    pub labels: u32,
+    pub names: u32,
+}
+
+/// The axis text of the wide figures (read at 1000 px).
+pub(crate) const AXIS_TEXT: AxisText = AxisText {
+    labels: LABELS,
+    names: AXIS_DESC,
+};
+
+/// Draws a chart's axes as every figure does: the axis names (none when empty), ticks
+/// without a trailing ".0", the given text sizes.
+pub(crate) fn draw_axes<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    x: &str,
+    y: &str,
+    text: AxisText,
+) -> Result<(), String> {
+    let mut mesh = chart.configure_mesh();
+    mesh.x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", text.labels))
+        .axis_desc_style(("sans-serif", text.names));
+    if !x.is_empty() {
+        mesh.x_desc(x);
+    }
+    if !y.is_empty() {
+        mesh.y_desc(y);
+    }
+    mesh.draw().map_err(|e| e.to_string())
+}
+
 /// A tick label without a trailing ".0" (whole steps, round positions).
 pub(crate) fn tick(v: &f64) -> String {
     if *v == 0.0 {
@@ -454,15 +493,7 @@ pub fn write_scale(path: &Path, rows: &[serde_json::Value]) -> Result<(), String
             .y_label_area_size(64)
             .build_cartesian_2d(0f64..pmax, 0f64..ymax)
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("subsystems P")
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .label_style(("sans-serif", LABELS))
-            .axis_desc_style(("sans-serif", AXIS_DESC))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        draw_axes(&mut chart, "subsystems P", "", AXIS_TEXT)?;
         for (m, color) in [("centralized", RED), ("decentralized", BLUE)] {
             let pts: Vec<(f64, f64)> = rows
                 .iter()

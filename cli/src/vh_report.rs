@@ -288,7 +288,7 @@ fn write_plot(
         }
     }
     let pad = 0.08 * (x1 - x0).max(y1 - y0).max(1e-6);
-    use crate::plot::{tick, AXIS_DESC, CAPTION, LABELS};
+    use crate::plot::CAPTION;
     let has_obstacles = design
         .spec
         .obstacles
@@ -314,16 +314,7 @@ fn write_plot(
         .build_cartesian_2d((x0 - pad)..(x1 + pad), (y0 - pad)..(y1 + pad))
         .map_err(|e| e.to_string())?;
     let [xd, yd] = plane_names(loaded);
-    chart
-        .configure_mesh()
-        .x_desc(xd)
-        .y_desc(yd)
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(("sans-serif", LABELS))
-        .axis_desc_style(("sans-serif", AXIS_DESC))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    crate::plot::draw_axes(&mut chart, xd, yd, crate::plot::AXIS_TEXT)?;
     let target2d = design.spec.target.p.columns(0, 2).into_owned();
     if let Ok(t) = mpc::sets::HPolytope::new(target2d, design.spec.target.q.clone()) {
         if let Ok(v) = t.vertices_2d() {
@@ -400,16 +391,12 @@ fn write_plot(
         .y_label_area_size(64)
         .build_cartesian_2d(0f64..kmax, lo..0.0)
         .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc("step k (each ● one step of one run)")
-        .y_desc("J*(k+1) − J*(k)")
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(("sans-serif", LABELS))
-        .axis_desc_style(("sans-serif", AXIS_DESC))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    crate::plot::draw_axes(
+        &mut chart,
+        "step k (each ● one step of one run)",
+        "J*(k+1) − J*(k)",
+        crate::plot::AXIS_TEXT,
+    )?;
     // the bound first, so that the points (often exactly on it: −1 per step when the
     // cost is the arrival time alone) stay visible
     chart
