@@ -406,12 +406,6 @@ pub enum SizeLimit {
 /// The argument errors behind [`MpcError::InvalidInput`].
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum InputError {
-    /// A solver name that is not one of [`crate::solver::SolverKind::NAMES`].
-    #[error("unknown solver `{given}`: expected one of auto, active-set, clarabel")]
-    UnknownSolver {
-        /// The name given.
-        given: String,
-    },
     /// Variable-horizon MPC: the constraints Y do not bound input `input`, so no big-M
     /// can be sized from them.
     #[error(

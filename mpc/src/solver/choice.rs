@@ -5,7 +5,7 @@
 use super::{
     ActiveSetSolver, ClarabelSolver, Cone, ConicProblem, ConicSolution, ConicSolver, SolverSettings,
 };
-use crate::error::{InputError, MpcError, Result};
+use crate::error::Result;
 use std::fmt;
 use std::str::FromStr;
 
@@ -70,16 +70,19 @@ impl fmt::Display for SolverKind {
     }
 }
 
+/// For command-line flags (scenario files go through serde, whose message names the
+/// accepted values too).
 impl FromStr for SolverKind {
-    type Err = MpcError;
-    fn from_str(s: &str) -> Result<Self> {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
         match s {
             "auto" => Ok(SolverKind::Auto),
             "active-set" => Ok(SolverKind::ActiveSet),
             "clarabel" => Ok(SolverKind::Clarabel),
-            other => Err(MpcError::InvalidInput(InputError::UnknownSolver {
-                given: other.to_string(),
-            })),
+            other => Err(format!(
+                "unknown solver `{other}`: expected one of {}",
+                Self::NAMES.join(", ")
+            )),
         }
     }
 }
