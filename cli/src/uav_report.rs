@@ -329,19 +329,13 @@ pub fn study(path: &Path, text: &str, o: &StudyOptions) -> Result<(), ScenarioEr
 
 type Plot = Result<(), String>;
 
-/// The figure's data from an in-process run: the goals after the goal changes that took
-/// effect, the closest sampled approach the referee found.
+/// The figure's data from an in-process run (the goals in force at its end, the closest
+/// sampled approach the referee found).
 fn figure(title: String, loaded: &UavLoaded, run: &UavTeamRun) -> crate::plot::UavPaths {
-    let mut goals = loaded.spec.goals.clone();
-    for c in &loaded.goal_changes {
-        if c.step < run.positions.len() && c.uav < goals.len() {
-            goals[c.uav] = c.goal;
-        }
-    }
     crate::plot::UavPaths {
         title,
         positions: run.positions.clone(),
-        goals,
+        goals: run.goals.clone(),
         goal_tolerance: Some(loaded.spec.goal_tolerance),
         arrived_at: run.arrived_at.clone(),
         separation: Some(loaded.spec.separation),

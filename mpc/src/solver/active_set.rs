@@ -206,16 +206,6 @@ impl ActiveSetSolver {
             .collect()
     }
 
-    /// The working set the next solve starts from (row indices).
-    pub fn warm_start(&self) -> &[usize] {
-        &self.warm
-    }
-
-    /// Forgets the warm start (the next solve starts from the equality rows only).
-    pub fn reset_warm_start(&mut self) {
-        self.warm.clear();
-    }
-
     fn m(&self) -> usize {
         self.b.len()
     }
@@ -233,6 +223,36 @@ impl ActiveSetSolver {
             let g = dot(self.row(self.work.rows[idx]), self.row(j));
             self.gram.push(g);
         }
+    }
+
+    /// Tries to append row `j` to the working set's factors.
+    fn try_append(&mut self, j: usize) -> Append {
+        self.gram_with_set(j);
+        self.work.append(j, &self.gram, 1.0)
+    }
+
+    /// `λ*_W = argmin` of the dual over the working set (`G_W λ* = −d_W`), into
+    /// `step[..k]`; returns k.
+    fn subspace_minimizer(&mut self) -> usize {
+        let k = self.work.len();
+        for pos in 0..k {
+            self.step[pos] = -self.d[self.work.rows[pos]];
+        }
+        self.work.solve(&mut self.step[..k]);
+        k
+    }
+
+    /// The Farkas certificate of a row `j` that depends on the working set (the
+    /// coefficients `c` of the last [`Append::Dependent`]): `sign · (e_j − Σ c_i e_i)`,
+    /// in the problem's own scaling.
+    fn store_dependency_certificate(&mut self, j: usize, sign: f64) {
+        let mut y = vec![0.0; self.m()];
+        for p in 0..self.work.len() {
+            let r = self.work.rows[p];
+            y[r] = -sign * self.work.coefficients[p] * self.scale[r];
+        }
+        y[j] = sign * self.scale[j];
+        self.certificate = Some(y);
     }
 
     /// `u = −v − Σ_W λ_i m_i`.
@@ -262,9 +282,7 @@ impl ActiveSetSolver {
     fn enter(&mut self, j: usize) -> Option<()> {
         let mut lambda_j = 0.0;
         loop {
-            self.gram_with_set(j);
-            let added = self.work.append(j, &self.gram, 1.0);
-            if matches!(added, Append::Added) {
+            if matches!(self.try_append(j), Append::Added) {
                 self.lambda[j] = lambda_j;
                 self.in_set[j] = true;
                 return Some(());
@@ -283,13 +301,7 @@ impl ActiveSetSolver {
                 }
             }
             let Some((t, pos)) = blocking else {
-                let mut y = vec![0.0; self.m()];
-                for p in 0..k {
-                    let r = self.work.rows[p];
-                    y[r] = -self.work.coefficients[p] * self.scale[r];
-                }
-                y[j] = self.scale[j];
-                self.certificate = Some(y);
+                self.store_dependency_certificate(j, 1.0);
                 return None;
             };
             for p in 0..k {
@@ -297,10 +309,7 @@ impl ActiveSetSolver {
                 self.lambda[r] -= t * self.work.coefficients[p];
             }
             lambda_j += t;
-            let r = self.work.rows[pos];
-            self.lambda[r] = 0.0;
-            self.in_set[r] = false;
-            self.work.remove(pos);
+            self.leave(pos);
         }
     }
 
@@ -381,19 +390,14 @@ impl ActiveSetSolver {
             if self.zero_row[e] {
                 continue;
             }
-            self.gram_with_set(e);
-            match self.work.append(e, &self.gram, 1.0) {
+            match self.try_append(e) {
                 Append::Added => self.in_set[e] = true,
                 Append::Dependent => dependent_equalities.push(e),
             }
         }
         if !dependent_equalities.is_empty() {
             // A dependent equality is fixed by the others: it holds, or nothing can.
-            let k = self.work.len();
-            for pos in 0..k {
-                self.step[pos] = -self.d[self.work.rows[pos]];
-            }
-            self.work.solve(&mut self.step[..k]);
+            let k = self.subspace_minimizer();
             for pos in 0..k {
                 self.lambda[self.work.rows[pos]] = self.step[pos];
             }
@@ -401,16 +405,9 @@ impl ActiveSetSolver {
             for &e in &dependent_equalities {
                 let slack = self.slack(e);
                 if slack.abs() > PRIMAL_TOL {
-                    self.gram_with_set(e);
-                    let _ = self.work.append(e, &self.gram, 1.0);
-                    let sign = if slack < 0.0 { 1.0 } else { -1.0 };
-                    let mut y = vec![0.0; m];
-                    for p in 0..k {
-                        let r = self.work.rows[p];
-                        y[r] = -sign * self.work.coefficients[p] * self.scale[r];
-                    }
-                    y[e] = sign * self.scale[e];
-                    self.certificate = Some(y);
+                    // recomputes its coefficients over the equalities
+                    let _ = self.try_append(e);
+                    self.store_dependency_certificate(e, if slack < 0.0 { 1.0 } else { -1.0 });
                     return self.finish(SolveStatus::Infeasible, 0, start);
                 }
             }
@@ -422,8 +419,7 @@ impl ActiveSetSolver {
             if self.in_set[r] || self.is_equality[r] || self.zero_row[r] {
                 continue;
             }
-            self.gram_with_set(r);
-            if matches!(self.work.append(r, &self.gram, 1.0), Append::Added) {
+            if matches!(self.try_append(r), Append::Added) {
                 self.in_set[r] = true;
             }
         }
@@ -439,11 +435,7 @@ impl ActiveSetSolver {
             }
             iterations += 1;
             // λ* = argmin over λ_W: G_W λ* = −d_W with d_i = b_i + m_i·v.
-            let k = self.work.len();
-            for pos in 0..k {
-                self.step[pos] = -self.d[self.work.rows[pos]];
-            }
-            self.work.solve(&mut self.step[..k]);
+            let k = self.subspace_minimizer();
             let size = self.step[..k].iter().fold(0.0f64, |a, s| a.max(s.abs()));
             let negative = -DUAL_TOL * (1.0 + size);
             // Step back towards λ* until the first inequality multiplier reaches zero.

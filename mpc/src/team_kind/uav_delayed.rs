@@ -382,6 +382,7 @@ pub fn simulate_delayed_uav_team(
     positions.push(world.x.iter().map(|x| [x[0], x[1]]).collect());
     Ok(crate::uav_team::UavTeamRun {
         positions,
+        goals: s.goals.clone().unwrap_or_else(|| d.spec.goals.clone()),
         arrived_at: s.arrived_at.unwrap_or_default(),
         infeasible_at: run.infeasible_at,
         min_sample_separation: s.min_sample_separation.unwrap_or(f64::INFINITY),

@@ -17,6 +17,8 @@ pub struct UavTeamRun {
     pub positions: Vec<Vec<[f64; 2]>>,
     /// The step each UAV arrived at (`None`: not arrived).
     pub arrived_at: Vec<Option<usize>>,
+    /// Each UAV's goal at the end of the run (after the goal changes that took effect).
+    pub goals: Vec<[f64; 2]>,
     /// `(step, uav)` of the first infeasible problem.
     pub infeasible_at: Option<(usize, usize)>,
     /// Smallest `‖r_p − r_q‖∞` between UAVs both in the air, at the samples and between
@@ -64,6 +66,7 @@ pub fn simulate_uav_team(
     let mut run = UavTeamRun {
         positions: vec![xs.iter().map(|x| [x[0], x[1]]).collect()],
         arrived_at: vec![None; np],
+        goals: d.spec.goals.clone(),
         infeasible_at: None,
         min_sample_separation: f64::INFINITY,
         min_continuous_separation: f64::INFINITY,
@@ -205,6 +208,7 @@ pub fn simulate_uav_team(
             run.arrived_at[p] = Some(last);
         }
     }
+    run.goals = design.spec.goals.clone();
     Ok(run)
 }
 
