@@ -341,9 +341,121 @@ fn bad_input_fails_cleanly() {
         err.contains("dmpc-plant") && err.contains("not found"),
         "{err}"
     );
+    // issue 16 (7, 8): durations past a day, and a design that fails, are refused by
+    // the launcher with file, field and reason before any process starts (they were a
+    // child's panic, and a coordinator failure 3 s after the start)
+    let kicked = scenario_variant("six-mass.toml", &dir, &[("kick = 0.2", "kick = 5.0")]);
+    let cases: [(&[&str], &[&str]); 4] = [
+        (&["--pace-ms", "1e300"], &["--pace-ms", "at most", "1e300"]),
+        (&["--deadline-ms", "1e300"], &["--deadline-ms", "at most"]),
+        (
+            &["--coordinator-timeout-ms", "0"],
+            &["--coordinator-timeout-ms", "> 0"],
+        ),
+        (&[], &["design is not admissible", "(4.7) is empty"]),
+    ];
+    for (k, (flags, expected)) in cases.iter().enumerate() {
+        let o = dir.join(format!("range{k}"));
+        let file = if flags.is_empty() {
+            kicked.clone()
+        } else {
+            file.clone()
+        };
+        let mut args = vec!["run", file.to_str().unwrap(), "--out", o.to_str().unwrap()];
+        args.extend_from_slice(flags);
+        let out = dmpc(&args);
+        assert!(!out.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        for e in *expected {
+            assert!(err.contains(e) && err.contains(".toml"), "{args:?}: {err}");
+        }
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(
+            !o.join("pids.json").exists(),
+            "{args:?}: processes were started"
+        );
+    }
     assert!(
         processes_matching(dir.to_str().unwrap()).is_empty(),
         "processes left over"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 16 (6, 9): a second run into the folder a live run writes is refused (it
+/// deleted the first one's logs), the first run ends ok with every step logged, and
+/// `commands.json` holds absolute paths and the folder to start from, so a process
+/// restarts by hand from anywhere.
+#[test]
+fn a_live_runs_folder_is_its_own() {
+    let dir = temp_dir("out-lock");
+    let file = scenario("two-mass.toml");
+    let out = dir.join("run");
+    let first = spawn_dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "40",
+        "--pace-ms",
+        "25",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    pid_of(&out, "plant");
+    let second = dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!second.status.success());
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        err.contains("another dmpc run") && err.contains("--out"),
+        "{err}"
+    );
+    let s = summary_of(first);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["steps"], 40);
+    let commands: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(out.join("commands.json")).unwrap()).unwrap();
+    for c in &commands {
+        assert!(
+            Path::new(c["program"].as_str().unwrap()).is_absolute(),
+            "{c}"
+        );
+        assert!(Path::new(c["cwd"].as_str().unwrap()).is_absolute(), "{c}");
+        let args: Vec<&str> = c["args"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_str().unwrap())
+            .collect();
+        for flag in ["--scenario", "--out"] {
+            let i = args.iter().position(|a| *a == flag).expect(flag);
+            assert!(
+                Path::new(args[i + 1]).is_absolute(),
+                "{flag} {}",
+                args[i + 1]
+            );
+        }
+    }
+    // the lock is the launcher's: once it has ended the folder is free again
+    let again = dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -104,9 +104,12 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     // what the launcher needs: the name, the team size and the step's wall length
     let team = dmpc_scenario::load_team_run(&a.scenario, &a.flags.overrides())
         .map_err(|e| e.to_string())?;
-    // the message sizes follow from the team (no fixed limit); a design error shows here
+    // the message sizes follow from the team (no fixed limit)
     team.capacity()
         .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
+    // the design the processes will make, made once here first: its errors come now,
+    // with the file, not from a coordinator a few seconds after the start
+    dmpc_runtime::check_design(&a.scenario, &team).map_err(|e| e.to_string())?;
     let (name, np, period_ms) = (team.name().to_string(), team.size(), team.run().period_ms);
     let offsets = team.offsets_ms();
     let dir = bin_dir(a)?;
@@ -120,6 +123,10 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             missing.display()
         ));
     }
+    let bins: Vec<PathBuf> = bins
+        .iter()
+        .map(|b| std::fs::canonicalize(b).unwrap_or_else(|_| b.clone()))
+        .collect();
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_millis())
@@ -128,6 +135,12 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         PathBuf::from("runs").join(format!("{}-{}", folder_safe(&name), utc_stamp(stamp)))
     });
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    // absolute paths, so that commands.json restarts a process from any folder
+    let out = std::fs::canonicalize(&out)
+        .map_err(|e| format!("cannot resolve {}: {e}", out.display()))?;
+    let scenario = std::fs::canonicalize(&a.scenario)
+        .map_err(|e| format!("cannot resolve {}: {e}", a.scenario.display()))?;
+    let _lock = lock_out(&out)?;
     clear_previous_run(&out)?;
     let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
     let run = RunDir::new(&id)?;
@@ -139,7 +152,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     }
     let mut common: Vec<String> = vec![
         "--scenario".into(),
-        a.scenario.display().to_string(),
+        scenario.display().to_string(),
         "--run-id".into(),
         id.clone(),
         "--out".into(),
@@ -165,7 +178,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     // the exact commands, so that a user (or a test) can restart a process by hand
     let commands: Vec<serde_json::Value> = specs
         .iter()
-        .map(|(n, b, args)| serde_json::json!({"name": n, "program": b, "args": args}))
+        .map(|(n, b, args)| serde_json::json!({"name": n, "program": b, "args": args, "cwd": &out}))
         .collect();
     let _ = std::fs::write(
         out.join("commands.json"),
@@ -236,10 +249,53 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     } else {
         run_report::print_table(&out, &summary);
     }
-    match failure {
-        Some(f) => Err(f),
-        None => Ok(()),
+    if let Some(f) = failure {
+        return Err(f);
     }
+    // ok, or ok but degraded (dead agents stood in for, a lost coordinator flown
+    // around); anything else (e.g. incomplete) is a failed run
+    match summary["status"].as_str() {
+        Some(s) if s == "ok" || s.starts_with("ok,") => Ok(()),
+        s => Err(format!(
+            "run {}: {}",
+            out.display(),
+            s.unwrap_or("no status")
+        )),
+    }
+}
+
+/// The lock a live run holds on its `--out` folder (`.dmpc-run.lock`, an advisory
+/// `flock` that the kernel releases when the launcher exits, even by SIGKILL, so a
+/// stale lock never blocks a later run).
+struct OutLock {
+    _file: std::fs::File,
+}
+
+/// Takes the folder's lock, or says which live run holds it: two runs writing into one
+/// folder would delete each other's logs.
+fn lock_out(out: &Path) -> Result<OutLock, String> {
+    use std::io::Write;
+    use std::os::fd::AsRawFd;
+    let path = out.join(".dmpc-run.lock");
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&path)
+        .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    // SAFETY: flock on a file descriptor this function owns
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let holder = std::fs::read_to_string(&path).unwrap_or_default();
+        return Err(format!(
+            "{}: another dmpc run (launcher pid {}) is writing to this folder; wait for it to end or choose another --out",
+            out.display(),
+            holder.trim()
+        ));
+    }
+    let _ = file.set_len(0);
+    let _ = write!(file, "{}", std::process::id());
+    Ok(OutLock { _file: file })
 }
 
 /// A scenario name as one path component: characters other than `[A-Za-z0-9._-]` become
@@ -329,9 +385,11 @@ fn supervise(procs: &mut [Proc], out: &Path, grace: Duration) -> Option<String> 
             if let Ok(Some(status)) = p.child.try_wait() {
                 p.done = Some(status);
                 if !status.success() && (p.name == "plant" || p.name == "coordinator") {
-                    let msg = std::fs::read_to_string(out.join(format!("{}.stderr", p.name)))
-                        .unwrap_or_default();
-                    let msg = msg.lines().last().unwrap_or("").trim().to_string();
+                    let msg = dmpc_runtime::stop_reason(
+                        &p.name,
+                        &std::fs::read_to_string(out.join(format!("{}.stderr", p.name)))
+                            .unwrap_or_default(),
+                    );
                     failure.get_or_insert(format!(
                         "{} failed ({}){}",
                         p.name,

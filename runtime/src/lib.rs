@@ -66,6 +66,11 @@ pub struct RunFlags {
     /// `[solver] kind`; mass teams only).
     #[arg(long)]
     pub solver: Option<mpc::solver::SolverKind>,
+    /// How long agents and the plant wait for the coordinator (a token, a commit) before
+    /// they fly the candidate continuation without it, ms (default: `run.coordinator_timeout_ms`,
+    /// else the larger of 1 s and 2 × deadline × agents).
+    #[arg(long)]
+    pub coordinator_timeout_ms: Option<f64>,
 }
 
 impl RunFlags {
@@ -78,6 +83,7 @@ impl RunFlags {
             seed: self.seed,
             deadline_ms: self.deadline_ms,
             pace_ms: self.pace_ms,
+            coordinator_timeout_ms: self.coordinator_timeout_ms,
             solver: self.solver,
         }
     }
@@ -97,6 +103,10 @@ impl RunFlags {
         opt("--deadline-ms", self.deadline_ms.map(|v| v.to_string()));
         opt("--pace-ms", self.pace_ms.map(|v| v.to_string()));
         opt("--solver", self.solver.map(|v| v.to_string()));
+        opt(
+            "--coordinator-timeout-ms",
+            self.coordinator_timeout_ms.map(|v| v.to_string()),
+        );
         a
     }
 }
@@ -237,6 +247,39 @@ pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
     }
 }
 
+/// Designs the team as the processes will (the planners' kind and the true team)
+/// without starting anything: the launcher calls it before it spawns, so a design that
+/// fails (a disturbance too large for the sets, a UAV goal no plan reaches) is an error
+/// naming the file at once, not a coordinator failure seconds after the start.
+pub fn check_design(
+    path: &std::path::Path,
+    team: &TeamRun,
+) -> std::result::Result<(), ScenarioError> {
+    struct Planners;
+    impl WithPlanners for Planners {
+        type Out = ();
+        fn run<K: TeamKind>(self, _: K, _: &RunSettings, _: Sizes) -> Result<()> {
+            Ok(())
+        }
+    }
+    struct World;
+    impl WithPlant for World {
+        type Out = ();
+        fn run<T: TrueTeam>(self, _: T, _: &RunSettings, _: Sizes) -> Result<()> {
+            Ok(())
+        }
+    }
+    with_planners(team, Planners)
+        .and_then(|()| with_plant(team, World))
+        .map_err(|e| match e {
+            Failure::Scenario(s) => s,
+            other => ScenarioError::Design {
+                file: path.to_path_buf(),
+                reason: other.to_string(),
+            },
+        })
+}
+
 /// Algorithm 4.1 in one process, lockstep, for the team the scenario describes, with the
 /// kind and the true team the processes build: what a lockstep run of the processes
 /// reproduces bit for bit (the agents' solver limits included).
@@ -303,6 +346,7 @@ pub fn process_main(
         eprintln!("{name}: {e}");
         return std::process::ExitCode::FAILURE;
     }
+    report_panics(name);
     match body() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -315,10 +359,77 @@ pub fn process_main(
     }
 }
 
+/// A panic (a defect, never bad input) still says what happened: its message and place
+/// go to the event log as a `failure` and to stderr as one line `<name>: panicked at …`,
+/// which is what the launcher reports (not Rust's `RUST_BACKTRACE` note after it).
+fn report_panics(name: &str) {
+    let name = name.to_string();
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "(no message)".into());
+        let place = info
+            .location()
+            .map(|l| format!(" at {}:{}", l.file(), l.line()))
+            .unwrap_or_default();
+        let reason = format!("panicked{place}: {msg}");
+        events::emit(&events::Event::Failure {
+            reason: reason.clone(),
+        });
+        default(info);
+        eprintln!("{name}: {reason}");
+    }));
+}
+
+/// The line of a process's stderr that says why it stopped: its own last `<name>: …`
+/// line (an error or a panic, see [`process_main`]), else its last line.
+pub fn stop_reason(name: &str, stderr: &str) -> String {
+    let own = format!("{name}: ");
+    stderr
+        .lines()
+        .rev()
+        .find(|l| l.starts_with(&own))
+        .map(|l| l[own.len()..].to_string())
+        .or_else(|| {
+            stderr
+                .lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
+        .unwrap_or_default()
+        .trim()
+        .to_string()
+}
+
 /// The clock's name as the scenario spells it.
 pub fn clock_name(c: Clock) -> &'static str {
     match c {
         Clock::Lockstep => "lockstep",
         Clock::Realtime => "realtime",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stop_reason;
+
+    #[test]
+    fn a_stop_reason_is_the_processs_own_line() {
+        let panicked = "thread 'main' panicked at plant/src/main.rs:3:5:\n\
+                        cannot convert float seconds to Duration\n\
+                        note: run with `RUST_BACKTRACE=1` environment variable to display a backtrace\n\
+                        plant: panicked at plant/src/main.rs:3: cannot convert float seconds to Duration\n";
+        assert_eq!(
+            stop_reason("plant", panicked),
+            "panicked at plant/src/main.rs:3: cannot convert float seconds to Duration"
+        );
+        assert_eq!(stop_reason("agent-1", "agent-1: no plan\n"), "no plan");
+        assert_eq!(stop_reason("plant", "something else\n\n"), "something else");
+        assert_eq!(stop_reason("plant", ""), "");
     }
 }

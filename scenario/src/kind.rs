@@ -2,7 +2,7 @@
 //! team scenarios that the launcher and every runtime process use.
 
 use crate::scenario::{read, ScenarioError};
-use crate::team_scenario::{self, Clock, RunSettings, TeamLoaded};
+use crate::team_scenario::{self, check_duration, Clock, RunSettings, TeamLoaded, MAX_DURATION_MS};
 use crate::uav_scenario::{self, UavLoaded};
 use std::path::Path;
 
@@ -122,6 +122,8 @@ pub struct RunOverrides {
     pub seed: Option<u64>,
     pub deadline_ms: Option<f64>,
     pub pace_ms: Option<f64>,
+    /// How long to wait for the coordinator before flying without it, ms.
+    pub coordinator_timeout_ms: Option<f64>,
     /// The subproblems' solver (QP teams only).
     pub solver: Option<mpc::solver::SolverKind>,
 }
@@ -169,16 +171,17 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
         run.seed = s;
     }
     if let Some(d) = o.deadline_ms {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(flag("--deadline-ms", format!("must be > 0, got {d}")));
-        }
+        check_duration(d, false, MAX_DURATION_MS).map_err(|r| flag("--deadline-ms", r))?;
         run.deadline_ms = d;
     }
     if let Some(p) = o.pace_ms {
-        if !(p.is_finite() && p >= 0.0) {
-            return Err(flag("--pace-ms", format!("must be >= 0, got {p}")));
-        }
+        check_duration(p, true, MAX_DURATION_MS).map_err(|r| flag("--pace-ms", r))?;
         run.pace_ms = p;
+    }
+    if let Some(t) = o.coordinator_timeout_ms {
+        check_duration(t, false, MAX_DURATION_MS)
+            .map_err(|r| flag("--coordinator-timeout-ms", r))?;
+        run.coordinator_timeout_ms = Some(t);
     }
     if let Some(kind) = o.solver {
         match &mut loaded {

@@ -66,6 +66,9 @@ pub struct RunFile {
     /// Algorithm 4.2 (thesis Section 4.8): when each subsystem measures and how long it
     /// may compute before its control applies.
     pub timing: Option<TimingFile>,
+    /// How long agents and the plant wait for the coordinator before they fly the
+    /// candidate continuation without it, ms (default: see `RunSettings::coordinator_timeout`).
+    pub coordinator_timeout_ms: Option<f64>,
 }
 
 /// `[run.timing]`: per subsystem, the measurement offset `t_p` and the computation
@@ -178,6 +181,7 @@ impl Default for RunFile {
             reorder: Vec::new(),
             pace_ms: 0.0,
             timing: None,
+            coordinator_timeout_ms: None,
         }
     }
 }
@@ -194,6 +198,22 @@ pub struct RunSettings {
     /// `(step, order)`, ascending in step.
     pub reorder: Vec<(usize, Vec<usize>)>,
     pub pace_ms: f64,
+    /// How long agents and the plant wait for the coordinator before they call it lost
+    /// and fly the candidate continuation (ms); `None`: [`RunSettings::coordinator_timeout`].
+    pub coordinator_timeout_ms: Option<f64>,
+}
+
+impl RunSettings {
+    /// How long the agents and the plant wait for a token or a commit before they call
+    /// the coordinator lost (a dead coordinator's pid is noticed sooner): the setting,
+    /// else 1 s or twice the longest a step can take with every agent at its deadline,
+    /// whichever is longer, so that slow agents never look like a lost coordinator.
+    pub fn coordinator_timeout(&self, subsystems: usize) -> std::time::Duration {
+        let ms = self
+            .coordinator_timeout_ms
+            .unwrap_or_else(|| (2.0 * self.deadline_ms * subsystems as f64).max(1000.0));
+        std::time::Duration::from_secs_f64(ms.min(MAX_DURATION_MS) / 1e3)
+    }
 }
 
 /// The team of Algorithm 4.2 that `[run.timing]` describes.
@@ -570,20 +590,22 @@ pub(crate) fn run_settings(
     default_seed: u64,
     np: usize,
 ) -> Result<RunSettings, ScenarioError> {
-    for (field, v) in [
-        ("run.period_ms", r.period_ms),
-        ("run.deadline_ms", r.deadline_ms),
-        ("run.startup_timeout_s", r.startup_timeout_s),
+    for (field, v, max) in [
+        ("run.period_ms", r.period_ms, MAX_DURATION_MS),
+        ("run.deadline_ms", r.deadline_ms, MAX_DURATION_MS),
+        (
+            "run.startup_timeout_s",
+            r.startup_timeout_s,
+            MAX_DURATION_MS / 1e3,
+        ),
     ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(cx.err(field, format!("must be finite and > 0, got {v}")));
-        }
+        check_duration(v, false, max).map_err(|reason| cx.err(field, reason))?;
     }
-    if !(r.pace_ms.is_finite() && r.pace_ms >= 0.0) {
-        return Err(cx.err(
-            "run.pace_ms",
-            format!("must be finite and >= 0, got {}", r.pace_ms),
-        ));
+    check_duration(r.pace_ms, true, MAX_DURATION_MS)
+        .map_err(|reason| cx.err("run.pace_ms", reason))?;
+    if let Some(t) = r.coordinator_timeout_ms {
+        check_duration(t, false, MAX_DURATION_MS)
+            .map_err(|reason| cx.err("run.coordinator_timeout_ms", reason))?;
     }
     let steps = r.steps.unwrap_or(default_steps);
     if steps == 0 {
@@ -617,5 +639,39 @@ pub(crate) fn run_settings(
         startup_timeout_s: r.startup_timeout_s,
         reorder,
         pace_ms: r.pace_ms,
+        coordinator_timeout_ms: r.coordinator_timeout_ms,
     })
+}
+
+/// The longest wall time a `[run]` setting may ask for (one day, in ms): longer ones
+/// are mistakes, and durations near the limits of the clock types would overflow.
+pub const MAX_DURATION_MS: f64 = 86_400_000.0;
+
+/// A number as a person reads it back: `1e300`, not three hundred digits.
+fn readable(v: f64) -> String {
+    if v.is_finite() && v.abs() >= 1e12 {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
+/// A duration setting: finite, > 0 (or >= 0 when `zero_ok`) and at most `max`; the
+/// reason when it is not.
+pub fn check_duration(v: f64, zero_ok: bool, max: f64) -> Result<(), String> {
+    let low_ok = if zero_ok { v >= 0.0 } else { v > 0.0 };
+    if !(v.is_finite() && low_ok) {
+        return Err(format!(
+            "must be finite and {} 0, got {}",
+            if zero_ok { ">=" } else { ">" },
+            readable(v)
+        ));
+    }
+    if v > max {
+        return Err(format!(
+            "must be at most {max} (one day), got {}",
+            readable(v)
+        ));
+    }
+    Ok(())
 }
