@@ -12,7 +12,10 @@
 //!   `commands.json`: it rejoins and plans again itself;
 //! - agents that always miss the deadline: every step runs on stand-ins, still feasible;
 //! - two runs at once in their own namespaces: equal to each other and to in process;
-//! - a process paused (SIGSTOP/SIGCONT) carries on, and the run is unchanged.
+//! - a process paused (SIGSTOP/SIGCONT) carries on, and the run is unchanged;
+//! - SIGKILL the coordinator: the agents fly their candidate continuations to the end
+//!   with no violation; with `--restart coordinator` a new one resumes from their
+//!   standing plans and every agent plans again.
 
 use dmpc_runtime::events::Event;
 use dmpc_scenario::team_scenario::Clock;
@@ -246,6 +249,155 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
         assert!(after.iter().all(|&k| k > restarted_at), "{name}: {after:?}");
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// The last step the plant refereed (it runs on when the coordinator does not).
+fn plant_step(dir: &Path) -> i64 {
+    refereed(dir).last().map_or(-1, |r| r.step as i64)
+}
+
+/// Issue 16 (4): the coordinator is not a single point of failure. SIGKILL it: the
+/// plant notices (its pid), the agents fly their candidate continuations (Theorem 4.1:
+/// together they stay feasible) and the plant referees to the end, 0 violations, the
+/// summary saying when and for how many steps. With `--restart coordinator` the
+/// launcher starts a new one, which resumes from the agents' standing plans (no
+/// centralized solve) and every agent plans again.
+#[test]
+fn a_killed_coordinator_is_flown_around_and_resumed() {
+    for kind in kinds() {
+        for restart in [false, true] {
+            let name = format!("{} (restart {restart})", kind.name);
+            let dir = temp_dir(&format!(
+                "conf-coord-{}-{restart}",
+                kind.name.replace(' ', "-")
+            ));
+            let steps = kind.fault_steps.to_string();
+            let file = kind.fault_file.to_str().unwrap();
+            let mut args = run_args(&kind, file, &steps, dir.to_str().unwrap());
+            args.extend(["--pace-ms", kind.pace_ms, "--clock", "lockstep"]);
+            if restart {
+                args.extend(["--restart", "coordinator"]);
+            }
+            let launcher = spawn_dmpc(&args);
+            let coordinator = pid_of(&dir, "coordinator");
+            wait_until("the kill step", Duration::from_secs(120), || {
+                plant_step(&dir) >= kind.kill_after
+            });
+            // SAFETY: a signal to a process of this test's run.
+            assert_eq!(unsafe { libc::kill(coordinator, libc::SIGKILL) }, 0);
+            let s = summary_of(launcher);
+            assert_eq!(s["infeasible_subproblems"], 0, "{name}: {s}");
+            assert_eq!(s["true_violations"], 0, "{name}: {s}");
+            let status = s["status"].as_str().unwrap();
+            assert!(
+                status.starts_with("ok, degraded") && status.contains("coordinator was lost"),
+                "{name}: {s}"
+            );
+            let c = &s["coordinator"];
+            let lost_at = c["lost"][0]["step"].as_i64().unwrap();
+            assert!(lost_at > kind.kill_after, "{name}: {s}");
+            assert!(
+                c["lost"][0]["reason"].as_str().unwrap().contains("gone"),
+                "{name}: {s}"
+            );
+            let uncoordinated = c["uncoordinated_steps"].as_u64().unwrap();
+            assert!(uncoordinated >= 1, "{name}: {s}");
+            assert!(
+                c["continuations"].as_u64().unwrap() >= uncoordinated,
+                "{name}: {s}"
+            );
+            if let Some(u) = s.get("uav_team").filter(|u| !u.is_null()) {
+                assert_eq!(u["separation_violations"], 0, "{name}: {s}");
+                assert_eq!(u["limit_violations"], 0, "{name}: {s}");
+                assert_eq!(u["reached_goal"], u["uavs"], "{name}: {s}");
+            } else {
+                assert_eq!(s["steps"], kind.fault_steps, "{name}: {s}");
+            }
+            if !restart {
+                assert!(c["resumed"].as_array().unwrap().is_empty(), "{name}: {s}");
+                // flown to the end without a coordinator
+                assert_eq!(
+                    uncoordinated as i64,
+                    s["steps"].as_i64().unwrap() - lost_at,
+                    "{name}: {s}"
+                );
+            } else {
+                assert_eq!(s["restarts"].as_array().unwrap().len(), 1, "{name}: {s}");
+                let resumed = c["resumed"].as_array().unwrap();
+                if resumed.is_empty() {
+                    // a UAV mission may end before the new coordinator is up
+                    assert!(!s["uav_team"].is_null(), "{name}: never resumed: {s}");
+                    continue;
+                }
+                let at = resumed[0]["step"].as_i64().unwrap();
+                assert_eq!(uncoordinated as i64, at - lost_at, "{name}: {s}");
+                // no new centralized solve: one initial solve in the whole log
+                let initial = events(&dir, "coordinator")
+                    .iter()
+                    .filter(|e| matches!(e, Event::Initial { .. }))
+                    .count();
+                assert_eq!(initial, 1, "{name}");
+                // the agents planned again themselves after the resume
+                for p in 0..s["agents"].as_u64().unwrap() as usize {
+                    let again = own_hops(&dir, p).into_iter().any(|k| k >= at);
+                    let flying = s["uav_team"].is_null()
+                        || s["uav_team"]["arrived_at"][p]
+                            .as_i64()
+                            .is_some_and(|a| a > at + 1);
+                    assert!(
+                        !flying || again,
+                        "{name}: agent {p} never planned after step {at}: {s}"
+                    );
+                }
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+}
+
+/// Issue 16 (1, 4): a coordinator paused past the coordinator timeout is flown around
+/// like a dead one, and once it runs again it notices the plant went on without it and
+/// resumes the run itself (no restart).
+#[test]
+fn a_coordinator_paused_past_the_timeout_resumes_the_run() {
+    let dir = temp_dir("conf-coord-pause");
+    let file = scenario("six-mass.toml");
+    let launcher = spawn_dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "120",
+        "--pace-ms",
+        "20",
+        "--coordinator-timeout-ms",
+        "400",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    let coordinator = pid_of(&dir, "coordinator");
+    wait_until("step 10", Duration::from_secs(60), || {
+        plant_step(&dir) >= 10
+    });
+    // SAFETY: signals to a process of this test's run.
+    assert_eq!(unsafe { libc::kill(coordinator, libc::SIGSTOP) }, 0);
+    std::thread::sleep(Duration::from_millis(1200));
+    assert_eq!(unsafe { libc::kill(coordinator, libc::SIGCONT) }, 0);
+    let s = summary_of(launcher);
+    assert_eq!(s["true_violations"], 0, "{s}");
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    assert_eq!(s["steps"], 120, "{s}");
+    let c = &s["coordinator"];
+    assert!(
+        c["lost"][0]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("no commit"),
+        "{s}"
+    );
+    assert_eq!(c["resumed"][0]["pid"], coordinator, "{s}");
+    assert!(s["restarts"].as_array().unwrap().is_empty(), "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Issue 16 (1): SIGSTOP for 0.3 s then SIGCONT — the coordinator, then an agent, then

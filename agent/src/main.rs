@@ -88,11 +88,31 @@ impl AgentPorts {
         Ok(())
     }
 
-    fn shutdown_asked(&self) -> Result<bool> {
-        let mut stop = false;
-        drain(&self.control, |m| stop |= m.kind == CONTROL_SHUTDOWN)?;
-        Ok(stop)
+    /// Reads the control messages: a shutdown, and the pid of a coordinator that
+    /// started or resumed the run.
+    fn control(&self) -> Result<Control> {
+        let mut c = Control::default();
+        drain(&self.control, |m| match m.kind {
+            CONTROL_SHUTDOWN => c.shutdown = true,
+            CONTROL_START => c.coordinator = Some(m.pid),
+            CONTROL_RESUME => {
+                c.coordinator = Some(m.pid);
+                c.resume = true;
+            }
+            _ => {}
+        })?;
+        Ok(c)
     }
+}
+
+/// What the control messages said.
+#[derive(Default)]
+struct Control {
+    shutdown: bool,
+    /// The coordinator that sequences the run (from its start or resume).
+    coordinator: Option<u32>,
+    /// A coordinator takes the run over: publish the standing plan.
+    resume: bool,
 }
 
 /// A plan received from subsystem q: what the others read of it, and for our own
@@ -146,6 +166,16 @@ impl<K: TeamKind> Store<K> {
         }
     }
 
+    /// Our own newest plan that the coordinator made (an initial plan or a stand-in),
+    /// with its step.
+    fn coordinators_own(&self) -> Option<(u64, &Held<K::Plan>)> {
+        self.lists[self.p]
+            .iter()
+            .filter(|r| r.source == SOURCE_COORDINATOR)
+            .filter_map(|r| r.own.as_ref().map(|h| (r.step, h)))
+            .max_by_key(|(s, _)| *s)
+    }
+
     fn find(&self, q: usize, step: u64, source: u32) -> Result<&Received<K>> {
         self.lists[q]
             .iter()
@@ -156,6 +186,90 @@ impl<K: TeamKind> Store<K> {
                 ))
             })
     }
+}
+
+/// How often an agent says hello when nothing else happens (so a coordinator that
+/// restarts finds it).
+const HEARTBEAT: Duration = Duration::from_millis(250);
+
+/// When the agent flies without its coordinator (issue 16): the plant says the step is
+/// not coordinated, or the coordinator's pid is gone, or no token came within the
+/// coordinator timeout of the measurement.
+struct Lost {
+    coordinator: Option<u32>,
+    timeout: Duration,
+    /// The newest measured step not planned yet, and when it was first seen.
+    waiting: Option<(u64, Instant)>,
+}
+
+impl Lost {
+    /// The measurement to fly a continuation from now, if any; `planned`: the last
+    /// step a plan of ours counts for (none before the initial plans: nothing to
+    /// continue from).
+    fn due<'m>(
+        &mut self,
+        measured: &'m [Measurement],
+        planned: Option<u64>,
+    ) -> Option<&'m Measurement> {
+        let last = planned?;
+        let m = measured
+            .iter()
+            .filter(|m| m.step > last)
+            .max_by_key(|m| m.step)?;
+        if !m.coordinated {
+            return Some(m);
+        }
+        let since = match self.waiting {
+            Some((s, t)) if s == m.step => t,
+            _ => {
+                self.waiting = Some((m.step, Instant::now()));
+                Instant::now()
+            }
+        };
+        let gone = self
+            .coordinator
+            .is_some_and(|pid| !runs::process_alive(pid));
+        (gone || since.elapsed() > self.timeout).then_some(m)
+    }
+}
+
+/// The plan that counts for us: our own newest, or the coordinator's for us (a
+/// stand-in that replaced a late plan, an initial plan) when it is as new.
+fn standing<'a, K: TeamKind>(
+    own: &'a Option<(u64, Held<K::Plan>)>,
+    store: &'a Store<K>,
+) -> Option<(u64, &'a Held<K::Plan>)> {
+    let mine = own.as_ref().map(|(s, h)| (*s, h));
+    match (mine, store.coordinators_own()) {
+        (Some(a), Some(b)) => Some(if b.0 >= a.0 { b } else { a }),
+        (a, b) => a.or(b),
+    }
+}
+
+/// Publishes `held` as our plan of step `step` (no token: a continuation, or the
+/// standing plan a resuming coordinator asks for).
+fn publish_plan<K: TeamKind>(
+    ports: &AgentPorts,
+    kind: &K,
+    p: usize,
+    step: u64,
+    status: u32,
+    held: &Held<K::Plan>,
+) -> Result<()> {
+    let record = kind.encode(p, &held.plan, &held.from);
+    let meta = PlanMeta {
+        step,
+        subsystem: p as u32,
+        source: SOURCE_AGENT,
+        status,
+        token_sent_ns: 0,
+        woke_ns: 0,
+        solve_ns: 0,
+    };
+    send_slice(&ports.plan_pub, plan_len(&record), |h, s| {
+        write_plan(h, s, meta, &record)
+    })?;
+    Ok(())
 }
 
 impl WithPlanners for &Cli {
@@ -219,17 +333,41 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
     let mut last_estimate: Option<(u64, DVector<f64>)> = None;
     let mut last_step: Option<u64> = None;
     let mut ids = Vec::new();
+    let mut lost = Lost {
+        coordinator: None,
+        timeout: run.coordinator_timeout(np),
+        waiting: None,
+    };
+    let mut last_hello = Instant::now();
     loop {
-        wait(&ports.wake, mode, Duration::from_millis(250), &mut ids)?;
+        wait(&ports.wake, mode, Duration::from_millis(100), &mut ids)?;
         // the token hop ends when the token's event wakes us; a token found after a
         // timeout is stamped when found
         let mut woke_ns = now_ns();
-        if ids.is_empty() {
+        if last_hello.elapsed() >= HEARTBEAT {
             ports.heartbeat(p)?;
+            last_hello = Instant::now();
         }
-        if ports.shutdown_asked()? {
+        let ctl = ports.control()?;
+        if ctl.shutdown {
             emit(&Event::Shutdown { step: last_step });
             return Ok(());
+        }
+        if ctl.coordinator.is_some() {
+            lost.coordinator = ctl.coordinator;
+        }
+        if ctl.resume {
+            // a coordinator takes the run over from everyone's standing plan
+            for s in &ports.plans {
+                drain_slice(s, |h, v| store.remember(&kind, h, v))?;
+            }
+            if let Some((step, held)) = standing(&own, &store) {
+                let (step, held) = (step, held.clone());
+                publish_plan(&ports, &kind, p, step, STATUS_CONTINUATION, &held)?;
+                notify(&ports.coord, agent_event(p))?;
+                own = Some((step, held));
+            }
+            lost.waiting = None;
         }
         if !dmpc_runtime::watched_alive(c) {
             return Err(Failure::LauncherGone);
@@ -241,7 +379,64 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 tok = Some(t);
             }
         })?;
-        let Some(tok) = tok else { continue };
+        let Some(tok) = tok else {
+            // no token: without a coordinator, fly the candidate continuation
+            for s in &ports.plans {
+                drain_slice(s, |h, v| store.remember(&kind, h, v))?;
+            }
+            // the last step planned: ours, or the coordinator's initial plan (step 0)
+            let planned = last_step.or_else(|| store.coordinators_own().map(|(s, _)| s));
+            let Some(m) = lost.due(&measured, planned) else {
+                continue;
+            };
+            let k = m.step;
+            let changes = kind.sync_to(k as usize)?;
+            if changes.reordered {
+                planner = kind.planner(p)?;
+            }
+            let x = kind.estimate(p, &m.z, &m.u_in_force);
+            let previous = standing(&own, &store)
+                .filter(|_| !changes.moved.contains(&p))
+                .map(|(_, h)| h.clone());
+            let cont = match &previous {
+                Some(h) => kind.continuation(p, &x, h)?,
+                None => None,
+            };
+            emit(&Event::Continued {
+                step: k,
+                subsystem: p,
+                none: cont.is_none(),
+            });
+            if let Some(plan) = cont {
+                let held = Held {
+                    plan,
+                    from: x.clone(),
+                };
+                // the plan before the command: when the plant moves on, every plan of
+                // the step is out (a resuming coordinator reads them)
+                publish_plan(&ports, &kind, p, k, STATUS_CONTINUATION, &held)?;
+                send_command(
+                    &ports.cmd_pub,
+                    k,
+                    p,
+                    SOURCE_AGENT,
+                    kind.first_input(&held.plan),
+                    kind.leaves(&held.plan),
+                )?;
+                notify(&ports.plant, EVENT_COMMAND)?;
+                own = Some((k, held));
+                last_estimate = Some((k, x));
+            }
+            last_step = Some(k);
+            lost.waiting = None;
+            if k + 1 >= run.steps as u64 {
+                // the plant ends after this step and nobody is left to say so
+                emit(&Event::Shutdown { step: last_step });
+                return Ok(());
+            }
+            continue;
+        };
+        lost.waiting = None;
         if last_step.is_some_and(|s| tok.step <= s) {
             continue;
         }
@@ -272,7 +467,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                     until.saturating_duration_since(Instant::now()),
                     &mut more,
                 )?;
-                if ports.shutdown_asked()? {
+                if ports.control()?.shutdown {
                     emit(&Event::Shutdown { step: last_step });
                     return Ok(());
                 }

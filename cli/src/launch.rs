@@ -77,7 +77,25 @@ pub struct RunArgs {
     /// Print summary.json.
     #[arg(long)]
     pub json: bool,
+    /// Restart processes that are killed (by a signal) during the run: `coordinator`
+    /// (it resumes from the agents' standing plans), `agents` (each rejoins from its
+    /// standing plan), or both, comma-separated. Without it a killed coordinator is
+    /// flown around (the agents' candidate continuations) to the end, a killed agent
+    /// is stood in for.
+    #[arg(long, value_delimiter = ',')]
+    pub restart: Vec<Restart>,
 }
+
+/// Which killed processes `dmpc run --restart` starts again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Restart {
+    Coordinator,
+    Agents,
+}
+
+/// At most this many restarts in one run (a process killed over and over is a
+/// problem to report, not to hide).
+const MAX_RESTARTS: usize = 100;
 
 struct Proc {
     name: String,
@@ -85,6 +103,55 @@ struct Proc {
     done: Option<std::process::ExitStatus>,
     /// Stopped by the launcher after the grace period (not a failure of its own).
     killed: bool,
+}
+
+/// How to start one of the run's processes (again).
+struct Spec {
+    name: String,
+    program: PathBuf,
+    args: Vec<String>,
+}
+
+impl Spec {
+    /// Starts it, its stderr appended to `<out>/<name>.stderr`, dying with the launcher.
+    fn spawn(&self, out: &Path) -> Result<Proc, String> {
+        let path = out.join(format!("{}.stderr", self.name));
+        let stderr = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| format!("cannot create log {}: {e}", path.display()))?;
+        let mut cmd = Command::new(&self.program);
+        cmd.args(&self.args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(stderr);
+        die_with_launcher(&mut cmd);
+        let child = cmd
+            .spawn()
+            .map_err(|e| format!("cannot start {}: {e}", self.program.display()))?;
+        Ok(Proc {
+            name: self.name.clone(),
+            child,
+            done: None,
+            killed: false,
+        })
+    }
+}
+
+/// Writes `<out>/pids.json` whole at once (the coordinator reads it while it waits for
+/// everyone).
+fn write_pids(out: &Path, procs: &[Proc]) {
+    let pids: serde_json::Value = procs
+        .iter()
+        .filter(|p| p.done.is_none())
+        .map(|p| (p.name.clone(), serde_json::json!(p.child.id())))
+        .collect::<serde_json::Map<_, _>>()
+        .into();
+    let tmp = out.join(format!("{}.tmp", dmpc_runtime::PIDS_FILE));
+    if std::fs::write(&tmp, pids.to_string()).is_ok() {
+        let _ = std::fs::rename(&tmp, out.join(dmpc_runtime::PIDS_FILE));
+    }
 }
 
 fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
@@ -161,24 +228,36 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         std::process::id().to_string(),
     ];
     common.extend(a.flags.to_args());
-    let mut specs: Vec<(String, &PathBuf, Vec<String>)> = vec![
-        ("plant".into(), &bins[0], common.clone()),
-        ("coordinator".into(), &bins[1], common.clone()),
+    let mut specs = vec![
+        Spec {
+            name: "plant".into(),
+            program: bins[0].clone(),
+            args: common.clone(),
+        },
+        Spec {
+            name: "coordinator".into(),
+            program: bins[1].clone(),
+            args: common.clone(),
+        },
     ];
     for p in 0..np {
         let mut args = common.clone();
         args.extend(["--subsystem".into(), p.to_string()]);
-        specs.push((format!("agent-{p}"), &bins[2], args));
+        specs.push(Spec {
+            name: format!("agent-{p}"),
+            program: bins[2].clone(),
+            args,
+        });
     }
     if a.spin {
         for s in specs.iter_mut().skip(1) {
-            s.2.push("--spin".into());
+            s.args.push("--spin".into());
         }
     }
     // the exact commands, so that a user (or a test) can restart a process by hand
     let commands: Vec<serde_json::Value> = specs
         .iter()
-        .map(|(n, b, args)| serde_json::json!({"name": n, "program": b, "args": args, "cwd": &out}))
+        .map(|s| serde_json::json!({"name": s.name, "program": s.program, "args": s.args, "cwd": &out}))
         .collect();
     let _ = std::fs::write(
         out.join("commands.json"),
@@ -186,48 +265,28 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     );
     let mut procs: Vec<Proc> = Vec::new();
     catch_stop_signals();
-    for (name, bin, args) in &specs {
-        let stderr = match std::fs::File::create(out.join(format!("{name}.stderr"))) {
-            Ok(f) => f,
+    for spec in &specs {
+        match spec.spawn(&out) {
+            Ok(p) => procs.push(p),
             Err(e) => {
                 stop_all(&mut procs);
                 run.remove();
-                return Err(format!("cannot create log in {}: {e}", out.display()));
-            }
-        };
-        let mut cmd = Command::new(bin);
-        cmd.args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(stderr);
-        die_with_launcher(&mut cmd);
-        match cmd.spawn() {
-            Ok(child) => procs.push(Proc {
-                name: name.clone(),
-                child,
-                done: None,
-                killed: false,
-            }),
-            Err(e) => {
-                stop_all(&mut procs);
-                run.remove();
-                return Err(format!("cannot start {}: {e}", bin.display()));
+                return Err(e);
             }
         }
     }
-    let pids: serde_json::Value = procs
-        .iter()
-        .map(|p| (p.name.clone(), serde_json::json!(p.child.id())))
-        .collect::<serde_json::Map<_, _>>()
-        .into();
-    // written whole at once (the coordinator reads it while it waits for everyone)
-    let tmp = out.join(format!("{}.tmp", dmpc_runtime::PIDS_FILE));
-    if std::fs::write(&tmp, pids.to_string()).is_ok() {
-        let _ = std::fs::rename(&tmp, out.join(dmpc_runtime::PIDS_FILE));
-    }
+    write_pids(&out, &procs);
     // the plant may settle the last step up to a period after the coordinator is done
     let grace = Duration::from_secs(3).max(Duration::from_secs_f64(2.0 * period_ms / 1e3));
-    let failure = supervise(&mut procs, &out, grace);
+    let mut sup = Supervisor {
+        specs: &specs,
+        out: &out,
+        grace,
+        restart: &a.restart,
+        restarts: Vec::new(),
+    };
+    let failure = sup.supervise(&mut procs);
+    let restarts = std::mem::take(&mut sup.restarts);
     run.remove();
     let mut summary = run_report::summarize(&out)?;
     let died: Vec<String> = procs
@@ -240,6 +299,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     summary["stale_runs_removed"] = serde_json::json!(stale.len());
     summary["timing"] = serde_json::json!(offsets);
     summary["processes_failed"] = serde_json::json!(died);
+    summary["restarts"] = serde_json::json!(restarts);
     if let Some(f) = &failure {
         summary["status"] = serde_json::json!(f);
     }
@@ -361,33 +421,70 @@ fn clear_previous_run(out: &Path) -> Result<(), String> {
     Ok(())
 }
 
-/// Waits for the processes. The coordinator's exit ends the run; a plant or
-/// coordinator failure stops everyone; a dead agent does not (the coordinator stands in
-/// for it); SIGINT or SIGTERM to the launcher stops everyone (the summary of the steps
-/// run so far is still written). Returns the failure, if any.
-fn supervise(procs: &mut [Proc], out: &Path, grace: Duration) -> Option<String> {
-    let mut failure = None;
-    let mut ended_at: Option<Instant> = None;
-    loop {
-        let sig = STOP_SIGNAL.load(Ordering::SeqCst);
-        if sig != 0 {
-            stop_all(procs);
-            let name = if sig == libc::SIGINT {
-                "SIGINT"
-            } else {
-                "SIGTERM"
-            };
-            return Some(format!(
-                "interrupted by {name}: the team was stopped; this summary covers the steps run until then"
-            ));
-        }
-        for p in procs.iter_mut().filter(|p| p.done.is_none()) {
-            if let Ok(Some(status)) = p.child.try_wait() {
+/// Watches the run's processes and applies the restart policy.
+struct Supervisor<'a> {
+    specs: &'a [Spec],
+    out: &'a Path,
+    grace: Duration,
+    restart: &'a [Restart],
+    /// `{process, at_s, pid}` of every restart.
+    restarts: Vec<serde_json::Value>,
+}
+
+impl Supervisor<'_> {
+    /// Waits for the processes. The coordinator's exit ends the run, and so does the
+    /// plant's once no coordinator runs (a killed coordinator is flown around: the
+    /// agents' candidate continuations, refereed by the plant). A plant failure, or a
+    /// coordinator that exits with an error, stops everyone; a dead agent does not (the
+    /// coordinator stands in for it). Killed processes are started again as `--restart`
+    /// says. SIGINT or SIGTERM to the launcher stops everyone (the summary of the steps
+    /// run so far is still written). Returns the failure, if any.
+    fn supervise(&mut self, procs: &mut Vec<Proc>) -> Option<String> {
+        use std::os::unix::process::ExitStatusExt;
+        let mut failure = None;
+        let mut ended_at: Option<Instant> = None;
+        let started = Instant::now();
+        loop {
+            let sig = STOP_SIGNAL.load(Ordering::SeqCst);
+            if sig != 0 {
+                stop_all(procs);
+                let name = if sig == libc::SIGINT {
+                    "SIGINT"
+                } else {
+                    "SIGTERM"
+                };
+                return Some(format!(
+                    "interrupted by {name}: the team was stopped; this summary covers the steps run until then"
+                ));
+            }
+            let mut again = Vec::new();
+            for (i, p) in procs
+                .iter_mut()
+                .enumerate()
+                .filter(|(_, p)| p.done.is_none())
+            {
+                let Ok(Some(status)) = p.child.try_wait() else {
+                    continue;
+                };
                 p.done = Some(status);
-                if !status.success() && (p.name == "plant" || p.name == "coordinator") {
+                if status.success() {
+                    continue;
+                }
+                let killed = status.signal().is_some();
+                let policy = if p.name == "coordinator" {
+                    Some(Restart::Coordinator)
+                } else if p.name.starts_with("agent-") {
+                    Some(Restart::Agents)
+                } else {
+                    None
+                };
+                if killed && ended_at.is_none() && policy.is_some_and(|r| self.restart.contains(&r))
+                {
+                    again.push(i);
+                } else if p.name == "plant" || (p.name == "coordinator" && !killed) {
                     let msg = dmpc_runtime::stop_reason(
                         &p.name,
-                        &std::fs::read_to_string(out.join(format!("{}.stderr", p.name)))
+                        &std::fs::read_to_string(self.out.join(format!("{}.stderr", p.name)))
                             .unwrap_or_default(),
                     );
                     failure.get_or_insert(format!(
@@ -402,22 +499,52 @@ fn supervise(procs: &mut [Proc], out: &Path, grace: Duration) -> Option<String> 
                     ));
                 }
             }
+            for i in again {
+                if self.restarts.len() >= MAX_RESTARTS {
+                    failure.get_or_insert(format!(
+                        "{} was killed after {MAX_RESTARTS} restarts; not restarted again",
+                        procs[i].name
+                    ));
+                    continue;
+                }
+                let Some(spec) = self.specs.iter().find(|s| s.name == procs[i].name) else {
+                    continue;
+                };
+                match spec.spawn(self.out) {
+                    Ok(p) => {
+                        self.restarts.push(serde_json::json!({
+                            "process": p.name,
+                            "at_s": started.elapsed().as_secs_f64(),
+                            "pid": p.child.id(),
+                        }));
+                        procs.push(p);
+                        write_pids(self.out, procs);
+                    }
+                    Err(e) => {
+                        failure.get_or_insert(e);
+                    }
+                }
+            }
+            let running = |name: &str| procs.iter().any(|p| p.name == name && p.done.is_none());
+            let coordinator_done = procs
+                .iter()
+                .any(|p| p.name == "coordinator" && p.done.is_some_and(|s| s.success()));
+            let plant_done = !running("plant");
+            if (coordinator_done || (plant_done && !running("coordinator")) || failure.is_some())
+                && ended_at.is_none()
+            {
+                ended_at = Some(Instant::now());
+            }
+            if procs.iter().all(|p| p.done.is_some()) {
+                return failure;
+            }
+            if ended_at.is_some_and(|t| t.elapsed() > self.grace) {
+                // the coordinator told everyone to stop (or is gone); whoever is left is stuck
+                stop_all(procs);
+                return failure;
+            }
+            std::thread::sleep(Duration::from_millis(10));
         }
-        let coordinator_done = procs
-            .iter()
-            .any(|p| p.name == "coordinator" && p.done.is_some());
-        if (coordinator_done || failure.is_some()) && ended_at.is_none() {
-            ended_at = Some(Instant::now());
-        }
-        if procs.iter().all(|p| p.done.is_some()) {
-            return failure;
-        }
-        if ended_at.is_some_and(|t| t.elapsed() > grace) {
-            // the coordinator told everyone to stop; whoever is left is stuck
-            stop_all(procs);
-            return failure;
-        }
-        std::thread::sleep(Duration::from_millis(10));
     }
 }
 

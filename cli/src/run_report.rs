@@ -130,13 +130,31 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
             _ => None,
         });
     let done = logs.coord.iter().any(|e| matches!(e, Event::Done { .. }));
-    let status = match (&failure, dead.is_empty()) {
-        (Some(f), _) => f.clone(),
-        (None, _) if !done => "incomplete: the coordinator did not finish".into(),
-        (None, true) => "ok".into(),
-        (None, false) => format!(
-            "ok, degraded: agent(s) {dead:?} died; {stand_ins} subsystem-steps ran on the coordinator's candidate plans"
-        ),
+    let coordinator = coordinator_summary(&logs, refereed.len() as u64);
+    let lost = coordinator["lost"].as_array().map_or(0, Vec::len);
+    let flown_around = logs.plant_done().is_some() && lost > 0;
+    let mut degraded = Vec::new();
+    if !dead.is_empty() {
+        degraded.push(format!(
+            "agent(s) {dead:?} died; {stand_ins} subsystem-steps ran on the coordinator's candidate plans"
+        ));
+    }
+    if lost > 0 {
+        degraded.push(format!(
+            "the coordinator was lost {lost} time(s) (first at step {}); the agents flew their candidate continuations for {} step(s){}",
+            coordinator["lost"][0]["step"],
+            coordinator["uncoordinated_steps"],
+            match coordinator["resumed"].as_array().map_or(0, Vec::len) {
+                0 => String::new(),
+                n => format!("; a coordinator resumed the run {n} time(s)"),
+            }
+        ));
+    }
+    let status = match &failure {
+        Some(f) => f.clone(),
+        None if !done && !flown_around => "incomplete: the coordinator did not finish".into(),
+        None if degraded.is_empty() => "ok".into(),
+        None => format!("ok, degraded: {}", degraded.join("; ")),
     };
     let count = |f: &dyn Fn(&Event) -> bool, log: &[Event]| log.iter().filter(|e| f(e)).count();
     // [run.timing] teams: the planners' prediction errors (Algorithm 4.2's (4.17))
@@ -189,6 +207,7 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         "fallback_steps": fallback_steps,
         "stand_in_steps": stand_ins,
         "dead_agents": dead,
+        "coordinator": coordinator,
         "rejoined_agents": rejoined,
         "deadline_misses": count(&|e| matches!(e, Event::DeadlineMissed { .. }), &logs.coord),
         "hop_latency_us": stats(agent_hops.iter().map(|h| h.hop_us).collect()),
@@ -215,6 +234,56 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         "state_digest": plant_done.map(|d| d.state_digest.clone()),
         "status": status,
     }))
+}
+
+/// What became of the coordinator: when the plant lost it (and why), when one
+/// resumed the run, how many steps the team flew without it, and the agents'
+/// continuations (issue 16: Theorem 4.1 keeps the candidates feasible together).
+fn coordinator_summary(logs: &RunLogs, steps: u64) -> Value {
+    let mut lost = Vec::new();
+    let mut resumed = Vec::new();
+    // (step, true = lost / false = resumed), in the plant's order
+    let mut changes = Vec::new();
+    for e in &logs.plant {
+        match e {
+            Event::CoordinatorLost { step, reason } => {
+                lost.push(json!({"step": step, "reason": reason}));
+                changes.push((*step, true));
+            }
+            Event::CoordinatorResumed { step, pid } => {
+                resumed.push(json!({"step": step, "pid": pid}));
+                changes.push((*step, false));
+            }
+            _ => {}
+        }
+    }
+    let mut uncoordinated = 0;
+    let mut since: Option<u64> = None;
+    for (step, is_lost) in changes {
+        match (is_lost, since) {
+            (true, None) => since = Some(step),
+            (false, Some(s)) => {
+                uncoordinated += step.saturating_sub(s);
+                since = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = since {
+        uncoordinated += steps.saturating_sub(s);
+    }
+    let continuations = logs
+        .agents
+        .iter()
+        .flatten()
+        .filter(|e| matches!(e, Event::Continued { none: false, .. }))
+        .count();
+    json!({
+        "lost": lost,
+        "resumed": resumed,
+        "uncoordinated_steps": uncoordinated,
+        "continuations": continuations,
+    })
 }
 
 /// UAV teams (the plant's `plant_done` event carries the referee's totals): arrivals,

@@ -305,6 +305,7 @@ impl<K: TeamKind> Coordinator<K> {
     fn measurements(&mut self, k: u64) -> Result<(u64, Vec<Measurement>)> {
         for q in 0..self.np() {
             self.drain_measurements(q)?;
+            self.bypassed(q, k)?;
         }
         let newest = self
             .measured
@@ -330,6 +331,26 @@ impl<K: TeamKind> Coordinator<K> {
         Ok((newest, xs))
     }
 
+    /// True when every subsystem has been measured at step k or later.
+    fn measured_all(&mut self, k: u64) -> Result<bool> {
+        for q in 0..self.np() {
+            self.drain_measurements(q)?;
+        }
+        Ok(self.measured.iter().all(|l| l.iter().any(|m| m.step >= k)))
+    }
+
+    /// An error when the plant has measured subsystem q after step k without us: it
+    /// flew on (the agents' continuations), so the run is to be resumed.
+    fn bypassed(&self, q: usize, k: u64) -> Result<()> {
+        match self.measured[q]
+            .iter()
+            .find(|m| m.step > k && !m.coordinated)
+        {
+            Some(m) => Err(Failure::Bypassed { step: m.step }),
+            None => Ok(()),
+        }
+    }
+
     /// Subsystem q's measurement of step k, waiting up to `timeout` for it (with delays
     /// it is taken at q's own instant); returns its instant too.
     fn measurement_of(
@@ -341,6 +362,7 @@ impl<K: TeamKind> Coordinator<K> {
         let end = Instant::now() + timeout;
         loop {
             self.drain_measurements(q)?;
+            self.bypassed(q, k)?;
             if let Some(m) = self.measured[q].iter().find(|m| m.step == k) {
                 return Ok((m.measured_ns, m.z.clone(), m.u_in_force.clone()));
             }
@@ -447,26 +469,168 @@ impl<K: TeamKind> Coordinator<K> {
 
     fn drive(&mut self, c: &Common, run: &RunSettings) -> Result<u64> {
         let np = self.np();
-        let pids = wait_connected(&self.listener, &self.hello, np, run.startup_timeout_s, c)?;
-        for (m, pid) in self.members.iter_mut().zip(pids) {
+        let joined = wait_connected(&self.listener, &self.hello, np, run.startup_timeout_s, c)?;
+        for (m, pid) in self.members.iter_mut().zip(joined.agents) {
             m.pid = pid;
         }
-        send(&self.control, |m| m.kind = CONTROL_START)?;
+        // the initial solve has no deadline: the plant waits for it
+        let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 600.0);
+        let mut k = if joined.plant_started {
+            // a run that flew on without a coordinator: take it over
+            self.resume(plant_timeout)?
+        } else {
+            send(&self.control, |m| {
+                m.kind = CONTROL_START;
+                m.pid = std::process::id();
+            })?;
+            notify(&self.plant, EVENT_CONTROL)?;
+            0
+        };
+        while k < run.steps as u64 {
+            match self.run_step(c, run, k, plant_timeout) {
+                Ok(Some(end)) => return Ok(end),
+                Ok(None) => k += 1,
+                // paused or slow past the coordinator timeout: the team flew on
+                Err(Failure::Bypassed { .. }) => k = self.resume(plant_timeout)?,
+                Err(e) => return Err(e),
+            }
+        }
+        emit(&Event::Done {
+            steps: run.steps as u64,
+            all_arrived: false,
+        });
+        Ok(run.steps as u64)
+    }
+
+    /// Takes over a run that flew on without a coordinator (this one restarted, or
+    /// back from a pause): asks every agent for its standing plan, waits for the first
+    /// step the plant sequences by it again and returns it. No centralized solve: the
+    /// standing plans (candidate continuations) are feasible together (Theorem 4.1).
+    fn resume(&mut self, plant_timeout: Duration) -> Result<u64> {
+        let np = self.np();
+        send(&self.control, |m| {
+            m.kind = CONTROL_RESUME;
+            m.pid = std::process::id();
+            m.step = self.step;
+        })?;
         notify(&self.plant, EVENT_CONTROL)?;
+        for w in &self.wakes {
+            notify(w, EVENT_CONTROL)?;
+        }
+        let end = Instant::now() + plant_timeout;
+        // the first step the plant measures as ours again
+        let k = loop {
+            if Instant::now() > end {
+                return Err(Failure::Message(
+                    "resume: the plant sequenced no step by this coordinator".into(),
+                ));
+            }
+            self.wait_for(EVENT_PLANT_READY, Duration::from_millis(100))?;
+            for q in 0..np {
+                self.drain_measurements(q)?;
+            }
+            let first = self.kind.timing().order[0];
+            if let Some(m) = self.measured[first]
+                .iter()
+                .filter(|m| m.coordinated)
+                .max_by_key(|m| m.step)
+            {
+                break m.step;
+            }
+        };
+
+        // every agent's newest plan (each publishes its standing plan on the resume;
+        // plans go out before their commands, so those of step k − 1 are all out)
+        let mut newest: Vec<Option<PlanCopy>> = (0..np).map(|_| None).collect();
+        let settle_by = Instant::now() + Duration::from_millis(500);
+        loop {
+            for (q, slot) in newest.iter_mut().enumerate() {
+                drain_slice(&self.plan_subs[q], |h, s| {
+                    if slot.as_ref().is_none_or(|c| h.step >= c.header.step) {
+                        *slot = Some(PlanCopy {
+                            header: *h,
+                            payload: s.to_vec(),
+                        });
+                    }
+                })?;
+            }
+            let current = newest
+                .iter()
+                .all(|m| m.as_ref().is_some_and(|m| m.header.step + 1 >= k));
+            let all = newest.iter().all(Option::is_some);
+            if current || (all && Instant::now() > settle_by) {
+                break;
+            }
+            if Instant::now() > end {
+                let missing: Vec<usize> = (0..np).filter(|&q| newest[q].is_none()).collect();
+                return Err(Failure::Message(format!(
+                    "resume at step {k}: no standing plan from subsystem(s) {missing:?}"
+                )));
+            }
+            self.wait_for(usize::MAX, Duration::from_millis(20))?;
+        }
+        let mut steps = Vec::with_capacity(np);
+        for (q, copy) in newest.into_iter().enumerate() {
+            let copy = copy.expect("every plan is there");
+            let v = view(&copy.header, &copy.payload).ok_or_else(|| {
+                Failure::Message(format!(
+                    "the standing plan of subsystem {q} has inconsistent lengths"
+                ))
+            })?;
+            let plan = self.kind.decode(q, &v)?;
+            let shared = self.kind.decode_shared(q, &v)?;
+            let from = DVector::from_column_slice(v.from);
+            self.kind.adopted(copy.header.step as usize, q, &plan);
+            steps.push(Some(copy.header.step));
+            let m = &mut self.members[q];
+            m.step = copy.header.step;
+            m.source = copy.header.source;
+            m.held = Some(Held { plan, from });
+            m.shared = Some(shared);
+            m.msg = Some(copy);
+            m.dead = !m.pid.is_some_and(runs::process_alive);
+        }
+        emit(&Event::Resumed {
+            step: k,
+            plans: steps,
+        });
+        // the plant-ready of step k has been seen
+        self.plant_ready = true;
+        self.step = k;
+        Ok(k)
+    }
+
+    /// Step k of the run; `Some(k)` when the mission is over at k.
+    fn run_step(
+        &mut self,
+        c: &Common,
+        run: &RunSettings,
+        k: u64,
+        plant_timeout: Duration,
+    ) -> Result<Option<u64>> {
+        let np = self.np();
         let deadline = Duration::from_secs_f64(run.deadline_ms / 1e3);
         let period = Duration::from_secs_f64(run.period_ms / 1e3);
         let timing = self.kind.timing();
         let staggered_realtime = timing.staggered && self.realtime;
         // model time within a step → wall ns
         let wall_ns = |t: f64| (t / timing.period * run.period_ms * 1e6) as u64;
-        // the initial solve has no deadline: the plant waits for it
-        let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 600.0);
-        for k in 0..run.steps as u64 {
+        {
             self.step = k;
-            if !self.wait_for(EVENT_PLANT_READY, plant_timeout)? {
-                return Err(Failure::Message(format!(
-                    "the plant did not publish the measurements of step {k}"
-                )));
+            let until = Instant::now() + plant_timeout;
+            loop {
+                let left = until.saturating_duration_since(Instant::now());
+                if !self.wait_for(EVENT_PLANT_READY, left)? {
+                    return Err(Failure::Message(format!(
+                        "the plant did not publish the measurements of step {k}"
+                    )));
+                }
+                // a plant-ready of an earlier step (seen late, after a resume) is not
+                // this step's: every measurement of it is out when it is (with offsets
+                // in realtime, the first's only: the step then waits for each)
+                if staggered_realtime || self.measured_all(k)? {
+                    break;
+                }
             }
             let step_start = now_ns();
             let changes = self.kind.sync_to(k as usize)?;
@@ -514,7 +678,7 @@ impl<K: TeamKind> Coordinator<K> {
                     steps: k,
                     all_arrived: true,
                 });
-                return Ok(k);
+                return Ok(Some(k));
             }
             if k == 0 {
                 let states = states.expect("step 0 waits for every measurement");
@@ -583,11 +747,8 @@ impl<K: TeamKind> Coordinator<K> {
                 return Err(Failure::LauncherGone);
             }
         }
-        emit(&Event::Done {
-            steps: run.steps as u64,
-            all_arrived: false,
-        });
-        Ok(run.steps as u64)
+        let _ = np;
+        Ok(None)
     }
 
     fn dead(&self) -> Vec<usize> {
@@ -789,19 +950,27 @@ impl Launched {
     }
 }
 
+/// Who is connected: the agents' pids, and whether the plant's run has already begun
+/// (a restarted coordinator then resumes it).
+struct Joined {
+    agents: Vec<Option<u32>>,
+    plant_started: bool,
+}
+
 /// Waits until the plant and all `np` agents have said hello (or the startup timeout
-/// passes, or one of them dies first: an error naming who); returns the agents' pids.
+/// passes, or one of them dies first: an error naming who).
 fn wait_connected(
     listener: &Listen,
     hello: &Sub<HelloMsg>,
     np: usize,
     startup_timeout_s: f64,
     c: &Common,
-) -> Result<Vec<Option<u32>>> {
+) -> Result<Joined> {
     let start = Instant::now();
     let startup = Duration::from_secs_f64(startup_timeout_s);
     let mut pids: Vec<Option<u32>> = vec![None; np];
     let mut plant_pid = None;
+    let mut plant_started = false;
     let mut launched = Launched::default();
     loop {
         let mut ids = Vec::new();
@@ -813,7 +982,10 @@ fn wait_connected(
         )?;
         drain(hello, |h| match h.role {
             ROLE_AGENT if (h.subsystem as usize) < np => pids[h.subsystem as usize] = Some(h.pid),
-            ROLE_PLANT => plant_pid = Some(h.pid),
+            ROLE_PLANT => {
+                plant_pid = Some(h.pid);
+                plant_started |= h.flags & HELLO_STARTED != 0;
+            }
             _ => {}
         })?;
         if plant_pid.is_some() && pids.iter().all(Option::is_some) {
@@ -821,7 +993,10 @@ fn wait_connected(
                 agents: np,
                 startup_ms: start.elapsed().as_secs_f64() * 1e3,
             });
-            return Ok(pids);
+            return Ok(Joined {
+                agents: pids,
+                plant_started,
+            });
         }
         // a process that died before connecting is not waited for (issue 16: a SIGKILL
         // right after start used to cost the whole startup timeout)

@@ -84,35 +84,46 @@ impl PlantPorts {
         })
     }
 
-    /// Heartbeats until the coordinator has everyone connected. True: start; false: the
-    /// coordinator said stop first.
-    fn handshake(&self, c: &Common, startup_timeout_s: f64) -> Result<bool> {
+    /// "The plant is up"; `step`: where a started run is (a coordinator that connects
+    /// then resumes it).
+    fn hello(&self, step: Option<u64>) -> Result<()> {
+        send(&self.hello, |h| {
+            h.sent_ns = now_ns();
+            h.role = ROLE_PLANT;
+            h.pid = std::process::id();
+            h.flags = if step.is_some() { HELLO_STARTED } else { 0 };
+            h.step = step.unwrap_or(0);
+        })?;
+        notify(&self.coord, EVENT_HELLO)?;
+        Ok(())
+    }
+
+    /// Heartbeats until the coordinator has everyone connected. `Some(pid)`: start,
+    /// sequenced by the coordinator `pid`; `None`: the coordinator said stop first.
+    fn handshake(&self, c: &Common, startup_timeout_s: f64) -> Result<Option<u32>> {
         let mut ids = Vec::new();
         let startup = Instant::now();
         loop {
-            send(&self.hello, |h| {
-                h.sent_ns = now_ns();
-                h.role = ROLE_PLANT;
-                h.pid = std::process::id();
-            })?;
-            notify(&self.coord, EVENT_HELLO)?;
+            self.hello(None)?;
             wait(
                 &self.listener,
                 WaitMode::Event,
                 Duration::from_millis(200),
                 &mut ids,
             )?;
-            let (mut start, mut stop) = (false, false);
+            let (mut start, mut stop) = (None, false);
             drain(&self.control, |m| {
-                start |= m.kind == CONTROL_START;
+                if m.kind == CONTROL_START {
+                    start = Some(m.pid);
+                }
                 stop |= m.kind == CONTROL_SHUTDOWN;
             })?;
             if stop {
                 emit(&Event::Shutdown { step: Some(0) });
-                return Ok(false);
+                return Ok(None);
             }
-            if start {
-                return Ok(true);
+            if start.is_some() {
+                return Ok(start);
             }
             if !dmpc_runtime::watched_alive(c)
                 || startup.elapsed().as_secs_f64() > startup_timeout_s + 5.0
@@ -143,6 +154,10 @@ struct Inbox {
     commits: Vec<(u64, Vec<u32>)>,
     /// The coordinator's shutdown: it committed the steps before this one and no more.
     stop_at: Option<u64>,
+    /// The pid of a coordinator that asked to take the run over (`CONTROL_RESUME`).
+    resume: Option<u32>,
+    /// When the last commit came.
+    last_commit: Instant,
 }
 
 impl Inbox {
@@ -154,10 +169,14 @@ impl Inbox {
             if m.kind == CONTROL_SHUTDOWN {
                 self.stop_at = Some(self.stop_at.map_or(m.step, |s| s.min(m.step)));
             }
+            if m.kind == CONTROL_RESUME {
+                self.resume = Some(m.pid);
+            }
         })?;
         drain_slice(&io.commit, |h, s| {
             if s.len() == np {
                 self.commits.push((h.step, s.to_vec()));
+                self.last_commit = Instant::now();
             }
         })?;
         drain_slice(&io.cmd, |h, s| {
@@ -209,6 +228,15 @@ impl Inbox {
         chosen
     }
 
+    /// The subsystems of `expected` with no command for step k yet.
+    fn without_command(&self, k: u64, expected: &[usize]) -> Vec<usize> {
+        expected
+            .iter()
+            .copied()
+            .filter(|&q| !self.arrivals[q].iter().any(|a| a.step == k))
+            .collect()
+    }
+
     /// Sleeps until `until`, draining on wake-ups.
     fn sleep_until(&mut self, io: &PlantPorts, until: Instant) -> Result<()> {
         let mut ids = Vec::new();
@@ -219,6 +247,118 @@ impl Inbox {
             }
             wait(&io.listener, WaitMode::Event, left, &mut ids)?;
             self.drain(io)?;
+        }
+    }
+}
+
+/// Whether the coordinator sequences the run, as the plant sees it. A lost coordinator
+/// (its pid gone, or no commit within the coordinator timeout) is flown around: the
+/// measurements say so, the agents fly their candidate continuations (Theorem 4.1) and
+/// the plant applies them; a coordinator that asks to resume sequences again from the
+/// next step the plant begins.
+struct Sequencer {
+    pid: u32,
+    coordinated: bool,
+    timeout: Duration,
+}
+
+impl Sequencer {
+    fn lose(&mut self, k: u64, reason: String) {
+        self.coordinated = false;
+        emit(&Event::CoordinatorLost { step: k, reason });
+    }
+
+    /// At the start of step k ≥ 1: notices a lost coordinator, takes a resuming one back.
+    fn begin(&mut self, k: u64, inbox: &mut Inbox, realtime: bool) {
+        if let Some(pid) = inbox.resume.take() {
+            if (!self.coordinated || pid != self.pid) && runs::process_alive(pid) {
+                self.pid = pid;
+                self.coordinated = true;
+                inbox.last_commit = Instant::now();
+                emit(&Event::CoordinatorResumed { step: k, pid });
+                return;
+            }
+        }
+        if !self.coordinated {
+            return;
+        }
+        if !runs::process_alive(self.pid) {
+            self.lose(k, format!("the coordinator (pid {}) is gone", self.pid));
+        } else if realtime && inbox.last_commit.elapsed() > self.timeout {
+            self.lose(
+                k,
+                format!(
+                    "no commit for {:.0} ms (the coordinator timeout)",
+                    inbox.last_commit.elapsed().as_secs_f64() * 1e3
+                ),
+            );
+        }
+    }
+
+    /// Lockstep: waits until step k can be applied — its commit, or, with the
+    /// coordinator lost (before or while waiting), a command from every subsystem of
+    /// `expected`. Returns false when the coordinator said stop before committing k.
+    fn await_step(
+        &mut self,
+        k: u64,
+        expected: &[usize],
+        inbox: &mut Inbox,
+        io: &PlantPorts,
+        c: &Common,
+    ) -> Result<bool> {
+        let mut ids = Vec::new();
+        let mut since = Instant::now();
+        loop {
+            if self.coordinated && inbox.committed(k).is_some() {
+                return Ok(true);
+            }
+            if !self.coordinated && inbox.without_command(k, expected).is_empty() {
+                return Ok(true);
+            }
+            wait(
+                &io.listener,
+                WaitMode::Event,
+                Duration::from_millis(100),
+                &mut ids,
+            )?;
+            inbox.drain(io)?;
+            if inbox.stops_before(k) && inbox.committed(k).is_none() {
+                return Ok(false);
+            }
+            if !dmpc_runtime::watched_alive(c) {
+                return Err(Failure::LauncherGone);
+            }
+            let gone = !runs::process_alive(self.pid);
+            if k == 0 {
+                // no plan exists yet to continue from
+                if gone && inbox.committed(0).is_none() {
+                    return Err(Failure::Message(format!(
+                        "the coordinator (pid {}) died before the initial plans (Algorithm 4.1 step 1): nothing to fly",
+                        self.pid
+                    )));
+                }
+                continue;
+            }
+            if self.coordinated && (gone || since.elapsed() > self.timeout) {
+                self.lose(
+                    k,
+                    if gone {
+                        format!("the coordinator (pid {}) is gone", self.pid)
+                    } else {
+                        format!(
+                            "no commit of step {k} within {:.0} ms (the coordinator timeout)",
+                            self.timeout.as_secs_f64() * 1e3
+                        )
+                    },
+                );
+                since = Instant::now();
+            } else if !self.coordinated && since.elapsed() > self.timeout {
+                return Err(Failure::Message(format!(
+                    "step {k}: no command from subsystem(s) {:?} within {:.0} ms: the coordinator is lost and their agents sent no continuation",
+                    inbox.without_command(k, expected),
+                    self.timeout.as_secs_f64() * 1e3
+                )));
+            }
         }
     }
 }
@@ -253,9 +393,14 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
         seed: run.seed,
         subsystems: np,
     });
-    if !io.handshake(c, run.startup_timeout_s)? {
+    let Some(coordinator) = io.handshake(c, run.startup_timeout_s)? else {
         return Ok(());
-    }
+    };
+    let mut seq = Sequencer {
+        pid: coordinator,
+        coordinated: true,
+        timeout: run.coordinator_timeout(np),
+    };
     let timing = world.timing();
     let staggered_realtime = timing.staggered && realtime;
     let period = Duration::from_secs_f64(run.period_ms / 1e3);
@@ -277,6 +422,8 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
         arrivals: vec![Vec::new(); np],
         commits: Vec::new(),
         stop_at: None,
+        resume: None,
+        last_commit: Instant::now(),
     };
     let mut totals = Totals::default();
     // the wall instant of step 1's start (set when step 0 is committed)
@@ -301,6 +448,14 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
         let mut latency_us = vec![-1.0; np];
         let mut late_ms = vec![0.0; np];
         let mut expected: Vec<usize> = Vec::new();
+        if k > 0 && k < steps {
+            inbox.drain(&io)?;
+            seq.begin(k, &mut inbox, realtime);
+            if !seq.coordinated {
+                // a coordinator that restarts connects and resumes from here
+                io.hello(Some(k))?;
+            }
+        }
         for (gi, group) in groups.iter().enumerate() {
             if k > 0 && (realtime || !pace.is_zero()) {
                 inbox.sleep_until(&io, start + wall(timing.measure[group[0]]))?;
@@ -339,6 +494,10 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                 expected = world.begin_step(k as usize, &mut rng)?;
                 over = expected.is_empty();
             }
+            if over && !seq.coordinated {
+                // no coordinator to tell: the mission just ends
+                break;
+            }
             for (pos, &p) in group.iter().enumerate() {
                 let s = world.measure(k as usize, p)?;
                 // the instant the sample stands for: its scheduled time with delays in
@@ -354,10 +513,14 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                     z: s.z,
                     u_in_force: s.u_in_force,
                     irregular: s.irregular,
+                    coordinated: seq.coordinated,
                 }
                 .send(&io.meas[p], p)?;
                 measured_ns[p] = at;
-                if staggered_realtime && k > 0 {
+                if !seq.coordinated {
+                    // no token will come: the agent flies its continuation now
+                    notify(&io.wakes[p], EVENT_MEAS)?;
+                } else if staggered_realtime && k > 0 {
                     // the agent may already hold the token and wait for this
                     notify(&io.wakes[p], EVENT_MEAS)?;
                     if gi == 0 && pos == 0 {
@@ -403,23 +566,17 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
         }
         commanded = expected;
         if !realtime || k == 0 {
-            // wait for the commit of step k
-            let mut ids = Vec::new();
-            while inbox.committed(k).is_none() {
-                wait(
-                    &io.listener,
-                    WaitMode::Event,
-                    Duration::from_millis(500),
-                    &mut ids,
-                )?;
-                inbox.drain(&io)?;
-                if inbox.stops_before(k) && inbox.committed(k).is_none() {
-                    emit(&Event::Shutdown { step: Some(k) });
-                    return done(&mut world, last, &totals, false);
-                }
-                if !dmpc_runtime::watched_alive(c) {
-                    return Err(Failure::LauncherGone);
-                }
+            // wait for the commit of step k (or, without a coordinator, its commands)
+            // those that still take a command: with offsets, a UAV whose last command
+            // said it leaves is known only once its interval was settled
+            let needed: Vec<usize> = commanded
+                .iter()
+                .copied()
+                .filter(|&q| world.expects_command(k as usize, q))
+                .collect();
+            if !seq.await_step(k, &needed, &mut inbox, &io, c)? {
+                emit(&Event::Shutdown { step: Some(k) });
+                return done(&mut world, last, &totals, false);
             }
             if k == 0 {
                 t0 = Instant::now();

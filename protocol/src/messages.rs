@@ -23,6 +23,9 @@ pub const STATUS_INFEASIBLE: u32 = 2;
 pub const STATUS_STAND_IN: u32 = 3;
 /// Split of the initial centralized solution (Algorithm 4.1 step 1).
 pub const STATUS_INITIAL: u32 = 4;
+/// The agent's candidate continuation (4.39), flown while the coordinator is lost: by
+/// Theorem 4.1 the candidates of all subsystems stay feasible together.
+pub const STATUS_CONTINUATION: u32 = 5;
 
 /// A subsystem's plan made at `step` (`plan/{p}`). The `f64` slice holds, in order:
 /// the state it was made from (`nx`), the states (`nstates × nx`, step-major), the
@@ -99,6 +102,10 @@ pub struct MeasurementHeader {
     /// 1 when the control in force did not act for the whole interval (late or
     /// missed), so the interval's prediction error is not the model's.
     pub irregular: u32,
+    /// 1 when the plant expects the coordinator to sequence this step (a token will
+    /// come); 0 when the coordinator is lost: the agent flies its candidate continuation.
+    pub coordinated: u32,
+    pub _pad: u32,
 }
 
 /// A control command u_p(k) for the plant (`cmd`); the `f64` slice is u.
@@ -137,13 +144,23 @@ pub struct HelloMsg {
     pub role: u32,
     pub subsystem: u32,
     pub pid: u32,
-    pub _pad: u32,
+    /// [`HELLO_STARTED`] from a plant whose run has begun.
+    pub flags: u32,
+    /// The plant: the step it is at.
+    pub step: u64,
 }
+
+/// A plant's hello flag: the run has started, so a coordinator that connects now
+/// resumes it from the agents' standing plans instead of starting it.
+pub const HELLO_STARTED: u32 = 1;
 
 /// Stop after `step` (the run is over, or failed).
 pub const CONTROL_SHUTDOWN: u32 = 1;
 /// Every process is connected: the plant may publish the first measurements.
 pub const CONTROL_START: u32 = 2;
+/// A coordinator (restarted, or back from a pause) takes the run over: the plant
+/// sequences by it again from its next step, the agents publish their standing plans.
+pub const CONTROL_RESUME: u32 = 3;
 
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("dmpc::Control")]
@@ -151,7 +168,8 @@ pub const CONTROL_START: u32 = 2;
 pub struct ControlMsg {
     pub step: u64,
     pub kind: u32,
-    pub _pad: u32,
+    /// The coordinator's pid (its death is noticed by the others).
+    pub pid: u32,
 }
 
 /// Values that may be written starting from all-zero bytes.

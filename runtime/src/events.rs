@@ -198,6 +198,30 @@ pub enum Event {
         late_ms: f64,
         allowance_ms: f64,
     },
+    /// The plant: the coordinator is lost (its pid is gone, or no commit came within
+    /// the coordinator timeout); the agents fly their candidate continuations.
+    CoordinatorLost {
+        step: u64,
+        reason: String,
+    },
+    /// The plant: a coordinator (pid) sequences the run again from this step.
+    CoordinatorResumed {
+        step: u64,
+        pid: u32,
+    },
+    /// The coordinator: it took the run over at this step from the agents' standing
+    /// plans (a restart, or back from a pause the team flew through).
+    Resumed {
+        step: u64,
+        plans: Vec<Option<u64>>,
+    },
+    /// An agent flew its candidate continuation (4.39) without the coordinator.
+    Continued {
+        step: u64,
+        subsystem: usize,
+        /// No continuation (e.g. a UAV whose plan had arrived): nothing sent.
+        none: bool,
+    },
     /// No command by the next measurement: the previous one held.
     CommandMissed {
         step: u64,

@@ -160,6 +160,10 @@ pub enum Failure {
         "realtime overrun: the plant {what} while the team was planning step {step}; lengthen run.period_ms or shorten the deadline"
     )]
     Overrun { what: String, step: u64 },
+    /// The plant went on without the coordinator (it was paused or slow past the
+    /// coordinator timeout): the coordinator resumes the run instead of failing.
+    #[error("the plant went on without the coordinator at step {step}")]
+    Bypassed { step: u64 },
     /// A subproblem had no solution: robust feasibility (Theorem 4.1) does not hold
     /// for this run, so it stops rather than fly on.
     #[error(

@@ -75,6 +75,8 @@ pub struct Measurement {
     pub z: DVector<f64>,
     pub u_in_force: DVector<f64>,
     pub irregular: bool,
+    /// The coordinator sequences this step (else: fly the candidate continuation).
+    pub coordinated: bool,
 }
 
 impl Measurement {
@@ -91,6 +93,7 @@ impl Measurement {
             h.nx = nx as u32;
             h.nu = nu as u32;
             h.irregular = u32::from(self.irregular);
+            h.coordinated = u32::from(self.coordinated);
             s[..nx].copy_from_slice(self.z.as_slice());
             s[nx..].copy_from_slice(self.u_in_force.as_slice());
         })
@@ -107,6 +110,7 @@ impl Measurement {
             z: DVector::from_column_slice(&s[..nx]),
             u_in_force: DVector::from_column_slice(&s[nx..]),
             irregular: h.irregular != 0,
+            coordinated: h.coordinated != 0,
         })
     }
 }

@@ -36,6 +36,21 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
     steps: usize,
     seed: u64,
 ) -> Result<KindRun> {
+    run_without_coordinator(kind, world, steps, seed, 0..0)
+}
+
+/// [`run_in_process`] with the coordinator lost over the steps `lost`: there every
+/// subsystem flies its candidate continuation ([`TeamKind::continuation`]) instead of
+/// solving its subproblem (what the runtime's agents do when the coordinator dies);
+/// after it they plan again from those plans. Theorem 4.1 says this keeps every true
+/// constraint; a scheduled subsystem without a continuation ends the run as infeasible.
+pub fn run_without_coordinator<K: TeamKind, T: TrueTeam>(
+    kind: &mut K,
+    world: &mut T,
+    steps: usize,
+    seed: u64,
+    lost: std::ops::Range<usize>,
+) -> Result<KindRun> {
     let np = kind.size();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut held: Vec<Option<Held<K::Plan>>> = (0..np).map(|_| None).collect();
@@ -97,6 +112,30 @@ pub fn run_in_process<K: TeamKind, T: TrueTeam>(
                     plan,
                     from: estimates[p].clone(),
                 });
+            }
+        } else if lost.contains(&k) {
+            for &p in &order {
+                let cont = match &held[p] {
+                    Some(h) if !changes.moved.contains(&p) => {
+                        kind.continuation(p, &estimates[p], h)?
+                    }
+                    _ => None,
+                };
+                let Some(plan) = cont else {
+                    run.infeasible_at = Some((k, p));
+                    break;
+                };
+                run.fallbacks += 1;
+                kind.adopted(k, p, &plan);
+                shared[p] = Some(kind.share(p, &plan));
+                held[p] = Some(Held {
+                    plan,
+                    from: estimates[p].clone(),
+                });
+            }
+            run.solve_times.push(Vec::new());
+            if run.infeasible_at.is_some() {
+                break;
             }
         } else {
             let mut times = Vec::with_capacity(order.len());

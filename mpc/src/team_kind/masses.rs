@@ -278,6 +278,21 @@ impl TeamKind for MassTeam {
         ))
     }
 
+    fn continuation(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        previous: &Held<Plan>,
+    ) -> Result<Option<Plan>> {
+        Ok(candidate_plan(
+            self.design.subproblem(p),
+            &self.design.spec.subsystems[p].cost,
+            &previous.plan,
+            x,
+            None,
+        ))
+    }
+
     fn share(&self, p: usize, plan: &Plan) -> SharedPlan {
         SharedPlan::from_plan(self.design.subproblem(p), plan, &self.exchange.publish[p])
     }

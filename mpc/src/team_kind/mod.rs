@@ -23,7 +23,7 @@ pub mod masses;
 pub mod uav;
 pub mod uav_delayed;
 
-pub use in_process::{run_in_process, KindRun};
+pub use in_process::{run_in_process, run_without_coordinator, KindRun};
 
 use crate::error::Result;
 use nalgebra::DVector;
@@ -316,6 +316,18 @@ pub trait TeamKind: Sized {
         x: &DVector<f64>,
         others: &Others<'_, Self::Shared>,
         previous: Option<&Held<Self::Plan>>,
+    ) -> Result<Option<Self::Plan>>;
+
+    /// p's candidate continuation (4.39) from its standing plan `previous` at the state
+    /// `x`, not checked against the others' plans: what p flies while the coordinator is
+    /// lost. By Theorem 4.1 the candidates of every subsystem, all flown together, keep
+    /// every constraint (the check a stand-in gets needs the others' plans of this step,
+    /// which nobody sequences then). `None` when there is none (a plan that has arrived).
+    fn continuation(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        previous: &Held<Self::Plan>,
     ) -> Result<Option<Self::Plan>>;
 
     /// Subsystem p adopted `plan` at step k (its own, a stand-in or an initial plan):

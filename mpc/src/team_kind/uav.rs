@@ -11,8 +11,8 @@ use crate::error::{MpcError, Result};
 use crate::milp::MilpSettings;
 use crate::sets::{SampleMode, SetSampler};
 use crate::uav_team::{
-    initial_plans, limits_violated, path_at, separation_check, solve_subproblem, stand_in,
-    GoalChange, SeparationCheck, UavTeamDesign,
+    continuation, initial_plans, limits_violated, path_at, separation_check, solve_subproblem,
+    stand_in, GoalChange, SeparationCheck, UavTeamDesign,
 };
 use crate::variable_horizon::VhPlan;
 use nalgebra::DVector;
@@ -237,6 +237,15 @@ impl TeamKind for UavTeam {
             &others.after_indexed(),
             (&h.plan, &h.from),
         )
+    }
+
+    fn continuation(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        previous: &Held<VhPlan>,
+    ) -> Result<Option<VhPlan>> {
+        continuation(&self.design, p, x, (&previous.plan, &previous.from))
     }
 
     fn adopted(&mut self, k: usize, p: usize, plan: &VhPlan) {

@@ -47,7 +47,9 @@ pub use delays::{UavDelays, UavTiming};
 pub use pairs::{Indexed, Intent};
 pub use referee::{advance, limits_violated, path_at, separation_check, SeparationCheck};
 pub use simulate::{simulate_uav_team, UavTeamRun};
-pub use solve::{initial_plans, solve_centralized, solve_subproblem, stand_in, TeamSolve};
+pub use solve::{
+    continuation, initial_plans, solve_centralized, solve_subproblem, stand_in, TeamSolve,
+};
 
 /// A team of UAVs (Section 4.6.1).
 #[derive(Debug, Clone, PartialEq)]
@@ -316,9 +318,17 @@ impl UavTeamDesign {
         )
     }
 
-    /// True when UAV `p` at `x` is in its goal box (it has arrived).
+    /// True when UAV `p` at `x` is in its goal box (it has arrived), to
+    /// [`crate::simulate::VIOLATION_TOL`], the tolerance every true constraint is
+    /// refereed with. Plans meet the goal box only to the MILP's feasibility (HiGHS's
+    /// primal tolerance is 1e-7), and a candidate carries that on: a UAV whose plan
+    /// arrived sat 2e-7 outside the box, so a tighter test kept it flying with no
+    /// candidate left.
     pub fn arrived(&self, p: usize, x: &DVector<f64>) -> bool {
-        self.vehicles[p].spec.target.contains(x, 1e-9)
+        self.vehicles[p]
+            .spec
+            .target
+            .contains(x, crate::simulate::VIOLATION_TOL)
     }
 }
 

@@ -328,6 +328,22 @@ pub fn stand_in(
     Ok((sub.m.max_violation(&pt) <= POINT_TOL).then(|| plan_of(&d.vehicles[p], &sub.lay, &pt)))
 }
 
+/// UAV `p`'s candidate continuation (2.52) from `previous`, not checked against the
+/// others: what it flies while no coordinator sequences the team (Theorem 4.1 keeps
+/// the candidates of all UAVs feasible together). `None` when the previous plan had
+/// arrived.
+pub fn continuation(
+    d: &UavTeamDesign,
+    p: usize,
+    x: &DVector<f64>,
+    previous: (&VhPlan, &DVector<f64>),
+) -> Result<Option<VhPlan>> {
+    let sub = subproblem_milp(d, p, x, &[], &[], None)?;
+    Ok(sub
+        .candidate(&d.vehicles[p], previous.0, previous.1, x)
+        .map(|pt| plan_of(&d.vehicles[p], &sub.lay, &pt)))
+}
+
 fn finish(
     d: &UavTeamDesign,
     m: &Milp,

@@ -12,7 +12,7 @@ use mpc::sets::{ConvexSet, SampleMode};
 use mpc::solver::SolverSettings;
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
 use mpc::team_kind::uav::{TrueUavs, UavTeam};
-use mpc::team_kind::{run_in_process, StateDigest};
+use mpc::team_kind::{run_in_process, run_without_coordinator, StateDigest};
 use mpc::uav_team::{simulate_uav_team, GoalChange, UavMethod};
 use nalgebra::{DMatrix, DVector};
 
@@ -179,6 +179,77 @@ fn uavs_through_the_traits_reproduce_simulate_uav_team_with_a_goal_change() {
     );
     assert_eq!(summary.separation_violations, Some(0));
     assert_eq!(run.violations, 0);
+}
+
+/// Theorem 4.1 without a coordinator (issue 16, item 4): when no one sequences the team,
+/// every subsystem flies its candidate continuation, unchecked against the others'
+/// plans; together they keep every true constraint, under random bounded disturbances
+/// (vertex sampling: the worst case of the bound), and the team plans again afterwards.
+#[test]
+fn candidate_continuations_without_a_coordinator_keep_the_constraints() {
+    let spec = common::masses(4, 0.2);
+    let order = vec![0, 1, 2, 3];
+    let x0: Vec<DVector<f64>> = (0..4)
+        .map(|p| DVector::from_vec(vec![0.075 - 0.05 * p as f64, 0.0]))
+        .collect();
+    let steps = 40;
+    for (seed, lost) in [(1u64, 5..40), (2, 10..25), (3, 1..40), (4, 15..16)] {
+        for mode in [SampleMode::Uniform, SampleMode::Vertices] {
+            let mut kind =
+                MassTeam::new(&spec, &order, Vec::new(), None, SolverSettings::default()).unwrap();
+            let mut world = TrueMasses::new(&spec, &x0, vec![None; 4], None, mode).unwrap();
+            let run =
+                run_without_coordinator(&mut kind, &mut world, steps, seed, lost.clone()).unwrap();
+            assert_eq!(run.infeasible_at, None, "seed {seed}, lost {lost:?}");
+            assert_eq!(run.violations, 0, "seed {seed}, lost {lost:?}");
+            assert_eq!(run.states.len(), steps);
+            // exactly the lost steps flew continuations (each counts as a fallback of
+            // every subsystem); the solves after them planned again
+            assert!(run.fallbacks >= 4 * lost.len(), "{}", run.fallbacks);
+            assert!(run.solve_times[lost.end.min(steps - 1) - 1..]
+                .iter()
+                .skip(1)
+                .all(|t| t.len() == 4));
+        }
+    }
+    // the continuations are not the solves: a run that loses its coordinator differs
+    let mut a = MassTeam::new(&spec, &order, Vec::new(), None, SolverSettings::default()).unwrap();
+    let mut wa = TrueMasses::new(&spec, &x0, vec![None; 4], None, SampleMode::Uniform).unwrap();
+    let mut b = MassTeam::new(&spec, &order, Vec::new(), None, SolverSettings::default()).unwrap();
+    let mut wb = TrueMasses::new(&spec, &x0, vec![None; 4], None, SampleMode::Uniform).unwrap();
+    let with = run_without_coordinator(&mut a, &mut wa, 20, 9, 5..12).unwrap();
+    let without = run_in_process(&mut b, &mut wb, 20, 9).unwrap();
+    assert_eq!(with.states[..6], without.states[..6]);
+    assert_ne!(with.digest, without.digest);
+}
+
+/// The same for a UAV team: continuations of variable-horizon plans arrive (each one
+/// step sooner), apart by the planned separation, with no violation.
+#[test]
+fn uav_continuations_without_a_coordinator_arrive_safely() {
+    let d = common::uav_team(3, 2, 0.6);
+    let first = MilpSettings {
+        first_feasible: true,
+        ..MilpSettings::default()
+    };
+    for (seed, lost) in [(3u64, 3..60), (5, 8..14)] {
+        let mut kind = UavTeam::new(d.clone(), Vec::new(), first, MilpSettings::default());
+        let mut world = TrueUavs::new(d.clone(), Vec::new(), SampleMode::Vertices).unwrap();
+        let run = run_without_coordinator(&mut kind, &mut world, 60, seed, lost.clone()).unwrap();
+        assert_eq!(run.infeasible_at, None, "seed {seed}, lost {lost:?}");
+        assert_eq!(run.violations, 0, "seed {seed}, lost {lost:?}");
+        let summary = mpc::team_kind::TrueTeam::summary(&mut world, run.states.len());
+        assert!(
+            summary
+                .arrived_at
+                .as_ref()
+                .unwrap()
+                .iter()
+                .all(Option::is_some),
+            "{summary:?}"
+        );
+        assert_eq!(summary.separation_violations, Some(0));
+    }
 }
 
 /// A reorder the simulation cannot apply is refused, not skipped: step 0 (the initial
