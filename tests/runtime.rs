@@ -109,16 +109,12 @@ fn an_agent_dead_at_startup_fails_the_start_at_once() {
         "{status}"
     );
     // detection takes about a second (the grace for a restart by hand); the rest is
-    // stopping the others. Loose bound: the startup timeout is 120 s. Known race, not
-    // yet fixed (issue 16): a kill that lands while the agent creates a service leaves
-    // it half made, and the coordinator's open of it fails only after iceoryx2's
-    // creation timeout (30 s), now naming the dead agent; that case gets 30 s more.
-    let bound = if status.contains("HangsInCreation") {
-        60.0
-    } else {
-        30.0
-    };
-    assert!(elapsed < bound, "{elapsed} s: {status}");
+    // stopping the others. Loose bound: the startup timeout is 120 s. A kill while the
+    // agent created a service used to leave it half made (the coordinator's open then
+    // failed with HangsInCreation after 30 s): the launcher now creates every service
+    // before any process starts, so that race is gone.
+    assert!(!status.contains("HangsInCreation"), "{status}");
+    assert!(elapsed < 30.0, "{elapsed} s: {status}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -217,6 +217,25 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         run.remove();
         return Err(e);
     }
+    // every service made here, before any process starts, and held for the run: a
+    // process killed while creating one would leave it half made (issue 16)
+    let services = match dmpc_protocol::ipc_config(&run)
+        .and_then(|cfg| {
+            dmpc_protocol::Ports::new(
+                &cfg,
+                "launcher",
+                dmpc_runtime::sizes(&team.capacity().map_err(|e| e.to_string())?),
+            )
+            .map_err(|e| e.to_string())
+        })
+        .and_then(|ports| ports.create_all().map_err(|e| e.to_string()))
+    {
+        Ok(s) => s,
+        Err(e) => {
+            run.remove();
+            return Err(format!("cannot create the run's services: {e}"));
+        }
+    };
     let mut common: Vec<String> = vec![
         "--scenario".into(),
         scenario.display().to_string(),
@@ -287,6 +306,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     };
     let failure = sup.supervise(&mut procs);
     let restarts = std::mem::take(&mut sup.restarts);
+    drop(services);
     run.remove();
     let mut summary = run_report::summarize(&out)?;
     let died: Vec<String> = procs

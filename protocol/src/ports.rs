@@ -243,6 +243,50 @@ impl Ports {
     }
 }
 
+/// Every service of a run, created at once (by the launcher, before any process
+/// starts) and held until the run ends. A process killed while it *creates* a service
+/// leaves it half made, and every later open of it fails with iceoryx2's
+/// `HangsInCreation` after the creation timeout; processes that only open services that
+/// exist cannot do that.
+pub struct RunServices {
+    _factories: Vec<Box<dyn std::any::Any>>,
+    _ports: Ports,
+}
+
+impl Ports {
+    /// Creates (or opens) every service of the run with the run's limits and holds
+    /// them: see [`RunServices`].
+    pub fn create_all(self) -> Result<RunServices, ProtocolError> {
+        let mut f: Vec<Box<dyn std::any::Any>> = Vec::new();
+        for q in 0..self.sizes.agents {
+            f.push(Box::new(
+                self.slice_pubsub::<PlanHeader, f64>(&names::plan(q))?,
+            ));
+            f.push(Box::new(
+                self.slice_pubsub::<MeasurementHeader, f64>(&names::meas(q))?,
+            ));
+            f.push(Box::new(
+                self.slice_pubsub::<TokenHeader, u64>(&names::token(q))?,
+            ));
+            f.push(Box::new(self.event(&names::wake(q))?));
+        }
+        f.push(Box::new(
+            self.slice_pubsub::<CommandHeader, f64>(names::CMD)?,
+        ));
+        f.push(Box::new(
+            self.slice_pubsub::<CommitHeader, u32>(names::COMMIT)?,
+        ));
+        f.push(Box::new(self.pubsub::<HelloMsg>(names::HELLO)?));
+        f.push(Box::new(self.pubsub::<ControlMsg>(names::CONTROL)?));
+        f.push(Box::new(self.event(names::COORD)?));
+        f.push(Box::new(self.event(names::PLANT)?));
+        Ok(RunServices {
+            _factories: f,
+            _ports: self,
+        })
+    }
+}
+
 /// Opens one port per subsystem `0..n` on the services `name(q)`.
 pub fn each<T>(
     n: usize,
