@@ -171,8 +171,37 @@ fn lockstep_runs_equal_the_in_process_run_bit_for_bit() {
             "{}",
             kind.name
         );
+        // the flight recordings: every agent's every subproblem rebuilt from them and
+        // solved again gives the plan it published, bit for bit
+        let r = replay_all(&dir);
+        assert_eq!(r["different"], 0, "{}: {r}", kind.name);
+        let planned: u64 = s["solve_time_us"]["count"].as_u64().unwrap();
+        assert_eq!(
+            r["replayed"].as_u64().unwrap(),
+            planned,
+            "{}: {r}",
+            kind.name
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// `dmpc replay DIR --all --json`: every recorded step of every agent solved again.
+fn replay_all(dir: &Path) -> Value {
+    let out = dmpc(&["replay", dir.to_str().unwrap(), "--all", "--json"]);
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "replay JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert_eq!(
+        out.status.success(),
+        r["different"] == r["time_limited"],
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    r
 }
 
 /// The coordinator's hops of subsystem `p` that its agent planned itself, by step.
@@ -313,6 +342,21 @@ fn a_killed_coordinator_is_flown_around_and_resumed() {
             } else {
                 assert_eq!(s["steps"], kind.fault_steps, "{name}: {s}");
             }
+            // the recordings replay bit for bit, the continuations too (with the
+            // scenario's deadline a solve may end at its time limit: not replayable)
+            let r = replay_all(&dir);
+            assert_eq!(r["different"], r["time_limited"], "{name}: {r}");
+            let replayed_continuations = r["agents"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|a| a["steps"].as_array().unwrap().iter())
+                .filter(|x| x["what"] == "continuation")
+                .count() as u64;
+            assert!(
+                replayed_continuations >= c["continuations"].as_u64().unwrap(),
+                "{name}: {r}"
+            );
             if !restart {
                 assert!(c["resumed"].as_array().unwrap().is_empty(), "{name}: {s}");
                 // flown to the end without a coordinator

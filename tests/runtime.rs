@@ -866,3 +866,88 @@ fn message_sizes_follow_the_scenario() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 16 (flight recorder): `dmpc replay` finds a plan that differs from what the
+/// agent would solve (here one number of one recorded plan changed), says at which
+/// step and by how much, and exits non-zero; a recording cut in the middle of a frame
+/// (a process killed while writing) still replays its complete frames; bad requests
+/// are errors that say why.
+#[test]
+fn replay_finds_a_changed_plan_and_reads_a_cut_recording() {
+    use dmpc_runtime::recorder::{self, Record};
+    let dir = temp_dir("replay");
+    let file = scenario("two-mass.toml");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "12",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(s["status"], "ok", "{s}");
+    let ok = dmpc(&["replay", dir.to_str().unwrap(), "--all"]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("22 identical bit for bit, 0 different"));
+    // change one input of agent 1's step-5 plan in its recording
+    let path = recorder::path(&dir, "agent-1");
+    let mut records = recorder::read(&path).unwrap();
+    let mut changed = false;
+    for r in &mut records {
+        if let Record::Turn(t) = r {
+            if t.step == 5 {
+                let last = t.sent.payload.len() - 1;
+                t.sent.payload[last] += 1e-3;
+                changed = true;
+            }
+        }
+    }
+    assert!(changed);
+    recorder::write(&path, &records).unwrap();
+    let out = dmpc(&["replay", dir.to_str().unwrap(), "--agent", "1", "--json"]);
+    assert!(!out.status.success());
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["different"], 1, "{r}");
+    let bad: Vec<&Value> = r["agents"][0]["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|x| x["identical"] == false)
+        .collect();
+    assert_eq!(bad.len(), 1);
+    assert_eq!(bad[0]["step"], 5);
+    assert!(
+        (bad[0]["max_abs_diff"].as_f64().unwrap() - 1e-3).abs() < 1e-9,
+        "{r}"
+    );
+    // cut in the middle of the last frame: the frames before it replay
+    let bytes = std::fs::read(recorder::path(&dir, "agent-0")).unwrap();
+    std::fs::write(recorder::path(&dir, "agent-0"), &bytes[..bytes.len() - 7]).unwrap();
+    let out = dmpc(&["replay", dir.to_str().unwrap(), "--agent", "0", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["replayed"], 10, "{r}");
+    // bad requests
+    for (args, expected) in [
+        (vec!["--agent", "7"], "agent-7.rec"),
+        (vec!["--agent", "0", "--step", "99"], "no turn at step 99"),
+        (vec![], "--agent P"),
+    ] {
+        let mut a = vec!["replay", dir.to_str().unwrap()];
+        a.extend(args);
+        let out = dmpc(&a);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expected), "{a:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

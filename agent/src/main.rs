@@ -15,6 +15,7 @@ use dmpc_protocol::ports::{
 use dmpc_protocol::*;
 use dmpc_runtime::convert::{plan_len, view, write_plan, PlanMeta};
 use dmpc_runtime::events::{emit, Event, Planned, Role};
+use dmpc_runtime::recorder::{Continuation, PlanMsg, Record, Recorder, Turn};
 use dmpc_runtime::wire::{send_command, Measurement, Token};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
@@ -255,7 +256,7 @@ fn publish_plan<K: TeamKind>(
     step: u64,
     status: u32,
     held: &Held<K::Plan>,
-) -> Result<()> {
+) -> Result<PlanMsg> {
     let record = kind.encode(p, &held.plan, &held.from);
     let meta = PlanMeta {
         step,
@@ -266,10 +267,12 @@ fn publish_plan<K: TeamKind>(
         woke_ns: 0,
         solve_ns: 0,
     };
+    let mut sent = None;
     send_slice(&ports.plan_pub, plan_len(&record), |h, s| {
-        write_plan(h, s, meta, &record)
+        write_plan(h, s, meta, &record);
+        sent = Some(PlanMsg::of(h, s));
     })?;
-    Ok(())
+    sent.ok_or_else(|| Failure::Message("a plan was not sent".into()))
 }
 
 impl WithPlanners for &Cli {
@@ -292,13 +295,10 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
     let staggered_realtime = timing.staggered && run.clock == Clock::Realtime;
     // with offsets in realtime the plan is due at p's application instant: the budget is
     // its allowance t̄_p − t_p (from its measurement), not run.deadline_ms
-    kind.set_deadline(if staggered_realtime {
-        timing.allowance(p) / timing.period * run.period_ms / 1e3
-    } else {
-        run.deadline_ms / 1e3
-    });
+    kind.set_deadline(dmpc_runtime::agent_deadline_s(&timing, run, p));
     // only subsystem p's subproblem is built
     let mut planner = kind.planner(p)?;
+    let mut rec = Recorder::open(&c.out, &format!("agent-{p}")).map_err(Failure::RunFolder)?;
     let ports = AgentPorts::open(c, p, sizes)?;
     ports.heartbeat(p)?;
     emit(&Event::Ready {
@@ -330,6 +330,8 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
     };
     // our own latest plan (it need not come back through the service)
     let mut own: Option<(u64, Held<K::Plan>)> = None;
+    // `own` is the plan we sent at its step (not a standing plan re-published on a resume)
+    let mut own_is_sent = false;
     let mut last_estimate: Option<(u64, DVector<f64>)> = None;
     let mut last_step: Option<u64> = None;
     let mut ids = Vec::new();
@@ -366,6 +368,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 publish_plan(&ports, &kind, p, step, STATUS_CONTINUATION, &held)?;
                 notify(&ports.coord, agent_event(p))?;
                 own = Some((step, held));
+                own_is_sent = false;
             }
             lost.waiting = None;
         }
@@ -407,6 +410,26 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 subsystem: p,
                 none: cont.is_none(),
             });
+            let mut record = Continuation {
+                step: k,
+                z: m.z.as_slice().to_vec(),
+                u_in_force: m.u_in_force.as_slice().to_vec(),
+                standing: previous.as_ref().map(|h| {
+                    PlanMsg::from_record(
+                        PlanMeta {
+                            step: 0,
+                            subsystem: p as u32,
+                            source: SOURCE_AGENT,
+                            status: 0,
+                            token_sent_ns: 0,
+                            woke_ns: 0,
+                            solve_ns: 0,
+                        },
+                        &kind.encode(p, &h.plan, &h.from),
+                    )
+                }),
+                sent: None,
+            };
             if let Some(plan) = cont {
                 let held = Held {
                     plan,
@@ -414,7 +437,14 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 };
                 // the plan before the command: when the plant moves on, every plan of
                 // the step is out (a resuming coordinator reads them)
-                publish_plan(&ports, &kind, p, k, STATUS_CONTINUATION, &held)?;
+                record.sent = Some(publish_plan(
+                    &ports,
+                    &kind,
+                    p,
+                    k,
+                    STATUS_CONTINUATION,
+                    &held,
+                )?);
                 send_command(
                     &ports.cmd_pub,
                     k,
@@ -425,8 +455,10 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 )?;
                 notify(&ports.plant, EVENT_COMMAND)?;
                 own = Some((k, held));
+                own_is_sent = true;
                 last_estimate = Some((k, x));
             }
+            rec.record(&Record::Continued(Box::new(record)));
             last_step = Some(k);
             lost.waiting = None;
             if k + 1 >= run.steps as u64 {
@@ -502,15 +534,16 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         }
         // our own plan the token names: kept locally, or rebuilt from the message (the
         // coordinator's stand-in, or after a restart)
+        let local = matches!(&own, Some((s, _)) if *s == tok.use_step[p] && tok.use_source[p] == SOURCE_AGENT);
         let named_own = match &own {
-            Some((s, h)) if *s == tok.use_step[p] && tok.use_source[p] == SOURCE_AGENT => {
-                Some(h.clone())
-            }
+            Some((_, h)) if local => Some(h.clone()),
             _ => store
                 .find(p, tok.use_step[p], tok.use_source[p])
                 .ok()
                 .and_then(|r| r.own.clone()),
         };
+        // the recorder keeps the named plan unless it is the one we sent at that step
+        let record_own = !(local && own_is_sent);
         let Some(named_own) = named_own else {
             skip(format!(
                 "our plan of step {} (source {}) never arrived",
@@ -559,18 +592,23 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         };
         let previous = (!changes.moved.contains(&p)).then_some(&named_own);
         let solved = planner.solve(&kind, &estimate, &others, previous)?;
-        let status = match (&solved.plan, solved.fallback) {
-            (None, _) => STATUS_INFEASIBLE,
-            (Some(_), true) => STATUS_FALLBACK,
-            (Some(_), false) => STATUS_SOLVED,
-        };
-        let held = match solved.plan {
-            Some(plan) => Held {
-                plan,
-                from: estimate.clone(),
-            },
-            None => named_own,
-        };
+        // what the recorder keeps of this turn's inputs (before they move)
+        let named_msg = record_own.then(|| {
+            PlanMsg::from_record(
+                PlanMeta {
+                    step: tok.use_step[p],
+                    subsystem: p as u32,
+                    source: tok.use_source[p],
+                    status: 0,
+                    token_sent_ns: 0,
+                    woke_ns: 0,
+                    solve_ns: 0,
+                },
+                &kind.encode(p, &named_own.plan, &named_own.from),
+            )
+        });
+        let (status, held) =
+            dmpc_runtime::agent_outcome(solved.plan, solved.fallback, &estimate, named_own);
         let record = kind.encode(p, &held.plan, &held.from);
         let meta = PlanMeta {
             step: k,
@@ -595,8 +633,10 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 kind.leaves(&held.plan),
             )?;
         }
+        let mut sent = None;
         send_slice(&ports.plan_pub, plan_len(&record), |h, s| {
-            write_plan(h, s, meta, &record)
+            write_plan(h, s, meta, &record);
+            sent = Some(PlanMsg::of(h, s));
         })?;
         notify(&ports.coord, agent_event(p))?;
         if run.clock == Clock::Realtime {
@@ -612,11 +652,28 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             drain_us,
             status,
             fallback: solved.fallback,
-            detail: solved.detail,
+            detail: solved.detail.clone(),
             prediction_error,
         }));
+        if let Some(sent) = sent {
+            rec.record(&Record::Turn(Box::new(Turn {
+                step: k,
+                order: order.clone(),
+                position,
+                use_step: tok.use_step.clone(),
+                use_source: tok.use_source.clone(),
+                z: meas.z.as_slice().to_vec(),
+                u_in_force: meas.u_in_force.as_slice().to_vec(),
+                own: named_msg,
+                sent,
+                command: (status != STATUS_INFEASIBLE).then(|| u0.as_slice().to_vec()),
+                fallback: solved.fallback,
+                detail: solved.detail,
+            })));
+        }
         last_estimate = Some((k, estimate));
         own = Some((k, held));
+        own_is_sent = true;
         last_step = Some(k);
     }
 }

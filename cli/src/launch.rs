@@ -430,6 +430,7 @@ fn clear_previous_run(out: &Path) -> Result<(), String> {
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().to_string();
         let ours = name.ends_with(".jsonl")
+            || name.ends_with(".rec")
             || name.ends_with(".stderr")
             || name.ends_with(".svg")
             || ["summary.json", "commands.json", dmpc_runtime::PIDS_FILE].contains(&name.as_str());

@@ -8,6 +8,7 @@ mod output_feedback_report;
 mod plot;
 mod polytope_cmd;
 mod predict_report;
+mod replay_cmd;
 mod report;
 mod run_report;
 mod sets_report;
@@ -80,6 +81,9 @@ enum Command {
     /// Trade study: the prediction over a 1-D or 2-D sweep, optionally beside
     /// simulation (Figs. 5-2 … 5-6).
     Study(study::StudyArgs),
+    /// Rebuild agents' subproblems from a run's flight recordings and solve them again:
+    /// the plans they published, bit for bit, or the difference.
+    Replay(replay_cmd::ReplayArgs),
     /// Re-render a run folder's summary table and plots from its logs.
     Report {
         run_dir: PathBuf,
@@ -104,6 +108,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => report::sim(&args).map_err(|e| e.to_string()),
         Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
         Command::Run(args) => launch::run(&args),
+        Command::Replay(args) => replay_cmd::run(&args),
         Command::Polytope(args) => polytope_cmd::run(&args),
         Command::Bound {
             z,

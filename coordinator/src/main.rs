@@ -16,6 +16,7 @@ use dmpc_protocol::ports::{
 use dmpc_protocol::*;
 use dmpc_runtime::convert::{plan_len, view, write_plan, PlanCopy, PlanMeta};
 use dmpc_runtime::events::{emit, Event, Hop, Role};
+use dmpc_runtime::recorder::{PlanMsg, Record, Recorder};
 use dmpc_runtime::wire::{send_command, send_commit, Measurement, Token};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
@@ -98,6 +99,8 @@ struct Coordinator<K: TeamKind> {
     /// A plant-ready event seen while waiting for something else.
     plant_ready: bool,
     step: u64,
+    /// The flight recorder: tokens, plans taken or made, commits.
+    rec: Recorder,
 }
 
 /// A process killed while it created one of the run's services leaves it half made,
@@ -165,6 +168,7 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
             realtime: run.clock == Clock::Realtime,
             plant_ready: false,
             step: 0,
+            rec: Recorder::open(&c.out, "coordinator").map_err(Failure::RunFolder)?,
             kind,
         })
     };
@@ -401,6 +405,10 @@ impl<K: TeamKind> Coordinator<K> {
                 payload: s.to_vec(),
             });
         })?;
+        if let Some(c) = &copy {
+            self.rec
+                .record(&Record::Plan(PlanMsg::of(&c.header, &c.payload)));
+        }
         send_command(
             &self.cmd,
             k,
@@ -456,14 +464,23 @@ impl<K: TeamKind> Coordinator<K> {
             solve_us: msg.solve_ns as f64 / 1e3,
             arrival: Some(msg.arrival as usize),
         }));
+        self.rec
+            .record(&Record::Plan(PlanMsg::of(&pd.msg.header, &pd.msg.payload)));
         m.msg = Some(pd.msg);
         Ok(())
     }
 
-    fn send_token(&self, k: u64, p: usize, position: usize, order: &[usize]) -> Result<()> {
+    fn send_token(&mut self, k: u64, p: usize, position: usize, order: &[usize]) -> Result<()> {
         let named: Vec<(u64, u32)> = self.members.iter().map(|m| (m.step, m.source)).collect();
         Token::send(&self.tokens[p], k, p, position, order, &named)?;
         notify(&self.wakes[p], EVENT_TOKEN)?;
+        self.rec.record(&Record::Token {
+            step: k,
+            holder: p,
+            position,
+            order: order.to_vec(),
+            named,
+        });
         Ok(())
     }
 
@@ -582,6 +599,8 @@ impl<K: TeamKind> Coordinator<K> {
             let from = DVector::from_column_slice(v.from);
             self.kind.adopted(copy.header.step as usize, q, &plan);
             steps.push(Some(copy.header.step));
+            self.rec
+                .record(&Record::Plan(PlanMsg::of(&copy.header, &copy.payload)));
             let m = &mut self.members[q];
             m.step = copy.header.step;
             m.source = copy.header.source;
@@ -735,6 +754,12 @@ impl<K: TeamKind> Coordinator<K> {
                 })
                 .collect();
             send_commit(&self.commit, k, &sources)?;
+            self.rec.record(&Record::Commit {
+                step: k,
+                sources: sources.clone(),
+            });
+            // the plans of the step are what the agents' recordings refer to
+            self.rec.flush();
             notify(&self.plant, EVENT_COMMIT)?;
             emit(&Event::Step {
                 step: k,

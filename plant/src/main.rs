@@ -24,6 +24,7 @@ use dmpc_protocol::ports::{
 };
 use dmpc_protocol::*;
 use dmpc_runtime::events::{emit, Event, PlantDone, Refereed, Role};
+use dmpc_runtime::recorder::{Record, Recorder};
 use dmpc_runtime::wire::Measurement;
 use dmpc_runtime::{Common, Failure, Result, WithPlant};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
@@ -426,6 +427,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
         last_commit: Instant::now(),
     };
     let mut totals = Totals::default();
+    let mut rec = Recorder::open(&c.out, "plant").map_err(Failure::RunFolder)?;
     // the wall instant of step 1's start (set when step 0 is committed)
     let mut t0 = Instant::now();
     let mut t0_ns = now_ns();
@@ -483,6 +485,12 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                         (&mut latency_us[p], &mut late_ms[p]),
                     )?;
                     world.settle((k - 1) as usize, p, u.as_ref(), late, leaves)?;
+                    rec.record(&Record::Applied {
+                        step: k - 1,
+                        subsystem: p,
+                        u: u.map(|u| u.as_slice().to_vec()),
+                        late,
+                    });
                 }
             }
             if k == steps {
@@ -507,15 +515,22 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                 } else {
                     now_ns()
                 };
-                Measurement {
+                let m = Measurement {
                     step: k,
                     measured_ns: at,
                     z: s.z,
                     u_in_force: s.u_in_force,
                     irregular: s.irregular,
                     coordinated: seq.coordinated,
-                }
-                .send(&io.meas[p], p)?;
+                };
+                m.send(&io.meas[p], p)?;
+                rec.record(&Record::Measured {
+                    step: k,
+                    subsystem: p,
+                    z: m.z.as_slice().to_vec(),
+                    u_in_force: m.u_in_force.as_slice().to_vec(),
+                    coordinated: m.coordinated,
+                });
                 measured_ns[p] = at;
                 if !seq.coordinated {
                     // no token will come: the agent flies its continuation now

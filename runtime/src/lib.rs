@@ -7,6 +7,8 @@
 
 pub mod convert;
 pub mod events;
+pub mod recorder;
+pub mod replay;
 pub mod wire;
 
 use clap::Args;
@@ -408,6 +410,42 @@ pub fn stop_reason(name: &str, stderr: &str) -> String {
         .unwrap_or_default()
         .trim()
         .to_string()
+}
+
+/// The wall time subsystem p's subproblem may take, s: `run.deadline_ms`; with offsets
+/// in realtime, its allowance `t̄_p − t_p` (the plan is due at its application instant).
+pub fn agent_deadline_s(timing: &mpc::team_kind::Timing, run: &RunSettings, p: usize) -> f64 {
+    if timing.staggered && run.clock == Clock::Realtime {
+        timing.allowance(p) / timing.period * run.period_ms / 1e3
+    } else {
+        run.deadline_ms / 1e3
+    }
+}
+
+/// An agent's turn's outcome: the status of its plan (`STATUS_*`) and the plan it
+/// holds after it (the solve's or the candidate, made from `x`; with neither, the one it
+/// was named, whose first input must not act).
+pub fn agent_outcome<P>(
+    plan: Option<P>,
+    fallback: bool,
+    x: &nalgebra::DVector<f64>,
+    named_own: mpc::team_kind::Held<P>,
+) -> (u32, mpc::team_kind::Held<P>) {
+    use dmpc_protocol::{STATUS_FALLBACK, STATUS_INFEASIBLE, STATUS_SOLVED};
+    match plan {
+        None => (STATUS_INFEASIBLE, named_own),
+        Some(plan) => (
+            if fallback {
+                STATUS_FALLBACK
+            } else {
+                STATUS_SOLVED
+            },
+            mpc::team_kind::Held {
+                plan,
+                from: x.clone(),
+            },
+        ),
+    }
 }
 
 /// The clock's name as the scenario spells it.

@@ -107,7 +107,7 @@ impl Subproblem<UavTeam> for UavPlanner {
                 let plan = s.plans.into_iter().next();
                 Solved {
                     detail: SolveDetail {
-                        solver: if s.fallback { "limit" } else { "optimal" }.into(),
+                        solver: if s.fallback { "time limit" } else { "optimal" }.into(),
                         binaries: Some(s.binaries),
                         arrival: plan.as_ref().map(|p| p.arrival),
                         reason: None,

@@ -1,0 +1,330 @@
+//! The flight recorder: what each process sends and receives, as a compact binary
+//! stream `<out>/<name>.rec`, and its reader. A stream is a sequence of frames, each a
+//! little-endian `u32` length and one [`Record`] in bincode 2 (serde, standard
+//! configuration). Frames are encoded after the message they describe has gone out (the
+//! iceoryx2 hot path stays `#[repr(C)]` and unserialized) into a buffer that is written
+//! with one `write` when it holds [`FLUSH_BYTES`], when [`FLUSH_EVERY`] has passed since
+//! the last write, on [`Recorder::flush`] (the coordinator flushes after every commit)
+//! and when the recorder is dropped: one write per frame cost 5–10 % of a six-mass step
+//! (measured), buffered the cost is the encoding. So a SIGKILL loses at most the last
+//! [`FLUSH_EVERY`] of an agent's frames; every frame written is whole but perhaps the
+//! last, which the reader drops. A restarted process appends after a new
+//! [`Record::Start`].
+//!
+//! What an agent received is recorded once, where it was decided: the plans a token
+//! names are the ones the coordinator took or made, in the coordinator's recording, so
+//! an agent's [`Turn`] holds the token (which names them), its measurement and what it
+//! sent, and its own named plan only when that is not the one it sent before (a
+//! stand-in, an initial plan). That keeps a recording O(P) per step, not O(P²).
+//!
+//! `dmpc replay` ([`crate::replay`]) reads an agent's stream, rebuilds each subproblem
+//! from it and solves it again.
+
+use crate::convert::PlanMeta;
+use dmpc_protocol::PlanHeader;
+use mpc::team_kind::{PlanRecord, PlanView, SolveDetail};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A plan message as it travelled: the header's fields that describe the plan and the
+/// flat slice ([`crate::convert`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanMsg {
+    pub step: u64,
+    pub subsystem: u32,
+    pub source: u32,
+    pub status: u32,
+    pub nx: u32,
+    pub nu: u32,
+    pub nstates: u32,
+    pub ninputs: u32,
+    pub nrows: u32,
+    pub nshared: u32,
+    pub arrival: u32,
+    pub cost: f64,
+    pub payload: Vec<f64>,
+}
+
+impl PlanMsg {
+    /// The message a header and slice make.
+    pub fn of(h: &PlanHeader, payload: &[f64]) -> Self {
+        Self {
+            step: h.step,
+            subsystem: h.subsystem,
+            source: h.source,
+            status: h.status,
+            nx: h.nx,
+            nu: h.nu,
+            nstates: h.nstates,
+            ninputs: h.ninputs,
+            nrows: h.nrows,
+            nshared: h.nshared,
+            arrival: h.arrival,
+            cost: h.cost,
+            payload: payload.to_vec(),
+        }
+    }
+
+    /// The message a plan makes, as [`crate::convert::write_plan`] writes it.
+    pub fn from_record(meta: PlanMeta, r: &PlanRecord) -> Self {
+        let mut h = PlanHeader::default();
+        let mut payload = vec![0.0; crate::convert::plan_len(r)];
+        crate::convert::write_plan(&mut h, &mut payload, meta, r);
+        Self::of(&h, &payload)
+    }
+
+    /// The header again (times zero).
+    pub fn header(&self) -> PlanHeader {
+        PlanHeader {
+            step: self.step,
+            subsystem: self.subsystem,
+            source: self.source,
+            status: self.status,
+            nx: self.nx,
+            nu: self.nu,
+            nstates: self.nstates,
+            ninputs: self.ninputs,
+            nrows: self.nrows,
+            nshared: self.nshared,
+            arrival: self.arrival,
+            cost: self.cost,
+            ..PlanHeader::default()
+        }
+    }
+
+    /// The plan, read in place; `None` for inconsistent lengths.
+    pub fn view(&self) -> Option<PlanView<'_>> {
+        crate::convert::view(&self.header(), &self.payload)
+    }
+}
+
+/// One agent turn: everything its subproblem was built from, and what it sent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Turn {
+    pub step: u64,
+    /// The token: the order, the holder's position, the plan of each subsystem to use.
+    pub order: Vec<usize>,
+    pub position: usize,
+    pub use_step: Vec<u64>,
+    pub use_source: Vec<u32>,
+    /// The measurement and the control in force when it was taken.
+    pub z: Vec<f64>,
+    pub u_in_force: Vec<f64>,
+    /// The agent's own plan the token named, when it is not the plan the agent sent at
+    /// that step (a stand-in, an initial plan, a plan replayed after a restart).
+    pub own: Option<PlanMsg>,
+    /// The plan it published.
+    pub sent: PlanMsg,
+    /// The command it sent (none for an infeasible subproblem).
+    pub command: Option<Vec<f64>>,
+    /// It applied its candidate, and what the solver said.
+    pub fallback: bool,
+    pub detail: SolveDetail,
+}
+
+/// An agent's candidate continuation without a coordinator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Continuation {
+    pub step: u64,
+    pub z: Vec<f64>,
+    pub u_in_force: Vec<f64>,
+    /// The standing plan it continued (none: nothing to continue).
+    pub standing: Option<PlanMsg>,
+    /// The plan it published (none: no continuation).
+    pub sent: Option<PlanMsg>,
+}
+
+/// One frame of a flight recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Record {
+    /// A process started (again): its name, pid and command line.
+    Start {
+        name: String,
+        pid: u32,
+        args: Vec<String>,
+    },
+    /// Agent: a turn with the token.
+    Turn(Box<Turn>),
+    /// Agent: a continuation flown without the coordinator.
+    Continued(Box<Continuation>),
+    /// Plant: the measurement of subsystem p at step k, as sent.
+    Measured {
+        step: u64,
+        subsystem: usize,
+        z: Vec<f64>,
+        u_in_force: Vec<f64>,
+        coordinated: bool,
+    },
+    /// Plant: the command that acted on p over step k (`None`: the previous one held),
+    /// whose it was and how late (model time).
+    Applied {
+        step: u64,
+        subsystem: usize,
+        u: Option<Vec<f64>>,
+        late: f64,
+    },
+    /// Coordinator: a token sent.
+    Token {
+        step: u64,
+        holder: usize,
+        position: usize,
+        order: Vec<usize>,
+        named: Vec<(u64, u32)>,
+    },
+    /// Coordinator: a plan it took (an agent's, accepted) or made (initial, stand-in).
+    Plan(PlanMsg),
+    /// Coordinator (sent) and plant (received): whose command counts at step k.
+    Commit { step: u64, sources: Vec<u32> },
+}
+
+/// The buffer is written once it holds this many bytes.
+pub const FLUSH_BYTES: usize = 64 * 1024;
+/// … or once this long has passed since the last write (checked at each frame).
+pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// A process's recorder: frames appended to `<out>/<name>.rec`. Recording is best
+/// effort, like the event log: a failed write does not stop a run (it is counted).
+pub struct Recorder {
+    file: Option<std::fs::File>,
+    buf: Vec<u8>,
+    last_write: std::time::Instant,
+    /// Frames that could not be written.
+    pub failed: usize,
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        self.flush();
+    }
+}
+
+/// The recording of process `name` in run folder `out`.
+pub fn path(out: &Path, name: &str) -> PathBuf {
+    out.join(format!("{name}.rec"))
+}
+
+impl Recorder {
+    /// Opens (appending) `<out>/<name>.rec` and writes the [`Record::Start`] frame.
+    pub fn open(out: &Path, name: &str) -> Result<Self, String> {
+        let p = path(out, name);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p)
+            .map_err(|e| format!("cannot open {}: {e}", p.display()))?;
+        let mut r = Self {
+            file: Some(file),
+            buf: Vec::with_capacity(FLUSH_BYTES + 16 * 1024),
+            last_write: std::time::Instant::now(),
+            failed: 0,
+        };
+        r.record(&Record::Start {
+            name: name.into(),
+            pid: std::process::id(),
+            args: std::env::args().collect(),
+        });
+        Ok(r)
+    }
+
+    /// A recorder that records nothing.
+    pub fn off() -> Self {
+        Self {
+            file: None,
+            buf: Vec::new(),
+            last_write: std::time::Instant::now(),
+            failed: 0,
+        }
+    }
+
+    /// Appends one frame (to the buffer; see the module docs for when it is written).
+    pub fn record(&mut self, r: &Record) {
+        if self.file.is_none() {
+            return;
+        }
+        let start = self.buf.len();
+        self.buf.extend_from_slice(&[0; 4]);
+        match bincode::serde::encode_into_std_write(r, &mut self.buf, bincode::config::standard())
+            .ok()
+            .and_then(|n| u32::try_from(n).ok())
+        {
+            Some(n) => self.buf[start..start + 4].copy_from_slice(&n.to_le_bytes()),
+            None => {
+                self.buf.truncate(start);
+                self.failed += 1;
+            }
+        }
+        if self.buf.len() >= FLUSH_BYTES || self.last_write.elapsed() >= FLUSH_EVERY {
+            self.flush();
+        }
+    }
+
+    /// Writes the buffered frames.
+    pub fn flush(&mut self) {
+        self.last_write = std::time::Instant::now();
+        let Some(file) = &mut self.file else {
+            return;
+        };
+        if self.buf.is_empty() {
+            return;
+        }
+        if file.write_all(&self.buf).is_err() {
+            self.failed += 1;
+        }
+        self.buf.clear();
+    }
+}
+
+/// Reads a recording: every complete frame, in order. An unreadable file is an error;
+/// a truncated last frame (the process was killed while writing it) is dropped, a
+/// frame that does not decode is an error naming its offset.
+pub fn read(path: &Path) -> Result<Vec<Record>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut out = Vec::new();
+    let mut at = 0usize;
+    while at + 4 <= bytes.len() {
+        let n = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
+        let Some(frame) = bytes.get(at + 4..at + 4 + n) else {
+            break;
+        };
+        let (r, used): (Record, usize) =
+            bincode::serde::decode_from_slice(frame, bincode::config::standard()).map_err(|e| {
+                format!(
+                    "{}: frame at byte {at} does not decode: {e}",
+                    path.display()
+                )
+            })?;
+        if used != n {
+            return Err(format!(
+                "{}: frame at byte {at} has {} bytes left over",
+                path.display(),
+                n - used
+            ));
+        }
+        out.push(r);
+        at += 4 + n;
+    }
+    Ok(out)
+}
+
+/// Writes `records` as a recording (for tools and tests that edit one).
+pub fn write(path: &Path, records: &[Record]) -> Result<(), String> {
+    let _ = std::fs::remove_file(path);
+    let mut r = Recorder {
+        file: Some(
+            std::fs::File::create(path)
+                .map_err(|e| format!("cannot create {}: {e}", path.display()))?,
+        ),
+        buf: Vec::new(),
+        last_write: std::time::Instant::now(),
+        failed: 0,
+    };
+    for x in records {
+        r.record(x);
+    }
+    r.flush();
+    match r.failed {
+        0 => Ok(()),
+        n => Err(format!("{}: {n} frames not written", path.display())),
+    }
+}

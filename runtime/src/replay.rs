@@ -1,0 +1,378 @@
+//! `dmpc replay`: an agent's subproblems rebuilt from its flight recording
+//! ([`crate::recorder`]) and solved again, step by step in the order it solved them (so
+//! the solver's warm starts are the agent's), each result compared with the plan the
+//! agent published, bit for bit.
+
+use crate::recorder::{self, Continuation, PlanMsg, Record, Turn};
+use crate::{agent_outcome, Common, Failure, Result, WithPlanners};
+use clap::Parser;
+use dmpc_scenario::team_scenario::RunSettings;
+use mpc::team_kind::{Held, Others, Subproblem, TeamKind};
+use nalgebra::DVector;
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::Path;
+
+/// What one solve said.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Outcome {
+    /// `dmpc_protocol::STATUS_*` of the plan.
+    pub status: u32,
+    /// The candidate was applied (solver failure, time limit or a missed constraint).
+    pub fallback: bool,
+    /// The solver's status.
+    pub solver: String,
+    /// Why there was no plan, if there was none.
+    pub reason: Option<String>,
+}
+
+/// One step replayed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Replayed {
+    pub step: u64,
+    /// `turn` (a subproblem solve) or `continuation` (flown without the coordinator).
+    pub what: &'static str,
+    /// The replayed plan equals the recorded one bit for bit (and so does its status).
+    pub identical: bool,
+    /// The largest difference over the plan message's numbers (NaN when their lengths
+    /// differ, 0 when identical).
+    pub max_abs_diff: f64,
+    pub recorded: Outcome,
+    pub replayed: Outcome,
+    /// Not identical, and a time limit ended the recorded or the replayed solve: wall
+    /// time is not reproducible (the replay runs on another clock), so such a step
+    /// is reported, not counted as a failure of the replay.
+    pub time_limited: bool,
+}
+
+impl Outcome {
+    /// A time limit ended this solve (MILP: not proven optimal in time; QP: `MaxTime`).
+    pub fn time_limited(&self) -> bool {
+        let s = self.solver.to_ascii_lowercase();
+        s.contains("time")
+    }
+}
+
+/// The command line of an agent process, as its recording's `Start` frame holds it.
+#[derive(Parser, Debug)]
+struct AgentArgs {
+    #[command(flatten)]
+    common: Common,
+    #[arg(long)]
+    subsystem: usize,
+    #[arg(long)]
+    spin: bool,
+}
+
+/// The plans the coordinator took or made, by (subsystem, step, source): what tokens
+/// name.
+type Taken = HashMap<(u32, u64, u32), PlanMsg>;
+
+/// Replays every step agent p recorded in run folder `out` (its recording and the
+/// coordinator's).
+pub fn replay_agent(out: &Path, p: usize) -> Result<Vec<Replayed>> {
+    let file = recorder::path(out, &format!("agent-{p}"));
+    let records = recorder::read(&file).map_err(Failure::Message)?;
+    let coordinator = recorder::path(out, "coordinator");
+    let mut taken = Taken::new();
+    for r in recorder::read(&coordinator).map_err(Failure::Message)? {
+        if let Record::Plan(m) = r {
+            taken.insert((m.subsystem, m.step, m.source), m);
+        }
+    }
+    // the plans this agent sent, by step (a token names our own by its step)
+    let mut sent: HashMap<u64, PlanMsg> = HashMap::new();
+    let mut done = Vec::new();
+    // one segment per process life (a restarted agent starts afresh)
+    let mut segments: Vec<(Vec<String>, Vec<Record>)> = Vec::new();
+    for r in records {
+        match r {
+            Record::Start { args, .. } => segments.push((args, Vec::new())),
+            other => match segments.last_mut() {
+                Some(s) => s.1.push(other),
+                None => {
+                    return Err(Failure::Message(format!(
+                        "{}: the recording does not begin with a start frame",
+                        file.display()
+                    )))
+                }
+            },
+        }
+    }
+    for (args, records) in segments {
+        let a = AgentArgs::try_parse_from(&args).map_err(|e| {
+            Failure::Message(format!(
+                "{}: the recorded command line does not parse: {e}",
+                file.display()
+            ))
+        })?;
+        if a.subsystem != p {
+            return Err(Failure::Message(format!(
+                "{}: recorded by the agent of subsystem {}, not {p}",
+                file.display(),
+                a.subsystem
+            )));
+        }
+        let team = crate::load(&a.common)?;
+        done.extend(crate::with_planners(
+            &team,
+            Segment {
+                p,
+                records: &records,
+                taken: &taken,
+                sent: &mut sent,
+            },
+        )?);
+    }
+    Ok(done)
+}
+
+/// One process life of an agent, replayed over the kind the scenario describes.
+struct Segment<'a> {
+    p: usize,
+    records: &'a [Record],
+    taken: &'a Taken,
+    sent: &'a mut HashMap<u64, PlanMsg>,
+}
+
+impl WithPlanners for Segment<'_> {
+    type Out = Vec<Replayed>;
+    fn run<K: TeamKind>(
+        self,
+        mut kind: K,
+        run: &RunSettings,
+        _: dmpc_protocol::Sizes,
+    ) -> Result<Vec<Replayed>> {
+        let p = self.p;
+        kind.set_deadline(crate::agent_deadline_s(&kind.timing(), run, p));
+        let mut planner = kind.planner(p)?;
+        let mut out = Vec::new();
+        for r in self.records {
+            match r {
+                Record::Turn(t) => {
+                    let changes = kind.sync_to(t.step as usize)?;
+                    if changes.reordered {
+                        planner = kind.planner(p)?;
+                    }
+                    let own = match &t.own {
+                        Some(m) => m,
+                        None => self.sent.get(&t.use_step[p]).ok_or_else(|| {
+                            Failure::Message(format!(
+                                "step {}: the plan agent {p} sent at step {} is not in its recording",
+                                t.step, t.use_step[p]
+                            ))
+                        })?,
+                    };
+                    let own = held(&kind, p, own)?;
+                    let named = |q: usize| {
+                        let key = (q as u32, t.use_step[q], t.use_source[q]);
+                        self.taken.get(&key).ok_or_else(|| {
+                            Failure::Message(format!(
+                                "step {}: the plan of subsystem {q} made at step {} (source {}) is not in the coordinator's recording",
+                                t.step, key.1, key.2
+                            ))
+                        })
+                    };
+                    let others = t
+                        .order
+                        .iter()
+                        .filter(|&&q| q != p)
+                        .map(|&q| named(q))
+                        .collect::<Result<Vec<&PlanMsg>>>()?;
+                    let r = turn(
+                        &kind,
+                        &mut planner,
+                        p,
+                        t,
+                        own,
+                        &others,
+                        changes.moved.contains(&p),
+                    )?;
+                    self.sent.insert(t.step, t.sent.clone());
+                    out.push(r);
+                }
+                Record::Continued(c) => {
+                    let changes = kind.sync_to(c.step as usize)?;
+                    if changes.reordered {
+                        planner = kind.planner(p)?;
+                    }
+                    out.push(continuation(&kind, p, c, changes.moved.contains(&p))?);
+                    if let Some(m) = &c.sent {
+                        self.sent.insert(c.step, m.clone());
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn held<K: TeamKind>(kind: &K, p: usize, m: &PlanMsg) -> Result<Held<K::Plan>> {
+    let v = m.view().ok_or_else(|| {
+        Failure::Message(format!(
+            "a recorded plan of subsystem {p} has inconsistent lengths"
+        ))
+    })?;
+    Ok(Held {
+        plan: kind.decode(p, &v)?,
+        from: DVector::from_column_slice(v.from),
+    })
+}
+
+/// Compares two plan messages: identical bit for bit, else the largest difference.
+fn compare(a: &PlanMsg, b: &PlanMsg) -> (bool, f64) {
+    let same_header = PlanMsg {
+        payload: Vec::new(),
+        ..a.clone()
+    } == PlanMsg {
+        payload: Vec::new(),
+        ..b.clone()
+    };
+    if a.payload.len() != b.payload.len() {
+        return (false, f64::NAN);
+    }
+    let bits = a
+        .payload
+        .iter()
+        .zip(&b.payload)
+        .all(|(x, y)| x.to_bits() == y.to_bits());
+    let diff = a
+        .payload
+        .iter()
+        .zip(&b.payload)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    (
+        same_header && bits && a.cost.to_bits() == b.cost.to_bits(),
+        diff,
+    )
+}
+
+fn turn<K: TeamKind>(
+    kind: &K,
+    planner: &mut K::Planner,
+    p: usize,
+    t: &Turn,
+    own: Held<K::Plan>,
+    named: &[&PlanMsg],
+    moved: bool,
+) -> Result<Replayed> {
+    let np = kind.size();
+    let mut shared: Vec<Option<K::Shared>> = (0..np).map(|_| None).collect();
+    for m in named {
+        let q = m.subsystem as usize;
+        if q >= np {
+            return Err(Failure::Message(format!(
+                "a recorded plan names subsystem {q}"
+            )));
+        }
+        let v = m.view().ok_or_else(|| {
+            Failure::Message(format!(
+                "a recorded plan of subsystem {q} has inconsistent lengths"
+            ))
+        })?;
+        shared[q] = Some(kind.decode_shared(q, &v)?);
+    }
+    let plans: Vec<Option<&K::Shared>> = shared.iter().map(Option::as_ref).collect();
+    let others = Others {
+        order: &t.order,
+        position: t.position,
+        plans: &plans,
+    };
+    let z = DVector::from_column_slice(&t.z);
+    let u = DVector::from_column_slice(&t.u_in_force);
+    let x = kind.estimate(p, &z, &u);
+    let solved = planner.solve(kind, &x, &others, (!moved).then_some(&own))?;
+    let (fallback, detail) = (solved.fallback, solved.detail);
+    let (status, held) = agent_outcome(solved.plan, fallback, &x, own);
+    let record = kind.encode(p, &held.plan, &held.from);
+    let meta = crate::convert::PlanMeta {
+        step: t.step,
+        subsystem: p as u32,
+        source: t.sent.source,
+        status,
+        token_sent_ns: 0,
+        woke_ns: 0,
+        solve_ns: 0,
+    };
+    let again = PlanMsg::from_record(meta, &record);
+    let (identical, max_abs_diff) = compare(&again, &t.sent);
+    let recorded = Outcome {
+        status: t.sent.status,
+        fallback: t.fallback,
+        solver: t.detail.solver.clone(),
+        reason: t.detail.reason.clone(),
+    };
+    let replayed = Outcome {
+        status,
+        fallback,
+        solver: detail.solver,
+        reason: detail.reason,
+    };
+    Ok(Replayed {
+        step: t.step,
+        what: "turn",
+        identical,
+        max_abs_diff,
+        time_limited: !identical && (recorded.time_limited() || replayed.time_limited()),
+        recorded,
+        replayed,
+    })
+}
+
+fn continuation<K: TeamKind>(
+    kind: &K,
+    p: usize,
+    c: &Continuation,
+    moved: bool,
+) -> Result<Replayed> {
+    let z = DVector::from_column_slice(&c.z);
+    let u = DVector::from_column_slice(&c.u_in_force);
+    let x = kind.estimate(p, &z, &u);
+    let standing = match &c.standing {
+        Some(m) if !moved => Some(held(kind, p, m)?),
+        _ => None,
+    };
+    let cont = match &standing {
+        Some(h) => kind.continuation(p, &x, h)?,
+        None => None,
+    };
+    let again = cont.map(|plan| {
+        let record = kind.encode(p, &plan, &x);
+        PlanMsg::from_record(
+            crate::convert::PlanMeta {
+                step: c.step,
+                subsystem: p as u32,
+                source: dmpc_protocol::SOURCE_AGENT,
+                status: dmpc_protocol::STATUS_CONTINUATION,
+                token_sent_ns: 0,
+                woke_ns: 0,
+                solve_ns: 0,
+            },
+            &record,
+        )
+    });
+    let (identical, max_abs_diff) = match (&again, &c.sent) {
+        (Some(a), Some(b)) => compare(a, b),
+        (None, None) => (true, 0.0),
+        _ => (false, f64::NAN),
+    };
+    let outcome = |m: &Option<PlanMsg>| Outcome {
+        status: m
+            .as_ref()
+            .map_or(dmpc_protocol::STATUS_INFEASIBLE, |m| m.status),
+        fallback: true,
+        solver: "candidate continuation".into(),
+        reason: m.is_none().then(|| "no candidate to continue".to_string()),
+    };
+    Ok(Replayed {
+        step: c.step,
+        what: "continuation",
+        identical,
+        max_abs_diff,
+        recorded: outcome(&c.sent),
+        replayed: outcome(&again),
+        time_limited: false,
+    })
+}
