@@ -232,6 +232,16 @@ impl Lost {
             .is_some_and(|pid| !runs::process_alive(pid));
         (gone || since.elapsed() > self.timeout).then_some(m)
     }
+
+    /// An agent started after the coordinator's start message (a restart) learns its
+    /// pid from the launcher's `pids.json`, where a restarted coordinator's pid is too.
+    fn learn_coordinator(&mut self, out: &std::path::Path) {
+        if let Some(pid) =
+            dmpc_runtime::launched_pids(out).and_then(|p| p.get("coordinator").copied())
+        {
+            self.coordinator = Some(pid);
+        }
+    }
 }
 
 /// The plan that counts for us: our own newest, or the coordinator's for us (a
@@ -298,6 +308,23 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
     kind.set_deadline(dmpc_runtime::agent_deadline_s(&timing, run, p));
     // only subsystem p's subproblem is built
     let mut planner = kind.planner(p)?;
+    // a restarted agent: the last plan its earlier life sent (continuations are
+    // flushed at once), to fly on from if no coordinator is there to replay it
+    let earlier = dmpc_runtime::recorder::last_sent(&dmpc_runtime::recorder::path(
+        &c.out,
+        &format!("agent-{p}"),
+    ))
+    .and_then(|m| {
+        let v = m.view()?;
+        let plan = kind.decode(p, &v).ok()?;
+        Some((
+            m.step,
+            Held {
+                plan,
+                from: DVector::from_column_slice(v.from),
+            },
+        ))
+    });
     let mut rec = Recorder::open(&c.out, &format!("agent-{p}")).map_err(Failure::RunFolder)?;
     let ports = AgentPorts::open(c, p, sizes)?;
     ports.heartbeat(p)?;
@@ -329,11 +356,12 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         Ok(())
     };
     // our own latest plan (it need not come back through the service)
-    let mut own: Option<(u64, Held<K::Plan>)> = None;
-    // `own` is the plan we sent at its step (not a standing plan re-published on a resume)
-    let mut own_is_sent = false;
+    let mut own_is_sent = earlier.is_some();
+    let mut last_step: Option<u64> = earlier.as_ref().map(|(s, _)| *s);
+    let mut own: Option<(u64, Held<K::Plan>)> = earlier;
+    // `own_is_sent`: `own` is the plan we sent at its step (not a standing plan
+    // re-published on a resume)
     let mut last_estimate: Option<(u64, DVector<f64>)> = None;
-    let mut last_step: Option<u64> = None;
     let mut ids = Vec::new();
     let mut lost = Lost {
         coordinator: None,
@@ -389,6 +417,11 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             }
             // the last step planned: ours, or the coordinator's initial plan (step 0)
             let planned = last_step.or_else(|| store.coordinators_own().map(|(s, _)| s));
+            if lost.coordinator.is_none()
+                && planned.is_some_and(|s| measured.iter().any(|m| m.step > s))
+            {
+                lost.learn_coordinator(&c.out);
+            }
             let Some(m) = lost.due(&measured, planned) else {
                 continue;
             };
@@ -398,8 +431,10 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 planner = kind.planner(p)?;
             }
             let x = kind.estimate(p, &m.z, &m.u_in_force);
+            // a candidate continues the plan of the step before, and only that one (a
+            // restarted agent may know an older one only)
             let previous = standing(&own, &store)
-                .filter(|_| !changes.moved.contains(&p))
+                .filter(|(s, _)| *s + 1 == k && !changes.moved.contains(&p))
                 .map(|(_, h)| h.clone());
             let cont = match &previous {
                 Some(h) => kind.continuation(p, &x, h)?,
@@ -435,16 +470,25 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                     plan,
                     from: x.clone(),
                 };
+                // recorded and flushed before it is sent: a restart of this agent
+                // continues from the last plan it sent, which no coordinator replays
+                record.sent = Some(PlanMsg::from_record(
+                    PlanMeta {
+                        step: k,
+                        subsystem: p as u32,
+                        source: SOURCE_AGENT,
+                        status: STATUS_CONTINUATION,
+                        token_sent_ns: 0,
+                        woke_ns: 0,
+                        solve_ns: 0,
+                    },
+                    &kind.encode(p, &held.plan, &held.from),
+                ));
+                rec.record(&Record::Continued(Box::new(record.clone())));
+                rec.flush();
                 // the plan before the command: when the plant moves on, every plan of
                 // the step is out (a resuming coordinator reads them)
-                record.sent = Some(publish_plan(
-                    &ports,
-                    &kind,
-                    p,
-                    k,
-                    STATUS_CONTINUATION,
-                    &held,
-                )?);
+                publish_plan(&ports, &kind, p, k, STATUS_CONTINUATION, &held)?;
                 send_command(
                     &ports.cmd_pub,
                     k,
@@ -457,8 +501,10 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 own = Some((k, held));
                 own_is_sent = true;
                 last_estimate = Some((k, x));
+            } else {
+                rec.record(&Record::Continued(Box::new(record)));
+                rec.flush();
             }
-            rec.record(&Record::Continued(Box::new(record)));
             last_step = Some(k);
             lost.waiting = None;
             if k + 1 >= run.steps as u64 {

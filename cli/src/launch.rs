@@ -479,6 +479,11 @@ impl Supervisor<'_> {
                 ));
             }
             let mut again = Vec::new();
+            // once the plant (the referee) has finished every step it runs, a
+            // coordinator still starting up or resuming has nothing left to sequence
+            let plant_ok = procs
+                .iter()
+                .any(|p| p.name == "plant" && p.done.is_some_and(|s| s.success()));
             for (i, p) in procs
                 .iter_mut()
                 .enumerate()
@@ -502,7 +507,7 @@ impl Supervisor<'_> {
                 if killed && ended_at.is_none() && policy.is_some_and(|r| self.restart.contains(&r))
                 {
                     again.push(i);
-                } else if p.name == "plant" || (p.name == "coordinator" && !killed) {
+                } else if p.name == "plant" || (p.name == "coordinator" && !killed && !plant_ok) {
                     let msg = dmpc_runtime::stop_reason(
                         &p.name,
                         &std::fs::read_to_string(self.out.join(format!("{}.stderr", p.name)))
@@ -551,9 +556,8 @@ impl Supervisor<'_> {
                 .iter()
                 .any(|p| p.name == "coordinator" && p.done.is_some_and(|s| s.success()));
             let plant_done = !running("plant");
-            if (coordinator_done || (plant_done && !running("coordinator")) || failure.is_some())
-                && ended_at.is_none()
-            {
+            // the plant is the referee: once it is done nothing more can happen
+            if (coordinator_done || plant_done || failure.is_some()) && ended_at.is_none() {
                 ended_at = Some(Instant::now());
             }
             if procs.iter().all(|p| p.done.is_some()) {

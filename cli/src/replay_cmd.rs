@@ -3,7 +3,7 @@
 //! bit for bit, or where and how they differ and why the agent fell back when it did.
 
 use clap::Args;
-use dmpc_runtime::replay::{replay_agent, Replayed};
+use dmpc_runtime::replay::{named_plans, replay_agent, Replayed};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -45,9 +45,10 @@ pub fn run(a: &ReplayArgs) -> Result<(), String> {
             a.run_dir.display()
         ));
     }
+    let taken = named_plans(&a.run_dir).map_err(|e| format!("{}: {e}", a.run_dir.display()))?;
     let mut all = Vec::new();
     for &p in &agents {
-        let mut steps = replay_agent(&a.run_dir, p)
+        let mut steps = replay_agent(&a.run_dir, p, &taken)
             .map_err(|e| format!("{}: agent {p}: {e}", a.run_dir.display()))?;
         if let Some(k) = a.step {
             steps.retain(|r| r.step == k);

@@ -101,6 +101,8 @@ struct Coordinator<K: TeamKind> {
     step: u64,
     /// The flight recorder: tokens, plans taken or made, commits.
     rec: Recorder,
+    /// The plant's pid (a resume gives up when the plant is gone: the run is over).
+    plant_pid: u32,
 }
 
 /// A process killed while it created one of the run's services leaves it half made,
@@ -169,6 +171,7 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
             plant_ready: false,
             step: 0,
             rec: Recorder::open(&c.out, "coordinator").map_err(Failure::RunFolder)?,
+            plant_pid: 0,
             kind,
         })
     };
@@ -486,12 +489,17 @@ impl<K: TeamKind> Coordinator<K> {
 
     fn drive(&mut self, c: &Common, run: &RunSettings) -> Result<u64> {
         let np = self.np();
-        let joined = wait_connected(&self.listener, &self.hello, np, run.startup_timeout_s, c)?;
+        let Some(joined) =
+            wait_connected(&self.listener, &self.hello, np, run.startup_timeout_s, c)?
+        else {
+            return Ok(0);
+        };
         for (m, pid) in self.members.iter_mut().zip(joined.agents) {
             m.pid = pid;
         }
         // the initial solve has no deadline: the plant waits for it
         let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 600.0);
+        self.plant_pid = joined.plant;
         let mut k = if joined.plant_started {
             // a run that flew on without a coordinator: take it over
             self.resume(plant_timeout)?
@@ -503,12 +511,20 @@ impl<K: TeamKind> Coordinator<K> {
             notify(&self.plant, EVENT_CONTROL)?;
             0
         };
+        if k == u64::MAX {
+            return Ok(self.step);
+        }
         while k < run.steps as u64 {
             match self.run_step(c, run, k, plant_timeout) {
                 Ok(Some(end)) => return Ok(end),
                 Ok(None) => k += 1,
                 // paused or slow past the coordinator timeout: the team flew on
-                Err(Failure::Bypassed { .. }) => k = self.resume(plant_timeout)?,
+                Err(Failure::Bypassed { .. }) => {
+                    k = self.resume(plant_timeout)?;
+                    if k == u64::MAX {
+                        return Ok(self.step);
+                    }
+                }
                 Err(e) => return Err(e),
             }
         }
@@ -521,7 +537,8 @@ impl<K: TeamKind> Coordinator<K> {
 
     /// Takes over a run that flew on without a coordinator (this one restarted, or
     /// back from a pause): asks every agent for its standing plan, waits for the first
-    /// step the plant sequences by it again and returns it. No centralized solve: the
+    /// step the plant sequences by it again and returns it (`u64::MAX` when the plant
+    /// is gone: the run ended while no coordinator ran). No centralized solve: the
     /// standing plans (candidate continuations) are feasible together (Theorem 4.1).
     fn resume(&mut self, plant_timeout: Duration) -> Result<u64> {
         let np = self.np();
@@ -541,6 +558,10 @@ impl<K: TeamKind> Coordinator<K> {
                 return Err(Failure::Message(
                     "resume: the plant sequenced no step by this coordinator".into(),
                 ));
+            }
+            if !runs::process_alive(self.plant_pid) {
+                // the run ended (e.g. every UAV arrived) while no coordinator ran
+                return Ok(u64::MAX);
             }
             self.wait_for(EVENT_PLANT_READY, Duration::from_millis(100))?;
             for q in 0..np {
@@ -979,18 +1000,27 @@ impl Launched {
 /// (a restarted coordinator then resumes it).
 struct Joined {
     agents: Vec<Option<u32>>,
+    plant: u32,
     plant_started: bool,
 }
 
+/// True when the plant's log says it finished (`plant_done`).
+fn plant_finished(c: &Common) -> bool {
+    dmpc_runtime::events::read(&c.out.join("plant.jsonl"))
+        .iter()
+        .any(|e| matches!(e, Event::PlantDone(_)))
+}
+
 /// Waits until the plant and all `np` agents have said hello (or the startup timeout
-/// passes, or one of them dies first: an error naming who).
+/// passes, or one of them dies first: an error naming who). `None`: the plant has
+/// already finished the run (this coordinator was restarted too late to sequence).
 fn wait_connected(
     listener: &Listen,
     hello: &Sub<HelloMsg>,
     np: usize,
     startup_timeout_s: f64,
     c: &Common,
-) -> Result<Joined> {
+) -> Result<Option<Joined>> {
     let start = Instant::now();
     let startup = Duration::from_secs_f64(startup_timeout_s);
     let mut pids: Vec<Option<u32>> = vec![None; np];
@@ -1018,10 +1048,11 @@ fn wait_connected(
                 agents: np,
                 startup_ms: start.elapsed().as_secs_f64() * 1e3,
             });
-            return Ok(Joined {
+            return Ok(Some(Joined {
                 agents: pids,
+                plant: plant_pid.unwrap_or_default(),
                 plant_started,
-            });
+            }));
         }
         // a process that died before connecting is not waited for (issue 16: a SIGKILL
         // right after start used to cost the whole startup timeout)
@@ -1033,6 +1064,10 @@ fn wait_connected(
             waiting.push("plant".into());
         }
         if let Some((name, pid)) = launched.dead_before_connecting(&c.out, &waiting) {
+            if name == "plant" && plant_finished(c) {
+                // a coordinator restarted after the run flew to its end without one
+                return Ok(None);
+            }
             return Err(exited_before_connecting(c, &name, pid, ""));
         }
         if start.elapsed() > startup || !dmpc_runtime::watched_alive(c) {

@@ -19,8 +19,8 @@
 use clap::Parser;
 use dmpc_protocol::clock::us_between;
 use dmpc_protocol::ports::{
-    drain, drain_slice, each, names, notify, send, wait, Listen, Notif, Pub, SlicePub, SliceSub,
-    Sub, WaitMode,
+    deliver_history, drain, drain_slice, each, names, notify, send, wait, Listen, Notif, Pub,
+    SlicePub, SliceSub, Sub, WaitMode,
 };
 use dmpc_protocol::*;
 use dmpc_runtime::events::{emit, Event, PlantDone, Refereed, Role};
@@ -353,11 +353,20 @@ impl Sequencer {
                     },
                 );
                 since = Instant::now();
-            } else if !self.coordinated && since.elapsed() > self.timeout {
+            } else if !self.coordinated {
+                // an agent restarted meanwhile has missed this step's measurement
+                for &q in &inbox.without_command(k, expected) {
+                    deliver_history(&io.meas[q])?;
+                    notify(&io.wakes[q], EVENT_MEAS)?;
+                }
+            }
+            if !self.coordinated && since.elapsed() > 2 * self.timeout {
+                // an agent that cannot see the coordinator's pid (restarted after the
+                // start) flies once its own timeout from its measurement has passed
                 return Err(Failure::Message(format!(
                     "step {k}: no command from subsystem(s) {:?} within {:.0} ms: the coordinator is lost and their agents sent no continuation",
                     inbox.without_command(k, expected),
-                    self.timeout.as_secs_f64() * 1e3
+                    2.0 * self.timeout.as_secs_f64() * 1e3
                 )));
             }
         }

@@ -318,6 +318,20 @@ pub mod names {
     pub const CONTROL: &str = "control";
 }
 
+/// Connects subscribers that appeared since the last send and hands them the service's
+/// history (iceoryx2 does it only on a send): a process that starts while the publisher
+/// waits gets the last sample at once.
+pub fn deliver_history<H, T>(publisher: &SlicePub<H, T>) -> Result<(), ProtocolError>
+where
+    H: Debug + ZeroCopySend,
+    T: Debug + ZeroCopySend,
+{
+    use iceoryx2::port::update_connections::UpdateConnections;
+    publisher
+        .update_connections()
+        .map_err(|e| perr("update connections", e))
+}
+
 /// Loans a sample, zeroes it in place, lets `fill` write the message in shared memory,
 /// and sends it: the zero-copy path (no copy of the message, no serialization).
 pub fn send<T: Debug + ZeroCopySend + Zeroable>(

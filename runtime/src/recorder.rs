@@ -307,6 +307,21 @@ pub fn read(path: &Path) -> Result<Vec<Record>, String> {
     Ok(out)
 }
 
+/// The newest plan an agent's recording says it sent (a turn's or a continuation's),
+/// with its step: what a restarted agent continues from when no coordinator runs to
+/// replay its standing plan. `None` without a recording or a plan in it.
+pub fn last_sent(path: &Path) -> Option<PlanMsg> {
+    read(path)
+        .ok()?
+        .into_iter()
+        .filter_map(|r| match r {
+            Record::Turn(t) if t.command.is_some() => Some(t.sent),
+            Record::Continued(c) => c.sent,
+            _ => None,
+        })
+        .max_by_key(|m| m.step)
+}
+
 /// Writes `records` as a recording (for tools and tests that edit one).
 pub fn write(path: &Path, records: &[Record]) -> Result<(), String> {
     let _ = std::fs::remove_file(path);

@@ -66,20 +66,43 @@ struct AgentArgs {
 
 /// The plans the coordinator took or made, by (subsystem, step, source): what tokens
 /// name.
-type Taken = HashMap<(u32, u64, u32), PlanMsg>;
+pub type Taken = HashMap<(u32, u64, u32), PlanMsg>;
 
-/// Replays every step agent p recorded in run folder `out` (its recording and the
-/// coordinator's).
-pub fn replay_agent(out: &Path, p: usize) -> Result<Vec<Replayed>> {
-    let file = recorder::path(out, &format!("agent-{p}"));
-    let records = recorder::read(&file).map_err(Failure::Message)?;
-    let coordinator = recorder::path(out, "coordinator");
+/// The plans tokens can name, from run folder `out`: the coordinator's recording (what
+/// it took and made), and where that lacks one (a coordinator killed before it wrote
+/// the frames of its last step), the plan the agent itself sent.
+pub fn named_plans(out: &Path) -> Result<Taken> {
     let mut taken = Taken::new();
+    for q in 0.. {
+        let file = recorder::path(out, &format!("agent-{q}"));
+        if !file.is_file() {
+            break;
+        }
+        for r in recorder::read(&file).map_err(Failure::Message)? {
+            let sent = match r {
+                Record::Turn(t) => Some(t.sent),
+                Record::Continued(c) => c.sent,
+                _ => None,
+            };
+            if let Some(m) = sent {
+                taken.insert((m.subsystem, m.step, m.source), m);
+            }
+        }
+    }
+    let coordinator = recorder::path(out, "coordinator");
     for r in recorder::read(&coordinator).map_err(Failure::Message)? {
         if let Record::Plan(m) = r {
             taken.insert((m.subsystem, m.step, m.source), m);
         }
     }
+    Ok(taken)
+}
+
+/// Replays every step agent p recorded in run folder `out`, the plans its tokens named
+/// taken from `taken` ([`named_plans`]).
+pub fn replay_agent(out: &Path, p: usize, taken: &Taken) -> Result<Vec<Replayed>> {
+    let file = recorder::path(out, &format!("agent-{p}"));
+    let records = recorder::read(&file).map_err(Failure::Message)?;
     // the plans this agent sent, by step (a token names our own by its step)
     let mut sent: HashMap<u64, PlanMsg> = HashMap::new();
     let mut done = Vec::new();
@@ -119,7 +142,7 @@ pub fn replay_agent(out: &Path, p: usize) -> Result<Vec<Replayed>> {
             Segment {
                 p,
                 records: &records,
-                taken: &taken,
+                taken,
                 sent: &mut sent,
             },
         )?);
