@@ -17,7 +17,7 @@ use dmpc_runtime::convert::{plan_len, view, write_plan, PlanMeta};
 use dmpc_runtime::events::{emit, Event, Planned, Role};
 use dmpc_runtime::recorder::{Continuation, PlanMsg, Record, Recorder, Turn};
 use dmpc_runtime::wire::{send_command, Measurement, Token};
-use dmpc_runtime::{Common, Failure, Result, WithPlanners};
+use dmpc_runtime::{AgentArgs, Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, Subproblem, TeamKind};
 use nalgebra::DVector;
@@ -27,20 +27,14 @@ use std::time::{Duration, Instant};
 #[command(name = "dmpc-agent", about = "One subsystem of a dmpc team")]
 struct Cli {
     #[command(flatten)]
-    common: Common,
-    /// The subsystem this agent plans for.
-    #[arg(long)]
-    subsystem: usize,
-    /// Busy-poll for the token instead of blocking (lowest latency, one core busy).
-    #[arg(long)]
-    spin: bool,
+    agent: AgentArgs,
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let name = format!("agent-{}", cli.subsystem);
-    dmpc_runtime::process_main(&cli.common.out, &name, || {
-        let team = dmpc_runtime::load(&cli.common)?;
+    let name = format!("agent-{}", cli.agent.subsystem);
+    dmpc_runtime::process_main(&cli.agent.common.out, &name, || {
+        let team = dmpc_runtime::load(&cli.agent.common)?;
         dmpc_runtime::with_planners(&team, &cli)
     })
 }
@@ -293,8 +287,8 @@ impl WithPlanners for &Cli {
 }
 
 fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
-    let c = &cli.common;
-    let p = cli.subsystem;
+    let c = &cli.agent.common;
+    let p = cli.agent.subsystem;
     let np = kind.size();
     if p >= np {
         return Err(Failure::Argument(format!(
@@ -337,7 +331,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         seed: run.seed,
         subsystems: np,
     });
-    let mode = if cli.spin {
+    let mode = if cli.agent.spin {
         WaitMode::Spin
     } else {
         WaitMode::Event

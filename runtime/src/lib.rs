@@ -41,6 +41,20 @@ pub struct Common {
     pub watch_pid: Option<u32>,
 }
 
+/// The arguments of an agent process (`dmpc-agent`; its flight recording's start
+/// frame holds them, and `dmpc replay` parses them back with this same type).
+#[derive(Debug, Clone, Args)]
+pub struct AgentArgs {
+    #[command(flatten)]
+    pub common: Common,
+    /// The subsystem this agent plans for.
+    #[arg(long)]
+    pub subsystem: usize,
+    /// Busy-poll for the token instead of blocking (lowest latency, one core busy).
+    #[arg(long)]
+    pub spin: bool,
+}
+
 /// The flags that override a team scenario's `[run]` (and `--vehicles`): `dmpc run`
 /// takes them and passes the same to every process it starts.
 #[derive(Debug, Clone, Default, Args)]

@@ -4,7 +4,7 @@
 //! agent published, bit for bit.
 
 use crate::recorder::{self, Continuation, PlanMsg, Record, Turn};
-use crate::{agent_outcome, Common, Failure, Result, WithPlanners};
+use crate::{agent_outcome, AgentArgs, Failure, Result, WithPlanners};
 use clap::Parser;
 use dmpc_scenario::team_scenario::RunSettings;
 use mpc::team_kind::{Held, Others, Subproblem, TeamKind};
@@ -55,13 +55,9 @@ impl Outcome {
 
 /// The command line of an agent process, as its recording's `Start` frame holds it.
 #[derive(Parser, Debug)]
-struct AgentArgs {
+struct AgentLine {
     #[command(flatten)]
-    common: Common,
-    #[arg(long)]
-    subsystem: usize,
-    #[arg(long)]
-    spin: bool,
+    agent: AgentArgs,
 }
 
 /// The plans the coordinator took or made, by (subsystem, step, source): what tokens
@@ -123,12 +119,14 @@ pub fn replay_agent(out: &Path, p: usize, taken: &Taken) -> Result<Vec<Replayed>
         }
     }
     for (args, records) in segments {
-        let a = AgentArgs::try_parse_from(&args).map_err(|e| {
-            Failure::Message(format!(
-                "{}: the recorded command line does not parse: {e}",
-                file.display()
-            ))
-        })?;
+        let a = AgentLine::try_parse_from(&args)
+            .map(|l| l.agent)
+            .map_err(|e| {
+                Failure::Message(format!(
+                    "{}: the recorded command line does not parse: {e}",
+                    file.display()
+                ))
+            })?;
         if a.subsystem != p {
             return Err(Failure::Message(format!(
                 "{}: recorded by the agent of subsystem {}, not {p}",
