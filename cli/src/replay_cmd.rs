@@ -33,6 +33,9 @@ fn recorded_agents(dir: &std::path::Path) -> Vec<usize> {
 }
 
 pub fn run(a: &ReplayArgs) -> Result<(), String> {
+    if !a.run_dir.is_dir() {
+        return Err(format!("{}: no such run folder", a.run_dir.display()));
+    }
     let agents = match (a.agent, a.all) {
         (Some(_), true) => return Err("give --agent P or --all, not both".into()),
         (Some(p), false) => vec![p],
