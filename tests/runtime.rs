@@ -951,3 +951,42 @@ fn replay_finds_a_changed_plan_and_reads_a_cut_recording() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 16 (4) on the realtime clock, with `[run.timing]` (Algorithm 4.2): SIGKILL the
+/// coordinator mid-run; the plant keeps its wall-clock period and sees the pid gone,
+/// the agents fly their continuations on their measurements, a restarted coordinator
+/// resumes: every step run, no command missed, no violation.
+#[test]
+fn a_realtime_team_flies_through_a_killed_coordinator() {
+    let dir = temp_dir("realtime-coordinator");
+    let file = scenario("six-mass-delays.toml");
+    let launcher = spawn_dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--clock",
+        "realtime",
+        "--steps",
+        "60",
+        "--restart",
+        "coordinator",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    let coordinator = pid_of(&dir, "coordinator");
+    wait_until("step 15", Duration::from_secs(60), || {
+        refereed(&dir).last().is_some_and(|r| r.step >= 15)
+    });
+    // SAFETY: a signal to a process of this test's run.
+    assert_eq!(unsafe { libc::kill(coordinator, libc::SIGKILL) }, 0);
+    let s = summary_of(launcher);
+    assert_eq!(s["steps"], 60, "{s}");
+    assert_eq!(s["true_violations"], 0, "{s}");
+    assert_eq!(s["infeasible_subproblems"], 0, "{s}");
+    assert_eq!(s["commands_missed"], 0, "{s}");
+    let c = &s["coordinator"];
+    assert_eq!(c["lost"].as_array().unwrap().len(), 1, "{s}");
+    assert_eq!(c["resumed"].as_array().unwrap().len(), 1, "{s}");
+    assert!(c["uncoordinated_steps"].as_u64().unwrap() >= 1, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
