@@ -8,7 +8,7 @@
 use super::{Refereed, Sample, Timing, TrueSummary, TrueTeam};
 use crate::error::{MpcError, Result};
 use crate::sets::{SampleMode, SetSampler};
-use crate::uav_team::{limits_violated, GoalChange, UavDelays, UavTeamDesign};
+use crate::uav_team::{limits_violated, GoalChange, SeparationCheck, UavDelays, UavTeamDesign};
 use nalgebra::DVector;
 use rand_chacha::ChaCha8Rng;
 
@@ -290,25 +290,15 @@ impl TrueTeam for TrueDelayedUavs {
             .collect();
         let mut instants: Vec<f64> = (0..=40).map(|i| first + t * i as f64 / 40.0).collect();
         instants.extend(apply.iter().copied());
-        let (mut at_common, mut continuous, mut violations) = (f64::INFINITY, f64::INFINITY, 0);
-        for &tau in &instants {
-            let pos: Vec<Option<[f64; 2]>> = present.iter().map(|&p| position(p, tau)).collect();
-            for a in 0..present.len() {
-                for b in a + 1..present.len() {
-                    let (Some(rp), Some(rq)) = (pos[a], pos[b]) else {
-                        continue;
-                    };
-                    let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
-                    if tau == last {
-                        at_common = at_common.min(sep);
-                    }
-                    continuous = continuous.min(sep);
-                    if sep < self.design.spec.separation - 1e-9 {
-                        violations += 1;
-                    }
-                }
-            }
-        }
+        let check = SeparationCheck::at_instants(
+            &present,
+            self.design.spec.separation,
+            &instants,
+            last,
+            position,
+        );
+        let (at_common, continuous, violations) =
+            (check.at_sample, check.continuous, check.violations);
         let Applied {
             controls,
             limits,

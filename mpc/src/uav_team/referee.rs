@@ -71,21 +71,41 @@ impl SeparationCheck {
         dt: f64,
         at: impl Fn(usize, f64) -> [f64; 2],
     ) -> Self {
+        let instants: Vec<f64> = (0..=20).map(|t| t as f64 / 20.0 * dt).collect();
+        Self::at_instants(flying, separation, &instants, 0.0, |i, tau| {
+            Some(at(i, tau))
+        })
+    }
+
+    /// The check over the pairs of `present` at the given `instants`, with `at(i, τ)`
+    /// UAV i's true position at τ (`None`: not there then, e.g. before its first
+    /// interval); `sample` is the instant whose separations are the sample's. The one
+    /// pairwise loop of every UAV referee (with delays the instants are the team's
+    /// common timeline).
+    pub fn at_instants(
+        present: &[usize],
+        separation: f64,
+        instants: &[f64],
+        sample: f64,
+        at: impl Fn(usize, f64) -> Option<[f64; 2]>,
+    ) -> Self {
         let mut out = SeparationCheck {
             at_sample: f64::INFINITY,
             continuous: f64::INFINITY,
             violations: 0,
             closest: None,
         };
-        for (ai, &p) in flying.iter().enumerate() {
-            for &q in &flying[ai + 1..] {
-                for t in 0..=20 {
-                    let tau = t as f64 / 20.0 * dt;
-                    let (rp, rq) = (at(p, tau), at(q, tau));
+        for &tau in instants {
+            let pos: Vec<Option<[f64; 2]>> = present.iter().map(|&p| at(p, tau)).collect();
+            for a in 0..present.len() {
+                for b in a + 1..present.len() {
+                    let (Some(rp), Some(rq)) = (pos[a], pos[b]) else {
+                        continue;
+                    };
                     let sep = (rp[0] - rq[0]).abs().max((rp[1] - rq[1]).abs());
-                    if t == 0 && sep < out.at_sample {
+                    if tau == sample && sep < out.at_sample {
                         out.at_sample = sep;
-                        out.closest = Some([p, q]);
+                        out.closest = Some([present[a], present[b]]);
                     }
                     out.continuous = out.continuous.min(sep);
                     if sep < separation - 1e-9 {
