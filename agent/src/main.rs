@@ -251,32 +251,15 @@ fn standing<'a, K: TeamKind>(
     }
 }
 
-/// Publishes `held` as our plan of step `step` (no token: a continuation, or the
-/// standing plan a resuming coordinator asks for).
-fn publish_plan<K: TeamKind>(
-    ports: &AgentPorts,
-    kind: &K,
-    p: usize,
-    step: u64,
-    status: u32,
-    held: &Held<K::Plan>,
-) -> Result<PlanMsg> {
-    let record = kind.encode(p, &held.plan, &held.from);
-    let meta = PlanMeta {
-        step,
-        subsystem: p as u32,
-        source: SOURCE_AGENT,
-        status,
-        token_sent_ns: 0,
-        woke_ns: 0,
-        solve_ns: 0,
-    };
-    let mut sent = None;
-    send_slice(&ports.plan_pub, plan_len(&record), |h, s| {
-        write_plan(h, s, meta, &record);
-        sent = Some(PlanMsg::of(h, s));
+/// Publishes `msg` as our plan (no token: a continuation, or the standing plan a
+/// resuming coordinator asks for).
+fn publish_plan(ports: &AgentPorts, msg: &PlanMsg) -> Result<()> {
+    send_slice(&ports.plan_pub, msg.payload.len(), |h, s| {
+        *h = msg.header();
+        s.copy_from_slice(&msg.payload);
+        h.published_ns = now_ns();
     })?;
-    sent.ok_or_else(|| Failure::Message("a plan was not sent".into()))
+    Ok(())
 }
 
 impl WithPlanners for &Cli {
@@ -387,7 +370,14 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             }
             if let Some((step, held)) = standing(&own, &store) {
                 let (step, held) = (step, held.clone());
-                publish_plan(&ports, &kind, p, step, STATUS_CONTINUATION, &held)?;
+                let msg = PlanMsg::of_plan(
+                    &kind,
+                    p,
+                    (step, SOURCE_AGENT, STATUS_CONTINUATION),
+                    &held.plan,
+                    &held.from,
+                );
+                publish_plan(&ports, &msg)?;
                 notify(&ports.coord, agent_event(p))?;
                 own = Some((step, held));
                 own_is_sent = false;
@@ -444,18 +434,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 z: m.z.as_slice().to_vec(),
                 u_in_force: m.u_in_force.as_slice().to_vec(),
                 standing: previous.as_ref().map(|h| {
-                    PlanMsg::from_record(
-                        PlanMeta {
-                            step: 0,
-                            subsystem: p as u32,
-                            source: SOURCE_AGENT,
-                            status: 0,
-                            token_sent_ns: 0,
-                            woke_ns: 0,
-                            solve_ns: 0,
-                        },
-                        &kind.encode(p, &h.plan, &h.from),
-                    )
+                    PlanMsg::of_plan(&kind, p, (k - 1, SOURCE_AGENT, 0), &h.plan, &h.from)
                 }),
                 sent: None,
             };
@@ -466,23 +445,19 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 };
                 // recorded and flushed before it is sent: a restart of this agent
                 // continues from the last plan it sent, which no coordinator replays
-                record.sent = Some(PlanMsg::from_record(
-                    PlanMeta {
-                        step: k,
-                        subsystem: p as u32,
-                        source: SOURCE_AGENT,
-                        status: STATUS_CONTINUATION,
-                        token_sent_ns: 0,
-                        woke_ns: 0,
-                        solve_ns: 0,
-                    },
-                    &kind.encode(p, &held.plan, &held.from),
-                ));
+                let msg = PlanMsg::of_plan(
+                    &kind,
+                    p,
+                    (k, SOURCE_AGENT, STATUS_CONTINUATION),
+                    &held.plan,
+                    &held.from,
+                );
+                record.sent = Some(msg.clone());
                 rec.record(&Record::Continued(Box::new(record.clone())));
                 rec.flush();
                 // the plan before the command: when the plant moves on, every plan of
                 // the step is out (a resuming coordinator reads them)
-                publish_plan(&ports, &kind, p, k, STATUS_CONTINUATION, &held)?;
+                publish_plan(&ports, &msg)?;
                 send_command(
                     &ports.cmd_pub,
                     k,
@@ -634,17 +609,12 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         let solved = planner.solve(&kind, &estimate, &others, previous)?;
         // what the recorder keeps of this turn's inputs (before they move)
         let named_msg = record_own.then(|| {
-            PlanMsg::from_record(
-                PlanMeta {
-                    step: tok.use_step[p],
-                    subsystem: p as u32,
-                    source: tok.use_source[p],
-                    status: 0,
-                    token_sent_ns: 0,
-                    woke_ns: 0,
-                    solve_ns: 0,
-                },
-                &kind.encode(p, &named_own.plan, &named_own.from),
+            PlanMsg::of_plan(
+                &kind,
+                p,
+                (tok.use_step[p], tok.use_source[p], 0),
+                &named_own.plan,
+                &named_own.from,
             )
         });
         let (status, held) =

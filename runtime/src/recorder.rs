@@ -74,6 +74,27 @@ impl PlanMsg {
         Self::of(&h, &payload)
     }
 
+    /// Subsystem p's plan made at `step` by `source` with `status`, as a message
+    /// (times zero): what the agent sends and what the replay compares.
+    pub fn of_plan<K: mpc::team_kind::TeamKind>(
+        kind: &K,
+        p: usize,
+        (step, source, status): (u64, u32, u32),
+        plan: &K::Plan,
+        from: &nalgebra::DVector<f64>,
+    ) -> Self {
+        let meta = PlanMeta {
+            step,
+            subsystem: p as u32,
+            source,
+            status,
+            token_sent_ns: 0,
+            woke_ns: 0,
+            solve_ns: 0,
+        };
+        Self::from_record(meta, &kind.encode(p, plan, from))
+    }
+
     /// The header again (times zero).
     pub fn header(&self) -> PlanHeader {
         PlanHeader {

@@ -307,17 +307,13 @@ fn turn<K: TeamKind>(
     let solved = planner.solve(kind, &x, &others, (!moved).then_some(&own))?;
     let (fallback, detail) = (solved.fallback, solved.detail);
     let (status, held) = agent_outcome(solved.plan, fallback, &x, own);
-    let record = kind.encode(p, &held.plan, &held.from);
-    let meta = crate::convert::PlanMeta {
-        step: t.step,
-        subsystem: p as u32,
-        source: t.sent.source,
-        status,
-        token_sent_ns: 0,
-        woke_ns: 0,
-        solve_ns: 0,
-    };
-    let again = PlanMsg::from_record(meta, &record);
+    let again = PlanMsg::of_plan(
+        kind,
+        p,
+        (t.step, t.sent.source, status),
+        &held.plan,
+        &held.from,
+    );
     let (identical, max_abs_diff) = compare(&again, &t.sent);
     let recorded = Outcome {
         status: t.sent.status,
@@ -360,18 +356,16 @@ fn continuation<K: TeamKind>(
         None => None,
     };
     let again = cont.map(|plan| {
-        let record = kind.encode(p, &plan, &x);
-        PlanMsg::from_record(
-            crate::convert::PlanMeta {
-                step: c.step,
-                subsystem: p as u32,
-                source: dmpc_protocol::SOURCE_AGENT,
-                status: dmpc_protocol::STATUS_CONTINUATION,
-                token_sent_ns: 0,
-                woke_ns: 0,
-                solve_ns: 0,
-            },
-            &record,
+        PlanMsg::of_plan(
+            kind,
+            p,
+            (
+                c.step,
+                dmpc_protocol::SOURCE_AGENT,
+                dmpc_protocol::STATUS_CONTINUATION,
+            ),
+            &plan,
+            &x,
         )
     });
     let (identical, max_abs_diff) = match (&again, &c.sent) {
