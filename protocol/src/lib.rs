@@ -46,6 +46,11 @@ pub const EVENT_CONTROL: usize = 2;
 /// The plant published this agent's measurement (`[run.timing]` realtime runs, where
 /// an agent may hold the token before its measurement instant).
 pub const EVENT_MEAS: usize = 3;
+/// On every event service: the link of a multi-host run published samples that came
+/// from another host ("look again"; see `dmpc-link`). Notifications themselves never
+/// cross hosts, so a process must not rely on an id alone when its peers may be remote:
+/// it reads the data this wakes it for.
+pub const EVENT_RELAYED: usize = 7;
 
 /// The sizes of one run's messages, fixed when its services are created: every process
 /// computes them from the same team, so all ask for the same services.

@@ -123,9 +123,11 @@ impl Ports {
             Some("control") => (2, n + 8, 1, 4),
             _ => (2, 2, 1, 4),
         };
+        // one more of each for the link of a multi-host run, which holds a publisher
+        // and a subscriber on every service it carries (single-host runs leave it unused)
         PubSub {
-            publishers,
-            subscribers,
+            publishers: publishers + 1,
+            subscribers: subscribers + 1,
             history,
             buffer,
         }
@@ -221,6 +223,7 @@ impl Ports {
             .service_builder(&name)
             .event()
             .max_notifiers(self.sizes.agents + 8)
+            // the process that waits on it, a restarted one, and a multi-host run's link
             .max_listeners(4)
             .max_nodes(self.sizes.agents + 8)
             .event_id_max_value(self.sizes.max_event_id())

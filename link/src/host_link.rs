@@ -1,0 +1,303 @@
+//! One host's end of a team's link: the iceoryx2 link over Zenoh, the wake-ups that
+//! make it event-driven, and which other hosts are reachable.
+
+use dmpc_protocol::ports::{names, Listen, Notif};
+use dmpc_protocol::{Ports, EVENT_RELAYED};
+use iceoryx2::prelude::*;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_tunnel::Tunnel;
+use std::collections::BTreeSet;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// Why a link could not start or stopped.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct LinkError(pub String);
+
+fn lerr(what: &str, e: impl std::fmt::Debug) -> LinkError {
+    LinkError(format!("{what}: {e:?}"))
+}
+
+/// True for the services a team's link carries between hosts: every pub/sub service of
+/// the run (plans, measurements, tokens, commands, commits, hellos, control). Event
+/// services stay local (see the crate docs).
+pub fn bridged(name: &str) -> bool {
+    let first = name.split('/').next().unwrap_or("");
+    matches!(first, "plan" | "meas" | "token")
+        || [names::CMD, names::COMMIT, names::HELLO, names::CONTROL].contains(&name)
+}
+
+/// The event services of a run of `agents` subsystems, on which the run's processes
+/// wake each other.
+fn event_services(agents: usize) -> Vec<String> {
+    let mut v: Vec<String> = (0..agents).map(names::wake).collect();
+    v.push(names::COORD.into());
+    v.push(names::PLANT.into());
+    v
+}
+
+/// The local event with which the link's helper thread reports the carrier's wake.
+const POKE: &str = "link/poke";
+
+/// How often the link looks for services that appeared or went (on either side)
+/// when nothing else makes it look.
+const DISCOVERY_PERIOD: Duration = Duration::from_millis(50);
+
+/// What one pass of the link did.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Pass {
+    /// Something came from another host (the carrier woke the link).
+    pub inbound: bool,
+    /// A local process published something.
+    pub outbound: bool,
+}
+
+type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
+
+/// What the link waits on: listeners on the run's event services (a local publish is
+/// always followed by a notification on one of them) and the poke.
+struct Waits {
+    listeners: Vec<Listen>,
+    poke: Listen,
+}
+
+/// What moves samples: the iceoryx2 link and the notifiers of [`EVENT_RELAYED`].
+struct Mover {
+    link: ZenohLink,
+    relayed: Vec<Notif>,
+    last_discovery: Instant,
+}
+
+/// One host's end of the link.
+pub struct HostLink {
+    waits: Waits,
+    mover: Mover,
+    session: zenoh::Session,
+    _token: zenoh::liveliness::LivelinessToken,
+    _hosts_sub: zenoh::pubsub::Subscriber<()>,
+    hosts: Arc<Mutex<BTreeSet<String>>>,
+    _ports: Ports,
+}
+
+fn host_key(team: &str, name: &str) -> String {
+    format!("dmpc/{team}/host/{name}")
+}
+
+impl HostLink {
+    /// Opens host `name`'s end of team `team`'s link: the Zenoh session of `zenoh`, a
+    /// liveliness token that tells the other hosts this one is up, and the iceoryx2 link
+    /// over the run's services (which `ports` opens with the run's settings; the
+    /// launcher has created them).
+    pub fn open(
+        ports: Ports,
+        ipc: &Config,
+        zenoh: zenoh::Config,
+        team: &str,
+        name: &str,
+    ) -> Result<Self, LinkError> {
+        let session = zenoh::open(zenoh)
+            .wait()
+            .map_err(|e| LinkError(format!("cannot open the Zenoh session: {e}")))?;
+        let carrier = ZenohCarrier::open(session.clone())
+            .map_err(|e| lerr("the Zenoh carrier of the iceoryx2 link", e))?;
+        let node = dmpc_protocol::ports::node(ipc, &format!("link-{name}"))
+            .map_err(|e| LinkError(e.to_string()))?;
+        let mut link =
+            Link::new(node, Tunnel::new(carrier, ipc)).with_filter(|n| bridged(n.as_str()));
+        let wake = link
+            .listener()
+            .map_err(|e| lerr("the link's wake listener", e))?;
+        let agents = ports.sizes().agents;
+        let services = event_services(agents);
+        let listeners = services
+            .iter()
+            .map(|s| ports.listener(s))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| LinkError(e.to_string()))?;
+        let relayed = services
+            .iter()
+            .map(|s| ports.notifier(s))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| LinkError(e.to_string()))?;
+        let poke_service = ports
+            .node
+            .service_builder(&ServiceName::new(POKE).map_err(|e| lerr(POKE, e))?)
+            .event()
+            .open_or_create()
+            .map_err(|e| lerr(POKE, e))?;
+        let poke = poke_service
+            .listener_builder()
+            .create()
+            .map_err(|e| lerr(POKE, e))?;
+        // the carrier signals the link's wake (a local, thread-safe event); a helper
+        // thread turns it into the run-local poke the main loop waits on with the rest
+        let ipc_cfg = ipc.clone();
+        let helper_name = format!("link-{name}-wake");
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        std::thread::Builder::new()
+            .name("link-wake".into())
+            .spawn(move || {
+                let opened = (|| {
+                    let node = dmpc_protocol::ports::node(&ipc_cfg, &helper_name).ok()?;
+                    let svc = node
+                        .service_builder(&ServiceName::new(POKE).ok()?)
+                        .event()
+                        .open_or_create()
+                        .ok()?;
+                    let notifier = svc.notifier_builder().create().ok()?;
+                    Some((node, svc, notifier))
+                })();
+                let ok = opened.is_some();
+                let _ = ready_tx.send(ok);
+                let Some((_node, _svc, notifier)) = opened else {
+                    return;
+                };
+                loop {
+                    let mut any = false;
+                    if wake.blocking_wait(|_| any = true).is_err() {
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                    if any {
+                        let _ = notifier.notify();
+                    }
+                }
+            })
+            .map_err(|e| lerr("the link's wake thread", e))?;
+        if ready_rx.recv() != Ok(true) {
+            return Err(LinkError(
+                "the link's wake thread could not open its poke".into(),
+            ));
+        }
+        let token = session
+            .liveliness()
+            .declare_token(host_key(team, name))
+            .wait()
+            .map_err(|e| LinkError(format!("cannot announce host {name} on Zenoh: {e}")))?;
+        let hosts = Arc::new(Mutex::new(BTreeSet::new()));
+        let prefix = host_key(team, "");
+        let seen = hosts.clone();
+        let hosts_sub = session
+            .liveliness()
+            .declare_subscriber(host_key(team, "*"))
+            .history(true)
+            .callback(move |sample| {
+                let key = sample.key_expr().as_str();
+                let Some(host) = key.strip_prefix(&prefix) else {
+                    return;
+                };
+                let mut set = seen.lock().unwrap_or_else(|e| e.into_inner());
+                match sample.kind() {
+                    zenoh::sample::SampleKind::Put => set.insert(host.to_string()),
+                    zenoh::sample::SampleKind::Delete => set.remove(host),
+                };
+            })
+            .wait()
+            .map_err(|e| LinkError(format!("cannot watch the team's hosts on Zenoh: {e}")))?;
+        let mut mover = Mover {
+            link,
+            relayed,
+            last_discovery: Instant::now(),
+        };
+        mover.discover()?;
+        Ok(Self {
+            waits: Waits { listeners, poke },
+            mover,
+            session,
+            _token: token,
+            _hosts_sub: hosts_sub,
+            hosts,
+            _ports: ports,
+        })
+    }
+
+    /// The other hosts whose link is up now, by name.
+    pub fn reachable(&self) -> BTreeSet<String> {
+        self.hosts.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// This host's Zenoh id.
+    pub fn zid(&self) -> String {
+        self.session.zid().to_string()
+    }
+
+    /// Moves samples until `each` (called after every pass, and at least every
+    /// `tick`) says stop.
+    pub fn run(
+        &mut self,
+        tick: Duration,
+        mut each: impl FnMut(&Pass, &BTreeSet<String>) -> std::ops::ControlFlow<()>,
+    ) -> Result<(), LinkError> {
+        let Self {
+            waits,
+            mover,
+            hosts,
+            ..
+        } = self;
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| lerr("the link's WaitSet", e))?;
+        let mut guards = Vec::new();
+        for l in waits.listeners.iter().chain(std::iter::once(&waits.poke)) {
+            guards.push(
+                waitset
+                    .attach_notification(l)
+                    .map_err(|e| lerr("the link's WaitSet", e))?,
+            );
+        }
+        loop {
+            // an interrupted wait (SIGSTOP/SIGCONT) is a pass like any other
+            let _ = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, tick);
+            let pass = waits.take();
+            mover.pass(&pass)?;
+            let up = hosts.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            if each(&pass, &up).is_break() {
+                return Ok(());
+            }
+        }
+    }
+}
+
+impl Waits {
+    fn take(&self) -> Pass {
+        let mut pass = Pass::default();
+        for l in &self.listeners {
+            let _ = l.try_wait(|e| {
+                if e.id.as_value() != EVENT_RELAYED {
+                    pass.outbound = true;
+                }
+            });
+        }
+        let _ = self.poke.try_wait(|_| pass.inbound = true);
+        pass
+    }
+}
+
+impl Mover {
+    fn discover(&mut self) -> Result<(), LinkError> {
+        self.last_discovery = Instant::now();
+        self.link
+            .discover()
+            .map_err(|e| lerr("iceoryx2 link discovery", e))
+    }
+
+    /// Moves what is pending both ways, and wakes the local listeners after anything
+    /// came in (the samples are in place before the wake-up).
+    fn pass(&mut self, pass: &Pass) -> Result<(), LinkError> {
+        if self.last_discovery.elapsed() >= DISCOVERY_PERIOD {
+            self.discover()?;
+        }
+        self.link
+            .propagate()
+            .map_err(|e| lerr("iceoryx2 link propagation", e))?;
+        if pass.inbound {
+            for n in &self.relayed {
+                let _ = n.notify_with_custom_event_id(EventId::new(EVENT_RELAYED));
+            }
+        }
+        Ok(())
+    }
+}
