@@ -17,7 +17,7 @@ use dmpc_runtime::convert::{plan_len, view, write_plan, PlanMeta};
 use dmpc_runtime::events::{emit, Event, Planned, Role};
 use dmpc_runtime::recorder::{Continuation, PlanMsg, Record, Recorder, Turn};
 use dmpc_runtime::wire::{send_command, Measurement, Token};
-use dmpc_runtime::{AgentArgs, Common, Failure, Result, WithPlanners};
+use dmpc_runtime::{AgentArgs, Common, Failure, Here, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, Subproblem, TeamKind};
 use nalgebra::DVector;
@@ -78,6 +78,7 @@ impl AgentPorts {
             h.role = ROLE_AGENT;
             h.subsystem = p as u32;
             h.pid = std::process::id();
+            h.host = dmpc_protocol::this_host();
         })?;
         notify(&self.coord, EVENT_HELLO)?;
         Ok(())
@@ -89,9 +90,9 @@ impl AgentPorts {
         let mut c = Control::default();
         drain(&self.control, |m| match m.kind {
             CONTROL_SHUTDOWN => c.shutdown = true,
-            CONTROL_START => c.coordinator = Some(m.pid),
+            CONTROL_START => c.coordinator = Some((m.pid, m.host)),
             CONTROL_RESUME => {
-                c.coordinator = Some(m.pid);
+                c.coordinator = Some((m.pid, m.host));
                 c.resume = true;
             }
             _ => {}
@@ -104,8 +105,9 @@ impl AgentPorts {
 #[derive(Default)]
 struct Control {
     shutdown: bool,
-    /// The coordinator that sequences the run (from its start or resume).
-    coordinator: Option<u32>,
+    /// The pid and host of the coordinator that sequences the run (from its start or
+    /// resume).
+    coordinator: Option<(u32, u32)>,
     /// A coordinator takes the run over: publish the standing plan.
     resume: bool,
 }
@@ -191,7 +193,8 @@ const HEARTBEAT: Duration = Duration::from_millis(250);
 /// not coordinated, or the coordinator's pid is gone, or no token came within the
 /// coordinator timeout of the measurement.
 struct Lost {
-    coordinator: Option<u32>,
+    /// The coordinator's pid and host (its pid is checked only there).
+    coordinator: Option<(u32, u32)>,
     timeout: Duration,
     /// The newest measured step not planned yet, and when it was first seen.
     waiting: Option<(u64, Instant)>,
@@ -223,7 +226,7 @@ impl Lost {
         };
         let gone = self
             .coordinator
-            .is_some_and(|pid| !runs::process_alive(pid));
+            .is_some_and(|(pid, host)| Here(dmpc_protocol::this_host()).gone(host, pid));
         (gone || since.elapsed() > self.timeout).then_some(m)
     }
 
@@ -233,7 +236,8 @@ impl Lost {
         if let Some(pid) =
             dmpc_runtime::launched_pids(out).and_then(|p| p.get("coordinator").copied())
         {
-            self.coordinator = Some(pid);
+            // the launcher's pids are of this host
+            self.coordinator = Some((pid, dmpc_protocol::this_host()));
         }
     }
 }
@@ -258,6 +262,7 @@ fn publish_plan(ports: &AgentPorts, msg: &PlanMsg) -> Result<()> {
         *h = msg.header();
         s.copy_from_slice(&msg.payload);
         h.published_ns = now_ns();
+        h.host = dmpc_protocol::this_host();
     })?;
     Ok(())
 }
@@ -346,6 +351,13 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         waiting: None,
     };
     let mut last_hello = Instant::now();
+    // a token whose measurement or named plans have not arrived yet, and since when:
+    // from another host they may come after it (each sample crosses on its own); the
+    // link wakes us when they land. Given up after the deadline (the coordinator
+    // stands in by then), or for a newer token.
+    // (with what changed at its step: `sync_to` reports a step's changes once)
+    let mut pending: Option<(Token, Instant, mpc::team_kind::Changes)> = None;
+    let patience = Duration::from_secs_f64(run.deadline_ms / 1e3);
     loop {
         wait(&ports.wake, mode, Duration::from_millis(100), &mut ids)?;
         // the token hop ends when the token's event wakes us; a token found after a
@@ -394,6 +406,25 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 tok = Some(t);
             }
         })?;
+        let mut waited = None;
+        let tok = match (tok, pending.take()) {
+            (Some(t), _) => Some(t),
+            (None, Some((t, since, changes))) => {
+                waited = Some((since, changes));
+                Some(t)
+            }
+            (None, None) => None,
+        };
+        let since = waited.as_ref().map_or_else(Instant::now, |(s, _)| *s);
+        // keep the token for a later wake-up, or give up on it (then `skip`)
+        let mut hold = |tok: &Token, changes: &mpc::team_kind::Changes| -> bool {
+            if since.elapsed() < patience {
+                pending = Some((tok.clone(), since, changes.clone()));
+                true
+            } else {
+                false
+            }
+        };
         let Some(tok) = tok else {
             // no token: without a coordinator, fly the candidate continuation
             for s in &ports.plans {
@@ -498,7 +529,10 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 reason,
             })
         };
-        let changes = kind.sync_to(k as usize)?;
+        let changes = match waited.take() {
+            Some((_, changes)) => changes,
+            None => kind.sync_to(k as usize)?,
+        };
         if changes.reordered {
             // Remark 4.3: a new planning order changes the sets (4.7) of our position
             planner = kind.planner(p)?;
@@ -522,6 +556,9 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             }
         }
         let Some(meas) = measured.iter().find(|m| m.step == k) else {
+            if hold(&tok, &changes) {
+                continue;
+            }
             // e.g. just restarted mid-step: the coordinator stands in for this step
             skip("no measurement for this step".into());
             continue;
@@ -560,6 +597,9 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         // the recorder keeps the named plan unless it is the one we sent at that step
         let record_own = !(local && own_is_sent);
         let Some(named_own) = named_own else {
+            if hold(&tok, &changes) {
+                continue;
+            }
             skip(format!(
                 "our plan of step {} (source {}) never arrived",
                 tok.use_step[p], tok.use_source[p]
@@ -578,6 +618,9 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             }
         }
         if let Some(e) = missing {
+            if hold(&tok, &changes) {
+                continue;
+            }
             // a plan this token names has not reached us (e.g. just restarted): the
             // coordinator stands in for this step
             skip(e.to_string());
@@ -657,7 +700,12 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             step: k,
             subsystem: p,
             solve_us: solved.solve_time.as_secs_f64() * 1e6,
-            token_hop_us: us_between(tok.sent_ns, woke_ns),
+            // the token's stamp is on the coordinator's clock: comparable only on its host
+            token_hop_us: if tok.host == dmpc_protocol::this_host() {
+                us_between(tok.sent_ns, woke_ns)
+            } else {
+                f64::NAN
+            },
             busy_us: us_between(woke_ns, now_ns()),
             drain_us,
             status,

@@ -5,6 +5,7 @@
 use crate::run_report;
 use clap::Args;
 use dmpc_protocol::{remove_stale_runs, RunDir};
+use dmpc_runtime::hosts::Hosts;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -84,6 +85,35 @@ pub struct RunArgs {
     /// is stood in for.
     #[arg(long, value_delimiter = ',')]
     pub restart: Vec<Restart>,
+    /// Split the team over the hosts of FILE (e.g. deploy/hosts/loopback-2.toml): each
+    /// host is its own iceoryx2 domain, linked to the others over Zenoh. `dmpc run`
+    /// starts every host of the file on this machine; `dmpc host` starts one.
+    #[arg(long)]
+    pub hosts: Option<PathBuf>,
+    /// Set by `dmpc host --name`: the one host of the hosts file started here.
+    #[arg(skip)]
+    pub name: Option<String>,
+}
+
+/// `dmpc host`: one machine's part of a team split over several (its link and the
+/// processes the hosts file assigns to it).
+#[derive(Args, Debug)]
+pub struct HostArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// This machine's host name in the hosts file.
+    #[arg(long)]
+    pub name: String,
+}
+
+/// Runs one host of a split team (`dmpc host`).
+pub fn host(a: HostArgs) -> Result<(), String> {
+    let mut run_args = a.run;
+    if run_args.hosts.is_none() {
+        return Err("dmpc host needs --hosts FILE (the team's hosts file)".into());
+    }
+    run_args.name = Some(a.name);
+    run(&run_args)
 }
 
 /// Which killed processes `dmpc run --restart` starts again.
@@ -91,7 +121,13 @@ pub struct RunArgs {
 pub enum Restart {
     Coordinator,
     Agents,
+    /// A multi-host run's links (`link-<host>`): the host is cut off until then.
+    Link,
 }
+
+/// How long a host's link outlives the host's other processes (the coordinator's
+/// shutdown, its last message, must still cross to the other hosts).
+const LINK_LINGER: Duration = Duration::from_millis(500);
 
 /// At most this many restarts in one run (a process killed over and over is a
 /// problem to report, not to hide).
@@ -179,9 +215,14 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     dmpc_runtime::check_design(&a.scenario, &team).map_err(|e| e.to_string())?;
     let (name, np, period_ms) = (team.name().to_string(), team.size(), team.run().period_ms);
     let offsets = team.offsets_ms();
+    let split = match &a.hosts {
+        Some(path) => Some(Split::new(path, np, &team, a.name.as_deref())?),
+        None => None,
+    };
     let dir = bin_dir(a)?;
-    let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent"]
+    let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent", "dmpc-link"]
         .iter()
+        .take(if split.is_some() { 4 } else { 3 })
         .map(|b| dir.join(b))
         .collect();
     if let Some(missing) = bins.iter().find(|b| !b.is_file()) {
@@ -210,67 +251,97 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let _lock = lock_out(&out)?;
     clear_previous_run(&out)?;
     let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
-    let run = RunDir::new(&id)?;
-    run.claim(std::process::id())
-        .map_err(|e| format!("cannot create {}: {e}", run.root.display()))?;
-    if let Err(e) = run.seal() {
-        run.remove();
-        return Err(e);
+    // one iceoryx2 domain per host started here (a single host: the run's only one)
+    let local: Vec<usize> = split.as_ref().map_or(vec![0], |s| s.local.clone());
+    let mut domains: Vec<(RunDir, dmpc_protocol::ports::RunServices)> = Vec::new();
+    for &h in &local {
+        let domain_id = if split.is_some() {
+            format!("{id}-{h}")
+        } else {
+            id.clone()
+        };
+        match open_domain(&domain_id, &team) {
+            Ok(d) => domains.push(d),
+            Err(e) => {
+                for (run, _) in &domains {
+                    run.remove();
+                }
+                return Err(e);
+            }
+        }
     }
-    // every service made here, before any process starts, and held for the run: a
-    // process killed while creating one would leave it half made (issue 16)
-    let services = match dmpc_protocol::ipc_config(&run)
-        .and_then(|cfg| {
-            dmpc_protocol::Ports::new(
-                &cfg,
-                "launcher",
-                dmpc_runtime::sizes(&team.capacity().map_err(|e| e.to_string())?),
-            )
-            .map_err(|e| e.to_string())
-        })
-        .and_then(|ports| ports.create_all().map_err(|e| e.to_string()))
-    {
-        Ok(s) => s,
-        Err(e) => {
-            run.remove();
-            return Err(format!("cannot create the run's services: {e}"));
+    let common = |h: usize| -> Vec<String> {
+        let mut v: Vec<String> = vec![
+            "--scenario".into(),
+            scenario.display().to_string(),
+            "--run-id".into(),
+            domains[local.iter().position(|&x| x == h).unwrap_or(0)]
+                .0
+                .id
+                .clone(),
+            "--out".into(),
+            out.display().to_string(),
+            "--watch-pid".into(),
+            std::process::id().to_string(),
+            "--host".into(),
+            h.to_string(),
+        ];
+        v.extend(a.flags.to_args());
+        v
+    };
+    // which host runs a process (0 on a single host); None: another machine's
+    let host_of = |process: &str| -> Option<usize> {
+        match &split {
+            None => Some(0),
+            Some(s) => s
+                .hosts
+                .host_of(process)
+                .filter(|h| s.local.contains(h)),
         }
     };
-    let mut common: Vec<String> = vec![
-        "--scenario".into(),
-        scenario.display().to_string(),
-        "--run-id".into(),
-        id.clone(),
-        "--out".into(),
-        out.display().to_string(),
-        "--watch-pid".into(),
-        std::process::id().to_string(),
-    ];
-    common.extend(a.flags.to_args());
-    let mut specs = vec![
-        Spec {
-            name: "plant".into(),
-            program: bins[0].clone(),
-            args: common.clone(),
-        },
-        Spec {
-            name: "coordinator".into(),
-            program: bins[1].clone(),
-            args: common.clone(),
-        },
-    ];
-    for p in 0..np {
-        let mut args = common.clone();
-        args.extend(["--subsystem".into(), p.to_string()]);
-        specs.push(Spec {
-            name: format!("agent-{p}"),
-            program: bins[2].clone(),
-            args,
-        });
+    let mut specs = Vec::new();
+    if let Some(s) = &split {
+        for &h in &s.local {
+            let mut args = common(h);
+            args.extend([
+                "--hosts".into(),
+                s.path.display().to_string(),
+                "--name".into(),
+                s.hosts.hosts[h].name.clone(),
+            ]);
+            specs.push(Spec {
+                name: format!("link-{}", s.hosts.hosts[h].name),
+                program: bins[3].clone(),
+                args,
+            });
+        }
     }
-    if a.spin {
-        for s in specs.iter_mut().skip(1) {
-            s.args.push("--spin".into());
+    for (process, program) in [("plant", &bins[0]), ("coordinator", &bins[1])] {
+        if let Some(h) = host_of(process) {
+            let mut args = common(h);
+            if a.spin && process == "coordinator" {
+                args.push("--spin".into());
+            }
+            specs.push(Spec {
+                name: process.into(),
+                program: program.clone(),
+                args,
+            });
+        }
+    }
+    for p in 0..np {
+        let process = dmpc_runtime::hosts::agent_name(p);
+        if let Some(h) = host_of(&process) {
+            let mut args = common(h);
+            args.extend(["--subsystem".into(), p.to_string()]);
+            if a.spin {
+                args.push("--spin".into());
+            }
+            specs.push(Spec {
+                name: process,
+                program: bins[2].clone(),
+                args,
+            });
         }
     }
     // the exact commands, so that a user (or a test) can restart a process by hand
@@ -284,12 +355,27 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     );
     let mut procs: Vec<Proc> = Vec::new();
     catch_stop_signals();
-    for spec in &specs {
+    let remove_domains = |domains: &[(RunDir, dmpc_protocol::ports::RunServices)]| {
+        for (run, _) in domains {
+            run.remove();
+        }
+    };
+    // the links first: the other processes start once every host is reachable
+    let (links, rest): (Vec<&Spec>, Vec<&Spec>) =
+        specs.iter().partition(|s| s.name.starts_with("link-"));
+    for spec in links.iter().chain(rest.iter()) {
+        if !spec.name.starts_with("link-") && !procs.is_empty() && procs.len() == links.len() {
+            if let Err(e) = wait_linked(&mut procs, &out, team.run().startup_timeout_s) {
+                stop_all(&mut procs);
+                remove_domains(&domains);
+                return Err(e);
+            }
+        }
         match spec.spawn(&out) {
             Ok(p) => procs.push(p),
             Err(e) => {
                 stop_all(&mut procs);
-                run.remove();
+                remove_domains(&domains);
                 return Err(e);
             }
         }
@@ -306,9 +392,30 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     };
     let failure = sup.supervise(&mut procs);
     let restarts = std::mem::take(&mut sup.restarts);
-    drop(services);
-    run.remove();
+    remove_domains(&domains);
+    drop(domains);
+    if let Some(s) = split.as_ref().filter(|s| !s.has_plant()) {
+        // the summary is the plant's host's: this one ran agents for it
+        let names: Vec<&str> = procs.iter().map(|p| p.name.as_str()).collect();
+        println!(
+            "host {}: {} ended; the run's summary.json is written on the plant's host",
+            s.hosts.hosts[s.local[0]].name,
+            names.join(", ")
+        );
+        return match failure {
+            Some(f) => Err(f),
+            None => Ok(()),
+        };
+    }
     let mut summary = run_report::summarize(&out)?;
+    if let Some(s) = &split {
+        summary["hosts"]["names"] = serde_json::json!(s
+            .hosts
+            .hosts
+            .iter()
+            .map(|h| serde_json::json!({"name": h.name, "endpoint": h.endpoint.to_string(), "processes": h.processes}))
+            .collect::<Vec<_>>());
+    }
     let died: Vec<String> = procs
         .iter()
         .filter(|p| {
@@ -341,6 +448,109 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             out.display(),
             s.unwrap_or("no status")
         )),
+    }
+}
+
+/// A team split over hosts: the checked hosts file and which of its hosts start here.
+struct Split {
+    path: PathBuf,
+    hosts: Hosts,
+    local: Vec<usize>,
+}
+
+impl Split {
+    fn new(
+        path: &Path,
+        np: usize,
+        team: &dmpc_scenario::TeamRun,
+        name: Option<&str>,
+    ) -> Result<Self, String> {
+        let path = std::fs::canonicalize(path)
+            .map_err(|e| format!("{}: cannot read the hosts file: {e}", path.display()))?;
+        let hosts = Hosts::load(&path, np)?;
+        let realtime = team.run().clock == dmpc_scenario::team_scenario::Clock::Realtime;
+        if realtime && hosts.host_of("plant") != hosts.host_of("coordinator") {
+            return Err(format!(
+                "{}: hosts: a realtime run takes its period from one clock: put the plant and the coordinator on the same host (clocks of two machines are never compared)",
+                path.display()
+            ));
+        }
+        let local = match name {
+            Some(n) => vec![hosts.index(n)?],
+            None => (0..hosts.hosts.len()).collect(),
+        };
+        Ok(Self { path, hosts, local })
+    }
+
+    /// The plant (the referee, who writes the summary) runs here.
+    fn has_plant(&self) -> bool {
+        self.hosts
+            .host_of("plant")
+            .is_some_and(|h| self.local.contains(&h))
+    }
+}
+
+/// A fresh iceoryx2 domain `id` for one host: its folder (owner-only), and every
+/// service of the run made before any process starts and held for the run (a process
+/// killed while creating one would leave it half made, issue 16).
+fn open_domain(
+    id: &str,
+    team: &dmpc_scenario::TeamRun,
+) -> Result<(RunDir, dmpc_protocol::ports::RunServices), String> {
+    let run = RunDir::new(id)?;
+    run.claim(std::process::id())
+        .map_err(|e| format!("cannot create {}: {e}", run.root.display()))?;
+    if let Err(e) = run.seal() {
+        run.remove();
+        return Err(e);
+    }
+    let services = dmpc_protocol::ipc_config(&run)
+        .and_then(|cfg| {
+            dmpc_protocol::Ports::new(
+                &cfg,
+                "launcher",
+                dmpc_runtime::sizes(&team.capacity().map_err(|e| e.to_string())?),
+            )
+            .map_err(|e| e.to_string())
+        })
+        .and_then(|ports| ports.create_all().map_err(|e| e.to_string()));
+    match services {
+        Ok(s) => Ok((run, s)),
+        Err(e) => {
+            run.remove();
+            Err(format!("cannot create the run's services: {e}"))
+        }
+    }
+}
+
+/// Waits until every link started (`procs`, all links) reaches the other hosts; a
+/// link that exits first (e.g. no peer within the startup timeout) is the error.
+fn wait_linked(procs: &mut [Proc], out: &Path, startup_timeout_s: f64) -> Result<(), String> {
+    let end = Instant::now() + Duration::from_secs_f64(startup_timeout_s + 10.0);
+    loop {
+        let mut all = true;
+        for p in procs.iter_mut() {
+            if let Ok(Some(status)) = p.child.try_wait() {
+                p.done = Some(status);
+                let msg = dmpc_runtime::stop_reason(
+                    &p.name,
+                    &std::fs::read_to_string(out.join(format!("{}.stderr", p.name)))
+                        .unwrap_or_default(),
+                );
+                return Err(format!("{} failed ({status}): {msg}", p.name));
+            }
+            let linked = dmpc_runtime::events::read(&out.join(format!("{}.jsonl", p.name)))
+                .iter()
+                .any(|e| matches!(e, dmpc_runtime::events::Event::Linked { .. }));
+            all &= linked;
+        }
+        if all {
+            return Ok(());
+        }
+        if Instant::now() > end {
+            return Err("the host links did not start".into());
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
@@ -464,6 +674,7 @@ impl Supervisor<'_> {
         use std::os::unix::process::ExitStatusExt;
         let mut failure = None;
         let mut ended_at: Option<Instant> = None;
+        let mut team_done_at: Option<Instant> = None;
         let started = Instant::now();
         loop {
             let sig = STOP_SIGNAL.load(Ordering::SeqCst);
@@ -501,13 +712,18 @@ impl Supervisor<'_> {
                     Some(Restart::Coordinator)
                 } else if p.name.starts_with("agent-") {
                     Some(Restart::Agents)
+                } else if p.name.starts_with("link-") {
+                    Some(Restart::Link)
                 } else {
                     None
                 };
                 if killed && ended_at.is_none() && policy.is_some_and(|r| self.restart.contains(&r))
                 {
                     again.push(i);
-                } else if p.name == "plant" || (p.name == "coordinator" && !killed && !plant_ok) {
+                } else if p.name == "plant"
+                    || (p.name == "coordinator" && !killed && !plant_ok)
+                    || (p.name.starts_with("link-") && !killed)
+                {
                     let msg = dmpc_runtime::stop_reason(
                         &p.name,
                         &std::fs::read_to_string(self.out.join(format!("{}.stderr", p.name)))
@@ -555,13 +771,32 @@ impl Supervisor<'_> {
             let coordinator_done = procs
                 .iter()
                 .any(|p| p.name == "coordinator" && p.done.is_some_and(|s| s.success()));
-            let plant_done = !running("plant");
+            // a host of a split team may run no plant (agents only)
+            let has_plant = procs.iter().any(|p| p.name == "plant");
+            let plant_done = has_plant && !running("plant");
             // the plant is the referee: once it is done nothing more can happen
             if (coordinator_done || plant_done || failure.is_some()) && ended_at.is_none() {
                 ended_at = Some(Instant::now());
             }
             if procs.iter().all(|p| p.done.is_some()) {
                 return failure;
+            }
+            // the links carry the last messages (the coordinator's shutdown) to the
+            // other hosts, then go
+            let team_done = procs
+                .iter()
+                .filter(|p| !p.name.starts_with("link-"))
+                .all(|p| p.done.is_some());
+            if team_done {
+                let since = *team_done_at.get_or_insert_with(Instant::now);
+                if since.elapsed() > LINK_LINGER {
+                    for p in procs.iter_mut().filter(|p| p.done.is_none()) {
+                        p.killed = true;
+                        let _ = p.child.kill();
+                        p.done = p.child.wait().ok();
+                    }
+                    return failure;
+                }
             }
             if ended_at.is_some_and(|t| t.elapsed() > self.grace) {
                 // the coordinator told everyone to stop (or is gone); whoever is left is stuck

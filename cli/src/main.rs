@@ -52,6 +52,10 @@ enum Command {
     /// Run a team as separate processes over iceoryx2: one plant, one coordinator, one
     /// agent per subsystem; writes a run folder with logs, summary.json and plots.
     Run(launch::RunArgs),
+    /// One machine's part of a team split over several hosts (`--hosts FILE`): links
+    /// this machine's iceoryx2 domain to the other hosts over Zenoh and starts the
+    /// processes the hosts file assigns to host `--name`. Start it on every machine.
+    Host(launch::HostArgs),
     /// The sets of the graphical robustness proof (Section 2.5.3): C∞, X_F, X_feas,
     /// X_next and the inclusion X_next ⊆ X_feas.
     Sets(sets_report::SetsArgs),
@@ -108,6 +112,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => report::sim(&args).map_err(|e| e.to_string()),
         Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
         Command::Run(args) => launch::run(&args),
+        Command::Host(args) => launch::host(args),
         Command::Replay(args) => replay_cmd::run(&args),
         Command::Polytope(args) => polytope_cmd::run(&args),
         Command::Bound {

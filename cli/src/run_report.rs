@@ -14,6 +14,8 @@ struct RunLogs {
     coord: Vec<Event>,
     plant: Vec<Event>,
     agents: Vec<Vec<Event>>,
+    /// The links of a multi-host run (`link-<host>.jsonl`), by host.
+    links: Vec<(String, Vec<Event>)>,
 }
 
 impl RunLogs {
@@ -24,7 +26,19 @@ impl RunLogs {
                 &out.join(format!("agent-{}.jsonl", agents.len())),
             ));
         }
+        let mut links: Vec<(String, Vec<Event>)> = std::fs::read_dir(out)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().to_string();
+                let host = name.strip_prefix("link-")?.strip_suffix(".jsonl")?.to_string();
+                Some((host, events::read(&e.path())))
+            })
+            .collect();
+        links.sort_by(|a, b| a.0.cmp(&b.0));
         Self {
+            links,
             coord: events::read(&out.join("coordinator.jsonl")),
             plant: events::read(&out.join("plant.jsonl")),
             agents,
@@ -150,6 +164,20 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
             }
         ));
     }
+    let hosts = hosts_summary(&logs);
+    let lost_links: Vec<String> = hosts["link_lost"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|l| Some(format!("{} from {}", l["peer"].as_str()?, l["host"].as_str()?)))
+        .collect();
+    if !lost_links.is_empty() {
+        degraded.push(format!(
+            "host link lost {} time(s): {} (its agents were stood in for)",
+            lost_links.len(),
+            lost_links.join(", ")
+        ));
+    }
     let status = match &failure {
         Some(f) => f.clone(),
         None if !done && !flown_around => "incomplete: the coordinator did not finish".into(),
@@ -232,8 +260,79 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         "prediction_error": stats(prediction_errors),
         // equal for runs equal bit for bit (every true state and command, in order)
         "state_digest": plant_done.map(|d| d.state_digest.clone()),
+        "hosts": hosts,
         "status": status,
     }))
+}
+
+/// A multi-host run (`null` on one host): the links' startup and losses, and the token
+/// hops by where the agent ran. Hops on the coordinator's host are its own clock's
+/// (`hop_us`); hops to another host come from round trips on the coordinator's clock
+/// less the agent's busy time on its own: one way ≈ (round trip − busy) / 2. No stamp
+/// of one host is compared with another's.
+fn hosts_summary(logs: &RunLogs) -> Value {
+    if logs.links.is_empty() {
+        return Value::Null;
+    }
+    let agent_hops: Vec<&Hop> = logs.hops().filter(|h| !h.stand_in).collect();
+    let local: Vec<f64> = agent_hops
+        .iter()
+        .filter(|h| h.hop_us.is_finite())
+        .map(|h| h.hop_us)
+        .collect();
+    let cross: Vec<&&Hop> = agent_hops.iter().filter(|h| !h.hop_us.is_finite()).collect();
+    let one_way: Vec<f64> = cross
+        .iter()
+        .map(|h| (h.round_trip_us - h.busy_us) / 2.0)
+        .collect();
+    let mut per_host = serde_json::Map::new();
+    let mut hosts_seen: Vec<u32> = agent_hops.iter().map(|h| h.host).collect();
+    hosts_seen.sort_unstable();
+    hosts_seen.dedup();
+    for host in hosts_seen {
+        let of: Vec<&&Hop> = agent_hops.iter().filter(|h| h.host == host).collect();
+        let remote = of.iter().any(|h| !h.hop_us.is_finite());
+        let mut subsystems: Vec<usize> = of.iter().map(|h| h.subsystem).collect();
+        subsystems.sort_unstable();
+        subsystems.dedup();
+        per_host.insert(
+            host.to_string(),
+            json!({
+                "cross_host": remote,
+                "subsystems": subsystems,
+                "hop_latency_us": stats(if remote {
+                    of.iter().map(|h| (h.round_trip_us - h.busy_us) / 2.0).collect()
+                } else {
+                    of.iter().map(|h| h.hop_us).collect()
+                }),
+                "round_trip_us": stats(of.iter().map(|h| h.round_trip_us).collect()),
+            }),
+        );
+    }
+    let mut linked = Vec::new();
+    let mut lost = Vec::new();
+    let mut back = Vec::new();
+    for (_, log) in &logs.links {
+        for e in log {
+            match e {
+                Event::Linked {
+                    host, startup_ms, ..
+                } => linked.push(json!({"host": host, "startup_ms": startup_ms})),
+                Event::LinkLost { host, peer } => lost.push(json!({"host": host, "peer": peer})),
+                Event::LinkBack { host, peer } => back.push(json!({"host": host, "peer": peer})),
+                _ => {}
+            }
+        }
+    }
+    json!({
+        "links": linked,
+        "link_lost": lost,
+        "link_back": back,
+        "local_hop_latency_us": stats(local),
+        "cross_host_hop_latency_us": stats(one_way),
+        "cross_host_round_trip_us": stats(cross.iter().map(|h| h.round_trip_us).collect()),
+        "per_host": per_host,
+    })
 }
 
 /// What became of the coordinator: when the plant lost it (and why), when one

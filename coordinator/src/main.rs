@@ -18,7 +18,7 @@ use dmpc_runtime::convert::{plan_len, view, write_plan, PlanCopy, PlanMeta};
 use dmpc_runtime::events::{emit, Event, Hop, Role};
 use dmpc_runtime::recorder::{PlanMsg, Record, Recorder};
 use dmpc_runtime::wire::{send_command, send_commit, Measurement, Token};
-use dmpc_runtime::{Common, Failure, Result, WithPlanners};
+use dmpc_runtime::{Common, Failure, Here, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, TeamKind};
 use nalgebra::DVector;
@@ -60,6 +60,10 @@ impl WithPlanners for &Cli {
 /// counts (made at `step` by `source`), with its message for replay.
 struct Member<K: TeamKind> {
     pid: Option<u32>,
+    /// The agent's host, and when it was last heard from (a hello or a plan): the
+    /// liveness of an agent on another host, whose pid means nothing here.
+    host: u32,
+    heard: Instant,
     dead: bool,
     step: u64,
     source: u32,
@@ -101,9 +105,25 @@ struct Coordinator<K: TeamKind> {
     step: u64,
     /// The flight recorder: tokens, plans taken or made, commits.
     rec: Recorder,
-    /// The plant's pid (a resume gives up when the plant is gone: the run is over).
+    /// The plant's pid and host (a resume gives up when the plant is gone: the run is
+    /// over).
     plant_pid: u32,
+    plant_host: u32,
+    here: Here,
 }
+
+/// Whether agent `m` is up: its pid, on its host; an agent on another host by what it
+/// sent lately.
+fn member_alive<K: TeamKind>(here: Here, m: &Member<K>) -> bool {
+    let Some(pid) = m.pid else { return false };
+    here.alive(m.host, pid)
+        .unwrap_or_else(|| m.heard.elapsed() < REMOTE_SILENCE)
+}
+
+/// An agent on another host that has sent nothing (its hellos come every 250 ms) for
+/// this long is taken for dead (its link is down, or it is): it is stood in for
+/// without waiting for its deadline, and rejoins with its next hello.
+const REMOTE_SILENCE: Duration = Duration::from_secs(1);
 
 /// A process killed while it created one of the run's services leaves it half made,
 /// and opening it fails (`HangsInCreation`) after iceoryx2's creation timeout. Say
@@ -142,6 +162,8 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
             members: (0..np)
                 .map(|_| Member {
                     pid: None,
+                    host: dmpc_protocol::this_host(),
+                    heard: Instant::now(),
                     dead: false,
                     step: 0,
                     source: SOURCE_NONE,
@@ -172,6 +194,8 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
             step: 0,
             rec: Recorder::open(&c.out, "coordinator").map_err(Failure::RunFolder)?,
             plant_pid: 0,
+            plant_host: dmpc_protocol::this_host(),
+            here: Here(dmpc_protocol::this_host()),
             kind,
         })
     };
@@ -219,9 +243,25 @@ impl<K: TeamKind> Coordinator<K> {
         for h in seen.into_iter().filter(|h| h.role == ROLE_AGENT) {
             let q = h.subsystem as usize;
             let step = self.step;
+            let here = self.here;
             if let Some(m) = self.members.get_mut(q) {
+                if m.pid == Some(h.pid) && m.host == h.host {
+                    m.heard = Instant::now();
+                    if m.dead && here.alive(h.host, h.pid).is_none() {
+                        // an agent on another host heard again (its link is back)
+                        emit(&Event::Rejoined {
+                            step,
+                            subsystem: q,
+                            pid: h.pid,
+                        });
+                        m.dead = false;
+                        rejoined = true;
+                    }
+                }
                 // a heartbeat of the old process (drained late) is not a rejoin
-                if m.pid != Some(h.pid) && runs::process_alive(h.pid) {
+                if (m.pid != Some(h.pid) || m.host != h.host)
+                    && here.alive(h.host, h.pid) != Some(false)
+                {
                     if m.pid.is_some() {
                         emit(&Event::Rejoined {
                             step,
@@ -231,6 +271,8 @@ impl<K: TeamKind> Coordinator<K> {
                         rejoined = true;
                     }
                     m.pid = Some(h.pid);
+                    m.host = h.host;
+                    m.heard = Instant::now();
                     m.dead = false;
                 }
             }
@@ -272,8 +314,13 @@ impl<K: TeamKind> Coordinator<K> {
             if id != EVENT_PLANT_READY && ids.contains(&EVENT_PLANT_READY) {
                 self.plant_ready = true;
             }
-            if ids.contains(&id) {
-                if id == EVENT_PLANT_READY {
+            if ids.contains(&EVENT_RELAYED) {
+                // data from another host: hellos among it, and maybe what we wait for
+                // (the caller looks at the data)
+                self.hellos()?;
+            }
+            if ids.contains(&id) || ids.contains(&EVENT_RELAYED) {
+                if id == EVENT_PLANT_READY && ids.contains(&id) {
                     self.plant_ready = false;
                 }
                 return Ok(true);
@@ -339,6 +386,14 @@ impl<K: TeamKind> Coordinator<K> {
     }
 
     /// True when every subsystem has been measured at step k or later.
+    /// The first subsystem of the order has its measurement of step k (what a
+    /// plant-ready means with offsets in realtime).
+    fn measured_first(&mut self, k: u64) -> Result<bool> {
+        let first = self.kind.timing().order[0];
+        self.drain_measurements(first)?;
+        Ok(self.measured[first].iter().any(|m| m.step >= k))
+    }
+
     fn measured_all(&mut self, k: u64) -> Result<bool> {
         for q in 0..self.np() {
             self.drain_measurements(q)?;
@@ -453,6 +508,10 @@ impl<K: TeamKind> Coordinator<K> {
         m.held = Some(Held { plan, from });
         m.shared = Some(shared);
         let msg = &pd.msg.header;
+        // stamps of an agent on another host are on its clock: only differences of its own
+        // stamps (its busy time) and of ours (the round trip) mean anything here
+        let remote = msg.host != self.here.0;
+        let local = |us: f64| if remote { f64::NAN } else { us };
         emit(&Event::Hop(Hop {
             step: msg.step,
             subsystem: p,
@@ -461,9 +520,12 @@ impl<K: TeamKind> Coordinator<K> {
             dead: false,
             status: msg.status,
             fallback: msg.status == STATUS_FALLBACK,
-            hop_us: us_between(pd.sent_ns, msg.woke_ns),
-            handoff_us: us_between(pd.prev_done_ns, msg.woke_ns),
-            reply_us: us_between(msg.published_ns, pd.received_ns),
+            hop_us: local(us_between(pd.sent_ns, msg.woke_ns)),
+            handoff_us: local(us_between(pd.prev_done_ns, msg.woke_ns)),
+            reply_us: local(us_between(msg.published_ns, pd.received_ns)),
+            host: msg.host,
+            round_trip_us: us_between(pd.sent_ns, pd.received_ns),
+            busy_us: us_between(msg.woke_ns, msg.published_ns),
             solve_us: msg.solve_ns as f64 / 1e3,
             arrival: Some(msg.arrival as usize),
         }));
@@ -494,12 +556,14 @@ impl<K: TeamKind> Coordinator<K> {
         else {
             return Ok(0);
         };
-        for (m, pid) in self.members.iter_mut().zip(joined.agents) {
-            m.pid = pid;
+        for (m, peer) in self.members.iter_mut().zip(joined.agents) {
+            if let Some((pid, host)) = peer {
+                (m.pid, m.host, m.heard) = (Some(pid), host, Instant::now());
+            }
         }
         // the initial solve has no deadline: the plant waits for it
         let plant_timeout = Duration::from_secs_f64(run.deadline_ms / 1e3 * np as f64 + 600.0);
-        self.plant_pid = joined.plant;
+        (self.plant_pid, self.plant_host) = joined.plant;
         let mut k = if joined.plant_started {
             // a run that flew on without a coordinator: take it over
             self.resume(plant_timeout)?
@@ -507,6 +571,7 @@ impl<K: TeamKind> Coordinator<K> {
             send(&self.control, |m| {
                 m.kind = CONTROL_START;
                 m.pid = std::process::id();
+                m.host = dmpc_protocol::this_host();
             })?;
             notify(&self.plant, EVENT_CONTROL)?;
             0
@@ -545,6 +610,7 @@ impl<K: TeamKind> Coordinator<K> {
         send(&self.control, |m| {
             m.kind = CONTROL_RESUME;
             m.pid = std::process::id();
+            m.host = dmpc_protocol::this_host();
             m.step = self.step;
         })?;
         notify(&self.plant, EVENT_CONTROL)?;
@@ -559,7 +625,7 @@ impl<K: TeamKind> Coordinator<K> {
                     "resume: the plant sequenced no step by this coordinator".into(),
                 ));
             }
-            if !runs::process_alive(self.plant_pid) {
+            if self.here.gone(self.plant_host, self.plant_pid) {
                 // the run ended (e.g. every UAV arrived) while no coordinator ran
                 return Ok(u64::MAX);
             }
@@ -628,7 +694,7 @@ impl<K: TeamKind> Coordinator<K> {
             m.held = Some(Held { plan, from });
             m.shared = Some(shared);
             m.msg = Some(copy);
-            m.dead = !m.pid.is_some_and(runs::process_alive);
+            m.dead = !member_alive(self.here, m);
         }
         emit(&Event::Resumed {
             step: k,
@@ -668,7 +734,7 @@ impl<K: TeamKind> Coordinator<K> {
                 // a plant-ready of an earlier step (seen late, after a resume) is not
                 // this step's: every measurement of it is out when it is (with offsets
                 // in realtime, the first's only: the step then waits for each)
-                if staggered_realtime || self.measured_all(k)? {
+                if (staggered_realtime && self.measured_first(k)?) || self.measured_all(k)? {
                     break;
                 }
             }
@@ -819,6 +885,7 @@ impl<K: TeamKind> Coordinator<K> {
     ) -> Result<Option<usize>> {
         let mut pending: Option<Pending> = None;
         let mut prev_done_ns = step_start;
+        let here = self.here;
         let mut infeasible = None;
         for (position, &p) in order.iter().enumerate() {
             let sent_ns = now_ns();
@@ -845,7 +912,9 @@ impl<K: TeamKind> Coordinator<K> {
                     let replied = self.wait_for(agent_event(p), left.min(LIVENESS_SLICE))?;
                     drain_slice(&self.plan_subs[p], |h, s| {
                         if h.step == k && h.source == SOURCE_AGENT {
-                            if h.published_ns <= deadline_ns {
+                            // judged on this host's clock: a stamp from another
+                            // host counts as its arrival
+                            if here.stamp(h.host, h.published_ns, now_ns()) <= deadline_ns {
                                 got = Some(PlanCopy {
                                     header: *h,
                                     payload: s.to_vec(),
@@ -855,7 +924,7 @@ impl<K: TeamKind> Coordinator<K> {
                             }
                         }
                     })?;
-                    let gone = !self.members[p].pid.is_some_and(runs::process_alive);
+                    let gone = !member_alive(here, &self.members[p]);
                     if got.is_none() && (left <= LIVENESS_SLICE || (!replied && gone)) {
                         break;
                     }
@@ -886,7 +955,7 @@ impl<K: TeamKind> Coordinator<K> {
                     }
                 }
                 None => {
-                    let alive = self.members[p].pid.is_some_and(runs::process_alive);
+                    let alive = member_alive(here, &self.members[p]);
                     if !alive && !self.members[p].dead {
                         self.members[p].dead = true;
                         emit(&Event::AgentDead {
@@ -938,6 +1007,9 @@ impl<K: TeamKind> Coordinator<K> {
                         hop_us: f64::NAN,
                         handoff_us: f64::NAN,
                         reply_us: f64::NAN,
+                        host: self.here.0,
+                        round_trip_us: f64::NAN,
+                        busy_us: f64::NAN,
                         solve_us: f64::NAN,
                         arrival: None,
                     }));
@@ -999,8 +1071,9 @@ impl Launched {
 /// Who is connected: the agents' pids, and whether the plant's run has already begun
 /// (a restarted coordinator then resumes it).
 struct Joined {
-    agents: Vec<Option<u32>>,
-    plant: u32,
+    /// Pid and host of each agent, and of the plant.
+    agents: Vec<Option<(u32, u32)>>,
+    plant: (u32, u32),
     plant_started: bool,
 }
 
@@ -1023,7 +1096,7 @@ fn wait_connected(
 ) -> Result<Option<Joined>> {
     let start = Instant::now();
     let startup = Duration::from_secs_f64(startup_timeout_s);
-    let mut pids: Vec<Option<u32>> = vec![None; np];
+    let mut pids: Vec<Option<(u32, u32)>> = vec![None; np];
     let mut plant_pid = None;
     let mut plant_started = false;
     let mut launched = Launched::default();
@@ -1036,9 +1109,11 @@ fn wait_connected(
             &mut ids,
         )?;
         drain(hello, |h| match h.role {
-            ROLE_AGENT if (h.subsystem as usize) < np => pids[h.subsystem as usize] = Some(h.pid),
+            ROLE_AGENT if (h.subsystem as usize) < np => {
+                pids[h.subsystem as usize] = Some((h.pid, h.host))
+            }
             ROLE_PLANT => {
-                plant_pid = Some(h.pid);
+                plant_pid = Some((h.pid, h.host));
                 plant_started |= h.flags & HELLO_STARTED != 0;
             }
             _ => {}

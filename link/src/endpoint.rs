@@ -1,41 +1,10 @@
-//! Zenoh endpoints of a team's hosts and the Zenoh session configuration built from them.
+//! The Zenoh session configuration of one host, from the endpoints of the team's hosts
+//! file (parsed and checked by `dmpc_runtime::hosts`).
 
-use std::fmt;
 use std::net::SocketAddr;
 
-/// A Zenoh TCP endpoint `tcp/ADDR:PORT` (ADDR an IPv4 or bracketed IPv6 address).
-/// Host names are refused: an endpoint must not depend on a resolver at run time.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Endpoint {
-    pub addr: SocketAddr,
-}
-
-impl Endpoint {
-    /// Parses `tcp/ADDR:PORT`; the error says what is wrong with it.
-    pub fn parse(s: &str) -> Result<Self, String> {
-        let Some(rest) = s.strip_prefix("tcp/") else {
-            return Err(format!(
-                "`{s}` is not a Zenoh TCP endpoint: expected tcp/ADDR:PORT, e.g. tcp/192.168.1.20:7447"
-            ));
-        };
-        let addr: SocketAddr = rest.parse().map_err(|_| {
-            format!("`{s}`: `{rest}` is not ADDR:PORT with a numeric IP address and a port")
-        })?;
-        if addr.port() == 0 {
-            return Err(format!("`{s}`: port 0 is not a fixed port"));
-        }
-        Ok(Self { addr })
-    }
-}
-
-impl fmt::Display for Endpoint {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "tcp/{}", self.addr)
-    }
-}
-
-fn json_list(endpoints: &[Endpoint]) -> String {
-    let items: Vec<String> = endpoints.iter().map(|e| format!("\"{e}\"")).collect();
+fn json_list(endpoints: &[SocketAddr]) -> String {
+    let items: Vec<String> = endpoints.iter().map(|e| format!("\"tcp/{e}\"")).collect();
     format!("[{}]", items.join(","))
 }
 
@@ -43,7 +12,7 @@ fn json_list(endpoints: &[Endpoint]) -> String {
 /// `connect` (the other hosts), multicast and gossip scouting off, so the session
 /// reaches exactly the hosts the team names. Connections are retried for as long as
 /// the run lasts: a host that starts later, or a link that comes back, is reconnected.
-pub fn zenoh_config(listen: &Endpoint, connect: &[Endpoint]) -> Result<zenoh::Config, String> {
+pub fn zenoh_config(listen: SocketAddr, connect: &[SocketAddr]) -> Result<zenoh::Config, String> {
     let mut cfg = zenoh::Config::default();
     let set = |cfg: &mut zenoh::Config, key: &str, value: &str| {
         cfg.insert_json5(key, value)
@@ -53,7 +22,7 @@ pub fn zenoh_config(listen: &Endpoint, connect: &[Endpoint]) -> Result<zenoh::Co
     set(
         &mut cfg,
         "listen/endpoints",
-        &json_list(std::slice::from_ref(listen)),
+        &json_list(&[listen]),
     )?;
     set(&mut cfg, "connect/endpoints", &json_list(connect))?;
     set(&mut cfg, "scouting/multicast/enabled", "false")?;
@@ -68,6 +37,10 @@ pub fn zenoh_config(listen: &Endpoint, connect: &[Endpoint]) -> Result<zenoh::Co
         "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}",
     )?;
     set(&mut cfg, "listen/exit_on_failure", "true")?;
+    // a host that stops answering (paused, cut off) is dropped after 2 s, not Zenoh's
+    // default 10 s; keep-alives every 500 ms
+    set(&mut cfg, "transport/link/tx/lease", "2000")?;
+    set(&mut cfg, "transport/link/tx/keep_alive", "4")?;
     Ok(cfg)
 }
 
@@ -76,34 +49,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn endpoints_parse_and_print_back() {
-        let e = Endpoint::parse("tcp/127.0.0.1:7447").unwrap();
-        assert_eq!(e.to_string(), "tcp/127.0.0.1:7447");
-        let e = Endpoint::parse("tcp/[::1]:7000").unwrap();
-        assert_eq!(e.to_string(), "tcp/[::1]:7000");
-    }
-
-    #[test]
-    fn malformed_endpoints_say_why() {
-        for (s, says) in [
-            ("udp/127.0.0.1:7447", "not a Zenoh TCP endpoint"),
-            ("127.0.0.1:7447", "not a Zenoh TCP endpoint"),
-            ("tcp/localhost:7447", "numeric IP"),
-            ("tcp/127.0.0.1", "ADDR:PORT"),
-            ("tcp/127.0.0.1:99999", "ADDR:PORT"),
-            ("tcp/127.0.0.1:0", "port 0"),
-        ] {
-            let e = Endpoint::parse(s).unwrap_err();
-            assert!(e.contains(says), "{s}: {e}");
-        }
-    }
-
-    #[test]
     fn the_session_configuration_takes_the_endpoints() {
-        let a = Endpoint::parse("tcp/127.0.0.1:7447").unwrap();
-        let b = Endpoint::parse("tcp/127.0.0.1:7448").unwrap();
-        let cfg = zenoh_config(&a, &[b]).unwrap();
-        let json = format!("{cfg}");
+        let a: SocketAddr = "127.0.0.1:7447".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:7448".parse().unwrap();
+        let json = format!("{}", zenoh_config(a, &[b]).unwrap());
         assert!(json.contains("tcp/127.0.0.1:7448"), "{json}");
+        assert!(json.contains("tcp/127.0.0.1:7447"), "{json}");
     }
 }

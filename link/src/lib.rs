@@ -22,5 +22,5 @@
 pub mod endpoint;
 pub mod host_link;
 
-pub use endpoint::{zenoh_config, Endpoint};
+pub use endpoint::zenoh_config;
 pub use host_link::{bridged, HostLink, LinkError, Pass};

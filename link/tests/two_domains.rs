@@ -3,7 +3,8 @@
 //! arrives, bit for bit, in the other, and the answer comes back, each woken by the
 //! link's `EVENT_RELAYED`.
 
-use dmpc_link::{zenoh_config, Endpoint, HostLink};
+use dmpc_link::{zenoh_config, HostLink};
+use std::net::SocketAddr;
 use dmpc_protocol::messages::PlanHeader;
 use dmpc_protocol::ports::{drain_slice, names, notify, send_slice, wait, WaitMode};
 use dmpc_protocol::{ipc_config, Ports, RunDir, Sizes, EVENT_RELAYED};
@@ -18,13 +19,13 @@ fn sizes() -> Sizes {
 fn spawn_link(
     cfg: iceoryx2::config::Config,
     name: &'static str,
-    listen: Endpoint,
-    connect: Endpoint,
+    listen: SocketAddr,
+    connect: SocketAddr,
     stop: Arc<AtomicBool>,
 ) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let ports = Ports::new(&cfg, &format!("link{name}"), sizes()).unwrap();
-        let z = zenoh_config(&listen, &[connect]).unwrap();
+        let z = zenoh_config(listen, &[connect]).unwrap();
         let mut link = HostLink::open(ports, &cfg, z, "test", name).unwrap();
         link.run(Duration::from_millis(20), |_, _| {
             if stop.load(Ordering::Relaxed) {
@@ -54,10 +55,10 @@ fn a_plan_crosses_two_linked_domains_and_the_answer_comes_back() {
         .unwrap()
         .create_all()
         .unwrap();
-    let ea = Endpoint::parse(&format!("tcp/127.0.0.1:{port}")).unwrap();
-    let eb = Endpoint::parse(&format!("tcp/127.0.0.1:{}", port + 1)).unwrap();
+    let ea: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let eb: SocketAddr = format!("127.0.0.1:{}", port + 1).parse().unwrap();
     let stop = Arc::new(AtomicBool::new(false));
-    let la = spawn_link(cfg_a.clone(), "A", ea.clone(), eb.clone(), stop.clone());
+    let la = spawn_link(cfg_a.clone(), "A", ea, eb, stop.clone());
     let lb = spawn_link(cfg_b.clone(), "B", eb, ea, stop.clone());
 
     // B echoes plan/0 as plan/1

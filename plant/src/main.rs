@@ -26,7 +26,7 @@ use dmpc_protocol::*;
 use dmpc_runtime::events::{emit, Event, PlantDone, Refereed, Role};
 use dmpc_runtime::recorder::{Record, Recorder};
 use dmpc_runtime::wire::Measurement;
-use dmpc_runtime::{Common, Failure, Result, WithPlant};
+use dmpc_runtime::{Common, Failure, Here, Result, WithPlant};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{StateDigest, TrueTeam};
 use nalgebra::DVector;
@@ -92,6 +92,7 @@ impl PlantPorts {
             h.sent_ns = now_ns();
             h.role = ROLE_PLANT;
             h.pid = std::process::id();
+            h.host = dmpc_protocol::this_host();
             h.flags = if step.is_some() { HELLO_STARTED } else { 0 };
             h.step = step.unwrap_or(0);
         })?;
@@ -101,7 +102,7 @@ impl PlantPorts {
 
     /// Heartbeats until the coordinator has everyone connected. `Some(pid)`: start,
     /// sequenced by the coordinator `pid`; `None`: the coordinator said stop first.
-    fn handshake(&self, c: &Common, startup_timeout_s: f64) -> Result<Option<u32>> {
+    fn handshake(&self, c: &Common, startup_timeout_s: f64) -> Result<Option<(u32, u32)>> {
         let mut ids = Vec::new();
         let startup = Instant::now();
         loop {
@@ -115,7 +116,7 @@ impl PlantPorts {
             let (mut start, mut stop) = (None, false);
             drain(&self.control, |m| {
                 if m.kind == CONTROL_START {
-                    start = Some(m.pid);
+                    start = Some((m.pid, m.host));
                 }
                 stop |= m.kind == CONTROL_SHUTDOWN;
             })?;
@@ -156,7 +157,8 @@ struct Inbox {
     /// The coordinator's shutdown: it committed the steps before this one and no more.
     stop_at: Option<u64>,
     /// The pid of a coordinator that asked to take the run over (`CONTROL_RESUME`).
-    resume: Option<u32>,
+    /// The pid and host of a coordinator that asks to resume.
+    resume: Option<(u32, u32)>,
     /// When the last commit came.
     last_commit: Instant,
 }
@@ -171,7 +173,7 @@ impl Inbox {
                 self.stop_at = Some(self.stop_at.map_or(m.step, |s| s.min(m.step)));
             }
             if m.kind == CONTROL_RESUME {
-                self.resume = Some(m.pid);
+                self.resume = Some((m.pid, m.host));
             }
         })?;
         drain_slice(&io.commit, |h, s| {
@@ -185,7 +187,8 @@ impl Inbox {
             if q < np {
                 self.arrivals[q].push(Arrival {
                     step: h.step,
-                    at_ns: h.sent_ns,
+                    // on this host's clock (a command from another host: on arrival)
+                    at_ns: Here(dmpc_protocol::this_host()).stamp(h.host, h.sent_ns, now_ns()),
                     source: h.source,
                     u: DVector::from_column_slice(s),
                     leaves: h.leaves != 0,
@@ -259,6 +262,9 @@ impl Inbox {
 /// next step the plant begins.
 struct Sequencer {
     pid: u32,
+    /// The coordinator's host: its pid is checked only there.
+    host: u32,
+    here: Here,
     coordinated: bool,
     timeout: Duration,
 }
@@ -271,9 +277,11 @@ impl Sequencer {
 
     /// At the start of step k ≥ 1: notices a lost coordinator, takes a resuming one back.
     fn begin(&mut self, k: u64, inbox: &mut Inbox, realtime: bool) {
-        if let Some(pid) = inbox.resume.take() {
-            if (!self.coordinated || pid != self.pid) && runs::process_alive(pid) {
-                self.pid = pid;
+        if let Some((pid, host)) = inbox.resume.take() {
+            if (!self.coordinated || (pid, host) != (self.pid, self.host))
+                && !self.here.gone(host, pid)
+            {
+                (self.pid, self.host) = (pid, host);
                 self.coordinated = true;
                 inbox.last_commit = Instant::now();
                 emit(&Event::CoordinatorResumed { step: k, pid });
@@ -283,7 +291,7 @@ impl Sequencer {
         if !self.coordinated {
             return;
         }
-        if !runs::process_alive(self.pid) {
+        if self.here.gone(self.host, self.pid) {
             self.lose(k, format!("the coordinator (pid {}) is gone", self.pid));
         } else if realtime && inbox.last_commit.elapsed() > self.timeout {
             self.lose(
@@ -329,7 +337,7 @@ impl Sequencer {
             if !dmpc_runtime::watched_alive(c) {
                 return Err(Failure::LauncherGone);
             }
-            let gone = !runs::process_alive(self.pid);
+            let gone = self.here.gone(self.host, self.pid);
             if k == 0 {
                 // no plan exists yet to continue from
                 if gone && inbox.committed(0).is_none() {
@@ -403,11 +411,13 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
         seed: run.seed,
         subsystems: np,
     });
-    let Some(coordinator) = io.handshake(c, run.startup_timeout_s)? else {
+    let Some((coordinator, coordinator_host)) = io.handshake(c, run.startup_timeout_s)? else {
         return Ok(());
     };
     let mut seq = Sequencer {
         pid: coordinator,
+        host: coordinator_host,
+        here: Here(dmpc_protocol::this_host()),
         coordinated: true,
         timeout: run.coordinator_timeout(np),
     };

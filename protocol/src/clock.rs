@@ -18,3 +18,16 @@ pub fn now_ns() -> u64 {
 pub fn us_between(from_ns: u64, to_ns: u64) -> f64 {
     (to_ns as i128 - from_ns as i128) as f64 / 1e3
 }
+
+static THIS_HOST: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
+/// Sets the host this process runs on (its index in the run's hosts file; 0 on a single
+/// host), once at start. Every header that carries a clock stamp or a pid carries it.
+pub fn set_this_host(host: u32) {
+    THIS_HOST.store(host, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The host this process runs on (see [`set_this_host`]).
+pub fn this_host() -> u32 {
+    THIS_HOST.load(std::sync::atomic::Ordering::Relaxed)
+}

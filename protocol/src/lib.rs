@@ -23,7 +23,7 @@ pub mod messages;
 pub mod ports;
 pub mod runs;
 
-pub use clock::now_ns;
+pub use clock::{now_ns, set_this_host, this_host};
 pub use messages::*;
 pub use ports::{Ports, ProtocolError};
 pub use runs::{ipc_config, remove_stale_runs, RunDir};

@@ -48,6 +48,8 @@ pub struct PlanHeader {
     pub nshared: u32,
     /// A variable-horizon plan's arrival step N(k) (UAV teams); 0 otherwise.
     pub arrival: u32,
+    /// The host whose clock made the stamps below (its index in the hosts file).
+    pub host: u32,
     /// When the coordinator sent the token, the agent woke, the plan was sent (ns,
     /// CLOCK_MONOTONIC), and how long the solve took.
     pub token_sent_ns: u64,
@@ -84,6 +86,8 @@ pub struct TokenHeader {
     /// How many subsystems plan this step (the order's length).
     pub agents: u32,
     pub subsystems: u32,
+    /// The coordinator's host (whose clock made `sent_ns`).
+    pub host: u32,
 }
 
 /// The plant's measurement of one subsystem (`meas/{p}`); the `f64` slice holds the
@@ -105,7 +109,8 @@ pub struct MeasurementHeader {
     /// 1 when the plant expects the coordinator to sequence this step (a token will
     /// come); 0 when the coordinator is lost: the agent flies its candidate continuation.
     pub coordinated: u32,
-    pub _pad: u32,
+    /// The plant's host (whose clock made `measured_ns`).
+    pub host: u32,
 }
 
 /// A control command u_p(k) for the plant (`cmd`); the `f64` slice is u.
@@ -119,6 +124,8 @@ pub struct CommandHeader {
     pub source: u32,
     /// 1: the subsystem's last command (its plan arrives: it leaves the team after it).
     pub leaves: u32,
+    /// The sender's host (whose clock made `sent_ns`).
+    pub host: u32,
 }
 
 /// The coordinator's word that step `step` is planned (`commit`); the `u32` slice is,
@@ -148,6 +155,8 @@ pub struct HelloMsg {
     pub flags: u32,
     /// The plant: the step it is at.
     pub step: u64,
+    /// The sender's host: its pid means something only there.
+    pub host: u32,
 }
 
 /// A plant's hello flag: the run has started, so a coordinator that connects now
@@ -168,8 +177,10 @@ pub const CONTROL_RESUME: u32 = 3;
 pub struct ControlMsg {
     pub step: u64,
     pub kind: u32,
-    /// The coordinator's pid (its death is noticed by the others).
+    /// The coordinator's pid (its death is noticed by the others on its host).
     pub pid: u32,
+    /// The coordinator's host.
+    pub host: u32,
 }
 
 /// Values that may be written starting from all-zero bytes.

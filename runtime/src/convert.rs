@@ -54,6 +54,7 @@ pub fn write_plan(h: &mut PlanHeader, payload: &mut [f64], meta: PlanMeta, r: &P
     put(&mut r.rows.iter().map(|&i| f64::from(i)));
     put(&mut r.shared.iter().copied());
     h.published_ns = dmpc_protocol::now_ns();
+    h.host = dmpc_protocol::this_host();
 }
 
 /// The plan of a message, read where it lies; `None` when the header's lengths do not

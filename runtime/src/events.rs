@@ -36,6 +36,10 @@ pub mod maybe {
     }
 }
 
+fn nan() -> f64 {
+    f64::NAN
+}
+
 /// One agent's turn as the coordinator saw it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Hop {
@@ -58,6 +62,17 @@ pub struct Hop {
     pub reply_us: f64,
     #[serde(with = "maybe")]
     pub solve_us: f64,
+    /// The host whose clock stamped the plan (the agent's, or ours for a stand-in).
+    /// From an agent on another host the three latencies above are NaN (its clock is
+    /// not ours); the round trip token sent → plan received (our clock) and the agent's
+    /// busy time woke → published (its clock) stand for them: one way ≈ (round trip −
+    /// busy) / 2.
+    #[serde(default)]
+    pub host: u32,
+    #[serde(with = "maybe", default = "nan")]
+    pub round_trip_us: f64,
+    #[serde(with = "maybe", default = "nan")]
+    pub busy_us: f64,
     /// Variable-horizon plans: the arrival N(k).
     pub arrival: Option<usize>,
 }
@@ -204,6 +219,18 @@ pub enum Event {
         step: u64,
         reason: String,
     },
+    /// A host's link (`dmpc-link`) reaches every other host of the team, after
+    /// `startup_ms`.
+    Linked {
+        host: String,
+        peers: Vec<String>,
+        startup_ms: f64,
+    },
+    /// A host's link lost another host (its link process, its machine or the network
+    /// between them is gone): its agents are stood in for until it is back.
+    LinkLost { host: String, peer: String },
+    /// A lost host is reachable again; its agents rejoin.
+    LinkBack { host: String, peer: String },
     /// The plant: a coordinator (pid) sequences the run again from this step.
     CoordinatorResumed {
         step: u64,

@@ -7,6 +7,7 @@
 
 pub mod convert;
 pub mod events;
+pub mod hosts;
 pub mod recorder;
 pub mod replay;
 pub mod wire;
@@ -39,6 +40,41 @@ pub struct Common {
     /// Exit when this process (the launcher) is gone.
     #[arg(long)]
     pub watch_pid: Option<u32>,
+    /// The host this process runs on, by its index in the run's hosts file (0 on a
+    /// single host). Clock stamps and pids that other hosts send are never compared
+    /// with this host's own (see [`Here`]).
+    #[arg(long, default_value_t = 0)]
+    pub host: u32,
+}
+
+/// What a process may conclude from a peer's pid and clock stamps: only a peer on its
+/// own host shares its pid space and its CLOCK_MONOTONIC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Here(pub u32);
+
+impl Here {
+    /// Whether the process `pid` on host `host` is alive: known only on this host;
+    /// `None` for a process elsewhere (its liveness comes from its messages).
+    pub fn alive(self, host: u32, pid: u32) -> Option<bool> {
+        (host == self.0).then(|| dmpc_protocol::runs::process_alive(pid))
+    }
+
+    /// True when the process `pid` on host `host` is known to be gone (never for a
+    /// process on another host).
+    pub fn gone(self, host: u32, pid: u32) -> bool {
+        self.alive(host, pid) == Some(false)
+    }
+
+    /// A stamp `stamp_ns` made on host `host`, on this host's clock: itself when made
+    /// here, else `received_ns` (when it reached this process), which is later than the
+    /// event and so errs on the late side.
+    pub fn stamp(self, host: u32, stamp_ns: u64, received_ns: u64) -> u64 {
+        if host == self.0 {
+            stamp_ns
+        } else {
+            received_ns
+        }
+    }
 }
 
 /// The arguments of an agent process (`dmpc-agent`; its flight recording's start
@@ -193,6 +229,8 @@ pub type Result<T> = std::result::Result<T, Failure>;
 /// Loads the team scenario with the command-line overrides applied: the one loader of
 /// the launcher and every process.
 pub fn load(c: &Common) -> Result<TeamRun> {
+    // every header this process stamps says on which host's clock
+    dmpc_protocol::set_this_host(c.host);
     Ok(dmpc_scenario::load_team_run(
         &c.scenario,
         &c.flags.overrides(),

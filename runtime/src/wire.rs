@@ -11,6 +11,8 @@ use nalgebra::DVector;
 pub struct Token {
     pub step: u64,
     pub sent_ns: u64,
+    /// The coordinator's host (whose clock made `sent_ns`).
+    pub host: u32,
     pub holder: usize,
     pub position: usize,
     /// The subsystems that plan this step, in order.
@@ -46,6 +48,7 @@ impl Token {
                 rest[n + q] = u64::from(src);
             }
             h.sent_ns = dmpc_protocol::now_ns();
+            h.host = dmpc_protocol::this_host();
         })
     }
 
@@ -58,6 +61,7 @@ impl Token {
         Some(Self {
             step: h.step,
             sent_ns: h.sent_ns,
+            host: h.host,
             holder: h.holder as usize,
             position: h.position as usize,
             order: s[..a].iter().map(|&q| q as usize).collect(),
@@ -89,6 +93,7 @@ impl Measurement {
         send_slice(publisher, nx + nu, |h, s| {
             h.step = self.step;
             h.measured_ns = self.measured_ns;
+            h.host = dmpc_protocol::this_host();
             h.subsystem = subsystem as u32;
             h.nx = nx as u32;
             h.nu = nu as u32;
@@ -132,6 +137,7 @@ pub fn send_command(
         h.leaves = u32::from(leaves);
         s.copy_from_slice(u.as_slice());
         h.sent_ns = dmpc_protocol::now_ns();
+        h.host = dmpc_protocol::this_host();
     })
 }
 

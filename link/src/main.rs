@@ -1,0 +1,112 @@
+//! `dmpc-link`: one host's end of a team's link, started by the launcher (`dmpc run
+//! --hosts`, `dmpc host`) before the host's other processes. It waits until every
+//! other host of the hosts file is reachable (or fails within the startup timeout,
+//! naming who is not), then carries the run's samples until the launcher is gone.
+
+use clap::Parser;
+use dmpc_link::{zenoh_config, HostLink};
+use dmpc_runtime::events::{emit, Event};
+use dmpc_runtime::hosts::Hosts;
+use dmpc_runtime::{Common, Failure, Result};
+use std::collections::BTreeSet;
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(name = "dmpc-link", about = "One host's end of a dmpc team's iceoryx2 link over Zenoh")]
+struct Cli {
+    #[command(flatten)]
+    common: Common,
+    /// The team's hosts file.
+    #[arg(long)]
+    hosts: PathBuf,
+    /// This host's name in it.
+    #[arg(long)]
+    name: String,
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let log = format!("link-{}", cli.name);
+    dmpc_runtime::process_main(&cli.common.out, &log, || run(&cli))
+}
+
+fn run(cli: &Cli) -> Result<()> {
+    let c = &cli.common;
+    let team = dmpc_runtime::load(c)?;
+    let np = team.size();
+    let hosts = Hosts::load(&cli.hosts, np).map_err(Failure::Argument)?;
+    let me = hosts.index(&cli.name).map_err(Failure::Argument)?;
+    let listen = hosts.hosts[me].endpoint.addr;
+    let others: Vec<_> = hosts
+        .hosts
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != me)
+        .map(|(_, h)| h)
+        .collect();
+    let connect: Vec<_> = others.iter().map(|h| h.endpoint.addr).collect();
+    let zenoh = zenoh_config(listen, &connect).map_err(Failure::Argument)?;
+    let cfg = dmpc_runtime::config(c)?;
+    let sizes = dmpc_runtime::sizes(&team.capacity()?);
+    let ports = dmpc_protocol::Ports::new(&cfg, &format!("link-{}", cli.name), sizes)?;
+    let started = Instant::now();
+    let mut link = HostLink::open(ports, &cfg, zenoh, &hosts.team, &cli.name)
+        .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
+    let wanted: BTreeSet<String> = others.iter().map(|h| h.name.clone()).collect();
+    let startup = Duration::from_secs_f64(team.run().startup_timeout_s);
+    let mut linked = false;
+    let mut up: BTreeSet<String> = BTreeSet::new();
+    let mut failure = None;
+    link.run(Duration::from_millis(50), |_, now| {
+        let now: BTreeSet<String> = now.iter().filter(|h| wanted.contains(*h)).cloned().collect();
+        if !linked {
+            if now == wanted {
+                linked = true;
+                emit(&Event::Linked {
+                    host: cli.name.clone(),
+                    peers: wanted.iter().cloned().collect(),
+                    startup_ms: started.elapsed().as_secs_f64() * 1e3,
+                });
+            } else if started.elapsed() > startup {
+                let missing: Vec<String> = others
+                    .iter()
+                    .filter(|h| !now.contains(&h.name))
+                    .map(|h| format!("host {} at {}", h.name, h.endpoint))
+                    .collect();
+                failure = Some(format!(
+                    "host {} (listening on {}) reached no link of {} within the startup timeout ({:.0} s): is it started, and is its port open?",
+                    cli.name,
+                    hosts.hosts[me].endpoint,
+                    missing.join(", "),
+                    startup.as_secs_f64()
+                ));
+                return ControlFlow::Break(());
+            }
+        } else {
+            for peer in up.difference(&now) {
+                emit(&Event::LinkLost {
+                    host: cli.name.clone(),
+                    peer: peer.clone(),
+                });
+            }
+            for peer in now.difference(&up) {
+                emit(&Event::LinkBack {
+                    host: cli.name.clone(),
+                    peer: peer.clone(),
+                });
+            }
+        }
+        up = now;
+        if !dmpc_runtime::watched_alive(c) {
+            return ControlFlow::Break(());
+        }
+        ControlFlow::Continue(())
+    })
+    .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
+    match failure {
+        Some(f) => Err(Failure::Message(f)),
+        None => Ok(()),
+    }
+}
