@@ -263,9 +263,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         match open_domain(&domain_id, &team) {
             Ok(d) => domains.push(d),
             Err(e) => {
-                for (run, _) in &domains {
-                    run.remove();
-                }
+                close_domains(domains);
                 return Err(e);
             }
         }
@@ -293,10 +291,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let host_of = |process: &str| -> Option<usize> {
         match &split {
             None => Some(0),
-            Some(s) => s
-                .hosts
-                .host_of(process)
-                .filter(|h| s.local.contains(h)),
+            Some(s) => s.hosts.host_of(process).filter(|h| s.local.contains(h)),
         }
     };
     let mut specs = Vec::new();
@@ -355,11 +350,6 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     );
     let mut procs: Vec<Proc> = Vec::new();
     catch_stop_signals();
-    let remove_domains = |domains: &[(RunDir, dmpc_protocol::ports::RunServices)]| {
-        for (run, _) in domains {
-            run.remove();
-        }
-    };
     // the links first: the other processes start once every host is reachable
     let (links, rest): (Vec<&Spec>, Vec<&Spec>) =
         specs.iter().partition(|s| s.name.starts_with("link-"));
@@ -367,7 +357,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         if !spec.name.starts_with("link-") && !procs.is_empty() && procs.len() == links.len() {
             if let Err(e) = wait_linked(&mut procs, &out, team.run().startup_timeout_s) {
                 stop_all(&mut procs);
-                remove_domains(&domains);
+                close_domains(domains);
                 return Err(e);
             }
         }
@@ -375,7 +365,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             Ok(p) => procs.push(p),
             Err(e) => {
                 stop_all(&mut procs);
-                remove_domains(&domains);
+                close_domains(domains);
                 return Err(e);
             }
         }
@@ -392,8 +382,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     };
     let failure = sup.supervise(&mut procs);
     let restarts = std::mem::take(&mut sup.restarts);
-    remove_domains(&domains);
-    drop(domains);
+    close_domains(domains);
     if let Some(s) = split.as_ref().filter(|s| !s.has_plant()) {
         // the summary is the plant's host's: this one ran agents for it
         let names: Vec<&str> = procs.iter().map(|p| p.name.as_str()).collect();
@@ -520,6 +509,16 @@ fn open_domain(
             run.remove();
             Err(format!("cannot create the run's services: {e}"))
         }
+    }
+}
+
+/// Releases the run's services, then removes each domain's folder and shared memory
+/// (in this order: iceoryx2 warns about services whose files went first).
+fn close_domains(domains: Vec<(RunDir, dmpc_protocol::ports::RunServices)>) {
+    let (runs, services): (Vec<RunDir>, Vec<_>) = domains.into_iter().unzip();
+    drop(services);
+    for run in runs {
+        run.remove();
     }
 }
 

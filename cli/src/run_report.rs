@@ -32,7 +32,10 @@ impl RunLogs {
             .flatten()
             .filter_map(|e| {
                 let name = e.file_name().to_string_lossy().to_string();
-                let host = name.strip_prefix("link-")?.strip_suffix(".jsonl")?.to_string();
+                let host = name
+                    .strip_prefix("link-")?
+                    .strip_suffix(".jsonl")?
+                    .to_string();
                 Some((host, events::read(&e.path())))
             })
             .collect();
@@ -169,7 +172,13 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         .as_array()
         .into_iter()
         .flatten()
-        .filter_map(|l| Some(format!("{} from {}", l["peer"].as_str()?, l["host"].as_str()?)))
+        .filter_map(|l| {
+            Some(format!(
+                "{} from {}",
+                l["peer"].as_str()?,
+                l["host"].as_str()?
+            ))
+        })
         .collect();
     if !lost_links.is_empty() {
         degraded.push(format!(
@@ -280,7 +289,10 @@ fn hosts_summary(logs: &RunLogs) -> Value {
         .filter(|h| h.hop_us.is_finite())
         .map(|h| h.hop_us)
         .collect();
-    let cross: Vec<&&Hop> = agent_hops.iter().filter(|h| !h.hop_us.is_finite()).collect();
+    let cross: Vec<&&Hop> = agent_hops
+        .iter()
+        .filter(|h| !h.hop_us.is_finite())
+        .collect();
     let one_way: Vec<f64> = cross
         .iter()
         .map(|h| (h.round_trip_us - h.busy_us) / 2.0)

@@ -19,11 +19,7 @@ pub fn zenoh_config(listen: SocketAddr, connect: &[SocketAddr]) -> Result<zenoh:
             .map_err(|e| format!("zenoh configuration {key} = {value}: {e}"))
     };
     set(&mut cfg, "mode", "\"peer\"")?;
-    set(
-        &mut cfg,
-        "listen/endpoints",
-        &json_list(&[listen]),
-    )?;
+    set(&mut cfg, "listen/endpoints", &json_list(&[listen]))?;
     set(&mut cfg, "connect/endpoints", &json_list(connect))?;
     set(&mut cfg, "scouting/multicast/enabled", "false")?;
     set(&mut cfg, "scouting/gossip/enabled", "false")?;

@@ -14,7 +14,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
-#[command(name = "dmpc-link", about = "One host's end of a dmpc team's iceoryx2 link over Zenoh")]
+#[command(
+    name = "dmpc-link",
+    about = "One host's end of a dmpc team's iceoryx2 link over Zenoh"
+)]
 struct Cli {
     #[command(flatten)]
     common: Common,

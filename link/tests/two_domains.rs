@@ -4,10 +4,10 @@
 //! link's `EVENT_RELAYED`.
 
 use dmpc_link::{zenoh_config, HostLink};
-use std::net::SocketAddr;
 use dmpc_protocol::messages::PlanHeader;
 use dmpc_protocol::ports::{drain_slice, names, notify, send_slice, wait, WaitMode};
 use dmpc_protocol::{ipc_config, Ports, RunDir, Sizes, EVENT_RELAYED};
+use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};

@@ -228,9 +228,15 @@ pub enum Event {
     },
     /// A host's link lost another host (its link process, its machine or the network
     /// between them is gone): its agents are stood in for until it is back.
-    LinkLost { host: String, peer: String },
+    LinkLost {
+        host: String,
+        peer: String,
+    },
     /// A lost host is reachable again; its agents rejoin.
-    LinkBack { host: String, peer: String },
+    LinkBack {
+        host: String,
+        peer: String,
+    },
     /// The plant: a coordinator (pid) sequences the run again from this step.
     CoordinatorResumed {
         step: u64,

@@ -122,8 +122,8 @@ impl Hosts {
 
     pub fn parse(path: &Path, text: &str, np: usize) -> Result<Self, String> {
         let f = |field: &str, why: String| format!("{}: {field}: {why}", path.display());
-        let raw: RawFile = toml::from_str(text)
-            .map_err(|e| format!("{}: {}", path.display(), e.message()))?;
+        let raw: RawFile =
+            toml::from_str(text).map_err(|e| format!("{}: {}", path.display(), e.message()))?;
         let team = match raw.team {
             Some(t) => t,
             None => path
@@ -208,7 +208,10 @@ impl Hosts {
             let list: Vec<&str> = missing.iter().map(|s| s.as_str()).collect();
             return Err(f(
                 "hosts",
-                format!("{} on no host: every process of the run needs one", list.join(", ")),
+                format!(
+                    "{} on no host: every process of the run needs one",
+                    list.join(", ")
+                ),
             ));
         }
         Ok(Self {
@@ -220,14 +223,17 @@ impl Hosts {
 
     /// The index of host `name`.
     pub fn index(&self, name: &str) -> Result<usize, String> {
-        self.hosts.iter().position(|h| h.name == name).ok_or_else(|| {
-            let names: Vec<&str> = self.hosts.iter().map(|h| h.name.as_str()).collect();
-            format!(
-                "{}: no host `{name}` (the file names {})",
-                self.path.display(),
-                names.join(", ")
-            )
-        })
+        self.hosts
+            .iter()
+            .position(|h| h.name == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = self.hosts.iter().map(|h| h.name.as_str()).collect();
+                format!(
+                    "{}: no host `{name}` (the file names {})",
+                    self.path.display(),
+                    names.join(", ")
+                )
+            })
     }
 
     /// The index of the host that runs process `process`.
@@ -279,26 +285,59 @@ processes = ["agent-3..5"]
     #[test]
     fn bad_hosts_files_name_the_field_and_the_reason() {
         let cases: Vec<(String, &str)> = vec![
-            (GOOD.replace("agent-3..5", "agent-2..5"), "hosts[1].processes: `agent-2` is also on host `A`"),
-            (GOOD.replace("\"agent-3..5\"", "\"agent-3..4\""), "hosts: agent-5 on no host"),
-            (GOOD.replace("tcp/127.0.0.1:7448", "tcp/127.0.0.1"), "hosts[1].endpoint"),
-            (GOOD.replace("tcp/127.0.0.1:7448", "tcp/127.0.0.1:7447"), "hosts[1].endpoint: tcp/127.0.0.1:7447 is also the endpoint of host `A`"),
-            (GOOD.replace("name = \"B\"", "name = \"A\""), "hosts[1].name: host `A` is also hosts[0]"),
-            (GOOD.replace("agent-3..5", "agent-3..9"), "`agent-6` is not a process of this team"),
+            (
+                GOOD.replace("agent-3..5", "agent-2..5"),
+                "hosts[1].processes: `agent-2` is also on host `A`",
+            ),
+            (
+                GOOD.replace("\"agent-3..5\"", "\"agent-3..4\""),
+                "hosts: agent-5 on no host",
+            ),
+            (
+                GOOD.replace("tcp/127.0.0.1:7448", "tcp/127.0.0.1"),
+                "hosts[1].endpoint",
+            ),
+            (
+                GOOD.replace("tcp/127.0.0.1:7448", "tcp/127.0.0.1:7447"),
+                "hosts[1].endpoint: tcp/127.0.0.1:7447 is also the endpoint of host `A`",
+            ),
+            (
+                GOOD.replace("name = \"B\"", "name = \"A\""),
+                "hosts[1].name: host `A` is also hosts[0]",
+            ),
+            (
+                GOOD.replace("agent-3..5", "agent-3..9"),
+                "`agent-6` is not a process of this team",
+            ),
             (GOOD.replace("agent-3..5", "agent-5..3"), "not a range"),
-            (GOOD.replace("\"plant\", ", "\"plant\", \"plant\", "), "`plant` is listed twice"),
+            (
+                GOOD.replace("\"plant\", ", "\"plant\", \"plant\", "),
+                "`plant` is listed twice",
+            ),
             (GOOD.replace("team = \"t\"", "team = \"a b\""), "team:"),
-            (GOOD.replace("endpoint = \"tcp/127.0.0.1:7448\"", "endpoint = \"tcp/127.0.0.1:7448\"\nport = 1"), "unknown field `port`"),
+            (
+                GOOD.replace(
+                    "endpoint = \"tcp/127.0.0.1:7448\"",
+                    "endpoint = \"tcp/127.0.0.1:7448\"\nport = 1",
+                ),
+                "unknown field `port`",
+            ),
         ];
         for (text, says) in cases {
             let e = parse(&text, 6).unwrap_err();
-            assert!(e.contains(says) && e.starts_with("h.toml: "), "expected {says:?} in {e}");
+            assert!(
+                e.contains(says) && e.starts_with("h.toml: "),
+                "expected {says:?} in {e}"
+            );
         }
     }
 
     #[test]
     fn endpoints_parse_and_print_back_or_say_why_not() {
-        assert_eq!(Endpoint::parse("tcp/[::1]:7000").unwrap().to_string(), "tcp/[::1]:7000");
+        assert_eq!(
+            Endpoint::parse("tcp/[::1]:7000").unwrap().to_string(),
+            "tcp/[::1]:7000"
+        );
         for (s, says) in [
             ("udp/127.0.0.1:7447", "not a Zenoh TCP endpoint"),
             ("tcp/localhost:7447", "numeric IP"),
