@@ -42,9 +42,16 @@ fn event_services(agents: usize) -> Vec<String> {
 /// The local event with which the link's helper thread reports the carrier's wake.
 const POKE: &str = "link/poke";
 
-/// How often the link looks for services that appeared or went (on either side)
-/// when nothing else makes it look.
-const DISCOVERY_PERIOD: Duration = Duration::from_millis(50);
+/// When the link looks again for services that appeared or went, after a host came
+/// or went. A discovery lists every service of the domain from its files and
+/// re-announces what it exports; no sample moves meanwhile, and it stalled hops by
+/// 15–60 ms here (six masses, 2 cores) each time. Periodic discovery (every 50 ms,
+/// then 250 ms) made every such period's hop slow. The bridges need one discovery:
+/// every service of the run exists before the link starts (the launcher made them),
+/// and a service this side has is exported whether or not a peer offers it yet. So
+/// the link discovers at start and once more this long after the set of reachable
+/// hosts changed after start (a restarted host's services, should any be new).
+const REDISCOVERY_DELAY: Duration = Duration::from_secs(1);
 
 /// What one pass of the link did.
 #[derive(Debug, Default, Clone, Copy)]
@@ -68,7 +75,8 @@ struct Waits {
 struct Mover {
     link: ZenohLink,
     relayed: Vec<Notif>,
-    last_discovery: Instant,
+    /// The next discovery, if one is due (see [`REDISCOVERY_DELAY`]).
+    discover_at: Option<Instant>,
 }
 
 /// One host's end of the link.
@@ -199,7 +207,7 @@ impl HostLink {
         let mut mover = Mover {
             link,
             relayed,
-            last_discovery: Instant::now(),
+            discover_at: None,
         };
         mover.discover()?;
         Ok(Self {
@@ -248,12 +256,21 @@ impl HostLink {
                     .map_err(|e| lerr("the link's WaitSet", e))?,
             );
         }
+        let mut before = BTreeSet::new();
         loop {
             // an interrupted wait (SIGSTOP/SIGCONT) is a pass like any other
             let _ = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, tick);
             let pass = waits.take();
-            mover.pass(&pass)?;
             let up = hosts.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            if up != before {
+                // a host came back or went (not the first hosts coming at start: the
+                // discovery at start has made every bridge)
+                if !before.is_empty() {
+                    mover.discover_at = Some(Instant::now() + REDISCOVERY_DELAY);
+                }
+                before = up.clone();
+            }
+            mover.pass(&pass)?;
             if each(&pass, &up).is_break() {
                 return Ok(());
             }
@@ -278,7 +295,7 @@ impl Waits {
 
 impl Mover {
     fn discover(&mut self) -> Result<(), LinkError> {
-        self.last_discovery = Instant::now();
+        self.discover_at = None;
         self.link
             .discover()
             .map_err(|e| lerr("iceoryx2 link discovery", e))
@@ -287,7 +304,7 @@ impl Mover {
     /// Moves what is pending both ways, and wakes the local listeners after anything
     /// came in (the samples are in place before the wake-up).
     fn pass(&mut self, pass: &Pass) -> Result<(), LinkError> {
-        if self.last_discovery.elapsed() >= DISCOVERY_PERIOD {
+        if self.discover_at.is_some_and(|t| Instant::now() >= t) {
             self.discover()?;
         }
         self.link
