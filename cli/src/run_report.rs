@@ -630,38 +630,50 @@ fn plots(out: &Path) -> Plot {
     }
     uav_paths(out, &logs, &states)?;
     let hops: Vec<&Hop> = logs.hops().filter(|h| !h.stand_in).collect();
-    let lat: Vec<f64> = hops
+    // hops on the coordinator's host, and (a split team) one-way hops to agents on
+    // other hosts, from round trips less the agent's busy time (never two hosts' stamps)
+    let local: Vec<f64> = hops
         .iter()
         .map(|h| h.hop_us)
         .filter(|v| v.is_finite())
         .collect();
-    if !lat.is_empty() {
-        let mut sorted = lat.clone();
+    let cross: Vec<f64> = hops
+        .iter()
+        .filter(|h| !h.hop_us.is_finite())
+        .map(|h| (h.round_trip_us - h.busy_us) / 2.0)
+        .filter(|v| v.is_finite())
+        .collect();
+    if !local.is_empty() || !cross.is_empty() {
+        let mut sorted: Vec<f64> = local.iter().chain(&cross).copied().collect();
         sorted.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
         let top = percentile(&sorted, 0.99).max(1.0) * 1.2;
         let bins = 40usize;
-        let mut counts = vec![0u32; bins];
-        for v in &lat {
-            let b = ((v / top) * bins as f64)
-                .floor()
-                .clamp(0.0, (bins - 1) as f64) as usize;
-            counts[b] += 1;
-        }
+        let histogram = |lat: &[f64]| {
+            let mut counts = vec![0u32; bins];
+            for v in lat {
+                let b = ((v / top) * bins as f64)
+                    .floor()
+                    .clamp(0.0, (bins - 1) as f64) as usize;
+                counts[b] += 1;
+            }
+            counts
+        };
+        let (cl, cc) = (histogram(&local), histogram(&cross));
+        let highest = cl.iter().chain(&cc).copied().max().unwrap_or(1) + 1;
         let path = out.join("latency.svg");
         let root = SVGBackend::new(&path, (900, 420)).into_drawing_area();
         root.fill(&WHITE)?;
+        let caption = if cross.is_empty() {
+            "token hop latency (coordinator sent → agent awake); last bin holds the tail"
+        } else {
+            "token hop latency: on the coordinator's host, and one way to other hosts ((round trip − agent busy) / 2); last bin holds the tail"
+        };
         let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "token hop latency (coordinator sent → agent awake); last bin holds the tail",
-                ("sans-serif", 16),
-            )
+            .caption(caption, ("sans-serif", 15))
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(56)
-            .build_cartesian_2d(
-                0f64..top,
-                0u32..counts.iter().copied().max().unwrap_or(1) + 1,
-            )?;
+            .build_cartesian_2d(0f64..top, 0u32..highest)?;
         chart
             .configure_mesh()
             .x_desc("latency (µs)")
@@ -670,12 +682,33 @@ fn plots(out: &Path) -> Plot {
             .axis_desc_style(("sans-serif", 16))
             .draw()?;
         let w = top / bins as f64;
-        chart.draw_series(counts.iter().enumerate().map(|(i, &c)| {
-            Rectangle::new(
-                [(i as f64 * w, 0), ((i + 1) as f64 * w, c)],
-                BLUE.mix(0.6).filled(),
-            )
-        }))?;
+        for (counts, color, label) in [
+            (&cl, BLUE, format!("local ({} hops)", local.len())),
+            (&cc, RED, format!("cross-host ({} hops)", cross.len())),
+        ] {
+            if counts.iter().all(|&c| c == 0) {
+                continue;
+            }
+            chart
+                .draw_series(counts.iter().enumerate().map(|(i, &c)| {
+                    Rectangle::new(
+                        [(i as f64 * w, 0), ((i + 1) as f64 * w, c)],
+                        color.mix(0.5).filled(),
+                    )
+                }))?
+                .label(label)
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.mix(0.5).filled())
+                });
+        }
+        if !cross.is_empty() {
+            chart
+                .configure_series_labels()
+                .label_font(("sans-serif", 13))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()?;
+        }
         root.present()?;
         solve_times(out, &hops)?;
     }
