@@ -46,4 +46,4 @@ test-heavy: bins
 	cargo test --workspace --release -q -- --ignored
 
 bench: deps
-	cargo bench -p mpc -p dmpc-scenario -p dmpc-protocol -p dmpc-runtime
+	cargo bench -p mpc -p dmpc-scenario -p dmpc-protocol -p dmpc-runtime -p dmpc-link

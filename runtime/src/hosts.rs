@@ -333,6 +333,20 @@ processes = ["agent-3..5"]
     }
 
     #[test]
+    fn the_shipped_hosts_files_are_valid() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/hosts");
+        for (file, np) in [
+            ("loopback-2.toml", 6),
+            ("loopback-2-uav.toml", 5),
+            ("two-machines.toml", 6),
+        ] {
+            let h = Hosts::load(&dir.join(file), np).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(h.hosts.len(), 2, "{file}");
+            assert_eq!(h.host_of("plant"), h.host_of("coordinator"), "{file}");
+        }
+    }
+
+    #[test]
     fn endpoints_parse_and_print_back_or_say_why_not() {
         assert_eq!(
             Endpoint::parse("tcp/[::1]:7000").unwrap().to_string(),
