@@ -175,8 +175,9 @@ fn a_lost_link_is_stood_in_for_and_the_host_rejoins() {
             "lockstep",
             "--steps",
             "60",
+            // long enough that the run outlasts a 3.5 s pause by several seconds
             "--pace-ms",
-            "60",
+            "100",
             "--out",
             dir.to_str().unwrap(),
             "--hosts",
