@@ -29,7 +29,19 @@ struct Cli {
     name: String,
 }
 
+/// Zenoh's runtime threads for a link: one tokio worker that the network, transmit,
+/// receive and accept runtimes hand over to, unless `ZENOH_RUNTIME` says otherwise.
+/// Zenoh's default (a runtime each, several workers) put a dozen threads per link on a
+/// 2-core machine already running the team: the six-mass step split 3 + 3 took
+/// 2.6–3.0 ms with it, 2.2–2.8 ms with this (median of 100 steps, three runs each).
+const LEAN_RUNTIME: &str =
+    "(app:(worker_threads:1),acc:(handover:app),tx:(handover:app),rx:(handover:app),net:(handover:app))";
+
 fn main() -> std::process::ExitCode {
+    if std::env::var("ZENOH_RUNTIME").map_or(true, |v| v.trim().is_empty()) {
+        // single-threaded here: nothing else runs yet
+        std::env::set_var("ZENOH_RUNTIME", LEAN_RUNTIME);
+    }
     let cli = Cli::parse();
     let log = format!("link-{}", cli.name);
     dmpc_runtime::process_main(&cli.common.out, &log, || run(&cli))
