@@ -61,24 +61,35 @@ fn plant_step(dir: &Path) -> i64 {
 
 /// The run ids (iceoryx2 domains) the launcher gave the processes of a run.
 fn run_ids(dir: &Path) -> Vec<(String, String)> {
-    let commands: Vec<Value> =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap()).unwrap();
-    commands
-        .iter()
+    commands(dir)
+        .into_iter()
         .map(|c| {
-            let args: Vec<&str> = c["args"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|a| a.as_str().unwrap())
-                .collect();
-            let i = args.iter().position(|a| *a == "--run-id").unwrap();
-            (
-                c["name"].as_str().unwrap().to_string(),
-                args[i + 1].to_string(),
-            )
+            let id = c.arg("--run-id").expect("--run-id").to_string();
+            (c.name, id)
         })
         .collect()
+}
+
+/// `dmpc host SCENARIO --hosts FILE --name NAME --out DIR` and `extra`.
+fn host_args<'a>(
+    scenario: &'a Path,
+    hosts: &'a Path,
+    name: &'a str,
+    out: &'a Path,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
+    let mut v = vec![
+        "host",
+        scenario.to_str().unwrap(),
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--name",
+        name,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    v.extend(extra);
+    v
 }
 
 #[test]
@@ -252,16 +263,7 @@ fn an_unreachable_host_is_named_within_the_startup_timeout() {
     std::fs::write(&file, text).unwrap();
     let t0 = std::time::Instant::now();
     // host A alone: B is never started
-    let out = dmpc(&[
-        "host",
-        file.to_str().unwrap(),
-        "--hosts",
-        hosts.to_str().unwrap(),
-        "--name",
-        "A",
-        "--out",
-        dir.join("a").to_str().unwrap(),
-    ]);
+    let out = dmpc(&host_args(&file, &hosts, "A", &dir.join("a"), &[]));
     let took = t0.elapsed();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
@@ -329,14 +331,13 @@ fn bad_hosts_files_are_refused_before_anything_starts() {
     );
     // `dmpc host` with a name the file does not have
     let hosts = loopback("bad-name", "agent-0..2", "agent-3..5");
-    let out = dmpc(&[
-        "host",
-        file.to_str().unwrap(),
-        "--hosts",
-        hosts.to_str().unwrap(),
-        "--name",
+    let out = dmpc(&host_args(
+        &file,
+        &hosts,
         "C",
-    ]);
+        &temp_dir("mh-bad-name"),
+        &[],
+    ));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("no host `C`"), "{err}");
     // realtime with the plant and the coordinator apart
@@ -431,31 +432,12 @@ fn a_host_in_its_own_network_namespace_over_veth() {
     let b = std::process::Command::new("ip")
         .args(["netns", "exec", &ns])
         .arg(bin_dir().join("dmpc"))
-        .args([
-            "host",
-            file.to_str().unwrap(),
-            "--hosts",
-            hosts.to_str().unwrap(),
-            "--name",
-            "B",
-            "--out",
-            dir_b.to_str().unwrap(),
-        ])
+        .args(host_args(&file, &hosts, "B", &dir_b, &[]))
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("dmpc host B starts");
-    let a = dmpc(&[
-        "host",
-        file.to_str().unwrap(),
-        "--hosts",
-        hosts.to_str().unwrap(),
-        "--name",
-        "A",
-        "--json",
-        "--out",
-        dir_a.to_str().unwrap(),
-    ]);
+    let a = dmpc(&host_args(&file, &hosts, "A", &dir_a, &["--json"]));
     let b = b.wait_with_output().unwrap();
     cleanup();
     assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));

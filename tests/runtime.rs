@@ -416,27 +416,12 @@ fn a_live_runs_folder_is_its_own() {
     let s = summary_of(first);
     assert_eq!(s["status"], "ok", "{s}");
     assert_eq!(s["steps"], 40);
-    let commands: Vec<serde_json::Value> =
-        serde_json::from_str(&std::fs::read_to_string(out.join("commands.json")).unwrap()).unwrap();
-    for c in &commands {
-        assert!(
-            Path::new(c["program"].as_str().unwrap()).is_absolute(),
-            "{c}"
-        );
-        assert!(Path::new(c["cwd"].as_str().unwrap()).is_absolute(), "{c}");
-        let args: Vec<&str> = c["args"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|a| a.as_str().unwrap())
-            .collect();
+    for c in commands(&out) {
+        assert!(Path::new(&c.program).is_absolute(), "{}", c.program);
+        assert!(Path::new(&c.cwd).is_absolute(), "{}", c.cwd);
         for flag in ["--scenario", "--out"] {
-            let i = args.iter().position(|a| *a == flag).expect(flag);
-            assert!(
-                Path::new(args[i + 1]).is_absolute(),
-                "{flag} {}",
-                args[i + 1]
-            );
+            let v = c.arg(flag).expect(flag);
+            assert!(Path::new(v).is_absolute(), "{flag} {v}");
         }
     }
     // the lock is the launcher's: once it has ended the folder is free again

@@ -149,19 +149,48 @@ pub fn pid_of(dir: &Path, name: &str) -> i32 {
     pids[name].as_u64().expect("pid") as i32
 }
 
-/// Restarts process `name` of a run with its original command line (`commands.json`).
-pub fn restart(dir: &Path, name: &str) -> std::process::Child {
+/// One process of a run as the launcher wrote it in `commands.json`.
+pub struct Launched {
+    pub name: String,
+    pub program: String,
+    pub cwd: String,
+    pub args: Vec<String>,
+}
+
+impl Launched {
+    /// The value after `flag` in its arguments.
+    pub fn arg(&self, flag: &str) -> Option<&str> {
+        let i = self.args.iter().position(|a| a == flag)?;
+        self.args.get(i + 1).map(String::as_str)
+    }
+}
+
+/// The processes of a run (`commands.json`).
+pub fn commands(dir: &Path) -> Vec<Launched> {
     let commands: Vec<Value> =
         serde_json::from_str(&std::fs::read_to_string(dir.join("commands.json")).unwrap()).unwrap();
-    let cmd = commands.iter().find(|c| c["name"] == name).expect(name);
-    let args: Vec<String> = cmd["args"]
-        .as_array()
-        .unwrap()
+    commands
         .iter()
-        .map(|a| a.as_str().unwrap().to_string())
-        .collect();
-    Command::new(cmd["program"].as_str().unwrap())
-        .args(&args)
+        .map(|c| Launched {
+            name: c["name"].as_str().unwrap().to_string(),
+            program: c["program"].as_str().unwrap().to_string(),
+            cwd: c["cwd"].as_str().unwrap().to_string(),
+            args: c["args"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|a| a.as_str().unwrap().to_string())
+                .collect(),
+        })
+        .collect()
+}
+
+/// Restarts process `name` of a run with its original command line (`commands.json`).
+pub fn restart(dir: &Path, name: &str) -> std::process::Child {
+    let all = commands(dir);
+    let cmd = all.iter().find(|c| c.name == name).expect(name);
+    Command::new(&cmd.program)
+        .args(&cmd.args)
         .spawn()
         .expect("restart")
 }

@@ -7,7 +7,7 @@
 //! - `iceoryx2`: the same message within one domain (pub/sub + event), as a local hop.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpc_link::{zenoh_config, HostLink};
+use dmpc_link::{spawn_on_thread, zenoh_config};
 use dmpc_protocol::messages::PlanHeader;
 use dmpc_protocol::ports::{drain_slice, names, notify, send_slice, wait, WaitMode};
 use dmpc_protocol::{ipc_config, Ports, RunDir, Sizes};
@@ -141,25 +141,10 @@ fn one_way(c: &mut Criterion) {
         let ea: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
         let eb: SocketAddr = format!("127.0.0.1:{}", port + 1).parse().unwrap();
         let stop = Arc::new(AtomicBool::new(false));
-        let links: Vec<_> = [(cfg_a.clone(), "A", ea, eb), (cfg_b.clone(), "B", eb, ea)]
-            .into_iter()
-            .map(|(cfg, name, listen, connect)| {
-                let stop = stop.clone();
-                std::thread::spawn(move || {
-                    let ports = Ports::new(&cfg, &format!("link{name}"), sizes()).unwrap();
-                    let z = zenoh_config(listen, &[connect]).unwrap();
-                    let mut link = HostLink::open(ports, &cfg, z, "bench", name).unwrap();
-                    link.run(Duration::from_millis(20), |_, _| {
-                        if stop.load(Ordering::Relaxed) {
-                            std::ops::ControlFlow::Break(())
-                        } else {
-                            std::ops::ControlFlow::Continue(())
-                        }
-                    })
-                    .unwrap();
-                })
-            })
-            .collect();
+        let links = [
+            spawn_on_thread(cfg_a.clone(), sizes(), "bench", "A", ea, eb, stop.clone()),
+            spawn_on_thread(cfg_b.clone(), sizes(), "bench", "B", eb, ea, stop.clone()),
+        ];
         let e = echo(cfg_b.clone(), stop.clone());
         // the bridges form within a few discovery periods
         std::thread::sleep(Duration::from_millis(1500));
@@ -167,7 +152,7 @@ fn one_way(c: &mut Criterion) {
         stop.store(true, Ordering::Relaxed);
         e.join().unwrap();
         for l in links {
-            l.join().unwrap();
+            l.join().unwrap().unwrap();
         }
         drop((svc_a, svc_b));
         run_a.remove();

@@ -30,6 +30,34 @@ pub fn bridged(name: &str) -> bool {
         || [names::CMD, names::COMMIT, names::HELLO, names::CONTROL].contains(&name)
 }
 
+/// Runs host `name`'s end of a link on a thread of this process until `stop` is set:
+/// two domains of one process joined by two such threads are a split team's transport
+/// without its processes (the link's own test and benchmark).
+pub fn spawn_on_thread(
+    ipc: Config,
+    sizes: dmpc_protocol::Sizes,
+    team: &str,
+    name: &str,
+    listen: std::net::SocketAddr,
+    connect: std::net::SocketAddr,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<Result<(), LinkError>> {
+    let (team, name) = (team.to_string(), name.to_string());
+    std::thread::spawn(move || {
+        let ports = Ports::new(&ipc, &format!("link-{name}"), sizes)
+            .map_err(|e| LinkError(e.to_string()))?;
+        let zenoh = crate::zenoh_config(listen, &[connect]).map_err(LinkError)?;
+        let mut link = HostLink::open(ports, &ipc, zenoh, &team, &name)?;
+        link.run(Duration::from_millis(20), |_, _| {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                std::ops::ControlFlow::Break(())
+            } else {
+                std::ops::ControlFlow::Continue(())
+            }
+        })
+    })
+}
+
 /// The event services of a run of `agents` subsystems, on which the run's processes
 /// wake each other.
 fn event_services(agents: usize) -> Vec<String> {

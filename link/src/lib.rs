@@ -23,4 +23,4 @@ pub mod endpoint;
 pub mod host_link;
 
 pub use endpoint::zenoh_config;
-pub use host_link::{bridged, HostLink, LinkError, Pass};
+pub use host_link::{bridged, spawn_on_thread, HostLink, LinkError, Pass};

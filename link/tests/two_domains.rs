@@ -3,7 +3,7 @@
 //! arrives, bit for bit, in the other, and the answer comes back, each woken by the
 //! link's `EVENT_RELAYED`.
 
-use dmpc_link::{zenoh_config, HostLink};
+use dmpc_link::spawn_on_thread;
 use dmpc_protocol::messages::PlanHeader;
 use dmpc_protocol::ports::{drain_slice, names, notify, send_slice, wait, WaitMode};
 use dmpc_protocol::{ipc_config, Ports, RunDir, Sizes, EVENT_RELAYED};
@@ -14,28 +14,6 @@ use std::time::{Duration, Instant};
 
 fn sizes() -> Sizes {
     Sizes::new(2, 4, 2, 1, 1)
-}
-
-fn spawn_link(
-    cfg: iceoryx2::config::Config,
-    name: &'static str,
-    listen: SocketAddr,
-    connect: SocketAddr,
-    stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<()> {
-    std::thread::spawn(move || {
-        let ports = Ports::new(&cfg, &format!("link{name}"), sizes()).unwrap();
-        let z = zenoh_config(listen, &[connect]).unwrap();
-        let mut link = HostLink::open(ports, &cfg, z, "test", name).unwrap();
-        link.run(Duration::from_millis(20), |_, _| {
-            if stop.load(Ordering::Relaxed) {
-                std::ops::ControlFlow::Break(())
-            } else {
-                std::ops::ControlFlow::Continue(())
-            }
-        })
-        .unwrap();
-    })
 }
 
 #[test]
@@ -58,8 +36,8 @@ fn a_plan_crosses_two_linked_domains_and_the_answer_comes_back() {
     let ea: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
     let eb: SocketAddr = format!("127.0.0.1:{}", port + 1).parse().unwrap();
     let stop = Arc::new(AtomicBool::new(false));
-    let la = spawn_link(cfg_a.clone(), "A", ea, eb, stop.clone());
-    let lb = spawn_link(cfg_b.clone(), "B", eb, ea, stop.clone());
+    let la = spawn_on_thread(cfg_a.clone(), sizes(), "test", "A", ea, eb, stop.clone());
+    let lb = spawn_on_thread(cfg_b.clone(), sizes(), "test", "B", eb, ea, stop.clone());
 
     // B echoes plan/0 as plan/1
     let stop_b = stop.clone();
@@ -167,8 +145,8 @@ fn a_plan_crosses_two_linked_domains_and_the_answer_comes_back() {
         i
     );
     echo.join().unwrap();
-    la.join().unwrap();
-    lb.join().unwrap();
+    la.join().unwrap().unwrap();
+    lb.join().unwrap().unwrap();
     drop((_svc_a, _svc_b, ports, publ, sub, coord_l, coord_n));
     a.remove();
     b.remove();
