@@ -19,10 +19,12 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU16, Ordering};
 use std::time::Duration;
 
-/// Ports for this test binary's hosts files: a block per process, one pair per file.
+/// Ports for this test binary's hosts files: a block per process, one pair per file,
+/// all below Linux's ephemeral range (32768–60999), where an outgoing connection's
+/// source port could take a listener's.
 fn ports() -> (u16, u16) {
     static NEXT: AtomicU16 = AtomicU16::new(0);
-    let base = 21000 + (std::process::id() % 400) as u16 * 50;
+    let base = 21000 + (std::process::id() % 400) as u16 * 25;
     let i = NEXT.fetch_add(2, Ordering::Relaxed);
     (base + i, base + i + 1)
 }

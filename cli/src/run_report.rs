@@ -151,9 +151,25 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
     let lost = coordinator["lost"].as_array().map_or(0, Vec::len);
     let flown_around = logs.plant_done().is_some() && lost > 0;
     let mut degraded = Vec::new();
-    if !dead.is_empty() {
+    // an agent on another host that fell silent (its link was lost) was cut off, not
+    // known dead: its hops were reported from round trips (no local clock stamps)
+    let remote: std::collections::BTreeSet<usize> = logs
+        .hops()
+        .filter(|h| !h.stand_in && !h.hop_us.is_finite() && h.round_trip_us.is_finite())
+        .map(|h| h.subsystem)
+        .collect();
+    let (cut_off, died): (Vec<usize>, Vec<usize>) = dead.iter().partition(|p| remote.contains(p));
+    if !died.is_empty() || !cut_off.is_empty() {
+        let mut who = Vec::new();
+        if !died.is_empty() {
+            who.push(format!("agent(s) {died:?} died"));
+        }
+        if !cut_off.is_empty() {
+            who.push(format!("agent(s) {cut_off:?} on another host were cut off"));
+        }
         degraded.push(format!(
-            "agent(s) {dead:?} died; {stand_ins} subsystem-steps ran on the coordinator's candidate plans"
+            "{}; {stand_ins} subsystem-steps ran on the coordinator's candidate plans",
+            who.join(", ")
         ));
     }
     if lost > 0 {

@@ -135,7 +135,8 @@ fn one_way(c: &mut Criterion) {
 
     // the tunnel between two domains
     {
-        let port = 24000 + (std::process::id() % 5000) as u16;
+        // ports below Linux's ephemeral range (32768–60999)
+        let port = 24000 + (std::process::id() % 4000) as u16;
         let (run_a, cfg_a, svc_a) = domain("a");
         let (run_b, cfg_b, svc_b) = domain("b");
         let ea: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
@@ -161,7 +162,7 @@ fn one_way(c: &mut Criterion) {
 
     // raw Zenoh pub/sub between two peer sessions
     {
-        let port = 29000 + (std::process::id() % 5000) as u16;
+        let port = 28000 + (std::process::id() % 4000) as u16;
         let ea: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
         let eb: SocketAddr = format!("127.0.0.1:{}", port + 1).parse().unwrap();
         let a = zenoh::open(zenoh_config(ea, &[eb]).unwrap())

@@ -19,7 +19,8 @@ fn sizes() -> Sizes {
 #[test]
 fn a_plan_crosses_two_linked_domains_and_the_answer_comes_back() {
     let pid = std::process::id();
-    let port = 20000 + (pid % 20000) as u16;
+    // below Linux's ephemeral range (32768–60999)
+    let port = 10000 + (pid % 9000) as u16;
     let a = RunDir::new(&format!("lt{pid}a")).unwrap();
     let b = RunDir::new(&format!("lt{pid}b")).unwrap();
     a.claim(pid).unwrap();
