@@ -924,7 +924,12 @@ impl<K: TeamKind> Coordinator<K> {
                             }
                         }
                     })?;
-                    let gone = !member_alive(here, &self.members[p]);
+                    // only a pid on this host can be seen gone while the agent holds
+                    // the token: one on another host says nothing while it solves (a
+                    // MILP may take longer than the silence that marks it dead), so
+                    // it gets its whole deadline
+                    let m = &self.members[p];
+                    let gone = m.pid.is_none_or(|pid| here.gone(m.host, pid));
                     if got.is_none() && (left <= LIVENESS_SLICE || (!replied && gone)) {
                         break;
                     }
