@@ -37,8 +37,13 @@ lint: deps
 	cargo fmt --all -- --check
 	cargo clippy --release --workspace --all-targets -q -- -D warnings
 
-# The test command CI runs (.ci/run calls exactly this).
-test: lint bins
+# The test command CI runs (.ci/run calls exactly this): the format check, the build,
+# every test. Clippy is `make lint` (run it before each commit): it checks every
+# dependency once more in check mode, and since the multi-host link brought Zenoh's
+# ~370 crates that made a cold `make test` 29.6 min on 2 cores, against 30 min that
+# CI should stay well under.
+test: deps bins
+	cargo fmt --all -- --check
 	cargo test --workspace --release -q
 
 # Long Monte Carlo checks (ignored by default).
