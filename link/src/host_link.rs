@@ -3,7 +3,9 @@
 
 use dmpc_protocol::ports::{names, Listen, Notif};
 use dmpc_protocol::{Ports, EVENT_RELAYED};
+use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::prelude::*;
+use iceoryx2::service::header::payload_header::PayloadHeader;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_tunnel::Tunnel;
@@ -99,10 +101,86 @@ struct Waits {
     poke: Listen,
 }
 
-/// What moves samples: the iceoryx2 link and the notifiers of [`EVENT_RELAYED`].
+/// Drains the link's own subscriber on one bridged service; true when a sample the
+/// link's bridge published (one that came from another host) was among them.
+type Probe = Box<dyn Fn(&UniqueNodeId) -> bool>;
+
+fn slice_probe<H, T>(ports: &Ports, service: &str) -> Result<Probe, LinkError>
+where
+    H: std::fmt::Debug + ZeroCopySend + Default + 'static,
+    T: std::fmt::Debug + ZeroCopySend + Copy + Default + 'static,
+{
+    let sub = ports
+        .slice_subscriber::<H, T>(service)
+        .map_err(|e| LinkError(e.to_string()))?;
+    Ok(Box::new(move |link| {
+        let mut came = false;
+        while let Ok(Some(s)) = sub.receive() {
+            came |= s.header().node_id() == *link;
+        }
+        came
+    }))
+}
+
+fn probe<T>(ports: &Ports, service: &str) -> Result<Probe, LinkError>
+where
+    T: std::fmt::Debug + ZeroCopySend + dmpc_protocol::Zeroable + 'static,
+{
+    let sub = ports
+        .subscriber::<T>(service)
+        .map_err(|e| LinkError(e.to_string()))?;
+    Ok(Box::new(move |link| {
+        let mut came = false;
+        while let Ok(Some(s)) = sub.receive() {
+            came |= s.header().node_id() == *link;
+        }
+        came
+    }))
+}
+
+/// Each bridged service's probe and the event services (indices into
+/// [`event_services`]) whose listeners read it: who to wake when it brings something
+/// from another host. Plans wake every agent too: one may hold a token that names them.
+fn arrivals(ports: &Ports) -> Result<Vec<(Probe, Vec<usize>)>, LinkError> {
+    use dmpc_protocol::messages::*;
+    let n = ports.sizes().agents;
+    let (coord, plant) = (n, n + 1);
+    let wakes: Vec<usize> = (0..n).collect();
+    let mut v: Vec<(Probe, Vec<usize>)> = Vec::new();
+    for q in 0..n {
+        let mut to = wakes.clone();
+        to.push(coord);
+        v.push((slice_probe::<PlanHeader, f64>(ports, &names::plan(q))?, to));
+        v.push((
+            slice_probe::<MeasurementHeader, f64>(ports, &names::meas(q))?,
+            vec![q, coord],
+        ));
+        v.push((
+            slice_probe::<TokenHeader, u64>(ports, &names::token(q))?,
+            vec![q],
+        ));
+    }
+    v.push((
+        slice_probe::<CommandHeader, f64>(ports, names::CMD)?,
+        vec![plant],
+    ));
+    v.push((
+        slice_probe::<CommitHeader, u32>(ports, names::COMMIT)?,
+        vec![plant],
+    ));
+    v.push((probe::<HelloMsg>(ports, names::HELLO)?, vec![coord]));
+    let mut to = wakes;
+    to.push(plant);
+    v.push((probe::<ControlMsg>(ports, names::CONTROL)?, to));
+    Ok(v)
+}
+
+/// What moves samples: the iceoryx2 link, and what wakes the local listeners of what it
+/// brought in ([`EVENT_RELAYED`]).
 struct Mover {
     link: ZenohLink,
     relayed: Vec<Notif>,
+    arrivals: Vec<(Probe, Vec<usize>)>,
     /// The next discovery, if one is due (see [`REDISCOVERY_DELAY`]).
     discover_at: Option<Instant>,
 }
@@ -232,9 +310,11 @@ impl HostLink {
             })
             .wait()
             .map_err(|e| LinkError(format!("cannot watch the team's hosts on Zenoh: {e}")))?;
+        let arrivals = arrivals(&ports)?;
         let mut mover = Mover {
             link,
             relayed,
+            arrivals,
             discover_at: None,
         };
         mover.discover()?;
@@ -338,10 +418,23 @@ impl Mover {
         self.link
             .propagate()
             .map_err(|e| lerr("iceoryx2 link propagation", e))?;
-        if pass.inbound {
-            for n in &self.relayed {
-                let _ = n.notify_with_custom_event_id(EventId::new(EVENT_RELAYED));
+        // wake exactly the listeners of what came in; looked for after the carrier
+        // woke us (a sample that landed in an earlier pass is found then: its wake
+        // is on its way)
+        if !pass.inbound {
+            return Ok(());
+        }
+        let link = *self.link.node().id();
+        let mut wake = vec![false; self.relayed.len()];
+        for (probe, to) in &self.arrivals {
+            if probe(&link) {
+                for &i in to {
+                    wake[i] = true;
+                }
             }
+        }
+        for (n, _) in self.relayed.iter().zip(&wake).filter(|(_, &w)| w) {
+            let _ = n.notify_with_custom_event_id(EventId::new(EVENT_RELAYED));
         }
         Ok(())
     }

@@ -9,8 +9,10 @@
 //!   bridges, one after the other in each pass, so a notification sent right after its
 //!   sample could overtake it on the wire and wake a receiver before the data is there.
 //!   Instead the receiving side's link, once a pass has published what came in, wakes
-//!   every local listener of the run with [`dmpc_protocol::EVENT_RELAYED`] ("data came
-//!   from another host: look again"): data always lands before its wake-up.
+//!   the local listeners of what came in with [`dmpc_protocol::EVENT_RELAYED`] ("data
+//!   came from another host: look again"): data always lands before its wake-up. It
+//!   sees what came in on subscribers of its own (samples its bridge published); waking
+//!   every listener of the domain instead made the split six-mass step ~14 % slower.
 //! - **Event-driven, both ways.** Outbound: every sample a process publishes is
 //!   followed by a notification on a local event service; the link listens on all of
 //!   them and propagates at once. Inbound: the carrier signals the link's wake

@@ -123,11 +123,12 @@ impl Ports {
             Some("control") => (2, n + 8, 1, 4),
             _ => (2, 2, 1, 4),
         };
-        // one more of each for the link of a multi-host run, which holds a publisher
-        // and a subscriber on every service it carries (single-host runs leave it unused)
+        // for the link of a multi-host run: its bridge holds a publisher and a
+        // subscriber on every service it carries, and it has a subscriber of its own
+        // to see what came in (single-host runs leave them unused)
         PubSub {
             publishers: publishers + 1,
-            subscribers: subscribers + 1,
+            subscribers: subscribers + 2,
             history,
             buffer,
         }
