@@ -23,7 +23,7 @@ fn sizes() -> Sizes {
     Sizes::new(2, 20, 2, 1, 1)
 }
 
-/// Echoes `plan/0` as `plan/1` in domain `cfg`, woken on `coord`.
+/// Echoes `plan/0` as `plan/1` in domain `cfg`, woken on `coord`, waking `wake/0`.
 fn echo(cfg: iceoryx2::config::Config, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let ports = Ports::new(&cfg, "echo", sizes()).unwrap();
@@ -34,7 +34,7 @@ fn echo(cfg: iceoryx2::config::Config, stop: Arc<AtomicBool>) -> std::thread::Jo
             .slice_publisher::<PlanHeader, f64>(&names::plan(1))
             .unwrap();
         let listener = ports.listener(names::COORD).unwrap();
-        let notifier = ports.notifier(names::PLANT).unwrap();
+        let notifier = ports.notifier(&names::wake(0)).unwrap();
         let mut ids = Vec::new();
         let mut got: Vec<(PlanHeader, Vec<f64>)> = Vec::new();
         while !stop.load(Ordering::Relaxed) {
@@ -58,8 +58,8 @@ fn echo(cfg: iceoryx2::config::Config, stop: Arc<AtomicBool>) -> std::thread::Jo
     })
 }
 
-/// Round trips from domain `cfg` (plan/0 out on `coord`, plan/1 back on `plant`), one
-/// way = half.
+/// Round trips from domain `cfg` (plan/0 out, plan/1 back, woken on `wake/0`), one way
+/// = half.
 fn ping(cfg: &iceoryx2::config::Config, iters: u64) -> Duration {
     let ports = Ports::new(cfg, "ping", sizes()).unwrap();
     let publ = ports
@@ -68,7 +68,8 @@ fn ping(cfg: &iceoryx2::config::Config, iters: u64) -> Duration {
     let sub = ports
         .slice_subscriber::<PlanHeader, f64>(&names::plan(1))
         .unwrap();
-    let listener = ports.listener(names::PLANT).unwrap();
+    // plans wake the agents (`wake/{p}`) and the coordinator where they arrive
+    let listener = ports.listener(&names::wake(0)).unwrap();
     let notifier = ports.notifier(names::COORD).unwrap();
     let payload = vec![0.5; LEN];
     let mut ids = Vec::new();
