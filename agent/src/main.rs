@@ -226,7 +226,7 @@ impl Lost {
         };
         let gone = self
             .coordinator
-            .is_some_and(|(pid, host)| Here(dmpc_protocol::this_host()).gone(host, pid));
+            .is_some_and(|(pid, host)| Here::this().gone(host, pid));
         (gone || since.elapsed() > self.timeout).then_some(m)
     }
 

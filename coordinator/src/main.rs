@@ -195,7 +195,7 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
             rec: Recorder::open(&c.out, "coordinator").map_err(Failure::RunFolder)?,
             plant_pid: 0,
             plant_host: dmpc_protocol::this_host(),
-            here: Here(dmpc_protocol::this_host()),
+            here: Here::this(),
             kind,
         })
     };

@@ -88,8 +88,6 @@ const REDISCOVERY_DELAY: Duration = Duration::from_secs(1);
 pub struct Pass {
     /// Something came from another host (the carrier woke the link).
     pub inbound: bool,
-    /// A local process published something.
-    pub outbound: bool,
 }
 
 type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
@@ -105,37 +103,35 @@ struct Waits {
 /// link's bridge published (one that came from another host) was among them.
 type Probe = Box<dyn Fn(&UniqueNodeId) -> bool>;
 
+/// The probe over a subscriber (iceoryx2's `receive` is a different method for fixed
+/// and slice payloads, hence a macro, not a generic function).
+macro_rules! probe_of {
+    ($sub:expr) => {{
+        let sub = $sub.map_err(|e| LinkError(e.to_string()))?;
+        let probe: Probe = Box::new(move |link| {
+            let mut came = false;
+            while let Ok(Some(s)) = sub.receive() {
+                came |= s.header().node_id() == *link;
+            }
+            came
+        });
+        Ok(probe)
+    }};
+}
+
 fn slice_probe<H, T>(ports: &Ports, service: &str) -> Result<Probe, LinkError>
 where
     H: std::fmt::Debug + ZeroCopySend + Default + 'static,
     T: std::fmt::Debug + ZeroCopySend + Copy + Default + 'static,
 {
-    let sub = ports
-        .slice_subscriber::<H, T>(service)
-        .map_err(|e| LinkError(e.to_string()))?;
-    Ok(Box::new(move |link| {
-        let mut came = false;
-        while let Ok(Some(s)) = sub.receive() {
-            came |= s.header().node_id() == *link;
-        }
-        came
-    }))
+    probe_of!(ports.slice_subscriber::<H, T>(service))
 }
 
 fn probe<T>(ports: &Ports, service: &str) -> Result<Probe, LinkError>
 where
     T: std::fmt::Debug + ZeroCopySend + dmpc_protocol::Zeroable + 'static,
 {
-    let sub = ports
-        .subscriber::<T>(service)
-        .map_err(|e| LinkError(e.to_string()))?;
-    Ok(Box::new(move |link| {
-        let mut came = false;
-        while let Ok(Some(s)) = sub.receive() {
-            came |= s.header().node_id() == *link;
-        }
-        came
-    }))
+    probe_of!(ports.subscriber::<T>(service))
 }
 
 /// Each bridged service's probe and the event services (indices into
@@ -389,12 +385,9 @@ impl HostLink {
 impl Waits {
     fn take(&self) -> Pass {
         let mut pass = Pass::default();
+        // local notifications only wake the link (it propagates on every pass)
         for l in &self.listeners {
-            let _ = l.try_wait(|e| {
-                if e.id.as_value() != EVENT_RELAYED {
-                    pass.outbound = true;
-                }
-            });
+            let _ = l.try_wait(|_| {});
         }
         let _ = self.poke.try_wait(|_| pass.inbound = true);
         pass

@@ -188,7 +188,7 @@ impl Inbox {
                 self.arrivals[q].push(Arrival {
                     step: h.step,
                     // on this host's clock (a command from another host: on arrival)
-                    at_ns: Here(dmpc_protocol::this_host()).stamp(h.host, h.sent_ns, now_ns()),
+                    at_ns: Here::this().stamp(h.host, h.sent_ns, now_ns()),
                     source: h.source,
                     u: DVector::from_column_slice(s),
                     leaves: h.leaves != 0,
@@ -417,7 +417,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
     let mut seq = Sequencer {
         pid: coordinator,
         host: coordinator_host,
-        here: Here(dmpc_protocol::this_host()),
+        here: Here::this(),
         coordinated: true,
         timeout: run.coordinator_timeout(np),
     };

@@ -53,6 +53,11 @@ pub struct Common {
 pub struct Here(pub u32);
 
 impl Here {
+    /// This process's host (`--host`, set by [`load`]).
+    pub fn this() -> Self {
+        Here(dmpc_protocol::this_host())
+    }
+
     /// Whether the process `pid` on host `host` is alive: known only on this host;
     /// `None` for a process elsewhere (its liveness comes from its messages).
     pub fn alive(self, host: u32, pid: u32) -> Option<bool> {
