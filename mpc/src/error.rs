@@ -117,6 +117,60 @@ pub enum MpcError {
     /// A numerical routine did not converge.
     #[error("no convergence: {0}")]
     Convergence(String),
+    /// The explicit (multi-parametric) solution of an MPC problem cannot be computed
+    /// (see [`ExplicitError`]).
+    #[error("explicit MPC: {0}")]
+    Explicit(ExplicitError),
+}
+
+/// Why the explicit solution of an MPC problem (Section 6.1, mp-LP / mp-QP) failed.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ExplicitError {
+    /// The problem has second-order-cone constraints: the explicit law is piecewise
+    /// affine only for polytopic constraints.
+    #[error("the problem has {cones} second-order cone(s); the explicit law needs linear constraints (polytopic Y, box or polytope terminal set)")]
+    NotLinear {
+        /// Second-order cones in the problem (with the state-only cones).
+        cones: usize,
+    },
+    /// The problem was built with output offsets (a DMPC subproblem).
+    #[error("the problem was built with output offsets (a DMPC subproblem); explicit laws are made for single systems")]
+    Offsets,
+    /// The quadratic cost is not strictly convex and not an LP.
+    #[error("the cost is neither linear (mp-LP) nor strictly convex quadratic (mp-QP): {0}")]
+    Cost(String),
+    /// No state is feasible.
+    #[error("no state is feasible: the feasible set of the MPC problem is empty")]
+    NoFeasibleState,
+    /// The feasible set is unbounded along a direction.
+    #[error("the feasible set is unbounded along state {axis}; bound the states (output constraints on every state) or give explicit.box")]
+    Unbounded {
+        /// Index of the state along which it is unbounded.
+        axis: usize,
+    },
+    /// The exploration would exceed the region limit.
+    #[error("more than {limit} regions; raise explicit.max_regions if this is expected")]
+    TooManyRegions {
+        /// The limit.
+        limit: usize,
+    },
+    /// A point of the feasible set next to a region's facet lies in no region and none
+    /// could be computed there (numerical trouble).
+    #[error("could not cover the feasible set next to the facet point {point:?} ({reason})")]
+    Gap {
+        /// The facet point.
+        point: Vec<f64>,
+        /// What went wrong there.
+        reason: String,
+    },
+    /// A KKT system of a working set was singular.
+    #[error("the working set {rows:?} at {point:?} gives a singular KKT system")]
+    Singular {
+        /// The working set (inequality rows).
+        rows: Vec<usize>,
+        /// The parameter at which it was found.
+        point: Vec<f64>,
+    },
 }
 
 /// The sets of a specification that [`MpcError::EmptyGivenSet`] names.

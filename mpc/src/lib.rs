@@ -19,6 +19,7 @@
 //! - one interface for every kind of team, for the distributed runtime: [`team_kind`]
 //! - MILP backend (HiGHS): [`milp`]; variable-horizon MPC, obstacles (2.6, Algorithm 2.2): [`variable_horizon`]
 //! - the graphical proof of a design (Section 2.5.3): [`feasible`]
+//! - explicit MPC by mp-LP / mp-QP, point location, C and Rust export (Section 6.1): [`explicit`]
 //!
 //! # Examples
 //!
@@ -55,6 +56,7 @@ pub mod design;
 pub mod dmpc;
 pub mod dual_mode;
 pub mod error;
+pub mod explicit;
 pub mod feasible;
 pub mod invariant;
 pub mod linalg;

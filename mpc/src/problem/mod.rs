@@ -9,7 +9,10 @@
 
 mod build;
 mod offsets;
+mod parametric;
 mod rows;
+
+pub use parametric::ParametricProgram;
 
 use crate::cost::StageCost;
 use crate::design::RobustDesign;

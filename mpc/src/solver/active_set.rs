@@ -206,6 +206,14 @@ impl ActiveSetSolver {
             .collect()
     }
 
+    /// The rows of the final working set of the last successful solve (equality rows
+    /// and the inequality rows held active; linearly independent, multipliers of the
+    /// inequality rows ≥ 0). The explicit solution (`crate::explicit`) reads its
+    /// critical region from it.
+    pub fn working_set(&self) -> &[usize] {
+        &self.warm
+    }
+
     fn m(&self) -> usize {
         self.b.len()
     }

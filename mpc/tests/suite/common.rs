@@ -209,3 +209,33 @@ pub fn masses_with(p: usize, kick: f64, pairs: mpc::dmpc::PairCoupling) -> mpc::
     })
     .unwrap()
 }
+
+/// Section 6.1: one axis of the Sphere, a double integrator with impulsive ΔV every 5 s,
+/// |x1| ≤ 0.1 m, |ΔV| ≤ 0.028 m/s, W = ±1 cm × ±5 mm/s, N = 5
+/// (as `deploy/scenarios/spheres.toml`).
+pub fn spheres_axis_spec() -> DesignSpec {
+    let ac = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+    let (a, b) = mpc::system::discretize_impulsive(&ac, 5.0).unwrap();
+    let c = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]);
+    let d = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+    DesignSpec {
+        system: LinearSystem::new(a, b, c, d).unwrap(),
+        disturbance: ConvexSet::symmetric_box(DVector::from_vec(vec![0.01, 0.005])),
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_vec(vec![0.1, 0.028])).unwrap(),
+        ),
+        horizon: 5,
+        policy: PolicySpec::Nilpotent,
+        terminal: TerminalSpec::Origin,
+        tightening: TighteningMethod::Exact,
+        robust: true,
+    }
+}
+
+/// Fuel: ℓ = |ΔV| (Section 6.1).
+pub fn spheres_fuel_cost() -> StageCost {
+    StageCost::OneNorm {
+        q: DMatrix::zeros(0, 2),
+        r: DMatrix::from_element(1, 1, 1.0),
+    }
+}

@@ -14,6 +14,7 @@ mod convergence;
 mod dmpc;
 mod dmpc_delays;
 mod dual_mode;
+mod explicit;
 mod formulations;
 mod heavy;
 mod highs_quiet;

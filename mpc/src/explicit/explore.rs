@@ -1,0 +1,522 @@
+//! The exploration of the feasible set, region by region.
+//!
+//! **mp-QP** (strictly convex cost): at a parameter θ the QP is solved by the dual
+//! active-set method ([`crate::solver::ActiveSetSolver`]), whose final working set is
+//! linearly independent with non-negative multipliers; its critical region follows
+//! from the KKT system ([`super::region`]).
+//!
+//! **mp-LP** (Bemporad, Borrelli & Morari, IEEE TAC 2002, the thesis's Ref. [59]). An LP
+//! may have many optimizers at a parameter (dual degeneracy) and many optimal bases at
+//! one optimizer (primal degeneracy); a law built from bases can then leave gaps or
+//! overlaps. Here the law is one optimizer made unique: the *least-norm* point of the
+//! optimal face. At θ the LP is solved (interior point, whose solution lies in the
+//! relative interior of the optimal face), and the rows active there, `P`, are exactly
+//! the rows active on the whole face. Every dual optimum is supported on `P`
+//! (complementary slackness), so for any θ the set `{z : G z ≤ w + Sθ, G_P z = (w + Sθ)_P}`
+//! is, when non-empty, a set of LP optima (its points satisfy complementary slackness with
+//! a θ-independent dual feasible point) — the optimal face itself. The least-norm point
+//! of that set is a strictly convex mp-QP whose regions partition the LP's region of that
+//! face; all together they partition the feasible set with a unique, continuous-per-face
+//! optimizer and the exact optimal cost.
+//!
+//! **Covering** (no gaps). Every facet of every region is covered: from the centre of an
+//! uncovered piece of the facet a small step outward lands in the neighbouring region
+//! (found or computed there), whose trace on the facet is removed from the piece (a
+//! set difference into convex pieces); a step that lands outside the feasible set marks
+//! the piece as the boundary. A step that jumps over a thin region is shortened until
+//! the region reached touches the facet point.
+
+use super::region::{Kkt, Region};
+use crate::error::{ExplicitError, MpcError, Result};
+use crate::problem::ParametricProgram;
+use crate::solver::{
+    solve_lp, ActiveSetSolver, Cone, ConicProblem, ConicSolver, OfflineResult, SolveStatus,
+    SolverSettings, Triplets,
+};
+use nalgebra::{DMatrix, DVector};
+
+/// Settings of the exploration. Lengths are relative to the size of the feasible set
+/// (its largest half-width over the state axes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExploreSettings {
+    /// Stop with an error beyond this many regions.
+    pub max_regions: usize,
+    /// Regions whose inscribed ball is smaller than this (relative) are not kept.
+    pub radius_tol: f64,
+    /// Facet pieces whose inscribed (d−1)-ball is smaller than this (relative) count as
+    /// covered.
+    pub facet_tol: f64,
+    /// First step across a facet (relative); shortened tenfold up to 6 times when it
+    /// jumps over a thin region.
+    pub step: f64,
+}
+
+impl Default for ExploreSettings {
+    fn default() -> Self {
+        Self {
+            max_regions: 20_000,
+            radius_tol: 1e-9,
+            facet_tol: 1e-8,
+            step: 1e-3,
+        }
+    }
+}
+
+/// What the program gives at one parameter.
+pub(crate) enum AtPoint {
+    /// No feasible z.
+    Infeasible,
+    /// The region found there has no interior.
+    Thin,
+    /// A region containing the point.
+    Region(Region),
+}
+
+/// The bounding box of the feasible set and a feasible point inside it.
+pub(crate) struct FeasibleBox {
+    pub lower: DVector<f64>,
+    pub upper: DVector<f64>,
+    pub inner: DVector<f64>,
+}
+
+impl FeasibleBox {
+    /// The largest half-width (at least a tiny positive number).
+    pub fn scale(&self) -> f64 {
+        (0..self.lower.len())
+            .map(|i| 0.5 * (self.upper[i] - self.lower[i]))
+            .fold(f64::MIN_POSITIVE, f64::max)
+    }
+}
+
+/// The box of the feasible parameter set `{θ : ∃z feasible}`, by 2d LPs over (θ, z).
+pub(crate) fn feasible_box(p: &ParametricProgram) -> Result<FeasibleBox> {
+    let d = p.dim();
+    let n = p.num_vars();
+    let mi = p.g.nrows();
+    let m0 = p.theta_rows.nrows();
+    let mut g = DMatrix::zeros(mi + m0, d + n);
+    g.view_mut((0, 0), (mi, d)).copy_from(&(-&p.s));
+    g.view_mut((0, d), (mi, n)).copy_from(&p.g);
+    g.view_mut((mi, 0), (m0, d)).copy_from(&p.theta_rows);
+    let h: Vec<f64> = p.w.iter().chain(p.theta_offsets.iter()).copied().collect();
+    let mut e = DMatrix::zeros(p.e.nrows(), d + n);
+    e.view_mut((0, 0), (p.e.nrows(), d))
+        .copy_from(&(-&p.e_theta));
+    e.view_mut((0, d), (p.e.nrows(), n)).copy_from(&p.e);
+    let mut lower = DVector::zeros(d);
+    let mut upper = DVector::zeros(d);
+    let mut inner = DVector::zeros(d);
+    for axis in 0..d {
+        for sign in [1.0, -1.0] {
+            let mut c = vec![0.0; d + n];
+            c[axis] = -sign;
+            match solve_lp(
+                &c,
+                &g,
+                &h,
+                &e,
+                p.e0.as_slice(),
+                "explicit MPC: feasible set box",
+            )? {
+                OfflineResult::Optimal { x, .. } => {
+                    if sign > 0.0 {
+                        upper[axis] = x[axis];
+                    } else {
+                        lower[axis] = x[axis];
+                    }
+                    for i in 0..d {
+                        inner[i] += x[i] / (2 * d) as f64;
+                    }
+                }
+                OfflineResult::Infeasible => {
+                    return Err(MpcError::Explicit(ExplicitError::NoFeasibleState))
+                }
+                OfflineResult::Unbounded => {
+                    return Err(MpcError::Explicit(ExplicitError::Unbounded { axis }))
+                }
+            }
+        }
+    }
+    Ok(FeasibleBox {
+        lower,
+        upper,
+        inner,
+    })
+}
+
+/// Indices (into `rows`) of a maximal linearly independent subset, kept in order,
+/// after the rows `base` (which are taken as independent): modified Gram–Schmidt with
+/// a relative tolerance.
+fn independent(base: &[DVector<f64>], rows: &[DVector<f64>]) -> Vec<bool> {
+    let mut basis: Vec<DVector<f64>> = Vec::new();
+    let push = |v: &DVector<f64>, basis: &mut Vec<DVector<f64>>| -> bool {
+        let mut r = v.clone();
+        for b in basis.iter() {
+            let c = b.dot(&r);
+            r -= b * c;
+        }
+        let nrm = r.norm();
+        if nrm > 1e-9 * v.norm().max(f64::MIN_POSITIVE) {
+            basis.push(r / nrm);
+            true
+        } else {
+            false
+        }
+    };
+    for b in base {
+        push(b, &mut basis);
+    }
+    rows.iter().map(|r| push(r, &mut basis)).collect()
+}
+
+/// Thresholds tried, in order, for "active at the LP optimum" (slack over row norm):
+/// the interior-point solution separates the rows active on the optimal face (slack at
+/// the solver's tolerance, ~1e-10) from the others (slack of the order of the distance
+/// to the region's boundary) unless the parameter is nearly degenerate; then a
+/// threshold that promotes a row the face does not hold makes the least-norm problem
+/// infeasible or suboptimal, which is detected, and the next one is tried.
+pub const ACTIVE_TOLS: [f64; 3] = [1e-8, 1e-10, 1e-6];
+
+/// The program at one parameter: its region, or why there is none.
+pub(crate) fn region_at(
+    p: &ParametricProgram,
+    theta: &DVector<f64>,
+    radius_tol: f64,
+) -> Result<AtPoint> {
+    if p.theta_rows.nrows() > 0 && (&p.theta_rows * theta - &p.theta_offsets).max() > 0.0 {
+        return Ok(AtPoint::Infeasible);
+    }
+    if !p.is_lp() {
+        let kkt = Kkt {
+            prog: p,
+            least_norm: false,
+            promoted: Vec::new(),
+        };
+        return match working_region(&kkt, theta, radius_tol)? {
+            Some(Ok(region)) => Ok(AtPoint::Region(region)),
+            Some(Err(())) => Ok(AtPoint::Thin),
+            None => Ok(AtPoint::Infeasible),
+        };
+    }
+    let ineq_rhs = p.ineq_rhs(theta);
+    let res = solve_lp(
+        p.f0.as_slice(),
+        &p.g,
+        ineq_rhs.as_slice(),
+        &p.e,
+        p.eq_rhs(theta).as_slice(),
+        "explicit MPC: the LP at a parameter",
+    )?;
+    let (z, lp_objective) = match res {
+        OfflineResult::Optimal { x, objective } => (DVector::from_vec(x), objective),
+        OfflineResult::Infeasible => return Ok(AtPoint::Infeasible),
+        OfflineResult::Unbounded => {
+            return Err(MpcError::Explicit(ExplicitError::Cost(
+                "the LP is unbounded below at a feasible state".into(),
+            )))
+        }
+    };
+    let slack = &ineq_rhs - &p.g * &z;
+    let base: Vec<DVector<f64>> = (0..p.e.nrows()).map(|i| p.e.row(i).transpose()).collect();
+    for tol in ACTIVE_TOLS {
+        let active: Vec<usize> = (0..p.g.nrows())
+            .filter(|&i| slack[i] <= tol * p.g.row(i).norm().max(f64::MIN_POSITIVE))
+            .collect();
+        let rows: Vec<DVector<f64>> = active.iter().map(|&i| p.g.row(i).transpose()).collect();
+        let keep = independent(&base, &rows);
+        let kkt = Kkt {
+            prog: p,
+            least_norm: true,
+            promoted: active
+                .iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(i, _)| *i)
+                .collect(),
+        };
+        let Some(Ok(region)) = working_region(&kkt, theta, radius_tol)? else {
+            continue;
+        };
+        // the least-norm point must be an LP optimum (else the face was misread)
+        let j = p.objective(theta, &region.optimizer(theta));
+        if (j - lp_objective).abs() <= 1e-7 * (1.0 + lp_objective.abs()) {
+            return Ok(AtPoint::Region(region));
+        }
+    }
+    Ok(AtPoint::Thin)
+}
+
+/// The QP of `kkt` at θ (rows: equalities, promoted rows, the other inequality rows)
+/// solved by the dual active-set method, and the region of its final working set:
+/// `None` when the QP is infeasible, `Some(Err(()))` when the region has no interior.
+fn working_region(
+    kkt: &Kkt<'_>,
+    theta: &DVector<f64>,
+    radius_tol: f64,
+) -> Result<Option<std::result::Result<Region, ()>>> {
+    let p = kkt.prog;
+    let n = p.num_vars();
+    let ineq_rhs = p.ineq_rhs(theta);
+    let eq_rhs = p.eq_rhs(theta);
+    let rest: Vec<usize> = {
+        let mut held = vec![false; p.g.nrows()];
+        for &i in &kkt.promoted {
+            held[i] = true;
+        }
+        (0..p.g.nrows()).filter(|&i| !held[i]).collect()
+    };
+    let ne = p.e.nrows() + kkt.promoted.len();
+    let mut a = Triplets::new(ne + rest.len(), n);
+    let mut b = Vec::with_capacity(ne + rest.len());
+    let rows = (0..p.e.nrows()).map(|i| (p.e.row(i), eq_rhs[i])).chain(
+        kkt.promoted
+            .iter()
+            .chain(&rest)
+            .map(|&i| (p.g.row(i), ineq_rhs[i])),
+    );
+    for (r, (row, rhs)) in rows.enumerate() {
+        for c in 0..n {
+            if row[c] != 0.0 {
+                a.push(r, c, row[c]);
+            }
+        }
+        b.push(rhs);
+    }
+    let mut hess = Triplets::new(n, n);
+    let q = if kkt.least_norm {
+        for i in 0..n {
+            hess.push(i, i, 1.0);
+        }
+        vec![0.0; n]
+    } else {
+        hess.add_dense(0, 0, &p.h);
+        p.linear_cost(theta).as_slice().to_vec()
+    };
+    let problem = ConicProblem {
+        p: hess,
+        q,
+        a,
+        b,
+        cones: vec![Cone::Zero(ne), Cone::Nonneg(rest.len())],
+    };
+    let settings = SolverSettings {
+        active_set_max_iter: 100_000,
+        ..SolverSettings::offline()
+    };
+    let mut solver = ActiveSetSolver::new(&problem, &settings).map_err(|e| match e {
+        MpcError::Solver { status, .. } => MpcError::Explicit(ExplicitError::Cost(status)),
+        other => other,
+    })?;
+    let sol = solver.solve();
+    match sol.status {
+        SolveStatus::Solved | SolveStatus::AlmostSolved => {}
+        SolveStatus::Infeasible => return Ok(None),
+        other => {
+            return Err(MpcError::Solver {
+                context: "explicit MPC: the QP of a critical region".into(),
+                status: format!("{other:?} at {:?}", theta.as_slice()),
+            })
+        }
+    }
+    let active: Vec<usize> = solver
+        .working_set()
+        .iter()
+        .filter(|&&r| r >= ne)
+        .map(|&r| rest[r - ne])
+        .collect();
+    Ok(Some(kkt.region(&active, theta, radius_tol)?.ok_or(())))
+}
+
+/// The exploration state.
+pub(crate) struct Explorer<'a> {
+    prog: &'a ParametricProgram,
+    settings: ExploreSettings,
+    scale: f64,
+    pub regions: Vec<Region>,
+    queue: std::collections::VecDeque<usize>,
+}
+
+impl<'a> Explorer<'a> {
+    pub fn new(prog: &'a ParametricProgram, settings: ExploreSettings, scale: f64) -> Self {
+        Self {
+            prog,
+            settings,
+            scale,
+            regions: Vec::new(),
+            queue: Default::default(),
+        }
+    }
+
+    fn radius_tol(&self) -> f64 {
+        self.settings.radius_tol * self.scale
+    }
+
+    /// The region containing `theta`: a known one, or a new one computed there.
+    fn reach(&mut self, theta: &DVector<f64>) -> Result<Option<usize>> {
+        let tol = 1e-12 * self.scale;
+        if let Some(i) = self.regions.iter().position(|r| r.contains(theta, tol)) {
+            return Ok(Some(i));
+        }
+        match region_at(self.prog, theta, self.radius_tol())? {
+            AtPoint::Infeasible => Ok(None),
+            AtPoint::Thin => Ok(None),
+            AtPoint::Region(r) => {
+                if self.regions.len() >= self.settings.max_regions {
+                    return Err(MpcError::Explicit(ExplicitError::TooManyRegions {
+                        limit: self.settings.max_regions,
+                    }));
+                }
+                self.regions.push(r);
+                let idx = self.regions.len() - 1;
+                self.queue.push_back(idx);
+                Ok(Some(idx))
+            }
+        }
+    }
+
+    /// Explores from `start` (a feasible parameter) until every facet is covered.
+    pub fn run(&mut self, start: &DVector<f64>) -> Result<()> {
+        let mut first = None;
+        // The centre of a symmetric problem is where most regions meet: start at a
+        // generic point near it (quasi-random offsets of 2 % of the size).
+        for k in 0..20 {
+            let mut t = start.clone();
+            for i in 0..t.len() {
+                let s = (((i + 1) * (k + 1)) as f64 * 0.618_033_988_75).fract() - 0.5;
+                t[i] += 0.04 * s * self.scale;
+            }
+            if let Some(i) = self.reach(&t)? {
+                first = Some(i);
+                break;
+            }
+        }
+        if first.is_none() {
+            return Err(MpcError::Explicit(ExplicitError::NoFeasibleState));
+        }
+        while let Some(ri) = self.queue.pop_front() {
+            for f in 0..self.regions[ri].h.nrows() {
+                self.cover_facet(ri, f)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Covers facet `f` of region `ri` with neighbours (or finds it on the boundary).
+    fn cover_facet(&mut self, ri: usize, f: usize) -> Result<()> {
+        let region = &self.regions[ri];
+        let normal = region.h.row(f).transpose();
+        let offset = region.k[f];
+        let base: Vec<(DVector<f64>, f64)> = (0..region.h.nrows())
+            .filter(|&i| i != f)
+            .map(|i| (region.h.row(i).transpose(), region.k[i]))
+            .collect();
+        let mut pieces = vec![base];
+        let mut guard = 0usize;
+        while let Some(piece) = pieces.pop() {
+            guard += 1;
+            if guard > 100_000 {
+                return Err(MpcError::Explicit(ExplicitError::Gap {
+                    point: vec![],
+                    reason: "a facet split into too many pieces".into(),
+                }));
+            }
+            let Some((c, r)) = facet_center(&piece, &normal, offset)? else {
+                continue;
+            };
+            if r <= self.settings.facet_tol * self.scale {
+                continue;
+            }
+            let mut step = (self.settings.step * self.scale).min(0.25 * r);
+            let mut found = None;
+            let mut outside = false;
+            for _ in 0..7 {
+                let t = &c + &normal * step;
+                match self.reach(&t)? {
+                    None => {
+                        // infeasible (the boundary) or a thin region there
+                        if !crate::explicit::feasible_at(self.prog, &t)? {
+                            outside = true;
+                            break;
+                        }
+                    }
+                    Some(i) => {
+                        if self.regions[i].contains(&c, 1e-9 * self.scale) {
+                            found = Some(i);
+                            break;
+                        }
+                    }
+                }
+                step *= 0.1;
+            }
+            if outside {
+                continue;
+            }
+            let Some(ni) = found else {
+                return Err(MpcError::Explicit(ExplicitError::Gap {
+                    point: c.iter().copied().collect(),
+                    reason: "no region next to this facet point touches it".into(),
+                }));
+            };
+            let other = &self.regions[ni];
+            pieces.extend(difference(&piece, other, &normal));
+        }
+        Ok(())
+    }
+}
+
+/// `piece \ region` on the facet hyperplane, as convex pieces (rows of the region parallel
+/// to the facet are constant on it and skipped).
+fn difference(
+    piece: &[(DVector<f64>, f64)],
+    region: &Region,
+    normal: &DVector<f64>,
+) -> Vec<Vec<(DVector<f64>, f64)>> {
+    let mut out = Vec::new();
+    let mut prefix: Vec<(DVector<f64>, f64)> = Vec::new();
+    for j in 0..region.h.nrows() {
+        let hj = region.h.row(j).transpose();
+        if hj.dot(normal).abs() > 1.0 - 1e-9 {
+            continue;
+        }
+        let mut q = piece.to_vec();
+        q.extend(prefix.iter().cloned());
+        q.push((-&hj, -region.k[j]));
+        out.push(q);
+        prefix.push((hj, region.k[j]));
+    }
+    out
+}
+
+/// Chebyshev centre and radius of `{θ : rows, nᵀθ = offset}` within the hyperplane
+/// (rows measured by their component in it); `None` when empty.
+fn facet_center(
+    rows: &[(DVector<f64>, f64)],
+    normal: &DVector<f64>,
+    offset: f64,
+) -> Result<Option<(DVector<f64>, f64)>> {
+    let d = normal.len();
+    let m = rows.len();
+    let mut g = DMatrix::zeros(m + 1, d + 1);
+    let mut h = Vec::with_capacity(m + 1);
+    for (i, (a, b)) in rows.iter().enumerate() {
+        let in_plane = a - normal * a.dot(normal);
+        for c in 0..d {
+            g[(i, c)] = a[c];
+        }
+        g[(i, d)] = in_plane.norm();
+        h.push(*b);
+    }
+    g[(m, d)] = -1.0;
+    h.push(0.0);
+    let mut e = DMatrix::zeros(1, d + 1);
+    for c in 0..d {
+        e[(0, c)] = normal[c];
+    }
+    let mut cost = vec![0.0; d + 1];
+    cost[d] = -1.0;
+    match solve_lp(&cost, &g, &h, &e, &[offset], "explicit MPC: facet centre")? {
+        OfflineResult::Optimal { x, .. } => Ok(Some((DVector::from_column_slice(&x[..d]), x[d]))),
+        OfflineResult::Infeasible => Ok(None),
+        OfflineResult::Unbounded => Err(MpcError::Explicit(ExplicitError::Unbounded { axis: 0 })),
+    }
+}
