@@ -26,7 +26,7 @@
 //! the piece as the boundary. A step that jumps over a thin region is shortened until
 //! the region reached touches the facet point.
 
-use super::region::{Kkt, Region};
+use super::region::{Kkt, Region, ValuePiece};
 use crate::error::{ExplicitError, MpcError, Result};
 use crate::problem::ParametricProgram;
 use crate::solver::{
@@ -46,7 +46,7 @@ pub struct ExploreSettings {
     /// Facet pieces whose inscribed (d−1)-ball is smaller than this (relative) count as
     /// covered.
     pub facet_tol: f64,
-    /// First step across a facet (relative); shortened tenfold up to 6 times when it
+    /// First step across a facet (relative); shortened tenfold up to 5 times when it
     /// jumps over a thin region.
     pub step: f64,
 }
@@ -56,7 +56,7 @@ impl Default for ExploreSettings {
         Self {
             max_regions: 20_000,
             radius_tol: 1e-9,
-            facet_tol: 1e-8,
+            facet_tol: 1e-6,
             step: 1e-3,
         }
     }
@@ -69,7 +69,7 @@ pub(crate) enum AtPoint {
     /// The region found there has no interior.
     Thin,
     /// A region containing the point.
-    Region(Region),
+    Region(Box<Region>),
 }
 
 /// The bounding box of the feasible set and a feasible point inside it.
@@ -191,22 +191,27 @@ pub(crate) fn region_at(
             prog: p,
             least_norm: false,
             promoted: Vec::new(),
+            value: None,
         };
         return match working_region(&kkt, theta, radius_tol)? {
-            Some(Ok(region)) => Ok(AtPoint::Region(region)),
+            Some(Ok(region)) => Ok(AtPoint::Region(Box::new(region))),
             Some(Err(())) => Ok(AtPoint::Thin),
             None => Ok(AtPoint::Infeasible),
         };
     }
     let ineq_rhs = p.ineq_rhs(theta);
-    let res = solve_lp(
+    // A breakdown (near the boundary of the feasible set, where the LP is barely
+    // feasible) gives no region here; the exploration tries another point.
+    let Ok(res) = solve_lp(
         p.f0.as_slice(),
         &p.g,
         ineq_rhs.as_slice(),
         &p.e,
         p.eq_rhs(theta).as_slice(),
         "explicit MPC: the LP at a parameter",
-    )?;
+    ) else {
+        return Ok(AtPoint::Thin);
+    };
     let (z, lp_objective) = match res {
         OfflineResult::Optimal { x, objective } => (DVector::from_vec(x), objective),
         OfflineResult::Infeasible => return Ok(AtPoint::Infeasible),
@@ -224,7 +229,7 @@ pub(crate) fn region_at(
             .collect();
         let rows: Vec<DVector<f64>> = active.iter().map(|&i| p.g.row(i).transpose()).collect();
         let keep = independent(&base, &rows);
-        let kkt = Kkt {
+        let face = Kkt {
             prog: p,
             least_norm: true,
             promoted: active
@@ -233,14 +238,34 @@ pub(crate) fn region_at(
                 .filter(|(_, k)| **k)
                 .map(|(i, _)| *i)
                 .collect(),
+            value: None,
         };
-        let Some(Ok(region)) = working_region(&kkt, theta, radius_tol)? else {
+        let Some(Ok(region)) = working_region(&face, theta, radius_tol)? else {
             continue;
         };
-        // the least-norm point must be an LP optimum (else the face was misread)
+        // its optimizer is an LP optimum on a full-dimensional set (else the face was
+        // misread), so its cost is a piece of the optimal cost
         let j = p.objective(theta, &region.optimizer(theta));
-        if (j - lp_objective).abs() <= 1e-7 * (1.0 + lp_objective.abs()) {
-            return Ok(AtPoint::Region(region));
+        if (j - lp_objective).abs() > 1e-7 * (1.0 + lp_objective.abs()) {
+            continue;
+        }
+        // The promoted rows may hold a sub-face (a row with a tiny slack at θ read as
+        // active): its least-norm point is optimal but not the face's. The canonical
+        // selection bounds the cost by the piece instead of naming rows.
+        let piece = ValuePiece {
+            a: region.z_theta.transpose() * &p.f0,
+            b: p.f0.dot(&region.z0),
+        };
+        let canonical = Kkt {
+            prog: p,
+            least_norm: true,
+            promoted: Vec::new(),
+            value: Some(piece),
+        };
+        match working_region(&canonical, theta, radius_tol)? {
+            Some(Ok(region)) => return Ok(AtPoint::Region(Box::new(region))),
+            Some(Err(())) => return Ok(AtPoint::Thin),
+            None => continue,
         }
     }
     Ok(AtPoint::Thin)
@@ -256,24 +281,24 @@ fn working_region(
 ) -> Result<Option<std::result::Result<Region, ()>>> {
     let p = kkt.prog;
     let n = p.num_vars();
-    let ineq_rhs = p.ineq_rhs(theta);
     let eq_rhs = p.eq_rhs(theta);
     let rest: Vec<usize> = {
-        let mut held = vec![false; p.g.nrows()];
+        let mut held = vec![false; kkt.num_rows()];
         for &i in &kkt.promoted {
             held[i] = true;
         }
-        (0..p.g.nrows()).filter(|&i| !held[i]).collect()
+        (0..kkt.num_rows()).filter(|&i| !held[i]).collect()
     };
     let ne = p.e.nrows() + kkt.promoted.len();
     let mut a = Triplets::new(ne + rest.len(), n);
     let mut b = Vec::with_capacity(ne + rest.len());
-    let rows = (0..p.e.nrows()).map(|i| (p.e.row(i), eq_rhs[i])).chain(
-        kkt.promoted
-            .iter()
-            .chain(&rest)
-            .map(|&i| (p.g.row(i), ineq_rhs[i])),
-    );
+    let rows = (0..p.e.nrows())
+        .map(|i| (p.e.row(i).transpose(), eq_rhs[i]))
+        .chain(kkt.promoted.iter().chain(&rest).map(|&i| {
+            let (g, w, s) = kkt.row(i);
+            let rhs = w + s.dot(theta);
+            (g, rhs)
+        }));
     for (r, (row, rhs)) in rows.enumerate() {
         for c in 0..n {
             if row[c] != 0.0 {
@@ -327,6 +352,9 @@ fn working_region(
     Ok(Some(kkt.region(&active, theta, radius_tol)?.ok_or(())))
 }
 
+/// Steps tried across a facet, each a tenth of the one before.
+const STEPS: usize = 6;
+
 /// The exploration state.
 pub(crate) struct Explorer<'a> {
     prog: &'a ParametricProgram,
@@ -353,20 +381,24 @@ impl<'a> Explorer<'a> {
 
     /// The region containing `theta`: a known one, or a new one computed there.
     fn reach(&mut self, theta: &DVector<f64>) -> Result<Option<usize>> {
-        let tol = 1e-12 * self.scale;
+        // Points within the solvers' accuracy of a region count as in it; a region
+        // computed at a point it does not contain (a point just outside the feasible
+        // set, which the LP still accepts within its tolerance) is not kept.
+        let tol = 1e-9 * self.scale;
         if let Some(i) = self.regions.iter().position(|r| r.contains(theta, tol)) {
             return Ok(Some(i));
         }
         match region_at(self.prog, theta, self.radius_tol())? {
             AtPoint::Infeasible => Ok(None),
             AtPoint::Thin => Ok(None),
+            AtPoint::Region(r) if !r.contains(theta, tol) => Ok(None),
             AtPoint::Region(r) => {
                 if self.regions.len() >= self.settings.max_regions {
                     return Err(MpcError::Explicit(ExplicitError::TooManyRegions {
                         limit: self.settings.max_regions,
                     }));
                 }
-                self.regions.push(r);
+                self.regions.push(*r);
                 let idx = self.regions.len() - 1;
                 self.queue.push_back(idx);
                 Ok(Some(idx))
@@ -426,29 +458,36 @@ impl<'a> Explorer<'a> {
             if r <= self.settings.facet_tol * self.scale {
                 continue;
             }
-            let mut step = (self.settings.step * self.scale).min(0.25 * r);
-            let mut found = None;
-            let mut outside = false;
-            for _ in 0..7 {
-                let t = &c + &normal * step;
-                match self.reach(&t)? {
-                    None => {
-                        // infeasible (the boundary) or a thin region there
-                        if !crate::explicit::feasible_at(self.prog, &t)? {
-                            outside = true;
-                            break;
-                        }
-                    }
-                    Some(i) => {
-                        if self.regions[i].contains(&c, 1e-9 * self.scale) {
-                            found = Some(i);
-                            break;
-                        }
-                    }
-                }
-                step *= 0.1;
+            // Facet points: the centre first, then points halfway to the inscribed
+            // ball's rim (a centre where many regions meet can be degenerate).
+            let mut points = vec![c.clone()];
+            for t in tangents(&normal) {
+                points.push(&c + &t * (0.5 * r));
+                points.push(&c - &t * (0.5 * r));
             }
-            if outside {
+            // A step that lands outside the feasible set may only have crossed a
+            // nearby boundary (shorter steps then find the neighbour): the piece is
+            // the boundary when no step finds a region and some step left the set.
+            let mut found = None;
+            let mut left_the_set = false;
+            'points: for point in &points {
+                let mut step = self.settings.step * self.scale;
+                for _ in 0..STEPS {
+                    let t = point + &normal * step;
+                    match self.reach(&t)? {
+                        Some(i) if self.regions[i].contains(point, 1e-9 * self.scale) => {
+                            found = Some(i);
+                            break 'points;
+                        }
+                        Some(_) => {}
+                        None => {
+                            left_the_set |= !crate::explicit::feasible_at(self.prog, &t)?;
+                        }
+                    }
+                    step *= 0.1;
+                }
+            }
+            if found.is_none() && left_the_set {
                 continue;
             }
             let Some(ni) = found else {
@@ -462,6 +501,29 @@ impl<'a> Explorer<'a> {
         }
         Ok(())
     }
+}
+
+/// An orthonormal basis of the hyperplane orthogonal to the unit vector `normal`.
+fn tangents(normal: &DVector<f64>) -> Vec<DVector<f64>> {
+    let d = normal.len();
+    let mut basis: Vec<DVector<f64>> = vec![normal.clone()];
+    for k in 0..d {
+        let mut v = DVector::zeros(d);
+        v[k] = 1.0;
+        for b in &basis {
+            let c = b.dot(&v);
+            v -= b * c;
+        }
+        let nrm = v.norm();
+        if nrm > 1e-6 {
+            basis.push(v / nrm);
+        }
+        if basis.len() == d {
+            break;
+        }
+    }
+    basis.remove(0);
+    basis
 }
 
 /// `piece \ region` on the facet hyperplane, as convex pieces (rows of the region parallel
@@ -514,9 +576,15 @@ fn facet_center(
     }
     let mut cost = vec![0.0; d + 1];
     cost[d] = -1.0;
-    match solve_lp(&cost, &g, &h, &e, &[offset], "explicit MPC: facet centre")? {
-        OfflineResult::Optimal { x, .. } => Ok(Some((DVector::from_column_slice(&x[..d]), x[d]))),
-        OfflineResult::Infeasible => Ok(None),
-        OfflineResult::Unbounded => Err(MpcError::Explicit(ExplicitError::Unbounded { axis: 0 })),
+    // A breakdown here is a piece with (numerically) no room: nothing to cover.
+    match solve_lp(&cost, &g, &h, &e, &[offset], "explicit MPC: facet centre") {
+        Ok(OfflineResult::Optimal { x, .. }) => {
+            Ok(Some((DVector::from_column_slice(&x[..d]), x[d])))
+        }
+        Ok(OfflineResult::Infeasible) | Err(MpcError::Solver { .. }) => Ok(None),
+        Ok(OfflineResult::Unbounded) => {
+            Err(MpcError::Explicit(ExplicitError::Unbounded { axis: 0 }))
+        }
+        Err(e) => Err(e),
     }
 }

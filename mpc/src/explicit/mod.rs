@@ -55,7 +55,8 @@ pub struct CheckReport {
     pub max_violation: f64,
     /// Feasible samples in no region.
     pub uncovered: usize,
-    /// Feasible samples in more than one region (beyond the shared facets' tolerance).
+    /// Feasible samples inside more than one region by more than [`CHECK_TOL`] (points on
+    /// a shared facet are in both).
     pub overlaps: usize,
     /// Infeasible samples some region claims.
     pub covered_infeasible: usize,
@@ -70,7 +71,9 @@ pub fn feasible_at(p: &ParametricProgram, theta: &DVector<f64>) -> Result<bool> 
         return Ok(false);
     }
     let zero = vec![0.0; p.num_vars()];
-    Ok(!matches!(
+    // a solver failure counts as infeasible: the exploration asks this only of points
+    // just outside a region, where a breakdown means the set's boundary is at hand
+    Ok(matches!(
         solve_lp(
             &zero,
             &p.g,
@@ -78,8 +81,8 @@ pub fn feasible_at(p: &ParametricProgram, theta: &DVector<f64>) -> Result<bool> 
             &p.e,
             p.eq_rhs(theta).as_slice(),
             "explicit MPC: feasibility",
-        )?,
-        OfflineResult::Infeasible
+        ),
+        Ok(OfflineResult::Optimal { .. })
     ))
 }
 
@@ -178,7 +181,12 @@ impl ExplicitLaw {
                         report.uncovered += 1;
                         continue;
                     }
-                    if inside.len() > 1 {
+                    // modulo shared facets: in two regions by more than the tolerance
+                    let strictly = inside
+                        .iter()
+                        .filter(|&&r| self.regions[r].contains(&x, -CHECK_TOL))
+                        .count();
+                    if strictly > 1 {
                         report.overlaps += 1;
                     }
                     let r = inside[0];

@@ -38,6 +38,10 @@ pub struct Region {
     pub z0: DVector<f64>,
     /// The inequality rows of the program in the working set.
     pub active: Vec<usize>,
+    /// For an mp-LP, the piece of the optimal cost on the region (the law is the
+    /// least-norm point of the optimal face; `active` may then hold the value row,
+    /// index = the program's number of inequality rows).
+    pub value: Option<ValuePiece>,
 }
 
 impl Region {
@@ -59,17 +63,46 @@ impl Region {
     }
 }
 
+/// An affine piece `J(θ) = aᵀθ + b` of an mp-LP's optimal cost (convex and piecewise
+/// affine, so every piece is a lower bound of it, equal to it on the piece's region).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValuePiece {
+    /// Gradient a.
+    pub a: DVector<f64>,
+    /// Offset b.
+    pub b: f64,
+}
+
 /// The quadratic program whose working sets give the regions: the program's own cost,
-/// or `½‖z‖²` (the least-norm selection of an mp-LP's optimal face), with some
-/// inequality rows held as equalities (`promoted`: the rows active on the LP's optimal
-/// face).
+/// or `½‖z‖²` (the least-norm selection of an mp-LP's optimal face). The rows are the
+/// program's, some inequality rows held as equalities (`promoted`), and, with `value`,
+/// one more inequality row `f₀ᵀz ≤ aᵀθ + b` (index `g.nrows()`): with the cost bounded by
+/// a piece of the optimal cost, the feasible set is the optimal face wherever that piece
+/// is the optimal cost, and empty elsewhere.
 pub(crate) struct Kkt<'a> {
     pub prog: &'a ParametricProgram,
     pub least_norm: bool,
     pub promoted: Vec<usize>,
+    pub value: Option<ValuePiece>,
 }
 
 impl Kkt<'_> {
+    /// Number of inequality rows: the program's, and the value row.
+    pub fn num_rows(&self) -> usize {
+        self.prog.g.nrows() + usize::from(self.value.is_some())
+    }
+
+    /// Inequality row i: coefficients, offset at θ = 0, θ-part (`row·z ≤ w + s·θ`).
+    pub fn row(&self, i: usize) -> (DVector<f64>, f64, DVector<f64>) {
+        let p = self.prog;
+        if i < p.g.nrows() {
+            (p.g.row(i).transpose(), p.w[i], p.s.row(i).transpose())
+        } else {
+            let v = self.value.as_ref().expect("the value row exists");
+            (p.f0.clone(), v.b, v.a.clone())
+        }
+    }
+
     fn hessian(&self) -> DMatrix<f64> {
         if self.least_norm {
             DMatrix::identity(self.prog.num_vars(), self.prog.num_vars())
@@ -103,10 +136,13 @@ impl Kkt<'_> {
         }
         for r in 0..nw {
             let (row, r0, rt) = if r < ne {
-                (p.e.row(r), p.e0[r], p.e_theta.row(r))
+                (
+                    p.e.row(r).transpose(),
+                    p.e0[r],
+                    p.e_theta.row(r).transpose(),
+                )
             } else {
-                let i = held[r - ne];
-                (p.g.row(i), p.w[i], p.s.row(i))
+                self.row(held[r - ne])
             };
             for c in 0..n {
                 kkt[(n + r, c)] = row[c];
@@ -133,14 +169,14 @@ impl Kkt<'_> {
         let z0 = sol.view((0, d), (n, 1)).column(0).into_owned();
         let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
         // primal feasibility of the rows off the working set
-        let mut in_w = vec![false; p.g.nrows()];
+        let mut in_w = vec![false; self.num_rows()];
         for &i in &held {
             in_w[i] = true;
         }
-        for i in (0..p.g.nrows()).filter(|&i| !in_w[i]) {
-            let gz = p.g.row(i) * &z_theta - p.s.row(i);
-            let off = p.w[i] - (p.g.row(i) * &z0)[0];
-            rows.push((gz.transpose(), off));
+        for i in (0..self.num_rows()).filter(|&i| !in_w[i]) {
+            let (g, w, s) = self.row(i);
+            let gz = z_theta.transpose() * &g - s;
+            rows.push((gz, w - g.dot(&z0)));
         }
         // dual feasibility of the active rows: ξ = Ξ θ + ξ₀ ≥ 0
         for (a, _) in active.iter().enumerate() {
@@ -161,7 +197,7 @@ impl Kkt<'_> {
         };
         match poly.chebyshev_center() {
             Ok(Some((_, r))) if r > radius_tol => {}
-            Ok(_) => return Ok(None),
+            Ok(_) | Err(MpcError::Solver { .. }) => return Ok(None),
             Err(MpcError::Set(_)) => {
                 return Err(MpcError::Explicit(ExplicitError::Unbounded {
                     axis: unbounded_axis(&poly)?,
@@ -175,6 +211,7 @@ impl Kkt<'_> {
             z_theta,
             z0,
             active: active.to_vec(),
+            value: self.value.clone(),
         }))
     }
 }

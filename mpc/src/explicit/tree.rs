@@ -15,6 +15,9 @@ use nalgebra::{DMatrix, DVector};
 /// distance): a state within it of a region counts as inside.
 pub const EVAL_TOL: f64 = 1e-9;
 
+/// A candidate plane at a node: (worst side, both sides' total, h, k, left, right).
+type Split = (usize, usize, DVector<f64>, f64, Vec<usize>, Vec<usize>);
+
 /// The law as flat tables with a search tree.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointLocation {
@@ -104,7 +107,7 @@ impl PointLocation {
         if cands.len() <= 1 || depth > 48 {
             return self.leaf(&cands);
         }
-        let mut best: Option<(usize, usize, DVector<f64>, f64, Vec<usize>, Vec<usize>)> = None;
+        let mut best: Option<Split> = None;
         for &r in &cands {
             let reg = &law.regions[r];
             for j in 0..reg.h.nrows() {
