@@ -3,6 +3,7 @@
 mod adaptive_report;
 mod common;
 mod delay_report;
+mod explicit_cmd;
 mod launch;
 mod output_feedback_report;
 mod plot;
@@ -12,6 +13,7 @@ mod replay_cmd;
 mod report;
 mod run_report;
 mod sets_report;
+mod spheres_report;
 mod study;
 pub(crate) use dmpc_scenario::scenario;
 mod team_report;
@@ -59,6 +61,10 @@ enum Command {
     /// The sets of the graphical robustness proof (Section 2.5.3): C∞, X_F, X_feas,
     /// X_next and the inclusion X_next ⊆ X_feas.
     Sets(sets_report::SetsArgs),
+    /// Explicit MPC (Section 6.1): the MPC problem solved offline as a piecewise affine
+    /// law of the state (mp-LP for one-norm costs, mp-QP for quadratic ones), checked
+    /// against the online solve, timed, plotted (Fig. 6-2) and exported as C or Rust.
+    Explicit(explicit_cmd::ExplicitArgs),
     /// Polytope calculator on sets given in JSON (see README): pdiff, minkowski, map,
     /// project, intersect, contains, minimal, volume, mrci, mroa.
     Polytope(polytope_cmd::PolytopeArgs),
@@ -114,6 +120,7 @@ fn main() -> ExitCode {
         Command::Run(args) => launch::run(&args),
         Command::Host(args) => launch::host(args),
         Command::Replay(args) => replay_cmd::run(&args),
+        Command::Explicit(args) => explicit_cmd::run(&args),
         Command::Polytope(args) => polytope_cmd::run(&args),
         Command::Bound {
             z,

@@ -249,6 +249,23 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     } else {
         sim.disturbance
     };
+    if loaded.sphere.is_some() {
+        if a.log.is_some() || a.vertices {
+            return Err(field(
+                "--log/--vertices",
+                "not available for Sphere scenarios (the disturbance comes from the simulated vehicle)",
+            ));
+        }
+        return crate::spheres_report::sim(
+            &loaded,
+            runs,
+            a.steps,
+            seed,
+            a.nominal,
+            a.json,
+            a.plot.as_deref(),
+        );
+    }
     if loaded.adaptive.is_some() {
         if a.log.is_some() || a.nominal || a.vertices {
             return Err(field(

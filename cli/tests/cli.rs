@@ -1353,3 +1353,152 @@ fn the_online_solver_is_chosen_and_reported() {
         "{err}"
     );
 }
+
+/// Section 6.1, Fig. 6-2: the Spheres law from the shipped scenario, checked by the
+/// command itself against the online LP; the four kinds of region all occur.
+#[test]
+fn explicit_spheres_law_equals_the_online_lp() {
+    let dir = std::env::temp_dir().join(format!("dmpc-cli-explicit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (h, rs, svg) = (
+        dir.join("law.h"),
+        dir.join("law.rs"),
+        dir.join("fig6-2.svg"),
+    );
+    let v = json(&[
+        "explicit",
+        "deploy/scenarios/spheres.toml",
+        "--json",
+        "--samples",
+        "2000",
+        "--export-c",
+        h.to_str().unwrap(),
+        "--export-rust",
+        rs.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert_eq!(v["method"], "mp-LP");
+    let regions = v["regions"].as_u64().unwrap();
+    assert!((4..200).contains(&regions), "{regions} regions");
+    assert_eq!(v["law"].as_array().unwrap().len() as u64, regions);
+    let c = &v["check"];
+    assert_eq!(c["samples"], 2000);
+    assert_eq!(c["uncovered"], 0);
+    assert_eq!(c["overlaps"], 0);
+    assert_eq!(c["covered_infeasible"], 0);
+    assert!(c["max_cost_error"].as_f64().unwrap() <= 1e-8, "{c}");
+    assert!(v["eval_ns"].as_f64().unwrap() > 0.0);
+    let kinds: Vec<&str> = v["law"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["kind"].as_str().unwrap())
+        .collect();
+    for k in ["+Umax", "-Umax", "zero", "intermediate"] {
+        assert!(kinds.contains(&k), "no {k} region: {kinds:?}");
+    }
+    // Fig. 6-2's axes: ±10 cm of position, about ±6 cm/s of velocity
+    let upper = v["feasible_box"]["upper"].as_array().unwrap();
+    assert!((upper[0].as_f64().unwrap() - 0.1).abs() < 1e-8);
+    assert!((0.04..0.07).contains(&upper[1].as_f64().unwrap()));
+    let header = std::fs::read_to_string(&h).unwrap();
+    assert!(header.contains("static int dmpc_explicit_eval(const double *x, double *u)"));
+    assert!(std::fs::read_to_string(&rs)
+        .unwrap()
+        .contains("pub fn evaluate(x: &[f64; NX], u: &mut [f64; NU]) -> Option<usize>"));
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Section 6.1.2, Figs. 6-3 and 6-4: the robust law keeps the simulated Sphere (slope,
+/// thrust error, minimum firing, noise, delay) in its box in every run, with prediction
+/// errors inside W; the nominal law lets every run leave it.
+#[test]
+fn sim_spheres_robust_stays_in_the_box_nominal_does_not() {
+    let r = json(&["sim", "deploy/scenarios/spheres.toml", "--json"]);
+    assert_eq!(r["mode"], "robust");
+    assert_eq!(r["runs"], 20);
+    assert_eq!(r["box_violations"], 0, "{r}");
+    assert_eq!(r["infeasible_steps"], 0, "{r}");
+    let e = &r["max_prediction_error"];
+    for axis in ["x", "y"] {
+        for c in 0..2 {
+            let seen = e[axis][c].as_f64().unwrap();
+            let bound = e["w_bound"][c].as_f64().unwrap();
+            assert!(seen > 0.0 && seen <= bound, "{axis}[{c}]: {seen} > {bound}");
+        }
+    }
+    // it drifts to the edge it is pushed to and stays near it ("bouncing", Fig. 6-4)
+    assert!(r["max_abs_position"][0].as_f64().unwrap() > 0.08, "{r}");
+    let n = json(&[
+        "sim",
+        "deploy/scenarios/spheres.toml",
+        "--json",
+        "--nominal",
+    ]);
+    assert_eq!(n["mode"], "nominal");
+    assert_eq!(n["runs_leaving_box"], 20, "{n}");
+    assert!(n["infeasible_steps"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn explicit_refuses_cones_teams_and_bad_flags() {
+    let (ok, _, err) = dmpc(&["explicit", "deploy/scenarios/rover-tracking.toml"]);
+    assert!(!ok);
+    assert!(
+        err.contains("rover-tracking.toml") && err.contains("second-order cone"),
+        "{err}"
+    );
+    let (ok, _, err) = dmpc(&["explicit", "deploy/scenarios/six-mass.toml"]);
+    assert!(!ok && err.contains("single-system scenario"), "{err}");
+    let (ok, _, err) = dmpc(&[
+        "explicit",
+        "deploy/scenarios/spheres.toml",
+        "--samples",
+        "0",
+    ]);
+    assert!(!ok && err.contains("--samples"), "{err}");
+    let (ok, _, err) = dmpc(&[
+        "explicit",
+        "deploy/scenarios/spheres.toml",
+        "--max-regions",
+        "2",
+    ]);
+    assert!(!ok && err.contains("more than 2 regions"), "{err}");
+}
+
+#[test]
+fn bad_sphere_tables_are_refused_with_the_field() {
+    let dir = std::env::temp_dir().join(format!("dmpc-cli-sphere-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = std::fs::read_to_string(root().join("deploy/scenarios/spheres.toml")).unwrap();
+    for (from, to, field) in [
+        ("delay = 0.3 ", "delay = 7.0 ", "sphere.delay"),
+        (
+            "thrust_error = 0.02 ",
+            "thrust_error = -0.1 ",
+            "sphere.thrust_error",
+        ),
+        (
+            "initial = [0.0, 0.0, 0.0, 0.008]",
+            "initial = [0.0, 0.0]",
+            "sphere.initial",
+        ),
+        (
+            "slope = [-0.0002, 0.00003]",
+            "slope = [-0.0002]",
+            "sphere.slope",
+        ),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, base.replace(from, to)).unwrap();
+        let (ok, _, err) = dmpc(&["sim", p.to_str().unwrap()]);
+        assert!(
+            !ok && err.contains(field) && err.contains("bad.toml"),
+            "{field}: {err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -20,6 +20,7 @@
 //! - MILP backend (HiGHS): [`milp`]; variable-horizon MPC, obstacles (2.6, Algorithm 2.2): [`variable_horizon`]
 //! - the graphical proof of a design (Section 2.5.3): [`feasible`]
 //! - explicit MPC by mp-LP / mp-QP, point location, C and Rust export (Section 6.1): [`explicit`]
+//! - the simulated Sphere on its air table (Section 6.1.2): [`spheres`]
 //!
 //! # Examples
 //!
@@ -68,6 +69,7 @@ pub mod problem;
 pub mod sets;
 pub mod simulate;
 pub mod solver;
+pub mod spheres;
 pub mod system;
 pub mod team_kind;
 pub mod terminal;

@@ -66,6 +66,21 @@ pub struct Loaded {
     /// effective noise and the constraints of Algorithm 3.2.
     pub delay: Option<DelaySetup>,
     pub adaptive: Option<AdaptiveSetup>,
+    /// Set when the scenario has a `[sphere]` (Section 6.1.2).
+    pub sphere: Option<SphereSetup>,
+}
+
+/// The simulated Sphere of a scenario's `[sphere]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SphereSetup {
+    /// The air table (its `half_box` is the scenario's position bound).
+    pub table: mpc::spheres::AirTable,
+    /// Run length (s).
+    pub duration: f64,
+    /// Initial state (x, y, vx, vy) relative to the box centre.
+    pub initial: [f64; 4],
+    /// The box centre on the table (m), for the plots.
+    pub center: [f64; 2],
 }
 
 impl Loaded {
@@ -223,15 +238,134 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         None => None,
         Some(a) => Some(build_adaptive(&cx, a, &spec.disturbance)?),
     };
+    let sphere = match &scenario.sphere {
+        None => None,
+        Some(f) => Some(build_sphere(&cx, f, &scenario, &spec)?),
+    };
     Ok(Loaded {
         output_feedback,
         delay,
         adaptive,
+        sphere,
         file: path.to_path_buf(),
         scenario,
         spec,
         cost,
         starts,
+    })
+}
+
+fn build_sphere(
+    cx: &Ctx,
+    f: &crate::schema::SphereFile,
+    scenario: &Scenario,
+    spec: &DesignSpec,
+) -> Result<SphereSetup, ScenarioError> {
+    let sys = &spec.system;
+    if sys.nx() != 2 || sys.nu() != 1 {
+        return Err(cx.err(
+            "sphere",
+            format!(
+                "the Sphere applies a one-axis law (2 states: position, velocity; 1 input: ΔV) to both axes; this system has {} states and {} inputs",
+                sys.nx(),
+                sys.nu()
+            ),
+        ));
+    }
+    if scenario.delay.is_some() || scenario.estimator.is_some() || scenario.adaptive.is_some() {
+        return Err(cx.err(
+            "sphere",
+            "the Sphere predicts over its own [sphere] delay; remove [delay], [estimator] and [adaptive]",
+        ));
+    }
+    let pair = |field: &str, v: &[f64]| -> Result<[f64; 2], ScenarioError> {
+        match v {
+            [a, b] if a.is_finite() && b.is_finite() => Ok([*a, *b]),
+            _ => Err(cx.err(
+                &format!("sphere.{field}"),
+                format!("needs 2 finite numbers, got {v:?}"),
+            )),
+        }
+    };
+    let nonneg = |field: &str, v: f64| -> Result<f64, ScenarioError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(cx.err(
+                &format!("sphere.{field}"),
+                format!("must be finite and >= 0, got {v}"),
+            ))
+        }
+    };
+    let slope = pair("slope", &f.slope)?;
+    let noise = pair("noise", &f.noise)?;
+    for (i, n) in noise.iter().enumerate() {
+        nonneg(if i == 0 { "noise[0]" } else { "noise[1]" }, *n)?;
+    }
+    let thrust_error = nonneg("thrust_error", f.thrust_error)?;
+    if thrust_error >= 1.0 {
+        return Err(cx.err(
+            "sphere.thrust_error",
+            format!("must be < 1 (a relative error), got {thrust_error}"),
+        ));
+    }
+    let min_impulse = nonneg("min_impulse", f.min_impulse)?;
+    let dt = scenario.system.dt.unwrap_or(1.0);
+    let delay = nonneg("delay", f.delay)?;
+    if delay >= dt {
+        return Err(cx.err(
+            "sphere.delay",
+            format!("must be shorter than the step dt = {dt} s, got {delay}"),
+        ));
+    }
+    if !(f.duration.is_finite() && f.duration > dt) {
+        return Err(cx.err(
+            "sphere.duration",
+            format!(
+                "must be finite and longer than one step ({dt} s), got {}",
+                f.duration
+            ),
+        ));
+    }
+    let initial: [f64; 4] = match f.initial.as_slice() {
+        [a, b, c, d] if [a, b, c, d].iter().all(|v| v.is_finite()) => [*a, *b, *c, *d],
+        v => {
+            return Err(cx.err(
+                "sphere.initial",
+                format!("needs 4 finite numbers (x, y, vx, vy), got {v:?}"),
+            ))
+        }
+    };
+    let center = match &f.center {
+        None => [0.0, 0.0],
+        Some(c) => pair("center", c)?,
+    };
+    // the error box: the scenario's bound on the position output (row 0 of C)
+    let y = &spec.constraints.polytope;
+    let mut e0 = DVector::zeros(y.dim());
+    e0[0] = 1.0;
+    let half_box = y
+        .support(&e0)
+        .map_err(|e| cx.err("constraints", e.to_string()))?;
+    if !half_box.is_finite() {
+        return Err(cx.err(
+            "constraints",
+            "the Sphere needs a bound on the position output y1",
+        ));
+    }
+    Ok(SphereSetup {
+        table: mpc::spheres::AirTable {
+            slope,
+            thrust_error,
+            min_impulse,
+            noise,
+            delay,
+            dt,
+            half_box,
+        },
+        duration: f.duration,
+        initial,
+        center,
     })
 }
 

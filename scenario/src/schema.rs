@@ -78,6 +78,28 @@ pub struct Scenario {
     pub delay: Option<DelayFile>,
     /// Adaptive disturbance bounds (Algorithm 3.3).
     pub adaptive: Option<AdaptiveFile>,
+    /// The simulated Sphere of Section 6.1.2 (a one-axis design applied to both axes of
+    /// an air table): `dmpc sim` then runs the explicit law on it.
+    pub sphere: Option<SphereFile>,
+}
+
+/// `[sphere]`: the true vehicle of Section 6.1.2 (see `mpc::spheres`): table slope
+/// (m/s², x and y), relative thrust error bound, minimum ΔV fired (m/s), measurement noise
+/// bounds (position m, velocity m/s), measurement-to-firing delay (s), run length (s),
+/// initial state (x, y, vx, vy) relative to the box centre, and where the box centre is
+/// on the table (for the plots).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereFile {
+    pub slope: Vec<f64>,
+    pub thrust_error: f64,
+    pub min_impulse: f64,
+    pub noise: Vec<f64>,
+    pub delay: f64,
+    pub duration: f64,
+    pub initial: Vec<f64>,
+    #[serde(default)]
+    pub center: Option<Vec<f64>>,
 }
 
 /// `[adaptive]`: the initial estimate W(0) is the `[disturbance]` polytope (its rows are

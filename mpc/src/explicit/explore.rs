@@ -46,6 +46,8 @@ pub struct ExploreSettings {
     /// Facet pieces whose inscribed (d−1)-ball is smaller than this (relative) count as
     /// covered.
     pub facet_tol: f64,
+    /// Which optimizer of a tied LP the law applies.
+    pub ties: Ties,
     /// First step across a facet (relative); shortened tenfold up to 5 times when it
     /// jumps over a thin region.
     pub step: f64,
@@ -58,7 +60,35 @@ impl Default for ExploreSettings {
             radius_tol: 1e-9,
             facet_tol: 1e-6,
             step: 1e-3,
+            ties: Ties::Latest,
         }
+    }
+}
+
+/// Which optimizer the law applies where the LP has several of the same cost (dual
+/// degeneracy: a fuel-optimal plan can often fire now or later for the same fuel). The
+/// choice is the least weighted norm of the plan, unique and exact in cost either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Ties {
+    /// Earlier inputs weigh more (weight 4^(N−j) on u(k+j|k)): of tied plans, the one
+    /// that acts latest ("wait and see"), which fires least often in closed loop.
+    #[default]
+    Latest,
+    /// The plain least Euclidean norm of the whole decision vector.
+    LeastNorm,
+}
+
+impl Ties {
+    /// The diagonal weights over the program's decision vector.
+    pub fn weights(self, p: &ParametricProgram) -> DVector<f64> {
+        let mut w = DVector::from_element(p.num_vars(), 1.0);
+        if self == Ties::Latest {
+            for i in 0..(p.nu * p.steps).min(p.num_vars()) {
+                let j = i / p.nu.max(1);
+                w[i] = 4f64.powi((p.steps - 1 - j) as i32);
+            }
+        }
+        w
     }
 }
 
@@ -182,6 +212,7 @@ pub(crate) fn region_at(
     p: &ParametricProgram,
     theta: &DVector<f64>,
     radius_tol: f64,
+    ties: &DVector<f64>,
 ) -> Result<AtPoint> {
     if p.theta_rows.nrows() > 0 && (&p.theta_rows * theta - &p.theta_offsets).max() > 0.0 {
         return Ok(AtPoint::Infeasible);
@@ -189,7 +220,7 @@ pub(crate) fn region_at(
     if !p.is_lp() {
         let kkt = Kkt {
             prog: p,
-            least_norm: false,
+            ties: None,
             promoted: Vec::new(),
             value: None,
         };
@@ -231,7 +262,7 @@ pub(crate) fn region_at(
         let keep = independent(&base, &rows);
         let face = Kkt {
             prog: p,
-            least_norm: true,
+            ties: Some(ties.clone()),
             promoted: active
                 .iter()
                 .zip(&keep)
@@ -258,7 +289,7 @@ pub(crate) fn region_at(
         };
         let canonical = Kkt {
             prog: p,
-            least_norm: true,
+            ties: Some(ties.clone()),
             promoted: Vec::new(),
             value: Some(piece),
         };
@@ -308,9 +339,9 @@ fn working_region(
         b.push(rhs);
     }
     let mut hess = Triplets::new(n, n);
-    let q = if kkt.least_norm {
+    let q = if let Some(w) = &kkt.ties {
         for i in 0..n {
-            hess.push(i, i, 1.0);
+            hess.push(i, i, w[i]);
         }
         vec![0.0; n]
     } else {
@@ -362,6 +393,8 @@ pub(crate) struct Explorer<'a> {
     scale: f64,
     pub regions: Vec<Region>,
     queue: std::collections::VecDeque<usize>,
+    /// Weights of the tie-breaking norm (mp-LP).
+    ties: DVector<f64>,
 }
 
 impl<'a> Explorer<'a> {
@@ -372,6 +405,7 @@ impl<'a> Explorer<'a> {
             scale,
             regions: Vec::new(),
             queue: Default::default(),
+            ties: settings.ties.weights(prog),
         }
     }
 
@@ -388,7 +422,7 @@ impl<'a> Explorer<'a> {
         if let Some(i) = self.regions.iter().position(|r| r.contains(theta, tol)) {
             return Ok(Some(i));
         }
-        match region_at(self.prog, theta, self.radius_tol())? {
+        match region_at(self.prog, theta, self.radius_tol(), &self.ties)? {
             AtPoint::Infeasible => Ok(None),
             AtPoint::Thin => Ok(None),
             AtPoint::Region(r) if !r.contains(theta, tol) => Ok(None),

@@ -16,7 +16,7 @@ pub mod export;
 pub mod region;
 pub mod tree;
 
-pub use explore::ExploreSettings;
+pub use explore::{ExploreSettings, Ties};
 pub use region::Region;
 pub use tree::PointLocation;
 

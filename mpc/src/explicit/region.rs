@@ -74,14 +74,15 @@ pub struct ValuePiece {
 }
 
 /// The quadratic program whose working sets give the regions: the program's own cost,
-/// or `½‖z‖²` (the least-norm selection of an mp-LP's optimal face). The rows are the
+/// or `½ zᵀ diag(ties) z` (the least weighted-norm selection of an mp-LP's optimal
+/// face, see [`super::Ties`]). The rows are the
 /// program's, some inequality rows held as equalities (`promoted`), and, with `value`,
 /// one more inequality row `f₀ᵀz ≤ aᵀθ + b` (index `g.nrows()`): with the cost bounded by
 /// a piece of the optimal cost, the feasible set is the optimal face wherever that piece
 /// is the optimal cost, and empty elsewhere.
 pub(crate) struct Kkt<'a> {
     pub prog: &'a ParametricProgram,
-    pub least_norm: bool,
+    pub ties: Option<DVector<f64>>,
     pub promoted: Vec<usize>,
     pub value: Option<ValuePiece>,
 }
@@ -104,8 +105,8 @@ impl Kkt<'_> {
     }
 
     fn hessian(&self) -> DMatrix<f64> {
-        if self.least_norm {
-            DMatrix::identity(self.prog.num_vars(), self.prog.num_vars())
+        if let Some(w) = &self.ties {
+            DMatrix::from_diagonal(w)
         } else {
             self.prog.h.clone()
         }
@@ -130,7 +131,7 @@ impl Kkt<'_> {
         let mut kkt = DMatrix::zeros(n + nw, n + nw);
         kkt.view_mut((0, 0), (n, n)).copy_from(&self.hessian());
         let mut rhs = DMatrix::zeros(n + nw, d + 1);
-        if !self.least_norm {
+        if self.ties.is_none() {
             rhs.view_mut((0, 0), (n, d)).copy_from(&(-&p.f_theta));
             rhs.view_mut((0, d), (n, 1)).copy_from(&(-&p.f0));
         }

@@ -44,6 +44,8 @@ pub struct ParametricProgram {
     pub theta_offsets: DVector<f64>,
     /// Input dimension: the law is the first `nu` entries of z, `u(k|k)`.
     pub nu: usize,
+    /// Input steps in z: its first `nu · steps` entries are `u(k|k) … u(k+N|k)`.
+    pub steps: usize,
 }
 
 impl ParametricProgram {
@@ -150,6 +152,7 @@ impl MpcProblem {
             theta_rows: self.state_rows.clone(),
             theta_offsets: self.state_offsets.clone(),
             nu: self.nu,
+            steps: self.horizon + 1,
         })
     }
 }

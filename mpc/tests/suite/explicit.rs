@@ -288,6 +288,7 @@ fn an_unbounded_feasible_set_is_an_error_naming_the_state() {
         theta_rows: DMatrix::zeros(0, 2),
         theta_offsets: DVector::zeros(0),
         nu: spheres.nu,
+        steps: 1,
     };
     match ExplicitLaw::from_program(program, &ExploreSettings::default()) {
         Err(MpcError::Explicit(ExplicitError::Unbounded { axis: 0 })) => {}
@@ -323,5 +324,73 @@ mod properties {
             prop_assert_eq!(report.covered_infeasible, 0, "{:?}", report);
             prop_assert!(report.max_cost_error <= 1e-8, "{:?}", report);
         }
+    }
+}
+
+/// Robust feasibility on the simulated Sphere (Section 6.1.2): 1000 random runs from
+/// random feasible starts, each 200 s with its own slope, noise and thrust-error draws.
+/// The prediction errors stay inside W, so Theorem 2.1 applies: no infeasible step and
+/// the true path never leaves the box.
+#[test]
+fn simulated_sphere_never_leaves_the_box() {
+    let mut spec = spheres_axis_spec();
+    spec.terminal = mpc::terminal::TerminalSpec::Mrci {
+        max_iterations: 200,
+    };
+    let design = RobustDesign::new(&spec).unwrap();
+    let problem = MpcProblem::build(&design, &spheres_fuel_cost()).unwrap();
+    let law = ExplicitLaw::compute(&problem, &ExploreSettings::default()).unwrap();
+    let tree = PointLocation::new(&law);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut u = [0.0];
+    for run in 0..1000u64 {
+        let table = mpc::spheres::AirTable {
+            slope: [rng.gen_range(-2e-4..=2e-4), rng.gen_range(-2e-4..=2e-4)],
+            thrust_error: 0.02,
+            min_impulse: 2e-4,
+            noise: [1e-3, 5e-4],
+            delay: 0.3,
+            dt: 5.0,
+            half_box: 0.1,
+        };
+        // a start whose predicted state is well inside the feasible set on both axes
+        let x0 = loop {
+            let x: [f64; 4] = std::array::from_fn(|i| {
+                if i < 2 {
+                    rng.gen_range(-0.06..=0.06)
+                } else {
+                    rng.gen_range(-0.01..=0.01)
+                }
+            });
+            let ok = (0..2).all(|a| {
+                [-1.0, 1.0].iter().all(|s: &f64| {
+                    let p = x[a] + 0.3 * x[a + 2] + s * 0.004;
+                    tree.evaluate(&[p, x[a + 2] + s * 0.002], &mut u).is_some()
+                })
+            });
+            if ok {
+                break x;
+            }
+        };
+        let r = mpc::spheres::simulate_sphere(
+            &tree,
+            &design.system.a,
+            &design.system.b,
+            &table,
+            x0,
+            200.0,
+            run,
+        );
+        let e = r.max_prediction_error();
+        assert!(
+            e.iter().all(|a| a[0] <= 0.01 && a[1] <= 0.005),
+            "run {run}: errors {e:?} beyond W"
+        );
+        assert_eq!(r.infeasible_steps(), 0, "run {run} from {x0:?}");
+        assert_eq!(
+            r.box_violations, 0,
+            "run {run} from {x0:?}: max {:?}",
+            r.max_abs_position
+        );
     }
 }
