@@ -8,16 +8,24 @@
 //! **mp-LP** (Bemporad, Borrelli & Morari, IEEE TAC 2002, the thesis's Ref. [59]). An LP
 //! may have many optimizers at a parameter (dual degeneracy) and many optimal bases at
 //! one optimizer (primal degeneracy); a law built from bases can then leave gaps or
-//! overlaps. Here the law is one optimizer made unique: the *least-norm* point of the
-//! optimal face. At θ the LP is solved (interior point, whose solution lies in the
-//! relative interior of the optimal face), and the rows active there, `P`, are exactly
-//! the rows active on the whole face. Every dual optimum is supported on `P`
-//! (complementary slackness), so for any θ the set `{z : G z ≤ w + Sθ, G_P z = (w + Sθ)_P}`
-//! is, when non-empty, a set of LP optima (its points satisfy complementary slackness with
-//! a θ-independent dual feasible point) — the optimal face itself. The least-norm point
-//! of that set is a strictly convex mp-QP whose regions partition the LP's region of that
-//! face; all together they partition the feasible set with a unique, continuous-per-face
-//! optimizer and the exact optimal cost.
+//! overlaps. Here the law is one optimizer made unique: the point of the optimal face
+//! of least weighted norm ([`Ties`]). Two steps at a parameter θ:
+//! 1. The LP is solved (interior point: its solution lies in the relative interior of
+//!    the optimal face, so the rows active there, `P`, are the rows active on the whole
+//!    face). Every dual optimum is supported on `P` (complementary slackness), so
+//!    `{z : G z ≤ w + Sθ, G_P z = (w + Sθ)_P}`, where non-empty, is a set of LP optima;
+//!    the regions of its least-norm point give an affine optimizer around θ, and with it
+//!    the piece `J(θ) = aᵀθ + b` of the optimal cost there.
+//! 2. The optimal cost is convex and piecewise affine, so each piece is a lower bound of
+//!    it, equal to it on the piece's region. Hence `{z : G z ≤ w + Sθ, f₀ᵀz ≤ aᵀθ + b}`
+//!    is the optimal face wherever the piece is the optimal cost and empty elsewhere:
+//!    the least-norm point over it is a strictly convex mp-QP with no row named by a
+//!    tolerance, and its critical region (the dual active-set method's final working
+//!    set, [`super::region`]) is the law's region. Regions of different pieces meet only
+//!    where the pieces are equal; regions of one piece are the critical regions of one
+//!    strictly convex QP. So together they partition the feasible set, with the exact
+//!    optimal cost. (Step 1 alone gives, for a row read as active from a tiny slack, a
+//!    sub-face: still optimal, but a different selection, and regions that overlap.)
 //!
 //! **Covering** (no gaps). Every facet of every region is covered: from the centre of an
 //! uncovered piece of the facet a small step outward lands in the neighbouring region
