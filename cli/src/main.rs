@@ -11,6 +11,7 @@ mod polytope_cmd;
 mod predict_report;
 mod replay_cmd;
 mod report;
+mod rovers_report;
 mod run_report;
 mod sets_report;
 mod spheres_report;

@@ -249,6 +249,15 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     } else {
         sim.disturbance
     };
+    if loaded.rover.is_some() {
+        if a.log.is_some() || a.vertices || a.runs.is_some() || a.steps.is_some() {
+            return Err(field(
+                "--log/--vertices/--runs/--steps",
+                "not available for rover scenarios (one run per [rover] start, for rover.duration)",
+            ));
+        }
+        return crate::rovers_report::sim(&loaded, seed, a.nominal, a.json, a.plot.as_deref());
+    }
     if loaded.sphere.is_some() {
         if a.log.is_some() || a.vertices {
             return Err(field(

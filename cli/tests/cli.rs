@@ -1502,3 +1502,114 @@ fn bad_sphere_tables_are_refused_with_the_field() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Section 6.2, Figs. 6-7, 6-8: Algorithm 6.1 on unicycle rovers; from eight offsets and
+/// headings about 1 m from the aim point, the chaser converges and follows the target.
+#[test]
+fn sim_rover_approach_converges_from_every_start() {
+    let r = json(&["sim", "deploy/scenarios/rover-approach.toml", "--json"]);
+    assert_eq!(r["runs"], 8);
+    assert_eq!(r["following"], 8, "{r}");
+    assert_eq!(r["infeasible_steps"], 0, "{r}");
+    assert!(r["max_offset_second_half"].as_f64().unwrap() < 0.1, "{r}");
+    // the starts really are about a metre away
+    assert!(r["max_offset"].as_f64().unwrap() > 0.8, "{r}");
+}
+
+/// Section 6.2, Figs. 6-9, 6-10: tracking in the 50 cm box through a 10° nudge of the
+/// target that the chaser is not told of; refereed along the continuous path.
+#[test]
+fn sim_rover_tracking_stays_in_the_box() {
+    let r = json(&[
+        "sim",
+        "deploy/scenarios/rover-tracking-unicycle.toml",
+        "--json",
+    ]);
+    assert_eq!(r["runs"], 15);
+    assert_eq!(r["box_violations"], 0, "{r}");
+    assert_eq!(r["runs_leaving_box"], 0, "{r}");
+    assert_eq!(r["infeasible_steps"], 0, "{r}");
+    assert!((r["box_half_width"].as_f64().unwrap() - 0.25).abs() < 1e-6);
+    // the nudge moves the aim point by 0.6 sin 10° ≈ 0.10 m at once: it shows
+    assert!(r["max_offset"].as_f64().unwrap() > 0.09, "{r}");
+}
+
+#[test]
+fn bad_rover_tables_are_refused_with_the_field() {
+    let dir = std::env::temp_dir().join(format!("dmpc-cli-rover-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let base =
+        std::fs::read_to_string(root().join("deploy/scenarios/rover-tracking-unicycle.toml"))
+            .unwrap();
+    for (from, to, field) in [
+        ("delay = 0.8", "delay = 3.0", "rover.delay"),
+        (
+            "target_speed = 0.2",
+            "target_speed = 0.9",
+            "rover.target_speed",
+        ),
+        ("nudge = [20.0, 10.0]", "nudge = [20.0]", "rover.nudge"),
+        (
+            "target_start = [8.0, 0.0, 180.0]",
+            "target_start = [8.0, 0.0]",
+            "rover.target_start",
+        ),
+        (
+            "max_turn_rate_deg = 60.0",
+            "max_turn_rate_deg = -1.0",
+            "rover.max_turn_rate_deg",
+        ),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, base.replace(from, to)).unwrap();
+        let (ok, _, err) = dmpc(&["sim", p.to_str().unwrap()]);
+        assert!(
+            !ok && err.contains(field) && err.contains("bad.toml"),
+            "{field}: {err}"
+        );
+    }
+    let (ok, _, err) = dmpc(&["sim", "deploy/scenarios/rover-approach.toml", "--runs", "3"]);
+    assert!(!ok && err.contains("--runs"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Robust feasibility of Algorithm 6.1 on the unicycles, over 60 random starts in the
+/// box (offsets up to ±0.12 m, headings up to ±8°) with a −8° nudge, each with its own
+/// noise: no infeasible step and the true relative position never leaves the box.
+#[test]
+fn rover_tracking_random_starts_never_leave_the_box() {
+    let dir = std::env::temp_dir().join(format!("dmpc-cli-rover-mc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let base =
+        std::fs::read_to_string(root().join("deploy/scenarios/rover-tracking-unicycle.toml"))
+            .unwrap();
+    let i = base.find("starts = [[").unwrap();
+    // a small LCG: the starts are fixed, not a hidden seed
+    let mut s: u64 = 12345;
+    let mut next = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let starts: Vec<String> = (0..60)
+        .map(|_| {
+            format!(
+                "[{:.4}, {:.4}, {:.3}]",
+                0.12 * next(),
+                0.12 * next(),
+                8.0 * next()
+            )
+        })
+        .collect();
+    let text = format!("{}starts = [{}]\n", &base[..i], starts.join(", "))
+        .replace("nudge = [20.0, 10.0]", "nudge = [16.0, -8.0]");
+    let p = dir.join("mc.toml");
+    std::fs::write(&p, text).unwrap();
+    let r = json(&["sim", p.to_str().unwrap(), "--json"]);
+    assert_eq!(r["runs"], 60);
+    assert_eq!(r["infeasible_steps"], 0, "{r}");
+    assert_eq!(r["box_violations"], 0, "{r}");
+    std::fs::remove_dir_all(&dir).ok();
+}

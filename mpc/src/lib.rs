@@ -21,6 +21,7 @@
 //! - the graphical proof of a design (Section 2.5.3): [`feasible`]
 //! - explicit MPC by mp-LP / mp-QP, point location, C and Rust export (Section 6.1): [`explicit`]
 //! - the simulated Sphere on its air table (Section 6.1.2): [`spheres`]
+//! - the rover chaser on unicycle rovers, Algorithm 6.1 (Section 6.2): [`rovers`]
 //!
 //! # Examples
 //!
@@ -66,6 +67,7 @@ pub mod output_feedback;
 pub mod performance;
 pub mod policy;
 pub mod problem;
+pub mod rovers;
 pub mod sets;
 pub mod simulate;
 pub mod solver;

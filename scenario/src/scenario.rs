@@ -68,6 +68,21 @@ pub struct Loaded {
     pub adaptive: Option<AdaptiveSetup>,
     /// Set when the scenario has a `[sphere]` (Section 6.1.2).
     pub sphere: Option<SphereSetup>,
+    /// Set when the scenario has a `[rover]` (Section 6.2).
+    pub rover: Option<RoverSetup>,
+}
+
+/// The simulated rovers of a scenario's `[rover]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoverSetup {
+    /// The experiment.
+    pub setup: mpc::rovers::ChaserSetup,
+    /// Run length (s).
+    pub duration: f64,
+    /// The target's start.
+    pub target: mpc::rovers::Unicycle,
+    /// The chaser's starts, one run each.
+    pub chasers: Vec<mpc::rovers::Unicycle>,
 }
 
 /// The simulated Sphere of a scenario's `[sphere]`.
@@ -242,11 +257,16 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
         None => None,
         Some(f) => Some(build_sphere(&cx, f, &scenario, &spec)?),
     };
+    let rover = match &scenario.rover {
+        None => None,
+        Some(f) => Some(build_rover(&cx, f, &scenario, &spec)?),
+    };
     Ok(Loaded {
         output_feedback,
         delay,
         adaptive,
         sphere,
+        rover,
         file: path.to_path_buf(),
         scenario,
         spec,
@@ -366,6 +386,175 @@ fn build_sphere(
         duration: f.duration,
         initial,
         center,
+    })
+}
+
+fn build_rover(
+    cx: &Ctx,
+    f: &crate::schema::RoverFile,
+    scenario: &Scenario,
+    spec: &DesignSpec,
+) -> Result<RoverSetup, ScenarioError> {
+    let sys = &spec.system;
+    if sys.nx() != 4 || sys.nu() != 2 {
+        return Err(cx.err(
+            "rover",
+            format!(
+                "the chaser's model is the relative double integrator of Section 6.2.1 (4 states: x, y, vx, vy in the target frame; 2 inputs); this system has {} states and {} inputs",
+                sys.nx(),
+                sys.nu()
+            ),
+        ));
+    }
+    if scenario.delay.is_some()
+        || scenario.estimator.is_some()
+        || scenario.adaptive.is_some()
+        || scenario.sphere.is_some()
+    {
+        return Err(cx.err(
+            "rover",
+            "the chaser predicts over its own [rover] delay; remove [delay], [estimator], [adaptive] and [sphere]",
+        ));
+    }
+    let num = |field: &str, v: f64, positive: bool| -> Result<f64, ScenarioError> {
+        if v.is_finite() && (v > 0.0 || (!positive && v >= 0.0)) {
+            Ok(v)
+        } else {
+            Err(cx.err(
+                &format!("rover.{field}"),
+                format!(
+                    "must be finite and {} 0, got {v}",
+                    if positive { ">" } else { ">=" }
+                ),
+            ))
+        }
+    };
+    // the control period: the discrete model's step, from B = [Δt I; Δt I]
+    let dt = sys.b[(2, 0)];
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(cx.err(
+            "system.B",
+            "the chaser's model needs B(3,1) = Δt > 0 (the velocity gain of the acceleration)",
+        ));
+    }
+    let delay = num("delay", f.delay, false)?;
+    if delay >= dt {
+        return Err(cx.err(
+            "rover.delay",
+            format!("must be shorter than the step Δt = {dt} s, got {delay}"),
+        ));
+    }
+    let noise = match f.noise.as_slice() {
+        [a, b] => [num("noise[0]", *a, false)?, num("noise[1]", *b, false)?],
+        v => {
+            return Err(cx.err(
+                "rover.noise",
+                format!("needs 2 numbers (position m, velocity m/s), got {v:?}"),
+            ))
+        }
+    };
+    let limits = mpc::rovers::RoverLimits {
+        max_speed: num("max_speed", f.max_speed, true)?,
+        max_turn_rate: num("max_turn_rate_deg", f.max_turn_rate_deg, true)?.to_radians(),
+        max_speed_rate: num("max_speed_rate", f.max_speed_rate, true)?,
+    };
+    let target_speed = num("target_speed", f.target_speed, true)?;
+    if target_speed > limits.max_speed {
+        return Err(cx.err(
+            "rover.target_speed",
+            format!("{target_speed} exceeds max_speed {}", limits.max_speed),
+        ));
+    }
+    let duration = num("duration", f.duration, true)?;
+    if duration < dt {
+        return Err(cx.err(
+            "rover.duration",
+            format!("must be at least one step ({dt} s), got {duration}"),
+        ));
+    }
+    let nudge = match f.nudge.as_deref() {
+        None => None,
+        Some([t, deg]) if t.is_finite() && deg.is_finite() && *t >= 0.0 => {
+            Some((*t, deg.to_radians()))
+        }
+        Some(v) => {
+            return Err(cx.err(
+                "rover.nudge",
+                format!("needs [time s >= 0, angle deg], got {v:?}"),
+            ))
+        }
+    };
+    let box_half = if f.referee_box {
+        let y = &spec.constraints.polytope;
+        let mut e0 = DVector::zeros(y.dim());
+        e0[0] = 1.0;
+        let b = y
+            .support(&e0)
+            .map_err(|e| cx.err("constraints", e.to_string()))?;
+        if !b.is_finite() {
+            return Err(cx.err(
+                "rover.referee_box",
+                "the constraints bound no position (y1)",
+            ));
+        }
+        Some(b)
+    } else {
+        None
+    };
+    let behind = num("behind", f.behind, false)?;
+    let target = match f.target_start.as_slice() {
+        [x, y, h] if [x, y, h].iter().all(|v| v.is_finite()) => mpc::rovers::Unicycle {
+            p: [*x, *y],
+            heading: h.to_radians(),
+            speed: target_speed,
+        },
+        v => {
+            return Err(cx.err(
+                "rover.target_start",
+                format!("needs [x, y, heading deg], got {v:?}"),
+            ))
+        }
+    };
+    if f.starts.is_empty() {
+        return Err(cx.err("rover.starts", "needs at least one chaser start"));
+    }
+    let (e1, e2) = (target.e1(), target.e2());
+    let mut chasers = Vec::with_capacity(f.starts.len());
+    for (i, s) in f.starts.iter().enumerate() {
+        let [dx, dy, h] = s.as_slice() else {
+            return Err(cx.err(
+                &format!("rover.starts[{i}]"),
+                format!("needs [dx, dy, heading deg], got {s:?}"),
+            ));
+        };
+        if ![dx, dy, h].iter().all(|v| v.is_finite()) {
+            return Err(cx.err(&format!("rover.starts[{i}]"), "must be finite"));
+        }
+        // relative to the aim point, behind the target
+        let (ax, ay) = (-behind + dx, *dy);
+        chasers.push(mpc::rovers::Unicycle {
+            p: [
+                target.p[0] + ax * e1[0] + ay * e2[0],
+                target.p[1] + ax * e1[1] + ay * e2[1],
+            ],
+            heading: target.heading + h.to_radians(),
+            speed: target_speed,
+        });
+    }
+    Ok(RoverSetup {
+        setup: mpc::rovers::ChaserSetup {
+            dt,
+            delay,
+            behind,
+            noise,
+            limits,
+            target_speed,
+            nudge,
+            box_half,
+        },
+        duration,
+        target,
+        chasers,
     })
 }
 

@@ -81,6 +81,36 @@ pub struct Scenario {
     /// The simulated Sphere of Section 6.1.2 (a one-axis design applied to both axes of
     /// an air table): `dmpc sim` then runs the explicit law on it.
     pub sphere: Option<SphereFile>,
+    /// The rover chaser of Section 6.2 (Algorithm 6.1 on unicycle rovers): `dmpc sim`
+    /// then runs it from each start.
+    pub rover: Option<RoverFile>,
+}
+
+/// `[rover]`: the simulated chaser and target of Section 6.2 (see `mpc::rovers`): the
+/// aim point `behind` the target (m), the delay (s), measurement noise bounds (position m,
+/// velocity m/s), the rovers' speed (m/s), turn-rate (deg/s) and speed-rate (m/s²)
+/// limits, the target's speed (m/s), the run length (s), an optional nudge
+/// `[time s, angle deg]` of the target's heading, whether the tracking box (the position
+/// bound of `[constraints]`) is refereed, the target's start `[x, y, heading deg]`, and
+/// the chaser's starts `[[dx, dy, heading deg], …]` relative to the aim point and the
+/// target's heading.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoverFile {
+    pub behind: f64,
+    pub delay: f64,
+    pub noise: Vec<f64>,
+    pub max_speed: f64,
+    pub max_turn_rate_deg: f64,
+    pub max_speed_rate: f64,
+    pub target_speed: f64,
+    pub duration: f64,
+    #[serde(default)]
+    pub nudge: Option<Vec<f64>>,
+    #[serde(default)]
+    pub referee_box: bool,
+    pub target_start: Vec<f64>,
+    pub starts: Vec<Vec<f64>>,
 }
 
 /// `[sphere]`: the true vehicle of Section 6.1.2 (see `mpc::spheres`): table slope
