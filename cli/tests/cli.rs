@@ -1468,29 +1468,13 @@ fn explicit_refuses_cones_teams_and_bad_flags() {
     assert!(!ok && err.contains("more than 2 regions"), "{err}");
 }
 
-#[test]
-fn bad_sphere_tables_are_refused_with_the_field() {
-    let dir = std::env::temp_dir().join(format!("dmpc-cli-sphere-{}", std::process::id()));
+/// Writes `scenario` with each `(from, to)` edit in turn and checks that `dmpc sim`
+/// refuses it naming the file and `field`.
+fn refused_with_field(scenario: &str, tag: &str, edits: &[(&str, &str, &str)]) {
+    let dir = std::env::temp_dir().join(format!("dmpc-cli-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let base = std::fs::read_to_string(root().join("deploy/scenarios/spheres.toml")).unwrap();
-    for (from, to, field) in [
-        ("delay = 0.3 ", "delay = 7.0 ", "sphere.delay"),
-        (
-            "thrust_error = 0.02 ",
-            "thrust_error = -0.1 ",
-            "sphere.thrust_error",
-        ),
-        (
-            "initial = [0.0, 0.0, 0.0, 0.008]",
-            "initial = [0.0, 0.0]",
-            "sphere.initial",
-        ),
-        (
-            "slope = [-0.0002, 0.00003]",
-            "slope = [-0.0002]",
-            "sphere.slope",
-        ),
-    ] {
+    let base = std::fs::read_to_string(root().join(scenario)).unwrap();
+    for (from, to, field) in edits {
         assert!(base.contains(from), "{from}");
         let p = dir.join("bad.toml");
         std::fs::write(&p, base.replace(from, to)).unwrap();
@@ -1501,6 +1485,32 @@ fn bad_sphere_tables_are_refused_with_the_field() {
         );
     }
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_sphere_tables_are_refused_with_the_field() {
+    refused_with_field(
+        "deploy/scenarios/spheres.toml",
+        "sphere",
+        &[
+            ("delay = 0.3 ", "delay = 7.0 ", "sphere.delay"),
+            (
+                "thrust_error = 0.02 ",
+                "thrust_error = -0.1 ",
+                "sphere.thrust_error",
+            ),
+            (
+                "initial = [0.0, 0.0, 0.0, 0.008]",
+                "initial = [0.0, 0.0]",
+                "sphere.initial",
+            ),
+            (
+                "slope = [-0.0002, 0.00003]",
+                "slope = [-0.0002]",
+                "sphere.slope",
+            ),
+        ],
+    );
 }
 
 /// Section 6.2, Figs. 6-7, 6-8: Algorithm 6.1 on unicycle rovers; from eight offsets and
@@ -1536,42 +1546,31 @@ fn sim_rover_tracking_stays_in_the_box() {
 
 #[test]
 fn bad_rover_tables_are_refused_with_the_field() {
-    let dir = std::env::temp_dir().join(format!("dmpc-cli-rover-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let base =
-        std::fs::read_to_string(root().join("deploy/scenarios/rover-tracking-unicycle.toml"))
-            .unwrap();
-    for (from, to, field) in [
-        ("delay = 0.8", "delay = 3.0", "rover.delay"),
-        (
-            "target_speed = 0.2",
-            "target_speed = 0.9",
-            "rover.target_speed",
-        ),
-        ("nudge = [20.0, 10.0]", "nudge = [20.0]", "rover.nudge"),
-        (
-            "target_start = [8.0, 0.0, 180.0]",
-            "target_start = [8.0, 0.0]",
-            "rover.target_start",
-        ),
-        (
-            "max_turn_rate_deg = 60.0",
-            "max_turn_rate_deg = -1.0",
-            "rover.max_turn_rate_deg",
-        ),
-    ] {
-        assert!(base.contains(from), "{from}");
-        let p = dir.join("bad.toml");
-        std::fs::write(&p, base.replace(from, to)).unwrap();
-        let (ok, _, err) = dmpc(&["sim", p.to_str().unwrap()]);
-        assert!(
-            !ok && err.contains(field) && err.contains("bad.toml"),
-            "{field}: {err}"
-        );
-    }
+    refused_with_field(
+        "deploy/scenarios/rover-tracking-unicycle.toml",
+        "rover",
+        &[
+            ("delay = 0.8", "delay = 3.0", "rover.delay"),
+            (
+                "target_speed = 0.2",
+                "target_speed = 0.9",
+                "rover.target_speed",
+            ),
+            ("nudge = [20.0, 10.0]", "nudge = [20.0]", "rover.nudge"),
+            (
+                "target_start = [8.0, 0.0, 180.0]",
+                "target_start = [8.0, 0.0]",
+                "rover.target_start",
+            ),
+            (
+                "max_turn_rate_deg = 60.0",
+                "max_turn_rate_deg = -1.0",
+                "rover.max_turn_rate_deg",
+            ),
+        ],
+    );
     let (ok, _, err) = dmpc(&["sim", "deploy/scenarios/rover-approach.toml", "--runs", "3"]);
     assert!(!ok && err.contains("--runs"), "{err}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// Robust feasibility of Algorithm 6.1 on the unicycles, over 60 random starts in the

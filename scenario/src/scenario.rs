@@ -275,6 +275,25 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
     })
 }
 
+/// The bound of `[constraints]` on the first output (the position the plant's referee
+/// checks): the support of Y along y1; `field` is named when it is unbounded.
+fn position_bound(cx: &Ctx, spec: &DesignSpec, field: &str) -> Result<f64, ScenarioError> {
+    let y = &spec.constraints.polytope;
+    let mut e0 = DVector::zeros(y.dim());
+    e0[0] = 1.0;
+    let b = y
+        .support(&e0)
+        .map_err(|e| cx.err("constraints", e.to_string()))?;
+    if b.is_finite() {
+        Ok(b)
+    } else {
+        Err(cx.err(
+            field,
+            "[constraints] bound no position (the first output y1)",
+        ))
+    }
+}
+
 fn build_sphere(
     cx: &Ctx,
     f: &crate::schema::SphereFile,
@@ -361,18 +380,7 @@ fn build_sphere(
         Some(c) => pair("center", c)?,
     };
     // the error box: the scenario's bound on the position output (row 0 of C)
-    let y = &spec.constraints.polytope;
-    let mut e0 = DVector::zeros(y.dim());
-    e0[0] = 1.0;
-    let half_box = y
-        .support(&e0)
-        .map_err(|e| cx.err("constraints", e.to_string()))?;
-    if !half_box.is_finite() {
-        return Err(cx.err(
-            "constraints",
-            "the Sphere needs a bound on the position output y1",
-        ));
-    }
+    let half_box = position_bound(cx, spec, "constraints")?;
     Ok(SphereSetup {
         table: mpc::spheres::AirTable {
             slope,
@@ -485,19 +493,7 @@ fn build_rover(
         }
     };
     let box_half = if f.referee_box {
-        let y = &spec.constraints.polytope;
-        let mut e0 = DVector::zeros(y.dim());
-        e0[0] = 1.0;
-        let b = y
-            .support(&e0)
-            .map_err(|e| cx.err("constraints", e.to_string()))?;
-        if !b.is_finite() {
-            return Err(cx.err(
-                "rover.referee_box",
-                "the constraints bound no position (y1)",
-            ));
-        }
-        Some(b)
+        Some(position_bound(cx, spec, "rover.referee_box")?)
     } else {
         None
     };
