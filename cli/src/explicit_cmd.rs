@@ -7,7 +7,7 @@ use crate::plot::{draw_axes, AxisText, CAPTION};
 use crate::scenario;
 use dmpc_scenario::FileKind;
 use mpc::design::RobustDesign;
-use mpc::explicit::{export, CheckReport, ExplicitLaw, ExploreSettings, PointLocation};
+use mpc::explicit::{export, CheckReport, ExplicitLaw, ExploreSettings, PointLocation, Ties};
 use mpc::problem::{Formulation, MpcProblem};
 use nalgebra::DVector;
 use plotters::prelude::*;
@@ -39,6 +39,17 @@ pub struct ExplicitArgs {
     /// Stop with an error beyond this many regions.
     #[arg(long, default_value_t = 20_000)]
     pub max_regions: usize,
+    /// Which optimal plan an LP with ties applies: `latest` (of equal-fuel plans, the
+    /// one that fires latest) or `least-norm` (the plain least Euclidean norm).
+    #[arg(long, value_enum, default_value_t = TiesArg::Latest)]
+    pub ties: TiesArg,
+}
+
+/// `--ties`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TiesArg {
+    Latest,
+    LeastNorm,
 }
 
 /// What an input of a region is, as Fig. 6-2 colours it (one-input laws).
@@ -155,6 +166,10 @@ pub fn run(a: &ExplicitArgs) -> Result<(), String> {
         MpcProblem::build_with(&design, &loaded.cost, Formulation::Condensed).map_err(err)?;
     let settings = ExploreSettings {
         max_regions: a.max_regions,
+        ties: match a.ties {
+            TiesArg::Latest => Ties::Latest,
+            TiesArg::LeastNorm => Ties::LeastNorm,
+        },
         ..ExploreSettings::default()
     };
     let started = Instant::now();

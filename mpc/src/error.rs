@@ -163,6 +163,13 @@ pub enum ExplicitError {
         /// What went wrong there.
         reason: String,
     },
+    /// The feasible set is not empty, but no full-dimensional region was found near a
+    /// feasible state.
+    #[error("no full-dimensional region found near the feasible state {point:?}: the law's regions are thinner than the tolerance there, or the solves break down (typical of large, highly degenerate LPs)")]
+    NoRegion {
+        /// The feasible state explored from.
+        point: Vec<f64>,
+    },
     /// A KKT system of a working set was singular.
     #[error("the working set {rows:?} at {point:?} gives a singular KKT system")]
     Singular {

@@ -465,7 +465,9 @@ impl<'a> Explorer<'a> {
             }
         }
         if first.is_none() {
-            return Err(MpcError::Explicit(ExplicitError::NoFeasibleState));
+            return Err(MpcError::Explicit(ExplicitError::NoRegion {
+                point: start.iter().copied().collect(),
+            }));
         }
         while let Some(ri) = self.queue.pop_front() {
             for f in 0..self.regions[ri].h.nrows() {
