@@ -78,8 +78,9 @@ impl Default for ExploreSettings {
 /// choice is the least weighted norm of the plan, unique and exact in cost either way.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Ties {
-    /// Earlier inputs weigh more (weight 4^(N−j) on u(k+j|k)): of tied plans, the one
-    /// that acts latest ("wait and see"), which fires least often in closed loop.
+    /// Earlier inputs weigh more (weight r^(N−j) on u(k+j|k), r = 4 capped so that the
+    /// spread over the horizon is at most 10³): of tied plans, the one that acts latest
+    /// ("wait and see"), which fires least often in closed loop.
     #[default]
     Latest,
     /// The plain least Euclidean norm of the whole decision vector.
@@ -91,9 +92,17 @@ impl Ties {
     pub fn weights(self, p: &ParametricProgram) -> DVector<f64> {
         let mut w = DVector::from_element(p.num_vars(), 1.0);
         if self == Ties::Latest {
+            // ratio 4 per step, but at most 10³ over the horizon: the QP's conditioning
+            // (a 4^15 spread made its rows numerically dependent at N = 15)
+            let last = p.steps.saturating_sub(1) as f64;
+            let ratio = if last > 0.0 {
+                4f64.min(1e3f64.powf(1.0 / last))
+            } else {
+                1.0
+            };
             for i in 0..(p.nu * p.steps).min(p.num_vars()) {
                 let j = i / p.nu.max(1);
-                w[i] = 4f64.powi((p.steps - 1 - j) as i32);
+                w[i] = ratio.powi((p.steps - 1 - j) as i32);
             }
         }
         w
