@@ -4,7 +4,7 @@
 
 use crate::common::design_error;
 use crate::plot::{draw_axes, AxisText, CAPTION};
-use crate::scenario;
+use crate::scenario::{self, ScenarioError};
 use dmpc_scenario::FileKind;
 use mpc::design::RobustDesign;
 use mpc::explicit::{export, CheckReport, ExplicitLaw, ExploreSettings, PointLocation, Ties};
@@ -146,6 +146,23 @@ fn online_us(
     Ok(times.get(times.len() / 2).copied().unwrap_or(f64::NAN))
 }
 
+/// The explicit law of a loaded single-system scenario, and the problem it solves (the
+/// condensed one: its variables are the inputs and one-norm slacks). Design errors name
+/// the file as design errors; the exploration's errors name it with their own text.
+pub(crate) fn scenario_law(
+    loaded: &scenario::Loaded,
+    settings: &ExploreSettings,
+) -> Result<(MpcProblem, ExplicitLaw), ScenarioError> {
+    let design = RobustDesign::new(&loaded.spec).map_err(|e| design_error(&loaded.file, e))?;
+    let problem = MpcProblem::build_with(&design, &loaded.cost, Formulation::Condensed)
+        .map_err(|e| design_error(&loaded.file, e))?;
+    let law = ExplicitLaw::compute(&problem, settings).map_err(|e| ScenarioError::Explicit {
+        file: loaded.file.clone(),
+        reason: e.to_string(),
+    })?;
+    Ok((problem, law))
+}
+
 pub fn run(a: &ExplicitArgs) -> Result<(), String> {
     let path = &a.scenario;
     let text = scenario::read(path).map_err(|e| e.to_string())?;
@@ -159,11 +176,6 @@ pub fn run(a: &ExplicitArgs) -> Result<(), String> {
     if a.samples == 0 {
         return Err("--samples must be at least 1".into());
     }
-    let err = |e: mpc::MpcError| design_error(path, e).to_string();
-    let design = RobustDesign::new(&loaded.spec).map_err(err)?;
-    // the condensed problem: its variables are the inputs (and one-norm slacks)
-    let problem =
-        MpcProblem::build_with(&design, &loaded.cost, Formulation::Condensed).map_err(err)?;
     let settings = ExploreSettings {
         max_regions: a.max_regions,
         ties: match a.ties {
@@ -173,8 +185,7 @@ pub fn run(a: &ExplicitArgs) -> Result<(), String> {
         ..ExploreSettings::default()
     };
     let started = Instant::now();
-    let law = ExplicitLaw::compute(&problem, &settings)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let (problem, law) = scenario_law(&loaded, &settings).map_err(|e| e.to_string())?;
     let compute_ms = started.elapsed().as_secs_f64() * 1e3;
     let check = law
         .check(&problem, a.samples, 1)
@@ -208,7 +219,7 @@ pub fn run(a: &ExplicitArgs) -> Result<(), String> {
         .enumerate()
         .filter_map(|(r, _)| {
             let (f, g) = law.input_map(r);
-            (f.row(0).amax() == 0.0 || f.row(0).amax() < 1e-12).then_some(g[0].abs())
+            (f.row(0).amax() < 1e-12).then_some(g[0].abs())
         })
         .fold(0.0, f64::max);
     let kinds = if law.nu() == 1 {
@@ -378,13 +389,7 @@ fn plot(
         )
         .map_err(e)?;
     let (left, right) = root.split_horizontally(760);
-    let label = |i: usize| {
-        sc.plot
-            .labels
-            .get(i)
-            .cloned()
-            .unwrap_or_else(|| format!("x{}", i + 1))
-    };
+    let label = |i: usize| crate::plot::state_label(sc, i);
     let pad = |lo: f64, hi: f64| (lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo));
     let (x0, x1) = pad(law.lower[0], law.upper[0]);
     let (y0, y1) = pad(law.lower[1], law.upper[1]);

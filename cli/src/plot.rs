@@ -51,6 +51,15 @@ pub(crate) fn draw_axes<DB: DrawingBackend>(
     mesh.draw().map_err(|e| e.to_string())
 }
 
+/// The name of state `i` on plots: the scenario's `[plot] labels`, else `x{i+1}`.
+pub(crate) fn state_label(sc: &Scenario, i: usize) -> String {
+    sc.plot
+        .labels
+        .get(i)
+        .cloned()
+        .unwrap_or_else(|| format!("x{}", i + 1))
+}
+
 /// A tick label without a trailing ".0" (whole steps, round positions).
 pub(crate) fn tick(v: &f64) -> String {
     if *v == 0.0 {
@@ -102,13 +111,7 @@ pub fn write(
     let (right, fuel_area) = rest.split_horizontally(560);
     let hs = sc.plot.history_state;
     let [px, py] = sc.plot.phase;
-    let label = |i: usize| {
-        sc.plot
-            .labels
-            .get(i)
-            .cloned()
-            .unwrap_or_else(|| format!("x{}", i + 1))
-    };
+    let label = |i: usize| state_label(sc, i);
 
     // history
     let steps = runs.iter().map(|r| r.steps.len()).max().unwrap_or(1).max(1);

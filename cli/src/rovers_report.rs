@@ -26,10 +26,7 @@ pub fn sim(
 ) -> Result<(), ScenarioError> {
     let rv = loaded.rover.as_ref().expect("a [rover] scenario");
     let file = &loaded.file;
-    let err = |e: mpc::MpcError| ScenarioError::Design {
-        file: file.clone(),
-        reason: e.to_string(),
-    };
+    let err = |e: mpc::MpcError| crate::common::design_error(file, e);
     let design = Arc::new(RobustDesign::new(&loaded.spec).map_err(err)?);
     let options = ControllerOptions {
         solver: loaded.solver_settings(),
@@ -137,6 +134,24 @@ pub fn sim(
     Ok(())
 }
 
+/// The axes of one small panel: five ticks a side, small labels.
+fn small_mesh<DB: DrawingBackend>(
+    c: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+) -> Result<(), String> {
+    c.configure_mesh()
+        .x_labels(5)
+        .y_labels(5)
+        .label_style(("sans-serif", 13))
+        .x_label_formatter(&crate::plot::tick)
+        .y_label_formatter(&crate::plot::tick)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 /// Figs. 6-7/6-9 (absolute paths: chaser •, target ×) above Figs. 6-8/6-10 (relative
 /// position in the target frame: x solid, y dashed), one column per run, four per row.
 fn write_plot(path: &Path, loaded: &Loaded, runs: &[ChaserRun], mode: &str) -> Result<(), String> {
@@ -172,14 +187,7 @@ fn write_plot(path: &Path, loaded: &Loaded, runs: &[ChaserRun], mode: &str) -> R
             .y_label_area_size(40)
             .build_cartesian_2d(x0 - 0.2..x1 + 0.2, cy - half..cy + half)
             .map_err(|e| e.to_string())?;
-        c.configure_mesh()
-            .x_labels(5)
-            .y_labels(5)
-            .label_style(("sans-serif", 13))
-            .x_label_formatter(&crate::plot::tick)
-            .y_label_formatter(&crate::plot::tick)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        small_mesh(&mut c)?;
         let every = (run.times.len() / 30).max(1);
         c.draw_series(
             run.target
@@ -196,23 +204,14 @@ fn write_plot(path: &Path, loaded: &Loaded, runs: &[ChaserRun], mode: &str) -> R
         )
         .map_err(|e| e.to_string())?;
         let t_end = run.times.last().copied().unwrap_or(1.0);
-        let lim = bound
-            .map(|b| b * 1.0)
-            .unwrap_or(1.0f64.max(run.max_offset() * 1.1));
+        let lim = bound.unwrap_or(1.0f64.max(run.max_offset() * 1.1));
         let mut c = ChartBuilder::on(&bottom)
             .margin(8)
             .x_label_area_size(28)
             .y_label_area_size(40)
             .build_cartesian_2d(0.0..t_end, -lim..lim)
             .map_err(|e| e.to_string())?;
-        c.configure_mesh()
-            .x_labels(5)
-            .y_labels(5)
-            .label_style(("sans-serif", 13))
-            .x_label_formatter(&crate::plot::tick)
-            .y_label_formatter(&crate::plot::tick)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        small_mesh(&mut c)?;
         c.draw_series(std::iter::once(PathElement::new(
             run.times
                 .iter()

@@ -3,9 +3,7 @@
 
 use crate::plot::{draw_axes, AxisText, CAPTION};
 use crate::scenario::{Loaded, ScenarioError};
-use mpc::design::RobustDesign;
-use mpc::explicit::{ExplicitLaw, ExploreSettings, PointLocation};
-use mpc::problem::{Formulation, MpcProblem};
+use mpc::explicit::{ExploreSettings, PointLocation};
 use mpc::spheres::{simulate_sphere, SphereRun};
 use plotters::prelude::*;
 use rayon::prelude::*;
@@ -23,20 +21,13 @@ pub fn sim(
 ) -> Result<(), ScenarioError> {
     let setup = loaded.sphere.as_ref().expect("a [sphere] scenario");
     let file = &loaded.file;
-    let err = |e: mpc::MpcError| ScenarioError::Design {
-        file: file.clone(),
-        reason: e.to_string(),
-    };
-    let design = RobustDesign::new(&loaded.spec).map_err(err)?;
-    let problem =
-        MpcProblem::build_with(&design, &loaded.cost, Formulation::Condensed).map_err(err)?;
-    let law = ExplicitLaw::compute(&problem, &ExploreSettings::default()).map_err(err)?;
+    let (_, law) = crate::explicit_cmd::scenario_law(loaded, &ExploreSettings::default())?;
     let tree = PointLocation::new(&law);
     let duration = match steps {
         Some(s) => s as f64 * setup.table.dt,
         None => setup.duration,
     };
-    let sys = &design.system;
+    let sys = &loaded.spec.system;
     let results: Vec<SphereRun> = (0..runs)
         .into_par_iter()
         .map(|r| {

@@ -20,4 +20,7 @@ pub enum ScenarioError {
     },
     #[error("{file}: the design is not admissible: {reason}")]
     Design { file: PathBuf, reason: String },
+    /// The explicit (multi-parametric) solution of the scenario's MPC failed.
+    #[error("{file}: {reason}")]
+    Explicit { file: PathBuf, reason: String },
 }

@@ -231,7 +231,7 @@ pub(crate) fn region_at(
     radius_tol: f64,
     ties: &DVector<f64>,
 ) -> Result<AtPoint> {
-    if p.theta_rows.nrows() > 0 && (&p.theta_rows * theta - &p.theta_offsets).max() > 0.0 {
+    if !p.theta_rows_hold(theta) {
         return Ok(AtPoint::Infeasible);
     }
     if !p.is_lp() {

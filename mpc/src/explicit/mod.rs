@@ -67,7 +67,7 @@ pub const CHECK_TOL: f64 = 1e-9;
 
 /// True when the program has a feasible z at `theta`.
 pub fn feasible_at(p: &ParametricProgram, theta: &DVector<f64>) -> Result<bool> {
-    if p.theta_rows.nrows() > 0 && (&p.theta_rows * theta - &p.theta_offsets).max() > 0.0 {
+    if !p.theta_rows_hold(theta) {
         return Ok(false);
     }
     let zero = vec![0.0; p.num_vars()];

@@ -78,6 +78,12 @@ impl ParametricProgram {
     pub fn objective(&self, theta: &DVector<f64>, z: &DVector<f64>) -> f64 {
         0.5 * z.dot(&(&self.h * z)) + self.linear_cost(theta).dot(z)
     }
+    /// True when `θ` satisfies the rows on θ alone (`S₀ θ ≤ s₀`, exactly).
+    pub fn theta_rows_hold(&self, theta: &DVector<f64>) -> bool {
+        self.theta_rows.nrows() == 0
+            || (&self.theta_rows * theta - &self.theta_offsets).max() <= 0.0
+    }
+
     /// Largest violation of the constraints by `z` at `θ` (≤ 0 when all hold; equalities
     /// count by their absolute residual).
     pub fn violation(&self, theta: &DVector<f64>, z: &DVector<f64>) -> f64 {
