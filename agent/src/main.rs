@@ -494,7 +494,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                     k,
                     p,
                     SOURCE_AGENT,
-                    kind.first_input(&held.plan),
+                    &kind.command(k as usize, p, &held),
                     kind.leaves(&held.plan),
                 )?;
                 notify(&ports.plant, EVENT_COMMAND)?;
@@ -672,7 +672,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
             woke_ns,
             solve_ns: solved.solve_time.as_nanos() as u64,
         };
-        let u0 = kind.first_input(&held.plan);
+        let u0 = kind.command(k as usize, p, &held);
         // the command first: a plan the coordinator accepts always has its command sent
         // (none for an infeasible subproblem: the run stops, and the stale plan's first
         // input must not act)
@@ -682,7 +682,7 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 k,
                 p,
                 SOURCE_AGENT,
-                u0,
+                &u0,
                 kind.leaves(&held.plan),
             )?;
         }

@@ -116,6 +116,18 @@ fn run_one(
     mode: mpc::sets::SampleMode,
     seed: u64,
 ) -> mpc::Result<UavTeamRun> {
+    if let Some(r) = &loaded.rovers {
+        // [rovers]: Algorithm 6.2 on unicycle rovers (with [run.timing])
+        return r.simulate(
+            d,
+            steps,
+            mode,
+            seed,
+            loaded.first,
+            loaded.settings,
+            &loaded.goal_changes,
+        );
+    }
     if d.delays.is_some() {
         // [run.timing]: Algorithm 4.2, decentralized (`method_of` refuses centralized)
         return mpc::team_kind::uav_delayed::simulate_delayed_uav_team(
@@ -171,16 +183,20 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         seed,
         mode,
     } = a.resolve(s.runs, s.max_steps, s.seed, s.disturbance)?;
+    // random starts (Section 6.3's rovers): every run is its own placement
+    let placements = match loaded.scenario.uav_team.start_region {
+        Some(_) => (0..runs)
+            .map(|i| {
+                let base = loaded.scenario.uav_team.instance_seed;
+                load(&a.scenario, text, None, Some(base + i as u64))
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+        None => Vec::new(),
+    };
     let results: Vec<UavTeamRun> = (0..runs)
         .map(|i| {
-            run_one(
-                &loaded,
-                &d,
-                method,
-                steps,
-                mode,
-                mpc::simulate::run_seed(seed, i),
-            )
+            let (l, d) = placements.get(i).map_or((&loaded, &d), |(l, d)| (l, d));
+            run_one(l, d, method, steps, mode, mpc::simulate::run_seed(seed, i))
         })
         .collect::<mpc::Result<_>>()
         .map_err(|e| design_error(&a.scenario, e))?;
@@ -202,7 +218,12 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
     });
     if let Some(path) = &a.plot {
-        write_paths(path, &loaded, &results[0]).map_err(|e| plot_error(path, e))?;
+        if placements.is_empty() {
+            write_paths(path, &loaded, &results[0])
+        } else {
+            write_panels(path, &placements, &results)
+        }
+        .map_err(|e| plot_error(path, e))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
@@ -354,6 +375,25 @@ fn write_paths(path: &Path, loaded: &UavLoaded, run: &UavTeamRun) -> Plot {
         loaded.scenario.name
     );
     crate::plot::draw_uav_paths(&root, &figure(title, loaded, run), true)?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Figs. 6-12 and 6-13: one panel per run, (a), (b), …
+fn write_panels(path: &Path, placed: &[(UavLoaded, UavTeamDesign)], runs: &[UavTeamRun]) -> Plot {
+    let cols = runs.len().clamp(1, 4);
+    let rows = runs.len().div_ceil(cols).max(1);
+    let root = SVGBackend::new(path, (360 * cols as u32, 360 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let letters = "abcdefghijklmnopqrstuvwxyz";
+    for (i, (area, ((loaded, _), run))) in root
+        .split_evenly((rows, cols))
+        .iter()
+        .zip(placed.iter().zip(runs))
+        .enumerate()
+    {
+        let tag = letters.chars().nth(i % 26).unwrap_or('?');
+        crate::plot::draw_uav_paths(area, &figure(format!("({tag})"), loaded, run), false)?;
+    }
     root.present().map_err(|e| e.to_string())
 }
 

@@ -472,7 +472,7 @@ impl<K: TeamKind> Coordinator<K> {
             k,
             q,
             SOURCE_COORDINATOR,
-            self.kind.first_input(&held.plan),
+            &self.kind.command(k as usize, q, &held),
             self.kind.leaves(&held.plan),
         )?;
         self.kind.adopted(k as usize, q, &held.plan);

@@ -172,8 +172,109 @@ fn relative_from(setup: &ChaserSetup, p: [f64; 2], v: [f64; 2], target: &Unicycl
     ]
 }
 
+/// Algorithm 6.1 step 6: the (speed, turn-rate) command that makes a unicycle moving at
+/// velocity `v` follow the double integrator's acceleration `a` over a step `dt`:
+/// `V = ‖v‖ + (dt/2) e₁·a`, `Ω = e₂·a / V` (module docs), unclipped. `e₁` is along `v`, or
+/// along `heading` when `v` is (nearly) zero; a speed under 1 mm/s gets no turn.
+pub fn steer(v: [f64; 2], heading: f64, a: [f64; 2], dt: f64) -> [f64; 2] {
+    let (speed, e1, e2) = frame(v, heading);
+    let v_cmd = speed + 0.5 * dt * dot(e1, a);
+    let w_cmd = if v_cmd > 1e-3 {
+        dot(e2, a) / v_cmd
+    } else {
+        0.0
+    };
+    [v_cmd, w_cmd]
+}
+
+/// The inverse of [`steer`]: the acceleration a (speed, turn-rate) command stands for,
+/// from the velocity `v` it was converted at: `a = (2/dt)(V − ‖v‖) e₁ + Ω V e₂`.
+pub fn acceleration_of(v: [f64; 2], heading: f64, command: [f64; 2], dt: f64) -> [f64; 2] {
+    let (speed, e1, e2) = frame(v, heading);
+    let along = 2.0 / dt * (command[0] - speed);
+    let across = command[1] * command[0];
+    [
+        along * e1[0] + across * e2[0],
+        along * e1[1] + across * e2[1],
+    ]
+}
+
+/// Speed and the frame `(e₁, e₂)` of a velocity; along `heading` below 1 µm/s.
+fn frame(v: [f64; 2], heading: f64) -> (f64, [f64; 2], [f64; 2]) {
+    let speed = v[0].hypot(v[1]);
+    let e1 = if speed > 1e-6 {
+        [v[0] / speed, v[1] / speed]
+    } else {
+        [heading.cos(), heading.sin()]
+    };
+    (speed, e1, [-e1[1], e1[0]])
+}
+
+/// Section 6.3's rover team, on the planners' side: Algorithm 6.1's conversion of every
+/// command, and the estimate over each rover's delay by the unicycle it is (Algorithm
+/// 6.2 steps 4 and 6(a)). The plans stay the point-mass plans of Section 4.6.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamSteering {
+    /// Δt, the step (s).
+    pub dt: f64,
+    /// Per rover: `D_p`, from its measurement to its command's effect (s).
+    pub delay: Vec<f64>,
+    /// How fast a rover's speed follows its command (m/s²).
+    pub speed_rate: f64,
+    /// Algorithm 6.2 step 1: the rovers start stationary while the plans assume their
+    /// default velocities, so the first speed command makes up the position.
+    pub stationary_start: bool,
+}
+
+impl TeamSteering {
+    /// Rover p's (speed, turn-rate) command at step k for the acceleration `u0` of a plan
+    /// made from `from` (its estimate at the application instant), by [`steer`]. At step 0
+    /// of a stationary start the speed is raised so that the rover, standing `D_p ‖v‖`
+    /// behind the plan's start and speeding up at `speed_rate`, covers the plan's first
+    /// step: `V T − V²/(2 ṡ) = (‖v‖ + (T/2) e₁·u) T + D_p ‖v‖`.
+    pub fn command(&self, k: usize, p: usize, from: &[f64], u0: &[f64]) -> [f64; 2] {
+        let v = [from[2], from[3]];
+        let heading = v[1].atan2(v[0]);
+        let [mut speed, turn] = steer(v, heading, [u0[0], u0[1]], self.dt);
+        if k == 0 && self.stationary_start {
+            let (t, r) = (self.dt, self.speed_rate);
+            let distance = speed * t + self.delay.get(p).copied().unwrap_or(0.0) * v[0].hypot(v[1]);
+            let disc = r * r * t * t - 2.0 * r * distance;
+            speed = if disc > 0.0 { r * t - disc.sqrt() } else { r * t };
+        }
+        [speed, turn]
+    }
+
+    /// The estimate (4.14) of a rover: its measurement `z = (r, v)` driven over `D_p` as a
+    /// unicycle at the measured speed and the turn rate in force (`command = (V, Ω)`).
+    pub fn estimate(&self, p: usize, z: &[f64], command: &[f64]) -> [f64; 4] {
+        let d = self.delay.get(p).copied().unwrap_or(0.0);
+        let speed = z[2].hypot(z[3]);
+        let psi = z[3].atan2(z[2]);
+        let w = command.get(1).copied().unwrap_or(0.0);
+        let end = psi + w * d;
+        // the arc's chord; its straight limit below 1e-9 rad of turn
+        let (dx, dy) = if (w * d).abs() > 1e-9 {
+            (
+                speed / w * (end.sin() - psi.sin()),
+                speed / w * (psi.cos() - end.cos()),
+            )
+        } else {
+            (speed * d * psi.cos(), speed * d * psi.sin())
+        };
+        [z[0] + dx, z[1] + dy, speed * end.cos(), speed * end.sin()]
+    }
+
+    /// The acceleration a command in force stands for at the estimate `x` it was
+    /// converted at ([`acceleration_of`]): for the model's prediction of the next estimate.
+    pub fn acceleration(&self, x: &[f64], command: &[f64]) -> [f64; 2] {
+        let v = [x[2], x[3]];
+        acceleration_of(v, v[1].atan2(v[0]), [command[0], command[1]], self.dt)
+    }
+}
+
 /// Moves a rover for `h` seconds toward its (speed, turn-rate) command.
-fn drive(r: &mut Unicycle, command: [f64; 2], limits: &RoverLimits, h: f64) {
+pub fn drive(r: &mut Unicycle, command: [f64; 2], limits: &RoverLimits, h: f64) {
     let dv = (command[0] - r.speed).clamp(-limits.max_speed_rate * h, limits.max_speed_rate * h);
     let v0 = r.speed;
     r.speed = (r.speed + dv).clamp(0.0, limits.max_speed);
@@ -262,22 +363,8 @@ pub fn simulate_chaser(
             vt_seen[0] + xp[2] * e1[0] + xp[3] * e2[0],
             vt_seen[1] + xp[2] * e1[1] + xp[3] * e2[1],
         ];
-        let speed_c = vcp[0].hypot(vcp[1]);
-        let (c1, c2) = if speed_c > 1e-6 {
-            (
-                [vcp[0] / speed_c, vcp[1] / speed_c],
-                [-vcp[1] / speed_c, vcp[0] / speed_c],
-            )
-        } else {
-            (chaser.e1(), chaser.e2())
-        };
         let a = [u[0] * e1[0] + u[1] * e2[0], u[0] * e1[1] + u[1] * e2[1]];
-        let v_cmd = speed_c + 0.5 * setup.dt * dot(c1, a);
-        let w_cmd = if v_cmd > 1e-3 {
-            dot(c2, a) / v_cmd
-        } else {
-            0.0
-        };
+        let [v_cmd, w_cmd] = steer(vcp, chaser.heading, a, setup.dt);
         let clipped = [
             v_cmd.clamp(0.0, setup.limits.max_speed),
             w_cmd.clamp(-setup.limits.max_turn_rate, setup.limits.max_turn_rate),

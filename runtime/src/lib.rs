@@ -128,6 +128,11 @@ pub struct RunFlags {
     /// else the larger of 1 s and 2 × deadline × agents).
     #[arg(long)]
     pub coordinator_timeout_ms: Option<f64>,
+    /// Realtime clock: run the model this many times faster than wall time (the period,
+    /// the deadline and the measurement offsets of `[run]` are divided by it; model
+    /// times, hence the design, do not change). E.g. 100 for Section 6.3's 6 s rover steps.
+    #[arg(long)]
+    pub time_scale: Option<f64>,
 }
 
 impl RunFlags {
@@ -142,6 +147,7 @@ impl RunFlags {
             pace_ms: self.pace_ms,
             coordinator_timeout_ms: self.coordinator_timeout_ms,
             solver: self.solver,
+            time_scale: self.time_scale,
         }
     }
     /// The same flags as command-line arguments (for the processes a launcher starts).
@@ -158,6 +164,7 @@ impl RunFlags {
         opt("--steps", self.steps.map(|v| v.to_string()));
         opt("--seed", self.seed.map(|v| v.to_string()));
         opt("--deadline-ms", self.deadline_ms.map(|v| v.to_string()));
+        opt("--time-scale", self.time_scale.map(|v| v.to_string()));
         opt("--pace-ms", self.pace_ms.map(|v| v.to_string()));
         opt("--solver", self.solver.map(|v| v.to_string()));
         opt(
@@ -274,7 +281,11 @@ pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
             v.run(kind, &t.run, sizes)
         }
         TeamRun::Uav(u) => {
-            let kind = UavTeam::new(u.design()?, u.goal_changes.clone(), u.first, u.settings);
+            let (design, changes) = (u.design()?, u.goal_changes.clone());
+            let kind = match &u.rovers {
+                Some(r) => r.planners(design, changes, u.first, u.settings),
+                None => UavTeam::new(design, changes, u.first, u.settings),
+            };
             v.run(kind, &u.run, sizes)
         }
     }
@@ -296,6 +307,10 @@ pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
         }
         TeamRun::Uav(u) => {
             let design = u.design()?;
+            if let Some(r) = &u.rovers {
+                let world = r.plant(design, u.goal_changes.clone(), u.scenario.sim.disturbance)?;
+                return v.run(world, &u.run, sizes);
+            }
             if design.delays.is_some() {
                 let world = TrueDelayedUavs::new(
                     design,

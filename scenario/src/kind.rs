@@ -126,6 +126,8 @@ pub struct RunOverrides {
     pub coordinator_timeout_ms: Option<f64>,
     /// The subproblems' solver (QP teams only).
     pub solver: Option<mpc::solver::SolverKind>,
+    /// Realtime clock: model time runs this many times faster than wall time.
+    pub time_scale: Option<f64>,
 }
 
 /// Loads a team scenario for the runtime with the overrides applied; the error names the
@@ -169,6 +171,21 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
     }
     if let Some(s) = o.seed {
         run.seed = s;
+    }
+    if let Some(s) = o.time_scale {
+        // the offsets of [run.timing] were read into model time with dt / period_ms,
+        // so dividing the wall durations leaves the design unchanged
+        if !(s.is_finite() && (1e-3..=1e6).contains(&s)) {
+            return Err(flag(
+                "--time-scale",
+                format!("must be a factor in [0.001, 1e6], got {s}"),
+            ));
+        }
+        run.period_ms /= s;
+        run.deadline_ms /= s;
+        if let Some(t) = run.coordinator_timeout_ms.as_mut() {
+            *t /= s;
+        }
     }
     if let Some(d) = o.deadline_ms {
         check_duration(d, false, MAX_DURATION_MS).map_err(|r| flag("--deadline-ms", r))?;

@@ -7,6 +7,8 @@ use crate::scenario::{Ctx, ScenarioError};
 use crate::team_scenario::{run_settings, RunFile, RunSettings};
 use crate::vh_scenario::VehicleFile;
 use mpc::milp::MilpSettings;
+use mpc::rovers::{RoverLimits, TeamSteering};
+use mpc::team_kind::rover_team::{RoverTeam, UnicycleMotion};
 use mpc::sets::SampleMode;
 use mpc::uav::PointMass;
 use mpc::uav_team::{
@@ -33,6 +35,31 @@ pub struct UavScenario {
     /// Settings of the distributed runtime (`dmpc run`: one process per UAV).
     #[serde(default)]
     pub run: RunFile,
+    /// The candidate policy of every vehicle's design (default: nilpotent).
+    pub policy: Option<crate::schema::PolicyFile>,
+    /// Section 6.3: the vehicles are unicycle rovers steered by Algorithm 6.1's
+    /// conversion.
+    pub rovers: Option<RoversFile>,
+}
+
+/// `[rovers]`: the team's vehicles are unicycle rovers (thesis Section 6.3). The planners
+/// keep the point-mass model of `[vehicle]`; each command is converted to a speed and a
+/// turn rate (Algorithm 6.1 step 6) and the plant drives unicycles.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoversFile {
+    /// The rovers' turn-rate limit (deg/s).
+    pub max_turn_rate_deg: f64,
+    /// The rovers' speed limit (m/s); default `[vehicle] max_speed`.
+    pub max_speed: Option<f64>,
+    /// How fast a rover's speed follows its command (m/s²).
+    pub max_speed_rate: f64,
+    /// Wheel slip: each step a rover's speed is off its command by up to this fraction.
+    #[serde(default)]
+    pub speed_error: f64,
+    /// Each step a rover's turn rate is off its command by up to this much (deg/s).
+    #[serde(default)]
+    pub turn_error_deg: f64,
 }
 
 /// `[uav_team]`.
@@ -56,6 +83,15 @@ pub struct UavTeamFile {
     /// Or explicit start states `(x, y, vx, vy)` and goals `(x, y)`.
     pub starts: Option<Vec<Vec<f64>>>,
     pub goals: Option<Vec<Vec<f64>>>,
+    /// Or random starts in `[x_min, x_max, y_min, y_max]` (from `instance_seed`) for
+    /// the explicit `goals`, heading for them at `start_speed`: Section 6.3's rovers.
+    pub start_region: Option<[f64; 4]>,
+    /// The least distance between random starts, and from a start to any goal (m;
+    /// default 1.5).
+    pub start_gap: Option<f64>,
+    /// The prediction-error box W as stated, half-widths (position, velocity) per axis,
+    /// instead of the one derived from `disturbance` (Section 6.3: [0.2, 0.04]).
+    pub prediction_error: Option<Vec<f64>>,
 }
 
 fn half() -> f64 {
@@ -116,6 +152,8 @@ pub struct UavLoaded {
     /// `[run.timing]`: each UAV measured and commanded at its own offsets (Algorithm 4.2,
     /// [`mpc::uav_team::delays`]), in model time.
     pub timing: Option<UavTiming>,
+    /// `[rovers]`: the vehicles are unicycle rovers (Section 6.3).
+    pub rovers: Option<RoverTeam>,
 }
 
 impl UavLoaded {
@@ -166,7 +204,39 @@ pub fn parse(
         max_force: sc.vehicle.max_force,
         sides: sc.vehicle.sides,
     };
+    if t.start_region.is_some() && t.starts.is_some() {
+        return Err(cx.err(
+            "uav_team.start_region",
+            "give explicit starts or a start region, not both",
+        ));
+    }
     let (starts, goals) = match (&t.starts, &t.goals) {
+        (None, Some(g)) if t.start_region.is_some() => {
+            let region = t.start_region.expect("checked");
+            let gap = t.start_gap.unwrap_or(1.5);
+            if !(gap.is_finite() && gap >= 0.0) {
+                return Err(cx.err("uav_team.start_gap", "must be finite and >= 0"));
+            }
+            if !(t.start_speed.is_finite() && t.start_speed >= 0.0) {
+                return Err(cx.err("uav_team.start_speed", "must be finite and >= 0"));
+            }
+            if g.len() != n || g.iter().any(|b| b.len() != 2 || b.iter().any(|v| !v.is_finite())) {
+                return Err(cx.err(
+                    "uav_team.goals",
+                    format!("need count = {n} goals (x, y), all finite; got {}", g.len()),
+                ));
+            }
+            let goals: Vec<[f64; 2]> = g.iter().map(|b| [b[0], b[1]]).collect();
+            let starts = mpc::uav_team::random_starts(
+                &goals,
+                region,
+                t.start_speed,
+                gap,
+                instance_seed.unwrap_or(t.instance_seed),
+            )
+            .map_err(|e| cx.err("uav_team.start_region", e.to_string()))?;
+            (starts, goals)
+        }
         (None, None) => {
             if !(t.start_speed.is_finite() && t.start_speed >= 0.0) {
                 return Err(cx.err("uav_team.start_speed", "must be finite and >= 0"));
@@ -211,6 +281,22 @@ pub fn parse(
             ))
         }
     };
+    let prediction_error = match &t.prediction_error {
+        None => None,
+        Some(v) if v.len() == 2 && v.iter().all(|x| x.is_finite() && *x >= 0.0) => {
+            Some([v[0], v[1]])
+        }
+        Some(_) => {
+            return Err(cx.err(
+                "uav_team.prediction_error",
+                "needs 2 finite half-widths >= 0 (position, velocity; each axis)",
+            ))
+        }
+    };
+    let policy = match &sc.policy {
+        None => mpc::policy::PolicySpec::Nilpotent,
+        Some(p) => crate::builders::build_policy(&cx, p, 4, 2)?,
+    };
     let spec = UavTeamSpec {
         vehicle,
         disturbance: t.disturbance,
@@ -220,6 +306,8 @@ pub fn parse(
         separation: t.separation,
         plan_separation: t.plan_separation,
         horizon: sc.horizon,
+        policy,
+        prediction_error,
     };
     let mut goal_changes = Vec::new();
     for (k, g) in sc.goal_change.iter().enumerate() {
@@ -265,9 +353,14 @@ pub fn parse(
             "UAV teams plan in index order among the UAVs still flying; reorders are for [masses] teams",
         ));
     }
+    let rovers = match &sc.rovers {
+        None => None,
+        Some(r) => Some(rover_team(&cx, r, &sc, timing.as_ref())?),
+    };
     Ok(UavLoaded {
         run,
         timing,
+        rovers,
         file: path.to_path_buf(),
         scenario: sc,
         spec,
@@ -275,6 +368,62 @@ pub fn parse(
         first,
         settings,
     })
+}
+
+/// `[rovers]`: the rovers' limits and slip, and the planners' steering (Algorithm 6.1
+/// step 6 with each rover's delay from `[run.timing]`, which a rover team needs).
+fn rover_team(
+    cx: &Ctx,
+    r: &RoversFile,
+    sc: &UavScenario,
+    timing: Option<&UavTiming>,
+) -> Result<RoverTeam, ScenarioError> {
+    let timing = timing.ok_or_else(|| {
+        cx.err(
+            "rovers",
+            "a rover team needs [run.timing] (Section 6.3: each rover's measurement delay)",
+        )
+    })?;
+    let max_speed = r.max_speed.unwrap_or(sc.vehicle.max_speed);
+    for (field, v, strict) in [
+        ("rovers.max_turn_rate_deg", r.max_turn_rate_deg, true),
+        ("rovers.max_speed", max_speed, true),
+        ("rovers.max_speed_rate", r.max_speed_rate, true),
+        ("rovers.speed_error", r.speed_error, false),
+        ("rovers.turn_error_deg", r.turn_error_deg, false),
+    ] {
+        if !(v.is_finite() && (v > 0.0 || (!strict && v == 0.0))) {
+            let need = if strict { "> 0" } else { ">= 0" };
+            return Err(cx.err(field, format!("must be finite and {need}, got {v}")));
+        }
+    }
+    if r.speed_error >= 1.0 {
+        return Err(cx.err(
+            "rovers.speed_error",
+            format!("is a fraction of the command, below 1; got {}", r.speed_error),
+        ));
+    }
+    let motion = UnicycleMotion {
+        limits: RoverLimits {
+            max_speed,
+            max_turn_rate: r.max_turn_rate_deg.to_radians(),
+            max_speed_rate: r.max_speed_rate,
+        },
+        speed_error: r.speed_error,
+        turn_error: r.turn_error_deg.to_radians(),
+    };
+    let steering = TeamSteering {
+        dt: sc.vehicle.dt,
+        delay: timing
+            .apply
+            .iter()
+            .zip(&timing.measure)
+            .map(|(a, m)| a - m)
+            .collect(),
+        speed_rate: r.max_speed_rate,
+        stationary_start: true,
+    };
+    Ok(RoverTeam { motion, steering })
 }
 
 /// The realtime clock's layout for a UAV team without `[run.timing]`: the token passes

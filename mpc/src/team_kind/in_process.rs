@@ -176,7 +176,7 @@ pub fn run_without_coordinator<K: TeamKind, T: TrueTeam>(
             commands[p] = held[p]
                 .as_ref()
                 .filter(|_| order.contains(&p))
-                .map(|h| (kind.first_input(&h.plan).clone(), kind.leaves(&h.plan)));
+                .map(|h| (kind.command(k, p, h), kind.leaves(&h.plan)));
         }
     }
     run.digest = digest.hex();

@@ -21,6 +21,7 @@
 pub mod in_process;
 pub mod masses;
 pub mod uav;
+pub mod rover_team;
 pub mod uav_delayed;
 
 pub use in_process::{run_in_process, run_without_coordinator, KindRun};
@@ -341,8 +342,14 @@ pub trait TeamKind: Sized {
 
     /// What the others read of p's plan.
     fn share(&self, p: usize, plan: &Self::Plan) -> Self::Shared;
-    /// The first input u_p(k|k) of a plan: the command.
+    /// The first input u_p(k|k) of a plan.
     fn first_input<'a>(&self, plan: &'a Self::Plan) -> &'a DVector<f64>;
+    /// The command subsystem p sends the plant at step k for its accepted plan: the first
+    /// input, or what the vehicle takes instead (Section 6.3's rovers: a speed and a turn
+    /// rate converted from it, Algorithm 6.1 step 6).
+    fn command(&self, _k: usize, _p: usize, held: &Held<Self::Plan>) -> DVector<f64> {
+        self.first_input(&held.plan).clone()
+    }
     /// The plan in flat form; `from` is the state it was made from.
     fn encode(&self, p: usize, plan: &Self::Plan, from: &DVector<f64>) -> PlanRecord;
     /// p's plan from its flat form (the same numbers the sender had).

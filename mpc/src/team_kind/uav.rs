@@ -35,6 +35,8 @@ pub struct UavTeam {
     arrived_at: Vec<Option<usize>>,
     /// With delays: the step from which a UAV whose plan arrived has left.
     left_from: Vec<Option<usize>>,
+    /// Section 6.3: the vehicles are rovers, commanded in speed and turn rate.
+    steering: Option<crate::rovers::TeamSteering>,
 }
 
 impl UavTeam {
@@ -57,7 +59,14 @@ impl UavTeam {
             synced: None,
             arrived_at: vec![None; np],
             left_from: vec![None; np],
+            steering: None,
         }
+    }
+    /// The same team flown by rovers (Section 6.3): each command converted to a speed and
+    /// a turn rate, each estimate driven over the delay as a unicycle.
+    pub fn with_steering(mut self, steering: crate::rovers::TeamSteering) -> Self {
+        self.steering = Some(steering);
+        self
     }
     /// The team design (vehicles, tightened sets, goals as changed so far).
     pub fn design(&self) -> &UavTeamDesign {
@@ -186,11 +195,18 @@ impl TeamKind for UavTeam {
     }
 
     fn estimate(&self, p: usize, z: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        self.design.estimate(p, z, u)
+        match &self.steering {
+            Some(s) => DVector::from_row_slice(&s.estimate(p, z.as_slice(), u.as_slice())),
+            None => self.design.estimate(p, z, u),
+        }
     }
     fn predict(&self, p: usize, x: &DVector<f64>, u: &DVector<f64>) -> Option<DVector<f64>> {
         self.design.delays.as_ref()?;
         let sys = &self.design.vehicles[p].spec.system;
+        let u = match &self.steering {
+            Some(s) => DVector::from_row_slice(&s.acceleration(x.as_slice(), u.as_slice())),
+            None => u.clone(),
+        };
         Some(&sys.a * x + &sys.b * u)
     }
 
@@ -259,6 +275,15 @@ impl TeamKind for UavTeam {
 
     fn share(&self, _p: usize, plan: &VhPlan) -> VhPlan {
         plan.clone()
+    }
+    fn command(&self, k: usize, p: usize, held: &Held<VhPlan>) -> DVector<f64> {
+        let u0 = self.first_input(&held.plan);
+        match &self.steering {
+            Some(s) => {
+                DVector::from_row_slice(&s.command(k, p, held.from.as_slice(), u0.as_slice()))
+            }
+            None => u0.clone(),
+        }
     }
     fn first_input<'a>(&self, plan: &'a VhPlan) -> &'a DVector<f64> {
         &plan.u[0]

@@ -1,31 +1,96 @@
-//! The true UAVs of a team with delays ([`crate::uav_team::delays`]): UAV p is
-//! measured at `kT + t_p` (with noise) and commanded from `kT + t̄_p`; the disturbance
-//! force is held over each of its control intervals `[kT + t̄_p, (k+1)T + t̄_p)`. The
-//! referee checks the speed and force polygons at each UAV's own application instants,
-//! the separation `L` between every pair present along the exact paths over the whole
-//! timeline, and that a UAV which leaves (its plan arrived) is in its goal box.
+//! The true vehicles of a team with delays ([`crate::uav_team::delays`]): vehicle p is
+//! measured at `kT + t_p` (with noise) and commanded from `kT + t̄_p`; the step's random
+//! draw (the UAVs' disturbance force, the rovers' slip) is held over each of its control
+//! intervals `[kT + t̄_p, (k+1)T + t̄_p)`. The referee checks each vehicle's limits at
+//! its own application instants, the separation `L` between every pair present along
+//! the paths over the whole timeline, and that a vehicle which leaves (its plan arrived)
+//! is in its goal box.
+//!
+//! How a vehicle moves is a [`Motion`]: [`PointMassMotion`] (the UAVs of Section 4.6,
+//! exact paths) or the unicycle rovers of Section 6.3
+//! ([`super::rover_team::UnicycleMotion`]).
 
 use super::{Refereed, Sample, Timing, TrueSummary, TrueTeam};
 use crate::error::{MpcError, Result};
-use crate::sets::{SampleMode, SetSampler};
+use crate::sets::{ConvexSet, SampleMode, SetSampler};
 use crate::uav_team::{limits_violated, GoalChange, SeparationCheck, UavDelays, UavTeamDesign};
 use nalgebra::DVector;
 use rand_chacha::ChaCha8Rng;
 
-/// One control interval of one UAV: the true state at its start (the application
-/// instant) and the true accelerations as `(duration, acceleration)` pieces.
-#[derive(Debug, Clone)]
-struct Interval {
-    k: isize,
-    start: DVector<f64>,
-    pieces: Vec<(f64, [f64; 2])>,
+/// How one kind of true vehicle moves under its commands: all the plant knows of it.
+pub trait Motion {
+    /// The true state of one vehicle.
+    type State: Clone + std::fmt::Debug;
+    /// Its name in messages (`UAV`, `rover`).
+    fn name(&self) -> &'static str;
+    /// The vehicle of start state `x0 = (r, v)`, `tau ≥ 0` before its first application
+    /// instant.
+    fn before_start(&self, x0: &DVector<f64>, tau: f64) -> Self::State;
+    /// The state `tau` after `start` under `pieces` of `(duration, actuation)` (the last
+    /// piece extended).
+    fn advance(&self, start: &Self::State, pieces: &[(f64, [f64; 2])], tau: f64) -> Self::State;
+    /// `(r, v)`: what a sensor sees, noise-free.
+    fn observe(&self, s: &Self::State) -> DVector<f64>;
+    /// The set of the step's random draw, one 2-vector per vehicle and step.
+    fn draw_set(&self, design: &UavTeamDesign) -> ConvexSet;
+    /// What a command does under the step's draw.
+    fn actuate(&self, u: &DVector<f64>, draw: &DVector<f64>) -> [f64; 2];
+    /// True when the command `u` from state `s` is outside the vehicle's limits.
+    fn outside_limits(
+        &self,
+        design: &UavTeamDesign,
+        s: &Self::State,
+        u: &DVector<f64>,
+    ) -> Result<bool>;
+    /// The measurements of step 0 carry the start velocities, not the true ones
+    /// (Algorithm 6.2 step 1: stationary rovers, default velocities).
+    fn assumes_start_velocity(&self) -> bool {
+        false
+    }
 }
 
-impl Interval {
-    /// The state `tau` after the interval's start (the pieces extended by the last).
-    fn at(&self, tau: f64) -> [f64; 4] {
-        crate::uav_team::path_at(&self.start, &self.pieces, tau)
+/// The point mass of Section 4.6.1 driven by force plus disturbance force: exact paths
+/// for piecewise-constant forces; before step 0 it coasts at its start velocity.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PointMassMotion;
+
+impl Motion for PointMassMotion {
+    type State = DVector<f64>;
+    fn name(&self) -> &'static str {
+        "UAV"
     }
+    fn before_start(&self, x0: &DVector<f64>, tau: f64) -> DVector<f64> {
+        coast(x0, -tau)
+    }
+    fn advance(&self, start: &DVector<f64>, pieces: &[(f64, [f64; 2])], tau: f64) -> DVector<f64> {
+        DVector::from_row_slice(&crate::uav_team::path_at(start, pieces, tau))
+    }
+    fn observe(&self, s: &DVector<f64>) -> DVector<f64> {
+        s.clone()
+    }
+    fn draw_set(&self, design: &UavTeamDesign) -> ConvexSet {
+        ConvexSet::symmetric_box(DVector::from_element(2, design.spec.disturbance))
+    }
+    fn actuate(&self, u: &DVector<f64>, f: &DVector<f64>) -> [f64; 2] {
+        [u[0] + f[0], u[1] + f[1]]
+    }
+    fn outside_limits(
+        &self,
+        design: &UavTeamDesign,
+        s: &DVector<f64>,
+        u: &DVector<f64>,
+    ) -> Result<bool> {
+        limits_violated(design, s, u)
+    }
+}
+
+/// One control interval of one vehicle: the true state at its start (the application
+/// instant) and the true actuations as `(duration, actuation)` pieces.
+#[derive(Debug, Clone)]
+struct Interval<S> {
+    k: isize,
+    start: S,
+    pieces: Vec<(f64, [f64; 2])>,
 }
 
 /// Step k's forces and measurement noises, one each per UAV.
@@ -41,16 +106,17 @@ struct Applied {
     outside: usize,
 }
 
-/// The true UAVs with delays: the plant's side of [`super::uav::UavTeam`] built with
-/// [`UavTeamDesign::with_timing`].
-pub struct TrueDelayedUavs {
+/// The true vehicles with delays: the plant's side of [`super::uav::UavTeam`] built with
+/// [`UavTeamDesign::with_timing`], moving as `M` says.
+pub struct TrueDelayed<M: Motion> {
+    motion: M,
     design: UavTeamDesign,
     goal_changes: Vec<GoalChange>,
     force: SetSampler,
     noise: SetSampler,
-    /// True states at each UAV's next application instant.
-    x: Vec<DVector<f64>>,
-    /// Noise-free states at each UAV's next measurement instant.
+    /// True states at each vehicle's next application instant.
+    x: Vec<M::State>,
+    /// Noise-free states at each vehicle's next measurement instant.
     measured: Vec<DVector<f64>>,
     u_prev: Vec<DVector<f64>>,
     irregular: Vec<bool>,
@@ -58,7 +124,7 @@ pub struct TrueDelayedUavs {
     left_from: Vec<Option<usize>>,
     arrived_at: Vec<Option<usize>>,
     /// `[p]`: the last three control intervals, oldest first.
-    intervals: Vec<Vec<Interval>>,
+    intervals: Vec<Vec<Interval<M::State>>>,
     /// `(k, forces, noises)` of the last two steps begun.
     draws: Vec<Draws>,
     /// The steps being settled.
@@ -66,6 +132,9 @@ pub struct TrueDelayedUavs {
     totals: super::uav::UavTotals,
     left_outside_goal: usize,
 }
+
+/// The true UAVs with delays.
+pub type TrueDelayedUavs = TrueDelayed<PointMassMotion>;
 
 impl TrueDelayedUavs {
     /// The true UAVs at their start states, coasting at their start velocities before step 0;
@@ -75,22 +144,38 @@ impl TrueDelayedUavs {
         goal_changes: Vec<GoalChange>,
         mode: SampleMode,
     ) -> Result<Self> {
+        Self::with_motion(design, goal_changes, mode, PointMassMotion)
+    }
+}
+
+impl<M: Motion> TrueDelayed<M> {
+    /// The true vehicles at their start states as `motion` has them before step 0; the
+    /// draws and measurement noise by `mode`. Errors unless `design` has timing.
+    pub fn with_motion(
+        design: UavTeamDesign,
+        goal_changes: Vec<GoalChange>,
+        mode: SampleMode,
+        motion: M,
+    ) -> Result<Self> {
         let d = design.delays.as_ref().ok_or_else(|| {
-            MpcError::Design("the UAV plant with delays needs a design with timing".into())
+            MpcError::Design(format!(
+                "the {} plant with delays needs a design with timing",
+                motion.name()
+            ))
         })?;
         let np = design.spec.starts.len();
-        let force = design.disturbance_sampler(mode)?;
+        let force = SetSampler::new(&motion.draw_set(&design), mode)?;
         let noise = SetSampler::new(&d.noise, mode)?;
         let x0 = &design.spec.starts;
         let t = d.period;
-        // before the start each UAV coasts at its start velocity, no force: the interval
-        // before step 0 and the measurement D_p before the first application instant
+        // before the start (the interval before step 0, the measurement D_p before the
+        // first application instant) as the motion has it, with no actuation
         let intervals = x0
             .iter()
             .map(|x| {
                 vec![Interval {
                     k: -1,
-                    start: coast(x, -t),
+                    start: motion.before_start(x, t),
                     pieces: vec![(t, [0.0, 0.0])],
                 }]
             })
@@ -98,13 +183,17 @@ impl TrueDelayedUavs {
         let measured = x0
             .iter()
             .enumerate()
-            .map(|(p, x)| coast(x, -(d.timing.apply[p] - d.timing.measure[p])))
+            .map(|(p, x)| {
+                motion.observe(
+                    &motion.before_start(x, d.timing.apply[p] - d.timing.measure[p]),
+                )
+            })
             .collect();
         Ok(Self {
             goal_changes,
             force,
             noise,
-            x: x0.clone(),
+            x: x0.iter().map(|x| motion.before_start(x, 0.0)).collect(),
             measured,
             u_prev: vec![DVector::zeros(2); np],
             irregular: vec![false; np],
@@ -116,7 +205,19 @@ impl TrueDelayedUavs {
             totals: super::uav::UavTotals::default(),
             left_outside_goal: 0,
             design,
+            motion,
         })
+    }
+
+    /// The state `tau` after the start of `iv`.
+    fn at(&self, iv: &Interval<M::State>, tau: f64) -> DVector<f64> {
+        self.motion
+            .observe(&self.motion.advance(&iv.start, &iv.pieces, tau))
+    }
+
+    /// The vehicles' `(r, v)` now (at their next application instants).
+    pub fn states(&self) -> Vec<DVector<f64>> {
+        self.x.iter().map(|x| self.motion.observe(x)).collect()
     }
 
     fn delays(&self) -> &UavDelays {
@@ -133,7 +234,9 @@ impl TrueDelayedUavs {
         self.applied
             .iter_mut()
             .find(|a| a.k == k)
-            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))
+            .ok_or_else(|| {
+                MpcError::Design(format!("{} plant: step {k} has not begun", self.motion.name()))
+            })
     }
 }
 
@@ -142,7 +245,7 @@ fn coast(x: &DVector<f64>, tau: f64) -> DVector<f64> {
     DVector::from_vec(vec![x[0] + tau * x[2], x[1] + tau * x[3], x[2], x[3]])
 }
 
-impl TrueTeam for TrueDelayedUavs {
+impl<M: Motion> TrueTeam for TrueDelayed<M> {
     fn size(&self) -> usize {
         self.x.len()
     }
@@ -184,10 +287,18 @@ impl TrueTeam for TrueDelayedUavs {
             .draws
             .iter()
             .find(|d| d.0 == k)
-            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))?
+            .ok_or_else(|| {
+                MpcError::Design(format!("{} plant: step {k} has not begun", self.motion.name()))
+            })?
             .2[p];
+        let mut z = &self.measured[p] + noise;
+        if k == 0 && self.motion.assumes_start_velocity() {
+            let v0 = &self.design.spec.starts[p];
+            z[2] = v0[2] + noise[2];
+            z[3] = v0[3] + noise[3];
+        }
         Ok(Sample {
-            z: &self.measured[p] + noise,
+            z,
             u_in_force: self.u_prev[p].clone(),
             irregular: self.irregular[p],
         })
@@ -206,26 +317,29 @@ impl TrueTeam for TrueDelayedUavs {
         }
         if let Some(u) = u.filter(|u| u.len() != 2) {
             return Err(crate::error::dim_err(
-                format!("command of UAV {p}"),
+                format!("command of {} {p}", self.motion.name()),
                 2,
                 u.len(),
             ));
         }
         self.irregular[p] = u.is_none() || late > 0.0;
         let u = u.cloned().unwrap_or_else(|| self.u_prev[p].clone());
-        let limits = usize::from(limits_violated(&self.design, &self.x[p], &u)?);
+        let limits = usize::from(self.motion.outside_limits(&self.design, &self.x[p], &u)?);
         let f = self
             .draws
             .iter()
             .find(|d| d.0 == k)
-            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))?
+            .ok_or_else(|| {
+                MpcError::Design(format!("{} plant: step {k} has not begun", self.motion.name()))
+            })?
             .1[p]
             .clone();
         let (t, dp) = {
             let d = self.delays();
             (d.period, d.timing.apply[p] - d.timing.measure[p])
         };
-        let acc = |u: &DVector<f64>| [u[0] + f[0], u[1] + f[1]];
+        let motion = &self.motion;
+        let acc = |u: &DVector<f64>| motion.actuate(u, &f);
         let late = late.clamp(0.0, t);
         let pieces = if late == 0.0 {
             vec![(t, acc(&u))]
@@ -237,8 +351,8 @@ impl TrueTeam for TrueDelayedUavs {
             start: self.x[p].clone(),
             pieces,
         };
-        self.x[p] = DVector::from_row_slice(&iv.at(t));
-        self.measured[p] = DVector::from_row_slice(&iv.at(t - dp));
+        self.x[p] = self.motion.advance(&iv.start, &iv.pieces, t);
+        self.measured[p] = self.at(&iv, t - dp);
         let list = &mut self.intervals[p];
         list.push(iv);
         if list.len() > 3 {
@@ -246,7 +360,7 @@ impl TrueTeam for TrueDelayedUavs {
         }
         // it leaves at its next application instant: its true state there must be in
         // the goal box
-        let outside = leaves && !self.design.arrived(p, &self.x[p]);
+        let outside = leaves && !self.design.arrived(p, &self.motion.observe(&self.x[p]));
         let a = self.applied(k)?;
         a.controls[p] = Some(u.clone());
         a.limits += limits;
@@ -282,7 +396,7 @@ impl TrueTeam for TrueDelayedUavs {
                 (k as isize, tau - apply[p])
             };
             let iv = self.intervals[p].iter().find(|i| i.k == idx)?;
-            let x = iv.at(off);
+            let x = self.at(iv, off);
             Some([x[0], x[1]])
         };
         let present: Vec<usize> = (0..np)
@@ -307,13 +421,11 @@ impl TrueTeam for TrueDelayedUavs {
         } = self.applied(k)?.clone();
         let states = (0..np)
             .map(|p| {
-                self.intervals[p]
+                let start = self.intervals[p]
                     .iter()
                     .find(|iv| iv.k == k as isize)
-                    .map_or_else(
-                        || self.x[p].as_slice().to_vec(),
-                        |iv| iv.start.as_slice().to_vec(),
-                    )
+                    .map_or(&self.x[p], |iv| &iv.start);
+                self.motion.observe(start).as_slice().to_vec()
             })
             .collect();
         self.totals.add(at_common, continuous, violations, limits);
@@ -339,12 +451,9 @@ impl TrueTeam for TrueDelayedUavs {
     }
 
     fn summary(&mut self, _steps: usize) -> TrueSummary {
-        self.totals.summary(
-            &self.design,
-            &self.arrived_at,
-            &self.x,
-            Some(self.left_outside_goal),
-        )
+        let x = self.states();
+        self.totals
+            .summary(&self.design, &self.arrived_at, &x, Some(self.left_outside_goal))
     }
 }
 
@@ -362,14 +471,27 @@ pub fn simulate_delayed_uav_team(
 ) -> Result<crate::uav_team::UavTeamRun> {
     let mut kind = super::uav::UavTeam::new(d.clone(), goal_changes.to_vec(), first, settings);
     let mut world = TrueDelayedUavs::new(d.clone(), goal_changes.to_vec(), mode)?;
-    let run = super::run_in_process(&mut kind, &mut world, max_steps, seed)?;
+    simulate_delayed(d, &mut kind, &mut world, max_steps, seed)
+}
+
+/// Algorithm 4.2 over [`super::run_in_process`] for the planners `kind` and the true
+/// vehicles `world` of the design `d`, summarized like
+/// [`crate::uav_team::simulate_uav_team`] (no per-solve times).
+pub fn simulate_delayed<M: Motion>(
+    d: &UavTeamDesign,
+    kind: &mut super::uav::UavTeam,
+    world: &mut TrueDelayed<M>,
+    max_steps: usize,
+    seed: u64,
+) -> Result<crate::uav_team::UavTeamRun> {
+    let run = super::run_in_process(kind, world, max_steps, seed)?;
     let s = world.summary(run.states.len());
     let mut positions: Vec<Vec<[f64; 2]>> = run
         .states
         .iter()
         .map(|xs| xs.iter().map(|x| [x[0], x[1]]).collect())
         .collect();
-    positions.push(world.x.iter().map(|x| [x[0], x[1]]).collect());
+    positions.push(world.states().iter().map(|x| [x[0], x[1]]).collect());
     Ok(crate::uav_team::UavTeamRun {
         positions,
         goals: s.goals.clone().unwrap_or_else(|| d.spec.goals.clone()),

@@ -121,11 +121,14 @@ pub(crate) fn accumulated_margin(
 impl UavDelays {
     /// Checks the timing against the team and builds the estimate models and error sets
     /// (the margins follow once the vehicle designs exist: [`UavDelays::set_margins`]).
+    /// `stated`: the prediction errors as the scenario states them, used as every `W_p`
+    /// instead of the correlated set derived from the force and the noise.
     pub fn new(
         vehicle: &PointMass,
         disturbance: f64,
         np: usize,
         timing: &UavTiming,
+        stated: Option<&ConvexSet>,
     ) -> Result<Self> {
         let period = vehicle.dt;
         if timing.measure.len() != np || timing.apply.len() != np {
@@ -176,7 +179,10 @@ impl UavDelays {
             let model =
                 DelayModel::new(&ac, &bc, &bc, period, timing.apply[p] - timing.measure[p])?;
             let e = model.error_set(&force, &noise)?;
-            let w = model.prediction_error_correlated(&force, &noise)?;
+            let w = match stated {
+                Some(w) => w.clone(),
+                None => model.prediction_error_correlated(&force, &noise)?,
+            };
             let delta = last - timing.apply[p];
             // (4.21): the error at the common instant, Φ(Δ) e − Γ(Δ) f̃
             let (phi, gamma) = zoh_terms(&ac, &bc, delta)?;

@@ -70,6 +70,15 @@ pub struct UavTeamSpec {
     pub plan_separation: f64,
     /// `N`: the longest arrival a plan considers.
     pub horizon: usize,
+    /// The candidate policy of every UAV's variable-horizon design (Section 2.6): the
+    /// nilpotent gain of Section 4.6 unless a gentler one is needed (Section 6.3's slow
+    /// rovers: the two-step nilpotent gain's tightening empties the force polygon).
+    pub policy: PolicySpec,
+    /// The prediction-error box `W` as the scenario states it, half-widths (position,
+    /// velocity) per axis, instead of the one derived from the disturbance force
+    /// (`B·F`, or `W_p` of (3.28) with delays): Section 6.3's measured ±0.2 m and
+    /// ±0.04 m/s. `None`: derived.
+    pub prediction_error: Option<[f64; 2]>,
 }
 
 /// The offline part: one variable-horizon design per UAV and the position margins.
@@ -137,7 +146,13 @@ impl UavTeamDesign {
         let sys = spec.vehicle.system()?;
         let w = disturbance_set(spec, &sys)?;
         let mut delays = match timing {
-            Some(t) => Some(UavDelays::new(&spec.vehicle, spec.disturbance, np, t)?),
+            Some(t) => Some(UavDelays::new(
+                &spec.vehicle,
+                spec.disturbance,
+                np,
+                t,
+                stated_error(spec)?.as_ref(),
+            )?),
             None => None,
         };
         let mut vehicles = Vec::with_capacity(np);
@@ -332,12 +347,35 @@ impl UavTeamDesign {
     }
 }
 
-/// `W = B·{‖f̃‖∞ ≤ disturbance}`: the disturbance force enters like the control.
+/// `W = B·{‖f̃‖∞ ≤ disturbance}`: the disturbance force enters like the control; or the
+/// stated prediction-error box ([`UavTeamSpec::prediction_error`]).
 fn disturbance_set(spec: &UavTeamSpec, sys: &crate::system::LinearSystem) -> Result<ConvexSet> {
+    if let Some(w) = stated_error(spec)? {
+        return Ok(w);
+    }
     ConvexSet::image(
         sys.b.clone(),
         ConvexSet::symmetric_box(DVector::from_element(2, spec.disturbance)),
     )
+}
+
+/// The stated prediction-error box `{|w_r| ≤ e_r, |w_v| ≤ e_v}` per axis, if any.
+fn stated_error(spec: &UavTeamSpec) -> Result<Option<ConvexSet>> {
+    let Some([er, ev]) = spec.prediction_error else {
+        return Ok(None);
+    };
+    for (what, v) in [("position", er), ("velocity", ev)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(MpcError::OutOfRange {
+                what: format!("UAV team prediction error ({what})"),
+                requirement: "finite and >= 0",
+                value: v,
+            });
+        }
+    }
+    Ok(Some(ConvexSet::symmetric_box(DVector::from_vec(vec![
+        er, er, ev, ev,
+    ]))))
 }
 
 /// UAV `p`'s variable-horizon design: the goal box `‖r − g‖∞ ≤ ε` as its target. With
@@ -378,7 +416,7 @@ fn vehicle_design(
         constraints,
         target,
         horizon: spec.horizon,
-        policy: PolicySpec::Nilpotent,
+        policy: spec.policy.clone(),
         gamma: 0.0,
         obstacles: None,
         robust: true,
@@ -431,6 +469,8 @@ impl UavTeamSpec {
             separation: 0.5,
             plan_separation,
             horizon: 22,
+            policy: PolicySpec::Nilpotent,
+            prediction_error: None,
         }
     }
 }
@@ -454,4 +494,51 @@ pub fn thesis_instance(count: usize, speed: f64, seed: u64) -> (Vec<DVector<f64>
         .map(|_| [5.0, rng.gen_range(-5.0..=5.0)])
         .collect();
     (starts, goals)
+}
+
+/// Random starts in a box, for Section 6.3's experiments (the operator places the rovers
+/// by hand): uniform in `region = [x_min, x_max, y_min, y_max]`, every pair at least
+/// `gap` apart (Euclidean) and every start at least `gap` from every goal; each vehicle's
+/// start velocity points at its own goal with `speed` (the "known alignment" of
+/// Algorithm 6.2 step 1). Errors when 10⁴ draws find no such placement.
+pub fn random_starts(
+    goals: &[[f64; 2]],
+    region: [f64; 4],
+    speed: f64,
+    gap: f64,
+    seed: u64,
+) -> Result<Vec<DVector<f64>>> {
+    use rand::{Rng, SeedableRng};
+    let [x0, x1, y0, y1] = region;
+    if !(region.iter().all(|v| v.is_finite()) && x0 < x1 && y0 < y1) {
+        return Err(MpcError::Design(format!(
+            "a start region needs x_min < x_max and y_min < y_max, got {region:?}"
+        )));
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let far = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) >= gap;
+    let mut placed: Vec<[f64; 2]> = Vec::with_capacity(goals.len());
+    let mut draws = 0;
+    while placed.len() < goals.len() {
+        draws += 1;
+        if draws > 10_000 {
+            return Err(MpcError::Design(format!(
+                "no placement of {} starts {gap} m apart (and from the goals) in {region:?}",
+                goals.len()
+            )));
+        }
+        let r = [rng.gen_range(x0..=x1), rng.gen_range(y0..=y1)];
+        if placed.iter().chain(goals).all(|&q| far(r, q)) {
+            placed.push(r);
+        }
+    }
+    Ok(placed
+        .iter()
+        .zip(goals)
+        .map(|(r, g)| {
+            let (dx, dy) = (g[0] - r[0], g[1] - r[1]);
+            let d = dx.hypot(dy).max(f64::MIN_POSITIVE);
+            DVector::from_vec(vec![r[0], r[1], speed * dx / d, speed * dy / d])
+        })
+        .collect())
 }
