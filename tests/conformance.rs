@@ -578,3 +578,45 @@ fn two_concurrent_runs_equal_each_other_and_the_in_process_run() {
         }
     }
 }
+
+/// Section 6.3's rovers as processes (a unicycle plant, agents that steer): the lockstep
+/// run equals the in-process run bit for bit, and the realtime clock, 20 times faster
+/// than wall time, flies the same placement to the targets. (Not in `kinds()`: the
+/// rovers arrive in 4 steps, too short for the fault schedules there.)
+#[test]
+fn rover_runs_equal_the_in_process_run_and_fly_in_realtime() {
+    let kind = Kind {
+        name: "rovers",
+        file: scenario("rovers-2.toml"),
+        steps: 20,
+        fault_file: scenario("rovers-2.toml"),
+        fault_steps: 20,
+        pace_ms: "250",
+        victim: 1,
+        kill_after: 1,
+        restart_after: 2,
+    };
+    let dir = temp_dir("conf-rovers");
+    let file = kind.file.to_str().unwrap();
+    let out = dir.to_str().unwrap();
+    let mut args = run_args(&kind, file, "20", out);
+    args.extend(["--clock", "lockstep", "--deadline-ms", GENEROUS_DEADLINE_MS]);
+    let s = run_json(&args);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["true_violations"], 0, "{s}");
+    let reference = in_process(&kind, &kind.file, 20, Some(GENEROUS_DEADLINE));
+    assert_eq!(s["state_digest"], reference.digest.as_str(), "{s}");
+    let (states, _) = plant_trajectory(&dir);
+    assert_eq!(states, reference.states);
+    let _ = std::fs::remove_dir_all(&dir);
+    let dir = temp_dir("conf-rovers-rt");
+    let out = dir.to_str().unwrap();
+    let mut args = run_args(&kind, file, "20", out);
+    args.extend(["--clock", "realtime", "--time-scale", "20"]);
+    let s = run_json(&args);
+    assert_eq!(s["status"], "ok", "{s}");
+    assert_eq!(s["true_violations"], 0, "{s}");
+    assert_eq!(s["uav_team"]["separation_violations"], 0, "{s}");
+    assert_eq!(s["uav_team"]["reached_goal"], 2, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1612,3 +1612,63 @@ fn rover_tracking_random_starts_never_leave_the_box() {
     assert_eq!(r["box_violations"], 0, "{r}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Section 6.3, Figs. 6-12 and 6-13: 12 two-rover and 12 three-rover random placements
+/// and the swap, each rover an unicycle steered by Algorithm 6.1 step 6, in one process.
+/// Every rover reaches its target with no separation violation on the continuous
+/// paths and no infeasible subproblem. Two of the 36 three-rover arrivals leave their
+/// box by a few cm: the point-mass plans ask for turns the 8°/s limit cannot give at the
+/// tightened speeds (the issue note has the numbers), so the true state leaves W.
+#[test]
+fn rover_teams_reach_their_targets_without_a_separation_violation() {
+    for (file, runs, rovers, outside) in [
+        ("rovers-2.toml", 12, 2, 0),
+        ("rovers-3.toml", 12, 3, 2),
+        ("rovers-swap.toml", 1, 3, 0),
+    ] {
+        let r = json(&["sim", &format!("deploy/scenarios/{file}"), "--json"]);
+        assert_eq!(r["runs"], runs, "{file}");
+        assert_eq!(r["reached_goal"], runs * rovers, "{file}: {r}");
+        assert_eq!(r["infeasible"], 0, "{file}: {r}");
+        assert_eq!(r["separation_violations"], 0, "{file}: {r}");
+        assert!(
+            r["min_continuous_separation"].as_f64().unwrap() > 0.5,
+            "{file}: {r}"
+        );
+        assert!(
+            r["true_violations"].as_u64().unwrap() <= outside,
+            "{file}: {r}"
+        );
+    }
+}
+
+#[test]
+fn bad_rover_team_tables_are_refused_with_the_field() {
+    refused_with_field(
+        "deploy/scenarios/rovers-2.toml",
+        "rovers-2",
+        &[
+            (
+                "max_turn_rate_deg = 8.0",
+                "max_turn_rate_deg = 0.0",
+                "rovers.max_turn_rate_deg",
+            ),
+            ("speed_error = 0.02", "speed_error = 1.5", "rovers.speed_error"),
+            (
+                "prediction_error = [0.2, 0.04]",
+                "prediction_error = [0.2]",
+                "uav_team.prediction_error",
+            ),
+            (
+                "start_region = [2.0, 7.0, 0.0, 2.0]",
+                "start_region = [7.0, 2.0, 0.0, 2.0]",
+                "uav_team.start_region",
+            ),
+            (
+                "[run.timing]\nmeasure_ms = [0.0, 800.0]\nallowance_ms = [800.0, 800.0]\nnoise = [0.01, 0.005]",
+                "",
+                "rovers",
+            ),
+        ],
+    );
+}

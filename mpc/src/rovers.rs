@@ -224,11 +224,15 @@ pub struct TeamSteering {
     /// Algorithm 6.2 step 1: the rovers start stationary while the plans assume their
     /// default velocities, so the first speed command makes up the position.
     pub stationary_start: bool,
+    /// The rovers' limits: every command is clipped to them before it is sent (the
+    /// rover could not do more), so the estimate over the delay uses what the rover does.
+    pub limits: RoverLimits,
 }
 
 impl TeamSteering {
     /// Rover p's (speed, turn-rate) command at step k for the acceleration `u0` of a plan
-    /// made from `from` (its estimate at the application instant), by [`steer`]. At step 0
+    /// made from `from` (its estimate at the application instant), by [`steer`], clipped
+    /// to the rovers' limits. At step 0
     /// of a stationary start the speed is raised so that the rover, standing `D_p ‖v‖`
     /// behind the plan's start and speeding up at `speed_rate`, covers the plan's first
     /// step: `V T − V²/(2 ṡ) = (‖v‖ + (T/2) e₁·u) T + D_p ‖v‖`.
@@ -240,9 +244,17 @@ impl TeamSteering {
             let (t, r) = (self.dt, self.speed_rate);
             let distance = speed * t + self.delay.get(p).copied().unwrap_or(0.0) * v[0].hypot(v[1]);
             let disc = r * r * t * t - 2.0 * r * distance;
-            speed = if disc > 0.0 { r * t - disc.sqrt() } else { r * t };
+            speed = if disc > 0.0 {
+                r * t - disc.sqrt()
+            } else {
+                r * t
+            };
         }
-        [speed, turn]
+        let l = &self.limits;
+        [
+            speed.clamp(0.0, l.max_speed),
+            turn.clamp(-l.max_turn_rate, l.max_turn_rate),
+        ]
     }
 
     /// The estimate (4.14) of a rover: its measurement `z = (r, v)` driven over `D_p` as a
@@ -477,6 +489,74 @@ mod tests {
         assert!(
             total_derived < total_half,
             "{total_derived} vs {total_half}"
+        );
+    }
+
+    /// Step 6's conversion and its inverse are one map both ways, in any direction.
+    #[test]
+    fn steering_and_its_inverse_agree() {
+        for k in 0..12 {
+            let ang = k as f64 * 0.5;
+            let v = [0.15 * ang.cos(), 0.15 * ang.sin()];
+            let a = [0.02 * (ang + 1.0).cos(), 0.01 * (2.0 * ang).sin()];
+            let cmd = steer(v, 0.0, a, 6.0);
+            let back = acceleration_of(v, 0.0, cmd, 6.0);
+            assert!((back[0] - a[0]).abs() < 1e-12 && (back[1] - a[1]).abs() < 1e-12);
+        }
+        // standing still: the frame is the heading (straight ahead: no turn)
+        let cmd = steer([0.0, 0.0], std::f64::consts::FRAC_PI_2, [0.0, 0.01], 6.0);
+        assert!(
+            (cmd[0] - 0.03).abs() < 1e-12 && cmd[1].abs() < 1e-12,
+            "{cmd:?}"
+        );
+    }
+
+    /// The team's estimate over the delay is the unicycle's own arc: it lands where a
+    /// finely integrated rover at that speed and turn rate lands.
+    #[test]
+    fn the_team_estimate_follows_the_arc() {
+        let limits = RoverLimits {
+            max_speed: 0.3,
+            max_turn_rate: 0.2,
+            max_speed_rate: 1.0,
+        };
+        let steering = TeamSteering {
+            dt: 6.0,
+            delay: vec![0.8, 2.4],
+            speed_rate: 0.2,
+            stationary_start: true,
+            limits,
+        };
+        for (p, turn) in [(0usize, 0.0), (0, 0.12), (1, -0.2)] {
+            let mut r = Unicycle {
+                p: [1.0, -2.0],
+                heading: 0.7,
+                speed: 0.18,
+            };
+            let v = r.velocity();
+            let z = [r.p[0], r.p[1], v[0], v[1]];
+            let est = steering.estimate(p, &z, &[0.18, turn]);
+            for _ in 0..2400 {
+                drive(&mut r, [0.18, turn], &limits, steering.delay[p] / 2400.0);
+            }
+            let v = r.velocity();
+            let got = [r.p[0], r.p[1], v[0], v[1]];
+            for i in 0..4 {
+                assert!(
+                    (est[i] - got[i]).abs() < 1e-6,
+                    "{p} {turn}: {est:?} vs {got:?}"
+                );
+            }
+        }
+        // commands are clipped to the limits; step 0 of a stationary start asks for more
+        // speed than the plan's mean speed (the rover starts behind, from rest)
+        let c = steering.command(3, 0, &[0.0, 0.0, 0.1, 0.0], &[0.0, 0.05]);
+        assert_eq!(c[1], 0.2);
+        let first = steering.command(0, 0, &[0.0, 0.0, 0.1, 0.0], &[0.0, 0.0]);
+        let later = steering.command(1, 0, &[0.0, 0.0, 0.1, 0.0], &[0.0, 0.0]);
+        assert!(
+            first[0] > later[0] + 0.01 && later[0] == 0.1,
+            "{first:?} {later:?}"
         );
     }
 }

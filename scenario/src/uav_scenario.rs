@@ -8,8 +8,8 @@ use crate::team_scenario::{run_settings, RunFile, RunSettings};
 use crate::vh_scenario::VehicleFile;
 use mpc::milp::MilpSettings;
 use mpc::rovers::{RoverLimits, TeamSteering};
-use mpc::team_kind::rover_team::{RoverTeam, UnicycleMotion};
 use mpc::sets::SampleMode;
+use mpc::team_kind::rover_team::{RoverTeam, UnicycleMotion};
 use mpc::uav::PointMass;
 use mpc::uav_team::{
     thesis_instance, GoalChange, UavMethod, UavTeamDesign, UavTeamSpec, UavTiming,
@@ -220,7 +220,10 @@ pub fn parse(
             if !(t.start_speed.is_finite() && t.start_speed >= 0.0) {
                 return Err(cx.err("uav_team.start_speed", "must be finite and >= 0"));
             }
-            if g.len() != n || g.iter().any(|b| b.len() != 2 || b.iter().any(|v| !v.is_finite())) {
+            if g.len() != n
+                || g.iter()
+                    .any(|b| b.len() != 2 || b.iter().any(|v| !v.is_finite()))
+            {
                 return Err(cx.err(
                     "uav_team.goals",
                     format!("need count = {n} goals (x, y), all finite; got {}", g.len()),
@@ -400,7 +403,10 @@ fn rover_team(
     if r.speed_error >= 1.0 {
         return Err(cx.err(
             "rovers.speed_error",
-            format!("is a fraction of the command, below 1; got {}", r.speed_error),
+            format!(
+                "is a fraction of the command, below 1; got {}",
+                r.speed_error
+            ),
         ));
     }
     let motion = UnicycleMotion {
@@ -422,6 +428,7 @@ fn rover_team(
             .collect(),
         speed_rate: r.max_speed_rate,
         stationary_start: true,
+        limits: motion.limits,
     };
     Ok(RoverTeam { motion, steering })
 }

@@ -20,8 +20,8 @@
 
 pub mod in_process;
 pub mod masses;
-pub mod uav;
 pub mod rover_team;
+pub mod uav;
 pub mod uav_delayed;
 
 pub use in_process::{run_in_process, run_without_coordinator, KindRun};

@@ -17,8 +17,8 @@
 //! The referee counts a command outside the rovers' speed or turn-rate limits (which the
 //! rover clips) as a limit violation, and checks the separation on the unicycle paths.
 
-use super::uav_delayed::{Motion, TrueDelayed};
 use super::uav::UavTeam;
+use super::uav_delayed::{Motion, TrueDelayed};
 use crate::error::Result;
 use crate::milp::MilpSettings;
 use crate::rovers::{drive, RoverLimits, TeamSteering, Unicycle};
@@ -108,7 +108,6 @@ impl Motion for UnicycleMotion {
 
 /// The true rovers of a team with delays.
 pub type TrueRovers = TrueDelayed<UnicycleMotion>;
-
 
 /// A rover team's vehicles: how the true rovers move and how the planners steer them.
 #[derive(Debug, Clone, PartialEq)]

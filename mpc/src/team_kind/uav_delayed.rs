@@ -184,9 +184,7 @@ impl<M: Motion> TrueDelayed<M> {
             .iter()
             .enumerate()
             .map(|(p, x)| {
-                motion.observe(
-                    &motion.before_start(x, d.timing.apply[p] - d.timing.measure[p]),
-                )
+                motion.observe(&motion.before_start(x, d.timing.apply[p] - d.timing.measure[p]))
             })
             .collect();
         Ok(Self {
@@ -231,12 +229,12 @@ impl<M: Motion> TrueDelayed<M> {
     }
 
     fn applied(&mut self, k: usize) -> Result<&mut Applied> {
-        self.applied
-            .iter_mut()
-            .find(|a| a.k == k)
-            .ok_or_else(|| {
-                MpcError::Design(format!("{} plant: step {k} has not begun", self.motion.name()))
-            })
+        self.applied.iter_mut().find(|a| a.k == k).ok_or_else(|| {
+            MpcError::Design(format!(
+                "{} plant: step {k} has not begun",
+                self.motion.name()
+            ))
+        })
     }
 }
 
@@ -288,7 +286,10 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             .iter()
             .find(|d| d.0 == k)
             .ok_or_else(|| {
-                MpcError::Design(format!("{} plant: step {k} has not begun", self.motion.name()))
+                MpcError::Design(format!(
+                    "{} plant: step {k} has not begun",
+                    self.motion.name()
+                ))
             })?
             .2[p];
         let mut z = &self.measured[p] + noise;
@@ -330,7 +331,10 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             .iter()
             .find(|d| d.0 == k)
             .ok_or_else(|| {
-                MpcError::Design(format!("{} plant: step {k} has not begun", self.motion.name()))
+                MpcError::Design(format!(
+                    "{} plant: step {k} has not begun",
+                    self.motion.name()
+                ))
             })?
             .1[p]
             .clone();
@@ -360,7 +364,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         }
         // it leaves at its next application instant: its true state there must be in
         // the goal box
-        let outside = leaves && !self.design.arrived(p, &self.motion.observe(&self.x[p]));
+        let outside = leaves && !self.design.in_goal_box(p, &self.motion.observe(&self.x[p]));
         let a = self.applied(k)?;
         a.controls[p] = Some(u.clone());
         a.limits += limits;
@@ -452,8 +456,12 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
 
     fn summary(&mut self, _steps: usize) -> TrueSummary {
         let x = self.states();
-        self.totals
-            .summary(&self.design, &self.arrived_at, &x, Some(self.left_outside_goal))
+        self.totals.summary(
+            &self.design,
+            &self.arrived_at,
+            &x,
+            Some(self.left_outside_goal),
+        )
     }
 }
 

@@ -345,6 +345,15 @@ impl UavTeamDesign {
             .target
             .contains(x, crate::simulate::VIOLATION_TOL)
     }
+
+    /// True when UAV `p`'s true state `x` is in its goal box `‖r − g‖∞ ≤ ε` (to
+    /// [`crate::simulate::VIOLATION_TOL`]): the referee's test. [`UavTeamDesign::arrived`]
+    /// tests the design's target, which with delays is the goal box tightened by `E_p`.
+    pub fn in_goal_box(&self, p: usize, x: &DVector<f64>) -> bool {
+        let g = self.spec.goals[p];
+        let e = self.spec.goal_tolerance + crate::simulate::VIOLATION_TOL;
+        (x[0] - g[0]).abs() <= e && (x[1] - g[1]).abs() <= e
+    }
 }
 
 /// `W = B·{‖f̃‖∞ ≤ disturbance}`: the disturbance force enters like the control; or the
