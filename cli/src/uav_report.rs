@@ -152,6 +152,35 @@ fn run_one(
     )
 }
 
+/// The prediction errors of runs with delays: the largest position and velocity
+/// components, and (with a stated W, half-widths (position, velocity)) how many of the
+/// errors lie outside it. `null` when the runs have none.
+fn prediction_summary(runs: &[UavTeamRun], stated: Option<[f64; 2]>) -> serde_json::Value {
+    let errors: Vec<&Vec<f64>> = runs
+        .iter()
+        .flat_map(|r| r.prediction_errors.iter().map(|(_, _, e)| e))
+        .collect();
+    if errors.is_empty() {
+        return serde_json::Value::Null;
+    }
+    let amax = |e: &[f64]| e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let (pos, vel) = errors.iter().fold((0.0f64, 0.0f64), |(p, v), e| {
+        (p.max(amax(&e[..2])), v.max(amax(&e[2..])))
+    });
+    let outside = stated.map(|[wr, wv]| {
+        errors
+            .iter()
+            .filter(|e| amax(&e[..2]) > wr || amax(&e[2..]) > wv)
+            .count()
+    });
+    json!({
+        "samples": errors.len(),
+        "max_position": pos,
+        "max_velocity": vel,
+        "outside_w": outside,
+    })
+}
+
 fn stats(v: &[f64]) -> serde_json::Value {
     if v.is_empty() {
         return json!({"min": null, "mean": null, "max": null, "std": null});
@@ -202,6 +231,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         .map_err(|e| design_error(&a.scenario, e))?;
     let np = loaded.spec.starts.len();
     let times: Vec<f64> = results.iter().filter_map(second_step_time).collect();
+    let prediction = prediction_summary(&results, loaded.spec.prediction_error);
     let v = json!({
         "scenario": loaded.scenario.name,
         "method": method,
@@ -216,6 +246,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         "second_step_time_s": stats(&times),
         "flight_steps": results.iter().map(|r| r.arrived_at.clone()).collect::<Vec<_>>(),
         "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
+        "prediction_error": prediction,
     });
     if let Some(path) = &a.plot {
         if placements.is_empty() {
@@ -240,6 +271,15 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
         v["min_continuous_separation"].as_f64().unwrap_or(f64::NAN),
         loaded.spec.separation, loaded.spec.plan_separation
     );
+    if let Some(w) = loaded.spec.prediction_error {
+        let p = &v["prediction_error"];
+        println!(
+            "prediction errors (Algorithm 4.2): largest {:.3} m, {:.3} m/s against the stated W of {} m, {} m/s; {} of {} outside W",
+            p["max_position"].as_f64().unwrap_or(f64::NAN),
+            p["max_velocity"].as_f64().unwrap_or(f64::NAN),
+            w[0], w[1], p["outside_w"], p["samples"]
+        );
+    }
     println!(
         "second-step computation time: mean {:.3} s (min {:.3}, max {:.3}); fallbacks {}",
         v["second_step_time_s"]["mean"].as_f64().unwrap_or(f64::NAN),

@@ -1639,6 +1639,13 @@ fn rover_teams_reach_their_targets_without_a_separation_violation() {
             r["true_violations"].as_u64().unwrap() <= outside,
             "{file}: {r}"
         );
+        // the realized prediction errors: positions inside the stated ±0.2 m; velocities
+        // not always inside ±0.04 m/s (a speed held over the step misses the final
+        // speed by a_∥ T/2, up to 0.084 m/s at the force limit)
+        let e = &r["prediction_error"];
+        assert!(e["samples"].as_u64().unwrap() > 10, "{file}: {e}");
+        assert!(e["max_position"].as_f64().unwrap() < 0.2, "{file}: {e}");
+        assert!(e["max_velocity"].as_f64().unwrap() < 0.11, "{file}: {e}");
     }
 }
 

@@ -26,6 +26,10 @@ pub struct KindRun {
     pub infeasible_at: Option<(usize, usize)>,
     /// [`StateDigest`] of the refereed steps.
     pub digest: String,
+    /// Algorithm 4.2's prediction errors `x̂(k) − A x̂(k−1) − B u(k−1)` as
+    /// `(step, subsystem, error)`, for kinds that report them ([`super::TeamKind::predict`]):
+    /// what W must cover.
+    pub prediction_errors: Vec<(usize, usize, Vec<f64>)>,
 }
 
 /// Runs `steps` steps (fewer if the mission ends) of Algorithm 4.1 for `kind` on the true
@@ -66,7 +70,10 @@ pub fn run_without_coordinator<K: TeamKind, T: TrueTeam>(
         solve_times: Vec::new(),
         infeasible_at: None,
         digest: String::new(),
+        prediction_errors: Vec::new(),
     };
+    // each subsystem's previous estimate, for the prediction errors
+    let mut previous: Vec<Option<(usize, DVector<f64>)>> = vec![None; np];
     let mut digest = StateDigest::default();
     let measure_order = world.timing().order;
     for k in 0..=steps {
@@ -103,6 +110,17 @@ pub fn run_without_coordinator<K: TeamKind, T: TrueTeam>(
             .enumerate()
             .map(|(p, s)| kind.estimate(p, &s.z, &s.u_in_force))
             .collect();
+        for (p, s) in samples.iter().enumerate() {
+            // only over an interval p was commanded for (step k − 1's commands)
+            let commanded = commands[p].is_some();
+            if let Some((_, x)) = previous[p].as_ref().filter(|(j, _)| j + 1 == k && commanded) {
+                if let Some(pred) = kind.predict(p, x, &s.u_in_force).filter(|_| !s.irregular) {
+                    let e = &estimates[p] - pred;
+                    run.prediction_errors.push((k, p, e.as_slice().to_vec()));
+                }
+            }
+            previous[p] = Some((k, estimates[p].clone()));
+        }
         let order = kind.schedule(k, Some(&zs))?;
         if k == 0 {
             for (p, plan) in kind.initial_plans(&order, &estimates)?.plans {

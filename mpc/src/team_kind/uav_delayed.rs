@@ -510,6 +510,7 @@ pub fn simulate_delayed<M: Motion>(
         separation_violations: s.separation_violations.unwrap_or(0),
         // the delayed plant judges the common instants, not the samples
         closest: None,
+        prediction_errors: run.prediction_errors,
         // step 0's initial plans come first: one entry per step, as simulate_uav_team
         solve_times: std::iter::once(Vec::new()).chain(run.solve_times).collect(),
         fallbacks: run.fallbacks,

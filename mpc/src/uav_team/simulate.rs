@@ -39,6 +39,8 @@ pub struct UavTeamRun {
     /// Where `min_sample_separation` occurred: `(step, [p, q])`, the step indexing
     /// `positions` (`None` when no two UAVs flew together).
     pub closest: Option<(usize, [usize; 2])>,
+    /// With delays: Algorithm 4.2's prediction errors `(step, UAV, x̂(k) − A x̂(k−1) − B u(k−1))`.
+    pub prediction_errors: Vec<(usize, usize, Vec<f64>)>,
 }
 
 /// Runs a UAV team from its starts until every UAV has arrived (or `max_steps`): step 0
@@ -72,6 +74,7 @@ pub fn simulate_uav_team(
         min_continuous_separation: f64::INFINITY,
         separation_violations: 0,
         closest: None,
+        prediction_errors: Vec::new(),
         solve_times: Vec::new(),
         fallbacks: 0,
         planned_arrival: Vec::new(),
