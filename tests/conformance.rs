@@ -60,6 +60,31 @@ fn six_mass_reorder() -> PathBuf {
     file
 }
 
+/// Section 6.3's rovers on a crossing long enough for the fault schedules (they meet
+/// mid-way and arrive at steps 9 and 11): rovers-2.toml with two explicit starts.
+fn rover_crossing() -> PathBuf {
+    let dir = temp_dir("conformance-rovers");
+    let file = dir.join("rovers-crossing.toml");
+    let text = std::fs::read_to_string(scenario("rovers-2.toml")).unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        let line = if line.starts_with("start_region") {
+            "starts = [[6.0, 2.0, -0.07, -0.07], [0.0, 2.0, 0.07, -0.07]]"
+        } else if line.starts_with("goals") {
+            "goals = [[0.0, -2.0], [6.0, -2.0]]"
+        } else if line.starts_with("start_gap") {
+            continue;
+        } else {
+            line
+        };
+        out.push_str(line);
+        out.push('\n');
+    }
+    assert!(out.contains("starts = [[6.0") && !out.contains("start_region"));
+    std::fs::write(&file, out).unwrap();
+    file
+}
+
 fn kinds() -> Vec<Kind> {
     vec![
         Kind {
@@ -105,6 +130,17 @@ fn kinds() -> Vec<Kind> {
             victim: 2,
             kill_after: 4,
             restart_after: 8,
+        },
+        Kind {
+            name: "rovers",
+            file: rover_crossing(),
+            steps: 20,
+            fault_file: rover_crossing(),
+            fault_steps: 20,
+            pace_ms: "250",
+            victim: 1,
+            kill_after: 3,
+            restart_after: 6,
         },
     ]
 }
@@ -579,41 +615,26 @@ fn two_concurrent_runs_equal_each_other_and_the_in_process_run() {
     }
 }
 
-/// Section 6.3's rovers as processes (a unicycle plant, agents that steer): the lockstep
-/// run equals the in-process run bit for bit, and the realtime clock, 20 times faster
-/// than wall time, flies the same placement to the targets. (Not in `kinds()`: the
-/// rovers arrive in 4 steps, too short for the fault schedules there.)
+/// Section 6.3's rovers in the realtime clock, 20 times faster than wall time (6 s steps
+/// in 300 ms): a placement of rovers-2.toml flies to the targets (the lockstep
+/// properties are checked for rovers in `kinds()`).
 #[test]
-fn rover_runs_equal_the_in_process_run_and_fly_in_realtime() {
-    let kind = Kind {
-        name: "rovers",
-        file: scenario("rovers-2.toml"),
-        steps: 20,
-        fault_file: scenario("rovers-2.toml"),
-        fault_steps: 20,
-        pace_ms: "250",
-        victim: 1,
-        kill_after: 1,
-        restart_after: 2,
-    };
-    let dir = temp_dir("conf-rovers");
-    let file = kind.file.to_str().unwrap();
-    let out = dir.to_str().unwrap();
-    let mut args = run_args(&kind, file, "20", out);
-    args.extend(["--clock", "lockstep", "--deadline-ms", GENEROUS_DEADLINE_MS]);
-    let s = run_json(&args);
-    assert_eq!(s["status"], "ok", "{s}");
-    assert_eq!(s["true_violations"], 0, "{s}");
-    let reference = in_process(&kind, &kind.file, 20, Some(GENEROUS_DEADLINE));
-    assert_eq!(s["state_digest"], reference.digest.as_str(), "{s}");
-    let (states, _) = plant_trajectory(&dir);
-    assert_eq!(states, reference.states);
-    let _ = std::fs::remove_dir_all(&dir);
+fn rovers_fly_in_realtime_twenty_times_faster_than_wall_time() {
     let dir = temp_dir("conf-rovers-rt");
-    let out = dir.to_str().unwrap();
-    let mut args = run_args(&kind, file, "20", out);
-    args.extend(["--clock", "realtime", "--time-scale", "20"]);
-    let s = run_json(&args);
+    let file = scenario("rovers-2.toml");
+    let s = run_json(&[
+        "run",
+        file.to_str().unwrap(),
+        "--steps",
+        "20",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+        "--clock",
+        "realtime",
+        "--time-scale",
+        "20",
+    ]);
     assert_eq!(s["status"], "ok", "{s}");
     assert_eq!(s["true_violations"], 0, "{s}");
     assert_eq!(s["uav_team"]["separation_violations"], 0, "{s}");
