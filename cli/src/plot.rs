@@ -532,6 +532,8 @@ pub fn write_scale(path: &Path, rows: &[serde_json::Value]) -> Result<(), String
 /// `dmpc sim --plot` of a UAV scenario draw the same figure from their own records.
 pub(crate) struct UavPaths {
     pub title: String,
+    /// What the vehicles are called in the legend (`UAV`, `rover`).
+    pub noun: &'static str,
     /// `[step][uav]` true positions, from the starts.
     pub positions: Vec<Vec<[f64; 2]>>,
     /// Each UAV's goal at the end of the run (after any goal change).
@@ -612,8 +614,8 @@ pub(crate) fn draw_uav_paths<DB: DrawingBackend>(
             .map_err(e)?;
         if named {
             let label = match reached {
-                Some(k) => format!("UAV {p}: arrived at step {k}"),
-                None => format!("UAV {p}: not arrived"),
+                Some(k) => format!("{} {p}: arrived at step {k}", d.noun),
+                None => format!("{} {p}: not arrived", d.noun),
             };
             series
                 .label(label)
@@ -671,7 +673,8 @@ pub(crate) fn draw_uav_paths<DB: DrawingBackend>(
             if legend {
                 drawn
                     .label(format!(
-                        "closest: UAVs {p}, {q} at step {k}, ‖Δr‖∞ = {dist:.3} ≥ L = {l}{between}"
+                        "closest: {}s {p}, {q} at step {k}, ‖Δr‖∞ = {dist:.3} ≥ L = {l}{between}",
+                        d.noun
                     ))
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
             }

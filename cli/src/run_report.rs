@@ -857,8 +857,14 @@ fn uav_paths(out: &Path, logs: &RunLogs, states: &[Vec<Vec<f64>>]) -> Plot {
         })
         .collect();
     let summary = &done.summary;
+    let noun = if logs.kind() == Some("rover-team") {
+        "rover"
+    } else {
+        "UAV"
+    };
     let figure = crate::plot::UavPaths {
-        title: "true UAV paths: ● start, ▲ arrival, □ goal box".into(),
+        title: format!("true {noun} paths: ● start, ▲ arrival, □ goal box"),
+        noun,
         positions,
         goals,
         goal_tolerance: summary.goal_tolerance,

@@ -395,6 +395,11 @@ type Plot = Result<(), String>;
 fn figure(title: String, loaded: &UavLoaded, run: &UavTeamRun) -> crate::plot::UavPaths {
     crate::plot::UavPaths {
         title,
+        noun: if loaded.rovers.is_some() {
+            "rover"
+        } else {
+            "UAV"
+        },
         positions: run.positions.clone(),
         goals: run.goals.clone(),
         goal_tolerance: Some(loaded.spec.goal_tolerance),

@@ -113,7 +113,10 @@ pub fn run_without_coordinator<K: TeamKind, T: TrueTeam>(
         for (p, s) in samples.iter().enumerate() {
             // only over an interval p was commanded for (step k − 1's commands)
             let commanded = commands[p].is_some();
-            if let Some((_, x)) = previous[p].as_ref().filter(|(j, _)| j + 1 == k && commanded) {
+            if let Some((_, x)) = previous[p]
+                .as_ref()
+                .filter(|(j, _)| j + 1 == k && commanded)
+            {
                 if let Some(pred) = kind.predict(p, x, &s.u_in_force).filter(|_| !s.irregular) {
                     let e = &estimates[p] - pred;
                     run.prediction_errors.push((k, p, e.as_slice().to_vec()));

@@ -146,7 +146,11 @@ impl TeamKind for UavTeam {
     type Planner = UavPlanner;
 
     fn name(&self) -> &'static str {
-        "uav-team"
+        if self.steering.is_some() {
+            "rover-team"
+        } else {
+            "uav-team"
+        }
     }
     fn size(&self) -> usize {
         self.design.spec.starts.len()

@@ -257,9 +257,6 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
     fn begin_step(&mut self, k: usize, rng: &mut ChaCha8Rng) -> Result<Vec<usize>> {
         self.design.apply_goal_changes(k, &self.goal_changes)?;
         let flying = self.flying(k);
-        if flying.is_empty() {
-            return Ok(Vec::new());
-        }
         let np = self.size();
         // one force and one noise per UAV, in index order, flying or not
         let forces = (0..np).map(|_| self.force.sample(rng)).collect();
@@ -273,6 +270,8 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             limits: 0,
             outside: 0,
         });
+        // empty: the mission is over (the step is still begun: the plant measures every
+        // vehicle once more, so that the coordinator sees the end)
         Ok(flying)
     }
 
