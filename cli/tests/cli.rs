@@ -1614,19 +1614,29 @@ fn rover_tracking_random_starts_never_leave_the_box() {
 }
 
 /// Section 6.3, Figs. 6-12 and 6-13: 12 two-rover and 12 three-rover random placements
-/// and the swap, each rover an unicycle steered by Algorithm 6.1 step 6, in one process.
-/// Every rover reaches its target with no separation violation on the continuous
-/// paths and no infeasible subproblem. Two of the 36 three-rover arrivals leave their
-/// box by a few cm: the point-mass plans ask for turns the 8°/s limit cannot give at the
-/// tightened speeds (the issue note has the numbers), so the true state leaves W.
+/// and the swap, each rover a unicycle steered by the chord conversion, in one process.
+/// Every rover reaches its target box with no separation violation on the continuous
+/// paths and no infeasible subproblem. With Algorithm 6.1's own conversion two of the 36
+/// three-rover arrivals leave their box a few cm outside: for the sharp last turns of
+/// minimum-time plans its arc misses the plan by more than W.
 #[test]
 fn rover_teams_reach_their_targets_without_a_separation_violation() {
+    let dir = std::env::temp_dir().join(format!("dmpc-cli-rover-teams-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(root().join("deploy/scenarios/rovers-3.toml")).unwrap();
+    let thesis = dir.join("rovers-3-thesis.toml");
+    std::fs::write(
+        &thesis,
+        text.replace("conversion = \"chord\"", "conversion = \"thesis\""),
+    )
+    .unwrap();
     for (file, runs, rovers, outside) in [
-        ("rovers-2.toml", 12, 2, 0),
-        ("rovers-3.toml", 12, 3, 2),
-        ("rovers-swap.toml", 1, 3, 0),
+        ("deploy/scenarios/rovers-2.toml", 12, 2, 0..=0),
+        ("deploy/scenarios/rovers-3.toml", 12, 3, 0..=0),
+        ("deploy/scenarios/rovers-swap.toml", 1, 3, 0..=0),
+        (thesis.to_str().unwrap(), 12, 3, 1..=3),
     ] {
-        let r = json(&["sim", &format!("deploy/scenarios/{file}"), "--json"]);
+        let r = json(&["sim", file, "--json"]);
         assert_eq!(r["runs"], runs, "{file}");
         assert_eq!(r["reached_goal"], runs * rovers, "{file}: {r}");
         assert_eq!(r["infeasible"], 0, "{file}: {r}");
@@ -1636,7 +1646,7 @@ fn rover_teams_reach_their_targets_without_a_separation_violation() {
             "{file}: {r}"
         );
         assert!(
-            r["true_violations"].as_u64().unwrap() <= outside,
+            outside.contains(&r["true_violations"].as_u64().unwrap()),
             "{file}: {r}"
         );
         // the realized prediction errors: positions inside the stated ±0.2 m; velocities
@@ -1647,6 +1657,7 @@ fn rover_teams_reach_their_targets_without_a_separation_violation() {
         assert!(e["max_position"].as_f64().unwrap() < 0.2, "{file}: {e}");
         assert!(e["max_velocity"].as_f64().unwrap() < 0.11, "{file}: {e}");
     }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -1661,6 +1672,11 @@ fn bad_rover_team_tables_are_refused_with_the_field() {
                 "rovers.max_turn_rate_deg",
             ),
             ("speed_error = 0.02", "speed_error = 1.5", "rovers.speed_error"),
+            (
+                "conversion = \"chord\"",
+                "conversion = \"arc\"",
+                "rovers.conversion",
+            ),
             (
                 "prediction_error = [0.2, 0.04]",
                 "prediction_error = [0.2]",

@@ -199,6 +199,65 @@ pub fn acceleration_of(v: [f64; 2], heading: f64, command: [f64; 2], dt: f64) ->
     ]
 }
 
+/// The (speed, turn-rate) command whose arc over `dt` ends exactly where the double
+/// integrator does: the chord of an arc turning by `θ` points `θ/2` off the heading and
+/// is `2 (V/Ω) sin(θ/2)` long, so with `d = v dt + ½ a dt²`, `θ = 2 ∠(e₁, d)`,
+/// `Ω = θ / dt` and `V = ‖d‖ (θ/2) / (dt sin(θ/2))`. For small turns this is [`steer`]
+/// (to first order in `a`); for the large turns of a minimum-time plan it keeps the
+/// position, which [`steer`] does not. Unclipped; `θ/2` within ±π/2 (a chord behind the
+/// rover is reached by turning a quarter circle at most per step).
+pub fn steer_chord(v: [f64; 2], heading: f64, a: [f64; 2], dt: f64) -> [f64; 2] {
+    let (_, e1, _) = frame(v, heading);
+    let d = [
+        v[0] * dt + 0.5 * a[0] * dt * dt,
+        v[1] * dt + 0.5 * a[1] * dt * dt,
+    ];
+    let len = d[0].hypot(d[1]);
+    if len < 1e-12 {
+        return [0.0, 0.0];
+    }
+    let half = (e1[0] * d[1] - e1[1] * d[0])
+        .atan2(dot(e1, d))
+        .clamp(-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2);
+    let speed = if half.abs() < 1e-9 {
+        len / dt
+    } else {
+        len * half / (dt * half.sin())
+    };
+    [speed, 2.0 * half / dt]
+}
+
+/// The acceleration whose double-integrator step from velocity `v` ends where the arc of
+/// `command = (V, Ω)` held for `dt` does: the inverse of [`steer_chord`].
+pub fn chord_acceleration(v: [f64; 2], heading: f64, command: [f64; 2], dt: f64) -> [f64; 2] {
+    let (_, e1, e2) = frame(v, heading);
+    let [speed, w] = command;
+    let theta = w * dt;
+    let (along, across) = if theta.abs() < 1e-9 {
+        (speed * dt, 0.0)
+    } else {
+        (speed / w * theta.sin(), speed / w * (1.0 - theta.cos()))
+    };
+    let d = [
+        along * e1[0] + across * e2[0],
+        along * e1[1] + across * e2[1],
+    ];
+    [
+        2.0 * (d[0] - v[0] * dt) / (dt * dt),
+        2.0 * (d[1] - v[1] * dt) / (dt * dt),
+    ]
+}
+
+/// How a team's planners turn an acceleration into a (speed, turn-rate) command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Conversion {
+    /// Algorithm 6.1 step 6 ([`steer`]).
+    #[default]
+    Thesis,
+    /// The arc that ends where the plan's next position is ([`steer_chord`]).
+    Chord,
+}
+
 /// Speed and the frame `(e₁, e₂)` of a velocity; along `heading` below 1 µm/s.
 fn frame(v: [f64; 2], heading: f64) -> (f64, [f64; 2], [f64; 2]) {
     let speed = v[0].hypot(v[1]);
@@ -227,6 +286,8 @@ pub struct TeamSteering {
     /// The rovers' limits: every command is clipped to them before it is sent (the
     /// rover could not do more), so the estimate over the delay uses what the rover does.
     pub limits: RoverLimits,
+    /// The conversion of step 6.
+    pub conversion: Conversion,
 }
 
 impl TeamSteering {
@@ -239,7 +300,11 @@ impl TeamSteering {
     pub fn command(&self, k: usize, p: usize, from: &[f64], u0: &[f64]) -> [f64; 2] {
         let v = [from[2], from[3]];
         let heading = v[1].atan2(v[0]);
-        let [mut speed, turn] = steer(v, heading, [u0[0], u0[1]], self.dt);
+        let a = [u0[0], u0[1]];
+        let [mut speed, turn] = match self.conversion {
+            Conversion::Thesis => steer(v, heading, a, self.dt),
+            Conversion::Chord => steer_chord(v, heading, a, self.dt),
+        };
         if k == 0 && self.stationary_start {
             let (t, r) = (self.dt, self.speed_rate);
             let distance = speed * t + self.delay.get(p).copied().unwrap_or(0.0) * v[0].hypot(v[1]);
@@ -278,10 +343,15 @@ impl TeamSteering {
     }
 
     /// The acceleration a command in force stands for at the estimate `x` it was
-    /// converted at ([`acceleration_of`]): for the model's prediction of the next estimate.
+    /// converted at (the conversion's inverse): for the model's prediction of the next
+    /// estimate.
     pub fn acceleration(&self, x: &[f64], command: &[f64]) -> [f64; 2] {
         let v = [x[2], x[3]];
-        acceleration_of(v, v[1].atan2(v[0]), [command[0], command[1]], self.dt)
+        let (heading, c) = (v[1].atan2(v[0]), [command[0], command[1]]);
+        match self.conversion {
+            Conversion::Thesis => acceleration_of(v, heading, c, self.dt),
+            Conversion::Chord => chord_acceleration(v, heading, c, self.dt),
+        }
     }
 }
 
@@ -526,6 +596,7 @@ mod tests {
             speed_rate: 0.2,
             stationary_start: true,
             limits,
+            conversion: Conversion::Thesis,
         };
         for (p, turn) in [(0usize, 0.0), (0, 0.12), (1, -0.2)] {
             let mut r = Unicycle {
@@ -558,5 +629,43 @@ mod tests {
             first[0] > later[0] + 0.01 && later[0] == 0.1,
             "{first:?} {later:?}"
         );
+    }
+
+    /// The chord conversion: the arc of its command ends where the double integrator
+    /// does (to the integration's 1e-6), and its inverse gives the acceleration back.
+    #[test]
+    fn the_chord_command_ends_at_the_plans_next_position() {
+        let limits = RoverLimits {
+            max_speed: 1.0,
+            max_turn_rate: 1.0,
+            max_speed_rate: 100.0,
+        };
+        for k in 0..16 {
+            let ang = k as f64 * std::f64::consts::PI / 8.0;
+            let mut r = Unicycle {
+                p: [0.0, 0.0],
+                heading: 0.4,
+                speed: 0.0,
+            };
+            let v = [0.13 * 0.4f64.cos(), 0.13 * 0.4f64.sin()];
+            let a = [0.028 * ang.cos(), 0.028 * ang.sin()];
+            let cmd = steer_chord(v, 0.4, a, 6.0);
+            r.speed = cmd[0];
+            for _ in 0..6000 {
+                drive(&mut r, cmd, &limits, 0.001);
+            }
+            let want = [v[0] * 6.0 + 18.0 * a[0], v[1] * 6.0 + 18.0 * a[1]];
+            let miss = (r.p[0] - want[0]).hypot(r.p[1] - want[1]);
+            assert!(miss < 1e-6, "a at {ang:.2}: misses by {miss}");
+            let back = chord_acceleration(v, 0.4, cmd, 6.0);
+            assert!((back[0] - a[0]).abs() < 1e-12 && (back[1] - a[1]).abs() < 1e-12);
+            // for small accelerations it is Algorithm 6.1's conversion, to first order
+            let small = [a[0] * 1e-3, a[1] * 1e-3];
+            let (c, t) = (steer_chord(v, 0.4, small, 6.0), steer(v, 0.4, small, 6.0));
+            assert!(
+                (c[0] - t[0]).abs() < 1e-7 && (c[1] - t[1]).abs() < 1e-6,
+                "{c:?} {t:?}"
+            );
+        }
     }
 }

@@ -7,7 +7,7 @@ use crate::scenario::{Ctx, ScenarioError};
 use crate::team_scenario::{run_settings, RunFile, RunSettings};
 use crate::vh_scenario::VehicleFile;
 use mpc::milp::MilpSettings;
-use mpc::rovers::{RoverLimits, TeamSteering};
+use mpc::rovers::{Conversion, RoverLimits, TeamSteering};
 use mpc::sets::SampleMode;
 use mpc::team_kind::rover_team::{RoverTeam, UnicycleMotion};
 use mpc::uav::PointMass;
@@ -60,6 +60,10 @@ pub struct RoversFile {
     /// Each step a rover's turn rate is off its command by up to this much (deg/s).
     #[serde(default)]
     pub turn_error_deg: f64,
+    /// "thesis" (Algorithm 6.1 step 6, the default) or "chord" (the arc that ends at
+    /// the plan's next position).
+    #[serde(default)]
+    pub conversion: Option<String>,
 }
 
 /// `[uav_team]`.
@@ -429,6 +433,16 @@ fn rover_team(
         speed_rate: r.max_speed_rate,
         stationary_start: true,
         limits: motion.limits,
+        conversion: match r.conversion.as_deref() {
+            None | Some("thesis") => Conversion::Thesis,
+            Some("chord") => Conversion::Chord,
+            Some(other) => {
+                return Err(cx.err(
+                    "rovers.conversion",
+                    format!("unknown conversion `{other}`; expected \"thesis\" or \"chord\""),
+                ))
+            }
+        },
     };
     Ok(RoverTeam { motion, steering })
 }
