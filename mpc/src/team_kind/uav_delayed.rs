@@ -300,7 +300,9 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         Ok(Sample {
             z,
             u_in_force: self.u_prev[p].clone(),
-            irregular: self.irregular[p],
+            // the first interval of a stationary start is not the model's: the plans
+            // assumed the vehicle moving (its first command makes up the distance)
+            irregular: self.irregular[p] || (k == 1 && self.motion.assumes_start_velocity()),
         })
     }
 
