@@ -42,17 +42,43 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
         "interval_dip": d.interval_dip(),
         "step_displacement": d.step_displacement(),
         "goals": loaded.spec.goals,
+        "prediction_error": loaded.spec.prediction_error,
+        "rovers": loaded.rovers.as_ref().map(|r| json!({
+            "max_speed": r.motion.limits.max_speed,
+            "max_turn_rate_deg": r.motion.limits.max_turn_rate.to_degrees(),
+            "max_speed_rate": r.motion.limits.max_speed_rate,
+            "conversion": format!("{:?}", r.steering.conversion).to_lowercase(),
+        })),
     });
     if as_json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
         return Ok(());
     }
+    let noun = if loaded.rovers.is_some() {
+        "rover"
+    } else {
+        "UAV"
+    };
     println!(
-        "scenario   {}  ({}), {} UAVs",
+        "scenario   {}  ({}), {} {noun}s",
         loaded.scenario.name,
         loaded.file.display(),
         loaded.spec.starts.len()
     );
+    if let Some(r) = &loaded.rovers {
+        let l = &r.motion.limits;
+        println!(
+            "rovers (Section 6.3): unicycles, speed ≤ {} m/s (plans: {} m/s), turn rate ≤ {:.1}°/s, speed rate ≤ {} m/s², {:?} conversion",
+            l.max_speed,
+            loaded.spec.vehicle.max_speed,
+            l.max_turn_rate.to_degrees(),
+            l.max_speed_rate,
+            r.steering.conversion
+        );
+    }
+    if let Some([er, ev]) = loaded.spec.prediction_error {
+        println!("prediction errors W (stated): ±{er} m, ±{ev} m/s per axis");
+    }
     println!(
         "position margins a(j) (4.7): {:?}",
         d.margin.iter().take(4).collect::<Vec<_>>()
@@ -64,7 +90,7 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
         );
         for p in 0..dl.shift.len() {
             println!(
-                "  UAV {p}: measured at {:.3}, commanded at {:.3}; Δ_p = {:.3}, ε_p = {:.4}, a_p(1..3) = {:?}",
+                "  {noun} {p}: measured at {:.3}, commanded at {:.3}; Δ_p = {:.3}, ε_p = {:.4}, a_p(1..3) = {:?}",
                 dl.timing.measure[p],
                 dl.timing.apply[p],
                 dl.shift[p],

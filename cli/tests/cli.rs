@@ -1668,6 +1668,12 @@ fn rover_teams_reach_their_targets_without_a_separation_violation() {
 
 #[test]
 fn bad_rover_team_tables_are_refused_with_the_field() {
+    // the good one first: `dmpc design` shows the rovers and the stated W
+    let d = json(&["design", "deploy/scenarios/rovers-3.toml", "--json"]);
+    assert_eq!(d["rovers"]["conversion"], "chord", "{d}");
+    assert_eq!(d["rovers"]["max_turn_rate_deg"], 8.0, "{d}");
+    assert_eq!(d["prediction_error"], serde_json::json!([0.2, 0.04]), "{d}");
+    assert_eq!(d["uavs"], 3, "{d}");
     refused_with_field(
         "deploy/scenarios/rovers-2.toml",
         "rovers-2",
