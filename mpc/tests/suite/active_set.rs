@@ -79,9 +79,14 @@ fn assert_kkt(problem: &ConicProblem, x: &[f64], lambda: &[f64], tol: f64) {
                 "row {i} violated by {slack}"
             );
             assert!(l[i] >= 0.0, "multiplier {i} = {}", l[i]);
+            // in the scaling of the feasibility test above: a slack is small relative to
+            // row·(1 + |x|) (a case with |x| = 1.5e3 and multipliers of 2.6e7 had an
+            // active row's slack at 3.8e-9, 2.5e-12 of |x|, which the unscaled test failed)
             assert!(
-                l[i] * slack.max(0.0) <= tol * (1.0 + l.amax()) * row,
-                "complementarity {i}"
+                l[i] * slack.max(0.0) <= tol * (1.0 + l.amax()) * row * (1.0 + x.amax()),
+                "complementarity {i}: multiplier {} slack {}",
+                l[i],
+                slack
             );
         }
     }
