@@ -54,11 +54,7 @@ pub fn design(path: &Path, text: &str, as_json: bool) -> Result<(), ScenarioErro
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
         return Ok(());
     }
-    let noun = if loaded.rovers.is_some() {
-        "rover"
-    } else {
-        "UAV"
-    };
+    let noun = noun(&loaded);
     println!(
         "scenario   {}  ({}), {} {noun}s",
         loaded.scenario.name,
@@ -418,14 +414,19 @@ type Plot = Result<(), String>;
 
 /// The figure's data from an in-process run (the goals in force at its end, the closest
 /// sampled approach the referee found).
+/// What the team's vehicles are called in text and legends.
+fn noun(loaded: &UavLoaded) -> &'static str {
+    if loaded.rovers.is_some() {
+        "rover"
+    } else {
+        "UAV"
+    }
+}
+
 fn figure(title: String, loaded: &UavLoaded, run: &UavTeamRun) -> crate::plot::UavPaths {
     crate::plot::UavPaths {
         title,
-        noun: if loaded.rovers.is_some() {
-            "rover"
-        } else {
-            "UAV"
-        },
+        noun: noun(loaded),
         positions: run.positions.clone(),
         goals: run.goals.clone(),
         goal_tolerance: Some(loaded.spec.goal_tolerance),

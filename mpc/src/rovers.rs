@@ -278,13 +278,12 @@ pub struct TeamSteering {
     pub dt: f64,
     /// Per rover: `D_p`, from its measurement to its command's effect (s).
     pub delay: Vec<f64>,
-    /// How fast a rover's speed follows its command (m/s²).
-    pub speed_rate: f64,
     /// Algorithm 6.2 step 1: the rovers start stationary while the plans assume their
     /// default velocities, so the first speed command makes up the position.
     pub stationary_start: bool,
     /// The rovers' limits: every command is clipped to them before it is sent (the
-    /// rover could not do more), so the estimate over the delay uses what the rover does.
+    /// rover could not do more), so the estimate over the delay uses what the rover does;
+    /// the step-0 make-up speeds up at their `max_speed_rate`.
     pub limits: RoverLimits,
     /// The conversion of step 6.
     pub conversion: Conversion,
@@ -295,7 +294,7 @@ impl TeamSteering {
     /// made from `from` (its estimate at the application instant), by [`steer`], clipped
     /// to the rovers' limits. At step 0
     /// of a stationary start the speed is raised so that the rover, standing `D_p ‖v‖`
-    /// behind the plan's start and speeding up at `speed_rate`, covers the plan's first
+    /// behind the plan's start and speeding up at `max_speed_rate`, covers the plan's first
     /// step: `V T − V²/(2 ṡ) = (‖v‖ + (T/2) e₁·u) T + D_p ‖v‖`.
     pub fn command(&self, k: usize, p: usize, from: &[f64], u0: &[f64]) -> [f64; 2] {
         let v = [from[2], from[3]];
@@ -306,7 +305,7 @@ impl TeamSteering {
             Conversion::Chord => steer_chord(v, heading, a, self.dt),
         };
         if k == 0 && self.stationary_start {
-            let (t, r) = (self.dt, self.speed_rate);
+            let (t, r) = (self.dt, self.limits.max_speed_rate);
             let distance = speed * t + self.delay.get(p).copied().unwrap_or(0.0) * v[0].hypot(v[1]);
             let disc = r * r * t * t - 2.0 * r * distance;
             speed = if disc > 0.0 {
@@ -588,12 +587,11 @@ mod tests {
         let limits = RoverLimits {
             max_speed: 0.3,
             max_turn_rate: 0.2,
-            max_speed_rate: 1.0,
+            max_speed_rate: 0.2,
         };
         let steering = TeamSteering {
             dt: 6.0,
             delay: vec![0.8, 2.4],
-            speed_rate: 0.2,
             stationary_start: true,
             limits,
             conversion: Conversion::Thesis,

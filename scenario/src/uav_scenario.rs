@@ -430,7 +430,6 @@ fn rover_team(
             .zip(&timing.measure)
             .map(|(a, m)| a - m)
             .collect(),
-        speed_rate: r.max_speed_rate,
         stationary_start: true,
         limits: motion.limits,
         conversion: match r.conversion.as_deref() {
