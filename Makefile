@@ -5,17 +5,30 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SCENARIO ?= deploy/scenarios/robust-feasibility.toml
 TEAM ?= deploy/scenarios/uav-team.toml
 
-.PHONY: deps bins run run-engine test test-heavy bench lint
+.PHONY: deps bins python run run-engine test test-heavy bench lint
 
 # cmake builds HiGHS (the MILP solver, `highs` crate) and the bundled OSQP C sources
 # (benchmark peer, dev-dependency only); libclang generates HiGHS's Rust bindings.
+# python3 with venv builds and tests the Python package (python/).
 deps:
+	@command -v python3 >/dev/null 2>&1 && python3 -c 'import venv, ensurepip' 2>/dev/null || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends python3 python3-venv python3-pip; }
 	@{ command -v cmake >/dev/null 2>&1 && ldconfig -p | grep -q 'libclang\(-[0-9][0-9.]*\)\?\.so'; } || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends cmake libclang1-14; }
 	@command -v cargo >/dev/null 2>&1 || { echo "cargo not found: install Rust with rustup (https://rustup.rs)"; exit 1; }
 
 bins: deps
 	@[ -d target/release/build ] || echo "first build: compiling dmpc and its dependencies, HiGHS's C++ sources the longest (11 to 17 minutes on 2 cores)"
 	cargo build --release -q --bins
+
+# The Python package (python/, PyO3 + maturin): builds the abi3 wheel and installs it,
+# with NumPy and pytest, into the virtual environment $(VENV). Then
+# `$(VENV)/bin/python -c "import dmpc; help(dmpc)"`.
+VENV ?= target/venv
+python: deps
+	@[ -x $(VENV)/bin/python ] || python3 -m venv $(VENV)
+	$(VENV)/bin/python -m pip install -q 'maturin>=1.9,<2' 'numpy>=1.21' 'pytest>=7'
+	rm -rf target/wheels
+	$(VENV)/bin/maturin build --release -q -m python/Cargo.toml -o target/wheels
+	$(VENV)/bin/python -m pip install -q --force-reinstall --no-deps target/wheels/dmpc-*.whl
 
 # The main job: the five-UAV team of thesis Sections 4.6-4.7 as separate processes
 # (plant, coordinator, one agent per UAV, each solving its own MILP) over iceoryx2;
@@ -42,13 +55,18 @@ lint: deps
 # dependency once more in check mode, and since the multi-host link brought Zenoh's
 # ~370 crates that made a cold `make test` 29.6 min on 2 cores, against 30 min that
 # CI should stay well under.
-test: deps bins
+#
+# The Python package is built by maturin (`make python`), not by cargo test (an extension
+# module resolves CPython's symbols when Python loads it, so it is no test binary);
+# pytest runs its tests against the installed wheel and the dmpc command built here.
+test: deps bins python
 	cargo fmt --all -- --check
-	cargo test --workspace --release -q
+	cargo test --workspace --exclude dmpc-python --release -q
+	$(VENV)/bin/python -m pytest -q python/tests
 
 # Long Monte Carlo checks (ignored by default).
 test-heavy: bins
-	cargo test --workspace --release -q -- --ignored
+	cargo test --workspace --exclude dmpc-python --release -q -- --ignored
 
 bench: deps
 	cargo bench -p mpc -p dmpc-scenario -p dmpc-protocol -p dmpc-runtime -p dmpc-link

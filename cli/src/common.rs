@@ -1,5 +1,5 @@
 //! What every report shares: the `dmpc sim` flags and their resolution against a
-//! scenario's `[sim]`, the size check, the errors naming a file, the percentile.
+//! scenario's `[sim]`, the size check, the errors naming a file.
 //! The reports (`report.rs` and each `*_report.rs`) use it; it uses none of them.
 
 use crate::scenario::ScenarioError;
@@ -61,37 +61,7 @@ pub(crate) struct SimRun {
     pub mode: SampleMode,
 }
 
-/// The most steps (runs × steps) one `dmpc sim` records: each recorded step keeps its
-/// state, input and plan data (about 100 bytes and more), so 10⁸ steps is some 10 GB.
-/// Past it the command refuses instead of running out of memory (or, for an absurd
-/// `--steps`, failing to allocate).
-pub(crate) const MAX_SIM_STEPS: u128 = 100_000_000;
-
-/// Checks a simulation's size: at least one run and one step, and at most
-/// [`MAX_SIM_STEPS`] recorded steps in all.
-pub(crate) fn check_sim_size(file: &Path, runs: usize, steps: usize) -> Result<(), ScenarioError> {
-    let field = |f: &str, r: String| ScenarioError::Field {
-        file: file.to_path_buf(),
-        field: f.into(),
-        reason: r,
-    };
-    if runs == 0 {
-        return Err(field("sim.runs / --runs", "must be >= 1".into()));
-    }
-    if steps == 0 {
-        return Err(field("sim.steps / --steps", "must be >= 1".into()));
-    }
-    let total = runs as u128 * steps as u128;
-    if total > MAX_SIM_STEPS {
-        return Err(field(
-            "sim.steps / --steps",
-            format!(
-                "{runs} runs × {steps} steps = {total} recorded steps, more than the {MAX_SIM_STEPS} one simulation keeps (about 10 GB)"
-            ),
-        ));
-    }
-    Ok(())
-}
+pub(crate) use dmpc_scenario::scenario::check_sim_size;
 
 impl SimArgs {
     /// Resolves `--runs`, `--steps`, `--seed`, `--vertices` against the scenario's
@@ -124,13 +94,4 @@ pub(crate) fn plot_error(file: &Path, reason: impl std::fmt::Display) -> Scenari
         file: file.to_path_buf(),
         reason: reason.to_string(),
     }
-}
-
-/// The `p`-quantile of sorted values (nearest rank), NaN when empty.
-pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let idx = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[idx]
 }

@@ -80,21 +80,10 @@ pub fn predict(a: &PredictArgs) -> Result<(), ScenarioError> {
     let t = Instant::now();
     let r = p.predict(wa, wp);
     let us = t.elapsed().as_secs_f64() * 1e6;
-    let v = json!({
-        "scenario": loaded.scenario.name,
-        "wa": wa,
-        "wp": wp,
-        "region": region_name(r.region),
-        "w_max": p.w_max,
-        "w_c": if r.w_c.is_nan() { p.w_c(wp.min(p.w_max)) } else { r.w_c },
-        "g_kl": p.g_kl,
-        "g_kh": p.g_kh,
-        "lambda": r.lambda,
-        "rms": r.rms,
-        "k_l": p.k_l.iter().copied().collect::<Vec<f64>>(),
-        "k_h": p.k_h.iter().copied().collect::<Vec<f64>>(),
-        "predict_time_us": us,
-    });
+    let mut v = serde_json::to_value(mpc::summary::PredictSummary::of(&p, wa, wp, &r))
+        .expect("a summary serializes");
+    v["scenario"] = json!(loaded.scenario.name);
+    v["predict_time_us"] = json!(us);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v).expect("json"));
     } else {

@@ -1,11 +1,10 @@
 //! The `design` and `sim` commands: run the library and present its results.
 
-use crate::common::{check_sim_size, design_error, percentile, SimArgs};
+use crate::common::{check_sim_size, design_error, SimArgs};
 use crate::plot;
 use crate::scenario::{self, ScenarioError};
 use dmpc_scenario::FileKind;
 use indicatif::{ProgressBar, ProgressStyle};
-use mpc::controller::ControllerOptions;
 use mpc::convergence::convergence_bounds;
 use mpc::design::RobustDesign;
 use mpc::linalg::max_abs;
@@ -15,7 +14,6 @@ use nalgebra::DMatrix;
 use serde_json::json;
 use std::path::Path;
 use std::sync::Arc;
-use std::time::Duration;
 
 fn matrix_json(m: &DMatrix<f64>) -> serde_json::Value {
     json!((0..m.nrows())
@@ -312,13 +310,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     }
     let design =
         Arc::new(RobustDesign::new(&loaded.spec).map_err(|e| design_error(&a.scenario, e))?);
-    let options = ControllerOptions {
-        solver: loaded.solver_settings(),
-        formulation: loaded.scenario.formulation,
-        time_budget: sim
-            .time_budget_us
-            .map(|us| Duration::from_secs_f64(us * 1e-6)),
-    };
+    let options = loaded.controller_options();
     let cfg = SimConfig {
         x0: loaded.starts[0].clone(),
         steps,
@@ -341,7 +333,8 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
     )
     .map_err(|e| design_error(&a.scenario, e))?;
     bar.finish_and_clear();
-    let summary = summarize(&results, steps);
+    let summary = serde_json::to_value(mpc::summary::SimSummary::of(&results, steps))
+        .expect("a summary serializes");
     if a.json {
         let mut v = summary.clone();
         v["scenario"] = json!(loaded.scenario.name);
@@ -410,38 +403,6 @@ fn write_log(path: &Path, results: &[RunRecord]) -> std::io::Result<()> {
         )?;
     }
     out.flush()
-}
-
-fn summarize(results: &[RunRecord], steps: usize) -> serde_json::Value {
-    let infeasible: Vec<serde_json::Value> = results
-        .iter()
-        .enumerate()
-        .filter_map(|(i, r)| r.infeasible_at.map(|k| json!({"run": i, "step": k})))
-        .collect();
-    let mut times: Vec<f64> = results
-        .iter()
-        .flat_map(|r| r.steps.iter().map(|s| s.solve_time_us))
-        .collect();
-    times.sort_by(|x, y| x.partial_cmp(y).expect("finite times"));
-    let n = results.len() as f64;
-    let min_margin = results
-        .iter()
-        .map(RunRecord::min_margin)
-        .fold(f64::INFINITY, f64::min);
-    json!({
-        "runs": results.len(),
-        "steps": steps,
-        "infeasible_runs": infeasible.len(),
-        "infeasible_at_start": results.iter().filter(|r| r.infeasible_at == Some(0)).count(),
-        "infeasible_steps": infeasible,
-        "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
-        "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
-        "mean_cost": results.iter().map(|r| r.total_cost).sum::<f64>() / n,
-        "mean_fuel": results.iter().map(|r| r.fuel).sum::<f64>() / n,
-        "min_true_margin": min_margin,
-        "solve_time_us": {"median": percentile(&times, 0.5), "p99": percentile(&times, 0.99), "max": times.last().copied().unwrap_or(f64::NAN)},
-        "solver": results.first().map(|r| r.solver.to_string()),
-    })
 }
 
 fn print_summary(name: &str, nominal: bool, s: &serde_json::Value) {

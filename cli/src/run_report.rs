@@ -2,9 +2,9 @@
 //! (`dmpc_runtime::events`; `dmpc run` writes them, `dmpc report RUN_DIR` recomputes
 //! them).
 
-use crate::common::percentile;
 use dmpc_protocol::{STATUS_FALLBACK, STATUS_INFEASIBLE};
 use dmpc_runtime::events::{self, Event, Hop, PlantDone, Refereed};
+use mpc::summary::percentile;
 use plotters::prelude::*;
 use serde_json::{json, Value};
 use std::path::Path;

@@ -1,11 +1,12 @@
 //! `dmpc design` / `dmpc sim` for team scenarios (decentralized MPC, thesis Ch. 4).
 
-use crate::common::{design_error, percentile, SimArgs, SimRun};
+use crate::common::{design_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use crate::team_scenario::{self, TeamLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
-use mpc::dmpc::{monte_carlo_team, Method, TeamDesign, TeamRun, TeamSimConfig};
+use mpc::dmpc::{monte_carlo_team, Method, TeamDesign, TeamSimConfig};
 use mpc::sets::SampleMode;
+use mpc::summary::percentile;
 use serde_json::json;
 use std::path::Path;
 
@@ -145,7 +146,13 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     let results =
         monte_carlo_team(&team, &cfg, runs, seed).map_err(|e| design_error(&a.scenario, e))?;
     bar.finish_and_clear();
-    let v = summarize(&results, &team, method, steps);
+    let v = serde_json::to_value(mpc::summary::TeamSummary::of(
+        &results,
+        team.num_subsystems(),
+        method,
+        steps,
+    ))
+    .expect("a summary serializes");
     if let Some(path) = &a.plot {
         // a [masses] family's pairwise limit |x_a − x_b| ≤ separation (Section 4.5)
         let limit = loaded.scenario.masses.as_ref().map(|m| m.separation);
@@ -208,59 +215,6 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
 
 fn json_str(v: &serde_json::Value) -> String {
     v.as_str().unwrap_or_default().to_string()
-}
-
-fn summarize(
-    results: &[TeamRun],
-    team: &TeamDesign,
-    method: Method,
-    steps: usize,
-) -> serde_json::Value {
-    let np = team.num_subsystems();
-    let n = results.len() as f64;
-    let per: Vec<serde_json::Value> = (0..np)
-        .map(|p| {
-            let mut t: Vec<f64> = results
-                .iter()
-                .flat_map(|r| r.solve_time_us.iter().map(move |s| s[p]))
-                .filter(|x| x.is_finite())
-                .collect();
-            t.sort_by(|x, y| x.partial_cmp(y).expect("finite"));
-            let samples: usize = results.iter().map(|r| r.controls.len()).sum();
-            json!({
-                "control_energy": results.iter().map(|r| r.control_energy[p]).sum::<f64>() / n,
-                // RMS of u_p over all applied steps (Fig. 4-5)
-                "rms_u": (results.iter().map(|r| r.control_energy[p]).sum::<f64>() / samples.max(1) as f64).sqrt(),
-                "solve_time_us": {"median": percentile(&t, 0.5), "p99": percentile(&t, 0.99)},
-            })
-        })
-        .collect();
-    let total: f64 = results
-        .iter()
-        .map(|r| r.control_energy.iter().sum::<f64>())
-        .sum();
-    let mut step_times: Vec<f64> = results
-        .iter()
-        .flat_map(|r| r.step_time_us.iter().skip(1).copied())
-        .collect();
-    step_times.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
-    json!({
-        "method": method,
-        "runs": results.len(),
-        "steps": steps,
-        "infeasible_runs": results.iter().filter(|r| r.infeasible_at.is_some()).count(),
-        "true_violations": results.iter().map(|r| r.true_violations).sum::<usize>(),
-        "fallbacks": results.iter().map(|r| r.fallbacks).sum::<usize>(),
-        "control_energy": {"total": total, "mean_per_run": total / n},
-        "per_subsystem": per,
-        "max_coupled": results.iter().map(|r| r.max_coupled).fold(f64::NEG_INFINITY, f64::max),
-        "centralized_solves_after_start": results.iter().map(|r| r.centralized_solves_after_start).sum::<usize>(),
-        // step 0 (no solve for decentralized MPC) left out; parallel runs share the cores
-        "step_wall_time_us": {
-            "median": percentile(&step_times, 0.5),
-            "p99": percentile(&step_times, 0.99),
-        },
-    })
 }
 
 #[derive(clap::Args)]

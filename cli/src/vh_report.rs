@@ -2,11 +2,12 @@
 //! Algorithm 2.2): the tightened target and obstacle sets, λ and N_max of Theorem 2.4,
 //! and Monte Carlo runs (Figs. 2-12 to 2-14).
 
-use crate::common::{design_error, percentile, plot_error, SimArgs, SimRun};
+use crate::common::{design_error, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use dmpc_scenario::vh_scenario::{self, VhLoaded};
 use indicatif::{ProgressBar, ProgressStyle};
 use mpc::sets::SampleMode;
+use mpc::summary::percentile;
 use mpc::variable_horizon::{simulate_vh, VhController, VhDesign, VhRun};
 use plotters::prelude::*;
 use serde_json::json;

@@ -12,7 +12,8 @@
 //! - the robust problem P(x, Y, W) (2.6)–(2.7): [`problem`], [`controller`]
 //! - candidate solution (2.15) and anytime fallback (Remark 2.4): [`candidate`]
 //! - robust convergence α, β, X_C (2.34)–(2.36): [`convergence`]
-//! - closed-loop simulation and Monte Carlo: [`simulate`]
+//! - closed-loop simulation and Monte Carlo: [`simulate`]; their summaries (what `dmpc sim --json`
+//!   prints and the Python package returns): [`summary`]
 //! - DMPC groundwork: communication requirements (Remark 4.2): [`communication`]
 //! - decentralized MPC (Ch. 4): [`dmpc`]
 //! - analytical performance prediction (Ch. 5, Algorithm 5.2): [`performance`]
@@ -72,6 +73,7 @@ pub mod sets;
 pub mod simulate;
 pub mod solver;
 pub mod spheres;
+pub mod summary;
 pub mod system;
 pub mod team_kind;
 pub mod terminal;

@@ -106,6 +106,20 @@ impl Loaded {
             ..Default::default()
         }
     }
+
+    /// The controller's options: the solver settings, `formulation` and
+    /// `sim.time_budget_us` (Remark 2.4's budget).
+    pub fn controller_options(&self) -> mpc::controller::ControllerOptions {
+        mpc::controller::ControllerOptions {
+            solver: self.solver_settings(),
+            formulation: self.scenario.formulation,
+            time_budget: self
+                .scenario
+                .sim
+                .time_budget_us
+                .map(|us| std::time::Duration::from_secs_f64(us * 1e-6)),
+        }
+    }
 }
 
 /// Parses scenario text (the path is used in messages).
@@ -704,4 +718,36 @@ fn build_estimator(
         prediction_correlated: sets.2,
         correlated,
     })
+}
+
+/// The most steps (runs × steps) one simulation (`dmpc sim`, the Python package's `simulate`) records: each recorded step keeps its
+/// state, input and plan data (about 100 bytes and more), so 10⁸ steps is some 10 GB.
+/// Past it the simulation is refused instead of running out of memory (or, for an absurd
+/// `--steps`, failing to allocate).
+pub const MAX_SIM_STEPS: u128 = 100_000_000;
+
+/// Checks a simulation's size: at least one run and one step, and at most
+/// [`MAX_SIM_STEPS`] recorded steps in all.
+pub fn check_sim_size(file: &Path, runs: usize, steps: usize) -> Result<(), ScenarioError> {
+    let field = |f: &str, r: String| ScenarioError::Field {
+        file: file.to_path_buf(),
+        field: f.into(),
+        reason: r,
+    };
+    if runs == 0 {
+        return Err(field("sim.runs / --runs", "must be >= 1".into()));
+    }
+    if steps == 0 {
+        return Err(field("sim.steps / --steps", "must be >= 1".into()));
+    }
+    let total = runs as u128 * steps as u128;
+    if total > MAX_SIM_STEPS {
+        return Err(field(
+            "sim.steps / --steps",
+            format!(
+                "{runs} runs × {steps} steps = {total} recorded steps, more than the {MAX_SIM_STEPS} one simulation keeps (about 10 GB)"
+            ),
+        ));
+    }
+    Ok(())
 }

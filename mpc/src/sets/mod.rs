@@ -7,11 +7,13 @@ mod lifted;
 mod polytope;
 mod projection;
 mod sampling;
+mod vertices;
 
 pub use convex_set::ConvexSet;
 pub use polytope::HPolytope;
 pub use projection::FM_MAX_ROWS;
 pub use sampling::{SampleMode, SetSampler};
+pub use vertices::MAX_VERTEX_BASES;
 
 /// Absolute tolerance for membership tests and redundancy decisions on normalised rows.
 pub const SET_TOL: f64 = 1e-9;
