@@ -62,6 +62,7 @@ lint: deps
 test: deps bins python
 	cargo fmt --all -- --check
 	cargo test --workspace --exclude dmpc-python --release -q
+	$(VENV)/bin/python -m pip install -q 'cvxpy>=1.4'
 	$(VENV)/bin/python -m pytest -q python/tests
 
 # Long Monte Carlo checks (ignored by default).
