@@ -7,12 +7,25 @@ TEAM ?= deploy/scenarios/uav-team.toml
 
 .PHONY: deps bins python run run-engine test test-heavy bench lint
 
+# The C/C++ sources built by cmake (HiGHS, through highs-sys; OSQP for the benchmarks)
+# compile through ccache. Cargo builds HiGHS once per feature set of its build
+# dependencies, and the Python wheel (maturin builds one package, so its features differ
+# from the workspace build's) needs a second one: from the cache it takes 22 s instead of
+# 5.6 min on 2 cores. CMake (3.17+) reads the launcher variables; BASEDIR and NOHASHDIR
+# let the two build folders under target/ share the cached objects.
+export CMAKE_C_COMPILER_LAUNCHER := ccache
+export CMAKE_CXX_COMPILER_LAUNCHER := ccache
+export CCACHE_DIR := $(CURDIR)/target/ccache
+export CCACHE_BASEDIR := $(CURDIR)/target
+export CCACHE_NOHASHDIR := 1
+
 # cmake builds HiGHS (the MILP solver, `highs` crate) and the bundled OSQP C sources
 # (benchmark peer, dev-dependency only); libclang generates HiGHS's Rust bindings.
-# python3 with venv builds and tests the Python package (python/).
+# ccache: HiGHS's C++ sources compile through it (below). python3 with venv builds and
+# tests the Python package (python/).
 deps:
 	@command -v python3 >/dev/null 2>&1 && python3 -c 'import venv, ensurepip' 2>/dev/null || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends python3 python3-venv python3-pip; }
-	@{ command -v cmake >/dev/null 2>&1 && ldconfig -p | grep -q 'libclang\(-[0-9][0-9.]*\)\?\.so'; } || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends cmake libclang1-14; }
+	@{ command -v cmake >/dev/null 2>&1 && command -v ccache >/dev/null 2>&1 && ldconfig -p | grep -q 'libclang\(-[0-9][0-9.]*\)\?\.so'; } || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends cmake ccache libclang1-14; }
 	@command -v cargo >/dev/null 2>&1 || { echo "cargo not found: install Rust with rustup (https://rustup.rs)"; exit 1; }
 
 bins: deps

@@ -1,6 +1,7 @@
 """Type stubs of the extension module dmpc._dmpc (the Rust library)."""
 
 from os import PathLike
+from pathlib import Path
 from typing import Any, Optional, Sequence, Union
 
 import numpy as np
@@ -30,7 +31,7 @@ class Scenario:
     @property
     def name(self) -> str: ...
     @property
-    def path(self) -> str: ...
+    def path(self) -> Path: ...
     @property
     def kind(self) -> str:
         """'single', 'team', 'uav-team', 'variable-horizon' or 'predict'."""

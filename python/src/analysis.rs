@@ -202,20 +202,21 @@ pub fn simulate_team<'py>(
             .parse()
             .map_err(|e: String| field_error(&sc.path, "solver", e))?;
     }
-    let method =
-        match method {
-            None => loaded.scenario.sim.method,
-            Some("centralized") => Method::Centralized,
-            Some("decentralized") => Method::Decentralized,
-            Some("decoupled") => Method::Decoupled,
-            Some(other) => return Err(field_error(
+    let method = match method {
+        None => loaded.scenario.sim.method,
+        Some("centralized") => Method::Centralized,
+        Some("decentralized") => Method::Decentralized,
+        Some("decoupled") => Method::Decoupled,
+        Some(other) => {
+            return Err(field_error(
                 &sc.path,
                 "method",
                 format!(
                     "unknown method `{other}`; expected centralized, decentralized or decoupled"
                 ),
-            )),
-        };
+            ))
+        }
+    };
     let sim = &loaded.scenario.sim;
     let (runs, steps, seed) = (
         runs.unwrap_or(sim.runs),

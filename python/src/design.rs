@@ -247,7 +247,7 @@ impl Design {
             s.nx(),
             s.nu(),
             self.design.horizon,
-            self.design.robust,
+            if self.design.robust { "True" } else { "False" },
             self.design.delta_max
         )
     }
