@@ -525,10 +525,20 @@ impl<'a> Explorer<'a> {
             let mut left_the_set = false;
             'points: for point in &points {
                 let mut step = self.settings.step * self.scale;
-                for _ in 0..STEPS {
+                for k in 0..STEPS {
                     let t = point + &normal * step;
+                    // Neighbours' facets come from different KKT systems and can meet
+                    // with a gap of order 1e-10 of the scale (seen on a Spheres design of
+                    // scale 0.06: the region across lay 1e-10 beyond the facet point). At
+                    // the shortest step the region reached is the neighbour when its
+                    // boundary lies within that step of the point.
+                    let touch = if k + 1 == STEPS {
+                        step.max(1e-9 * self.scale)
+                    } else {
+                        1e-9 * self.scale
+                    };
                     match self.reach(&t)? {
-                        Some(i) if self.regions[i].contains(point, 1e-9 * self.scale) => {
+                        Some(i) if self.regions[i].contains(point, touch) => {
                             found = Some(i);
                             break 'points;
                         }
