@@ -109,18 +109,11 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
     }
     let method = match a.method.as_deref() {
         None => loaded.scenario.sim.method,
-        Some("centralized") => Method::Centralized,
-        Some("decentralized") => Method::Decentralized,
-        Some("decoupled") => Method::Decoupled,
-        Some(other) => {
-            return Err(ScenarioError::Field {
-                file: a.scenario.clone(),
-                field: "--method".into(),
-                reason: format!(
-                    "unknown method `{other}`; expected centralized, decentralized or decoupled"
-                ),
-            })
-        }
+        Some(m) => m.parse::<Method>().map_err(|reason| ScenarioError::Field {
+            file: a.scenario.clone(),
+            field: "--method".into(),
+            reason,
+        })?,
     };
     let sim = &loaded.scenario.sim;
     let SimRun {

@@ -42,6 +42,18 @@ fn sample_mode(vertices: bool, default: SampleMode) -> SampleMode {
     }
 }
 
+/// Runs, steps and seed: the arguments where given, else the scenario's `[sim]`,
+/// checked as `dmpc sim` checks them.
+fn size(
+    path: &Path,
+    given: (Option<usize>, Option<usize>, Option<u64>),
+    file: (usize, usize, u64),
+) -> PyResult<(usize, usize, u64)> {
+    let (runs, steps) = (given.0.unwrap_or(file.0), given.1.unwrap_or(file.1));
+    check_sim_size(path, runs, steps).map_err(scenario_error)?;
+    Ok((runs, steps, given.2.unwrap_or(file.2)))
+}
+
 /// One run's record as arrays: `x` (steps × nx), `u` (steps × nu), `margin`, `status`,
 /// `used_candidate`, `solve_time_us`, and `infeasible_at`.
 fn run_dict<'py>(
@@ -126,12 +138,11 @@ pub fn simulate<'py>(
     let loaded = load_single(&sc, nominal, solver)?;
     plain_loop(&sc.path, &loaded)?;
     let sim = &loaded.scenario.sim;
-    let (runs, steps, seed) = (
-        runs.unwrap_or(sim.runs),
-        steps.unwrap_or(sim.steps),
-        seed.unwrap_or(sim.seed),
-    );
-    check_sim_size(&sc.path, runs, steps).map_err(scenario_error)?;
+    let (runs, steps, seed) = size(
+        &sc.path,
+        (runs, steps, seed),
+        (sim.runs, sim.steps, sim.seed),
+    )?;
     let cfg = SimConfig {
         x0: loaded.starts[0].clone(),
         steps,
@@ -204,26 +215,16 @@ pub fn simulate_team<'py>(
     }
     let method = match method {
         None => loaded.scenario.sim.method,
-        Some("centralized") => Method::Centralized,
-        Some("decentralized") => Method::Decentralized,
-        Some("decoupled") => Method::Decoupled,
-        Some(other) => {
-            return Err(field_error(
-                &sc.path,
-                "method",
-                format!(
-                    "unknown method `{other}`; expected centralized, decentralized or decoupled"
-                ),
-            ))
-        }
+        Some(m) => m
+            .parse::<Method>()
+            .map_err(|reason| field_error(&sc.path, "method", reason))?,
     };
     let sim = &loaded.scenario.sim;
-    let (runs, steps, seed) = (
-        runs.unwrap_or(sim.runs),
-        steps.unwrap_or(sim.steps),
-        seed.unwrap_or(sim.seed),
-    );
-    check_sim_size(&sc.path, runs, steps).map_err(scenario_error)?;
+    let (runs, steps, seed) = size(
+        &sc.path,
+        (runs, steps, seed),
+        (sim.runs, sim.steps, sim.seed),
+    )?;
     let cfg = TeamSimConfig {
         method,
         x0: loaded.x0.clone(),

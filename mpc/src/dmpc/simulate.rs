@@ -30,6 +30,21 @@ pub enum Method {
     Decoupled,
 }
 
+/// For command-line flags and the Python package (scenario files go through serde).
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "centralized" => Ok(Method::Centralized),
+            "decentralized" => Ok(Method::Decentralized),
+            "decoupled" => Ok(Method::Decoupled),
+            other => Err(format!(
+                "unknown method `{other}`; expected centralized, decentralized or decoupled"
+            )),
+        }
+    }
+}
+
 /// Settings of a team simulation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TeamSimConfig {
