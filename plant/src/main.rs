@@ -331,6 +331,12 @@ impl Sequencer {
                 &mut ids,
             )?;
             inbox.drain(io)?;
+            // The commit may arrive in the same drain as the coordinator's exit (it
+            // commits the last step, says stop and ends): a committed step is applied,
+            // whatever the pid says now.
+            if self.coordinated && inbox.committed(k).is_some() {
+                return Ok(true);
+            }
             if inbox.stops_before(k) && inbox.committed(k).is_none() {
                 return Ok(false);
             }
