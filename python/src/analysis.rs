@@ -135,7 +135,7 @@ pub fn simulate<'py>(
     records: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let sc = scenario.get()?;
-    let loaded = load_single(&sc, nominal, solver)?;
+    let loaded = load_single(&sc, "simulate()", nominal, solver)?;
     plain_loop(&sc.path, &loaded)?;
     let sim = &loaded.scenario.sim;
     let (runs, steps, seed) = size(
@@ -259,7 +259,7 @@ pub fn sets<'py>(
     max_iterations: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let sc = scenario.get()?;
-    let loaded = load_single(&sc, false, None)?;
+    let loaded = load_single(&sc, "sets()", false, None)?;
     let y = &loaded.spec.constraints.polytope;
     let (cinf, design, fs, inside, in_cinf) = py
         .detach(|| {

@@ -16,10 +16,15 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::{Arc, Mutex};
 
-/// Parses a single-system scenario; `nominal` turns the tightening off and `solver`
-/// overrides `[solver] kind`.
-pub fn load_single(sc: &Scenario, nominal: bool, solver: Option<&str>) -> PyResult<Loaded> {
-    sc.expect(&[FileKind::Single], "this function")?;
+/// Parses a single-system scenario for `what` (the function, for messages); `nominal`
+/// turns the tightening off and `solver` overrides `[solver] kind`.
+pub fn load_single(
+    sc: &Scenario,
+    what: &str,
+    nominal: bool,
+    solver: Option<&str>,
+) -> PyResult<Loaded> {
+    sc.expect(&[FileKind::Single], what)?;
     let mut loaded = scenario::parse(&sc.text, &sc.path).map_err(crate::errors::scenario_error)?;
     loaded.spec.robust = !nominal;
     if let Some(s) = solver {
@@ -80,7 +85,7 @@ pub fn design(
     solver: Option<&str>,
 ) -> PyResult<Design> {
     let sc = scenario.get()?;
-    let loaded = load_single(&sc, nominal, solver)?;
+    let loaded = load_single(&sc, "design()", nominal, solver)?;
     Design::from_loaded(py, sc, &loaded)
 }
 
@@ -294,7 +299,7 @@ impl Controller {
             DesignArg::Design(d) => d.get(),
             DesignArg::Scenario(s) => {
                 let sc = s.clone().get()?;
-                let loaded = load_single(&sc, nominal, solver)?;
+                let loaded = load_single(&sc, "Controller()", nominal, solver)?;
                 made = Design::from_loaded(py, sc, &loaded)?;
                 &made
             }

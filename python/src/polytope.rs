@@ -6,7 +6,7 @@ use crate::errors::mpc_error;
 use mpc::invariant;
 use mpc::sets::{ConvexSet, HPolytope};
 use nalgebra::DMatrix;
-use pyo3::exceptions::PyTypeError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
 /// Membership and containment tolerance of `contains` (the CLI's `dmpc polytope
@@ -77,11 +77,30 @@ impl Polytope {
     #[pyo3(name = "box", signature = (upper, lower = None))]
     fn from_box(upper: &Bound<'_, PyAny>, lower: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let hi = vector(upper, "upper", None)?;
-        let inner = match lower {
-            None => HPolytope::symmetric_box(&hi),
-            Some(l) => HPolytope::from_box(&vector(l, "lower", Some(hi.len()))?, &hi),
+        if hi.is_empty() {
+            return Err(PyValueError::new_err(
+                "Polytope.box: a set needs at least one dimension",
+            ));
         }
-        .map_err(mpc_error)?;
+        let lo = match lower {
+            None => {
+                if let Some(i) = hi.iter().position(|h| *h < 0.0) {
+                    return Err(PyValueError::new_err(format!(
+                        "Polytope.box: half-widths must be >= 0, entry {i} is {}",
+                        hi[i]
+                    )));
+                }
+                -&hi
+            }
+            Some(l) => vector(l, "lower", Some(hi.len()))?,
+        };
+        if let Some(i) = (0..hi.len()).find(|&i| lo[i] > hi[i]) {
+            return Err(PyValueError::new_err(format!(
+                "Polytope.box: lower[{i}] = {} is above upper[{i}] = {}",
+                lo[i], hi[i]
+            )));
+        }
+        let inner = HPolytope::from_box(&lo, &hi).map_err(mpc_error)?;
         Ok(Polytope { inner })
     }
 

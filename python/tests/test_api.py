@@ -95,6 +95,12 @@ def test_dimension_errors_are_value_errors_with_the_library_message():
         dmpc.Polytope([[1.0, 0.0]], [1.0, 2.0])
     with pytest.raises(ValueError, match="not an array of numbers"):
         dmpc.Polytope([["a", "b"]], [1.0])
+    with pytest.raises(ValueError, match="half-widths must be >= 0"):
+        dmpc.Polytope.box([1.0, -1.0])
+    with pytest.raises(ValueError, match=r"lower\[0\] = 2 is above upper\[0\] = 1"):
+        dmpc.Polytope.box([1.0], [2.0])
+    with pytest.raises(ValueError, match="at least one dimension"):
+        dmpc.Polytope.box([])
     with pytest.raises(ValueError, match="probability"):
         dmpc.bound(1.0, n=100, m=100, lam=1.5, sigma_min=1.0, sigma_max=3.0)
 
@@ -156,8 +162,10 @@ def test_a_disturbance_too_large_is_a_design_error_with_delta_max(tmp_path):
 def test_missing_files_wrong_kinds_and_bad_options():
     with pytest.raises(OSError, match="cannot read"):
         dmpc.Scenario.load(ROOT / "no-such-file.toml")
-    with pytest.raises(dmpc.ScenarioError, match="needs a single scenario; this is a team scenario"):
+    with pytest.raises(dmpc.ScenarioError, match=r"design\(\) needs a single scenario; this is a team scenario"):
         dmpc.design(scenario("two-mass"))
+    with pytest.raises(dmpc.ScenarioError, match=r"simulate\(\) needs a single scenario; this is a uav-team"):
+        dmpc.simulate(scenario("uav-team"))
     with pytest.raises(dmpc.ScenarioError, match="needs a team scenario"):
         dmpc.simulate_team(scenario("robust-feasibility"))
     with pytest.raises(dmpc.ScenarioError, match="unknown method `sideways`"):
