@@ -46,6 +46,7 @@ from ._dmpc import (
     ScenarioError,
     SetError,
     SolverError,
+    __version__,
     bound,
     design,
     mrci,
@@ -58,6 +59,7 @@ from ._dmpc import (
 from ._run import run
 
 __all__ = [
+    "__version__",
     "CONTAINS_TOL",
     "Controller",
     "Design",

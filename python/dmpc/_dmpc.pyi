@@ -12,6 +12,7 @@ Array = npt.NDArray[np.float64]
 ScenarioLike = Union["Scenario", str, PathLike[str]]
 
 CONTAINS_TOL: float
+__version__: str
 
 class DmpcError(Exception): ...
 class ScenarioError(DmpcError): ...

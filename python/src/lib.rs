@@ -39,5 +39,6 @@ fn _dmpc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SetError", py.get_type::<errors::SetError>())?;
     m.add("SolverError", py.get_type::<errors::SolverError>())?;
     m.add("CONTAINS_TOL", polytope::CONTAINS_TOL)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

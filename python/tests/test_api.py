@@ -217,6 +217,7 @@ def test_help_lists_the_api():
         assert name in text, name
     assert "Pontryagin" in pydoc.render_doc(dmpc.Polytope.pdiff, renderer=pydoc.plaintext)
     assert "(u, plan, info)" in (dmpc.Controller.step.__doc__ or "")
+    assert dmpc.__version__.count(".") == 2
 
 
 def test_run_launches_the_process_team_and_returns_its_summary(tmp_path, monkeypatch):
