@@ -9,10 +9,11 @@ TEAM ?= deploy/scenarios/uav-team.toml
 
 # The C/C++ sources built by cmake (HiGHS, through highs-sys; OSQP for the benchmarks)
 # compile through ccache. Cargo builds HiGHS once per feature set of its build
-# dependencies, and the Python wheel (maturin builds one package, so its features differ
-# from the workspace build's) needs a second one: from the cache it takes 22 s instead of
-# 5.6 min on 2 cores. CMake (3.17+) reads the launcher variables; BASEDIR and NOHASHDIR
-# let the two build folders under target/ share the cached objects.
+# dependencies, so every build of a single package (`cargo test -p mpc`, `cargo bench`,
+# and the Python wheel should python/Cargo.toml's feature list fall behind) would compile
+# it again: from the cache that takes 22 s instead of 5.6 min on 2 cores. CMake (3.17+)
+# reads the launcher variables; BASEDIR and NOHASHDIR let the build folders under
+# target/ share the cached objects.
 export CMAKE_C_COMPILER_LAUNCHER := ccache
 export CMAKE_CXX_COMPILER_LAUNCHER := ccache
 export CCACHE_DIR := $(CURDIR)/target/ccache
@@ -74,6 +75,11 @@ lint: deps
 # pytest runs its tests against the installed wheel and the dmpc command built here.
 test: deps bins python
 	cargo fmt --all -- --check
+	@# did the wheel reuse the workspace's build of mpc (python/Cargo.toml's feature list)?
+	@ws=$$(cargo build --release --bins --message-format=json 2>/dev/null | grep -o 'libmpc-[0-9a-f]*\.rlib' | head -1); \
+	 py=$$(cargo build --release -p dmpc-python --message-format=json 2>/dev/null | grep -o 'libmpc-[0-9a-f]*\.rlib' | head -1); \
+	 if [ -n "$$ws" ] && [ "$$ws" = "$$py" ]; then echo "the wheel shares the workspace build ($$ws)"; \
+	 else echo "note: the wheel built mpc apart from the workspace ($$py, not $$ws): the feature list in python/Cargo.toml has fallen behind (slower, not wrong)"; fi
 	cargo test --workspace --exclude dmpc-python --release -q
 	$(VENV)/bin/python -m pip install -q 'cvxpy>=1.4'
 	$(VENV)/bin/python -m pytest -q python/tests
