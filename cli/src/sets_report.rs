@@ -5,8 +5,7 @@
 use crate::common::design_error;
 use crate::scenario::{self, ScenarioError};
 use mpc::design::RobustDesign;
-use mpc::feasible::feasible_sets;
-use mpc::invariant::mrci;
+use mpc::feasible::{control_invariant, feasible_sets};
 use mpc::sets::HPolytope;
 use plotters::prelude::*;
 use serde_json::{json, Value};
@@ -78,24 +77,14 @@ pub fn sets(a: &SetsArgs) -> Result<(), ScenarioError> {
     let t0 = Instant::now();
     let design = RobustDesign::new(&loaded.spec).map_err(err)?;
     let design_s = t0.elapsed().as_secs_f64();
-    let sys = &design.system;
     let t1 = Instant::now();
-    let cinf = mrci(
-        &sys.a,
-        &sys.b,
-        &sys.c,
-        &sys.d,
-        &loaded.spec.constraints.polytope,
-        &design.disturbance,
-        a.max_iterations,
-    )
-    .map_err(err)?;
+    let cinf = control_invariant(&design, a.max_iterations).map_err(err)?;
     let cinf_s = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let fs = feasible_sets(&design).map_err(err)?;
     let feas_s = t2.elapsed().as_secs_f64();
     let inside = fs.next_subset_feasible().map_err(err)?;
-    let in_cinf = cinf.set.contains_polytope(&fs.x_feas, 1e-7).map_err(err)?;
+    let in_cinf = fs.feasible_within(&cinf.set).map_err(err)?;
     let area = |s: &HPolytope| {
         if s.dim() == 2 && s.e.nrows() == 0 {
             s.area_2d().ok()

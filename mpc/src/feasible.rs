@@ -23,11 +23,38 @@ pub struct FeasibleSets {
     pub x_next: HPolytope,
 }
 
+/// Containment tolerance of the graphical proof's inclusions.
+const INCLUSION_TOL: f64 = 1e-7;
+
 impl FeasibleSets {
     /// `X_next ⊆ X_feas`: robust feasibility, graphically (Theorem 2.1).
     pub fn next_subset_feasible(&self) -> Result<bool> {
-        self.x_feas.contains_polytope(&self.x_next, 1e-7)
+        self.x_feas.contains_polytope(&self.x_next, INCLUSION_TOL)
     }
+
+    /// `X_feas ⊆ outer` (e.g. C∞ of [`control_invariant`]: no feasible set is larger).
+    pub fn feasible_within(&self, outer: &HPolytope) -> Result<bool> {
+        outer.contains_polytope(&self.x_feas, INCLUSION_TOL)
+    }
+}
+
+/// C∞, the maximal robust control invariant set of the design's system in its original
+/// constraints Y under its W (Remark 2.2): the largest set any robust MPC design of this
+/// system can keep feasible.
+pub fn control_invariant(
+    design: &RobustDesign,
+    max_iterations: usize,
+) -> Result<crate::invariant::InvariantSet> {
+    let s = &design.system;
+    crate::invariant::mrci(
+        &s.a,
+        &s.b,
+        &s.c,
+        &s.d,
+        &design.constraints.polytope,
+        &design.disturbance,
+        max_iterations,
+    )
 }
 
 /// X_feas, K_feas and X_next of a polytopic robust MPC design.

@@ -260,23 +260,13 @@ pub fn sets<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let sc = scenario.get()?;
     let loaded = load_single(&sc, "sets()", false, None)?;
-    let y = &loaded.spec.constraints.polytope;
     let (cinf, design, fs, inside, in_cinf) = py
         .detach(|| {
             let design = RobustDesign::new(&loaded.spec)?;
-            let s = &design.system;
-            let cinf = mpc::invariant::mrci(
-                &s.a,
-                &s.b,
-                &s.c,
-                &s.d,
-                y,
-                &design.disturbance,
-                max_iterations,
-            )?;
+            let cinf = mpc::feasible::control_invariant(&design, max_iterations)?;
             let fs = mpc::feasible::feasible_sets(&design)?;
             let inside = fs.next_subset_feasible()?;
-            let in_cinf = cinf.set.contains_polytope(&fs.x_feas, 1e-7)?;
+            let in_cinf = fs.feasible_within(&cinf.set)?;
             Ok((cinf, design, fs, inside, in_cinf))
         })
         .map_err(|e| design_error(&sc.path, e))?;
