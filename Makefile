@@ -80,9 +80,9 @@ test: deps bins python
 	 py=$$(cargo build --release -p dmpc-python --message-format=json 2>/dev/null | grep -o 'libmpc-[0-9a-f]*\.rlib' | head -1); \
 	 if [ -n "$$ws" ] && [ "$$ws" = "$$py" ]; then echo "the wheel shares the workspace build ($$ws)"; \
 	 else echo "note: the wheel built mpc apart from the workspace ($$py, not $$ws): the feature list in python/Cargo.toml has fallen behind (slower, not wrong)"; fi
-	cargo test --workspace --exclude dmpc-python --release -q
-	$(VENV)/bin/python -m pip install -q 'cvxpy>=1.4'
-	$(VENV)/bin/python -m pytest -q python/tests
+	@# every test binary even when one fails, then pytest; ends with the failures by name
+	@# and `summary: N passed, M failed`, non-zero when anything failed
+	deploy/test-all.sh $(VENV)/bin/python
 
 # Long Monte Carlo checks (ignored by default).
 test-heavy: bins

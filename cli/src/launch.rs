@@ -789,11 +789,7 @@ impl Supervisor<'_> {
             if team_done {
                 let since = *team_done_at.get_or_insert_with(Instant::now);
                 if since.elapsed() > LINK_LINGER {
-                    for p in procs.iter_mut().filter(|p| p.done.is_none()) {
-                        p.killed = true;
-                        let _ = p.child.kill();
-                        p.done = p.child.wait().ok();
-                    }
+                    stop_all(procs);
                     return failure;
                 }
             }
@@ -807,10 +803,14 @@ impl Supervisor<'_> {
     }
 }
 
+/// Kills every process still running, all before waiting for any (so that none
+/// outlives another by the time it takes to reap one).
 fn stop_all(procs: &mut [Proc]) {
     for p in procs.iter_mut().filter(|p| p.done.is_none()) {
         p.killed = true;
         let _ = p.child.kill();
+    }
+    for p in procs.iter_mut().filter(|p| p.killed && p.done.is_none()) {
         p.done = p.child.wait().ok();
     }
 }

@@ -198,9 +198,13 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
         .collect();
     if !lost_links.is_empty() {
         degraded.push(format!(
-            "host link lost {} time(s): {} (its agents were stood in for)",
+            "host link lost {} time(s): {} ({})",
             lost_links.len(),
-            lost_links.join(", ")
+            lost_links.join(", "),
+            match stand_ins {
+                0 => "no agent was stood in for".to_string(),
+                n => format!("{n} subsystem-steps stood in for in the run"),
+            }
         ));
     }
     let status = match &failure {
@@ -340,6 +344,7 @@ fn hosts_summary(logs: &RunLogs) -> Value {
     let mut linked = Vec::new();
     let mut lost = Vec::new();
     let mut back = Vec::new();
+    let mut ended = Vec::new();
     for (_, log) in &logs.links {
         for e in log {
             match e {
@@ -348,6 +353,7 @@ fn hosts_summary(logs: &RunLogs) -> Value {
                 } => linked.push(json!({"host": host, "startup_ms": startup_ms})),
                 Event::LinkLost { host, peer } => lost.push(json!({"host": host, "peer": peer})),
                 Event::LinkBack { host, peer } => back.push(json!({"host": host, "peer": peer})),
+                Event::LinkEnded { host, peer } => ended.push(json!({"host": host, "peer": peer})),
                 _ => {}
             }
         }
@@ -356,6 +362,8 @@ fn hosts_summary(logs: &RunLogs) -> Value {
         "links": linked,
         "link_lost": lost,
         "link_back": back,
+        // hosts that went after the run ended: finished, not lost
+        "link_ended": ended,
         "local_hop_latency_us": stats(local),
         "cross_host_hop_latency_us": stats(one_way),
         "cross_host_round_trip_us": stats(cross.iter().map(|h| h.round_trip_us).collect()),

@@ -14,6 +14,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
+use crate::peers::RunEnd;
+
 /// Why a link could not start or stopped.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -49,7 +51,7 @@ pub fn spawn_on_thread(
         let ports = Ports::new(&ipc, &format!("link-{name}"), sizes)
             .map_err(|e| LinkError(e.to_string()))?;
         let zenoh = crate::zenoh_config(listen, &[connect]).map_err(LinkError)?;
-        let mut link = HostLink::open(ports, &ipc, zenoh, &team, &name)?;
+        let mut link = HostLink::open(ports, &ipc, zenoh, &team, &name, 0)?;
         link.run(Duration::from_millis(20), |_, _| {
             if stop.load(std::sync::atomic::Ordering::Relaxed) {
                 std::ops::ControlFlow::Break(())
@@ -88,6 +90,8 @@ const REDISCOVERY_DELAY: Duration = Duration::from_secs(1);
 pub struct Pass {
     /// Something came from another host (the carrier woke the link).
     pub inbound: bool,
+    /// The run has ended ([`RunEnd`]): a host that leaves now has finished.
+    pub ended: bool,
 }
 
 type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
@@ -100,18 +104,21 @@ struct Waits {
 }
 
 /// Drains the link's own subscriber on one bridged service; true when a sample the
-/// link's bridge published (one that came from another host) was among them.
-type Probe = Box<dyn Fn(&UniqueNodeId) -> bool>;
+/// link's bridge published (one that came from another host) was among them. Samples
+/// that tell the run's end are shown to the [`RunEnd`] on the way.
+type Probe = Box<dyn Fn(&UniqueNodeId, &RunEnd) -> bool>;
 
-/// The probe over a subscriber (iceoryx2's `receive` is a different method for fixed
-/// and slice payloads, hence a macro, not a generic function).
+/// The probe over a subscriber; `|sample, end| body` looks at each sample on the way
+/// (iceoryx2's `receive` is a different method for fixed and slice payloads, hence a
+/// macro, not a generic function).
 macro_rules! probe_of {
-    ($sub:expr) => {{
+    ($sub:expr, |$s:ident, $end:ident| $seen:expr) => {{
         let sub = $sub.map_err(|e| LinkError(e.to_string()))?;
-        let probe: Probe = Box::new(move |link| {
+        let probe: Probe = Box::new(move |link, $end| {
             let mut came = false;
-            while let Ok(Some(s)) = sub.receive() {
-                came |= s.header().node_id() == *link;
+            while let Ok(Some($s)) = sub.receive() {
+                came |= $s.header().node_id() == *link;
+                $seen;
             }
             came
         });
@@ -124,14 +131,14 @@ where
     H: std::fmt::Debug + ZeroCopySend + Default + 'static,
     T: std::fmt::Debug + ZeroCopySend + Copy + Default + 'static,
 {
-    probe_of!(ports.slice_subscriber::<H, T>(service))
+    probe_of!(ports.slice_subscriber::<H, T>(service), |_s, _end| ())
 }
 
 fn probe<T>(ports: &Ports, service: &str) -> Result<Probe, LinkError>
 where
     T: std::fmt::Debug + ZeroCopySend + dmpc_protocol::Zeroable + 'static,
 {
-    probe_of!(ports.subscriber::<T>(service))
+    probe_of!(ports.subscriber::<T>(service), |_s, _end| ())
 }
 
 /// Each bridged service's probe and the event services (indices into
@@ -147,10 +154,11 @@ fn arrivals(ports: &Ports) -> Result<Vec<(Probe, Vec<usize>)>, LinkError> {
         let mut to = wakes.clone();
         to.push(coord);
         v.push((slice_probe::<PlanHeader, f64>(ports, &names::plan(q))?, to));
-        v.push((
-            slice_probe::<MeasurementHeader, f64>(ports, &names::meas(q))?,
-            vec![q, coord],
-        ));
+        let meas: Result<Probe, LinkError> = probe_of!(
+            ports.slice_subscriber::<MeasurementHeader, f64>(&names::meas(q)),
+            |s, end| end.measurement(s.user_header().step, s.user_header().coordinated != 0)
+        );
+        v.push((meas?, vec![q, coord]));
         v.push((
             slice_probe::<TokenHeader, u64>(ports, &names::token(q))?,
             vec![q],
@@ -165,10 +173,19 @@ fn arrivals(ports: &Ports) -> Result<Vec<(Probe, Vec<usize>)>, LinkError> {
         vec![plant],
     ));
     v.push((probe::<HelloMsg>(ports, names::HELLO)?, vec![coord]));
-    let mut to = wakes;
-    to.push(plant);
-    v.push((probe::<ControlMsg>(ports, names::CONTROL)?, to));
     Ok(v)
+}
+
+/// The probe of the control service, which every pass drains (it is how a link learns
+/// that the run ended, from its own host's coordinator as from another's), and whom
+/// its relayed samples wake: every agent and the plant.
+fn control_probe(ports: &Ports) -> Result<(Probe, Vec<usize>), LinkError> {
+    use dmpc_protocol::messages::ControlMsg;
+    let n = ports.sizes().agents;
+    let probe: Result<Probe, LinkError> =
+        probe_of!(ports.subscriber::<ControlMsg>(names::CONTROL), |s, end| end
+            .control(s.payload().kind));
+    Ok((probe?, (0..n).chain([n + 1]).collect()))
 }
 
 /// What moves samples: the iceoryx2 link, and what wakes the local listeners of what it
@@ -177,6 +194,8 @@ struct Mover {
     link: ZenohLink,
     relayed: Vec<Notif>,
     arrivals: Vec<(Probe, Vec<usize>)>,
+    control: (Probe, Vec<usize>),
+    end: RunEnd,
     /// The next discovery, if one is due (see [`REDISCOVERY_DELAY`]).
     discover_at: Option<Instant>,
 }
@@ -200,13 +219,15 @@ impl HostLink {
     /// Opens host `name`'s end of team `team`'s link: the Zenoh session of `zenoh`, a
     /// liveliness token that tells the other hosts this one is up, and the iceoryx2 link
     /// over the run's services (which `ports` opens with the run's settings; the
-    /// launcher has created them).
+    /// launcher has created them). `steps`: the run's length, for telling its end when
+    /// no coordinator is left to send the shutdown ([`RunEnd`]; 0 if not known).
     pub fn open(
         ports: Ports,
         ipc: &Config,
         zenoh: zenoh::Config,
         team: &str,
         name: &str,
+        steps: u64,
     ) -> Result<Self, LinkError> {
         let session = zenoh::open(zenoh)
             .wait()
@@ -307,10 +328,13 @@ impl HostLink {
             .wait()
             .map_err(|e| LinkError(format!("cannot watch the team's hosts on Zenoh: {e}")))?;
         let arrivals = arrivals(&ports)?;
+        let control = control_probe(&ports)?;
         let mut mover = Mover {
             link,
             relayed,
             arrivals,
+            control,
+            end: RunEnd::new(steps),
             discover_at: None,
         };
         mover.discover()?;
@@ -364,7 +388,7 @@ impl HostLink {
         loop {
             // an interrupted wait (SIGSTOP/SIGCONT) is a pass like any other
             let _ = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, tick);
-            let pass = waits.take();
+            let mut pass = waits.take();
             let up = hosts.lock().unwrap_or_else(|e| e.into_inner()).clone();
             if up != before {
                 // a host came back or went (not the first hosts coming at start: the
@@ -375,6 +399,7 @@ impl HostLink {
                 before = up.clone();
             }
             mover.pass(&pass)?;
+            pass.ended = mover.end.ended();
             if each(&pass, &up).is_break() {
                 return Ok(());
             }
@@ -413,14 +438,14 @@ impl Mover {
             .map_err(|e| lerr("iceoryx2 link propagation", e))?;
         // wake exactly the listeners of what came in; looked for after the carrier
         // woke us (a sample that landed in an earlier pass is found then: its wake
-        // is on its way)
-        if !pass.inbound {
-            return Ok(());
-        }
+        // is on its way). The control service is looked at on every pass, for the
+        // run's end.
         let link = *self.link.node().id();
         let mut wake = vec![false; self.relayed.len()];
-        for (probe, to) in &self.arrivals {
-            if probe(&link) {
+        let probes =
+            std::iter::once(&self.control).chain(self.arrivals.iter().filter(|_| pass.inbound));
+        for (probe, to) in probes {
+            if probe(&link, &self.end) {
                 for &i in to {
                     wake[i] = true;
                 }

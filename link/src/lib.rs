@@ -23,6 +23,8 @@
 
 pub mod endpoint;
 pub mod host_link;
+pub mod peers;
 
 pub use endpoint::zenoh_config;
 pub use host_link::{bridged, spawn_on_thread, HostLink, LinkError, Pass};
+pub use peers::{PeerChange, Peers, RunEnd};

@@ -4,11 +4,10 @@
 //! naming who is not), then carries the run's samples until the launcher is gone.
 
 use clap::Parser;
-use dmpc_link::{zenoh_config, HostLink};
+use dmpc_link::{zenoh_config, HostLink, PeerChange, Peers};
 use dmpc_runtime::events::{emit, Event};
 use dmpc_runtime::hosts::Hosts;
 use dmpc_runtime::{Common, Failure, Result};
-use std::collections::BTreeSet;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -67,53 +66,57 @@ fn run(cli: &Cli) -> Result<()> {
     let sizes = dmpc_runtime::sizes(&team.capacity()?);
     let ports = dmpc_protocol::Ports::new(&cfg, &format!("link-{}", cli.name), sizes)?;
     let started = Instant::now();
-    let mut link = HostLink::open(ports, &cfg, zenoh, &hosts.team, &cli.name)
-        .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
-    let wanted: BTreeSet<String> = others.iter().map(|h| h.name.clone()).collect();
+    let mut link = HostLink::open(
+        ports,
+        &cfg,
+        zenoh,
+        &hosts.team,
+        &cli.name,
+        team.run().steps as u64,
+    )
+    .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
+    let mut peers = Peers::new(others.iter().map(|h| h.name.clone()).collect());
     let startup = Duration::from_secs_f64(team.run().startup_timeout_s);
-    let mut linked = false;
-    let mut up: BTreeSet<String> = BTreeSet::new();
     let mut failure = None;
-    link.run(Duration::from_millis(50), |_, now| {
-        let now: BTreeSet<String> = now.iter().filter(|h| wanted.contains(*h)).cloned().collect();
-        if !linked {
-            if now == wanted {
-                linked = true;
-                emit(&Event::Linked {
-                    host: cli.name.clone(),
-                    peers: wanted.iter().cloned().collect(),
+    let host = || cli.name.clone();
+    link.run(Duration::from_millis(50), |pass, now| {
+        for change in peers.observe(now, pass.ended) {
+            emit(&match change {
+                PeerChange::Linked => Event::Linked {
+                    host: host(),
+                    peers: others.iter().map(|h| h.name.clone()).collect(),
                     startup_ms: started.elapsed().as_secs_f64() * 1e3,
-                });
-            } else if started.elapsed() > startup {
-                let missing: Vec<String> = others
-                    .iter()
-                    .filter(|h| !now.contains(&h.name))
-                    .map(|h| format!("host {} at {}", h.name, h.endpoint))
-                    .collect();
-                failure = Some(format!(
-                    "host {} (listening on {}) reached no link of {} within the startup timeout ({:.0} s): is it started, and is its port open?",
-                    cli.name,
-                    hosts.hosts[me].endpoint,
-                    missing.join(", "),
-                    startup.as_secs_f64()
-                ));
-                return ControlFlow::Break(());
-            }
-        } else {
-            for peer in up.difference(&now) {
-                emit(&Event::LinkLost {
-                    host: cli.name.clone(),
-                    peer: peer.clone(),
-                });
-            }
-            for peer in now.difference(&up) {
-                emit(&Event::LinkBack {
-                    host: cli.name.clone(),
-                    peer: peer.clone(),
-                });
-            }
+                },
+                PeerChange::Lost(p) => Event::LinkLost {
+                    host: host(),
+                    peer: p,
+                },
+                PeerChange::Back(p) => Event::LinkBack {
+                    host: host(),
+                    peer: p,
+                },
+                PeerChange::Left(p) => Event::LinkEnded {
+                    host: host(),
+                    peer: p,
+                },
+            });
         }
-        up = now;
+        if !peers.linked() && started.elapsed() > startup {
+            let missing = peers.missing();
+            let missing: Vec<String> = others
+                .iter()
+                .filter(|h| missing.contains(&h.name))
+                .map(|h| format!("host {} at {}", h.name, h.endpoint))
+                .collect();
+            failure = Some(format!(
+                "host {} (listening on {}) reached no link of {} within the startup timeout ({:.0} s): is it started, and is its port open?",
+                cli.name,
+                hosts.hosts[me].endpoint,
+                missing.join(", "),
+                startup.as_secs_f64()
+            ));
+            return ControlFlow::Break(());
+        }
         if !dmpc_runtime::watched_alive(c) {
             return ControlFlow::Break(());
         }

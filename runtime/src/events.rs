@@ -237,6 +237,12 @@ pub enum Event {
         host: String,
         peer: String,
     },
+    /// Another host's link went after the run ended (the coordinator's shutdown, or
+    /// the last step measured with no coordinator): it finished, it was not lost.
+    LinkEnded {
+        host: String,
+        peer: String,
+    },
     /// The plant: a coordinator (pid) sequences the run again from this step.
     CoordinatorResumed {
         step: u64,
