@@ -207,6 +207,18 @@ pub fn summarize(out: &Path) -> Result<Value, String> {
             }
         ));
     }
+    let dropped: u64 = hosts["link_faults"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|f| f["ended"] == false)
+        .filter_map(|f| f["failed"].as_u64())
+        .sum();
+    if dropped > 0 {
+        degraded.push(format!(
+            "the host links failed to move samples {dropped} time(s) (hosts.link_faults; the protocol treats them as lost messages)"
+        ));
+    }
     let status = match &failure {
         Some(f) => f.clone(),
         None if !done && !flown_around => "incomplete: the coordinator did not finish".into(),
@@ -345,6 +357,7 @@ fn hosts_summary(logs: &RunLogs) -> Value {
     let mut lost = Vec::new();
     let mut back = Vec::new();
     let mut ended = Vec::new();
+    let mut faults = Vec::new();
     for (_, log) in &logs.links {
         for e in log {
             match e {
@@ -354,6 +367,11 @@ fn hosts_summary(logs: &RunLogs) -> Value {
                 Event::LinkLost { host, peer } => lost.push(json!({"host": host, "peer": peer})),
                 Event::LinkBack { host, peer } => back.push(json!({"host": host, "peer": peer})),
                 Event::LinkEnded { host, peer } => ended.push(json!({"host": host, "peer": peer})),
+                Event::LinkFaults {
+                    host,
+                    failed,
+                    ended,
+                } => faults.push(json!({"host": host, "failed": failed, "ended": ended})),
                 _ => {}
             }
         }
@@ -364,6 +382,8 @@ fn hosts_summary(logs: &RunLogs) -> Value {
         "link_back": back,
         // hosts that went after the run ended: finished, not lost
         "link_ended": ended,
+        // bridge propagations that failed (each dropped what it was moving)
+        "link_faults": faults,
         "local_hop_latency_us": stats(local),
         "cross_host_hop_latency_us": stats(one_way),
         "cross_host_round_trip_us": stats(cross.iter().map(|h| h.round_trip_us).collect()),

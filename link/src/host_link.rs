@@ -92,6 +92,10 @@ pub struct Pass {
     pub inbound: bool,
     /// The run has ended ([`RunEnd`]): a host that leaves now has finished.
     pub ended: bool,
+    /// Bridges whose propagation failed in this pass (iceoryx2-link tries every bridge
+    /// and counts the failures; a failed bridge dropped what it was moving, e.g. a
+    /// frame from a host that came back from a pause, and moves again next pass).
+    pub failed_bridges: usize,
 }
 
 type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
@@ -398,7 +402,7 @@ impl HostLink {
                 }
                 before = up.clone();
             }
-            mover.pass(&pass)?;
+            pass.failed_bridges = mover.pass(&pass)?;
             pass.ended = mover.end.ended();
             if each(&pass, &up).is_break() {
                 return Ok(());
@@ -428,14 +432,19 @@ impl Mover {
     }
 
     /// Moves what is pending both ways, and wakes the local listeners after anything
-    /// came in (the samples are in place before the wake-up).
-    fn pass(&mut self, pass: &Pass) -> Result<(), LinkError> {
+    /// came in (the samples are in place before the wake-up). Returns how many bridges
+    /// failed to propagate: a sample lost on the way, which the protocol copes with as
+    /// with one lost on the network (deadlines, stand-ins), so it is reported, not
+    /// fatal (a fatal one stopped the whole team when a paused host came back under
+    /// load, issue 33).
+    fn pass(&mut self, pass: &Pass) -> Result<usize, LinkError> {
         if self.discover_at.is_some_and(|t| Instant::now() >= t) {
             self.discover()?;
         }
-        self.link
-            .propagate()
-            .map_err(|e| lerr("iceoryx2 link propagation", e))?;
+        let failed = match self.link.propagate() {
+            Ok(()) => 0,
+            Err(iceoryx2_link::PropagateError::Bridges(n)) => n,
+        };
         // wake exactly the listeners of what came in; looked for after the carrier
         // woke us (a sample that landed in an earlier pass is found then: its wake
         // is on its way). The control service is looked at on every pass, for the
@@ -454,6 +463,6 @@ impl Mover {
         for (n, _) in self.relayed.iter().zip(&wake).filter(|(_, &w)| w) {
             let _ = n.notify_with_custom_event_id(EventId::new(EVENT_RELAYED));
         }
-        Ok(())
+        Ok(failed)
     }
 }

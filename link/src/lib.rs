@@ -27,4 +27,4 @@ pub mod peers;
 
 pub use endpoint::zenoh_config;
 pub use host_link::{bridged, spawn_on_thread, HostLink, LinkError, Pass};
-pub use peers::{PeerChange, Peers, RunEnd};
+pub use peers::{Faults, PeerChange, Peers, RunEnd};

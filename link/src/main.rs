@@ -4,7 +4,7 @@
 //! naming who is not), then carries the run's samples until the launcher is gone.
 
 use clap::Parser;
-use dmpc_link::{zenoh_config, HostLink, PeerChange, Peers};
+use dmpc_link::{zenoh_config, Faults, HostLink, PeerChange, Peers};
 use dmpc_runtime::events::{emit, Event};
 use dmpc_runtime::hosts::Hosts;
 use dmpc_runtime::{Common, Failure, Result};
@@ -79,7 +79,17 @@ fn run(cli: &Cli) -> Result<()> {
     let startup = Duration::from_secs_f64(team.run().startup_timeout_s);
     let mut failure = None;
     let host = || cli.name.clone();
+    let mut faults = Faults::new(Duration::from_secs(1));
+    let mut ended = false;
     link.run(Duration::from_millis(50), |pass, now| {
+        ended = pass.ended;
+        if let Some(failed) = faults.add(pass.failed_bridges, Instant::now(), false) {
+            emit(&Event::LinkFaults {
+                host: host(),
+                failed,
+                ended,
+            });
+        }
         for change in peers.observe(now, pass.ended) {
             emit(&match change {
                 PeerChange::Linked => Event::Linked {
@@ -123,6 +133,13 @@ fn run(cli: &Cli) -> Result<()> {
         ControlFlow::Continue(())
     })
     .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
+    if let Some(failed) = faults.add(0, Instant::now(), true) {
+        emit(&Event::LinkFaults {
+            host: cli.name.clone(),
+            failed,
+            ended,
+        });
+    }
     match failure {
         Some(f) => Err(Failure::Message(f)),
         None => Ok(()),

@@ -120,6 +120,40 @@ impl Peers {
     }
 }
 
+/// Failed bridge propagations, summed and reported at most once per `every` (a host
+/// that floods the link with bad frames must not flood the log too).
+#[derive(Debug)]
+pub struct Faults {
+    every: std::time::Duration,
+    pending: usize,
+    last: Option<std::time::Instant>,
+}
+
+impl Faults {
+    pub fn new(every: std::time::Duration) -> Self {
+        Self {
+            every,
+            pending: 0,
+            last: None,
+        }
+    }
+
+    /// `failed` bridges failed in a pass at `now`; returns the failures to report now
+    /// (the pending ones once `every` has passed since the last report; `flush`: all).
+    pub fn add(&mut self, failed: usize, now: std::time::Instant, flush: bool) -> Option<usize> {
+        self.pending += failed;
+        let due = flush
+            || self
+                .last
+                .is_none_or(|t| now.duration_since(t) >= self.every);
+        if self.pending == 0 || !due {
+            return None;
+        }
+        self.last = Some(now);
+        Some(std::mem::take(&mut self.pending))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -152,6 +186,20 @@ mod tests {
             peers.observe(&set(&[]), true),
             vec![PeerChange::Left("A".into()), PeerChange::Left("C".into())]
         );
+    }
+
+    #[test]
+    fn faults_are_summed_and_reported_at_most_once_a_period() {
+        use std::time::{Duration, Instant};
+        let mut f = Faults::new(Duration::from_secs(1));
+        let t0 = Instant::now();
+        assert_eq!(f.add(0, t0, false), None);
+        assert_eq!(f.add(2, t0, false), Some(2));
+        assert_eq!(f.add(1, t0 + Duration::from_millis(10), false), None);
+        assert_eq!(f.add(3, t0 + Duration::from_millis(500), false), None);
+        assert_eq!(f.add(0, t0 + Duration::from_millis(1000), false), Some(4));
+        assert_eq!(f.add(1, t0 + Duration::from_millis(1001), true), Some(1));
+        assert_eq!(f.add(0, t0 + Duration::from_secs(9), true), None);
     }
 
     #[test]

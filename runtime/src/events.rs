@@ -237,6 +237,14 @@ pub enum Event {
         host: String,
         peer: String,
     },
+    /// A host's link failed to move `failed` bridges' samples (iceoryx2-link's count
+    /// since the last such event; each failure dropped what that bridge was moving);
+    /// `ended`: after the run ended.
+    LinkFaults {
+        host: String,
+        failed: usize,
+        ended: bool,
+    },
     /// Another host's link went after the run ended (the coordinator's shutdown, or
     /// the last step measured with no coordinator): it finished, it was not lost.
     LinkEnded {
