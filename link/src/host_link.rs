@@ -116,13 +116,16 @@ type Probe = Box<dyn Fn(&UniqueNodeId, &RunEnd) -> bool>;
 /// (iceoryx2's `receive` is a different method for fixed and slice payloads, hence a
 /// macro, not a generic function).
 macro_rules! probe_of {
+    ($sub:expr) => {
+        probe_of!($sub, |_s, _end| {})
+    };
     ($sub:expr, |$s:ident, $end:ident| $seen:expr) => {{
         let sub = $sub.map_err(|e| LinkError(e.to_string()))?;
         let probe: Probe = Box::new(move |link, $end| {
             let mut came = false;
             while let Ok(Some($s)) = sub.receive() {
                 came |= $s.header().node_id() == *link;
-                $seen;
+                $seen
             }
             came
         });
@@ -135,14 +138,14 @@ where
     H: std::fmt::Debug + ZeroCopySend + Default + 'static,
     T: std::fmt::Debug + ZeroCopySend + Copy + Default + 'static,
 {
-    probe_of!(ports.slice_subscriber::<H, T>(service), |_s, _end| ())
+    probe_of!(ports.slice_subscriber::<H, T>(service))
 }
 
 fn probe<T>(ports: &Ports, service: &str) -> Result<Probe, LinkError>
 where
     T: std::fmt::Debug + ZeroCopySend + dmpc_protocol::Zeroable + 'static,
 {
-    probe_of!(ports.subscriber::<T>(service), |_s, _end| ())
+    probe_of!(ports.subscriber::<T>(service))
 }
 
 /// Each bridged service's probe and the event services (indices into

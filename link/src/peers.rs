@@ -145,7 +145,7 @@ impl Faults {
         let due = flush
             || self
                 .last
-                .is_none_or(|t| now.duration_since(t) >= self.every);
+                .map_or(true, |t| now.duration_since(t) >= self.every);
         if self.pending == 0 || !due {
             return None;
         }

@@ -3,10 +3,13 @@
 //! host B sees host A go once before the shutdown (a lost link) and once after it (a
 //! host that left), with the shutdown published on A and carried to B by the link.
 
+mod common;
+
+use common::{sizes, TwoDomains};
 use dmpc_link::{zenoh_config, HostLink, PeerChange, Peers};
 use dmpc_protocol::messages::{ControlMsg, CONTROL_SHUTDOWN};
 use dmpc_protocol::ports::{names, send};
-use dmpc_protocol::{ipc_config, Ports, RunDir, Sizes};
+use dmpc_protocol::Ports;
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
 use std::ops::ControlFlow;
@@ -14,10 +17,6 @@ use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-fn sizes() -> Sizes {
-    Sizes::new(2, 4, 2, 1, 1)
-}
 
 /// How long the test waits for anything the link does (Zenoh's lease is 2 s: a link
 /// whose session closes is seen as gone well within this, however loaded the machine).
@@ -59,24 +58,14 @@ fn host_a(
 
 #[test]
 fn a_host_that_goes_after_the_shutdown_has_left_and_before_it_is_lost() {
-    let pid = std::process::id();
-    // below Linux's ephemeral range (32768–60999), apart from two_domains.rs's ports
-    let port = 20000 + (pid % 9000) as u16;
-    let a = RunDir::new(&format!("le{pid}a")).unwrap();
-    let b = RunDir::new(&format!("le{pid}b")).unwrap();
-    a.claim(pid).unwrap();
-    b.claim(pid).unwrap();
-    let (cfg_a, cfg_b) = (ipc_config(&a).unwrap(), ipc_config(&b).unwrap());
-    let svc_a = Ports::new(&cfg_a, "launcher", sizes())
-        .unwrap()
-        .create_all()
-        .unwrap();
-    let svc_b = Ports::new(&cfg_b, "launcher", sizes())
-        .unwrap()
-        .create_all()
-        .unwrap();
-    let ea: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
-    let eb: SocketAddr = format!("127.0.0.1:{}", port + 1).parse().unwrap();
+    // ports apart from two_domains.rs's
+    let domains = TwoDomains::new("le", 20000);
+    let (cfg_a, cfg_b, ea, eb) = (
+        domains.cfg_a.clone(),
+        domains.cfg_b.clone(),
+        domains.ea,
+        domains.eb,
+    );
 
     // host B: its peers' changes, in order; `ended` as B's link saw it
     let (tx, rx) = mpsc::channel::<PeerChange>();
@@ -136,7 +125,5 @@ fn a_host_that_goes_after_the_shutdown_has_left_and_before_it_is_lost() {
 
     stop_b.store(true, Ordering::Relaxed);
     b_thread.join().unwrap();
-    drop((svc_a, svc_b));
-    a.remove();
-    b.remove();
+    drop(domains);
 }

@@ -3,39 +3,26 @@
 //! arrives, bit for bit, in the other, and the answer comes back, each woken by the
 //! link's `EVENT_RELAYED`.
 
+mod common;
+
+use common::{sizes, TwoDomains};
 use dmpc_link::spawn_on_thread;
 use dmpc_protocol::messages::PlanHeader;
 use dmpc_protocol::ports::{drain_slice, names, notify, send_slice, wait, WaitMode};
-use dmpc_protocol::{ipc_config, Ports, RunDir, Sizes, EVENT_RELAYED};
-use std::net::SocketAddr;
+use dmpc_protocol::{Ports, EVENT_RELAYED};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-fn sizes() -> Sizes {
-    Sizes::new(2, 4, 2, 1, 1)
-}
-
 #[test]
 fn a_plan_crosses_two_linked_domains_and_the_answer_comes_back() {
-    let pid = std::process::id();
-    // below Linux's ephemeral range (32768–60999)
-    let port = 10000 + (pid % 9000) as u16;
-    let a = RunDir::new(&format!("lt{pid}a")).unwrap();
-    let b = RunDir::new(&format!("lt{pid}b")).unwrap();
-    a.claim(pid).unwrap();
-    b.claim(pid).unwrap();
-    let (cfg_a, cfg_b) = (ipc_config(&a).unwrap(), ipc_config(&b).unwrap());
-    let _svc_a = Ports::new(&cfg_a, "launcher", sizes())
-        .unwrap()
-        .create_all()
-        .unwrap();
-    let _svc_b = Ports::new(&cfg_b, "launcher", sizes())
-        .unwrap()
-        .create_all()
-        .unwrap();
-    let ea: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
-    let eb: SocketAddr = format!("127.0.0.1:{}", port + 1).parse().unwrap();
+    let domains = TwoDomains::new("lt", 10000);
+    let (cfg_a, cfg_b, ea, eb) = (
+        domains.cfg_a.clone(),
+        domains.cfg_b.clone(),
+        domains.ea,
+        domains.eb,
+    );
     let stop = Arc::new(AtomicBool::new(false));
     let la = spawn_on_thread(cfg_a.clone(), sizes(), "test", "A", ea, eb, stop.clone());
     let lb = spawn_on_thread(cfg_b.clone(), sizes(), "test", "B", eb, ea, stop.clone());
@@ -148,7 +135,6 @@ fn a_plan_crosses_two_linked_domains_and_the_answer_comes_back() {
     echo.join().unwrap();
     la.join().unwrap().unwrap();
     lb.join().unwrap().unwrap();
-    drop((_svc_a, _svc_b, ports, publ, sub, coord_l, coord_n));
-    a.remove();
-    b.remove();
+    drop((ports, publ, sub, coord_l, coord_n));
+    drop(domains);
 }
