@@ -382,6 +382,31 @@ fn bad_input_fails_cleanly() {
 /// deleted the first one's logs), the first run ends ok with every step logged, and
 /// `commands.json` holds absolute paths and the folder to start from, so a process
 /// restarts by hand from anywhere.
+/// A design the team cannot have (a disturbance that empties the tightened sets) is
+/// refused by the launcher before anything starts, naming the file, and the run folder
+/// it would have made is not left behind.
+#[test]
+fn an_infeasible_design_is_refused_before_the_run_leaving_no_folder() {
+    let dir = temp_dir("bad-design");
+    let text = std::fs::read_to_string(scenario("two-mass.toml")).unwrap();
+    let bad = text.replacen("bound = [0.0, 0.2]", "bound = [0.0, 5.0]", 1);
+    assert_ne!(bad, text);
+    let file = dir.join("too-much-disturbance.toml");
+    std::fs::write(&file, bad).unwrap();
+    let out = dir.join("run");
+    let o = dmpc(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("too-much-disturbance.toml"), "{err}");
+    assert!(!out.exists(), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_live_runs_folder_is_its_own() {
     let dir = temp_dir("out-lock");

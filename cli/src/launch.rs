@@ -210,9 +210,6 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     // the message sizes follow from the team (no fixed limit)
     team.capacity()
         .map_err(|e| format!("{}: {e}", a.scenario.display()))?;
-    // the design the processes will make, made once here first: its errors come now,
-    // with the file, not from a coordinator a few seconds after the start
-    dmpc_runtime::check_design(&a.scenario, &team).map_err(|e| e.to_string())?;
     let (name, np, period_ms) = (team.name().to_string(), team.size(), team.run().period_ms);
     let offsets = team.offsets_ms();
     let split = match &a.hosts {
@@ -242,13 +239,27 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-{}", folder_safe(&name), utc_stamp(stamp)))
     });
+    let existed = out.is_dir();
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     // absolute paths, so that commands.json restarts a process from any folder
     let out = std::fs::canonicalize(&out)
         .map_err(|e| format!("cannot resolve {}: {e}", out.display()))?;
     let scenario = std::fs::canonicalize(&a.scenario)
         .map_err(|e| format!("cannot resolve {}: {e}", a.scenario.display()))?;
+    // the folder's lock first: a second run into a live run's folder is refused at
+    // once, not after its design (which on a loaded machine could outlast a short
+    // first run, and then the second would have run)
     let _lock = lock_out(&out)?;
+    // the design the processes will make, made once here first: its errors come now,
+    // with the file, not from a coordinator a few seconds after the start (and before
+    // a previous run's files in the folder are cleared)
+    if let Err(e) = dmpc_runtime::check_design(&a.scenario, &team) {
+        if !existed {
+            drop(_lock);
+            let _ = std::fs::remove_dir_all(&out);
+        }
+        return Err(e.to_string());
+    }
     clear_previous_run(&out)?;
     let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
     // one iceoryx2 domain per host started here (a single host: the run's only one)

@@ -145,6 +145,12 @@ fn random_qp(seed: u64, n: usize, me: usize, mi: usize, feasible: bool) -> Conic
     qp(&p, &q, &e, &f, &g, &h)
 }
 
+/// The condition number of the (dense, symmetric positive definite) cost matrix P.
+fn condition(problem: &ConicProblem) -> f64 {
+    let eig = problem.p.to_dense().symmetric_eigen().eigenvalues;
+    eig.max() / eig.min()
+}
+
 fn active_set(problem: &ConicProblem) -> ActiveSetSolver {
     ActiveSetSolver::new(problem, &SolverSettings::default()).unwrap()
 }
@@ -219,8 +225,14 @@ proptest! {
             prop_assert_eq!(w.status, c.status);
             if w.status == SolveStatus::Solved {
                 assert_kkt(&cold_problem, &w.x, &warm.multipliers(), 1e-9);
+                // Both are optima to the KKT tolerance (1e-9, relative); the forward error
+                // of such a point is that times the condition number of P, so the two
+                // agree to 1e-9 × κ(P). With a fixed 1e-9 on x, a case with κ(P) ≈ 290
+                // failed by 2.1e-8 on x = 6.93 (seed 2665146889065631167, n 6, mi 12;
+                // kept in proptest-regressions).
+                let kappa = condition(&problem);
                 for (a, b) in w.x.iter().zip(&c.x) {
-                    prop_assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{} vs {}", a, b);
+                    prop_assert!((a - b).abs() <= 1e-9 * kappa * (1.0 + b.abs()), "{} vs {} (κ(P) = {})", a, b, kappa);
                 }
             }
         }
