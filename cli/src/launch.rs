@@ -248,14 +248,14 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         .map_err(|e| format!("cannot resolve {}: {e}", a.scenario.display()))?;
     // the folder's lock first: a second run into a live run's folder is refused at
     // once, not after its design (which on a loaded machine could outlast a short
-    // first run, and then the second would have run)
-    let _lock = lock_out(&out)?;
+    // first run, and then the second would have run); held until the run ends
+    let lock = lock_out(&out)?;
     // the design the processes will make, made once here first: its errors come now,
     // with the file, not from a coordinator a few seconds after the start (and before
     // a previous run's files in the folder are cleared)
     if let Err(e) = dmpc_runtime::check_design(&a.scenario, &team) {
         if !existed {
-            drop(_lock);
+            drop(lock);
             let _ = std::fs::remove_dir_all(&out);
         }
         return Err(e.to_string());

@@ -81,15 +81,18 @@ fn run(cli: &Cli) -> Result<()> {
     let host = || cli.name.clone();
     let mut faults = Faults::new(Duration::from_secs(1));
     let mut ended = false;
-    link.run(Duration::from_millis(50), |pass, now| {
-        ended = pass.ended;
-        if let Some(failed) = faults.add(pass.failed_bridges, Instant::now(), false) {
+    let report_faults = |failed: Option<usize>, ended: bool| {
+        if let Some(failed) = failed {
             emit(&Event::LinkFaults {
                 host: host(),
                 failed,
                 ended,
             });
         }
+    };
+    link.run(Duration::from_millis(50), |pass, now| {
+        ended = pass.ended;
+        report_faults(faults.add(pass.failed_bridges, Instant::now(), false), ended);
         for change in peers.observe(now, pass.ended) {
             emit(&match change {
                 PeerChange::Linked => Event::Linked {
@@ -133,13 +136,7 @@ fn run(cli: &Cli) -> Result<()> {
         ControlFlow::Continue(())
     })
     .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
-    if let Some(failed) = faults.add(0, Instant::now(), true) {
-        emit(&Event::LinkFaults {
-            host: cli.name.clone(),
-            failed,
-            ended,
-        });
-    }
+    report_faults(faults.add(0, Instant::now(), true), ended);
     match failure {
         Some(f) => Err(Failure::Message(f)),
         None => Ok(()),

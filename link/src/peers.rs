@@ -20,7 +20,7 @@ pub struct RunEnd {
     ended: Cell<bool>,
     /// The run's last step, if known: its measurement with no coordinator sequencing
     /// it ends the run (the agents stop after it on their own, nobody sends a shutdown).
-    last_step: Cell<Option<u64>>,
+    last_step: Option<u64>,
 }
 
 impl RunEnd {
@@ -28,7 +28,7 @@ impl RunEnd {
     pub fn new(steps: u64) -> Self {
         Self {
             ended: Cell::new(false),
-            last_step: Cell::new(steps.checked_sub(1)),
+            last_step: steps.checked_sub(1),
         }
     }
 
@@ -41,7 +41,7 @@ impl RunEnd {
 
     /// A measurement of `step` passed; `coordinated` as in its header.
     pub fn measurement(&self, step: u64, coordinated: bool) {
-        if !coordinated && self.last_step.get().is_some_and(|last| step >= last) {
+        if !coordinated && self.last_step.is_some_and(|last| step >= last) {
             self.ended.set(true);
         }
     }

@@ -60,12 +60,7 @@ fn host_a(
 fn a_host_that_goes_after_the_shutdown_has_left_and_before_it_is_lost() {
     // ports apart from two_domains.rs's
     let domains = TwoDomains::new("le", 20000);
-    let (cfg_a, cfg_b, ea, eb) = (
-        domains.cfg_a.clone(),
-        domains.cfg_b.clone(),
-        domains.ea,
-        domains.eb,
-    );
+    let (cfg_a, cfg_b, ea, eb) = domains.parts();
 
     // host B: its peers' changes, in order; `ended` as B's link saw it
     let (tx, rx) = mpsc::channel::<PeerChange>();

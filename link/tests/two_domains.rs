@@ -17,12 +17,7 @@ use std::time::{Duration, Instant};
 #[test]
 fn a_plan_crosses_two_linked_domains_and_the_answer_comes_back() {
     let domains = TwoDomains::new("lt", 10000);
-    let (cfg_a, cfg_b, ea, eb) = (
-        domains.cfg_a.clone(),
-        domains.cfg_b.clone(),
-        domains.ea,
-        domains.eb,
-    );
+    let (cfg_a, cfg_b, ea, eb) = domains.parts();
     let stop = Arc::new(AtomicBool::new(false));
     let la = spawn_on_thread(cfg_a.clone(), sizes(), "test", "A", ea, eb, stop.clone());
     let lb = spawn_on_thread(cfg_b.clone(), sizes(), "test", "B", eb, ea, stop.clone());

@@ -12,10 +12,10 @@ pub fn sizes() -> Sizes {
 }
 
 pub struct TwoDomains {
-    pub cfg_a: Config,
-    pub cfg_b: Config,
-    pub ea: SocketAddr,
-    pub eb: SocketAddr,
+    cfg_a: Config,
+    cfg_b: Config,
+    ea: SocketAddr,
+    eb: SocketAddr,
     dirs: [RunDir; 2],
     services: Option<[RunServices; 2]>,
 }
@@ -46,6 +46,13 @@ impl TwoDomains {
             dirs: [a, b],
             services,
         }
+    }
+}
+
+impl TwoDomains {
+    /// Each domain's iceoryx2 configuration and endpoint: `(cfg_a, cfg_b, ea, eb)`.
+    pub fn parts(&self) -> (Config, Config, SocketAddr, SocketAddr) {
+        (self.cfg_a.clone(), self.cfg_b.clone(), self.ea, self.eb)
     }
 }
 
