@@ -24,8 +24,25 @@ pub fn plan_len(r: &PlanRecord) -> usize {
     r.from.len() + r.x.len() + r.u.len() + r.rows.len() + r.shared.len()
 }
 
-/// Writes a plan into a message in place (`payload` has [`plan_len`] elements).
+/// Writes a plan into a message in place (`payload` has [`plan_len`] elements),
+/// stamped with this process's clock and host.
 pub fn write_plan(h: &mut PlanHeader, payload: &mut [f64], meta: PlanMeta, r: &PlanRecord) {
+    fill_plan(h, payload, meta, r);
+    h.published_ns = dmpc_protocol::now_ns();
+    h.host = dmpc_protocol::this_host();
+}
+
+/// A plan as a message kept whole, unstamped (the state machines' plans: their driver
+/// stamps a message when it sends it).
+pub fn plan_copy(meta: PlanMeta, r: &PlanRecord) -> PlanCopy {
+    let mut header = PlanHeader::default();
+    let mut payload = vec![0.0; plan_len(r)];
+    fill_plan(&mut header, &mut payload, meta, r);
+    PlanCopy { header, payload }
+}
+
+/// [`write_plan`] without the stamps.
+fn fill_plan(h: &mut PlanHeader, payload: &mut [f64], meta: PlanMeta, r: &PlanRecord) {
     h.step = meta.step;
     h.subsystem = meta.subsystem;
     h.source = meta.source;
@@ -53,8 +70,6 @@ pub fn write_plan(h: &mut PlanHeader, payload: &mut [f64], meta: PlanMeta, r: &P
     put(&mut r.u.iter().copied());
     put(&mut r.rows.iter().map(|&i| f64::from(i)));
     put(&mut r.shared.iter().copied());
-    h.published_ns = dmpc_protocol::now_ns();
-    h.host = dmpc_protocol::this_host();
 }
 
 /// The plan of a message, read where it lies; `None` when the header's lengths do not

@@ -8,8 +8,10 @@
 pub mod convert;
 pub mod events;
 pub mod hosts;
+pub mod machine;
 pub mod recorder;
 pub mod replay;
+pub mod sim;
 pub mod wire;
 
 use clap::Args;
@@ -358,31 +360,56 @@ pub fn check_design(
         })
 }
 
+/// A body generic over both sides of a team kind: the planners and the true team
+/// (the simulator, the in-process run).
+pub trait WithTeam {
+    type Out;
+    fn run<K: TeamKind, T: TrueTeam>(
+        self,
+        kind: K,
+        world: T,
+        run: &RunSettings,
+    ) -> Result<Self::Out>;
+}
+
+/// Builds both sides of the team the scenario describes ([`with_planners`] and
+/// [`with_plant`]) and hands them to `v`.
+pub fn with_team<V: WithTeam>(team: &TeamRun, v: V) -> Result<V::Out> {
+    struct Planners<'a, V>(&'a TeamRun, V);
+    impl<V: WithTeam> WithPlanners for Planners<'_, V> {
+        type Out = V::Out;
+        fn run<K: TeamKind>(self, kind: K, _: &RunSettings, _: Sizes) -> Result<V::Out> {
+            struct World<K, V>(K, V);
+            impl<K: TeamKind, V: WithTeam> WithPlant for World<K, V> {
+                type Out = V::Out;
+                fn run<T: TrueTeam>(self, world: T, run: &RunSettings, _: Sizes) -> Result<V::Out> {
+                    self.1.run(self.0, world, run)
+                }
+            }
+            with_plant(self.0, World(kind, self.1))
+        }
+    }
+    with_planners(team, Planners(team, v))
+}
+
 /// Algorithm 4.1 in one process, lockstep, for the team the scenario describes, with the
 /// kind and the true team the processes build: what a lockstep run of the processes
 /// reproduces bit for bit (the agents' solver limits included).
 pub fn in_process(team: &TeamRun) -> Result<KindRun> {
-    struct Planners<'a>(&'a TeamRun);
-    impl WithPlanners for Planners<'_> {
+    struct InProcess;
+    impl WithTeam for InProcess {
         type Out = KindRun;
-        fn run<K: TeamKind>(self, mut kind: K, run: &RunSettings, _: Sizes) -> Result<KindRun> {
-            struct World<'k, K>(&'k mut K);
-            impl<K: TeamKind> WithPlant for World<'_, K> {
-                type Out = KindRun;
-                fn run<T: TrueTeam>(
-                    self,
-                    mut world: T,
-                    run: &RunSettings,
-                    _: Sizes,
-                ) -> Result<KindRun> {
-                    Ok(run_in_process(self.0, &mut world, run.steps, run.seed)?)
-                }
-            }
+        fn run<K: TeamKind, T: TrueTeam>(
+            self,
+            mut kind: K,
+            mut world: T,
+            run: &RunSettings,
+        ) -> Result<KindRun> {
             kind.set_deadline(run.deadline_ms / 1e3);
-            with_plant(self.0, World(&mut kind))
+            Ok(run_in_process(&mut kind, &mut world, run.steps, run.seed)?)
         }
     }
-    with_planners(team, Planners(team))
+    with_team(team, InProcess)
 }
 
 /// The run's message sizes, from the largest message the team needs: every process

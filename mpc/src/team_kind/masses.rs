@@ -33,6 +33,7 @@ pub struct Delays {
 }
 
 /// The planners' side of a QP team.
+#[derive(Clone)]
 pub struct MassTeam {
     design: TeamDesign,
     exchange: Exchange,
@@ -359,6 +360,7 @@ impl TeamKind for MassTeam {
 
 /// One step's random numbers: the disturbances (with delays: the forces held over
 /// each control interval) and, with delays, the measurement noises.
+#[derive(Clone)]
 struct Draws {
     k: usize,
     w: Vec<DVector<f64>>,
@@ -366,6 +368,7 @@ struct Draws {
 }
 
 /// The true subsystems of a QP team: the plant's side.
+#[derive(Clone)]
 pub struct TrueMasses {
     /// The true team (with delays: the original specification, its C_p, D_p).
     spec: TeamSpec,

@@ -255,7 +255,7 @@ pub struct Capacity {
 }
 
 /// The planners' side of a team kind (module docs).
-pub trait TeamKind: Sized {
+pub trait TeamKind: Sized + Clone {
     /// A subsystem's own full plan.
     type Plan: Clone;
     /// What the other subsystems read of a plan.
@@ -440,7 +440,7 @@ pub struct TrueSummary {
 }
 
 /// The plant's side of a team kind (module docs).
-pub trait TrueTeam {
+pub trait TrueTeam: Clone {
     /// Number of subsystems P.
     fn size(&self) -> usize;
     /// When each subsystem is measured and commanded within a step.

@@ -23,6 +23,7 @@ use rand_chacha::ChaCha8Rng;
 pub const BUDGET_SHARE: f64 = 0.8;
 
 /// The planners' side of a UAV team.
+#[derive(Clone)]
 pub struct UavTeam {
     design: UavTeamDesign,
     goal_changes: Vec<GoalChange>,
@@ -361,6 +362,7 @@ pub fn timing_of(design: &UavTeamDesign) -> Timing {
 /// The true UAVs: point masses pushed by a seeded bounded force held over each control
 /// interval, and the referee of the speed and force polygons and of the separation `L`
 /// between every pair still flying, at the samples and along the exact paths.
+#[derive(Clone)]
 pub struct TrueUavs {
     design: UavTeamDesign,
     goal_changes: Vec<GoalChange>,
@@ -377,6 +379,7 @@ pub struct TrueUavs {
 
 /// One step of the true UAVs: who flies, the forces drawn, the states it started from,
 /// the commands, and each UAV's true accelerations as `(duration, acceleration)` pieces.
+#[derive(Clone)]
 struct StepRecord {
     k: usize,
     flying: Vec<usize>,

@@ -18,7 +18,7 @@ use nalgebra::DVector;
 use rand_chacha::ChaCha8Rng;
 
 /// How one kind of true vehicle moves under its commands: all the plant knows of it.
-pub trait Motion {
+pub trait Motion: Clone {
     /// The true state of one vehicle.
     type State: Clone + std::fmt::Debug;
     /// Its name in messages (`UAV`, `rover`).
@@ -108,6 +108,7 @@ struct Applied {
 
 /// The true vehicles with delays: the plant's side of [`super::uav::UavTeam`] built with
 /// [`UavTeamDesign::with_timing`], moving as `M` says.
+#[derive(Clone)]
 pub struct TrueDelayed<M: Motion> {
     motion: M,
     design: UavTeamDesign,

@@ -1,0 +1,968 @@
+//! The coordinator as a state machine: it sequences Algorithm 4.1 across the agents for
+//! every team kind. Step 0: the kind's initial plans (the algorithm's step 1). Every
+//! later step: the token goes to each subsystem the kind schedules, in planning order;
+//! an agent that misses its deadline (or is gone) gets the kind's stand-in, its
+//! candidate checked against its subproblem; then the commit tells the plant whose
+//! command counts. It is the single authority on which plan of each subsystem counts.
+//! A restarted agent says hello again and gets tokens again; the accepted plans are
+//! replayed to it. A coordinator that finds the run begun without it (a restart, or
+//! back from a pause the team flew through) resumes it from the agents' standing plans.
+
+use super::{Control, Hello, Input, Liveness, Machine, Msg, Nanos, Outbox, Output, Peer};
+use crate::convert::{plan_copy, view, PlanCopy, PlanMeta};
+use crate::events::{Event, Hop};
+use crate::recorder::{PlanMsg, Record};
+use crate::wire::{Measurement, Token};
+use crate::{Failure, Result};
+use dmpc_protocol::clock::us_between;
+use dmpc_protocol::{
+    ROLE_AGENT, ROLE_PLANT, SOURCE_AGENT, SOURCE_COORDINATOR, SOURCE_NONE, STATUS_FALLBACK,
+    STATUS_INFEASIBLE, STATUS_INITIAL, STATUS_STAND_IN,
+};
+use dmpc_scenario::team_scenario::RunSettings;
+use mpc::team_kind::{Held, Others, TeamKind};
+use nalgebra::DVector;
+use std::collections::VecDeque;
+
+/// An agent on another host that has sent nothing (its hellos come every 250 ms) for
+/// this long is taken for dead: it is stood in for without waiting for its deadline,
+/// and rejoins with its next hello.
+pub const REMOTE_SILENCE: Nanos = 1_000_000_000;
+
+/// How long a resume waits for standing plans newer than the step before the one it
+/// takes over, once it has one plan of every subsystem.
+pub const RESUME_SETTLE: Nanos = 500_000_000;
+
+/// Plans kept per subsystem until a turn or a resume takes them (the service's buffer).
+const PLAN_BUFFER: usize = 8;
+/// Measurements kept per subsystem.
+const MEASUREMENTS: usize = 4;
+
+/// What the coordinator knows of one subsystem: its agent's process, and the plan that
+/// counts (made at `step` by `source`), with its message for replay.
+struct Member<K: TeamKind> {
+    peer: Option<Peer>,
+    /// When the agent was last heard from (a hello or a plan): the liveness of an
+    /// agent on another host, whose pid means nothing here.
+    heard: Nanos,
+    dead: bool,
+    step: u64,
+    source: u32,
+    held: Option<Held<K::Plan>>,
+    shared: Option<K::Shared>,
+    msg: Option<PlanCopy>,
+}
+
+/// An agent's plan received but not yet taken apart: decoded after the next token is
+/// out, so the bookkeeping overlaps the next agent's solve.
+struct Pending {
+    p: usize,
+    position: usize,
+    msg: PlanCopy,
+    sent_ns: Nanos,
+    received_ns: Nanos,
+    prev_done_ns: Nanos,
+}
+
+/// One step k ≥ 1 in progress: the token at `order[position]`.
+struct Turn {
+    k: u64,
+    order: Vec<usize>,
+    moved: Vec<usize>,
+    position: usize,
+    start_ns: Nanos,
+    /// The token of `order[position]` is out (sent at `sent_ns`, due by `deadline_ns`).
+    waiting: bool,
+    sent_ns: Nanos,
+    deadline_ns: Nanos,
+    prev_done_ns: Nanos,
+    pending: Option<Pending>,
+}
+
+enum Phase {
+    /// Waiting for the plant's and every agent's hello.
+    Connecting {
+        since: Option<Nanos>,
+    },
+    /// Taking over a run: first the step the plant sequences by us again, then every
+    /// subsystem's standing plan.
+    Resume {
+        since: Nanos,
+        k: Option<u64>,
+        settle_by: Nanos,
+    },
+    /// Waiting for the measurements of step k.
+    Measure {
+        k: u64,
+        since: Nanos,
+    },
+    Turn(Box<Turn>),
+    Ended,
+}
+
+/// The coordinator (module docs).
+pub struct Coordinator<K: TeamKind> {
+    kind: K,
+    me: Peer,
+    run: RunSettings,
+    members: Vec<Member<K>>,
+    measured: Vec<VecDeque<Measurement>>,
+    plans: Vec<VecDeque<PlanCopy>>,
+    hellos: Vec<Hello>,
+    live: Liveness,
+    plant: Option<Peer>,
+    plant_started: bool,
+    phase: Phase,
+    step: u64,
+    /// A malformed input that stops the run at the next poll.
+    fault: Option<Failure>,
+    out: Outbox,
+    stopped: bool,
+}
+
+impl<K: TeamKind> Coordinator<K> {
+    /// A coordinator for `kind` (the planners' side of the team), running as `me`.
+    pub fn new(kind: K, run: &RunSettings, me: Peer) -> Self {
+        let np = kind.size();
+        Self {
+            members: (0..np)
+                .map(|_| Member {
+                    peer: None,
+                    heard: 0,
+                    dead: false,
+                    step: 0,
+                    source: SOURCE_NONE,
+                    held: None,
+                    shared: None,
+                    msg: None,
+                })
+                .collect(),
+            measured: (0..np).map(|_| VecDeque::new()).collect(),
+            plans: (0..np).map(|_| VecDeque::new()).collect(),
+            hellos: Vec::new(),
+            live: Liveness::new(me.host),
+            plant: None,
+            plant_started: false,
+            phase: Phase::Connecting { since: None },
+            step: 0,
+            fault: None,
+            out: Outbox::default(),
+            stopped: false,
+            run: run.clone(),
+            me,
+            kind,
+        }
+    }
+
+    fn np(&self) -> usize {
+        self.members.len()
+    }
+
+    fn deadline(&self) -> Nanos {
+        super::ms(self.run.deadline_ms)
+    }
+
+    /// The initial solve has no deadline: the plant waits for it.
+    fn plant_timeout(&self) -> Nanos {
+        super::ms(self.run.deadline_ms * self.np() as f64 + 600_000.0)
+    }
+
+    fn member_alive(&self, q: usize, now: Nanos) -> bool {
+        let m = &self.members[q];
+        let Some(peer) = m.peer else { return false };
+        self.live
+            .alive(peer)
+            .unwrap_or_else(|| now.saturating_sub(m.heard) < REMOTE_SILENCE)
+    }
+
+    fn dead(&self) -> Vec<usize> {
+        (0..self.np()).filter(|&q| self.members[q].dead).collect()
+    }
+
+    /// Tells every process to stop after `step`.
+    fn shutdown(&mut self, step: u64) {
+        self.out.send(Msg::Control(Control::Shutdown { step }));
+    }
+
+    fn stop(&mut self, failure: Option<Failure>) {
+        let step = self.step;
+        self.shutdown(step);
+        self.out.push_stop(failure);
+        self.phase = Phase::Ended;
+        self.stopped = true;
+    }
+
+    /// Reads hellos: an agent that says hello from a new process has restarted and
+    /// rejoins; the accepted plans are replayed so that it can resume from them.
+    fn rejoins(&mut self, now: Nanos) {
+        let seen = std::mem::take(&mut self.hellos);
+        let mut rejoined = false;
+        for h in seen.into_iter().filter(|h| h.role == ROLE_AGENT) {
+            let q = h.subsystem;
+            let step = self.step;
+            let live = &self.live;
+            let Some(m) = self.members.get_mut(q) else {
+                continue;
+            };
+            if m.peer == Some(h.peer) {
+                m.heard = now;
+                if m.dead && live.alive(h.peer).is_none() {
+                    // an agent on another host heard again (its link is back)
+                    self.out.log(Event::Rejoined {
+                        step,
+                        subsystem: q,
+                        pid: h.peer.pid,
+                    });
+                    m.dead = false;
+                    rejoined = true;
+                }
+            } else if !live.gone(h.peer) {
+                // a heartbeat of the old process (received late) is not a rejoin
+                if m.peer.is_some() {
+                    self.out.log(Event::Rejoined {
+                        step,
+                        subsystem: q,
+                        pid: h.peer.pid,
+                    });
+                    rejoined = true;
+                }
+                m.peer = Some(h.peer);
+                m.heard = now;
+                m.dead = false;
+                self.out.out.push(Output::Watch(h.peer));
+            }
+        }
+        if rejoined {
+            let copies: Vec<PlanCopy> = self.members.iter().filter_map(|m| m.msg.clone()).collect();
+            for c in copies {
+                self.out.send(Msg::Plan(c));
+            }
+        }
+    }
+
+    fn connecting(&mut self, now: Nanos) -> Result<()> {
+        let Phase::Connecting { since } = &mut self.phase else {
+            return Ok(());
+        };
+        let since = *since.get_or_insert(now);
+        for h in std::mem::take(&mut self.hellos) {
+            match h.role {
+                ROLE_AGENT if h.subsystem < self.members.len() => {
+                    let m = &mut self.members[h.subsystem];
+                    if m.peer != Some(h.peer) {
+                        self.out.out.push(Output::Watch(h.peer));
+                    }
+                    m.peer = Some(h.peer);
+                    m.heard = now;
+                }
+                ROLE_PLANT => {
+                    self.plant = Some(h.peer);
+                    self.plant_started |= h.started.is_some();
+                }
+                _ => {}
+            }
+        }
+        if self.plant.is_some() && self.members.iter().all(|m| m.peer.is_some()) {
+            self.out.log(Event::Connected {
+                agents: self.np(),
+                startup_ms: (now - since) as f64 / 1e6,
+            });
+            if let Some(plant) = self.plant {
+                self.out.out.push(Output::Watch(plant));
+            }
+            if self.plant_started {
+                self.begin_resume(now);
+            } else {
+                self.out.send(Msg::Control(Control::Start {
+                    coordinator: self.me,
+                }));
+                self.phase = Phase::Measure { k: 0, since: now };
+            }
+            return Ok(());
+        }
+        if now - since > super::ms(self.run.startup_timeout_s * 1e3) {
+            let missing: Vec<usize> = (0..self.np())
+                .filter(|&q| self.members[q].peer.is_none())
+                .collect();
+            return Err(Failure::Startup(format!(
+                "after {:.0} s, not connected: {}agents {missing:?}",
+                (now - since) as f64 / 1e9,
+                if self.plant.is_none() { "plant, " } else { "" }
+            )));
+        }
+        Ok(())
+    }
+
+    fn begin_resume(&mut self, now: Nanos) {
+        self.out.send(Msg::Control(Control::Resume {
+            coordinator: self.me,
+            step: self.step,
+        }));
+        self.phase = Phase::Resume {
+            since: now,
+            k: None,
+            settle_by: 0,
+        };
+    }
+
+    /// Takes over a run that flew on without a coordinator. No centralized solve: the
+    /// standing plans (candidate continuations) are feasible together (Theorem 4.1).
+    /// `Ok(true)`: the run ended while no coordinator ran.
+    fn resuming(&mut self, now: Nanos) -> Result<bool> {
+        let Phase::Resume { since, k, .. } = self.phase else {
+            return Ok(false);
+        };
+        if now - since > self.plant_timeout() {
+            return Err(Failure::Message(match k {
+                None => "resume: the plant sequenced no step by this coordinator".into(),
+                Some(k) => {
+                    let missing: Vec<usize> = (0..self.np())
+                        .filter(|&q| self.plans[q].is_empty())
+                        .collect();
+                    format!("resume at step {k}: no standing plan from subsystem(s) {missing:?}")
+                }
+            }));
+        }
+        let k = match k {
+            Some(k) => k,
+            None => {
+                if self.plant.is_some_and(|p| self.live.gone(p)) {
+                    // the run ended (e.g. every UAV arrived) while no coordinator ran
+                    return Ok(true);
+                }
+                let first = self.kind.timing().order[0];
+                let Some(k) = self.measured[first]
+                    .iter()
+                    .filter(|m| m.coordinated)
+                    .map(|m| m.step)
+                    .max()
+                else {
+                    return Ok(false);
+                };
+                self.phase = Phase::Resume {
+                    since,
+                    k: Some(k),
+                    settle_by: now + RESUME_SETTLE,
+                };
+                k
+            }
+        };
+        // every agent's newest plan (each publishes its standing plan on the resume;
+        // plans go out before their commands, so those of step k − 1 are all out)
+        let newest: Vec<Option<&PlanCopy>> = self
+            .plans
+            .iter()
+            .map(|l| l.iter().max_by_key(|c| c.header.step))
+            .collect();
+        let current = newest
+            .iter()
+            .all(|m| m.is_some_and(|m| m.header.step + 1 >= k));
+        let all = newest.iter().all(Option::is_some);
+        let settle_by = match self.phase {
+            Phase::Resume { settle_by, .. } => settle_by,
+            _ => now,
+        };
+        if !(current || (all && now > settle_by)) {
+            return Ok(false);
+        }
+        let newest: Vec<PlanCopy> = newest.into_iter().flatten().cloned().collect();
+        let mut steps = Vec::with_capacity(self.np());
+        for (q, copy) in newest.into_iter().enumerate() {
+            let v = view(&copy.header, &copy.payload).ok_or_else(|| {
+                Failure::Message(format!(
+                    "the standing plan of subsystem {q} has inconsistent lengths"
+                ))
+            })?;
+            let plan = self.kind.decode(q, &v)?;
+            let shared = self.kind.decode_shared(q, &v)?;
+            let from = DVector::from_column_slice(v.from);
+            self.kind.adopted(copy.header.step as usize, q, &plan);
+            steps.push(Some(copy.header.step));
+            self.out
+                .record(Record::Plan(PlanMsg::of(&copy.header, &copy.payload)));
+            self.plans[q].clear();
+            let alive = {
+                let m = &mut self.members[q];
+                m.step = copy.header.step;
+                m.source = copy.header.source;
+                m.held = Some(Held { plan, from });
+                m.shared = Some(shared);
+                m.msg = Some(copy);
+                self.member_alive(q, now)
+            };
+            self.members[q].dead = !alive;
+        }
+        self.out.log(Event::Resumed {
+            step: k,
+            plans: steps,
+        });
+        self.step = k;
+        self.phase = Phase::Measure { k, since: now };
+        Ok(false)
+    }
+
+    /// An error when the plant has measured a subsystem after step k without us: it
+    /// flew on (the agents' continuations), so the run is to be resumed.
+    fn bypassed(&self, k: u64) -> Option<u64> {
+        self.measured
+            .iter()
+            .flat_map(|l| l.iter())
+            .find(|m| m.step > k && !m.coordinated)
+            .map(|m| m.step)
+    }
+
+    /// The newest step at least `k` every subsystem has been measured at, and those
+    /// measurements; `None` while one is missing.
+    fn measurements(&self, k: u64) -> Option<(u64, Vec<Measurement>)> {
+        let newest = self
+            .measured
+            .iter()
+            .map(|l| l.iter().map(|m| m.step).filter(|&s| s >= k).max())
+            .collect::<Option<Vec<u64>>>()?
+            .into_iter()
+            .min()?;
+        let xs = self
+            .measured
+            .iter()
+            .map(|l| l.iter().find(|m| m.step == newest).cloned())
+            .collect::<Option<Vec<_>>>()?;
+        Some((newest, xs))
+    }
+
+    /// Waits for the measurements of step k, then begins it.
+    fn measuring(&mut self, now: Nanos) -> Result<()> {
+        let Phase::Measure { k, since } = self.phase else {
+            return Ok(());
+        };
+        if self.bypassed(k).is_some() {
+            // paused or slow past the coordinator timeout: the team flew on
+            self.begin_resume(now);
+            return Ok(());
+        }
+        let Some((seen, states)) = self.measurements(k) else {
+            if now - since > self.plant_timeout() {
+                return Err(Failure::Message(format!(
+                    "the plant did not publish the measurements of step {k}"
+                )));
+            }
+            return Ok(());
+        };
+        self.step = k;
+        let changes = self.kind.sync_to(k as usize)?;
+        if changes.reordered {
+            let order = self.kind.schedule(k as usize, None).unwrap_or_default();
+            self.out.log(Event::Reorder { step: k, order });
+        }
+        if !changes.moved.is_empty() {
+            self.out.log(Event::GoalChange {
+                step: k,
+                subsystems: changes.moved.clone(),
+            });
+        }
+        if seen > k {
+            // the plant moved on while the team was still planning: Algorithm 4.1
+            // needs every step planned (each plan shifts the previous)
+            return Err(Failure::Overrun {
+                what: format!("reached step {seen}"),
+                step: k,
+            });
+        }
+        let zs: Vec<DVector<f64>> = states.iter().map(|m| m.z.clone()).collect();
+        let order = self.kind.schedule(k as usize, Some(&zs))?;
+        if order.is_empty() {
+            self.out.log(Event::Done {
+                steps: k,
+                all_arrived: true,
+            });
+            self.stop(None);
+            return Ok(());
+        }
+        if k == 0 {
+            // the initial problem plans from the same estimates as the agents
+            let estimates: Vec<DVector<f64>> = states
+                .iter()
+                .enumerate()
+                .map(|(q, m)| self.kind.estimate(q, &m.z, &m.u_in_force))
+                .collect();
+            let initial = self.kind.initial_plans(&order, &estimates)?;
+            self.out.log(Event::Initial {
+                solve_us: f64::NAN,
+                binaries: initial.detail.binaries,
+            });
+            for (q, plan) in initial.plans {
+                let from = estimates[q].clone();
+                self.publish_own(q, k, STATUS_INITIAL, Held { plan, from });
+            }
+            return self.commit(k, &order, now, now, None);
+        }
+        self.phase = Phase::Turn(Box::new(Turn {
+            k,
+            order,
+            moved: changes.moved,
+            position: 0,
+            start_ns: now,
+            waiting: false,
+            sent_ns: now,
+            deadline_ns: now,
+            prev_done_ns: now,
+            pending: None,
+        }));
+        Ok(())
+    }
+
+    /// Publishes `held` as the coordinator's plan for q at step k, with its command.
+    fn publish_own(&mut self, q: usize, k: u64, status: u32, held: Held<K::Plan>) {
+        let record = self.kind.encode(q, &held.plan, &held.from);
+        let meta = PlanMeta {
+            step: k,
+            subsystem: q as u32,
+            source: SOURCE_COORDINATOR,
+            status,
+            token_sent_ns: 0,
+            woke_ns: 0,
+            solve_ns: 0,
+        };
+        let copy = plan_copy(meta, &record);
+        self.out.send(Msg::Plan(copy.clone()));
+        self.out
+            .record(Record::Plan(PlanMsg::of(&copy.header, &copy.payload)));
+        self.out.send(Msg::Command(super::Command {
+            step: k,
+            subsystem: q,
+            source: SOURCE_COORDINATOR,
+            u: self.kind.command(k as usize, q, &held),
+            leaves: self.kind.leaves(&held.plan),
+            sent_ns: 0,
+            host: 0,
+        }));
+        self.kind.adopted(k as usize, q, &held.plan);
+        let m = &mut self.members[q];
+        m.step = k;
+        m.source = SOURCE_COORDINATOR;
+        m.shared = Some(self.kind.share(q, &held.plan));
+        m.held = Some(held);
+        m.msg = Some(copy);
+    }
+
+    /// Takes an accepted agent plan apart (the members' plans stay current for stand-ins
+    /// and replays) and logs the hop.
+    fn settle(&mut self, pending: Option<Pending>) -> Result<()> {
+        let Some(pd) = pending else { return Ok(()) };
+        let p = pd.p;
+        let v = view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| {
+            Failure::Message(format!(
+                "the plan message of subsystem {p} has inconsistent lengths"
+            ))
+        })?;
+        let plan = self.kind.decode(p, &v)?;
+        let shared = self.kind.decode_shared(p, &v)?;
+        let from = DVector::from_column_slice(v.from);
+        self.kind.adopted(pd.msg.header.step as usize, p, &plan);
+        let m = &mut self.members[p];
+        m.held = Some(Held { plan, from });
+        m.shared = Some(shared);
+        let h = &pd.msg.header;
+        // stamps of an agent on another host are on its clock: only differences of its
+        // own stamps (its busy time) and of ours (the round trip) mean anything here
+        let remote = h.host != self.me.host;
+        let local = |us: f64| if remote { f64::NAN } else { us };
+        self.out.log(Event::Hop(Hop {
+            step: h.step,
+            subsystem: p,
+            position: pd.position,
+            stand_in: false,
+            dead: false,
+            status: h.status,
+            fallback: h.status == STATUS_FALLBACK,
+            hop_us: local(us_between(pd.sent_ns, h.woke_ns)),
+            handoff_us: local(us_between(pd.prev_done_ns, h.woke_ns)),
+            reply_us: local(us_between(h.published_ns, pd.received_ns)),
+            host: h.host,
+            round_trip_us: us_between(pd.sent_ns, pd.received_ns),
+            busy_us: us_between(h.woke_ns, h.published_ns),
+            solve_us: h.solve_ns as f64 / 1e3,
+            arrival: Some(h.arrival as usize),
+        }));
+        self.out
+            .record(Record::Plan(PlanMsg::of(&pd.msg.header, &pd.msg.payload)));
+        self.members[p].msg = Some(pd.msg);
+        Ok(())
+    }
+
+    fn send_token(&mut self, k: u64, p: usize, position: usize, order: &[usize]) {
+        let named: Vec<(u64, u32)> = self.members.iter().map(|m| (m.step, m.source)).collect();
+        self.out.send(Msg::Token(Token {
+            step: k,
+            sent_ns: 0,
+            host: 0,
+            holder: p,
+            position,
+            order: order.to_vec(),
+            use_step: named.iter().map(|n| n.0).collect(),
+            use_source: named.iter().map(|n| n.1).collect(),
+        }));
+        self.out.record(Record::Token {
+            step: k,
+            holder: p,
+            position,
+            order: order.to_vec(),
+            named,
+        });
+    }
+
+    /// Advances the token through the step's order as far as it can now.
+    fn turning(&mut self, now: Nanos) -> Result<()> {
+        let Phase::Turn(mut t) = std::mem::replace(&mut self.phase, Phase::Ended) else {
+            return Ok(());
+        };
+        let result = self.turn(now, &mut t);
+        if matches!(self.phase, Phase::Ended) && !self.stopped {
+            self.phase = Phase::Turn(t);
+        }
+        result
+    }
+
+    fn turn(&mut self, now: Nanos, t: &mut Turn) -> Result<()> {
+        loop {
+            if t.position == t.order.len() {
+                let pending = t.pending.take();
+                self.settle(pending)?;
+                let (k, order, start) = (t.k, t.order.clone(), t.start_ns);
+                return self.commit(k, &order, start, now, None);
+            }
+            let p = t.order[t.position];
+            if !t.waiting {
+                t.sent_ns = now;
+                if self.members[p].dead {
+                    let pending = t.pending.take();
+                    self.settle(pending)?;
+                    if let Some(stop) = self.stand_in(now, t, p)? {
+                        return stop;
+                    }
+                    continue;
+                }
+                let order = t.order.clone();
+                self.send_token(t.k, p, t.position, &order);
+                let pending = t.pending.take();
+                self.settle(pending)?;
+                // the deadline is on the shared monotonic clock: a plan published after
+                // it is refused even if it reaches us before we decide
+                t.deadline_ns = now + self.deadline();
+                t.waiting = true;
+            }
+            let mut got = None;
+            let mut late = false;
+            let (k, deadline) = (t.k, t.deadline_ns);
+            let live = &self.live;
+            self.plans[p].retain(|c| {
+                let h = &c.header;
+                if h.step != k || h.source != SOURCE_AGENT {
+                    return true;
+                }
+                // judged on this host's clock: a stamp from another host counts as
+                // its arrival
+                if live.stamp(h.host, h.published_ns, now) <= deadline && got.is_none() {
+                    got = Some(c.clone());
+                } else {
+                    late = true;
+                }
+                false
+            });
+            if let Some(msg) = got {
+                self.members[p].heard = now;
+                let infeasible = msg.header.status == STATUS_INFEASIBLE;
+                // the next token names this plan
+                self.members[p].step = t.k;
+                self.members[p].source = SOURCE_AGENT;
+                let published = msg.header.published_ns;
+                t.pending = Some(Pending {
+                    p,
+                    position: t.position,
+                    msg,
+                    sent_ns: t.sent_ns,
+                    received_ns: now,
+                    prev_done_ns: t.prev_done_ns,
+                });
+                t.prev_done_ns = published;
+                t.waiting = false;
+                t.position += 1;
+                if infeasible {
+                    let pending = t.pending.take();
+                    self.settle(pending)?;
+                    let (k, order, start) = (t.k, t.order.clone(), t.start_ns);
+                    return self.commit(k, &order, start, now, Some(p));
+                }
+                continue;
+            }
+            // only a pid on this host can be seen gone while the agent holds the token:
+            // one on another host says nothing while it solves, so it gets its whole
+            // deadline
+            let gone = self.members[p]
+                .peer
+                .map_or(true, |peer| self.live.gone(peer));
+            if late || now >= t.deadline_ns || gone {
+                let pending = t.pending.take();
+                self.settle(pending)?;
+                if let Some(stop) = self.stand_in(now, t, p)? {
+                    return stop;
+                }
+                continue;
+            }
+            return Ok(());
+        }
+    }
+
+    /// p's plan did not come: its stand-in, the candidate from its accepted plan and
+    /// the state it would have planned from. `Some(result)` ends the step (no feasible
+    /// stand-in).
+    fn stand_in(&mut self, now: Nanos, t: &mut Turn, p: usize) -> Result<Option<Result<()>>> {
+        let k = t.k;
+        let alive = self.member_alive(p, now);
+        if !alive && !self.members[p].dead {
+            self.members[p].dead = true;
+            self.out.log(Event::AgentDead {
+                step: k,
+                subsystem: p,
+            });
+        } else if alive {
+            self.out.log(Event::DeadlineMissed {
+                step: k,
+                subsystem: p,
+            });
+        }
+        let m = self.measured[p]
+            .iter()
+            .find(|m| m.step == k)
+            .cloned()
+            .ok_or_else(|| {
+                Failure::Message(format!("no measurement of subsystem {p} at step {k}"))
+            })?;
+        let x = self.kind.estimate(p, &m.z, &m.u_in_force);
+        let cand = {
+            let plans: Vec<Option<&K::Shared>> = self
+                .members
+                .iter()
+                .enumerate()
+                .map(|(q, m)| if q == p { None } else { m.shared.as_ref() })
+                .collect();
+            let others = Others {
+                order: &t.order,
+                position: t.position,
+                plans: &plans,
+            };
+            let previous = self.members[p]
+                .held
+                .as_ref()
+                .filter(|_| !t.moved.contains(&p));
+            self.kind.stand_in(p, &x, &others, previous)?
+        };
+        let status = if cand.is_some() {
+            STATUS_STAND_IN
+        } else {
+            STATUS_INFEASIBLE
+        };
+        self.out.log(Event::Hop(Hop {
+            step: k,
+            subsystem: p,
+            position: t.position,
+            stand_in: true,
+            dead: self.members[p].dead,
+            status,
+            fallback: true,
+            hop_us: f64::NAN,
+            handoff_us: f64::NAN,
+            reply_us: f64::NAN,
+            host: self.me.host,
+            round_trip_us: f64::NAN,
+            busy_us: f64::NAN,
+            solve_us: f64::NAN,
+            arrival: None,
+        }));
+        t.waiting = false;
+        t.position += 1;
+        let Some(plan) = cand else {
+            let (order, start) = (t.order.clone(), t.start_ns);
+            return Ok(Some(self.commit(k, &order, start, now, Some(p))));
+        };
+        self.publish_own(p, k, STATUS_STAND_IN, Held { plan, from: x });
+        t.prev_done_ns = now;
+        Ok(None)
+    }
+
+    /// Ends step k: the commit (whose command counts), or with `infeasible` the stop.
+    fn commit(
+        &mut self,
+        k: u64,
+        order: &[usize],
+        start: Nanos,
+        now: Nanos,
+        infeasible: Option<usize>,
+    ) -> Result<()> {
+        if let Some(p) = infeasible {
+            self.out.log(Event::Step {
+                step: k,
+                wall_us: us_between(start, now),
+                scheduled: order.len(),
+                dead: self.dead(),
+                infeasible: true,
+            });
+            return Err(Failure::Infeasible {
+                subsystem: p,
+                step: k,
+            });
+        }
+        let sources: Vec<u32> = self
+            .members
+            .iter()
+            .enumerate()
+            .map(|(q, m)| {
+                if order.contains(&q) && m.step == k {
+                    m.source
+                } else {
+                    SOURCE_NONE
+                }
+            })
+            .collect();
+        self.out.send(Msg::Commit(super::Commit {
+            step: k,
+            sources: sources.clone(),
+        }));
+        self.out.record(Record::Commit { step: k, sources });
+        // the plans of the step are what the agents' recordings refer to
+        self.out.out.push(Output::Flush);
+        self.out.log(Event::Step {
+            step: k,
+            wall_us: us_between(start, now),
+            scheduled: order.len(),
+            dead: self.dead(),
+            infeasible: false,
+        });
+        let steps = self.run.steps as u64;
+        if k + 1 >= steps {
+            self.out.log(Event::Done {
+                steps,
+                all_arrived: false,
+            });
+            self.step = steps;
+            self.stop(None);
+        } else {
+            self.phase = Phase::Measure {
+                k: k + 1,
+                since: now,
+            };
+        }
+        Ok(())
+    }
+
+    fn act(&mut self, now: Nanos) -> Result<()> {
+        if let Some(f) = self.fault.take() {
+            return Err(f);
+        }
+        if matches!(self.phase, Phase::Connecting { .. }) {
+            return self.connecting(now);
+        }
+        self.rejoins(now);
+        // each phase may hand over to the next within one poll
+        for _ in 0..4 {
+            let before = std::mem::discriminant(&self.phase);
+            match self.phase {
+                Phase::Connecting { .. } | Phase::Ended => return Ok(()),
+                Phase::Resume { .. } => {
+                    if self.resuming(now)? {
+                        self.stop(None);
+                        return Ok(());
+                    }
+                }
+                Phase::Measure { .. } => self.measuring(now)?,
+                Phase::Turn(_) => self.turning(now)?,
+            }
+            if std::mem::discriminant(&self.phase) == before {
+                return Ok(());
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Outbox {
+    pub(crate) fn push_stop(&mut self, failure: Option<Failure>) {
+        self.out.push(Output::Stop(failure));
+    }
+}
+
+impl<K: TeamKind> Machine for Coordinator<K> {
+    fn input(&mut self, now: Nanos, input: Input) {
+        match input {
+            Input::Gone(p) => self.live.mark_gone(p),
+            Input::Received(Msg::Hello(h)) => self.hellos.push(h),
+            Input::Received(Msg::Measurement { subsystem: q, m }) => {
+                let Some(list) = self.measured.get_mut(q) else {
+                    return;
+                };
+                let dims = self.kind.dims(q);
+                if (m.z.len(), m.u_in_force.len()) != dims {
+                    self.fault = Some(Failure::Message(format!(
+                        "the measurement of subsystem {q} at step {} has dimensions {:?}, expected {dims:?}",
+                        m.step,
+                        (m.z.len(), m.u_in_force.len())
+                    )));
+                    return;
+                }
+                list.push_back(m);
+                while list.len() > MEASUREMENTS {
+                    list.pop_front();
+                }
+            }
+            Input::Received(Msg::Plan(c)) => {
+                let q = c.header.subsystem as usize;
+                if let Some(list) = self.plans.get_mut(q) {
+                    if c.header.source == SOURCE_AGENT {
+                        self.members[q].heard = now;
+                    }
+                    list.push_back(c);
+                    while list.len() > PLAN_BUFFER {
+                        list.pop_front();
+                    }
+                }
+            }
+            Input::Received(_) => {}
+        }
+    }
+
+    fn poll(&mut self, now: Nanos) -> Vec<Output> {
+        if self.stopped {
+            return Vec::new();
+        }
+        if let Err(e) = self.act(now) {
+            self.stop(Some(e));
+        }
+        self.out.take()
+    }
+
+    fn timer(&self) -> Option<Nanos> {
+        match &self.phase {
+            Phase::Connecting { since } => {
+                since.map(|s| s + super::ms(self.run.startup_timeout_s * 1e3) + 1)
+            }
+            Phase::Resume {
+                since,
+                k,
+                settle_by,
+            } => {
+                let end = since + self.plant_timeout() + 1;
+                Some(if k.is_some() {
+                    end.min(settle_by + 1)
+                } else {
+                    end
+                })
+            }
+            Phase::Measure { since, .. } => Some(since + self.plant_timeout() + 1),
+            Phase::Turn(t) => t.waiting.then_some(t.deadline_ns),
+            Phase::Ended => None,
+        }
+    }
+
+    fn stopped(&self) -> bool {
+        self.stopped
+    }
+}

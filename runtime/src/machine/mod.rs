@@ -1,0 +1,256 @@
+//! The token-passing protocol as sans-IO state machines (the model: quinn-proto and
+//! rustls): [`Agent`], [`Coordinator`] and [`Plant`] take inputs — a message received,
+//! a peer found gone, a timer that fired, always with `now` as a value — and return
+//! outputs: messages to publish, typed events to log, flight-recorder frames, peers to
+//! watch, and the end of the process. Nothing in here reads a clock, opens a port,
+//! spawns a thread or touches a file, so a machine is a pure function of its input
+//! sequence: the deterministic simulator ([`crate::sim`]) runs every process of a team
+//! as one of these in one thread, on virtual time.
+//!
+//! Driving a machine (both drivers do the same):
+//! 1. feed every message that arrived since the last wake-up with
+//!    [`Machine::input`] (bookkeeping only, in arrival order);
+//! 2. call [`Machine::poll`], which acts on what it knows and returns the outputs;
+//! 3. publish the [`Output::Send`] messages stamped with the send time
+//!    ([`Msg::stamp`]), and wake again at a message or at [`Machine::timer`].
+//!
+//! Time is CLOCK_MONOTONIC nanoseconds ([`Nanos`]) of the driving process, virtual in
+//! the simulator. Peers are named by [`Peer`] (pid and host); a peer's death reaches a
+//! machine as [`Input::Gone`] for a peer it asked to watch ([`Output::Watch`]).
+
+pub mod agent;
+pub mod coordinator;
+pub mod plant;
+
+pub use agent::Agent;
+pub use coordinator::Coordinator;
+pub use plant::Plant;
+
+use crate::convert::PlanCopy;
+use crate::events::Event;
+use crate::recorder::Record;
+use crate::wire::{Measurement, Token};
+use crate::Failure;
+use nalgebra::DVector;
+
+/// CLOCK_MONOTONIC nanoseconds of the driver (virtual time in the simulator).
+pub type Nanos = u64;
+
+/// Milliseconds as [`Nanos`].
+pub fn ms(v: f64) -> Nanos {
+    (v * 1e6).max(0.0) as Nanos
+}
+
+/// A process of the team: its pid on its host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Peer {
+    pub pid: u32,
+    pub host: u32,
+}
+
+/// A command u_p(k) as the plant receives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Command {
+    pub step: u64,
+    pub subsystem: usize,
+    /// `SOURCE_AGENT` or `SOURCE_COORDINATOR`.
+    pub source: u32,
+    pub u: DVector<f64>,
+    /// It is the subsystem's last ([`mpc::team_kind::TeamKind::leaves`]).
+    pub leaves: bool,
+    /// The sender's stamp (set by the driver when it sends) and its host.
+    pub sent_ns: Nanos,
+    pub host: u32,
+}
+
+/// The coordinator's commit of a step: whose command counts, per subsystem
+/// (`SOURCE_NONE` for those not scheduled).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Commit {
+    pub step: u64,
+    pub sources: Vec<u32>,
+}
+
+/// "I am up": an agent's heartbeat, or the plant's hello (with the step it is at once
+/// its run has begun: a coordinator that connects then resumes it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hello {
+    /// `ROLE_AGENT` or `ROLE_PLANT`.
+    pub role: u32,
+    pub subsystem: usize,
+    pub peer: Peer,
+    pub started: Option<u64>,
+}
+
+/// The coordinator's control messages.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Control {
+    /// Every process is connected: the run starts, sequenced by this coordinator.
+    Start { coordinator: Peer },
+    /// A coordinator takes a run that flew on without one over (agents publish their
+    /// standing plans; the plant sequences by it from the next step it begins).
+    Resume { coordinator: Peer, step: u64 },
+    /// Stop after `step`: the first step not committed.
+    Shutdown { step: u64 },
+}
+
+/// One message of the protocol, as it travels (on `meas/{p}`, `token/{p}`, `plan/{p}`,
+/// `cmd`, `commit`, `control`, `hello`).
+#[derive(Debug, Clone)]
+pub enum Msg {
+    Measurement { subsystem: usize, m: Measurement },
+    Token(Token),
+    Plan(PlanCopy),
+    Command(Command),
+    Commit(Commit),
+    Control(Control),
+    Hello(Hello),
+}
+
+impl Msg {
+    /// Sets the sender's stamps as the driver sends the message: the plan's
+    /// `published_ns`, the token's and the command's `sent_ns`, and the host whose clock
+    /// made them.
+    pub fn stamp(&mut self, now: Nanos, host: u32) {
+        match self {
+            Msg::Token(t) => {
+                t.sent_ns = now;
+                t.host = host;
+            }
+            Msg::Plan(p) => {
+                p.header.published_ns = now;
+                p.header.host = host;
+            }
+            Msg::Command(c) => {
+                c.sent_ns = now;
+                c.host = host;
+            }
+            Msg::Measurement { .. } | Msg::Commit(_) | Msg::Control(_) | Msg::Hello(_) => {}
+        }
+    }
+
+    /// The service the message travels on, as `dmpc_protocol::ports::names` spells it.
+    pub fn service(&self) -> Service {
+        match self {
+            Msg::Measurement { subsystem, .. } => Service::Meas(*subsystem),
+            Msg::Token(t) => Service::Token(t.holder),
+            Msg::Plan(p) => Service::Plan(p.header.subsystem as usize),
+            Msg::Command(_) => Service::Cmd,
+            Msg::Commit(_) => Service::Commit,
+            Msg::Control(_) => Service::Control,
+            Msg::Hello(_) => Service::Hello,
+        }
+    }
+}
+
+/// The run's services.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Service {
+    Meas(usize),
+    Token(usize),
+    Plan(usize),
+    Cmd,
+    Commit,
+    Control,
+    Hello,
+}
+
+/// What a machine is told.
+#[derive(Debug, Clone)]
+pub enum Input {
+    /// A message arrived.
+    Received(Msg),
+    /// A watched peer is gone (its pid no longer exists).
+    Gone(Peer),
+}
+
+/// What a machine asks its driver to do.
+#[derive(Debug)]
+pub enum Output {
+    /// Publish this message (stamped with [`Msg::stamp`]) and wake its receivers.
+    Send(Msg),
+    /// Publish the last sample of this service again (iceoryx2 history), for a
+    /// subscriber that started after it went out.
+    Redeliver(Service),
+    /// Log this event.
+    Log(Event),
+    /// Append this frame to the flight recorder.
+    Record(Record),
+    /// Write the flight recorder's buffer out now.
+    Flush,
+    /// Tell the machine with [`Input::Gone`] when this peer is gone.
+    Watch(Peer),
+    /// The process is done: `None` when it finished, else why it failed.
+    Stop(Option<Failure>),
+}
+
+/// A role of the protocol as its drivers see it.
+pub trait Machine {
+    /// Takes one input (bookkeeping only: act in [`Machine::poll`]).
+    fn input(&mut self, now: Nanos, input: Input);
+    /// Acts on everything known at `now` and returns what to do.
+    fn poll(&mut self, now: Nanos) -> Vec<Output>;
+    /// When to poll next if nothing arrives; `None`: only a message wakes it.
+    fn timer(&self) -> Option<Nanos>;
+    /// True once the machine has stopped ([`Output::Stop`]).
+    fn stopped(&self) -> bool;
+}
+
+/// Outputs as a machine collects them while it acts.
+#[derive(Debug, Default)]
+pub(crate) struct Outbox {
+    pub(crate) out: Vec<Output>,
+}
+
+impl Outbox {
+    pub(crate) fn send(&mut self, m: Msg) {
+        self.out.push(Output::Send(m));
+    }
+    pub(crate) fn log(&mut self, e: Event) {
+        self.out.push(Output::Log(e));
+    }
+    pub(crate) fn record(&mut self, r: Record) {
+        self.out.push(Output::Record(r));
+    }
+    pub(crate) fn take(&mut self) -> Vec<Output> {
+        std::mem::take(&mut self.out)
+    }
+}
+
+/// Which peers are known to be gone, as the watch reports came in.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct Liveness {
+    gone: std::collections::HashSet<Peer>,
+    /// The host this machine runs on: pids are meaningful only there.
+    pub(crate) here: u32,
+}
+
+impl Liveness {
+    pub(crate) fn new(here: u32) -> Self {
+        Self {
+            gone: Default::default(),
+            here,
+        }
+    }
+    pub(crate) fn mark_gone(&mut self, p: Peer) {
+        self.gone.insert(p);
+    }
+    /// `Some(alive)` for a peer on this host, `None` for one elsewhere (its pid says
+    /// nothing here).
+    pub(crate) fn alive(&self, p: Peer) -> Option<bool> {
+        (p.host == self.here).then(|| !self.gone.contains(&p))
+    }
+    /// True when the peer is on this host and gone.
+    pub(crate) fn gone(&self, p: Peer) -> bool {
+        self.alive(p) == Some(false)
+    }
+    /// A stamp on `host`'s clock as this host's: its own, or the arrival `now` for one
+    /// from another host.
+    pub(crate) fn stamp(&self, host: u32, stamp: Nanos, now: Nanos) -> Nanos {
+        if host == self.here {
+            stamp
+        } else {
+            now
+        }
+    }
+}

@@ -1,0 +1,237 @@
+//! Random fault schedules, the invariants every schedule must keep, and the shrinking
+//! of a failing schedule to a minimal one (`dmpc chaos`).
+//!
+//! The invariants: the run ends (the plant finishes every step, or the mission, within
+//! the simulator's bound of virtual time: no deadlock, no livelock) with no process
+//! failing; the referee finds no true-constraint violation (Theorem 4.1: the faults
+//! drawn here keep its assumptions — every disturbance in W — so robust feasibility
+//! must hold); and a run in which no fault touched a plan (no stand-in, continuation,
+//! skipped turn or resume) equals the fault-free run bit for bit (`state_digest`).
+
+use super::{simulate, Action, Fault, Outcome, Schedule, SimConfig, Who};
+use dmpc_scenario::team_scenario::RunSettings;
+use mpc::team_kind::{TeamKind, TrueTeam};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The most faults one drawn schedule holds.
+pub const MAX_FAULTS: usize = 3;
+
+/// What is wrong with a run, one sentence per broken invariant (empty: it passed).
+pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<String> {
+    let mut problems = Vec::new();
+    for (who, reason) in &outcome.failures {
+        problems.push(format!("{who} failed: {reason}"));
+    }
+    if let Some(h) = &outcome.hung {
+        problems.push(format!("hung: {h}"));
+    }
+    match &outcome.plant {
+        None => problems.push("the plant never finished".into()),
+        Some(d) => {
+            if d.violations > 0 {
+                problems.push(format!(
+                    "{} step(s) with a true constraint violated",
+                    d.violations
+                ));
+            }
+            if !d.all_arrived && d.steps < run.steps as u64 {
+                problems.push(format!(
+                    "the plant ended after {} of {} steps",
+                    d.steps, run.steps
+                ));
+            }
+            if outcome.untouched() {
+                if let Some(b) = &baseline.plant {
+                    if b.state_digest != d.state_digest {
+                        problems.push(format!(
+                            "no fault touched a plan, but the state digest {} differs from the fault-free {}",
+                            d.state_digest, b.state_digest
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    problems
+}
+
+/// A random schedule of 1 to [`MAX_FAULTS`] faults for a team of `np` over `run`.
+/// Kept out: killing the plant (it is the world: its state is the physics, so a run
+/// cannot outlive it) and faults at step 0 (before Algorithm 4.1's initial plans there
+/// is nothing to fly on, and the run says so by design).
+pub fn random_schedule(rng: &mut ChaCha8Rng, np: usize, run: &RunSettings) -> Schedule {
+    let steps = run.steps.max(3) as u64;
+    let timeout = run.coordinator_timeout(np).as_secs_f64() * 1e3;
+    let deadline = run.deadline_ms;
+    let n = rng.gen_range(1..=MAX_FAULTS);
+    let faults = (0..n)
+        .map(|_| {
+            let step = rng.gen_range(1..steps - 1);
+            let after_ms = rng.gen::<f64>() * 2.0;
+            let agent = Who::Agent(rng.gen_range(0..np));
+            let action = match rng.gen_range(0..6) {
+                0 | 1 => Action::Kill {
+                    who: agent,
+                    restart_ms: Some(rng.gen_range(20.0..600.0)),
+                },
+                2 => Action::Pause {
+                    who: agent,
+                    for_ms: rng.gen_range(0.1..3.0 * deadline),
+                },
+                3 => Action::Kill {
+                    who: Who::Coordinator,
+                    restart_ms: Some(rng.gen_range(50.0..2.0 * timeout)),
+                },
+                4 => Action::Pause {
+                    who: Who::Coordinator,
+                    for_ms: rng.gen_range(0.1..2.0 * timeout),
+                },
+                _ => Action::Late {
+                    subsystem: rng.gen_range(0..np),
+                    steps: rng.gen_range(1..=5),
+                    factor: rng.gen_range(1.2..2.0),
+                },
+            };
+            Fault {
+                step,
+                after_ms,
+                action,
+            }
+        })
+        .collect();
+    Schedule {
+        seed: rng.gen(),
+        faults,
+    }
+}
+
+/// The smallest schedule (fewest faults) found by removing faults one at a time from
+/// `schedule` while the run still breaks an invariant.
+pub fn shrink<K: TeamKind + Sync, T: TrueTeam + Sync>(
+    kind: &K,
+    world: &T,
+    run: &RunSettings,
+    cfg: &SimConfig,
+    baseline: &Outcome,
+    schedule: &Schedule,
+) -> Schedule {
+    let mut best = schedule.clone();
+    loop {
+        let smaller = (0..best.faults.len()).find_map(|i| {
+            let mut s = best.clone();
+            s.faults.remove(i);
+            let o = simulate(kind, world, run, cfg, &s);
+            (!check(&o, baseline, run).is_empty()).then_some(s)
+        });
+        match smaller {
+            Some(s) => best = s,
+            None => return best,
+        }
+    }
+}
+
+/// A schedule that broke an invariant, shrunk, with what it broke.
+#[derive(Debug, Clone, Serialize)]
+pub struct Failing {
+    pub schedule: Schedule,
+    pub problems: Vec<String>,
+}
+
+/// What `dmpc chaos` reports (its `--json` keys).
+#[derive(Debug, Clone, Serialize)]
+pub struct ChaosSummary {
+    pub schedules: usize,
+    pub failures: usize,
+    /// Faults injected, by type.
+    pub faults: BTreeMap<String, usize>,
+    /// Steps the plant simulated, over every schedule.
+    pub steps: u64,
+    /// What the protocol did about the faults, summed.
+    pub stand_ins: usize,
+    pub continuations: usize,
+    pub rejoins: usize,
+    pub resumes: usize,
+    /// Virtual time simulated, s.
+    pub virtual_s: f64,
+    /// The failing schedules, shrunk (at most [`MAX_REPORTED`]).
+    pub failing: Vec<Failing>,
+}
+
+/// Failing schedules shrunk and reported in full.
+pub const MAX_REPORTED: usize = 5;
+
+/// Runs `n` schedules drawn from `seed` (schedule i from the seed's i-th draw, so any
+/// one is reproducible on its own), in parallel over the machine's cores; checks each
+/// and shrinks the failing ones.
+pub fn chaos<K: TeamKind + Sync, T: TrueTeam + Sync>(
+    kind: &K,
+    world: &T,
+    run: &RunSettings,
+    cfg: &SimConfig,
+    n: usize,
+    seed: u64,
+) -> ChaosSummary {
+    let np = kind.size();
+    let baseline = simulate(kind, world, run, cfg, &Schedule::default());
+    let schedules: Vec<Schedule> = (0..n).map(|i| draw(seed, i as u64, np, run)).collect();
+    let results: Vec<(Outcome, Vec<String>)> = schedules
+        .par_iter()
+        .map(|s| {
+            let o = simulate(kind, world, run, cfg, s);
+            let problems = check(&o, &baseline, run);
+            (o, problems)
+        })
+        .collect();
+    let mut summary = ChaosSummary {
+        schedules: n,
+        failures: 0,
+        faults: BTreeMap::new(),
+        steps: 0,
+        stand_ins: 0,
+        continuations: 0,
+        rejoins: 0,
+        resumes: 0,
+        virtual_s: 0.0,
+        failing: Vec::new(),
+    };
+    let mut failed = Vec::new();
+    for (s, (o, problems)) in schedules.iter().zip(&results) {
+        for f in &o.faults {
+            *summary.faults.entry(f.clone()).or_default() += 1;
+        }
+        summary.steps += o.plant.as_ref().map_or(0, |d| d.steps);
+        summary.stand_ins += o.stand_ins;
+        summary.continuations += o.continuations;
+        summary.rejoins += o.rejoins;
+        summary.resumes += o.resumes;
+        summary.virtual_s += o.virtual_s;
+        if !problems.is_empty() {
+            summary.failures += 1;
+            failed.push(s.clone());
+        }
+    }
+    summary.failing = failed
+        .iter()
+        .take(MAX_REPORTED)
+        .map(|s| {
+            let schedule = shrink(kind, world, run, cfg, &baseline, s);
+            let o = simulate(kind, world, run, cfg, &schedule);
+            Failing {
+                problems: check(&o, &baseline, run),
+                schedule,
+            }
+        })
+        .collect();
+    summary
+}
+
+/// Schedule `i` of the stream `seed`.
+pub fn draw(seed: u64, i: u64, np: usize, run: &RunSettings) -> Schedule {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(i);
+    random_schedule(&mut rng, np, run)
+}

@@ -1,0 +1,822 @@
+//! The deterministic simulator (the models: FoundationDB's simulation, TigerBeetle's
+//! VOPR): every process of a team — the plant, the coordinator, one agent per
+//! subsystem — as its state machine ([`crate::machine`]), in one thread, on virtual
+//! time, every message through a simulated transport, with seeded latencies, solve
+//! times and faults ([`Fault`]: kill and restart, pause, always-late agents). A run is a
+//! pure function of the team, its run settings, the [`Schedule`] and the seed, so every
+//! failure it finds is reproducible.
+//!
+//! The transport is iceoryx2's on one host: a sample is in every subscriber's buffer
+//! the moment it is published (buffers hold what the run's services hold; the oldest
+//! sample goes when one is full), and the subscriber wakes a hop's latency later and
+//! takes everything buffered. A restarted process gets the service's history (the
+//! last sample or plans) at the next publish on it, as iceoryx2 delivers history; a
+//! killed process's buffers go with it. A process is busy while it computes (a
+//! subproblem's solve time is drawn, not measured, so runs do not depend on the
+//! machine): what arrives meanwhile waits for it, as does a paused one's.
+
+pub mod chaos;
+
+use crate::events::{Event, PlantDone};
+use crate::machine::{
+    Agent, Coordinator, Input, Machine, Msg, Nanos, Output, Peer, Plant, Service,
+};
+use crate::recorder::{PlanMsg, Record};
+use dmpc_scenario::team_scenario::RunSettings;
+use mpc::team_kind::{TeamKind, TrueTeam};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+/// A process of the simulated team.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Who {
+    Plant,
+    Coordinator,
+    Agent(usize),
+}
+
+impl std::fmt::Display for Who {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Who::Plant => write!(f, "plant"),
+            Who::Coordinator => write!(f, "coordinator"),
+            Who::Agent(p) => write!(f, "agent-{p}"),
+        }
+    }
+}
+
+/// One fault, injected `after_ms` after the plant publishes the measurements of
+/// `step` (so a schedule means the same thing whatever the latencies).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fault {
+    pub step: u64,
+    #[serde(default)]
+    pub after_ms: f64,
+    #[serde(flatten)]
+    pub action: Action,
+}
+
+/// What a fault does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "fault", rename_all = "snake_case")]
+pub enum Action {
+    /// SIGKILL, then the launcher's `--restart` after `restart_ms` (none: it stays dead).
+    Kill { who: Who, restart_ms: Option<f64> },
+    /// SIGSTOP for `for_ms`, then SIGCONT.
+    Pause { who: Who, for_ms: f64 },
+    /// Agent p's solves take `factor` × the deadline for `steps` steps.
+    Late {
+        subsystem: usize,
+        steps: u64,
+        factor: f64,
+    },
+}
+
+impl Action {
+    /// The fault's type, as the chaos summary counts it.
+    pub fn kind(&self) -> String {
+        match self {
+            Action::Kill {
+                who: Who::Agent(_), ..
+            } => "kill_agent".into(),
+            Action::Kill { who, .. } => format!("kill_{who}"),
+            Action::Pause {
+                who: Who::Agent(_), ..
+            } => "pause_agent".into(),
+            Action::Pause { who, .. } => format!("pause_{who}"),
+            Action::Late { .. } => "late_agent".into(),
+        }
+    }
+}
+
+/// A run's faults, and the seed of its latencies and solve times.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Schedule {
+    pub seed: u64,
+    #[serde(default)]
+    pub faults: Vec<Fault>,
+}
+
+/// The simulated machine: latencies and compute times.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimConfig {
+    /// A wake-up's latency on one host: `hop_us` plus an exponential of mean
+    /// `hop_jitter_us` (measured hop medians are 20–60 µs).
+    pub hop_us: f64,
+    pub hop_jitter_us: f64,
+    /// A subproblem's solve time: `solve_ms` × a log-normal factor of σ = 0.3.
+    pub solve_ms: f64,
+    /// The coordinator's initial solve.
+    pub initial_ms: f64,
+    /// Any other poll that does something.
+    pub poll_us: f64,
+    /// How long a watcher may take to see a pid gone (the coordinator checks every
+    /// 100 ms while it waits).
+    pub detect_ms: f64,
+    /// After the plant and the coordinator have ended, how long agents may take to
+    /// stop before the launcher stops them.
+    pub linger_ms: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            hop_us: 20.0,
+            hop_jitter_us: 15.0,
+            solve_ms: 0.3,
+            initial_ms: 5.0,
+            poll_us: 3.0,
+            detect_ms: 100.0,
+            linger_ms: 1000.0,
+        }
+    }
+}
+
+/// How a simulated run ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Outcome {
+    /// The plant's totals (`None`: it never finished).
+    pub plant: Option<PlantDone>,
+    /// Processes that stopped with a failure: who and why.
+    pub failures: Vec<(Who, String)>,
+    /// The run did not end within the bound of virtual time (a deadlock or livelock).
+    pub hung: Option<String>,
+    /// Virtual time at the end, s.
+    pub virtual_s: f64,
+    /// Counts of what the protocol did: stand-ins, continuations, skipped turns,
+    /// rejoins, resumes, coordinator losses, deadline misses.
+    pub stand_ins: usize,
+    pub continuations: usize,
+    pub skips: usize,
+    pub rejoins: usize,
+    pub resumes: usize,
+    pub coordinator_lost: usize,
+    /// Faults injected, by [`Action::kind`].
+    pub faults: Vec<String>,
+    /// Polls the machines took.
+    pub polls: u64,
+    /// `[step][subsystem]`: the true states each refereed step started from, and the
+    /// controls applied over it.
+    pub states: Vec<Vec<Vec<f64>>>,
+    pub controls: Vec<Vec<Vec<f64>>>,
+}
+
+impl Outcome {
+    /// True when the plant finished every step (or the mission) and no process failed.
+    pub fn completed(&self) -> bool {
+        self.plant.is_some() && self.failures.is_empty() && self.hung.is_none()
+    }
+
+    /// True when nothing replaced or skipped an agent's solved plan: the run must then
+    /// equal the fault-free run bit for bit.
+    pub fn untouched(&self) -> bool {
+        self.stand_ins == 0 && self.continuations == 0 && self.skips == 0 && self.resumes == 0
+    }
+}
+
+/// What the simulator schedules.
+#[derive(Debug)]
+enum Due {
+    Wake(usize),
+    Gone { watcher: usize, peer: Peer },
+    Fault(usize),
+    Restart(usize),
+    Resume(usize),
+}
+
+/// One process slot: plant (0), coordinator (1), agent p (2 + p).
+struct Slot<'a> {
+    who: Who,
+    machine: Option<Box<dyn Machine + 'a>>,
+    peer: Peer,
+    /// Messages published to it and not yet taken, and watch reports.
+    inbox: Vec<Input>,
+    busy_until: Nanos,
+    paused_until: Nanos,
+    /// The earliest wake-up already in the queue.
+    wake_at: Option<Nanos>,
+    watching: Vec<Peer>,
+    /// Services whose history it has not had yet (a restarted process).
+    needs_history: Vec<Service>,
+    /// The agent's last sent plan in its flight recorder, flushed or still buffered.
+    sent_flushed: Option<PlanMsg>,
+    sent_buffered: Option<(Nanos, PlanMsg)>,
+    /// Agent slots: solves are late until this step.
+    late: Option<(u64, f64)>,
+    ended: bool,
+}
+
+/// The team's processes on virtual time (module docs).
+pub struct Sim<'a, K: TeamKind, T: TrueTeam> {
+    kind: &'a K,
+    run: RunSettings,
+    cfg: SimConfig,
+    rng: ChaCha8Rng,
+    now: Nanos,
+    seq: u64,
+    queue: BinaryHeap<Reverse<(Nanos, u64, usize)>>,
+    dues: Vec<Option<Due>>,
+    slots: Vec<Slot<'a>>,
+    next_pid: u32,
+    history: Vec<(Service, Vec<Msg>)>,
+    faults: Vec<Fault>,
+    /// When the plant first published each step's measurements.
+    step_seen: Vec<Option<Nanos>>,
+    outcome: Outcome,
+    _world: std::marker::PhantomData<T>,
+}
+
+/// The service's subscriber buffer (`dmpc_protocol::ports`'s limits).
+fn buffer(s: Service, np: usize) -> usize {
+    match s {
+        Service::Plan(_) => 8,
+        Service::Meas(_) | Service::Token(_) | Service::Control => 4,
+        Service::Cmd => 4 * np + 8,
+        Service::Commit => 8,
+        Service::Hello => 2 * np + 16,
+    }
+}
+
+/// The service's history.
+fn history_len(s: Service) -> usize {
+    match s {
+        Service::Plan(_) => 3,
+        Service::Cmd | Service::Commit => 0,
+        _ => 1,
+    }
+}
+
+/// The slots that subscribe to a service.
+fn subscribers(s: Service, np: usize) -> Vec<usize> {
+    let agents = 2..2 + np;
+    match s {
+        Service::Meas(p) => vec![2 + p, 1],
+        Service::Token(p) => vec![2 + p],
+        Service::Plan(_) => std::iter::once(1).chain(agents).collect(),
+        Service::Cmd | Service::Commit => vec![0],
+        Service::Control => std::iter::once(0).chain(agents).collect(),
+        Service::Hello => vec![1],
+    }
+}
+
+/// Runs `schedule` on the team: `kind` is cloned for the coordinator and every agent,
+/// `world` is the plant's.
+pub fn simulate<K: TeamKind, T: TrueTeam>(
+    kind: &K,
+    world: &T,
+    run: &RunSettings,
+    cfg: &SimConfig,
+    schedule: &Schedule,
+) -> Outcome {
+    let mut sim = Sim::<K, T>::new(kind, run, cfg, schedule);
+    if let Err(e) = sim.start(world) {
+        sim.outcome.failures.push((Who::Plant, e));
+        return sim.outcome;
+    }
+    sim.drive();
+    sim.outcome
+}
+
+impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
+    fn new(kind: &'a K, run: &RunSettings, cfg: &SimConfig, schedule: &Schedule) -> Self {
+        let np = kind.size();
+        let slot = |who: Who| Slot {
+            who,
+            machine: None,
+            peer: Peer { pid: 0, host: 0 },
+            inbox: Vec::new(),
+            busy_until: 0,
+            paused_until: 0,
+            wake_at: None,
+            watching: Vec::new(),
+            needs_history: Vec::new(),
+            sent_flushed: None,
+            sent_buffered: None,
+            late: None,
+            ended: false,
+        };
+        let slots = std::iter::once(slot(Who::Plant))
+            .chain(std::iter::once(slot(Who::Coordinator)))
+            .chain((0..np).map(|p| slot(Who::Agent(p))))
+            .collect();
+        Self {
+            kind,
+            run: run.clone(),
+            cfg: cfg.clone(),
+            rng: ChaCha8Rng::seed_from_u64(schedule.seed),
+            now: 0,
+            seq: 0,
+            queue: BinaryHeap::new(),
+            dues: Vec::new(),
+            slots,
+            next_pid: 100,
+            history: Vec::new(),
+            faults: schedule.faults.clone(),
+            step_seen: vec![None; run.steps + 1],
+            outcome: Outcome {
+                plant: None,
+                failures: Vec::new(),
+                hung: None,
+                virtual_s: 0.0,
+                stand_ins: 0,
+                continuations: 0,
+                skips: 0,
+                rejoins: 0,
+                resumes: 0,
+                coordinator_lost: 0,
+                faults: Vec::new(),
+                polls: 0,
+                states: Vec::new(),
+                controls: Vec::new(),
+            },
+            _world: std::marker::PhantomData,
+        }
+    }
+
+    fn np(&self) -> usize {
+        self.slots.len() - 2
+    }
+
+    fn at(&mut self, t: Nanos, due: Due) {
+        self.seq += 1;
+        self.dues.push(Some(due));
+        self.queue.push(Reverse((t, self.seq, self.dues.len() - 1)));
+    }
+
+    fn wake(&mut self, s: usize, t: Nanos) {
+        let slot = &mut self.slots[s];
+        if slot.machine.is_none() || slot.wake_at.is_some_and(|w| w <= t) {
+            return;
+        }
+        slot.wake_at = Some(t);
+        self.at(t, Due::Wake(s));
+    }
+
+    fn hop(&mut self) -> Nanos {
+        let u: f64 = self.rng.gen::<f64>().max(1e-12);
+        let us = self.cfg.hop_us - self.cfg.hop_jitter_us * u.ln();
+        (us * 1e3) as Nanos
+    }
+
+    fn pid(&mut self) -> Peer {
+        self.next_pid += 1;
+        Peer {
+            pid: self.next_pid,
+            host: 0,
+        }
+    }
+
+    /// Starts every process (the launcher: plant, coordinator, agents).
+    fn start(&mut self, world: &T) -> Result<(), String> {
+        let me = self.pid();
+        let plant = Plant::new(world.clone(), &self.run, me)?;
+        self.slots[0].peer = me;
+        self.slots[0].machine = Some(Box::new(plant));
+        self.spawn(1)?;
+        for p in 0..self.np() {
+            self.spawn(2 + p)?;
+        }
+        for s in 0..self.slots.len() {
+            self.wake(s, 0);
+        }
+        Ok(())
+    }
+
+    /// Starts a coordinator or an agent in slot `s` (a first start, or a restart).
+    fn spawn(&mut self, s: usize) -> Result<(), String> {
+        let me = self.pid();
+        let machine: Box<dyn Machine + 'a> = match self.slots[s].who {
+            Who::Plant => return Err("the plant cannot be restarted".into()),
+            Who::Coordinator => Box::new(Coordinator::new(self.kind.clone(), &self.run, me)),
+            Who::Agent(p) => {
+                // the launcher's pids.json names the coordinator; the agent's own
+                // recording names the last plan its earlier life sent
+                let coordinator = Some(self.slots[1].peer).filter(|c| c.pid != 0);
+                let earlier = self.slots[s].sent_flushed.clone();
+                Box::new(
+                    Agent::new(self.kind.clone(), p, &self.run, me, coordinator, earlier)
+                        .map_err(|e| e.to_string())?,
+                )
+            }
+        };
+        let restarted = self.slots[s].peer.pid != 0;
+        let np = self.np();
+        let needs: Vec<Service> = self
+            .history
+            .iter()
+            .map(|(svc, _)| *svc)
+            .filter(|svc| subscribers(*svc, np).contains(&s))
+            .collect();
+        let slot = &mut self.slots[s];
+        slot.peer = me;
+        slot.machine = Some(machine);
+        slot.inbox.clear();
+        slot.busy_until = self.now;
+        slot.paused_until = 0;
+        slot.wake_at = None;
+        slot.watching.clear();
+        slot.ended = false;
+        if restarted {
+            slot.needs_history = needs;
+        }
+        self.wake(s, self.now);
+        Ok(())
+    }
+
+    /// Kills the process in slot `s`: its buffers go, its watchers see it gone.
+    fn kill(&mut self, s: usize) {
+        let peer = self.slots[s].peer;
+        let slot = &mut self.slots[s];
+        if slot.machine.take().is_none() {
+            return;
+        }
+        slot.inbox.clear();
+        slot.sent_buffered = None;
+        slot.wake_at = None;
+        self.gone(peer);
+    }
+
+    /// `peer` has exited: every process watching it sees that within the detection
+    /// time.
+    fn gone(&mut self, peer: Peer) {
+        for w in 0..self.slots.len() {
+            if self.slots[w].watching.contains(&peer) {
+                let d = (self.rng.gen::<f64>() * self.cfg.detect_ms * 1e6) as Nanos;
+                self.at(self.now + d, Due::Gone { watcher: w, peer });
+            }
+        }
+    }
+
+    fn alive(&self, peer: Peer) -> bool {
+        self.slots
+            .iter()
+            .any(|s| s.peer == peer && s.machine.is_some() && !s.ended)
+    }
+
+    /// Publishes `msg` from slot `from` at `self.now`.
+    fn publish(&mut self, msg: Msg) {
+        let svc = msg.service();
+        let np = self.np();
+        if let Msg::Measurement { m, .. } = &msg {
+            if let Some(seen) = self.step_seen.get_mut(m.step as usize) {
+                if seen.is_none() {
+                    *seen = Some(self.now);
+                    self.arm_faults(m.step);
+                }
+            }
+        }
+        self.deliver_history(svc);
+        for s in subscribers(svc, np) {
+            self.push(s, svc, msg.clone());
+        }
+        let keep = history_len(svc);
+        if keep > 0 {
+            let h = match self.history.iter_mut().find(|(x, _)| *x == svc) {
+                Some((_, h)) => h,
+                None => {
+                    self.history.push((svc, Vec::new()));
+                    &mut self.history.last_mut().expect("pushed").1
+                }
+            };
+            h.push(msg);
+            if h.len() > keep {
+                h.remove(0);
+            }
+        }
+    }
+
+    /// The history of `svc` to the subscribers that have not had it.
+    fn deliver_history(&mut self, svc: Service) {
+        let Some((_, h)) = self.history.iter().find(|(x, _)| *x == svc) else {
+            return;
+        };
+        let h = h.clone();
+        for s in 0..self.slots.len() {
+            if let Some(i) = self.slots[s].needs_history.iter().position(|x| *x == svc) {
+                self.slots[s].needs_history.remove(i);
+                for m in &h {
+                    self.push(s, svc, m.clone());
+                }
+            }
+        }
+    }
+
+    fn push(&mut self, s: usize, svc: Service, msg: Msg) {
+        let np = self.np();
+        let slot = &mut self.slots[s];
+        if slot.machine.is_none() {
+            return;
+        }
+        let cap = buffer(svc, np);
+        let queued = slot
+            .inbox
+            .iter()
+            .filter(|i| matches!(i, Input::Received(m) if m.service() == svc))
+            .count();
+        if queued >= cap {
+            if let Some(i) = slot
+                .inbox
+                .iter()
+                .position(|i| matches!(i, Input::Received(m) if m.service() == svc))
+            {
+                slot.inbox.remove(i);
+            }
+        }
+        slot.inbox.push(Input::Received(msg));
+        let t = self.now + self.hop();
+        self.wake(s, t);
+    }
+
+    /// Schedules the faults triggered by step k's measurements.
+    fn arm_faults(&mut self, k: u64) {
+        for i in 0..self.faults.len() {
+            if self.faults[i].step == k {
+                let t = self.now + super::machine::ms(self.faults[i].after_ms);
+                self.at(t, Due::Fault(i));
+            }
+        }
+    }
+
+    fn fault(&mut self, i: usize) {
+        let f = self.faults[i].clone();
+        self.outcome.faults.push(f.action.kind());
+        match f.action {
+            Action::Kill { who, restart_ms } => {
+                let s = self.slot_of(who);
+                if who == Who::Plant || self.slots[s].machine.is_none() || self.slots[s].ended {
+                    return;
+                }
+                self.kill(s);
+                if let Some(r) = restart_ms {
+                    let t = self.now + super::machine::ms(r);
+                    self.at(t, Due::Restart(s));
+                }
+            }
+            Action::Pause { who, for_ms } => {
+                let s = self.slot_of(who);
+                let until = self.now + super::machine::ms(for_ms);
+                let slot = &mut self.slots[s];
+                slot.paused_until = slot.paused_until.max(until);
+                self.at(until, Due::Resume(s));
+            }
+            Action::Late {
+                subsystem,
+                steps,
+                factor,
+            } => {
+                let s = 2 + subsystem;
+                if s < self.slots.len() {
+                    self.slots[s].late = Some((f.step + steps, factor));
+                }
+            }
+        }
+    }
+
+    fn slot_of(&self, who: Who) -> usize {
+        match who {
+            Who::Plant => 0,
+            Who::Coordinator => 1,
+            Who::Agent(p) => (2 + p).min(self.slots.len() - 1),
+        }
+    }
+
+    /// Virtual time beyond which a run that has not ended is hung.
+    fn bound(&self) -> Nanos {
+        let np = self.np() as f64;
+        let timeout = self.run.coordinator_timeout(self.np()).as_secs_f64() * 1e3;
+        let per_step = np * self.run.deadline_ms + 3.0 * timeout + self.run.pace_ms;
+        let faults: f64 = self
+            .faults
+            .iter()
+            .map(|f| match &f.action {
+                Action::Kill { restart_ms, .. } => restart_ms.unwrap_or(0.0) + 3.0 * timeout,
+                Action::Pause { for_ms, .. } => for_ms + 3.0 * timeout,
+                Action::Late { steps, .. } => *steps as f64 * 3.0 * self.run.deadline_ms,
+            })
+            .sum();
+        super::machine::ms(
+            self.cfg.initial_ms * 10.0
+                + (self.run.steps as f64 + 2.0) * per_step
+                + faults
+                + 10_000.0,
+        )
+    }
+
+    fn drive(&mut self) {
+        let bound = self.bound();
+        let mut plant_end: Option<Nanos> = None;
+        while let Some(Reverse((t, _, i))) = self.queue.pop() {
+            if t > bound {
+                self.outcome.hung = Some(format!(
+                    "the run had not ended after {:.1} s of virtual time",
+                    bound as f64 / 1e9
+                ));
+                break;
+            }
+            self.now = t;
+            let Some(due) = self.dues[i].take() else {
+                continue;
+            };
+            match due {
+                Due::Wake(s) => {
+                    if self.slots[s].wake_at == Some(t) {
+                        self.slots[s].wake_at = None;
+                    }
+                    self.step(s);
+                }
+                Due::Gone { watcher, peer } => {
+                    let slot = &mut self.slots[watcher];
+                    if slot.machine.is_some() {
+                        slot.inbox.push(Input::Gone(peer));
+                        self.wake(watcher, t);
+                    }
+                }
+                Due::Fault(f) => self.fault(f),
+                Due::Restart(s) => {
+                    if let Err(e) = self.spawn(s) {
+                        self.outcome.failures.push((self.slots[s].who, e));
+                    }
+                }
+                Due::Resume(s) => self.wake(s, t),
+            }
+            let plant_done = self.slots[0].ended || self.slots[0].machine.is_none();
+            if plant_done && plant_end.is_none() {
+                plant_end = Some(t);
+            }
+            let coordinator_done = self.slots[1].ended || self.slots[1].machine.is_none();
+            if plant_done && coordinator_done {
+                let agents_done = self.slots[2..]
+                    .iter()
+                    .all(|s| s.ended || s.machine.is_none());
+                let lingered =
+                    plant_end.is_some_and(|e| t > e + super::machine::ms(self.cfg.linger_ms));
+                if agents_done || lingered {
+                    break;
+                }
+            }
+        }
+        if self.outcome.plant.is_none() && self.outcome.hung.is_none() && self.queue.is_empty() {
+            self.outcome.hung = Some(format!(
+                "nothing left to happen at {:.3} s of virtual time, and the plant has not finished",
+                self.now as f64 / 1e9
+            ));
+        }
+        self.outcome.virtual_s = self.now as f64 / 1e9;
+    }
+
+    /// Wakes slot s: takes what arrived, polls, carries out the outputs after the
+    /// compute time.
+    fn step(&mut self, s: usize) {
+        let now = self.now;
+        let slot = &mut self.slots[s];
+        if slot.machine.is_none() || slot.ended {
+            return;
+        }
+        let ready = slot.busy_until.max(slot.paused_until);
+        if ready > now {
+            self.wake(s, ready);
+            return;
+        }
+        let inputs = std::mem::take(&mut slot.inbox);
+        let machine = slot.machine.as_mut().expect("checked");
+        for i in inputs {
+            machine.input(now, i);
+        }
+        let outs = machine.poll(now);
+        let timer = machine.timer();
+        let stopped = machine.stopped();
+        self.outcome.polls += 1;
+        // the recorder writes its buffer out every 100 ms
+        if slot
+            .sent_buffered
+            .as_ref()
+            .is_some_and(|(t, _)| now - t >= 100_000_000)
+        {
+            slot.sent_flushed = slot.sent_buffered.take().map(|(_, m)| m);
+        }
+        let cost = self.cost(s, &outs);
+        self.now = now + cost;
+        self.slots[s].busy_until = self.now;
+        for o in outs {
+            self.carry_out(s, o);
+        }
+        if stopped && !self.slots[s].ended {
+            self.slots[s].ended = true;
+            let peer = self.slots[s].peer;
+            self.gone(peer);
+        }
+        if let Some(t) = timer.filter(|_| !stopped) {
+            let t = t.max(self.now);
+            self.wake(s, t);
+        }
+        self.now = now;
+    }
+
+    /// The virtual compute time of a poll's outputs.
+    fn cost(&mut self, s: usize, outs: &[Output]) -> Nanos {
+        if outs.is_empty() {
+            return 0;
+        }
+        let mut ms = self.cfg.poll_us / 1e3;
+        for o in outs {
+            match o {
+                Output::Log(Event::Planned(pl)) => {
+                    let late = self.slots[s].late.filter(|(until, _)| pl.step < *until);
+                    ms += match late {
+                        Some((_, factor)) => factor * self.run.deadline_ms,
+                        None => {
+                            // log-normal, σ = 0.3, by Box–Muller
+                            let (a, b): (f64, f64) = (self.rng.gen(), self.rng.gen());
+                            let n = (-2.0 * a.max(1e-12).ln()).sqrt()
+                                * (2.0 * std::f64::consts::PI * b).cos();
+                            self.cfg.solve_ms * (0.3 * n).exp()
+                        }
+                    };
+                }
+                Output::Log(Event::Initial { .. }) => ms += self.cfg.initial_ms,
+                Output::Log(Event::Hop(h)) if h.stand_in => ms += self.cfg.solve_ms * 0.3,
+                _ => {}
+            }
+        }
+        super::machine::ms(ms)
+    }
+
+    fn carry_out(&mut self, s: usize, o: Output) {
+        let host = self.slots[s].peer.host;
+        match o {
+            Output::Send(mut m) => {
+                m.stamp(self.now, host);
+                self.publish(m);
+            }
+            Output::Redeliver(svc) => {
+                // the service's history again, to those that missed it
+                let np = self.np();
+                if let Some((_, h)) = self.history.iter().find(|(x, _)| *x == svc) {
+                    let h = h.clone();
+                    for sub in subscribers(svc, np) {
+                        if sub != s {
+                            for m in &h {
+                                self.push(sub, svc, m.clone());
+                            }
+                        }
+                    }
+                }
+            }
+            Output::Log(e) => self.count(s, e),
+            Output::Record(r) => {
+                let sent = match r {
+                    Record::Turn(t) if t.command.is_some() => Some(t.sent),
+                    Record::Continued(c) => c.sent,
+                    _ => None,
+                };
+                if let Some(m) = sent {
+                    self.slots[s].sent_buffered = Some((self.now, m));
+                }
+            }
+            Output::Flush => {
+                let slot = &mut self.slots[s];
+                if let Some((_, m)) = slot.sent_buffered.take() {
+                    slot.sent_flushed = Some(m);
+                }
+            }
+            Output::Watch(peer) => {
+                let slot = &mut self.slots[s];
+                if !slot.watching.contains(&peer) {
+                    slot.watching.push(peer);
+                }
+                if !self.alive(peer) {
+                    let d = (self.rng.gen::<f64>() * self.cfg.detect_ms * 1e6) as Nanos;
+                    self.at(self.now + d, Due::Gone { watcher: s, peer });
+                }
+            }
+            Output::Stop(failure) => {
+                if let Some(f) = failure {
+                    let who = self.slots[s].who;
+                    self.outcome.failures.push((who, f.to_string()));
+                }
+            }
+        }
+    }
+
+    fn count(&mut self, _s: usize, e: Event) {
+        let o = &mut self.outcome;
+        match e {
+            Event::PlantDone(d) => o.plant = Some(d),
+            Event::Refereed(r) => {
+                o.states.push(r.states);
+                o.controls.push(r.controls);
+            }
+            Event::Hop(h) if h.stand_in => o.stand_ins += 1,
+            Event::Continued { .. } => o.continuations += 1,
+            Event::Skip { .. } => o.skips += 1,
+            Event::Rejoined { .. } => o.rejoins += 1,
+            Event::Resumed { .. } => o.resumes += 1,
+            Event::CoordinatorLost { .. } => o.coordinator_lost += 1,
+            _ => {}
+        }
+    }
+}
