@@ -343,6 +343,29 @@ pub fn last_sent(path: &Path) -> Option<PlanMsg> {
         .max_by_key(|m| m.step)
 }
 
+/// The newest plan subsystem p's recordings hold besides its own: the coordinator's
+/// (`Record::Plan`: the plans it took or made, a stand-in among them). A restarted
+/// agent that was dead while the coordinator stood in for it continues from that one
+/// when no coordinator is left to replay it.
+pub fn last_counted(path: &Path, p: usize) -> Option<PlanMsg> {
+    read(path)
+        .ok()?
+        .into_iter()
+        .filter_map(|r| match r {
+            Record::Plan(m) if m.subsystem as usize == p => Some(m),
+            _ => None,
+        })
+        .max_by_key(|m| m.step)
+}
+
+/// The newer of two plans (by step; `a` when equal).
+pub fn newest(a: Option<PlanMsg>, b: Option<PlanMsg>) -> Option<PlanMsg> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(if b.step > a.step { b } else { a }),
+        (a, b) => a.or(b),
+    }
+}
+
 /// Writes `records` as a recording (for tools and tests that edit one).
 pub fn write(path: &Path, records: &[Record]) -> Result<(), String> {
     let _ = std::fs::remove_file(path);

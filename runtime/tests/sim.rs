@@ -82,3 +82,161 @@ fn uav_team_delays_equals_in_process() {
 fn rovers_equal_in_process() {
     equal_to_in_process("rovers-2.toml", 12);
 }
+
+struct Chaos(usize, u64);
+impl WithTeam for Chaos {
+    type Out = dmpc_runtime::sim::chaos::ChaosSummary;
+    fn run<K: TeamKind, T: TrueTeam>(
+        self,
+        kind: K,
+        world: T,
+        run: &RunSettings,
+    ) -> Result<Self::Out> {
+        Ok(dmpc_runtime::sim::chaos::chaos(
+            &kind,
+            &world,
+            run,
+            &SimConfig::default(),
+            self.0,
+            self.1,
+        ))
+    }
+}
+
+#[test]
+#[ignore]
+fn explore() {
+    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
+    let n: usize = std::env::var("N").map(|v| v.parse().unwrap()).unwrap_or(50);
+    let overrides = RunOverrides {
+        clock: Some(Clock::Lockstep),
+        ..RunOverrides::default()
+    };
+    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
+    let t = std::time::Instant::now();
+    let s = with_team(&team, Chaos(n, 7)).unwrap();
+    eprintln!("{:.2} s", t.elapsed().as_secs_f64());
+    eprintln!("{}", serde_json::to_string_pretty(&s).unwrap());
+}
+
+struct One(dmpc_runtime::sim::Schedule);
+impl WithTeam for One {
+    type Out = dmpc_runtime::sim::Outcome;
+    fn run<K: TeamKind, T: TrueTeam>(
+        self,
+        kind: K,
+        world: T,
+        run: &RunSettings,
+    ) -> Result<Self::Out> {
+        let cfg = SimConfig {
+            trace: true,
+            ..SimConfig::default()
+        };
+        Ok(simulate(&kind, &world, run, &cfg, &self.0))
+    }
+}
+
+#[test]
+#[ignore]
+fn trace_one() {
+    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
+    let schedule: dmpc_runtime::sim::Schedule =
+        serde_json::from_str(&std::fs::read_to_string(std::env::var("SCHEDULE").unwrap()).unwrap())
+            .unwrap();
+    let overrides = RunOverrides {
+        clock: Some(Clock::Lockstep),
+        ..RunOverrides::default()
+    };
+    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
+    let o = with_team(&team, One(schedule)).unwrap();
+    let filter = std::env::var("WHO").unwrap_or_default();
+    for (t, who, e) in &o.trace {
+        if matches!(
+            e,
+            dmpc_runtime::events::Event::Refereed(_) | dmpc_runtime::events::Event::Hop(_)
+        ) && filter.is_empty()
+        {
+            continue;
+        }
+        if !filter.is_empty() && !who.to_string().contains(&filter) && who.to_string() != "plant" {
+            continue;
+        }
+        eprintln!("{t:10.6} {who:12} {}", serde_json::to_string(e).unwrap());
+    }
+    eprintln!("failures {:?} hung {:?}", o.failures, o.hung);
+}
+
+struct Each(usize, u64);
+impl WithTeam for Each {
+    type Out = ();
+    fn run<K: TeamKind, T: TrueTeam>(self, kind: K, world: T, run: &RunSettings) -> Result<()> {
+        for i in 0..self.0 {
+            let s = dmpc_runtime::sim::chaos::draw(self.1, i as u64, kind.size(), run);
+            let t = std::time::Instant::now();
+            let o = simulate(&kind, &world, run, &SimConfig::default(), &s);
+            eprintln!(
+                "{i:4} {:7.3}s polls {:8} resumes {:6} stand-ins {:4} cont {:4} fail {} {}",
+                t.elapsed().as_secs_f64(),
+                o.polls,
+                o.resumes,
+                o.stand_ins,
+                o.continuations,
+                !o.completed(),
+                serde_json::to_string(&s).unwrap()
+            );
+        }
+        Ok(())
+    }
+}
+
+#[test]
+#[ignore]
+fn each() {
+    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
+    let n: usize = std::env::var("N").map(|v| v.parse().unwrap()).unwrap_or(50);
+    let overrides = RunOverrides {
+        clock: Some(Clock::Lockstep),
+        ..RunOverrides::default()
+    };
+    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
+    with_team(&team, Each(n, 7)).unwrap();
+}
+
+#[test]
+#[ignore]
+fn timing() {
+    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
+    let overrides = RunOverrides {
+        clock: Some(Clock::Lockstep),
+        ..RunOverrides::default()
+    };
+    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
+    let t = std::time::Instant::now();
+    dmpc_runtime::in_process(&team).unwrap();
+    eprintln!("in process {:.3}", t.elapsed().as_secs_f64());
+    struct Planners;
+    impl WithTeam for Planners {
+        type Out = ();
+        fn run<K: TeamKind, T: TrueTeam>(self, kind: K, world: T, run: &RunSettings) -> Result<()> {
+            let t = std::time::Instant::now();
+            for p in 0..kind.size() {
+                kind.clone().planner(p).unwrap();
+            }
+            eprintln!("planners {:.3}", t.elapsed().as_secs_f64());
+            let t = std::time::Instant::now();
+            let k2 = kind.clone();
+            eprintln!("clone {:.6}", t.elapsed().as_secs_f64());
+            let t = std::time::Instant::now();
+            simulate(
+                &k2,
+                &world,
+                run,
+                &SimConfig::default(),
+                &dmpc_runtime::sim::Schedule::default(),
+            );
+            eprintln!("sim {:.3}", t.elapsed().as_secs_f64());
+            Ok(())
+        }
+    }
+    with_team(&team, Planners).unwrap();
+}

@@ -115,7 +115,25 @@ impl LocalPlanner {
         publish_rows: Vec<usize>,
         settings: SolverSettings,
     ) -> Result<Self> {
-        let problem = MpcProblem::build_with_offsets(&design, &cost, Formulation::Auto)?;
+        let problem = Self::problem(&design, &cost)?;
+        Self::with_problem(design, cost, problem, publish_rows, settings)
+    }
+
+    /// P_p (4.11) as [`LocalPlanner::new`] builds it: the offline part of a planner
+    /// (the redundancy LPs), which [`LocalPlanner::with_problem`] reuses.
+    pub fn problem(design: &RobustDesign, cost: &StageCost) -> Result<MpcProblem> {
+        MpcProblem::build_with_offsets(design, cost, Formulation::Auto)
+    }
+
+    /// The planner of [`LocalPlanner::new`] over a problem already built for `design`
+    /// and `cost` by [`LocalPlanner::problem`]: only the solver is set up.
+    pub fn with_problem(
+        design: Arc<RobustDesign>,
+        cost: StageCost,
+        problem: MpcProblem,
+        publish_rows: Vec<usize>,
+        settings: SolverSettings,
+    ) -> Result<Self> {
         let solver = AnySolver::new(&problem.conic, &settings)?;
         let (b, q) = (vec![0.0; problem.num_rows()], vec![0.0; problem.num_vars()]);
         Ok(Self {

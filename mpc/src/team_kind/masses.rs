@@ -10,16 +10,17 @@ use super::{
 use crate::communication::Exchange;
 use crate::dmpc::delays::DelayedTeam;
 use crate::dmpc::{
-    candidate_plan, initial_plans, local_planner, offsets_into, referee, LocalPlanner, SharedPlan,
-    TeamDesign, TeamSpec,
+    candidate_plan, initial_plans, offsets_into, referee, LocalPlanner, SharedPlan, TeamDesign,
+    TeamSpec,
 };
 use crate::error::{MpcError, Result};
-use crate::problem::Plan;
+use crate::problem::{MpcProblem, Plan};
 use crate::sets::{SampleMode, SetSampler};
 use crate::solver::SolverSettings;
 use crate::system::{propagate_piecewise, ContinuousModel};
 use nalgebra::DVector;
 use rand_chacha::ChaCha8Rng;
+use std::sync::{Arc, OnceLock};
 
 /// Algorithm 4.2's team and whether the planners compensate the delay ((4.14)) or
 /// ignore it (the baseline).
@@ -42,6 +43,10 @@ pub struct MassTeam {
     settings: SolverSettings,
     delays: Option<Delays>,
     synced: Option<usize>,
+    /// Each subsystem's P_p for the current order, built on first use and shared by
+    /// every clone of this team (the simulator's processes): building one is the
+    /// redundancy LPs, tens of ms; setting a solver up over it is not.
+    problems: Arc<Vec<OnceLock<MpcProblem>>>,
 }
 
 static EMPTY: SharedPlan = SharedPlan {
@@ -62,6 +67,7 @@ impl MassTeam {
         let design = TeamDesign::new(spec, order)?;
         let exchange = design.exchange()?;
         Ok(Self {
+            problems: fresh_problems(design.num_subsystems()),
             design,
             exchange,
             reorder,
@@ -104,6 +110,10 @@ impl MassTeam {
         let ny = self.design.spec.constraints.polytope.dim();
         vec![DVector::zeros(ny); self.design.spec.horizon + 1]
     }
+}
+
+fn fresh_problems(np: usize) -> Arc<Vec<OnceLock<MpcProblem>>> {
+    Arc::new((0..np).map(|_| OnceLock::new()).collect())
 }
 
 /// The largest message a team needs, from its output maps alone (the exchanged rows
@@ -214,6 +224,7 @@ impl TeamKind for MassTeam {
             if order != self.design.order {
                 self.design = TeamDesign::new(&self.design.spec, &order)?;
                 self.exchange = self.design.exchange()?;
+                self.problems = fresh_problems(self.design.num_subsystems());
                 changes.reordered = true;
             }
         }
@@ -251,9 +262,21 @@ impl TeamKind for MassTeam {
     }
 
     fn planner(&self, p: usize) -> Result<MassPlanner> {
+        let design = self.design.subproblem(p).clone();
+        let cost = self.design.spec.subsystems[p].cost.clone();
+        let slot = &self.problems[p];
+        let problem = match slot.get() {
+            Some(built) => built.clone(),
+            None => {
+                let built = LocalPlanner::problem(&design, &cost)?;
+                let _ = slot.set(built.clone());
+                built
+            }
+        };
+        let publish = self.exchange.publish[p].clone();
         Ok(MassPlanner {
             p,
-            local: local_planner(&self.design, p, &self.exchange, self.settings)?,
+            local: LocalPlanner::with_problem(design, cost, problem, publish, self.settings)?,
             offsets: self.zero_offsets(),
         })
     }

@@ -255,7 +255,7 @@ pub struct Capacity {
 }
 
 /// The planners' side of a team kind (module docs).
-pub trait TeamKind: Sized + Clone {
+pub trait TeamKind: Sized + Clone + Send + Sync {
     /// A subsystem's own full plan.
     type Plan: Clone;
     /// What the other subsystems read of a plan.
@@ -440,7 +440,7 @@ pub struct TrueSummary {
 }
 
 /// The plant's side of a team kind (module docs).
-pub trait TrueTeam: Clone {
+pub trait TrueTeam: Clone + Send + Sync {
     /// Number of subsystems P.
     fn size(&self) -> usize;
     /// When each subsystem is measured and commanded within a step.

@@ -18,9 +18,9 @@ use nalgebra::DVector;
 use rand_chacha::ChaCha8Rng;
 
 /// How one kind of true vehicle moves under its commands: all the plant knows of it.
-pub trait Motion: Clone {
+pub trait Motion: Clone + Send + Sync {
     /// The true state of one vehicle.
-    type State: Clone + std::fmt::Debug;
+    type State: Clone + std::fmt::Debug + Send + Sync;
     /// Its name in messages (`UAV`, `rover`).
     fn name(&self) -> &'static str;
     /// The vehicle of start state `x0 = (r, v)`, `tau ≥ 0` before its first application

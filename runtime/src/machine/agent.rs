@@ -616,6 +616,10 @@ impl<K: TeamKind> Agent<K> {
             fallback: solved.fallback,
             detail: solved.detail,
         })));
+        // on disk at once (not within the recorder's 100 ms): a restart of this agent
+        // while no coordinator runs continues from this plan, which may be the one
+        // that counted for it
+        self.out.out.push(Output::Flush);
         self.last_estimate = Some((k, estimate));
         self.own = Some((k, held));
         self.own_is_sent = true;
@@ -647,6 +651,7 @@ impl<K: TeamKind> Machine for Agent<K> {
     fn input(&mut self, _now: Nanos, input: Input) {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
+            Input::PlantFinished => {}
             Input::Received(Msg::Control(c)) => self.controls.push(c),
             Input::Received(Msg::Token(t)) => self.tokens.push(t),
             Input::Received(Msg::Measurement { subsystem, m }) if subsystem == self.p => {

@@ -8,7 +8,7 @@
 //! replayed to it. A coordinator that finds the run begun without it (a restart, or
 //! back from a pause the team flew through) resumes it from the agents' standing plans.
 
-use super::{Control, Hello, Input, Liveness, Machine, Msg, Nanos, Outbox, Output, Peer};
+use super::{Control, Hello, Input, Launched, Liveness, Machine, Msg, Nanos, Outbox, Output, Peer};
 use crate::convert::{plan_copy, view, PlanCopy, PlanMeta};
 use crate::events::{Event, Hop};
 use crate::recorder::{PlanMsg, Record};
@@ -32,6 +32,10 @@ pub const REMOTE_SILENCE: Nanos = 1_000_000_000;
 /// How long a resume waits for standing plans newer than the step before the one it
 /// takes over, once it has one plan of every subsystem.
 pub const RESUME_SETTLE: Nanos = 500_000_000;
+
+/// How long a launched process seen dead may still connect (a restart by hand gets a
+/// new pid) before the start fails.
+pub const DEAD_AT_STARTUP_GRACE: Nanos = 1_000_000_000;
 
 /// Plans kept per subsystem until a turn or a resume takes them (the service's buffer).
 const PLAN_BUFFER: usize = 8;
@@ -116,15 +120,30 @@ pub struct Coordinator<K: TeamKind> {
     step: u64,
     /// A malformed input that stops the run at the next poll.
     fault: Option<Failure>,
+    /// The launcher's processes, and when each was seen gone before it connected.
+    launched: Option<Launched>,
+    dead_since: Vec<(Peer, Nanos)>,
+    plant_finished: bool,
     out: Outbox,
     stopped: bool,
 }
 
 impl<K: TeamKind> Coordinator<K> {
-    /// A coordinator for `kind` (the planners' side of the team), running as `me`.
-    pub fn new(kind: K, run: &RunSettings, me: Peer) -> Self {
+    /// A coordinator for `kind` (the planners' side of the team), running as `me`;
+    /// `launched`: the processes the launcher started, when it says (it watches them
+    /// while they connect).
+    pub fn new(kind: K, run: &RunSettings, me: Peer, launched: Option<Launched>) -> Self {
         let np = kind.size();
+        let mut out = Outbox::default();
+        if let Some(l) = &launched {
+            for &p in std::iter::once(&l.plant).chain(&l.agents) {
+                out.out.push(Output::Watch(p));
+            }
+        }
         Self {
+            launched,
+            dead_since: Vec::new(),
+            plant_finished: false,
             members: (0..np)
                 .map(|_| Member {
                     peer: None,
@@ -146,7 +165,7 @@ impl<K: TeamKind> Coordinator<K> {
             phase: Phase::Connecting { since: None },
             step: 0,
             fault: None,
-            out: Outbox::default(),
+            out,
             stopped: false,
             run: run.clone(),
             me,
@@ -245,6 +264,12 @@ impl<K: TeamKind> Coordinator<K> {
             return Ok(());
         };
         let since = *since.get_or_insert(now);
+        if self.plant_finished {
+            // a coordinator restarted after the run flew to its end without one: the
+            // agents have gone too, and there is nothing to sequence
+            self.stop(None);
+            return Ok(());
+        }
         for h in std::mem::take(&mut self.hellos) {
             match h.role {
                 ROLE_AGENT if h.subsystem < self.members.len() => {
@@ -280,6 +305,12 @@ impl<K: TeamKind> Coordinator<K> {
             }
             return Ok(());
         }
+        if let Some((name, peer)) = self.dead_before_connecting(now) {
+            return Err(Failure::Startup(format!(
+                "{name} (pid {}) exited before connecting, so the team cannot start",
+                peer.pid
+            )));
+        }
         if now - since > super::ms(self.run.startup_timeout_s * 1e3) {
             let missing: Vec<usize> = (0..self.np())
                 .filter(|&q| self.members[q].peer.is_none())
@@ -291,6 +322,38 @@ impl<K: TeamKind> Coordinator<K> {
             )));
         }
         Ok(())
+    }
+
+    /// The first launched process not connected yet that has been gone for
+    /// [`DEAD_AT_STARTUP_GRACE`], by name (`plant`, `agent-<p>`).
+    fn dead_before_connecting(&mut self, now: Nanos) -> Option<(String, Peer)> {
+        let l = self.launched.as_ref()?;
+        let mut waiting: Vec<(String, Peer)> = l
+            .agents
+            .iter()
+            .enumerate()
+            .filter(|(q, _)| self.members.get(*q).is_some_and(|m| m.peer.is_none()))
+            .map(|(q, &p)| (format!("agent-{q}"), p))
+            .collect();
+        if self.plant.is_none() {
+            waiting.push(("plant".into(), l.plant));
+        }
+        for (name, peer) in waiting {
+            if !self.live.gone(peer) {
+                continue;
+            }
+            let since = match self.dead_since.iter().find(|(p, _)| *p == peer) {
+                Some((_, t)) => *t,
+                None => {
+                    self.dead_since.push((peer, now));
+                    now
+                }
+            };
+            if now - since >= DEAD_AT_STARTUP_GRACE {
+                return Some((name, peer));
+            }
+        }
+        None
     }
 
     fn begin_resume(&mut self, now: Nanos) {
@@ -330,10 +393,20 @@ impl<K: TeamKind> Coordinator<K> {
                     // the run ended (e.g. every UAV arrived) while no coordinator ran
                     return Ok(true);
                 }
+                // the first step the plant measures as ours again: newer than every
+                // step it flew without us (a coordinated measurement from before the
+                // loss is not one)
                 let first = self.kind.timing().order[0];
+                let flown = self
+                    .measured
+                    .iter()
+                    .flat_map(|l| l.iter())
+                    .filter(|m| !m.coordinated)
+                    .map(|m| m.step)
+                    .max();
                 let Some(k) = self.measured[first]
                     .iter()
-                    .filter(|m| m.coordinated)
+                    .filter(|m| m.coordinated && flown.map_or(true, |f| m.step > f))
                     .map(|m| m.step)
                     .max()
                 else {
@@ -624,6 +697,13 @@ impl<K: TeamKind> Coordinator<K> {
 
     fn turn(&mut self, now: Nanos, t: &mut Turn) -> Result<()> {
         loop {
+            if self.bypassed(t.k).is_some() {
+                // paused past the coordinator timeout: the team flew on without us
+                let pending = t.pending.take();
+                self.settle(pending)?;
+                self.begin_resume(now);
+                return Ok(());
+            }
             if t.position == t.order.len() {
                 let pending = t.pending.take();
                 self.settle(pending)?;
@@ -785,6 +865,9 @@ impl<K: TeamKind> Coordinator<K> {
             return Ok(Some(self.commit(k, &order, start, now, Some(p))));
         };
         self.publish_own(p, k, STATUS_STAND_IN, Held { plan, from: x });
+        // on disk at once: an agent restarted while no coordinator runs continues from
+        // the plan that counted for it, and that may be this one
+        self.out.out.push(Output::Flush);
         t.prev_done_ns = now;
         Ok(None)
     }
@@ -894,6 +977,7 @@ impl<K: TeamKind> Machine for Coordinator<K> {
     fn input(&mut self, now: Nanos, input: Input) {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
+            Input::PlantFinished => self.plant_finished = true,
             Input::Received(Msg::Hello(h)) => self.hellos.push(h),
             Input::Received(Msg::Measurement { subsystem: q, m }) => {
                 let Some(list) = self.measured.get_mut(q) else {
@@ -942,7 +1026,16 @@ impl<K: TeamKind> Machine for Coordinator<K> {
     fn timer(&self) -> Option<Nanos> {
         match &self.phase {
             Phase::Connecting { since } => {
-                since.map(|s| s + super::ms(self.run.startup_timeout_s * 1e3) + 1)
+                let end = since.map(|s| s + super::ms(self.run.startup_timeout_s * 1e3) + 1);
+                let grace = self
+                    .dead_since
+                    .iter()
+                    .map(|(_, t)| t + DEAD_AT_STARTUP_GRACE)
+                    .min();
+                match (end, grace) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                }
             }
             Phase::Resume {
                 since,

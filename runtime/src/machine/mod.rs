@@ -162,6 +162,18 @@ pub enum Input {
     Received(Msg),
     /// A watched peer is gone (its pid no longer exists).
     Gone(Peer),
+    /// The plant's log says it finished the run (a coordinator restarted after the run
+    /// flew to its end without one has nothing to sequence).
+    PlantFinished,
+}
+
+/// The processes the launcher started, as it recorded them (`pids.json`): a process
+/// that dies before it connects fails the start at once, naming it, instead of after
+/// the startup timeout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Launched {
+    pub plant: Peer,
+    pub agents: Vec<Peer>,
 }
 
 /// What a machine asks its driver to do.

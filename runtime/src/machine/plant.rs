@@ -605,10 +605,12 @@ impl<T: TrueTeam> Plant<T> {
             self.lose(k, reason);
             since = now;
         } else if !self.coordinated && now - redelivered >= REDELIVER_EVERY {
-            // an agent restarted meanwhile has missed this step's measurement
+            // an agent restarted meanwhile has missed this step's measurement, and a
+            // coordinator restarted meanwhile looks for us
             for q in self.inbox.without_command(k, &needed) {
                 self.out.out.push(Output::Redeliver(Service::Meas(q)));
             }
+            self.hello(Some(k));
             redelivered = now;
         }
         if !self.coordinated && now - since > 2 * self.timeout {
@@ -720,6 +722,7 @@ impl<T: TrueTeam> Machine for Plant<T> {
     fn input(&mut self, now: Nanos, input: Input) {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
+            Input::PlantFinished => {}
             Input::Received(Msg::Control(c)) => match c {
                 Control::Shutdown { step } => {
                     self.inbox.stop_at = Some(self.inbox.stop_at.map_or(step, |s| s.min(step)));

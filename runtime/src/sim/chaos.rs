@@ -111,7 +111,7 @@ pub fn random_schedule(rng: &mut ChaCha8Rng, np: usize, run: &RunSettings) -> Sc
 
 /// The smallest schedule (fewest faults) found by removing faults one at a time from
 /// `schedule` while the run still breaks an invariant.
-pub fn shrink<K: TeamKind + Sync, T: TrueTeam + Sync>(
+pub fn shrink<K: TeamKind, T: TrueTeam>(
     kind: &K,
     world: &T,
     run: &RunSettings,
@@ -167,7 +167,7 @@ pub const MAX_REPORTED: usize = 5;
 /// Runs `n` schedules drawn from `seed` (schedule i from the seed's i-th draw, so any
 /// one is reproducible on its own), in parallel over the machine's cores; checks each
 /// and shrinks the failing ones.
-pub fn chaos<K: TeamKind + Sync, T: TrueTeam + Sync>(
+pub fn chaos<K: TeamKind, T: TrueTeam>(
     kind: &K,
     world: &T,
     run: &RunSettings,

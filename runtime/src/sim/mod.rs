@@ -19,7 +19,7 @@ pub mod chaos;
 
 use crate::events::{Event, PlantDone};
 use crate::machine::{
-    Agent, Coordinator, Input, Machine, Msg, Nanos, Output, Peer, Plant, Service,
+    Agent, Coordinator, Input, Launched, Machine, Msg, Nanos, Output, Peer, Plant, Service,
 };
 use crate::recorder::{PlanMsg, Record};
 use dmpc_scenario::team_scenario::RunSettings;
@@ -120,6 +120,9 @@ pub struct SimConfig {
     /// After the plant and the coordinator have ended, how long agents may take to
     /// stop before the launcher stops them.
     pub linger_ms: f64,
+    /// Keep every event with its virtual time and process ([`Outcome::trace`]).
+    #[serde(default)]
+    pub trace: bool,
 }
 
 impl Default for SimConfig {
@@ -132,6 +135,7 @@ impl Default for SimConfig {
             poll_us: 3.0,
             detect_ms: 100.0,
             linger_ms: 1000.0,
+            trace: false,
         }
     }
 }
@@ -163,6 +167,9 @@ pub struct Outcome {
     /// controls applied over it.
     pub states: Vec<Vec<Vec<f64>>>,
     pub controls: Vec<Vec<Vec<f64>>>,
+    /// With [`SimConfig::trace`]: every event, as (virtual time s, process, event).
+    #[serde(skip)]
+    pub trace: Vec<(f64, Who, Event)>,
 }
 
 impl Outcome {
@@ -205,6 +212,10 @@ struct Slot<'a> {
     /// The agent's last sent plan in its flight recorder, flushed or still buffered.
     sent_flushed: Option<PlanMsg>,
     sent_buffered: Option<(Nanos, PlanMsg)>,
+    /// The coordinator's slot: per subsystem, the newest plan its flight recorder holds
+    /// (flushed after every commit), and those still buffered.
+    plans_flushed: Vec<Option<PlanMsg>>,
+    plans_buffered: Vec<PlanMsg>,
     /// Agent slots: solves are late until this step.
     late: Option<(u64, f64)>,
     ended: bool,
@@ -296,6 +307,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             needs_history: Vec::new(),
             sent_flushed: None,
             sent_buffered: None,
+            plans_flushed: vec![None; np],
+            plans_buffered: Vec::new(),
             late: None,
             ended: false,
         };
@@ -332,6 +345,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 polls: 0,
                 states: Vec::new(),
                 controls: Vec::new(),
+                trace: Vec::new(),
             },
             _world: std::marker::PhantomData,
         }
@@ -391,12 +405,26 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         let me = self.pid();
         let machine: Box<dyn Machine + 'a> = match self.slots[s].who {
             Who::Plant => return Err("the plant cannot be restarted".into()),
-            Who::Coordinator => Box::new(Coordinator::new(self.kind.clone(), &self.run, me)),
+            Who::Coordinator => {
+                let launched = Launched {
+                    plant: self.slots[0].peer,
+                    agents: self.slots[2..].iter().map(|s| s.peer).collect(),
+                };
+                let mut c = Coordinator::new(self.kind.clone(), &self.run, me, Some(launched));
+                if self.outcome.plant.is_some() {
+                    c.input(self.now, Input::PlantFinished);
+                }
+                Box::new(c)
+            }
             Who::Agent(p) => {
-                // the launcher's pids.json names the coordinator; the agent's own
-                // recording names the last plan its earlier life sent
+                // the launcher's pids.json names the coordinator; the recordings in the
+                // run folder name the newest plan that counted for it: the one its
+                // earlier life sent, or the coordinator's (a stand-in)
                 let coordinator = Some(self.slots[1].peer).filter(|c| c.pid != 0);
-                let earlier = self.slots[s].sent_flushed.clone();
+                let earlier = crate::recorder::newest(
+                    self.slots[s].sent_flushed.clone(),
+                    self.slots[1].plans_flushed[p].clone(),
+                );
                 Box::new(
                     Agent::new(self.kind.clone(), p, &self.run, me, coordinator, earlier)
                         .map_err(|e| e.to_string())?,
@@ -436,6 +464,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         }
         slot.inbox.clear();
         slot.sent_buffered = None;
+        slot.plans_buffered.clear();
         slot.wake_at = None;
         self.gone(peer);
     }
@@ -544,6 +573,13 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     fn fault(&mut self, i: usize) {
         let f = self.faults[i].clone();
         self.outcome.faults.push(f.action.kind());
+        if self.cfg.trace {
+            let reason = format!("fault injected: {:?}", f.action);
+            let e = Event::Failure { reason };
+            self.outcome
+                .trace
+                .push((self.now as f64 / 1e9, Who::Plant, e));
+        }
         match f.action {
             Action::Kill { who, restart_ms } => {
                 let s = self.slot_of(who);
@@ -767,6 +803,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 }
             }
             Output::Log(e) => self.count(s, e),
+            Output::Record(Record::Plan(m)) => self.slots[s].plans_buffered.push(m),
             Output::Record(r) => {
                 let sent = match r {
                     Record::Turn(t) if t.command.is_some() => Some(t.sent),
@@ -781,6 +818,11 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 let slot = &mut self.slots[s];
                 if let Some((_, m)) = slot.sent_buffered.take() {
                     slot.sent_flushed = Some(m);
+                }
+                for m in std::mem::take(&mut slot.plans_buffered) {
+                    if let Some(f) = slot.plans_flushed.get_mut(m.subsystem as usize) {
+                        *f = crate::recorder::newest(f.take(), Some(m));
+                    }
                 }
             }
             Output::Watch(peer) => {
@@ -802,10 +844,22 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         }
     }
 
-    fn count(&mut self, _s: usize, e: Event) {
+    fn count(&mut self, s: usize, e: Event) {
+        if self.cfg.trace {
+            let who = self.slots[s].who;
+            self.outcome
+                .trace
+                .push((self.now as f64 / 1e9, who, e.clone()));
+        }
         let o = &mut self.outcome;
         match e {
-            Event::PlantDone(d) => o.plant = Some(d),
+            Event::PlantDone(d) => {
+                o.plant = Some(d);
+                let c = &mut self.slots[1];
+                if c.machine.is_some() {
+                    c.inbox.push(Input::PlantFinished);
+                }
+            }
             Event::Refereed(r) => {
                 o.states.push(r.states);
                 o.controls.push(r.controls);
