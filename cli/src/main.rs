@@ -1,6 +1,7 @@
 //! `dmpc`: design tools and Monte Carlo simulation for robust MPC (Richards 2005).
 
 mod adaptive_report;
+mod chaos_cmd;
 mod common;
 mod delay_report;
 mod explicit_cmd;
@@ -95,6 +96,10 @@ enum Command {
     /// Rebuild agents' subproblems from a run's flight recordings and solve them again:
     /// the plans they published, bit for bit, or the difference.
     Replay(replay_cmd::ReplayArgs),
+    /// The team's protocol under random fault schedules (kills and restarts, pauses,
+    /// late agents) in the deterministic simulator: invariants checked, failing
+    /// schedules shrunk and written with the command that reproduces them.
+    Chaos(chaos_cmd::ChaosArgs),
     /// Re-render a run folder's summary table and plots from its logs.
     Report {
         run_dir: PathBuf,
@@ -121,6 +126,12 @@ fn main() -> ExitCode {
         Command::Run(args) => launch::run(&args),
         Command::Host(args) => launch::host(args),
         Command::Replay(args) => replay_cmd::run(&args),
+        Command::Chaos(args) => match chaos_cmd::run(&args) {
+            Ok(true) => Ok(()),
+            // a schedule broke an invariant: said above, with how to reproduce it
+            Ok(false) => return ExitCode::FAILURE,
+            Err(e) => Err(e),
+        },
         Command::Explicit(args) => explicit_cmd::run(&args),
         Command::Polytope(args) => polytope_cmd::run(&args),
         Command::Bound {

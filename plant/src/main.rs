@@ -547,6 +547,7 @@ fn plant<T: TrueTeam>(c: &Common, mut world: T, run: &RunSettings, sizes: Sizes)
                     u_in_force: s.u_in_force,
                     irregular: s.irregular,
                     coordinated: seq.coordinated,
+                    sequencer: seq.pid,
                 };
                 m.send(&io.meas[p], p)?;
                 rec.record(&Record::Measured {

@@ -106,8 +106,9 @@ pub struct MeasurementHeader {
     /// 1 when the control in force did not act for the whole interval (late or
     /// missed), so the interval's prediction error is not the model's.
     pub irregular: u32,
-    /// 1 when the plant expects the coordinator to sequence this step (a token will
-    /// come); 0 when the coordinator is lost: the agent flies its candidate continuation.
+    /// The pid of the coordinator the plant expects to sequence this step (a token will
+    /// come; a resuming coordinator knows the first step that is its own by it); 0 when
+    /// the coordinator is lost: the agent flies its candidate continuation.
     pub coordinated: u32,
     /// The plant's host (whose clock made `measured_ns`).
     pub host: u32,

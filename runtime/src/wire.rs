@@ -81,6 +81,8 @@ pub struct Measurement {
     pub irregular: bool,
     /// The coordinator sequences this step (else: fly the candidate continuation).
     pub coordinated: bool,
+    /// The pid of the coordinator that sequences it (0 when none does).
+    pub sequencer: u32,
 }
 
 impl Measurement {
@@ -98,7 +100,11 @@ impl Measurement {
             h.nx = nx as u32;
             h.nu = nu as u32;
             h.irregular = u32::from(self.irregular);
-            h.coordinated = u32::from(self.coordinated);
+            h.coordinated = if self.coordinated {
+                self.sequencer.max(1)
+            } else {
+                0
+            };
             s[..nx].copy_from_slice(self.z.as_slice());
             s[nx..].copy_from_slice(self.u_in_force.as_slice());
         })
@@ -116,6 +122,7 @@ impl Measurement {
             u_in_force: DVector::from_column_slice(&s[nx..]),
             irregular: h.irregular != 0,
             coordinated: h.coordinated != 0,
+            sequencer: h.coordinated,
         })
     }
 }

@@ -1,7 +1,14 @@
-//! The simulator with no faults runs the protocol's machines to the numbers of the
-//! in-process Algorithm 4.1 (bit for bit, `state_digest`), for every team kind.
+//! The protocol's machines in the deterministic simulator:
+//! - with no faults they run to the numbers of the in-process Algorithm 4.1, bit for
+//!   bit (`state_digest`, every state and control), for every team kind;
+//! - every schedule that once broke an invariant (`tests/chaos/*.json`, each with what
+//!   it found and what fixed it) keeps them now;
+//! - random fault schedules of every kind keep them: a fixed seed per kind, and a seed
+//!   that changes per run (printed, so a failure is reproducible with
+//!   `dmpc chaos SCENARIO --schedules N --seed S`).
 
-use dmpc_runtime::sim::{simulate, Schedule, SimConfig};
+use dmpc_runtime::sim::chaos::{chaos, check, ScheduleFile};
+use dmpc_runtime::sim::{simulate, Outcome, Schedule, SimConfig};
 use dmpc_runtime::{with_team, Result, WithTeam};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use dmpc_scenario::RunOverrides;
@@ -14,37 +21,57 @@ fn scenario(name: &str) -> PathBuf {
         .join(name)
 }
 
-struct FaultFree;
-impl WithTeam for FaultFree {
-    type Out = dmpc_runtime::sim::Outcome;
+fn team(name: &str, steps: Option<usize>) -> dmpc_scenario::TeamRun {
+    let overrides = RunOverrides {
+        steps,
+        clock: Some(Clock::Lockstep),
+        ..RunOverrides::default()
+    };
+    dmpc_scenario::load_team_run(&scenario(name), &overrides).unwrap()
+}
+
+/// One schedule, and the fault-free run beside it.
+struct Run(Schedule);
+impl WithTeam for Run {
+    type Out = (Outcome, Outcome, RunSettings);
     fn run<K: TeamKind, T: TrueTeam>(
         self,
         kind: K,
         world: T,
         run: &RunSettings,
     ) -> Result<Self::Out> {
-        Ok(simulate(
-            &kind,
-            &world,
-            run,
-            &SimConfig::default(),
-            &Schedule::default(),
-        ))
+        let cfg = SimConfig::default();
+        let baseline = simulate(&kind, &world, run, &cfg, &Schedule::default());
+        let o = simulate(&kind, &world, run, &cfg, &self.0);
+        Ok((o, baseline, run.clone()))
+    }
+}
+
+/// The in-process Algorithm 4.1 without solver time limits (the simulator sets none:
+/// under load a wall-clock limit would make either run depend on the machine).
+struct InProcess;
+impl WithTeam for InProcess {
+    type Out = mpc::team_kind::KindRun;
+    fn run<K: TeamKind, T: TrueTeam>(
+        self,
+        mut kind: K,
+        mut world: T,
+        run: &RunSettings,
+    ) -> Result<Self::Out> {
+        Ok(mpc::team_kind::run_in_process(
+            &mut kind, &mut world, run.steps, run.seed,
+        )?)
     }
 }
 
 fn equal_to_in_process(name: &str, steps: usize) {
-    let overrides = RunOverrides {
-        steps: Some(steps),
-        clock: Some(Clock::Lockstep),
-        ..RunOverrides::default()
-    };
-    let team = dmpc_scenario::load_team_run(&scenario(name), &overrides).unwrap();
-    let reference = dmpc_runtime::in_process(&team).unwrap();
-    let o = with_team(&team, FaultFree).unwrap();
+    let team = team(name, Some(steps));
+    let reference = with_team(&team, InProcess).unwrap();
+    let (o, _, _) = with_team(&team, Run(Schedule::default())).unwrap();
     assert!(o.failures.is_empty(), "{name}: {:?}", o.failures);
     assert!(o.hung.is_none(), "{name}: {:?}", o.hung);
     let plant = o.plant.clone().expect("the plant finished");
+    assert_eq!(o.states.len(), reference.states.len(), "{name}: steps");
     for (k, (a, b)) in o.states.iter().zip(&reference.states).enumerate() {
         assert_eq!(
             o.controls[k], reference.controls[k],
@@ -54,7 +81,6 @@ fn equal_to_in_process(name: &str, steps: usize) {
     }
     assert_eq!(plant.violations, reference.violations, "{name}");
     assert_eq!(plant.state_digest, reference.digest, "{name}");
-    assert_eq!(plant.steps as usize, reference.states.len(), "{name}");
     assert_eq!(o.stand_ins + o.continuations + o.skips, 0, "{name}");
 }
 
@@ -83,6 +109,30 @@ fn rovers_equal_in_process() {
     equal_to_in_process("rovers-2.toml", 12);
 }
 
+#[test]
+fn every_regression_schedule_keeps_the_invariants() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/chaos");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    assert!(
+        files.len() >= 9,
+        "the regression schedules are in {}",
+        dir.display()
+    );
+    for path in files {
+        let f = ScheduleFile::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert!(!f.schedule.faults.is_empty(), "{}", path.display());
+        let (o, baseline, run) = with_team(&team(&f.scenario, f.steps), Run(f.schedule)).unwrap();
+        let problems = check(&o, &baseline, &run);
+        assert!(problems.is_empty(), "{}: {problems:?}", path.display());
+    }
+}
+
+/// `n` schedules of the seed, on the scenario's steps (or `steps`).
 struct Chaos(usize, u64);
 impl WithTeam for Chaos {
     type Out = dmpc_runtime::sim::chaos::ChaosSummary;
@@ -92,7 +142,7 @@ impl WithTeam for Chaos {
         world: T,
         run: &RunSettings,
     ) -> Result<Self::Out> {
-        Ok(dmpc_runtime::sim::chaos::chaos(
+        Ok(chaos(
             &kind,
             &world,
             run,
@@ -103,140 +153,55 @@ impl WithTeam for Chaos {
     }
 }
 
-#[test]
-#[ignore]
-fn explore() {
-    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
-    let n: usize = std::env::var("N").map(|v| v.parse().unwrap()).unwrap_or(50);
-    let overrides = RunOverrides {
-        clock: Some(Clock::Lockstep),
-        ..RunOverrides::default()
-    };
-    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
-    let t = std::time::Instant::now();
-    let s = with_team(&team, Chaos(n, 7)).unwrap();
-    eprintln!("{:.2} s", t.elapsed().as_secs_f64());
-    eprintln!("{}", serde_json::to_string_pretty(&s).unwrap());
+/// A seed that changes per run, printed with how to rerun it.
+fn per_run_seed(name: &str, n: usize) -> u64 {
+    let seed = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    eprintln!("{name}: per-run seed {seed} (dmpc chaos deploy/scenarios/{name} --schedules {n} --seed {seed})");
+    seed
 }
 
-struct One(dmpc_runtime::sim::Schedule);
-impl WithTeam for One {
-    type Out = dmpc_runtime::sim::Outcome;
-    fn run<K: TeamKind, T: TrueTeam>(
-        self,
-        kind: K,
-        world: T,
-        run: &RunSettings,
-    ) -> Result<Self::Out> {
-        let cfg = SimConfig {
-            trace: true,
-            ..SimConfig::default()
-        };
-        Ok(simulate(&kind, &world, run, &cfg, &self.0))
+fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, steps: Option<usize>) {
+    let team = team(name, steps);
+    for seed in [fixed_seed, per_run_seed(name, n)] {
+        let s = with_team(&team, Chaos(n, seed)).unwrap();
+        assert_eq!(s.schedules, n);
+        assert!(
+            s.faults.values().sum::<usize>() >= n,
+            "{name}, seed {seed}: every schedule injects a fault: {:?}",
+            s.faults
+        );
+        assert!(
+            s.failures == 0,
+            "{name}, seed {seed}: {} failing schedule(s), shrunk: {}",
+            s.failures,
+            serde_json::to_string_pretty(&s.failing).unwrap()
+        );
     }
 }
 
 #[test]
-#[ignore]
-fn trace_one() {
-    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
-    let schedule: dmpc_runtime::sim::Schedule =
-        serde_json::from_str(&std::fs::read_to_string(std::env::var("SCHEDULE").unwrap()).unwrap())
-            .unwrap();
-    let overrides = RunOverrides {
-        clock: Some(Clock::Lockstep),
-        ..RunOverrides::default()
-    };
-    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
-    let o = with_team(&team, One(schedule)).unwrap();
-    let filter = std::env::var("WHO").unwrap_or_default();
-    for (t, who, e) in &o.trace {
-        if matches!(
-            e,
-            dmpc_runtime::events::Event::Refereed(_) | dmpc_runtime::events::Event::Hop(_)
-        ) && filter.is_empty()
-        {
-            continue;
-        }
-        if !filter.is_empty() && !who.to_string().contains(&filter) && who.to_string() != "plant" {
-            continue;
-        }
-        eprintln!("{t:10.6} {who:12} {}", serde_json::to_string(e).unwrap());
-    }
-    eprintln!("failures {:?} hung {:?}", o.failures, o.hung);
-}
-
-struct Each(usize, u64);
-impl WithTeam for Each {
-    type Out = ();
-    fn run<K: TeamKind, T: TrueTeam>(self, kind: K, world: T, run: &RunSettings) -> Result<()> {
-        for i in 0..self.0 {
-            let s = dmpc_runtime::sim::chaos::draw(self.1, i as u64, kind.size(), run);
-            let t = std::time::Instant::now();
-            let o = simulate(&kind, &world, run, &SimConfig::default(), &s);
-            eprintln!(
-                "{i:4} {:7.3}s polls {:8} resumes {:6} stand-ins {:4} cont {:4} fail {} {}",
-                t.elapsed().as_secs_f64(),
-                o.polls,
-                o.resumes,
-                o.stand_ins,
-                o.continuations,
-                !o.completed(),
-                serde_json::to_string(&s).unwrap()
-            );
-        }
-        Ok(())
-    }
+fn six_mass_keeps_the_invariants_under_faults() {
+    keeps_invariants("six-mass.toml", 34, 150, None);
 }
 
 #[test]
-#[ignore]
-fn each() {
-    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
-    let n: usize = std::env::var("N").map(|v| v.parse().unwrap()).unwrap_or(50);
-    let overrides = RunOverrides {
-        clock: Some(Clock::Lockstep),
-        ..RunOverrides::default()
-    };
-    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
-    with_team(&team, Each(n, 7)).unwrap();
+fn six_mass_delays_keeps_the_invariants_under_faults() {
+    keeps_invariants("six-mass-delays.toml", 34, 150, None);
 }
 
 #[test]
-#[ignore]
-fn timing() {
-    let name = std::env::var("SCEN").unwrap_or("six-mass.toml".into());
-    let overrides = RunOverrides {
-        clock: Some(Clock::Lockstep),
-        ..RunOverrides::default()
-    };
-    let team = dmpc_scenario::load_team_run(&scenario(&name), &overrides).unwrap();
-    let t = std::time::Instant::now();
-    dmpc_runtime::in_process(&team).unwrap();
-    eprintln!("in process {:.3}", t.elapsed().as_secs_f64());
-    struct Planners;
-    impl WithTeam for Planners {
-        type Out = ();
-        fn run<K: TeamKind, T: TrueTeam>(self, kind: K, world: T, run: &RunSettings) -> Result<()> {
-            let t = std::time::Instant::now();
-            for p in 0..kind.size() {
-                kind.clone().planner(p).unwrap();
-            }
-            eprintln!("planners {:.3}", t.elapsed().as_secs_f64());
-            let t = std::time::Instant::now();
-            let k2 = kind.clone();
-            eprintln!("clone {:.6}", t.elapsed().as_secs_f64());
-            let t = std::time::Instant::now();
-            simulate(
-                &k2,
-                &world,
-                run,
-                &SimConfig::default(),
-                &dmpc_runtime::sim::Schedule::default(),
-            );
-            eprintln!("sim {:.3}", t.elapsed().as_secs_f64());
-            Ok(())
-        }
-    }
-    with_team(&team, Planners).unwrap();
+fn uav_team_keeps_the_invariants_under_faults() {
+    keeps_invariants("uav-team.toml", 34, 15, None);
+}
+
+#[test]
+fn uav_team_delays_keeps_the_invariants_under_faults() {
+    keeps_invariants("uav-team-delays.toml", 34, 15, None);
+}
+
+#[test]
+fn rovers_keep_the_invariants_under_faults() {
+    keeps_invariants("rovers-2.toml", 34, 15, None);
 }

@@ -146,9 +146,12 @@ impl<K: TeamKind> Agent<K> {
     /// Agent `p` of `kind`, running as `me`. `coordinator`: the coordinator's process
     /// when known at the start (a restarted agent learns it from the launcher);
     /// `earlier`: the last plan an earlier life of this agent sent (its flight
-    /// recorder's), to fly on from if no coordinator is there to replay it.
+    /// recorder's), to fly on from if no coordinator is there to replay it. The
+    /// solver's wall-clock budget ([`TeamKind::set_deadline`]) is the driver's to set on
+    /// `kind`: a process sets its deadline's; the simulator none, so that its runs do
+    /// not depend on the machine they run on.
     pub fn new(
-        mut kind: K,
+        kind: K,
         p: usize,
         run: &RunSettings,
         me: Peer,
@@ -161,8 +164,6 @@ impl<K: TeamKind> Agent<K> {
                 "--subsystem {p}: the team has {np} subsystems"
             )));
         }
-        let timing = kind.timing();
-        kind.set_deadline(crate::agent_deadline_s(&timing, run, p));
         // only subsystem p's subproblem is built
         let planner = kind.planner(p)?;
         let earlier = earlier.and_then(|m| {

@@ -19,7 +19,7 @@ use dmpc_protocol::{
     ROLE_AGENT, ROLE_PLANT, SOURCE_AGENT, SOURCE_COORDINATOR, SOURCE_NONE, STATUS_FALLBACK,
     STATUS_INFEASIBLE, STATUS_INITIAL, STATUS_STAND_IN,
 };
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, TeamKind};
 use nalgebra::DVector;
 use std::collections::VecDeque;
@@ -124,6 +124,8 @@ pub struct Coordinator<K: TeamKind> {
     launched: Option<Launched>,
     dead_since: Vec<(Peer, Nanos)>,
     plant_finished: bool,
+    /// When it was last polled.
+    polled: Nanos,
     out: Outbox,
     stopped: bool,
 }
@@ -144,6 +146,7 @@ impl<K: TeamKind> Coordinator<K> {
             launched,
             dead_since: Vec::new(),
             plant_finished: false,
+            polled: 0,
             members: (0..np)
                 .map(|_| Member {
                     peer: None,
@@ -357,6 +360,12 @@ impl<K: TeamKind> Coordinator<K> {
     }
 
     fn begin_resume(&mut self, now: Nanos) {
+        // what the plant measured before it got this request is from before: the first
+        // step that is ours is one it begins after (a paused coordinator keeps its pid,
+        // so its measurements from before the loss name it too)
+        for l in &mut self.measured {
+            l.clear();
+        }
         self.out.send(Msg::Control(Control::Resume {
             coordinator: self.me,
             step: self.step,
@@ -393,22 +402,16 @@ impl<K: TeamKind> Coordinator<K> {
                     // the run ended (e.g. every UAV arrived) while no coordinator ran
                     return Ok(true);
                 }
-                // the first step the plant measures as ours again: newer than every
-                // step it flew without us (a coordinated measurement from before the
-                // loss is not one)
+                // the first step the plant measures as sequenced by us (a coordinated
+                // measurement from before the loss names the coordinator then; the
+                // plant may have lost it after that measurement, flying that step)
                 let first = self.kind.timing().order[0];
-                let flown = self
-                    .measured
-                    .iter()
-                    .flat_map(|l| l.iter())
-                    .filter(|m| !m.coordinated)
-                    .map(|m| m.step)
-                    .max();
+                let me = self.me.pid;
                 let Some(k) = self.measured[first]
                     .iter()
-                    .filter(|m| m.coordinated && flown.map_or(true, |f| m.step > f))
+                    .filter(|m| m.coordinated && m.sequencer == me)
                     .map(|m| m.step)
-                    .max()
+                    .min()
                 else {
                     return Ok(false);
                 };
@@ -532,9 +535,15 @@ impl<K: TeamKind> Coordinator<K> {
                 subsystems: changes.moved.clone(),
             });
         }
+        if seen > k && self.run.clock == Clock::Lockstep {
+            // the lockstep plant waits for our commit: one that is ahead began the run
+            // without us (a restarted coordinator that heard a stale hello)
+            self.begin_resume(now);
+            return Ok(());
+        }
         if seen > k {
-            // the plant moved on while the team was still planning: Algorithm 4.1
-            // needs every step planned (each plan shifts the previous)
+            // realtime: the plant moved on while the team was still planning:
+            // Algorithm 4.1 needs every step planned (each plan shifts the previous)
             return Err(Failure::Overrun {
                 what: format!("reached step {seen}"),
                 step: k,
@@ -1017,6 +1026,7 @@ impl<K: TeamKind> Machine for Coordinator<K> {
         if self.stopped {
             return Vec::new();
         }
+        self.polled = now;
         if let Err(e) = self.act(now) {
             self.stop(Some(e));
         }
@@ -1027,10 +1037,13 @@ impl<K: TeamKind> Machine for Coordinator<K> {
         match &self.phase {
             Phase::Connecting { since } => {
                 let end = since.map(|s| s + super::ms(self.run.startup_timeout_s * 1e3) + 1);
+                // (an entry whose grace has passed is of a process that connected
+                // after all, with a new pid)
                 let grace = self
                     .dead_since
                     .iter()
                     .map(|(_, t)| t + DEAD_AT_STARTUP_GRACE)
+                    .filter(|&t| t > self.polled)
                     .min();
                 match (end, grace) {
                     (Some(a), Some(b)) => Some(a.min(b)),
@@ -1043,11 +1056,10 @@ impl<K: TeamKind> Machine for Coordinator<K> {
                 settle_by,
             } => {
                 let end = since + self.plant_timeout() + 1;
-                Some(if k.is_some() {
-                    end.min(settle_by + 1)
-                } else {
-                    end
-                })
+                // once the settle time has passed, only a plan (a message) or the end
+                // can change anything
+                let settle = (k.is_some() && settle_by + 1 > self.polled).then_some(settle_by + 1);
+                Some(settle.map_or(end, |s| s.min(end)))
             }
             Phase::Measure { since, .. } => Some(since + self.plant_timeout() + 1),
             Phase::Turn(t) => t.waiting.then_some(t.deadline_ns),

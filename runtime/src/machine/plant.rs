@@ -469,6 +469,7 @@ impl<T: TrueTeam> Plant<T> {
                 u_in_force: s.u_in_force,
                 irregular: s.irregular,
                 coordinated: self.coordinated,
+                sequencer: self.coordinator.pid,
             };
             self.out.record(Record::Measured {
                 step: k,

@@ -38,15 +38,28 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
                     d.violations
                 ));
             }
-            if !d.all_arrived && d.steps < run.steps as u64 {
+            // the mission may end before the run's steps: every vehicle arrived (the
+            // coordinator says so to the plant with its shutdown)
+            let arrived = d.all_arrived
+                || d.summary
+                    .arrived_at
+                    .as_ref()
+                    .is_some_and(|a| a.iter().all(Option::is_some));
+            if !arrived && d.steps < run.steps as u64 {
                 problems.push(format!(
                     "the plant ended after {} of {} steps",
                     d.steps, run.steps
                 ));
             }
-            if outcome.untouched() {
-                if let Some(b) = &baseline.plant {
-                    if b.state_digest != d.state_digest {
+            if outcome.untouched() && problems.is_empty() {
+                if let Some(k) = first_difference(outcome, baseline) {
+                    problems.push(format!(
+                        "no fault touched a plan, but step {k} differs from the fault-free run's"
+                    ));
+                } else if let Some(b) = &baseline.plant {
+                    // (a run whose end came another way — a lost coordinator at the
+                    // mission's end — may referee one step more or less)
+                    if b.steps == d.steps && b.state_digest != d.state_digest {
                         problems.push(format!(
                             "no fault touched a plan, but the state digest {} differs from the fault-free {}",
                             d.state_digest, b.state_digest
@@ -59,36 +72,56 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
     problems
 }
 
-/// A random schedule of 1 to [`MAX_FAULTS`] faults for a team of `np` over `run`.
+/// The first refereed step whose true states or controls differ between two runs
+/// (bit for bit), over the steps both ran.
+pub fn first_difference(a: &Outcome, b: &Outcome) -> Option<usize> {
+    (0..a.states.len().min(b.states.len()))
+        .find(|&k| a.states[k] != b.states[k] || a.controls[k] != b.controls[k])
+}
+
+/// A duration drawn log-uniformly from `lo..hi` ms: faults from a fraction of a step to
+/// many coordinator timeouts are all likely.
+fn log_uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    (lo.ln() + rng.gen::<f64>() * (hi.ln() - lo.ln())).exp()
+}
+
+/// A random schedule of 1 to [`MAX_FAULTS`] faults for a team of `np` over `run`,
+/// at steps within `length` (the fault-free run's: a mission may end before
+/// `run.steps`).
 /// Kept out: killing the plant (it is the world: its state is the physics, so a run
 /// cannot outlive it) and faults at step 0 (before Algorithm 4.1's initial plans there
 /// is nothing to fly on, and the run says so by design).
-pub fn random_schedule(rng: &mut ChaCha8Rng, np: usize, run: &RunSettings) -> Schedule {
-    let steps = run.steps.max(3) as u64;
+pub fn random_schedule(
+    rng: &mut ChaCha8Rng,
+    np: usize,
+    run: &RunSettings,
+    length: u64,
+) -> Schedule {
+    let steps = length.max(3);
     let timeout = run.coordinator_timeout(np).as_secs_f64() * 1e3;
     let deadline = run.deadline_ms;
     let n = rng.gen_range(1..=MAX_FAULTS);
     let faults = (0..n)
         .map(|_| {
             let step = rng.gen_range(1..steps - 1);
-            let after_ms = rng.gen::<f64>() * 2.0;
+            let after_ms = log_uniform(rng, 0.001, 5.0);
             let agent = Who::Agent(rng.gen_range(0..np));
             let action = match rng.gen_range(0..6) {
                 0 | 1 => Action::Kill {
                     who: agent,
-                    restart_ms: Some(rng.gen_range(20.0..600.0)),
+                    restart_ms: Some(log_uniform(rng, 1.0, 600.0)),
                 },
                 2 => Action::Pause {
                     who: agent,
-                    for_ms: rng.gen_range(0.1..3.0 * deadline),
+                    for_ms: log_uniform(rng, 0.05, 3.0 * deadline),
                 },
                 3 => Action::Kill {
                     who: Who::Coordinator,
-                    restart_ms: Some(rng.gen_range(50.0..2.0 * timeout)),
+                    restart_ms: Some(log_uniform(rng, 1.0, 2.0 * timeout)),
                 },
                 4 => Action::Pause {
                     who: Who::Coordinator,
-                    for_ms: rng.gen_range(0.1..2.0 * timeout),
+                    for_ms: log_uniform(rng, 0.05, 2.0 * timeout),
                 },
                 _ => Action::Late {
                     subsystem: rng.gen_range(0..np),
@@ -177,7 +210,13 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
 ) -> ChaosSummary {
     let np = kind.size();
     let baseline = simulate(kind, world, run, cfg, &Schedule::default());
-    let schedules: Vec<Schedule> = (0..n).map(|i| draw(seed, i as u64, np, run)).collect();
+    let length = baseline
+        .plant
+        .as_ref()
+        .map_or(run.steps as u64, |d| d.steps);
+    let schedules: Vec<Schedule> = (0..n)
+        .map(|i| draw(seed, i as u64, np, run, length))
+        .collect();
     let results: Vec<(Outcome, Vec<String>)> = schedules
         .par_iter()
         .map(|s| {
@@ -229,9 +268,42 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
     summary
 }
 
-/// Schedule `i` of the stream `seed`.
-pub fn draw(seed: u64, i: u64, np: usize, run: &RunSettings) -> Schedule {
+/// Schedule `i` of the stream `seed` ([`random_schedule`]).
+pub fn draw(seed: u64, i: u64, np: usize, run: &RunSettings, length: u64) -> Schedule {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(i);
-    random_schedule(&mut rng, np, run)
+    random_schedule(&mut rng, np, run, length)
+}
+
+/// A schedule as a file: the one `dmpc chaos` writes for a failing schedule and reads
+/// back with `--schedule`, and the regression files under `tests/chaos/`.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct ScheduleFile {
+    /// The scenario it was found on (a file name under `deploy/scenarios/`, or a path).
+    pub scenario: String,
+    /// What it broke (and, for a regression, what was fixed).
+    #[serde(default)]
+    pub found: String,
+    /// Run settings it was found with besides the scenario's: the number of steps.
+    #[serde(default)]
+    pub steps: Option<usize>,
+    pub schedule: Schedule,
+}
+
+impl ScheduleFile {
+    /// Reads a schedule file: a [`ScheduleFile`], or a bare [`Schedule`] (its scenario
+    /// then comes from the command line).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        if let Ok(f) = serde_json::from_str::<ScheduleFile>(text) {
+            return Ok(f);
+        }
+        serde_json::from_str::<Schedule>(text)
+            .map(|schedule| ScheduleFile {
+                scenario: String::new(),
+                found: String::new(),
+                steps: None,
+                schedule,
+            })
+            .map_err(|e| format!("neither a schedule file nor a schedule: {e}"))
+    }
 }

@@ -161,8 +161,12 @@ pub struct Outcome {
     pub coordinator_lost: usize,
     /// Faults injected, by [`Action::kind`].
     pub faults: Vec<String>,
-    /// Polls the machines took.
+    /// Agents restarted (a restarted agent's solver starts cold: its plans equal the
+    /// warm ones only to the solver's tolerance).
+    pub restarts: usize,
+    /// Polls the machines took, and per process (plant, coordinator, agents).
     pub polls: u64,
+    pub polls_by: Vec<u64>,
     /// `[step][subsystem]`: the true states each refereed step started from, and the
     /// controls applied over it.
     pub states: Vec<Vec<Vec<f64>>>,
@@ -178,10 +182,14 @@ impl Outcome {
         self.plant.is_some() && self.failures.is_empty() && self.hung.is_none()
     }
 
-    /// True when nothing replaced or skipped an agent's solved plan: the run must then
-    /// equal the fault-free run bit for bit.
+    /// True when nothing replaced or skipped an agent's solved plan and no agent
+    /// restarted: the run must then equal the fault-free run bit for bit.
     pub fn untouched(&self) -> bool {
-        self.stand_ins == 0 && self.continuations == 0 && self.skips == 0 && self.resumes == 0
+        self.stand_ins == 0
+            && self.continuations == 0
+            && self.skips == 0
+            && self.resumes == 0
+            && self.restarts == 0
     }
 }
 
@@ -194,6 +202,34 @@ enum Due {
     Restart(usize),
     Resume(usize),
 }
+
+/// A queued [`Due`], ordered by time, then by when it was queued.
+struct Entry {
+    t: Nanos,
+    seq: u64,
+    due: Due,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        (self.t, self.seq) == (o.t, o.seq)
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Entry {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        (self.t, self.seq).cmp(&(o.t, o.seq))
+    }
+}
+
+/// Polls beyond which a run is taken for a livelock (a fault-free six-mass run of 60
+/// steps takes about 3 500).
+pub const MAX_POLLS: u64 = 2_000_000;
 
 /// One process slot: plant (0), coordinator (1), agent p (2 + p).
 struct Slot<'a> {
@@ -229,8 +265,7 @@ pub struct Sim<'a, K: TeamKind, T: TrueTeam> {
     rng: ChaCha8Rng,
     now: Nanos,
     seq: u64,
-    queue: BinaryHeap<Reverse<(Nanos, u64, usize)>>,
-    dues: Vec<Option<Due>>,
+    queue: BinaryHeap<Reverse<Entry>>,
     slots: Vec<Slot<'a>>,
     next_pid: u32,
     history: Vec<(Service, Vec<Msg>)>,
@@ -324,7 +359,6 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             now: 0,
             seq: 0,
             queue: BinaryHeap::new(),
-            dues: Vec::new(),
             slots,
             next_pid: 100,
             history: Vec::new(),
@@ -342,7 +376,9 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 resumes: 0,
                 coordinator_lost: 0,
                 faults: Vec::new(),
+                restarts: 0,
                 polls: 0,
+                polls_by: vec![0; np + 2],
                 states: Vec::new(),
                 controls: Vec::new(),
                 trace: Vec::new(),
@@ -357,8 +393,11 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
 
     fn at(&mut self, t: Nanos, due: Due) {
         self.seq += 1;
-        self.dues.push(Some(due));
-        self.queue.push(Reverse((t, self.seq, self.dues.len() - 1)));
+        self.queue.push(Reverse(Entry {
+            t,
+            seq: self.seq,
+            due,
+        }));
     }
 
     fn wake(&mut self, s: usize, t: Nanos) {
@@ -432,6 +471,9 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             }
         };
         let restarted = self.slots[s].peer.pid != 0;
+        if restarted && matches!(self.slots[s].who, Who::Agent(_)) {
+            self.outcome.restarts += 1;
+        }
         let np = self.np();
         let needs: Vec<Service> = self
             .history
@@ -645,7 +687,15 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     fn drive(&mut self) {
         let bound = self.bound();
         let mut plant_end: Option<Nanos> = None;
-        while let Some(Reverse((t, _, i))) = self.queue.pop() {
+        while let Some(Reverse(Entry { t, due, .. })) = self.queue.pop() {
+            if self.outcome.polls > MAX_POLLS {
+                self.outcome.hung = Some(format!(
+                    "a livelock: more than {MAX_POLLS} polls by {:.3} s of virtual time (by process: {:?})",
+                    t as f64 / 1e9,
+                    self.outcome.polls_by
+                ));
+                break;
+            }
             if t > bound {
                 self.outcome.hung = Some(format!(
                     "the run had not ended after {:.1} s of virtual time",
@@ -654,9 +704,6 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 break;
             }
             self.now = t;
-            let Some(due) = self.dues[i].take() else {
-                continue;
-            };
             match due {
                 Due::Wake(s) => {
                     if self.slots[s].wake_at == Some(t) {
@@ -726,6 +773,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         let timer = machine.timer();
         let stopped = machine.stopped();
         self.outcome.polls += 1;
+        self.outcome.polls_by[s] += 1;
         // the recorder writes its buffer out every 100 ms
         if slot
             .sent_buffered
