@@ -310,8 +310,8 @@ impl<K: TeamKind> Agent<K> {
         let p = self.p;
         let tok = std::mem::take(&mut self.tokens)
             .into_iter()
-            .filter(|t| t.holder == p && t.use_step.len() == np)
-            .last();
+            .rev()
+            .find(|t| t.holder == p && t.use_step.len() == np);
         let (tok, waited) = match (tok, self.pending.take()) {
             (Some(t), _) => (t, None),
             (None, Some(h)) => (h.token, Some((h.since, h.changes))),
@@ -644,7 +644,10 @@ trait Elapsed {
 impl Elapsed for Option<Nanos> {
     /// True when no hello went out yet, or the last is a heartbeat ago.
     fn is_none_or_elapsed(&self, now: Nanos) -> bool {
-        self.map_or(true, |t| now - t >= HEARTBEAT)
+        match self {
+            None => true,
+            Some(t) => now - t >= HEARTBEAT,
+        }
     }
 }
 

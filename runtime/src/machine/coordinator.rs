@@ -786,9 +786,10 @@ impl<K: TeamKind> Coordinator<K> {
             // only a pid on this host can be seen gone while the agent holds the token:
             // one on another host says nothing while it solves, so it gets its whole
             // deadline
-            let gone = self.members[p]
-                .peer
-                .map_or(true, |peer| self.live.gone(peer));
+            let gone = match self.members[p].peer {
+                None => true,
+                Some(peer) => self.live.gone(peer),
+            };
             if late || now >= t.deadline_ns || gone {
                 let pending = t.pending.take();
                 self.settle(pending)?;

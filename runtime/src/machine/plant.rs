@@ -469,7 +469,11 @@ impl<T: TrueTeam> Plant<T> {
                 u_in_force: s.u_in_force,
                 irregular: s.irregular,
                 coordinated: self.coordinated,
-                sequencer: self.coordinator.pid,
+                sequencer: if self.coordinated {
+                    self.coordinator.pid
+                } else {
+                    0
+                },
             };
             self.out.record(Record::Measured {
                 step: k,
@@ -715,7 +719,10 @@ trait Due {
 
 impl Due for Option<Nanos> {
     fn is_none_or_due(&self, now: Nanos) -> bool {
-        self.map_or(true, |t| now - t >= HANDSHAKE_HELLO)
+        match self {
+            None => true,
+            Some(t) => now - t >= HANDSHAKE_HELLO,
+        }
     }
 }
 
