@@ -292,10 +292,17 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
     let mut planner = kind.planner(p)?;
     // a restarted agent: the last plan its earlier life sent (continuations are
     // flushed at once), to fly on from if no coordinator is there to replay it
-    let earlier = dmpc_runtime::recorder::last_sent(&dmpc_runtime::recorder::path(
-        &c.out,
-        &format!("agent-{p}"),
-    ))
+    // (or the coordinator's for it, a stand-in, if that is newer: the plan that counted)
+    let earlier = dmpc_runtime::recorder::newest(
+        dmpc_runtime::recorder::last_sent(&dmpc_runtime::recorder::path(
+            &c.out,
+            &format!("agent-{p}"),
+        )),
+        dmpc_runtime::recorder::last_counted(
+            &dmpc_runtime::recorder::path(&c.out, "coordinator"),
+            p,
+        ),
+    )
     .and_then(|m| {
         let v = m.view()?;
         let plan = kind.decode(p, &v).ok()?;
@@ -728,6 +735,9 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
                 fallback: solved.fallback,
                 detail: solved.detail,
             })));
+            // on disk at once: a restart of this agent while no coordinator runs
+            // continues from this plan, which may be the one that counted for it
+            rec.flush();
         }
         last_estimate = Some((k, estimate));
         own = Some((k, held));

@@ -607,6 +607,12 @@ impl<K: TeamKind> Coordinator<K> {
     /// standing plans (candidate continuations) are feasible together (Theorem 4.1).
     fn resume(&mut self, plant_timeout: Duration) -> Result<u64> {
         let np = self.np();
+        // what the plant measured before this request is from before: the first step
+        // that is ours is one it begins after (a paused coordinator keeps its pid)
+        for q in 0..np {
+            self.drain_measurements(q)?;
+            self.measured[q].clear();
+        }
         send(&self.control, |m| {
             m.kind = CONTROL_RESUME;
             m.pid = std::process::id();
@@ -633,11 +639,14 @@ impl<K: TeamKind> Coordinator<K> {
             for q in 0..np {
                 self.drain_measurements(q)?;
             }
+            // the first step the plant measures as sequenced by us (one measured as
+            // coordinated before the loss names the coordinator then)
             let first = self.kind.timing().order[0];
+            let me = std::process::id();
             if let Some(m) = self.measured[first]
                 .iter()
-                .filter(|m| m.coordinated)
-                .max_by_key(|m| m.step)
+                .filter(|m| m.coordinated && m.sequencer == me)
+                .min_by_key(|m| m.step)
             {
                 break m.step;
             }
@@ -767,6 +776,11 @@ impl<K: TeamKind> Coordinator<K> {
                     let (s, xs) = self.measurements(k)?;
                     (s, Some(xs))
                 };
+            if seen > k && !self.realtime {
+                // the lockstep plant waits for our commit: one that is ahead began the
+                // run without us (we restarted and heard a stale hello)
+                return Err(Failure::Bypassed { step: seen });
+            }
             if seen > k {
                 // realtime: the plant moved on while the team was still planning.
                 // Algorithm 4.1 needs every step planned (each plan shifts the previous)
@@ -1023,6 +1037,9 @@ impl<K: TeamKind> Coordinator<K> {
                         break;
                     };
                     self.publish_own(p, k, STATUS_STAND_IN, Held { plan, from: x })?;
+                    // on disk at once: an agent restarted while no coordinator runs
+                    // continues from the plan that counted for it, maybe this one
+                    self.rec.flush();
                     prev_done_ns = now_ns();
                 }
             }
@@ -1144,8 +1161,9 @@ fn wait_connected(
             waiting.push("plant".into());
         }
         if let Some((name, pid)) = launched.dead_before_connecting(&c.out, &waiting) {
-            if name == "plant" && plant_finished(c) {
+            if plant_finished(c) {
                 // a coordinator restarted after the run flew to its end without one
+                // (the agents, which end with it, may be the first seen gone)
                 return Ok(None);
             }
             return Err(exited_before_connecting(c, &name, pid, ""));

@@ -368,11 +368,13 @@ impl Sequencer {
                 );
                 since = Instant::now();
             } else if !self.coordinated {
-                // an agent restarted meanwhile has missed this step's measurement
+                // an agent restarted meanwhile has missed this step's measurement, and
+                // a coordinator restarted meanwhile looks for us
                 for &q in &inbox.without_command(k, expected) {
                     deliver_history(&io.meas[q])?;
                     notify(&io.wakes[q], EVENT_MEAS)?;
                 }
+                io.hello(Some(k))?;
             }
             if !self.coordinated && since.elapsed() > 2 * self.timeout {
                 // an agent that cannot see the coordinator's pid (restarted after the
