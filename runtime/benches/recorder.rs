@@ -55,6 +55,18 @@ fn bench(c: &mut Criterion) {
         b.iter(|| rec.record(std::hint::black_box(&r)))
     });
     assert_eq!(rec.failed, 0);
+    // what an agent's turn costs since issue 34: the frame on disk at once (a restart
+    // while no coordinator runs continues from it), one write per turn
+    c.bench_function(
+        "record and flush one six-mass agent turn (encode + one write)",
+        |b| {
+            b.iter(|| {
+                rec.record(std::hint::black_box(&r));
+                rec.flush()
+            })
+        },
+    );
+    assert_eq!(rec.failed, 0);
     let mut buf = Vec::with_capacity(16384);
     c.bench_function(
         "encode one six-mass agent turn (bincode 2, no write)",
