@@ -6,6 +6,7 @@
 //! in `dmpc-protocol`.
 
 pub mod convert;
+pub mod driver;
 pub mod events;
 pub mod hosts;
 pub mod machine;

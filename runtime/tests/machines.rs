@@ -337,8 +337,8 @@ fn a_dead_launched_process_fails_the_start_after_the_grace_naming_it() {
         fn run<K: TeamKind, W: TrueTeam>(self, kind: K, _: W, run: &RunSettings) -> Result<()> {
             let np = kind.size();
             let launched = Launched {
-                plant: PLANT,
-                agents: (0..np).map(agent_peer).collect(),
+                plant: Some(PLANT),
+                agents: (0..np).map(|q| Some(agent_peer(q))).collect(),
             };
             let mut c = Coordinator::new(kind, run, COORD, Some(launched));
             let out = feed(&mut c, 0, vec![plant_hello(None), hello_of_agent(0)]);

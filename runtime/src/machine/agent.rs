@@ -19,7 +19,7 @@ use dmpc_protocol::{
     PlanHeader, ROLE_AGENT, SOURCE_AGENT, SOURCE_COORDINATOR, STATUS_CONTINUATION,
     STATUS_INFEASIBLE,
 };
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Changes, Held, Others, Subproblem, TeamKind};
 use nalgebra::DVector;
 
@@ -425,6 +425,8 @@ impl<K: TeamKind> Agent<K> {
         let p = self.p;
         let np = self.np();
         let k = tok.step;
+        // the token hop ends when the token was first seen (a held token then waited for
+        // its measurement or named plans)
         let since = waited.as_ref().map_or(now, |(s, _)| *s);
         let changes = match waited {
             Some((_, changes)) => changes,
@@ -434,7 +436,7 @@ impl<K: TeamKind> Agent<K> {
             // Remark 4.3: a new planning order changes the sets (4.7) of our position
             self.planner = self.kind.planner(p)?;
         }
-        let patience = super::ms(self.run.deadline_ms);
+        let patience = self.patience();
         // keep the token for a later wake-up, or give up on it (then skip the turn)
         let hold = |me: &mut Self, tok: Token, changes: Changes, reason: String| {
             if now - since < patience {
@@ -565,7 +567,7 @@ impl<K: TeamKind> Agent<K> {
             source: SOURCE_AGENT,
             status,
             token_sent_ns: tok.sent_ns,
-            woke_ns: now,
+            woke_ns: since,
             solve_ns: solved.solve_time.as_nanos() as u64,
         };
         let u0 = self.kind.command(k as usize, p, &held);
@@ -592,7 +594,7 @@ impl<K: TeamKind> Agent<K> {
             solve_us: solved.solve_time.as_secs_f64() * 1e6,
             // the token's stamp is on the coordinator's clock: comparable only on its host
             token_hop_us: if tok.host == self.me.host {
-                us_between(tok.sent_ns, now)
+                us_between(tok.sent_ns, since)
             } else {
                 f64::NAN
             },
@@ -626,6 +628,18 @@ impl<K: TeamKind> Agent<K> {
         self.own_is_sent = true;
         self.last_step = Some(k);
         Ok(())
+    }
+
+    /// How long a token waits for its measurement and named plans: the deadline; with
+    /// offsets in realtime at least a period (the token may come before the
+    /// measurement instant kT + t_p).
+    fn patience(&self) -> Nanos {
+        let deadline = super::ms(self.run.deadline_ms);
+        if self.run.clock == Clock::Realtime && self.kind.timing().staggered {
+            deadline.max(super::ms(self.run.period_ms))
+        } else {
+            deadline
+        }
     }
 
     fn skip(&mut self, step: u64, reason: String) {
@@ -690,7 +704,7 @@ impl<K: TeamKind> Machine for Agent<K> {
             t = t.min(since + self.timeout + 1);
         }
         if let Some(h) = &self.pending {
-            t = t.min(h.since + super::ms(self.run.deadline_ms));
+            t = t.min(h.since + self.patience());
         }
         Some(t)
     }

@@ -81,6 +81,12 @@ struct Turn {
     deadline_ns: Nanos,
     prev_done_ns: Nanos,
     pending: Option<Pending>,
+    /// With offsets in realtime: the wall instant of kT (from the first subsystem's
+    /// measurement), each agent's plan due at kT + t̄_p.
+    step_wall: Option<Nanos>,
+    /// A stand-in waiting for its subsystem's measurement (with offsets in realtime it
+    /// is taken at the subsystem's own instant), since when.
+    stand_in_wait: Option<Nanos>,
 }
 
 enum Phase {
@@ -138,8 +144,8 @@ impl<K: TeamKind> Coordinator<K> {
         let np = kind.size();
         let mut out = Outbox::default();
         if let Some(l) = &launched {
-            for &p in std::iter::once(&l.plant).chain(&l.agents) {
-                out.out.push(Output::Watch(p));
+            for p in std::iter::once(&l.plant).chain(&l.agents).flatten() {
+                out.out.push(Output::Watch(*p));
             }
         }
         Self {
@@ -336,10 +342,10 @@ impl<K: TeamKind> Coordinator<K> {
             .iter()
             .enumerate()
             .filter(|(q, _)| self.members.get(*q).is_some_and(|m| m.peer.is_none()))
-            .map(|(q, &p)| (format!("agent-{q}"), p))
+            .filter_map(|(q, p)| p.map(|p| (format!("agent-{q}"), p)))
             .collect();
-        if self.plant.is_none() {
-            waiting.push(("plant".into(), l.plant));
+        if let (None, Some(plant)) = (self.plant, l.plant) {
+            waiting.push(("plant".into(), plant));
         }
         for (name, peer) in waiting {
             if !self.live.gone(peer) {
@@ -506,6 +512,17 @@ impl<K: TeamKind> Coordinator<K> {
     }
 
     /// Waits for the measurements of step k, then begins it.
+    /// True with offsets on the realtime clock: subsystems are measured one at a time
+    /// through the step, so a step begins with the first's measurement only.
+    fn staggered_realtime(&self) -> bool {
+        self.run.clock == Clock::Realtime && self.kind.timing().staggered
+    }
+
+    /// Model time within a step as wall ns.
+    fn wall(&self, t: f64) -> Nanos {
+        super::ms(t / self.kind.timing().period * self.run.period_ms)
+    }
+
     fn measuring(&mut self, now: Nanos) -> Result<()> {
         let Phase::Measure { k, since } = self.phase else {
             return Ok(());
@@ -514,6 +531,9 @@ impl<K: TeamKind> Coordinator<K> {
             // paused or slow past the coordinator timeout: the team flew on
             self.begin_resume(now);
             return Ok(());
+        }
+        if self.staggered_realtime() && k > 0 && !self.kind.schedule_needs_states() {
+            return self.measuring_staggered(k, since, now);
         }
         let Some((seen, states)) = self.measurements(k) else {
             if now - since > self.plant_timeout() {
@@ -588,6 +608,73 @@ impl<K: TeamKind> Coordinator<K> {
             deadline_ns: now,
             prev_done_ns: now,
             pending: None,
+            step_wall: None,
+            stand_in_wait: None,
+        }));
+        Ok(())
+    }
+
+    /// Step k with offsets in realtime: it begins when the first subsystem of the order
+    /// is measured; the step's wall instant kT follows from that measurement's.
+    fn measuring_staggered(&mut self, k: u64, since: Nanos, now: Nanos) -> Result<()> {
+        let timing = self.kind.timing();
+        let first = timing.order[0];
+        if !self.measured[first].iter().any(|m| m.step >= k) {
+            if now - since > self.plant_timeout() {
+                return Err(Failure::Message(format!(
+                    "the plant did not publish the measurements of step {k}"
+                )));
+            }
+            return Ok(());
+        }
+        self.step = k;
+        let changes = self.kind.sync_to(k as usize)?;
+        if changes.reordered {
+            let order = self.kind.schedule(k as usize, None).unwrap_or_default();
+            self.out.log(Event::Reorder { step: k, order });
+        }
+        if !changes.moved.is_empty() {
+            self.out.log(Event::GoalChange {
+                step: k,
+                subsystems: changes.moved.clone(),
+            });
+        }
+        let order = self.kind.schedule(k as usize, None)?;
+        let Some(&head) = order.first() else {
+            self.out.log(Event::Done {
+                steps: k,
+                all_arrived: true,
+            });
+            self.stop(None);
+            return Ok(());
+        };
+        let Some(at) = self.measured[head]
+            .iter()
+            .find(|m| m.step == k)
+            .map(|m| m.measured_ns)
+        else {
+            if let Some(m) = self.measured[head].iter().find(|m| m.step > k) {
+                return Err(Failure::Overrun {
+                    what: format!("measured subsystem {head} at step {}", m.step),
+                    step: k,
+                });
+            }
+            return Ok(());
+        };
+        let step_wall = at.saturating_sub(self.wall(timing.measure[head]));
+        self.phase = Phase::Turn(Box::new(Turn {
+            k,
+            order,
+            moved: changes.moved,
+            position: 0,
+            start_ns: now,
+            waiting: false,
+            sent_ns: now,
+            deadline_ns: now,
+            prev_done_ns: now,
+            pending: None,
+            step_wall: Some(step_wall),
+            stand_in_wait: None,
         }));
         Ok(())
     }
@@ -735,8 +822,12 @@ impl<K: TeamKind> Coordinator<K> {
                 let pending = t.pending.take();
                 self.settle(pending)?;
                 // the deadline is on the shared monotonic clock: a plan published after
-                // it is refused even if it reaches us before we decide
-                t.deadline_ns = now + self.deadline();
+                // it is refused even if it reaches us before we decide (with offsets in
+                // realtime: the end of the agent's allowance, kT + t̄_p)
+                t.deadline_ns = match t.step_wall {
+                    Some(w) => w + self.wall(self.kind.timing().apply[p]),
+                    None => now + self.deadline(),
+                };
                 t.waiting = true;
             }
             let mut got = None;
@@ -807,6 +898,24 @@ impl<K: TeamKind> Coordinator<K> {
     /// stand-in).
     fn stand_in(&mut self, now: Nanos, t: &mut Turn, p: usize) -> Result<Option<Result<()>>> {
         let k = t.k;
+        let Some(m) = self.measured[p].iter().find(|m| m.step == k).cloned() else {
+            // with offsets in realtime it is taken at p's own instant: wait for it, a
+            // period at most
+            if let Some(m) = self.measured[p].iter().find(|m| m.step > k) {
+                return Err(Failure::Overrun {
+                    what: format!("measured subsystem {p} at step {}", m.step),
+                    step: k,
+                });
+            }
+            let since = *t.stand_in_wait.get_or_insert(now);
+            if t.step_wall.is_none() || now - since > super::ms(self.run.period_ms) {
+                return Err(Failure::Message(format!(
+                    "no measurement of subsystem {p} at step {k}"
+                )));
+            }
+            return Ok(Some(Ok(())));
+        };
+        t.stand_in_wait = None;
         let alive = self.member_alive(p, now);
         if !alive && !self.members[p].dead {
             self.members[p].dead = true;
@@ -820,13 +929,6 @@ impl<K: TeamKind> Coordinator<K> {
                 subsystem: p,
             });
         }
-        let m = self.measured[p]
-            .iter()
-            .find(|m| m.step == k)
-            .cloned()
-            .ok_or_else(|| {
-                Failure::Message(format!("no measurement of subsystem {p} at step {k}"))
-            })?;
         let x = self.kind.estimate(p, &m.z, &m.u_in_force);
         let cand = {
             let plans: Vec<Option<&K::Shared>> = self
@@ -1063,7 +1165,10 @@ impl<K: TeamKind> Machine for Coordinator<K> {
                 Some(settle.map_or(end, |s| s.min(end)))
             }
             Phase::Measure { since, .. } => Some(since + self.plant_timeout() + 1),
-            Phase::Turn(t) => t.waiting.then_some(t.deadline_ns),
+            Phase::Turn(t) => match t.stand_in_wait {
+                Some(since) => Some(since + super::ms(self.run.period_ms) + 1),
+                None => t.waiting.then_some(t.deadline_ns),
+            },
             Phase::Ended => None,
         }
     }

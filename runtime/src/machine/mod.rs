@@ -172,8 +172,9 @@ pub enum Input {
 /// the startup timeout.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Launched {
-    pub plant: Peer,
-    pub agents: Vec<Peer>,
+    /// `None`: not launched here (another host's, or started by hand).
+    pub plant: Option<Peer>,
+    pub agents: Vec<Option<Peer>>,
 }
 
 /// What a machine asks its driver to do.

@@ -446,8 +446,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             Who::Plant => return Err("the plant cannot be restarted".into()),
             Who::Coordinator => {
                 let launched = Launched {
-                    plant: self.slots[0].peer,
-                    agents: self.slots[2..].iter().map(|s| s.peer).collect(),
+                    plant: Some(self.slots[0].peer),
+                    agents: self.slots[2..].iter().map(|s| Some(s.peer)).collect(),
                 };
                 let mut c = Coordinator::new(self.kind.clone(), &self.run, me, Some(launched));
                 if self.outcome.plant.is_some() {
