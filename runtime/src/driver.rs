@@ -408,32 +408,40 @@ pub fn drive(
                 }
             }
         }
-        let outs = machine.poll(woke);
+        let mut outs = machine.poll(woke);
         // a continuation's command wakes the plant (no commit will)
         let continuation = outs.iter().any(
             |o| matches!(o, Output::Send(Msg::Plan(p)) if p.header.status == STATUS_CONTINUATION),
         );
         let mut stop = None;
         let mut measured = false;
-        for o in outs {
-            match o {
-                Output::Send(m) => {
-                    measured |= matches!(m, Msg::Measurement { .. });
-                    ports.publish(&m, continuation)?
-                }
-                Output::Redeliver(s) => ports.redeliver(s)?,
-                Output::Log(mut e) => {
-                    patch(&mut e, woke, drained);
-                    emit(&e);
-                }
-                Output::Record(r) => rec.record(&r),
-                Output::Flush => rec.flush(),
-                Output::Watch(p) => {
-                    if !watched.contains(&p) {
-                        watched.push(p);
+        let mut idled = false;
+        while !outs.is_empty() {
+            for o in std::mem::take(&mut outs) {
+                match o {
+                    Output::Send(m) => {
+                        measured |= matches!(m, Msg::Measurement { .. });
+                        ports.publish(&m, continuation)?
                     }
+                    Output::Redeliver(s) => ports.redeliver(s)?,
+                    Output::Log(mut e) => {
+                        patch(&mut e, woke, drained);
+                        emit(&e);
+                    }
+                    Output::Record(r) => rec.record(&r),
+                    Output::Flush => rec.flush(),
+                    Output::Watch(p) => {
+                        if !watched.contains(&p) {
+                            watched.push(p);
+                        }
+                    }
+                    Output::Stop(f) => stop = Some(f),
                 }
-                Output::Stop(f) => stop = Some(f),
+            }
+            // what can wait until the messages are out
+            if !idled && stop.is_none() {
+                idled = true;
+                outs = machine.idle(now_ns());
             }
         }
         if measured {

@@ -819,8 +819,8 @@ impl<K: TeamKind> Coordinator<K> {
                 }
                 let order = t.order.clone();
                 self.send_token(t.k, p, t.position, &order);
-                let pending = t.pending.take();
-                self.settle(pending)?;
+                // the plan before is taken apart in `idle`, once the token is out: the
+                // bookkeeping overlaps the next agent's solve
                 // the deadline is on the shared monotonic clock: a plan published after
                 // it is refused even if it reaches us before we decide (with offsets in
                 // realtime: the end of the agent's allowance, kT + t̄_p)
@@ -849,6 +849,8 @@ impl<K: TeamKind> Coordinator<K> {
                 false
             });
             if let Some(msg) = got {
+                let earlier = t.pending.take();
+                self.settle(earlier)?;
                 self.members[p].heard = now;
                 let infeasible = msg.header.status == STATUS_INFEASIBLE;
                 // the next token names this plan
@@ -1171,6 +1173,17 @@ impl<K: TeamKind> Machine for Coordinator<K> {
             },
             Phase::Ended => None,
         }
+    }
+
+    fn idle(&mut self, _now: Nanos) -> Vec<Output> {
+        let pending = match &mut self.phase {
+            Phase::Turn(t) => t.pending.take(),
+            _ => None,
+        };
+        if let Err(e) = self.settle(pending) {
+            self.stop(Some(e));
+        }
+        self.out.take()
     }
 
     fn stopped(&self) -> bool {

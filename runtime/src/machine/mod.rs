@@ -203,6 +203,12 @@ pub trait Machine {
     fn input(&mut self, now: Nanos, input: Input);
     /// Acts on everything known at `now` and returns what to do.
     fn poll(&mut self, now: Nanos) -> Vec<Output>;
+    /// Work that can wait until the outputs of [`Machine::poll`] are out (the
+    /// coordinator takes an accepted plan apart while the next agent solves); the
+    /// driver calls it after it carried them out.
+    fn idle(&mut self, _now: Nanos) -> Vec<Output> {
+        Vec::new()
+    }
     /// When to poll next if nothing arrives; `None`: only a message wakes it.
     fn timer(&self) -> Option<Nanos>;
     /// True once the machine has stopped ([`Output::Stop`]).

@@ -769,7 +769,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         for i in inputs {
             machine.input(now, i);
         }
-        let outs = machine.poll(now);
+        let mut outs = machine.poll(now);
+        outs.extend(machine.idle(now));
         let timer = machine.timer();
         let stopped = machine.stopped();
         self.outcome.polls += 1;
