@@ -132,6 +132,10 @@ pub struct Coordinator<K: TeamKind> {
     plant_finished: bool,
     /// When it was last polled.
     polled: Nanos,
+    /// It sequenced the run (started it, or resumed it): only then does its end stop
+    /// the team (a coordinator restarted into a run it never took over must not cut
+    /// the run the agents fly without it).
+    sequenced: bool,
     out: Outbox,
     stopped: bool,
 }
@@ -153,6 +157,7 @@ impl<K: TeamKind> Coordinator<K> {
             dead_since: Vec::new(),
             plant_finished: false,
             polled: 0,
+            sequenced: false,
             members: (0..np)
                 .map(|_| Member {
                     peer: None,
@@ -214,7 +219,9 @@ impl<K: TeamKind> Coordinator<K> {
 
     fn stop(&mut self, failure: Option<Failure>) {
         let step = self.step;
-        self.shutdown(step);
+        if self.sequenced || !self.plant_started {
+            self.shutdown(step);
+        }
         self.out.push_stop(failure);
         self.phase = Phase::Ended;
         self.stopped = true;
@@ -310,11 +317,19 @@ impl<K: TeamKind> Coordinator<K> {
                 self.out.send(Msg::Control(Control::Start {
                     coordinator: self.me,
                 }));
+                self.sequenced = true;
                 self.phase = Phase::Measure { k: 0, since: now };
             }
             return Ok(());
         }
-        if let Some((name, peer)) = self.dead_before_connecting(now) {
+        // (a run under way outlives the processes that end with it: a restarted
+        // coordinator waits for the plant, or its end)
+        let dead = if self.plant_started {
+            None
+        } else {
+            self.dead_before_connecting(now)
+        };
+        if let Some((name, peer)) = dead {
             return Err(Failure::Startup(format!(
                 "{name} (pid {}) exited before connecting, so the team cannot start",
                 peer.pid
@@ -478,6 +493,7 @@ impl<K: TeamKind> Coordinator<K> {
             step: k,
             plans: steps,
         });
+        self.sequenced = true;
         self.step = k;
         self.phase = Phase::Measure { k, since: now };
         Ok(false)
