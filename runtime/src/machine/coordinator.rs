@@ -552,25 +552,9 @@ impl<K: TeamKind> Coordinator<K> {
             return self.measuring_staggered(k, since, now);
         }
         let Some((seen, states)) = self.measurements(k) else {
-            if now - since > self.plant_timeout() {
-                return Err(Failure::Message(format!(
-                    "the plant did not publish the measurements of step {k}"
-                )));
-            }
-            return Ok(());
+            return self.plant_late(k, since, now);
         };
-        self.step = k;
-        let changes = self.kind.sync_to(k as usize)?;
-        if changes.reordered {
-            let order = self.kind.schedule(k as usize, None).unwrap_or_default();
-            self.out.log(Event::Reorder { step: k, order });
-        }
-        if !changes.moved.is_empty() {
-            self.out.log(Event::GoalChange {
-                step: k,
-                subsystems: changes.moved.clone(),
-            });
-        }
+        let changes = self.begin_step(k)?;
         if seen > k && self.run.clock == Clock::Lockstep {
             // the lockstep plant waits for our commit: one that is ahead began the run
             // without us (a restarted coordinator that heard a stale hello)
@@ -630,19 +614,19 @@ impl<K: TeamKind> Coordinator<K> {
         Ok(())
     }
 
-    /// Step k with offsets in realtime: it begins when the first subsystem of the order
-    /// is measured; the step's wall instant kT follows from that measurement's.
-    fn measuring_staggered(&mut self, k: u64, since: Nanos, now: Nanos) -> Result<()> {
-        let timing = self.kind.timing();
-        let first = timing.order[0];
-        if !self.measured[first].iter().any(|m| m.step >= k) {
-            if now - since > self.plant_timeout() {
-                return Err(Failure::Message(format!(
-                    "the plant did not publish the measurements of step {k}"
-                )));
-            }
-            return Ok(());
+    /// Still waiting for step k's measurements: an error once the plant is later than
+    /// any step may take.
+    fn plant_late(&self, k: u64, since: Nanos, now: Nanos) -> Result<()> {
+        if now - since > self.plant_timeout() {
+            return Err(Failure::Message(format!(
+                "the plant did not publish the measurements of step {k}"
+            )));
         }
+        Ok(())
+    }
+
+    /// Step k begins: the scenario's changes due by it (reorders, goal changes), logged.
+    fn begin_step(&mut self, k: u64) -> Result<mpc::team_kind::Changes> {
         self.step = k;
         let changes = self.kind.sync_to(k as usize)?;
         if changes.reordered {
@@ -655,6 +639,18 @@ impl<K: TeamKind> Coordinator<K> {
                 subsystems: changes.moved.clone(),
             });
         }
+        Ok(changes)
+    }
+
+    /// Step k with offsets in realtime: it begins when the first subsystem of the order
+    /// is measured; the step's wall instant kT follows from that measurement's.
+    fn measuring_staggered(&mut self, k: u64, since: Nanos, now: Nanos) -> Result<()> {
+        let timing = self.kind.timing();
+        let first = timing.order[0];
+        if !self.measured[first].iter().any(|m| m.step >= k) {
+            return self.plant_late(k, since, now);
+        }
+        let changes = self.begin_step(k)?;
         let order = self.kind.schedule(k as usize, None)?;
         let Some(&head) = order.first() else {
             self.out.log(Event::Done {
