@@ -45,44 +45,9 @@ pub struct Common {
     pub watch_pid: Option<u32>,
     /// The host this process runs on, by its index in the run's hosts file (0 on a
     /// single host). Clock stamps and pids that other hosts send are never compared
-    /// with this host's own (see [`Here`]).
+    /// with this host's own (see `machine::Liveness`).
     #[arg(long, default_value_t = 0)]
     pub host: u32,
-}
-
-/// What a process may conclude from a peer's pid and clock stamps: only a peer on its
-/// own host shares its pid space and its CLOCK_MONOTONIC.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Here(pub u32);
-
-impl Here {
-    /// This process's host (`--host`, set by [`load`]).
-    pub fn this() -> Self {
-        Here(dmpc_protocol::this_host())
-    }
-
-    /// Whether the process `pid` on host `host` is alive: known only on this host;
-    /// `None` for a process elsewhere (its liveness comes from its messages).
-    pub fn alive(self, host: u32, pid: u32) -> Option<bool> {
-        (host == self.0).then(|| dmpc_protocol::runs::process_alive(pid))
-    }
-
-    /// True when the process `pid` on host `host` is known to be gone (never for a
-    /// process on another host).
-    pub fn gone(self, host: u32, pid: u32) -> bool {
-        self.alive(host, pid) == Some(false)
-    }
-
-    /// A stamp `stamp_ns` made on host `host`, on this host's clock: itself when made
-    /// here, else `received_ns` (when it reached this process), which is later than the
-    /// event and so errs on the late side.
-    pub fn stamp(self, host: u32, stamp_ns: u64, received_ns: u64) -> u64 {
-        if host == self.0 {
-            stamp_ns
-        } else {
-            received_ns
-        }
-    }
 }
 
 /// The arguments of an agent process (`dmpc-agent`; its flight recording's start

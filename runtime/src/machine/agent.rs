@@ -8,7 +8,7 @@
 //! candidate continuation (4.39). A restarted agent resumes from the plans the
 //! coordinator replays to it, or from the last plan its earlier life sent.
 
-use super::{Control, Hello, Input, Liveness, Machine, Msg, Nanos, Outbox, Output, Peer};
+use super::{Command, Control, Hello, Input, Liveness, Machine, Msg, Nanos, Outbox, Output, Peer};
 use crate::convert::{plan_copy, view, PlanCopy, PlanMeta};
 use crate::events::{Event, Planned};
 use crate::recorder::{Continuation, PlanMsg, Record, Turn};
@@ -105,11 +105,10 @@ impl<K: TeamKind> Store<K> {
 
 /// A token whose measurement or named plans have not arrived yet, since when, and what
 /// changed at its step (`sync_to` reports a step's changes once).
-struct Held_<K> {
+struct HeldToken {
     token: Token,
     since: Nanos,
     changes: Changes,
-    _kind: std::marker::PhantomData<K>,
 }
 
 /// The agent of subsystem p (module docs).
@@ -133,7 +132,7 @@ pub struct Agent<K: TeamKind> {
     timeout: Nanos,
     /// The newest measured step not planned yet, and when it was first seen.
     waiting: Option<(u64, Nanos)>,
-    pending: Option<Held_<K>>,
+    pending: Option<HeldToken>,
     tokens: Vec<Token>,
     controls: Vec<Control>,
     last_hello: Option<Nanos>,
@@ -276,7 +275,7 @@ impl<K: TeamKind> Agent<K> {
     }
 
     fn act(&mut self, now: Nanos) -> Result<()> {
-        if self.last_hello.is_none_or_elapsed(now) {
+        if super::due(self.last_hello, HEARTBEAT, now) {
             self.hello(now);
         }
         for c in std::mem::take(&mut self.controls) {
@@ -391,15 +390,10 @@ impl<K: TeamKind> Agent<K> {
             // the plan before the command: when the plant moves on, every plan of the
             // step is out (a resuming coordinator reads them)
             self.publish(&msg);
-            self.out.send(Msg::Command(super::Command {
-                step: k,
-                subsystem: p,
-                source: SOURCE_AGENT,
-                u: self.kind.command(k as usize, p, &held),
-                leaves: self.kind.leaves(&held.plan),
-                sent_ns: 0,
-                host: 0,
-            }));
+            let u = self.kind.command(k as usize, p, &held);
+            let leaves = self.kind.leaves(&held.plan);
+            self.out
+                .send(Msg::Command(Command::new(k, p, SOURCE_AGENT, u, leaves)));
             self.own = Some((k, held));
             self.own_is_sent = true;
             self.last_estimate = Some((k, x));
@@ -440,11 +434,10 @@ impl<K: TeamKind> Agent<K> {
         // keep the token for a later wake-up, or give up on it (then skip the turn)
         let hold = |me: &mut Self, tok: Token, changes: Changes, reason: String| {
             if now - since < patience {
-                me.pending = Some(Held_ {
+                me.pending = Some(HeldToken {
                     token: tok,
                     since,
                     changes,
-                    _kind: std::marker::PhantomData,
                 });
             } else {
                 me.skip(k, reason);
@@ -575,15 +568,14 @@ impl<K: TeamKind> Agent<K> {
         // (none for an infeasible subproblem: the run stops, and the stale plan's first
         // input must not act)
         if status != STATUS_INFEASIBLE {
-            self.out.send(Msg::Command(super::Command {
-                step: k,
-                subsystem: p,
-                source: SOURCE_AGENT,
-                u: u0.clone(),
-                leaves: self.kind.leaves(&held.plan),
-                sent_ns: 0,
-                host: 0,
-            }));
+            let leaves = self.kind.leaves(&held.plan);
+            self.out.send(Msg::Command(Command::new(
+                k,
+                p,
+                SOURCE_AGENT,
+                u0.clone(),
+                leaves,
+            )));
         }
         let copy = plan_copy(meta, &record);
         let sent = PlanMsg::of(&copy.header, &copy.payload);
@@ -648,20 +640,6 @@ impl<K: TeamKind> Agent<K> {
             subsystem: self.p,
             reason,
         });
-    }
-}
-
-trait Elapsed {
-    fn is_none_or_elapsed(&self, now: Nanos) -> bool;
-}
-
-impl Elapsed for Option<Nanos> {
-    /// True when no hello went out yet, or the last is a heartbeat ago.
-    fn is_none_or_elapsed(&self, now: Nanos) -> bool {
-        match self {
-            None => true,
-            Some(t) => now - t >= HEARTBEAT,
-        }
     }
 }
 

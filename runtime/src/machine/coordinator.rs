@@ -8,7 +8,9 @@
 //! replayed to it. A coordinator that finds the run begun without it (a restart, or
 //! back from a pause the team flew through) resumes it from the agents' standing plans.
 
-use super::{Control, Hello, Input, Launched, Liveness, Machine, Msg, Nanos, Outbox, Output, Peer};
+use super::{
+    Command, Control, Hello, Input, Launched, Liveness, Machine, Msg, Nanos, Outbox, Output, Peer,
+};
 use crate::convert::{plan_copy, view, PlanCopy, PlanMeta};
 use crate::events::{Event, Hop};
 use crate::recorder::{PlanMsg, Record};
@@ -87,6 +89,32 @@ struct Turn {
     /// A stand-in waiting for its subsystem's measurement (with offsets in realtime it
     /// is taken at the subsystem's own instant), since when.
     stand_in_wait: Option<Nanos>,
+}
+
+impl Turn {
+    /// Step k's turn at the first of `order`, begun at `now`.
+    fn begin(
+        k: u64,
+        order: Vec<usize>,
+        moved: Vec<usize>,
+        now: Nanos,
+        step_wall: Option<Nanos>,
+    ) -> Box<Self> {
+        Box::new(Turn {
+            k,
+            order,
+            moved,
+            position: 0,
+            start_ns: now,
+            waiting: false,
+            sent_ns: now,
+            deadline_ns: now,
+            prev_done_ns: now,
+            pending: None,
+            step_wall,
+            stand_in_wait: None,
+        })
+    }
 }
 
 enum Phase {
@@ -597,20 +625,7 @@ impl<K: TeamKind> Coordinator<K> {
             }
             return self.commit(k, &order, now, now, None);
         }
-        self.phase = Phase::Turn(Box::new(Turn {
-            k,
-            order,
-            moved: changes.moved,
-            position: 0,
-            start_ns: now,
-            waiting: false,
-            sent_ns: now,
-            deadline_ns: now,
-            prev_done_ns: now,
-            pending: None,
-            step_wall: None,
-            stand_in_wait: None,
-        }));
+        self.phase = Phase::Turn(Turn::begin(k, order, changes.moved, now, None));
         Ok(())
     }
 
@@ -674,20 +689,7 @@ impl<K: TeamKind> Coordinator<K> {
             return Ok(());
         };
         let step_wall = at.saturating_sub(self.wall(timing.measure[head]));
-        self.phase = Phase::Turn(Box::new(Turn {
-            k,
-            order,
-            moved: changes.moved,
-            position: 0,
-            start_ns: now,
-            waiting: false,
-            sent_ns: now,
-            deadline_ns: now,
-            prev_done_ns: now,
-            pending: None,
-            step_wall: Some(step_wall),
-            stand_in_wait: None,
-        }));
+        self.phase = Phase::Turn(Turn::begin(k, order, changes.moved, now, Some(step_wall)));
         Ok(())
     }
 
@@ -707,15 +709,15 @@ impl<K: TeamKind> Coordinator<K> {
         self.out.send(Msg::Plan(copy.clone()));
         self.out
             .record(Record::Plan(PlanMsg::of(&copy.header, &copy.payload)));
-        self.out.send(Msg::Command(super::Command {
-            step: k,
-            subsystem: q,
-            source: SOURCE_COORDINATOR,
-            u: self.kind.command(k as usize, q, &held),
-            leaves: self.kind.leaves(&held.plan),
-            sent_ns: 0,
-            host: 0,
-        }));
+        let u = self.kind.command(k as usize, q, &held);
+        let leaves = self.kind.leaves(&held.plan);
+        self.out.send(Msg::Command(Command::new(
+            k,
+            q,
+            SOURCE_COORDINATOR,
+            u,
+            leaves,
+        )));
         self.kind.adopted(k as usize, q, &held.plan);
         let m = &mut self.members[q];
         m.step = k;

@@ -63,6 +63,29 @@ pub struct Command {
     pub host: u32,
 }
 
+impl Command {
+    /// u_p(k) from `source`, unstamped (the driver stamps it when it sends it).
+    pub fn new(step: u64, subsystem: usize, source: u32, u: DVector<f64>, leaves: bool) -> Self {
+        Self {
+            step,
+            subsystem,
+            source,
+            u,
+            leaves,
+            sent_ns: 0,
+            host: 0,
+        }
+    }
+}
+
+/// True when a periodic message is due: never sent yet, or last sent `every` ago.
+pub(crate) fn due(last: Option<Nanos>, every: Nanos, now: Nanos) -> bool {
+    match last {
+        None => true,
+        Some(t) => now - t >= every,
+    }
+}
+
 /// The coordinator's commit of a step: whose command counts, per subsystem
 /// (`SOURCE_NONE` for those not scheduled).
 #[derive(Debug, Clone, PartialEq)]

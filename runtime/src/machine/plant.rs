@@ -288,7 +288,7 @@ impl<T: TrueTeam> Plant<T> {
             return Ok(());
         };
         let since = *since.get_or_insert(now);
-        let due = last_hello.is_none_or_due(now);
+        let due = super::due(*last_hello, HANDSHAKE_HELLO, now);
         if due {
             *last_hello = Some(now);
             self.hello(None);
@@ -710,19 +710,6 @@ impl<T: TrueTeam> Plant<T> {
             }
         }
         Ok(())
-    }
-}
-
-trait Due {
-    fn is_none_or_due(&self, now: Nanos) -> bool;
-}
-
-impl Due for Option<Nanos> {
-    fn is_none_or_due(&self, now: Nanos) -> bool {
-        match self {
-            None => true,
-            Some(t) => now - t >= HANDSHAKE_HELLO,
-        }
     }
 }
 
