@@ -75,11 +75,11 @@ lint: deps
 # pytest runs its tests against the installed wheel and the dmpc command built here.
 test: deps bins python
 	cargo fmt --all -- --check
-	@# did the wheel reuse the workspace's build of mpc (python/Cargo.toml's feature list)?
-	@ws=$$(cargo build --release --bins --message-format=json 2>/dev/null | grep -o 'libmpc-[0-9a-f]*\.rlib' | head -1); \
-	 py=$$(cargo build --release -p dmpc-python --message-format=json 2>/dev/null | grep -o 'libmpc-[0-9a-f]*\.rlib' | head -1); \
+	@# did the wheel reuse the workspace's build of dmpc-runtime and mpc (python/Cargo.toml's feature list)?
+	@ws=$$(cargo build --release --bins --message-format=json 2>/dev/null | grep -o 'libdmpc_runtime-[0-9a-f]*\.rlib' | head -1); \
+	 py=$$(cargo build --release -p dmpc-python --message-format=json 2>/dev/null | grep -o 'libdmpc_runtime-[0-9a-f]*\.rlib' | head -1); \
 	 if [ -n "$$ws" ] && [ "$$ws" = "$$py" ]; then echo "the wheel shares the workspace build ($$ws)"; \
-	 else echo "note: the wheel built mpc apart from the workspace ($$py, not $$ws): the feature list in python/Cargo.toml has fallen behind (slower, not wrong)"; fi
+	 else echo "note: the wheel built dmpc-runtime apart from the workspace ($$py, not $$ws): the feature list in python/Cargo.toml has fallen behind (slower, not wrong)"; fi
 	@# every test binary even when one fails, then pytest; ends with the failures by name
 	@# and `summary: N passed, M failed`, non-zero when anything failed
 	deploy/test-all.sh $(VENV)/bin/python

@@ -152,7 +152,7 @@ fn in_process(
     file: &Path,
     steps: usize,
     deadline_ms: Option<f64>,
-) -> mpc::team_kind::KindRun {
+) -> dmpc_runtime::sim::KindRun {
     let team = load_team_run(
         file,
         &RunOverrides {

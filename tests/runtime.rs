@@ -1,5 +1,5 @@
 //! The distributed runtime beyond the conformance suite (tests/conformance.rs): the
-//! realtime clock, Algorithm 4.2's delays against the in-process `simulate_delayed_team`,
+//! realtime clock, Algorithm 4.2's delays against the in-process `closed_loop::simulate_delayed_team`,
 //! larger teams, and bad input that must fail cleanly.
 
 use dmpc_runtime::events::Event;
@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 /// The in-process run of the same scenario (lockstep: Algorithm 4.1 over the same
 /// team kind the processes build).
-fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> mpc::team_kind::KindRun {
+fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> dmpc_runtime::sim::KindRun {
     let team = dmpc_scenario::load_team_run(
         file,
         &dmpc_scenario::RunOverrides {
@@ -552,7 +552,7 @@ fn delayed_in_process(file: &Path, steps: usize) -> mpc::dmpc::delays::DelayedTe
         panic!("a team of masses")
     };
     let timed = t.timed.as_ref().expect("a [run.timing] scenario");
-    mpc::dmpc::delays::simulate_delayed_team(
+    dmpc_runtime::closed_loop::simulate_delayed_team(
         &timed.team,
         timed.compensate,
         &t.x0,

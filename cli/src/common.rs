@@ -7,7 +7,7 @@ use mpc::sets::SampleMode;
 use std::path::{Path, PathBuf};
 
 /// A design failure of `file`, as the scenario error naming it.
-pub(crate) fn design_error(file: &Path, e: mpc::MpcError) -> ScenarioError {
+pub(crate) fn design_error(file: &Path, e: impl std::fmt::Display) -> ScenarioError {
     ScenarioError::Design {
         file: file.to_path_buf(),
         reason: e.to_string(),

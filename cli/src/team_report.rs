@@ -3,8 +3,9 @@
 use crate::common::{design_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use crate::team_scenario::{self, TeamLoaded};
+use dmpc_runtime::closed_loop::monte_carlo_team;
 use indicatif::{ProgressBar, ProgressStyle};
-use mpc::dmpc::{monte_carlo_team, Method, TeamDesign, TeamSimConfig};
+use mpc::dmpc::{Method, TeamDesign, TeamSimConfig};
 use mpc::sets::SampleMode;
 use mpc::summary::percentile;
 use serde_json::json;
@@ -260,7 +261,7 @@ pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
                 settings: loaded.solver_settings(),
                 reorder: loaded.run.reorder.clone(),
             };
-            let run = mpc::dmpc::simulate_team(&team, &cfg, a.seed)
+            let run = dmpc_runtime::closed_loop::simulate_team(&team, &cfg, a.seed)
                 .map_err(|e| design_error(&a.scenario, e))?;
             // per-step time: the one centralized solve, or the sum of the subproblems (solved in sequence)
             let per_step: Vec<f64> = run
@@ -352,7 +353,7 @@ fn sim_timed(
         let results: Vec<mpc::dmpc::delays::DelayedTeamRun> = (0..runs)
             .into_par_iter()
             .map(|i| {
-                mpc::dmpc::delays::simulate_delayed_team(
+                dmpc_runtime::closed_loop::simulate_delayed_team(
                     &t.team,
                     compensate,
                     &loaded.x0,
@@ -361,7 +362,7 @@ fn sim_timed(
                     mpc::simulate::run_seed(seed, i),
                 )
             })
-            .collect::<mpc::Result<_>>()
+            .collect::<dmpc_runtime::Result<_>>()
             .map_err(|e| design_error(&a.scenario, e))?;
         out.insert(
             key.into(),

@@ -4,8 +4,9 @@
 
 use crate::common::{design_error, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
+use dmpc_runtime::closed_loop::{simulate_delayed_uav_team, simulate_rovers, simulate_uav_team};
 use dmpc_scenario::uav_scenario::{self, UavLoaded};
-use mpc::uav_team::{simulate_uav_team, UavMethod, UavTeamDesign, UavTeamRun};
+use mpc::uav_team::{UavMethod, UavTeamDesign, UavTeamRun};
 use plotters::prelude::*;
 use serde_json::json;
 use std::path::Path;
@@ -137,10 +138,11 @@ fn run_one(
     steps: usize,
     mode: mpc::sets::SampleMode,
     seed: u64,
-) -> mpc::Result<UavTeamRun> {
+) -> dmpc_runtime::Result<UavTeamRun> {
     if let Some(r) = &loaded.rovers {
         // [rovers]: Algorithm 6.2 on unicycle rovers (with [run.timing])
-        return r.simulate(
+        return simulate_rovers(
+            r,
             d,
             steps,
             mode,
@@ -152,7 +154,7 @@ fn run_one(
     }
     if d.delays.is_some() {
         // [run.timing]: Algorithm 4.2, decentralized (`method_of` refuses centralized)
-        return mpc::team_kind::uav_delayed::simulate_delayed_uav_team(
+        return simulate_delayed_uav_team(
             d,
             steps,
             mode,
@@ -249,7 +251,7 @@ pub fn sim(a: &SimArgs, text: &str) -> Result<(), ScenarioError> {
             let (l, d) = placements.get(i).map_or((&loaded, &d), |(l, d)| (l, d));
             run_one(l, d, method, steps, mode, mpc::simulate::run_seed(seed, i))
         })
-        .collect::<mpc::Result<_>>()
+        .collect::<dmpc_runtime::Result<_>>()
         .map_err(|e| design_error(&a.scenario, e))?;
     let np = loaded.spec.starts.len();
     let times: Vec<f64> = results.iter().filter_map(second_step_time).collect();

@@ -6,7 +6,8 @@
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::dmpc::{
-    point_masses, simulate_team, Dmpc, MassesParams, Method, TeamDesign, TeamSimConfig, TeamSpec,
+    point_masses, simulate_comparison, Dmpc, MassesParams, Method, TeamDesign, TeamSimConfig,
+    TeamSpec,
 };
 use mpc::sets::SampleMode;
 use mpc::solver::{SolverKind, SolverSettings};
@@ -32,16 +33,17 @@ fn bench(c: &mut Criterion) {
     for p in [2usize, 6, 16, 24] {
         let team = TeamDesign::new(&masses(p), &(0..p).collect::<Vec<_>>()).unwrap();
         let x0: Vec<DVector<f64>> = (0..p).map(|_| DVector::zeros(2)).collect();
-        // states visited by decentralized MPC
+        // states visited by centralized MPC (the closed loop of Algorithm 4.1 is the
+        // runtime's; these states are in every subproblem's feasible set as well)
         let cfg = TeamSimConfig {
-            method: Method::Decentralized,
+            method: Method::Centralized,
             x0: x0.clone(),
             steps: 40,
             mode: SampleMode::Uniform,
             settings: SolverSettings::default(),
             reorder: Vec::new(),
         };
-        let run = simulate_team(&team, &cfg, 1).unwrap();
+        let run = simulate_comparison(&team, &cfg, 1).unwrap();
         let states: Vec<Vec<DVector<f64>>> = run
             .states
             .iter()

@@ -489,6 +489,12 @@ pub enum InputError {
         "reorder at step 0: a planning-order change applies from step 1 on (step 0 is the initial centralized solve)"
     )]
     ReorderAtStart,
+    /// A library loop asked for what only the protocol runs (the runtime's simulator).
+    #[error("{what} runs in the protocol's machines: use dmpc_runtime::closed_loop")]
+    NotTheProtocol {
+        /// The method asked for.
+        what: &'static str,
+    },
 }
 
 /// The structural defects behind [`MpcError::Structure`]. The kinds that were design

@@ -4,13 +4,14 @@
 
 use crate::arrays::{array1, rows};
 use crate::design::{load_single, status_name};
-use crate::errors::{design_error, field_error, mpc_error, scenario_error};
+use crate::errors::{design_error, field_error, mpc_error, run_error, scenario_error};
 use crate::polytope::Polytope;
 use crate::scenario::ScenarioArg;
+use dmpc_runtime::closed_loop::monte_carlo_team;
 use dmpc_scenario::scenario::check_sim_size;
 use dmpc_scenario::{predict_scenario, team_scenario, FileKind};
 use mpc::design::RobustDesign;
-use mpc::dmpc::{monte_carlo_team, Method, TeamDesign, TeamSimConfig};
+use mpc::dmpc::{Method, TeamDesign, TeamSimConfig};
 use mpc::performance::Predictor;
 use mpc::sets::SampleMode;
 use mpc::simulate::{monte_carlo_from, RunRecord, SimConfig};
@@ -235,14 +236,14 @@ pub fn simulate_team<'py>(
     };
     let (spec, order) = (&loaded.spec, &loaded.order);
     let (results, subsystems) = py
-        .detach(|| {
+        .detach(|| -> dmpc_runtime::Result<_> {
             let team = TeamDesign::new(spec, order)?;
             Ok((
                 monte_carlo_team(&team, &cfg, runs, seed)?,
                 team.num_subsystems(),
             ))
         })
-        .map_err(|e| design_error(&sc.path, e))?;
+        .map_err(|e| run_error(&sc.path, e))?;
     to_dict(py, &TeamSummary::of(&results, subsystems, method, steps))
 }
 

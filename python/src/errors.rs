@@ -83,6 +83,18 @@ pub fn design_error(file: &Path, e: MpcError) -> PyErr {
     })
 }
 
+/// A closed-loop run that failed: the library's error as [`design_error`], a process of
+/// the simulated team that stopped likewise with its reason.
+pub fn run_error(file: &Path, e: dmpc_runtime::Failure) -> PyErr {
+    match e {
+        dmpc_runtime::Failure::Mpc(m) => design_error(file, m),
+        other => scenario_error(FileError::Design {
+            file: file.to_path_buf(),
+            reason: other.to_string(),
+        }),
+    }
+}
+
 /// A field error of scenario `file` (an argument that overrides one of its fields).
 pub fn field_error(file: &Path, field: &str, reason: impl Into<String>) -> PyErr {
     scenario_error(FileError::Field {

@@ -96,6 +96,10 @@ pub struct Planned {
     /// `‖x̂(k) − A x̂(k−1) − B u(k−1)‖∞` of the estimates (Algorithm 4.2), NaN if none.
     #[serde(with = "maybe")]
     pub prediction_error: f64,
+    /// The prediction error itself, `x̂(k) − A x̂(k−1) − B u(k−1)` (empty if none): what
+    /// W must cover.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prediction_residual: Vec<f64>,
 }
 
 /// One refereed step of the true team.

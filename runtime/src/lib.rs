@@ -5,6 +5,7 @@
 //! library's flat plans ([`convert`]). The control math stays in `mpc`; the wire stays
 //! in `dmpc-protocol`.
 
+pub mod closed_loop;
 pub mod convert;
 pub mod driver;
 pub mod events;
@@ -23,7 +24,7 @@ use dmpc_scenario::{RunOverrides, TeamRun};
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
 use mpc::team_kind::uav::{TrueUavs, UavTeam};
 use mpc::team_kind::uav_delayed::TrueDelayedUavs;
-use mpc::team_kind::{run_in_process, Capacity, KindRun, TeamKind, TrueTeam};
+use mpc::team_kind::{Capacity, TeamKind, TrueTeam};
 use std::path::PathBuf;
 
 /// Arguments of every runtime process (the launcher passes the same to all of them).
@@ -358,21 +359,25 @@ pub fn with_team<V: WithTeam>(team: &TeamRun, v: V) -> Result<V::Out> {
     with_planners(team, Planners(team, v))
 }
 
-/// Algorithm 4.1 in one process, lockstep, for the team the scenario describes, with the
-/// kind and the true team the processes build: what a lockstep run of the processes
-/// reproduces bit for bit (the agents' solver limits included).
-pub fn in_process(team: &TeamRun) -> Result<KindRun> {
+/// Algorithm 4.1 in one process ([`sim::lockstep`]) for the team the scenario describes,
+/// with the kind and the true team the processes build: what a lockstep run of the
+/// processes reproduces bit for bit (the agents' solver limits included).
+pub fn in_process(team: &TeamRun) -> Result<sim::KindRun> {
     struct InProcess;
     impl WithTeam for InProcess {
-        type Out = KindRun;
+        type Out = sim::KindRun;
         fn run<K: TeamKind, T: TrueTeam>(
             self,
             mut kind: K,
-            mut world: T,
+            world: T,
             run: &RunSettings,
-        ) -> Result<KindRun> {
+        ) -> Result<sim::KindRun> {
             kind.set_deadline(run.deadline_ms / 1e3);
-            Ok(run_in_process(&mut kind, &mut world, run.steps, run.seed)?)
+            let run = RunSettings {
+                clock: dmpc_scenario::team_scenario::Clock::Lockstep,
+                ..run.clone()
+            };
+            sim::lockstep_with(&kind, &world, &run)
         }
     }
     with_team(team, InProcess)

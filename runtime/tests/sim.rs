@@ -1,6 +1,7 @@
 //! The protocol's machines in the deterministic simulator:
-//! - with no faults they run to the numbers of the in-process Algorithm 4.1, bit for
-//!   bit (`state_digest`, every state and control), for every team kind;
+//! - with no faults a lockstep run's numbers (every state and control, `state_digest`)
+//!   do not depend on the latencies and solve times, for every team kind (the processes'
+//!   lockstep runs equal them bit for bit: tests/runtime.rs, tests/conformance.rs);
 //! - every schedule that once broke an invariant (`tests/chaos/*.json`, each with what
 //!   it found and what fixed it) keeps them now;
 //! - random fault schedules of every kind keep them: a fixed seed per kind, and a seed
@@ -47,66 +48,91 @@ impl WithTeam for Run {
     }
 }
 
-/// The in-process Algorithm 4.1 without solver time limits (the simulator sets none:
-/// under load a wall-clock limit would make either run depend on the machine).
-struct InProcess;
-impl WithTeam for InProcess {
-    type Out = mpc::team_kind::KindRun;
+/// The fault-free run on other latencies and solve times (seed, hop, solve means; the
+/// solves stay within the shortest deadline shipped, six-mass-delays' 12 ms).
+struct Slower;
+impl WithTeam for Slower {
+    type Out = (Outcome, dmpc_runtime::sim::KindRun);
     fn run<K: TeamKind, T: TrueTeam>(
         self,
-        mut kind: K,
-        mut world: T,
+        kind: K,
+        world: T,
         run: &RunSettings,
     ) -> Result<Self::Out> {
-        Ok(mpc::team_kind::run_in_process(
-            &mut kind, &mut world, run.steps, run.seed,
-        )?)
+        let cfg = SimConfig {
+            hop_us: 300.0,
+            hop_jitter_us: 200.0,
+            solve_ms: 3.0,
+            ..SimConfig::default()
+        };
+        let o = simulate(
+            &kind,
+            &world,
+            run,
+            &cfg,
+            &Schedule {
+                seed: 987_654,
+                faults: Vec::new(),
+            },
+        );
+        Ok((o, dmpc_runtime::sim::lockstep_with(&kind, &world, run)?))
     }
 }
 
-fn equal_to_in_process(name: &str, steps: usize) {
+/// A lockstep run's numbers do not depend on the machine's timing: every state and
+/// control bit for bit, and the digest, whatever the latencies and solve times drawn;
+/// and [`dmpc_runtime::sim::lockstep`] reports exactly the run the plant refereed.
+fn independent_of_timing(name: &str, steps: usize) {
     let team = team(name, Some(steps));
-    let reference = with_team(&team, InProcess).unwrap();
-    let (o, _, _) = with_team(&team, Run(Schedule::default())).unwrap();
-    assert!(o.failures.is_empty(), "{name}: {:?}", o.failures);
-    assert!(o.hung.is_none(), "{name}: {:?}", o.hung);
-    let plant = o.plant.clone().expect("the plant finished");
-    assert_eq!(o.states.len(), reference.states.len(), "{name}: steps");
-    for (k, (a, b)) in o.states.iter().zip(&reference.states).enumerate() {
+    let (a, _, _) = with_team(&team, Run(Schedule::default())).unwrap();
+    let (b, l) = with_team(&team, Slower).unwrap();
+    for o in [&a, &b] {
+        assert!(o.failures.is_empty(), "{name}: {:?}", o.failures);
+        assert!(o.hung.is_none(), "{name}: {:?}", o.hung);
+        assert_eq!(o.stand_ins + o.continuations + o.skips, 0, "{name}");
+    }
+    assert!(a.virtual_s < b.virtual_s, "{name}: the timings differ");
+    assert!(!a.states.is_empty(), "{name}");
+    assert_eq!(a.states.len(), b.states.len(), "{name}: steps");
+    for k in 0..a.states.len() {
         assert_eq!(
-            o.controls[k], reference.controls[k],
+            a.controls[k], b.controls[k],
             "{name}: the controls of step {k}"
         );
-        assert_eq!(a, b, "{name}: the states of step {k}");
+        assert_eq!(a.states[k], b.states[k], "{name}: the states of step {k}");
     }
-    assert_eq!(plant.violations, reference.violations, "{name}");
-    assert_eq!(plant.state_digest, reference.digest, "{name}");
-    assert_eq!(o.stand_ins + o.continuations + o.skips, 0, "{name}");
+    let (pa, pb) = (a.plant.clone().unwrap(), b.plant.clone().unwrap());
+    assert_eq!(pa.state_digest, pb.state_digest, "{name}");
+    assert_eq!(l.digest, pa.state_digest, "{name}");
+    assert_eq!(l.states, a.states, "{name}");
+    assert_eq!(l.violations, pa.violations, "{name}");
+    assert_eq!(l.margins.len(), l.states.len(), "{name}");
+    assert_eq!(l.summary.as_ref(), Some(&pa.summary), "{name}");
 }
 
 #[test]
-fn six_mass_equals_in_process() {
-    equal_to_in_process("six-mass.toml", 20);
+fn six_mass_is_independent_of_timing() {
+    independent_of_timing("six-mass.toml", 20);
 }
 
 #[test]
-fn six_mass_delays_equals_in_process() {
-    equal_to_in_process("six-mass-delays.toml", 20);
+fn six_mass_delays_is_independent_of_timing() {
+    independent_of_timing("six-mass-delays.toml", 20);
 }
 
 #[test]
-fn uav_team_equals_in_process() {
-    equal_to_in_process("uav-team.toml", 12);
+fn uav_team_is_independent_of_timing() {
+    independent_of_timing("uav-team.toml", 12);
 }
 
 #[test]
-fn uav_team_delays_equals_in_process() {
-    equal_to_in_process("uav-team-delays.toml", 12);
+fn uav_team_delays_is_independent_of_timing() {
+    independent_of_timing("uav-team-delays.toml", 12);
 }
 
 #[test]
-fn rovers_equal_in_process() {
-    equal_to_in_process("rovers-2.toml", 12);
+fn rovers_are_independent_of_timing() {
+    independent_of_timing("rovers-2.toml", 12);
 }
 
 #[test]

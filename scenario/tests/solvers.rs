@@ -1,12 +1,11 @@
 //! Every shipped QP scenario gives the same closed loop with the dense active-set solver
 //! as with clarabel (issue 18): single systems step by step from their start states with
-//! random bounded disturbances (the same verdicts, first inputs to 1e-6), and mass teams
-//! (decentralized, Algorithm 4.1) to the same trajectories.
+//! random bounded disturbances (the same verdicts, first inputs to 1e-6). The mass teams
+//! (Algorithm 4.1, run by the runtime) are checked in runtime/tests/closed_loop.
 
-use dmpc_scenario::{kind_of, scenario, team_scenario, FileKind};
+use dmpc_scenario::{kind_of, scenario, FileKind};
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::design::RobustDesign;
-use mpc::dmpc::{simulate_team, Method, TeamDesign, TeamSimConfig};
 use mpc::problem::MpcProblem;
 use mpc::sets::{SampleMode, SetSampler};
 use mpc::solver::{ActiveSetSolver, SolverKind, SolverSettings};
@@ -105,40 +104,4 @@ fn single_system_scenarios_agree_with_clarabel() {
     // adaptive, rover-tracking… at least these QP scenarios are checked.
     assert!(checked.len() >= 5, "only {checked:?}");
     assert!(checked.iter().all(|(_, s)| *s > 0), "{checked:?}");
-}
-
-#[test]
-fn mass_team_scenarios_agree_with_clarabel() {
-    let mut checked = 0;
-    for (path, text) in shipped() {
-        if kind_of(&text) != FileKind::Team {
-            continue;
-        }
-        let loaded = team_scenario::parse(&text, &path).unwrap();
-        if loaded.timed.is_some() {
-            continue; // Algorithm 4.2 teams: the same subproblems, covered by the others
-        }
-        let team = TeamDesign::new(&loaded.spec, &loaded.order).unwrap();
-        let run = |kind| {
-            let cfg = TeamSimConfig {
-                method: Method::Decentralized,
-                x0: loaded.x0.clone(),
-                steps: 30,
-                mode: SampleMode::Uniform,
-                settings: options(kind).solver,
-                reorder: loaded.run.reorder.clone(),
-            };
-            simulate_team(&team, &cfg, 4).unwrap()
-        };
-        let (a, b) = (run(SolverKind::ActiveSet), run(SolverKind::Clarabel));
-        assert_eq!(a.infeasible_at, b.infeasible_at, "{}", path.display());
-        assert_eq!(a.true_violations, 0);
-        for (sa, sb) in a.states.iter().flatten().zip(b.states.iter().flatten()) {
-            for (va, vb) in sa.iter().zip(sb) {
-                assert!((va - vb).abs() <= 1e-5, "{}: {va} vs {vb}", path.display());
-            }
-        }
-        checked += 1;
-    }
-    assert!(checked >= 2, "{checked} team scenarios checked");
 }

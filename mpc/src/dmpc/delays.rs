@@ -12,16 +12,13 @@
 //! and the set `Y ∼ (−C_1)E_1 ∼ … ∼ (−C_P)E_P` (4.22; the thesis writes C_pE_p, the same set for symmetric errors), where `E_p` is the error of
 //! propagating the estimate to the common instant (4.21).
 
-use super::algorithm::Dmpc;
-use super::team::{SubsystemSpec, TeamDesign, TeamSpec};
+use super::team::{SubsystemSpec, TeamSpec};
 use crate::error::{MpcError, Result, TimingError};
 use crate::sets::{ConvexSet, SampleMode, SetSampler};
-use crate::solver::SolverSettings;
 use crate::system::{zoh_terms, LinearSystem};
 use crate::tightening::OutputConstraints;
 use crate::time_delay::DelayModel;
 use nalgebra::{DMatrix, DVector};
-use rand::SeedableRng;
 
 /// Measurement and application instants within the period, per subsystem.
 #[derive(Debug, Clone, PartialEq)]
@@ -331,104 +328,4 @@ impl DelayedTeamRun {
             .map(|e| e.amax())
             .fold(0.0, f64::max)
     }
-}
-
-/// Algorithm 4.2 (`compensate`) or Algorithm 4.1 on the raw delayed measurements
-/// (`!compensate`), on the true plant, from rest at `x0`.
-pub fn simulate_delayed_team(
-    team: &DelayedTeam,
-    compensate: bool,
-    x0: &[DVector<f64>],
-    steps: usize,
-    mode: SampleMode,
-    seed: u64,
-) -> Result<DelayedTeamRun> {
-    let np = team.spec.subsystems.len();
-    if x0.len() != np
-        || x0
-            .iter()
-            .zip(&team.spec.subsystems)
-            .any(|(x, s)| x.len() != s.system.nx())
-    {
-        return Err(crate::error::dim_err(
-            "initial states (one per subsystem)",
-            np,
-            x0.len(),
-        ));
-    }
-    let design = TeamDesign::new(team.design_spec(compensate), &team.order)?;
-    let (forces, noises) = team.samplers(mode)?;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut x: Vec<DVector<f64>> = x0.to_vec();
-    let mut u_prev: Vec<DVector<f64>> = team
-        .spec
-        .subsystems
-        .iter()
-        .map(|s| DVector::zeros(s.system.nu()))
-        .collect();
-    // before the start the plant rests: the measurement at −D_p is e^{−A_c D_p} x0
-    let mut measured: Vec<DVector<f64>> = (0..np)
-        .map(|p| team.initial_measurement(p, &x[p]))
-        .collect::<Result<_>>()?;
-    let mut run = DelayedTeamRun {
-        infeasible_at: None,
-        true_violations: 0,
-        max_coupled: f64::NEG_INFINITY,
-        prediction_errors: vec![Vec::new(); np],
-        states: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
-        controls: Vec::with_capacity(steps.min(crate::simulate::RESERVE_STEPS)),
-    };
-    let mut dmpc: Option<Dmpc> = None;
-    let mut last: Vec<Option<(DVector<f64>, DVector<f64>)>> = vec![None; np];
-    for k in 0..steps {
-        let xs: Vec<DVector<f64>> = (0..np)
-            .map(|p| {
-                let z = &measured[p] + noises[p].sample(&mut rng);
-                team.estimate(p, &z, &u_prev[p], compensate)
-            })
-            .collect();
-        for p in 0..np {
-            if let Some((xp, up)) = &last[p] {
-                run.prediction_errors[p]
-                    .push(&xs[p] - &team.models[p].a * xp - &team.models[p].b * up);
-            }
-        }
-        let us = match &mut dmpc {
-            None => {
-                let d = Dmpc::start(design.clone(), &xs, SolverSettings::default())?;
-                let us = d.controls();
-                dmpc = Some(d);
-                us
-            }
-            Some(d) => {
-                let r = d.step(&xs)?;
-                if !r.feasible() {
-                    run.infeasible_at = Some(k);
-                    break;
-                }
-                r.controls
-            }
-        };
-        // the referee at the common instant kT + t̄_last, on the true states
-        let ws: Vec<DVector<f64>> = forces.iter().map(|f| f.sample(&mut rng)).collect();
-        let moved: Vec<Advanced> = (0..np)
-            .map(|p| team.advance(p, &x[p], &u_prev[p], &us[p], 0.0, &ws[p]))
-            .collect::<Result<_>>()?;
-        let common: Vec<DVector<f64>> = moved.iter().map(|a| a.common.clone()).collect();
-        let verdict = super::simulate::referee(&team.original, &common, &us);
-        if verdict.violated {
-            run.true_violations += 1;
-        }
-        run.max_coupled = run.max_coupled.max(verdict.margin);
-        run.states.push(x.clone());
-        run.controls.push(us.clone());
-        for (p, a) in moved.into_iter().enumerate() {
-            // the next measurement, D_p before the next application instant
-            measured[p] = a.measured;
-            x[p] = a.next;
-            last[p] = Some((xs[p].clone(), us[p].clone()));
-            u_prev[p] = us[p].clone();
-        }
-    }
-    Ok(run)
 }

@@ -25,7 +25,6 @@ pub use local::{
     candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan, SubsystemStep,
 };
 pub use simulate::{
-    decoupled_design, monte_carlo_team, referee, simulate_team, Method, TeamRun, TeamSimConfig,
-    Verdict,
+    decoupled_design, referee, simulate_comparison, Method, TeamRun, TeamSimConfig, Verdict,
 };
 pub use team::{check_order, SubsystemSpec, TeamDesign, TeamSpec};

@@ -1,8 +1,9 @@
-//! Closed-loop simulation of a team under the three methods of Section 4.5:
-//! centralized MPC (P_C every step), decentralized MPC (Algorithm 4.1) and decoupled MPC
-//! (each subsystem alone, with its share of every coupled constraint).
+//! Closed-loop simulation of a team under the two methods Section 4.5 compares with
+//! Algorithm 4.1: centralized MPC (P_C every step) and decoupled MPC (each subsystem
+//! alone, with its share of every coupled constraint). Decentralized MPC itself is the
+//! protocol, run by the runtime's machines (`dmpc_runtime::closed_loop::simulate_team`
+//! runs all three).
 
-use super::algorithm::Dmpc;
 use super::team::{SubsystemSpec, TeamDesign, TeamSpec};
 use crate::controller::{ControllerOptions, RobustMpc};
 use crate::design::{DesignSpec, RobustDesign};
@@ -13,7 +14,6 @@ use crate::tightening::{OutputConstraints, SocConstraint};
 use nalgebra::DVector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use std::sync::Arc;
 
 /// How the team is controlled.
@@ -145,7 +145,6 @@ pub fn decoupled_design(spec: &TeamSpec, p: usize) -> Result<RobustDesign> {
 
 enum Controllers {
     Centralized(Box<RobustMpc>),
-    Decentralized(Box<Dmpc>),
     Decoupled(Vec<RobustMpc>),
 }
 
@@ -184,17 +183,22 @@ pub fn referee(spec: &TeamSpec, xs: &[DVector<f64>], us: &[DVector<f64>]) -> Ver
     Verdict { margin, violated }
 }
 
-/// Runs `steps` steps of `method` from `x0` (one state per subsystem) on the true plant,
-/// each subsystem's disturbance drawn from its own sampler in subsystem order (so every
-/// method sees the same sequence for the same seed).
-pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Result<TeamRun> {
+/// Runs `steps` steps of centralized or decoupled MPC (`config.method`) from `x0` (one
+/// state per subsystem) on the true plant, each subsystem's disturbance drawn from its
+/// own sampler in subsystem order (so every method, Algorithm 4.1's in the runtime
+/// included, sees the same sequence for the same seed).
+pub fn simulate_comparison(
+    team: &TeamDesign,
+    config: &TeamSimConfig,
+    seed: u64,
+) -> Result<TeamRun> {
     let TeamSimConfig {
         method,
         ref x0,
         steps,
         mode,
         settings,
-        ref reorder,
+        reorder: _,
     } = *config;
     let spec = &team.spec;
     let np = team.num_subsystems();
@@ -222,7 +226,9 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
             options,
         )?)),
         Method::Decentralized => {
-            Controllers::Decentralized(Box::new(Dmpc::start(team.clone(), x0, settings)?))
+            return Err(MpcError::InvalidInput(InputError::NotTheProtocol {
+                what: "decentralized MPC (Algorithm 4.1)",
+            }))
         }
         Method::Decoupled => Controllers::Decoupled(
             (0..np)
@@ -249,14 +255,6 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
         true_violations: 0,
         centralized_solves_after_start: 0,
     };
-    // a reorder takes effect between steps (Remark 4.3); step 0 is the initial
-    // centralized solve, which has no order to change
-    if reorder.iter().any(|(at, _)| *at == 0) {
-        return Err(MpcError::InvalidInput(InputError::ReorderAtStart));
-    }
-    for (_, order) in reorder {
-        crate::dmpc::check_order(order, np)?;
-    }
     for k in 0..steps {
         let started = std::time::Instant::now();
         let (us, times): (Option<Vec<DVector<f64>>>, Vec<f64>) = match &mut ctl {
@@ -275,23 +273,6 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
                     }),
                     vec![t; np],
                 )
-            }
-            Controllers::Decentralized(d) => {
-                if let Some((_, order)) = reorder.iter().find(|(at, _)| *at == k) {
-                    d.set_order(order, settings)?;
-                }
-                if k == 0 {
-                    (Some(d.controls()), vec![f64::NAN; np])
-                } else {
-                    let r = d.step(&xs)?;
-                    run.fallbacks += r.subsystems.iter().filter(|s| s.fallback).count();
-                    let t = r
-                        .subsystems
-                        .iter()
-                        .map(|s| s.solve_time.as_secs_f64() * 1e6)
-                        .collect();
-                    (r.feasible().then_some(r.controls), t)
-                }
             }
             Controllers::Decoupled(cs) => {
                 let mut us = Vec::with_capacity(np);
@@ -332,29 +313,4 @@ pub fn simulate_team(team: &TeamDesign, config: &TeamSimConfig, seed: u64) -> Re
         run.max_coupled = f64::NAN;
     }
     Ok(run)
-}
-
-/// `runs` independent runs in parallel (run `i` uses the generator seeded by [`crate::simulate::run_seed`]`(seed, i)`).
-pub fn monte_carlo_team(
-    team: &TeamDesign,
-    config: &TeamSimConfig,
-    runs: usize,
-    seed: u64,
-) -> Result<Vec<TeamRun>> {
-    if runs == 0 {
-        return Err(MpcError::Design(
-            "Monte Carlo needs at least one run".into(),
-        ));
-    }
-    (0..runs)
-        .into_par_iter()
-        .map(|i| {
-            simulate_team(
-                team,
-                config,
-                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                    .wrapping_add(i as u64),
-            )
-        })
-        .collect()
 }

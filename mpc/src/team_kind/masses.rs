@@ -64,7 +64,26 @@ impl MassTeam {
         delays: Option<Delays>,
         settings: SolverSettings,
     ) -> Result<Self> {
-        let design = TeamDesign::new(spec, order)?;
+        Self::from_design(TeamDesign::new(spec, order)?, reorder, delays, settings)
+    }
+
+    /// The kind of a team already designed. A reorder takes effect between steps
+    /// (Remark 4.3): one at step 0, where the initial centralized solve has no order,
+    /// or one that is not a permutation of the subsystems is refused.
+    pub fn from_design(
+        design: TeamDesign,
+        reorder: Vec<(usize, Vec<usize>)>,
+        delays: Option<Delays>,
+        settings: SolverSettings,
+    ) -> Result<Self> {
+        if reorder.iter().any(|(at, _)| *at == 0) {
+            return Err(crate::MpcError::InvalidInput(
+                crate::error::InputError::ReorderAtStart,
+            ));
+        }
+        for (_, order) in &reorder {
+            crate::dmpc::check_order(order, design.num_subsystems())?;
+        }
         let exchange = design.exchange()?;
         Ok(Self {
             problems: fresh_problems(design.num_subsystems()),
@@ -434,6 +453,15 @@ impl TrueMasses {
                 np,
                 x0.len().min(continuous.len()),
             ));
+        }
+        for (p, (x, s)) in x0.iter().zip(&spec.subsystems).enumerate() {
+            if x.len() != s.system.nx() {
+                return Err(crate::error::dim_err(
+                    format!("initial state of subsystem {p}"),
+                    s.system.nx(),
+                    x.len(),
+                ));
+            }
         }
         let samplers = spec
             .subsystems

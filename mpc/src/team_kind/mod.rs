@@ -18,13 +18,10 @@
 //! subproblems, Sections 4.6–4.7). Adding a kind means implementing these three traits;
 //! the processes do not change.
 
-pub mod in_process;
 pub mod masses;
 pub mod rover_team;
 pub mod uav;
 pub mod uav_delayed;
-
-pub use in_process::{run_in_process, run_without_coordinator, KindRun};
 
 use crate::error::Result;
 use nalgebra::DVector;
@@ -437,6 +434,10 @@ pub struct TrueSummary {
     pub goal_tolerance: Option<f64>,
     /// UAV teams: the final states.
     pub final_states: Option<Vec<Vec<f64>>>,
+    /// UAV teams: where the smallest separation at the samples occurred, `(step, [p, q])`
+    /// (`None` when no two UAVs flew together).
+    #[serde(default)]
+    pub closest: Option<(usize, [usize; 2])>,
 }
 
 /// The plant's side of a team kind (module docs).

@@ -23,7 +23,7 @@ use crate::error::Result;
 use crate::milp::MilpSettings;
 use crate::rovers::{drive, RoverLimits, TeamSteering, Unicycle};
 use crate::sets::{ConvexSet, SampleMode};
-use crate::uav_team::{GoalChange, UavTeamDesign, UavTeamRun};
+use crate::uav_team::{GoalChange, UavTeamDesign};
 use nalgebra::DVector;
 
 /// The largest integration step of a rover's path (s): the paths are integrated by the
@@ -138,22 +138,5 @@ impl RoverTeam {
         mode: SampleMode,
     ) -> Result<TrueRovers> {
         TrueDelayed::with_motion(design, goal_changes, mode, self.motion.clone())
-    }
-
-    /// One run of Algorithm 6.2 in one process (lockstep), summarized like the UAV teams.
-    #[allow(clippy::too_many_arguments)]
-    pub fn simulate(
-        &self,
-        d: &UavTeamDesign,
-        max_steps: usize,
-        mode: SampleMode,
-        seed: u64,
-        first: MilpSettings,
-        settings: MilpSettings,
-        goal_changes: &[GoalChange],
-    ) -> Result<UavTeamRun> {
-        let mut kind = self.planners(d.clone(), goal_changes.to_vec(), first, settings);
-        let mut world = self.plant(d.clone(), goal_changes.to_vec(), mode)?;
-        super::uav_delayed::simulate_delayed(d, &mut kind, &mut world, max_steps, seed)
     }
 }

@@ -558,8 +558,7 @@ impl TrueTeam for TrueUavs {
             min_sample_separation: Some(sep.at_sample),
             min_continuous_separation: Some(sep.continuous),
         };
-        self.totals
-            .add(sep.at_sample, sep.continuous, sep.violations, limits);
+        self.totals.add(k, &sep, limits);
         Ok(out)
     }
 
@@ -581,6 +580,7 @@ pub(crate) struct UavTotals {
     min_continuous: f64,
     separation_violations: usize,
     limit_violations: usize,
+    closest: Option<(usize, [usize; 2])>,
 }
 
 impl Default for UavTotals {
@@ -590,22 +590,20 @@ impl Default for UavTotals {
             min_continuous: f64::INFINITY,
             separation_violations: 0,
             limit_violations: 0,
+            closest: None,
         }
     }
 }
 
 impl UavTotals {
-    /// Adds one refereed step.
-    pub(crate) fn add(
-        &mut self,
-        at_sample: f64,
-        continuous: f64,
-        separations: usize,
-        limits: usize,
-    ) {
-        self.min_sample = self.min_sample.min(at_sample);
-        self.min_continuous = self.min_continuous.min(continuous);
-        self.separation_violations += separations;
+    /// Adds the check of step `k`.
+    pub(crate) fn add(&mut self, k: usize, check: &SeparationCheck, limits: usize) {
+        if check.at_sample < self.min_sample {
+            self.min_sample = check.at_sample;
+            self.closest = check.closest.map(|pair| (k, pair));
+        }
+        self.min_continuous = self.min_continuous.min(check.continuous);
+        self.separation_violations += check.violations;
         self.limit_violations += limits;
     }
 
@@ -629,6 +627,7 @@ impl UavTotals {
             goals: Some(design.spec.goals.clone()),
             goal_tolerance: Some(design.spec.goal_tolerance),
             final_states: Some(states.iter().map(|x| x.as_slice().to_vec()).collect()),
+            closest: self.closest,
         }
     }
 }

@@ -434,7 +434,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
                 self.motion.observe(start).as_slice().to_vec()
             })
             .collect();
-        self.totals.add(at_common, continuous, violations, limits);
+        self.totals.add(k, &check, limits);
         Ok(Refereed {
             margin: if continuous.is_finite() {
                 self.design.spec.separation - continuous
@@ -465,58 +465,4 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             Some(self.left_outside_goal),
         )
     }
-}
-
-/// The team with delays in one process (Algorithm 4.2 over [`super::run_in_process`]),
-/// summarized like [`crate::uav_team::simulate_uav_team`] (no per-solve times).
-#[allow(clippy::too_many_arguments)]
-pub fn simulate_delayed_uav_team(
-    d: &UavTeamDesign,
-    max_steps: usize,
-    mode: SampleMode,
-    seed: u64,
-    first: crate::milp::MilpSettings,
-    settings: crate::milp::MilpSettings,
-    goal_changes: &[GoalChange],
-) -> Result<crate::uav_team::UavTeamRun> {
-    let mut kind = super::uav::UavTeam::new(d.clone(), goal_changes.to_vec(), first, settings);
-    let mut world = TrueDelayedUavs::new(d.clone(), goal_changes.to_vec(), mode)?;
-    simulate_delayed(d, &mut kind, &mut world, max_steps, seed)
-}
-
-/// Algorithm 4.2 over [`super::run_in_process`] for the planners `kind` and the true
-/// vehicles `world` of the design `d`, summarized like
-/// [`crate::uav_team::simulate_uav_team`] (no per-solve times).
-pub fn simulate_delayed<M: Motion>(
-    d: &UavTeamDesign,
-    kind: &mut super::uav::UavTeam,
-    world: &mut TrueDelayed<M>,
-    max_steps: usize,
-    seed: u64,
-) -> Result<crate::uav_team::UavTeamRun> {
-    let run = super::run_in_process(kind, world, max_steps, seed)?;
-    let s = world.summary(run.states.len());
-    let mut positions: Vec<Vec<[f64; 2]>> = run
-        .states
-        .iter()
-        .map(|xs| xs.iter().map(|x| [x[0], x[1]]).collect())
-        .collect();
-    positions.push(world.states().iter().map(|x| [x[0], x[1]]).collect());
-    Ok(crate::uav_team::UavTeamRun {
-        positions,
-        goals: s.goals.clone().unwrap_or_else(|| d.spec.goals.clone()),
-        arrived_at: s.arrived_at.unwrap_or_default(),
-        infeasible_at: run.infeasible_at,
-        min_sample_separation: s.min_sample_separation.unwrap_or(f64::INFINITY),
-        min_continuous_separation: s.min_continuous_separation.unwrap_or(f64::INFINITY),
-        separation_violations: s.separation_violations.unwrap_or(0),
-        // the delayed plant judges the common instants, not the samples
-        closest: None,
-        prediction_errors: run.prediction_errors,
-        // step 0's initial plans come first: one entry per step, as simulate_uav_team
-        solve_times: std::iter::once(Vec::new()).chain(run.solve_times).collect(),
-        fallbacks: run.fallbacks,
-        planned_arrival: Vec::new(),
-        true_violations: s.limit_violations.unwrap_or(0) + s.left_outside_goal.unwrap_or(0),
-    })
 }

@@ -1,9 +1,10 @@
-//! A UAV team's closed loop in one process (Sections 4.6–4.7): CMPC or DMPC from the
-//! initial plans until every UAV has arrived.
+//! A UAV team's closed loop under centralized MPC (Section 4.7's comparison): from the
+//! initial plans until every UAV has arrived. Decentralized MPC is the protocol, run by
+//! the runtime's machines (`dmpc_runtime::closed_loop::simulate_uav_team` runs both).
 
 use super::referee::{advance, limits_violated, separation_check};
-use super::solve::{initial_plans, solve_centralized, solve_subproblem};
-use super::{GoalChange, UavMethod, UavTeamDesign};
+use super::solve::{initial_plans, solve_centralized};
+use super::{GoalChange, UavTeamDesign};
 use crate::error::Result;
 use crate::milp::MilpSettings;
 use crate::sets::SampleMode;
@@ -32,8 +33,6 @@ pub struct UavTeamRun {
     pub solve_times: Vec<Vec<f64>>,
     /// Solves that kept their candidate because a limit was reached first.
     pub fallbacks: usize,
-    /// The arrival planned at step 0, per UAV.
-    pub planned_arrival: Vec<usize>,
     /// UAV-steps whose applied force or velocity left the polygon limits.
     pub true_violations: usize,
     /// Where `min_sample_separation` occurred: `(step, [p, q])`, the step indexing
@@ -43,15 +42,14 @@ pub struct UavTeamRun {
     pub prediction_errors: Vec<(usize, usize, Vec<f64>)>,
 }
 
-/// Runs a UAV team from its starts until every UAV has arrived (or `max_steps`): step 0
-/// is a feasible solution of the centralized problem ([`initial_plans`], with `first`
-/// settings; the same initial solution for both methods, as Section 4.7), then `method`
-/// each step. The disturbance force of each UAV
-/// is drawn from its box by `mode`, all UAVs from one seeded stream in index order.
-#[allow(clippy::too_many_arguments)]
-pub fn simulate_uav_team(
+/// Runs a UAV team under centralized MPC from its starts until every UAV has arrived (or
+/// `max_steps`): step 0 is a feasible solution of the centralized problem
+/// ([`initial_plans`], with `first` settings; the same initial solution as Algorithm
+/// 4.1's, as Section 4.7), then the centralized problem each step. The disturbance force
+/// of each UAV is drawn from its box by `mode`, all UAVs from one seeded stream in index
+/// order.
+pub fn simulate_uav_centralized(
     d: &UavTeamDesign,
-    method: UavMethod,
     max_steps: usize,
     mode: SampleMode,
     seed: u64,
@@ -77,10 +75,10 @@ pub fn simulate_uav_team(
         prediction_errors: Vec::new(),
         solve_times: Vec::new(),
         fallbacks: 0,
-        planned_arrival: Vec::new(),
         true_violations: 0,
     };
     let mut plans: Vec<Option<VhPlan>> = vec![None; np];
+    // a UAV whose goal moved has no candidate for the step
     let mut no_candidate = vec![false; np];
     let mut prev_x = xs.clone();
     for k in 0..max_steps {
@@ -94,86 +92,45 @@ pub fn simulate_uav_team(
             break;
         }
         let mut times = Vec::new();
-        let centralized = k == 0 || method == UavMethod::Centralized;
-        if centralized {
-            let prev: Option<Vec<VhPlan>> = if k == 0
-                || active
-                    .iter()
-                    .any(|&p| plans[p].is_none() || no_candidate[p])
-            {
-                None
-            } else {
-                Some(
-                    plans
-                        .iter()
-                        .map(|p| p.clone().unwrap_or_else(empty_plan))
-                        .collect(),
-                )
-            };
-            let s = if k == 0 {
-                initial_plans(&design, &active, &xs, &first)
-            } else {
-                solve_centralized(
-                    &design,
-                    &active,
-                    &xs,
-                    prev.as_deref().map(|p| (p, prev_x.as_slice())),
-                    &settings,
-                )
-            };
-            match s {
-                Ok(s) => {
-                    times.push(s.solve_time);
-                    run.fallbacks += usize::from(s.fallback);
-                    for (&p, plan) in active.iter().zip(s.plans) {
-                        plans[p] = Some(plan);
-                    }
-                }
-                Err(_) => {
-                    run.infeasible_at = Some((k, active[0]));
-                    break;
-                }
-            }
-            if k == 0 {
-                run.planned_arrival = (0..np)
-                    .map(|p| plans[p].as_ref().map_or(0, |pl| pl.arrival + 1))
-                    .collect();
-            }
+        let prev: Option<Vec<VhPlan>> = if k == 0
+            || active
+                .iter()
+                .any(|&p| plans[p].is_none() || no_candidate[p])
+        {
+            None
         } else {
-            let mut new: Vec<Option<VhPlan>> = vec![None; np];
-            for (pos, &p) in active.iter().enumerate() {
-                let before: Vec<(usize, &VhPlan)> = active[..pos]
+            Some(
+                plans
                     .iter()
-                    .filter_map(|&q| new[q].as_ref().map(|pl| (q, pl)))
-                    .collect();
-                let after: Vec<(usize, &VhPlan)> = active[pos + 1..]
-                    .iter()
-                    .filter_map(|&q| plans[q].as_ref().map(|pl| (q, pl)))
-                    .collect();
-                let prev = plans[p]
-                    .as_ref()
-                    .filter(|_| !no_candidate[p])
-                    .map(|pl| (pl, &prev_x[p]));
-                match solve_subproblem(&design, p, &xs[p], &before, &after, prev, &settings) {
-                    Ok(s) => {
-                        times.push(s.solve_time);
-                        run.fallbacks += usize::from(s.fallback);
-                        new[p] = s.plans.into_iter().next();
-                    }
-                    Err(_) => {
-                        run.infeasible_at = Some((k, p));
-                        break;
-                    }
+                    .map(|p| p.clone().unwrap_or_else(empty_plan))
+                    .collect(),
+            )
+        };
+        let s = if k == 0 {
+            initial_plans(&design, &active, &xs, &first)
+        } else {
+            solve_centralized(
+                &design,
+                &active,
+                &xs,
+                prev.as_deref().map(|p| (p, prev_x.as_slice())),
+                &settings,
+            )
+        };
+        match s {
+            Ok(s) => {
+                times.push(s.solve_time);
+                run.fallbacks += usize::from(s.fallback);
+                for (&p, plan) in active.iter().zip(s.plans) {
+                    plans[p] = Some(plan);
                 }
             }
-            if run.infeasible_at.is_some() {
+            Err(_) => {
+                run.infeasible_at = Some((k, active[0]));
                 break;
             }
-            for p in &active {
-                plans[*p] = new[*p].take();
-            }
-            no_candidate.fill(false);
         }
+        no_candidate.fill(false);
         run.solve_times.push(times);
         // apply, with the disturbance force held over the step (one draw per UAV, in
         // index order, flying or not)

@@ -529,13 +529,14 @@ impl<K: TeamKind> Agent<K> {
                 .find(|m| m.step + 1 == k)
                 .map(|m| self.kind.estimate(p, &m.z, &m.u_in_force)),
         };
-        let prediction_error = match before {
+        let residual = match before {
             Some(xp) if !meas.irregular => self
                 .kind
                 .predict(p, &xp, &meas.u_in_force)
-                .map_or(f64::NAN, |pred| (&estimate - pred).amax()),
-            _ => f64::NAN,
+                .map(|pred| &estimate - pred),
+            _ => None,
         };
+        let prediction_error = residual.as_ref().map_or(f64::NAN, |e| e.amax());
         let previous = (!changes.moved.contains(&p)).then_some(&named_own);
         let solved = self
             .planner
@@ -596,6 +597,7 @@ impl<K: TeamKind> Agent<K> {
             fallback: solved.fallback,
             detail: solved.detail.clone(),
             prediction_error,
+            prediction_residual: residual.map_or_else(Vec::new, |e| e.as_slice().to_vec()),
         }));
         self.out.record(Record::Turn(Box::new(Turn {
             step: k,

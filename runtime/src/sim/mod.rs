@@ -16,6 +16,9 @@
 //! machine): what arrives meanwhile waits for it, as does a paused one's.
 
 pub mod chaos;
+pub mod lockstep;
+
+pub use lockstep::{lockstep, lockstep_settings, lockstep_with, KindRun};
 
 use crate::events::{Event, PlantDone};
 use crate::machine::{
@@ -171,6 +174,20 @@ pub struct Outcome {
     /// controls applied over it.
     pub states: Vec<Vec<Vec<f64>>>,
     pub controls: Vec<Vec<Vec<f64>>>,
+    /// `[step]`: the referee's margin of each refereed step.
+    pub margins: Vec<f64>,
+    /// Refereed steps with a true constraint violated.
+    pub violations: usize,
+    /// Solves that kept their candidate, plus continuations flown without the
+    /// coordinator (each one replaces a fresh optimum).
+    pub fallbacks: usize,
+    /// `(step, subsystem, solve time s)` of every subproblem solved, in the order solved.
+    pub solves: Vec<(u64, usize, f64)>,
+    /// `(step, subsystem)` of the first subproblem with no feasible plan.
+    pub infeasible_at: Option<(u64, usize)>,
+    /// Algorithm 4.2's prediction errors `(step, subsystem, x̂(k) − A x̂(k−1) − B u(k−1))`
+    /// of the agents' estimates, in the order solved.
+    pub prediction_errors: Vec<(u64, usize, Vec<f64>)>,
     /// With [`SimConfig::trace`]: every event, as (virtual time s, process, event).
     #[serde(skip)]
     pub trace: Vec<(f64, Who, Event)>,
@@ -273,6 +290,8 @@ pub struct Sim<'a, K: TeamKind, T: TrueTeam> {
     /// When the plant first published each step's measurements.
     step_seen: Vec<Option<Nanos>>,
     outcome: Outcome,
+    /// The first failure, typed ([`Outcome::failures`] has them all, as text).
+    first_failure: Option<crate::Failure>,
     _world: std::marker::PhantomData<T>,
 }
 
@@ -318,13 +337,24 @@ pub fn simulate<K: TeamKind, T: TrueTeam>(
     cfg: &SimConfig,
     schedule: &Schedule,
 ) -> Outcome {
+    simulate_typed(kind, world, run, cfg, schedule).0
+}
+
+/// [`simulate`], and the first failure as the process that stopped with it said.
+fn simulate_typed<K: TeamKind, T: TrueTeam>(
+    kind: &K,
+    world: &T,
+    run: &RunSettings,
+    cfg: &SimConfig,
+    schedule: &Schedule,
+) -> (Outcome, Option<crate::Failure>) {
     let mut sim = Sim::<K, T>::new(kind, run, cfg, schedule);
     if let Err(e) = sim.start(world) {
-        sim.outcome.failures.push((Who::Plant, e));
-        return sim.outcome;
+        sim.fail(Who::Plant, e);
+    } else {
+        sim.drive();
     }
-    sim.drive();
-    sim.outcome
+    (sim.outcome, sim.first_failure)
 }
 
 impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
@@ -381,10 +411,22 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 polls_by: vec![0; np + 2],
                 states: Vec::new(),
                 controls: Vec::new(),
+                margins: Vec::new(),
+                violations: 0,
+                fallbacks: 0,
+                solves: Vec::new(),
+                infeasible_at: None,
+                prediction_errors: Vec::new(),
                 trace: Vec::new(),
             },
+            first_failure: None,
             _world: std::marker::PhantomData,
         }
+    }
+
+    fn fail(&mut self, who: Who, f: crate::Failure) {
+        self.outcome.failures.push((who, f.to_string()));
+        self.first_failure.get_or_insert(f);
     }
 
     fn np(&self) -> usize {
@@ -424,9 +466,9 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     }
 
     /// Starts every process (the launcher: plant, coordinator, agents).
-    fn start(&mut self, world: &T) -> Result<(), String> {
+    fn start(&mut self, world: &T) -> crate::Result<()> {
         let me = self.pid();
-        let plant = Plant::new(world.clone(), &self.run, me)?;
+        let plant = Plant::new(world.clone(), &self.run, me).map_err(crate::Failure::Argument)?;
         self.slots[0].peer = me;
         self.slots[0].machine = Some(Box::new(plant));
         self.spawn(1)?;
@@ -440,10 +482,14 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     }
 
     /// Starts a coordinator or an agent in slot `s` (a first start, or a restart).
-    fn spawn(&mut self, s: usize) -> Result<(), String> {
+    fn spawn(&mut self, s: usize) -> crate::Result<()> {
         let me = self.pid();
         let machine: Box<dyn Machine + 'a> = match self.slots[s].who {
-            Who::Plant => return Err("the plant cannot be restarted".into()),
+            Who::Plant => {
+                return Err(crate::Failure::Argument(
+                    "the plant cannot be restarted".into(),
+                ))
+            }
             Who::Coordinator => {
                 let launched = Launched {
                     plant: Some(self.slots[0].peer),
@@ -464,10 +510,14 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                     self.slots[s].sent_flushed.clone(),
                     self.slots[1].plans_flushed[p].clone(),
                 );
-                Box::new(
-                    Agent::new(self.kind.clone(), p, &self.run, me, coordinator, earlier)
-                        .map_err(|e| e.to_string())?,
-                )
+                Box::new(Agent::new(
+                    self.kind.clone(),
+                    p,
+                    &self.run,
+                    me,
+                    coordinator,
+                    earlier,
+                )?)
             }
         };
         let restarted = self.slots[s].peer.pid != 0;
@@ -721,7 +771,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 Due::Fault(f) => self.fault(f),
                 Due::Restart(s) => {
                     if let Err(e) = self.spawn(s) {
-                        self.outcome.failures.push((self.slots[s].who, e));
+                        self.fail(self.slots[s].who, e);
                     }
                 }
                 Due::Resume(s) => self.wake(s, t),
@@ -886,8 +936,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             }
             Output::Stop(failure) => {
                 if let Some(f) = failure {
-                    let who = self.slots[s].who;
-                    self.outcome.failures.push((who, f.to_string()));
+                    self.fail(self.slots[s].who, f);
                 }
             }
         }
@@ -910,11 +959,27 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 }
             }
             Event::Refereed(r) => {
+                o.margins.push(r.margin);
+                o.violations += usize::from(r.violated);
                 o.states.push(r.states);
                 o.controls.push(r.controls);
             }
+            Event::Planned(pl) => {
+                o.solves.push((pl.step, pl.subsystem, pl.solve_us / 1e6));
+                o.fallbacks += usize::from(pl.fallback);
+                if pl.status == dmpc_protocol::STATUS_INFEASIBLE && o.infeasible_at.is_none() {
+                    o.infeasible_at = Some((pl.step, pl.subsystem));
+                }
+                if !pl.prediction_residual.is_empty() {
+                    o.prediction_errors
+                        .push((pl.step, pl.subsystem, pl.prediction_residual));
+                }
+            }
             Event::Hop(h) if h.stand_in => o.stand_ins += 1,
-            Event::Continued { .. } => o.continuations += 1,
+            Event::Continued { none, .. } => {
+                o.continuations += 1;
+                o.fallbacks += usize::from(!none);
+            }
             Event::Skip { .. } => o.skips += 1,
             Event::Rejoined { .. } => o.rejoins += 1,
             Event::Resumed { .. } => o.resumes += 1,

@@ -4,12 +4,12 @@
 
 use crate::common;
 
+use dmpc_runtime::sim::{lockstep, simulate, Action, Fault, Schedule, SimConfig};
 use mpc::error::TimingError;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
 use mpc::team_kind::uav::UavTeam;
 use mpc::team_kind::uav_delayed::TrueDelayedUavs;
-use mpc::team_kind::{run_in_process, TrueTeam};
 use mpc::uav_team::{UavTeamDesign, UavTiming};
 use mpc::MpcError;
 use nalgebra::DVector;
@@ -50,10 +50,10 @@ fn delayed_teams_arrive_keeping_every_true_constraint() {
         let timing = slots(count, 0.22, 0.2, noise);
         let design = UavTeamDesign::with_timing(&spec, &timing).unwrap();
         let (first, online) = settings();
-        let mut kind = UavTeam::new(design.clone(), Vec::new(), first, online);
-        let mut world = TrueDelayedUavs::new(design, Vec::new(), mode).unwrap();
-        let run = run_in_process(&mut kind, &mut world, 60, seed).unwrap();
-        let s = world.summary(run.states.len());
+        let kind = UavTeam::new(design.clone(), Vec::new(), first, online);
+        let world = TrueDelayedUavs::new(design, Vec::new(), mode).unwrap();
+        let run = lockstep(&kind, &world, 60, seed).unwrap();
+        let s = run.summary.clone().unwrap();
         assert_eq!(run.infeasible_at, None, "{count} UAVs, seed {seed}");
         assert_eq!(run.violations, 0, "{count} UAVs, seed {seed}: {s:?}");
         assert_eq!(s.left_outside_goal, Some(0), "{s:?}");
@@ -100,10 +100,11 @@ fn position_errors_at_the_common_instants_by_hand() {
 
 /// Theorem 4.1 with delays: from the initial plans on, every UAV's candidate (2.52) is a
 /// feasible point of its subproblem at every step (the coordinator's stand-in), so a
-/// team that never solves again still flies, against extreme disturbances and noise.
+/// team that never solves again in time still flies, against extreme disturbances and
+/// noise: every agent is late past its deadline at every step, the coordinator stands
+/// in for each of them, and the referee finds no violation.
 #[test]
 fn candidates_stay_feasible_at_every_step() {
-    use mpc::team_kind::{Held, Others, TeamKind};
     let spec = mpc::uav_team::UavTeamSpec {
         horizon: 30,
         ..common::uav_spec(4, 3, 0.75)
@@ -111,72 +112,29 @@ fn candidates_stay_feasible_at_every_step() {
     let timing = slots(4, 0.22, 0.2, [0.01, 0.01, 0.005, 0.005]);
     let design = UavTeamDesign::with_timing(&spec, &timing).unwrap();
     let (first, online) = settings();
-    let mut kind = UavTeam::new(design.clone(), Vec::new(), first, online);
-    let mut world = TrueDelayedUavs::new(design, Vec::new(), SampleMode::Vertices).unwrap();
-    use rand::SeedableRng;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    let np = 4;
-    let mut held: Vec<Option<Held<mpc::variable_horizon::VhPlan>>> = vec![None; np];
-    let mut commands: Vec<Option<(DVector<f64>, bool)>> = vec![None; np];
-    let mut stand_ins = 0;
-    for k in 0..40 {
-        if k > 0 {
-            for (p, c) in commands.iter().enumerate() {
-                let (u, leaves) = c.as_ref().map_or((None, false), |(u, l)| (Some(u), *l));
-                world.settle(k - 1, p, u, 0.0, leaves).unwrap();
-            }
-            let r = world.referee(k - 1).unwrap();
-            assert!(!r.violated, "step {}: {r:?}", k - 1);
-        }
-        if world.begin_step(k, &mut rng).unwrap().is_empty() {
-            break;
-        }
-        let est: Vec<DVector<f64>> = (0..np)
-            .map(|p| {
-                let s = world.measure(k, p).unwrap();
-                kind.estimate(p, &s.z, &s.u_in_force)
+    let kind = UavTeam::new(design.clone(), Vec::new(), first, online);
+    let world = TrueDelayedUavs::new(design, Vec::new(), SampleMode::Vertices).unwrap();
+    let run = dmpc_runtime::sim::lockstep_settings(40, 11);
+    let schedule = Schedule {
+        seed: 11,
+        faults: (0..4)
+            .map(|p| Fault {
+                step: 1,
+                after_ms: 0.0,
+                action: Action::Late {
+                    subsystem: p,
+                    steps: 40,
+                    factor: 2.0,
+                },
             })
-            .collect();
-        let order = kind.schedule(k, None).unwrap();
-        if k == 0 {
-            for (p, plan) in kind.initial_plans(&order, &est).unwrap().plans {
-                kind.adopted(k, p, &plan);
-                held[p] = Some(Held {
-                    plan,
-                    from: est[p].clone(),
-                });
-            }
-        } else {
-            for (position, &p) in order.iter().enumerate() {
-                let plans: Vec<Option<&mpc::variable_horizon::VhPlan>> = (0..np)
-                    .map(|q| held[q].as_ref().filter(|_| q != p).map(|h| &h.plan))
-                    .collect();
-                let others = Others {
-                    order: &order,
-                    position,
-                    plans: &plans,
-                };
-                let plan = kind
-                    .stand_in(p, &est[p], &others, held[p].as_ref())
-                    .unwrap()
-                    .unwrap_or_else(|| panic!("step {k}: UAV {p}'s candidate is infeasible"));
-                stand_ins += 1;
-                kind.adopted(k, p, &plan);
-                held[p] = Some(Held {
-                    plan,
-                    from: est[p].clone(),
-                });
-            }
-        }
-        for (p, c) in commands.iter_mut().enumerate() {
-            *c = held[p]
-                .as_ref()
-                .filter(|_| order.contains(&p))
-                .map(|h| (h.plan.u[0].clone(), kind.leaves(&h.plan)));
-        }
-    }
-    let s = world.summary(40);
-    assert!(stand_ins > 40, "{stand_ins}");
+            .collect(),
+    };
+    let o = simulate(&kind, &world, &run, &SimConfig::default(), &schedule);
+    assert!(o.completed(), "{:?} {:?}", o.failures, o.hung);
+    let done = o.plant.unwrap();
+    assert_eq!(done.violations, 0);
+    assert!(o.stand_ins > 40, "{}", o.stand_ins);
+    let s = done.summary;
     assert!(s.arrived_at.unwrap().iter().all(Option::is_some));
     assert_eq!(s.left_outside_goal, Some(0));
 }

@@ -6,9 +6,10 @@
 
 use crate::common;
 
+use dmpc_runtime::closed_loop::simulate_uav_team;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
-use mpc::uav_team::{simulate_uav_team, GoalChange, UavMethod, UavTeamDesign};
+use mpc::uav_team::{GoalChange, UavMethod, UavTeamDesign};
 
 fn team(count: usize, seed: u64) -> UavTeamDesign {
     common::uav_team(count, seed, 0.75)

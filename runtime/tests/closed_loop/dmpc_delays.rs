@@ -4,7 +4,8 @@
 //! for, every subproblem stays feasible and the true constraints hold; ignoring them (the
 //! raw delayed measurement as the current state) gives larger prediction errors.
 
-use mpc::dmpc::delays::{simulate_delayed_team, ContinuousSubsystem, DelayedTeam, TeamTiming};
+use dmpc_runtime::closed_loop::simulate_delayed_team;
+use mpc::dmpc::delays::{ContinuousSubsystem, DelayedTeam, TeamTiming};
 use mpc::dmpc::{point_masses, MassesParams};
 use mpc::error::TimingError;
 use mpc::sets::{ConvexSet, SampleMode};

@@ -3,9 +3,10 @@
 //! UAV polygons' `cos(π/2) = 6e-17` did that on every subproblem, and the agents' logs
 //! were flooded with `HiGHS emitted a warning: Highs_passMip`.
 
+use dmpc_runtime::closed_loop::simulate_uav_team;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
-use mpc::uav_team::{simulate_uav_team, UavMethod};
+use mpc::uav_team::UavMethod;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
