@@ -430,6 +430,7 @@ pub fn drive(
                     }
                     Output::Record(r) => rec.record(&r),
                     Output::Flush => rec.flush(),
+                    Output::Keep(m) => rec.keep(&m),
                     Output::Watch(p) => {
                         if !watched.contains(&p) {
                             watched.push(p);

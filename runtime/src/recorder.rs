@@ -17,8 +17,14 @@
 //! sent, and its own named plan only when that is not the one it sent before (a
 //! stand-in, an initial plan). That keeps a recording O(P) per step, not O(P²).
 //!
+//! The plan an agent sent last is also kept at once, in a memory-mapped file beside
+//! its recording ([`kept`]): a restarted agent continues from it, and keeping it costs
+//! a copy, not the `write` a flush per turn cost (8.8 % of a six-mass step, measured).
+//!
 //! `dmpc replay` ([`crate::replay`]) reads an agent's stream, rebuilds each subproblem
 //! from it and solves it again.
+
+pub mod kept;
 
 use crate::convert::PlanMeta;
 use dmpc_protocol::PlanHeader;
@@ -208,6 +214,9 @@ pub const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_millis(10
 /// effort, like the event log: a failed write does not stop a run (it is counted).
 pub struct Recorder {
     file: Option<std::fs::File>,
+    /// The recording's path, and the plan kept beside it (made at the first keep).
+    recording: PathBuf,
+    kept: Option<kept::Kept>,
     buf: Vec<u8>,
     last_write: std::time::Instant,
     /// Frames that could not be written.
@@ -236,6 +245,8 @@ impl Recorder {
             .map_err(|e| format!("cannot open {}: {e}", p.display()))?;
         let mut r = Self {
             file: Some(file),
+            recording: p,
+            kept: None,
             buf: Vec::with_capacity(FLUSH_BYTES + 16 * 1024),
             last_write: std::time::Instant::now(),
             failed: 0,
@@ -252,6 +263,8 @@ impl Recorder {
     pub fn off() -> Self {
         Self {
             file: None,
+            recording: PathBuf::new(),
+            kept: None,
             buf: Vec::new(),
             last_write: std::time::Instant::now(),
             failed: 0,
@@ -276,6 +289,27 @@ impl Recorder {
             }
         }
         if self.buf.len() >= FLUSH_BYTES || self.last_write.elapsed() >= FLUSH_EVERY {
+            self.flush();
+        }
+    }
+
+    /// Keeps `m`, the plan this agent just sent, where a restart finds it at once
+    /// ([`kept`]); where that cannot be, the recording (which holds it) is flushed.
+    pub fn keep(&mut self, m: &PlanMsg) {
+        if self.file.is_none() {
+            return;
+        }
+        let done = match &mut self.kept {
+            Some(k) => k.keep(m).is_ok(),
+            None => match kept::Kept::create(&self.recording, m) {
+                Ok(k) => {
+                    self.kept = Some(k);
+                    true
+                }
+                Err(_) => false,
+            },
+        };
+        if !done {
             self.flush();
         }
     }
@@ -329,18 +363,21 @@ pub fn read(path: &Path) -> Result<Vec<Record>, String> {
 }
 
 /// The newest plan an agent's recording says it sent (a turn's or a continuation's),
-/// with its step: what a restarted agent continues from when no coordinator runs to
-/// replay its standing plan. `None` without a recording or a plan in it.
+/// with its step, or the newer one kept beside it ([`kept`]): what a restarted agent
+/// continues from when no coordinator runs to replay its standing plan. `None` without
+/// a recording or a plan in it.
 pub fn last_sent(path: &Path) -> Option<PlanMsg> {
-    read(path)
-        .ok()?
-        .into_iter()
-        .filter_map(|r| match r {
-            Record::Turn(t) if t.command.is_some() => Some(t.sent),
-            Record::Continued(c) => c.sent,
-            _ => None,
-        })
-        .max_by_key(|m| m.step)
+    let recorded = read(path).ok().and_then(|records| {
+        records
+            .into_iter()
+            .filter_map(|r| match r {
+                Record::Turn(t) if t.command.is_some() => Some(t.sent),
+                Record::Continued(c) => c.sent,
+                _ => None,
+            })
+            .max_by_key(|m| m.step)
+    });
+    newest(kept::read_kept(path), recorded)
 }
 
 /// The newest plan subsystem p's recordings hold besides its own: the coordinator's
@@ -374,6 +411,8 @@ pub fn write(path: &Path, records: &[Record]) -> Result<(), String> {
             std::fs::File::create(path)
                 .map_err(|e| format!("cannot create {}: {e}", path.display()))?,
         ),
+        recording: path.to_path_buf(),
+        kept: None,
         buf: Vec::new(),
         last_write: std::time::Instant::now(),
         failed: 0,

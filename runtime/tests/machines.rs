@@ -482,13 +482,16 @@ fn without_a_coordinator_an_agent_flies_its_continuation_from_the_initial_plan()
                 .position(|m| matches!(m, Msg::Command(c) if c.step == 1 && c.subsystem == 1));
             // the plan before the command: when the plant moves on, every plan is out
             assert!(plan_at.unwrap() < command_at.unwrap());
-            // recorded and on disk before it is sent
-            let flush = out.iter().position(|o| matches!(o, Output::Flush)).unwrap();
+            // kept, where a restart finds it, before it is sent: the plan sent
+            let keep = out
+                .iter()
+                .position(|o| matches!(o, Output::Keep(m) if m.step == 1 && m.status == STATUS_CONTINUATION))
+                .unwrap();
             let send = out
                 .iter()
                 .position(|o| matches!(o, Output::Send(Msg::Plan(_))))
                 .unwrap();
-            assert!(flush < send);
+            assert!(keep < send);
             Ok(())
         }
     }

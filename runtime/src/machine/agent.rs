@@ -375,7 +375,7 @@ impl<K: TeamKind> Agent<K> {
                 plan,
                 from: x.clone(),
             };
-            // recorded and flushed before it is sent: a restart of this agent continues
+            // recorded and kept before it is sent: a restart of this agent continues
             // from the last plan it sent, which no coordinator replays
             let msg = PlanMsg::of_plan(
                 &self.kind,
@@ -386,7 +386,7 @@ impl<K: TeamKind> Agent<K> {
             );
             record.sent = Some(msg.clone());
             self.out.record(Record::Continued(Box::new(record)));
-            self.out.out.push(Output::Flush);
+            self.out.out.push(Output::Keep(msg.clone()));
             // the plan before the command: when the plant moves on, every plan of the
             // step is out (a resuming coordinator reads them)
             self.publish(&msg);
@@ -399,7 +399,6 @@ impl<K: TeamKind> Agent<K> {
             self.last_estimate = Some((k, x));
         } else {
             self.out.record(Record::Continued(Box::new(record)));
-            self.out.out.push(Output::Flush);
         }
         self.last_step = Some(k);
         self.waiting = None;
@@ -580,6 +579,10 @@ impl<K: TeamKind> Agent<K> {
         }
         let copy = plan_copy(meta, &record);
         let sent = PlanMsg::of(&copy.header, &copy.payload);
+        // kept at once (not within the recorder's 100 ms): a restart of this agent
+        // while no coordinator runs continues from this plan, which may be the one
+        // that counted for it
+        let keep = (status != STATUS_INFEASIBLE).then(|| sent.clone());
         self.out.send(Msg::Plan(copy));
         self.out.log(Event::Planned(Planned {
             step: k,
@@ -613,10 +616,9 @@ impl<K: TeamKind> Agent<K> {
             fallback: solved.fallback,
             detail: solved.detail,
         })));
-        // on disk at once (not within the recorder's 100 ms): a restart of this agent
-        // while no coordinator runs continues from this plan, which may be the one
-        // that counted for it
-        self.out.out.push(Output::Flush);
+        if let Some(m) = keep {
+            self.out.out.push(Output::Keep(m));
+        }
         self.last_estimate = Some((k, estimate));
         self.own = Some((k, held));
         self.own_is_sent = true;

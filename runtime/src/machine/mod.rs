@@ -28,7 +28,7 @@ pub use plant::Plant;
 
 use crate::convert::PlanCopy;
 use crate::events::Event;
-use crate::recorder::Record;
+use crate::recorder::{PlanMsg, Record};
 use crate::wire::{Measurement, Token};
 use crate::Failure;
 use nalgebra::DVector;
@@ -214,6 +214,9 @@ pub enum Output {
     Record(Record),
     /// Write the flight recorder's buffer out now.
     Flush,
+    /// Keep this plan, the last this agent sent, where a restart of the agent finds it
+    /// at once (it continues from it when no coordinator replays its standing plan).
+    Keep(PlanMsg),
     /// Tell the machine with [`Input::Gone`] when this peer is gone.
     Watch(Peer),
     /// The process is done: `None` when it finished, else why it failed.

@@ -262,9 +262,8 @@ struct Slot<'a> {
     watching: Vec<Peer>,
     /// Services whose history it has not had yet (a restarted process).
     needs_history: Vec<Service>,
-    /// The agent's last sent plan in its flight recorder, flushed or still buffered.
-    sent_flushed: Option<PlanMsg>,
-    sent_buffered: Option<(Nanos, PlanMsg)>,
+    /// The agent's last sent plan, kept beside its flight recorder.
+    sent_kept: Option<PlanMsg>,
     /// The coordinator's slot: per subsystem, the newest plan its flight recorder holds
     /// (flushed after every commit), and those still buffered.
     plans_flushed: Vec<Option<PlanMsg>>,
@@ -370,8 +369,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             wake_at: None,
             watching: Vec::new(),
             needs_history: Vec::new(),
-            sent_flushed: None,
-            sent_buffered: None,
+            sent_kept: None,
             plans_flushed: vec![None; np],
             plans_buffered: Vec::new(),
             late: None,
@@ -507,7 +505,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 // earlier life sent, or the coordinator's (a stand-in)
                 let coordinator = Some(self.slots[1].peer).filter(|c| c.pid != 0);
                 let earlier = crate::recorder::newest(
-                    self.slots[s].sent_flushed.clone(),
+                    self.slots[s].sent_kept.clone(),
                     self.slots[1].plans_flushed[p].clone(),
                 );
                 Box::new(Agent::new(
@@ -555,7 +553,6 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             return;
         }
         slot.inbox.clear();
-        slot.sent_buffered = None;
         slot.plans_buffered.clear();
         slot.wake_at = None;
         self.gone(peer);
@@ -825,14 +822,6 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         let stopped = machine.stopped();
         self.outcome.polls += 1;
         self.outcome.polls_by[s] += 1;
-        // the recorder writes its buffer out every 100 ms
-        if slot
-            .sent_buffered
-            .as_ref()
-            .is_some_and(|(t, _)| now - t >= 100_000_000)
-        {
-            slot.sent_flushed = slot.sent_buffered.take().map(|(_, m)| m);
-        }
         let cost = self.cost(s, &outs);
         self.now = now + cost;
         self.slots[s].busy_until = self.now;
@@ -903,21 +892,11 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             }
             Output::Log(e) => self.count(s, e),
             Output::Record(Record::Plan(m)) => self.slots[s].plans_buffered.push(m),
-            Output::Record(r) => {
-                let sent = match r {
-                    Record::Turn(t) if t.command.is_some() => Some(t.sent),
-                    Record::Continued(c) => c.sent,
-                    _ => None,
-                };
-                if let Some(m) = sent {
-                    self.slots[s].sent_buffered = Some((self.now, m));
-                }
-            }
+            // an agent's own frames matter to a restart only through the plan it keeps
+            Output::Record(_) => {}
+            Output::Keep(m) => self.slots[s].sent_kept = Some(m),
             Output::Flush => {
                 let slot = &mut self.slots[s];
-                if let Some((_, m)) = slot.sent_buffered.take() {
-                    slot.sent_flushed = Some(m);
-                }
                 for m in std::mem::take(&mut slot.plans_buffered) {
                     if let Some(f) = slot.plans_flushed.get_mut(m.subsystem as usize) {
                         *f = crate::recorder::newest(f.take(), Some(m));
