@@ -10,40 +10,15 @@ use mpc::problem::MpcProblem;
 use mpc::sets::{SampleMode, SetSampler};
 use mpc::solver::{ActiveSetSolver, SolverKind, SolverSettings};
 use rand::SeedableRng;
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-fn shipped() -> Vec<(PathBuf, String)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
-    files
-        .into_iter()
-        .map(|p| {
-            let text = std::fs::read_to_string(&p).unwrap();
-            (p, text)
-        })
-        .collect()
-}
+#[path = "common/shipped.rs"]
+mod common;
+use common::{settings, shipped};
 
 fn options(kind: SolverKind) -> ControllerOptions {
-    let solver = match kind {
-        // the reference at clarabel's tight accuracy
-        SolverKind::Clarabel => SolverSettings {
-            kind,
-            ..SolverSettings::offline()
-        },
-        _ => SolverSettings {
-            kind,
-            ..SolverSettings::default()
-        },
-    };
     ControllerOptions {
-        solver,
+        solver: settings(kind),
         ..ControllerOptions::default()
     }
 }

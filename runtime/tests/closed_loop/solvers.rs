@@ -6,39 +6,11 @@ use dmpc_runtime::closed_loop::simulate_team;
 use dmpc_scenario::{kind_of, team_scenario, FileKind};
 use mpc::dmpc::{Method, TeamDesign, TeamSimConfig};
 use mpc::sets::SampleMode;
-use mpc::solver::{SolverKind, SolverSettings};
-use std::path::{Path, PathBuf};
+use mpc::solver::SolverKind;
 
-fn shipped() -> Vec<(PathBuf, String)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
-    files
-        .into_iter()
-        .map(|p| {
-            let text = std::fs::read_to_string(&p).unwrap();
-            (p, text)
-        })
-        .collect()
-}
-
-/// Clarabel at its tight accuracy (the reference), the other solvers at their defaults.
-fn settings(kind: SolverKind) -> SolverSettings {
-    match kind {
-        SolverKind::Clarabel => SolverSettings {
-            kind,
-            ..SolverSettings::offline()
-        },
-        _ => SolverSettings {
-            kind,
-            ..SolverSettings::default()
-        },
-    }
-}
+#[path = "../../../scenario/tests/common/shipped.rs"]
+mod shipped;
+use shipped::{settings, shipped};
 
 #[test]
 fn mass_team_scenarios_agree_with_clarabel() {
