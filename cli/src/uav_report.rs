@@ -6,7 +6,7 @@ use crate::common::{design_error, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
 use dmpc_runtime::closed_loop::{simulate_delayed_uav_team, simulate_rovers, simulate_uav_team};
 use dmpc_scenario::uav_scenario::{self, UavLoaded};
-use mpc::uav_team::{UavMethod, UavTeamDesign, UavTeamRun};
+use mpc::uav_team::{UavMethod, UavRunSettings, UavTeamDesign, UavTeamRun};
 use plotters::prelude::*;
 use serde_json::json;
 use std::path::Path;
@@ -139,41 +139,23 @@ fn run_one(
     mode: mpc::sets::SampleMode,
     seed: u64,
 ) -> dmpc_runtime::Result<UavTeamRun> {
-    if let Some(r) = &loaded.rovers {
+    let r = UavRunSettings {
+        max_steps: steps,
+        mode,
+        seed,
+        first: loaded.first,
+        settings: loaded.settings,
+        goal_changes: &loaded.goal_changes,
+    };
+    if let Some(rovers) = &loaded.rovers {
         // [rovers]: Algorithm 6.2 on unicycle rovers (with [run.timing])
-        return simulate_rovers(
-            r,
-            d,
-            steps,
-            mode,
-            seed,
-            loaded.first,
-            loaded.settings,
-            &loaded.goal_changes,
-        );
+        return simulate_rovers(rovers, d, &r);
     }
     if d.delays.is_some() {
         // [run.timing]: Algorithm 4.2, decentralized (`method_of` refuses centralized)
-        return simulate_delayed_uav_team(
-            d,
-            steps,
-            mode,
-            seed,
-            loaded.first,
-            loaded.settings,
-            &loaded.goal_changes,
-        );
+        return simulate_delayed_uav_team(d, &r);
     }
-    simulate_uav_team(
-        d,
-        method,
-        steps,
-        mode,
-        seed,
-        loaded.first,
-        loaded.settings,
-        &loaded.goal_changes,
-    )
+    simulate_uav_team(d, method, &r)
 }
 
 /// The prediction errors of runs with delays: the largest position and velocity

@@ -11,7 +11,6 @@ use crate::sim::{lockstep, KindRun};
 use crate::{Failure, Result};
 use mpc::dmpc::delays::{DelayedTeam, DelayedTeamRun};
 use mpc::dmpc::{Method, TeamDesign, TeamRun, TeamSimConfig};
-use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
 use mpc::solver::SolverSettings;
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
@@ -19,7 +18,7 @@ use mpc::team_kind::rover_team::RoverTeam;
 use mpc::team_kind::uav::{TrueUavs, UavTeam};
 use mpc::team_kind::uav_delayed::TrueDelayedUavs;
 use mpc::team_kind::{TeamKind, TrueTeam};
-use mpc::uav_team::{GoalChange, UavMethod, UavTeamDesign, UavTeamRun};
+use mpc::uav_team::{UavMethod, UavRunSettings, UavTeamDesign, UavTeamRun};
 use nalgebra::DVector;
 use rayon::prelude::*;
 
@@ -164,70 +163,40 @@ pub fn simulate_delayed_team(
     })
 }
 
-/// A UAV team from its starts until every UAV has arrived (or `max_steps`): step 0 is a
-/// feasible solution of the centralized problem (`first` settings, the same for both
-/// methods, as Section 4.7), then `method` each step. Disturbance forces are drawn by
-/// `mode`, all UAVs from one seeded stream in index order.
-#[allow(clippy::too_many_arguments)]
+/// A UAV team from its starts until every UAV has arrived (or `r.max_steps`): step 0 is
+/// a feasible solution of the centralized problem (`r.first`, the same for both
+/// methods, as Section 4.7), then `method` each step.
 pub fn simulate_uav_team(
     d: &UavTeamDesign,
     method: UavMethod,
-    max_steps: usize,
-    mode: SampleMode,
-    seed: u64,
-    first: MilpSettings,
-    settings: MilpSettings,
-    goal_changes: &[GoalChange],
+    r: &UavRunSettings<'_>,
 ) -> Result<UavTeamRun> {
     match method {
-        UavMethod::Centralized => Ok(mpc::uav_team::simulate_uav_centralized(
-            d,
-            max_steps,
-            mode,
-            seed,
-            first,
-            settings,
-            goal_changes,
-        )?),
+        UavMethod::Centralized => Ok(mpc::uav_team::simulate_uav_centralized(d, r)?),
         UavMethod::Decentralized => {
-            let kind = UavTeam::new(d.clone(), goal_changes.to_vec(), first, settings);
-            let world = TrueUavs::new(d.clone(), goal_changes.to_vec(), mode)?;
-            uav_run(d, &kind, &world, max_steps, seed)
+            let kind = UavTeam::new(d.clone(), r.goal_changes.to_vec(), r.first, r.settings);
+            let world = TrueUavs::new(d.clone(), r.goal_changes.to_vec(), r.mode)?;
+            uav_run(d, &kind, &world, r)
         }
     }
 }
 
 /// Algorithm 4.2 for a UAV team with delays ([run.timing]).
-#[allow(clippy::too_many_arguments)]
-pub fn simulate_delayed_uav_team(
-    d: &UavTeamDesign,
-    max_steps: usize,
-    mode: SampleMode,
-    seed: u64,
-    first: MilpSettings,
-    settings: MilpSettings,
-    goal_changes: &[GoalChange],
-) -> Result<UavTeamRun> {
-    let kind = UavTeam::new(d.clone(), goal_changes.to_vec(), first, settings);
-    let world = TrueDelayedUavs::new(d.clone(), goal_changes.to_vec(), mode)?;
-    uav_run(d, &kind, &world, max_steps, seed)
+pub fn simulate_delayed_uav_team(d: &UavTeamDesign, r: &UavRunSettings<'_>) -> Result<UavTeamRun> {
+    let kind = UavTeam::new(d.clone(), r.goal_changes.to_vec(), r.first, r.settings);
+    let world = TrueDelayedUavs::new(d.clone(), r.goal_changes.to_vec(), r.mode)?;
+    uav_run(d, &kind, &world, r)
 }
 
 /// Algorithm 6.2 for `rovers` (Section 6.3), summarized like the UAV teams.
-#[allow(clippy::too_many_arguments)]
 pub fn simulate_rovers(
     rovers: &RoverTeam,
     d: &UavTeamDesign,
-    max_steps: usize,
-    mode: SampleMode,
-    seed: u64,
-    first: MilpSettings,
-    settings: MilpSettings,
-    goal_changes: &[GoalChange],
+    r: &UavRunSettings<'_>,
 ) -> Result<UavTeamRun> {
-    let kind = rovers.planners(d.clone(), goal_changes.to_vec(), first, settings);
-    let world = rovers.plant(d.clone(), goal_changes.to_vec(), mode)?;
-    uav_run(d, &kind, &world, max_steps, seed)
+    let kind = rovers.planners(d.clone(), r.goal_changes.to_vec(), r.first, r.settings);
+    let world = rovers.plant(d.clone(), r.goal_changes.to_vec(), r.mode)?;
+    uav_run(d, &kind, &world, r)
 }
 
 /// A lockstep run of a UAV-like kind, in the terms of [`UavTeamRun`] (the plant's
@@ -236,10 +205,9 @@ fn uav_run<K: TeamKind, T: TrueTeam>(
     d: &UavTeamDesign,
     kind: &K,
     world: &T,
-    max_steps: usize,
-    seed: u64,
+    r: &UavRunSettings<'_>,
 ) -> Result<UavTeamRun> {
-    let run = lockstep(kind, world, max_steps, seed)?;
+    let run = lockstep(kind, world, r.max_steps, r.seed)?;
     let s = run.summary.clone().unwrap_or_default();
     let position = |x: &Vec<f64>| [x[0], x[1]];
     let mut positions: Vec<Vec<[f64; 2]>> = run

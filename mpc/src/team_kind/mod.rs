@@ -495,11 +495,19 @@ impl StateDigest {
     /// Folds the bit patterns of `values` into the digest (FNV-1a, little-endian bytes).
     pub fn add(&mut self, values: &[f64]) {
         for v in values {
-            for b in v.to_bits().to_le_bytes() {
-                self.0 ^= u64::from(b);
-                self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-            }
+            self.add_bytes(&v.to_bits().to_le_bytes());
         }
+    }
+    /// Folds raw bytes into the digest (FNV-1a).
+    pub fn add_bytes(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    /// The digest as a number.
+    pub fn value(&self) -> u64 {
+        self.0
     }
     /// Adds one refereed step: every state, then every control.
     pub fn add_step(&mut self, r: &Refereed) {

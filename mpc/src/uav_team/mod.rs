@@ -46,7 +46,7 @@ mod tube;
 pub use delays::{UavDelays, UavTiming};
 pub use pairs::{Indexed, Intent};
 pub use referee::{advance, limits_violated, path_at, separation_check, SeparationCheck};
-pub use simulate::{simulate_uav_centralized, UavTeamRun};
+pub use simulate::{simulate_uav_centralized, UavRunSettings, UavTeamRun};
 pub use solve::{
     continuation, initial_plans, solve_centralized, solve_subproblem, stand_in, TeamSolve,
 };

@@ -42,21 +42,36 @@ pub struct UavTeamRun {
     pub prediction_errors: Vec<(usize, usize, Vec<f64>)>,
 }
 
+/// How a UAV team's closed loop runs (every method).
+#[derive(Debug, Clone, Copy)]
+pub struct UavRunSettings<'a> {
+    /// The run ends when every UAV has arrived or after this many steps.
+    pub max_steps: usize,
+    /// How each UAV's disturbance force is drawn from its box.
+    pub mode: SampleMode,
+    /// The disturbance stream's seed (all UAVs from one stream, in index order).
+    pub seed: u64,
+    /// The initial plans' settings (a feasible point of the centralized problem).
+    pub first: MilpSettings,
+    /// Every later solve's settings.
+    pub settings: MilpSettings,
+    /// Goals that move during the run (Section 4.7.3).
+    pub goal_changes: &'a [GoalChange],
+}
+
 /// Runs a UAV team under centralized MPC from its starts until every UAV has arrived (or
-/// `max_steps`): step 0 is a feasible solution of the centralized problem
-/// ([`initial_plans`], with `first` settings; the same initial solution as Algorithm
-/// 4.1's, as Section 4.7), then the centralized problem each step. The disturbance force
-/// of each UAV is drawn from its box by `mode`, all UAVs from one seeded stream in index
-/// order.
-pub fn simulate_uav_centralized(
-    d: &UavTeamDesign,
-    max_steps: usize,
-    mode: SampleMode,
-    seed: u64,
-    first: MilpSettings,
-    settings: MilpSettings,
-    goal_changes: &[GoalChange],
-) -> Result<UavTeamRun> {
+/// `r.max_steps`): step 0 is a feasible solution of the centralized problem
+/// ([`initial_plans`], with `r.first`; the same initial solution as Algorithm 4.1's, as
+/// Section 4.7), then the centralized problem each step.
+pub fn simulate_uav_centralized(d: &UavTeamDesign, r: &UavRunSettings<'_>) -> Result<UavTeamRun> {
+    let UavRunSettings {
+        max_steps,
+        mode,
+        seed,
+        first,
+        settings,
+        goal_changes,
+    } = *r;
     use rand::SeedableRng;
     let np = d.spec.starts.len();
     let force = d.disturbance_sampler(mode)?;

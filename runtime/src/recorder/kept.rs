@@ -11,6 +11,7 @@
 //! takes the valid slot with the larger sequence number.
 
 use super::PlanMsg;
+use mpc::team_kind::StateDigest;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{fence, Ordering};
 
@@ -58,15 +59,21 @@ impl Kept {
         self.buf.clear();
         bincode::serde::encode_into_std_write(m, &mut self.buf, bincode::config::standard())
             .map_err(|e| format!("{}: {e}", self.path.display()))?;
-        if HEADER + self.buf.len() > self.slot {
-            // a larger file, written whole and renamed over the old one (rare: a slot
-            // holds a page, or twice the largest plan seen)
-            let slot = (2 * (HEADER + self.buf.len())).next_multiple_of(MIN_SLOT);
-            let bytes = std::mem::take(&mut self.buf);
-            self.map_file(slot, Some(&bytes))?;
-            self.buf = bytes;
+        if HEADER + self.buf.len() <= self.slot {
+            self.store();
             return Ok(());
         }
+        // a larger file, written whole and renamed over the old one (rare: a slot holds
+        // a page, or twice the largest plan seen)
+        let slot = (2 * (HEADER + self.buf.len())).next_multiple_of(MIN_SLOT);
+        let tmp = self.map_file(slot)?;
+        self.store();
+        std::fs::rename(&tmp, &self.path)
+            .map_err(|e| format!("{}: cannot rename: {e}", self.path.display()))
+    }
+
+    /// Writes the encoded plan in `buf` into the slot of the older one.
+    fn store(&mut self) {
         self.seq += 1;
         let base = (self.seq % 2) as usize * self.slot;
         // SAFETY: the mapping is 2 × slot bytes long and HEADER + len ≤ slot
@@ -74,15 +81,15 @@ impl Kept {
             let at = self.map.add(base);
             std::ptr::copy_nonoverlapping(self.buf.as_ptr(), at.add(HEADER), self.buf.len());
             write_u64(at.add(8), self.buf.len() as u64);
-            write_u64(at.add(16), fnv(&self.buf));
+            write_u64(at.add(16), checksum(&self.buf));
             fence(Ordering::Release);
             write_u64(at, self.seq);
         }
-        Ok(())
     }
 
-    /// Maps a new file of two `slot`-byte slots, with `first` in it if given.
-    fn map_file(&mut self, slot: usize, first: Option<&[u8]>) -> Result<(), String> {
+    /// Maps a new file of two `slot`-byte slots, `<name>.sent.tmp` (the caller renames
+    /// it into place once it holds a plan).
+    fn map_file(&mut self, slot: usize) -> Result<PathBuf, String> {
         let shown = self.path.display().to_string();
         let err = |what: &str, e: std::io::Error| format!("{shown}: {what}: {e}");
         let tmp = self.path.with_extension("sent.tmp");
@@ -112,20 +119,7 @@ impl Kept {
         self.unmap();
         self.map = map.cast();
         self.slot = slot;
-        if let Some(bytes) = first {
-            self.seq += 1;
-            let base = (self.seq % 2) as usize * slot;
-            // SAFETY: as in `keep`
-            unsafe {
-                let at = self.map.add(base);
-                std::ptr::copy_nonoverlapping(bytes.as_ptr(), at.add(HEADER), bytes.len());
-                write_u64(at.add(8), bytes.len() as u64);
-                write_u64(at.add(16), fnv(bytes));
-                write_u64(at, self.seq);
-            }
-        }
-        std::fs::rename(&tmp, &self.path).map_err(|e| err("cannot rename", e))?;
-        Ok(())
+        Ok(tmp)
     }
 
     fn unmap(&mut self) {
@@ -164,7 +158,7 @@ fn read_slots(path: &Path) -> Option<(u64, Vec<u8>)> {
             }
             let (seq, len) = (word(0), word(8) as usize);
             let bytes = s.get(HEADER..HEADER.checked_add(len)?)?;
-            (seq > 0 && fnv(bytes) == word(16)).then(|| (seq, bytes.to_vec()))
+            (seq > 0 && checksum(bytes) == word(16)).then(|| (seq, bytes.to_vec()))
         })
         .max_by_key(|(seq, _)| *seq)
 }
@@ -175,11 +169,11 @@ unsafe fn write_u64(at: *mut u8, v: u64) {
     std::ptr::copy_nonoverlapping(v.to_le_bytes().as_ptr(), at, 8);
 }
 
-/// FNV-1a of the bytes.
-fn fnv(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
+/// FNV-1a of the bytes ([`StateDigest`]'s hash).
+fn checksum(bytes: &[u8]) -> u64 {
+    let mut d = StateDigest::default();
+    d.add_bytes(bytes);
+    d.value()
 }
 
 #[cfg(test)]

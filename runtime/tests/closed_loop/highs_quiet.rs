@@ -6,7 +6,7 @@
 use dmpc_runtime::closed_loop::simulate_uav_team;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
-use mpc::uav_team::UavMethod;
+use mpc::uav_team::{UavMethod, UavRunSettings};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
@@ -46,12 +46,14 @@ fn uav_team_milps_raise_no_highs_warning() {
     let run = simulate_uav_team(
         &d,
         UavMethod::Decentralized,
-        6,
-        SampleMode::Uniform,
-        1,
-        first,
-        MilpSettings::default(),
-        &[],
+        &UavRunSettings {
+            max_steps: 6,
+            mode: SampleMode::Uniform,
+            seed: 1,
+            first,
+            settings: MilpSettings::default(),
+            goal_changes: &[],
+        },
     )
     .unwrap();
     assert!(run.infeasible_at.is_none());

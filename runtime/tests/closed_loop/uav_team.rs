@@ -9,7 +9,7 @@ use crate::common;
 use dmpc_runtime::closed_loop::simulate_uav_team;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
-use mpc::uav_team::{GoalChange, UavMethod, UavTeamDesign};
+use mpc::uav_team::{GoalChange, UavMethod, UavRunSettings, UavTeamDesign};
 
 fn team(count: usize, seed: u64) -> UavTeamDesign {
     common::uav_team(count, seed, 0.75)
@@ -50,12 +50,14 @@ fn decentralized_teams_reach_their_goals_keeping_separation() {
         let run = simulate_uav_team(
             &d,
             UavMethod::Decentralized,
-            45,
-            mode,
-            seed,
-            first(),
-            online(),
-            &[],
+            &UavRunSettings {
+                max_steps: 45,
+                mode,
+                seed,
+                first: first(),
+                settings: online(),
+                goal_changes: &[],
+            },
         )
         .unwrap();
         assert!(
@@ -89,23 +91,27 @@ fn centralized_and_decentralized_agree_on_a_pair() {
     let c = simulate_uav_team(
         &d,
         UavMethod::Centralized,
-        45,
-        SampleMode::Uniform,
-        4,
-        first(),
-        online(),
-        &[],
+        &UavRunSettings {
+            max_steps: 45,
+            mode: SampleMode::Uniform,
+            seed: 4,
+            first: first(),
+            settings: online(),
+            goal_changes: &[],
+        },
     )
     .unwrap();
     let dm = simulate_uav_team(
         &d,
         UavMethod::Decentralized,
-        45,
-        SampleMode::Uniform,
-        4,
-        first(),
-        online(),
-        &[],
+        &UavRunSettings {
+            max_steps: 45,
+            mode: SampleMode::Uniform,
+            seed: 4,
+            first: first(),
+            settings: online(),
+            goal_changes: &[],
+        },
     )
     .unwrap();
     for r in [&c, &dm] {
@@ -135,12 +141,14 @@ fn in_flight_goal_change_stays_feasible() {
     let run = simulate_uav_team(
         &d,
         UavMethod::Decentralized,
-        50,
-        SampleMode::Uniform,
-        5,
-        first(),
-        online(),
-        &[change],
+        &UavRunSettings {
+            max_steps: 50,
+            mode: SampleMode::Uniform,
+            seed: 5,
+            first: first(),
+            settings: online(),
+            goal_changes: &[change],
+        },
     )
     .unwrap();
     assert!(run.infeasible_at.is_none(), "{:?}", run.infeasible_at);
