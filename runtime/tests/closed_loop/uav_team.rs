@@ -88,32 +88,17 @@ fn decentralized_teams_reach_their_goals_keeping_separation() {
 #[test]
 fn centralized_and_decentralized_agree_on_a_pair() {
     let d = team(2, 4);
-    let c = simulate_uav_team(
-        &d,
-        UavMethod::Centralized,
-        &UavRunSettings {
-            max_steps: 45,
-            mode: SampleMode::Uniform,
-            seed: 4,
-            first: first(),
-            settings: online(),
-            goal_changes: &[],
-        },
-    )
-    .unwrap();
-    let dm = simulate_uav_team(
-        &d,
-        UavMethod::Decentralized,
-        &UavRunSettings {
-            max_steps: 45,
-            mode: SampleMode::Uniform,
-            seed: 4,
-            first: first(),
-            settings: online(),
-            goal_changes: &[],
-        },
-    )
-    .unwrap();
+    // the same run, the same disturbances, for both methods
+    let settings = UavRunSettings {
+        max_steps: 45,
+        mode: SampleMode::Uniform,
+        seed: 4,
+        first: first(),
+        settings: online(),
+        goal_changes: &[],
+    };
+    let c = simulate_uav_team(&d, UavMethod::Centralized, &settings).unwrap();
+    let dm = simulate_uav_team(&d, UavMethod::Decentralized, &settings).unwrap();
     for r in [&c, &dm] {
         assert!(r.infeasible_at.is_none() && r.arrived_at.iter().all(Option::is_some));
         assert!(r.min_sample_separation >= 0.75 - 1e-6);
