@@ -25,7 +25,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-/// The agents' deadline in the runs compared bit for bit (the UAV agents' MILP gets 80 %
+/// The agents' deadline in the runs compared bit for bit (the UAV agents' MILP gets 60 %
 /// of it, in process too).
 const GENEROUS_DEADLINE_MS: &str = "5000";
 const GENEROUS_DEADLINE: f64 = 5000.0;

@@ -1,13 +1,14 @@
-//! Per-step computation time of centralized MPC (one P_C solve) against decentralized
-//! MPC (Algorithm 4.1: the P subproblems solved in sequence, so their times add) for
-//! teams of P point masses with pairwise separation limits (Section 4.5, Fig. 4-4),
-//! each with the dense active-set solver and with clarabel.
+//! Per-step computation time of centralized MPC (one P_C solve) against one
+//! subproblem P_p of decentralized MPC (Algorithm 4.1 solves P of them in sequence, so
+//! a step costs about P times this) for teams of P point masses with pairwise
+//! separation limits (Section 4.5, Fig. 4-4), each with the dense active-set solver and
+//! with clarabel. The closed loop with the messages is `dmpc-runtime`'s `team_run`.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use mpc::controller::{ControllerOptions, RobustMpc};
 use mpc::dmpc::{
-    point_masses, simulate_comparison, Dmpc, MassesParams, Method, TeamDesign, TeamSimConfig,
-    TeamSpec,
+    initial_plans, local_planner, offsets_into, point_masses, simulate_comparison, MassesParams,
+    Method, SharedPlan, TeamDesign, TeamSimConfig, TeamSpec,
 };
 use mpc::sets::SampleMode;
 use mpc::solver::{SolverKind, SolverSettings};
@@ -79,15 +80,37 @@ fn bench(c: &mut Criterion) {
                     })
                 },
             );
-            let mut dmpc = Dmpc::start(team.clone(), &states[0], settings).unwrap();
+            // subsystem 0 plans first, at each visited state, with the others' plans of
+            // the centralized solution there as data
+            let exchange = team.exchange().unwrap();
+            let ny = team.spec.constraints.polytope.dim();
+            let cases: Vec<(DVector<f64>, Vec<DVector<f64>>, mpc::problem::Plan)> = states
+                .iter()
+                .filter_map(|xs| {
+                    let plans = initial_plans(&team, xs, settings).ok()?;
+                    let shared: Vec<SharedPlan> = (0..p)
+                        .map(|q| {
+                            local_planner(&team, q, &exchange, settings)
+                                .unwrap()
+                                .share(&plans[q])
+                        })
+                        .collect();
+                    let refs: Vec<&SharedPlan> = shared.iter().collect();
+                    let mut offsets = vec![DVector::zeros(ny); team.spec.horizon + 1];
+                    offsets_into(0, &refs, &vec![true; p], &mut offsets);
+                    Some((xs[0].clone(), offsets, plans[0].clone()))
+                })
+                .collect();
+            let mut planner = local_planner(&team, 0, &exchange, settings).unwrap();
             let mut i = 0;
             g.bench_with_input(
-                BenchmarkId::new(format!("decentralized/{kind}"), p),
+                BenchmarkId::new(format!("subproblem/{kind}"), p),
                 &p,
                 |b, _| {
                     b.iter(|| {
-                        i = (i + 1) % states.len();
-                        dmpc.step(black_box(&states[i])).unwrap()
+                        i = (i + 1) % cases.len();
+                        let (x, offsets, previous) = &cases[i];
+                        planner.solve(black_box(x), offsets, previous).unwrap()
                     })
                 },
             );

@@ -41,11 +41,8 @@
 #![doc = include_str!("../examples/robust_loop.rs")]
 //! ```
 //!
-//! A two-mass decentralized MPC team, Algorithm 4.1 (`two_mass_dmpc`):
-//!
-//! ```
-#![doc = include_str!("../examples/two_mass_dmpc.rs")]
-//! ```
+//! A decentralized team's closed loop (Algorithm 4.1) is the protocol's, in
+//! `dmpc-runtime` (its example `two_mass_dmpc`).
 #![warn(missing_docs)]
 
 pub mod adaptive;

@@ -1,7 +1,7 @@
 //! One subsystem's share of Algorithm 4.1, usable on its own: the subproblem P_p (4.11)
 //! with its solver, the candidate fallback (4.39), and what the subsystem tells the
-//! others about its plan (4.12). The in-process [`super::Dmpc`] and the distributed
-//! runtime's agents both run exactly this code, so both give the same plans bit for bit.
+//! others about its plan (4.12). The runtime's agents (`team_kind::masses`'s planner)
+//! run exactly this code, as processes and on the simulator alike.
 
 use crate::candidate::{candidate_solution, offset_violation, FEASIBILITY_TOL};
 use crate::cost::StageCost;
@@ -236,33 +236,23 @@ pub fn candidate_plan(
     }
 }
 
-/// A subsystem's outcome when nothing ran (no solve, no plan): for reports.
-pub fn idle_step() -> SubsystemStep {
-    SubsystemStep {
-        status: SolveStatus::Infeasible,
-        fallback: false,
-        feasible: false,
-        solve_time: Duration::ZERO,
-    }
-}
-
-/// Checks that every row a subproblem reads is published by each other subsystem that
-/// acts on it, so that the rows exchanged at run time reproduce (4.12) exactly.
+/// Checks that every row subproblem p reads (`received`) is published by each other
+/// subsystem that acts on it, so that the rows exchanged at run time reproduce (4.12)
+/// exactly.
 pub fn check_exchange(
-    received: &[Vec<usize>],
+    p: usize,
+    received: &[usize],
     relevant: &[Vec<usize>],
     publish: &[Vec<usize>],
 ) -> Result<()> {
-    for (p, rows) in received.iter().enumerate() {
-        for (q, rel) in relevant.iter().enumerate().filter(|&(q, _)| q != p) {
-            if let Some(i) = rows
-                .iter()
-                .find(|i| rel.contains(i) && !publish[q].contains(i))
-            {
-                return Err(MpcError::Design(format!(
-                    "subproblem {p} reads output row {i} of subsystem {q}, which it does not publish"
-                )));
-            }
+    for (q, rel) in relevant.iter().enumerate().filter(|&(q, _)| q != p) {
+        if let Some(i) = received
+            .iter()
+            .find(|i| rel.contains(i) && !publish[q].contains(i))
+        {
+            return Err(MpcError::Design(format!(
+                "subproblem {p} reads output row {i} of subsystem {q}, which it does not publish"
+            )));
         }
     }
     Ok(())

@@ -3,9 +3,10 @@
 //!
 //! - [`team`]: the team model, the per-subsystem tightening recursion (4.7), terminal
 //!   sets (4.9), the centralized problem P_C (4.6) and the subproblem designs (4.11).
-//! - [`algorithm`]: Algorithm 4.1 — one centralized solve to start, then each
-//!   subsystem solves its own subproblem once per step, in order, with the other
-//!   subsystems' plans (4.12) as data, falling back on its candidate solution.
+//! - [`algorithm`]: Algorithm 4.1's step 1 (one centralized solve to start) and each
+//!   subsystem's planner; the step sequence (each subsystem solves its own subproblem
+//!   once per step, in order, with the others' plans (4.12) as data, falling back on
+//!   its candidate) is the runtime's machines'.
 //! - [`local`]: one subsystem's planner and the shared part of its plan (Remark 4.2),
 //!   the unit the distributed runtime runs in each agent process.
 //!
@@ -19,7 +20,7 @@ pub mod local;
 pub mod simulate;
 pub mod team;
 
-pub use algorithm::{initial_plans, local_planner, Dmpc, TeamStep};
+pub use algorithm::{initial_plans, local_planner};
 pub use examples::{point_masses, MassesParams, PairCoupling};
 pub use local::{
     candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan, SubsystemStep,

@@ -293,9 +293,16 @@ impl TeamKind for MassTeam {
             }
         };
         let publish = self.exchange.publish[p].clone();
+        let local = LocalPlanner::with_problem(design, cost, problem, publish, self.settings)?;
+        crate::dmpc::local::check_exchange(
+            p,
+            &local.received_rows(),
+            &self.design.communication()?.relevant,
+            &self.exchange.publish,
+        )?;
         Ok(MassPlanner {
             p,
-            local: LocalPlanner::with_problem(design, cost, problem, publish, self.settings)?,
+            local,
             offsets: self.zero_offsets(),
         })
     }

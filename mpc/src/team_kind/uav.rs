@@ -19,8 +19,11 @@ use nalgebra::DVector;
 use rand_chacha::ChaCha8Rng;
 
 /// Share of an agent's deadline its MILP may use; the rest covers building the MILP,
-/// the messages and scheduling jitter.
-pub const BUDGET_SHARE: f64 = 0.8;
+/// HiGHS's overshoot of its time limit, the messages and scheduling jitter. At 0.8, a
+/// realtime `uav-team-delays.toml` run on 2 idle cores once sent a command 178 ms after
+/// its measurement against a 170 ms allowance (the MILP stopped at 149 ms for a 136 ms
+/// limit, and 29 ms more went to the rest).
+pub const BUDGET_SHARE: f64 = 0.6;
 
 /// The planners' side of a UAV team.
 #[derive(Clone)]

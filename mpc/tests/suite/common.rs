@@ -3,6 +3,7 @@
 
 use mpc::cost::StageCost;
 use mpc::design::{DesignSpec, RobustDesign};
+use mpc::dmpc::{SubsystemSpec, TeamSpec};
 use mpc::policy::PolicySpec;
 use mpc::sets::{ConvexSet, HPolytope};
 use mpc::system::{double_integrator, hill_impulsive, LinearSystem};
@@ -237,5 +238,46 @@ pub fn spheres_fuel_cost() -> StageCost {
     StageCost::OneNorm {
         q: DMatrix::zeros(0, 2),
         r: DMatrix::from_element(1, 1, 1.0),
+    }
+}
+
+/// Two stable scalar subsystems x+ = 0.5x + u + w (|w| ≤ 0.1) with |x_p| ≤ 1, |u_p| ≤ 1,
+/// |x1 − x2| ≤ 1, candidate K = 0 (so L(N) = 0.5^N ≠ 0), and terminal polytopes
+/// R_p = [−r, r] with terminal gain K_f: Q_p = R_p ∼ L(N)W_p (4.9), joint admissibility
+/// (4.10b), κ_p in (4.12b) and K_p(N) = K_f in (4.7b).
+pub fn scalar_pair(r: f64, kf: f64) -> TeamSpec {
+    let sub = |i: usize| {
+        let mut c = DMatrix::zeros(5, 1);
+        let mut d = DMatrix::zeros(5, 1);
+        c[(2 * i, 0)] = 1.0;
+        d[(2 * i + 1, 0)] = 1.0;
+        c[(4, 0)] = if i == 0 { 1.0 } else { -1.0 };
+        SubsystemSpec {
+            system: LinearSystem::new(
+                DMatrix::from_element(1, 1, 0.5),
+                DMatrix::from_element(1, 1, 1.0),
+                c,
+                d,
+            )
+            .unwrap(),
+            disturbance: ConvexSet::symmetric_box(DVector::from_element(1, 0.1)),
+            policy: PolicySpec::Gains(vec![DMatrix::zeros(1, 1)]),
+            terminal: TerminalSpec::Polytope {
+                set: HPolytope::symmetric_box(&DVector::from_element(1, r)).unwrap(),
+                gain: Some(DMatrix::from_element(1, 1, kf)),
+            },
+            cost: StageCost::Quadratic {
+                q: DMatrix::identity(1, 1),
+                r: DMatrix::identity(1, 1),
+            },
+        }
+    };
+    TeamSpec {
+        subsystems: vec![sub(0), sub(1)],
+        constraints: OutputConstraints::polytopic(
+            HPolytope::symmetric_box(&DVector::from_element(5, 1.0)).unwrap(),
+        ),
+        horizon: 4,
+        tightening: TighteningMethod::Exact,
     }
 }

@@ -20,7 +20,7 @@ use dmpc_protocol::{
     STATUS_INFEASIBLE,
 };
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
-use mpc::team_kind::{Changes, Held, Others, Subproblem, TeamKind};
+use mpc::team_kind::{Changes, Held, Others, SolveDetail, Solved, Subproblem, TeamKind};
 use nalgebra::DVector;
 
 /// How often an agent says hello when nothing else happens (so a coordinator that
@@ -139,7 +139,13 @@ pub struct Agent<K: TeamKind> {
     live: Liveness,
     out: Outbox,
     stopped: bool,
+    /// Steps whose solve fails ([`Input::SolverFails`]).
+    solver_fails: Vec<u64>,
 }
+
+/// The solver status of a solve replaced by its candidate on an injected failure
+/// ([`Input::SolverFails`]).
+pub const INJECTED_FAILURE: &str = "failed (injected)";
 
 impl<K: TeamKind> Agent<K> {
     /// Agent `p` of `kind`, running as `me`. `coordinator`: the coordinator's process
@@ -204,6 +210,7 @@ impl<K: TeamKind> Agent<K> {
             live: Liveness::new(me.host),
             out,
             stopped: false,
+            solver_fails: Vec::new(),
             kind,
         })
     }
@@ -537,9 +544,26 @@ impl<K: TeamKind> Agent<K> {
         };
         let prediction_error = residual.as_ref().map_or(f64::NAN, |e| e.amax());
         let previous = (!changes.moved.contains(&p)).then_some(&named_own);
-        let solved = self
-            .planner
-            .solve(&self.kind, &estimate, &others, previous)?;
+        let solved = if self.solver_fails.contains(&k) {
+            // an injected solver failure: the candidate, as the planner's own fallback
+            let plan = self.kind.stand_in(p, &estimate, &others, previous)?;
+            let reason = plan
+                .is_none()
+                .then(|| "the solver failed (injected) and no candidate is feasible".into());
+            Solved {
+                plan,
+                fallback: true,
+                solve_time: std::time::Duration::ZERO,
+                detail: SolveDetail {
+                    solver: INJECTED_FAILURE.into(),
+                    reason,
+                    ..SolveDetail::default()
+                },
+            }
+        } else {
+            self.planner
+                .solve(&self.kind, &estimate, &others, previous)?
+        };
         drop(plans);
         // what the recorder keeps of this turn's inputs (before they move)
         let named_msg = record_own.then(|| {
@@ -652,6 +676,7 @@ impl<K: TeamKind> Machine for Agent<K> {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
             Input::PlantFinished => {}
+            Input::SolverFails { step } => self.solver_fails.push(step),
             Input::Received(Msg::Control(c)) => self.controls.push(c),
             Input::Received(Msg::Token(t)) => self.tokens.push(t),
             Input::Received(Msg::Measurement { subsystem, m }) if subsystem == self.p => {

@@ -188,6 +188,11 @@ pub enum Input {
     /// The plant's log says it finished the run (a coordinator restarted after the run
     /// flew to its end without one has nothing to sequence).
     PlantFinished,
+    /// A fault the simulator injects (a process driver never sends it): the agent's
+    /// solver fails at step `step` (a numerical failure, its budget spent), so the agent
+    /// applies its candidate, as Algorithm 4.1 step 5 prescribes, checked against the
+    /// others' plans ([`mpc::team_kind::TeamKind::stand_in`]).
+    SolverFails { step: u64 },
 }
 
 /// The processes the launcher started, as it recorded them (`pids.json`): a process

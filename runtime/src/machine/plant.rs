@@ -717,7 +717,7 @@ impl<T: TrueTeam> Machine for Plant<T> {
     fn input(&mut self, now: Nanos, input: Input) {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
-            Input::PlantFinished => {}
+            Input::PlantFinished | Input::SolverFails { .. } => {}
             Input::Received(Msg::Control(c)) => match c {
                 Control::Shutdown { step } => {
                     self.inbox.stop_at = Some(self.inbox.stop_at.map_or(step, |s| s.min(step)));

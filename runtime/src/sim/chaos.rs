@@ -106,7 +106,7 @@ pub fn random_schedule(
             let step = rng.gen_range(1..steps - 1);
             let after_ms = log_uniform(rng, 0.001, 5.0);
             let agent = Who::Agent(rng.gen_range(0..np));
-            let action = match rng.gen_range(0..6) {
+            let action = match rng.gen_range(0..7) {
                 0 | 1 => Action::Kill {
                     who: agent,
                     restart_ms: Some(log_uniform(rng, 1.0, 600.0)),
@@ -122,6 +122,10 @@ pub fn random_schedule(
                 4 => Action::Pause {
                     who: Who::Coordinator,
                     for_ms: log_uniform(rng, 0.05, 2.0 * timeout),
+                },
+                5 => Action::SolverFails {
+                    subsystem: rng.gen_range(0..np),
+                    steps: rng.gen_range(1..=5),
                 },
                 _ => Action::Late {
                     subsystem: rng.gen_range(0..np),

@@ -2,7 +2,8 @@
 //! VOPR): every process of a team — the plant, the coordinator, one agent per
 //! subsystem — as its state machine ([`crate::machine`]), in one thread, on virtual
 //! time, every message through a simulated transport, with seeded latencies, solve
-//! times and faults ([`Fault`]: kill and restart, pause, always-late agents). A run is a
+//! times and faults ([`Fault`]: kill and restart, pause, always-late agents, failing
+//! solvers). A run is a
 //! pure function of the team, its run settings, the [`Schedule`] and the seed, so every
 //! failure it finds is reproducible.
 //!
@@ -77,6 +78,11 @@ pub enum Action {
         steps: u64,
         factor: f64,
     },
+    /// Agent p's solver fails at the fault's step and the `steps − 1` after it (a
+    /// numerical failure or its budget spent): the agent applies its candidate, which
+    /// Theorem 4.1 makes feasible ([`crate::machine::Input::SolverFails`]). A restarted
+    /// agent is a new process, with a working solver.
+    SolverFails { subsystem: usize, steps: u64 },
 }
 
 impl Action {
@@ -92,6 +98,7 @@ impl Action {
             } => "pause_agent".into(),
             Action::Pause { who, .. } => format!("pause_{who}"),
             Action::Late { .. } => "late_agent".into(),
+            Action::SolverFails { .. } => "solver_fails".into(),
         }
     }
 }
@@ -162,6 +169,9 @@ pub struct Outcome {
     pub rejoins: usize,
     pub resumes: usize,
     pub coordinator_lost: usize,
+    /// Solves replaced by the candidate by an injected solver failure
+    /// ([`Action::SolverFails`]).
+    pub solver_failures: usize,
     /// Faults injected, by [`Action::kind`].
     pub faults: Vec<String>,
     /// Agents restarted (a restarted agent's solver starts cold: its plans equal the
@@ -199,7 +209,8 @@ impl Outcome {
         self.plant.is_some() && self.failures.is_empty() && self.hung.is_none()
     }
 
-    /// True when nothing replaced or skipped an agent's solved plan and no agent
+    /// True when nothing replaced or skipped an agent's solved plan (no stand-in,
+    /// continuation, skipped turn, resume or injected solver failure) and no agent
     /// restarted: the run must then equal the fault-free run bit for bit.
     pub fn untouched(&self) -> bool {
         self.stand_ins == 0
@@ -207,6 +218,7 @@ impl Outcome {
             && self.skips == 0
             && self.resumes == 0
             && self.restarts == 0
+            && self.solver_failures == 0
     }
 }
 
@@ -403,6 +415,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 rejoins: 0,
                 resumes: 0,
                 coordinator_lost: 0,
+                solver_failures: 0,
                 faults: Vec::new(),
                 restarts: 0,
                 polls: 0,
@@ -698,6 +711,18 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                     self.slots[s].late = Some((f.step + steps, factor));
                 }
             }
+            Action::SolverFails { subsystem, steps } => {
+                let now = self.now;
+                if let Some(m) = self
+                    .slots
+                    .get_mut(2 + subsystem)
+                    .and_then(|s| s.machine.as_mut())
+                {
+                    for step in f.step..f.step + steps {
+                        m.input(now, Input::SolverFails { step });
+                    }
+                }
+            }
         }
     }
 
@@ -721,6 +746,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 Action::Kill { restart_ms, .. } => restart_ms.unwrap_or(0.0) + 3.0 * timeout,
                 Action::Pause { for_ms, .. } => for_ms + 3.0 * timeout,
                 Action::Late { steps, .. } => *steps as f64 * 3.0 * self.run.deadline_ms,
+                Action::SolverFails { .. } => 0.0,
             })
             .sum();
         super::machine::ms(
@@ -946,6 +972,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             Event::Planned(pl) => {
                 o.solves.push((pl.step, pl.subsystem, pl.solve_us / 1e6));
                 o.fallbacks += usize::from(pl.fallback);
+                o.solver_failures +=
+                    usize::from(pl.detail.solver == crate::machine::agent::INJECTED_FAILURE);
                 if pl.status == dmpc_protocol::STATUS_INFEASIBLE && o.infeasible_at.is_none() {
                     o.infeasible_at = Some((pl.step, pl.subsystem));
                 }

@@ -7,6 +7,7 @@
 #[path = "../../../mpc/tests/suite/common.rs"]
 mod common;
 
+mod dmpc;
 mod dmpc_delays;
 mod highs_quiet;
 mod solvers;
