@@ -34,6 +34,12 @@ pub struct ChaosArgs {
     /// With --schedule: every event of the run, with its virtual time and process.
     #[arg(long)]
     pub trace: bool,
+    /// Split the team over the hosts of FILE, as `dmpc run --hosts FILE` does (e.g.
+    /// deploy/hosts/loopback-2.toml): samples between hosts cross a simulated link,
+    /// and partitions and link delays are drawn too. The plant and the coordinator
+    /// must share a host.
+    #[arg(long, value_name = "FILE")]
+    pub hosts: Option<PathBuf>,
     /// Where failing schedules are written.
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
@@ -44,6 +50,9 @@ pub struct ChaosArgs {
 pub fn run(a: &ChaosArgs) -> Result<bool, String> {
     if a.trace && a.schedule.is_none() {
         return Err("--trace goes with --schedule FILE".into());
+    }
+    if a.hosts.is_some() && a.schedule.is_some() {
+        return Err("--hosts goes without --schedule (a schedule file holds its hosts)".into());
     }
     if a.schedules == 0 && a.schedule.is_none() {
         return Err("--schedules: give at least 1".into());
@@ -67,9 +76,33 @@ pub fn run(a: &ChaosArgs) -> Result<bool, String> {
         Some(f) => with_team(&team, One { a, file: f }).map_err(|e| e.to_string()),
         None => {
             let seed = a.seed.unwrap_or_else(clock_seed);
-            with_team(&team, Many { a, seed }).map_err(|e| e.to_string())
+            let hosts = match &a.hosts {
+                Some(path) => placement(path, team.size())?,
+                None => Vec::new(),
+            };
+            with_team(&team, Many { a, seed, hosts }).map_err(|e| e.to_string())
         }
     }
+}
+
+/// The host of every agent from a hosts file, numbered so that the plant's host is 0.
+fn placement(path: &Path, np: usize) -> Result<Vec<u32>, String> {
+    let h = dmpc_runtime::hosts::Hosts::load(path, np)?;
+    let plant = h.host_of("plant").unwrap_or(0);
+    if h.host_of("coordinator").unwrap_or(0) != plant {
+        return Err(format!(
+            "{}: the simulator runs the coordinator on the plant's host",
+            path.display()
+        ));
+    }
+    Ok(h.agent_hosts(np)
+        .into_iter()
+        .map(|x| match x as usize {
+            x if x == plant => 0,
+            0 => plant as u32,
+            x => x as u32,
+        })
+        .collect())
 }
 
 fn clock_seed() -> u64 {
@@ -81,6 +114,7 @@ fn clock_seed() -> u64 {
 struct Many<'a> {
     a: &'a ChaosArgs,
     seed: u64,
+    hosts: Vec<u32>,
 }
 
 impl WithTeam for Many<'_> {
@@ -100,6 +134,7 @@ impl WithTeam for Many<'_> {
             &SimConfig::default(),
             a.schedules,
             self.seed,
+            &self.hosts,
         );
         let wall_s = t0.elapsed().as_secs_f64();
         let files = write_failing(a, &s, run).map_err(dmpc_runtime::Failure::RunFolder)?;
@@ -211,13 +246,11 @@ impl WithTeam for One<'_> {
             trace: self.a.trace,
             ..SimConfig::default()
         };
-        let baseline = simulate(
-            &kind,
-            &world,
-            run,
-            &SimConfig::default(),
-            &Schedule::default(),
-        );
+        let fault_free = Schedule {
+            hosts: self.file.schedule.hosts.clone(),
+            ..Schedule::default()
+        };
+        let baseline = simulate(&kind, &world, run, &SimConfig::default(), &fault_free);
         let o = simulate(&kind, &world, run, &cfg, &self.file.schedule);
         let problems = check(&o, &baseline, run);
         show_one(self.a, &self.file, &o, &problems);

@@ -21,7 +21,7 @@ impl WithTeam for Bench<'_> {
         // the first run builds the subproblems the clones share
         let base = simulate(&kind, &world, run, &cfg, &Schedule::default());
         let length = base.plant.as_ref().map_or(run.steps as u64, |d| d.steps);
-        let faulted = draw(1, 3, kind.size(), run, length);
+        let faulted = draw(1, 3, kind.size(), run, length, &[]);
         let mut g = self.0.benchmark_group(self.1);
         g.sample_size(10);
         g.bench_function("fault-free", |b| {

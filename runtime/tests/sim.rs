@@ -42,7 +42,11 @@ impl WithTeam for Run {
         run: &RunSettings,
     ) -> Result<Self::Out> {
         let cfg = SimConfig::default();
-        let baseline = simulate(&kind, &world, run, &cfg, &Schedule::default());
+        let fault_free = Schedule {
+            hosts: self.0.hosts.clone(),
+            ..Schedule::default()
+        };
+        let baseline = simulate(&kind, &world, run, &cfg, &fault_free);
         let o = simulate(&kind, &world, run, &cfg, &self.0);
         Ok((o, baseline, run.clone()))
     }
@@ -72,7 +76,7 @@ impl WithTeam for Slower {
             &cfg,
             &Schedule {
                 seed: 987_654,
-                faults: Vec::new(),
+                ..Schedule::default()
             },
         );
         Ok((o, dmpc_runtime::sim::lockstep_with(&kind, &world, run)?))
@@ -158,8 +162,32 @@ fn every_regression_schedule_keeps_the_invariants() {
     }
 }
 
-/// `n` schedules of the seed, on the scenario's steps (or `steps`).
-struct Chaos(usize, u64);
+/// The open failures the simulator found (`tests/chaos/open/`, each file says what it
+/// found and what a fix needs) still fail: when one passes, its fix has come and it
+/// moves up to the regression schedules.
+#[test]
+fn every_open_schedule_still_fails() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/chaos/open");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    for path in files {
+        let f = ScheduleFile::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let (o, baseline, run) = with_team(&team(&f.scenario, f.steps), Run(f.schedule)).unwrap();
+        let problems = check(&o, &baseline, &run);
+        assert!(
+            !problems.is_empty(),
+            "{} passes now: move it to tests/chaos/ as a regression",
+            path.display()
+        );
+    }
+}
+
+/// `n` schedules of the seed, the agents on the hosts given (empty: one host).
+struct Chaos(usize, u64, Vec<u32>);
 impl WithTeam for Chaos {
     type Out = dmpc_runtime::sim::chaos::ChaosSummary;
     fn run<K: TeamKind, T: TrueTeam>(
@@ -175,6 +203,7 @@ impl WithTeam for Chaos {
             &SimConfig::default(),
             self.0,
             self.1,
+            &self.2,
         ))
     }
 }
@@ -188,10 +217,17 @@ fn per_run_seed(name: &str, n: usize) -> u64 {
     seed
 }
 
-fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, steps: Option<usize>) {
-    let team = team(name, steps);
-    for seed in [fixed_seed, per_run_seed(name, n)] {
-        let s = with_team(&team, Chaos(n, seed)).unwrap();
+fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, hosts: &[u32]) {
+    let team = team(name, None);
+    // on several hosts, the fixed seed only while the failures of tests/chaos/open stand
+    // (about 1 schedule in 400 of six-mass on two hosts)
+    let seeds = if hosts.is_empty() {
+        vec![fixed_seed, per_run_seed(name, n)]
+    } else {
+        vec![fixed_seed]
+    };
+    for seed in seeds {
+        let s = with_team(&team, Chaos(n, seed, hosts.to_vec())).unwrap();
         assert_eq!(s.schedules, n);
         assert!(
             s.faults.values().sum::<usize>() >= n,
@@ -209,25 +245,35 @@ fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, steps: Option<usize>)
 
 #[test]
 fn six_mass_keeps_the_invariants_under_faults() {
-    keeps_invariants("six-mass.toml", 34, 150, None);
+    keeps_invariants("six-mass.toml", 34, 150, &[]);
 }
 
 #[test]
 fn six_mass_delays_keeps_the_invariants_under_faults() {
-    keeps_invariants("six-mass-delays.toml", 34, 150, None);
+    keeps_invariants("six-mass-delays.toml", 34, 150, &[]);
+}
+
+/// The six masses split 3 + 3 over two hosts (`deploy/hosts/loopback-2.toml`'s
+/// placement): samples cross a simulated link, and partitions and link delays are
+/// drawn beside the process faults (a fixed seed: see `every_open_schedule_still_fails`).
+#[test]
+fn six_mass_on_two_hosts_keeps_the_invariants_under_faults() {
+    let hosts = [0, 0, 0, 1, 1, 1];
+    keeps_invariants("six-mass.toml", 35, 100, &hosts);
+    keeps_invariants("six-mass-delays.toml", 35, 100, &hosts);
 }
 
 #[test]
 fn uav_team_keeps_the_invariants_under_faults() {
-    keeps_invariants("uav-team.toml", 34, 15, None);
+    keeps_invariants("uav-team.toml", 34, 15, &[]);
 }
 
 #[test]
 fn uav_team_delays_keeps_the_invariants_under_faults() {
-    keeps_invariants("uav-team-delays.toml", 34, 15, None);
+    keeps_invariants("uav-team-delays.toml", 34, 15, &[]);
 }
 
 #[test]
 fn rovers_keep_the_invariants_under_faults() {
-    keeps_invariants("rovers-2.toml", 34, 15, None);
+    keeps_invariants("rovers-2.toml", 34, 15, &[]);
 }

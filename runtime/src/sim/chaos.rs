@@ -91,12 +91,16 @@ fn log_uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
 /// Kept out: killing the plant (it is the world: its state is the physics, so a run
 /// cannot outlive it) and faults at step 0 (before Algorithm 4.1's initial plans there
 /// is nothing to fly on, and the run says so by design).
+/// With the agents on several hosts (`hosts`, [`Schedule::hosts`]), partitions and
+/// delays of a host's link are drawn too.
 pub fn random_schedule(
     rng: &mut ChaCha8Rng,
     np: usize,
     run: &RunSettings,
     length: u64,
+    hosts: &[u32],
 ) -> Schedule {
+    let count = hosts.iter().copied().max().map_or(1, |h| h + 1);
     let steps = length.max(3);
     let timeout = run.coordinator_timeout(np).as_secs_f64() * 1e3;
     let deadline = run.deadline_ms;
@@ -106,7 +110,8 @@ pub fn random_schedule(
             let step = rng.gen_range(1..steps - 1);
             let after_ms = log_uniform(rng, 0.001, 5.0);
             let agent = Who::Agent(rng.gen_range(0..np));
-            let action = match rng.gen_range(0..7) {
+            let types = if count > 1 { 9 } else { 7 };
+            let action = match rng.gen_range(0..types) {
                 0 | 1 => Action::Kill {
                     who: agent,
                     restart_ms: Some(log_uniform(rng, 1.0, 600.0)),
@@ -127,6 +132,15 @@ pub fn random_schedule(
                     subsystem: rng.gen_range(0..np),
                     steps: rng.gen_range(1..=5),
                 },
+                7 => Action::Partition {
+                    host: rng.gen_range(0..count),
+                    for_ms: log_uniform(rng, 0.05, 3.0 * timeout),
+                },
+                8 => Action::LinkDelay {
+                    host: rng.gen_range(0..count),
+                    extra_ms: log_uniform(rng, 0.1, 2.0 * deadline),
+                    for_ms: log_uniform(rng, 0.05, 3.0 * timeout),
+                },
                 _ => Action::Late {
                     subsystem: rng.gen_range(0..np),
                     steps: rng.gen_range(1..=5),
@@ -143,6 +157,7 @@ pub fn random_schedule(
     Schedule {
         seed: rng.gen(),
         faults,
+        hosts: hosts.to_vec(),
     }
 }
 
@@ -211,15 +226,20 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
     cfg: &SimConfig,
     n: usize,
     seed: u64,
+    hosts: &[u32],
 ) -> ChaosSummary {
     let np = kind.size();
-    let baseline = simulate(kind, world, run, cfg, &Schedule::default());
+    let fault_free = Schedule {
+        hosts: hosts.to_vec(),
+        ..Schedule::default()
+    };
+    let baseline = simulate(kind, world, run, cfg, &fault_free);
     let length = baseline
         .plant
         .as_ref()
         .map_or(run.steps as u64, |d| d.steps);
     let schedules: Vec<Schedule> = (0..n)
-        .map(|i| draw(seed, i as u64, np, run, length))
+        .map(|i| draw(seed, i as u64, np, run, length, hosts))
         .collect();
     let results: Vec<(Outcome, Vec<String>)> = schedules
         .par_iter()
@@ -273,10 +293,17 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
 }
 
 /// Schedule `i` of the stream `seed` ([`random_schedule`]).
-pub fn draw(seed: u64, i: u64, np: usize, run: &RunSettings, length: u64) -> Schedule {
+pub fn draw(
+    seed: u64,
+    i: u64,
+    np: usize,
+    run: &RunSettings,
+    length: u64,
+    hosts: &[u32],
+) -> Schedule {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(i);
-    random_schedule(&mut rng, np, run, length)
+    random_schedule(&mut rng, np, run, length, hosts)
 }
 
 /// A schedule as a file: the one `dmpc chaos` writes for a failing schedule and reads

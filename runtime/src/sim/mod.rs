@@ -15,6 +15,15 @@
 //! killed process's buffers go with it. A process is busy while it computes (a
 //! subproblem's solve time is drawn, not measured, so runs do not depend on the
 //! machine): what arrives meanwhile waits for it, as does a paused one's.
+//!
+//! A team split over hosts ([`Schedule::hosts`]; the plant and the coordinator share
+//! one, as every hosts file has them) has one iceoryx2 domain per host and the link
+//! between them: a sample crosses to another host after the link's latency
+//! ([`SimConfig::link_ms`]), in order per pair of hosts, into that host's buffers and
+//! history. A pid means nothing on another host: a process is seen gone only by
+//! watchers on its own host, and the others judge a remote peer by what they hear of
+//! it. Network faults: a host cut off from the others for a while (a partition: what
+//! would cross is lost) and a link that delays what crosses it.
 
 pub mod chaos;
 pub mod lockstep;
@@ -83,6 +92,17 @@ pub enum Action {
     /// Theorem 4.1 makes feasible ([`crate::machine::Input::SolverFails`]). A restarted
     /// agent is a new process, with a working solver.
     SolverFails { subsystem: usize, steps: u64 },
+    /// Host `host` is cut off from the others for `for_ms`: every sample that would
+    /// cross to or from it meanwhile is lost (a network partition, or its link's
+    /// connection down and back).
+    Partition { host: u32, for_ms: f64 },
+    /// Every sample crossing to or from host `host` for `for_ms` arrives `extra_ms` late
+    /// (a congested link; beyond a deadline, the coordinator stands in).
+    LinkDelay {
+        host: u32,
+        extra_ms: f64,
+        for_ms: f64,
+    },
 }
 
 impl Action {
@@ -99,6 +119,8 @@ impl Action {
             Action::Pause { who, .. } => format!("pause_{who}"),
             Action::Late { .. } => "late_agent".into(),
             Action::SolverFails { .. } => "solver_fails".into(),
+            Action::Partition { .. } => "partition".into(),
+            Action::LinkDelay { .. } => "link_delay".into(),
         }
     }
 }
@@ -109,6 +131,10 @@ pub struct Schedule {
     pub seed: u64,
     #[serde(default)]
     pub faults: Vec<Fault>,
+    /// The host of each agent (empty: every process on host 0). The plant and the
+    /// coordinator are on host 0.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<u32>,
 }
 
 /// The simulated machine: latencies and compute times.
@@ -130,6 +156,13 @@ pub struct SimConfig {
     /// After the plant and the coordinator have ended, how long agents may take to
     /// stop before the launcher stops them.
     pub linger_ms: f64,
+    /// A sample's latency from one host to another: `link_ms` plus an exponential of
+    /// mean `link_jitter_ms` (measured over Zenoh on one machine: command latencies of
+    /// 4–7 ms median across hosts against 0.1 ms within one).
+    #[serde(default = "default_link_ms")]
+    pub link_ms: f64,
+    #[serde(default = "default_link_jitter_ms")]
+    pub link_jitter_ms: f64,
     /// Keep every event with its virtual time and process ([`Outcome::trace`]).
     #[serde(default)]
     pub trace: bool,
@@ -145,9 +178,18 @@ impl Default for SimConfig {
             poll_us: 3.0,
             detect_ms: 100.0,
             linger_ms: 1000.0,
+            link_ms: default_link_ms(),
+            link_jitter_ms: default_link_jitter_ms(),
             trace: false,
         }
     }
+}
+
+fn default_link_ms() -> f64 {
+    2.0
+}
+fn default_link_jitter_ms() -> f64 {
+    2.0
 }
 
 /// How a simulated run ended.
@@ -226,10 +268,19 @@ impl Outcome {
 #[derive(Debug)]
 enum Due {
     Wake(usize),
-    Gone { watcher: usize, peer: Peer },
+    Gone {
+        watcher: usize,
+        peer: Peer,
+    },
     Fault(usize),
     Restart(usize),
     Resume(usize),
+    /// A sample that crossed from host `from` reaches host `to`.
+    Arrive {
+        from: u32,
+        to: u32,
+        msg: Msg,
+    },
 }
 
 /// A queued [`Due`], ordered by time, then by when it was queued.
@@ -283,6 +334,8 @@ struct Slot<'a> {
     /// Agent slots: solves are late until this step.
     late: Option<(u64, f64)>,
     ended: bool,
+    /// The host it runs on.
+    host: u32,
 }
 
 /// The team's processes on virtual time (module docs).
@@ -296,7 +349,13 @@ pub struct Sim<'a, K: TeamKind, T: TrueTeam> {
     queue: BinaryHeap<Reverse<Entry>>,
     slots: Vec<Slot<'a>>,
     next_pid: u32,
-    history: Vec<(Service, Vec<Msg>)>,
+    /// Each host's service history: `(host, service, its last samples)`.
+    history: Vec<(u32, Service, Vec<Msg>)>,
+    /// Per host: cut off until, and `(until, extra)` of a delay on its link.
+    cut_until: Vec<Nanos>,
+    link_delay: Vec<(Nanos, Nanos)>,
+    /// Per pair of hosts `[from][to]`: the latest arrival queued (links keep order).
+    last_arrival: Vec<Vec<Nanos>>,
     faults: Vec<Fault>,
     /// When the plant first published each step's measurements.
     step_seen: Vec<Option<Nanos>>,
@@ -371,7 +430,12 @@ fn simulate_typed<K: TeamKind, T: TrueTeam>(
 impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     fn new(kind: &'a K, run: &RunSettings, cfg: &SimConfig, schedule: &Schedule) -> Self {
         let np = kind.size();
+        let host_of = |who: Who| match who {
+            Who::Agent(p) => schedule.hosts.get(p).copied().unwrap_or(0),
+            _ => 0,
+        };
         let slot = |who: Who| Slot {
+            host: host_of(who),
             who,
             machine: None,
             peer: Peer { pid: 0, host: 0 },
@@ -387,6 +451,12 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             late: None,
             ended: false,
         };
+        let hosts = schedule
+            .hosts
+            .iter()
+            .copied()
+            .max()
+            .map_or(1, |h| h as usize + 1);
         let slots = std::iter::once(slot(Who::Plant))
             .chain(std::iter::once(slot(Who::Coordinator)))
             .chain((0..np).map(|p| slot(Who::Agent(p))))
@@ -402,6 +472,9 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             slots,
             next_pid: 100,
             history: Vec::new(),
+            cut_until: vec![0; hosts],
+            link_delay: vec![(0, 0); hosts],
+            last_arrival: vec![vec![0; hosts]; hosts],
             faults: schedule.faults.clone(),
             step_seen: vec![None; run.steps + 1],
             outcome: Outcome {
@@ -468,17 +541,18 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         (us * 1e3) as Nanos
     }
 
-    fn pid(&mut self) -> Peer {
+    /// A new process id on slot s's host.
+    fn pid(&mut self, s: usize) -> Peer {
         self.next_pid += 1;
         Peer {
             pid: self.next_pid,
-            host: 0,
+            host: self.slots[s].host,
         }
     }
 
     /// Starts every process (the launcher: plant, coordinator, agents).
     fn start(&mut self, world: &T) -> crate::Result<()> {
-        let me = self.pid();
+        let me = self.pid(0);
         let plant = Plant::new(world.clone(), &self.run, me).map_err(crate::Failure::Argument)?;
         self.slots[0].peer = me;
         self.slots[0].machine = Some(Box::new(plant));
@@ -494,7 +568,10 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
 
     /// Starts a coordinator or an agent in slot `s` (a first start, or a restart).
     fn spawn(&mut self, s: usize) -> crate::Result<()> {
-        let me = self.pid();
+        let me = self.pid(s);
+        let here = self.slots[s].host;
+        // the launcher of a host names the processes it started there
+        let local = |slot: &Slot| Some(slot.peer).filter(|_| slot.host == here);
         let machine: Box<dyn Machine + 'a> = match self.slots[s].who {
             Who::Plant => {
                 return Err(crate::Failure::Argument(
@@ -503,8 +580,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             }
             Who::Coordinator => {
                 let launched = Launched {
-                    plant: Some(self.slots[0].peer),
-                    agents: self.slots[2..].iter().map(|s| Some(s.peer)).collect(),
+                    plant: local(&self.slots[0]),
+                    agents: self.slots[2..].iter().map(local).collect(),
                 };
                 let mut c = Coordinator::new(self.kind.clone(), &self.run, me, Some(launched));
                 if self.outcome.plant.is_some() {
@@ -516,7 +593,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 // the launcher's pids.json names the coordinator; the recordings in the
                 // run folder name the newest plan that counted for it: the one its
                 // earlier life sent, or the coordinator's (a stand-in)
-                let coordinator = Some(self.slots[1].peer).filter(|c| c.pid != 0);
+                let coordinator = local(&self.slots[1]).filter(|c| c.pid != 0);
                 let earlier = crate::recorder::newest(
                     self.slots[s].sent_kept.clone(),
                     self.slots[1].plans_flushed[p].clone(),
@@ -539,8 +616,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         let needs: Vec<Service> = self
             .history
             .iter()
-            .map(|(svc, _)| *svc)
-            .filter(|svc| subscribers(*svc, np).contains(&s))
+            .filter(|(h, svc, _)| *h == here && subscribers(*svc, np).contains(&s))
+            .map(|(_, svc, _)| *svc)
             .collect();
         let slot = &mut self.slots[s];
         slot.peer = me;
@@ -575,7 +652,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     /// time.
     fn gone(&mut self, peer: Peer) {
         for w in 0..self.slots.len() {
-            if self.slots[w].watching.contains(&peer) {
+            if self.slots[w].host == peer.host && self.slots[w].watching.contains(&peer) {
                 let d = (self.rng.gen::<f64>() * self.cfg.detect_ms * 1e6) as Nanos;
                 self.at(self.now + d, Due::Gone { watcher: w, peer });
             }
@@ -588,10 +665,9 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             .any(|s| s.peer == peer && s.machine.is_some() && !s.ended)
     }
 
-    /// Publishes `msg` from slot `from` at `self.now`.
-    fn publish(&mut self, msg: Msg) {
-        let svc = msg.service();
-        let np = self.np();
+    /// Publishes `msg` on host `host` at `self.now`: into the buffers of that host's
+    /// subscribers at once, and across the link to every other host.
+    fn publish(&mut self, host: u32, msg: Msg) {
         if let Msg::Measurement { m, .. } = &msg {
             if let Some(seen) = self.step_seen.get_mut(m.step as usize) {
                 if seen.is_none() {
@@ -600,17 +676,61 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 }
             }
         }
-        self.deliver_history(svc);
+        for to in 0..self.cut_until.len() as u32 {
+            if to != host {
+                self.cross(host, to, msg.clone());
+            }
+        }
+        self.arrive(host, msg);
+    }
+
+    /// True when the link between hosts `a` and `b` carries samples now.
+    fn linked(&self, a: u32, b: u32) -> bool {
+        self.now >= self.cut_until[a as usize] && self.now >= self.cut_until[b as usize]
+    }
+
+    /// Sends `msg` over the link from host `from` to host `to` (lost while they are cut
+    /// off; in order per pair of hosts).
+    fn cross(&mut self, from: u32, to: u32, msg: Msg) {
+        if !self.linked(from, to) {
+            return;
+        }
+        let u: f64 = self.rng.gen::<f64>().max(1e-12);
+        let ms = self.cfg.link_ms - self.cfg.link_jitter_ms * u.ln();
+        let mut t = self.now + super::machine::ms(ms);
+        for h in [from, to] {
+            let (until, extra) = self.link_delay[h as usize];
+            if self.now < until {
+                t += extra;
+            }
+        }
+        let last = &mut self.last_arrival[from as usize][to as usize];
+        t = t.max(*last);
+        *last = t;
+        self.at(t, Due::Arrive { from, to, msg });
+    }
+
+    /// `msg` is on host `host`: into its subscribers' buffers and the host's history.
+    fn arrive(&mut self, host: u32, msg: Msg) {
+        let svc = msg.service();
+        let np = self.np();
+        self.deliver_history(host, svc);
         for s in subscribers(svc, np) {
-            self.push(s, svc, msg.clone());
+            if self.slots[s].host == host {
+                self.push(s, svc, msg.clone());
+            }
         }
         let keep = history_len(svc);
         if keep > 0 {
-            let h = match self.history.iter_mut().find(|(x, _)| *x == svc) {
-                Some((_, h)) => h,
+            let h = match self
+                .history
+                .iter_mut()
+                .find(|(x, y, _)| *x == host && *y == svc)
+            {
+                Some((_, _, h)) => h,
                 None => {
-                    self.history.push((svc, Vec::new()));
-                    &mut self.history.last_mut().expect("pushed").1
+                    self.history.push((host, svc, Vec::new()));
+                    &mut self.history.last_mut().expect("pushed").2
                 }
             };
             h.push(msg);
@@ -620,13 +740,20 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         }
     }
 
-    /// The history of `svc` to the subscribers that have not had it.
-    fn deliver_history(&mut self, svc: Service) {
-        let Some((_, h)) = self.history.iter().find(|(x, _)| *x == svc) else {
+    /// Host `host`'s history of `svc` to its subscribers that have not had it.
+    fn deliver_history(&mut self, host: u32, svc: Service) {
+        let Some((_, _, h)) = self
+            .history
+            .iter()
+            .find(|(x, y, _)| *x == host && *y == svc)
+        else {
             return;
         };
         let h = h.clone();
         for s in 0..self.slots.len() {
+            if self.slots[s].host != host {
+                continue;
+            }
             if let Some(i) = self.slots[s].needs_history.iter().position(|x| *x == svc) {
                 self.slots[s].needs_history.remove(i);
                 for m in &h {
@@ -711,6 +838,23 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                     self.slots[s].late = Some((f.step + steps, factor));
                 }
             }
+            Action::Partition { host, for_ms } => {
+                if let Some(c) = self.cut_until.get_mut(host as usize) {
+                    *c = (*c).max(self.now + super::machine::ms(for_ms));
+                }
+            }
+            Action::LinkDelay {
+                host,
+                extra_ms,
+                for_ms,
+            } => {
+                if let Some(d) = self.link_delay.get_mut(host as usize) {
+                    *d = (
+                        self.now + super::machine::ms(for_ms),
+                        super::machine::ms(extra_ms),
+                    );
+                }
+            }
             Action::SolverFails { subsystem, steps } => {
                 let now = self.now;
                 if let Some(m) = self
@@ -747,6 +891,10 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 Action::Pause { for_ms, .. } => for_ms + 3.0 * timeout,
                 Action::Late { steps, .. } => *steps as f64 * 3.0 * self.run.deadline_ms,
                 Action::SolverFails { .. } => 0.0,
+                Action::Partition { for_ms, .. } => for_ms + 3.0 * timeout,
+                Action::LinkDelay {
+                    for_ms, extra_ms, ..
+                } => for_ms + extra_ms + 3.0 * timeout,
             })
             .sum();
         super::machine::ms(
@@ -798,6 +946,12 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                     }
                 }
                 Due::Resume(s) => self.wake(s, t),
+                Due::Arrive { from, to, msg } => {
+                    // what was in flight when the hosts were cut off is lost too
+                    if self.linked(from, to) {
+                        self.arrive(to, msg);
+                    }
+                }
             }
             let plant_done = self.slots[0].ended || self.slots[0].machine.is_none();
             if plant_done && plant_end.is_none() {
@@ -900,17 +1054,29 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         match o {
             Output::Send(mut m) => {
                 m.stamp(self.now, host);
-                self.publish(m);
+                self.publish(host, m);
             }
             Output::Redeliver(svc) => {
-                // the service's history again, to those that missed it
+                // the service's history on this host again, to those that missed it:
+                // this host's subscribers at once, the others' over the link
                 let np = self.np();
-                if let Some((_, h)) = self.history.iter().find(|(x, _)| *x == svc) {
+                if let Some((_, _, h)) = self
+                    .history
+                    .iter()
+                    .find(|(x, y, _)| *x == host && *y == svc)
+                {
                     let h = h.clone();
                     for sub in subscribers(svc, np) {
-                        if sub != s {
+                        if sub != s && self.slots[sub].host == host {
                             for m in &h {
                                 self.push(sub, svc, m.clone());
+                            }
+                        }
+                    }
+                    for to in 0..self.cut_until.len() as u32 {
+                        if to != host {
+                            for m in &h {
+                                self.cross(host, to, m.clone());
                             }
                         }
                     }
@@ -934,7 +1100,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 if !slot.watching.contains(&peer) {
                     slot.watching.push(peer);
                 }
-                if !self.alive(peer) {
+                // a pid is watched on its own host only
+                if peer.host == slot.host && !self.alive(peer) {
                     let d = (self.rng.gen::<f64>() * self.cfg.detect_ms * 1e6) as Nanos;
                     self.at(self.now + d, Due::Gone { watcher: s, peer });
                 }

@@ -187,7 +187,11 @@ fn faulted(
     let np = team.num_subsystems();
     let world = TrueMasses::new(&team.spec, x0, vec![None; np], None, mode).unwrap();
     let run = lockstep_settings(steps, seed);
-    let schedule = Schedule { seed, faults };
+    let schedule = Schedule {
+        seed,
+        faults,
+        ..Schedule::default()
+    };
     simulate(&kind, &world, &run, &SimConfig::default(), &schedule)
 }
 

@@ -74,6 +74,7 @@ fn coordinator_lost(seed: u64, step: u64, restart_ms: Option<f64>) -> Schedule {
                 restart_ms,
             },
         }],
+        ..Schedule::default()
     }
 }
 

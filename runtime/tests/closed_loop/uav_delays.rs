@@ -128,6 +128,7 @@ fn candidates_stay_feasible_at_every_step() {
                 },
             })
             .collect(),
+        ..Schedule::default()
     };
     let o = simulate(&kind, &world, &run, &SimConfig::default(), &schedule);
     assert!(o.completed(), "{:?} {:?}", o.failures, o.hung);
