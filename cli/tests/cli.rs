@@ -1707,3 +1707,92 @@ fn bad_rover_team_tables_are_refused_with_the_field() {
         ],
     );
 }
+
+/// `dmpc chaos`: the summary's keys, a split team's network faults, one schedule file
+/// (a regression passes, an open failure fails with its reason), and bad flags.
+#[test]
+fn chaos_runs_schedules_and_reports_them() {
+    let six = "deploy/scenarios/six-mass.toml";
+    let s = json(&[
+        "chaos",
+        six,
+        "--schedules",
+        "12",
+        "--seed",
+        "3",
+        "--steps",
+        "20",
+        "--json",
+    ]);
+    for key in [
+        "schedules",
+        "failures",
+        "faults",
+        "steps",
+        "wall_s",
+        "schedules_per_s",
+    ] {
+        assert!(s.get(key).is_some(), "no `{key}` in {s}");
+    }
+    assert_eq!(
+        (s["schedules"].as_u64(), s["failures"].as_u64()),
+        (Some(12), Some(0))
+    );
+    assert_eq!(s["seed"], 3);
+    let split = json(&[
+        "chaos",
+        six,
+        "--hosts",
+        "deploy/hosts/loopback-2.toml",
+        "--schedules",
+        "40",
+        "--seed",
+        "35",
+        "--steps",
+        "20",
+        "--json",
+    ]);
+    let faults = split["faults"].as_object().unwrap();
+    assert!(
+        faults.contains_key("partition") || faults.contains_key("link_delay"),
+        "a split team draws network faults: {split}"
+    );
+    let (ok, out, _) = dmpc(&[
+        "chaos",
+        six,
+        "--schedule",
+        "tests/chaos/six-mass-resume-storm.json",
+    ]);
+    assert!(ok && out.contains("every invariant holds"), "{out}");
+    let open = std::fs::read_dir(root().join("tests/chaos/open"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "json"));
+    if let Some(open) = open {
+        let (ok, out, _) = dmpc(&["chaos", six, "--schedule", open.to_str().unwrap()]);
+        assert!(!ok && out.contains("FAILED: "), "{out}");
+    }
+    for (args, needle) in [
+        (vec!["--schedules", "0"], "--schedules: give at least 1"),
+        (vec!["--trace"], "--trace goes with --schedule"),
+        (
+            vec![
+                "--hosts",
+                "deploy/hosts/loopback-2.toml",
+                "--schedule",
+                "x.json",
+            ],
+            "--hosts goes without --schedule",
+        ),
+        (vec!["--hosts", "no-such-hosts.toml"], "no-such-hosts.toml"),
+        (
+            vec!["--schedule", "no-such-schedule.json"],
+            "no-such-schedule.json",
+        ),
+    ] {
+        let mut all = vec!["chaos", six];
+        all.extend(args.iter().copied());
+        let (ok, _, err) = dmpc(&all);
+        assert!(!ok && err.contains(needle), "dmpc {all:?}: {err}");
+    }
+}
