@@ -40,6 +40,10 @@ pub struct ChaosArgs {
     /// must share a host.
     #[arg(long, value_name = "FILE")]
     pub hosts: Option<PathBuf>,
+    /// Skip replaying every agent's subproblems after each run (the invariant that
+    /// every plan sent equals its replay): about half the time, for MILP teams.
+    #[arg(long)]
+    pub no_replay: bool,
     /// Where failing schedules are written.
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
@@ -127,11 +131,15 @@ impl WithTeam for Many<'_> {
     ) -> dmpc_runtime::Result<bool> {
         let a = self.a;
         let t0 = Instant::now();
+        let cfg = SimConfig {
+            replay: !a.no_replay,
+            ..SimConfig::default()
+        };
         let s = chaos(
             &kind,
             &world,
             run,
-            &SimConfig::default(),
+            &cfg,
             a.schedules,
             self.seed,
             &self.hosts,
@@ -199,6 +207,14 @@ fn report(a: &ChaosArgs, s: &ChaosSummary, seed: u64, wall_s: f64, files: &[Path
         "protocol: {} stand-ins, {} continuations, {} rejoins, {} resumes; {:.0} s of virtual time",
         s.stand_ins, s.continuations, s.rejoins, s.resumes, s.virtual_s
     );
+    if a.no_replay {
+        println!("plans not replayed (--no-replay)");
+    } else {
+        println!(
+            "replayed: {} plans identical bit for bit to their subproblem's replay",
+            s.replayed
+        );
+    }
     println!(
         "wall {wall_s:.1} s, {per_s:.1} schedules/s on {} thread(s)",
         rayon_threads()
@@ -244,6 +260,7 @@ impl WithTeam for One<'_> {
     ) -> dmpc_runtime::Result<bool> {
         let cfg = SimConfig {
             trace: self.a.trace,
+            replay: !self.a.no_replay,
             ..SimConfig::default()
         };
         let fault_free = Schedule {

@@ -164,69 +164,91 @@ impl WithPlanners for Segment<'_> {
         run: &RunSettings,
         _: dmpc_protocol::Sizes,
     ) -> Result<Vec<Replayed>> {
-        let p = self.p;
-        kind.set_deadline(crate::agent_deadline_s(&kind.timing(), run, p));
-        let mut planner = kind.planner(p)?;
-        let mut out = Vec::new();
-        for r in self.records {
-            match r {
-                Record::Turn(t) => {
-                    let changes = kind.sync_to(t.step as usize)?;
-                    if changes.reordered {
-                        planner = kind.planner(p)?;
-                    }
-                    let own = match &t.own {
-                        Some(m) => m,
-                        None => self.sent.get(&t.use_step[p]).ok_or_else(|| {
-                            Failure::Message(format!(
-                                "step {}: the plan agent {p} sent at step {} is not in its recording",
-                                t.step, t.use_step[p]
-                            ))
-                        })?,
-                    };
-                    let own = held(&kind, p, own)?;
-                    let named = |q: usize| {
-                        let key = (q as u32, t.use_step[q], t.use_source[q]);
-                        self.taken.get(&key).ok_or_else(|| {
-                            Failure::Message(format!(
-                                "step {}: the plan of subsystem {q} made at step {} (source {}) is not in the coordinator's recording",
-                                t.step, key.1, key.2
-                            ))
-                        })
-                    };
-                    let others = t
-                        .order
-                        .iter()
-                        .filter(|&&q| q != p)
-                        .map(|&q| named(q))
-                        .collect::<Result<Vec<&PlanMsg>>>()?;
-                    let r = turn(
-                        &kind,
-                        &mut planner,
-                        p,
-                        t,
-                        own,
-                        &others,
-                        changes.moved.contains(&p),
-                    )?;
-                    self.sent.insert(t.step, t.sent.clone());
-                    out.push(r);
-                }
-                Record::Continued(c) => {
-                    let changes = kind.sync_to(c.step as usize)?;
-                    if changes.reordered {
-                        planner = kind.planner(p)?;
-                    }
-                    out.push(continuation(&kind, p, c, changes.moved.contains(&p))?);
-                    if let Some(m) = &c.sent {
-                        self.sent.insert(c.step, m.clone());
-                    }
-                }
-                _ => {}
-            }
-        }
-        Ok(out)
+        kind.set_deadline(crate::agent_deadline_s(&kind.timing(), run, self.p));
+        replay_life(kind, self.p, self.records, self.taken, self.sent)
     }
+}
+
+/// Replays one process life of agent p (its `records`, in the order it made them, with
+/// a fresh planner: the solver's warm starts are the agent's), the plans its tokens
+/// named taken from `taken`, its own earlier plans from `sent` (which this life's add
+/// to). A solve the simulator made fail ([`crate::machine::Input::SolverFails`]) is
+/// not replayed.
+pub fn replay_life<K: TeamKind>(
+    mut kind: K,
+    p: usize,
+    records: &[Record],
+    taken: &Taken,
+    sent: &mut HashMap<u64, PlanMsg>,
+) -> Result<Vec<Replayed>> {
+    let mut planner = kind.planner(p)?;
+    let mut out = Vec::new();
+    for r in records {
+        match r {
+            Record::Turn(t) if t.detail.solver == crate::machine::agent::INJECTED_FAILURE => {
+                // a solve the simulator made fail: the agent did not solve, nor does
+                // the replay (its solver's warm start stays the agent's)
+                if kind.sync_to(t.step as usize)?.reordered {
+                    planner = kind.planner(p)?;
+                }
+                sent.insert(t.step, t.sent.clone());
+            }
+            Record::Turn(t) => {
+                let changes = kind.sync_to(t.step as usize)?;
+                if changes.reordered {
+                    planner = kind.planner(p)?;
+                }
+                let own = match &t.own {
+                    Some(m) => m,
+                    None => sent.get(&t.use_step[p]).ok_or_else(|| {
+                        Failure::Message(format!(
+                            "step {}: the plan agent {p} sent at step {} is not in its recording",
+                            t.step, t.use_step[p]
+                        ))
+                    })?,
+                };
+                let own = held(&kind, p, own)?;
+                let named = |q: usize| {
+                    let key = (q as u32, t.use_step[q], t.use_source[q]);
+                    taken.get(&key).ok_or_else(|| {
+                        Failure::Message(format!(
+                            "step {}: the plan of subsystem {q} made at step {} (source {}) is not in the coordinator's recording",
+                            t.step, key.1, key.2
+                        ))
+                    })
+                };
+                let others = t
+                    .order
+                    .iter()
+                    .filter(|&&q| q != p)
+                    .map(|&q| named(q))
+                    .collect::<Result<Vec<&PlanMsg>>>()?;
+                let r = turn(
+                    &kind,
+                    &mut planner,
+                    p,
+                    t,
+                    own,
+                    &others,
+                    changes.moved.contains(&p),
+                )?;
+                sent.insert(t.step, t.sent.clone());
+                out.push(r);
+            }
+            Record::Continued(c) => {
+                let changes = kind.sync_to(c.step as usize)?;
+                if changes.reordered {
+                    planner = kind.planner(p)?;
+                }
+                out.push(continuation(&kind, p, c, changes.moved.contains(&p))?);
+                if let Some(m) = &c.sent {
+                    sent.insert(c.step, m.clone());
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(out)
 }
 
 fn held<K: TeamKind>(kind: &K, p: usize, m: &PlanMsg) -> Result<Held<K::Plan>> {

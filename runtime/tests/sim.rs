@@ -31,7 +31,8 @@ fn team(name: &str, steps: Option<usize>) -> dmpc_scenario::TeamRun {
     dmpc_scenario::load_team_run(&scenario(name), &overrides).unwrap()
 }
 
-/// One schedule, and the fault-free run beside it.
+/// One schedule (every agent's plans replayed after it), and the fault-free run beside
+/// it.
 struct Run(Schedule);
 impl WithTeam for Run {
     type Out = (Outcome, Outcome, RunSettings);
@@ -47,7 +48,11 @@ impl WithTeam for Run {
             ..Schedule::default()
         };
         let baseline = simulate(&kind, &world, run, &cfg, &fault_free);
-        let o = simulate(&kind, &world, run, &cfg, &self.0);
+        let replaying = SimConfig {
+            replay: true,
+            ..cfg
+        };
+        let o = simulate(&kind, &world, run, &replaying, &self.0);
         Ok((o, baseline, run.clone()))
     }
 }
@@ -159,6 +164,14 @@ fn every_regression_schedule_keeps_the_invariants() {
         let (o, baseline, run) = with_team(&team(&f.scenario, f.steps), Run(f.schedule)).unwrap();
         let problems = check(&o, &baseline, &run);
         assert!(problems.is_empty(), "{}: {problems:?}", path.display());
+        // every solve and continuation was replayed (the check found them identical),
+        // but those the schedule made fail
+        assert_eq!(
+            o.replayed,
+            o.solves.len() - o.solver_failures + o.continuations,
+            "{}",
+            path.display()
+        );
     }
 }
 
@@ -186,8 +199,9 @@ fn every_open_schedule_still_fails() {
     }
 }
 
-/// `n` schedules of the seed, the agents on the hosts given (empty: one host).
-struct Chaos(usize, u64, Vec<u32>);
+/// `n` schedules of the seed, the agents on the hosts given (empty: one host), every
+/// plan replayed or not.
+struct Chaos(usize, u64, Vec<u32>, bool);
 impl WithTeam for Chaos {
     type Out = dmpc_runtime::sim::chaos::ChaosSummary;
     fn run<K: TeamKind, T: TrueTeam>(
@@ -200,7 +214,10 @@ impl WithTeam for Chaos {
             &kind,
             &world,
             run,
-            &SimConfig::default(),
+            &SimConfig {
+                replay: self.3,
+                ..SimConfig::default()
+            },
             self.0,
             self.1,
             &self.2,
@@ -217,7 +234,9 @@ fn per_run_seed(name: &str, n: usize) -> u64 {
     seed
 }
 
-fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, hosts: &[u32]) {
+/// `replay`: every agent's plans replayed after each run ([`SimConfig::replay`]; off
+/// for the UAV teams in CI, where it doubles the MILP solves: `dmpc chaos` replays).
+fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, hosts: &[u32], replay: bool) {
     let team = team(name, None);
     // on several hosts, the fixed seed only while the failures of tests/chaos/open stand
     // (about 1 schedule in 400 of six-mass on two hosts)
@@ -227,7 +246,7 @@ fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, hosts: &[u32]) {
         vec![fixed_seed]
     };
     for seed in seeds {
-        let s = with_team(&team, Chaos(n, seed, hosts.to_vec())).unwrap();
+        let s = with_team(&team, Chaos(n, seed, hosts.to_vec(), replay)).unwrap();
         assert_eq!(s.schedules, n);
         assert!(
             s.faults.values().sum::<usize>() >= n,
@@ -245,12 +264,12 @@ fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, hosts: &[u32]) {
 
 #[test]
 fn six_mass_keeps_the_invariants_under_faults() {
-    keeps_invariants("six-mass.toml", 34, 150, &[]);
+    keeps_invariants("six-mass.toml", 34, 150, &[], true);
 }
 
 #[test]
 fn six_mass_delays_keeps_the_invariants_under_faults() {
-    keeps_invariants("six-mass-delays.toml", 34, 150, &[]);
+    keeps_invariants("six-mass-delays.toml", 34, 150, &[], true);
 }
 
 /// The six masses split 3 + 3 over two hosts (`deploy/hosts/loopback-2.toml`'s
@@ -259,21 +278,21 @@ fn six_mass_delays_keeps_the_invariants_under_faults() {
 #[test]
 fn six_mass_on_two_hosts_keeps_the_invariants_under_faults() {
     let hosts = [0, 0, 0, 1, 1, 1];
-    keeps_invariants("six-mass.toml", 35, 100, &hosts);
-    keeps_invariants("six-mass-delays.toml", 35, 100, &hosts);
+    keeps_invariants("six-mass.toml", 35, 100, &hosts, true);
+    keeps_invariants("six-mass-delays.toml", 35, 100, &hosts, true);
 }
 
 #[test]
 fn uav_team_keeps_the_invariants_under_faults() {
-    keeps_invariants("uav-team.toml", 34, 15, &[]);
+    keeps_invariants("uav-team.toml", 34, 15, &[], false);
 }
 
 #[test]
 fn uav_team_delays_keeps_the_invariants_under_faults() {
-    keeps_invariants("uav-team-delays.toml", 34, 15, &[]);
+    keeps_invariants("uav-team-delays.toml", 34, 15, &[], false);
 }
 
 #[test]
 fn rovers_keep_the_invariants_under_faults() {
-    keeps_invariants("rovers-2.toml", 34, 15, &[]);
+    keeps_invariants("rovers-2.toml", 34, 15, &[], true);
 }

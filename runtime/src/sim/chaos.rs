@@ -5,8 +5,10 @@
 //! the simulator's bound of virtual time: no deadlock, no livelock) with no process
 //! failing; the referee finds no true-constraint violation (Theorem 4.1: the faults
 //! drawn here keep its assumptions — every disturbance in W — so robust feasibility
-//! must hold); and a run in which no fault touched a plan (no stand-in, continuation,
-//! skipped turn or resume) equals the fault-free run bit for bit (`state_digest`).
+//! must hold); a run in which no fault touched a plan (no stand-in, continuation,
+//! skipped turn or resume) equals the fault-free run bit for bit (`state_digest`); and,
+//! with [`SimConfig::replay`], every plan an agent sent equals a replay of its
+//! subproblem from what its flight recorder was given.
 
 use super::{simulate, Action, Fault, Outcome, Schedule, SimConfig, Who};
 use dmpc_scenario::team_scenario::RunSettings;
@@ -29,6 +31,8 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
     if let Some(h) = &outcome.hung {
         problems.push(format!("hung: {h}"));
     }
+    // every plan an agent sent equals a replay of its subproblem (SimConfig::replay)
+    problems.extend(outcome.replay_mismatches.iter().cloned());
     match &outcome.plant {
         None => problems.push("the plant never finished".into()),
         Some(d) => {
@@ -207,6 +211,9 @@ pub struct ChaosSummary {
     pub continuations: usize,
     pub rejoins: usize,
     pub resumes: usize,
+    /// Agent solves and continuations replayed and found identical (with
+    /// [`SimConfig::replay`]; 0 without).
+    pub replayed: usize,
     /// Virtual time simulated, s.
     pub virtual_s: f64,
     /// The failing schedules, shrunk (at most [`MAX_REPORTED`]).
@@ -258,6 +265,7 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
         continuations: 0,
         rejoins: 0,
         resumes: 0,
+        replayed: 0,
         virtual_s: 0.0,
         failing: Vec::new(),
     };
@@ -271,6 +279,7 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
         summary.continuations += o.continuations;
         summary.rejoins += o.rejoins;
         summary.resumes += o.resumes;
+        summary.replayed += o.replayed - o.replay_mismatches.len().min(o.replayed);
         summary.virtual_s += o.virtual_s;
         if !problems.is_empty() {
             summary.failures += 1;

@@ -166,6 +166,11 @@ pub struct SimConfig {
     /// Keep every event with its virtual time and process ([`Outcome::trace`]).
     #[serde(default)]
     pub trace: bool,
+    /// Replay every agent's subproblems after the run from what its flight recorder
+    /// was given ([`crate::replay::replay_life`], as `dmpc replay` does from the files)
+    /// and report every plan that differs ([`Outcome::replay_mismatches`]).
+    #[serde(default)]
+    pub replay: bool,
 }
 
 impl Default for SimConfig {
@@ -181,6 +186,7 @@ impl Default for SimConfig {
             link_ms: default_link_ms(),
             link_jitter_ms: default_link_jitter_ms(),
             trace: false,
+            replay: false,
         }
     }
 }
@@ -240,6 +246,11 @@ pub struct Outcome {
     /// Algorithm 4.2's prediction errors `(step, subsystem, x̂(k) − A x̂(k−1) − B u(k−1))`
     /// of the agents' estimates, in the order solved.
     pub prediction_errors: Vec<(u64, usize, Vec<f64>)>,
+    /// With [`SimConfig::replay`]: the agents' solves replayed, and those whose plan
+    /// differs from the one sent (bit for bit; solves cut by an injected solver failure
+    /// are not replayed), as `agent-p step k: why`.
+    pub replayed: usize,
+    pub replay_mismatches: Vec<String>,
     /// With [`SimConfig::trace`]: every event, as (virtual time s, process, event).
     #[serde(skip)]
     pub trace: Vec<(f64, Who, Event)>,
@@ -336,6 +347,9 @@ struct Slot<'a> {
     ended: bool,
     /// The host it runs on.
     host: u32,
+    /// With [`SimConfig::replay`], an agent's flight-recorder frames, one list per
+    /// process life.
+    lives: Vec<Vec<Record>>,
 }
 
 /// The team's processes on virtual time (module docs).
@@ -356,6 +370,9 @@ pub struct Sim<'a, K: TeamKind, T: TrueTeam> {
     link_delay: Vec<(Nanos, Nanos)>,
     /// Per pair of hosts `[from][to]`: the latest arrival queued (links keep order).
     last_arrival: Vec<Vec<Nanos>>,
+    /// With [`SimConfig::replay`]: every plan a token can name, as `dmpc replay` reads
+    /// them from the run folder's recordings.
+    taken: crate::replay::Taken,
     faults: Vec<Fault>,
     /// When the plant first published each step's measurements.
     step_seen: Vec<Option<Nanos>>,
@@ -423,6 +440,9 @@ fn simulate_typed<K: TeamKind, T: TrueTeam>(
         sim.fail(Who::Plant, e);
     } else {
         sim.drive();
+        if cfg.replay {
+            sim.replay();
+        }
     }
     (sim.outcome, sim.first_failure)
 }
@@ -436,6 +456,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         };
         let slot = |who: Who| Slot {
             host: host_of(who),
+            lives: Vec::new(),
             who,
             machine: None,
             peer: Peer { pid: 0, host: 0 },
@@ -475,6 +496,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             cut_until: vec![0; hosts],
             link_delay: vec![(0, 0); hosts],
             last_arrival: vec![vec![0; hosts]; hosts],
+            taken: Default::default(),
             faults: schedule.faults.clone(),
             step_seen: vec![None; run.steps + 1],
             outcome: Outcome {
@@ -501,6 +523,8 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 solves: Vec::new(),
                 infeasible_at: None,
                 prediction_errors: Vec::new(),
+                replayed: 0,
+                replay_mismatches: Vec::new(),
                 trace: Vec::new(),
             },
             first_failure: None,
@@ -619,7 +643,11 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             .filter(|(h, svc, _)| *h == here && subscribers(*svc, np).contains(&s))
             .map(|(_, svc, _)| *svc)
             .collect();
+        let replay = self.cfg.replay && matches!(self.slots[s].who, Who::Agent(_));
         let slot = &mut self.slots[s];
+        if replay {
+            slot.lives.push(Vec::new());
+        }
         slot.peer = me;
         slot.machine = Some(machine);
         slot.inbox.clear();
@@ -905,6 +933,37 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
         )
     }
 
+    /// Replays every agent's recorded solves ([`SimConfig::replay`]).
+    fn replay(&mut self) {
+        for s in 2..self.slots.len() {
+            let p = s - 2;
+            let mut sent = std::collections::HashMap::new();
+            for records in std::mem::take(&mut self.slots[s].lives) {
+                match crate::replay::replay_life(
+                    self.kind.clone(),
+                    p,
+                    &records,
+                    &self.taken,
+                    &mut sent,
+                ) {
+                    Ok(done) => {
+                        self.outcome.replayed += done.len();
+                        for r in done.iter().filter(|r| !r.identical && !r.time_limited) {
+                            self.outcome.replay_mismatches.push(format!(
+                                "agent-{p} step {}: the replayed {} differs (by {:.3e}; recorded {:?}, replayed {:?})",
+                                r.step, r.what, r.max_abs_diff, r.recorded, r.replayed
+                            ));
+                        }
+                    }
+                    Err(e) => self
+                        .outcome
+                        .replay_mismatches
+                        .push(format!("agent-{p}: the replay failed: {e}")),
+                }
+            }
+        }
+    }
+
     fn drive(&mut self) {
         let bound = self.bound();
         let mut plant_end: Option<Nanos> = None;
@@ -1083,6 +1142,27 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 }
             }
             Output::Log(e) => self.count(s, e),
+            Output::Record(r) if self.cfg.replay => {
+                let sent = match &r {
+                    Record::Plan(m) => Some(m),
+                    Record::Turn(t) => Some(&t.sent),
+                    Record::Continued(c) => c.sent.as_ref(),
+                    _ => None,
+                };
+                if let Some(m) = sent {
+                    self.taken
+                        .insert((m.subsystem, m.step, m.source), m.clone());
+                }
+                match r {
+                    Record::Plan(m) => self.slots[s].plans_buffered.push(m),
+                    r @ (Record::Turn(_) | Record::Continued(_)) => {
+                        if let Some(life) = self.slots[s].lives.last_mut() {
+                            life.push(r);
+                        }
+                    }
+                    _ => {}
+                }
+            }
             Output::Record(Record::Plan(m)) => self.slots[s].plans_buffered.push(m),
             // an agent's own frames matter to a restart only through the plan it keeps
             Output::Record(_) => {}
