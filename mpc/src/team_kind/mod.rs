@@ -331,6 +331,11 @@ pub trait TeamKind: Sized + Clone + Send + Sync {
     /// Subsystem p adopted `plan` at step k (its own, a stand-in or an initial plan):
     /// for kinds whose schedule follows the plans ([`TeamKind::leaves`]).
     fn adopted(&mut self, _k: usize, _p: usize, _plan: &Self::Plan) {}
+    /// True when [`TeamKind::adopted`] does something: the coordinator then decodes
+    /// every accepted plan at once; otherwise only when it needs one (a stand-in).
+    fn adopts_plans(&self) -> bool {
+        false
+    }
     /// True when `plan`'s first command is the subsystem's last: it leaves the team
     /// after it (the command tells the plant so).
     fn leaves(&self, _plan: &Self::Plan) -> bool {

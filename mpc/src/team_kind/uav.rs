@@ -272,6 +272,9 @@ impl TeamKind for UavTeam {
         continuation(&self.design, p, x, (&previous.plan, &previous.from))
     }
 
+    fn adopts_plans(&self) -> bool {
+        true
+    }
     fn adopted(&mut self, k: usize, p: usize, plan: &VhPlan) {
         if self.leaves(plan) {
             self.left_from[p] = Some(k + 1);

@@ -54,8 +54,12 @@ struct Member<K: TeamKind> {
     dead: bool,
     step: u64,
     source: u32,
+    /// The plan and what the others read of it, decoded from `msg` (`None` while
+    /// `decoded` is false: an accepted plan is taken apart only when a stand-in needs
+    /// it, unless the kind follows the plans, [`TeamKind::adopts_plans`]).
     held: Option<Held<K::Plan>>,
     shared: Option<K::Shared>,
+    decoded: bool,
     msg: Option<PlanCopy>,
 }
 
@@ -194,6 +198,7 @@ impl<K: TeamKind> Coordinator<K> {
                     step: 0,
                     source: SOURCE_NONE,
                     held: None,
+                    decoded: true,
                     shared: None,
                     msg: None,
                 })
@@ -512,6 +517,7 @@ impl<K: TeamKind> Coordinator<K> {
                 m.source = copy.header.source;
                 m.held = Some(Held { plan, from });
                 m.shared = Some(shared);
+                m.decoded = true;
                 m.msg = Some(copy);
                 self.member_alive(q, now)
             };
@@ -724,26 +730,44 @@ impl<K: TeamKind> Coordinator<K> {
         m.source = SOURCE_COORDINATOR;
         m.shared = Some(self.kind.share(q, &held.plan));
         m.held = Some(held);
+        m.decoded = true;
         m.msg = Some(copy);
     }
 
-    /// Takes an accepted agent plan apart (the members' plans stay current for stand-ins
-    /// and replays) and logs the hop.
+    /// Decodes member q's accepted plan if that has not been done yet.
+    fn decode(&mut self, q: usize) -> Result<()> {
+        let m = &self.members[q];
+        if m.decoded {
+            return Ok(());
+        }
+        let Some(msg) = &m.msg else {
+            return Ok(());
+        };
+        let v = view(&msg.header, &msg.payload).ok_or_else(|| {
+            Failure::Message(format!(
+                "the plan message of subsystem {q} has inconsistent lengths"
+            ))
+        })?;
+        let plan = self.kind.decode(q, &v)?;
+        let shared = self.kind.decode_shared(q, &v)?;
+        let from = DVector::from_column_slice(v.from);
+        let m = &mut self.members[q];
+        m.held = Some(Held { plan, from });
+        m.shared = Some(shared);
+        m.decoded = true;
+        Ok(())
+    }
+
+    /// Files an accepted agent plan (decoded when a stand-in needs it, or at once for
+    /// a kind that follows the plans) and logs the hop.
     fn settle(&mut self, pending: Option<Pending>) -> Result<()> {
         let Some(pd) = pending else { return Ok(()) };
         let p = pd.p;
-        let v = view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| {
-            Failure::Message(format!(
+        if view(&pd.msg.header, &pd.msg.payload).is_none() {
+            return Err(Failure::Message(format!(
                 "the plan message of subsystem {p} has inconsistent lengths"
-            ))
-        })?;
-        let plan = self.kind.decode(p, &v)?;
-        let shared = self.kind.decode_shared(p, &v)?;
-        let from = DVector::from_column_slice(v.from);
-        self.kind.adopted(pd.msg.header.step as usize, p, &plan);
-        let m = &mut self.members[p];
-        m.held = Some(Held { plan, from });
-        m.shared = Some(shared);
+            )));
+        }
         let h = &pd.msg.header;
         // stamps of an agent on another host are on its clock: only differences of its
         // own stamps (its busy time) and of ours (the round trip) mean anything here
@@ -768,7 +792,18 @@ impl<K: TeamKind> Coordinator<K> {
         }));
         self.out
             .record(Record::Plan(PlanMsg::of(&pd.msg.header, &pd.msg.payload)));
-        self.members[p].msg = Some(pd.msg);
+        let step = pd.msg.header.step as usize;
+        let m = &mut self.members[p];
+        m.held = None;
+        m.shared = None;
+        m.decoded = false;
+        m.msg = Some(pd.msg);
+        if self.kind.adopts_plans() {
+            self.decode(p)?;
+            if let Some(h) = &self.members[p].held {
+                self.kind.adopted(step, p, &h.plan);
+            }
+        }
         Ok(())
     }
 
@@ -946,6 +981,9 @@ impl<K: TeamKind> Coordinator<K> {
             });
         }
         let x = self.kind.estimate(p, &m.z, &m.u_in_force);
+        for q in 0..self.np() {
+            self.decode(q)?;
+        }
         let cand = {
             let plans: Vec<Option<&K::Shared>> = self
                 .members
