@@ -1709,7 +1709,7 @@ fn bad_rover_team_tables_are_refused_with_the_field() {
 }
 
 /// `dmpc chaos`: the summary's keys, a split team's network faults, one schedule file
-/// (a regression passes, an open failure fails with its reason), and bad flags.
+/// (a regression passes), and bad flags.
 #[test]
 fn chaos_runs_schedules_and_reports_them() {
     let six = "deploy/scenarios/six-mass.toml";
@@ -1764,14 +1764,6 @@ fn chaos_runs_schedules_and_reports_them() {
         "tests/chaos/six-mass-resume-storm.json",
     ]);
     assert!(ok && out.contains("every invariant holds"), "{out}");
-    let open = std::fs::read_dir(root().join("tests/chaos/open"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .find(|p| p.extension().is_some_and(|e| e == "json"));
-    if let Some(open) = open {
-        let (ok, out, _) = dmpc(&["chaos", six, "--schedule", open.to_str().unwrap()]);
-        assert!(!ok && out.contains("FAILED: "), "{out}");
-    }
     for (args, needle) in [
         (vec!["--schedules", "0"], "--schedules: give at least 1"),
         (vec!["--trace"], "--trace goes with --schedule"),

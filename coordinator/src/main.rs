@@ -94,6 +94,11 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
     let staggered = kind.timing().staggered;
     let ports = Ports::open(c, DriverRole::Coordinator, sizes, (realtime, staggered))
         .map_err(|e| blame_dead(c, e))?;
+    // a restarted coordinator: the plans that counted, from its predecessor's recording
+    let earlier = dmpc_runtime::recorder::last_counted_all(
+        &dmpc_runtime::recorder::path(&c.out, "coordinator"),
+        np,
+    );
     let mut rec = Recorder::open(&c.out, "coordinator").map_err(Failure::RunFolder)?;
     emit(&Event::Ready {
         role: Role::Coordinator,
@@ -104,7 +109,7 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
         seed: run.seed,
         subsystems: np,
     });
-    let mut machine = Coordinator::new(kind, run, me, launched(c, np));
+    let mut machine = Coordinator::new(kind, run, me, launched(c, np)).with_earlier(earlier);
     let mode = if cli.spin {
         WaitMode::Spin
     } else {

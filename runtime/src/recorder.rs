@@ -395,6 +395,21 @@ pub fn last_counted(path: &Path, p: usize) -> Option<PlanMsg> {
         .max_by_key(|m| m.step)
 }
 
+/// [`last_counted`] for every subsystem `0..np`, reading the recording once.
+pub fn last_counted_all(path: &Path, np: usize) -> Vec<Option<PlanMsg>> {
+    let mut newest_of: Vec<Option<PlanMsg>> = vec![None; np];
+    for r in read(path).unwrap_or_default() {
+        if let Record::Plan(m) = r {
+            if let Some(slot) = newest_of.get_mut(m.subsystem as usize) {
+                if slot.as_ref().is_none_or(|s| m.step >= s.step) {
+                    *slot = Some(m);
+                }
+            }
+        }
+    }
+    newest_of
+}
+
 /// The newer of two plans (by step; `a` when equal).
 pub fn newest(a: Option<PlanMsg>, b: Option<PlanMsg>) -> Option<PlanMsg> {
     match (a, b) {

@@ -154,7 +154,7 @@ fn every_regression_schedule_keeps_the_invariants() {
         .collect();
     files.sort();
     assert!(
-        files.len() >= 9,
+        files.len() >= 16,
         "the regression schedules are in {}",
         dir.display()
     );
@@ -170,30 +170,6 @@ fn every_regression_schedule_keeps_the_invariants() {
             o.replayed,
             o.solves.len() - o.solver_failures + o.continuations,
             "{}",
-            path.display()
-        );
-    }
-}
-
-/// The open failures the simulator found (`tests/chaos/open/`, each file says what it
-/// found and what a fix needs) still fail: when one passes, its fix has come and it
-/// moves up to the regression schedules.
-#[test]
-fn every_open_schedule_still_fails() {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/chaos/open");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .collect();
-    files.sort();
-    for path in files {
-        let f = ScheduleFile::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
-        let (o, baseline, run) = with_team(&team(&f.scenario, f.steps), Run(f.schedule)).unwrap();
-        let problems = check(&o, &baseline, &run);
-        assert!(
-            !problems.is_empty(),
-            "{} passes now: move it to tests/chaos/ as a regression",
             path.display()
         );
     }
@@ -238,14 +214,7 @@ fn per_run_seed(name: &str, n: usize) -> u64 {
 /// for the UAV teams in CI, where it doubles the MILP solves: `dmpc chaos` replays).
 fn keeps_invariants(name: &str, fixed_seed: u64, n: usize, hosts: &[u32], replay: bool) {
     let team = team(name, None);
-    // on several hosts, the fixed seed only while the failures of tests/chaos/open stand
-    // (about 1 schedule in 400 of six-mass on two hosts)
-    let seeds = if hosts.is_empty() {
-        vec![fixed_seed, per_run_seed(name, n)]
-    } else {
-        vec![fixed_seed]
-    };
-    for seed in seeds {
+    for seed in [fixed_seed, per_run_seed(name, n)] {
         let s = with_team(&team, Chaos(n, seed, hosts.to_vec(), replay)).unwrap();
         assert_eq!(s.schedules, n);
         assert!(
@@ -274,7 +243,7 @@ fn six_mass_delays_keeps_the_invariants_under_faults() {
 
 /// The six masses split 3 + 3 over two hosts (`deploy/hosts/loopback-2.toml`'s
 /// placement): samples cross a simulated link, and partitions and link delays are
-/// drawn beside the process faults (a fixed seed: see `every_open_schedule_still_fails`).
+/// drawn beside the process faults.
 #[test]
 fn six_mass_on_two_hosts_keeps_the_invariants_under_faults() {
     let hosts = [0, 0, 0, 1, 1, 1];
@@ -295,4 +264,64 @@ fn uav_team_delays_keeps_the_invariants_under_faults() {
 #[test]
 fn rovers_keep_the_invariants_under_faults() {
     keeps_invariants("rovers-2.toml", 34, 15, &[], true);
+}
+
+/// A schedule the simulator cannot run is refused with the reason, not run on
+/// something else: hosts not one per agent, a gap in the host numbers, a network fault
+/// on a host that does not exist, an agent fault on a subsystem that does not exist.
+#[test]
+fn unusable_schedules_are_refused() {
+    use dmpc_runtime::sim::{check_schedule, Action, Fault, Who};
+    let fault = |action| Fault {
+        step: 3,
+        after_ms: 0.0,
+        action,
+    };
+    let with = |hosts: Vec<u32>, faults: Vec<Fault>| Schedule {
+        seed: 1,
+        faults,
+        hosts,
+    };
+    assert!(check_schedule(6, &with(vec![0, 0, 0, 1, 1, 1], Vec::new())).is_ok());
+    for (s, needle) in [
+        (with(vec![0, 1], Vec::new()), "2 entries for a team of 6"),
+        (
+            with(vec![0, 0, 0, 2, 2, 2], Vec::new()),
+            "host 1 runs no agent",
+        ),
+        (
+            with(
+                Vec::new(),
+                vec![fault(Action::Partition {
+                    host: 1,
+                    for_ms: 10.0,
+                })],
+            ),
+            "a partition fault on host 1, of 1 host(s)",
+        ),
+        (
+            with(
+                Vec::new(),
+                vec![fault(Action::Kill {
+                    who: Who::Agent(6),
+                    restart_ms: None,
+                })],
+            ),
+            "a kill_agent fault on subsystem 6, of 6",
+        ),
+    ] {
+        let e = check_schedule(6, &s).unwrap_err();
+        assert!(e.contains(needle), "{e}");
+    }
+    // the simulator says so as a failure of the run
+    let (o, _, _) = with_team(
+        &team("six-mass.toml", Some(5)),
+        Run(with(vec![0, 1], Vec::new())),
+    )
+    .unwrap();
+    assert!(
+        o.failures.iter().any(|(_, e)| e.contains("2 entries")),
+        "{:?}",
+        o.failures
+    );
 }

@@ -141,6 +141,12 @@ pub struct Agent<K: TeamKind> {
     stopped: bool,
     /// Steps whose solve fails ([`Input::SolverFails`]).
     solver_fails: Vec<u64>,
+    /// A step that had no continuation, and the step of the standing plan it had then:
+    /// tried again once a newer plan that counts for us arrives (a restarted
+    /// coordinator publishes the ones its predecessor made).
+    no_continuation: Option<(u64, Option<u64>)>,
+    /// The coordinator that last asked to resume the run.
+    resumed_by: Option<Peer>,
 }
 
 /// The solver status of a solve replaced by its candidate on an injected failure
@@ -211,6 +217,8 @@ impl<K: TeamKind> Agent<K> {
             out,
             stopped: false,
             solver_fails: Vec::new(),
+            no_continuation: None,
+            resumed_by: None,
             kind,
         })
     }
@@ -277,7 +285,11 @@ impl<K: TeamKind> Agent<K> {
                 now
             }
         };
-        let gone = self.coordinator.is_some_and(|c| self.live.gone(c));
+        // the coordinator that sequenced this step is gone: its pid is, or another
+        // coordinator has since asked to resume the run (one restarted while its
+        // predecessor's pid meant nothing here, on another host)
+        let superseded = self.resumed_by.is_some_and(|c| c.pid != m.sequencer);
+        let gone = superseded || self.coordinator.is_some_and(|c| self.live.gone(c));
         (gone || now - since > self.timeout).then_some(m)
     }
 
@@ -294,6 +306,7 @@ impl<K: TeamKind> Agent<K> {
                 Control::Start { coordinator } => self.follow(coordinator),
                 Control::Resume { coordinator, .. } => {
                     self.follow(coordinator);
+                    self.resumed_by = Some(coordinator);
                     // a coordinator takes the run over from everyone's standing plan
                     if let Some((step, held)) = self.standing() {
                         let (step, held) = (step, held.clone());
@@ -348,6 +361,10 @@ impl<K: TeamKind> Agent<K> {
             return Ok(());
         };
         let k = m.step;
+        let standing_step = self.standing().map(|(s, _)| s);
+        if self.no_continuation == Some((k, standing_step)) {
+            return Ok(());
+        }
         let changes = self.kind.sync_to(k as usize)?;
         if changes.reordered {
             self.planner = self.kind.planner(p)?;
@@ -404,10 +421,11 @@ impl<K: TeamKind> Agent<K> {
             self.own = Some((k, held));
             self.own_is_sent = true;
             self.last_estimate = Some((k, x));
+            self.last_step = Some(k);
         } else {
             self.out.record(Record::Continued(Box::new(record)));
+            self.no_continuation = Some((k, standing_step));
         }
-        self.last_step = Some(k);
         self.waiting = None;
         if k + 1 >= self.run.steps as u64 {
             // the plant ends after this step and nobody is left to say so
@@ -551,8 +569,8 @@ impl<K: TeamKind> Agent<K> {
                 .is_none()
                 .then(|| "the solver failed (injected) and no candidate is feasible".into());
             Solved {
+                fallback: plan.is_some(),
                 plan,
-                fallback: true,
                 solve_time: std::time::Duration::ZERO,
                 detail: SolveDetail {
                     solver: INJECTED_FAILURE.into(),

@@ -54,9 +54,9 @@ struct Member<K: TeamKind> {
     dead: bool,
     step: u64,
     source: u32,
-    /// The plan and what the others read of it, decoded from `msg` (`None` while
-    /// `decoded` is false: an accepted plan is taken apart only when a stand-in needs
-    /// it, unless the kind follows the plans, [`TeamKind::adopts_plans`]).
+    /// The plan (decoded from `msg` only when a stand-in needs it, or at once when the
+    /// kind follows the plans, [`TeamKind::adopts_plans`]: `None` while `decoded` is
+    /// false) and what the others read of it (decoded on arrival).
     held: Option<Held<K::Plan>>,
     shared: Option<K::Shared>,
     decoded: bool,
@@ -170,9 +170,22 @@ pub struct Coordinator<K: TeamKind> {
     sequenced: bool,
     out: Outbox,
     stopped: bool,
+    /// A restarted coordinator: the newest plan that counted for each subsystem, from
+    /// its predecessor's flight recording; published again when it resumes the run.
+    earlier: Vec<Option<PlanMsg>>,
 }
 
 impl<K: TeamKind> Coordinator<K> {
+    /// A restarted coordinator: `earlier[q]` is the newest plan that counted for
+    /// subsystem q in its predecessor's flight recording ([`crate::recorder::last_counted`]).
+    /// It publishes them again when it resumes the run: an agent that was cut off from
+    /// the team while the predecessor stood in for it has not had them, and a
+    /// continuation flies on from the plan of the step before only.
+    pub fn with_earlier(mut self, earlier: Vec<Option<PlanMsg>>) -> Self {
+        self.earlier = earlier;
+        self
+    }
+
     /// A coordinator for `kind` (the planners' side of the team), running as `me`;
     /// `launched`: the processes the launcher started, when it says (it watches them
     /// while they connect).
@@ -214,6 +227,7 @@ impl<K: TeamKind> Coordinator<K> {
             fault: None,
             out,
             stopped: false,
+            earlier: Vec::new(),
             run: run.clone(),
             me,
             kind,
@@ -414,6 +428,12 @@ impl<K: TeamKind> Coordinator<K> {
     }
 
     fn begin_resume(&mut self, now: Nanos) {
+        for m in std::mem::take(&mut self.earlier).into_iter().flatten() {
+            self.out.send(Msg::Plan(PlanCopy {
+                header: m.header(),
+                payload: m.payload,
+            }));
+        }
         // what the plant measured before it got this request is from before: the first
         // step that is ours is one it begins after (a paused coordinator keeps its pid,
         // so its measurements from before the loss name it too)
@@ -749,11 +769,9 @@ impl<K: TeamKind> Coordinator<K> {
             ))
         })?;
         let plan = self.kind.decode(q, &v)?;
-        let shared = self.kind.decode_shared(q, &v)?;
         let from = DVector::from_column_slice(v.from);
         let m = &mut self.members[q];
         m.held = Some(Held { plan, from });
-        m.shared = Some(shared);
         m.decoded = true;
         Ok(())
     }
@@ -763,11 +781,16 @@ impl<K: TeamKind> Coordinator<K> {
     fn settle(&mut self, pending: Option<Pending>) -> Result<()> {
         let Some(pd) = pending else { return Ok(()) };
         let p = pd.p;
-        if view(&pd.msg.header, &pd.msg.payload).is_none() {
-            return Err(Failure::Message(format!(
-                "the plan message of subsystem {p} has inconsistent lengths"
-            )));
-        }
+        // what the others read of it at once (checks its rows); the plan itself when a
+        // stand-in needs it
+        let shared = {
+            let v = view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| {
+                Failure::Message(format!(
+                    "the plan message of subsystem {p} has inconsistent lengths"
+                ))
+            })?;
+            self.kind.decode_shared(p, &v)?
+        };
         let h = &pd.msg.header;
         // stamps of an agent on another host are on its clock: only differences of its
         // own stamps (its busy time) and of ours (the round trip) mean anything here
@@ -795,7 +818,7 @@ impl<K: TeamKind> Coordinator<K> {
         let step = pd.msg.header.step as usize;
         let m = &mut self.members[p];
         m.held = None;
-        m.shared = None;
+        m.shared = Some(shared);
         m.decoded = false;
         m.msg = Some(pd.msg);
         if self.kind.adopts_plans() {

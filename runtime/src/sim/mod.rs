@@ -435,6 +435,11 @@ fn simulate_typed<K: TeamKind, T: TrueTeam>(
     cfg: &SimConfig,
     schedule: &Schedule,
 ) -> (Outcome, Option<crate::Failure>) {
+    if let Err(e) = check_schedule(kind.size(), schedule) {
+        let mut sim = Sim::<K, T>::new(kind, run, cfg, &Schedule::default());
+        sim.fail(Who::Plant, crate::Failure::Argument(e));
+        return (sim.outcome, sim.first_failure);
+    }
     let mut sim = Sim::<K, T>::new(kind, run, cfg, schedule);
     if let Err(e) = sim.start(world) {
         sim.fail(Who::Plant, e);
@@ -445,6 +450,54 @@ fn simulate_typed<K: TeamKind, T: TrueTeam>(
         }
     }
     (sim.outcome, sim.first_failure)
+}
+
+/// A schedule the simulator can run for a team of `np`: a host for every agent or
+/// none, hosts numbered 0, 1, … with no gap (host 0 has the plant and the coordinator),
+/// and network faults on hosts that exist.
+pub fn check_schedule(np: usize, schedule: &Schedule) -> Result<(), String> {
+    let h = &schedule.hosts;
+    if !h.is_empty() && h.len() != np {
+        return Err(format!(
+            "schedule hosts: {} entries for a team of {np} (one per agent)",
+            h.len()
+        ));
+    }
+    let count = h.iter().copied().max().map_or(1, |m| m + 1);
+    if let Some(missing) = (1..count).find(|x| !h.contains(x)) {
+        return Err(format!(
+            "schedule hosts: host {missing} runs no agent (hosts are numbered 0, 1, … with no gap)"
+        ));
+    }
+    for f in &schedule.faults {
+        if let Action::Partition { host, .. } | Action::LinkDelay { host, .. } = f.action {
+            if host >= count {
+                return Err(format!(
+                    "schedule: a {} fault on host {host}, of {count} host(s)",
+                    f.action.kind()
+                ));
+            }
+        }
+        if let Action::Kill {
+            who: Who::Agent(subsystem),
+            ..
+        }
+        | Action::Pause {
+            who: Who::Agent(subsystem),
+            ..
+        }
+        | Action::SolverFails { subsystem, .. }
+        | Action::Late { subsystem, .. } = f.action
+        {
+            if subsystem >= np {
+                return Err(format!(
+                    "schedule: a {} fault on subsystem {subsystem}, of {np}",
+                    f.action.kind()
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
@@ -607,7 +660,10 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                     plant: local(&self.slots[0]),
                     agents: self.slots[2..].iter().map(local).collect(),
                 };
-                let mut c = Coordinator::new(self.kind.clone(), &self.run, me, Some(launched));
+                // its predecessor's flushed recording: the plans that counted
+                let earlier = self.slots[1].plans_flushed.clone();
+                let mut c = Coordinator::new(self.kind.clone(), &self.run, me, Some(launched))
+                    .with_earlier(earlier);
                 if self.outcome.plant.is_some() {
                     c.input(self.now, Input::PlantFinished);
                 }
@@ -877,9 +933,18 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 for_ms,
             } => {
                 if let Some(d) = self.link_delay.get_mut(host as usize) {
-                    *d = (
+                    // overlapping delays: the later end, the larger delay
+                    let (until, extra) = (
                         self.now + super::machine::ms(for_ms),
                         super::machine::ms(extra_ms),
+                    );
+                    *d = (
+                        d.0.max(until),
+                        if self.now < d.0 {
+                            d.1.max(extra)
+                        } else {
+                            extra
+                        },
                     );
                 }
             }
@@ -1143,15 +1208,24 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             }
             Output::Log(e) => self.count(s, e),
             Output::Record(r) if self.cfg.replay => {
-                let sent = match &r {
-                    Record::Plan(m) => Some(m),
-                    Record::Turn(t) => Some(&t.sent),
-                    Record::Continued(c) => c.sent.as_ref(),
-                    _ => None,
-                };
-                if let Some(m) = sent {
-                    self.taken
-                        .insert((m.subsystem, m.step, m.source), m.clone());
+                // as `replay::named_plans` reads the files: the coordinator's
+                // recording has the last word on a plan it took
+                let key = |m: &PlanMsg| (m.subsystem, m.step, m.source);
+                match &r {
+                    Record::Plan(m) => {
+                        self.taken.insert(key(m), m.clone());
+                    }
+                    Record::Turn(t) => {
+                        self.taken
+                            .entry(key(&t.sent))
+                            .or_insert_with(|| t.sent.clone());
+                    }
+                    Record::Continued(c) => {
+                        if let Some(m) = &c.sent {
+                            self.taken.entry(key(m)).or_insert_with(|| m.clone());
+                        }
+                    }
+                    _ => {}
                 }
                 match r {
                     Record::Plan(m) => self.slots[s].plans_buffered.push(m),

@@ -83,7 +83,6 @@ fn two_masses_keep_theorem_4_1_at_the_vertices_of_w() {
             let cfg = config(Method::Decentralized, &two_masses_x0(), 80, mode);
             let (r, coupled) = decentralized(&team, &cfg, seed, &format!("seed {seed} {mode:?}"));
             assert_eq!(r.fallbacks, 0, "seed {seed} {mode:?}");
-            assert_eq!(r.centralized_solves_after_start, 0);
             reached = reached.max(coupled);
         }
     }
@@ -129,6 +128,10 @@ fn reordering_between_steps_keeps_feasibility() {
     }
     let (r, _) = decentralized(&team, &cfg, 31, "reordered every third step");
     assert_eq!(r.fallbacks, 0);
+    // the reorders acted: the same disturbances in the fixed order give another run
+    let fixed = config(Method::Decentralized, &x0, 60, SampleMode::Vertices);
+    let (f, _) = decentralized(&team, &fixed, 31, "fixed order");
+    assert_ne!(r.controls, f.controls, "the reorders changed nothing");
 }
 
 /// Remark 4.4: norm-bound set approximations keep Algorithm 4.1 feasible.

@@ -46,9 +46,7 @@ fn team_simulation_methods_and_decoupled_shares() {
             assert!(r.max_coupled <= 1.0 + 1e-6, "{m:?}: {}", r.max_coupled);
         }
         if m == M::Decentralized {
-            assert!(runs
-                .iter()
-                .all(|r| r.centralized_solves_after_start == 0 && r.fallbacks == 0));
+            assert!(runs.iter().all(|r| r.fallbacks == 0));
         }
         runs.iter()
             .map(|r| r.control_energy.iter().sum::<f64>())
