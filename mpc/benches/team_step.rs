@@ -15,17 +15,7 @@ use mpc::solver::{SolverKind, SolverSettings};
 use nalgebra::DVector;
 
 fn masses(p: usize) -> TeamSpec {
-    point_masses(&MassesParams {
-        count: p,
-        position_bound: 1.0,
-        input_bound: 1.0,
-        separation: 0.3,
-        kick: 0.2,
-        force: 0.0,
-        horizon: 10,
-        pairs: mpc::dmpc::PairCoupling::Outputs,
-    })
-    .unwrap()
+    point_masses(&MassesParams::section_4_5(p)).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

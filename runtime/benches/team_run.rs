@@ -17,17 +17,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("team_run");
     g.sample_size(10);
     for p in [2usize, 6, 16] {
-        let spec = point_masses(&MassesParams {
-            count: p,
-            position_bound: 1.0,
-            input_bound: 1.0,
-            separation: 0.3,
-            kick: 0.2,
-            force: 0.0,
-            horizon: 10,
-            pairs: mpc::dmpc::PairCoupling::Outputs,
-        })
-        .unwrap();
+        let spec = point_masses(&MassesParams::section_4_5(p)).unwrap();
         let team = TeamDesign::new(&spec, &(0..p).collect::<Vec<_>>()).unwrap();
         for kind in [SolverKind::ActiveSet, SolverKind::Clarabel] {
             for method in [Method::Decentralized, Method::Centralized] {

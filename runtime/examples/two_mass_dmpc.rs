@@ -7,22 +7,13 @@
 //! `cargo run --release -p dmpc-runtime --example two_mass_dmpc`
 
 use dmpc_runtime::closed_loop::simulate_team;
-use mpc::dmpc::{point_masses, MassesParams, Method, PairCoupling, TeamDesign, TeamSimConfig};
+use mpc::dmpc::{point_masses, MassesParams, Method, TeamDesign, TeamSimConfig};
 use mpc::sets::SampleMode;
 use mpc::solver::SolverSettings;
 use nalgebra::DVector;
 
 fn main() -> dmpc_runtime::Result<()> {
-    let spec = point_masses(&MassesParams {
-        count: 2,
-        position_bound: 1.0,
-        input_bound: 1.0,
-        separation: 0.3,
-        kick: 0.2,
-        force: 0.0,
-        horizon: 10,
-        pairs: PairCoupling::Outputs,
-    })?;
+    let spec = point_masses(&MassesParams::section_4_5(2))?;
     let team = TeamDesign::new(&spec, &[0, 1])?;
     let config = TeamSimConfig {
         method: Method::Decentralized,

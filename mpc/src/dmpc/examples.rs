@@ -33,6 +33,23 @@ pub struct MassesParams {
     pub pairs: PairCoupling,
 }
 
+impl MassesParams {
+    /// Section 4.5's team of `count` masses: |pos| ≤ 1, |u| ≤ 1, every pair within 0.3,
+    /// a velocity kick of up to 0.2 per step, N = 10, the pairs as team outputs.
+    pub fn section_4_5(count: usize) -> Self {
+        Self {
+            count,
+            position_bound: 1.0,
+            input_bound: 1.0,
+            separation: 0.3,
+            kick: 0.2,
+            force: 0.0,
+            horizon: 10,
+            pairs: PairCoupling::Outputs,
+        }
+    }
+}
+
 /// Two ways to write the same separation constraints `|pos_a − pos_b| ≤ separation`
 /// (the tightened sets and the plans are the same; the sizes are not).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
