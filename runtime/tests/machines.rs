@@ -620,3 +620,59 @@ fn a_plant_that_loses_its_coordinator_flies_on_the_agents_commands() {
     }
     two_mass(T);
 }
+
+/// A restarted coordinator (the plant says the run has started) seeded with the plans
+/// that counted in its predecessor's recording publishes them again as it asks to
+/// resume: an agent cut off from the team while its predecessor stood in for it has not
+/// had them, and its continuation needs the plan of the step before.
+#[test]
+fn a_restarted_coordinator_publishes_the_plans_that_counted_as_it_resumes() {
+    struct T;
+    impl WithTeam for T {
+        type Out = ();
+        fn run<K: TeamKind, W: TrueTeam>(self, kind: K, world: W, run: &RunSettings) -> Result<()> {
+            let np = kind.size();
+            let (_, step0) = coordinator_at_step_1(kind.clone(), world, run);
+            let earlier: Vec<Option<dmpc_runtime::recorder::PlanMsg>> = (0..np)
+                .map(|q| {
+                    messages(&step0).into_iter().find_map(|m| match m {
+                        Msg::Plan(c) if c.header.subsystem as usize == q => {
+                            Some(dmpc_runtime::recorder::PlanMsg::of(&c.header, &c.payload))
+                        }
+                        _ => None,
+                    })
+                })
+                .collect();
+            assert!(
+                earlier.iter().all(Option::is_some),
+                "step 0 plans every subsystem"
+            );
+            let restarted = Peer { pid: 12, host: 0 };
+            let mut c = Coordinator::new(kind, run, restarted, None).with_earlier(earlier.clone());
+            let mut hellos = vec![plant_hello(Some(3))];
+            hellos.extend((0..np).map(hello_of_agent));
+            let out = feed(&mut c, 0, hellos);
+            let msgs = sent(&out);
+            assert!(msgs.iter().any(|m| matches!(
+                m,
+                Msg::Control(Control::Resume { coordinator, .. }) if *coordinator == restarted
+            )));
+            for m in earlier.into_iter().flatten() {
+                assert!(
+                    msgs.iter().any(|s| matches!(
+                        s,
+                        Msg::Plan(c) if dmpc_runtime::recorder::PlanMsg::of(&c.header, &c.payload) == m
+                    )),
+                    "the plan of subsystem {} at step {} is published again",
+                    m.subsystem,
+                    m.step
+                );
+            }
+            // published once: a later resume has nothing more to send of them
+            let again = feed(&mut c, 10 * MS, vec![]);
+            assert!(!sent(&again).iter().any(|m| matches!(m, Msg::Plan(_))));
+            Ok(())
+        }
+    }
+    two_mass(T);
+}
