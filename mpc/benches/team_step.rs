@@ -80,9 +80,11 @@ fn bench(c: &mut Criterion) {
                     let plans = initial_plans(&team, xs, settings).ok()?;
                     let shared: Vec<SharedPlan> = (0..p)
                         .map(|q| {
-                            local_planner(&team, q, &exchange, settings)
-                                .unwrap()
-                                .share(&plans[q])
+                            SharedPlan::from_plan(
+                                team.subproblem(q),
+                                &plans[q],
+                                &exchange.publish[q],
+                            )
                         })
                         .collect();
                     let refs: Vec<&SharedPlan> = shared.iter().collect();

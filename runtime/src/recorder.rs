@@ -385,17 +385,11 @@ pub fn last_sent(path: &Path) -> Option<PlanMsg> {
 /// agent that was dead while the coordinator stood in for it continues from that one
 /// when no coordinator is left to replay it.
 pub fn last_counted(path: &Path, p: usize) -> Option<PlanMsg> {
-    read(path)
-        .ok()?
-        .into_iter()
-        .filter_map(|r| match r {
-            Record::Plan(m) if m.subsystem as usize == p => Some(m),
-            _ => None,
-        })
-        .max_by_key(|m| m.step)
+    last_counted_all(path, p + 1).pop().flatten()
 }
 
-/// [`last_counted`] for every subsystem `0..np`, reading the recording once.
+/// [`last_counted`] for every subsystem `0..np`, reading the recording once (the later
+/// of two plans of one step).
 pub fn last_counted_all(path: &Path, np: usize) -> Vec<Option<PlanMsg>> {
     let mut newest_of: Vec<Option<PlanMsg>> = vec![None; np];
     for r in read(path).unwrap_or_default() {

@@ -184,20 +184,23 @@ pub fn replay_life<K: TeamKind>(
     let mut planner = kind.planner(p)?;
     let mut out = Vec::new();
     for r in records {
+        let step = match r {
+            Record::Turn(t) => t.step,
+            Record::Continued(c) => c.step,
+            _ => continue,
+        };
+        let changes = kind.sync_to(step as usize)?;
+        if changes.reordered {
+            planner = kind.planner(p)?;
+        }
+        let moved = changes.moved.contains(&p);
         match r {
+            // a solve the simulator made fail: the agent did not solve, nor does the
+            // replay (its solver's warm start stays the agent's)
             Record::Turn(t) if t.detail.solver == crate::machine::agent::INJECTED_FAILURE => {
-                // a solve the simulator made fail: the agent did not solve, nor does
-                // the replay (its solver's warm start stays the agent's)
-                if kind.sync_to(t.step as usize)?.reordered {
-                    planner = kind.planner(p)?;
-                }
                 sent.insert(t.step, t.sent.clone());
             }
             Record::Turn(t) => {
-                let changes = kind.sync_to(t.step as usize)?;
-                if changes.reordered {
-                    planner = kind.planner(p)?;
-                }
                 let own = match &t.own {
                     Some(m) => m,
                     None => sent.get(&t.use_step[p]).ok_or_else(|| {
@@ -223,24 +226,11 @@ pub fn replay_life<K: TeamKind>(
                     .filter(|&&q| q != p)
                     .map(|&q| named(q))
                     .collect::<Result<Vec<&PlanMsg>>>()?;
-                let r = turn(
-                    &kind,
-                    &mut planner,
-                    p,
-                    t,
-                    own,
-                    &others,
-                    changes.moved.contains(&p),
-                )?;
+                out.push(turn(&kind, &mut planner, p, t, own, &others, moved)?);
                 sent.insert(t.step, t.sent.clone());
-                out.push(r);
             }
             Record::Continued(c) => {
-                let changes = kind.sync_to(c.step as usize)?;
-                if changes.reordered {
-                    planner = kind.planner(p)?;
-                }
-                out.push(continuation(&kind, p, c, changes.moved.contains(&p))?);
+                out.push(continuation(&kind, p, c, moved)?);
                 if let Some(m) = &c.sent {
                     sent.insert(c.step, m.clone());
                 }

@@ -99,6 +99,13 @@ fn plant_hello(started: Option<u64>) -> Msg {
     })
 }
 
+/// The plant's hello (`started`: the step of a run already going) and every agent's.
+fn everyones_hellos(np: usize, started: Option<u64>) -> Vec<Msg> {
+    std::iter::once(plant_hello(started))
+        .chain((0..np).map(hello_of_agent))
+        .collect()
+}
+
 /// The plant's measurements of step 0 (it starts when the coordinator says so).
 fn step0_measurements<T: TrueTeam>(world: T, run: &RunSettings) -> Vec<Msg> {
     let mut plant = Plant::new(world, run, PLANT).unwrap();
@@ -122,9 +129,7 @@ fn coordinator_at_step_1<K: TeamKind, T: TrueTeam>(
 ) -> (Coordinator<K>, Vec<Output>) {
     let np = kind.size();
     let mut c = Coordinator::new(kind, run, COORD, None);
-    let mut hellos = vec![plant_hello(None)];
-    hellos.extend((0..np).map(hello_of_agent));
-    let out = feed(&mut c, 0, hellos);
+    let out = feed(&mut c, 0, everyones_hellos(np, None));
     assert!(
         sent(&out).iter().any(|m| matches!(
             m,
@@ -299,9 +304,7 @@ fn a_measurement_of_the_wrong_dimensions_stops_the_coordinator_with_a_message() 
         fn run<K: TeamKind, W: TrueTeam>(self, kind: K, _: W, run: &RunSettings) -> Result<()> {
             let np = kind.size();
             let mut c = Coordinator::new(kind, run, COORD, None);
-            let mut hellos = vec![plant_hello(None)];
-            hellos.extend((0..np).map(hello_of_agent));
-            feed(&mut c, 0, hellos);
+            feed(&mut c, 0, everyones_hellos(np, None));
             let bad = Measurement {
                 step: 0,
                 measured_ns: 0,
@@ -649,9 +652,7 @@ fn a_restarted_coordinator_publishes_the_plans_that_counted_as_it_resumes() {
             );
             let restarted = Peer { pid: 12, host: 0 };
             let mut c = Coordinator::new(kind, run, restarted, None).with_earlier(earlier.clone());
-            let mut hellos = vec![plant_hello(Some(3))];
-            hellos.extend((0..np).map(hello_of_agent));
-            let out = feed(&mut c, 0, hellos);
+            let out = feed(&mut c, 0, everyones_hellos(np, Some(3)));
             let msgs = sent(&out);
             assert!(msgs.iter().any(|m| matches!(
                 m,

@@ -105,11 +105,7 @@ fn a_failing_subproblem_falls_back_on_its_candidate() {
         ..Default::default()
     };
     let shared: Vec<SharedPlan> = (0..2)
-        .map(|q| {
-            local_planner(&team, q, &exchange, SolverSettings::default())
-                .unwrap()
-                .share(&plans[q])
-        })
+        .map(|q| SharedPlan::from_plan(team.subproblem(q), &plans[q], &exchange.publish[q]))
         .collect();
     let refs: Vec<&SharedPlan> = shared.iter().collect();
     // the first in the order plans against the other's plan of the last step

@@ -55,11 +55,10 @@ struct Member<K: TeamKind> {
     step: u64,
     source: u32,
     /// The plan (decoded from `msg` only when a stand-in needs it, or at once when the
-    /// kind follows the plans, [`TeamKind::adopts_plans`]: `None` while `decoded` is
-    /// false) and what the others read of it (decoded on arrival).
+    /// kind follows the plans, [`TeamKind::adopts_plans`]: `None` with a `msg` until
+    /// then) and what the others read of it (decoded on arrival).
     held: Option<Held<K::Plan>>,
     shared: Option<K::Shared>,
-    decoded: bool,
     msg: Option<PlanCopy>,
 }
 
@@ -211,7 +210,6 @@ impl<K: TeamKind> Coordinator<K> {
                     step: 0,
                     source: SOURCE_NONE,
                     held: None,
-                    decoded: true,
                     shared: None,
                     msg: None,
                 })
@@ -537,7 +535,6 @@ impl<K: TeamKind> Coordinator<K> {
                 m.source = copy.header.source;
                 m.held = Some(Held { plan, from });
                 m.shared = Some(shared);
-                m.decoded = true;
                 m.msg = Some(copy);
                 self.member_alive(q, now)
             };
@@ -750,17 +747,13 @@ impl<K: TeamKind> Coordinator<K> {
         m.source = SOURCE_COORDINATOR;
         m.shared = Some(self.kind.share(q, &held.plan));
         m.held = Some(held);
-        m.decoded = true;
         m.msg = Some(copy);
     }
 
     /// Decodes member q's accepted plan if that has not been done yet.
     fn decode(&mut self, q: usize) -> Result<()> {
         let m = &self.members[q];
-        if m.decoded {
-            return Ok(());
-        }
-        let Some(msg) = &m.msg else {
+        let Some(msg) = m.msg.as_ref().filter(|_| m.held.is_none()) else {
             return Ok(());
         };
         let v = view(&msg.header, &msg.payload).ok_or_else(|| {
@@ -770,9 +763,7 @@ impl<K: TeamKind> Coordinator<K> {
         })?;
         let plan = self.kind.decode(q, &v)?;
         let from = DVector::from_column_slice(v.from);
-        let m = &mut self.members[q];
-        m.held = Some(Held { plan, from });
-        m.decoded = true;
+        self.members[q].held = Some(Held { plan, from });
         Ok(())
     }
 
@@ -819,7 +810,6 @@ impl<K: TeamKind> Coordinator<K> {
         let m = &mut self.members[p];
         m.held = None;
         m.shared = Some(shared);
-        m.decoded = false;
         m.msg = Some(pd.msg);
         if self.kind.adopts_plans() {
             self.decode(p)?;
