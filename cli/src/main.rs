@@ -5,7 +5,6 @@ mod chaos_cmd;
 mod common;
 mod delay_report;
 mod explicit_cmd;
-mod launch;
 mod output_feedback_report;
 mod plot;
 mod polytope_cmd;
@@ -13,7 +12,7 @@ mod predict_report;
 mod replay_cmd;
 mod report;
 mod rovers_report;
-mod run_report;
+mod run_cmd;
 mod sets_report;
 mod spheres_report;
 mod study;
@@ -55,11 +54,11 @@ enum Command {
     Scale(team_report::ScaleArgs),
     /// Run a team as separate processes over iceoryx2: one plant, one coordinator, one
     /// agent per subsystem; writes a run folder with logs, summary.json and plots.
-    Run(launch::RunArgs),
+    Run(run_cmd::RunArgs),
     /// One machine's part of a team split over several hosts (`--hosts FILE`): links
     /// this machine's iceoryx2 domain to the other hosts over Zenoh and starts the
     /// processes the hosts file assigns to host `--name`. Start it on every machine.
-    Host(launch::HostArgs),
+    Host(run_cmd::HostArgs),
     /// The sets of the graphical robustness proof (Section 2.5.3): C∞, X_F, X_feas,
     /// X_next and the inclusion X_next ⊆ X_feas.
     Sets(sets_report::SetsArgs),
@@ -123,8 +122,8 @@ fn main() -> ExitCode {
         }
         Command::Sim(args) => report::sim(&args).map_err(|e| e.to_string()),
         Command::Scale(args) => team_report::scale(&args).map_err(|e| e.to_string()),
-        Command::Run(args) => launch::run(&args),
-        Command::Host(args) => launch::host(args),
+        Command::Run(args) => run_cmd::run(args),
+        Command::Host(args) => run_cmd::host(args),
         Command::Replay(args) => replay_cmd::run(&args),
         Command::Chaos(args) => match chaos_cmd::run(&args) {
             Ok(true) => Ok(()),
@@ -154,7 +153,7 @@ fn main() -> ExitCode {
         Command::Sets(args) => sets_report::sets(&args).map_err(|e| e.to_string()),
         Command::Predict(args) => predict_report::predict(&args).map_err(|e| e.to_string()),
         Command::Study(args) => study::study(&args).map_err(|e| e.to_string()),
-        Command::Report { run_dir, json } => run_report::report(&run_dir, json),
+        Command::Report { run_dir, json } => run_cmd::report(&run_dir, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -16,8 +16,8 @@ Simulation
     summary of ``dmpc sim --json``.
     ``simulate_team(scenario, method=...)``: centralized, decentralized (Algorithm 4.1)
     or decoupled MPC of a team (Section 4.5).
-    ``run(scenario, ...)``: the team as separate processes (``dmpc run``); returns its
-    ``summary.json``.
+    ``run(scenario, ...)``: the team as separate processes, launched as ``dmpc run``
+    launches them (the same launcher, in this process); returns its ``summary.json``.
 Analysis
     ``sets(scenario)``: C-infinity, X_F, X_feas, X_next (Section 2.5.3).
     ``predict(scenario, wa=, wp=)``: closed-loop RMS prediction (Algorithm 5.2).
@@ -52,11 +52,11 @@ from ._dmpc import (
     mrci,
     mroa,
     predict,
+    run,
     sets,
     simulate,
     simulate_team,
 )
-from ._run import run
 
 __all__ = [
     "__version__",

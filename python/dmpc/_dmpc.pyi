@@ -178,6 +178,21 @@ def simulate_team(
     vertices: bool = False,
     solver: Optional[str] = None,
 ) -> dict[str, Any]: ...
+def run(
+    scenario: ScenarioLike,
+    *,
+    out: Optional[Union[str, PathLike[str]]] = None,
+    vehicles: Optional[int] = None,
+    steps: Optional[int] = None,
+    seed: Optional[int] = None,
+    clock: Optional[str] = None,
+    deadline_ms: Optional[float] = None,
+    time_scale: Optional[float] = None,
+    solver: Optional[str] = None,
+    extra_args: Sequence[str] = (),
+    bin_dir: Optional[Union[str, PathLike[str]]] = None,
+    timeout: Optional[float] = None,
+) -> dict[str, Any]: ...
 def sets(scenario: ScenarioLike, *, max_iterations: int = 200) -> dict[str, Any]: ...
 def predict(
     scenario: ScenarioLike, *, wa: Optional[float] = None, wp: Optional[float] = None

@@ -23,7 +23,10 @@ use std::sync::Arc;
 
 /// A serializable summary as a Python dict (through JSON, so the keys and values are
 /// exactly what the CLI's `--json` prints; NaN and infinities become None as there).
-fn to_dict<'py>(py: Python<'py>, v: &impl serde::Serialize) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn to_dict<'py>(
+    py: Python<'py>,
+    v: &impl serde::Serialize,
+) -> PyResult<Bound<'py, PyDict>> {
     let text = serde_json::to_string(v).map_err(|e| {
         pyo3::exceptions::PyRuntimeError::new_err(format!("summary does not serialize: {e}"))
     })?;

@@ -1,7 +1,8 @@
 //! `dmpc._dmpc`: the extension module behind the `dmpc` Python package. It exposes the
-//! library (`mpc`, `dmpc-scenario`), not the CLI: scenarios, robust designs, the online
-//! controller, Monte Carlo of single systems and teams, the sets of the graphical
-//! proof, the performance prediction, the bound estimate and the polytope calculator.
+//! library (`mpc`, `dmpc-scenario`, `dmpc-runtime`, `dmpc-launch`), not the CLI:
+//! scenarios, robust designs, the online controller, Monte Carlo of single systems and
+//! teams, the sets of the graphical proof, the performance prediction, the bound
+//! estimate, the polytope calculator and the process team's launcher.
 //!
 //! Thin by rule, like the binaries: every number comes from `mpc`; this crate converts
 //! arguments (NumPy arrays in, checked; new C-contiguous arrays out), maps errors to
@@ -14,6 +15,7 @@ mod arrays;
 mod design;
 mod errors;
 mod polytope;
+mod run;
 mod scenario;
 
 use pyo3::prelude::*;
@@ -33,6 +35,7 @@ fn _dmpc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(analysis::bound, m)?)?;
     m.add_function(wrap_pyfunction!(polytope::mrci, m)?)?;
     m.add_function(wrap_pyfunction!(polytope::mroa, m)?)?;
+    m.add_function(wrap_pyfunction!(run::run, m)?)?;
     m.add("DmpcError", py.get_type::<errors::DmpcError>())?;
     m.add("ScenarioError", py.get_type::<errors::ScenarioError>())?;
     m.add("DesignError", py.get_type::<errors::DesignError>())?;

@@ -1,14 +1,17 @@
 """The polytope calculator, the error paths (each with the message `dmpc` prints), the
 array conventions, `help(dmpc)` and `run`."""
 
+import json
+import os
 import pydoc
+import signal
 import threading
 
 import numpy as np
 import pytest
 
 import dmpc
-from conftest import ROOT, cli_error, dmpc_binary, scenario
+from conftest import ROOT, cli, cli_error, dmpc_binary, scenario
 
 
 # ---- polytopes ---------------------------------------------------------------------
@@ -221,16 +224,54 @@ def test_help_lists_the_api():
 
 
 def test_run_launches_the_process_team_and_returns_its_summary(tmp_path, monkeypatch):
-    binary = dmpc_binary()
+    bins = dmpc_binary().parent
     out = tmp_path / "run"
-    s = dmpc.run(scenario("two-mass"), out=out, steps=6, dmpc=binary)
+    s = dmpc.run(scenario("two-mass"), out=out, steps=6, bin_dir=bins)
     assert s["run_dir"] == str(out)
-    assert (out / "summary.json").is_file()
+    assert (out / "summary.json").is_file() and (out / "trajectories.svg").is_file()
     assert s["status"] == "ok" and s["steps"] == 6 and s["agents"] == 2, s
     assert s["infeasible_subproblems"] == 0 and s["true_violations"] == 0, s
+    # the summary the CLI computes from the same folder (`dmpc report`)
+    again = json.loads(cli("report", str(out), "--json").stdout)
+    assert again == json.loads((out / "summary.json").read_text())
+    assert {k: v for k, v in s.items() if k != "run_dir"} == again
     with pytest.raises(dmpc.DmpcError, match="cannot read"):
-        dmpc.run(ROOT / "nope.toml", out=tmp_path / "r2", dmpc=binary)
-    monkeypatch.delenv("DMPC_BIN", raising=False)
+        dmpc.run(ROOT / "nope.toml", out=tmp_path / "r2", bin_dir=bins)
+    with pytest.raises(dmpc.DmpcError, match="unexpected argument '--no-such-flag'"):
+        dmpc.run(scenario("two-mass"), out=tmp_path / "r4", extra_args=["--no-such-flag"])
+    with pytest.raises(ValueError, match="timeout"):
+        dmpc.run(scenario("two-mass"), out=tmp_path / "r5", timeout=0, bin_dir=bins)
+    # found on PATH, as the CLI finds them beside itself
+    monkeypatch.delenv("DMPC_BIN_DIR", raising=False)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{bins}")
+    assert dmpc.run(scenario("two-mass"), out=tmp_path / "r6", steps=2)["steps"] == 2
     monkeypatch.setenv("PATH", str(tmp_path))
-    with pytest.raises(dmpc.DmpcError, match="launcher was not found"):
+    with pytest.raises(dmpc.DmpcError, match="process binaries not found"):
         dmpc.run(scenario("two-mass"), out=tmp_path / "r3")
+
+
+def test_run_timeout_stops_the_team_and_raises(tmp_path):
+    """A run longer than its timeout is stopped; its folder still holds the summary."""
+    out = tmp_path / "slow"
+    with pytest.raises(dmpc.DmpcError, match="timed out after 1.5 s"):
+        dmpc.run(scenario("two-mass"), out=out, steps=400, extra_args=["--pace-ms", "50"],
+                 bin_dir=dmpc_binary().parent, timeout=1.5)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"].startswith("timed out after 1.5 s: the team was stopped"), summary
+    assert 0 < summary["steps"] < 400, summary["steps"]
+
+
+def test_run_ctrl_c_stops_the_team_and_raises_keyboard_interrupt(tmp_path):
+    """SIGINT during run() reaches Python (the launcher installs no handler of its own):
+    the team is stopped, the folder written, then KeyboardInterrupt is raised."""
+    out = tmp_path / "interrupted"
+    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            dmpc.run(scenario("two-mass"), out=out, steps=400, extra_args=["--pace-ms", "50"],
+                     bin_dir=dmpc_binary().parent, timeout=60)
+    finally:
+        timer.cancel()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"].startswith("interrupted from Python: the team was stopped"), summary

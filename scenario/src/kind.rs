@@ -106,7 +106,7 @@ impl TeamRun {
 }
 
 /// Measurement and application offsets within the period, ms ([`TeamRun::offsets_ms`]).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Offsets {
     pub measure_ms: Vec<f64>,
     pub apply_ms: Vec<f64>,

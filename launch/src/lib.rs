@@ -1,8 +1,19 @@
-//! `dmpc run`: spawns the plant, the coordinator and one agent process per subsystem in
-//! a fresh iceoryx2 namespace, waits for them, propagates failures, cleans up, and
-//! writes the run folder (logs, `summary.json`, plots).
+//! The process team's launcher and supervisor: `dmpc run`, `dmpc host` and Python's
+//! `dmpc.run()` call [`run`]. It spawns the plant, the coordinator and one agent process
+//! per subsystem (and, split over hosts, each host's link) in a fresh iceoryx2 domain,
+//! supervises them (restarts, failures, the stop request), cleans up, and writes the run
+//! folder: the logs, `summary.json` ([`summary::RunSummary`], typed) and the plots.
+//!
+//! Unlike the libraries below it this crate does I/O: it spawns, reads and writes the
+//! run folder. It prints nothing; the caller shows [`table`] or the summary's JSON.
 
-use crate::run_report;
+pub mod plots;
+pub mod summary;
+mod table;
+
+pub use summary::RunSummary;
+pub use table::table;
+
 use clap::Args;
 use dmpc_protocol::{remove_stale_runs, RunDir};
 use dmpc_runtime::hosts::Hosts;
@@ -12,22 +23,34 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
-/// The stop signal (SIGINT or SIGTERM) the launcher received, 0 for none: it then stops
-/// the team and still writes `summary.json`.
+/// The stop signal (SIGINT or SIGTERM) the process received, 0 for none.
 static STOP_SIGNAL: AtomicI32 = AtomicI32::new(0);
 
 extern "C" fn on_stop_signal(sig: libc::c_int) {
     STOP_SIGNAL.store(sig, Ordering::SeqCst);
 }
 
-/// SIGINT (Ctrl-C) and SIGTERM end a run in order instead of killing the launcher
-/// outright: see [`supervise`].
-fn catch_stop_signals() {
+/// For a launcher that owns its process (`dmpc run`): SIGINT (Ctrl-C) and SIGTERM end a
+/// run in order instead of killing the launcher outright (the team is stopped and the
+/// summary of the steps run so far is still written). Returns the stop request to give
+/// [`run`]. An embedding host with signal handling of its own (Python) passes its own.
+pub fn stop_on_signals() -> impl Fn() -> Option<String> {
     let handler = on_stop_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
     // SAFETY: the handler only stores into an atomic, which is async-signal-safe.
     unsafe {
         libc::signal(libc::SIGINT, handler);
         libc::signal(libc::SIGTERM, handler);
+    }
+    || match STOP_SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        sig => Some(format!(
+            "interrupted by {}",
+            if sig == libc::SIGINT {
+                "SIGINT"
+            } else {
+                "SIGTERM"
+            }
+        )),
     }
 }
 
@@ -60,8 +83,10 @@ fn die_with_launcher(cmd: &mut Command) {
     }
 }
 
-#[derive(Args, Debug)]
-pub struct RunArgs {
+/// What to run and how: `dmpc run`'s arguments (also parsed from Python's keyword
+/// arguments, [`RunOptions::parse`]).
+#[derive(Args, Debug, Clone)]
+pub struct RunOptions {
     /// Team scenario file (TOML), e.g. deploy/scenarios/six-mass.toml.
     pub scenario: PathBuf,
     #[command(flatten)]
@@ -72,12 +97,11 @@ pub struct RunArgs {
     /// Agents and coordinator busy-poll instead of blocking on events.
     #[arg(long)]
     pub spin: bool,
-    /// Folder holding dmpc-plant, dmpc-coordinator and dmpc-agent (default: next to dmpc).
+    /// Folder holding dmpc-plant, dmpc-coordinator and dmpc-agent (default:
+    /// `$DMPC_BIN_DIR`, else next to the running program, else the first folder on PATH
+    /// that holds them).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
-    /// Print summary.json.
-    #[arg(long)]
-    pub json: bool,
     /// Restart processes that are killed (by a signal) during the run: `coordinator`
     /// (it resumes from the agents' standing plans), `agents` (each rejoins from its
     /// standing plan), or both, comma-separated. Without it a killed coordinator is
@@ -95,25 +119,75 @@ pub struct RunArgs {
     pub name: Option<String>,
 }
 
-/// `dmpc host`: one machine's part of a team split over several (its link and the
-/// processes the hosts file assigns to it).
-#[derive(Args, Debug)]
-pub struct HostArgs {
+/// Parses `dmpc run`'s arguments after the subcommand (the scenario first).
+#[derive(clap::Parser)]
+#[command(name = "run", no_binary_name = true)]
+struct ParseRun {
     #[command(flatten)]
-    pub run: RunArgs,
-    /// This machine's host name in the hosts file.
-    #[arg(long)]
-    pub name: String,
+    options: RunOptions,
 }
 
-/// Runs one host of a split team (`dmpc host`).
-pub fn host(a: HostArgs) -> Result<(), String> {
-    let mut run_args = a.run;
-    if run_args.hosts.is_none() {
-        return Err("dmpc host needs --hosts FILE (the team's hosts file)".into());
+impl RunOptions {
+    /// `dmpc run`'s arguments (without `dmpc run`), as a shell would pass them; the
+    /// error is clap's message.
+    pub fn parse<I, T>(args: I) -> Result<Self, String>
+    where
+        I: IntoIterator<Item = T>,
+        T: Into<std::ffi::OsString> + Clone,
+    {
+        use clap::Parser;
+        ParseRun::try_parse_from(args)
+            .map(|p| p.options)
+            .map_err(|e| e.render().to_string().trim_end().to_string())
     }
-    run_args.name = Some(a.name);
-    run(&run_args)
+
+    /// One host of a split team (`dmpc host --name NAME`): its link and the processes
+    /// the hosts file assigns to it.
+    pub fn on_host(mut self, name: String) -> Result<Self, String> {
+        if self.hosts.is_none() {
+            return Err("dmpc host needs --hosts FILE (the team's hosts file)".into());
+        }
+        self.name = Some(name);
+        Ok(self)
+    }
+}
+
+/// How a launch ended.
+#[derive(Debug)]
+pub enum Ended {
+    /// The team ran: its summary (written, with the plots, to `out`). `failure` is what
+    /// stopped the run early, if anything did (also the summary's status).
+    Team {
+        out: PathBuf,
+        summary: Box<RunSummary>,
+        failure: Option<String>,
+    },
+    /// A host of a split team without the plant (`dmpc host`): its processes ended; the
+    /// run's summary is written on the plant's host.
+    HostPart {
+        host: String,
+        processes: Vec<String>,
+        failure: Option<String>,
+    },
+}
+
+impl Ended {
+    /// Ok, or why the run failed: a process failure, a status that is neither `ok` nor
+    /// `ok, degraded: …` (e.g. incomplete).
+    pub fn verdict(&self) -> Result<(), String> {
+        match self {
+            Ended::Team {
+                failure: Some(f), ..
+            }
+            | Ended::HostPart {
+                failure: Some(f), ..
+            } => Err(f.clone()),
+            Ended::Team { out, summary, .. } if !summary.is_ok() => {
+                Err(format!("run {}: {}", out.display(), summary.status))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// Which killed processes `dmpc run --restart` starts again.
@@ -190,19 +264,40 @@ fn write_pids(out: &Path, procs: &[Proc]) {
     }
 }
 
-fn bin_dir(a: &RunArgs) -> Result<PathBuf, String> {
+/// The process binaries a run starts (the link only for a team split over hosts).
+const BINARIES: [&str; 4] = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent", "dmpc-link"];
+
+/// The folder of the process binaries: `--bin-dir`, else `$DMPC_BIN_DIR`, else the
+/// running program's folder if it holds them (`dmpc` next to them), else the first
+/// folder on `PATH` that does.
+fn bin_dir(a: &RunOptions) -> Result<PathBuf, String> {
     if let Some(d) = &a.bin_dir {
         return Ok(d.clone());
     }
     if let Ok(d) = std::env::var("DMPC_BIN_DIR") {
         return Ok(PathBuf::from(d));
     }
-    let exe = std::env::current_exe().map_err(|e| format!("cannot locate dmpc: {e}"))?;
-    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+    let holds = |d: &Path| d.join(BINARIES[2]).is_file();
+    let beside = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(Path::to_path_buf))
+        .filter(|d| holds(d));
+    let on_path =
+        || std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).find(|d| holds(d)));
+    beside.or_else(on_path).ok_or_else(|| {
+        "process binaries not found: dmpc-agent is neither next to this program nor on PATH (build them with `make bins`, then pass --bin-dir target/release, set DMPC_BIN_DIR, or put target/release on PATH)".to_string()
+    })
 }
 
-/// Runs the team; returns the summary (also written to `<out>/summary.json`).
-pub fn run(a: &RunArgs) -> Result<(), String> {
+/// Runs the team and writes its run folder. `stop` is asked between supervision
+/// rounds (every 10 ms) whether to stop the run early: `Some(reason)` stops the team
+/// and the summary of the steps run until then is still written ([`stop_on_signals`]
+/// for a program, a timeout or an interpreter's signals for an embedding).
+///
+/// `Err` is a run that could not start (a scenario or design error, a folder in use,
+/// binaries missing); a run that started and then failed is `Ok` with its summary, and
+/// [`Ended::verdict`] says it failed.
+pub fn run(a: &RunOptions, stop: &dyn Fn() -> Option<String>) -> Result<Ended, String> {
     let stale = remove_stale_runs();
     // what the launcher needs: the name, the team size and the step's wall length
     let team = dmpc_scenario::load_team_run(&a.scenario, &a.flags.overrides())
@@ -217,7 +312,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         None => None,
     };
     let dir = bin_dir(a)?;
-    let bins: Vec<PathBuf> = ["dmpc-plant", "dmpc-coordinator", "dmpc-agent", "dmpc-link"]
+    let bins: Vec<PathBuf> = BINARIES
         .iter()
         .take(if split.is_some() { 4 } else { 3 })
         .map(|b| dir.join(b))
@@ -360,7 +455,6 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         serde_json::to_string_pretty(&commands).expect("json"),
     );
     let mut procs: Vec<Proc> = Vec::new();
-    catch_stop_signals();
     // the links first: the other processes start once every host is reachable
     let (links, rest): (Vec<&Spec>, Vec<&Spec>) =
         specs.iter().partition(|s| s.name.starts_with("link-"));
@@ -390,31 +484,32 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         grace,
         restart: &a.restart,
         restarts: Vec::new(),
+        stop,
     };
     let failure = sup.supervise(&mut procs);
     let restarts = std::mem::take(&mut sup.restarts);
     close_domains(domains);
     if let Some(s) = split.as_ref().filter(|s| !s.has_plant()) {
         // the summary is the plant's host's: this one ran agents for it
-        let names: Vec<&str> = procs.iter().map(|p| p.name.as_str()).collect();
-        println!(
-            "host {}: {} ended; the run's summary.json is written on the plant's host",
-            s.hosts.hosts[s.local[0]].name,
-            names.join(", ")
-        );
-        return match failure {
-            Some(f) => Err(f),
-            None => Ok(()),
-        };
+        return Ok(Ended::HostPart {
+            host: s.hosts.hosts[s.local[0]].name.clone(),
+            processes: procs.iter().map(|p| p.name.clone()).collect(),
+            failure,
+        });
     }
-    let mut summary = run_report::summarize(&out)?;
-    if let Some(s) = &split {
-        summary["hosts"]["names"] = serde_json::json!(s
-            .hosts
-            .hosts
-            .iter()
-            .map(|h| serde_json::json!({"name": h.name, "endpoint": h.endpoint.to_string(), "processes": h.processes}))
-            .collect::<Vec<_>>());
+    let mut summary = summary::summarize(&out)?;
+    if let (Some(s), Some(h)) = (&split, &mut summary.hosts) {
+        h.names = Some(
+            s.hosts
+                .hosts
+                .iter()
+                .map(|h| summary::HostEntry {
+                    name: h.name.clone(),
+                    endpoint: h.endpoint.to_string(),
+                    processes: h.processes.clone(),
+                })
+                .collect(),
+        );
     }
     let died: Vec<String> = procs
         .iter()
@@ -423,32 +518,21 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         })
         .map(|p| p.name.clone())
         .collect();
-    summary["stale_runs_removed"] = serde_json::json!(stale.len());
-    summary["timing"] = serde_json::json!(offsets);
-    summary["processes_failed"] = serde_json::json!(died);
-    summary["restarts"] = serde_json::json!(restarts);
+    summary.launched = Some(summary::Launched {
+        stale_runs_removed: stale.len(),
+        timing: offsets,
+        processes_failed: died,
+        restarts,
+    });
     if let Some(f) = &failure {
-        summary["status"] = serde_json::json!(f);
+        summary.status = f.clone();
     }
-    run_report::write(&out, &summary)?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary).expect("json"));
-    } else {
-        run_report::print_table(&out, &summary);
-    }
-    if let Some(f) = failure {
-        return Err(f);
-    }
-    // ok, or ok but degraded (dead agents stood in for, a lost coordinator flown
-    // around); anything else (e.g. incomplete) is a failed run
-    match summary["status"].as_str() {
-        Some(s) if s == "ok" || s.starts_with("ok,") => Ok(()),
-        s => Err(format!(
-            "run {}: {}",
-            out.display(),
-            s.unwrap_or("no status")
-        )),
-    }
+    summary::write(&out, &summary)?;
+    Ok(Ended::Team {
+        out,
+        summary: Box::new(summary),
+        failure,
+    })
 }
 
 /// A team split over hosts: the checked hosts file and which of its hosts start here.
@@ -668,8 +752,9 @@ struct Supervisor<'a> {
     out: &'a Path,
     grace: Duration,
     restart: &'a [Restart],
-    /// `{process, at_s, pid}` of every restart.
-    restarts: Vec<serde_json::Value>,
+    restarts: Vec<summary::Restarted>,
+    /// Asked every round whether to stop the run ([`run`]).
+    stop: &'a dyn Fn() -> Option<String>,
 }
 
 impl Supervisor<'_> {
@@ -678,8 +763,8 @@ impl Supervisor<'_> {
     /// agents' candidate continuations, refereed by the plant). A plant failure, or a
     /// coordinator that exits with an error, stops everyone; a dead agent does not (the
     /// coordinator stands in for it). Killed processes are started again as `--restart`
-    /// says. SIGINT or SIGTERM to the launcher stops everyone (the summary of the steps
-    /// run so far is still written). Returns the failure, if any.
+    /// says. A stop request stops everyone (the summary of the steps run so far is
+    /// still written). Returns the failure, if any.
     fn supervise(&mut self, procs: &mut Vec<Proc>) -> Option<String> {
         use std::os::unix::process::ExitStatusExt;
         let mut failure = None;
@@ -687,16 +772,10 @@ impl Supervisor<'_> {
         let mut team_done_at: Option<Instant> = None;
         let started = Instant::now();
         loop {
-            let sig = STOP_SIGNAL.load(Ordering::SeqCst);
-            if sig != 0 {
+            if let Some(why) = (self.stop)() {
                 stop_all(procs);
-                let name = if sig == libc::SIGINT {
-                    "SIGINT"
-                } else {
-                    "SIGTERM"
-                };
                 return Some(format!(
-                    "interrupted by {name}: the team was stopped; this summary covers the steps run until then"
+                    "{why}: the team was stopped; this summary covers the steps run until then"
                 ));
             }
             let mut again = Vec::new();
@@ -764,11 +843,11 @@ impl Supervisor<'_> {
                 };
                 match spec.spawn(self.out) {
                     Ok(p) => {
-                        self.restarts.push(serde_json::json!({
-                            "process": p.name,
-                            "at_s": started.elapsed().as_secs_f64(),
-                            "pid": p.child.id(),
-                        }));
+                        self.restarts.push(summary::Restarted {
+                            process: p.name.clone(),
+                            at_s: started.elapsed().as_secs_f64(),
+                            pid: p.child.id(),
+                        });
                         procs.push(p);
                         write_pids(self.out, procs);
                     }
