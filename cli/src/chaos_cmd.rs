@@ -207,6 +207,12 @@ fn report(a: &ChaosArgs, s: &ChaosSummary, seed: u64, wall_s: f64, files: &[Path
         "protocol: {} stand-ins, {} continuations, {} rejoins, {} resumes; {:.0} s of virtual time",
         s.stand_ins, s.continuations, s.rejoins, s.resumes, s.virtual_s
     );
+    if s.assumption_broken > 0 {
+        println!(
+            "assumption broken on purpose (a disturbance outside W) in {} schedule(s): {} with a true violation, {} with an infeasible subproblem (Theorem 4.1 covers neither; not failures)",
+            s.assumption_broken, s.broken_with_violations, s.broken_with_infeasible
+        );
+    }
     if a.no_replay {
         println!("plans not replayed (--no-replay)");
     } else {
@@ -316,6 +322,9 @@ fn show_one(a: &ChaosArgs, f: &ScheduleFile, o: &Outcome, problems: &[String]) {
         "protocol: {} stand-ins, {} continuations, {} skips, {} rejoins, {} resumes, {} coordinator losses; {:.3} s of virtual time",
         o.stand_ins, o.continuations, o.skips, o.rejoins, o.resumes, o.coordinator_lost, o.virtual_s
     );
+    if let Some(b) = o.broken_assumption() {
+        println!("{b}");
+    }
     if problems.is_empty() {
         println!("every invariant holds");
     }

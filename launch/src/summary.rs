@@ -115,6 +115,9 @@ pub struct RunSummary {
     pub true_violations: usize,
     /// The largest true constraint value over the run (≤ 0: inside).
     pub max_true_margin: f64,
+    /// Disturbances the plant drew outside the design's W (the referee checks every
+    /// draw): 0, or Theorem 4.1's assumption did not hold.
+    pub disturbances_outside_w: usize,
     /// Agent fallbacks plus stand-ins.
     pub fallbacks: usize,
     pub agent_fallbacks: usize,
@@ -418,6 +421,14 @@ pub fn summarize(out: &Path) -> Result<RunSummary, String> {
             ));
         }
     }
+    let outside_w = logs
+        .plant_done()
+        .map_or(0, |d| d.summary.disturbances_outside_w);
+    if outside_w > 0 {
+        degraded.push(format!(
+            "the plant drew {outside_w} disturbance(s) outside W: Theorem 4.1's assumption did not hold"
+        ));
+    }
     let status = match &failure {
         Some(f) => f.clone(),
         None if !done && !flown_around => "incomplete: the coordinator did not finish".into(),
@@ -465,6 +476,7 @@ pub fn summarize(out: &Path) -> Result<RunSummary, String> {
         infeasible_subproblems: infeasible,
         true_violations: refereed.iter().filter(|r| r.violated).count(),
         max_true_margin: margin,
+        disturbances_outside_w: outside_w,
         fallbacks: agent_fallbacks + stand_ins,
         agent_fallbacks,
         fallback_steps,

@@ -309,6 +309,26 @@ fn unusable_schedules_are_refused() {
             ),
             "a kill_agent fault on subsystem 6, of 6",
         ),
+        (
+            with(
+                Vec::new(),
+                vec![fault(Action::DisturbanceBeyondW {
+                    scale: f64::NAN,
+                    steps: 3,
+                })],
+            ),
+            "needs a positive finite scale and at least 1 step (got scale NaN, 3 step(s))",
+        ),
+        (
+            with(
+                Vec::new(),
+                vec![fault(Action::DisturbanceBeyondW {
+                    scale: 2.0,
+                    steps: 0,
+                })],
+            ),
+            "(got scale 2, 0 step(s))",
+        ),
     ] {
         let e = check_schedule(6, &s).unwrap_err();
         assert!(e.contains(needle), "{e}");
@@ -323,5 +343,65 @@ fn unusable_schedules_are_refused() {
         o.failures.iter().any(|(_, e)| e.contains("2 entries")),
         "{:?}",
         o.failures
+    );
+}
+
+/// Theorem 4.1's assumption broken on purpose: the plant draws from 3 W for 20 steps.
+/// The referee counts the draws that left W, the run says so, and its consequences are
+/// not counted as failures (the theorem promises nothing there); every other invariant
+/// still holds. The fault-free run draws nothing outside W, and an outcome that reports
+/// draws outside W with no fault to explain them fails the check.
+#[test]
+fn a_disturbance_beyond_w_is_said_so_rather_than_passed() {
+    use dmpc_runtime::sim::{Action, Fault};
+    let beyond = |scale: f64| Schedule {
+        seed: 4,
+        faults: vec![Fault {
+            step: 2,
+            after_ms: 0.0,
+            action: Action::DisturbanceBeyondW { scale, steps: 20 },
+        }],
+        hosts: Vec::new(),
+    };
+    let (o, baseline, run) = with_team(&team("six-mass.toml", Some(30)), Run(beyond(3.0))).unwrap();
+    assert_eq!(baseline.disturbances_outside_w(), 0);
+    assert!(baseline.broken_assumption().is_none());
+    // uniform draws of 3 W (W_p = {0} × [−0.2, 0.2]): two in three leave W, six
+    // subsystems a step, until the run stops (at step 7 on this seed: a subproblem with
+    // no feasible plan, which the coordinator reports as Theorem 4.1's assumptions not
+    // holding)
+    let outside = o.disturbances_outside_w();
+    assert!(outside >= 6, "{outside} draws outside W");
+    let said = o.broken_assumption().expect("the run says so");
+    assert!(
+        said.contains(&format!("{outside} disturbance draw(s) outside W")),
+        "{said}"
+    );
+    assert!(o.hung.is_none(), "{:?}", o.hung);
+    // what the theorem does not cover, seen happening: the plans could not absorb 3 W
+    assert!(
+        o.violations > 0 || o.infeasible_at.is_some() || o.fallbacks > baseline.fallbacks,
+        "{said}"
+    );
+    let problems = check(&o, &baseline, &run);
+    assert!(problems.is_empty(), "{problems:?}");
+    // scale 1: W itself; nothing leaves it, the run is checked as any other
+    let (same, baseline, run) =
+        with_team(&team("six-mass.toml", Some(30)), Run(beyond(1.0))).unwrap();
+    assert_eq!(same.disturbances_outside_w(), 0);
+    assert!(same.broken_assumption().is_none());
+    assert_eq!(same.states, baseline.states);
+    assert!(check(&same, &baseline, &run).is_empty());
+    // draws outside W that no fault explains: the referee's check or the sampler is wrong
+    let mut unexplained = baseline.clone();
+    if let Some(d) = unexplained.plant.as_mut() {
+        d.summary.disturbances_outside_w = 2;
+    }
+    let problems = check(&unexplained, &baseline, &run);
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.contains("2 disturbance(s) outside W, and no fault scaled them")),
+        "{problems:?}"
     );
 }

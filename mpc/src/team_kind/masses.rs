@@ -3,6 +3,7 @@
 //! The planners' side is [`MassTeam`], the plant's [`TrueMasses`]. The name is the
 //! thesis's example (point masses); any `TeamSpec` is served.
 
+use super::disturbance::{outside_of, TrueDisturbance};
 use super::{
     Capacity, Changes, Held, InitialPlans, Others, PlanRecord, PlanView, Refereed, Sample,
     SolveDetail, Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
@@ -422,9 +423,9 @@ pub struct TrueMasses {
     /// The true team (with delays: the original specification, its C_p, D_p).
     spec: TeamSpec,
     np: usize,
-    samplers: Vec<SetSampler>,
+    samplers: Vec<TrueDisturbance>,
     continuous: Vec<Option<ContinuousModel>>,
-    delays: Option<(DelayedTeam, Vec<SetSampler>, Vec<SetSampler>)>,
+    delays: Option<(DelayedTeam, Vec<SetSampler>, Vec<TrueDisturbance>)>,
     x0: Vec<DVector<f64>>,
     /// True states: at kT, or (with delays) at each subsystem's application instant.
     x: Vec<DVector<f64>>,
@@ -473,11 +474,16 @@ impl TrueMasses {
         let samplers = spec
             .subsystems
             .iter()
-            .map(|s| SetSampler::new(&s.disturbance, mode))
+            .map(|s| TrueDisturbance::new(&s.disturbance, mode))
             .collect::<Result<Vec<_>>>()?;
         let delays = match delays {
             Some(t) => {
-                let (forces, noises) = t.samplers(mode)?;
+                let (_, noises) = t.samplers(mode)?;
+                let forces = t
+                    .subsystems
+                    .iter()
+                    .map(|s| TrueDisturbance::new(&s.force, mode))
+                    .collect::<Result<Vec<_>>>()?;
                 Some((t.clone(), noises, forces))
             }
             None => None,
@@ -553,14 +559,14 @@ impl TrueTeam for TrueMasses {
 
     fn begin_step(&mut self, k: usize, rng: &mut ChaCha8Rng) -> Result<Vec<usize>> {
         // the numbers the in-process simulations draw for step k, in their order
-        let (w, n) = match &self.delays {
+        let (w, n) = match &mut self.delays {
             Some((_, noises, forces)) => {
                 let n: Vec<DVector<f64>> = noises.iter().map(|s| s.sample(rng)).collect();
-                let w: Vec<DVector<f64>> = forces.iter().map(|s| s.sample(rng)).collect();
+                let w: Vec<DVector<f64>> = forces.iter_mut().map(|s| s.draw(rng)).collect();
                 (w, n)
             }
             None => (
-                self.samplers.iter().map(|s| s.sample(rng)).collect(),
+                self.samplers.iter_mut().map(|s| s.draw(rng)).collect(),
                 Vec::new(),
             ),
         };
@@ -661,7 +667,24 @@ impl TrueTeam for TrueMasses {
         })
     }
 
+    fn scale_disturbance(&mut self, scale: f64) {
+        let forces = match &mut self.delays {
+            Some((_, _, forces)) => forces,
+            None => &mut self.samplers,
+        };
+        for f in forces {
+            f.set_scale(scale);
+        }
+    }
+
     fn summary(&mut self, _steps: usize) -> TrueSummary {
-        TrueSummary::default()
+        let forces = match &self.delays {
+            Some((_, _, forces)) => forces,
+            None => &self.samplers,
+        };
+        TrueSummary {
+            disturbances_outside_w: outside_of(forces),
+            ..TrueSummary::default()
+        }
     }
 }

@@ -18,6 +18,7 @@
 //! subproblems, Sections 4.6–4.7). Adding a kind means implementing these three traits;
 //! the processes do not change.
 
+pub mod disturbance;
 pub mod masses;
 pub mod rover_team;
 pub mod uav;
@@ -443,6 +444,11 @@ pub struct TrueSummary {
     /// (`None` when no two UAVs flew together).
     #[serde(default)]
     pub closest: Option<(usize, [usize; 2])>,
+    /// Every kind: the disturbances the plant drew that lay outside the design's W
+    /// ([`disturbance::TrueDisturbance`]): 0 unless Theorem 4.1's assumption was broken
+    /// on purpose ([`TrueTeam::scale_disturbance`]).
+    #[serde(default)]
+    pub disturbances_outside_w: usize,
 }
 
 /// The plant's side of a team kind (module docs).
@@ -481,6 +487,12 @@ pub trait TrueTeam: Clone + Send + Sync {
     ) -> Result<()>;
     /// The referee of step k, once every interval of it is settled.
     fn referee(&mut self, k: usize) -> Result<Refereed>;
+    /// Draws the disturbances of the steps begun from now on from `scale · W` (1: the
+    /// design's W). Above 1 a draw may leave W: Theorem 4.1's assumption broken on
+    /// purpose, a fault the simulator injects. Whatever the scale, every draw is checked
+    /// against W and counted in [`TrueSummary::disturbances_outside_w`]
+    /// ([`disturbance::TrueDisturbance`] does both).
+    fn scale_disturbance(&mut self, scale: f64);
     /// Totals at the end (`steps` run).
     fn summary(&mut self, steps: usize) -> TrueSummary;
 }

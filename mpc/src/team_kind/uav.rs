@@ -3,13 +3,14 @@
 //! the plant's [`TrueUavs`]. UAVs in their goal boxes leave the airspace: they are not
 //! scheduled and get no command.
 
+use super::disturbance::TrueDisturbance;
 use super::{
     Capacity, Changes, Held, InitialPlans, Others, PlanRecord, PlanView, Refereed, Sample,
     SolveDetail, Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
 };
 use crate::error::{MpcError, Result};
 use crate::milp::MilpSettings;
-use crate::sets::{SampleMode, SetSampler};
+use crate::sets::SampleMode;
 use crate::uav_team::{
     continuation, initial_plans, limits_violated, path_at, separation_check, solve_subproblem,
     stand_in, GoalChange, SeparationCheck, UavTeamDesign,
@@ -372,7 +373,7 @@ pub fn timing_of(design: &UavTeamDesign) -> Timing {
 pub struct TrueUavs {
     design: UavTeamDesign,
     goal_changes: Vec<GoalChange>,
-    force: SetSampler,
+    force: TrueDisturbance,
     xs: Vec<DVector<f64>>,
     u_prev: Vec<DVector<f64>>,
     arrived_at: Vec<Option<usize>>,
@@ -405,7 +406,7 @@ impl TrueUavs {
         mode: SampleMode,
     ) -> Result<Self> {
         let np = design.spec.starts.len();
-        let force = design.disturbance_sampler(mode)?;
+        let force = TrueDisturbance::new(&design.disturbance_set(), mode)?;
         let xs = design.spec.starts.clone();
         Ok(Self {
             goal_changes,
@@ -461,7 +462,7 @@ impl TrueTeam for TrueUavs {
         }
         let np = self.size();
         // one draw per UAV, in index order, flying or not (as the in-process simulation)
-        let forces = (0..np).map(|_| self.force.sample(rng)).collect();
+        let forces = (0..np).map(|_| self.force.draw(rng)).collect();
         self.records.retain(|r| r.k + 1 >= k);
         self.records.push(StepRecord {
             k,
@@ -568,13 +569,22 @@ impl TrueTeam for TrueUavs {
         Ok(out)
     }
 
+    fn scale_disturbance(&mut self, scale: f64) {
+        self.force.set_scale(scale);
+    }
+
     fn summary(&mut self, steps: usize) -> TrueSummary {
         // a UAV that arrives with the last step counts at that step
         let _ = self
             .design
             .still_flying(steps, &self.xs, &mut self.arrived_at);
-        self.totals
-            .summary(&self.design, &self.arrived_at, &self.xs, None)
+        self.totals.summary(
+            &self.design,
+            &self.arrived_at,
+            &self.xs,
+            None,
+            self.force.outside(),
+        )
     }
 }
 
@@ -620,6 +630,7 @@ impl UavTotals {
         arrived_at: &[Option<usize>],
         states: &[DVector<f64>],
         left_outside_goal: Option<usize>,
+        disturbances_outside_w: usize,
     ) -> TrueSummary {
         TrueSummary {
             arrived_at: Some(arrived_at.to_vec()),
@@ -634,6 +645,7 @@ impl UavTotals {
             goal_tolerance: Some(design.spec.goal_tolerance),
             final_states: Some(states.iter().map(|x| x.as_slice().to_vec()).collect()),
             closest: self.closest,
+            disturbances_outside_w,
         }
     }
 }

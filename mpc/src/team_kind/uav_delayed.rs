@@ -10,6 +10,7 @@
 //! exact paths) or the unicycle rovers of Section 6.3
 //! ([`super::rover_team::UnicycleMotion`]).
 
+use super::disturbance::TrueDisturbance;
 use super::{Refereed, Sample, Timing, TrueSummary, TrueTeam};
 use crate::error::{MpcError, Result};
 use crate::sets::{ConvexSet, SampleMode, SetSampler};
@@ -113,7 +114,7 @@ pub struct TrueDelayed<M: Motion> {
     motion: M,
     design: UavTeamDesign,
     goal_changes: Vec<GoalChange>,
-    force: SetSampler,
+    force: TrueDisturbance,
     noise: SetSampler,
     /// True states at each vehicle's next application instant.
     x: Vec<M::State>,
@@ -165,7 +166,7 @@ impl<M: Motion> TrueDelayed<M> {
             ))
         })?;
         let np = design.spec.starts.len();
-        let force = SetSampler::new(&motion.draw_set(&design), mode)?;
+        let force = TrueDisturbance::new(&motion.draw_set(&design), mode)?;
         let noise = SetSampler::new(&d.noise, mode)?;
         let x0 = &design.spec.starts;
         let t = d.period;
@@ -260,7 +261,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         let flying = self.flying(k);
         let np = self.size();
         // one force and one noise per UAV, in index order, flying or not
-        let forces = (0..np).map(|_| self.force.sample(rng)).collect();
+        let forces = (0..np).map(|_| self.force.draw(rng)).collect();
         let noises = (0..np).map(|_| self.noise.sample(rng)).collect();
         self.draws.retain(|d| d.0 + 1 >= k);
         self.draws.push((k, forces, noises));
@@ -456,6 +457,10 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         })
     }
 
+    fn scale_disturbance(&mut self, scale: f64) {
+        self.force.set_scale(scale);
+    }
+
     fn summary(&mut self, _steps: usize) -> TrueSummary {
         let x = self.states();
         self.totals.summary(
@@ -463,6 +468,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             &self.arrived_at,
             &x,
             Some(self.left_outside_goal),
+            self.force.outside(),
         )
     }
 }

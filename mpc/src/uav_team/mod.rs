@@ -270,12 +270,14 @@ impl UavTeamDesign {
         (0..xs.len()).filter(|&p| arrived_at[p].is_none()).collect()
     }
 
-    /// The true disturbance force sampler (a box `‖f̃‖∞ ≤` disturbance) by `mode`.
+    /// The true disturbance force's set, the box `‖f̃‖∞ ≤` disturbance.
+    pub fn disturbance_set(&self) -> ConvexSet {
+        ConvexSet::symmetric_box(DVector::from_element(2, self.spec.disturbance))
+    }
+
+    /// The true disturbance force sampler (of [`Self::disturbance_set`]) by `mode`.
     pub fn disturbance_sampler(&self, mode: SampleMode) -> Result<SetSampler> {
-        SetSampler::new(
-            &ConvexSet::symmetric_box(DVector::from_element(2, self.spec.disturbance)),
-            mode,
-        )
+        SetSampler::new(&self.disturbance_set(), mode)
     }
 
     /// `a_p(j)`: the tightening of UAV p's position rows at plan step j (at the common

@@ -695,6 +695,7 @@ impl<K: TeamKind> Machine for Agent<K> {
             Input::Gone(p) => self.live.mark_gone(p),
             Input::PlantFinished => {}
             Input::SolverFails { step } => self.solver_fails.push(step),
+            Input::ScaleDisturbance { .. } => {}
             Input::Received(Msg::Control(c)) => self.controls.push(c),
             Input::Received(Msg::Token(t)) => self.tokens.push(t),
             Input::Received(Msg::Measurement { subsystem, m }) if subsystem == self.p => {

@@ -1157,7 +1157,7 @@ impl<K: TeamKind> Machine for Coordinator<K> {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
             Input::PlantFinished => self.plant_finished = true,
-            Input::SolverFails { .. } => {}
+            Input::SolverFails { .. } | Input::ScaleDisturbance { .. } => {}
             Input::Received(Msg::Hello(h)) => self.hellos.push(h),
             Input::Received(Msg::Measurement { subsystem: q, m }) => {
                 let Some(list) = self.measured.get_mut(q) else {

@@ -193,6 +193,11 @@ pub enum Input {
     /// applies its candidate, as Algorithm 4.1 step 5 prescribes, checked against the
     /// others' plans ([`mpc::team_kind::TeamKind::stand_in`]).
     SolverFails { step: u64 },
+    /// A fault the simulator injects: from step `step` on, the plant draws its
+    /// disturbances from `scale · W` (`scale` > 1 breaks Theorem 4.1's assumption on
+    /// purpose; 1 ends it). The referee counts the draws that left W
+    /// ([`mpc::team_kind::TrueTeam::scale_disturbance`]).
+    ScaleDisturbance { step: u64, scale: f64 },
 }
 
 /// The processes the launcher started, as it recorded them (`pids.json`): a process

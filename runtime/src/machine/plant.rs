@@ -178,6 +178,9 @@ pub struct Plant<T: TrueTeam> {
     phase: Phase,
     out: Outbox,
     stopped: bool,
+    /// `(from step, scale)` of the disturbance scalings injected and not yet in force
+    /// ([`Input::ScaleDisturbance`]), in the order given.
+    scalings: Vec<(u64, f64)>,
 }
 
 impl<T: TrueTeam> Plant<T> {
@@ -225,6 +228,7 @@ impl<T: TrueTeam> Plant<T> {
             },
             out: Outbox::default(),
             stopped: false,
+            scalings: Vec::new(),
             world,
         })
     }
@@ -426,6 +430,10 @@ impl<T: TrueTeam> Plant<T> {
             let mut stop_groups = false;
             if k < steps {
                 if gi == 0 {
+                    for (_, scale) in self.scalings.iter().filter(|(from, _)| *from <= k) {
+                        self.world.scale_disturbance(*scale);
+                    }
+                    self.scalings.retain(|(from, _)| *from > k);
                     // empty: the mission is over; the measurements still go out, so
                     // that the coordinator sees it too
                     step.expected = self.world.begin_step(k as usize, &mut self.rng)?;
@@ -718,6 +726,7 @@ impl<T: TrueTeam> Machine for Plant<T> {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
             Input::PlantFinished | Input::SolverFails { .. } => {}
+            Input::ScaleDisturbance { step, scale } => self.scalings.push((step, scale)),
             Input::Received(Msg::Control(c)) => match c {
                 Control::Shutdown { step } => {
                     self.inbox.stop_at = Some(self.inbox.stop_at.map_or(step, |s| s.min(step)));

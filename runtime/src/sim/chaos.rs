@@ -3,14 +3,21 @@
 //!
 //! The invariants: the run ends (the plant finishes every step, or the mission, within
 //! the simulator's bound of virtual time: no deadlock, no livelock) with no process
-//! failing; the referee finds no true-constraint violation (Theorem 4.1: the faults
-//! drawn here keep its assumptions — every disturbance in W — so robust feasibility
-//! must hold); a run in which no fault touched a plan (no stand-in, continuation,
-//! skipped turn or resume) equals the fault-free run bit for bit (`state_digest`); and,
-//! with [`SimConfig::replay`], every plan an agent sent equals a replay of its
-//! subproblem from what its flight recorder was given.
+//! failing; the referee finds no true-constraint violation (Theorem 4.1: the protocol's
+//! faults keep its assumptions — every disturbance in W — so robust feasibility must
+//! hold); a run in which no fault touched a plan (no stand-in, continuation, skipped
+//! turn or resume) equals the fault-free run bit for bit (`state_digest`); with
+//! [`SimConfig::replay`], every plan an agent sent equals a replay of its subproblem
+//! from what its flight recorder was given; and the referee finds a disturbance outside
+//! W only where a fault put it there.
+//!
+//! One fault breaks the theorem's assumption on purpose ([`Action::DisturbanceBeyondW`]).
+//! A run in which a draw left W says so ([`Outcome::broken_assumption`]): its violations
+//! and infeasible subproblems are what the theorem does not cover, reported and counted
+//! apart ([`ChaosSummary::assumption_broken`]), not failures; it must still end, and
+//! every other invariant holds.
 
-use super::{simulate, Action, Fault, Outcome, Schedule, SimConfig, Who};
+use super::{simulate, Action, Fault, Outcome, Schedule, SimConfig, Who, DISTURBANCE_BEYOND_W};
 use dmpc_scenario::team_scenario::RunSettings;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use rand::{Rng, SeedableRng};
@@ -22,10 +29,26 @@ use std::collections::BTreeMap;
 /// The most faults one drawn schedule holds.
 pub const MAX_FAULTS: usize = 3;
 
+/// One drawn fault in this many breaks Theorem 4.1's assumption
+/// ([`Action::DisturbanceBeyondW`]).
+pub const BEYOND_W_ONE_IN: u32 = 25;
+
 /// What is wrong with a run, one sentence per broken invariant (empty: it passed).
 pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<String> {
     let mut problems = Vec::new();
+    // a disturbance outside W: only where a fault put it (else the referee's check, or
+    // the plant's sampler, is wrong), and then the theorem promises nothing
+    let broken = outcome.broken_assumption().is_some();
+    if broken && !outcome.faults.iter().any(|f| f == DISTURBANCE_BEYOND_W) {
+        problems.push(format!(
+            "the plant drew {} disturbance(s) outside W, and no fault scaled them",
+            outcome.disturbances_outside_w()
+        ));
+    }
     for (who, reason) in &outcome.failures {
+        if broken && outcome.infeasible_stops.contains(who) {
+            continue; // a subproblem without a feasible plan: the broken assumption's
+        }
         problems.push(format!("{who} failed: {reason}"));
     }
     if let Some(h) = &outcome.hung {
@@ -36,7 +59,7 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
     match &outcome.plant {
         None => problems.push("the plant never finished".into()),
         Some(d) => {
-            if d.violations > 0 {
+            if d.violations > 0 && !broken {
                 problems.push(format!(
                     "{} step(s) with a true constraint violated",
                     d.violations
@@ -49,7 +72,8 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
                     .arrived_at
                     .as_ref()
                     .is_some_and(|a| a.iter().all(Option::is_some));
-            if !arrived && d.steps < run.steps as u64 {
+            let stopped_infeasible = broken && !outcome.infeasible_stops.is_empty();
+            if !arrived && d.steps < run.steps as u64 && !stopped_infeasible {
                 problems.push(format!(
                     "the plant ended after {} of {} steps",
                     d.steps, run.steps
@@ -94,7 +118,9 @@ fn log_uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
 /// `run.steps`).
 /// Kept out: killing the plant (it is the world: its state is the physics, so a run
 /// cannot outlive it) and faults at step 0 (before Algorithm 4.1's initial plans there
-/// is nothing to fly on, and the run says so by design).
+/// is nothing to fly on, and the run says so by design). One fault in
+/// [`BEYOND_W_ONE_IN`] drives the disturbance beyond W (×1.02 to ×3, 1 to 10 steps):
+/// rare, as a schedule with one is not checked against robust feasibility.
 /// With the agents on several hosts (`hosts`, [`Schedule::hosts`]), partitions and
 /// delays of a host's link are drawn too.
 pub fn random_schedule(
@@ -115,6 +141,16 @@ pub fn random_schedule(
             let after_ms = log_uniform(rng, 0.001, 5.0);
             let agent = Who::Agent(rng.gen_range(0..np));
             let types = if count > 1 { 9 } else { 7 };
+            if rng.gen_range(0..BEYOND_W_ONE_IN) == 0 {
+                return Fault {
+                    step,
+                    after_ms,
+                    action: Action::DisturbanceBeyondW {
+                        scale: log_uniform(rng, 1.02, 3.0),
+                        steps: rng.gen_range(1..=10),
+                    },
+                };
+            }
             let action = match rng.gen_range(0..types) {
                 0 | 1 => Action::Kill {
                     who: agent,
@@ -214,6 +250,13 @@ pub struct ChaosSummary {
     /// Agent solves and continuations replayed and found identical (with
     /// [`SimConfig::replay`]; 0 without).
     pub replayed: usize,
+    /// Schedules whose plant drew a disturbance outside W ([`Action::DisturbanceBeyondW`]):
+    /// Theorem 4.1's assumption broken on purpose, so not checked against robust
+    /// feasibility; and of those, the ones with a true violation and the ones with an
+    /// infeasible subproblem (what the theorem does not cover, seen happening).
+    pub assumption_broken: usize,
+    pub broken_with_violations: usize,
+    pub broken_with_infeasible: usize,
     /// Virtual time simulated, s.
     pub virtual_s: f64,
     /// The failing schedules, shrunk (at most [`MAX_REPORTED`]).
@@ -266,6 +309,9 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
         rejoins: 0,
         resumes: 0,
         replayed: 0,
+        assumption_broken: 0,
+        broken_with_violations: 0,
+        broken_with_infeasible: 0,
         virtual_s: 0.0,
         failing: Vec::new(),
     };
@@ -281,6 +327,11 @@ pub fn chaos<K: TeamKind, T: TrueTeam>(
         summary.resumes += o.resumes;
         summary.replayed += o.replayed - o.replay_mismatches.len().min(o.replayed);
         summary.virtual_s += o.virtual_s;
+        if o.broken_assumption().is_some() {
+            summary.assumption_broken += 1;
+            summary.broken_with_violations += usize::from(o.violations > 0);
+            summary.broken_with_infeasible += usize::from(o.infeasible_at.is_some());
+        }
         if !problems.is_empty() {
             summary.failures += 1;
             failed.push(s.clone());

@@ -103,7 +103,16 @@ pub enum Action {
         extra_ms: f64,
         for_ms: f64,
     },
+    /// From the fault's step, for `steps` steps, the plant draws its disturbances from
+    /// `scale · W`: with `scale` > 1, Theorem 4.1's assumption (every disturbance in W)
+    /// broken on purpose ([`crate::machine::Input::ScaleDisturbance`]). The referee
+    /// counts the draws that left W, and the run says so
+    /// ([`Outcome::broken_assumption`]) instead of passing or failing on its violations.
+    DisturbanceBeyondW { scale: f64, steps: u64 },
 }
+
+/// [`Action::kind`] of [`Action::DisturbanceBeyondW`].
+pub const DISTURBANCE_BEYOND_W: &str = "disturbance_beyond_w";
 
 impl Action {
     /// The fault's type, as the chaos summary counts it.
@@ -121,6 +130,7 @@ impl Action {
             Action::SolverFails { .. } => "solver_fails".into(),
             Action::Partition { .. } => "partition".into(),
             Action::LinkDelay { .. } => "link_delay".into(),
+            Action::DisturbanceBeyondW { .. } => DISTURBANCE_BEYOND_W.into(),
         }
     }
 }
@@ -243,6 +253,9 @@ pub struct Outcome {
     pub solves: Vec<(u64, usize, f64)>,
     /// `(step, subsystem)` of the first subproblem with no feasible plan.
     pub infeasible_at: Option<(u64, usize)>,
+    /// The processes that stopped because a subproblem had no feasible plan
+    /// ([`crate::Failure::Infeasible`]; also in [`Outcome::failures`]).
+    pub infeasible_stops: Vec<Who>,
     /// Algorithm 4.2's prediction errors `(step, subsystem, x̂(k) − A x̂(k−1) − B u(k−1))`
     /// of the agents' estimates, in the order solved.
     pub prediction_errors: Vec<(u64, usize, Vec<f64>)>,
@@ -272,6 +285,38 @@ impl Outcome {
             && self.resumes == 0
             && self.restarts == 0
             && self.solver_failures == 0
+            && !self.faults.iter().any(|f| f == DISTURBANCE_BEYOND_W)
+    }
+
+    /// The disturbances the plant drew outside W ([`Action::DisturbanceBeyondW`]).
+    pub fn disturbances_outside_w(&self) -> usize {
+        self.plant
+            .as_ref()
+            .map_or(0, |d| d.summary.disturbances_outside_w)
+    }
+
+    /// `Some(what happened)` when Theorem 4.1's assumption was broken (a disturbance
+    /// drawn outside W): the theorem then promises nothing, so the run is reported as
+    /// such, with its consequences, rather than as passing or failing.
+    pub fn broken_assumption(&self) -> Option<String> {
+        let n = self.disturbances_outside_w();
+        if n == 0 {
+            return None;
+        }
+        let mut then = vec![format!(
+            "{} step(s) with a true constraint violated",
+            self.violations
+        )];
+        if let Some((k, p)) = self.infeasible_at {
+            then.push(format!("subsystem {p}'s subproblem infeasible at step {k}"));
+        }
+        if self.fallbacks > 0 {
+            then.push(format!("{} fallback(s)", self.fallbacks));
+        }
+        Some(format!(
+            "Theorem 4.1's assumption broken on purpose: {n} disturbance draw(s) outside W; then {}",
+            then.join(", ")
+        ))
     }
 }
 
@@ -470,6 +515,14 @@ pub fn check_schedule(np: usize, schedule: &Schedule) -> Result<(), String> {
         ));
     }
     for f in &schedule.faults {
+        if let Action::DisturbanceBeyondW { scale, steps } = f.action {
+            if !(scale.is_finite() && scale > 0.0) || steps == 0 {
+                return Err(format!(
+                    "schedule: a {} fault needs a positive finite scale and at least 1 step (got scale {scale}, {steps} step(s))",
+                    f.action.kind()
+                ));
+            }
+        }
         if let Action::Partition { host, .. } | Action::LinkDelay { host, .. } = f.action {
             if host >= count {
                 return Err(format!(
@@ -575,6 +628,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 fallbacks: 0,
                 solves: Vec::new(),
                 infeasible_at: None,
+                infeasible_stops: Vec::new(),
                 prediction_errors: Vec::new(),
                 replayed: 0,
                 replay_mismatches: Vec::new(),
@@ -586,6 +640,9 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     }
 
     fn fail(&mut self, who: Who, f: crate::Failure) {
+        if matches!(f, crate::Failure::Infeasible { .. }) {
+            self.outcome.infeasible_stops.push(who);
+        }
         self.outcome.failures.push((who, f.to_string()));
         self.first_failure.get_or_insert(f);
     }
@@ -948,6 +1005,25 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                     );
                 }
             }
+            Action::DisturbanceBeyondW { scale, steps } => {
+                let now = self.now;
+                if let Some(m) = self.slots[0].machine.as_mut() {
+                    m.input(
+                        now,
+                        Input::ScaleDisturbance {
+                            step: f.step,
+                            scale,
+                        },
+                    );
+                    m.input(
+                        now,
+                        Input::ScaleDisturbance {
+                            step: f.step + steps,
+                            scale: 1.0,
+                        },
+                    );
+                }
+            }
             Action::SolverFails { subsystem, steps } => {
                 let now = self.now;
                 if let Some(m) = self
@@ -983,7 +1059,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 Action::Kill { restart_ms, .. } => restart_ms.unwrap_or(0.0) + 3.0 * timeout,
                 Action::Pause { for_ms, .. } => for_ms + 3.0 * timeout,
                 Action::Late { steps, .. } => *steps as f64 * 3.0 * self.run.deadline_ms,
-                Action::SolverFails { .. } => 0.0,
+                Action::SolverFails { .. } | Action::DisturbanceBeyondW { .. } => 0.0,
                 Action::Partition { for_ms, .. } => for_ms + 3.0 * timeout,
                 Action::LinkDelay {
                     for_ms, extra_ms, ..
