@@ -259,6 +259,7 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
         let file = kind.fault_file.to_str().unwrap();
         let mut args = run_args(&kind, file, &steps, dir.to_str().unwrap());
         args.extend(["--pace-ms", kind.pace_ms, "--clock", "lockstep"]);
+        args.push("--record-inputs");
         let launcher = spawn_dmpc(&args);
         let agent = format!("agent-{}", kind.victim);
         let victim = pid_of(&dir, &agent);
@@ -312,8 +313,44 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
             kind.victim
         );
         assert!(after.iter().all(|&k| k > restarted_at), "{name}: {after:?}");
+        // the machines are functions of their inputs: every process run again on the
+        // inputs it recorded records the same frames (the killed agent's two lives too)
+        let m = machine_replay(&dir);
+        assert_eq!(m["different"], 0, "{name}: {m}");
+        let victim = m["machines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["process"] == agent.as_str())
+            .unwrap_or_else(|| panic!("{name}: {agent} not replayed: {m}"));
+        assert_eq!(victim["replay"]["lives"], 2, "{name}: {m}");
+        for x in m["machines"].as_array().unwrap() {
+            assert!(
+                x["replay"]["identical"].as_u64().unwrap() > 0,
+                "{name}: {} made no frame again: {m}",
+                x["process"]
+            );
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// `dmpc replay DIR --machine all --json`: every process's machine run again on its
+/// recorded inputs.
+fn machine_replay(dir: &Path) -> Value {
+    let out = dmpc(&[
+        "replay",
+        dir.to_str().unwrap(),
+        "--machine",
+        "all",
+        "--json",
+    ]);
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "machine replay JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
 }
 
 /// The last step the plant refereed (it runs on when the coordinator does not).

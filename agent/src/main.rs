@@ -9,8 +9,8 @@ use dmpc_protocol::ports::WaitMode;
 use dmpc_protocol::Sizes;
 use dmpc_runtime::driver::{drive, Ports, Role as DriverRole};
 use dmpc_runtime::events::{emit, Event, Role};
-use dmpc_runtime::machine::{Agent, Peer};
-use dmpc_runtime::recorder::{last_counted, last_sent, newest, path, Recorder};
+use dmpc_runtime::machine::{build, Peer};
+use dmpc_runtime::recorder::{last_counted, last_sent, newest, path, Built, Recorder};
 use dmpc_runtime::{AgentArgs, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::TeamKind;
@@ -38,14 +38,11 @@ impl WithPlanners for &Cli {
     }
 }
 
-fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
+fn agent<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) -> Result<()> {
     let c = &cli.agent.common;
     let p = cli.agent.subsystem;
     let np = kind.size();
     let timing = kind.timing();
-    // the solver's wall-clock budget: with offsets in realtime the plan is due at p's
-    // application instant (its allowance t̄_p − t_p), else run.deadline_ms
-    kind.set_deadline(dmpc_runtime::agent_deadline_s(&timing, run, p));
     let name = format!("agent-{p}");
     // a restarted agent: the newest plan that counted for it in the run folder's
     // recordings (the one its earlier life sent, or the coordinator's stand-in), to fly
@@ -64,9 +61,17 @@ fn agent<K: TeamKind>(cli: &Cli, mut kind: K, run: &RunSettings, sizes: Sizes) -
         host: here,
     };
     let kind_name = kind.name();
-    // only subsystem p's subproblem is built
-    let mut machine = Agent::new(kind, p, run, me, coordinator, earlier)?;
+    let built = Built::Agent {
+        subsystem: p,
+        me,
+        coordinator,
+        earlier,
+    };
+    let mut machine = build::agent(kind, run, &built)?;
     let mut rec = Recorder::open(&c.out, &name).map_err(Failure::RunFolder)?;
+    if c.flags.record_inputs {
+        rec.record_inputs(built);
+    }
     let realtime = run.clock == Clock::Realtime;
     let ports = Ports::open(c, DriverRole::Agent(p), sizes, (realtime, timing.staggered))?;
     emit(&Event::Ready {

@@ -162,6 +162,9 @@ fn write_failing(
         .file_stem()
         .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
     let mut files = Vec::new();
+    if !s.failing.is_empty() {
+        std::fs::create_dir_all(&a.out).map_err(|e| format!("--out {}: {e}", a.out.display()))?;
+    }
     for f in &s.failing {
         let path = a.out.join(format!("chaos-{stem}-{}.json", f.schedule.seed));
         let file = ScheduleFile {

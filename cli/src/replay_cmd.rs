@@ -3,6 +3,7 @@
 //! bit for bit, or where and how they differ and why the agent fell back when it did.
 
 use clap::Args;
+use dmpc_runtime::replay::machine::replay_machine;
 use dmpc_runtime::replay::{named_plans, replay_agent, Replayed};
 use serde_json::json;
 use std::path::PathBuf;
@@ -21,6 +22,11 @@ pub struct ReplayArgs {
     /// Every step of every agent.
     #[arg(long)]
     pub all: bool,
+    /// Run a process's machine again on the inputs it recorded (a run with
+    /// `--record-inputs`) and compare every frame it records: `plant`, `coordinator`,
+    /// `agent-P`, or `all` (every process of the folder).
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["agent", "all", "step"])]
+    pub machine: Option<String>,
     #[arg(long)]
     pub json: bool,
 }
@@ -35,6 +41,9 @@ fn recorded_agents(dir: &std::path::Path) -> Vec<usize> {
 pub fn run(a: &ReplayArgs) -> Result<(), String> {
     if !a.run_dir.is_dir() {
         return Err(format!("{}: no such run folder", a.run_dir.display()));
+    }
+    if let Some(name) = &a.machine {
+        return machines(a, name);
     }
     let agents = match (a.agent, a.all) {
         (Some(_), true) => return Err("give --agent P or --all, not both".into()),
@@ -145,4 +154,68 @@ fn print_step(p: usize, r: &Replayed) {
             ""
         },
     );
+}
+
+/// `--machine NAME`: the machines run again on their recorded inputs.
+fn machines(a: &ReplayArgs, name: &str) -> Result<(), String> {
+    let names: Vec<String> = if name == "all" {
+        let mut v: Vec<String> = ["plant", "coordinator"]
+            .iter()
+            .map(|s| s.to_string())
+            .chain(
+                recorded_agents(&a.run_dir)
+                    .into_iter()
+                    .map(|p| format!("agent-{p}")),
+            )
+            .collect();
+        v.retain(|n| dmpc_runtime::recorder::path(&a.run_dir, n).is_file());
+        v
+    } else {
+        vec![name.to_string()]
+    };
+    let mut all = Vec::new();
+    for n in &names {
+        let r = replay_machine(&a.run_dir, n).map_err(|e| e.to_string())?;
+        all.push((n.clone(), r));
+    }
+    let differ: usize = all.iter().map(|(_, r)| r.mismatches.len()).sum();
+    if a.json {
+        let v: Vec<_> = all
+            .iter()
+            .map(|(n, r)| json!({"process": n, "replay": r}))
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({"machines": v, "different": differ}))
+                .expect("json")
+        );
+    } else {
+        for (n, r) in &all {
+            println!(
+                "{n}: {} life(s), {} inputs and {} calls given, {} recorded frames made again identical, {} different{}{}",
+                r.lives,
+                r.inputs,
+                r.calls,
+                r.identical,
+                r.mismatches.len(),
+                match r.time_limited.len() {
+                    0 => String::new(),
+                    k => format!(", {k} different where a time limit ended a solve (wall time does not replay)"),
+                },
+                match r.after_the_end {
+                    0 => String::new(),
+                    k => format!(", {k} made after the recording ended (killed before they were written)"),
+                }
+            );
+            for m in r.mismatches.iter().chain(&r.time_limited) {
+                println!("  {m}");
+            }
+        }
+    }
+    if differ > 0 {
+        return Err(format!(
+            "{differ} frame(s) differ: a machine is not a function of its recorded inputs"
+        ));
+    }
+    Ok(())
 }

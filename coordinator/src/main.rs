@@ -10,8 +10,8 @@ use dmpc_protocol::ports::WaitMode;
 use dmpc_protocol::Sizes;
 use dmpc_runtime::driver::{drive, Ports, Role as DriverRole};
 use dmpc_runtime::events::{emit, Event, Role};
-use dmpc_runtime::machine::{Coordinator, Input, Launched, Peer};
-use dmpc_runtime::recorder::Recorder;
+use dmpc_runtime::machine::{build, Input, Launched, Peer};
+use dmpc_runtime::recorder::{Built, Recorder};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::TeamKind;
@@ -109,7 +109,15 @@ fn coordinate<K: TeamKind>(cli: &Cli, kind: K, run: &RunSettings, sizes: Sizes) 
         seed: run.seed,
         subsystems: np,
     });
-    let mut machine = Coordinator::new(kind, run, me, launched(c, np)).with_earlier(earlier);
+    let built = Built::Coordinator {
+        me,
+        launched: launched(c, np),
+        earlier,
+    };
+    let mut machine = build::coordinator(kind, run, &built)?;
+    if c.flags.record_inputs {
+        rec.record_inputs(built);
+    }
     let mode = if cli.spin {
         WaitMode::Spin
     } else {

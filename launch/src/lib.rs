@@ -30,18 +30,31 @@ extern "C" fn on_stop_signal(sig: libc::c_int) {
     STOP_SIGNAL.store(sig, Ordering::SeqCst);
 }
 
-/// For a launcher that owns its process (`dmpc run`): SIGINT (Ctrl-C) and SIGTERM end a
-/// run in order instead of killing the launcher outright (the team is stopped and the
-/// summary of the steps run so far is still written). Returns the stop request to give
-/// [`run`]. An embedding host with signal handling of its own (Python) passes its own.
+/// For a launcher that owns its process (`dmpc run`): the stop request to give [`run`].
+/// From its first question on (once the design is made, before anything is spawned)
+/// SIGINT (Ctrl-C) and SIGTERM end a run in order instead of killing the launcher
+/// outright: the team is stopped and the summary of the steps run so far is still
+/// written. Before that (loading, designing) they end the program as usual. An
+/// embedding host with signal handling of its own (Python) passes its own request.
 pub fn stop_on_signals() -> impl Fn() -> Option<String> {
-    let handler = on_stop_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
-    // SAFETY: the handler only stores into an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, handler);
-        libc::signal(libc::SIGTERM, handler);
+    let installed = std::sync::Once::new();
+    move || {
+        installed.call_once(|| {
+            let handler =
+                on_stop_signal as extern "C" fn(libc::c_int) as *const () as libc::sighandler_t;
+            // SAFETY: the handler only stores into an atomic, which is async-signal-safe.
+            unsafe {
+                libc::signal(libc::SIGINT, handler);
+                libc::signal(libc::SIGTERM, handler);
+            }
+        });
+        stop_signal()
     }
-    || match STOP_SIGNAL.load(Ordering::SeqCst) {
+}
+
+/// The stop signal received, as the reason a run stops.
+fn stop_signal() -> Option<String> {
+    match STOP_SIGNAL.load(Ordering::SeqCst) {
         0 => None,
         sig => Some(format!(
             "interrupted by {}",
@@ -355,6 +368,15 @@ pub fn run(a: &RunOptions, stop: &dyn Fn() -> Option<String>) -> Result<Ended, S
         }
         return Err(e.to_string());
     }
+    // asked first here: a stop requested while the design was made ends the launch
+    // before anything is cleared or spawned
+    if let Some(why) = stop() {
+        if !existed {
+            drop(lock);
+            let _ = std::fs::remove_dir_all(&out);
+        }
+        return Err(format!("{why}: stopped before the team started"));
+    }
     clear_previous_run(&out)?;
     let id = format!("{:x}-{:x}", std::process::id(), stamp & 0xff_ffff);
     // one iceoryx2 domain per host started here (a single host: the run's only one)
@@ -460,7 +482,7 @@ pub fn run(a: &RunOptions, stop: &dyn Fn() -> Option<String>) -> Result<Ended, S
         specs.iter().partition(|s| s.name.starts_with("link-"));
     for spec in links.iter().chain(rest.iter()) {
         if !spec.name.starts_with("link-") && !procs.is_empty() && procs.len() == links.len() {
-            if let Err(e) = wait_linked(&mut procs, &out, team.run().startup_timeout_s) {
+            if let Err(e) = wait_linked(&mut procs, &out, team.run().startup_timeout_s, stop) {
                 stop_all(&mut procs);
                 close_domains(domains);
                 return Err(e);
@@ -619,9 +641,17 @@ fn close_domains(domains: Vec<(RunDir, dmpc_protocol::ports::RunServices)>) {
 
 /// Waits until every link started (`procs`, all links) reaches the other hosts; a
 /// link that exits first (e.g. no peer within the startup timeout) is the error.
-fn wait_linked(procs: &mut [Proc], out: &Path, startup_timeout_s: f64) -> Result<(), String> {
+fn wait_linked(
+    procs: &mut [Proc],
+    out: &Path,
+    startup_timeout_s: f64,
+    stop: &dyn Fn() -> Option<String>,
+) -> Result<(), String> {
     let end = Instant::now() + Duration::from_secs_f64(startup_timeout_s + 10.0);
     loop {
+        if let Some(why) = stop() {
+            return Err(format!("{why}: stopped while the host links started"));
+        }
         let mut all = true;
         for p in procs.iter_mut() {
             if let Ok(Some(status)) = p.child.try_wait() {

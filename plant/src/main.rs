@@ -10,8 +10,8 @@ use dmpc_protocol::ports::WaitMode;
 use dmpc_protocol::Sizes;
 use dmpc_runtime::driver::{drive, Ports, Role as DriverRole};
 use dmpc_runtime::events::{emit, Event, Role};
-use dmpc_runtime::machine::{Peer, Plant};
-use dmpc_runtime::recorder::Recorder;
+use dmpc_runtime::machine::{build, Peer};
+use dmpc_runtime::recorder::{Built, Recorder};
 use dmpc_runtime::{Common, Failure, Result, WithPlant};
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::TrueTeam;
@@ -45,7 +45,8 @@ fn plant<T: TrueTeam>(c: &Common, world: T, run: &RunSettings, sizes: Sizes) -> 
         pid: std::process::id(),
         host: dmpc_protocol::this_host(),
     };
-    let mut machine = Plant::new(world, run, me).map_err(|reason| Failure::InScenario {
+    let built = Built::Plant { me };
+    let mut machine = build::plant(world, run, &built).map_err(|reason| Failure::InScenario {
         file: c.scenario.clone(),
         reason,
     })?;
@@ -61,6 +62,9 @@ fn plant<T: TrueTeam>(c: &Common, world: T, run: &RunSettings, sizes: Sizes) -> 
         subsystems: np,
     });
     let mut rec = Recorder::open(&c.out, "plant").map_err(Failure::RunFolder)?;
+    if c.flags.record_inputs {
+        rec.record_inputs(built);
+    }
     drive(
         c,
         &ports,

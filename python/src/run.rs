@@ -19,9 +19,10 @@ use std::time::{Duration, Instant};
 /// are `dmpc run`'s flags (`clock` is `"lockstep"` or `"realtime"`); `extra_args` are
 /// further `dmpc run` flags as text (e.g. `["--restart", "agents"]`). `bin_dir` is the
 /// folder of dmpc-plant, dmpc-coordinator and dmpc-agent (default: `$DMPC_BIN_DIR`,
-/// else the first folder on PATH that holds them; `make bins` builds them in
-/// `target/release`). `timeout` (s) stops the team and raises. Ctrl-C stops the team
-/// and raises `KeyboardInterrupt` once the folder is written. A run that fails raises
+/// else the interpreter's folder if it holds them, else the first folder on PATH that
+/// does; `make bins` builds them in `target/release`). `timeout` (s, counted from the
+/// call, the design included) stops the team and raises. Ctrl-C stops the team and
+/// raises `KeyboardInterrupt` once the folder is written. A run that fails raises
 /// `DmpcError` with the message `dmpc run` prints. Releases the GIL while it runs.
 #[pyfunction]
 #[pyo3(signature = (scenario, *, out=None, vehicles=None, steps=None, seed=None, clock=None,
@@ -53,19 +54,23 @@ pub fn run<'py>(
         ScenarioArg::Loaded(s) => s.path,
         ScenarioArg::Path(p) => p,
     };
-    let out = match out {
-        Some(o) => o,
-        None => PathBuf::from(
-            py.import("tempfile")?
-                .call_method1("mkdtemp", ((), "dmpc-run-"))?
-                .extract::<String>()?,
-        ),
-    };
     if let Some(t) = timeout.filter(|t| !(t.is_finite() && *t > 0.0)) {
         return Err(pyo3::exceptions::PyValueError::new_err(format!(
             "timeout must be a positive number of seconds, got {t}"
         )));
     }
+    let out = match out {
+        Some(o) => o,
+        None => {
+            let kwargs = pyo3::types::PyDict::new(py);
+            kwargs.set_item("prefix", "dmpc-run-")?;
+            PathBuf::from(
+                py.import("tempfile")?
+                    .call_method("mkdtemp", (), Some(&kwargs))?
+                    .extract::<String>()?,
+            )
+        }
+    };
     // the keyword arguments as `dmpc run`'s flags: one parser for both
     let mut args: Vec<String> = vec![path.display().to_string()];
     let mut flag = |name: &str, value: Option<String>| {

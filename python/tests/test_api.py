@@ -5,7 +5,9 @@ import json
 import os
 import pydoc
 import signal
+import shutil
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -233,7 +235,6 @@ def test_run_launches_the_process_team_and_returns_its_summary(tmp_path, monkeyp
     assert s["infeasible_subproblems"] == 0 and s["true_violations"] == 0, s
     # the summary the CLI computes from the same folder (`dmpc report`)
     again = json.loads(cli("report", str(out), "--json").stdout)
-    assert again == json.loads((out / "summary.json").read_text())
     assert {k: v for k, v in s.items() if k != "run_dir"} == again
     with pytest.raises(dmpc.DmpcError, match="cannot read"):
         dmpc.run(ROOT / "nope.toml", out=tmp_path / "r2", bin_dir=bins)
@@ -241,6 +242,11 @@ def test_run_launches_the_process_team_and_returns_its_summary(tmp_path, monkeyp
         dmpc.run(scenario("two-mass"), out=tmp_path / "r4", extra_args=["--no-such-flag"])
     with pytest.raises(ValueError, match="timeout"):
         dmpc.run(scenario("two-mass"), out=tmp_path / "r5", timeout=0, bin_dir=bins)
+    # the default folder: a new temporary one
+    tmp = dmpc.run(scenario("two-mass"), steps=2, bin_dir=bins)
+    assert Path(tmp["run_dir"]).name.startswith("dmpc-run-"), tmp["run_dir"]
+    assert (Path(tmp["run_dir"]) / "summary.json").is_file()
+    shutil.rmtree(tmp["run_dir"])
     # found on PATH, as the CLI finds them beside itself
     monkeypatch.delenv("DMPC_BIN_DIR", raising=False)
     monkeypatch.setenv("PATH", f"{tmp_path}:{bins}")

@@ -98,8 +98,41 @@ pub fn view<'a>(h: &PlanHeader, payload: &'a [f64]) -> Option<PlanView<'a>> {
 
 /// A plan message kept whole (the coordinator replays accepted plans to a restarted
 /// agent).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct PlanCopy {
+    #[serde(with = "crate::serde_io::PlanHeaderDef")]
     pub header: PlanHeader,
     pub payload: Vec<f64>,
+}
+
+/// Equal headers (every field, the stamps too) and payloads.
+impl PartialEq for PlanCopy {
+    fn eq(&self, other: &Self) -> bool {
+        let fields = |h: &PlanHeader| {
+            (
+                [
+                    h.subsystem,
+                    h.source,
+                    h.status,
+                    h.nx,
+                    h.nu,
+                    h.nstates,
+                    h.ninputs,
+                    h.nrows,
+                    h.nshared,
+                    h.arrival,
+                    h.host,
+                ],
+                [
+                    h.step,
+                    h.token_sent_ns,
+                    h.woke_ns,
+                    h.published_ns,
+                    h.solve_ns,
+                ],
+                h.cost.to_bits(),
+            )
+        };
+        fields(&self.header) == fields(&other.header) && self.payload == other.payload
+    }
 }

@@ -8,8 +8,10 @@
 
 use crate::convert::PlanCopy;
 use crate::events::{emit, Event};
-use crate::machine::{Command, Commit, Control, Hello, Input, Machine, Msg, Output, Peer, Service};
-use crate::recorder::Recorder;
+use crate::machine::{
+    Command, Commit, Control, Hello, Input, Machine, Msg, Nanos, Output, Peer, Service,
+};
+use crate::recorder::{Record, Recorder};
 use crate::wire::{send_command, send_commit, Measurement, Token};
 use crate::{Common, Failure, Result};
 use dmpc_protocol::ports::{
@@ -371,6 +373,17 @@ fn patch(e: &mut Event, woke: u64, drained: u64) {
     }
 }
 
+/// Gives the machine an input, recorded first when the recorder records inputs.
+fn give(machine: &mut dyn Machine, rec: &mut Recorder, now: Nanos, input: Input) {
+    if rec.records_inputs() {
+        rec.record(&Record::Input {
+            now,
+            input: input.clone(),
+        });
+    }
+    machine.input(now, input);
+}
+
 /// Runs `machine` over `ports` until it stops: `Ok` when it finished, else why not.
 /// `rec` records what the machine asks; `mode`: block on events or busy-poll;
 /// `gone`: what else to tell the machine when a watched peer is gone (the coordinator
@@ -394,7 +407,7 @@ pub fn drive(
         ports.drain(&mut inbox)?;
         let drained = now_ns();
         for m in inbox.drain(..) {
-            machine.input(woke, Input::Received(m));
+            give(machine, rec, woke, Input::Received(m));
         }
         for &p in &watched {
             if p.host == here
@@ -402,11 +415,14 @@ pub fn drive(
                 && !dmpc_protocol::runs::process_alive(p.pid)
             {
                 reported.push(p);
-                machine.input(woke, Input::Gone(p));
+                give(machine, rec, woke, Input::Gone(p));
                 if let Some(more) = gone(p) {
-                    machine.input(woke, more);
+                    give(machine, rec, woke, more);
                 }
             }
+        }
+        if rec.records_inputs() {
+            rec.record(&Record::Poll { now: woke });
         }
         let mut outs = machine.poll(woke);
         // a continuation's command wakes the plant (no commit will)
@@ -442,7 +458,11 @@ pub fn drive(
             // what can wait until the messages are out
             if !idled && stop.is_none() {
                 idled = true;
-                outs = machine.idle(now_ns());
+                let now = now_ns();
+                if rec.records_inputs() {
+                    rec.record(&Record::Idle { now });
+                }
+                outs = machine.idle(now);
             }
         }
         if measured {

@@ -13,6 +13,7 @@ pub mod hosts;
 pub mod machine;
 pub mod recorder;
 pub mod replay;
+pub mod serde_io;
 pub mod sim;
 pub mod wire;
 
@@ -102,6 +103,11 @@ pub struct RunFlags {
     /// times, hence the design, do not change). E.g. 100 for Section 6.3's 6 s rover steps.
     #[arg(long)]
     pub time_scale: Option<f64>,
+    /// Every process records its machine's inputs in its flight recording too, so that
+    /// `dmpc replay RUN_DIR --machine NAME` runs the machine again on them and compares
+    /// what it did (an agent then records every plan it receives: larger recordings).
+    #[arg(long)]
+    pub record_inputs: bool,
 }
 
 impl RunFlags {
@@ -140,6 +146,9 @@ impl RunFlags {
             "--coordinator-timeout-ms",
             self.coordinator_timeout_ms.map(|v| v.to_string()),
         );
+        if self.record_inputs {
+            a.push("--record-inputs".into());
+        }
         a
     }
 }

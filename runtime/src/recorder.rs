@@ -22,7 +22,10 @@
 //! a copy, not the `write` a flush per turn cost (8.8 % of a six-mass step, measured).
 //!
 //! `dmpc replay` ([`crate::replay`]) reads an agent's stream, rebuilds each subproblem
-//! from it and solves it again.
+//! from it and solves it again. With `--record-inputs` every process also records its
+//! machine's inputs ([`Record::Built`], [`Record::Input`], [`Record::Poll`],
+//! [`Record::Idle`]), and `dmpc replay --machine` runs the machine again on them
+//! ([`crate::replay::machine`]).
 
 pub mod kept;
 
@@ -202,7 +205,59 @@ pub enum Record {
     /// Coordinator: a plan it took (an agent's, accepted) or made (initial, stand-in).
     Plan(PlanMsg),
     /// Coordinator (sent) and plant (received): whose command counts at step k.
-    Commit { step: u64, sources: Vec<u32> },
+    Commit {
+        step: u64,
+        sources: Vec<u32>,
+    },
+    /// With `--record-inputs`: what the process's machine was built from, once per
+    /// life, after [`Record::Start`] (`dmpc replay --machine` builds it again from it).
+    Built(Built),
+    /// With `--record-inputs`: each input the driver gave the machine, with its instant.
+    Input {
+        now: crate::machine::Nanos,
+        input: crate::machine::Input,
+    },
+    /// With `--record-inputs`: each poll of the machine and each idle call, with its
+    /// instant. The frames a call's outputs record follow it.
+    Poll {
+        now: crate::machine::Nanos,
+    },
+    Idle {
+        now: crate::machine::Nanos,
+    },
+}
+
+impl Record {
+    /// An input-recording frame (what a machine was given, not what it did).
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            Record::Built(_) | Record::Input { .. } | Record::Poll { .. } | Record::Idle { .. }
+        )
+    }
+}
+
+/// What a process's machine was built from besides the scenario and the command line:
+/// what it found in the run folder and its own pid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Built {
+    /// An agent: its subsystem, itself, the coordinator the launcher's pids named, and
+    /// the newest plan that counted for it in the run folder's recordings.
+    Agent {
+        subsystem: usize,
+        me: crate::machine::Peer,
+        coordinator: Option<crate::machine::Peer>,
+        earlier: Option<PlanMsg>,
+    },
+    /// The coordinator: itself, the processes the launcher recorded, and the plans that
+    /// counted in its predecessor's recording.
+    Coordinator {
+        me: crate::machine::Peer,
+        launched: Option<crate::machine::Launched>,
+        earlier: Vec<Option<PlanMsg>>,
+    },
+    /// The plant: itself.
+    Plant { me: crate::machine::Peer },
 }
 
 /// The buffer is written once it holds this many bytes.
@@ -221,6 +276,8 @@ pub struct Recorder {
     last_write: std::time::Instant,
     /// Frames that could not be written.
     pub failed: usize,
+    /// Record the machine's inputs too ([`Record::Input`]; `--record-inputs`).
+    inputs: bool,
 }
 
 impl Drop for Recorder {
@@ -250,6 +307,7 @@ impl Recorder {
             buf: Vec::with_capacity(FLUSH_BYTES + 16 * 1024),
             last_write: std::time::Instant::now(),
             failed: 0,
+            inputs: false,
         };
         r.record(&Record::Start {
             name: name.into(),
@@ -268,7 +326,22 @@ impl Recorder {
             buf: Vec::new(),
             last_write: std::time::Instant::now(),
             failed: 0,
+            inputs: false,
         }
+    }
+
+    /// Records what the machine was built from and, from now on, its inputs, polls and
+    /// idle calls ([`Record::Built`], [`Record::Input`]): the recording then replays
+    /// through the machine (`dmpc replay --machine`). Off by default: an agent then
+    /// records every plan it receives, O(P²) per step for the team.
+    pub fn record_inputs(&mut self, built: Built) {
+        self.inputs = true;
+        self.record(&Record::Built(built));
+    }
+
+    /// True when the machine's inputs are recorded.
+    pub fn records_inputs(&self) -> bool {
+        self.inputs && self.file.is_some()
     }
 
     /// Appends one frame (to the buffer; see the module docs for when it is written).
@@ -425,6 +498,7 @@ pub fn write(path: &Path, records: &[Record]) -> Result<(), String> {
         buf: Vec::new(),
         last_write: std::time::Instant::now(),
         failed: 0,
+        inputs: false,
     };
     for x in records {
         r.record(x);
@@ -433,5 +507,101 @@ pub fn write(path: &Path, records: &[Record]) -> Result<(), String> {
     match r.failed {
         0 => Ok(()),
         n => Err(format!("{}: {n} frames not written", path.display())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::convert::PlanCopy;
+    use crate::machine::{Command, Control, Input, Msg, Peer};
+    use crate::wire::Measurement;
+    use nalgebra::DVector;
+
+    /// The machine's inputs survive the recording whole: every header field of a plan
+    /// (its stamps too), vectors, peers, controls.
+    #[test]
+    fn input_frames_read_back_as_written() {
+        let me = Peer { pid: 7, host: 1 };
+        let header = PlanHeader {
+            step: 3,
+            subsystem: 1,
+            source: 2,
+            nx: 2,
+            host: 1,
+            token_sent_ns: 11,
+            woke_ns: 12,
+            published_ns: 13,
+            solve_ns: 14,
+            cost: 0.25,
+            ..PlanHeader::default()
+        };
+        let frames = vec![
+            Record::Start {
+                name: "agent-1".into(),
+                pid: 7,
+                args: vec!["dmpc-agent".into()],
+            },
+            Record::Built(Built::Agent {
+                subsystem: 1,
+                me,
+                coordinator: Some(Peer { pid: 9, host: 0 }),
+                earlier: None,
+            }),
+            Record::Input {
+                now: 5,
+                input: Input::Received(Msg::Plan(PlanCopy {
+                    header,
+                    payload: vec![1.0, -2.5],
+                })),
+            },
+            Record::Input {
+                now: 6,
+                input: Input::Received(Msg::Measurement {
+                    subsystem: 1,
+                    m: Measurement {
+                        step: 3,
+                        measured_ns: 4,
+                        z: DVector::from_vec(vec![0.1, f64::MIN_POSITIVE]),
+                        u_in_force: DVector::from_vec(vec![-0.0]),
+                        irregular: true,
+                        coordinated: false,
+                        sequencer: 9,
+                    },
+                }),
+            },
+            Record::Input {
+                now: 7,
+                input: Input::Received(Msg::Command(Command {
+                    step: 3,
+                    subsystem: 1,
+                    source: 1,
+                    u: DVector::from_vec(vec![0.5]),
+                    leaves: false,
+                    sent_ns: 8,
+                    host: 0,
+                })),
+            },
+            Record::Input {
+                now: 8,
+                input: Input::Received(Msg::Control(Control::Resume {
+                    coordinator: me,
+                    step: 4,
+                })),
+            },
+            Record::Input {
+                now: 9,
+                input: Input::Gone(me),
+            },
+            Record::Poll { now: 10 },
+            Record::Idle { now: 11 },
+        ];
+        let path = std::env::temp_dir().join(format!("dmpc-rec-inputs-{}.rec", std::process::id()));
+        write(&path, &frames).expect("write");
+        let back = read(&path).expect("read");
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(back, frames);
+        assert!(back[1..].iter().all(Record::is_input));
+        assert!(!back[0].is_input());
     }
 }

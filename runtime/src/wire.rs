@@ -7,7 +7,7 @@ use dmpc_protocol::{CommandHeader, CommitHeader, MeasurementHeader, ProtocolErro
 use nalgebra::DVector;
 
 /// A token as the agent reads it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Token {
     pub step: u64,
     pub sent_ns: u64,
@@ -72,11 +72,13 @@ impl Token {
 }
 
 /// A measurement as the agents and the coordinator read it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Measurement {
     pub step: u64,
     pub measured_ns: u64,
+    #[serde(with = "crate::serde_io::dvec")]
     pub z: DVector<f64>,
+    #[serde(with = "crate::serde_io::dvec")]
     pub u_in_force: DVector<f64>,
     pub irregular: bool,
     /// The coordinator sequences this step (else: fly the candidate continuation).

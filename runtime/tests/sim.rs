@@ -396,6 +396,7 @@ fn a_disturbance_beyond_w_is_said_so_rather_than_passed() {
     let mut unexplained = baseline.clone();
     if let Some(d) = unexplained.plant.as_mut() {
         d.summary.disturbances_outside_w = 2;
+        d.summary.first_outside_w = Some(3);
     }
     let problems = check(&unexplained, &baseline, &run);
     assert!(

@@ -14,7 +14,7 @@
 
 use super::team::{SubsystemSpec, TeamSpec};
 use crate::error::{MpcError, Result, TimingError};
-use crate::sets::{ConvexSet, SampleMode, SetSampler};
+use crate::sets::ConvexSet;
 use crate::system::{zoh_terms, LinearSystem};
 use crate::tightening::OutputConstraints;
 use crate::time_delay::DelayModel;
@@ -198,17 +198,6 @@ impl DelayedTeam {
         } else {
             &self.original
         }
-    }
-
-    /// Samplers of every subsystem's force and measurement noise, by `mode`.
-    pub fn samplers(&self, mode: SampleMode) -> Result<(Vec<SetSampler>, Vec<SetSampler>)> {
-        let of = |set: fn(&ContinuousSubsystem) -> &ConvexSet| {
-            self.subsystems
-                .iter()
-                .map(|s| SetSampler::new(set(s), mode))
-                .collect::<Result<Vec<_>>>()
-        };
-        Ok((of(|s| &s.force)?, of(|s| &s.noise)?))
     }
 
     /// Subsystem p's computation allowance `t̄_p − t_p`.

@@ -478,7 +478,11 @@ impl TrueMasses {
             .collect::<Result<Vec<_>>>()?;
         let delays = match delays {
             Some(t) => {
-                let (_, noises) = t.samplers(mode)?;
+                let noises = t
+                    .subsystems
+                    .iter()
+                    .map(|s| SetSampler::new(&s.noise, mode))
+                    .collect::<Result<Vec<_>>>()?;
                 let forces = t
                     .subsystems
                     .iter()
@@ -562,11 +566,11 @@ impl TrueTeam for TrueMasses {
         let (w, n) = match &mut self.delays {
             Some((_, noises, forces)) => {
                 let n: Vec<DVector<f64>> = noises.iter().map(|s| s.sample(rng)).collect();
-                let w: Vec<DVector<f64>> = forces.iter_mut().map(|s| s.draw(rng)).collect();
+                let w: Vec<DVector<f64>> = forces.iter_mut().map(|s| s.draw(k, rng)).collect();
                 (w, n)
             }
             None => (
-                self.samplers.iter_mut().map(|s| s.draw(rng)).collect(),
+                self.samplers.iter_mut().map(|s| s.draw(k, rng)).collect(),
                 Vec::new(),
             ),
         };
@@ -682,8 +686,10 @@ impl TrueTeam for TrueMasses {
             Some((_, _, forces)) => forces,
             None => &self.samplers,
         };
+        let (disturbances_outside_w, first_outside_w) = outside_of(forces);
         TrueSummary {
-            disturbances_outside_w: outside_of(forces),
+            disturbances_outside_w,
+            first_outside_w,
             ..TrueSummary::default()
         }
     }

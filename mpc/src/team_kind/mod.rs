@@ -449,6 +449,9 @@ pub struct TrueSummary {
     /// on purpose ([`TrueTeam::scale_disturbance`]).
     #[serde(default)]
     pub disturbances_outside_w: usize,
+    /// The first step with a draw outside W.
+    #[serde(default)]
+    pub first_outside_w: Option<usize>,
 }
 
 /// The plant's side of a team kind (module docs).

@@ -462,7 +462,7 @@ impl TrueTeam for TrueUavs {
         }
         let np = self.size();
         // one draw per UAV, in index order, flying or not (as the in-process simulation)
-        let forces = (0..np).map(|_| self.force.draw(rng)).collect();
+        let forces = (0..np).map(|_| self.force.draw(k, rng)).collect();
         self.records.retain(|r| r.k + 1 >= k);
         self.records.push(StepRecord {
             k,
@@ -578,13 +578,8 @@ impl TrueTeam for TrueUavs {
         let _ = self
             .design
             .still_flying(steps, &self.xs, &mut self.arrived_at);
-        self.totals.summary(
-            &self.design,
-            &self.arrived_at,
-            &self.xs,
-            None,
-            self.force.outside(),
-        )
+        self.totals
+            .summary(&self.design, &self.arrived_at, &self.xs, None, &self.force)
     }
 }
 
@@ -630,7 +625,7 @@ impl UavTotals {
         arrived_at: &[Option<usize>],
         states: &[DVector<f64>],
         left_outside_goal: Option<usize>,
-        disturbances_outside_w: usize,
+        force: &TrueDisturbance,
     ) -> TrueSummary {
         TrueSummary {
             arrived_at: Some(arrived_at.to_vec()),
@@ -645,7 +640,8 @@ impl UavTotals {
             goal_tolerance: Some(design.spec.goal_tolerance),
             final_states: Some(states.iter().map(|x| x.as_slice().to_vec()).collect()),
             closest: self.closest,
-            disturbances_outside_w,
+            disturbances_outside_w: force.outside(),
+            first_outside_w: force.first_outside(),
         }
     }
 }

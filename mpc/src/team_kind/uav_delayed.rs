@@ -261,7 +261,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         let flying = self.flying(k);
         let np = self.size();
         // one force and one noise per UAV, in index order, flying or not
-        let forces = (0..np).map(|_| self.force.draw(rng)).collect();
+        let forces = (0..np).map(|_| self.force.draw(k, rng)).collect();
         let noises = (0..np).map(|_| self.noise.sample(rng)).collect();
         self.draws.retain(|d| d.0 + 1 >= k);
         self.draws.push((k, forces, noises));
@@ -468,7 +468,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             &self.arrived_at,
             &x,
             Some(self.left_outside_goal),
-            self.force.outside(),
+            &self.force,
         )
     }
 }

@@ -18,8 +18,8 @@ use crate::wire::{Measurement, Token};
 use crate::{Failure, Result};
 use dmpc_protocol::clock::us_between;
 use dmpc_protocol::{
-    ROLE_AGENT, ROLE_PLANT, SOURCE_AGENT, SOURCE_COORDINATOR, SOURCE_NONE, STATUS_FALLBACK,
-    STATUS_INFEASIBLE, STATUS_INITIAL, STATUS_STAND_IN,
+    ROLE_AGENT, ROLE_PLANT, SOURCE_AGENT, SOURCE_COORDINATOR, SOURCE_NONE, STATUS_CONTINUATION,
+    STATUS_FALLBACK, STATUS_INFEASIBLE, STATUS_INITIAL, STATUS_STAND_IN,
 };
 use dmpc_scenario::team_scenario::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, TeamKind};
@@ -172,6 +172,11 @@ pub struct Coordinator<K: TeamKind> {
     /// A restarted coordinator: the newest plan that counted for each subsystem, from
     /// its predecessor's flight recording; published again when it resumes the run.
     earlier: Vec<Option<PlanMsg>>,
+    /// Resuming without some agents (silent: not connected, or not heard from for
+    /// [`REMOTE_SILENCE`], cut off from this host):
+    /// their plans that counted, to fly their candidate continuations from while the
+    /// plant waits for their commands, and the last step flown so.
+    silent: Vec<(usize, PlanCopy, Option<u64>)>,
 }
 
 impl<K: TeamKind> Coordinator<K> {
@@ -226,6 +231,7 @@ impl<K: TeamKind> Coordinator<K> {
             out,
             stopped: false,
             earlier: Vec::new(),
+            silent: Vec::new(),
             run: run.clone(),
             me,
             kind,
@@ -297,8 +303,9 @@ impl<K: TeamKind> Coordinator<K> {
                     rejoined = true;
                 }
             } else if !live.gone(h.peer) {
-                // a heartbeat of the old process (received late) is not a rejoin
-                if m.peer.is_some() {
+                // a heartbeat of the old process (received late) is not a rejoin; an
+                // agent a resume went on without (silent, stood in for) rejoins
+                if m.peer.is_some() || m.dead {
                     self.out.log(Event::Rejoined {
                         step,
                         subsystem: q,
@@ -348,7 +355,20 @@ impl<K: TeamKind> Coordinator<K> {
                 _ => {}
             }
         }
-        if self.plant.is_some() && self.members.iter().all(|m| m.peer.is_some()) {
+        // a run under way: an agent silent since this coordinator began to connect
+        // (hellos come every 250 ms) whose plan that counted is in the predecessor's
+        // recording is not waited for: the resume flies its candidate continuation and
+        // stands in for it until it is heard (a partition must not stall the resume)
+        let without_silent = self.plant_started
+            && now - since > REMOTE_SILENCE
+            && self.earlier.len() == self.np()
+            && self
+                .members
+                .iter()
+                .zip(&self.earlier)
+                .all(|(m, e)| m.peer.is_some() || e.is_some());
+        if self.plant.is_some() && (self.members.iter().all(|m| m.peer.is_some()) || without_silent)
+        {
             self.out.log(Event::Connected {
                 agents: self.np(),
                 startup_ms: (now - since) as f64 / 1e6,
@@ -426,11 +446,32 @@ impl<K: TeamKind> Coordinator<K> {
     }
 
     fn begin_resume(&mut self, now: Nanos) {
-        for m in std::mem::take(&mut self.earlier).into_iter().flatten() {
-            self.out.send(Msg::Plan(PlanCopy {
+        let mut earlier: Vec<Option<PlanCopy>> = vec![None; self.np()];
+        for (q, m) in std::mem::take(&mut self.earlier).into_iter().enumerate() {
+            let Some(m) = m else { continue };
+            let copy = PlanCopy {
                 header: m.header(),
                 payload: m.payload,
-            }));
+            };
+            self.out.send(Msg::Plan(copy.clone()));
+            if let Some(e) = earlier.get_mut(q) {
+                *e = Some(copy);
+            }
+        }
+        // the silent ones (not connected, or on another host and not heard from
+        // since): their newest plan, the one that counted or one they flew since
+        for (q, e) in earlier.into_iter().enumerate() {
+            if self.member_alive(q, now) {
+                continue;
+            }
+            let flown = self.plans[q].iter().max_by_key(|c| c.header.step).cloned();
+            let newest = match (e, flown) {
+                (Some(a), Some(b)) => Some(if b.header.step > a.header.step { b } else { a }),
+                (a, b) => a.or(b),
+            };
+            if let Some(copy) = newest {
+                self.silent.push((q, copy, None));
+            }
         }
         // what the plant measured before it got this request is from before: the first
         // step that is ours is one it begins after (a paused coordinator keeps its pid,
@@ -474,6 +515,7 @@ impl<K: TeamKind> Coordinator<K> {
                     // the run ended (e.g. every UAV arrived) while no coordinator ran
                     return Ok(true);
                 }
+                self.fly_silent()?;
                 // the first step the plant measures as sequenced by us (a coordinated
                 // measurement from before the loss names the coordinator then; the
                 // plant may have lost it after that measurement, flying that step)
@@ -540,6 +582,8 @@ impl<K: TeamKind> Coordinator<K> {
             };
             self.members[q].dead = !alive;
         }
+        // the silent ones are stood in for from here until they are heard
+        self.silent.clear();
         self.out.log(Event::Resumed {
             step: k,
             plans: steps,
@@ -548,6 +592,74 @@ impl<K: TeamKind> Coordinator<K> {
         self.step = k;
         self.phase = Phase::Measure { k, since: now };
         Ok(false)
+    }
+
+    /// Resuming without some agents ([`Coordinator::silent`]): while the plant waits for
+    /// the commands of a step it flies without a coordinator, the candidate
+    /// continuation (4.39) of each silent one from its plan that counted, as its agent
+    /// would fly it (Theorem 4.1: with the others' continuations, feasible together).
+    /// The plant takes a coordinator's command first; the plan goes out before it and
+    /// is the standing plan the resume takes.
+    fn fly_silent(&mut self) -> Result<()> {
+        for i in 0..self.silent.len() {
+            let (q, standing, last) = self.silent[i].clone();
+            let k = standing.header.step + 1;
+            if last == Some(k) {
+                continue;
+            }
+            // (measured before the loss it names the lost coordinator; after it, none)
+            let me = self.me.pid;
+            let Some(m) = self.measured[q]
+                .iter()
+                .find(|m| m.step == k && !(m.coordinated && m.sequencer == me))
+                .cloned()
+            else {
+                continue;
+            };
+            self.silent[i].2 = Some(k);
+            let v = view(&standing.header, &standing.payload).ok_or_else(|| {
+                Failure::Message(format!(
+                    "the plan that counted for subsystem {q} has inconsistent lengths"
+                ))
+            })?;
+            let previous = Held {
+                plan: self.kind.decode(q, &v)?,
+                from: DVector::from_column_slice(v.from),
+            };
+            let x = self.kind.estimate(q, &m.z, &m.u_in_force);
+            let Some(plan) = self.kind.continuation(q, &x, &previous)? else {
+                continue;
+            };
+            let held = Held { plan, from: x };
+            let msg = PlanMsg::of_plan(
+                &self.kind,
+                q,
+                (k, SOURCE_COORDINATOR, STATUS_CONTINUATION),
+                &held.plan,
+                &held.from,
+            );
+            let copy = PlanCopy {
+                header: msg.header(),
+                payload: msg.payload.clone(),
+            };
+            self.out.record(Record::Plan(msg));
+            self.out.send(Msg::Plan(copy.clone()));
+            self.plans[q].push_back(copy.clone());
+            if self.plans[q].len() > PLAN_BUFFER {
+                self.plans[q].pop_front();
+            }
+            let u = self.kind.command(k as usize, q, &held);
+            let leaves = self.kind.leaves(&held.plan);
+            self.out.send(Msg::Command(Command::new(
+                k,
+                q,
+                SOURCE_COORDINATOR,
+                u,
+                leaves,
+            )));
+            self.silent[i].1 = copy;
+        }
+        Ok(())
     }
 
     /// An error when the plant has measured a subsystem after step k without us: it

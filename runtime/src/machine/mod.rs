@@ -19,6 +19,7 @@
 //! machine as [`Input::Gone`] for a peer it asked to watch ([`Output::Watch`]).
 
 pub mod agent;
+pub mod build;
 pub mod coordinator;
 pub mod plant;
 
@@ -32,6 +33,7 @@ use crate::recorder::{PlanMsg, Record};
 use crate::wire::{Measurement, Token};
 use crate::Failure;
 use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
 
 /// CLOCK_MONOTONIC nanoseconds of the driver (virtual time in the simulator).
 pub type Nanos = u64;
@@ -42,19 +44,20 @@ pub fn ms(v: f64) -> Nanos {
 }
 
 /// A process of the team: its pid on its host.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Peer {
     pub pid: u32,
     pub host: u32,
 }
 
 /// A command u_p(k) as the plant receives it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Command {
     pub step: u64,
     pub subsystem: usize,
     /// `SOURCE_AGENT` or `SOURCE_COORDINATOR`.
     pub source: u32,
+    #[serde(with = "crate::serde_io::dvec")]
     pub u: DVector<f64>,
     /// It is the subsystem's last ([`mpc::team_kind::TeamKind::leaves`]).
     pub leaves: bool,
@@ -88,7 +91,7 @@ pub(crate) fn due(last: Option<Nanos>, every: Nanos, now: Nanos) -> bool {
 
 /// The coordinator's commit of a step: whose command counts, per subsystem
 /// (`SOURCE_NONE` for those not scheduled).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Commit {
     pub step: u64,
     pub sources: Vec<u32>,
@@ -96,7 +99,7 @@ pub struct Commit {
 
 /// "I am up": an agent's heartbeat, or the plant's hello (with the step it is at once
 /// its run has begun: a coordinator that connects then resumes it).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Hello {
     /// `ROLE_AGENT` or `ROLE_PLANT`.
     pub role: u32,
@@ -106,7 +109,7 @@ pub struct Hello {
 }
 
 /// The coordinator's control messages.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Control {
     /// Every process is connected: the run starts, sequenced by this coordinator.
     Start { coordinator: Peer },
@@ -119,7 +122,7 @@ pub enum Control {
 
 /// One message of the protocol, as it travels (on `meas/{p}`, `token/{p}`, `plan/{p}`,
 /// `cmd`, `commit`, `control`, `hello`).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Msg {
     Measurement { subsystem: usize, m: Measurement },
     Token(Token),
@@ -179,7 +182,7 @@ pub enum Service {
 }
 
 /// What a machine is told.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Input {
     /// A message arrived.
     Received(Msg),
@@ -193,17 +196,18 @@ pub enum Input {
     /// applies its candidate, as Algorithm 4.1 step 5 prescribes, checked against the
     /// others' plans ([`mpc::team_kind::TeamKind::stand_in`]).
     SolverFails { step: u64 },
-    /// A fault the simulator injects: from step `step` on, the plant draws its
-    /// disturbances from `scale · W` (`scale` > 1 breaks Theorem 4.1's assumption on
-    /// purpose; 1 ends it). The referee counts the draws that left W
+    /// A fault the simulator injects: for `steps` steps from the next one it begins,
+    /// the plant draws its disturbances from `scale · W` (`scale` > 1 breaks Theorem
+    /// 4.1's assumption on purpose; overlapping windows draw from the largest scale).
+    /// The referee counts the draws that left W
     /// ([`mpc::team_kind::TrueTeam::scale_disturbance`]).
-    ScaleDisturbance { step: u64, scale: f64 },
+    ScaleDisturbance { scale: f64, steps: u64 },
 }
 
 /// The processes the launcher started, as it recorded them (`pids.json`): a process
 /// that dies before it connects fails the start at once, naming it, instead of after
 /// the startup timeout.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Launched {
     /// `None`: not launched here (another host's, or started by hand).
     pub plant: Option<Peer>,

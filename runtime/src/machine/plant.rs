@@ -149,6 +149,49 @@ enum Phase {
     Ended,
 }
 
+/// The disturbance scalings a simulator injected ([`Input::ScaleDisturbance`]).
+#[derive(Debug)]
+struct Scalings {
+    /// `(scale, steps)` given and not yet begun.
+    pending: Vec<(f64, u64)>,
+    /// `(scale, until)`: in force for the steps before `until`.
+    active: Vec<(f64, u64)>,
+    /// The scale the world draws with.
+    current: f64,
+}
+
+impl Default for Scalings {
+    fn default() -> Self {
+        Self {
+            pending: Vec::new(),
+            active: Vec::new(),
+            current: 1.0,
+        }
+    }
+}
+
+impl Scalings {
+    /// At the beginning of step `k`: the windows given since begin now, ended ones
+    /// end; `Some(scale)` when the world's scale changes (the largest in force, else 1).
+    fn begin(&mut self, k: u64) -> Option<f64> {
+        if self.pending.is_empty() && self.active.is_empty() {
+            return None;
+        }
+        let now = std::mem::take(&mut self.pending);
+        self.active.extend(now.into_iter().map(|(s, n)| (s, k + n)));
+        self.active.retain(|&(_, until)| until > k);
+        let scale = self
+            .active
+            .iter()
+            .map(|a| a.0)
+            .reduce(f64::max)
+            .unwrap_or(1.0);
+        let changed = scale != self.current;
+        self.current = scale;
+        changed.then_some(scale)
+    }
+}
+
 /// The plant (module docs).
 pub struct Plant<T: TrueTeam> {
     world: T,
@@ -178,9 +221,9 @@ pub struct Plant<T: TrueTeam> {
     phase: Phase,
     out: Outbox,
     stopped: bool,
-    /// `(from step, scale)` of the disturbance scalings injected and not yet in force
-    /// ([`Input::ScaleDisturbance`]), in the order given.
-    scalings: Vec<(u64, f64)>,
+    /// The disturbance scalings injected ([`Input::ScaleDisturbance`]): `(scale,
+    /// steps)` not yet begun, and `(scale, until step)` in force.
+    scalings: Scalings,
 }
 
 impl<T: TrueTeam> Plant<T> {
@@ -228,7 +271,7 @@ impl<T: TrueTeam> Plant<T> {
             },
             out: Outbox::default(),
             stopped: false,
-            scalings: Vec::new(),
+            scalings: Scalings::default(),
             world,
         })
     }
@@ -430,10 +473,9 @@ impl<T: TrueTeam> Plant<T> {
             let mut stop_groups = false;
             if k < steps {
                 if gi == 0 {
-                    for (_, scale) in self.scalings.iter().filter(|(from, _)| *from <= k) {
-                        self.world.scale_disturbance(*scale);
+                    if let Some(scale) = self.scalings.begin(k) {
+                        self.world.scale_disturbance(scale);
                     }
-                    self.scalings.retain(|(from, _)| *from > k);
                     // empty: the mission is over; the measurements still go out, so
                     // that the coordinator sees it too
                     step.expected = self.world.begin_step(k as usize, &mut self.rng)?;
@@ -726,7 +768,7 @@ impl<T: TrueTeam> Machine for Plant<T> {
         match input {
             Input::Gone(p) => self.live.mark_gone(p),
             Input::PlantFinished | Input::SolverFails { .. } => {}
-            Input::ScaleDisturbance { step, scale } => self.scalings.push((step, scale)),
+            Input::ScaleDisturbance { scale, steps } => self.scalings.pending.push((scale, steps)),
             Input::Received(Msg::Control(c)) => match c {
                 Control::Shutdown { step } => {
                     self.inbox.stop_at = Some(self.inbox.stop_at.map_or(step, |s| s.min(step)));
@@ -804,5 +846,29 @@ impl<T: TrueTeam> Machine for Plant<T> {
 
     fn stopped(&self) -> bool {
         self.stopped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Scalings;
+
+    #[test]
+    fn a_scaling_lasts_its_steps_from_the_next_step_begun_and_overlaps_take_the_largest() {
+        let mut s = Scalings::default();
+        assert_eq!(s.begin(1), None);
+        s.pending.push((2.0, 3));
+        // given during step 1: steps 2, 3, 4
+        assert_eq!(s.begin(2), Some(2.0));
+        assert_eq!(s.begin(3), None);
+        s.pending.push((1.5, 4)); // steps 4..=7, under the larger one at 4
+        assert_eq!(s.begin(4), None);
+        assert_eq!(s.begin(5), Some(1.5));
+        assert_eq!(s.begin(7), None);
+        assert_eq!(s.begin(8), Some(1.0));
+        // one step: in force for that step only
+        s.pending.push((3.0, 1));
+        assert_eq!(s.begin(9), Some(3.0));
+        assert_eq!(s.begin(10), Some(1.0));
     }
 }

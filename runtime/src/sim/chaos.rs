@@ -38,16 +38,25 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
     let mut problems = Vec::new();
     // a disturbance outside W: only where a fault put it (else the referee's check, or
     // the plant's sampler, is wrong), and then the theorem promises nothing
-    let broken = outcome.broken_assumption().is_some();
-    if broken && !outcome.faults.iter().any(|f| f == DISTURBANCE_BEYOND_W) {
+    // the first step the theorem no longer covers: the one whose disturbance left W
+    // (with Algorithm 4.2's offsets it acts before the step's later measurements, so
+    // from that step on); before it, every invariant
+    let outside = outcome.disturbances_outside_w();
+    if outside > 0 && !outcome.faults.iter().any(|f| f == DISTURBANCE_BEYOND_W) {
         problems.push(format!(
-            "the plant drew {} disturbance(s) outside W, and no fault scaled them",
-            outcome.disturbances_outside_w()
+            "the plant drew {outside} disturbance(s) outside W, and no fault scaled them"
         ));
     }
-    for (who, reason) in &outcome.failures {
-        if broken && outcome.infeasible_stops.contains(who) {
-            continue; // a subproblem without a feasible plan: the broken assumption's
+    let broken_from = if outside > 0 {
+        outcome.first_outside_w()
+    } else {
+        None
+    };
+    let uncovered = |step: u64| broken_from.is_some_and(|b| step >= b);
+    let infeasible_uncovered = outcome.infeasible_at.is_some_and(|(k, _)| uncovered(k));
+    for (i, (who, reason)) in outcome.failures.iter().enumerate() {
+        if infeasible_uncovered && outcome.infeasible_failures.contains(&i) {
+            continue; // a subproblem without a feasible plan after W was left
         }
         problems.push(format!("{who} failed: {reason}"));
     }
@@ -59,10 +68,15 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
     match &outcome.plant {
         None => problems.push("the plant never finished".into()),
         Some(d) => {
-            if d.violations > 0 && !broken {
+            // the violations of steps the theorem covers
+            let violated = outcome
+                .violated_steps
+                .iter()
+                .filter(|&&k| !uncovered(k))
+                .count();
+            if violated > 0 {
                 problems.push(format!(
-                    "{} step(s) with a true constraint violated",
-                    d.violations
+                    "{violated} step(s) with a true constraint violated"
                 ));
             }
             // the mission may end before the run's steps: every vehicle arrived (the
@@ -72,8 +86,7 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
                     .arrived_at
                     .as_ref()
                     .is_some_and(|a| a.iter().all(Option::is_some));
-            let stopped_infeasible = broken && !outcome.infeasible_stops.is_empty();
-            if !arrived && d.steps < run.steps as u64 && !stopped_infeasible {
+            if !arrived && d.steps < run.steps as u64 && !infeasible_uncovered {
                 problems.push(format!(
                     "the plant ended after {} of {} steps",
                     d.steps, run.steps

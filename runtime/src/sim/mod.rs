@@ -103,8 +103,9 @@ pub enum Action {
         extra_ms: f64,
         for_ms: f64,
     },
-    /// From the fault's step, for `steps` steps, the plant draws its disturbances from
-    /// `scale · W`: with `scale` > 1, Theorem 4.1's assumption (every disturbance in W)
+    /// For `steps` steps from the next one the plant begins (the fault fires after it
+    /// published step `step`'s measurements: from step `step` + 1), the plant draws its
+    /// disturbances from `scale · W`: with `scale` > 1, Theorem 4.1's assumption (every disturbance in W)
     /// broken on purpose ([`crate::machine::Input::ScaleDisturbance`]). The referee
     /// counts the draws that left W, and the run says so
     /// ([`Outcome::broken_assumption`]) instead of passing or failing on its violations.
@@ -244,18 +245,20 @@ pub struct Outcome {
     pub controls: Vec<Vec<Vec<f64>>>,
     /// `[step]`: the referee's margin of each refereed step.
     pub margins: Vec<f64>,
-    /// Refereed steps with a true constraint violated.
+    /// Refereed steps with a true constraint violated, and which.
     pub violations: usize,
+    pub violated_steps: Vec<u64>,
     /// Solves that kept their candidate, plus continuations flown without the
     /// coordinator (each one replaces a fresh optimum).
     pub fallbacks: usize,
     /// `(step, subsystem, solve time s)` of every subproblem solved, in the order solved.
     pub solves: Vec<(u64, usize, f64)>,
-    /// `(step, subsystem)` of the first subproblem with no feasible plan.
+    /// `(step, subsystem)` of the first subproblem with no feasible plan (an agent's,
+    /// or a stand-in the coordinator could not make).
     pub infeasible_at: Option<(u64, usize)>,
-    /// The processes that stopped because a subproblem had no feasible plan
-    /// ([`crate::Failure::Infeasible`]; also in [`Outcome::failures`]).
-    pub infeasible_stops: Vec<Who>,
+    /// The entries of [`Outcome::failures`] that are a subproblem with no feasible plan
+    /// ([`crate::Failure::Infeasible`]), by index.
+    pub infeasible_failures: Vec<usize>,
     /// Algorithm 4.2's prediction errors `(step, subsystem, x̂(k) − A x̂(k−1) − B u(k−1))`
     /// of the agents' estimates, in the order solved.
     pub prediction_errors: Vec<(u64, usize, Vec<f64>)>,
@@ -295,6 +298,14 @@ impl Outcome {
             .map_or(0, |d| d.summary.disturbances_outside_w)
     }
 
+    /// The first step whose disturbance lay outside W.
+    pub fn first_outside_w(&self) -> Option<u64> {
+        self.plant
+            .as_ref()
+            .and_then(|d| d.summary.first_outside_w)
+            .map(|k| k as u64)
+    }
+
     /// `Some(what happened)` when Theorem 4.1's assumption was broken (a disturbance
     /// drawn outside W): the theorem then promises nothing, so the run is reported as
     /// such, with its consequences, rather than as passing or failing.
@@ -314,7 +325,8 @@ impl Outcome {
             then.push(format!("{} fallback(s)", self.fallbacks));
         }
         Some(format!(
-            "Theorem 4.1's assumption broken on purpose: {n} disturbance draw(s) outside W; then {}",
+            "Theorem 4.1's assumption broken on purpose: {n} disturbance draw(s) outside W from step {}; then {}",
+            self.first_outside_w().unwrap_or(0),
             then.join(", ")
         ))
     }
@@ -625,10 +637,11 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
                 controls: Vec::new(),
                 margins: Vec::new(),
                 violations: 0,
+                violated_steps: Vec::new(),
                 fallbacks: 0,
                 solves: Vec::new(),
                 infeasible_at: None,
-                infeasible_stops: Vec::new(),
+                infeasible_failures: Vec::new(),
                 prediction_errors: Vec::new(),
                 replayed: 0,
                 replay_mismatches: Vec::new(),
@@ -640,8 +653,12 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
     }
 
     fn fail(&mut self, who: Who, f: crate::Failure) {
-        if matches!(f, crate::Failure::Infeasible { .. }) {
-            self.outcome.infeasible_stops.push(who);
+        if let crate::Failure::Infeasible { subsystem, step } = f {
+            // (found by an agent, or by the coordinator making a stand-in)
+            self.outcome.infeasible_at.get_or_insert((step, subsystem));
+            self.outcome
+                .infeasible_failures
+                .push(self.outcome.failures.len());
         }
         self.outcome.failures.push((who, f.to_string()));
         self.first_failure.get_or_insert(f);
@@ -1008,20 +1025,7 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             Action::DisturbanceBeyondW { scale, steps } => {
                 let now = self.now;
                 if let Some(m) = self.slots[0].machine.as_mut() {
-                    m.input(
-                        now,
-                        Input::ScaleDisturbance {
-                            step: f.step,
-                            scale,
-                        },
-                    );
-                    m.input(
-                        now,
-                        Input::ScaleDisturbance {
-                            step: f.step + steps,
-                            scale: 1.0,
-                        },
-                    );
+                    m.input(now, Input::ScaleDisturbance { scale, steps });
                 }
             }
             Action::SolverFails { subsystem, steps } => {
@@ -1363,6 +1367,9 @@ impl<'a, K: TeamKind + 'a, T: TrueTeam + 'a> Sim<'a, K, T> {
             Event::Refereed(r) => {
                 o.margins.push(r.margin);
                 o.violations += usize::from(r.violated);
+                if r.violated {
+                    o.violated_steps.push(r.step);
+                }
                 o.states.push(r.states);
                 o.controls.push(r.controls);
             }

@@ -1,7 +1,10 @@
 //! `dmpc replay`: an agent's subproblems rebuilt from its flight recording
 //! ([`crate::recorder`]) and solved again, step by step in the order it solved them (so
 //! the solver's warm starts are the agent's), each result compared with the plan the
-//! agent published, bit for bit.
+//! agent published, bit for bit. [`machine`]: a whole process's machine run again on
+//! its recorded inputs (`--record-inputs`).
+
+pub mod machine;
 
 use crate::recorder::{self, Continuation, PlanMsg, Record, Turn};
 use crate::{agent_outcome, AgentArgs, Failure, Result, WithPlanners};
