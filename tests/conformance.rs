@@ -210,7 +210,9 @@ fn lockstep_runs_equal_the_in_process_run_bit_for_bit() {
         // the flight recordings: every agent's every subproblem rebuilt from them and
         // solved again gives the plan it published, bit for bit
         let r = replay_all(&dir);
-        assert_eq!(r["different"], 0, "{}: {r}", kind.name);
+        // (a MILP solve a time limit ended, in the run or in the replay, on a loaded
+        // machine: wall time does not replay, as `dmpc replay` says)
+        assert_eq!(r["different"], r["time_limited"], "{}: {r}", kind.name);
         let planned: u64 = s["solve_time_us"]["count"].as_u64().unwrap();
         assert_eq!(
             r["replayed"].as_u64().unwrap(),

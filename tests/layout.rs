@@ -152,6 +152,7 @@ fn no_crate_has_an_import_cycle_among_its_modules() {
         "scenario",
         "cli",
         "runtime",
+        "launch",
         "protocol",
         "agent",
         "coordinator",

@@ -11,6 +11,7 @@ pub mod driver;
 pub mod events;
 pub mod hosts;
 pub mod machine;
+pub mod message;
 pub mod recorder;
 pub mod replay;
 pub mod serde_io;

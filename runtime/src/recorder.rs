@@ -214,16 +214,16 @@ pub enum Record {
     Built(Built),
     /// With `--record-inputs`: each input the driver gave the machine, with its instant.
     Input {
-        now: crate::machine::Nanos,
-        input: crate::machine::Input,
+        now: crate::message::Nanos,
+        input: crate::message::Input,
     },
     /// With `--record-inputs`: each poll of the machine and each idle call, with its
     /// instant. The frames a call's outputs record follow it.
     Poll {
-        now: crate::machine::Nanos,
+        now: crate::message::Nanos,
     },
     Idle {
-        now: crate::machine::Nanos,
+        now: crate::message::Nanos,
     },
 }
 
@@ -245,19 +245,19 @@ pub enum Built {
     /// the newest plan that counted for it in the run folder's recordings.
     Agent {
         subsystem: usize,
-        me: crate::machine::Peer,
-        coordinator: Option<crate::machine::Peer>,
+        me: crate::message::Peer,
+        coordinator: Option<crate::message::Peer>,
         earlier: Option<PlanMsg>,
     },
     /// The coordinator: itself, the processes the launcher recorded, and the plans that
     /// counted in its predecessor's recording.
     Coordinator {
-        me: crate::machine::Peer,
-        launched: Option<crate::machine::Launched>,
+        me: crate::message::Peer,
+        launched: Option<crate::message::Launched>,
         earlier: Vec<Option<PlanMsg>>,
     },
     /// The plant: itself.
-    Plant { me: crate::machine::Peer },
+    Plant { me: crate::message::Peer },
 }
 
 /// The buffer is written once it holds this many bytes.
@@ -514,7 +514,7 @@ pub fn write(path: &Path, records: &[Record]) -> Result<(), String> {
 mod tests {
     use super::*;
     use crate::convert::PlanCopy;
-    use crate::machine::{Command, Control, Input, Msg, Peer};
+    use crate::message::{Command, Control, Input, Msg, Peer};
     use crate::wire::Measurement;
     use nalgebra::DVector;
 

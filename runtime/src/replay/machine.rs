@@ -33,7 +33,9 @@ pub struct MachineReplay {
     pub mismatches: Vec<String>,
     /// Turns that differ where a time limit ended the recorded or the replayed solve:
     /// wall time does not replay (the solver's budget is a wall-clock one), so these are
-    /// reported, not counted as differences (as `dmpc replay --agent`).
+    /// reported, not counted as differences (as `dmpc replay --agent`). So are the
+    /// differences after one in the same life: the machine plans on from its own plan
+    /// (its candidate), which then differs from the recorded one.
     pub time_limited: Vec<String>,
     /// Frames the replayed machine made after its recording ended (a process killed
     /// before its last frames were written: not a difference).
@@ -60,22 +62,7 @@ pub fn replay_machine(out: &Path, name: &str) -> Result<MachineReplay> {
             file.display()
         )));
     }
-    let records = recorder::read(&file).map_err(Failure::Message)?;
-    let mut lives: Vec<(Vec<String>, Vec<Record>)> = Vec::new();
-    for r in records {
-        match r {
-            Record::Start { args, .. } => lives.push((args, Vec::new())),
-            other => match lives.last_mut() {
-                Some(l) => l.1.push(other),
-                None => {
-                    return Err(Failure::Message(format!(
-                        "{}: the recording does not begin with a start frame",
-                        file.display()
-                    )))
-                }
-            },
-        }
-    }
+    let lives = super::lives(&file)?;
     let mut found = MachineReplay::default();
     for (i, (args, frames)) in lives.iter().enumerate() {
         let Some(Record::Built(built)) = frames.iter().find(|f| matches!(f, Record::Built(_)))
@@ -153,6 +140,8 @@ fn recorded(outs: Vec<Output>, made: &mut VecDeque<Record>) {
 /// records with the recorded ones in order.
 fn feed(machine: &mut dyn Machine, life: usize, frames: &[Record], found: &mut MachineReplay) {
     let mut made: VecDeque<Record> = VecDeque::new();
+    // a time limit changed a plan of this life: what follows plans on from it
+    let mut after_limit = false;
     for (f, frame) in frames.iter().enumerate() {
         match frame {
             Record::Built(_) | Record::Start { .. } => {}
@@ -170,14 +159,22 @@ fn feed(machine: &mut dyn Machine, life: usize, frames: &[Record], found: &mut M
             }
             frame => match made.pop_front() {
                 Some(r) if &r == frame => found.identical += 1,
-                Some(r) if time_limited(frame, &r) => found.time_limited.push(format!(
-                    "life {life}, frame {f}: {}{}",
-                    describe(frame),
-                    match (frame, &r) {
-                        (Record::Turn(a), Record::Turn(b)) => turn_differences(a, b),
-                        _ => String::new(),
-                    }
-                )),
+                Some(r) if after_limit || time_limited(frame, &r) => {
+                    found.time_limited.push(format!(
+                        "life {life}, frame {f}: {}{}{}",
+                        describe(frame),
+                        match (frame, &r) {
+                            (Record::Turn(a), Record::Turn(b)) => turn_differences(a, b),
+                            _ => String::new(),
+                        },
+                        if after_limit {
+                            " (after a time limit ended an earlier solve)"
+                        } else {
+                            ""
+                        }
+                    ));
+                    after_limit = true;
+                }
                 Some(r) => found.mismatches.push(format!(
                     "life {life}, frame {f}: recorded {}, the replay made {}{}",
                     describe(frame),

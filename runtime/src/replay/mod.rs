@@ -97,21 +97,15 @@ pub fn named_plans(out: &Path) -> Result<Taken> {
     Ok(taken)
 }
 
-/// Replays every step agent p recorded in run folder `out`, the plans its tokens named
-/// taken from `taken` ([`named_plans`]).
-pub fn replay_agent(out: &Path, p: usize, taken: &Taken) -> Result<Vec<Replayed>> {
-    let file = recorder::path(out, &format!("agent-{p}"));
-    let records = recorder::read(&file).map_err(Failure::Message)?;
-    // the plans this agent sent, by step (a token names our own by its step)
-    let mut sent: HashMap<u64, PlanMsg> = HashMap::new();
-    let mut done = Vec::new();
-    // one segment per process life (a restarted agent starts afresh)
-    let mut segments: Vec<(Vec<String>, Vec<Record>)> = Vec::new();
-    for r in records {
+/// The recording `file` split into process lives: each one's command line (its
+/// [`Record::Start`] frame) and its frames.
+pub(crate) fn lives(file: &Path) -> Result<Vec<(Vec<String>, Vec<Record>)>> {
+    let mut lives: Vec<(Vec<String>, Vec<Record>)> = Vec::new();
+    for r in recorder::read(file).map_err(Failure::Message)? {
         match r {
-            Record::Start { args, .. } => segments.push((args, Vec::new())),
-            other => match segments.last_mut() {
-                Some(s) => s.1.push(other),
+            Record::Start { args, .. } => lives.push((args, Vec::new())),
+            other => match lives.last_mut() {
+                Some(l) => l.1.push(other),
                 None => {
                     return Err(Failure::Message(format!(
                         "{}: the recording does not begin with a start frame",
@@ -121,6 +115,18 @@ pub fn replay_agent(out: &Path, p: usize, taken: &Taken) -> Result<Vec<Replayed>
             },
         }
     }
+    Ok(lives)
+}
+
+/// Replays every step agent p recorded in run folder `out`, the plans its tokens named
+/// taken from `taken` ([`named_plans`]).
+pub fn replay_agent(out: &Path, p: usize, taken: &Taken) -> Result<Vec<Replayed>> {
+    let file = recorder::path(out, &format!("agent-{p}"));
+    // the plans this agent sent, by step (a token names our own by its step)
+    let mut sent: HashMap<u64, PlanMsg> = HashMap::new();
+    let mut done = Vec::new();
+    // one segment per process life (a restarted agent starts afresh)
+    let segments = lives(&file)?;
     for (args, records) in segments {
         let a = AgentLine::try_parse_from(&args)
             .map(|l| l.agent)
