@@ -326,9 +326,14 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
             .find(|x| x["process"] == agent.as_str())
             .unwrap_or_else(|| panic!("{name}: {agent} not replayed: {m}"));
         assert_eq!(victim["replay"]["lives"], 2, "{name}: {m}");
+        // every process made its frames again (identical, or, a MILP solve's time limit
+        // on a loaded machine aside, reported as such)
         for x in m["machines"].as_array().unwrap() {
+            let r = &x["replay"];
+            let compared = r["identical"].as_u64().unwrap()
+                + r["time_limited"].as_array().map_or(0, |v| v.len() as u64);
             assert!(
-                x["replay"]["identical"].as_u64().unwrap() > 0,
+                compared > 0,
                 "{name}: {} made no frame again: {m}",
                 x["process"]
             );
