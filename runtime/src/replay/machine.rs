@@ -196,15 +196,7 @@ fn feed(machine: &mut dyn Machine, life: usize, frames: &[Record], found: &mut M
 
 /// Two turns of the same step, one of whose solves a time limit ended.
 fn time_limited(a: &Record, b: &Record) -> bool {
-    let limited = |t: &recorder::Turn| {
-        super::Outcome {
-            status: 0,
-            fallback: t.fallback,
-            solver: t.detail.solver.clone(),
-            reason: None,
-        }
-        .time_limited()
-    };
+    let limited = |t: &recorder::Turn| super::time_limited(&t.detail.solver);
     match (a, b) {
         (Record::Turn(a), Record::Turn(b)) => a.step == b.step && (limited(a) || limited(b)),
         _ => false,

@@ -51,9 +51,13 @@ pub struct Replayed {
 impl Outcome {
     /// A time limit ended this solve (MILP: not proven optimal in time; QP: `MaxTime`).
     pub fn time_limited(&self) -> bool {
-        let s = self.solver.to_ascii_lowercase();
-        s.contains("time")
+        time_limited(&self.solver)
     }
+}
+
+/// The solver's status `solver` says a time limit ended the solve.
+pub(crate) fn time_limited(solver: &str) -> bool {
+    solver.to_ascii_lowercase().contains("time")
 }
 
 /// The command line of an agent process, as its recording's `Start` frame holds it.
