@@ -14,6 +14,11 @@ trap 'rm -rf "$logs"' EXIT
 
 cargo test --workspace --exclude dmpc-python --release -q --no-fail-fast 2>&1 | tee "$logs/cargo"
 cargo_rc=${PIPESTATUS[0]}
+# the examples' own tests (`cargo test` only builds examples): runtime/examples/platoon.rs
+# is a team kind in one file, with Theorem 4.1's check and the kind conformance suite
+cargo test --workspace --exclude dmpc-python --release -q --no-fail-fast --examples 2>&1 | tee -a "$logs/cargo"
+examples_rc=${PIPESTATUS[0]}
+[ "$cargo_rc" -ne 0 ] || cargo_rc=$examples_rc
 
 py_rc=0
 if ! "$python" -m pip install -q 'cvxpy>=1.4' 2>&1 | tee "$logs/pip"; then

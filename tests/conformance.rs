@@ -18,7 +18,7 @@
 //!   standing plans and every agent plans again.
 
 use dmpc_runtime::events::Event;
-use dmpc_scenario::team_scenario::Clock;
+use dmpc_scenario::run_file::Clock;
 use dmpc_scenario::{load_team_run, RunOverrides};
 use dmpc_system_tests::*;
 use serde_json::Value;
@@ -145,6 +145,26 @@ fn kinds() -> Vec<Kind> {
     ]
 }
 
+/// Every kind of the scenario kind table (`dmpc_scenario::KIND_NAMES`) is run as
+/// processes above: a kind added to the table without an entry here fails.
+#[test]
+fn every_kind_of_the_table_is_run_as_processes() {
+    let covered: Vec<&str> = kinds()
+        .iter()
+        .map(|k| {
+            dmpc_scenario::load_team_run(&k.file, &Default::default())
+                .unwrap_or_else(|e| panic!("{}: {e}", k.name))
+                .kind_name()
+        })
+        .collect();
+    for name in dmpc_scenario::KIND_NAMES {
+        assert!(
+            covered.contains(name),
+            "kind {name} is not run as processes: {covered:?}"
+        );
+    }
+}
+
 /// The in-process run of the same scenario and flags (lockstep): its trajectories and
 /// digest.
 fn in_process(
@@ -152,7 +172,7 @@ fn in_process(
     file: &Path,
     steps: usize,
     deadline_ms: Option<f64>,
-) -> dmpc_runtime::sim::KindRun {
+) -> dmpc_runtime::sim::AnyKindRun {
     let team = load_team_run(
         file,
         &RunOverrides {
@@ -295,7 +315,7 @@ fn a_killed_agent_runs_on_stand_ins_and_rejoins_after_a_restart() {
             stand_ins >= kind.restart_after - kind.kill_after - 1,
             "{name}: {stand_ins} stand-ins: {s}"
         );
-        if let Some(u) = s.get("uav_team").filter(|u| !u.is_null()) {
+        if let Some(u) = s.get("team").filter(|u| !u.is_null()) {
             assert_eq!(u["separation_violations"], 0, "{name}: {s}");
             assert_eq!(u["reached_goal"], u["uavs"], "{name}: {s}");
         }
@@ -415,7 +435,7 @@ fn a_killed_coordinator_is_flown_around_and_resumed() {
                 c["continuations"].as_u64().unwrap() >= uncoordinated,
                 "{name}: {s}"
             );
-            if let Some(u) = s.get("uav_team").filter(|u| !u.is_null()) {
+            if let Some(u) = s.get("team").filter(|u| !u.is_null()) {
                 assert_eq!(u["separation_violations"], 0, "{name}: {s}");
                 assert_eq!(u["limit_violations"], 0, "{name}: {s}");
                 assert_eq!(u["reached_goal"], u["uavs"], "{name}: {s}");
@@ -450,7 +470,7 @@ fn a_killed_coordinator_is_flown_around_and_resumed() {
                 let resumed = c["resumed"].as_array().unwrap();
                 if resumed.is_empty() {
                     // a UAV mission may end before the new coordinator is up
-                    assert!(!s["uav_team"].is_null(), "{name}: never resumed: {s}");
+                    assert!(!s["team"].is_null(), "{name}: never resumed: {s}");
                     continue;
                 }
                 let at = resumed[0]["step"].as_i64().unwrap();
@@ -464,8 +484,8 @@ fn a_killed_coordinator_is_flown_around_and_resumed() {
                 // the agents planned again themselves after the resume
                 for p in 0..s["agents"].as_u64().unwrap() as usize {
                     let again = own_hops(&dir, p).into_iter().any(|k| k >= at);
-                    let flying = s["uav_team"].is_null()
-                        || s["uav_team"]["arrived_at"][p]
+                    let flying = s["team"].is_null()
+                        || s["team"]["arrived_at"][p]
                             .as_i64()
                             .is_some_and(|a| a > at + 1);
                     assert!(
@@ -681,7 +701,7 @@ fn rovers_fly_in_realtime_twenty_times_faster_than_wall_time() {
     ]);
     assert_eq!(s["status"], "ok", "{s}");
     assert_eq!(s["true_violations"], 0, "{s}");
-    assert_eq!(s["uav_team"]["separation_violations"], 0, "{s}");
-    assert_eq!(s["uav_team"]["reached_goal"], 2, "{s}");
+    assert_eq!(s["team"]["separation_violations"], 0, "{s}");
+    assert_eq!(s["team"]["reached_goal"], 2, "{s}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -31,7 +31,7 @@ fn realtime_uav_teams_arrive_keeping_every_true_constraint() {
         assert_eq!(s["overruns"], 0, "{name}: {s}");
         assert_eq!(s["commands_missed"], 0, "{name}: {s}");
         assert_eq!(s["timing"]["derived"], derived, "{name}: {s}");
-        let u = &s["uav_team"];
+        let u = &s["team"];
         assert_eq!(u["reached_goal"], u["uavs"], "{name}: {s}");
         assert_eq!(u["separation_violations"], 0, "{name}: {s}");
         assert_eq!(u["limit_violations"], 0, "{name}: {s}");

@@ -10,14 +10,14 @@ use std::time::{Duration, Instant};
 
 /// The in-process run of the same scenario (lockstep: Algorithm 4.1 over the same
 /// team kind the processes build).
-fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> dmpc_runtime::sim::KindRun {
+fn in_process(file: &Path, vehicles: Option<usize>, steps: usize) -> dmpc_runtime::sim::AnyKindRun {
     let team = dmpc_scenario::load_team_run(
         file,
         &dmpc_scenario::RunOverrides {
             vehicles,
             steps: Some(steps),
             deadline_ms: Some(5000.0),
-            clock: Some(dmpc_scenario::team_scenario::Clock::Lockstep),
+            clock: Some(dmpc_scenario::run_file::Clock::Lockstep),
             ..Default::default()
         },
     )
@@ -548,7 +548,7 @@ fn delayed_in_process(file: &Path, steps: usize) -> mpc::dmpc::delays::DelayedTe
         },
     )
     .unwrap();
-    let dmpc_scenario::TeamRun::Masses(t) = team else {
+    let dmpc_scenario::LoadedTeam::Masses(t) = team else {
         panic!("a team of masses")
     };
     let timed = t.timed.as_ref().expect("a [run.timing] scenario");
@@ -802,7 +802,7 @@ fn large_uav_team_arrives_safely(vehicles: usize) {
     ]);
     assert_eq!(s["status"], "ok", "{s}");
     assert_eq!(s["infeasible_subproblems"], 0, "{s}");
-    let u = &s["uav_team"];
+    let u = &s["team"];
     assert_eq!(u["uavs"], vehicles, "{s}");
     assert_eq!(u["reached_goal"], vehicles, "{s}");
     assert_eq!(u["separation_violations"], 0, "{s}");

@@ -226,7 +226,7 @@ fn five_uav_missions_arrive_through_faults() {
             s["infeasible_subproblems"], 0,
             "{tag}: {s}; faults {faults:?}"
         );
-        let u = &s["uav_team"];
+        let u = &s["team"];
         assert_eq!(u["reached_goal"], 5, "{tag}: {s}; faults {faults:?}");
         assert_eq!(u["separation_violations"], 0, "{tag}: {s}");
         assert_eq!(u["limit_violations"], 0, "{tag}: {s}");

@@ -12,7 +12,7 @@ use dmpc_runtime::events::{emit, Event, Role};
 use dmpc_runtime::machine::{build, Peer};
 use dmpc_runtime::recorder::{last_counted, last_sent, newest, path, Built, Recorder};
 use dmpc_runtime::{AgentArgs, Failure, Result, WithPlanners};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use mpc::team_kind::TeamKind;
 
 #[derive(Parser, Debug)]

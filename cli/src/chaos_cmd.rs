@@ -7,7 +7,7 @@ use clap::Args;
 use dmpc_runtime::sim::chaos::{chaos, check, ChaosSummary, ScheduleFile};
 use dmpc_runtime::sim::{simulate, Outcome, Schedule, SimConfig};
 use dmpc_runtime::{with_team, WithTeam};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use dmpc_scenario::RunOverrides;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use std::path::{Path, PathBuf};

@@ -20,7 +20,7 @@ pub(crate) use dmpc_scenario::scenario;
 mod team_report;
 mod uav_report;
 mod vh_report;
-pub(crate) use dmpc_scenario::team_scenario;
+pub(crate) use dmpc_scenario::mass_scenario;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;

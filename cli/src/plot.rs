@@ -7,8 +7,8 @@ use plotters::prelude::*;
 use std::path::Path;
 
 // the figures' font sizes and tick labels, shared with the run folder's plots
-pub(crate) use dmpc_launch::plots::draw_uav_paths;
-pub(crate) use dmpc_launch::plots::{tick, UavPaths, AXIS_DESC, CAPTION, LABELS};
+pub(crate) use dmpc_launch::plots::draw_paths;
+pub(crate) use dmpc_launch::plots::{tick, PlanarPaths, AXIS_DESC, CAPTION, LABELS};
 
 /// Text sizes of a chart's axes: tick labels and axis names.
 #[derive(Clone, Copy)]

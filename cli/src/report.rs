@@ -24,7 +24,7 @@ fn matrix_json(m: &DMatrix<f64>) -> serde_json::Value {
 pub fn design(path: &Path, as_json: bool) -> Result<(), ScenarioError> {
     let text = scenario::read(path)?;
     match dmpc_scenario::kind_of(&text) {
-        FileKind::Team => return crate::team_report::design(path, &text, as_json),
+        FileKind::MassTeam => return crate::team_report::design(path, &text, as_json),
         FileKind::VariableHorizon => return crate::vh_report::design(path, &text, as_json),
         FileKind::Uav => return crate::uav_report::design(path, &text, as_json),
         FileKind::Predict => return crate::predict_report::design(path, as_json),
@@ -215,7 +215,7 @@ pub fn sim(a: &SimArgs) -> Result<(), ScenarioError> {
         });
     }
     match kind {
-        FileKind::Team => return crate::team_report::sim(a, &text),
+        FileKind::MassTeam => return crate::team_report::sim(a, &text),
         FileKind::VariableHorizon => return crate::vh_report::sim(a, &text),
         FileKind::Uav => return crate::uav_report::sim(a, &text),
         FileKind::Predict | FileKind::Single => {}

@@ -64,7 +64,7 @@ pub fn sets(a: &SetsArgs) -> Result<(), ScenarioError> {
     let text = scenario::read(&a.scenario)?;
     if matches!(
         dmpc_scenario::kind_of(&text),
-        dmpc_scenario::FileKind::Team | dmpc_scenario::FileKind::Predict
+        dmpc_scenario::FileKind::MassTeam | dmpc_scenario::FileKind::Predict
     ) {
         return Err(ScenarioError::Field {
             file: a.scenario.clone(),

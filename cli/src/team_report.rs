@@ -1,8 +1,8 @@
 //! `dmpc design` / `dmpc sim` for team scenarios (decentralized MPC, thesis Ch. 4).
 
 use crate::common::{design_error, SimArgs, SimRun};
+use crate::mass_scenario::{self, MassLoaded};
 use crate::scenario::ScenarioError;
-use crate::team_scenario::{self, TeamLoaded};
 use dmpc_runtime::closed_loop::monte_carlo_team;
 use indicatif::{ProgressBar, ProgressStyle};
 use mpc::dmpc::{Method, TeamDesign, TeamSimConfig};
@@ -11,8 +11,8 @@ use mpc::summary::percentile;
 use serde_json::json;
 use std::path::Path;
 
-fn load(path: &Path, text: &str) -> Result<(TeamLoaded, TeamDesign), ScenarioError> {
-    let loaded = team_scenario::parse(text, path)?;
+fn load(path: &Path, text: &str) -> Result<(MassLoaded, TeamDesign), ScenarioError> {
+    let loaded = mass_scenario::parse(text, path)?;
     let team = TeamDesign::new(&loaded.spec, &loaded.order).map_err(|e| design_error(path, e))?;
     Ok((loaded, team))
 }
@@ -239,7 +239,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
     let text = crate::scenario::read(&a.scenario)?;
     // fails early, with the file and field, on a scenario without [masses]
-    crate::team_scenario::with_vehicles(&text, &a.scenario, 1)?;
+    crate::mass_scenario::with_vehicles(&text, &a.scenario, 1)?;
     if a.sizes.is_empty() || a.steps < 2 {
         return Err(ScenarioError::Field {
             file: a.scenario.clone(),
@@ -249,7 +249,7 @@ pub fn scale(a: &ScaleArgs) -> Result<(), ScenarioError> {
     }
     let mut rows = Vec::new();
     for &p in &a.sizes {
-        let text = crate::team_scenario::with_vehicles(&text, &a.scenario, p)?;
+        let text = crate::mass_scenario::with_vehicles(&text, &a.scenario, p)?;
         let (loaded, team) = load(&a.scenario, &text)?;
         let mut entry = json!({"subsystems": p});
         for method in [Method::Centralized, Method::Decentralized] {
@@ -330,8 +330,8 @@ fn mean(v: &serde_json::Value) -> f64 {
 /// baseline that ignores the delays (thesis Section 4.8).
 fn sim_timed(
     a: &SimArgs,
-    loaded: &TeamLoaded,
-    t: &team_scenario::Timed,
+    loaded: &MassLoaded,
+    t: &mass_scenario::Timed,
 ) -> Result<(), ScenarioError> {
     use rayon::prelude::*;
     if a.method.as_deref().is_some_and(|m| m != "decentralized") {

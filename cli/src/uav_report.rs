@@ -4,8 +4,11 @@
 
 use crate::common::{design_error, plot_error, SimArgs, SimRun};
 use crate::scenario::ScenarioError;
-use dmpc_runtime::closed_loop::{simulate_delayed_uav_team, simulate_rovers, simulate_uav_team};
 use dmpc_scenario::uav_scenario::{self, UavLoaded};
+use mpc::team_kind::uav::UavTeam;
+use mpc::team_kind::uav_delayed::TrueUavTeam;
+use mpc::team_kind::uav_report::UavSummary;
+use mpc::team_kind::{KindReport, TeamKind, TrueTeam};
 use mpc::uav_team::{UavMethod, UavRunSettings, UavTeamDesign, UavTeamRun};
 use plotters::prelude::*;
 use serde_json::json;
@@ -147,15 +150,33 @@ fn run_one(
         settings: loaded.settings,
         goal_changes: &loaded.goal_changes,
     };
+    let (changes, mode) = (r.goal_changes.to_vec(), r.mode);
     if let Some(rovers) = &loaded.rovers {
         // [rovers]: Algorithm 6.2 on unicycle rovers (with [run.timing])
-        return simulate_rovers(rovers, d, &r);
+        let kind = rovers.planners(d.clone(), changes.clone(), r.first, r.settings);
+        return decentralized(d, &kind, &rovers.plant(d.clone(), changes, mode)?, &r);
     }
-    if d.delays.is_some() {
-        // [run.timing]: Algorithm 4.2, decentralized (`method_of` refuses centralized)
-        return simulate_delayed_uav_team(d, &r);
+    if method == UavMethod::Centralized && d.delays.is_none() {
+        return Ok(mpc::uav_team::simulate_uav_centralized(d, &r)?);
     }
-    simulate_uav_team(d, method, &r)
+    // decentralized; with [run.timing] Algorithm 4.2 (`method_of` refuses centralized)
+    let kind = UavTeam::new(d.clone(), changes.clone(), r.first, r.settings);
+    decentralized(d, &kind, &TrueUavTeam::new(d.clone(), changes, mode)?, &r)
+}
+
+/// Algorithm 4.1 (4.2, 6.2) for a UAV or rover team: the protocol's machines on the
+/// simulator, lockstep, the run read in the UAV team's terms.
+fn decentralized<K: TeamKind, T: TrueTeam>(
+    d: &UavTeamDesign,
+    kind: &K,
+    world: &T,
+    r: &UavRunSettings<'_>,
+) -> dmpc_runtime::Result<UavTeamRun>
+where
+    T::Report: KindReport<Summary = UavSummary>,
+{
+    let run = dmpc_runtime::sim::lockstep(kind, world, r.max_steps, r.seed)?;
+    Ok(UavTeamRun::from_run(d, run))
 }
 
 /// The prediction errors of runs with delays: the largest position and velocity
@@ -407,8 +428,8 @@ fn noun(loaded: &UavLoaded) -> &'static str {
     }
 }
 
-fn figure(title: String, loaded: &UavLoaded, run: &UavTeamRun) -> crate::plot::UavPaths {
-    crate::plot::UavPaths {
+fn figure(title: String, loaded: &UavLoaded, run: &UavTeamRun) -> crate::plot::PlanarPaths {
+    crate::plot::PlanarPaths {
         title,
         noun: noun(loaded),
         positions: run.positions.clone(),
@@ -430,7 +451,7 @@ fn write_paths(path: &Path, loaded: &UavLoaded, run: &UavTeamRun) -> Plot {
         "{}: true paths, ● start, ▲ arrival, □ goal box",
         loaded.scenario.name
     );
-    crate::plot::draw_uav_paths(&root, &figure(title, loaded, run), true)?;
+    crate::plot::draw_paths(&root, &figure(title, loaded, run), true)?;
     root.present().map_err(|e| e.to_string())
 }
 
@@ -448,7 +469,7 @@ fn write_panels(path: &Path, placed: &[(UavLoaded, UavTeamDesign)], runs: &[UavT
         .enumerate()
     {
         let tag = letters.chars().nth(i % 26).unwrap_or('?');
-        crate::plot::draw_uav_paths(area, &figure(format!("({tag})"), loaded, run), false)?;
+        crate::plot::draw_paths(area, &figure(format!("({tag})"), loaded, run), false)?;
     }
     root.present().map_err(|e| e.to_string())
 }
@@ -460,7 +481,7 @@ fn write_examples(path: &Path, ex: &[(usize, UavLoaded, UavTeamRun)]) -> Plot {
     let root = SVGBackend::new(path, (420 * cols as u32, 420 * rows as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     for (area, (size, loaded, run)) in root.split_evenly((rows, cols)).iter().zip(ex) {
-        crate::plot::draw_uav_paths(
+        crate::plot::draw_paths(
             area,
             &figure(format!("{size} UAVs (DMPC)"), loaded, run),
             false,

@@ -365,7 +365,7 @@ fn non_finite_and_misplaced_fields_are_refused() {
 }
 
 #[test]
-fn team_scenarios_design_and_simulate() {
+fn mass_scenarios_design_and_simulate() {
     let d = json(&["design", "deploy/scenarios/two-mass.toml", "--json"]);
     assert_eq!(d["sets"].as_array().unwrap().len(), 2);
     assert_eq!(d["communication"]["shared"], serde_json::json!([[4], [4]]));
@@ -409,7 +409,7 @@ fn team_scenarios_design_and_simulate() {
 }
 
 #[test]
-fn team_scenario_errors_name_the_subsystem() {
+fn mass_scenario_errors_name_the_subsystem() {
     let base = std::fs::read_to_string(root().join("deploy/scenarios/two-mass.toml")).unwrap();
     let path = std::env::temp_dir().join(format!("dmpc-team-bad-{}.toml", std::process::id()));
     // follower with a 4-row C

@@ -13,7 +13,7 @@ use dmpc_runtime::events::{emit, Event, Role};
 use dmpc_runtime::machine::{build, Input, Launched, Peer};
 use dmpc_runtime::recorder::{Built, Recorder};
 use dmpc_runtime::{Common, Failure, Result, WithPlanners};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use mpc::team_kind::TeamKind;
 
 #[derive(Parser, Debug)]

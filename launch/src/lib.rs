@@ -568,13 +568,13 @@ impl Split {
     fn new(
         path: &Path,
         np: usize,
-        team: &dmpc_scenario::TeamRun,
+        team: &dmpc_scenario::LoadedTeam,
         name: Option<&str>,
     ) -> Result<Self, String> {
         let path = std::fs::canonicalize(path)
             .map_err(|e| format!("{}: cannot read the hosts file: {e}", path.display()))?;
         let hosts = Hosts::load(&path, np)?;
-        let realtime = team.run().clock == dmpc_scenario::team_scenario::Clock::Realtime;
+        let realtime = team.run().clock == dmpc_scenario::run_file::Clock::Realtime;
         if realtime && hosts.host_of("plant") != hosts.host_of("coordinator") {
             return Err(format!(
                 "{}: hosts: a realtime run takes its period from one clock: put the plant and the coordinator on the same host (clocks of two machines are never compared)",
@@ -601,7 +601,7 @@ impl Split {
 /// killed while creating one would leave it half made, issue 16).
 fn open_domain(
     id: &str,
-    team: &dmpc_scenario::TeamRun,
+    team: &dmpc_scenario::LoadedTeam,
 ) -> Result<(RunDir, dmpc_protocol::ports::RunServices), String> {
     let run = RunDir::new(id)?;
     run.claim(std::process::id())

@@ -5,6 +5,7 @@
 use dmpc_protocol::{STATUS_FALLBACK, STATUS_INFEASIBLE};
 use dmpc_runtime::events::{self, Event, Hop, PlantDone, Refereed};
 use dmpc_scenario::kind::Offsets;
+use dmpc_scenario::report_of;
 use mpc::summary::percentile;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -66,6 +67,29 @@ impl RunLogs {
             _ => None,
         })
     }
+    /// The kind's own totals, as the plant logged them (`None`: no totals, or the kind
+    /// reports nothing of its own).
+    pub(crate) fn kind_summary(&self) -> Option<&serde_json::Map<String, serde_json::Value>> {
+        self.plant_done()
+            .map(|d| &d.summary.kind)
+            .filter(|m| !m.is_empty())
+    }
+    /// The kind's figure of the true paths, when it draws one.
+    pub(crate) fn kind_paths(&self) -> Option<mpc::team_kind::PlanarPaths> {
+        let report = self.kind().and_then(report_of)?;
+        let summary = self.kind_summary()?;
+        let steps: Vec<mpc::team_kind::Refereed<_>> = self
+            .refereed()
+            .map(|r| mpc::team_kind::Refereed {
+                margin: r.margin,
+                violated: r.violated,
+                states: r.states.clone(),
+                controls: r.controls.clone(),
+                kind: r.kind.clone(),
+            })
+            .collect();
+        report.paths(summary, &steps).ok().flatten()
+    }
     pub(crate) fn kind(&self) -> Option<&str> {
         self.coord.iter().find_map(|e| match e {
             Event::Ready { kind, .. } => Some(kind.as_str()),
@@ -103,8 +127,12 @@ impl Stats {
 pub struct RunSummary {
     /// The team kind (`masses`, `uav-team`, …) the coordinator announced.
     pub kind: Option<String>,
-    /// UAV and rover teams: arrivals, separations, limit violations.
-    pub uav_team: Option<UavTeamSummary>,
+    /// The kind's own totals from the referee ([`mpc::team_kind::KindReport::Summary`]:
+    /// a UAV or rover team's arrivals, separations, limit violations); `None` for a
+    /// kind with nothing of its own.
+    pub team: Option<serde_json::Map<String, serde_json::Value>>,
+    /// The initial centralized solve (Algorithm 4.1 step 1), as the coordinator logged it.
+    pub initial_solve: Option<InitialSolve>,
     /// Steps the plant refereed.
     pub steps: usize,
     pub agents: usize,
@@ -205,24 +233,11 @@ pub struct CoordinatorResumed {
     pub pid: u32,
 }
 
-/// A UAV (or rover) team's totals from the referee: arrivals, the smallest separations
-/// at the samples and between them, the violations of `L` and of the speed/force
-/// polygons, and the initial centralized solve.
+/// The initial centralized solve: its time and, for MILP kinds, its binaries.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct UavTeamSummary {
-    pub uavs: usize,
-    pub reached_goal: usize,
-    pub arrived_at: Vec<Option<usize>>,
-    pub last_arrival: Option<usize>,
-    pub min_sample_separation: Option<f64>,
-    pub min_continuous_separation: Option<f64>,
-    pub separation: Option<f64>,
-    pub plan_separation: Option<f64>,
-    pub separation_violations: Option<usize>,
-    pub limit_violations: Option<usize>,
-    pub left_outside_goal: Option<usize>,
-    pub initial_solve_us: Option<f64>,
-    pub initial_binaries: Option<usize>,
+pub struct InitialSolve {
+    pub solve_us: f64,
+    pub binaries: Option<usize>,
 }
 
 /// A multi-host run: the links' startup and losses, and the token hops by where the
@@ -469,7 +484,14 @@ pub fn summarize(out: &Path) -> Result<RunSummary, String> {
     });
     Ok(RunSummary {
         kind: logs.kind().map(str::to_string),
-        uav_team: uav_summary(&logs),
+        team: logs.kind_summary().cloned(),
+        initial_solve: logs.coord.iter().find_map(|e| match e {
+            Event::Initial { solve_us, binaries } => Some(InitialSolve {
+                solve_us: *solve_us,
+                binaries: *binaries,
+            }),
+            _ => None,
+        }),
         steps: refereed.len(),
         agents: logs.agents.len(),
         clock,
@@ -633,33 +655,6 @@ fn coordinator_summary(logs: &RunLogs, steps: u64) -> CoordinatorSummary {
         .filter(|e| matches!(e, Event::Continued { none: false, .. }))
         .count();
     s
-}
-
-/// UAV teams (the plant's `plant_done` event carries the referee's totals); `None` for
-/// other kinds.
-fn uav_summary(logs: &RunLogs) -> Option<UavTeamSummary> {
-    let done: &PlantDone = logs.plant_done()?;
-    let arrived_at = done.summary.arrived_at.clone()?;
-    let initial = logs.coord.iter().find_map(|e| match e {
-        Event::Initial { solve_us, binaries } => Some((*solve_us, *binaries)),
-        _ => None,
-    });
-    let t = &done.summary;
-    Some(UavTeamSummary {
-        uavs: arrived_at.len(),
-        reached_goal: arrived_at.iter().filter(|a| a.is_some()).count(),
-        last_arrival: arrived_at.iter().flatten().max().copied(),
-        arrived_at,
-        min_sample_separation: t.min_sample_separation,
-        min_continuous_separation: t.min_continuous_separation,
-        separation: t.separation,
-        plan_separation: t.plan_separation,
-        separation_violations: t.separation_violations,
-        limit_violations: t.limit_violations,
-        left_outside_goal: t.left_outside_goal,
-        initial_solve_us: initial.map(|i| i.0),
-        initial_binaries: initial.and_then(|i| i.1),
-    })
 }
 
 /// What an earlier `summary.json` knew that the logs do not: the launcher's part, its

@@ -8,7 +8,7 @@ use std::path::Path;
 const PLOTS: [(&str, &str); 4] = [
     (
         "paths.svg",
-        "UAV teams: each UAV's true path from its start to its arrival, the goal boxes, the closest sampled approach",
+        "planar teams: each vehicle's true path from its start to its arrival, the goal boxes, the closest sampled approach",
     ),
     (
         "trajectories.svg",
@@ -79,7 +79,7 @@ fn write_table(t: &mut String, out: &Path, s: &RunSummary) -> std::fmt::Result {
             list(&timing.measure_ms),
             list(&timing.apply_ms),
             if timing.derived {
-                " (realtime: one deadline-long slot per UAV; set [run.timing] to choose)"
+                " (realtime: one deadline-long slot per subsystem; set [run.timing] to choose)"
             } else {
                 ""
             }
@@ -92,36 +92,15 @@ fn write_table(t: &mut String, out: &Path, s: &RunSummary) -> std::fmt::Result {
             s.overruns, s.commands_missed, s.prediction_error.max
         )?;
     }
-    if let Some(u) = &s.uav_team {
-        let or_nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
-        writeln!(
-            t,
-            "UAVs reached goal     {} of {} (last at step {})",
-            u.reached_goal,
-            u.uavs,
-            u.last_arrival
-                .map_or_else(|| "null".to_string(), |k| k.to_string())
-        )?;
-        writeln!(
-            t,
-            "min separation        {:.3} at samples (plans keep L′ = {:.3}), {:.3} along the paths (limit L = {:.3})",
-            or_nan(u.min_sample_separation),
-            or_nan(u.plan_separation),
-            or_nan(u.min_continuous_separation),
-            or_nan(u.separation),
-        )?;
-        let count = |v: Option<usize>| v.map_or_else(|| "null".to_string(), |n| n.to_string());
-        writeln!(
-            t,
-            "violations            of L {}, of the speed/force polygons {}",
-            count(u.separation_violations),
-            count(u.limit_violations)
-        )?;
-        if let Some(left) = u.left_outside_goal {
-            writeln!(
-                t,
-                "left outside goal     {left} (with delays a UAV leaves when its plan arrives)"
-            )?;
+    // the kind's own totals, in the kind's words (its report, by the kind table)
+    if let (Some(kind), Some(team)) = (&s.kind, &s.team) {
+        if let Some(report) = dmpc_scenario::report_of(kind) {
+            let lines = report
+                .table(team)
+                .unwrap_or_else(|e| vec![format!("the {kind} report does not read: {e}")]);
+            for line in lines {
+                writeln!(t, "{line}")?;
+            }
         }
     }
     let rows: [(&Stats, &str); 5] = [

@@ -18,6 +18,8 @@
 //! | `hello`        | pub/sub   | every process              | coordinator             |
 //! | `control`      | pub/sub   | coordinator                | agents, plant           |
 
+#![warn(missing_docs)]
+
 pub mod clock;
 pub mod messages;
 pub mod ports;
@@ -29,19 +31,26 @@ pub use ports::{Ports, ProtocolError};
 pub use runs::{ipc_config, remove_stale_runs, RunDir};
 
 /// Event ids on the `coord` event: these, then `AGENT_EVENT_BASE + p` = "agent p is
-/// done".
+/// done". This one: the plant published measurements.
 pub const EVENT_PLANT_READY: usize = 0;
+/// On `coord`: a process sent a hello (`hello`).
 pub const EVENT_HELLO: usize = 1;
+/// On `coord`: the id of "agent 0 is done"; agent p's is this + p (see [`agent_event`]).
 pub const AGENT_EVENT_BASE: usize = 8;
 /// The `coord` event id of "agent p is done".
 pub fn agent_event(p: usize) -> usize {
     AGENT_EVENT_BASE + p
 }
-/// Event ids on the `plant` event.
+/// Event ids on the `plant` event. This one: the coordinator published a commit
+/// (`commit`).
 pub const EVENT_COMMIT: usize = 1;
+/// On `plant`: a command was published (`cmd`).
 pub const EVENT_COMMAND: usize = 2;
-/// Event ids on `wake/{p}`.
+/// Event ids on `wake/{p}`. This one: the coordinator published agent p's token
+/// (`token/{p}`).
 pub const EVENT_TOKEN: usize = 1;
+/// On `wake/{p}` and on `plant`: the coordinator published a control message
+/// (`control`).
 pub const EVENT_CONTROL: usize = 2;
 /// The plant published this agent's measurement (`[run.timing]` realtime runs, where
 /// an agent may hold the token before its measurement instant).
@@ -56,6 +65,7 @@ pub const EVENT_RELAYED: usize = 7;
 /// computes them from the same team, so all ask for the same services.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Sizes {
+    /// Number of subsystems (agents) in the team.
     pub agents: usize,
     /// Longest plan slice: `from` + states + inputs + shared rows and values.
     pub plan: usize,

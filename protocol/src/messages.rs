@@ -6,14 +6,15 @@
 
 use iceoryx2::prelude::*;
 
-/// Who made a plan or a command.
+/// Who made a plan or a command (the `source` of a [`PlanHeader`] or a
+/// [`CommandHeader`], and an entry of a commit's slice). This one: the subsystem's agent.
 pub const SOURCE_AGENT: u32 = 0;
 /// The coordinator: the initial centralized plans, or a stand-in candidate (4.39).
 pub const SOURCE_COORDINATOR: u32 = 1;
 /// In a commit: no command for this subsystem (a UAV that has arrived holds still).
 pub const SOURCE_NONE: u32 = 2;
 
-/// Plan status: the subproblem P_p was solved.
+/// Plan status (the `status` of a [`PlanHeader`]): the subproblem P_p was solved.
 pub const STATUS_SOLVED: u32 = 0;
 /// The agent applied its candidate (the solver failed or missed a constraint).
 pub const STATUS_FALLBACK: u32 = 1;
@@ -36,15 +37,25 @@ pub const STATUS_CONTINUATION: u32 = 5;
 #[type_name("dmpc::PlanHeader")]
 #[repr(C)]
 pub struct PlanHeader {
+    /// The step the plan was made at.
     pub step: u64,
+    /// The subsystem the plan is for.
     pub subsystem: u32,
+    /// Who made it: [`SOURCE_AGENT`] or [`SOURCE_COORDINATOR`].
     pub source: u32,
+    /// How it was made: one of the `STATUS_*` constants.
     pub status: u32,
+    /// State dimension: the length of the state it was made from and of each state.
     pub nx: u32,
+    /// Input dimension: the length of each input.
     pub nu: u32,
+    /// Number of states in the slice.
     pub nstates: u32,
+    /// Number of inputs in the slice.
     pub ninputs: u32,
+    /// Number of shared output rows (their indices are in the slice).
     pub nrows: u32,
+    /// Number of shared values in the slice.
     pub nshared: u32,
     /// A variable-horizon plan's arrival step N(k) (UAV teams); 0 otherwise.
     pub arrival: u32,
@@ -53,9 +64,13 @@ pub struct PlanHeader {
     /// When the coordinator sent the token, the agent woke, the plan was sent (ns,
     /// CLOCK_MONOTONIC), and how long the solve took.
     pub token_sent_ns: u64,
+    /// When the agent woke for the token (ns, CLOCK_MONOTONIC).
     pub woke_ns: u64,
+    /// When the plan was sent (ns, CLOCK_MONOTONIC).
     pub published_ns: u64,
+    /// How long the solve took (ns).
     pub solve_ns: u64,
+    /// The plan's cost.
     pub cost: f64,
 }
 
@@ -79,12 +94,18 @@ impl PlanHeader {
 #[type_name("dmpc::TokenHeader")]
 #[repr(C)]
 pub struct TokenHeader {
+    /// The step to plan.
     pub step: u64,
+    /// When the coordinator sent the token (ns, CLOCK_MONOTONIC).
     pub sent_ns: u64,
+    /// The subsystem whose agent holds the token.
     pub holder: u32,
+    /// The holder's position in the order.
     pub position: u32,
     /// How many subsystems plan this step (the order's length).
     pub agents: u32,
+    /// How many subsystems the slice names a plan for (the length of each of its two
+    /// per-subsystem parts).
     pub subsystems: u32,
     /// The coordinator's host (whose clock made `sent_ns`).
     pub host: u32,
@@ -96,12 +117,16 @@ pub struct TokenHeader {
 #[type_name("dmpc::MeasurementHeader")]
 #[repr(C)]
 pub struct MeasurementHeader {
+    /// The step measured.
     pub step: u64,
     /// CLOCK_MONOTONIC instant the sample stands for (with `[run.timing]` under the
     /// realtime clock: its scheduled instant `kT + t_p`).
     pub measured_ns: u64,
+    /// The subsystem measured.
     pub subsystem: u32,
+    /// Length of the state in the slice.
     pub nx: u32,
+    /// Length of the control in the slice.
     pub nu: u32,
     /// 1 when the control in force did not act for the whole interval (late or
     /// missed), so the interval's prediction error is not the model's.
@@ -119,9 +144,13 @@ pub struct MeasurementHeader {
 #[type_name("dmpc::CommandHeader")]
 #[repr(C)]
 pub struct CommandHeader {
+    /// The step k of u_p(k).
     pub step: u64,
+    /// When the command was sent (ns, CLOCK_MONOTONIC).
     pub sent_ns: u64,
+    /// The subsystem p the command is for.
     pub subsystem: u32,
+    /// Who made it: [`SOURCE_AGENT`] or [`SOURCE_COORDINATOR`].
     pub source: u32,
     /// 1: the subsystem's last command (its plan arrives: it leaves the team after it).
     pub leaves: u32,
@@ -135,11 +164,15 @@ pub struct CommandHeader {
 #[type_name("dmpc::CommitHeader")]
 #[repr(C)]
 pub struct CommitHeader {
+    /// The step that is planned.
     pub step: u64,
 }
 
+/// The `role` of a [`HelloMsg`]: the plant.
 pub const ROLE_PLANT: u32 = 0;
+/// The `role` of a [`HelloMsg`]: the coordinator.
 pub const ROLE_COORDINATOR: u32 = 1;
+/// The `role` of a [`HelloMsg`]: an agent.
 pub const ROLE_AGENT: u32 = 2;
 
 /// Heartbeat: "I am up and connected", sent at start and then whenever the process has
@@ -148,9 +181,13 @@ pub const ROLE_AGENT: u32 = 2;
 #[type_name("dmpc::Hello")]
 #[repr(C)]
 pub struct HelloMsg {
+    /// When the hello was sent (ns, CLOCK_MONOTONIC).
     pub sent_ns: u64,
+    /// The sender's role: one of the `ROLE_*` constants.
     pub role: u32,
+    /// An agent: its subsystem (0 from the plant).
     pub subsystem: u32,
+    /// The sender's pid.
     pub pid: u32,
     /// [`HELLO_STARTED`] from a plant whose run has begun.
     pub flags: u32,
@@ -172,11 +209,15 @@ pub const CONTROL_START: u32 = 2;
 /// sequences by it again from its next step, the agents publish their standing plans.
 pub const CONTROL_RESUME: u32 = 3;
 
+/// The coordinator's control message (`control`): start, resume or shut down the run.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("dmpc::Control")]
 #[repr(C)]
 pub struct ControlMsg {
+    /// [`CONTROL_SHUTDOWN`]: stop after this step; [`CONTROL_RESUME`]: the
+    /// coordinator's step when it takes over; 0 with [`CONTROL_START`].
     pub step: u64,
+    /// What the message says: one of the `CONTROL_*` constants.
     pub kind: u32,
     /// The coordinator's pid (its death is noticed by the others on its host).
     pub pid: u32,

@@ -12,12 +12,17 @@ use iceoryx2::prelude::*;
 use std::fmt::Debug;
 use std::time::Duration;
 
+/// A publisher of a fixed-size message `T` (no user header).
 pub type Pub<T> = Publisher<ipc::Service, T, ()>;
+/// A subscriber of a fixed-size message `T` (no user header).
 pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
 /// A publisher of a header `H` and a slice of `T` (lengths per sample, maximum per run).
 pub type SlicePub<H, T> = Publisher<ipc::Service, [T], H>;
+/// A subscriber of a header `H` and a slice of `T`.
 pub type SliceSub<H, T> = Subscriber<ipc::Service, [T], H>;
+/// A notifier on an event service.
 pub type Notif = Notifier<ipc::Service>;
+/// A listener on an event service.
 pub type Listen = Listener<ipc::Service>;
 
 /// An iceoryx2 failure, with the service or operation it concerns; iceoryx2's own
@@ -25,7 +30,9 @@ pub type Listen = Listener<ipc::Service>;
 #[derive(Debug, thiserror::Error)]
 #[error("iceoryx2: {what}: {source:?}")]
 pub struct ProtocolError {
+    /// The service or operation that failed.
     pub what: String,
+    /// iceoryx2's error.
     pub source: Box<dyn std::error::Error + Send + Sync + 'static>,
 }
 
@@ -65,6 +72,7 @@ struct PubSub {
 
 /// A node in the run's namespace and the run's sizes that fix every service's limits.
 pub struct Ports {
+    /// This process's iceoryx2 node.
     pub node: Node<ipc::Service>,
     sizes: Sizes,
 }
@@ -90,6 +98,7 @@ impl Ports {
         })
     }
 
+    /// The run's message sizes.
     pub fn sizes(&self) -> Sizes {
         self.sizes
     }
@@ -178,6 +187,7 @@ impl Ports {
             .map_err(|e| perr(format!("publisher of {service}"), e))
     }
 
+    /// A subscriber of header `H` + slice of `T`, with the service's buffer size.
     pub fn slice_subscriber<H, T>(&self, service: &str) -> Result<SliceSub<H, T>, ProtocolError>
     where
         H: Debug + ZeroCopySend + Default,
@@ -191,6 +201,7 @@ impl Ports {
             .map_err(|e| perr(format!("subscriber of {service}"), e))
     }
 
+    /// A publisher of the fixed-size message `T`.
     pub fn publisher<T: Debug + ZeroCopySend + Zeroable>(
         &self,
         service: &str,
@@ -202,6 +213,7 @@ impl Ports {
             .map_err(|e| perr(format!("publisher of {service}"), e))
     }
 
+    /// A subscriber of the fixed-size message `T`, with the service's buffer size.
     pub fn subscriber<T: Debug + ZeroCopySend + Zeroable>(
         &self,
         service: &str,
@@ -232,6 +244,7 @@ impl Ports {
             .map_err(|e| perr(service, e))
     }
 
+    /// A notifier on the event service `service`.
     pub fn notifier(&self, service: &str) -> Result<Notif, ProtocolError> {
         self.event(service)?
             .notifier_builder()
@@ -239,6 +252,7 @@ impl Ports {
             .map_err(|e| perr(format!("notifier of {service}"), e))
     }
 
+    /// A listener on the event service `service`.
     pub fn listener(&self, service: &str) -> Result<Listen, ProtocolError> {
         self.event(service)?
             .listener_builder()
@@ -302,23 +316,33 @@ pub fn each<T>(
 
 /// Service names of a run (the namespace itself comes from [`crate::ipc_config`]).
 pub mod names {
+    /// `plan/{p}`: subsystem p's plans.
     pub fn plan(p: usize) -> String {
         format!("plan/{p}")
     }
+    /// `meas/{p}`: subsystem p's measurements.
     pub fn meas(p: usize) -> String {
         format!("meas/{p}")
     }
+    /// `token/{p}`: agent p's tokens.
     pub fn token(p: usize) -> String {
         format!("token/{p}")
     }
+    /// `wake/{p}`: the event service agent p waits on.
     pub fn wake(p: usize) -> String {
         format!("wake/{p}")
     }
+    /// The commands for the plant.
     pub const CMD: &str = "cmd";
+    /// The coordinator's commits.
     pub const COMMIT: &str = "commit";
+    /// The event service the coordinator waits on.
     pub const COORD: &str = "coord";
+    /// The event service the plant waits on.
     pub const PLANT: &str = "plant";
+    /// Every process's hellos.
     pub const HELLO: &str = "hello";
+    /// The coordinator's control messages.
     pub const CONTROL: &str = "control";
 }
 

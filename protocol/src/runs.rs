@@ -12,7 +12,9 @@ use std::path::PathBuf;
 /// The folder and namespace of one run.
 #[derive(Debug, Clone)]
 pub struct RunDir {
+    /// The run id.
     pub id: String,
+    /// The run's folder, `<tmp>/dmpc-iox2-<uid>/<id>/`.
     pub root: PathBuf,
 }
 
@@ -28,6 +30,8 @@ fn prefix(id: &str) -> String {
 }
 
 impl RunDir {
+    /// The run `id` (1 to 32 characters of `[A-Za-z0-9-]`, else an error); creates
+    /// nothing.
     pub fn new(id: &str) -> Result<Self, String> {
         if id.is_empty()
             || id.len() > 32

@@ -9,7 +9,7 @@ use crate::polytope::Polytope;
 use crate::scenario::ScenarioArg;
 use dmpc_runtime::closed_loop::monte_carlo_team;
 use dmpc_scenario::scenario::check_sim_size;
-use dmpc_scenario::{predict_scenario, team_scenario, FileKind};
+use dmpc_scenario::{mass_scenario, predict_scenario, FileKind};
 use mpc::design::RobustDesign;
 use mpc::dmpc::{Method, TeamDesign, TeamSimConfig};
 use mpc::performance::Predictor;
@@ -203,8 +203,8 @@ pub fn simulate_team<'py>(
     solver: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let sc = scenario.get()?;
-    sc.expect(&[FileKind::Team], "simulate_team()")?;
-    let mut loaded = team_scenario::parse(&sc.text, &sc.path).map_err(scenario_error)?;
+    sc.expect(&[FileKind::MassTeam], "simulate_team()")?;
+    let mut loaded = mass_scenario::parse(&sc.text, &sc.path).map_err(scenario_error)?;
     if loaded.timed.is_some() {
         return Err(field_error(
             &sc.path,

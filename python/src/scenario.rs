@@ -3,7 +3,7 @@
 use crate::errors::{field_error, scenario_error};
 use dmpc_scenario::error::ScenarioError;
 use dmpc_scenario::{
-    kind_of, predict_scenario, scenario, team_scenario, uav_scenario, vh_scenario, FileKind,
+    kind_of, mass_scenario, predict_scenario, scenario, uav_scenario, vh_scenario, FileKind,
 };
 use pyo3::prelude::*;
 use std::path::{Path, PathBuf};
@@ -26,7 +26,7 @@ pub struct Scenario {
 pub fn kind_name(k: FileKind) -> &'static str {
     match k {
         FileKind::Single => "single",
-        FileKind::Team => "team",
+        FileKind::MassTeam => "team",
         FileKind::Uav => "uav-team",
         FileKind::VariableHorizon => "variable-horizon",
         FileKind::Predict => "predict",
@@ -37,7 +37,7 @@ pub fn kind_name(k: FileKind) -> &'static str {
 fn validate(text: &str, path: &Path, kind: FileKind) -> Result<String, ScenarioError> {
     Ok(match kind {
         FileKind::Single => scenario::parse(text, path)?.scenario.name,
-        FileKind::Team => team_scenario::parse(text, path)?.scenario.name,
+        FileKind::MassTeam => mass_scenario::parse(text, path)?.scenario.name,
         FileKind::Uav => uav_scenario::parse(text, path, None, None)?.scenario.name,
         FileKind::VariableHorizon => vh_scenario::parse(text, path)?.scenario.name,
         FileKind::Predict => predict_scenario::parse(text, path)?.scenario.name,

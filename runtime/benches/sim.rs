@@ -7,7 +7,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use dmpc_runtime::sim::chaos::draw;
 use dmpc_runtime::sim::{simulate, Schedule, SimConfig};
 use dmpc_runtime::{with_team, Result, WithTeam};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use dmpc_scenario::RunOverrides;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use std::path::PathBuf;

@@ -1,11 +1,12 @@
-//! The closed-loop simulations of each team kind, as the thesis reports them: the
-//! Section 4.5 masses under the three methods, the same with the delays of Section 4.8,
-//! the UAV teams of Sections 4.6–4.8 and the rovers of Section 6.3. Decentralized MPC
-//! (Algorithm 4.1/4.2/6.2) is always the protocol's machines on the simulator
-//! ([`crate::sim::lockstep`]); centralized and decoupled MPC, which are not the
-//! protocol, stay the library's own loops ([`mpc::dmpc::simulate_comparison`],
-//! [`mpc::uav_team::simulate_uav_centralized`]). These functions only build the kind
-//! and its true team, run them and summarize the run in the kind's terms.
+//! The closed-loop simulations of the masses teams, as the thesis reports them: the
+//! Section 4.5 masses under the three methods and the same with the delays of
+//! Section 4.8, Monte Carlo included. Decentralized MPC (Algorithm 4.1/4.2) is always the
+//! protocol's machines on the simulator ([`crate::sim::lockstep`]); centralized and
+//! decoupled MPC, which are not the protocol, stay the library's own loops
+//! ([`mpc::dmpc::simulate_comparison`]). These functions only build the kind and its
+//! true team, run them and summarize the run in the kind's terms. Any other kind runs
+//! through [`crate::sim::lockstep`] directly, its run read in its own terms by its own
+//! module (a UAV team's: `mpc::uav_team::UavTeamRun::from_run`).
 
 use crate::sim::{lockstep, KindRun};
 use crate::{Failure, Result};
@@ -14,11 +15,7 @@ use mpc::dmpc::{Method, TeamDesign, TeamRun, TeamSimConfig};
 use mpc::sets::SampleMode;
 use mpc::solver::SolverSettings;
 use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
-use mpc::team_kind::rover_team::RoverTeam;
-use mpc::team_kind::uav::{TrueUavs, UavTeam};
-use mpc::team_kind::uav_delayed::TrueDelayedUavs;
-use mpc::team_kind::{TeamKind, TrueTeam};
-use mpc::uav_team::{UavMethod, UavRunSettings, UavTeamDesign, UavTeamRun};
+
 use nalgebra::DVector;
 use rayon::prelude::*;
 
@@ -76,7 +73,7 @@ fn masses(team: &TeamDesign, config: &TeamSimConfig) -> Result<(MassTeam, TrueMa
 
 /// A decentralized run of the masses in the terms of [`TeamRun`]. The step time of
 /// Algorithm 4.1 is the sum of its subproblems' solve times (they solve in sequence).
-fn team_run(run: KindRun) -> TeamRun {
+fn team_run<S>(run: KindRun<S>) -> TeamRun {
     let steps = run.states.len();
     let np = run.states.first().map_or(0, Vec::len);
     let mut control_energy = vec![0.0; np];
@@ -160,91 +157,5 @@ pub fn simulate_delayed_team(
         prediction_errors,
         states: vectors(run.states),
         controls: vectors(run.controls),
-    })
-}
-
-/// A UAV team from its starts until every UAV has arrived (or `r.max_steps`): step 0 is
-/// a feasible solution of the centralized problem (`r.first`, the same for both
-/// methods, as Section 4.7), then `method` each step.
-pub fn simulate_uav_team(
-    d: &UavTeamDesign,
-    method: UavMethod,
-    r: &UavRunSettings<'_>,
-) -> Result<UavTeamRun> {
-    match method {
-        UavMethod::Centralized => Ok(mpc::uav_team::simulate_uav_centralized(d, r)?),
-        UavMethod::Decentralized => {
-            let kind = UavTeam::new(d.clone(), r.goal_changes.to_vec(), r.first, r.settings);
-            let world = TrueUavs::new(d.clone(), r.goal_changes.to_vec(), r.mode)?;
-            uav_run(d, &kind, &world, r)
-        }
-    }
-}
-
-/// Algorithm 4.2 for a UAV team with delays ([run.timing]).
-pub fn simulate_delayed_uav_team(d: &UavTeamDesign, r: &UavRunSettings<'_>) -> Result<UavTeamRun> {
-    let kind = UavTeam::new(d.clone(), r.goal_changes.to_vec(), r.first, r.settings);
-    let world = TrueDelayedUavs::new(d.clone(), r.goal_changes.to_vec(), r.mode)?;
-    uav_run(d, &kind, &world, r)
-}
-
-/// Algorithm 6.2 for `rovers` (Section 6.3), summarized like the UAV teams.
-pub fn simulate_rovers(
-    rovers: &RoverTeam,
-    d: &UavTeamDesign,
-    r: &UavRunSettings<'_>,
-) -> Result<UavTeamRun> {
-    let kind = rovers.planners(d.clone(), r.goal_changes.to_vec(), r.first, r.settings);
-    let world = rovers.plant(d.clone(), r.goal_changes.to_vec(), r.mode)?;
-    uav_run(d, &kind, &world, r)
-}
-
-/// A lockstep run of a UAV-like kind, in the terms of [`UavTeamRun`] (the plant's
-/// summary gives the arrivals, separations and violations).
-fn uav_run<K: TeamKind, T: TrueTeam>(
-    d: &UavTeamDesign,
-    kind: &K,
-    world: &T,
-    r: &UavRunSettings<'_>,
-) -> Result<UavTeamRun> {
-    let run = lockstep(kind, world, r.max_steps, r.seed)?;
-    let s = run.summary.clone().unwrap_or_default();
-    let position = |x: &Vec<f64>| [x[0], x[1]];
-    let mut positions: Vec<Vec<[f64; 2]>> = run
-        .states
-        .iter()
-        .map(|xs| xs.iter().map(position).collect())
-        .collect();
-    // the positions after the last step (the plant's final states)
-    match &s.final_states {
-        Some(last) => positions.push(last.iter().map(position).collect()),
-        None if positions.is_empty() => {
-            positions.push(d.spec.starts.iter().map(|x| [x[0], x[1]]).collect())
-        }
-        None => {}
-    }
-    Ok(UavTeamRun {
-        positions,
-        goals: s.goals.clone().unwrap_or_else(|| d.spec.goals.clone()),
-        arrived_at: s
-            .arrived_at
-            .clone()
-            .unwrap_or_else(|| vec![None; d.spec.starts.len()]),
-        infeasible_at: run.infeasible_at,
-        min_sample_separation: s.min_sample_separation.unwrap_or(f64::INFINITY),
-        min_continuous_separation: s.min_continuous_separation.unwrap_or(f64::INFINITY),
-        separation_violations: s.separation_violations.unwrap_or(0),
-        closest: s.closest,
-        prediction_errors: run.prediction_errors,
-        // step 0's initial plans come first: one entry per step
-        solve_times: std::iter::once(Vec::new())
-            .chain(
-                run.solve_times
-                    .iter()
-                    .map(|t| t.iter().map(|(_, s)| *s).collect()),
-            )
-            .collect(),
-        fallbacks: run.fallbacks,
-        true_violations: s.limit_violations.unwrap_or(0) + s.left_outside_goal.unwrap_or(0),
     })
 }

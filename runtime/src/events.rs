@@ -8,6 +8,7 @@
 
 use mpc::team_kind::{SolveDetail, TrueSummary};
 use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
 use std::io::Write;
 use std::path::Path;
 use std::sync::Mutex;
@@ -116,9 +117,10 @@ pub struct Refereed {
     pub latency_us: Vec<f64>,
     /// How late each command acted after its application instant, ms.
     pub late_ms: Vec<f64>,
-    pub flying: Option<Vec<usize>>,
-    pub min_sample_separation: Option<f64>,
-    pub min_continuous_separation: Option<f64>,
+    /// What the kind's referee adds ([`mpc::team_kind::KindReport::Step`]), as its JSON
+    /// object: the runtime carries it without knowing its fields.
+    #[serde(flatten)]
+    pub kind: Map<String, Value>,
 }
 
 /// The plant's totals.
@@ -131,7 +133,20 @@ pub struct PlantDone {
     /// FNV-1a of every true state and command in step order (bit patterns).
     pub state_digest: String,
     pub all_arrived: bool,
-    pub summary: TrueSummary,
+    /// Every kind's totals, and the kind's own ([`mpc::team_kind::KindReport::Summary`])
+    /// as its JSON object.
+    pub summary: TrueSummary<Map<String, Value>>,
+}
+
+/// `value` as the JSON object the logs carry of a kind's report. A kind's
+/// [`mpc::team_kind::KindReport`] types are structs, so this is an object; anything
+/// else (a kind whose report is not one) is kept under the key `value`.
+pub fn kind_object<T: Serialize>(value: &T) -> Map<String, Value> {
+    match serde_json::to_value(value) {
+        Ok(Value::Object(m)) => m,
+        Ok(other) => Map::from_iter([("value".to_string(), other)]),
+        Err(e) => Map::from_iter([("unserializable".to_string(), Value::String(e.to_string()))]),
+    }
 }
 
 /// Every event the runtime logs.
@@ -346,9 +361,13 @@ mod tests {
             controls: vec![vec![0.1, -0.2]],
             latency_us: vec![12.5],
             late_ms: vec![0.0],
-            flying: Some(vec![0]),
-            min_sample_separation: None,
-            min_continuous_separation: Some(0.7),
+            kind: Map::from_iter([
+                ("flying".to_string(), serde_json::json!([0])),
+                (
+                    "min_continuous_separation".to_string(),
+                    serde_json::json!(0.7),
+                ),
+            ]),
         });
         let text = serde_json::to_string(&e).unwrap();
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -359,6 +378,9 @@ mod tests {
             Event::Refereed(r) => {
                 assert!(r.margin.is_nan());
                 assert_eq!(r.states, vec![vec![-5.0, 5.0, 0.5, 0.0]]);
+                assert_eq!(r.kind["flying"], serde_json::json!([0]));
+                assert_eq!(r.kind["min_continuous_separation"], 0.7);
+                assert_eq!(r.kind.len(), 2, "{:?}", r.kind);
             }
             other => panic!("{other:?}"),
         }

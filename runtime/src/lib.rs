@@ -6,6 +6,7 @@
 //! in `dmpc-protocol`.
 
 pub mod closed_loop;
+pub mod conformance;
 pub mod convert;
 pub mod driver;
 pub mod events;
@@ -20,12 +21,9 @@ pub mod wire;
 
 use clap::Args;
 use dmpc_protocol::{ipc_config, RunDir, Sizes};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use dmpc_scenario::scenario::ScenarioError;
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
-use dmpc_scenario::{RunOverrides, TeamRun};
-use mpc::team_kind::masses::{Delays, MassTeam, TrueMasses};
-use mpc::team_kind::uav::{TrueUavs, UavTeam};
-use mpc::team_kind::uav_delayed::TrueDelayedUavs;
+use dmpc_scenario::{BuildError, KindScenario, KindVisitor, LoadedTeam, RunOverrides};
 use mpc::team_kind::{Capacity, TeamKind, TrueTeam};
 use std::path::PathBuf;
 
@@ -215,11 +213,20 @@ pub enum Failure {
     Infeasible { subsystem: usize, step: u64 },
 }
 
+impl From<BuildError> for Failure {
+    fn from(e: BuildError) -> Self {
+        match e {
+            BuildError::Scenario(s) => Failure::Scenario(s),
+            BuildError::Mpc(m) => Failure::Mpc(m),
+        }
+    }
+}
+
 pub type Result<T> = std::result::Result<T, Failure>;
 
 /// Loads the team scenario with the command-line overrides applied: the one loader of
 /// the launcher and every process.
-pub fn load(c: &Common) -> Result<TeamRun> {
+pub fn load(c: &Common) -> Result<LoadedTeam> {
     // every header this process stamps says on which host's clock
     dmpc_protocol::set_this_host(c.host);
     Ok(dmpc_scenario::load_team_run(
@@ -240,68 +247,29 @@ pub trait WithPlant {
     fn run<T: TrueTeam>(self, world: T, run: &RunSettings, sizes: Sizes) -> Result<Self::Out>;
 }
 
-/// Builds the team kind the scenario describes and hands it to `v`. Adding a team kind
-/// is a new arm here (and in [`with_plant`]), not a change to any process.
-pub fn with_planners<V: WithPlanners>(team: &TeamRun, v: V) -> Result<V::Out> {
-    let sizes = sizes(&team.capacity()?);
-    match team {
-        TeamRun::Masses(t) => {
-            let delays = t.timed.as_ref().map(|x| Delays {
-                team: x.team.clone(),
-                compensate: x.compensate,
-            });
-            let kind = MassTeam::new(
-                &t.spec,
-                &t.order,
-                t.run.reorder.clone(),
-                delays,
-                t.solver_settings(),
-            )?;
-            v.run(kind, &t.run, sizes)
-        }
-        TeamRun::Uav(u) => {
-            let (design, changes) = (u.design()?, u.goal_changes.clone());
-            let kind = match &u.rovers {
-                Some(r) => r.planners(design, changes, u.first, u.settings),
-                None => UavTeam::new(design, changes, u.first, u.settings),
-            };
-            v.run(kind, &u.run, sizes)
+/// Builds the team kind the scenario describes and hands it to `v`: the kind table
+/// ([`dmpc_scenario::LoadedTeam`]) chooses the kind, no process names one.
+pub fn with_planners<V: WithPlanners>(team: &LoadedTeam, v: V) -> Result<V::Out> {
+    struct Visit<V>(V, Sizes);
+    impl<V: WithPlanners> KindVisitor for Visit<V> {
+        type Out = Result<V::Out>;
+        fn visit<S: KindScenario>(self, s: &S) -> Self::Out {
+            self.0.run(s.planners()?, s.run(), self.1)
         }
     }
+    team.visit(Visit(v, sizes(&team.capacity()?)))
 }
 
 /// Builds the true team the scenario describes and hands it to `v`.
-pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
-    let sizes = sizes(&team.capacity()?);
-    match team {
-        TeamRun::Masses(t) => {
-            let world = TrueMasses::new(
-                &t.spec,
-                &t.x0,
-                t.continuous.clone(),
-                t.timed.as_ref().map(|x| &x.team),
-                t.scenario.sim.disturbance,
-            )?;
-            v.run(world, &t.run, sizes)
-        }
-        TeamRun::Uav(u) => {
-            let design = u.design()?;
-            if let Some(r) = &u.rovers {
-                let world = r.plant(design, u.goal_changes.clone(), u.scenario.sim.disturbance)?;
-                return v.run(world, &u.run, sizes);
-            }
-            if design.delays.is_some() {
-                let world = TrueDelayedUavs::new(
-                    design,
-                    u.goal_changes.clone(),
-                    u.scenario.sim.disturbance,
-                )?;
-                return v.run(world, &u.run, sizes);
-            }
-            let world = TrueUavs::new(design, u.goal_changes.clone(), u.scenario.sim.disturbance)?;
-            v.run(world, &u.run, sizes)
+pub fn with_plant<V: WithPlant>(team: &LoadedTeam, v: V) -> Result<V::Out> {
+    struct Visit<V>(V, Sizes);
+    impl<V: WithPlant> KindVisitor for Visit<V> {
+        type Out = Result<V::Out>;
+        fn visit<S: KindScenario>(self, s: &S) -> Self::Out {
+            self.0.run(s.plant()?, s.run(), self.1)
         }
     }
+    team.visit(Visit(v, sizes(&team.capacity()?)))
 }
 
 /// Designs the team as the processes will (the planners' kind and the true team)
@@ -310,7 +278,7 @@ pub fn with_plant<V: WithPlant>(team: &TeamRun, v: V) -> Result<V::Out> {
 /// naming the file at once, not a coordinator failure seconds after the start.
 pub fn check_design(
     path: &std::path::Path,
-    team: &TeamRun,
+    team: &LoadedTeam,
 ) -> std::result::Result<(), ScenarioError> {
     struct Planners;
     impl WithPlanners for Planners {
@@ -351,43 +319,36 @@ pub trait WithTeam {
 
 /// Builds both sides of the team the scenario describes ([`with_planners`] and
 /// [`with_plant`]) and hands them to `v`.
-pub fn with_team<V: WithTeam>(team: &TeamRun, v: V) -> Result<V::Out> {
-    struct Planners<'a, V>(&'a TeamRun, V);
-    impl<V: WithTeam> WithPlanners for Planners<'_, V> {
-        type Out = V::Out;
-        fn run<K: TeamKind>(self, kind: K, _: &RunSettings, _: Sizes) -> Result<V::Out> {
-            struct World<K, V>(K, V);
-            impl<K: TeamKind, V: WithTeam> WithPlant for World<K, V> {
-                type Out = V::Out;
-                fn run<T: TrueTeam>(self, world: T, run: &RunSettings, _: Sizes) -> Result<V::Out> {
-                    self.1.run(self.0, world, run)
-                }
-            }
-            with_plant(self.0, World(kind, self.1))
+pub fn with_team<V: WithTeam>(team: &LoadedTeam, v: V) -> Result<V::Out> {
+    struct Visit<V>(V);
+    impl<V: WithTeam> KindVisitor for Visit<V> {
+        type Out = Result<V::Out>;
+        fn visit<S: KindScenario>(self, s: &S) -> Self::Out {
+            self.0.run(s.planners()?, s.plant()?, s.run())
         }
     }
-    with_planners(team, Planners(team, v))
+    team.visit(Visit(v))
 }
 
 /// Algorithm 4.1 in one process ([`sim::lockstep`]) for the team the scenario describes,
 /// with the kind and the true team the processes build: what a lockstep run of the
 /// processes reproduces bit for bit (the agents' solver limits included).
-pub fn in_process(team: &TeamRun) -> Result<sim::KindRun> {
+pub fn in_process(team: &LoadedTeam) -> Result<sim::AnyKindRun> {
     struct InProcess;
     impl WithTeam for InProcess {
-        type Out = sim::KindRun;
+        type Out = sim::AnyKindRun;
         fn run<K: TeamKind, T: TrueTeam>(
             self,
             mut kind: K,
             world: T,
             run: &RunSettings,
-        ) -> Result<sim::KindRun> {
+        ) -> Result<sim::AnyKindRun> {
             kind.set_deadline(run.deadline_ms / 1e3);
             let run = RunSettings {
-                clock: dmpc_scenario::team_scenario::Clock::Lockstep,
+                clock: dmpc_scenario::run_file::Clock::Lockstep,
                 ..run.clone()
             };
-            sim::lockstep_with(&kind, &world, &run)
+            Ok(sim::erase(sim::lockstep_with(&kind, &world, &run)?))
         }
     }
     with_team(team, InProcess)

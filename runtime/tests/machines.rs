@@ -9,7 +9,7 @@ use dmpc_runtime::machine::{
 };
 use dmpc_runtime::wire::Measurement;
 use dmpc_runtime::{with_team, Failure, Result, WithTeam};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use dmpc_scenario::RunOverrides;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use std::path::PathBuf;

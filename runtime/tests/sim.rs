@@ -11,7 +11,7 @@
 use dmpc_runtime::sim::chaos::{chaos, check, ScheduleFile};
 use dmpc_runtime::sim::{simulate, Outcome, Schedule, SimConfig};
 use dmpc_runtime::{with_team, Result, WithTeam};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use dmpc_scenario::RunOverrides;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use std::path::PathBuf;
@@ -22,7 +22,7 @@ fn scenario(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn team(name: &str, steps: Option<usize>) -> dmpc_scenario::TeamRun {
+fn team(name: &str, steps: Option<usize>) -> dmpc_scenario::LoadedTeam {
     let overrides = RunOverrides {
         steps,
         clock: Some(Clock::Lockstep),
@@ -61,7 +61,7 @@ impl WithTeam for Run {
 /// solves stay within the shortest deadline shipped, six-mass-delays' 12 ms).
 struct Slower;
 impl WithTeam for Slower {
-    type Out = (Outcome, dmpc_runtime::sim::KindRun);
+    type Out = (Outcome, dmpc_runtime::sim::AnyKindRun);
     fn run<K: TeamKind, T: TrueTeam>(
         self,
         kind: K,
@@ -84,7 +84,10 @@ impl WithTeam for Slower {
                 ..Schedule::default()
             },
         );
-        Ok((o, dmpc_runtime::sim::lockstep_with(&kind, &world, run)?))
+        Ok((
+            o,
+            dmpc_runtime::sim::erase(dmpc_runtime::sim::lockstep_with(&kind, &world, run)?),
+        ))
     }
 }
 

@@ -1,17 +1,31 @@
-//! What a scenario file describes, decided once from its tables, and the one loader of
-//! team scenarios that the launcher and every runtime process use.
+//! What a scenario file describes, decided once from its tables, and the kind table: the
+//! team kinds the runtime runs, each a scenario type implementing [`KindScenario`] (its
+//! name, how its file is recognized and loaded, how its planners and its true team are
+//! built, what its referee reports). The runtime, the launcher, the run report and the
+//! conformance suite go through the table ([`LoadedTeam`], [`report_of`], [`KIND_NAMES`])
+//! instead of naming kinds.
+//!
+//! Adding a team kind to the scenario files is one parser module (a type implementing
+//! [`KindScenario`], [`crate::kind_scenario`]) and one line of `team_kinds!`'s
+//! invocation below.
 
+use crate::kind_scenario::Shown;
+pub use crate::kind_scenario::{
+    BuildError, KindScenario, KindVisitor, LoadedKind, Offsets, ShowReport,
+};
+use crate::mass_scenario;
+use crate::run_file::{check_duration, Clock, RunSettings, MAX_DURATION_MS};
 use crate::scenario::{read, ScenarioError};
-use crate::team_scenario::{self, check_duration, Clock, RunSettings, TeamLoaded, MAX_DURATION_MS};
-use crate::uav_scenario::{self, UavLoaded};
+use crate::uav_scenario;
+use mpc::team_kind::{Capacity, TrueTeam};
 use std::path::Path;
 
 /// The kind of a scenario file, by the table that marks it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FileKind {
     /// `[[subsystem]]` tables or a `[masses]` family (Ch. 4).
-    Team,
-    /// `[uav_team]` (Sections 4.6–4.7).
+    MassTeam,
+    /// `[uav_team]` (Sections 4.6–4.7), with `[rovers]` a rover team (Section 6.3).
     Uav,
     /// `[variable_horizon]` (Sections 2.6–2.7).
     VariableHorizon,
@@ -24,8 +38,8 @@ pub enum FileKind {
 /// The kind of the TOML text (text that is not TOML counts as [`FileKind::Single`], whose
 /// parser then reports why).
 pub fn kind_of(text: &str) -> FileKind {
-    if team_scenario::is_team(text) {
-        FileKind::Team
+    if mass_scenario::is_team(text) {
+        FileKind::MassTeam
     } else if uav_scenario::is_uav_team(text) {
         FileKind::Uav
     } else if crate::vh_scenario::is_variable_horizon(text) {
@@ -37,90 +51,117 @@ pub fn kind_of(text: &str) -> FileKind {
     }
 }
 
-/// A team scenario the runtime runs, by kind.
-pub enum TeamRun {
-    /// Linear subsystems with QP subproblems (with `[run.timing]`: Algorithm 4.2).
-    Masses(Box<TeamLoaded>),
-    /// UAVs with MILP subproblems.
-    Uav(Box<UavLoaded>),
+/// The kind table: one line per team kind, `Variant(scenario type)`, in the order files
+/// are recognized. It makes [`LoadedTeam`] (one variant per kind), [`KIND_NAMES`],
+/// [`LoadedTeam::visit`] and [`report_of`].
+macro_rules! team_kinds {
+    ($($(#[$doc:meta])* $variant:ident($ty:ty),)+) => {
+        /// A team scenario the runtime runs, by kind (the kind table's entries).
+        pub enum LoadedTeam {
+            $($(#[$doc])* $variant(Box<$ty>),)+
+        }
+
+        /// The names of the kinds the runtime runs ([`KindScenario::NAME`]).
+        pub const KIND_NAMES: &[&str] = &[$(<$ty as KindScenario>::NAME,)+];
+
+        impl LoadedTeam {
+            /// What every kind answers.
+            pub fn scenario(&self) -> &dyn LoadedKind {
+                match self {
+                    $(LoadedTeam::$variant(s) => &**s,)+
+                }
+            }
+            /// What every kind answers, for the overrides.
+            pub fn scenario_mut(&mut self) -> &mut dyn LoadedKind {
+                match self {
+                    $(LoadedTeam::$variant(s) => &mut **s,)+
+                }
+            }
+            /// Runs `v` on the scenario with its kind's types.
+            pub fn visit<V: KindVisitor>(&self, v: V) -> V::Out {
+                match self {
+                    $(LoadedTeam::$variant(s) => v.visit(&**s),)+
+                }
+            }
+            /// The kind's name.
+            pub fn kind_name(&self) -> &'static str {
+                match self {
+                    $(LoadedTeam::$variant(_) => <$ty as KindScenario>::NAME,)+
+                }
+            }
+            /// The scenario of the first kind that recognizes the text, loaded; `None` when
+            /// no kind does.
+            fn load(
+                text: &str,
+                path: &Path,
+                vehicles: Option<usize>,
+            ) -> Option<Result<Self, ScenarioError>> {
+                $(if <$ty as KindScenario>::recognizes(text) {
+                    return Some(<$ty as KindScenario>::load(text, path, vehicles)
+                        .map(|s| LoadedTeam::$variant(Box::new(s))));
+                })+
+                None
+            }
+        }
+
+        /// The run report of the kind named `name` (as the coordinator announced it).
+        pub fn report_of(name: &str) -> Option<Box<dyn ShowReport>> {
+            $(if name == <$ty as KindScenario>::NAME {
+                return Some(Box::new(Shown::<
+                    <<$ty as KindScenario>::World as TrueTeam>::Report,
+                >(std::marker::PhantomData)));
+            })+
+            None
+        }
+    };
 }
 
-impl TeamRun {
+team_kinds! {
+    /// Linear subsystems with QP subproblems (with `[run.timing]`: Algorithm 4.2).
+    Masses(crate::mass_scenario::MassLoaded),
+    /// Unicycle rovers steered by Algorithm 6.1 (Section 6.3): a `[uav_team]` with `[rovers]`.
+    Rovers(crate::rover_scenario::RoverLoaded),
+    /// UAVs with MILP subproblems (Sections 4.6–4.7).
+    Uav(crate::uav_scenario::UavLoaded),
+}
+
+impl LoadedTeam {
+    /// `[run]`, validated.
     pub fn run(&self) -> &RunSettings {
-        match self {
-            TeamRun::Masses(t) => &t.run,
-            TeamRun::Uav(u) => &u.run,
-        }
-    }
-    pub fn run_mut(&mut self) -> &mut RunSettings {
-        match self {
-            TeamRun::Masses(t) => &mut t.run,
-            TeamRun::Uav(u) => &mut u.run,
-        }
+        self.scenario().run()
     }
     /// The largest message the team needs (checked before any process starts).
-    pub fn capacity(&self) -> mpc::Result<mpc::team_kind::Capacity> {
-        match self {
-            TeamRun::Masses(t) => mpc::team_kind::masses::capacity(&t.spec),
-            TeamRun::Uav(u) => Ok(mpc::team_kind::uav::capacity(&u.spec)),
-        }
+    pub fn capacity(&self) -> mpc::Result<Capacity> {
+        self.scenario().capacity()
     }
+    /// Number of subsystems P.
     pub fn size(&self) -> usize {
-        match self {
-            TeamRun::Masses(t) => t.spec.subsystems.len(),
-            TeamRun::Uav(u) => u.spec.starts.len(),
-        }
+        self.scenario().size()
     }
+    /// The scenario's `name`.
     pub fn name(&self) -> &str {
-        match self {
-            TeamRun::Masses(t) => &t.scenario.name,
-            TeamRun::Uav(u) => &u.scenario.name,
-        }
+        self.scenario().name()
     }
-    /// Algorithm 4.2's offsets in ms of the period, `(t_p, t̄_p)` per subsystem, and
-    /// whether they were derived (a realtime UAV team without `[run.timing]`); `None`:
-    /// every subsystem at the step start.
+    /// See [`LoadedKind::offsets_ms`].
     pub fn offsets_ms(&self) -> Option<Offsets> {
-        let ms = |v: &[f64], dt: f64, period_ms: f64| -> Vec<f64> {
-            v.iter().map(|t| t / dt * period_ms).collect()
-        };
-        match self {
-            TeamRun::Masses(t) => t.timed.as_ref().map(|x| {
-                let tm = &x.team.timing;
-                Offsets {
-                    measure_ms: ms(&tm.measure, tm.period, t.run.period_ms),
-                    apply_ms: ms(&tm.apply, tm.period, t.run.period_ms),
-                    derived: false,
-                }
-            }),
-            TeamRun::Uav(u) => u.timing.as_ref().map(|tm| {
-                let dt = u.spec.vehicle.dt;
-                Offsets {
-                    measure_ms: ms(&tm.measure, dt, u.run.period_ms),
-                    apply_ms: ms(&tm.apply, dt, u.run.period_ms),
-                    derived: u.scenario.run.timing.is_none(),
-                }
-            }),
-        }
+        self.scenario().offsets_ms()
     }
-}
-
-/// Measurement and application offsets within the period, ms ([`TeamRun::offsets_ms`]).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Offsets {
-    pub measure_ms: Vec<f64>,
-    pub apply_ms: Vec<f64>,
-    pub derived: bool,
 }
 
 /// Command-line overrides of a team scenario's `[run]` (and `--vehicles`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RunOverrides {
+    /// `--vehicles`: resize the team.
     pub vehicles: Option<usize>,
+    /// `--clock`.
     pub clock: Option<Clock>,
+    /// `--steps`.
     pub steps: Option<usize>,
+    /// `--seed`: the disturbance seed.
     pub seed: Option<u64>,
+    /// `--deadline-ms`.
     pub deadline_ms: Option<f64>,
+    /// `--pace-ms`.
     pub pace_ms: Option<f64>,
     /// How long to wait for the coordinator before flying without it, ms.
     pub coordinator_timeout_ms: Option<f64>,
@@ -132,34 +173,23 @@ pub struct RunOverrides {
 
 /// Loads a team scenario for the runtime with the overrides applied; the error names the
 /// file, the field (or flag) and the reason.
-pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioError> {
+pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<LoadedTeam, ScenarioError> {
     let text = read(path)?;
     let flag = |field: &str, reason: String| ScenarioError::Field {
         file: path.to_path_buf(),
         field: field.into(),
         reason,
     };
-    let mut loaded = match kind_of(&text) {
-        FileKind::Team => {
-            let text = match o.vehicles {
-                Some(n) => team_scenario::with_vehicles(&text, path, n)?,
-                None => text,
-            };
-            TeamRun::Masses(Box::new(team_scenario::parse(&text, path)?))
-        }
-        FileKind::Uav => TeamRun::Uav(Box::new(uav_scenario::parse(
-            &text, path, o.vehicles, None,
-        )?)),
-        _ => {
-            return Err(ScenarioError::Parse {
-                file: path.to_path_buf(),
-                reason: "the runtime runs team scenarios ([[subsystem]] tables, a [masses] \
-                         family or a [uav_team])"
-                    .into(),
-            })
-        }
-    };
-    let run = loaded.run_mut();
+    let mut loaded = LoadedTeam::load(&text, path, o.vehicles).unwrap_or_else(|| {
+        Err(ScenarioError::Parse {
+            file: path.to_path_buf(),
+            reason: "the runtime runs team scenarios ([[subsystem]] tables, a [masses] \
+                     family or a [uav_team])"
+                .into(),
+        })
+    })?;
+    let scenario = loaded.scenario_mut();
+    let run = scenario.run_mut();
     if let Some(c) = o.clock {
         run.clock = c;
     }
@@ -201,27 +231,14 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
         run.coordinator_timeout_ms = Some(t);
     }
     if let Some(kind) = o.solver {
-        match &mut loaded {
-            TeamRun::Masses(t) => t.scenario.solver.kind = kind,
-            TeamRun::Uav(_) => {
-                return Err(flag(
-                    "--solver",
-                    "UAV teams solve mixed-integer programs with HiGHS; --solver chooses \
-                     the QP solver of mass teams and single systems"
-                        .into(),
-                ))
-            }
-        }
+        scenario
+            .set_solver(kind)
+            .map_err(|reason| flag("--solver", reason))?;
     }
-    let run = loaded.run();
-    if run.clock == Clock::Realtime {
-        let np = loaded.size();
-        let staggered = match &loaded {
-            TeamRun::Masses(t) => t.timed.is_some(),
-            TeamRun::Uav(u) => u.timing.is_some(),
-        };
-        let r = loaded.run();
-        if !staggered && r.deadline_ms * np as f64 >= r.period_ms {
+    if scenario.run().clock == Clock::Realtime {
+        let np = scenario.size();
+        let r = scenario.run();
+        if !scenario.staggered() && r.deadline_ms * np as f64 >= r.period_ms {
             return Err(flag(
                 "run.deadline_ms",
                 format!(
@@ -231,11 +248,7 @@ pub fn load_team_run(path: &Path, o: &RunOverrides) -> Result<TeamRun, ScenarioE
                 ),
             ));
         }
-        if let TeamRun::Uav(u) = &mut loaded {
-            if u.timing.is_none() {
-                u.timing = Some(uav_scenario::slot_timing(np, u.spec.vehicle.dt, &u.run));
-            }
-        }
+        scenario.for_realtime();
     }
     Ok(loaded)
 }

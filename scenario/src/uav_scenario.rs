@@ -3,8 +3,8 @@
 //! thesis's start line and random goal line, or explicit starts and goals), optional
 //! `[[goal_change]]` entries (Section 4.7.3) and `[sim]`.
 
+use crate::run_file::{run_settings, RunFile, RunSettings};
 use crate::scenario::{Ctx, ScenarioError};
-use crate::team_scenario::{run_settings, RunFile, RunSettings};
 use crate::vh_scenario::VehicleFile;
 use mpc::milp::MilpSettings;
 use mpc::rovers::{Conversion, RoverLimits, TeamSteering};
@@ -183,6 +183,11 @@ impl UavLoaded {
 /// True when the TOML text is a UAV-team scenario.
 pub fn is_uav_team(text: &str) -> bool {
     toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("uav_team"))
+}
+
+/// True when the TOML text has a `[rovers]` table (a rover team, Section 6.3).
+pub fn has_rovers(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("rovers"))
 }
 
 /// Parses the scenario; `count` and `instance_seed` override the file's (for studies).
@@ -466,7 +471,7 @@ pub fn slot_timing(n: usize, dt: f64, run: &RunSettings) -> UavTiming {
 /// axis.
 fn uav_timing(
     cx: &Ctx,
-    t: &crate::team_scenario::TimingFile,
+    t: &crate::run_file::TimingFile,
     n: usize,
     dt: f64,
     run: &RunSettings,
@@ -500,6 +505,79 @@ fn uav_timing(
             .collect(),
         noise: DVector::from_vec(vec![noise[0], noise[0], noise[1], noise[1]]),
     })
+}
+
+impl crate::kind_scenario::LoadedKind for UavLoaded {
+    fn name(&self) -> &str {
+        &self.scenario.name
+    }
+    fn run(&self) -> &RunSettings {
+        &self.run
+    }
+    fn run_mut(&mut self) -> &mut RunSettings {
+        &mut self.run
+    }
+    fn size(&self) -> usize {
+        self.spec.starts.len()
+    }
+    fn capacity(&self) -> mpc::Result<mpc::team_kind::Capacity> {
+        Ok(mpc::team_kind::uav::capacity(&self.spec))
+    }
+    fn offsets_ms(&self) -> Option<crate::kind_scenario::Offsets> {
+        self.timing.as_ref().map(|tm| {
+            crate::kind_scenario::Offsets::from_model(
+                &tm.measure,
+                &tm.apply,
+                self.spec.vehicle.dt,
+                self.run.period_ms,
+                self.scenario.run.timing.is_none(),
+            )
+        })
+    }
+    fn staggered(&self) -> bool {
+        self.timing.is_some()
+    }
+    fn set_solver(&mut self, _: mpc::solver::SolverKind) -> Result<(), String> {
+        Err(
+            "UAV teams solve mixed-integer programs with HiGHS; --solver chooses \
+             the QP solver of mass teams and single systems"
+                .into(),
+        )
+    }
+    fn for_realtime(&mut self) {
+        if self.timing.is_none() {
+            let np = self.spec.starts.len();
+            self.timing = Some(slot_timing(np, self.spec.vehicle.dt, &self.run));
+        }
+    }
+}
+
+impl crate::kind_scenario::KindScenario for UavLoaded {
+    const NAME: &'static str = "uav-team";
+    type Kind = mpc::team_kind::uav::UavTeam;
+    type World = mpc::team_kind::uav_delayed::TrueUavTeam;
+
+    fn recognizes(text: &str) -> bool {
+        is_uav_team(text) && !has_rovers(text)
+    }
+    fn load(text: &str, path: &Path, vehicles: Option<usize>) -> Result<Self, ScenarioError> {
+        parse(text, path, vehicles, None)
+    }
+    fn planners(&self) -> Result<Self::Kind, crate::kind_scenario::BuildError> {
+        Ok(mpc::team_kind::uav::UavTeam::new(
+            self.design()?,
+            self.goal_changes.clone(),
+            self.first,
+            self.settings,
+        ))
+    }
+    fn plant(&self) -> Result<Self::World, crate::kind_scenario::BuildError> {
+        Ok(mpc::team_kind::uav_delayed::TrueUavTeam::new(
+            self.design()?,
+            self.goal_changes.clone(),
+            self.scenario.sim.disturbance,
+        )?)
+    }
 }
 
 #[cfg(test)]

@@ -1,11 +1,12 @@
 //! SVG figures: the run folder's plots ([`write_run`]) and what the CLI's figures share
-//! with them (font sizes, tick labels, the UAV path figure).
+//! with them (font sizes, tick labels, the path figure of a planar team).
 
+mod paths;
 mod run;
-mod uav_paths;
 
+pub use mpc::team_kind::PlanarPaths;
+pub use paths::{draw_paths, PATHS_LEGEND_MAX};
 pub use run::write_run;
-pub use uav_paths::{draw_uav_paths, UavPaths, UAV_LEGEND_MAX};
 
 /// Font sizes of the single-system figure: it is 1680 px wide, so text must read when
 /// it is viewed at 1000 px.

@@ -66,7 +66,7 @@ pub fn write_run(out: &Path) -> Plot {
         }
         root.present()?;
     }
-    uav_paths(out, &logs, &states)?;
+    kind_paths(out, &logs)?;
     let hops: Vec<&Hop> = logs.hops().filter(|h| !h.stand_in).collect();
     // hops on the coordinator's host, and (a split team) one-way hops to agents on
     // other hosts, from round trips less the agent's busy time (never two hosts' stamps)
@@ -227,78 +227,16 @@ fn solve_times(out: &Path, hops: &[&Hop]) -> Plot {
     Ok(())
 }
 
-/// The closest sampled approach, as the plant's referee measured it: the step whose
-/// `min_sample_separation` (over the UAVs still flying) is smallest, that value, and
-/// the flying pair at that step it belongs to (for drawing): (step, p, q, distance).
-fn closest_sample(logs: &RunLogs) -> Option<(usize, usize, usize, f64)> {
-    let (k, r, d) = logs
-        .refereed()
-        .filter_map(|r| r.min_sample_separation.map(|d| (r.step as usize, r, d)))
-        .filter(|(_, _, d)| d.is_finite())
-        .min_by(|a, b| a.2.total_cmp(&b.2))?;
-    let up = r.flying.clone()?;
-    let pos = |p: usize| r.states.get(p).filter(|x| x.len() >= 2);
-    let gap = |p: usize, q: usize| match (pos(p), pos(q)) {
-        (Some(a), Some(b)) => (a[0] - b[0]).abs().max((a[1] - b[1]).abs()),
-        _ => f64::INFINITY,
-    };
-    let (p, q) = up
-        .iter()
-        .enumerate()
-        .flat_map(|(i, &p)| up[i + 1..].iter().map(move |&q| (p, q)))
-        .min_by(|a, b| gap(a.0, a.1).total_cmp(&gap(b.0, b.1)))?;
-    Some((k, p, q, d))
-}
-
-/// paths.svg for UAV teams: each UAV's true path in the plane (as Fig. 4-6), its goal
-/// circled (the goal it ended with, after any goal change).
-fn uav_paths(out: &Path, logs: &RunLogs, states: &[Vec<Vec<f64>>]) -> Plot {
-    let Some(done) = logs.plant_done() else {
+/// paths.svg for a planar team (the kind's report draws one): each vehicle's true path
+/// in the plane (as Fig. 4-6), its goal box (the goal it ended with).
+fn kind_paths(out: &Path, logs: &RunLogs) -> Plot {
+    let Some(figure) = logs.kind_paths() else {
         return Ok(());
-    };
-    let Some(goals) = done.summary.goals.clone() else {
-        return Ok(());
-    };
-    let mut path: Vec<Vec<Vec<f64>>> = states.to_vec();
-    if let Some(x) = &done.summary.final_states {
-        path.push(x.clone());
-    }
-    let Some(first) = path.first() else {
-        return Ok(());
-    };
-    let np = first.len();
-    let positions: Vec<Vec<[f64; 2]>> = path
-        .iter()
-        .map(|s| {
-            (0..np)
-                .map(|p| match s.get(p) {
-                    Some(x) if x.len() >= 2 => [x[0], x[1]],
-                    _ => [f64::NAN, f64::NAN],
-                })
-                .collect()
-        })
-        .collect();
-    let summary = &done.summary;
-    let noun = if logs.kind() == Some("rover-team") {
-        "rover"
-    } else {
-        "UAV"
-    };
-    let figure = super::UavPaths {
-        title: format!("true {noun} paths: ● start, ▲ arrival, □ goal box"),
-        noun,
-        positions,
-        goals,
-        goal_tolerance: summary.goal_tolerance,
-        arrived_at: summary.arrived_at.clone().unwrap_or_default(),
-        separation: summary.separation,
-        closest: closest_sample(logs),
-        min_continuous: summary.min_continuous_separation,
     };
     let file = out.join("paths.svg");
     let root = SVGBackend::new(&file, (760, 760)).into_drawing_area();
     root.fill(&WHITE)?;
-    super::draw_uav_paths(&root, &figure, true)?;
+    super::draw_paths(&root, &figure, true)?;
     root.present()?;
     Ok(())
 }

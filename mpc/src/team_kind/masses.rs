@@ -4,9 +4,10 @@
 //! thesis's example (point masses); any `TeamSpec` is served.
 
 use super::disturbance::{outside_of, TrueDisturbance};
+use super::prelude::*;
 use super::{
-    Capacity, Changes, Held, InitialPlans, Others, PlanRecord, PlanView, Refereed, Sample,
-    SolveDetail, Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
+    Capacity, Changes, Held, InitialPlans, NothingMore, Others, PlanRecord, PlanView, Refereed,
+    Sample, SolveDetail, Solved, Subproblem, Timing, TrueSummary, TrueTeam,
 };
 use crate::communication::Exchange;
 use crate::dmpc::delays::DelayedTeam;
@@ -196,9 +197,11 @@ impl Subproblem<MassTeam> for MassPlanner {
     }
 }
 
-impl TeamKind for MassTeam {
+impl Team for MassTeam {
     type Plan = Plan;
+
     type Shared = SharedPlan;
+
     type Planner = MassPlanner;
 
     fn name(&self) -> &'static str {
@@ -208,16 +211,20 @@ impl TeamKind for MassTeam {
             "masses"
         }
     }
+
     fn size(&self) -> usize {
         self.design.num_subsystems()
     }
+
     fn dims(&self, p: usize) -> (usize, usize) {
         let s = &self.design.spec.subsystems[p].system;
         (s.nx(), s.nu())
     }
+
     fn capacity(&self) -> Capacity {
         capacity_with(&self.design.spec, &self.exchange)
     }
+
     fn timing(&self) -> Timing {
         match &self.delays {
             Some(d) => Timing {
@@ -229,44 +236,6 @@ impl TeamKind for MassTeam {
             },
             None => Timing::simultaneous(1.0, self.size()),
         }
-    }
-
-    fn sync_to(&mut self, k: usize) -> Result<Changes> {
-        let from = self.synced.map_or(0, |s| s + 1);
-        self.synced = Some(self.synced.map_or(k, |s| s.max(k)));
-        let due = self
-            .reorder
-            .iter()
-            .rfind(|(at, _)| *at > 0 && *at >= from && *at <= k)
-            .map(|(_, o)| o.clone());
-        let mut changes = Changes::default();
-        if let Some(order) = due {
-            if order != self.design.order {
-                self.design = TeamDesign::new(&self.design.spec, &order)?;
-                self.exchange = self.design.exchange()?;
-                self.problems = fresh_problems(self.design.num_subsystems());
-                changes.reordered = true;
-            }
-        }
-        Ok(changes)
-    }
-
-    fn schedule(&mut self, _k: usize, _states: Option<&[DVector<f64>]>) -> Result<Vec<usize>> {
-        Ok(self.design.order.clone())
-    }
-
-    fn estimate(&self, p: usize, z: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        match &self.delays {
-            Some(d) => d.team.estimate(p, z, u, d.compensate),
-            None => z.clone(),
-        }
-    }
-
-    fn predict(&self, p: usize, x: &DVector<f64>, u: &DVector<f64>) -> Option<DVector<f64>> {
-        self.delays.as_ref().map(|d| {
-            let m = &d.team.models[p];
-            &m.a * x + &m.b * u
-        })
     }
 
     fn initial_plans(
@@ -308,6 +277,119 @@ impl TeamKind for MassTeam {
         })
     }
 
+    fn share(&self, p: usize, plan: &Plan) -> SharedPlan {
+        SharedPlan::from_plan(self.design.subproblem(p), plan, &self.exchange.publish[p])
+    }
+
+    fn first_input<'a>(&self, plan: &'a Plan) -> &'a DVector<f64> {
+        &plan.u[0]
+    }
+}
+
+impl Scheduling for MassTeam {
+    fn sync_to(&mut self, k: usize) -> Result<Changes> {
+        let from = self.synced.map_or(0, |s| s + 1);
+        self.synced = Some(self.synced.map_or(k, |s| s.max(k)));
+        let due = self
+            .reorder
+            .iter()
+            .rfind(|(at, _)| *at > 0 && *at >= from && *at <= k)
+            .map(|(_, o)| o.clone());
+        let mut changes = Changes::default();
+        if let Some(order) = due {
+            if order != self.design.order {
+                self.design = TeamDesign::new(&self.design.spec, &order)?;
+                self.exchange = self.design.exchange()?;
+                self.problems = fresh_problems(self.design.num_subsystems());
+                changes.reordered = true;
+            }
+        }
+        Ok(changes)
+    }
+
+    fn schedule(&mut self, _k: usize, _states: Option<&[DVector<f64>]>) -> Result<Vec<usize>> {
+        Ok(self.design.order.clone())
+    }
+}
+
+impl Estimation for MassTeam {
+    fn estimate(&self, p: usize, z: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
+        match &self.delays {
+            Some(d) => d.team.estimate(p, z, u, d.compensate),
+            None => z.clone(),
+        }
+    }
+
+    fn predict(&self, p: usize, x: &DVector<f64>, u: &DVector<f64>) -> Option<DVector<f64>> {
+        self.delays.as_ref().map(|d| {
+            let m = &d.team.models[p];
+            &m.a * x + &m.b * u
+        })
+    }
+}
+
+impl PlanWire for MassTeam {
+    fn encode(&self, p: usize, plan: &Plan, from: &DVector<f64>) -> PlanRecord {
+        let shared = self.share(p, plan);
+        PlanRecord {
+            nx: from.len(),
+            nu: plan.u[0].len(),
+            from: from.as_slice().to_vec(),
+            x: plan.x.iter().flat_map(|v| v.iter().copied()).collect(),
+            u: plan.u.iter().flat_map(|v| v.iter().copied()).collect(),
+            rows: shared.rows.iter().map(|&r| r as u32).collect(),
+            shared: shared.values,
+            arrival: 0,
+            cost: plan.cost,
+        }
+    }
+
+    fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<Plan> {
+        let design = self.design.subproblem(p);
+        let (nx, nu) = (design.system.nx(), design.system.nu());
+        if v.nx != nx || v.nu != nu || v.from.len() != nx || v.u.len() != (design.horizon + 1) * nu
+        {
+            return Err(MpcError::Design(format!(
+                "plan of subsystem {p}: expected nx {nx}, nu {nu}, {} inputs; got nx {}, nu {}, {} values",
+                design.horizon + 1,
+                v.nx,
+                v.nu,
+                v.u.len()
+            )));
+        }
+        Ok(Plan::from_inputs(
+            design,
+            &self.design.spec.subsystems[p].cost,
+            &DVector::from_column_slice(v.from),
+            v.inputs(),
+        ))
+    }
+
+    fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<SharedPlan> {
+        // rows of the team's outputs, and y on them for j = 0..=N plus the κ extension
+        let ny = self.design.spec.constraints.polytope.dim();
+        let steps = self.design.spec.horizon + 2;
+        let rows_ok = v
+            .rows
+            .iter()
+            .all(|&r| r >= 0.0 && r.fract() == 0.0 && (r as usize) < ny);
+        if !rows_ok || v.shared.len() != steps * v.rows.len() {
+            return Err(MpcError::Design(format!(
+                "shared plan of subsystem {q}: {} rows (each below {ny}) with {steps} values each \
+                 expected, got rows {:?} and {} values",
+                v.rows.len(),
+                v.rows,
+                v.shared.len()
+            )));
+        }
+        Ok(SharedPlan {
+            rows: v.rows.iter().map(|&r| r as usize).collect(),
+            values: v.shared.to_vec(),
+        })
+    }
+}
+
+impl StandIns for MassTeam {
     fn stand_in(
         &self,
         p: usize,
@@ -343,70 +425,9 @@ impl TeamKind for MassTeam {
             None,
         ))
     }
-
-    fn share(&self, p: usize, plan: &Plan) -> SharedPlan {
-        SharedPlan::from_plan(self.design.subproblem(p), plan, &self.exchange.publish[p])
-    }
-    fn first_input<'a>(&self, plan: &'a Plan) -> &'a DVector<f64> {
-        &plan.u[0]
-    }
-    fn encode(&self, p: usize, plan: &Plan, from: &DVector<f64>) -> PlanRecord {
-        let shared = self.share(p, plan);
-        PlanRecord {
-            nx: from.len(),
-            nu: plan.u[0].len(),
-            from: from.as_slice().to_vec(),
-            x: plan.x.iter().flat_map(|v| v.iter().copied()).collect(),
-            u: plan.u.iter().flat_map(|v| v.iter().copied()).collect(),
-            rows: shared.rows.iter().map(|&r| r as u32).collect(),
-            shared: shared.values,
-            arrival: 0,
-            cost: plan.cost,
-        }
-    }
-    fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<Plan> {
-        let design = self.design.subproblem(p);
-        let (nx, nu) = (design.system.nx(), design.system.nu());
-        if v.nx != nx || v.nu != nu || v.from.len() != nx || v.u.len() != (design.horizon + 1) * nu
-        {
-            return Err(MpcError::Design(format!(
-                "plan of subsystem {p}: expected nx {nx}, nu {nu}, {} inputs; got nx {}, nu {}, {} values",
-                design.horizon + 1,
-                v.nx,
-                v.nu,
-                v.u.len()
-            )));
-        }
-        Ok(Plan::from_inputs(
-            design,
-            &self.design.spec.subsystems[p].cost,
-            &DVector::from_column_slice(v.from),
-            v.inputs(),
-        ))
-    }
-    fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<SharedPlan> {
-        // rows of the team's outputs, and y on them for j = 0..=N plus the κ extension
-        let ny = self.design.spec.constraints.polytope.dim();
-        let steps = self.design.spec.horizon + 2;
-        let rows_ok = v
-            .rows
-            .iter()
-            .all(|&r| r >= 0.0 && r.fract() == 0.0 && (r as usize) < ny);
-        if !rows_ok || v.shared.len() != steps * v.rows.len() {
-            return Err(MpcError::Design(format!(
-                "shared plan of subsystem {q}: {} rows (each below {ny}) with {steps} values each \
-                 expected, got rows {:?} and {} values",
-                v.rows.len(),
-                v.rows,
-                v.shared.len()
-            )));
-        }
-        Ok(SharedPlan {
-            rows: v.rows.iter().map(|&r| r as usize).collect(),
-            values: v.shared.to_vec(),
-        })
-    }
 }
+
+impl Commands for MassTeam {}
 
 /// One step's random numbers: the disturbances (with delays: the forces held over
 /// each control interval) and, with delays, the measurement noises.
@@ -529,6 +550,7 @@ impl TrueMasses {
 }
 
 impl TrueTeam for TrueMasses {
+    type Report = NothingMore;
     fn size(&self) -> usize {
         self.np
     }
@@ -654,7 +676,7 @@ impl TrueTeam for TrueMasses {
         Ok(())
     }
 
-    fn referee(&mut self, _k: usize) -> Result<Refereed> {
+    fn referee(&mut self, _k: usize) -> Result<Refereed<NothingMore>> {
         let verdict = match &self.delays {
             // at the common instant kT + t̄_last (4.19)
             Some(_) => referee(&self.spec, &self.common, &self.common_u),
@@ -665,9 +687,7 @@ impl TrueTeam for TrueMasses {
             violated: verdict.violated,
             states: self.start.iter().map(|x| x.as_slice().to_vec()).collect(),
             controls: self.applied.iter().map(|u| u.as_slice().to_vec()).collect(),
-            flying: None,
-            min_sample_separation: None,
-            min_continuous_separation: None,
+            kind: NothingMore {},
         })
     }
 
@@ -681,7 +701,7 @@ impl TrueTeam for TrueMasses {
         }
     }
 
-    fn summary(&mut self, _steps: usize) -> TrueSummary {
+    fn summary(&mut self, _steps: usize) -> TrueSummary<NothingMore> {
         let forces = match &self.delays {
             Some((_, _, forces)) => forces,
             None => &self.samplers,
@@ -690,7 +710,8 @@ impl TrueTeam for TrueMasses {
         TrueSummary {
             disturbances_outside_w,
             first_outside_w,
-            ..TrueSummary::default()
+            mission_over: false,
+            kind: NothingMore {},
         }
     }
 }

@@ -1,13 +1,17 @@
 //! A team kind: everything the distributed runtime needs from the control mathematics
-//! of one kind of team, behind three traits, so that one agent loop, one
+//! of one kind of team, behind a few small traits, so that one agent loop, one
 //! coordinator loop and one plant loop serve every kind (thesis Algorithm 4.1, and
 //! Algorithm 4.2 when the subsystems have delays).
 //!
-//! - [`TeamKind`]: the planners' side. Which subsystems plan at step k and in which order,
-//!   what changes at a step (reorders, Remark 4.3; goal changes, Section 4.7.3), the
-//!   estimate a planner uses ((4.14) with delays), the initial plans of Algorithm 4.1
-//!   step 1, the stand-in for an agent whose plan does not come (the candidate (4.39),
-//!   checked against its subproblem), and the plan in flat form for the wire.
+//! - [`TeamKind`]: the planners' side, in six traits along its seams, each with the
+//!   defaults a simple kind needs: [`Team`] (its plans, size, timing, the initial plans of
+//!   Algorithm 4.1 step 1, its subproblems), [`Scheduling`] (which subsystems plan at
+//!   step k and in which order, what changes at a step: reorders, Remark 4.3; goal
+//!   changes, Section 4.7.3), [`Estimation`] (the estimate a planner uses, (4.14) with
+//!   delays), [`PlanWire`] (the plan in flat form for the wire), [`StandIns`] (the
+//!   candidate (4.39) standing in for a plan that does not come) and [`Commands`] (what
+//!   the plant is sent). A minimal kind implements [`Team`], [`PlanWire`] and
+//!   [`StandIns`] and takes the defaults of the rest (`runtime/examples/platoon.rs`).
 //! - [`Subproblem`]: step 5 of Algorithm 4.1 for one subsystem, with its solver state.
 //! - [`TrueTeam`]: the plant's side. The true vehicles, the disturbances drawn in the
 //!   order the in-process simulations draw them, commands acting from their arrival, and
@@ -15,17 +19,23 @@
 //!
 //! Implementations: [`masses::MassTeam`] / [`masses::TrueMasses`] (QP subproblems, the
 //! teams of Sections 4.5 and 4.8) and [`uav::UavTeam`] / [`uav::TrueUavs`] (MILP
-//! subproblems, Sections 4.6–4.7). Adding a kind means implementing these three traits;
+//! subproblems, Sections 4.6–4.7), whose rovers (Section 6.3) are [`rover_team`]. Adding a
+//! kind means implementing these traits and [`KindReport`] for what its referee reports;
 //! the processes do not change.
 
 pub mod disturbance;
 pub mod masses;
+pub mod report;
 pub mod rover_team;
+pub mod run;
 pub mod uav;
 pub mod uav_delayed;
+pub mod uav_report;
 
 use crate::error::Result;
 use nalgebra::DVector;
+pub use report::{KindReport, NothingMore, PlanarPaths, Refereed, TrueSummary};
+pub use run::KindRun;
 use std::time::Duration;
 
 /// A plan in flat form, as it travels between processes. `x` and `u` are step-major
@@ -252,8 +262,12 @@ pub struct Capacity {
     pub rows: usize,
 }
 
-/// The planners' side of a team kind (module docs).
-pub trait TeamKind: Sized + Clone + Send + Sync {
+/// What every team kind has (module docs): its plan types and subproblems, its size and
+/// timing, Algorithm 4.1 step 1's plans, what the others read of a plan and its first
+/// input. The other sides of a kind are their own traits, each with the defaults a
+/// simple kind needs ([`Scheduling`], [`Estimation`], [`Commands`]) or none
+/// ([`PlanWire`], [`StandIns`]); [`TeamKind`] is all of them.
+pub trait Team: Sized + Clone + Send + Sync {
     /// A subsystem's own full plan.
     type Plan: Clone;
     /// What the other subsystems read of a plan.
@@ -261,7 +275,7 @@ pub trait TeamKind: Sized + Clone + Send + Sync {
     /// One subsystem's subproblem and its solver state.
     type Planner: Subproblem<Self>;
 
-    /// Short name for logs (`masses`, `uav-team`).
+    /// Short name for logs (`masses`, `uav-team`): the kind table's name for it.
     fn name(&self) -> &'static str;
     /// Number of subsystems P.
     fn size(&self) -> usize;
@@ -275,17 +289,57 @@ pub trait TeamKind: Sized + Clone + Send + Sync {
     /// limit leave room for the messages); the default keeps solvers unlimited.
     fn set_deadline(&mut self, _deadline_s: f64) {}
 
+    /// Algorithm 4.1 step 1: a feasible solution of the centralized problem for the
+    /// subsystems `order` from `states` (all subsystems' estimates), as `(p, plan)`.
+    fn initial_plans(
+        &self,
+        order: &[usize],
+        states: &[DVector<f64>],
+    ) -> Result<InitialPlans<Self::Plan>>;
+    /// Subsystem p's subproblem for the current order.
+    fn planner(&self, p: usize) -> Result<Self::Planner>;
+    /// What the others read of p's plan.
+    fn share(&self, p: usize, plan: &Self::Plan) -> Self::Shared;
+    /// The first input u_p(k|k) of a plan.
+    fn first_input<'a>(&self, plan: &'a Self::Plan) -> &'a DVector<f64>;
+}
+
+/// Which subsystems plan at a step and in which order, and what changes at a step
+/// (reorders, Remark 4.3; goal changes, Section 4.7.3). The defaults: no changes, every
+/// subsystem every step in index order, a schedule that does not follow the plans.
+pub trait Scheduling: Team {
     /// Applies the scenario's changes due at steps up to `k` not applied yet.
-    fn sync_to(&mut self, k: usize) -> Result<Changes>;
+    fn sync_to(&mut self, _k: usize) -> Result<Changes> {
+        Ok(Changes::default())
+    }
     /// The subsystems that plan at step k, in planning order. `states`: every
     /// subsystem's measurement of step k when the kind needs them (see
-    /// [`TeamKind::schedule_needs_states`]).
-    fn schedule(&mut self, k: usize, states: Option<&[DVector<f64>]>) -> Result<Vec<usize>>;
-    /// True when [`TeamKind::schedule`] depends on the measurements.
+    /// [`Scheduling::schedule_needs_states`]).
+    fn schedule(&mut self, _k: usize, _states: Option<&[DVector<f64>]>) -> Result<Vec<usize>> {
+        Ok((0..self.size()).collect())
+    }
+    /// True when [`Scheduling::schedule`] depends on the measurements.
     fn schedule_needs_states(&self) -> bool {
         false
     }
+    /// Subsystem p adopted `plan` at step k (its own, a stand-in or an initial plan):
+    /// for kinds whose schedule follows the plans ([`Scheduling::leaves`]).
+    fn adopted(&mut self, _k: usize, _p: usize, _plan: &Self::Plan) {}
+    /// True when [`Scheduling::adopted`] does something: the coordinator then decodes
+    /// every accepted plan at once; otherwise only when it needs one (a stand-in).
+    fn adopts_plans(&self) -> bool {
+        false
+    }
+    /// True when `plan`'s first command is the subsystem's last: it leaves the team
+    /// after it (the command tells the plant so).
+    fn leaves(&self, _plan: &Self::Plan) -> bool {
+        false
+    }
+}
 
+/// The state a planner plans from, and the model's prediction of it. The defaults: the
+/// measurement itself, no prediction errors reported.
+pub trait Estimation: Team {
     /// The state subsystem p plans from, given its measurement `z` and the control in
     /// force `u` when it was taken: (4.14) with delays, else `z`.
     fn estimate(&self, _p: usize, z: &DVector<f64>, _u: &DVector<f64>) -> DVector<f64> {
@@ -296,16 +350,22 @@ pub trait TeamKind: Sized + Clone + Send + Sync {
     fn predict(&self, _p: usize, _x: &DVector<f64>, _u: &DVector<f64>) -> Option<DVector<f64>> {
         None
     }
+}
 
-    /// Algorithm 4.1 step 1: a feasible solution of the centralized problem for the
-    /// subsystems `order` from `states` (all subsystems' estimates), as `(p, plan)`.
-    fn initial_plans(
-        &self,
-        order: &[usize],
-        states: &[DVector<f64>],
-    ) -> Result<InitialPlans<Self::Plan>>;
-    /// Subsystem p's subproblem for the current order.
-    fn planner(&self, p: usize) -> Result<Self::Planner>;
+/// A plan on the wire: its flat form ([`PlanRecord`]) and back, bit for bit.
+pub trait PlanWire: Team {
+    /// The plan in flat form; `from` is the state it was made from.
+    fn encode(&self, p: usize, plan: &Self::Plan, from: &DVector<f64>) -> PlanRecord;
+    /// p's plan from its flat form (the same numbers the sender had).
+    fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<Self::Plan>;
+    /// What the others read of q's plan, from its flat form.
+    fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<Self::Shared>;
+}
+
+/// The candidates (4.39) that stand in for a plan that does not come: checked against
+/// the subproblem when the coordinator makes one, flown unchecked when the coordinator is
+/// lost (Theorem 4.1 makes every subsystem's candidate, flown together, feasible).
+pub trait StandIns: Team {
     /// The stand-in for p when its plan does not come: its candidate from `previous`
     /// at the state `x`, checked against p's subproblem with the others' plans; `None`
     /// when there is no candidate or it misses a constraint.
@@ -328,42 +388,33 @@ pub trait TeamKind: Sized + Clone + Send + Sync {
         x: &DVector<f64>,
         previous: &Held<Self::Plan>,
     ) -> Result<Option<Self::Plan>>;
+}
 
-    /// Subsystem p adopted `plan` at step k (its own, a stand-in or an initial plan):
-    /// for kinds whose schedule follows the plans ([`TeamKind::leaves`]).
-    fn adopted(&mut self, _k: usize, _p: usize, _plan: &Self::Plan) {}
-    /// True when [`TeamKind::adopted`] does something: the coordinator then decodes
-    /// every accepted plan at once; otherwise only when it needs one (a stand-in).
-    fn adopts_plans(&self) -> bool {
-        false
-    }
-    /// True when `plan`'s first command is the subsystem's last: it leaves the team
-    /// after it (the command tells the plant so).
-    fn leaves(&self, _plan: &Self::Plan) -> bool {
-        false
-    }
-
-    /// What the others read of p's plan.
-    fn share(&self, p: usize, plan: &Self::Plan) -> Self::Shared;
-    /// The first input u_p(k|k) of a plan.
-    fn first_input<'a>(&self, plan: &'a Self::Plan) -> &'a DVector<f64>;
+/// What a subsystem sends the plant for its accepted plan. The default: the first input.
+pub trait Commands: Team {
     /// The command subsystem p sends the plant at step k for its accepted plan: the first
     /// input, or what the vehicle takes instead (Section 6.3's rovers: a speed and a turn
     /// rate converted from it, Algorithm 6.1 step 6).
     fn command(&self, _k: usize, _p: usize, held: &Held<Self::Plan>) -> DVector<f64> {
         self.first_input(&held.plan).clone()
     }
-    /// The plan in flat form; `from` is the state it was made from.
-    fn encode(&self, p: usize, plan: &Self::Plan, from: &DVector<f64>) -> PlanRecord;
-    /// p's plan from its flat form (the same numbers the sender had).
-    fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<Self::Plan>;
-    /// What the others read of q's plan, from its flat form.
-    fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<Self::Shared>;
+}
+
+/// The planners' side of a team kind: every side of it (module docs). Implemented for
+/// every type that implements the six traits.
+pub trait TeamKind: Team + Scheduling + Estimation + PlanWire + StandIns + Commands {}
+
+impl<K: Team + Scheduling + Estimation + PlanWire + StandIns + Commands> TeamKind for K {}
+
+/// Every trait of a team kind, for implementations and callers of concrete kinds.
+pub mod prelude {
+    pub use super::{Commands, Estimation, PlanWire, Scheduling, StandIns, Team, TeamKind};
+    pub use super::{Subproblem, TrueTeam};
 }
 
 /// Step 5 of Algorithm 4.1 for one subsystem: solve its subproblem once, with the
 /// others' plans as data, falling back on the candidate.
-pub trait Subproblem<K: TeamKind> {
+pub trait Subproblem<K: Team> {
     /// Solves the subproblem once at state `x` with the others' plans `others`, falling back
     /// on the candidate from `previous` (no candidate when `None`).
     fn solve(
@@ -388,74 +439,15 @@ pub struct Sample {
     pub irregular: bool,
 }
 
-/// The referee's word on one step.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Refereed {
-    /// The kind's margin (masses: largest `(P y − q)_i/|q_i| + 1`, ≤ 1 holds; UAVs:
-    /// `L − ` the smallest separation along the step, ≤ 0 holds).
-    pub margin: f64,
-    /// True when a true constraint was violated this step (masses: a team row or cone; UAVs:
-    /// a separation or a speed or force limit, or with delays a UAV leaving outside its goal).
-    pub violated: bool,
-    /// The true states the step started from and the controls applied (per subsystem).
-    pub states: Vec<Vec<f64>>,
-    /// Controls applied over the step, per subsystem (zero for a UAV without a command).
-    pub controls: Vec<Vec<f64>>,
-    /// UAV teams: those flying, the smallest separations at the sample and along the
-    /// paths.
-    pub flying: Option<Vec<usize>>,
-    /// UAV teams: the smallest `‖r_p − r_q‖∞` at the sample (the common instant with delays).
-    pub min_sample_separation: Option<f64>,
-    /// UAV teams: the smallest `‖r_p − r_q‖∞` along the exact paths over the step.
-    pub min_continuous_separation: Option<f64>,
-}
-
-/// The plant's totals at the end of a run.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TrueSummary {
-    /// UAV teams: the step each UAV arrived at (`None`: not arrived).
-    pub arrived_at: Option<Vec<Option<usize>>>,
-    /// UAV teams: the smallest separation at the samples over the run.
-    pub min_sample_separation: Option<f64>,
-    /// UAV teams: the smallest separation along the exact paths over the run.
-    pub min_continuous_separation: Option<f64>,
-    /// UAV teams: the true separation `L` and the plans' `L′` at the samples.
-    #[serde(default)]
-    pub separation: Option<f64>,
-    /// UAV teams: the plans' separation L′ at the samples.
-    #[serde(default)]
-    pub plan_separation: Option<f64>,
-    /// UAV teams: path instants closer than L, summed over the run.
-    pub separation_violations: Option<usize>,
-    /// UAV teams: applied controls outside the speed or force polygons, summed over the run.
-    pub limit_violations: Option<usize>,
-    /// UAV teams with delays: UAVs whose plan arrived but whose true state was outside
-    /// the goal box when they left.
-    #[serde(default)]
-    pub left_outside_goal: Option<usize>,
-    /// UAV teams: the goals at the end (after goal changes).
-    pub goals: Option<Vec<[f64; 2]>>,
-    /// UAV teams: `ε`, a UAV has arrived when `‖r − g‖∞ ≤ ε`.
-    #[serde(default)]
-    pub goal_tolerance: Option<f64>,
-    /// UAV teams: the final states.
-    pub final_states: Option<Vec<Vec<f64>>>,
-    /// UAV teams: where the smallest separation at the samples occurred, `(step, [p, q])`
-    /// (`None` when no two UAVs flew together).
-    #[serde(default)]
-    pub closest: Option<(usize, [usize; 2])>,
-    /// Every kind: the disturbances the plant drew that lay outside the design's W
-    /// ([`disturbance::TrueDisturbance`]): 0 unless Theorem 4.1's assumption was broken
-    /// on purpose ([`TrueTeam::scale_disturbance`]).
-    #[serde(default)]
-    pub disturbances_outside_w: usize,
-    /// The first step with a draw outside W.
-    #[serde(default)]
-    pub first_outside_w: Option<usize>,
-}
+/// A refereed step of the true team `T`, with the kind's own facts.
+pub type StepReport<T> = Refereed<<<T as TrueTeam>::Report as KindReport>::Step>;
+/// The totals of the true team `T` at the end of a run, with the kind's own.
+pub type SummaryOf<T> = TrueSummary<<<T as TrueTeam>::Report as KindReport>::Summary>;
 
 /// The plant's side of a team kind (module docs).
 pub trait TrueTeam: Clone + Send + Sync {
+    /// What the kind's referee reports besides every kind's facts.
+    type Report: KindReport;
     /// Number of subsystems P.
     fn size(&self) -> usize;
     /// When each subsystem is measured and commanded within a step.
@@ -489,7 +481,7 @@ pub trait TrueTeam: Clone + Send + Sync {
         leaves: bool,
     ) -> Result<()>;
     /// The referee of step k, once every interval of it is settled.
-    fn referee(&mut self, k: usize) -> Result<Refereed>;
+    fn referee(&mut self, k: usize) -> Result<StepReport<Self>>;
     /// Draws the disturbances of the steps begun from now on from `scale · W` (1: the
     /// design's W). Above 1 a draw may leave W: Theorem 4.1's assumption broken on
     /// purpose, a fault the simulator injects. Whatever the scale, every draw is checked
@@ -497,7 +489,7 @@ pub trait TrueTeam: Clone + Send + Sync {
     /// ([`disturbance::TrueDisturbance`] does both).
     fn scale_disturbance(&mut self, scale: f64);
     /// Totals at the end (`steps` run).
-    fn summary(&mut self, steps: usize) -> TrueSummary;
+    fn summary(&mut self, steps: usize) -> SummaryOf<Self>;
 }
 
 /// FNV-1a over the bit patterns of a run's true states and commands, step by step:
@@ -530,7 +522,7 @@ impl StateDigest {
         self.0
     }
     /// Adds one refereed step: every state, then every control.
-    pub fn add_step(&mut self, r: &Refereed) {
+    pub fn add_step<R>(&mut self, r: &Refereed<R>) {
         for s in &r.states {
             self.add(s);
         }

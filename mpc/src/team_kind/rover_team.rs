@@ -46,6 +46,7 @@ pub struct UnicycleMotion {
 
 impl Motion for UnicycleMotion {
     type State = Unicycle;
+    type Report = super::uav_report::RoverReport;
     fn name(&self) -> &'static str {
         "rover"
     }

@@ -4,9 +4,11 @@
 //! scheduled and get no command.
 
 use super::disturbance::TrueDisturbance;
+use super::prelude::*;
+use super::uav_report::{UavReport, UavStep, UavSummary, UavTotals};
 use super::{
     Capacity, Changes, Held, InitialPlans, Others, PlanRecord, PlanView, Refereed, Sample,
-    SolveDetail, Solved, Subproblem, TeamKind, Timing, TrueSummary, TrueTeam,
+    SolveDetail, Solved, Subproblem, Timing, TrueSummary, TrueTeam,
 };
 use crate::error::{MpcError, Result};
 use crate::milp::MilpSettings;
@@ -145,9 +147,11 @@ impl Subproblem<UavTeam> for UavPlanner {
     }
 }
 
-impl TeamKind for UavTeam {
+impl Team for UavTeam {
     type Plan = VhPlan;
+
     type Shared = VhPlan;
+
     type Planner = UavPlanner;
 
     fn name(&self) -> &'static str {
@@ -157,66 +161,25 @@ impl TeamKind for UavTeam {
             "uav-team"
         }
     }
+
     fn size(&self) -> usize {
         self.design.spec.starts.len()
     }
+
     fn dims(&self, _p: usize) -> (usize, usize) {
         (4, 2)
     }
+
     fn capacity(&self) -> Capacity {
         capacity(&self.design.spec)
     }
+
     fn timing(&self) -> Timing {
         timing_of(&self.design)
     }
+
     fn set_deadline(&mut self, deadline_s: f64) {
         self.settings.time_limit = self.base_limit.min(BUDGET_SHARE * deadline_s);
-    }
-
-    fn sync_to(&mut self, k: usize) -> Result<Changes> {
-        let from = self.synced.map_or(0, |s| s + 1);
-        let mut changes = Changes::default();
-        for s in from..=k {
-            for p in self.design.apply_goal_changes(s, &self.goal_changes)? {
-                if !changes.moved.contains(&p) {
-                    changes.moved.push(p);
-                }
-            }
-        }
-        self.synced = Some(self.synced.map_or(k, |s| s.max(k)));
-        Ok(changes)
-    }
-
-    fn schedule(&mut self, k: usize, states: Option<&[DVector<f64>]>) -> Result<Vec<usize>> {
-        if self.design.delays.is_some() {
-            // with delays a UAV leaves when its plan arrives ([`crate::uav_team::delays`])
-            return Ok((0..self.size())
-                .filter(|&p| self.left_from[p].is_none_or(|s| k < s))
-                .collect());
-        }
-        let xs = states.ok_or_else(|| {
-            MpcError::Design("UAV teams schedule from every UAV's measurement".into())
-        })?;
-        Ok(self.design.still_flying(k, xs, &mut self.arrived_at))
-    }
-    fn schedule_needs_states(&self) -> bool {
-        self.design.delays.is_none()
-    }
-
-    fn estimate(&self, p: usize, z: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
-        match &self.steering {
-            Some(s) => DVector::from_row_slice(&s.estimate(p, z.as_slice(), u.as_slice())),
-            None => self.design.estimate(p, z, u),
-        }
-    }
-    fn predict(&self, p: usize, x: &DVector<f64>, u: &DVector<f64>) -> Option<DVector<f64>> {
-        self.design.delays.as_ref()?;
-        let sys = &self.design.vehicles[p].spec.system;
-        let u = match &self.steering {
-            Some(s) => DVector::from_row_slice(&s.acceleration(x.as_slice(), u.as_slice())),
-            None => u.clone(),
-        };
-        Some(&sys.a * x + &sys.b * u)
     }
 
     fn initial_plans(
@@ -244,62 +207,82 @@ impl TeamKind for UavTeam {
         Ok(UavPlanner { p })
     }
 
-    fn stand_in(
-        &self,
-        p: usize,
-        x: &DVector<f64>,
-        others: &Others<'_, VhPlan>,
-        previous: Option<&Held<VhPlan>>,
-    ) -> Result<Option<VhPlan>> {
-        let Some(h) = previous else {
-            return Ok(None);
-        };
-        stand_in(
-            &self.design,
-            p,
-            x,
-            &others.before_indexed(),
-            &others.after_indexed(),
-            (&h.plan, &h.from),
-        )
+    fn share(&self, _p: usize, plan: &VhPlan) -> VhPlan {
+        plan.clone()
     }
 
-    fn continuation(
-        &self,
-        p: usize,
-        x: &DVector<f64>,
-        previous: &Held<VhPlan>,
-    ) -> Result<Option<VhPlan>> {
-        continuation(&self.design, p, x, (&previous.plan, &previous.from))
+    fn first_input<'a>(&self, plan: &'a VhPlan) -> &'a DVector<f64> {
+        &plan.u[0]
+    }
+}
+
+impl Scheduling for UavTeam {
+    fn sync_to(&mut self, k: usize) -> Result<Changes> {
+        let from = self.synced.map_or(0, |s| s + 1);
+        let mut changes = Changes::default();
+        for s in from..=k {
+            for p in self.design.apply_goal_changes(s, &self.goal_changes)? {
+                if !changes.moved.contains(&p) {
+                    changes.moved.push(p);
+                }
+            }
+        }
+        self.synced = Some(self.synced.map_or(k, |s| s.max(k)));
+        Ok(changes)
+    }
+
+    fn schedule(&mut self, k: usize, states: Option<&[DVector<f64>]>) -> Result<Vec<usize>> {
+        if self.design.delays.is_some() {
+            // with delays a UAV leaves when its plan arrives ([`crate::uav_team::delays`])
+            return Ok((0..self.size())
+                .filter(|&p| self.left_from[p].is_none_or(|s| k < s))
+                .collect());
+        }
+        let xs = states.ok_or_else(|| {
+            MpcError::Design("UAV teams schedule from every UAV's measurement".into())
+        })?;
+        Ok(self.design.still_flying(k, xs, &mut self.arrived_at))
+    }
+
+    fn schedule_needs_states(&self) -> bool {
+        self.design.delays.is_none()
     }
 
     fn adopts_plans(&self) -> bool {
         true
     }
+
     fn adopted(&mut self, k: usize, p: usize, plan: &VhPlan) {
         if self.leaves(plan) {
             self.left_from[p] = Some(k + 1);
         }
     }
+
     fn leaves(&self, plan: &VhPlan) -> bool {
         self.design.delays.is_some() && plan.arrival == 0
     }
+}
 
-    fn share(&self, _p: usize, plan: &VhPlan) -> VhPlan {
-        plan.clone()
-    }
-    fn command(&self, k: usize, p: usize, held: &Held<VhPlan>) -> DVector<f64> {
-        let u0 = self.first_input(&held.plan);
+impl Estimation for UavTeam {
+    fn estimate(&self, p: usize, z: &DVector<f64>, u: &DVector<f64>) -> DVector<f64> {
         match &self.steering {
-            Some(s) => {
-                DVector::from_row_slice(&s.command(k, p, held.from.as_slice(), u0.as_slice()))
-            }
-            None => u0.clone(),
+            Some(s) => DVector::from_row_slice(&s.estimate(p, z.as_slice(), u.as_slice())),
+            None => self.design.estimate(p, z, u),
         }
     }
-    fn first_input<'a>(&self, plan: &'a VhPlan) -> &'a DVector<f64> {
-        &plan.u[0]
+
+    fn predict(&self, p: usize, x: &DVector<f64>, u: &DVector<f64>) -> Option<DVector<f64>> {
+        self.design.delays.as_ref()?;
+        let sys = &self.design.vehicles[p].spec.system;
+        let u = match &self.steering {
+            Some(s) => DVector::from_row_slice(&s.acceleration(x.as_slice(), u.as_slice())),
+            None => u.clone(),
+        };
+        Some(&sys.a * x + &sys.b * u)
     }
+}
+
+impl PlanWire for UavTeam {
     fn encode(&self, _p: usize, plan: &VhPlan, from: &DVector<f64>) -> PlanRecord {
         PlanRecord {
             nx: plan.x.first().map_or(4, |v| v.len()),
@@ -313,6 +296,7 @@ impl TeamKind for UavTeam {
             cost: plan.cost,
         }
     }
+
     fn decode(&self, p: usize, v: &PlanView<'_>) -> Result<VhPlan> {
         // a plan has N + 1 inputs, N + 2 states and arrives within the horizon
         let n = self.design.spec.horizon;
@@ -345,8 +329,52 @@ impl TeamKind for UavTeam {
             cost: v.cost,
         })
     }
+
     fn decode_shared(&self, q: usize, v: &PlanView<'_>) -> Result<VhPlan> {
         self.decode(q, v)
+    }
+}
+
+impl StandIns for UavTeam {
+    fn stand_in(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        others: &Others<'_, VhPlan>,
+        previous: Option<&Held<VhPlan>>,
+    ) -> Result<Option<VhPlan>> {
+        let Some(h) = previous else {
+            return Ok(None);
+        };
+        stand_in(
+            &self.design,
+            p,
+            x,
+            &others.before_indexed(),
+            &others.after_indexed(),
+            (&h.plan, &h.from),
+        )
+    }
+
+    fn continuation(
+        &self,
+        p: usize,
+        x: &DVector<f64>,
+        previous: &Held<VhPlan>,
+    ) -> Result<Option<VhPlan>> {
+        continuation(&self.design, p, x, (&previous.plan, &previous.from))
+    }
+}
+
+impl Commands for UavTeam {
+    fn command(&self, k: usize, p: usize, held: &Held<VhPlan>) -> DVector<f64> {
+        let u0 = self.first_input(&held.plan);
+        match &self.steering {
+            Some(s) => {
+                DVector::from_row_slice(&s.command(k, p, held.from.as_slice(), u0.as_slice()))
+            }
+            None => u0.clone(),
+        }
     }
 }
 
@@ -442,6 +470,7 @@ impl TrueUavs {
 }
 
 impl TrueTeam for TrueUavs {
+    type Report = UavReport;
     fn size(&self) -> usize {
         self.xs.len()
     }
@@ -526,7 +555,7 @@ impl TrueTeam for TrueUavs {
         Ok(())
     }
 
-    fn referee(&mut self, k: usize) -> Result<Refereed> {
+    fn referee(&mut self, k: usize) -> Result<Refereed<UavStep>> {
         let i = self.record(k)?;
         let r = &self.records[i];
         let single = r.flying.iter().all(|&p| r.pieces[p].len() <= 1);
@@ -561,9 +590,11 @@ impl TrueTeam for TrueUavs {
                         .map_or_else(|| vec![0.0, 0.0], |u| u.as_slice().to_vec())
                 })
                 .collect(),
-            flying: Some(r.flying.clone()),
-            min_sample_separation: Some(sep.at_sample),
-            min_continuous_separation: Some(sep.continuous),
+            kind: UavStep {
+                flying: r.flying.clone(),
+                min_sample_separation: sep.at_sample,
+                min_continuous_separation: sep.continuous,
+            },
         };
         self.totals.add(k, &sep, limits);
         Ok(out)
@@ -573,75 +604,12 @@ impl TrueTeam for TrueUavs {
         self.force.set_scale(scale);
     }
 
-    fn summary(&mut self, steps: usize) -> TrueSummary {
+    fn summary(&mut self, steps: usize) -> TrueSummary<UavSummary> {
         // a UAV that arrives with the last step counts at that step
         let _ = self
             .design
             .still_flying(steps, &self.xs, &mut self.arrived_at);
         self.totals
             .summary(&self.design, &self.arrived_at, &self.xs, None, &self.force)
-    }
-}
-
-/// The referee's totals of a UAV team over a run: the smallest separations seen and the
-/// violations counted (shared by [`TrueUavs`] and the team with delays).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct UavTotals {
-    min_sample: f64,
-    min_continuous: f64,
-    separation_violations: usize,
-    limit_violations: usize,
-    closest: Option<(usize, [usize; 2])>,
-}
-
-impl Default for UavTotals {
-    fn default() -> Self {
-        Self {
-            min_sample: f64::INFINITY,
-            min_continuous: f64::INFINITY,
-            separation_violations: 0,
-            limit_violations: 0,
-            closest: None,
-        }
-    }
-}
-
-impl UavTotals {
-    /// Adds the check of step `k`.
-    pub(crate) fn add(&mut self, k: usize, check: &SeparationCheck, limits: usize) {
-        if check.at_sample < self.min_sample {
-            self.min_sample = check.at_sample;
-            self.closest = check.closest.map(|pair| (k, pair));
-        }
-        self.min_continuous = self.min_continuous.min(check.continuous);
-        self.separation_violations += check.violations;
-        self.limit_violations += limits;
-    }
-
-    /// The plant's summary at the end of a run.
-    pub(crate) fn summary(
-        &self,
-        design: &UavTeamDesign,
-        arrived_at: &[Option<usize>],
-        states: &[DVector<f64>],
-        left_outside_goal: Option<usize>,
-        force: &TrueDisturbance,
-    ) -> TrueSummary {
-        TrueSummary {
-            arrived_at: Some(arrived_at.to_vec()),
-            min_sample_separation: Some(self.min_sample),
-            min_continuous_separation: Some(self.min_continuous),
-            separation: Some(design.spec.separation),
-            plan_separation: Some(design.spec.plan_separation),
-            separation_violations: Some(self.separation_violations),
-            limit_violations: Some(self.limit_violations),
-            left_outside_goal,
-            goals: Some(design.spec.goals.clone()),
-            goal_tolerance: Some(design.spec.goal_tolerance),
-            final_states: Some(states.iter().map(|x| x.as_slice().to_vec()).collect()),
-            closest: self.closest,
-            disturbances_outside_w: force.outside(),
-            first_outside_w: force.first_outside(),
-        }
     }
 }

@@ -11,6 +11,8 @@
 //! ([`super::rover_team::UnicycleMotion`]).
 
 use super::disturbance::TrueDisturbance;
+use super::report::KindReport;
+use super::uav_report::{UavReport, UavStep, UavSummary, UavTotals};
 use super::{Refereed, Sample, Timing, TrueSummary, TrueTeam};
 use crate::error::{MpcError, Result};
 use crate::sets::{ConvexSet, SampleMode, SetSampler};
@@ -22,6 +24,8 @@ use rand_chacha::ChaCha8Rng;
 pub trait Motion: Clone + Send + Sync {
     /// The true state of one vehicle.
     type State: Clone + std::fmt::Debug + Send + Sync;
+    /// What the referee of these vehicles reports ([`UavReport`], or the rovers').
+    type Report: KindReport<Step = UavStep, Summary = UavSummary>;
     /// Its name in messages (`UAV`, `rover`).
     fn name(&self) -> &'static str;
     /// The vehicle of start state `x0 = (r, v)`, `tau ≥ 0` before its first application
@@ -57,6 +61,7 @@ pub struct PointMassMotion;
 
 impl Motion for PointMassMotion {
     type State = DVector<f64>;
+    type Report = UavReport;
     fn name(&self) -> &'static str {
         "UAV"
     }
@@ -131,7 +136,7 @@ pub struct TrueDelayed<M: Motion> {
     draws: Vec<Draws>,
     /// The steps being settled.
     applied: Vec<Applied>,
-    totals: super::uav::UavTotals,
+    totals: UavTotals,
     left_outside_goal: usize,
 }
 
@@ -202,7 +207,7 @@ impl<M: Motion> TrueDelayed<M> {
             intervals,
             draws: Vec::new(),
             applied: Vec::new(),
-            totals: super::uav::UavTotals::default(),
+            totals: UavTotals::default(),
             left_outside_goal: 0,
             design,
             motion,
@@ -246,6 +251,7 @@ fn coast(x: &DVector<f64>, tau: f64) -> DVector<f64> {
 }
 
 impl<M: Motion> TrueTeam for TrueDelayed<M> {
+    type Report = M::Report;
     fn size(&self) -> usize {
         self.x.len()
     }
@@ -381,7 +387,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         Ok(())
     }
 
-    fn referee(&mut self, k: usize) -> Result<Refereed> {
+    fn referee(&mut self, k: usize) -> Result<Refereed<UavStep>> {
         let (t, apply) = {
             let d = self.delays();
             (d.period, d.timing.apply.clone())
@@ -451,9 +457,11 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
                         .map_or_else(|| vec![0.0, 0.0], |u| u.as_slice().to_vec())
                 })
                 .collect(),
-            flying: Some(flying),
-            min_sample_separation: Some(at_common),
-            min_continuous_separation: Some(continuous),
+            kind: UavStep {
+                flying,
+                min_sample_separation: at_common,
+                min_continuous_separation: continuous,
+            },
         })
     }
 
@@ -461,7 +469,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         self.force.set_scale(scale);
     }
 
-    fn summary(&mut self, _steps: usize) -> TrueSummary {
+    fn summary(&mut self, _steps: usize) -> TrueSummary<UavSummary> {
         let x = self.states();
         self.totals.summary(
             &self.design,
@@ -470,5 +478,86 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             Some(self.left_outside_goal),
             &self.force,
         )
+    }
+}
+
+/// The true UAVs of a UAV team, with or without delays: the plant's side of a
+/// [`super::uav::UavTeam`] whatever its design ([`UavTeamDesign::delays`] chooses).
+#[derive(Clone)]
+pub enum TrueUavTeam {
+    /// Every UAV measured at `kT` and commanded from its command's arrival.
+    Simultaneous(Box<super::uav::TrueUavs>),
+    /// Each UAV measured and commanded at its own offsets (Algorithm 4.2).
+    Delayed(Box<TrueDelayedUavs>),
+}
+
+impl TrueUavTeam {
+    /// The true UAVs of `design` at their start states; forces (and, with delays,
+    /// measurement noise) drawn by `mode`.
+    pub fn new(
+        design: UavTeamDesign,
+        goal_changes: Vec<GoalChange>,
+        mode: SampleMode,
+    ) -> Result<Self> {
+        Ok(if design.delays.is_some() {
+            Self::Delayed(Box::new(TrueDelayedUavs::new(design, goal_changes, mode)?))
+        } else {
+            Self::Simultaneous(Box::new(super::uav::TrueUavs::new(
+                design,
+                goal_changes,
+                mode,
+            )?))
+        })
+    }
+}
+
+/// `$call` on whichever true team it is.
+macro_rules! either {
+    ($self:ident, $t:ident => $call:expr) => {
+        match $self {
+            TrueUavTeam::Simultaneous($t) => $call,
+            TrueUavTeam::Delayed($t) => $call,
+        }
+    };
+}
+
+impl TrueTeam for TrueUavTeam {
+    type Report = UavReport;
+    fn size(&self) -> usize {
+        either!(self, t => t.size())
+    }
+    fn timing(&self) -> Timing {
+        either!(self, t => t.timing())
+    }
+    fn supports_late_commands(&self) -> std::result::Result<(), String> {
+        either!(self, t => t.supports_late_commands())
+    }
+    fn begin_step(&mut self, k: usize, rng: &mut ChaCha8Rng) -> Result<Vec<usize>> {
+        either!(self, t => t.begin_step(k, rng))
+    }
+    fn measure(&mut self, k: usize, p: usize) -> Result<Sample> {
+        either!(self, t => t.measure(k, p))
+    }
+    fn expects_command(&self, k: usize, p: usize) -> bool {
+        either!(self, t => t.expects_command(k, p))
+    }
+    fn settle(
+        &mut self,
+        k: usize,
+        p: usize,
+        u: Option<&DVector<f64>>,
+        late: f64,
+        leaves: bool,
+    ) -> Result<()> {
+        either!(self, t => t.settle(k, p, u, late, leaves))
+    }
+    fn referee(&mut self, k: usize) -> Result<Refereed<UavStep>> {
+        either!(self, t => t.referee(k))
+    }
+    fn scale_disturbance(&mut self, scale: f64) {
+        either!(self, t => t.scale_disturbance(scale))
+    }
+    fn summary(&mut self, steps: usize) -> TrueSummary<UavSummary> {
+        either!(self, t => t.summary(steps))
     }
 }

@@ -1,6 +1,7 @@
 //! A UAV team's closed loop under centralized MPC (Section 4.7's comparison): from the
 //! initial plans until every UAV has arrived. Decentralized MPC is the protocol, run by
-//! the runtime's machines (`dmpc_runtime::closed_loop::simulate_uav_team` runs both).
+//! the runtime's machines (`dmpc sim` runs both: decentralized through `dmpc_runtime::sim::lockstep`, read back by
+//! `UavTeamRun::from_run`).
 
 use super::referee::{advance, limits_violated, separation_check};
 use super::solve::{initial_plans, solve_centralized};

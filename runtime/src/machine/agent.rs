@@ -19,7 +19,7 @@ use dmpc_protocol::{
     PlanHeader, ROLE_AGENT, SOURCE_AGENT, SOURCE_COORDINATOR, STATUS_CONTINUATION,
     STATUS_INFEASIBLE,
 };
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use mpc::team_kind::{Changes, Held, Others, SolveDetail, Solved, Subproblem, TeamKind};
 use nalgebra::DVector;
 

@@ -5,7 +5,7 @@
 use super::{Agent, Coordinator, Plant};
 use crate::recorder::Built;
 use crate::{Failure, Result};
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::run_file::RunSettings;
 use mpc::team_kind::{TeamKind, TrueTeam};
 
 fn other(want: &str, built: &Built) -> Failure {

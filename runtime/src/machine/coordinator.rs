@@ -21,7 +21,7 @@ use dmpc_protocol::{
     ROLE_AGENT, ROLE_PLANT, SOURCE_AGENT, SOURCE_COORDINATOR, SOURCE_NONE, STATUS_CONTINUATION,
     STATUS_FALLBACK, STATUS_INFEASIBLE, STATUS_INITIAL, STATUS_STAND_IN,
 };
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
+use dmpc_scenario::run_file::{Clock, RunSettings};
 use mpc::team_kind::{Held, Others, TeamKind};
 use nalgebra::DVector;
 use std::collections::VecDeque;

@@ -27,8 +27,8 @@ use crate::wire::Measurement;
 use crate::{Failure, Result};
 use dmpc_protocol::clock::us_between;
 use dmpc_protocol::{ROLE_PLANT, SOURCE_COORDINATOR};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
-use mpc::team_kind::{StateDigest, Timing, TrueTeam};
+use dmpc_scenario::run_file::{Clock, RunSettings};
+use mpc::team_kind::{StateDigest, Timing, TrueSummary, TrueTeam};
 use nalgebra::DVector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -318,7 +318,12 @@ impl<T: TrueTeam> Plant<T> {
             commands_missed: self.totals.missed,
             state_digest: self.totals.digest.hex(),
             all_arrived,
-            summary,
+            summary: TrueSummary {
+                disturbances_outside_w: summary.disturbances_outside_w,
+                first_outside_w: summary.first_outside_w,
+                mission_over: summary.mission_over,
+                kind: crate::events::kind_object(&summary.kind),
+            },
         }));
         self.out.push_stop(None);
         self.phase = Phase::Ended;
@@ -559,9 +564,7 @@ impl<T: TrueTeam> Plant<T> {
                 controls: r.controls,
                 latency_us: step.latency_us,
                 late_ms: step.late_ms,
-                flying: r.flying,
-                min_sample_separation: r.min_sample_separation,
-                min_continuous_separation: r.min_continuous_separation,
+                kind: crate::events::kind_object(&r.kind),
             }));
             self.last = k;
         }

@@ -13,7 +13,7 @@ use crate::recorder::{self, Built, Record};
 use crate::{Common, Failure, Result, WithPlanners, WithPlant};
 use clap::Parser;
 use dmpc_protocol::Sizes;
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::run_file::RunSettings;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use serde::Serialize;
 use std::collections::VecDeque;

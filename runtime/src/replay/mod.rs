@@ -9,7 +9,7 @@ pub mod machine;
 use crate::recorder::{self, Continuation, PlanMsg, Record, Turn};
 use crate::{agent_outcome, AgentArgs, Failure, Result, WithPlanners};
 use clap::Parser;
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::run_file::RunSettings;
 use mpc::team_kind::{Held, Others, Subproblem, TeamKind};
 use nalgebra::DVector;
 use serde::Serialize;

@@ -18,7 +18,7 @@
 //! every other invariant holds.
 
 use super::{simulate, Action, Fault, Outcome, Schedule, SimConfig, Who, DISTURBANCE_BEYOND_W};
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::run_file::RunSettings;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -81,11 +81,7 @@ pub fn check(outcome: &Outcome, baseline: &Outcome, run: &RunSettings) -> Vec<St
             }
             // the mission may end before the run's steps: every vehicle arrived (the
             // coordinator says so to the plant with its shutdown)
-            let arrived = d.all_arrived
-                || d.summary
-                    .arrived_at
-                    .as_ref()
-                    .is_some_and(|a| a.iter().all(Option::is_some));
+            let arrived = d.all_arrived || d.summary.mission_over;
             if !arrived && d.steps < run.steps as u64 && !infeasible_uncovered {
                 problems.push(format!(
                     "the plant ended after {} of {} steps",

@@ -7,37 +7,39 @@
 
 use super::{simulate_typed, Schedule, SimConfig};
 use crate::{Failure, Result};
-use dmpc_scenario::team_scenario::{Clock, RunSettings};
-use mpc::team_kind::{StateDigest, TeamKind, TrueSummary, TrueTeam};
+use dmpc_scenario::run_file::{Clock, RunSettings};
+pub use mpc::team_kind::KindRun;
+use mpc::team_kind::{KindReport, StateDigest, SummaryOf, TeamKind, TrueSummary, TrueTeam};
 
-/// One closed-loop run of a team.
-#[derive(Debug, Clone, PartialEq)]
-pub struct KindRun {
-    /// `[step][subsystem]`: the true states each refereed step started from.
-    pub states: Vec<Vec<Vec<f64>>>,
-    /// `[step][subsystem]`: the commands applied over each step (zero for a UAV without one).
-    pub controls: Vec<Vec<Vec<f64>>>,
-    /// `[step]`: the referee's margin ([`mpc::team_kind::Refereed::margin`]).
-    pub margins: Vec<f64>,
-    /// Steps at which the referee found a true constraint violated.
-    pub violations: usize,
-    /// Subproblems that applied their candidate.
-    pub fallbacks: usize,
-    /// `[step − 1]` for the steps after the initial plans: `(subsystem, solve time s)` of
-    /// each subproblem, in planning order.
-    pub solve_times: Vec<Vec<(usize, f64)>>,
-    /// `(step, subsystem)` of the first subproblem with no feasible plan: the run stops
-    /// there (Theorem 4.1's assumptions do not hold).
-    pub infeasible_at: Option<(usize, usize)>,
-    /// [`StateDigest`] of the refereed steps.
-    pub digest: String,
-    /// Algorithm 4.2's prediction errors `x̂(k) − A x̂(k−1) − B u(k−1)` as
-    /// `(step, subsystem, error)`, ordered by step then subsystem, for kinds that report
-    /// them ([`TeamKind::predict`]): what W must cover.
-    pub prediction_errors: Vec<(usize, usize, Vec<f64>)>,
-    /// The plant's totals at the end (`None`: the run stopped before the plant finished).
-    pub summary: Option<TrueSummary>,
+/// A [`KindRun`] whose kind's summary is its JSON object: the same type for every kind.
+pub type AnyKindRun = KindRun<serde_json::Map<String, serde_json::Value>>;
+
+/// `run` with the kind's summary as its JSON object ([`AnyKindRun`]).
+pub fn erase<S: serde::Serialize>(run: KindRun<S>) -> AnyKindRun {
+    {
+        let summary = run.summary.map(|s| TrueSummary {
+            disturbances_outside_w: s.disturbances_outside_w,
+            first_outside_w: s.first_outside_w,
+            mission_over: s.mission_over,
+            kind: crate::events::kind_object(&s.kind),
+        });
+        KindRun {
+            states: run.states,
+            controls: run.controls,
+            margins: run.margins,
+            violations: run.violations,
+            fallbacks: run.fallbacks,
+            solve_times: run.solve_times,
+            infeasible_at: run.infeasible_at,
+            digest: run.digest,
+            prediction_errors: run.prediction_errors,
+            summary,
+        }
+    }
 }
+
+/// The kind's summary of a [`KindRun`] of the true team `T`.
+pub type RunOf<T> = KindRun<<<T as TrueTeam>::Report as KindReport>::Summary>;
 
 /// The run settings of a lockstep run of `steps` steps with disturbance seed `seed`: no
 /// pacing, and a deadline the simulated solves never reach (the solver limits are the
@@ -65,7 +67,7 @@ pub fn lockstep<K: TeamKind, T: TrueTeam>(
     world: &T,
     steps: usize,
     seed: u64,
-) -> Result<KindRun> {
+) -> Result<RunOf<T>> {
     lockstep_with(kind, world, &lockstep_settings(steps, seed))
 }
 
@@ -74,7 +76,7 @@ pub fn lockstep_with<K: TeamKind, T: TrueTeam>(
     kind: &K,
     world: &T,
     run: &RunSettings,
-) -> Result<KindRun> {
+) -> Result<RunOf<T>> {
     if run.clock != Clock::Lockstep {
         return Err(Failure::Argument(
             "an in-process run is lockstep: the simulator has no wall clock".into(),
@@ -124,6 +126,20 @@ pub fn lockstep_with<K: TeamKind, T: TrueTeam>(
         infeasible_at: o.infeasible_at.map(|(k, p)| (k as usize, p)),
         digest: digest.hex(),
         prediction_errors,
-        summary: o.plant.map(|d| d.summary),
+        summary: o.plant.map(|d| typed_summary::<T>(d.summary)).transpose()?,
+    })
+}
+
+/// The plant's summary as the logs carry it, read back as the kind's own type.
+fn typed_summary<T: TrueTeam>(
+    s: TrueSummary<serde_json::Map<String, serde_json::Value>>,
+) -> Result<SummaryOf<T>> {
+    let kind = serde_json::from_value(serde_json::Value::Object(s.kind))
+        .map_err(|e| Failure::Message(format!("the plant's summary does not read back: {e}")))?;
+    Ok(TrueSummary {
+        disturbances_outside_w: s.disturbances_outside_w,
+        first_outside_w: s.first_outside_w,
+        mission_over: s.mission_over,
+        kind,
     })
 }

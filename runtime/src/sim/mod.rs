@@ -28,14 +28,14 @@
 pub mod chaos;
 pub mod lockstep;
 
-pub use lockstep::{lockstep, lockstep_settings, lockstep_with, KindRun};
+pub use lockstep::{erase, lockstep, lockstep_settings, lockstep_with, AnyKindRun, KindRun, RunOf};
 
 use crate::events::{Event, PlantDone};
 use crate::machine::{
     Agent, Coordinator, Input, Launched, Machine, Msg, Nanos, Output, Peer, Plant, Service,
 };
 use crate::recorder::{PlanMsg, Record};
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::run_file::RunSettings;
 use mpc::team_kind::{TeamKind, TrueTeam};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

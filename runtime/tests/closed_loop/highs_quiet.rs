@@ -3,7 +3,7 @@
 //! UAV polygons' `cos(π/2) = 6e-17` did that on every subproblem, and the agents' logs
 //! were flooded with `HiGHS emitted a warning: Highs_passMip`.
 
-use dmpc_runtime::closed_loop::simulate_uav_team;
+use crate::simulate_uav_team;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
 use mpc::uav_team::{UavMethod, UavRunSettings};

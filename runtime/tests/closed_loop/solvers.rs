@@ -3,7 +3,7 @@
 //! feasibility, trajectories to 1e-5.
 
 use dmpc_runtime::closed_loop::simulate_team;
-use dmpc_scenario::{kind_of, team_scenario, FileKind};
+use dmpc_scenario::{kind_of, mass_scenario, FileKind};
 use mpc::dmpc::{Method, TeamDesign, TeamSimConfig};
 use mpc::sets::SampleMode;
 use mpc::solver::SolverKind;
@@ -13,13 +13,13 @@ mod shipped;
 use shipped::{settings, shipped};
 
 #[test]
-fn mass_team_scenarios_agree_with_clarabel() {
+fn mass_mass_scenarios_agree_with_clarabel() {
     let mut checked = 0;
     for (path, text) in shipped() {
-        if kind_of(&text) != FileKind::Team {
+        if kind_of(&text) != FileKind::MassTeam {
             continue;
         }
-        let loaded = team_scenario::parse(&text, &path).unwrap();
+        let loaded = mass_scenario::parse(&text, &path).unwrap();
         if loaded.timed.is_some() {
             continue; // Algorithm 4.2 teams: the same subproblems, covered by the others
         }

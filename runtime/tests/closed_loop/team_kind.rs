@@ -7,7 +7,7 @@
 use dmpc_runtime::closed_loop::simulate_team;
 use dmpc_runtime::sim::{lockstep, simulate, Action, Fault, Outcome, Schedule, SimConfig, Who};
 use dmpc_runtime::Failure;
-use dmpc_scenario::team_scenario::RunSettings;
+use dmpc_scenario::run_file::RunSettings;
 use mpc::dmpc::{Method, TeamDesign, TeamSimConfig};
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
@@ -171,16 +171,8 @@ fn uav_continuations_without_a_coordinator_arrive_safely() {
         assert_eq!(o.violations, 0, "{what}");
         assert!(o.continuations > 0, "{what}");
         let summary = o.plant.unwrap().summary;
-        assert!(
-            summary
-                .arrived_at
-                .as_ref()
-                .unwrap()
-                .iter()
-                .all(Option::is_some),
-            "{what}: {summary:?}"
-        );
-        assert_eq!(summary.separation_violations, Some(0), "{what}");
+        assert!(summary.mission_over, "{what}: {summary:?}");
+        assert_eq!(summary.kind["separation_violations"], 0, "{what}");
     }
 }
 

@@ -56,12 +56,13 @@ fn delayed_teams_arrive_keeping_every_true_constraint() {
         let s = run.summary.clone().unwrap();
         assert_eq!(run.infeasible_at, None, "{count} UAVs, seed {seed}");
         assert_eq!(run.violations, 0, "{count} UAVs, seed {seed}: {s:?}");
-        assert_eq!(s.left_outside_goal, Some(0), "{s:?}");
+        assert_eq!(s.kind.left_outside_goal, Some(0), "{s:?}");
         assert!(
-            s.arrived_at.as_ref().unwrap().iter().all(Option::is_some),
+            s.kind.arrived_at.iter().all(Option::is_some),
             "{count} UAVs, seed {seed}: {s:?}"
         );
-        assert!(s.min_continuous_separation.unwrap() >= 0.5, "{s:?}");
+        assert!(s.mission_over, "{s:?}");
+        assert!(s.kind.min_continuous_separation >= 0.5, "{s:?}");
     }
 }
 
@@ -136,6 +137,6 @@ fn candidates_stay_feasible_at_every_step() {
     assert_eq!(done.violations, 0);
     assert!(o.stand_ins > 40, "{}", o.stand_ins);
     let s = done.summary;
-    assert!(s.arrived_at.unwrap().iter().all(Option::is_some));
-    assert_eq!(s.left_outside_goal, Some(0));
+    assert!(s.mission_over, "{s:?}");
+    assert_eq!(s.kind["left_outside_goal"], 0, "{s:?}");
 }

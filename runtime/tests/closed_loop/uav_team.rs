@@ -6,7 +6,7 @@
 
 use crate::common;
 
-use dmpc_runtime::closed_loop::simulate_uav_team;
+use crate::simulate_uav_team;
 use mpc::milp::MilpSettings;
 use mpc::sets::SampleMode;
 use mpc::uav_team::{GoalChange, UavMethod, UavRunSettings, UavTeamDesign};

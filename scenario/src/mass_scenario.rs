@@ -2,6 +2,7 @@
 //! tables sharing the team-wide output constraints, or a generated `[masses]` family
 //! (Section 4.5: P double integrators, pairwise separation limits).
 
+use crate::run_file::{run_settings, RunFile, RunSettings, TimingFile};
 use crate::scenario::{
     build_constraints, build_cost, build_disturbance, build_policy, build_system, build_terminal,
     ConstraintSpec, CostFile, Ctx, DisturbanceSpec, PolicyFile, ScenarioError, SystemSpec,
@@ -17,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct TeamScenario {
+pub struct MassScenario {
     pub name: String,
     #[serde(default)]
     pub description: String,
@@ -39,181 +40,6 @@ pub struct TeamScenario {
     /// Settings of the distributed runtime (`dmpc run`).
     #[serde(default)]
     pub run: RunFile,
-}
-
-/// `[run]`: how `dmpc run` drives the team as separate processes.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RunFile {
-    /// "lockstep" (virtual time, each step waits for every command) or "realtime".
-    pub clock: Clock,
-    /// Steps to run (default: `sim.steps`).
-    pub steps: Option<usize>,
-    /// Disturbance seed (default: `sim.seed`).
-    pub seed: Option<u64>,
-    /// Wall-clock length of one step in the realtime clock, ms (one model step `dt`).
-    pub period_ms: f64,
-    /// Time an agent has from the token to its plan, ms; after it the coordinator
-    /// applies the agent's candidate plan (4.39).
-    pub deadline_ms: f64,
-    /// How long the processes may take to design and connect, s.
-    pub startup_timeout_s: f64,
-    /// Planning-order changes between steps (Remark 4.3).
-    pub reorder: Vec<ReorderFile>,
-    /// Lockstep only: the least wall time of one step, ms (0: as fast as possible). For
-    /// demos and fault-injection; the result does not depend on it.
-    pub pace_ms: f64,
-    /// Algorithm 4.2 (thesis Section 4.8): when each subsystem measures and how long it
-    /// may compute before its control applies.
-    pub timing: Option<TimingFile>,
-    /// How long agents and the plant wait for the coordinator before they fly the
-    /// candidate continuation without it, ms (default: see `RunSettings::coordinator_timeout`).
-    pub coordinator_timeout_ms: Option<f64>,
-}
-
-/// `[run.timing]`: per subsystem, the measurement offset `t_p` and the computation
-/// allowance `t̄_p − t_p` within the period (both in ms of `run.period_ms`).
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TimingFile {
-    /// `t_p`, ms after the step start, one per subsystem.
-    pub measure_ms: Vec<f64>,
-    /// `t̄_p − t_p`, ms: the control applies from `t_p` plus this.
-    pub allowance_ms: Vec<f64>,
-    /// Measurement error half-widths per state (default: exact measurements).
-    pub noise: Option<Vec<f64>>,
-    /// true: Algorithm 4.2 (propagate each measurement over its allowance, (4.14), and
-    /// tighten by the errors (4.22)); false: the baseline that plans on the raw delayed
-    /// measurement with the undelayed design.
-    #[serde(default = "yes")]
-    pub compensate: bool,
-}
-
-impl TimingFile {
-    /// Checks the offsets for a team of `np` members whose planning order is `order`
-    /// (`noun`: what the members are called in messages): one entry per member, finite and >= 0,
-    /// allowances > 0, and Section 4.8's layout: each measured after the one planning
-    /// before it has applied its control, all applying within the period.
-    pub fn check_offsets(
-        &self,
-        cx: &Ctx,
-        np: usize,
-        order: &[usize],
-        period_ms: f64,
-        noun: &str,
-    ) -> Result<(), ScenarioError> {
-        for (field, v) in [
-            ("run.timing.measure_ms", &self.measure_ms),
-            ("run.timing.allowance_ms", &self.allowance_ms),
-        ] {
-            if v.len() != np {
-                return Err(cx.err(
-                    field,
-                    format!("has {} entries, the team has {np} {noun}s", v.len()),
-                ));
-            }
-            if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-                return Err(cx.err(field, format!("entries must be finite and >= 0, got {x}")));
-            }
-        }
-        if let Some(x) = self.allowance_ms.iter().find(|x| **x <= 0.0) {
-            return Err(cx.err(
-                "run.timing.allowance_ms",
-                format!("entries must be > 0, got {x}"),
-            ));
-        }
-        let mut prev_apply = 0.0;
-        for &q in order.iter().filter(|&&q| q < np) {
-            let (t0, t1) = (
-                self.measure_ms[q],
-                self.measure_ms[q] + self.allowance_ms[q],
-            );
-            if t0 < prev_apply {
-                return Err(cx.err(
-                    &format!("run.timing.measure_ms[{q}]"),
-                    format!(
-                        "{noun} {q} measures at {t0} ms, before the {noun} planning before it applies its control ({prev_apply} ms)"
-                    ),
-                ));
-            }
-            if t1 >= period_ms {
-                return Err(cx.err(
-                    &format!("run.timing.allowance_ms[{q}]"),
-                    format!(
-                        "{noun} {q} would apply its control at {t1} ms, not within the period of {period_ms} ms"
-                    ),
-                ));
-            }
-            prev_apply = t1;
-        }
-        Ok(())
-    }
-}
-
-fn yes() -> bool {
-    true
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Clock {
-    Lockstep,
-    Realtime,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ReorderFile {
-    /// The new order applies from this step on.
-    pub at: usize,
-    pub order: Vec<usize>,
-}
-
-impl Default for RunFile {
-    fn default() -> Self {
-        Self {
-            clock: Clock::Lockstep,
-            steps: None,
-            seed: None,
-            period_ms: 100.0,
-            deadline_ms: 2000.0,
-            startup_timeout_s: 120.0,
-            reorder: Vec::new(),
-            pace_ms: 0.0,
-            timing: None,
-            coordinator_timeout_ms: None,
-        }
-    }
-}
-
-/// The validated `[run]` settings.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunSettings {
-    pub clock: Clock,
-    pub steps: usize,
-    pub seed: u64,
-    pub period_ms: f64,
-    pub deadline_ms: f64,
-    pub startup_timeout_s: f64,
-    /// `(step, order)`, ascending in step.
-    pub reorder: Vec<(usize, Vec<usize>)>,
-    pub pace_ms: f64,
-    /// How long agents and the plant wait for the coordinator before they call it lost
-    /// and fly the candidate continuation (ms); `None`: [`RunSettings::coordinator_timeout`].
-    pub coordinator_timeout_ms: Option<f64>,
-}
-
-impl RunSettings {
-    /// How long the agents and the plant wait for a token or a commit before they call
-    /// the coordinator lost (a dead coordinator's pid is noticed sooner): the setting,
-    /// else 1 s or twice the longest a step can take with every agent at its deadline,
-    /// whichever is longer, so that slow agents never look like a lost coordinator.
-    pub fn coordinator_timeout(&self, subsystems: usize) -> std::time::Duration {
-        let ms = self
-            .coordinator_timeout_ms
-            .unwrap_or_else(|| (2.0 * self.deadline_ms * subsystems as f64).max(1000.0));
-        std::time::Duration::from_secs_f64(ms.min(MAX_DURATION_MS) / 1e3)
-    }
 }
 
 /// The team of Algorithm 4.2 that `[run.timing]` describes.
@@ -291,9 +117,9 @@ impl Default for TeamSimFile {
 }
 
 /// A loaded team scenario.
-pub struct TeamLoaded {
+pub struct MassLoaded {
     pub file: PathBuf,
-    pub scenario: TeamScenario,
+    pub scenario: MassScenario,
     pub spec: TeamSpec,
     pub order: Vec<usize>,
     pub x0: Vec<DVector<f64>>,
@@ -304,7 +130,7 @@ pub struct TeamLoaded {
     pub timed: Option<Timed>,
 }
 
-impl TeamLoaded {
+impl MassLoaded {
     /// The subproblems' solver settings: the defaults with `[solver] kind`.
     pub fn solver_settings(&self) -> mpc::solver::SolverSettings {
         mpc::solver::SolverSettings {
@@ -346,8 +172,8 @@ pub fn is_team(text: &str) -> bool {
         .is_ok_and(|t| t.contains_key("subsystem") || t.contains_key("masses"))
 }
 
-pub fn parse(text: &str, path: &Path) -> Result<TeamLoaded, ScenarioError> {
-    let scenario: TeamScenario = crate::scenario::from_toml(text, path)?;
+pub fn parse(text: &str, path: &Path) -> Result<MassLoaded, ScenarioError> {
+    let scenario: MassScenario = crate::scenario::from_toml(text, path)?;
     let cx = Ctx::new(path);
     if scenario.horizon == 0 {
         return Err(cx.err("horizon", "must be >= 1"));
@@ -462,7 +288,7 @@ pub fn parse(text: &str, path: &Path) -> Result<TeamLoaded, ScenarioError> {
         Some(t) => t.team.design_spec(t.compensate).clone(),
         None => spec,
     };
-    Ok(TeamLoaded {
+    Ok(MassLoaded {
         file: path.to_path_buf(),
         scenario,
         spec,
@@ -501,7 +327,7 @@ fn masses(
 /// Builds the team of Algorithm 4.2 from `[run.timing]`.
 fn timed(
     cx: &Ctx,
-    scenario: &TeamScenario,
+    scenario: &MassScenario,
     t: &TimingFile,
     spec: &TeamSpec,
     order: &[usize],
@@ -582,96 +408,77 @@ fn timed(
     })
 }
 
-/// Validates `[run]`; `steps` and `seed` default to the scenario's `[sim]` values.
-pub(crate) fn run_settings(
-    cx: &Ctx,
-    r: &RunFile,
-    default_steps: usize,
-    default_seed: u64,
-    np: usize,
-) -> Result<RunSettings, ScenarioError> {
-    for (field, v, max) in [
-        ("run.period_ms", r.period_ms, MAX_DURATION_MS),
-        ("run.deadline_ms", r.deadline_ms, MAX_DURATION_MS),
-        (
-            "run.startup_timeout_s",
-            r.startup_timeout_s,
-            MAX_DURATION_MS / 1e3,
-        ),
-    ] {
-        check_duration(v, false, max).map_err(|reason| cx.err(field, reason))?;
+impl crate::kind_scenario::LoadedKind for MassLoaded {
+    fn name(&self) -> &str {
+        &self.scenario.name
     }
-    check_duration(r.pace_ms, true, MAX_DURATION_MS)
-        .map_err(|reason| cx.err("run.pace_ms", reason))?;
-    if let Some(t) = r.coordinator_timeout_ms {
-        check_duration(t, false, MAX_DURATION_MS)
-            .map_err(|reason| cx.err("run.coordinator_timeout_ms", reason))?;
+    fn run(&self) -> &RunSettings {
+        &self.run
     }
-    let steps = r.steps.unwrap_or(default_steps);
-    if steps == 0 {
-        return Err(cx.err("run.steps", "must be >= 1"));
+    fn run_mut(&mut self) -> &mut RunSettings {
+        &mut self.run
     }
-    let mut reorder = Vec::new();
-    let mut last = 0;
-    for (k, o) in r.reorder.iter().enumerate() {
-        let field = format!("run.reorder[{k}]");
-        if o.at == 0 || o.at <= last {
-            return Err(cx.err(
-                &format!("{field}.at"),
-                "must be >= 1 and increase from one entry to the next",
-            ));
-        }
-        if mpc::dmpc::check_order(&o.order, np).is_err() {
-            return Err(cx.err(
-                &format!("{field}.order"),
-                format!("must be a permutation of 0..{np}"),
-            ));
-        }
-        last = o.at;
-        reorder.push((o.at, o.order.clone()));
+    fn size(&self) -> usize {
+        self.spec.subsystems.len()
     }
-    Ok(RunSettings {
-        clock: r.clock,
-        steps,
-        seed: r.seed.unwrap_or(default_seed),
-        period_ms: r.period_ms,
-        deadline_ms: r.deadline_ms,
-        startup_timeout_s: r.startup_timeout_s,
-        reorder,
-        pace_ms: r.pace_ms,
-        coordinator_timeout_ms: r.coordinator_timeout_ms,
-    })
-}
-
-/// The longest wall time a `[run]` setting may ask for (one day, in ms): longer ones
-/// are mistakes, and durations near the limits of the clock types would overflow.
-pub const MAX_DURATION_MS: f64 = 86_400_000.0;
-
-/// A number as a person reads it back: `1e300`, not three hundred digits.
-fn readable(v: f64) -> String {
-    if v.is_finite() && v.abs() >= 1e12 {
-        format!("{v:e}")
-    } else {
-        v.to_string()
+    fn capacity(&self) -> mpc::Result<mpc::team_kind::Capacity> {
+        mpc::team_kind::masses::capacity(&self.spec)
+    }
+    fn offsets_ms(&self) -> Option<crate::kind_scenario::Offsets> {
+        self.timed.as_ref().map(|x| {
+            let tm = &x.team.timing;
+            crate::kind_scenario::Offsets::from_model(
+                &tm.measure,
+                &tm.apply,
+                tm.period,
+                self.run.period_ms,
+                false,
+            )
+        })
+    }
+    fn staggered(&self) -> bool {
+        self.timed.is_some()
+    }
+    fn set_solver(&mut self, kind: mpc::solver::SolverKind) -> Result<(), String> {
+        self.scenario.solver.kind = kind;
+        Ok(())
     }
 }
 
-/// A duration setting: finite, > 0 (or >= 0 when `zero_ok`) and at most `max`; the
-/// reason when it is not.
-pub fn check_duration(v: f64, zero_ok: bool, max: f64) -> Result<(), String> {
-    let low_ok = if zero_ok { v >= 0.0 } else { v > 0.0 };
-    if !(v.is_finite() && low_ok) {
-        return Err(format!(
-            "must be finite and {} 0, got {}",
-            if zero_ok { ">=" } else { ">" },
-            readable(v)
-        ));
+impl crate::kind_scenario::KindScenario for MassLoaded {
+    const NAME: &'static str = "masses";
+    type Kind = mpc::team_kind::masses::MassTeam;
+    type World = mpc::team_kind::masses::TrueMasses;
+
+    fn recognizes(text: &str) -> bool {
+        is_team(text)
     }
-    if v > max {
-        return Err(format!(
-            "must be at most {max} (one day), got {}",
-            readable(v)
-        ));
+    fn load(text: &str, path: &Path, vehicles: Option<usize>) -> Result<Self, ScenarioError> {
+        match vehicles {
+            Some(n) => parse(&with_vehicles(text, path, n)?, path),
+            None => parse(text, path),
+        }
     }
-    Ok(())
+    fn planners(&self) -> Result<Self::Kind, crate::kind_scenario::BuildError> {
+        let delays = self.timed.as_ref().map(|x| mpc::team_kind::masses::Delays {
+            team: x.team.clone(),
+            compensate: x.compensate,
+        });
+        Ok(mpc::team_kind::masses::MassTeam::new(
+            &self.spec,
+            &self.order,
+            self.run.reorder.clone(),
+            delays,
+            self.solver_settings(),
+        )?)
+    }
+    fn plant(&self) -> Result<Self::World, crate::kind_scenario::BuildError> {
+        Ok(mpc::team_kind::masses::TrueMasses::new(
+            &self.spec,
+            &self.x0,
+            self.continuous.clone(),
+            self.timed.as_ref().map(|x| &x.team),
+            self.scenario.sim.disturbance,
+        )?)
+    }
 }

@@ -1,39 +1,20 @@
-//! The UAV team's path figure (as Fig. 4-6): the run folder's `paths.svg` and `dmpc sim
-//! --plot` of a UAV scenario draw it from their own records.
+//! The path figure of a planar team (as Fig. 4-6), [`PlanarPaths`]: the run folder's
+//! `paths.svg` (any kind whose report draws one) and `dmpc sim --plot` of a UAV or rover
+//! scenario draw it from their own records.
 
 use super::{tick, AXIS_DESC, CAPTION, LABELS};
+use mpc::team_kind::PlanarPaths;
 use plotters::prelude::*;
 
-/// What a UAV team's path figure shows (as Fig. 4-6): the runtime's `paths.svg` and
-/// `dmpc sim --plot` of a UAV scenario draw the same figure from their own records.
-pub struct UavPaths {
-    pub title: String,
-    /// What the vehicles are called in the legend (`UAV`, `rover`).
-    pub noun: &'static str,
-    /// `[step][uav]` true positions, from the starts.
-    pub positions: Vec<Vec<[f64; 2]>>,
-    /// Each UAV's goal at the end of the run (after any goal change).
-    pub goals: Vec<[f64; 2]>,
-    /// The goal box `‖r − g‖∞ ≤ ε` arrival is judged by (a circle when unknown).
-    pub goal_tolerance: Option<f64>,
-    pub arrived_at: Vec<Option<usize>>,
-    /// The true separation `L`.
-    pub separation: Option<f64>,
-    /// The closest sampled approach `(step, p, q, ‖Δr‖∞)`.
-    pub closest: Option<(usize, usize, usize, f64)>,
-    /// The smallest separation between the samples.
-    pub min_continuous: Option<f64>,
-}
+/// Most vehicles named one by one in a path figure's legend.
+pub const PATHS_LEGEND_MAX: usize = 12;
 
-/// Most UAVs named one by one in a path figure's legend.
-pub const UAV_LEGEND_MAX: usize = 12;
-
-/// Draws [`UavPaths`] on `area`: each true path from ● its start to ▲ its arrival, its
+/// Draws [`PlanarPaths`] on `area`: each true path from ● its start to ▲ its arrival, its
 /// goal box, and the closest sampled approach with the square `‖r − r_p‖∞ < L` the other
-/// UAV stays out of; a legend when `legend` (and at most [`UAV_LEGEND_MAX`] UAVs).
-pub fn draw_uav_paths<DB: DrawingBackend>(
+/// vehicle stays out of; a legend when `legend` (and at most [`PATHS_LEGEND_MAX`] vehicles).
+pub fn draw_paths<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
-    d: &UavPaths,
+    d: &PlanarPaths,
     legend: bool,
 ) -> Result<(), String> {
     let e = |e: plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
@@ -77,7 +58,7 @@ pub fn draw_uav_paths<DB: DrawingBackend>(
         .map_err(e)?;
     let steps = d.positions.len();
     let at = |p: usize, k: usize| d.positions.get(k).and_then(|s| s.get(p));
-    let named = legend && np <= UAV_LEGEND_MAX;
+    let named = legend && np <= PATHS_LEGEND_MAX;
     for p in 0..np {
         let color = Palette99::pick(p).to_rgba();
         let reached = d.arrived_at.get(p).copied().flatten();
