@@ -74,7 +74,7 @@ fn run(cli: &Cli) -> Result<()> {
         &cli.name,
         team.run().steps as u64,
     )
-    .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
+    .map_err(|e| Failure::Link(format!("host {}: {e}", cli.name)))?;
     let mut peers = Peers::new(others.iter().map(|h| h.name.clone()).collect());
     let startup = Duration::from_secs_f64(team.run().startup_timeout_s);
     let mut failure = None;
@@ -135,10 +135,10 @@ fn run(cli: &Cli) -> Result<()> {
         }
         ControlFlow::Continue(())
     })
-    .map_err(|e| Failure::Message(format!("host {}: {e}", cli.name)))?;
+    .map_err(|e| Failure::Link(format!("host {}: {e}", cli.name)))?;
     report_faults(faults.add(0, Instant::now(), true), ended);
     match failure {
-        Some(f) => Err(Failure::Message(f)),
+        Some(f) => Err(Failure::Link(f)),
         None => Ok(()),
     }
 }

@@ -102,6 +102,27 @@ pub enum MpcError {
     /// (see [`SetError`]).
     #[error("set error: {0}")]
     Set(SetError),
+    /// A true team (the plant's side of a kind) was asked about a step it has not begun:
+    /// the runtime's sequence was broken.
+    #[error("invalid design: {}plant: step {step} has not begun", vehicle.map_or(String::new(), |v| format!("{v} ")))]
+    StepNotBegun {
+        /// The vehicles' name (`UAV`, `rover`), if the plant has one.
+        vehicle: Option<&'static str>,
+        /// The step asked about.
+        step: usize,
+    },
+    /// A subproblem was given the others' plans without subsystem `missing`'s.
+    #[error("invalid design: subproblem {subsystem}: the plan of subsystem {missing} is missing")]
+    PlanMissing {
+        /// The subsystem whose subproblem it is.
+        subsystem: usize,
+        /// The subsystem whose plan is missing.
+        missing: usize,
+    },
+    /// A subproblem that needs its previous plan (the candidate to fall back on) was
+    /// given none.
+    #[error("invalid design: subproblem {0}: no previous plan to fall back on")]
+    NoPreviousPlan(usize),
     /// A pair (A, B) or (A, C), or a closed loop, lacks a structural property the
     /// request needs (see [`StructureDefect`]).
     #[error("{0}")]
@@ -687,5 +708,45 @@ pub(crate) fn dim_err(
         what: what.into(),
         expected: expected.to_string(),
         found: found.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The variants promoted from `Design(String)` say what the text said, byte for byte.
+    #[test]
+    fn promoted_variants_keep_their_messages() {
+        let cases = [
+            (
+                MpcError::StepNotBegun {
+                    vehicle: Some("UAV"),
+                    step: 3,
+                },
+                "invalid design: UAV plant: step 3 has not begun",
+            ),
+            (
+                MpcError::StepNotBegun {
+                    vehicle: None,
+                    step: 0,
+                },
+                "invalid design: plant: step 0 has not begun",
+            ),
+            (
+                MpcError::PlanMissing {
+                    subsystem: 2,
+                    missing: 4,
+                },
+                "invalid design: subproblem 2: the plan of subsystem 4 is missing",
+            ),
+            (
+                MpcError::NoPreviousPlan(1),
+                "invalid design: subproblem 1: no previous plan to fall back on",
+            ),
+        ];
+        for (e, text) in cases {
+            assert_eq!(e.to_string(), text);
+        }
     }
 }

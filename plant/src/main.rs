@@ -46,9 +46,12 @@ fn plant<T: TrueTeam>(c: &Common, world: T, run: &RunSettings, sizes: Sizes) -> 
         host: dmpc_protocol::this_host(),
     };
     let built = Built::Plant { me };
-    let mut machine = build::plant(world, run, &built).map_err(|reason| Failure::InScenario {
-        file: c.scenario.clone(),
-        reason,
+    let mut machine = build::plant(world, run, &built).map_err(|f| match f {
+        Failure::Unsupported(reason) => Failure::InScenario {
+            file: c.scenario.clone(),
+            reason,
+        },
+        f => f,
     })?;
     let realtime = run.clock == Clock::Realtime;
     let ports = Ports::open(c, DriverRole::Plant, sizes, (realtime, staggered))?;

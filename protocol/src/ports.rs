@@ -25,25 +25,119 @@ pub type Notif = Notifier<ipc::Service>;
 /// A listener on an event service.
 pub type Listen = Listener<ipc::Service>;
 
-/// An iceoryx2 failure, with the service or operation it concerns; iceoryx2's own
-/// error is the source (its name, e.g. `InterruptSignal`, ends the message).
+/// iceoryx2's own error, the source of a [`ProtocolError`] (its name, e.g.
+/// `InterruptSignal`, ends the message).
+pub type Iceoryx2Error = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// An iceoryx2 failure, by the operation that failed and the service it concerns;
+/// iceoryx2's own error is the source.
 #[derive(Debug, thiserror::Error)]
-#[error("iceoryx2: {what}: {source:?}")]
-pub struct ProtocolError {
-    /// The service or operation that failed.
-    pub what: String,
-    /// iceoryx2's error.
-    pub source: Box<dyn std::error::Error + Send + Sync + 'static>,
+pub enum ProtocolError {
+    /// The node's name is not one iceoryx2 accepts.
+    #[error("iceoryx2: node name {name}: {source:?}")]
+    NodeName {
+        /// The node name.
+        name: String,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// The node could not be created.
+    #[error("iceoryx2: node {name}: {source:?}")]
+    Node {
+        /// The node name.
+        name: String,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A service could not be named, opened or created.
+    #[error("iceoryx2: {service}: {source:?}")]
+    Service {
+        /// The service's name.
+        service: String,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A publisher of the service could not be created.
+    #[error("iceoryx2: publisher of {service}: {source:?}")]
+    Publisher {
+        /// The service's name.
+        service: String,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A subscriber of the service could not be created.
+    #[error("iceoryx2: subscriber of {service}: {source:?}")]
+    Subscriber {
+        /// The service's name.
+        service: String,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A notifier on the event service could not be created.
+    #[error("iceoryx2: notifier of {service}: {source:?}")]
+    Notifier {
+        /// The service's name.
+        service: String,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A listener on the event service could not be created.
+    #[error("iceoryx2: listener of {service}: {source:?}")]
+    Listener {
+        /// The service's name.
+        service: String,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A publisher could not update its connections.
+    #[error("iceoryx2: update connections: {source:?}")]
+    UpdateConnections {
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// No sample could be loaned for a fixed-size message.
+    #[error("iceoryx2: loan: {source:?}")]
+    Loan {
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// No sample of `len` elements could be loaned for a slice message.
+    #[error("iceoryx2: loan of {len} elements: {source:?}")]
+    LoanSlice {
+        /// The elements asked for.
+        len: usize,
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A sample could not be sent.
+    #[error("iceoryx2: send: {source:?}")]
+    Send {
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// A sample could not be received.
+    #[error("iceoryx2: receive: {source:?}")]
+    Receive {
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// An event could not be notified.
+    #[error("iceoryx2: notify: {source:?}")]
+    Notify {
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
+    /// Waiting for events failed.
+    #[error("iceoryx2: wait: {source:?}")]
+    Wait {
+        /// iceoryx2's error.
+        source: Iceoryx2Error,
+    },
 }
 
-fn perr(
-    what: impl Into<String>,
-    e: impl std::error::Error + Send + Sync + 'static,
-) -> ProtocolError {
-    ProtocolError {
-        what: what.into(),
-        source: Box::new(e),
-    }
+/// iceoryx2's error as a [`ProtocolError`] source.
+fn iox(e: impl std::error::Error + Send + Sync + 'static) -> Iceoryx2Error {
+    Box::new(e)
 }
 
 /// The settings every pub/sub service of a run gets (its limits, safe overflow), on a
@@ -80,13 +174,19 @@ pub struct Ports {
 /// A node named `name` in the namespace `config`. Termination signals keep their
 /// default action (the runtime ends processes through its own messages and pid checks).
 pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, ProtocolError> {
-    let node_name = NodeName::new(name).map_err(|e| perr(format!("node name {name}"), e))?;
+    let node_name = NodeName::new(name).map_err(|e| ProtocolError::NodeName {
+        name: name.to_string(),
+        source: iox(e),
+    })?;
     NodeBuilder::new()
         .name(&node_name)
         .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| perr(format!("node {name}"), e))
+        .map_err(|e| ProtocolError::Node {
+            name: name.to_string(),
+            source: iox(e),
+        })
 }
 
 impl Ports {
@@ -151,9 +251,15 @@ impl Ports {
         ProtocolError,
     > {
         let l = self.limits(service);
-        let name = ServiceName::new(service).map_err(|e| perr(service, e))?;
+        let name = ServiceName::new(service).map_err(|e| ProtocolError::Service {
+            service: service.to_string(),
+            source: iox(e),
+        })?;
         let builder = self.node.service_builder(&name).publish_subscribe::<T>();
-        with_limits!(builder, l, self.sizes.agents + 8).map_err(|e| perr(service, e))
+        with_limits!(builder, l, self.sizes.agents + 8).map_err(|e| ProtocolError::Service {
+            service: service.to_string(),
+            source: iox(e),
+        })
     }
 
     fn slice_pubsub<H: Debug + ZeroCopySend + Default, T: Debug + ZeroCopySend + Copy + Default>(
@@ -164,13 +270,19 @@ impl Ports {
         ProtocolError,
     > {
         let l = self.limits(service);
-        let name = ServiceName::new(service).map_err(|e| perr(service, e))?;
+        let name = ServiceName::new(service).map_err(|e| ProtocolError::Service {
+            service: service.to_string(),
+            source: iox(e),
+        })?;
         let builder = self
             .node
             .service_builder(&name)
             .publish_subscribe::<[T]>()
             .user_header::<H>();
-        with_limits!(builder, l, self.sizes.agents + 8).map_err(|e| perr(service, e))
+        with_limits!(builder, l, self.sizes.agents + 8).map_err(|e| ProtocolError::Service {
+            service: service.to_string(),
+            source: iox(e),
+        })
     }
 
     /// A publisher of header `H` + slice of `T`, its longest slice fixed by the run.
@@ -184,7 +296,10 @@ impl Ports {
             .initial_max_slice_len(self.max_slice(service))
             .max_loaned_samples(2)
             .create()
-            .map_err(|e| perr(format!("publisher of {service}"), e))
+            .map_err(|e| ProtocolError::Publisher {
+                service: service.to_string(),
+                source: iox(e),
+            })
     }
 
     /// A subscriber of header `H` + slice of `T`, with the service's buffer size.
@@ -198,7 +313,10 @@ impl Ports {
             .subscriber_builder()
             .buffer_size(l.buffer)
             .create()
-            .map_err(|e| perr(format!("subscriber of {service}"), e))
+            .map_err(|e| ProtocolError::Subscriber {
+                service: service.to_string(),
+                source: iox(e),
+            })
     }
 
     /// A publisher of the fixed-size message `T`.
@@ -210,7 +328,10 @@ impl Ports {
             .publisher_builder()
             .max_loaned_samples(2)
             .create()
-            .map_err(|e| perr(format!("publisher of {service}"), e))
+            .map_err(|e| ProtocolError::Publisher {
+                service: service.to_string(),
+                source: iox(e),
+            })
     }
 
     /// A subscriber of the fixed-size message `T`, with the service's buffer size.
@@ -223,7 +344,10 @@ impl Ports {
             .subscriber_builder()
             .buffer_size(l.buffer)
             .create()
-            .map_err(|e| perr(format!("subscriber of {service}"), e))
+            .map_err(|e| ProtocolError::Subscriber {
+                service: service.to_string(),
+                source: iox(e),
+            })
     }
 
     fn event(
@@ -231,7 +355,10 @@ impl Ports {
         service: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, ProtocolError>
     {
-        let name = ServiceName::new(service).map_err(|e| perr(service, e))?;
+        let name = ServiceName::new(service).map_err(|e| ProtocolError::Service {
+            service: service.to_string(),
+            source: iox(e),
+        })?;
         self.node
             .service_builder(&name)
             .event()
@@ -241,7 +368,10 @@ impl Ports {
             .max_nodes(self.sizes.agents + 8)
             .event_id_max_value(self.sizes.max_event_id())
             .open_or_create()
-            .map_err(|e| perr(service, e))
+            .map_err(|e| ProtocolError::Service {
+                service: service.to_string(),
+                source: iox(e),
+            })
     }
 
     /// A notifier on the event service `service`.
@@ -249,7 +379,10 @@ impl Ports {
         self.event(service)?
             .notifier_builder()
             .create()
-            .map_err(|e| perr(format!("notifier of {service}"), e))
+            .map_err(|e| ProtocolError::Notifier {
+                service: service.to_string(),
+                source: iox(e),
+            })
     }
 
     /// A listener on the event service `service`.
@@ -257,7 +390,10 @@ impl Ports {
         self.event(service)?
             .listener_builder()
             .create()
-            .map_err(|e| perr(format!("listener of {service}"), e))
+            .map_err(|e| ProtocolError::Listener {
+                service: service.to_string(),
+                source: iox(e),
+            })
     }
 }
 
@@ -357,7 +493,7 @@ where
     use iceoryx2::port::update_connections::UpdateConnections;
     publisher
         .update_connections()
-        .map_err(|e| perr("update connections", e))
+        .map_err(|e| ProtocolError::UpdateConnections { source: iox(e) })
 }
 
 /// Loans a sample, zeroes it in place, lets `fill` write the message in shared memory,
@@ -366,7 +502,9 @@ pub fn send<T: Debug + ZeroCopySend + Zeroable>(
     publisher: &Pub<T>,
     fill: impl FnOnce(&mut T),
 ) -> Result<(), ProtocolError> {
-    let mut sample = publisher.loan_uninit().map_err(|e| perr("loan", e))?;
+    let mut sample = publisher
+        .loan_uninit()
+        .map_err(|e| ProtocolError::Loan { source: iox(e) })?;
     // SAFETY: `T: Zeroable` — all-zero bytes are a valid `T`; the pointer is the loaned
     // sample's own payload, valid for one `T`.
     let mut sample = unsafe {
@@ -374,7 +512,9 @@ pub fn send<T: Debug + ZeroCopySend + Zeroable>(
         sample.assume_init()
     };
     fill(sample.payload_mut());
-    sample.send().map_err(|e| perr("send", e))?;
+    sample
+        .send()
+        .map_err(|e| ProtocolError::Send { source: iox(e) })?;
     Ok(())
 }
 
@@ -392,14 +532,19 @@ where
 {
     let sample = publisher
         .loan_slice_uninit(len)
-        .map_err(|e| perr(format!("loan of {len} elements"), e))?;
+        .map_err(|e| ProtocolError::LoanSlice {
+            len,
+            source: iox(e),
+        })?;
     let mut sample = sample.write_from_fn(|_| T::default());
     // the small header is written through a local (the sample lends header and slice
     // one at a time); the slice is written in place
     let mut h = H::default();
     fill(&mut h, sample.payload_mut());
     *sample.user_header_mut() = h;
-    sample.send().map_err(|e| perr("send", e))?;
+    sample
+        .send()
+        .map_err(|e| ProtocolError::Send { source: iox(e) })?;
     Ok(())
 }
 
@@ -413,7 +558,10 @@ where
     H: Debug + ZeroCopySend + Default,
     T: Debug + ZeroCopySend + Copy + Default,
 {
-    while let Some(s) = sub.receive().map_err(|e| perr("receive", e))? {
+    while let Some(s) = sub
+        .receive()
+        .map_err(|e| ProtocolError::Receive { source: iox(e) })?
+    {
         f(s.user_header(), s.payload());
     }
     Ok(())
@@ -424,7 +572,7 @@ pub fn notify(notifier: &Notif, id: usize) -> Result<(), ProtocolError> {
     notifier
         .notify_with_custom_event_id(EventId::new(id))
         .map(|_| ())
-        .map_err(|e| perr("notify", e))
+        .map_err(|e| ProtocolError::Notify { source: iox(e) })
 }
 
 /// How a process waits for its events.
@@ -464,7 +612,7 @@ pub fn wait(
                     // SIGSTOP). Shorter waits are a poll.
                     listener
                         .try_wait(|e| ids.push(e.id.as_value()))
-                        .map_err(|e| perr("wait", e))?;
+                        .map_err(|e| ProtocolError::Wait { source: iox(e) })?;
                     break;
                 }
                 match listener.timed_wait(|e| ids.push(e.id.as_value()), left) {
@@ -475,7 +623,7 @@ pub fn wait(
                         continue
                     }
                     Err(ListenerWaitError::InterruptSignal) => break,
-                    Err(e) => return Err(perr("wait", e)),
+                    Err(e) => return Err(ProtocolError::Wait { source: iox(e) }),
                 }
             }
         }
@@ -484,7 +632,7 @@ pub fn wait(
             loop {
                 listener
                     .try_wait(|e| ids.push(e.id.as_value()))
-                    .map_err(|e| perr("wait", e))?;
+                    .map_err(|e| ProtocolError::Wait { source: iox(e) })?;
                 if !ids.is_empty() || std::time::Instant::now() >= end {
                     break;
                 }
@@ -500,7 +648,10 @@ pub fn drain<T: Debug + ZeroCopySend + Zeroable>(
     sub: &Sub<T>,
     mut f: impl FnMut(&T),
 ) -> Result<(), ProtocolError> {
-    while let Some(s) = sub.receive().map_err(|e| perr("receive", e))? {
+    while let Some(s) = sub
+        .receive()
+        .map_err(|e| ProtocolError::Receive { source: iox(e) })?
+    {
         f(s.payload());
     }
     Ok(())

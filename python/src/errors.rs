@@ -70,7 +70,9 @@ pub fn scenario_error(e: FileError) -> PyErr {
     match e {
         FileError::Io { .. } | FileError::Write { .. } => PyOSError::new_err(msg),
         FileError::Design { .. } | FileError::Explicit { .. } => DesignError::new_err(msg),
-        FileError::Parse { .. } | FileError::Field { .. } => ScenarioError::new_err(msg),
+        FileError::Parse { .. } | FileError::Field { .. } | FileError::Model { .. } => {
+            ScenarioError::new_err(msg)
+        }
     }
 }
 

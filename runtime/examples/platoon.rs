@@ -53,7 +53,7 @@ use mpc::sets::{ConvexSet, SampleMode};
 use mpc::solver::{ActiveSetSolver, Cone, ConicProblem, ConicSolver, SolverSettings, Triplets};
 use mpc::team_kind::disturbance::TrueDisturbance;
 use mpc::team_kind::{
-    Capacity, Held, InitialPlans, KindReport, Others, PlanRecord, PlanView, Refereed, Sample,
+    Capacity, Held, InitialPlans, KindReport, Measurement, Others, PlanRecord, PlanView, Refereed,
     SolveDetail, Solved, Subproblem, Team, Timing, TrueSummary, TrueTeam,
 };
 use mpc::{MpcError, Result};
@@ -709,8 +709,8 @@ impl TrueTeam for TruePlatoon {
         self.applied = self.u_prev.clone();
         Ok((0..self.size()).collect())
     }
-    fn measure(&mut self, _k: usize, p: usize) -> Result<Sample> {
-        Ok(Sample {
+    fn measure(&mut self, _k: usize, p: usize) -> Result<Measurement> {
+        Ok(Measurement {
             z: DVector::from_row_slice(&self.x[p]),
             u_in_force: DVector::from_element(1, self.u_prev[p]),
             irregular: self.irregular[p],

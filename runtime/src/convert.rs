@@ -10,12 +10,19 @@ use mpc::team_kind::{PlanRecord, PlanView};
 /// Fields of a plan message besides the plan itself.
 #[derive(Debug, Clone, Copy)]
 pub struct PlanMeta {
+    /// The step the plan was made at.
     pub step: u64,
+    /// The subsystem it is for.
     pub subsystem: u32,
+    /// Who made it: `SOURCE_*`.
     pub source: u32,
+    /// How it was made: `STATUS_*`.
     pub status: u32,
+    /// When the coordinator sent the token (ns, CLOCK_MONOTONIC).
     pub token_sent_ns: u64,
+    /// When the agent woke for it (ns, CLOCK_MONOTONIC).
     pub woke_ns: u64,
+    /// How long the solve took (ns).
     pub solve_ns: u64,
 }
 
@@ -100,8 +107,10 @@ pub fn view<'a>(h: &PlanHeader, payload: &'a [f64]) -> Option<PlanView<'a>> {
 /// agent).
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct PlanCopy {
+    /// The header, stamps included.
     #[serde(with = "crate::serde_io::PlanHeaderDef")]
     pub header: PlanHeader,
+    /// The flat plan.
     pub payload: Vec<f64>,
 }
 

@@ -27,8 +27,11 @@ pub const LIVENESS_SLICE: Duration = Duration::from_millis(100);
 /// The role a driver runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
+    /// The plant (`dmpc-plant`).
     Plant,
+    /// The coordinator (`dmpc-coordinator`).
     Coordinator,
+    /// The agent of a subsystem (`dmpc-agent`).
     Agent(usize),
 }
 

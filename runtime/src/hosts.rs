@@ -24,6 +24,7 @@ use std::path::{Path, PathBuf};
 /// time) and a fixed port.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Endpoint {
+    /// The numeric IP address and the port.
     pub addr: SocketAddr,
 }
 
@@ -54,7 +55,9 @@ impl std::fmt::Display for Endpoint {
 /// One host of the team.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Host {
+    /// The host's name, unique in the file.
     pub name: String,
+    /// Where its link listens.
     pub endpoint: Endpoint,
     /// The processes it runs, by their run names (`plant`, `coordinator`, `agent-P`).
     pub processes: Vec<String>,
@@ -63,8 +66,11 @@ pub struct Host {
 /// A checked hosts file.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Hosts {
+    /// The file it was read from.
     pub path: PathBuf,
+    /// The Zenoh key space of the team (default: the file's stem).
     pub team: String,
+    /// The hosts, in the file's order.
     pub hosts: Vec<Host>,
 }
 
@@ -120,6 +126,7 @@ impl Hosts {
         Self::parse(path, &text, np)
     }
 
+    /// Parses and checks `text`, the contents of hosts file `path`, as [`Hosts::load`] does.
     pub fn parse(path: &Path, text: &str, np: usize) -> Result<Self, String> {
         let f = |field: &str, why: String| format!("{}: {field}: {why}", path.display());
         let raw: RawFile =

@@ -5,6 +5,8 @@
 //! library's flat plans ([`convert`]). The control math stays in `mpc`; the wire stays
 //! in `dmpc-protocol`.
 
+#![warn(missing_docs)]
+
 pub mod closed_loop;
 pub mod conformance;
 pub mod convert;
@@ -39,6 +41,7 @@ pub struct Common {
     /// Folder for this process's JSON-lines log.
     #[arg(long)]
     pub out: PathBuf,
+    /// The overrides of the scenario's `[run]`.
     #[command(flatten)]
     pub flags: RunFlags,
     /// Exit when this process (the launcher) is gone.
@@ -55,6 +58,7 @@ pub struct Common {
 /// frame holds them, and `dmpc replay` parses them back with this same type).
 #[derive(Debug, Clone, Args)]
 pub struct AgentArgs {
+    /// The arguments every process takes.
     #[command(flatten)]
     pub common: Common,
     /// The subsystem this agent plans for.
@@ -152,6 +156,7 @@ impl RunFlags {
     }
 }
 
+/// Parses `--clock`: `lockstep` or `realtime`.
 pub fn parse_clock(s: &str) -> std::result::Result<Clock, String> {
     match s {
         "lockstep" => Ok(Clock::Lockstep),
@@ -178,7 +183,9 @@ pub enum Failure {
     /// The team kind cannot do what the scenario file asks for (e.g. late commands).
     #[error("{}: {reason}", file.display())]
     InScenario {
+        /// The scenario file.
         file: std::path::PathBuf,
+        /// What the kind cannot do.
         reason: String,
     },
     /// A command-line argument does not fit the team.
@@ -193,24 +200,228 @@ pub enum Failure {
     /// The team did not come together.
     #[error("startup: {0}")]
     Startup(String),
-    /// A message the protocol promises did not arrive, or arrived malformed.
+    /// A plan whose lengths do not fit its header: `which` says whose and where it was
+    /// read (`the plan message of subsystem`, `a recorded plan of subsystem`, …).
+    #[error("{which} {subsystem} has inconsistent lengths")]
+    InconsistentPlan {
+        /// Whose plan and where it was read (the start of the message).
+        which: &'static str,
+        /// The plan's subsystem.
+        subsystem: usize,
+    },
+    /// A measurement whose dimensions are not the subsystem's.
+    #[error(
+        "the measurement of subsystem {subsystem} at step {step} has dimensions {got:?}, expected {expected:?}"
+    )]
+    MeasurementDims {
+        /// The subsystem measured.
+        subsystem: usize,
+        /// The step measured.
+        step: u64,
+        /// The lengths received: (measurement `z`, control in force).
+        got: (usize, usize),
+        /// The subsystem's state and input dimensions.
+        expected: (usize, usize),
+    },
+    /// The coordinator waited a period for a subsystem's measurement, in vain.
+    #[error("no measurement of subsystem {subsystem} at step {step}")]
+    NoMeasurement {
+        /// The subsystem.
+        subsystem: usize,
+        /// The step.
+        step: u64,
+    },
+    /// The plant did not publish a step's measurements within the plant timeout.
+    #[error("the plant did not publish the measurements of step {step}")]
+    PlantSilent {
+        /// The step.
+        step: u64,
+    },
+    /// A restarted coordinator could not resume: the plant sequenced no step by it
+    /// (`step` `None`), or subsystems have no standing plan.
+    #[error("{}", resume_failed(*.step, .missing))]
+    ResumeFailed {
+        /// The step it would resume at (`None`: none sequenced by it).
+        step: Option<u64>,
+        /// The subsystems without a standing plan.
+        missing: Vec<usize>,
+    },
+    /// A plan the token names never reached the agent.
+    #[error(
+        "the plan of subsystem {subsystem} made at step {step} (source {source_id}) never arrived"
+    )]
+    PlanNeverArrived {
+        /// The plan's subsystem.
+        subsystem: usize,
+        /// The step the plan was made at.
+        step: u64,
+        /// Who made it (`dmpc_protocol::SOURCE_*`).
+        source_id: u32,
+    },
+    /// The coordinator died before the initial plans: there is nothing to fly.
+    #[error(
+        "the coordinator (pid {pid}) died before the initial plans (Algorithm 4.1 step 1): nothing to fly"
+    )]
+    NothingToFly {
+        /// The coordinator's pid.
+        pid: u32,
+    },
+    /// With the coordinator lost, agents sent no continuation in time.
+    #[error(
+        "step {step}: no command from subsystem(s) {subsystems:?} within {waited_ms:.0} ms: the coordinator is lost and their agents sent no continuation"
+    )]
+    NoContinuation {
+        /// The step without commands.
+        step: u64,
+        /// The subsystems whose command did not come.
+        subsystems: Vec<usize>,
+        /// How long the plant waited, ms (twice the coordinator timeout).
+        waited_ms: f64,
+    },
+    /// Lockstep: the committed source sent no command for a subsystem.
+    #[error("step {step}: no command for subsystem {subsystem} from the committed source")]
+    NoCommand {
+        /// The step.
+        step: u64,
+        /// The subsystem without a command.
+        subsystem: usize,
+    },
+    /// A machine's recording built another machine than the one asked for.
+    #[error("the machine to build is a {want}, but the recording built {built}")]
+    WrongMachine {
+        /// The machine asked for.
+        want: &'static str,
+        /// The machine the recording built.
+        built: String,
+    },
+    /// A flight recording that cannot be replayed as asked.
+    #[error("{}: {why}", file.display())]
+    Recording {
+        /// The recording.
+        file: std::path::PathBuf,
+        /// Why it cannot be replayed.
+        why: RecordingFault,
+    },
+    /// A plan a replay needs is not in the recordings.
     #[error("{0}")]
-    Message(String),
+    NotRecorded(NotRecorded),
+    /// A host's link (Zenoh) failed or reached no other host; the message names the host.
+    #[error("{0}")]
+    Link(String),
+    /// The team kind cannot do what the run asks of it (e.g. commands acting part-way
+    /// through a step, for the realtime clock): the kind's reason.
+    #[error("{0}")]
+    Unsupported(String),
+    /// A flight recording that cannot be read (the file, the frame and why).
+    #[error("{0}")]
+    RecordingUnreadable(String),
+    /// The simulated run did not end (a deadlock or livelock).
+    #[error("the simulated run hung: {0}")]
+    Hung(String),
+    /// The plant's summary, as logged, does not read back as the kind's type.
+    #[error("the plant's summary does not read back: {0}")]
+    SummaryUnreadable(String),
     /// In realtime, the plant moved on while the team was still planning.
     #[error(
         "realtime overrun: the plant {what} while the team was planning step {step}; lengthen run.period_ms or shorten the deadline"
     )]
-    Overrun { what: String, step: u64 },
+    Overrun {
+        /// What the plant did (reached a step, measured a subsystem).
+        what: String,
+        /// The step the team was planning.
+        step: u64,
+    },
     /// The plant went on without the coordinator (it was paused or slow past the
     /// coordinator timeout): the coordinator resumes the run instead of failing.
     #[error("the plant went on without the coordinator at step {step}")]
-    Bypassed { step: u64 },
+    Bypassed {
+        /// The step the plant went on at.
+        step: u64,
+    },
     /// A subproblem had no solution: robust feasibility (Theorem 4.1) does not hold
     /// for this run, so it stops rather than fly on.
     #[error(
         "infeasible subproblem of subsystem {subsystem} at step {step}: the run stops (Theorem 4.1's assumptions do not hold)"
     )]
-    Infeasible { subsystem: usize, step: u64 },
+    Infeasible {
+        /// The subsystem.
+        subsystem: usize,
+        /// The step.
+        step: u64,
+    },
+}
+
+/// [`Failure::ResumeFailed`]'s message.
+fn resume_failed(step: Option<u64>, missing: &[usize]) -> String {
+    match step {
+        None => "resume: the plant sequenced no step by this coordinator".into(),
+        Some(k) => format!("resume at step {k}: no standing plan from subsystem(s) {missing:?}"),
+    }
+}
+
+/// Why a flight recording cannot be replayed as asked ([`Failure::Recording`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RecordingFault {
+    /// No recording of the process in the run folder.
+    #[error("no recording of {name} in this run folder")]
+    Missing {
+        /// The process's run name (`plant`, `coordinator`, `agent-<p>`).
+        name: String,
+    },
+    /// The recording's first frame is not a start frame.
+    #[error("the recording does not begin with a start frame")]
+    NoStartFrame,
+    /// The command line recorded in the start frame does not parse.
+    #[error("the recorded command line does not parse: {0}")]
+    CommandLine(String),
+    /// Recorded by another subsystem's agent.
+    #[error("recorded by the agent of subsystem {recorded}, not {wanted}")]
+    OtherAgent {
+        /// The subsystem of the agent that recorded it.
+        recorded: usize,
+        /// The subsystem asked for.
+        wanted: usize,
+    },
+    /// A life recorded without `--record-inputs`.
+    #[error("life {life} recorded no inputs (run with --record-inputs to replay the machine)")]
+    NoInputs {
+        /// The life, counted from 0 (a restarted process is a new life).
+        life: usize,
+    },
+}
+
+/// A plan a replay needs that the recordings do not hold ([`Failure::NotRecorded`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NotRecorded {
+    /// The plan the agent sent at a step.
+    #[error(
+        "step {step}: the plan agent {subsystem} sent at step {sent_at} is not in its recording"
+    )]
+    Sent {
+        /// The step replayed.
+        step: u64,
+        /// The agent's subsystem.
+        subsystem: usize,
+        /// The step it sent the plan at (as the token names it).
+        sent_at: u64,
+    },
+    /// A plan the coordinator took.
+    #[error(
+        "step {step}: the plan of subsystem {subsystem} made at step {made_at} (source {source_id}) is not in the coordinator's recording"
+    )]
+    Taken {
+        /// The step replayed.
+        step: u64,
+        /// The plan's subsystem.
+        subsystem: u32,
+        /// The step the plan was made at.
+        made_at: u64,
+        /// Who made it (`dmpc_protocol::SOURCE_*`).
+        source_id: u32,
+    },
+    /// A recorded plan names a subsystem the team does not have.
+    #[error("a recorded plan names subsystem {0}")]
+    Subsystem(usize),
 }
 
 impl From<BuildError> for Failure {
@@ -222,6 +433,7 @@ impl From<BuildError> for Failure {
     }
 }
 
+/// A runtime result: [`Failure`] on error.
 pub type Result<T> = std::result::Result<T, Failure>;
 
 /// Loads the team scenario with the command-line overrides applied: the one loader of
@@ -237,13 +449,17 @@ pub fn load(c: &Common) -> Result<LoadedTeam> {
 
 /// A process loop generic over the planners' side of a team kind (agent, coordinator).
 pub trait WithPlanners {
+    /// What the loop returns.
     type Out;
+    /// Runs the loop with the planners' kind, the run settings and the run's message sizes.
     fn run<K: TeamKind>(self, kind: K, run: &RunSettings, sizes: Sizes) -> Result<Self::Out>;
 }
 
 /// A process loop generic over the plant's side of a team kind.
 pub trait WithPlant {
+    /// What the loop returns.
     type Out;
+    /// Runs the loop with the true team, the run settings and the run's message sizes.
     fn run<T: TrueTeam>(self, world: T, run: &RunSettings, sizes: Sizes) -> Result<Self::Out>;
 }
 
@@ -308,7 +524,9 @@ pub fn check_design(
 /// A body generic over both sides of a team kind: the planners and the true team
 /// (the simulator, the in-process run).
 pub trait WithTeam {
+    /// What the body returns.
     type Out;
+    /// Runs the body with the planners' kind, the true team and the run settings.
     fn run<K: TeamKind, T: TrueTeam>(
         self,
         kind: K,

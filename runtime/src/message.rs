@@ -19,23 +19,29 @@ pub fn ms(v: f64) -> Nanos {
 /// A process of the team: its pid on its host.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Peer {
+    /// Its pid (meaningful on its host only).
     pub pid: u32,
+    /// Its host: the index in the run's hosts file (0 on a single host).
     pub host: u32,
 }
 
 /// A command u_p(k) as the plant receives it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Command {
+    /// The step k.
     pub step: u64,
+    /// The subsystem p.
     pub subsystem: usize,
     /// `SOURCE_AGENT` or `SOURCE_COORDINATOR`.
     pub source: u32,
+    /// The control u_p(k).
     #[serde(with = "crate::serde_io::dvec")]
     pub u: DVector<f64>,
     /// It is the subsystem's last ([`mpc::team_kind::TeamKind::leaves`]).
     pub leaves: bool,
     /// The sender's stamp (set by the driver when it sends) and its host.
     pub sent_ns: Nanos,
+    /// The sender's host (whose clock made `sent_ns`).
     pub host: u32,
 }
 
@@ -58,7 +64,9 @@ impl Command {
 /// (`SOURCE_NONE` for those not scheduled).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Commit {
+    /// The step committed.
     pub step: u64,
+    /// Per subsystem: the source whose command counts (`SOURCE_*`).
     pub sources: Vec<u32>,
 }
 
@@ -68,8 +76,11 @@ pub struct Commit {
 pub struct Hello {
     /// `ROLE_AGENT` or `ROLE_PLANT`.
     pub role: u32,
+    /// An agent's subsystem (0 for the plant).
     pub subsystem: usize,
+    /// The sender.
     pub peer: Peer,
+    /// The plant: the step it is at once its run has begun (`None` before, and for agents).
     pub started: Option<u64>,
 }
 
@@ -77,24 +88,47 @@ pub struct Hello {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Control {
     /// Every process is connected: the run starts, sequenced by this coordinator.
-    Start { coordinator: Peer },
+    Start {
+        /// The coordinator that sequences the run.
+        coordinator: Peer,
+    },
     /// A coordinator takes a run that flew on without one over (agents publish their
     /// standing plans; the plant sequences by it from the next step it begins).
-    Resume { coordinator: Peer, step: u64 },
+    Resume {
+        /// The coordinator taking over.
+        coordinator: Peer,
+        /// The step the coordinator was at when it asked.
+        step: u64,
+    },
     /// Stop after `step`: the first step not committed.
-    Shutdown { step: u64 },
+    Shutdown {
+        /// The first step not committed.
+        step: u64,
+    },
 }
 
 /// One message of the protocol, as it travels (on `meas/{p}`, `token/{p}`, `plan/{p}`,
 /// `cmd`, `commit`, `control`, `hello`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Msg {
-    Measurement { subsystem: usize, m: Measurement },
+    /// The plant's measurement of a subsystem (`meas/{p}`).
+    Measurement {
+        /// The subsystem measured.
+        subsystem: usize,
+        /// The measurement.
+        m: Measurement,
+    },
+    /// A token for an agent (`token/{p}`).
     Token(Token),
+    /// A plan (`plan/{p}`).
     Plan(PlanCopy),
+    /// A command for the plant (`cmd`).
     Command(Command),
+    /// The commit of a step (`commit`).
     Commit(Commit),
+    /// A control message of the coordinator (`control`).
     Control(Control),
+    /// A hello or heartbeat (`hello`).
     Hello(Hello),
 }
 
@@ -137,12 +171,19 @@ impl Msg {
 /// The run's services.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Service {
+    /// `meas/{p}`: subsystem p's measurements.
     Meas(usize),
+    /// `token/{p}`: agent p's tokens.
     Token(usize),
+    /// `plan/{p}`: subsystem p's plans.
     Plan(usize),
+    /// `cmd`: the commands.
     Cmd,
+    /// `commit`: the commits.
     Commit,
+    /// `control`: the coordinator's control messages.
     Control,
+    /// `hello`: hellos and heartbeats.
     Hello,
 }
 
@@ -160,13 +201,21 @@ pub enum Input {
     /// solver fails at step `step` (a numerical failure, its budget spent), so the agent
     /// applies its candidate, as Algorithm 4.1 step 5 prescribes, checked against the
     /// others' plans ([`mpc::team_kind::TeamKind::stand_in`]).
-    SolverFails { step: u64 },
+    SolverFails {
+        /// The step whose solve fails.
+        step: u64,
+    },
     /// A fault the simulator injects: for `steps` steps from the next one it begins,
     /// the plant draws its disturbances from `scale · W` (`scale` > 1 breaks Theorem
     /// 4.1's assumption on purpose; overlapping windows draw from the largest scale).
     /// The referee counts the draws that left W
     /// ([`mpc::team_kind::TrueTeam::scale_disturbance`]).
-    ScaleDisturbance { scale: f64, steps: u64 },
+    ScaleDisturbance {
+        /// The factor W is scaled by.
+        scale: f64,
+        /// How many steps the scaled draws last.
+        steps: u64,
+    },
 }
 
 /// The processes the launcher started, as it recorded them (`pids.json`): a process
@@ -176,5 +225,6 @@ pub enum Input {
 pub struct Launched {
     /// `None`: not launched here (another host's, or started by hand).
     pub plant: Option<Peer>,
+    /// Per subsystem: its agent (`None`: not launched here).
     pub agents: Vec<Option<Peer>>,
 }

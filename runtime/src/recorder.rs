@@ -40,18 +40,31 @@ use std::path::{Path, PathBuf};
 /// flat slice ([`crate::convert`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanMsg {
+    /// The step the plan was made at.
     pub step: u64,
+    /// The subsystem the plan is for.
     pub subsystem: u32,
+    /// Who made it: `dmpc_protocol::SOURCE_*`.
     pub source: u32,
+    /// How it was made: `dmpc_protocol::STATUS_*`.
     pub status: u32,
+    /// State dimension.
     pub nx: u32,
+    /// Input dimension.
     pub nu: u32,
+    /// Number of states in the payload.
     pub nstates: u32,
+    /// Number of inputs in the payload.
     pub ninputs: u32,
+    /// Number of shared output rows.
     pub nrows: u32,
+    /// Number of shared values in the payload.
     pub nshared: u32,
+    /// A variable-horizon plan's arrival step N(k); 0 otherwise.
     pub arrival: u32,
+    /// The plan's cost.
     pub cost: f64,
+    /// The flat plan ([`crate::convert`]).
     pub payload: Vec<f64>,
 }
 
@@ -132,14 +145,19 @@ impl PlanMsg {
 /// One agent turn: everything its subproblem was built from, and what it sent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Turn {
+    /// The step of the turn.
     pub step: u64,
     /// The token: the order, the holder's position, the plan of each subsystem to use.
     pub order: Vec<usize>,
+    /// The holder's position in the order.
     pub position: usize,
+    /// Per subsystem: the step of the plan to use.
     pub use_step: Vec<u64>,
+    /// Per subsystem: the source of the plan to use.
     pub use_source: Vec<u32>,
     /// The measurement and the control in force when it was taken.
     pub z: Vec<f64>,
+    /// The control in force when the measurement was taken.
     pub u_in_force: Vec<f64>,
     /// The agent's own plan the token named, when it is not the plan the agent sent at
     /// that step (a stand-in, an initial plan, a plan replayed after a restart).
@@ -150,14 +168,18 @@ pub struct Turn {
     pub command: Option<Vec<f64>>,
     /// It applied its candidate, and what the solver said.
     pub fallback: bool,
+    /// What the solver said.
     pub detail: SolveDetail,
 }
 
 /// An agent's candidate continuation without a coordinator.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Continuation {
+    /// The step flown.
     pub step: u64,
+    /// The measurement it continued from.
     pub z: Vec<f64>,
+    /// The control in force when it was taken.
     pub u_in_force: Vec<f64>,
     /// The standing plan it continued (none: nothing to continue).
     pub standing: Option<PlanMsg>,
@@ -170,8 +192,11 @@ pub struct Continuation {
 pub enum Record {
     /// A process started (again): its name, pid and command line.
     Start {
+        /// The process's run name (`plant`, `coordinator`, `agent-<p>`).
         name: String,
+        /// Its pid.
         pid: u32,
+        /// Its command line, program name first.
         args: Vec<String>,
     },
     /// Agent: a turn with the token.
@@ -180,33 +205,49 @@ pub enum Record {
     Continued(Box<Continuation>),
     /// Plant: the measurement of subsystem p at step k, as sent.
     Measured {
+        /// The step k.
         step: u64,
+        /// The subsystem p.
         subsystem: usize,
+        /// The measurement.
         z: Vec<f64>,
+        /// The control in force when it was taken.
         u_in_force: Vec<f64>,
+        /// A coordinator sequences the step (else the agent flies its continuation).
         coordinated: bool,
     },
     /// Plant: the command that acted on p over step k (`None`: the previous one held),
     /// whose it was and how late (model time).
     Applied {
+        /// The step k.
         step: u64,
+        /// The subsystem p.
         subsystem: usize,
+        /// The command applied (`None`: the previous one held).
         u: Option<Vec<f64>>,
+        /// How late it acted after its application instant, model time.
         late: f64,
     },
     /// Coordinator: a token sent.
     Token {
+        /// The step to plan.
         step: u64,
+        /// The subsystem whose agent holds it.
         holder: usize,
+        /// The holder's position in the order.
         position: usize,
+        /// The subsystems that plan this step, in order.
         order: Vec<usize>,
+        /// Per subsystem: the (step, source) of its plan to use.
         named: Vec<(u64, u32)>,
     },
     /// Coordinator: a plan it took (an agent's, accepted) or made (initial, stand-in).
     Plan(PlanMsg),
     /// Coordinator (sent) and plant (received): whose command counts at step k.
     Commit {
+        /// The step k.
         step: u64,
+        /// Per subsystem: the source whose command counts (`dmpc_protocol::SOURCE_*`).
         sources: Vec<u32>,
     },
     /// With `--record-inputs`: what the process's machine was built from, once per
@@ -214,15 +255,20 @@ pub enum Record {
     Built(Built),
     /// With `--record-inputs`: each input the driver gave the machine, with its instant.
     Input {
+        /// When it was given, ns of the driver's clock.
         now: crate::message::Nanos,
+        /// The input.
         input: crate::message::Input,
     },
     /// With `--record-inputs`: each poll of the machine and each idle call, with its
     /// instant. The frames a call's outputs record follow it.
     Poll {
+        /// When the machine was polled, ns of the driver's clock.
         now: crate::message::Nanos,
     },
+    /// With `--record-inputs`: each idle call of the machine, with its instant.
     Idle {
+        /// When the machine was called, ns of the driver's clock.
         now: crate::message::Nanos,
     },
 }
@@ -244,20 +290,30 @@ pub enum Built {
     /// An agent: its subsystem, itself, the coordinator the launcher's pids named, and
     /// the newest plan that counted for it in the run folder's recordings.
     Agent {
+        /// Its subsystem.
         subsystem: usize,
+        /// The agent itself.
         me: crate::message::Peer,
+        /// The coordinator the launcher's pids named (`None`: none).
         coordinator: Option<crate::message::Peer>,
+        /// The newest plan that counted for it in the run folder's recordings.
         earlier: Option<PlanMsg>,
     },
     /// The coordinator: itself, the processes the launcher recorded, and the plans that
     /// counted in its predecessor's recording.
     Coordinator {
+        /// The coordinator itself.
         me: crate::message::Peer,
+        /// The processes the launcher recorded (`None`: none recorded).
         launched: Option<crate::message::Launched>,
+        /// Per subsystem: the plan that counted in its predecessor's recording.
         earlier: Vec<Option<PlanMsg>>,
     },
     /// The plant: itself.
-    Plant { me: crate::message::Peer },
+    Plant {
+        /// The plant itself.
+        me: crate::message::Peer,
+    },
 }
 
 /// The buffer is written once it holds this many bytes.

@@ -9,16 +9,21 @@ use nalgebra::DVector;
 /// A token as the agent reads it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Token {
+    /// The step to plan.
     pub step: u64,
+    /// When the coordinator sent it (ns, CLOCK_MONOTONIC of its host).
     pub sent_ns: u64,
     /// The coordinator's host (whose clock made `sent_ns`).
     pub host: u32,
+    /// The subsystem whose agent holds it.
     pub holder: usize,
+    /// The holder's position in the order.
     pub position: usize,
     /// The subsystems that plan this step, in order.
     pub order: Vec<usize>,
     /// Per subsystem: the step and source of the plan to use.
     pub use_step: Vec<u64>,
+    /// Per subsystem: the source of the plan to use (`SOURCE_*`).
     pub use_source: Vec<u32>,
 }
 
@@ -74,12 +79,17 @@ impl Token {
 /// A measurement as the agents and the coordinator read it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Measurement {
+    /// The step measured.
     pub step: u64,
+    /// The instant the sample stands for (ns, CLOCK_MONOTONIC of the plant's host).
     pub measured_ns: u64,
+    /// The measurement.
     #[serde(with = "crate::serde_io::dvec")]
     pub z: DVector<f64>,
+    /// The control in force when it was taken.
     #[serde(with = "crate::serde_io::dvec")]
     pub u_in_force: DVector<f64>,
+    /// The control in force did not act for the whole interval (late or missed).
     pub irregular: bool,
     /// The coordinator sequences this step (else: fly the candidate continuation).
     pub coordinated: bool,
@@ -88,6 +98,7 @@ pub struct Measurement {
 }
 
 impl Measurement {
+    /// Sends the measurement of `subsystem`, the header naming this process's host.
     pub fn send(
         &self,
         publisher: &SlicePub<MeasurementHeader, f64>,
@@ -112,6 +123,7 @@ impl Measurement {
         })
     }
 
+    /// The measurement of a message; `None` when the lengths do not match.
     pub fn read(h: &MeasurementHeader, s: &[f64]) -> Option<Self> {
         let (nx, nu) = (h.nx as usize, h.nu as usize);
         if s.len() != nx + nu {

@@ -323,8 +323,13 @@ fn a_measurement_of_the_wrong_dimensions_stops_the_coordinator_with_a_message() 
                 }],
             );
             match stopped(&out) {
-                Some(Some(Failure::Message(why))) => assert!(why.contains("dimensions"), "{why}"),
-                other => panic!("expected a message failure, got {other:?}"),
+                Some(Some(Failure::MeasurementDims {
+                    subsystem: 0,
+                    got,
+                    expected,
+                    ..
+                })) => assert_ne!(got, expected),
+                other => panic!("expected a dimension failure, got {other:?}"),
             }
             Ok(())
         }
@@ -551,10 +556,10 @@ fn the_plant_applies_a_step_only_once_committed_and_fails_on_a_committed_command
                 vec![Msg::Commit(Commit { step: 0, sources })],
             );
             match stopped(&out) {
-                Some(Some(Failure::Message(why))) => {
-                    assert!(why.contains("no command for subsystem 0"), "{why}")
+                Some(Some(f @ Failure::NoCommand { subsystem: 0, .. })) => {
+                    assert!(f.to_string().contains("no command for subsystem 0"), "{f}")
                 }
-                other => panic!("expected a message failure, got {other:?}"),
+                other => panic!("expected a missing command, got {other:?}"),
             }
             Ok(())
         }

@@ -15,6 +15,7 @@ use mpc::terminal::TerminalSpec;
 use mpc::tightening::{OutputConstraints, SocConstraint};
 use nalgebra::{DMatrix, DVector};
 
+/// The stage cost of `[cost]` for `nx` states and `nu` inputs.
 pub fn build_cost(
     cx: &Ctx,
     c: &CostFile,
@@ -37,11 +38,11 @@ pub fn build_cost(
             ))
         }
     };
-    cost.validate(nx, nu)
-        .map_err(|e| cx.err("cost", e.to_string()))?;
+    cost.validate(nx, nu).map_err(|e| cx.model("cost", e))?;
     Ok(cost)
 }
 
+/// The discrete-time system of `[system]`.
 pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioError> {
     let given = [
         ("A", s.a.is_some()),
@@ -82,7 +83,7 @@ pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioEr
             } else {
                 mpc::system::hill_in_plane_impulsive(period, dt)
             }
-            .map_err(|e| cx.err("system", e.to_string()))?
+            .map_err(|e| cx.model("system", e))?
         }
         "continuous" => {
             let ac = cx.full("system.Ac", cx.need("system.Ac", &s.ac, "model \"continuous\" needs Ac, Bc and dt")?)?;
@@ -90,9 +91,9 @@ pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioEr
             match s.input.as_deref().unwrap_or("zoh") {
                 "zoh" => {
                     let bc = cx.full("system.Bc", cx.need("system.Bc", &s.bc, "model \"continuous\" with zoh input needs Bc")?)?;
-                    discretize_zoh(&ac, &bc, dt).map_err(|e| cx.err("system", e.to_string()))?
+                    discretize_zoh(&ac, &bc, dt).map_err(|e| cx.model("system", e))?
                 }
-                "impulsive" => discretize_impulsive(&ac, dt).map_err(|e| cx.err("system", e.to_string()))?,
+                "impulsive" => discretize_impulsive(&ac, dt).map_err(|e| cx.model("system", e))?,
                 other => return Err(cx.err("system.input", format!("unknown input `{other}`; expected \"zoh\" or \"impulsive\""))),
             }
         }
@@ -100,9 +101,10 @@ pub fn build_system(cx: &Ctx, s: &SystemSpec) -> Result<LinearSystem, ScenarioEr
     };
     let c = cx.full("system.C", &s.c)?;
     let d = cx.full("system.D", &s.d)?;
-    LinearSystem::new(a, b, c, d).map_err(|e| cx.err("system", e.to_string()))
+    LinearSystem::new(a, b, c, d).map_err(|e| cx.model("system", e))
 }
 
+/// The output constraints of `[constraints]` for `ny` outputs.
 pub fn build_constraints(
     cx: &Ctx,
     c: &ConstraintSpec,
@@ -175,7 +177,7 @@ pub fn build_constraints(
             "the number of outputs (rows of C) is",
         )?)
     }
-    .map_err(|e| cx.err("constraints", e.to_string()))?;
+    .map_err(|e| cx.model("constraints", e))?;
     let mut socs = Vec::new();
     for (k, cone) in c.cone.iter().enumerate() {
         let field = format!("constraints.cone[{k}]");
@@ -201,11 +203,11 @@ pub fn build_constraints(
         polytope: poly,
         socs,
     };
-    oc.validate(ny)
-        .map_err(|e| cx.err("constraints", e.to_string()))?;
+    oc.validate(ny).map_err(|e| cx.model("constraints", e))?;
     Ok(oc)
 }
 
+/// The disturbance set W of `[disturbance]` for the system `sys`.
 pub fn build_disturbance(
     cx: &Ctx,
     d: &DisturbanceSpec,
@@ -261,7 +263,7 @@ pub fn build_disturbance(
             }
             positive("disturbance.bound", b)?;
             ConvexSet::image(e, ConvexSet::symmetric_box(DVector::from_vec(b.clone())))
-                .map_err(|x| cx.err("disturbance", x.to_string()))?
+                .map_err(|x| cx.model("disturbance", x))?
         }
         "box" => {
             let b = cx.need(
@@ -308,6 +310,7 @@ pub fn build_disturbance(
     Ok(set)
 }
 
+/// The candidate policy of `[policy]` for `nx` states and `nu` inputs.
 pub fn build_policy(
     cx: &Ctx,
     p: &PolicyFile,
@@ -361,6 +364,7 @@ pub fn build_policy(
     })
 }
 
+/// The terminal set of `[terminal]` for `nx` states and `nu` inputs.
 pub fn build_terminal(
     cx: &Ctx,
     t: &TerminalFile,

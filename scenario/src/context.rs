@@ -7,13 +7,16 @@ use mpc::sets::HPolytope;
 use nalgebra::{DMatrix, DVector};
 use std::path::Path;
 
+/// The context of a conversion: the file and the field-name prefix every error carries.
 pub struct Ctx<'a> {
+    /// The scenario file, named in every error.
     pub file: &'a Path,
     /// Prepended to field names (e.g. `subsystem[1].` inside a team scenario).
     pub prefix: String,
 }
 
 impl<'a> Ctx<'a> {
+    /// A context for `file` with no prefix.
     pub fn new(file: &'a Path) -> Self {
         Ctx {
             file,
@@ -21,6 +24,7 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    /// A [`ScenarioError::Field`] naming `field` (with the prefix) and the reason.
     pub fn err(&self, field: &str, reason: impl Into<String>) -> ScenarioError {
         ScenarioError::Field {
             file: self.file.to_path_buf(),
@@ -29,6 +33,16 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    /// The library refused `field`'s model: its error is kept as the source.
+    pub fn model(&self, field: &str, e: impl Into<crate::error::LibraryError>) -> ScenarioError {
+        ScenarioError::Model {
+            file: self.file.to_path_buf(),
+            field: format!("{}{field}", self.prefix),
+            source: Box::new(e.into()),
+        }
+    }
+
+    /// A matrix that must be given as a list of rows.
     pub fn full(&self, field: &str, m: &MatrixSpec) -> Result<DMatrix<f64>, ScenarioError> {
         match m {
             MatrixSpec::Full(rows) => self.rows(field, rows),
@@ -39,6 +53,7 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    /// A matrix from its rows (equal lengths, finite entries).
     pub fn rows(&self, field: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, ScenarioError> {
         if let Some((i, r)) = rows
             .iter()
@@ -123,8 +138,7 @@ impl<'a> Ctx<'a> {
         if let Some(i) = q.iter().position(|v| !v.is_finite()) {
             return Err(self.err(&qf, format!("entry {i} must be a finite number")));
         }
-        HPolytope::new(p, DVector::from_vec(q.clone()))
-            .map_err(|e| self.err(section, e.to_string()))
+        HPolytope::new(p, DVector::from_vec(q.clone())).map_err(|e| self.model(section, e))
     }
 
     /// Fields that do not apply to the chosen kind are errors, not silently ignored:

@@ -20,6 +20,8 @@
 //! - [`vh_scenario`]: variable-horizon scenarios (Sections 2.6–2.7, MILP) with a
 //!   `[variable_horizon]` table and optional `[obstacles]`.
 
+#![warn(missing_docs)]
+
 pub mod builders;
 pub mod context;
 pub mod error;

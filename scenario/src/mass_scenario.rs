@@ -16,22 +16,30 @@ use nalgebra::DVector;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
+/// A team scenario file (Ch. 4): `[[subsystem]]` tables or a `[masses]` family.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MassScenario {
+    /// The scenario's name.
     pub name: String,
+    /// Free-text description (default empty).
     #[serde(default)]
     pub description: String,
+    /// Horizon N of every subsystem's plan (steps).
     pub horizon: usize,
     /// Constraints on the summed outputs Σ_p y_p (4.4); generated for `[masses]`.
     pub constraints: Option<ConstraintSpec>,
+    /// `[[subsystem]]` tables, one per subsystem (none with `[masses]`).
     #[serde(default)]
     pub subsystem: Vec<SubsystemFile>,
+    /// `[masses]`: a generated family of point masses (Section 4.5).
     pub masses: Option<MassesFamily>,
+    /// Constraint tightening: "exact" (the default) or "norm-bound".
     #[serde(default)]
     pub tightening: TighteningMethod,
     /// Planning order (subsystem indices); default 0, 1, …
     pub order: Option<Vec<usize>>,
+    /// `[sim]`: simulation settings.
     #[serde(default)]
     pub sim: TeamSimFile,
     /// Which solver runs the subproblems (`[solver] kind`, as in single-system scenarios).
@@ -45,21 +53,31 @@ pub struct MassScenario {
 /// The team of Algorithm 4.2 that `[run.timing]` describes.
 #[derive(Debug, Clone)]
 pub struct Timed {
+    /// The team with its offsets and modified design specification.
     pub team: DelayedTeam,
+    /// `run.timing.compensate`: Algorithm 4.2, or the baseline that ignores the delays.
     pub compensate: bool,
 }
 
 pub use mpc::system::ContinuousModel;
 
+/// `[[subsystem]]`: one subsystem's model, disturbance, candidate policy, terminal set
+/// and cost.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SubsystemFile {
+    /// Subsystem name (default empty).
     #[serde(default)]
     pub name: String,
+    /// The subsystem's model (every subsystem has the same number of outputs).
     pub system: SystemSpec,
+    /// The subsystem's disturbance set W_p.
     pub disturbance: DisturbanceSpec,
+    /// The subsystem's candidate policy.
     pub policy: PolicyFile,
+    /// The subsystem's terminal set.
     pub terminal: TerminalFile,
+    /// The subsystem's stage cost.
     pub cost: CostFile,
 }
 
@@ -69,12 +87,17 @@ pub struct SubsystemFile {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MassesFamily {
+    /// Number of masses P (≥ 1).
     pub count: usize,
+    /// Position limit `|pos| ≤ position_bound` (default 1).
     #[serde(default = "one")]
     pub position_bound: f64,
+    /// Input limit `|u| ≤ input_bound` (default 1).
     #[serde(default = "one")]
     pub input_bound: f64,
+    /// Every pair of positions within this distance.
     pub separation: f64,
+    /// Velocity kick of at most this per step (W_p = {0} × [−kick, kick]); default 0.
     #[serde(default)]
     pub kick: f64,
     /// A force of up to this held over each step (W_p = B·[−force, force]); the
@@ -91,15 +114,21 @@ fn one() -> f64 {
     1.0
 }
 
+/// `[sim]` of a team scenario.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TeamSimFile {
+    /// Number of runs (default 4).
     pub runs: usize,
+    /// Steps per run (default 100).
     pub steps: usize,
+    /// Disturbance seed (default 1).
     pub seed: u64,
     /// One initial state per subsystem (default: all zero).
     pub x0: Option<Vec<Vec<f64>>>,
+    /// How disturbances are sampled: "uniform" (the default) or "vertices".
     pub disturbance: SampleMode,
+    /// "decentralized" (Algorithm 4.1, the default), "centralized" or "decoupled".
     pub method: Method,
 }
 
@@ -118,13 +147,19 @@ impl Default for TeamSimFile {
 
 /// A loaded team scenario.
 pub struct MassLoaded {
+    /// The scenario file's path.
     pub file: PathBuf,
+    /// The file as parsed.
     pub scenario: MassScenario,
+    /// The team's design specification.
     pub spec: TeamSpec,
+    /// Planning order (subsystem indices).
     pub order: Vec<usize>,
+    /// Initial state of each subsystem.
     pub x0: Vec<DVector<f64>>,
     /// Per subsystem, its continuous-time model when the file gives one.
     pub continuous: Vec<Option<ContinuousModel>>,
+    /// `[run]`, validated.
     pub run: RunSettings,
     /// Set by `[run.timing]`; then `spec` is its design specification.
     pub timed: Option<Timed>,
@@ -172,6 +207,7 @@ pub fn is_team(text: &str) -> bool {
         .is_ok_and(|t| t.contains_key("subsystem") || t.contains_key("masses"))
 }
 
+/// Parses team scenario text (the path is used in messages).
 pub fn parse(text: &str, path: &Path) -> Result<MassLoaded, ScenarioError> {
     let scenario: MassScenario = crate::scenario::from_toml(text, path)?;
     let cx = Ctx::new(path);
@@ -319,7 +355,7 @@ fn masses(
         horizon,
         pairs: m.pairs,
     };
-    let mut spec = mpc::dmpc::point_masses(&params).map_err(|e| cx.err("masses", e.to_string()))?;
+    let mut spec = mpc::dmpc::point_masses(&params).map_err(|e| cx.model("masses", e))?;
     spec.tightening = tightening;
     Ok(spec)
 }
@@ -401,7 +437,7 @@ fn timed(
             .collect(),
     };
     let team = DelayedTeam::new(spec, &subsystems, &timing, order)
-        .map_err(|e| cx.err("run.timing", e.to_string()))?;
+        .map_err(|e| cx.model("run.timing", e))?;
     Ok(Timed {
         team,
         compensate: t.compensate,

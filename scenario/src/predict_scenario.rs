@@ -12,22 +12,31 @@ use nalgebra::{DMatrix, DVector};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
+/// A performance-prediction scenario file (Ch. 5).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PredictScenario {
+    /// The scenario's name.
     pub name: String,
+    /// Free-text description (default empty).
     #[serde(default)]
     pub description: String,
+    /// Horizon N (steps).
     pub horizon: usize,
+    /// `[system]`: the model (5.1).
     pub system: SystemSpec,
+    /// `[constraints]`: the output constraints (5.3), a polytope.
     pub constraints: ConstraintSpec,
     /// Must be quadratic (Section 5.3).
     pub cost: CostFile,
+    /// `[predict]`: the prediction settings.
     pub predict: PredictFile,
+    /// `[study]`: defaults for `dmpc study`.
     #[serde(default)]
     pub study: StudyFile,
 }
 
+/// `[predict]`: the disturbance and performance maps and the prediction settings.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PredictFile {
@@ -37,6 +46,7 @@ pub struct PredictFile {
     /// Performance output z = F x + G u (rows).
     #[serde(rename = "F")]
     pub f: MatrixSpec,
+    /// G of the performance output z = F x + G u (rows).
     #[serde(rename = "G")]
     pub g: MatrixSpec,
     /// Estimation error map M (nx × ne), Section 5.5.
@@ -50,6 +60,7 @@ pub struct PredictFile {
     pub sigma: f64,
     /// Default actual and predicted disturbance levels for `dmpc predict`.
     pub wa: Option<f64>,
+    /// Default predicted disturbance level W_p for `dmpc predict`.
     pub wp: Option<f64>,
 }
 
@@ -70,12 +81,17 @@ pub struct StudyFile {
     /// Fixed levels when not swept: absolute, or as fractions (W_p of W_max at each
     /// point, W_a of W_p), as in Section 5.6.2.
     pub wa: Option<f64>,
+    /// Fixed predicted level W_p.
     pub wp: Option<f64>,
+    /// W_p as a fraction of W_max at each point.
     pub wp_fraction: Option<f64>,
+    /// W_a as a fraction of W_p.
     pub wa_fraction: Option<f64>,
     /// Simulation settings for `--simulate`.
     pub steps: usize,
+    /// Leading steps left out of the simulated RMS (default 50).
     pub burn_in: usize,
+    /// Simulation seed (default 1).
     pub seed: u64,
 }
 
@@ -94,9 +110,13 @@ impl Default for StudyFile {
     }
 }
 
+/// A loaded prediction scenario.
 pub struct PredictLoaded {
+    /// The scenario file's path.
     pub file: PathBuf,
+    /// The file as parsed.
     pub scenario: PredictScenario,
+    /// The prediction problem and settings.
     pub spec: PredictionSpec,
 }
 
@@ -136,6 +156,7 @@ fn input_map(
     Ok(out)
 }
 
+/// Parses prediction scenario text (the path is used in messages).
 pub fn parse(text: &str, path: &Path) -> Result<PredictLoaded, ScenarioError> {
     let scenario: PredictScenario = from_toml(text, path)?;
     let cx = Ctx::new(path);

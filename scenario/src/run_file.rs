@@ -118,18 +118,23 @@ fn yes() -> bool {
     true
 }
 
+/// The runtime's clock (`run.clock`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Clock {
+    /// Virtual time: each step waits for every command (the default).
     Lockstep,
+    /// Wall-clock time: one step per `run.period_ms`.
     Realtime,
 }
 
+/// `[[run.reorder]]`: a change of the planning order.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReorderFile {
     /// The new order applies from this step on.
     pub at: usize,
+    /// The new planning order (a permutation of the member indices).
     pub order: Vec<usize>,
 }
 
@@ -153,14 +158,21 @@ impl Default for RunFile {
 /// The validated `[run]` settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunSettings {
+    /// Lockstep or realtime.
     pub clock: Clock,
+    /// Steps to run.
     pub steps: usize,
+    /// Disturbance seed.
     pub seed: u64,
+    /// Wall-clock length of one step in the realtime clock (ms).
     pub period_ms: f64,
+    /// Time an agent has from the token to its plan (ms).
     pub deadline_ms: f64,
+    /// How long the processes may take to design and connect (s).
     pub startup_timeout_s: f64,
     /// `(step, order)`, ascending in step.
     pub reorder: Vec<(usize, Vec<usize>)>,
+    /// Lockstep only: the least wall time of one step (ms; 0: as fast as possible).
     pub pace_ms: f64,
     /// How long agents and the plant wait for the coordinator before they call it lost
     /// and fly the candidate continuation (ms); `None`: [`RunSettings::coordinator_timeout`].

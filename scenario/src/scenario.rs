@@ -18,7 +18,9 @@ use std::path::{Path, PathBuf};
 /// The validated `[adaptive]` settings.
 #[derive(Debug, Clone)]
 pub struct AdaptiveSetup {
+    /// The bound estimate W(k), starting from the `[disturbance]` polytope W(0).
     pub bound: mpc::bounds::VectorBound,
+    /// Steps between updates of the bound.
     pub update_every: usize,
     /// Lower-triangular factor of the true disturbance covariance.
     pub covariance_factor: DMatrix<f64>,
@@ -27,35 +29,52 @@ pub struct AdaptiveSetup {
 /// The delay parts of a scenario (see [`DelayFile`]).
 #[derive(Debug, Clone)]
 pub struct DelaySetup {
+    /// The delayed-measurement model (step and delay).
     pub model: mpc::time_delay::DelayModel,
+    /// Whether the delay is compensated (Algorithm 3.2) or ignored.
     pub handling: mpc::time_delay::DelayHandling,
     /// The continuous disturbance held over a step, and the measurement error.
     pub wc: ConvexSet,
+    /// The measurement error set.
     pub noise: ConvexSet,
+    /// The true (untightened) output constraints.
     pub true_constraints: OutputConstraints,
+    /// The effective noise of the delay-compensated estimate (the correlated bound).
     pub prediction_correlated: ConvexSet,
 }
 
 /// The output-feedback parts of a scenario, and the true (untightened) sets.
 #[derive(Debug, Clone)]
 pub struct OutputFeedback {
+    /// The finite-memory estimator (Section 3.2.2).
     pub estimator: mpc::output_feedback::FiniteMemoryEstimator,
+    /// Measurement matrix F.
     pub f: DMatrix<f64>,
+    /// The measurement noise set `{v : |v_i| ≤ noise_i}`.
     pub noise: ConvexSet,
     /// W and Y before the Ch. 3 changes (the plant's disturbance and the true limits).
     pub true_disturbance: ConvexSet,
+    /// The true (untightened) output constraints.
     pub true_constraints: OutputConstraints,
+    /// The estimation error set.
     pub error_set: ConvexSet,
+    /// The effective noise with its terms taken as independent (3.7).
     pub prediction_simple: ConvexSet,
+    /// The effective noise over its independent terms (3.20).
     pub prediction_correlated: ConvexSet,
+    /// True when `spec` uses `prediction_correlated`, false for `prediction_simple`.
     pub correlated: bool,
 }
 
 /// A loaded scenario with its mpc objects.
 pub struct Loaded {
+    /// The scenario file's path.
     pub file: PathBuf,
+    /// The file as parsed.
     pub scenario: Scenario,
+    /// The design specification.
     pub spec: DesignSpec,
+    /// The stage cost.
     pub cost: StageCost,
     /// Initial states of the runs (one, or several from `sim.initial_states`).
     pub starts: Vec<DVector<f64>>,
@@ -65,6 +84,7 @@ pub struct Loaded {
     /// Set when the scenario has a `[delay]`; with `compensate`, `spec` holds the
     /// effective noise and the constraints of Algorithm 3.2.
     pub delay: Option<DelaySetup>,
+    /// Set when the scenario has an `[adaptive]` (Algorithm 3.3).
     pub adaptive: Option<AdaptiveSetup>,
     /// Set when the scenario has a `[sphere]` (Section 6.1.2).
     pub sphere: Option<SphereSetup>,
@@ -232,11 +252,11 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
             let e = ds
                 .model
                 .error_set(&ds.wc, &ds.noise)
-                .map_err(|e| cx.err("delay", e.to_string()))?;
+                .map_err(|e| cx.model("delay", e))?;
             (
                 ds.prediction_correlated.clone(),
                 mpc::output_feedback::tightened_for_estimation(&constraints, &system.c, &e)
-                    .map_err(|e| cx.err("delay", e.to_string()))?,
+                    .map_err(|e| cx.model("delay", e))?,
             )
         }
         _ => (disturbance, constraints),
@@ -250,7 +270,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Loaded, ScenarioError> {
                 of.prediction_simple.clone()
             },
             mpc::output_feedback::tightened_for_estimation(&constraints, &system.c, &of.error_set)
-                .map_err(|e| cx.err("estimator", e.to_string()))?,
+                .map_err(|e| cx.model("estimator", e))?,
         ),
     };
     let spec = DesignSpec {
@@ -295,9 +315,7 @@ fn position_bound(cx: &Ctx, spec: &DesignSpec, field: &str) -> Result<f64, Scena
     let y = &spec.constraints.polytope;
     let mut e0 = DVector::zeros(y.dim());
     e0[0] = 1.0;
-    let b = y
-        .support(&e0)
-        .map_err(|e| cx.err("constraints", e.to_string()))?;
+    let b = y.support(&e0).map_err(|e| cx.model("constraints", e))?;
     if b.is_finite() {
         Ok(b)
     } else {
@@ -580,7 +598,7 @@ fn build_adaptive(
         return Err(cx.err("adaptive.update_every", "must be >= 1"));
     }
     let bound = mpc::bounds::VectorBound::new(poly.p.clone(), poly.q.clone(), a.lambda_prime)
-        .map_err(|e| cx.err("adaptive", e.to_string()))?;
+        .map_err(|e| cx.model("adaptive", e))?;
     let cov = cx.rows("adaptive.covariance", &a.covariance)?;
     if cov.nrows() != poly.dim() || cov.ncols() != poly.dim() {
         return Err(cx.err(
@@ -620,7 +638,7 @@ fn build_delay(
     let bound = dist.bound.clone().unwrap_or_default();
     let wc = ConvexSet::symmetric_box(DVector::from_vec(bound));
     let model = mpc::time_delay::DelayModel::new(&cm.ac, &cm.bc, &cm.bc, cm.dt, d.delay)
-        .map_err(|e| cx.err("delay.delay", e.to_string()))?;
+        .map_err(|e| cx.model("delay.delay", e))?;
     let nx = system.nx();
     let noise = match &d.noise {
         None => ConvexSet::Point(DVector::zeros(nx)),
@@ -641,7 +659,7 @@ fn build_delay(
     };
     let prediction_correlated = model
         .prediction_error_correlated(&wc, &noise)
-        .map_err(|e| cx.err("delay", e.to_string()))?;
+        .map_err(|e| cx.model("delay", e))?;
     Ok(DelaySetup {
         model,
         handling,

@@ -18,18 +18,25 @@ use nalgebra::DVector;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
+/// A UAV-team scenario file (Sections 4.6–4.7).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UavScenario {
+    /// The scenario's name.
     pub name: String,
+    /// Free-text description (default empty).
     #[serde(default)]
     pub description: String,
     /// `N`: the longest arrival a plan considers.
     pub horizon: usize,
+    /// `[vehicle]`: every UAV's point-mass model.
     pub vehicle: VehicleFile,
+    /// `[uav_team]`: the team, its disturbance, separations, starts and goals.
     pub uav_team: UavTeamFile,
+    /// `[[goal_change]]`: goal changes during the flight (Section 4.7.3).
     #[serde(default)]
     pub goal_change: Vec<GoalChangeFile>,
+    /// `[sim]`: simulation settings.
     #[serde(default)]
     pub sim: UavSimFile,
     /// Settings of the distributed runtime (`dmpc run`: one process per UAV).
@@ -70,9 +77,11 @@ pub struct RoversFile {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UavTeamFile {
+    /// Number of UAVs (≥ 1).
     pub count: usize,
     /// `‖f̃‖∞` per axis.
     pub disturbance: f64,
+    /// ε: a UAV has arrived when `‖r − g‖∞ ≤ ε`.
     pub goal_tolerance: f64,
     /// `L`: the true separation.
     pub separation: f64,
@@ -82,10 +91,12 @@ pub struct UavTeamFile {
     /// goals random on (5, 5)–(5, −5) from `instance_seed`.
     #[serde(default = "half")]
     pub start_speed: f64,
+    /// Seed of the random goals (or of the random starts); default 1.
     #[serde(default = "one")]
     pub instance_seed: u64,
     /// Or explicit start states `(x, y, vx, vy)` and goals `(x, y)`.
     pub starts: Option<Vec<Vec<f64>>>,
+    /// Goal positions `(x, y)`, one per UAV (with `starts` or `start_region`).
     pub goals: Option<Vec<Vec<f64>>>,
     /// Or random starts in `[x_min, x_max, y_min, y_max]` (from `instance_seed`) for
     /// the explicit `goals`, heading for them at `start_speed`: Section 6.3's rovers.
@@ -105,26 +116,37 @@ fn one() -> u64 {
     1
 }
 
+/// `[[goal_change]]`: a UAV's goal moves during the flight (Section 4.7.3).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoalChangeFile {
+    /// The step before whose plans the goal moves.
     pub step: usize,
+    /// The UAV whose goal moves (0-based).
     pub uav: usize,
+    /// The new goal `(x, y)`.
     pub goal: [f64; 2],
 }
 
+/// `[sim]` of a UAV-team scenario.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct UavSimFile {
+    /// Number of runs (default 4).
     pub runs: usize,
+    /// Most steps of a run (default 50).
     pub max_steps: usize,
+    /// Disturbance seed (default 1).
     pub seed: u64,
+    /// "decentralized" (Algorithm 4.1, the default) or "centralized".
     pub method: UavMethod,
+    /// How disturbances are sampled: "uniform" (the default) or "vertices".
     pub disturbance: SampleMode,
     /// Wall-clock limit of each online MILP (a subproblem, or the centralized problem),
     /// after which the best plan found (at worst the candidate) is used. The initial
     /// solution (step 1 of Algorithm 4.1) is not limited: it is found before the flight.
     pub time_limit_s: Option<f64>,
+    /// Relative MILP gap at which a solve stops (default 1e-3).
     pub rel_gap: f64,
 }
 
@@ -144,12 +166,17 @@ impl Default for UavSimFile {
 
 /// A loaded UAV-team scenario.
 pub struct UavLoaded {
+    /// The scenario file's path.
     pub file: PathBuf,
+    /// The file as parsed.
     pub scenario: UavScenario,
+    /// The team specification.
     pub spec: UavTeamSpec,
+    /// The goal changes, validated.
     pub goal_changes: Vec<GoalChange>,
     /// Settings of the initial solve (first feasible) and of the others.
     pub first: MilpSettings,
+    /// Settings of the online solves.
     pub settings: MilpSettings,
     /// `[run]`, validated (steps default to `sim.max_steps`, the seed to `sim.seed`).
     pub run: RunSettings,
@@ -168,13 +195,13 @@ impl UavLoaded {
             None => UavTeamDesign::new(&self.spec),
         };
         d.map_err(|e| {
-            Ctx::new(&self.file).err(
+            Ctx::new(&self.file).model(
                 if self.timing.is_some() {
                     "run.timing"
                 } else {
                     "uav_team"
                 },
-                e.to_string(),
+                e,
             )
         })
     }
@@ -246,7 +273,7 @@ pub fn parse(
                 gap,
                 instance_seed.unwrap_or(t.instance_seed),
             )
-            .map_err(|e| cx.err("uav_team.start_region", e.to_string()))?;
+            .map_err(|e| cx.model("uav_team.start_region", e))?;
             (starts, goals)
         }
         (None, None) => {

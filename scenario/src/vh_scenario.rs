@@ -15,21 +15,33 @@ use nalgebra::{DMatrix, DVector};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
+/// A variable-horizon scenario file (Sections 2.6–2.7).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VhScenario {
+    /// The scenario's name.
     pub name: String,
+    /// Free-text description (default empty).
     #[serde(default)]
     pub description: String,
     /// `N`: the longest arrival the MILP considers.
     pub horizon: usize,
+    /// `[system]` (with `[constraints]`), or give a `[vehicle]` instead.
     pub system: Option<SystemSpec>,
+    /// `[constraints]` (with `[system]`): polytopic output constraints.
     pub constraints: Option<ConstraintSpec>,
+    /// `[vehicle]`: the point mass of Section 4.6.1, instead of `[system]` and
+    /// `[constraints]`.
     pub vehicle: Option<VehicleFile>,
+    /// `[disturbance]`: the disturbance set W.
     pub disturbance: DisturbanceSpec,
+    /// `[policy]`: the candidate policy.
     pub policy: PolicyFile,
+    /// `[variable_horizon]`: the target set and γ.
     pub variable_horizon: VhFile,
+    /// `[obstacles]`: obstacles to avoid (default none).
     pub obstacles: Option<ObstaclesFile>,
+    /// `[sim]`: simulation and MILP settings.
     #[serde(default)]
     pub sim: VhSimFile,
 }
@@ -38,9 +50,13 @@ pub struct VhScenario {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleFile {
+    /// Step length T.
     pub dt: f64,
+    /// Speed limit V.
     pub max_speed: f64,
+    /// Force limit F.
     pub max_force: f64,
+    /// Sides of both limit polygons (default 8).
     #[serde(default = "eight")]
     pub sides: usize,
 }
@@ -58,11 +74,14 @@ pub struct VhFile {
     /// The target set Q as a box on some states: `target_states`, `target_lower`,
     /// `target_upper` (the other states are free in Q).
     pub target_states: Option<Vec<usize>>,
+    /// Lower corner of the target box, one entry per `target_states` entry.
     pub target_lower: Option<Vec<f64>>,
+    /// Upper corner of the target box, one entry per `target_states` entry.
     pub target_upper: Option<Vec<f64>>,
     /// Or a general polytope over the states: `target_P x ≤ target_q`.
     #[serde(rename = "target_P")]
     pub target_p: Option<Vec<Vec<f64>>>,
+    /// Offsets of `target_P x ≤ target_q`.
     pub target_q: Option<Vec<f64>>,
 }
 
@@ -72,6 +91,7 @@ pub struct VhFile {
 pub struct ObstaclesFile {
     /// Default with `[vehicle]`: the position, `[I 0]`.
     pub map: Option<Vec<Vec<f64>>>,
+    /// `[[obstacles.box]]`: box obstacles.
     #[serde(default, rename = "box")]
     pub boxes: Vec<BoxFile>,
     /// A seeded random field of boxes (Fig. 2-15), added to `box`.
@@ -90,20 +110,30 @@ pub struct ObstaclesFile {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RandomFieldFile {
+    /// Number of boxes.
     pub count: usize,
+    /// Seed of the placement.
     pub seed: u64,
+    /// Lower corner of the region.
     pub lower: Vec<f64>,
+    /// Upper corner of the region.
     pub upper: Vec<f64>,
+    /// Smallest side (> 0).
     pub min_size: f64,
+    /// Largest side (≥ `min_size`).
     pub max_size: f64,
+    /// Least gap to the start and to the target box (default 0).
     #[serde(default)]
     pub clearance: f64,
 }
 
+/// `[[obstacles.box]]`: one box obstacle by its corners.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoxFile {
+    /// Lower corner (in the obstacle space).
     pub lower: Vec<f64>,
+    /// Upper corner (in the obstacle space).
     pub upper: Vec<f64>,
 }
 
@@ -111,16 +141,21 @@ pub struct BoxFile {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VhSimFile {
+    /// Number of runs (default 20).
     pub runs: usize,
     /// Steps before a run counts as not having reached the target.
     pub max_steps: usize,
+    /// Disturbance seed (default 1).
     pub seed: u64,
+    /// Start state (required).
     pub x0: Option<Vec<f64>>,
+    /// How disturbances are sampled: "uniform" (the default) or "vertices".
     pub disturbance: SampleMode,
     /// Initialise with the first feasible MILP point (as the thesis did with CPLEX).
     pub first_feasible: bool,
     /// Per-solve limit, s.
     pub time_limit_s: Option<f64>,
+    /// Relative MILP gap at which a solve stops (default 1e-4).
     pub rel_gap: f64,
 }
 
@@ -141,12 +176,17 @@ impl Default for VhSimFile {
 
 /// A loaded variable-horizon scenario.
 pub struct VhLoaded {
+    /// The scenario file's path.
     pub file: PathBuf,
+    /// The file as parsed.
     pub scenario: VhScenario,
+    /// The variable-horizon design specification.
     pub spec: VhSpec,
+    /// The start state.
     pub x0: DVector<f64>,
     /// Settings of the first solve and of the others.
     pub first: MilpSettings,
+    /// Settings of the later solves.
     pub settings: MilpSettings,
 }
 
@@ -155,6 +195,7 @@ pub fn is_variable_horizon(text: &str) -> bool {
     toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("variable_horizon"))
 }
 
+/// Parses variable-horizon scenario text (the path is used in messages).
 pub fn parse(text: &str, path: &Path) -> Result<VhLoaded, ScenarioError> {
     let sc: VhScenario = crate::scenario::from_toml(text, path)?;
     let cx = Ctx::new(path);
@@ -169,10 +210,8 @@ pub fn parse(text: &str, path: &Path) -> Result<VhLoaded, ScenarioError> {
                 max_force: v.max_force,
                 sides: v.sides,
             };
-            let sys = m.system().map_err(|e| cx.err("vehicle", e.to_string()))?;
-            let y = m
-                .constraints()
-                .map_err(|e| cx.err("vehicle", e.to_string()))?;
+            let sys = m.system().map_err(|e| cx.model("vehicle", e))?;
+            let y = m.constraints().map_err(|e| cx.model("vehicle", e))?;
             (sys, y, Some(PointMass::position_map()))
         }
         (None, Some(s), Some(c)) => {
@@ -383,7 +422,7 @@ fn box_polytope(
         p[(2 * i + 1, i)] = -1.0;
         q[2 * i + 1] = -lower[i];
     }
-    HPolytope::new(p, q).map_err(|e| cx.err(field, e.to_string()))
+    HPolytope::new(p, q).map_err(|e| cx.model(field, e))
 }
 
 fn target(cx: &Ctx, v: &VhFile, nx: usize) -> Result<HPolytope, ScenarioError> {
@@ -412,7 +451,7 @@ fn target(cx: &Ctx, v: &VhFile, nx: usize) -> Result<HPolytope, ScenarioError> {
                     p[(r, s)] = b.p[(r, col)];
                 }
             }
-            HPolytope::new(p, b.q).map_err(|e| cx.err("variable_horizon", e.to_string()))
+            HPolytope::new(p, b.q).map_err(|e| cx.model("variable_horizon", e))
         }
         (None, Some(rows)) => {
             let p = cx.rows("variable_horizon.target_P", rows)?;
@@ -427,7 +466,7 @@ fn target(cx: &Ctx, v: &VhFile, nx: usize) -> Result<HPolytope, ScenarioError> {
                 ));
             }
             HPolytope::new(p, DVector::from_vec(q.clone()))
-                .map_err(|e| cx.err("variable_horizon.target_P", e.to_string()))
+                .map_err(|e| cx.model("variable_horizon.target_P", e))
         }
         _ => Err(cx.err(
             "variable_horizon.target_states",

@@ -15,13 +15,13 @@
 
 pub mod algorithm;
 pub mod delays;
-pub mod examples;
+pub mod families;
 pub mod local;
 pub mod simulate;
 pub mod team;
 
 pub use algorithm::{initial_plans, local_planner};
-pub use examples::{point_masses, MassesParams, PairCoupling};
+pub use families::{point_masses, MassesParams, PairCoupling};
 pub use local::{
     candidate_plan, offsets_into, LocalOutcome, LocalPlanner, SharedPlan, SubsystemStep,
 };

@@ -6,8 +6,8 @@
 use super::disturbance::{outside_of, TrueDisturbance};
 use super::prelude::*;
 use super::{
-    Capacity, Changes, Held, InitialPlans, NothingMore, Others, PlanRecord, PlanView, Refereed,
-    Sample, SolveDetail, Solved, Subproblem, Timing, TrueSummary, TrueTeam,
+    Capacity, Changes, Held, InitialPlans, Measurement, NothingMore, Others, PlanRecord, PlanView,
+    Refereed, SolveDetail, Solved, Subproblem, Timing, TrueSummary, TrueTeam,
 };
 use crate::communication::Exchange;
 use crate::dmpc::delays::DelayedTeam;
@@ -116,9 +116,10 @@ impl MassTeam {
                 Some(s) => refs.push(s),
                 None if q == p => refs.push(&EMPTY),
                 None => {
-                    return Err(MpcError::Design(format!(
-                        "subproblem {p}: the plan of subsystem {q} is missing"
-                    )))
+                    return Err(MpcError::PlanMissing {
+                        subsystem: p,
+                        missing: q,
+                    })
                 }
             }
         }
@@ -176,9 +177,7 @@ impl Subproblem<MassTeam> for MassPlanner {
         previous: Option<&Held<Plan>>,
     ) -> Result<Solved<Plan>> {
         let p = self.p;
-        let previous = previous.ok_or_else(|| {
-            MpcError::Design(format!("subproblem {p}: no previous plan to fall back on"))
-        })?;
+        let previous = previous.ok_or(MpcError::NoPreviousPlan(p))?;
         kind.offsets(p, others, &mut self.offsets)?;
         let out = self.local.solve(x, &self.offsets, &previous.plan)?;
         Ok(Solved {
@@ -545,7 +544,10 @@ impl TrueMasses {
         self.draws
             .iter()
             .find(|d| d.k == k)
-            .ok_or_else(|| MpcError::Design(format!("plant: step {k} has not begun")))
+            .ok_or(MpcError::StepNotBegun {
+                vehicle: None,
+                step: k,
+            })
     }
 }
 
@@ -601,7 +603,7 @@ impl TrueTeam for TrueMasses {
         Ok((0..self.np).collect())
     }
 
-    fn measure(&mut self, k: usize, p: usize) -> Result<Sample> {
+    fn measure(&mut self, k: usize, p: usize) -> Result<Measurement> {
         let z = match &self.delays {
             Some((t, ..)) => {
                 let noise = &self.draws(k)?.noise[p];
@@ -614,7 +616,7 @@ impl TrueTeam for TrueMasses {
             }
             None => self.x[p].clone(),
         };
-        Ok(Sample {
+        Ok(Measurement {
             z,
             u_in_force: self.u_prev[p].clone(),
             irregular: self.irregular[p],

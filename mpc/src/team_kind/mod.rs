@@ -428,7 +428,7 @@ pub trait Subproblem<K: Team> {
 
 /// A measurement as the plant publishes it.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Sample {
+pub struct Measurement {
     /// Subsystem p's measured state (with measurement noise where the kind has any).
     pub z: DVector<f64>,
     /// The control in force when it was taken (the one applied over the interval just
@@ -461,7 +461,7 @@ pub trait TrueTeam: Clone + Send + Sync {
     /// this step; empty when the mission is over.
     fn begin_step(&mut self, k: usize, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Vec<usize>>;
     /// Subsystem p's measurement of step k.
-    fn measure(&mut self, k: usize, p: usize) -> Result<Sample>;
+    fn measure(&mut self, k: usize, p: usize) -> Result<Measurement>;
     /// False when p, scheduled at step k by [`TrueTeam::begin_step`], turned out to have
     /// left before it (its last command came after the step began: with delays the
     /// step begins before every interval of the one before is settled).

@@ -4,14 +4,14 @@
 use super::TrueSummary;
 
 /// One closed-loop run of a team; `S` is the kind's summary
-/// ([`mpc::team_kind::KindReport::Summary`]).
+/// ([`crate::team_kind::KindReport::Summary`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct KindRun<S> {
     /// `[step][subsystem]`: the true states each refereed step started from.
     pub states: Vec<Vec<Vec<f64>>>,
     /// `[step][subsystem]`: the commands applied over each step (zero for a UAV without one).
     pub controls: Vec<Vec<Vec<f64>>>,
-    /// `[step]`: the referee's margin ([`mpc::team_kind::Refereed::margin`]).
+    /// `[step]`: the referee's margin ([`crate::team_kind::Refereed::margin`]).
     pub margins: Vec<f64>,
     /// Steps at which the referee found a true constraint violated.
     pub violations: usize,

@@ -7,7 +7,7 @@ use super::disturbance::TrueDisturbance;
 use super::prelude::*;
 use super::uav_report::{UavReport, UavStep, UavSummary, UavTotals};
 use super::{
-    Capacity, Changes, Held, InitialPlans, Others, PlanRecord, PlanView, Refereed, Sample,
+    Capacity, Changes, Held, InitialPlans, Measurement, Others, PlanRecord, PlanView, Refereed,
     SolveDetail, Solved, Subproblem, Timing, TrueSummary, TrueTeam,
 };
 use crate::error::{MpcError, Result};
@@ -465,7 +465,10 @@ impl TrueUavs {
         self.records
             .iter()
             .position(|r| r.k == k)
-            .ok_or_else(|| MpcError::Design(format!("UAV plant: step {k} has not begun")))
+            .ok_or(MpcError::StepNotBegun {
+                vehicle: Some("UAV"),
+                step: k,
+            })
     }
 }
 
@@ -505,8 +508,8 @@ impl TrueTeam for TrueUavs {
         Ok(flying)
     }
 
-    fn measure(&mut self, _k: usize, p: usize) -> Result<Sample> {
-        Ok(Sample {
+    fn measure(&mut self, _k: usize, p: usize) -> Result<Measurement> {
+        Ok(Measurement {
             z: self.xs[p].clone(),
             u_in_force: self.u_prev[p].clone(),
             irregular: self.irregular[p],

@@ -13,7 +13,7 @@
 use super::disturbance::TrueDisturbance;
 use super::report::KindReport;
 use super::uav_report::{UavReport, UavStep, UavSummary, UavTotals};
-use super::{Refereed, Sample, Timing, TrueSummary, TrueTeam};
+use super::{Measurement, Refereed, Timing, TrueSummary, TrueTeam};
 use crate::error::{MpcError, Result};
 use crate::sets::{ConvexSet, SampleMode, SetSampler};
 use crate::uav_team::{limits_violated, GoalChange, SeparationCheck, UavDelays, UavTeamDesign};
@@ -236,12 +236,13 @@ impl<M: Motion> TrueDelayed<M> {
     }
 
     fn applied(&mut self, k: usize) -> Result<&mut Applied> {
-        self.applied.iter_mut().find(|a| a.k == k).ok_or_else(|| {
-            MpcError::Design(format!(
-                "{} plant: step {k} has not begun",
-                self.motion.name()
-            ))
-        })
+        self.applied
+            .iter_mut()
+            .find(|a| a.k == k)
+            .ok_or_else(|| MpcError::StepNotBegun {
+                vehicle: Some(self.motion.name()),
+                step: k,
+            })
     }
 }
 
@@ -287,16 +288,14 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
         self.left_from[p].is_none_or(|s| k < s)
     }
 
-    fn measure(&mut self, k: usize, p: usize) -> Result<Sample> {
+    fn measure(&mut self, k: usize, p: usize) -> Result<Measurement> {
         let noise = &self
             .draws
             .iter()
             .find(|d| d.0 == k)
-            .ok_or_else(|| {
-                MpcError::Design(format!(
-                    "{} plant: step {k} has not begun",
-                    self.motion.name()
-                ))
+            .ok_or_else(|| MpcError::StepNotBegun {
+                vehicle: Some(self.motion.name()),
+                step: k,
             })?
             .2[p];
         let mut z = &self.measured[p] + noise;
@@ -305,7 +304,7 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             z[2] = v0[2] + noise[2];
             z[3] = v0[3] + noise[3];
         }
-        Ok(Sample {
+        Ok(Measurement {
             z,
             u_in_force: self.u_prev[p].clone(),
             // the first interval of a stationary start is not the model's: the plans
@@ -339,11 +338,9 @@ impl<M: Motion> TrueTeam for TrueDelayed<M> {
             .draws
             .iter()
             .find(|d| d.0 == k)
-            .ok_or_else(|| {
-                MpcError::Design(format!(
-                    "{} plant: step {k} has not begun",
-                    self.motion.name()
-                ))
+            .ok_or_else(|| MpcError::StepNotBegun {
+                vehicle: Some(self.motion.name()),
+                step: k,
             })?
             .1[p]
             .clone();
@@ -535,7 +532,7 @@ impl TrueTeam for TrueUavTeam {
     fn begin_step(&mut self, k: usize, rng: &mut ChaCha8Rng) -> Result<Vec<usize>> {
         either!(self, t => t.begin_step(k, rng))
     }
-    fn measure(&mut self, k: usize, p: usize) -> Result<Sample> {
+    fn measure(&mut self, k: usize, p: usize) -> Result<Measurement> {
         either!(self, t => t.measure(k, p))
     }
     fn expects_command(&self, k: usize, p: usize) -> bool {

@@ -95,10 +95,10 @@ impl<K: TeamKind> Store<K> {
         self.lists[q]
             .iter()
             .find(|r| r.step == step && r.source == source)
-            .ok_or_else(|| {
-                Failure::Message(format!(
-                    "the plan of subsystem {q} made at step {step} (source {source}) never arrived"
-                ))
+            .ok_or_else(|| Failure::PlanNeverArrived {
+                subsystem: q,
+                step,
+                source_id: source,
             })
     }
 }

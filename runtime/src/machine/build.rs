@@ -8,15 +8,15 @@ use crate::{Failure, Result};
 use dmpc_scenario::run_file::RunSettings;
 use mpc::team_kind::{TeamKind, TrueTeam};
 
-fn other(want: &str, built: &Built) -> Failure {
-    Failure::Message(format!(
-        "the machine to build is a {want}, but the recording built {}",
-        match built {
+fn other(want: &'static str, built: &Built) -> Failure {
+    Failure::WrongMachine {
+        want,
+        built: match built {
             Built::Agent { subsystem, .. } => format!("the agent of subsystem {subsystem}"),
             Built::Coordinator { .. } => "the coordinator".into(),
             Built::Plant { .. } => "the plant".into(),
-        }
-    ))
+        },
+    }
 }
 
 /// The agent's machine, its solver's wall-clock budget set first: with offsets in
@@ -56,13 +56,9 @@ pub fn coordinator<K: TeamKind>(
 }
 
 /// The plant's machine; `Err(reason)` when the world cannot run on the run's clock.
-pub fn plant<T: TrueTeam>(
-    world: T,
-    run: &RunSettings,
-    built: &Built,
-) -> std::result::Result<Plant<T>, String> {
+pub fn plant<T: TrueTeam>(world: T, run: &RunSettings, built: &Built) -> Result<Plant<T>> {
     let Built::Plant { me } = built else {
-        return Err(other("plant", built).to_string());
+        return Err(other("plant", built));
     };
-    Plant::new(world, run, *me)
+    Plant::new(world, run, *me).map_err(Failure::Unsupported)
 }

@@ -498,15 +498,13 @@ impl<K: TeamKind> Coordinator<K> {
             return Ok(false);
         };
         if now - since > self.plant_timeout() {
-            return Err(Failure::Message(match k {
-                None => "resume: the plant sequenced no step by this coordinator".into(),
-                Some(k) => {
-                    let missing: Vec<usize> = (0..self.np())
-                        .filter(|&q| self.plans[q].is_empty())
-                        .collect();
-                    format!("resume at step {k}: no standing plan from subsystem(s) {missing:?}")
-                }
-            }));
+            let missing: Vec<usize> = match k {
+                None => Vec::new(),
+                Some(_) => (0..self.np())
+                    .filter(|&q| self.plans[q].is_empty())
+                    .collect(),
+            };
+            return Err(Failure::ResumeFailed { step: k, missing });
         }
         let k = match k {
             Some(k) => k,
@@ -558,10 +556,9 @@ impl<K: TeamKind> Coordinator<K> {
         let newest: Vec<PlanCopy> = newest.into_iter().flatten().cloned().collect();
         let mut steps = Vec::with_capacity(self.np());
         for (q, copy) in newest.into_iter().enumerate() {
-            let v = view(&copy.header, &copy.payload).ok_or_else(|| {
-                Failure::Message(format!(
-                    "the standing plan of subsystem {q} has inconsistent lengths"
-                ))
+            let v = view(&copy.header, &copy.payload).ok_or_else(|| Failure::InconsistentPlan {
+                which: "the standing plan of subsystem",
+                subsystem: q,
             })?;
             let plan = self.kind.decode(q, &v)?;
             let shared = self.kind.decode_shared(q, &v)?;
@@ -618,9 +615,10 @@ impl<K: TeamKind> Coordinator<K> {
             };
             self.silent[i].2 = Some(k);
             let v = view(&standing.header, &standing.payload).ok_or_else(|| {
-                Failure::Message(format!(
-                    "the plan that counted for subsystem {q} has inconsistent lengths"
-                ))
+                Failure::InconsistentPlan {
+                    which: "the plan that counted for subsystem",
+                    subsystem: q,
+                }
             })?;
             let previous = Held {
                 plan: self.kind.decode(q, &v)?,
@@ -768,9 +766,7 @@ impl<K: TeamKind> Coordinator<K> {
     /// any step may take.
     fn plant_late(&self, k: u64, since: Nanos, now: Nanos) -> Result<()> {
         if now - since > self.plant_timeout() {
-            return Err(Failure::Message(format!(
-                "the plant did not publish the measurements of step {k}"
-            )));
+            return Err(Failure::PlantSilent { step: k });
         }
         Ok(())
     }
@@ -868,10 +864,9 @@ impl<K: TeamKind> Coordinator<K> {
         let Some(msg) = m.msg.as_ref().filter(|_| m.held.is_none()) else {
             return Ok(());
         };
-        let v = view(&msg.header, &msg.payload).ok_or_else(|| {
-            Failure::Message(format!(
-                "the plan message of subsystem {q} has inconsistent lengths"
-            ))
+        let v = view(&msg.header, &msg.payload).ok_or_else(|| Failure::InconsistentPlan {
+            which: "the plan message of subsystem",
+            subsystem: q,
         })?;
         let plan = self.kind.decode(q, &v)?;
         let from = DVector::from_column_slice(v.from);
@@ -887,11 +882,11 @@ impl<K: TeamKind> Coordinator<K> {
         // what the others read of it at once (checks its rows); the plan itself when a
         // stand-in needs it
         let shared = {
-            let v = view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| {
-                Failure::Message(format!(
-                    "the plan message of subsystem {p} has inconsistent lengths"
-                ))
-            })?;
+            let v =
+                view(&pd.msg.header, &pd.msg.payload).ok_or_else(|| Failure::InconsistentPlan {
+                    which: "the plan message of subsystem",
+                    subsystem: p,
+                })?;
             self.kind.decode_shared(p, &v)?
         };
         let h = &pd.msg.header;
@@ -1085,9 +1080,10 @@ impl<K: TeamKind> Coordinator<K> {
             }
             let since = *t.stand_in_wait.get_or_insert(now);
             if t.step_wall.is_none() || now - since > super::ms(self.run.period_ms) {
-                return Err(Failure::Message(format!(
-                    "no measurement of subsystem {p} at step {k}"
-                )));
+                return Err(Failure::NoMeasurement {
+                    subsystem: p,
+                    step: k,
+                });
             }
             return Ok(Some(Ok(())));
         };
@@ -1277,11 +1273,12 @@ impl<K: TeamKind> Machine for Coordinator<K> {
                 };
                 let dims = self.kind.dims(q);
                 if (m.z.len(), m.u_in_force.len()) != dims {
-                    self.fault = Some(Failure::Message(format!(
-                        "the measurement of subsystem {q} at step {} has dimensions {:?}, expected {dims:?}",
-                        m.step,
-                        (m.z.len(), m.u_in_force.len())
-                    )));
+                    self.fault = Some(Failure::MeasurementDims {
+                        subsystem: q,
+                        step: m.step,
+                        got: (m.z.len(), m.u_in_force.len()),
+                        expected: dims,
+                    });
                     return;
                 }
                 list.push_back(m);

@@ -642,10 +642,9 @@ impl<T: TrueTeam> Plant<T> {
         if k == 0 {
             // no plan exists yet to continue from
             if gone {
-                return Err(Failure::Message(format!(
-                    "the coordinator (pid {}) died before the initial plans (Algorithm 4.1 step 1): nothing to fly",
-                    self.coordinator.pid
-                )));
+                return Err(Failure::NothingToFly {
+                    pid: self.coordinator.pid,
+                });
             }
             return Ok(());
         }
@@ -674,11 +673,11 @@ impl<T: TrueTeam> Plant<T> {
         if !self.coordinated && now - since > 2 * self.timeout {
             // an agent that cannot see the coordinator's pid (restarted after the
             // start) flies once its own timeout from its measurement has passed
-            return Err(Failure::Message(format!(
-                "step {k}: no command from subsystem(s) {:?} within {:.0} ms: the coordinator is lost and their agents sent no continuation",
-                self.inbox.without_command(k, &needed),
-                2.0 * self.timeout as f64 / 1e6
-            )));
+            return Err(Failure::NoContinuation {
+                step: k,
+                subsystems: self.inbox.without_command(k, &needed),
+                waited_ms: 2.0 * self.timeout as f64 / 1e6,
+            });
         }
         self.phase = Phase::Awaiting {
             k,
@@ -707,9 +706,10 @@ impl<T: TrueTeam> Plant<T> {
         let realtime = self.realtime();
         let Some(a) = self.inbox.take(p, k) else {
             if !realtime {
-                return Err(Failure::Message(format!(
-                    "step {k}: no command for subsystem {p} from the committed source"
-                )));
+                return Err(Failure::NoCommand {
+                    step: k,
+                    subsystem: p,
+                });
             }
             self.totals.missed += 1;
             self.out.log(Event::CommandMissed {

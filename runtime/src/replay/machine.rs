@@ -26,6 +26,7 @@ pub struct MachineReplay {
     pub lives: usize,
     /// Inputs given, and polls and idle calls made.
     pub inputs: usize,
+    /// Polls and idle calls made.
     pub calls: usize,
     /// Frames the machine recorded again and found equal to the process's.
     pub identical: usize,
@@ -57,26 +58,26 @@ struct ProcessLine {
 pub fn replay_machine(out: &Path, name: &str) -> Result<MachineReplay> {
     let file = recorder::path(out, name);
     if !file.is_file() {
-        return Err(Failure::Message(format!(
-            "{}: no recording of {name} in this run folder",
-            file.display()
-        )));
+        return Err(Failure::Recording {
+            file,
+            why: crate::RecordingFault::Missing {
+                name: name.to_string(),
+            },
+        });
     }
     let lives = super::lives(&file)?;
     let mut found = MachineReplay::default();
     for (i, (args, frames)) in lives.iter().enumerate() {
         let Some(Record::Built(built)) = frames.iter().find(|f| matches!(f, Record::Built(_)))
         else {
-            return Err(Failure::Message(format!(
-                "{}: life {i} recorded no inputs (run with --record-inputs to replay the machine)",
-                file.display()
-            )));
+            return Err(Failure::Recording {
+                file: file.clone(),
+                why: crate::RecordingFault::NoInputs { life: i },
+            });
         };
-        let line = ProcessLine::try_parse_from(args).map_err(|e| {
-            Failure::Message(format!(
-                "{}: the recorded command line does not parse: {e}",
-                file.display()
-            ))
+        let line = ProcessLine::try_parse_from(args).map_err(|e| Failure::Recording {
+            file: file.clone(),
+            why: crate::RecordingFault::CommandLine(e.to_string()),
         })?;
         let team = crate::load(&line.common)?;
         let life = Life {
@@ -122,7 +123,7 @@ impl WithPlanners for Life<'_> {
 impl WithPlant for Life<'_> {
     type Out = ();
     fn run<T: TrueTeam>(self, world: T, run: &RunSettings, _: Sizes) -> Result<()> {
-        let mut m = build::plant(world, run, self.built).map_err(Failure::Message)?;
+        let mut m = build::plant(world, run, self.built)?;
         feed(&mut m, self.index, self.frames, self.found);
         Ok(())
     }

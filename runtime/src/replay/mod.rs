@@ -32,6 +32,7 @@ pub struct Outcome {
 /// One step replayed.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Replayed {
+    /// The step replayed.
     pub step: u64,
     /// `turn` (a subproblem solve) or `continuation` (flown without the coordinator).
     pub what: &'static str,
@@ -40,7 +41,9 @@ pub struct Replayed {
     /// The largest difference over the plan message's numbers (NaN when their lengths
     /// differ, 0 when identical).
     pub max_abs_diff: f64,
+    /// What the recorded solve said.
     pub recorded: Outcome,
+    /// What the replayed solve said.
     pub replayed: Outcome,
     /// Not identical, and a time limit ended the recorded or the replayed solve: wall
     /// time is not reproducible (the replay runs on another clock), so such a step
@@ -81,7 +84,7 @@ pub fn named_plans(out: &Path) -> Result<Taken> {
         if !file.is_file() {
             break;
         }
-        for r in recorder::read(&file).map_err(Failure::Message)? {
+        for r in recorder::read(&file).map_err(Failure::RecordingUnreadable)? {
             let sent = match r {
                 Record::Turn(t) => Some(t.sent),
                 Record::Continued(c) => c.sent,
@@ -93,7 +96,7 @@ pub fn named_plans(out: &Path) -> Result<Taken> {
         }
     }
     let coordinator = recorder::path(out, "coordinator");
-    for r in recorder::read(&coordinator).map_err(Failure::Message)? {
+    for r in recorder::read(&coordinator).map_err(Failure::RecordingUnreadable)? {
         if let Record::Plan(m) = r {
             taken.insert((m.subsystem, m.step, m.source), m);
         }
@@ -105,16 +108,16 @@ pub fn named_plans(out: &Path) -> Result<Taken> {
 /// [`Record::Start`] frame) and its frames.
 pub(crate) fn lives(file: &Path) -> Result<Vec<(Vec<String>, Vec<Record>)>> {
     let mut lives: Vec<(Vec<String>, Vec<Record>)> = Vec::new();
-    for r in recorder::read(file).map_err(Failure::Message)? {
+    for r in recorder::read(file).map_err(Failure::RecordingUnreadable)? {
         match r {
             Record::Start { args, .. } => lives.push((args, Vec::new())),
             other => match lives.last_mut() {
                 Some(l) => l.1.push(other),
                 None => {
-                    return Err(Failure::Message(format!(
-                        "{}: the recording does not begin with a start frame",
-                        file.display()
-                    )))
+                    return Err(Failure::Recording {
+                        file: file.to_path_buf(),
+                        why: crate::RecordingFault::NoStartFrame,
+                    })
                 }
             },
         }
@@ -134,18 +137,18 @@ pub fn replay_agent(out: &Path, p: usize, taken: &Taken) -> Result<Vec<Replayed>
     for (args, records) in segments {
         let a = AgentLine::try_parse_from(&args)
             .map(|l| l.agent)
-            .map_err(|e| {
-                Failure::Message(format!(
-                    "{}: the recorded command line does not parse: {e}",
-                    file.display()
-                ))
+            .map_err(|e| Failure::Recording {
+                file: file.to_path_buf(),
+                why: crate::RecordingFault::CommandLine(e.to_string()),
             })?;
         if a.subsystem != p {
-            return Err(Failure::Message(format!(
-                "{}: recorded by the agent of subsystem {}, not {p}",
-                file.display(),
-                a.subsystem
-            )));
+            return Err(Failure::Recording {
+                file: file.to_path_buf(),
+                why: crate::RecordingFault::OtherAgent {
+                    recorded: a.subsystem,
+                    wanted: p,
+                },
+            });
         }
         let team = crate::load(&a.common)?;
         done.extend(crate::with_planners(
@@ -217,20 +220,23 @@ pub fn replay_life<K: TeamKind>(
                 let own = match &t.own {
                     Some(m) => m,
                     None => sent.get(&t.use_step[p]).ok_or_else(|| {
-                        Failure::Message(format!(
-                            "step {}: the plan agent {p} sent at step {} is not in its recording",
-                            t.step, t.use_step[p]
-                        ))
+                        Failure::NotRecorded(crate::NotRecorded::Sent {
+                            step: t.step,
+                            subsystem: p,
+                            sent_at: t.use_step[p],
+                        })
                     })?,
                 };
                 let own = held(&kind, p, own)?;
                 let named = |q: usize| {
                     let key = (q as u32, t.use_step[q], t.use_source[q]);
                     taken.get(&key).ok_or_else(|| {
-                        Failure::Message(format!(
-                            "step {}: the plan of subsystem {q} made at step {} (source {}) is not in the coordinator's recording",
-                            t.step, key.1, key.2
-                        ))
+                        Failure::NotRecorded(crate::NotRecorded::Taken {
+                            step: t.step,
+                            subsystem: key.0,
+                            made_at: key.1,
+                            source_id: key.2,
+                        })
                     })
                 };
                 let others = t
@@ -255,10 +261,9 @@ pub fn replay_life<K: TeamKind>(
 }
 
 fn held<K: TeamKind>(kind: &K, p: usize, m: &PlanMsg) -> Result<Held<K::Plan>> {
-    let v = m.view().ok_or_else(|| {
-        Failure::Message(format!(
-            "a recorded plan of subsystem {p} has inconsistent lengths"
-        ))
+    let v = m.view().ok_or_else(|| Failure::InconsistentPlan {
+        which: "a recorded plan of subsystem",
+        subsystem: p,
     })?;
     Ok(Held {
         plan: kind.decode(p, &v)?,
@@ -309,14 +314,11 @@ fn turn<K: TeamKind>(
     for m in named {
         let q = m.subsystem as usize;
         if q >= np {
-            return Err(Failure::Message(format!(
-                "a recorded plan names subsystem {q}"
-            )));
+            return Err(Failure::NotRecorded(crate::NotRecorded::Subsystem(q)));
         }
-        let v = m.view().ok_or_else(|| {
-            Failure::Message(format!(
-                "a recorded plan of subsystem {q} has inconsistent lengths"
-            ))
+        let v = m.view().ok_or_else(|| Failure::InconsistentPlan {
+            which: "a recorded plan of subsystem",
+            subsystem: q,
         })?;
         shared[q] = Some(kind.decode_shared(q, &v)?);
     }

@@ -238,14 +238,18 @@ pub fn shrink<K: TeamKind, T: TrueTeam>(
 /// A schedule that broke an invariant, shrunk, with what it broke.
 #[derive(Debug, Clone, Serialize)]
 pub struct Failing {
+    /// The shrunk schedule.
     pub schedule: Schedule,
+    /// The invariants its run broke, one sentence each.
     pub problems: Vec<String>,
 }
 
 /// What `dmpc chaos` reports (its `--json` keys).
 #[derive(Debug, Clone, Serialize)]
 pub struct ChaosSummary {
+    /// Schedules run.
     pub schedules: usize,
+    /// Schedules that broke an invariant.
     pub failures: usize,
     /// Faults injected, by type.
     pub faults: BTreeMap<String, usize>,
@@ -253,8 +257,11 @@ pub struct ChaosSummary {
     pub steps: u64,
     /// What the protocol did about the faults, summed.
     pub stand_ins: usize,
+    /// Candidate continuations flown without the coordinator, summed.
     pub continuations: usize,
+    /// Restarted agents that rejoined, summed.
     pub rejoins: usize,
+    /// Runs a coordinator took over, summed.
     pub resumes: usize,
     /// Agent solves and continuations replayed and found identical (with
     /// [`SimConfig::replay`]; 0 without).
@@ -264,7 +271,9 @@ pub struct ChaosSummary {
     /// feasibility; and of those, the ones with a true violation and the ones with an
     /// infeasible subproblem (what the theorem does not cover, seen happening).
     pub assumption_broken: usize,
+    /// Of those, the schedules with a true constraint violated.
     pub broken_with_violations: usize,
+    /// Of those, the schedules with an infeasible subproblem.
     pub broken_with_infeasible: usize,
     /// Virtual time simulated, s.
     pub virtual_s: f64,
@@ -387,6 +396,7 @@ pub struct ScheduleFile {
     /// Run settings it was found with besides the scenario's: the number of steps.
     #[serde(default)]
     pub steps: Option<usize>,
+    /// The schedule.
     pub schedule: Schedule,
 }
 

@@ -94,7 +94,7 @@ pub fn lockstep_with<K: TeamKind, T: TrueTeam>(
         Some(f) => return Err(f),
     }
     if let Some(h) = o.hung {
-        return Err(Failure::Message(format!("the simulated run hung: {h}")));
+        return Err(Failure::Hung(h));
     }
     let mut digest = StateDigest::default();
     for (xs, us) in o.states.iter().zip(&o.controls) {
@@ -135,7 +135,7 @@ fn typed_summary<T: TrueTeam>(
     s: TrueSummary<serde_json::Map<String, serde_json::Value>>,
 ) -> Result<SummaryOf<T>> {
     let kind = serde_json::from_value(serde_json::Value::Object(s.kind))
-        .map_err(|e| Failure::Message(format!("the plant's summary does not read back: {e}")))?;
+        .map_err(|e| Failure::SummaryUnreadable(e.to_string()))?;
     Ok(TrueSummary {
         disturbances_outside_w: s.disturbances_outside_w,
         first_outside_w: s.first_outside_w,

@@ -47,8 +47,11 @@ use std::collections::BinaryHeap;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Who {
+    /// The plant.
     Plant,
+    /// The coordinator.
     Coordinator,
+    /// The agent of a subsystem.
     Agent(usize),
 }
 
@@ -66,9 +69,12 @@ impl std::fmt::Display for Who {
 /// `step` (so a schedule means the same thing whatever the latencies).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fault {
+    /// The step whose measurements trigger it.
     pub step: u64,
+    /// How long after they are published, ms of virtual time.
     #[serde(default)]
     pub after_ms: f64,
+    /// What it does.
     #[serde(flatten)]
     pub action: Action,
 }
@@ -78,29 +84,55 @@ pub struct Fault {
 #[serde(tag = "fault", rename_all = "snake_case")]
 pub enum Action {
     /// SIGKILL, then the launcher's `--restart` after `restart_ms` (none: it stays dead).
-    Kill { who: Who, restart_ms: Option<f64> },
+    Kill {
+        /// The process killed.
+        who: Who,
+        /// The restart's delay, ms of virtual time (`None`: no restart).
+        restart_ms: Option<f64>,
+    },
     /// SIGSTOP for `for_ms`, then SIGCONT.
-    Pause { who: Who, for_ms: f64 },
+    Pause {
+        /// The process paused.
+        who: Who,
+        /// How long it is paused, ms of virtual time.
+        for_ms: f64,
+    },
     /// Agent p's solves take `factor` × the deadline for `steps` steps.
     Late {
+        /// The agent's subsystem.
         subsystem: usize,
+        /// How many steps, from the fault's step.
         steps: u64,
+        /// The solve time as a multiple of the deadline.
         factor: f64,
     },
     /// Agent p's solver fails at the fault's step and the `steps − 1` after it (a
     /// numerical failure or its budget spent): the agent applies its candidate, which
     /// Theorem 4.1 makes feasible ([`crate::machine::Input::SolverFails`]). A restarted
     /// agent is a new process, with a working solver.
-    SolverFails { subsystem: usize, steps: u64 },
+    SolverFails {
+        /// The agent's subsystem.
+        subsystem: usize,
+        /// How many steps, from the fault's step.
+        steps: u64,
+    },
     /// Host `host` is cut off from the others for `for_ms`: every sample that would
     /// cross to or from it meanwhile is lost (a network partition, or its link's
     /// connection down and back).
-    Partition { host: u32, for_ms: f64 },
+    Partition {
+        /// The host cut off.
+        host: u32,
+        /// How long it is cut off, ms of virtual time.
+        for_ms: f64,
+    },
     /// Every sample crossing to or from host `host` for `for_ms` arrives `extra_ms` late
     /// (a congested link; beyond a deadline, the coordinator stands in).
     LinkDelay {
+        /// The host.
         host: u32,
+        /// The delay added, ms of virtual time.
         extra_ms: f64,
+        /// How long the delay lasts, ms of virtual time.
         for_ms: f64,
     },
     /// For `steps` steps from the next one the plant begins (the fault fires after it
@@ -109,7 +141,12 @@ pub enum Action {
     /// broken on purpose ([`crate::machine::Input::ScaleDisturbance`]). The referee
     /// counts the draws that left W, and the run says so
     /// ([`Outcome::broken_assumption`]) instead of passing or failing on its violations.
-    DisturbanceBeyondW { scale: f64, steps: u64 },
+    DisturbanceBeyondW {
+        /// The factor W is scaled by.
+        scale: f64,
+        /// How many steps the scaled draws last.
+        steps: u64,
+    },
 }
 
 /// [`Action::kind`] of [`Action::DisturbanceBeyondW`].
@@ -139,7 +176,9 @@ impl Action {
 /// A run's faults, and the seed of its latencies and solve times.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Schedule {
+    /// The seed of the latencies and solve times.
     pub seed: u64,
+    /// The faults to inject.
     #[serde(default)]
     pub faults: Vec<Fault>,
     /// The host of each agent (empty: every process on host 0). The plant and the
@@ -154,6 +193,7 @@ pub struct SimConfig {
     /// A wake-up's latency on one host: `hop_us` plus an exponential of mean
     /// `hop_jitter_us` (measured hop medians are 20–60 µs).
     pub hop_us: f64,
+    /// The mean of a wake-up's exponential extra latency, µs.
     pub hop_jitter_us: f64,
     /// A subproblem's solve time: `solve_ms` × a log-normal factor of σ = 0.3.
     pub solve_ms: f64,
@@ -172,6 +212,7 @@ pub struct SimConfig {
     /// 4–7 ms median across hosts against 0.1 ms within one).
     #[serde(default = "default_link_ms")]
     pub link_ms: f64,
+    /// The mean of a crossing's exponential extra latency, ms.
     #[serde(default = "default_link_jitter_ms")]
     pub link_jitter_ms: f64,
     /// Keep every event with its virtual time and process ([`Outcome::trace`]).
@@ -223,10 +264,15 @@ pub struct Outcome {
     /// Counts of what the protocol did: stand-ins, continuations, skipped turns,
     /// rejoins, resumes, coordinator losses, deadline misses.
     pub stand_ins: usize,
+    /// Candidate continuations agents flew without the coordinator.
     pub continuations: usize,
+    /// Turns an agent could not take ([`Event::Skip`]).
     pub skips: usize,
+    /// Restarted agents that rejoined.
     pub rejoins: usize,
+    /// Runs a coordinator took over ([`Event::Resumed`]).
     pub resumes: usize,
+    /// Times the plant took the coordinator for lost.
     pub coordinator_lost: usize,
     /// Solves replaced by the candidate by an injected solver failure
     /// ([`Action::SolverFails`]).
@@ -238,15 +284,18 @@ pub struct Outcome {
     pub restarts: usize,
     /// Polls the machines took, and per process (plant, coordinator, agents).
     pub polls: u64,
+    /// Polls per process: plant, coordinator, agent 0, 1, ….
     pub polls_by: Vec<u64>,
     /// `[step][subsystem]`: the true states each refereed step started from, and the
     /// controls applied over it.
     pub states: Vec<Vec<Vec<f64>>>,
+    /// `[step][subsystem]`: the controls applied over each refereed step.
     pub controls: Vec<Vec<Vec<f64>>>,
     /// `[step]`: the referee's margin of each refereed step.
     pub margins: Vec<f64>,
     /// Refereed steps with a true constraint violated, and which.
     pub violations: usize,
+    /// The refereed steps with a true constraint violated.
     pub violated_steps: Vec<u64>,
     /// Solves that kept their candidate, plus continuations flown without the
     /// coordinator (each one replaces a fresh optimum).
@@ -266,6 +315,7 @@ pub struct Outcome {
     /// differs from the one sent (bit for bit; solves cut by an injected solver failure
     /// are not replayed), as `agent-p step k: why`.
     pub replayed: usize,
+    /// The replayed plans that differ, as `agent-p step k: why`.
     pub replay_mismatches: Vec<String>,
     /// With [`SimConfig::trace`]: every event, as (virtual time s, process, event).
     #[serde(skip)]
