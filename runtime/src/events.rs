@@ -27,15 +27,9 @@ pub enum Role {
 
 /// `f64` fields that may be non-finite: `null` in JSON, NaN when read.
 pub mod maybe {
-    use serde::{Deserialize, Deserializer, Serializer};
-    /// Writes `v`, or `null` when it is not finite.
-    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() {
-            s.serialize_f64(*v)
-        } else {
-            s.serialize_none()
-        }
-    }
+    /// Writes `v`, or `null` when it is not finite (as the kinds' reports do).
+    pub use mpc::team_kind::report::infinite_as_null::serialize;
+    use serde::{Deserialize, Deserializer};
     /// Reads a number, or NaN for `null`.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
         Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
