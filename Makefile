@@ -63,6 +63,8 @@ lint: deps
 	@[ -d target/release/build ] || echo "first build: compiling dmpc, its dependencies and its tests, HiGHS's C++ sources the longest (12 to 18 minutes on 2 cores)"
 	cargo fmt --all -- --check
 	cargo clippy --release --workspace --all-targets -q -- -D warnings
+	@# every public item of the library crates documented, every doc link resolved
+	RUSTDOCFLAGS="-D missing_docs -D warnings" cargo doc --release --no-deps -q -p mpc -p dmpc-scenario -p dmpc-protocol -p dmpc-runtime
 
 # The test command CI runs (.ci/run calls exactly this): the format check, the build,
 # every test. Clippy is `make lint` (run it before each commit): it checks every

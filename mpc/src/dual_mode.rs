@@ -1,4 +1,4 @@
-//! The dual-mode controller of Section 2.5.4 (after Ref. [16] of the thesis): inside
+//! The dual-mode controller of Section 2.5.4 (after Ref. \[16\] of the thesis): inside
 //! X_L — the maximal robust positively invariant set of `A + B K_L` within the
 //! constraints — the linear law `u = K_L x`, which keeps the state in X_L; outside it,
 //! robust MPC, which by Theorem 2.2 drives the state into X_C ⊆ X_L.

@@ -1,4 +1,4 @@
-//! The UAV model of thesis Section 4.6.1 (after its Ref. [38]): a unit point mass in 2-D,
+//! The UAV model of thesis Section 4.6.1 (after its Ref. \[38\]): a unit point mass in 2-D,
 //! state `x = (r, v)` (position, velocity), input the force `f`, zero-order hold over the
 //! step `T`. The limits `‖v‖₂ ≤ V` and `‖f‖₂ ≤ F` are polygons `G v ≤ 1V`, `G f ≤ 1F`
 //! whose rows are unit vectors at `2πk/sides` (4.13a, 4.13b): the polygon circumscribes

@@ -1,11 +1,11 @@
 //! The closed-loop simulations of the masses teams, as the thesis reports them: the
 //! Section 4.5 masses under the three methods and the same with the delays of
 //! Section 4.8, Monte Carlo included. Decentralized MPC (Algorithm 4.1/4.2) is always the
-//! protocol's machines on the simulator ([`crate::sim::lockstep`]); centralized and
+//! protocol's machines on the simulator ([`crate::sim::lockstep()`]); centralized and
 //! decoupled MPC, which are not the protocol, stay the library's own loops
 //! ([`mpc::dmpc::simulate_comparison`]). These functions only build the kind and its
 //! true team, run them and summarize the run in the kind's terms. Any other kind runs
-//! through [`crate::sim::lockstep`] directly, its run read in its own terms by its own
+//! through [`crate::sim::lockstep()`] directly, its run read in its own terms by its own
 //! module (a UAV team's: `mpc::uav_team::UavTeamRun::from_run`).
 
 use crate::sim::{lockstep, KindRun};

@@ -548,7 +548,7 @@ pub fn with_team<V: WithTeam>(team: &LoadedTeam, v: V) -> Result<V::Out> {
     team.visit(Visit(v))
 }
 
-/// Algorithm 4.1 in one process ([`sim::lockstep`]) for the team the scenario describes,
+/// Algorithm 4.1 in one process ([`sim::lockstep()`]) for the team the scenario describes,
 /// with the kind and the true team the processes build: what a lockstep run of the
 /// processes reproduces bit for bit (the agents' solver limits included).
 pub fn in_process(team: &LoadedTeam) -> Result<sim::AnyKindRun> {

@@ -37,7 +37,7 @@ pub struct Command {
     /// The control u_p(k).
     #[serde(with = "crate::serde_io::dvec")]
     pub u: DVector<f64>,
-    /// It is the subsystem's last ([`mpc::team_kind::TeamKind::leaves`]).
+    /// It is the subsystem's last ([`mpc::team_kind::Scheduling::leaves`]).
     pub leaves: bool,
     /// The sender's stamp (set by the driver when it sends) and its host.
     pub sent_ns: Nanos,
@@ -200,7 +200,7 @@ pub enum Input {
     /// A fault the simulator injects (a process driver never sends it): the agent's
     /// solver fails at step `step` (a numerical failure, its budget spent), so the agent
     /// applies its candidate, as Algorithm 4.1 step 5 prescribes, checked against the
-    /// others' plans ([`mpc::team_kind::TeamKind::stand_in`]).
+    /// others' plans ([`mpc::team_kind::StandIns::stand_in`]).
     SolverFails {
         /// The step whose solve fails.
         step: u64,

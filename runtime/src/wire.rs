@@ -142,7 +142,7 @@ impl Measurement {
 }
 
 /// Sends a command u_p(k); `leaves`: it is the subsystem's last
-/// ([`mpc::team_kind::TeamKind::leaves`]).
+/// ([`mpc::team_kind::Scheduling::leaves`]).
 pub fn send_command(
     publisher: &SlicePub<CommandHeader, f64>,
     step: u64,

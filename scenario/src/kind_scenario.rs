@@ -48,7 +48,7 @@ pub trait LoadedKind: Send + Sync {
 
 /// A team kind as a scenario file gives it: an entry of the kind table ([`crate::kind`]).
 pub trait KindScenario: LoadedKind + Sized + 'static {
-    /// The kind's name, as its planners' [`TeamKind::name`] says it.
+    /// The kind's name, as its planners' [`mpc::team_kind::Team::name`] says it.
     const NAME: &'static str;
     /// The planners' side.
     type Kind: TeamKind;

@@ -5,7 +5,7 @@
 //! linearly independent with non-negative multipliers; its critical region follows
 //! from the KKT system ([`super::region`]).
 //!
-//! **mp-LP** (Bemporad, Borrelli & Morari, IEEE TAC 2002, the thesis's Ref. [59]). An LP
+//! **mp-LP** (Bemporad, Borrelli & Morari, IEEE TAC 2002, the thesis's Ref. \[59\]). An LP
 //! may have many optimizers at a parameter (dual degeneracy) and many optimal bases at
 //! one optimizer (primal degeneracy); a law built from bases can then leave gaps or
 //! overlaps. Here the law is one optimizer made unique: the point of the optimal face

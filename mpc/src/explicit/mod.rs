@@ -3,7 +3,7 @@
 //! and evaluated online by point location.
 //!
 //! The thesis's Spheres controller solves its fuel-optimal LP explicitly with the mp-LP
-//! of Ref. [59] (Bemporad, Borrelli & Morari, IEEE TAC 2002). [`ExplicitLaw::compute`]
+//! of Ref. \[59\] (Bemporad, Borrelli & Morari, IEEE TAC 2002). [`ExplicitLaw::compute`]
 //! does the same for any [`MpcProblem`] with polytopic constraints: an mp-LP for
 //! one-norm costs (the least-norm optimizer of the optimal face, so dual degeneracy
 //! leaves neither gaps nor overlaps, see [`explore`]) and an mp-QP for quadratic costs

@@ -40,7 +40,7 @@ impl SolverKind {
 
     /// The solver `Auto` (or the forced kind) uses on `problem`: the active-set solver for
     /// a QP with only linear rows, a positive definite Hessian and at most
-    /// [`AUTO_ACTIVE_SET_MAX_VARS`] variables.
+    /// `AUTO_ACTIVE_SET_MAX_VARS` variables.
     pub fn chosen_for(self, problem: &ConicProblem) -> SolverKind {
         match self {
             SolverKind::Auto => {

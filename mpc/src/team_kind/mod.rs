@@ -471,7 +471,7 @@ pub trait TrueTeam: Clone + Send + Sync {
     /// Settles p's interval of step k: the command `u` acts from `late` (model time
     /// after its application instant; 0 on time), the previous one holding until then;
     /// `None`: no command came (the previous one holds). `leaves`: the command said it
-    /// is p's last ([`TeamKind::leaves`]).
+    /// is p's last ([`Scheduling::leaves`]).
     fn settle(
         &mut self,
         k: usize,

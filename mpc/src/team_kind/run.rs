@@ -27,7 +27,7 @@ pub struct KindRun<S> {
     pub digest: String,
     /// Algorithm 4.2's prediction errors `x̂(k) − A x̂(k−1) − B u(k−1)` as
     /// `(step, subsystem, error)`, ordered by step then subsystem, for kinds that report
-    /// them ([`super::TeamKind::predict`]): what W must cover.
+    /// them ([`super::Estimation::predict`]): what W must cover.
     pub prediction_errors: Vec<(usize, usize, Vec<f64>)>,
     /// The plant's totals at the end (`None`: the run stopped before the plant finished).
     pub summary: Option<TrueSummary<S>>,

@@ -49,7 +49,7 @@ pub struct UavTeam {
 impl UavTeam {
     /// The planners' side of `design` with the scenario's goal changes; `first` is used for
     /// the initial centralized solve, `settings` for the subproblems (its time limit caps
-    /// [`TeamKind::set_deadline`]).
+    /// [`Team::set_deadline`]).
     pub fn new(
         design: UavTeamDesign,
         goal_changes: Vec<GoalChange>,

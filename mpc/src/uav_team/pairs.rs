@@ -24,7 +24,7 @@ pub struct Intent {
 
 impl Intent {
     /// The plan as made (a UAV before p in this step's order); positions `0..=N+1`,
-    /// at the common instants `Δ` after the plan's samples ([`delays`]).
+    /// at the common instants `Δ` after the plan's samples ([`super::delays`]).
     pub fn current(plan: &VhPlan, delta: f64) -> Self {
         Self {
             positions: common_positions(plan, 0, delta),

@@ -158,7 +158,7 @@ impl<K: TeamKind> Agent<K> {
     /// when known at the start (a restarted agent learns it from the launcher);
     /// `earlier`: the last plan an earlier life of this agent sent (its flight
     /// recorder's), to fly on from if no coordinator is there to replay it. The
-    /// solver's wall-clock budget ([`TeamKind::set_deadline`]) is the driver's to set on
+    /// solver's wall-clock budget ([`mpc::team_kind::Team::set_deadline`]) is the driver's to set on
     /// `kind`: a process sets its deadline's; the simulator none, so that its runs do
     /// not depend on the machine they run on.
     pub fn new(

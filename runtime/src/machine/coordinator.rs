@@ -55,7 +55,7 @@ struct Member<K: TeamKind> {
     step: u64,
     source: u32,
     /// The plan (decoded from `msg` only when a stand-in needs it, or at once when the
-    /// kind follows the plans, [`TeamKind::adopts_plans`]: `None` with a `msg` until
+    /// kind follows the plans, [`Scheduling::adopts_plans`]: `None` with a `msg` until
     /// then) and what the others read of it (decoded on arrival).
     held: Option<Held<K::Plan>>,
     shared: Option<K::Shared>,

@@ -43,7 +43,7 @@ pub type RunOf<T> = KindRun<<<T as TrueTeam>::Report as KindReport>::Summary>;
 
 /// The run settings of a lockstep run of `steps` steps with disturbance seed `seed`: no
 /// pacing, and a deadline the simulated solves never reach (the solver limits are the
-/// kind's own, [`TeamKind::set_deadline`] is not called).
+/// kind's own, [`mpc::team_kind::Team::set_deadline`] is not called).
 pub fn lockstep_settings(steps: usize, seed: u64) -> RunSettings {
     RunSettings {
         clock: Clock::Lockstep,
