@@ -102,15 +102,7 @@ impl<R: KindReport> ShowReport for Shown<R> {
     ) -> Result<Option<PlanarPaths>, String> {
         let steps = steps
             .iter()
-            .map(|r| {
-                Ok(Refereed {
-                    margin: r.margin,
-                    violated: r.violated,
-                    states: r.states.clone(),
-                    controls: r.controls.clone(),
-                    kind: typed(&r.kind)?,
-                })
-            })
+            .map(|r| r.clone().try_map(|k| typed(&k)))
             .collect::<Result<Vec<_>, String>>()?;
         Ok(R::paths(&typed(summary)?, &steps))
     }

@@ -81,6 +81,41 @@ pub struct TrueSummary<S> {
     pub kind: S,
 }
 
+impl<R> Refereed<R> {
+    /// The same step with the kind's part converted by `f` (to the logs' JSON object, or
+    /// back to the kind's type).
+    pub fn try_map<T, E>(self, f: impl FnOnce(R) -> Result<T, E>) -> Result<Refereed<T>, E> {
+        Ok(Refereed {
+            margin: self.margin,
+            violated: self.violated,
+            states: self.states,
+            controls: self.controls,
+            kind: f(self.kind)?,
+        })
+    }
+}
+
+impl<S> TrueSummary<S> {
+    /// The same totals with the kind's part converted by `f` (to the logs' JSON object,
+    /// or back to the kind's type).
+    pub fn try_map<T, E>(self, f: impl FnOnce(S) -> Result<T, E>) -> Result<TrueSummary<T>, E> {
+        Ok(TrueSummary {
+            disturbances_outside_w: self.disturbances_outside_w,
+            first_outside_w: self.first_outside_w,
+            mission_over: self.mission_over,
+            kind: f(self.kind)?,
+        })
+    }
+
+    /// [`TrueSummary::try_map`] for a conversion that cannot fail.
+    pub fn map<T>(self, f: impl FnOnce(S) -> T) -> TrueSummary<T> {
+        match self.try_map(|s| Ok::<T, std::convert::Infallible>(f(s))) {
+            Ok(t) => t,
+            Err(never) => match never {},
+        }
+    }
+}
+
 /// The vehicles' true paths in the plane, for a figure such as Fig. 4-6: positions per
 /// step, the goals and who arrived when, and the closest approach.
 #[derive(Debug, Clone, PartialEq)]

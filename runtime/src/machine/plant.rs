@@ -28,7 +28,7 @@ use crate::{Failure, Result};
 use dmpc_protocol::clock::us_between;
 use dmpc_protocol::{ROLE_PLANT, SOURCE_COORDINATOR};
 use dmpc_scenario::run_file::{Clock, RunSettings};
-use mpc::team_kind::{StateDigest, Timing, TrueSummary, TrueTeam};
+use mpc::team_kind::{StateDigest, Timing, TrueTeam};
 use nalgebra::DVector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -318,12 +318,7 @@ impl<T: TrueTeam> Plant<T> {
             commands_missed: self.totals.missed,
             state_digest: self.totals.digest.hex(),
             all_arrived,
-            summary: TrueSummary {
-                disturbances_outside_w: summary.disturbances_outside_w,
-                first_outside_w: summary.first_outside_w,
-                mission_over: summary.mission_over,
-                kind: crate::events::kind_object(&summary.kind),
-            },
+            summary: summary.map(|k| crate::events::kind_object(&k)),
         }));
         self.out.push_stop(None);
         self.phase = Phase::Ended;

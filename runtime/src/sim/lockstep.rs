@@ -17,12 +17,9 @@ pub type AnyKindRun = KindRun<serde_json::Map<String, serde_json::Value>>;
 /// `run` with the kind's summary as its JSON object ([`AnyKindRun`]).
 pub fn erase<S: serde::Serialize>(run: KindRun<S>) -> AnyKindRun {
     {
-        let summary = run.summary.map(|s| TrueSummary {
-            disturbances_outside_w: s.disturbances_outside_w,
-            first_outside_w: s.first_outside_w,
-            mission_over: s.mission_over,
-            kind: crate::events::kind_object(&s.kind),
-        });
+        let summary = run
+            .summary
+            .map(|s| s.map(|k| crate::events::kind_object(&k)));
         KindRun {
             states: run.states,
             controls: run.controls,
@@ -134,12 +131,6 @@ pub fn lockstep_with<K: TeamKind, T: TrueTeam>(
 fn typed_summary<T: TrueTeam>(
     s: TrueSummary<serde_json::Map<String, serde_json::Value>>,
 ) -> Result<SummaryOf<T>> {
-    let kind = serde_json::from_value(serde_json::Value::Object(s.kind))
-        .map_err(|e| Failure::SummaryUnreadable(e.to_string()))?;
-    Ok(TrueSummary {
-        disturbances_outside_w: s.disturbances_outside_w,
-        first_outside_w: s.first_outside_w,
-        mission_over: s.mission_over,
-        kind,
-    })
+    s.try_map(|m| serde_json::from_value(serde_json::Value::Object(m)))
+        .map_err(|e| Failure::SummaryUnreadable(e.to_string()))
 }
